@@ -1,0 +1,83 @@
+//! Errors of the crate: invalid configuration, and a closed loop that diverged.
+//!
+//! Every variant names what went wrong in words a user can act on; the Python bindings map
+//! [`Error::Config`] to `avservo.ConfigError` (a `ValueError`) and [`Error::Divergence`] to
+//! `avservo.DivergenceError` (a `RuntimeError`) carrying `t` and `cause`.
+
+use std::fmt;
+
+/// The crate's error type.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Error {
+    /// A configuration value is wrong: `field` is its dotted path as in the Python API
+    /// (e.g. `gains.kp`), `expected` the form it must have, `got` what was given.
+    #[error("invalid {field}: expected {expected}, got {got}")]
+    Config {
+        field: String,
+        expected: String,
+        got: String,
+    },
+    /// The closed loop left the region where the controller is defined.
+    #[error("the run diverged at t = {t} s: {cause}")]
+    Divergence { t: f64, cause: String },
+}
+
+/// Shorthand for results of this crate.
+pub type Result<T> = std::result::Result<T, Error>;
+
+impl Error {
+    /// A configuration error for `field`.
+    pub fn config(field: impl Into<String>, expected: impl Into<String>, got: impl fmt::Display) -> Self {
+        Error::Config {
+            field: field.into(),
+            expected: expected.into(),
+            got: got.to_string(),
+        }
+    }
+}
+
+/// Why a controller evaluation or a closed-loop step failed. Allocation-free, so the hot
+/// path can return it; [`Cause::describe`] turns it into a sentence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Cause {
+    /// A measurement or an estimate handed to the controller is not finite.
+    NonFiniteInput(&'static str),
+    /// The estimated depth z_hat = Y_z(q) theta_z_hat left (0, inf).
+    DepthNotPositive(f64),
+    /// Jhat Jhat^T is (numerically) singular: its reciprocal condition number.
+    JacobianRankLost(f64),
+    /// The integrated state is no longer finite (NaN or inf) in the named block.
+    NonFiniteState(&'static str),
+    /// The plant's inertia matrix is not positive definite (physically impossible parameters).
+    InertiaNotPositive,
+}
+
+impl Cause {
+    /// A sentence saying what happened.
+    pub fn describe(&self) -> String {
+        match *self {
+            Cause::NonFiniteInput(what) => format!("{what} is not finite (NaN or inf)"),
+            Cause::DepthNotPositive(z) => {
+                format!("the estimated depth z_hat = {z:e} m left (0, inf)")
+            }
+            Cause::JacobianRankLost(rc) => format!(
+                "Jhat Jhat^T lost rank (reciprocal condition number {rc:e} < {:e}): the pseudoinverse in (13) is undefined",
+                crate::control::RANK_TOLERANCE
+            ),
+            Cause::NonFiniteState(what) => {
+                format!("the state became non-finite (NaN or inf) in {what}")
+            }
+            Cause::InertiaNotPositive => {
+                "the plant's inertia matrix M(q) is not positive definite".to_string()
+            }
+        }
+    }
+
+    /// The divergence error at time `t`.
+    pub fn at(self, t: f64) -> Error {
+        Error::Divergence {
+            t,
+            cause: self.describe(),
+        }
+    }
+}

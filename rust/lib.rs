@@ -1,0 +1,29 @@
+//! # avservo
+//!
+//! Adaptive visual tracking control of robot manipulators with uncertain kinematics, dynamics
+//! and depth: C. C. Cheah, C. Liu and J. J. E. Slotine, "Adaptive Vision based Tracking
+//! Control of Robots with Uncertainty in Depth Information". Equation numbers in the docs are
+//! the paper's.
+//!
+//! - [`robot`]: the paper's 3-DOF arm (true model, parameter-free regressor).
+//! - [`camera`]: the fixed pinhole camera and the parameterisations of Property 4.
+//! - [`trajectory`]: desired image paths.
+//! - [`control`]: the adaptive tracker, eqs. (9)–(24); usable on its own against any plant.
+//! - [`plant`], [`sim`]: the simulated plant and the RK4 closed loop with recorder and the
+//!   Lyapunov function (26).
+//! - [`scenario`]: a full run description and the paper's preset.
+
+pub mod camera;
+pub mod control;
+pub mod error;
+pub mod plant;
+pub mod robot;
+pub mod scenario;
+pub mod sim;
+pub mod trajectory;
+
+#[cfg(feature = "python")]
+mod python;
+
+pub use error::{Cause, Error, Result};
+pub use scenario::Scenario;

@@ -1,0 +1,70 @@
+//! The simulated plant: the true arm and the true camera. The controller never sees this.
+
+use nalgebra::Vector3;
+
+use crate::camera::Camera;
+use crate::control::{Estimates, Measurement};
+use crate::error::{Cause, Result};
+use crate::robot::Arm3;
+
+/// True robot plus true camera.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Plant {
+    pub robot: Arm3,
+    pub camera: Camera,
+}
+
+/// What the plant reports at one instant besides the measurement: the true depth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Observation {
+    pub measurement: Measurement,
+    /// True depth z of the feature point (m).
+    pub z: f64,
+}
+
+impl Plant {
+    /// Checks both models.
+    pub fn validate(&self) -> Result<()> {
+        self.robot.validate("robot")?;
+        self.camera.validate("camera")
+    }
+
+    /// The exact measurement at (t, q, qd): image point (2) + (camera) and its true velocity (5).
+    #[inline]
+    pub fn observe(&self, t: f64, q: &Vector3<f64>, qd: &Vector3<f64>) -> Observation {
+        let r = self.robot.forward_kinematics(q);
+        let rdot = self.robot.jacobian(q) * qd;
+        Observation {
+            measurement: Measurement {
+                t,
+                q: *q,
+                qd: *qd,
+                x: self.camera.project(&r),
+                xdot: self.camera.image_velocity(&r, &rdot),
+            },
+            z: self.camera.depth(&r),
+        }
+    }
+
+    /// Forward dynamics, eq. (1): `qdd = M(q)^-1 (u - C(q, qd) qd - g(q))`.
+    #[inline]
+    pub fn acceleration(&self, q: &Vector3<f64>, qd: &Vector3<f64>, u: &Vector3<f64>) -> std::result::Result<Vector3<f64>, Cause> {
+        let m = self.robot.inertia(q);
+        let rhs = u - self.robot.coriolis(q, qd) * qd - self.robot.gravity_torque(q);
+        match m.cholesky() {
+            Some(ch) => Ok(ch.solve(&rhs)),
+            None => Err(Cause::InertiaNotPositive),
+        }
+    }
+
+    /// The true parameters (theta_d, theta_k, theta_z): what the estimates would converge to
+    /// with persistent excitation. Only the simulator's Lyapunov function uses them.
+    pub fn truth(&self) -> Estimates {
+        let [_, l2, l3] = self.robot.link_lengths;
+        Estimates {
+            theta_d: self.robot.base_parameters(),
+            theta_k: self.camera.theta_k(l2, l3),
+            theta_z: self.camera.theta_z(l2, l3),
+        }
+    }
+}

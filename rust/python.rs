@@ -1,0 +1,433 @@
+//! PyO3 bindings (module `avservo._core`): conversion and errors only, no logic.
+//!
+//! The Python package converts user input (scalars, vectors, matrices) into plain dicts and
+//! lists before calling in; this module checks lengths again (so bad input can never panic),
+//! builds the Rust types and maps [`Error`] to the Python classes `avservo.ConfigError`
+//! (a `ValueError`) and `avservo.DivergenceError` (a `RuntimeError`).
+
+use nalgebra::{SMatrix, SVector, Vector3};
+use numpy::ndarray::Array2;
+use numpy::{IntoPyArray, PyArray1};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::camera::{self, Camera};
+use crate::control::{DepthBounds, Estimates, Gains, Measurement, TrackerState};
+use crate::error::Error;
+use crate::robot::arm3::{self, Arm3, Arm3Kinematics};
+use crate::scenario::Scenario;
+use crate::sim::Record;
+use crate::trajectory::{Circle, Trajectory};
+
+fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
+    py.import("avservo._errors")?.getattr(name)
+}
+
+fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> PyErr {
+    let made = match &e {
+        Error::Config { field, expected, .. } => err_class(py, "ConfigError").and_then(|c| c.call1((e.to_string(), field.clone(), expected.clone()))),
+        Error::Divergence { t, cause } => err_class(py, "DivergenceError").and_then(|c| c.call1((e.to_string(), *t, cause.clone(), partial))),
+    };
+    match made {
+        Ok(obj) => PyErr::from_value(obj),
+        Err(err) => err,
+    }
+}
+
+fn cfg_err(field: &str, expected: String, got: impl std::fmt::Display) -> Error {
+    Error::config(field, expected, got)
+}
+
+fn vector<const N: usize>(field: &str, v: &[f64]) -> Result<SVector<f64, N>, Error> {
+    if v.len() != N {
+        return Err(cfg_err(field, format!("a vector of {N} numbers"), format!("{} numbers", v.len())));
+    }
+    Ok(SVector::<f64, N>::from_column_slice(v))
+}
+
+fn array<const N: usize>(field: &str, v: &[f64]) -> Result<[f64; N], Error> {
+    vector::<N>(field, v).map(|x| {
+        let mut a = [0.0; N];
+        a.copy_from_slice(x.as_slice());
+        a
+    })
+}
+
+fn matrix<const N: usize>(field: &str, rows: &[Vec<f64>]) -> Result<SMatrix<f64, N, N>, Error> {
+    if rows.len() != N || rows.iter().any(|r| r.len() != N) {
+        return Err(cfg_err(field, format!("a {N}x{N} matrix"), format!("{} rows", rows.len())));
+    }
+    Ok(SMatrix::<f64, N, N>::from_fn(|i, j| rows[i][j]))
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct RobotCfg {
+    link_lengths: Vec<f64>,
+    link1_inertia: f64,
+    masses: Vec<f64>,
+    com: Vec<f64>,
+    inertia_transverse: Vec<f64>,
+    inertia_axial: Vec<f64>,
+    armature: Vec<f64>,
+    gravity_acceleration: f64,
+}
+
+impl RobotCfg {
+    fn build(&self) -> Result<Arm3, Error> {
+        let r = Arm3 {
+            link_lengths: array::<3>("robot.link_lengths", &self.link_lengths)?,
+            link1_inertia: self.link1_inertia,
+            masses: array::<2>("robot.masses", &self.masses)?,
+            com: array::<2>("robot.com", &self.com)?,
+            inertia_transverse: array::<2>("robot.inertia_transverse", &self.inertia_transverse)?,
+            inertia_axial: array::<2>("robot.inertia_axial", &self.inertia_axial)?,
+            armature: array::<3>("robot.armature", &self.armature)?,
+            gravity: self.gravity_acceleration,
+        };
+        r.validate("robot")?;
+        Ok(r)
+    }
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct CameraCfg {
+    distance: f64,
+    height: f64,
+    alpha_x: f64,
+    alpha_y: f64,
+}
+
+impl CameraCfg {
+    fn build(&self) -> Result<Camera, Error> {
+        let c = Camera { distance: self.distance, height: self.height, alpha_x: self.alpha_x, alpha_y: self.alpha_y };
+        c.validate("camera")?;
+        Ok(c)
+    }
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct GainsCfg {
+    kp: Vec<Vec<f64>>,
+    kv: Vec<Vec<f64>>,
+    alpha: f64,
+    l_d: Vec<Vec<f64>>,
+    l_k: Vec<Vec<f64>>,
+    l_z: Vec<Vec<f64>>,
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct CircleCfg {
+    center: Vec<f64>,
+    radius: f64,
+    omega: f64,
+    phase: f64,
+}
+
+/// The controller's part of a scenario.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct ControllerCfg {
+    gains: GainsCfg,
+    theta_z_min: Vec<f64>,
+    theta_z_max: Vec<f64>,
+    trajectory: CircleCfg,
+    gravity_acceleration: f64,
+    theta_d: Vec<f64>,
+    theta_k: Vec<f64>,
+    theta_z: Vec<f64>,
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+struct ScenarioCfg {
+    robot: RobotCfg,
+    camera: CameraCfg,
+    controller: ControllerCfg,
+    q0: Vec<f64>,
+    qd0: Vec<f64>,
+    dt: f64,
+    duration: f64,
+}
+
+impl ControllerCfg {
+    fn gains(&self) -> Result<Gains, Error> {
+        let g = &self.gains;
+        Ok(Gains {
+            kp: matrix::<2>("gains.kp", &g.kp)?,
+            kv: matrix::<2>("gains.kv", &g.kv)?,
+            alpha: g.alpha,
+            l_d: matrix::<10>("gains.l_d", &g.l_d)?,
+            l_k: matrix::<6>("gains.l_k", &g.l_k)?,
+            l_z: matrix::<3>("gains.l_z", &g.l_z)?,
+        })
+    }
+
+    fn estimates(&self) -> Result<Estimates, Error> {
+        Ok(Estimates {
+            theta_d: vector::<10>("estimate.theta_d", &self.theta_d)?,
+            theta_k: vector::<6>("estimate (theta_k)", &self.theta_k)?,
+            theta_z: vector::<3>("estimate (theta_z)", &self.theta_z)?,
+        })
+    }
+
+    fn into_scenario_parts(&self) -> Result<(Gains, DepthBounds, Trajectory, Estimates), Error> {
+        let bounds = DepthBounds {
+            min: vector::<3>("theta_z_bounds", &self.theta_z_min)?,
+            max: vector::<3>("theta_z_bounds", &self.theta_z_max)?,
+        };
+        let c = &self.trajectory;
+        let traj = Trajectory::Circle(Circle {
+            center: vector::<2>("trajectory.center", &c.center)?,
+            radius: c.radius,
+            omega: c.omega,
+            phase: c.phase,
+        });
+        Ok((self.gains()?, bounds, traj, self.estimates()?))
+    }
+}
+
+impl ScenarioCfg {
+    fn build(&self) -> Result<Scenario, Error> {
+        let (gains, theta_z_bounds, trajectory, estimate) = self.controller.into_scenario_parts()?;
+        Ok(Scenario {
+            robot: self.robot.build()?,
+            camera: self.camera.build()?,
+            estimate,
+            estimate_gravity: self.controller.gravity_acceleration,
+            gains,
+            theta_z_bounds,
+            trajectory,
+            q0: vector::<3>("q0", &self.q0)?,
+            qd0: vector::<3>("qd0", &self.qd0)?,
+            dt: self.dt,
+            duration: self.duration,
+        })
+    }
+}
+
+fn rows2(py: Python<'_>, v: Vec<f64>, rows: usize) -> PyResult<Py<PyAny>> {
+    let cols = if rows == 0 { 0 } else { v.len() / rows };
+    let a = Array2::from_shape_vec((rows, cols), v).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py).into_any().unbind())
+}
+
+fn record_dict(py: Python<'_>, r: Record) -> PyResult<Py<PyAny>> {
+    let d = PyDict::new(py);
+    let n = r.rows;
+    d.set_item("t", PyArray1::from_vec(py, r.t))?;
+    d.set_item("q", rows2(py, r.q, n)?)?;
+    d.set_item("qd", rows2(py, r.qd, n)?)?;
+    d.set_item("x", rows2(py, r.x, n)?)?;
+    d.set_item("xdot", rows2(py, r.xdot, n)?)?;
+    d.set_item("x_d", rows2(py, r.x_d, n)?)?;
+    d.set_item("xd_d", rows2(py, r.xd_d, n)?)?;
+    d.set_item("u", rows2(py, r.u, n)?)?;
+    d.set_item("theta_d", rows2(py, r.theta_d, n)?)?;
+    d.set_item("theta_k", rows2(py, r.theta_k, n)?)?;
+    d.set_item("theta_z", rows2(py, r.theta_z, n)?)?;
+    d.set_item("z", PyArray1::from_vec(py, r.z))?;
+    d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
+    d.set_item("lyapunov", PyArray1::from_vec(py, r.lyapunov))?;
+    Ok(d.into_any().unbind())
+}
+
+/// Runs a scenario (a dict made by `avservo.Scenario._to_core`). Returns a dict of arrays;
+/// raises ConfigError or DivergenceError (with the partial arrays as its `partial`).
+#[pyfunction]
+fn simulate(py: Python<'_>, cfg: ScenarioCfg) -> PyResult<Py<PyAny>> {
+    let sim = cfg.build().and_then(|s| s.simulation()).map_err(|e| to_pyerr(py, e, None))?;
+    let outcome = py.detach(|| sim.run());
+    match outcome.divergence {
+        None => record_dict(py, outcome.record),
+        Some(e) => {
+            let partial = record_dict(py, outcome.record)?;
+            Err(to_pyerr(py, e, Some(partial)))
+        }
+    }
+}
+
+/// The Rust preset `Scenario::paper()` run directly (used to check that the Python preset is
+/// identical to it).
+#[pyfunction]
+fn simulate_paper_preset(py: Python<'_>) -> PyResult<Py<PyAny>> {
+    let sim = Scenario::paper().simulation().map_err(|e| to_pyerr(py, e, None))?;
+    let outcome = py.detach(|| sim.run());
+    match outcome.divergence {
+        None => record_dict(py, outcome.record),
+        Some(e) => Err(to_pyerr(py, e, None)),
+    }
+}
+
+fn v3(field: &str, v: &[f64]) -> Result<Vector3<f64>, Error> {
+    vector::<3>(field, v)
+}
+
+fn mat_py<const R: usize, const C: usize>(py: Python<'_>, m: &SMatrix<f64, R, C>) -> PyResult<Py<PyAny>> {
+    let a = Array2::from_shape_fn((R, C), |(i, j)| m[(i, j)]);
+    Ok(a.into_pyarray(py).into_any().unbind())
+}
+
+fn vec_py<const N: usize>(py: Python<'_>, v: &SVector<f64, N>) -> Py<PyAny> {
+    PyArray1::from_slice(py, v.as_slice()).into_any().unbind()
+}
+
+/// Evaluates one quantity of the paper's arm: "forward_kinematics", "jacobian", "inertia",
+/// "coriolis", "gravity", "base_parameters".
+#[pyfunction]
+#[pyo3(signature = (robot, what, q=None, qd=None))]
+fn arm3_model(py: Python<'_>, robot: RobotCfg, what: &str, q: Option<Vec<f64>>, qd: Option<Vec<f64>>) -> PyResult<Py<PyAny>> {
+    let r = robot.build().map_err(|e| to_pyerr(py, e, None))?;
+    let q = || -> PyResult<Vector3<f64>> { v3("q", q.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None)) };
+    let qd = || -> PyResult<Vector3<f64>> { v3("qd", qd.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None)) };
+    match what {
+        "forward_kinematics" => Ok(vec_py(py, &r.forward_kinematics(&q()?))),
+        "jacobian" => mat_py(py, &r.jacobian(&q()?)),
+        "inertia" => mat_py(py, &r.inertia(&q()?)),
+        "coriolis" => mat_py(py, &r.coriolis(&q()?, &qd()?)),
+        "gravity" => Ok(vec_py(py, &r.gravity_torque(&q()?))),
+        "base_parameters" => Ok(vec_py(py, &r.base_parameters())),
+        other => Err(PyValueError::new_err(format!("unknown quantity {other:?}"))),
+    }
+}
+
+/// The Slotine–Li regressor Y_d(q, qd, v, a) of the paper's arm (3x10), gravity `g`.
+#[pyfunction]
+fn arm3_dynamics_regressor(py: Python<'_>, q: Vec<f64>, qd: Vec<f64>, v: Vec<f64>, a: Vec<f64>, g: f64) -> PyResult<Py<PyAny>> {
+    let p = |f: &str, x: &[f64]| v3(f, x).map_err(|e| to_pyerr(py, e, None));
+    let y = arm3::dynamics_regressor(&p("q", &q)?, &p("qd", &qd)?, &p("qd_r", &v)?, &p("qdd_r", &a)?, g);
+    mat_py(py, &y)
+}
+
+/// Camera quantities for a base-frame point: "project", "depth", "image_velocity".
+#[pyfunction]
+#[pyo3(signature = (cam, what, r, rdot=None))]
+fn camera_model(py: Python<'_>, cam: CameraCfg, what: &str, r: Vec<f64>, rdot: Option<Vec<f64>>) -> PyResult<Py<PyAny>> {
+    let c = cam.build().map_err(|e| to_pyerr(py, e, None))?;
+    let r = v3("r", &r).map_err(|e| to_pyerr(py, e, None))?;
+    match what {
+        "project" => Ok(PyArray1::from_slice(py, c.project(&r).as_slice()).into_any().unbind()),
+        "depth" => Ok(c.depth(&r).into_pyobject(py)?.into_any().unbind()),
+        "image_velocity" => {
+            let rd = v3("rdot", rdot.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None))?;
+            Ok(PyArray1::from_slice(py, c.image_velocity(&r, &rd).as_slice()).into_any().unbind())
+        }
+        other => Err(PyValueError::new_err(format!("unknown quantity {other:?}"))),
+    }
+}
+
+/// Parameterisations of Property 4 at (q, qd, x): returns (Y_z (3,), Y_k (2,6), Jhat (2,3)) for
+/// the given theta_k (Jhat qd = Y_k theta_k).
+#[pyfunction]
+fn arm3_camera_regressors(py: Python<'_>, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>, theta_k: Vec<f64>) -> PyResult<(Py<PyAny>, Py<PyAny>, Py<PyAny>)> {
+    let e = |err| to_pyerr(py, err, None);
+    let q = v3("q", &q).map_err(e)?;
+    let qd = v3("qd", &qd).map_err(e)?;
+    let x = vector::<2>("x", &x).map_err(e)?;
+    let th = vector::<6>("theta_k", &theta_k).map_err(e)?;
+    let k = Arm3Kinematics::new(&q, &qd);
+    let yz = camera::depth_regressor(&k).transpose();
+    Ok((vec_py(py, &yz), mat_py(py, &camera::kinematic_regressor(&k, &qd, &x))?, mat_py(py, &camera::jhat(&k, &x, &th))?))
+}
+
+/// The adaptive tracker with its own estimates, for driving any plant from Python.
+#[pyclass(module = "avservo._core", name = "Controller")]
+struct PyController {
+    inner: TrackerState,
+}
+
+fn output_dict(py: Python<'_>, o: &crate::control::ControlOutput) -> PyResult<Py<PyAny>> {
+    let d = PyDict::new(py);
+    d.set_item("u", vec_py(py, &o.u))?;
+    d.set_item("theta_d_rate", vec_py(py, &o.rates.theta_d))?;
+    d.set_item("theta_k_rate", vec_py(py, &o.rates.theta_k))?;
+    d.set_item("theta_z_rate", vec_py(py, &o.rates.theta_z))?;
+    d.set_item("qd_r", vec_py(py, &o.qd_r))?;
+    d.set_item("qdd_r", vec_py(py, &o.qdd_r))?;
+    d.set_item("s", vec_py(py, &o.s))?;
+    d.set_item("z_hat", o.z_hat)?;
+    d.set_item("x_d", vec_py(py, &o.x_d))?;
+    d.set_item("dx", vec_py(py, &o.dx))?;
+    d.set_item("dxd", vec_py(py, &o.dxd))?;
+    Ok(d.into_any().unbind())
+}
+
+fn measurement(t: f64, q: &[f64], qd: &[f64], x: &[f64], xdot: &[f64]) -> Result<Measurement, Error> {
+    Ok(Measurement {
+        t,
+        q: v3("q", q)?,
+        qd: v3("qd", qd)?,
+        x: vector::<2>("x", x)?,
+        xdot: vector::<2>("xdot", xdot)?,
+    })
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    fn new(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
+        let build = || -> Result<TrackerState, Error> {
+            let (gains, bounds, traj, est) = cfg.into_scenario_parts()?;
+            let tracker = crate::control::AdaptiveTracker::new(gains, bounds, traj, cfg.gravity_acceleration)?;
+            TrackerState::new(tracker, est)
+        };
+        build().map(|inner| PyController { inner }).map_err(|e| to_pyerr(py, e, None))
+    }
+
+    /// Pure evaluation at the given estimates (the controller's own are not touched).
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate(&self, py: Python<'_>, t: f64, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>, xdot: Vec<f64>, theta_d: Vec<f64>, theta_k: Vec<f64>, theta_z: Vec<f64>) -> PyResult<Py<PyAny>> {
+        let e = |err| to_pyerr(py, err, None);
+        let m = measurement(t, &q, &qd, &x, &xdot).map_err(e)?;
+        let est = Estimates {
+            theta_d: vector::<10>("theta_d", &theta_d).map_err(e)?,
+            theta_k: vector::<6>("theta_k", &theta_k).map_err(e)?,
+            theta_z: vector::<3>("theta_z", &theta_z).map_err(e)?,
+        };
+        match self.inner.tracker.evaluate(&m, &est) {
+            Ok(o) => output_dict(py, &o),
+            Err(c) => Err(to_pyerr(py, c.at(t), None)),
+        }
+    }
+
+    /// Evaluates at the controller's own estimates and advances them by dt (explicit Euler,
+    /// then theta_z_hat clipped into its bounds). Returns the same dict as `evaluate`.
+    #[allow(clippy::too_many_arguments)]
+    fn step(&mut self, py: Python<'_>, t: f64, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>, xdot: Vec<f64>, dt: f64) -> PyResult<Py<PyAny>> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(to_pyerr(py, Error::config("dt", "a finite period > 0 (s)", dt), None));
+        }
+        let m = measurement(t, &q, &qd, &x, &xdot).map_err(|e| to_pyerr(py, e, None))?;
+        match self.inner.step(&m, dt) {
+            Ok(o) => output_dict(py, &o),
+            Err(c) => Err(to_pyerr(py, c.at(t), None)),
+        }
+    }
+
+    /// The current estimates as a dict of arrays (theta_d, theta_k, theta_z).
+    fn estimates(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
+        let e = &self.inner.estimates;
+        let d = PyDict::new(py);
+        d.set_item("theta_d", vec_py(py, &e.theta_d))?;
+        d.set_item("theta_k", vec_py(py, &e.theta_k))?;
+        d.set_item("theta_z", vec_py(py, &e.theta_z))?;
+        Ok(d.into_any().unbind())
+    }
+}
+
+#[pymodule]
+fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_paper_preset, m)?)?;
+    m.add_function(wrap_pyfunction!(arm3_model, m)?)?;
+    m.add_function(wrap_pyfunction!(arm3_dynamics_regressor, m)?)?;
+    m.add_function(wrap_pyfunction!(camera_model, m)?)?;
+    m.add_function(wrap_pyfunction!(arm3_camera_regressors, m)?)?;
+    m.add_class::<PyController>()?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}
