@@ -1,0 +1,55 @@
+"""avservo — adaptive visual tracking control of robot manipulators.
+
+The controller of C. C. Cheah, C. Liu and J. J. E. Slotine, "Adaptive Vision based Tracking
+Control of Robots with Uncertainty in Depth Information": a fixed camera watches a feature
+point on the robot, the robot follows a path drawn in the image (pixels), and the kinematics,
+the dynamics and the depth are estimated online. The real-time loop is Rust; this package
+configures, runs and plots.
+
+    >>> import avservo
+    >>> sc = avservo.paper_scenario()
+    >>> res = avservo.simulate(sc)
+    >>> float(res.image_error[-1]) < 1.0
+    True
+
+Figures: ``avservo.plot`` (needs matplotlib). Command line: ``python -m avservo paper --out DIR``.
+"""
+
+from __future__ import annotations
+
+from ._core import __version__
+from ._errors import ConfigError, DivergenceError
+from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
+from .result import SimResult
+from .robot import THETA_D_NAMES, Anthropomorphic3
+from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
+from .simulate import AdaptiveController, ControlOutput, simulate
+
+__all__ = [
+    "__version__",
+    "AdaptiveController",
+    "Anthropomorphic3",
+    "Camera",
+    "Circle",
+    "ConfigError",
+    "ControlOutput",
+    "DivergenceError",
+    "Estimate",
+    "Gains",
+    "Scenario",
+    "SimResult",
+    "THETA_D_NAMES",
+    "THETA_K_NAMES",
+    "THETA_Z_NAMES",
+    "camera_regressors",
+    "paper_scenario",
+    "simulate",
+]
+
+
+def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
+    if name == "plot":
+        import importlib
+
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module 'avservo' has no attribute {name!r}")
