@@ -32,9 +32,7 @@ class Circle:
     omega: float = 1.0
     phase: float = math.pi / 2
 
-    def __call__(
-        self, t: ArrayLike
-    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    def __call__(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """x_d, its velocity and its acceleration at the times t (arrays of shape (len(t), 2))."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
         c = np.asarray(self.center, dtype=float)
