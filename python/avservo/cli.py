@@ -1,0 +1,271 @@
+"""Command line of avservo: ``python -m avservo <command> ...``.
+
+Commands:
+
+- ``paper``: run the paper's Section V scenario (``avservo.paper_scenario()``), write its
+  arrays (``paper.npz``) and figures, print a summary.
+
+Exit codes: 0 success; 1 the run diverged (partial arrays are still written) or a file could not
+be written; 2 a bad command line or configuration value.
+
+The parser is built from one ``_add_<command>`` function per subcommand, each registering its
+sub-parser and a handler ``handler(args) -> int``; adding a command (``run NAME``,
+``compare NAME``, ...) means adding one such function to ``_COMMANDS``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+__all__ = ["build_parser", "main"]
+
+PROG = "python -m avservo"
+
+_EXIT_OK = 0
+_EXIT_FAILED = 1
+_EXIT_USAGE = 2
+
+
+# ------------------------------------------------------------------------- argument types
+
+
+def _finite_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"expected a finite number, got {text!r}")
+    return value
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}")
+    return value
+
+
+# ---------------------------------------------------------------------------------- output
+
+
+def _err(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
+def _fmt_num(v: Any, unit: str, digits: int = 4) -> str:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return f"{v} {unit}".rstrip()
+    return f"{f:.{digits}g} {unit}".rstrip()
+
+
+def _print_summary(title: str, res: Any, files: dict[str, Path]) -> None:
+    s = res.summary()
+    t = getattr(res, "t", None)
+    rows = [
+        ("final image error", _fmt_num(s.get("final_error_px"), "px")),
+        ("peak image error", _fmt_num(s.get("peak_error_px"), "px")),
+        ("peak image error after 0.5 s", _fmt_num(s.get("peak_error_after_0.5s_px"), "px")),
+        ("peak torque", _fmt_num(s.get("peak_torque_Nm"), "N m")),
+        ("wall time", _fmt_num(s.get("wall_time_s"), "s", 3)),
+    ]
+    print(title)
+    if t is not None and len(t):
+        print(f"  {'simulated':<30}{float(t[-1]) - float(t[0]):g} s, {len(t)} samples")
+    for name, value in rows:
+        print(f"  {name:<30}{value}")
+    for name, path in files.items():
+        print(f"  {'wrote ' + name:<30}{path}")
+
+
+# ------------------------------------------------------------------------- command: paper
+
+
+def _add_paper(sub: Any) -> None:
+    import avservo
+
+    default = avservo.paper_scenario()
+    p = sub.add_parser(
+        "paper",
+        help="run the paper's Section V scenario and write its arrays and figures",
+        description=(
+            "Run the paper's Section V scenario (avservo.paper_scenario(): 3-DOF arm, fixed "
+            "camera, circular image path; see shared/specs/paper-scenario.md), write every "
+            "recorded array to OUT/paper.npz and the figures (fig2_image_path, fig3_errors, "
+            "depth, torques, parameters, lyapunov) to OUT/, and print a summary of the run."
+        ),
+        epilog=(
+            "exit codes: 0 success; 1 the run diverged (the steps before the divergence are "
+            "written to OUT/paper_partial.npz) or a file could not be written; 2 a bad option "
+            "value (e.g. a non-positive --dt)."
+        ),
+    )
+    p.add_argument(
+        "--out",
+        required=True,
+        type=Path,
+        metavar="DIR",
+        help="directory to write paper.npz and the figures to (created if missing)",
+    )
+    p.add_argument(
+        "--duration",
+        type=_finite_float,
+        metavar="S",
+        help=f"simulated time in seconds (default: {default.duration:g})",
+    )
+    p.add_argument(
+        "--dt",
+        type=_finite_float,
+        metavar="S",
+        help=f"RK4 integration step and recording interval in seconds (default: {default.dt:g}; "
+        "with the paper's stiff damping gain Kv, steps much above 1 ms diverge)",
+    )
+    p.add_argument(
+        "--format",
+        dest="fmt",
+        choices=("png", "pdf", "svg"),
+        default="png",
+        help="file format of the figures (default: %(default)s)",
+    )
+    p.add_argument(
+        "--dpi",
+        type=_positive_int,
+        default=150,
+        metavar="N",
+        help="resolution of raster figures in dots per inch (default: %(default)s)",
+    )
+    p.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="write only paper.npz, no figures (matplotlib is then not needed)",
+    )
+    p.add_argument(
+        "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
+    )
+    p.set_defaults(handler=_cmd_paper)
+
+
+def _check_matplotlib() -> str | None:
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        return (
+            "figures need matplotlib: pip install avservo[plot]  (or: pip install "
+            "matplotlib), or pass --no-figures"
+        )
+    return None
+
+
+def _cmd_paper(args: argparse.Namespace) -> int:
+    import avservo
+
+    if not args.no_figures and (msg := _check_matplotlib()):
+        _err(msg)
+        return _EXIT_USAGE
+
+    try:
+        sc = avservo.paper_scenario()
+        if args.duration is not None:
+            sc.duration = args.duration
+        if args.dt is not None:
+            sc.dt = args.dt
+        res = avservo.simulate(sc)
+    except avservo.ConfigError as exc:
+        _err(str(exc))
+        return _EXIT_USAGE
+    except avservo.DivergenceError as exc:
+        _err(f"the run diverged at t = {exc.t:g} s: {exc.cause}")
+        partial = getattr(exc, "partial", None)
+        if partial is not None:
+            path = args.out / "paper_partial.npz"
+            try:
+                args.out.mkdir(parents=True, exist_ok=True)
+                partial.save_npz(path)
+            except OSError as oexc:
+                _err(f"cannot write the partial arrays to {path}: {oexc}")
+            else:
+                n = len(getattr(partial, "t", ()))
+                print(f"wrote the {n} steps recorded before the divergence to {path}", file=sys.stderr)
+        return _EXIT_FAILED
+
+    files: dict[str, Path] = {}
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        npz = args.out / "paper.npz"
+        res.save_npz(npz)
+        files["arrays"] = npz
+        if not args.no_figures:
+            from avservo import plot
+
+            files.update(plot.save_all(res, args.out, fmt=args.fmt, dpi=args.dpi))
+    except OSError as exc:
+        _err(f"cannot write to {args.out}: {exc}")
+        return _EXIT_FAILED
+
+    if not args.quiet:
+        _print_summary("avservo paper scenario (Cheah, Liu, Slotine, Section V)", res, files)
+    return _EXIT_OK
+
+
+# ----------------------------------------------------------------------------------- parser
+
+#: One function per subcommand; each adds its sub-parser and sets ``handler``.
+_COMMANDS: tuple[Callable[[Any], None], ...] = (_add_paper,)
+
+
+def _version() -> str:
+    try:
+        from importlib.metadata import version
+
+        return version("avservo")
+    except Exception:  # noqa: BLE001 - not installed as a distribution (e.g. a source tree)
+        return "unknown"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``python -m avservo``, one sub-parser per command."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description=(
+            "Adaptive visual tracking control of a robot with uncertain depth, kinematics "
+            "and dynamics (Cheah, Liu, Slotine): run scenarios, write arrays and figures."
+        ),
+        epilog=f"Run '{PROG} COMMAND --help' for the options of a command.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    sub = parser.add_subparsers(title="commands", dest="command", metavar="COMMAND")
+    for add in _COMMANDS:
+        add(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Runs the command line with ``argv`` (default ``sys.argv[1:]``); returns the exit code."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help, --version, or a usage error (argparse exits 2)
+        return exc.code if isinstance(exc.code, int) else _EXIT_USAGE
+    handler = getattr(args, "handler", None)
+    if handler is None:
+        parser.print_help(sys.stderr)
+        return _EXIT_USAGE
+    try:
+        return int(handler(args))
+    except KeyboardInterrupt:
+        _err("interrupted")
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

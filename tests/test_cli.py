@@ -1,0 +1,152 @@
+"""The command line `python -m avservo`."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import avservo
+from avservo import cli
+
+ARRAYS = {
+    "t": (), "q": (3,), "qd": (3,), "x": (2,), "xdot": (2,), "x_d": (2,), "xd_d": (2,),
+    "u": (3,), "theta_d": (10,), "theta_k": (6,), "theta_z": (3,), "z": (), "z_hat": (),
+    "lyapunov": (),
+}  # fmt: skip
+FIGURES = ("fig2_image_path", "fig3_errors", "depth", "torques", "parameters", "lyapunov")
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    return subprocess.run(
+        [sys.executable, "-m", "avservo", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=300,
+    )
+
+
+def test_paper_writes_arrays_figures_and_summary(tmp_path):
+    p = run("paper", "--out", "tmp", "--duration", "1", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "tmp"
+    for name in FIGURES:
+        f = out / f"{name}.png"
+        assert f.is_file() and f.stat().st_size > 1000, f
+    with np.load(out / "paper.npz") as z:
+        assert set(ARRAYS) <= set(z.files)
+        n = z["t"].shape[0]
+        assert n == 1001
+        for key, tail in ARRAYS.items():
+            assert z[key].shape == (n, *tail), key
+            assert z[key].dtype == np.float64
+        assert z["t"][-1] == pytest.approx(1.0)
+        err = np.linalg.norm(z["x"] - z["x_d"], axis=1)
+    for text in (
+        "final image error",
+        "peak image error",
+        "after 0.5 s",
+        "peak torque",
+        "wall time",
+        "px",
+        "N m",
+        "paper.npz",
+        "fig3_errors.png",
+    ):
+        assert text in p.stdout, text
+    assert f"{err[-1]:.4g} px" in p.stdout
+    assert p.stderr == ""
+
+
+def test_paper_no_figures_quiet_and_format(tmp_path):
+    p = run("paper", "--out", str(tmp_path / "a"), "--duration", "0.2", "--no-figures", "--quiet")
+    assert p.returncode == 0, p.stderr
+    assert p.stdout == ""
+    assert sorted(f.name for f in (tmp_path / "a").iterdir()) == ["paper.npz"]
+
+    p = run(
+        "paper",
+        "--out",
+        str(tmp_path / "b"),
+        "--duration",
+        "0.1",
+        "--dt",
+        "0.0005",
+        "--format",
+        "svg",
+        "--quiet",
+    )
+    assert p.returncode == 0, p.stderr
+    assert {f.name for f in (tmp_path / "b").iterdir()} == {"paper.npz"} | {f"{n}.svg" for n in FIGURES}
+    with np.load(tmp_path / "b" / "paper.npz") as z:
+        assert z["t"].shape == (201,)
+        assert np.diff(z["t"]) == pytest.approx(0.0005)
+
+
+def test_help():
+    p = run("--help")
+    assert p.returncode == 0
+    assert "paper" in p.stdout
+    p = run("paper", "--help")
+    assert p.returncode == 0
+    for opt in ("--out", "--duration", "--dt", "--format", "--dpi", "--no-figures", "--quiet"):
+        assert opt in p.stdout, opt
+
+
+def test_bad_dt_exits_2(tmp_path):
+    p = run("paper", "--out", str(tmp_path), "--dt", "-1")
+    assert p.returncode == 2
+    assert "dt" in p.stderr
+    assert p.stderr.startswith("error: ")
+    assert "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize(
+    "args, word",
+    [
+        (["paper", "--out", "x", "--duration", "-3"], "duration"),
+        (["paper", "--out", "x", "--dt", "abc"], "dt"),
+        (["paper", "--out", "x", "--dpi", "0"], "dpi"),
+        (["paper", "--out", "x", "--format", "bmp"], "format"),
+        (["paper"], "--out"),
+        ([], "paper"),
+    ],
+)
+def test_usage_errors_exit_2(tmp_path, capsys, args, word):
+    assert cli.main(args) == 2
+    assert word in capsys.readouterr().err
+
+
+def test_divergence_exits_1_and_writes_partial(tmp_path, monkeypatch, capsys):
+    # The paper's literal adaptation gains L_k = L_z = 10 I diverge within seconds (spec).
+    paper = avservo.paper_scenario
+
+    def literal():
+        sc = paper()
+        sc.gains.l_k = 10.0
+        sc.gains.l_z = 10.0
+        return sc
+
+    monkeypatch.setattr(avservo, "paper_scenario", literal)
+    assert cli.main(["paper", "--out", str(tmp_path), "--duration", "20"]) == 1
+    err = capsys.readouterr().err
+    assert "diverged at t = " in err
+    partial = tmp_path / "paper_partial.npz"
+    assert partial.is_file() and str(partial) in err
+    assert not (tmp_path / "paper.npz").exists()
+    with np.load(partial) as z:
+        assert 0 < z["t"].shape[0] < 20001
+        assert np.all(np.isfinite(z["q"]))
+
+
+def test_main_in_process(tmp_path, capsys):
+    assert cli.main(["paper", "--out", str(tmp_path), "--duration", "0.1", "--no-figures"]) == 0
+    out = capsys.readouterr().out
+    assert "final image error" in out and str(tmp_path / "paper.npz") in out
