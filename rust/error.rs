@@ -58,10 +58,10 @@ impl Cause {
         match *self {
             Cause::NonFiniteInput(what) => format!("{what} is not finite (NaN or inf)"),
             Cause::DepthNotPositive(z) => {
-                format!("the estimated depth z_hat = {z:e} m left (0, inf)")
+                format!("the estimated depth z_hat = {z:.4} m left (0, inf)")
             }
             Cause::JacobianRankLost(rc) => format!(
-                "Jhat Jhat^T lost rank (reciprocal condition number {rc:e} < {:e}): the pseudoinverse in (13) is undefined",
+                "Jhat Jhat^T lost rank (reciprocal condition number {rc:.2e} < {:.0e}): the pseudoinverse in (13) is undefined",
                 crate::control::RANK_TOLERANCE
             ),
             Cause::NonFiniteState(what) => {
