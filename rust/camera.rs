@@ -49,7 +49,11 @@ impl Camera {
             ("alpha_y", self.alpha_y, true),
         ] {
             if !v.is_finite() || (positive && v <= 0.0) {
-                let expected = if positive { "a finite number > 0" } else { "a finite number" };
+                let expected = if positive {
+                    "a finite number > 0"
+                } else {
+                    "a finite number"
+                };
                 return Err(Error::config(format!("{prefix}.{name}"), expected, v));
             }
         }
@@ -66,7 +70,10 @@ impl Camera {
     #[inline]
     pub fn project(&self, r: &Vector3<f64>) -> Vector2<f64> {
         let z = self.depth(r);
-        Vector2::new(self.alpha_x * r[1] / z, self.alpha_y * (self.height - r[2]) / z)
+        Vector2::new(
+            self.alpha_x * r[1] / z,
+            self.alpha_y * (self.height - r[2]) / z,
+        )
     }
 
     /// True image velocity, eq. (4): `xdot = (1/z) L(x) rdot` with, for this camera,
@@ -89,7 +96,14 @@ impl Camera {
     /// The true kinematic parameters
     /// `theta_k = [alpha_x l2, alpha_x l3, alpha_y l2, alpha_y l3, l2, l3]`.
     pub fn theta_k(&self, l2: f64, l3: f64) -> ThetaK {
-        ThetaK::from_column_slice(&[self.alpha_x * l2, self.alpha_x * l3, self.alpha_y * l2, self.alpha_y * l3, l2, l3])
+        ThetaK::from_column_slice(&[
+            self.alpha_x * l2,
+            self.alpha_x * l3,
+            self.alpha_y * l2,
+            self.alpha_y * l3,
+            l2,
+            l3,
+        ])
     }
 }
 
@@ -118,15 +132,30 @@ pub fn kinematic_regressor(k: &Arm3Kinematics, qd: &Vector3<f64>, x: &Vector2<f6
     let w3 = k.w3 * qd;
     let (u, v) = (x[0], x[1]);
     RegressorK::new(
-        w2[1], w3[1], 0.0, 0.0, u * w2[0], u * w3[0], //
-        0.0, 0.0, -w2[2], -w3[2], v * w2[0], v * w3[0],
+        w2[1],
+        w3[1],
+        0.0,
+        0.0,
+        u * w2[0],
+        u * w3[0], //
+        0.0,
+        0.0,
+        -w2[2],
+        -w3[2],
+        v * w2[0],
+        v * w3[0],
     )
 }
 
 /// Approximate Jacobian of (8): the 2x3 matrix with `Jhat qd = Y_k(q, qd, x) theta_k_hat`.
 /// `w` are the direction Jacobians (W2, W3) or their time derivatives.
 #[inline]
-fn jhat_from(w2: &nalgebra::Matrix3<f64>, w3: &nalgebra::Matrix3<f64>, x: &Vector2<f64>, th: &ThetaK) -> Matrix2x3<f64> {
+fn jhat_from(
+    w2: &nalgebra::Matrix3<f64>,
+    w3: &nalgebra::Matrix3<f64>,
+    x: &Vector2<f64>,
+    th: &ThetaK,
+) -> Matrix2x3<f64> {
     let b = w2.row(0) * th[4] + w3.row(0) * th[5];
     let ru = w2.row(1) * th[0] + w3.row(1) * th[1] + b * x[0];
     let rv = -(w2.row(2) * th[2] + w3.row(2) * th[3]) + b * x[1];
@@ -143,9 +172,16 @@ pub fn jhat(k: &Arm3Kinematics, x: &Vector2<f64>, theta_k: &ThetaK) -> Matrix2x3
 /// Jhat is bilinear in (W, theta) plus x times a term bilinear in (W, theta); the product rule
 /// gives `Jhat(Wdot, x, th) + Jhat(W, x, thdot) + xdot (x) b(W, th)`.
 #[inline]
-pub fn jhat_dot(k: &Arm3Kinematics, x: &Vector2<f64>, xdot: &Vector2<f64>, theta_k: &ThetaK, theta_k_dot: &ThetaK) -> Matrix2x3<f64> {
+pub fn jhat_dot(
+    k: &Arm3Kinematics,
+    x: &Vector2<f64>,
+    xdot: &Vector2<f64>,
+    theta_k: &ThetaK,
+    theta_k_dot: &ThetaK,
+) -> Matrix2x3<f64> {
     let b = k.w2.row(0) * theta_k[4] + k.w3.row(0) * theta_k[5];
-    let mut jd = jhat_from(&k.w2_dot, &k.w3_dot, x, theta_k) + jhat_from(&k.w2, &k.w3, x, theta_k_dot);
+    let mut jd =
+        jhat_from(&k.w2_dot, &k.w3_dot, x, theta_k) + jhat_from(&k.w2, &k.w3, x, theta_k_dot);
     let mut r0 = jd.row_mut(0);
     r0 += b * xdot[0];
     let mut r1 = jd.row_mut(1);

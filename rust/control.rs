@@ -41,14 +41,26 @@ pub struct Gains {
 /// Checks that a square matrix is symmetric positive definite.
 pub fn check_spd<const N: usize>(field: &str, m: &SMatrix<f64, N, N>) -> Result<()> {
     if m.iter().any(|v| !v.is_finite()) {
-        return Err(Error::config(field, format!("a symmetric positive definite {N}x{N} matrix of finite numbers"), "a non-finite entry"));
+        return Err(Error::config(
+            field,
+            format!("a symmetric positive definite {N}x{N} matrix of finite numbers"),
+            "a non-finite entry",
+        ));
     }
     let scale = m.amax().max(f64::MIN_POSITIVE);
     if (m - m.transpose()).amax() > 1e-12 * scale {
-        return Err(Error::config(field, format!("a symmetric positive definite {N}x{N} matrix"), "a matrix that is not symmetric"));
+        return Err(Error::config(
+            field,
+            format!("a symmetric positive definite {N}x{N} matrix"),
+            "a matrix that is not symmetric",
+        ));
     }
     if m.cholesky().is_none() {
-        return Err(Error::config(field, format!("a symmetric positive definite {N}x{N} matrix"), "a matrix that is not positive definite"));
+        return Err(Error::config(
+            field,
+            format!("a symmetric positive definite {N}x{N} matrix"),
+            "a matrix that is not positive definite",
+        ));
     }
     Ok(())
 }
@@ -59,7 +71,11 @@ impl Gains {
         check_spd(&format!("{prefix}.kp"), &self.kp)?;
         check_spd(&format!("{prefix}.kv"), &self.kv)?;
         if !(self.alpha.is_finite() && self.alpha > 0.0) {
-            return Err(Error::config(format!("{prefix}.alpha"), "a finite number > 0", self.alpha));
+            return Err(Error::config(
+                format!("{prefix}.alpha"),
+                "a finite number > 0",
+                self.alpha,
+            ));
         }
         check_spd(&format!("{prefix}.l_d"), &self.l_d)?;
         check_spd(&format!("{prefix}.l_k"), &self.l_k)?;
@@ -86,10 +102,18 @@ impl DepthBounds {
         for i in 0..N_THETA_Z {
             let (lo, hi) = (self.min[i], self.max[i]);
             if !(lo.is_finite() && hi.is_finite()) {
-                return Err(Error::config(field, "a pair (min, max) of 3 finite numbers each", format!("element {i}: ({lo}, {hi})")));
+                return Err(Error::config(
+                    field,
+                    "a pair (min, max) of 3 finite numbers each",
+                    format!("element {i}: ({lo}, {hi})"),
+                ));
             }
             if lo >= hi {
-                return Err(Error::config(field, "min < max in every element", format!("element {i}: min {lo} >= max {hi}")));
+                return Err(Error::config(
+                    field,
+                    "min < max in every element",
+                    format!("element {i}: min {lo} >= max {hi}"),
+                ));
             }
         }
         let zmin = self.depth_lower_bound();
@@ -120,7 +144,9 @@ impl DepthBounds {
     pub fn project(&self, theta: &ThetaZ, rate: &ThetaZ) -> ThetaZ {
         let mut out = *rate;
         for i in 0..N_THETA_Z {
-            if (theta[i] >= self.max[i] && rate[i] >= 0.0) || (theta[i] <= self.min[i] && rate[i] <= 0.0) {
+            if (theta[i] >= self.max[i] && rate[i] >= 0.0)
+                || (theta[i] <= self.min[i] && rate[i] <= 0.0)
+            {
                 out[i] = 0.0;
             }
         }
@@ -200,14 +226,28 @@ fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
 
 impl AdaptiveTracker {
     /// A tracker with validated gains, bounds and path.
-    pub fn new(gains: Gains, bounds: DepthBounds, trajectory: Trajectory, gravity: f64) -> Result<Self> {
+    pub fn new(
+        gains: Gains,
+        bounds: DepthBounds,
+        trajectory: Trajectory,
+        gravity: f64,
+    ) -> Result<Self> {
         gains.validate("gains")?;
         bounds.validate("theta_z_bounds")?;
         trajectory.validate("trajectory")?;
         if !gravity.is_finite() {
-            return Err(Error::config("estimate.gravity", "a finite number (m/s^2)", gravity));
+            return Err(Error::config(
+                "estimate.gravity",
+                "a finite number (m/s^2)",
+                gravity,
+            ));
         }
-        Ok(AdaptiveTracker { gains, bounds, trajectory, gravity })
+        Ok(AdaptiveTracker {
+            gains,
+            bounds,
+            trajectory,
+            gravity,
+        })
     }
 
     /// One evaluation of the control law (20) and the adaptation laws (21)–(24) from the
@@ -215,7 +255,11 @@ impl AdaptiveTracker {
     ///
     /// Fails (without allocating) when an input is not finite, when z_hat <= 0, or when
     /// `Jhat Jhat^T` loses rank (see [`RANK_TOLERANCE`]).
-    pub fn evaluate(&self, m: &Measurement, est: &Estimates) -> std::result::Result<ControlOutput, Cause> {
+    pub fn evaluate(
+        &self,
+        m: &Measurement,
+        est: &Estimates,
+    ) -> std::result::Result<ControlOutput, Cause> {
         if !(m.t.is_finite() && all_finite(&m.q) && all_finite(&m.qd)) {
             return Err(Cause::NonFiniteInput("the joint measurement (t, q, qd)"));
         }
@@ -260,11 +304,13 @@ impl AdaptiveTracker {
         let s = m.qd - qd_r;
 
         // (14): exact derivative along (qd, xdot, estimate rates, 1).
-        let z_hat_dot = (camera::depth_regressor_dot(&kin, &m.qd) * est.theta_z)[0] + (yz * theta_z_rate)[0];
+        let z_hat_dot =
+            (camera::depth_regressor_dot(&kin, &m.qd) * est.theta_z)[0] + (yz * theta_z_rate)[0];
         let jd = camera::jhat_dot(&kin, &m.x, &m.xdot, &est.theta_k, &theta_k_rate);
         let gram_dot = jd * jh.transpose() + jh * jd.transpose();
         let y_dot = a * (xdd_r - gram_dot * y);
-        let qdd_r = jh.transpose() * y * z_hat_dot + (jd.transpose() * y + jh.transpose() * y_dot) * z_hat;
+        let qdd_r =
+            jh.transpose() * y * z_hat_dot + (jd.transpose() * y + jh.transpose() * y_dot) * z_hat;
 
         // (20): u = -(1/z_hat) Jhat^T e + Y_d(q, qd, qd_r, qdd_r) theta_d_hat
         let yd = arm3::dynamics_regressor(&m.q, &m.qd, &qd_r, &qdd_r, self.gravity);
@@ -274,7 +320,11 @@ impl AdaptiveTracker {
 
         Ok(ControlOutput {
             u,
-            rates: Estimates { theta_d: theta_d_rate, theta_k: theta_k_rate, theta_z: theta_z_rate },
+            rates: Estimates {
+                theta_d: theta_d_rate,
+                theta_k: theta_k_rate,
+                theta_z: theta_z_rate,
+            },
             qd_r,
             qdd_r,
             s,
@@ -297,8 +347,14 @@ fn invert_spd2(m: &Matrix2<f64>) -> std::result::Result<Matrix2<f64>, Cause> {
     let lmax = 0.5 * (tr + disc);
     let lmin = det / lmax;
     let rcond = if lmax > 0.0 { lmin / lmax } else { 0.0 };
+    // written so that a NaN condition number also counts as a loss of rank
+    #[allow(clippy::neg_cmp_op_on_partial_ord)]
     if !(rcond >= RANK_TOLERANCE) {
-        return Err(Cause::JacobianRankLost(if rcond.is_finite() { rcond } else { 0.0 }));
+        return Err(Cause::JacobianRankLost(if rcond.is_finite() {
+            rcond
+        } else {
+            0.0
+        }));
     }
     Ok(Matrix2::new(c, -b, -b, a) / det)
 }
@@ -338,7 +394,11 @@ impl TrackerState {
 pub fn check_estimates(bounds: &DepthBounds, est: &Estimates) -> Result<()> {
     fn finite<const N: usize>(field: &str, v: &SVector<f64, N>) -> Result<()> {
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-            return Err(Error::config(field, format!("{N} finite numbers"), format!("element {i} = {}", v[i])));
+            return Err(Error::config(
+                field,
+                format!("{N} finite numbers"),
+                format!("element {i} = {}", v[i]),
+            ));
         }
         Ok(())
     }
@@ -349,9 +409,12 @@ pub fn check_estimates(bounds: &DepthBounds, est: &Estimates) -> Result<()> {
         let v = est.theta_z[i];
         if v < bounds.min[i] || v > bounds.max[i] {
             return Err(Error::config(
-                "estimate (theta_z = [camera_distance, l2, l3])",
+                "estimate.theta_z (= [camera_distance, l2, l3])",
                 "initial depth estimates within theta_z_bounds",
-                format!("element {i} = {v} outside [{}, {}]", bounds.min[i], bounds.max[i]),
+                format!(
+                    "element {i} = {v} outside [{}, {}]",
+                    bounds.min[i], bounds.max[i]
+                ),
             ));
         }
     }

@@ -27,7 +27,11 @@ pub type Result<T> = std::result::Result<T, Error>;
 
 impl Error {
     /// A configuration error for `field`.
-    pub fn config(field: impl Into<String>, expected: impl Into<String>, got: impl fmt::Display) -> Self {
+    pub fn config(
+        field: impl Into<String>,
+        expected: impl Into<String>,
+        got: impl fmt::Display,
+    ) -> Self {
         Error::Config {
             field: field.into(),
             expected: expected.into(),

@@ -48,7 +48,12 @@ impl Plant {
 
     /// Forward dynamics, eq. (1): `qdd = M(q)^-1 (u - C(q, qd) qd - g(q))`.
     #[inline]
-    pub fn acceleration(&self, q: &Vector3<f64>, qd: &Vector3<f64>, u: &Vector3<f64>) -> std::result::Result<Vector3<f64>, Cause> {
+    pub fn acceleration(
+        &self,
+        q: &Vector3<f64>,
+        qd: &Vector3<f64>,
+        u: &Vector3<f64>,
+    ) -> std::result::Result<Vector3<f64>, Cause> {
         let m = self.robot.inertia(q);
         let rhs = u - self.robot.coriolis(q, qd) * qd - self.robot.gravity_torque(q);
         match m.cholesky() {

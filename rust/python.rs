@@ -26,8 +26,12 @@ fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
 
 fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> PyErr {
     let made = match &e {
-        Error::Config { field, expected, .. } => err_class(py, "ConfigError").and_then(|c| c.call1((e.to_string(), field.clone(), expected.clone()))),
-        Error::Divergence { t, cause } => err_class(py, "DivergenceError").and_then(|c| c.call1((e.to_string(), *t, cause.clone(), partial))),
+        Error::Config {
+            field, expected, ..
+        } => err_class(py, "ConfigError")
+            .and_then(|c| c.call1((e.to_string(), field.clone(), expected.clone()))),
+        Error::Divergence { t, cause } => err_class(py, "DivergenceError")
+            .and_then(|c| c.call1((e.to_string(), *t, cause.clone(), partial))),
     };
     match made {
         Ok(obj) => PyErr::from_value(obj),
@@ -41,7 +45,11 @@ fn cfg_err(field: &str, expected: String, got: impl std::fmt::Display) -> Error 
 
 fn vector<const N: usize>(field: &str, v: &[f64]) -> Result<SVector<f64, N>, Error> {
     if v.len() != N {
-        return Err(cfg_err(field, format!("a vector of {N} numbers"), format!("{} numbers", v.len())));
+        return Err(cfg_err(
+            field,
+            format!("a vector of {N} numbers"),
+            format!("{} numbers", v.len()),
+        ));
     }
     Ok(SVector::<f64, N>::from_column_slice(v))
 }
@@ -56,7 +64,11 @@ fn array<const N: usize>(field: &str, v: &[f64]) -> Result<[f64; N], Error> {
 
 fn matrix<const N: usize>(field: &str, rows: &[Vec<f64>]) -> Result<SMatrix<f64, N, N>, Error> {
     if rows.len() != N || rows.iter().any(|r| r.len() != N) {
-        return Err(cfg_err(field, format!("a {N}x{N} matrix"), format!("{} rows", rows.len())));
+        return Err(cfg_err(
+            field,
+            format!("a {N}x{N} matrix"),
+            format!("{} rows", rows.len()),
+        ));
     }
     Ok(SMatrix::<f64, N, N>::from_fn(|i, j| rows[i][j]))
 }
@@ -102,7 +114,12 @@ struct CameraCfg {
 
 impl CameraCfg {
     fn build(&self) -> Result<Camera, Error> {
-        let c = Camera { distance: self.distance, height: self.height, alpha_x: self.alpha_x, alpha_y: self.alpha_y };
+        let c = Camera {
+            distance: self.distance,
+            height: self.height,
+            alpha_x: self.alpha_x,
+            alpha_y: self.alpha_y,
+        };
         c.validate("camera")?;
         Ok(c)
     }
@@ -193,7 +210,8 @@ impl ControllerCfg {
 
 impl ScenarioCfg {
     fn build(&self) -> Result<Scenario, Error> {
-        let (gains, theta_z_bounds, trajectory, estimate) = self.controller.into_scenario_parts()?;
+        let (gains, theta_z_bounds, trajectory, estimate) =
+            self.controller.into_scenario_parts()?;
         Ok(Scenario {
             robot: self.robot.build()?,
             camera: self.camera.build()?,
@@ -212,7 +230,8 @@ impl ScenarioCfg {
 
 fn rows2(py: Python<'_>, v: Vec<f64>, rows: usize) -> PyResult<Py<PyAny>> {
     let cols = if rows == 0 { 0 } else { v.len() / rows };
-    let a = Array2::from_shape_vec((rows, cols), v).map_err(|e| PyValueError::new_err(e.to_string()))?;
+    let a = Array2::from_shape_vec((rows, cols), v)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
     Ok(a.into_pyarray(py).into_any().unbind())
 }
 
@@ -240,7 +259,10 @@ fn record_dict(py: Python<'_>, r: Record) -> PyResult<Py<PyAny>> {
 /// raises ConfigError or DivergenceError (with the partial arrays as its `partial`).
 #[pyfunction]
 fn simulate(py: Python<'_>, cfg: ScenarioCfg) -> PyResult<Py<PyAny>> {
-    let sim = cfg.build().and_then(|s| s.simulation()).map_err(|e| to_pyerr(py, e, None))?;
+    let sim = cfg
+        .build()
+        .and_then(|s| s.simulation())
+        .map_err(|e| to_pyerr(py, e, None))?;
     let outcome = py.detach(|| sim.run());
     match outcome.divergence {
         None => record_dict(py, outcome.record),
@@ -255,7 +277,9 @@ fn simulate(py: Python<'_>, cfg: ScenarioCfg) -> PyResult<Py<PyAny>> {
 /// identical to it).
 #[pyfunction]
 fn simulate_paper_preset(py: Python<'_>) -> PyResult<Py<PyAny>> {
-    let sim = Scenario::paper().simulation().map_err(|e| to_pyerr(py, e, None))?;
+    let sim = Scenario::paper()
+        .simulation()
+        .map_err(|e| to_pyerr(py, e, None))?;
     let outcome = py.detach(|| sim.run());
     match outcome.divergence {
         None => record_dict(py, outcome.record),
@@ -267,7 +291,10 @@ fn v3(field: &str, v: &[f64]) -> Result<Vector3<f64>, Error> {
     vector::<3>(field, v)
 }
 
-fn mat_py<const R: usize, const C: usize>(py: Python<'_>, m: &SMatrix<f64, R, C>) -> PyResult<Py<PyAny>> {
+fn mat_py<const R: usize, const C: usize>(
+    py: Python<'_>,
+    m: &SMatrix<f64, R, C>,
+) -> PyResult<Py<PyAny>> {
     let a = Array2::from_shape_fn((R, C), |(i, j)| m[(i, j)]);
     Ok(a.into_pyarray(py).into_any().unbind())
 }
@@ -280,10 +307,20 @@ fn vec_py<const N: usize>(py: Python<'_>, v: &SVector<f64, N>) -> Py<PyAny> {
 /// "coriolis", "gravity", "base_parameters".
 #[pyfunction]
 #[pyo3(signature = (robot, what, q=None, qd=None))]
-fn arm3_model(py: Python<'_>, robot: RobotCfg, what: &str, q: Option<Vec<f64>>, qd: Option<Vec<f64>>) -> PyResult<Py<PyAny>> {
+fn arm3_model(
+    py: Python<'_>,
+    robot: RobotCfg,
+    what: &str,
+    q: Option<Vec<f64>>,
+    qd: Option<Vec<f64>>,
+) -> PyResult<Py<PyAny>> {
     let r = robot.build().map_err(|e| to_pyerr(py, e, None))?;
-    let q = || -> PyResult<Vector3<f64>> { v3("q", q.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None)) };
-    let qd = || -> PyResult<Vector3<f64>> { v3("qd", qd.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None)) };
+    let q = || -> PyResult<Vector3<f64>> {
+        v3("q", q.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None))
+    };
+    let qd = || -> PyResult<Vector3<f64>> {
+        v3("qd", qd.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None))
+    };
     match what {
         "forward_kinematics" => Ok(vec_py(py, &r.forward_kinematics(&q()?))),
         "jacobian" => mat_py(py, &r.jacobian(&q()?)),
@@ -297,24 +334,50 @@ fn arm3_model(py: Python<'_>, robot: RobotCfg, what: &str, q: Option<Vec<f64>>, 
 
 /// The Slotine–Li regressor Y_d(q, qd, v, a) of the paper's arm (3x10), gravity `g`.
 #[pyfunction]
-fn arm3_dynamics_regressor(py: Python<'_>, q: Vec<f64>, qd: Vec<f64>, v: Vec<f64>, a: Vec<f64>, g: f64) -> PyResult<Py<PyAny>> {
+fn arm3_dynamics_regressor(
+    py: Python<'_>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    v: Vec<f64>,
+    a: Vec<f64>,
+    g: f64,
+) -> PyResult<Py<PyAny>> {
     let p = |f: &str, x: &[f64]| v3(f, x).map_err(|e| to_pyerr(py, e, None));
-    let y = arm3::dynamics_regressor(&p("q", &q)?, &p("qd", &qd)?, &p("qd_r", &v)?, &p("qdd_r", &a)?, g);
+    let y = arm3::dynamics_regressor(
+        &p("q", &q)?,
+        &p("qd", &qd)?,
+        &p("qd_r", &v)?,
+        &p("qdd_r", &a)?,
+        g,
+    );
     mat_py(py, &y)
 }
 
 /// Camera quantities for a base-frame point: "project", "depth", "image_velocity".
 #[pyfunction]
 #[pyo3(signature = (cam, what, r, rdot=None))]
-fn camera_model(py: Python<'_>, cam: CameraCfg, what: &str, r: Vec<f64>, rdot: Option<Vec<f64>>) -> PyResult<Py<PyAny>> {
+fn camera_model(
+    py: Python<'_>,
+    cam: CameraCfg,
+    what: &str,
+    r: Vec<f64>,
+    rdot: Option<Vec<f64>>,
+) -> PyResult<Py<PyAny>> {
     let c = cam.build().map_err(|e| to_pyerr(py, e, None))?;
     let r = v3("r", &r).map_err(|e| to_pyerr(py, e, None))?;
     match what {
-        "project" => Ok(PyArray1::from_slice(py, c.project(&r).as_slice()).into_any().unbind()),
+        "project" => Ok(PyArray1::from_slice(py, c.project(&r).as_slice())
+            .into_any()
+            .unbind()),
         "depth" => Ok(c.depth(&r).into_pyobject(py)?.into_any().unbind()),
         "image_velocity" => {
-            let rd = v3("rdot", rdot.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None))?;
-            Ok(PyArray1::from_slice(py, c.image_velocity(&r, &rd).as_slice()).into_any().unbind())
+            let rd =
+                v3("rdot", rdot.as_deref().unwrap_or(&[])).map_err(|e| to_pyerr(py, e, None))?;
+            Ok(
+                PyArray1::from_slice(py, c.image_velocity(&r, &rd).as_slice())
+                    .into_any()
+                    .unbind(),
+            )
         }
         other => Err(PyValueError::new_err(format!("unknown quantity {other:?}"))),
     }
@@ -323,7 +386,13 @@ fn camera_model(py: Python<'_>, cam: CameraCfg, what: &str, r: Vec<f64>, rdot: O
 /// Parameterisations of Property 4 at (q, qd, x): returns (Y_z (3,), Y_k (2,6), Jhat (2,3)) for
 /// the given theta_k (Jhat qd = Y_k theta_k).
 #[pyfunction]
-fn arm3_camera_regressors(py: Python<'_>, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>, theta_k: Vec<f64>) -> PyResult<(Py<PyAny>, Py<PyAny>, Py<PyAny>)> {
+fn arm3_camera_regressors(
+    py: Python<'_>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    x: Vec<f64>,
+    theta_k: Vec<f64>,
+) -> PyResult<(Py<PyAny>, Py<PyAny>, Py<PyAny>)> {
     let e = |err| to_pyerr(py, err, None);
     let q = v3("q", &q).map_err(e)?;
     let qd = v3("qd", &qd).map_err(e)?;
@@ -331,7 +400,11 @@ fn arm3_camera_regressors(py: Python<'_>, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>
     let th = vector::<6>("theta_k", &theta_k).map_err(e)?;
     let k = Arm3Kinematics::new(&q, &qd);
     let yz = camera::depth_regressor(&k).transpose();
-    Ok((vec_py(py, &yz), mat_py(py, &camera::kinematic_regressor(&k, &qd, &x))?, mat_py(py, &camera::jhat(&k, &x, &th))?))
+    Ok((
+        vec_py(py, &yz),
+        mat_py(py, &camera::kinematic_regressor(&k, &qd, &x))?,
+        mat_py(py, &camera::jhat(&k, &x, &th))?,
+    ))
 }
 
 /// The adaptive tracker with its own estimates, for driving any plant from Python.
@@ -356,7 +429,13 @@ fn output_dict(py: Python<'_>, o: &crate::control::ControlOutput) -> PyResult<Py
     Ok(d.into_any().unbind())
 }
 
-fn measurement(t: f64, q: &[f64], qd: &[f64], x: &[f64], xdot: &[f64]) -> Result<Measurement, Error> {
+fn measurement(
+    t: f64,
+    q: &[f64],
+    qd: &[f64],
+    x: &[f64],
+    xdot: &[f64],
+) -> Result<Measurement, Error> {
     Ok(Measurement {
         t,
         q: v3("q", q)?,
@@ -372,15 +451,33 @@ impl PyController {
     fn new(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
         let build = || -> Result<TrackerState, Error> {
             let (gains, bounds, traj, est) = cfg.into_scenario_parts()?;
-            let tracker = crate::control::AdaptiveTracker::new(gains, bounds, traj, cfg.gravity_acceleration)?;
+            let tracker = crate::control::AdaptiveTracker::new(
+                gains,
+                bounds,
+                traj,
+                cfg.gravity_acceleration,
+            )?;
             TrackerState::new(tracker, est)
         };
-        build().map(|inner| PyController { inner }).map_err(|e| to_pyerr(py, e, None))
+        build()
+            .map(|inner| PyController { inner })
+            .map_err(|e| to_pyerr(py, e, None))
     }
 
     /// Pure evaluation at the given estimates (the controller's own are not touched).
     #[allow(clippy::too_many_arguments)]
-    fn evaluate(&self, py: Python<'_>, t: f64, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>, xdot: Vec<f64>, theta_d: Vec<f64>, theta_k: Vec<f64>, theta_z: Vec<f64>) -> PyResult<Py<PyAny>> {
+    fn evaluate(
+        &self,
+        py: Python<'_>,
+        t: f64,
+        q: Vec<f64>,
+        qd: Vec<f64>,
+        x: Vec<f64>,
+        xdot: Vec<f64>,
+        theta_d: Vec<f64>,
+        theta_k: Vec<f64>,
+        theta_z: Vec<f64>,
+    ) -> PyResult<Py<PyAny>> {
         let e = |err| to_pyerr(py, err, None);
         let m = measurement(t, &q, &qd, &x, &xdot).map_err(e)?;
         let est = Estimates {
@@ -397,9 +494,22 @@ impl PyController {
     /// Evaluates at the controller's own estimates and advances them by dt (explicit Euler,
     /// then theta_z_hat clipped into its bounds). Returns the same dict as `evaluate`.
     #[allow(clippy::too_many_arguments)]
-    fn step(&mut self, py: Python<'_>, t: f64, q: Vec<f64>, qd: Vec<f64>, x: Vec<f64>, xdot: Vec<f64>, dt: f64) -> PyResult<Py<PyAny>> {
+    fn step(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        q: Vec<f64>,
+        qd: Vec<f64>,
+        x: Vec<f64>,
+        xdot: Vec<f64>,
+        dt: f64,
+    ) -> PyResult<Py<PyAny>> {
         if !(dt.is_finite() && dt > 0.0) {
-            return Err(to_pyerr(py, Error::config("dt", "a finite period > 0 (s)", dt), None));
+            return Err(to_pyerr(
+                py,
+                Error::config("dt", "a finite period > 0 (s)", dt),
+                None,
+            ));
         }
         let m = measurement(t, &q, &qd, &x, &xdot).map_err(|e| to_pyerr(py, e, None))?;
         match self.inner.step(&m, dt) {

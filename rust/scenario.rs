@@ -4,7 +4,9 @@
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 
 use crate::camera::{Camera, ThetaK, ThetaZ, N_THETA_K};
-use crate::control::{check_estimates, AdaptiveTracker, DepthBounds, Estimates, Gains, TrackerState};
+use crate::control::{
+    check_estimates, AdaptiveTracker, DepthBounds, Estimates, Gains, TrackerState,
+};
 use crate::error::Result;
 use crate::plant::Plant;
 use crate::robot::arm3::{ThetaD, N_THETA_D};
@@ -33,7 +35,14 @@ pub struct Scenario {
 /// theta_k_hat = [alpha_x l2, alpha_x l3, alpha_y l2, alpha_y l3, l2, l3] from estimated
 /// lengths and scale factors.
 pub fn theta_k_from(l2: f64, l3: f64, alpha_x: f64, alpha_y: f64) -> ThetaK {
-    ThetaK::from_column_slice(&[alpha_x * l2, alpha_x * l3, alpha_y * l2, alpha_y * l3, l2, l3])
+    ThetaK::from_column_slice(&[
+        alpha_x * l2,
+        alpha_x * l3,
+        alpha_y * l2,
+        alpha_y * l3,
+        l2,
+        l3,
+    ])
 }
 
 impl Scenario {
@@ -46,7 +55,12 @@ impl Scenario {
         }
         Scenario {
             robot: Arm3::paper(),
-            camera: Camera { distance: 2.0, height: 0.5, alpha_x: 1000.0, alpha_y: 1000.0 },
+            camera: Camera {
+                distance: 2.0,
+                height: 0.5,
+                alpha_x: 1000.0,
+                alpha_y: 1000.0,
+            },
             estimate: Estimates {
                 theta_d: ThetaD::zeros(),
                 theta_k: theta_k_from(lh, lh, 800.0, 800.0),
@@ -61,7 +75,10 @@ impl Scenario {
                 l_k,
                 l_z: Matrix3::from_diagonal(&Vector3::new(1e-2, 1e-3, 1e-3)),
             },
-            theta_z_bounds: DepthBounds { min: ThetaZ::new(1.3, 0.25, 0.25), max: ThetaZ::new(3.0, 0.6, 0.6) },
+            theta_z_bounds: DepthBounds {
+                min: ThetaZ::new(1.3, 0.25, 0.25),
+                max: ThetaZ::new(3.0, 0.6, 0.6),
+            },
             trajectory: Trajectory::Circle(Circle {
                 center: Vector2::new(250.0, 250.0),
                 radius: 30.0,
@@ -77,7 +94,12 @@ impl Scenario {
 
     /// The validated tracker of this scenario (what an external plant would be driven with).
     pub fn tracker(&self) -> Result<AdaptiveTracker> {
-        AdaptiveTracker::new(self.gains.clone(), self.theta_z_bounds.clone(), self.trajectory, self.estimate_gravity)
+        AdaptiveTracker::new(
+            self.gains.clone(),
+            self.theta_z_bounds.clone(),
+            self.trajectory,
+            self.estimate_gravity,
+        )
     }
 
     /// The tracker with its initial estimates, for a fixed-rate loop.
@@ -89,7 +111,10 @@ impl Scenario {
     pub fn simulation(&self) -> Result<Simulation> {
         let tracker = self.tracker()?;
         check_estimates(&tracker.bounds, &self.estimate)?;
-        let plant = Plant { robot: self.robot.clone(), camera: self.camera.clone() };
+        let plant = Plant {
+            robot: self.robot.clone(),
+            camera: self.camera.clone(),
+        };
         crate::sim::check_vector("q0", &self.q0)?;
         crate::sim::check_vector("qd0", &self.qd0)?;
         let x0 = state_from(&self.q0, &self.qd0, &self.estimate);

@@ -63,7 +63,9 @@ pub struct Lyapunov {
 
 fn spd_inverse<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     // Gains are validated SPD before this is called.
-    m.cholesky().map(|c| c.inverse()).unwrap_or_else(SMatrix::zeros)
+    m.cholesky()
+        .map(|c| c.inverse())
+        .unwrap_or_else(SMatrix::zeros)
 }
 
 impl Lyapunov {
@@ -106,7 +108,11 @@ pub struct Stage {
 /// Checks that a vector is finite.
 pub fn check_vector(field: &str, v: &Vector3<f64>) -> Result<()> {
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(Error::config(field, "3 finite numbers", format!("element {i} = {}", v[i])));
+        return Err(Error::config(
+            field,
+            "3 finite numbers",
+            format!("element {i} = {}", v[i]),
+        ));
     }
     Ok(())
 }
@@ -178,9 +184,12 @@ impl Record {
         self.x_d.extend_from_slice(c.x_d.as_slice());
         self.xd_d.extend_from_slice((m.xdot - c.dxd).as_slice());
         self.u.extend_from_slice(c.u.as_slice());
-        self.theta_d.extend_from_slice(x.fixed_rows::<N_THETA_D>(I_TD).as_slice());
-        self.theta_k.extend_from_slice(x.fixed_rows::<N_THETA_K>(I_TK).as_slice());
-        self.theta_z.extend_from_slice(x.fixed_rows::<N_THETA_Z>(I_TZ).as_slice());
+        self.theta_d
+            .extend_from_slice(x.fixed_rows::<N_THETA_D>(I_TD).as_slice());
+        self.theta_k
+            .extend_from_slice(x.fixed_rows::<N_THETA_K>(I_TK).as_slice());
+        self.theta_z
+            .extend_from_slice(x.fixed_rows::<N_THETA_Z>(I_TZ).as_slice());
         self.z.push(st.z);
         self.z_hat.push(c.z_hat);
         self.lyapunov.push(v);
@@ -215,13 +224,23 @@ fn state_finite(x: &State) -> std::result::Result<(), Cause> {
 
 impl Simulation {
     /// Validates everything and builds the simulation.
-    pub fn new(plant: Plant, tracker: AdaptiveTracker, x0: State, dt: f64, duration: f64) -> Result<Self> {
+    pub fn new(
+        plant: Plant,
+        tracker: AdaptiveTracker,
+        x0: State,
+        dt: f64,
+        duration: f64,
+    ) -> Result<Self> {
         plant.validate()?;
         if !(dt.is_finite() && dt > 0.0) {
             return Err(Error::config("dt", "a finite step > 0 (s)", dt));
         }
         if !(duration.is_finite() && duration > 0.0) {
-            return Err(Error::config("duration", "a finite length > 0 (s)", duration));
+            return Err(Error::config(
+                "duration",
+                "a finite length > 0 (s)",
+                duration,
+            ));
         }
         let steps = (duration / dt).round();
         if steps > MAX_STEPS as f64 {
@@ -232,11 +251,28 @@ impl Simulation {
             ));
         }
         if steps < 1.0 {
-            return Err(Error::config("duration", "at least one step (duration >= dt)", format!("duration {duration} < dt {dt}")));
+            return Err(Error::config(
+                "duration",
+                "at least one step (duration >= dt)",
+                format!("duration {duration} < dt {dt}"),
+            ));
         }
-        state_finite(&x0).map_err(|_| Error::config("q0, qd0 or estimate", "finite numbers", "a non-finite entry"))?;
+        state_finite(&x0).map_err(|_| {
+            Error::config(
+                "q0, qd0 or estimate",
+                "finite numbers",
+                "a non-finite entry",
+            )
+        })?;
         let lyapunov = Lyapunov::new(&tracker, plant.truth());
-        Ok(Simulation { plant, tracker, x0, dt, n_steps: steps as usize, lyapunov })
+        Ok(Simulation {
+            plant,
+            tracker,
+            x0,
+            dt,
+            n_steps: steps as usize,
+            lyapunov,
+        })
     }
 
     /// The closed-loop vector field at (t, x): the plant reports (x, xdot), the controller
@@ -249,9 +285,18 @@ impl Simulation {
         let est = estimates_of(x);
         let c = self.tracker.evaluate(&obs.measurement, &est)?;
         let qdd = self.plant.acceleration(&q, &qd, &c.u)?;
-        let r = Estimates { theta_d: c.rates.theta_d, theta_k: c.rates.theta_k, theta_z: c.rates.theta_z };
+        let r = Estimates {
+            theta_d: c.rates.theta_d,
+            theta_k: c.rates.theta_k,
+            theta_z: c.rates.theta_z,
+        };
         let derivative = state_from(&qd, &qdd, &r);
-        Ok(Stage { measurement: obs.measurement, z: obs.z, control: c, derivative })
+        Ok(Stage {
+            measurement: obs.measurement,
+            z: obs.z,
+            control: c,
+            derivative,
+        })
     }
 
     /// Completes one classical RK4 step from (t, x) given its first stage's derivative k1, then
@@ -287,18 +332,33 @@ impl Simulation {
             let t = k as f64 * self.dt;
             let st = match self.stage(t, &x) {
                 Ok(s) => s,
-                Err(c) => return Outcome { record: rec, divergence: Some(c.at(t)) },
+                Err(c) => {
+                    return Outcome {
+                        record: rec,
+                        divergence: Some(c.at(t)),
+                    }
+                }
             };
             let est = estimates_of(&x);
-            let v = self.lyapunov.value(&self.plant.robot.inertia(&st.measurement.q), &est, &st.control);
+            let v = self.lyapunov.value(
+                &self.plant.robot.inertia(&st.measurement.q),
+                &est,
+                &st.control,
+            );
             rec.push(&x, &st, v);
             if k == n {
                 break;
             }
             if let Err(c) = self.advance(t, &mut x, &st.derivative) {
-                return Outcome { record: rec, divergence: Some(c.at(t)) };
+                return Outcome {
+                    record: rec,
+                    divergence: Some(c.at(t)),
+                };
             }
         }
-        Outcome { record: rec, divergence: None }
+        Outcome {
+            record: rec,
+            divergence: None,
+        }
     }
 }

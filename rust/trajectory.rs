@@ -26,15 +26,31 @@ impl Circle {
     /// Checks the parameters.
     pub fn validate(&self, prefix: &str) -> Result<()> {
         if !(self.center[0].is_finite() && self.center[1].is_finite()) {
-            return Err(Error::config(format!("{prefix}.center"), "2 finite numbers (px)", format!("{:?}", self.center.as_slice())));
+            return Err(Error::config(
+                format!("{prefix}.center"),
+                "2 finite numbers (px)",
+                format!("{:?}", self.center.as_slice()),
+            ));
         }
-        for (name, v) in [("radius", self.radius), ("omega", self.omega), ("phase", self.phase)] {
+        for (name, v) in [
+            ("radius", self.radius),
+            ("omega", self.omega),
+            ("phase", self.phase),
+        ] {
             if !v.is_finite() {
-                return Err(Error::config(format!("{prefix}.{name}"), "a finite number", v));
+                return Err(Error::config(
+                    format!("{prefix}.{name}"),
+                    "a finite number",
+                    v,
+                ));
             }
         }
         if self.radius < 0.0 {
-            return Err(Error::config(format!("{prefix}.radius"), "a number >= 0 (px)", self.radius));
+            return Err(Error::config(
+                format!("{prefix}.radius"),
+                "a number >= 0 (px)",
+                self.radius,
+            ));
         }
         Ok(())
     }

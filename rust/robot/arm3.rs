@@ -63,18 +63,30 @@ impl Arm3 {
         let f = |name: &str| format!("{prefix}.{name}");
         for (i, &l) in self.link_lengths.iter().enumerate() {
             if !(l.is_finite() && l >= 0.0) {
-                return Err(Error::config(f("link_lengths"), "3 finite lengths >= 0 m (l1 may be 0; l2, l3 > 0)", format!("element {i} = {l}")));
+                return Err(Error::config(
+                    f("link_lengths"),
+                    "3 finite lengths >= 0 m (l1 may be 0; l2, l3 > 0)",
+                    format!("element {i} = {l}"),
+                ));
             }
         }
         for i in 1..3 {
             if self.link_lengths[i] <= 0.0 {
-                return Err(Error::config(f("link_lengths"), "l2 > 0 and l3 > 0 (m)", format!("element {i} = {}", self.link_lengths[i])));
+                return Err(Error::config(
+                    f("link_lengths"),
+                    "l2 > 0 and l3 > 0 (m)",
+                    format!("element {i} = {}", self.link_lengths[i]),
+                ));
             }
         }
         let nonneg = |name: &str, v: &[f64]| -> Result<()> {
             for (i, &x) in v.iter().enumerate() {
                 if !(x.is_finite() && x >= 0.0) {
-                    return Err(Error::config(f(name), "finite values >= 0", format!("element {i} = {x}")));
+                    return Err(Error::config(
+                        f(name),
+                        "finite values >= 0",
+                        format!("element {i} = {x}"),
+                    ));
                 }
             }
             Ok(())
@@ -86,14 +98,22 @@ impl Arm3 {
         nonneg("inertia_axial", &self.inertia_axial)?;
         nonneg("armature", &self.armature)?;
         if !self.gravity.is_finite() {
-            return Err(Error::config(f("gravity"), "a finite number (m/s^2)", self.gravity));
+            return Err(Error::config(
+                f("gravity"),
+                "a finite number (m/s^2)",
+                self.gravity,
+            ));
         }
         // M(q) must be positive definite for every q. M11 >= theta_1 = I1 + armature_1 for
         // physical (non-negative) parameters. The lower 2x2 block has a determinant that is
         // concave in c3 = cos q3, so it is positive for all q3 iff it is at c3 = +-1.
         let th = self.base_parameters();
         if th[0] <= 0.0 {
-            return Err(Error::config(f("link1_inertia"), "I1 + armature[0] > 0 (else M(q) is singular)", th[0]));
+            return Err(Error::config(
+                f("link1_inertia"),
+                "I1 + armature[0] > 0 (else M(q) is singular)",
+                th[0],
+            ));
         }
         for c3 in [-1.0, 1.0] {
             let m22 = th[3] + th[4] + 2.0 * th[5] * c3 + th[8];
@@ -153,7 +173,12 @@ impl Arm3 {
         let (s2, c2) = q[1].sin_cos();
         let (s23, c23) = (q[1] + q[2]).sin_cos();
         let c3 = q[2].cos();
-        let m11 = th[0] + th[1] * s2 * s2 + th[2] * s23 * s23 + th[3] * c2 * c2 + th[4] * c23 * c23 + 2.0 * th[5] * c2 * c23;
+        let m11 = th[0]
+            + th[1] * s2 * s2
+            + th[2] * s23 * s23
+            + th[3] * c2 * c2
+            + th[4] * c23 * c23
+            + 2.0 * th[5] * c2 * c23;
         let m22 = th[3] + th[4] + 2.0 * th[5] * c3 + th[8];
         let m23 = th[4] + th[5] * c3;
         let m33 = th[4] + th[9];
@@ -232,8 +257,16 @@ fn direction(q1: f64, phi: f64, q1d: f64, phid: f64) -> [Vector3<f64>; 5] {
     let e = Vector3::new(c1 * cp, s1 * cp, sp);
     let de_dq1 = Vector3::new(-s1 * cp, c1 * cp, 0.0);
     let de_dphi = Vector3::new(-c1 * sp, -s1 * sp, cp);
-    let de_dq1_dot = Vector3::new(-c1 * cp * q1d + s1 * sp * phid, -s1 * cp * q1d - c1 * sp * phid, 0.0);
-    let de_dphi_dot = Vector3::new(s1 * sp * q1d - c1 * cp * phid, -c1 * sp * q1d - s1 * cp * phid, -sp * phid);
+    let de_dq1_dot = Vector3::new(
+        -c1 * cp * q1d + s1 * sp * phid,
+        -s1 * cp * q1d - c1 * sp * phid,
+        0.0,
+    );
+    let de_dphi_dot = Vector3::new(
+        s1 * sp * q1d - c1 * cp * phid,
+        -c1 * sp * q1d - s1 * cp * phid,
+        -sp * phid,
+    );
     [e, de_dq1, de_dphi, de_dq1_dot, de_dphi_dot]
 }
 
@@ -260,7 +293,13 @@ impl Arm3Kinematics {
 /// theta_d the 10 base parameters of [`Arm3::base_parameters`]. `gravity` is the known
 /// gravity acceleration carried by columns 7 and 8.
 #[inline]
-pub fn dynamics_regressor(q: &Vector3<f64>, qd: &Vector3<f64>, v: &Vector3<f64>, a: &Vector3<f64>, gravity: f64) -> RegressorD {
+pub fn dynamics_regressor(
+    q: &Vector3<f64>,
+    qd: &Vector3<f64>,
+    v: &Vector3<f64>,
+    a: &Vector3<f64>,
+    gravity: f64,
+) -> RegressorD {
     let (s2, c2) = q[1].sin_cos();
     let q23 = q[1] + q[2];
     let (s23, c23) = q23.sin_cos();
