@@ -1,0 +1,241 @@
+//! Configuration validation: every invalid scenario is rejected with Error::Config naming the
+//! offending field (its dotted path), and the paper scenario and boundary cases are accepted.
+
+use avservo::control::DepthBounds;
+use avservo::sim::MAX_STEPS;
+use avservo::trajectory::Trajectory;
+use avservo::{Error, Scenario};
+use nalgebra::{Matrix2, Matrix3, SMatrix, Vector3};
+
+/// The field of the config error that building the simulation of `sc` returns.
+fn config_field(sc: &Scenario) -> String {
+    match sc.simulation() {
+        Err(Error::Config {
+            field,
+            expected,
+            got,
+        }) => {
+            assert!(
+                !expected.is_empty() && !got.is_empty(),
+                "{field}: empty expected/got"
+            );
+            field
+        }
+        Err(other) => panic!("expected a config error, got {other:?}"),
+        Ok(_) => panic!("an invalid scenario was accepted"),
+    }
+}
+
+fn assert_field(label: &str, edit: impl FnOnce(&mut Scenario), field: &str) {
+    let mut sc = Scenario::paper();
+    edit(&mut sc);
+    let got = config_field(&sc);
+    assert_eq!(
+        got, field,
+        "{label}: the error names {got:?}, expected {field:?}"
+    );
+}
+
+#[test]
+fn paper_scenario_is_valid() {
+    let sim = Scenario::paper()
+        .simulation()
+        .expect("the paper scenario is valid");
+    assert_eq!(sim.n_steps, 20000);
+    assert_eq!(sim.dt, 1e-3);
+    assert!(Scenario::paper().tracker_state().is_ok());
+    // its bounds give z_hat >= 0.1 m for every q (spec)
+    let lb = Scenario::paper().theta_z_bounds.depth_lower_bound();
+    assert!((lb - 0.1).abs() < 1e-12, "{lb}");
+}
+
+#[test]
+fn step_and_duration() {
+    assert_field("dt = 0", |s| s.dt = 0.0, "dt");
+    assert_field("dt < 0", |s| s.dt = -1e-3, "dt");
+    assert_field("dt NaN", |s| s.dt = f64::NAN, "dt");
+    assert_field("dt inf", |s| s.dt = f64::INFINITY, "dt");
+    assert_field("duration = 0", |s| s.duration = 0.0, "duration");
+    assert_field("duration < 0", |s| s.duration = -20.0, "duration");
+    assert_field("duration NaN", |s| s.duration = f64::NAN, "duration");
+    assert_field("duration < dt", |s| s.duration = 1e-4, "duration");
+    assert_field(
+        "duration / dt > MAX_STEPS",
+        |s| s.duration = (MAX_STEPS as f64 + 1000.0) * s.dt,
+        "duration",
+    );
+    // exactly MAX_STEPS is accepted (building allocates nothing per step)
+    let mut sc = Scenario::paper();
+    sc.duration = MAX_STEPS as f64 * sc.dt;
+    assert_eq!(sc.simulation().unwrap().n_steps, MAX_STEPS);
+}
+
+#[test]
+fn gains() {
+    assert_field(
+        "kp not symmetric",
+        |s| s.gains.kp = Matrix2::new(0.3, 0.1, 0.0, 0.3),
+        "gains.kp",
+    );
+    assert_field("kp NaN", |s| s.gains.kp[(0, 0)] = f64::NAN, "gains.kp");
+    assert_field(
+        "kv not positive definite",
+        |s| s.gains.kv = Matrix2::new(0.03, 0.0, 0.0, -0.01),
+        "gains.kv",
+    );
+    assert_field(
+        "kv indefinite",
+        |s| s.gains.kv = Matrix2::new(0.03, 0.1, 0.1, 0.03),
+        "gains.kv",
+    );
+    assert_field("alpha = 0", |s| s.gains.alpha = 0.0, "gains.alpha");
+    assert_field("alpha < 0", |s| s.gains.alpha = -0.1, "gains.alpha");
+    assert_field("alpha NaN", |s| s.gains.alpha = f64::NAN, "gains.alpha");
+    assert_field("l_d singular", |s| s.gains.l_d[(4, 4)] = 0.0, "gains.l_d");
+    assert_field(
+        "l_d not symmetric",
+        |s| s.gains.l_d[(0, 9)] = 1.0,
+        "gains.l_d",
+    );
+    assert_field("l_k negative", |s| s.gains.l_k[(5, 5)] = -1e-5, "gains.l_k");
+    assert_field(
+        "l_z not symmetric",
+        |s| s.gains.l_z[(1, 0)] = 1e-4,
+        "gains.l_z",
+    );
+    assert_field("l_z zero", |s| s.gains.l_z = Matrix3::zeros(), "gains.l_z");
+    // a full SPD gain is accepted
+    let mut sc = Scenario::paper();
+    sc.gains.l_d = SMatrix::<f64, 10, 10>::identity() * 10.0;
+    sc.gains.l_d[(0, 1)] = 1.0;
+    sc.gains.l_d[(1, 0)] = 1.0;
+    assert!(sc.simulation().is_ok());
+}
+
+#[test]
+fn depth_bounds_and_estimates() {
+    assert_field(
+        "min >= max",
+        |s| s.theta_z_bounds.min[1] = 0.6,
+        "theta_z_bounds",
+    );
+    assert_field(
+        "min > max",
+        |s| s.theta_z_bounds.max[0] = 1.0,
+        "theta_z_bounds",
+    );
+    assert_field(
+        "bounds NaN",
+        |s| s.theta_z_bounds.max[2] = f64::NAN,
+        "theta_z_bounds",
+    );
+    // min d = 1.0 with l max 0.6: z_hat can reach 1.0 - 0.6 - 0.6 < 0
+    assert_field(
+        "z_hat <= 0 allowed",
+        |s| s.theta_z_bounds.min[0] = 1.0,
+        "theta_z_bounds",
+    );
+    let b = DepthBounds {
+        min: Vector3::new(1.0, 0.25, 0.25),
+        max: Vector3::new(3.0, 0.6, 0.6),
+    };
+    assert!(b.depth_lower_bound() < 0.0);
+    // initial theta_z estimate outside the bounds
+    let mut sc = Scenario::paper();
+    sc.estimate.theta_z[0] = 1.2;
+    let f = config_field(&sc);
+    assert!(f.starts_with("estimate") && f.contains("theta_z"), "{f}");
+    let mut sc = Scenario::paper();
+    sc.estimate.theta_z[2] = 0.7;
+    let f = config_field(&sc);
+    assert!(f.starts_with("estimate") && f.contains("theta_z"), "{f}");
+    assert_field(
+        "theta_d estimate NaN",
+        |s| s.estimate.theta_d[0] = f64::NAN,
+        "estimate.theta_d",
+    );
+    assert_field(
+        "theta_k estimate inf",
+        |s| s.estimate.theta_k[3] = f64::INFINITY,
+        "estimate.theta_k",
+    );
+    assert_field(
+        "estimate gravity NaN",
+        |s| s.estimate_gravity = f64::NAN,
+        "estimate.gravity",
+    );
+}
+
+#[test]
+fn initial_state() {
+    assert_field("q0 NaN", |s| s.q0[1] = f64::NAN, "q0");
+    assert_field("q0 inf", |s| s.q0[0] = f64::NEG_INFINITY, "q0");
+    assert_field("qd0 NaN", |s| s.qd0[2] = f64::NAN, "qd0");
+}
+
+#[test]
+fn plant() {
+    assert_field(
+        "negative mass",
+        |s| s.robot.masses[1] = -1.0,
+        "robot.masses",
+    );
+    assert_field("negative com", |s| s.robot.com[0] = -0.1, "robot.com");
+    assert_field(
+        "zero l2",
+        |s| s.robot.link_lengths[1] = 0.0,
+        "robot.link_lengths",
+    );
+    assert_field(
+        "negative armature",
+        |s| s.robot.armature[2] = -5.0,
+        "robot.armature",
+    );
+    assert_field(
+        "gravity NaN",
+        |s| s.robot.gravity = f64::NAN,
+        "robot.gravity",
+    );
+    assert_field(
+        "camera distance 0",
+        |s| s.camera.distance = 0.0,
+        "camera.distance",
+    );
+    assert_field(
+        "camera distance < 0",
+        |s| s.camera.distance = -2.0,
+        "camera.distance",
+    );
+    assert_field(
+        "camera alpha_y 0",
+        |s| s.camera.alpha_y = 0.0,
+        "camera.alpha_y",
+    );
+}
+
+#[test]
+fn trajectory() {
+    let neg = |s: &mut Scenario| {
+        let Trajectory::Circle(c) = &mut s.trajectory;
+        c.radius = -30.0;
+    };
+    assert_field("negative radius", neg, "trajectory.radius");
+    let nan = |s: &mut Scenario| {
+        let Trajectory::Circle(c) = &mut s.trajectory;
+        c.omega = f64::NAN;
+    };
+    assert_field("omega NaN", nan, "trajectory.omega");
+}
+
+/// The error's message names the field, what was expected and what was given.
+#[test]
+fn error_message_is_actionable() {
+    let mut sc = Scenario::paper();
+    sc.gains.alpha = -0.1;
+    let e = sc.simulation().unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("gains.alpha") && msg.contains("-0.1") && msg.contains("> 0"),
+        "{msg}"
+    );
+}
