@@ -1,0 +1,24 @@
+#!/usr/bin/env bash
+# Installs what the tests need and runs every test, Rust and Python, plus the style checks.
+# This is the README's test command; .ci/run calls exactly this script.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+PY=${PYTHON:-python3}
+echo "== installing test requirements (pinned in requirements/test.txt)"
+"$PY" -m pip install -q --disable-pip-version-check -r requirements/test.txt
+echo "== building and installing avservo (maturin, release)"
+"$PY" -m pip install -q --disable-pip-version-check --no-build-isolation --force-reinstall --no-deps .
+
+echo "== style: cargo fmt, clippy, ruff"
+cargo fmt --all -- --check
+cargo clippy --release --all-targets -- -D warnings
+"$PY" -m ruff check python tests benches
+"$PY" -m ruff format --check python tests benches
+
+echo "== Rust tests (release; benches run once each in test mode)"
+cargo test --release --all-targets
+
+echo "== Python tests"
+# run from outside the tree so the installed package (with its extension) is the one imported
+"$PY" -m pytest -q -p no:cacheprovider "$PWD/tests" --rootdir "$PWD"
