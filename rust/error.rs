@@ -56,13 +56,22 @@ pub enum Cause {
     InertiaNotPositive,
 }
 
+/// A number for a message: fixed-point when of ordinary size, else scientific.
+fn num(v: f64) -> String {
+    if v == 0.0 || (1e-3..1e5).contains(&v.abs()) {
+        format!("{v:.4}")
+    } else {
+        format!("{v:.3e}")
+    }
+}
+
 impl Cause {
     /// A sentence saying what happened.
     pub fn describe(&self) -> String {
         match *self {
             Cause::NonFiniteInput(what) => format!("{what} is not finite (NaN or inf)"),
             Cause::DepthNotPositive(z) => {
-                format!("the estimated depth z_hat = {z:.4} m left (0, inf)")
+                format!("the estimated depth z_hat = {} m left (0, inf)", num(z))
             }
             Cause::JacobianRankLost(rc) => format!(
                 "Jhat Jhat^T lost rank (reciprocal condition number {rc:.2e} < {:.0e}): the pseudoinverse in (13) is undefined",

@@ -13,6 +13,7 @@
 //!   Lyapunov function (26).
 //! - [`scenario`]: a full run description and the paper's preset.
 
+pub mod batch;
 pub mod camera;
 pub mod control;
 pub mod error;

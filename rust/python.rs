@@ -255,15 +255,18 @@ fn record_dict(py: Python<'_>, r: Record) -> PyResult<Py<PyAny>> {
     Ok(d.into_any().unbind())
 }
 
-/// Runs a scenario (a dict made by `avservo.Scenario._to_core`). Returns a dict of arrays;
-/// raises ConfigError or DivergenceError (with the partial arrays as its `partial`).
+/// Runs a scenario (a dict made by `avservo.Scenario._to_core`), recording every
+/// `record_every`-th step. Returns a dict of arrays; raises ConfigError or DivergenceError (with
+/// the partial arrays as its `partial`).
 #[pyfunction]
-fn simulate(py: Python<'_>, cfg: ScenarioCfg) -> PyResult<Py<PyAny>> {
+#[pyo3(signature = (cfg, record_every=1))]
+fn simulate(py: Python<'_>, cfg: ScenarioCfg, record_every: usize) -> PyResult<Py<PyAny>> {
     let sim = cfg
         .build()
         .and_then(|s| s.simulation())
+        .and_then(|s| s.check_recording(record_every).map(|_| s))
         .map_err(|e| to_pyerr(py, e, None))?;
-    let outcome = py.detach(|| sim.run());
+    let outcome = py.detach(|| sim.run_recorded(record_every));
     match outcome.divergence {
         None => record_dict(py, outcome.record),
         Some(e) => {
@@ -271,6 +274,99 @@ fn simulate(py: Python<'_>, cfg: ScenarioCfg) -> PyResult<Py<PyAny>> {
             Err(to_pyerr(py, e, Some(partial)))
         }
     }
+}
+
+fn build_all(cfgs: &[ScenarioCfg]) -> Result<Vec<crate::sim::Simulation>, Error> {
+    cfgs.iter()
+        .enumerate()
+        .map(|(i, c)| {
+            c.build()
+                .and_then(|s| s.simulation())
+                .map_err(|e| crate::batch::prefix(e, i))
+        })
+        .collect()
+}
+
+/// Runs many scenarios in parallel on `workers` threads (all cores when None), the GIL
+/// released. Returns a list in input order whose items are record dicts or, for a run that
+/// diverged, the DivergenceError (with its partial record); a bad scenario raises ConfigError
+/// naming `scenarios[i]` before anything runs.
+#[pyfunction]
+#[pyo3(signature = (cfgs, workers=None, record_every=1))]
+fn simulate_many(
+    py: Python<'_>,
+    cfgs: Vec<ScenarioCfg>,
+    workers: Option<usize>,
+    record_every: usize,
+) -> PyResult<Vec<Py<PyAny>>> {
+    let e = |err| to_pyerr(py, err, None);
+    let sims = build_all(&cfgs).map_err(e)?;
+    let w = crate::batch::worker_count(workers).map_err(e)?;
+    let outcomes = py
+        .detach(|| crate::batch::run_many(&sims, w, record_every))
+        .map_err(e)?;
+    outcomes
+        .into_iter()
+        .map(|o| {
+            let rec = record_dict(py, o.record)?;
+            match o.divergence {
+                None => Ok(rec),
+                Some(err) => Ok(to_pyerr(py, err, Some(rec)).into_value(py).into_any()),
+            }
+        })
+        .collect()
+}
+
+/// Runs many scenarios in parallel keeping only per-run figures. Returns a dict of columns
+/// (numpy arrays, input order): final_error_px, peak_error_px, rms_error_px,
+/// tail_peak_error_px (from t = tail_from on), peak_torque_Nm, steps, diverged, t_diverged, and
+/// `cause` (a list of str or None).
+#[pyfunction]
+#[pyo3(signature = (cfgs, workers=None, tail_from=0.5))]
+fn summarize_many(
+    py: Python<'_>,
+    cfgs: Vec<ScenarioCfg>,
+    workers: Option<usize>,
+    tail_from: f64,
+) -> PyResult<Py<PyAny>> {
+    let e = |err| to_pyerr(py, err, None);
+    if !tail_from.is_finite() {
+        return Err(e(Error::config(
+            "tail_from",
+            "a finite time (s)",
+            tail_from,
+        )));
+    }
+    let sims = build_all(&cfgs).map_err(e)?;
+    let w = crate::batch::worker_count(workers).map_err(e)?;
+    let sums = py
+        .detach(|| crate::batch::summarize_many(&sims, w, tail_from))
+        .map_err(e)?;
+    let col = |f: &dyn Fn(&crate::sim::Summary) -> f64| {
+        PyArray1::from_vec(py, sums.iter().map(f).collect())
+    };
+    let d = PyDict::new(py);
+    d.set_item("final_error_px", col(&|s| s.final_error))?;
+    d.set_item("peak_error_px", col(&|s| s.peak_error))?;
+    d.set_item("rms_error_px", col(&|s| s.rms_error))?;
+    d.set_item("tail_peak_error_px", col(&|s| s.tail_peak_error))?;
+    d.set_item("peak_torque_Nm", col(&|s| s.peak_torque))?;
+    d.set_item("t_diverged", col(&|s| s.t_diverged))?;
+    d.set_item(
+        "steps",
+        PyArray1::from_vec(py, sums.iter().map(|s| s.steps as i64).collect()),
+    )?;
+    d.set_item(
+        "diverged",
+        PyArray1::from_vec(py, sums.iter().map(|s| s.diverged()).collect()),
+    )?;
+    d.set_item(
+        "cause",
+        sums.iter()
+            .map(|s| s.cause.clone())
+            .collect::<Vec<Option<String>>>(),
+    )?;
+    Ok(d.into_any().unbind())
 }
 
 /// The Rust preset `Scenario::paper()` run directly (used to check that the Python preset is
@@ -533,6 +629,8 @@ impl PyController {
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_paper_preset, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
+    m.add_function(wrap_pyfunction!(summarize_many, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_model, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_dynamics_regressor, m)?)?;
     m.add_function(wrap_pyfunction!(camera_model, m)?)?;

@@ -117,9 +117,13 @@ pub fn check_vector(field: &str, v: &Vector3<f64>) -> Result<()> {
     Ok(())
 }
 
-/// Largest number of recorded steps a run may have (duration / dt). 2e6 rows of the recorded
-/// arrays take about 0.7 GB; longer studies should raise dt or split the run.
+/// Largest number of recorded rows a run may keep (duration / (dt record_every)). 2e6 rows of
+/// the recorded arrays take about 0.7 GB; record every k-th step, or use a summary, beyond that.
 pub const MAX_STEPS: usize = 2_000_000;
+
+/// Largest number of integration steps of one run (duration / dt), recorded or not: 1e9 steps
+/// are about an hour of computation for one run, far beyond any study this is meant for.
+pub const MAX_TOTAL_STEPS: usize = 1_000_000_000;
 
 /// A closed-loop simulation: plant, controller, initial state, fixed step and length.
 #[derive(Debug, Clone, PartialEq)]
@@ -243,10 +247,10 @@ impl Simulation {
             ));
         }
         let steps = (duration / dt).round();
-        if steps > MAX_STEPS as f64 {
+        if steps > MAX_TOTAL_STEPS as f64 {
             return Err(Error::config(
                 "duration",
-                format!("at most {MAX_STEPS} recorded steps (duration / dt), since every step is a row of about 350 bytes in memory"),
+                format!("at most {MAX_TOTAL_STEPS} integration steps (duration / dt)"),
                 format!("duration / dt = {steps:.0} steps"),
             ));
         }
@@ -323,42 +327,176 @@ impl Simulation {
         Ok(s1)
     }
 
-    /// Runs the whole simulation, recording at every t_k = k dt from the state at t_k.
-    pub fn run(&self) -> Outcome {
+    /// Checks that recording every `every`-th step stays within [`MAX_STEPS`] rows.
+    pub fn check_recording(&self, every: usize) -> Result<()> {
+        if every == 0 {
+            return Err(Error::config("record_every", "an integer >= 1", every));
+        }
+        let rows = self.n_steps / every;
+        if rows > MAX_STEPS {
+            return Err(Error::config(
+                "duration",
+                format!(
+                    "at most {MAX_STEPS} recorded steps (duration / (dt record_every)), since every recorded step is a row of about 350 bytes in memory"
+                ),
+                format!("duration / (dt record_every) = {rows} steps"),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Runs the closed loop from x0 to n_steps dt, handing the quantities at every t_k = k dt
+    /// (from the state at t_k) to `obs`. Returns the divergence, if any.
+    pub fn run_observed<O: Observer>(&self, obs: &mut O) -> Option<Error> {
         let n = self.n_steps;
-        let mut rec = Record::with_capacity(n + 1);
         let mut x = self.x0;
         for k in 0..=n {
             let t = k as f64 * self.dt;
             let st = match self.stage(t, &x) {
                 Ok(s) => s,
-                Err(c) => {
-                    return Outcome {
-                        record: rec,
-                        divergence: Some(c.at(t)),
-                    }
-                }
+                Err(c) => return Some(c.at(t)),
             };
-            let est = estimates_of(&x);
-            let v = self.lyapunov.value(
-                &self.plant.robot.inertia(&st.measurement.q),
-                &est,
-                &st.control,
-            );
-            rec.push(&x, &st, v);
+            obs.observe(self, k, &x, &st);
             if k == n {
                 break;
             }
             if let Err(c) = self.advance(t, &mut x, &st.derivative) {
-                return Outcome {
-                    record: rec,
-                    divergence: Some(c.at(t)),
-                };
+                return Some(c.at(t));
             }
         }
+        None
+    }
+
+    /// The Lyapunov function (26) at a state and its first stage.
+    #[inline]
+    pub fn lyapunov_at(&self, x: &State, st: &Stage) -> f64 {
+        self.lyapunov.value(
+            &self.plant.robot.inertia(&st.measurement.q),
+            &estimates_of(x),
+            &st.control,
+        )
+    }
+
+    /// Runs the whole simulation, recording at every t_k = k dt from the state at t_k.
+    pub fn run(&self) -> Outcome {
+        self.run_recorded(1)
+    }
+
+    /// Runs the whole simulation, recording every `every`-th step (t_0, t_every, ...).
+    pub fn run_recorded(&self, every: usize) -> Outcome {
+        let every = every.max(1);
+        let mut rec = Recorder {
+            every,
+            record: Record::with_capacity(self.n_steps / every + 1),
+        };
+        let divergence = self.run_observed(&mut rec);
         Outcome {
-            record: rec,
-            divergence: None,
+            record: rec.record,
+            divergence,
         }
+    }
+
+    /// Runs the whole simulation keeping only a [`Summary`]; `tail_from` is the time (s) from
+    /// which the tail peak error is taken.
+    pub fn run_summary(&self, tail_from: f64) -> Summary {
+        let mut s = Summary::new(tail_from);
+        let div = self.run_observed(&mut s);
+        s.finish(div)
+    }
+}
+
+/// Receives the quantities of every step of a run.
+pub trait Observer {
+    /// Step k, its state x (at t_k = k dt) and its first RK4 stage.
+    fn observe(&mut self, sim: &Simulation, k: usize, x: &State, st: &Stage);
+}
+
+struct Recorder {
+    every: usize,
+    record: Record,
+}
+
+impl Observer for Recorder {
+    #[inline]
+    fn observe(&mut self, sim: &Simulation, k: usize, x: &State, st: &Stage) {
+        if k % self.every == 0 {
+            let v = sim.lyapunov_at(x, st);
+            self.record.push(x, st, v);
+        }
+    }
+}
+
+/// Per-run figures without trajectories (image errors in px, torque in N m).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// |x - x_d| at the last step reached.
+    pub final_error: f64,
+    /// Largest |x - x_d| over the run.
+    pub peak_error: f64,
+    /// Root mean square of |x - x_d| over the steps reached.
+    pub rms_error: f64,
+    /// Largest |x - x_d| from `tail_from` on (NaN if the run stopped before).
+    pub tail_peak_error: f64,
+    /// Largest |u_i| over the run.
+    pub peak_torque: f64,
+    /// Number of steps recorded (n_steps + 1 for a complete run).
+    pub steps: usize,
+    /// Time of the divergence (NaN if none).
+    pub t_diverged: f64,
+    /// Why the run diverged (None if it did not).
+    pub cause: Option<String>,
+    tail_from: f64,
+    sum_sq: f64,
+}
+
+impl Summary {
+    fn new(tail_from: f64) -> Self {
+        Summary {
+            final_error: f64::NAN,
+            peak_error: 0.0,
+            rms_error: f64::NAN,
+            tail_peak_error: f64::NAN,
+            peak_torque: 0.0,
+            steps: 0,
+            t_diverged: f64::NAN,
+            cause: None,
+            tail_from,
+            sum_sq: 0.0,
+        }
+    }
+
+    fn finish(mut self, div: Option<Error>) -> Self {
+        if self.steps > 0 {
+            self.rms_error = (self.sum_sq / self.steps as f64).sqrt();
+        }
+        if let Some(Error::Divergence { t, cause }) = div {
+            self.t_diverged = t;
+            self.cause = Some(cause);
+        }
+        self
+    }
+
+    /// Whether the run diverged.
+    pub fn diverged(&self) -> bool {
+        self.cause.is_some()
+    }
+}
+
+impl Observer for Summary {
+    #[inline]
+    fn observe(&mut self, _sim: &Simulation, _k: usize, _x: &State, st: &Stage) {
+        let e = st.control.dx.norm();
+        self.final_error = e;
+        self.peak_error = self.peak_error.max(e);
+        self.sum_sq += e * e;
+        if st.measurement.t >= self.tail_from - 1e-12 {
+            self.tail_peak_error = if self.tail_peak_error.is_nan() {
+                e
+            } else {
+                self.tail_peak_error.max(e)
+            };
+        }
+        self.peak_torque = self.peak_torque.max(st.control.u.amax());
+        self.steps += 1;
     }
 }

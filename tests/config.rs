@@ -9,7 +9,11 @@ use nalgebra::{Matrix2, Matrix3, SMatrix, Vector3};
 
 /// The field of the config error that building the simulation of `sc` returns.
 fn config_field(sc: &Scenario) -> String {
-    match sc.simulation() {
+    // a full recording (every step), as avservo.simulate does
+    match sc
+        .simulation()
+        .and_then(|sim| sim.check_recording(1).map(|_| sim))
+    {
         Err(Error::Config {
             field,
             expected,
@@ -67,7 +71,13 @@ fn step_and_duration() {
     // exactly MAX_STEPS is accepted (building allocates nothing per step)
     let mut sc = Scenario::paper();
     sc.duration = MAX_STEPS as f64 * sc.dt;
-    assert_eq!(sc.simulation().unwrap().n_steps, MAX_STEPS);
+    let sim = sc.simulation().unwrap();
+    assert_eq!(sim.n_steps, MAX_STEPS);
+    sim.check_recording(1).unwrap();
+    // and a coarser recording lifts the cap
+    sc.duration = 10.0 * MAX_STEPS as f64 * sc.dt;
+    assert!(sc.simulation().unwrap().check_recording(1).is_err());
+    sc.simulation().unwrap().check_recording(10).unwrap();
 }
 
 #[test]

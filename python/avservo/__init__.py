@@ -19,11 +19,13 @@ from __future__ import annotations
 
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
+from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .simulate import AdaptiveController, ControlOutput, simulate
+from .sweep import Grid, Normal, Uniform, sweep
 
 __all__ = [
     "__version__",
@@ -36,6 +38,10 @@ __all__ = [
     "DivergenceError",
     "Estimate",
     "Gains",
+    "Grid",
+    "Normal",
+    "SUMMARY_FIELDS",
+    "Uniform",
     "Scenario",
     "SimResult",
     "THETA_D_NAMES",
@@ -44,6 +50,9 @@ __all__ = [
     "camera_regressors",
     "paper_scenario",
     "simulate",
+    "simulate_many",
+    "summarize_many",
+    "sweep",
 ]
 
 

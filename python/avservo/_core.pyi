@@ -42,8 +42,18 @@ class _OutputDict(TypedDict):
     dx: _F64
     dxd: _F64
 
-def simulate(cfg: dict[str, Any]) -> _RecordDict:
+def simulate(cfg: dict[str, Any], record_every: int = 1) -> _RecordDict:
     """Runs a scenario dict; raises ConfigError or DivergenceError (partial = a record dict)."""
+
+def simulate_many(
+    cfgs: list[dict[str, Any]], workers: int | None = None, record_every: int = 1
+) -> list[_RecordDict | Exception]:
+    """Runs scenario dicts in parallel; a diverged run's slot holds its DivergenceError."""
+
+def summarize_many(
+    cfgs: list[dict[str, Any]], workers: int | None = None, tail_from: float = 0.5
+) -> dict[str, Any]:
+    """Runs scenario dicts in parallel keeping only per-run figures (a dict of columns)."""
 
 def simulate_paper_preset() -> _RecordDict:
     """Runs the Rust preset ``Scenario::paper()``."""

@@ -19,6 +19,9 @@ class ConfigError(ValueError):
         self.field = field
         self.expected = expected
 
+    def __reduce__(self):  # picklable (e.g. across Dask workers)
+        return (type(self), (str(self), self.field, self.expected))
+
 
 class DivergenceError(RuntimeError):
     """The closed loop left the region where the controller is defined.
@@ -33,3 +36,6 @@ class DivergenceError(RuntimeError):
         self.t = float(t)
         self.cause = cause
         self.partial = partial
+
+    def __reduce__(self):  # picklable (e.g. across Dask workers)
+        return (type(self), (str(self), self.t, self.cause, self.partial))

@@ -1,0 +1,242 @@
+"""Many runs at once: ``simulate_many`` runs scenarios in parallel in Rust (rayon, the GIL
+released), on this machine or, given a ``dask.distributed.Client``, on a Dask cluster.
+
+Each run is exactly what :func:`avservo.simulate` gives for the same scenario (bit for bit):
+runs share nothing, so results never depend on the number of workers, on chunking, or on
+where they ran.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+
+from . import _convert as cv
+from . import _core
+from ._errors import DivergenceError
+from .result import SimResult
+from .scenario import Scenario
+from .simulate import _result
+
+__all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS"]
+
+#: Columns of a summary (``summary=True``), in order.
+SUMMARY_FIELDS = (
+    "final_error_px",
+    "peak_error_px",
+    "rms_error_px",
+    "tail_peak_error_px",
+    "peak_torque_Nm",
+    "steps",
+    "diverged",
+    "t_diverged",
+    "cause",
+)
+
+
+def _check_scenarios(scenarios: Sequence[Scenario]) -> list[Scenario]:
+    if isinstance(scenarios, Scenario):
+        raise cv._fail("scenarios", "a sequence of avservo.Scenario (use simulate() for one)", scenarios)
+    try:
+        scs = list(scenarios)
+    except TypeError:
+        raise cv._fail("scenarios", "a sequence of avservo.Scenario", scenarios) from None
+    for i, s in enumerate(scs):
+        if not isinstance(s, Scenario):
+            raise cv._fail(f"scenarios[{i}]", "an avservo.Scenario", s)
+    return scs
+
+
+def _configs(scs: list[Scenario]) -> list[dict[str, Any]]:
+    cfgs = []
+    for i, s in enumerate(scs):
+        try:
+            cfgs.append(s._to_core())
+        except Exception as e:  # name the scenario in the message
+            from ._errors import ConfigError
+
+            if isinstance(e, ConfigError):
+                field = f"scenarios[{i}].{e.field}" if e.field else f"scenarios[{i}]"
+                raise ConfigError(f"scenarios[{i}]: {e}", field, e.expected) from None
+            raise
+    return cfgs
+
+
+def _workers(workers: int | None) -> int | None:
+    if workers is None:
+        return None
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise cv._fail("workers", "an integer >= 1, or None for every core", workers)
+    return int(workers)
+
+
+def _record_every(k: int) -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+        raise cv._fail("record_every", "an integer >= 1", k)
+    return int(k)
+
+
+def _chunks(n: int, size: int) -> list[range]:
+    return [range(i, min(i + size, n)) for i in range(0, n, size)]
+
+
+def _progress_bar(total: int, progress: bool | None, expected_s: float):
+    """A tqdm bar, or None: shown when asked (progress=True) or, by default, when stderr is a
+    terminal and the batch is expected to take more than a few seconds."""
+    if progress is False:
+        return None
+    if progress is None and not (expected_s > 3.0 and sys.stderr.isatty()):
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        if progress:
+            print("avservo: install tqdm for a progress bar (pip install tqdm)", file=sys.stderr)
+        return None
+    return tqdm(total=total, unit="run", desc="avservo", file=sys.stderr)
+
+
+def _expected_seconds(scs: list[Scenario], workers: int | None) -> float:
+    # about 1.5 us per RK4 step and core on the reference machine; rough, for the progress bar
+    steps = sum(max(1.0, s.duration / s.dt) for s in scs)
+    return steps * 1.5e-6 / (workers or os.cpu_count() or 1)
+
+
+# --- chunk runners: module-level so that Dask can ship them to workers -----------------------
+
+
+def _run_chunk_records(cfgs: list[dict[str, Any]], workers: int | None, every: int) -> list[Any]:
+    return _core.simulate_many(cfgs, workers, every)
+
+
+def _run_chunk_summary(cfgs: list[dict[str, Any]], workers: int | None, tail_from: float) -> dict[str, Any]:
+    return _core.summarize_many(cfgs, workers, tail_from)
+
+
+def _dispatch(
+    cfgs: list[dict[str, Any]],
+    run: Callable[..., Any],
+    extra: tuple[Any, ...],
+    *,
+    workers: int | None,
+    client: Any,
+    chunk_size: int | None,
+    bar: Any,
+) -> list[Any]:
+    """Runs ``run(chunk, workers, *extra)`` over chunks of cfgs, locally or on Dask, in order."""
+    n = len(cfgs)
+    if client is not None:
+        size = chunk_size or max(1, min(256, -(-n // (4 * max(1, _dask_cores(client))))))
+        parts = _chunks(n, size)
+        futures = [client.submit(run, cfgs[r.start : r.stop], workers, *extra, pure=False) for r in parts]
+        out: list[Any] = [None] * len(parts)
+        from dask.distributed import as_completed
+
+        index = {f.key: i for i, f in enumerate(futures)}
+        for f in as_completed(futures):
+            out[index[f.key]] = f.result()
+            if bar is not None:
+                bar.update(len(parts[index[f.key]]))
+        return out
+    if bar is None:
+        return [run(cfgs, workers, *extra)]
+    size = chunk_size or max(4 * (workers or os.cpu_count() or 1), 16)
+    out = []
+    for r in _chunks(n, size):
+        out.append(run(cfgs[r.start : r.stop], workers, *extra))
+        bar.update(len(r))
+    return out
+
+
+def _dask_cores(client: Any) -> int:
+    try:
+        return int(sum(client.ncores().values())) or 1
+    except Exception:
+        return 1
+
+
+def simulate_many(
+    scenarios: Sequence[Scenario],
+    workers: int | None = None,
+    record_every: int = 1,
+    *,
+    summary: bool = False,
+    tail_from: float = 0.5,
+    client: Any = None,
+    chunk_size: int | None = None,
+    progress: bool | None = None,
+) -> list[SimResult | DivergenceError] | dict[str, Any]:
+    """Runs many scenarios in parallel and returns their results in input order.
+
+    - ``workers``: threads on this machine (default: every core). With ``client`` it is the
+      threads per Dask task (default: the worker's cores).
+    - ``record_every=k`` keeps every k-th step (t_0, t_k, t_2k, ...), so memory stays bounded
+      for large batches; ``record_every=1`` results equal :func:`avservo.simulate` bit for bit.
+    - ``summary=True`` keeps no trajectories and returns a dict of columns (numpy arrays, one
+      entry per run): ``final_error_px``, ``peak_error_px``, ``rms_error_px``,
+      ``tail_peak_error_px`` (the peak image error from ``tail_from`` seconds on),
+      ``peak_torque_Nm``, ``steps``, ``diverged``, ``t_diverged`` (NaN if not) and ``cause``.
+    - Otherwise a list whose items are :class:`SimResult` or, for a run that diverged, the
+      :class:`DivergenceError` (with its ``partial`` result): one divergence never aborts the
+      others. A bad scenario raises :class:`ConfigError` naming ``scenarios[i]`` before anything
+      runs.
+    - ``client``: a ``dask.distributed.Client``; the batch is split into chunks of
+      ``chunk_size`` scenarios, each run by the Rust batch on a worker. Results are identical to
+      a local run.
+    - Each :class:`SimResult`'s ``wall_time`` is the batch's wall time divided by the number of
+      runs.
+    - ``progress``: a tqdm progress bar (True/False; default: only on a terminal and for
+      batches expected to take more than a few seconds).
+    """
+    scs = _check_scenarios(scenarios)
+    w = _workers(workers)
+    every = _record_every(record_every)
+    tail = cv.scalar(tail_from, "tail_from")
+    if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+        raise cv._fail("chunk_size", "an integer >= 1, or None", chunk_size)
+    if client is not None and not hasattr(client, "submit"):
+        raise cv._fail("client", "a dask.distributed.Client (or None for this machine)", client)
+    cfgs = _configs(scs)
+    if not scs:
+        return {k: np.array([]) for k in SUMMARY_FIELDS} if summary else []
+    bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
+    t0 = time.perf_counter()
+    try:
+        if summary:
+            parts = _dispatch(
+                cfgs, _run_chunk_summary, (tail,), workers=w, client=client, chunk_size=chunk_size, bar=bar
+            )
+            out: dict[str, Any] = {}
+            for k in SUMMARY_FIELDS:
+                if k == "cause":
+                    out[k] = [c for p in parts for c in p[k]]
+                else:
+                    out[k] = np.concatenate([p[k] for p in parts])
+            return out
+        parts = _dispatch(
+            cfgs, _run_chunk_records, (every,), workers=w, client=client, chunk_size=chunk_size, bar=bar
+        )
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - t0
+    items = [item for p in parts for item in p]
+    results: list[SimResult | DivergenceError] = []
+    for sc, item in zip(scs, items, strict=True):
+        if isinstance(item, DivergenceError):
+            if isinstance(item.partial, dict):
+                item.partial = _result(item.partial, sc.copy(), wall / len(scs))
+            results.append(item)
+        else:
+            results.append(_result(item, sc.copy(), wall / len(scs)))
+    return results
+
+
+def summarize_many(scenarios: Sequence[Scenario], **kwargs: Any) -> dict[str, Any]:
+    """``simulate_many(scenarios, summary=True, **kwargs)``."""
+    return simulate_many(scenarios, summary=True, **kwargs)  # type: ignore[return-value]

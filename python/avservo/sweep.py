@@ -1,0 +1,256 @@
+"""Robustness sweeps: draw uncertain quantities (or walk a grid), run every scenario with the
+batch engine, and tabulate the drawn values beside each run's summary figures.
+
+    >>> import avservo
+    >>> table = avservo.sweep(avservo.paper_scenario(),
+    ...                       vary={"robot.link_lengths": avservo.Uniform(-0.2, 0.2),
+    ...                             "camera.distance": avservo.Uniform(-0.2, 0.2)},
+    ...                       samples=8, seed=1)                           # doctest: +SKIP
+    >>> table["converged"].mean()                                          # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import itertools
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from . import _convert as cv
+from .batch import simulate_many
+from .scenario import Scenario
+
+__all__ = ["Uniform", "Normal", "Grid", "sweep", "MODES"]
+
+#: How a draw d becomes a value: "relative" nominal * (1 + d), "offset" nominal + d, "value" d.
+MODES = ("relative", "offset", "value")
+
+
+def _check_mode(mode: str, what: str) -> str:
+    if mode not in MODES:
+        raise cv._fail(f"{what}.mode", f"one of {MODES}", mode)
+    return mode
+
+
+@dataclass(frozen=True)
+class Uniform:
+    """A uniform draw d in [low, high]; ``mode`` says how d sets the value (default: relative,
+    so ``Uniform(-0.2, 0.2)`` is a +-20 % error)."""
+
+    low: float
+    high: float
+    mode: str = "relative"
+
+    def __post_init__(self) -> None:
+        lo, hi = cv.scalar(self.low, "Uniform.low"), cv.scalar(self.high, "Uniform.high")
+        if lo > hi:
+            raise cv._fail("Uniform", "low <= high", (lo, hi))
+        _check_mode(self.mode, "Uniform")
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return rng.uniform(self.low, self.high, n)
+
+
+@dataclass(frozen=True)
+class Normal:
+    """A normal draw d ~ N(mean, std^2); ``mode`` as for :class:`Uniform`."""
+
+    std: float
+    mean: float = 0.0
+    mode: str = "relative"
+
+    def __post_init__(self) -> None:
+        cv.scalar(self.std, "Normal.std", nonneg=True)
+        cv.scalar(self.mean, "Normal.mean")
+        _check_mode(self.mode, "Normal")
+
+    def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
+        return rng.normal(self.mean, self.std, n)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Walk the given values (one run per value and per combination with the other grids);
+    ``mode`` as for :class:`Uniform`, default "value". A vector field gets the same value in
+    every element."""
+
+    values: Sequence[float]
+    mode: str = "value"
+
+    def __post_init__(self) -> None:
+        v = np.asarray(self.values, dtype=float)
+        if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
+            raise cv._fail("Grid.values", "a non-empty sequence of finite numbers", self.values)
+        object.__setattr__(self, "values", tuple(float(x) for x in v))
+        _check_mode(self.mode, "Grid")
+
+
+_PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(?:\[(\d+)\])?$")
+
+
+def _resolve(sc: Scenario, path: str) -> tuple[Any, str, int | None]:
+    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``."""
+    m = _PATH.match(path) if isinstance(path, str) else None
+    if not m:
+        raise cv._fail("vary", "keys like 'camera.distance' or 'robot.link_lengths[1]'", path)
+    names, index = m.group(1).split("."), m.group(2)
+    obj: Any = sc
+    for name in names[:-1]:
+        if not hasattr(obj, name):
+            raise cv._fail(f"vary[{path!r}]", "a field of the scenario", name)
+        obj = getattr(obj, name)
+    if not hasattr(obj, names[-1]) or callable(getattr(obj, names[-1])):
+        raise cv._fail(f"vary[{path!r}]", "a field of the scenario", names[-1])
+    return obj, names[-1], None if index is None else int(index)
+
+
+def _nominal(sc: Scenario, path: str) -> np.ndarray:
+    obj, attr, idx = _resolve(sc, path)
+    try:
+        v = np.asarray(getattr(obj, attr), dtype=float)
+    except (TypeError, ValueError):
+        raise cv._fail(f"vary[{path!r}]", "a numeric field (scalar or vector)", getattr(obj, attr)) from None
+    if idx is not None:
+        if v.ndim != 1 or idx >= v.size:
+            raise cv._fail(f"vary[{path!r}]", f"an index below {v.size if v.ndim == 1 else 0}", idx)
+        v = v[idx]
+    if v.ndim > 1:
+        raise cv._fail(f"vary[{path!r}]", "a scalar or vector field (not a matrix)", v.shape)
+    return v
+
+
+def _apply(sc: Scenario, path: str, value: np.ndarray) -> None:
+    obj, attr, idx = _resolve(sc, path)
+    if idx is None:
+        setattr(obj, attr, float(value) if np.ndim(value) == 0 else [float(x) for x in value])
+    else:
+        vec = [float(x) for x in np.asarray(getattr(obj, attr), dtype=float)]
+        vec[idx] = float(value)
+        setattr(obj, attr, vec)
+
+
+def _value(nominal: np.ndarray, d: np.ndarray, mode: str) -> np.ndarray:
+    if mode == "relative":
+        return nominal * (1.0 + d)
+    if mode == "offset":
+        return nominal + d
+    return np.broadcast_to(d, np.shape(nominal)).astype(float) if np.ndim(nominal) else d
+
+
+def _columns(path: str, nominal: np.ndarray) -> list[str]:
+    return [path] if np.ndim(nominal) == 0 else [f"{path}[{i}]" for i in range(np.size(nominal))]
+
+
+def sweep(
+    base: Scenario,
+    vary: Mapping[str, Uniform | Normal | Grid],
+    samples: int | None = 100,
+    seed: int = 0,
+    *,
+    workers: int | None = None,
+    client: Any = None,
+    chunk_size: int | None = None,
+    tail_from: float | None = None,
+    converged_px: float = 1.0,
+    progress: bool | None = None,
+    as_frame: bool | None = None,
+) -> Any:
+    """Runs ``base`` with the quantities in ``vary`` drawn or walked, and tabulates the runs.
+
+    ``vary`` maps a field path of the scenario (``"camera.distance"``, ``"robot.masses"``,
+    ``"robot.link_lengths[2]"``, ``"gains.kp"``, ``"q0"``, ...) to a :class:`Uniform`,
+    :class:`Normal` or :class:`Grid`. A vector field gets an independent draw per element. Runs:
+    every combination of the grids, each with ``samples`` random draws of the other quantities
+    (``samples`` is ignored when everything is a grid). Draws come from
+    ``numpy.random.default_rng(seed)`` in run order before anything runs, so the table is the
+    same for a given seed whatever ``workers`` or ``client``.
+
+    Returns one row per run: the values set (a column per element, e.g.
+    ``robot.link_lengths[0]``), ``grid:<path>`` for each grid coordinate, and the summary figures
+    of :func:`avservo.simulate_many` (``final_error_px``, ``peak_error_px``, ``rms_error_px``,
+    ``tail_peak_error_px``, ``peak_torque_Nm``, ``steps``, ``diverged``, ``t_diverged``,
+    ``cause``) plus ``converged``: not diverged and the image error below ``converged_px`` from
+    ``tail_from`` on (default: the last quarter of the run). A pandas DataFrame when pandas is
+    installed (``as_frame=None`` or True), else a dict of numpy arrays.
+    """
+    if not isinstance(base, Scenario):
+        raise cv._fail("base", "an avservo.Scenario", base)
+    if not isinstance(vary, Mapping) or not vary:
+        raise cv._fail("vary", "a non-empty dict {field path: Uniform | Normal | Grid}", vary)
+    for path, spec in vary.items():
+        if not isinstance(spec, (Uniform, Normal, Grid)):
+            raise cv._fail(f"vary[{path!r}]", "an avservo.Uniform, Normal or Grid", spec)
+    nominal = {p: _nominal(base, p) for p in vary}
+    grids = [p for p, s in vary.items() if isinstance(s, Grid)]
+    randoms = [p for p, s in vary.items() if not isinstance(s, Grid)]
+    if randoms:
+        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
+            raise cv._fail("samples", "an integer >= 1", samples)
+        n_draw = int(samples)
+    else:
+        n_draw = 1
+    tail = 0.75 * float(base.duration) if tail_from is None else cv.scalar(tail_from, "tail_from")
+    conv = cv.scalar(converged_px, "converged_px", positive=True)
+    rng = np.random.default_rng(seed)
+
+    grid_points = list(itertools.product(*(vary[p].values for p in grids))) if grids else [()]
+    scenarios: list[Scenario] = []
+    table: dict[str, list[float]] = {}
+    for p in vary:
+        for c in _columns(p, nominal[p]):
+            table[c] = []
+    for p in grids:
+        table[f"grid:{p}"] = []
+    for point in grid_points:
+        for _ in range(n_draw):
+            sc = base.copy()
+            for p, g in zip(grids, point, strict=True):
+                v = _value(nominal[p], np.asarray(g), vary[p].mode)
+                _apply(sc, p, v)
+                table[f"grid:{p}"].append(g)
+                for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
+                    table[c].append(float(x))
+            for p in randoms:
+                spec = vary[p]
+                d = spec.draw(rng, max(1, np.size(nominal[p])))
+                d = d[0] if np.ndim(nominal[p]) == 0 else d
+                v = _value(nominal[p], d, spec.mode)
+                _apply(sc, p, v)
+                for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
+                    table[c].append(float(x))
+            scenarios.append(sc)
+
+    summary = simulate_many(
+        scenarios,
+        workers,
+        summary=True,
+        tail_from=tail,
+        client=client,
+        chunk_size=chunk_size,
+        progress=progress,
+    )
+    out: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in table.items()}
+    out.update(summary)
+    tail_err = np.asarray(summary["tail_peak_error_px"])
+    with np.errstate(invalid="ignore"):
+        out["converged"] = ~np.asarray(summary["diverged"]) & (tail_err < conv)
+    out["cause"] = np.asarray(summary["cause"], dtype=object)
+    return _as_table(out, as_frame)
+
+
+def _as_table(cols: dict[str, Any], as_frame: bool | None) -> Any:
+    if as_frame is False:
+        return cols
+    try:
+        import pandas as pd
+    except ImportError:
+        if as_frame:
+            raise ImportError(
+                "avservo.sweep(as_frame=True) needs pandas: pip install pandas (or avservo[sweep])"
+            ) from None
+        return cols
+    return pd.DataFrame(cols)
+

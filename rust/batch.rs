@@ -1,0 +1,73 @@
+//! Many runs at once: a rayon pool runs independent simulations in parallel and returns their
+//! results in input order. Every run is exactly what [`Simulation::run_recorded`] or
+//! [`Simulation::run_summary`] gives on its own (the runs share nothing), so results do not
+//! depend on the number of workers.
+
+use rayon::prelude::*;
+
+use crate::error::{Error, Result};
+use crate::sim::{Outcome, Simulation, Summary};
+
+/// The number of workers to use: `workers`, or every available core when `None`.
+pub fn worker_count(workers: Option<usize>) -> Result<usize> {
+    match workers {
+        Some(0) => Err(Error::config(
+            "workers",
+            "an integer >= 1 (or None for every core)",
+            0,
+        )),
+        Some(w) => Ok(w),
+        None => Ok(std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)),
+    }
+}
+
+fn pool(workers: usize) -> Result<rayon::ThreadPool> {
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(workers)
+        .build()
+        .map_err(|e| Error::config("workers", "a number of threads the system can start", e))
+}
+
+/// Runs every simulation, recording every `every`-th step; results in input order. A run that
+/// diverges has its error in its own [`Outcome`] and does not affect the others.
+pub fn run_many(sims: &[Simulation], workers: usize, every: usize) -> Result<Vec<Outcome>> {
+    for (i, s) in sims.iter().enumerate() {
+        s.check_recording(every).map_err(|e| prefix(e, i))?;
+    }
+    let p = pool(workers)?;
+    Ok(p.install(|| {
+        sims.par_iter()
+            .with_max_len(1)
+            .map(|s| s.run_recorded(every))
+            .collect()
+    }))
+}
+
+/// Runs every simulation keeping only its [`Summary`]; results in input order.
+pub fn summarize_many(sims: &[Simulation], workers: usize, tail_from: f64) -> Result<Vec<Summary>> {
+    let p = pool(workers)?;
+    Ok(p.install(|| {
+        sims.par_iter()
+            .with_max_len(1)
+            .map(|s| s.run_summary(tail_from))
+            .collect()
+    }))
+}
+
+/// Prefixes a configuration error's field with the index of the scenario it belongs to.
+pub fn prefix(e: Error, i: usize) -> Error {
+    match e {
+        Error::Config {
+            field,
+            expected,
+            got,
+        } => Error::Config {
+            field: format!("scenarios[{i}].{field}"),
+            expected,
+            got,
+        },
+        other => other,
+    }
+}
