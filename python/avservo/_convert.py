@@ -72,7 +72,7 @@ def gain(value: Any, n: int, field: str) -> list[list[float]]:
         raise _fail(field, expected, f"shape {a.shape}")
     if not np.all(np.isfinite(m)):
         raise _fail(field, expected, value)
-    if not np.allclose(m, m.T, rtol=0, atol=1e-12 * max(np.abs(m).max(), 1e-300)):
+    if np.abs(m - m.T).max() > 1e-12 * max(np.abs(m).max(), 1e-300):
         raise _fail(field, expected, "a matrix that is not symmetric")
     try:
         np.linalg.cholesky(m)

@@ -67,6 +67,15 @@ def _configs(scs: list[Scenario]) -> list[dict[str, Any]]:
     return cfgs
 
 
+def _empty_summary() -> dict[str, Any]:
+    """The columns of a summary of no runs, with the dtypes of a non-empty one."""
+    out: dict[str, Any] = {k: np.array([], dtype=float) for k in SUMMARY_FIELDS}
+    out["steps"] = np.array([], dtype=np.int64)
+    out["diverged"] = np.array([], dtype=bool)
+    out["cause"] = []
+    return out
+
+
 def _workers(workers: int | None) -> int | None:
     if workers is None:
         return None
@@ -133,7 +142,10 @@ def _dispatch(
     if client is not None:
         size = chunk_size or max(1, min(256, -(-n // (4 * max(1, _dask_cores(client))))))
         parts = _chunks(n, size)
-        futures = [client.submit(run, cfgs[r.start : r.stop], workers, *extra, pure=False) for r in parts]
+        # Dask already runs one task per worker thread: one Rust thread per task by default, so
+        # that a worker with n threads does not start n x cores threads.
+        per_task = 1 if workers is None else workers
+        futures = [client.submit(run, cfgs[r.start : r.stop], per_task, *extra, pure=False) for r in parts]
         out: list[Any] = [None] * len(parts)
         from dask.distributed import as_completed
 
@@ -174,7 +186,7 @@ def simulate_many(
     """Runs many scenarios in parallel and returns their results in input order.
 
     - ``workers``: threads on this machine (default: every core). With ``client`` it is the
-      threads per Dask task (default: the worker's cores).
+      threads per Dask task (default: 1, since Dask runs one task per worker thread).
     - ``record_every=k`` keeps every k-th step (t_0, t_k, t_2k, ...), so memory stays bounded
       for large batches; ``record_every=1`` results equal :func:`avservo.simulate` bit for bit.
     - ``summary=True`` keeps no trajectories and returns a dict of columns (numpy arrays, one
@@ -197,13 +209,15 @@ def simulate_many(
     w = _workers(workers)
     every = _record_every(record_every)
     tail = cv.scalar(tail_from, "tail_from")
-    if chunk_size is not None and (not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1):
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1
+    ):
         raise cv._fail("chunk_size", "an integer >= 1, or None", chunk_size)
     if client is not None and not hasattr(client, "submit"):
         raise cv._fail("client", "a dask.distributed.Client (or None for this machine)", client)
     cfgs = _configs(scs)
     if not scs:
-        return {k: np.array([]) for k in SUMMARY_FIELDS} if summary else []
+        return _empty_summary() if summary else []
     bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
     t0 = time.perf_counter()
     try:

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 
 from . import _convert as cv
+from ._errors import ConfigError
 from .batch import simulate_many
 from .scenario import Scenario
 
@@ -88,6 +89,7 @@ class Grid:
         _check_mode(self.mode, "Grid")
 
 
+_RUN_FIELD = re.compile(r"^scenarios\[(\d+)\]\.?(.*)$")
 _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(?:\[(\d+)\])?$")
 
 
@@ -148,7 +150,7 @@ def sweep(
     base: Scenario,
     vary: Mapping[str, Uniform | Normal | Grid],
     samples: int | None = 100,
-    seed: int = 0,
+    seed: int | None = 0,
     *,
     workers: int | None = None,
     client: Any = None,
@@ -184,6 +186,12 @@ def sweep(
         if not isinstance(spec, (Uniform, Normal, Grid)):
             raise cv._fail(f"vary[{path!r}]", "an avservo.Uniform, Normal or Grid", spec)
     nominal = {p: _nominal(base, p) for p in vary}
+    seen: dict[str, str] = {}
+    for p in vary:  # "robot.link_lengths" and "robot.link_lengths[2]" would set one field twice
+        for c in _columns(p, nominal[p]):
+            if c in seen:
+                raise cv._fail(f"vary[{p!r}]", f"a field not also set by vary[{seen[c]!r}]", c)
+            seen[c] = p
     grids = [p for p, s in vary.items() if isinstance(s, Grid)]
     randoms = [p for p, s in vary.items() if not isinstance(s, Grid)]
     if randoms:
@@ -194,6 +202,8 @@ def sweep(
         n_draw = 1
     tail = 0.75 * float(base.duration) if tail_from is None else cv.scalar(tail_from, "tail_from")
     conv = cv.scalar(converged_px, "converged_px", positive=True)
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+        raise cv._fail("seed", "an integer >= 0 (or None for fresh, unrepeatable draws)", seed)
     rng = np.random.default_rng(seed)
 
     grid_points = list(itertools.product(*(vary[p].values for p in grids))) if grids else [()]
@@ -223,15 +233,28 @@ def sweep(
                     table[c].append(float(x))
             scenarios.append(sc)
 
-    summary = simulate_many(
-        scenarios,
-        workers,
-        summary=True,
-        tail_from=tail,
-        client=client,
-        chunk_size=chunk_size,
-        progress=progress,
-    )
+    try:
+        summary = simulate_many(
+            scenarios,
+            workers,
+            summary=True,
+            tail_from=tail,
+            client=client,
+            chunk_size=chunk_size,
+            progress=progress,
+        )
+    except ConfigError as e:  # a draw out of a field's range: say which run of the sweep
+        m = _RUN_FIELD.match(e.field or "")
+        if not m:
+            raise
+        i, inner = int(m.group(1)), m.group(2) or None
+        msg = str(e).removeprefix(f"scenarios[{i}]: ")
+        raise ConfigError(
+            f"sweep run {i} (row {i} of the table): {msg} -- a drawn or grid value is outside the "
+            "field's range; narrow the distribution in vary",
+            inner,
+            e.expected,
+        ) from None
     out: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in table.items()}
     out.update(summary)
     tail_err = np.asarray(summary["tail_peak_error_px"])
@@ -253,4 +276,3 @@ def _as_table(cols: dict[str, Any], as_frame: bool | None) -> Any:
             ) from None
         return cols
     return pd.DataFrame(cols)
-
