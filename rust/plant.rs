@@ -5,6 +5,7 @@ use nalgebra::Vector3;
 use crate::camera::Camera;
 use crate::control::{Estimates, Measurement};
 use crate::error::{Cause, Result};
+use crate::robot::arm3::JointTrig;
 use crate::robot::Arm3;
 
 /// True robot plus true camera.
@@ -32,17 +33,31 @@ impl Plant {
     /// The exact measurement at (t, q, qd): image point (2) + (camera) and its true velocity (5).
     #[inline]
     pub fn observe(&self, t: f64, q: &Vector3<f64>, qd: &Vector3<f64>) -> Observation {
-        let r = self.robot.forward_kinematics(q);
-        let rdot = self.robot.jacobian(q) * qd;
+        self.observe_trig(t, &JointTrig::new(q), q, qd)
+    }
+
+    /// [`Self::observe`] from the joint trigonometry of q (computed once per state and shared
+    /// with [`Self::acceleration_trig`]).
+    #[inline(always)]
+    pub fn observe_trig(
+        &self,
+        t: f64,
+        trig: &JointTrig,
+        q: &Vector3<f64>,
+        qd: &Vector3<f64>,
+    ) -> Observation {
+        let r = self.robot.tip_position(trig);
+        let rdot = self.robot.tip_velocity(trig, qd);
+        let (z, x, xdot) = self.camera.observe(&r, &rdot);
         Observation {
             measurement: Measurement {
                 t,
                 q: *q,
                 qd: *qd,
-                x: self.camera.project(&r),
-                xdot: self.camera.image_velocity(&r, &rdot),
+                x,
+                xdot,
             },
-            z: self.camera.depth(&r),
+            z,
         }
     }
 
@@ -54,12 +69,21 @@ impl Plant {
         qd: &Vector3<f64>,
         u: &Vector3<f64>,
     ) -> std::result::Result<Vector3<f64>, Cause> {
-        let m = self.robot.inertia(q);
-        let rhs = u - self.robot.coriolis(q, qd) * qd - self.robot.gravity_torque(q);
-        match m.cholesky() {
-            Some(ch) => Ok(ch.solve(&rhs)),
-            None => Err(Cause::InertiaNotPositive),
-        }
+        self.acceleration_trig(&JointTrig::new(q), qd, u)
+    }
+
+    /// [`Self::acceleration`] from the joint trigonometry of q: the closed-form bias torque
+    /// `C(q, qd) qd + g(q)` and the block-diagonal solve of M(q) (see [`Arm3::forward_dynamics`]).
+    #[inline(always)]
+    pub fn acceleration_trig(
+        &self,
+        trig: &JointTrig,
+        qd: &Vector3<f64>,
+        u: &Vector3<f64>,
+    ) -> std::result::Result<Vector3<f64>, Cause> {
+        self.robot
+            .forward_dynamics(trig, qd, u)
+            .ok_or(Cause::InertiaNotPositive)
     }
 
     /// The true parameters (theta_d, theta_k, theta_z): what the estimates would converge to

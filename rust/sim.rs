@@ -7,7 +7,7 @@ use crate::camera::{N_THETA_K, N_THETA_Z};
 use crate::control::{AdaptiveTracker, ControlOutput, Estimates, Measurement};
 use crate::error::{Cause, Error, Result};
 use crate::plant::Plant;
-use crate::robot::arm3::N_THETA_D;
+use crate::robot::arm3::{JointTrig, N_THETA_D};
 
 /// Size of the closed-loop state `[q, qd, theta_d_hat, theta_k_hat, theta_z_hat]`.
 pub const N_STATE: usize = 6 + N_THETA_D + N_THETA_K + N_THETA_Z;
@@ -84,14 +84,26 @@ impl Lyapunov {
     /// V of (26) at one instant.
     #[inline]
     pub fn value(&self, m_q: &Matrix3<f64>, est: &Estimates, out: &ControlOutput) -> f64 {
+        self.value_parts(m_q, est, &out.s, &out.dx)
+    }
+
+    /// V of (26) from M(q), the estimates, the sliding vector s and the image error dx.
+    #[inline]
+    pub fn value_parts(
+        &self,
+        m_q: &Matrix3<f64>,
+        est: &Estimates,
+        s: &Vector3<f64>,
+        dx: &nalgebra::Vector2<f64>,
+    ) -> f64 {
         let dd = self.truth.theta_d - est.theta_d;
         let dk = self.truth.theta_k - est.theta_k;
         let dz = self.truth.theta_z - est.theta_z;
-        0.5 * (out.s.dot(&(m_q * out.s))
+        0.5 * (s.dot(&(m_q * s))
             + dd.dot(&(self.l_d_inv * dd))
             + dk.dot(&(self.l_k_inv * dk))
             + dz.dot(&(self.l_z_inv * dz))
-            + out.dx.dot(&(self.kp_alpha_kv * out.dx)))
+            + dx.dot(&(self.kp_alpha_kv * dx)))
     }
 }
 
@@ -103,6 +115,8 @@ pub struct Stage {
     pub z: f64,
     pub control: ControlOutput,
     pub derivative: State,
+    /// The joint trigonometry of the stage's q.
+    pub trig: JointTrig,
 }
 
 /// Checks that a vector is finite.
@@ -285,22 +299,35 @@ impl Simulation {
     pub fn stage(&self, t: f64, x: &State) -> std::result::Result<Stage, Cause> {
         let q = q_of(x);
         let qd = qd_of(x);
-        let obs = self.plant.observe(t, &q, &qd);
+        // the joint trigonometry of the state, shared by plant and controller (it holds only
+        // sines and cosines of q, no model parameter)
+        let trig = JointTrig::new(&q);
+        let obs = self.plant.observe_trig(t, &trig, &q, &qd);
         let est = estimates_of(x);
-        let c = self.tracker.evaluate(&obs.measurement, &est)?;
-        let qdd = self.plant.acceleration(&q, &qd, &c.u)?;
-        let r = Estimates {
-            theta_d: c.rates.theta_d,
-            theta_k: c.rates.theta_k,
-            theta_z: c.rates.theta_z,
-        };
-        let derivative = state_from(&qd, &qdd, &r);
+        let c = self.tracker.evaluate_trig(&obs.measurement, &trig, &est)?;
+        let qdd = self.plant.acceleration_trig(&trig, &qd, &c.u)?;
+        let derivative = state_from(&qd, &qdd, &c.rates);
         Ok(Stage {
             measurement: obs.measurement,
             z: obs.z,
             control: c,
             derivative,
+            trig,
         })
+    }
+
+    /// The closed-loop vector field only (the later RK4 stages need nothing else).
+    #[inline]
+    pub fn derivative(&self, t: f64, x: &State) -> std::result::Result<State, Cause> {
+        let q = q_of(x);
+        let qd = qd_of(x);
+        let trig = JointTrig::new(&q);
+        let obs = self.plant.observe_trig(t, &trig, &q, &qd);
+        let c = self
+            .tracker
+            .evaluate_trig(&obs.measurement, &trig, &estimates_of(x))?;
+        let qdd = self.plant.acceleration_trig(&trig, &qd, &c.u)?;
+        Ok(state_from(&qd, &qdd, &c.rates))
     }
 
     /// Completes one classical RK4 step from (t, x) given its first stage's derivative k1, then
@@ -308,9 +335,9 @@ impl Simulation {
     #[inline]
     pub fn advance(&self, t: f64, x: &mut State, k1: &State) -> std::result::Result<(), Cause> {
         let h = self.dt;
-        let k2 = self.stage(t + 0.5 * h, &(*x + k1 * (0.5 * h)))?.derivative;
-        let k3 = self.stage(t + 0.5 * h, &(*x + k2 * (0.5 * h)))?.derivative;
-        let k4 = self.stage(t + h, &(*x + k3 * h))?.derivative;
+        let k2 = self.derivative(t + 0.5 * h, &(*x + k1 * (0.5 * h)))?;
+        let k3 = self.derivative(t + 0.5 * h, &(*x + k2 * (0.5 * h)))?;
+        let k4 = self.derivative(t + h, &(*x + k3 * h))?;
         *x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
         let mut tz = x.fixed_rows::<N_THETA_Z>(I_TZ).into_owned();
         self.tracker.bounds.clip(&mut tz);
@@ -371,7 +398,7 @@ impl Simulation {
     #[inline]
     pub fn lyapunov_at(&self, x: &State, st: &Stage) -> f64 {
         self.lyapunov.value(
-            &self.plant.robot.inertia(&st.measurement.q),
+            &self.plant.robot.inertia_trig(&st.trig),
             &estimates_of(x),
             &st.control,
         )

@@ -56,7 +56,7 @@ impl Circle {
     }
 
     /// x_d, its derivative and its second derivative at t.
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, t: f64) -> Desired {
         let (s, c) = (self.omega * t + self.phase).sin_cos();
         let (r, w) = (self.radius, self.omega);
@@ -76,7 +76,7 @@ pub enum Trajectory {
 
 impl Trajectory {
     /// x_d, its derivative and its second derivative at t.
-    #[inline]
+    #[inline(always)]
     pub fn eval(&self, t: f64) -> Desired {
         match self {
             Trajectory::Circle(c) => c.eval(t),
