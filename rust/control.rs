@@ -7,11 +7,11 @@
 //! so it can drive any plant: our simulator, a physics engine or a real arm.
 //! [`TrackerState`] is a small stateful wrapper for a fixed-rate loop against an external plant.
 
-use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
 use crate::camera::{self, ThetaK, ThetaZ, DEPTH_REGRESSOR_RANGE, N_THETA_K, N_THETA_Z};
 use crate::error::{Cause, Error, Result};
-use crate::robot::arm3::{self, ThetaD, N_THETA_D};
+use crate::robot::arm3::{self, JointTrig, ThetaD, N_THETA_D};
 use crate::robot::Arm3Kinematics;
 use crate::trajectory::Trajectory;
 
@@ -36,6 +36,10 @@ pub struct Gains {
     /// be diagonal; a full SPD L_z is accepted, but then V is only guaranteed non-increasing
     /// while no bound is active.
     pub l_z: Matrix3<f64>,
+    /// Optional joint-space damping K_s (N m s/rad): the control law (20) gets `- K_s s`, which
+    /// adds `-s' K_s s <= 0` to the Lyapunov derivative (31), so the proof still holds. Zero
+    /// (the paper's law) or symmetric positive definite.
+    pub k_s: Matrix3<f64>,
 }
 
 /// Checks that a square matrix is symmetric positive definite.
@@ -80,6 +84,9 @@ impl Gains {
         check_spd(&format!("{prefix}.l_d"), &self.l_d)?;
         check_spd(&format!("{prefix}.l_k"), &self.l_k)?;
         check_spd(&format!("{prefix}.l_z"), &self.l_z)?;
+        if self.k_s.iter().any(|v| *v != 0.0) {
+            check_spd(&format!("{prefix}.k_s"), &self.k_s)?;
+        }
         Ok(())
     }
 }
@@ -140,7 +147,7 @@ impl DepthBounds {
 
     /// Projection operator (24) applied to a raw rate: component i is zeroed when theta_i sits
     /// on (or beyond) a bound and the rate pushes it further out.
-    #[inline]
+    #[inline(always)]
     pub fn project(&self, theta: &ThetaZ, rate: &ThetaZ) -> ThetaZ {
         let mut out = *rate;
         for i in 0..N_THETA_Z {
@@ -219,9 +226,35 @@ pub struct AdaptiveTracker {
     pub gravity: f64,
 }
 
+/// `m v` for a gain matrix, accumulated column by column (`m_0 v_0 + m_1 v_1 + ...`, the order
+/// of nalgebra's `gemv`) and inlined into the caller, so that the call does not force every
+/// live value of the controller to the stack.
+#[inline(always)]
+fn gain_times<const N: usize>(m: &SMatrix<f64, N, N>, v: &SVector<f64, N>) -> SVector<f64, N> {
+    let mut out = [0.0; N];
+    for (i, o) in out.iter_mut().enumerate() {
+        *o = m[(i, 0)] * v[0];
+    }
+    for j in 1..N {
+        for (i, o) in out.iter_mut().enumerate() {
+            *o += m[(i, j)] * v[j];
+        }
+    }
+    SVector::from(out)
+}
+
+/// The Gram matrix `J J^T` of a 2x3 matrix (symmetric; three dot products).
+#[inline(always)]
+fn gram(j: &Matrix2x3<f64>) -> Matrix2<f64> {
+    let (u, v) = (j.row(0), j.row(1));
+    let uv = u.dot(&v);
+    Matrix2::new(u.dot(&u), uv, uv, v.dot(&v))
+}
+
 #[inline]
 fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
-    m.iter().all(|v| v.is_finite())
+    // no early exit: a branch-free reduction over a handful of entries
+    m.iter().fold(true, |ok, v| ok & v.is_finite())
 }
 
 impl AdaptiveTracker {
@@ -255,68 +288,88 @@ impl AdaptiveTracker {
     ///
     /// Fails (without allocating) when an input is not finite, when z_hat <= 0, or when
     /// `Jhat Jhat^T` loses rank (see [`RANK_TOLERANCE`]).
+    #[inline]
     pub fn evaluate(
         &self,
         m: &Measurement,
         est: &Estimates,
     ) -> std::result::Result<ControlOutput, Cause> {
+        self.evaluate_trig(m, &JointTrig::new(&m.q), est)
+    }
+
+    /// [`Self::evaluate`] with the joint trigonometry of the measured angles supplied by the
+    /// caller: `trig` must be `JointTrig::new(&m.q)` (a simulator computes it once per stage and
+    /// shares it with the plant; it holds only sines and cosines of measured angles, no model
+    /// parameter).
+    pub fn evaluate_trig(
+        &self,
+        m: &Measurement,
+        trig: &JointTrig,
+        est: &Estimates,
+    ) -> std::result::Result<ControlOutput, Cause> {
+        debug_assert!(*trig == JointTrig::new(&m.q) || !all_finite(&m.q));
         if !(m.t.is_finite() && all_finite(&m.q) && all_finite(&m.qd)) {
             return Err(Cause::NonFiniteInput("the joint measurement (t, q, qd)"));
         }
         if !(all_finite(&m.x) && all_finite(&m.xdot)) {
             return Err(Cause::NonFiniteInput("the image measurement (x, xdot)"));
         }
-        if !(all_finite(&est.theta_d) && all_finite(&est.theta_k) && all_finite(&est.theta_z)) {
+        if !(all_finite(&est.theta_d) & all_finite(&est.theta_k) & all_finite(&est.theta_z)) {
             return Err(Cause::NonFiniteInput("an estimate"));
         }
         let g = &self.gains;
         let des = self.trajectory.eval(m.t);
         let dx = m.x - des.x;
         let dxd = m.xdot - des.xd;
-        // K_v dxdot + K_p dx, shared by (20), (22), (23).
-        let e = g.kv * dxd + g.kp * dx;
         // (9), (10)
         let xd_r = des.xd - dx * g.alpha;
         let xdd_r = des.xdd - dxd * g.alpha;
 
-        let kin = Arm3Kinematics::new(&m.q, &m.qd);
+        let kin = Arm3Kinematics::from_trig(trig, &m.qd);
+        // (6)
         let yz = camera::depth_regressor(&kin);
         let z_hat = (yz * est.theta_z)[0];
         if !(z_hat > 0.0 && z_hat.is_finite()) {
             return Err(Cause::DepthNotPositive(z_hat));
         }
-        let inv_z = 1.0 / z_hat;
+        // (1/z_hat) (K_v dxdot + K_p dx), shared by (20), (22), (23).
+        let e_z = (g.kv * dxd + g.kp * dx) * (1.0 / z_hat);
 
+        // (8) and the inverse of Jhat Jhat^T
         let jh = camera::jhat(&kin, &m.x, &est.theta_k);
-        let gram = jh * jh.transpose();
-        let a = invert_spd2(&gram)?;
+        let a = invert_spd2(&gram(&jh))?;
 
-        // (22): theta_k_hat_dot = (1/z_hat) L_k Y_k^T e
-        let yk = camera::kinematic_regressor(&kin, &m.qd, &m.x);
-        let theta_k_rate = g.l_k * (yk.transpose() * e) * inv_z;
-        // (23) with (24): theta_z_hat_dot = -(1/z_hat) Phi L_z Y_z^T xdot^T e
-        let raw_z = g.l_z * yz.transpose() * (-(m.xdot.dot(&e)) * inv_z);
+        // (22): theta_k_hat_dot = (1/z_hat) L_k Y_k^T (K_v dxdot + K_p dx)
+        let theta_k_rate = gain_times(
+            &g.l_k,
+            &camera::kinematic_regressor_tr_mul(&kin, &m.x, &e_z),
+        );
+        // (23) with (24): theta_z_hat_dot = -(1/z_hat) Phi L_z Y_z^T xdot^T (K_v dxdot + K_p dx)
+        let raw_z = gain_times(&g.l_z, &(yz.transpose() * -m.xdot.dot(&e_z)));
         let theta_z_rate = self.bounds.project(&est.theta_z, &raw_z);
 
         // (13) with psi = 0: qd_r = z_hat Jhat^+ xd_r = z_hat Jhat^T y, y = (Jhat Jhat^T)^-1 xd_r
         let y = a * xd_r;
-        let qd_r = jh.transpose() * y * z_hat;
+        let jt_y = jh.transpose() * y;
+        let qd_r = jt_y * z_hat;
         let s = m.qd - qd_r;
 
-        // (14): exact derivative along (qd, xdot, estimate rates, 1).
+        // (14): exact derivative along (qd, xdot, estimate rates, 1):
+        // qdd_r = z_hat_dot Jhat^T y + z_hat (Jhat_dot^T y + Jhat^T y_dot), with
+        // y_dot = (Jhat Jhat^T)^-1 (xdd_r - (Jhat_dot Jhat^T + Jhat Jhat_dot^T) y).
         let z_hat_dot =
-            (camera::depth_regressor_dot(&kin, &m.qd) * est.theta_z)[0] + (yz * theta_z_rate)[0];
+            (camera::depth_regressor_rate(&kin) * est.theta_z)[0] + (yz * theta_z_rate)[0];
         let jd = camera::jhat_dot(&kin, &m.x, &m.xdot, &est.theta_k, &theta_k_rate);
-        let gram_dot = jd * jh.transpose() + jh * jd.transpose();
-        let y_dot = a * (xdd_r - gram_dot * y);
-        let qdd_r =
-            jh.transpose() * y * z_hat_dot + (jd.transpose() * y + jh.transpose() * y_dot) * z_hat;
+        let jdt_y = jd.transpose() * y;
+        let y_dot = a * (xdd_r - (jd * jt_y + jh * jdt_y));
+        let qdd_r = jt_y * z_hat_dot + (jdt_y + jh.transpose() * y_dot) * z_hat;
 
-        // (20): u = -(1/z_hat) Jhat^T e + Y_d(q, qd, qd_r, qdd_r) theta_d_hat
-        let yd = arm3::dynamics_regressor(&m.q, &m.qd, &qd_r, &qdd_r, self.gravity);
-        let u = yd * est.theta_d - jh.transpose() * e * inv_z;
+        // (20): u = -(1/z_hat) Jhat^T (K_v dxdot + K_p dx) + Y_d(q, qd, qd_r, qdd_r) theta_d_hat
+        // (- K_s s, the optional joint damping; exactly u when K_s = 0)
+        let yd = arm3::dynamics_regressor_trig(trig, &m.qd, &qd_r, &qdd_r, self.gravity);
+        let u = arm3::dynamics_regressor_mul(&yd, &est.theta_d) - jh.transpose() * e_z - g.k_s * s;
         // (21): theta_d_hat_dot = -L_d Y_d^T s
-        let theta_d_rate = -(g.l_d * (yd.transpose() * s));
+        let theta_d_rate = gain_times(&g.l_d, &arm3::dynamics_regressor_tr_mul(&yd, &-s));
 
         Ok(ControlOutput {
             u,
@@ -337,26 +390,31 @@ impl AdaptiveTracker {
 }
 
 /// Inverse of the 2x2 Gram matrix `Jhat Jhat^T`, or the loss of rank.
-#[inline]
+///
+/// With eigenvalues `lmin <= lmax`, `det = lmin lmax`, `tr = lmin + lmax`, and
+/// `det / tr^2 = r / (1 + r)^2` increases with `r = lmin / lmax` on [0, 1]. So
+/// `r >= RANK_TOLERANCE` iff `det >= K tr^2` with `K = RANK_TOLERANCE / (1 + RANK_TOLERANCE)^2`:
+/// the test needs neither the square root of the eigenvalues nor a division (the
+/// condition number itself is computed only to report a failure).
+#[inline(always)]
 fn invert_spd2(m: &Matrix2<f64>) -> std::result::Result<Matrix2<f64>, Cause> {
+    const K: f64 = RANK_TOLERANCE / ((1.0 + RANK_TOLERANCE) * (1.0 + RANK_TOLERANCE));
     let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
     let tr = a + c;
     let det = a * c - b * b;
-    // eigenvalues of a symmetric 2x2: (tr +- sqrt(tr^2 - 4 det)) / 2
-    let disc = ((a - c) * (a - c) + 4.0 * b * b).sqrt();
-    let lmax = 0.5 * (tr + disc);
-    let lmin = det / lmax;
-    let rcond = if lmax > 0.0 { lmin / lmax } else { 0.0 };
-    // written so that a NaN condition number also counts as a loss of rank
+    // written so that a NaN (and a zero or an infinite trace) also counts as a loss of rank
     #[allow(clippy::neg_cmp_op_on_partial_ord)]
-    if !(rcond >= RANK_TOLERANCE) {
+    if !(det >= K * (tr * tr) && det > 0.0 && tr < f64::INFINITY) {
+        // eigenvalues of a symmetric 2x2: (tr +- sqrt((a - c)^2 + 4 b^2)) / 2
+        let lmax = 0.5 * (tr + ((a - c) * (a - c) + 4.0 * b * b).sqrt());
+        let rcond = if lmax > 0.0 { det / lmax / lmax } else { 0.0 };
         return Err(Cause::JacobianRankLost(if rcond.is_finite() {
             rcond
         } else {
             0.0
         }));
     }
-    Ok(Matrix2::new(c, -b, -b, a) / det)
+    Ok(Matrix2::new(c, -b, -b, a) * (1.0 / det))
 }
 
 /// The tracker with its own estimates, for a fixed-rate loop against an external plant.
@@ -419,4 +477,67 @@ pub fn check_estimates(bounds: &DepthBounds, est: &Estimates) -> Result<()> {
         }
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gain_times_is_the_nalgebra_product() {
+        let m = SMatrix::<f64, 10, 10>::from_fn(|i, j| ((i * 10 + j) as f64 * 0.37).sin());
+        let v = SVector::<f64, 10>::from_fn(|i, _| (i as f64 * 1.3).cos() * 1e3);
+        // the same column-by-column accumulation, so the same bits
+        assert_eq!(gain_times(&m, &v), m * v);
+        let m6 = SMatrix::<f64, 6, 6>::from_fn(|i, j| 1.0 / (1.0 + (i + 2 * j) as f64));
+        let v6 = SVector::<f64, 6>::from_fn(|i, _| i as f64 - 2.5);
+        assert_eq!(gain_times(&m6, &v6), m6 * v6);
+    }
+
+    /// The condition number `lmin / lmax` as the rank test was first written: the larger
+    /// eigenvalue by the closed form, the smaller one as `det / lmax`.
+    fn rcond(m: &Matrix2<f64>) -> f64 {
+        let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
+        let det = a * c - b * b;
+        let lmax = 0.5 * (a + c + ((a - c) * (a - c) + 4.0 * b * b).sqrt());
+        det / lmax / lmax
+    }
+
+    #[test]
+    fn rank_test_without_square_root_is_the_condition_number_test() {
+        let (mut accepted, mut rejected) = (0, 0);
+        for k in 0..4000 {
+            // symmetric positive semi-definite matrices with condition numbers from 1 to ~1e-16
+            let (s, c) = (k as f64 * 0.7).sin_cos();
+            let scale = 10f64.powf((k % 40) as f64 / 10.0 - 2.0);
+            let small = scale * 10f64.powf(-((k % 97) as f64) / 6.0);
+            let r = Matrix2::new(c, -s, s, c);
+            let m = r * Matrix2::new(scale, 0.0, 0.0, small) * r.transpose();
+            let m = (m + m.transpose()) * 0.5;
+            let expected = rcond(&m);
+            match invert_spd2(&m) {
+                Ok(inv) => {
+                    accepted += 1;
+                    assert!(expected >= RANK_TOLERANCE * (1.0 - 1e-9), "{expected}");
+                    let id = inv * m;
+                    assert!((id - Matrix2::identity()).amax() < 1e-15 / expected);
+                }
+                Err(Cause::JacobianRankLost(reported)) => {
+                    rejected += 1;
+                    assert!(expected <= RANK_TOLERANCE * (1.0 + 1e-9), "{expected}");
+                    assert!((reported - expected).abs() <= 1e-12 * expected.abs());
+                }
+                Err(other) => panic!("{other:?}"),
+            }
+        }
+        assert!(accepted > 1000 && rejected > 1000, "{accepted} {rejected}");
+        for bad in [
+            Matrix2::zeros(),
+            Matrix2::new(f64::NAN, 0.0, 0.0, 1.0),
+            Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0),
+            Matrix2::new(1.0, 1.0, 1.0, 1.0),
+        ] {
+            assert!(matches!(invert_spd2(&bad), Err(Cause::JacobianRankLost(_))));
+        }
+    }
 }

@@ -74,6 +74,7 @@ impl Scenario {
                 l_d: SMatrix::<f64, N_THETA_D, N_THETA_D>::identity() * 10.0,
                 l_k,
                 l_z: Matrix3::from_diagonal(&Vector3::new(1e-2, 1e-3, 1e-3)),
+                k_s: Matrix3::zeros(),
             },
             theta_z_bounds: DepthBounds {
                 min: ThetaZ::new(1.3, 0.25, 0.25),
