@@ -9,7 +9,11 @@ use std::hint::black_box;
 fn batch(c: &mut Criterion) {
     let runs = 8;
     let sims: Vec<_> = (0..runs)
-        .map(|_| Scenario::paper().simulation().expect("paper scenario is valid"))
+        .map(|_| {
+            Scenario::paper()
+                .simulation()
+                .expect("paper scenario is valid")
+        })
         .collect();
     let steps = (runs * sims[0].n_steps) as u64;
     let mut g = c.benchmark_group("batch of 8 paper runs (summary)");
@@ -17,7 +21,9 @@ fn batch(c: &mut Criterion) {
     g.throughput(Throughput::Elements(steps));
     for workers in [1usize, 2] {
         g.bench_function(format!("{workers} worker(s)"), |b| {
-            b.iter(|| black_box(summarize_many(black_box(&sims), workers, 0.5).expect("batch runs")))
+            b.iter(|| {
+                black_box(summarize_many(black_box(&sims), workers, 0.5).expect("batch runs"))
+            })
         });
     }
     g.finish();

@@ -13,13 +13,16 @@
 //!   Lyapunov function (26).
 //! - [`scenario`]: a full run description and the paper's preset.
 
+pub mod baselines;
 pub mod batch;
 pub mod camera;
 pub mod control;
 pub mod error;
 pub mod plant;
 pub mod robot;
+pub mod sampled;
 pub mod scenario;
+pub mod sensors;
 pub mod sim;
 pub mod trajectory;
 
