@@ -19,19 +19,29 @@ from __future__ import annotations
 
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
+from .baselines import IBVS, ComputedTorque
 from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
+from .compare import Comparison, compare
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
+from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .simulate import AdaptiveController, ControlOutput, simulate
 from .sweep import Grid, Normal, Uniform, sweep
 
 __all__ = [
     "__version__",
+    "Actuators",
     "AdaptiveController",
+    "CameraSensor",
+    "Encoders",
+    "Sampling",
     "Anthropomorphic3",
     "Camera",
+    "Comparison",
+    "ComputedTorque",
+    "IBVS",
     "Circle",
     "ConfigError",
     "ControlOutput",
@@ -48,6 +58,7 @@ __all__ = [
     "THETA_K_NAMES",
     "THETA_Z_NAMES",
     "camera_regressors",
+    "compare",
     "paper_scenario",
     "simulate",
     "simulate_many",

@@ -4,6 +4,8 @@ Commands:
 
 - ``paper``: run the paper's Section V scenario (``avservo.paper_scenario()``), write its
   arrays (``paper.npz``) and figures, print a summary.
+- ``compare NAME``: run a comparison preset (the paper's controller and the baselines on the
+  same plant), write the table (CSV, Markdown) and the overlay figures.
 
 Exit codes: 0 success; 1 the run diverged (partial arrays are still written) or a file could not
 be written; 2 a bad command line or configuration value.
@@ -217,10 +219,97 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     return _EXIT_OK
 
 
+# ----------------------------------------------------------------------- command: compare
+
+
+def _add_compare(sub: Any) -> None:
+    from avservo.presets import comparison_presets
+
+    presets = comparison_presets()
+    listing = "; ".join(f"{p.name}: {p.description}" for p in presets.values())
+    p = sub.add_parser(
+        "compare",
+        help="compare the paper's controller with the baselines on a preset",
+        description=(
+            "Run every controller of a comparison preset on the same plant, sensors and "
+            "actuators, write the table (OUT/comparison.csv, OUT/comparison.md), the figures "
+            "(compare_paths, compare_errors) and print the table. Presets: " + listing + "."
+        ),
+        epilog="exit codes: 0 success (diverged runs are reported in the table); 2 a bad option value.",
+    )
+    p.add_argument(
+        "name", choices=sorted(presets), metavar="NAME", help="the preset: " + ", ".join(sorted(presets))
+    )
+    p.add_argument(
+        "--out", required=True, type=Path, metavar="DIR", help="directory for the table and figures"
+    )
+    p.add_argument(
+        "--duration", type=_finite_float, metavar="S", help="simulated time in seconds (default: 20)"
+    )
+    p.add_argument(
+        "--controllers",
+        metavar="LIST",
+        help="comma-separated controller names (default: the preset's: paper, no_adaptation, "
+        "fixed_depth, ibvs, computed_torque; also ibvs_estimated_depth, ibvs_fixed_depth, "
+        "ibvs_pd_gravity)",
+    )
+    p.add_argument("--format", dest="fmt", choices=("png", "pdf", "svg"), default="png", help="figure format")
+    p.add_argument(
+        "--dpi", type=_positive_int, default=150, metavar="N", help="raster resolution (default 150)"
+    )
+    p.add_argument("--no-figures", action="store_true", help="write only the tables")
+    p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.set_defaults(handler=_cmd_compare)
+
+
+def _cmd_compare(args: argparse.Namespace) -> int:
+    import avservo
+    from avservo.presets import comparison_presets
+
+    if not args.no_figures and (msg := _check_matplotlib()):
+        _err(msg)
+        return _EXIT_USAGE
+    preset = comparison_presets()[args.name]
+    sc = preset.scenario()
+    controllers = preset.controllers
+    if args.controllers:
+        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    try:
+        if args.duration is not None:
+            sc.duration = args.duration
+        cmp = avservo.compare(sc, controllers)
+    except avservo.ConfigError as exc:
+        _err(str(exc))
+        return _EXIT_USAGE
+    try:
+        args.out.mkdir(parents=True, exist_ok=True)
+        cmp.to_csv(args.out / "comparison.csv")
+        md = cmp.to_markdown(args.out / "comparison.md")
+        written = [args.out / "comparison.csv", args.out / "comparison.md"]
+        if not args.no_figures:
+            from avservo import plot
+
+            for name, f in (("compare_paths", plot.compare_paths), ("compare_errors", plot.compare_errors)):
+                fig = f(cmp)
+                path = args.out / f"{name}.{args.fmt}"
+                fig.savefig(path, dpi=args.dpi)
+                plot._pyplot().close(fig)
+                written.append(path)
+    except OSError as exc:
+        _err(f"cannot write to {args.out}: {exc}")
+        return _EXIT_FAILED
+    if not args.quiet:
+        print(f"avservo comparison '{preset.name}': {preset.description}")
+        print(md)
+        for w in written:
+            print(f"  wrote {w}")
+    return _EXIT_OK
+
+
 # ----------------------------------------------------------------------------------- parser
 
 #: One function per subcommand; each adds its sub-parser and sets ``handler``.
-_COMMANDS: tuple[Callable[[Any], None], ...] = (_add_paper,)
+_COMMANDS: tuple[Callable[[Any], None], ...] = (_add_paper, _add_compare)
 
 
 def _version() -> str:

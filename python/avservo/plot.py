@@ -1067,3 +1067,57 @@ def sweep_heatmap(
     note = "" if is_rate or not n_div.any() else "\ndiv.: runs that diverged, left out of the cell"
     ax.set_title(f"{what}\nover the grid {x_name} x {y_name}\n({len(vals)} runs, {per_s}){note}")
     return fig
+
+
+# --- comparisons (avservo.compare) ---------------------------------------------------------------
+
+
+def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
+    """(name, SimResult or partial, diverged) for each run of a Comparison."""
+    out = []
+    for name, r in cmp.results.items():
+        diverged = not hasattr(r, "image_error")
+        res = getattr(r, "partial", None) if diverged else r
+        if res is not None and len(res):
+            out.append((name, res, diverged))
+    return out
+
+
+def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
+    """The image paths of every controller of an :func:`avservo.compare` over the desired path
+    (px, v pointing down as in a camera image)."""
+    fig, ax = _new_axes(ax, (7.5, 7.0))
+    runs = _compare_runs(cmp)
+    if runs:
+        xd = runs[0][1].x_d
+        ax.plot(xd[:, 0], xd[:, 1], color="0.6", lw=5, alpha=0.5, label="desired $x_d(t)$", zorder=1)
+        x0 = runs[0][1].x[0]
+        ax.plot(*x0, "o", mfc="none", mec="k", ms=9, label=f"start ({x0[0]:.1f}, {x0[1]:.1f})", zorder=5)
+    for name, res, diverged in runs:
+        lab = name + (" (diverged)" if diverged else "")
+        ax.plot(res.x[:, 0], res.x[:, 1], lw=1.2, label=lab, zorder=3)
+    ax.set_aspect("equal", adjustable="datalim")
+    if not ax.yaxis_inverted():
+        ax.invert_yaxis()
+    ax.set_xlabel("image coordinate u (px)")
+    ax.set_ylabel("image coordinate v (px, pointing down)")
+    ax.set_title("Image paths of the compared controllers")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8, frameon=False)
+    return fig
+
+
+def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
+    """|x - x_d| (px, log scale) against time for every controller of an :func:`avservo.compare`."""
+    fig, ax = _new_axes(ax, (9.0, 5.0))
+    for name, res, diverged in _compare_runs(cmp):
+        e = np.maximum(res.image_error, 1e-6)
+        ax.semilogy(res.t, e, lw=1.1, label=name + (" (diverged)" if diverged else ""))
+    band = getattr(cmp, "settle_px", 1.0)
+    ax.axhline(band, color="k", ls=":", lw=1, label=f"settling band {band:g} px")
+    ax.set_xlabel("time t (s)")
+    ax.set_ylabel("image error |x - x_d| (px, log scale; floored at 1e-6)")
+    ax.set_title("Image error of the compared controllers")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8, ncol=2)
+    return fig

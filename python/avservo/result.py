@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 from os import PathLike
 from typing import Any
 
@@ -12,7 +12,10 @@ from numpy.typing import NDArray
 from .camera import THETA_K_NAMES, THETA_Z_NAMES
 from .robot import THETA_D_NAMES
 
-__all__ = ["SimResult", "ARRAY_FIELDS"]
+__all__ = ["SimResult", "ARRAY_FIELDS", "SAMPLED_FIELDS"]
+
+#: Array fields of sampled-data runs (None in the continuous-time mode).
+SAMPLED_FIELDS = ("x_meas", "xdot_meas", "q_meas", "qd_meas", "u_cmd", "saturation")
 
 #: The array fields of SimResult, in order (time along axis 0).
 ARRAY_FIELDS = (
@@ -45,6 +48,18 @@ class SimResult:
     z: NDArray[np.float64]
     z_hat: NDArray[np.float64]
     lyapunov: NDArray[np.float64]
+    # --- sampled-data runs only (None in the continuous-time mode) ---
+    #: What the controller measured: image point (px), its velocity estimate (px/s), q, qd.
+    x_meas: NDArray[np.float64] | None = None
+    xdot_meas: NDArray[np.float64] | None = None
+    q_meas: NDArray[np.float64] | None = None
+    qd_meas: NDArray[np.float64] | None = None
+    #: Commanded torque before the actuator limits (``u`` is the applied one).
+    u_cmd: NDArray[np.float64] | None = None
+    #: Fraction of control periods in which each joint's command was clipped, shape (3,).
+    saturation: NDArray[np.float64] | None = None
+    #: Which controller produced the run ("paper" unless a baseline was run).
+    controller: str = "paper"
     #: The scenario that was run (a copy).
     scenario: Any = None
     #: Wall-clock time of the run (s), including conversion to numpy arrays.
@@ -69,8 +84,11 @@ class SimResult:
         return np.linalg.norm(self.x - self.x_d, axis=1)
 
     def arrays(self) -> dict[str, NDArray[np.float64]]:
-        """The array fields by name."""
-        return {name: getattr(self, name) for name in ARRAY_FIELDS}
+        """The array fields by name (with the sampled-data ones when present). For a controller
+        without estimates (a baseline), theta_* have zero columns and lyapunov is empty."""
+        out = {name: getattr(self, name) for name in ARRAY_FIELDS}
+        out.update({n: getattr(self, n) for n in SAMPLED_FIELDS if getattr(self, n) is not None})
+        return out
 
     def summary(self) -> dict[str, float]:
         """Final and peak image error (px), peak error from t = 0.5 s on, peak |u| (N m),
@@ -83,6 +101,11 @@ class SimResult:
             "peak_error_after_0.5s_px": float(late.max()) if len(late) else float("nan"),
             "peak_torque_Nm": float(np.abs(self.u).max()) if len(e) else float("nan"),
             "wall_time_s": float(self.wall_time),
+            **(
+                {f"saturation_joint{i + 1}": float(v) for i, v in enumerate(self.saturation)}
+                if self.saturation is not None
+                else {}
+            ),
         }
 
     def save_npz(self, path: str | PathLike[str]) -> None:
@@ -94,9 +117,7 @@ class SimResult:
         """Bitwise equality of every array field."""
         if not isinstance(other, SimResult):
             return NotImplemented
-        return all(
-            getattr(self, f.name).shape == getattr(other, f.name).shape
-            and np.array_equal(getattr(self, f.name), getattr(other, f.name))
-            for f in fields(self)
-            if f.name in ARRAY_FIELDS
+        a, b = self.arrays(), other.arrays()
+        return a.keys() == b.keys() and all(
+            a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True) for k in a
         )

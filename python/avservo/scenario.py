@@ -18,6 +18,7 @@ from numpy.typing import ArrayLike, NDArray
 from . import _convert as cv
 from .camera import Camera
 from .robot import Anthropomorphic3
+from .sampling import Sampling
 
 __all__ = ["Circle", "Estimate", "Gains", "Scenario", "paper_scenario"]
 
@@ -102,9 +103,20 @@ class Gains:
     l_d: Any = 10.0
     l_k: Any = field(default_factory=lambda: [10.0, 10.0, 10.0, 10.0, 1e-5, 1e-5])
     l_z: Any = field(default_factory=lambda: [1e-2, 1e-3, 1e-3])
+    #: Optional joint-space damping: the control law gets ``-K_s s`` (s of (15)), which adds
+    #: ``-s' K_s s`` to the Lyapunov derivative (31), so the proof still holds. 0 (the default,
+    #: the paper's law) or a scalar / diagonal / SPD 3x3 matrix (N m s/rad). It damps the arm
+    #: with the encoders' velocity, which a slow camera cannot do through K_v.
+    k_s: Any = 0.0
 
     def _to_core(self, prefix: str = "gains") -> dict[str, Any]:
+        k_s = self.k_s
+        if isinstance(k_s, (int, float)) and not isinstance(k_s, bool) and k_s == 0:
+            k_s_m = [[0.0] * 3 for _ in range(3)]
+        else:
+            k_s_m = cv.gain(k_s, 3, f"{prefix}.k_s")
         return {
+            "k_s": k_s_m,
             "kp": cv.gain(self.kp, 2, f"{prefix}.kp"),
             "kv": cv.gain(self.kv, 2, f"{prefix}.kv"),
             "alpha": cv.scalar(self.alpha, f"{prefix}.alpha", positive=True),
@@ -139,6 +151,9 @@ class Scenario:
     qd0: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     dt: float = 1e-3
     duration: float = 20.0
+    #: None: the continuous-time loop (RK4 at dt, the controller at every stage). An
+    #: avservo.Sampling: the sampled-data loop with its sensors and actuators (dt is then unused).
+    sampling: Sampling | None = None
 
     def copy(self) -> Scenario:
         """A deep copy (edit it without touching this one)."""

@@ -18,13 +18,59 @@ from .scenario import Scenario
 __all__ = ["simulate", "AdaptiveController", "ControlOutput"]
 
 
-def _result(arrays: dict[str, Any], sc: Scenario, wall: float) -> SimResult:
-    return SimResult(**arrays, scenario=sc, wall_time=wall, truth=sc.truth())
+def _result(arrays: dict[str, Any], sc: Scenario, wall: float, controller: str = "paper") -> SimResult:
+    if "xd_d" not in arrays:  # sampled-data records carry x_d; its velocity is the path's
+        arrays = {**arrays, "xd_d": sc.trajectory(arrays["t"])[1] if len(arrays["t"]) else np.zeros((0, 2))}
+    return SimResult(**arrays, scenario=sc, wall_time=wall, truth=sc.truth(), controller=controller)
 
 
-def simulate(scenario: Scenario) -> SimResult:
-    """Runs the closed loop of ``scenario`` (RK4 at ``scenario.dt``, the controller evaluated at
-    every stage) and returns the recorded arrays.
+#: The paper's controller and its variants, by name: which adaptation laws are on.
+ADAPTIVE_VARIANTS = {
+    "paper": {"dynamics": True, "kinematics": True, "depth": True},
+    "no_adaptation": {"dynamics": False, "kinematics": False, "depth": False},
+    "fixed_depth": {"dynamics": True, "kinematics": True, "depth": False},
+}
+
+
+def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
+    from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
+
+    if isinstance(controller, str) and controller in BASELINE_NAMES:
+        controller = baseline_by_name(controller)
+    cfg = sc._to_core()
+    samp = sc.sampling._to_core()  # type: ignore[union-attr]
+    if isinstance(controller, IBVS):
+        name, call = controller.name, (_core.simulate_ibvs, controller._to_core(sc))
+    elif isinstance(controller, ComputedTorque):
+        name, call = controller.name, (_core.simulate_computed_torque, controller._to_core())
+    elif isinstance(controller, str) and controller in ADAPTIVE_VARIANTS:
+        name, call = controller, (_core.simulate_sampled, ADAPTIVE_VARIANTS[controller])
+    else:
+        names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
+        expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
+        raise cv._fail("controller", expected, controller)
+    controller = name
+    t0 = time.perf_counter()
+    try:
+        arrays = call[0](cfg, samp, call[1])
+    except DivergenceError as e:
+        if isinstance(e.partial, dict):
+            e.partial = _result(e.partial, sc, time.perf_counter() - t0, controller)
+        raise
+    return _result(arrays, sc, time.perf_counter() - t0, controller)
+
+
+def simulate(scenario: Scenario, controller: Any = "paper") -> SimResult:
+    """Runs the closed loop of ``scenario`` and returns the recorded arrays.
+
+    Continuous-time mode (``scenario.sampling is None``): RK4 at ``scenario.dt``, the
+    controller evaluated at every stage, one row per step. Sampled-data mode: see
+    :mod:`avservo.sampling`; one row per control update. ``controller`` picks the paper's
+    controller ("paper") or, in the sampled-data mode, a variant: "no_adaptation" (fixed, wrong
+    estimates) or "fixed_depth" (kinematic and dynamic adaptation only, the depth held at its
+    initial estimate), or a baseline of :mod:`avservo.baselines` by name ("ibvs",
+    "ibvs_estimated_depth", "ibvs_fixed_depth", "ibvs_pd_gravity", "computed_torque") or as an
+    object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges; its ``partial`` attribute holds the
@@ -33,6 +79,18 @@ def simulate(scenario: Scenario) -> SimResult:
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     sc = scenario.copy()
+    if sc.sampling is not None:
+        from .sampling import Sampling
+
+        if not isinstance(sc.sampling, Sampling):
+            raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
+        return _run_sampled(sc, controller)
+    if not (isinstance(controller, str) and controller == "paper"):
+        raise cv._fail(
+            "controller",
+            "'paper' in the continuous-time mode (set scenario.sampling for the variants)",
+            controller,
+        )
     cfg = sc._to_core()
     t0 = time.perf_counter()
     try:

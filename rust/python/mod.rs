@@ -20,11 +20,13 @@ use crate::scenario::Scenario;
 use crate::sim::Record;
 use crate::trajectory::{Circle, Trajectory};
 
+mod sampled;
+
 fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
     py.import("avservo._errors")?.getattr(name)
 }
 
-fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> PyErr {
+pub(crate) fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> PyErr {
     let made = match &e {
         Error::Config {
             field, expected, ..
@@ -43,7 +45,7 @@ fn cfg_err(field: &str, expected: String, got: impl std::fmt::Display) -> Error 
     Error::config(field, expected, got)
 }
 
-fn vector<const N: usize>(field: &str, v: &[f64]) -> Result<SVector<f64, N>, Error> {
+pub(crate) fn vector<const N: usize>(field: &str, v: &[f64]) -> Result<SVector<f64, N>, Error> {
     if v.len() != N {
         return Err(cfg_err(
             field,
@@ -62,7 +64,10 @@ fn array<const N: usize>(field: &str, v: &[f64]) -> Result<[f64; N], Error> {
     })
 }
 
-fn matrix<const N: usize>(field: &str, rows: &[Vec<f64>]) -> Result<SMatrix<f64, N, N>, Error> {
+pub(crate) fn matrix<const N: usize>(
+    field: &str,
+    rows: &[Vec<f64>],
+) -> Result<SMatrix<f64, N, N>, Error> {
     if rows.len() != N || rows.iter().any(|r| r.len() != N) {
         return Err(cfg_err(
             field,
@@ -75,7 +80,7 @@ fn matrix<const N: usize>(field: &str, rows: &[Vec<f64>]) -> Result<SMatrix<f64,
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-struct RobotCfg {
+pub(crate) struct RobotCfg {
     link_lengths: Vec<f64>,
     link1_inertia: f64,
     masses: Vec<f64>,
@@ -87,7 +92,7 @@ struct RobotCfg {
 }
 
 impl RobotCfg {
-    fn build(&self) -> Result<Arm3, Error> {
+    pub(crate) fn build(&self) -> Result<Arm3, Error> {
         let r = Arm3 {
             link_lengths: array::<3>("robot.link_lengths", &self.link_lengths)?,
             link1_inertia: self.link1_inertia,
@@ -105,7 +110,7 @@ impl RobotCfg {
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-struct CameraCfg {
+pub(crate) struct CameraCfg {
     distance: f64,
     height: f64,
     alpha_x: f64,
@@ -113,7 +118,7 @@ struct CameraCfg {
 }
 
 impl CameraCfg {
-    fn build(&self) -> Result<Camera, Error> {
+    pub(crate) fn build(&self) -> Result<Camera, Error> {
         let c = Camera {
             distance: self.distance,
             height: self.height,
@@ -134,6 +139,7 @@ struct GainsCfg {
     l_d: Vec<Vec<f64>>,
     l_k: Vec<Vec<f64>>,
     l_z: Vec<Vec<f64>>,
+    k_s: Vec<Vec<f64>>,
 }
 
 #[derive(FromPyObject)]
@@ -161,7 +167,7 @@ struct ControllerCfg {
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-struct ScenarioCfg {
+pub(crate) struct ScenarioCfg {
     robot: RobotCfg,
     camera: CameraCfg,
     controller: ControllerCfg,
@@ -181,6 +187,7 @@ impl ControllerCfg {
             l_d: matrix::<10>("gains.l_d", &g.l_d)?,
             l_k: matrix::<6>("gains.l_k", &g.l_k)?,
             l_z: matrix::<3>("gains.l_z", &g.l_z)?,
+            k_s: matrix::<3>("gains.k_s", &g.k_s)?,
         })
     }
 
@@ -252,6 +259,51 @@ fn record_dict(py: Python<'_>, r: Record) -> PyResult<Py<PyAny>> {
     d.set_item("z", PyArray1::from_vec(py, r.z))?;
     d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
     d.set_item("lyapunov", PyArray1::from_vec(py, r.lyapunov))?;
+    Ok(d.into_any().unbind())
+}
+
+/// The arrays of a sampled run; estimates and the Lyapunov function have zero columns (or
+/// zero length) when the controller has none.
+pub(crate) fn record_dict_sampled(
+    py: Python<'_>,
+    r: crate::sampled::SampledRecord,
+) -> PyResult<Py<PyAny>> {
+    let d = PyDict::new(py);
+    let n = r.rows;
+    let has_est = r.theta_d.iter().all(|v| !v.is_nan());
+    let has_v = r.lyapunov.iter().all(|v| !v.is_nan());
+    sampled::saturation(py, &d, r.saturated, n)?;
+    d.set_item("t", PyArray1::from_vec(py, r.t))?;
+    d.set_item("q", rows2(py, r.q, n)?)?;
+    d.set_item("qd", rows2(py, r.qd, n)?)?;
+    d.set_item("x", rows2(py, r.x, n)?)?;
+    d.set_item("xdot", rows2(py, r.xdot, n)?)?;
+    d.set_item("x_meas", rows2(py, r.x_meas, n)?)?;
+    d.set_item("xdot_meas", rows2(py, r.xdot_meas, n)?)?;
+    d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
+    d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
+    d.set_item("x_d", rows2(py, r.x_d, n)?)?;
+    d.set_item("u", rows2(py, r.u, n)?)?;
+    d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
+    let est = |v: Vec<f64>| -> PyResult<Py<PyAny>> {
+        if has_est {
+            rows2(py, v, n)
+        } else {
+            Ok(Array2::<f64>::zeros((n, 0))
+                .into_pyarray(py)
+                .into_any()
+                .unbind())
+        }
+    };
+    d.set_item("theta_d", est(r.theta_d)?)?;
+    d.set_item("theta_k", est(r.theta_k)?)?;
+    d.set_item("theta_z", est(r.theta_z)?)?;
+    d.set_item("z", PyArray1::from_vec(py, r.z))?;
+    d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
+    d.set_item(
+        "lyapunov",
+        PyArray1::from_vec(py, if has_v { r.lyapunov } else { Vec::new() }),
+    )?;
     Ok(d.into_any().unbind())
 }
 
@@ -636,6 +688,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_camera_regressors, m)?)?;
     m.add_class::<PyController>()?;
+    sampled::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

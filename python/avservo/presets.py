@@ -1,0 +1,81 @@
+"""Named comparison presets: a scenario (with its sampled-data loop) and the controllers to
+compare on it. ``python -m avservo compare NAME --out DIR`` runs one."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from .compare import DEFAULT_CONTROLLERS
+from .sampling import Actuators, CameraSensor, Encoders, Sampling
+from .scenario import Scenario, paper_scenario
+
+__all__ = ["ComparisonPreset", "comparison_presets", "realistic_paper_scenario", "REALISTIC_GAINS_NOTE"]
+
+#: Why the realistic preset retunes the paper's gains.
+REALISTIC_GAINS_NOTE = (
+    "The paper's Kv = 0.03 on pixel velocities damps the arm on a 0.5 ms time scale. Behind a "
+    "60 Hz camera with one frame of latency the image velocity is an estimate 20-30 ms old, and "
+    "that feedback destabilises the arm (every joint saturates). The realistic preset therefore "
+    "moves the damping to the joints (K_s = 300 N m s/rad on s, measured by the encoders: it "
+    "adds -s'K_s s to the Lyapunov derivative), keeps a token Kv = 1e-4, lowers Kp to 0.02, "
+    "raises alpha to 3 1/s (the image loop's bandwidth, well below the frame rate) and L_d to "
+    "1 I; the camera's velocity estimate is low-passed at 20 Hz."
+)
+
+
+def ideal_paper_scenario() -> Scenario:
+    """The paper scenario in the sampled-data loop with ideal sensors and no torque limits, at
+    2 kHz (the paper's gains need at least 2 kHz with a zero-order hold; see the README)."""
+    sc = paper_scenario()
+    sc.sampling = Sampling(control_rate_hz=2000.0, substeps=2)
+    return sc
+
+
+def realistic_paper_scenario() -> Scenario:
+    """The paper scenario behind a realistic camera and actuators: 60 frames/s, one frame of
+    latency, 0.3 px Gaussian noise, 16-bit encoders, torque limits of 1500/1500/800 N m, a
+    1 kHz controller. The paper's printed gains cannot run behind such a camera (their
+    velocity feedback acts on a 0.5 ms time scale, far faster than a 17 ms frame), so the
+    preset retunes them; see REALISTIC_GAINS_NOTE."""
+    sc = paper_scenario()
+    sc.gains.kp = 0.02
+    sc.gains.kv = 1e-4
+    sc.gains.alpha = 3.0
+    sc.gains.k_s = 300.0
+    sc.gains.l_d = 1.0
+    sc.sampling = Sampling(
+        control_rate_hz=1000.0,
+        substeps=2,
+        camera=CameraSensor(rate_hz=60.0, latency_frames=1, noise_px=0.3, velocity_cutoff_hz=20.0),
+        encoders=Encoders(),
+        actuators=Actuators(max_torque=[1500.0, 1500.0, 800.0]),
+        seed=1,
+    )
+    return sc
+
+
+@dataclass(frozen=True)
+class ComparisonPreset:
+    name: str
+    description: str
+    scenario: Callable[[], Scenario]
+    controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
+
+
+def comparison_presets() -> dict[str, ComparisonPreset]:
+    """The comparison presets by name."""
+    presets = [
+        ComparisonPreset(
+            "paper_ideal",
+            "the paper scenario, ideal sensors, no torque limits, 2 kHz control",
+            ideal_paper_scenario,
+        ),
+        ComparisonPreset(
+            "paper_realistic",
+            "the paper scenario behind a 60 Hz camera (1 frame latency, 0.3 px noise), encoders "
+            "and torque limits, 1 kHz control",
+            realistic_paper_scenario,
+        ),
+    ]
+    return {p.name: p for p in presets}

@@ -1,0 +1,138 @@
+"""Sampled-data mode: a controller running at its own rate behind real sensors and actuators.
+
+Set ``scenario.sampling = avservo.Sampling(...)`` to run a scenario this way (``None``, the
+default, is the continuous-time loop the paper analyses). Then:
+
+- the controller runs every 1 / ``control_rate_hz`` seconds and its torque is held between
+  updates (zero-order hold); the paper's controller advances its estimates over each period
+  by one explicit Euler step of (21)-(23), with the measurement held, then clips theta_z_hat;
+- the plant is integrated with RK4 at ``substeps`` steps per control period;
+- ``camera``: ``None`` measures x and the true xdot exactly at each update; a
+  :class:`CameraSensor` exposes frames at its own rate (on the plant's integration grid),
+  delivers them ``latency`` seconds later with Gaussian pixel noise and quantisation, holds the
+  last frame, and estimates xdot by a first-order low-pass of the frame differences
+  (cut-off ``velocity_cutoff_hz``; ``inf`` for the raw difference). The camera is taken to have
+  been running before t = 0 with the robot at rest, so a frame is held from the start;
+- ``encoders``: ``None`` measures q, qd exactly; :class:`Encoders` quantise q to
+  ``resolution`` and estimate qd the same way at the control rate (starting from 0);
+- ``actuators``: torque saturation and rate limits; results report the fraction of control
+  periods in which each joint's command was clipped (``SimResult.saturation``);
+- all noise comes from a generator seeded with ``seed``: the same seed gives the same run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+from . import _convert as cv
+
+__all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
+
+
+@dataclass
+class CameraSensor:
+    """A camera at ``rate_hz`` frames per second, delivering each frame ``latency`` seconds
+    after exposure (``latency_frames`` frames, if given, overrides it), with Gaussian noise of
+    ``noise_px`` px per coordinate and quantisation to ``quantization_px`` (0: none)."""
+
+    rate_hz: float = 60.0
+    latency: float = 1.0 / 60.0
+    noise_px: float = 0.3
+    quantization_px: float = 0.0
+    velocity_cutoff_hz: float = 15.0
+    latency_frames: float | None = None
+
+    def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
+        rate = cv.scalar(self.rate_hz, f"{prefix}.rate_hz", positive=True)
+        if self.latency_frames is not None:
+            lat = cv.scalar(self.latency_frames, f"{prefix}.latency_frames", nonneg=True) / rate
+        else:
+            lat = cv.scalar(self.latency, f"{prefix}.latency", nonneg=True)
+        cut = self.velocity_cutoff_hz
+        if not (isinstance(cut, (int, float)) and cut == math.inf):
+            cut = cv.scalar(cut, f"{prefix}.velocity_cutoff_hz", positive=True)
+        return {
+            "rate_hz": rate,
+            "latency": lat,
+            "noise_px": cv.scalar(self.noise_px, f"{prefix}.noise_px", nonneg=True),
+            "quantization_px": cv.scalar(self.quantization_px, f"{prefix}.quantization_px", nonneg=True),
+            "velocity_cutoff_hz": float(cut),
+        }
+
+
+@dataclass
+class Encoders:
+    """Joint encoders: angles quantised to ``resolution`` rad (0: none); joint velocities from
+    filtered differences at the control rate."""
+
+    resolution: float = 2 * math.pi / 2**16
+    velocity_cutoff_hz: float = 200.0
+
+    def _to_core(self, prefix: str = "sampling.encoders") -> dict[str, Any]:
+        cut = self.velocity_cutoff_hz
+        if not (isinstance(cut, (int, float)) and cut == math.inf):
+            cut = cv.scalar(cut, f"{prefix}.velocity_cutoff_hz", positive=True)
+        return {
+            "resolution": cv.scalar(self.resolution, f"{prefix}.resolution", nonneg=True),
+            "velocity_cutoff_hz": float(cut),
+        }
+
+
+@dataclass
+class Actuators:
+    """Per-joint torque limits |u_i| <= max_torque_i (N m) and rate limits |du_i/dt| <=
+    max_rate_i (N m/s); a scalar applies to every joint, ``inf`` means no limit."""
+
+    max_torque: Any = math.inf
+    max_rate: Any = math.inf
+
+    def _to_core(self, prefix: str = "sampling.actuators") -> dict[str, Any]:
+        def vec(v: Any, name: str) -> list[float]:
+            vals = [v] * 3 if isinstance(v, (int, float)) else list(v)
+            if len(vals) != 3:
+                raise cv._fail(f"{prefix}.{name}", "a number or 3 numbers > 0 (inf for no limit)", v)
+            out = []
+            for x in vals:
+                if isinstance(x, (int, float)) and x == math.inf:
+                    out.append(math.inf)
+                else:
+                    out.append(cv.scalar(x, f"{prefix}.{name}", positive=True))
+            return out
+
+        return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
+
+
+@dataclass
+class Sampling:
+    """The sampled-data loop: control rate, plant substeps, sensors, actuators, noise seed."""
+
+    control_rate_hz: float = 2000.0
+    substeps: int = 2
+    camera: CameraSensor | None = None
+    encoders: Encoders | None = None
+    actuators: Actuators | None = None
+    seed: int = 0
+
+    def _to_core(self, prefix: str = "sampling") -> dict[str, Any]:
+        sub = self.substeps
+        if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 10_000:
+            raise cv._fail(f"{prefix}.substeps", "an integer in 1..10000", sub)
+        seed = self.seed
+        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
+            raise cv._fail(f"{prefix}.seed", "an integer in [0, 2**64)", seed)
+        for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
+            v = getattr(self, name)
+            if v is not None and not isinstance(v, cls):
+                raise cv._fail(f"{prefix}.{name}", f"None or an avservo.{cls.__name__}", v)
+        act = (self.actuators or Actuators())._to_core(f"{prefix}.actuators")
+        return {
+            "control_rate_hz": cv.scalar(self.control_rate_hz, f"{prefix}.control_rate_hz", positive=True),
+            "substeps": sub,
+            "camera": None if self.camera is None else self.camera._to_core(f"{prefix}.camera"),
+            "encoders": None if self.encoders is None else self.encoders._to_core(f"{prefix}.encoders"),
+            "max_torque": act["max_torque"],
+            "max_torque_rate": act["max_rate"],
+            "seed": seed,
+        }

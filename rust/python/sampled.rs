@@ -1,0 +1,292 @@
+//! Bindings of the sampled-data loop: sensors, actuators and the controller to run.
+
+use nalgebra::Vector3;
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use super::{matrix, record_dict_sampled, to_pyerr, vector, CameraCfg, RobotCfg, ScenarioCfg};
+use crate::baselines::{
+    ComputedTorque, ComputedTorqueConfig, Ibvs, IbvsConfig, IbvsDepth, InnerLoop,
+};
+use crate::error::Error;
+use crate::plant::Plant;
+use crate::sampled::{
+    Adaptation, AdaptiveSampled, Controller, SampledOutcome, SampledSim, Sampling,
+};
+use crate::sensors::{
+    Actuators, CameraModel, DifferenceFilter, EncoderModel, Encoders, RealCamera,
+};
+use crate::sim::Lyapunov;
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct CameraSensorCfg {
+    rate_hz: f64,
+    latency: f64,
+    noise_px: f64,
+    quantization_px: f64,
+    velocity_cutoff_hz: f64,
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct EncoderCfg {
+    resolution: f64,
+    velocity_cutoff_hz: f64,
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct SamplingCfg {
+    control_rate_hz: f64,
+    substeps: usize,
+    camera: Option<CameraSensorCfg>,
+    encoders: Option<EncoderCfg>,
+    max_torque: Vec<f64>,
+    max_torque_rate: Vec<f64>,
+    seed: u64,
+}
+
+impl SamplingCfg {
+    fn build(&self) -> Result<Sampling, Error> {
+        if !(self.control_rate_hz.is_finite() && self.control_rate_hz > 0.0) {
+            return Err(Error::config(
+                "sampling.control_rate_hz",
+                "a finite rate > 0 (Hz)",
+                self.control_rate_hz,
+            ));
+        }
+        let camera = match &self.camera {
+            None => CameraModel::Ideal,
+            Some(c) => CameraModel::Real(RealCamera {
+                rate_hz: c.rate_hz,
+                latency: c.latency,
+                noise_px: c.noise_px,
+                quantization_px: c.quantization_px,
+                velocity: DifferenceFilter {
+                    cutoff_hz: c.velocity_cutoff_hz,
+                },
+            }),
+        };
+        let encoders = match &self.encoders {
+            None => EncoderModel::Ideal,
+            Some(e) => EncoderModel::Real(Encoders {
+                resolution: e.resolution,
+                velocity: DifferenceFilter {
+                    cutoff_hz: e.velocity_cutoff_hz,
+                },
+            }),
+        };
+        let s = Sampling {
+            period: 1.0 / self.control_rate_hz,
+            substeps: self.substeps,
+            camera,
+            encoders,
+            actuators: Actuators {
+                max_torque: vector::<3>("actuators.max_torque", &self.max_torque)?,
+                max_rate: vector::<3>("actuators.max_rate", &self.max_torque_rate)?,
+            },
+            seed: self.seed,
+        };
+        s.validate()?;
+        Ok(s)
+    }
+}
+
+/// Which controller to run, as a dict: {"kind": "adaptive", "dynamics": bool, "kinematics":
+/// bool, "depth": bool}.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct AdaptiveCfg {
+    dynamics: bool,
+    kinematics: bool,
+    depth: bool,
+}
+
+fn finish(py: Python<'_>, o: SampledOutcome) -> PyResult<Py<PyAny>> {
+    match o.divergence {
+        None => record_dict_sampled(py, o.record),
+        Some(e) => {
+            let partial = record_dict_sampled(py, o.record)?;
+            Err(to_pyerr(py, e, Some(partial)))
+        }
+    }
+}
+
+/// Runs a scenario in the sampled-data loop with the paper's controller (the given adaptation
+/// laws switched on). Returns a dict of arrays at every control instant.
+#[pyfunction]
+pub(super) fn simulate_sampled(
+    py: Python<'_>,
+    cfg: ScenarioCfg,
+    sampling: SamplingCfg,
+    adaptive: AdaptiveCfg,
+) -> PyResult<Py<PyAny>> {
+    let e = |err| to_pyerr(py, err, None);
+    let sc = cfg.build().map_err(e)?;
+    let sampling = sampling.build().map_err(e)?;
+    let tracker = sc.tracker_state().map_err(e)?;
+    let plant = Plant {
+        robot: sc.robot.clone(),
+        camera: sc.camera.clone(),
+    };
+    crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
+    crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
+    let lyap = Lyapunov::new(&tracker.tracker, plant.truth());
+    let sim =
+        SampledSim::new(plant, sampling, sc.q0, sc.qd0, sc.duration, Some(lyap)).map_err(e)?;
+    let adaptation = Adaptation {
+        dynamics: adaptive.dynamics,
+        kinematics: adaptive.kinematics,
+        depth: adaptive.depth,
+    };
+    let mut ctl = AdaptiveSampled {
+        state: tracker,
+        adaptation,
+    };
+    let out = py.detach(|| run(&sim, &mut ctl));
+    finish(py, out)
+}
+
+/// The plant and the sampled loop of a scenario, for a baseline (no Lyapunov function).
+fn sampled_sim(
+    cfg: &ScenarioCfg,
+    sampling: &SamplingCfg,
+) -> Result<(crate::scenario::Scenario, SampledSim), Error> {
+    let sc = cfg.build()?;
+    let sampling = sampling.build()?;
+    crate::sim::check_vector("q0", &sc.q0)?;
+    crate::sim::check_vector("qd0", &sc.qd0)?;
+    let plant = Plant {
+        robot: sc.robot.clone(),
+        camera: sc.camera.clone(),
+    };
+    let sim = SampledSim::new(plant, sampling, sc.q0, sc.qd0, sc.duration, None)?;
+    Ok((sc, sim))
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct IbvsCfg {
+    /// "true", "nominal", "fixed_initial" or "fixed"
+    depth: String,
+    fixed_depth: f64,
+    lambda: f64,
+    /// "computed_torque" or "pd_gravity"
+    inner: String,
+    kd: Vec<Vec<f64>>,
+    /// None: no acceleration feed-forward.
+    feedforward_cutoff_hz: Option<f64>,
+    nominal_robot: RobotCfg,
+    nominal_camera: CameraCfg,
+}
+
+/// Runs a scenario's plant in its sampled loop with classical IBVS (see `avservo.IBVS`).
+#[pyfunction]
+pub(super) fn simulate_ibvs(
+    py: Python<'_>,
+    cfg: ScenarioCfg,
+    sampling: SamplingCfg,
+    ibvs: IbvsCfg,
+) -> PyResult<Py<PyAny>> {
+    let build = || -> Result<(SampledSim, Ibvs), Error> {
+        let (sc, sim) = sampled_sim(&cfg, &sampling)?;
+        let robot = ibvs.nominal_robot.build()?;
+        let camera = ibvs.nominal_camera.build()?;
+        let depth = match ibvs.depth.as_str() {
+            "true" => IbvsDepth::true_of(&sc.robot, &sc.camera),
+            "nominal" => IbvsDepth::Nominal,
+            "fixed_initial" => IbvsDepth::FixedInitial,
+            "fixed" => IbvsDepth::Fixed(ibvs.fixed_depth),
+            other => {
+                return Err(Error::config(
+                    "baseline.depth",
+                    "one of 'true', 'nominal', 'fixed_initial', 'fixed'",
+                    other,
+                ))
+            }
+        };
+        let kd = matrix::<3>("baseline.kd", &ibvs.kd)?;
+        let inner = match ibvs.inner.as_str() {
+            "computed_torque" => InnerLoop::ComputedTorque {
+                kd,
+                feedforward: ibvs
+                    .feedforward_cutoff_hz
+                    .map(|c| crate::sensors::DifferenceFilter { cutoff_hz: c }),
+            },
+            "pd_gravity" => InnerLoop::PdGravity { kd },
+            other => {
+                return Err(Error::config(
+                    "baseline.inner",
+                    "'computed_torque' or 'pd_gravity'",
+                    other,
+                ))
+            }
+        };
+        let mut c = IbvsConfig::new(robot, camera, depth, sc.trajectory);
+        c.lambda = ibvs.lambda;
+        c.inner = inner;
+        Ok((sim, Ibvs::new(c)?))
+    };
+    let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
+    let out = py.detach(|| run(&sim, &mut ctl));
+    finish(py, out)
+}
+
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct ComputedTorqueCfg {
+    kp: Vec<Vec<f64>>,
+    kv: Vec<Vec<f64>>,
+    k_null: f64,
+}
+
+/// Runs a scenario's plant in its sampled loop with image-space computed torque on the exact
+/// model (the plant's own robot and camera: the upper bound).
+#[pyfunction]
+pub(super) fn simulate_computed_torque(
+    py: Python<'_>,
+    cfg: ScenarioCfg,
+    sampling: SamplingCfg,
+    ct: ComputedTorqueCfg,
+) -> PyResult<Py<PyAny>> {
+    let build = || -> Result<(SampledSim, ComputedTorque), Error> {
+        let (sc, sim) = sampled_sim(&cfg, &sampling)?;
+        let mut c = ComputedTorqueConfig::new(sc.robot.clone(), sc.camera.clone(), sc.trajectory);
+        c.kp = matrix::<2>("baseline.kp", &ct.kp)?;
+        c.kv = matrix::<2>("baseline.kv", &ct.kv)?;
+        c.k_null = ct.k_null;
+        Ok((sim, ComputedTorque::new(c)?))
+    };
+    let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
+    let out = py.detach(|| run(&sim, &mut ctl));
+    finish(py, out)
+}
+
+fn run<C: Controller>(sim: &SampledSim, ctl: &mut C) -> SampledOutcome {
+    sim.run(ctl)
+}
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(simulate_sampled, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_ibvs, m)?)?;
+    m.add_function(wrap_pyfunction!(simulate_computed_torque, m)?)?;
+    Ok(())
+}
+
+/// Saturation fractions per joint.
+pub(super) fn saturation(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    counts: [usize; 3],
+    rows: usize,
+) -> PyResult<()> {
+    let f = Vector3::from_iterator(counts.iter().map(|&c| {
+        if rows > 0 {
+            c as f64 / rows as f64
+        } else {
+            0.0
+        }
+    }));
+    d.set_item("saturation", numpy::PyArray1::from_slice(py, f.as_slice()))
+}
