@@ -84,8 +84,19 @@ pub struct AdaptiveSampled {
 impl Controller for AdaptiveSampled {
     #[inline]
     fn update(&mut self, m: &Measurement, period: f64) -> std::result::Result<Command, Cause> {
-        let out = self.state.tracker.evaluate(m, &self.state.estimates)?;
         let a = self.adaptation;
+        if a == Adaptation::ALL {
+            // exactly the standalone controller (TrackerState::step, what AdaptiveController runs)
+            let out = self.state.step(m, period)?;
+            return Ok(Command {
+                u: out.u,
+                x_d: out.x_d,
+                z_hat: out.z_hat,
+                estimates: Some(self.state.estimates),
+                s: Some(out.s),
+            });
+        }
+        let out = self.state.tracker.evaluate(m, &self.state.estimates)?;
         let e = &mut self.state.estimates;
         if a.dynamics {
             e.theta_d += out.rates.theta_d * period;

@@ -277,7 +277,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     try:
         if args.duration is not None:
             sc.duration = args.duration
-        cmp = avservo.compare(sc, controllers)
+        cmp = avservo.compare(sc, controllers, settle_px=preset.settle_px)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE

@@ -61,6 +61,8 @@ class ComparisonPreset:
     description: str
     scenario: Callable[[], Scenario]
     controllers: tuple[str, ...] = DEFAULT_CONTROLLERS
+    #: The settling band of the table (px): pixel noise keeps errors near 1 px behind a real camera.
+    settle_px: float = 1.0
 
 
 def comparison_presets() -> dict[str, ComparisonPreset]:
@@ -76,6 +78,7 @@ def comparison_presets() -> dict[str, ComparisonPreset]:
             "the paper scenario behind a 60 Hz camera (1 frame latency, 0.3 px noise), encoders "
             "and torque limits, 1 kHz control",
             realistic_paper_scenario,
+            settle_px=3.0,
         ),
     ]
     return {p.name: p for p in presets}
