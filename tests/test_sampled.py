@@ -216,3 +216,43 @@ def test_cli_compare_writes_the_table_and_figures(tmp_path):
         text=True,
     )
     assert bad.returncode == 2
+
+
+def test_realistic_preset_is_what_it_says_and_runs():
+    from avservo.presets import comparison_presets
+
+    presets = comparison_presets()
+    assert {"paper_ideal", "paper_realistic"} <= set(presets)
+    sc = presets["paper_realistic"].scenario()
+    cam = sc.sampling.camera
+    assert cam.rate_hz == 60.0 and cam.latency_frames == 1 and cam.noise_px == 0.3
+    assert sc.sampling.actuators is not None and sc.sampling.encoders is not None
+    sc.duration = 2.0
+    r = avservo.simulate(sc)
+    assert np.all(np.abs(r.u) <= np.array([1500, 1500, 800]) + 1e-9)
+    assert not np.array_equal(r.x_meas, r.x)  # the controller saw noisy, delayed frames
+    # the frame is held: the measured image changes at most 60 times a second (+1 for the start)
+    changes = np.count_nonzero(np.any(np.diff(r.x_meas, axis=0) != 0, axis=1))
+    assert changes <= 60 * 2 + 1
+    # the paper's printed gains behind this camera do not track (every joint saturates)
+    printed = presets["paper_realistic"].scenario()
+    printed.gains = avservo.Gains()
+    printed.duration = 2.0
+    try:
+        bad = avservo.simulate(printed)
+        assert bad.saturation.min() > 0.5
+    except avservo.DivergenceError:
+        pass
+
+
+def test_joint_damping_gain_is_validated_and_used():
+    sc = avservo.paper_scenario()
+    sc.duration = 0.2
+    base = avservo.simulate(sc)
+    sc.gains.k_s = 50.0
+    damped = avservo.simulate(sc)
+    assert not np.array_equal(base.u, damped.u)
+    assert np.diff(damped.lyapunov).max() <= 1e-6  # -s'K_s s keeps V non-increasing
+    sc.gains.k_s = [[1.0, 2.0], [2.0, 1.0]]
+    with pytest.raises(avservo.ConfigError, match="gains.k_s"):
+        avservo.simulate(sc)

@@ -94,3 +94,16 @@ class Controller:
         self, t: float, q: list[float], qd: list[float], x: list[float], xdot: list[float], dt: float
     ) -> _OutputDict: ...
     def estimates(self) -> dict[str, _F64]: ...
+
+def simulate_sampled(
+    cfg: dict[str, Any], sampling: dict[str, Any], adaptive: dict[str, bool]
+) -> dict[str, Any]:
+    """The sampled-data loop with the paper's controller (the given adaptation laws on)."""
+
+def simulate_ibvs(cfg: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]) -> dict[str, Any]:
+    """The sampled-data loop with classical IBVS."""
+
+def simulate_computed_torque(
+    cfg: dict[str, Any], sampling: dict[str, Any], ct: dict[str, Any]
+) -> dict[str, Any]:
+    """The sampled-data loop with image-space computed torque on the exact model."""
