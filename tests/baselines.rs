@@ -3,14 +3,9 @@
 //! Jacobian rate vs a finite difference, pseudoinverses, damped inverse), configuration errors,
 //! runtime failures, and an allocation-free `update`.
 //!
-//! Only allocations made by the current thread while its flag is set are counted, and the
-//! measured regions are serialised by a mutex (the pattern of tests/alloc.rs).
+//! Allocations are counted by the allocator of tests/common/alloc.rs.
 
-use std::alloc::{GlobalAlloc, Layout, System};
-use std::cell::Cell;
 use std::hint::black_box;
-use std::sync::atomic::{AtomicUsize, Ordering};
-use std::sync::Mutex;
 
 use avservo::baselines::*;
 use avservo::camera::Camera;
@@ -23,56 +18,8 @@ use avservo::trajectory::{Circle, Trajectory};
 use avservo::{Cause, Error, Scenario};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
-// ---------------------------------------------------------------------------------------------
-// Counting allocator
-// ---------------------------------------------------------------------------------------------
-
-struct Counting;
-
-static ALLOCATIONS: AtomicUsize = AtomicUsize::new(0);
-static REGION: Mutex<()> = Mutex::new(());
-
-thread_local! {
-    static COUNTING: Cell<bool> = const { Cell::new(false) };
-}
-
-#[inline]
-fn note() {
-    if COUNTING.try_with(|c| c.get()).unwrap_or(false) {
-        ALLOCATIONS.fetch_add(1, Ordering::SeqCst);
-    }
-}
-
-unsafe impl GlobalAlloc for Counting {
-    unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc(layout) }
-    }
-    unsafe fn alloc_zeroed(&self, layout: Layout) -> *mut u8 {
-        note();
-        unsafe { System.alloc_zeroed(layout) }
-    }
-    unsafe fn realloc(&self, ptr: *mut u8, layout: Layout, new_size: usize) -> *mut u8 {
-        note();
-        unsafe { System.realloc(ptr, layout, new_size) }
-    }
-    unsafe fn dealloc(&self, ptr: *mut u8, layout: Layout) {
-        unsafe { System.dealloc(ptr, layout) }
-    }
-}
-
-#[global_allocator]
-static GLOBAL: Counting = Counting;
-
-/// Number of allocations `f` makes on this thread.
-fn allocations_in<R>(f: impl FnOnce() -> R) -> (usize, R) {
-    let _guard = REGION.lock().unwrap_or_else(|e| e.into_inner());
-    let before = ALLOCATIONS.load(Ordering::SeqCst);
-    COUNTING.with(|c| c.set(true));
-    let r = f();
-    COUNTING.with(|c| c.set(false));
-    (ALLOCATIONS.load(Ordering::SeqCst) - before, r)
-}
+mod common;
+use common::alloc::allocations_in;
 
 // ---------------------------------------------------------------------------------------------
 // Helpers
