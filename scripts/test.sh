@@ -20,5 +20,7 @@ echo "== Rust tests (release; benches run once each in test mode)"
 cargo test --release --all-targets
 
 echo "== Python tests"
+# MuJoCo renders offscreen through EGL where available (the render test skips otherwise)
+export MUJOCO_GL=${MUJOCO_GL:-egl}
 # run from outside the tree so the installed package (with its extension) is the one imported
 "$PY" -m pytest -q -p no:cacheprovider "$PWD/tests" --rootdir "$PWD"

@@ -12,7 +12,8 @@ configures, runs and plots.
     >>> float(res.image_error[-1]) < 1.0
     True
 
-Figures: ``avservo.plot`` (needs matplotlib). Command line: ``python -m avservo paper --out DIR``.
+Figures: ``avservo.plot`` (needs matplotlib); MuJoCo plant: ``avservo.mujoco_plant`` (needs
+mujoco). Command line: ``python -m avservo paper --out DIR``.
 """
 
 from __future__ import annotations
@@ -68,8 +69,8 @@ __all__ = [
 
 
 def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
-    if name == "plot":
+    if name in ("plot", "mujoco_plant", "animate"):
         import importlib
 
-        return importlib.import_module(".plot", __name__)
+        return importlib.import_module(f".{name}", __name__)
     raise AttributeError(f"module 'avservo' has no attribute {name!r}")

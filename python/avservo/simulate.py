@@ -60,7 +60,7 @@ def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
     return _result(arrays, sc, time.perf_counter() - t0, controller)
 
 
-def simulate(scenario: Scenario, controller: Any = "paper") -> SimResult:
+def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avservo") -> SimResult:
     """Runs the closed loop of ``scenario`` and returns the recorded arrays.
 
     Continuous-time mode (``scenario.sampling is None``): RK4 at ``scenario.dt``, the
@@ -72,6 +72,11 @@ def simulate(scenario: Scenario, controller: Any = "paper") -> SimResult:
     "ibvs_estimated_depth", "ibvs_fixed_depth", "ibvs_pd_gravity", "computed_torque") or as an
     object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 
+    ``plant="mujoco"`` drives an independent MuJoCo model of the same arm and camera instead of
+    avservo's own plant (:func:`avservo.mujoco_plant.simulate_mujoco`: the paper's controller,
+    the sampled-data loop with ideal sensors, 2 kHz unless ``scenario.sampling`` says
+    otherwise; needs ``pip install mujoco``).
+
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges; its ``partial`` attribute holds the
     steps recorded before. The GIL is released during the run.
@@ -79,6 +84,14 @@ def simulate(scenario: Scenario, controller: Any = "paper") -> SimResult:
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     sc = scenario.copy()
+    if plant == "mujoco":
+        if not (isinstance(controller, str) and controller == "paper"):
+            raise cv._fail("controller", "'paper' with plant='mujoco'", controller)
+        from .mujoco_plant import simulate_mujoco
+
+        return simulate_mujoco(sc)
+    if plant != "avservo":
+        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
     if sc.sampling is not None:
         from .sampling import Sampling
 
