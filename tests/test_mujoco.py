@@ -296,3 +296,40 @@ def test_simulate_with_plant_mujoco_is_the_mujoco_loop():
         avservo.simulate(sc, plant="bullet")
     with pytest.raises(avservo.ConfigError, match="controller"):
         avservo.simulate(sc, controller="ibvs", plant="mujoco")
+
+
+VIEW_SCRIPT = r"""
+import sys
+import matplotlib
+matplotlib.use("Agg")
+import numpy as np
+import avservo
+from avservo import mujoco_plant as mp
+
+sc = avservo.paper_scenario()
+sc.duration = 0.5
+res = mp.simulate_mujoco(sc)
+fig = mp.camera_view(res, 0.4)
+ax = fig.axes[0]
+img = ax.images[0].get_array()
+lines = {l.get_label(): l for l in ax.get_lines()}
+now = lines["feature point now"].get_xydata()[0]
+k = int(np.searchsorted(res.t, 0.4))
+assert img.shape == (800, 800, 3), img.shape
+assert np.allclose(now, res.x[k] + 400.0), (now, res.x[k])
+assert ax.get_title() and ax.get_xlabel() and ax.get_ylabel()
+fig.savefig(sys.argv[1])
+"""
+
+
+def test_camera_view_draws_the_paths_over_the_rendered_frame(tmp_path):
+    pytest.importorskip("matplotlib")
+    env = {**os.environ, "MUJOCO_GL": "egl", "PYOPENGL_PLATFORM": "egl"}
+    out = tmp_path / "view.png"
+    proc = subprocess.run(
+        [sys.executable, "-c", VIEW_SCRIPT, str(out)], env=env, capture_output=True, text=True
+    )
+    if proc.returncode != 0 and "gl" in proc.stderr.lower() and "AssertionError" not in proc.stderr:
+        pytest.skip(f"no offscreen OpenGL backend (MUJOCO_GL=egl): {proc.stderr.strip().splitlines()[-1:]}")
+    assert proc.returncode == 0, proc.stderr
+    assert out.stat().st_size > 10_000

@@ -401,3 +401,41 @@ def render_frame(
         return renderer.render().copy()
     finally:
         renderer.close()
+
+
+def camera_view(res: Any, t: float, image_size: tuple[int, int] = _IMAGE_SIZE, ax: Any = None) -> Any:
+    """What the camera sees at time ``t`` of a run: MuJoCo's offscreen frame through the
+    scenario's camera at the recorded state, with the desired path, the actual path so far and
+    the current desired and actual points drawn over it (pixels). Returns the matplotlib Figure.
+
+    Needs mujoco with an OpenGL backend (``MUJOCO_GL=egl`` or ``osmesa``) and matplotlib."""
+    from . import plot as _plot
+
+    mujoco = _mujoco()
+    sc = res.scenario
+    model, data = load_model(sc, image_size=image_size)
+    k = int(np.clip(np.searchsorted(res.t, t), 0, len(res.t) - 1))
+    data.qpos[:] = res.q[k]
+    data.qvel[:] = res.qd[k]
+    mujoco.mj_forward(model, data)
+    img = render_frame(model, data, image_size)
+    width, height = (int(v) for v in image_size)
+    off = np.array([width / 2, height / 2])
+    if ax is None:
+        fig, ax = _plot._new_axes(None, (7.0, 7.0 * height / width))
+    else:
+        fig = ax.figure
+    ax.imshow(img, extent=(0, width, height, 0))
+    xd = res.x_d + off
+    xa = res.x[: k + 1] + off
+    ax.plot(xd[:, 0], xd[:, 1], color="tab:blue", lw=2, alpha=0.8, label="desired path $x_d$")
+    ax.plot(xa[:, 0], xa[:, 1], color="tab:red", lw=1.2, label="actual path $x$")
+    ax.plot(*xd[k], "s", mfc="none", mec="tab:blue", ms=9, label="desired point now")
+    ax.plot(*xa[-1], "o", mfc="none", mec="yellow", ms=9, label="feature point now")
+    ax.set_xlim(0, width)
+    ax.set_ylim(height, 0)
+    ax.set_xlabel("image column (px)")
+    ax.set_ylabel("image row (px)")
+    ax.set_title(f"MuJoCo camera view at t = {res.t[k]:.2f} s")
+    ax.legend(loc="lower left", fontsize=8)
+    return fig
