@@ -154,6 +154,35 @@ def _add_paper(sub: Any) -> None:
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
     )
+    p.add_argument(
+        "--animate",
+        action="store_true",
+        help="also write an animation of the run (the arm, camera and field of view in 3-D beside "
+        "the image plane) to OUT/paper.gif or OUT/paper.mp4 (needs matplotlib; see "
+        "avservo.animate)",
+    )
+    p.add_argument(
+        "--animation-format",
+        choices=("gif", "mp4"),
+        default="gif",
+        help="file format of the animation: gif (Pillow) or mp4 (needs ffmpeg on the PATH) "
+        "(default: %(default)s)",
+    )
+    p.add_argument(
+        "--fps",
+        type=_positive_int,
+        default=20,
+        metavar="N",
+        help="frames per second of the animation's playback (default: %(default)s)",
+    )
+    p.add_argument(
+        "--frames",
+        type=_positive_int,
+        default=200,
+        metavar="N",
+        help="largest number of frames of the animation; the run is decimated to at most N "
+        "frames, played at --fps (default: %(default)s)",
+    )
     p.set_defaults(handler=_cmd_paper)
 
 
@@ -174,6 +203,16 @@ def _cmd_paper(args: argparse.Namespace) -> int:
     if not args.no_figures and (msg := _check_matplotlib()):
         _err(msg)
         return _EXIT_USAGE
+    animate = getattr(args, "animate", False)
+    if animate:
+        import shutil
+
+        if msg := _check_matplotlib():
+            _err(msg.replace("or pass --no-figures", "or drop --animate"))
+            return _EXIT_USAGE
+        if args.animation_format == "mp4" and shutil.which("ffmpeg") is None:
+            _err("--animation-format mp4 needs ffmpeg on the PATH, which was not found; use gif")
+            return _EXIT_USAGE
 
     try:
         sc = avservo.paper_scenario()
@@ -210,6 +249,12 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             from avservo import plot
 
             files.update(plot.save_all(res, args.out, fmt=args.fmt, dpi=args.dpi))
+        if animate:
+            from avservo import animate as anim
+
+            files["animation"] = anim.animate(
+                res, args.out / f"paper.{args.animation_format}", fps=args.fps, max_frames=args.frames
+            )
     except OSError as exc:
         _err(f"cannot write to {args.out}: {exc}")
         return _EXIT_FAILED
