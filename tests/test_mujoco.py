@@ -333,3 +333,16 @@ def test_camera_view_draws_the_paths_over_the_rendered_frame(tmp_path):
         pytest.skip(f"no offscreen OpenGL backend (MUJOCO_GL=egl): {proc.stderr.strip().splitlines()[-1:]}")
     assert proc.returncode == 0, proc.stderr
     assert out.stat().st_size > 10_000
+
+
+def test_an_unstable_mujoco_run_stops_with_divergence_error():
+    """The paper's gains with a 1 kHz hold are unstable (README, Deviations); MuJoCo would reset
+    its state and carry on, so the loop must stop and say when and why."""
+    sc = avservo.paper_scenario()
+    sc.duration = 0.5
+    sc.sampling = avservo.Sampling(control_rate_hz=1000.0)
+    with pytest.raises(avservo.DivergenceError) as info:
+        mp.simulate_mujoco(sc)
+    e = info.value
+    assert 0 < e.t < 0.1 and e.cause
+    assert np.all(np.isfinite(e.partial.q)) and len(e.partial) >= 1

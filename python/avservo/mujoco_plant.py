@@ -377,8 +377,23 @@ def simulate_mujoco(
         data.ctrl[:] = out.u
         for _ in range(k):
             mujoco.mj_step(model, data)
+        # MuJoCo does not stop on an unstable state: it warns and resets to qpos0. Stop here
+        # and say so instead of handing the controller a teleported arm.
+        bad = [w for w in _UNSTABLE if data.warning[int(getattr(mujoco.mjtWarning, w))].number > 0]
+        if bad:
+            cause = (
+                "MuJoCo reported an unstable simulation (" + ", ".join(bad) + ") and reset its state; "
+                "the torque was u = " + np.array2string(out.u, precision=4)
+            )
+            raise DivergenceError(
+                f"the run diverged at t = {t} s: {cause}", t, cause, finish(j + 1, time.perf_counter() - t0)
+            )
         mujoco.mj_forward(model, data)
     return finish(rows, time.perf_counter() - t0)
+
+
+#: MuJoCo's warnings that mean it found a NaN, inf or huge value and reset the simulation.
+_UNSTABLE = ("mjWARN_BADQACC", "mjWARN_BADQVEL", "mjWARN_BADQPOS", "mjWARN_BADCTRL")
 
 
 def render_frame(
