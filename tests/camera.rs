@@ -5,58 +5,19 @@ use avservo::camera::{self, Camera, ThetaK, ThetaZ};
 use avservo::robot::{Arm3, Arm3Kinematics};
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
-// ---------------------------------------------------------------------------------------------
-// Deterministic PRNG (splitmix64) and helpers.
+#[path = "common/numeric.rs"]
+mod numeric;
+use numeric::{d8, Rng};
 
-struct Rng(u64);
-
-impl Rng {
-    fn new(seed: u64) -> Self {
-        Rng(seed)
-    }
-    fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-    fn unit(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
-    }
-    fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.unit()
-    }
-    fn vec3(&mut self, lo: f64, hi: f64) -> Vector3<f64> {
-        Vector3::new(self.range(lo, hi), self.range(lo, hi), self.range(lo, hi))
-    }
-    fn vec2(&mut self, lo: f64, hi: f64) -> Vector2<f64> {
-        Vector2::new(self.range(lo, hi), self.range(lo, hi))
-    }
-    fn theta_k(&mut self) -> ThetaK {
-        ThetaK::from_fn(|i, _| {
-            if i < 4 {
-                self.range(100.0, 900.0)
-            } else {
-                self.range(0.1, 1.0)
-            }
-        })
-    }
-}
-
-/// Eighth-order central difference `d/dt f(t)` at t = 0 with step h.
-fn d8<T, F>(f: F, h: f64) -> T
-where
-    F: Fn(f64) -> T,
-    T: std::ops::Sub<Output = T> + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
-{
-    const W: [f64; 4] = [4.0 / 5.0, -1.0 / 5.0, 4.0 / 105.0, -1.0 / 280.0];
-    let mut acc = (f(h) - f(-h)) * (W[0] / h);
-    for (k, w) in W.iter().enumerate().skip(1) {
-        let s = (k + 1) as f64 * h;
-        acc = acc + (f(s) - f(-s)) * (w / h);
-    }
-    acc
+/// Random kinematic parameters: scale x length in [100, 900] px m, lengths in [0.1, 1] m.
+fn random_theta_k(rng: &mut Rng) -> ThetaK {
+    ThetaK::from_fn(|i, _| {
+        if i < 4 {
+            rng.range(100.0, 900.0)
+        } else {
+            rng.range(0.1, 1.0)
+        }
+    })
 }
 
 const H: f64 = 0.01;
@@ -235,7 +196,7 @@ fn jhat_times_qd_is_regressor_times_theta() {
         let q = rng.vec3(-3.2, 3.2);
         let qd = rng.vec3(-3.0, 3.0);
         let x = rng.vec2(-500.0, 500.0);
-        let th = rng.theta_k();
+        let th = random_theta_k(&mut rng);
         let kin = Arm3Kinematics::new(&q, &qd);
         let a = camera::jhat(&kin, &x, &th) * qd;
         let b = camera::kinematic_regressor(&kin, &qd, &x) * th;
@@ -258,7 +219,7 @@ fn jhat_dot_matches_finite_difference() {
         let qd = rng.vec3(-2.0, 2.0);
         let x = rng.vec2(-500.0, 500.0);
         let xdot = rng.vec2(-300.0, 300.0);
-        let th = rng.theta_k();
+        let th = random_theta_k(&mut rng);
         let thd = ThetaK::from_fn(|i, _| {
             if i < 4 {
                 rng.range(-50.0, 50.0)

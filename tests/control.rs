@@ -10,20 +10,9 @@ use avservo::sim::{estimates_of, q_of, qd_of, state_from, Simulation, State};
 use avservo::Scenario;
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
-/// Eighth-order central difference `d/dt f(t)` at t = 0 with step h.
-fn d8<T, F>(f: F, h: f64) -> T
-where
-    F: Fn(f64) -> T,
-    T: std::ops::Sub<Output = T> + std::ops::Mul<f64, Output = T> + std::ops::Add<Output = T>,
-{
-    const W: [f64; 4] = [4.0 / 5.0, -1.0 / 5.0, 4.0 / 105.0, -1.0 / 280.0];
-    let mut acc = (f(h) - f(-h)) * (W[0] / h);
-    for (k, w) in W.iter().enumerate().skip(1) {
-        let s = (k + 1) as f64 * h;
-        acc = acc + (f(s) - f(-s)) * (w / h);
-    }
-    acc
-}
+#[path = "common/numeric.rs"]
+mod numeric;
+use numeric::d8;
 
 /// Step of the differences along the flow (s). The flow's fastest time constants are about a
 /// millisecond, so a step of 1e-5 s keeps the truncation error of d8 far below round-off.
