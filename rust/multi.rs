@@ -651,6 +651,7 @@ impl MultiTracker {
         }
 
         ws.kin.update(meas.q);
+        ws.dynamics.share_trig(&ws.kin);
         self.vision
             .regressors(&ws.kin, meas.qd, meas.x, est.theta_z, &mut ws.vis);
         for i in 0..m {

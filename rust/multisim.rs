@@ -443,6 +443,7 @@ impl MultiSim {
             theta_z: &xs[l.tz()],
         };
         self.tracker.evaluate(&meas, &est, ctl)?;
+        pw.dynamics.share_trig(&pw.kin);
         let qdd = pw
             .dynamics
             .forward_dynamics(&self.plant.chain, q, qd, ctl.u.as_slice())?;

@@ -25,7 +25,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, RowVector3, SMatrix, Vector3};
 
-use super::{SerialChain, N_LINK_PARAMS};
+use super::{JointTrig, Kinematics, SerialChain, N_LINK_PARAMS};
 use crate::error::Cause;
 
 type V3 = Vector3<f64>;
@@ -56,6 +56,8 @@ struct Work {
     tau: Vec<f64>,
     /// Per-joint constants of the rotation (see [`Work::set_q`]).
     cache: Vec<RotCache>,
+    /// The joint angles' sines and cosines.
+    trig: JointTrig,
     /// Velocity-product accelerations `c_i = (X_i nu_p) x (S_i qd_i)` of the ABA.
     cor: Vec<(V3, V3)>,
     /// `U_i = I^A_i S_i` of the ABA.
@@ -118,6 +120,7 @@ impl Work {
             uvec: vec![z; n],
             dd: vec![0.0; n],
             uj: vec![0.0; n],
+            trig: JointTrig::new(n),
             cache: vec![
                 RotCache {
                     key: [f64::NAN; 7],
@@ -148,7 +151,7 @@ impl Work {
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);
             }
-            let (sn, cs) = q[i].sin_cos();
+            let (sn, cs) = self.trig.get(i, q[i]);
             self.rot[i] = c.r0 + sn * c.r0k + (1.0 - cs) * c.r0k2;
             self.pos[i] = j.origin.translation.vector;
             self.axis[i] = j.axis;
@@ -294,6 +297,13 @@ impl Dynamics {
             zeros: vec![0.0; n],
             unit: vec![0.0; n],
         }
+    }
+
+    /// Takes over the sines and cosines of a [`Kinematics`] just updated at the q the next
+    /// call will use, so that call does not compute them again (an angle that differs is
+    /// still computed: the result never depends on this).
+    pub fn share_trig(&mut self, kin: &Kinematics) {
+        self.work.trig.copy_from(kin.trig());
     }
 
     /// Number of joints of the workspace.

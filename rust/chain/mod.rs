@@ -406,6 +406,46 @@ impl SerialChain {
     }
 }
 
+/// `sin q_i` and `cos q_i` of every joint, remembered with the angle they belong to, so that
+/// several recursions at the same `q` (the kinematics and the dynamics of one evaluation)
+/// compute them once: [`JointTrig::get`] recomputes only an angle that differs, bitwise, from
+/// the remembered one, so a stale entry is never returned.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JointTrig {
+    bits: Vec<u64>,
+    sc: Vec<(f64, f64)>,
+}
+
+impl JointTrig {
+    /// For `n` joints, remembering nothing yet.
+    pub fn new(n: usize) -> Self {
+        JointTrig {
+            bits: vec![f64::NAN.to_bits(); n],
+            sc: vec![(f64::NAN, f64::NAN); n],
+        }
+    }
+
+    /// `(sin q_i, cos q_i)` of joint `i` at angle `qi`.
+    #[inline]
+    pub fn get(&mut self, i: usize, qi: f64) -> (f64, f64) {
+        let b = qi.to_bits();
+        if self.bits[i] != b {
+            self.bits[i] = b;
+            self.sc[i] = qi.sin_cos();
+        }
+        self.sc[i]
+    }
+
+    /// Takes over what `other` remembers (same number of joints; otherwise nothing happens).
+    #[inline]
+    pub fn copy_from(&mut self, other: &JointTrig) {
+        if other.bits.len() == self.bits.len() {
+            self.bits.copy_from_slice(&other.bits);
+            self.sc.copy_from_slice(&other.sc);
+        }
+    }
+}
+
 /// Forward kinematics workspace: the pose of every link frame, and every joint axis, in the
 /// base frame. Preallocated; [`Kinematics::update`] allocates nothing.
 #[derive(Debug, Clone)]
@@ -419,7 +459,12 @@ pub struct Kinematics {
     /// Fixed rotations and translations of the origins (cached from the chain).
     origin_rot: Vec<Matrix3<f64>>,
     origin_pos: Vec<Vector3<f64>>,
-    local_axis: Vec<Vector3<f64>>,
+    /// `R0 a`, `R0 K`, `R0 K^2` per joint (origin rotation `R0`, `K = [a]x`): the joint's
+    /// rotation in its parent is `R0 (I + s K + (1 - c) K^2)`.
+    origin_axis: Vec<Vector3<f64>>,
+    origin_k: Vec<Matrix3<f64>>,
+    origin_k2: Vec<Matrix3<f64>>,
+    trig: JointTrig,
 }
 
 impl Kinematics {
@@ -440,8 +485,34 @@ impl Kinematics {
                 .iter()
                 .map(|j| j.origin.translation.vector)
                 .collect(),
-            local_axis: chain.joints.iter().map(|j| j.axis).collect(),
+            origin_axis: chain
+                .joints
+                .iter()
+                .map(|j| j.origin.rotation * j.axis)
+                .collect(),
+            origin_k: chain
+                .joints
+                .iter()
+                .map(|j| {
+                    j.origin.rotation.to_rotation_matrix().into_inner() * j.axis.cross_matrix()
+                })
+                .collect(),
+            origin_k2: chain
+                .joints
+                .iter()
+                .map(|j| {
+                    let k = j.axis.cross_matrix();
+                    j.origin.rotation.to_rotation_matrix().into_inner() * (k * k)
+                })
+                .collect(),
+            trig: JointTrig::new(n),
         }
+    }
+
+    /// The sines and cosines of the last [`Self::update`], for other recursions at the same q
+    /// (see [`crate::chain::dynamics::Dynamics::share_trig`]).
+    pub fn trig(&self) -> &JointTrig {
+        &self.trig
     }
 
     /// Number of joints.
@@ -454,10 +525,11 @@ impl Kinematics {
         let mut r_prev = Matrix3::identity();
         let mut p_prev = Vector3::zeros();
         for (i, &qi) in q.iter().enumerate().take(self.dof()) {
-            let r_joint = r_prev * self.origin_rot[i];
+            let (s, c) = self.trig.get(i, qi);
+            let local = self.origin_rot[i] + s * self.origin_k[i] + (1.0 - c) * self.origin_k2[i];
             self.pos[i] = p_prev + r_prev * self.origin_pos[i];
-            self.axis[i] = r_joint * self.local_axis[i];
-            self.rot[i] = r_joint * axis_rotation(&self.local_axis[i], qi);
+            self.axis[i] = r_prev * self.origin_axis[i];
+            self.rot[i] = r_prev * local;
             r_prev = self.rot[i];
             p_prev = self.pos[i];
         }
@@ -495,6 +567,71 @@ mod tests {
             .to_rotation_matrix()
             .into_inner();
         assert!((r - n).amax() < 1e-15);
+    }
+
+    #[test]
+    fn joint_trig_recomputes_every_changed_angle() {
+        let mut t = JointTrig::new(3);
+        for q in [[0.3, -1.2, 2.0], [0.3, 0.5, 2.0], [-0.0, 0.5, 7.0]] {
+            for (i, qi) in q.iter().enumerate() {
+                assert_eq!(t.get(i, *qi), qi.sin_cos(), "joint {i} at {qi}");
+            }
+        }
+        // +0.0 and -0.0 are told apart by their bits (the sines differ in sign)
+        assert_eq!(t.get(0, 0.0).0.to_bits(), 0.0f64.to_bits());
+        let mut u = JointTrig::new(3);
+        u.copy_from(&t);
+        assert_eq!(u, t);
+        let mut other = JointTrig::new(2);
+        other.copy_from(&t);
+        assert_eq!(
+            other.bits,
+            JointTrig::new(2).bits,
+            "a size mismatch copies nothing"
+        );
+    }
+
+    #[test]
+    fn kinematics_match_the_composed_joint_transforms() {
+        // the poses from the cached origin products equal the plain product of the joints'
+        // isometries R0 Rot(a, q) at several configurations (the cache is exercised)
+        let (chain, _) = presets::ur5();
+        let mut k = Kinematics::new(&chain);
+        for s in 0..3 {
+            let q: Vec<f64> = (0..6)
+                .map(|j| 0.9 * s as f64 - 0.4 * j as f64 + 0.2)
+                .collect();
+            k.update(&q);
+            let mut r = Matrix3::identity();
+            let mut p = Vector3::zeros();
+            for (j, jt) in chain.joints.iter().enumerate() {
+                let r0 = jt.origin.rotation.to_rotation_matrix().into_inner();
+                p += r * jt.origin.translation.vector;
+                assert!((k.axis[j] - r * r0 * jt.axis).amax() < 1e-14);
+                r = r * r0 * axis_rotation(&jt.axis, q[j]);
+                assert!((k.rot[j] - r).amax() < 1e-14, "rotation {j}");
+                assert!((k.pos[j] - p).amax() < 1e-14, "position {j}");
+            }
+        }
+    }
+
+    #[test]
+    fn shared_trig_never_changes_the_dynamics() {
+        // a Dynamics handed the sines of another configuration still computes the right qdd
+        let (chain, _) = presets::ur5();
+        let q = [0.1, -1.0, 1.2, -0.5, 0.7, 0.3];
+        let qd = [0.2, -0.1, 0.3, 0.0, -0.4, 0.5];
+        let u = [1.0, -2.0, 0.5, 0.1, 0.0, -0.2];
+        let mut fresh = dynamics::Dynamics::new(&chain);
+        let want = fresh.forward_dynamics(&chain, &q, &qd, &u).unwrap().clone();
+        let mut kin = Kinematics::new(&chain);
+        let mut shared = dynamics::Dynamics::new(&chain);
+        for q_kin in [q, [0.0; 6], [0.1, -1.0, 9.0, -0.5, 0.7, 0.3]] {
+            kin.update(&q_kin);
+            shared.share_trig(&kin);
+            let got = shared.forward_dynamics(&chain, &q, &qd, &u).unwrap();
+            assert_eq!(got, &want, "sines shared from q = {q_kin:?}");
+        }
     }
 
     #[test]
