@@ -79,6 +79,8 @@ pub fn check_spd_dyn(field: &str, m: &DMatrix<f64>, n: usize) -> Result<()> {
 }
 
 /// The null-space objective psi of (36): `psi = -gain * grad H(q)` for a cost H.
+/// With as many image coordinates as joints (`2m = n`) there is no null space: psi cancels
+/// exactly and is not evaluated (a callback is then never called).
 #[derive(Debug, Clone, PartialEq)]
 pub enum Redundancy {
     /// psi = 0 (the paper's simulation).
@@ -699,7 +701,14 @@ impl MultiTracker {
             &mut ws.vis,
         );
 
-        self.null_space(meas, ws)?;
+        if m2 == n {
+            // Jhat is square: (I - Jhat^+ Jhat) = 0, so psi cancels from qd_r and qdd_r exactly
+            // (Jhat' A^-1 Jhat = I) and is not evaluated
+            ws.psi.fill(0.0);
+            ws.psi_dot.fill(0.0);
+        } else {
+            self.null_space(meas, ws)?;
+        }
 
         let jh = &ws.vis.jhat;
         let jd = &ws.vis.jhat_dot;
