@@ -1,5 +1,7 @@
-//! Runs 300 RK4 steps of a chain preset (default `ur5-triangle`), for profilers:
-//! `valgrind --tool=callgrind target/release/examples/profile_multi [NAME]`.
+//! Runs RK4 steps of a chain preset (default `ur5-triangle`, 300 steps), for profilers:
+//! `valgrind --tool=callgrind target/release/examples/profile_multi [NAME [STEPS]]`, or
+//! `perf record -e cpu-clock target/release/examples/profile_multi ur5-triangle 100000`
+//! (the run restarts from the initial state every 300 steps).
 
 use avservo::chain_scenario::preset;
 
@@ -10,9 +12,16 @@ fn main() {
     let (sim, _) = preset(&name)
         .and_then(|s| s.build(None))
         .expect("a valid preset");
+    let steps: usize = std::env::args()
+        .nth(2)
+        .map_or(300, |s| s.parse().expect("STEPS: a whole number"));
     let mut ws = sim.work();
     let mut x = sim.x0.clone();
-    for k in 0..300 {
+    for i in 0..steps {
+        let k = i % 300;
+        if k == 0 {
+            x.copy_from(&sim.x0);
+        }
         let t = k as f64 * sim.dt;
         sim.derivative(t, &x, &mut ws, 0).expect("no divergence");
         sim.advance(t, &mut x, &mut ws).expect("no divergence");
