@@ -17,6 +17,8 @@
 //! - [`vision`]: a general pinhole camera and the automatic Y_z, Y_k, Jhat for m points.
 //! - [`multi`], [`multisim`]: the Section IV tracker (36)–(43) for m points with a null-space
 //!   objective, and its RK4 closed loop with the Lyapunov function (46).
+//! - [`pinv`]: the small dense algebra of (36)/(40) (Jhat's pseudoinverse, qd_r, qdd_r, u),
+//!   run with compile-time sizes for the common shapes.
 //! - [`chain_scenario`]: a Section IV run description and the chain presets.
 
 pub mod baselines;
@@ -28,6 +30,7 @@ pub mod control;
 pub mod error;
 pub mod multi;
 pub mod multisim;
+pub mod pinv;
 pub mod plant;
 pub mod robot;
 pub mod sampled;

@@ -21,6 +21,7 @@ use crate::chain::base::BaseParameters;
 use crate::chain::dynamics::Dynamics;
 use crate::chain::{Kinematics, SerialChain};
 use crate::error::{Cause, Error, Result};
+use crate::pinv;
 use crate::trajectory::Trajectory;
 use crate::vision::{VisionEval, VisionModel};
 
@@ -205,58 +206,6 @@ pub struct MultiWorkspace {
     scratch_z: DVector<f64>,
     pj: Vec<f64>,
     kin_tmp: Kinematics,
-}
-
-#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is also true for NaN, on purpose
-/// In-place Cholesky of a small SPD matrix (lower triangle); `Err(pivot ratio)` if a pivot is
-/// not positive or falls below `RANK_TOLERANCE` times the largest diagonal entry.
-fn cholesky_in_place(a: &mut DMatrix<f64>) -> std::result::Result<(), f64> {
-    let n = a.nrows();
-    let mut dmax = 0.0f64;
-    for i in 0..n {
-        dmax = dmax.max(a[(i, i)]);
-    }
-    if !(dmax > 0.0) {
-        return Err(0.0);
-    }
-    for j in 0..n {
-        let mut d = a[(j, j)];
-        for k in 0..j {
-            d -= a[(j, k)] * a[(j, k)];
-        }
-        if !(d > RANK_TOLERANCE * dmax) {
-            return Err(d / dmax);
-        }
-        let l = d.sqrt();
-        a[(j, j)] = l;
-        for i in j + 1..n {
-            let mut v = a[(i, j)];
-            for k in 0..j {
-                v -= a[(i, k)] * a[(j, k)];
-            }
-            a[(i, j)] = v / l;
-        }
-    }
-    Ok(())
-}
-
-/// Solves `L L' x = b` in place with the factor from [`cholesky_in_place`].
-fn cholesky_solve(l: &DMatrix<f64>, b: &mut DVector<f64>) {
-    let n = l.nrows();
-    for i in 0..n {
-        let mut v = b[i];
-        for k in 0..i {
-            v -= l[(i, k)] * b[k];
-        }
-        b[i] = v / l[(i, i)];
-    }
-    for i in (0..n).rev() {
-        let mut v = b[i];
-        for k in i + 1..n {
-            v -= l[(k, i)] * b[k];
-        }
-        b[i] = v / l[(i, i)];
-    }
 }
 
 /// The controller's inputs at one instant.
@@ -644,13 +593,17 @@ impl MultiTracker {
             }
         }
         // e = K_v dxd + K_p dx
-        for k in 0..m2 {
-            let mut acc = 0.0;
-            for j in 0..m2 {
-                acc += g.kv[(k, j)] * ws.dxd[j] + g.kp[(k, j)] * ws.dx[j];
-            }
-            ws.e[k] = acc;
-        }
+        pinv::with_dims(
+            n,
+            m2,
+            pinv::ImageError {
+                kv: g.kv.as_slice(),
+                kp: g.kp.as_slice(),
+                dxd: ws.dxd.as_slice(),
+                dx: ws.dx.as_slice(),
+                e: ws.e.as_mut_slice(),
+            },
+        );
 
         ws.kin.update(meas.q);
         ws.dynamics.share_trig(&ws.kin);
@@ -710,61 +663,33 @@ impl MultiTracker {
             self.null_space(meas, ws)?;
         }
 
-        let jh = &ws.vis.jhat;
-        let jd = &ws.vis.jhat_dot;
-        // A = Jhat Jhat'; b = Z_hat xdot_r - Jhat psi; b_dot (see the module docs)
-        for r in 0..m2 {
-            for c in 0..=r {
-                let mut acc = 0.0;
-                for j in 0..n {
-                    acc += jh[(r, j)] * jh[(c, j)];
-                }
-                ws.a[(r, c)] = acc;
-                ws.a[(c, r)] = acc;
-            }
-            let i = r / 2;
-            let (mut jp, mut jdp, mut jpd) = (0.0, 0.0, 0.0);
-            for j in 0..n {
-                jp += jh[(r, j)] * ws.psi[j];
-                jdp += jd[(r, j)] * ws.psi[j];
-                jpd += jh[(r, j)] * ws.psi_dot[j];
-            }
-            ws.b[r] = ws.vis.z_hat[i] * ws.xr_d[r] - jp;
-            ws.bd[r] = ws.vis.z_hat_dot[i] * ws.xr_d[r] + ws.vis.z_hat[i] * ws.xr_dd[r] - jdp - jpd;
-        }
-        if let Err(ratio) = cholesky_in_place(&mut ws.a) {
-            return Err(Cause::JacobianRankLost(ratio.max(0.0)));
-        }
-        ws.lam.copy_from(&ws.b);
-        cholesky_solve(&ws.a, &mut ws.lam);
-        // qd_r = Jhat' lambda + psi (36)
-        for j in 0..n {
-            let (mut acc, mut accd) = (0.0, 0.0);
-            for r in 0..m2 {
-                acc += jh[(r, j)] * ws.lam[r];
-                accd += jd[(r, j)] * ws.lam[r];
-            }
-            ws.qd_r[j] = acc + ws.psi[j];
-            ws.tmp_n[j] = acc; // Jhat' lambda
-            ws.tmp_n2[j] = accd; // Jhat_dot' lambda
-        }
-        // lambda_dot = A^-1 (b_dot - Jhat_dot Jhat' lambda - Jhat Jhat_dot' lambda)
-        for r in 0..m2 {
-            let mut acc = ws.bd[r];
-            for j in 0..n {
-                acc -= jd[(r, j)] * ws.tmp_n[j] + jh[(r, j)] * ws.tmp_n2[j];
-            }
-            ws.lam_d[r] = acc;
-        }
-        cholesky_solve(&ws.a, &mut ws.lam_d);
-        for j in 0..n {
-            let mut acc = ws.tmp_n2[j] + ws.psi_dot[j];
-            for r in 0..m2 {
-                acc += jh[(r, j)] * ws.lam_d[r];
-            }
-            ws.qdd_r[j] = acc;
-            ws.s[j] = meas.qd[j] - ws.qd_r[j];
-        }
+        // qd_r (36), its derivative qdd_r and s, through A = Jhat Jhat' (see the module docs)
+        pinv::with_dims(
+            n,
+            m2,
+            pinv::Reference {
+                jh: ws.vis.jhat.as_slice(),
+                jd: ws.vis.jhat_dot.as_slice(),
+                psi: ws.psi.as_slice(),
+                psi_dot: ws.psi_dot.as_slice(),
+                z_hat: ws.vis.z_hat.as_slice(),
+                z_hat_dot: ws.vis.z_hat_dot.as_slice(),
+                xr_d: ws.xr_d.as_slice(),
+                xr_dd: ws.xr_dd.as_slice(),
+                qd: meas.qd,
+                a: ws.a.as_mut_slice(),
+                b: ws.b.as_mut_slice(),
+                bd: ws.bd.as_mut_slice(),
+                lam: ws.lam.as_mut_slice(),
+                lam_d: ws.lam_d.as_mut_slice(),
+                tmp_n: ws.tmp_n.as_mut_slice(),
+                tmp_n2: ws.tmp_n2.as_mut_slice(),
+                qd_r: ws.qd_r.as_mut_slice(),
+                qdd_r: ws.qdd_r.as_mut_slice(),
+                s: ws.s.as_mut_slice(),
+            },
+        )
+        .map_err(|ratio| Cause::JacobianRankLost(ratio.max(0.0)))?;
 
         // Y_d(q, qd, qd_r, qdd_r) theta_d and Y_d' s on the nominal chain by O(n) recursive
         // passes (Y_d itself is never formed); base parameters scatter into their columns
@@ -792,16 +717,18 @@ impl MultiTracker {
             ws.s.as_slice(),
         );
         // u = -Jhat' Z_hat^-1 e + Y_d theta_d - K_s s (40)
-        for j in 0..n {
-            let mut acc = y_theta[j];
-            for r in 0..m2 {
-                acc -= jh[(r, j)] * ws.w[r];
-            }
-            for k in 0..n {
-                acc -= g.k_s[(j, k)] * ws.s[k];
-            }
-            ws.u[j] = acc;
-        }
+        pinv::with_dims(
+            n,
+            m2,
+            pinv::Torque {
+                y_theta: y_theta.as_slice(),
+                jh: ws.vis.jhat.as_slice(),
+                w: ws.w.as_slice(),
+                k_s: g.k_s.as_slice(),
+                s: ws.s.as_slice(),
+                u: ws.u.as_mut_slice(),
+            },
+        );
         // (41): rate_d = -L_d Y_d' s
         for k in 0..ws.scratch_d.len() {
             ws.scratch_d[k] = -yt_s[indep.map_or(k, |ix| ix[k])];
