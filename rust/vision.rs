@@ -360,6 +360,11 @@ struct PointModel {
     z_pairs: Vec<Pair>,
     /// Terms of the u and v rows (params index theta_k), grouped by robot vector.
     k_pairs: [Vec<Pair>; 2],
+    /// The same terms for Jhat: per robot vector `(rob, frame, start, end)` of
+    /// `k_cols[row][start..end]`, each `(cam, col)` with `col` indexing theta_k extended by
+    /// the known part's 1 (its rate 0), so the loop has no branch.
+    k_groups: [Vec<(usize, usize, usize, usize)>; 2],
+    k_cols: [Vec<(usize, usize)>; 2],
 }
 
 /// The parameterisation of Property 4 for `m` points, built from a nominal model and the
@@ -402,6 +407,12 @@ pub struct VisionEval {
     axis_dot: Vec<Vector3<f64>>,
     gf: Vec<Vector3<f64>>,
     gdf: Vec<Vector3<f64>>,
+    /// theta_k and its rate extended by the known part's 1 and 0.
+    th_ext: Vec<f64>,
+    thr_ext: Vec<f64>,
+    /// Per camera factor of the current row: `coef(x) ell` and `coef_dot(xdot) ell`.
+    cam_e: Vec<Vector3<f64>>,
+    cam_ed: Vec<Vector3<f64>>,
 }
 
 impl VisionModel {
@@ -634,7 +645,28 @@ impl VisionModel {
                 ],
                 z_pairs,
                 k_pairs,
+                k_groups: [Vec::new(), Vec::new()],
+                k_cols: [Vec::new(), Vec::new()],
             });
+        }
+        let nk = mono_k.len();
+        for pm in pms.iter_mut() {
+            for row in 0..2 {
+                let pairs = &pm.k_pairs[row];
+                pm.k_cols[row] = pairs.iter().map(|p| (p.cam, p.param.unwrap_or(nk))).collect();
+                let mut start = 0;
+                while start < pairs.len() {
+                    let rob = pairs[start].rob;
+                    let mut end = start;
+                    while end < pairs.len() && pairs[end].rob == rob {
+                        end += 1;
+                    }
+                    // velocity rows only hold moving vectors (frame is Some)
+                    let frame = pm.rob[rob].frame.unwrap_or(0);
+                    pm.k_groups[row].push((rob, frame, start, end));
+                    start = end;
+                }
+            }
         }
         let quantity_names: Vec<String> = uncertain.iter().map(|q| q.name(chain)).collect();
         let name = |m: &Mono| {
@@ -724,6 +756,12 @@ impl VisionModel {
     pub fn workspace(&self) -> VisionEval {
         let m = self.points.len();
         let nr: usize = self.points.iter().map(|p| p.rob.len()).sum();
+        let n_cam = self
+            .points
+            .iter()
+            .flat_map(|p| [p.cam[1].len(), p.cam[2].len()])
+            .max()
+            .unwrap_or(0);
         VisionEval {
             z_hat: DVector::zeros(m),
             z_hat_dot: DVector::zeros(m),
@@ -739,6 +777,10 @@ impl VisionModel {
             axis_dot: vec![Vector3::zeros(); self.n],
             gf: vec![Vector3::zeros(); self.n],
             gdf: vec![Vector3::zeros(); self.n],
+            th_ext: vec![0.0; self.mono_k.len() + 1],
+            thr_ext: vec![0.0; self.mono_k.len() + 1],
+            cam_e: vec![Vector3::zeros(); n_cam],
+            cam_ed: vec![Vector3::zeros(); n_cam],
         }
     }
 
@@ -847,8 +889,11 @@ impl VisionModel {
         theta_k_rate: &[f64],
         out: &mut VisionEval,
     ) {
-        let th = |p: Option<usize>| p.map_or(1.0, |i| theta_k[i]);
-        let thd = |p: Option<usize>| p.map_or(0.0, |i| theta_k_rate[i]);
+        let (n, nk) = (self.n, self.mono_k.len());
+        out.th_ext[..nk].copy_from_slice(&theta_k[..nk]);
+        out.th_ext[nk] = 1.0;
+        out.thr_ext[..nk].copy_from_slice(&theta_k_rate[..nk]);
+        out.thr_ext[nk] = 0.0;
         for (i, pm) in self.points.iter().enumerate() {
             let base = self.rho_offset[i];
             let mut zr = 0.0;
@@ -858,45 +903,43 @@ impl VisionModel {
             out.z_hat_dot[i] += zr;
             let xi = Vector2::new(x[2 * i], x[2 * i + 1]);
             let xdi = Vector2::new(xdot[2 * i], xdot[2 * i + 1]);
+            let link = pm.link;
             for row in 0..2 {
                 let r_out = 2 * i + row;
-                let cams = &pm.cam[row + 1];
-                let pairs = &pm.k_pairs[row];
-                for f in 0..self.n {
-                    out.gf[f] = Vector3::zeros();
-                    out.gdf[f] = Vector3::zeros();
+                for ((e, ed), c) in out.cam_e.iter_mut().zip(out.cam_ed.iter_mut()).zip(&pm.cam[row + 1]) {
+                    *e = c.ell * c.coef(&xi);
+                    *ed = c.ell * c.coef_dot(&xdi);
                 }
-                let mut start = 0;
-                while start < pairs.len() {
-                    let rob = pairs[start].rob;
-                    let mut end = start;
+                out.gf[..=link].fill(Vector3::zeros());
+                out.gdf[..=link].fill(Vector3::zeros());
+                let cols = &pm.k_cols[row];
+                for &(rob, f, start, end) in &pm.k_groups[row] {
                     // effective camera vector for this robot vector, and its rate
                     let mut l_eff = Vector3::zeros();
                     let mut l_eff_dot = Vector3::zeros();
-                    while end < pairs.len() && pairs[end].rob == rob {
-                        let pr = &pairs[end];
-                        let c = &cams[pr.cam];
-                        let coef = c.coef(&xi);
-                        let t = th(pr.param);
-                        l_eff += c.ell * (coef * t);
-                        l_eff_dot += c.ell * (c.coef_dot(&xdi) * t + coef * thd(pr.param));
-                        end += 1;
+                    for &(cam, col) in &cols[start..end] {
+                        let (e, ed) = (&out.cam_e[cam], &out.cam_ed[cam]);
+                        let t = out.th_ext[col];
+                        l_eff += e * t;
+                        l_eff_dot += ed * t + e * out.thr_ext[col];
                     }
-                    // velocity rows only hold moving vectors (frame is Some)
-                    let f = pm.rob[rob].frame.unwrap_or(0);
                     let rho = out.rho[base + rob];
                     // Jhat[r, j] += axis_j . (rho x L_eff) for j <= f: accumulate per frame
                     out.gf[f] += rho.cross(&l_eff);
                     out.gdf[f] += out.rho_dot[base + rob].cross(&l_eff) + rho.cross(&l_eff_dot);
-                    start = end;
                 }
-                // suffix sums over the frames: joint j moves every vector of frames f >= j
+                // suffix sums over the frames: joint j moves every vector of frames f >= j;
+                // the joints after the point's link do not move it
                 let (mut acc, mut accd) = (Vector3::zeros(), Vector3::zeros());
-                for j in (0..self.n).rev() {
+                for j in (0..=link).rev() {
                     acc += out.gf[j];
                     accd += out.gdf[j];
                     out.jhat[(r_out, j)] = kin.axis[j].dot(&acc);
                     out.jhat_dot[(r_out, j)] = out.axis_dot[j].dot(&acc) + kin.axis[j].dot(&accd);
+                }
+                for j in link + 1..n {
+                    out.jhat[(r_out, j)] = 0.0;
+                    out.jhat_dot[(r_out, j)] = 0.0;
                 }
             }
         }
