@@ -437,12 +437,12 @@ impl MultiTracker {
         let n = q.len();
         match &self.redundancy {
             Redundancy::None => {
-                out.fill(0.0);
-                jac.fill(0.0);
+                out.as_mut_slice().fill(0.0);
+                jac.as_mut_slice().fill(0.0);
                 Ok(true)
             }
             Redundancy::RestPosture { gain, q_rest } => {
-                jac.fill(0.0);
+                jac.as_mut_slice().fill(0.0);
                 for i in 0..n {
                     out[i] = -gain * (q[i] - q_rest[i]);
                     jac[(i, i)] = -gain;
@@ -450,7 +450,7 @@ impl MultiTracker {
                 Ok(true)
             }
             Redundancy::JointLimits { gain } => {
-                jac.fill(0.0);
+                jac.as_mut_slice().fill(0.0);
                 for i in 0..n {
                     let j = &self.chain.joints[i];
                     if j.lower.is_finite() && j.upper.is_finite() && j.upper > j.lower {
@@ -479,7 +479,7 @@ impl MultiTracker {
                     Some(inv) if det > 0.0 => inv,
                     _ => {
                         // singular point Jacobian: no gradient information
-                        out.fill(0.0);
+                        out.as_mut_slice().fill(0.0);
                         return Ok(false);
                     }
                 };
@@ -657,8 +657,8 @@ impl MultiTracker {
         if m2 == n {
             // Jhat is square: (I - Jhat^+ Jhat) = 0, so psi cancels from qd_r and qdd_r exactly
             // (Jhat' A^-1 Jhat = I) and is not evaluated
-            ws.psi.fill(0.0);
-            ws.psi_dot.fill(0.0);
+            ws.psi.as_mut_slice().fill(0.0);
+            ws.psi_dot.as_mut_slice().fill(0.0);
         } else {
             self.null_space(meas, ws)?;
         }
@@ -753,8 +753,8 @@ impl MultiTracker {
     ) -> std::result::Result<(), Cause> {
         let n = meas.q.len();
         if matches!(self.redundancy, Redundancy::None) && self.custom.is_none() {
-            ws.psi.fill(0.0);
-            ws.psi_dot.fill(0.0);
+            ws.psi.as_mut_slice().fill(0.0);
+            ws.psi_dot.as_mut_slice().fill(0.0);
             return Ok(());
         }
         let analytic = match &self.custom {
@@ -780,7 +780,7 @@ impl MultiTracker {
         // central difference along qd
         let speed = meas.qd.iter().map(|v| v * v).sum::<f64>().sqrt();
         if speed == 0.0 {
-            ws.psi_dot.fill(0.0);
+            ws.psi_dot.as_mut_slice().fill(0.0);
             return Ok(());
         }
         let h = 1e-6 / speed;

@@ -471,8 +471,10 @@ impl MultiSim {
             .iter()
             .enumerate()
         {
-            tmp.copy_from(x);
-            tmp.axpy(*c, &k[stage], 1.0);
+            // (slices: nalgebra's copy and axpy of dynamic vectors go entry by entry)
+            for ((t, xi), ki) in tmp.as_mut_slice().iter_mut().zip(x.as_slice()).zip(k[stage].as_slice()) {
+                *t = xi + c * ki;
+            }
             self.derivative_into(
                 t + tc,
                 tmp.as_slice(),

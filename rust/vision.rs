@@ -821,8 +821,9 @@ impl VisionModel {
             w += kin.axis[j] * *qdj;
             out.omega[j] = w;
         }
-        out.y_z.fill(0.0);
-        out.y_k.fill(0.0);
+        // (slice fills: nalgebra's own fill of a dynamic matrix writes entry by entry)
+        out.y_z.as_mut_slice().fill(0.0);
+        out.y_k.as_mut_slice().fill(0.0);
         for (i, pm) in self.points.iter().enumerate() {
             let base = self.rho_offset[i];
             for (k, r) in pm.rob.iter().enumerate() {
