@@ -430,6 +430,10 @@ impl MultiSim {
         let n = l.n;
         let (q, qd) = (&xs[0..n], &xs[n..2 * n]);
         self.plant.observe(q, qd, pw);
+        // sin q and cos q are functions of the measured q alone: the controller reuses them
+        // (it still computes its own nominal kinematics); likewise the plant's dynamics
+        ctl.kin.share_trig(pw.kin.trig());
+        pw.dynamics.share_trig(&pw.kin);
         let meas = MultiMeasurement {
             t,
             q,
@@ -443,7 +447,6 @@ impl MultiSim {
             theta_z: &xs[l.tz()],
         };
         self.tracker.evaluate(&meas, &est, ctl)?;
-        pw.dynamics.share_trig(&pw.kin);
         let qdd = pw
             .dynamics
             .forward_dynamics(&self.plant.chain, q, qd, ctl.u.as_slice())?;
@@ -472,7 +475,12 @@ impl MultiSim {
             .enumerate()
         {
             // (slices: nalgebra's copy and axpy of dynamic vectors go entry by entry)
-            for ((t, xi), ki) in tmp.as_mut_slice().iter_mut().zip(x.as_slice()).zip(k[stage].as_slice()) {
+            for ((t, xi), ki) in tmp
+                .as_mut_slice()
+                .iter_mut()
+                .zip(x.as_slice())
+                .zip(k[stage].as_slice())
+            {
                 *t = xi + c * ki;
             }
             self.derivative_into(

@@ -509,6 +509,13 @@ impl Kinematics {
         }
     }
 
+    /// Takes over the sines and cosines another workspace computed (of another chain, maybe)
+    /// at the q the next [`Self::update`] will use; any angle that differs is still computed,
+    /// so the result never depends on this.
+    pub fn share_trig(&mut self, trig: &JointTrig) {
+        self.trig.copy_from(trig);
+    }
+
     /// The sines and cosines of the last [`Self::update`], for other recursions at the same q
     /// (see [`crate::chain::dynamics::Dynamics::share_trig`]).
     pub fn trig(&self) -> &JointTrig {
