@@ -139,7 +139,8 @@ pub struct Reference<'a> {
     pub xr_d: &'a [f64],
     pub xr_dd: &'a [f64],
     pub qd: &'a [f64],
-    /// Scratch: the Cholesky factor of A (`2m x 2m`), b, b_dot, lambda, lambda_dot.
+    /// Scratch: the Cholesky factor of A (`2m x 2m`, see [`cholesky_in_place`]), b, b_dot,
+    /// lambda, lambda_dot.
     pub a: &'a mut [f64],
     pub b: &'a mut [f64],
     pub bd: &'a mut [f64],
@@ -254,6 +255,7 @@ impl Kernel for Torque<'_> {
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is also true for NaN, on purpose
 /// In-place Cholesky of a small SPD `k x k` matrix (the lower triangle); `Err(pivot ratio)` if
 /// a pivot is not positive or falls below [`RANK_TOLERANCE`] times the largest diagonal entry.
+/// The diagonal keeps the reciprocals `1 / L_jj` (the solves then multiply instead of divide).
 #[inline(always)]
 pub fn cholesky_in_place(a: &mut [f64], k: usize) -> Result<(), f64> {
     let a = &mut a[..k * k];
@@ -272,20 +274,21 @@ pub fn cholesky_in_place(a: &mut [f64], k: usize) -> Result<(), f64> {
         if !(d > RANK_TOLERANCE * dmax) {
             return Err(d / dmax);
         }
-        let l = d.sqrt();
-        a[j * k + j] = l;
+        let inv = 1.0 / d.sqrt();
+        a[j * k + j] = inv;
         for i in j + 1..k {
             let mut v = a[j * k + i];
             for c in 0..j {
                 v -= a[c * k + i] * a[c * k + j];
             }
-            a[j * k + i] = v / l;
+            a[j * k + i] = v * inv;
         }
     }
     Ok(())
 }
 
-/// Solves `L L' x = b` in place with the factor from [`cholesky_in_place`].
+/// Solves `L L' x = b` in place with the factor from [`cholesky_in_place`] (whose diagonal
+/// holds `1 / L_jj`).
 #[inline(always)]
 pub fn cholesky_solve(l: &[f64], b: &mut [f64], k: usize) {
     let (l, b) = (&l[..k * k], &mut b[..k]);
@@ -294,14 +297,14 @@ pub fn cholesky_solve(l: &[f64], b: &mut [f64], k: usize) {
         for c in 0..i {
             v -= l[c * k + i] * b[c];
         }
-        b[i] = v / l[i * k + i];
+        b[i] = v * l[i * k + i];
     }
     for i in (0..k).rev() {
         let mut v = b[i];
         for c in i + 1..k {
             v -= l[i * k + c] * b[c];
         }
-        b[i] = v / l[i * k + i];
+        b[i] = v * l[i * k + i];
     }
 }
 
