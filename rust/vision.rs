@@ -360,6 +360,9 @@ struct PointModel {
     z_pairs: Vec<Pair>,
     /// Terms of the u and v rows (params index theta_k), grouped by robot vector.
     k_pairs: [Vec<Pair>; 2],
+    /// The same terms with the known ones first (the regressors' loop then branches
+    /// predictably); `z_pairs` are kept in that order too.
+    k_pairs_reg: [Vec<Pair>; 2],
     /// The same terms for Jhat: per robot vector `(rob, frame, start, end)` of
     /// `k_cols[row][start..end]`, each `(cam, col)` with `col` indexing theta_k extended by
     /// the known part's 1 (its rate 0), so the loop has no branch.
@@ -644,6 +647,7 @@ impl VisionModel {
                     cam_rows[2].iter().map(|(f, _)| f.clone()).collect(),
                 ],
                 z_pairs,
+                k_pairs_reg: k_pairs.clone(),
                 k_pairs,
                 k_groups: [Vec::new(), Vec::new()],
                 k_cols: [Vec::new(), Vec::new()],
@@ -651,9 +655,16 @@ impl VisionModel {
         }
         let nk = mono_k.len();
         for pm in pms.iter_mut() {
+            pm.z_pairs.sort_by_key(|p| p.param.is_some());
+            for row in 0..2 {
+                pm.k_pairs_reg[row].sort_by_key(|p| p.param.is_some());
+            }
             for row in 0..2 {
                 let pairs = &pm.k_pairs[row];
-                pm.k_cols[row] = pairs.iter().map(|p| (p.cam, p.param.unwrap_or(nk))).collect();
+                pm.k_cols[row] = pairs
+                    .iter()
+                    .map(|p| (p.cam, p.param.unwrap_or(nk)))
+                    .collect();
                 let mut start = 0;
                 while start < pairs.len() {
                     let rob = pairs[start].rob;
@@ -864,7 +875,7 @@ impl VisionModel {
                 let r_out = 2 * i + row;
                 let cams = &pm.cam[row + 1];
                 let mut y0 = 0.0;
-                for pr in &pm.k_pairs[row] {
+                for pr in &pm.k_pairs_reg[row] {
                     let c = &cams[pr.cam];
                     let y = c.coef(&xi) * c.ell.dot(&rho_dot[pr.rob]);
                     match pr.param {
@@ -907,7 +918,12 @@ impl VisionModel {
             let link = pm.link;
             for row in 0..2 {
                 let r_out = 2 * i + row;
-                for ((e, ed), c) in out.cam_e.iter_mut().zip(out.cam_ed.iter_mut()).zip(&pm.cam[row + 1]) {
+                for ((e, ed), c) in out
+                    .cam_e
+                    .iter_mut()
+                    .zip(out.cam_ed.iter_mut())
+                    .zip(&pm.cam[row + 1])
+                {
                     *e = c.ell * c.coef(&xi);
                     *ed = c.ell * c.coef_dot(&xdi);
                 }
