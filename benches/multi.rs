@@ -76,6 +76,26 @@ fn bench(c: &mut Criterion) {
                 })
             },
         );
+        c.bench_function(&format!("{name}: camera regressors only"), |b| {
+            b.iter(|| {
+                vis.regressors(&kin, qd, xi.as_slice(), est.theta_z, &mut ev);
+                black_box(ev.y_k[(0, 0)])
+            })
+        });
+        c.bench_function(&format!("{name}: Jhat, Jhat_dot only"), |b| {
+            b.iter(|| {
+                vis.jacobians(
+                    &kin,
+                    xi.as_slice(),
+                    xdi.as_slice(),
+                    est.theta_k,
+                    est.theta_z,
+                    &xs[l.tk()],
+                    &mut ev,
+                );
+                black_box(ev.jhat[(0, 0)])
+            })
+        });
         let u = cw.u.clone();
         let mut dynw = avservo::chain::dynamics::Dynamics::new(&sim.plant.chain);
         c.bench_function(&format!("{name}: plant forward dynamics"), |b| {

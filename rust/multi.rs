@@ -526,18 +526,31 @@ fn all_finite(v: &[f64]) -> bool {
 /// `out = m v` (no allocation); `diagonal` says that `m` is, and then costs one product per entry.
 #[inline]
 fn mat_vec(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], diagonal: bool) {
+    // on the column-major slice (nalgebra's (i, j) indexing costs more than the product here)
+    let k = out.len();
+    let ms = &m.as_slice()[..k * k];
+    let v = &v[..k];
     if diagonal {
         for (i, o) in out.iter_mut().enumerate() {
-            *o = m[(i, i)] * v[i];
+            *o = ms[i * (k + 1)] * v[i];
         }
         return;
     }
     for (i, o) in out.iter_mut().enumerate() {
         let mut acc = 0.0;
         for (j, vj) in v.iter().enumerate() {
-            acc += m[(i, j)] * vj;
+            acc += ms[j * k + i] * vj;
         }
         *o = acc;
+    }
+}
+
+/// `out_p = column_p(m)' v` for every column of `m`.
+#[inline]
+fn column_dots(m: &DMatrix<f64>, v: &[f64], out: &mut [f64]) {
+    let rows = m.nrows();
+    for (o, col) in out.iter_mut().zip(m.as_slice().chunks_exact(rows)) {
+        *o = col.iter().zip(v).fold(0.0, |acc, (a, b)| acc + a * b);
     }
 }
 
@@ -619,9 +632,7 @@ impl MultiTracker {
             ws.w[2 * i + 1] = ws.e[2 * i + 1] / z;
         }
         // (42): rate_k = L_k Y_k' Z_hat^-1 e
-        for p in 0..ws.rate_k.len() {
-            ws.scratch_k[p] = ws.vis.y_k.column(p).dot(&ws.w);
-        }
+        column_dots(&ws.vis.y_k, ws.w.as_slice(), ws.scratch_k.as_mut_slice());
         mat_vec(
             &g.l_k,
             ws.scratch_k.as_slice(),
@@ -633,9 +644,7 @@ impl MultiTracker {
         for i in 0..m {
             ws.cz[i] = -(meas.xdot[2 * i] * ws.w[2 * i] + meas.xdot[2 * i + 1] * ws.w[2 * i + 1]);
         }
-        for p in 0..ws.rate_z.len() {
-            ws.scratch_z[p] = ws.vis.y_z.column(p).dot(&ws.cz);
-        }
+        column_dots(&ws.vis.y_z, ws.cz.as_slice(), ws.scratch_z.as_mut_slice());
         mat_vec(
             &g.l_z,
             ws.scratch_z.as_slice(),
@@ -730,8 +739,9 @@ impl MultiTracker {
             },
         );
         // (41): rate_d = -L_d Y_d' s
-        for k in 0..ws.scratch_d.len() {
-            ws.scratch_d[k] = -yt_s[indep.map_or(k, |ix| ix[k])];
+        let yt_s = yt_s.as_slice();
+        for (k, o) in ws.scratch_d.as_mut_slice().iter_mut().enumerate() {
+            *o = -yt_s[indep.map_or(k, |ix| ix[k])];
         }
         mat_vec(
             &g.l_d,

@@ -570,8 +570,9 @@ impl Dynamics {
                 .expect("10 parameters per link")
         });
         let (arm, fric) = theta[N_LINK_PARAMS * n..].split_at(n);
+        let tau = self.tau.as_mut_slice();
         for i in 0..n {
-            self.tau[i] = self.work.tau[i] + arm[i] * a[i] + fric[i] * v[i];
+            tau[i] = self.work.tau[i] + arm[i] * a[i] + fric[i] * v[i];
         }
     }
 
@@ -579,7 +580,7 @@ impl Dynamics {
     fn tr_mul_after_forward(&mut self, v: &[f64], a: &[f64], s: &[f64]) {
         let n = self.n;
         let wk = &self.work;
-        let out = &mut self.yts;
+        let out = self.yts.as_mut_slice();
         let mut sigma = (V3::zeros(), V3::zeros());
         for (i, &si) in s.iter().enumerate() {
             let x = wk.motion_in(i, sigma);
@@ -752,7 +753,7 @@ impl Dynamics {
             let ap = add(x, wk.cor[i]);
             let (ua, ul) = wk.uvec[i];
             let qdd = (wk.uj[i] - ua.dot(&ap.0) - ul.dot(&ap.1)) / wk.dd[i];
-            self.qdd[i] = qdd;
+            self.qdd.as_mut_slice()[i] = qdd;
             acc = (ap.0 + wk.axis[i] * qdd, ap.1);
         }
         Ok(&self.qdd)
