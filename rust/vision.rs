@@ -826,6 +826,7 @@ impl VisionModel {
         out: &mut VisionEval,
     ) {
         let n = self.n;
+        let (m, m2) = (self.points.len(), 2 * self.points.len());
         let mut w = Vector3::zeros();
         for (j, qdj) in qd.iter().enumerate().take(n) {
             out.axis_dot[j] = w.cross(&kin.axis[j]);
@@ -857,7 +858,7 @@ impl VisionModel {
                 let yd = c.c0 * c.ell.dot(&rho_dot[pr.rob]);
                 match pr.param {
                     Some(p) => {
-                        out.y_z[(i, p)] += y;
+                        out.y_z.as_mut_slice()[p * m + i] += y;
                         zh += y * theta_z[p];
                         zhd += yd * theta_z[p];
                     }
@@ -879,7 +880,7 @@ impl VisionModel {
                     let c = &cams[pr.cam];
                     let y = c.coef(&xi) * c.ell.dot(&rho_dot[pr.rob]);
                     match pr.param {
-                        Some(p) => out.y_k[(r_out, p)] += y,
+                        Some(p) => out.y_k.as_mut_slice()[p * m2 + r_out] += y,
                         None => y0 += y,
                     }
                 }
@@ -902,6 +903,7 @@ impl VisionModel {
         out: &mut VisionEval,
     ) {
         let (n, nk) = (self.n, self.mono_k.len());
+        let (m, m2) = (self.points.len(), 2 * self.points.len());
         out.th_ext[..nk].copy_from_slice(&theta_k[..nk]);
         out.th_ext[nk] = 1.0;
         out.thr_ext[..nk].copy_from_slice(&theta_k_rate[..nk]);
@@ -910,7 +912,7 @@ impl VisionModel {
             let base = self.rho_offset[i];
             let mut zr = 0.0;
             for (p, r) in theta_z_rate.iter().enumerate().take(self.mono_z.len()) {
-                zr += out.y_z[(i, p)] * r;
+                zr += out.y_z.as_slice()[p * m + i] * r;
             }
             out.z_hat_dot[i] += zr;
             let xi = Vector2::new(x[2 * i], x[2 * i + 1]);
@@ -948,15 +950,16 @@ impl VisionModel {
                 // suffix sums over the frames: joint j moves every vector of frames f >= j;
                 // the joints after the point's link do not move it
                 let (mut acc, mut accd) = (Vector3::zeros(), Vector3::zeros());
+                let (jh, jd) = (out.jhat.as_mut_slice(), out.jhat_dot.as_mut_slice());
                 for j in (0..=link).rev() {
                     acc += out.gf[j];
                     accd += out.gdf[j];
-                    out.jhat[(r_out, j)] = kin.axis[j].dot(&acc);
-                    out.jhat_dot[(r_out, j)] = out.axis_dot[j].dot(&acc) + kin.axis[j].dot(&accd);
+                    jh[j * m2 + r_out] = kin.axis[j].dot(&acc);
+                    jd[j * m2 + r_out] = out.axis_dot[j].dot(&acc) + kin.axis[j].dot(&accd);
                 }
                 for j in link + 1..n {
-                    out.jhat[(r_out, j)] = 0.0;
-                    out.jhat_dot[(r_out, j)] = 0.0;
+                    jh[j * m2 + r_out] = 0.0;
+                    jd[j * m2 + r_out] = 0.0;
                 }
             }
         }
