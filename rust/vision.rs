@@ -678,6 +678,8 @@ impl VisionModel {
                     start = end;
                 }
             }
+            let robs = |g: &Vec<(usize, usize, usize, usize)>| g.iter().map(|t| t.0).collect::<Vec<_>>();
+            assert_eq!(robs(&pm.k_groups[0]), robs(&pm.k_groups[1]), "u and v rows hold the same vectors");
         }
         let quantity_names: Vec<String> = uncertain.iter().map(|q| q.name(chain)).collect();
         let name = |m: &Mono| {
@@ -786,12 +788,12 @@ impl VisionModel {
             rho_dot: vec![Vector3::zeros(); nr],
             omega: vec![Vector3::zeros(); self.n],
             axis_dot: vec![Vector3::zeros(); self.n],
-            gf: vec![Vector3::zeros(); self.n],
-            gdf: vec![Vector3::zeros(); self.n],
+            gf: vec![Vector3::zeros(); 2 * self.n],
+            gdf: vec![Vector3::zeros(); 2 * self.n],
             th_ext: vec![0.0; self.mono_k.len() + 1],
             thr_ext: vec![0.0; self.mono_k.len() + 1],
-            cam_e: vec![Vector3::zeros(); n_cam],
-            cam_ed: vec![Vector3::zeros(); n_cam],
+            cam_e: vec![Vector3::zeros(); 2 * n_cam],
+            cam_ed: vec![Vector3::zeros(); 2 * n_cam],
         }
     }
 
@@ -918,49 +920,60 @@ impl VisionModel {
             let xi = Vector2::new(x[2 * i], x[2 * i + 1]);
             let xdi = Vector2::new(xdot[2 * i], xdot[2 * i + 1]);
             let link = pm.link;
+            // the u and v rows hold the same robot vectors in the same order: one pass
+            let off = out.cam_e.len() / 2;
             for row in 0..2 {
-                let r_out = 2 * i + row;
-                for ((e, ed), c) in out
-                    .cam_e
-                    .iter_mut()
-                    .zip(out.cam_ed.iter_mut())
-                    .zip(&pm.cam[row + 1])
-                {
-                    *e = c.ell * c.coef(&xi);
-                    *ed = c.ell * c.coef_dot(&xdi);
+                for (k, c) in pm.cam[row + 1].iter().enumerate() {
+                    out.cam_e[row * off + k] = c.ell * c.coef(&xi);
+                    out.cam_ed[row * off + k] = c.ell * c.coef_dot(&xdi);
                 }
-                out.gf[..=link].fill(Vector3::zeros());
-                out.gdf[..=link].fill(Vector3::zeros());
-                let cols = &pm.k_cols[row];
-                for &(rob, f, start, end) in &pm.k_groups[row] {
+            }
+            let gf = &mut out.gf[..2 * (link + 1)];
+            let gdf = &mut out.gdf[..2 * (link + 1)];
+            gf.fill(Vector3::zeros());
+            gdf.fill(Vector3::zeros());
+            for (gu, gv) in pm.k_groups[0].iter().zip(&pm.k_groups[1]) {
+                let (rob, f) = (gu.0, gu.1);
+                debug_assert_eq!((gu.0, gu.1), (gv.0, gv.1));
+                let rho = out.rho[base + rob];
+                let rho_dot = out.rho_dot[base + rob];
+                for (row, &(_, _, start, end)) in [gu, gv].into_iter().enumerate() {
                     // effective camera vector for this robot vector, and its rate
                     let mut l_eff = Vector3::zeros();
                     let mut l_eff_dot = Vector3::zeros();
-                    for &(cam, col) in &cols[start..end] {
-                        let (e, ed) = (&out.cam_e[cam], &out.cam_ed[cam]);
+                    for &(cam, col) in &pm.k_cols[row][start..end] {
+                        let (e, ed) = (&out.cam_e[row * off + cam], &out.cam_ed[row * off + cam]);
                         let t = out.th_ext[col];
                         l_eff += e * t;
                         l_eff_dot += ed * t + e * out.thr_ext[col];
                     }
-                    let rho = out.rho[base + rob];
                     // Jhat[r, j] += axis_j . (rho x L_eff) for j <= f: accumulate per frame
-                    out.gf[f] += rho.cross(&l_eff);
-                    out.gdf[f] += out.rho_dot[base + rob].cross(&l_eff) + rho.cross(&l_eff_dot);
+                    gf[2 * f + row] += rho.cross(&l_eff);
+                    gdf[2 * f + row] += rho_dot.cross(&l_eff) + rho.cross(&l_eff_dot);
                 }
-                // suffix sums over the frames: joint j moves every vector of frames f >= j;
-                // the joints after the point's link do not move it
-                let (mut acc, mut accd) = (Vector3::zeros(), Vector3::zeros());
-                let (jh, jd) = (out.jhat.as_mut_slice(), out.jhat_dot.as_mut_slice());
-                for j in (0..=link).rev() {
-                    acc += out.gf[j];
-                    accd += out.gdf[j];
-                    jh[j * m2 + r_out] = kin.axis[j].dot(&acc);
-                    jd[j * m2 + r_out] = out.axis_dot[j].dot(&acc) + kin.axis[j].dot(&accd);
-                }
-                for j in link + 1..n {
-                    jh[j * m2 + r_out] = 0.0;
-                    jd[j * m2 + r_out] = 0.0;
-                }
+            }
+            // suffix sums over the frames: joint j moves every vector of frames f >= j;
+            // the joints after the point's link do not move it
+            let (mut au, mut av) = (Vector3::zeros(), Vector3::zeros());
+            let (mut adu, mut adv) = (Vector3::zeros(), Vector3::zeros());
+            let (jh, jd) = (out.jhat.as_mut_slice(), out.jhat_dot.as_mut_slice());
+            let (ru, rv) = (2 * i, 2 * i + 1);
+            for j in (0..=link).rev() {
+                au += gf[2 * j];
+                av += gf[2 * j + 1];
+                adu += gdf[2 * j];
+                adv += gdf[2 * j + 1];
+                let (a, ad) = (&kin.axis[j], &out.axis_dot[j]);
+                jh[j * m2 + ru] = a.dot(&au);
+                jh[j * m2 + rv] = a.dot(&av);
+                jd[j * m2 + ru] = ad.dot(&au) + a.dot(&adu);
+                jd[j * m2 + rv] = ad.dot(&av) + a.dot(&adv);
+            }
+            for j in link + 1..n {
+                jh[j * m2 + ru] = 0.0;
+                jh[j * m2 + rv] = 0.0;
+                jd[j * m2 + ru] = 0.0;
+                jd[j * m2 + rv] = 0.0;
             }
         }
     }
