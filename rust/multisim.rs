@@ -492,8 +492,14 @@ impl MultiSim {
             )?;
         }
         let xs = x.as_mut_slice();
+        let (k0, k1, k2, k3) = (
+            k[0].as_slice(),
+            k[1].as_slice(),
+            k[2].as_slice(),
+            k[3].as_slice(),
+        );
         for i in 0..xs.len() {
-            xs[i] += h / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
+            xs[i] += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
         }
         let l = self.layout;
         self.tracker.bounds.clip(&mut xs[l.tz()]);
