@@ -593,8 +593,9 @@ impl MultiTracker {
         }
         let g = &self.gains;
         // desired paths, errors and the reference image velocity (9)-(10)
+        let mut trig = None;
         for (i, tr) in self.trajectories.iter().enumerate() {
-            let d = tr.eval(meas.t);
+            let d = tr.eval_cached(meas.t, &mut trig);
             for r in 0..2 {
                 let k = 2 * i + r;
                 ws.x_d[k] = d.x[r];

@@ -58,7 +58,12 @@ impl Circle {
     /// x_d, its derivative and its second derivative at t.
     #[inline(always)]
     pub fn eval(&self, t: f64) -> Desired {
-        let (s, c) = (self.omega * t + self.phase).sin_cos();
+        self.eval_sc((self.omega * t + self.phase).sin_cos())
+    }
+
+    /// The same from `sin_cos(omega t + phase)`.
+    #[inline(always)]
+    fn eval_sc(&self, (s, c): (f64, f64)) -> Desired {
         let (r, w) = (self.radius, self.omega);
         Desired {
             x: self.center + Vector2::new(r * s, r * c),
@@ -83,10 +88,61 @@ impl Trajectory {
         }
     }
 
+    /// [`Self::eval`] for several paths at one t: `cache` remembers the last angle and its
+    /// sine and cosine, so paths that move together (same omega and phase, as the points of
+    /// one rigid pattern) evaluate them once. The result is the same as [`Self::eval`]'s.
+    #[inline(always)]
+    pub fn eval_cached(&self, t: f64, cache: &mut Option<(u64, (f64, f64))>) -> Desired {
+        match self {
+            Trajectory::Circle(c) => {
+                let arg = c.omega * t + c.phase;
+                let sc = match *cache {
+                    Some((bits, sc)) if bits == arg.to_bits() => sc,
+                    _ => {
+                        let sc = arg.sin_cos();
+                        *cache = Some((arg.to_bits(), sc));
+                        sc
+                    }
+                };
+                c.eval_sc(sc)
+            }
+        }
+    }
+
     /// Checks the parameters.
     pub fn validate(&self, prefix: &str) -> Result<()> {
         match self {
             Trajectory::Circle(c) => c.validate(prefix),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cached_evaluation_equals_the_plain_one() {
+        let circle = |cx: f64, omega: f64, phase: f64| {
+            Trajectory::Circle(Circle {
+                center: Vector2::new(cx, 240.0),
+                radius: 30.0,
+                omega,
+                phase,
+            })
+        };
+        // two paths that move together, then one with another phase, then the first again
+        let paths = [
+            circle(300.0, 1.0, 0.5),
+            circle(340.0, 1.0, 0.5),
+            circle(320.0, 1.0, 2.0),
+            circle(300.0, 1.0, 0.5),
+        ];
+        for t in [0.0, 0.37, 5.0] {
+            let mut cache = None;
+            for p in &paths {
+                assert_eq!(p.eval_cached(t, &mut cache), p.eval(t), "t = {t}");
+            }
         }
     }
 }
