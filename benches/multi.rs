@@ -1,6 +1,8 @@
 //! Criterion benchmarks of the Section IV loop on a generic chain: the controller evaluation
 //! (36)–(43) and one 1 ms RK4 step of the closed loop for the 6-joint, 3-point preset
-//! `ur5-triangle`, and their parts (camera regressors, plant forward dynamics).
+//! `ur5-triangle`, and their parts (camera regressors and Jhat, each alone and together; plant
+//! forward dynamics). The parts run at one fixed state, so the joint sines the workspaces
+//! remember are reused there; the step changes q at every stage and computes them.
 
 use std::hint::black_box;
 
