@@ -545,12 +545,33 @@ fn mat_vec(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], diagonal: bool) {
     }
 }
 
-/// `out_p = column_p(m)' v` for every column of `m`.
+/// `out_p = column_p(m)' v` for every column of `m` (the column length fixed at compile time
+/// for 1 to 6 rows, the common numbers of points and image coordinates).
 #[inline]
 fn column_dots(m: &DMatrix<f64>, v: &[f64], out: &mut [f64]) {
-    let rows = m.nrows();
-    for (o, col) in out.iter_mut().zip(m.as_slice().chunks_exact(rows)) {
-        *o = col.iter().zip(v).fold(0.0, |acc, (a, b)| acc + a * b);
+    #[inline(always)]
+    fn run<const R: usize>(m: &[f64], v: &[f64], out: &mut [f64]) {
+        let v: &[f64; R] = v[..R].try_into().expect("R entries");
+        for (o, col) in out.iter_mut().zip(m.chunks_exact(R)) {
+            let mut acc = 0.0;
+            for r in 0..R {
+                acc += col[r] * v[r];
+            }
+            *o = acc;
+        }
+    }
+    let (rows, ms) = (m.nrows(), m.as_slice());
+    match rows {
+        1 => run::<1>(ms, v, out),
+        2 => run::<2>(ms, v, out),
+        3 => run::<3>(ms, v, out),
+        4 => run::<4>(ms, v, out),
+        6 => run::<6>(ms, v, out),
+        _ => {
+            for (o, col) in out.iter_mut().zip(ms.chunks_exact(rows)) {
+                *o = col.iter().zip(v).fold(0.0, |acc, (a, b)| acc + a * b);
+            }
+        }
     }
 }
 

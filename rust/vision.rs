@@ -678,8 +678,13 @@ impl VisionModel {
                     start = end;
                 }
             }
-            let robs = |g: &Vec<(usize, usize, usize, usize)>| g.iter().map(|t| t.0).collect::<Vec<_>>();
-            assert_eq!(robs(&pm.k_groups[0]), robs(&pm.k_groups[1]), "u and v rows hold the same vectors");
+            let robs =
+                |g: &Vec<(usize, usize, usize, usize)>| g.iter().map(|t| t.0).collect::<Vec<_>>();
+            assert_eq!(
+                robs(&pm.k_groups[0]),
+                robs(&pm.k_groups[1]),
+                "u and v rows hold the same vectors"
+            );
         }
         let quantity_names: Vec<String> = uncertain.iter().map(|q| q.name(chain)).collect();
         let name = |m: &Mono| {
