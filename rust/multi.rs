@@ -531,8 +531,8 @@ fn mat_vec(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], diagonal: bool) {
     let ms = &m.as_slice()[..k * k];
     let v = &v[..k];
     if diagonal {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o = ms[i * (k + 1)] * v[i];
+        for ((o, d), x) in out.iter_mut().zip(ms.iter().step_by(k + 1)).zip(v) {
+            *o = d * x;
         }
         return;
     }
