@@ -62,7 +62,8 @@ struct Work {
     cor: Vec<(V3, V3)>,
     /// `U_i = I^A_i S_i` of the ABA.
     uvec: Vec<(V3, V3)>,
-    /// `D_i = S_i^T I^A_i S_i + armature_i` and `u_i = tau_i - S_i^T p^A_i` of the ABA.
+    /// `1 / D_i` with `D_i = S_i^T I^A_i S_i + armature_i`, and `u_i = tau_i - S_i^T p^A_i`, of
+    /// the ABA.
     dd: Vec<f64>,
     uj: Vec<f64>,
 }
@@ -716,11 +717,11 @@ impl Dynamics {
             }
             let pa = add(wk.f[i], carry_f);
             let uj = u[i] - chain.joints[i].friction * qd[i] - s.dot(&pa.0);
+            let dinv = 1.0 / d;
             wk.uvec[i] = (ua, ul);
-            wk.dd[i] = d;
+            wk.dd[i] = dinv;
             wk.uj[i] = uj;
             if i > 0 {
-                let dinv = 1.0 / d;
                 let uas = ua * dinv;
                 let a2 = am - uas * ua.transpose();
                 let b2 = bm - uas * ul.transpose();
@@ -752,7 +753,7 @@ impl Dynamics {
             let x = wk.motion_in(i, acc);
             let ap = add(x, wk.cor[i]);
             let (ua, ul) = wk.uvec[i];
-            let qdd = (wk.uj[i] - ua.dot(&ap.0) - ul.dot(&ap.1)) / wk.dd[i];
+            let qdd = (wk.uj[i] - ua.dot(&ap.0) - ul.dot(&ap.1)) * wk.dd[i];
             self.qdd.as_mut_slice()[i] = qdd;
             acc = (ap.0 + wk.axis[i] * qdd, ap.1);
         }
