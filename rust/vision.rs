@@ -383,8 +383,8 @@ pub struct VisionModel {
     mono_k: Vec<Mono>,
     names_z: Vec<String>,
     names_k: Vec<String>,
-    /// Start of each point's robot vectors in the evaluation buffers.
-    rho_offset: Vec<usize>,
+    /// The robot vectors of all points, each once (the points' terms index this list).
+    robs: Vec<RobotVector>,
 }
 
 /// Evaluation of a [`VisionModel`] at one instant, for all points (preallocated).
@@ -695,14 +695,36 @@ impl VisionModel {
         };
         let names_z = mono_z.iter().map(name).collect();
         let names_k = mono_k.iter().map(name).collect();
-        let mut rho_offset = Vec::with_capacity(pms.len());
-        let mut acc = 0;
-        for pm in &pms {
-            rho_offset.push(acc);
-            acc += pm.rob.len();
+        // robot vectors that several points share (same frame and vector: the chain's known
+        // translations, the camera centre, unit offsets of points on one link) are evaluated
+        // once; the terms then index the shared list
+        let mut robs: Vec<RobotVector> = Vec::new();
+        for pm in pms.iter_mut() {
+            let map: Vec<usize> = pm
+                .rob
+                .iter()
+                .map(|r| match robs.iter().position(|s| s == r) {
+                    Some(i) => i,
+                    None => {
+                        robs.push(*r);
+                        robs.len() - 1
+                    }
+                })
+                .collect();
+            for p in pm
+                .z_pairs
+                .iter_mut()
+                .chain(pm.k_pairs.iter_mut().flatten())
+                .chain(pm.k_pairs_reg.iter_mut().flatten())
+            {
+                p.rob = map[p.rob];
+            }
+            for g in pm.k_groups.iter_mut().flatten() {
+                g.0 = map[g.0];
+            }
         }
         Ok(VisionModel {
-            rho_offset,
+            robs,
             n,
             quantities: uncertain.to_vec(),
             quantity_names,
@@ -773,7 +795,7 @@ impl VisionModel {
     /// A preallocated evaluation buffer.
     pub fn workspace(&self) -> VisionEval {
         let m = self.points.len();
-        let nr: usize = self.points.iter().map(|p| p.rob.len()).sum();
+        let nr = self.robs.len();
         let n_cam = self
             .points
             .iter()
@@ -843,21 +865,20 @@ impl VisionModel {
         // (slice fills: nalgebra's own fill of a dynamic matrix writes entry by entry)
         out.y_z.as_mut_slice().fill(0.0);
         out.y_k.as_mut_slice().fill(0.0);
+        for (k, r) in self.robs.iter().enumerate() {
+            let (rho, rho_dot) = match r.frame {
+                Some(f) => {
+                    let rho = kin.rot[f] * r.v;
+                    (rho, out.omega[f].cross(&rho))
+                }
+                None => (r.v, Vector3::zeros()),
+            };
+            out.rho[k] = rho;
+            out.rho_dot[k] = rho_dot;
+        }
         for (i, pm) in self.points.iter().enumerate() {
-            let base = self.rho_offset[i];
-            for (k, r) in pm.rob.iter().enumerate() {
-                let (rho, rho_dot) = match r.frame {
-                    Some(f) => {
-                        let rho = kin.rot[f] * r.v;
-                        (rho, out.omega[f].cross(&rho))
-                    }
-                    None => (r.v, Vector3::zeros()),
-                };
-                out.rho[base + k] = rho;
-                out.rho_dot[base + k] = rho_dot;
-            }
-            let rho = &out.rho[base..base + pm.rob.len()];
-            let rho_dot = &out.rho_dot[base..base + pm.rob.len()];
+            let rho = &out.rho[..];
+            let rho_dot = &out.rho_dot[..];
             let (mut z0, mut z0d, mut zh, mut zhd) = (0.0, 0.0, 0.0, 0.0);
             for pr in &pm.z_pairs {
                 let c = &pm.cam[0][pr.cam];
@@ -916,7 +937,6 @@ impl VisionModel {
         out.thr_ext[..nk].copy_from_slice(&theta_k_rate[..nk]);
         out.thr_ext[nk] = 0.0;
         for (i, pm) in self.points.iter().enumerate() {
-            let base = self.rho_offset[i];
             let mut zr = 0.0;
             for (p, r) in theta_z_rate.iter().enumerate().take(self.mono_z.len()) {
                 zr += out.y_z.as_slice()[p * m + i] * r;
@@ -940,8 +960,8 @@ impl VisionModel {
             for (gu, gv) in pm.k_groups[0].iter().zip(&pm.k_groups[1]) {
                 let (rob, f) = (gu.0, gu.1);
                 debug_assert_eq!((gu.0, gu.1), (gv.0, gv.1));
-                let rho = out.rho[base + rob];
-                let rho_dot = out.rho_dot[base + rob];
+                let rho = out.rho[rob];
+                let rho_dot = out.rho_dot[rob];
                 for (row, &(_, _, start, end)) in [gu, gv].into_iter().enumerate() {
                     // effective camera vector for this robot vector, and its rate
                     let mut l_eff = Vector3::zeros();
