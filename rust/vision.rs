@@ -413,7 +413,8 @@ pub struct VisionEval {
     /// theta_k and its rate extended by the known part's 1 and 0.
     th_ext: Vec<f64>,
     thr_ext: Vec<f64>,
-    /// Per camera factor of the current row: `coef(x) ell` and `coef_dot(xdot) ell`.
+    /// Per camera factor of the current point's u row, then (from half the length) its v row:
+    /// `coef(x) ell` and `coef_dot(xdot) ell`.
     cam_e: Vec<Vector3<f64>>,
     cam_ed: Vec<Vector3<f64>>,
 }
@@ -680,7 +681,8 @@ impl VisionModel {
             }
             let robs =
                 |g: &Vec<(usize, usize, usize, usize)>| g.iter().map(|t| t.0).collect::<Vec<_>>();
-            assert_eq!(
+            // by construction (jacobians relies on it)
+            debug_assert_eq!(
                 robs(&pm.k_groups[0]),
                 robs(&pm.k_groups[1]),
                 "u and v rows hold the same vectors"
