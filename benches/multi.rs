@@ -9,6 +9,7 @@ use std::hint::black_box;
 use avservo::chain_scenario::preset;
 use avservo::multi::{MultiEstimates, MultiMeasurement};
 use avservo::multisim::MultiSim;
+use avservo::vision::VisionEval;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
 
@@ -60,43 +61,31 @@ fn bench(c: &mut Criterion) {
         let mut kin = avservo::chain::Kinematics::new(&sim.tracker.chain);
         kin.update(q);
         let mut ev = vis.workspace();
+        let regressors = |ev: &mut VisionEval| {
+            vis.regressors(&kin, qd, xi.as_slice(), est.theta_z, ev);
+            ev.y_k[(0, 0)]
+        };
+        let jacobians = |ev: &mut VisionEval| {
+            vis.jacobians(
+                &kin,
+                xi.as_slice(),
+                xdi.as_slice(),
+                est.theta_k,
+                est.theta_z,
+                &xs[l.tk()],
+                ev,
+            );
+            ev.jhat[(0, 0)]
+        };
         c.bench_function(
             &format!("{name}: camera regressors + Jhat, Jhat_dot"),
-            |b| {
-                b.iter(|| {
-                    vis.regressors(&kin, qd, xi.as_slice(), est.theta_z, &mut ev);
-                    vis.jacobians(
-                        &kin,
-                        xi.as_slice(),
-                        xdi.as_slice(),
-                        est.theta_k,
-                        est.theta_z,
-                        &xs[l.tk()],
-                        &mut ev,
-                    );
-                    black_box(ev.jhat[(0, 0)])
-                })
-            },
+            |b| b.iter(|| black_box(regressors(&mut ev) + jacobians(&mut ev))),
         );
         c.bench_function(&format!("{name}: camera regressors only"), |b| {
-            b.iter(|| {
-                vis.regressors(&kin, qd, xi.as_slice(), est.theta_z, &mut ev);
-                black_box(ev.y_k[(0, 0)])
-            })
+            b.iter(|| black_box(regressors(&mut ev)))
         });
         c.bench_function(&format!("{name}: Jhat, Jhat_dot only"), |b| {
-            b.iter(|| {
-                vis.jacobians(
-                    &kin,
-                    xi.as_slice(),
-                    xdi.as_slice(),
-                    est.theta_k,
-                    est.theta_z,
-                    &xs[l.tk()],
-                    &mut ev,
-                );
-                black_box(ev.jhat[(0, 0)])
-            })
+            b.iter(|| black_box(jacobians(&mut ev)))
         });
         let u = cw.u.clone();
         let mut dynw = avservo::chain::dynamics::Dynamics::new(&sim.plant.chain);

@@ -24,29 +24,7 @@ impl ChainPlant {
     pub fn validate(&self) -> Result<()> {
         self.chain.validate("robot")?;
         self.camera.validate("camera")?;
-        if self.points.is_empty() {
-            return Err(Error::config(
-                "points",
-                "at least one feature point",
-                "none",
-            ));
-        }
-        for (i, p) in self.points.iter().enumerate() {
-            if p.link >= self.chain.dof() {
-                return Err(Error::config(
-                    format!("points[{i}].link"),
-                    format!("a link index in 0..{}", self.chain.dof()),
-                    p.link,
-                ));
-            }
-            if p.offset.iter().any(|v| !v.is_finite()) {
-                return Err(Error::config(
-                    format!("points[{i}].offset"),
-                    "a finite 3-vector (m)",
-                    "non-finite",
-                ));
-            }
-        }
+        crate::vision::validate_points(&self.points, self.chain.dof())?;
         Ok(())
     }
 }

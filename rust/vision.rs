@@ -131,6 +131,35 @@ pub struct FeaturePoint {
     pub offset: Vector3<f64>,
 }
 
+/// Checks feature points on a chain of `n` links: at least one, each on a link in `0..n` with
+/// a finite offset. Errors name `points[i].link` or `points[i].offset`.
+pub fn validate_points(points: &[FeaturePoint], n: usize) -> Result<()> {
+    if points.is_empty() {
+        return Err(Error::config(
+            "points",
+            "at least one feature point",
+            "none",
+        ));
+    }
+    for (i, p) in points.iter().enumerate() {
+        if p.link >= n {
+            return Err(Error::config(
+                format!("points[{i}].link"),
+                format!("a link index in 0..{n}"),
+                p.link,
+            ));
+        }
+        if p.offset.iter().any(|v| !v.is_finite()) {
+            return Err(Error::config(
+                format!("points[{i}].offset"),
+                "a finite 3-vector (m)",
+                "non-finite",
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// An uncertain scalar of the kinematics or the camera.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum Quantity {
@@ -429,29 +458,7 @@ impl VisionModel {
         uncertain: &[Quantity],
     ) -> Result<Self> {
         let n = chain.dof();
-        if points.is_empty() {
-            return Err(Error::config(
-                "points",
-                "at least one feature point",
-                "none",
-            ));
-        }
-        for (i, p) in points.iter().enumerate() {
-            if p.link >= n {
-                return Err(Error::config(
-                    format!("points[{i}].link"),
-                    format!("a link index in 0..{n}"),
-                    p.link,
-                ));
-            }
-            if p.offset.iter().any(|v| !v.is_finite()) {
-                return Err(Error::config(
-                    format!("points[{i}].offset"),
-                    "a finite 3-vector (m)",
-                    "non-finite",
-                ));
-            }
-        }
+        validate_points(points, n)?;
         let idx = |q: Quantity| uncertain.iter().position(|u| *u == q).map(|i| i as u16);
         let val = |q: Quantity| q.value(chain, cam, points);
 

@@ -443,12 +443,11 @@ impl Dynamics {
         a: &[f64],
     ) -> &DMatrix<f64> {
         self.check(chain, &[q, qd, v, a]);
+        self.forward_at(chain, q, qd, v, a);
         let n = self.n;
         let wk = &mut self.work;
-        wk.set_q(chain, q);
-        wk.forward(chain, qd, v, a, true);
         let y = &mut self.y;
-        y.fill(0.0);
+        y.as_mut_slice().fill(0.0);
         for i in 0..n {
             // body Jacobian of link i: the ancestors' axes carried into frame i
             for j in 0..i {
@@ -526,17 +525,8 @@ impl Dynamics {
         theta: &[f64],
     ) -> &DVector<f64> {
         self.check(chain, &[q, qd, v, a]);
-        let n = self.n;
-        assert_eq!(
-            theta.len(),
-            12 * n,
-            "parameter vector of length {} for {} joints (expected {})",
-            theta.len(),
-            n,
-            12 * n
-        );
-        self.work.set_q(chain, q);
-        self.work.forward(chain, qd, v, a, true);
+        self.check_theta(theta);
+        self.forward_at(chain, q, qd, v, a);
         self.mul_after_forward(v, a, theta);
         &self.tau
     }
@@ -556,13 +546,33 @@ impl Dynamics {
         s: &[f64],
     ) -> &DVector<f64> {
         self.check(chain, &[q, qd, v, a, s]);
-        self.work.set_q(chain, q);
-        self.work.forward(chain, qd, v, a, true);
+        self.forward_at(chain, q, qd, v, a);
         self.tr_mul_after_forward(v, a, s);
         &self.yts
     }
 
-    /// `Y theta` into `self.tau`, after `work.set_q` and `work.forward` at the same state.
+    /// Panics unless `theta` has the regressor's `12 n` entries.
+    fn check_theta(&self, theta: &[f64]) {
+        let n = self.n;
+        assert_eq!(
+            theta.len(),
+            12 * n,
+            "parameter vector of length {} for {} joints (expected {})",
+            theta.len(),
+            n,
+            12 * n
+        );
+    }
+
+    /// The joint transforms at q and the forward pass of velocities and reference
+    /// accelerations (with gravity) that the regressor and its products start from.
+    #[inline]
+    fn forward_at(&mut self, chain: &SerialChain, q: &[f64], qd: &[f64], v: &[f64], a: &[f64]) {
+        self.work.set_q(chain, q);
+        self.work.forward(chain, qd, v, a, true);
+    }
+
+    /// `Y theta` into `self.tau`, after [`Self::forward_at`] at the same state.
     fn mul_after_forward(&mut self, v: &[f64], a: &[f64], theta: &[f64]) {
         let n = self.n;
         let links = &theta[..N_LINK_PARAMS * n];
@@ -577,7 +587,7 @@ impl Dynamics {
         }
     }
 
-    /// `Y' s` into `self.yts`, after `work.set_q` and `work.forward` at the same state.
+    /// `Y' s` into `self.yts`, after [`Self::forward_at`] at the same state.
     fn tr_mul_after_forward(&mut self, v: &[f64], a: &[f64], s: &[f64]) {
         let n = self.n;
         let wk = &self.work;
@@ -637,16 +647,8 @@ impl Dynamics {
         s: &[f64],
     ) -> (&DVector<f64>, &DVector<f64>) {
         self.check(chain, &[q, qd, v, a, s]);
-        let n = self.n;
-        assert_eq!(
-            theta.len(),
-            12 * n,
-            "parameter vector of length {} for {} joints",
-            theta.len(),
-            n
-        );
-        self.work.set_q(chain, q);
-        self.work.forward(chain, qd, v, a, true);
+        self.check_theta(theta);
+        self.forward_at(chain, q, qd, v, a);
         self.mul_after_forward(v, a, theta);
         self.tr_mul_after_forward(v, a, s);
         (&self.tau, &self.yts)
