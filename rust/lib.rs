@@ -20,6 +20,8 @@
 //! - [`pinv`]: the small dense algebra of (36)/(40) (Jhat's pseudoinverse, qd_r, qdd_r, u),
 //!   run with compile-time sizes for the common shapes.
 //! - [`chain_scenario`]: a Section IV run description and the chain presets.
+//! - [`isa`]: the run-time choice of the instruction set for the hot loop (x86-64-v3 or the
+//!   portable baseline; bit-identical results).
 
 pub mod baselines;
 pub mod batch;
@@ -28,6 +30,7 @@ pub mod chain;
 pub mod chain_scenario;
 pub mod control;
 pub mod error;
+pub mod isa;
 pub mod multi;
 pub mod multisim;
 pub mod pinv;

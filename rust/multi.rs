@@ -122,7 +122,7 @@ pub struct Bounds {
 
 impl Bounds {
     /// Projection (24) of a raw rate.
-    #[inline]
+    #[inline(always)]
     pub fn project(&self, theta: &[f64], rate: &mut [f64]) {
         for i in 0..rate.len() {
             if (theta[i] >= self.max[i] && rate[i] >= 0.0)
@@ -524,7 +524,7 @@ fn all_finite(v: &[f64]) -> bool {
 }
 
 /// `out = m v` (no allocation); `diagonal` says that `m` is, and then costs one product per entry.
-#[inline]
+#[inline(always)]
 fn mat_vec(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], diagonal: bool) {
     // on the column-major slice (nalgebra's (i, j) indexing costs more than the product here)
     let k = out.len();
@@ -547,7 +547,7 @@ fn mat_vec(m: &DMatrix<f64>, v: &[f64], out: &mut [f64], diagonal: bool) {
 
 /// `out_p = column_p(m)' v` for every column of `m` (the column length fixed at compile time
 /// for 1 to 6 rows, the common numbers of points and image coordinates).
-#[inline]
+#[inline(always)]
 fn column_dots(m: &DMatrix<f64>, v: &[f64], out: &mut [f64]) {
     #[inline(always)]
     fn run<const R: usize>(m: &[f64], v: &[f64], out: &mut [f64]) {
@@ -581,7 +581,38 @@ impl MultiTracker {
     /// Allocation-free with the built-in objectives (a user callback may allocate).
     ///
     /// Fails when an input is not finite, a z_hat_i <= 0, or `Jhat Jhat'` loses rank.
+    ///
+    /// Runs the copy compiled for the CPU's instruction set ([`crate::isa`]; the results are
+    /// the same bit for bit).
     pub fn evaluate(
+        &self,
+        meas: &MultiMeasurement,
+        est: &MultiEstimates,
+        ws: &mut MultiWorkspace,
+    ) -> std::result::Result<(), Cause> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::isa::preferred() == crate::isa::Isa::X86_64V3 {
+            // SAFETY: `preferred` hands out x86-64-v3 only on a CPU that supports it
+            return unsafe { self.evaluate_v3(meas, est, ws) };
+        }
+        self.evaluate_inline(meas, est, ws)
+    }
+
+    crate::isa::v3_fn! {
+        /// [`Self::evaluate_inline`] compiled for x86-64-v3.
+        unsafe fn evaluate_v3(
+            &self,
+            meas: &MultiMeasurement,
+            est: &MultiEstimates,
+            ws: &mut MultiWorkspace,
+        ) -> std::result::Result<(), Cause> {
+            self.evaluate_inline(meas, est, ws)
+        }
+    }
+
+    /// [`Self::evaluate`], inlined into its caller (which chooses the instruction set).
+    #[inline(always)]
+    pub(crate) fn evaluate_inline(
         &self,
         meas: &MultiMeasurement,
         est: &MultiEstimates,
@@ -641,7 +672,7 @@ impl MultiTracker {
         );
 
         ws.kin.update(meas.q);
-        ws.dynamics.share_trig(&ws.kin);
+        ws.dynamics.share_joints(&ws.kin);
         self.vision
             .regressors(&ws.kin, meas.qd, meas.x, est.theta_z, &mut ws.vis);
         for i in 0..m {
@@ -778,6 +809,7 @@ impl MultiTracker {
     }
 
     /// psi(q) of (36) and its time derivative along qd, into `ws.psi`, `ws.psi_dot`.
+    #[inline(always)]
     fn null_space(
         &self,
         meas: &MultiMeasurement,

@@ -7,6 +7,7 @@ use nalgebra::{DMatrix, DVector, Vector3};
 use crate::chain::dynamics::Dynamics;
 use crate::chain::{Kinematics, SerialChain};
 use crate::error::{Cause, Error, Result};
+use crate::isa::Isa;
 use crate::multi::{DynParams, MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
 use crate::sim::{MAX_STEPS, MAX_TOTAL_STEPS};
 use crate::vision::{FeaturePoint, PinholeCamera};
@@ -54,14 +55,28 @@ impl ChainPlant {
     }
 
     /// The camera's view of every point at (q, qd).
+    #[inline(always)]
     pub fn observe(&self, q: &[f64], qd: &[f64], ws: &mut PlantWorkspace) {
         ws.kin.update(q);
+        // the twist of the last link that carries a point, (omega, velocity of its origin),
+        // computed once for all the points it carries
+        let mut twist: Option<(usize, Vector3<f64>, Vector3<f64>)> = None;
         for (i, p) in self.points.iter().enumerate() {
             let r = ws.kin.point(p.link, &p.offset);
-            let mut rdot = Vector3::zeros();
-            for (j, qdj) in qd.iter().enumerate().take(p.link + 1) {
-                rdot += ws.kin.axis[j].cross(&(r - ws.kin.pos[j])) * *qdj;
-            }
+            let (om, vo) = match twist {
+                Some((l, om, vo)) if l == p.link => (om, vo),
+                _ => {
+                    let o = ws.kin.pos[p.link];
+                    let (mut om, mut vo) = (Vector3::zeros(), Vector3::zeros());
+                    for (j, qdj) in qd.iter().enumerate().take(p.link + 1) {
+                        om += ws.kin.axis[j] * *qdj;
+                        vo += ws.kin.axis[j].cross(&(o - ws.kin.pos[j])) * *qdj;
+                    }
+                    twist = Some((p.link, om, vo));
+                    (om, vo)
+                }
+            };
+            let rdot = vo + om.cross(&(r - ws.kin.pos[p.link]));
             let (z, x, xd) = self.camera.observe(&r, &rdot);
             ws.z[i] = z;
             ws.x[2 * i] = x[0];
@@ -134,6 +149,7 @@ pub struct MultiSim {
     l_k_inv: DMatrix<f64>,
     l_z_inv: DMatrix<f64>,
     kp_alpha_kv: DMatrix<f64>,
+    isa: Isa,
 }
 
 /// All buffers of a run (allocated once).
@@ -353,6 +369,7 @@ impl MultiSim {
             dt,
             n_steps: steps as usize,
             layout,
+            isa: crate::isa::preferred(),
         })
     }
 
@@ -369,9 +386,14 @@ impl MultiSim {
     /// Buffers for [`Self::derivative`] and [`Self::run`].
     pub fn work(&self) -> SimWork {
         let len = self.layout.len();
+        let mut ctl = self.tracker.workspace();
+        let plant = self.plant.workspace();
+        // one geometry object when the nominal joint geometry is the plant's (see
+        // `derivative_inline`)
+        ctl.kin.adopt_geometry(&plant.kin);
         SimWork {
-            ctl: self.tracker.workspace(),
-            plant: self.plant.workspace(),
+            ctl,
+            plant,
             k: [
                 DVector::zeros(len),
                 DVector::zeros(len),
@@ -396,7 +418,60 @@ impl MultiSim {
         self.derivative_into(t, x.as_slice(), ctl, plant, k[which].as_mut_slice())
     }
 
+    /// The instruction set the vector field runs with ([`crate::isa`]; the default is
+    /// [`crate::isa::preferred`]).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Chooses the instruction set of the vector field (results are bit-identical; this only
+    /// changes the speed). `Err` naming `isa` if this CPU cannot run it.
+    pub fn set_isa(&mut self, isa: Isa) -> Result<()> {
+        if !isa.supported() {
+            return Err(Error::config(
+                "isa",
+                "an instruction set this CPU supports",
+                isa.name(),
+            ));
+        }
+        self.isa = isa;
+        Ok(())
+    }
+
     fn derivative_into(
+        &self,
+        t: f64,
+        xs: &[f64],
+        ctl: &mut MultiWorkspace,
+        pw: &mut PlantWorkspace,
+        out: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::X86_64V3 {
+            // SAFETY: `isa` is x86-64-v3 only on a CPU that supports it (`new`, `set_isa`)
+            return unsafe { self.derivative_v3(t, xs, ctl, pw, out) };
+        }
+        self.derivative_inline(t, xs, ctl, pw, out)
+    }
+
+    crate::isa::v3_fn! {
+        /// [`Self::derivative_inline`] compiled for x86-64-v3.
+        unsafe fn derivative_v3(
+            &self,
+            t: f64,
+            xs: &[f64],
+            ctl: &mut MultiWorkspace,
+            pw: &mut PlantWorkspace,
+            out: &mut [f64],
+        ) -> std::result::Result<(), Cause> {
+            self.derivative_inline(t, xs, ctl, pw, out)
+        }
+    }
+
+    /// [`Self::derivative_into`]'s body: everything it calls is inlined, so it is compiled once
+    /// per instruction set.
+    #[inline(always)]
+    fn derivative_inline(
         &self,
         t: f64,
         xs: &[f64],
@@ -408,10 +483,14 @@ impl MultiSim {
         let n = l.n;
         let (q, qd) = (&xs[0..n], &xs[n..2 * n]);
         self.plant.observe(q, qd, pw);
-        // sin q and cos q are functions of the measured q alone: the controller reuses them
-        // (it still computes its own nominal kinematics); likewise the plant's dynamics
-        ctl.kin.share_trig(pw.kin.trig());
-        pw.dynamics.share_trig(&pw.kin);
+        // sin q and cos q are functions of the measured q alone: the controller reuses them.
+        // Its nominal link poses are functions of q and its nominal joint geometry: when that
+        // geometry is the plant's bit for bit, the plant's poses are the very numbers it would
+        // compute, and it takes them over (else it computes its own). Likewise the plant's
+        // dynamics reuse the plant kinematics' joint rotations. None of this changes a bit of
+        // the result (tested).
+        ctl.kin.share_poses(&pw.kin);
+        pw.dynamics.share_joints(&pw.kin);
         let meas = MultiMeasurement {
             t,
             q,
@@ -424,7 +503,7 @@ impl MultiSim {
             theta_k: &xs[l.tk()],
             theta_z: &xs[l.tz()],
         };
-        self.tracker.evaluate(&meas, &est, ctl)?;
+        self.tracker.evaluate_inline(&meas, &est, ctl)?;
         let qdd = pw
             .dynamics
             .forward_dynamics(&self.plant.chain, q, qd, ctl.u.as_slice())?;

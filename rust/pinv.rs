@@ -60,7 +60,9 @@ pub trait Kernel {
 }
 
 /// Runs `k` with compile-time sizes when `(n, m2)` is a common shape, else with run-time sizes.
-#[inline]
+/// (Always inlined, so the kernels are compiled for the caller's instruction set, see
+/// [`crate::isa`].)
+#[inline(always)]
 pub fn with_dims<K: Kernel>(n: usize, m2: usize, k: K) -> K::Output {
     macro_rules! shapes {
         ($(($a:literal, $b:literal)),*) => {
@@ -169,6 +171,9 @@ impl Kernel for Reference<'_> {
         let (lam, lam_d) = (&mut self.lam[..m2], &mut self.lam_d[..m2]);
         let (tmp_n, tmp_n2) = (&mut self.tmp_n[..n], &mut self.tmp_n2[..n]);
         let (qd_r, qdd_r, s) = (&mut self.qd_r[..n], &mut self.qdd_r[..n], &mut self.s[..n]);
+        // with a square Jhat (2m = n) psi cancels and is zero (see `multi::Redundancy`): its
+        // terms are skipped (a compile-time branch for the fixed shapes)
+        let redundant = m2 < n;
         for r in 0..m2 {
             for c in 0..=r {
                 let mut acc = 0.0;
@@ -178,15 +183,19 @@ impl Kernel for Reference<'_> {
                 a[c * m2 + r] = acc;
                 a[r * m2 + c] = acc;
             }
-            let (mut jp, mut jdp, mut jpd) = (0.0, 0.0, 0.0);
-            for j in 0..n {
-                jp += jh[j * m2 + r] * psi[j];
-                jdp += jd[j * m2 + r] * psi[j];
-                jpd += jh[j * m2 + r] * psi_dot[j];
-            }
             let i = r / 2;
-            b[r] = z_hat[i] * xr_d[r] - jp;
-            bd[r] = z_hat_dot[i] * xr_d[r] + z_hat[i] * xr_dd[r] - jdp - jpd;
+            b[r] = z_hat[i] * xr_d[r];
+            bd[r] = z_hat_dot[i] * xr_d[r] + z_hat[i] * xr_dd[r];
+            if redundant {
+                let (mut jp, mut jdp, mut jpd) = (0.0, 0.0, 0.0);
+                for j in 0..n {
+                    jp += jh[j * m2 + r] * psi[j];
+                    jdp += jd[j * m2 + r] * psi[j];
+                    jpd += jh[j * m2 + r] * psi_dot[j];
+                }
+                b[r] -= jp;
+                bd[r] = bd[r] - jdp - jpd;
+            }
         }
         cholesky_in_place(a, m2)?;
         lam.copy_from_slice(b);
@@ -197,7 +206,7 @@ impl Kernel for Reference<'_> {
                 acc += jh[j * m2 + r] * lam[r];
                 accd += jd[j * m2 + r] * lam[r];
             }
-            qd_r[j] = acc + psi[j];
+            qd_r[j] = if redundant { acc + psi[j] } else { acc };
             tmp_n[j] = acc;
             tmp_n2[j] = accd;
         }
@@ -210,7 +219,11 @@ impl Kernel for Reference<'_> {
         }
         cholesky_solve(a, lam_d, m2);
         for j in 0..n {
-            let mut acc = tmp_n2[j] + psi_dot[j];
+            let mut acc = if redundant {
+                tmp_n2[j] + psi_dot[j]
+            } else {
+                tmp_n2[j]
+            };
             for r in 0..m2 {
                 acc += jh[j * m2 + r] * lam_d[r];
             }

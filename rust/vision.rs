@@ -855,6 +855,7 @@ impl VisionModel {
     /// chain) and measured image points `x` (2m, `[u0, v0, u1, v1, ...]`): Y_z, y_z0, z_hat,
     /// Y_k, y_k0, and the part of z_hat_dot that does not depend on the estimates' rates.
     /// Allocation-free.
+    #[inline(always)]
     pub fn regressors(
         &self,
         kin: &Kinematics,
@@ -928,6 +929,7 @@ impl VisionModel {
 
     /// After [`Self::regressors`]: Jhat (34) and its total time derivative (along qd, xdot and
     /// the estimates' rates), and the rate terms of z_hat_dot. Allocation-free.
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn jacobians(
         &self,

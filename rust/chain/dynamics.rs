@@ -25,7 +25,11 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, RowVector3, SMatrix, Vector3};
 
-use super::{JointTrig, Kinematics, SerialChain, N_LINK_PARAMS};
+use std::sync::Arc;
+
+use super::{
+    joint_key, joint_rotation, Geometry, JointTrig, Kinematics, SerialChain, N_LINK_PARAMS,
+};
 use crate::error::Cause;
 
 type V3 = Vector3<f64>;
@@ -42,8 +46,9 @@ struct Work {
     pos: Vec<V3>,
     /// Joint axis in link `i`'s frame.
     axis: Vec<V3>,
-    /// Velocity, reference velocity and reference acceleration (angular, linear).
-    nu: Vec<(V3, V3)>,
+    /// Angular velocity (the Niemeyer–Slotine wrench needs only the angular part of the
+    /// velocity `nu_i`), reference velocity and reference acceleration (angular, linear).
+    om: Vec<V3>,
     w: Vec<(V3, V3)>,
     alpha: Vec<(V3, V3)>,
     /// Body wrenches (moment, force).
@@ -56,6 +61,13 @@ struct Work {
     tau: Vec<f64>,
     /// Per-joint constants of the rotation (see [`Work::set_q`]).
     cache: Vec<RotCache>,
+    /// The bits of the angle `rot[i]` was computed at (`None`: not valid for the cached
+    /// geometry).
+    rot_at: Vec<Option<u64>>,
+    /// The geometry of a [`Kinematics`] found equal to the cached one (joint by joint): its
+    /// rotations are taken over without comparing again. Held (not just its address), so it
+    /// cannot be freed and its address reused by another geometry.
+    matched: Option<Arc<Geometry>>,
     /// The joint angles' sines and cosines.
     trig: JointTrig,
     /// Velocity-product accelerations `c_i = (X_i nu_p) x (S_i qd_i)` of the ABA.
@@ -72,7 +84,7 @@ struct Work {
 /// origin quaternion and axis they were computed from.
 #[derive(Debug, Clone)]
 struct RotCache {
-    key: [f64; 7],
+    key: [u64; 7],
     r0: Matrix3<f64>,
     r0k: Matrix3<f64>,
     r0k2: Matrix3<f64>,
@@ -110,7 +122,7 @@ impl Work {
             rot: vec![Matrix3::identity(); n],
             pos: vec![V3::zeros(); n],
             axis: vec![V3::z(); n],
-            nu: vec![z; n],
+            om: vec![V3::zeros(); n],
             w: vec![z; n],
             alpha: vec![z; n],
             f: vec![z; n],
@@ -122,9 +134,12 @@ impl Work {
             dd: vec![0.0; n],
             uj: vec![0.0; n],
             trig: JointTrig::new(n),
+            rot_at: vec![None; n],
+            matched: None,
             cache: vec![
                 RotCache {
-                    key: [f64::NAN; 7],
+                    // no joint has NaN bits everywhere: the first call fills the cache
+                    key: [f64::NAN.to_bits(); 7],
                     r0: Matrix3::identity(),
                     r0k: Matrix3::zeros(),
                     r0k2: Matrix3::zeros(),
@@ -138,11 +153,10 @@ impl Work {
     /// products `R0 K`, `R0 K^2` cached per joint (recomputed whenever the chain handed in has
     /// another origin rotation or axis than the cached one, so any chain of the same size is
     /// handled correctly).
-    #[inline]
+    #[inline(always)]
     fn set_q(&mut self, chain: &SerialChain, q: &[f64]) {
         for (i, j) in chain.joints.iter().enumerate() {
-            let qc = &j.origin.rotation.coords;
-            let key = [qc[0], qc[1], qc[2], qc[3], j.axis[0], j.axis[1], j.axis[2]];
+            let key = joint_key(j);
             let c = &mut self.cache[i];
             if c.key != key {
                 let r0 = j.origin.rotation.to_rotation_matrix().into_inner();
@@ -151,9 +165,14 @@ impl Work {
                 c.r0 = r0;
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);
+                self.rot_at[i] = None;
+                self.matched = None;
             }
-            let (sn, cs) = self.trig.get(i, q[i]);
-            self.rot[i] = c.r0 + sn * c.r0k + (1.0 - cs) * c.r0k2;
+            let b = q[i].to_bits();
+            if self.rot_at[i] != Some(b) {
+                self.rot[i] = joint_rotation(&c.r0, &c.r0k, &c.r0k2, self.trig.get(i, q[i]));
+                self.rot_at[i] = Some(b);
+            }
             self.pos[i] = j.origin.translation.vector;
             self.axis[i] = j.axis;
         }
@@ -183,21 +202,21 @@ impl Work {
         } else {
             z
         };
+        // the parent's values are carried in locals, not read back from the arrays just
+        // written (a store-to-load round trip per joint on the critical path)
+        let (mut om_p, mut w_p, mut al_p) = (V3::zeros(), z, base_alpha);
         for i in 0..self.rot.len() {
-            let (nu_p, w_p, al_p) = if i == 0 {
-                (z, z, base_alpha)
-            } else {
-                (self.nu[i - 1], self.w[i - 1], self.alpha[i - 1])
-            };
             let s = self.axis[i];
-            let nu = self.motion_in(i, nu_p);
             let w = self.motion_in(i, w_p);
             let al = self.motion_in(i, al_p);
             // (X w_p) x (S qd): motion cross product with (s qd; 0)
             let sq = s * qd[i];
-            self.nu[i] = (nu.0 + sq, nu.1);
-            self.w[i] = (w.0 + s * v[i], w.1);
-            self.alpha[i] = (al.0 + s * a[i] + w.0.cross(&sq), al.1 + w.1.cross(&sq));
+            om_p = self.rot[i].tr_mul(&om_p) + sq;
+            w_p = (w.0 + s * v[i], w.1);
+            al_p = (al.0 + s * a[i] + w.0.cross(&sq), al.1 + w.1.cross(&sq));
+            self.om[i] = om_p;
+            self.w[i] = w_p;
+            self.alpha[i] = al_p;
         }
     }
 
@@ -226,11 +245,12 @@ impl Work {
 
     /// The backward half of [`Self::rnea_with`], after [`Self::forward`]: body wrenches with the
     /// given per-link parameters, summed down the chain into `tau`.
+    #[inline(always)]
     fn wrenches_with<'p>(&mut self, params: impl Fn(usize) -> &'p [f64; N_LINK_PARAMS]) {
         let n = self.rot.len();
         for i in 0..n {
             let p = params(i);
-            let om = self.nu[i].0;
+            let om = self.om[i];
             let (wa, wl) = self.w[i];
             let (aa, al) = self.alpha[i];
             let m = p[0];
@@ -244,12 +264,13 @@ impl Work {
                 - om.dot(&wa) * h;
             self.f[i] = (moment, force);
         }
+        // the children's sum is carried in a local (not stored and read back)
+        let mut carry = (V3::zeros(), V3::zeros());
         for i in (0..n).rev() {
-            let f = self.f[i];
+            let f = add(self.f[i], carry);
             self.tau[i] = self.axis[i].dot(&f.0);
             if i > 0 {
-                let fp = self.force_out(i, f);
-                self.f[i - 1] = add(self.f[i - 1], fp);
+                carry = self.force_out(i, f);
             }
         }
     }
@@ -301,10 +322,35 @@ impl Dynamics {
     }
 
     /// Takes over the sines and cosines of a [`Kinematics`] just updated at the q the next
-    /// call will use, so that call does not compute them again (an angle that differs is
-    /// still computed: the result never depends on this).
-    pub fn share_trig(&mut self, kin: &Kinematics) {
+    /// call will use, and its joint rotations where its joint geometry is this workspace's
+    /// (cached by an earlier call), so that call does not compute them again. An angle or a
+    /// geometry that differs is still computed: the result never depends on this.
+    #[inline(always)]
+    pub fn share_joints(&mut self, kin: &Kinematics) {
         self.work.trig.copy_from(kin.trig());
+        // and the joint rotations, where the geometry is the one cached here (the same
+        // formula, so the same bits; a joint whose angle differs is recomputed)
+        let wk = &mut self.work;
+        if kin.dof() != self.n {
+            return;
+        }
+        let known = wk
+            .matched
+            .as_ref()
+            .is_some_and(|g| Arc::ptr_eq(g, kin.geometry()));
+        if !known {
+            if !(0..self.n).all(|i| *kin.local(i).2 == wk.cache[i].key) {
+                return;
+            }
+            wk.matched = Some(Arc::clone(kin.geometry()));
+        }
+        for i in 0..self.n {
+            let (r, at, _) = kin.local(i);
+            if at.is_some() {
+                wk.rot[i] = *r;
+                wk.rot_at[i] = at;
+            }
+        }
     }
 
     /// Number of joints of the workspace.
@@ -312,7 +358,7 @@ impl Dynamics {
         self.n
     }
 
-    #[inline]
+    #[inline(always)]
     fn check(&self, chain: &SerialChain, vs: &[&[f64]]) {
         assert_eq!(
             chain.dof(),
@@ -457,7 +503,7 @@ impl Dynamics {
             // F_i, the body wrench per parameter, as the matrices that map a joint axis
             // (s_a; s_l) in frame i to the row block S^T F_i (see the module docs):
             // mass: s_l . gamma; first moments: gamma x s_a + L^T s_l; rotational inertia: G s_a.
-            let om = wk.nu[i].0;
+            let om = wk.om[i];
             let wa = wk.w[i].0;
             let beta_a = wk.alpha[i].0 + 0.5 * om.cross(&wa);
             let gamma = wk.alpha[i].1 + om.cross(&wk.w[i].1);
@@ -552,6 +598,7 @@ impl Dynamics {
     }
 
     /// Panics unless `theta` has the regressor's `12 n` entries.
+    #[inline(always)]
     fn check_theta(&self, theta: &[f64]) {
         let n = self.n;
         assert_eq!(
@@ -566,13 +613,14 @@ impl Dynamics {
 
     /// The joint transforms at q and the forward pass of velocities and reference
     /// accelerations (with gravity) that the regressor and its products start from.
-    #[inline]
+    #[inline(always)]
     fn forward_at(&mut self, chain: &SerialChain, q: &[f64], qd: &[f64], v: &[f64], a: &[f64]) {
         self.work.set_q(chain, q);
         self.work.forward(chain, qd, v, a, true);
     }
 
     /// `Y theta` into `self.tau`, after [`Self::forward_at`] at the same state.
+    #[inline(always)]
     fn mul_after_forward(&mut self, v: &[f64], a: &[f64], theta: &[f64]) {
         let n = self.n;
         let links = &theta[..N_LINK_PARAMS * n];
@@ -588,6 +636,7 @@ impl Dynamics {
     }
 
     /// `Y' s` into `self.yts`, after [`Self::forward_at`] at the same state.
+    #[inline(always)]
     fn tr_mul_after_forward(&mut self, v: &[f64], a: &[f64], s: &[f64]) {
         let n = self.n;
         let wk = &self.work;
@@ -597,7 +646,7 @@ impl Dynamics {
             let x = wk.motion_in(i, sigma);
             sigma = (x.0 + wk.axis[i] * si, x.1);
             let (sa, sl) = sigma;
-            let om = wk.nu[i].0;
+            let om = wk.om[i];
             let (wa, wl) = wk.w[i];
             let beta_a = wk.alpha[i].0 + 0.5 * om.cross(&wa);
             let gamma = wk.alpha[i].1 + om.cross(&wl);
@@ -635,6 +684,7 @@ impl Dynamics {
 
     /// [`Self::regressor_mul`] and [`Self::regressor_tr_mul`] at the same state, sharing the
     /// joint transforms and the forward pass: `(Y theta, Y' s)`. No allocation.
+    #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     pub fn regressor_mul_and_tr_mul(
         &mut self,
@@ -662,6 +712,7 @@ impl Dynamics {
     /// `Err(Cause::InertiaNotPositive)` if M(q) is not (numerically) positive definite: some
     /// `D_i <= n eps (tr A_i + armature_i)` (`A_i` the rotational block of `I^A_i`, an upper
     /// bound of `D_i`), or NaN. No allocation.
+    #[inline(always)]
     pub fn forward_dynamics(
         &mut self,
         chain: &SerialChain,
@@ -674,16 +725,13 @@ impl Dynamics {
         let wk = &mut self.work;
         wk.set_q(chain, q);
         // pass 1: velocities, velocity-product accelerations, rigid inertias and bias forces
+        let mut nu_p = (V3::zeros(), V3::zeros());
         for (i, &qdi) in qd.iter().enumerate() {
             let s = wk.axis[i];
             let sq = s * qdi;
-            let xv = if i == 0 {
-                (V3::zeros(), V3::zeros())
-            } else {
-                wk.motion_in(i, wk.nu[i - 1])
-            };
+            let xv = wk.motion_in(i, nu_p);
             let (om, vl) = (xv.0 + sq, xv.1);
-            wk.nu[i] = (om, vl);
+            nu_p = (om, vl);
             wk.cor[i] = (xv.0.cross(&sq), xv.1.cross(&sq));
             let p = &chain.links[i].0;
             let m = p[0];

@@ -12,6 +12,8 @@
 //!
 //! Dynamics live in [`dynamics`]; the identifiable base parameters in [`base`].
 
+use std::sync::Arc;
+
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
 use crate::error::{Error, Result};
@@ -456,6 +458,18 @@ pub struct Kinematics {
     pub pos: Vec<Vector3<f64>>,
     /// Joint `i`'s unit axis in the base frame.
     pub axis: Vec<Vector3<f64>>,
+    /// The chain's joint geometry (shared by workspaces of one geometry).
+    geom: Arc<Geometry>,
+    trig: JointTrig,
+    /// Per joint: the rotation in its parent at the last update, and the angle's bits it was
+    /// computed at (`None`: not yet). Link `i`'s pose is current when joints `0..=i` are.
+    local: Vec<Matrix3<f64>>,
+    at: Vec<Option<u64>>,
+}
+
+/// The constant joint geometry a [`Kinematics`] is built from.
+#[derive(Debug)]
+pub(crate) struct Geometry {
     /// Fixed rotations and translations of the origins (cached from the chain).
     origin_rot: Vec<Matrix3<f64>>,
     origin_pos: Vec<Vector3<f64>>,
@@ -464,22 +478,15 @@ pub struct Kinematics {
     origin_axis: Vec<Vector3<f64>>,
     origin_k: Vec<Matrix3<f64>>,
     origin_k2: Vec<Matrix3<f64>>,
-    trig: JointTrig,
+    /// The bits of each joint's origin rotation and axis ([`joint_key`]).
+    key: Vec<[u64; 7]>,
 }
 
-impl Kinematics {
-    /// Workspace for `chain`.
-    pub fn new(chain: &SerialChain) -> Self {
-        let n = chain.dof();
-        Kinematics {
-            rot: vec![Matrix3::identity(); n],
-            pos: vec![Vector3::zeros(); n],
-            axis: vec![Vector3::z(); n],
-            origin_rot: chain
-                .joints
-                .iter()
-                .map(|j| j.origin.rotation.to_rotation_matrix().into_inner())
-                .collect(),
+impl Geometry {
+    fn new(chain: &SerialChain) -> Self {
+        let r0 = |j: &Joint| j.origin.rotation.to_rotation_matrix().into_inner();
+        Geometry {
+            origin_rot: chain.joints.iter().map(r0).collect(),
             origin_pos: chain
                 .joints
                 .iter()
@@ -493,25 +500,132 @@ impl Kinematics {
             origin_k: chain
                 .joints
                 .iter()
-                .map(|j| {
-                    j.origin.rotation.to_rotation_matrix().into_inner() * j.axis.cross_matrix()
-                })
+                .map(|j| r0(j) * j.axis.cross_matrix())
                 .collect(),
             origin_k2: chain
                 .joints
                 .iter()
                 .map(|j| {
                     let k = j.axis.cross_matrix();
-                    j.origin.rotation.to_rotation_matrix().into_inner() * (k * k)
+                    r0(j) * (k * k)
                 })
                 .collect(),
-            trig: JointTrig::new(n),
+            key: chain.joints.iter().map(joint_key).collect(),
         }
+    }
+
+    /// The same origins and axes, bit for bit (everything else is computed from them).
+    fn same(&self, other: &Geometry) -> bool {
+        let bits = |v: &Vector3<f64>| [v[0].to_bits(), v[1].to_bits(), v[2].to_bits()];
+        self.key == other.key
+            && self.origin_pos.len() == other.origin_pos.len()
+            && self
+                .origin_pos
+                .iter()
+                .zip(&other.origin_pos)
+                .all(|(a, b)| bits(a) == bits(b))
+    }
+}
+
+/// The bits of a joint's origin rotation (quaternion) and axis: two joints with equal keys
+/// have the same rotation in their parent at every angle.
+#[inline(always)]
+pub(crate) fn joint_key(j: &Joint) -> [u64; 7] {
+    let qc = &j.origin.rotation.coords;
+    [
+        qc[0].to_bits(),
+        qc[1].to_bits(),
+        qc[2].to_bits(),
+        qc[3].to_bits(),
+        j.axis[0].to_bits(),
+        j.axis[1].to_bits(),
+        j.axis[2].to_bits(),
+    ]
+}
+
+/// A joint's rotation in its parent, `R0 (I + s K + (1 - c) K^2) = R0 + s R0 K + (1 - c) R0 K^2`
+/// from the cached products (one formula for the kinematics and the dynamics, so the two
+/// agree bit for bit and can hand it to each other).
+#[inline(always)]
+pub(crate) fn joint_rotation(
+    r0: &Matrix3<f64>,
+    r0k: &Matrix3<f64>,
+    r0k2: &Matrix3<f64>,
+    (s, c): (f64, f64),
+) -> Matrix3<f64> {
+    r0 + s * r0k + (1.0 - c) * r0k2
+}
+
+impl Kinematics {
+    /// Workspace for `chain`.
+    pub fn new(chain: &SerialChain) -> Self {
+        let n = chain.dof();
+        Kinematics {
+            rot: vec![Matrix3::identity(); n],
+            pos: vec![Vector3::zeros(); n],
+            axis: vec![Vector3::z(); n],
+            geom: Arc::new(Geometry::new(chain)),
+            trig: JointTrig::new(n),
+            local: vec![Matrix3::identity(); n],
+            at: vec![None; n],
+        }
+    }
+
+    /// Whether `other` was built from a chain with the same joint geometry (origins and axes,
+    /// bit for bit): its poses at any q are then exactly this workspace's.
+    pub fn same_geometry(&self, other: &Kinematics) -> bool {
+        Arc::ptr_eq(&self.geom, &other.geom) || self.geom.same(&other.geom)
+    }
+
+    /// Makes this workspace hold the very geometry object of `other` when they have
+    /// [`Self::same_geometry`] (so that [`Self::share_poses`] between them is a pointer
+    /// comparison). Returns whether they have.
+    pub fn adopt_geometry(&mut self, other: &Kinematics) -> bool {
+        let same = self.same_geometry(other);
+        if same {
+            self.geom = Arc::clone(&other.geom);
+        }
+        same
+    }
+
+    /// Takes over the poses of `other` (updated at the q the next [`Self::update`] will use)
+    /// when it has [`Self::same_geometry`] (after [`Self::adopt_geometry`], a pointer
+    /// comparison); otherwise only its sines and cosines. The next update then computes only
+    /// what differs, so the result never depends on this. Returns whether the poses were
+    /// taken.
+    #[inline(always)]
+    pub fn share_poses(&mut self, other: &Kinematics) -> bool {
+        if !self.same_geometry(other) {
+            self.share_trig(&other.trig);
+            return false;
+        }
+        self.trig.copy_from(&other.trig);
+        self.rot.copy_from_slice(&other.rot);
+        self.pos.copy_from_slice(&other.pos);
+        self.axis.copy_from_slice(&other.axis);
+        self.local.copy_from_slice(&other.local);
+        self.at.copy_from_slice(&other.at);
+        true
+    }
+
+    /// Joint `i`'s rotation in its parent at the last update, with the bits of its angle then
+    /// and the bits of its geometry ([`joint_key`]), for [`crate::chain::dynamics::Dynamics`].
+    #[inline(always)]
+    pub(crate) fn local(&self, i: usize) -> (&Matrix3<f64>, Option<u64>, &[u64; 7]) {
+        (&self.local[i], self.at[i], &self.geom.key[i])
+    }
+
+    /// The geometry object (for [`crate::chain::dynamics::Dynamics`] to recognise a workspace
+    /// it has matched before).
+    #[inline(always)]
+    pub(crate) fn geometry(&self) -> &Arc<Geometry> {
+        &self.geom
     }
 
     /// Takes over the sines and cosines another workspace computed (of another chain, maybe)
     /// at the q the next [`Self::update`] will use; any angle that differs is still computed,
     /// so the result never depends on this.
+    #[inline(always)]
     pub fn share_trig(&mut self, trig: &JointTrig) {
         self.trig.copy_from(trig);
     }
@@ -527,15 +641,31 @@ impl Kinematics {
         self.rot.len()
     }
 
-    /// Recomputes every pose at `q` (`q.len() == dof`).
+    /// The poses at `q` (`q.len() == dof`). Links whose joints `0..=i` are still at the
+    /// angles (bit for bit) of the last update keep their poses; the rest are recomputed.
+    #[inline(always)]
     pub fn update(&mut self, q: &[f64]) {
-        let mut r_prev = Matrix3::identity();
-        let mut p_prev = Vector3::zeros();
-        for (i, &qi) in q.iter().enumerate().take(self.dof()) {
-            let (s, c) = self.trig.get(i, qi);
-            let local = self.origin_rot[i] + s * self.origin_k[i] + (1.0 - c) * self.origin_k2[i];
-            self.pos[i] = p_prev + r_prev * self.origin_pos[i];
-            self.axis[i] = r_prev * self.origin_axis[i];
+        let n = self.dof();
+        let first = (0..n)
+            .position(|i| self.at[i] != Some(q[i].to_bits()))
+            .unwrap_or(n);
+        let (mut r_prev, mut p_prev) = if first == 0 {
+            (Matrix3::identity(), Vector3::zeros())
+        } else {
+            (self.rot[first - 1], self.pos[first - 1])
+        };
+        let g = &*self.geom;
+        for (i, &qi) in q.iter().enumerate().take(n).skip(first) {
+            let local = joint_rotation(
+                &g.origin_rot[i],
+                &g.origin_k[i],
+                &g.origin_k2[i],
+                self.trig.get(i, qi),
+            );
+            self.local[i] = local;
+            self.at[i] = Some(qi.to_bits());
+            self.pos[i] = p_prev + r_prev * g.origin_pos[i];
+            self.axis[i] = r_prev * g.origin_axis[i];
             self.rot[i] = r_prev * local;
             r_prev = self.rot[i];
             p_prev = self.pos[i];
@@ -623,21 +753,68 @@ mod tests {
     }
 
     #[test]
-    fn shared_trig_never_changes_the_dynamics() {
-        // a Dynamics handed the sines of another configuration still computes the right qdd
+    fn shared_joints_never_change_the_dynamics() {
+        // a Dynamics handed the sines and joint rotations of another configuration, or of
+        // another geometry, still computes the right qdd (bit for bit); the shared rotations
+        // are taken when they fit (same geometry, same angle)
         let (chain, _) = presets::ur5();
+        let mut other = chain.clone();
+        other.joints[3].origin.rotation =
+            UnitQuaternion::from_euler_angles(0.1, 0.0, 0.0) * other.joints[3].origin.rotation;
         let q = [0.1, -1.0, 1.2, -0.5, 0.7, 0.3];
         let qd = [0.2, -0.1, 0.3, 0.0, -0.4, 0.5];
         let u = [1.0, -2.0, 0.5, 0.1, 0.0, -0.2];
         let mut fresh = dynamics::Dynamics::new(&chain);
         let want = fresh.forward_dynamics(&chain, &q, &qd, &u).unwrap().clone();
-        let mut kin = Kinematics::new(&chain);
-        let mut shared = dynamics::Dynamics::new(&chain);
-        for q_kin in [q, [0.0; 6], [0.1, -1.0, 9.0, -0.5, 0.7, 0.3]] {
-            kin.update(&q_kin);
-            shared.share_trig(&kin);
-            let got = shared.forward_dynamics(&chain, &q, &qd, &u).unwrap();
-            assert_eq!(got, &want, "sines shared from q = {q_kin:?}");
+        let want_tau = fresh.slotine_li(&chain, &q, &qd, &u, &qd).clone();
+        for geometry in [&chain, &other] {
+            let mut kin = Kinematics::new(geometry);
+            let mut shared = dynamics::Dynamics::new(&chain);
+            shared.forward_dynamics(&chain, &[0.0; 6], &qd, &u).unwrap(); // fills its cache
+            for q_kin in [q, [0.0; 6], [0.1, -1.0, 9.0, -0.5, 0.7, 0.3], q] {
+                kin.update(&q_kin);
+                shared.share_joints(&kin);
+                let got = shared.forward_dynamics(&chain, &q, &qd, &u).unwrap();
+                assert_eq!(got, &want, "joints shared from q = {q_kin:?}");
+                kin.update(&q_kin);
+                shared.share_joints(&kin);
+                let got = shared.slotine_li(&chain, &q, &qd, &u, &qd);
+                assert_eq!(got, &want_tau, "joints shared from q = {q_kin:?}");
+            }
+        }
+    }
+
+    #[test]
+    fn partial_updates_and_shared_poses_equal_a_fresh_update() {
+        let (chain, _) = presets::ur5();
+        let mut other = chain.clone();
+        other.joints[2].origin.translation.vector.x += 0.01;
+        let poses = |k: &Kinematics| (k.rot.clone(), k.pos.clone(), k.axis.clone());
+        let qs = [
+            [0.1, -1.0, 1.2, -0.5, 0.7, 0.3],
+            [0.1, -1.0, 1.2, -0.5, 0.9, 0.3], // only joint 4 moves
+            [0.1, -1.0, 1.2, -0.5, 0.9, 0.3], // nothing moves
+            [0.4, -1.0, 1.2, -0.5, 0.9, 0.3], // the first joint moves
+        ];
+        let mut k = Kinematics::new(&chain);
+        let mut same = Kinematics::new(&chain);
+        let mut diff = Kinematics::new(&other);
+        assert!(k.same_geometry(&same) && !k.same_geometry(&diff));
+        assert!(same.adopt_geometry(&k) && !diff.adopt_geometry(&k));
+        for q in qs {
+            let mut fresh = Kinematics::new(&chain);
+            fresh.update(&q);
+            k.update(&q);
+            assert_eq!(poses(&k), poses(&fresh), "partial update at {q:?}");
+            // the same geometry takes the poses; another keeps its own (only the sines)
+            assert!(same.share_poses(&k));
+            same.update(&q);
+            assert_eq!(poses(&same), poses(&fresh), "shared poses at {q:?}");
+            assert!(!diff.share_poses(&k));
+            diff.update(&q);
+            let mut fresh_other = Kinematics::new(&other);
+            fresh_other.update(&q);
+            assert_eq!(poses(&diff), poses(&fresh_other), "other geometry at {q:?}");
         }
     }
 
