@@ -97,9 +97,12 @@ fn bench(c: &mut Criterion) {
                 )
             })
         });
+        // (the state is reset by a copy into a preallocated vector, so the loop times the step
+        // and no heap allocation)
+        let mut y = x.clone();
         c.bench_function(&format!("{name}: MultiSim step (1 ms RK4)"), |b| {
             b.iter(|| {
-                let mut y = x.clone();
+                y.as_mut_slice().copy_from_slice(x.as_slice());
                 sim.derivative(t, &y, &mut ws, 0).expect("ok");
                 sim.advance(t, &mut y, &mut ws).expect("ok");
                 black_box(y[0])
