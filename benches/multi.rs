@@ -7,7 +7,7 @@
 use std::hint::black_box;
 
 use avservo::chain_scenario::preset;
-use avservo::multi::{MultiEstimates, MultiMeasurement};
+use avservo::multi::MultiMeasurement;
 use avservo::multisim::MultiSim;
 use avservo::vision::VisionEval;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -45,11 +45,7 @@ fn bench(c: &mut Criterion) {
             x: xi.as_slice(),
             xdot: xdi.as_slice(),
         };
-        let est = MultiEstimates {
-            theta_d: &xs[l.td()],
-            theta_k: &xs[l.tk()],
-            theta_z: &xs[l.tz()],
-        };
+        let est = l.estimates(xs);
         let mut cw = sim.tracker.workspace();
         c.bench_function(&format!("{name}: MultiTracker::evaluate"), |b| {
             b.iter(|| {

@@ -114,6 +114,14 @@ impl Layout {
         let a = 2 * self.n + self.nd + self.nk;
         a..a + self.nz
     }
+    /// The three estimates held in a closed-loop state `xs`.
+    pub fn estimates<'a>(&self, xs: &'a [f64]) -> MultiEstimates<'a> {
+        MultiEstimates {
+            theta_d: &xs[self.td()],
+            theta_k: &xs[self.tk()],
+            theta_z: &xs[self.tz()],
+        }
+    }
 }
 
 /// The recorded arrays, row-major, one row per recorded step.
@@ -498,11 +506,7 @@ impl MultiSim {
             x: pw.x.as_slice(),
             xdot: pw.xdot.as_slice(),
         };
-        let est = MultiEstimates {
-            theta_d: &xs[l.td()],
-            theta_k: &xs[l.tk()],
-            theta_z: &xs[l.tz()],
-        };
+        let est = l.estimates(xs);
         self.tracker.evaluate_inline(&meas, &est, ctl)?;
         let qdd = pw
             .dynamics

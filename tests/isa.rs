@@ -9,7 +9,7 @@
 
 use avservo::chain_scenario::{preset, PRESETS};
 use avservo::isa::Isa;
-use avservo::multi::{MultiEstimates, MultiMeasurement, Redundancy};
+use avservo::multi::{MultiMeasurement, Redundancy};
 use avservo::multisim::MultiSim;
 
 fn cases() -> Vec<(String, MultiSim)> {
@@ -91,11 +91,7 @@ fn shared_poses_and_sines_never_change_the_controller() {
                     x: pw.x.as_slice(),
                     xdot: pw.xdot.as_slice(),
                 };
-                let est = MultiEstimates {
-                    theta_d: &xs[l.td()],
-                    theta_k: &xs[l.tk()],
-                    theta_z: &xs[l.tz()],
-                };
+                let est = l.estimates(xs);
                 sim.tracker.evaluate(&meas, &est, &mut cw).unwrap();
                 for (what, a, b) in [
                     ("u", &ws.ctl.u, &cw.u),

@@ -9,7 +9,7 @@ mod common;
 use common::alloc::allocations_in;
 
 use avservo::chain_scenario::{preset, PRESETS};
-use avservo::multi::{MultiEstimates, MultiMeasurement, Redundancy};
+use avservo::multi::{MultiMeasurement, Redundancy};
 
 #[test]
 fn rk4_steps_and_evaluations_allocate_nothing() {
@@ -55,11 +55,7 @@ fn rk4_steps_and_evaluations_allocate_nothing() {
                 x: pw.x.as_slice(),
                 xdot: pw.xdot.as_slice(),
             };
-            let est = MultiEstimates {
-                theta_d: &xs[l.td()],
-                theta_k: &xs[l.tk()],
-                theta_z: &xs[l.tz()],
-            };
+            let est = l.estimates(xs);
             black_box(sim.tracker.evaluate(&meas, &est, &mut cw))
         });
         assert!(r.is_ok());

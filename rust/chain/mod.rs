@@ -589,13 +589,13 @@ impl Kinematics {
     }
 
     /// Takes over the poses of `other` (updated at the q the next [`Self::update`] will use)
-    /// when it has [`Self::same_geometry`] (after [`Self::adopt_geometry`], a pointer
-    /// comparison); otherwise only its sines and cosines. The next update then computes only
-    /// what differs, so the result never depends on this. Returns whether the poses were
-    /// taken.
+    /// when both hold the same geometry object (see [`Self::adopt_geometry`], which does the
+    /// full comparison once; here it is a pointer comparison, cheap on the hot path);
+    /// otherwise only its sines and cosines. The next update then computes only what differs,
+    /// so the result never depends on this. Returns whether the poses were taken.
     #[inline(always)]
     pub fn share_poses(&mut self, other: &Kinematics) -> bool {
-        if !self.same_geometry(other) {
+        if !Arc::ptr_eq(&self.geom, &other.geom) {
             self.share_trig(&other.trig);
             return false;
         }
