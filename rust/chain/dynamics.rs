@@ -28,7 +28,8 @@ use nalgebra::{DMatrix, DVector, Matrix3, RowVector3, SMatrix, Vector3};
 use std::sync::Arc;
 
 use super::{
-    joint_key, joint_rotation, Geometry, JointTrig, Kinematics, SerialChain, N_LINK_PARAMS,
+    joint_key, joint_key_is, joint_rotation, Geometry, JointTrig, Kinematics, SerialChain,
+    N_LINK_PARAMS,
 };
 use crate::error::Cause;
 
@@ -156,12 +157,11 @@ impl Work {
     #[inline(always)]
     fn set_q(&mut self, chain: &SerialChain, q: &[f64]) {
         for (i, j) in chain.joints.iter().enumerate() {
-            let key = joint_key(j);
             let c = &mut self.cache[i];
-            if c.key != key {
+            if !joint_key_is(j, &c.key) {
                 let r0 = j.origin.rotation.to_rotation_matrix().into_inner();
                 let k = j.axis.cross_matrix();
-                c.key = key;
+                c.key = joint_key(j);
                 c.r0 = r0;
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);

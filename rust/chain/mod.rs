@@ -527,6 +527,20 @@ impl Geometry {
     }
 }
 
+/// Whether `key` is [`joint_key`]`(j)`, compared field by field (building the key on the stack
+/// and comparing it as one array stalls on store forwarding, on every dynamics call).
+#[inline(always)]
+pub(crate) fn joint_key_is(j: &Joint, key: &[u64; 7]) -> bool {
+    let qc = &j.origin.rotation.coords;
+    (qc[0].to_bits() == key[0])
+        & (qc[1].to_bits() == key[1])
+        & (qc[2].to_bits() == key[2])
+        & (qc[3].to_bits() == key[3])
+        & (j.axis[0].to_bits() == key[4])
+        & (j.axis[1].to_bits() == key[5])
+        & (j.axis[2].to_bits() == key[6])
+}
+
 /// The bits of a joint's origin rotation (quaternion) and axis: two joints with equal keys
 /// have the same rotation in their parent at every angle.
 #[inline(always)]
