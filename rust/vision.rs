@@ -356,6 +356,66 @@ struct Pair {
     param: Option<usize>,
 }
 
+/// Sets of robot vectors (indices into the model's shared list): set `s` is
+/// `robs[ranges[s].0..ranges[s].1]`.
+#[derive(Debug, Clone, PartialEq, Default)]
+struct RobSets {
+    ranges: Vec<(usize, usize)>,
+    robs: Vec<usize>,
+}
+
+impl RobSets {
+    /// The index of `set`, appended if new.
+    fn intern(&mut self, set: &[usize]) -> usize {
+        if let Some(s) = self
+            .ranges
+            .iter()
+            .position(|&(a, b)| &self.robs[a..b] == set)
+        {
+            return s;
+        }
+        let a = self.robs.len();
+        self.robs.extend_from_slice(set);
+        self.ranges.push((a, self.robs.len()));
+        self.ranges.len() - 1
+    }
+}
+
+/// The terms of one row that share a camera factor and a parameter, evaluated as one:
+/// `coef_cam(x) ell_cam' (sum of the robot vectors of set)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Term {
+    cam: usize,
+    param: Option<usize>,
+    set: usize,
+}
+
+/// `pairs` grouped by (camera factor, parameter) in order of appearance, known ones first (the
+/// evaluation loop then branches predictably).
+fn grouped_terms(pairs: &[Pair], sets: &mut RobSets) -> Vec<Term> {
+    let mut keys: Vec<(usize, Option<usize>)> = Vec::new();
+    for p in pairs {
+        if !keys.contains(&(p.cam, p.param)) {
+            keys.push((p.cam, p.param));
+        }
+    }
+    keys.sort_by_key(|k| k.1.is_some());
+    keys.iter()
+        .map(|&(cam, param)| {
+            let set: Vec<usize> = pairs
+                .iter()
+                .filter(|p| (p.cam, p.param) == (cam, param))
+                .map(|p| p.rob)
+                .collect();
+            Term {
+                cam,
+                param,
+                set: sets.intern(&set),
+            }
+        })
+        .collect()
+}
+
 /// Whether `R_f(q) v` is the same for every q: `axis_j x R_f v = 0` for every joint `j <= f`,
 /// checked at a few fixed configurations.
 fn is_constant(chain: &SerialChain, f: usize, v: &Vector3<f64>) -> bool {
@@ -389,13 +449,20 @@ struct PointModel {
     z_pairs: Vec<Pair>,
     /// Terms of the u and v rows (params index theta_k), grouped by robot vector.
     k_pairs: [Vec<Pair>; 2],
-    /// The same terms with the known ones first (the regressors' loop then branches
-    /// predictably); `z_pairs` are kept in that order too.
-    k_pairs_reg: [Vec<Pair>; 2],
-    /// The same terms for Jhat: per robot vector `(rob, frame, start, end)` of
-    /// `k_cols[row][start..end]`, each `(cam, col)` with `col` indexing theta_k extended by
-    /// the known part's 1 (its rate 0), so the loop has no branch.
-    k_groups: [Vec<(usize, usize, usize, usize)>; 2],
+    /// The regressors' form of the same terms: grouped by camera factor and parameter, each
+    /// over a set of robot vectors (summed once per point and shared by the terms and rows
+    /// that use it).
+    z_terms: Vec<Term>,
+    z_sets: RobSets,
+    k_terms: [Vec<Term>; 2],
+    k_sets: RobSets,
+    /// Jhat's form: per moving robot vector `(rob, frame, [class in the u row, in the v
+    /// row])`. Class `c` of a row is the list `k_cols[row][a..b]`, `(a, b) =
+    /// k_classes[row][c]`, of `(cam, col)` with `col` indexing theta_k extended by the known
+    /// part's 1 (its rate 0), so the loop has no branch; vectors with the same list (the
+    /// known translations of the links, typically) share one effective camera vector.
+    k_groups: Vec<(usize, usize, [usize; 2])>,
+    k_classes: [Vec<(usize, usize)>; 2],
     k_cols: [Vec<(usize, usize)>; 2],
 }
 
@@ -446,6 +513,13 @@ pub struct VisionEval {
     /// `coef(x) ell` and `coef_dot(xdot) ell`.
     cam_e: Vec<Vector3<f64>>,
     cam_ed: Vec<Vector3<f64>>,
+    /// Per robot vector set of the current point: the sums of rho and of rho_dot.
+    set_sum: Vec<Vector3<f64>>,
+    set_sum_dot: Vec<Vector3<f64>>,
+    /// Per class of the current point's u row, then (from half the length) its v row: the
+    /// effective camera vector and its rate.
+    l_eff: Vec<Vector3<f64>>,
+    l_eff_dot: Vec<Vector3<f64>>,
 }
 
 impl VisionModel {
@@ -655,45 +729,15 @@ impl VisionModel {
                     cam_rows[2].iter().map(|(f, _)| f.clone()).collect(),
                 ],
                 z_pairs,
-                k_pairs_reg: k_pairs.clone(),
                 k_pairs,
-                k_groups: [Vec::new(), Vec::new()],
+                z_terms: Vec::new(),
+                z_sets: RobSets::default(),
+                k_terms: [Vec::new(), Vec::new()],
+                k_sets: RobSets::default(),
+                k_groups: Vec::new(),
+                k_classes: [Vec::new(), Vec::new()],
                 k_cols: [Vec::new(), Vec::new()],
             });
-        }
-        let nk = mono_k.len();
-        for pm in pms.iter_mut() {
-            pm.z_pairs.sort_by_key(|p| p.param.is_some());
-            for row in 0..2 {
-                pm.k_pairs_reg[row].sort_by_key(|p| p.param.is_some());
-            }
-            for row in 0..2 {
-                let pairs = &pm.k_pairs[row];
-                pm.k_cols[row] = pairs
-                    .iter()
-                    .map(|p| (p.cam, p.param.unwrap_or(nk)))
-                    .collect();
-                let mut start = 0;
-                while start < pairs.len() {
-                    let rob = pairs[start].rob;
-                    let mut end = start;
-                    while end < pairs.len() && pairs[end].rob == rob {
-                        end += 1;
-                    }
-                    // velocity rows only hold moving vectors (frame is Some)
-                    let frame = pm.rob[rob].frame.unwrap_or(0);
-                    pm.k_groups[row].push((rob, frame, start, end));
-                    start = end;
-                }
-            }
-            let robs =
-                |g: &Vec<(usize, usize, usize, usize)>| g.iter().map(|t| t.0).collect::<Vec<_>>();
-            // by construction (jacobians relies on it)
-            debug_assert_eq!(
-                robs(&pm.k_groups[0]),
-                robs(&pm.k_groups[1]),
-                "u and v rows hold the same vectors"
-            );
         }
         let quantity_names: Vec<String> = uncertain.iter().map(|q| q.name(chain)).collect();
         let name = |m: &Mono| {
@@ -720,17 +764,65 @@ impl VisionModel {
                     }
                 })
                 .collect();
-            for p in pm
-                .z_pairs
-                .iter_mut()
-                .chain(pm.k_pairs.iter_mut().flatten())
-                .chain(pm.k_pairs_reg.iter_mut().flatten())
-            {
+            for p in pm.z_pairs.iter_mut().chain(pm.k_pairs.iter_mut().flatten()) {
                 p.rob = map[p.rob];
             }
-            for g in pm.k_groups.iter_mut().flatten() {
-                g.0 = map[g.0];
+        }
+        let nk = mono_k.len();
+        for pm in pms.iter_mut() {
+            let mut z_sets = RobSets::default();
+            pm.z_terms = grouped_terms(&pm.z_pairs, &mut z_sets);
+            pm.z_sets = z_sets;
+            let mut k_sets = RobSets::default();
+            for row in 0..2 {
+                pm.k_terms[row] = grouped_terms(&pm.k_pairs[row], &mut k_sets);
             }
+            pm.k_sets = k_sets;
+            // Jhat: the pairs of each row come in runs of one robot vector; the u and v rows
+            // hold the same vectors in the same order (by construction)
+            let mut runs: [Vec<(usize, usize)>; 2] = [Vec::new(), Vec::new()];
+            for (row, run) in runs.iter_mut().enumerate() {
+                let pairs = &pm.k_pairs[row];
+                let mut cols: Vec<(usize, usize)> = Vec::new();
+                let mut start = 0;
+                while start < pairs.len() {
+                    let rob = pairs[start].rob;
+                    let mut end = start;
+                    while end < pairs.len() && pairs[end].rob == rob {
+                        end += 1;
+                    }
+                    let list: Vec<(usize, usize)> = pairs[start..end]
+                        .iter()
+                        .map(|p| (p.cam, p.param.unwrap_or(nk)))
+                        .collect();
+                    let class = match pm.k_classes[row]
+                        .iter()
+                        .position(|&(a, b)| cols[a..b] == list[..])
+                    {
+                        Some(c) => c,
+                        None => {
+                            let a = cols.len();
+                            cols.extend_from_slice(&list);
+                            pm.k_classes[row].push((a, cols.len()));
+                            pm.k_classes[row].len() - 1
+                        }
+                    };
+                    run.push((rob, class));
+                    start = end;
+                }
+                pm.k_cols[row] = cols;
+            }
+            assert_eq!(
+                runs[0].iter().map(|r| r.0).collect::<Vec<_>>(),
+                runs[1].iter().map(|r| r.0).collect::<Vec<_>>(),
+                "u and v rows hold the same vectors"
+            );
+            pm.k_groups = runs[0]
+                .iter()
+                .zip(&runs[1])
+                // velocity rows only hold moving vectors (frame is Some)
+                .map(|(&(rob, cu), &(_, cv))| (rob, robs[rob].frame.unwrap_or(0), [cu, cv]))
+                .collect();
         }
         Ok(VisionModel {
             robs,
@@ -811,6 +903,18 @@ impl VisionModel {
             .flat_map(|p| [p.cam[1].len(), p.cam[2].len()])
             .max()
             .unwrap_or(0);
+        let n_sets = self
+            .points
+            .iter()
+            .flat_map(|p| [p.z_sets.ranges.len(), p.k_sets.ranges.len()])
+            .max()
+            .unwrap_or(0);
+        let n_classes = self
+            .points
+            .iter()
+            .flat_map(|p| [p.k_classes[0].len(), p.k_classes[1].len()])
+            .max()
+            .unwrap_or(0);
         VisionEval {
             z_hat: DVector::zeros(m),
             z_hat_dot: DVector::zeros(m),
@@ -830,6 +934,10 @@ impl VisionModel {
             thr_ext: vec![0.0; self.mono_k.len() + 1],
             cam_e: vec![Vector3::zeros(); 2 * n_cam],
             cam_ed: vec![Vector3::zeros(); 2 * n_cam],
+            set_sum: vec![Vector3::zeros(); n_sets],
+            set_sum_dot: vec![Vector3::zeros(); n_sets],
+            l_eff: vec![Vector3::zeros(); 2 * n_classes],
+            l_eff_dot: vec![Vector3::zeros(); 2 * n_classes],
         }
     }
 
@@ -887,14 +995,22 @@ impl VisionModel {
             out.rho_dot[k] = rho_dot;
         }
         for (i, pm) in self.points.iter().enumerate() {
-            let rho = &out.rho[..];
-            let rho_dot = &out.rho_dot[..];
+            let (rho, rho_dot) = (&out.rho[..], &out.rho_dot[..]);
+            for (s, &(a, b)) in pm.z_sets.ranges.iter().enumerate() {
+                let (mut r, mut rd) = (Vector3::zeros(), Vector3::zeros());
+                for &k in &pm.z_sets.robs[a..b] {
+                    r += rho[k];
+                    rd += rho_dot[k];
+                }
+                out.set_sum[s] = r;
+                out.set_sum_dot[s] = rd;
+            }
             let (mut z0, mut z0d, mut zh, mut zhd) = (0.0, 0.0, 0.0, 0.0);
-            for pr in &pm.z_pairs {
-                let c = &pm.cam[0][pr.cam];
-                let y = c.c0 * c.ell.dot(&rho[pr.rob]);
-                let yd = c.c0 * c.ell.dot(&rho_dot[pr.rob]);
-                match pr.param {
+            for t in &pm.z_terms {
+                let c = &pm.cam[0][t.cam];
+                let y = c.c0 * c.ell.dot(&out.set_sum[t.set]);
+                let yd = c.c0 * c.ell.dot(&out.set_sum_dot[t.set]);
+                match t.param {
                     Some(p) => {
                         out.y_z.as_mut_slice()[p * m + i] += y;
                         zh += y * theta_z[p];
@@ -909,15 +1025,22 @@ impl VisionModel {
             out.y_z0[i] = z0;
             out.z_hat[i] = z0 + zh;
             out.z_hat_dot[i] = z0d + zhd;
+            for (s, &(a, b)) in pm.k_sets.ranges.iter().enumerate() {
+                let mut rd = Vector3::zeros();
+                for &k in &pm.k_sets.robs[a..b] {
+                    rd += rho_dot[k];
+                }
+                out.set_sum_dot[s] = rd;
+            }
             let xi = Vector2::new(x[2 * i], x[2 * i + 1]);
             for row in 0..2 {
                 let r_out = 2 * i + row;
                 let cams = &pm.cam[row + 1];
                 let mut y0 = 0.0;
-                for pr in &pm.k_pairs_reg[row] {
-                    let c = &cams[pr.cam];
-                    let y = c.coef(&xi) * c.ell.dot(&rho_dot[pr.rob]);
-                    match pr.param {
+                for t in &pm.k_terms[row] {
+                    let c = &cams[t.cam];
+                    let y = c.coef(&xi) * c.ell.dot(&out.set_sum_dot[t.set]);
+                    match t.param {
                         Some(p) => out.y_k.as_mut_slice()[p * m2 + r_out] += y,
                         None => y0 += y,
                     }
@@ -964,28 +1087,35 @@ impl VisionModel {
                     out.cam_ed[row * off + k] = c.ell * c.coef_dot(&xdi);
                 }
             }
-            let gf = &mut out.gf[..2 * (link + 1)];
-            let gdf = &mut out.gdf[..2 * (link + 1)];
-            gf.fill(Vector3::zeros());
-            gdf.fill(Vector3::zeros());
-            for (gu, gv) in pm.k_groups[0].iter().zip(&pm.k_groups[1]) {
-                let (rob, f) = (gu.0, gu.1);
-                debug_assert_eq!((gu.0, gu.1), (gv.0, gv.1));
-                let rho = out.rho[rob];
-                let rho_dot = out.rho_dot[rob];
-                for (row, &(_, _, start, end)) in [gu, gv].into_iter().enumerate() {
-                    // effective camera vector for this robot vector, and its rate
+            // the effective camera vector of each class, and its rate
+            let offc = out.l_eff.len() / 2;
+            for row in 0..2 {
+                for (cl, &(a, b)) in pm.k_classes[row].iter().enumerate() {
                     let mut l_eff = Vector3::zeros();
                     let mut l_eff_dot = Vector3::zeros();
-                    for &(cam, col) in &pm.k_cols[row][start..end] {
+                    for &(cam, col) in &pm.k_cols[row][a..b] {
                         let (e, ed) = (&out.cam_e[row * off + cam], &out.cam_ed[row * off + cam]);
                         let t = out.th_ext[col];
                         l_eff += e * t;
                         l_eff_dot += ed * t + e * out.thr_ext[col];
                     }
+                    out.l_eff[row * offc + cl] = l_eff;
+                    out.l_eff_dot[row * offc + cl] = l_eff_dot;
+                }
+            }
+            let gf = &mut out.gf[..2 * (link + 1)];
+            let gdf = &mut out.gdf[..2 * (link + 1)];
+            gf.fill(Vector3::zeros());
+            gdf.fill(Vector3::zeros());
+            for &(rob, f, cls) in &pm.k_groups {
+                let rho = out.rho[rob];
+                let rho_dot = out.rho_dot[rob];
+                for (row, cl) in cls.into_iter().enumerate() {
+                    let l_eff = &out.l_eff[row * offc + cl];
+                    let l_eff_dot = &out.l_eff_dot[row * offc + cl];
                     // Jhat[r, j] += axis_j . (rho x L_eff) for j <= f: accumulate per frame
-                    gf[2 * f + row] += rho.cross(&l_eff);
-                    gdf[2 * f + row] += rho_dot.cross(&l_eff) + rho.cross(&l_eff_dot);
+                    gf[2 * f + row] += rho.cross(l_eff);
+                    gdf[2 * f + row] += rho_dot.cross(l_eff) + rho.cross(l_eff_dot);
                 }
             }
             // suffix sums over the frames: joint j moves every vector of frames f >= j;
