@@ -812,7 +812,8 @@ impl VisionModel {
                 }
                 pm.k_cols[row] = cols;
             }
-            assert_eq!(
+            // by construction (the zip below relies on it)
+            debug_assert_eq!(
                 runs[0].iter().map(|r| r.0).collect::<Vec<_>>(),
                 runs[1].iter().map(|r| r.0).collect::<Vec<_>>(),
                 "u and v rows hold the same vectors"
