@@ -18,10 +18,8 @@
 //! - [`Dynamics::regressor_mul`] (`Y theta` for any `theta`: the Newton–Euler pass with the
 //!   inertias built from `theta`) and [`Dynamics::regressor_tr_mul`] (`Y^T s`: block `i` is
 //!   `F_i^T J_i s`), both O(n) without forming `Y`.
-//! - [`Dynamics::forward_dynamics`]: the articulated-body algorithm, O(n), in the base frame
-//!   about its origin (as Pinocchio's ABA: an articulated inertia then needs no transform to
-//!   its parent); [`Dynamics::forward_dynamics_crba`]: CRBA, a bias pass and Cholesky in body
-//!   frames (the reference).
+//! - [`Dynamics::forward_dynamics`]: the articulated-body algorithm, O(n);
+//!   [`Dynamics::forward_dynamics_crba`]: CRBA, a bias pass and Cholesky (the reference).
 //!
 //! Every method works in the preallocated workspace and allocates nothing.
 
@@ -73,10 +71,8 @@ struct Work {
     matched: Option<Arc<Geometry>>,
     /// The joint angles' sines and cosines.
     trig: JointTrig,
-    /// Velocity-product accelerations `c_i = nu_p x (S_i qd_i)` of the ABA (base frame).
+    /// Velocity-product accelerations `c_i = (X_i nu_p) x (S_i qd_i)` of the ABA.
     cor: Vec<(V3, V3)>,
-    /// The joint axes `S_i = (z_i; o_i x z_i)` of the ABA (base frame, about its origin).
-    sw: Vec<(V3, V3)>,
     /// `U_i = I^A_i S_i` of the ABA.
     uvec: Vec<(V3, V3)>,
     /// `1 / D_i` with `D_i = S_i^T I^A_i S_i + armature_i`, and `u_i = tau_i - S_i^T p^A_i`, of
@@ -85,13 +81,11 @@ struct Work {
     uj: Vec<f64>,
 }
 
-/// `R0`, `R0 K`, `R0 K^2` and `R0 axis` of one joint (origin rotation `R0`, `K = [axis]x`),
-/// with the origin quaternion and axis they were computed from.
+/// `R0`, `R0 K`, `R0 K^2` of one joint (origin rotation `R0`, `K = [axis]x`), with the
+/// origin quaternion and axis they were computed from.
 #[derive(Debug, Clone)]
 struct RotCache {
     key: [u64; 7],
-    /// The axis in the parent's frame (by the quaternion, as [`Kinematics`] computes it).
-    r0a: V3,
     r0: Matrix3<f64>,
     r0k: Matrix3<f64>,
     r0k2: Matrix3<f64>,
@@ -112,6 +106,16 @@ fn congruence_sym(r: &Matrix3<f64>, s: &Matrix3<f64>) -> Matrix3<f64> {
     Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
 }
 
+/// `[p]x M`, column by column.
+#[inline(always)]
+fn cross_cols(p: &V3, m: &Matrix3<f64>) -> Matrix3<f64> {
+    Matrix3::from_columns(&[
+        p.cross(&m.column(0)),
+        p.cross(&m.column(1)),
+        p.cross(&m.column(2)),
+    ])
+}
+
 impl Work {
     fn new(n: usize) -> Self {
         let z = (V3::zeros(), V3::zeros());
@@ -127,7 +131,6 @@ impl Work {
             ic: vec![(0.0, V3::zeros(), Matrix3::zeros()); n],
             tau: vec![0.0; n],
             cor: vec![z; n],
-            sw: vec![z; n],
             uvec: vec![z; n],
             dd: vec![0.0; n],
             uj: vec![0.0; n],
@@ -138,7 +141,6 @@ impl Work {
                 RotCache {
                     // no joint has NaN bits everywhere: the first call fills the cache
                     key: [f64::NAN.to_bits(); 7],
-                    r0a: V3::z(),
                     r0: Matrix3::identity(),
                     r0k: Matrix3::zeros(),
                     r0k2: Matrix3::zeros(),
@@ -160,7 +162,6 @@ impl Work {
                 let r0 = j.origin.rotation.to_rotation_matrix().into_inner();
                 let k = j.axis.cross_matrix();
                 c.key = joint_key(j);
-                c.r0a = j.origin.rotation * j.axis;
                 c.r0 = r0;
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);
@@ -704,16 +705,13 @@ impl Dynamics {
     }
 
     /// `qdd = M^-1 (u - C qd - g - F qd)` (the plant) by the articulated-body algorithm
-    /// (Featherstone), O(n), in the base frame about its origin (motion `(omega; v)` with `v`
-    /// the velocity of the body point at the origin): joint axes `S_i = (z_i; o_i x z_i)`,
-    /// rigid inertias `[J_i, [h_i]x; [h_i]x', m_i]` moved into the base frame once per link,
-    /// and then no transform between a link and its parent. `D_i = S_i' I^A_i S_i +
-    /// armature_i`, joint force `u_i - friction_i qd_i`, gravity as the base acceleration
-    /// `[0; -gravity]`. The same qdd as [`Self::forward_dynamics_crba`] (the Coriolis forces are
-    /// the true ones, `= C(q, qd) qd` of the Christoffel form).
+    /// (Featherstone), O(n), in body frames: joint `i`'s articulated inertia
+    /// `D_i = S_i^T I^A_i S_i + armature_i`, joint force `u_i - friction_i qd_i`, gravity as
+    /// the base acceleration `[0; -gravity]`. The same qdd as [`Self::forward_dynamics_crba`]
+    /// (the Coriolis forces are the true ones, `= C(q, qd) qd` of the Christoffel form).
     /// `Err(Cause::InertiaNotPositive)` if M(q) is not (numerically) positive definite: some
-    /// `D_i <= n eps (tr A_i + armature_i)` (`A_i` the rotational block of `I^A_i`), or NaN.
-    /// No allocation.
+    /// `D_i <= n eps (tr A_i + armature_i)` (`A_i` the rotational block of `I^A_i`, an upper
+    /// bound of `D_i`), or NaN. No allocation.
     #[inline(always)]
     pub fn forward_dynamics(
         &mut self,
@@ -726,95 +724,88 @@ impl Dynamics {
         let n = self.n;
         let wk = &mut self.work;
         wk.set_q(chain, q);
-        // pass 1, root to leaf: link poses (the formulas of `Kinematics::update`), axes,
-        // velocities, velocity-product accelerations, rigid inertias and bias forces
-        let (mut r_prev, mut o_prev) = (Matrix3::identity(), V3::zeros());
+        // pass 1: velocities, velocity-product accelerations, rigid inertias and bias forces
         let mut nu_p = (V3::zeros(), V3::zeros());
         for (i, &qdi) in qd.iter().enumerate() {
-            let o = o_prev + r_prev * wk.pos[i];
-            let z = r_prev * wk.cache[i].r0a;
-            let r = r_prev * wk.rot[i];
-            (r_prev, o_prev) = (r, o);
-            let s = (z, o.cross(&z));
-            let sq = (s.0 * qdi, s.1 * qdi);
-            wk.sw[i] = s;
-            wk.cor[i] = (
-                nu_p.0.cross(&sq.0),
-                nu_p.0.cross(&sq.1) + nu_p.1.cross(&sq.0),
-            );
-            let (om, vl) = (nu_p.0 + sq.0, nu_p.1 + sq.1);
+            let s = wk.axis[i];
+            let sq = s * qdi;
+            let xv = wk.motion_in(i, nu_p);
+            let (om, vl) = (xv.0 + sq, xv.1);
             nu_p = (om, vl);
-            // link i's inertia about the base origin: with g = R h and w = g + m o / 2,
-            // J = R J_i R' - [o]x[g]x - [g]x[o]x - m [o]x[o]x = R J_i R' + 2 (o.w) 1 - (w o' + o w')
+            wk.cor[i] = (xv.0.cross(&sq), xv.1.cross(&sq));
             let p = &chain.links[i].0;
             let m = p[0];
-            let g = r * V3::new(p[1], p[2], p[3]);
-            let ji = Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
-            let w = g + o * (0.5 * m);
-            let wo = w * o.transpose();
-            let mut jm = congruence_sym(&r, &ji) - (wo + wo.transpose());
-            let ow2 = 2.0 * o.dot(&w);
-            for k in 0..3 {
-                jm[(k, k)] += ow2;
-            }
-            let h = g + o * m;
-            wk.ic[i] = (m, h, jm);
+            let h = V3::new(p[1], p[2], p[3]);
+            let jm = Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
             // I nu = (J om + h x v; m v - h x om), bias nu x* (I nu)
             let mo = jm * om + h.cross(&vl);
-            let fo = vl * m - h.cross(&om);
+            let fo = m * vl - h.cross(&om);
             wk.f[i] = (om.cross(&mo) + vl.cross(&fo), om.cross(&fo));
         }
-        // pass 2, leaf to root: articulated inertias `[A B; B' C]` (6x6 symmetric) and bias
-        // forces; the child's contribution is carried to the next iteration as it is
+        // pass 2: articulated inertias `[A B; B^T C]` (6x6 symmetric, about link i's origin,
+        // in link i's frame) and bias forces, leaf to root; the child's contribution (in the
+        // parent's frame) is carried to the next iteration
         let tiny_rel = n as f64 * f64::EPSILON;
         let mut carry = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
         let mut carry_f = (V3::zeros(), V3::zeros());
         for i in (0..n).rev() {
-            let (m, h, jm) = wk.ic[i];
-            let (z, lz) = wk.sw[i];
-            let am = carry.0 + jm;
-            let bm = carry.1 + h.cross_matrix();
+            let s = wk.axis[i];
+            let p = &chain.links[i].0;
+            let am = carry.0 + Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
+            let bm = carry.1 + V3::new(p[1], p[2], p[3]).cross_matrix();
             let mut cm = carry.2;
             for k in 0..3 {
-                cm[(k, k)] += m;
+                cm[(k, k)] += p[0];
             }
-            let ua = am * z + bm * lz;
-            let ul = bm.tr_mul(&z) + cm * lz;
+            let ua = am * s;
+            let ul = bm.tr_mul(&s);
             let arm = chain.joints[i].armature;
-            let d = z.dot(&ua) + lz.dot(&ul) + arm;
+            let d = s.dot(&ua) + arm;
             let tiny = tiny_rel * (am.trace() + arm);
             if d.is_nan() || d <= tiny {
                 return Err(Cause::InertiaNotPositive);
             }
             let pa = add(wk.f[i], carry_f);
-            let uj = u[i] - chain.joints[i].friction * qd[i] - z.dot(&pa.0) - lz.dot(&pa.1);
+            let uj = u[i] - chain.joints[i].friction * qd[i] - s.dot(&pa.0);
             let dinv = 1.0 / d;
             wk.uvec[i] = (ua, ul);
             wk.dd[i] = dinv;
             wk.uj[i] = uj;
             if i > 0 {
-                let (uas, uls) = (ua * dinv, ul * dinv);
+                let uas = ua * dinv;
                 let a2 = am - uas * ua.transpose();
                 let b2 = bm - uas * ul.transpose();
-                let c2 = cm - uls * ul.transpose();
+                let c2 = cm - (ul * dinv) * ul.transpose();
                 let (ca, cl) = wk.cor[i];
                 let k = uj * dinv;
-                carry_f = (
+                let pa2 = (
                     pa.0 + a2 * ca + b2 * cl + ua * k,
                     pa.1 + b2.tr_mul(&ca) + c2 * cl + ul * k,
                 );
-                carry = (a2, b2, c2);
+                // X^T I X: rotate into the parent's axes, then shift the origin by p
+                // (P = [p]x): A' = R A R^T + P B_r^T - B' P, B' = B_r + P C_r, C' = R C R^T
+                let r = wk.rot[i];
+                let p = wk.pos[i];
+                let ar = congruence_sym(&r, &a2);
+                let br = r * b2 * r.transpose();
+                let cr = congruence_sym(&r, &c2);
+                let bn = br + cross_cols(&p, &cr);
+                let an = ar
+                    + cross_cols(&p, &br.transpose())
+                    + cross_cols(&p, &bn.transpose()).transpose();
+                carry = (an, bn, cr);
+                carry_f = wk.force_out(i, pa2);
             }
         }
         // pass 3: accelerations, root to leaf
         let mut acc = (V3::zeros(), -chain.gravity);
         for i in 0..n {
-            let ap = add(acc, wk.cor[i]);
+            let x = wk.motion_in(i, acc);
+            let ap = add(x, wk.cor[i]);
             let (ua, ul) = wk.uvec[i];
             let qdd = (wk.uj[i] - ua.dot(&ap.0) - ul.dot(&ap.1)) * wk.dd[i];
             self.qdd.as_mut_slice()[i] = qdd;
-            let (z, lz) = wk.sw[i];
-            acc = (ap.0 + z * qdd, ap.1 + lz * qdd);
+            acc = (ap.0 + wk.axis[i] * qdd, ap.1);
         }
         Ok(&self.qdd)
     }
