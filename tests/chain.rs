@@ -1038,3 +1038,60 @@ fn presets_are_valid_and_as_published() {
         "{tip}"
     );
 }
+
+/// A workspace used with one chain and then with another whose joint origins rotate or whose
+/// axes point differently (the cached per-joint rotation constants must be refreshed) gives,
+/// bit for bit, what a fresh workspace gives.
+#[test]
+fn a_workspace_reused_with_another_joint_geometry_equals_a_fresh_one() {
+    let (chain, _) = ur5();
+    let mut turned = chain.clone();
+    turned.joints[3].origin.rotation =
+        UnitQuaternion::from_euler_angles(0.1, 0.0, 0.0) * turned.joints[3].origin.rotation;
+    let mut tilted = chain.clone();
+    tilted.joints[5].axis = Vector3::new(0.0, 0.6, 0.8);
+    let mut rng = Rng::new(31);
+    let s = random_state(&mut rng, 6);
+    let u: Vec<f64> = (0..6).map(|_| rng.range(-20.0, 20.0)).collect();
+    let theta: Vec<f64> = (0..72).map(|_| rng.range(-1.0, 1.0)).collect();
+    let mut reused = Dynamics::new(&chain);
+    for c in [&chain, &turned, &chain, &tilted, &chain, &tilted] {
+        let mut fresh = Dynamics::new(c);
+        assert_eq!(
+            reused.forward_dynamics(c, &s.q, &s.qd, &u).unwrap(),
+            fresh.forward_dynamics(c, &s.q, &s.qd, &u).unwrap()
+        );
+        let (a, b) = reused.regressor_mul_and_tr_mul(c, &s.q, &s.qd, &s.v, &s.a, &theta, &u);
+        let (a, b) = (a.clone(), b.clone());
+        let (fa, fb) = fresh.regressor_mul_and_tr_mul(c, &s.q, &s.qd, &s.v, &s.a, &theta, &u);
+        assert_eq!((&a, &b), (fa, fb));
+    }
+}
+
+/// Where the arm stands in the base frame (a URDF that puts the robot's placement into the
+/// first joint's origin) does not cost the articulated-body algorithm accuracy: it works in
+/// body frames, about each link's origin.
+#[test]
+fn forward_dynamics_is_as_accurate_with_the_base_far_away() {
+    let mut rng = Rng::new(3);
+    for (name, chain) in [("ur5", ur5().0), ("puma560", puma560().0)] {
+        for d in [0.0, 10.0, 1000.0] {
+            let mut c = chain.clone();
+            c.joints[0].origin.translation.vector += Vector3::new(d, 0.3 * d, 0.5 * d);
+            let n = c.dof();
+            let mut dynws = Dynamics::new(&c);
+            let mut worst: f64 = 0.0;
+            for _ in 0..50 {
+                let s = random_state(&mut rng, n);
+                let u: Vec<f64> = (0..n).map(|_| rng.range(-50.0, 50.0)).collect();
+                let aba = dynws.forward_dynamics(&c, &s.q, &s.qd, &u).unwrap().clone();
+                let crba = dynws.forward_dynamics_crba(&c, &s.q, &s.qd, &u).unwrap();
+                worst = worst.max(rel_err_vec(&aba, crba));
+            }
+            assert!(
+                worst < 1e-13,
+                "{name}, base moved {d} m: ABA vs CRBA qdd relative error {worst:.2e}"
+            );
+        }
+    }
+}

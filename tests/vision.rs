@@ -370,3 +370,132 @@ fn bad_names_and_points_are_config_errors() {
         .to_string()
         .contains("camera.rotation"));
 }
+
+/// The identities with a plant that differs from the nominal model in every uncertain
+/// quantity (theta from the plant), for fully random estimates theta_k_hat, and points on
+/// links 0, 1, 3 and 5 (constant robot vectors on the first link): every grouped term of the
+/// regressors and every effective camera vector of Jhat is exercised.
+#[test]
+fn regressors_hold_for_a_perturbed_plant_and_any_estimate() {
+    use nalgebra::Rotation3;
+    let mut rng = Rng::new(17);
+    for (label, (chain, flange)) in [("ur5", presets::ur5()), ("puma560", presets::puma560())] {
+        let q0 = vec![0.3, -0.9, 1.2, -0.8, 0.7, 0.2];
+        let tip = flange.translation.vector;
+        let pts = vec![
+            FeaturePoint {
+                link: 5,
+                offset: tip + Vector3::new(0.01, 0.02, 0.03),
+            },
+            FeaturePoint {
+                link: 0,
+                offset: Vector3::new(0.03, 0.04, 0.2),
+            },
+            FeaturePoint {
+                link: 1,
+                offset: Vector3::new(0.1, 0.05, 0.07),
+            },
+            FeaturePoint {
+                link: 3,
+                offset: Vector3::new(0.02, 0.05, -0.01),
+            },
+        ];
+        let mut kin = Kinematics::new(&chain);
+        kin.update(&q0);
+        let target = kin.point(5, &pts[0].offset);
+        let cam = PinholeCamera::look_at(
+            target + Vector3::new(1.3, 0.6, 0.7),
+            target,
+            Vector3::z(),
+            [800.0, 760.0],
+            [320.0, 240.0],
+        )
+        .unwrap();
+        for set in [
+            names(&[
+                "link_translations",
+                "point_offsets",
+                "camera_position",
+                "camera_rotation",
+                "intrinsics",
+            ]),
+            names(&[
+                "link_translations",
+                "point_offsets",
+                "camera_position",
+                "intrinsics",
+            ]),
+            names(&["point_offsets", "principal_point"]),
+        ] {
+            let qs = Quantity::parse(&set, &chain, &pts, "uncertain").unwrap();
+            let vm = VisionModel::new(&chain, &cam, &pts, &qs).unwrap();
+            // the plant: every uncertain quantity moved
+            let (mut pc, mut ppts, mut pcam) = (chain.clone(), pts.clone(), cam.clone());
+            let mut rotate = false;
+            for q in &qs {
+                match *q {
+                    Quantity::Translation { joint, axis } => {
+                        pc.joints[joint].origin.translation.vector[axis] += rng.range(-0.05, 0.05)
+                    }
+                    Quantity::Offset { point, axis } => {
+                        ppts[point].offset[axis] += rng.range(-0.05, 0.05)
+                    }
+                    Quantity::CameraPosition(a) => pcam.position[a] += rng.range(-0.1, 0.1),
+                    Quantity::AlphaX => pcam.alpha_x *= 1.1,
+                    Quantity::AlphaY => pcam.alpha_y *= 0.9,
+                    Quantity::U0 => pcam.u0 += 13.0,
+                    Quantity::V0 => pcam.v0 -= 7.0,
+                    Quantity::CameraRotation(..) => rotate = true,
+                }
+            }
+            if rotate {
+                pcam.rotation =
+                    Rotation3::new(Vector3::new(0.05, -0.03, 0.04)).into_inner() * pcam.rotation;
+            }
+            let (tz, tk) = vm.values(&pc, &pcam, &ppts);
+            let mut ev = vm.workspace();
+            let m = pts.len();
+            for _ in 0..5 {
+                let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
+                let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
+                let (z, x, xd) = observe(&pc, &pcam, &ppts, &q, &qd);
+                kin.update(&q);
+                let th_k: Vec<f64> = (0..tk.len()).map(|_| rng.range(-2.0, 2.0)).collect();
+                let (zero_k, zero_z) = (vec![0.0; tk.len()], vec![0.0; tz.len()]);
+                vm.evaluate(
+                    &kin,
+                    &qd,
+                    &x,
+                    &xd,
+                    tz.as_slice(),
+                    &th_k,
+                    &zero_z,
+                    &zero_k,
+                    &mut ev,
+                );
+                for (i, zi) in z.iter().enumerate() {
+                    assert!(
+                        rel(ev.z_hat[i], *zi) < 1e-12,
+                        "{label} {set:?}: depth of point {i}: {} vs {zi}",
+                        ev.z_hat[i]
+                    );
+                }
+                let zxd = &ev.y_k0 + &ev.y_k * &tk;
+                let jq_hat = &ev.jhat * DVector::from_column_slice(&qd);
+                let yk_hat = &ev.y_k0 + &ev.y_k * DVector::from_column_slice(&th_k);
+                for r in 0..2 * m {
+                    let truth = z[r / 2] * xd[r];
+                    assert!(
+                        (zxd[r] - truth).abs() < 1e-10 * (1.0 + truth.abs()),
+                        "{label} {set:?}: z xdot row {r}: {} vs {truth}",
+                        zxd[r]
+                    );
+                    assert!(
+                        (jq_hat[r] - yk_hat[r]).abs() < 1e-10 * (1.0 + yk_hat[r].abs()),
+                        "{label} {set:?}: Jhat qd row {r}"
+                    );
+                }
+            }
+        }
+    }
+}
