@@ -1080,7 +1080,7 @@ impl VisionModel {
             let xi = Vector2::new(x[2 * i], x[2 * i + 1]);
             let xdi = Vector2::new(xdot[2 * i], xdot[2 * i + 1]);
             let link = pm.link;
-            // the u and v rows hold the same robot vectors in the same order: one pass
+            // each camera factor of the u and v rows at x and xdot
             let off = out.cam_e.len() / 2;
             for row in 0..2 {
                 for (k, c) in pm.cam[row + 1].iter().enumerate() {
@@ -1108,6 +1108,7 @@ impl VisionModel {
             let gdf = &mut out.gdf[..2 * (link + 1)];
             gf.fill(Vector3::zeros());
             gdf.fill(Vector3::zeros());
+            // the u and v rows hold the same robot vectors in the same order: one pass
             for &(rob, f, cls) in &pm.k_groups {
                 let rho = out.rho[rob];
                 let rho_dot = out.rho_dot[rob];
