@@ -898,24 +898,12 @@ impl VisionModel {
     pub fn workspace(&self) -> VisionEval {
         let m = self.points.len();
         let nr = self.robs.len();
-        let n_cam = self
-            .points
-            .iter()
-            .flat_map(|p| [p.cam[1].len(), p.cam[2].len()])
-            .max()
-            .unwrap_or(0);
-        let n_sets = self
-            .points
-            .iter()
-            .flat_map(|p| [p.z_sets.ranges.len(), p.k_sets.ranges.len()])
-            .max()
-            .unwrap_or(0);
-        let n_classes = self
-            .points
-            .iter()
-            .flat_map(|p| [p.k_classes[0].len(), p.k_classes[1].len()])
-            .max()
-            .unwrap_or(0);
+        // the largest of two per-point counts over the points
+        let most =
+            |f: fn(&PointModel) -> [usize; 2]| self.points.iter().flat_map(f).max().unwrap_or(0);
+        let n_cam = most(|p| [p.cam[1].len(), p.cam[2].len()]);
+        let n_sets = most(|p| [p.z_sets.ranges.len(), p.k_sets.ranges.len()]);
+        let n_classes = most(|p| [p.k_classes[0].len(), p.k_classes[1].len()]);
         VisionEval {
             z_hat: DVector::zeros(m),
             z_hat_dot: DVector::zeros(m),

@@ -501,26 +501,30 @@ fn the_shared_pass_gives_both_products_exactly() {
     }
 }
 
+/// The largest relative difference between the ABA's and CRBA's qdd over 50 random states and
+/// torques.
+fn worst_aba_vs_crba(rng: &mut Rng, chain: &SerialChain) -> f64 {
+    let n = chain.dof();
+    let mut dynws = Dynamics::new(chain);
+    let mut worst: f64 = 0.0;
+    for _ in 0..50 {
+        let s = random_state(rng, n);
+        let u: Vec<f64> = (0..n).map(|_| rng.range(-50.0, 50.0)).collect();
+        let aba = dynws
+            .forward_dynamics(chain, &s.q, &s.qd, &u)
+            .unwrap()
+            .clone();
+        let crba = dynws.forward_dynamics_crba(chain, &s.q, &s.qd, &u).unwrap();
+        worst = worst.max(rel_err_vec(&aba, crba));
+    }
+    worst
+}
+
 #[test]
 fn articulated_body_forward_dynamics_matches_crba_and_cholesky() {
     let mut rng = Rng::new(23);
     for (name, chain) in chains() {
-        let n = chain.dof();
-        let mut dynws = Dynamics::new(&chain);
-        let mut worst: f64 = 0.0;
-        for _ in 0..50 {
-            let s = random_state(&mut rng, n);
-            let u: Vec<f64> = (0..n).map(|_| rng.range(-50.0, 50.0)).collect();
-            let aba = dynws
-                .forward_dynamics(&chain, &s.q, &s.qd, &u)
-                .unwrap()
-                .clone();
-            let crba = dynws
-                .forward_dynamics_crba(&chain, &s.q, &s.qd, &u)
-                .unwrap()
-                .clone();
-            worst = worst.max(rel_err_vec(&aba, &crba));
-        }
+        let worst = worst_aba_vs_crba(&mut rng, &chain);
         assert!(
             worst < 1e-10,
             "{name}: ABA vs CRBA qdd relative error {worst:.2e}"
@@ -1078,16 +1082,7 @@ fn forward_dynamics_is_as_accurate_with_the_base_far_away() {
         for d in [0.0, 10.0, 1000.0] {
             let mut c = chain.clone();
             c.joints[0].origin.translation.vector += Vector3::new(d, 0.3 * d, 0.5 * d);
-            let n = c.dof();
-            let mut dynws = Dynamics::new(&c);
-            let mut worst: f64 = 0.0;
-            for _ in 0..50 {
-                let s = random_state(&mut rng, n);
-                let u: Vec<f64> = (0..n).map(|_| rng.range(-50.0, 50.0)).collect();
-                let aba = dynws.forward_dynamics(&c, &s.q, &s.qd, &u).unwrap().clone();
-                let crba = dynws.forward_dynamics_crba(&c, &s.q, &s.qd, &u).unwrap();
-                worst = worst.max(rel_err_vec(&aba, crba));
-            }
+            let worst = worst_aba_vs_crba(&mut rng, &c);
             assert!(
                 worst < 1e-13,
                 "{name}, base moved {d} m: ABA vs CRBA qdd relative error {worst:.2e}"

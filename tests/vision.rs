@@ -6,7 +6,7 @@
 use avservo::camera::{self, Camera};
 use avservo::chain::{presets, Kinematics, SerialChain};
 use avservo::robot::Arm3Kinematics;
-use avservo::vision::{FeaturePoint, PinholeCamera, Quantity, VisionModel};
+use avservo::vision::{FeaturePoint, PinholeCamera, Quantity, VisionEval, VisionModel};
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
 #[path = "common/numeric.rs"]
@@ -44,6 +44,66 @@ fn observe(
     (z, x, xd)
 }
 
+/// A camera about 1.6 m from point `p` (at q0), looking at it.
+fn camera_watching(chain: &SerialChain, q0: &[f64], p: &FeaturePoint) -> PinholeCamera {
+    let mut kin = Kinematics::new(chain);
+    kin.update(q0);
+    let target = kin.point(p.link, &p.offset);
+    PinholeCamera::look_at(
+        target + Vector3::new(1.3, 0.6, 0.7),
+        target,
+        Vector3::z(),
+        [800.0, 760.0],
+        [320.0, 240.0],
+    )
+    .unwrap()
+}
+
+/// Evaluates `vm` at `kin` (updated at q), qd and the image (x, xdot), with the depth
+/// parameters `tz`, the kinematic estimate `th_k` and zero estimate rates.
+#[allow(clippy::too_many_arguments)]
+fn evaluate_at(
+    vm: &VisionModel,
+    kin: &Kinematics,
+    qd: &[f64],
+    x: &[f64],
+    xd: &[f64],
+    tz: &[f64],
+    th_k: &[f64],
+    ev: &mut VisionEval,
+) {
+    let (zero_k, zero_z) = (vec![0.0; th_k.len()], vec![0.0; tz.len()]);
+    vm.evaluate(kin, qd, x, xd, tz, th_k, &zero_z, &zero_k, ev);
+}
+
+/// Row by row: `z xdot = y_k0 + Y_k theta_k` at the true `tk`, and `Jhat qd = y_k0 + Y_k
+/// th_k` at the estimate the evaluation used.
+fn assert_velocity_identities(
+    label: &str,
+    ev: &VisionEval,
+    qd: &[f64],
+    z: &[f64],
+    xd: &[f64],
+    tk: &DVector<f64>,
+    th_k: &[f64],
+) {
+    let zxd = &ev.y_k0 + &ev.y_k * tk;
+    let jq_hat = &ev.jhat * DVector::from_column_slice(qd);
+    let yk_hat = &ev.y_k0 + &ev.y_k * DVector::from_column_slice(th_k);
+    for r in 0..2 * z.len() {
+        let truth = z[r / 2] * xd[r];
+        assert!(
+            (zxd[r] - truth).abs() < 1e-10 * (1.0 + truth.abs()),
+            "{label}: z xdot row {r}: {} vs {truth}",
+            zxd[r]
+        );
+        assert!(
+            (jq_hat[r] - yk_hat[r]).abs() < 1e-10 * (1.0 + yk_hat[r].abs()),
+            "{label}: Jhat qd row {r}"
+        );
+    }
+}
+
 /// (label, chain, camera, points, uncertain names, reference configuration).
 type Setup = (
     String,
@@ -75,17 +135,7 @@ fn setups() -> Vec<Setup> {
                 offset: Vector3::new(0.02, 0.05, -0.01),
             },
         ];
-        let mut kin = Kinematics::new(&chain);
-        kin.update(&q0);
-        let target = kin.point(5, &pts[0].offset);
-        let cam = PinholeCamera::look_at(
-            target + Vector3::new(1.3, 0.6, 0.7),
-            target,
-            Vector3::z(),
-            [800.0, 760.0],
-            [320.0, 240.0],
-        )
-        .unwrap();
+        let cam = camera_watching(&chain, &q0, &pts[0]);
         for set in [
             names(&[
                 "link_translations",
@@ -128,7 +178,6 @@ fn regressors_reproduce_depth_and_image_velocity() {
         let (tz, tk) = vm.values(&chain, &cam, &pts);
         let mut ev = vm.workspace();
         let mut kin = Kinematics::new(&chain);
-        let m = pts.len();
         for _ in 0..10 {
             let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
             let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
@@ -136,19 +185,7 @@ fn regressors_reproduce_depth_and_image_velocity() {
             kin.update(&q);
             // any estimate: Jhat qd must equal y_k0 + Y_k theta_k_hat
             let th_k: Vec<f64> = tk.iter().map(|v| v * rng.range(0.5, 1.5)).collect();
-            let zero_k = vec![0.0; tk.len()];
-            let zero_z = vec![0.0; tz.len()];
-            vm.evaluate(
-                &kin,
-                &qd,
-                &x,
-                &xd,
-                tz.as_slice(),
-                &th_k,
-                &zero_z,
-                &zero_k,
-                &mut ev,
-            );
+            evaluate_at(&vm, &kin, &qd, &x, &xd, tz.as_slice(), &th_k, &mut ev);
             for (i, zi) in z.iter().enumerate() {
                 let zz = ev.y_z0[i] + (ev.y_z.row(i) * &tz)[0];
                 assert!(
@@ -157,21 +194,7 @@ fn regressors_reproduce_depth_and_image_velocity() {
                 );
                 assert!(rel(ev.z_hat[i], *zi) < 1e-13, "{label}: z_hat at the truth");
             }
-            let zxd = &ev.y_k0 + &ev.y_k * &tk;
-            let jq_hat = &ev.jhat * DVector::from_column_slice(&qd);
-            let yk_hat = &ev.y_k0 + &ev.y_k * DVector::from_column_slice(&th_k);
-            for r in 0..2 * m {
-                let truth = z[r / 2] * xd[r];
-                assert!(
-                    (zxd[r] - truth).abs() < 1e-10 * (1.0 + truth.abs()),
-                    "{label}: z xdot row {r}: {} vs {truth}",
-                    zxd[r]
-                );
-                assert!(
-                    (jq_hat[r] - yk_hat[r]).abs() < 1e-10 * (1.0 + yk_hat[r].abs()),
-                    "{label}: Jhat qd row {r}"
-                );
-            }
+            assert_velocity_identities(&label, &ev, &qd, &z, &xd, &tk, &th_k);
         }
     }
 }
@@ -400,17 +423,8 @@ fn regressors_hold_for_a_perturbed_plant_and_any_estimate() {
                 offset: Vector3::new(0.02, 0.05, -0.01),
             },
         ];
+        let cam = camera_watching(&chain, &q0, &pts[0]);
         let mut kin = Kinematics::new(&chain);
-        kin.update(&q0);
-        let target = kin.point(5, &pts[0].offset);
-        let cam = PinholeCamera::look_at(
-            target + Vector3::new(1.3, 0.6, 0.7),
-            target,
-            Vector3::z(),
-            [800.0, 760.0],
-            [320.0, 240.0],
-        )
-        .unwrap();
         for set in [
             names(&[
                 "link_translations",
@@ -454,25 +468,13 @@ fn regressors_hold_for_a_perturbed_plant_and_any_estimate() {
             }
             let (tz, tk) = vm.values(&pc, &pcam, &ppts);
             let mut ev = vm.workspace();
-            let m = pts.len();
             for _ in 0..5 {
                 let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
                 let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
                 let (z, x, xd) = observe(&pc, &pcam, &ppts, &q, &qd);
                 kin.update(&q);
                 let th_k: Vec<f64> = (0..tk.len()).map(|_| rng.range(-2.0, 2.0)).collect();
-                let (zero_k, zero_z) = (vec![0.0; tk.len()], vec![0.0; tz.len()]);
-                vm.evaluate(
-                    &kin,
-                    &qd,
-                    &x,
-                    &xd,
-                    tz.as_slice(),
-                    &th_k,
-                    &zero_z,
-                    &zero_k,
-                    &mut ev,
-                );
+                evaluate_at(&vm, &kin, &qd, &x, &xd, tz.as_slice(), &th_k, &mut ev);
                 for (i, zi) in z.iter().enumerate() {
                     assert!(
                         rel(ev.z_hat[i], *zi) < 1e-12,
@@ -480,21 +482,8 @@ fn regressors_hold_for_a_perturbed_plant_and_any_estimate() {
                         ev.z_hat[i]
                     );
                 }
-                let zxd = &ev.y_k0 + &ev.y_k * &tk;
-                let jq_hat = &ev.jhat * DVector::from_column_slice(&qd);
-                let yk_hat = &ev.y_k0 + &ev.y_k * DVector::from_column_slice(&th_k);
-                for r in 0..2 * m {
-                    let truth = z[r / 2] * xd[r];
-                    assert!(
-                        (zxd[r] - truth).abs() < 1e-10 * (1.0 + truth.abs()),
-                        "{label} {set:?}: z xdot row {r}: {} vs {truth}",
-                        zxd[r]
-                    );
-                    assert!(
-                        (jq_hat[r] - yk_hat[r]).abs() < 1e-10 * (1.0 + yk_hat[r].abs()),
-                        "{label} {set:?}: Jhat qd row {r}"
-                    );
-                }
+                let label = format!("{label} {set:?}");
+                assert_velocity_identities(&label, &ev, &qd, &z, &xd, &tk, &th_k);
             }
         }
     }
