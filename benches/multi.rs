@@ -53,8 +53,8 @@ fn bench(c: &mut Criterion) {
                     .evaluate(black_box(&meas), black_box(&est), &mut cw)
             })
         });
-        let vis = &sim.tracker.vision;
-        let mut kin = avservo::chain::Kinematics::new(&sim.tracker.chain);
+        let vis = &sim.tracker.camera;
+        let mut kin = avservo::chain::Kinematics::new(sim.tracker.chain());
         kin.update(q);
         let mut ev = vis.workspace();
         let regressors = |ev: &mut VisionEval| {
@@ -83,7 +83,7 @@ fn bench(c: &mut Criterion) {
         c.bench_function(&format!("{name}: Jhat, Jhat_dot only"), |b| {
             b.iter(|| black_box(jacobians(&mut ev)))
         });
-        let u = cw.u.clone();
+        let u = cw.u().to_vec();
         let mut dynw = avservo::chain::dynamics::Dynamics::new(&sim.plant.chain);
         c.bench_function(&format!("{name}: plant forward dynamics"), |b| {
             b.iter(|| {

@@ -32,10 +32,11 @@ fn bench_evaluate(c: &mut Criterion) {
 
 fn bench_step(c: &mut Criterion) {
     let (sim, t, x) = mid_run(3000);
+    let mut ws = sim.work();
     c.bench_function("Simulation::step (1 ms RK4)", |b| {
         b.iter(|| {
             let mut y = black_box(x);
-            let st = sim.step(black_box(t), &mut y);
+            let st = sim.step_in(black_box(t), &mut y, &mut ws);
             black_box((st.is_ok(), y))
         })
     });

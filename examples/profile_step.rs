@@ -87,9 +87,11 @@ fn main() {
         n => {
             let n: usize = n.map(|s| s.parse().expect("a step count")).unwrap_or(2000);
             let mut x = sim.x0;
+            let mut ws = sim.work();
             let t0 = std::time::Instant::now();
             for k in 0..n {
-                sim.step(k as f64 * sim.dt, &mut x).expect("no divergence");
+                sim.step_in(k as f64 * sim.dt, &mut x, &mut ws)
+                    .expect("no divergence");
             }
             let el = t0.elapsed();
             println!(

@@ -389,3 +389,133 @@ mod tests {
         }
     }
 }
+
+/// The camera side of the one tracker ([`crate::tracker::CameraModel`]) for the paper's arm
+/// and camera: Y_z (6), Y_k (7) and Jhat (8) in the hand-derived parameterisation of 6 theta_k
+/// and 3 theta_z (the spec's order).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PaperCamera;
+
+/// Buffers of [`PaperCamera`] (all on the stack).
+#[derive(Debug, Clone, Copy)]
+pub struct PaperCameraWs {
+    yz: RowVector3<f64>,
+    z_hat: [f64; 1],
+    z_hat_dot: [f64; 1],
+    jhat: Matrix2x3<f64>,
+    jhat_dot: Matrix2x3<f64>,
+}
+
+/// The theta_z names of the spec.
+pub const THETA_Z_NAMES: [&str; N_THETA_Z] = ["d", "l2", "l3"];
+
+#[inline(always)]
+fn vec2(v: &[f64]) -> Vector2<f64> {
+    Vector2::new(v[0], v[1])
+}
+
+impl crate::tracker::CameraModel<crate::robot::arm3::Arm3Model> for PaperCamera {
+    type Ws = PaperCameraWs;
+
+    #[inline(always)]
+    fn n_points(&self) -> usize {
+        1
+    }
+    #[inline(always)]
+    fn n_theta_k(&self) -> usize {
+        N_THETA_K
+    }
+    #[inline(always)]
+    fn n_theta_z(&self) -> usize {
+        N_THETA_Z
+    }
+    fn theta_z_name(&self, i: usize) -> String {
+        THETA_Z_NAMES[i].to_string()
+    }
+    #[inline(always)]
+    fn workspace(&self) -> PaperCameraWs {
+        PaperCameraWs {
+            yz: RowVector3::zeros(),
+            z_hat: [0.0],
+            z_hat_dot: [0.0],
+            jhat: Matrix2x3::zeros(),
+            jhat_dot: Matrix2x3::zeros(),
+        }
+    }
+    /// The interval bound of [`crate::control::DepthBounds::validate`]: z_hat > 0 for every q
+    /// and every theta_z in the box.
+    fn check_bounds(&self, bounds: &crate::tracker::Bounds, field: &str) -> Result<()> {
+        crate::control::DepthBounds {
+            min: ThetaZ::from_column_slice(bounds.min.as_slice()),
+            max: ThetaZ::from_column_slice(bounds.max.as_slice()),
+        }
+        .validate(field)
+    }
+    #[inline(always)]
+    fn regressors(
+        &self,
+        rob: &crate::robot::arm3::Arm3Ws,
+        _qd: &[f64],
+        _x: &[f64],
+        theta_z: &[f64],
+        ws: &mut PaperCameraWs,
+    ) {
+        ws.yz = depth_regressor(&rob.kin);
+        ws.z_hat[0] = ws.yz[0] * theta_z[0] + ws.yz[1] * theta_z[1] + ws.yz[2] * theta_z[2];
+    }
+    #[inline(always)]
+    fn z_hat<'w>(&self, ws: &'w PaperCameraWs) -> &'w [f64] {
+        &ws.z_hat
+    }
+    #[inline(always)]
+    fn y_k_tr_mul(
+        &self,
+        rob: &crate::robot::arm3::Arm3Ws,
+        _ws: &PaperCameraWs,
+        x: &[f64],
+        w: &[f64],
+        out: &mut [f64],
+    ) {
+        let r = kinematic_regressor_tr_mul(&rob.kin, &vec2(x), &vec2(w));
+        out[..N_THETA_K].copy_from_slice(r.as_slice());
+    }
+    #[inline(always)]
+    fn y_z_tr_mul(&self, ws: &PaperCameraWs, c: &[f64], out: &mut [f64]) {
+        for (o, y) in out.iter_mut().zip(ws.yz.iter()) {
+            *o = y * c[0];
+        }
+    }
+    #[inline(always)]
+    fn jacobians(
+        &self,
+        rob: &crate::robot::arm3::Arm3Ws,
+        x: &[f64],
+        xdot: &[f64],
+        theta_k: &[f64],
+        theta_z: &[f64],
+        rate_z: &[f64],
+        rate_k: &[f64],
+        ws: &mut PaperCameraWs,
+    ) {
+        let (x, xdot) = (vec2(x), vec2(xdot));
+        let th = ThetaK::from_column_slice(theta_k);
+        ws.jhat = jhat(&rob.kin, &x, &th);
+        ws.jhat_dot = jhat_dot(&rob.kin, &x, &xdot, &th, &ThetaK::from_column_slice(rate_k));
+        let yzr = depth_regressor_rate(&rob.kin);
+        let tz = ThetaZ::from_column_slice(theta_z);
+        let rz = ThetaZ::from_column_slice(rate_z);
+        ws.z_hat_dot[0] = (yzr * tz)[0] + (ws.yz * rz)[0];
+    }
+    #[inline(always)]
+    fn jhat<'w>(&self, ws: &'w PaperCameraWs) -> &'w [f64] {
+        ws.jhat.as_slice()
+    }
+    #[inline(always)]
+    fn jhat_dot<'w>(&self, ws: &'w PaperCameraWs) -> &'w [f64] {
+        ws.jhat_dot.as_slice()
+    }
+    #[inline(always)]
+    fn z_hat_dot<'w>(&self, ws: &'w PaperCameraWs) -> &'w [f64] {
+        &ws.z_hat_dot
+    }
+}

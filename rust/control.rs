@@ -1,5 +1,9 @@
-//! The adaptive visual tracker of Section III: reference velocity qd_r (13) and its exact
-//! derivative qdd_r (14), control law (20), adaptation laws (21)–(23) with the projection (24).
+//! The paper's Section III tracker (3 joints, one point) on the one tracker
+//! ([`crate::tracker::Tracker`]): its configuration in the paper's fixed sizes ([`Gains`],
+//! [`DepthBounds`]), the fixed-size measurement and output types, and [`AdaptiveTracker`], the
+//! tracker with the paper's arm ([`Arm3Model`]) and camera ([`PaperCamera`]): reference
+//! velocity qd_r (13) and its exact derivative qdd_r (14), control law (20), adaptation laws
+//! (21)–(23) with the projection (24).
 //!
 //! [`AdaptiveTracker::evaluate`] is a pure function of the measurements (t, q, qd, x, xdot)
 //! and the controller's own estimates; it returns the torque and the estimates' rates. It knows
@@ -7,19 +11,18 @@
 //! so it can drive any plant: our simulator, a physics engine or a real arm.
 //! [`TrackerState`] is a small stateful wrapper for a fixed-rate loop against an external plant.
 
-use nalgebra::{Matrix2, Matrix2x3, Matrix3, SMatrix, SVector, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
-use crate::camera::{self, ThetaK, ThetaZ, DEPTH_REGRESSOR_RANGE, N_THETA_K, N_THETA_Z};
+use crate::camera::{PaperCamera, ThetaK, ThetaZ, DEPTH_REGRESSOR_RANGE, N_THETA_K, N_THETA_Z};
 use crate::error::{Cause, Error, Result};
-use crate::robot::arm3::{self, JointTrig, ThetaD, N_THETA_D};
-use crate::robot::Arm3Kinematics;
+use crate::robot::arm3::{Arm3Model, JointTrig, ThetaD, N_THETA_D};
+use crate::tracker::{self, MultiEstimates, MultiMeasurement, PaperSizes, Redundancy, Tracker};
 use crate::trajectory::Trajectory;
 
-/// Smallest admissible reciprocal condition number `lambda_min / lambda_max` of `Jhat Jhat^T`
-/// before the pseudoinverse of (13) is declared lost (a `DivergenceError`).
-pub const RANK_TOLERANCE: f64 = 1e-12;
+pub use crate::tracker::RANK_TOLERANCE;
 
-/// Control and adaptation gains. All matrices symmetric positive definite, alpha > 0.
+/// Control and adaptation gains in the paper's sizes. All matrices symmetric positive
+/// definite, alpha > 0.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Gains {
     /// K_p of (20), on pixel errors.
@@ -42,56 +45,37 @@ pub struct Gains {
     pub k_s: Matrix3<f64>,
 }
 
-/// Checks that a square matrix is symmetric positive definite.
+/// Checks that a square matrix is symmetric positive definite (see [`tracker::check_spd`]).
 pub fn check_spd<const N: usize>(field: &str, m: &SMatrix<f64, N, N>) -> Result<()> {
-    if m.iter().any(|v| !v.is_finite()) {
-        return Err(Error::config(
-            field,
-            format!("a symmetric positive definite {N}x{N} matrix of finite numbers"),
-            "a non-finite entry",
-        ));
-    }
-    let scale = m.amax().max(f64::MIN_POSITIVE);
-    if (m - m.transpose()).amax() > 1e-12 * scale {
-        return Err(Error::config(
-            field,
-            format!("a symmetric positive definite {N}x{N} matrix"),
-            "a matrix that is not symmetric",
-        ));
-    }
-    if m.cholesky().is_none() {
-        return Err(Error::config(
-            field,
-            format!("a symmetric positive definite {N}x{N} matrix"),
-            "a matrix that is not positive definite",
-        ));
-    }
-    Ok(())
+    tracker::check_spd(field, &dyn_matrix(m), N)
+}
+
+fn dyn_matrix<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> DMatrix<f64> {
+    DMatrix::from_column_slice(R, C, m.as_slice())
 }
 
 impl Gains {
     /// Checks every gain.
     pub fn validate(&self, prefix: &str) -> Result<()> {
-        check_spd(&format!("{prefix}.kp"), &self.kp)?;
-        check_spd(&format!("{prefix}.kv"), &self.kv)?;
-        if !(self.alpha.is_finite() && self.alpha > 0.0) {
-            return Err(Error::config(
-                format!("{prefix}.alpha"),
-                "a finite number > 0",
-                self.alpha,
-            ));
+        self.to_tracker()
+            .validate(prefix, (3, 1, N_THETA_D, N_THETA_K, N_THETA_Z))
+    }
+
+    /// The same gains as the one tracker holds them.
+    pub fn to_tracker(&self) -> tracker::Gains {
+        tracker::Gains {
+            kp: dyn_matrix(&self.kp),
+            kv: dyn_matrix(&self.kv),
+            alpha: self.alpha,
+            l_d: dyn_matrix(&self.l_d),
+            l_k: dyn_matrix(&self.l_k),
+            l_z: dyn_matrix(&self.l_z),
+            k_s: dyn_matrix(&self.k_s),
         }
-        check_spd(&format!("{prefix}.l_d"), &self.l_d)?;
-        check_spd(&format!("{prefix}.l_k"), &self.l_k)?;
-        check_spd(&format!("{prefix}.l_z"), &self.l_z)?;
-        if self.k_s.iter().any(|v| *v != 0.0) {
-            check_spd(&format!("{prefix}.k_s"), &self.k_s)?;
-        }
-        Ok(())
     }
 }
 
-/// The box `[theta_min, theta_max]` of the projection (24) for theta_z.
+/// The box `[theta_min, theta_max]` of the projection (24) for the paper's theta_z.
 #[derive(Debug, Clone, PartialEq)]
 pub struct DepthBounds {
     pub min: ThetaZ,
@@ -145,26 +129,11 @@ impl DepthBounds {
             .sum()
     }
 
-    /// Projection operator (24) applied to a raw rate: component i is zeroed when theta_i sits
-    /// on (or beyond) a bound and the rate pushes it further out.
-    #[inline(always)]
-    pub fn project(&self, theta: &ThetaZ, rate: &ThetaZ) -> ThetaZ {
-        let mut out = *rate;
-        for i in 0..N_THETA_Z {
-            if (theta[i] >= self.max[i] && rate[i] >= 0.0)
-                || (theta[i] <= self.min[i] && rate[i] <= 0.0)
-            {
-                out[i] = 0.0;
-            }
-        }
-        out
-    }
-
-    /// Clips theta into the box.
-    #[inline]
-    pub fn clip(&self, theta: &mut ThetaZ) {
-        for i in 0..N_THETA_Z {
-            theta[i] = theta[i].clamp(self.min[i], self.max[i]);
+    /// The same box as the one tracker holds it.
+    pub fn to_tracker(&self) -> tracker::Bounds {
+        tracker::Bounds {
+            min: DVector::from_column_slice(self.min.as_slice()),
+            max: DVector::from_column_slice(self.max.as_slice()),
         }
     }
 }
@@ -215,47 +184,14 @@ pub struct ControlOutput {
     pub dxd: Vector2<f64>,
 }
 
-/// The adaptive visual tracker: gains, projection bounds, desired path, and the gravity
-/// acceleration its dynamic regressor assumes (a known constant, not a plant parameter read
-/// from the plant).
-#[derive(Debug, Clone, PartialEq)]
-pub struct AdaptiveTracker {
-    pub gains: Gains,
-    pub bounds: DepthBounds,
-    pub trajectory: Trajectory,
-    pub gravity: f64,
-}
+/// The adaptive visual tracker of Section III: the one tracker with the paper's arm and camera
+/// and the paper's fixed sizes (everything on the stack). Its gains, projection bounds, desired
+/// path and the gravity acceleration its dynamic regressor assumes (a known constant, not a
+/// plant parameter read from the plant) are validated at construction.
+pub type AdaptiveTracker = Tracker<Arm3Model, PaperCamera, PaperSizes>;
 
-/// `m v` for a gain matrix, accumulated column by column (`m_0 v_0 + m_1 v_1 + ...`, the order
-/// of nalgebra's `gemv`) and inlined into the caller, so that the call does not force every
-/// live value of the controller to the stack.
-#[inline(always)]
-fn gain_times<const N: usize>(m: &SMatrix<f64, N, N>, v: &SVector<f64, N>) -> SVector<f64, N> {
-    let mut out = [0.0; N];
-    for (i, o) in out.iter_mut().enumerate() {
-        *o = m[(i, 0)] * v[0];
-    }
-    for j in 1..N {
-        for (i, o) in out.iter_mut().enumerate() {
-            *o += m[(i, j)] * v[j];
-        }
-    }
-    SVector::from(out)
-}
-
-/// The Gram matrix `J J^T` of a 2x3 matrix (symmetric; three dot products).
-#[inline(always)]
-fn gram(j: &Matrix2x3<f64>) -> Matrix2<f64> {
-    let (u, v) = (j.row(0), j.row(1));
-    let uv = u.dot(&v);
-    Matrix2::new(u.dot(&u), uv, uv, v.dot(&v))
-}
-
-#[inline]
-fn all_finite<const R: usize, const C: usize>(m: &SMatrix<f64, R, C>) -> bool {
-    // no early exit: a branch-free reduction over a handful of entries
-    m.iter().fold(true, |ok, v| ok & v.is_finite())
-}
+/// Its buffers (on the stack).
+pub type PaperWorkspace = tracker::Workspace<Arm3Model, PaperCamera, PaperSizes>;
 
 impl AdaptiveTracker {
     /// A tracker with validated gains, bounds and path.
@@ -267,7 +203,6 @@ impl AdaptiveTracker {
     ) -> Result<Self> {
         gains.validate("gains")?;
         bounds.validate("theta_z_bounds")?;
-        trajectory.validate("trajectory")?;
         if !gravity.is_finite() {
             return Err(Error::config(
                 "estimate.gravity",
@@ -275,12 +210,27 @@ impl AdaptiveTracker {
                 gravity,
             ));
         }
-        Ok(AdaptiveTracker {
-            gains,
-            bounds,
-            trajectory,
-            gravity,
-        })
+        Tracker::build(
+            Arm3Model { gravity },
+            PaperCamera,
+            gains.to_tracker(),
+            bounds.to_tracker(),
+            "theta_z_bounds",
+            vec![trajectory],
+            Redundancy::None,
+            None,
+            PaperSizes,
+        )
+    }
+
+    /// The desired image path.
+    pub fn trajectory(&self) -> &Trajectory {
+        &self.trajectories[0]
+    }
+
+    /// The gravity acceleration of the controller's dynamic regressor.
+    pub fn gravity(&self) -> f64 {
+        self.robot.gravity
     }
 
     /// One evaluation of the control law (20) and the adaptation laws (21)–(24) from the
@@ -301,120 +251,58 @@ impl AdaptiveTracker {
     /// caller: `trig` must be `JointTrig::new(&m.q)` (a simulator computes it once per stage and
     /// shares it with the plant; it holds only sines and cosines of measured angles, no model
     /// parameter).
+    #[inline(always)]
     pub fn evaluate_trig(
         &self,
         m: &Measurement,
         trig: &JointTrig,
         est: &Estimates,
     ) -> std::result::Result<ControlOutput, Cause> {
-        debug_assert!(*trig == JointTrig::new(&m.q) || !all_finite(&m.q));
-        if !(m.t.is_finite() && all_finite(&m.q) && all_finite(&m.qd)) {
-            return Err(Cause::NonFiniteInput("the joint measurement (t, q, qd)"));
-        }
-        if !(all_finite(&m.x) && all_finite(&m.xdot)) {
-            return Err(Cause::NonFiniteInput("the image measurement (x, xdot)"));
-        }
-        if !(all_finite(&est.theta_d) & all_finite(&est.theta_k) & all_finite(&est.theta_z)) {
-            return Err(Cause::NonFiniteInput("an estimate"));
-        }
-        let g = &self.gains;
-        let des = self.trajectory.eval(m.t);
-        let dx = m.x - des.x;
-        let dxd = m.xdot - des.xd;
-        // (9), (10)
-        let xd_r = des.xd - dx * g.alpha;
-        let xdd_r = des.xdd - dxd * g.alpha;
+        self.evaluate_in(m, trig, est, &mut self.workspace())
+    }
 
-        let kin = Arm3Kinematics::from_trig(trig, &m.qd);
-        // (6)
-        let yz = camera::depth_regressor(&kin);
-        let z_hat = (yz * est.theta_z)[0];
-        if !(z_hat > 0.0 && z_hat.is_finite()) {
-            return Err(Cause::DepthNotPositive(z_hat));
-        }
-        // (1/z_hat) (K_v dxdot + K_p dx), shared by (20), (22), (23).
-        let e_z = (g.kv * dxd + g.kp * dx) * (1.0 / z_hat);
-
-        // (8) and the inverse of Jhat Jhat^T
-        let jh = camera::jhat(&kin, &m.x, &est.theta_k);
-        let a = invert_spd2(&gram(&jh))?;
-
-        // (22): theta_k_hat_dot = (1/z_hat) L_k Y_k^T (K_v dxdot + K_p dx)
-        let theta_k_rate = gain_times(
-            &g.l_k,
-            &camera::kinematic_regressor_tr_mul(&kin, &m.x, &e_z),
-        );
-        // (23) with (24): theta_z_hat_dot = -(1/z_hat) Phi L_z Y_z^T xdot^T (K_v dxdot + K_p dx)
-        let raw_z = gain_times(&g.l_z, &(yz.transpose() * -m.xdot.dot(&e_z)));
-        let theta_z_rate = self.bounds.project(&est.theta_z, &raw_z);
-
-        // (13) with psi = 0: qd_r = z_hat Jhat^+ xd_r = z_hat Jhat^T y, y = (Jhat Jhat^T)^-1 xd_r
-        let y = a * xd_r;
-        let jt_y = jh.transpose() * y;
-        let qd_r = jt_y * z_hat;
-        let s = m.qd - qd_r;
-
-        // (14): exact derivative along (qd, xdot, estimate rates, 1):
-        // qdd_r = z_hat_dot Jhat^T y + z_hat (Jhat_dot^T y + Jhat^T y_dot), with
-        // y_dot = (Jhat Jhat^T)^-1 (xdd_r - (Jhat_dot Jhat^T + Jhat Jhat_dot^T) y).
-        let z_hat_dot =
-            (camera::depth_regressor_rate(&kin) * est.theta_z)[0] + (yz * theta_z_rate)[0];
-        let jd = camera::jhat_dot(&kin, &m.x, &m.xdot, &est.theta_k, &theta_k_rate);
-        let jdt_y = jd.transpose() * y;
-        let y_dot = a * (xdd_r - (jd * jt_y + jh * jdt_y));
-        let qdd_r = jt_y * z_hat_dot + (jdt_y + jh.transpose() * y_dot) * z_hat;
-
-        // (20): u = -(1/z_hat) Jhat^T (K_v dxdot + K_p dx) + Y_d(q, qd, qd_r, qdd_r) theta_d_hat
-        // (- K_s s, the optional joint damping; exactly u when K_s = 0)
-        let yd = arm3::dynamics_regressor_trig(trig, &m.qd, &qd_r, &qdd_r, self.gravity);
-        let u = arm3::dynamics_regressor_mul(&yd, &est.theta_d) - jh.transpose() * e_z - g.k_s * s;
-        // (21): theta_d_hat_dot = -L_d Y_d^T s
-        let theta_d_rate = gain_times(&g.l_d, &arm3::dynamics_regressor_tr_mul(&yd, &-s));
-
+    /// [`Self::evaluate_trig`] in the caller's workspace (a loop keeps one, and saves setting
+    /// up its buffers at every call).
+    #[inline(always)]
+    pub fn evaluate_in(
+        &self,
+        m: &Measurement,
+        trig: &JointTrig,
+        est: &Estimates,
+        ws: &mut PaperWorkspace,
+    ) -> std::result::Result<ControlOutput, Cause> {
+        ws.robot.set(trig, &m.qd);
+        let meas = MultiMeasurement {
+            t: m.t,
+            q: m.q.as_slice(),
+            qd: m.qd.as_slice(),
+            x: m.x.as_slice(),
+            xdot: m.xdot.as_slice(),
+        };
+        let e = MultiEstimates {
+            theta_d: est.theta_d.as_slice(),
+            theta_k: est.theta_k.as_slice(),
+            theta_z: est.theta_z.as_slice(),
+        };
+        self.run_shared(&meas, &e, ws)?;
+        let v3 = |s: &[f64]| Vector3::new(s[0], s[1], s[2]);
+        let v2 = |s: &[f64]| Vector2::new(s[0], s[1]);
         Ok(ControlOutput {
-            u,
+            u: v3(ws.u()),
             rates: Estimates {
-                theta_d: theta_d_rate,
-                theta_k: theta_k_rate,
-                theta_z: theta_z_rate,
+                theta_d: ThetaD::from_column_slice(ws.rate_d()),
+                theta_k: ThetaK::from_column_slice(ws.rate_k()),
+                theta_z: ThetaZ::from_column_slice(ws.rate_z()),
             },
-            qd_r,
-            qdd_r,
-            s,
-            z_hat,
-            x_d: des.x,
-            dx,
-            dxd,
+            qd_r: v3(ws.qd_r()),
+            qdd_r: v3(ws.qdd_r()),
+            s: v3(ws.s()),
+            z_hat: crate::tracker::CameraModel::z_hat(&self.camera, &ws.camera)[0],
+            x_d: v2(ws.x_d()),
+            dx: v2(ws.dx()),
+            dxd: v2(ws.dxd()),
         })
     }
-}
-
-/// Inverse of the 2x2 Gram matrix `Jhat Jhat^T`, or the loss of rank.
-///
-/// With eigenvalues `lmin <= lmax`, `det = lmin lmax`, `tr = lmin + lmax`, and
-/// `det / tr^2 = r / (1 + r)^2` increases with `r = lmin / lmax` on [0, 1]. So
-/// `r >= RANK_TOLERANCE` iff `det >= K tr^2` with `K = RANK_TOLERANCE / (1 + RANK_TOLERANCE)^2`:
-/// the test needs neither the square root of the eigenvalues nor a division (the
-/// condition number itself is computed only to report a failure).
-#[inline(always)]
-fn invert_spd2(m: &Matrix2<f64>) -> std::result::Result<Matrix2<f64>, Cause> {
-    const K: f64 = RANK_TOLERANCE / ((1.0 + RANK_TOLERANCE) * (1.0 + RANK_TOLERANCE));
-    let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
-    let tr = a + c;
-    let det = a * c - b * b;
-    // written so that a NaN (and a zero or an infinite trace) also counts as a loss of rank
-    #[allow(clippy::neg_cmp_op_on_partial_ord)]
-    if !(det >= K * (tr * tr) && det > 0.0 && tr < f64::INFINITY) {
-        // eigenvalues of a symmetric 2x2: (tr +- sqrt((a - c)^2 + 4 b^2)) / 2
-        let lmax = 0.5 * (tr + ((a - c) * (a - c) + 4.0 * b * b).sqrt());
-        let rcond = if lmax > 0.0 { det / lmax / lmax } else { 0.0 };
-        return Err(Cause::JacobianRankLost(if rcond.is_finite() {
-            rcond
-        } else {
-            0.0
-        }));
-    }
-    Ok(Matrix2::new(c, -b, -b, a) * (1.0 / det))
 }
 
 /// The tracker with its own estimates, for a fixed-rate loop against an external plant.
@@ -423,33 +311,54 @@ fn invert_spd2(m: &Matrix2<f64>) -> std::result::Result<Matrix2<f64>, Cause> {
 /// estimates over the period dt by one explicit Euler step of (21)–(23) and clips theta_z_hat
 /// into its bounds (the discrete-time counterpart of the projection (24)). The returned torque
 /// is meant to be held over the period (zero-order hold).
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone)]
 pub struct TrackerState {
     pub tracker: AdaptiveTracker,
     pub estimates: Estimates,
+    ws: PaperWorkspace,
+}
+
+/// The same tracker and estimates (the buffers are scratch).
+impl PartialEq for TrackerState {
+    fn eq(&self, other: &Self) -> bool {
+        self.tracker == other.tracker && self.estimates == other.estimates
+    }
 }
 
 impl TrackerState {
     /// A tracker starting from the given estimates (theta_z_hat must lie in the bounds).
     pub fn new(tracker: AdaptiveTracker, estimates: Estimates) -> Result<Self> {
         check_estimates(&tracker.bounds, &estimates)?;
-        Ok(TrackerState { tracker, estimates })
+        let ws = tracker.workspace();
+        Ok(TrackerState {
+            tracker,
+            estimates,
+            ws,
+        })
+    }
+
+    /// Evaluates the controller at the measurement and the current estimates (which it leaves
+    /// unchanged).
+    #[inline]
+    pub fn evaluate(&mut self, m: &Measurement) -> std::result::Result<ControlOutput, Cause> {
+        self.tracker
+            .evaluate_in(m, &JointTrig::new(&m.q), &self.estimates, &mut self.ws)
     }
 
     /// Evaluates the controller and advances the estimates by dt (s).
     pub fn step(&mut self, m: &Measurement, dt: f64) -> std::result::Result<ControlOutput, Cause> {
-        let out = self.tracker.evaluate(m, &self.estimates)?;
+        let out = self.evaluate(m)?;
         let e = &mut self.estimates;
         e.theta_d += out.rates.theta_d * dt;
         e.theta_k += out.rates.theta_k * dt;
         e.theta_z += out.rates.theta_z * dt;
-        self.tracker.bounds.clip(&mut e.theta_z);
+        self.tracker.bounds.clip(e.theta_z.as_mut_slice());
         Ok(out)
     }
 }
 
 /// Checks that estimates are finite and theta_z_hat lies within the bounds.
-pub fn check_estimates(bounds: &DepthBounds, est: &Estimates) -> Result<()> {
+pub fn check_estimates(bounds: &tracker::Bounds, est: &Estimates) -> Result<()> {
     fn finite<const N: usize>(field: &str, v: &SVector<f64, N>) -> Result<()> {
         if let Some(i) = v.iter().position(|x| !x.is_finite()) {
             return Err(Error::config(
@@ -477,67 +386,4 @@ pub fn check_estimates(bounds: &DepthBounds, est: &Estimates) -> Result<()> {
         }
     }
     Ok(())
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn gain_times_is_the_nalgebra_product() {
-        let m = SMatrix::<f64, 10, 10>::from_fn(|i, j| ((i * 10 + j) as f64 * 0.37).sin());
-        let v = SVector::<f64, 10>::from_fn(|i, _| (i as f64 * 1.3).cos() * 1e3);
-        // the same column-by-column accumulation, so the same bits
-        assert_eq!(gain_times(&m, &v), m * v);
-        let m6 = SMatrix::<f64, 6, 6>::from_fn(|i, j| 1.0 / (1.0 + (i + 2 * j) as f64));
-        let v6 = SVector::<f64, 6>::from_fn(|i, _| i as f64 - 2.5);
-        assert_eq!(gain_times(&m6, &v6), m6 * v6);
-    }
-
-    /// The condition number `lmin / lmax` as the rank test was first written: the larger
-    /// eigenvalue by the closed form, the smaller one as `det / lmax`.
-    fn rcond(m: &Matrix2<f64>) -> f64 {
-        let (a, b, c) = (m[(0, 0)], m[(0, 1)], m[(1, 1)]);
-        let det = a * c - b * b;
-        let lmax = 0.5 * (a + c + ((a - c) * (a - c) + 4.0 * b * b).sqrt());
-        det / lmax / lmax
-    }
-
-    #[test]
-    fn rank_test_without_square_root_is_the_condition_number_test() {
-        let (mut accepted, mut rejected) = (0, 0);
-        for k in 0..4000 {
-            // symmetric positive semi-definite matrices with condition numbers from 1 to ~1e-16
-            let (s, c) = (k as f64 * 0.7).sin_cos();
-            let scale = 10f64.powf((k % 40) as f64 / 10.0 - 2.0);
-            let small = scale * 10f64.powf(-((k % 97) as f64) / 6.0);
-            let r = Matrix2::new(c, -s, s, c);
-            let m = r * Matrix2::new(scale, 0.0, 0.0, small) * r.transpose();
-            let m = (m + m.transpose()) * 0.5;
-            let expected = rcond(&m);
-            match invert_spd2(&m) {
-                Ok(inv) => {
-                    accepted += 1;
-                    assert!(expected >= RANK_TOLERANCE * (1.0 - 1e-9), "{expected}");
-                    let id = inv * m;
-                    assert!((id - Matrix2::identity()).amax() < 1e-15 / expected);
-                }
-                Err(Cause::JacobianRankLost(reported)) => {
-                    rejected += 1;
-                    assert!(expected <= RANK_TOLERANCE * (1.0 + 1e-9), "{expected}");
-                    assert!((reported - expected).abs() <= 1e-12 * expected.abs());
-                }
-                Err(other) => panic!("{other:?}"),
-            }
-        }
-        assert!(accepted > 1000 && rejected > 1000, "{accepted} {rejected}");
-        for bad in [
-            Matrix2::zeros(),
-            Matrix2::new(f64::NAN, 0.0, 0.0, 1.0),
-            Matrix2::new(f64::INFINITY, 0.0, 0.0, 1.0),
-            Matrix2::new(1.0, 1.0, 1.0, 1.0),
-        ] {
-            assert!(matches!(invert_spd2(&bad), Err(Cause::JacobianRankLost(_))));
-        }
-    }
 }

@@ -10,13 +10,19 @@
 //!   the Slotine–Li regressor, identifiable base parameters, presets (PUMA 560, UR5).
 //! - [`camera`]: the fixed pinhole camera and the parameterisations of Property 4.
 //! - [`trajectory`]: desired image paths.
-//! - [`control`]: the adaptive tracker, eqs. (9)–(24); usable on its own against any plant.
+//! - [`tracker`]: the one adaptive tracker, eqs. (9)–(24) and (32)–(46) written once, generic
+//!   over the robot side ([`tracker::RobotModel`]: the paper's arm or a serial chain) and the
+//!   camera side ([`tracker::CameraModel`]: the paper's camera or the automatic
+//!   [`vision::VisionModel`] of m points).
+//! - [`control`]: the paper's Section III tracker on it, in the paper's fixed sizes; usable on
+//!   its own against any plant.
 //! - [`plant`], [`sim`]: the simulated plant and the RK4 closed loop with recorder and the
 //!   Lyapunov function (26).
 //! - [`scenario`]: a full run description and the paper's preset.
 //! - [`vision`]: a general pinhole camera and the automatic Y_z, Y_k, Jhat for m points.
-//! - [`multi`], [`multisim`]: the Section IV tracker (36)–(43) for m points with a null-space
-//!   objective, and its RK4 closed loop with the Lyapunov function (46).
+//! - [`multi`], [`multisim`]: the Section IV tracker (the one tracker on a serial chain and
+//!   m points, with a null-space objective), and its RK4 closed loop with the Lyapunov
+//!   function (46).
 //! - [`pinv`]: the small dense algebra of (36)/(40) (Jhat's pseudoinverse, qd_r, qdd_r, u),
 //!   run with compile-time sizes for the common shapes.
 //! - [`chain_scenario`]: a Section IV run description and the chain presets.
@@ -40,6 +46,7 @@ pub mod sampled;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod tracker;
 pub mod trajectory;
 pub mod vision;
 

@@ -192,25 +192,25 @@ impl MultiSim {
     ) -> Result<Self> {
         plant.validate()?;
         let n = plant.chain.dof();
-        if tracker.chain.dof() != n {
+        if tracker.chain().dof() != n {
             return Err(Error::config(
                 "estimate.robot",
                 format!("a {n}-joint chain like the plant"),
-                tracker.chain.dof(),
+                tracker.chain().dof(),
             ));
         }
-        if tracker.vision.n_points() != plant.points.len() {
+        if tracker.camera.n_points() != plant.points.len() {
             return Err(Error::config(
                 "estimate.points",
                 format!("{} points like the plant", plant.points.len()),
-                tracker.vision.n_points(),
+                tracker.camera.n_points(),
             ));
         }
         let layout = Layout {
             n,
             nd: tracker.n_theta_d(),
-            nk: tracker.vision.n_theta_k(),
-            nz: tracker.vision.n_theta_z(),
+            nk: tracker.camera.n_theta_k(),
+            nz: tracker.camera.n_theta_z(),
         };
         for (field, v, len) in [
             ("q0", q0, n),
@@ -256,7 +256,7 @@ impl MultiSim {
                     "initial depth estimates inside the projection bounds",
                     format!(
                         "{} = {th} outside [{lo}, {hi}]",
-                        tracker.vision.theta_z_names()[i]
+                        tracker.camera.theta_z_names()[i]
                     ),
                 ));
             }
@@ -272,9 +272,9 @@ impl MultiSim {
             .copy_from_slice(theta_z0);
         // z_hat > 0 over the whole box at q0 (the linear function's minimum over a box)
         {
-            let mut kin = Kinematics::new(&tracker.chain);
+            let mut kin = Kinematics::new(tracker.chain());
             kin.update(q0);
-            let mut ev = tracker.vision.workspace();
+            let mut ev = tracker.camera.workspace();
             let mut pw = plant.workspace();
             plant.observe(q0, qd0, &mut pw);
             for (i, z) in pw.z.iter().enumerate() {
@@ -287,7 +287,7 @@ impl MultiSim {
                 }
             }
             tracker
-                .vision
+                .camera
                 .regressors(&kin, qd0, pw.x.as_slice(), theta_z0, &mut ev);
             for i in 0..plant.points.len() {
                 let mut zmin = ev.y_z0[i];
@@ -337,7 +337,7 @@ impl MultiSim {
         }
         // the truth (simulation only, for V)
         let (tz, tk) = tracker
-            .vision
+            .camera
             .values(&plant.chain, &plant.camera, &plant.points);
         for (i, v) in tz.iter().enumerate() {
             let (lo, hi) = (tracker.bounds.min[i], tracker.bounds.max[i]);
@@ -347,13 +347,13 @@ impl MultiSim {
                     "a projection box that contains the true theta_z (the premise of (24))",
                     format!(
                         "the true {} = {v:.6} outside [{lo}, {hi}]",
-                        tracker.vision.theta_z_names()[i]
+                        tracker.camera.theta_z_names()[i]
                     ),
                 ));
             }
         }
         let theta_std = DVector::from_vec(plant.chain.parameters());
-        let td = match &tracker.dyn_params {
+        let td = match &tracker.robot.dyn_params {
             DynParams::Standard => theta_std,
             DynParams::Base(b) => b.project(theta_std.as_slice()),
         };
@@ -398,7 +398,7 @@ impl MultiSim {
         let plant = self.plant.workspace();
         // one geometry object when the nominal joint geometry is the plant's (see
         // `derivative_inline`)
-        ctl.kin.adopt_geometry(&plant.kin);
+        ctl.robot.kin.adopt_geometry(&plant.kin);
         SimWork {
             ctl,
             plant,
@@ -497,7 +497,7 @@ impl MultiSim {
         // compute, and it takes them over (else it computes its own). Likewise the plant's
         // dynamics reuse the plant kinematics' joint rotations. None of this changes a bit of
         // the result (tested).
-        ctl.kin.share_poses(&pw.kin);
+        ctl.robot.kin.share_poses(&pw.kin);
         pw.dynamics.share_joints(&pw.kin);
         let meas = MultiMeasurement {
             t,
@@ -510,12 +510,12 @@ impl MultiSim {
         self.tracker.evaluate_inline(&meas, &est, ctl)?;
         let qdd = pw
             .dynamics
-            .forward_dynamics(&self.plant.chain, q, qd, ctl.u.as_slice())?;
+            .forward_dynamics(&self.plant.chain, q, qd, ctl.u())?;
         out[0..n].copy_from_slice(qd);
         out[n..2 * n].copy_from_slice(qdd.as_slice());
-        out[l.td()].copy_from_slice(ctl.rate_d.as_slice());
-        out[l.tk()].copy_from_slice(ctl.rate_k.as_slice());
-        out[l.tz()].copy_from_slice(ctl.rate_z.as_slice());
+        out[l.td()].copy_from_slice(ctl.rate_d());
+        out[l.tk()].copy_from_slice(ctl.rate_k());
+        out[l.tz()].copy_from_slice(ctl.rate_z());
         Ok(())
     }
 
@@ -574,7 +574,7 @@ impl MultiSim {
     }
 
     /// The Lyapunov function (46) at state `x`, after `derivative(t, x, ws, _)` (which left s in
-    /// `ws.ctl.s` and the image error in `ws.ctl.dx`):
+    /// `ws.ctl.s()` and the image error in `ws.ctl.dx()`):
     /// `V = 1/2 s'Ms + 1/2 dth_d'L_d^-1 dth_d + 1/2 dth_k'L_k^-1 dth_k + 1/2 dth_z'L_z^-1 dth_z
     ///      + 1/2 dx'(K_p + alpha K_v)dx`.
     pub fn lyapunov(&self, x: &DVector<f64>, ws: &mut SimWork) -> f64 {
@@ -595,7 +595,7 @@ impl MultiSim {
             }
             acc
         };
-        let s = &ws.ctl.s;
+        let s = &ws.ctl.s();
         let mut v = quad(mq, &|i| s[i], n);
         let xs = x.as_slice();
         let (td, tk, tz) = (l.td(), l.tk(), l.tz());
@@ -610,7 +610,7 @@ impl MultiSim {
             &|i| self.truth[l.nd + l.nk + i] - xs[tz.start + i],
             l.nz,
         );
-        let dx = &ws.ctl.dx;
+        let dx = &ws.ctl.dx();
         v += quad(&self.kp_alpha_kv, &|i| dx[i], dx.len());
         0.5 * v
     }
@@ -669,11 +669,11 @@ impl MultiSim {
                 rec.qd.extend_from_slice(&xs[n..2 * n]);
                 rec.x.extend_from_slice(ws.plant.x.as_slice());
                 rec.xdot.extend_from_slice(ws.plant.xdot.as_slice());
-                rec.x_d.extend_from_slice(ws.ctl.x_d.as_slice());
-                rec.u.extend_from_slice(ws.ctl.u.as_slice());
+                rec.x_d.extend_from_slice(ws.ctl.x_d());
+                rec.u.extend_from_slice(ws.ctl.u());
                 rec.z.extend_from_slice(ws.plant.z.as_slice());
-                rec.z_hat.extend_from_slice(ws.ctl.vis.z_hat.as_slice());
-                rec.s.extend_from_slice(ws.ctl.s.as_slice());
+                rec.z_hat.extend_from_slice(ws.ctl.camera.z_hat.as_slice());
+                rec.s.extend_from_slice(ws.ctl.s());
                 rec.theta_d.extend_from_slice(&xs[l.td()]);
                 rec.theta_k.extend_from_slice(&xs[l.tk()]);
                 rec.theta_z.extend_from_slice(&xs[l.tz()]);

@@ -12,7 +12,7 @@
 //! Matrices are column-major slices: entry `(r, c)` of an `rows x cols` matrix is at
 //! `c * rows + r`.
 
-use crate::multi::RANK_TOLERANCE;
+use crate::tracker::RANK_TOLERANCE;
 
 /// The sizes of one evaluation: `n` joints and `m2 = 2m` image coordinates.
 pub trait Dims: Copy {
@@ -197,9 +197,9 @@ impl Kernel for Reference<'_> {
                 bd[r] = bd[r] - jdp - jpd;
             }
         }
-        cholesky_in_place(a, m2)?;
+        spd_factor(a, m2)?;
         lam.copy_from_slice(b);
-        cholesky_solve(a, lam, m2);
+        spd_solve(a, lam, m2);
         for j in 0..n {
             let (mut acc, mut accd) = (0.0, 0.0);
             for r in 0..m2 {
@@ -217,7 +217,7 @@ impl Kernel for Reference<'_> {
             }
             lam_d[r] = acc;
         }
-        cholesky_solve(a, lam_d, m2);
+        spd_solve(a, lam_d, m2);
         for j in 0..n {
             let mut acc = if redundant {
                 tmp_n2[j] + psi_dot[j]
@@ -263,6 +263,50 @@ impl Kernel for Torque<'_> {
             u[j] = acc;
         }
     }
+}
+
+/// Factors the SPD `k x k` matrix `A = Jhat Jhat'` in place for [`spd_solve`]: for one point
+/// (`k = 2`) its closed-form inverse (one division instead of two square roots and two
+/// divisions), otherwise its Cholesky factor ([`cholesky_in_place`]). Both accept and refuse the
+/// same matrices: the Cholesky pivots of a 2x2 are `a00` and `det / a00`, tested against the
+/// same [`RANK_TOLERANCE`] times the largest diagonal entry, with the same ratio reported.
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is also true for NaN, on purpose
+#[inline(always)]
+pub fn spd_factor(a: &mut [f64], k: usize) -> Result<(), f64> {
+    if k != 2 {
+        return cholesky_in_place(a, k);
+    }
+    let a = &mut a[..4];
+    let (a00, a10, a11) = (a[0], a[1], a[3]);
+    let dmax = a00.max(a11);
+    if !(dmax > 0.0) {
+        return Err(0.0);
+    }
+    if !(a00 > RANK_TOLERANCE * dmax) {
+        return Err(a00 / dmax);
+    }
+    let det = a00 * a11 - a10 * a10;
+    if !(det > RANK_TOLERANCE * dmax * a00) {
+        return Err(det / (a00 * dmax));
+    }
+    let inv = 1.0 / det;
+    a[0] = a11 * inv;
+    a[1] = -a10 * inv;
+    a[2] = a[1];
+    a[3] = a00 * inv;
+    Ok(())
+}
+
+/// Solves `A x = b` in place with the factor from [`spd_factor`].
+#[inline(always)]
+pub fn spd_solve(f: &[f64], b: &mut [f64], k: usize) {
+    if k != 2 {
+        return cholesky_solve(f, b, k);
+    }
+    let (f, b) = (&f[..4], &mut b[..2]);
+    let (b0, b1) = (b[0], b[1]);
+    b[0] = f[0] * b0 + f[2] * b1;
+    b[1] = f[1] * b0 + f[3] * b1;
 }
 
 #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(x > 0)` is also true for NaN, on purpose
@@ -463,5 +507,62 @@ mod tests {
         }
         let ratio = cholesky_in_place(&mut a, m2).unwrap_err();
         assert!(ratio.abs() < RANK_TOLERANCE, "{ratio}");
+    }
+
+    #[test]
+    fn the_closed_form_2x2_factor_agrees_with_cholesky() {
+        let (mut accepted, mut rejected) = (0, 0);
+        for k in 0..4000 {
+            // symmetric positive semi-definite 2x2 with condition numbers from 1 to ~1e-16
+            let (s, c) = (k as f64 * 0.7).sin_cos();
+            let big = 10f64.powf((k % 40) as f64 / 10.0 - 2.0);
+            let small = big * 10f64.powf(-((k % 97) as f64) / 6.0);
+            let (a00, a10, a11) = (
+                c * c * big + s * s * small,
+                c * s * (small - big),
+                s * s * big + c * c * small,
+            );
+            let m = [a00, a10, a10, a11];
+            let (mut f, mut l) = (m, m);
+            match (spd_factor(&mut f, 2), cholesky_in_place(&mut l, 2)) {
+                (Ok(()), Ok(())) => {
+                    accepted += 1;
+                    let (mut x, mut y) = ([1.0, -2.0], [1.0, -2.0]);
+                    spd_solve(&f, &mut x, 2);
+                    cholesky_solve(&l, &mut y, 2);
+                    // both solve A x = b: the residual is rounding, relative to the conditioning
+                    let r = [a00 * x[0] + a10 * x[1] - 1.0, a10 * x[0] + a11 * x[1] + 2.0];
+                    let scale = big / small;
+                    assert!(r[0].abs().max(r[1].abs()) < 1e-13 * scale.max(1.0), "{r:?}");
+                    assert!((x[0] - y[0]).abs() <= 1e-9 * y[0].abs().max(y[1].abs()) * scale);
+                }
+                (Err(p), Err(q)) => {
+                    rejected += 1;
+                    // both report a pivot ratio below the tolerance (their values differ by the
+                    // cancellation in det, which is of the order of eps / ratio)
+                    assert!(
+                        p < RANK_TOLERANCE * 1.01 && q < RANK_TOLERANCE * 1.01,
+                        "{p} {q}"
+                    );
+                }
+                (a, b) => {
+                    // only at the threshold itself may the two roundings of det differ
+                    let ratio = small / big;
+                    assert!(
+                        (ratio / RANK_TOLERANCE - 1.0).abs() < 1e-3,
+                        "{a:?} {b:?} at {ratio:e}"
+                    );
+                }
+            }
+        }
+        assert!(accepted > 1000 && rejected > 500, "{accepted} {rejected}");
+        for bad in [
+            [0.0; 4],
+            [f64::NAN, 0.0, 0.0, 1.0],
+            [1.0, 1.0, 1.0, 1.0],
+            [1.0, 0.0, 0.0, f64::NAN],
+        ] {
+            assert!(spd_factor(&mut bad.clone(), 2).is_err(), "{bad:?}");
+        }
     }
 }

@@ -96,7 +96,7 @@ impl Controller for AdaptiveSampled {
                 s: Some(out.s),
             });
         }
-        let out = self.state.tracker.evaluate(m, &self.state.estimates)?;
+        let out = self.state.evaluate(m)?;
         let e = &mut self.state.estimates;
         if a.dynamics {
             e.theta_d += out.rates.theta_d * period;
@@ -106,7 +106,7 @@ impl Controller for AdaptiveSampled {
         }
         if a.depth {
             e.theta_z += out.rates.theta_z * period;
-            self.state.tracker.bounds.clip(&mut e.theta_z);
+            self.state.tracker.bounds.clip(e.theta_z.as_mut_slice());
         }
         Ok(Command {
             u: out.u,

@@ -4,7 +4,7 @@
 use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector3};
 
 use crate::camera::{N_THETA_K, N_THETA_Z};
-use crate::control::{AdaptiveTracker, ControlOutput, Estimates, Measurement};
+use crate::control::{AdaptiveTracker, ControlOutput, Estimates, Measurement, PaperWorkspace};
 use crate::error::{Cause, Error, Result};
 use crate::plant::Plant;
 use crate::robot::arm3::{JointTrig, N_THETA_D};
@@ -61,6 +61,10 @@ pub struct Lyapunov {
     kp_alpha_kv: Matrix2<f64>,
 }
 
+fn fixed<const N: usize>(m: &nalgebra::DMatrix<f64>) -> SMatrix<f64, N, N> {
+    SMatrix::from_column_slice(m.as_slice())
+}
+
 fn spd_inverse<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
     // Gains are validated SPD before this is called.
     m.cholesky()
@@ -74,10 +78,10 @@ impl Lyapunov {
         let g = &tracker.gains;
         Lyapunov {
             truth,
-            l_d_inv: spd_inverse(&g.l_d),
-            l_k_inv: spd_inverse(&g.l_k),
-            l_z_inv: spd_inverse(&g.l_z),
-            kp_alpha_kv: g.kp + g.kv * g.alpha,
+            l_d_inv: spd_inverse(&fixed(&g.l_d)),
+            l_k_inv: spd_inverse(&fixed(&g.l_k)),
+            l_z_inv: spd_inverse(&fixed(&g.l_z)),
+            kp_alpha_kv: fixed(&g.kp) + fixed::<2>(&g.kv) * g.alpha,
         }
     }
 
@@ -297,6 +301,22 @@ impl Simulation {
     /// returns u and the estimates' rates, the plant's dynamics give qdd.
     #[inline]
     pub fn stage(&self, t: f64, x: &State) -> std::result::Result<Stage, Cause> {
+        self.stage_in(t, x, &mut self.work())
+    }
+
+    /// The controller's buffers for the `*_in` methods (a run keeps one).
+    pub fn work(&self) -> PaperWorkspace {
+        self.tracker.workspace()
+    }
+
+    /// [`Self::stage`] in the caller's controller buffers.
+    #[inline]
+    pub fn stage_in(
+        &self,
+        t: f64,
+        x: &State,
+        ws: &mut PaperWorkspace,
+    ) -> std::result::Result<Stage, Cause> {
         let q = q_of(x);
         let qd = qd_of(x);
         // the joint trigonometry of the state, shared by plant and controller (it holds only
@@ -304,7 +324,9 @@ impl Simulation {
         let trig = JointTrig::new(&q);
         let obs = self.plant.observe_trig(t, &trig, &q, &qd);
         let est = estimates_of(x);
-        let c = self.tracker.evaluate_trig(&obs.measurement, &trig, &est)?;
+        let c = self
+            .tracker
+            .evaluate_in(&obs.measurement, &trig, &est, ws)?;
         let qdd = self.plant.acceleration_trig(&trig, &qd, &c.u)?;
         let derivative = state_from(&qd, &qdd, &c.rates);
         Ok(Stage {
@@ -319,13 +341,24 @@ impl Simulation {
     /// The closed-loop vector field only (the later RK4 stages need nothing else).
     #[inline]
     pub fn derivative(&self, t: f64, x: &State) -> std::result::Result<State, Cause> {
+        self.derivative_in(t, x, &mut self.work())
+    }
+
+    /// [`Self::derivative`] in the caller's controller buffers.
+    #[inline]
+    pub fn derivative_in(
+        &self,
+        t: f64,
+        x: &State,
+        ws: &mut PaperWorkspace,
+    ) -> std::result::Result<State, Cause> {
         let q = q_of(x);
         let qd = qd_of(x);
         let trig = JointTrig::new(&q);
         let obs = self.plant.observe_trig(t, &trig, &q, &qd);
         let c = self
             .tracker
-            .evaluate_trig(&obs.measurement, &trig, &estimates_of(x))?;
+            .evaluate_in(&obs.measurement, &trig, &estimates_of(x), ws)?;
         let qdd = self.plant.acceleration_trig(&trig, &qd, &c.u)?;
         Ok(state_from(&qd, &qdd, &c.rates))
     }
@@ -334,13 +367,25 @@ impl Simulation {
     /// clips theta_z_hat into its bounds and checks the state. Allocation-free.
     #[inline]
     pub fn advance(&self, t: f64, x: &mut State, k1: &State) -> std::result::Result<(), Cause> {
+        self.advance_in(t, x, k1, &mut self.work())
+    }
+
+    /// [`Self::advance`] in the caller's controller buffers.
+    #[inline]
+    pub fn advance_in(
+        &self,
+        t: f64,
+        x: &mut State,
+        k1: &State,
+        ws: &mut PaperWorkspace,
+    ) -> std::result::Result<(), Cause> {
         let h = self.dt;
-        let k2 = self.derivative(t + 0.5 * h, &(*x + k1 * (0.5 * h)))?;
-        let k3 = self.derivative(t + 0.5 * h, &(*x + k2 * (0.5 * h)))?;
-        let k4 = self.derivative(t + h, &(*x + k3 * h))?;
+        let k2 = self.derivative_in(t + 0.5 * h, &(*x + k1 * (0.5 * h)), ws)?;
+        let k3 = self.derivative_in(t + 0.5 * h, &(*x + k2 * (0.5 * h)), ws)?;
+        let k4 = self.derivative_in(t + h, &(*x + k3 * h), ws)?;
         *x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
         let mut tz = x.fixed_rows::<N_THETA_Z>(I_TZ).into_owned();
-        self.tracker.bounds.clip(&mut tz);
+        self.tracker.bounds.clip(tz.as_mut_slice());
         x.fixed_rows_mut::<N_THETA_Z>(I_TZ).copy_from(&tz);
         state_finite(x)
     }
@@ -349,8 +394,19 @@ impl Simulation {
     /// Returns the first stage (the quantities at time t). Allocation-free.
     #[inline]
     pub fn step(&self, t: f64, x: &mut State) -> std::result::Result<Stage, Cause> {
-        let s1 = self.stage(t, x)?;
-        self.advance(t, x, &s1.derivative)?;
+        self.step_in(t, x, &mut self.work())
+    }
+
+    /// [`Self::step`] in the caller's controller buffers.
+    #[inline]
+    pub fn step_in(
+        &self,
+        t: f64,
+        x: &mut State,
+        ws: &mut PaperWorkspace,
+    ) -> std::result::Result<Stage, Cause> {
+        let s1 = self.stage_in(t, x, ws)?;
+        self.advance_in(t, x, &s1.derivative, ws)?;
         Ok(s1)
     }
 
@@ -377,9 +433,10 @@ impl Simulation {
     pub fn run_observed<O: Observer>(&self, obs: &mut O) -> Option<Error> {
         let n = self.n_steps;
         let mut x = self.x0;
+        let mut ws = self.work();
         for k in 0..=n {
             let t = k as f64 * self.dt;
-            let st = match self.stage(t, &x) {
+            let st = match self.stage_in(t, &x, &mut ws) {
                 Ok(s) => s,
                 Err(c) => return Some(c.at(t)),
             };
@@ -387,7 +444,7 @@ impl Simulation {
             if k == n {
                 break;
             }
-            if let Err(c) = self.advance(t, &mut x, &st.derivative) {
+            if let Err(c) = self.advance_in(t, &mut x, &st.derivative, &mut ws) {
                 return Some(c.at(t));
             }
         }

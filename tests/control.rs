@@ -48,11 +48,17 @@ fn lyapunov_at(sim: &Simulation, t: f64, x: &State) -> f64 {
     sim.lyapunov.value(&m, &estimates_of(x), &st.control)
 }
 
+/// A 2x2 gain of the tracker in the paper's fixed size.
+fn gain2(m: &nalgebra::DMatrix<f64>) -> nalgebra::Matrix2<f64> {
+    nalgebra::Matrix2::from_column_slice(m.as_slice())
+}
+
 /// The bound of (31): -dxd' K_v dxd - alpha dx' K_p dx at (t, x).
 fn bound_31(sim: &Simulation, t: f64, x: &State) -> f64 {
     let c = sim.stage(t, x).unwrap().control;
     let g = &sim.tracker.gains;
-    -(c.dxd.dot(&(g.kv * c.dxd))) - g.alpha * c.dx.dot(&(g.kp * c.dx))
+    let (kp, kv) = (gain2(&g.kp), gain2(&g.kv));
+    -(c.dxd.dot(&(kv * c.dxd))) - g.alpha * c.dx.dot(&(kp * c.dx))
 }
 
 /// dV/dt along the flow by a central difference of V(t + s, x + s f(t, x)).
@@ -115,7 +121,7 @@ fn identity_17_and_pseudoinverse() {
         let est = estimates_of(&x);
         let kin = Arm3Kinematics::new(&m.q, &m.qd);
         let jh: Matrix2x3<f64> = camera::jhat(&kin, &m.x, &est.theta_k);
-        let des = sim.tracker.trajectory.eval(t);
+        let des = sim.tracker.trajectory().eval(t);
         let xd_r = des.xd - (m.x - des.x) * sim.tracker.gains.alpha;
         let z_hat = (camera::depth_regressor(&kin) * est.theta_z)[0];
         assert!((z_hat - c.z_hat).abs() < 1e-14 * z_hat);
@@ -211,7 +217,7 @@ fn projection_keeps_lyapunov_decreasing() {
         let c = &sb.control;
         let kin = Arm3Kinematics::new(&m.q, &m.qd);
         let yz = camera::depth_regressor(&kin);
-        let e = g.kv * c.dxd + g.kp * c.dx;
+        let e = gain2(&g.kv) * c.dxd + gain2(&g.kp) * c.dx;
         let dth = truth.theta_z[i] - est.theta_z[i];
         let extra = -dth * yz[i] * m.xdot.dot(&e) / c.z_hat;
         assert!(
@@ -230,13 +236,14 @@ fn projection_keeps_lyapunov_decreasing() {
             bnd + extra
         );
     }
-    // DepthBounds::project directly: inward rates pass, outward ones on a bound are zeroed.
+    // Bounds::project directly: inward rates pass, outward ones on a bound are zeroed.
     let b = &sim.tracker.bounds;
-    let th = b.max;
-    let r = b.project(&th, &Vector3::new(1.0, -1.0, 0.0));
-    assert_eq!(r, Vector3::new(0.0, -1.0, 0.0));
-    let r = b.project(&b.min, &Vector3::new(1.0, -1.0, -0.0));
-    assert_eq!(r, Vector3::new(1.0, 0.0, 0.0));
+    let mut r = [1.0, -1.0, 0.0];
+    b.project(b.max.as_slice(), &mut r);
+    assert_eq!(r, [0.0, -1.0, 0.0]);
+    let mut r = [1.0, -1.0, -0.0];
+    b.project(b.min.as_slice(), &mut r);
+    assert_eq!(r, [1.0, 0.0, 0.0]);
 }
 
 /// evaluate fails without panicking on non-finite inputs, a non-positive z_hat and a Jhat that
@@ -322,7 +329,7 @@ fn evaluate_at_the_paper_initial_state() {
     let kin = Arm3Kinematics::new(&st.measurement.q, &st.measurement.qd);
     let jh = camera::jhat(&kin, &st.measurement.x, &est.theta_k);
     let g = &sim.tracker.gains;
-    let u = -(jh.transpose() * (g.kv * c.dxd + g.kp * c.dx)) / c.z_hat;
+    let u = -(jh.transpose() * (gain2(&g.kv) * c.dxd + gain2(&g.kp) * c.dx)) / c.z_hat;
     assert!((u - c.u).norm() < 1e-9 * u.norm());
 }
 

@@ -39,7 +39,7 @@ fn run_bits(sim: &MultiSim, steps: usize) -> Vec<u64> {
         sim.derivative(t, &x, &mut ws, 0).unwrap();
         sim.advance(t, &mut x, &mut ws).unwrap();
         bits.extend(x.iter().map(|v| v.to_bits()));
-        bits.extend(ws.ctl.u.iter().map(|v| v.to_bits()));
+        bits.extend(ws.ctl.u().iter().map(|v| v.to_bits()));
     }
     bits
 }
@@ -94,11 +94,11 @@ fn shared_poses_and_sines_never_change_the_controller() {
                 let est = l.estimates(xs);
                 sim.tracker.evaluate(&meas, &est, &mut cw).unwrap();
                 for (what, a, b) in [
-                    ("u", &ws.ctl.u, &cw.u),
-                    ("rate_d", &ws.ctl.rate_d, &cw.rate_d),
-                    ("rate_k", &ws.ctl.rate_k, &cw.rate_k),
-                    ("rate_z", &ws.ctl.rate_z, &cw.rate_z),
-                    ("s", &ws.ctl.s, &cw.s),
+                    ("u", ws.ctl.u(), cw.u()),
+                    ("rate_d", ws.ctl.rate_d(), cw.rate_d()),
+                    ("rate_k", ws.ctl.rate_k(), cw.rate_k()),
+                    ("rate_z", ws.ctl.rate_z(), cw.rate_z()),
+                    ("s", ws.ctl.s(), cw.s()),
                 ] {
                     let same = a
                         .iter()

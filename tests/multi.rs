@@ -50,7 +50,7 @@ fn check_qdd_r(sim: &MultiSim, label: &str, tol: f64) {
         let x = random_state(sim, &mut rng);
         let t0 = 0.37;
         sim.derivative(t0, &x, &mut ws, 0).unwrap();
-        let qdd_r = ws.ctl.qdd_r.clone();
+        let qdd_r = nalgebra::DVector::from_column_slice(ws.ctl.qdd_r());
         let f = {
             // the derivative is in ws.k[0]; re-evaluate to read it through the public API
             let mut w2 = sim.work();
@@ -70,21 +70,24 @@ fn check_qdd_r(sim: &MultiSim, label: &str, tol: f64) {
                     &sim.plant.chain,
                     &x.as_slice()[0..l.n],
                     &x.as_slice()[l.n..2 * l.n],
-                    w2.ctl.u.as_slice(),
+                    w2.ctl.u(),
                 )
                 .unwrap()
                 .clone();
             fv.rows_mut(l.n, l.n).copy_from(&qdd);
-            fv.rows_mut(l.td().start, l.nd).copy_from(&w2.ctl.rate_d);
-            fv.rows_mut(l.tk().start, l.nk).copy_from(&w2.ctl.rate_k);
-            fv.rows_mut(l.tz().start, l.nz).copy_from(&w2.ctl.rate_z);
+            fv.rows_mut(l.td().start, l.nd)
+                .copy_from_slice(w2.ctl.rate_d());
+            fv.rows_mut(l.tk().start, l.nk)
+                .copy_from_slice(w2.ctl.rate_k());
+            fv.rows_mut(l.tz().start, l.nz)
+                .copy_from_slice(w2.ctl.rate_z());
             fv
         };
         let qd_r_at = |h: f64| -> DVector<f64> {
             let mut w = sim.work();
             let y = &x + &f * h;
             sim.derivative(t0 + h, &y, &mut w, 0).unwrap();
-            w.ctl.qd_r.clone()
+            nalgebra::DVector::from_column_slice(w.ctl.qd_r())
         };
         let fd = d8(qd_r_at, 1e-4);
         let err = (&fd - &qdd_r).amax() / (1.0 + qdd_r.amax());

@@ -539,9 +539,9 @@ fn info_into(
     sim: &crate::multisim::MultiSim,
     init: &cs::Initial,
 ) -> PyResult<()> {
-    let v = &sim.tracker.vision;
-    let names_d: Vec<String> = match &sim.tracker.dyn_params {
-        crate::multi::DynParams::Standard => sim.tracker.chain.parameter_names(),
+    let v = &sim.tracker.camera;
+    let names_d: Vec<String> = match &sim.tracker.robot.dyn_params {
+        crate::multi::DynParams::Standard => sim.tracker.chain().parameter_names(),
         crate::multi::DynParams::Base(b) => b.names.clone(),
     };
     d.set_item("theta_d_names", names_d)?;
@@ -705,8 +705,8 @@ impl PyChainController {
         xdot: Vec<f64>,
         est: Option<(Vec<f64>, Vec<f64>, Vec<f64>)>,
     ) -> PyResult<()> {
-        let n = self.tracker.chain.dof();
-        let m2 = 2 * self.tracker.vision.n_points();
+        let n = self.tracker.chain().dof();
+        let m2 = 2 * self.tracker.camera.n_points();
         let e = |err| to_pyerr(py, err, None);
         for (field, v, len) in [
             ("q", &q, n),
@@ -767,18 +767,18 @@ impl PyChainController {
     fn output(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
         let w = &self.ws;
         let d = PyDict::new(py);
-        let v = |x: &nalgebra::DVector<f64>| PyArray1::from_slice(py, x.as_slice());
-        d.set_item("u", v(&w.u))?;
-        d.set_item("theta_d_rate", v(&w.rate_d))?;
-        d.set_item("theta_k_rate", v(&w.rate_k))?;
-        d.set_item("theta_z_rate", v(&w.rate_z))?;
-        d.set_item("qd_r", v(&w.qd_r))?;
-        d.set_item("qdd_r", v(&w.qdd_r))?;
-        d.set_item("s", v(&w.s))?;
-        d.set_item("z_hat", v(&w.vis.z_hat))?;
-        d.set_item("x_d", v(&w.x_d))?;
-        d.set_item("dx", v(&w.dx))?;
-        d.set_item("dxd", v(&w.dxd))?;
+        let v = |x: &[f64]| PyArray1::from_slice(py, x);
+        d.set_item("u", v(w.u()))?;
+        d.set_item("theta_d_rate", v(w.rate_d()))?;
+        d.set_item("theta_k_rate", v(w.rate_k()))?;
+        d.set_item("theta_z_rate", v(w.rate_z()))?;
+        d.set_item("qd_r", v(w.qd_r()))?;
+        d.set_item("qdd_r", v(w.qdd_r()))?;
+        d.set_item("s", v(w.s()))?;
+        d.set_item("z_hat", v(w.camera.z_hat.as_slice()))?;
+        d.set_item("x_d", v(w.x_d()))?;
+        d.set_item("dx", v(w.dx()))?;
+        d.set_item("dxd", v(w.dxd()))?;
         Ok(d.into_any().unbind())
     }
 }
@@ -839,13 +839,13 @@ impl PyChainController {
         }
         self.run(py, t, q, qd, x, xdot, None)?;
         let out = self.output(py)?;
-        for (th, r) in self.theta_d.iter_mut().zip(self.ws.rate_d.iter()) {
+        for (th, r) in self.theta_d.iter_mut().zip(self.ws.rate_d().iter()) {
             *th += dt * r;
         }
-        for (th, r) in self.theta_k.iter_mut().zip(self.ws.rate_k.iter()) {
+        for (th, r) in self.theta_k.iter_mut().zip(self.ws.rate_k().iter()) {
             *th += dt * r;
         }
-        for (th, r) in self.theta_z.iter_mut().zip(self.ws.rate_z.iter()) {
+        for (th, r) in self.theta_z.iter_mut().zip(self.ws.rate_z().iter()) {
             *th += dt * r;
         }
         self.tracker.bounds.clip(&mut self.theta_z);

@@ -757,3 +757,121 @@ mod tests {
         }
     }
 }
+
+/// The robot side of the one tracker ([`crate::tracker::RobotModel`]) for the paper's arm: its
+/// kinematic structure ([`Arm3Kinematics`]) and the Slotine–Li products of its 10 hand-derived
+/// base parameters (Property 3 / (19)). `gravity` is the gravity acceleration the controller's
+/// regressor assumes: a known constant on the controller's side, not read from the plant.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Arm3Model {
+    pub gravity: f64,
+}
+
+/// Buffers of [`Arm3Model`] (all on the stack): the joint trigonometry and kinematic structure
+/// of the measured (q, qd), and the two products.
+#[derive(Debug, Clone, Copy)]
+pub struct Arm3Ws {
+    pub trig: JointTrig,
+    pub kin: Arm3Kinematics,
+    y_theta: [f64; 3],
+    yt_s: [f64; N_THETA_D],
+}
+
+impl Arm3Ws {
+    /// The structure at (q, qd) from the trigonometry of q computed by the caller (a simulator
+    /// shares it with its plant: it holds only sines and cosines of the measured angles).
+    #[inline(always)]
+    pub fn set(&mut self, trig: &JointTrig, qd: &Vector3<f64>) {
+        self.trig = *trig;
+        self.kin = Arm3Kinematics::from_trig(trig, qd);
+    }
+}
+
+#[inline(always)]
+fn vec3(v: &[f64]) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+impl crate::tracker::RobotModel for Arm3Model {
+    type Ws = Arm3Ws;
+
+    #[inline(always)]
+    fn dof(&self) -> usize {
+        3
+    }
+    #[inline(always)]
+    fn n_theta_d(&self) -> usize {
+        N_THETA_D
+    }
+    /// Zeros, overwritten by [`Self::update`] (built without a single sine: a controller that
+    /// builds its workspace at every call pays nothing for it).
+    #[inline(always)]
+    fn workspace(&self) -> Arm3Ws {
+        let (v, m) = (Vector3::zeros(), Matrix3::zeros());
+        Arm3Ws {
+            trig: JointTrig {
+                s1: 0.0,
+                c1: 0.0,
+                s2: 0.0,
+                c2: 0.0,
+                s3: 0.0,
+                c3: 0.0,
+                s23: 0.0,
+                c23: 0.0,
+            },
+            kin: Arm3Kinematics {
+                e2: v,
+                e3: v,
+                w2: m,
+                w3: m,
+                w2_dot: m,
+                w3_dot: m,
+                e2_dot: v,
+                e3_dot: v,
+            },
+            y_theta: [0.0; 3],
+            yt_s: [0.0; N_THETA_D],
+        }
+    }
+    #[inline(always)]
+    fn update(&self, ws: &mut Arm3Ws, q: &[f64], qd: &[f64]) {
+        ws.set(&JointTrig::new(&vec3(q)), &vec3(qd));
+    }
+    #[inline(always)]
+    fn products<'w>(
+        &self,
+        ws: &'w mut Arm3Ws,
+        _q: &[f64],
+        qd: &[f64],
+        v: &[f64],
+        a: &[f64],
+        theta_d: &[f64],
+        s: &[f64],
+    ) -> (&'w [f64], &'w [f64]) {
+        let yd = dynamics_regressor_trig(&ws.trig, &vec3(qd), &vec3(v), &vec3(a), self.gravity);
+        let th = ThetaD::from_column_slice(theta_d);
+        ws.y_theta = dynamics_regressor_mul(&yd, &th).into();
+        ws.yt_s = dynamics_regressor_tr_mul(&yd, &vec3(s)).into();
+        (&ws.y_theta, &ws.yt_s)
+    }
+    /// The paper's arm has no joint limits.
+    fn joint_limits(&self, _i: usize) -> Option<(f64, f64)> {
+        None
+    }
+    fn has_point_jacobians(&self) -> bool {
+        false
+    }
+    fn manipulability_gradient(
+        &self,
+        _ws: &mut Arm3Ws,
+        _q: &[f64],
+        _link: usize,
+        _offset: &Vector3<f64>,
+        _gain: f64,
+        out: &mut [f64],
+    ) -> std::result::Result<(), crate::error::Cause> {
+        // refused at construction (`has_point_jacobians`)
+        out.fill(0.0);
+        Ok(())
+    }
+}
