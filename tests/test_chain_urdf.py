@@ -298,7 +298,7 @@ FIXED_URDF = urdf(
     + joint("fix_mid", "l1", "mid", "fixed", xyz="0.4 0 0", rpy="1.5707963267948966 0 0")
     + link("sensor", mass=0.5, xyz="0.01 0.02 0.03", inertia="0.001 0 0 0.001 0 0.001")
     + joint("fix_sensor", "l1", "sensor", "fixed", xyz="0 0.1 0", rpy="0 0.5 0")
-    + link("l2", mass=1.0, xyz="0 0 0.2", rpy="0 0 0.7", inertia="0.02 0.001 0 0.03 0 0.01")
+    + link("l2", mass=1.0, xyz="0 0 0.2", rpy="0 0 0.7", inertia="0.02 0.001 0 0.03 0 0.015")
     + joint("j2", "mid", "l2", xyz="0 0 0.1", rpy="0 0.3 0", axis="0 1 0")
     + '<link name="flange_mount"/><link name="tool"/>'
     + joint("fix_f", "l2", "flange_mount", "fixed", xyz="0 0 0.3", rpy="0 0 1.0")
@@ -371,7 +371,7 @@ def test_fixed_links_inertia_merged_into_moving_parent():
     np.testing.assert_allclose(r @ lk.com + t_l1[:3, 3], expected[1], atol=1e-14)
     np.testing.assert_allclose(r @ lk.inertia @ r.T, expected[2], atol=1e-14)
     # link 2: its own inertial with rpy = (0, 0, 0.7), nothing merged (tool links have none)
-    m2, c2, i2 = _world_inertial(fk[1], 1.0, [0, 0, 0.2], [0, 0, 0.7], [0.02, 0.001, 0, 0.03, 0, 0.01])
+    m2, c2, i2 = _world_inertial(fk[1], 1.0, [0, 0, 0.2], [0, 0, 0.7], [0.02, 0.001, 0, 0.03, 0, 0.015])
     r2 = fk[1][:3, :3]
     assert ch.links[1].mass == m2
     np.testing.assert_allclose(r2 @ ch.links[1].com + fk[1][:3, 3], c2, atol=1e-14)
@@ -745,12 +745,22 @@ def test_dh_errors():
 # --------------------------------------------------------------------------------------------
 
 
-@pytest.mark.parametrize("preset", ["puma560", "ur5", "paper_arm"])
-def test_presets_round_trip_through_urdf(preset):
-    ch = getattr(avservo.chain, preset)()
+def test_presets_round_trip_through_urdf():
+    ch = avservo.chain.ur5()
     assert "flange" in ch.frames
     back = SerialChain.from_urdf(ch.to_urdf(), gravity=ch.gravity_acceleration)
     assert_same_chain(ch, back)
+
+
+@pytest.mark.parametrize("preset", ["puma560", "paper_arm"])
+def test_presets_with_textbook_inertias_are_refused_by_from_urdf(preset):
+    """The PUMA 560 table and the paper's arm give link 1 no mass and a lone moment about its
+    joint axis (no rigid body has that: zero mass with nonzero inertia), so their URDF is refused;
+    the presets themselves stay usable (the Rust core only requires a PSD tensor)."""
+    ch = getattr(avservo.chain, preset)()
+    ch.check()
+    with pytest.raises(ConfigError, match="link 'link1' <inertia>: a zero mass with a nonzero inertia"):
+        SerialChain.from_urdf(ch.to_urdf())
 
 
 def test_exports():
@@ -784,3 +794,121 @@ def test_missing_core_functions_give_a_clear_error(monkeypatch):
     ch = SerialChain.from_urdf(UR5_URDF)
     with pytest.raises(RuntimeError, match="chain_fk"):
         ch.forward_kinematics(np.zeros(6))
+
+
+# --------------------------------------------------------------------------------------------
+# input hardening: what is a path, what is text; FIFOs; physically impossible inertials
+# --------------------------------------------------------------------------------------------
+
+SMALL_URDF = urdf(link("base") + link("a") + joint("j", "base", "a"))
+
+
+@pytest.mark.parametrize(
+    "source",
+    [
+        SMALL_URDF,
+        "\ufeff" + SMALL_URDF,
+        "\ufeff  \n" + SMALL_URDF,
+        SMALL_URDF.encode(),
+        b"\xef\xbb\xbf" + SMALL_URDF.encode(),
+        bytearray(b"\xef\xbb\xbf\n" + SMALL_URDF.encode()),
+    ],
+    ids=["str", "str+bom", "str+bom+space", "bytes", "bytes+bom", "bytearray+bom"],
+)
+def test_xml_text_with_or_without_bom(source):
+    assert SerialChain.from_urdf(source).joint_names == ["j"]
+
+
+def test_paths_as_str_bytes_and_pathlike(tmp_path):
+    f = tmp_path / "robot.urdf"
+    f.write_bytes(b"\xef\xbb\xbf" + SMALL_URDF.encode())
+    for src in (f, str(f), bytes(f)):
+        assert SerialChain.from_urdf(src).joint_names == ["j"]
+
+
+def test_not_a_regular_file_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="is not a regular file \\(a directory\\)") as e:
+        SerialChain.from_urdf(tmp_path)
+    assert e.value.field == "urdf"
+    if Path("/dev/null").exists():
+        with pytest.raises(ConfigError, match="not a regular file \\(a character device\\)"):
+            SerialChain.from_urdf("/dev/null")
+    with pytest.raises(ConfigError, match="cannot read"):
+        SerialChain.from_urdf(str(tmp_path / "nothing.urdf"))
+    with pytest.raises(ConfigError, match="cannot read"):
+        SerialChain.from_urdf("robot\0.urdf")
+    with pytest.raises(ConfigError) as e:
+        SerialChain.from_urdf(12)
+    assert e.value.field == "urdf"
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no FIFOs on this platform")
+def test_fifo_is_refused_without_blocking(tmp_path):
+    """Opening a FIFO with no writer blocks forever; the loader must refuse it first. Run in a
+    child process with a timeout, so that a regression fails instead of hanging the suite."""
+    import os
+    import subprocess
+    import sys
+
+    fifo = tmp_path / "robot.urdf"
+    os.mkfifo(fifo)
+    code = (
+        "import sys, avservo\n"
+        "try:\n"
+        "    avservo.SerialChain.from_urdf(sys.argv[1])\n"
+        "except avservo.ConfigError as e:\n"
+        "    print(e)\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(fifo)], capture_output=True, text=True, timeout=60, check=True
+    )
+    assert "is not a regular file (a FIFO)" in out.stdout, out.stdout + out.stderr
+
+
+PHYSICAL_CASES = {
+    # inertia (ixx ixy ixz iyy iyz izz), mass, needle (None: accepted)
+    "triangle broken": ("0.1 0 0 0.1 0 0.3", 1.0, "break the triangle inequality (0.3 > 0.1 + 0.1)"),
+    "triangle broken, rotated": ("0.2 0.05 0 0.2 0 0.41", 1.0, "break the triangle inequality"),
+    "negative moment": ("0.1 0 0 -0.01 0 0.1", 1.0, "a negative principal moment"),
+    "indefinite": ("0.1 0.2 0 0.1 0 0.1", 1.0, "a negative principal moment"),
+    "zero mass, nonzero inertia": ("0 0 0 0 0 0.5", 0.0, "a zero mass with a nonzero inertia tensor"),
+    "equality (a thin rod)": ("0.1 0 0 0.2 0 0.3", 1.0, None),
+    "equality within 1e-9": (f"0.1 0 0 0.2 0 {0.3 * (1 + 1e-10)!r}", 1.0, None),
+    "point mass": ("0 0 0 0 0 0", 2.0, None),
+}
+
+
+@pytest.mark.parametrize("case", list(PHYSICAL_CASES))
+def test_physically_impossible_inertials_are_refused(case):
+    inertia, mass, needle = PHYSICAL_CASES[case]
+    text = urdf(
+        link("base")
+        + link("a")
+        + joint("j1", "base", "a")
+        + link("b", mass, inertia=inertia)
+        + joint("j2", "a", "b")
+    )
+    if needle is None:
+        assert SerialChain.from_urdf(text).dof == 2
+        return
+    with pytest.raises(ConfigError) as e:
+        SerialChain.from_urdf(text)
+    assert "link 'b' <inertia>" in str(e.value) and needle in str(e.value), str(e.value)
+    # also in a link merged into the chain (fixed), but not in one fixed to the base (dropped)
+    fixed = urdf(
+        link("base")
+        + link("a")
+        + joint("j1", "base", "a")
+        + link("b", mass, inertia=inertia)
+        + joint("f", "a", "b", "fixed")
+    )
+    with pytest.raises(ConfigError, match="link 'b' <inertia>"):
+        SerialChain.from_urdf(fixed)
+    dropped = urdf(
+        link("base")
+        + link("a")
+        + joint("j1", "base", "a")
+        + link("b", mass, inertia=inertia)
+        + joint("f", "base", "b", "fixed")
+    )
+    assert SerialChain.from_urdf(dropped).dof == 1

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import os
+import stat
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from typing import Any
@@ -562,9 +563,12 @@ class SerialChain:
         root_link: str | None = None,
         gravity: ArrayLike = (0.0, 0.0, -9.81),
     ) -> SerialChain:
-        """The serial chain from ``root_link`` (default: the tree's root) to ``tip_link`` of a URDF
-        (a file path, or the XML text itself).
+        """The serial chain from ``root_link`` (default: the tree's root) to ``tip_link`` of a URDF.
 
+        - Input: the path of a regular file (``str``, ``bytes`` or path-like), or the XML text
+          itself (``str`` or ``bytes`` whose first character after an optional UTF-8 byte-order
+          mark and white space is ``<``). A path that is not a regular file (a FIFO, a directory,
+          a device) is refused before it is opened.
         - Joints: ``revolute`` (``<limit lower upper>``; unlimited without ``<limit>``) and
           ``continuous`` (unlimited); ``<origin xyz rpy>`` with ``R = Rz(yaw) Ry(pitch) Rx(roll)``;
           ``<axis xyz>`` (default 1 0 0, normalized); ``<dynamics damping>`` is the viscous
@@ -576,7 +580,11 @@ class SerialChain:
           root do not move and are dropped.
         - Links: ``<inertial>`` (``<mass>``, ``<origin xyz rpy>`` of the centre-of-mass frame,
           ``<inertia>`` in that frame, rotated here into the link frame). Every link moved by a
-          joint of the chain must have one (a zero mass must be written out).
+          joint of the chain must have one (a zero mass must be written out). Every inertial
+          that enters the chain must be one of a rigid body: principal moments >= 0 with each
+          at most the sum of the other two (the triangle inequality), both to a relative
+          tolerance of :data:`INERTIA_RTOL` times their sum, and an all-zero tensor for a zero
+          mass (the PUMA 560 and paper-arm presets break this, so their ``to_urdf()`` is refused).
         - The tip: without ``tip_link``, the tree must have a single chain of movable joints
           (branches of fixed joints only), else ``tip_link`` is required. Links after the tip
           (everything hanging from a movable joint beyond the last joint of the chain) are
@@ -688,23 +696,77 @@ def _urdf_error(where: str, problem: str, expected: str | None = None) -> Config
     return ConfigError(msg, f"urdf {where}", expected)
 
 
-def _parse_xml(source: str | os.PathLike[str] | bytes) -> ET.Element:
+_BOM = "\ufeff"
+
+
+def _looks_like_xml(source: str | bytes) -> bool:
+    """XML text, not a path: its first character after an optional UTF-8 byte-order mark and
+    white space is ``<`` (no file path of a URDF starts so)."""
+    if isinstance(source, (bytes, bytearray)):
+        return bytes(source).removeprefix(b"\xef\xbb\xbf").lstrip().startswith(b"<")
+    return source.removeprefix(_BOM).lstrip().startswith("<")
+
+
+def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> bytes:
+    """The bytes of a regular file. Anything else (a FIFO, a directory, a device, a socket) is
+    refused from ``os.stat`` before it is opened, so that a FIFO cannot block the call; the file
+    is then opened non-blocking and checked again with ``fstat``, in case it was replaced."""
+    path = os.fsdecode(source)
+    expected = f"a {what} file path or the {what} XML text"
+
+    def fail(problem: str) -> ConfigError:
+        return ConfigError(f"invalid {what.lower()}: {problem}", what.lower(), expected)
+
     try:
-        if isinstance(source, bytes):
-            root = ET.fromstring(source)
-        elif isinstance(source, str) and source.lstrip().startswith("<"):
-            root = ET.fromstring(source)
-        elif isinstance(source, (str, os.PathLike)):
-            try:
-                root = ET.parse(os.fspath(source)).getroot()
-            except OSError as e:
-                raise ConfigError(
-                    f"invalid urdf: cannot read the file {os.fspath(source)!r}: {e.strerror or e}",
-                    "urdf",
-                    "a URDF file path or the URDF XML text",
-                ) from None
+        st = os.stat(path)
+    except (OSError, ValueError) as e:
+        raise fail(f"cannot read the file {path!r}: {getattr(e, 'strerror', None) or e}") from None
+    if not stat.S_ISREG(st.st_mode):
+        raise fail(f"{path!r} is not a regular file ({_file_kind(st.st_mode)})")
+    try:
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
+    except OSError as e:
+        raise fail(f"cannot read the file {path!r}: {e.strerror or e}") from None
+    try:
+        st = os.fstat(fd)
+        if not stat.S_ISREG(st.st_mode):
+            raise fail(f"{path!r} is not a regular file ({_file_kind(st.st_mode)})")
+        with os.fdopen(fd, "rb", closefd=False) as f:
+            return f.read()
+    except OSError as e:
+        raise fail(f"cannot read the file {path!r}: {e.strerror or e}") from None
+    finally:
+        os.close(fd)
+
+
+def _file_kind(mode: int) -> str:
+    for test, kind in (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a FIFO"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    ):
+        if test(mode):
+            return kind
+    return "not a regular file"
+
+
+def _parse_xml(source: str | os.PathLike[str] | bytes) -> ET.Element:
+    """The root element of a URDF given as XML text (``str`` or ``bytes``, with or without a
+    UTF-8 byte-order mark) or as the path of a regular file (``str``, ``bytes`` or path-like)."""
+    expected = "a URDF file path or the URDF XML text"
+    try:
+        if isinstance(source, (str, bytes, bytearray)) and _looks_like_xml(source):
+            # the mark and leading white space go (an XML declaration must come first)
+            if isinstance(source, str):
+                root = ET.fromstring(source.removeprefix(_BOM).lstrip())
+            else:
+                root = ET.fromstring(bytes(source).removeprefix(b"\xef\xbb\xbf").lstrip())
+        elif isinstance(source, (str, bytes, os.PathLike)):
+            root = ET.fromstring(_read_regular_file(source, "URDF"))
         else:
-            raise cv._fail("urdf", "a URDF file path or the URDF XML text", source)
+            raise cv._fail("urdf", expected, source)
     except ET.ParseError as e:
         raise ConfigError(f"invalid urdf: not well-formed XML: {e}", "urdf", "URDF XML text") from None
     if root.tag != "robot":
@@ -913,7 +975,7 @@ class _UrdfTree:
             if ln in moved:
                 inert = self._inertial(ln, required=True)
             else:
-                inert = self._inertial(ln, required=False)
+                inert = self._inertial(ln, required=False, check=b >= 0)
                 if b >= 0:
                     frames[ln] = (b, pose[ln])
             if inert is not None and b >= 0:
@@ -959,7 +1021,7 @@ class _UrdfTree:
             name, origin[:3, 3].copy(), origin[:3, :3].copy(), axis / na, lower, upper, armature, friction
         )
 
-    def _inertial(self, link: str, required: bool):
+    def _inertial(self, link: str, required: bool, check: bool = True):
         el = self.links[link].find("inertial")
         where = f"link {link!r}"
         if el is None:
@@ -994,9 +1056,45 @@ class _UrdfTree:
                     [v["ixz"], v["iyz"], v["izz"]],
                 ]
             )
+        if check:
+            _check_physical(m, ic, where)
         t = _origin_of(el, f"{where} <inertial>")
         r = t[:3, :3]
         return m, t[:3, 3].copy(), r @ ic @ r.T
+
+
+#: Relative tolerance of the physical-inertia checks (principal moments >= 0 and the triangle
+#: inequality), relative to the sum of the principal moments.
+INERTIA_RTOL = 1e-9
+
+
+def _check_physical(mass: float, inertia: NDArray[np.float64], where: str) -> None:
+    """Refuse an inertial no rigid body has: a zero mass with a nonzero inertia tensor, a
+    negative principal moment, or principal moments ``I_1, I_2, I_3`` that break the triangle
+    inequality ``I_i <= I_j + I_k`` (both to :data:`INERTIA_RTOL` times ``I_1 + I_2 + I_3``)."""
+    if mass == 0.0 and np.any(inertia != 0.0):
+        raise _urdf_error(
+            f"{where} <inertia>",
+            "a zero mass with a nonzero inertia tensor",
+            "an all-zero <inertia> for a massless link, or its mass",
+        )
+    w = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    total = float(np.abs(w).sum())
+    tol = INERTIA_RTOL * total
+    moments = ", ".join(f"{v:.6g}" for v in w)
+    if w[0] < -tol:
+        raise _urdf_error(
+            f"{where} <inertia>",
+            f"a negative principal moment (principal moments {moments} kg m^2)",
+            "a positive semi-definite inertia tensor",
+        )
+    if w[2] > w[0] + w[1] + tol:
+        raise _urdf_error(
+            f"{where} <inertia>",
+            f"principal moments {moments} kg m^2 break the triangle inequality "
+            f"({w[2]:.6g} > {w[0]:.6g} + {w[1]:.6g})",
+            "principal moments with each <= the sum of the other two, as for every rigid body",
+        )
 
 
 # --------------------------------------------------------------------------------------------
