@@ -420,20 +420,27 @@ TREE_URDF = urdf(
 )
 
 
-def test_tip_link_chooses_a_branch_and_ignores_what_follows():
-    # the branch r_shoulder leaves the chain at torso, before the tip: an error
-    with pytest.raises(ConfigError, match="r_shoulder"):
-        SerialChain.from_urdf(TREE_URDF, tip_link="l_hand")
-    # with root_link past the branch point the left arm is a chain (the right arm hangs from
-    # the fixed root and cannot move it); the prismatic finger joint after the tip is ignored
+def test_tip_link_chooses_a_branch_and_locks_the_rest():
+    # the branch r_shoulder leaves the chain at torso, before the tip: it is locked (at 0) and
+    # r_arm merged into torso, as the prismatic finger after the tip is merged into l_hand
+    ch = SerialChain.from_urdf(TREE_URDF, tip_link="l_hand")
+    assert ch.joint_names == ["waist", "l_shoulder", "l_wrist"]
+    assert [lk.mass for lk in ch.links] == [2.0, 1.0, 2.0]
+    assert ch.frames["r_arm"][0] == 0 and ch.frames["finger"][0] == 2
+    # with root_link past the branch point the right arm hangs from the fixed root: dropped
     ch = SerialChain.from_urdf(TREE_URDF, tip_link="l_hand", root_link="torso")
     assert ch.joint_names == ["l_shoulder", "l_wrist"] and ch.base_link == "torso"
+    assert [lk.mass for lk in ch.links] == [1.0, 2.0] and "r_arm" not in ch.frames
     ch = SerialChain.from_urdf(TREE_URDF, tip_link="l_hand", root_link="l_arm")
     assert ch.joint_names == ["l_wrist"]
     with pytest.raises(ConfigError, match=r"joint 'l_finger' \(type prismatic\)"):
         SerialChain.from_urdf(TREE_URDF, tip_link="finger", root_link="l_arm")
+    # locking a joint of the path takes it out of the chain
+    ch = SerialChain.from_urdf(TREE_URDF, tip_link="finger", root_link="l_arm", locked={"l_finger": 0.1})
+    assert ch.joint_names == ["l_wrist"] and ch.frames["finger"][0] == 0
     ch = SerialChain.from_urdf(TREE_URDF, tip_link="torso")
-    assert ch.joint_names == ["waist"]  # both arms hang from movable joints after the tip
+    assert ch.joint_names == ["waist"]  # both arms locked onto the torso
+    assert ch.links[0].mass == 5.0 and {"l_arm", "l_hand", "r_arm", "finger"} <= set(ch.frames)
 
 
 def test_need_tip_link_lists_the_leaves():
@@ -453,6 +460,7 @@ BAD_URDFS = {
             + joint("slider", "a", "b", "prismatic")
         ),
         "joint 'slider' (type prismatic)",
+        {"tip_link": "b"},
     ),
     "floating": (
         urdf(
@@ -482,8 +490,7 @@ BAD_URDFS = {
             + joint("j2", "a", "b")
             + joint("side", "a", "c")
         ),
-        "joint 'side' (type revolute)",
-        {"tip_link": "b"},
+        "branches at link 'a' into chains of revolute joints ('j2' (1 joints), 'side' (1 joints))",
     ),
     "missing inertial": (
         urdf(link("base") + '<link name="bare"/>' + joint("j", "base", "bare")),

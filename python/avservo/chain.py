@@ -17,9 +17,11 @@ a feature point can be named by frame. Units: m, kg, kg m^2, rad, N m s/rad.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import stat
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -83,6 +85,12 @@ def matrix_to_rpy(rot: ArrayLike) -> NDArray[np.float64]:
     roll = math.atan2(-rp[1, 2], rp[1, 1])
     pitch = math.atan2(-rp[2, 0], rp[0, 0])
     return np.array([roll, pitch, yaw])
+
+
+def _rot_axis(axis: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+    """Rotation by ``angle`` about the unit ``axis`` (Rodrigues)."""
+    k = _skew(np.asarray(axis, dtype=float))
+    return np.eye(3) + math.sin(angle) * k + (1.0 - math.cos(angle)) * (k @ k)
 
 
 def _pose(rot: ArrayLike, xyz: ArrayLike) -> NDArray[np.float64]:
@@ -211,6 +219,60 @@ def _limit(value: Any, fld: str) -> float:
     if math.isnan(v):
         raise cv._fail(fld, "a number (or +-inf)", value)
     return v
+
+
+def _real(value: Any, fld: str, *, nonneg: bool = False, expected: str | None = None) -> float:
+    """A finite real number: Python or NumPy ints and floats (a 0-d array too); bool, complex,
+    str, None and the like are refused."""
+    expected = expected or ("a finite number" + (" >= 0" if nonneg else ""))
+    v = value
+    if isinstance(v, np.ndarray) and v.ndim == 0:
+        v = v[()]
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise cv._fail(fld, expected, value)
+    try:
+        x = float(v)
+    except (OverflowError, TypeError, ValueError):
+        raise cv._fail(fld, expected, value) from None
+    if not math.isfinite(x) or (nonneg and x < 0):
+        raise cv._fail(fld, expected, value)
+    return x
+
+
+def _add_armature(chain: SerialChain, armature: Any) -> None:
+    """Add ``armature`` to the chain's joints: a number for every joint, a sequence of ``dof``
+    numbers, or a ``{joint_name: number}`` dict (each >= 0, kg m^2)."""
+    if armature is None:
+        return
+    n, names = chain.dof, chain.joint_names
+    expected = (
+        f"a number >= 0 (every joint), a sequence of {n} numbers >= 0 (one per joint, in the order "
+        f"{names}), or a {{joint_name: number >= 0}} dict"
+    )
+    if isinstance(armature, Mapping):
+        for name, value in armature.items():
+            fld = f"armature[{name!r}]"
+            if name not in names:
+                raise ConfigError(
+                    f"invalid {fld}: {name!r} is not a joint of the chain (joints: {names})",
+                    fld,
+                    "a joint name of the chain: " + ", ".join(names),
+                )
+            jt = chain.joints[names.index(name)]
+            jt.armature = float(jt.armature) + _real(value, fld, nonneg=True)
+        return
+    if isinstance(armature, (str, bytes)) or not (
+        isinstance(armature, (list, tuple)) or (isinstance(armature, np.ndarray) and armature.ndim > 0)
+    ):
+        add = [_real(armature, "armature", nonneg=True, expected=expected)] * n
+    else:
+        items = list(armature) if isinstance(armature, (list, tuple)) else list(armature.reshape(-1))
+        if (isinstance(armature, np.ndarray) and armature.ndim != 1) or len(items) != n:
+            shape = armature.shape if isinstance(armature, np.ndarray) else (len(items),)
+            raise cv._fail("armature", expected, f"shape {shape}")
+        add = [_real(v, f"armature[{i}]", nonneg=True, expected=expected) for i, v in enumerate(items)]
+    for j, a in zip(chain.joints, add, strict=True):
+        j.armature = float(j.armature) + a
 
 
 # --------------------------------------------------------------------------------------------
@@ -562,8 +624,11 @@ class SerialChain:
         tip_link: str | None = None,
         root_link: str | None = None,
         gravity: ArrayLike = (0.0, 0.0, -9.81),
+        locked: dict[str, float] | None = None,
+        armature: Any = None,
     ) -> SerialChain:
-        """The serial chain from ``root_link`` (default: the tree's root) to ``tip_link`` of a URDF.
+        """The serial chain from ``root_link`` (default: the tree's root) to ``tip_link`` of a URDF,
+        with everything else that hangs from the chain locked rigidly onto it.
 
         - Input: the path of a regular file (``str``, ``bytes`` or path-like), or the XML text
           itself (``str`` or ``bytes`` whose first character after an optional UTF-8 byte-order
@@ -577,7 +642,30 @@ class SerialChain:
         - ``fixed`` joints are composed into the next joint's origin; the inertials of links
           fixed to a moving link are merged into it, and every fixed link attached to a moving
           link (``tool0``, ``ee_link``, sensor frames) becomes a named frame. Links fixed to the
-          root do not move and are dropped.
+          root do not move and are dropped, and so are movable branches on the root link.
+        - **Lock, don't drop.** Every other movable joint that is not a joint of the chain (the
+          fingers of a gripper, a side branch off a moving link, everything beyond the tip) is
+          locked: revolute and continuous joints rotate, prismatic ones translate, by their
+          value in ``locked`` (``{joint_name: value}``, rad or m, within the joint's limits);
+          without one, a ``<mimic>`` joint takes ``multiplier * value + offset`` of the joint it
+          mimics, any other joint 0, clipped into its limits (floating and planar joints: their
+          zero configuration). The links they carry are then merged rigidly into the chain link
+          they hang from (mass, centre of mass and the full inertia tensor, rotated and moved by
+          the parallel-axis theorem) and become named frames at their locked pose, exactly as
+          Pinocchio's ``buildReducedModel(model, joints, q_ref)``. A joint of the path named in
+          ``locked`` is locked too (it leaves the chain). A ``<mimic>`` joint whose master is a
+          joint of the chain is not rigid and must be given in ``locked`` explicitly.
+        - **The tip without ``tip_link``.** The chain follows fixed joints, joints named in
+          ``locked`` and *candidate* joints: revolute or continuous joints that neither carry a
+          ``<mimic>`` nor are mimicked by one (the coupled joints of a gripper's jaws). Prismatic,
+          planar and floating joints are never candidates, so a prismatic jaw is always locked.
+          From the root, the chain goes down while exactly one child branch holds candidate
+          joints, and ends at a link where none does. Where several do, they are taken for an end
+          effector (e.g. the revolute fingers of a gripper) and locked if each has fewer candidate
+          joints than the chain before the branch point; otherwise (two arms on a torso, a side
+          branch as long as the rest of the arm) the tip is ambiguous and ``tip_link`` is
+          required; the error lists the leaf links. A single revolute jaw without ``<mimic>``
+          cannot be told from a wrist joint: pass ``tip_link`` for such a gripper.
         - Links: ``<inertial>`` (``<mass>``, ``<origin xyz rpy>`` of the centre-of-mass frame,
           ``<inertia>`` in that frame, rotated here into the link frame). Every link moved by a
           joint of the chain must have one (a zero mass must be written out). Every inertial
@@ -585,17 +673,16 @@ class SerialChain:
           at most the sum of the other two (the triangle inequality), both to a relative
           tolerance of :data:`INERTIA_RTOL` times their sum, and an all-zero tensor for a zero
           mass (the PUMA 560 and paper-arm presets break this, so their ``to_urdf()`` is refused).
-        - The tip: without ``tip_link``, the tree must have a single chain of movable joints
-          (branches of fixed joints only), else ``tip_link`` is required. Links after the tip
-          (everything hanging from a movable joint beyond the last joint of the chain) are
-          ignored, and so are other branches on the root link (they do not move it); a movable
-          joint that branches off a moving link of the chain before the tip is an error, as are
-          prismatic, planar and floating joints on the chain.
+        - Prismatic, planar and floating joints on the chain are an error (lock them with
+          ``locked`` or choose another ``tip_link``).
+        - ``armature``: added to each joint's armature, as a number (every joint), a sequence of
+          :attr:`dof` numbers in chain order, or a ``{joint_name: number}`` dict (kg m^2, >= 0).
 
-        Errors raise :class:`avservo.ConfigError` naming the URDF element.
+        Errors raise :class:`avservo.ConfigError` naming the URDF element or the argument
+        (``tip_link``, ``locked['j']``, ``armature``, ``armature['j']``).
         """
         root = _parse_xml(source)
-        return _UrdfTree(root).chain(cls, tip_link, root_link, gravity)
+        return _UrdfTree(root).chain(cls, tip_link, root_link, gravity, locked, armature)
 
     # ---------------------------------------------------------------- output
 
@@ -888,8 +975,205 @@ class _UrdfTree:
             stack.extend(self.joints[j]["child"] for j in reversed(kids))
         return out
 
+    # ------------------------------------------------------------ joint data
+
+    def _axis(self, name: str) -> NDArray[np.float64]:
+        j = self.joints[name]
+        ax_el = j["el"].find("axis")
+        where = j["where"]
+        axis = _floats(
+            ax_el.get("xyz") if ax_el is not None else None, 3, f"{where} <axis xyz>", [1.0, 0.0, 0.0]
+        )
+        na = float(np.linalg.norm(axis))
+        if na < 1e-12:
+            raise _urdf_error(f"{where} <axis xyz>", "a zero axis", "a nonzero 3-vector")
+        return axis / na
+
+    def _limits(self, name: str) -> tuple[float, float]:
+        """``(lower, upper)`` of a revolute or prismatic joint's ``<limit>`` (unlimited without
+        one, and for continuous joints; |limit| >= 1e300 reads as unlimited)."""
+        j = self.joints[name]
+        lim = j["el"].find("limit")
+        if j["type"] not in ("revolute", "prismatic") or lim is None:
+            return -math.inf, math.inf
+        where = j["where"]
+        lower = _float(lim, "lower", f"{where} <limit>", 0.0, finite=False)
+        upper = _float(lim, "upper", f"{where} <limit>", 0.0, finite=False)
+        if lower <= -URDF_INFINITE_LIMIT:
+            lower = -math.inf
+        if upper >= URDF_INFINITE_LIMIT:
+            upper = math.inf
+        if lower > upper:
+            raise _urdf_error(f"{where} <limit>", f"lower {lower} > upper {upper}", "lower <= upper")
+        return lower, upper
+
+    def _mimic(self, name: str) -> tuple[str, float, float] | None:
+        """``(joint it mimics, multiplier, offset)`` of a ``<mimic>`` joint, else None."""
+        el = self.joints[name]["el"].find("mimic")
+        if el is None:
+            return None
+        where = f"{self.joints[name]['where']} <mimic>"
+        master = el.get("joint")
+        if not master or master not in self.joints:
+            raise _urdf_error(where, f"mimics an undefined joint {master!r}", "a joint of the URDF")
+        return master, _float(el, "multiplier", where, 1.0), _float(el, "offset", where, 0.0)
+
+    def _motion(self, name: str, value: float) -> NDArray[np.float64]:
+        """The transform a locked joint adds after its origin: a rotation by ``value`` about a
+        revolute or continuous joint's axis, a translation along a prismatic one's."""
+        t = self.joints[name]["type"]
+        if t in ("revolute", "continuous"):
+            return _pose(_rot_axis(self._axis(name), value), np.zeros(3))
+        if t == "prismatic":
+            return _pose(np.eye(3), self._axis(name) * value)
+        return np.eye(4)  # floating, planar: their zero configuration
+
+    # ------------------------------------------------------------ locked joints
+
+    def _locked_arg(self, locked: Any) -> dict[str, float]:
+        """``locked`` validated: joint names of the URDF, each with a number within its limits."""
+        if locked is None:
+            return {}
+        if not isinstance(locked, Mapping):
+            raise cv._fail("locked", "a {joint_name: value} dict (rad or m)", locked)
+        out: dict[str, float] = {}
+        for name, value in locked.items():
+            fld = f"locked[{name!r}]"
+            if not isinstance(name, str) or name not in self.joints:
+                raise ConfigError(
+                    f"invalid {fld}: no joint {name!r} in the URDF (joints: {sorted(self.joints)})",
+                    fld,
+                    "a joint name of the URDF",
+                )
+            jtype = self.joints[name]["type"]
+            if jtype not in ("revolute", "continuous", "prismatic"):
+                raise cv._fail(
+                    fld,
+                    "a revolute, continuous or prismatic joint (fixed joints are rigid already; "
+                    f"floating and planar ones are locked at their zero configuration), not a {jtype} one",
+                    value,
+                )
+            v = _real(value, fld)
+            lo, hi = self._limits(name)
+            if not lo <= v <= hi:
+                raise cv._fail(fld, f"a value within the joint's limits [{lo}, {hi}]", value)
+            out[name] = v
+        return out
+
+    def _lock_value(
+        self, name: str, locked: dict[str, float], chain: set[str], memo: dict[str, float], seen: tuple = ()
+    ) -> float:
+        """The value a joint off the chain is locked at: ``locked[name]``, else, for a ``<mimic>``
+        joint, ``multiplier * (value of the joint it mimics) + offset``, else 0; clipped into the
+        joint's limits."""
+        if name in locked:
+            return locked[name]
+        if name in memo:
+            return memo[name]
+        j = self.joints[name]
+        if j["type"] not in ("revolute", "continuous", "prismatic"):
+            return 0.0
+        v = 0.0
+        mimic = self._mimic(name)
+        if mimic is not None and self.joints[mimic[0]]["type"] != "fixed":
+            master, mult, off = mimic
+            if master in chain:
+                fld = f"locked[{name!r}]"
+                raise ConfigError(
+                    f"invalid {fld}: joint {name!r} mimics {master!r}, a joint of the chain, so it is not "
+                    f"rigid and the chain cannot model the coupling; pass locked={{{name!r}: value}} to "
+                    "lock it anyway, or choose another tip_link",
+                    fld,
+                    "a value for a joint that mimics a joint of the chain",
+                )
+            if master in seen:
+                raise _urdf_error(j["where"], "lies on a cycle of <mimic> joints", "acyclic <mimic>")
+            v = mult * self._lock_value(master, locked, chain, memo, (*seen, name)) + off
+        lo, hi = self._limits(name)
+        v = min(max(v, lo), hi)
+        memo[name] = v
+        return v
+
+    # ------------------------------------------------------------ choosing the chain
+
+    def _candidate(self, name: str, locked: dict[str, float]) -> bool:
+        """Whether the automatic chain may take this joint: revolute or continuous, not locked by
+        the caller, and neither a ``<mimic>`` joint nor a joint that another one mimics (the
+        coupled joints of a gripper's jaws)."""
+        j = self.joints[name]
+        return (
+            j["type"] in ("revolute", "continuous")
+            and name not in locked
+            and self._mimic(name) is None
+            and name not in self._mimicked()
+        )
+
+    def _mimicked(self) -> set[str]:
+        if not hasattr(self, "_mimicked_cache"):
+            self._mimicked_cache = {m[0] for jn in self.joints if (m := self._mimic(jn)) is not None}
+        return self._mimicked_cache
+
+    def _auto_path(self, root: str, locked: dict[str, float]) -> list[str]:
+        """The joints from ``root`` to the automatic tip (see :meth:`SerialChain.from_urdf`)."""
+
+        def follows(jn: str) -> bool:
+            return self.joints[jn]["type"] == "fixed" or jn in locked or self._candidate(jn, locked)
+
+        order, stack = [], [root]
+        while stack:
+            ln = stack.pop()
+            order.append(ln)
+            stack.extend(self.joints[jn]["child"] for jn in self.children[ln] if follows(jn))
+        depth: dict[str, int] = {}  # most candidate joints on a path below each link
+
+        def below(jn: str) -> int:
+            return int(self._candidate(jn, locked)) + depth[self.joints[jn]["child"]]
+
+        for ln in reversed(order):
+            depth[ln] = max((below(jn) for jn in self.children[ln] if follows(jn)), default=0)
+        path: list[str] = []
+        ln, n = root, 0
+        while True:
+            live = [jn for jn in self.children[ln] if follows(jn) and below(jn) > 0]
+            if not live:
+                return path
+            if len(live) > 1:
+                if n > max(below(jn) for jn in live):
+                    return path  # shorter branches after the chain: an end effector, locked
+                leaves = self._leaves(root)
+                branches = ", ".join(f"{jn!r} ({below(jn)} joints)" for jn in live)
+                raise ConfigError(
+                    f"invalid tip_link: the URDF tree branches at link {ln!r} into chains of revolute "
+                    f"joints ({branches}) at least as long as the {n} joints before it, so the tip is "
+                    f"ambiguous (leaf links: {leaves}); pass tip_link= to choose the chain",
+                    "tip_link",
+                    "one of the leaf links " + ", ".join(repr(lf) for lf in leaves),
+                )
+            jn = live[0]
+            path.append(jn)
+            n += int(self._candidate(jn, locked))
+            ln = self.joints[jn]["child"]
+
+    def _first_movable_below(self, link: str) -> str | None:
+        stack = [link]
+        while stack:
+            ln = stack.pop(0)
+            for jn in self.children[ln]:
+                if self.joints[jn]["type"] != "fixed":
+                    return jn
+                stack.append(self.joints[jn]["child"])
+        return None
+
+    # ------------------------------------------------------------ the chain
+
     def chain(
-        self, cls: type[SerialChain], tip: str | None, root: str | None, gravity: ArrayLike
+        self,
+        cls: type[SerialChain],
+        tip: str | None,
+        root: str | None,
+        gravity: ArrayLike,
+        locked: Any = None,
+        armature: Any = None,
     ) -> SerialChain:
         g = np.asarray(cv.vector(gravity, 3, "gravity"))
         if root is None:
@@ -903,6 +1187,7 @@ class _UrdfTree:
                 "root_link",
                 "a link name of the URDF",
             )
+        lock = self._locked_arg(locked)
         if tip is not None:
             if tip not in self.links:
                 raise ConfigError(
@@ -912,64 +1197,61 @@ class _UrdfTree:
                 )
             path = self._path(root, tip)
         else:
-            leaves = self._leaves(root)
-            paths = {lf: self._path(root, lf) for lf in leaves}
-            moving = {lf: [j for j in p if self.joints[j]["type"] != "fixed"] for lf, p in paths.items()}
-            longest = max(leaves, key=lambda lf: len(moving[lf]))
-            s = moving[longest]
-            if any(moving[lf] != s[: len(moving[lf])] for lf in leaves):
-                raise ConfigError(
-                    f"invalid tip_link: the URDF tree has several branches of movable joints "
-                    f"(leaf links: {leaves}); pass tip_link= to choose the chain",
-                    "tip_link",
-                    "one of the leaf links " + ", ".join(repr(lf) for lf in leaves),
-                )
-            path = paths[longest]
-        movable = [j for j in path if self.joints[j]["type"] != "fixed"]
+            path = self._auto_path(root, lock)
+        on_path = set(path)
+        movable = [j for j in path if self.joints[j]["type"] != "fixed" and j not in lock]
         for jn in movable:
             j = self.joints[jn]
             if j["type"] not in ("revolute", "continuous"):
                 raise _urdf_error(
-                    j["where"], "unsupported joint on the chain", "revolute or continuous joints"
+                    j["where"],
+                    "unsupported joint on the chain",
+                    f"revolute or continuous joints; lock it with locked={{{jn!r}: value}} or choose "
+                    "another tip_link",
                 )
         if not movable:
+            end = self.joints[path[-1]]["child"] if path else root
+            first = self._first_movable_below(end) if tip is None else None
+            if first is not None:
+                raise _urdf_error(
+                    self.joints[first]["where"],
+                    "unsupported joint on the chain",
+                    "revolute or continuous joints (or pass tip_link=)",
+                )
             raise _urdf_error(
-                f"chain {root!r} -> {path and self.joints[path[-1]]['child'] or root!r}",
-                "no revolute joint",
-                "at least one revolute or continuous joint",
+                f"chain {root!r} -> {end!r}", "no revolute joint", "at least one revolute or continuous joint"
             )
         index = {jn: i for i, jn in enumerate(movable)}
         n = len(movable)
 
-        # walk the tree from the root through fixed joints and the chain's joints
+        # walk the tree from the root: fixed joints and locked joints are rigid, the chain's
+        # joints start a new link
         body: dict[str, int] = {root: -1}
         pose: dict[str, NDArray[np.float64]] = {root: np.eye(4)}
         joints: list[Joint | None] = [None] * n
         acc = np.zeros((n, 10))
         moved: set[str] = set()
         frames: dict[str, tuple[int, NDArray[np.float64]]] = {}
+        memo: dict[str, float] = {}
         stack = [root]
         while stack:
             ln = stack.pop()
             for jn in self.children[ln]:
                 j = self.joints[jn]
                 child = j["child"]
+                origin = pose[ln] @ _origin_of(j["el"], j["where"])
                 if j["type"] == "fixed":
-                    body[child] = body[ln]
-                    pose[child] = pose[ln] @ _origin_of(j["el"], j["where"])
+                    body[child], pose[child] = body[ln], origin
                 elif jn in index:
                     i = index[jn]
                     body[child], pose[child] = i, np.eye(4)
-                    joints[i] = self._joint(jn, pose[ln] @ _origin_of(j["el"], j["where"]))
+                    joints[i] = self._joint(jn, origin)
                     moved.add(child)
-                elif body[ln] in (-1, n - 1):
-                    continue  # beyond the tip, or another branch on the fixed base: ignored
-                else:
-                    raise _urdf_error(
-                        j["where"],
-                        f"a movable joint branching off the chain at link {ln!r}, before the tip",
-                        "a serial chain (pass tip_link/root_link to choose another chain)",
-                    )
+                elif body[ln] == -1 and jn not in on_path:
+                    continue  # a movable branch on the fixed base: it cannot move the chain
+                else:  # locked: rigid at its value
+                    value = self._lock_value(jn, lock, set(index), memo)
+                    body[child], pose[child] = body[ln], origin @ self._motion(jn, value)
                 stack.append(child)
         for ln, b in body.items():
             if ln in moved:
@@ -986,29 +1268,15 @@ class _UrdfTree:
         for i, jn in enumerate(movable):
             m, c, ic = params_to_inertial(acc[i])
             links.append(Link(self.joints[jn]["child"], m, c, 0.5 * (ic + ic.T)))
-        return cls([j for j in joints if j is not None], links, g, self.robot_name, frames, base_link=root)
+        out = cls([j for j in joints if j is not None], links, g, self.robot_name, frames, base_link=root)
+        _add_armature(out, armature)
+        return out
 
     def _joint(self, name: str, origin: NDArray[np.float64]) -> Joint:
         j = self.joints[name]
         el, where = j["el"], j["where"]
-        ax_el = el.find("axis")
-        axis = _floats(
-            ax_el.get("xyz") if ax_el is not None else None, 3, f"{where} <axis xyz>", [1.0, 0.0, 0.0]
-        )
-        na = float(np.linalg.norm(axis))
-        if na < 1e-12:
-            raise _urdf_error(f"{where} <axis xyz>", "a zero axis", "a nonzero 3-vector")
-        lower, upper = -math.inf, math.inf
-        lim = el.find("limit")
-        if j["type"] == "revolute" and lim is not None:
-            lower = _float(lim, "lower", f"{where} <limit>", 0.0, finite=False)
-            upper = _float(lim, "upper", f"{where} <limit>", 0.0, finite=False)
-            if lower <= -URDF_INFINITE_LIMIT:
-                lower = -math.inf
-            if upper >= URDF_INFINITE_LIMIT:
-                upper = math.inf
-            if lower > upper:
-                raise _urdf_error(f"{where} <limit>", f"lower {lower} > upper {upper}", "lower <= upper")
+        axis = self._axis(name)
+        lower, upper = self._limits(name)
         friction = armature = 0.0
         dyn = el.find("dynamics")
         if dyn is not None:
@@ -1018,7 +1286,7 @@ class _UrdfTree:
                 if v < 0:
                     raise _urdf_error(f"{where} <dynamics> {attr}", f"negative value {v}", "a number >= 0")
         return Joint(
-            name, origin[:3, 3].copy(), origin[:3, :3].copy(), axis / na, lower, upper, armature, friction
+            name, origin[:3, 3].copy(), origin[:3, :3].copy(), axis, lower, upper, armature, friction
         )
 
     def _inertial(self, link: str, required: bool, check: bool = True):
