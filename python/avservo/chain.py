@@ -684,6 +684,51 @@ class SerialChain:
         root = _parse_xml(source)
         return _UrdfTree(root).chain(cls, tip_link, root_link, gravity, locked, armature)
 
+    @classmethod
+    def from_mjcf(
+        cls,
+        source: Any,
+        tip_body: str | None = None,
+        locked: dict[str, float] | None = None,
+        armature: Any = None,
+    ) -> SerialChain:
+        """The serial chain of hinge joints from MuJoCo's world body to ``tip_body`` of an MJCF
+        model (a file path, the XML text as ``str`` or ``bytes``, or a compiled
+        ``mujoco.MjModel``), read through the ``mujoco`` package (``pip install
+        "avservo[mujoco]"``; a :class:`ConfigError` says so when it is missing).
+
+        - MuJoCo compiles the model (defaults, ``inertiafromgeom``, units), and the chain takes
+          the compiled body poses and inertials (``body_mass``, ``body_ipos``, ``body_iquat``,
+          ``body_inertia``), each hinge's anchor ``pos`` and ``axis``, its ``range`` (when
+          limited; unlimited otherwise), ``armature`` and ``damping`` (the viscous friction).
+          MuJoCo's ``frictionloss`` (Coulomb) and actuators are ignored. Joint coordinates are
+          MuJoCo's ``qpos``: a hinge rotates by ``qpos - ref``.
+        - A link's frame is its joint's frame: the body frame moved to the joint's ``pos``
+          (the same as the body frame when ``pos`` is 0). A body with several hinges gives one
+          link per hinge (the first ones massless, named ``body/joint``; the last carries the
+          body and its name). Bodies fixed to the world are the base; bodies without a joint of
+          the chain are merged into their link and become named frames, and so do named sites.
+        - Everything that hangs off the chain is locked and merged as in :meth:`from_urdf`:
+          hinges and slides at ``locked[name]`` (MuJoCo ``qpos`` units), else, for the first joint
+          of an active joint equality, the equality's polynomial of the other joint's value,
+          else ``qpos0``; clipped into the range. Ball joints are locked at ``qpos0``.
+        - The tip without ``tip_body``: the rule of :meth:`from_urdf`, on bodies: hinges in an
+          active joint or tendon equality (a gripper's coupled jaws) and slide, ball and free
+          joints are never taken.
+        - Refused, with a :class:`ConfigError` naming the body or joint: free, ball and slide
+          joints on the chain (lock a slide with ``locked``), springs (``stiffness``) and
+          nonlinear damping on its joints, gravity compensation (``gravcomp``) on a body that
+          enters the chain, an equality constraint on a joint of the chain, a connect or weld
+          between bodies on different links, and a passive tendon across the chain.
+        - Gravity: ``<option gravity>``, zero when gravity is disabled. ``armature`` as in
+          :meth:`from_urdf` (added to MuJoCo's).
+        """
+        from . import _mjcf
+
+        mj = _mjcf.mujoco_module()
+        model = _mjcf.load_model(mj, source)
+        return _mjcf.build_chain(cls, mj, model, tip_body, locked, armature)
+
     # ---------------------------------------------------------------- output
 
     def to_urdf(self, name: str | None = None) -> str:
