@@ -735,7 +735,9 @@ class SerialChain:
         """The chain as URDF text (revolute joints, inertials about the centre of mass with the
         full tensor, limits, ``<dynamics damping armature>``, a fixed link per named frame), such
         that :meth:`from_urdf` and Pinocchio's URDF parser read the same robot. Infinite limits
-        are written as +-1e300 (URDF has no unlimited revolute joint with one coordinate)."""
+        are written as +-1e300 (URDF has no unlimited revolute joint with one coordinate). :meth:`from_urdf`
+        refuses the result when an inertial is not one of a rigid body (the PUMA 560 and paper-arm
+        presets' link 1)."""
         d = self.to_core()  # validates
         robot = name if name is not None else (self.name or "avservo_chain")
         names = [self.base_link, *(lk.name for lk in self.links)]
