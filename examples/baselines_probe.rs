@@ -52,7 +52,15 @@ fn run<C: Controller>(rate: f64, ctl: &mut C, duration: f64) -> Stats {
         actuators: Actuators::unlimited(),
         seed: 1,
     };
-    let sim = SampledSim::new(plant, sampling, sc.q0, sc.qd0, duration, None).unwrap();
+    let sim = SampledSim::new(
+        plant,
+        sampling,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        duration,
+        None,
+    )
+    .unwrap();
     let out = sim.run(ctl);
     let r = &out.record;
     let (mut late_max, mut ss, mut n, mut settle, mut peak_u) = (0.0f64, 0.0, 0, 0.0, 0.0f64);
@@ -127,9 +135,13 @@ fn main() {
         for k in 0..n {
             let mut mk = m;
             mk.t += k as f64 * 1e-3;
-            acc += std::hint::black_box(ibvs.update(std::hint::black_box(&mk), 1e-3))
-                .unwrap()
-                .u[0];
+            acc += std::hint::black_box(FixedController::update(
+                &mut ibvs,
+                std::hint::black_box(&mk),
+                1e-3,
+            ))
+            .unwrap()
+            .u[0];
         }
         println!(
             "Ibvs::update {:.1} ns ({acc:.1})",
@@ -145,9 +157,13 @@ fn main() {
         for k in 0..n {
             let mut mk = m;
             mk.t += k as f64 * 1e-3;
-            acc += std::hint::black_box(ct.update(std::hint::black_box(&mk), 1e-3))
-                .unwrap()
-                .u[0];
+            acc += std::hint::black_box(FixedController::update(
+                &mut ct,
+                std::hint::black_box(&mk),
+                1e-3,
+            ))
+            .unwrap()
+            .u[0];
         }
         println!(
             "ComputedTorque::update {:.1} ns ({acc:.1})",

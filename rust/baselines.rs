@@ -39,7 +39,7 @@ use crate::control::{check_spd, Measurement, RANK_TOLERANCE};
 use crate::error::{Cause, Error, Result};
 use crate::robot::arm3::{Arm3Inertia, JointTrig, ThetaD};
 use crate::robot::{Arm3, Arm3Kinematics};
-use crate::sampled::{Command, Controller};
+use crate::sampled::{FixedCommand, FixedController};
 use crate::sensors::DifferenceFilter;
 use crate::trajectory::Trajectory;
 
@@ -600,9 +600,13 @@ impl Ibvs {
     }
 }
 
-impl Controller for Ibvs {
+impl FixedController for Ibvs {
     #[inline]
-    fn update(&mut self, m: &Measurement, _period: f64) -> std::result::Result<Command, Cause> {
+    fn update(
+        &mut self,
+        m: &Measurement,
+        _period: f64,
+    ) -> std::result::Result<FixedCommand, Cause> {
         check_measurement(m)?;
         let trig = JointTrig::new(&m.q);
         let terms = self.terms_trig(m, &trig)?;
@@ -634,7 +638,7 @@ impl Controller for Ibvs {
         if !all_finite(u.as_slice()) {
             return Err(Cause::NonFiniteState("the baseline's torque command"));
         }
-        Ok(Command {
+        Ok(FixedCommand {
             u,
             x_d: terms.x_d,
             z_hat: terms.z,
@@ -726,9 +730,13 @@ impl ComputedTorque {
     }
 }
 
-impl Controller for ComputedTorque {
+impl FixedController for ComputedTorque {
     #[inline]
-    fn update(&mut self, m: &Measurement, _period: f64) -> std::result::Result<Command, Cause> {
+    fn update(
+        &mut self,
+        m: &Measurement,
+        _period: f64,
+    ) -> std::result::Result<FixedCommand, Cause> {
         check_measurement(m)?;
         let c = &self.config;
         let trig = JointTrig::new(&m.q);
@@ -744,7 +752,7 @@ impl Controller for ComputedTorque {
         if !all_finite(u.as_slice()) {
             return Err(Cause::NonFiniteState("the baseline's torque command"));
         }
-        Ok(Command {
+        Ok(FixedCommand {
             u,
             x_d: des.x,
             z_hat: ij.z,

@@ -37,6 +37,7 @@ pub mod chain_scenario;
 pub mod control;
 pub mod error;
 pub mod isa;
+pub mod lyapunov;
 pub mod multi;
 pub mod multisim;
 pub mod pinv;

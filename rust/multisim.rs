@@ -2,12 +2,13 @@
 //! feature points), the [`MultiTracker`], fixed-step RK4 with the controller evaluated at every
 //! stage, divergence detection, the recorder and the Lyapunov function (46).
 
-use nalgebra::{DMatrix, DVector, Vector3};
+use nalgebra::{DVector, Vector3};
 
 use crate::chain::dynamics::Dynamics;
 use crate::chain::{Kinematics, SerialChain};
 use crate::error::{Cause, Error, Result};
 use crate::isa::Isa;
+use crate::lyapunov::Lyapunov;
 use crate::multi::{DynParams, MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
 use crate::sim::{MAX_STEPS, MAX_TOTAL_STEPS};
 use crate::vision::{FeaturePoint, PinholeCamera};
@@ -152,11 +153,7 @@ pub struct MultiSim {
     pub dt: f64,
     pub n_steps: usize,
     pub layout: Layout,
-    truth: DVector<f64>,
-    l_d_inv: DMatrix<f64>,
-    l_k_inv: DMatrix<f64>,
-    l_z_inv: DMatrix<f64>,
-    kp_alpha_kv: DMatrix<f64>,
+    lyap: Lyapunov,
     isa: Isa,
 }
 
@@ -166,14 +163,6 @@ pub struct SimWork {
     pub plant: PlantWorkspace,
     k: [DVector<f64>; 4],
     tmp: DVector<f64>,
-}
-
-fn spd_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
-    // gains are validated SPD before this is called
-    m.clone()
-        .cholesky()
-        .map(|c| c.inverse())
-        .unwrap_or_else(|| DMatrix::zeros(m.nrows(), m.ncols()))
 }
 
 impl MultiSim {
@@ -357,20 +346,9 @@ impl MultiSim {
             DynParams::Standard => theta_std,
             DynParams::Base(b) => b.project(theta_std.as_slice()),
         };
-        let mut truth = DVector::zeros(layout.nd + layout.nk + layout.nz);
-        truth.rows_mut(0, layout.nd).copy_from(&td);
-        truth.rows_mut(layout.nd, layout.nk).copy_from(&tk);
-        truth
-            .rows_mut(layout.nd + layout.nk, layout.nz)
-            .copy_from(&tz);
-        let g = &tracker.gains;
-        let kp_alpha_kv = &g.kp + &g.kv * g.alpha;
+        let lyap = Lyapunov::new(&tracker.gains, td.as_slice(), tk.as_slice(), tz.as_slice());
         Ok(MultiSim {
-            l_d_inv: spd_inverse(&g.l_d),
-            l_k_inv: spd_inverse(&g.l_k),
-            l_z_inv: spd_inverse(&g.l_z),
-            kp_alpha_kv,
-            truth,
+            lyap,
             plant,
             tracker,
             x0,
@@ -383,12 +361,17 @@ impl MultiSim {
 
     /// The true (theta_d, theta_k, theta_z) in the controller's parameterisation.
     pub fn truth(&self) -> (DVector<f64>, DVector<f64>, DVector<f64>) {
-        let l = &self.layout;
+        let (d, k, z) = self.lyap.truth();
         (
-            self.truth.rows(0, l.nd).into_owned(),
-            self.truth.rows(l.nd, l.nk).into_owned(),
-            self.truth.rows(l.nd + l.nk, l.nz).into_owned(),
+            DVector::from_column_slice(d),
+            DVector::from_column_slice(k),
+            DVector::from_column_slice(z),
         )
+    }
+
+    /// The Lyapunov function (46) of this run.
+    pub fn lyapunov_function(&self) -> &Lyapunov {
+        &self.lyap
     }
 
     /// Buffers for [`Self::derivative`] and [`Self::run`].
@@ -579,40 +562,14 @@ impl MultiSim {
     ///      + 1/2 dx'(K_p + alpha K_v)dx`.
     pub fn lyapunov(&self, x: &DVector<f64>, ws: &mut SimWork) -> f64 {
         let l = self.layout;
-        let n = l.n;
-        let q = &x.as_slice()[0..n];
+        let q = &x.as_slice()[0..l.n];
         let mq = ws.plant.dynamics.mass_matrix(&self.plant.chain, q);
-        let quad = |mat: &DMatrix<f64>, f: &dyn Fn(usize) -> f64, dim: usize| -> f64 {
-            let mut acc = 0.0;
-            for i in 0..dim {
-                let fi = f(i);
-                if fi == 0.0 {
-                    continue;
-                }
-                for j in 0..dim {
-                    acc += fi * mat[(i, j)] * f(j);
-                }
-            }
-            acc
-        };
-        let s = &ws.ctl.s();
-        let mut v = quad(mq, &|i| s[i], n);
-        let xs = x.as_slice();
-        let (td, tk, tz) = (l.td(), l.tk(), l.tz());
-        v += quad(&self.l_d_inv, &|i| self.truth[i] - xs[td.start + i], l.nd);
-        v += quad(
-            &self.l_k_inv,
-            &|i| self.truth[l.nd + i] - xs[tk.start + i],
-            l.nk,
-        );
-        v += quad(
-            &self.l_z_inv,
-            &|i| self.truth[l.nd + l.nk + i] - xs[tz.start + i],
-            l.nz,
-        );
-        let dx = &ws.ctl.dx();
-        v += quad(&self.kp_alpha_kv, &|i| dx[i], dx.len());
-        0.5 * v
+        self.lyap.value(
+            mq.as_slice(),
+            ws.ctl.s(),
+            &l.estimates(x.as_slice()),
+            ws.ctl.dx(),
+        )
     }
 
     /// Runs the loop, recording every `every`-th step (and the last). On divergence the record
@@ -687,5 +644,52 @@ impl MultiSim {
             }
         }
         (rec, None)
+    }
+}
+
+impl crate::plant::PlantModel for ChainPlant {
+    type Ws = PlantWorkspace;
+    fn dof(&self) -> usize {
+        self.chain.dof()
+    }
+    fn n_points(&self) -> usize {
+        self.points.len()
+    }
+    fn validate(&self) -> Result<()> {
+        ChainPlant::validate(self)
+    }
+    fn workspace(&self) -> PlantWorkspace {
+        ChainPlant::workspace(self)
+    }
+    #[inline]
+    fn observe(
+        &self,
+        ws: &mut PlantWorkspace,
+        q: &[f64],
+        qd: &[f64],
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) {
+        ChainPlant::observe(self, q, qd, ws);
+        z.copy_from_slice(ws.z.as_slice());
+        x.copy_from_slice(ws.x.as_slice());
+        xdot.copy_from_slice(ws.xdot.as_slice());
+    }
+    #[inline]
+    fn acceleration(
+        &self,
+        ws: &mut PlantWorkspace,
+        q: &[f64],
+        qd: &[f64],
+        u: &[f64],
+        qdd: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        let a = ws.dynamics.forward_dynamics(&self.chain, q, qd, u)?;
+        qdd.copy_from_slice(a.as_slice());
+        Ok(())
+    }
+    fn mass_matrix(&self, ws: &mut PlantWorkspace, q: &[f64], out: &mut [f64]) {
+        out.copy_from_slice(ws.dynamics.mass_matrix(&self.chain, q).as_slice());
     }
 }

@@ -97,3 +97,91 @@ impl Plant {
         }
     }
 }
+
+/// The plant side of a loop: the true robot and camera, whatever their kind. A loop integrates
+/// the plant's state (q, qd) and reads the camera through this; it never hands the plant's
+/// parameters to the controller.
+pub trait PlantModel: Send + Sync {
+    /// Buffers of the plant's own computations.
+    type Ws: Clone + Send;
+    /// Number of joints n and of feature points m.
+    fn dof(&self) -> usize;
+    fn n_points(&self) -> usize;
+    /// Checks the plant.
+    fn validate(&self) -> Result<()>;
+    /// A workspace.
+    fn workspace(&self) -> Self::Ws;
+    /// The camera's exact view at (q, qd): true depths `z` (m), image points `x` and their
+    /// velocities `xdot` (2m, `[u0, v0, u1, v1, ...]`).
+    #[allow(clippy::too_many_arguments)]
+    fn observe(
+        &self,
+        ws: &mut Self::Ws,
+        q: &[f64],
+        qd: &[f64],
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    );
+    /// Forward dynamics (1): `qdd = M(q)^-1 (u - C(q, qd) qd - g(q) - friction)`.
+    fn acceleration(
+        &self,
+        ws: &mut Self::Ws,
+        q: &[f64],
+        qd: &[f64],
+        u: &[f64],
+        qdd: &mut [f64],
+    ) -> std::result::Result<(), Cause>;
+    /// M(q), `n x n` column-major, into `out` (for the Lyapunov function).
+    fn mass_matrix(&self, ws: &mut Self::Ws, q: &[f64], out: &mut [f64]);
+}
+
+#[inline(always)]
+fn v3(v: &[f64]) -> Vector3<f64> {
+    Vector3::new(v[0], v[1], v[2])
+}
+
+impl PlantModel for Plant {
+    type Ws = ();
+    fn dof(&self) -> usize {
+        3
+    }
+    fn n_points(&self) -> usize {
+        1
+    }
+    fn validate(&self) -> Result<()> {
+        Plant::validate(self)
+    }
+    fn workspace(&self) {}
+    #[inline]
+    fn observe(
+        &self,
+        _ws: &mut (),
+        q: &[f64],
+        qd: &[f64],
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) {
+        let o = Plant::observe(self, 0.0, &v3(q), &v3(qd));
+        z[0] = o.z;
+        x[..2].copy_from_slice(o.measurement.x.as_slice());
+        xdot[..2].copy_from_slice(o.measurement.xdot.as_slice());
+    }
+    #[inline]
+    fn acceleration(
+        &self,
+        _ws: &mut (),
+        q: &[f64],
+        qd: &[f64],
+        u: &[f64],
+        qdd: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        let a = Plant::acceleration(self, &v3(q), &v3(qd), &v3(u))?;
+        qdd[..3].copy_from_slice(a.as_slice());
+        Ok(())
+    }
+    fn mass_matrix(&self, _ws: &mut (), q: &[f64], out: &mut [f64]) {
+        out[..9].copy_from_slice(self.robot.inertia(&v3(q)).as_slice());
+    }
+}

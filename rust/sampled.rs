@@ -1,51 +1,137 @@
 //! Sampled-data closed loop: the controller runs at its own rate and holds its torque between
-//! updates (zero-order hold), the sensors sample the plant (camera frames with latency and
-//! noise, encoders), the actuators saturate, and the plant is integrated with RK4 at an integer
-//! number of substeps per control period.
+//! updates (zero-order hold), the sensors sample the plant (camera frames of every feature
+//! point with latency and noise, encoders), the actuators saturate, and the plant is integrated
+//! with RK4 at an integer number of substeps per control period.
 //!
-//! Any [`Controller`] runs here: the paper's adaptive tracker (with or without its adaptation
-//! laws) and the baselines of [`crate::baselines`].
+//! One loop for every plant ([`PlantModel`]: the paper's arm and camera, or any chain with m
+//! points) and every [`Controller`]: the paper's adaptive tracker on either kind
+//! ([`AdaptiveSampled`], with or without its adaptation laws) and the baselines of
+//! [`crate::baselines`].
 
 use nalgebra::{Vector2, Vector3};
 
-use crate::camera::{N_THETA_K, N_THETA_Z};
-use crate::control::{Estimates, Measurement, TrackerState};
+use crate::control::{Estimates, Measurement};
 use crate::error::{Cause, Error, Result};
-use crate::plant::Plant;
-use crate::robot::arm3::N_THETA_D;
+use crate::lyapunov::Lyapunov;
+use crate::plant::PlantModel;
 use crate::sensors::{Actuators, CameraModel, CameraState, EncoderModel, EncoderState, Rng};
-use crate::sim::Lyapunov;
+use crate::tracker::{
+    CameraModel as CameraSide, MultiEstimates, MultiMeasurement, RobotModel, Sizes, Tracker,
+    Workspace,
+};
 
-/// What a controller returns at a control instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// What a controller returns at a control instant, in buffers the loop allocates once.
+#[derive(Debug, Clone, PartialEq)]
 pub struct Command {
-    /// Torque command (N m), held until the next update.
-    pub u: Vector3<f64>,
-    /// Desired image point at this instant (px).
-    pub x_d: Vector2<f64>,
-    /// The controller's depth estimate (m), NaN if it has none.
-    pub z_hat: f64,
-    /// The controller's parameter estimates after this update, if it has any.
-    pub estimates: Option<Estimates>,
-    /// Joint-space sliding vector s (15), if the controller has one (for the Lyapunov function).
-    pub s: Option<Vector3<f64>>,
+    /// Torque command (N m, n), held until the next update.
+    pub u: Vec<f64>,
+    /// Desired image points at this instant (px, 2m).
+    pub x_d: Vec<f64>,
+    /// The controller's depth estimates (m, one per point), NaN if it has none.
+    pub z_hat: Vec<f64>,
+    /// Whether the controller has parameter estimates; then `theta_*` hold the ones it used at
+    /// this instant (before advancing them over the period), so that they, `s` and the
+    /// measurement describe one state (the Lyapunov function is taken there).
+    pub has_estimates: bool,
+    pub theta_d: Vec<f64>,
+    pub theta_k: Vec<f64>,
+    pub theta_z: Vec<f64>,
+    /// Joint-space sliding vector s (15)/(37), if the controller has one.
+    pub has_s: bool,
+    pub s: Vec<f64>,
+}
+
+impl Command {
+    /// Buffers for n joints, m points and estimates of lengths (p, n_k, n_z).
+    pub fn new(n: usize, m: usize, estimates: (usize, usize, usize)) -> Self {
+        Command {
+            u: vec![0.0; n],
+            x_d: vec![0.0; 2 * m],
+            z_hat: vec![f64::NAN; m],
+            has_estimates: false,
+            theta_d: vec![f64::NAN; estimates.0],
+            theta_k: vec![f64::NAN; estimates.1],
+            theta_z: vec![f64::NAN; estimates.2],
+            has_s: false,
+            s: vec![0.0; n],
+        }
+    }
 }
 
 /// A controller for a fixed-rate loop: measurements in, torque out; it advances its own state
 /// (estimates, filters) over the period.
 pub trait Controller {
-    /// The torque command at a control instant; `period` is the time to the next update.
-    fn update(&mut self, m: &Measurement, period: f64) -> std::result::Result<Command, Cause>;
+    /// The lengths (p, n_k, n_z) of its parameter estimates, (0, 0, 0) if it has none.
+    fn n_estimates(&self) -> (usize, usize, usize);
+    /// The command at a control instant into `cmd`; `period` is the time to the next update.
+    fn update(
+        &mut self,
+        m: &MultiMeasurement,
+        period: f64,
+        cmd: &mut Command,
+    ) -> std::result::Result<(), Cause>;
+}
+
+/// What a controller of the paper's fixed sizes (3 joints, 1 point) returns.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FixedCommand {
+    pub u: Vector3<f64>,
+    pub x_d: Vector2<f64>,
+    pub z_hat: f64,
+    pub estimates: Option<Estimates>,
+    pub s: Option<Vector3<f64>>,
+}
+
+/// A controller written for the paper's arm and camera (3 joints, 1 point) in fixed-size types;
+/// it runs in the loop through the blanket [`Controller`] implementation, which refuses any
+/// other size.
+pub trait FixedController {
+    fn update(&mut self, m: &Measurement, period: f64) -> std::result::Result<FixedCommand, Cause>;
+}
+
+impl<T: FixedController> Controller for T {
+    fn n_estimates(&self) -> (usize, usize, usize) {
+        (0, 0, 0)
+    }
+    fn update(
+        &mut self,
+        m: &MultiMeasurement,
+        period: f64,
+        cmd: &mut Command,
+    ) -> std::result::Result<(), Cause> {
+        if m.q.len() != 3 || m.x.len() != 2 {
+            return Err(Cause::WrongLength(
+                "a measurement of 3 joints and 1 point (this controller is written for the paper's arm)",
+            ));
+        }
+        let fm = Measurement {
+            t: m.t,
+            q: Vector3::from_column_slice(m.q),
+            qd: Vector3::from_column_slice(m.qd),
+            x: Vector2::from_column_slice(m.x),
+            xdot: Vector2::from_column_slice(m.xdot),
+        };
+        let c = FixedController::update(self, &fm, period)?;
+        cmd.u.copy_from_slice(c.u.as_slice());
+        cmd.x_d.copy_from_slice(c.x_d.as_slice());
+        cmd.z_hat[0] = c.z_hat;
+        cmd.has_estimates = false;
+        cmd.has_s = c.s.is_some();
+        if let Some(s) = c.s {
+            cmd.s.copy_from_slice(s.as_slice());
+        }
+        Ok(())
+    }
 }
 
 /// Which adaptation laws of the paper's controller are on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Adaptation {
-    /// (21), dynamics.
+    /// (21)/(41), dynamics.
     pub dynamics: bool,
-    /// (22), kinematics.
+    /// (22)/(42), kinematics.
     pub kinematics: bool,
-    /// (23)-(24), depth.
+    /// (23)-(24)/(43), depth.
     pub depth: bool,
 }
 
@@ -71,50 +157,111 @@ impl Adaptation {
     };
 }
 
-/// The paper's controller in a fixed-rate loop. At each update it evaluates (20)-(24) at the
-/// measurement and its estimates, then advances the enabled estimates by one explicit Euler step
-/// of the period (the measurement is held over the period, like the torque) and clips
-/// theta_z_hat into its bounds.
-#[derive(Debug, Clone, PartialEq)]
-pub struct AdaptiveSampled {
-    pub state: TrackerState,
+/// The paper's controller (the one tracker, any robot and camera side) in a fixed-rate loop.
+/// At each update it evaluates (20)–(24)/(40)–(43) at the measurement and its estimates, then
+/// advances the enabled estimates by one explicit Euler step of the period (the measurement is
+/// held over the period, like the torque) and clips theta_z_hat into its bounds. With every law
+/// on, this is exactly the standalone controller (`TrackerState::step`,
+/// `avservo.AdaptiveController`).
+#[derive(Debug, Clone)]
+pub struct AdaptiveSampled<R: RobotModel, C: CameraSide<R>, S: Sizes> {
+    pub tracker: Tracker<R, C, S>,
+    pub theta_d: Vec<f64>,
+    pub theta_k: Vec<f64>,
+    pub theta_z: Vec<f64>,
     pub adaptation: Adaptation,
+    ws: Workspace<R, C, S>,
 }
 
-impl Controller for AdaptiveSampled {
-    #[inline]
-    fn update(&mut self, m: &Measurement, period: f64) -> std::result::Result<Command, Cause> {
-        let a = self.adaptation;
-        if a == Adaptation::ALL {
-            // exactly the standalone controller (TrackerState::step, what AdaptiveController runs)
-            let out = self.state.step(m, period)?;
-            return Ok(Command {
-                u: out.u,
-                x_d: out.x_d,
-                z_hat: out.z_hat,
-                estimates: Some(self.state.estimates),
-                s: Some(out.s),
-            });
+impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
+    /// From the tracker and its initial estimates (theta_z_hat inside the bounds).
+    pub fn new(
+        tracker: Tracker<R, C, S>,
+        theta_d: &[f64],
+        theta_k: &[f64],
+        theta_z: &[f64],
+        adaptation: Adaptation,
+    ) -> Result<Self> {
+        let (_, _, p, nk, nz) = tracker.dims();
+        for (field, v, len) in [
+            ("estimate.theta_d", theta_d, p),
+            ("estimate.theta_k", theta_k, nk),
+            ("estimate.theta_z", theta_z, nz),
+        ] {
+            if v.len() != len || v.iter().any(|x| !x.is_finite()) {
+                return Err(Error::config(
+                    field,
+                    format!("{len} finite numbers"),
+                    format!("{} numbers", v.len()),
+                ));
+            }
         }
-        let out = self.state.evaluate(m)?;
-        let e = &mut self.state.estimates;
+        if !tracker.bounds.contains(theta_z) {
+            return Err(Error::config(
+                "estimate.theta_z",
+                "initial depth estimates within the projection bounds",
+                format!("{theta_z:?}"),
+            ));
+        }
+        let ws = tracker.workspace();
+        Ok(AdaptiveSampled {
+            tracker,
+            theta_d: theta_d.to_vec(),
+            theta_k: theta_k.to_vec(),
+            theta_z: theta_z.to_vec(),
+            adaptation,
+            ws,
+        })
+    }
+}
+
+impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R, C, S> {
+    fn n_estimates(&self) -> (usize, usize, usize) {
+        let (_, _, p, nk, nz) = self.tracker.dims();
+        (p, nk, nz)
+    }
+
+    #[inline]
+    fn update(
+        &mut self,
+        m: &MultiMeasurement,
+        period: f64,
+        cmd: &mut Command,
+    ) -> std::result::Result<(), Cause> {
+        let est = MultiEstimates {
+            theta_d: &self.theta_d,
+            theta_k: &self.theta_k,
+            theta_z: &self.theta_z,
+        };
+        self.tracker.run(m, &est, &mut self.ws)?;
+        let ws = &self.ws;
+        cmd.u.copy_from_slice(ws.u());
+        cmd.x_d.copy_from_slice(ws.x_d());
+        cmd.z_hat
+            .copy_from_slice(self.tracker.camera.z_hat(&ws.camera));
+        cmd.has_estimates = true;
+        cmd.theta_d.copy_from_slice(&self.theta_d);
+        cmd.theta_k.copy_from_slice(&self.theta_k);
+        cmd.theta_z.copy_from_slice(&self.theta_z);
+        cmd.has_s = true;
+        cmd.s.copy_from_slice(ws.s());
+        let a = self.adaptation;
+        let euler = |th: &mut [f64], rate: &[f64]| {
+            for (t, r) in th.iter_mut().zip(rate) {
+                *t += r * period;
+            }
+        };
         if a.dynamics {
-            e.theta_d += out.rates.theta_d * period;
+            euler(&mut self.theta_d, ws.rate_d());
         }
         if a.kinematics {
-            e.theta_k += out.rates.theta_k * period;
+            euler(&mut self.theta_k, ws.rate_k());
         }
         if a.depth {
-            e.theta_z += out.rates.theta_z * period;
-            self.state.tracker.bounds.clip(e.theta_z.as_mut_slice());
+            euler(&mut self.theta_z, ws.rate_z());
+            self.tracker.bounds.clip(&mut self.theta_z);
         }
-        Ok(Command {
-            u: out.u,
-            x_d: out.x_d,
-            z_hat: out.z_hat,
-            estimates: Some(*e),
-            s: Some(out.s),
-        })
+        Ok(())
     }
 }
 
@@ -133,8 +280,8 @@ pub struct Sampling {
 }
 
 impl Sampling {
-    /// Checks the settings.
-    pub fn validate(&self) -> Result<()> {
+    /// Checks the settings for a plant of `n` joints.
+    pub fn validate(&self, n: usize) -> Result<()> {
         if !(self.period.is_finite() && self.period > 0.0) {
             return Err(Error::config(
                 "sampling.control_rate_hz",
@@ -151,22 +298,23 @@ impl Sampling {
         }
         if let CameraModel::Real(c) = &self.camera {
             c.validate()?;
+            CameraState::check_grid(c, self.period / self.substeps as f64)?;
         }
         if let EncoderModel::Real(e) = &self.encoders {
             e.validate()?;
         }
-        self.actuators.validate()
+        self.actuators.validate(n)
     }
 }
 
-/// The arrays recorded at every control instant.
+/// The arrays recorded at every control instant, row-major (n joints, m points).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SampledRecord {
     pub rows: usize,
     pub t: Vec<f64>,
     pub q: Vec<f64>,
     pub qd: Vec<f64>,
-    /// True image point and velocity.
+    /// True image points and velocities (2m per row).
     pub x: Vec<f64>,
     pub xdot: Vec<f64>,
     /// What the controller saw.
@@ -178,14 +326,19 @@ pub struct SampledRecord {
     /// Applied (after the actuator limits) and commanded torques.
     pub u: Vec<f64>,
     pub u_cmd: Vec<f64>,
+    /// The estimates the controller used at each instant (NaN for a controller without).
     pub theta_d: Vec<f64>,
     pub theta_k: Vec<f64>,
     pub theta_z: Vec<f64>,
+    /// True and estimated depths (m per row).
     pub z: Vec<f64>,
     pub z_hat: Vec<f64>,
+    /// V (26)/(46) at each instant, from one consistent state (NaN without estimates).
     pub lyapunov: Vec<f64>,
+    /// The controller's sliding vector s (15)/(37) (NaN for a controller without).
+    pub s: Vec<f64>,
     /// Per joint: number of control periods in which the command was clipped.
-    pub saturated: [usize; 3],
+    pub saturated: Vec<usize>,
 }
 
 /// A sampled run's record and its divergence, if any.
@@ -197,29 +350,48 @@ pub struct SampledOutcome {
 
 /// The sampled-data simulation of a plant from an initial state.
 #[derive(Debug, Clone, PartialEq)]
-pub struct SampledSim {
-    pub plant: Plant,
+pub struct SampledSim<P: PlantModel> {
+    pub plant: P,
     pub sampling: Sampling,
-    pub q0: Vector3<f64>,
-    pub qd0: Vector3<f64>,
+    pub q0: Vec<f64>,
+    pub qd0: Vec<f64>,
     /// Number of control periods.
     pub n_periods: usize,
-    /// For the Lyapunov function (26) of the paper's controller (None for others).
+    /// The Lyapunov function (26)/(46) of the paper's controller (None for others).
     pub lyapunov: Option<Lyapunov>,
 }
 
-impl SampledSim {
+/// Buffers of the plant's RK4.
+struct Rk4 {
+    q: Vec<f64>,
+    v: Vec<f64>,
+    a: [Vec<f64>; 4],
+    vs: [Vec<f64>; 3],
+    qs: Vec<f64>,
+}
+
+impl<P: PlantModel> SampledSim<P> {
     /// Validates and builds.
     pub fn new(
-        plant: Plant,
+        plant: P,
         sampling: Sampling,
-        q0: Vector3<f64>,
-        qd0: Vector3<f64>,
+        q0: &[f64],
+        qd0: &[f64],
         duration: f64,
         lyapunov: Option<Lyapunov>,
     ) -> Result<Self> {
         plant.validate()?;
-        sampling.validate()?;
+        let n = plant.dof();
+        sampling.validate(n)?;
+        for (field, v) in [("q0", q0), ("qd0", qd0)] {
+            if v.len() != n || v.iter().any(|x| !x.is_finite()) {
+                return Err(Error::config(
+                    field,
+                    format!("{n} finite numbers"),
+                    format!("{v:?}"),
+                ));
+            }
+        }
         if !(duration.is_finite() && duration > 0.0) {
             return Err(Error::config(
                 "duration",
@@ -227,53 +399,74 @@ impl SampledSim {
                 duration,
             ));
         }
-        let n = (duration / sampling.period).round();
-        if n < 1.0 {
+        let periods = (duration / sampling.period).round();
+        if periods < 1.0 {
             return Err(Error::config(
                 "duration",
-                "at least one control period",
+                "at least one control period (duration >= 1 / sampling.control_rate_hz)",
                 duration,
             ));
         }
-        if n > crate::sim::MAX_STEPS as f64 {
+        if periods > crate::sim::MAX_STEPS as f64 {
             return Err(Error::config(
                 "duration",
                 format!(
                     "at most {} control periods (duration x control rate), each a recorded row",
                     crate::sim::MAX_STEPS
                 ),
-                format!("{n:.0} periods"),
+                format!("{periods:.0} periods"),
+            ));
+        }
+        let total = periods * sampling.substeps as f64;
+        if total > crate::sim::MAX_TOTAL_STEPS as f64 {
+            return Err(Error::config(
+                "sampling.substeps",
+                format!(
+                    "at most {} plant steps in all (duration x control rate x substeps)",
+                    crate::sim::MAX_TOTAL_STEPS
+                ),
+                format!("{total:.0} steps"),
             ));
         }
         Ok(SampledSim {
             plant,
             sampling,
-            q0,
-            qd0,
-            n_periods: n as usize,
+            q0: q0.to_vec(),
+            qd0: qd0.to_vec(),
+            n_periods: periods as usize,
             lyapunov,
         })
     }
 
+    /// One RK4 step of the plant under the held torque u.
     #[inline]
     fn rk4(
         &self,
-        q: &mut Vector3<f64>,
-        qd: &mut Vector3<f64>,
-        u: &Vector3<f64>,
+        pw: &mut P::Ws,
+        r: &mut Rk4,
+        u: &[f64],
         h: f64,
     ) -> std::result::Result<(), Cause> {
         let p = &self.plant;
-        let a1 = p.acceleration(q, qd, u)?;
-        let (q2, v2) = (*q + *qd * (0.5 * h), *qd + a1 * (0.5 * h));
-        let a2 = p.acceleration(&q2, &v2, u)?;
-        let (q3, v3) = (*q + v2 * (0.5 * h), *qd + a2 * (0.5 * h));
-        let a3 = p.acceleration(&q3, &v3, u)?;
-        let (q4, v4) = (*q + v3 * h, *qd + a3 * h);
-        let a4 = p.acceleration(&q4, &v4, u)?;
-        *q += (*qd + (v2 + v3) * 2.0 + v4) * (h / 6.0);
-        *qd += (a1 + (a2 + a3) * 2.0 + a4) * (h / 6.0);
-        if q.iter().chain(qd.iter()).all(|v| v.is_finite()) {
+        let n = r.q.len();
+        let Rk4 { q, v, a, vs, qs } = r;
+        p.acceleration(pw, q, v, u, &mut a[0])?;
+        for (stage, c) in [0.5 * h, 0.5 * h, h].into_iter().enumerate() {
+            let (done, rest) = vs.split_at_mut(stage);
+            let vprev: &[f64] = if stage == 0 { v } else { &done[stage - 1] };
+            let vnext = &mut rest[0];
+            for i in 0..n {
+                qs[i] = q[i] + vprev[i] * c;
+                vnext[i] = v[i] + a[stage][i] * c;
+            }
+            let (_, next) = a.split_at_mut(stage + 1);
+            p.acceleration(pw, qs, vnext, u, &mut next[0])?;
+        }
+        for i in 0..n {
+            q[i] += (v[i] + (vs[0][i] + vs[1][i]) * 2.0 + vs[2][i]) * (h / 6.0);
+            v[i] += (a[0][i] + (a[1][i] + a[2][i]) * 2.0 + a[3][i]) * (h / 6.0);
+        }
+        if q.iter().chain(v.iter()).all(|x| x.is_finite()) {
             Ok(())
         } else {
             Err(Cause::NonFiniteState("q, qd"))
@@ -283,104 +476,123 @@ impl SampledSim {
     /// Runs the loop with a controller.
     pub fn run<C: Controller>(&self, ctl: &mut C) -> SampledOutcome {
         let s = &self.sampling;
-        let (period, m) = (s.period, s.substeps);
-        let h = period / m as f64;
-        let n = self.n_periods;
-        let mut rec = SampledRecord::with_capacity(n + 1);
+        let (period, substeps) = (s.period, s.substeps);
+        let h = period / substeps as f64;
+        let n_per = self.n_periods;
+        let (n, m) = (self.plant.dof(), self.plant.n_points());
+        let dims = ctl.n_estimates();
+        let mut rec = SampledRecord::with_capacity(n_per + 1, n, m, dims);
         let mut rng = Rng::new(s.seed);
-        let (mut q, mut qd) = (self.q0, self.qd0);
+        let mut pw = self.plant.workspace();
+        let mut r = Rk4 {
+            q: self.q0.clone(),
+            v: self.qd0.clone(),
+            a: std::array::from_fn(|_| vec![0.0; n]),
+            vs: std::array::from_fn(|_| vec![0.0; n]),
+            qs: vec![0.0; n],
+        };
+        let (mut z, mut x, mut xdot) = (vec![0.0; m], vec![0.0; 2 * m], vec![0.0; 2 * m]);
+        let (mut zs, mut xs, mut xds) = (vec![0.0; m], vec![0.0; 2 * m], vec![0.0; 2 * m]);
+        let (mut qm, mut qdm) = (vec![0.0; n], vec![0.0; n]);
+        let (mut xm, mut xdm) = (vec![0.0; 2 * m], vec![0.0; 2 * m]);
+        let mut mq = vec![0.0; n * n];
+        let mut dx = vec![0.0; 2 * m];
+        let mut cmd = Command::new(n, m, dims);
+        let (mut u, mut u_prev) = (vec![0.0; n], vec![0.0; n]);
+        let fail = |rec: SampledRecord, e: Error| SampledOutcome {
+            record: rec,
+            divergence: Some(e),
+        };
         let mut cam = match &s.camera {
-            CameraModel::Real(c) => match CameraState::new(c.clone()) {
+            CameraModel::Real(c) => match CameraState::new(c.clone(), m) {
                 Ok(mut st) => {
-                    st.prime(&self.plant.observe(0.0, &q, &qd).measurement.x, &mut rng);
+                    self.plant
+                        .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
+                    st.prime(&xs, &mut rng);
                     Some(st)
                 }
-                Err(e) => {
-                    return SampledOutcome {
-                        record: rec,
-                        divergence: Some(e),
-                    }
-                }
+                Err(e) => return fail(rec, e),
             },
             CameraModel::Ideal => None,
         };
         let mut enc = match &s.encoders {
-            EncoderModel::Real(e) => match EncoderState::new(e.clone()) {
+            EncoderModel::Real(e) => match EncoderState::new(e.clone(), n) {
                 Ok(st) => Some(st),
-                Err(e) => {
-                    return SampledOutcome {
-                        record: rec,
-                        divergence: Some(e),
-                    }
-                }
+                Err(e) => return fail(rec, e),
             },
             EncoderModel::Ideal => None,
         };
-        let mut u_prev = Vector3::zeros();
-        for j in 0..=n {
+        for j in 0..=n_per {
             let t = j as f64 * period;
-            let obs = self.plant.observe(t, &q, &qd);
-            let truth = obs.measurement;
-            let mut meas = truth;
+            self.plant
+                .observe(&mut pw, &r.q, &r.v, &mut z, &mut x, &mut xdot);
+            xm.copy_from_slice(&x);
+            xdm.copy_from_slice(&xdot);
             if let Some(c) = cam.as_mut() {
                 c.deliver(t);
-                if let Some((x, xd)) = c.reading() {
-                    meas.x = x;
-                    meas.xdot = xd;
+                if let Some((xr, xdr)) = c.reading() {
+                    xm.copy_from_slice(xr);
+                    xdm.copy_from_slice(xdr);
                 }
             }
+            qm.copy_from_slice(&r.q);
+            qdm.copy_from_slice(&r.v);
             if let Some(e) = enc.as_mut() {
-                let (qm, qdm) = e.read(&q, period);
-                meas.q = qm;
-                meas.qd = qdm;
+                e.read(&r.q, period, &mut qm, &mut qdm);
             }
-            let cmd = match ctl.update(&meas, period) {
-                Ok(c) => c,
-                Err(c) => {
-                    return SampledOutcome {
-                        record: rec,
-                        divergence: Some(c.at(t)),
-                    }
-                }
+            let meas = MultiMeasurement {
+                t,
+                q: &qm,
+                qd: &qdm,
+                x: &xm,
+                xdot: &xdm,
             };
-            let first = j == 0;
-            let (u, clipped) = s.actuators.apply(
-                &cmd.u,
-                if first { &cmd.u } else { &u_prev },
-                if first { f64::INFINITY } else { period },
-            );
-            for (i, c) in clipped.iter().enumerate() {
-                rec.saturated[i] += *c as usize;
+            if let Err(c) = ctl.update(&meas, period, &mut cmd) {
+                return fail(rec, c.at(t));
             }
-            let v = match (&self.lyapunov, cmd.estimates, cmd.s) {
-                (Some(l), Some(est), Some(sv)) => l.value_parts(
-                    &self.plant.robot.inertia(&q),
-                    &est,
-                    &sv,
-                    &(truth.x - cmd.x_d),
-                ),
+            if !cmd.u.iter().all(|v| v.is_finite()) {
+                return fail(rec, Cause::NonFiniteState("the torque command u").at(t));
+            }
+            if j == 0 {
+                s.actuators
+                    .apply(&cmd.u, &cmd.u, f64::INFINITY, &mut u, &mut rec.saturated);
+            } else {
+                s.actuators
+                    .apply(&cmd.u, &u_prev, period, &mut u, &mut rec.saturated);
+            }
+            let v = match (&self.lyapunov, cmd.has_estimates && cmd.has_s) {
+                (Some(l), true) => {
+                    self.plant.mass_matrix(&mut pw, &r.q, &mut mq);
+                    for (d, (xi, xdi)) in dx.iter_mut().zip(x.iter().zip(&cmd.x_d)) {
+                        *d = xi - xdi;
+                    }
+                    let est = MultiEstimates {
+                        theta_d: &cmd.theta_d,
+                        theta_k: &cmd.theta_k,
+                        theta_z: &cmd.theta_z,
+                    };
+                    l.value(&mq, &cmd.s, &est, &dx)
+                }
                 _ => f64::NAN,
             };
-            rec.push(&truth, obs.z, &meas, &cmd, &u, v);
-            if j == n {
+            rec.push(t, &r.q, &r.v, &x, &xdot, &z, &meas, &cmd, &u, v);
+            if j == n_per {
                 break;
             }
-            for i in 0..m {
+            for i in 0..substeps {
                 let ts = t + i as f64 * h;
                 if let Some(c) = cam.as_mut() {
                     while c.next_exposure() <= ts + 0.5 * h {
-                        let x = self.plant.observe(ts, &q, &qd).measurement.x;
-                        c.expose(&x, &mut rng);
+                        self.plant
+                            .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
+                        c.expose(ts, &xs, &mut rng);
                     }
                 }
-                if let Err(c) = self.rk4(&mut q, &mut qd, &u, h) {
-                    return SampledOutcome {
-                        record: rec,
-                        divergence: Some(c.at(t)),
-                    };
+                if let Err(c) = self.rk4(&mut pw, &mut r, &u, h) {
+                    return fail(rec, c.at(t));
                 }
             }
-            u_prev = u;
+            u_prev.copy_from_slice(&u);
         }
         SampledOutcome {
             record: rec,
@@ -390,71 +602,70 @@ impl SampledSim {
 }
 
 impl SampledRecord {
-    fn with_capacity(n: usize) -> Self {
-        let v = |k: usize| Vec::with_capacity(k * n);
+    fn with_capacity(rows: usize, n: usize, m: usize, dims: (usize, usize, usize)) -> Self {
+        let v = |k: usize| Vec::with_capacity(k * rows);
         SampledRecord {
             rows: 0,
             t: v(1),
-            q: v(3),
-            qd: v(3),
-            x: v(2),
-            xdot: v(2),
-            x_meas: v(2),
-            xdot_meas: v(2),
-            q_meas: v(3),
-            qd_meas: v(3),
-            x_d: v(2),
-            u: v(3),
-            u_cmd: v(3),
-            theta_d: v(N_THETA_D),
-            theta_k: v(N_THETA_K),
-            theta_z: v(N_THETA_Z),
-            z: v(1),
-            z_hat: v(1),
+            q: v(n),
+            qd: v(n),
+            x: v(2 * m),
+            xdot: v(2 * m),
+            x_meas: v(2 * m),
+            xdot_meas: v(2 * m),
+            q_meas: v(n),
+            qd_meas: v(n),
+            x_d: v(2 * m),
+            u: v(n),
+            u_cmd: v(n),
+            theta_d: v(dims.0),
+            theta_k: v(dims.1),
+            theta_z: v(dims.2),
+            z: v(m),
+            z_hat: v(m),
             lyapunov: v(1),
-            saturated: [0; 3],
+            s: v(n),
+            saturated: vec![0; n],
         }
     }
 
+    #[allow(clippy::too_many_arguments)]
     fn push(
         &mut self,
-        truth: &Measurement,
-        z: f64,
-        meas: &Measurement,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        x: &[f64],
+        xdot: &[f64],
+        z: &[f64],
+        meas: &MultiMeasurement,
         cmd: &Command,
-        u: &Vector3<f64>,
+        u: &[f64],
         v: f64,
     ) {
-        self.t.push(truth.t);
-        self.q.extend_from_slice(truth.q.as_slice());
-        self.qd.extend_from_slice(truth.qd.as_slice());
-        self.x.extend_from_slice(truth.x.as_slice());
-        self.xdot.extend_from_slice(truth.xdot.as_slice());
-        self.x_meas.extend_from_slice(meas.x.as_slice());
-        self.xdot_meas.extend_from_slice(meas.xdot.as_slice());
-        self.q_meas.extend_from_slice(meas.q.as_slice());
-        self.qd_meas.extend_from_slice(meas.qd.as_slice());
-        self.x_d.extend_from_slice(cmd.x_d.as_slice());
-        self.u.extend_from_slice(u.as_slice());
-        self.u_cmd.extend_from_slice(cmd.u.as_slice());
-        match &cmd.estimates {
-            Some(e) => {
-                self.theta_d.extend_from_slice(e.theta_d.as_slice());
-                self.theta_k.extend_from_slice(e.theta_k.as_slice());
-                self.theta_z.extend_from_slice(e.theta_z.as_slice());
-            }
-            None => {
-                self.theta_d
-                    .extend(std::iter::repeat_n(f64::NAN, N_THETA_D));
-                self.theta_k
-                    .extend(std::iter::repeat_n(f64::NAN, N_THETA_K));
-                self.theta_z
-                    .extend(std::iter::repeat_n(f64::NAN, N_THETA_Z));
-            }
-        }
-        self.z.push(z);
-        self.z_hat.push(cmd.z_hat);
+        self.t.push(t);
+        self.q.extend_from_slice(q);
+        self.qd.extend_from_slice(qd);
+        self.x.extend_from_slice(x);
+        self.xdot.extend_from_slice(xdot);
+        self.x_meas.extend_from_slice(meas.x);
+        self.xdot_meas.extend_from_slice(meas.xdot);
+        self.q_meas.extend_from_slice(meas.q);
+        self.qd_meas.extend_from_slice(meas.qd);
+        self.x_d.extend_from_slice(&cmd.x_d);
+        self.u.extend_from_slice(u);
+        self.u_cmd.extend_from_slice(&cmd.u);
+        self.theta_d.extend_from_slice(&cmd.theta_d);
+        self.theta_k.extend_from_slice(&cmd.theta_k);
+        self.theta_z.extend_from_slice(&cmd.theta_z);
+        self.z.extend_from_slice(z);
+        self.z_hat.extend_from_slice(&cmd.z_hat);
         self.lyapunov.push(v);
+        if cmd.has_s {
+            self.s.extend_from_slice(&cmd.s);
+        } else {
+            self.s.extend(std::iter::repeat_n(f64::NAN, cmd.s.len()));
+        }
         self.rows += 1;
     }
 }

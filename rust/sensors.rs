@@ -3,8 +3,6 @@
 //! encoders with a resolution, whose velocity is estimated likewise; torque saturation and
 //! rate limits. All noise comes from a seeded generator: the same seed gives the same run.
 
-use nalgebra::{Vector2, Vector3};
-
 use crate::error::{Error, Result};
 
 /// A small deterministic generator (SplitMix64) with Gaussian draws (Box–Muller). It is
@@ -118,34 +116,43 @@ pub struct Encoders {
     pub velocity: DifferenceFilter,
 }
 
-/// Torque limits of the actuators.
+/// Torque limits of the actuators, per joint.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Actuators {
-    /// |u_i| <= max_torque_i (N m); infinite for none.
-    pub max_torque: Vector3<f64>,
-    /// |du_i/dt| <= max_rate_i (N m/s) between control updates; infinite for none.
-    pub max_rate: Vector3<f64>,
+    /// |u_i| <= max_torque_i (N m); infinite for none. One entry per joint, or one for all.
+    pub max_torque: Vec<f64>,
+    /// |du_i/dt| <= max_rate_i (N m/s) between control updates; infinite for none. One entry
+    /// per joint, or one for all.
+    pub max_rate: Vec<f64>,
 }
 
 impl Actuators {
     /// No limits.
     pub fn unlimited() -> Self {
         Actuators {
-            max_torque: Vector3::repeat(f64::INFINITY),
-            max_rate: Vector3::repeat(f64::INFINITY),
+            max_torque: vec![f64::INFINITY],
+            max_rate: vec![f64::INFINITY],
         }
     }
 
-    /// Checks the limits (positive; infinity allowed).
-    pub fn validate(&self) -> Result<()> {
+    /// Checks the limits (positive; infinity allowed) for `n` joints: one entry for all joints,
+    /// or one per joint.
+    pub fn validate(&self, n: usize) -> Result<()> {
         for (name, v) in [
-            ("actuators.max_torque", &self.max_torque),
-            ("actuators.max_rate", &self.max_rate),
+            ("sampling.actuators.max_torque", &self.max_torque),
+            ("sampling.actuators.max_rate", &self.max_rate),
         ] {
+            if v.len() != 1 && v.len() != n {
+                return Err(Error::config(
+                    name,
+                    format!("one number or {n} (one per joint), each > 0 (inf for no limit)"),
+                    format!("{} numbers", v.len()),
+                ));
+            }
             if let Some(i) = v.iter().position(|x| x.is_nan() || *x <= 0.0) {
                 return Err(Error::config(
                     name,
-                    "3 numbers > 0 (inf for no limit)",
+                    format!("one number or {n} (one per joint), each > 0 (inf for no limit)"),
                     format!("element {i} = {}", v[i]),
                 ));
             }
@@ -154,32 +161,29 @@ impl Actuators {
     }
 
     /// The torque applied for a command, given the torque applied over the previous period of
-    /// length `period`: rate limit first, then saturation. Returns it and, per joint, whether
-    /// the command was clipped.
+    /// length `period`: rate limit first, then saturation, into `u`; `clipped[i]` is increased
+    /// for each joint whose command was clipped.
     #[inline]
     pub fn apply(
         &self,
-        cmd: &Vector3<f64>,
-        prev: &Vector3<f64>,
+        cmd: &[f64],
+        prev: &[f64],
         period: f64,
-    ) -> (Vector3<f64>, [bool; 3]) {
-        let mut u = *cmd;
-        let mut clipped = [false; 3];
-        for i in 0..3 {
-            let step = self.max_rate[i] * period;
-            let lo = (prev[i] - step).max(-self.max_torque[i]);
-            let hi = (prev[i] + step).min(self.max_torque[i]);
+        u: &mut [f64],
+        clipped: &mut [usize],
+    ) {
+        let pick = |v: &[f64], i: usize| if v.len() == 1 { v[0] } else { v[i] };
+        for i in 0..cmd.len() {
+            let (tmax, rmax) = (pick(&self.max_torque, i), pick(&self.max_rate, i));
+            let step = rmax * period;
+            let lo = (prev[i] - step).max(-tmax);
+            let hi = (prev[i] + step).min(tmax);
             // if the rate window lies outside the torque box, saturation wins
-            let (lo, hi) = if lo <= hi {
-                (lo, hi)
-            } else {
-                (-self.max_torque[i], self.max_torque[i])
-            };
+            let (lo, hi) = if lo <= hi { (lo, hi) } else { (-tmax, tmax) };
             let v = cmd[i].clamp(lo, hi);
-            clipped[i] = v != cmd[i];
+            clipped[i] += (v != cmd[i]) as usize;
             u[i] = v;
         }
-        (u, clipped)
     }
 }
 
@@ -199,33 +203,33 @@ impl RealCamera {
     pub fn validate(&self) -> Result<()> {
         if !(self.rate_hz.is_finite() && self.rate_hz > 0.0) {
             return Err(Error::config(
-                "sensors.camera.rate_hz",
+                "sampling.camera.rate_hz",
                 "a finite frame rate > 0 (Hz)",
                 self.rate_hz,
             ));
         }
         if !(self.latency.is_finite() && self.latency >= 0.0) {
             return Err(Error::config(
-                "sensors.camera.latency",
+                "sampling.camera.latency",
                 "a finite delay >= 0 (s)",
                 self.latency,
             ));
         }
         if !(self.noise_px.is_finite() && self.noise_px >= 0.0) {
             return Err(Error::config(
-                "sensors.camera.noise_px",
+                "sampling.camera.noise_px",
                 "a finite standard deviation >= 0 (px)",
                 self.noise_px,
             ));
         }
         if !(self.quantization_px.is_finite() && self.quantization_px >= 0.0) {
             return Err(Error::config(
-                "sensors.camera.quantization_px",
+                "sampling.camera.quantization_px",
                 "a finite step >= 0 (px)",
                 self.quantization_px,
             ));
         }
-        check_filter("sensors.camera.velocity_cutoff_hz", &self.velocity)
+        check_filter("sampling.camera.velocity_cutoff_hz", &self.velocity)
     }
 }
 
@@ -234,12 +238,12 @@ impl Encoders {
     pub fn validate(&self) -> Result<()> {
         if !(self.resolution.is_finite() && self.resolution >= 0.0) {
             return Err(Error::config(
-                "sensors.encoders.resolution",
+                "sampling.encoders.resolution",
                 "a finite step >= 0 (rad)",
                 self.resolution,
             ));
         }
-        check_filter("sensors.encoders.velocity_cutoff_hz", &self.velocity)
+        check_filter("sampling.encoders.velocity_cutoff_hz", &self.velocity)
     }
 }
 
@@ -252,89 +256,120 @@ fn quantize(v: f64, step: f64) -> f64 {
     }
 }
 
-/// The running state of the camera model: frames in flight, the held frame, the velocity
-/// estimate. Fixed capacity (no allocation while running).
+/// The running state of the camera model for m points: frames in flight, the held frame, the
+/// velocity estimate. Fixed capacity, allocated once (no allocation while running).
+///
+/// Timing: a frame is exposed at the first point of the plant's integration grid at or after
+/// `k / rate_hz` (the loop calls [`Self::expose`] there), delivered `latency` later and held
+/// until the next one. The image velocity is the filtered difference of successive delivered
+/// frames divided by the time between their actual exposures.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraState {
     model: RealCamera,
-    /// Frames exposed and not yet delivered: (delivery time, image point). A ring buffer.
-    queue: [(f64, Vector2<f64>); QUEUE],
+    /// Number of image coordinates (2m).
+    m2: usize,
+    /// Frames exposed and not yet delivered, a ring buffer: (delivery time, exposure time) and
+    /// the frames themselves (2m each).
+    queue: [(f64, f64); QUEUE],
+    frames: Vec<f64>,
     head: usize,
     len: usize,
     next_frame: u64,
-    held: Option<Vector2<f64>>,
-    held_time: f64,
-    velocity: Vector2<f64>,
+    held: Vec<f64>,
+    has_held: bool,
+    held_exposure: f64,
+    velocity: Vec<f64>,
 }
 
 const QUEUE: usize = 64;
 
 impl CameraState {
-    /// A camera that has delivered no frame yet.
-    pub fn new(model: RealCamera) -> Result<Self> {
+    /// A camera of `m` points that has delivered no frame yet.
+    pub fn new(model: RealCamera, m: usize) -> Result<Self> {
         model.validate()?;
         let in_flight = (model.latency * model.rate_hz).ceil() as usize + 2;
         if in_flight > QUEUE {
             return Err(Error::config(
-                "sensors.camera.latency",
+                "sampling.camera.latency",
                 format!("at most {} frames of latency (latency x rate)", QUEUE - 2),
                 format!("{in_flight} frames"),
             ));
         }
+        let m2 = 2 * m;
         Ok(CameraState {
             model,
-            queue: [(0.0, Vector2::zeros()); QUEUE],
+            m2,
+            queue: [(0.0, 0.0); QUEUE],
+            frames: vec![0.0; QUEUE * m2],
             head: 0,
             len: 0,
             next_frame: 0,
-            held: None,
-            held_time: f64::NAN,
-            velocity: Vector2::zeros(),
+            held: vec![0.0; m2],
+            has_held: false,
+            held_exposure: f64::NAN,
+            velocity: vec![0.0; m2],
         })
     }
 
+    /// Checks that the frames can be placed on an integration grid of step `h` (s): at most one
+    /// frame per step (a faster camera would expose several frames at the same instant).
+    pub fn check_grid(model: &RealCamera, h: f64) -> Result<()> {
+        if model.rate_hz * h > 1.0 + 1e-9 {
+            return Err(Error::config(
+                "sampling.camera.rate_hz",
+                format!(
+                    "at most one frame per integration step: rate_hz <= {:.6} Hz (control rate x substeps); raise sampling.substeps or lower the frame rate",
+                    1.0 / h
+                ),
+                model.rate_hz,
+            ));
+        }
+        Ok(())
+    }
+
+    /// Noise and quantisation of one frame of the true image `x` into ring slot `slot`.
+    #[inline]
+    fn store(&mut self, slot: usize, x: &[f64], rng: &mut Rng) {
+        let m = &self.model;
+        let f = &mut self.frames[slot * self.m2..(slot + 1) * self.m2];
+        for (y, xi) in f.iter_mut().zip(x) {
+            *y = quantize(xi + m.noise_px * rng.normal(), m.quantization_px);
+        }
+    }
+
     /// Starts the camera as if it had been running before t = 0 with the robot at rest at its
-    /// initial image point `x0`: the frames exposed in [-latency - 1/rate, 0) are in flight or
+    /// initial image `x0`: the frames exposed in [-latency - 1/rate, 0) are in flight or
     /// delivered, so a frame is held at t = 0 and the velocity estimate starts at zero.
-    pub fn prime(&mut self, x0: &Vector2<f64>, rng: &mut Rng) {
+    pub fn prime(&mut self, x0: &[f64], rng: &mut Rng) {
         let k = (self.model.latency * self.model.rate_hz).ceil() as i64 + 1;
         let period = 1.0 / self.model.rate_hz;
         for j in (1..=k).rev() {
             let te = -(j as f64) * period;
-            let m = &self.model;
-            let mut y = *x0;
-            for i in 0..2 {
-                y[i] = quantize(y[i] + m.noise_px * rng.normal(), m.quantization_px);
-            }
             let slot = (self.head + self.len) % QUEUE;
-            self.queue[slot] = (te + m.latency, y);
+            self.store(slot, x0, rng);
+            self.queue[slot] = (te + self.model.latency, te);
             self.len += 1;
         }
         // frames before t = 0 show a robot at rest: no velocity from their (noisy) differences
         let before = self.len;
         self.deliver(0.0);
         if self.len < before {
-            self.velocity = Vector2::zeros();
+            self.velocity.fill(0.0);
         }
     }
 
-    /// The exposure time of the next frame.
+    /// The nominal exposure time of the next frame.
     #[inline]
     pub fn next_exposure(&self) -> f64 {
         self.next_frame as f64 / self.model.rate_hz
     }
 
-    /// Exposes the next frame of the true image point `x` (adds noise and quantisation).
+    /// Exposes the next frame of the true image `x` at time `t` (adds noise and quantisation).
     #[inline]
-    pub fn expose(&mut self, x: &Vector2<f64>, rng: &mut Rng) {
-        let t = self.next_exposure();
-        let m = &self.model;
-        let mut y = *x;
-        for i in 0..2 {
-            y[i] = quantize(y[i] + m.noise_px * rng.normal(), m.quantization_px);
-        }
+    pub fn expose(&mut self, t: f64, x: &[f64], rng: &mut Rng) {
         let slot = (self.head + self.len) % QUEUE;
-        self.queue[slot] = (t + m.latency, y);
+        self.store(slot, x, rng);
+        self.queue[slot] = (t + self.model.latency, t);
         self.len = (self.len + 1).min(QUEUE);
         self.next_frame += 1;
     }
@@ -343,56 +378,69 @@ impl CameraState {
     #[inline]
     pub fn deliver(&mut self, t: f64) {
         while self.len > 0 && self.queue[self.head].0 <= t + 1e-12 {
-            let (_, y) = self.queue[self.head];
+            let (_, te) = self.queue[self.head];
+            let slot = self.head;
             self.head = (self.head + 1) % QUEUE;
             self.len -= 1;
-            let period = 1.0 / self.model.rate_hz;
-            if let Some(prev) = self.held {
-                let a = self.model.velocity.factor(period);
-                self.velocity += ((y - prev) / period - self.velocity) * a;
+            let f = &self.frames[slot * self.m2..(slot + 1) * self.m2];
+            if self.has_held {
+                let dt = te - self.held_exposure;
+                let a = self.model.velocity.factor(dt);
+                for ((v, y), p) in self.velocity.iter_mut().zip(f).zip(&self.held) {
+                    *v += ((y - p) / dt - *v) * a;
+                }
             }
-            self.held = Some(y);
-            self.held_time = t;
+            self.held.copy_from_slice(f);
+            self.has_held = true;
+            self.held_exposure = te;
         }
     }
 
-    /// The held frame and the estimated image velocity, once a frame has been delivered.
+    /// The held frame and the estimated image velocity (2m each), once a frame has been
+    /// delivered.
     #[inline]
-    pub fn reading(&self) -> Option<(Vector2<f64>, Vector2<f64>)> {
-        self.held.map(|x| (x, self.velocity))
+    pub fn reading(&self) -> Option<(&[f64], &[f64])> {
+        self.has_held
+            .then_some((self.held.as_slice(), self.velocity.as_slice()))
     }
 }
 
-/// The running state of the encoders: last reading and velocity estimate.
+/// The running state of the encoders of n joints: last reading and velocity estimate.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EncoderState {
     model: Encoders,
-    last: Option<Vector3<f64>>,
-    velocity: Vector3<f64>,
+    last: Vec<f64>,
+    has_last: bool,
+    velocity: Vec<f64>,
 }
 
 impl EncoderState {
-    /// Encoders that have not been read yet.
-    pub fn new(model: Encoders) -> Result<Self> {
+    /// Encoders of `n` joints that have not been read yet.
+    pub fn new(model: Encoders, n: usize) -> Result<Self> {
         model.validate()?;
         Ok(EncoderState {
             model,
-            last: None,
-            velocity: Vector3::zeros(),
+            last: vec![0.0; n],
+            has_last: false,
+            velocity: vec![0.0; n],
         })
     }
 
-    /// Reads the true angles at a control instant, `period` after the previous reading;
-    /// returns the quantised angles and the estimated velocity.
+    /// Reads the true angles at a control instant, `period` after the previous reading, into
+    /// the quantised angles `qm` and the estimated velocity `qdm`.
     #[inline]
-    pub fn read(&mut self, q: &Vector3<f64>, period: f64) -> (Vector3<f64>, Vector3<f64>) {
+    pub fn read(&mut self, q: &[f64], period: f64, qm: &mut [f64], qdm: &mut [f64]) {
         let r = self.model.resolution;
-        let qm = q.map(|v| quantize(v, r));
-        if let Some(prev) = self.last {
-            let a = self.model.velocity.factor(period);
-            self.velocity += ((qm - prev) / period - self.velocity) * a;
+        let a = self.model.velocity.factor(period);
+        for i in 0..q.len() {
+            let v = quantize(q[i], r);
+            if self.has_last {
+                self.velocity[i] += ((v - self.last[i]) / period - self.velocity[i]) * a;
+            }
+            self.last[i] = v;
+            qm[i] = v;
         }
-        self.last = Some(qm);
-        (qm, self.velocity)
+        self.has_last = true;
+        qdm.copy_from_slice(&self.velocity);
     }
 }

@@ -1,7 +1,7 @@
 //! The closed loop: state vector, fixed-step RK4 with the controller evaluated at every stage,
 //! divergence detection, the Lyapunov function (26) and the recorder.
 
-use nalgebra::{Matrix2, Matrix3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, SVector, Vector3};
 
 use crate::camera::{N_THETA_K, N_THETA_Z};
 use crate::control::{AdaptiveTracker, ControlOutput, Estimates, Measurement, PaperWorkspace};
@@ -49,40 +49,29 @@ pub fn state_from(q: &Vector3<f64>, qd: &Vector3<f64>, e: &Estimates) -> State {
     x
 }
 
-/// The Lyapunov-like function (26), from the known truth (simulation only):
-/// `V = 1/2 s'Ms + 1/2 dth_d' L_d^-1 dth_d + 1/2 dth_k' L_k^-1 dth_k + 1/2 dth_z' L_z^-1 dth_z
-///      + 1/2 dx' (K_p + alpha K_v) dx`.
+/// The Lyapunov-like function (26) of the paper's loop, from the known truth (simulation only):
+/// [`crate::lyapunov::Lyapunov`] in the paper's fixed-size types.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Lyapunov {
-    truth: Estimates,
-    l_d_inv: SMatrix<f64, N_THETA_D, N_THETA_D>,
-    l_k_inv: SMatrix<f64, N_THETA_K, N_THETA_K>,
-    l_z_inv: Matrix3<f64>,
-    kp_alpha_kv: Matrix2<f64>,
-}
-
-fn fixed<const N: usize>(m: &nalgebra::DMatrix<f64>) -> SMatrix<f64, N, N> {
-    SMatrix::from_column_slice(m.as_slice())
-}
-
-fn spd_inverse<const N: usize>(m: &SMatrix<f64, N, N>) -> SMatrix<f64, N, N> {
-    // Gains are validated SPD before this is called.
-    m.cholesky()
-        .map(|c| c.inverse())
-        .unwrap_or_else(SMatrix::zeros)
+    inner: crate::lyapunov::Lyapunov,
 }
 
 impl Lyapunov {
     /// For a tracker's gains and the plant's truth.
     pub fn new(tracker: &AdaptiveTracker, truth: Estimates) -> Self {
-        let g = &tracker.gains;
         Lyapunov {
-            truth,
-            l_d_inv: spd_inverse(&fixed(&g.l_d)),
-            l_k_inv: spd_inverse(&fixed(&g.l_k)),
-            l_z_inv: spd_inverse(&fixed(&g.l_z)),
-            kp_alpha_kv: fixed(&g.kp) + fixed::<2>(&g.kv) * g.alpha,
+            inner: crate::lyapunov::Lyapunov::new(
+                &tracker.gains,
+                truth.theta_d.as_slice(),
+                truth.theta_k.as_slice(),
+                truth.theta_z.as_slice(),
+            ),
         }
+    }
+
+    /// The same function on slices (any loop).
+    pub fn general(&self) -> &crate::lyapunov::Lyapunov {
+        &self.inner
     }
 
     /// V of (26) at one instant.
@@ -100,14 +89,13 @@ impl Lyapunov {
         s: &Vector3<f64>,
         dx: &nalgebra::Vector2<f64>,
     ) -> f64 {
-        let dd = self.truth.theta_d - est.theta_d;
-        let dk = self.truth.theta_k - est.theta_k;
-        let dz = self.truth.theta_z - est.theta_z;
-        0.5 * (s.dot(&(m_q * s))
-            + dd.dot(&(self.l_d_inv * dd))
-            + dk.dot(&(self.l_k_inv * dk))
-            + dz.dot(&(self.l_z_inv * dz))
-            + dx.dot(&(self.kp_alpha_kv * dx)))
+        let e = crate::tracker::MultiEstimates {
+            theta_d: est.theta_d.as_slice(),
+            theta_k: est.theta_k.as_slice(),
+            theta_z: est.theta_z.as_slice(),
+        };
+        self.inner
+            .value(m_q.as_slice(), s.as_slice(), &e, dx.as_slice())
     }
 }
 

@@ -12,7 +12,7 @@ use avservo::camera::Camera;
 use avservo::control::Measurement;
 use avservo::plant::Plant;
 use avservo::robot::Arm3;
-use avservo::sampled::{Controller, SampledOutcome, SampledRecord, SampledSim, Sampling};
+use avservo::sampled::{FixedController, SampledOutcome, SampledRecord, SampledSim, Sampling};
 use avservo::sensors::{Actuators, CameraModel, DifferenceFilter, EncoderModel};
 use avservo::trajectory::{Circle, Trajectory};
 use avservo::{Cause, Error, Scenario};
@@ -58,7 +58,11 @@ fn exact_ct() -> ComputedTorqueConfig {
 }
 
 /// The paper scenario's plant and initial state in the sampled loop with ideal sensors.
-fn run<C: Controller>(rate_hz: f64, duration: f64, ctl: &mut C) -> SampledOutcome {
+fn run<C: avservo::sampled::Controller>(
+    rate_hz: f64,
+    duration: f64,
+    ctl: &mut C,
+) -> SampledOutcome {
     let sc = paper();
     let sampling = Sampling {
         period: 1.0 / rate_hz,
@@ -68,7 +72,15 @@ fn run<C: Controller>(rate_hz: f64, duration: f64, ctl: &mut C) -> SampledOutcom
         actuators: Actuators::unlimited(),
         seed: 7,
     };
-    let sim = SampledSim::new(plant(), sampling, sc.q0, sc.qd0, duration, None).unwrap();
+    let sim = SampledSim::new(
+        plant(),
+        sampling,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        duration,
+        None,
+    )
+    .unwrap();
     sim.run(ctl)
 }
 

@@ -28,13 +28,37 @@ fn ideal(rate: f64, substeps: usize) -> Sampling {
     }
 }
 
+fn sim(sc: &Scenario, s: Sampling, duration: f64) -> avservo::Result<SampledSim<Plant>> {
+    SampledSim::new(
+        plant(sc),
+        s,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        duration,
+        None,
+    )
+}
+
+fn controller(
+    sc: &Scenario,
+) -> AdaptiveSampled<
+    avservo::robot::arm3::Arm3Model,
+    avservo::camera::PaperCamera,
+    avservo::tracker::PaperSizes,
+> {
+    let e = sc.estimate;
+    AdaptiveSampled::new(
+        sc.tracker().unwrap(),
+        e.theta_d.as_slice(),
+        e.theta_k.as_slice(),
+        e.theta_z.as_slice(),
+        Adaptation::ALL,
+    )
+    .unwrap()
+}
+
 fn run(sc: &Scenario, s: Sampling, duration: f64) -> avservo::sampled::SampledOutcome {
-    let sim = SampledSim::new(plant(sc), s, sc.q0, sc.qd0, duration, None).unwrap();
-    let mut ctl = AdaptiveSampled {
-        state: sc.tracker_state().unwrap(),
-        adaptation: Adaptation::ALL,
-    };
-    sim.run(&mut ctl)
+    sim(sc, s, duration).unwrap().run(&mut controller(sc))
 }
 
 fn q_at(rec: &avservo::sampled::SampledRecord, t: f64) -> Vector3<f64> {
@@ -93,8 +117,8 @@ fn realistic(seed: u64) -> Sampling {
             velocity: DifferenceFilter { cutoff_hz: 200.0 },
         }),
         actuators: Actuators {
-            max_torque: Vector3::new(900.0, 900.0, 400.0),
-            max_rate: Vector3::repeat(2e5),
+            max_torque: vec![900.0, 900.0, 400.0],
+            max_rate: vec![2e5],
         },
         seed,
     }
@@ -132,11 +156,15 @@ fn seeded_noise_reproduces_bit_for_bit_and_seeds_differ() {
 fn actuator_limits_hold_at_every_update() {
     let sc = Scenario::paper();
     let s = realistic(3);
-    let (umax, rmax, period) = (s.actuators.max_torque, s.actuators.max_rate, s.period);
+    let (umax, rmax, period) = (
+        s.actuators.max_torque.clone(),
+        s.actuators.max_rate[0],
+        s.period,
+    );
     let out = run(&sc, s, 0.3);
     let r = &out.record;
     assert!(r.rows > 10);
-    let mut clipped = [0usize; 3];
+    let mut clipped = vec![0usize; 3];
     for k in 0..r.rows {
         for i in 0..3 {
             let u = r.u[3 * k + i];
@@ -144,7 +172,7 @@ fn actuator_limits_hold_at_every_update() {
             if k > 0 {
                 let du = (u - r.u[3 * (k - 1) + i]).abs();
                 assert!(
-                    du <= rmax[i] * period * (1.0 + 1e-12) + 1e-9,
+                    du <= rmax * period * (1.0 + 1e-12) + 1e-9,
                     "rate at row {k}: {du}"
                 );
             }
@@ -174,17 +202,21 @@ fn camera_delivers_frames_late_and_holds_them() {
             cutoff_hz: f64::INFINITY,
         },
     };
-    let mut cam = CameraState::new(model).unwrap();
+    let mut cam = CameraState::new(model, 1).unwrap();
     let mut rng = Rng::new(1);
     let x0 = Vector2::new(10.0, 20.0);
-    cam.prime(&x0, &mut rng);
-    assert_eq!(cam.reading(), Some((x0, Vector2::zeros())));
+    cam.prime(x0.as_slice(), &mut rng);
+    assert_eq!(cam.reading(), Some((x0.as_slice(), &[0.0, 0.0][..])));
     // the image moves at 100 px/s along u from t = 0
     let mut t = 0.0;
     while t < 0.2 {
         while cam.next_exposure() <= t + 1e-12 {
             let te = cam.next_exposure();
-            cam.expose(&(x0 + Vector2::new(100.0 * te, 0.0)), &mut rng);
+            cam.expose(
+                te,
+                (x0 + Vector2::new(100.0 * te, 0.0)).as_slice(),
+                &mut rng,
+            );
         }
         cam.deliver(t);
         let (x, v) = cam.reading().unwrap();
@@ -225,16 +257,20 @@ fn gaussian_draws_have_the_right_moments() {
 
 #[test]
 fn encoders_quantise_and_estimate_velocity() {
-    let mut e = avservo::sensors::EncoderState::new(Encoders {
-        resolution: 0.01,
-        velocity: DifferenceFilter {
-            cutoff_hz: f64::INFINITY,
+    let mut e = avservo::sensors::EncoderState::new(
+        Encoders {
+            resolution: 0.01,
+            velocity: DifferenceFilter {
+                cutoff_hz: f64::INFINITY,
+            },
         },
-    })
+        3,
+    )
     .unwrap();
-    let (q, _) = e.read(&Vector3::new(0.1234, -0.5678, 0.0049), 1e-3);
-    assert!((q - Vector3::new(0.12, -0.57, 0.0)).norm() < 1e-12);
-    let (_, v) = e.read(&Vector3::new(0.1334, -0.5678, 0.0049), 1e-3);
+    let (mut q, mut v) = ([0.0; 3], [0.0; 3]);
+    e.read(&[0.1234, -0.5678, 0.0049], 1e-3, &mut q, &mut v);
+    assert!((Vector3::from(q) - Vector3::new(0.12, -0.57, 0.0)).norm() < 1e-12);
+    e.read(&[0.1334, -0.5678, 0.0049], 1e-3, &mut q, &mut v);
     assert!((v[0] - 10.0).abs() < 1e-9 && v[1].abs() < 1e-12);
 }
 
@@ -242,17 +278,112 @@ fn encoders_quantise_and_estimate_velocity() {
 fn bad_sampling_settings_are_config_errors() {
     let sc = Scenario::paper();
     let mut s = ideal(1000.0, 0);
-    let field = |s: Sampling| match SampledSim::new(plant(&sc), s, sc.q0, sc.qd0, 1.0, None) {
+    let field = |s: Sampling| match sim(&sc, s, 1.0) {
         Err(avservo::Error::Config { field, .. }) => field,
         other => panic!("expected a config error, got {other:?}"),
     };
     assert_eq!(field(s.clone()), "sampling.substeps");
     s.substeps = 1;
-    s.actuators.max_torque[1] = 0.0;
-    assert_eq!(field(s.clone()), "actuators.max_torque");
+    s.actuators.max_torque = vec![1.0, 0.0, 1.0];
+    assert_eq!(field(s.clone()), "sampling.actuators.max_torque");
+    s.actuators.max_torque = vec![1.0, 1.0];
+    assert_eq!(field(s.clone()), "sampling.actuators.max_torque");
+    s.actuators.max_torque = vec![1.0];
     let mut s = realistic(0);
     if let CameraModel::Real(c) = &mut s.camera {
         c.rate_hz = -1.0;
     }
-    assert_eq!(field(s), "sensors.camera.rate_hz");
+    assert_eq!(field(s.clone()), "sampling.camera.rate_hz");
+    // a camera faster than the plant's integration grid (1 kHz x 2 substeps here) cannot
+    // place its frames on it
+    if let CameraModel::Real(c) = &mut s.camera {
+        c.rate_hz = 8000.0;
+    }
+    s.period = 1e-3;
+    s.substeps = 2;
+    assert_eq!(field(s.clone()), "sampling.camera.rate_hz");
+    if let CameraModel::Real(c) = &mut s.camera {
+        c.rate_hz = 1e12;
+    }
+    assert_eq!(field(s.clone()), "sampling.camera.rate_hz");
+    // a run of too many plant steps in all is refused before it starts
+    let mut s = ideal(1000.0, 10_000);
+    s.substeps = 10_000;
+    assert!(matches!(
+        sim(&sc, s, 999.0),
+        Err(avservo::Error::Config { field, .. }) if field == "sampling.substeps"
+    ));
+}
+
+/// A camera whose frame period is not a multiple of the integration step exposes its frames at
+/// the grid points nearest their nominal times; the image velocity divides by the time between
+/// the actual exposures, so a steady image motion is estimated exactly.
+#[test]
+fn camera_velocity_uses_the_actual_time_between_exposures() {
+    let model = RealCamera {
+        rate_hz: 300.0,
+        latency: 0.0,
+        noise_px: 0.0,
+        quantization_px: 0.0,
+        velocity: DifferenceFilter {
+            cutoff_hz: f64::INFINITY,
+        },
+    };
+    let h = 1.0 / 1000.0; // frames every 3.33 ms on a 1 ms grid: 3 or 4 steps apart
+    let mut cam = CameraState::new(model, 2).unwrap();
+    let mut rng = Rng::new(1);
+    let x = |t: f64| [50.0 * t, 1.0, -20.0 * t, 2.0];
+    cam.prime(&x(0.0), &mut rng);
+    for k in 0..200 {
+        let ts = k as f64 * h;
+        while cam.next_exposure() <= ts + 0.5 * h {
+            cam.expose(ts, &x(ts), &mut rng);
+        }
+        cam.deliver(ts);
+        let (_, v) = cam.reading().unwrap();
+        if ts > 0.01 {
+            for (i, want) in [50.0, 0.0, -20.0, 0.0].into_iter().enumerate() {
+                assert!((v[i] - want).abs() < 1e-9, "t = {ts}: v[{i}] = {}", v[i]);
+            }
+        }
+    }
+}
+
+/// A chain with three points runs in the same sampled loop: with ideal sensors at a high rate it
+/// follows the continuous-time run of the same scenario.
+#[test]
+fn a_chain_with_three_points_runs_in_the_sampled_loop() {
+    let mut cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
+    cs.duration = 0.3;
+    let (msim, init) = cs.build(None).unwrap();
+    let cont = msim.run(1);
+    assert!(cont.1.is_none());
+    let n = msim.layout.n;
+    let (q0, qd0) = (
+        msim.x0.as_slice()[..n].to_vec(),
+        msim.x0.as_slice()[n..2 * n].to_vec(),
+    );
+    let lyap = msim.lyapunov_function().clone();
+    let avservo::multisim::MultiSim { plant, tracker, .. } = msim;
+    let mut ctl = AdaptiveSampled::new(
+        tracker,
+        init.theta_d.as_slice(),
+        init.theta_k.as_slice(),
+        init.theta_z.as_slice(),
+        Adaptation::ALL,
+    )
+    .unwrap();
+    let s = SampledSim::new(plant, ideal(8000.0, 1), &q0, &qd0, 0.3, Some(lyap)).unwrap();
+    let out = s.run(&mut ctl);
+    assert!(out.divergence.is_none(), "{:?}", out.divergence);
+    let r = &out.record;
+    assert_eq!(r.x.len(), 6 * r.rows);
+    assert_eq!(r.z_hat.len(), 3 * r.rows);
+    let last = r.rows - 1;
+    let k = cont.0.rows - 1;
+    let dq = (0..n)
+        .map(|i| (r.q[n * last + i] - cont.0.q[n * k + i]).abs())
+        .fold(0.0, f64::max);
+    assert!(dq < 1e-3, "sampled vs continuous at 0.3 s: {dq}");
+    assert!(r.lyapunov.iter().all(|v| v.is_finite()));
 }

@@ -120,6 +120,13 @@ def chain_scenario_info(scenario: dict[str, Any]) -> dict[str, Any]:
     """Builds (validates) a scenario dict; returns theta_*_names, quantity_names, theta_*0,
     theta_z_min, theta_z_max and theta_*_true."""
 
+def chain_simulate_sampled(
+    scenario: dict[str, Any], sampling: dict[str, Any], adaptive: dict[str, bool]
+) -> dict[str, Any]:
+    """The sampled-data loop of a chain scenario with the paper's controller (the given
+    adaptation laws on): the arrays of ``simulate_sampled`` (image arrays with 2m columns,
+    depths and s with m and n) and the entries of chain_scenario_info."""
+
 def chain_simulate(scenario: dict[str, Any], record_every: int = 1) -> dict[str, Any]:
     """Runs a scenario dict: arrays t, q, qd, x, xdot, x_d, u, z, z_hat, s, theta_d, theta_k,
     theta_z, V and the entries of chain_scenario_info; raises ConfigError, DivergenceError

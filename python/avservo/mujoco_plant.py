@@ -285,8 +285,9 @@ def simulate_mujoco(
     qd are read from MuJoCo, x, xdot and z from :func:`project_site`, the controller is stepped
     over T, the row is recorded, and the torque is applied through the motors while MuJoCo takes
     T / ``timestep`` RK4 steps (an integer; default ``timestep`` = T / 2). The rows are those of
-    ``avservo.simulate`` in the sampled-data mode: the same fields, the estimates after the
-    update, ``lyapunov`` the function V (26) with the scenario's truth, and the ``*_meas``
+    ``avservo.simulate`` in the sampled-data mode: the same fields, the estimates the controller
+    used at each instant (before it advances them), ``lyapunov`` the function V (26) with the
+    scenario's truth at that same state, and the ``*_meas``
     fields equal to the true values (ideal sensors).
 
     Raises :class:`avservo.ConfigError` for a bad or unsupported setting and
@@ -360,12 +361,14 @@ def simulate_mujoco(
                 f"the MuJoCo state is not finite at t = {t}", t, "non-finite MuJoCo state",
                 finish(j, time.perf_counter() - t0),
             )  # fmt: skip
+        # the estimates the controller uses at t (before it advances them over the period): with
+        # s and the measurement they are one state, at which V is taken
+        est = {key: np.array(v, dtype=float) for key, v in ctl.estimates.items()}
         try:
             out = ctl.step(t, q, qd, x, xdot, period)
         except DivergenceError as e:
             e.partial = finish(j, time.perf_counter() - t0)
             raise
-        est = ctl.estimates
         rec["t"][j] = t
         rec["q"][j], rec["qd"][j], rec["x"][j], rec["xdot"][j], rec["z"][j] = q, qd, x, xdot, z
         rec["x_d"][j], rec["u"][j], rec["z_hat"][j] = out.x_d, out.u, out.z_hat

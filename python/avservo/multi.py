@@ -580,7 +580,12 @@ def _default_uncertain() -> list[str]:
 class ChainScenario:
     """A complete Section IV run (see the module docs). ``estimate`` None means the controller
     knows the truth (its nominal model is the plant's). ``q0``, ``qd0`` None are zeros. The
-    run integrates with RK4 at ``dt`` (s) up to ``duration`` (s)."""
+    run integrates with RK4 at ``dt`` (s) up to ``duration`` (s).
+
+    ``sampling`` None is the continuous-time loop (RK4 at ``dt``, the controller at every
+    stage); an :class:`avservo.Sampling` runs the sampled-data loop with its camera (every
+    point), encoders and actuators (one limit for all joints or one per joint), exactly as for
+    the paper's scenario (``dt`` is then unused)."""
 
     name: str
     robot: Any
@@ -597,6 +602,7 @@ class ChainScenario:
     qd0: list[float] | None = None
     dt: float = 1e-3
     duration: float = 10.0
+    sampling: Any = None
 
     def copy(self) -> ChainScenario:
         """A deep copy (edit it without touching this one); callbacks are shared, not copied."""
@@ -779,6 +785,40 @@ class ChainResult:
     theta_z_max: NDArray[np.float64] | None = None
     scenario: ChainScenario | None = None
     wall_time: float = float("nan")
+    #: The controller that ran ("paper", "no_adaptation", "fixed_depth").
+    controller: str = "paper"
+    #: Sampled-data runs only (None otherwise), one row per control update: what the controller
+    #: measured (``x_meas``, ``xdot_meas`` (T, m, 2), ``q_meas``, ``qd_meas`` (T, n)), the
+    #: commanded torque before the actuator limits ``u_cmd`` (T, n; ``u`` is the applied one),
+    #: and ``saturation`` (n,) the fraction of updates in which each joint was clipped.
+    x_meas: NDArray[np.float64] | None = None
+    xdot_meas: NDArray[np.float64] | None = None
+    q_meas: NDArray[np.float64] | None = None
+    qd_meas: NDArray[np.float64] | None = None
+    u_cmd: NDArray[np.float64] | None = None
+    saturation: NDArray[np.float64] | None = None
+
+    @classmethod
+    def _from_sampled(
+        cls, d: Mapping[str, Any], sc: ChainScenario, wall: float, controller: str
+    ) -> ChainResult:
+        """From the arrays of a sampled-data run (image arrays with 2m columns)."""
+        t = np.asarray(d["t"], dtype=float)
+        rows = len(t)
+
+        def img(key: str) -> NDArray[np.float64]:
+            a = np.asarray(d[key], dtype=float)
+            return a.reshape(rows, -1, 2) if rows else a.reshape(0, len(sc.points), 2)
+
+        core = {k: d[k] for k in ("t", "q", "qd", "u", "z", "z_hat", "s", "theta_d", "theta_k", "theta_z")}
+        core.update({k: img(k) for k in ("x", "xdot", "x_d")})
+        core["V"] = d["lyapunov"] if len(d["lyapunov"]) else np.full(rows, np.nan)
+        res = cls._from_core({**d, **core}, sc, wall)
+        res.controller = controller
+        res.x_meas, res.xdot_meas = img("x_meas"), img("xdot_meas")
+        for k in ("q_meas", "qd_meas", "u_cmd", "saturation"):
+            setattr(res, k, np.asarray(d[k], dtype=float))
+        return res
 
     @classmethod
     def _from_core(cls, d: Mapping[str, Any], sc: ChainScenario | None, wall: float) -> ChainResult:
@@ -886,10 +926,14 @@ def _run_dict(sc: ChainScenario, errors: list[BaseException]) -> dict[str, Any]:
     return d
 
 
-def simulate_chain(scenario: ChainScenario, record_every: int = 1) -> ChainResult:
+def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: str = "paper") -> ChainResult:
     """Runs a :class:`ChainScenario` in the Rust core (RK4 at ``scenario.dt``, the controller
     evaluated at every stage), recording the state at t = 0 and after every ``record_every``-th
     step. The GIL is released during the run (a callback re-acquires it).
+
+    With ``scenario.sampling`` set, the sampled-data loop runs instead (one row per control
+    update; ``record_every`` must then be 1), and ``controller`` may also be "no_adaptation" or
+    "fixed_depth" (see :func:`avservo.simulate`).
 
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges (its ``partial`` is the
@@ -901,6 +945,14 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1) -> ChainResul
     if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
         raise cv._fail("record_every", "an integer >= 1", record_every)
     sc = scenario.copy()
+    if sc.sampling is not None:
+        return _simulate_chain_sampled(sc, record_every, controller)
+    if controller != "paper":
+        raise cv._fail(
+            "controller",
+            "'paper' in the continuous-time mode (set scenario.sampling for the variants)",
+            controller,
+        )
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
     run = _core_fn("chain_simulate")
@@ -914,6 +966,37 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1) -> ChainResul
             e.partial = ChainResult._from_core(e.partial, sc, time.perf_counter() - t0)
         raise
     return ChainResult._from_core(out, sc, time.perf_counter() - t0)
+
+
+def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: str) -> ChainResult:
+    from .sampling import Sampling
+    from .simulate import ADAPTIVE_VARIANTS
+
+    if not isinstance(sc.sampling, Sampling):
+        raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
+    if record_every != 1:
+        raise cv._fail(
+            "record_every", "1 in the sampled-data mode (one row per control update)", record_every
+        )
+    if not (isinstance(controller, str) and controller in ADAPTIVE_VARIANTS):
+        expected = (
+            f"one of {sorted(ADAPTIVE_VARIANTS)} for a ChainScenario (the baselines need the paper's arm)"
+        )
+        raise cv._fail("controller", expected, controller)
+    samp = sc.sampling._to_core()
+    callback_errors: list[BaseException] = []
+    d = _run_dict(sc, callback_errors)
+    run = _core_fn("chain_simulate_sampled")
+    t0 = time.perf_counter()
+    try:
+        out = run(d, samp, ADAPTIVE_VARIANTS[controller])
+    except BaseException as e:
+        if callback_errors and e is not callback_errors[0]:
+            raise callback_errors[0] from None
+        if isinstance(e, DivergenceError) and isinstance(e.partial, Mapping):
+            e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, controller)
+        raise
+    return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, controller)
 
 
 class ChainController:

@@ -83,16 +83,16 @@ class Encoders:
 @dataclass
 class Actuators:
     """Per-joint torque limits |u_i| <= max_torque_i (N m) and rate limits |du_i/dt| <=
-    max_rate_i (N m/s); a scalar applies to every joint, ``inf`` means no limit."""
+    max_rate_i (N m/s): one number for every joint, or one per joint of the scenario's robot;
+    ``inf`` means no limit."""
 
     max_torque: Any = math.inf
     max_rate: Any = math.inf
 
     def _to_core(self, prefix: str = "sampling.actuators") -> dict[str, Any]:
         def vec(v: Any, name: str) -> list[float]:
-            vals = [v] * 3 if isinstance(v, (int, float)) else list(v)
-            if len(vals) != 3:
-                raise cv._fail(f"{prefix}.{name}", "a number or 3 numbers > 0 (inf for no limit)", v)
+            # one number for every joint, or one per joint (the core checks the count)
+            vals = [v] if isinstance(v, (int, float)) else list(v)
             out = []
             for x in vals:
                 if isinstance(x, (int, float)) and x == math.inf:

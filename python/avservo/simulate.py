@@ -87,11 +87,9 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
     from .multi import ChainScenario, simulate_chain
 
     if isinstance(scenario, ChainScenario):
-        if not (isinstance(controller, str) and controller == "paper"):
-            raise cv._fail("controller", "'paper' for a ChainScenario", controller)
         if plant != "avservo":
             raise cv._fail("plant", "'avservo' for a ChainScenario", plant)
-        return simulate_chain(scenario)  # type: ignore[return-value]
+        return simulate_chain(scenario, controller=controller)  # type: ignore[return-value]
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     sc = scenario.copy()

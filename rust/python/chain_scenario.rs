@@ -659,6 +659,72 @@ fn chain_simulate(
     }
 }
 
+/// Runs a chain scenario in the sampled-data loop (`sampling`: the same dict as for the paper's
+/// scenario) with the paper's controller, the given adaptation laws switched on. Returns the
+/// arrays at every control instant (image arrays with 2m columns, depths with m) and the
+/// parameterisation; raises DivergenceError with the partial record.
+#[pyfunction]
+fn chain_simulate_sampled(
+    py: Python<'_>,
+    scenario: &Bound<'_, PyAny>,
+    sampling: super::sampled::SamplingCfg,
+    adaptive: super::sampled::AdaptiveCfg,
+) -> PyResult<Py<PyAny>> {
+    let (sim, init, cb) = build(py, scenario)?;
+    let e = |err| to_pyerr(py, err, None);
+    let sampling = sampling.build().map_err(e)?;
+    let m = sim.plant.points.len();
+    let n = sim.layout.n;
+    let info = PyDict::new(py);
+    info_into(py, &info, &sim, &init)?;
+    let (q0, qd0) = (
+        sim.x0.rows(0, n).into_owned(),
+        sim.x0.rows(n, n).into_owned(),
+    );
+    let lyap = sim.lyapunov_function().clone();
+    let duration = sim.n_steps as f64 * sim.dt;
+    let crate::multisim::MultiSim { plant, tracker, .. } = sim;
+    let mut ctl = crate::sampled::AdaptiveSampled::new(
+        tracker,
+        init.theta_d.as_slice(),
+        init.theta_k.as_slice(),
+        init.theta_z.as_slice(),
+        adaptive.adaptation(),
+    )
+    .map_err(e)?;
+    let ss = crate::sampled::SampledSim::new(
+        plant,
+        sampling,
+        q0.as_slice(),
+        qd0.as_slice(),
+        duration,
+        Some(lyap),
+    )
+    .map_err(e)?;
+    let out = py.detach(|| super::sampled::run(&ss, &mut ctl));
+    if let Some(err) = cb.as_ref().and_then(|c| c.take_error()) {
+        return Err(err);
+    }
+    let add_info = |d: &Py<PyAny>| -> PyResult<()> {
+        let d = d.bind(py).cast::<PyDict>()?;
+        d.update(info.as_mapping())
+    };
+    match super::sampled::finish(py, out, Some(m)) {
+        Ok(d) => {
+            add_info(&d)?;
+            Ok(d)
+        }
+        Err(err) => {
+            if let Ok(partial) = err.value(py).getattr("partial") {
+                if let Ok(pd) = partial.cast::<PyDict>() {
+                    pd.update(info.as_mapping())?;
+                }
+            }
+            Err(err)
+        }
+    }
+}
+
 /// A scenario dict built into its run, with the user's null-space callback (shared with the
 /// tracker, so that its first exception can be re-raised). A callback that failed during
 /// set-up raises its own exception.
@@ -868,5 +934,6 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chain_scenario_preset, m)?)?;
     m.add_function(wrap_pyfunction!(chain_scenario_info, m)?)?;
     m.add_function(wrap_pyfunction!(chain_simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(chain_simulate_sampled, m)?)?;
     Ok(())
 }

@@ -268,12 +268,13 @@ fn record_dict(py: Python<'_>, r: Record) -> PyResult<Py<PyAny>> {
 pub(crate) fn record_dict_sampled(
     py: Python<'_>,
     r: crate::sampled::SampledRecord,
+    points: Option<usize>,
 ) -> PyResult<Py<PyAny>> {
     let d = PyDict::new(py);
     let n = r.rows;
     let has_est = r.theta_d.iter().all(|v| !v.is_nan());
     let has_v = r.lyapunov.iter().all(|v| !v.is_nan());
-    sampled::saturation(py, &d, r.saturated, n)?;
+    sampled::saturation(py, &d, &r.saturated, n)?;
     d.set_item("t", PyArray1::from_vec(py, r.t))?;
     d.set_item("q", rows2(py, r.q, n)?)?;
     d.set_item("qd", rows2(py, r.qd, n)?)?;
@@ -299,8 +300,17 @@ pub(crate) fn record_dict_sampled(
     d.set_item("theta_d", est(r.theta_d)?)?;
     d.set_item("theta_k", est(r.theta_k)?)?;
     d.set_item("theta_z", est(r.theta_z)?)?;
-    d.set_item("z", PyArray1::from_vec(py, r.z))?;
-    d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
+    match points {
+        None => {
+            d.set_item("z", PyArray1::from_vec(py, r.z))?;
+            d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
+        }
+        Some(_) => {
+            d.set_item("z", rows2(py, r.z, n)?)?;
+            d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
+            d.set_item("s", rows2(py, r.s, n)?)?;
+        }
+    }
     d.set_item(
         "lyapunov",
         PyArray1::from_vec(py, if has_v { r.lyapunov } else { Vec::new() }),

@@ -1,15 +1,15 @@
 //! Bindings of the sampled-data loop: sensors, actuators and the controller to run.
 
-use nalgebra::Vector3;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::{matrix, record_dict_sampled, to_pyerr, vector, CameraCfg, RobotCfg, ScenarioCfg};
+use super::{matrix, record_dict_sampled, to_pyerr, CameraCfg, RobotCfg, ScenarioCfg};
 use crate::baselines::{
     ComputedTorque, ComputedTorqueConfig, Ibvs, IbvsConfig, IbvsDepth, InnerLoop,
 };
 use crate::error::Error;
 use crate::plant::Plant;
+use crate::plant::PlantModel;
 use crate::sampled::{
     Adaptation, AdaptiveSampled, Controller, SampledOutcome, SampledSim, Sampling,
 };
@@ -37,7 +37,7 @@ pub(super) struct EncoderCfg {
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-pub(super) struct SamplingCfg {
+pub(crate) struct SamplingCfg {
     control_rate_hz: f64,
     substeps: usize,
     camera: Option<CameraSensorCfg>,
@@ -48,7 +48,8 @@ pub(super) struct SamplingCfg {
 }
 
 impl SamplingCfg {
-    fn build(&self) -> Result<Sampling, Error> {
+    /// The settings for a plant of `n` joints (validated by the loop that takes them).
+    pub(super) fn build(&self) -> Result<Sampling, Error> {
         if !(self.control_rate_hz.is_finite() && self.control_rate_hz > 0.0) {
             return Err(Error::config(
                 "sampling.control_rate_hz",
@@ -83,12 +84,11 @@ impl SamplingCfg {
             camera,
             encoders,
             actuators: Actuators {
-                max_torque: vector::<3>("actuators.max_torque", &self.max_torque)?,
-                max_rate: vector::<3>("actuators.max_rate", &self.max_torque_rate)?,
+                max_torque: self.max_torque.clone(),
+                max_rate: self.max_torque_rate.clone(),
             },
             seed: self.seed,
         };
-        s.validate()?;
         Ok(s)
     }
 }
@@ -97,17 +97,33 @@ impl SamplingCfg {
 /// bool, "depth": bool}.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
-pub(super) struct AdaptiveCfg {
+pub(crate) struct AdaptiveCfg {
     dynamics: bool,
     kinematics: bool,
     depth: bool,
 }
 
-fn finish(py: Python<'_>, o: SampledOutcome) -> PyResult<Py<PyAny>> {
+impl AdaptiveCfg {
+    pub(super) fn adaptation(&self) -> Adaptation {
+        Adaptation {
+            dynamics: self.dynamics,
+            kinematics: self.kinematics,
+            depth: self.depth,
+        }
+    }
+}
+
+/// The record as a dict (`points`: None for the paper's layout of one point, Some(m) for m
+/// points), or the divergence with the partial record.
+pub(super) fn finish(
+    py: Python<'_>,
+    o: SampledOutcome,
+    points: Option<usize>,
+) -> PyResult<Py<PyAny>> {
     match o.divergence {
-        None => record_dict_sampled(py, o.record),
+        None => record_dict_sampled(py, o.record, points),
         Some(e) => {
-            let partial = record_dict_sampled(py, o.record)?;
+            let partial = record_dict_sampled(py, o.record, points)?;
             Err(to_pyerr(py, e, Some(partial)))
         }
     }
@@ -125,34 +141,41 @@ pub(super) fn simulate_sampled(
     let e = |err| to_pyerr(py, err, None);
     let sc = cfg.build().map_err(e)?;
     let sampling = sampling.build().map_err(e)?;
-    let tracker = sc.tracker_state().map_err(e)?;
+    let tracker = sc.tracker().map_err(e)?;
     let plant = Plant {
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
     crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
     crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
-    let lyap = Lyapunov::new(&tracker.tracker, plant.truth());
-    let sim =
-        SampledSim::new(plant, sampling, sc.q0, sc.qd0, sc.duration, Some(lyap)).map_err(e)?;
-    let adaptation = Adaptation {
-        dynamics: adaptive.dynamics,
-        kinematics: adaptive.kinematics,
-        depth: adaptive.depth,
-    };
-    let mut ctl = AdaptiveSampled {
-        state: tracker,
-        adaptation,
-    };
+    let lyap = Lyapunov::new(&tracker, plant.truth());
+    let est = sc.estimate;
+    let mut ctl = AdaptiveSampled::new(
+        tracker,
+        est.theta_d.as_slice(),
+        est.theta_k.as_slice(),
+        est.theta_z.as_slice(),
+        adaptive.adaptation(),
+    )
+    .map_err(e)?;
+    let sim = SampledSim::new(
+        plant,
+        sampling,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        sc.duration,
+        Some(lyap.general().clone()),
+    )
+    .map_err(e)?;
     let out = py.detach(|| run(&sim, &mut ctl));
-    finish(py, out)
+    finish(py, out, None)
 }
 
 /// The plant and the sampled loop of a scenario, for a baseline (no Lyapunov function).
 fn sampled_sim(
     cfg: &ScenarioCfg,
     sampling: &SamplingCfg,
-) -> Result<(crate::scenario::Scenario, SampledSim), Error> {
+) -> Result<(crate::scenario::Scenario, SampledSim<Plant>), Error> {
     let sc = cfg.build()?;
     let sampling = sampling.build()?;
     crate::sim::check_vector("q0", &sc.q0)?;
@@ -161,7 +184,14 @@ fn sampled_sim(
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
-    let sim = SampledSim::new(plant, sampling, sc.q0, sc.qd0, sc.duration, None)?;
+    let sim = SampledSim::new(
+        plant,
+        sampling,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        sc.duration,
+        None,
+    )?;
     Ok((sc, sim))
 }
 
@@ -189,7 +219,7 @@ pub(super) fn simulate_ibvs(
     sampling: SamplingCfg,
     ibvs: IbvsCfg,
 ) -> PyResult<Py<PyAny>> {
-    let build = || -> Result<(SampledSim, Ibvs), Error> {
+    let build = || -> Result<(SampledSim<Plant>, Ibvs), Error> {
         let (sc, sim) = sampled_sim(&cfg, &sampling)?;
         let robot = ibvs.nominal_robot.build()?;
         let camera = ibvs.nominal_camera.build()?;
@@ -230,7 +260,7 @@ pub(super) fn simulate_ibvs(
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = py.detach(|| run(&sim, &mut ctl));
-    finish(py, out)
+    finish(py, out, None)
 }
 
 #[derive(FromPyObject)]
@@ -250,7 +280,7 @@ pub(super) fn simulate_computed_torque(
     sampling: SamplingCfg,
     ct: ComputedTorqueCfg,
 ) -> PyResult<Py<PyAny>> {
-    let build = || -> Result<(SampledSim, ComputedTorque), Error> {
+    let build = || -> Result<(SampledSim<Plant>, ComputedTorque), Error> {
         let (sc, sim) = sampled_sim(&cfg, &sampling)?;
         let mut c = ComputedTorqueConfig::new(sc.robot.clone(), sc.camera.clone(), sc.trajectory);
         c.kp = matrix::<2>("baseline.kp", &ct.kp)?;
@@ -260,10 +290,13 @@ pub(super) fn simulate_computed_torque(
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = py.detach(|| run(&sim, &mut ctl));
-    finish(py, out)
+    finish(py, out, None)
 }
 
-fn run<C: Controller>(sim: &SampledSim, ctl: &mut C) -> SampledOutcome {
+pub(super) fn run<P: PlantModel, C: Controller>(
+    sim: &SampledSim<P>,
+    ctl: &mut C,
+) -> SampledOutcome {
     sim.run(ctl)
 }
 
@@ -278,15 +311,18 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
 pub(super) fn saturation(
     py: Python<'_>,
     d: &Bound<'_, PyDict>,
-    counts: [usize; 3],
+    counts: &[usize],
     rows: usize,
 ) -> PyResult<()> {
-    let f = Vector3::from_iterator(counts.iter().map(|&c| {
-        if rows > 0 {
-            c as f64 / rows as f64
-        } else {
-            0.0
-        }
-    }));
-    d.set_item("saturation", numpy::PyArray1::from_slice(py, f.as_slice()))
+    let f: Vec<f64> = counts
+        .iter()
+        .map(|&c| {
+            if rows > 0 {
+                c as f64 / rows as f64
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    d.set_item("saturation", numpy::PyArray1::from_vec(py, f))
 }
