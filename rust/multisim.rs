@@ -616,7 +616,9 @@ impl MultiSim {
     }
 
     /// Runs the loop, recording every `every`-th step (and the last). On divergence the record
-    /// holds every row up to the failure and the error says when and why.
+    /// holds every row up to the failure and the error says when and why: its `t` is the start
+    /// t_k = k dt of the integration step that failed (whether its first RK4 stage, a later
+    /// stage or the updated state failed), as in [`crate::sim::Simulation::run_observed`].
     pub fn run(&self, every: usize) -> (MultiRecord, Option<Error>) {
         let mut rec = MultiRecord::default();
         if every == 0 {
@@ -683,7 +685,7 @@ impl MultiSim {
                 break;
             }
             if let Err(c) = self.advance(t, &mut x, &mut ws) {
-                return (rec, Some(c.at(t + self.dt)));
+                return (rec, Some(c.at(t)));
             }
         }
         (rec, None)

@@ -429,7 +429,9 @@ impl Simulation {
     }
 
     /// Runs the closed loop from x0 to n_steps dt, handing the quantities at every t_k = k dt
-    /// (from the state at t_k) to `obs`. Returns the divergence, if any.
+    /// (from the state at t_k) to `obs`. Returns the divergence, if any; its `t` is the start
+    /// t_k of the integration step that failed (its first stage, a later RK4 stage or the
+    /// updated state), the convention of every loop (also [`crate::multisim::MultiSim::run`]).
     pub fn run_observed<O: Observer>(&self, obs: &mut O) -> Option<Error> {
         let n = self.n_steps;
         let mut x = self.x0;

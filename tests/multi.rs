@@ -328,3 +328,42 @@ fn wrong_lengths_are_errors_not_panics() {
         Err(Cause::WrongLength(_))
     ));
 }
+
+/// A failed step reports the start of the step (the convention of every loop): a run whose
+/// RK4 update fails in step k (found by stepping by hand) reports exactly t = k dt, and its
+/// record ends with the row of t_k.
+#[test]
+fn a_failed_step_reports_its_start_time() {
+    let mut sc = preset("ur5").unwrap();
+    // K_v 25 times the preset's: the damping term is far too stiff for RK4 at 1 kHz, and a
+    // depth estimate goes through zero within a few steps (in the fifth, measured)
+    sc.gains.kv = avservo::chain_scenario::GainSpec::Scalar(0.05);
+    sc.duration = 1.0;
+    let sim = build(&sc);
+    let mut ws = sim.work();
+    let mut x = sim.x0.clone();
+    let mut failed = None;
+    for k in 0..=sim.n_steps {
+        let t = k as f64 * sim.dt;
+        sim.derivative(t, &x, &mut ws, 0)
+            .unwrap_or_else(|c| panic!("the first stage of step {k} failed: {}", c.describe()));
+        if sim.advance(t, &mut x, &mut ws).is_err() {
+            failed = Some(k);
+            break;
+        }
+    }
+    let k = failed.expect("the coarse run diverges");
+    assert!(
+        k > 0,
+        "diverged in the first step: pick a scenario that fails later"
+    );
+    let (rec, err) = sim.run(1);
+    match err {
+        Some(Error::Divergence { t, .. }) => {
+            assert_eq!(t, k as f64 * sim.dt, "the failure of step {k}");
+            assert_eq!(rec.rows, k + 1);
+            assert_eq!(*rec.t.last().unwrap(), t);
+        }
+        other => panic!("expected a divergence, got {other:?}"),
+    }
+}
