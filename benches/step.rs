@@ -12,7 +12,7 @@ fn mid_run(n: usize) -> (Simulation, f64, State) {
     let sim = Scenario::paper()
         .simulation()
         .expect("the paper scenario is valid");
-    let mut x = sim.x0;
+    let mut x = sim.state0();
     for k in 0..n {
         sim.step(k as f64 * sim.dt, &mut x)
             .expect("the paper run does not diverge");

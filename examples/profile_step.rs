@@ -86,7 +86,7 @@ fn main() {
         }
         n => {
             let n: usize = n.map(|s| s.parse().expect("a step count")).unwrap_or(2000);
-            let mut x = sim.x0;
+            let mut x = sim.state0();
             let mut ws = sim.work();
             let t0 = std::time::Instant::now();
             for k in 0..n {

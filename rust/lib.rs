@@ -34,6 +34,7 @@ pub mod batch;
 pub mod camera;
 pub mod chain;
 pub mod chain_scenario;
+pub mod continuous;
 pub mod control;
 pub mod error;
 pub mod isa;

@@ -6,11 +6,13 @@ use nalgebra::{DVector, Vector3};
 
 use crate::chain::dynamics::Dynamics;
 use crate::chain::{Kinematics, SerialChain};
+pub use crate::continuous::Layout;
+use crate::continuous::{Loop, Record, MAX_TOTAL_STEPS};
 use crate::error::{Cause, Error, Result};
-use crate::isa::Isa;
 use crate::lyapunov::Lyapunov;
-use crate::multi::{DynParams, MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
-use crate::sim::{MAX_STEPS, MAX_TOTAL_STEPS};
+use crate::multi::{ChainModel, DynParams, MultiEstimates, MultiMeasurement, MultiTracker};
+use crate::tracker::DynSizes;
+use crate::vision::VisionModel;
 use crate::vision::{FeaturePoint, PinholeCamera};
 
 /// The true plant: chain (with its true inertials, armature, friction), camera and points.
@@ -88,82 +90,15 @@ impl ChainPlant {
     }
 }
 
-/// Index ranges of the closed-loop state `[q, qd, theta_d, theta_k, theta_z]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Layout {
-    pub n: usize,
-    pub nd: usize,
-    pub nk: usize,
-    pub nz: usize,
-}
+/// The recorded arrays of a chain run (the one loop's record).
+pub type MultiRecord = Record;
 
-impl Layout {
-    pub fn len(&self) -> usize {
-        2 * self.n + self.nd + self.nk + self.nz
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    pub fn td(&self) -> std::ops::Range<usize> {
-        2 * self.n..2 * self.n + self.nd
-    }
-    pub fn tk(&self) -> std::ops::Range<usize> {
-        let a = 2 * self.n + self.nd;
-        a..a + self.nk
-    }
-    pub fn tz(&self) -> std::ops::Range<usize> {
-        let a = 2 * self.n + self.nd + self.nk;
-        a..a + self.nz
-    }
-    /// The three estimates held in a closed-loop state `xs`.
-    pub fn estimates<'a>(&self, xs: &'a [f64]) -> MultiEstimates<'a> {
-        MultiEstimates {
-            theta_d: &xs[self.td()],
-            theta_k: &xs[self.tk()],
-            theta_z: &xs[self.tz()],
-        }
-    }
-}
-
-/// The recorded arrays, row-major, one row per recorded step.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct MultiRecord {
-    pub rows: usize,
-    pub t: Vec<f64>,
-    pub q: Vec<f64>,
-    pub qd: Vec<f64>,
-    pub x: Vec<f64>,
-    pub xdot: Vec<f64>,
-    pub x_d: Vec<f64>,
-    pub u: Vec<f64>,
-    pub z: Vec<f64>,
-    pub z_hat: Vec<f64>,
-    pub s: Vec<f64>,
-    pub theta_d: Vec<f64>,
-    pub theta_k: Vec<f64>,
-    pub theta_z: Vec<f64>,
-    pub lyapunov: Vec<f64>,
-}
-
-/// A closed-loop run on a generic chain.
-pub struct MultiSim {
-    pub plant: ChainPlant,
-    pub tracker: MultiTracker,
-    pub x0: DVector<f64>,
-    pub dt: f64,
-    pub n_steps: usize,
-    pub layout: Layout,
-    lyap: Lyapunov,
-    isa: Isa,
-}
+/// A closed-loop run on a generic chain: the one loop with a [`ChainPlant`] and the
+/// [`MultiTracker`].
+pub type MultiSim = Loop<ChainPlant, ChainModel, VisionModel, DynSizes>;
 
 /// All buffers of a run (allocated once).
-pub struct SimWork {
-    pub ctl: MultiWorkspace,
-    pub plant: PlantWorkspace,
-    k: [DVector<f64>; 4],
-    tmp: DVector<f64>,
-}
+pub type SimWork = crate::continuous::Work<ChainPlant, ChainModel, VisionModel, DynSizes>;
 
 impl MultiSim {
     /// Validates and builds a run. `theta_d0`, `theta_k0`, `theta_z0` are the initial estimates.
@@ -373,21 +308,13 @@ impl MultiSim {
             DynParams::Base(b) => b.project(theta_std.as_slice()),
         };
         let lyap = Lyapunov::new(&tracker.gains, td.as_slice(), tk.as_slice(), tz.as_slice());
-        Ok(MultiSim {
-            lyap,
-            plant,
-            tracker,
-            x0,
-            dt,
-            n_steps: steps as usize,
-            layout,
-            isa: crate::isa::preferred(),
-        })
+        let _ = steps;
+        Loop::assemble(plant, tracker, x0, dt, duration, lyap)
     }
 
     /// The true (theta_d, theta_k, theta_z) in the controller's parameterisation.
     pub fn truth(&self) -> (DVector<f64>, DVector<f64>, DVector<f64>) {
-        let (d, k, z) = self.lyap.truth();
+        let (d, k, z) = self.lyapunov.truth();
         (
             DVector::from_column_slice(d),
             DVector::from_column_slice(k),
@@ -397,33 +324,11 @@ impl MultiSim {
 
     /// The Lyapunov function (46) of this run.
     pub fn lyapunov_function(&self) -> &Lyapunov {
-        &self.lyap
+        &self.lyapunov
     }
 
-    /// Buffers for [`Self::derivative`] and [`Self::run`].
-    pub fn work(&self) -> SimWork {
-        let len = self.layout.len();
-        let mut ctl = self.tracker.workspace();
-        let plant = self.plant.workspace();
-        // one geometry object when the nominal joint geometry is the plant's (see
-        // `derivative_inline`)
-        ctl.robot.kin.adopt_geometry(&plant.kin);
-        SimWork {
-            ctl,
-            plant,
-            k: [
-                DVector::zeros(len),
-                DVector::zeros(len),
-                DVector::zeros(len),
-                DVector::zeros(len),
-            ],
-            tmp: DVector::zeros(len),
-        }
-    }
-
-    /// The closed-loop vector field at `(t, x)` into `ws.k[which]`: the plant reports the
-    /// image, the controller returns u and the rates, the plant's dynamics give qdd.
-    /// Allocation-free.
+    /// The closed-loop vector field at `(t, x)` into `ws.k[which]` (the controller's outputs and
+    /// the camera's view stay in `ws`). Allocation-free.
     pub fn derivative(
         &self,
         t: f64,
@@ -431,101 +336,10 @@ impl MultiSim {
         ws: &mut SimWork,
         which: usize,
     ) -> std::result::Result<(), Cause> {
-        let SimWork { ctl, plant, k, .. } = ws;
-        self.derivative_into(t, x.as_slice(), ctl, plant, k[which].as_mut_slice())
-    }
-
-    /// The instruction set the vector field runs with ([`crate::isa`]; the default is
-    /// [`crate::isa::preferred`]).
-    pub fn isa(&self) -> Isa {
-        self.isa
-    }
-
-    /// Chooses the instruction set of the vector field (results are bit-identical; this only
-    /// changes the speed). `Err` naming `isa` if this CPU cannot run it.
-    pub fn set_isa(&mut self, isa: Isa) -> Result<()> {
-        if !isa.supported() {
-            return Err(Error::config(
-                "isa",
-                "an instruction set this CPU supports",
-                isa.name(),
-            ));
-        }
-        self.isa = isa;
-        Ok(())
-    }
-
-    fn derivative_into(
-        &self,
-        t: f64,
-        xs: &[f64],
-        ctl: &mut MultiWorkspace,
-        pw: &mut PlantWorkspace,
-        out: &mut [f64],
-    ) -> std::result::Result<(), Cause> {
-        #[cfg(target_arch = "x86_64")]
-        if self.isa == Isa::X86_64V3 {
-            // SAFETY: `isa` is x86-64-v3 only on a CPU that supports it (`new`, `set_isa`)
-            return unsafe { self.derivative_v3(t, xs, ctl, pw, out) };
-        }
-        self.derivative_inline(t, xs, ctl, pw, out)
-    }
-
-    crate::isa::v3_fn! {
-        /// [`Self::derivative_inline`] compiled for x86-64-v3.
-        unsafe fn derivative_v3(
-            &self,
-            t: f64,
-            xs: &[f64],
-            ctl: &mut MultiWorkspace,
-            pw: &mut PlantWorkspace,
-            out: &mut [f64],
-        ) -> std::result::Result<(), Cause> {
-            self.derivative_inline(t, xs, ctl, pw, out)
-        }
-    }
-
-    /// [`Self::derivative_into`]'s body: everything it calls is inlined, so it is compiled once
-    /// per instruction set.
-    #[inline(always)]
-    fn derivative_inline(
-        &self,
-        t: f64,
-        xs: &[f64],
-        ctl: &mut MultiWorkspace,
-        pw: &mut PlantWorkspace,
-        out: &mut [f64],
-    ) -> std::result::Result<(), Cause> {
-        let l = self.layout;
-        let n = l.n;
-        let (q, qd) = (&xs[0..n], &xs[n..2 * n]);
-        self.plant.observe(q, qd, pw);
-        // sin q and cos q are functions of the measured q alone: the controller reuses them.
-        // Its nominal link poses are functions of q and its nominal joint geometry: when that
-        // geometry is the plant's bit for bit, the plant's poses are the very numbers it would
-        // compute, and it takes them over (else it computes its own). Likewise the plant's
-        // dynamics reuse the plant kinematics' joint rotations. None of this changes a bit of
-        // the result (tested).
-        ctl.robot.kin.share_poses(&pw.kin);
-        pw.dynamics.share_joints(&pw.kin);
-        let meas = MultiMeasurement {
-            t,
-            q,
-            qd,
-            x: pw.x.as_slice(),
-            xdot: pw.xdot.as_slice(),
-        };
-        let est = l.estimates(xs);
-        self.tracker.evaluate_inline(&meas, &est, ctl)?;
-        let qdd = pw
-            .dynamics
-            .forward_dynamics(&self.plant.chain, q, qd, ctl.u())?;
-        out[0..n].copy_from_slice(qd);
-        out[n..2 * n].copy_from_slice(qdd.as_slice());
-        out[l.td()].copy_from_slice(ctl.rate_d());
-        out[l.tk()].copy_from_slice(ctl.rate_k());
-        out[l.tz()].copy_from_slice(ctl.rate_z());
-        Ok(())
+        let mut k = std::mem::take(&mut ws.k[which]);
+        let r = self.field(t, x.as_slice(), ws, &mut k);
+        ws.k[which] = k;
+        r
     }
 
     /// One RK4 step from `(t, x)`, assuming `ws.k[0]` already holds the derivative at `(t, x)`;
@@ -536,142 +350,20 @@ impl MultiSim {
         x: &mut DVector<f64>,
         ws: &mut SimWork,
     ) -> std::result::Result<(), Cause> {
-        let h = self.dt;
-        let SimWork {
-            ctl, plant, k, tmp, ..
-        } = ws;
-        for (stage, (c, tc)) in [(0.5 * h, 0.5 * h), (0.5 * h, 0.5 * h), (h, h)]
-            .iter()
-            .enumerate()
-        {
-            // (slices: nalgebra's copy and axpy of dynamic vectors go entry by entry)
-            for ((t, xi), ki) in tmp
-                .as_mut_slice()
-                .iter_mut()
-                .zip(x.as_slice())
-                .zip(k[stage].as_slice())
-            {
-                *t = xi + c * ki;
-            }
-            self.derivative_into(
-                t + tc,
-                tmp.as_slice(),
-                ctl,
-                plant,
-                k[stage + 1].as_mut_slice(),
-            )?;
-        }
-        let xs = x.as_mut_slice();
-        let (k0, k1, k2, k3) = (
-            k[0].as_slice(),
-            k[1].as_slice(),
-            k[2].as_slice(),
-            k[3].as_slice(),
-        );
-        for i in 0..xs.len() {
-            xs[i] += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
-        }
-        let l = self.layout;
-        self.tracker.bounds.clip(&mut xs[l.tz()]);
-        if !xs[0..2 * l.n].iter().all(|v| v.is_finite()) {
-            return Err(Cause::NonFiniteState("q, qd"));
-        }
-        if !xs[2 * l.n..].iter().all(|v| v.is_finite()) {
-            return Err(Cause::NonFiniteState("the estimates"));
-        }
-        Ok(())
+        self.advance_rk4(t, x.as_mut_slice(), ws)
     }
 
-    /// The Lyapunov function (46) at state `x`, after `derivative(t, x, ws, _)` (which left s in
-    /// `ws.ctl.s()` and the image error in `ws.ctl.dx()`):
-    /// `V = 1/2 s'Ms + 1/2 dth_d'L_d^-1 dth_d + 1/2 dth_k'L_k^-1 dth_k + 1/2 dth_z'L_z^-1 dth_z
-    ///      + 1/2 dx'(K_p + alpha K_v)dx`.
+    /// The Lyapunov function (46) at state `x`, after `derivative(t, x, ws, _)`.
     pub fn lyapunov(&self, x: &DVector<f64>, ws: &mut SimWork) -> f64 {
-        let l = self.layout;
-        let q = &x.as_slice()[0..l.n];
-        let mq = ws.plant.dynamics.mass_matrix(&self.plant.chain, q);
-        self.lyap.value(
-            mq.as_slice(),
-            ws.ctl.s(),
-            &l.estimates(x.as_slice()),
-            ws.ctl.dx(),
-        )
+        self.lyapunov_of(x.as_slice(), ws)
     }
 
     /// Runs the loop, recording every `every`-th step (and the last). On divergence the record
-    /// holds every row up to the failure and the error says when and why: its `t` is the start
-    /// t_k = k dt of the integration step that failed (whether its first RK4 stage, a later
-    /// stage or the updated state failed), as in [`crate::sim::Simulation::run_observed`].
+    /// holds every row up to the failure and the error says when (the start of the failed
+    /// step) and why.
     pub fn run(&self, every: usize) -> (MultiRecord, Option<Error>) {
-        let mut rec = MultiRecord::default();
-        if every == 0 {
-            return (
-                rec,
-                Some(Error::config("record_every", "an integer >= 1", 0)),
-            );
-        }
-        let rows = self.n_steps / every + 2;
-        if rows > MAX_STEPS {
-            return (
-                rec,
-                Some(Error::config(
-                    "record_every",
-                    format!("at most {MAX_STEPS} recorded rows"),
-                    rows,
-                )),
-            );
-        }
-        let l = self.layout;
-        let (n, m) = (l.n, self.plant.points.len());
-        let reserve = |v: &mut Vec<f64>, w: usize| v.reserve(rows * w);
-        reserve(&mut rec.t, 1);
-        reserve(&mut rec.q, n);
-        reserve(&mut rec.qd, n);
-        reserve(&mut rec.x, 2 * m);
-        reserve(&mut rec.xdot, 2 * m);
-        reserve(&mut rec.x_d, 2 * m);
-        reserve(&mut rec.u, n);
-        reserve(&mut rec.z, m);
-        reserve(&mut rec.z_hat, m);
-        reserve(&mut rec.s, n);
-        reserve(&mut rec.theta_d, l.nd);
-        reserve(&mut rec.theta_k, l.nk);
-        reserve(&mut rec.theta_z, l.nz);
-        reserve(&mut rec.lyapunov, 1);
-        let mut ws = self.work();
-        let mut x = self.x0.clone();
-        for k in 0..=self.n_steps {
-            let t = k as f64 * self.dt;
-            if let Err(c) = self.derivative(t, &x, &mut ws, 0) {
-                return (rec, Some(c.at(t)));
-            }
-            if k % every == 0 || k == self.n_steps {
-                let v = self.lyapunov(&x, &mut ws);
-                let xs = x.as_slice();
-                rec.rows += 1;
-                rec.t.push(t);
-                rec.q.extend_from_slice(&xs[0..n]);
-                rec.qd.extend_from_slice(&xs[n..2 * n]);
-                rec.x.extend_from_slice(ws.plant.x.as_slice());
-                rec.xdot.extend_from_slice(ws.plant.xdot.as_slice());
-                rec.x_d.extend_from_slice(ws.ctl.x_d());
-                rec.u.extend_from_slice(ws.ctl.u());
-                rec.z.extend_from_slice(ws.plant.z.as_slice());
-                rec.z_hat.extend_from_slice(ws.ctl.camera.z_hat.as_slice());
-                rec.s.extend_from_slice(ws.ctl.s());
-                rec.theta_d.extend_from_slice(&xs[l.td()]);
-                rec.theta_k.extend_from_slice(&xs[l.tk()]);
-                rec.theta_z.extend_from_slice(&xs[l.tz()]);
-                rec.lyapunov.push(v);
-            }
-            if k == self.n_steps {
-                break;
-            }
-            if let Err(c) = self.advance(t, &mut x, &mut ws) {
-                return (rec, Some(c.at(t)));
-            }
-        }
-        (rec, None)
+        let o = self.run_recorded(every);
+        (o.record, o.divergence)
     }
 }
 
@@ -719,5 +411,28 @@ impl crate::plant::PlantModel for ChainPlant {
     }
     fn mass_matrix(&self, ws: &mut PlantWorkspace, q: &[f64], out: &mut [f64]) {
         out.copy_from_slice(ws.dynamics.mass_matrix(&self.chain, q).as_slice());
+    }
+}
+
+/// The chain plant hands the controller its link poses when the controller's nominal joint
+/// geometry is the plant's bit for bit (the same numbers it would compute), else its joint
+/// trigonometry; the plant's dynamics reuse its kinematics' joint rotations. None of this
+/// changes a bit of the result (tested).
+impl crate::plant::Coupled<ChainModel> for ChainPlant {
+    fn adopt(&self, pws: &PlantWorkspace, rws: &mut crate::multi::ChainWs) {
+        // one geometry object when the nominal joint geometry is the plant's
+        rws.kin.adopt_geometry(&pws.kin);
+    }
+    #[inline(always)]
+    fn share(
+        &self,
+        pws: &mut PlantWorkspace,
+        rws: &mut crate::multi::ChainWs,
+        _q: &[f64],
+        _qd: &[f64],
+    ) -> bool {
+        rws.kin.share_poses(&pws.kin);
+        pws.dynamics.share_joints(&pws.kin);
+        false
     }
 }

@@ -136,13 +136,44 @@ pub trait PlantModel: Send + Sync {
     fn mass_matrix(&self, ws: &mut Self::Ws, q: &[f64], out: &mut [f64]);
 }
 
+/// A plant coupled with the controller's robot side in the simulator: what the plant computed
+/// at the measured q that depends on q alone (joint trigonometry, link poses of the same joint
+/// geometry) may be handed to the controller, which would compute the same bits. This changes
+/// no result, only the work done.
+pub trait Coupled<R: crate::tracker::RobotModel>: PlantModel {
+    /// When a run's buffers are made: lets the controller's buffers share what they can with
+    /// the plant's for the whole run.
+    fn adopt(&self, _pws: &Self::Ws, _rws: &mut R::Ws) {}
+    /// After [`PlantModel::observe`] at (q, qd): prepares the controller's robot side; `true`
+    /// when it is then up to date at (q, qd) (its own update is skipped).
+    fn share(&self, pws: &mut Self::Ws, rws: &mut R::Ws, q: &[f64], qd: &[f64]) -> bool;
+    /// [`PlantModel::acceleration`] at the (q, qd) of the last observation (it may reuse it).
+    #[inline(always)]
+    fn acceleration_observed(
+        &self,
+        pws: &mut Self::Ws,
+        q: &[f64],
+        qd: &[f64],
+        u: &[f64],
+        qdd: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        self.acceleration(pws, q, qd, u, qdd)
+    }
+}
+
 #[inline(always)]
 fn v3(v: &[f64]) -> Vector3<f64> {
     Vector3::new(v[0], v[1], v[2])
 }
 
+/// The paper plant's buffers: the joint trigonometry of the last observed q.
+#[derive(Debug, Clone, Copy)]
+pub struct PaperPlantWs {
+    pub trig: JointTrig,
+}
+
 impl PlantModel for Plant {
-    type Ws = ();
+    type Ws = PaperPlantWs;
     fn dof(&self) -> usize {
         3
     }
@@ -152,18 +183,24 @@ impl PlantModel for Plant {
     fn validate(&self) -> Result<()> {
         Plant::validate(self)
     }
-    fn workspace(&self) {}
-    #[inline]
+    fn workspace(&self) -> PaperPlantWs {
+        PaperPlantWs {
+            trig: JointTrig::new(&Vector3::zeros()),
+        }
+    }
+    #[inline(always)]
     fn observe(
         &self,
-        _ws: &mut (),
+        ws: &mut PaperPlantWs,
         q: &[f64],
         qd: &[f64],
         z: &mut [f64],
         x: &mut [f64],
         xdot: &mut [f64],
     ) {
-        let o = Plant::observe(self, 0.0, &v3(q), &v3(qd));
+        let (q, qd) = (v3(q), v3(qd));
+        ws.trig = JointTrig::new(&q);
+        let o = self.observe_trig(0.0, &ws.trig, &q, &qd);
         z[0] = o.z;
         x[..2].copy_from_slice(o.measurement.x.as_slice());
         xdot[..2].copy_from_slice(o.measurement.xdot.as_slice());
@@ -171,7 +208,7 @@ impl PlantModel for Plant {
     #[inline]
     fn acceleration(
         &self,
-        _ws: &mut (),
+        _ws: &mut PaperPlantWs,
         q: &[f64],
         qd: &[f64],
         u: &[f64],
@@ -181,7 +218,36 @@ impl PlantModel for Plant {
         qdd[..3].copy_from_slice(a.as_slice());
         Ok(())
     }
-    fn mass_matrix(&self, _ws: &mut (), q: &[f64], out: &mut [f64]) {
+    fn mass_matrix(&self, _ws: &mut PaperPlantWs, q: &[f64], out: &mut [f64]) {
         out[..9].copy_from_slice(self.robot.inertia(&v3(q)).as_slice());
+    }
+}
+
+/// The paper's plant hands the controller the joint trigonometry of the measured q (sines and
+/// cosines of measured angles only, no model parameter).
+impl Coupled<crate::robot::arm3::Arm3Model> for Plant {
+    #[inline(always)]
+    fn share(
+        &self,
+        pws: &mut PaperPlantWs,
+        rws: &mut crate::robot::arm3::Arm3Ws,
+        _q: &[f64],
+        qd: &[f64],
+    ) -> bool {
+        rws.set(&pws.trig, &v3(qd));
+        true
+    }
+    #[inline(always)]
+    fn acceleration_observed(
+        &self,
+        pws: &mut PaperPlantWs,
+        _q: &[f64],
+        qd: &[f64],
+        u: &[f64],
+        qdd: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        let a = self.acceleration_trig(&pws.trig, &v3(qd), &v3(u))?;
+        qdd[..3].copy_from_slice(a.as_slice());
+        Ok(())
     }
 }

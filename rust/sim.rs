@@ -1,13 +1,18 @@
-//! The closed loop: state vector, fixed-step RK4 with the controller evaluated at every stage,
-//! divergence detection, the Lyapunov function (26) and the recorder.
+//! The paper's closed loop (Section III, Section V): the one continuous-time loop
+//! ([`crate::continuous::Loop`]) with the paper's plant and tracker, and the paper's fixed-size
+//! views of its state and of one evaluation (for tests and the fixed-size API).
 
-use nalgebra::{Matrix3, SVector, Vector3};
+use nalgebra::{DVector, Matrix3, SVector, Vector2, Vector3};
 
+use crate::camera::PaperCamera;
 use crate::camera::{N_THETA_K, N_THETA_Z};
-use crate::control::{AdaptiveTracker, ControlOutput, Estimates, Measurement, PaperWorkspace};
+use crate::continuous::Loop;
+use crate::control::{AdaptiveTracker, ControlOutput, Estimates, Measurement};
 use crate::error::{Cause, Error, Result};
 use crate::plant::Plant;
+use crate::robot::arm3::Arm3Model;
 use crate::robot::arm3::{JointTrig, N_THETA_D};
+use crate::tracker::PaperSizes;
 
 /// Size of the closed-loop state `[q, qd, theta_d_hat, theta_k_hat, theta_z_hat]`.
 pub const N_STATE: usize = 6 + N_THETA_D + N_THETA_K + N_THETA_Z;
@@ -49,54 +54,15 @@ pub fn state_from(q: &Vector3<f64>, qd: &Vector3<f64>, e: &Estimates) -> State {
     x
 }
 
-/// The Lyapunov-like function (26) of the paper's loop, from the known truth (simulation only):
-/// [`crate::lyapunov::Lyapunov`] in the paper's fixed-size types.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Lyapunov {
-    inner: crate::lyapunov::Lyapunov,
-}
-
-impl Lyapunov {
-    /// For a tracker's gains and the plant's truth.
-    pub fn new(tracker: &AdaptiveTracker, truth: Estimates) -> Self {
-        Lyapunov {
-            inner: crate::lyapunov::Lyapunov::new(
-                &tracker.gains,
-                truth.theta_d.as_slice(),
-                truth.theta_k.as_slice(),
-                truth.theta_z.as_slice(),
-            ),
-        }
-    }
-
-    /// The same function on slices (any loop).
-    pub fn general(&self) -> &crate::lyapunov::Lyapunov {
-        &self.inner
-    }
-
-    /// V of (26) at one instant.
-    #[inline]
-    pub fn value(&self, m_q: &Matrix3<f64>, est: &Estimates, out: &ControlOutput) -> f64 {
-        self.value_parts(m_q, est, &out.s, &out.dx)
-    }
-
-    /// V of (26) from M(q), the estimates, the sliding vector s and the image error dx.
-    #[inline]
-    pub fn value_parts(
-        &self,
-        m_q: &Matrix3<f64>,
-        est: &Estimates,
-        s: &Vector3<f64>,
-        dx: &nalgebra::Vector2<f64>,
-    ) -> f64 {
-        let e = crate::tracker::MultiEstimates {
-            theta_d: est.theta_d.as_slice(),
-            theta_k: est.theta_k.as_slice(),
-            theta_z: est.theta_z.as_slice(),
-        };
-        self.inner
-            .value(m_q.as_slice(), s.as_slice(), &e, dx.as_slice())
-    }
+/// V (26) of the paper's loop: [`crate::lyapunov::Lyapunov`] with the tracker's gains and the
+/// plant's truth.
+pub fn paper_lyapunov(tracker: &AdaptiveTracker, truth: Estimates) -> crate::lyapunov::Lyapunov {
+    crate::lyapunov::Lyapunov::new(
+        &tracker.gains,
+        truth.theta_d.as_slice(),
+        truth.theta_k.as_slice(),
+        truth.theta_z.as_slice(),
+    )
 }
 
 /// One evaluation of the closed loop at a state: what the plant reported, what the
@@ -123,97 +89,13 @@ pub fn check_vector(field: &str, v: &Vector3<f64>) -> Result<()> {
     Ok(())
 }
 
-/// Largest number of recorded rows a run may keep (duration / (dt record_every)). 2e6 rows of
-/// the recorded arrays take about 0.7 GB; record every k-th step, or use a summary, beyond that.
-pub const MAX_STEPS: usize = 2_000_000;
+pub use crate::continuous::{Outcome, Record, Summary, MAX_STEPS, MAX_TOTAL_STEPS};
 
-/// Largest number of integration steps of one run (duration / dt), recorded or not: 1e9 steps
-/// are about an hour of computation for one run, far beyond any study this is meant for.
-pub const MAX_TOTAL_STEPS: usize = 1_000_000_000;
+/// The paper's closed-loop simulation: the one loop with the paper's plant and tracker.
+pub type Simulation = Loop<Plant, Arm3Model, PaperCamera, PaperSizes>;
 
-/// A closed-loop simulation: plant, controller, initial state, fixed step and length.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Simulation {
-    pub plant: Plant,
-    pub tracker: AdaptiveTracker,
-    pub x0: State,
-    pub dt: f64,
-    pub n_steps: usize,
-    pub lyapunov: Lyapunov,
-}
-
-/// The recorded arrays, row-major, one row per recorded step.
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Record {
-    pub rows: usize,
-    pub t: Vec<f64>,
-    pub q: Vec<f64>,
-    pub qd: Vec<f64>,
-    pub x: Vec<f64>,
-    pub xdot: Vec<f64>,
-    pub x_d: Vec<f64>,
-    pub xd_d: Vec<f64>,
-    pub u: Vec<f64>,
-    pub theta_d: Vec<f64>,
-    pub theta_k: Vec<f64>,
-    pub theta_z: Vec<f64>,
-    pub z: Vec<f64>,
-    pub z_hat: Vec<f64>,
-    pub lyapunov: Vec<f64>,
-}
-
-impl Record {
-    fn with_capacity(n: usize) -> Self {
-        Record {
-            rows: 0,
-            t: Vec::with_capacity(n),
-            q: Vec::with_capacity(3 * n),
-            qd: Vec::with_capacity(3 * n),
-            x: Vec::with_capacity(2 * n),
-            xdot: Vec::with_capacity(2 * n),
-            x_d: Vec::with_capacity(2 * n),
-            xd_d: Vec::with_capacity(2 * n),
-            u: Vec::with_capacity(3 * n),
-            theta_d: Vec::with_capacity(N_THETA_D * n),
-            theta_k: Vec::with_capacity(N_THETA_K * n),
-            theta_z: Vec::with_capacity(N_THETA_Z * n),
-            z: Vec::with_capacity(n),
-            z_hat: Vec::with_capacity(n),
-            lyapunov: Vec::with_capacity(n),
-        }
-    }
-
-    fn push(&mut self, x: &State, st: &Stage, v: f64) {
-        let m = &st.measurement;
-        let c = &st.control;
-        self.t.push(m.t);
-        self.q.extend_from_slice(m.q.as_slice());
-        self.qd.extend_from_slice(m.qd.as_slice());
-        self.x.extend_from_slice(m.x.as_slice());
-        self.xdot.extend_from_slice(m.xdot.as_slice());
-        self.x_d.extend_from_slice(c.x_d.as_slice());
-        self.xd_d.extend_from_slice((m.xdot - c.dxd).as_slice());
-        self.u.extend_from_slice(c.u.as_slice());
-        self.theta_d
-            .extend_from_slice(x.fixed_rows::<N_THETA_D>(I_TD).as_slice());
-        self.theta_k
-            .extend_from_slice(x.fixed_rows::<N_THETA_K>(I_TK).as_slice());
-        self.theta_z
-            .extend_from_slice(x.fixed_rows::<N_THETA_Z>(I_TZ).as_slice());
-        self.z.push(st.z);
-        self.z_hat.push(c.z_hat);
-        self.lyapunov.push(v);
-        self.rows += 1;
-    }
-}
-
-/// The result of a run: the record up to the last good step, and the divergence if any.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Outcome {
-    pub record: Record,
-    /// `Some(Error::Divergence { .. })` when the run stopped early.
-    pub divergence: Option<Error>,
-}
+/// Its buffers.
+pub type Work = crate::continuous::Work<Plant, Arm3Model, PaperCamera, PaperSizes>;
 
 #[inline]
 fn state_finite(x: &State) -> std::result::Result<(), Cause> {
@@ -237,12 +119,10 @@ impl Simulation {
     ///
     /// Besides each part on its own, what V (26) needs of plant and controller together to be
     /// non-increasing along the run (30)–(31), each a `ConfigError` naming the field:
-    /// - the controller's gravity acceleration equals the plant's
-    ///   (`estimate.gravity_acceleration`, relative 1e-12): Y_d carries it as a known constant
-    ///   in the columns of theta_d 7 and 8, so with another value no theta_d makes
-    ///   `Y_d theta_d` the plant's torque (gravity is never an adapted quantity);
+    /// - the controller's gravity acceleration equals the plant's (`estimate.gravity_acceleration`,
+    ///   relative 1e-12): Y_d carries it as a known constant, not an adapted parameter;
     /// - the true theta_z = [d, l2, l3] lies in the projection box (`theta_z_bounds`), the
-    ///   premise of (24): the left-over term of (30) is <= 0 only then;
+    ///   premise of (24);
     /// - L_z diagonal ([`crate::tracker::check_l_z_diagonal`], at the tracker's construction).
     pub fn new(
         plant: Plant,
@@ -252,31 +132,6 @@ impl Simulation {
         duration: f64,
     ) -> Result<Self> {
         plant.validate()?;
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(Error::config("dt", "a finite step > 0 (s)", dt));
-        }
-        if !(duration.is_finite() && duration > 0.0) {
-            return Err(Error::config(
-                "duration",
-                "a finite length > 0 (s)",
-                duration,
-            ));
-        }
-        let steps = (duration / dt).round();
-        if steps > MAX_TOTAL_STEPS as f64 {
-            return Err(Error::config(
-                "duration",
-                format!("at most {MAX_TOTAL_STEPS} integration steps (duration / dt)"),
-                format!("duration / dt = {steps:.0} steps"),
-            ));
-        }
-        if steps < 1.0 {
-            return Err(Error::config(
-                "duration",
-                "at least one step (duration >= dt)",
-                format!("duration {duration} < dt {dt}"),
-            ));
-        }
         state_finite(&x0).map_err(|_| {
             Error::config(
                 "q0, qd0 or estimate",
@@ -304,303 +159,150 @@ impl Simulation {
                 ));
             }
         }
-        let lyapunov = Lyapunov::new(&tracker, truth);
-        Ok(Simulation {
+        let lyapunov = paper_lyapunov(&tracker, truth);
+        Loop::assemble(
             plant,
             tracker,
-            x0,
+            DVector::from_column_slice(x0.as_slice()),
             dt,
-            n_steps: steps as usize,
+            duration,
             lyapunov,
-        })
+        )
     }
 
-    /// The closed-loop vector field at (t, x): the plant reports (x, xdot), the controller
-    /// returns u and the estimates' rates, the plant's dynamics give qdd.
+    /// The initial state.
+    pub fn state0(&self) -> State {
+        State::from_column_slice(self.x0.as_slice())
+    }
+
+    /// The closed-loop vector field at (t, x) with everything one evaluation computes: the
+    /// plant reports (x, xdot), the controller returns u and the estimates' rates, the plant's
+    /// dynamics give qdd.
     #[inline]
     pub fn stage(&self, t: f64, x: &State) -> std::result::Result<Stage, Cause> {
         self.stage_in(t, x, &mut self.work())
     }
 
-    /// The controller's buffers for the `*_in` methods (a run keeps one).
-    pub fn work(&self) -> PaperWorkspace {
-        self.tracker.workspace()
-    }
-
-    /// [`Self::stage`] in the caller's controller buffers.
+    /// [`Self::stage`] in the caller's buffers.
     #[inline]
-    pub fn stage_in(
-        &self,
-        t: f64,
-        x: &State,
-        ws: &mut PaperWorkspace,
-    ) -> std::result::Result<Stage, Cause> {
-        let q = q_of(x);
-        let qd = qd_of(x);
-        // the joint trigonometry of the state, shared by plant and controller (it holds only
-        // sines and cosines of q, no model parameter)
-        let trig = JointTrig::new(&q);
-        let obs = self.plant.observe_trig(t, &trig, &q, &qd);
-        let est = estimates_of(x);
-        let c = self
-            .tracker
-            .evaluate_in(&obs.measurement, &trig, &est, ws)?;
-        let qdd = self.plant.acceleration_trig(&trig, &qd, &c.u)?;
-        let derivative = state_from(&qd, &qdd, &c.rates);
+    pub fn stage_in(&self, t: f64, x: &State, ws: &mut Work) -> std::result::Result<Stage, Cause> {
+        self.first_stage(t, x.as_slice(), ws)?;
+        let v3 = |s: &[f64]| Vector3::new(s[0], s[1], s[2]);
+        let v2 = |s: &[f64]| Vector2::new(s[0], s[1]);
+        let c = &ws.ctl;
+        let control = ControlOutput {
+            u: v3(c.u()),
+            rates: Estimates {
+                theta_d: SVector::from_column_slice(c.rate_d()),
+                theta_k: SVector::from_column_slice(c.rate_k()),
+                theta_z: SVector::from_column_slice(c.rate_z()),
+            },
+            qd_r: v3(c.qd_r()),
+            qdd_r: v3(c.qdd_r()),
+            s: v3(c.s()),
+            z_hat: crate::tracker::CameraModel::z_hat(&self.tracker.camera, &c.camera)[0],
+            x_d: v2(c.x_d()),
+            dx: v2(c.dx()),
+            dxd: v2(c.dxd()),
+        };
         Ok(Stage {
-            measurement: obs.measurement,
-            z: obs.z,
-            control: c,
-            derivative,
-            trig,
+            measurement: Measurement {
+                t,
+                q: q_of(x),
+                qd: qd_of(x),
+                x: v2(&ws.x),
+                xdot: v2(&ws.xdot),
+            },
+            z: ws.z[0],
+            control,
+            derivative: State::from_column_slice(self.stage_derivative(ws)),
+            trig: ws.plant.trig,
         })
     }
 
-    /// The closed-loop vector field only (the later RK4 stages need nothing else).
+    /// The closed-loop vector field only.
     #[inline]
     pub fn derivative(&self, t: f64, x: &State) -> std::result::Result<State, Cause> {
         self.derivative_in(t, x, &mut self.work())
     }
 
-    /// [`Self::derivative`] in the caller's controller buffers.
+    /// [`Self::derivative`] in the caller's buffers.
     #[inline]
     pub fn derivative_in(
         &self,
         t: f64,
         x: &State,
-        ws: &mut PaperWorkspace,
+        ws: &mut Work,
     ) -> std::result::Result<State, Cause> {
-        let q = q_of(x);
-        let qd = qd_of(x);
-        let trig = JointTrig::new(&q);
-        let obs = self.plant.observe_trig(t, &trig, &q, &qd);
-        let c = self
-            .tracker
-            .evaluate_in(&obs.measurement, &trig, &estimates_of(x), ws)?;
-        let qdd = self.plant.acceleration_trig(&trig, &qd, &c.u)?;
-        Ok(state_from(&qd, &qdd, &c.rates))
+        let mut out = State::zeros();
+        self.field(t, x.as_slice(), ws, out.as_mut_slice())?;
+        Ok(out)
     }
 
     /// Completes one classical RK4 step from (t, x) given its first stage's derivative k1, then
-    /// clips theta_z_hat into its bounds and checks the state. Allocation-free.
+    /// clips theta_z_hat into its bounds and checks the state.
     #[inline]
     pub fn advance(&self, t: f64, x: &mut State, k1: &State) -> std::result::Result<(), Cause> {
         self.advance_in(t, x, k1, &mut self.work())
     }
 
-    /// [`Self::advance`] in the caller's controller buffers.
+    /// [`Self::advance`] in the caller's buffers. Allocation-free.
     #[inline]
     pub fn advance_in(
         &self,
         t: f64,
         x: &mut State,
         k1: &State,
-        ws: &mut PaperWorkspace,
+        ws: &mut Work,
     ) -> std::result::Result<(), Cause> {
-        let h = self.dt;
-        let k2 = self.derivative_in(t + 0.5 * h, &(*x + k1 * (0.5 * h)), ws)?;
-        let k3 = self.derivative_in(t + 0.5 * h, &(*x + k2 * (0.5 * h)), ws)?;
-        let k4 = self.derivative_in(t + h, &(*x + k3 * h), ws)?;
-        *x += (k1 + (k2 + k3) * 2.0 + k4) * (h / 6.0);
-        let mut tz = x.fixed_rows::<N_THETA_Z>(I_TZ).into_owned();
-        self.tracker.bounds.clip(tz.as_mut_slice());
-        x.fixed_rows_mut::<N_THETA_Z>(I_TZ).copy_from(&tz);
-        state_finite(x)
+        ws.k[0].copy_from_slice(k1.as_slice());
+        self.advance_rk4(t, x.as_mut_slice(), ws)
     }
 
-    /// One whole 1-step of the closed loop from (t, x): four stages and the update.
-    /// Returns the first stage (the quantities at time t). Allocation-free.
+    /// One whole step of the closed loop from (t, x): four stages and the update. Returns the
+    /// first stage (the quantities at time t).
     #[inline]
     pub fn step(&self, t: f64, x: &mut State) -> std::result::Result<Stage, Cause> {
         self.step_in(t, x, &mut self.work())
     }
 
-    /// [`Self::step`] in the caller's controller buffers.
+    /// [`Self::step`] in the caller's buffers. Allocation-free.
     #[inline]
     pub fn step_in(
         &self,
         t: f64,
         x: &mut State,
-        ws: &mut PaperWorkspace,
+        ws: &mut Work,
     ) -> std::result::Result<Stage, Cause> {
         let s1 = self.stage_in(t, x, ws)?;
-        self.advance_in(t, x, &s1.derivative, ws)?;
+        self.advance_rk4(t, x.as_mut_slice(), ws)?;
         Ok(s1)
     }
 
-    /// Checks that recording every `every`-th step stays within [`MAX_STEPS`] rows.
-    pub fn check_recording(&self, every: usize) -> Result<()> {
-        if every == 0 {
-            return Err(Error::config("record_every", "an integer >= 1", every));
-        }
-        let rows = self.n_steps / every;
-        if rows > MAX_STEPS {
-            return Err(Error::config(
-                "duration",
-                format!(
-                    "at most {MAX_STEPS} recorded steps (duration / (dt record_every)), since every recorded step is a row of about 350 bytes in memory"
-                ),
-                format!("duration / (dt record_every) = {rows} steps"),
-            ));
-        }
-        Ok(())
-    }
-
-    /// Runs the closed loop from x0 to n_steps dt, handing the quantities at every t_k = k dt
-    /// (from the state at t_k) to `obs`. Returns the divergence, if any; its `t` is the start
-    /// t_k of the integration step that failed (its first stage, a later RK4 stage or the
-    /// updated state), the convention of every loop (also [`crate::multisim::MultiSim::run`]).
-    pub fn run_observed<O: Observer>(&self, obs: &mut O) -> Option<Error> {
-        let n = self.n_steps;
-        let mut x = self.x0;
-        let mut ws = self.work();
-        for k in 0..=n {
-            let t = k as f64 * self.dt;
-            let st = match self.stage_in(t, &x, &mut ws) {
-                Ok(s) => s,
-                Err(c) => return Some(c.at(t)),
-            };
-            obs.observe(self, k, &x, &st);
-            if k == n {
-                break;
-            }
-            if let Err(c) = self.advance_in(t, &mut x, &st.derivative, &mut ws) {
-                return Some(c.at(t));
-            }
-        }
-        None
-    }
-
-    /// The Lyapunov function (26) at a state and its first stage.
+    /// V (26) at a state and its first stage.
     #[inline]
     pub fn lyapunov_at(&self, x: &State, st: &Stage) -> f64 {
-        self.lyapunov.value(
+        self.lyapunov_value(
             &self.plant.robot.inertia_trig(&st.trig),
             &estimates_of(x),
             &st.control,
         )
     }
 
+    /// V (26) from M(q), the estimates and one evaluation's s and image error.
+    #[inline]
+    pub fn lyapunov_value(&self, m_q: &Matrix3<f64>, est: &Estimates, out: &ControlOutput) -> f64 {
+        let e = crate::tracker::MultiEstimates {
+            theta_d: est.theta_d.as_slice(),
+            theta_k: est.theta_k.as_slice(),
+            theta_z: est.theta_z.as_slice(),
+        };
+        self.lyapunov
+            .value(m_q.as_slice(), out.s.as_slice(), &e, out.dx.as_slice())
+    }
+
     /// Runs the whole simulation, recording at every t_k = k dt from the state at t_k.
     pub fn run(&self) -> Outcome {
         self.run_recorded(1)
-    }
-
-    /// Runs the whole simulation, recording every `every`-th step (t_0, t_every, ...).
-    pub fn run_recorded(&self, every: usize) -> Outcome {
-        let every = every.max(1);
-        let mut rec = Recorder {
-            every,
-            record: Record::with_capacity(self.n_steps / every + 1),
-        };
-        let divergence = self.run_observed(&mut rec);
-        Outcome {
-            record: rec.record,
-            divergence,
-        }
-    }
-
-    /// Runs the whole simulation keeping only a [`Summary`]; `tail_from` is the time (s) from
-    /// which the tail peak error is taken.
-    pub fn run_summary(&self, tail_from: f64) -> Summary {
-        let mut s = Summary::new(tail_from);
-        let div = self.run_observed(&mut s);
-        s.finish(div)
-    }
-}
-
-/// Receives the quantities of every step of a run.
-pub trait Observer {
-    /// Step k, its state x (at t_k = k dt) and its first RK4 stage.
-    fn observe(&mut self, sim: &Simulation, k: usize, x: &State, st: &Stage);
-}
-
-struct Recorder {
-    every: usize,
-    record: Record,
-}
-
-impl Observer for Recorder {
-    #[inline]
-    fn observe(&mut self, sim: &Simulation, k: usize, x: &State, st: &Stage) {
-        if k % self.every == 0 {
-            let v = sim.lyapunov_at(x, st);
-            self.record.push(x, st, v);
-        }
-    }
-}
-
-/// Per-run figures without trajectories (image errors in px, torque in N m).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Summary {
-    /// |x - x_d| at the last step reached.
-    pub final_error: f64,
-    /// Largest |x - x_d| over the run.
-    pub peak_error: f64,
-    /// Root mean square of |x - x_d| over the steps reached.
-    pub rms_error: f64,
-    /// Largest |x - x_d| from `tail_from` on (NaN if the run stopped before).
-    pub tail_peak_error: f64,
-    /// Largest |u_i| over the run.
-    pub peak_torque: f64,
-    /// Number of steps recorded (n_steps + 1 for a complete run).
-    pub steps: usize,
-    /// Time of the divergence (NaN if none).
-    pub t_diverged: f64,
-    /// Why the run diverged (None if it did not).
-    pub cause: Option<String>,
-    tail_from: f64,
-    sum_sq: f64,
-}
-
-impl Summary {
-    fn new(tail_from: f64) -> Self {
-        Summary {
-            final_error: f64::NAN,
-            peak_error: 0.0,
-            rms_error: f64::NAN,
-            tail_peak_error: f64::NAN,
-            peak_torque: 0.0,
-            steps: 0,
-            t_diverged: f64::NAN,
-            cause: None,
-            tail_from,
-            sum_sq: 0.0,
-        }
-    }
-
-    fn finish(mut self, div: Option<Error>) -> Self {
-        if self.steps > 0 {
-            self.rms_error = (self.sum_sq / self.steps as f64).sqrt();
-        }
-        if let Some(Error::Divergence { t, cause }) = div {
-            self.t_diverged = t;
-            self.cause = Some(cause);
-        }
-        self
-    }
-
-    /// Whether the run diverged.
-    pub fn diverged(&self) -> bool {
-        self.cause.is_some()
-    }
-}
-
-impl Observer for Summary {
-    #[inline]
-    fn observe(&mut self, _sim: &Simulation, _k: usize, _x: &State, st: &Stage) {
-        let e = st.control.dx.norm();
-        self.final_error = e;
-        self.peak_error = self.peak_error.max(e);
-        self.sum_sq += e * e;
-        if st.measurement.t >= self.tail_from - 1e-12 {
-            self.tail_peak_error = if self.tail_peak_error.is_nan() {
-                e
-            } else {
-                self.tail_peak_error.max(e)
-            };
-        }
-        self.peak_torque = self.peak_torque.max(st.control.u.amax());
-        self.steps += 1;
     }
 }

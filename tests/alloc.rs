@@ -38,14 +38,16 @@ fn counter_detects_allocations() {
 #[test]
 fn simulation_step_allocates_nothing() {
     let sim = paper_sim();
-    let mut x = sim.x0;
+    let mut x = sim.state0();
+    // a run keeps one set of buffers (the convenience `step` makes its own)
+    let mut ws = sim.work();
     for k in 0..10 {
-        sim.step(k as f64 * sim.dt, &mut x).unwrap();
+        sim.step_in(k as f64 * sim.dt, &mut x, &mut ws).unwrap();
     }
     let (n, ok) = allocations_in(|| {
         let mut ok = true;
         for k in 10..1010 {
-            ok &= black_box(sim.step(black_box(k as f64 * sim.dt), &mut x)).is_ok();
+            ok &= black_box(sim.step_in(black_box(k as f64 * sim.dt), &mut x, &mut ws)).is_ok();
         }
         ok
     });
@@ -54,8 +56,10 @@ fn simulation_step_allocates_nothing() {
     // stage and the Lyapunov function too
     let (n, _) = allocations_in(|| {
         for _ in 0..1000 {
-            let st = sim.stage(black_box(1.01), black_box(&x)).unwrap();
-            let v = sim.lyapunov.value(
+            let st = sim
+                .stage_in(black_box(1.01), black_box(&x), &mut ws)
+                .unwrap();
+            let v = sim.lyapunov_value(
                 &sim.plant.robot.inertia(&st.measurement.q),
                 &estimates_of(&x),
                 &st.control,
@@ -69,7 +73,7 @@ fn simulation_step_allocates_nothing() {
 #[test]
 fn evaluate_allocates_nothing() {
     let sim = paper_sim();
-    let mut x = sim.x0;
+    let mut x = sim.state0();
     for k in 0..300 {
         sim.step(k as f64 * sim.dt, &mut x).unwrap();
     }

@@ -113,7 +113,7 @@ fn run_record_matches_manual_stepping() {
     let sim = Scenario::paper().simulation().unwrap();
     let out = sim.run();
     let r = &out.record;
-    let mut x = sim.x0;
+    let mut x = sim.state0();
     for k in 0..2000 {
         let t = k as f64 * sim.dt;
         let st = sim.step(t, &mut x).unwrap();

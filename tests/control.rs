@@ -26,7 +26,7 @@ fn paper_sim() -> Simulation {
 
 /// The closed-loop state at t = n dt of the paper run.
 fn state_after(sim: &Simulation, n: usize) -> (f64, State) {
-    let mut x = sim.x0;
+    let mut x = sim.state0();
     for k in 0..n {
         sim.step(k as f64 * sim.dt, &mut x)
             .expect("the paper run does not diverge");
@@ -45,7 +45,7 @@ fn strictly_inside(sim: &Simulation, x: &State) -> bool {
 fn lyapunov_at(sim: &Simulation, t: f64, x: &State) -> f64 {
     let st = sim.stage(t, x).expect("stage");
     let m = sim.plant.robot.inertia(&q_of(x));
-    sim.lyapunov.value(&m, &estimates_of(x), &st.control)
+    sim.lyapunov_value(&m, &estimates_of(x), &st.control)
 }
 
 /// A 2x2 gain of the tracker in the paper's fixed size.
@@ -309,7 +309,7 @@ fn evaluate_reports_failures() {
 #[test]
 fn evaluate_at_the_paper_initial_state() {
     let sim = paper_sim();
-    let st = sim.stage(0.0, &sim.x0).unwrap();
+    let st = sim.stage(0.0, &sim.state0()).unwrap();
     let c = st.control;
     assert!(
         (c.dx.norm() - 40.9).abs() < 0.05,
@@ -319,13 +319,13 @@ fn evaluate_at_the_paper_initial_state() {
     assert_eq!(c.x_d, Vector2::new(280.0, 250.0));
     assert_eq!(c.s, -c.qd_r);
     // z_hat(0) = 1.5 - 0.4 c1 c2 - 0.4 c1 c23 with the initial estimates
-    let q = sim.x0.fixed_rows::<3>(0).into_owned();
+    let q = sim.state0().fixed_rows::<3>(0).into_owned();
     let (c1, c2, c23) = (q[0].cos(), q[1].cos(), (q[1] + q[2]).cos());
     assert!((c.z_hat - (1.5 - 0.4 * c1 * c2 - 0.4 * c1 * c23)).abs() < 1e-14);
     let umax = c.u.amax();
     assert!((7.5e3..8.1e3).contains(&umax), "|u(0)| = {umax}");
     // theta_d_hat(0) = 0, so u(0) is only the -(1/z_hat) Jhat' e term.
-    let est = estimates_of(&sim.x0);
+    let est = estimates_of(&sim.state0());
     let kin = Arm3Kinematics::new(&st.measurement.q, &st.measurement.qd);
     let jh = camera::jhat(&kin, &st.measurement.x, &est.theta_k);
     let g = &sim.tracker.gains;

@@ -212,7 +212,7 @@ fn bad_setups_are_config_errors() {
     sc.points.push(sc.points[0]);
     sc.estimate.points.push(sc.estimate.points[0]);
     sc.trajectory.push(sc.trajectory[0]);
-    let e = sc.build(None).err().expect("two points on three joints");
+    let e = sc.build(None).expect_err("two points on three joints");
     assert!(
         matches!(&e, Error::Config { field, .. } if field == "points"),
         "{e}"
@@ -227,7 +227,7 @@ fn bad_setups_are_config_errors() {
     sc.estimate.initial.retain(|(n, _)| {
         n.starts_with("camera") || n.starts_with("alpha") || n == "u0" || n == "v0"
     });
-    let e = sc.build(None).err().expect("coincident points");
+    let e = sc.build(None).expect_err("coincident points");
     assert!(e.to_string().contains("full row rank"), "{e}");
     // bounds that allow z_hat <= 0
     let mut sc = preset("ur5").unwrap();
@@ -235,17 +235,17 @@ fn bad_setups_are_config_errors() {
         relative: 3.0,
         absolute: 0.0,
     };
-    let e = sc.build(None).err().expect("loose bounds");
+    let e = sc.build(None).expect_err("loose bounds");
     assert!(e.to_string().contains("z_hat"), "{e}");
     // gains of the wrong size
     let mut sc = preset("ur5-triangle").unwrap();
     sc.gains.kp = avservo::chain_scenario::GainSpec::Diagonal(vec![1.0; 4]);
-    let e = sc.build(None).err().expect("kp size");
+    let e = sc.build(None).expect_err("kp size");
     assert!(e.to_string().contains("gains.kp"), "{e}");
     // unknown initial name
     let mut sc = preset("ur5").unwrap();
     sc.estimate.initial.push(("nope".into(), 1.0));
-    let e = sc.build(None).err().expect("name");
+    let e = sc.build(None).expect_err("name");
     assert!(e.to_string().contains("estimate.initial"), "{e}");
 }
 

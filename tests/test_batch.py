@@ -160,16 +160,24 @@ def test_empty_batch():
 def test_record_every_keeps_every_kth_row(mixed, reference, k):
     got = avservo.simulate_many(mixed, workers=2, record_every=k)
     for g, full in zip(got, reference, strict=True):
-        if isinstance(full, avservo.DivergenceError):
+        complete = not isinstance(full, avservo.DivergenceError)
+        if not complete:
             assert isinstance(g, avservo.DivergenceError)
             assert g.t == full.t and g.cause == full.cause
             g, full = g.partial, full.partial
-        assert len(g) == (len(full) - 1) // k + 1
+        # every k-th row from t = 0, and the last row of a complete run
+        rows = list(range(0, len(full), k))
+        if complete and rows[-1] != len(full) - 1:
+            rows.append(len(full) - 1)
+        assert len(g) == len(rows)
         for f in ARRAY_FIELDS:
-            want = getattr(full, f)[::k]
+            want = getattr(full, f)[rows]
             assert getattr(g, f).shape == want.shape, f
             assert getattr(g, f).tobytes() == want.tobytes(), f
-    assert got[0].t[:3].tolist() == pytest.approx([0.0, k * 1e-3, 2 * k * 1e-3][: len(got[0].t[:3])])
+    n = len(reference[0]) - 1 if isinstance(reference[0], avservo.SimResult) else None
+    if n is not None:
+        steps = sorted({*range(0, n + 1, k), n})
+        assert got[0].t.tolist() == pytest.approx([i * 1e-3 for i in steps])
 
 
 def test_record_every_bounds_memory():

@@ -125,7 +125,8 @@ def test_nested_assignment_changes_the_run():
         lambda s: setattr(s.gains, "l_d", np.diag(np.linspace(1, 10, 10))),
         lambda s: setattr(s.trajectory, "radius", 25.0),
         lambda s: s.q0.__setitem__(0, 0.25),
-        lambda s: setattr(s, "theta_z_bounds", ([1.5, 0.4, 0.4], [1.5001, 0.4001, 0.4001])),
+        # a box with the initial estimates on its lower face (and the truth inside it)
+        lambda s: setattr(s, "theta_z_bounds", ([1.5, 0.4, 0.4], [2.5, 0.6, 0.6])),
     ]
     for i, edit in enumerate(edits):
         sc = base.copy()

@@ -187,8 +187,9 @@ def simulate_many(
 
     - ``workers``: threads on this machine (default: every core). With ``client`` it is the
       threads per Dask task (default: 1, since Dask runs one task per worker thread).
-    - ``record_every=k`` keeps every k-th step (t_0, t_k, t_2k, ...), so memory stays bounded
-      for large batches; ``record_every=1`` results equal :func:`avservo.simulate` bit for bit.
+    - ``record_every=k`` keeps every k-th step (t_0, t_k, t_2k, ...) and the last one, so
+      memory stays bounded for large batches; ``record_every=1`` results equal
+      :func:`avservo.simulate` bit for bit.
     - ``summary=True`` keeps no trajectories and returns a dict of columns (numpy arrays, one
       entry per run): ``final_error_px``, ``peak_error_px``, ``rms_error_px``,
       ``tail_peak_error_px`` (the peak image error from ``tail_from`` seconds on),

@@ -16,7 +16,6 @@ use crate::sampled::{
 use crate::sensors::{
     Actuators, CameraModel, DifferenceFilter, EncoderModel, Encoders, RealCamera,
 };
-use crate::sim::Lyapunov;
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -148,7 +147,7 @@ pub(super) fn simulate_sampled(
     };
     crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
     crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
-    let lyap = Lyapunov::new(&tracker, plant.truth());
+    let lyap = crate::sim::paper_lyapunov(&tracker, plant.truth());
     let est = sc.estimate;
     let mut ctl = AdaptiveSampled::new(
         tracker,
@@ -164,7 +163,7 @@ pub(super) fn simulate_sampled(
         sc.q0.as_slice(),
         sc.qd0.as_slice(),
         sc.duration,
-        Some(lyap.general().clone()),
+        Some(lyap),
     )
     .map_err(e)?;
     let out = py.detach(|| run(&sim, &mut ctl));

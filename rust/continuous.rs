@@ -1,0 +1,688 @@
+//! The one continuous-time closed loop of the paper's analysis, for every plant and both
+//! seams of the tracker: the state `[q, qd, theta_d_hat, theta_k_hat, theta_z_hat]`, classical
+//! RK4 at a fixed step with the controller evaluated at every stage, the clip of theta_z_hat
+//! into its box after each step, divergence detection, the recorder (with the Lyapunov function
+//! (26)/(46)) and a summary that keeps no trajectory.
+//!
+//! [`crate::sim::Simulation`] (the paper's arm) and [`crate::multisim::MultiSim`] (any chain, m
+//! points) are its two instantiations.
+
+use nalgebra::DVector;
+
+use crate::error::{Cause, Error, Result};
+use crate::isa::Isa;
+use crate::lyapunov::Lyapunov;
+use crate::plant::Coupled;
+use crate::tracker::{CameraModel, MultiEstimates, MultiMeasurement, RobotModel, Sizes};
+use crate::tracker::{Tracker, Workspace};
+
+/// Largest number of recorded rows a run may keep. 2e6 rows of the recorded arrays take about
+/// 0.7 GB for the paper's arm; record every k-th step, or use a summary, beyond that.
+pub const MAX_STEPS: usize = 2_000_000;
+
+/// Largest number of integration steps of one run (duration / dt), recorded or not: 1e9 steps
+/// are about an hour of computation for one run, far beyond any study this is meant for.
+pub const MAX_TOTAL_STEPS: usize = 1_000_000_000;
+
+/// Index ranges of the closed-loop state `[q, qd, theta_d, theta_k, theta_z]`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Layout {
+    pub n: usize,
+    pub nd: usize,
+    pub nk: usize,
+    pub nz: usize,
+}
+
+impl Layout {
+    pub fn len(&self) -> usize {
+        2 * self.n + self.nd + self.nk + self.nz
+    }
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+    pub fn td(&self) -> std::ops::Range<usize> {
+        2 * self.n..2 * self.n + self.nd
+    }
+    pub fn tk(&self) -> std::ops::Range<usize> {
+        let a = 2 * self.n + self.nd;
+        a..a + self.nk
+    }
+    pub fn tz(&self) -> std::ops::Range<usize> {
+        let a = 2 * self.n + self.nd + self.nk;
+        a..a + self.nz
+    }
+    /// The three estimates held in a closed-loop state `xs`.
+    pub fn estimates<'a>(&self, xs: &'a [f64]) -> MultiEstimates<'a> {
+        MultiEstimates {
+            theta_d: &xs[self.td()],
+            theta_k: &xs[self.tk()],
+            theta_z: &xs[self.tz()],
+        }
+    }
+}
+
+/// The recorded arrays, row-major, one row per recorded step (n joints, m points).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Record {
+    pub rows: usize,
+    pub t: Vec<f64>,
+    pub q: Vec<f64>,
+    pub qd: Vec<f64>,
+    /// Image points and velocities (2m per row), desired points and velocities.
+    pub x: Vec<f64>,
+    pub xdot: Vec<f64>,
+    pub x_d: Vec<f64>,
+    pub xd_d: Vec<f64>,
+    pub u: Vec<f64>,
+    /// True and estimated depths (m per row).
+    pub z: Vec<f64>,
+    pub z_hat: Vec<f64>,
+    /// The sliding vector s (15)/(37).
+    pub s: Vec<f64>,
+    pub theta_d: Vec<f64>,
+    pub theta_k: Vec<f64>,
+    pub theta_z: Vec<f64>,
+    /// V (26)/(46).
+    pub lyapunov: Vec<f64>,
+}
+
+/// The result of a run: the record up to the last good step, and the divergence if any.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Outcome {
+    pub record: Record,
+    /// `Some(Error::Divergence { .. })` when the run stopped early.
+    pub divergence: Option<Error>,
+}
+
+/// A closed-loop simulation: plant, controller, initial state, fixed step and length.
+pub struct Loop<P, R, C, S>
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+{
+    pub plant: P,
+    pub tracker: Tracker<R, C, S>,
+    pub x0: DVector<f64>,
+    pub dt: f64,
+    pub n_steps: usize,
+    pub layout: Layout,
+    /// V (26)/(46) from the plant's truth (simulation only).
+    pub lyapunov: Lyapunov,
+    isa: Isa,
+}
+
+impl<P, R, C, S> Clone for Loop<P, R, C, S>
+where
+    P: Coupled<R> + Clone,
+    R: RobotModel + Clone,
+    C: CameraModel<R> + Clone,
+    S: Sizes,
+{
+    fn clone(&self) -> Self {
+        Loop {
+            plant: self.plant.clone(),
+            tracker: self.tracker.clone(),
+            x0: self.x0.clone(),
+            dt: self.dt,
+            n_steps: self.n_steps,
+            layout: self.layout,
+            lyapunov: self.lyapunov.clone(),
+            isa: self.isa,
+        }
+    }
+}
+
+impl<P, R, C, S> std::fmt::Debug for Loop<P, R, C, S>
+where
+    P: Coupled<R> + std::fmt::Debug,
+    R: RobotModel + std::fmt::Debug,
+    C: CameraModel<R> + std::fmt::Debug,
+    S: Sizes,
+{
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Loop")
+            .field("plant", &self.plant)
+            .field("tracker", &self.tracker)
+            .field("dt", &self.dt)
+            .field("n_steps", &self.n_steps)
+            .finish()
+    }
+}
+
+/// All buffers of a run (allocated once): the controller's and the plant's, what the camera
+/// reported at the last evaluation, the RK4 stages.
+#[derive(Debug, Clone)]
+pub struct Work<P, R, C, S>
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+{
+    pub ctl: Workspace<R, C, S>,
+    pub plant: P::Ws,
+    /// True depths, image points and velocities at the last evaluation.
+    pub z: Vec<f64>,
+    pub x: Vec<f64>,
+    pub xdot: Vec<f64>,
+    /// The RK4 stages (the first: the vector field at the step's start).
+    pub k: [Vec<f64>; 4],
+    tmp: Vec<f64>,
+    mq: Vec<f64>,
+}
+
+/// Receives the quantities of every step of a run.
+pub trait Observer<P, R, C, S>
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+{
+    /// Step k at time t, its state x and the buffers holding its first RK4 stage (controller
+    /// outputs, camera view).
+    fn observe(
+        &mut self,
+        sim: &Loop<P, R, C, S>,
+        k: usize,
+        t: f64,
+        x: &[f64],
+        ws: &mut Work<P, R, C, S>,
+    );
+}
+
+/// Per-run figures without trajectories (image errors in px, torque in N m). The image error
+/// of a step is the largest |x_i - x_d,i| over its points.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Summary {
+    /// The image error at the last step reached.
+    pub final_error: f64,
+    /// Largest image error over the run.
+    pub peak_error: f64,
+    /// Root mean square of the image error over the steps reached.
+    pub rms_error: f64,
+    /// Largest image error from `tail_from` on (NaN if the run stopped before).
+    pub tail_peak_error: f64,
+    /// Largest |u_i| over the run.
+    pub peak_torque: f64,
+    /// Number of steps observed (n_steps + 1 for a complete run).
+    pub steps: usize,
+    /// Time of the divergence (NaN if none).
+    pub t_diverged: f64,
+    /// Why the run diverged (None if it did not).
+    pub cause: Option<String>,
+    tail_from: f64,
+    sum_sq: f64,
+}
+
+impl Summary {
+    fn new(tail_from: f64) -> Self {
+        Summary {
+            final_error: f64::NAN,
+            peak_error: 0.0,
+            rms_error: f64::NAN,
+            tail_peak_error: f64::NAN,
+            peak_torque: 0.0,
+            steps: 0,
+            t_diverged: f64::NAN,
+            cause: None,
+            tail_from,
+            sum_sq: 0.0,
+        }
+    }
+
+    fn finish(mut self, div: Option<Error>) -> Self {
+        if self.steps > 0 {
+            self.rms_error = (self.sum_sq / self.steps as f64).sqrt();
+        }
+        if let Some(Error::Divergence { t, cause }) = div {
+            self.t_diverged = t;
+            self.cause = Some(cause);
+        }
+        self
+    }
+
+    /// Whether the run diverged.
+    pub fn diverged(&self) -> bool {
+        self.cause.is_some()
+    }
+}
+
+impl<P, R, C, S> Observer<P, R, C, S> for Summary
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+{
+    #[inline]
+    fn observe(
+        &mut self,
+        _sim: &Loop<P, R, C, S>,
+        _k: usize,
+        t: f64,
+        _x: &[f64],
+        ws: &mut Work<P, R, C, S>,
+    ) {
+        let e = ws
+            .ctl
+            .dx()
+            .chunks_exact(2)
+            .map(|d| (d[0] * d[0] + d[1] * d[1]).sqrt())
+            .fold(0.0, f64::max);
+        self.final_error = e;
+        self.peak_error = self.peak_error.max(e);
+        self.sum_sq += e * e;
+        if t >= self.tail_from - 1e-12 {
+            self.tail_peak_error = if self.tail_peak_error.is_nan() {
+                e
+            } else {
+                self.tail_peak_error.max(e)
+            };
+        }
+        let umax = ws.ctl.u().iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.peak_torque = self.peak_torque.max(umax);
+        self.steps += 1;
+    }
+}
+
+/// Records every `every`-th step and the last.
+struct Recorder {
+    every: usize,
+    record: Record,
+}
+
+impl<P, R, C, S> Observer<P, R, C, S> for Recorder
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+{
+    #[inline]
+    fn observe(
+        &mut self,
+        sim: &Loop<P, R, C, S>,
+        k: usize,
+        t: f64,
+        xs: &[f64],
+        ws: &mut Work<P, R, C, S>,
+    ) {
+        if !(k % self.every == 0 || k == sim.n_steps) {
+            return;
+        }
+        let v = sim.lyapunov_of(xs, ws);
+        let l = sim.layout;
+        let r = &mut self.record;
+        r.rows += 1;
+        r.t.push(t);
+        r.q.extend_from_slice(&xs[0..l.n]);
+        r.qd.extend_from_slice(&xs[l.n..2 * l.n]);
+        r.x.extend_from_slice(&ws.x);
+        r.xdot.extend_from_slice(&ws.xdot);
+        r.x_d.extend_from_slice(ws.ctl.x_d());
+        r.xd_d
+            .extend(ws.xdot.iter().zip(ws.ctl.dxd()).map(|(a, b)| a - b));
+        r.u.extend_from_slice(ws.ctl.u());
+        r.z.extend_from_slice(&ws.z);
+        r.z_hat
+            .extend_from_slice(sim.tracker.camera.z_hat(&ws.ctl.camera));
+        r.s.extend_from_slice(ws.ctl.s());
+        r.theta_d.extend_from_slice(&xs[l.td()]);
+        r.theta_k.extend_from_slice(&xs[l.tk()]);
+        r.theta_z.extend_from_slice(&xs[l.tz()]);
+        r.lyapunov.push(v);
+    }
+}
+
+impl<P, R, C, S> Loop<P, R, C, S>
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+{
+    /// Assembles a run from parts that the caller has validated together (see
+    /// [`crate::sim::Simulation::new`], [`crate::multisim::MultiSim::new`]); checks the step and
+    /// the length, and the initial state's finiteness.
+    pub fn assemble(
+        plant: P,
+        tracker: Tracker<R, C, S>,
+        x0: DVector<f64>,
+        dt: f64,
+        duration: f64,
+        lyapunov: Lyapunov,
+    ) -> Result<Self> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(Error::config("dt", "a finite step > 0 (s)", dt));
+        }
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(Error::config(
+                "duration",
+                "a finite length > 0 (s)",
+                duration,
+            ));
+        }
+        let steps = (duration / dt).round();
+        if steps > MAX_TOTAL_STEPS as f64 {
+            return Err(Error::config(
+                "duration",
+                format!("at most {MAX_TOTAL_STEPS} integration steps (duration / dt)"),
+                format!("duration / dt = {steps:.0} steps"),
+            ));
+        }
+        if steps < 1.0 {
+            return Err(Error::config(
+                "duration",
+                "at least one step (duration >= dt)",
+                format!("duration {duration} < dt {dt}"),
+            ));
+        }
+        let (n, _, nd, nk, nz) = tracker.dims();
+        let layout = Layout { n, nd, nk, nz };
+        if x0.len() != layout.len() || plant.dof() != n {
+            return Err(Error::config(
+                "q0, qd0 or estimate",
+                format!("a state of {} numbers", layout.len()),
+                x0.len(),
+            ));
+        }
+        if !x0.iter().all(|v| v.is_finite()) {
+            return Err(Error::config(
+                "q0, qd0 or estimate",
+                "finite numbers",
+                "a non-finite entry",
+            ));
+        }
+        Ok(Loop {
+            plant,
+            tracker,
+            x0,
+            dt,
+            n_steps: steps as usize,
+            layout,
+            lyapunov,
+            isa: crate::isa::preferred(),
+        })
+    }
+
+    /// Buffers for the vector field and the runs.
+    pub fn work(&self) -> Work<P, R, C, S> {
+        let len = self.layout.len();
+        let (n, m) = (self.layout.n, self.tracker.dims().1);
+        let mut ctl = self.tracker.workspace();
+        let plant = self.plant.workspace();
+        self.plant.adopt(&plant, &mut ctl.robot);
+        Work {
+            ctl,
+            plant,
+            z: vec![0.0; m],
+            x: vec![0.0; 2 * m],
+            xdot: vec![0.0; 2 * m],
+            k: std::array::from_fn(|_| vec![0.0; len]),
+            tmp: vec![0.0; len],
+            mq: vec![0.0; n * n],
+        }
+    }
+
+    /// The instruction set the vector field runs with ([`crate::isa`]; the default is
+    /// [`crate::isa::preferred`]).
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Chooses the instruction set of the vector field (results are bit-identical; this only
+    /// changes the speed). `Err` naming `isa` if this CPU cannot run it.
+    pub fn set_isa(&mut self, isa: Isa) -> Result<()> {
+        if !isa.supported() {
+            return Err(Error::config(
+                "isa",
+                "an instruction set this CPU supports",
+                isa.name(),
+            ));
+        }
+        self.isa = isa;
+        Ok(())
+    }
+
+    /// The closed-loop vector field at `(t, xs)` into `out`: the plant reports the image, the
+    /// controller returns u and the rates, the plant's dynamics give qdd. Allocation-free.
+    #[inline]
+    pub fn field(
+        &self,
+        t: f64,
+        xs: &[f64],
+        ws: &mut Work<P, R, C, S>,
+        out: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        #[cfg(target_arch = "x86_64")]
+        if self.isa == Isa::X86_64V3 {
+            // SAFETY: `isa` is x86-64-v3 only on a CPU that supports it (`assemble`, `set_isa`)
+            return unsafe { self.field_v3(t, xs, ws, out) };
+        }
+        self.field_inline(t, xs, ws, out)
+    }
+
+    crate::isa::v3_fn! {
+        /// [`Self::field_inline`] compiled for x86-64-v3.
+        unsafe fn field_v3(
+            &self,
+            t: f64,
+            xs: &[f64],
+            ws: &mut Work<P, R, C, S>,
+            out: &mut [f64],
+        ) -> std::result::Result<(), Cause> {
+            self.field_inline(t, xs, ws, out)
+        }
+    }
+
+    /// [`Self::field`]'s body: everything it calls is inlined, so it is compiled once per
+    /// instruction set.
+    #[inline(always)]
+    fn field_inline(
+        &self,
+        t: f64,
+        xs: &[f64],
+        ws: &mut Work<P, R, C, S>,
+        out: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        let l = self.layout;
+        let n = l.n;
+        let (q, qd) = (&xs[0..n], &xs[n..2 * n]);
+        let Work {
+            ctl,
+            plant,
+            z,
+            x,
+            xdot,
+            ..
+        } = ws;
+        self.plant.observe(plant, q, qd, z, x, xdot);
+        let shared = self.plant.share(plant, &mut ctl.robot, q, qd);
+        let meas = MultiMeasurement { t, q, qd, x, xdot };
+        let est = l.estimates(xs);
+        if shared {
+            self.tracker.run_shared(&meas, &est, ctl)?;
+        } else {
+            self.tracker.run(&meas, &est, ctl)?;
+        }
+        let (head, rest) = out.split_at_mut(n);
+        head.copy_from_slice(qd);
+        self.plant
+            .acceleration_observed(plant, q, qd, ctl.u(), &mut rest[..n])?;
+        out[l.td()].copy_from_slice(ctl.rate_d());
+        out[l.tk()].copy_from_slice(ctl.rate_k());
+        out[l.tz()].copy_from_slice(ctl.rate_z());
+        Ok(())
+    }
+
+    /// The vector field at `(t, xs)` into the first RK4 stage of `ws` (for [`Self::advance_rk4`]);
+    /// the controller's outputs and the camera's view at `(t, xs)` stay in `ws`.
+    #[inline]
+    pub fn first_stage(
+        &self,
+        t: f64,
+        xs: &[f64],
+        ws: &mut Work<P, R, C, S>,
+    ) -> std::result::Result<(), Cause> {
+        let mut k0 = std::mem::take(&mut ws.k[0]);
+        let r = self.field(t, xs, ws, &mut k0);
+        ws.k[0] = k0;
+        r
+    }
+
+    /// The first RK4 stage of `ws` (the vector field at the state of the last
+    /// [`Self::first_stage`]).
+    pub fn stage_derivative<'w>(&self, ws: &'w Work<P, R, C, S>) -> &'w [f64] {
+        &ws.k[0]
+    }
+
+    /// One RK4 step from `(t, x)`, with `ws`'s first stage already the vector field at `(t, x)`
+    /// ([`Self::first_stage`]); then clips theta_z into its bounds and checks the state.
+    /// Allocation-free.
+    #[inline]
+    pub fn advance_rk4(
+        &self,
+        t: f64,
+        x: &mut [f64],
+        ws: &mut Work<P, R, C, S>,
+    ) -> std::result::Result<(), Cause> {
+        let h = self.dt;
+        let mut k = std::mem::take(&mut ws.k);
+        let mut tmp = std::mem::take(&mut ws.tmp);
+        let mut r = Ok(());
+        for (stage, c) in [0.5 * h, 0.5 * h, h].into_iter().enumerate() {
+            for ((ti, xi), ki) in tmp.iter_mut().zip(x.iter()).zip(&k[stage]) {
+                *ti = xi + c * ki;
+            }
+            let (done, next) = k.split_at_mut(stage + 1);
+            let _ = done;
+            r = self.field(t + c, &tmp, ws, &mut next[0]);
+            if r.is_err() {
+                break;
+            }
+        }
+        if r.is_ok() {
+            let [k0, k1, k2, k3] = &k;
+            for i in 0..x.len() {
+                x[i] += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
+            }
+        }
+        ws.k = k;
+        ws.tmp = tmp;
+        r?;
+        let l = self.layout;
+        self.tracker.bounds.clip(&mut x[l.tz()]);
+        if !x[0..2 * l.n].iter().all(|v| v.is_finite()) {
+            return Err(Cause::NonFiniteState("q, qd"));
+        }
+        if !x[2 * l.n..].iter().all(|v| v.is_finite()) {
+            return Err(Cause::NonFiniteState("the estimates"));
+        }
+        Ok(())
+    }
+
+    /// The Lyapunov function (26)/(46) at state `x`, after [`Self::first_stage`] at `x` (which
+    /// left s and the image error in `ws`).
+    pub fn lyapunov_of(&self, x: &[f64], ws: &mut Work<P, R, C, S>) -> f64 {
+        let l = self.layout;
+        self.plant
+            .mass_matrix(&mut ws.plant, &x[0..l.n], &mut ws.mq);
+        self.lyapunov
+            .value(&ws.mq, ws.ctl.s(), &l.estimates(x), ws.ctl.dx())
+    }
+
+    /// The number of rows a run records with `every`: t = 0, every `every`-th step, and the
+    /// last. Refused beyond `MAX_STEPS + 1` rows (t = 0 and [`MAX_STEPS`] recorded steps), naming
+    /// `duration` (or `record_every` when it is not 1).
+    pub fn check_recording(&self, every: usize) -> Result<usize> {
+        if every == 0 {
+            return Err(Error::config("record_every", "an integer >= 1", every));
+        }
+        let n = self.n_steps;
+        let rows = n / every + 1 + usize::from(n % every != 0);
+        if rows > MAX_STEPS + 1 {
+            let field = if every == 1 { "duration" } else { "record_every" };
+            return Err(Error::config(
+                field,
+                format!(
+                    "at most {} recorded rows: t = 0 and {MAX_STEPS} recorded steps (duration / (dt record_every)); raise record_every or dt, or keep a summary only",
+                    MAX_STEPS + 1
+                ),
+                format!("{rows} rows (record_every = {every})"),
+            ));
+        }
+        Ok(rows)
+    }
+
+    /// Runs the closed loop from x0 to n_steps dt, handing the quantities at every
+    /// t_k = k dt (from the state at t_k) to `obs`. A failed step is reported at its start t_k.
+    pub fn run_observed<O: Observer<P, R, C, S>>(&self, obs: &mut O) -> Option<Error> {
+        let n = self.n_steps;
+        let mut x = self.x0.as_slice().to_vec();
+        let mut ws = self.work();
+        for k in 0..=n {
+            let t = k as f64 * self.dt;
+            if let Err(c) = self.first_stage(t, &x, &mut ws) {
+                return Some(c.at(t));
+            }
+            obs.observe(self, k, t, &x, &mut ws);
+            if k == n {
+                break;
+            }
+            if let Err(c) = self.advance_rk4(t, &mut x, &mut ws) {
+                return Some(c.at(t));
+            }
+        }
+        None
+    }
+
+    /// Runs the whole simulation, recording every `every`-th step and the last (t_0, t_every,
+    /// ..., t_n). On divergence the record holds every row up to the failure.
+    pub fn run_recorded(&self, every: usize) -> Outcome {
+        let rows = match self.check_recording(every) {
+            Ok(r) => r,
+            Err(e) => {
+                return Outcome {
+                    record: Record::default(),
+                    divergence: Some(e),
+                }
+            }
+        };
+        let l = self.layout;
+        let m = self.tracker.dims().1;
+        let mut record = Record::default();
+        let reserve = |v: &mut Vec<f64>, w: usize| v.reserve_exact(rows * w);
+        reserve(&mut record.t, 1);
+        reserve(&mut record.q, l.n);
+        reserve(&mut record.qd, l.n);
+        reserve(&mut record.x, 2 * m);
+        reserve(&mut record.xdot, 2 * m);
+        reserve(&mut record.x_d, 2 * m);
+        reserve(&mut record.xd_d, 2 * m);
+        reserve(&mut record.u, l.n);
+        reserve(&mut record.z, m);
+        reserve(&mut record.z_hat, m);
+        reserve(&mut record.s, l.n);
+        reserve(&mut record.theta_d, l.nd);
+        reserve(&mut record.theta_k, l.nk);
+        reserve(&mut record.theta_z, l.nz);
+        reserve(&mut record.lyapunov, 1);
+        let mut rec = Recorder { every, record };
+        let divergence = self.run_observed(&mut rec);
+        Outcome {
+            record: rec.record,
+            divergence,
+        }
+    }
+
+    /// Runs the whole simulation keeping only a [`Summary`]; `tail_from` is the time (s) from
+    /// which the tail peak error is taken.
+    pub fn run_summary(&self, tail_from: f64) -> Summary {
+        let mut s = Summary::new(tail_from);
+        let div = self.run_observed(&mut s);
+        s.finish(div)
+    }
+}
