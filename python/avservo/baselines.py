@@ -27,12 +27,14 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import _convert as cv
+from ._strict import strict
 from .camera import Camera
 from .robot import Anthropomorphic3
 
 __all__ = ["IBVS", "ComputedTorque", "BASELINE_NAMES", "baseline_by_name"]
 
 
+@strict
 @dataclass
 class IBVS:
     """Classical IBVS with a joint-space inner loop (see the module docstring).
@@ -93,6 +95,7 @@ class IBVS:
         }
 
 
+@strict
 @dataclass
 class ComputedTorque:
     """Image-space computed torque with the exact model (the upper bound):

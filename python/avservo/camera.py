@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from . import _core
+from ._strict import strict
 
 __all__ = ["Camera", "THETA_K_NAMES", "THETA_Z_NAMES", "camera_regressors"]
 
@@ -19,6 +20,7 @@ THETA_K_NAMES = ["alpha_x l2", "alpha_x l3", "alpha_y l2", "alpha_y l3", "l2", "
 THETA_Z_NAMES = ["d", "l2", "l3"]
 
 
+@strict
 @dataclass
 class Camera:
     """Fixed pinhole camera: optical centre at (distance, 0, height) in the base frame,

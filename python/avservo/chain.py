@@ -27,6 +27,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from ._errors import ConfigError
+from ._strict import strict
 
 __all__ = [
     "BaseParameters",
@@ -125,6 +126,7 @@ def params_to_inertial(p: ArrayLike) -> tuple[float, NDArray[np.float64], NDArra
 # --------------------------------------------------------------------------------------------
 
 
+@strict
 @dataclass
 class Joint:
     """A revolute joint: its fixed origin in the parent link's frame (``origin_rotation``,
@@ -146,6 +148,7 @@ class Joint:
         return _pose(np.asarray(self.origin_rotation, float), np.asarray(self.origin_xyz, float))
 
 
+@strict
 @dataclass
 class Link:
     """A rigid link: mass (kg), centre of mass ``com`` (m, link frame) and ``inertia`` (3x3, kg m^2)

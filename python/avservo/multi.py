@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from ._errors import ConfigError, DivergenceError
+from ._strict import strict
 from .scenario import Circle
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -135,6 +136,7 @@ def _chain_from_core(d: Mapping[str, Any], name: str = "") -> SerialChain:
 # ------------------------------------------------------------------------------------ camera
 
 
+@strict
 @dataclass
 class PinholeCamera:
     """A fixed pinhole camera: ``rotation`` (3x3, its columns are the image u axis, the image v
@@ -228,6 +230,7 @@ class PinholeCamera:
 # ---------------------------------------------------------------------------- feature points
 
 
+@strict
 @dataclass
 class FeaturePoint:
     """A point fixed on the robot: ``offset`` (m) in the frame of ``link``, a link index
@@ -297,6 +300,7 @@ def _gain_to_core(value: Any, n: int | None, fld: str) -> float | list[float] | 
     raise cv._fail(fld, expected, f"shape {a.shape}")
 
 
+@strict
 @dataclass
 class ChainGains:
     """Gains of the Section IV controller. ``kp``, ``kv`` (2m x 2m), ``l_d`` (dynamic
@@ -350,6 +354,7 @@ class ChainGains:
         )
 
 
+@strict
 @dataclass
 class ChainBounds:
     """Projection bounds of theta_z (eq. 24 for every point): either relative to the initial
@@ -402,6 +407,7 @@ def _is_seq(v: Any) -> bool:
 # ---------------------------------------------------------------------------------- estimate
 
 
+@strict
 @dataclass
 class ChainEstimate:
     """The controller's side: its nominal ``robot`` (the joint structure it assumes; its known
@@ -460,6 +466,7 @@ class ChainEstimate:
 # -------------------------------------------------------------------------------- redundancy
 
 
+@strict
 @dataclass
 class Redundancy:
     """The secondary objective in the null space of the image Jacobian (psi of eq. 36), used
@@ -576,6 +583,7 @@ def _default_uncertain() -> list[str]:
     return ["link_translations", "point_offsets", "camera_position", "intrinsics"]
 
 
+@strict
 @dataclass
 class ChainScenario:
     """A complete Section IV run (see the module docs). ``estimate`` None means the controller

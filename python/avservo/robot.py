@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from . import _core
+from ._strict import strict
 
 __all__ = ["Anthropomorphic3", "THETA_D_NAMES"]
 
@@ -30,6 +31,7 @@ THETA_D_NAMES = [
 _ROD_IT = 10.0 * 0.5**2 / 12.0
 
 
+@strict
 @dataclass
 class Anthropomorphic3:
     """3-DOF anthropomorphic arm: joint 1 about the vertical base axis, joints 2 and 3 about

@@ -27,10 +27,12 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import _convert as cv
+from ._strict import strict
 
 __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
 
 
+@strict
 @dataclass
 class CameraSensor:
     """A camera at ``rate_hz`` frames per second, delivering each frame ``latency`` seconds
@@ -62,6 +64,7 @@ class CameraSensor:
         }
 
 
+@strict
 @dataclass
 class Encoders:
     """Joint encoders: angles quantised to ``resolution`` rad (0: none); joint velocities from
@@ -80,6 +83,7 @@ class Encoders:
         }
 
 
+@strict
 @dataclass
 class Actuators:
     """Per-joint torque limits |u_i| <= max_torque_i (N m) and rate limits |du_i/dt| <=
@@ -104,6 +108,7 @@ class Actuators:
         return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
 
 
+@strict
 @dataclass
 class Sampling:
     """The sampled-data loop: control rate, plant substeps, sensors, actuators, noise seed."""

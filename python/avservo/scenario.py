@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from ._strict import strict
 from .camera import Camera
 from .robot import Anthropomorphic3
 from .sampling import Sampling
@@ -23,6 +24,7 @@ from .sampling import Sampling
 __all__ = ["Circle", "Estimate", "Gains", "Scenario", "paper_scenario"]
 
 
+@strict
 @dataclass
 class Circle:
     """Desired image path ``x_d(t) = center + radius [sin(omega t + phase), cos(omega t + phase)]``
@@ -54,6 +56,7 @@ class Circle:
         }
 
 
+@strict
 @dataclass
 class Estimate:
     """The controller's initial estimates.
@@ -86,6 +89,7 @@ class Estimate:
         return np.array([d, l2, l3])
 
 
+@strict
 @dataclass
 class Gains:
     """Control and adaptation gains. Each of kp, kv (2x2), l_d (10x10), l_k (6x6), l_z (3x3) is
@@ -130,6 +134,7 @@ def _default_bounds() -> tuple[list[float], list[float]]:
     return ([1.3, 0.25, 0.25], [3.0, 0.6, 0.6])
 
 
+@strict
 @dataclass
 class Scenario:
     """A complete run: the true plant (robot, camera), the controller (estimate, gains,

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import _convert as cv
 from ._errors import ConfigError
+from ._strict import field_names, is_strict, strict, suggestion
 from .batch import simulate_many
 from .scenario import Scenario
 
@@ -36,6 +37,7 @@ def _check_mode(mode: str, what: str) -> str:
     return mode
 
 
+@strict
 @dataclass(frozen=True)
 class Uniform:
     """A uniform draw d in [low, high]; ``mode`` says how d sets the value (default: relative,
@@ -55,6 +57,7 @@ class Uniform:
         return rng.uniform(self.low, self.high, n)
 
 
+@strict
 @dataclass(frozen=True)
 class Normal:
     """A normal draw d ~ N(mean, std^2); ``mode`` as for :class:`Uniform`."""
@@ -72,6 +75,7 @@ class Normal:
         return rng.normal(self.mean, self.std, n)
 
 
+@strict
 @dataclass(frozen=True)
 class Grid:
     """Walk the given values (one run per value and per combination with the other grids);
@@ -94,18 +98,26 @@ _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(?:\[
 
 
 def _resolve(sc: Scenario, path: str) -> tuple[Any, str, int | None]:
-    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``."""
+    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``: every
+    name must be a field of the configuration object it is looked up on."""
     m = _PATH.match(path) if isinstance(path, str) else None
     if not m:
         raise cv._fail("vary", "keys like 'camera.distance' or 'robot.link_lengths[1]'", path)
     names, index = m.group(1).split("."), m.group(2)
+    fld = f"vary[{path!r}]"
     obj: Any = sc
-    for name in names[:-1]:
-        if not hasattr(obj, name):
-            raise cv._fail(f"vary[{path!r}]", "a field of the scenario", name)
-        obj = getattr(obj, name)
-    if not hasattr(obj, names[-1]) or callable(getattr(obj, names[-1])):
-        raise cv._fail(f"vary[{path!r}]", "a field of the scenario", names[-1])
+    for depth, name in enumerate(names):
+        if not is_strict(obj):
+            where = ".".join(names[:depth])
+            if obj is None:
+                expected = f"a path through fields that are set ({where} is None: set it first)"
+            else:
+                expected = f"a path to a field ({where} is a value, it has no fields)"
+            raise cv._fail(fld, expected, path)
+        if name not in field_names(type(obj)):
+            raise cv._fail(fld, f"a field of {type(obj).__name__}{suggestion(type(obj), name)}", name)
+        if depth < len(names) - 1:
+            obj = getattr(obj, name)
     return obj, names[-1], None if index is None else int(index)
 
 
