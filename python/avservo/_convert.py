@@ -1,68 +1,220 @@
 """Conversion of user input (scalars, sequences, arrays) into validated plain values.
 
-Every function names the field it checks, so that the error says what to fix.
+Every function names the field it checks, so that the error says what to fix, and every one
+applies the same rule to what counts as a number (:func:`real`): Python ``int`` and ``float``,
+NumPy integer and floating scalars, and lists, tuples and arrays of them (anything with
+``__array__`` of such a dtype too). Refused, each with :class:`avservo.ConfigError`: ``bool``,
+complex numbers (also NumPy's, even with a zero imaginary part), strings, ``Decimal`` and other
+number types, ``None``, iterators and generators (use a list), and integers too large for a
+float. A bad value never escapes as a builtin exception.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
 
 from ._errors import ConfigError
 
+_REAL_KINDS = "iuf"  # numpy dtype kinds of real numbers (signed, unsigned, floating)
+_MAX_DEPTH = 8  # no avservo field nests deeper; deeper is a wrong shape
 
-def _fail(field: str, expected: str, got: Any) -> ConfigError:
-    got_s = repr(got)
+
+def _fail(field: str, expected: str, got: Any, why: str | None = None) -> ConfigError:
+    try:
+        got_s = repr(got)
+    except Exception:  # a user object whose repr fails
+        got_s = f"a {type(got).__name__}"
     if len(got_s) > 120:
         got_s = got_s[:117] + "..."
-    return ConfigError(f"invalid {field}: expected {expected}, got {got_s}", field, expected)
+    tail = f" ({why})" if why else ""
+    return ConfigError(f"invalid {field}: expected {expected}, got {got_s}{tail}", field, expected)
 
 
-def scalar(value: Any, field: str, *, positive: bool = False, nonneg: bool = False) -> float:
-    """A finite float (optionally > 0 or >= 0)."""
-    expected = "a finite number" + (" > 0" if positive else " >= 0" if nonneg else "")
-    if isinstance(value, bool):
-        raise _fail(field, expected, value)
+def _refusal(value: Any, depth: int = 0) -> str | None:
+    """Why ``value`` is not a real number or a nested sequence or array of them (None if it is)."""
+    t = type(value)
+    if t is float or t is np.ndarray and value.dtype.kind in _REAL_KINDS:  # the common cases
+        return None
+    if (t is list or t is tuple) and all(type(x) is float for x in value):
+        return None
+    if isinstance(value, (bool, np.bool_)):
+        return "a bool is not a number"
+    if isinstance(value, (float, np.integer, np.floating)):
+        return None
+    if isinstance(value, int):
+        try:
+            float(value)
+        except OverflowError:
+            return "an integer too large for a float"
+        return None
+    if isinstance(value, (complex, np.complexfloating)):
+        return "a complex number, not a real one"
+    if isinstance(value, (str, bytes)):
+        return "a string is not a number"
+    if value is None:
+        return "None is not a number"
+    if depth >= _MAX_DEPTH:
+        return "nested too deeply"
+    if isinstance(value, np.ndarray):
+        kind = value.dtype.kind
+        if kind in _REAL_KINDS:
+            return None
+        if kind == "O":
+            for x in value.flat:
+                why = _refusal(x, depth + 1)
+                if why:
+                    return why
+            return None
+        return {"b": "a bool array", "c": "a complex array, not a real one"}.get(
+            kind, f"an array of dtype {value.dtype}"
+        )
+    if isinstance(value, Sequence):  # list, tuple, range, ...; str and bytes are refused above
+        for x in value:
+            why = _refusal(x, depth + 1)
+            if why:
+                return why
+        return None
+    if isinstance(value, Iterator):
+        return "an iterator or generator; give a list or an array"
+    if hasattr(value, "__array__"):  # pandas, xarray, array-likes of other libraries
+        try:
+            a = np.asarray(value)
+        except Exception:
+            return f"a {type(value).__name__} that numpy cannot read"
+        return _refusal(a, depth + 1) if isinstance(a, np.ndarray) else f"a {type(value).__name__}"
+    t = type(value)
+    name = t.__qualname__ if t.__module__ == "builtins" else f"{t.__module__}.{t.__qualname__}"
+    return f"a value of type {name}, not a number"
+
+
+def real(value: Any, field: str, expected: str) -> np.ndarray:
+    """``value`` as a float64 array of any shape (0-d for a scalar), after the number rule of
+    the module; finiteness and shape are the caller's to check."""
+    why = _refusal(value)
+    if why:
+        raise _fail(field, expected, value, why)
     try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise _fail(field, expected, value) from None
-    if not math.isfinite(v) or (positive and v <= 0) or (nonneg and v < 0):
+        if getattr(value, "dtype", None) == np.longdouble:
+            with np.errstate(over="ignore"):  # beyond float64 it becomes inf: refused as not finite
+                return np.asarray(value, dtype=float)
+        return np.asarray(value, dtype=float)
+    except (TypeError, ValueError, OverflowError):  # ragged nesting
+        raise _fail(field, expected, value, "not a regular array") from None
+
+
+def _bound_text(positive: bool, nonneg: bool, inf_ok: bool) -> str:
+    return (" > 0" if positive else " >= 0" if nonneg else "") + (" or inf" if inf_ok else "")
+
+
+def _check_values(
+    a: np.ndarray, field: str, expected: str, value: Any, positive: bool, nonneg: bool, inf_ok: bool
+) -> None:
+    ok = np.isfinite(a) | (a == math.inf) if inf_ok else np.isfinite(a)
+    if not ok.all() or positive and (a <= 0).any() or nonneg and (a < 0).any():
+        raise _fail(field, expected, value)
+
+
+def scalar(
+    value: Any, field: str, *, positive: bool = False, nonneg: bool = False, inf_ok: bool = False
+) -> float:
+    """A finite float (optionally > 0 or >= 0; ``inf_ok`` also lets +inf through)."""
+    if type(value) is float:  # the common case, without numpy
+        v = value
+    else:
+        expected = ("a number" if inf_ok else "a finite number") + _bound_text(positive, nonneg, inf_ok)
+        a = real(value, field, expected)
+        if a.ndim != 0:
+            raise _fail(field, expected, value, "not a single number")
+        v = float(a)
+    if not (math.isfinite(v) or inf_ok and v == math.inf) or positive and v <= 0 or nonneg and v < 0:
+        expected = ("a number" if inf_ok else "a finite number") + _bound_text(positive, nonneg, inf_ok)
         raise _fail(field, expected, value)
     return v
 
 
-def vector(value: Any, n: int, field: str, *, positive: bool = False, nonneg: bool = False) -> list[float]:
-    """A list of n finite floats."""
-    expected = f"a vector of {n} finite numbers" + (" > 0" if positive else " >= 0" if nonneg else "")
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise _fail(field, expected, value) from None
-    if a.shape != (n,):
+def vector(
+    value: Any,
+    n: int | None,
+    field: str,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    inf_ok: bool = False,
+    broadcast: bool = False,
+    expected: str | None = None,
+) -> list[float]:
+    """A list of n finite floats (any length if n is None). ``broadcast``: a single number
+    stands for n equal entries; ``inf_ok``: +inf entries are allowed."""
+    if expected is None:
+        count = f"{n} " if n is not None else ""
+        fin = "" if inf_ok else "finite "
+        one = "a number or " if broadcast else ""
+        expected = f"{one}a vector of {count}{fin}numbers" + _bound_text(positive, nonneg, inf_ok)
+    a = real(value, field, expected)
+    if broadcast and a.ndim == 0 and n is not None:
+        a = np.full(n, float(a))
+    if a.ndim != 1 or (n is not None and a.shape != (n,)):
         raise _fail(field, expected, f"shape {a.shape}" if a.ndim else value)
-    if not np.all(np.isfinite(a)):
-        raise _fail(field, expected, value)
-    if positive and np.any(a <= 0) or nonneg and np.any(a < 0):
-        raise _fail(field, expected, value)
+    _check_values(a, field, expected, value, positive, nonneg, inf_ok)
     return a.tolist()
 
 
-def gain(value: Any, n: int, field: str) -> list[list[float]]:
+def array(value: Any, shape: tuple[int, ...], field: str, expected: str | None = None) -> np.ndarray:
+    """A float64 array of exactly this shape, every entry finite."""
+    expected = expected or f"an array of shape {shape} of finite numbers"
+    a = real(value, field, expected)
+    if a.shape != shape:
+        raise _fail(field, expected, f"shape {a.shape}" if a.ndim else value)
+    if not np.all(np.isfinite(a)):
+        raise _fail(field, expected, value)
+    return a
+
+
+def integer(
+    value: Any, field: str, *, lo: int | None = None, hi: int | None = None, expected: str | None = None
+) -> int:
+    """A Python or NumPy integer (not a bool, not a float) in [lo, hi]."""
+    if expected is None:
+        if lo is not None and hi is not None:
+            expected = f"an integer in {lo}..{hi}"
+        elif lo is not None:
+            expected = f"an integer >= {lo}"
+        else:
+            expected = "an integer"
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
+        raise _fail(field, expected, value, _refusal(value) or "not an integer")
+    v = int(value)
+    if (lo is not None and v < lo) or (hi is not None and v > hi):
+        raise _fail(field, expected, value)
+    return v
+
+
+def boolean(value: Any, field: str) -> bool:
+    """True or False (a Python or NumPy bool; 0 and 1 are not accepted)."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise _fail(field, "True or False", value)
+    return bool(value)
+
+
+def gain(value: Any, n: int, field: str, *, zero_ok: bool = False) -> list[list[float]]:
     """A gain given as a scalar (times I), a vector of n diagonal entries, or an n x n matrix.
 
     Returns the full matrix; symmetry and positive definiteness are checked here too.
+    ``zero_ok``: the number 0 means "off" and gives the zero matrix.
     """
     expected = f"a scalar, a vector of {n} diagonal entries, or a symmetric positive definite {n}x{n} matrix"
-    if isinstance(value, bool):
+    if zero_ok:
+        expected = "0 (off), " + expected
+    a = real(value, field, expected)
+    if not np.isfinite(a).all():
         raise _fail(field, expected, value)
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise _fail(field, expected, value) from None
     if a.ndim == 0:
+        if zero_ok and float(a) == 0.0:
+            return np.zeros((n, n)).tolist()
         m = float(a) * np.eye(n)
     elif a.shape == (n,):
         m = np.diag(a)
@@ -79,3 +231,7 @@ def gain(value: Any, n: int, field: str) -> list[list[float]]:
     except np.linalg.LinAlgError:
         raise _fail(field, expected, "a matrix that is not positive definite" if a.ndim else value) from None
     return m.tolist()
+
+
+#: Largest ``record_every`` (the cores take it as a 64-bit integer).
+MAX_RECORD_EVERY = 2**63 - 1

@@ -15,12 +15,13 @@ Frozen dataclasses keep refusing every assignment; a misspelled name gets the me
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import difflib
 import weakref
 from typing import Any, TypeVar
 
-__all__ = ["strict", "field_names", "is_strict", "suggestion", "unknown_field"]
+__all__ = ["strict", "field_names", "is_strict", "suggestion", "uncopyable", "unknown_field"]
 
 T = TypeVar("T", bound=type)
 
@@ -61,6 +62,26 @@ def suggestion(cls: type, name: str) -> str:
 def unknown_field(cls: type, name: str) -> AttributeError:
     """The error for assigning the unknown attribute ``name`` on an instance of ``cls``."""
     return AttributeError(f"{cls.__name__} has no field {name!r}{suggestion(cls, name)}", name=name)
+
+
+def uncopyable(obj: Any, prefix: str = "") -> tuple[str, Any] | None:
+    """The path and value of the first field of ``obj`` (a strict dataclass; nested ones and
+    lists of them are searched) that ``copy.deepcopy`` refuses, e.g. a generator; or None."""
+    for f in dataclasses.fields(obj):
+        value, path = getattr(obj, f.name), f"{prefix}{f.name}"
+        items = [(path, value)]
+        if isinstance(value, (list, tuple)):
+            items += [(f"{path}[{i}]", v) for i, v in enumerate(value)]
+        for p, v in items:
+            if is_strict(v):
+                found = uncopyable(v, f"{p}.")
+                if found:
+                    return found
+        try:
+            copy.deepcopy(value)
+        except Exception:
+            return path, value
+    return None
 
 
 def is_strict(obj: Any) -> bool:

@@ -63,33 +63,37 @@ class IBVS:
         depths = {"true": "true", "estimate": "nominal", "fixed": "fixed_initial"}
         if self.fixed_depth is not None:
             depth, fixed = "fixed", cv.scalar(self.fixed_depth, "baseline.fixed_depth", positive=True)
-        elif self.depth in depths:
+        elif isinstance(self.depth, str) and self.depth in depths:
             depth, fixed = depths[self.depth], 1.0
         else:
             expected = "'true', 'estimate' or 'fixed' (or give fixed_depth)"
             raise cv._fail("baseline.depth", expected, self.depth)
-        if self.inner not in ("computed_torque", "pd_gravity"):
+        if not isinstance(self.inner, str) or self.inner not in ("computed_torque", "pd_gravity"):
             raise cv._fail("baseline.inner", "'computed_torque' or 'pd_gravity'", self.inner)
         kd = self.kd if self.kd is not None else (50.0 if self.inner == "computed_torque" else 300.0)
         cut = self.feedforward_cutoff_hz
-        if cut is not None and not (isinstance(cut, (int, float)) and cut == math.inf):
-            cut = cv.scalar(cut, "baseline.feedforward_cutoff_hz", positive=True)
+        if cut is not None:
+            cut = cv.scalar(cut, "baseline.feedforward_cutoff_hz", positive=True, inf_ok=True)
         robot = self.nominal_robot
         if robot is None:
             robot = copy.deepcopy(scenario.robot)
-            robot.link_lengths = list(scenario.estimate.link_lengths)
+            robot.link_lengths = cv.vector(scenario.estimate.link_lengths, 3, "estimate.link_lengths")
+        elif not isinstance(robot, Anthropomorphic3):
+            raise cv._fail("baseline.nominal_robot", "None or an avservo.Anthropomorphic3", robot)
         cam = self.nominal_camera
         if cam is None:
             e = scenario.estimate
             h = scenario.camera.height
             cam = Camera(distance=e.camera_distance, alpha_x=e.alpha_x, alpha_y=e.alpha_y, height=h)
+        elif not isinstance(cam, Camera):
+            raise cv._fail("baseline.nominal_camera", "None or an avservo.Camera", cam)
         return {
             "depth": depth,
             "fixed_depth": fixed,
             "lambda": cv.scalar(self.lam, "baseline.lam", positive=True),
             "inner": self.inner,
             "kd": cv.gain(kd, 3, "baseline.kd"),
-            "feedforward_cutoff_hz": None if cut is None else float(cut),
+            "feedforward_cutoff_hz": cut,
             "nominal_robot": robot._to_core("baseline.nominal_robot"),
             "nominal_camera": cam._to_core("baseline.nominal_camera"),
         }

@@ -79,15 +79,13 @@ def _empty_summary() -> dict[str, Any]:
 def _workers(workers: int | None) -> int | None:
     if workers is None:
         return None
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
-        raise cv._fail("workers", "an integer >= 1, or None for every core", workers)
-    return int(workers)
+    return cv.integer(
+        workers, "workers", lo=1, hi=65536, expected="an integer in 1..65536, or None for every core"
+    )
 
 
 def _record_every(k: int) -> int:
-    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
-        raise cv._fail("record_every", "an integer >= 1", k)
-    return int(k)
+    return cv.integer(k, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
 
 
 def _chunks(n: int, size: int) -> list[range]:
@@ -209,10 +207,8 @@ def simulate_many(
     w = _workers(workers)
     every = _record_every(record_every)
     tail = cv.scalar(tail_from, "tail_from")
-    if chunk_size is not None and (
-        isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1
-    ):
-        raise cv._fail("chunk_size", "an integer >= 1, or None", chunk_size)
+    if chunk_size is not None:
+        chunk_size = cv.integer(chunk_size, "chunk_size", lo=1, expected="an integer >= 1, or None")
     if client is not None and not hasattr(client, "submit"):
         raise cv._fail("client", "a dask.distributed.Client (or None for this machine)", client)
     cfgs = _configs(scs)

@@ -46,8 +46,11 @@ COLUMNS = (
 )
 
 
-def _name(c: Any) -> str:
-    return c if isinstance(c, str) else getattr(c, "name", type(c).__name__)
+def _name(c: Any, i: int) -> str:
+    name = c if isinstance(c, str) else getattr(c, "name", type(c).__name__)
+    if not isinstance(name, str):
+        raise cv._fail(f"controllers[{i}].name", "a string", name)
+    return name
 
 
 def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
@@ -173,7 +176,13 @@ def compare(
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario", scenario)
     band = cv.scalar(settle_px, "settle_px", positive=True)
-    ctrls = list(controllers)
+    expected = "a list of controller names or baseline objects"
+    if isinstance(controllers, (str, bytes)):  # not the list of its characters
+        raise cv._fail("controllers", expected, controllers)
+    try:
+        ctrls = list(controllers)
+    except TypeError:
+        raise cv._fail("controllers", expected, controllers) from None
     if not ctrls:
         raise cv._fail("controllers", "a non-empty list of controller names or baseline objects", controllers)
     sc = scenario.copy()
@@ -184,7 +193,7 @@ def compare(
             "The scenario has no sampling: every controller ran in the sampled-data loop with ideal "
             f"sensors at {sc.sampling.control_rate_hz:g} Hz."
         )
-    names = [_name(c) for c in ctrls]
+    names = [_name(c, i) for i, c in enumerate(ctrls)]
     if len(set(names)) != len(names):
         raise cv._fail("controllers", "controllers with distinct names", names)
     results: dict[str, SimResult | DivergenceError] = {}

@@ -178,18 +178,20 @@ def simulate_chain_mujoco(
     if not isinstance(scenario, ChainScenario):
         raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
     sc = scenario.copy()
+    d = sc.to_core()  # every field checked before MuJoCo reads one
     rate = cv.scalar(control_rate_hz, "control_rate_hz", positive=True)
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise cv._fail("substeps", "an integer >= 1", substeps)
+    substeps = cv.integer(substeps, "substeps", lo=1, hi=10_000)
     period = 1.0 / rate
-    n_steps = round(float(sc.duration) * rate)
+    if not math.isfinite(d["duration"] * rate):
+        raise cv._fail("control_rate_hz", "a rate with a finite number of periods in the run", rate)
+    n_steps = round(d["duration"] * rate)
     if n_steps < 1:
         raise cv._fail("duration", "at least one control period", sc.duration)
     model = mujoco.MjModel.from_xml_string(mjcf_chain(sc.robot, sc.points, sc.camera, period / substeps))
     data = mujoco.MjData(model)
     n, m = sc.dof, len(sc.points)
-    data.qpos[:] = np.asarray(sc.q0 if sc.q0 is not None else np.zeros(n), dtype=float)
-    data.qvel[:] = np.asarray(sc.qd0 if sc.qd0 is not None else np.zeros(n), dtype=float)
+    data.qpos[:] = d["q0"]
+    data.qvel[:] = d["qd0"]
     mujoco.mj_forward(model, data)
     ctl = ChainController(sc)
     info = sc.info()

@@ -115,6 +115,14 @@ def _fmt(v: Any) -> str:
     return " ".join(repr(float(x)) for x in np.atleast_1d(v))
 
 
+def _image_size(image_size: Any) -> tuple[int, int]:
+    expected = "a pair (width, height) of positive integers"
+    if not isinstance(image_size, (tuple, list)) or len(image_size) != 2:
+        raise cv._fail("image_size", expected, image_size)
+    w, h = (cv.integer(v, "image_size", lo=1, hi=2**15, expected=expected) for v in image_size)
+    return w, h
+
+
 def mjcf(scenario: Scenario, timestep: float | None = None, image_size: tuple[int, int] = _IMAGE_SIZE) -> str:
     """The MJCF (XML string) of the scenario's true arm and camera.
 
@@ -131,12 +139,7 @@ def mjcf(scenario: Scenario, timestep: float | None = None, image_size: tuple[in
     if timestep is None:
         timestep = _period(scenario) / 2.0
     h = cv.scalar(timestep, "timestep", positive=True)
-    try:
-        width, height = (int(v) for v in image_size)
-    except (TypeError, ValueError):
-        raise cv._fail("image_size", "a pair (width, height) of positive integers", image_size) from None
-    if width <= 0 or height <= 0:
-        raise cv._fail("image_size", "a pair (width, height) of positive integers", image_size)
+    width, height = _image_size(image_size)
     ax, ay = c["alpha_x"], c["alpha_y"]
     if abs(ax - ay) > 1e-12 * max(ax, ay):
         raise cv._fail(
@@ -309,7 +312,7 @@ def simulate_mujoco(
     if timestep is None:
         timestep = period / 2.0
     h = cv.scalar(timestep, "timestep", positive=True)
-    k = round(period / h)
+    k = round(period / h) if math.isfinite(period / h) else 0
     if k < 1 or abs(k * h - period) > 1e-9 * period:
         raise cv._fail("timestep", f"the control period ({period!r} s) divided by a positive integer", h)
     duration = cv.scalar(sc.duration, "duration", positive=True)
@@ -317,7 +320,7 @@ def simulate_mujoco(
     if n < 1:
         raise cv._fail("duration", "at least one control period", duration)
     model, data = load_model(sc, h, image_size)
-    height = int(image_size[1])
+    height = _image_size(image_size)[1]
     ctl = AdaptiveController(sc)
     lp = _lyapunov_parts(sc)
     robot = sc.robot
@@ -407,7 +410,7 @@ def render_frame(
     Needs an OpenGL backend: set ``MUJOCO_GL=egl`` (or ``osmesa``) before importing mujoco on a
     machine without a display. ``image_size`` must not exceed the one given to :func:`mjcf`."""
     mujoco = _mujoco()
-    width, height = (int(v) for v in image_size)
+    width, height = _image_size(image_size)
     renderer = mujoco.Renderer(model, height, width)
     try:
         if segmentation:
@@ -434,7 +437,7 @@ def camera_view(res: Any, t: float, image_size: tuple[int, int] = _IMAGE_SIZE, a
     data.qvel[:] = res.qd[k]
     mujoco.mj_forward(model, data)
     img = render_frame(model, data, image_size)
-    width, height = (int(v) for v in image_size)
+    width, height = _image_size(image_size)
     off = np.array([width / 2, height / 2])
     if ax is None:
         fig, ax = _plot._new_axes(None, (7.0, 7.0 * height / width))

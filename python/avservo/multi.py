@@ -38,8 +38,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from ._errors import ConfigError, DivergenceError
-from ._strict import strict
-from .scenario import Circle
+from ._strict import field_names, strict, suggestion, uncopyable
+from .scenario import _COPYABLE, Circle
 
 if TYPE_CHECKING:  # pragma: no cover
     from .chain import SerialChain
@@ -92,35 +92,44 @@ def _serial_chain_cls() -> type:
     return SerialChain
 
 
-def _array(value: Any, shape: tuple[int, ...], fld: str, expected: str | None = None) -> NDArray[np.float64]:
-    expected = expected or f"an array of shape {shape} of finite numbers"
-    if isinstance(value, bool):
-        raise cv._fail(fld, expected, value)
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise cv._fail(fld, expected, value) from None
-    if a.shape != shape:
-        raise cv._fail(fld, expected, f"shape {a.shape}" if a.ndim else value)
-    if not np.all(np.isfinite(a)):
-        raise cv._fail(fld, expected, value)
-    return a
-
-
 def _vec3(value: Any, fld: str) -> list[float]:
-    return _array(value, (3,), fld, "3 numbers").tolist()
+    return cv.vector(value, 3, fld, expected="3 numbers")
 
 
-def _index(value: Any, fld: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
-        raise cv._fail(fld, "an integer", value)
-    return int(value)
+_JOINT_FORMS = {
+    "origin_xyz": "3 numbers",
+    "origin_rotation": "a 3x3 rotation matrix",
+    "axis": "3 numbers",
+    "lower": "a number (or -inf)",
+    "upper": "a number (or inf)",
+    "armature": "a number >= 0",
+    "friction": "a number >= 0",
+}
+_LINK_FORMS = {"mass": "a number >= 0", "com": "3 numbers", "inertia": "a 3x3 matrix"}
+
+
+def _check_chain_numbers(chain: Any, fld: str) -> None:
+    """The number rule of avservo._convert for every number of the chain, by the user's path
+    (``robot.joints[2].armature``); shapes and ranges are SerialChain.to_core's to check."""
+    from .chain import Joint, Link
+
+    for attr, cls, forms in (("joints", Joint, _JOINT_FORMS), ("links", Link, _LINK_FORMS)):
+        items = getattr(chain, attr)
+        if not isinstance(items, (list, tuple)):
+            raise cv._fail(f"{fld}.{attr}", f"a list of avservo.{cls.__name__}", items)
+        for i, item in enumerate(items):
+            if not isinstance(item, cls):
+                raise cv._fail(f"{fld}.{attr}[{i}]", f"an avservo.{cls.__name__}", item)
+            for name, form in forms.items():
+                cv.real(getattr(item, name), f"{fld}.{attr}[{i}].{name}", form)
+    cv.real(chain.gravity_acceleration, f"{fld}.gravity_acceleration", "3 numbers")
 
 
 def _chain_to_core(chain: Any, fld: str) -> dict[str, Any]:
     """SerialChain.to_core with its fields renamed ``chain.*`` -> ``<fld>.*``."""
     if not isinstance(chain, _serial_chain_cls()):
         raise cv._fail(fld, "an avservo.SerialChain (e.g. avservo.ur5())", chain)
+    _check_chain_numbers(chain, fld)
     try:
         return chain.to_core()
     except ConfigError as e:
@@ -183,27 +192,25 @@ class PinholeCamera:
 
     def depth(self, points: ArrayLike) -> NDArray[np.float64]:
         """Depths z (k,) (m) of points (k, 3) in the base frame."""
-        r = np.atleast_2d(np.asarray(points, dtype=float))
-        rot = _array(self.rotation, (3, 3), "camera.rotation")
+        r = np.atleast_2d(cv.real(points, "points", "an array of shape (k, 3)"))
+        rot = cv.array(self.rotation, (3, 3), "camera.rotation")
         return (r - np.asarray(_vec3(self.position, "camera.position"))) @ rot[:, 2]
 
     def project(self, points: ArrayLike) -> NDArray[np.float64]:
         """Image coordinates (k, 2) (px) of points (k, 3) (m, base frame); a single 3-vector
         gives shape (1, 2)."""
-        r = np.atleast_2d(np.asarray(points, dtype=float))
+        r = np.atleast_2d(cv.real(points, "points", "an array of shape (k, 3)"))
         if r.ndim != 2 or r.shape[1] != 3:
             raise cv._fail("points", "an array of shape (k, 3)", f"shape {r.shape}")
-        rot = _array(self.rotation, (3, 3), "camera.rotation")
+        rot = cv.array(self.rotation, (3, 3), "camera.rotation")
         c = (r - np.asarray(_vec3(self.position, "camera.position"))) @ rot
-        return np.column_stack(
-            [
-                float(self.alpha_x) * c[:, 0] / c[:, 2] + float(self.u0),
-                float(self.alpha_y) * c[:, 1] / c[:, 2] + float(self.v0),
-            ]
-        )
+        ax = cv.scalar(self.alpha_x, "camera.alpha_x", positive=True)
+        ay = cv.scalar(self.alpha_y, "camera.alpha_y", positive=True)
+        u0, v0 = cv.scalar(self.u0, "camera.u0"), cv.scalar(self.v0, "camera.v0")
+        return np.column_stack([ax * c[:, 0] / c[:, 2] + u0, ay * c[:, 1] / c[:, 2] + v0])
 
     def to_core(self, fld: str = "camera") -> dict[str, Any]:
-        rot = _array(self.rotation, (3, 3), f"{fld}.rotation", "a 3x3 rotation matrix")
+        rot = cv.array(self.rotation, (3, 3), f"{fld}.rotation", "a 3x3 rotation matrix")
         if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-9 or np.linalg.det(rot) < 0:
             raise cv._fail(f"{fld}.rotation", "a rotation matrix (orthonormal, det +1)", rot.tolist())
         return {
@@ -283,12 +290,7 @@ def _gain_to_core(value: Any, n: int | None, fld: str) -> float | list[float] | 
     size = f"{n} " if n is not None else ""
     nn = f"{n}x{n}" if n is not None else "square"
     expected = f"a number (times I), a list of {size}diagonal entries or a {nn} matrix"
-    if isinstance(value, bool):
-        raise cv._fail(fld, expected, value)
-    try:
-        a = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise cv._fail(fld, expected, value) from None
+    a = cv.real(value, fld, expected)
     if not np.all(np.isfinite(a)):
         raise cv._fail(fld, expected, value)
     if a.ndim == 0:
@@ -323,8 +325,7 @@ class ChainGains:
     scale_by_estimate: bool = True
 
     def to_core(self, m: int, n: int, prefix: str = "gains") -> dict[str, Any]:
-        if not isinstance(self.scale_by_estimate, (bool, np.bool_)):
-            raise cv._fail(f"{prefix}.scale_by_estimate", "True or False", self.scale_by_estimate)
+        scale = cv.boolean(self.scale_by_estimate, f"{prefix}.scale_by_estimate")
         return {
             "kp": _gain_to_core(self.kp, 2 * m, f"{prefix}.kp"),
             "kv": _gain_to_core(self.kv, 2 * m, f"{prefix}.kv"),
@@ -333,7 +334,7 @@ class ChainGains:
             "l_k": _gain_to_core(self.l_k, None, f"{prefix}.l_k"),
             "l_z": _gain_to_core(self.l_z, None, f"{prefix}.l_z"),
             "k_s": _gain_to_core(self.k_s, n, f"{prefix}.k_s"),
-            "scale_by_estimate": bool(self.scale_by_estimate),
+            "scale_by_estimate": scale,
         }
 
     @classmethod
@@ -369,17 +370,18 @@ class ChainBounds:
 
     @classmethod
     def explicit(cls, min: ArrayLike, max: ArrayLike) -> ChainBounds:  # noqa: A002 - the field names
-        return cls(None, None, np.asarray(min, float).tolist(), np.asarray(max, float).tolist())
+        form = "a list of numbers, one per theta_z"
+        return cls(None, None, cv.real(min, "min", form).tolist(), cv.real(max, "max", form).tolist())
 
     def to_core(self, fld: str = "bounds") -> dict[str, Any]:
         if self.min is not None or self.max is not None:
             if self.min is None or self.max is None:
                 raise cv._fail(fld, "both min and max (explicit bounds) or neither", self)
-            lo = np.asarray(self.min, dtype=float) if _is_seq(self.min) else None
-            hi = np.asarray(self.max, dtype=float) if _is_seq(self.max) else None
-            if lo is None or lo.ndim != 1 or not lo.size:
+            lo = cv.real(self.min, f"{fld}.min", "a list of numbers, one per theta_z")
+            if lo.ndim != 1 or not lo.size:
                 raise cv._fail(f"{fld}.min", "a list of numbers, one per theta_z", self.min)
-            if hi is None or hi.shape != lo.shape:
+            hi = cv.real(self.max, f"{fld}.max", f"a list of {lo.size} numbers like min")
+            if hi.shape != lo.shape:
                 raise cv._fail(f"{fld}.max", f"a list of {lo.size} numbers like min", self.max)
             lo_l = cv.vector(lo, lo.size, f"{fld}.min")
             hi_l = cv.vector(hi, lo.size, f"{fld}.max")
@@ -387,11 +389,22 @@ class ChainBounds:
                 if not a < b:
                     raise cv._fail(f"{fld}.min[{i}]", f"less than max[{i}] = {b}", a)
             return {"min": lo_l, "max": hi_l}
-        r = cv.scalar(0.0 if self.relative is None else self.relative, f"{fld}.relative", nonneg=True)
-        a = cv.scalar(0.0 if self.absolute is None else self.absolute, f"{fld}.absolute", nonneg=True)
+        r = 0.0 if self.relative is None else cv.scalar(self.relative, f"{fld}.relative", nonneg=True)
+        a = 0.0 if self.absolute is None else cv.scalar(self.absolute, f"{fld}.absolute", nonneg=True)
         if r + a <= 0:
             raise cv._fail(fld, "relative > 0 or absolute > 0 (or explicit min and max)", self)
         return {"relative": r, "absolute": a}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], fld: str = "bounds") -> ChainBounds:
+        """Bounds given as a dict of their fields: ``{"min": [...], "max": [...]}`` or
+        ``{"relative": r, "absolute": a}`` (a missing one takes its default)."""
+        names = field_names(cls)
+        for k in d:
+            if k not in names:
+                hint = suggestion(cls, k) if isinstance(k, str) else f"; fields: {', '.join(names)}"
+                raise cv._fail(fld, f"a dict of ChainBounds fields{hint}", k)
+        return cls(**d)
 
     @classmethod
     def from_core(cls, d: Mapping[str, Any]) -> ChainBounds:
@@ -401,7 +414,9 @@ class ChainBounds:
 
 
 def _is_seq(v: Any) -> bool:
-    return isinstance(v, (Sequence, np.ndarray)) and not isinstance(v, str)
+    if isinstance(v, np.ndarray):
+        return v.ndim >= 1
+    return isinstance(v, Sequence) and not isinstance(v, str)
 
 
 # ---------------------------------------------------------------------------------- estimate
@@ -439,9 +454,10 @@ class ChainEstimate:
             if td not in ("zero", "nominal"):
                 raise cv._fail(f"{fld}.theta_d", "'zero', 'nominal' or a list of numbers", td)
         else:
-            a = np.asarray(td, dtype=float) if _is_seq(td) else None
-            if a is None or a.ndim != 1 or not a.size:
-                raise cv._fail(f"{fld}.theta_d", "'zero', 'nominal' or a list of numbers", td)
+            expected = "'zero', 'nominal' or a list of numbers"
+            a = cv.real(td, f"{fld}.theta_d", expected)
+            if a.ndim != 1 or not a.size:
+                raise cv._fail(f"{fld}.theta_d", expected, td)
             td = cv.vector(a, a.size, f"{fld}.theta_d")
         return {
             "robot": robot,
@@ -491,7 +507,7 @@ class Redundancy:
 
     @classmethod
     def rest_posture(cls, q: ArrayLike, gain: float = 1.0) -> Redundancy:
-        return cls("rest_posture", gain, q_rest=np.asarray(q, dtype=float).tolist())
+        return cls("rest_posture", gain, q_rest=cv.real(q, "q", "a vector of joint angles").tolist())
 
     @classmethod
     def joint_limits(cls, gain: float = 1.0) -> Redundancy:
@@ -501,7 +517,7 @@ class Redundancy:
     def manipulability(
         cls, gain: float = 1.0, link: int | str = -1, offset: ArrayLike = (0, 0, 0)
     ) -> Redundancy:
-        return cls("manipulability", gain, link=link, offset=np.asarray(offset, dtype=float).tolist())
+        return cls("manipulability", gain, link=link, offset=_vec3(offset, "offset"))
 
     @classmethod
     def callback(
@@ -513,7 +529,7 @@ class Redundancy:
 
     def to_core(self, chain: Any, n: int, fld: str = "redundancy") -> dict[str, Any]:
         kind = self.kind
-        if kind not in _REDUNDANCY_KINDS:
+        if not isinstance(kind, str) or kind not in _REDUNDANCY_KINDS:
             raise cv._fail(f"{fld}.kind", f"one of {', '.join(_REDUNDANCY_KINDS)}", kind)
         if kind == "none":
             return {"kind": "none"}
@@ -561,11 +577,9 @@ def _checked_callable(
 
     def wrapped(q: Any) -> NDArray[np.float64]:
         try:
-            out = np.ascontiguousarray(fn(np.array(q, dtype=float)), dtype=float)
-            if out.shape != shape or not np.all(np.isfinite(out)):
-                raise cv._fail(
-                    f"{fld} (its return value)", f"an array of shape {shape} of finite numbers", out
-                )
+            out = np.ascontiguousarray(
+                cv.array(fn(np.array(q, dtype=float)), shape, f"{fld} (its return value)")
+            )
         except BaseException as e:
             if not errors:
                 errors.append(e)
@@ -613,7 +627,14 @@ class ChainScenario:
         for fn in (getattr(r, "psi", None), getattr(r, "jacobian", None)):
             if fn is not None:
                 memo[id(fn)] = fn
-        return copy.deepcopy(self, memo)
+        try:
+            return copy.deepcopy(self, memo)
+        except Exception:  # e.g. a generator in a field: name the field
+            self.to_core()
+            found = uncopyable(self)
+            if found is None:
+                raise
+            raise cv._fail(found[0], _COPYABLE, found[1]) from None
 
     @property
     def dof(self) -> int:
@@ -667,13 +688,12 @@ class ChainScenario:
             or not all(isinstance(u, str) for u in uncertain)
         ):
             raise cv._fail("uncertain", "a list of quantity or group names (str)", uncertain)
-        if not isinstance(self.base_parameters, (bool, np.bool_)):
-            raise cv._fail("base_parameters", "True or False", self.base_parameters)
+        base_parameters = cv.boolean(self.base_parameters, "base_parameters")
         if not isinstance(self.gains, ChainGains):
             raise cv._fail("gains", "an avservo.ChainGains", self.gains)
         bounds = self.bounds
         if isinstance(bounds, Mapping):
-            bounds = ChainBounds.from_core(bounds)
+            bounds = ChainBounds.from_dict(bounds)
         if not isinstance(bounds, ChainBounds):
             raise cv._fail(
                 "bounds", "an avservo.ChainBounds (or a dict relative/absolute or min/max)", bounds
@@ -696,7 +716,7 @@ class ChainScenario:
             "points": points,
             "estimate": estimate,
             "uncertain": [str(u) for u in uncertain],
-            "base_parameters": bool(self.base_parameters),
+            "base_parameters": base_parameters,
             "gains": self.gains.to_core(m, n),
             "bounds": bounds.to_core(),
             "trajectory": [c._to_core(f"trajectory[{i}]") for i, c in enumerate(traj)],
@@ -906,15 +926,14 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1) -> ChainResul
     """
     if not isinstance(scenario, ChainScenario):
         raise cv._fail("scenario", "an avservo.ChainScenario (e.g. avservo.scenario('ur5'))", scenario)
-    if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
-        raise cv._fail("record_every", "an integer >= 1", record_every)
+    every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
     sc = scenario.copy()
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
     run = _core_fn("chain_simulate")
     t0 = time.perf_counter()
     try:
-        out = run(d, int(record_every))
+        out = run(d, every)
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
@@ -942,16 +961,17 @@ class ChainController:
         if not isinstance(scenario, ChainScenario):
             raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
         self._errors: list[BaseException] = []
-        self._m = len(scenario.points)
-        self._n = scenario.dof
-        self._inner = _core_fn("ChainController")(_run_dict(scenario.copy(), self._errors))
+        d = _run_dict(scenario.copy(), self._errors)
+        self._m = len(d["points"])
+        self._n = len(d["q0"])
+        self._inner = _core_fn("ChainController")(d)
 
     def _image(self, v: ArrayLike, fld: str) -> list[float]:
         expected = f"{self._m} image points ({self._m} x 2 or {2 * self._m} numbers, px)"
-        a = np.asarray(v, dtype=float) if not isinstance(v, bool) else np.zeros(0)
+        a = cv.real(v, fld, expected)
         if a.shape == (self._m, 2):
             a = a.reshape(-1)
-        return _array(a, (2 * self._m,), fld, expected).tolist()
+        return cv.array(a, (2 * self._m,), fld, expected).tolist()
 
     def _call(self, f: Callable[..., Any], *args: Any) -> dict[str, NDArray[np.float64]]:
         try:
@@ -985,9 +1005,9 @@ class ChainController:
             cv.vector(qd, self._n, "qd"),
             self._image(x, "x"),
             self._image(xdot, "xdot"),
-            np.asarray(theta_d, dtype=float).ravel().tolist(),
-            np.asarray(theta_k, dtype=float).ravel().tolist(),
-            np.asarray(theta_z, dtype=float).ravel().tolist(),
+            cv.vector(theta_d, None, "theta_d"),
+            cv.vector(theta_k, None, "theta_k"),
+            cv.vector(theta_z, None, "theta_z"),
         )
 
     def step(

@@ -52,15 +52,14 @@ class CameraSensor:
             lat = cv.scalar(self.latency_frames, f"{prefix}.latency_frames", nonneg=True) / rate
         else:
             lat = cv.scalar(self.latency, f"{prefix}.latency", nonneg=True)
-        cut = self.velocity_cutoff_hz
-        if not (isinstance(cut, (int, float)) and cut == math.inf):
-            cut = cv.scalar(cut, f"{prefix}.velocity_cutoff_hz", positive=True)
         return {
             "rate_hz": rate,
             "latency": lat,
             "noise_px": cv.scalar(self.noise_px, f"{prefix}.noise_px", nonneg=True),
             "quantization_px": cv.scalar(self.quantization_px, f"{prefix}.quantization_px", nonneg=True),
-            "velocity_cutoff_hz": float(cut),
+            "velocity_cutoff_hz": cv.scalar(
+                self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz", positive=True, inf_ok=True
+            ),
         }
 
 
@@ -74,12 +73,11 @@ class Encoders:
     velocity_cutoff_hz: float = 200.0
 
     def _to_core(self, prefix: str = "sampling.encoders") -> dict[str, Any]:
-        cut = self.velocity_cutoff_hz
-        if not (isinstance(cut, (int, float)) and cut == math.inf):
-            cut = cv.scalar(cut, f"{prefix}.velocity_cutoff_hz", positive=True)
         return {
             "resolution": cv.scalar(self.resolution, f"{prefix}.resolution", nonneg=True),
-            "velocity_cutoff_hz": float(cut),
+            "velocity_cutoff_hz": cv.scalar(
+                self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz", positive=True, inf_ok=True
+            ),
         }
 
 
@@ -94,16 +92,15 @@ class Actuators:
 
     def _to_core(self, prefix: str = "sampling.actuators") -> dict[str, Any]:
         def vec(v: Any, name: str) -> list[float]:
-            vals = [v] * 3 if isinstance(v, (int, float)) else list(v)
-            if len(vals) != 3:
-                raise cv._fail(f"{prefix}.{name}", "a number or 3 numbers > 0 (inf for no limit)", v)
-            out = []
-            for x in vals:
-                if isinstance(x, (int, float)) and x == math.inf:
-                    out.append(math.inf)
-                else:
-                    out.append(cv.scalar(x, f"{prefix}.{name}", positive=True))
-            return out
+            return cv.vector(
+                v,
+                3,
+                f"{prefix}.{name}",
+                positive=True,
+                inf_ok=True,
+                broadcast=True,
+                expected="a number or 3 numbers > 0 (inf for no limit)",
+            )
 
         return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
 
@@ -121,12 +118,10 @@ class Sampling:
     seed: int = 0
 
     def _to_core(self, prefix: str = "sampling") -> dict[str, Any]:
-        sub = self.substeps
-        if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 10_000:
-            raise cv._fail(f"{prefix}.substeps", "an integer in 1..10000", sub)
-        seed = self.seed
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
-            raise cv._fail(f"{prefix}.seed", "an integer in [0, 2**64)", seed)
+        sub = cv.integer(self.substeps, f"{prefix}.substeps", lo=1, hi=10_000)
+        seed = cv.integer(
+            self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
+        )
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)
             if v is not None and not isinstance(v, cls):

@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
-from ._strict import strict
+from ._strict import strict, uncopyable
 from .camera import Camera
 from .robot import Anthropomorphic3
 from .sampling import Sampling
@@ -37,11 +37,15 @@ class Circle:
 
     def __call__(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """x_d, its velocity and its acceleration at the times t (arrays of shape (len(t), 2))."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        c = np.asarray(self.center, dtype=float)
-        a = self.omega * t + self.phase
+        expected = "a time or a vector of finite times (s)"
+        t = np.atleast_1d(cv.real(t, "t", expected))
+        if t.ndim != 1 or not np.isfinite(t).all():
+            raise cv._fail("t", expected, f"shape {t.shape}" if t.ndim != 1 else "a time that is not finite")
+        p = self._to_core()
+        c = np.asarray(p["center"])
+        r, w = p["radius"], p["omega"]
+        a = w * t + p["phase"]
         s, co = np.sin(a), np.cos(a)
-        r, w = self.radius, self.omega
         x = c + r * np.stack([s, co], axis=1)
         xd = r * w * np.stack([co, -s], axis=1)
         xdd = -r * w * w * np.stack([s, co], axis=1)
@@ -114,13 +118,8 @@ class Gains:
     k_s: Any = 0.0
 
     def _to_core(self, prefix: str = "gains") -> dict[str, Any]:
-        k_s = self.k_s
-        if isinstance(k_s, (int, float)) and not isinstance(k_s, bool) and k_s == 0:
-            k_s_m = [[0.0] * 3 for _ in range(3)]
-        else:
-            k_s_m = cv.gain(k_s, 3, f"{prefix}.k_s")
         return {
-            "k_s": k_s_m,
+            "k_s": cv.gain(self.k_s, 3, f"{prefix}.k_s", zero_ok=True),
             "kp": cv.gain(self.kp, 2, f"{prefix}.kp"),
             "kv": cv.gain(self.kv, 2, f"{prefix}.kv"),
             "alpha": cv.scalar(self.alpha, f"{prefix}.alpha", positive=True),
@@ -128,6 +127,10 @@ class Gains:
             "l_k": cv.gain(self.l_k, 6, f"{prefix}.l_k"),
             "l_z": cv.gain(self.l_z, 3, f"{prefix}.l_z"),
         }
+
+
+#: What a field that cannot be copied (a generator, an open file, ...) should be instead.
+_COPYABLE = "a value that can be copied (a number, a list, an array or an avservo object)"
 
 
 def _default_bounds() -> tuple[list[float], list[float]]:
@@ -162,24 +165,34 @@ class Scenario:
 
     def copy(self) -> Scenario:
         """A deep copy (edit it without touching this one)."""
-        return copy.deepcopy(self)
+        try:
+            return copy.deepcopy(self)
+        except Exception:  # e.g. a generator in a field: name the field
+            self._to_core()
+            if isinstance(self.sampling, Sampling):
+                self.sampling._to_core()
+            found = uncopyable(self)
+            if found is None:
+                raise
+            raise cv._fail(found[0], _COPYABLE, found[1]) from None
 
     def truth(self) -> dict[str, NDArray[np.float64]]:
         """The true parameters the estimates refer to: theta_d, theta_k, theta_z."""
         _, l2, l3 = cv.vector(self.robot.link_lengths, 3, "robot.link_lengths", nonneg=True)
-        c = self.camera
+        c = self.camera._to_core()
+        ax, ay = c["alpha_x"], c["alpha_y"]
         return {
             "theta_d": self.robot.base_parameters(),
-            "theta_k": np.array([c.alpha_x * l2, c.alpha_x * l3, c.alpha_y * l2, c.alpha_y * l3, l2, l3]),
-            "theta_z": np.array([c.distance, l2, l3]),
+            "theta_k": np.array([ax * l2, ax * l3, ay * l2, ay * l3, l2, l3]),
+            "theta_z": np.array([c["distance"], l2, l3]),
         }
 
     def _controller_core(self) -> dict[str, Any]:
         b = self.theta_z_bounds
-        try:
-            lo, hi = b
-        except (TypeError, ValueError):
-            raise cv._fail("theta_z_bounds", "a pair (min vector, max vector) of 3 numbers each", b) from None
+        pair = isinstance(b, (tuple, list)) or isinstance(b, np.ndarray) and b.ndim >= 1
+        if not pair or len(b) != 2:
+            raise cv._fail("theta_z_bounds", "a pair (min vector, max vector) of 3 numbers each", b)
+        lo, hi = b
         e = self.estimate
         return {
             "gains": self.gains._to_core(),

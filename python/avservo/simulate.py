@@ -86,6 +86,8 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
     """
     from .multi import ChainScenario, simulate_chain
 
+    if not isinstance(plant, str):
+        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
     if isinstance(scenario, ChainScenario):
         if not (isinstance(controller, str) and controller == "paper"):
             raise cv._fail("controller", "'paper' for a ChainScenario", controller)

@@ -12,6 +12,7 @@ batch engine, and tabulate the drawn values beside each run's summary figures.
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -32,7 +33,7 @@ MODES = ("relative", "offset", "value")
 
 
 def _check_mode(mode: str, what: str) -> str:
-    if mode not in MODES:
+    if not isinstance(mode, str) or mode not in MODES:
         raise cv._fail(f"{what}.mode", f"one of {MODES}", mode)
     return mode
 
@@ -51,6 +52,10 @@ class Uniform:
         lo, hi = cv.scalar(self.low, "Uniform.low"), cv.scalar(self.high, "Uniform.high")
         if lo > hi:
             raise cv._fail("Uniform", "low <= high", (lo, hi))
+        if not math.isfinite(hi - lo):
+            raise cv._fail("Uniform", "high - low finite (a width below 1.8e308)", (lo, hi))
+        object.__setattr__(self, "low", lo)
+        object.__setattr__(self, "high", hi)
         _check_mode(self.mode, "Uniform")
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -67,8 +72,8 @@ class Normal:
     mode: str = "relative"
 
     def __post_init__(self) -> None:
-        cv.scalar(self.std, "Normal.std", nonneg=True)
-        cv.scalar(self.mean, "Normal.mean")
+        object.__setattr__(self, "std", cv.scalar(self.std, "Normal.std", nonneg=True))
+        object.__setattr__(self, "mean", cv.scalar(self.mean, "Normal.mean"))
         _check_mode(self.mode, "Normal")
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
@@ -86,9 +91,10 @@ class Grid:
     mode: str = "value"
 
     def __post_init__(self) -> None:
-        v = np.asarray(self.values, dtype=float)
+        expected = "a non-empty sequence of finite numbers"
+        v = cv.real(self.values, "Grid.values", expected)
         if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
-            raise cv._fail("Grid.values", "a non-empty sequence of finite numbers", self.values)
+            raise cv._fail("Grid.values", expected, self.values)
         object.__setattr__(self, "values", tuple(float(x) for x in v))
         _check_mode(self.mode, "Grid")
 
@@ -123,10 +129,7 @@ def _resolve(sc: Scenario, path: str) -> tuple[Any, str, int | None]:
 
 def _nominal(sc: Scenario, path: str) -> np.ndarray:
     obj, attr, idx = _resolve(sc, path)
-    try:
-        v = np.asarray(getattr(obj, attr), dtype=float)
-    except (TypeError, ValueError):
-        raise cv._fail(f"vary[{path!r}]", "a numeric field (scalar or vector)", getattr(obj, attr)) from None
+    v = cv.real(getattr(obj, attr), f"vary[{path!r}]", "a numeric field (scalar or vector)")
     if idx is not None:
         if v.ndim != 1 or idx >= v.size:
             raise cv._fail(f"vary[{path!r}]", f"an index below {v.size if v.ndim == 1 else 0}", idx)
@@ -207,15 +210,18 @@ def sweep(
     grids = [p for p, s in vary.items() if isinstance(s, Grid)]
     randoms = [p for p, s in vary.items() if not isinstance(s, Grid)]
     if randoms:
-        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-            raise cv._fail("samples", "an integer >= 1", samples)
-        n_draw = int(samples)
+        n_draw = cv.integer(samples, "samples", lo=1)
     else:
         n_draw = 1
-    tail = 0.75 * float(base.duration) if tail_from is None else cv.scalar(tail_from, "tail_from")
+    if tail_from is None:
+        tail = 0.75 * cv.scalar(base.duration, "duration", positive=True)
+    else:
+        tail = cv.scalar(tail_from, "tail_from")
     conv = cv.scalar(converged_px, "converged_px", positive=True)
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise cv._fail("seed", "an integer >= 0 (or None for fresh, unrepeatable draws)", seed)
+    if seed is not None:
+        seed = cv.integer(
+            seed, "seed", lo=0, expected="an integer >= 0 (or None for fresh, unrepeatable draws)"
+        )
     rng = np.random.default_rng(seed)
 
     grid_points = list(itertools.product(*(vary[p].values for p in grids))) if grids else [()]
