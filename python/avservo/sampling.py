@@ -26,11 +26,15 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from . import _convert as cv
+from ._strict import strict
 
 __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
 
 
+@strict
 @dataclass
 class CameraSensor:
     """A camera at ``rate_hz`` frames per second, delivering each frame ``latency`` seconds
@@ -50,18 +54,18 @@ class CameraSensor:
             lat = cv.scalar(self.latency_frames, f"{prefix}.latency_frames", nonneg=True) / rate
         else:
             lat = cv.scalar(self.latency, f"{prefix}.latency", nonneg=True)
-        cut = self.velocity_cutoff_hz
-        if not (isinstance(cut, (int, float)) and cut == math.inf):
-            cut = cv.scalar(cut, f"{prefix}.velocity_cutoff_hz", positive=True)
         return {
             "rate_hz": rate,
             "latency": lat,
             "noise_px": cv.scalar(self.noise_px, f"{prefix}.noise_px", nonneg=True),
             "quantization_px": cv.scalar(self.quantization_px, f"{prefix}.quantization_px", nonneg=True),
-            "velocity_cutoff_hz": float(cut),
+            "velocity_cutoff_hz": cv.scalar(
+                self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz", positive=True, inf_ok=True
+            ),
         }
 
 
+@strict
 @dataclass
 class Encoders:
     """Joint encoders: angles quantised to ``resolution`` rad (0: none); joint velocities from
@@ -71,15 +75,15 @@ class Encoders:
     velocity_cutoff_hz: float = 200.0
 
     def _to_core(self, prefix: str = "sampling.encoders") -> dict[str, Any]:
-        cut = self.velocity_cutoff_hz
-        if not (isinstance(cut, (int, float)) and cut == math.inf):
-            cut = cv.scalar(cut, f"{prefix}.velocity_cutoff_hz", positive=True)
         return {
             "resolution": cv.scalar(self.resolution, f"{prefix}.resolution", nonneg=True),
-            "velocity_cutoff_hz": float(cut),
+            "velocity_cutoff_hz": cv.scalar(
+                self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz", positive=True, inf_ok=True
+            ),
         }
 
 
+@strict
 @dataclass
 class Actuators:
     """Per-joint torque limits |u_i| <= max_torque_i (N m) and rate limits |du_i/dt| <=
@@ -91,19 +95,24 @@ class Actuators:
 
     def _to_core(self, prefix: str = "sampling.actuators") -> dict[str, Any]:
         def vec(v: Any, name: str) -> list[float]:
-            # one number for every joint, or one per joint (the core checks the count)
-            vals = [v] if isinstance(v, (int, float)) else list(v)
-            out = []
-            for x in vals:
-                if isinstance(x, (int, float)) and x == math.inf:
-                    out.append(math.inf)
-                else:
-                    out.append(cv.scalar(x, f"{prefix}.{name}", positive=True))
-            return out
+            # one number for every joint, or one per joint (the core checks the count against
+            # the scenario's robot)
+            expected = "a number, or one number per joint, each > 0 (inf for no limit)"
+            one = np.ndim(cv.real(v, f"{prefix}.{name}", expected)) == 0
+            return cv.vector(
+                v,
+                1 if one else None,
+                f"{prefix}.{name}",
+                positive=True,
+                inf_ok=True,
+                broadcast=True,
+                expected=expected,
+            )
 
         return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
 
 
+@strict
 @dataclass
 class Sampling:
     """The sampled-data loop: control rate, plant substeps, sensors, actuators, noise seed."""
@@ -116,12 +125,10 @@ class Sampling:
     seed: int = 0
 
     def _to_core(self, prefix: str = "sampling") -> dict[str, Any]:
-        sub = self.substeps
-        if isinstance(sub, bool) or not isinstance(sub, int) or not 1 <= sub <= 10_000:
-            raise cv._fail(f"{prefix}.substeps", "an integer in 1..10000", sub)
-        seed = self.seed
-        if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**64:
-            raise cv._fail(f"{prefix}.seed", "an integer in [0, 2**64)", seed)
+        sub = cv.integer(self.substeps, f"{prefix}.substeps", lo=1, hi=10_000)
+        seed = cv.integer(
+            self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
+        )
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)
             if v is not None and not isinstance(v, cls):

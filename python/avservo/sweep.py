@@ -12,6 +12,7 @@ batch engine, and tabulate the drawn values beside each run's summary figures.
 from __future__ import annotations
 
 import itertools
+import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -21,6 +22,7 @@ import numpy as np
 
 from . import _convert as cv
 from ._errors import ConfigError
+from ._strict import field_names, is_strict, strict, suggestion
 from .batch import simulate_many
 from .scenario import Scenario
 
@@ -31,11 +33,12 @@ MODES = ("relative", "offset", "value")
 
 
 def _check_mode(mode: str, what: str) -> str:
-    if mode not in MODES:
+    if not isinstance(mode, str) or mode not in MODES:
         raise cv._fail(f"{what}.mode", f"one of {MODES}", mode)
     return mode
 
 
+@strict
 @dataclass(frozen=True)
 class Uniform:
     """A uniform draw d in [low, high]; ``mode`` says how d sets the value (default: relative,
@@ -49,12 +52,17 @@ class Uniform:
         lo, hi = cv.scalar(self.low, "Uniform.low"), cv.scalar(self.high, "Uniform.high")
         if lo > hi:
             raise cv._fail("Uniform", "low <= high", (lo, hi))
+        if not math.isfinite(hi - lo):
+            raise cv._fail("Uniform", "high - low finite (a width below 1.8e308)", (lo, hi))
+        object.__setattr__(self, "low", lo)
+        object.__setattr__(self, "high", hi)
         _check_mode(self.mode, "Uniform")
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return rng.uniform(self.low, self.high, n)
 
 
+@strict
 @dataclass(frozen=True)
 class Normal:
     """A normal draw d ~ N(mean, std^2); ``mode`` as for :class:`Uniform`."""
@@ -64,14 +72,15 @@ class Normal:
     mode: str = "relative"
 
     def __post_init__(self) -> None:
-        cv.scalar(self.std, "Normal.std", nonneg=True)
-        cv.scalar(self.mean, "Normal.mean")
+        object.__setattr__(self, "std", cv.scalar(self.std, "Normal.std", nonneg=True))
+        object.__setattr__(self, "mean", cv.scalar(self.mean, "Normal.mean"))
         _check_mode(self.mode, "Normal")
 
     def draw(self, rng: np.random.Generator, n: int) -> np.ndarray:
         return rng.normal(self.mean, self.std, n)
 
 
+@strict
 @dataclass(frozen=True)
 class Grid:
     """Walk the given values (one run per value and per combination with the other grids);
@@ -82,9 +91,10 @@ class Grid:
     mode: str = "value"
 
     def __post_init__(self) -> None:
-        v = np.asarray(self.values, dtype=float)
+        expected = "a non-empty sequence of finite numbers"
+        v = cv.real(self.values, "Grid.values", expected)
         if v.ndim != 1 or v.size == 0 or not np.all(np.isfinite(v)):
-            raise cv._fail("Grid.values", "a non-empty sequence of finite numbers", self.values)
+            raise cv._fail("Grid.values", expected, self.values)
         object.__setattr__(self, "values", tuple(float(x) for x in v))
         _check_mode(self.mode, "Grid")
 
@@ -94,27 +104,32 @@ _PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(?:\[
 
 
 def _resolve(sc: Scenario, path: str) -> tuple[Any, str, int | None]:
-    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``."""
+    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``: every
+    name must be a field of the configuration object it is looked up on."""
     m = _PATH.match(path) if isinstance(path, str) else None
     if not m:
         raise cv._fail("vary", "keys like 'camera.distance' or 'robot.link_lengths[1]'", path)
     names, index = m.group(1).split("."), m.group(2)
+    fld = f"vary[{path!r}]"
     obj: Any = sc
-    for name in names[:-1]:
-        if not hasattr(obj, name):
-            raise cv._fail(f"vary[{path!r}]", "a field of the scenario", name)
-        obj = getattr(obj, name)
-    if not hasattr(obj, names[-1]) or callable(getattr(obj, names[-1])):
-        raise cv._fail(f"vary[{path!r}]", "a field of the scenario", names[-1])
+    for depth, name in enumerate(names):
+        if not is_strict(obj):
+            where = ".".join(names[:depth])
+            if obj is None:
+                expected = f"a path through fields that are set ({where} is None: set it first)"
+            else:
+                expected = f"a path to a field ({where} is a value, it has no fields)"
+            raise cv._fail(fld, expected, path)
+        if name not in field_names(type(obj)):
+            raise cv._fail(fld, f"a field of {type(obj).__name__}{suggestion(type(obj), name)}", name)
+        if depth < len(names) - 1:
+            obj = getattr(obj, name)
     return obj, names[-1], None if index is None else int(index)
 
 
 def _nominal(sc: Scenario, path: str) -> np.ndarray:
     obj, attr, idx = _resolve(sc, path)
-    try:
-        v = np.asarray(getattr(obj, attr), dtype=float)
-    except (TypeError, ValueError):
-        raise cv._fail(f"vary[{path!r}]", "a numeric field (scalar or vector)", getattr(obj, attr)) from None
+    v = cv.real(getattr(obj, attr), f"vary[{path!r}]", "a numeric field (scalar or vector)")
     if idx is not None:
         if v.ndim != 1 or idx >= v.size:
             raise cv._fail(f"vary[{path!r}]", f"an index below {v.size if v.ndim == 1 else 0}", idx)
@@ -195,15 +210,18 @@ def sweep(
     grids = [p for p, s in vary.items() if isinstance(s, Grid)]
     randoms = [p for p, s in vary.items() if not isinstance(s, Grid)]
     if randoms:
-        if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 1:
-            raise cv._fail("samples", "an integer >= 1", samples)
-        n_draw = int(samples)
+        n_draw = cv.integer(samples, "samples", lo=1)
     else:
         n_draw = 1
-    tail = 0.75 * float(base.duration) if tail_from is None else cv.scalar(tail_from, "tail_from")
+    if tail_from is None:
+        tail = 0.75 * cv.scalar(base.duration, "duration", positive=True)
+    else:
+        tail = cv.scalar(tail_from, "tail_from")
     conv = cv.scalar(converged_px, "converged_px", positive=True)
-    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-        raise cv._fail("seed", "an integer >= 0 (or None for fresh, unrepeatable draws)", seed)
+    if seed is not None:
+        seed = cv.integer(
+            seed, "seed", lo=0, expected="an integer >= 0 (or None for fresh, unrepeatable draws)"
+        )
     rng = np.random.default_rng(seed)
 
     grid_points = list(itertools.product(*(vary[p].values for p in grids))) if grids else [()]
