@@ -35,9 +35,8 @@ pub struct Gains {
     pub l_d: SMatrix<f64, N_THETA_D, N_THETA_D>,
     /// L_k of (22).
     pub l_k: SMatrix<f64, N_THETA_K, N_THETA_K>,
-    /// L_z of (23). The projection argument of (30)-(31) needs L_z to commute with Phi, i.e. to
-    /// be diagonal; a full SPD L_z is accepted, but then V is only guaranteed non-increasing
-    /// while no bound is active.
+    /// L_z of (23): diagonal, since the projection argument of (30)-(31) needs L_z to commute
+    /// with Phi (a full matrix is a `ConfigError`, see [`crate::tracker::check_l_z_diagonal`]).
     pub l_z: Matrix3<f64>,
     /// Optional joint-space damping K_s (N m s/rad): the control law (20) gets `- K_s s`, which
     /// adds `-s' K_s s <= 0` to the Lyapunov derivative (31), so the proof still holds. Zero
@@ -205,7 +204,7 @@ impl AdaptiveTracker {
         bounds.validate("theta_z_bounds")?;
         if !gravity.is_finite() {
             return Err(Error::config(
-                "estimate.gravity",
+                "estimate.gravity_acceleration",
                 "a finite number (m/s^2)",
                 gravity,
             ));

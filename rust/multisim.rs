@@ -178,6 +178,20 @@ fn spd_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
 
 impl MultiSim {
     /// Validates and builds a run. `theta_d0`, `theta_k0`, `theta_z0` are the initial estimates.
+    ///
+    /// Besides each part on its own, what V (46) needs of plant and controller together to be
+    /// non-increasing along the run (49)–(50), each a `ConfigError` naming the field:
+    /// - the nominal chain's gravity equals the plant's (`estimate.robot.gravity_acceleration`,
+    ///   relative 1e-12 of its size): Y_d carries it as a known constant, so with another value
+    ///   no theta_d makes `Y_d theta_d` the plant's torque (gravity is never an adapted
+    ///   quantity; with (0, 0, -5) against -9.81 V rises by 1e-2 in one step of `paper-chain`);
+    /// - the true theta_z lies in the projection box (`bounds`), the premise of (24);
+    /// - every z_hat_i > 0 over the whole box at q0, and the controller defined at q0;
+    /// - L_z diagonal ([`crate::tracker::check_l_z_diagonal`], at the tracker's construction).
+    ///
+    /// The rest of the nominal model (joint structure, points' links, every camera or offset
+    /// quantity not declared uncertain) is compared with the plant by
+    /// [`crate::chain_scenario::ChainScenario::build`].
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         plant: ChainPlant,
@@ -204,6 +218,18 @@ impl MultiSim {
                 "estimate.points",
                 format!("{} points like the plant", plant.points.len()),
                 tracker.camera.n_points(),
+            ));
+        }
+        let (g_plant, g_est) = (plant.chain.gravity, tracker.chain().gravity);
+        if (g_plant - g_est).amax() > 1e-12 * g_plant.amax().max(g_est.amax()) {
+            let v = |g: &Vector3<f64>| format!("[{}, {}, {}]", g[0], g[1], g[2]);
+            return Err(Error::config(
+                "estimate.robot.gravity_acceleration",
+                format!(
+                    "the plant's gravity (robot.gravity_acceleration = {} m/s^2): the dynamic regressor Y_d carries it as a known constant, else V (46) is no Lyapunov function of the run",
+                    v(&g_plant)
+                ),
+                format!("{} m/s^2", v(&g_est)),
             ));
         }
         let layout = Layout {

@@ -197,9 +197,8 @@ pub struct Gains {
     pub kv: DMatrix<f64>,
     /// alpha of (9).
     pub alpha: f64,
-    /// L_d (p x p), L_k (n_k x n_k), L_z (n_z x n_z). The projection argument of (30)–(31)
-    /// needs L_z to commute with Phi, i.e. to be diagonal; a full SPD L_z is accepted, but then
-    /// V is only guaranteed non-increasing while no bound is active.
+    /// L_d (p x p), L_k (n_k x n_k), L_z (n_z x n_z), SPD; L_z also diagonal (see
+    /// [`check_l_z_diagonal`]: the projection argument of (30)–(31)/(49)–(50) needs it).
     pub l_d: DMatrix<f64>,
     pub l_k: DMatrix<f64>,
     pub l_z: DMatrix<f64>,
@@ -270,6 +269,28 @@ impl Gains {
         }
         Ok(())
     }
+}
+
+/// Refuses a non-diagonal L_z (field `field`).
+///
+/// Decision: with the rate (23)/(43) `-Phi L_z Y_z' Zhat^-1 e`, the theta_z term of Vdot is
+/// `dth_z' L_z^-1 Phi L_z Y_z' Zhat^-1 e`, and (30)/(49) follows only if `L_z^-1 Phi L_z = Phi`,
+/// i.e. L_z commutes with every 0/1 diagonal Phi, i.e. L_z is diagonal. Then each entry of the
+/// left-over term `-dth_z' (I - Phi) Y_z' Zhat^-1 e` is <= 0 (a component is frozen only on a
+/// bound, with the raw rate pointing out of a box that holds the truth), which gives (31)/(50).
+/// With off-diagonal entries a frozen component still moves V through the others and V can
+/// rise. Every box is finite ([`Bounds::validate`]), so a bound can always become active: a
+/// full L_z is refused outright rather than accepted with a guarantee that holds only while no
+/// bound is active.
+pub fn check_l_z_diagonal(field: &str, l_z: &DMatrix<f64>) -> Result<()> {
+    if !is_diagonal(l_z) {
+        return Err(Error::config(
+            field,
+            "a diagonal matrix (scalar or diagonal entries): the projection (24) keeps V (26)/(46) non-increasing only if L_z commutes with Phi, see (30)/(49)",
+            "a matrix with off-diagonal entries",
+        ));
+    }
+    Ok(())
 }
 
 /// The box `[theta_min, theta_max]` of the projection (24) on theta_z.
@@ -729,6 +750,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             }
         }
         gains.validate("gains", dims)?;
+        check_l_z_diagonal("gains.l_z", &gains.l_z)?;
         bounds.validate(bounds_field, dims.4, &|i| camera.theta_z_name(i))?;
         camera.check_bounds(&bounds, bounds_field)?;
         let gain_ok = |gain: &f64| -> Result<()> {

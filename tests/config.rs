@@ -172,8 +172,71 @@ fn depth_bounds_and_estimates() {
     assert_field(
         "estimate gravity NaN",
         |s| s.estimate_gravity = f64::NAN,
-        "estimate.gravity",
+        "estimate.gravity_acceleration",
     );
+}
+
+/// What V (26) needs of plant and controller together (Simulation::new): equal gravity, the
+/// true theta_z in the projection box, and a diagonal L_z; each a config error naming it.
+#[test]
+fn preconditions_of_the_lyapunov_function() {
+    assert_field(
+        "estimate gravity differs from the plant's",
+        |s| s.estimate_gravity = 9.80665,
+        "estimate.gravity_acceleration",
+    );
+    assert_field(
+        "plant gravity differs from the estimate's",
+        |s| s.robot.gravity = 0.0,
+        "estimate.gravity_acceleration",
+    );
+    let mut sc = Scenario::paper();
+    sc.estimate_gravity = 9.81 * (1.0 + 1e-13);
+    assert!(sc.simulation().is_ok(), "equal to 1e-12 relative");
+    sc.robot.gravity = 0.0;
+    sc.estimate_gravity = 0.0;
+    assert!(sc.simulation().is_ok(), "no gravity on either side");
+    // true theta_z = [d, l2, l3] = [2, 0.5, 0.5]; the box is [1.3, 3] x [0.25, 0.6]^2
+    assert_field(
+        "true camera distance above the box",
+        |s| s.camera.distance = 3.2,
+        "theta_z_bounds",
+    );
+    assert_field(
+        "true l3 above the box",
+        |s| s.robot.link_lengths[2] = 0.65,
+        "theta_z_bounds",
+    );
+    assert_field(
+        "true l2 below the box",
+        |s| s.robot.link_lengths[1] = 0.2,
+        "theta_z_bounds",
+    );
+    let mut sc = Scenario::paper();
+    sc.theta_z_bounds.max[0] = 2.0;
+    assert!(
+        sc.simulation().is_ok(),
+        "the truth on the boundary is inside"
+    );
+    let mut sc = Scenario::paper();
+    sc.theta_z_bounds.max[0] = 1.99;
+    let e = sc.simulation().unwrap_err().to_string();
+    assert!(e.contains("the true d (camera distance) = 2"), "{e}");
+    // a full SPD L_z: the projection argument of (30) needs L_z diagonal
+    assert_field(
+        "l_z not diagonal",
+        |s| {
+            s.gains.l_z[(0, 1)] = 1e-4;
+            s.gains.l_z[(1, 0)] = 1e-4;
+        },
+        "gains.l_z",
+    );
+    let mut sc = Scenario::paper();
+    sc.gains.l_z[(0, 1)] = 1e-4;
+    sc.gains.l_z[(1, 0)] = 1e-4;
+    assert!(sc.tracker().is_err(), "refused by the tracker itself");
+    let e = sc.tracker().unwrap_err().to_string();
+    assert!(e.contains("diagonal") && e.contains("(30)"), "{e}");
 }
 
 #[test]

@@ -249,6 +249,75 @@ fn bad_setups_are_config_errors() {
     assert!(e.to_string().contains("estimate.initial"), "{e}");
 }
 
+fn config_field(sc: &ChainScenario) -> String {
+    match sc.build(None) {
+        Err(Error::Config { field, .. }) => field,
+        Err(other) => panic!("{}: expected a config error, got {other}", sc.name),
+        Ok(_) => panic!("{}: an inconsistent scenario was accepted", sc.name),
+    }
+}
+
+/// What V (46) needs of plant and controller together (MultiSim::new), for every preset:
+/// the nominal gravity equal to the plant's, the true theta_z in the projection box, and a
+/// diagonal L_z; each a config error naming it.
+#[test]
+fn preconditions_of_the_lyapunov_function() {
+    for name in PRESETS {
+        let base = preset(name).unwrap();
+        // paper-chain with (0, 0, -5) used to build and run, with V rising by 1e-2 in a step
+        let mut sc = base.clone();
+        sc.estimate.robot.gravity = nalgebra::Vector3::new(0.0, 0.0, -5.0);
+        assert_eq!(
+            config_field(&sc),
+            "estimate.robot.gravity_acceleration",
+            "{name}"
+        );
+        let mut sc = base.clone();
+        sc.robot.gravity[0] = 1e-3;
+        assert_eq!(
+            config_field(&sc),
+            "estimate.robot.gravity_acceleration",
+            "{name}"
+        );
+        let mut sc = base.clone();
+        sc.estimate.robot.gravity *= 1.0 + 1e-13;
+        assert!(sc.build(None).is_ok(), "{name}: equal to 1e-12 relative");
+        // the box moved off the truth (and the initial estimate kept inside it)
+        let mut sc = base.clone();
+        let (sim, init) = base.build(None).unwrap();
+        let (_, _, tz) = sim.truth();
+        let i = (0..tz.len())
+            .max_by(|a, b| {
+                let d = |k: usize| (tz[k] - init.theta_z[k]).abs();
+                d(*a).total_cmp(&d(*b))
+            })
+            .unwrap();
+        let (lo, hi) = (tz[i].min(init.theta_z[i]), tz[i].max(init.theta_z[i]));
+        let mid = 0.5 * (lo + hi);
+        let (mut min, mut max) = (
+            sim.tracker.bounds.min.as_slice().to_vec(),
+            sim.tracker.bounds.max.as_slice().to_vec(),
+        );
+        if init.theta_z[i] < tz[i] {
+            max[i] = mid;
+        } else {
+            min[i] = mid;
+        }
+        sc.bounds = avservo::chain_scenario::BoundsSpec::Explicit { min, max };
+        assert_eq!(config_field(&sc), "bounds", "{name}");
+        let e = sc.build(None).err().unwrap().to_string();
+        assert!(e.contains("premise of (24)"), "{name}: {e}");
+        // a full SPD L_z
+        let mut sc = base.clone();
+        let nz = init.theta_z.len();
+        let mut l = DMatrix::identity(nz, nz) * 1e-2;
+        l[(0, 1)] = 1e-3;
+        l[(1, 0)] = 1e-3;
+        sc.gains.l_z = avservo::chain_scenario::GainSpec::Full(l);
+        assert_eq!(config_field(&sc), "gains.l_z", "{name}");
+    }
+}
+
 #[test]
 fn a_singular_jhat_is_a_rank_error() {
     // the paper arm pointing straight up: joint 1 does not move the point, joints 2 and 3 move

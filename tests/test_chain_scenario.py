@@ -133,6 +133,19 @@ BAD = [
         "estimate.robot.joints[1].axis",
         "nonzero",
     ),
+    # what V (46) needs of plant and controller together
+    (
+        lambda sc: setattr(sc.estimate.robot, "gravity_acceleration", np.array([0.0, 0.0, -5.0])),
+        "estimate.robot.gravity_acceleration",
+        "plant's gravity",
+    ),
+    (
+        lambda sc: setattr(
+            sc.gains, "l_z", 1e-2 * np.eye(8) + 1e-3 * np.eye(8, k=1) + 1e-3 * np.eye(8, k=-1)
+        ),
+        "gains.l_z",
+        "diagonal",
+    ),
 ]
 
 

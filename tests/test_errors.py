@@ -78,6 +78,20 @@ CASES = [
     (lambda s: setattr(s.trajectory, "omega", math.nan), "trajectory.omega", "finite"),
     (lambda s: setattr(s, "robot", "UR5"), "robot", "Anthropomorphic3"),
     (lambda s: setattr(s, "gains", None), "gains", "Gains"),
+    # what V (26) needs of plant and controller together
+    (
+        lambda s: setattr(s.estimate, "gravity_acceleration", 9.80665),
+        "estimate.gravity_acceleration",
+        "plant's",
+    ),
+    (lambda s: setattr(s.robot, "gravity_acceleration", 0.0), "estimate.gravity_acceleration", "plant's"),
+    (lambda s: setattr(s.camera, "distance", 3.2), "theta_z_bounds", "contains the true theta_z"),
+    (lambda s: setattr(s.robot, "link_lengths", [0.5, 0.5, 0.65]), "theta_z_bounds", "the true l3"),
+    (
+        lambda s: setattr(s.gains, "l_z", [[1e-2, 1e-4, 0.0], [1e-4, 1e-3, 0.0], [0.0, 0.0, 1e-3]]),
+        "gains.l_z",
+        "diagonal",
+    ),  # fmt: skip
 ]
 
 

@@ -125,7 +125,9 @@ def test_nested_assignment_changes_the_run():
         lambda s: setattr(s.gains, "l_d", np.diag(np.linspace(1, 10, 10))),
         lambda s: setattr(s.trajectory, "radius", 25.0),
         lambda s: s.q0.__setitem__(0, 0.25),
-        lambda s: setattr(s, "theta_z_bounds", ([1.5, 0.4, 0.4], [1.5001, 0.4001, 0.4001])),
+        # the tightest box holding the initial estimate and the truth [2, 0.5, 0.5] (a box
+        # without the truth is a ConfigError): l2 and l3 start on their min, pushed outward
+        lambda s: setattr(s, "theta_z_bounds", ([1.5, 0.4, 0.4], [2.0, 0.5, 0.5])),
     ]
     for i, edit in enumerate(edits):
         sc = base.copy()
