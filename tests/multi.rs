@@ -13,6 +13,9 @@ use nalgebra::{DMatrix, DVector};
 mod numeric;
 use numeric::{d8, Rng};
 
+#[path = "common/lyapunov.rs"]
+mod lyapunov;
+
 fn build(sc: &ChainScenario) -> MultiSim {
     sc.build(None)
         .unwrap_or_else(|e| panic!("{}: {e}", sc.name))
@@ -146,6 +149,74 @@ fn qdd_r_is_the_exact_derivative_of_qd_r() {
             if analytic { 1e-8 } else { 1e-6 },
         );
     }
+}
+
+/// (49), two-sided: at random states (q, qd, estimates inside the box, t) the
+/// finite-difference dV/dt along the closed-loop flow, V of (46) by `MultiSim::lyapunov`,
+/// equals `-dth_z' (I - Phi) Y_z(q, xdot)' Zhat^-1 e - dxd' K_v dxd - alpha dx' K_p dx`
+/// `- s' (K_s + F) s` (F the plant's viscous friction, zero except on the PUMA 560), to
+/// `1e-6 |Vdot| + 4e-15 V / H` (the method of tests/control.rs `lyapunov_derivative_matches_31`).
+/// For every preset: 1, 2 and 3 points, with a null space (2m < n: rest posture, joint limits,
+/// none on paper-chain) and without (ur5-triangle, 2m = n). Eight states strictly inside the
+/// box (Phi = I), then one per theta_z component with that component put on the bound its raw
+/// rate points to (Phi != I wherever it stays frozen there).
+#[test]
+fn lyapunov_derivative_matches_49_at_random_states() {
+    for name in PRESETS {
+        let sim = build(&preset(name).unwrap());
+        let mut rng = Rng::new(0x49);
+        let l = sim.layout;
+        let b = sim.tracker.bounds.clone();
+        let (mut worst, mut n_frozen, mut largest_term): (f64, usize, f64) = (0.0, 0, 0.0);
+        let mut check = |x: &DVector<f64>, t: f64, label: &str| {
+            let vd = lyapunov::chain_vdot(&sim, t, x);
+            let fd = lyapunov::chain_vdot_fd(&sim, t, x);
+            let (a, tol) = (vd.analytic(), vd.tolerance());
+            assert!(
+                (fd - a).abs() <= tol,
+                "{name} {label} t = {t:.3}: dV/dt (FD) = {fd:.9e}, (49) = {a:.9e} (bound {:.6e}, projection term {:.3e}, {} frozen), tolerance {tol:.1e}",
+                vd.bound,
+                vd.projection,
+                vd.frozen
+            );
+            assert!(
+                vd.projection <= 0.0 && vd.bound <= 0.0,
+                "{name} {label}: {vd:?}"
+            );
+            worst = worst.max((fd - a).abs() / a.abs());
+            n_frozen += vd.frozen;
+            largest_term = largest_term.max(-vd.projection / tol);
+            vd
+        };
+        for trial in 0..8 {
+            let x = random_state(&sim, &mut rng);
+            let t = rng.range(0.0, sc_duration(&sim));
+            let vd = check(&x, t, &format!("trial {trial}"));
+            assert_eq!(vd.frozen, 0, "{name}: strictly inside, nothing frozen");
+        }
+        for p in 0..l.nz {
+            let mut x = random_state(&sim, &mut rng);
+            let t = rng.range(0.0, sc_duration(&sim));
+            // the raw rate of component p at this interior state: the tracker's rate
+            let mut ws = sim.work();
+            sim.derivative(t, &x, &mut ws, 0).unwrap();
+            let raw = ws.ctl.rate_z()[p];
+            x[l.tz().start + p] = if raw >= 0.0 { b.max[p] } else { b.min[p] };
+            check(&x, t, &format!("theta_z[{p}] on a bound"));
+        }
+        eprintln!(
+            "{name}: largest relative difference FD vs (49) {worst:.1e}; {n_frozen} frozen components over {} bound states, their term up to {largest_term:.1e} times the tolerance",
+            l.nz
+        );
+        assert!(
+            n_frozen > 0,
+            "{name}: the projection term was never exercised"
+        );
+    }
+}
+
+fn sc_duration(sim: &MultiSim) -> f64 {
+    sim.n_steps as f64 * sim.dt
 }
 
 fn max_error_after(rec: &avservo::multisim::MultiRecord, m: usize, t_from: f64) -> f64 {

@@ -27,6 +27,9 @@ use avservo::sim::{state_from, Simulation};
 use avservo::Scenario;
 use nalgebra::{DVector, Vector2, Vector3};
 
+#[path = "common/numeric.rs"]
+mod numeric;
+
 #[path = "common/lyapunov.rs"]
 mod lyapunov;
 

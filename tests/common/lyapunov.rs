@@ -12,9 +12,8 @@ use avservo::robot::Arm3Kinematics;
 use avservo::sim::{estimates_of, Simulation, State};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
-#[path = "numeric.rs"]
-mod numeric;
-use numeric::d8;
+// the including test file loads common/numeric.rs as `numeric`
+use super::numeric::d8;
 
 /// Step of the differences along the flow (s): the flows' fastest time constants are about a
 /// millisecond, so the truncation error of d8 is far below round-off.
