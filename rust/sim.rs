@@ -143,6 +143,42 @@ pub const MAX_STEPS: usize = 2_000_000;
 /// are about an hour of computation for one run, far beyond any study this is meant for.
 pub const MAX_TOTAL_STEPS: usize = 1_000_000_000;
 
+/// What V (26) needs of the paper's plant and controller together to be non-increasing along
+/// a run (30)–(31), each a `ConfigError` naming the field (any loop that reports V of this
+/// pair should check it; [`Simulation::new`] does):
+/// - the controller's gravity acceleration equals the plant's (`estimate.gravity_acceleration`,
+///   relative 1e-12): Y_d carries it as a known constant in the columns of theta_d 7 and 8, so
+///   with another value no theta_d makes `Y_d theta_d` the plant's torque (gravity is never an
+///   adapted quantity);
+/// - the true theta_z = [d, l2, l3] lies in the projection box (`theta_z_bounds`), the premise
+///   of (24): the left-over term of (30) is <= 0 only then.
+///
+/// The third premise, L_z diagonal, is a property of the controller alone, checked when it is
+/// built ([`crate::tracker::check_l_z_diagonal`]).
+pub fn check_lyapunov_premises(plant: &Plant, tracker: &AdaptiveTracker) -> Result<()> {
+    let (g_plant, g_est) = (plant.robot.gravity, tracker.gravity());
+    if (g_plant - g_est).abs() > 1e-12 * g_plant.abs().max(g_est.abs()) {
+        return Err(Error::config(
+            "estimate.gravity_acceleration",
+            format!("the plant's gravity acceleration (robot.gravity_acceleration = {g_plant} m/s^2): the dynamic regressor Y_d carries it as a known constant, else V (26) is no Lyapunov function of the run"),
+            format!("{g_est} m/s^2"),
+        ));
+    }
+    let truth = plant.truth();
+    let b = &tracker.bounds;
+    for (i, name) in ["d (camera distance)", "l2", "l3"].iter().enumerate() {
+        let v = truth.theta_z[i];
+        if !(v >= b.min[i] && v <= b.max[i]) {
+            return Err(Error::config(
+                "theta_z_bounds",
+                "a projection box that contains the true theta_z = [d, l2, l3] (the premise of (24))",
+                format!("the true {name} = {v} outside [{}, {}]", b.min[i], b.max[i]),
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// A closed-loop simulation: plant, controller, initial state, fixed step and length.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Simulation {
@@ -245,17 +281,8 @@ fn state_finite(x: &State) -> std::result::Result<(), Cause> {
 }
 
 impl Simulation {
-    /// Validates everything and builds the simulation.
-    ///
-    /// Besides each part on its own, what V (26) needs of plant and controller together to be
-    /// non-increasing along the run (30)–(31), each a `ConfigError` naming the field:
-    /// - the controller's gravity acceleration equals the plant's
-    ///   (`estimate.gravity_acceleration`, relative 1e-12): Y_d carries it as a known constant
-    ///   in the columns of theta_d 7 and 8, so with another value no theta_d makes
-    ///   `Y_d theta_d` the plant's torque (gravity is never an adapted quantity);
-    /// - the true theta_z = [d, l2, l3] lies in the projection box (`theta_z_bounds`), the
-    ///   premise of (24): the left-over term of (30) is <= 0 only then;
-    /// - L_z diagonal ([`crate::tracker::check_l_z_diagonal`], at the tracker's construction).
+    /// Validates everything (each part on its own, and [`check_lyapunov_premises`]) and
+    /// builds the simulation.
     pub fn new(
         plant: Plant,
         tracker: AdaptiveTracker,
@@ -296,27 +323,8 @@ impl Simulation {
                 "a non-finite entry",
             )
         })?;
-        let (g_plant, g_est) = (plant.robot.gravity, tracker.gravity());
-        if (g_plant - g_est).abs() > 1e-12 * g_plant.abs().max(g_est.abs()) {
-            return Err(Error::config(
-                "estimate.gravity_acceleration",
-                format!("the plant's gravity acceleration (robot.gravity_acceleration = {g_plant} m/s^2): the dynamic regressor Y_d carries it as a known constant, else V (26) is no Lyapunov function of the run"),
-                format!("{g_est} m/s^2"),
-            ));
-        }
-        let truth = plant.truth();
-        let b = &tracker.bounds;
-        for (i, name) in ["d (camera distance)", "l2", "l3"].iter().enumerate() {
-            let v = truth.theta_z[i];
-            if !(v >= b.min[i] && v <= b.max[i]) {
-                return Err(Error::config(
-                    "theta_z_bounds",
-                    "a projection box that contains the true theta_z = [d, l2, l3] (the premise of (24))",
-                    format!("the true {name} = {v} outside [{}, {}]", b.min[i], b.max[i]),
-                ));
-            }
-        }
-        let lyapunov = Lyapunov::new(&tracker, truth);
+        check_lyapunov_premises(&plant, &tracker)?;
+        let lyapunov = Lyapunov::new(&tracker, plant.truth());
         Ok(Simulation {
             plant,
             tracker,
