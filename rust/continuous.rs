@@ -604,7 +604,11 @@ where
         let n = self.n_steps;
         let rows = n / every + 1 + usize::from(n % every != 0);
         if rows > MAX_STEPS + 1 {
-            let field = if every == 1 { "duration" } else { "record_every" };
+            let field = if every == 1 {
+                "duration"
+            } else {
+                "record_every"
+            };
             return Err(Error::config(
                 field,
                 format!(

@@ -147,6 +147,7 @@ pub(super) fn simulate_sampled(
     };
     crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
     crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
+    crate::sim::check_lyapunov_premises(&plant, &tracker).map_err(e)?;
     let lyap = crate::sim::paper_lyapunov(&tracker, plant.truth());
     let est = sc.estimate;
     let mut ctl = AdaptiveSampled::new(
