@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 import avservo
 
@@ -21,3 +22,71 @@ def test_paper_run_equals_the_replaced_section_iii_tracker():
     worst = float(np.abs(x - ref).max())
     # the two differ only in the rounding of a few reordered products
     assert worst <= 1e-12, f"{worst:.3e} px"
+
+
+# ----------------------------------------------------------- batches and sweeps, every kind
+
+
+def _kinds(duration: float = 0.3) -> list:
+    """The paper's scenario continuous and sampled (with a torque limit), and a chain scenario
+    continuous and sampled."""
+    paper = avservo.paper_scenario()
+    paper.duration = duration
+    sampled = paper.copy()
+    sampled.sampling = avservo.Sampling(control_rate_hz=2000, actuators=avservo.Actuators(max_torque=2000))
+    chain = avservo.scenario("ur5-triangle")
+    chain.duration = duration
+    chain_sampled = chain.copy()
+    chain_sampled.sampling = avservo.Sampling(control_rate_hz=4000)
+    return [paper, sampled, chain, chain_sampled]
+
+
+def test_a_batch_of_every_kind_equals_simulate_bit_for_bit():
+    scs = _kinds()
+    got = avservo.simulate_many(scs, workers=2)
+    for sc, g in zip(scs, got, strict=True):
+        assert g == avservo.simulate(sc)
+    # the sampled settings reach the batch (they were once ignored there)
+    assert np.abs(got[1].u).max() == 2000.0
+    assert np.abs(got[0].u).max() > 7000.0
+
+
+def test_summaries_of_every_kind_follow_the_runs():
+    scs = _kinds()
+    s = avservo.summarize_many(scs, workers=2, tail_from=0.2)
+    for i, sc in enumerate(scs):
+        r = avservo.simulate(sc)
+        e = r.image_error() if callable(r.image_error) else r.image_error
+        e = e.max(axis=1) if np.ndim(e) == 2 else e
+        assert s["final_error_px"][i] == e[-1]
+        assert s["peak_torque_Nm"][i] == np.abs(r.u).max()
+        assert s["steps"][i] == len(r) and not s["diverged"][i]
+    assert s["peak_torque_Nm"][1] == 2000.0
+
+
+def test_sweeps_reach_into_lists_and_sampling():
+    base = avservo.scenario("ur5-triangle")
+    base.duration = 0.3
+    vary = {
+        "robot.links[2].mass": avservo.Uniform(-0.1, 0.1),
+        "camera.position[0]": avservo.Uniform(-0.05, 0.05),
+        "points[1].offset[2]": avservo.Uniform(-0.1, 0.1),
+    }
+    t = avservo.sweep(base, vary=vary, samples=3, seed=1, as_frame=False)
+    for path in vary:
+        assert len(set(t[path].tolist())) == 3, path
+    # the drawn values are the ones that ran
+    sc = base.copy()
+    sc.robot.links[2].mass = float(t["robot.links[2].mass"][0])
+    sc.camera.position[0] = float(t["camera.position[0]"][0])
+    sc.points[1].offset[2] = float(t["points[1].offset[2]"][0])
+    assert t["final_error_px"][0] == avservo.simulate(sc).image_error()[-1].max()
+    # a sampling field sets the run (it once left every row identical)
+    p = avservo.paper_scenario()
+    p.duration = 0.2
+    p.sampling = avservo.Sampling(control_rate_hz=2000, camera=avservo.CameraSensor(rate_hz=1000))
+    noise = {"sampling.camera.noise_px": avservo.Grid([0.0, 5.0], mode="value")}
+    t2 = avservo.sweep(p, vary=noise, as_frame=False)
+    assert t2["rms_error_px"][0] != t2["rms_error_px"][1]
+    with pytest.raises(avservo.ConfigError, match=r"links\[20\]"):
+        avservo.sweep(base, vary={"robot.links[20].mass": avservo.Uniform(-0.1, 0.1)})

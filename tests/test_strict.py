@@ -55,15 +55,16 @@ def _chain_objects():
         "Redundancy": sc.redundancy,
         "Joint": sc.robot.joints[0],
         "Link": sc.robot.links[0],
+        "SerialChain": sc.robot,
     }
 
 
 OBJECTS = {**_paper_objects(), **_chain_objects()}
 
 #: Dataclasses of the package that are not configuration (results and outputs) and so may
-#: take any attribute. SerialChain is configuration but is not strict yet.
+#: take any attribute.
 NOT_CONFIG = {"SimResult", "ChainResult", "ControlOutput", "Comparison", "ComparisonPreset", "BaseParameters"}
-NOT_YET_STRICT = {"SerialChain"}
+NOT_YET_STRICT: set[str] = set()
 
 
 def _fresh(name):

@@ -1,6 +1,9 @@
-"""Many runs at once: ``simulate_many`` runs scenarios in parallel in Rust (rayon, the GIL
-released), on this machine or, given a ``dask.distributed.Client``, on a Dask cluster.
+"""Many runs at once: ``simulate_many`` runs scenarios in parallel, on this machine or, given a
+``dask.distributed.Client``, on a Dask cluster.
 
+Every scenario kind runs: the paper's continuous-time runs in one Rust batch (rayon, the GIL
+released), and every other run (a sampled-data scenario, a :class:`avservo.ChainScenario`) is
+:func:`avservo.simulate` itself on a pool of threads (the core releases the GIL during a run).
 Each run is exactly what :func:`avservo.simulate` gives for the same scenario (bit for bit):
 runs share nothing, so results never depend on the number of workers, on chunking, or on
 where they ran.
@@ -12,7 +15,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -22,6 +25,9 @@ from ._errors import DivergenceError
 from .result import SimResult
 from .scenario import Scenario
 from .simulate import _result
+
+if TYPE_CHECKING:  # pragma: no cover
+    from numpy.typing import NDArray
 
 __all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS"]
 
@@ -39,32 +45,114 @@ SUMMARY_FIELDS = (
 )
 
 
-def _check_scenarios(scenarios: Sequence[Scenario]) -> list[Scenario]:
-    if isinstance(scenarios, Scenario):
-        raise cv._fail("scenarios", "a sequence of avservo.Scenario (use simulate() for one)", scenarios)
+def _scenario_types() -> tuple[type, ...]:
+    from .multi import ChainScenario
+
+    return (Scenario, ChainScenario)
+
+
+def _check_scenarios(scenarios: Sequence[Any]) -> list[Any]:
+    kinds = _scenario_types()
+    expected = "a sequence of avservo.Scenario or avservo.ChainScenario"
+    if isinstance(scenarios, kinds):
+        raise cv._fail("scenarios", f"{expected} (use simulate() for one)", scenarios)
     try:
         scs = list(scenarios)
     except TypeError:
-        raise cv._fail("scenarios", "a sequence of avservo.Scenario", scenarios) from None
+        raise cv._fail("scenarios", expected, scenarios) from None
     for i, s in enumerate(scs):
-        if not isinstance(s, Scenario):
-            raise cv._fail(f"scenarios[{i}]", "an avservo.Scenario", s)
+        if not isinstance(s, kinds):
+            raise cv._fail(f"scenarios[{i}]", "an avservo.Scenario or avservo.ChainScenario", s)
     return scs
 
 
-def _configs(scs: list[Scenario]) -> list[dict[str, Any]]:
-    cfgs = []
-    for i, s in enumerate(scs):
-        try:
-            cfgs.append(s._to_core())
-        except Exception as e:  # name the scenario in the message
-            from ._errors import ConfigError
+def _in_rust_batch(sc: Any) -> bool:
+    """Whether the Rust batch runs this scenario (the paper's continuous-time loop)."""
+    return isinstance(sc, Scenario) and sc.sampling is None
 
-            if isinstance(e, ConfigError):
-                field = f"scenarios[{i}].{e.field}" if e.field else f"scenarios[{i}]"
-                raise ConfigError(f"scenarios[{i}]: {e}", field, e.expected) from None
-            raise
-    return cfgs
+
+def _named(i: int, fn: Callable[[], Any]) -> Any:
+    """``fn()``, with a ConfigError's field prefixed by ``scenarios[i]``."""
+    from ._errors import ConfigError
+
+    try:
+        return fn()
+    except ConfigError as e:  # name the scenario in the message
+        field = f"scenarios[{i}].{e.field}" if e.field else f"scenarios[{i}]"
+        raise ConfigError(f"scenarios[{i}]: {e}", field, e.expected) from None
+
+
+def _configs(scs: list[Scenario]) -> list[dict[str, Any]]:
+    return [_named(i, s._to_core) for i, s in enumerate(scs)]
+
+
+def _check_other(i: int, sc: Any, every: int) -> None:
+    """What can be checked of a scenario outside the Rust batch before any run starts."""
+    from ._errors import ConfigError
+
+    if sc.sampling is not None and every != 1:
+        raise ConfigError(
+            f"scenarios[{i}]: invalid record_every: expected 1 for a sampled-data scenario (it "
+            f"records one row per control update), got {every}",
+            "record_every",
+            "1 for a sampled-data scenario",
+        )
+    if isinstance(sc, Scenario):
+        _named(i, sc._to_core)
+        _named(i, sc.sampling._to_core)
+    else:
+        _named(i, sc.to_core)
+
+
+def _simulate_one(sc: Any, every: int) -> Any:
+    """One run outside the Rust batch: its result, or its DivergenceError."""
+    from .multi import ChainScenario, simulate_chain
+    from .simulate import simulate
+
+    try:
+        if isinstance(sc, ChainScenario):
+            return simulate_chain(sc, record_every=every)
+        return simulate(sc)
+    except DivergenceError as e:
+        return e
+
+
+def _error_norms(res: Any) -> NDArray[np.float64]:
+    """Per row, the largest |x_i - x_d,i| over the points (px)."""
+    e = np.asarray(res.image_error() if callable(res.image_error) else res.image_error, dtype=float)
+    return e.max(axis=1) if e.ndim == 2 else e
+
+
+def _summary_of(item: Any, tail_from: float) -> dict[str, Any]:
+    """The summary columns of one run's result (or DivergenceError), with the definitions of
+    the Rust summary: image error the largest point error, RMS over the rows."""
+    err = item if isinstance(item, DivergenceError) else None
+    res = err.partial if err is not None else item
+    e = _error_norms(res) if res is not None and len(res) else np.zeros(0)
+    t = np.asarray(res.t, dtype=float) if res is not None else np.zeros(0)
+    u = np.asarray(res.u, dtype=float) if res is not None else np.zeros((0, 1))
+    tail = e[t >= tail_from - 1e-12]
+    return {
+        "final_error_px": float(e[-1]) if len(e) else float("nan"),
+        "peak_error_px": float(e.max()) if len(e) else 0.0,
+        "rms_error_px": float(np.sqrt(np.mean(e * e))) if len(e) else float("nan"),
+        "tail_peak_error_px": float(tail.max()) if len(tail) else float("nan"),
+        "peak_torque_Nm": float(np.abs(u).max()) if u.size else 0.0,
+        "steps": len(e),
+        "diverged": err is not None,
+        "t_diverged": float(err.t) if err is not None else float("nan"),
+        "cause": err.cause if err is not None else None,
+    }
+
+
+def _run_chunk_python(scs: list[Any], workers: int | None, every: int) -> list[Any]:
+    """Runs scenarios outside the Rust batch on a pool of threads, results in order."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    if len(scs) <= 1 or workers == 1:
+        return [_simulate_one(sc, every) for sc in scs]
+    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+        return list(pool.map(lambda sc: _simulate_one(sc, every), scs))
 
 
 def _empty_summary() -> dict[str, Any]:
@@ -108,9 +196,9 @@ def _progress_bar(total: int, progress: bool | None, expected_s: float):
     return tqdm(total=total, unit="run", desc="avservo", file=sys.stderr)
 
 
-def _expected_seconds(scs: list[Scenario], workers: int | None) -> float:
+def _expected_seconds(scs: list[Any], workers: int | None) -> float:
     # about 1.5 us per RK4 step and core on the reference machine; rough, for the progress bar
-    steps = sum(max(1.0, s.duration / s.dt) for s in scs)
+    steps = sum(max(1.0, float(s.duration) / float(s.dt)) for s in scs)
     return steps * 1.5e-6 / (workers or os.cpu_count() or 1)
 
 
@@ -171,7 +259,7 @@ def _dask_cores(client: Any) -> int:
 
 
 def simulate_many(
-    scenarios: Sequence[Scenario],
+    scenarios: Sequence[Any],
     workers: int | None = None,
     record_every: int = 1,
     *,
@@ -192,10 +280,12 @@ def simulate_many(
       entry per run): ``final_error_px``, ``peak_error_px``, ``rms_error_px``,
       ``tail_peak_error_px`` (the peak image error from ``tail_from`` seconds on),
       ``peak_torque_Nm``, ``steps``, ``diverged``, ``t_diverged`` (NaN if not) and ``cause``.
-    - Otherwise a list whose items are :class:`SimResult` or, for a run that diverged, the
-      :class:`DivergenceError` (with its ``partial`` result): one divergence never aborts the
-      others. A bad scenario raises :class:`ConfigError` naming ``scenarios[i]`` before anything
-      runs.
+    - Otherwise a list whose items are the results of :func:`avservo.simulate`
+      (:class:`SimResult`, or :class:`ChainResult` for a :class:`ChainScenario`) or, for a run
+      that diverged, the :class:`DivergenceError` (with its ``partial`` result): one divergence
+      never aborts the others. Sampled-data scenarios record one row per control update
+      (``record_every`` must be 1 for them). A bad scenario raises :class:`ConfigError`
+      naming ``scenarios[i]`` before anything runs.
     - ``client``: a ``dask.distributed.Client``; the batch is split into chunks of
       ``chunk_size`` scenarios, each run by the Rust batch on a worker. Results are identical to
       a local run.
@@ -212,42 +302,78 @@ def simulate_many(
         chunk_size = cv.integer(chunk_size, "chunk_size", lo=1, expected="an integer >= 1, or None")
     if client is not None and not hasattr(client, "submit"):
         raise cv._fail("client", "a dask.distributed.Client (or None for this machine)", client)
-    cfgs = _configs(scs)
+    fast = [i for i, s in enumerate(scs) if _in_rust_batch(s)]
+    other = [i for i, s in enumerate(scs) if not _in_rust_batch(s)]
+    cfgs = [_named(i, scs[i]._to_core) for i in fast]
+    for i in other:
+        _check_other(i, scs[i], every)
     if not scs:
         return _empty_summary() if summary else []
     bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
     t0 = time.perf_counter()
+    items: list[Any] = [None] * len(scs)
+    summaries: list[dict[str, Any] | None] = [None] * len(scs)
     try:
-        if summary:
+        if fast and summary:
             parts = _dispatch(
                 cfgs, _run_chunk_summary, (tail,), workers=w, client=client, chunk_size=chunk_size, bar=bar
             )
-            out: dict[str, Any] = {}
-            for k in SUMMARY_FIELDS:
-                if k == "cause":
-                    out[k] = [c for p in parts for c in p[k]]
+            cols = {
+                k: [v for p in parts for v in (p[k] if k == "cause" else list(p[k]))] for k in SUMMARY_FIELDS
+            }
+            for j, i in enumerate(fast):
+                summaries[i] = {k: cols[k][j] for k in SUMMARY_FIELDS}
+        elif fast:
+            parts = _dispatch(
+                cfgs, _run_chunk_records, (every,), workers=w, client=client, chunk_size=chunk_size, bar=bar
+            )
+            for i, item in zip(fast, [item for p in parts for item in p], strict=True):
+                items[i] = item
+        if other:
+            copies = [scs[i].copy() for i in other]
+            parts = _dispatch(
+                copies, _run_chunk_python, (every,), workers=w, client=client, chunk_size=chunk_size, bar=bar
+            )
+            for i, item in zip(other, [item for p in parts for item in p], strict=True):
+                if summary:
+                    summaries[i] = _summary_of(item, tail)
                 else:
-                    out[k] = np.concatenate([p[k] for p in parts])
-            return out
-        parts = _dispatch(
-            cfgs, _run_chunk_records, (every,), workers=w, client=client, chunk_size=chunk_size, bar=bar
-        )
+                    items[i] = item
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    items = [item for p in parts for item in p]
-    results: list[SimResult | DivergenceError] = []
-    for sc, item in zip(scs, items, strict=True):
-        if isinstance(item, DivergenceError):
+    if summary:
+        out: dict[str, Any] = {}
+        for k in SUMMARY_FIELDS:
+            vals = [s[k] for s in summaries]  # type: ignore[index]
+            if k == "cause":
+                out[k] = vals
+            elif k == "steps":
+                out[k] = np.asarray(vals, dtype=np.int64)
+            elif k == "diverged":
+                out[k] = np.asarray(vals, dtype=bool)
+            else:
+                out[k] = np.asarray(vals, dtype=float)
+        return out
+    results: list[Any] = []
+    per_run = wall / len(scs)
+    for i, (sc, item) in enumerate(zip(scs, items, strict=True)):
+        if i not in fast:
+            if isinstance(item, DivergenceError) and item.partial is not None:
+                item.partial.wall_time = per_run
+            elif item is not None:
+                item.wall_time = per_run
+            results.append(item)
+        elif isinstance(item, DivergenceError):
             if isinstance(item.partial, dict):
-                item.partial = _result(item.partial, sc.copy(), wall / len(scs))
+                item.partial = _result(item.partial, sc.copy(), per_run)
             results.append(item)
         else:
-            results.append(_result(item, sc.copy(), wall / len(scs)))
+            results.append(_result(item, sc.copy(), per_run))
     return results
 
 
-def summarize_many(scenarios: Sequence[Scenario], **kwargs: Any) -> dict[str, Any]:
+def summarize_many(scenarios: Sequence[Any], **kwargs: Any) -> dict[str, Any]:
     """``simulate_many(scenarios, summary=True, **kwargs)``."""
     return simulate_many(scenarios, summary=True, **kwargs)  # type: ignore[return-value]

@@ -283,6 +283,7 @@ def _add_armature(chain: SerialChain, armature: Any) -> None:
 # --------------------------------------------------------------------------------------------
 
 
+@strict
 @dataclass
 class SerialChain:
     """A serial chain of ``n`` revolute joints and ``n`` links (see the module docs for the frame

@@ -100,31 +100,44 @@ class Grid:
 
 
 _RUN_FIELD = re.compile(r"^scenarios\[(\d+)\]\.?(.*)$")
-_PATH = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*)(?:\[(\d+)\])?$")
+_SEGMENT = r"[A-Za-z_][A-Za-z0-9_]*(?:\[\d+\])?"
+_PATH = re.compile(rf"^{_SEGMENT}(?:\.{_SEGMENT})*$")
+_PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)(?:\[(\d+)\])?$")
+_PATH_FORMS = (
+    "keys like 'camera.distance', 'robot.link_lengths[1]', 'robot.links[2].mass' or 'points[1].offset[2]'"
+)
 
 
-def _resolve(sc: Scenario, path: str) -> tuple[Any, str, int | None]:
-    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``: every
-    name must be a field of the configuration object it is looked up on."""
-    m = _PATH.match(path) if isinstance(path, str) else None
-    if not m:
-        raise cv._fail("vary", "keys like 'camera.distance' or 'robot.link_lengths[1]'", path)
-    names, index = m.group(1).split("."), m.group(2)
+def _resolve(sc: Any, path: str) -> tuple[Any, str, int | None]:
+    """(parent object, attribute, index) of a dotted path like ``robot.link_lengths[1]``,
+    ``robot.links[2].mass`` or ``points[1].offset[2]``: every name must be a field of the
+    configuration object it is looked up on, and an index inside the path picks an element of
+    a list of configuration objects (an index at the end, an element of a vector field)."""
+    if not (isinstance(path, str) and _PATH.match(path)):
+        raise cv._fail("vary", _PATH_FORMS, path)
+    parts = [_PART.match(p).groups() for p in path.split(".")]  # type: ignore[union-attr]
     fld = f"vary[{path!r}]"
     obj: Any = sc
-    for depth, name in enumerate(names):
+    for depth, (name, index) in enumerate(parts):
+        where = path.split(".")[:depth]
         if not is_strict(obj):
-            where = ".".join(names[:depth])
+            here = ".".join(where)
             if obj is None:
-                expected = f"a path through fields that are set ({where} is None: set it first)"
+                expected = f"a path through fields that are set ({here} is None: set it first)"
             else:
-                expected = f"a path to a field ({where} is a value, it has no fields)"
+                expected = f"a path to a field ({here} is a value, it has no fields)"
             raise cv._fail(fld, expected, path)
         if name not in field_names(type(obj)):
             raise cv._fail(fld, f"a field of {type(obj).__name__}{suggestion(type(obj), name)}", name)
-        if depth < len(names) - 1:
-            obj = getattr(obj, name)
-    return obj, names[-1], None if index is None else int(index)
+        if depth == len(parts) - 1:
+            return obj, name, None if index is None else int(index)
+        obj = getattr(obj, name)
+        if index is not None:
+            if not isinstance(obj, (list, tuple)) or int(index) >= len(obj):
+                size = len(obj) if isinstance(obj, (list, tuple)) else 0
+                raise cv._fail(fld, f"an index below {size} into {name} (a list of {size})", path)
+            obj = obj[int(index)]
+    raise AssertionError("unreachable")
 
 
 def _nominal(sc: Scenario, path: str) -> np.ndarray:
@@ -193,8 +206,10 @@ def sweep(
     ``tail_from`` on (default: the last quarter of the run). A pandas DataFrame when pandas is
     installed (``as_frame=None`` or True), else a dict of numpy arrays.
     """
-    if not isinstance(base, Scenario):
-        raise cv._fail("base", "an avservo.Scenario", base)
+    from .multi import ChainScenario
+
+    if not isinstance(base, (Scenario, ChainScenario)):
+        raise cv._fail("base", "an avservo.Scenario or avservo.ChainScenario", base)
     if not isinstance(vary, Mapping) or not vary:
         raise cv._fail("vary", "a non-empty dict {field path: Uniform | Normal | Grid}", vary)
     for path, spec in vary.items():
