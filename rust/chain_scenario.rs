@@ -236,26 +236,44 @@ impl ChainScenario {
         VisionModel::new(&e.robot, &e.camera, &e.points, &q)
     }
 
-    /// Builds the tracker and the run (optionally with a user null-space function).
-    pub fn build(&self, custom: Option<Box<dyn NullSpaceFn>>) -> Result<(MultiSim, Initial)> {
-        let e = &self.estimate;
-        if e.points.len() != self.points.len() {
+    /// The controller's model at its initial estimates: the estimate side's chain, camera and
+    /// points with `estimate.initial` applied (by name). The baselines take it as their
+    /// nominal model.
+    pub fn nominal_model(&self) -> Result<(SerialChain, PinholeCamera, Vec<FeaturePoint>)> {
+        if self.estimate.points.len() != self.points.len() {
             return Err(Error::config(
                 "estimate.points",
                 format!("{} points like the plant", self.points.len()),
-                e.points.len(),
+                self.estimate.points.len(),
             ));
         }
         let vision = self.vision_model()?;
-        if self.robot.dof() != e.robot.dof() {
-            return Err(Error::config(
-                "estimate.robot",
-                format!("a {}-joint chain like the plant", self.robot.dof()),
-                e.robot.dof(),
-            ));
+        self.initial_model(&vision)
+    }
+
+    /// The true plant (chain, camera, points).
+    pub fn plant(&self) -> ChainPlant {
+        ChainPlant {
+            chain: self.robot.clone(),
+            camera: self.camera.clone(),
+            points: self.points.clone(),
         }
-        model_matches_plant(self, vision.quantities())?;
-        // initial values: nominal, overridden by name
+    }
+
+    /// The desired paths, one per point.
+    pub fn trajectories(&self) -> Vec<Trajectory> {
+        self.trajectory
+            .iter()
+            .map(|c| Trajectory::Circle(*c))
+            .collect()
+    }
+
+    /// The nominal values overridden by `estimate.initial`.
+    fn initial_model(
+        &self,
+        vision: &VisionModel,
+    ) -> Result<(SerialChain, PinholeCamera, Vec<FeaturePoint>)> {
+        let e = &self.estimate;
         let mut cam0 = e.camera.clone();
         let mut chain0 = e.robot.clone();
         let mut pts0 = e.points.clone();
@@ -291,6 +309,29 @@ impl ChainScenario {
                 Quantity::V0 => cam0.v0 = *v,
             }
         }
+        Ok((chain0, cam0, pts0))
+    }
+
+    /// Builds the tracker and the run (optionally with a user null-space function).
+    pub fn build(&self, custom: Option<Box<dyn NullSpaceFn>>) -> Result<(MultiSim, Initial)> {
+        let e = &self.estimate;
+        if e.points.len() != self.points.len() {
+            return Err(Error::config(
+                "estimate.points",
+                format!("{} points like the plant", self.points.len()),
+                e.points.len(),
+            ));
+        }
+        let vision = self.vision_model()?;
+        if self.robot.dof() != e.robot.dof() {
+            return Err(Error::config(
+                "estimate.robot",
+                format!("a {}-joint chain like the plant", self.robot.dof()),
+                e.robot.dof(),
+            ));
+        }
+        model_matches_plant(self, vision.quantities())?;
+        let (chain0, cam0, pts0) = self.initial_model(&vision)?;
         let (tz0, tk0) = vision.values(&chain0, &cam0, &pts0);
         let dyn_params = if self.base_parameters {
             DynParams::Base(BaseParameters::new(&e.robot, 200, 0, 1e-10)?)
