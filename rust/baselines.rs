@@ -15,6 +15,9 @@
 //! with the depth held at its initial estimate, are [`crate::sampled::AdaptiveSampled`] with
 //! [`crate::sampled::Adaptation::NONE`] and [`crate::sampled::Adaptation::FIXED_DEPTH`].
 //!
+//! This module's types are written for the paper's arm and camera (3 joints, 1 point) in fixed
+//! sizes; the same baselines for any serial chain and m feature points are in [`chain`].
+//!
 //! # Geometry (the camera of [`crate::camera`])
 //! The camera is fixed and looks along -x of the base, image u along +y and v along -z:
 //! `x = [alpha_x r_y / z, alpha_y (h - r_z) / z]`, `z = d - r_x`. The image velocity of the
@@ -33,6 +36,8 @@
 //! singular.
 
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
+
+pub mod chain;
 
 use crate::camera::Camera;
 use crate::control::{check_spd, Measurement, RANK_TOLERANCE};
