@@ -76,9 +76,11 @@ def test_what_the_chain_loop_cannot_run_is_refused():
     sc = chain(0.1)
     with pytest.raises(avservo.ConfigError, match="controller"):
         avservo.simulate(sc, controller="no_adaptation")  # variants need the sampled loop
+    with pytest.raises(avservo.ConfigError, match="controller"):
+        avservo.simulate(sc, controller="ibvs")  # so do the baselines
     sc.sampling = avservo.Sampling(control_rate_hz=1000)
     with pytest.raises(avservo.ConfigError, match="controller"):
-        avservo.simulate(sc, controller="ibvs")
+        avservo.simulate(sc, controller="pid")
     sc.sampling = avservo.Sampling(control_rate_hz=1000, actuators=avservo.Actuators(max_torque=[1.0, 2.0]))
     with pytest.raises(avservo.ConfigError, match=r"sampling\.actuators\.max_torque"):
         avservo.simulate(sc)

@@ -127,6 +127,18 @@ def chain_simulate_sampled(
     adaptation laws on): the arrays of ``simulate_sampled`` (image arrays with 2m columns,
     depths and s with m and n) and the entries of chain_scenario_info."""
 
+def chain_simulate_ibvs(
+    scenario: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]
+) -> dict[str, Any]:
+    """The sampled-data loop of a chain scenario with classical IBVS for m points (the stacked
+    interaction matrix; nominal model: the scenario's initial estimates unless replaced)."""
+
+def chain_simulate_computed_torque(
+    scenario: dict[str, Any], sampling: dict[str, Any], ct: dict[str, Any]
+) -> dict[str, Any]:
+    """The sampled-data loop of a chain scenario with image-space computed torque on the exact
+    model (the plant's chain, camera and points)."""
+
 def chain_simulate(scenario: dict[str, Any], record_every: int = 1) -> dict[str, Any]:
     """Runs a scenario dict: arrays t, q, qd, x, xdot, x_d, u, z, z_hat, s, theta_d, theta_k,
     theta_z, V and the entries of chain_scenario_info; raises ConfigError, DivergenceError

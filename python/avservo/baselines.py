@@ -13,6 +13,14 @@
 - :class:`ComputedTorque`: image-space computed torque with the exact model (the plant's own
   robot and camera): the upper bound of what any controller can do on the scenario.
 
+Both run on the paper's scenario and on every :class:`avservo.ChainScenario` (any arm, m
+feature points) with ``scenario.sampling`` set. On a chain, IBVS stacks the m points: ``J_img``
+(2m x n) has block i ``L_i(x_i)/z_i J_p,i(q)`` (``L`` the point-velocity interaction matrix
+of the pinhole camera, ``J_p,i`` the nominal point Jacobian) and
+``qd_cmd = J_img^# (xd_d - lam (x - x_d))`` with a damped least-squares inverse; computed torque
+uses the stacked image Jacobian and its rate of the plant's own chain, camera and points, with
+``k_null`` damping the self-motion when 2m < n.
+
 The paper's controller without adaptation ("no_adaptation") and with the depth held at its
 initial estimate ("fixed_depth", the adaptive Jacobian tracker the paper extends) are variants
 of the paper's controller: pass those names to :func:`avservo.simulate` or
@@ -37,14 +45,23 @@ __all__ = ["IBVS", "ComputedTorque", "BASELINE_NAMES", "baseline_by_name"]
 class IBVS:
     """Classical IBVS with a joint-space inner loop (see the module docstring).
 
-    ``nominal_robot`` / ``nominal_camera``: the model it uses (kinematics for the Jacobian and
-    the nominal depth, dynamics for the inner loop). ``None`` takes the controller's knowledge
-    of the scenario: the plant's robot with the estimated link lengths
-    (``scenario.estimate.link_lengths``) and a camera with the estimated distance and scale
-    factors, i.e. the same wrong kinematics the paper's controller starts from, and the true
-    dynamic parameters. Gains: ``lam`` (1/s) on the image error; ``kd`` (1/s for the computed
-    torque loop, N m s/rad for PD plus gravity); ``feedforward_cutoff_hz`` low-passes the
-    acceleration feed-forward (``inf``: the raw difference; ``None``: no feed-forward).
+    ``nominal_robot`` / ``nominal_camera`` (/ ``nominal_points`` on a chain): the model it uses
+    (kinematics for the Jacobian and the nominal depth, dynamics for the inner loop). ``None``
+    takes the controller's knowledge of the scenario, the same wrong kinematics the paper's
+    controller starts from. On the paper's scenario: the plant's robot with the estimated link
+    lengths (``scenario.estimate.link_lengths``) and a camera with the estimated distance and
+    scale factors, with the true dynamic parameters. On a :class:`avservo.ChainScenario`: the
+    estimate side (``scenario.estimate``: its chain, camera and points with
+    ``estimate.initial`` applied); give an :class:`avservo.SerialChain`, an
+    :class:`avservo.PinholeCamera` or a list of :class:`avservo.FeaturePoint` to replace a part.
+
+    Gains: ``lam`` (1/s) on the image error (on a chain: a number or one per image coordinate,
+    2m); ``kd`` (1/s for the computed torque loop, N m s/rad for PD plus gravity; a number, n
+    diagonal entries or an n x n matrix). Its default is 50 for computed torque, and for PD plus
+    gravity 300 on the paper's arm, ``50 diag(M_n(q0))`` on a chain (a 50 1/s velocity loop on
+    every joint, whatever its inertia). ``feedforward_cutoff_hz`` low-passes the acceleration
+    feed-forward (``inf``: the raw difference; ``None``: no feed-forward). ``fixed_depth``: a
+    constant depth (m; on a chain one number for every point, or m).
     """
 
     depth: str = "true"
@@ -53,25 +70,45 @@ class IBVS:
     kd: Any = None
     feedforward_cutoff_hz: float | None = math.inf
     fixed_depth: float | None = None
-    nominal_robot: Anthropomorphic3 | None = None
-    nominal_camera: Camera | None = None
+    nominal_robot: Any = None
+    nominal_camera: Any = None
     name: str = "ibvs"
+    nominal_points: Any = None
 
-    def _to_core(self, scenario: Any) -> dict[str, Any]:
+    def _depth_kind(self) -> str:
         depths = {"true": "true", "estimate": "nominal", "fixed": "fixed_initial"}
         if self.fixed_depth is not None:
-            depth, fixed = "fixed", cv.scalar(self.fixed_depth, "baseline.fixed_depth", positive=True)
-        elif self.depth in depths:
-            depth, fixed = depths[self.depth], 1.0
-        else:
-            expected = "'true', 'estimate' or 'fixed' (or give fixed_depth)"
-            raise cv._fail("baseline.depth", expected, self.depth)
+            return "fixed"
+        if isinstance(self.depth, str) and self.depth in depths:
+            return depths[self.depth]
+        expected = "'true', 'estimate' or 'fixed' (or give fixed_depth)"
+        raise cv._fail("baseline.depth", expected, self.depth)
+
+    def _cutoff(self) -> float | None:
         if self.inner not in ("computed_torque", "pd_gravity"):
             raise cv._fail("baseline.inner", "'computed_torque' or 'pd_gravity'", self.inner)
-        kd = self.kd if self.kd is not None else (50.0 if self.inner == "computed_torque" else 300.0)
         cut = self.feedforward_cutoff_hz
         if cut is not None and not (isinstance(cut, (int, float)) and cut == math.inf):
             cut = cv.scalar(cut, "baseline.feedforward_cutoff_hz", positive=True)
+        return None if cut is None else float(cut)
+
+    def _to_core(self, scenario: Any) -> dict[str, Any]:
+        depth = self._depth_kind()
+        fixed = 1.0
+        if depth == "fixed":
+            fixed = cv.scalar(self.fixed_depth, "baseline.fixed_depth", positive=True)
+        cut = self._cutoff()
+        kd = self.kd if self.kd is not None else (50.0 if self.inner == "computed_torque" else 300.0)
+        if self.nominal_robot is not None and not isinstance(self.nominal_robot, Anthropomorphic3):
+            raise cv._fail(
+                "baseline.nominal_robot", "None or an avservo.Anthropomorphic3", self.nominal_robot
+            )
+        if self.nominal_camera is not None and not isinstance(self.nominal_camera, Camera):
+            raise cv._fail("baseline.nominal_camera", "None or an avservo.Camera", self.nominal_camera)
+        if self.nominal_points is not None:
+            raise cv._fail(
+                "baseline.nominal_points", "None on the paper's scenario (one point)", self.nominal_points
+            )
         robot = self.nominal_robot
         if robot is None:
             robot = copy.deepcopy(scenario.robot)
@@ -87,9 +124,52 @@ class IBVS:
             "lambda": cv.scalar(self.lam, "baseline.lam", positive=True),
             "inner": self.inner,
             "kd": cv.gain(kd, 3, "baseline.kd"),
-            "feedforward_cutoff_hz": None if cut is None else float(cut),
+            "feedforward_cutoff_hz": cut,
             "nominal_robot": robot._to_core("baseline.nominal_robot"),
             "nominal_camera": cam._to_core("baseline.nominal_camera"),
+        }
+
+    def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
+        """The settings for a ChainScenario of n joints and m points (``chain_simulate_ibvs``)."""
+        from .multi import PinholeCamera, _chain_to_core, _points_to_core
+
+        n, m = scenario.dof, len(scenario.points)
+        depth = self._depth_kind()
+        fixed: Any = 1.0
+        if depth == "fixed":
+            f = self.fixed_depth
+            if isinstance(f, (int, float)) and not isinstance(f, bool):
+                fixed = cv.scalar(f, "baseline.fixed_depth", positive=True)
+            else:
+                fixed = cv.vector(f, m, "baseline.fixed_depth", positive=True)
+        cut = self._cutoff()
+        lam = self.lam
+        if isinstance(lam, (int, float)) and not isinstance(lam, bool):
+            lam = cv.scalar(lam, "baseline.lam", positive=True)
+        else:
+            lam = cv.vector(lam, 2 * m, "baseline.lam", positive=True)
+        robot = self.nominal_robot
+        if robot is not None:
+            robot = _chain_to_core(robot, "baseline.nominal_robot")
+        cam = self.nominal_camera
+        if cam is not None:
+            if not isinstance(cam, PinholeCamera):
+                raise cv._fail("baseline.nominal_camera", "None or an avservo.PinholeCamera", cam)
+            cam = cam.to_core("baseline.nominal_camera")
+        pts = self.nominal_points
+        if pts is not None:
+            chain = self.nominal_robot if self.nominal_robot is not None else scenario.robot
+            pts = _points_to_core(pts, chain, "baseline.nominal_points")
+        return {
+            "depth": depth,
+            "fixed_depth": fixed,
+            "lambda": lam,
+            "inner": self.inner,
+            "kd": None if self.kd is None else cv.gain(self.kd, n, "baseline.kd"),
+            "feedforward_cutoff_hz": cut,
+            "nominal_robot": robot,
+            "nominal_camera": cam,
+            "nominal_points": pts,
         }
 
 
@@ -98,7 +178,9 @@ class ComputedTorque:
     """Image-space computed torque with the exact model (the upper bound):
     ``xdd_cmd = xdd_d - kv (xdot - xd_d) - kp (x - x_d)``,
     ``qdd = J^+ (xdd_cmd - Jdot qd) - k_null (I - J^+ J) qd``, ``u = M qdd + C qd + g`` with the
-    plant's own robot and camera. kp (1/s^2) and kv (1/s): scalars, diagonals or 2x2 SPD."""
+    plant's own robot and camera (on a chain also its points and viscous friction, ``+ F qd``).
+    kp (1/s^2) and kv (1/s): scalars, diagonals or SPD matrices of the 2m image coordinates
+    (2 x 2 on the paper's scenario)."""
 
     kp: Any = 100.0
     kv: Any = 20.0
@@ -109,6 +191,15 @@ class ComputedTorque:
         return {
             "kp": cv.gain(self.kp, 2, "baseline.kp"),
             "kv": cv.gain(self.kv, 2, "baseline.kv"),
+            "k_null": cv.scalar(self.k_null, "baseline.k_null", nonneg=True),
+        }
+
+    def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
+        """The settings for a ChainScenario of m points (``chain_simulate_computed_torque``)."""
+        r = 2 * len(scenario.points)
+        return {
+            "kp": cv.gain(self.kp, r, "baseline.kp"),
+            "kv": cv.gain(self.kv, r, "baseline.kv"),
             "k_null": cv.scalar(self.k_null, "baseline.k_null", nonneg=True),
         }
 

@@ -926,14 +926,16 @@ def _run_dict(sc: ChainScenario, errors: list[BaseException]) -> dict[str, Any]:
     return d
 
 
-def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: str = "paper") -> ChainResult:
+def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: Any = "paper") -> ChainResult:
     """Runs a :class:`ChainScenario` in the Rust core (RK4 at ``scenario.dt``, the controller
     evaluated at every stage), recording the state at t = 0 and after every ``record_every``-th
     step. The GIL is released during the run (a callback re-acquires it).
 
     With ``scenario.sampling`` set, the sampled-data loop runs instead (one row per control
-    update; ``record_every`` must then be 1), and ``controller`` may also be "no_adaptation" or
-    "fixed_depth" (see :func:`avservo.simulate`).
+    update; ``record_every`` must then be 1), and ``controller`` may also be "no_adaptation",
+    "fixed_depth" or a baseline by name ("ibvs", "ibvs_estimated_depth", "ibvs_fixed_depth",
+    "ibvs_pd_gravity", "computed_torque") or as an object (:class:`avservo.IBVS`,
+    :class:`avservo.ComputedTorque`), for m points (see :mod:`avservo.baselines`).
 
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges (its ``partial`` is the
@@ -968,7 +970,8 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: s
     return ChainResult._from_core(out, sc, time.perf_counter() - t0)
 
 
-def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: str) -> ChainResult:
+def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: Any) -> ChainResult:
+    from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
     from .sampling import Sampling
     from .simulate import ADAPTIVE_VARIANTS
 
@@ -978,25 +981,32 @@ def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: st
         raise cv._fail(
             "record_every", "1 in the sampled-data mode (one row per control update)", record_every
         )
-    if not (isinstance(controller, str) and controller in ADAPTIVE_VARIANTS):
-        expected = (
-            f"one of {sorted(ADAPTIVE_VARIANTS)} for a ChainScenario (the baselines need the paper's arm)"
-        )
+    if isinstance(controller, str) and controller in BASELINE_NAMES:
+        controller = baseline_by_name(controller)
+    if isinstance(controller, IBVS):
+        name, fn, arg = controller.name, "chain_simulate_ibvs", controller._to_core_chain(sc)
+    elif isinstance(controller, ComputedTorque):
+        name, fn, arg = controller.name, "chain_simulate_computed_torque", controller._to_core_chain(sc)
+    elif isinstance(controller, str) and controller in ADAPTIVE_VARIANTS:
+        name, fn, arg = controller, "chain_simulate_sampled", ADAPTIVE_VARIANTS[controller]
+    else:
+        names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
+        expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
         raise cv._fail("controller", expected, controller)
     samp = sc.sampling._to_core()
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
-    run = _core_fn("chain_simulate_sampled")
+    run = _core_fn(fn)
     t0 = time.perf_counter()
     try:
-        out = run(d, samp, ADAPTIVE_VARIANTS[controller])
+        out = run(d, samp, arg)
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None
         if isinstance(e, DivergenceError) and isinstance(e.partial, Mapping):
-            e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, controller)
+            e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, name)
         raise
-    return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, controller)
+    return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, name)
 
 
 class ChainController:

@@ -20,13 +20,13 @@ use crate::multisim::{MultiRecord, MultiSim};
 use crate::trajectory::Circle;
 use crate::vision::{FeaturePoint, PinholeCamera};
 
-type R<T> = Result<T, Error>;
+pub(super) type R<T> = Result<T, Error>;
 
-fn bad(field: &str, expected: impl Into<String>, got: impl std::fmt::Display) -> Error {
+pub(super) fn bad(field: &str, expected: impl Into<String>, got: impl std::fmt::Display) -> Error {
     Error::config(field, expected, got)
 }
 
-fn item<'py>(d: &Bound<'py, PyAny>, key: &str, field: &str) -> R<Bound<'py, PyAny>> {
+pub(super) fn item<'py>(d: &Bound<'py, PyAny>, key: &str, field: &str) -> R<Bound<'py, PyAny>> {
     d.get_item(key).map_err(|_| {
         bad(
             &format!("{field}.{key}"),
@@ -36,22 +36,22 @@ fn item<'py>(d: &Bound<'py, PyAny>, key: &str, field: &str) -> R<Bound<'py, PyAn
     })
 }
 
-fn opt_item<'py>(d: &Bound<'py, PyAny>, key: &str) -> Option<Bound<'py, PyAny>> {
+pub(super) fn opt_item<'py>(d: &Bound<'py, PyAny>, key: &str) -> Option<Bound<'py, PyAny>> {
     d.get_item(key).ok().filter(|v| !v.is_none())
 }
 
-fn f64_of(o: &Bound<'_, PyAny>, field: &str) -> R<f64> {
+pub(super) fn f64_of(o: &Bound<'_, PyAny>, field: &str) -> R<f64> {
     o.extract::<f64>()
         .map_err(|_| bad(field, "a number", describe(o)))
 }
 
-fn describe(o: &Bound<'_, PyAny>) -> String {
+pub(super) fn describe(o: &Bound<'_, PyAny>) -> String {
     o.repr()
         .map(|r| r.to_string())
         .unwrap_or_else(|_| "an unprintable value".into())
 }
 
-fn vec_of(o: &Bound<'_, PyAny>, field: &str, len: Option<usize>) -> R<Vec<f64>> {
+pub(super) fn vec_of(o: &Bound<'_, PyAny>, field: &str, len: Option<usize>) -> R<Vec<f64>> {
     let v: Vec<f64> = o.extract().map_err(|_| {
         let e = match len {
             Some(n) => format!("{n} numbers"),
@@ -84,7 +84,7 @@ fn mat3_of(o: &Bound<'_, PyAny>, field: &str) -> R<Matrix3<f64>> {
     Ok(Matrix3::from_fn(|i, j| rows[i][j]))
 }
 
-fn gain_of(o: &Bound<'_, PyAny>, field: &str) -> R<GainSpec> {
+pub(super) fn gain_of(o: &Bound<'_, PyAny>, field: &str) -> R<GainSpec> {
     if let Ok(s) = o.extract::<f64>() {
         return Ok(GainSpec::Scalar(s));
     }
@@ -105,7 +105,7 @@ fn gain_of(o: &Bound<'_, PyAny>, field: &str) -> R<GainSpec> {
     ))
 }
 
-fn camera_of(o: &Bound<'_, PyAny>, field: &str) -> R<PinholeCamera> {
+pub(super) fn camera_of(o: &Bound<'_, PyAny>, field: &str) -> R<PinholeCamera> {
     let c = PinholeCamera {
         rotation: mat3_of(&item(o, "rotation", field)?, &format!("{field}.rotation"))?,
         position: Vector3::from_column_slice(&vec_of(
@@ -122,7 +122,7 @@ fn camera_of(o: &Bound<'_, PyAny>, field: &str) -> R<PinholeCamera> {
     Ok(c)
 }
 
-fn points_of(o: &Bound<'_, PyAny>, field: &str) -> R<Vec<FeaturePoint>> {
+pub(super) fn points_of(o: &Bound<'_, PyAny>, field: &str) -> R<Vec<FeaturePoint>> {
     let list: Vec<Bound<'_, PyAny>> = o
         .extract()
         .map_err(|_| bad(field, "a list of {link, offset} dicts", describe(o)))?;
@@ -146,7 +146,7 @@ fn points_of(o: &Bound<'_, PyAny>, field: &str) -> R<Vec<FeaturePoint>> {
 
 /// A user's psi(q) (and optional d psi/dq) called from the run; the first Python exception is
 /// kept and re-raised when the run stops.
-struct PyNullSpace {
+pub(super) struct PyNullSpace {
     psi: Py<PyAny>,
     jacobian: Option<Py<PyAny>>,
     error: Mutex<Option<PyErr>>,
@@ -271,7 +271,7 @@ fn redundancy_of(o: Option<Bound<'_, PyAny>>, n: usize) -> R<(Redundancy, Option
 }
 
 /// A scenario dict to the Rust scenario (and the user callback, if any).
-fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNullSpace>)> {
+pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNullSpace>)> {
     let f = "scenario";
     let robot = chain_from_dict(&item(d, "robot", f)?, "robot")?;
     let n = robot.dof();

@@ -21,6 +21,7 @@ use crate::sim::Record;
 use crate::trajectory::{Circle, Trajectory};
 
 mod chain;
+mod chain_baselines;
 mod chain_scenario;
 mod sampled;
 
@@ -702,6 +703,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     sampled::register(m)?;
     chain::register(m)?;
     chain_scenario::register(m)?;
+    chain_baselines::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
