@@ -1,7 +1,7 @@
 """The baselines on chain scenarios (any arm, m points) in the sampled-data loop: every
 controller name runs on the multi-point presets and ends with a small image error, the objects'
 settings reach the run (per-coordinate gains, per-point depths, the nominal model), bad settings
-are refused with the field named."""
+are refused with the field named, and ``compare`` takes a chain scenario."""
 
 from __future__ import annotations
 
@@ -128,3 +128,25 @@ def test_a_diverging_baseline_reports_its_partial_run():
         avservo.simulate(sc, controller=avservo.IBVS(lam=5000.0, name="too_fast"))
     p = info.value.partial
     assert isinstance(p, avservo.ChainResult) and p.controller == "too_fast" and 0 < len(p) < 1001
+
+
+def test_compare_takes_a_chain_scenario():
+    sc = chain("puma560-two-points", duration=2.0)
+    names = ["paper", "ibvs", "computed_torque"]
+    cmp = avservo.compare(sc, names)
+    assert [r["controller"] for r in cmp.rows] == names
+    for row in cmp.rows:
+        r = cmp.results[row["controller"]]
+        assert r == avservo.simulate(sc, controller=row["controller"])
+        e = r.image_error()
+        assert row["rms_error_px"] == pytest.approx(np.sqrt(np.mean(e**2)))
+        assert row["peak_error_px"] == pytest.approx(e.max())
+        assert row["final_error_px"] == pytest.approx(e[-1].max())
+        assert row["peak_torque_Nm"] == pytest.approx(np.abs(r.u).max())
+        assert not row["diverged"]
+    assert cmp.rows[2]["final_error_px"] < 1e-2
+    assert "computed_torque" in cmp.to_markdown()
+    # without sampling, compare runs the sampled loop with ideal sensors (and says so)
+    sc.sampling = None
+    sc.duration = 0.2
+    assert avservo.compare(sc, ["computed_torque"]).notes

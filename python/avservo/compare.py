@@ -3,7 +3,10 @@
 ``compare(scenario, controllers=[...])`` runs every controller in the sampled-data loop of
 the scenario (its sensors, actuators and rates; ideal sensors at 2 kHz when the scenario has
 no ``sampling``) and tabulates RMS and peak image error, settling time, peak torque, actuator
-saturation and divergence.
+saturation and divergence. The scenario is the paper's (:class:`avservo.Scenario`) or any
+:class:`avservo.ChainScenario`; with m points the RMS is taken over every point and row, and
+the peak, final error and settling time use the worst point of each row (for one point both
+are the point's error).
 """
 
 from __future__ import annotations
@@ -14,7 +17,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from os import PathLike
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -23,6 +26,11 @@ from ._errors import DivergenceError
 from .result import SimResult
 from .sampling import Sampling
 from .scenario import Scenario
+
+if TYPE_CHECKING:
+    from .multi import ChainResult, ChainScenario
+
+    Run = SimResult | ChainResult | DivergenceError
 
 __all__ = ["Comparison", "compare", "DEFAULT_CONTROLLERS", "COLUMNS"]
 
@@ -59,7 +67,7 @@ def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
     return float(t[0]) if len(above) == 0 else float(t[above[-1] + 1])
 
 
-def _row(name: str, r: SimResult | DivergenceError, band: float) -> dict[str, Any]:
+def _row(name: str, r: Run, band: float) -> dict[str, Any]:
     res = r.partial if isinstance(r, DivergenceError) else r
     diverged = isinstance(r, DivergenceError)
     if res is None or len(res) == 0:
@@ -67,11 +75,17 @@ def _row(name: str, r: SimResult | DivergenceError, band: float) -> dict[str, An
         t = np.zeros(0)
         u = np.zeros((0, 3))
         sat = None
+        rms = math.nan
     else:
-        e, t, u, sat = res.image_error, res.t, res.u, res.saturation
+        t, u, sat = res.t, res.u, res.saturation
+        # SimResult.image_error is (T,); ChainResult.image_error() is (T, m)
+        ei = res.image_error() if callable(res.image_error) else res.image_error
+        ei = np.asarray(ei, dtype=float).reshape(len(t), -1)
+        rms = float(np.sqrt(np.mean(ei**2)))
+        e = ei.max(axis=1)
     return {
         "controller": name,
-        "rms_error_px": float(np.sqrt(np.mean(e**2))) if len(e) else math.nan,
+        "rms_error_px": rms,
         "peak_error_px": float(e.max()) if len(e) else math.nan,
         "final_error_px": float(e[-1]) if len(e) else math.nan,
         "settling_time_s": math.nan if diverged else settling_time(t, e, band),
@@ -87,8 +101,8 @@ def _row(name: str, r: SimResult | DivergenceError, band: float) -> dict[str, An
 class Comparison:
     """The runs of a comparison and their table (one row per controller, in order)."""
 
-    scenario: Scenario
-    results: dict[str, SimResult | DivergenceError]
+    scenario: Scenario | ChainScenario
+    results: dict[str, Run]
     rows: list[dict[str, Any]]
     settle_px: float = 1.0
     notes: list[str] = field(default_factory=list)
@@ -155,23 +169,26 @@ class Comparison:
 
 
 def compare(
-    scenario: Scenario,
+    scenario: Scenario | ChainScenario,
     controllers: Sequence[Any] = DEFAULT_CONTROLLERS,
     *,
     settle_px: float = 1.0,
 ) -> Comparison:
     """Runs each controller on ``scenario`` (same plant, same sensors and actuators, same seed)
-    and returns a :class:`Comparison` with the runs and the table.
+    and returns a :class:`Comparison` with the runs and the table. ``scenario``: an
+    :class:`avservo.Scenario` or an :class:`avservo.ChainScenario` (any arm, m points; its
+    results are :class:`avservo.ChainResult`).
 
     ``controllers``: names ("paper", "no_adaptation", "fixed_depth", "ibvs", "ibvs_fixed_depth",
     "ibvs_estimated_depth", "computed_torque") or baseline objects (:class:`avservo.IBVS`,
     :class:`avservo.ComputedTorque`). A run that diverges is reported in its row (and its
     partial result kept), never raised.
     """
+    from .multi import ChainScenario
     from .simulate import simulate
 
-    if not isinstance(scenario, Scenario):
-        raise cv._fail("scenario", "an avservo.Scenario", scenario)
+    if not isinstance(scenario, (Scenario, ChainScenario)):
+        raise cv._fail("scenario", "an avservo.Scenario or an avservo.ChainScenario", scenario)
     band = cv.scalar(settle_px, "settle_px", positive=True)
     ctrls = list(controllers)
     if not ctrls:
@@ -187,11 +204,11 @@ def compare(
     names = [_name(c) for c in ctrls]
     if len(set(names)) != len(names):
         raise cv._fail("controllers", "controllers with distinct names", names)
-    results: dict[str, SimResult | DivergenceError] = {}
+    results: dict[str, Run] = {}
     rows = []
     for c, name in zip(ctrls, names, strict=True):
         try:
-            r: SimResult | DivergenceError = simulate(sc, controller=c)
+            r: Run = simulate(sc, controller=c)
         except DivergenceError as e:
             r = e
         results[name] = r
