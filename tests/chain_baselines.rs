@@ -706,7 +706,7 @@ fn update_allocates_nothing() {
     let sc = preset("ur5-triangle").unwrap();
     let plant = sc.plant();
     let qd = [0.1, -0.05, 0.08, 0.2, -0.1, 0.3];
-    let meas: Vec<Sample> = (0..50)
+    let meas: Vec<Sample> = (0..1000)
         .map(|k| {
             let t = k as f64 * 1e-3;
             let q: Vec<f64> = sc.q0.iter().zip(&qd).map(|(a, b)| a + b * t).collect();
@@ -766,7 +766,7 @@ fn update_allocates_nothing() {
         }
         (ok, errs)
     });
-    assert_eq!(ok, 50 * 17);
-    assert_eq!(errs, 100);
+    assert_eq!(ok, 1000 * 17);
+    assert_eq!(errs, 2000);
     assert_eq!(n, 0, "baseline updates allocated {n} times");
 }
