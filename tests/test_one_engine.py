@@ -90,3 +90,39 @@ def test_sweeps_reach_into_lists_and_sampling():
     assert t2["rms_error_px"][0] != t2["rms_error_px"][1]
     with pytest.raises(avservo.ConfigError, match=r"links\[20\]"):
         avservo.sweep(base, vary={"robot.links[20].mass": avservo.Uniform(-0.1, 0.1)})
+
+
+# ------------------------------------------------ the standalone controller, the MuJoCo plant
+
+
+def test_the_standalone_controller_takes_a_chain_scenario():
+    sc = avservo.scenario("ur5-triangle")
+    ctl = avservo.AdaptiveController(sc)
+    ref = avservo.ChainController(sc)
+    n, m = len(sc.robot.joints), len(sc.points)
+    q = np.asarray(sc.q0, dtype=float)
+    x = sc.initial_image()
+    args = (0.0, q, np.zeros(n), x, np.zeros((m, 2)))
+    out = ctl.step(*args, 1e-3)
+    want = ref.step(*args, 1e-3)
+    assert isinstance(out, avservo.ControlOutput)
+    np.testing.assert_array_equal(out.u, want["u"])
+    assert out.x_d.shape == (m, 2) and out.z_hat.shape == (m,)
+    for k, v in ctl.estimates.items():
+        np.testing.assert_array_equal(v, ref.estimates[k])
+
+
+def test_a_chain_scenario_runs_on_the_mujoco_plant():
+    pytest.importorskip("mujoco")
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 0.05
+    r = avservo.simulate(sc, plant="mujoco")  # 1 kHz, ideal sensors
+    assert r.x.shape == (51, 3, 2)
+    # the same controller, rate and arm on avservo's own plant (measured 6.5e-7 px apart: the
+    # two integrators' truncation)
+    sc.sampling = avservo.Sampling(control_rate_hz=1000, substeps=2)
+    own = avservo.simulate(sc)
+    assert np.abs(r.x - own.x).max() < 1e-5
+    sc.sampling = avservo.Sampling(control_rate_hz=1000, actuators=avservo.Actuators(max_torque=10.0))
+    with pytest.raises(avservo.ConfigError, match="sampling"):
+        avservo.simulate(sc, plant="mujoco")

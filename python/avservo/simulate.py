@@ -82,15 +82,35 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
     steps recorded before. The GIL is released during the run.
 
     An :class:`avservo.ChainScenario` (Section IV: a generic chain, m feature points) is run by
-    :func:`avservo.multi.simulate_chain` and gives an :class:`avservo.ChainResult`.
+    :func:`avservo.multi.simulate_chain` and gives an :class:`avservo.ChainResult`: the same
+    controllers and modes; with ``plant="mujoco"`` its chain is built as a MuJoCo model
+    (:func:`avservo.mujoco_chain.simulate_chain_mujoco`, 1 kHz unless ``scenario.sampling``
+    says otherwise, ideal sensors).
     """
     from .multi import ChainScenario, simulate_chain
 
     if not isinstance(plant, str):
         raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
     if isinstance(scenario, ChainScenario):
+        if plant == "mujoco":
+            if not (isinstance(controller, str) and controller == "paper"):
+                raise cv._fail("controller", "'paper' with plant='mujoco'", controller)
+            from .mujoco_chain import simulate_chain_mujoco
+
+            samp = scenario.sampling
+            if samp is None:
+                return simulate_chain_mujoco(scenario)  # type: ignore[return-value]
+            if samp.camera is not None or samp.encoders is not None or samp.actuators is not None:
+                raise cv._fail(
+                    "sampling",
+                    "ideal sensors and actuators with plant='mujoco' (camera, encoders, actuators None)",
+                    samp,
+                )
+            return simulate_chain_mujoco(  # type: ignore[return-value]
+                scenario, control_rate_hz=samp.control_rate_hz, substeps=samp.substeps
+            )
         if plant != "avservo":
-            raise cv._fail("plant", "'avservo' for a ChainScenario", plant)
+            raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
         return simulate_chain(scenario, controller=controller)  # type: ignore[return-value]
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
@@ -128,9 +148,11 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
 
 @dataclass
 class ControlOutput:
-    """One evaluation of the controller: torque u of (20) (N m), the estimates' rates of (21),
-    (22), (23)-(24), qd_r (13), qdd_r (14), s (15), z_hat (m), x_d (px), the errors dx (px) and
-    dxd (px/s)."""
+    """One evaluation of the controller: torque u of (20)/(40) (N m), the estimates' rates of
+    (21)/(41), (22)/(42), (23)-(24)/(43), qd_r (13)/(36), qdd_r (14), s (15)/(37), z_hat (m), x_d
+    (px), the errors dx (px) and dxd (px/s). For the paper's scenario z_hat is a number and the
+    image arrays have 2 entries; for a :class:`avservo.ChainScenario` of m points z_hat has m
+    entries and the image arrays are (m, 2)."""
 
     u: NDArray[np.float64]
     theta_d_rate: NDArray[np.float64]
@@ -156,14 +178,30 @@ class AdaptiveController:
     returned torque over the period (zero-order hold).
     """
 
-    def __init__(self, scenario: Scenario) -> None:
+    def __init__(self, scenario: Any) -> None:
+        from .multi import ChainController, ChainScenario
+
+        self._chain: ChainController | None = None
+        if isinstance(scenario, ChainScenario):
+            # any chain, m points: the same tracker in the core, built from the scenario's
+            # controller side only
+            self._chain = ChainController(scenario)
+            return
         if not isinstance(scenario, Scenario):
-            raise cv._fail("scenario", "an avservo.Scenario", scenario)
+            raise cv._fail("scenario", "an avservo.Scenario or avservo.ChainScenario", scenario)
         self._inner = _core.Controller(scenario._controller_core())
+
+    @staticmethod
+    def _chain_output(d: dict[str, Any]) -> ControlOutput:
+        img = {k: np.asarray(d[k], dtype=float).reshape(-1, 2) for k in ("x_d", "dx", "dxd")}
+        rest = {k: np.asarray(d[k], dtype=float) for k in ControlOutput.__dataclass_fields__ if k not in img}
+        return ControlOutput(**rest, **img)
 
     @property
     def estimates(self) -> dict[str, NDArray[np.float64]]:
         """The current estimates theta_d, theta_k, theta_z."""
+        if self._chain is not None:
+            return self._chain.estimates
         return self._inner.estimates()
 
     def evaluate(
@@ -178,6 +216,8 @@ class AdaptiveController:
         theta_z: ArrayLike,
     ) -> ControlOutput:
         """Torque and estimate rates at the measurement and the given estimates."""
+        if self._chain is not None:
+            return self._chain_output(self._chain.evaluate(t, q, qd, x, xdot, theta_d, theta_k, theta_z))
         d = self._inner.evaluate(
             cv.scalar(t, "t"),
             cv.vector(q, 3, "q"),
@@ -194,6 +234,8 @@ class AdaptiveController:
         self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike, dt: float
     ) -> ControlOutput:
         """Evaluates at the own estimates, then advances them by dt (s)."""
+        if self._chain is not None:
+            return self._chain_output(self._chain.step(t, q, qd, x, xdot, dt))
         d = self._inner.step(
             cv.scalar(t, "t"),
             cv.vector(q, 3, "q"),
