@@ -622,13 +622,18 @@ where
     }
 
     /// Runs the closed loop from x0 to n_steps dt, handing the quantities at every
-    /// t_k = k dt (from the state at t_k) to `obs`. A failed step is reported at its start t_k.
+    /// t_k = k dt (from the state at t_k) to `obs`. A failed step is reported at its start t_k;
+    /// a requested stop ([`crate::interrupt`]) ends the run with [`Error::Interrupted`].
     pub fn run_observed<O: Observer<P, R, C, S>>(&self, obs: &mut O) -> Option<Error> {
         let n = self.n_steps;
         let mut x = self.x0.as_slice().to_vec();
         let mut ws = self.work();
+        let mut watch = crate::interrupt::Watch::new();
         for k in 0..=n {
             let t = k as f64 * self.dt;
+            if watch.tick() {
+                return Some(Error::Interrupted { t });
+            }
             if let Err(c) = self.first_stage(t, &x, &mut ws) {
                 return Some(c.at(t));
             }

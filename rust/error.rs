@@ -20,6 +20,9 @@ pub enum Error {
     /// The closed loop left the region where the controller is defined.
     #[error("the run diverged at t = {t} s: {cause}")]
     Divergence { t: f64, cause: String },
+    /// The run was asked to stop (Ctrl-C) and stopped at simulated time t.
+    #[error("the run was interrupted at t = {t} s")]
+    Interrupted { t: f64 },
 }
 
 /// Shorthand for results of this crate.

@@ -37,6 +37,7 @@ pub mod chain_scenario;
 pub mod continuous;
 pub mod control;
 pub mod error;
+pub mod interrupt;
 pub mod isa;
 pub mod lyapunov;
 pub mod multi;

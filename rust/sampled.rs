@@ -522,8 +522,12 @@ impl<P: PlantModel> SampledSim<P> {
             },
             EncoderModel::Ideal => None,
         };
+        let mut watch = crate::interrupt::Watch::new();
         for j in 0..=n_per {
             let t = j as f64 * period;
+            if watch.tick() {
+                return fail(rec, Error::Interrupted { t });
+            }
             self.plant
                 .observe(&mut pw, &r.q, &r.v, &mut z, &mut x, &mut xdot);
             xm.copy_from_slice(&x);
@@ -581,6 +585,9 @@ impl<P: PlantModel> SampledSim<P> {
             }
             for i in 0..substeps {
                 let ts = t + i as f64 * h;
+                if watch.tick() {
+                    return fail(rec, Error::Interrupted { t: ts });
+                }
                 if let Some(c) = cam.as_mut() {
                     while c.next_exposure() <= ts + 0.5 * h {
                         self.plant

@@ -229,3 +229,7 @@ def chain_from_dh(
 def chain_preset(name: Literal["paper_arm", "puma560", "ur5"]) -> tuple[dict[str, Any], NDArray[np.float64]]:
     """A preset chain and its flange transform (4, 4): the paper's arm (flange = feature point),
     the PUMA 560 (Corke's mdl_puma560) or the UR5 (UR's published DH, masses, centres of mass)."""
+
+def request_interrupt() -> None:
+    """Asks every running loop to stop, as Ctrl-C does (for callers running simulate on their
+    own threads, whose signals the core cannot see)."""

@@ -151,8 +151,16 @@ def _run_chunk_python(scs: list[Any], workers: int | None, every: int) -> list[A
 
     if len(scs) <= 1 or workers == 1:
         return [_simulate_one(sc, every) for sc in scs]
-    with ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1) as pool:
+    pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+    try:
         return list(pool.map(lambda sc: _simulate_one(sc, every), scs))
+    except KeyboardInterrupt:
+        # Ctrl-C reaches this (main) thread only: stop the runs of the pool's threads too
+        pool.shutdown(wait=False, cancel_futures=True)
+        _core.request_interrupt()
+        raise
+    finally:
+        pool.shutdown(wait=True)
 
 
 def _empty_summary() -> dict[str, Any]:

@@ -160,7 +160,7 @@ fn chain_simulate_ibvs(
         Ok((sim, ctl, sc.points.len()))
     };
     let (sim, mut ctl, m) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = py.detach(|| run(&sim, &mut ctl));
+    let out = super::run_detached(py, || run(&sim, &mut ctl));
     finish(py, out, Some(m))
 }
 
@@ -184,7 +184,7 @@ fn chain_simulate_computed_torque(
         Ok((sim, ChainComputedTorque::new(c)?, sc.points.len()))
     };
     let (sim, mut ctl, m) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = py.detach(|| run(&sim, &mut ctl));
+    let out = super::run_detached(py, || run(&sim, &mut ctl));
     finish(py, out, Some(m))
 }
 

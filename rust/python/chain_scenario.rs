@@ -646,7 +646,7 @@ fn chain_simulate(
     let (sim, init, cb) = build(py, scenario)?;
     let m = sim.plant.points.len();
     let every = record_every as usize;
-    let (rec, err) = py.detach(|| sim.run(every));
+    let (rec, err) = super::run_detached(py, || sim.run(every));
     if let Some(e) = cb.as_ref().and_then(|c| c.take_error()) {
         return Err(e);
     }
@@ -701,7 +701,7 @@ fn chain_simulate_sampled(
         Some(lyap),
     )
     .map_err(e)?;
-    let out = py.detach(|| super::sampled::run(&ss, &mut ctl));
+    let out = super::run_detached(py, || super::sampled::run(&ss, &mut ctl));
     if let Some(err) = cb.as_ref().and_then(|c| c.take_error()) {
         return Err(err);
     }

@@ -29,6 +29,28 @@ fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
     py.import("avservo._errors")?.getattr(name)
 }
 
+/// Runs a loop without the GIL, on a worker thread, while this thread checks Python's signal
+/// flag every 10 ms: Ctrl-C stops the loop ([`crate::interrupt`]) and it raises
+/// `KeyboardInterrupt`. The NumPy API is loaded before the GIL is released (loading it later,
+/// with a KeyboardInterrupt pending, failed with a panic).
+pub(crate) fn run_detached<T: Send>(py: Python<'_>, body: impl FnOnce() -> T + Send) -> T {
+    let _ = PyArray1::<f64>::zeros(py, 0, false);
+    py.detach(|| {
+        crate::interrupt::run_polled(|| Python::attach(|py| py.check_signals().is_err()), body)
+    })
+}
+
+fn interrupted() -> PyErr {
+    pyo3::exceptions::PyKeyboardInterrupt::new_err("the batch was interrupted")
+}
+
+/// Asks every running loop to stop (what Ctrl-C does): for a caller whose own threads run
+/// `simulate` (a thread pool), whose signals the core cannot see.
+#[pyfunction]
+fn request_interrupt() {
+    crate::interrupt::request();
+}
+
 pub(crate) fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> PyErr {
     let made = match &e {
         Error::Config {
@@ -37,6 +59,9 @@ pub(crate) fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> 
             .and_then(|c| c.call1((e.to_string(), field.clone(), expected.clone()))),
         Error::Divergence { t, cause } => err_class(py, "DivergenceError")
             .and_then(|c| c.call1((e.to_string(), *t, cause.clone(), partial))),
+        Error::Interrupted { .. } => {
+            return pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string());
+        }
     };
     match made {
         Ok(obj) => PyErr::from_value(obj),
@@ -330,7 +355,7 @@ fn simulate(py: Python<'_>, cfg: ScenarioCfg, record_every: usize) -> PyResult<P
         .and_then(|s| s.simulation())
         .and_then(|s| s.check_recording(record_every).map(|_| s))
         .map_err(|e| to_pyerr(py, e, None))?;
-    let outcome = py.detach(|| sim.run_recorded(record_every));
+    let outcome = run_detached(py, || sim.run_recorded(record_every));
     match outcome.divergence {
         None => record_dict(py, outcome.record),
         Some(e) => {
@@ -366,9 +391,11 @@ fn simulate_many(
     let e = |err| to_pyerr(py, err, None);
     let sims = build_all(&cfgs).map_err(e)?;
     let w = crate::batch::worker_count(workers).map_err(e)?;
-    let outcomes = py
-        .detach(|| crate::batch::run_many(&sims, w, record_every))
-        .map_err(e)?;
+    let outcomes =
+        run_detached(py, || crate::batch::run_many(&sims, w, record_every)).map_err(e)?;
+    if crate::interrupt::requested() {
+        return Err(interrupted());
+    }
     outcomes
         .into_iter()
         .map(|o| {
@@ -403,9 +430,10 @@ fn summarize_many(
     }
     let sims = build_all(&cfgs).map_err(e)?;
     let w = crate::batch::worker_count(workers).map_err(e)?;
-    let sums = py
-        .detach(|| crate::batch::summarize_many(&sims, w, tail_from))
-        .map_err(e)?;
+    let sums = run_detached(py, || crate::batch::summarize_many(&sims, w, tail_from)).map_err(e)?;
+    if crate::interrupt::requested() {
+        return Err(interrupted());
+    }
     let col = |f: &dyn Fn(&crate::sim::Summary) -> f64| {
         PyArray1::from_vec(py, sums.iter().map(f).collect())
     };
@@ -440,7 +468,7 @@ fn simulate_paper_preset(py: Python<'_>) -> PyResult<Py<PyAny>> {
     let sim = Scenario::paper()
         .simulation()
         .map_err(|e| to_pyerr(py, e, None))?;
-    let outcome = py.detach(|| sim.run());
+    let outcome = run_detached(py, || sim.run());
     match outcome.divergence {
         None => record_dict(py, outcome.record),
         Some(e) => Err(to_pyerr(py, e, None)),
@@ -695,6 +723,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_paper_preset, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(summarize_many, m)?)?;
+    m.add_function(wrap_pyfunction!(request_interrupt, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_model, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_dynamics_regressor, m)?)?;
     m.add_function(wrap_pyfunction!(camera_model, m)?)?;

@@ -167,7 +167,7 @@ pub(super) fn simulate_sampled(
         Some(lyap),
     )
     .map_err(e)?;
-    let out = py.detach(|| run(&sim, &mut ctl));
+    let out = super::run_detached(py, || run(&sim, &mut ctl));
     finish(py, out, None)
 }
 
@@ -259,7 +259,7 @@ pub(super) fn simulate_ibvs(
         Ok((sim, Ibvs::new(c)?))
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = py.detach(|| run(&sim, &mut ctl));
+    let out = super::run_detached(py, || run(&sim, &mut ctl));
     finish(py, out, None)
 }
 
@@ -289,7 +289,7 @@ pub(super) fn simulate_computed_torque(
         Ok((sim, ComputedTorque::new(c)?))
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = py.detach(|| run(&sim, &mut ctl));
+    let out = super::run_detached(py, || run(&sim, &mut ctl));
     finish(py, out, None)
 }
 
