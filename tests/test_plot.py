@@ -428,3 +428,49 @@ def test_sweep_example_script_runs_quick(tmp_path):
     for name in ("sweep_errors", "sweep_convergence", "sweep_heatmap"):
         assert (tmp_path / f"{name}.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "converged" in out.stdout
+
+
+# ------------------------------------------------------- one set of figures for every result
+
+
+@pytest.fixture(scope="module")
+def chain_short():
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 0.3
+    return avservo.simulate(sc)
+
+
+def test_save_all_writes_the_same_figures_for_a_chain_run(short, chain_short, tmp_path):
+    paper = plot.save_all(short, tmp_path / "paper", dpi=40)
+    chain = plot.save_all(chain_short, tmp_path / "chain", dpi=40)
+    assert list(paper) == list(chain) == list(plot.FIGURES)
+    assert {p.name for p in (tmp_path / "chain").iterdir()} == {f"{n}.png" for n in plot.FIGURES}
+    for p in chain.values():
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not matplotlib.pyplot.get_fignums()
+
+
+@pytest.mark.parametrize("name", SINGLE + MULTI)
+def test_every_figure_draws_every_point_of_a_chain_run(chain_short, name):
+    fig = getattr(plot, name)(chain_short)
+    _check_figure(fig)
+
+
+def test_chain_figures_are_the_figures_of_save_all(chain_short, short):
+    x = chain_short.x
+    lines = plot.image_path(chain_short).axes[0].get_lines()
+    for i in range(x.shape[1]):
+        assert any(np.array_equal(ln.get_xdata(), x[:, i, 0]) for ln in lines)
+    pos = plot.errors(chain_short).axes[0]
+    e = x - chain_short.x_d
+    drawn = [ln.get_ydata() for ln in pos.get_lines() if len(ln.get_ydata()) == len(chain_short.t)]
+    assert len(drawn) == 2 * x.shape[1]
+    assert any(np.allclose(d, e[:, 2, 1]) for d in drawn)
+    ax = plot.torques(chain_short).axes[0]
+    peak = float(np.abs(chain_short.u).max())
+    assert any("peak" in t.get_text() and f"{peak:.4g}" in t.get_text() for t in ax.get_legend().get_texts())
+    assert "(46)" in _title(plot.lyapunov(chain_short))
+    assert "(26)" in _title(plot.lyapunov(short))
+    depth_lines = [ln for ln in plot.depth(chain_short).axes[0].get_lines() if len(ln.get_xdata()) > 1]
+    assert len(depth_lines) == 2 * x.shape[1]
+    assert plot.plot_chain_image is plot.image_path and plot.CHAIN_FIGURES is plot.FIGURES

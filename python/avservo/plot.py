@@ -1,16 +1,20 @@
 """Figures of a simulation run (matplotlib).
 
-Every function takes a :class:`avservo.SimResult` and returns the matplotlib ``Figure`` it drew
-on; ``ax=`` draws into an existing axes, ``fig=`` into an existing figure (cleared first),
-instead of a new pyplot figure.
+Every function takes a result of any scenario (a :class:`avservo.SimResult` of the paper's run,
+a :class:`avservo.ChainResult` of a chain with m feature points; the paper's run is m = 1) and
+returns the matplotlib ``Figure`` it drew on; ``ax=`` draws into an existing axes, ``fig=`` into
+an existing figure (cleared first), instead of a new pyplot figure.
 
-- :func:`image_path`: the paper's Fig. 2, desired vs. actual path in the image plane.
+- :func:`image_path`: the paper's Fig. 2, desired vs. actual path of every point in the image.
 - :func:`errors`: the paper's Fig. 3, image position and velocity errors against time.
-- :func:`depth`: true and estimated depth of the feature point.
+- :func:`image_errors`: |x_i - x_d,i| of every point, log scale.
+- :func:`depth`: true and estimated depth of every feature point.
 - :func:`torques`: joint torques.
 - :func:`parameters`: the adaptive estimates with their true values.
 - :func:`lyapunov`: the Lyapunov-like function (26).
-- :func:`save_all`: all of the above, written to a directory.
+- :func:`save_all`: the figures of :data:`FIGURES` (the same names for every result), written
+  to a directory. The former chain functions (``plot_chain_image``, ..., ``chain_figures``) are
+  aliases of these.
 
 Figures of a sweep (the table of :func:`avservo.sweep`, a pandas DataFrame or a dict of arrays):
 
@@ -51,6 +55,8 @@ __all__ = [
     "FIGURES",
     "depth",
     "errors",
+    "compare_errors",
+    "compare_paths",
     "image_path",
     "lyapunov",
     "parameters",
@@ -173,148 +179,237 @@ def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
     ax.grid(True, alpha=0.3)
 
 
-# ----------------------------------------------------------------------------------- figures
+# ------------------------------------------------------------------- one result, m points
+#
+# Every figure below draws m feature points (the paper's run being m = 1) from either result
+# class through these adapters; point i is drawn in colour C{i} when there are several.
+
+
+def _points(res: Any, name: str = "x") -> np.ndarray:
+    """An image array of the result as (T, m, 2): the paper's (T, 2) is m = 1."""
+    a = _arr(res, name)
+    return a[:, None, :] if a.ndim == 2 else a
+
+
+def _per_point(res: Any, name: str) -> np.ndarray:
+    """A per-point array (depths) as (T, m): the paper's (T,) is m = 1."""
+    a = _arr(res, name)
+    return a[:, None] if a.ndim == 1 else a
+
+
+def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
+    """x_d-dot as (T, m, 2), and whether it was recorded (else finite differences of x_d)."""
+    if getattr(res, "xd_d", None) is not None:
+        return _points(res, "xd_d"), True
+    xd = _points(res, "x_d")
+    t = _arr(res, "t")
+    if len(t) < 2:
+        return np.zeros_like(xd), False
+    return np.gradient(xd, t, axis=0), False
+
+
+def _v(res: Any) -> np.ndarray:
+    """The recorded Lyapunov function: ``lyapunov`` of a SimResult, ``V`` of a ChainResult."""
+    v = getattr(res, "lyapunov", None)
+    return np.asarray(res.V if v is None else v, dtype=float)
+
+
+def _is_paper(res: Any) -> bool:
+    """The paper's Section III run (its V is (26)); a chain run's is (46)."""
+    return getattr(res, "lyapunov", None) is not None
+
+
+def _names(res: Any) -> dict[str, list[str]]:
+    return getattr(res, "parameter_names", None) or getattr(res, "names", None) or {}
+
+
+def _point_label(i: int) -> str:
+    return f"point {i}"
+
+
+def _closed(p: np.ndarray) -> np.ndarray:
+    """The polygon through the rows of p (k, 2), closed when it has 3 or more corners."""
+    return np.vstack([p, p[:1]]) if len(p) >= 3 else p
+
+
+def _direction_arrows(ax: Axes, t: np.ndarray, xd: np.ndarray, color: str) -> None:
+    """Arrowheads on a desired path (T, 2), at 15 % and 65 % of its first second."""
+    if len(t) <= 2:
+        return
+    for frac in (0.15, 0.65):
+        k = int(np.searchsorted(t, t[0] + frac * min(1.0, t[-1] - t[0])))
+        k = min(max(k, 1), len(t) - 1)
+        ax.annotate(
+            "",
+            xy=(xd[k, 0], xd[k, 1]),
+            xytext=(xd[k - 1, 0], xd[k - 1, 1]),
+            arrowprops={
+                "arrowstyle": "-|>",
+                "color": color,
+                "lw": 0,
+                "mutation_scale": 16,
+                "shrinkA": 0,
+                "shrinkB": 0,
+            },
+        )
 
 
 def image_path(res: Any, ax: Axes | None = None) -> Figure:
-    """The paper's Fig. 2: desired vs. actual path of the feature point in the image (px).
+    """The paper's Fig. 2: desired vs. actual path of every feature point in the image (px).
 
+    One point (the paper's run): the desired path as a wide light band with arrows, the actual
+    path on top, both starts marked. Several points: each point's desired path (dashed) and
+    actual path (solid) in its own colour, start markers, and the shape the points form at
+    t = 0 (thin grey), at the end (thin black) and the desired one at the end (thin dotted).
     The image v axis points down, as in a camera image; both axes have the same scale.
     """
     fig, ax = _new_axes(ax, (6.4, 6.0))
-    x = _arr(res, "x")
-    xd = _arr(res, "x_d")
+    x = _points(res, "x")
+    xd = _points(res, "x_d")
     t = _arr(res, "t")
-    # Desired: a wide light band (dashes would fill in where the path repeats); actual on top.
-    ax.plot(
-        xd[:, 0],
-        xd[:, 1],
-        "-",
-        color="C0",
-        lw=4.0,
-        alpha=0.4,
-        solid_capstyle="round",
-        label="desired $x_d(t)$ (arrows: direction)",
-    )
-    ax.plot(x[:, 0], x[:, 1], "-", color="C3", lw=1.0, label="actual $x(t)$")
-    ax.plot(
-        xd[0, 0],
-        xd[0, 1],
-        "s",
-        color="C0",
-        ms=7,
-        mfc="none",
-        mew=1.6,
-        label=f"desired start $x_d(0)$ = ({xd[0, 0]:.1f}, {xd[0, 1]:.1f})",
-    )
-    ax.plot(
-        x[0, 0],
-        x[0, 1],
-        "o",
-        color="C3",
-        ms=7,
-        mfc="none",
-        mew=1.6,
-        label=f"actual start $x(0)$ = ({x[0, 0]:.1f}, {x[0, 1]:.1f})",
-    )
-    # Direction of travel: an arrowhead on the desired path, a quarter of its first second on.
-    if len(t) > 2:
-        for frac in (0.15, 0.65):
-            k = int(np.searchsorted(t, t[0] + frac * min(1.0, t[-1] - t[0])))
-            k = min(max(k, 1), len(t) - 1)
-            ax.annotate(
-                "",
-                xy=(xd[k, 0], xd[k, 1]),
-                xytext=(xd[k - 1, 0], xd[k - 1, 1]),
-                arrowprops={
-                    "arrowstyle": "-|>",
-                    "color": "navy",
-                    "lw": 0,
-                    "mutation_scale": 16,
-                    "shrinkA": 0,
-                    "shrinkB": 0,
-                },
-            )
+    m = x.shape[1]
+    if m == 1:
+        a, d = x[:, 0], xd[:, 0]
+        # Desired: a wide light band (dashes would fill in where the path repeats); actual on top.
+        ax.plot(d[:, 0], d[:, 1], "-", color="C0", lw=4.0, alpha=0.4, solid_capstyle="round",
+                label="desired $x_d(t)$ (arrows: direction)")  # fmt: skip
+        ax.plot(a[:, 0], a[:, 1], "-", color="C3", lw=1.0, label="actual $x(t)$")
+        if len(t):
+            ax.plot(d[0, 0], d[0, 1], "s", color="C0", ms=7, mfc="none", mew=1.6,
+                    label=f"desired start $x_d(0)$ = ({d[0, 0]:.1f}, {d[0, 1]:.1f})")  # fmt: skip
+            ax.plot(a[0, 0], a[0, 1], "o", color="C3", ms=7, mfc="none", mew=1.6,
+                    label=f"actual start $x(0)$ = ({a[0, 0]:.1f}, {a[0, 1]:.1f})")  # fmt: skip
+        _direction_arrows(ax, t, d, "navy")
+    else:
+        for i in range(m):
+            c = f"C{i}"
+            ax.plot(xd[:, i, 0], xd[:, i, 1], "--", color=c, lw=1.2, alpha=0.8,
+                    label=f"{_point_label(i)}: desired")  # fmt: skip
+            ax.plot(x[:, i, 0], x[:, i, 1], "-", color=c, lw=1.0, label=f"{_point_label(i)}: actual")
+            if len(t):
+                ax.plot(x[0, i, 0], x[0, i, 1], "o", color=c, ms=7, mfc="none", mew=1.5)
+                ax.plot(xd[0, i, 0], xd[0, i, 1], "s", color=c, ms=6, mfc="none", mew=1.2)
+        if len(t):
+            ax.plot([], [], "o", color="0.3", mfc="none", label="actual start $x_i(0)$")
+            ax.plot([], [], "s", color="0.3", mfc="none", label="desired start $x_{d,i}(0)$")
+            s0, s1, sd = _closed(x[0]), _closed(x[-1]), _closed(xd[-1])
+            ax.plot(s0[:, 0], s0[:, 1], "-", color="0.55", lw=0.8, label="shape at $t = 0$")
+            ax.plot(s1[:, 0], s1[:, 1], "-", color="k", lw=0.8, label=f"shape at $t$ = {t[-1]:g} s")
+            ax.plot(sd[:, 0], sd[:, 1], ":", color="k", lw=0.8, label="desired shape at the end")
     ax.set_aspect("equal", adjustable="datalim")
     ax.invert_yaxis()
     ax.set_xlabel("image coordinate u (px)")
     ax.set_ylabel("image coordinate v (px, pointing down)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncols=2, fontsize="small", frameon=False)
-    ax.set_title(
-        f"Desired vs. actual path (t = {t[0]:g} to {t[-1]:g} s)" if len(t) else "Desired vs. actual path"
-    )
+    span = f" (t = {t[0]:g} to {t[-1]:g} s)" if len(t) else ""
+    if m == 1:
+        ax.set_title(f"Desired vs. actual path{span}")
+    else:
+        name = getattr(getattr(res, "scenario", None), "name", "") or ""
+        ax.set_title(f"Desired vs. actual paths of {m} feature points{span}" + (f": {name}" if name else ""))
     return fig
 
 
 def errors(res: Any, fig: Figure | None = None) -> Figure:
-    """The paper's Fig. 3: position errors x - x_d (px) and velocity errors xdot - xd_d (px/s).
+    """The paper's Fig. 3: position errors x_i - x_d,i (px) and velocity errors xdot_i -
+    xd_d,i (px/s) of every point (u solid, v dashed when there are several points).
 
     The velocity error is largest at the start; when its peak is more than 20x its late
     magnitude the axis is symlog (linear within a stated band) so the convergence stays visible.
-    The position axis is symlog the same way.
+    The position axis is symlog the same way. A result without the desired image velocity (a
+    chain run) has it from finite differences of x_d, as the panel's title says.
     """
     fig = _new_figure(fig, (8.0, 6.4))
     t = _arr(res, "t")
-    e = _arr(res, "x") - _arr(res, "x_d")
-    ev = _arr(res, "xdot") - _arr(res, "xd_d")
+    e = _points(res, "x") - _points(res, "x_d")
+    xd_d, recorded = _desired_velocity(res)
+    ev = _points(res, "xdot") - xd_d
+    m = e.shape[1]
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     for ax, err, sym, unit, what in (
         (ax1, e, "", "px", "position error"),
         (ax2, ev, r"\dot", "px/s", "velocity error"),
     ):
-        if sym:
-            labels = (r"$\dot u - \dot u_d$", r"$\dot v - \dot v_d$")
-        else:
-            labels = ("$u - u_d$", "$v - v_d$")
-        ax.plot(t, err[:, 0], color="C0", lw=1.0, label=labels[0])
-        ax.plot(t, err[:, 1], color="C1", lw=1.0, label=labels[1])
+        comps = (rf"{sym} u - {sym} u_d", rf"{sym} v - {sym} v_d") if sym else ("u - u_d", "v - v_d")
+        for i in range(m):
+            if m == 1:
+                styles = (("C0", "-", f"${comps[0]}$"), ("C1", "-", f"${comps[1]}$"))
+            else:
+                styles = ((f"C{i}", "-", f"{_point_label(i)}: ${comps[0]}$"),
+                          (f"C{i}", "--", f"{_point_label(i)}: ${comps[1]}$"))  # fmt: skip
+            for j, (color, ls, label) in enumerate(styles):
+                ax.plot(t, err[:, i, j], ls, color=color, lw=1.0, label=label)
         ax.axhline(0.0, color="0.4", lw=0.6)
-        _maybe_symlog(ax, t, err, unit, what)
-        ax.legend(loc="upper right", fontsize="small")
+        _maybe_symlog(ax, t, err.reshape(len(t), -1), unit, what)
+        ax.legend(loc="upper right", fontsize="small", ncols=1 if m == 1 else 2)
         _finish_time_axis(ax, t)
     ax1.set_xlabel("")
     ax1.set_title("image position error $x - x_d$", fontsize="medium")
-    ax2.set_title(r"image velocity error $\dot x - \dot x_d$", fontsize="medium")
+    note = "" if recorded else r" ($\dot x_d$ by finite differences of $x_d$)"
+    ax2.set_title(r"image velocity error $\dot x - \dot x_d$" + note, fontsize="medium")
     fig.suptitle("Position and velocity errors")
     return fig
 
 
-def depth(res: Any, ax: Axes | None = None) -> Figure:
-    """True depth z and estimated depth z_hat = Y_z(q) theta_z_hat (m) against time."""
-    fig, ax = _new_axes(ax, (8.0, 4.2))
+def image_errors(res: Any, ax: Axes | None = None) -> Figure:
+    """Image error |x_i - x_d,i| (px) of every point against time, log scale."""
+    fig, ax = _new_axes(ax, (8.0, 4.4))
     t = _arr(res, "t")
-    ax.plot(t, _arr(res, "z"), "-", color="C0", lw=1.4, label="true depth $z$")
-    ax.plot(t, _arr(res, "z_hat"), "--", color="C3", lw=1.4, label=r"estimated depth $\hat z$")
-    ax.set_ylabel("depth of the feature point (m)")
+    e = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
+    for i in range(e.shape[1]):
+        final = f", final {e[-1, i]:.3g} px" if len(t) else ""
+        ax.plot(t, np.where(e[:, i] > 0, e[:, i], np.nan), color=f"C{i}", lw=1.2,
+                label=f"{_point_label(i)}{final}")  # fmt: skip
+    if np.any(e > 0):
+        ax.set_yscale("log")
+    ax.set_ylabel("image error $|x_i - x_{d,i}|$ (px, log)")
     _finish_time_axis(ax, t)
     ax.legend(loc="best", fontsize="small")
-    ax.set_title("True and estimated depth")
+    ax.set_title("Image error of every feature point")
+    return fig
+
+
+def depth(res: Any, ax: Axes | None = None) -> Figure:
+    """True depth z_i (solid) and estimated depth z_hat_i (dashed) of every point (m)."""
+    fig, ax = _new_axes(ax, (8.0, 4.2))
+    t = _arr(res, "t")
+    z = _per_point(res, "z")
+    zh = _per_point(res, "z_hat")
+    m = z.shape[1]
+    for i in range(m):
+        if m == 1:
+            c, cz = "C3", "C0"
+            lt, le = "true depth $z$", r"estimated depth $\hat z$"
+        else:
+            c = cz = f"C{i}"
+            lt, le = f"{_point_label(i)}: true $z_{i}$", rf"{_point_label(i)}: estimated $\hat z_{i}$"
+        ax.plot(t, z[:, i], "-", color=cz, lw=1.4, label=lt)
+        ax.plot(t, zh[:, i], "--", color=c, lw=1.4, label=le)
+    ax.set_ylabel("depth of the feature point (m)" if m == 1 else "depth of the feature points (m)")
+    _finish_time_axis(ax, t)
+    ax.legend(loc="best", fontsize="small", ncols=1 if m == 1 else 2)
+    ax.set_title("True and estimated depth" if m == 1 else "True and estimated depths")
     return fig
 
 
 def torques(res: Any, ax: Axes | None = None) -> Figure:
-    """Joint torques u_1..u_3 (N m) against time, symlog when the initial peak dominates."""
+    """Joint torques u_1..u_n (N m) against time, symlog when the initial peak dominates, the
+    peak |u_j| marked."""
     fig, ax = _new_axes(ax, (8.0, 4.6))
     t = _arr(res, "t")
     u = _arr(res, "u")
-    for i in range(u.shape[1]):
-        ax.plot(t, u[:, i], color=f"C{i}", lw=1.0, label=f"$u_{i + 1}$")
+    n = u.shape[1] if u.ndim == 2 else 0
+    for i in range(n):
+        ax.plot(t, u[:, i], color=f"C{i}", lw=1.0, label=f"$u_{{{i + 1}}}$")
     ax.axhline(0.0, color="0.4", lw=0.6)
     thr = _maybe_symlog(ax, t, u, "N m", "joint torque")
     if u.size:
         k, j = np.unravel_index(int(np.nanargmax(np.abs(u))), u.shape)
-        ax.plot(
-            t[k],
-            u[k, j],
-            "x",
-            color="k",
-            ms=7,
-            clip_on=False,
-            label=f"peak $|u_{j + 1}|$ = {abs(u[k, j]):.4g} N m at t = {t[k]:.3g} s",
-        )
+        ax.plot(t[k], u[k, j], "x", color="k", ms=7, clip_on=False,
+                label=f"peak $|u_{{{j + 1}}}|$ = {abs(u[k, j]):.4g} N m at t = {t[k]:.3g} s")  # fmt: skip
     _finish_time_axis(ax, t)
-    ax.legend(loc="upper right", fontsize="small")
+    ax.legend(loc="upper right", fontsize="small", ncols=1 if n <= 3 else 2)
     if thr is not None and len(t) > 2:
         _torque_inset(ax, t, u, thr)
     ax.set_title("Joint torques")
@@ -342,75 +437,148 @@ def _torque_inset(ax: Axes, t: np.ndarray, u: np.ndarray, thr: float) -> None:
     ins.grid(True, alpha=0.3)
 
 
+#: A vector with more parameters than this is drawn relative to its true values, its most
+#: moved parameters named (a chain's theta_k has dozens); shorter ones absolute, truth dashed.
+_ABSOLUTE_MAX = 10
+
+
 def _parameter_groups(res: Any) -> list[tuple[str, str, list[int], str]]:
     """(key, panel title, indices, y label) for each panel of :func:`parameters`.
 
     Parameters of one vector are split by unit when the vector has the spec's layout
     (theta_k: 4 x alpha l in px m then 2 lengths in m; theta_d: 8 inertias in kg m^2 and the
-    two gravity moments 7, 8 in kg m); otherwise one panel per vector.
+    two gravity moments 7, 8 in kg m); otherwise one panel per vector. Vectors without
+    parameters (a baseline's) get no panel, and a chain's theta_d none when it has no truth.
     """
     groups: list[tuple[str, str, list[int], str]] = []
+    truth = getattr(res, "truth", {}) or {}
     n_k = _arr(res, "theta_k").shape[1]
-    if n_k == 6:
+    if n_k == 6 and _is_paper(res):
         groups += [
             ("theta_k", r"kinematics $\hat\theta_k$: scale x length", [0, 1, 2, 3], "px m"),
             ("theta_k", r"kinematics $\hat\theta_k$: lengths", [4, 5], "m"),
         ]
-    else:
-        groups.append(("theta_k", r"kinematics $\hat\theta_k$", list(range(n_k)), "mixed units"))
+    elif n_k:
+        groups.append(
+            ("theta_k", rf"kinematics $\hat\theta_k$: {n_k} parameters", list(range(n_k)), "mixed units")
+        )
     n_z = _arr(res, "theta_z").shape[1]
-    groups.append(("theta_z", r"depth $\hat\theta_z$", list(range(n_z)), "m"))
+    if n_z:
+        groups.append(("theta_z", rf"depth $\hat\theta_z$: {n_z} parameters", list(range(n_z)), "m"))
     n_d = _arr(res, "theta_d").shape[1]
-    if n_d == 10:
+    if n_d == 10 and _is_paper(res):
         groups += [
             ("theta_d", r"dynamics $\hat\theta_d$: inertias", [0, 1, 2, 3, 4, 5, 8, 9], "kg m$^2$"),
             ("theta_d", r"dynamics $\hat\theta_d$: mass moments (gravity)", [6, 7], "kg m"),
         ]
-    else:
-        groups.append(("theta_d", r"dynamics $\hat\theta_d$", list(range(n_d)), "mixed units"))
+    elif n_d and np.asarray(truth.get("theta_d", []), dtype=float).size == n_d:
+        groups.append(
+            ("theta_d", rf"dynamics $\hat\theta_d$: {n_d} parameters", list(range(n_d)), "mixed units")
+        )
     return groups
 
 
-def parameters(res: Any, fig: Figure | None = None) -> Figure:
-    """The adaptive estimates against time, one panel per vector and unit, truth dashed.
-
-    Each estimate (solid) has its true value as a dashed line of the same colour; labels come
-    from ``res.parameter_names``. Estimates need not converge to the truth (no persistent
-    excitation); only the image error is guaranteed to converge.
-    """
-    groups = _parameter_groups(res)
-    fig = _new_figure(fig, (9.5, 2.35 * len(groups) + 0.8))
-    axes = fig.subplots(len(groups), 1, sharex=True, squeeze=False)[:, 0]
-    t = _arr(res, "t")
-    names = getattr(res, "parameter_names", {}) or {}
-    truth = getattr(res, "truth", {}) or {}
+def _absolute_estimates(
+    ax: Axes,
+    t: np.ndarray,
+    est: np.ndarray,
+    true: np.ndarray | None,
+    idx: list[int],
+    labels: list[str],
+    unit: str,
+) -> None:
+    """Each estimate (solid) with its true value as a dashed line of the same colour."""
     from matplotlib.lines import Line2D
 
+    for c, i in enumerate(idx):
+        color = f"C{c % 10}"
+        change = float(est[-1, i] - est[0, i]) if len(est) else 0.0
+        ax.plot(t, est[:, i], "-", color=color, lw=1.3, label=f"{i + 1}: {labels[i]}  (change {change:+.3g})")
+        if true is not None:
+            ax.axhline(float(true[i]), color=color, ls="--", lw=1.0)
+    handles, _ = ax.get_legend_handles_labels()
+    if true is not None:
+        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0, label="true value (dashed)"))
+    ax.legend(
+        handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False
+    )
+    ax.set_ylabel(f"estimate ({unit})")
+
+
+def parameters(res: Any, fig: Figure | None = None, labelled: int = 6) -> Figure:
+    """The adaptive estimates against time, one panel per vector and unit.
+
+    A vector of up to 10 parameters (the paper's) is drawn as it is, each estimate (solid) with
+    its true value as a dashed line of the same colour; a longer one (a chain's theta_k)
+    relative to its true values (1 = exact), the ``labelled`` parameters that moved most
+    coloured and named, the others thin grey. Labels come from the result's parameter names.
+    Estimates need not converge to the truth (no persistent excitation); only the image error
+    is guaranteed to converge.
+    """
+    groups = _parameter_groups(res)
+    fig = _new_figure(fig, (9.5, 2.35 * max(len(groups), 1) + 0.8))
+    if not groups:
+        ax = fig.subplots()
+        ax.text(
+            0.5, 0.5, "this controller has no estimates", ha="center", va="center", transform=ax.transAxes
+        )
+        fig.suptitle("Parameter estimates")
+        return fig
+    axes = fig.subplots(len(groups), 1, sharex=True, squeeze=False)[:, 0]
+    t = _arr(res, "t")
+    names = _names(res)
+    truth = getattr(res, "truth", {}) or {}
+    relative = 0
     for ax, (key, title, idx, unit) in zip(axes, groups, strict=True):
         est = _arr(res, key)
-        true = np.asarray(truth[key], dtype=float) if key in truth else None
+        true = np.asarray(truth[key], dtype=float) if key in truth and len(truth[key]) else None
         labels = list(names.get(key, [])) or [f"{key}[{i}]" for i in range(est.shape[1])]
-        for c, i in enumerate(idx):
-            color = f"C{c % 10}"
-            change = float(est[-1, i] - est[0, i]) if len(est) else 0.0
-            ax.plot(
-                t, est[:, i], "-", color=color, lw=1.3, label=f"{i + 1}: {labels[i]}  (change {change:+.3g})"
-            )
-            if true is not None:
-                ax.axhline(float(true[i]), color=color, ls="--", lw=1.0)
-        handles, _ = ax.get_legend_handles_labels()
-        if true is not None:
-            handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0, label="true value (dashed)"))
-        ax.legend(
-            handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False
-        )
+        if est.shape[1] <= _ABSOLUTE_MAX or true is None:
+            _absolute_estimates(ax, t, est, true, idx, labels, unit)
+        else:
+            _normalised_estimates(ax, t, est, true, labels, key, labelled)
+            relative += 1
         ax.set_title(title, fontsize="medium", loc="left")
-        ax.set_ylabel(f"estimate ({unit})")
         _finish_time_axis(ax, t)
     for ax in axes[:-1]:
         ax.set_xlabel("")
-    fig.suptitle("Parameter estimates (solid) and true values (dashed); legend: change over the run")
+    fig.suptitle(
+        "Parameter estimates (solid) and true values (dashed); legend: change over the run"
+        if relative == 0
+        else "Parameter estimates (solid) and true values (dashed, or 1 relative to them)"
+    )
     return fig
+
+
+def _normalised_estimates(
+    ax: Axes, t: np.ndarray, est: np.ndarray, truth: np.ndarray, names: list[str], what: str, labelled: int
+) -> None:
+    """est / truth for every parameter with a nonzero true value; the ``labelled`` ones that the
+    adaptation moved most (relative to their true values) are coloured and named, the others
+    thin grey with one legend entry."""
+    ok = np.abs(truth) > 1e-12 * max(float(np.abs(truth).max()) if truth.size else 0.0, 1e-300)
+    idx = np.nonzero(ok)[0]
+    skipped = int(truth.size - idx.size)
+    if len(t) and idx.size:
+        ratio = est[:, idx] / truth[idx]
+        dev = np.abs(ratio - ratio[:1]).max(axis=0)  # the parameters the adaptation moved most
+        order = np.argsort(-dev, kind="stable")
+        named = set(order[:labelled].tolist())
+        for k in range(idx.size):
+            if k not in named:
+                ax.plot(t, ratio[:, k], color="0.7", lw=0.6, zorder=1)
+        if idx.size > len(named):
+            ax.plot([], [], color="0.7", lw=0.6, label=f"{idx.size - len(named)} other {what}")
+        for c, k in enumerate(order[:labelled]):
+            j = int(idx[k])
+            label = names[j] if j < len(names) else f"{what}[{j}]"
+            ax.plot(t, ratio[:, k], color=f"C{c}", lw=1.3, zorder=3, label=label)
+        ax.axhline(1.0, color="k", ls="--", lw=0.9, zorder=2, label="true value (= 1)")
+    if skipped:
+        ax.plot([], [], " ", label=f"{skipped} with true value 0 not drawn")
+    ax.set_ylabel(f"{what} / true value (-)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False)
 
 
 def _v_and_its_decrease(ax1: Axes, ax2: Axes, t: np.ndarray, v: np.ndarray, relative: bool) -> None:
@@ -458,24 +626,28 @@ def _v_and_its_decrease(ax1: Axes, ax2: Axes, t: np.ndarray, v: np.ndarray, rela
 
 
 def lyapunov(res: Any, fig: Figure | None = None) -> Figure:
-    """The Lyapunov-like function V(t) of eq. (26), and how it decreases.
+    """The Lyapunov-like function V(t) of eq. (26) (the paper's run) or (46) (a chain run), and
+    how it decreases.
 
-    Top: V(t). Bottom, on a log axis: V(0) - V(t), what has been dissipated since t = 0, and
-    V(t) - V(t_end), what is left to dissipate until the end of the run. V is dominated by the
+    Top: V(t), with its largest one-step increase (for a chain run also relative to V(0)).
+    Bottom, on a log axis: V(0) - V(t), what has been dissipated since t = 0, and V(t) -
+    V(t_end), what is left to dissipate until the end of the run. V is dominated by the
     (constant-ish) parameter-error terms, so its decrease is invisible on the top axis alone.
     """
     fig = _new_figure(fig, (8.0, 6.4))
     t = _arr(res, "t")
-    v = _arr(res, "lyapunov")
+    v = _v(res)
+    paper = _is_paper(res)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    _v_and_its_decrease(ax1, ax2, t, v, relative=False)
+    _v_and_its_decrease(ax1, ax2, t, v, relative=not paper)
     ax1.set_title("$V(t)$", fontsize="medium")
     ax2.set_title("decrease of $V$ (non-positive values not drawn)", fontsize="medium")
-    fig.suptitle("Lyapunov function (26)")
+    fig.suptitle(f"Lyapunov function ({26 if paper else 46})")
     return fig
 
 
-#: Names of the figures :func:`save_all` writes, and the functions drawing them.
+#: Names of the figures :func:`save_all` writes, and the functions drawing them: the same for
+#: every result (the paper's run and a chain's).
 FIGURES = {
     "fig2_image_path": image_path,
     "fig3_errors": errors,
@@ -487,7 +659,9 @@ FIGURES = {
 
 
 def save_all(res: Any, out_dir: str | os.PathLike[str], fmt: str = "png", dpi: int = 150) -> dict[str, Path]:
-    """Draws every figure of :data:`FIGURES` and writes it to ``out_dir/<name>.<fmt>``.
+    """Draws every figure of :data:`FIGURES` for a result (a :class:`avservo.SimResult` or a
+    :class:`avservo.ChainResult`, any number of points) and writes it to
+    ``out_dir/<name>.<fmt>``.
 
     ``out_dir`` is created if needed; each figure is closed after it is written. Returns
     name -> path of the file written.
@@ -1091,258 +1265,88 @@ def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
 
 def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
     """The image paths of every controller of an :func:`avservo.compare` over the desired path
-    (px, v pointing down as in a camera image)."""
+    (px, v pointing down as in a camera image). With several feature points (a chain
+    scenario) every point's paths are overlaid, one colour per controller."""
     fig, ax = _new_axes(ax, (7.5, 7.0))
     runs = _compare_runs(cmp)
+    m = 1
     if runs:
-        xd = runs[0][1].x_d
-        ax.plot(xd[:, 0], xd[:, 1], color="0.6", lw=5, alpha=0.5, label="desired $x_d(t)$", zorder=1)
-        x0 = runs[0][1].x[0]
-        ax.plot(*x0, "o", mfc="none", mec="k", ms=9, label=f"start ({x0[0]:.1f}, {x0[1]:.1f})", zorder=5)
-    for name, res, diverged in runs:
+        xd = _points(runs[0][1], "x_d")
+        x0 = _points(runs[0][1], "x")[0]
+        m = xd.shape[1]
+        desired = "desired $x_d(t)$" if m == 1 else "desired paths $x_{d,i}(t)$"
+        for i in range(m):
+            label = desired if i == 0 else None
+            ax.plot(xd[:, i, 0], xd[:, i, 1], color="0.6", lw=5, alpha=0.5, zorder=1, label=label)
+        start = f"start ({x0[0, 0]:.1f}, {x0[0, 1]:.1f})" if m == 1 else "starts $x_i(0)$"
+        ax.plot(x0[:, 0], x0[:, 1], "o", mfc="none", mec="k", ms=9, ls="none", label=start, zorder=5)
+    for c, (name, res, diverged) in enumerate(runs):
         lab = name + (" (diverged)" if diverged else "")
-        ax.plot(res.x[:, 0], res.x[:, 1], lw=1.2, label=lab, zorder=3)
+        x = _points(res, "x")
+        for i in range(x.shape[1]):
+            ax.plot(
+                x[:, i, 0], x[:, i, 1], lw=1.2, color=f"C{c % 10}", label=lab if i == 0 else None, zorder=3
+            )
     ax.set_aspect("equal", adjustable="datalim")
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
     ax.set_xlabel("image coordinate u (px)")
     ax.set_ylabel("image coordinate v (px, pointing down)")
-    ax.set_title("Image paths of the compared controllers")
+    pts = "" if m == 1 else f" ({m} feature points)"
+    ax.set_title(f"Image paths of the compared controllers{pts}")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8, frameon=False)
     return fig
 
 
 def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
-    """|x - x_d| (px, log scale) against time for every controller of an :func:`avservo.compare`."""
+    """|x - x_d| (px, log scale) against time for every controller of an :func:`avservo.compare`;
+    with several feature points, the worst point's error at each instant (as in the table)."""
     fig, ax = _new_axes(ax, (9.0, 5.0))
+    m = 1
     for name, res, diverged in _compare_runs(cmp):
-        e = np.maximum(res.image_error, 1e-6)
-        ax.semilogy(res.t, e, lw=1.1, label=name + (" (diverged)" if diverged else ""))
+        err = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
+        m = err.shape[1]
+        e = np.maximum(err.max(axis=1) if m else np.zeros(len(err)), 1e-6)
+        ax.semilogy(_arr(res, "t"), e, lw=1.1, label=name + (" (diverged)" if diverged else ""))
     band = getattr(cmp, "settle_px", 1.0)
     ax.axhline(band, color="k", ls=":", lw=1, label=f"settling band {band:g} px")
     ax.set_xlabel("time t (s)")
-    ax.set_ylabel("image error |x - x_d| (px, log scale; floored at 1e-6)")
+    what = "|x - x_d|" if m == 1 else r"$\max_i |x_i - x_{d,i}|$ (worst point)"
+    ax.set_ylabel(f"image error {what} (px, log scale; floored at 1e-6)")
     ax.set_title("Image error of the compared controllers")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, ncol=2)
     return fig
 
 
-# ------------------------------------------------------------- Section IV: several points
+# ------------------------------------------------------- former names of the chain figures
 #
-# Figures of an :class:`avservo.ChainResult` (a generic chain tracking m feature points).
-# Point i is drawn in colour C{i} throughout.
+# The figures of a chain run used to be separate functions; they are the figures above, which
+# take every result. The old names stay as aliases.
 
+plot_chain_image = image_path
+plot_chain_errors = image_errors
+plot_chain_lyapunov = lyapunov
+plot_chain_depth = depth
+plot_chain_estimates = parameters
+plot_chain_torques = torques
 
-def _point_label(i: int) -> str:
-    return f"point {i}"
-
-
-def _closed(p: np.ndarray) -> np.ndarray:
-    """The polygon through the rows of p (k, 2), closed when it has 3 or more corners."""
-    return np.vstack([p, p[:1]]) if len(p) >= 3 else p
-
-
-def plot_chain_image(result: Any, ax: Axes | None = None) -> Figure:
-    """Image plane (px, v pointing down) of a multi-point run: every point's desired path
-    (dashed) and actual path (solid) in its own colour, start markers, and the shape the points
-    form at t = 0 (thin grey), at the end (thin black) and the desired one at the end (thin
-    dotted), so that e.g. a triangle of three points is visible."""
-    fig, ax = _new_axes(ax, (7.0, 6.4))
-    x = _arr(result, "x")
-    xd = _arr(result, "x_d")
-    t = _arr(result, "t")
-    m = x.shape[1] if x.ndim == 3 else 0
-    for i in range(m):
-        c = f"C{i}"
-        ax.plot(
-            xd[:, i, 0], xd[:, i, 1], "--", color=c, lw=1.2, alpha=0.8, label=f"{_point_label(i)}: desired"
-        )
-        ax.plot(x[:, i, 0], x[:, i, 1], "-", color=c, lw=1.0, label=f"{_point_label(i)}: actual")
-        if len(t):
-            ax.plot(x[0, i, 0], x[0, i, 1], "o", color=c, ms=7, mfc="none", mew=1.5)
-            ax.plot(xd[0, i, 0], xd[0, i, 1], "s", color=c, ms=6, mfc="none", mew=1.2)
-    if len(t):
-        ax.plot([], [], "o", color="0.3", mfc="none", label="actual start $x_i(0)$")
-        ax.plot([], [], "s", color="0.3", mfc="none", label="desired start $x_{d,i}(0)$")
-        if m >= 2:
-            s0, s1, sd = _closed(x[0]), _closed(x[-1]), _closed(xd[-1])
-            ax.plot(s0[:, 0], s0[:, 1], "-", color="0.55", lw=0.8, label="shape at $t = 0$")
-            ax.plot(s1[:, 0], s1[:, 1], "-", color="k", lw=0.8, label=f"shape at $t$ = {t[-1]:g} s")
-            ax.plot(sd[:, 0], sd[:, 1], ":", color="k", lw=0.8, label="desired shape at the end")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.invert_yaxis()
-    ax.set_xlabel("image coordinate u (px)")
-    ax.set_ylabel("image coordinate v (px, pointing down)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncols=2, fontsize="small", frameon=False)
-    name = getattr(getattr(result, "scenario", None), "name", "") or ""
-    span = f" (t = {t[0]:g} to {t[-1]:g} s)" if len(t) else ""
-    ax.set_title(
-        f"Image paths of {m} feature point{'s' if m != 1 else ''}{span}" + (f": {name}" if name else "")
-    )
-    return fig
-
-
-def plot_chain_errors(result: Any, ax: Axes | None = None) -> Figure:
-    """Image error |x_i - x_d,i| (px) of every point against time, log scale."""
-    fig, ax = _new_axes(ax, (8.0, 4.4))
-    t = _arr(result, "t")
-    e = np.linalg.norm(_arr(result, "x") - _arr(result, "x_d"), axis=2) if len(t) else np.zeros((0, 0))
-    for i in range(e.shape[1]):
-        final = f", final {e[-1, i]:.3g} px" if len(t) else ""
-        ax.plot(
-            t,
-            np.where(e[:, i] > 0, e[:, i], np.nan),
-            color=f"C{i}",
-            lw=1.2,
-            label=f"{_point_label(i)}{final}",
-        )
-    if np.any(e > 0):
-        ax.set_yscale("log")
-    ax.set_ylabel("image error $|x_i - x_{d,i}|$ (px, log)")
-    _finish_time_axis(ax, t)
-    ax.legend(loc="best", fontsize="small")
-    ax.set_title("Image error of every feature point")
-    return fig
-
-
-def plot_chain_lyapunov(result: Any, fig: Figure | None = None) -> Figure:
-    """The Lyapunov function V(t) of eq. (46) (top) and V(t) - V(t_end), what is still to be
-    dissipated, on a log axis (bottom); the legend says whether V ever increases."""
-    fig = _new_figure(fig, (8.0, 6.0))
-    t = _arr(result, "t")
-    v = _arr(result, "V")
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
-    _v_and_its_decrease(ax1, ax2, t, v, relative=True)
-    fig.suptitle("Lyapunov function (46)")
-    return fig
-
-
-def plot_chain_depth(result: Any, ax: Axes | None = None) -> Figure:
-    """True depth z_i (solid) and estimated depth z_hat_i (dashed) of every point (m)."""
-    fig, ax = _new_axes(ax, (8.0, 4.4))
-    t = _arr(result, "t")
-    z = _arr(result, "z")
-    zh = _arr(result, "z_hat")
-    for i in range(z.shape[1] if z.ndim == 2 else 0):
-        ax.plot(t, z[:, i], "-", color=f"C{i}", lw=1.4, label=f"{_point_label(i)}: true $z_{i}$")
-        ax.plot(t, zh[:, i], "--", color=f"C{i}", lw=1.4, label=rf"{_point_label(i)}: estimated $\hat z_{i}$")
-    ax.set_ylabel("depth of the feature points (m)")
-    _finish_time_axis(ax, t)
-    ax.legend(loc="best", fontsize="small", ncols=2)
-    ax.set_title("True and estimated depths")
-    return fig
-
-
-def _normalised_estimates(
-    ax: Axes, t: np.ndarray, est: np.ndarray, truth: np.ndarray, names: list[str], what: str, labelled: int
-) -> None:
-    """est / truth for every parameter with a nonzero true value; the ``labelled`` ones that the
-    adaptation moved most (relative to their true values) are coloured and named, the others
-    thin grey with one legend entry."""
-    ok = np.abs(truth) > 1e-12 * max(float(np.abs(truth).max()) if truth.size else 0.0, 1e-300)
-    idx = np.nonzero(ok)[0]
-    skipped = int(truth.size - idx.size)
-    if len(t) and idx.size:
-        ratio = est[:, idx] / truth[idx]
-        dev = np.abs(ratio - ratio[:1]).max(axis=0)  # the parameters the adaptation moved most
-        order = np.argsort(-dev, kind="stable")
-        named = set(order[:labelled].tolist())
-        for k in range(idx.size):
-            if k not in named:
-                ax.plot(t, ratio[:, k], color="0.7", lw=0.6, zorder=1)
-        if idx.size > len(named):
-            ax.plot([], [], color="0.7", lw=0.6, label=f"{idx.size - len(named)} other {what}")
-        for c, k in enumerate(order[:labelled]):
-            j = int(idx[k])
-            label = names[j] if j < len(names) else f"{what}[{j}]"
-            ax.plot(t, ratio[:, k], color=f"C{c}", lw=1.3, zorder=3, label=label)
-        ax.axhline(1.0, color="k", ls="--", lw=0.9, zorder=2, label="true value (= 1)")
-    if skipped:
-        ax.plot([], [], " ", label=f"{skipped} with true value 0 not drawn")
-    ax.set_ylabel(f"{what} / true value (-)")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False)
-
-
-def plot_chain_estimates(result: Any, fig: Figure | None = None, labelled: int = 6) -> Figure:
-    """The kinematic and depth estimates theta_k_hat and theta_z_hat divided by their true
-    values (1 = exact). The ``labelled`` parameters of each kind that moved most during the run
-    are coloured and named; the others are drawn thin grey."""
-    fig = _new_figure(fig, (9.5, 6.8))
-    t = _arr(result, "t")
-    truth = getattr(result, "truth", {}) or {}
-    names = getattr(result, "names", {}) or {}
-    axes = fig.subplots(2, 1, sharex=True)
-    for ax, key, what in zip(axes, ("theta_k", "theta_z"), ("theta_k", "theta_z"), strict=True):
-        est = _arr(result, key)
-        tr = np.asarray(truth.get(key, np.ones(est.shape[-1])), dtype=float)
-        _normalised_estimates(ax, t, est, tr, list(names.get(key, [])), what, labelled)
-        ax.set_title(rf"$\hat\theta_{{{what[-1]}}}$: {est.shape[-1]} parameters", fontsize="medium")
-        _finish_time_axis(ax, t)
-    axes[0].set_xlabel("")
-    fig.suptitle("Kinematic and depth estimates, relative to their true values")
-    return fig
-
-
-def plot_chain_torques(result: Any, ax: Axes | None = None) -> Figure:
-    """Joint torques u_1..u_n (N m) against time, symlog when the initial peak dominates."""
-    fig, ax = _new_axes(ax, (8.0, 4.6))
-    t = _arr(result, "t")
-    u = _arr(result, "u")
-    for i in range(u.shape[1] if u.ndim == 2 else 0):
-        ax.plot(t, u[:, i], color=f"C{i}", lw=1.0, label=f"$u_{{{i + 1}}}$")
-    ax.axhline(0.0, color="0.4", lw=0.6)
-    _maybe_symlog(ax, t, u, "N m", "joint torque")
-    _finish_time_axis(ax, t)
-    ax.legend(loc="upper right", fontsize="small", ncols=2)
-    ax.set_title("Joint torques")
-    return fig
-
-
-#: Names of the figures :func:`chain_figures` writes, and the functions drawing them.
-CHAIN_FIGURES = {
-    "chain_image": plot_chain_image,
-    "chain_errors": plot_chain_errors,
-    "chain_lyapunov": plot_chain_lyapunov,
-    "chain_depth": plot_chain_depth,
-    "chain_estimates": plot_chain_estimates,
-    "chain_torques": plot_chain_torques,
-}
+#: The figures of a chain run: the same as :data:`FIGURES` (kept for the old name).
+CHAIN_FIGURES = FIGURES
 
 
 def chain_figures(
     result: Any, out_dir: str | os.PathLike[str], fmt: str = "png", dpi: int = 150
 ) -> list[Path]:
-    """Draws every figure of :data:`CHAIN_FIGURES` for a :class:`avservo.ChainResult` and writes
-    it to ``out_dir/<name>.<fmt>`` (created if needed; each figure closed after). Returns the
-    paths written."""
-    plt = _pyplot()
-    fmt = fmt.lower().lstrip(".")
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    written: list[Path] = []
-    for name, draw in CHAIN_FIGURES.items():
-        fig = draw(result)
-        try:
-            supported = fig.canvas.get_supported_filetypes()
-            if fmt not in supported:
-                raise ValueError(
-                    f"unsupported figure format {fmt!r}: expected one of {', '.join(sorted(supported))}"
-                )
-            path = out / f"{name}.{fmt}"
-            fig.savefig(path, format=fmt, dpi=dpi)
-            written.append(path)
-        finally:
-            plt.close(fig)
-    return written
+    """:func:`save_all`, returning the list of paths written (kept for the old name)."""
+    return list(save_all(result, out_dir, fmt=fmt, dpi=dpi).values())
 
 
 __all__ += [
     "CHAIN_FIGURES",
     "chain_figures",
+    "image_errors",
     "plot_chain_depth",
     "plot_chain_errors",
     "plot_chain_estimates",
