@@ -120,3 +120,45 @@ def test_cli_mp4_without_ffmpeg_is_a_usage_error(tmp_path, monkeypatch, capsys):
     assert code == 2
     assert "ffmpeg" in capsys.readouterr().err
     assert not (tmp_path / "paper.mp4").exists()
+
+
+def test_frame_of_a_chain_run_draws_every_point():
+    plt = avservo.plot._pyplot()
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 0.3
+    res = avservo.simulate(sc)
+    t = 0.2
+    k = int(np.argmin(np.abs(res.t - t)))
+    fig = animate.frame(res, t)
+    try:
+        m = len(sc.points)
+        u, v = _artist(fig, "current").get_data()
+        assert len(u) == m
+        np.testing.assert_allclose(np.c_[u, v], res.x[k])
+        u, v = _artist(fig, "desired").get_data()
+        np.testing.assert_allclose(np.c_[u, v], res.x_d[k])
+        # The arm is the base and every link frame's origin, by the chain's forward kinematics.
+        xs, ys, zs = _artist(fig, "arm").get_data_3d()
+        poses = sc.robot.forward_kinematics(res.q[k])
+        np.testing.assert_allclose(np.c_[xs, ys, zs], np.vstack([np.zeros(3), poses[:, :3, 3]]), atol=1e-12)
+        # Every point has its trail, ending at the point, which the camera sees at x.
+        for i, p in enumerate(sc.points):
+            xs, ys, zs = _artist(fig, f"trail_{i}").get_data_3d()
+            tip = np.array([xs[-1], ys[-1], zs[-1]])
+            np.testing.assert_allclose(tip, sc.robot.point(res.q[k], p.link, p.offset), atol=1e-12)
+            np.testing.assert_allclose(sc.camera.project(tip)[0], res.x[k, i], atol=1e-6)
+        # The desired points drawn in 3-D project back onto x_d through the chain's camera.
+        xs, ys, zs = _artist(fig, "desired_3d").get_data_3d()
+        np.testing.assert_allclose(sc.camera.project(np.c_[xs, ys, zs]), res.x_d[k], atol=1e-9)
+        lo, hi = fig.axes[1].get_ylim()
+        assert lo > hi
+    finally:
+        plt.close(fig)
+
+
+def test_gif_of_a_chain_run(tmp_path):
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 0.2
+    path = animate.animate(avservo.simulate(sc), tmp_path / "chain.gif", fps=10, max_frames=3, dpi=30)
+    with PIL_Image.open(path) as im:
+        assert im.n_frames == 2

@@ -1,6 +1,7 @@
 """An animation of a run without OpenGL: matplotlib, written as GIF (Pillow) or MP4 (ffmpeg).
 
-- :func:`animate`: writes the animation of a :class:`avservo.SimResult` to ``.gif`` or ``.mp4``.
+- :func:`animate`: writes the animation of a run (the paper's :class:`avservo.SimResult` or a
+  :class:`avservo.ChainResult` of any chain and m points) to ``.gif`` or ``.mp4``.
 - :func:`frame`: one frame at time ``t`` as a ``Figure`` (for stills and tests).
 
 Left panel, the scene in 3-D (base frame, m): the arm (base (0, 0, 0), shoulder (0, 0, l1),
@@ -11,6 +12,12 @@ The desired image point is drawn in 3-D too, back-projected to the current true 
 
 Right panel, the image plane (u, v in px, v pointing down, equal scale): the desired path, the
 actual path so far, the current point and the current desired point.
+
+A chain run draws the chain as the polyline through the base and every link frame's origin
+(``SerialChain.forward_kinematics``), every feature point's trail and line of sight, and the
+scenario's :class:`avservo.PinholeCamera` (centre ``position``, axes the columns of
+``rotation``) with its field of view out to 1.15 x the largest depth of the run; its default
+sensor is ``(2 u0, 2 v0)`` px (the principal point at the centre) when u0, v0 > 0.
 
 Field of view: the paper gives the camera's scale factors alpha_x, alpha_y but no image size.
 The animation assumes a ``image_size`` = (W, H) px sensor centred at the principal point (0, 0),
@@ -108,7 +115,119 @@ def _frustum(camera: Any, image_size: tuple[float, float], depth: float) -> np.n
     return _back_project(camera, corners, np.full(4, depth))
 
 
+# ------------------------------------------------------------------------------- geometry
+
+
+class _PaperGeometry:
+    """The paper's 3-joint arm (joints by :func:`joint_positions`, the tip its one feature
+    point) and its camera at (d, 0, height) looking along -x."""
+
+    def __init__(self, sc: Any) -> None:
+        self.robot, self.cam = sc.robot, sc.camera
+        self.centre = np.array([float(self.cam.distance), 0.0, float(self.cam.height)])
+        self.alpha = (float(self.cam.alpha_x), float(self.cam.alpha_y))
+        self.camera_label = "camera (looks along -x)"
+        self.default_image_size = DEFAULT_IMAGE_SIZE
+
+    def joints(self, q: np.ndarray) -> np.ndarray:
+        return joint_positions(self.robot, q)
+
+    def points(self, joints: np.ndarray) -> np.ndarray:
+        return joints[..., 3:4, :]
+
+    def back_project(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        return _back_project(self.cam, x, z)
+
+    def frustum(self, image_size: tuple[float, float], depth: float) -> np.ndarray:
+        return _frustum(self.cam, image_size, depth)
+
+    def far_depth(self, z: np.ndarray) -> float:
+        return float(self.cam.distance)  # out to the base's plane x = 0
+
+    def limits(self, far: np.ndarray, extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        l1, l2, l3 = (float(v) for v in self.robot.link_lengths)
+        reach, d = l2 + l3, float(self.cam.distance)
+        lo = np.array([-0.25, -max(reach, far[:, 1].max()), 0.0])
+        hi = np.array([d + 0.25, max(reach, far[:, 1].max()), max(l1 + reach, far[:, 2].max())])
+        lo[2] = min(0.0, far[:, 2].min())
+        return lo, hi
+
+
+class _ChainGeometry:
+    """Any :class:`avservo.SerialChain` (joints: the base and every link frame's origin, by its
+    forward kinematics; the scenario's m feature points) and a :class:`avservo.PinholeCamera`."""
+
+    def __init__(self, sc: Any) -> None:
+        self.robot, self.cam = sc.robot, sc.camera
+        self.where = [self.robot.resolve_point(p.link, p.offset) for p in sc.points]
+        self.rot = np.asarray(self.cam.rotation, dtype=float)
+        self.centre = np.asarray(self.cam.position, dtype=float)
+        self.alpha = (float(self.cam.alpha_x), float(self.cam.alpha_y))
+        self.principal = (float(self.cam.u0), float(self.cam.v0))
+        self.camera_label = "camera"
+        u0, v0 = self.principal
+        self.default_image_size = (2 * u0, 2 * v0) if u0 > 0 and v0 > 0 else DEFAULT_IMAGE_SIZE
+        self._poses: dict[bytes, np.ndarray] = {}
+
+    def _fk(self, q: np.ndarray) -> np.ndarray:
+        q = np.asarray(q, dtype=float)
+        flat = q.reshape(-1, q.shape[-1])
+        poses = np.stack([np.asarray(self.robot.forward_kinematics(qk), dtype=float) for qk in flat])
+        return poses.reshape(q.shape[:-1] + poses.shape[1:])  # (..., n, 4, 4)
+
+    def joints(self, q: np.ndarray) -> np.ndarray:
+        poses = self._fk(q)
+        base = np.zeros(poses.shape[:-3] + (1, 3))
+        return np.concatenate([base, poses[..., :3, 3], self._points(poses)], axis=-2)
+
+    def _points(self, poses: np.ndarray) -> np.ndarray:
+        pts = [poses[..., i, :3, :3] @ off + poses[..., i, :3, 3] for i, off in self.where]
+        return np.stack(pts, axis=-2)
+
+    def points(self, joints: np.ndarray) -> np.ndarray:
+        return joints[..., -len(self.where) :, :]
+
+    def back_project(self, x: np.ndarray, z: np.ndarray) -> np.ndarray:
+        x = np.asarray(x, dtype=float)
+        z = np.asarray(z, dtype=float)
+        ray = np.stack(
+            [
+                (x[..., 0] - self.principal[0]) / self.alpha[0],
+                (x[..., 1] - self.principal[1]) / self.alpha[1],
+                np.ones(x.shape[:-1]),
+            ],
+            axis=-1,
+        )
+        return self.centre + (z[..., None] * ray) @ self.rot.T
+
+    def frustum(self, image_size: tuple[float, float], depth: float) -> np.ndarray:
+        w, h = image_size
+        u0, v0 = self.principal
+        corners = np.array([[u0 - w / 2, v0 - h / 2], [u0 + w / 2, v0 - h / 2], [u0 + w / 2, v0 + h / 2],
+                            [u0 - w / 2, v0 + h / 2]])  # fmt: skip
+        return self.back_project(corners, np.full(4, depth))
+
+    def far_depth(self, z: np.ndarray) -> float:
+        finite = z[np.isfinite(z)]
+        return 1.15 * float(finite.max()) if finite.size and finite.max() > 0 else 1.0
+
+    def limits(self, far: np.ndarray, extra: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        pts = np.vstack([far, self.centre[None], extra.reshape(-1, 3), np.zeros((1, 3))])
+        pts = pts[np.all(np.isfinite(pts), axis=1)]
+        lo, hi = pts.min(axis=0) - 0.15, pts.max(axis=0) + 0.15
+        return lo, hi
+
+
+def _geometry(sc: Any) -> _PaperGeometry | _ChainGeometry:
+    return _PaperGeometry(sc) if hasattr(sc.robot, "link_lengths") else _ChainGeometry(sc)
+
+
 # ------------------------------------------------------------------------------- scene
+
+
+def _as_points(a: np.ndarray) -> np.ndarray:
+    """An image array (T, 2) or (T, m, 2) as (T, m, 2)."""
+    return a[:, None, :] if a.ndim == 2 else a
 
 
 class _Scene:
@@ -117,25 +236,29 @@ class _Scene:
     def __init__(
         self,
         res: Any,
-        image_size: tuple[float, float] = DEFAULT_IMAGE_SIZE,
+        image_size: tuple[float, float] | None = None,
         speed: float | None = None,
     ) -> None:
         plt = _pyplot()
         self.res = res
         sc = _scenario(res)
-        robot, cam = sc.robot, sc.camera
+        geo = _geometry(sc)
+        self.geo = geo
+        image_size = geo.default_image_size if image_size is None else image_size
         self.t = np.asarray(res.t, dtype=float)
         if len(self.t) == 0:
             raise ValueError("cannot animate an empty run (no recorded steps)")
         self.q = np.asarray(res.q, dtype=float)
-        self.x = np.asarray(res.x, dtype=float)
-        self.xd = np.asarray(res.x_d, dtype=float)
-        self.z = np.asarray(res.z, dtype=float)
-        self.cam = cam
+        self.x = _as_points(np.asarray(res.x, dtype=float))
+        self.xd = _as_points(np.asarray(res.x_d, dtype=float))
+        z = np.asarray(res.z, dtype=float)
+        self.z = z[:, None] if z.ndim == 1 else z
+        self.m = self.x.shape[1]
         self.speed = speed
-        self.joints = joint_positions(robot, self.q)  # (N, 4, 3)
         stride = max(1, math.ceil(len(self.t) / _TRAIL_POINTS))
         self.trail_idx = np.arange(0, len(self.t), stride)
+        self.trail_joints = geo.joints(self.q[self.trail_idx])  # (K, J, 3)
+        self.trail_pts = geo.points(self.trail_joints)  # (K, m, 3)
 
         fig = plt.figure(figsize=_FIGSIZE, layout="constrained")
         self.fig = fig
@@ -145,10 +268,9 @@ class _Scene:
         self.ax3, self.ax2 = ax3, ax2
 
         # --- 3-D scene: static parts
-        d, hgt = float(cam.distance), float(cam.height)
-        cam_c = np.array([d, 0.0, hgt])
-        hx, hy = field_of_view(cam, image_size)
-        far = _frustum(cam, image_size, d)  # out to the base's plane x = 0
+        cam_c = geo.centre
+        hx, hy = (math.atan(0.5 * s / a) for s, a in zip(image_size, geo.alpha, strict=True))
+        far = geo.frustum(image_size, geo.far_depth(self.z))
         for c in far:
             ax3.plot(*np.c_[cam_c, c], color="0.55", lw=0.7, ls="--")
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
@@ -165,40 +287,52 @@ class _Scene:
             label=f"field of view ({image_size[0]:g}x{image_size[1]:g} px: "
             f"{math.degrees(2 * hx):.0f} x {math.degrees(2 * hy):.0f} deg)",
         )
-        body = _frustum(cam, image_size, 0.18)
+        body = geo.frustum(image_size, 0.18)
         for c in body:
             ax3.plot(*np.c_[cam_c, c], color="k", lw=1.2)
         ring = np.vstack([body, body[:1]])
-        ax3.plot(ring[:, 0], ring[:, 1], ring[:, 2], color="k", lw=1.2, label="camera (looks along -x)")
+        ax3.plot(ring[:, 0], ring[:, 1], ring[:, 2], color="k", lw=1.2, label=geo.camera_label)
         ax3.plot(*cam_c, "ks", ms=4)
-        # floor outline and the desired path at the true depth (faint)
-        xd3 = _back_project(cam, self.xd[self.trail_idx], self.z[self.trail_idx])
-        ax3.plot(xd3[:, 0], xd3[:, 1], xd3[:, 2], color="C0", lw=3.0, alpha=0.3)
+        # the desired paths at the true depth (faint)
+        for i in range(self.m):
+            xd3 = geo.back_project(self.xd[self.trail_idx, i], self.z[self.trail_idx, i])
+            ax3.plot(
+                xd3[:, 0], xd3[:, 1], xd3[:, 2], color="C0" if self.m == 1 else f"C{i}", lw=3.0, alpha=0.3
+            )
 
         # --- 3-D scene: moving parts
         (self.arm,) = ax3.plot([], [], [], "-o", color="C2", lw=3.0, ms=5, mfc="k", mec="k", label="arm")
         self.arm.set_gid("arm")
-        (self.trail3,) = ax3.plot([], [], [], "-", color="C3", lw=1.0, label="tip (feature point) trail")
-        self.trail3.set_gid("tip_trail")
-        (self.sight,) = ax3.plot([], [], [], ":", color="C3", lw=1.0, label="line of sight")
+        self.trails3 = []
+        self.sights = []
+        for i in range(self.m):
+            color = "C3" if self.m == 1 else f"C{i}"
+            what = "tip (feature point) trail" if self.m == 1 else f"point {i} trail"
+            (trail,) = ax3.plot([], [], [], "-", color=color, lw=1.0, label=what)
+            trail.set_gid("tip_trail" if self.m == 1 else f"trail_{i}")
+            (sight,) = ax3.plot(
+                [], [], [], ":", color=color, lw=1.0, label="line of sight" if i == 0 else None
+            )
+            self.trails3.append(trail)
+            self.sights.append(sight)
         (self.goal3,) = ax3.plot(
-            [], [], [], "o", color="C0", ms=6, mfc="none", mew=1.6, label="desired point (at true depth)"
-        )
+            [], [], [], "o", color="C0", ms=6, mfc="none", mew=1.6, ls="none",
+            label="desired point" + ("s" if self.m > 1 else "") + " (at true depth)",
+        )  # fmt: skip
         self.goal3.set_gid("desired_3d")
 
-        l1, l2, l3 = (float(v) for v in robot.link_lengths)
-        reach = l2 + l3
-        lo = np.array([-0.25, -max(reach, far[:, 1].max()), 0.0])
-        hi = np.array([d + 0.25, max(reach, far[:, 1].max()), max(l1 + reach, far[:, 2].max())])
-        lo[2] = min(0.0, far[:, 2].min())
+        lo, hi = geo.limits(far, np.vstack([self.trail_joints.reshape(-1, 3), cam_c[None]]))
         ax3.set_xlim(lo[0], hi[0])
         ax3.set_ylim(lo[1], hi[1])
         ax3.set_zlim(lo[2], hi[2])
         ax3.set_box_aspect(tuple(hi - lo), zoom=1.15)  # equal scale on the three axes
-        from matplotlib.ticker import MultipleLocator
+        from matplotlib.ticker import MaxNLocator, MultipleLocator
 
         for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
-            axis.set_major_locator(MultipleLocator(0.5))
+            if float((hi - lo).max()) <= 6.0:
+                axis.set_major_locator(MultipleLocator(0.5))
+            else:
+                axis.set_major_locator(MaxNLocator(6))
         ax3.view_init(elev=20, azim=-58)
         ax3.set_xlabel("x (m)")
         ax3.set_ylabel("y (m)")
@@ -207,17 +341,35 @@ class _Scene:
         ax3.legend(loc="upper center", bbox_to_anchor=(0.5, -0.02), ncols=2, fontsize="small", frameon=False)
 
         # --- image plane
-        ax2.plot(
-            self.xd[:, 0], self.xd[:, 1], "-", color="C0", lw=4.0, alpha=0.35, label="desired path $x_d(t)$"
+        self.paths2 = []
+        one = self.m == 1
+        desired = "desired path $x_d(t)$" if one else "desired paths"
+        actual = "actual path $x(t)$ so far" if one else "actual paths so far"
+        for i in range(self.m):
+            first = i == 0
+            xd_i = self.xd[:, i]
+            color = "C0" if one else f"C{i}"
+            ax2.plot(
+                xd_i[:, 0], xd_i[:, 1], "-", color=color, lw=4.0, alpha=0.35, label=desired if first else None
+            )
+            color = "C3" if one else f"C{i}"
+            (path,) = ax2.plot([], [], "-", color=color, lw=1.0, label=actual if first else None)
+            self.paths2.append(path)
+        (self.point2,) = ax2.plot(
+            [],
+            [],
+            "o",
+            color="C3",
+            ms=7,
+            ls="none",
+            label="current point" + ("s" if self.m > 1 else "") + " $x(t)$",
         )
-        (self.path2,) = ax2.plot([], [], "-", color="C3", lw=1.0, label="actual path $x(t)$ so far")
-        (self.point2,) = ax2.plot([], [], "o", color="C3", ms=7, label="current point $x(t)$")
         self.point2.set_gid("current")
         (self.goal2,) = ax2.plot(
-            [], [], "o", color="C0", ms=9, mfc="none", mew=1.8, label="current desired $x_d(t)$"
+            [], [], "o", color="C0", ms=9, mfc="none", mew=1.8, ls="none", label="current desired $x_d(t)$"
         )
         self.goal2.set_gid("desired")
-        pts = np.vstack([self.x, self.xd])
+        pts = np.vstack([self.x.reshape(-1, 2), self.xd.reshape(-1, 2)])
         pts = pts[np.all(np.isfinite(pts), axis=1)]
         pmin, pmax = pts.min(axis=0), pts.max(axis=0)
         centre, half = 0.5 * (pmin + pmax), 0.5 * float((pmax - pmin).max()) * 1.12 + 2.0
@@ -248,28 +400,34 @@ class _Scene:
         return k
 
     def update(self, k: int) -> list[Any]:
-        j = self.joints[k]
-        self.arm.set_data_3d(j[:, 0], j[:, 1], j[:, 2])
-        tr = self.trail_idx[self.trail_idx <= k]
-        tips = self.joints[np.r_[tr, k], 3]
-        self.trail3.set_data_3d(tips[:, 0], tips[:, 1], tips[:, 2])
-        cam_c = np.array([float(self.cam.distance), 0.0, float(self.cam.height)])
-        self.sight.set_data_3d([cam_c[0], j[3, 0]], [cam_c[1], j[3, 1]], [cam_c[2], j[3, 2]])
-        g = _back_project(self.cam, self.xd[k], self.z[k])
-        self.goal3.set_data_3d([g[0]], [g[1]], [g[2]])
-        xs = self.x[np.r_[tr, k]]
-        self.path2.set_data(xs[:, 0], xs[:, 1])
-        self.point2.set_data([self.x[k, 0]], [self.x[k, 1]])
-        self.goal2.set_data([self.xd[k, 0]], [self.xd[k, 1]])
-        err = float(np.hypot(*(self.x[k] - self.xd[k])))
+        j = self.geo.joints(self.q[k])  # (J, 3)
+        pts_k = self.geo.points(j)  # (m, 3)
+        arm = j[: len(j) - self.m] if isinstance(self.geo, _ChainGeometry) else j
+        self.arm.set_data_3d(arm[:, 0], arm[:, 1], arm[:, 2])
+        sel = self.trail_idx <= k
+        tr = self.trail_idx[sel]
+        cam_c = self.geo.centre
+        for i in range(self.m):
+            tips = np.vstack([self.trail_pts[sel, i], pts_k[i : i + 1]])
+            self.trails3[i].set_data_3d(tips[:, 0], tips[:, 1], tips[:, 2])
+            p = pts_k[i]
+            self.sights[i].set_data_3d([cam_c[0], p[0]], [cam_c[1], p[1]], [cam_c[2], p[2]])
+            xs = self.x[np.r_[tr, k], i]
+            self.paths2[i].set_data(xs[:, 0], xs[:, 1])
+        g = self.geo.back_project(self.xd[k], self.z[k])  # (m, 3)
+        self.goal3.set_data_3d(g[:, 0], g[:, 1], g[:, 2])
+        self.point2.set_data(self.x[k, :, 0], self.x[k, :, 1])
+        self.goal2.set_data(self.xd[k, :, 0], self.xd[k, :, 1])
+        err = float(np.linalg.norm(self.x[k] - self.xd[k], axis=1).max())
         speed = f"  (x{self.speed:.3g} speed)" if self.speed else ""
-        self.label.set_text(f"t = {self.t[k]:6.2f} s{speed}\n|x - x_d| = {err:7.2f} px")
+        what = "|x - x_d|" if self.m == 1 else "max |x_i - x_d,i|"
+        self.label.set_text(f"t = {self.t[k]:6.2f} s{speed}\n{what} = {err:7.2f} px")
         return [
             self.arm,
-            self.trail3,
-            self.sight,
+            *self.trails3,
+            *self.sights,
             self.goal3,
-            self.path2,
+            *self.paths2,
             self.point2,
             self.goal2,
             self.label,
@@ -279,7 +437,7 @@ class _Scene:
 # --------------------------------------------------------------------------------- API
 
 
-def frame(res: Any, t: float, image_size: tuple[float, float] = DEFAULT_IMAGE_SIZE) -> Figure:
+def frame(res: Any, t: float, image_size: tuple[float, float] | None = None) -> Figure:
     """One frame of the animation: the run at the recorded step nearest to time ``t`` (s).
 
     The artists carry gids: ``"arm"`` (3-D line base-shoulder-elbow-tip), ``"tip_trail"``,
@@ -310,7 +468,7 @@ def animate(
     duration: float | None = None,
     max_frames: int = 200,
     dpi: int = 80,
-    image_size: tuple[float, float] = DEFAULT_IMAGE_SIZE,
+    image_size: tuple[float, float] | None = None,
 ) -> Path:
     """Writes the animation of ``res`` to ``path`` (``.gif`` with Pillow, ``.mp4`` with ffmpeg).
 
