@@ -150,3 +150,44 @@ def test_main_in_process(tmp_path, capsys):
     assert cli.main(["paper", "--out", str(tmp_path), "--duration", "0.1", "--no-figures"]) == 0
     out = capsys.readouterr().out
     assert "final image error" in out and str(tmp_path / "paper.npz") in out
+
+
+# ------------------------------------------------------------- every scenario, both commands
+
+
+@pytest.mark.parametrize("name", avservo.scenarios())
+def test_run_every_scenario_writes_the_figures_of_save_all(tmp_path, name):
+    from avservo import plot
+
+    p = run("run", name, "--out", "o", "--duration", "0.05", "--dpi", "30", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    written = {f.name for f in (tmp_path / "o").iterdir()}
+    assert {f"{n}.png" for n in plot.FIGURES} <= written, written
+    assert any(f.endswith(".npz") for f in written)
+
+
+@pytest.mark.parametrize("name", avservo.scenarios())
+def test_compare_every_scenario(tmp_path, name):
+    p = run("compare", name, "--out", "o", "--duration", "0.05", "--dpi", "30", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    out = tmp_path / "o"
+    names = {f.name for f in out.iterdir()}
+    assert {"comparison.csv", "comparison.md", "compare_paths.png", "compare_errors.png"} <= names
+    md = (out / "comparison.md").read_text()
+    for ctl in ("paper", "no_adaptation", "fixed_depth", "ibvs", "computed_torque"):
+        assert f"| {ctl} |" in md, ctl
+    assert "sampled-data loop" in p.stdout
+
+
+def test_compare_chain_keeps_its_own_sampling(monkeypatch, tmp_path, capsys):
+    scenario = avservo.scenario
+
+    def with_sampling(name):
+        sc = scenario(name)
+        sc.sampling = avservo.Sampling(control_rate_hz=1000)
+        return sc
+
+    monkeypatch.setattr(avservo, "scenario", with_sampling)
+    args = ["compare", "ur5-triangle", "--out", str(tmp_path), "--duration", "0.02", "--no-figures"]
+    assert cli.main(args) == 0
+    assert "1000 Hz" in capsys.readouterr().out

@@ -4,8 +4,9 @@ Commands:
 
 - ``paper``: run the paper's Section V scenario (``avservo.paper_scenario()``), write its
   arrays (``paper.npz``) and figures, print a summary.
-- ``compare NAME``: run a comparison preset (the paper's controller and the baselines on the
-  same plant), write the table (CSV, Markdown) and the overlay figures.
+- ``compare NAME``: run a comparison preset or any scenario of ``avservo.scenarios()`` (the
+  paper's controller and the baselines on the same plant, in the sampled-data loop), write the
+  table (CSV, Markdown) and the overlay figures.
 - ``run NAME``: run any scenario of ``avservo.scenarios()`` ("paper", or a Section IV chain
   preset with several feature points), write its arrays and figures, print a summary.
 
@@ -271,24 +272,41 @@ def _cmd_paper(args: argparse.Namespace) -> int:
 # ----------------------------------------------------------------------- command: compare
 
 
+#: Control rate of the sampled loop a scenario without ``sampling`` is compared in (Hz).
+COMPARE_CONTROL_RATE_HZ = 2000.0
+
+
+def _scenario_names() -> list[str]:
+    """``avservo.scenarios()``, or none with an extension that cannot list them."""
+    try:
+        import avservo
+
+        return list(avservo.scenarios())
+    except (ImportError, AttributeError, RuntimeError):  # pragma: no cover - an old extension
+        return []
+
+
 def _add_compare(sub: Any) -> None:
     from avservo.presets import comparison_presets
 
     presets = comparison_presets()
     listing = "; ".join(f"{p.name}: {p.description}" for p in presets.values())
+    others = [n for n in _scenario_names() if n not in presets]
+    names = sorted(presets) + others
     p = sub.add_parser(
         "compare",
-        help="compare the paper's controller with the baselines on a preset",
+        help="compare the paper's controller with the baselines on a preset or any scenario",
         description=(
             "Run every controller of a comparison preset on the same plant, sensors and "
             "actuators, write the table (OUT/comparison.csv, OUT/comparison.md), the figures "
-            "(compare_paths, compare_errors) and print the table. Presets: " + listing + "."
+            "(compare_paths, compare_errors) and print the table. Presets: " + listing + ". "
+            "Any scenario of avservo.scenarios() (" + ", ".join(others) + ") is compared in "
+            "the sampled-data loop: its own sampling, or ideal sensors and actuators at "
+            f"{COMPARE_CONTROL_RATE_HZ:g} Hz control when it has none."
         ),
         epilog="exit codes: 0 success (diverged runs are reported in the table); 2 a bad option value.",
     )
-    p.add_argument(
-        "name", choices=sorted(presets), metavar="NAME", help="the preset: " + ", ".join(sorted(presets))
-    )
+    p.add_argument("name", choices=names, metavar="NAME", help="the preset or scenario: " + ", ".join(names))
     p.add_argument(
         "--out", required=True, type=Path, metavar="DIR", help="directory for the table and figures"
     )
@@ -311,6 +329,10 @@ def _add_compare(sub: Any) -> None:
     p.set_defaults(handler=_cmd_compare)
 
 
+#: The controllers compared on a scenario that is not a comparison preset.
+_DEFAULT_CONTROLLERS = ("paper", "no_adaptation", "fixed_depth", "ibvs", "computed_torque")
+
+
 def _cmd_compare(args: argparse.Namespace) -> int:
     import avservo
     from avservo.presets import comparison_presets
@@ -318,15 +340,27 @@ def _cmd_compare(args: argparse.Namespace) -> int:
     if not args.no_figures and (msg := _check_matplotlib()):
         _err(msg)
         return _EXIT_USAGE
-    preset = comparison_presets()[args.name]
-    sc = preset.scenario()
-    controllers = preset.controllers
-    if args.controllers:
-        controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+    presets = comparison_presets()
     try:
+        if args.name in presets:
+            preset = presets[args.name]
+            sc = preset.scenario()
+            controllers, settle_px = tuple(preset.controllers), preset.settle_px
+            title = f"avservo comparison '{preset.name}': {preset.description}"
+        else:
+            sc = avservo.scenario(args.name)
+            if sc.sampling is None:  # the baselines run in the sampled-data loop
+                sc.sampling = avservo.Sampling(control_rate_hz=COMPARE_CONTROL_RATE_HZ)
+            controllers, settle_px = _DEFAULT_CONTROLLERS, 1.0
+            rate = sc.sampling.control_rate_hz
+            title = (
+                f"avservo comparison on the scenario '{args.name}' (sampled-data loop, {rate:g} Hz control)"
+            )
+        if args.controllers:
+            controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         if args.duration is not None:
             sc.duration = args.duration
-        cmp = avservo.compare(sc, controllers, settle_px=preset.settle_px)
+        cmp = avservo.compare(sc, controllers, settle_px=settle_px)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -348,7 +382,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
         _err(f"cannot write to {args.out}: {exc}")
         return _EXIT_FAILED
     if not args.quiet:
-        print(f"avservo comparison '{preset.name}': {preset.description}")
+        print(title)
         print(md)
         for w in written:
             print(f"  wrote {w}")
