@@ -551,7 +551,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             if not args.no_figures:
                 from avservo import plot
 
-                files.extend(plot.chain_figures(res, args.out, fmt=args.fmt, dpi=args.dpi))
+                files.extend(plot.save_all(res, args.out, fmt=args.fmt, dpi=args.dpi).values())
         except OSError as exc:
             _err(f"cannot write to {args.out}: {exc}")
             return _EXIT_FAILED
