@@ -19,6 +19,8 @@ pub struct Lyapunov {
     l_k_inv: DMatrix<f64>,
     l_z_inv: DMatrix<f64>,
     kp_alpha_kv: DMatrix<f64>,
+    /// Whether each of the four is diagonal (then its form costs one product per entry).
+    diagonal: [bool; 4],
 }
 
 fn spd_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
@@ -29,11 +31,25 @@ fn spd_inverse(m: &DMatrix<f64>) -> DMatrix<f64> {
         .unwrap_or_else(|| DMatrix::zeros(m.nrows(), m.ncols()))
 }
 
-/// `f' A f` for a square `A` (column-major) and `f(i)`, skipping zero entries of f.
+fn is_diagonal(m: &DMatrix<f64>) -> bool {
+    m.iter()
+        .enumerate()
+        .all(|(k, v)| k % (m.nrows() + 1) == 0 || *v == 0.0)
+}
+
+/// `f' A f` for a square `A` (column-major) and `f(i)`, skipping zero entries of f; one product
+/// per entry when `A` is diagonal.
 #[inline]
-fn quad(a: &DMatrix<f64>, f: impl Fn(usize) -> f64) -> f64 {
+fn quad(a: &DMatrix<f64>, diagonal: bool, f: impl Fn(usize) -> f64) -> f64 {
     let dim = a.nrows();
     let mut acc = 0.0;
+    if diagonal {
+        for i in 0..dim {
+            let fi = f(i);
+            acc += fi * a[(i, i)] * fi;
+        }
+        return acc;
+    }
     for i in 0..dim {
         let fi = f(i);
         if fi == 0.0 {
@@ -49,14 +65,27 @@ fn quad(a: &DMatrix<f64>, f: impl Fn(usize) -> f64) -> f64 {
 impl Lyapunov {
     /// For a tracker's gains and the truth `(theta_d, theta_k, theta_z)`.
     pub fn new(gains: &Gains, theta_d: &[f64], theta_k: &[f64], theta_z: &[f64]) -> Self {
+        let (l_d_inv, l_k_inv, l_z_inv) = (
+            spd_inverse(&gains.l_d),
+            spd_inverse(&gains.l_k),
+            spd_inverse(&gains.l_z),
+        );
+        let kp_alpha_kv = &gains.kp + &gains.kv * gains.alpha;
+        let diagonal = [
+            is_diagonal(&l_d_inv),
+            is_diagonal(&l_k_inv),
+            is_diagonal(&l_z_inv),
+            is_diagonal(&kp_alpha_kv),
+        ];
         Lyapunov {
             truth_d: theta_d.to_vec(),
             truth_k: theta_k.to_vec(),
             truth_z: theta_z.to_vec(),
-            l_d_inv: spd_inverse(&gains.l_d),
-            l_k_inv: spd_inverse(&gains.l_k),
-            l_z_inv: spd_inverse(&gains.l_z),
-            kp_alpha_kv: &gains.kp + &gains.kv * gains.alpha,
+            l_d_inv,
+            l_k_inv,
+            l_z_inv,
+            kp_alpha_kv,
+            diagonal,
         }
     }
 
@@ -79,10 +108,11 @@ impl Lyapunov {
                 v += s[i] * mq[j * n + i] * s[j];
             }
         }
-        v += quad(&self.l_d_inv, |i| self.truth_d[i] - est.theta_d[i]);
-        v += quad(&self.l_k_inv, |i| self.truth_k[i] - est.theta_k[i]);
-        v += quad(&self.l_z_inv, |i| self.truth_z[i] - est.theta_z[i]);
-        v += quad(&self.kp_alpha_kv, |i| dx[i]);
+        let dg = self.diagonal;
+        v += quad(&self.l_d_inv, dg[0], |i| self.truth_d[i] - est.theta_d[i]);
+        v += quad(&self.l_k_inv, dg[1], |i| self.truth_k[i] - est.theta_k[i]);
+        v += quad(&self.l_z_inv, dg[2], |i| self.truth_z[i] - est.theta_z[i]);
+        v += quad(&self.kp_alpha_kv, dg[3], |i| dx[i]);
         0.5 * v
     }
 }

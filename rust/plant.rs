@@ -170,6 +170,21 @@ fn v3(v: &[f64]) -> Vector3<f64> {
 #[derive(Debug, Clone, Copy)]
 pub struct PaperPlantWs {
     pub trig: JointTrig,
+    /// The q of `trig`.
+    q: [f64; 3],
+}
+
+impl PaperPlantWs {
+    /// The trigonometry of q: the stored one when q is the last observed q (bit for bit).
+    #[inline(always)]
+    fn trig_of(&mut self, q: &[f64]) -> JointTrig {
+        let same = (0..3).all(|i| self.q[i].to_bits() == q[i].to_bits());
+        if !same {
+            self.q.copy_from_slice(&q[..3]);
+            self.trig = JointTrig::new(&v3(q));
+        }
+        self.trig
+    }
 }
 
 impl PlantModel for Plant {
@@ -186,6 +201,7 @@ impl PlantModel for Plant {
     fn workspace(&self) -> PaperPlantWs {
         PaperPlantWs {
             trig: JointTrig::new(&Vector3::zeros()),
+            q: [0.0; 3],
         }
     }
     #[inline(always)]
@@ -198,9 +214,9 @@ impl PlantModel for Plant {
         x: &mut [f64],
         xdot: &mut [f64],
     ) {
+        let trig = ws.trig_of(q);
         let (q, qd) = (v3(q), v3(qd));
-        ws.trig = JointTrig::new(&q);
-        let o = self.observe_trig(0.0, &ws.trig, &q, &qd);
+        let o = self.observe_trig(0.0, &trig, &q, &qd);
         z[0] = o.z;
         x[..2].copy_from_slice(o.measurement.x.as_slice());
         xdot[..2].copy_from_slice(o.measurement.xdot.as_slice());
@@ -218,8 +234,9 @@ impl PlantModel for Plant {
         qdd[..3].copy_from_slice(a.as_slice());
         Ok(())
     }
-    fn mass_matrix(&self, _ws: &mut PaperPlantWs, q: &[f64], out: &mut [f64]) {
-        out[..9].copy_from_slice(self.robot.inertia(&v3(q)).as_slice());
+    fn mass_matrix(&self, ws: &mut PaperPlantWs, q: &[f64], out: &mut [f64]) {
+        let trig = ws.trig_of(q);
+        out[..9].copy_from_slice(self.robot.inertia_trig(&trig).as_slice());
     }
 }
 
