@@ -53,8 +53,9 @@ def _bitwise_equal(a: avservo.SimResult, b: avservo.SimResult) -> bool:
 
 
 def _reference(sc: avservo.Scenario) -> avservo.SimResult | avservo.DivergenceError:
+    # simulate_many runs what it is given; simulate() would first refuse the stiff one
     try:
-        return avservo.simulate(sc)
+        return avservo.simulate(sc, check_stiffness=False)
     except avservo.DivergenceError as e:
         return e
 

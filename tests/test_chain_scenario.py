@@ -277,8 +277,10 @@ def test_callback_exception_propagates():
 def test_divergence_carries_a_partial_result():
     sc = _short("ur5", 5.0)
     sc.dt = 0.05  # far too coarse for these gains
-    with pytest.raises(avservo.DivergenceError) as e:
+    with pytest.raises(avservo.ConfigError, match="too stiff"):  # refused before the first step
         avservo.simulate_chain(sc)
+    with pytest.raises(avservo.DivergenceError) as e:
+        avservo.simulate_chain(sc, check_stiffness=False)
     p = e.value.partial
     assert isinstance(p, avservo.ChainResult) and 0 < len(p) < 101
     assert p.t[-1] <= e.value.t and np.all(np.isfinite(p.q))

@@ -125,7 +125,8 @@ def test_usage_errors_exit_2(tmp_path, capsys, args, word):
 
 
 def test_divergence_exits_1_and_writes_partial(tmp_path, monkeypatch, capsys):
-    # The paper's literal adaptation gains L_k = L_z = 10 I diverge within seconds (spec).
+    # The paper's literal adaptation gains L_k = L_z = 10 I diverge within seconds (spec): their
+    # adaptation loop is too stiff for RK4 at 1 ms.
     paper = avservo.paper_scenario
 
     def literal():
@@ -135,7 +136,10 @@ def test_divergence_exits_1_and_writes_partial(tmp_path, monkeypatch, capsys):
         return sc
 
     monkeypatch.setattr(avservo, "paper_scenario", literal)
-    assert cli.main(["paper", "--out", str(tmp_path), "--duration", "20"]) == 1
+    # the stiffness check refuses these gains before the run (exit 2); skip it to see the run fail
+    assert cli.main(["paper", "--out", str(tmp_path), "--duration", "20"]) == 2
+    assert "too stiff" in capsys.readouterr().err
+    assert cli.main(["paper", "--out", str(tmp_path), "--duration", "20", "--no-stiffness-check"]) == 1
     err = capsys.readouterr().err
     assert "diverged at t = " in err
     partial = tmp_path / "paper_partial.npz"

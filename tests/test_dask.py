@@ -57,7 +57,7 @@ def _bitwise_equal(a: avservo.SimResult, b: avservo.SimResult) -> bool:
 
 def test_divergence_error_pickles():
     try:
-        avservo.simulate(_batch()[4])
+        avservo.simulate(_batch()[4], check_stiffness=False)  # refused before the run otherwise
     except avservo.DivergenceError as e:
         err = e
     back = pickle.loads(pickle.dumps(err))

@@ -37,8 +37,11 @@ def test_ideal_sampled_run_tracks_like_the_continuous_one():
 
 
 def test_paper_gains_at_1_khz_with_a_hold_diverge_clearly():
-    with pytest.raises(avservo.DivergenceError) as info:
+    # refused before the first update: the 0.5 ms mode is too fast for a 1 ms hold
+    with pytest.raises(avservo.ConfigError, match="sampling.control_rate_hz"):
         avservo.simulate(sampled(duration=1.0, control_rate_hz=1000.0))
+    with pytest.raises(avservo.DivergenceError) as info:
+        avservo.simulate(sampled(duration=1.0, control_rate_hz=1000.0), check_stiffness=False)
     assert info.value.t < 0.05
     assert np.all(np.isfinite(info.value.partial.q))
 
@@ -238,8 +241,10 @@ def test_realistic_preset_is_what_it_says_and_runs():
     printed = presets["paper_realistic"].scenario()
     printed.gains = avservo.Gains()
     printed.duration = 2.0
+    with pytest.raises(avservo.ConfigError, match="too stiff"):  # the 0.5 ms mode, a 1 ms hold
+        avservo.simulate(printed)
     try:
-        bad = avservo.simulate(printed)
+        bad = avservo.simulate(printed, check_stiffness=False)
         assert bad.saturation.min() > 0.5
     except avservo.DivergenceError:
         pass

@@ -149,8 +149,11 @@ def test_literal_paper_gains_diverge_with_a_clear_error():
     sc = avservo.paper_scenario()
     sc.gains.l_k = 10.0
     sc.gains.l_z = 10.0
-    with pytest.raises(avservo.DivergenceError) as info:
+    # refused before the first step: the adaptation loop is too stiff for RK4 at 1 ms
+    with pytest.raises(avservo.ConfigError, match="too stiff.*gains.l_z"):
         avservo.simulate(sc)
+    with pytest.raises(avservo.DivergenceError) as info:
+        avservo.simulate(sc, check_stiffness=False)
     e = info.value
     assert isinstance(e, RuntimeError)
     assert 0 < e.t <= 20.0 and math.isfinite(e.t)

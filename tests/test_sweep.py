@@ -93,7 +93,7 @@ def test_the_columns_hold_the_values_actually_run(table):
         for c in _value_columns(table):
             _set(sc, c, row[c])
         try:
-            res = avservo.simulate(sc)
+            res = avservo.simulate(sc, check_stiffness=False)  # as the sweep ran it
             diverged = False
         except avservo.DivergenceError as e:
             res, diverged = e.partial, True

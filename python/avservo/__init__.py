@@ -84,6 +84,7 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 
 # Section IV (several feature points on a generic chain): avservo.multi
+from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .multi import (  # noqa: E402
     ChainBounds,
     ChainController,
@@ -98,6 +99,7 @@ from .multi import (  # noqa: E402
     scenarios,
     simulate_chain,
 )
+from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [
     "ChainBounds",
@@ -112,4 +114,6 @@ __all__ += [
     "scenario",
     "scenarios",
     "simulate_chain",
+    "StiffnessReport",
+    "check_stiffness",
 ]

@@ -156,6 +156,13 @@ def _add_paper(sub: Any) -> None:
         help="write only paper.npz, no figures (matplotlib is then not needed)",
     )
     p.add_argument(
+        "--no-stiffness-check",
+        dest="check_stiffness",
+        action="store_false",
+        help="run even when the closed loop's fastest mode at t = 0 is outside the integrator's "
+        "stability region (avservo.simulate(..., check_stiffness=False))",
+    )
+    p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
     )
     p.add_argument(
@@ -224,7 +231,7 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             sc.duration = args.duration
         if args.dt is not None:
             sc.dt = args.dt
-        res = avservo.simulate(sc)
+        res = avservo.simulate(sc, check_stiffness=getattr(args, "check_stiffness", True))
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -402,6 +409,13 @@ def _add_run(sub: Any) -> None:
     )
     p.add_argument("--no-figures", action="store_true", help="write only the arrays")
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
+    p.add_argument(
+        "--no-stiffness-check",
+        dest="check_stiffness",
+        action="store_false",
+        help="run even when the closed loop's fastest mode at t = 0 is outside the integrator's "
+        "stability region (avservo.simulate(..., check_stiffness=False))",
+    )
     p.set_defaults(handler=_cmd_run)
 
 
@@ -421,13 +435,14 @@ def _run_paper(args: argparse.Namespace) -> int:
             no_figures=args.no_figures,
             quiet=args.quiet,
             animate=False,
+            check_stiffness=args.check_stiffness,
         )
         return _cmd_paper(ns)
     try:
         sc = avservo.paper_scenario()
         if args.duration is not None:
             sc.duration = args.duration
-        res = avservo.simulate(sc)
+        res = avservo.simulate(sc, check_stiffness=args.check_stiffness)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -488,7 +503,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         sc = avservo.scenario(args.name)
         if args.duration is not None:
             sc.duration = args.duration
-        res = avservo.simulate_chain(sc, record_every=args.record_every)
+        res = avservo.simulate_chain(sc, record_every=args.record_every, check_stiffness=args.check_stiffness)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE

@@ -191,7 +191,9 @@ def compare(
     rows = []
     for c, name in zip(ctrls, names, strict=True):
         try:
-            r: SimResult | DivergenceError = simulate(sc, controller=c)
+            # a comparison shows what every controller does: a loop too stiff for its control
+            # period diverges in its row (the cause then says so) instead of stopping the table
+            r: SimResult | DivergenceError = simulate(sc, controller=c, check_stiffness=False)
         except DivergenceError as e:
             r = e
         results[name] = r

@@ -926,7 +926,9 @@ def _run_dict(sc: ChainScenario, errors: list[BaseException]) -> dict[str, Any]:
     return d
 
 
-def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: str = "paper") -> ChainResult:
+def simulate_chain(
+    scenario: ChainScenario, record_every: int = 1, controller: str = "paper", check_stiffness: bool = True
+) -> ChainResult:
     """Runs a :class:`ChainScenario` in the Rust core (RK4 at ``scenario.dt``, the controller
     evaluated at every stage), recording the state at t = 0 and after every ``record_every``-th
     step. The GIL is released during the run (a callback re-acquires it).
@@ -934,6 +936,9 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: s
     With ``scenario.sampling`` set, the sampled-data loop runs instead (one row per control
     update; ``record_every`` must then be 1), and ``controller`` may also be "no_adaptation" or
     "fixed_depth" (see :func:`avservo.simulate`).
+
+    ``check_stiffness``: see :func:`avservo.simulate` (the closed loop's fastest mode at t = 0
+    against the integrator's or the control period's stability limit, before the first step).
 
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges (its ``partial`` is the
@@ -944,9 +949,11 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: s
         raise cv._fail("scenario", "an avservo.ChainScenario (e.g. avservo.scenario('ur5'))", scenario)
     if isinstance(record_every, bool) or not isinstance(record_every, (int, np.integer)) or record_every < 1:
         raise cv._fail("record_every", "an integer >= 1", record_every)
+    if not isinstance(check_stiffness, (bool, np.bool_)):
+        raise cv._fail("check_stiffness", "True or False", check_stiffness)
     sc = scenario.copy()
     if sc.sampling is not None:
-        return _simulate_chain_sampled(sc, record_every, controller)
+        return _simulate_chain_sampled(sc, record_every, controller, bool(check_stiffness))
     if controller != "paper":
         raise cv._fail(
             "controller",
@@ -955,6 +962,7 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: s
         )
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
+    report = _stiffness_first(sc, controller, bool(check_stiffness))
     run = _core_fn("chain_simulate")
     t0 = time.perf_counter()
     try:
@@ -962,13 +970,29 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: s
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
-        if isinstance(e, DivergenceError) and isinstance(e.partial, Mapping):
-            e.partial = ChainResult._from_core(e.partial, sc, time.perf_counter() - t0)
+        if isinstance(e, DivergenceError):
+            _explain(e, sc, controller, report)
+            if isinstance(e.partial, Mapping):
+                e.partial = ChainResult._from_core(e.partial, sc, time.perf_counter() - t0)
         raise
     return ChainResult._from_core(out, sc, time.perf_counter() - t0)
 
 
-def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: str) -> ChainResult:
+def _stiffness_first(sc: ChainScenario, controller: str, check: bool) -> Any:
+    from .simulate import _stiffness_first as first
+
+    return first(sc, controller, check)
+
+
+def _explain(e: DivergenceError, sc: ChainScenario, controller: str, report: Any) -> None:
+    from .simulate import _explain as explain
+
+    explain(e, sc, controller, report)
+
+
+def _simulate_chain_sampled(
+    sc: ChainScenario, record_every: int, controller: str, check_stiffness: bool = True
+) -> ChainResult:
     from .sampling import Sampling
     from .simulate import ADAPTIVE_VARIANTS
 
@@ -986,6 +1010,7 @@ def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: st
     samp = sc.sampling._to_core()
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
+    report = _stiffness_first(sc, controller, check_stiffness)
     run = _core_fn("chain_simulate_sampled")
     t0 = time.perf_counter()
     try:
@@ -993,8 +1018,10 @@ def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: st
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None
-        if isinstance(e, DivergenceError) and isinstance(e.partial, Mapping):
-            e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, controller)
+        if isinstance(e, DivergenceError):
+            _explain(e, sc, controller, report)
+            if isinstance(e.partial, Mapping):
+                e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, controller)
         raise
     return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, controller)
 

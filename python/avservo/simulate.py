@@ -60,7 +60,9 @@ def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
     return _result(arrays, sc, time.perf_counter() - t0, controller)
 
 
-def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avservo") -> SimResult:
+def simulate(
+    scenario: Scenario, controller: Any = "paper", plant: str = "avservo", check_stiffness: bool = True
+) -> SimResult:
     """Runs the closed loop of ``scenario`` and returns the recorded arrays.
 
     Continuous-time mode (``scenario.sampling is None``): RK4 at ``scenario.dt``, the
@@ -81,6 +83,15 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
     :class:`avservo.DivergenceError` if the run diverges; its ``partial`` attribute holds the
     steps recorded before. The GIL is released during the run.
 
+    ``check_stiffness`` (with avservo's plant and the paper's controller or a variant): before
+    the first step, :func:`avservo.stiffness.check_stiffness` linearises the closed loop at
+    t = 0 and raises :class:`avservo.ConfigError` when its fastest mode is outside the stability
+    region of RK4 at ``dt`` (or of the zero-order hold at the control period), naming the mode,
+    the limit and the knobs. A run that passes it and still diverges in its first steps gets
+    a :class:`avservo.DivergenceError` whose ``cause`` says when that mode (or, behind a camera
+    sensor, the camera) was the likely cause. ``False`` skips both: the run is then exactly
+    what :func:`avservo.simulate_many` runs.
+
     An :class:`avservo.ChainScenario` (Section IV: a generic chain, m feature points) is run by
     :func:`avservo.multi.simulate_chain` and gives an :class:`avservo.ChainResult`.
     """
@@ -89,7 +100,9 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
     if isinstance(scenario, ChainScenario):
         if plant != "avservo":
             raise cv._fail("plant", "'avservo' for a ChainScenario", plant)
-        return simulate_chain(scenario, controller=controller)  # type: ignore[return-value]
+        return simulate_chain(  # type: ignore[return-value]
+            scenario, controller=controller, check_stiffness=check_stiffness
+        )
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     sc = scenario.copy()
@@ -101,12 +114,21 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
         return simulate_mujoco(sc)
     if plant != "avservo":
         raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
+    if not isinstance(check_stiffness, (bool, np.bool_)):
+        raise cv._fail("check_stiffness", "True or False", check_stiffness)
     if sc.sampling is not None:
         from .sampling import Sampling
 
         if not isinstance(sc.sampling, Sampling):
             raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
-        return _run_sampled(sc, controller)
+        sc._to_core()  # a bad value is named before the stiffness check reads it
+        sc.sampling._to_core()
+        report = _stiffness_first(sc, controller, bool(check_stiffness))
+        try:
+            return _run_sampled(sc, controller)
+        except DivergenceError as e:
+            _explain(e, sc, controller, report)
+            raise
     if not (isinstance(controller, str) and controller == "paper"):
         raise cv._fail(
             "controller",
@@ -114,14 +136,33 @@ def simulate(scenario: Scenario, controller: Any = "paper", plant: str = "avserv
             controller,
         )
     cfg = sc._to_core()
+    report = _stiffness_first(sc, controller, bool(check_stiffness))
     t0 = time.perf_counter()
     try:
         arrays = _core.simulate(cfg)
     except DivergenceError as e:
+        _explain(e, sc, controller, report)
         if isinstance(e.partial, dict):
             e.partial = _result(e.partial, sc, time.perf_counter() - t0)
         raise
     return _result(arrays, sc, time.perf_counter() - t0)
+
+
+def _stiffness_first(sc: Any, controller: Any, check: bool) -> Any:
+    """The stiffness check of :func:`simulate` (a report, or None when skipped or not
+    applicable: the baselines have their own laws)."""
+    from .stiffness import _ADAPT, check_stiffness
+
+    if not check or not (isinstance(controller, str) and controller in _ADAPT):
+        return None
+    return check_stiffness(sc, controller)
+
+
+def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:
+    from .stiffness import explain_divergence
+
+    if isinstance(controller, str):
+        explain_divergence(e, sc, controller, report)
 
 
 @dataclass

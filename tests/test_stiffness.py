@@ -1,0 +1,138 @@
+"""The stiffness check (avservo.stiffness): the closed loop's fastest mode against the stability
+limits of RK4 and of the zero-order hold, before the first step of avservo.simulate."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+import avservo
+from avservo import stiffness as st
+
+
+def _no_armature(sc: avservo.ChainScenario) -> avservo.ChainScenario:
+    for robot in (sc.robot, sc.estimate.robot):
+        for j in robot.joints:
+            j.armature = 0.0
+    return sc
+
+
+# ----------------------------------------------------------------------------- stability regions
+
+
+def test_rk4_region_edges():
+    assert st.rk4_boundary(math.pi) == pytest.approx(st.RK4_REAL_LIMIT, rel=1e-9)
+    assert st.rk4_boundary(math.pi / 2) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
+    for angle in np.linspace(math.pi / 2, 3 * math.pi / 2, 13):
+        r = st.rk4_boundary(angle)
+        z = r * complex(math.cos(angle), math.sin(angle))
+        assert abs(st._rk4(0.999 * z)) <= 1.0 + 1e-12 < abs(st._rk4(1.001 * z))
+    assert st.rk4_ratio(-st.RK4_REAL_LIMIT) == pytest.approx(1.0)
+    assert st.rk4_ratio(0.1 + 1.0j) == pytest.approx(1 / (2 * math.sqrt(2)))
+
+
+def test_expm_matches_the_series_of_a_rotation():
+    a = np.array([[0.0, -3.0], [3.0, 0.0]])
+    np.testing.assert_allclose(
+        st._expm(a), [[math.cos(3), -math.sin(3)], [math.sin(3), math.cos(3)]], atol=1e-12
+    )
+
+
+# ---------------------------------------------------------------------------------- the check
+
+
+def test_the_linearised_loop_is_the_cores_vector_field():
+    """One RK4 step of the Python closed loop equals the core's first step."""
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 0.002
+    res = avservo.simulate(sc)
+    lp = st._loop(sc)
+    h, s = sc.dt, lp.x0
+    k1 = lp.f(s, 0.0)
+    k2 = lp.f(s + h / 2 * k1, h / 2)
+    k3 = lp.f(s + h / 2 * k2, h / 2)
+    k4 = lp.f(s + h * k3, h)
+    q, qd, th = lp.split(s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+    np.testing.assert_allclose(q, res.q[1], atol=1e-13)
+    np.testing.assert_allclose(qd, res.qd[1], atol=1e-12)
+    np.testing.assert_allclose(th[1], res.theta_k[1], rtol=1e-12)
+
+
+def test_paper_scenario_passes_and_its_mode_is_the_documented_one():
+    rep = st.stiffness(avservo.paper_scenario())
+    assert not rep.stiff and rep.kind == "rk4"
+    # README: the fastest mode at t = 0 has a time constant of 0.50 ms
+    assert 1e3 / abs(rep.mode) == pytest.approx(0.51, abs=0.02)
+    assert 0.6 < rep.ratio < 0.8
+    assert avservo.paper_scenario().gains == avservo.Gains()  # the paper's gains, untouched
+
+
+def test_presets_pass():
+    for name in avservo.scenarios()[1:]:
+        assert not st.stiffness(avservo.scenario(name)).stiff, name
+
+
+def test_a_light_wrist_is_refused_before_the_first_step_naming_the_knobs():
+    sc = _no_armature(avservo.scenario("ur5"))
+    with pytest.raises(avservo.ConfigError) as info:
+        avservo.simulate(sc)
+    msg = str(info.value)
+    assert info.value.field == "dt"
+    for word in ("1/s", "limit", "robot.joints[", "].armature", "gains.kv", "dt <=", "check_stiffness=False"):
+        assert word in msg, word
+    # the suggested step works
+    rep = st.stiffness(sc)
+    fixed = sc.copy()
+    fixed.dt = rep.suggested_step()
+    fixed.duration = 0.2
+    assert not st.stiffness(fixed).stiff
+    avservo.simulate(fixed)
+
+
+def test_a_divergence_in_the_first_steps_names_its_likely_cause():
+    """A run that passes the check and still diverges at once says why; with the check off, the
+    run and its error are the raw ones."""
+    sc = avservo.paper_scenario()
+    sc.duration = 0.5
+    # the paper's 0.5 ms mode behind a 1 kHz camera with 1 ms latency (which the check does not
+    # model): passes the check (0.49 of the 2 kHz hold's limit), diverges within 20 ms
+    cam = avservo.CameraSensor(rate_hz=1000.0, latency=0.001, noise_px=0.0, velocity_cutoff_hz=math.inf)
+    sc.sampling = avservo.Sampling(control_rate_hz=2000.0, camera=cam)
+    with pytest.raises(avservo.DivergenceError) as info:
+        avservo.simulate(sc)
+    e = info.value
+    assert e.t < 0.02
+    assert "likely cause: the image feedback is too fast for the camera" in e.cause
+    assert "gains.k_s" in str(e)
+    with pytest.raises(avservo.DivergenceError) as raw:
+        avservo.simulate(sc, check_stiffness=False)
+    assert "likely cause" not in raw.value.cause and raw.value.t == e.t
+    # a stiff loop run anyway diverges in its first steps, blaming a depth estimate
+    stiff = _no_armature(avservo.scenario("ur5"))
+    stiff.duration = 0.5
+    with pytest.raises(avservo.DivergenceError) as info:
+        avservo.simulate(stiff, check_stiffness=False)
+    assert info.value.t < 0.01 and isinstance(info.value.partial, avservo.ChainResult)
+
+
+def test_sampled_check_uses_the_control_period():
+    from avservo.presets import ideal_paper_scenario
+
+    sc = ideal_paper_scenario()  # 2 kHz: runs
+    assert not st.stiffness(sc).stiff
+    sc.sampling.control_rate_hz = 1000.0  # README: diverges within 15 ms
+    rep = st.stiffness(sc)
+    assert rep.stiff and rep.kind == "zoh"
+    with pytest.raises(avservo.ConfigError, match="sampling.control_rate_hz >= "):
+        avservo.simulate(sc)
+    assert 1.0 / rep.suggested_step() > 1000.0
+    sc.sampling.control_rate_hz = 1.0 / rep.suggested_step()
+    sc.duration = 0.3
+    avservo.simulate(sc)
+
+
+def test_check_stiffness_is_a_bool():
+    with pytest.raises(avservo.ConfigError, match="check_stiffness"):
+        avservo.simulate(avservo.paper_scenario(), check_stiffness="no")
