@@ -99,6 +99,7 @@ from .multi import (  # noqa: E402
     scenarios,
     simulate_chain,
 )
+from .random_arm import random_arm  # noqa: E402
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [
@@ -116,4 +117,5 @@ __all__ += [
     "simulate_chain",
     "StiffnessReport",
     "check_stiffness",
+    "random_arm",
 ]
