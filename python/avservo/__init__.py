@@ -85,6 +85,7 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 # Section IV (several feature points on a generic chain): avservo.multi
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
+from .design import design_gains, scenario_for  # noqa: E402
 from .multi import (  # noqa: E402
     ChainBounds,
     ChainController,
@@ -117,5 +118,7 @@ __all__ += [
     "simulate_chain",
     "StiffnessReport",
     "check_stiffness",
+    "design_gains",
     "random_arm",
+    "scenario_for",
 ]

@@ -333,6 +333,14 @@ class ChainGains:
         }
 
     @classmethod
+    def design(cls, scenario: ChainScenario, **options: Any) -> ChainGains:
+        """Gains designed for ``scenario``'s arm and step: :func:`avservo.design_gains` (see
+        there for the rule and the ``options``)."""
+        from .design import design_gains
+
+        return design_gains(scenario, **options)
+
+    @classmethod
     def from_core(cls, d: Mapping[str, Any]) -> ChainGains:
         def g(v: Any) -> Any:
             a = np.asarray(v, dtype=float)

@@ -436,7 +436,7 @@ class StiffnessReport:
             "theta_k": "gains.l_k",
             "theta_z": "gains.l_z",
         }[self.block]
-        design = ""
+        design = " (avservo.ChainGains.design(sc) designs them for the step)" if self.chain else ""
         if self.block == "joints":
             fixes = f"add reflected rotor inertia ({arm}), lower {gains}{design}, or use {step}"
         else:

@@ -1,0 +1,622 @@
+"""A scenario for any arm, and gains designed for its step.
+
+:func:`scenario_for` sets up a complete :class:`avservo.ChainScenario` for a
+:class:`avservo.SerialChain` and a few feature points; :func:`design_gains` (also
+``avservo.ChainGains.design``) computes its gains from the loop linearised at q0, so that the
+fastest closed-loop mode stays inside the stability region of the scenario's integrator (or its
+control period) with a safety factor.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from . import _convert as cv
+from ._errors import ConfigError
+from .scenario import Circle
+
+__all__ = ["design_gains", "scenario_for", "believed_model"]
+
+#: Defaults of the design rule (see design_gains).
+SAFETY = 0.25
+SEPARATION = 20.0
+ALPHA_MAX = 20.0
+ADAPTATION = 0.5
+#: The relative error of the estimates the adaptation gains are scaled for (see design_gains).
+ENERGY_ERROR = 0.2
+
+
+# ------------------------------------------------------------------- the controller's picture
+
+
+def believed_model(sc: Any) -> tuple[Any, Any, list[Any]]:
+    """The controller's picture of the plant at t = 0: its nominal robot, camera and points
+    with ``estimate.initial`` applied (the quantities it treats as uncertain at their initial
+    estimates). Points come back resolved, as ``FeaturePoint(link index, offset in the link)``.
+    Nothing of the true plant is read (unless ``estimate`` is None: the controller then knows
+    the truth)."""
+    from .multi import ChainEstimate, FeaturePoint, _points_to_core
+
+    est = sc.estimate
+    if est is None:
+        est = ChainEstimate(sc.robot, sc.camera, sc.points)
+    robot = copy.deepcopy(est.robot)
+    cam = copy.deepcopy(est.camera)
+    cam.rotation = np.array(cam.rotation, dtype=float)
+    cam.position = np.array(cam.position, dtype=float)
+    pts = [FeaturePoint(p["link"], list(p["offset"])) for p in _points_to_core(est.points, robot, "points")]
+    axes = {"x": 0, "y": 1, "z": 2}
+    names = robot.joint_names
+    for name, v in dict(est.initial).items():
+        v = float(v)
+        if name in ("alpha_x", "alpha_y", "u0", "v0"):
+            setattr(cam, name, v)
+        elif name.startswith("camera.R") and len(name) == 10:
+            cam.rotation[int(name[8]), int(name[9])] = v
+        elif name.startswith("camera.") and name[7:] in axes:
+            cam.position[axes[name[7:]]] = v
+        else:
+            base, _, ax = name.rpartition(".")
+            if ax not in axes:
+                continue  # the core names the error when the run is built
+            if base.startswith("point") and base[5:].isdigit() and int(base[5:]) < len(pts):
+                pts[int(base[5:])].offset[axes[ax]] = v
+            elif base in names:
+                jt = robot.joints[names.index(base)]
+                xyz = np.array(jt.origin_xyz, dtype=float)
+                xyz[axes[ax]] = v
+                jt.origin_xyz = xyz
+    return robot, cam, pts
+
+
+def image_jacobian(robot: Any, cam: Any, points: Sequence[Any], q: ArrayLike) -> NDArray[np.float64]:
+    """``Z^-1 J`` (2m x n, px/rad): the image velocity of every point per joint velocity."""
+    q = np.asarray(q, dtype=float)
+    rot = np.asarray(cam.rotation, dtype=float)
+    pos = np.asarray(cam.position, dtype=float)
+    rows = []
+    for p in points:
+        r = robot.point(q, p.link, p.offset)
+        jac = robot.point_jacobian(q, p.link, p.offset)
+        c = rot.T @ (r - pos)
+        if c[2] <= 0:
+            raise ConfigError(
+                f"invalid camera: point {p.link}/{list(p.offset)} is behind it (depth {c[2]:.3g} m)",
+                "camera",
+            )
+        rows.append(float(cam.alpha_x) / c[2] * (rot[:, 0] - c[0] / c[2] * rot[:, 2]) @ jac)
+        rows.append(float(cam.alpha_y) / c[2] * (rot[:, 1] - c[1] / c[2] * rot[:, 2]) @ jac)
+    return np.array(rows)
+
+
+# ------------------------------------------------------------------------------- the design
+
+
+def _limit(sc: Any) -> tuple[float, str]:
+    """The largest real closed-loop rate (1/s) the run's integrator keeps stable, and what it is."""
+    from .stiffness import RK4_REAL_LIMIT, ZOH_REAL_LIMIT
+
+    if sc.sampling is not None:
+        rate = cv.scalar(sc.sampling.control_rate_hz, "sampling.control_rate_hz", positive=True)
+        return ZOH_REAL_LIMIT * rate, f"a zero-order hold at {rate:g} Hz"
+    dt = cv.scalar(sc.dt, "dt", positive=True)
+    return RK4_REAL_LIMIT / dt, f"RK4 at dt = {dt:g} s"
+
+
+def design_gains(
+    scenario: Any,
+    safety: float = SAFETY,
+    alpha: float | None = None,
+    separation: float = SEPARATION,
+    alpha_max: float = ALPHA_MAX,
+    adaptation: float = ADAPTATION,
+    split: float = 0.3,
+    dynamics: float = 0.5,
+) -> Any:
+    """Gains for ``scenario`` (an :class:`avservo.ChainScenario`) designed for its step: an
+    :class:`avservo.ChainGains`. Also ``avservo.ChainGains.design(scenario, ...)``.
+
+    The rule. It reads only the controller's picture at q0 (:func:`believed_model`): the
+    nominal chain's ``M(q0)``, and ``Jhat``, ``z_hat`` at the initial estimates, as
+    ``P = Zhat^-1 Jhat`` (2m x n, px/rad). The plant is never read.
+
+    1. **The limit.** ``lambda_lim = 2.785 / dt`` for RK4 (the real-axis edge of its stability
+       region), or ``2 / T`` for the sampled-data loop (zero-order hold and explicit Euler,
+       ``T = 1 / sampling.control_rate_hz``). The fast mode goes to
+       ``lambda_f = safety * lambda_lim``. ``safety`` is 0.25, because the modes move as the arm
+       moves and the estimates adapt, and the true P differs from the estimated one. On the
+       plant, 200 random arms measured 0.13-0.32 of the limit (median 0.24).
+    2. **Damping, as a rate.** ``K_s = kappa_s M(q0)``, a full SPD matrix. Then
+       ``M^-1 K_s = kappa_s I``: every joint direction, a light wrist's included, is damped at
+       the same rate. ``Kv = kappa_v / lambda_max(P M^-1 P') I`` is isotropic in the image, and
+       its fastest joint-space mode ``M^-1 P' Kv P`` is ``kappa_v``. It is kept isotropic
+       because an image-space inertia ``(P M^-1 P')^-1`` amplifies the estimates' errors along
+       poorly observed directions. ``kappa_v = split lambda_f`` and
+       ``kappa_s = (1 - split) lambda_f``, with ``split`` 0.3. Most of the damping sits in the
+       joints, which the camera's errors do not reach.
+    3. **Tracking.** ``alpha = min(lambda_f / separation, alpha_max)`` (1/s). ``separation`` is
+       20: the image error's rate stays well below the fast mode. ``alpha_max`` is 20 1/s. The
+       error along the moving path is about ``|(P Phat^+ - I) xdot_d| / alpha``, below 1 px at
+       20 1/s for the default path and 20 % errors. The initial torque grows with
+       ``alpha lambda_f``. ``Kp = alpha Kv``, so ``Kv dxdot + Kp dx = Kv (dxdot + alpha dx)``,
+       and the image error's linearised dynamics have the roots ``-alpha`` and
+       ``-(lambda_f - alpha)``.
+    4. **Adaptation.** ``scale_by_estimate`` is on, with scalar ``l_k`` and ``l_z``. They are
+       chosen so that the largest relative rate of a kinematic (depth) estimate is
+       ``adaptation * alpha`` (``adaptation`` 0.5). That rate is taken half way through the
+       initial transient, at ``qd = qd_r(0) / 2``, where ``|Y_k' (Kv dxdot + Kp dx)|`` peaks.
+       ``L_d`` is diagonal, each parameter weighted by ``1 / (y_j' M^-1 y_j)``
+       (``Y_d = d u / d theta_d`` at that state). It is scaled so that the dynamic adaptation
+       loop's squared frequency ``lambda_max(M^-1 Y_d L_d Y_d')`` is
+       ``dynamics * alpha * kappa_s`` (``dynamics`` 0.5). As an integral action on s, its
+       zero then sits at ``dynamics * alpha``.
+    5. **Check.** The controller's closed loop is linearised numerically at q0
+       (:mod:`avservo.stiffness`), with the nominal model as the plant and its camera at the
+       initial estimates. The damping gains are rescaled until its fastest mode is ``safety``
+       of the limit along its direction (at most 6 rounds).
+
+    Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
+    ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
+    """
+    from .multi import ChainGains, ChainScenario
+    from .stiffness import _ChainLoop, _Linear, _verdict
+
+    if not isinstance(scenario, ChainScenario):
+        raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
+    safety = cv.scalar(safety, "safety", positive=True)
+    separation = cv.scalar(separation, "separation", positive=True)
+    alpha_max = cv.scalar(alpha_max, "alpha_max", positive=True)
+    adaptation = cv.scalar(adaptation, "adaptation", positive=True)
+    split = cv.scalar(split, "split", positive=True)
+    if split >= 1:
+        raise cv._fail("split", "a number in (0, 1) (the image share of the damping)", split)
+    lim, _ = _limit(scenario)
+    lam_f = safety * lim
+    if alpha is None:
+        alpha = min(lam_f / separation, alpha_max)
+    alpha = cv.scalar(alpha, "alpha", positive=True)
+
+    robot, cam, pts = believed_model(scenario)
+    n = robot.dof
+    q0 = np.zeros(n) if scenario.q0 is None else np.asarray(cv.vector(scenario.q0, n, "q0"))
+    mass = robot.inertia(q0)
+    mass = 0.5 * (mass + mass.T)
+    p = image_jacobian(robot, cam, pts, q0)
+    # the largest image-space rate a unit Kv gives: lambda_max(P M^-1 P')
+    img_rate = float(np.linalg.eigvalsh(p @ np.linalg.solve(mass, p.T)).max())
+
+    # the controller's own loop: its nominal model and picture as the plant, nothing uncertain off
+    believed = scenario.copy()
+    believed.robot, believed.camera, believed.points = robot, cam, pts
+    believed.estimate = None
+    believed.sampling = scenario.sampling
+    believed.duration = max(float(scenario.dt), 1e-6)
+
+    def gains(scale: float, lk: float, lz: float, ld: Any) -> Any:
+        kv = scale * split * lam_f / img_rate
+        return ChainGains(
+            kp=float(alpha * kv),
+            kv=float(kv),
+            alpha=float(alpha),
+            l_d=ld if np.isscalar(ld) else [float(v) for v in ld],
+            l_k=float(lk),
+            l_z=float(lz),
+            k_s=(scale * (1 - split) * lam_f * mass).tolist(),
+            scale_by_estimate=True,
+        )
+
+    # adaptation gains from the rates half way through the initial transient, at unit gains
+    believed.gains = gains(1.0, 1.0, 1.0, 1.0)
+    loop = _ChainLoop(believed)
+    q, qd, th = loop.split(loop.x0)
+    x, xd = loop.measure(q, qd)
+    out0 = loop.ctl._inner.evaluate(0.0, q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
+    qd_r0 = np.asarray(out0["qd_r"], dtype=float)
+    qd_half = 0.5 * qd_r0
+    xh, xdh = loop.measure(q, qd_half)
+    out = loop.ctl._inner.evaluate(0.0, q.tolist(), qd_half.tolist(), xh, xdh, *(v.tolist() for v in th))
+
+    def rel(rate: Any, theta: Any) -> float:
+        rate, theta = np.asarray(rate, dtype=float), np.asarray(theta, dtype=float)
+        if not len(rate):
+            return 0.0
+        return float(np.max(np.abs(rate) / np.maximum(np.abs(theta), 1e-3)))
+
+    # (a) the largest relative rate at that state is `adaptation` alpha; (b) the parameter part
+    # of V (46) for estimates 20 % off is at most the rest of V(0), the energy of the initial
+    # error 1/2 s' M s + 1/2 dx' (Kp + alpha Kv) dx, which bounds how far the estimates can go
+    target = adaptation * alpha
+    kv1 = split * lam_f / img_rate
+    dx0 = np.asarray(out0["dx"], dtype=float)
+    energy = 0.5 * qd_r0 @ mass @ qd_r0 + 0.5 * (2.0 * alpha * kv1) * dx0 @ dx0
+    rk, rz = rel(out["theta_k_rate"], th[1]), rel(out["theta_z_rate"], th[2])
+    lk = target / rk if rk > 0 else 1e-2
+    lz = target / rz if rz > 0 else 1e-2
+    if energy > 0:
+        lk = min(lk, len(th[1]) * ENERGY_ERROR**2 / (2.0 * energy))
+        lz = min(lz, len(th[2]) * ENERGY_ERROR**2 / (2.0 * energy))
+    # Y_d (n x n_d) as d u / d theta_d (u is linear in theta_d), at rest and half way
+    nd = len(th[0])
+    g = np.zeros(nd)
+    yd_half = np.empty((n, nd))
+    for qq, xx, xxd, oo, keep in ((qd, x, xd, out0, False), (qd_half, xh, xdh, out, True)):
+        u0 = np.asarray(oo["u"], dtype=float)
+        for j in range(nd):
+            tdj = th[0].copy()
+            tdj[j] += 1.0
+            o = loop.ctl._inner.evaluate(
+                0.0, q.tolist(), qq.tolist(), xx, xxd, tdj.tolist(), th[1].tolist(), th[2].tolist()
+            )
+            col = np.asarray(o["u"], dtype=float) - u0
+            g[j] = max(g[j], float(col @ np.linalg.solve(mass, col)))
+            if keep:
+                yd_half[:, j] = col
+    # L_d diagonal: each parameter weighted by 1 / (y_j' M^-1 y_j) (the larger of the two
+    # states, floored at 1 % of the largest), then scaled so that the dynamic adaptation loop's
+    # squared frequency lambda_max(M^-1 Y_d L_d Y_d') is dynamics alpha kappa_s
+    if nd:
+        g = np.maximum(g, 1e-2 * max(float(g.max()), 1e-300))
+        w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yd_half / g) @ yd_half.T)).real.max())
+        omega2 = dynamics * alpha * (1 - split) * lam_f
+        ld = (omega2 / w2) / g if w2 > 0 else np.ones(nd)
+    else:
+        ld = 1.0
+
+    # rescale the damping until the believed loop's fastest mode sits at `safety` of the limit
+    kind = "zoh" if scenario.sampling is not None else "rk4"
+    step = 1.0 / float(scenario.sampling.control_rate_hz) if kind == "zoh" else float(scenario.dt)
+    scale = 1.0
+    for _ in range(6):
+        believed.gains = gains(scale, lk, lz, ld)
+        lp = _ChainLoop(believed)
+        encoders = scenario.sampling.encoders if kind == "zoh" else None
+        ratio = _verdict(_Linear(lp, lp.x0, 0.0, kind == "zoh", encoders), kind, step)[0]
+        if not math.isfinite(ratio) or ratio <= 0:
+            break
+        err = safety / ratio
+        if abs(err - 1.0) < 0.05:
+            break
+        scale *= err
+    return gains(scale, lk, lz, ld)
+
+
+# ----------------------------------------------------------------------------- scenario_for
+
+
+#: Keyword overrides of scenario_for (see its docstring).
+SCENARIO_FOR_KEYS = (
+    "name", "camera", "camera_distance", "camera_direction", "alpha_px", "image_size", "trajectory",
+    "radius", "omega", "initial_error", "uncertain", "estimate", "estimate_error", "seed", "bounds",
+    "gains", "design", "redundancy", "qd0", "dt", "duration", "sampling", "base_parameters",
+    "theta_d",
+)  # fmt: skip
+
+
+def _as_points(points: Any) -> list[Any]:
+    from .multi import FeaturePoint
+
+    if isinstance(points, (FeaturePoint, str)):
+        points = [points]
+    if not isinstance(points, Sequence) or not points:
+        raise cv._fail("points", "a FeaturePoint, a link/frame name, or a non-empty list of them", points)
+    out = []
+    for i, p in enumerate(points):
+        if isinstance(p, str):
+            out.append(FeaturePoint(p, [0.0, 0.0, 0.0]))
+        elif isinstance(p, FeaturePoint):
+            out.append(copy.deepcopy(p))
+        else:
+            raise cv._fail(f"points[{i}]", "an avservo.FeaturePoint or a link, joint or frame name", p)
+    return out
+
+
+def _up(robot: Any) -> NDArray[np.float64]:
+    g = np.asarray(robot.gravity_acceleration, dtype=float)
+    return -g / np.linalg.norm(g) if np.linalg.norm(g) > 0 else np.array([0.0, 0.0, 1.0])
+
+
+class _Posture:
+    """Scores postures of a chain for :func:`default_posture` (one core dict, resolved points)."""
+
+    def __init__(self, robot: Any, points: Sequence[Any]) -> None:
+        from . import _core
+        from .stiffness import _lists
+
+        self.fk = lambda q: np.asarray(_core.chain_fk(self.core, [float(v) for v in q]))
+        self.core = _lists(robot.to_core())
+        self.pts = [robot.resolve_point(p.link, p.offset) for p in points]
+        self.axes = [np.asarray(j.axis, dtype=float) / np.linalg.norm(j.axis) for j in robot.joints]
+        self.up = _up(robot)
+        self.n = robot.dof
+
+    def score(self, q: NDArray[np.float64]) -> tuple[float, float]:
+        """(inverse condition number of the last point link's 6 x n Jacobian with its linear
+        rows divided by the reach, lowest height of a point above the base)."""
+        fk = self.fk(q)
+        link, off = self.pts[-1]
+        tip = fk[link][:3, :3] @ off + fk[link][:3, 3]
+        reach = max(float(np.linalg.norm(tip - fk[0][:3, 3])), 1e-3)
+        jac = np.zeros((6, self.n))
+        for i in range(link + 1):
+            w = fk[i][:3, :3] @ self.axes[i]
+            jac[:3, i] = w
+            jac[3:, i] = np.cross(w, tip - fk[i][:3, 3]) / reach
+        sv = np.linalg.svd(jac, compute_uv=False)[: min(6, self.n)]
+        base = float(self.up @ fk[0][:3, 3])
+        heights = [float(self.up @ (fk[k][:3, :3] @ o + fk[k][:3, 3])) - base for k, o in self.pts]
+        return float(sv[-1] / max(sv[0], 1e-300)), min(heights)
+
+
+def default_posture(robot: Any, points: Sequence[Any], seed: int = 0) -> NDArray[np.float64]:
+    """The default q0 of :func:`scenario_for`: the middle of the joint ranges (0 for an
+    unlimited joint; a range wider than 2 pi counts as unlimited) when the last point's link is
+    well conditioned there (inverse condition number of its 6 x n Jacobian, linear rows over
+    the reach, >= 0.1) and every point is at least 5 cm above the first joint's frame (along
+    -gravity); otherwise the best of 400 seeded postures within 1 rad of it (and within the
+    limits) by that number less 0.02 |q - mid|, among those with the points that high."""
+    lim = robot.limits
+    wide = ~np.isfinite(lim).all(axis=1) | (lim[:, 1] - lim[:, 0] > 2 * math.pi)
+    mid = np.where(wide, 0.0, 0.5 * (lim[:, 0] + lim[:, 1]))
+    post = _Posture(robot, points)
+    score, height = post.score(mid)
+    if score >= 0.1 and height >= 0.05:
+        return mid
+    rng = np.random.default_rng(seed)
+    best, best_q = -math.inf, mid
+    for _ in range(400):
+        q = np.clip(mid + rng.uniform(-1.0, 1.0, robot.dof), lim[:, 0], lim[:, 1])
+        sc_, h = post.score(q)
+        val = sc_ - 0.02 * float(np.linalg.norm(q - mid))
+        if h >= 0.05 and val > best:
+            best, best_q = val, q
+    return best_q
+
+
+def _camera_for(
+    robot: Any,
+    points: Sequence[Any],
+    q0: NDArray[np.float64],
+    distance: float,
+    direction: Any,
+    alpha: float,
+    size: Any,
+) -> Any:
+    from .multi import PinholeCamera
+
+    up = _up(robot)
+    r = np.array([robot.point(q0, p.link, p.offset) for p in points])
+    centre = r.mean(axis=0)
+    if direction is None:
+        base = robot.forward_kinematics(q0)[0][:3, 3]
+        radial = centre - base
+        radial -= (radial @ up) * up
+        if np.linalg.norm(radial) < 1e-6:
+            radial = np.array([1.0, 0.0, 0.0]) - up[0] * up
+        radial /= np.linalg.norm(radial)
+        side = np.cross(up, radial)
+        c30, s30 = math.cos(math.pi / 6), math.sin(math.pi / 6)
+        horiz = c30 * radial + s30 * side
+        d = c30 * horiz + s30 * up
+    else:
+        d = np.asarray(cv.vector(direction, 3, "camera_direction"))
+        if np.linalg.norm(d) < 1e-9:
+            raise cv._fail(
+                "camera_direction", "a nonzero direction (from the points to the camera)", direction
+            )
+        d = d / np.linalg.norm(d)
+        if abs(d @ up) > 1 - 1e-9:
+            raise cv._fail("camera_direction", "a direction not parallel to gravity", direction)
+    w, h = cv.vector(size, 2, "image_size", positive=True)
+    return PinholeCamera.look_at(centre + distance * d, centre, up, (alpha, alpha), (w / 2, h / 2))
+
+
+def _quantity_value(robot: Any, cam: Any, pts: Sequence[Any], name: str) -> float:
+    axes = {"x": 0, "y": 1, "z": 2}
+    if name in ("alpha_x", "alpha_y", "u0", "v0"):
+        return float(getattr(cam, name))
+    if name.startswith("camera.R"):
+        return float(np.asarray(cam.rotation)[int(name[8]), int(name[9])])
+    if name.startswith("camera."):
+        return float(np.asarray(cam.position)[axes[name[7:]]])
+    base, _, ax = name.rpartition(".")
+    if base.startswith("point") and base[5:].isdigit():
+        return float(pts[int(base[5:])].offset[axes[ax]])
+    return float(np.asarray(robot.joints[robot.joint_names.index(base)].origin_xyz)[axes[ax]])
+
+
+def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrides: Any) -> Any:
+    """A complete :class:`avservo.ChainScenario` for any :class:`avservo.SerialChain` and
+    feature points (``FeaturePoint`` s, or link, joint or frame names for a point at that
+    frame's origin; at most n/2 points for n joints), ready for :func:`avservo.simulate`:
+
+        >>> import avservo
+        >>> sc = avservo.scenario_for(avservo.ur5(), ["flange"])      # doctest: +SKIP
+        >>> avservo.simulate(sc).max_error_after(10.0)               # doctest: +SKIP
+
+    What it sets up, and the keyword that overrides it:
+
+    - ``q0``: :func:`default_posture` (the middle of the joint ranges, or the nearest
+      well-conditioned posture with the points above the base); ``qd0`` zeros;
+    - ``camera`` (a :class:`avservo.PinholeCamera`), else one ``camera_distance`` = 1.5 m from
+      the points' centroid looking at it, from ``camera_direction`` (default: 30 degrees above
+      the horizontal, turned 30 degrees from the line from the base to the centroid), image
+      v pointing down, ``alpha_px`` = 800 px, principal point at the centre of ``image_size`` =
+      (640, 480);
+    - ``trajectory`` (one :class:`avservo.Circle` per point), else a circle of ``radius`` = 20 px
+      (3 % of the width) at ``omega`` = 0.5 rad/s whose x_d(0) is ``initial_error`` = 40 px
+      (the paper's 40.9 px) to the right of the point's initial image, which lies on the circle;
+    - ``uncertain`` = ["point_offsets", "camera_position", "intrinsics"] and the dynamics
+      (``theta_d`` = "zero", ``base_parameters`` = True);
+    - ``estimate`` (a :class:`avservo.ChainEstimate`), else the plant's chain, camera and points
+      as the nominal model with every uncertain quantity off by ``estimate_error`` = 0.2 in a
+      random direction (``seed`` = 0): a length, scale factor or principal point coordinate v
+      starts at v (1 +- 0.2); the camera position at p + 0.2 D s / sqrt(3), D its distance from
+      the centroid and s a vector of random signs (0.2 D away in all);
+    - ``bounds``, else explicit ones around the truth: each theta_z between min(truth,
+      estimate) - w and max(truth, estimate) + w, w = estimate_error |truth| (+ 1e-3), shrunk
+      until every depth estimate over the box at q0 is at least half its true depth;
+    - ``gains``, else :func:`design_gains` (``design`` = dict of its keyword arguments);
+    - ``redundancy``: the rest posture q0 at gain alpha / 5 when n > 2m (else none);
+    - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario".
+    """
+    from .chain import SerialChain
+    from .multi import ChainEstimate, ChainScenario, Redundancy
+
+    unknown = sorted(set(overrides) - set(SCENARIO_FOR_KEYS))
+    if unknown:
+        raise ConfigError(
+            f"invalid scenario_for keyword {unknown[0]!r}: expected one of {', '.join(SCENARIO_FOR_KEYS)}",
+            unknown[0],
+            "a keyword of scenario_for",
+        )
+    if not isinstance(robot, SerialChain):
+        raise cv._fail(
+            "robot", "an avservo.SerialChain (e.g. avservo.ur5() or SerialChain.from_urdf(...))", robot
+        )
+    o = dict(overrides)
+    pts = _as_points(points)
+    n, m = robot.dof, len(pts)
+    if 2 * m > n:
+        raise ConfigError(
+            f"invalid points: expected at most {n // 2} feature points for a {n}-joint arm "
+            f"(2m <= n), got {m}",
+            "points",
+            f"at most {n // 2} feature points",
+        )
+    for p in pts:  # names are checked here, with the chain's list of names
+        robot.resolve_point(p.link, p.offset)
+    seed = o.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise cv._fail("seed", "an integer >= 0", seed)
+    q = default_posture(robot, pts, int(seed)) if q0 is None else np.asarray(cv.vector(q0, n, "q0"))
+    cam = o.get("camera")
+    if cam is None:
+        cam = _camera_for(
+            robot,
+            pts,
+            q,
+            cv.scalar(o.get("camera_distance", 1.5), "camera_distance", positive=True),
+            o.get("camera_direction"),
+            cv.scalar(o.get("alpha_px", 800.0), "alpha_px", positive=True),
+            o.get("image_size", (640.0, 480.0)),
+        )
+    cam = copy.deepcopy(cam)
+    x0 = cam.project(np.array([robot.point(q, p.link, p.offset) for p in pts]))
+    traj = o.get("trajectory")
+    if traj is None:
+        rad = cv.scalar(o.get("radius", 20.0), "radius", positive=True)
+        err = cv.scalar(o.get("initial_error", 40.0), "initial_error", nonneg=True)
+        om = cv.scalar(o.get("omega", 0.5), "omega")
+        traj = [Circle([float(x[0] + err - rad), float(x[1])], rad, om, math.pi / 2) for x in x0]
+    uncertain = list(o.get("uncertain", ["point_offsets", "camera_position", "intrinsics"]))
+    sc = ChainScenario(
+        name=str(o.get("name", f"{robot.name or 'robot'}-scenario")),
+        robot=robot,
+        camera=cam,
+        points=pts,
+        estimate=ChainEstimate(copy.deepcopy(robot), copy.deepcopy(cam), copy.deepcopy(pts)),
+        uncertain=uncertain,
+        base_parameters=o.get("base_parameters", True),
+        trajectory=traj,
+        q0=[float(v) for v in q],
+        qd0=o.get("qd0"),
+        dt=o.get("dt", 1e-3),
+        duration=o.get("duration", 20.0),
+        sampling=o.get("sampling"),
+    )
+    sc.estimate.theta_d = o.get("theta_d", "zero")
+    est = o.get("estimate")
+    if est is None:
+        e = cv.scalar(o.get("estimate_error", 0.2), "estimate_error", nonneg=True)
+        names = list(sc.info()["quantity_names"])
+        rng = np.random.default_rng(int(seed))
+        signs = rng.choice([-1.0, 1.0], size=max(len(names), 1))
+        centre = np.array([robot.point(q, p.link, p.offset) for p in pts]).mean(axis=0)
+        dist = float(np.linalg.norm(np.asarray(cam.position) - centre))
+        resolved = believed_model(sc)[2]
+        initial = {}
+        for name, sgn in zip(names, signs, strict=False):
+            v = _quantity_value(robot, cam, resolved, name)
+            if name.startswith("camera.") and not name.startswith("camera.R"):
+                initial[name] = v + sgn * e * dist / math.sqrt(3.0)
+            else:
+                initial[name] = v * (1.0 + sgn * e)
+        sc.estimate.initial = initial
+    else:
+        sc.estimate = est
+    bounds = o.get("bounds")
+    if bounds is None:
+        bounds = _bounds_around_truth(
+            sc, cv.scalar(o.get("estimate_error", 0.2), "estimate_error", nonneg=True)
+        )
+    sc.bounds = bounds
+    if "redundancy" in o:
+        sc.redundancy = o["redundancy"]
+    gains = o.get("gains")
+    if gains is None:
+        d = o.get("design") or {}
+        if not isinstance(d, dict):
+            raise cv._fail("design", "a dict of keyword arguments of avservo.design_gains", d)
+        gains = design_gains(sc, **d)
+    sc.gains = gains
+    if "redundancy" not in o:
+        sc.redundancy = (
+            Redundancy.rest_posture(sc.q0, gain=float(gains.alpha) / 5.0) if n > 2 * m else Redundancy()
+        )
+    sc.info()  # validates everything (ranks, bounds, gains) now, naming the field
+    return sc
+
+
+def _bounds_around_truth(sc: Any, e: float) -> Any:
+    """Explicit projection bounds holding the true theta_z and its initial estimate (see
+    :func:`scenario_for`)."""
+    from .multi import ChainBounds, ChainController
+
+    truth_sc = sc.copy()
+    truth_sc.estimate.initial = {}
+    info = truth_sc.info()
+    tz_true = np.asarray(info["theta_z_true"], dtype=float)
+    if not len(tz_true):  # no depth parameter is adapted: nothing to bound
+        return ChainBounds()
+    # a parameter is a product of uncertain quantities (its name joins theirs with "*")
+    robot, cam, pts = believed_model(truth_sc)
+    initial = dict(sc.estimate.initial)
+
+    def value(name: str) -> float:
+        out = 1.0
+        for qn in name.split("*"):
+            out *= float(initial[qn]) if qn in initial else _quantity_value(robot, cam, pts, qn)
+        return out
+
+    tz0 = np.array([value(nm) for nm in info["theta_z_names"]])
+    lo0, hi0 = np.minimum(tz_true, tz0), np.maximum(tz_true, tz0)
+    # depths as an affine function of theta_z (the controller's z_hat at q0)
+    probe = sc.copy()
+    probe.bounds = ChainBounds.explicit(lo0 - 1e-9 * (1 + np.abs(lo0)), hi0 + 1e-9 * (1 + np.abs(hi0)))
+    ctl = ChainController(probe)
+    est = ctl.estimates
+    q = np.asarray(sc.q0, dtype=float)
+    x0 = sc.initial_image()
+    zero = np.zeros_like(x0)
+
+    def zhat(tz: NDArray[np.float64]) -> NDArray[np.float64]:
+        out = ctl.evaluate(0.0, q, np.zeros(len(q)), x0, zero, est["theta_d"], est["theta_k"], tz)
+        return np.atleast_1d(np.asarray(out["z_hat"], dtype=float))
+
+    z0 = zhat(tz0)
+    yz = np.column_stack([zhat(tz0 + np.eye(len(tz0))[j]) - z0 for j in range(len(tz0))])
+    z_true = z0 + yz @ (tz_true - tz0)
+    w = e * np.abs(tz_true) + 1e-3
+    for _ in range(40):
+        lo, hi = lo0 - w, hi0 + w
+        dmin = z0 - yz @ tz0 + np.minimum(yz * lo, yz * hi).sum(axis=1)
+        if np.all(dmin >= 0.5 * z_true):
+            break
+        w = 0.5 * w
+    return ChainBounds.explicit(lo0 - w, hi0 + w)

@@ -1,0 +1,154 @@
+"""scenario_for and the gain design (avservo.design), on vendor and random arms."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import avservo
+from avservo import stiffness as st
+from avservo.design import believed_model, image_jacobian
+
+ROOT = Path(__file__).resolve().parent.parent
+URDF = ROOT / "tests" / "data"
+
+
+# ---------------------------------------------------------------------------------- the design
+
+
+def test_design_places_the_fast_mode_at_the_safety_factor_of_the_limit():
+    sc = avservo.scenario_for(avservo.ur5(), ["flange"], duration=1.0)
+    for dt, sampling in ((1e-3, None), (2e-4, None), (1e-3, avservo.Sampling(control_rate_hz=500.0))):
+        s = sc.copy()
+        s.dt, s.sampling = dt, sampling
+        s.gains = avservo.ChainGains.design(s)
+        rep = st.stiffness(s)
+        # on the true plant (the estimates are 20 % off): near the design's 0.25
+        assert 0.15 < rep.ratio < 0.45, (dt, sampling, rep.ratio)
+        lim = st.RK4_REAL_LIMIT / dt if sampling is None else 2.0 * sampling.control_rate_hz
+        assert s.gains.alpha == pytest.approx(min(0.25 * lim / 20.0, 20.0))
+    # the rule reads the controller's picture, not the plant
+    robot, cam, pts = believed_model(sc)
+    assert cam.alpha_x == pytest.approx(sc.estimate.initial["alpha_x"])
+    assert image_jacobian(robot, cam, pts, sc.q0).shape == (2, 6)
+
+
+def test_designed_gains_track_faster_with_a_shorter_step():
+    base = avservo.scenario_for(avservo.ur5(), ["flange"], duration=2.0, dt=2e-3)
+    fine = avservo.scenario_for(avservo.ur5(), ["flange"], duration=2.0, dt=5e-4)
+    assert fine.gains.alpha > base.gains.alpha
+    assert (
+        np.linalg.eigvalsh(np.array(fine.gains.k_s)).max()
+        > np.linalg.eigvalsh(np.array(base.gains.k_s)).max()
+    )
+
+
+# ------------------------------------------------------------------------------- scenario_for
+
+
+def test_scenario_for_sets_up_what_it_documents():
+    arm = avservo.ur5()
+    sc = avservo.scenario_for(arm, ["flange", avservo.FeaturePoint("flange", (0.06, 0, 0))])
+    assert isinstance(sc, avservo.ChainScenario) and len(sc.points) == 2
+    centre = np.mean([arm.point(sc.q0, p.link, p.offset) for p in sc.points], axis=0)
+    assert np.linalg.norm(np.asarray(sc.camera.position) - centre) == pytest.approx(1.5)
+    assert (sc.camera.alpha_x, sc.camera.u0, sc.camera.v0) == (800.0, 320.0, 240.0)
+    x0 = sc.initial_image()
+    xd0 = np.array([c(0.0)[0][0] for c in sc.trajectory])
+    np.testing.assert_allclose(np.linalg.norm(xd0 - x0, axis=1), 40.0)
+    assert all(c.radius == 20.0 for c in sc.trajectory)
+    # every uncertain quantity 20 % off (the camera by 0.2 D in all)
+    info = sc.info()
+    for name in info["quantity_names"]:
+        v = sc.estimate.initial[name]
+        if not name.startswith("camera."):
+            truth = {"alpha_x": 800.0, "alpha_y": 800.0, "u0": 320.0, "v0": 240.0}.get(name)
+            if truth is not None:
+                assert abs(v / truth - 1) == pytest.approx(0.2)
+    cam_err = [sc.estimate.initial[f"camera.{a}"] - sc.camera.position[i] for i, a in enumerate("xyz")]
+    assert np.linalg.norm(cam_err) == pytest.approx(0.3)
+    # the box holds the truth and the initial estimate
+    lo, hi = np.array(sc.bounds.min), np.array(sc.bounds.max)
+    assert np.all(lo <= info["theta_z_true"]) and np.all(info["theta_z_true"] <= hi)
+    assert np.all(lo <= info["theta_z0"]) and np.all(info["theta_z0"] <= hi)
+    assert sc.redundancy.kind == "rest_posture" and sc.redundancy.gain == sc.gains.alpha / 5  # 2m < n
+    assert not st.stiffness(sc).stiff
+
+
+def test_scenario_for_is_seeded_and_every_piece_can_be_overridden():
+    arm = avservo.ur5()
+    a = avservo.scenario_for(arm, "flange")
+    b = avservo.scenario_for(arm, "flange")
+    c = avservo.scenario_for(arm, "flange", seed=1)
+    assert a.estimate.initial == b.estimate.initial != c.estimate.initial
+    exact = avservo.scenario_for(arm, "flange", estimate_error=0.0)
+    info = exact.info()
+    np.testing.assert_allclose(info["theta_k0"], info["theta_k_true"])
+    q0 = [0.0, -1.2, 1.4, -1.8, -np.pi / 2, 0.0]
+    cam = avservo.PinholeCamera.look_at([1.5, 0.5, 1.0], [0.3, 0.1, 0.4])
+    circle = avservo.Circle([300.0, 200.0], 10.0, 1.0, 0.0)
+    gains = avservo.ChainGains()
+    sc = avservo.scenario_for(
+        arm, ["flange"], q0, camera=cam, trajectory=[circle], gains=gains, uncertain=["intrinsics"],
+        dt=5e-4, duration=3.0, name="mine", redundancy=avservo.Redundancy.joint_limits(),
+    )  # fmt: skip
+    assert sc.q0 == q0 and sc.trajectory == [circle] and sc.gains is gains
+    np.testing.assert_array_equal(sc.camera.rotation, cam.rotation)
+    np.testing.assert_array_equal(sc.camera.position, cam.position)
+    assert sc.uncertain == ["intrinsics"] and sc.dt == 5e-4 and sc.duration == 3.0 and sc.name == "mine"
+    assert sc.redundancy.kind == "joint_limits"
+    assert set(sc.estimate.initial) == {"alpha_x", "alpha_y", "u0", "v0"}
+    d = avservo.scenario_for(arm, "flange", design={"safety": 0.1})
+    assert d.gains.alpha < a.gains.alpha
+
+
+def test_scenario_for_refuses_what_it_cannot_do():
+    arm = avservo.ur5()
+    with pytest.raises(avservo.ConfigError, match="at most 3 feature points"):
+        avservo.scenario_for(arm, ["flange"] * 4)
+    with pytest.raises(avservo.ConfigError, match="keyword 'camera_distanse'"):
+        avservo.scenario_for(arm, "flange", camera_distanse=2.0)
+    with pytest.raises(avservo.ConfigError, match="link"):
+        avservo.scenario_for(arm, "no_such_frame")
+    with pytest.raises(avservo.ConfigError, match="robot"):
+        avservo.scenario_for("ur5", "flange")
+
+
+def test_default_posture_is_mid_range_or_well_conditioned():
+    from avservo.design import _Posture, default_posture
+
+    panda = avservo.SerialChain.from_urdf(URDF / "panda.urdf")
+    q = default_posture(panda, [avservo.FeaturePoint("panda_hand")])
+    np.testing.assert_allclose(q, panda.limits.mean(axis=1))  # the Panda's mid-range is fine
+    ur5 = avservo.ur5()  # at 0 the UR5 is stretched out (singular) and below its shoulder
+    q = default_posture(ur5, [avservo.FeaturePoint("flange")])
+    score, height = _Posture(ur5, [avservo.FeaturePoint("flange")]).score(q)
+    assert score >= 0.1 and height >= 0.05
+
+
+# ----------------------------------------------------------------------------- random arms
+
+
+@pytest.mark.parametrize("k", range(10))
+def test_small_study_on_random_arms(k):
+    """The fast version of scripts/stiffness_study.py: the defaults pass the check and track,
+    gains 30 times too stiff are refused and do diverge."""
+    rng = np.random.default_rng([7, k])
+    arm = avservo.random_arm(rng)
+    m = int(rng.choice([1, 2, 3]))
+    pts = [avservo.FeaturePoint("flange", o) for o in [(0, 0, 0.03), (0.06, 0, 0.03), (0, 0.06, 0.03)][:m]]
+    sc = avservo.scenario_for(arm, pts, seed=k, duration=3.0)
+    rep = st.stiffness(sc)
+    assert not rep.stiff and rep.ratio < 0.5
+    res = avservo.simulate(sc, check_stiffness=False)
+    assert res.max_error_after(2.0).max() < 3.0
+    assert res.lyapunov_increase() <= 1e-9
+    stiff = sc.copy()
+    stiff.duration = 0.5
+    for f in ("kv", "kp", "k_s"):
+        setattr(stiff.gains, f, (30.0 * np.asarray(getattr(stiff.gains, f), dtype=float)).tolist())
+    assert st.stiffness(stiff).stiff
+    with pytest.raises(avservo.DivergenceError):
+        avservo.simulate(stiff, check_stiffness=False)
