@@ -84,6 +84,8 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 
 # Section IV (several feature points on a generic chain): avservo.multi
+from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
+from .design import design_gains, scenario_for  # noqa: E402
 from .multi import (  # noqa: E402
     ChainBounds,
     ChainController,
@@ -98,6 +100,8 @@ from .multi import (  # noqa: E402
     scenarios,
     simulate_chain,
 )
+from .random_arm import random_arm  # noqa: E402
+from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [
     "ChainBounds",
@@ -112,4 +116,9 @@ __all__ += [
     "scenario",
     "scenarios",
     "simulate_chain",
+    "StiffnessReport",
+    "check_stiffness",
+    "design_gains",
+    "random_arm",
+    "scenario_for",
 ]

@@ -338,6 +338,14 @@ class ChainGains:
         }
 
     @classmethod
+    def design(cls, scenario: ChainScenario, **options: Any) -> ChainGains:
+        """Gains designed for ``scenario``'s arm and step: :func:`avservo.design_gains` (see
+        there for the rule and the ``options``)."""
+        from .design import design_gains
+
+        return design_gains(scenario, **options)
+
+    @classmethod
     def from_core(cls, d: Mapping[str, Any]) -> ChainGains:
         def g(v: Any) -> Any:
             a = np.asarray(v, dtype=float)
@@ -954,7 +962,9 @@ def _run_dict(sc: ChainScenario, errors: list[BaseException]) -> dict[str, Any]:
     return d
 
 
-def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: Any = "paper") -> ChainResult:
+def simulate_chain(
+    scenario: ChainScenario, record_every: int = 1, controller: Any = "paper", check_stiffness: bool = True
+) -> ChainResult:
     """Runs a :class:`ChainScenario` in the Rust core (RK4 at ``scenario.dt``, the controller
     evaluated at every stage), recording the state at t = 0 and after every ``record_every``-th
     step. The GIL is released during the run (a callback re-acquires it).
@@ -965,6 +975,9 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: A
     "ibvs_pd_gravity", "computed_torque") or as an object (:class:`avservo.IBVS`,
     :class:`avservo.ComputedTorque`), for m points (see :mod:`avservo.baselines`).
 
+    ``check_stiffness``: see :func:`avservo.simulate` (the closed loop's fastest mode at t = 0
+    against the integrator's or the control period's stability limit, before the first step).
+
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges (its ``partial`` is the
     :class:`ChainResult` of the rows recorded before). An exception raised by a
@@ -973,9 +986,11 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: A
     if not isinstance(scenario, ChainScenario):
         raise cv._fail("scenario", "an avservo.ChainScenario (e.g. avservo.scenario('ur5'))", scenario)
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
+    if not isinstance(check_stiffness, (bool, np.bool_)):
+        raise cv._fail("check_stiffness", "True or False", check_stiffness)
     sc = scenario.copy()
     if sc.sampling is not None:
-        return _simulate_chain_sampled(sc, record_every, controller)
+        return _simulate_chain_sampled(sc, record_every, controller, bool(check_stiffness))
     if controller != "paper":
         raise cv._fail(
             "controller",
@@ -984,6 +999,7 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: A
         )
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
+    report = _stiffness_first(sc, controller, bool(check_stiffness))
     run = _core_fn("chain_simulate")
     t0 = time.perf_counter()
     try:
@@ -991,13 +1007,29 @@ def simulate_chain(scenario: ChainScenario, record_every: int = 1, controller: A
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
-        if isinstance(e, DivergenceError) and isinstance(e.partial, Mapping):
-            e.partial = ChainResult._from_core(e.partial, sc, time.perf_counter() - t0)
+        if isinstance(e, DivergenceError):
+            _explain(e, sc, controller, report)
+            if isinstance(e.partial, Mapping):
+                e.partial = ChainResult._from_core(e.partial, sc, time.perf_counter() - t0)
         raise
     return ChainResult._from_core(out, sc, time.perf_counter() - t0)
 
 
-def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: Any) -> ChainResult:
+def _stiffness_first(sc: ChainScenario, controller: str, check: bool) -> Any:
+    from .simulate import _stiffness_first as first
+
+    return first(sc, controller, check)
+
+
+def _explain(e: DivergenceError, sc: ChainScenario, controller: str, report: Any) -> None:
+    from .simulate import _explain as explain
+
+    explain(e, sc, controller, report)
+
+
+def _simulate_chain_sampled(
+    sc: ChainScenario, record_every: int, controller: Any, check_stiffness: bool = True
+) -> ChainResult:
     from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
     from .sampling import Sampling
     from .simulate import ADAPTIVE_VARIANTS
@@ -1023,6 +1055,7 @@ def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: An
     samp = sc.sampling._to_core()
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
+    report = _stiffness_first(sc, controller, check_stiffness)
     run = _core_fn(fn)
     t0 = time.perf_counter()
     try:
@@ -1030,8 +1063,10 @@ def _simulate_chain_sampled(sc: ChainScenario, record_every: int, controller: An
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None
-        if isinstance(e, DivergenceError) and isinstance(e.partial, Mapping):
-            e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, name)
+        if isinstance(e, DivergenceError):
+            _explain(e, sc, controller, report)
+            if isinstance(e.partial, Mapping):
+                e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, name)
         raise
     return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, name)
 
