@@ -63,7 +63,15 @@ OBJECTS = {**_paper_objects(), **_chain_objects()}
 
 #: Dataclasses of the package that are not configuration (results and outputs) and so may
 #: take any attribute.
-NOT_CONFIG = {"SimResult", "ChainResult", "ControlOutput", "Comparison", "ComparisonPreset", "BaseParameters"}
+NOT_CONFIG = {
+    "SimResult",
+    "ChainResult",
+    "ControlOutput",
+    "Comparison",
+    "ComparisonPreset",
+    "BaseParameters",
+    "StiffnessReport",
+}
 NOT_YET_STRICT: set[str] = set()
 
 
