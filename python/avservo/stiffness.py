@@ -26,16 +26,15 @@ names whatever broke first (often a depth estimate).
    and the projection can freeze an adaptation mode. So three short runs of the first 40
    steps follow:
    - the continuous-time loop at a step that puts the t = 0 mode at half the limit; the loop
-     is also linearised at five of its states;
+     is also linearised at three of its states (2, 10 and 40 steps in);
    - if that run diverges, a second one at a quarter of its step, to tell a divergence the
      step causes from one the loop has at any step;
    - the scenario's own loop, at its own step.
 
 The verdict (``StiffnessReport.stiff``) is that the step is too long. That holds when the
 scenario's own first steps diverge and the finely integrated loop does not (or only more
-than twice as late). It also holds when the ratio reaches 1 (0.85 for a zero-order hold,
-whose large initial transient needs that margin) and the finely integrated loop does not
-diverge. :func:`avservo.simulate` runs :func:`check_stiffness` first
+than twice as late). It also holds when the ratio reaches 1 (0.95 for a zero-order hold)
+and the finely integrated loop does not diverge. :func:`avservo.simulate` runs :func:`check_stiffness` first
 (``check_stiffness=False`` skips it). A stiff verdict raises :class:`avservo.ConfigError`
 naming the mode, the limit and the knobs. The camera sensor's frame rate, latency and
 velocity filter are not part of the linear model; with a camera sensor, the check is
@@ -76,10 +75,10 @@ PILOT_REFINE = 8
 #: needs none).
 PILOT_FROM = 1.0 / 3.0
 PILOT_MAX = 100.0
-#: The verdict: stiff when the ratio reaches this (RK4), resp. this (zero-order hold, whose
-#: large initial transient leaves a margin of the linear limit).
+#: The verdict: stiff when the ratio reaches this (RK4), resp. this (zero-order hold: a 5 %
+#: margin, chosen on 200 random arms, scripts/stiffness_study.py; the paper's gains need 10 %).
 RK4_VERDICT = 1.0
-ZOH_VERDICT = 0.85
+ZOH_VERDICT = 0.95
 
 
 def _lists(d: dict[str, Any]) -> dict[str, Any]:
@@ -555,7 +554,7 @@ class _Linear:
             lo, hi = period, period
             while self.zoh_radius(lo) > tol and lo > 1e-6 * period:
                 lo, hi = lo / 2.0, lo
-        for _ in range(30):
+        for _ in range(14):  # lo and hi are a factor 2 apart: 14 halvings give 4e-5 relative
             mid = math.sqrt(lo * hi)
             if self.zoh_radius(mid) <= tol:
                 lo = mid
@@ -726,7 +725,7 @@ def _pilot(
         rows = int(np.searchsorted(t, 0.5 * diverged, side="right"))
         if rows < 2:
             return [], note, diverged
-    pick = sorted({int(round(f * (rows - 1))) for f in (0.05, 0.125, 0.25, 0.5, 1.0)} - {0})
+    pick = sorted({int(round(f * (rows - 1))) for f in (0.05, 0.25, 1.0)} - {0})
     keys = ("q", "qd", "theta_d", "theta_k", "theta_z")
     states = []
     for i in pick:
