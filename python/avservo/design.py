@@ -174,6 +174,7 @@ def design_gains(
     alpha_max = cv.scalar(alpha_max, "alpha_max", positive=True)
     adaptation = cv.scalar(adaptation, "adaptation", positive=True)
     split = cv.scalar(split, "split", positive=True)
+    dynamics = cv.scalar(dynamics, "dynamics", positive=True)
     if split >= 1:
         raise cv._fail("split", "a number in (0, 1) (the image share of the damping)", split)
     lim, _ = _limit(scenario)
