@@ -63,13 +63,13 @@ def test_frame_draws_the_arm_and_the_image_point(short_run):
         e2 = [math.cos(q[0]) * math.cos(q[1]), math.sin(q[0]) * math.cos(q[1]), math.sin(q[1])]
         np.testing.assert_allclose(joints[2], np.array([0, 0, l1]) + l2 * np.array(e2), atol=1e-12)
         u, v = _artist(fig, "current").get_data()
-        np.testing.assert_allclose([u[0], v[0]], short_run.x[k])
+        np.testing.assert_allclose([u[0], v[0]], short_run.x[k, 0])
         u, v = _artist(fig, "desired").get_data()
-        np.testing.assert_allclose([u[0], v[0]], short_run.x_d[k])
+        np.testing.assert_allclose([u[0], v[0]], short_run.x_d[k, 0])
         # The desired point drawn in 3-D projects back onto x_d through the camera.
         xs, ys, zs = _artist(fig, "desired_3d").get_data_3d()
         cam = short_run.scenario.camera
-        np.testing.assert_allclose(cam.project([xs[0], ys[0], zs[0]]), short_run.x_d[k], atol=1e-9)
+        np.testing.assert_allclose(cam.project([xs[0], ys[0], zs[0]]), short_run.x_d[k, 0], atol=1e-9)
         # the image v axis points down
         lo, hi = fig.axes[1].get_ylim()
         assert lo > hi
@@ -149,7 +149,7 @@ def test_frame_of_a_chain_run_draws_every_point():
             np.testing.assert_allclose(sc.camera.project(tip)[0], res.x[k, i], atol=1e-6)
         # The desired points drawn in 3-D project back onto x_d through the chain's camera.
         xs, ys, zs = _artist(fig, "desired_3d").get_data_3d()
-        np.testing.assert_allclose(sc.camera.project(np.c_[xs, ys, zs]), res.x_d[k], atol=1e-9)
+        np.testing.assert_allclose(sc.camera.project(np.c_[xs, ys, zs]), res.x_d[k, 0], atol=1e-9)
         lo, hi = fig.axes[1].get_ylim()
         assert lo > hi
     finally:

@@ -14,7 +14,7 @@ PRESETS = ["ur5-triangle", "puma560-two-points"]
 BASELINES = ["ibvs", "ibvs_estimated_depth", "ibvs_fixed_depth", "ibvs_pd_gravity", "computed_torque"]
 
 
-def chain(name: str = "ur5-triangle", duration: float = 4.0, rate: float = 1000.0) -> avservo.ChainScenario:
+def chain(name: str = "ur5-triangle", duration: float = 4.0, rate: float = 1000.0) -> avservo.Scenario:
     sc = avservo.scenario(name)
     sc.duration = duration
     sc.sampling = avservo.Sampling(control_rate_hz=rate)
@@ -27,17 +27,17 @@ def test_every_controller_name_runs_on_a_chain_preset(name, controller):
     sc = chain(name)
     m, n = len(sc.points), sc.dof
     r = avservo.simulate(sc, controller=controller)
-    assert isinstance(r, avservo.ChainResult) and r.controller == controller
+    assert isinstance(r, avservo.SimResult) and r.controller == controller
     assert len(r) == 4001 and r.x.shape == (4001, m, 2) and r.u.shape == (4001, n)
     assert r.z_hat.shape == (4001, m) and r.saturation.shape == (n,)
-    e = r.image_error()
+    e = r.point_errors
     assert e.shape == (4001, m) and np.isfinite(e).all()
     np.testing.assert_allclose(e[0], 25.0, atol=0.05)  # the preset's initial offset
     # measured at 4 s: computed torque ~1e-4 px, IBVS ~0.1-0.25 px, the paper's law ~0.1-1.2 px
     bound = 1e-2 if controller == "computed_torque" else 2.0
     assert e[-1].max() < bound, f"final error {e[-1]} px"
     if controller in BASELINES:
-        assert r.theta_d.shape == (4001, 0) and np.isnan(r.V).all() and np.isnan(r.s).all()
+        assert r.theta_d.shape == (4001, 0) and r.lyapunov.shape == (0,) and r.s.shape == (4001, 0)
 
 
 def test_ibvs_on_the_exact_model_converges_and_uses_the_true_depths():
@@ -47,13 +47,13 @@ def test_ibvs_on_the_exact_model_converges_and_uses_the_true_depths():
     )
     r = avservo.simulate(sc, controller=exact)
     assert r.controller == "exact"
-    assert r.image_error()[r.t >= 3.0].max() < 1e-2
+    assert r.point_errors[r.t >= 3.0].max() < 1e-2
     np.testing.assert_allclose(r.z_hat, r.z, rtol=1e-12)
     # the default nominal model is the controller's initial estimate: camera 5 cm off, offsets
     # and intrinsics wrong; its depth estimate is then not the true depth
     est = avservo.simulate(sc, controller="ibvs_estimated_depth")
     assert 1e-3 < np.abs(est.z_hat - est.z).max() < 0.2
-    late = est.image_error()[est.t >= 3.0].max()
+    late = est.point_errors[est.t >= 3.0].max()
     assert 0.02 < late < 1.0
     # with the estimate equal to the plant (estimate=None) the nominal depth is the true one
     sc.estimate = None
@@ -127,7 +127,7 @@ def test_a_diverging_baseline_reports_its_partial_run():
     with pytest.raises(avservo.DivergenceError) as info:
         avservo.simulate(sc, controller=avservo.IBVS(lam=5000.0, name="too_fast"))
     p = info.value.partial
-    assert isinstance(p, avservo.ChainResult) and p.controller == "too_fast" and 0 < len(p) < 1001
+    assert isinstance(p, avservo.SimResult) and p.controller == "too_fast" and 0 < len(p) < 1001
 
 
 def test_compare_takes_a_chain_scenario():
@@ -138,7 +138,7 @@ def test_compare_takes_a_chain_scenario():
     for row in cmp.rows:
         r = cmp.results[row["controller"]]
         assert r == avservo.simulate(sc, controller=row["controller"])
-        e = r.image_error()
+        e = r.point_errors
         assert row["rms_error_px"] == pytest.approx(np.sqrt(np.mean(e**2)))
         assert row["peak_error_px"] == pytest.approx(e.max())
         assert row["final_error_px"] == pytest.approx(e[-1].max())

@@ -11,7 +11,7 @@ import pytest
 import avservo
 
 
-def chain(duration: float = 0.5) -> avservo.ChainScenario:
+def chain(duration: float = 0.5) -> avservo.Scenario:
     sc = avservo.scenario("ur5-triangle")
     sc.duration = duration
     return sc
@@ -26,7 +26,7 @@ def test_ideal_sampling_at_a_high_rate_follows_the_continuous_loop():
     assert samp.z_hat.shape == (2401, 3) and samp.s.shape == (2401, 6)
     # the continuous loop's rows at 1 ms are every 8th sampled row
     np.testing.assert_allclose(samp.q[::8], cont.q, atol=2e-3)
-    assert np.isfinite(samp.V).all()
+    assert np.isfinite(samp.lyapunov).all()
     # with ideal sensors the controller measures the truth
     np.testing.assert_array_equal(samp.x_meas, samp.x)
 

@@ -13,6 +13,7 @@ import pytest
 
 import avservo
 from avservo import _core, cli
+from avservo.chain_run import ChainController, simulate_chain
 
 PRESETS = list(_core.chain_scenario_names())
 
@@ -41,7 +42,7 @@ def _same(a, b, path="") -> None:
         assert np.array_equal(x, y, equal_nan=True), (path, x, y)
 
 
-def _short(name: str, duration: float = 2.0) -> avservo.ChainScenario:
+def _short(name: str, duration: float = 2.0) -> avservo.Scenario:
     sc = avservo.scenario(name)
     sc.duration = duration
     return sc
@@ -53,11 +54,17 @@ def _short(name: str, duration: float = 2.0) -> avservo.ChainScenario:
 def test_scenario_names():
     names = avservo.scenarios()
     assert names[0] == "paper"
-    assert set(names[1:]) == {"paper-chain", "puma560", "ur5", "ur5-triangle", "puma560-two-points"}
+    from avservo.presets import comparison_presets
+
+    chains = {"paper-chain", "puma560", "ur5", "ur5-triangle", "puma560-two-points"}
+    assert set(names[1:]) == chains | set(comparison_presets())
     assert isinstance(avservo.scenario("paper"), avservo.Scenario)
     for n in names[1:]:
         sc = avservo.scenario(n)
-        assert isinstance(sc, avservo.ChainScenario) and sc.name == n
+        # one class for every name; a comparison preset comes with its sampled-data loop
+        assert isinstance(sc, avservo.Scenario) and sc.name == n
+        assert (sc.sampling is not None) == (n in comparison_presets())
+        assert sc.is_chain == (n in chains or sc.is_chain)
     with pytest.raises(avservo.ConfigError, match="ur5-triangle") as e:
         avservo.scenario("nope")
     assert e.value.field == "name" and "'nope'" in str(e.value)
@@ -66,9 +73,9 @@ def test_scenario_names():
 @pytest.mark.parametrize("name", PRESETS)
 def test_round_trip_of_every_preset(name):
     d = _core.chain_scenario_preset(name)
-    sc = avservo.ChainScenario.from_core(d)
+    sc = avservo.Scenario.from_core(d)
     _same(d, sc.to_core())
-    again = avservo.ChainScenario.from_core(sc.to_core())
+    again = avservo.Scenario.from_core(sc.to_core())
     _same(d, again.to_core())
     # a copy is independent; printing works
     c = sc.copy()
@@ -154,7 +161,7 @@ def test_bad_values_name_the_field(mutate, fld, fragment):
     sc = _short("ur5-triangle", 0.01)
     mutate(sc)
     with pytest.raises(avservo.ConfigError) as e:
-        avservo.simulate_chain(sc)
+        simulate_chain(sc)
     assert e.value.field == fld, str(e.value)
     assert fld in str(e.value) and fragment in str(e.value)
 
@@ -167,18 +174,18 @@ def test_gain_sizes_follow_the_parameterisation():
     assert len(info["theta_z0"]) == nz and len(info["theta_z_min"]) == nz
     assert set(info["quantity_names"]) >= {"camera.x", "alpha_x", "u0"}
     sc.gains.l_d, sc.gains.l_k, sc.gains.l_z = [1.0] * nd, [1e-3] * nk, np.eye(nz) * 1e-3
-    res = avservo.simulate_chain(sc)
+    res = simulate_chain(sc)
     assert res.theta_d.shape[1] == nd and res.theta_k.shape[1] == nk and res.theta_z.shape[1] == nz
     sc.gains.l_k = [1e-3] * (nk + 1)
     with pytest.raises(avservo.ConfigError, match=f"gains.l_k: expected a scalar, {nk} diagonal"):
-        avservo.simulate_chain(sc)
+        simulate_chain(sc)
 
 
 def test_bad_record_every_and_scenario():
     with pytest.raises(avservo.ConfigError, match="record_every"):
-        avservo.simulate_chain(_short("ur5", 0.01), record_every=0)
-    with pytest.raises(avservo.ConfigError, match="ChainScenario"):
-        avservo.simulate_chain(avservo.paper_scenario())
+        simulate_chain(_short("ur5", 0.01), record_every=0)
+    with pytest.raises(avservo.ConfigError, match="Scenario"):
+        simulate_chain(avservo.paper_scenario())
 
 
 # ------------------------------------------------------------------------------------ runs
@@ -187,38 +194,43 @@ def test_bad_record_every_and_scenario():
 @pytest.mark.parametrize("name", PRESETS)
 def test_short_run_is_deterministic_and_v_non_increasing(name):
     sc = _short(name)
-    a = avservo.simulate_chain(sc, record_every=10)
-    b = avservo.simulate_chain(sc, record_every=10)
+    a = simulate_chain(sc, record_every=10)
+    b = simulate_chain(sc, record_every=10)
     assert a == b  # bit-identical
     n, m = sc.dof, len(sc.points)
     rows = 201
     shapes = {
         "t": (rows,), "q": (rows, n), "qd": (rows, n), "x": (rows, m, 2), "xdot": (rows, m, 2),
         "x_d": (rows, m, 2), "u": (rows, n), "z": (rows, m), "z_hat": (rows, m), "s": (rows, n),
-        "V": (rows,),
+        "lyapunov": (rows,),
     }  # fmt: skip
     for k, shape in shapes.items():
         assert getattr(a, k).shape == shape, k
     assert a.t[-1] == pytest.approx(2.0)
     for key in ("theta_d", "theta_k", "theta_z"):
-        assert getattr(a, key).shape[1] == len(a.names[key]) == len(a.truth[key]) == len(a.initial[key])
+        assert (
+            getattr(a, key).shape[1]
+            == len(a.parameter_names[key])
+            == len(a.truth[key])
+            == len(a.initial[key])
+        )
         assert np.array_equal(getattr(a, key)[0], a.initial[key])
     assert np.all(a.theta_z >= a.theta_z_min) and np.all(a.theta_z <= a.theta_z_max)
     assert np.all(a.z_hat > 0) and np.all(a.z > 0)
     # V non-increasing up to rounding (see V_RTOL)
-    assert np.diff(a.V).max() <= V_RTOL * a.V[0]
+    assert np.diff(a.lyapunov).max() <= V_RTOL * a.lyapunov[0]
     assert a.lyapunov_increase() <= V_RTOL
     # the camera model of avservo.multi agrees with the core's at t = 0
     assert np.allclose(sc.initial_image(), a.x[0], atol=1e-9)
     assert np.allclose(sc.camera.depth([sc.robot.point(sc.q0, p.link, p.offset) for p in sc.points]), a.z[0])
-    assert "ChainResult" in repr(a) and name in repr(a)
+    assert "SimResult" in repr(a) and name in repr(a)
 
 
 def test_simulate_dispatches_to_chain():
     sc = _short("ur5", 0.1)
     res = avservo.simulate(sc)
-    assert isinstance(res, avservo.ChainResult) and len(res) == 101
-    assert res == avservo.simulate_chain(sc)
+    assert isinstance(res, avservo.SimResult) and len(res) == 101
+    assert res == simulate_chain(sc)
     assert res.scenario is not sc and res.scenario.name == "ur5"
 
 
@@ -235,14 +247,14 @@ def test_ur5_triangle_converges():
     purpose, re-measure these two numbers."""
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 10.0
-    res = avservo.simulate_chain(sc, record_every=10)
-    e = res.image_error()
+    res = simulate_chain(sc, record_every=10)
+    e = res.point_errors
     assert np.allclose(e[0], 25.0)
     late = res.max_error_after(1.0)
     assert late.shape == (3,)
     assert late.max() < 0.31, late
     assert e[-1].max() < 0.105, e[-1]
-    assert np.diff(res.V).max() <= V_RTOL * res.V[0]
+    assert np.diff(res.lyapunov).max() <= V_RTOL * res.lyapunov[0]
 
 
 def test_callback_redundancy_matches_the_builtin():
@@ -251,7 +263,7 @@ def test_callback_redundancy_matches_the_builtin():
     numerically (central differences), which changes q by round-off only."""
     sc = _short("ur5", 0.5)
     q0 = np.array(sc.q0)
-    base = avservo.simulate_chain(sc, record_every=10)
+    base = simulate_chain(sc, record_every=10)
     calls = []
 
     def psi(q):
@@ -261,11 +273,11 @@ def test_callback_redundancy_matches_the_builtin():
 
     cb = sc.copy()
     cb.redundancy = avservo.Redundancy.callback(psi, lambda q: -2.0 * np.eye(6))
-    res = avservo.simulate_chain(cb, record_every=10)
+    res = simulate_chain(cb, record_every=10)
     assert res == base
     assert len(calls) >= 4 * 500  # every RK4 stage of every step
     cb.redundancy = avservo.Redundancy.callback(psi)
-    num = avservo.simulate_chain(cb, record_every=10)
+    num = simulate_chain(cb, record_every=10)
     assert np.abs(num.q - base.q).max() < 1e-10
 
 
@@ -281,21 +293,21 @@ def test_callback_exception_propagates():
     sc = _short("ur5", 0.1)
     sc.redundancy = avservo.Redundancy.callback(psi)
     with pytest.raises(Boom, match="from psi"):
-        avservo.simulate_chain(sc)
+        simulate_chain(sc)
     sc.redundancy = avservo.Redundancy.callback(lambda q: np.zeros(5))
     with pytest.raises(avservo.ConfigError, match=r"redundancy.psi.*shape \(6,\)"):
-        avservo.simulate_chain(sc)
+        simulate_chain(sc)
 
 
 def test_divergence_carries_a_partial_result():
     sc = _short("ur5", 5.0)
     sc.dt = 0.05  # far too coarse for these gains
     with pytest.raises(avservo.ConfigError, match="too stiff"):  # refused before the first step
-        avservo.simulate_chain(sc)
+        simulate_chain(sc)
     with pytest.raises(avservo.DivergenceError) as e:
-        avservo.simulate_chain(sc, check_stiffness=False)
+        simulate_chain(sc, check_stiffness=False)
     p = e.value.partial
-    assert isinstance(p, avservo.ChainResult) and 0 < len(p) < 101
+    assert isinstance(p, avservo.SimResult) and 0 < len(p) < 101
     assert p.t[-1] <= e.value.t and np.all(np.isfinite(p.q))
 
 
@@ -328,11 +340,11 @@ def test_hand_built_scenario():
     ]
     r = np.array([robot.point(q0, p.link, p.offset) for p in points])
     cam = avservo.PinholeCamera.look_at(r.mean(axis=0) + [1.4, 0.5, 0.6], r.mean(axis=0))
-    sc = avservo.ChainScenario(
-        "hand-built",
-        robot,
-        cam,
-        points,
+    sc = avservo.Scenario(
+        name="hand-built",
+        robot=robot,
+        camera=cam,
+        points=points,
         trajectory=[avservo.Circle(list(x + [10.0, 0.0]), 10.0, 0.5, 0.0) for x in cam.project(r)],
         redundancy=avservo.Redundancy.rest_posture(q0, 2.0),
         q0=q0,
@@ -356,7 +368,7 @@ def test_chain_figures(tmp_path):
     matplotlib.use("Agg")
     from avservo import plot
 
-    res = avservo.simulate_chain(_short("ur5-triangle", 1.0), record_every=10)
+    res = simulate_chain(_short("ur5-triangle", 1.0), record_every=10)
     fig = plot.plot_chain_image(res)
     ax = fig.axes[0]
     assert ax.yaxis_inverted() and "px" in ax.get_xlabel() and "px" in ax.get_ylabel()
@@ -441,11 +453,11 @@ def test_a_users_urdf_end_to_end():
     r = np.array([robot.point(q0, *robot.resolve_point(p.link, p.offset)) for p in points])
     cam = avservo.PinholeCamera.look_at(r.mean(axis=0) + [1.4, 0.5, 0.6], r.mean(axis=0))
     uncertain = ["link_translations", "point_offsets", "camera_position", "intrinsics"]
-    sc = avservo.ChainScenario(
-        "my-urdf",
-        robot,
-        cam,
-        points,
+    sc = avservo.Scenario(
+        name="my-urdf",
+        robot=robot,
+        camera=cam,
+        points=points,
         estimate=avservo.ChainEstimate(robot=robot, camera=cam, points=points),
         uncertain=uncertain,
         trajectory=[avservo.Circle(list(x + [25.0, -20.0]), 20.0, 0.5, 0.0) for x in cam.project(r)],
@@ -467,13 +479,13 @@ def test_a_users_urdf_end_to_end():
     sc.estimate.initial = initial
     info = sc.info()
     assert not np.allclose(info["theta_k0"], info["theta_k_true"])
-    res = avservo.simulate_chain(sc, record_every=10)
-    assert np.allclose(res.image_error()[0], 25.0)  # x_d(0) = centre + (0, radius)
+    res = simulate_chain(sc, record_every=10)
+    assert np.allclose(res.point_errors[0], 25.0)  # x_d(0) = centre + (0, radius)
     assert res.max_error_after(5.0).max() < 0.5, res.max_error_after(5.0)
-    assert np.diff(res.V).max() <= V_RTOL * res.V[0]
+    assert np.diff(res.lyapunov).max() <= V_RTOL * res.lyapunov[0]
 
 
-def _quantity_values(sc: avservo.ChainScenario, names: list[str]) -> list[float]:
+def _quantity_values(sc: avservo.Scenario, names: list[str]) -> list[float]:
     """Nominal values of the uncertain quantities, read from the scenario's dataclasses."""
     core = sc.to_core()
     chain = core["estimate"]["robot"]
@@ -499,8 +511,8 @@ def test_chain_controller_matches_the_simulation():
     recorded states of a run, its torque equals the recorded one bit for bit; ``step`` advances
     its own estimates by dt times the rates (explicit Euler) and leaves them inside the bounds."""
     sc = _short("ur5-triangle", 0.05)
-    res = avservo.simulate_chain(sc)
-    ctl = avservo.ChainController(sc)
+    res = simulate_chain(sc)
+    ctl = ChainController(sc)
     est0 = ctl.estimates
     for k in (0, 17, 50):
         out = ctl.evaluate(

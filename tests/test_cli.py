@@ -14,9 +14,9 @@ import avservo
 from avservo import cli
 
 ARRAYS = {
-    "t": (), "q": (3,), "qd": (3,), "x": (2,), "xdot": (2,), "x_d": (2,), "xd_d": (2,),
-    "u": (3,), "theta_d": (10,), "theta_k": (6,), "theta_z": (3,), "z": (), "z_hat": (),
-    "lyapunov": (),
+    "t": (), "q": (3,), "qd": (3,), "x": (1, 2), "xdot": (1, 2), "x_d": (1, 2), "xd_d": (1, 2),
+    "u": (3,), "theta_d": (10,), "theta_k": (6,), "theta_z": (3,), "z": (1,), "z_hat": (1,),
+    "s": (3,), "lyapunov": (),
 }  # fmt: skip
 FIGURES = ("fig2_image_path", "fig3_errors", "depth", "torques", "parameters", "lyapunov")
 
@@ -48,7 +48,7 @@ def test_paper_writes_arrays_figures_and_summary(tmp_path):
             assert z[key].shape == (n, *tail), key
             assert z[key].dtype == np.float64
         assert z["t"][-1] == pytest.approx(1.0)
-        err = np.linalg.norm(z["x"] - z["x_d"], axis=1)
+        err = np.linalg.norm(z["x"] - z["x_d"], axis=2).max(axis=1)
     for text in (
         "final image error",
         "peak image error",
@@ -180,7 +180,10 @@ def test_compare_every_scenario(tmp_path, name):
     md = (out / "comparison.md").read_text()
     for ctl in ("paper", "no_adaptation", "fixed_depth", "ibvs", "computed_torque"):
         assert f"| {ctl} |" in md, ctl
-    assert "sampled-data loop" in p.stdout
+    from avservo.presets import comparison_presets
+
+    if name not in comparison_presets():  # a preset prints its own description
+        assert "sampled-data loop" in p.stdout
 
 
 def test_compare_chain_keeps_its_own_sampling(monkeypatch, tmp_path, capsys):

@@ -55,10 +55,10 @@ def test_evaluate_is_pure_and_matches_the_simulation(paper_result):
     ctl = avservo.AdaptiveController(r.scenario)
     before = ctl.estimates
     k = 1234
-    args = (r.t[k], r.q[k], r.qd[k], r.x[k], r.xdot[k], r.theta_d[k], r.theta_k[k], r.theta_z[k])
+    args = (r.t[k], r.q[k], r.qd[k], r.x[k, 0], r.xdot[k, 0], r.theta_d[k], r.theta_k[k], r.theta_z[k])
     a, b = ctl.evaluate(*args), ctl.evaluate(*args)
     np.testing.assert_array_equal(a.u, b.u)
     np.testing.assert_array_equal(a.u, r.u[k])
     for key, v in ctl.estimates.items():
         np.testing.assert_array_equal(v, before[key])
-    np.testing.assert_array_equal(a.x_d, r.x_d[k])
+    np.testing.assert_array_equal(a.x_d, r.x_d[k, 0])

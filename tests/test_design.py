@@ -53,7 +53,7 @@ def test_designed_gains_track_faster_with_a_shorter_step():
 def test_scenario_for_sets_up_what_it_documents():
     arm = avservo.ur5()
     sc = avservo.scenario_for(arm, ["flange", avservo.FeaturePoint("flange", (0.06, 0, 0))])
-    assert isinstance(sc, avservo.ChainScenario) and len(sc.points) == 2
+    assert isinstance(sc, avservo.Scenario) and len(sc.points) == 2
     centre = np.mean([arm.point(sc.q0, p.link, p.offset) for p in sc.points], axis=0)
     assert np.linalg.norm(np.asarray(sc.camera.position) - centre) == pytest.approx(1.5)
     assert (sc.camera.alpha_x, sc.camera.u0, sc.camera.v0) == (800.0, 320.0, 240.0)

@@ -137,7 +137,7 @@ def test_qdd_r_is_the_exact_derivative_of_qd_r_along_the_flow(paper_result):
 
     def qd_r(k):
         return ctl.evaluate(
-            r.t[k], r.q[k], r.qd[k], r.x[k], r.xdot[k], r.theta_d[k], r.theta_k[k], r.theta_z[k]
+            r.t[k], r.q[k], r.qd[k], r.x[k, 0], r.xdot[k, 0], r.theta_d[k], r.theta_k[k], r.theta_z[k]
         )
 
     checked = 0
@@ -158,11 +158,11 @@ def test_identity_17_and_sliding_vector(paper_result):
     ctl = avservo.AdaptiveController(sc)
     for k in [0, 100, 3000, 12000]:
         out = ctl.evaluate(
-            r.t[k], r.q[k], r.qd[k], r.x[k], r.xdot[k], r.theta_d[k], r.theta_k[k], r.theta_z[k]
+            r.t[k], r.q[k], r.qd[k], r.x[k, 0], r.xdot[k, 0], r.theta_d[k], r.theta_k[k], r.theta_z[k]
         )
-        _, _, jh = avservo.camera_regressors(r.q[k], r.qd[k], r.x[k], r.theta_k[k])
+        _, _, jh = avservo.camera_regressors(r.q[k], r.qd[k], r.x[k, 0], r.theta_k[k])
         np.testing.assert_allclose(out.s, r.qd[k] - out.qd_r, rtol=1e-14, atol=1e-14)
-        xd_r = r.xd_d[k] - sc.gains.alpha * (r.x[k] - r.x_d[k])  # (9)
+        xd_r = r.xd_d[k, 0] - sc.gains.alpha * (r.x[k, 0] - r.x_d[k, 0])  # (9)
         np.testing.assert_allclose(jh @ out.s / out.z_hat, jh @ r.qd[k] / out.z_hat - xd_r, atol=1e-9)
         np.testing.assert_allclose(jh @ out.qd_r, out.z_hat * xd_r, rtol=1e-10, atol=1e-9)  # (13)
         assert out.z_hat == pytest.approx(r.z_hat[k], rel=1e-14)

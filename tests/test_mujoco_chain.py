@@ -28,6 +28,7 @@ import avservo
 
 mujoco = pytest.importorskip("mujoco", reason="the MuJoCo plant needs MuJoCo (pip install mujoco)")
 from avservo import mujoco_chain  # noqa: E402
+from avservo.chain_run import simulate_chain  # noqa: E402
 
 
 def _random_chain(seed: int) -> avservo.SerialChain:
@@ -112,9 +113,9 @@ def test_controller_drives_mujoco():
     sc.duration = 3.0
     res = mujoco_chain.simulate_chain_mujoco(sc, control_rate_hz=1000.0, substeps=2)
     assert res.x.shape == (3001, 3, 2)
-    assert np.allclose(res.image_error()[0], 25.0)
+    assert np.allclose(res.point_errors[0], 25.0)
     assert res.max_error_after(2.0).max() < 0.25, res.max_error_after(2.0)
-    assert res.V[-1] < 0.7 * res.V[0]
-    ours = avservo.simulate_chain(sc)
+    assert res.lyapunov[-1] < 0.7 * res.lyapunov[0]
+    ours = simulate_chain(sc)
     assert np.abs(res.x - ours.x).max() < 0.5
     assert np.abs(res.x[-1] - ours.x[-1]).max() < 0.01

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.result import ARRAY_FIELDS
+from avservo.result import ARRAY_FIELDS, IMAGE_FIELDS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benches"))
 nr = pytest.importorskip("numpy_reference", reason="benches/numpy_reference.py cannot be imported")
@@ -35,18 +35,25 @@ def relative_error(a, b) -> float:
     return float(np.abs(a - b).max() / max(np.abs(b).max(), 1e-300))
 
 
+def _layout(key: str, a: np.ndarray) -> np.ndarray:
+    """The reference's paper layout ((T, 2) images, (T,) depths) in avservo's (m = 1)."""
+    if key in IMAGE_FIELDS:
+        return a.reshape(len(a), 1, 2)
+    return a.reshape(len(a), 1) if key in ("z", "z_hat") else a
+
+
 def test_same_keys_and_shapes(runs):
     ref, rust = runs
-    assert set(ref) == set(ARRAY_FIELDS)
+    assert set(ref) == set(ARRAY_FIELDS) - {"s"}  # the reference does not record s
     for key, value in ref.items():
-        assert value.shape == getattr(rust, key).shape, key
+        assert _layout(key, value).shape == getattr(rust, key).shape, key
     assert len(ref["t"]) == round(DURATION / 1e-3) + 1
 
 
-@pytest.mark.parametrize("key", ARRAY_FIELDS)
+@pytest.mark.parametrize("key", [k for k in ARRAY_FIELDS if k != "s"])
 def test_agrees_with_avservo(runs, key):
     ref, rust = runs
-    err = relative_error(ref[key], getattr(rust, key))
+    err = relative_error(_layout(key, ref[key]), getattr(rust, key))
     assert err <= RTOL, f"{key}: max |numpy - avservo| / max |avservo| = {err:.3e}"
 
 

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import avservo
+from avservo.chain_run import ChainController
 
 REFERENCE = Path(__file__).resolve().parent / "data" / "paper_x_every10.npy"
 
@@ -17,7 +18,7 @@ REFERENCE = Path(__file__).resolve().parent / "data" / "paper_x_every10.npy"
 def test_paper_run_equals_the_replaced_section_iii_tracker():
     res = avservo.simulate(avservo.paper_scenario())
     ref = np.load(REFERENCE)
-    x = res.x[::10]
+    x = res.x[::10, 0]
     assert x.shape == ref.shape == (2001, 2)
     worst = float(np.abs(x - ref).max())
     # the two differ only in the rounding of a few reordered products
@@ -56,7 +57,7 @@ def test_summaries_of_every_kind_follow_the_runs():
     s = avservo.summarize_many(scs, workers=2, tail_from=0.2)
     for i, sc in enumerate(scs):
         r = avservo.simulate(sc)
-        e = r.image_error() if callable(r.image_error) else r.image_error
+        e = r.point_errors if callable(r.image_error) else r.image_error
         e = e.max(axis=1) if np.ndim(e) == 2 else e
         assert s["final_error_px"][i] == e[-1]
         assert s["peak_torque_Nm"][i] == np.abs(r.u).max()
@@ -80,7 +81,7 @@ def test_sweeps_reach_into_lists_and_sampling():
     sc.robot.links[2].mass = float(t["robot.links[2].mass"][0])
     sc.camera.position[0] = float(t["camera.position[0]"][0])
     sc.points[1].offset[2] = float(t["points[1].offset[2]"][0])
-    assert t["final_error_px"][0] == avservo.simulate(sc).image_error()[-1].max()
+    assert t["final_error_px"][0] == avservo.simulate(sc).point_errors[-1].max()
     # a sampling field sets the run (it once left every row identical)
     p = avservo.paper_scenario()
     p.duration = 0.2
@@ -98,7 +99,7 @@ def test_sweeps_reach_into_lists_and_sampling():
 def test_the_standalone_controller_takes_a_chain_scenario():
     sc = avservo.scenario("ur5-triangle")
     ctl = avservo.AdaptiveController(sc)
-    ref = avservo.ChainController(sc)
+    ref = ChainController(sc)
     n, m = len(sc.robot.joints), len(sc.points)
     q = np.asarray(sc.q0, dtype=float)
     x = sc.initial_image()

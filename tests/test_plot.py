@@ -82,17 +82,17 @@ def test_image_path_is_like_a_camera_image(res):
     assert "v" in ax.get_ylabel() and "px" in ax.get_ylabel()
     # Desired path, actual path and both start markers are drawn from the data.
     lines = ax.get_lines()
-    assert any(np.allclose(ln.get_xdata(), res.x[:, 0]) for ln in lines if len(ln.get_xdata()) > 1)
-    assert any(np.allclose(ln.get_ydata(), res.x_d[:, 1]) for ln in lines if len(ln.get_ydata()) > 1)
+    assert any(np.allclose(ln.get_xdata(), res.x[:, 0, 0]) for ln in lines if len(ln.get_xdata()) > 1)
+    assert any(np.allclose(ln.get_ydata(), res.x_d[:, 0, 1]) for ln in lines if len(ln.get_ydata()) > 1)
     starts = [ln for ln in lines if len(ln.get_xdata()) == 1]
-    assert any(np.allclose([ln.get_xdata()[0], ln.get_ydata()[0]], res.x[0]) for ln in starts)
+    assert any(np.allclose([ln.get_xdata()[0], ln.get_ydata()[0]], res.x[0, 0]) for ln in starts)
 
 
 def test_errors_plots_both_components(res):
     fig = plot.errors(res)
     pos, vel = [ax for ax in fig.axes if ax.has_data()]
     assert "px" in pos.get_ylabel() and "px/s" in vel.get_ylabel()
-    e = res.x - res.x_d
+    e = (res.x - res.x_d)[:, 0]
     drawn = [ln.get_ydata() for ln in pos.get_lines() if len(ln.get_ydata()) == len(res.t)]
     assert any(np.allclose(d, e[:, 0]) for d in drawn)
     assert any(np.allclose(d, e[:, 1]) for d in drawn)

@@ -235,7 +235,7 @@ def test_realistic_preset_is_what_it_says_and_runs():
     assert np.all(np.abs(r.u) <= np.array([1500, 1500, 800]) + 1e-9)
     assert not np.array_equal(r.x_meas, r.x)  # the controller saw noisy, delayed frames
     # the frame is held: the measured image changes at most 60 times a second (+1 for the start)
-    changes = np.count_nonzero(np.any(np.diff(r.x_meas, axis=0) != 0, axis=1))
+    changes = np.count_nonzero(np.any(np.diff(r.x_meas, axis=0) != 0, axis=(1, 2)))
     assert changes <= 60 * 2 + 1
     # the paper's printed gains behind this camera do not track (every joint saturates)
     printed = presets["paper_realistic"].scenario()

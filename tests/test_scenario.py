@@ -45,9 +45,10 @@ def test_shapes(paper_result):
     r = paper_result
     n = 20001
     assert len(r) == n
-    shapes = {"t": (n,), "q": (n, 3), "qd": (n, 3), "x": (n, 2), "xdot": (n, 2), "x_d": (n, 2),
-              "xd_d": (n, 2), "u": (n, 3), "theta_d": (n, 10), "theta_k": (n, 6), "theta_z": (n, 3),
-              "z": (n,), "z_hat": (n,), "lyapunov": (n,)}  # fmt: skip
+    # one layout for every scenario: image arrays (T, m, 2) and depths (T, m), here m = 1
+    shapes = {"t": (n,), "q": (n, 3), "qd": (n, 3), "x": (n, 1, 2), "xdot": (n, 1, 2),
+              "x_d": (n, 1, 2), "xd_d": (n, 1, 2), "u": (n, 3), "theta_d": (n, 10), "theta_k": (n, 6),
+              "theta_z": (n, 3), "z": (n, 1), "z_hat": (n, 1), "s": (n, 3), "lyapunov": (n,)}  # fmt: skip
     for name, shape in shapes.items():
         a = getattr(r, name)
         assert a.shape == shape and a.dtype == np.float64, name
@@ -57,10 +58,10 @@ def test_shapes(paper_result):
 
 def test_initial_state_as_in_the_spec(paper_result):
     r = paper_result
-    np.testing.assert_allclose(r.x[0], [239.09, 250.26], atol=0.01)
+    np.testing.assert_allclose(r.x[0, 0], [239.09, 250.26], atol=0.01)
     assert r.image_error[0] == pytest.approx(40.9, abs=0.05)
     np.testing.assert_array_equal(r.theta_k[0], [320, 320, 320, 320, 0.4, 0.4])
-    np.testing.assert_array_equal(r.x_d[0], [280.0, 250.0 + 30 * math.cos(math.pi / 2)])
+    np.testing.assert_array_equal(r.x_d[0, 0], [280.0, 250.0 + 30 * math.cos(math.pi / 2)])
 
 
 def test_image_error_below_one_pixel_from_half_a_second(paper_result):
@@ -87,7 +88,7 @@ def test_estimates_stay_in_bounds_and_depth_positive(paper_result):
     # z_hat is Y_z(q) theta_z_hat
     c1, c2, c23 = np.cos(r.q[:, 0]), np.cos(r.q[:, 1]), np.cos(r.q[:, 1] + r.q[:, 2])
     zh = r.theta_z[:, 0] - c1 * c2 * r.theta_z[:, 1] - c1 * c23 * r.theta_z[:, 2]
-    np.testing.assert_allclose(r.z_hat, zh, rtol=1e-13)
+    np.testing.assert_allclose(r.z_hat[:, 0], zh, rtol=1e-13)
 
 
 def test_peak_torque_as_in_the_spec(paper_result):
@@ -99,8 +100,8 @@ def test_peak_torque_as_in_the_spec(paper_result):
 def test_recorded_desired_path_is_the_circle(paper_result):
     r = paper_result
     x, xd, _ = avservo.paper_scenario().trajectory(r.t)
-    np.testing.assert_allclose(r.x_d, x, rtol=0, atol=1e-10)
-    np.testing.assert_allclose(r.xd_d, xd, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(r.x_d[:, 0], x, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(r.xd_d[:, 0], xd, rtol=0, atol=1e-10)
 
 
 def test_two_runs_are_bit_identical(paper_result):

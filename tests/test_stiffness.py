@@ -12,7 +12,7 @@ import avservo
 from avservo import stiffness as st
 
 
-def _no_armature(sc: avservo.ChainScenario) -> avservo.ChainScenario:
+def _no_armature(sc: avservo.Scenario) -> avservo.Scenario:
     for robot in (sc.robot, sc.estimate.robot):
         for j in robot.joints:
             j.armature = 0.0
@@ -114,7 +114,7 @@ def test_a_divergence_in_the_first_steps_names_its_likely_cause():
     stiff.duration = 0.5
     with pytest.raises(avservo.DivergenceError) as info:
         avservo.simulate(stiff, check_stiffness=False)
-    assert info.value.t < 0.01 and isinstance(info.value.partial, avservo.ChainResult)
+    assert info.value.t < 0.01 and isinstance(info.value.partial, avservo.SimResult)
 
 
 def test_sampled_check_uses_the_control_period():

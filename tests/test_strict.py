@@ -15,6 +15,7 @@ import pytest
 
 import avservo
 from avservo._strict import is_strict
+from avservo.chain_run import ChainController, simulate_chain
 
 # ------------------------------------------------------------------------------------ fields
 
@@ -46,7 +47,7 @@ def _paper_objects():
 def _chain_objects():
     sc = avservo.scenario("ur5-triangle")
     return {
-        "ChainScenario": sc,
+        "Scenario": sc,
         "PinholeCamera": sc.camera,
         "FeaturePoint": sc.points[0],
         "ChainEstimate": sc.estimate,
@@ -65,7 +66,6 @@ OBJECTS = {**_paper_objects(), **_chain_objects()}
 #: take any attribute.
 NOT_CONFIG = {
     "SimResult",
-    "ChainResult",
     "ControlOutput",
     "Comparison",
     "ComparisonPreset",
@@ -153,7 +153,7 @@ def test_the_examples_of_the_issue():
         sc.gains.Kp = 0.3
     chain = avservo.scenario("ur5-triangle")
     with pytest.raises(
-        AttributeError, match=r"ChainScenario has no field 'samplng' \(did you mean 'sampling'\?\)"
+        AttributeError, match=r"Scenario has no field 'samplng' \(did you mean 'sampling'\?\)"
     ):
         chain.samplng = avservo.Sampling()
     chain.sampling = avservo.Sampling()  # the sampled-data mode of a chain scenario
@@ -384,7 +384,7 @@ def test_float32_where_a_scalar_or_a_vector_is_expected():
         (lambda: avservo.Normal(True), "Normal.std"),
         (lambda: avservo.simulate_many([_paper()], record_every=2**64), "record_every"),
         (lambda: avservo.simulate_many([_paper()], workers=2.0), "workers"),
-        (lambda: avservo.simulate_chain(_chain(), record_every=2**64), "record_every"),
+        (lambda: simulate_chain(_chain(), record_every=2**64), "record_every"),
         (lambda: avservo.sweep(_paper(), {"q0": avservo.Uniform(0, 1)}, samples=2.5), "samples"),
         (lambda: avservo.sweep(_paper(), {"q0": avservo.Uniform(0, 1)}, seed=-1), "seed"),
         (lambda: avservo.compare(_paper(), "paper"), "controllers"),
@@ -420,7 +420,7 @@ def test_a_bounds_dict_is_checked_by_its_keys(bounds, fragment):
 def test_chain_controller_and_callback_values():
     import numpy as np
 
-    ctl = avservo.ChainController(_chain())
+    ctl = ChainController(_chain())
     args = [np.zeros(6), np.zeros(6), np.zeros((3, 2)), np.zeros((3, 2))]
     est = ctl.estimates
     with pytest.raises(avservo.ConfigError) as ei:

@@ -83,39 +83,30 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
     raise AttributeError(f"module 'avservo' has no attribute {name!r}")
 
 
-# Section IV (several feature points on a generic chain): avservo.multi
+# Section IV (several feature points on a generic chain): configured by avservo.multi
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .design import design_gains, scenario_for  # noqa: E402
 from .multi import (  # noqa: E402
     ChainBounds,
-    ChainController,
     ChainEstimate,
     ChainGains,
-    ChainResult,
-    ChainScenario,
     FeaturePoint,
     PinholeCamera,
     Redundancy,
-    scenario,
-    scenarios,
-    simulate_chain,
 )
+from .presets import scenario, scenarios  # noqa: E402
 from .random_arm import random_arm  # noqa: E402
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [
     "ChainBounds",
-    "ChainController",
     "ChainEstimate",
     "ChainGains",
-    "ChainResult",
-    "ChainScenario",
     "FeaturePoint",
     "PinholeCamera",
     "Redundancy",
     "scenario",
     "scenarios",
-    "simulate_chain",
     "StiffnessReport",
     "check_stiffness",
     "design_gains",

@@ -1,7 +1,7 @@
 """An animation of a run without OpenGL: matplotlib, written as GIF (Pillow) or MP4 (ffmpeg).
 
-- :func:`animate`: writes the animation of a run (the paper's :class:`avservo.SimResult` or a
-  :class:`avservo.ChainResult` of any chain and m points) to ``.gif`` or ``.mp4``.
+- :func:`animate`: writes the animation of a run (the :class:`avservo.SimResult` of the paper's arm or
+  of any chain and m points) to ``.gif`` or ``.mp4``.
 - :func:`frame`: one frame at time ``t`` as a ``Figure`` (for stills and tests).
 
 Left panel, the scene in 3-D (base frame, m): the arm (base (0, 0, 0), shoulder (0, 0, l1),

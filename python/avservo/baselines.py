@@ -13,7 +13,7 @@
 - :class:`ComputedTorque`: image-space computed torque with the exact model (the plant's own
   robot and camera): the upper bound of what any controller can do on the scenario.
 
-Both run on the paper's scenario and on every :class:`avservo.ChainScenario` (any arm, m
+Both run on the paper's scenario and on every chain :class:`avservo.Scenario` (any arm, m
 feature points) with ``scenario.sampling`` set. On a chain, IBVS stacks the m points: ``J_img``
 (2m x n) has block i ``L_i(x_i)/z_i J_p,i(q)`` (``L`` the point-velocity interaction matrix
 of the pinhole camera, ``J_p,i`` the nominal point Jacobian) and
@@ -52,7 +52,7 @@ class IBVS:
     takes the controller's knowledge of the scenario, the same wrong kinematics the paper's
     controller starts from. On the paper's scenario: the plant's robot with the estimated link
     lengths (``scenario.estimate.link_lengths``) and a camera with the estimated distance and
-    scale factors, with the true dynamic parameters. On a :class:`avservo.ChainScenario`: the
+    scale factors, with the true dynamic parameters. On a chain :class:`avservo.Scenario`: the
     estimate side (``scenario.estimate``: its chain, camera and points with
     ``estimate.initial`` applied); give an :class:`avservo.SerialChain`, an
     :class:`avservo.PinholeCamera` or a list of :class:`avservo.FeaturePoint` to replace a part.
@@ -136,7 +136,7 @@ class IBVS:
         }
 
     def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
-        """The settings for a ChainScenario of n joints and m points (``chain_simulate_ibvs``)."""
+        """The settings for a chain scenario of n joints and m points (``chain_simulate_ibvs``)."""
         from .multi import PinholeCamera, _chain_to_core, _points_to_core
 
         n, m = scenario.dof, len(scenario.points)
@@ -202,7 +202,7 @@ class ComputedTorque:
         }
 
     def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
-        """The settings for a ChainScenario of m points (``chain_simulate_computed_torque``)."""
+        """The settings for a chain scenario of m points (``chain_simulate_computed_torque``)."""
         r = 2 * len(scenario.points)
         return {
             "kp": cv.gain(self.kp, r, "baseline.kp"),

@@ -2,7 +2,7 @@
 ``dask.distributed.Client``, on a Dask cluster.
 
 Every scenario kind runs: the paper's continuous-time runs in one Rust batch (rayon, the GIL
-released), and every other run (a sampled-data scenario, a :class:`avservo.ChainScenario`) is
+released), and every other run (a sampled-data scenario, a chain scenario) is
 :func:`avservo.simulate` itself on a pool of threads (the core releases the GIL during a run).
 Each run is exactly what :func:`avservo.simulate` gives for the same scenario (bit for bit):
 runs share nothing, so results never depend on the number of workers, on chunking, or on
@@ -15,7 +15,7 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -25,9 +25,6 @@ from ._errors import DivergenceError
 from .result import SimResult
 from .scenario import Scenario
 from .simulate import _result
-
-if TYPE_CHECKING:  # pragma: no cover
-    from numpy.typing import NDArray
 
 __all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS"]
 
@@ -45,30 +42,23 @@ SUMMARY_FIELDS = (
 )
 
 
-def _scenario_types() -> tuple[type, ...]:
-    from .multi import ChainScenario
-
-    return (Scenario, ChainScenario)
-
-
 def _check_scenarios(scenarios: Sequence[Any]) -> list[Any]:
-    kinds = _scenario_types()
-    expected = "a sequence of avservo.Scenario or avservo.ChainScenario"
-    if isinstance(scenarios, kinds):
+    expected = "a sequence of avservo.Scenario"
+    if isinstance(scenarios, Scenario):
         raise cv._fail("scenarios", f"{expected} (use simulate() for one)", scenarios)
     try:
         scs = list(scenarios)
     except TypeError:
         raise cv._fail("scenarios", expected, scenarios) from None
     for i, s in enumerate(scs):
-        if not isinstance(s, kinds):
-            raise cv._fail(f"scenarios[{i}]", "an avservo.Scenario or avservo.ChainScenario", s)
+        if not isinstance(s, Scenario):
+            raise cv._fail(f"scenarios[{i}]", "an avservo.Scenario", s)
     return scs
 
 
 def _in_rust_batch(sc: Any) -> bool:
     """Whether the Rust batch runs this scenario (the paper's continuous-time loop)."""
-    return isinstance(sc, Scenario) and sc.sampling is None
+    return not sc.is_chain and sc.sampling is None
 
 
 def _named(i: int, fn: Callable[[], Any]) -> Any:
@@ -97,30 +87,22 @@ def _check_other(i: int, sc: Any, every: int) -> None:
             "record_every",
             "1 for a sampled-data scenario",
         )
-    if isinstance(sc, Scenario):
-        _named(i, sc._to_core)
+    _named(i, sc._to_core)
+    if sc.sampling is not None:
         _named(i, sc.sampling._to_core)
-    else:
-        _named(i, sc.to_core)
 
 
 def _simulate_one(sc: Any, every: int) -> Any:
     """One run outside the Rust batch: its result, or its DivergenceError."""
-    from .multi import ChainScenario, simulate_chain
+    from .chain_run import simulate_chain
     from .simulate import simulate
 
     try:
-        if isinstance(sc, ChainScenario):
+        if sc.is_chain:
             return simulate_chain(sc, record_every=every)
         return simulate(sc)
     except DivergenceError as e:
         return e
-
-
-def _error_norms(res: Any) -> NDArray[np.float64]:
-    """Per row, the largest |x_i - x_d,i| over the points (px)."""
-    e = np.asarray(res.image_error() if callable(res.image_error) else res.image_error, dtype=float)
-    return e.max(axis=1) if e.ndim == 2 else e
 
 
 def _summary_of(item: Any, tail_from: float) -> dict[str, Any]:
@@ -128,7 +110,7 @@ def _summary_of(item: Any, tail_from: float) -> dict[str, Any]:
     the Rust summary: image error the largest point error, RMS over the rows."""
     err = item if isinstance(item, DivergenceError) else None
     res = err.partial if err is not None else item
-    e = _error_norms(res) if res is not None and len(res) else np.zeros(0)
+    e = res.image_error if res is not None and len(res) else np.zeros(0)
     t = np.asarray(res.t, dtype=float) if res is not None else np.zeros(0)
     u = np.asarray(res.u, dtype=float) if res is not None else np.zeros((0, 1))
     tail = e[t >= tail_from - 1e-12]
@@ -289,7 +271,7 @@ def simulate_many(
       ``tail_peak_error_px`` (the peak image error from ``tail_from`` seconds on),
       ``peak_torque_Nm``, ``steps``, ``diverged``, ``t_diverged`` (NaN if not) and ``cause``.
     - Otherwise a list whose items are the results of :func:`avservo.simulate`
-      (:class:`SimResult`, or :class:`ChainResult` for a :class:`ChainScenario`) or, for a run
+      (:class:`SimResult`, one layout for every scenario) or, for a run
       that diverged, the :class:`DivergenceError` (with its ``partial`` result): one divergence
       never aborts the others. Sampled-data scenarios record one row per control update
       (``record_every`` must be 1 for them). A bad scenario raises :class:`ConfigError`

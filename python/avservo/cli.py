@@ -488,12 +488,15 @@ def _run_paper(args: argparse.Namespace) -> int:
     return _EXIT_OK
 
 
-def _print_chain_summary(res: Any, files: list[Path]) -> None:
+def _print_run_summary(res: Any, files: list[Path]) -> None:
     t = res.t
-    e = res.image_error()
+    e = res.point_errors
     late = res.max_error_after(1.0)
     incr = res.lyapunov_increase()
-    print(f"avservo chain scenario '{res.name}' (Section IV, {res.n_points} feature points)")
+    sc = res.scenario
+    kind = "Section IV" if sc.is_chain else "Section III"
+    loop = "sampled-data loop" if sc.sampling is not None else "continuous time"
+    print(f"avservo scenario '{res.name}' ({kind}, {res.n_points} feature points, {loop})")
     if len(t):
         print(
             f"  {'simulated':<30}{float(t[-1]) - float(t[0]):g} s, {len(t)} samples, {res.q.shape[1]} joints"
@@ -537,7 +540,18 @@ def _cmd_run(args: argparse.Namespace) -> int:
         sc = avservo.scenario(args.name)
         if args.duration is not None:
             sc.duration = args.duration
-        res = avservo.simulate_chain(sc, record_every=args.record_every, check_stiffness=args.check_stiffness)
+        if args.record_every != 1:
+            if not sc.is_chain or sc.sampling is not None:
+                _err(
+                    "--record-every applies to the continuous-time chain scenarios; "
+                    f"{args.name!r} records every step"
+                )
+                return _EXIT_USAGE
+            from avservo.chain_run import simulate_chain
+
+            res = simulate_chain(sc, record_every=args.record_every, check_stiffness=args.check_stiffness)
+        else:
+            res = avservo.simulate(sc, check_stiffness=args.check_stiffness)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -571,7 +585,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
             _err(f"cannot write to {args.out}: {exc}")
             return _EXIT_FAILED
     if not args.quiet:
-        _print_chain_summary(res, files)
+        _print_run_summary(res, files)
     return _EXIT_OK
 
 

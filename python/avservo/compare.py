@@ -3,8 +3,8 @@
 ``compare(scenario, controllers=[...])`` runs every controller in the sampled-data loop of
 the scenario (its sensors, actuators and rates; ideal sensors at 2 kHz when the scenario has
 no ``sampling``) and tabulates RMS and peak image error, settling time, peak torque, actuator
-saturation and divergence. The scenario is the paper's (:class:`avservo.Scenario`) or any
-:class:`avservo.ChainScenario`; with m points the RMS is taken over every point and row, and
+saturation and divergence. The scenario is any :class:`avservo.Scenario` (the paper's arm or any
+chain); with m points the RMS is taken over every point and row, and
 the peak, final error and settling time use the worst point of each row (for one point both
 are the point's error).
 """
@@ -28,9 +28,7 @@ from .sampling import Sampling
 from .scenario import Scenario
 
 if TYPE_CHECKING:
-    from .multi import ChainResult, ChainScenario
-
-    Run = SimResult | ChainResult | DivergenceError
+    Run = SimResult | DivergenceError
 
 __all__ = ["Comparison", "compare", "DEFAULT_CONTROLLERS", "COLUMNS"]
 
@@ -81,11 +79,8 @@ def _row(name: str, r: Run, band: float) -> dict[str, Any]:
         rms = math.nan
     else:
         t, u, sat = res.t, res.u, res.saturation
-        # SimResult.image_error is (T,); ChainResult.image_error() is (T, m)
-        ei = res.image_error() if callable(res.image_error) else res.image_error
-        ei = np.asarray(ei, dtype=float).reshape(len(t), -1)
-        rms = float(np.sqrt(np.mean(ei**2)))
-        e = ei.max(axis=1)
+        rms = float(np.sqrt(np.mean(res.point_errors**2)))
+        e = res.image_error
     return {
         "controller": name,
         "rms_error_px": rms,
@@ -104,7 +99,7 @@ def _row(name: str, r: Run, band: float) -> dict[str, Any]:
 class Comparison:
     """The runs of a comparison and their table (one row per controller, in order)."""
 
-    scenario: Scenario | ChainScenario
+    scenario: Scenario
     results: dict[str, Run]
     rows: list[dict[str, Any]]
     settle_px: float = 1.0
@@ -172,26 +167,24 @@ class Comparison:
 
 
 def compare(
-    scenario: Scenario | ChainScenario,
+    scenario: Scenario,
     controllers: Sequence[Any] = DEFAULT_CONTROLLERS,
     *,
     settle_px: float = 1.0,
 ) -> Comparison:
     """Runs each controller on ``scenario`` (same plant, same sensors and actuators, same seed)
-    and returns a :class:`Comparison` with the runs and the table. ``scenario``: an
-    :class:`avservo.Scenario` or an :class:`avservo.ChainScenario` (any arm, m points; its
-    results are :class:`avservo.ChainResult`).
+    and returns a :class:`Comparison` with the runs and the table. ``scenario``: any
+    :class:`avservo.Scenario` (the paper's arm, or any chain with m points).
 
     ``controllers``: names ("paper", "no_adaptation", "fixed_depth", "ibvs", "ibvs_fixed_depth",
     "ibvs_estimated_depth", "computed_torque") or baseline objects (:class:`avservo.IBVS`,
     :class:`avservo.ComputedTorque`). A run that diverges is reported in its row (and its
     partial result kept), never raised.
     """
-    from .multi import ChainScenario
     from .simulate import simulate
 
-    if not isinstance(scenario, (Scenario, ChainScenario)):
-        raise cv._fail("scenario", "an avservo.Scenario or an avservo.ChainScenario", scenario)
+    if not isinstance(scenario, Scenario):
+        raise cv._fail("scenario", "an avservo.Scenario", scenario)
     band = cv.scalar(settle_px, "settle_px", positive=True)
     expected = "a list of controller names or baseline objects"
     if isinstance(controllers, (str, bytes)):  # not the list of its characters

@@ -1,6 +1,6 @@
 """A scenario for any arm, and gains designed for its step.
 
-:func:`scenario_for` sets up a complete :class:`avservo.ChainScenario` for a
+:func:`scenario_for` sets up a complete :class:`avservo.Scenario` for a
 :class:`avservo.SerialChain` and a few feature points; :func:`design_gains` (also
 ``avservo.ChainGains.design``) computes its gains from the loop linearised at q0, so that the
 fastest closed-loop mode stays inside the stability region of the scenario's integrator (or its
@@ -119,7 +119,7 @@ def design_gains(
     split: float = 0.3,
     dynamics: float = 0.5,
 ) -> Any:
-    """Gains for ``scenario`` (an :class:`avservo.ChainScenario`) designed for its step: an
+    """Gains for ``scenario`` (a chain :class:`avservo.Scenario`) designed for its step: an
     :class:`avservo.ChainGains`. Also ``avservo.ChainGains.design(scenario, ...)``.
 
     The rule. It reads only the controller's picture at q0 (:func:`believed_model`): the
@@ -164,11 +164,16 @@ def design_gains(
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
-    from .multi import ChainGains, ChainScenario
+    from .multi import ChainGains
+    from .scenario import Scenario
     from .stiffness import _ChainLoop, _Linear, _verdict
 
-    if not isinstance(scenario, ChainScenario):
-        raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
+    if not (isinstance(scenario, Scenario) and scenario.is_chain):
+        raise cv._fail(
+            "scenario",
+            "an avservo.Scenario of a SerialChain (the paper's arm keeps the paper's gains)",
+            scenario,
+        )
     safety = cv.scalar(safety, "safety", positive=True)
     separation = cv.scalar(separation, "separation", positive=True)
     alpha_max = cv.scalar(alpha_max, "alpha_max", positive=True)
@@ -432,7 +437,7 @@ def _quantity_value(robot: Any, cam: Any, pts: Sequence[Any], name: str) -> floa
 
 
 def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrides: Any) -> Any:
-    """A complete :class:`avservo.ChainScenario` for any :class:`avservo.SerialChain` and
+    """A complete :class:`avservo.Scenario` for any :class:`avservo.SerialChain` and
     feature points (``FeaturePoint`` s, or link, joint or frame names for a point at that
     frame's origin; at most n/2 points for n joints), ready for :func:`avservo.simulate`:
 
@@ -467,7 +472,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario".
     """
     from .chain import SerialChain
-    from .multi import ChainEstimate, ChainScenario, Redundancy
+    from .multi import ChainEstimate, Redundancy
+    from .scenario import Scenario
 
     unknown = sorted(set(overrides) - set(SCENARIO_FOR_KEYS))
     if unknown:
@@ -516,7 +522,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         om = cv.scalar(o.get("omega", 0.5), "omega")
         traj = [Circle([float(x[0] + err - rad), float(x[1])], rad, om, math.pi / 2) for x in x0]
     uncertain = list(o.get("uncertain", ["point_offsets", "camera_position", "intrinsics"]))
-    sc = ChainScenario(
+    sc = Scenario(
         name=str(o.get("name", f"{robot.name or 'robot'}-scenario")),
         robot=robot,
         camera=cam,
@@ -577,7 +583,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
 def _bounds_around_truth(sc: Any, e: float) -> Any:
     """Explicit projection bounds holding the true theta_z and its initial estimate (see
     :func:`scenario_for`)."""
-    from .multi import ChainBounds, ChainController
+    from .chain_run import ChainController
+    from .multi import ChainBounds
 
     truth_sc = sc.copy()
     truth_sc.estimate.initial = {}

@@ -1,6 +1,6 @@
 """Any :class:`avservo.SerialChain` as a MuJoCo model, and the Section IV controller
-(:class:`avservo.ChainController`) driving it: an independent physics engine as the plant of a
-:class:`avservo.ChainScenario`.
+(the chain controller of :class:`avservo.AdaptiveController`) driving it: an independent physics
+engine as the plant of a chain :class:`avservo.Scenario`.
 
 ``mjcf_chain(chain, points, camera)`` writes nested bodies, one per joint: the body sits at the
 joint's origin (``pos``, ``quat`` from ``origin_xyz``, ``origin_rotation``), carries a hinge about
@@ -34,7 +34,10 @@ from numpy.typing import NDArray
 
 from . import _convert as cv
 from ._errors import ConfigError, DivergenceError
-from .multi import ChainController, ChainResult, ChainScenario, PinholeCamera
+from .chain_run import ChainController
+from .multi import PinholeCamera
+from .result import SimResult
+from .scenario import Scenario
 
 __all__ = ["mjcf_chain", "simulate_chain_mujoco"]
 
@@ -166,17 +169,17 @@ def _observe(
 
 
 def simulate_chain_mujoco(
-    scenario: ChainScenario, control_rate_hz: float = 1000.0, substeps: int = 2
-) -> ChainResult:
-    """Runs :class:`avservo.ChainController` against the MuJoCo model of the scenario's true
+    scenario: Scenario, control_rate_hz: float = 1000.0, substeps: int = 2
+) -> SimResult:
+    """Runs the chain controller against the MuJoCo model of the scenario's true
     chain (:func:`mjcf_chain`) at ``control_rate_hz`` with a zero-order hold, MuJoCo taking
     ``substeps`` RK4 steps per period. Rows at every control instant t_j = j T: the measurement,
     the torque applied over [t_j, t_j + T), the estimates before the update, z_hat, and V (46)
     with the scenario's truth and MuJoCo's M(q). Raises :class:`avservo.DivergenceError` (with
-    the partial :class:`ChainResult`) if the controller or MuJoCo's state leaves its domain."""
+    the partial :class:`avservo.SimResult`) if the controller or MuJoCo's state leaves its domain."""
     mujoco = _mujoco()
-    if not isinstance(scenario, ChainScenario):
-        raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
+    if not (isinstance(scenario, Scenario) and scenario.is_chain):
+        raise cv._fail("scenario", "an avservo.Scenario of a SerialChain", scenario)
     sc = scenario.copy()
     d = sc.to_core()  # every field checked before MuJoCo reads one
     rate = cv.scalar(control_rate_hz, "control_rate_hz", positive=True)
@@ -215,15 +218,15 @@ def simulate_chain_mujoco(
         "theta_d": np.zeros((rows, len(est0["theta_d"]))),
         "theta_k": np.zeros((rows, len(est0["theta_k"]))),
         "theta_z": np.zeros((rows, len(est0["theta_z"]))),
-        "V": np.zeros(rows),
+        "lyapunov": np.zeros(rows),
     }
     mfull = np.zeros((model.nv, model.nv))
     t0 = time.perf_counter()
 
-    def result(count: int) -> ChainResult:
+    def result(count: int) -> SimResult:
         d = {k: v[:count] for k, v in rec.items()}
         d.update(info)
-        return ChainResult._from_core(d, sc, time.perf_counter() - t0)
+        return SimResult._from_arrays(d, sc, time.perf_counter() - t0)
 
     for j in range(rows):
         t = j * period
@@ -249,7 +252,7 @@ def simulate_chain_mujoco(
         rec["u"][j], rec["s"][j], rec["z_hat"][j] = out["u"], s, out["z_hat"]
         for k in ("theta_d", "theta_k", "theta_z"):
             rec[k][j] = est[k]
-        rec["V"][j] = 0.5 * v
+        rec["lyapunov"][j] = 0.5 * v
         if j == n_steps:
             break
         data.ctrl[:] = out["u"]

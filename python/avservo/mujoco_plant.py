@@ -339,6 +339,7 @@ def simulate_mujoco(
         "theta_z": np.zeros((rows, 3)),
         "z": np.zeros(rows),
         "z_hat": np.zeros(rows),
+        "s": np.zeros((rows, 3)),
         "lyapunov": np.zeros(rows),
     }
 
@@ -374,7 +375,7 @@ def simulate_mujoco(
             raise
         rec["t"][j] = t
         rec["q"][j], rec["qd"][j], rec["x"][j], rec["xdot"][j], rec["z"][j] = q, qd, x, xdot, z
-        rec["x_d"][j], rec["u"][j], rec["z_hat"][j] = out.x_d, out.u, out.z_hat
+        rec["x_d"][j], rec["u"][j], rec["z_hat"][j], rec["s"][j] = out.x_d, out.u, out.z_hat, out.s
         for key in ("theta_d", "theta_k", "theta_z"):
             rec[key][j] = est[key]
         rec["lyapunov"][j] = _lyapunov(lp, robot.inertia(q), est, out.s, x - out.x_d)
@@ -447,8 +448,8 @@ def camera_view(res: Any, t: float, image_size: tuple[int, int] = _IMAGE_SIZE, a
     else:
         fig = ax.figure
     ax.imshow(img, extent=(0, width, height, 0))
-    xd = res.x_d + off
-    xa = res.x[: k + 1] + off
+    xd = res.x_d[:, 0] + off
+    xa = res.x[: k + 1, 0] + off
     ax.plot(xd[:, 0], xd[:, 1], color="tab:blue", lw=2, alpha=0.8, label="desired path $x_d$")
     ax.plot(xa[:, 0], xa[:, 1], color="tab:red", lw=1.2, label="actual path $x$")
     ax.plot(*xd[k], "s", mfc="none", mec="tab:blue", ms=9, label="desired point now")

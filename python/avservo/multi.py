@@ -1,24 +1,22 @@
-"""Section IV of the paper: adaptive visual tracking of ``m`` feature points by a generic serial
-chain (eqs. 32-46), configured by plain dataclasses that users read, print, copy and edit.
+"""Section IV of the paper (eqs. 32-46): the configuration of a chain scenario, plain
+dataclasses that users read, print, copy and edit.
 
-A :class:`ChainScenario` holds the true plant (a :class:`avservo.SerialChain`, a
-:class:`PinholeCamera`, the :class:`FeaturePoint` s on the robot), the controller's side
-(:class:`ChainEstimate`: its nominal chain and camera, the initial values of the quantities it
-treats as ``uncertain``), the gains, the projection bounds, one :class:`avservo.Circle` per
-point in the image, the null-space objective (:class:`Redundancy`), the initial state and the
-integration. :func:`simulate_chain` (or :func:`avservo.simulate`) runs it in the Rust core and
-returns a :class:`ChainResult`.
+An :class:`avservo.Scenario` whose ``robot`` is an :class:`avservo.SerialChain` holds the true
+plant (the chain, a :class:`PinholeCamera`, the :class:`FeaturePoint` s on the robot), the
+controller's side (:class:`ChainEstimate`: its nominal chain and camera, the initial values of
+the quantities it treats as ``uncertain``), the gains (:class:`ChainGains`), the projection
+bounds (:class:`ChainBounds`), one :class:`avservo.Circle` per point in the image, the
+null-space objective (:class:`Redundancy`), the initial state and the integration.
+:func:`avservo.simulate` runs it and returns an :class:`avservo.SimResult`.
 
     >>> import avservo
-    >>> avservo.scenarios()                                   # doctest: +SKIP
-    ['paper', 'paper-chain', 'puma560', 'ur5', 'ur5-triangle', 'puma560-two-points']
     >>> sc = avservo.scenario("ur5-triangle")                 # doctest: +SKIP
     >>> sc.duration = 2.0                                     # doctest: +SKIP
     >>> res = avservo.simulate(sc)                            # doctest: +SKIP
-    >>> res.image_error().shape                               # doctest: +SKIP
+    >>> res.point_errors.shape                                # doctest: +SKIP
     (2001, 3)
 
-Everything is validated when a run starts (:meth:`ChainScenario.to_core`): Python-side forms
+Everything is validated when a run starts (:meth:`avservo.Scenario.to_core`): Python-side forms
 (types, lengths, shapes) here, the rest (ranks, bounds keeping every depth estimate positive,
 positive definiteness of the gains of the adapted parameters) by the core; both raise
 :class:`avservo.ConfigError` naming the field.
@@ -26,41 +24,31 @@ positive definiteness of the gains of the adapted parameters) by the core; both 
 
 from __future__ import annotations
 
-import copy
-import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from os import PathLike
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
-from ._errors import ConfigError, DivergenceError
-from ._strict import field_names, strict, suggestion, uncopyable
-from .scenario import _COPYABLE, Circle
+from ._errors import ConfigError
+from ._strict import field_names, strict, suggestion
 
 if TYPE_CHECKING:  # pragma: no cover
     from .chain import SerialChain
 
 __all__ = [
     "ChainBounds",
-    "ChainController",
     "ChainEstimate",
     "ChainGains",
-    "ChainResult",
-    "ChainScenario",
     "FeaturePoint",
     "PinholeCamera",
     "Redundancy",
     "UNCERTAIN_GROUPS",
-    "scenario",
-    "scenarios",
-    "simulate_chain",
 ]
 
-#: Group names accepted in :attr:`ChainScenario.uncertain` (single names are listed there).
+#: Group names accepted in :attr:`avservo.Scenario.uncertain` (single names are listed there).
 UNCERTAIN_GROUPS = (
     "link_translations",
     "point_offsets",
@@ -338,7 +326,7 @@ class ChainGains:
         }
 
     @classmethod
-    def design(cls, scenario: ChainScenario, **options: Any) -> ChainGains:
+    def design(cls, scenario: Any, **options: Any) -> ChainGains:
         """Gains designed for ``scenario``'s arm and step: :func:`avservo.design_gains` (see
         there for the rule and the ``options``)."""
         from .design import design_gains
@@ -368,7 +356,7 @@ class ChainGains:
 class ChainBounds:
     """Projection bounds of theta_z (eq. 24 for every point): either relative to the initial
     estimate, ``theta_z(0) +- max(relative |theta_z(0)|, absolute)`` (``min``/``max`` None), or
-    explicit ``min``, ``max`` lists (one entry per theta_z, see ``ChainResult.names``). The
+    explicit ``min``, ``max`` lists (one entry per theta_z, see ``SimResult.parameter_names``). The
     core checks that every estimated depth stays > 0 over the box at q0."""
 
     relative: float | None = 0.3
@@ -438,7 +426,7 @@ class ChainEstimate:
     ``points``; ``initial`` values of uncertain quantities by name (e.g. ``{"camera.x": 1.5,
     "alpha_x": 700}``; the others start at the nominal values); and the initial dynamic estimate
     ``theta_d``: ``"zero"``, ``"nominal"`` (the nominal chain's inertials) or the values
-    (standard or base parameters, as ``ChainScenario.base_parameters`` says)."""
+    (standard or base parameters, as ``Scenario.base_parameters`` says)."""
 
     robot: Any
     camera: PinholeCamera
@@ -596,598 +584,3 @@ def _checked_callable(
 
     wrapped.__wrapped__ = fn  # type: ignore[attr-defined]
     return wrapped
-
-
-# ---------------------------------------------------------------------------------- scenario
-
-
-def _default_uncertain() -> list[str]:
-    return ["link_translations", "point_offsets", "camera_position", "intrinsics"]
-
-
-@strict
-@dataclass
-class ChainScenario:
-    """A complete Section IV run (see the module docs). ``estimate`` None means the controller
-    knows the truth (its nominal model is the plant's). ``q0``, ``qd0`` None are zeros. The
-    run integrates with RK4 at ``dt`` (s) up to ``duration`` (s).
-
-    ``sampling`` None is the continuous-time loop (RK4 at ``dt``, the controller at every
-    stage); an :class:`avservo.Sampling` runs the sampled-data loop with its camera (every
-    point), encoders and actuators (one limit for all joints or one per joint), exactly as for
-    the paper's scenario (``dt`` is then unused)."""
-
-    name: str
-    robot: Any
-    camera: PinholeCamera
-    points: list[FeaturePoint]
-    estimate: ChainEstimate | None = None
-    uncertain: list[str] = field(default_factory=_default_uncertain)
-    base_parameters: bool = True
-    gains: ChainGains = field(default_factory=ChainGains)
-    bounds: ChainBounds = field(default_factory=ChainBounds)
-    trajectory: list[Circle] = field(default_factory=list)
-    redundancy: Redundancy = field(default_factory=Redundancy)
-    q0: list[float] | None = None
-    qd0: list[float] | None = None
-    dt: float = 1e-3
-    duration: float = 10.0
-    sampling: Any = None
-
-    def copy(self) -> ChainScenario:
-        """A deep copy (edit it without touching this one); callbacks are shared, not copied."""
-        memo: dict[int, Any] = {}
-        r = self.redundancy
-        for fn in (getattr(r, "psi", None), getattr(r, "jacobian", None)):
-            if fn is not None:
-                memo[id(fn)] = fn
-        try:
-            return copy.deepcopy(self, memo)
-        except Exception:  # e.g. a generator in a field: name the field
-            self.to_core()
-            found = uncopyable(self)
-            if found is None:
-                raise
-            raise cv._fail(found[0], _COPYABLE, found[1]) from None
-
-    @property
-    def dof(self) -> int:
-        return len(self.robot.joints)
-
-    def initial_image(self) -> NDArray[np.float64]:
-        """Image positions (m, 2) (px) of the points at q0 (e.g. to centre the desired paths)."""
-        d = self.to_core(check_trajectory=False)
-        chain = self.robot
-        r = np.array([chain.point(d["q0"], p["link"], p["offset"]) for p in d["points"]])
-        return self.camera.project(r)
-
-    def to_core(self, check_trajectory: bool = True) -> dict[str, Any]:
-        """The validated plain-dict form handed to the Rust core (the format of
-        ``_core.chain_scenario_preset``)."""
-        if not isinstance(self.name, str):
-            raise cv._fail("name", "a string", self.name)
-        robot = _chain_to_core(self.robot, "robot")
-        n = len(robot["joint_names"])
-        if not isinstance(self.camera, PinholeCamera):
-            raise cv._fail("camera", "an avservo.PinholeCamera", self.camera)
-        points = _points_to_core(self.points, self.robot, "points")
-        m = len(points)
-        if 2 * m > n:
-            raise ConfigError(
-                f"invalid points: expected at most {n // 2} feature points for a {n}-joint arm "
-                f"(2m <= n: the 2m x n image Jacobian must have full row rank), got {m} points",
-                "points",
-                f"at most {n // 2} feature points (2m <= n)",
-            )
-        est = self.estimate
-        if est is None:
-            est = ChainEstimate(
-                copy.deepcopy(self.robot), copy.deepcopy(self.camera), copy.deepcopy(self.points)
-            )
-        elif not isinstance(est, ChainEstimate):
-            raise cv._fail("estimate", "None or an avservo.ChainEstimate", est)
-        estimate = est.to_core()
-        if len(estimate["robot"]["joint_names"]) != n:
-            raise cv._fail(
-                "estimate.robot", f"a {n}-joint chain like the plant", f"{len(est.robot.joints)} joints"
-            )
-        if len(estimate["points"]) != m:
-            raise cv._fail(
-                "estimate.points", f"{m} points like the plant", f"{len(estimate['points'])} points"
-            )
-        uncertain = self.uncertain
-        if (
-            isinstance(uncertain, str)
-            or not _is_seq(uncertain)
-            or not all(isinstance(u, str) for u in uncertain)
-        ):
-            raise cv._fail("uncertain", "a list of quantity or group names (str)", uncertain)
-        base_parameters = cv.boolean(self.base_parameters, "base_parameters")
-        if not isinstance(self.gains, ChainGains):
-            raise cv._fail("gains", "an avservo.ChainGains", self.gains)
-        bounds = self.bounds
-        if isinstance(bounds, Mapping):
-            bounds = ChainBounds.from_dict(bounds)
-        if not isinstance(bounds, ChainBounds):
-            raise cv._fail(
-                "bounds", "an avservo.ChainBounds (or a dict relative/absolute or min/max)", bounds
-            )
-        traj = self.trajectory
-        if isinstance(traj, Circle):
-            traj = [traj]
-        if not _is_seq(traj) or not all(isinstance(c, Circle) for c in traj):
-            raise cv._fail("trajectory", f"a list of {m} avservo.Circle (one per point)", traj)
-        if check_trajectory and len(traj) != m:
-            raise cv._fail("trajectory", f"{m} avservo.Circle, one per feature point", f"{len(traj)} circles")
-        if not isinstance(self.redundancy, Redundancy):
-            raise cv._fail("redundancy", "an avservo.Redundancy", self.redundancy)
-        q0 = [0.0] * n if self.q0 is None else cv.vector(self.q0, n, "q0")
-        qd0 = [0.0] * n if self.qd0 is None else cv.vector(self.qd0, n, "qd0")
-        return {
-            "name": self.name,
-            "robot": robot,
-            "camera": self.camera.to_core("camera"),
-            "points": points,
-            "estimate": estimate,
-            "uncertain": [str(u) for u in uncertain],
-            "base_parameters": base_parameters,
-            "gains": self.gains.to_core(m, n),
-            "bounds": bounds.to_core(),
-            "trajectory": [c._to_core(f"trajectory[{i}]") for i, c in enumerate(traj)],
-            "redundancy": self.redundancy.to_core(est.robot, n),
-            "q0": q0,
-            "qd0": qd0,
-            "dt": cv.scalar(self.dt, "dt", positive=True),
-            "duration": cv.scalar(self.duration, "duration", positive=True),
-        }
-
-    @classmethod
-    def from_core(cls, d: Mapping[str, Any]) -> ChainScenario:
-        """A scenario from its dict form (e.g. ``_core.chain_scenario_preset(name)``)."""
-        name = str(d.get("name", ""))
-        return cls(
-            name=name,
-            robot=_chain_from_core(d["robot"], name),
-            camera=PinholeCamera.from_core(d["camera"]),
-            points=[FeaturePoint.from_core(p) for p in d["points"]],
-            estimate=ChainEstimate.from_core(d["estimate"]),
-            uncertain=[str(u) for u in d.get("uncertain", [])],
-            base_parameters=bool(d.get("base_parameters", True)),
-            gains=ChainGains.from_core(d["gains"]),
-            bounds=ChainBounds.from_core(d["bounds"]),
-            trajectory=[
-                Circle(
-                    [float(v) for v in c["center"]], float(c["radius"]), float(c["omega"]), float(c["phase"])
-                )
-                for c in d["trajectory"]
-            ],
-            redundancy=Redundancy.from_core(d.get("redundancy")),
-            q0=[float(v) for v in d["q0"]],
-            qd0=[float(v) for v in d["qd0"]],
-            dt=float(d["dt"]),
-            duration=float(d["duration"]),
-        )
-
-    def info(self) -> dict[str, Any]:
-        """The controller's parameterisation without running: names of theta_d, theta_k,
-        theta_z and of the uncertain quantities, initial estimates, bounds, true values, and the
-        gain matrices as the controller uses them (``gains``: kp, kv, l_d, l_k, l_z, k_s, with
-        L_k and L_z after ``scale_by_estimate``; ``alpha``)."""
-        return dict(_core_fn("chain_scenario_info")(self.to_core()))
-
-
-# ------------------------------------------------------------------------------------ result
-
-#: Array fields of ChainResult (time along axis 0).
-CHAIN_ARRAY_FIELDS = (
-    "t", "q", "qd", "x", "xdot", "x_d", "u", "z", "z_hat", "s", "theta_d", "theta_k", "theta_z", "V",
-)  # fmt: skip
-
-_INFO_KEYS = (
-    "theta_d_names", "theta_k_names", "theta_z_names", "quantity_names", "theta_d0", "theta_k0",
-    "theta_z0", "theta_z_min", "theta_z_max", "theta_d_true", "theta_k_true", "theta_z_true",
-)  # fmt: skip
-
-
-@dataclass(eq=False, repr=False)
-class ChainResult:
-    """One row per recorded step. Shapes (T rows, n joints, m points): ``t`` (T,) s; ``q``,
-    ``qd`` (T, n); ``x``, ``x_d`` (T, m, 2) px (actual and desired image points); ``xdot`` (T, m,
-    2) px/s; ``u`` (T, n) N m; ``z``, ``z_hat`` (T, m) true and estimated depths, m; ``s`` (T, n)
-    the sliding vector; estimates ``theta_d``, ``theta_k``, ``theta_z``; ``V`` (T,) the Lyapunov
-    function (46). ``names`` and ``truth`` hold the parameter labels and true values by key
-    (``theta_d``, ``theta_k``, ``theta_z``; ``names["quantities"]`` the uncertain quantities),
-    ``initial`` the initial estimates, ``theta_z_min``/``theta_z_max`` the projection bounds.
-    """
-
-    t: NDArray[np.float64]
-    q: NDArray[np.float64]
-    qd: NDArray[np.float64]
-    x: NDArray[np.float64]
-    xdot: NDArray[np.float64]
-    x_d: NDArray[np.float64]
-    u: NDArray[np.float64]
-    z: NDArray[np.float64]
-    z_hat: NDArray[np.float64]
-    s: NDArray[np.float64]
-    theta_d: NDArray[np.float64]
-    theta_k: NDArray[np.float64]
-    theta_z: NDArray[np.float64]
-    V: NDArray[np.float64]
-    names: dict[str, list[str]] = field(default_factory=dict)
-    truth: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    initial: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    theta_z_min: NDArray[np.float64] | None = None
-    theta_z_max: NDArray[np.float64] | None = None
-    scenario: ChainScenario | None = None
-    wall_time: float = float("nan")
-    #: The controller that ran ("paper", "no_adaptation", "fixed_depth").
-    controller: str = "paper"
-    #: Sampled-data runs only (None otherwise), one row per control update: what the controller
-    #: measured (``x_meas``, ``xdot_meas`` (T, m, 2), ``q_meas``, ``qd_meas`` (T, n)), the
-    #: commanded torque before the actuator limits ``u_cmd`` (T, n; ``u`` is the applied one),
-    #: and ``saturation`` (n,) the fraction of updates in which each joint was clipped.
-    x_meas: NDArray[np.float64] | None = None
-    xdot_meas: NDArray[np.float64] | None = None
-    q_meas: NDArray[np.float64] | None = None
-    qd_meas: NDArray[np.float64] | None = None
-    u_cmd: NDArray[np.float64] | None = None
-    saturation: NDArray[np.float64] | None = None
-
-    @classmethod
-    def _from_sampled(
-        cls, d: Mapping[str, Any], sc: ChainScenario, wall: float, controller: str
-    ) -> ChainResult:
-        """From the arrays of a sampled-data run (image arrays with 2m columns)."""
-        t = np.asarray(d["t"], dtype=float)
-        rows = len(t)
-
-        def img(key: str) -> NDArray[np.float64]:
-            a = np.asarray(d[key], dtype=float)
-            return a.reshape(rows, -1, 2) if rows else a.reshape(0, len(sc.points), 2)
-
-        core = {k: d[k] for k in ("t", "q", "qd", "u", "z", "z_hat", "s", "theta_d", "theta_k", "theta_z")}
-        core.update({k: img(k) for k in ("x", "xdot", "x_d")})
-        core["V"] = d["lyapunov"] if len(d["lyapunov"]) else np.full(rows, np.nan)
-        res = cls._from_core({**d, **core}, sc, wall)
-        res.controller = controller
-        res.x_meas, res.xdot_meas = img("x_meas"), img("xdot_meas")
-        for k in ("q_meas", "qd_meas", "u_cmd", "saturation"):
-            setattr(res, k, np.asarray(d[k], dtype=float))
-        return res
-
-    @classmethod
-    def _from_core(cls, d: Mapping[str, Any], sc: ChainScenario | None, wall: float) -> ChainResult:
-        arrays = {k: np.asarray(d[k], dtype=float) for k in CHAIN_ARRAY_FIELDS}
-        names = {
-            "theta_d": list(d.get("theta_d_names", [])),
-            "theta_k": list(d.get("theta_k_names", [])),
-            "theta_z": list(d.get("theta_z_names", [])),
-            "quantities": list(d.get("quantity_names", [])),
-        }
-
-        def vec(key: str) -> NDArray[np.float64]:
-            return np.asarray(d.get(key, []), dtype=float)
-
-        truth = {k: vec(f"{k}_true") for k in ("theta_d", "theta_k", "theta_z")}
-        initial = {k: vec(f"{k}0") for k in ("theta_d", "theta_k", "theta_z")}
-        tz_min = vec("theta_z_min") if "theta_z_min" in d else None
-        tz_max = vec("theta_z_max") if "theta_z_max" in d else None
-        return cls(**arrays, names=names, truth=truth, initial=initial, theta_z_min=tz_min,
-                   theta_z_max=tz_max, scenario=sc, wall_time=wall)  # fmt: skip
-
-    def __len__(self) -> int:
-        return int(self.t.shape[0])
-
-    @property
-    def n_points(self) -> int:
-        return int(self.x.shape[1]) if self.x.ndim == 3 else 0
-
-    @property
-    def name(self) -> str:
-        return self.scenario.name if self.scenario is not None else ""
-
-    def image_error(self) -> NDArray[np.float64]:
-        """|x_i - x_d,i| (T, m) (px), the pixel distance of every point from its desired one."""
-        return np.linalg.norm(self.x - self.x_d, axis=2)
-
-    def max_error_after(self, t: float) -> NDArray[np.float64]:
-        """Largest image error (m,) (px) of every point over the rows with time >= t (NaN if
-        there are none)."""
-        e = self.image_error()[self.t >= t]
-        if not len(e):
-            return np.full(self.n_points, np.nan)
-        return e.max(axis=0)
-
-    def lyapunov_increase(self) -> float:
-        """The largest increase V(t_k+1) - V(t_k) relative to max(V(0), tiny) (<= 0 when V never
-        increases)."""
-        if len(self.V) < 2:
-            return 0.0
-        return float(np.diff(self.V).max() / max(abs(float(self.V[0])), 1e-300))
-
-    def arrays(self) -> dict[str, NDArray[np.float64]]:
-        return {k: getattr(self, k) for k in CHAIN_ARRAY_FIELDS}
-
-    def summary(self) -> dict[str, Any]:
-        """Final image error and peak error after 1 s per point (px), peak |u| (N m), the
-        largest relative increase of V, wall time (s)."""
-        e = self.image_error()
-        empty = not len(e)
-        return {
-            "final_error_px": np.full(self.n_points, np.nan) if empty else e[-1],
-            "max_error_after_1s_px": self.max_error_after(1.0),
-            "peak_torque_Nm": float("nan") if empty else float(np.abs(self.u).max()),
-            "V_max_relative_increase": self.lyapunov_increase(),
-            "wall_time_s": float(self.wall_time),
-        }
-
-    def save_npz(self, path: str | PathLike[str]) -> None:
-        """Every array field, the true values (``true_theta_*``) and initial estimates."""
-        extra = {f"true_{k}": v for k, v in self.truth.items()}
-        extra.update({f"{k}0": v for k, v in self.initial.items()})
-        np.savez(path, **self.arrays(), **extra)
-
-    def __eq__(self, other: object) -> bool:
-        """Bitwise equality of every array field."""
-        if not isinstance(other, ChainResult):
-            return NotImplemented
-        a, b = self.arrays(), other.arrays()
-        return all(a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True) for k in a)
-
-    def __repr__(self) -> str:
-        n = len(self)
-        span = f"t = {self.t[0]:g}..{self.t[-1]:g} s" if n else "empty"
-        m = self.n_points
-        fin = ", ".join(f"{v:.3g}" for v in self.image_error()[-1]) if n else ""
-        dims = f"n={self.q.shape[1] if self.q.ndim == 2 else 0}, m={m}"
-        sizes = ", ".join(f"{k} {getattr(self, k).shape[-1]}" for k in ("theta_d", "theta_k", "theta_z"))
-        return (
-            f"ChainResult({self.name!r}: {n} rows, {span}, {dims}, {sizes}; "
-            f"final image error [{fin}] px; wall {self.wall_time:.3g} s)"
-        )
-
-
-# -------------------------------------------------------------------------------------- runs
-
-
-def _run_dict(sc: ChainScenario, errors: list[BaseException]) -> dict[str, Any]:
-    d = sc.to_core()
-    r = d["redundancy"]
-    if r["kind"] == "callback":
-        n = len(d["q0"])
-        r["psi"] = _checked_callable(r["psi"], (n,), "redundancy.psi", errors)
-        if r["jacobian"] is not None:
-            r["jacobian"] = _checked_callable(r["jacobian"], (n, n), "redundancy.jacobian", errors)
-    return d
-
-
-def simulate_chain(
-    scenario: ChainScenario, record_every: int = 1, controller: Any = "paper", check_stiffness: bool = True
-) -> ChainResult:
-    """Runs a :class:`ChainScenario` in the Rust core (RK4 at ``scenario.dt``, the controller
-    evaluated at every stage), recording the state at t = 0 and after every ``record_every``-th
-    step. The GIL is released during the run (a callback re-acquires it).
-
-    With ``scenario.sampling`` set, the sampled-data loop runs instead (one row per control
-    update; ``record_every`` must then be 1), and ``controller`` may also be "no_adaptation",
-    "fixed_depth" or a baseline by name ("ibvs", "ibvs_estimated_depth", "ibvs_fixed_depth",
-    "ibvs_pd_gravity", "computed_torque") or as an object (:class:`avservo.IBVS`,
-    :class:`avservo.ComputedTorque`), for m points (see :mod:`avservo.baselines`).
-
-    ``check_stiffness``: see :func:`avservo.simulate` (the closed loop's fastest mode at t = 0
-    against the integrator's or the control period's stability limit, before the first step).
-
-    Raises :class:`avservo.ConfigError` for a bad value (before running) and
-    :class:`avservo.DivergenceError` if the run diverges (its ``partial`` is the
-    :class:`ChainResult` of the rows recorded before). An exception raised by a
-    :meth:`Redundancy.callback` function propagates unchanged.
-    """
-    if not isinstance(scenario, ChainScenario):
-        raise cv._fail("scenario", "an avservo.ChainScenario (e.g. avservo.scenario('ur5'))", scenario)
-    every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
-    if not isinstance(check_stiffness, (bool, np.bool_)):
-        raise cv._fail("check_stiffness", "True or False", check_stiffness)
-    sc = scenario.copy()
-    if sc.sampling is not None:
-        return _simulate_chain_sampled(sc, record_every, controller, bool(check_stiffness))
-    if controller != "paper":
-        raise cv._fail(
-            "controller",
-            "'paper' in the continuous-time mode (set scenario.sampling for the variants)",
-            controller,
-        )
-    callback_errors: list[BaseException] = []
-    d = _run_dict(sc, callback_errors)
-    report = _stiffness_first(sc, controller, bool(check_stiffness))
-    run = _core_fn("chain_simulate")
-    t0 = time.perf_counter()
-    try:
-        out = run(d, every)
-    except BaseException as e:
-        if callback_errors and e is not callback_errors[0]:
-            raise callback_errors[0] from None  # the callback's own exception, not the core's
-        if isinstance(e, DivergenceError):
-            _explain(e, sc, controller, report)
-            if isinstance(e.partial, Mapping):
-                e.partial = ChainResult._from_core(e.partial, sc, time.perf_counter() - t0)
-        raise
-    return ChainResult._from_core(out, sc, time.perf_counter() - t0)
-
-
-def _stiffness_first(sc: ChainScenario, controller: str, check: bool) -> Any:
-    from .simulate import _stiffness_first as first
-
-    return first(sc, controller, check)
-
-
-def _explain(e: DivergenceError, sc: ChainScenario, controller: str, report: Any) -> None:
-    from .simulate import _explain as explain
-
-    explain(e, sc, controller, report)
-
-
-def _simulate_chain_sampled(
-    sc: ChainScenario, record_every: int, controller: Any, check_stiffness: bool = True
-) -> ChainResult:
-    from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
-    from .sampling import Sampling
-    from .simulate import ADAPTIVE_VARIANTS
-
-    if not isinstance(sc.sampling, Sampling):
-        raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
-    if record_every != 1:
-        raise cv._fail(
-            "record_every", "1 in the sampled-data mode (one row per control update)", record_every
-        )
-    if isinstance(controller, str) and controller in BASELINE_NAMES:
-        controller = baseline_by_name(controller)
-    if isinstance(controller, IBVS):
-        name, fn, arg = controller.name, "chain_simulate_ibvs", controller._to_core_chain(sc)
-    elif isinstance(controller, ComputedTorque):
-        name, fn, arg = controller.name, "chain_simulate_computed_torque", controller._to_core_chain(sc)
-    elif isinstance(controller, str) and controller in ADAPTIVE_VARIANTS:
-        name, fn, arg = controller, "chain_simulate_sampled", ADAPTIVE_VARIANTS[controller]
-    else:
-        names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
-        expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
-        raise cv._fail("controller", expected, controller)
-    samp = sc.sampling._to_core()
-    callback_errors: list[BaseException] = []
-    d = _run_dict(sc, callback_errors)
-    report = _stiffness_first(sc, controller, check_stiffness)
-    run = _core_fn(fn)
-    t0 = time.perf_counter()
-    try:
-        out = run(d, samp, arg)
-    except BaseException as e:
-        if callback_errors and e is not callback_errors[0]:
-            raise callback_errors[0] from None
-        if isinstance(e, DivergenceError):
-            _explain(e, sc, controller, report)
-            if isinstance(e.partial, Mapping):
-                e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, name)
-        raise
-    return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, name)
-
-
-class ChainController:
-    """The Section IV controller on its own, for driving any plant (a physics engine, a real arm)
-    at a fixed rate from measurements: joint angles and velocities, and the m image points and
-    their velocities (``x``, ``xdot`` of shape (m, 2) or 2m numbers).
-
-    It is built from a :class:`ChainScenario`'s controller side only (the estimate's nominal
-    model, what is uncertain and its initial values, gains, bounds, paths, null-space objective);
-    the scenario's plant fields are not used by it. ``evaluate`` is a pure function of the
-    measurement and given estimates; ``step`` evaluates at the controller's own estimates and
-    advances them by one explicit Euler step of length ``dt`` (then clips theta_z into its
-    bounds): hold the returned torque over the period. Both return a dict with ``u``, the rates,
-    ``qd_r``, ``qdd_r``, ``s``, ``z_hat``, ``x_d``, ``dx``, ``dxd``.
-    """
-
-    def __init__(self, scenario: ChainScenario) -> None:
-        if not isinstance(scenario, ChainScenario):
-            raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
-        self._errors: list[BaseException] = []
-        d = _run_dict(scenario.copy(), self._errors)
-        self._m = len(d["points"])
-        self._n = len(d["q0"])
-        self._inner = _core_fn("ChainController")(d)
-
-    def _image(self, v: ArrayLike, fld: str) -> list[float]:
-        expected = f"{self._m} image points ({self._m} x 2 or {2 * self._m} numbers, px)"
-        a = cv.real(v, fld, expected)
-        if a.shape == (self._m, 2):
-            a = a.reshape(-1)
-        return cv.array(a, (2 * self._m,), fld, expected).tolist()
-
-    def _call(self, f: Callable[..., Any], *args: Any) -> dict[str, NDArray[np.float64]]:
-        try:
-            return f(*args)
-        except BaseException as e:
-            if self._errors and e is not self._errors[0]:
-                raise self._errors.pop(0) from None
-            raise
-
-    @property
-    def estimates(self) -> dict[str, NDArray[np.float64]]:
-        """The current estimates theta_d, theta_k, theta_z."""
-        return self._inner.estimates()
-
-    def evaluate(
-        self,
-        t: float,
-        q: ArrayLike,
-        qd: ArrayLike,
-        x: ArrayLike,
-        xdot: ArrayLike,
-        theta_d: ArrayLike,
-        theta_k: ArrayLike,
-        theta_z: ArrayLike,
-    ) -> dict[str, NDArray[np.float64]]:
-        """Torque and estimate rates at the measurement and the given estimates."""
-        return self._call(
-            self._inner.evaluate,
-            cv.scalar(t, "t"),
-            cv.vector(q, self._n, "q"),
-            cv.vector(qd, self._n, "qd"),
-            self._image(x, "x"),
-            self._image(xdot, "xdot"),
-            cv.vector(theta_d, None, "theta_d"),
-            cv.vector(theta_k, None, "theta_k"),
-            cv.vector(theta_z, None, "theta_z"),
-        )
-
-    def step(
-        self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike, dt: float
-    ) -> dict[str, NDArray[np.float64]]:
-        """Evaluates at the own estimates, then advances them by dt (s)."""
-        return self._call(
-            self._inner.step,
-            cv.scalar(t, "t"),
-            cv.vector(q, self._n, "q"),
-            cv.vector(qd, self._n, "qd"),
-            self._image(x, "x"),
-            self._image(xdot, "xdot"),
-            cv.scalar(dt, "dt", positive=True),
-        )
-
-
-# ----------------------------------------------------------------------------------- presets
-
-
-def scenarios() -> list[str]:
-    """Names accepted by :func:`scenario`: ``"paper"`` (the Section V scenario of
-    :func:`avservo.paper_scenario`) and the Section IV chain presets of the core."""
-    return ["paper", *[str(n) for n in _core_fn("chain_scenario_names")()]]
-
-
-def scenario(name: str) -> Any:
-    """A fresh scenario by name: ``"paper"`` gives :func:`avservo.paper_scenario` (an
-    :class:`avservo.Scenario`), every other name of :func:`scenarios` a
-    :class:`ChainScenario`."""
-    names = scenarios()
-    if not isinstance(name, str) or name not in names:
-        raise cv._fail("name", f"one of {', '.join(names)}", name)
-    if name == "paper":
-        from .scenario import paper_scenario
-
-        return paper_scenario()
-    sc = ChainScenario.from_core(_core_fn("chain_scenario_preset")(name))
-    _name_frames(sc)
-    return sc
-
-
-def _name_frames(sc: ChainScenario) -> None:
-    """Gives a preset's chains the named frames (``"flange"``) of the matching chain preset of
-    :mod:`avservo.chain`, so that points can be named by frame."""
-    from . import chain as ch
-
-    make = {"paper": ch.paper_arm, "puma560": ch.puma560, "ur5": ch.ur5}.get(sc.name.split("-")[0])
-    if make is None:
-        return
-    ref = make()
-    for robot in (sc.robot, sc.estimate.robot if sc.estimate is not None else None):
-        if robot is not None and robot.joint_names == ref.joint_names:
-            robot.frames = copy.deepcopy(ref.frames)
-            robot.name = ref.name

@@ -1,7 +1,6 @@
 """Figures of a simulation run (matplotlib).
 
-Every function takes a result of any scenario (a :class:`avservo.SimResult` of the paper's run,
-a :class:`avservo.ChainResult` of a chain with m feature points; the paper's run is m = 1) and
+Every function takes the :class:`avservo.SimResult` of any scenario (the paper's run is m = 1) and
 returns the matplotlib ``Figure`` it drew on; ``ax=`` draws into an existing axes, ``fig=`` into
 an existing figure (cleared first), instead of a new pyplot figure.
 
@@ -186,15 +185,13 @@ def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
 
 
 def _points(res: Any, name: str = "x") -> np.ndarray:
-    """An image array of the result as (T, m, 2): the paper's (T, 2) is m = 1."""
-    a = _arr(res, name)
-    return a[:, None, :] if a.ndim == 2 else a
+    """An image array of the result, (T, m, 2)."""
+    return _arr(res, name)
 
 
 def _per_point(res: Any, name: str) -> np.ndarray:
-    """A per-point array (depths) as (T, m): the paper's (T,) is m = 1."""
-    a = _arr(res, name)
-    return a[:, None] if a.ndim == 1 else a
+    """A per-point array (depths), (T, m)."""
+    return _arr(res, name)
 
 
 def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
@@ -209,18 +206,17 @@ def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
 
 
 def _v(res: Any) -> np.ndarray:
-    """The recorded Lyapunov function: ``lyapunov`` of a SimResult, ``V`` of a ChainResult."""
-    v = getattr(res, "lyapunov", None)
-    return np.asarray(res.V if v is None else v, dtype=float)
+    """The recorded Lyapunov function V (26)/(46)."""
+    return np.asarray(res.lyapunov, dtype=float)
 
 
 def _is_paper(res: Any) -> bool:
     """The paper's Section III run (its V is (26)); a chain run's is (46)."""
-    return getattr(res, "lyapunov", None) is not None
+    return getattr(res.scenario, "is_chain", True) is False
 
 
 def _names(res: Any) -> dict[str, list[str]]:
-    return getattr(res, "parameter_names", None) or getattr(res, "names", None) or {}
+    return res.parameter_names
 
 
 def _point_label(i: int) -> str:
@@ -659,8 +655,8 @@ FIGURES = {
 
 
 def save_all(res: Any, out_dir: str | os.PathLike[str], fmt: str = "png", dpi: int = 150) -> dict[str, Path]:
-    """Draws every figure of :data:`FIGURES` for a result (a :class:`avservo.SimResult` or a
-    :class:`avservo.ChainResult`, any number of points) and writes it to
+    """Draws every figure of :data:`FIGURES` for a :class:`avservo.SimResult` (any scenario,
+    any number of points) and writes it to
     ``out_dir/<name>.<fmt>``.
 
     ``out_dir`` is created if needed; each figure is closed after it is written. Returns

@@ -1,16 +1,35 @@
-"""Named comparison presets: a scenario (with its sampled-data loop) and the controllers to
-compare on it. ``python -m avservo compare NAME --out DIR`` runs one."""
+"""The named scenarios: :func:`scenarios` lists them, :func:`scenario` makes a fresh one.
+
+- ``"paper"``: the paper's Section V scenario (:func:`avservo.paper_scenario`);
+- the chain presets of the core (``"paper-chain"``, ``"ur5"``, ``"ur5-triangle"``, ...): any
+  arm, m feature points (Section IV);
+- the comparison presets (:func:`comparison_presets`): a scenario with its sampled-data loop
+  (sensors, actuators) and the controllers to compare on it; ``python -m avservo compare NAME
+  --out DIR`` runs one, ``python -m avservo run NAME`` runs its scenario with the paper's
+  controller.
+"""
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
+from . import _convert as cv
 from .compare import DEFAULT_CONTROLLERS
+from .multi import _core_fn
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Scenario, paper_scenario
 
-__all__ = ["ComparisonPreset", "comparison_presets", "realistic_paper_scenario", "REALISTIC_GAINS_NOTE"]
+__all__ = [
+    "ComparisonPreset",
+    "comparison_presets",
+    "realistic_paper_scenario",
+    "REALISTIC_GAINS_NOTE",
+    "scenario",
+    "scenarios",
+]
 
 #: Why the realistic preset retunes the paper's gains.
 REALISTIC_GAINS_NOTE = (
@@ -82,3 +101,43 @@ def comparison_presets() -> dict[str, ComparisonPreset]:
         ),
     ]
     return {p.name: p for p in presets}
+
+
+def scenarios() -> list[str]:
+    """Names accepted by :func:`scenario`: ``"paper"``, the chain presets of the core, then the
+    comparison presets."""
+    chains = [str(n) for n in _core_fn("chain_scenario_names")()]
+    return ["paper", *chains, *comparison_presets()]
+
+
+def scenario(name: str) -> Scenario:
+    """A fresh :class:`avservo.Scenario` by name (one of :func:`scenarios`); a comparison
+    preset's comes with its ``sampling``."""
+    names = scenarios()
+    if not isinstance(name, str) or name not in names:
+        raise cv._fail("name", f"one of {', '.join(names)}", name)
+    if name == "paper":
+        return paper_scenario()
+    presets = comparison_presets()
+    if name in presets:
+        sc = presets[name].scenario()
+        sc.name = name
+        return sc
+    sc = Scenario.from_core(_core_fn("chain_scenario_preset")(name))
+    _name_frames(sc)
+    return sc
+
+
+def _name_frames(sc: Scenario) -> None:
+    """Gives a preset's chains the named frames (``"flange"``) of the matching chain preset of
+    :mod:`avservo.chain`, so that points can be named by frame."""
+    from . import chain as ch
+
+    make: Any = {"paper": ch.paper_arm, "puma560": ch.puma560, "ur5": ch.ur5}.get(sc.name.split("-")[0])
+    if make is None:
+        return
+    ref = make()
+    for robot in (sc.robot, sc.estimate.robot if sc.estimate is not None else None):
+        if robot is not None and robot.joint_names == ref.joint_names:
+            robot.frames = copy.deepcopy(ref.frames)
+            robot.name = ref.name

@@ -1,7 +1,8 @@
-"""The recorded arrays of a run."""
+"""The recorded arrays of a run: one :class:`SimResult` layout for every scenario."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from os import PathLike
 from typing import Any
@@ -9,29 +10,37 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .camera import THETA_K_NAMES, THETA_Z_NAMES
-from .robot import THETA_D_NAMES
-
-__all__ = ["SimResult", "ARRAY_FIELDS", "SAMPLED_FIELDS"]
+__all__ = ["SimResult", "ARRAY_FIELDS", "SAMPLED_FIELDS", "IMAGE_FIELDS"]
 
 #: Array fields of sampled-data runs (None in the continuous-time mode).
 SAMPLED_FIELDS = ("x_meas", "xdot_meas", "q_meas", "qd_meas", "u_cmd", "saturation")
 
 #: The array fields of SimResult, in order (time along axis 0).
 ARRAY_FIELDS = (
-    "t", "q", "qd", "x", "xdot", "x_d", "xd_d", "u",
-    "theta_d", "theta_k", "theta_z", "z", "z_hat", "lyapunov",
+    "t", "q", "qd", "x", "xdot", "x_d", "xd_d", "u", "z", "z_hat", "s",
+    "theta_d", "theta_k", "theta_z", "lyapunov",
 )  # fmt: skip
 
+#: The image arrays, (T, m, 2) for m feature points.
+IMAGE_FIELDS = ("x", "xdot", "x_d", "xd_d", "x_meas", "xdot_meas")
 
-@dataclass(eq=False)
+_PARAMS = ("theta_d", "theta_k", "theta_z")
+
+
+@dataclass(eq=False, repr=False)
 class SimResult:
-    """One row per recorded step t_k = k dt, from the state at t_k.
+    """One row per recorded step (T rows; n joints, m feature points; m = 1 on the paper's arm).
 
-    Shapes (N rows): ``t`` (N,) s; ``q``, ``qd`` (N, 3) rad, rad/s; ``x``, ``x_d`` (N, 2) px
-    (actual and desired image point); ``xdot``, ``xd_d`` (N, 2) px/s; ``u`` (N, 3) N m;
-    estimates ``theta_d`` (N, 10), ``theta_k`` (N, 6), ``theta_z`` (N, 3); ``z``, ``z_hat`` (N,)
-    true and estimated depth, m; ``lyapunov`` (N,) the function V of (26).
+    Shapes: ``t`` (T,) s; ``q``, ``qd`` (T, n) rad, rad/s; ``x``, ``x_d`` (T, m, 2) px (actual
+    and desired image points); ``xdot``, ``xd_d`` (T, m, 2) px/s; ``u`` (T, n) N m (the applied
+    torque); ``z``, ``z_hat`` (T, m) true and estimated depths, m; ``s`` (T, n) the sliding
+    vector (15)/(37); the estimates ``theta_d``, ``theta_k``, ``theta_z`` (T, p) (zero columns
+    for a controller without estimates); ``lyapunov`` (T,) the function V of (26)/(46) (empty
+    for a controller without estimates).
+
+    The image arrays are (T, m, 2) for every scenario, also for the paper's one point:
+    ``res.x[:, 0]`` is its (T, 2) path. ``image_error`` (T,) is the worst point's pixel error
+    at every row, ``point_errors`` (T, m) every point's.
     """
 
     t: NDArray[np.float64]
@@ -42,23 +51,25 @@ class SimResult:
     x_d: NDArray[np.float64]
     xd_d: NDArray[np.float64]
     u: NDArray[np.float64]
+    z: NDArray[np.float64]
+    z_hat: NDArray[np.float64]
+    s: NDArray[np.float64]
     theta_d: NDArray[np.float64]
     theta_k: NDArray[np.float64]
     theta_z: NDArray[np.float64]
-    z: NDArray[np.float64]
-    z_hat: NDArray[np.float64]
     lyapunov: NDArray[np.float64]
-    # --- sampled-data runs only (None in the continuous-time mode) ---
-    #: What the controller measured: image point (px), its velocity estimate (px/s), q, qd.
+    # --- sampled-data runs only (None in the continuous-time mode), one row per control update ---
+    #: What the controller measured: image points (T, m, 2) px, their velocity estimate (px/s),
+    #: q, qd (T, n).
     x_meas: NDArray[np.float64] | None = None
     xdot_meas: NDArray[np.float64] | None = None
     q_meas: NDArray[np.float64] | None = None
     qd_meas: NDArray[np.float64] | None = None
     #: Commanded torque before the actuator limits (``u`` is the applied one).
     u_cmd: NDArray[np.float64] | None = None
-    #: Fraction of control periods in which each joint's command was clipped, shape (3,).
+    #: Fraction of control periods in which each joint's command was clipped, shape (n,).
     saturation: NDArray[np.float64] | None = None
-    #: Which controller produced the run ("paper" unless a baseline was run).
+    #: Which controller produced the run ("paper" unless a variant or a baseline was run).
     controller: str = "paper"
     #: The scenario that was run (a copy).
     scenario: Any = None
@@ -66,40 +77,121 @@ class SimResult:
     wall_time: float = float("nan")
     #: True parameter vectors theta_d, theta_k, theta_z (for plots of the estimates).
     truth: dict[str, NDArray[np.float64]] = field(default_factory=dict)
-    #: Labels of the parameters, by the same keys as ``truth``.
-    parameter_names: dict[str, list[str]] = field(
-        default_factory=lambda: {
-            "theta_d": list(THETA_D_NAMES),
-            "theta_k": list(THETA_K_NAMES),
-            "theta_z": list(THETA_Z_NAMES),
-        }
-    )
+    #: Labels of the parameters by the keys of ``truth``; ``"quantities"``: the uncertain
+    #: quantities of a chain scenario (empty for the paper's arm).
+    parameter_names: dict[str, list[str]] = field(default_factory=dict)
+    #: The initial estimates, by the keys of ``truth``.
+    initial: dict[str, NDArray[np.float64]] = field(default_factory=dict)
+    #: The projection bounds (24)/(43) of theta_z.
+    theta_z_min: NDArray[np.float64] | None = None
+    theta_z_max: NDArray[np.float64] | None = None
+
+    @classmethod
+    def _from_arrays(
+        cls, d: Mapping[str, Any], sc: Any, wall: float, controller: str = "paper", info: Any = None
+    ) -> SimResult:
+        """From the core's record dict (continuous or sampled, any m) and the scenario run.
+        ``info``: the parameterisation (names, initial and true values, bounds) when ``d`` does
+        not carry it (the paper's arm: ``sc.info()``)."""
+        t = np.asarray(d["t"], dtype=float)
+        rows, m = len(t), sc.n_points
+        arrays: dict[str, Any] = {}
+        for k in ARRAY_FIELDS:
+            if k not in d:
+                continue
+            a = np.asarray(d[k], dtype=float)
+            if k in IMAGE_FIELDS:
+                a = a.reshape(rows, m, 2)
+            elif k in ("z", "z_hat"):
+                a = a.reshape(rows, m)
+            arrays[k] = a
+        if "xd_d" not in arrays:  # sampled records carry x_d; its velocity is the path's
+            xd = [c(t)[1] if rows else np.zeros((0, 2)) for c in sc.trajectories()]
+            arrays["xd_d"] = np.stack(xd, axis=1) if xd else np.zeros((rows, 0, 2))
+        sampled = {}
+        for k in SAMPLED_FIELDS:
+            if k in d:
+                a = np.asarray(d[k], dtype=float)
+                sampled[k] = a.reshape(rows, m, 2) if k in IMAGE_FIELDS else a
+        src = d if "theta_d_true" in d else (info if info is not None else sc.info())
+
+        def vec(key: str) -> NDArray[np.float64]:
+            return np.asarray(src.get(key, []), dtype=float)
+
+        names = {k: [str(v) for v in src.get(f"{k}_names", [])] for k in _PARAMS}
+        names["quantities"] = [str(v) for v in src.get("quantity_names", [])]
+        return cls(
+            **arrays,
+            **sampled,
+            controller=controller,
+            scenario=sc,
+            wall_time=wall,
+            truth={k: vec(f"{k}_true") for k in _PARAMS},
+            parameter_names=names,
+            initial={k: vec(f"{k}0") for k in _PARAMS},
+            theta_z_min=vec("theta_z_min") if "theta_z_min" in src else None,
+            theta_z_max=vec("theta_z_max") if "theta_z_max" in src else None,
+        )
 
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
     @property
+    def n_points(self) -> int:
+        """The number of feature points m."""
+        return int(self.x.shape[1])
+
+    @property
+    def name(self) -> str:
+        """The scenario's name."""
+        return str(getattr(self.scenario, "name", "") or "")
+
+    @property
+    def point_errors(self) -> NDArray[np.float64]:
+        """|x_i - x_d,i| (T, m) (px): every point's pixel distance from its desired one."""
+        return np.linalg.norm(self.x - self.x_d, axis=2)
+
+    @property
     def image_error(self) -> NDArray[np.float64]:
-        """|x - x_d| (px) at every recorded step."""
-        return np.linalg.norm(self.x - self.x_d, axis=1)
+        """The worst point's pixel error (T,) (px): max over the points of :attr:`point_errors`."""
+        e = self.point_errors
+        return e.max(axis=1) if e.shape[1] else np.zeros(len(self))
+
+    def max_error_after(self, t: float) -> NDArray[np.float64]:
+        """Largest image error (m,) (px) of every point over the rows with time >= t (NaN if
+        there are none)."""
+        e = self.point_errors[self.t >= t]
+        if not len(e):
+            return np.full(self.n_points, np.nan)
+        return e.max(axis=0)
+
+    def lyapunov_increase(self) -> float:
+        """The largest increase V(t_k+1) - V(t_k) relative to max(V(0), tiny) (<= 0 when V never
+        increases; 0 for a controller without V)."""
+        v = self.lyapunov
+        if len(v) < 2:
+            return 0.0
+        return float(np.diff(v).max() / max(abs(float(v[0])), 1e-300))
 
     def arrays(self) -> dict[str, NDArray[np.float64]]:
-        """The array fields by name (with the sampled-data ones when present). For a controller
-        without estimates (a baseline), theta_* have zero columns and lyapunov is empty."""
+        """The array fields by name (with the sampled-data ones when present)."""
         out = {name: getattr(self, name) for name in ARRAY_FIELDS}
         out.update({n: getattr(self, n) for n in SAMPLED_FIELDS if getattr(self, n) is not None})
         return out
 
     def summary(self) -> dict[str, float]:
-        """Final and peak image error (px), peak error from t = 0.5 s on, peak |u| (N m),
-        wall time (s)."""
+        """Final and peak image error of the worst point (px), its peak from t = 0.5 s on, peak
+        |u| (N m), the largest relative increase of V, wall time (s), and in the sampled mode
+        the saturation fraction of every joint."""
         e = self.image_error
         late = e[self.t >= 0.5]
+        nan = float("nan")
         return {
-            "final_error_px": float(e[-1]) if len(e) else float("nan"),
-            "peak_error_px": float(e.max()) if len(e) else float("nan"),
-            "peak_error_after_0.5s_px": float(late.max()) if len(late) else float("nan"),
-            "peak_torque_Nm": float(np.abs(self.u).max()) if len(e) else float("nan"),
+            "final_error_px": float(e[-1]) if len(e) else nan,
+            "peak_error_px": float(e.max()) if len(e) else nan,
+            "peak_error_after_0.5s_px": float(late.max()) if len(late) else nan,
+            "peak_torque_Nm": float(np.abs(self.u).max()) if len(e) and self.u.size else nan,
+            "V_max_relative_increase": self.lyapunov_increase(),
             "wall_time_s": float(self.wall_time),
             **(
                 {f"saturation_joint{i + 1}": float(v) for i, v in enumerate(self.saturation)}
@@ -109,8 +201,10 @@ class SimResult:
         }
 
     def save_npz(self, path: str | PathLike[str]) -> None:
-        """Writes every array field (and the true parameters as ``true_theta_*``) to an .npz."""
+        """Writes every array field, the true parameters (``true_theta_*``) and the initial
+        estimates (``theta_*0``) to an .npz."""
         extra = {f"true_{k}": v for k, v in self.truth.items()}
+        extra.update({f"{k}0": v for k, v in self.initial.items()})
         np.savez(path, **self.arrays(), **extra)
 
     def __eq__(self, other: object) -> bool:
@@ -120,4 +214,15 @@ class SimResult:
         a, b = self.arrays(), other.arrays()
         return a.keys() == b.keys() and all(
             a[k].shape == b[k].shape and np.array_equal(a[k], b[k], equal_nan=True) for k in a
+        )
+
+    def __repr__(self) -> str:
+        n = len(self)
+        span = f"t = {self.t[0]:g}..{self.t[-1]:g} s" if n else "empty"
+        fin = ", ".join(f"{v:.3g}" for v in self.point_errors[-1]) if n else ""
+        dims = f"n={self.q.shape[1] if self.q.ndim == 2 else 0}, m={self.n_points}"
+        sizes = ", ".join(f"{k} {getattr(self, k).shape[-1]}" for k in _PARAMS)
+        return (
+            f"SimResult({self.name!r}, {self.controller}: {n} rows, {span}, {dims}, {sizes}; "
+            f"final image error [{fin}] px; wall {self.wall_time:.3g} s)"
         )

@@ -1,63 +1,50 @@
 """Scenario configuration: plain dataclasses that users read, print, copy and edit.
 
-``paper_scenario()`` returns the paper's Section V simulation exactly as fixed by
-``shared/specs/paper-scenario.md``. Everything is validated in one place, when a run starts
-(:meth:`Scenario._to_core`), and bad values raise :class:`avservo.ConfigError` naming the field.
+One :class:`Scenario` class describes every run: the paper's 3-joint arm with its one feature
+point (Section III; ``robot`` an :class:`avservo.Anthropomorphic3`, its hand-derived
+parameterisation) or any serial chain watched at m feature points (Section IV; ``robot`` an
+:class:`avservo.SerialChain`, the automatic parameterisation). The type of ``robot`` decides
+which fields apply; a field that does not apply to it must stay ``None`` (it raises otherwise,
+never silently ignored). ``paper_scenario()`` returns the paper's Section V simulation exactly
+as fixed by ``docs/paper-scenario.md``; :func:`avservo.scenario` and
+:func:`avservo.scenario_for` return chain scenarios. Everything is validated in one place, when
+a run starts (:meth:`Scenario.to_core`), and bad values raise :class:`avservo.ConfigError`
+naming the field.
 """
 
 from __future__ import annotations
 
 import copy
-import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from . import _convert as cv
+from ._errors import ConfigError
 from ._strict import strict, uncopyable
-from .camera import Camera
-from .robot import Anthropomorphic3
+from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
+from .chain import SerialChain
+from .multi import (
+    ChainBounds,
+    ChainEstimate,
+    ChainGains,
+    FeaturePoint,
+    PinholeCamera,
+    Redundancy,
+    _chain_from_core,
+    _chain_to_core,
+    _core_fn,
+    _is_seq,
+    _points_to_core,
+)
+from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Sampling
+from .trajectory import Circle
 
 __all__ = ["Circle", "Estimate", "Gains", "Scenario", "paper_scenario"]
-
-
-@strict
-@dataclass
-class Circle:
-    """Desired image path ``x_d(t) = center + radius [sin(omega t + phase), cos(omega t + phase)]``
-    (px; omega in rad/s)."""
-
-    center: list[float] = field(default_factory=lambda: [250.0, 250.0])
-    radius: float = 30.0
-    omega: float = 1.0
-    phase: float = math.pi / 2
-
-    def __call__(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-        """x_d, its velocity and its acceleration at the times t (arrays of shape (len(t), 2))."""
-        expected = "a time or a vector of finite times (s)"
-        t = np.atleast_1d(cv.real(t, "t", expected))
-        if t.ndim != 1 or not np.isfinite(t).all():
-            raise cv._fail("t", expected, f"shape {t.shape}" if t.ndim != 1 else "a time that is not finite")
-        p = self._to_core()
-        c = np.asarray(p["center"])
-        r, w = p["radius"], p["omega"]
-        a = w * t + p["phase"]
-        s, co = np.sin(a), np.cos(a)
-        x = c + r * np.stack([s, co], axis=1)
-        xd = r * w * np.stack([co, -s], axis=1)
-        xdd = -r * w * w * np.stack([s, co], axis=1)
-        return x, xd, xdd
-
-    def _to_core(self, prefix: str = "trajectory") -> dict[str, Any]:
-        return {
-            "center": cv.vector(self.center, 2, f"{prefix}.center"),
-            "radius": cv.scalar(self.radius, f"{prefix}.radius", nonneg=True),
-            "omega": cv.scalar(self.omega, f"{prefix}.omega"),
-            "phase": cv.scalar(self.phase, f"{prefix}.phase"),
-        }
 
 
 @strict
@@ -132,41 +119,162 @@ class Gains:
 #: What a field that cannot be copied (a generator, an open file, ...) should be instead.
 _COPYABLE = "a value that can be copied (a number, a list, an array or an avservo object)"
 
+#: Fields that apply to one kind of robot only (they must be None for the other).
+_PAPER_ONLY = ("theta_z_bounds",)
+_CHAIN_ONLY = ("points", "uncertain", "bounds", "redundancy")
+_ROBOT_FORM = (
+    "an avservo.Anthropomorphic3 (the paper's arm) or an avservo.SerialChain (any chain, e.g. avservo.ur5())"
+)
+
 
 def _default_bounds() -> tuple[list[float], list[float]]:
     return ([1.3, 0.25, 0.25], [3.0, 0.6, 0.6])
 
 
+def _default_uncertain() -> list[str]:
+    return ["link_translations", "point_offsets", "camera_position", "intrinsics"]
+
+
 @strict
 @dataclass
 class Scenario:
-    """A complete run: the true plant (robot, camera), the controller (estimate, gains,
-    theta_z_bounds, trajectory), the initial state and the integration (dt, duration).
+    """A complete run: the true plant (``robot``, ``camera``, the feature ``points``), the
+    controller's side (``estimate``, ``gains``, the projection bounds, the desired
+    ``trajectory``), the initial state (``q0``, ``qd0``) and the integration (``dt``,
+    ``duration``, ``sampling``).
 
-    ``theta_z_bounds`` is the pair (min, max) of the projection (24). It must keep the estimated
-    depth positive over the whole workspace; the check is the interval bound
-    ``d_min - max|l2| - max|l3| > 0`` (Y_z(q) = [1, -c1 c2, -c1 c23] has entries in [-1, 1]).
-    The run integrates with RK4 at step ``dt`` (s) and records every step up to ``duration`` (s).
+    **The paper's arm** (``robot`` an :class:`avservo.Anthropomorphic3`, the default): one
+    feature point at the tip, ``camera`` an :class:`avservo.Camera`, ``estimate`` an
+    :class:`avservo.Estimate`, ``gains`` an :class:`avservo.Gains`, ``trajectory`` one
+    :class:`avservo.Circle`, ``theta_z_bounds`` the pair (min, max) of the projection (24). It
+    must keep the estimated depth positive over the whole workspace; the check is the interval
+    bound ``d_min - max|l2| - max|l3| > 0`` (Y_z(q) = [1, -c1 c2, -c1 c23] has entries in
+    [-1, 1]).
+
+    **Any chain** (``robot`` an :class:`avservo.SerialChain`, Section IV): ``camera`` an
+    :class:`avservo.PinholeCamera`, ``points`` a list of :class:`avservo.FeaturePoint`
+    (2m <= n), ``estimate`` an :class:`avservo.ChainEstimate` (None: the controller knows the
+    truth), what is ``uncertain`` (quantity or group names), ``base_parameters`` (adapt the
+    identifiable base parameters), ``gains`` an :class:`avservo.ChainGains`, ``bounds`` an
+    :class:`avservo.ChainBounds`, ``trajectory`` one :class:`avservo.Circle` per point,
+    ``redundancy`` the null-space objective. ``q0``, ``qd0`` None are zeros.
+
+    The fields left None at construction get the defaults of the robot's kind. Both kinds run
+    with RK4 at ``dt`` (s) up to ``duration`` (s), recording every step; ``sampling`` an
+    :class:`avservo.Sampling` runs the sampled-data loop with its sensors and actuators instead
+    (``dt`` is then unused).
     """
 
-    robot: Anthropomorphic3 = field(default_factory=Anthropomorphic3)
-    camera: Camera = field(default_factory=Camera)
-    estimate: Estimate = field(default_factory=Estimate)
-    gains: Gains = field(default_factory=Gains)
-    theta_z_bounds: tuple[list[float], list[float]] = field(default_factory=_default_bounds)
-    trajectory: Circle = field(default_factory=Circle)
-    q0: list[float] = field(default_factory=lambda: [0.3, -0.6, 0.6])
-    qd0: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    robot: Any = field(default_factory=Anthropomorphic3)
+    camera: Any = None
+    estimate: Any = None
+    gains: Any = None
+    theta_z_bounds: Any = None
+    trajectory: Any = None
+    q0: Any = None
+    qd0: Any = None
     dt: float = 1e-3
     duration: float = 20.0
     #: None: the continuous-time loop (RK4 at dt, the controller at every stage). An
     #: avservo.Sampling: the sampled-data loop with its sensors and actuators (dt is then unused).
     sampling: Sampling | None = None
+    #: A label (the preset's name; chain presets use it to name the arm's frames).
+    name: str = ""
+    points: Any = None
+    uncertain: Any = None
+    base_parameters: bool = True
+    bounds: Any = None
+    redundancy: Any = None
+
+    def __post_init__(self) -> None:
+        if isinstance(self.robot, SerialChain):
+            defaults: dict[str, Any] = {
+                "gains": ChainGains,
+                "bounds": ChainBounds,
+                "trajectory": list,
+                "redundancy": Redundancy,
+                "uncertain": _default_uncertain,
+            }
+        elif isinstance(self.robot, Anthropomorphic3):
+            defaults = {
+                "camera": Camera,
+                "estimate": Estimate,
+                "gains": Gains,
+                "theta_z_bounds": _default_bounds,
+                "trajectory": Circle,
+                "q0": lambda: [0.3, -0.6, 0.6],
+                "qd0": lambda: [0.0, 0.0, 0.0],
+            }
+            if self.name == "":
+                self.name = "paper"
+        else:
+            defaults = {}
+        for name, make in defaults.items():
+            if getattr(self, name) is None:
+                setattr(self, name, make())
+
+    # ---------------------------------------------------------------------------- the kind
+
+    @property
+    def is_chain(self) -> bool:
+        """True for a :class:`avservo.SerialChain` robot (Section IV), False for the paper's arm."""
+        return isinstance(self.robot, SerialChain)
+
+    @property
+    def dof(self) -> int:
+        """The number of joints n."""
+        return len(self.robot.joints) if self.is_chain else 3
+
+    @property
+    def n_points(self) -> int:
+        """The number of feature points m (1 on the paper's arm)."""
+        if not self.is_chain:
+            return 1
+        return len(self.points) if _is_seq(self.points) else 0
+
+    def _check_kind(self) -> None:
+        """The robot's kind, and every field of the other kind left None."""
+        if self.is_chain:
+            own, other, kind = _CHAIN_ONLY, _PAPER_ONLY, "a SerialChain"
+            hint = "its projection bounds are `bounds` (an avservo.ChainBounds)"
+        elif isinstance(self.robot, Anthropomorphic3):
+            own, other, kind = _PAPER_ONLY, _CHAIN_ONLY, "the paper's arm (an Anthropomorphic3)"
+            hint = "its one feature point is the tip; use a SerialChain (avservo.paper_arm_chain())"
+            if self.base_parameters is not True:
+                other = (*other, "base_parameters")
+        else:
+            raise cv._fail("robot", _ROBOT_FORM, self.robot)
+        del own
+        for name in other:
+            v = getattr(self, name)
+            if name == "base_parameters":
+                raise cv._fail(name, "True (the default)", v, f"it does not apply to {kind}")
+            if v is not None:
+                raise cv._fail(name, "None", v, f"it does not apply to {kind}: {hint}")
+
+    def trajectories(self) -> list[Circle]:
+        """The desired path of every point (one Circle each)."""
+        traj = self.trajectory
+        if isinstance(traj, Circle):
+            return [traj]
+        if not _is_seq(traj) or not all(isinstance(c, Circle) for c in traj):
+            expected = (
+                "an avservo.Circle" if not self.is_chain else "a list of avservo.Circle (one per point)"
+            )
+            raise cv._fail("trajectory", expected, traj)
+        return list(traj)
+
+    # ------------------------------------------------------------------------------ copies
 
     def copy(self) -> Scenario:
-        """A deep copy (edit it without touching this one)."""
+        """A deep copy (edit it without touching this one); callbacks are shared, not copied."""
+        memo: dict[int, Any] = {}
+        r = self.redundancy
+        for fn in (getattr(r, "psi", None), getattr(r, "jacobian", None)):
+            if fn is not None:
+                memo[id(fn)] = fn
         try:
-            return copy.deepcopy(self)
+            return copy.deepcopy(self, memo)
         except Exception:  # e.g. a generator in a field: name the field
             self._to_core()
             if isinstance(self.sampling, Sampling):
@@ -176,9 +284,17 @@ class Scenario:
                 raise
             raise cv._fail(found[0], _COPYABLE, found[1]) from None
 
+    # ---------------------------------------------------------------------- the truth, info
+
     def truth(self) -> dict[str, NDArray[np.float64]]:
         """The true parameters the estimates refer to: theta_d, theta_k, theta_z."""
+        if self.is_chain:
+            info = self.info()
+            return {k: np.asarray(info[f"{k}_true"], dtype=float) for k in ("theta_d", "theta_k", "theta_z")}
+        self._check_kind()
         _, l2, l3 = cv.vector(self.robot.link_lengths, 3, "robot.link_lengths", nonneg=True)
+        if not isinstance(self.camera, Camera):
+            raise cv._fail("camera", "an avservo.Camera (the paper's camera)", self.camera)
         c = self.camera._to_core()
         ax, ay = c["alpha_x"], c["alpha_y"]
         return {
@@ -187,7 +303,50 @@ class Scenario:
             "theta_z": np.array([c["distance"], l2, l3]),
         }
 
+    def info(self) -> dict[str, Any]:
+        """The controller's parameterisation without running: names of theta_d, theta_k,
+        theta_z (and, for a chain, of the uncertain quantities), initial estimates, bounds and
+        true values (``theta_*_names``, ``theta_*0``, ``theta_z_min``/``max``, ``theta_*_true``).
+        For a chain also the gain matrices as the controller uses them (``gains``: kp, kv, l_d,
+        l_k, l_z, k_s, with L_k and L_z after ``scale_by_estimate``; ``alpha``)."""
+        if self.is_chain:
+            return dict(_core_fn("chain_scenario_info")(self._to_core()))
+        c = self._controller_core()
+        truth = self.truth()
+        return {
+            "theta_d_names": list(THETA_D_NAMES),
+            "theta_k_names": list(THETA_K_NAMES),
+            "theta_z_names": list(THETA_Z_NAMES),
+            "quantity_names": [],
+            "theta_d0": np.array(c["theta_d"]),
+            "theta_k0": np.array(c["theta_k"]),
+            "theta_z0": np.array(c["theta_z"]),
+            "theta_z_min": np.array(c["theta_z_min"]),
+            "theta_z_max": np.array(c["theta_z_max"]),
+            **{f"{k}_true": v for k, v in truth.items()},
+        }
+
+    def initial_image(self) -> NDArray[np.float64]:
+        """Image positions (m, 2) (px) of the points at q0 (e.g. to centre the desired paths)."""
+        d = self._to_core(check_trajectory=False)
+        if not self.is_chain:
+            tip = self.robot.forward_kinematics(d["q0"])
+            return self.camera.project(tip).reshape(1, 2)
+        chain = self.robot
+        r = np.array([chain.point(d["q0"], p["link"], p["offset"]) for p in d["points"]])
+        return self.camera.project(r)
+
+    # -------------------------------------------------------------------------- validation
+
     def _controller_core(self) -> dict[str, Any]:
+        """The controller's side of the paper's arm (what ``avservo.AdaptiveController`` gets)."""
+        self._check_kind()
+        if self.is_chain:
+            raise cv._fail("robot", "the paper's arm (an avservo.Anthropomorphic3)", self.robot)
+        for name, cls in (("estimate", Estimate), ("gains", Gains), ("trajectory", Circle)):
+            v = getattr(self, name)
+            if not isinstance(v, cls):
+                raise cv._fail(name, f"an avservo.{cls.__name__}", v)
         b = self.theta_z_bounds
         pair = isinstance(b, (tuple, list)) or isinstance(b, np.ndarray) and b.ndim >= 1
         if not pair or len(b) != 2:
@@ -205,15 +364,15 @@ class Scenario:
             "theta_z": e.theta_z().tolist(),
         }
 
-    def _to_core(self) -> dict[str, Any]:
-        """The validated plain-dict form handed to the Rust core."""
-        for name, cls in (
-            ("robot", Anthropomorphic3),
-            ("camera", Camera),
-            ("estimate", Estimate),
-            ("gains", Gains),
-            ("trajectory", Circle),
-        ):
+    def _to_core(self, check_trajectory: bool = True) -> dict[str, Any]:
+        """The validated plain-dict form handed to the Rust core: the paper's format for the
+        paper's arm, the format of ``_core.chain_scenario_preset`` for a chain."""
+        self._check_kind()
+        if not isinstance(self.name, str):
+            raise cv._fail("name", "a string", self.name)
+        if self.is_chain:
+            return self._chain_core(check_trajectory)
+        for name, cls in (("robot", Anthropomorphic3), ("camera", Camera)):
             v = getattr(self, name)
             if not isinstance(v, cls):
                 raise cv._fail(name, f"an avservo.{cls.__name__}", v)
@@ -227,7 +386,109 @@ class Scenario:
             "duration": cv.scalar(self.duration, "duration", positive=True),
         }
 
+    #: The validated dict form (see :meth:`_to_core`).
+    to_core = _to_core
+
+    def _chain_core(self, check_trajectory: bool) -> dict[str, Any]:
+        robot = _chain_to_core(self.robot, "robot")
+        n = len(robot["joint_names"])
+        if not isinstance(self.camera, PinholeCamera):
+            raise cv._fail("camera", "an avservo.PinholeCamera", self.camera)
+        points = _points_to_core(self.points, self.robot, "points")
+        m = len(points)
+        if 2 * m > n:
+            raise ConfigError(
+                f"invalid points: expected at most {n // 2} feature points for a {n}-joint arm "
+                f"(2m <= n: the 2m x n image Jacobian must have full row rank), got {m} points",
+                "points",
+                f"at most {n // 2} feature points (2m <= n)",
+            )
+        est = self.estimate
+        if est is None:
+            est = ChainEstimate(
+                copy.deepcopy(self.robot), copy.deepcopy(self.camera), copy.deepcopy(self.points)
+            )
+        elif not isinstance(est, ChainEstimate):
+            raise cv._fail("estimate", "None or an avservo.ChainEstimate", est)
+        estimate = est.to_core()
+        if len(estimate["robot"]["joint_names"]) != n:
+            raise cv._fail(
+                "estimate.robot", f"a {n}-joint chain like the plant", f"{len(est.robot.joints)} joints"
+            )
+        if len(estimate["points"]) != m:
+            raise cv._fail(
+                "estimate.points", f"{m} points like the plant", f"{len(estimate['points'])} points"
+            )
+        uncertain = self.uncertain
+        if (
+            isinstance(uncertain, str)
+            or not _is_seq(uncertain)
+            or not all(isinstance(u, str) for u in uncertain)
+        ):
+            raise cv._fail("uncertain", "a list of quantity or group names (str)", uncertain)
+        base_parameters = cv.boolean(self.base_parameters, "base_parameters")
+        if not isinstance(self.gains, ChainGains):
+            raise cv._fail("gains", "an avservo.ChainGains", self.gains)
+        bounds = self.bounds
+        if isinstance(bounds, Mapping):
+            bounds = ChainBounds.from_dict(bounds)
+        if not isinstance(bounds, ChainBounds):
+            raise cv._fail(
+                "bounds", "an avservo.ChainBounds (or a dict relative/absolute or min/max)", bounds
+            )
+        traj = self.trajectories()
+        if check_trajectory and len(traj) != m:
+            raise cv._fail("trajectory", f"{m} avservo.Circle, one per feature point", f"{len(traj)} circles")
+        if not isinstance(self.redundancy, Redundancy):
+            raise cv._fail("redundancy", "an avservo.Redundancy", self.redundancy)
+        q0 = [0.0] * n if self.q0 is None else cv.vector(self.q0, n, "q0")
+        qd0 = [0.0] * n if self.qd0 is None else cv.vector(self.qd0, n, "qd0")
+        return {
+            "name": self.name,
+            "robot": robot,
+            "camera": self.camera.to_core("camera"),
+            "points": points,
+            "estimate": estimate,
+            "uncertain": [str(u) for u in uncertain],
+            "base_parameters": base_parameters,
+            "gains": self.gains.to_core(m, n),
+            "bounds": bounds.to_core(),
+            "trajectory": [c._to_core(f"trajectory[{i}]") for i, c in enumerate(traj)],
+            "redundancy": self.redundancy.to_core(est.robot, n),
+            "q0": q0,
+            "qd0": qd0,
+            "dt": cv.scalar(self.dt, "dt", positive=True),
+            "duration": cv.scalar(self.duration, "duration", positive=True),
+        }
+
+    @classmethod
+    def from_core(cls, d: Mapping[str, Any]) -> Scenario:
+        """A chain scenario from its dict form (e.g. ``_core.chain_scenario_preset(name)``)."""
+        name = str(d.get("name", ""))
+        return cls(
+            name=name,
+            robot=_chain_from_core(d["robot"], name),
+            camera=PinholeCamera.from_core(d["camera"]),
+            points=[FeaturePoint.from_core(p) for p in d["points"]],
+            estimate=ChainEstimate.from_core(d["estimate"]),
+            uncertain=[str(u) for u in d.get("uncertain", [])],
+            base_parameters=bool(d.get("base_parameters", True)),
+            gains=ChainGains.from_core(d["gains"]),
+            bounds=ChainBounds.from_core(d["bounds"]),
+            trajectory=[
+                Circle(
+                    [float(v) for v in c["center"]], float(c["radius"]), float(c["omega"]), float(c["phase"])
+                )
+                for c in d["trajectory"]
+            ],
+            redundancy=Redundancy.from_core(d.get("redundancy")),
+            q0=[float(v) for v in d["q0"]],
+            qd0=[float(v) for v in d["qd0"]],
+            dt=float(d["dt"]),
+            duration=float(d["duration"]),
+        )
+
 
 def paper_scenario() -> Scenario:
-    """A fresh copy of the paper's Section V scenario (``shared/specs/paper-scenario.md``)."""
+    """A fresh copy of the paper's Section V scenario (``docs/paper-scenario.md``)."""
     return Scenario()

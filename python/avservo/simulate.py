@@ -19,9 +19,7 @@ __all__ = ["simulate", "AdaptiveController", "ControlOutput"]
 
 
 def _result(arrays: dict[str, Any], sc: Scenario, wall: float, controller: str = "paper") -> SimResult:
-    if "xd_d" not in arrays:  # sampled-data records carry x_d; its velocity is the path's
-        arrays = {**arrays, "xd_d": sc.trajectory(arrays["t"])[1] if len(arrays["t"]) else np.zeros((0, 2))}
-    return SimResult(**arrays, scenario=sc, wall_time=wall, truth=sc.truth(), controller=controller)
+    return SimResult._from_arrays(arrays, sc, wall, controller)
 
 
 #: The paper's controller and its variants, by name: which adaptation laws are on.
@@ -92,17 +90,18 @@ def simulate(
     sensor, the camera) was the likely cause. ``False`` skips both: the run is then exactly
     what :func:`avservo.simulate_many` runs.
 
-    An :class:`avservo.ChainScenario` (Section IV: a generic chain, m feature points) is run by
-    :func:`avservo.multi.simulate_chain` and gives an :class:`avservo.ChainResult`: the same
-    controllers and modes; with ``plant="mujoco"`` its chain is built as a MuJoCo model
+    Every scenario runs here: the paper's arm and any :class:`avservo.SerialChain` with m
+    feature points (:mod:`avservo.chain_run`), with the same controllers and modes; with
+    ``plant="mujoco"`` a chain is built as a MuJoCo model
     (:func:`avservo.mujoco_chain.simulate_chain_mujoco`, 1 kHz unless ``scenario.sampling``
-    says otherwise, ideal sensors).
+    says otherwise, ideal sensors). The result is a :class:`avservo.SimResult` with one layout
+    for every scenario (image arrays (T, m, 2)).
     """
-    from .multi import ChainScenario, simulate_chain
+    from .chain_run import simulate_chain
 
     if not isinstance(plant, str):
         raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
-    if isinstance(scenario, ChainScenario):
+    if isinstance(scenario, Scenario) and scenario.is_chain:
         if plant == "mujoco":
             if not (isinstance(controller, str) and controller == "paper"):
                 raise cv._fail("controller", "'paper' with plant='mujoco'", controller)
@@ -110,21 +109,19 @@ def simulate(
 
             samp = scenario.sampling
             if samp is None:
-                return simulate_chain_mujoco(scenario)  # type: ignore[return-value]
+                return simulate_chain_mujoco(scenario)
             if samp.camera is not None or samp.encoders is not None or samp.actuators is not None:
                 raise cv._fail(
                     "sampling",
                     "ideal sensors and actuators with plant='mujoco' (camera, encoders, actuators None)",
                     samp,
                 )
-            return simulate_chain_mujoco(  # type: ignore[return-value]
+            return simulate_chain_mujoco(
                 scenario, control_rate_hz=samp.control_rate_hz, substeps=samp.substeps
             )
         if plant != "avservo":
             raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
-        return simulate_chain(  # type: ignore[return-value]
-            scenario, controller=controller, check_stiffness=check_stiffness
-        )
+        return simulate_chain(scenario, controller=controller, check_stiffness=check_stiffness)
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     sc = scenario.copy()
@@ -187,13 +184,23 @@ def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:
         explain_divergence(e, sc, controller, report)
 
 
+def _one_point(v: ArrayLike, fld: str) -> list[float]:
+    """The paper's one image point as 2 numbers, given as 2 numbers or (1, 2) (a row of a
+    result's (T, 1, 2) image array)."""
+    expected = "one image point (2 numbers or 1 x 2, px)"
+    a = cv.real(v, fld, expected)
+    if a.shape == (1, 2):
+        a = a.reshape(2)
+    return cv.array(a, (2,), fld, expected).tolist()
+
+
 @dataclass
 class ControlOutput:
     """One evaluation of the controller: torque u of (20)/(40) (N m), the estimates' rates of
     (21)/(41), (22)/(42), (23)-(24)/(43), qd_r (13)/(36), qdd_r (14), s (15)/(37), z_hat (m), x_d
     (px), the errors dx (px) and dxd (px/s). For the paper's scenario z_hat is a number and the
-    image arrays have 2 entries; for a :class:`avservo.ChainScenario` of m points z_hat has m
-    entries and the image arrays are (m, 2)."""
+    image arrays have 2 entries; for a chain scenario of m points z_hat has m entries and the
+    image arrays are (m, 2)."""
 
     u: NDArray[np.float64]
     theta_d_rate: NDArray[np.float64]
@@ -220,16 +227,16 @@ class AdaptiveController:
     """
 
     def __init__(self, scenario: Any) -> None:
-        from .multi import ChainController, ChainScenario
+        from .chain_run import ChainController
 
         self._chain: ChainController | None = None
-        if isinstance(scenario, ChainScenario):
+        if isinstance(scenario, Scenario) and scenario.is_chain:
             # any chain, m points: the same tracker in the core, built from the scenario's
             # controller side only
             self._chain = ChainController(scenario)
             return
         if not isinstance(scenario, Scenario):
-            raise cv._fail("scenario", "an avservo.Scenario or avservo.ChainScenario", scenario)
+            raise cv._fail("scenario", "an avservo.Scenario", scenario)
         self._inner = _core.Controller(scenario._controller_core())
 
     @staticmethod
@@ -263,8 +270,8 @@ class AdaptiveController:
             cv.scalar(t, "t"),
             cv.vector(q, 3, "q"),
             cv.vector(qd, 3, "qd"),
-            cv.vector(x, 2, "x"),
-            cv.vector(xdot, 2, "xdot"),
+            _one_point(x, "x"),
+            _one_point(xdot, "xdot"),
             cv.vector(theta_d, 10, "theta_d"),
             cv.vector(theta_k, 6, "theta_k"),
             cv.vector(theta_z, 3, "theta_z"),
@@ -281,8 +288,8 @@ class AdaptiveController:
             cv.scalar(t, "t"),
             cv.vector(q, 3, "q"),
             cv.vector(qd, 3, "qd"),
-            cv.vector(x, 2, "x"),
-            cv.vector(xdot, 2, "xdot"),
+            _one_point(x, "x"),
+            _one_point(xdot, "xdot"),
             cv.scalar(dt, "dt", positive=True),
         )
         return ControlOutput(**d)

@@ -222,7 +222,8 @@ def _central(
 
 class _ChainLoop(_Loop):
     def __init__(self, sc: Any, controller: str = "paper") -> None:
-        from .multi import ChainController, _points_to_core
+        from .chain_run import ChainController
+        from .multi import _points_to_core
 
         self.ctl = ChainController(sc)
         robot = sc.robot
@@ -326,9 +327,7 @@ _ADAPT = {
 
 
 def _loop(sc: Any, controller: str = "paper") -> _Loop:
-    from .multi import ChainScenario
-
-    return _ChainLoop(sc, controller) if isinstance(sc, ChainScenario) else _PaperLoop(sc, controller)
+    return _ChainLoop(sc, controller) if sc.is_chain else _PaperLoop(sc, controller)
 
 
 # ------------------------------------------------------------------------------- the report
@@ -590,8 +589,6 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
     ``pilot`` None runs the pilot runs when the mode at t = 0 is below :data:`PILOT_MAX`
     times the limit, and linearises along them when it is above :data:`PILOT_FROM` of it;
     True always does both, False neither."""
-    from .multi import ChainScenario
-
     sampled = scenario.sampling is not None
     if sampled:
         kind, step = "zoh", 1.0 / float(scenario.sampling.control_rate_hz)
@@ -603,7 +600,7 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
             f"paper's controller and its variants), got {controller!r}",
             "controller",
         )
-    chain = isinstance(scenario, ChainScenario)
+    chain = scenario.is_chain
     lp = _loop(scenario, controller)
     encoders = scenario.sampling.encoders if sampled else None
     lin0 = _Linear(lp, lp.x0, 0.0, sampled, encoders)
@@ -677,7 +674,7 @@ def _first_steps(sc: Any, controller: str, step: float, chain: bool) -> float | 
     p.duration = min(float(sc.duration), PILOT_STEPS * step)
     try:
         if chain:
-            from .multi import _run_dict
+            from .chain_run import _run_dict
 
             d = _run_dict(p, [])
             if p.sampling is None:
@@ -706,7 +703,7 @@ def _pilot(
     diverged = None
     try:
         if chain:
-            from .multi import _run_dict
+            from .chain_run import _run_dict
 
             out = _core.chain_simulate(_run_dict(p, []), 1)
         else:

@@ -206,10 +206,8 @@ def sweep(
     ``tail_from`` on (default: the last quarter of the run). A pandas DataFrame when pandas is
     installed (``as_frame=None`` or True), else a dict of numpy arrays.
     """
-    from .multi import ChainScenario
-
-    if not isinstance(base, (Scenario, ChainScenario)):
-        raise cv._fail("base", "an avservo.Scenario or avservo.ChainScenario", base)
+    if not isinstance(base, Scenario):
+        raise cv._fail("base", "an avservo.Scenario", base)
     if not isinstance(vary, Mapping) or not vary:
         raise cv._fail("vary", "a non-empty dict {field path: Uniform | Normal | Grid}", vary)
     for path, spec in vary.items():

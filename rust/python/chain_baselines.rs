@@ -161,7 +161,7 @@ fn chain_simulate_ibvs(
     };
     let (sim, mut ctl, m) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, Some(m))
+    finish(py, out, m)
 }
 
 /// Runs a chain scenario's plant in its sampled loop with image-space computed torque on the
@@ -185,7 +185,7 @@ fn chain_simulate_computed_torque(
     };
     let (sim, mut ctl, m) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, Some(m))
+    finish(py, out, m)
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

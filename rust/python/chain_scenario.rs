@@ -4,19 +4,19 @@
 use std::sync::{Arc, Mutex};
 
 use nalgebra::{DMatrix, Matrix3, Vector2, Vector3};
-use numpy::ndarray::{Array2, Array3};
+use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use super::chain::{chain_from_dict, chain_to_dict};
-use super::{rows2, to_pyerr};
+use super::to_pyerr;
 use crate::chain_scenario::{
     self as cs, BoundsSpec, ChainEstimate, ChainGains, ChainScenario, GainSpec, ThetaDInit,
 };
 use crate::error::{Cause, Error};
 use crate::multi::{NullSpaceFn, Redundancy};
-use crate::multisim::{MultiRecord, MultiSim};
+use crate::multisim::MultiSim;
 use crate::trajectory::Circle;
 use crate::vision::{FeaturePoint, PinholeCamera};
 
@@ -601,31 +601,6 @@ fn chain_scenario_info(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<
     Ok(d.into_any().unbind())
 }
 
-fn rows3(py: Python<'_>, v: Vec<f64>, rows: usize, m: usize) -> PyResult<Py<PyAny>> {
-    let a = Array3::from_shape_vec((rows, m, 2), v)
-        .map_err(|e| pyo3::exceptions::PyValueError::new_err(e.to_string()))?;
-    Ok(a.into_pyarray(py).into_any().unbind())
-}
-
-fn record_py(py: Python<'_>, d: &Bound<'_, PyDict>, r: MultiRecord, m: usize) -> PyResult<()> {
-    let n = r.rows;
-    d.set_item("t", PyArray1::from_vec(py, r.t))?;
-    d.set_item("q", rows2(py, r.q, n)?)?;
-    d.set_item("qd", rows2(py, r.qd, n)?)?;
-    d.set_item("x", rows3(py, r.x, n, m)?)?;
-    d.set_item("xdot", rows3(py, r.xdot, n, m)?)?;
-    d.set_item("x_d", rows3(py, r.x_d, n, m)?)?;
-    d.set_item("u", rows2(py, r.u, n)?)?;
-    d.set_item("z", rows2(py, r.z, n)?)?;
-    d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
-    d.set_item("s", rows2(py, r.s, n)?)?;
-    d.set_item("theta_d", rows2(py, r.theta_d, n)?)?;
-    d.set_item("theta_k", rows2(py, r.theta_k, n)?)?;
-    d.set_item("theta_z", rows2(py, r.theta_z, n)?)?;
-    d.set_item("V", PyArray1::from_vec(py, r.lyapunov))?;
-    Ok(())
-}
-
 /// Runs a chain scenario (RK4, controller at every stage), releasing the GIL (a Python
 /// null-space callback re-acquires it). Returns the recorded arrays and the parameterisation;
 /// raises DivergenceError with the partial record, or the callback's own exception.
@@ -651,7 +626,7 @@ fn chain_simulate(
         return Err(e);
     }
     let d = PyDict::new(py);
-    record_py(py, &d, rec, m)?;
+    super::record_into(py, &d, rec, m)?;
     info_into(py, &d, &sim, &init)?;
     match err {
         None => Ok(d.into_any().unbind()),
@@ -709,7 +684,7 @@ fn chain_simulate_sampled(
         let d = d.bind(py).cast::<PyDict>()?;
         d.update(info.as_mapping())
     };
-    match super::sampled::finish(py, out, Some(m)) {
+    match super::sampled::finish(py, out, m) {
         Ok(d) => {
             add_info(&d)?;
             Ok(d)

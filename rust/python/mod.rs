@@ -6,7 +6,7 @@
 //! (a `ValueError`) and `avservo.DivergenceError` (a `RuntimeError`).
 
 use nalgebra::{SMatrix, SVector, Vector3};
-use numpy::ndarray::Array2;
+use numpy::ndarray::{Array2, Array3};
 use numpy::{IntoPyArray, PyArray1};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
@@ -269,32 +269,53 @@ pub(crate) fn rows2(py: Python<'_>, v: Vec<f64>, rows: usize) -> PyResult<Py<PyA
     Ok(a.into_pyarray(py).into_any().unbind())
 }
 
-fn record_dict(py: Python<'_>, r: Record) -> PyResult<Py<PyAny>> {
+/// Image arrays as (rows, m, 2): one layout for every scenario (m = 1 for the paper's arm).
+pub(crate) fn rows3(py: Python<'_>, v: Vec<f64>, rows: usize, m: usize) -> PyResult<Py<PyAny>> {
+    let a = Array3::from_shape_vec((rows, m, 2), v)
+        .map_err(|e| PyValueError::new_err(e.to_string()))?;
+    Ok(a.into_pyarray(py).into_any().unbind())
+}
+
+/// The arrays of a continuous-time run of m points, in the one result layout of
+/// `avservo.SimResult`: images (rows, m, 2), depths (rows, m), V (rows,).
+pub(crate) fn record_dict(py: Python<'_>, r: Record, m: usize) -> PyResult<Py<PyAny>> {
     let d = PyDict::new(py);
+    record_into(py, &d, r, m)?;
+    Ok(d.into_any().unbind())
+}
+
+/// [`record_dict`] into an existing dict.
+pub(crate) fn record_into(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    r: Record,
+    m: usize,
+) -> PyResult<()> {
     let n = r.rows;
     d.set_item("t", PyArray1::from_vec(py, r.t))?;
     d.set_item("q", rows2(py, r.q, n)?)?;
     d.set_item("qd", rows2(py, r.qd, n)?)?;
-    d.set_item("x", rows2(py, r.x, n)?)?;
-    d.set_item("xdot", rows2(py, r.xdot, n)?)?;
-    d.set_item("x_d", rows2(py, r.x_d, n)?)?;
-    d.set_item("xd_d", rows2(py, r.xd_d, n)?)?;
+    d.set_item("x", rows3(py, r.x, n, m)?)?;
+    d.set_item("xdot", rows3(py, r.xdot, n, m)?)?;
+    d.set_item("x_d", rows3(py, r.x_d, n, m)?)?;
+    d.set_item("xd_d", rows3(py, r.xd_d, n, m)?)?;
     d.set_item("u", rows2(py, r.u, n)?)?;
+    d.set_item("z", rows2(py, r.z, n)?)?;
+    d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
+    d.set_item("s", rows2(py, r.s, n)?)?;
     d.set_item("theta_d", rows2(py, r.theta_d, n)?)?;
     d.set_item("theta_k", rows2(py, r.theta_k, n)?)?;
     d.set_item("theta_z", rows2(py, r.theta_z, n)?)?;
-    d.set_item("z", PyArray1::from_vec(py, r.z))?;
-    d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
     d.set_item("lyapunov", PyArray1::from_vec(py, r.lyapunov))?;
-    Ok(d.into_any().unbind())
+    Ok(())
 }
 
-/// The arrays of a sampled run; estimates and the Lyapunov function have zero columns (or
-/// zero length) when the controller has none.
+/// The arrays of a sampled run of m points in the layout of [`record_dict`]; estimates and the
+/// Lyapunov function have zero columns (or zero length) when the controller has none.
 pub(crate) fn record_dict_sampled(
     py: Python<'_>,
     r: crate::sampled::SampledRecord,
-    points: Option<usize>,
+    m: usize,
 ) -> PyResult<Py<PyAny>> {
     let d = PyDict::new(py);
     let n = r.rows;
@@ -304,39 +325,36 @@ pub(crate) fn record_dict_sampled(
     d.set_item("t", PyArray1::from_vec(py, r.t))?;
     d.set_item("q", rows2(py, r.q, n)?)?;
     d.set_item("qd", rows2(py, r.qd, n)?)?;
-    d.set_item("x", rows2(py, r.x, n)?)?;
-    d.set_item("xdot", rows2(py, r.xdot, n)?)?;
-    d.set_item("x_meas", rows2(py, r.x_meas, n)?)?;
-    d.set_item("xdot_meas", rows2(py, r.xdot_meas, n)?)?;
+    d.set_item("x", rows3(py, r.x, n, m)?)?;
+    d.set_item("xdot", rows3(py, r.xdot, n, m)?)?;
+    d.set_item("x_meas", rows3(py, r.x_meas, n, m)?)?;
+    d.set_item("xdot_meas", rows3(py, r.xdot_meas, n, m)?)?;
     d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
     d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
-    d.set_item("x_d", rows2(py, r.x_d, n)?)?;
+    d.set_item("x_d", rows3(py, r.x_d, n, m)?)?;
     d.set_item("u", rows2(py, r.u, n)?)?;
     d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
+    let none = || -> Py<PyAny> {
+        Array2::<f64>::zeros((n, 0))
+            .into_pyarray(py)
+            .into_any()
+            .unbind()
+    };
     let est = |v: Vec<f64>| -> PyResult<Py<PyAny>> {
         if has_est {
             rows2(py, v, n)
         } else {
-            Ok(Array2::<f64>::zeros((n, 0))
-                .into_pyarray(py)
-                .into_any()
-                .unbind())
+            Ok(none())
         }
     };
     d.set_item("theta_d", est(r.theta_d)?)?;
     d.set_item("theta_k", est(r.theta_k)?)?;
     d.set_item("theta_z", est(r.theta_z)?)?;
-    match points {
-        None => {
-            d.set_item("z", PyArray1::from_vec(py, r.z))?;
-            d.set_item("z_hat", PyArray1::from_vec(py, r.z_hat))?;
-        }
-        Some(_) => {
-            d.set_item("z", rows2(py, r.z, n)?)?;
-            d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
-            d.set_item("s", rows2(py, r.s, n)?)?;
-        }
-    }
+    d.set_item("z", rows2(py, r.z, n)?)?;
+    d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
+    // a baseline has no sliding vector (15)/(37): zero columns, like its estimates
+    let has_s = r.s.iter().all(|v| !v.is_nan());
+    d.set_item("s", if has_s { rows2(py, r.s, n)? } else { none() })?;
     d.set_item(
         "lyapunov",
         PyArray1::from_vec(py, if has_v { r.lyapunov } else { Vec::new() }),
@@ -357,9 +375,9 @@ fn simulate(py: Python<'_>, cfg: ScenarioCfg, record_every: usize) -> PyResult<P
         .map_err(|e| to_pyerr(py, e, None))?;
     let outcome = run_detached(py, || sim.run_recorded(record_every));
     match outcome.divergence {
-        None => record_dict(py, outcome.record),
+        None => record_dict(py, outcome.record, 1),
         Some(e) => {
-            let partial = record_dict(py, outcome.record)?;
+            let partial = record_dict(py, outcome.record, 1)?;
             Err(to_pyerr(py, e, Some(partial)))
         }
     }
@@ -399,7 +417,7 @@ fn simulate_many(
     outcomes
         .into_iter()
         .map(|o| {
-            let rec = record_dict(py, o.record)?;
+            let rec = record_dict(py, o.record, 1)?;
             match o.divergence {
                 None => Ok(rec),
                 Some(err) => Ok(to_pyerr(py, err, Some(rec)).into_value(py).into_any()),
@@ -470,7 +488,7 @@ fn simulate_paper_preset(py: Python<'_>) -> PyResult<Py<PyAny>> {
         .map_err(|e| to_pyerr(py, e, None))?;
     let outcome = run_detached(py, || sim.run());
     match outcome.divergence {
-        None => record_dict(py, outcome.record),
+        None => record_dict(py, outcome.record, 1),
         Some(e) => Err(to_pyerr(py, e, None)),
     }
 }

@@ -112,17 +112,12 @@ impl AdaptiveCfg {
     }
 }
 
-/// The record as a dict (`points`: None for the paper's layout of one point, Some(m) for m
-/// points), or the divergence with the partial record.
-pub(super) fn finish(
-    py: Python<'_>,
-    o: SampledOutcome,
-    points: Option<usize>,
-) -> PyResult<Py<PyAny>> {
+/// The record of m points as a dict, or the divergence with the partial record.
+pub(super) fn finish(py: Python<'_>, o: SampledOutcome, m: usize) -> PyResult<Py<PyAny>> {
     match o.divergence {
-        None => record_dict_sampled(py, o.record, points),
+        None => record_dict_sampled(py, o.record, m),
         Some(e) => {
-            let partial = record_dict_sampled(py, o.record, points)?;
+            let partial = record_dict_sampled(py, o.record, m)?;
             Err(to_pyerr(py, e, Some(partial)))
         }
     }
@@ -168,7 +163,7 @@ pub(super) fn simulate_sampled(
     )
     .map_err(e)?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, None)
+    finish(py, out, 1)
 }
 
 /// The plant and the sampled loop of a scenario, for a baseline (no Lyapunov function).
@@ -260,7 +255,7 @@ pub(super) fn simulate_ibvs(
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, None)
+    finish(py, out, 1)
 }
 
 #[derive(FromPyObject)]
@@ -290,7 +285,7 @@ pub(super) fn simulate_computed_torque(
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, None)
+    finish(py, out, 1)
 }
 
 pub(super) fn run<P: PlantModel, C: Controller>(
