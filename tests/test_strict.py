@@ -71,6 +71,7 @@ NOT_CONFIG = {
     "ComparisonPreset",
     "BaseParameters",
     "StiffnessReport",
+    "LimitReport",
 }
 NOT_YET_STRICT: set[str] = set()
 

@@ -84,6 +84,7 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 
 # Section IV (several feature points on a generic chain): avservo.multi
+from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .design import design_gains, scenario_for  # noqa: E402
 from .multi import (  # noqa: E402

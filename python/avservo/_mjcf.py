@@ -119,6 +119,45 @@ class MjcfTree:
             return lo, hi
         return -math.inf, math.inf
 
+    def effort(self, j: int) -> float | None:
+        """The largest joint torque (N m) the model's actuators can apply to joint ``j`` in both
+        directions, or ``None`` when the model does not bound it (see
+        :meth:`avservo.SerialChain.from_mjcf`): the sum over the actuators with a joint
+        transmission on ``j`` of ``|gear| * F``, ``F`` the actuator's ``forcerange`` when
+        ``forcelimited``, else, for a motor (fixed gain, no bias, no integrator state),
+        ``|gain| * ctrlrange``; then at most the joint's ``actuatorfrcrange`` when limited. A range
+        ``[lo, hi]`` bounds both directions by ``min(-lo, hi)``."""
+        mj, m = self.mj, self.m
+
+        def both_ways(lo: float, hi: float) -> float:
+            return max(min(-float(lo), float(hi)), 0.0)
+
+        direct = (int(mj.mjtTrn.mjTRN_JOINT), int(mj.mjtTrn.mjTRN_JOINTINPARENT))
+        total, bounded, any_act = 0.0, True, False
+        for a in range(int(m.nu)):
+            trn = int(m.actuator_trntype[a])
+            if trn in direct and int(m.actuator_trnid[a][0]) == j:
+                any_act = True
+                if bool(m.actuator_forcelimited[a]):
+                    f = both_ways(*m.actuator_forcerange[a])
+                elif (
+                    int(m.actuator_gaintype[a]) == int(mj.mjtGain.mjGAIN_FIXED)
+                    and int(m.actuator_biastype[a]) == int(mj.mjtBias.mjBIAS_NONE)
+                    and int(m.actuator_dyntype[a]) != int(mj.mjtDyn.mjDYN_INTEGRATOR)
+                    and bool(m.actuator_ctrllimited[a])
+                ):
+                    f = abs(float(m.actuator_gainprm[a][0])) * both_ways(*m.actuator_ctrlrange[a])
+                else:  # a servo or an unlimited motor: no bound on its force
+                    bounded = False
+                    continue
+                total += abs(float(m.actuator_gear[a][0])) * f
+            elif trn == int(mj.mjtTrn.mjTRN_TENDON) and j in self._tendon_joints(int(m.actuator_trnid[a][0])):
+                any_act, bounded = True, False  # its share on this joint depends on the posture
+        out = total if any_act and bounded else math.inf
+        if bool(getattr(m, "jnt_actfrclimited", [False] * (j + 1))[j]):
+            out = min(out, both_ways(*m.jnt_actfrcrange[j]))
+        return out if 0.0 < out < math.inf else None
+
     def qpos0(self, j: int) -> float:
         return float(self.m.qpos0[int(self.m.jnt_qposadr[j])])
 
@@ -404,6 +443,8 @@ def build_chain(cls: Any, mj: Any, model: Any, tip_body: str | None, locked: Any
                     hi,
                     float(m.dof_armature[d]),
                     float(m.dof_damping[d]),
+                    tree.effort(j),
+                    None,  # MuJoCo has no joint velocity limit
                 )
                 names[i] = f"{tree.body_names[b]}/{tree.joint_names[j]}"
                 cur, t, starts = i, _trans(-anchor), True

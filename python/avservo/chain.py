@@ -140,7 +140,12 @@ def params_to_inertial(p: ArrayLike) -> tuple[float, NDArray[np.float64], NDArra
 class Joint:
     """A revolute joint: its fixed origin in the parent link's frame (``origin_rotation``,
     ``origin_xyz``), its axis in the joint frame, position limits (rad, infinite when unlimited),
-    reflected rotor inertia ``armature`` (added to M's diagonal) and viscous ``friction``."""
+    reflected rotor inertia ``armature`` (added to M's diagonal) and viscous ``friction``.
+
+    ``effort`` (N m) and ``velocity`` (rad/s) are the actuator's limits the model carries
+    (``None`` when it carries none): |u| <= effort, |qd| <= velocity. They belong to the
+    actuators, not to the dynamics: the Rust core never reads them. They are read by
+    :meth:`avservo.Actuators.from_robot` and :func:`avservo.limits.check` (see docs/limits.md)."""
 
     name: str
     origin_xyz: Any = field(default_factory=lambda: np.zeros(3))
@@ -150,6 +155,8 @@ class Joint:
     upper: float = math.inf
     armature: float = 0.0
     friction: float = 0.0
+    effort: float | None = None
+    velocity: float | None = None
 
     @property
     def origin(self) -> NDArray[np.float64]:
@@ -240,6 +247,21 @@ def _real(value: Any, fld: str, *, nonneg: bool = False, expected: str | None = 
     if not math.isfinite(x) or (nonneg and x < 0):
         raise cv._fail(fld, expected, value)
     return x
+
+
+def _actuator_limit(value: Any, fld: str) -> float | None:
+    """A joint's ``effort`` or ``velocity`` limit: ``None`` (the model gives none) or a number
+    > 0 (``inf`` reads as ``None``: no limit)."""
+    if value is None:
+        return None
+    expected = "None (no limit in the model) or a number > 0"
+    v = value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
+        raise cv._fail(fld, expected, value)
+    x = float(v)
+    if math.isnan(x) or x <= 0:
+        raise cv._fail(fld, expected, value)
+    return None if math.isinf(x) else x
 
 
 def _add_armature(chain: SerialChain, armature: Any) -> None:
@@ -344,6 +366,8 @@ class SerialChain:
             upper[i] = _limit(j.upper, f"{pre}.upper")
             if lower[i] > upper[i]:
                 raise cv._fail(f"{pre}.lower", f"lower <= upper ({upper[i]})", lower[i])
+            _actuator_limit(j.effort, f"{pre}.effort")  # validated here, not read by the core
+            _actuator_limit(j.velocity, f"{pre}.velocity")
             arm[i] = cv.scalar(j.armature, f"{pre}.armature", nonneg=True)
             fric[i] = cv.scalar(j.friction, f"{pre}.friction", nonneg=True)
             lpre = f"chain.links[{i}]"
@@ -442,6 +466,28 @@ class SerialChain:
     def limits(self) -> NDArray[np.float64]:
         """Joint position limits (n, 2): ``[lower, upper]`` rows (rad; +-inf when unlimited)."""
         return np.array([[float(j.lower), float(j.upper)] for j in self.joints]).reshape(self.dof, 2)
+
+    @property
+    def effort_limits(self) -> NDArray[np.float64]:
+        """The actuators' torque limits (n,) of :attr:`Joint.effort` (N m; ``inf`` where the
+        model gives none)."""
+        return np.array(
+            [
+                _actuator_limit(j.effort, f"chain.joints[{i}].effort") or math.inf
+                for i, j in enumerate(self.joints)
+            ]
+        )
+
+    @property
+    def velocity_limits(self) -> NDArray[np.float64]:
+        """The joints' velocity limits (n,) of :attr:`Joint.velocity` (rad/s; ``inf`` where the
+        model gives none)."""
+        return np.array(
+            [
+                _actuator_limit(j.velocity, f"chain.joints[{i}].velocity") or math.inf
+                for i, j in enumerate(self.joints)
+            ]
+        )
 
     @property
     def joint_names(self) -> list[str]:
@@ -643,6 +689,11 @@ class SerialChain:
           ``<axis xyz>`` (default 1 0 0, normalized); ``<dynamics damping>`` is the viscous
           friction, and an avservo-specific ``<dynamics armature="...">`` the armature (URDF's
           Coulomb ``friction`` is ignored). Limits of magnitude >= 1e300 read as unlimited.
+        - Actuator limits: ``<limit effort velocity>`` of revolute and continuous joints become
+          :attr:`Joint.effort` (N m) and :attr:`Joint.velocity` (rad/s). The URDF specification
+          requires both attributes, so generated files often write 0 for "not given": an absent
+          attribute, 0 or a value >= 1e300 reads as ``None`` (no limit in the model); a negative
+          one is an error. Locked joints' limits are dropped with the joints.
         - ``fixed`` joints are composed into the next joint's origin; the inertials of links
           fixed to a moving link are merged into it, and every fixed link attached to a moving
           link (``tool0``, ``ee_link``, sensor frames) becomes a named frame. Links fixed to the
@@ -705,8 +756,19 @@ class SerialChain:
           the compiled body poses and inertials (``body_mass``, ``body_ipos``, ``body_iquat``,
           ``body_inertia``), each hinge's anchor ``pos`` and ``axis``, its ``range`` (when
           limited; unlimited otherwise), ``armature`` and ``damping`` (the viscous friction).
-          MuJoCo's ``frictionloss`` (Coulomb) and actuators are ignored. Joint coordinates are
-          MuJoCo's ``qpos``: a hinge rotates by ``qpos - ref``.
+          MuJoCo's ``frictionloss`` (Coulomb) is ignored. Joint coordinates are MuJoCo's
+          ``qpos``: a hinge rotates by ``qpos - ref``.
+        - Actuator limits: :attr:`Joint.effort` is the largest torque the model's actuators can
+          apply to the hinge in both directions: the sum over the actuators with a joint
+          transmission on it of ``|gear| * F``, ``F`` the actuator's ``forcerange`` when
+          ``forcelimited``, else, for a ``<motor>`` (or any fixed-gain, bias-free actuator
+          without integrator state), ``|gain| * ctrlrange`` when ``ctrllimited``; then at most the
+          joint's ``actuatorfrcrange`` when set. A range ``[lo, hi]`` counts ``min(-lo, hi)``.
+          ``None`` when nothing bounds it: no actuator and no ``actuatorfrcrange``, a servo
+          (``<position>``, ``<velocity>``, ...) or an unlimited motor without ``forcerange``, or
+          a tendon actuator across the joint. MJCF has no joint velocity limit (a
+          ``<velocity>`` actuator's ``ctrlrange`` is a set point's range, not a limit), so
+          :attr:`Joint.velocity` is ``None``.
         - A link's frame is its joint's frame: the body frame moved to the joint's ``pos``
           (the same as the body frame when ``pos`` is 0). A body with several hinges gives one
           link per hinge (the first ones massless, named ``body/joint``; the last carries the
@@ -769,7 +831,9 @@ class SerialChain:
                 f'    <child link="{_esc(lk.name)}"/>',
                 f"    {_origin(d['origin_rotation'][i], d['origin_xyz'][i])}",
                 f'    <axis xyz="{_nums(d["axis"][i])}"/>',
-                f'    <limit lower="{_num(lo)}" upper="{_num(hi)}" effort="0" velocity="0"/>',
+                f'    <limit lower="{_num(lo)}" upper="{_num(hi)}" '
+                f'effort="{_num(_actuator_limit(j.effort, f"chain.joints[{i}].effort") or 0.0)}" '
+                f'velocity="{_num(_actuator_limit(j.velocity, f"chain.joints[{i}].velocity") or 0.0)}"/>',
                 f'    <dynamics damping="{_num(d["friction"][i])}" armature="{_num(d["armature"][i])}"/>',
                 "  </joint>",
             ]
@@ -1058,6 +1122,24 @@ class _UrdfTree:
             raise _urdf_error(f"{where} <limit>", f"lower {lower} > upper {upper}", "lower <= upper")
         return lower, upper
 
+    def _actuator_limits(self, name: str) -> tuple[float | None, float | None]:
+        """``(effort, velocity)`` of a joint's ``<limit>`` (N m, rad/s): ``None`` when the
+        attribute is absent, 0 (URDF's placeholder: the specification requires both attributes,
+        and generated files write 0 for "not given") or >= 1e300 (unlimited); negative values
+        are an error."""
+        j = self.joints[name]
+        lim = j["el"].find("limit")
+        if lim is None:
+            return None, None
+        where = f"{j['where']} <limit>"
+        out: list[float | None] = []
+        for attr in ("effort", "velocity"):
+            v = _float(lim, attr, where, 0.0, finite=False)
+            if v < 0:
+                raise _urdf_error(f"{where} {attr}", f"negative value {v}", "a number >= 0 (0: not given)")
+            out.append(None if v == 0.0 or v >= URDF_INFINITE_LIMIT else v)
+        return out[0], out[1]
+
     def _mimic(self, name: str) -> tuple[str, float, float] | None:
         """``(joint it mimics, multiplier, offset)`` of a ``<mimic>`` joint, else None."""
         el = self.joints[name]["el"].find("mimic")
@@ -1336,8 +1418,18 @@ class _UrdfTree:
             for attr, v in (("damping", friction), ("armature", armature)):
                 if v < 0:
                     raise _urdf_error(f"{where} <dynamics> {attr}", f"negative value {v}", "a number >= 0")
+        effort, velocity = self._actuator_limits(name)
         return Joint(
-            name, origin[:3, 3].copy(), origin[:3, :3].copy(), axis, lower, upper, armature, friction
+            name,
+            origin[:3, 3].copy(),
+            origin[:3, :3].copy(),
+            axis,
+            lower,
+            upper,
+            armature,
+            friction,
+            effort,
+            velocity,
         )
 
     def _inertial(self, link: str, required: bool, check: bool = True):
@@ -1421,10 +1513,22 @@ def _check_physical(mass: float, inertia: NDArray[np.float64], where: str) -> No
 # --------------------------------------------------------------------------------------------
 
 
+#: Vendor actuator limits of the presets, ``(effort N m, velocity rad/s)`` per joint.
+#: UR5: ros-industrial/universal_robot, ur_description/urdf/ur5.urdf.xacro (the Kinetic-era file
+#: of tests/data/ur5.urdf): effort 150, 150, 150, 28, 28, 28 N m, velocity 3.15, 3.15, 3.15, 3.2,
+#: 3.2, 3.2 rad/s (Universal Robots' UR5 datasheet: 180 deg/s on every joint). The PUMA 560 and
+#: the paper's arm get none: no vendor file at hand gives them (set ``Joint.effort`` yourself).
+PRESET_LIMITS: dict[str, list[tuple[float, float]]] = {
+    "ur5": [(150.0, 3.15), (150.0, 3.15), (150.0, 3.15), (28.0, 3.2), (28.0, 3.2), (28.0, 3.2)],
+}
+
+
 def _preset(name: str, label: str) -> SerialChain:
     d, flange = _call("chain_preset", name)
     chain = SerialChain.from_core(d, name=label)
     chain.frames["flange"] = (chain.dof - 1, np.asarray(flange, dtype=float).reshape(4, 4))
+    for j, (effort, velocity) in zip(chain.joints, PRESET_LIMITS.get(name, []), strict=False):
+        j.effort, j.velocity = effort, velocity
     return chain
 
 
@@ -1444,5 +1548,6 @@ def puma560() -> SerialChain:
 
 
 def ur5() -> SerialChain:
-    """The UR5 (6 joints); ``"flange"`` is the tool flange."""
+    """The UR5 (6 joints); ``"flange"`` is the tool flange; the vendor's effort and velocity
+    limits (:data:`PRESET_LIMITS`)."""
     return _preset("ur5", "ur5")

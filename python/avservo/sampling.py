@@ -111,6 +111,19 @@ class Actuators:
 
         return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
 
+    @classmethod
+    def from_robot(cls, robot: Any, default: float | None = None, max_rate: Any = math.inf) -> Actuators:
+        """Actuators with the per-joint torque limits the model gives (:attr:`Joint.effort`, N m)
+        of ``robot`` (an :class:`avservo.SerialChain`, or a chain scenario: its plant's robot).
+        A joint without one raises :class:`avservo.ConfigError` naming
+        ``robot.joints[i].effort``, unless ``default`` (N m, ``inf`` for no limit) is given.
+        ``max_rate`` as in the constructor (models carry no torque rate limit). The joints'
+        velocity limits are no torque limits and are not applied: check a run against them with
+        :func:`avservo.limits.check` (see docs/limits.md)."""
+        from .limits import torque_limits
+
+        return cls(max_torque=torque_limits(robot, default), max_rate=max_rate)
+
 
 @strict
 @dataclass
