@@ -10,7 +10,8 @@
 - ``Actuators.from_robot`` gives the per-joint torque limits, a missing one is a ConfigError
   naming ``robot.joints[i].effort`` unless ``default=`` is given; the sampled loop then clips at
   exactly those limits;
-- ``avservo.limits.check`` reports the run's peak torque and velocity against the limits.
+- ``avservo.limits.check`` reports the run's peak torque and velocity against the limits;
+- ``scenario_for(..., limits=True)`` keeps the vendor UR5's peak torque within its efforts.
 """
 
 from __future__ import annotations
@@ -253,3 +254,76 @@ def test_check_reports_peaks_against_the_limits():
     assert rep.velocity_exceeded_fraction == len(over) / len(res.t)
     with pytest.raises(ConfigError, match="result"):
         avservo.limits.check(res, avservo.paper_arm_chain())
+
+
+# ------------------------------------------------------------------- scenario_for(limits=True)
+
+
+def peak_ratio(res, effort) -> float:
+    return float((np.abs(res.u) / np.asarray(effort)).max())
+
+
+def worst_image_error(res) -> np.ndarray:
+    d = (np.asarray(res.x) - np.asarray(res.x_d)).reshape(len(res.t), -1, 2)
+    return np.linalg.norm(d, axis=2).max(axis=1)
+
+
+def test_torque_at_start_is_the_runs_first_torque():
+    sc = avservo.scenario_for(avservo.ur5(), ["flange"], duration=0.01, qd0=[0.1, -0.2, 0.0, 0.3, 0.0, 0.1])
+    res = avservo.simulate(sc)
+    np.testing.assert_allclose(avservo.design.torque_at_start(sc), res.u[0], rtol=1e-6, atol=1e-9)
+
+
+def test_limits_true_keeps_the_vendor_ur5_within_its_efforts_and_converges():
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    default = avservo.simulate(avservo.scenario_for(robot, ["tool0"], duration=0.01))
+    assert peak_ratio(default, UR5_EFFORT) > 10  # the default path asks for far more
+    sc = avservo.scenario_for(robot, ["tool0"], limits=True, duration=10.0)
+    assert np.abs(avservo.design.torque_at_start(sc)).max() > 0
+    assert peak_ratio_at_start(sc) <= avservo.design.LIMITS_MARGIN
+    res = avservo.simulate(sc)
+    assert peak_ratio(res, UR5_EFFORT) <= 1.0
+    e = worst_image_error(res)
+    assert e[0] < 1e-9 and e[res.t >= 5.0].max() < 1.0
+
+
+def peak_ratio_at_start(sc) -> float:
+    return float(np.max(np.abs(avservo.design.torque_at_start(sc)) / sc.robot.effort_limits))
+
+
+def test_limits_true_slows_the_path_when_the_start_asks_too_much():
+    weak = avservo.ur5()
+    for j in weak.joints:
+        j.effort = 0.3 * j.effort
+    plain = avservo.scenario_for(weak, ["flange"], initial_error=0.0)
+    assert peak_ratio_at_start(plain) > avservo.design.LIMITS_MARGIN
+    sc = avservo.scenario_for(weak, ["flange"], limits=True)
+    omega = sc.trajectory[0].omega
+    assert 0 < omega < plain.trajectory[0].omega
+    r = peak_ratio_at_start(sc)
+    assert avservo.design.LIMITS_MARGIN * 0.9 < r <= avservo.design.LIMITS_MARGIN
+
+
+def test_limits_true_errors():
+    arm = avservo.ur5()
+    arm.joints[5].effort = None
+    with pytest.raises(ConfigError, match=r"robot\.joints\[5\]\.effort"):
+        avservo.scenario_for(arm, ["flange"], limits=True)
+    with pytest.raises(ConfigError, match="limits") as e:
+        avservo.scenario_for(avservo.ur5(), ["flange"], limits="yes")
+    assert e.value.field == "limits"
+    with pytest.raises(ConfigError, match="even for a path at rest.*initial_error") as e:
+        avservo.scenario_for(avservo.ur5(), ["flange"], limits=True, initial_error=40.0)
+    assert e.value.field == "limits"
+
+
+def test_limits_true_puts_the_model_actuators_into_a_sampling_without_them():
+    sc = avservo.scenario_for(
+        avservo.ur5(), ["flange"], limits=True, sampling=Sampling(control_rate_hz=1000.0)
+    )
+    assert sc.sampling.actuators.max_torque == UR5_EFFORT
+    own = Actuators(max_torque=99.0)
+    sc = avservo.scenario_for(
+        avservo.ur5(), ["flange"], limits=True, sampling=Sampling(control_rate_hz=1000.0, actuators=own)
+    )
+    assert sc.sampling.actuators.max_torque == 99.0

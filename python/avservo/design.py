@@ -10,6 +10,7 @@ control period) with a safety factor.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -295,8 +296,12 @@ SCENARIO_FOR_KEYS = (
     "name", "camera", "camera_distance", "camera_direction", "alpha_px", "image_size", "trajectory",
     "radius", "omega", "initial_error", "uncertain", "estimate", "estimate_error", "seed", "bounds",
     "gains", "design", "redundancy", "qd0", "dt", "duration", "sampling", "base_parameters",
-    "theta_d",
+    "theta_d", "limits",
 )  # fmt: skip
+
+#: ``scenario_for(..., limits=True)`` keeps the torque at t = 0 at most this fraction of each
+#: joint's effort (the rest is headroom for the transient: see docs/limits.md).
+LIMITS_MARGIN = 0.5
 
 
 def _as_points(points: Any) -> list[Any]:
@@ -464,7 +469,18 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       until every depth estimate over the box at q0 is at least half its true depth;
     - ``gains``, else :func:`design_gains` (``design`` = dict of its keyword arguments);
     - ``redundancy``: the rest posture q0 at gain alpha / 5 when n > 2m (else none);
-    - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario".
+    - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario";
+    - ``limits`` = False. ``limits=True`` keeps the torque within the actuators' limits the
+      model gives (:attr:`avservo.Joint.effort`; a joint without one is a
+      :class:`avservo.ConfigError` naming ``robot.joints[i].effort``): the path starts at the
+      initial image (the default circle, on which x0 lies, entered at x0 instead of 40 px
+      away, unless ``initial_error`` or ``trajectory`` is given; the gains are the default
+      design's), its
+      speed ``omega`` is scaled down until the controller's torque at t = 0 is at most
+      :data:`LIMITS_MARGIN` of every effort, and a ``sampling`` without actuators gets
+      ``Actuators.from_robot(robot)``. The default path's 40 px initial error asks the
+      vendor UR5 for 38 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
+      and the peak over the run stays there (docs/limits.md).
     """
     from .chain import SerialChain
     from .multi import ChainEstimate, ChainScenario, Redundancy
@@ -492,6 +508,19 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         )
     for p in pts:  # names are checked here, with the chain's list of names
         robot.resolve_point(p.link, p.offset)
+    limits = o.get("limits", False)
+    if not isinstance(limits, (bool, np.bool_)):
+        raise cv._fail("limits", "True or False", limits)
+    effort = None
+    if limits:
+        from .limits import torque_limits
+
+        effort = np.array(torque_limits(robot))
+        smp = o.get("sampling")
+        if smp is not None and getattr(smp, "actuators", None) is None:
+            from .sampling import Actuators
+
+            o["sampling"] = dataclasses.replace(smp, actuators=Actuators.from_robot(robot))
     seed = o.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise cv._fail("seed", "an integer >= 0", seed)
@@ -560,18 +589,74 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     if "redundancy" in o:
         sc.redundancy = o["redundancy"]
     gains = o.get("gains")
+    d = o.get("design") or {}
     if gains is None:
-        d = o.get("design") or {}
         if not isinstance(d, dict):
             raise cv._fail("design", "a dict of keyword arguments of avservo.design_gains", d)
         gains = design_gains(sc, **d)
     sc.gains = gains
+    if effort is not None:
+        if o.get("trajectory") is None and "initial_error" not in o:
+            # the default circle (x0 lies on it), entered at x0 instead of 40 px away; the gains
+            # are those designed for the default scenario, so only the path changes. (Another
+            # circle, initial_error=0's centred 20 px to the left, drove 2 of 40 random arms
+            # near singular postures: one diverged, one peaked at 18 times its limit.)
+            sc.trajectory = [Circle([float(x[0] + rad), float(x[1])], rad, om, 1.5 * math.pi) for x in x0]
+        _within_limits(sc, effort)
     if "redundancy" not in o:
         sc.redundancy = (
             Redundancy.rest_posture(sc.q0, gain=float(gains.alpha) / 5.0) if n > 2 * m else Redundancy()
         )
     sc.info()  # validates everything (ranks, bounds, gains) now, naming the field
     return sc
+
+
+def torque_at_start(sc: Any) -> NDArray[np.float64]:
+    """The controller's torque u(0) (n,) of a chain scenario: (40) at q0, qd0, the true image
+    and image velocity at t = 0 and the initial estimates."""
+    from .multi import ChainController
+
+    ctl = ChainController(sc)
+    est = ctl.estimates
+    q = np.asarray(sc.q0, dtype=float)
+    qd = np.zeros(len(q)) if sc.qd0 is None else np.asarray(sc.qd0, dtype=float)
+    x0 = sc.initial_image()
+    xdot = np.zeros_like(x0)
+    if np.any(qd != 0):  # the true image velocity J(q0) qd0, by central differences
+        h = 1e-6
+        ahead, back = sc.copy(), sc.copy()
+        ahead.q0, back.q0 = [float(v) for v in q + h * qd], [float(v) for v in q - h * qd]
+        xdot = (ahead.initial_image() - back.initial_image()) / (2 * h)
+    out = ctl.evaluate(0.0, q, qd, x0, xdot, est["theta_d"], est["theta_k"], est["theta_z"])
+    return np.asarray(out["u"], dtype=float)
+
+
+def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
+    """``scenario_for(limits=True)``: scale the paths' speed ``omega`` by the largest k in [0, 1]
+    with max |u_i(0)| / effort_i <= :data:`LIMITS_MARGIN` (bisection; u(0) is affine in k when
+    theta_d(0) = 0). The gains are kept: Kp, Kv and K_s do not depend on the path."""
+    circles = [copy.deepcopy(c) for c in sc.trajectory]
+
+    def ratio(k: float) -> float:
+        sc.trajectory = [dataclasses.replace(c, omega=c.omega * k) for c in circles]
+        return float(np.max(np.abs(torque_at_start(sc)) / effort))
+
+    if ratio(1.0) <= LIMITS_MARGIN:
+        return
+    r0 = ratio(0.0)
+    if r0 > LIMITS_MARGIN:
+        raise ConfigError(
+            f"invalid limits: the torque at t = 0 is {r0:.3g} times the effort limit even for a path "
+            f"at rest (limits=True keeps it at most {LIMITS_MARGIN} of robot.joints[i].effort); lower "
+            "initial_error, the gains (design={'safety': ...}) or qd0",
+            "limits",
+            f"a scenario whose torque at t = 0 can be at most {LIMITS_MARGIN} of the efforts",
+        )
+    lo, hi = 0.0, 1.0  # ratio(lo) within, ratio(hi) over
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ratio(mid) <= LIMITS_MARGIN else (lo, mid)
+    ratio(lo)
 
 
 def _bounds_around_truth(sc: Any, e: float) -> Any:
