@@ -102,6 +102,14 @@ def test_bad_joint_limit_is_a_config_error_naming_the_field(bad):
     assert e.value.field == "chain.joints[4].velocity"
 
 
+def test_bad_joint_limit_in_a_scenario_names_the_users_path():
+    sc = avservo.scenario_for(avservo.ur5(), ["flange"], duration=0.01)
+    sc.robot.joints[2].effort = -5.0
+    with pytest.raises(ConfigError, match=r"robot\.joints\[2\]\.effort") as e:
+        avservo.simulate(sc)
+    assert e.value.field == "robot.joints[2].effort"
+
+
 # ------------------------------------------------------------------------------------- MJCF
 
 MJCF = """
@@ -327,3 +335,13 @@ def test_limits_true_puts_the_model_actuators_into_a_sampling_without_them():
         avservo.ur5(), ["flange"], limits=True, sampling=Sampling(control_rate_hz=1000.0, actuators=own)
     )
     assert sc.sampling.actuators.max_torque == 99.0
+
+
+def test_docs_example_runs(monkeypatch, capsys):
+    text = (Path(__file__).parent.parent / "docs" / "limits.md").read_text()
+    section = text[text.index("## How to keep the torque within the limits") :]
+    code = section.split("```python\n", 1)[1].split("```", 1)[0]
+    monkeypatch.chdir(Path(__file__).parent.parent)  # the example's path is the repository's
+    exec(compile(code, "docs/limits.md", "exec"), {})
+    out = capsys.readouterr().out
+    assert "[150. 150. 150.  28.  28.  28.]" in out and "shoulder_lift_joint" in out
