@@ -1252,6 +1252,11 @@ def sweep_heatmap(
 # --- comparisons (avservo.compare) ---------------------------------------------------------------
 
 
+#: The paper's law with adaptation switched off: drawn dashed, so that a variant whose run
+#: coincides with the paper's (the depth estimate barely moving) does not hide it.
+_VARIANTS = ("no_adaptation", "fixed_depth")
+
+
 def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
     """(name, SimResult or partial, diverged) for each run of a Comparison."""
     out = []
@@ -1283,10 +1288,9 @@ def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
     for c, (name, res, diverged) in enumerate(runs):
         lab = name + (" (diverged)" if diverged else "")
         x = _points(res, "x")
+        kw = {"ls": "--" if name in _VARIANTS else "-", "color": f"C{c % 10}"}
         for i in range(x.shape[1]):
-            ax.plot(
-                x[:, i, 0], x[:, i, 1], lw=1.2, color=f"C{c % 10}", label=lab if i == 0 else None, zorder=3
-            )
+            ax.plot(x[:, i, 0], x[:, i, 1], lw=1.2, label=lab if i == 0 else None, zorder=3, **kw)
     ax.set_aspect("equal", adjustable="datalim")
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
@@ -1308,7 +1312,8 @@ def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
         err = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
         m = err.shape[1]
         e = np.maximum(err.max(axis=1) if m else np.zeros(len(err)), 1e-6)
-        ax.semilogy(_arr(res, "t"), e, lw=1.1, label=name + (" (diverged)" if diverged else ""))
+        ls = "--" if name in _VARIANTS else "-"
+        ax.semilogy(_arr(res, "t"), e, lw=1.1, ls=ls, label=name + (" (diverged)" if diverged else ""))
     band = getattr(cmp, "settle_px", 1.0)
     ax.axhline(band, color="k", ls=":", lw=1, label=f"settling band {band:g} px")
     ax.set_xlabel("time t (s)")
