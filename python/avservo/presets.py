@@ -7,6 +7,7 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from .compare import DEFAULT_CONTROLLERS
+from .realistic import realistic_ur5_triangle_scenario
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Scenario, paper_scenario
 
@@ -78,6 +79,13 @@ def comparison_presets() -> dict[str, ComparisonPreset]:
             "the paper scenario behind a 60 Hz camera (1 frame latency, 0.3 px noise), encoders "
             "and torque limits, 1 kHz control",
             realistic_paper_scenario,
+            settle_px=3.0,
+        ),
+        ComparisonPreset(
+            "ur5-triangle-realistic",
+            "the UR5 with three feature points behind a 60 Hz camera (1 frame latency, 0.3 px "
+            "noise), encoders and the UR5's effort limits, 1 kHz control",
+            realistic_ur5_triangle_scenario,
             settle_px=3.0,
         ),
     ]
