@@ -18,6 +18,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from ._blas import single_threaded_blas
 from ._errors import ConfigError
 from .scenario import Circle
 
@@ -109,6 +110,7 @@ def _limit(sc: Any) -> tuple[float, str]:
     return RK4_REAL_LIMIT / dt, f"RK4 at dt = {dt:g} s"
 
 
+@single_threaded_blas
 def design_gains(
     scenario: Any,
     safety: float = SAFETY,

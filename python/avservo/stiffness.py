@@ -51,6 +51,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _core
+from ._blas import single_threaded_blas
 from ._errors import ConfigError, DivergenceError
 
 __all__ = [
@@ -584,6 +585,7 @@ def _verdict(lin: _Linear, kind: str, step: float) -> tuple[float, int, float]:
     return step / crit, k, crit
 
 
+@single_threaded_blas
 def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = None) -> StiffnessReport:
     """The stiffness verdict of a scenario (see the module docs): a :class:`StiffnessReport`.
 
