@@ -149,7 +149,7 @@ def test_frame_of_a_chain_run_draws_every_point():
             np.testing.assert_allclose(sc.camera.project(tip)[0], res.x[k, i], atol=1e-6)
         # The desired points drawn in 3-D project back onto x_d through the chain's camera.
         xs, ys, zs = _artist(fig, "desired_3d").get_data_3d()
-        np.testing.assert_allclose(sc.camera.project(np.c_[xs, ys, zs]), res.x_d[k, 0], atol=1e-9)
+        np.testing.assert_allclose(sc.camera.project(np.c_[xs, ys, zs]), res.x_d[k], atol=1e-9)
         lo, hi = fig.axes[1].get_ylim()
         assert lo > hi
     finally:

@@ -622,7 +622,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
 def torque_at_start(sc: Any) -> NDArray[np.float64]:
     """The controller's torque u(0) (n,) of a chain scenario: (40) at q0, qd0, the true image
     and image velocity at t = 0 and the initial estimates."""
-    from .multi import ChainController
+    from .chain_run import ChainController
 
     ctl = ChainController(sc)
     est = ctl.estimates
