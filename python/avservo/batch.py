@@ -93,14 +93,17 @@ def _check_other(i: int, sc: Any, every: int) -> None:
 
 
 def _simulate_one(sc: Any, every: int) -> Any:
-    """One run outside the Rust batch: its result, or its DivergenceError."""
+    """One run outside the Rust batch: its result, or its DivergenceError. Like the Rust batch,
+    it skips :func:`avservo.simulate`'s stiffness check (a pre-flight check of one interactive
+    run, in Python, holding the GIL): every run of a batch is ``simulate(sc,
+    check_stiffness=False)``, bit for bit."""
     from .chain_run import simulate_chain
     from .simulate import simulate
 
     try:
         if sc.is_chain:
-            return simulate_chain(sc, record_every=every)
-        return simulate(sc)
+            return simulate_chain(sc, record_every=every, check_stiffness=False)
+        return simulate(sc, check_stiffness=False)
     except DivergenceError as e:
         return e
 
@@ -263,6 +266,9 @@ def simulate_many(
 
     - ``workers``: threads on this machine (default: every core). With ``client`` it is the
       threads per Dask task (default: 1, since Dask runs one task per worker thread).
+    - Each run is ``avservo.simulate(sc, check_stiffness=False)``: a batch skips the stiffness
+      check before the first step (run :func:`avservo.check_stiffness` on a scenario to check
+      it once).
     - ``record_every=k`` keeps every k-th step (t_0, t_k, t_2k, ...) and the last one, so
       memory stays bounded for large batches; ``record_every=1`` results equal
       :func:`avservo.simulate` bit for bit.

@@ -471,20 +471,18 @@ class SerialChain:
     def effort_limits(self) -> NDArray[np.float64]:
         """The actuators' torque limits (n,) of :attr:`Joint.effort` (N m; ``inf`` where the
         model gives none)."""
-        return np.array(
-            [
-                _actuator_limit(j.effort, f"chain.joints[{i}].effort") or math.inf
-                for i, j in enumerate(self.joints)
-            ]
-        )
+        return self._joint_limits("effort")
 
     @property
     def velocity_limits(self) -> NDArray[np.float64]:
         """The joints' velocity limits (n,) of :attr:`Joint.velocity` (rad/s; ``inf`` where the
         model gives none)."""
+        return self._joint_limits("velocity")
+
+    def _joint_limits(self, attr: str) -> NDArray[np.float64]:
         return np.array(
             [
-                _actuator_limit(j.velocity, f"chain.joints[{i}].velocity") or math.inf
+                _actuator_limit(getattr(j, attr), f"chain.joints[{i}].{attr}") or math.inf
                 for i, j in enumerate(self.joints)
             ]
         )
