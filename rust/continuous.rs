@@ -500,6 +500,7 @@ where
             ..
         } = ws;
         self.plant.observe(plant, q, qd, z, x, xdot);
+        Cause::in_front(z)?;
         let shared = self.plant.share(plant, &mut ctl.robot, q, qd);
         let meas = MultiMeasurement { t, q, qd, x, xdot };
         let est = l.estimates(xs);

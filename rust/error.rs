@@ -62,6 +62,9 @@ pub enum Cause {
     /// An input of the wrong length reached the controller (Rust API misuse; the Python API
     /// checks lengths first).
     WrongLength(&'static str),
+    /// A feature point's true depth z (m) is no longer positive: it went behind the camera
+    /// (or into its centre of projection), where its image (2) is undefined.
+    BehindCamera { point: usize, z: f64 },
 }
 
 /// A number for a message: fixed-point when of ordinary size, else scientific.
@@ -74,6 +77,16 @@ fn num(v: f64) -> String {
 }
 
 impl Cause {
+    /// `Ok` when every true depth in `z` is positive, else [`Cause::BehindCamera`] for the
+    /// first point that is not (NaN counts as not positive).
+    #[inline]
+    pub fn in_front(z: &[f64]) -> std::result::Result<(), Cause> {
+        match z.iter().position(|&zi| zi.is_nan() || zi <= 0.0) {
+            None => Ok(()),
+            Some(point) => Err(Cause::BehindCamera { point, z: z[point] }),
+        }
+    }
+
     /// A sentence saying what happened.
     pub fn describe(&self) -> String {
         match *self {
@@ -93,6 +106,11 @@ impl Cause {
             }
             Cause::NullSpaceCallback => "the null-space callback psi(q) raised an error".to_string(),
             Cause::WrongLength(what) => format!("{what} has the wrong length"),
+            Cause::BehindCamera { point, z } => format!(
+                "feature point {point} went behind the camera (its true depth z = {} m is not \
+                 positive): its image is undefined",
+                num(z)
+            ),
         }
     }
 

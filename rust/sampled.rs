@@ -530,6 +530,9 @@ impl<P: PlantModel> SampledSim<P> {
             }
             self.plant
                 .observe(&mut pw, &r.q, &r.v, &mut z, &mut x, &mut xdot);
+            if let Err(c) = Cause::in_front(&z) {
+                return fail(rec, c.at(t));
+            }
             xm.copy_from_slice(&x);
             xdm.copy_from_slice(&xdot);
             if let Some(c) = cam.as_mut() {
@@ -592,6 +595,9 @@ impl<P: PlantModel> SampledSim<P> {
                     while c.next_exposure() <= ts + 0.5 * h {
                         self.plant
                             .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
+                        if let Err(c) = Cause::in_front(&zs) {
+                            return fail(rec, c.at(ts));
+                        }
                         c.expose(ts, &xs, &mut rng);
                     }
                 }

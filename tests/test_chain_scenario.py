@@ -540,3 +540,34 @@ def test_chain_controller_matches_the_simulation():
         ctl.step(0.0, res.q[0], res.qd[0], res.x[0][:2], res.xdot[0], 1e-3)
     with pytest.raises(avservo.ConfigError, match="dt"):
         ctl.step(0.0, res.q[0], res.qd[0], res.x[0], res.xdot[0], 0.0)
+
+
+# ------------------------------------------------------------- a point behind the camera
+
+
+@pytest.mark.parametrize("sampled", [False, True], ids=["continuous", "sampled"])
+def test_a_point_that_goes_behind_the_camera_stops_the_run_naming_it(sampled):
+    """The camera (2) sees only points in front of it: a run whose point crosses the camera's
+    plane stops with a DivergenceError naming the point, at the start of the step, with finite
+    partial rows; the image plane itself is unbounded (no sensor edge)."""
+    sc = avservo.scenario("paper-chain")
+    sc.duration = 1.0
+    q0 = np.asarray(sc.q0, dtype=float)
+    tip = sc.robot.point(q0, sc.points[0].link, sc.points[0].offset)
+    # the camera 10 cm from the point, looking at it; the arm starts moving towards it at 3 m/s,
+    # with the depth known and the image gains negligible (nothing else can fail first)
+    jac = sc.robot.point_jacobian(q0, sc.points[0].link, sc.points[0].offset)
+    towards = np.linalg.lstsq(jac, -np.array([0.0, 0.0, 1.0]), rcond=None)[0]
+    cam = avservo.PinholeCamera.look_at(tip + [0.0, 0.0, -0.1], tip, up=(1.0, 0.0, 0.0))
+    sc.camera, sc.estimate, sc.bounds, sc.uncertain = cam, None, avservo.ChainBounds(), []
+    sc.trajectory = [avservo.Circle(list(cam.project(tip[None])[0]), 1.0, 0.5, 0.0)]
+    sc.gains.kp = sc.gains.kv = 1e-9
+    sc.qd0 = list(3.0 * towards)
+    if sampled:
+        sc.sampling = avservo.Sampling(control_rate_hz=2000.0)
+    with pytest.raises(avservo.DivergenceError, match="feature point 0 went behind the camera") as e:
+        avservo.simulate(sc, check_stiffness=False)
+    assert 0.0 < e.value.t < 0.5
+    p = e.value.partial
+    assert len(p) >= 1 and all(np.all(np.isfinite(a)) for a in p.arrays().values())
+    assert np.all(p.z > 0) and p.t[-1] <= e.value.t

@@ -18,6 +18,12 @@ default, is the continuous-time loop the paper analyses). Then:
 - ``actuators``: torque saturation and rate limits; results report the fraction of control
   periods in which each joint's command was clipped (``SimResult.saturation``);
 - all noise comes from a generator seeded with ``seed``: the same seed gives the same run.
+
+Where the camera cannot see a point: a point whose true depth is no longer positive (it went
+behind the camera) stops the run, in either loop, with an :class:`avservo.DivergenceError`
+naming the point, at the start of the step it happened in. The image plane of these camera
+models has no edge: a point outside a real sensor's pixel area is still measured (the camera
+models the projection (2), not a detector).
 """
 
 from __future__ import annotations
