@@ -127,3 +127,47 @@ def test_a_chain_scenario_runs_on_the_mujoco_plant():
     sc.sampling = avservo.Sampling(control_rate_hz=1000, actuators=avservo.Actuators(max_torque=10.0))
     with pytest.raises(avservo.ConfigError, match="sampling"):
         avservo.simulate(sc, plant="mujoco")
+
+
+def test_one_scenario_class_and_one_result_layout():
+    paper, chain = avservo.paper_scenario(), avservo.scenario("ur5-triangle")
+    assert type(paper) is type(chain) is avservo.Scenario
+    assert not paper.is_chain and chain.is_chain
+    assert (paper.dof, paper.n_points, chain.dof, chain.n_points) == (3, 1, 6, 3)
+    # today's paper field paths keep working
+    paper.camera.distance, paper.estimate.link_lengths[0], paper.gains.kp = 1.5, 0.4, 0.3
+    for sc in (paper, chain):
+        sc.duration = 0.01
+    a, b = avservo.simulate(paper), avservo.simulate(chain)
+    assert type(a) is type(b) is avservo.SimResult
+    assert a.arrays().keys() == b.arrays().keys()
+    assert a.x.shape == (11, 1, 2) and b.x.shape == (11, 3, 2)
+    assert a.z.shape == (11, 1) and b.z.shape == (11, 3)
+    assert a.image_error.shape == b.image_error.shape == (11,)
+
+
+@pytest.mark.parametrize(
+    ("make", "field", "value"),
+    [
+        (avservo.paper_scenario, "points", [avservo.FeaturePoint(2)]),
+        (avservo.paper_scenario, "bounds", avservo.ChainBounds()),
+        (avservo.paper_scenario, "redundancy", avservo.Redundancy()),
+        (avservo.paper_scenario, "uncertain", ["intrinsics"]),
+        (avservo.paper_scenario, "base_parameters", False),
+        (lambda: avservo.scenario("ur5"), "theta_z_bounds", ([1.0], [2.0])),
+    ],
+)
+def test_a_field_of_the_other_kind_is_refused_by_name(make, field, value):
+    sc = make()
+    setattr(sc, field, value)
+    with pytest.raises(avservo.ConfigError, match="does not apply") as e:
+        avservo.simulate(sc)
+    assert e.value.field == field
+
+
+def test_a_robot_of_neither_kind_is_refused():
+    sc = avservo.paper_scenario()
+    sc.robot = "ur5"
+    with pytest.raises(avservo.ConfigError) as e:
+        avservo.simulate(sc)
+    assert e.value.field == "robot" and "SerialChain" in str(e.value)
