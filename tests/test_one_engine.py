@@ -135,7 +135,9 @@ def test_one_scenario_class_and_one_result_layout():
     assert not paper.is_chain and chain.is_chain
     assert (paper.dof, paper.n_points, chain.dof, chain.n_points) == (3, 1, 6, 3)
     # today's paper field paths keep working
-    paper.camera.distance, paper.estimate.link_lengths[0], paper.gains.kp = 1.5, 0.4, 0.3
+    paper.camera.distance = float(paper.camera.distance)
+    paper.estimate.link_lengths[0] = float(paper.estimate.link_lengths[0])
+    paper.gains.kp = float(paper.gains.kp)
     for sc in (paper, chain):
         sc.duration = 0.01
     a, b = avservo.simulate(paper), avservo.simulate(chain)
