@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# Mutation testing of the control core with cargo-mutants (docs/mutants.md). Not part of .ci/run.
+#
+#   bash scripts/mutants.sh                     # every core mutant (see docs/mutants.md for the time)
+#   bash scripts/mutants.sh --shard 3/12        # one twelfth of them (about an hour here)
+#   bash scripts/mutants.sh --in-diff <(git diff main)   # only mutants in the lines you changed
+#   bash scripts/mutants.sh --re 'Bounds::'     # any cargo-mutants filter or option
+#
+# The files, the exclusions and the test binaries are in .cargo/mutants.toml. Results go to
+# mutants.out/ (outcomes.json, caught.txt, missed.txt, unviable.txt, timeout.txt).
+#
+# Builds use the release profile with LTO off, 16 codegen units, incremental compilation and
+# opt-level 1 for avservo (dependencies keep opt-level 3): a mutant then rebuilds in ~25 s of
+# CPU instead of ~35 s (fat LTO: minutes), and the core tests run as fast as at opt-level 3.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+# pinned: the version this was measured with (cargo install cargo-mutants --version 27.1.0 --locked)
+MUTANTS_VERSION=27.1.0
+if ! have=$(cargo mutants --version 2>/dev/null); then
+    echo "cargo-mutants is not installed: cargo install cargo-mutants --version $MUTANTS_VERSION --locked" >&2
+    exit 2
+fi
+case "$have" in
+*"$MUTANTS_VERSION"*) ;;
+*) echo "warning: measured with cargo-mutants $MUTANTS_VERSION, found: $have" >&2 ;;
+esac
+
+export CARGO_PROFILE_RELEASE_LTO=off
+export CARGO_PROFILE_RELEASE_CODEGEN_UNITS=16
+export CARGO_PROFILE_RELEASE_INCREMENTAL=true
+export CARGO_PROFILE_RELEASE_OPT_LEVEL=1
+# With one job, every scratch copy of the tree builds into one target directory of its own,
+# reused across runs (the dependencies are built once). Never your usual CARGO_TARGET_DIR: the
+# lib's file name has no hash, so a mutant's build would overwrite the one your tests link.
+# With several jobs each copy needs its own target directory (the default of cargo-mutants).
+unset CARGO_TARGET_DIR
+if [ "${JOBS:-1}" = 1 ]; then
+    export CARGO_TARGET_DIR=${MUTANTS_TARGET_DIR:-$PWD/target/mutants}
+fi
+
+# Only the test binaries that exercise the core (the others test the baselines, the batch, the
+# allocation counters, the ISA dispatch): passed to every cargo invocation, so that a mutant
+# builds only these. Override with TESTS="--lib --test control".
+read -r -a tests <<<"${TESTS:---lib --test control --test projection --test multi --test core_identities --test closed_loop --test camera --test vision --test chain --test model --test sampled --test config}"
+cargo_args=()
+for a in "${tests[@]}"; do cargo_args+=("--cargo-arg=$a"); done
+
+exec nice -n "${NICE:-10}" cargo mutants \
+    --profile release \
+    --cargo-arg=--config='profile.release.package."*".opt-level=3' \
+    "${cargo_args[@]}" \
+    ${JOBS:+--jobs "$JOBS"} \
+    --baseline "${BASELINE:-run}" \
+    --output "${OUT:-.}" \
+    "$@"
