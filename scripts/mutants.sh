@@ -2,7 +2,7 @@
 # Mutation testing of the control core with cargo-mutants (docs/mutants.md). Not part of .ci/run.
 #
 #   bash scripts/mutants.sh                     # every core mutant (see docs/mutants.md for the time)
-#   bash scripts/mutants.sh --shard 3/12        # one twelfth of them (about an hour here)
+#   bash scripts/mutants.sh --shard 3/50        # one fiftieth of them (about an hour here)
 #   bash scripts/mutants.sh --in-diff <(git diff main)   # only mutants in the lines you changed
 #   bash scripts/mutants.sh --re 'Bounds::'     # any cargo-mutants filter or option
 #
