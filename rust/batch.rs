@@ -31,11 +31,29 @@ fn pool(workers: usize) -> Result<rayon::ThreadPool> {
 }
 
 /// Runs every simulation, recording every `every`-th step; results in input order. A run that
-/// diverges has its error in its own [`Outcome`] and does not affect the others.
+/// diverges has its error in its own [`Outcome`] and does not affect the others. The records of
+/// all runs together must fit the memory limit ([`crate::memory::check`]), checked before any
+/// run starts.
 pub fn run_many(sims: &[Simulation], workers: usize, every: usize) -> Result<Vec<Outcome>> {
+    let mut total = 0.0;
     for (i, s) in sims.iter().enumerate() {
         s.check_recording(every).map_err(|e| prefix(e, i))?;
+        total += s.record_bytes(every);
     }
+    // every record is held until the batch returns
+    crate::memory::check(
+        total,
+        if every == 1 {
+            "scenarios"
+        } else {
+            "record_every"
+        },
+        &format!(
+            "the records of {} runs (record_every = {every})",
+            sims.len()
+        ),
+        "raise record_every, run fewer scenarios at once, or keep summaries (summary=True)",
+    )?;
     let p = pool(workers)?;
     Ok(p.install(|| {
         sims.par_iter()

@@ -86,6 +86,32 @@ pub struct Record {
     pub lyapunov: Vec<f64>,
 }
 
+impl Record {
+    /// An empty record with room for `rows` rows of a run of layout `l` and `m` points. Every
+    /// buffer is reserved with `try_reserve_exact`: the system's refusal is an
+    /// [`Error::Memory`], not an abort.
+    pub fn with_capacity(rows: usize, l: Layout, m: usize) -> Result<Self> {
+        use crate::memory::reserve_rows as r;
+        let mut c = Record::default();
+        r(&mut c.t, rows, 1, "the recorded t")?;
+        r(&mut c.q, rows, l.n, "the recorded q")?;
+        r(&mut c.qd, rows, l.n, "the recorded qd")?;
+        r(&mut c.x, rows, 2 * m, "the recorded x")?;
+        r(&mut c.xdot, rows, 2 * m, "the recorded xdot")?;
+        r(&mut c.x_d, rows, 2 * m, "the recorded x_d")?;
+        r(&mut c.xd_d, rows, 2 * m, "the recorded xd_d")?;
+        r(&mut c.u, rows, l.n, "the recorded u")?;
+        r(&mut c.z, rows, m, "the recorded z")?;
+        r(&mut c.z_hat, rows, m, "the recorded z_hat")?;
+        r(&mut c.s, rows, l.n, "the recorded s")?;
+        r(&mut c.theta_d, rows, l.nd, "the recorded theta_d")?;
+        r(&mut c.theta_k, rows, l.nk, "the recorded theta_k")?;
+        r(&mut c.theta_z, rows, l.nz, "the recorded theta_z")?;
+        r(&mut c.lyapunov, rows, 1, "the recorded V")?;
+        Ok(c)
+    }
+}
+
 /// The result of a run: the record up to the last good step, and the divergence if any.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Outcome {
@@ -182,7 +208,7 @@ where
     S: Sizes,
 {
     /// Step k at time t, its state x and the buffers holding its first RK4 stage (controller
-    /// outputs, camera view).
+    /// outputs, camera view). An `Err` (a quantity it keeps is not finite) stops the run there.
     fn observe(
         &mut self,
         sim: &Loop<P, R, C, S>,
@@ -190,7 +216,7 @@ where
         t: f64,
         x: &[f64],
         ws: &mut Work<P, R, C, S>,
-    );
+    ) -> std::result::Result<(), Cause>;
 }
 
 /// Per-run figures without trajectories (image errors in px, torque in N m). The image error
@@ -265,7 +291,7 @@ where
         t: f64,
         _x: &[f64],
         ws: &mut Work<P, R, C, S>,
-    ) {
+    ) -> std::result::Result<(), Cause> {
         let e = ws
             .ctl
             .dx()
@@ -285,6 +311,7 @@ where
         let umax = ws.ctl.u().iter().fold(0.0f64, |a, v| a.max(v.abs()));
         self.peak_torque = self.peak_torque.max(umax);
         self.steps += 1;
+        Ok(())
     }
 }
 
@@ -309,11 +336,30 @@ where
         t: f64,
         xs: &[f64],
         ws: &mut Work<P, R, C, S>,
-    ) {
+    ) -> std::result::Result<(), Cause> {
         if !(k % self.every == 0 || k == sim.n_steps) {
-            return;
+            return Ok(());
         }
         let v = sim.lyapunov_of(xs, ws);
+        if !v.is_finite() {
+            return Err(Cause::NotFinite(
+                "the Lyapunov function V (26)/(46) (M(q), the gains or the estimation errors overflow)",
+            ));
+        }
+        let z_hat = sim.tracker.camera.z_hat(&ws.ctl.camera);
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        for (what, vals) in [
+            ("the image points x", &ws.x[..]),
+            ("the image velocities xdot", &ws.xdot[..]),
+            ("the true depths z", &ws.z[..]),
+            ("the depth estimates z_hat", z_hat),
+            ("the sliding vector s", ws.ctl.s()),
+            ("the desired image points x_d", ws.ctl.x_d()),
+        ] {
+            if !finite(vals) {
+                return Err(Cause::NotFinite(what));
+            }
+        }
         let l = sim.layout;
         let r = &mut self.record;
         r.rows += 1;
@@ -327,13 +373,13 @@ where
             .extend(ws.xdot.iter().zip(ws.ctl.dxd()).map(|(a, b)| a - b));
         r.u.extend_from_slice(ws.ctl.u());
         r.z.extend_from_slice(&ws.z);
-        r.z_hat
-            .extend_from_slice(sim.tracker.camera.z_hat(&ws.ctl.camera));
+        r.z_hat.extend_from_slice(z_hat);
         r.s.extend_from_slice(ws.ctl.s());
         r.theta_d.extend_from_slice(&xs[l.td()]);
         r.theta_k.extend_from_slice(&xs[l.tk()]);
         r.theta_z.extend_from_slice(&xs[l.tz()]);
         r.lyapunov.push(v);
+        Ok(())
     }
 }
 
@@ -594,15 +640,55 @@ where
             .value(&ws.mq, ws.ctl.s(), &l.estimates(x), ws.ctl.dx())
     }
 
-    /// The number of rows a run records with `every`: t = 0, every `every`-th step, and the
-    /// last. Refused beyond `MAX_STEPS + 1` rows (t = 0 and [`MAX_STEPS`] recorded steps), naming
-    /// `duration` (or `record_every` when it is not 1).
+    /// The numbers a recorded row holds: t, q, qd, x, xdot, x_d, xd_d, u, z, z_hat, s, the three
+    /// estimates and V.
+    pub fn record_columns(&self) -> usize {
+        let l = self.layout;
+        let m = self.tracker.dims().1;
+        2 + 4 * l.n + 10 * m + l.nd + l.nk + l.nz
+    }
+
+    /// The bytes a run records with `every` ([`Self::rows`] rows of [`Self::record_columns`]
+    /// numbers).
+    pub fn record_bytes(&self, every: usize) -> f64 {
+        crate::memory::record_bytes(self.rows(every.max(1)) as f64, self.record_columns())
+    }
+
+    /// The rows a run records with `every`: t = 0, every `every`-th step, and the last.
+    pub fn rows(&self, every: usize) -> usize {
+        let n = self.n_steps;
+        n / every + 1 + usize::from(n % every != 0)
+    }
+
+    /// The number of rows a run records with `every` ([`Self::rows`]), checked: refused beyond
+    /// `MAX_STEPS + 1` rows (t = 0 and [`MAX_STEPS`] recorded steps), or when the record's bytes
+    /// exceed the memory limit ([`crate::memory::check`]), naming `duration` (or `record_every`
+    /// when it is not 1).
     pub fn check_recording(&self, every: usize) -> Result<usize> {
+        let rows = self.check_rows(every)?;
+        let field = if every == 1 {
+            "duration"
+        } else {
+            "record_every"
+        };
+        crate::memory::check(
+            self.record_bytes(every),
+            field,
+            &format!(
+                "{rows} rows of {} numbers (record_every = {every})",
+                self.record_columns()
+            ),
+            "raise record_every, shorten duration, or keep a summary only",
+        )?;
+        Ok(rows)
+    }
+
+    /// [`Self::check_recording`] without the memory check.
+    pub fn check_rows(&self, every: usize) -> Result<usize> {
         if every == 0 {
             return Err(Error::config("record_every", "an integer >= 1", every));
         }
-        let n = self.n_steps;
-        let rows = n / every + 1 + usize::from(n % every != 0);
+        let rows = self.rows(every);
         if rows > MAX_STEPS + 1 {
             let field = if every == 1 {
                 "duration"
@@ -637,7 +723,9 @@ where
             if let Err(c) = self.first_stage(t, &x, &mut ws) {
                 return Some(c.at(t));
             }
-            obs.observe(self, k, t, &x, &mut ws);
+            if let Err(c) = obs.observe(self, k, t, &x, &mut ws) {
+                return Some(c.at(t));
+            }
             if k == n {
                 break;
             }
@@ -662,23 +750,15 @@ where
         };
         let l = self.layout;
         let m = self.tracker.dims().1;
-        let mut record = Record::default();
-        let reserve = |v: &mut Vec<f64>, w: usize| v.reserve_exact(rows * w);
-        reserve(&mut record.t, 1);
-        reserve(&mut record.q, l.n);
-        reserve(&mut record.qd, l.n);
-        reserve(&mut record.x, 2 * m);
-        reserve(&mut record.xdot, 2 * m);
-        reserve(&mut record.x_d, 2 * m);
-        reserve(&mut record.xd_d, 2 * m);
-        reserve(&mut record.u, l.n);
-        reserve(&mut record.z, m);
-        reserve(&mut record.z_hat, m);
-        reserve(&mut record.s, l.n);
-        reserve(&mut record.theta_d, l.nd);
-        reserve(&mut record.theta_k, l.nk);
-        reserve(&mut record.theta_z, l.nz);
-        reserve(&mut record.lyapunov, 1);
+        let record = match Record::with_capacity(rows, l, m) {
+            Ok(r) => r,
+            Err(e) => {
+                return Outcome {
+                    record: Record::default(),
+                    divergence: Some(e),
+                }
+            }
+        };
         let mut rec = Recorder { every, record };
         let divergence = self.run_observed(&mut rec);
         Outcome {

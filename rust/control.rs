@@ -337,22 +337,72 @@ impl TrackerState {
     }
 
     /// Evaluates the controller at the measurement and the current estimates (which it leaves
-    /// unchanged).
+    /// unchanged); `Err` if any output is not finite ([`ControlOutput::check_finite`]).
     #[inline]
     pub fn evaluate(&mut self, m: &Measurement) -> std::result::Result<ControlOutput, Cause> {
-        self.tracker
-            .evaluate_in(m, &JointTrig::new(&m.q), &self.estimates, &mut self.ws)
+        let out =
+            self.tracker
+                .evaluate_in(m, &JointTrig::new(&m.q), &self.estimates, &mut self.ws)?;
+        out.check_finite()?;
+        Ok(out)
     }
 
-    /// Evaluates the controller and advances the estimates by dt (s).
+    /// Evaluates the controller and advances the estimates by dt (s): the explicit Euler step
+    /// of the adaptation laws (21)-(23), then the clip of (24). On any error (a non-finite
+    /// output, or estimates that would overflow) the estimates stay as they were.
     pub fn step(&mut self, m: &Measurement, dt: f64) -> std::result::Result<ControlOutput, Cause> {
         let out = self.evaluate(m)?;
-        let e = &mut self.estimates;
-        e.theta_d += out.rates.theta_d * dt;
-        e.theta_k += out.rates.theta_k * dt;
-        e.theta_z += out.rates.theta_z * dt;
-        self.tracker.bounds.clip(e.theta_z.as_mut_slice());
+        let e = &self.estimates;
+        let mut next = Estimates {
+            theta_d: e.theta_d + out.rates.theta_d * dt,
+            theta_k: e.theta_k + out.rates.theta_k * dt,
+            theta_z: e.theta_z + out.rates.theta_z * dt,
+        };
+        self.tracker.bounds.clip(next.theta_z.as_mut_slice());
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        if !(finite(next.theta_d.as_slice())
+            && finite(next.theta_k.as_slice())
+            && finite(next.theta_z.as_slice()))
+        {
+            return Err(Cause::NotFinite(
+                "the estimates after the step (theta + dt rate overflows)",
+            ));
+        }
+        self.estimates = next;
         Ok(out)
+    }
+}
+
+impl ControlOutput {
+    /// `Err` naming the first output that is not finite (NaN or inf).
+    pub fn check_finite(&self) -> std::result::Result<(), Cause> {
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let checks: [(&'static str, bool); 11] = [
+            ("the controller's torque u", finite(self.u.as_slice())),
+            (
+                "the controller's rate of theta_d",
+                finite(self.rates.theta_d.as_slice()),
+            ),
+            (
+                "the controller's rate of theta_k",
+                finite(self.rates.theta_k.as_slice()),
+            ),
+            (
+                "the controller's rate of theta_z",
+                finite(self.rates.theta_z.as_slice()),
+            ),
+            ("the controller's qd_r", finite(self.qd_r.as_slice())),
+            ("the controller's qdd_r", finite(self.qdd_r.as_slice())),
+            ("the controller's s", finite(self.s.as_slice())),
+            ("the controller's z_hat", self.z_hat.is_finite()),
+            ("the controller's x_d", finite(self.x_d.as_slice())),
+            ("the controller's dx", finite(self.dx.as_slice())),
+            ("the controller's dxd", finite(self.dxd.as_slice())),
+        ];
+        match checks.iter().find(|(_, ok)| !ok) {
+            Some((what, _)) => Err(Cause::NotFinite(what)),
+            None => Ok(()),
+        }
     }
 }
 
@@ -371,16 +421,22 @@ pub fn check_estimates(bounds: &tracker::Bounds, est: &Estimates) -> Result<()> 
     finite("estimate.theta_d", &est.theta_d)?;
     finite("estimate.theta_k", &est.theta_k)?;
     finite("estimate.theta_z", &est.theta_z)?;
-    for i in 0..N_THETA_Z {
+    // theta_z = [camera distance, l2, l3] of the estimate: name the field the user set
+    const FIELDS: [&str; N_THETA_Z] = [
+        "estimate.camera_distance",
+        "estimate.link_lengths[1]",
+        "estimate.link_lengths[2]",
+    ];
+    for (i, field) in FIELDS.iter().enumerate() {
         let v = est.theta_z[i];
         if v < bounds.min[i] || v > bounds.max[i] {
             return Err(Error::config(
-                "estimate.theta_z (= [camera_distance, l2, l3])",
-                "initial depth estimates within theta_z_bounds",
+                *field,
                 format!(
-                    "element {i} = {v} outside [{}, {}]",
+                    "an initial estimate within theta_z_bounds[.][{i}] = [{}, {}] (theta_z = [camera_distance, l2, l3])",
                     bounds.min[i], bounds.max[i]
                 ),
+                format!("{v:e}"),
             ));
         }
     }

@@ -2,7 +2,8 @@
 //!
 //! Every variant names what went wrong in words a user can act on; the Python bindings map
 //! [`Error::Config`] to `avservo.ConfigError` (a `ValueError`) and [`Error::Divergence`] to
-//! `avservo.DivergenceError` (a `RuntimeError`) carrying `t` and `cause`.
+//! `avservo.DivergenceError` (a `RuntimeError`) carrying `t` and `cause`, and
+//! [`Error::Memory`] to Python's `MemoryError`.
 
 use std::fmt;
 
@@ -23,6 +24,10 @@ pub enum Error {
     /// The run was asked to stop (Ctrl-C) and stopped at simulated time t.
     #[error("the run was interrupted at t = {t} s")]
     Interrupted { t: f64 },
+    /// The system refused an allocation (`try_reserve`) of about `bytes` bytes for `what`;
+    /// the bindings raise Python's `MemoryError`.
+    #[error("out of memory: {bytes:.0} bytes for {what} could not be allocated (record fewer rows: raise record_every, shorten duration, or run fewer scenarios at once)")]
+    Memory { what: String, bytes: f64 },
 }
 
 /// Shorthand for results of this crate.
@@ -55,6 +60,9 @@ pub enum Cause {
     JacobianRankLost(f64),
     /// The integrated state is no longer finite (NaN or inf) in the named block.
     NonFiniteState(&'static str),
+    /// A computed quantity (the controller's torque or rates, V, a recorded value) is not
+    /// finite (NaN or inf): it names the quantity.
+    NotFinite(&'static str),
     /// The plant's inertia matrix is not positive definite (physically impossible parameters).
     InertiaNotPositive,
     /// A user-supplied null-space function psi(q) failed (its own error is reported with it).
@@ -88,6 +96,7 @@ impl Cause {
             Cause::NonFiniteState(what) => {
                 format!("the state became non-finite (NaN or inf) in {what}")
             }
+            Cause::NotFinite(what) => format!("{what} is not finite (NaN or inf)"),
             Cause::InertiaNotPositive => {
                 "the plant's inertia matrix M(q) is not positive definite".to_string()
             }

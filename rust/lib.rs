@@ -28,6 +28,8 @@
 //! - [`chain_scenario`]: a Section IV run description and the chain presets.
 //! - [`isa`]: the run-time choice of the instruction set for the hot loop (x86-64-v3 or the
 //!   portable baseline; bit-identical results).
+//! - [`memory`]: the bytes a run records, checked against a limit before it starts, and the
+//!   recorders' fallible allocations.
 
 pub mod baselines;
 pub mod batch;
@@ -40,6 +42,7 @@ pub mod error;
 pub mod interrupt;
 pub mod isa;
 pub mod lyapunov;
+pub mod memory;
 pub mod multi;
 pub mod multisim;
 pub mod pinv;

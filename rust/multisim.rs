@@ -281,7 +281,19 @@ impl MultiSim {
                     ))
                 }
                 Err(c) => {
-                    return Err(Error::config("q0, estimate", "a state where the controller is defined", c.describe()))
+                    // name the field the cause points at
+                    let field = match c {
+                        Cause::DepthNotPositive(_) => "estimate",
+                        Cause::NullSpaceCallback => "redundancy.psi",
+                        Cause::NonFiniteInput("the null-space term psi") => "redundancy",
+                        Cause::NotFinite(_) => "gains",
+                        _ => "q0",
+                    };
+                    return Err(Error::config(
+                        field,
+                        "a controller defined at q0 with the initial estimates (t = 0): finite gains and outputs, z_hat > 0",
+                        c.describe(),
+                    ));
                 }
             }
         }
@@ -367,6 +379,20 @@ impl MultiSim {
     }
 }
 
+/// A failed forward dynamics at a non-finite (or overflowing) state or torque is the state's
+/// or the torque's fault, not the inertia's: M(q) of a validated chain is positive definite.
+fn blame_state(c: Cause, q: &[f64], qd: &[f64], u: &[f64]) -> Cause {
+    let ok = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    match c {
+        Cause::InertiaNotPositive if !(ok(q) && ok(qd)) => Cause::NonFiniteState("q, qd"),
+        Cause::InertiaNotPositive if qd.iter().any(|v| v.abs() > 1e100) => {
+            Cause::NotFinite("the plant's dynamics at the blown-up joint velocities qd")
+        }
+        Cause::InertiaNotPositive if !ok(u) => Cause::NotFinite("the torque u"),
+        other => other,
+    }
+}
+
 impl crate::plant::PlantModel for ChainPlant {
     type Ws = PlantWorkspace;
     fn dof(&self) -> usize {
@@ -405,7 +431,10 @@ impl crate::plant::PlantModel for ChainPlant {
         u: &[f64],
         qdd: &mut [f64],
     ) -> std::result::Result<(), Cause> {
-        let a = ws.dynamics.forward_dynamics(&self.chain, q, qd, u)?;
+        let a = ws
+            .dynamics
+            .forward_dynamics(&self.chain, q, qd, u)
+            .map_err(|c| blame_state(c, q, qd, u))?;
         qdd.copy_from_slice(a.as_slice());
         Ok(())
     }

@@ -81,9 +81,22 @@ impl Plant {
         qd: &Vector3<f64>,
         u: &Vector3<f64>,
     ) -> std::result::Result<Vector3<f64>, Cause> {
-        self.robot
-            .forward_dynamics(trig, qd, u)
-            .ok_or(Cause::InertiaNotPositive)
+        self.robot.forward_dynamics(trig, qd, u).ok_or_else(|| {
+            // M(q) of a validated arm is positive definite for every finite q: a failure at a
+            // non-finite state or torque is theirs
+            let t = [
+                trig.s1, trig.c1, trig.s2, trig.c2, trig.s3, trig.c3, trig.s23,
+            ];
+            if !(t.iter().chain(qd.iter()).all(|v| v.is_finite())) {
+                Cause::NonFiniteState("q, qd")
+            } else if qd.iter().any(|v| v.abs() > 1e100) {
+                Cause::NotFinite("the plant's dynamics at the blown-up joint velocities qd")
+            } else if !u.iter().all(|v| v.is_finite()) {
+                Cause::NotFinite("the torque u")
+            } else {
+                Cause::InertiaNotPositive
+            }
+        })
     }
 
     /// The true parameters (theta_d, theta_k, theta_z): what the estimates would converge to

@@ -197,10 +197,12 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
             }
         }
         if !tracker.bounds.contains(theta_z) {
+            // the initial estimates come from the scenario's estimate: the bounds refused them
+            // (the paper's scenario is checked per field first, control::check_estimates)
             return Err(Error::config(
-                "estimate.theta_z",
-                "initial depth estimates within the projection bounds",
-                format!("{theta_z:?}"),
+                "bounds",
+                "projection bounds that contain the initial depth estimates",
+                format!("theta_z = {theta_z:?}"),
             ));
         }
         let ws = tracker.workspace();
@@ -481,7 +483,30 @@ impl<P: PlantModel> SampledSim<P> {
         let n_per = self.n_periods;
         let (n, m) = (self.plant.dof(), self.plant.n_points());
         let dims = ctl.n_estimates();
-        let mut rec = SampledRecord::with_capacity(n_per + 1, n, m, dims);
+        let columns = SampledRecord::columns(n, m, dims);
+        let empty = || SampledRecord {
+            saturated: vec![0; n],
+            ..SampledRecord::default()
+        };
+        let failed = |e: Error| SampledOutcome {
+            record: empty(),
+            divergence: Some(e),
+        };
+        if let Err(e) = crate::memory::check(
+            crate::memory::record_bytes((n_per + 1) as f64, columns),
+            "duration",
+            &format!(
+                "{} rows (one per control period) of {columns} numbers",
+                n_per + 1
+            ),
+            "shorten duration or lower sampling.control_rate_hz",
+        ) {
+            return failed(e);
+        }
+        let mut rec = match SampledRecord::with_capacity(n_per + 1, n, m, dims) {
+            Ok(r) => r,
+            Err(e) => return failed(e),
+        };
         let mut rng = Rng::new(s.seed);
         let mut pw = self.plant.workspace();
         let mut r = Rk4 {
@@ -555,7 +580,7 @@ impl<P: PlantModel> SampledSim<P> {
                 return fail(rec, c.at(t));
             }
             if !cmd.u.iter().all(|v| v.is_finite()) {
-                return fail(rec, Cause::NonFiniteState("the torque command u").at(t));
+                return fail(rec, Cause::NotFinite("the torque command u").at(t));
             }
             if j == 0 {
                 s.actuators
@@ -564,7 +589,8 @@ impl<P: PlantModel> SampledSim<P> {
                 s.actuators
                     .apply(&cmd.u, &u_prev, period, &mut u, &mut rec.saturated);
             }
-            let v = match (&self.lyapunov, cmd.has_estimates && cmd.has_s) {
+            let has_v = self.lyapunov.is_some() && cmd.has_estimates && cmd.has_s;
+            let v = match (&self.lyapunov, has_v) {
                 (Some(l), true) => {
                     self.plant.mass_matrix(&mut pw, &r.q, &mut mq);
                     for (d, (xi, xdi)) in dx.iter_mut().zip(x.iter().zip(&cmd.x_d)) {
@@ -579,6 +605,9 @@ impl<P: PlantModel> SampledSim<P> {
                 }
                 _ => f64::NAN,
             };
+            if let Err(c) = row_finite(&x, &xdot, &z, &cmd, has_v.then_some(v)) {
+                return fail(rec, c.at(t));
+            }
             rec.push(t, &r.q, &r.v, &x, &xdot, &z, &meas, &cmd, &u, v);
             if j == n_per {
                 break;
@@ -608,32 +637,80 @@ impl<P: PlantModel> SampledSim<P> {
     }
 }
 
+/// `Err` naming the first quantity of a row that is not finite: the plant's image and depths,
+/// the desired points, and what the controller has (s, the estimates, V; `v` is None when the
+/// run has no V).
+fn row_finite(
+    x: &[f64],
+    xdot: &[f64],
+    z: &[f64],
+    cmd: &Command,
+    v: Option<f64>,
+) -> std::result::Result<(), Cause> {
+    let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+    let checks: [(&'static str, bool); 7] = [
+        ("the image points x", finite(x)),
+        ("the image velocities xdot", finite(xdot)),
+        ("the true depths z", finite(z)),
+        ("the desired image points x_d", finite(&cmd.x_d)),
+        ("the sliding vector s", !cmd.has_s || finite(&cmd.s)),
+        (
+            "the estimates",
+            !cmd.has_estimates
+                || finite(&cmd.theta_d) && finite(&cmd.theta_k) && finite(&cmd.theta_z),
+        ),
+        (
+            "the Lyapunov function V (26)/(46) (M(q), the gains or the estimation errors overflow)",
+            v.is_none_or(f64::is_finite),
+        ),
+    ];
+    match checks.iter().find(|(_, ok)| !ok) {
+        Some((what, _)) => Err(Cause::NotFinite(what)),
+        None => Ok(()),
+    }
+}
+
 impl SampledRecord {
-    fn with_capacity(rows: usize, n: usize, m: usize, dims: (usize, usize, usize)) -> Self {
-        let v = |k: usize| Vec::with_capacity(k * rows);
-        SampledRecord {
-            rows: 0,
-            t: v(1),
-            q: v(n),
-            qd: v(n),
-            x: v(2 * m),
-            xdot: v(2 * m),
-            x_meas: v(2 * m),
-            xdot_meas: v(2 * m),
-            q_meas: v(n),
-            qd_meas: v(n),
-            x_d: v(2 * m),
-            u: v(n),
-            u_cmd: v(n),
-            theta_d: v(dims.0),
-            theta_k: v(dims.1),
-            theta_z: v(dims.2),
-            z: v(m),
-            z_hat: v(m),
-            lyapunov: v(1),
-            s: v(n),
+    /// The numbers a row holds for n joints, m points and estimates of lengths `dims`: t, q,
+    /// qd, x, xdot, x_meas, xdot_meas, q_meas, qd_meas, x_d, u, u_cmd, the estimates, z,
+    /// z_hat, V and s.
+    pub fn columns(n: usize, m: usize, dims: (usize, usize, usize)) -> usize {
+        2 + 7 * n + 12 * m + dims.0 + dims.1 + dims.2
+    }
+
+    /// An empty record with room for `rows` rows; every buffer is reserved with
+    /// `try_reserve_exact`, so the system's refusal is an [`Error::Memory`], not an abort.
+    pub fn with_capacity(
+        rows: usize,
+        n: usize,
+        m: usize,
+        dims: (usize, usize, usize),
+    ) -> Result<Self> {
+        use crate::memory::reserve_rows as r;
+        let mut c = SampledRecord {
             saturated: vec![0; n],
-        }
+            ..SampledRecord::default()
+        };
+        r(&mut c.t, rows, 1, "the recorded t")?;
+        r(&mut c.q, rows, n, "the recorded q")?;
+        r(&mut c.qd, rows, n, "the recorded qd")?;
+        r(&mut c.x, rows, 2 * m, "the recorded x")?;
+        r(&mut c.xdot, rows, 2 * m, "the recorded xdot")?;
+        r(&mut c.x_meas, rows, 2 * m, "the recorded x_meas")?;
+        r(&mut c.xdot_meas, rows, 2 * m, "the recorded xdot_meas")?;
+        r(&mut c.q_meas, rows, n, "the recorded q_meas")?;
+        r(&mut c.qd_meas, rows, n, "the recorded qd_meas")?;
+        r(&mut c.x_d, rows, 2 * m, "the recorded x_d")?;
+        r(&mut c.u, rows, n, "the recorded u")?;
+        r(&mut c.u_cmd, rows, n, "the recorded u_cmd")?;
+        r(&mut c.theta_d, rows, dims.0, "the recorded theta_d")?;
+        r(&mut c.theta_k, rows, dims.1, "the recorded theta_k")?;
+        r(&mut c.theta_z, rows, dims.2, "the recorded theta_z")?;
+        r(&mut c.z, rows, m, "the recorded z")?;
+        r(&mut c.z_hat, rows, m, "the recorded z_hat")?;
+        r(&mut c.lyapunov, rows, 1, "the recorded V")?;
+        r(&mut c.s, rows, n, "the recorded s")?;
+        Ok(c)
     }
 
     #[allow(clippy::too_many_arguments)]

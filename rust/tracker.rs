@@ -1062,7 +1062,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         }
         mat_vec(&g.l_d, b.scratch_d, b.rate_d, self.diag_of(0));
         if !all_finite(b.u) {
-            return Err(Cause::NonFiniteState("the torque u"));
+            return Err(Cause::NotFinite("the controller's torque u"));
         }
         Ok(())
     }

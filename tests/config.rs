@@ -152,13 +152,12 @@ fn depth_bounds_and_estimates() {
     assert!(b.depth_lower_bound() < 0.0);
     // initial theta_z estimate outside the bounds
     let mut sc = Scenario::paper();
+    // theta_z = [camera distance, l2, l3]: the field the user set is named
     sc.estimate.theta_z[0] = 1.2;
-    let f = config_field(&sc);
-    assert!(f.starts_with("estimate") && f.contains("theta_z"), "{f}");
+    assert_eq!(config_field(&sc), "estimate.camera_distance");
     let mut sc = Scenario::paper();
     sc.estimate.theta_z[2] = 0.7;
-    let f = config_field(&sc);
-    assert!(f.starts_with("estimate") && f.contains("theta_z"), "{f}");
+    assert_eq!(config_field(&sc), "estimate.link_lengths[2]");
     assert_field(
         "theta_d estimate NaN",
         |s| s.estimate.theta_d[0] = f64::NAN,

@@ -25,6 +25,7 @@ from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
+from .memory import memory_limit, set_memory_limit
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
@@ -61,6 +62,8 @@ __all__ = [
     "THETA_Z_NAMES",
     "camera_regressors",
     "compare",
+    "memory_limit",
+    "set_memory_limit",
     "paper_scenario",
     "simulate",
     "simulate_many",

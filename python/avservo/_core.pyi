@@ -233,3 +233,24 @@ def chain_preset(name: Literal["paper_arm", "puma560", "ur5"]) -> tuple[dict[str
 def request_interrupt() -> None:
     """Asks every running loop to stop, as Ctrl-C does (for callers running simulate on their
     own threads, whose signals the core cannot see)."""
+
+def set_memory_limit(nbytes: float | None = None) -> None:
+    """Sets the limit (bytes; inf: none) on what a run or batch records, or restores the default
+    (50 % of the available memory) with None."""
+
+def memory_limit() -> tuple[float, str]:
+    """The limit in force (bytes) and where it comes from."""
+
+def memory_available() -> float:
+    """MemAvailable of /proc/meminfo (bytes), or 4 GiB where it cannot be read."""
+
+def record_bytes(cfg: dict[str, Any], record_every: int = 1) -> float:
+    """The bytes the paper's continuous-time run of a scenario dict records."""
+
+def sampled_record_bytes(rows: float, n: int, m: int, dims: tuple[int, int, int]) -> float:
+    """The bytes of a sampled-data record of `rows` rows (n joints, m points, estimate sizes)."""
+
+def chain_record_bytes(
+    scenario: dict[str, Any], record_every: int = 1
+) -> tuple[float, int, int, tuple[int, int, int]]:
+    """The bytes a chain scenario's continuous-time run records, and (n, m, (p, n_k, n_z))."""

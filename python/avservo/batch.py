@@ -29,7 +29,14 @@ from .simulate import _result
 if TYPE_CHECKING:  # pragma: no cover
     from numpy.typing import NDArray
 
-__all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS"]
+__all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS", "MAX_RUNS", "MAX_BATCH_STEPS"]
+
+#: Most runs one batch (or sweep) takes: each holds a scenario copy and a row of results.
+MAX_RUNS = 1_000_000
+
+#: Most plant integration steps one batch (or sweep) takes in all (about 4 h of one core at
+#: 1.5 us a step): a batch beyond it is refused before it starts, naming ``scenarios``.
+MAX_BATCH_STEPS = 10**10
 
 #: Columns of a summary (``summary=True``), in order.
 SUMMARY_FIELDS = (
@@ -204,9 +211,54 @@ def _progress_bar(total: int, progress: bool | None, expected_s: float):
     return tqdm(total=total, unit="run", desc="avservo", file=sys.stderr)
 
 
+def _plant_steps(sc: Any) -> float:
+    """The plant's RK4 steps of one (validated) run: duration / dt, or duration x control rate x
+    substeps in the sampled-data mode."""
+    if sc.sampling is not None:
+        return float(sc.duration) * float(sc.sampling.control_rate_hz) * float(sc.sampling.substeps)
+    return max(1.0, float(sc.duration) / float(sc.dt))
+
+
+def _check_steps(total: float, runs: int, field: str, knob: str) -> None:
+    """Refuses a batch of more than MAX_BATCH_STEPS plant steps in all."""
+    from ._errors import ConfigError
+
+    if total <= MAX_BATCH_STEPS:
+        return
+    expected = f"at most {MAX_BATCH_STEPS:.0e} plant steps in all ({knob})"
+    raise ConfigError(
+        f"invalid {field}: expected {expected}, got {runs} runs of {total:.3e} steps in all",
+        field,
+        expected,
+    )
+
+
+def _check_memory(scs: list[Any], fast: list[int], every: int, summary: bool, workers: int | None) -> None:
+    """Refuses a batch whose records, held at once, exceed the memory limit: every run's with
+    ``summary=False``; with ``summary=True`` those of the runs in progress outside the Rust batch
+    (which keeps no trajectories)."""
+    from .memory import _estimate_or_zero, check_batch
+
+    fast_set = set(fast)
+    est = []
+    for i, sc in enumerate(scs):
+        if summary and i in fast_set:
+            continue
+        if not summary and i in fast_set:
+            est.append(float(_named(i, lambda sc=sc: _core.record_bytes(sc._to_core(), every))))
+        else:
+            est.append(_estimate_or_zero(sc, every))
+    if summary:
+        est = sorted(est, reverse=True)[: workers or os.cpu_count() or 1]
+        how = "shorten the runs, or use fewer workers"
+    else:
+        how = "raise record_every, run fewer scenarios at once, or keep summaries (summary=True)"
+    check_batch(est, "record_every" if every != 1 else "scenarios", how)
+
+
 def _expected_seconds(scs: list[Any], workers: int | None) -> float:
     # about 1.5 us per RK4 step and core on the reference machine; rough, for the progress bar
-    steps = sum(max(1.0, float(s.duration) / float(s.dt)) for s in scs)
+    steps = sum(_plant_steps(s) for s in scs)
     return steps * 1.5e-6 / (workers or os.cpu_count() or 1)
 
 
@@ -301,8 +353,14 @@ def simulate_many(
       runs.
     - ``progress``: a tqdm progress bar (True/False; default: only on a terminal and for
       batches expected to take more than a few seconds).
+    - Fail fast: at most :data:`MAX_RUNS` scenarios and :data:`MAX_BATCH_STEPS` plant steps in
+      all, and records within the memory limit (:func:`avservo.set_memory_limit`; with
+      ``summary=False`` every run's record is held at once), all checked before any run starts
+      (a :class:`ConfigError` naming ``scenarios`` or ``record_every``).
     """
     scs = _check_scenarios(scenarios)
+    if len(scs) > MAX_RUNS:
+        raise cv._fail("scenarios", f"at most {MAX_RUNS} scenarios in one batch", f"{len(scs)} scenarios")
     w = _workers(workers)
     every = _record_every(record_every)
     tail = cv.scalar(tail_from, "tail_from")
@@ -317,6 +375,8 @@ def simulate_many(
         _check_other(i, scs[i], every)
     if not scs:
         return _empty_summary() if summary else []
+    _check_steps(sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios")
+    _check_memory(scs, fast, every, summary, w)
     bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
     t0 = time.perf_counter()
     items: list[Any] = [None] * len(scs)

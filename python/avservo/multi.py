@@ -999,7 +999,7 @@ def simulate_chain(
         )
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
-    report = _stiffness_first(sc, controller, bool(check_stiffness))
+    report = _stiffness_first(sc, controller, bool(check_stiffness), every)
     run = _core_fn("chain_simulate")
     t0 = time.perf_counter()
     try:
@@ -1015,10 +1015,10 @@ def simulate_chain(
     return ChainResult._from_core(out, sc, time.perf_counter() - t0)
 
 
-def _stiffness_first(sc: ChainScenario, controller: str, check: bool) -> Any:
+def _stiffness_first(sc: ChainScenario, controller: str, check: bool, every: int = 1) -> Any:
     from .simulate import _stiffness_first as first
 
-    return first(sc, controller, check)
+    return first(sc, controller, check, every)
 
 
 def _explain(e: DivergenceError, sc: ChainScenario, controller: str, report: Any) -> None:

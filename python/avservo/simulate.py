@@ -170,13 +170,17 @@ def simulate(
     return _result(arrays, sc, time.perf_counter() - t0)
 
 
-def _stiffness_first(sc: Any, controller: Any, check: bool) -> Any:
+def _stiffness_first(sc: Any, controller: Any, check: bool, every: int = 1) -> Any:
     """The stiffness check of :func:`simulate` (a report, or None when skipped or not
-    applicable: the baselines have their own laws)."""
+    applicable: the baselines have their own laws). The run's memory estimate is checked first
+    (the pilot runs of the check would otherwise meet the limit under another name)."""
     from .stiffness import _ADAPT, check_stiffness
 
     if not check or not (isinstance(controller, str) and controller in _ADAPT):
         return None
+    from .memory import check_run
+
+    check_run(sc, every)
     return check_stiffness(sc, controller)
 
 

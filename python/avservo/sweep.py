@@ -23,7 +23,7 @@ import numpy as np
 from . import _convert as cv
 from ._errors import ConfigError
 from ._strict import field_names, is_strict, strict, suggestion
-from .batch import simulate_many
+from .batch import MAX_BATCH_STEPS, MAX_RUNS, _plant_steps, simulate_many
 from .scenario import Scenario
 
 __all__ = ["Uniform", "Normal", "Grid", "sweep", "MODES"]
@@ -225,9 +225,31 @@ def sweep(
     grids = [p for p, s in vary.items() if isinstance(s, Grid)]
     randoms = [p for p, s in vary.items() if not isinstance(s, Grid)]
     if randoms:
-        n_draw = cv.integer(samples, "samples", lo=1)
+        n_draw = cv.integer(
+            samples,
+            "samples",
+            lo=1,
+            hi=MAX_RUNS,
+            expected=f"an integer in 1..{MAX_RUNS} (runs per grid point)",
+        )
     else:
         n_draw = 1
+    # fail fast: the number of runs and their plant steps, before any scenario is built
+    n_grid = math.prod(len(vary[p].values) for p in grids)
+    knob = "samples" if randoms else "vary"
+    if n_grid * n_draw > MAX_RUNS:
+        raise cv._fail(
+            knob,
+            f"at most {MAX_RUNS} runs in one sweep (grid points x samples)",
+            f"{n_grid} grid points x {n_draw} samples = {n_grid * n_draw} runs",
+        )
+    base_steps = _plant_steps(_validated(base))
+    if n_grid * n_draw * base_steps > MAX_BATCH_STEPS:
+        raise cv._fail(
+            knob,
+            f"at most {MAX_BATCH_STEPS:.0e} plant steps in one sweep (runs x steps per run)",
+            f"{n_grid * n_draw} runs x {base_steps:.0f} steps = {n_grid * n_draw * base_steps:.3e} steps",
+        )
     if tail_from is None:
         tail = 0.75 * cv.scalar(base.duration, "duration", positive=True)
     else:
@@ -295,6 +317,19 @@ def sweep(
         out["converged"] = ~np.asarray(summary["diverged"]) & (tail_err < conv)
     out["cause"] = np.asarray(summary["cause"], dtype=object)
     return _as_table(out, as_frame)
+
+
+def _validated(sc: Any) -> Any:
+    """``sc`` after its own validation (so that its duration, dt and sampling are numbers)."""
+    from .multi import ChainScenario
+
+    if isinstance(sc, ChainScenario):
+        sc.to_core()
+    else:
+        sc._to_core()
+        if sc.sampling is not None:
+            sc.sampling._to_core()
+    return sc
 
 
 def _as_table(cols: dict[str, Any], as_frame: bool | None) -> Any:

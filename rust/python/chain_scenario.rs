@@ -659,6 +659,27 @@ fn chain_simulate(
     }
 }
 
+/// The bytes a chain scenario's continuous-time run records with `record_every`, and the
+/// sizes (n, m, (p, n_k, n_z)) of its sampled-data record (validates the scenario first).
+#[pyfunction]
+#[pyo3(signature = (scenario, record_every = 1))]
+fn chain_record_bytes(
+    py: Python<'_>,
+    scenario: &Bound<'_, PyAny>,
+    record_every: usize,
+) -> PyResult<(f64, usize, usize, (usize, usize, usize))> {
+    let (sim, _, _) = build(py, scenario)?;
+    let every = record_every.max(1);
+    sim.check_rows(every).map_err(|e| to_pyerr(py, e, None))?;
+    let l = sim.layout;
+    Ok((
+        sim.record_bytes(every),
+        l.n,
+        sim.plant.points.len(),
+        (l.nd, l.nk, l.nz),
+    ))
+}
+
 /// Runs a chain scenario in the sampled-data loop (`sampling`: the same dict as for the paper's
 /// scenario) with the paper's controller, the given adaptation laws switched on. Returns the
 /// arrays at every control instant (image arrays with 2m columns, depths with m) and the
@@ -827,7 +848,31 @@ impl PyChainController {
         if let Some(err) = self.callback.as_ref().and_then(|c| c.take_error()) {
             return Err(err);
         }
-        r.map_err(|c| to_pyerr(py, c.at(t), None))
+        r.and_then(|_| self.output_finite())
+            .map_err(|c| to_pyerr(py, c.at(t), None))
+    }
+
+    /// `Err` naming the first output of the last evaluation that is not finite.
+    fn output_finite(&self) -> Result<(), Cause> {
+        let w = &self.ws;
+        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
+        let checks: [(&'static str, &[f64]); 11] = [
+            ("the controller's torque u", w.u()),
+            ("the controller's rate of theta_d", w.rate_d()),
+            ("the controller's rate of theta_k", w.rate_k()),
+            ("the controller's rate of theta_z", w.rate_z()),
+            ("the controller's qd_r", w.qd_r()),
+            ("the controller's qdd_r", w.qdd_r()),
+            ("the controller's s", w.s()),
+            ("the controller's z_hat", w.camera.z_hat.as_slice()),
+            ("the controller's x_d", w.x_d()),
+            ("the controller's dx", w.dx()),
+            ("the controller's dxd", w.dxd()),
+        ];
+        match checks.iter().find(|(_, v)| !finite(v)) {
+            Some((what, _)) => Err(Cause::NotFinite(what)),
+            None => Ok(()),
+        }
     }
 
     fn output(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
@@ -905,16 +950,19 @@ impl PyChainController {
         }
         self.run(py, t, q, qd, x, xdot, None)?;
         let out = self.output(py)?;
-        for (th, r) in self.theta_d.iter_mut().zip(self.ws.rate_d().iter()) {
-            *th += dt * r;
+        // the Euler step of (41)-(43) and the clip of (24), committed only if finite
+        let advance = |th: &[f64], r: &[f64]| -> Vec<f64> {
+            th.iter().zip(r).map(|(a, b)| a + dt * b).collect()
+        };
+        let td = advance(&self.theta_d, self.ws.rate_d());
+        let tk = advance(&self.theta_k, self.ws.rate_k());
+        let mut tz = advance(&self.theta_z, self.ws.rate_z());
+        self.tracker.bounds.clip(&mut tz);
+        if !td.iter().chain(&tk).chain(&tz).all(|v| v.is_finite()) {
+            let c = Cause::NotFinite("the estimates after the step (theta + dt rate overflows)");
+            return Err(to_pyerr(py, c.at(t), None));
         }
-        for (th, r) in self.theta_k.iter_mut().zip(self.ws.rate_k().iter()) {
-            *th += dt * r;
-        }
-        for (th, r) in self.theta_z.iter_mut().zip(self.ws.rate_z().iter()) {
-            *th += dt * r;
-        }
-        self.tracker.bounds.clip(&mut self.theta_z);
+        (self.theta_d, self.theta_k, self.theta_z) = (td, tk, tz);
         Ok(out)
     }
 
@@ -934,6 +982,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chain_scenario_preset, m)?)?;
     m.add_function(wrap_pyfunction!(chain_scenario_info, m)?)?;
     m.add_function(wrap_pyfunction!(chain_simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(chain_record_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(chain_simulate_sampled, m)?)?;
     Ok(())
 }

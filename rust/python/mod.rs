@@ -62,6 +62,9 @@ pub(crate) fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> 
         Error::Interrupted { .. } => {
             return pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string());
         }
+        Error::Memory { .. } => {
+            return pyo3::exceptions::PyMemoryError::new_err(e.to_string());
+        }
     };
     match made {
         Ok(obj) => PyErr::from_value(obj),
@@ -396,6 +399,14 @@ fn simulate_many(
     if crate::interrupt::requested() {
         return Err(interrupted());
     }
+    // a run that could not allocate its record (or was refused) fails the batch: only a
+    // divergence belongs in a run's slot
+    if let Some(err) = outcomes.iter().find_map(|o| match &o.divergence {
+        Some(e @ (Error::Memory { .. } | Error::Config { .. })) => Some(e.clone()),
+        _ => None,
+    }) {
+        return Err(e(err));
+    }
     outcomes
         .into_iter()
         .map(|o| {
@@ -459,6 +470,47 @@ fn summarize_many(
             .collect::<Vec<Option<String>>>(),
     )?;
     Ok(d.into_any().unbind())
+}
+
+/// Sets the memory limit of recorded runs and batches in bytes (`inf`: no limit), or restores
+/// the default (half the available memory) with None.
+#[pyfunction]
+#[pyo3(signature = (nbytes=None))]
+fn set_memory_limit(py: Python<'_>, nbytes: Option<f64>) -> PyResult<()> {
+    crate::memory::set_limit(nbytes).map_err(|e| to_pyerr(py, e, None))
+}
+
+/// The memory limit in force (bytes) and where it comes from.
+#[pyfunction]
+fn memory_limit() -> (f64, &'static str) {
+    crate::memory::limit()
+}
+
+/// The memory available now (bytes): MemAvailable of /proc/meminfo, or 4 GiB where it cannot
+/// be read.
+#[pyfunction]
+fn memory_available() -> f64 {
+    crate::memory::available()
+}
+
+/// The bytes the paper's continuous-time run of `cfg` records with `record_every` (validates
+/// the scenario first).
+#[pyfunction]
+#[pyo3(signature = (cfg, record_every=1))]
+fn record_bytes(py: Python<'_>, cfg: ScenarioCfg, record_every: usize) -> PyResult<f64> {
+    let sim = cfg
+        .build()
+        .and_then(|s| s.simulation())
+        .and_then(|s| s.check_rows(record_every).map(|_| s))
+        .map_err(|e| to_pyerr(py, e, None))?;
+    Ok(sim.record_bytes(record_every))
+}
+
+/// The bytes a sampled-data run records: `rows` rows for n joints, m points and estimates of
+/// lengths (p, n_k, n_z).
+#[pyfunction]
+fn sampled_record_bytes(rows: f64, n: usize, m: usize, dims: (usize, usize, usize)) -> f64 {
+    crate::memory::record_bytes(rows, crate::sampled::SampledRecord::columns(n, m, dims))
 }
 
 /// The Rust preset `Scenario::paper()` run directly (used to check that the Python preset is
@@ -673,7 +725,10 @@ impl PyController {
             theta_k: vector::<6>("theta_k", &theta_k).map_err(e)?,
             theta_z: vector::<3>("theta_z", &theta_z).map_err(e)?,
         };
-        match self.inner.tracker.evaluate(&m, &est) {
+        match self.inner.tracker.evaluate(&m, &est).and_then(|o| {
+            o.check_finite()?;
+            Ok(o)
+        }) {
             Ok(o) => output_dict(py, &o),
             Err(c) => Err(to_pyerr(py, c.at(t), None)),
         }
@@ -724,6 +779,11 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(summarize_many, m)?)?;
     m.add_function(wrap_pyfunction!(request_interrupt, m)?)?;
+    m.add_function(wrap_pyfunction!(set_memory_limit, m)?)?;
+    m.add_function(wrap_pyfunction!(memory_limit, m)?)?;
+    m.add_function(wrap_pyfunction!(memory_available, m)?)?;
+    m.add_function(wrap_pyfunction!(record_bytes, m)?)?;
+    m.add_function(wrap_pyfunction!(sampled_record_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_model, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_dynamics_regressor, m)?)?;
     m.add_function(wrap_pyfunction!(camera_model, m)?)?;

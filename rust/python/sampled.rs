@@ -150,6 +150,8 @@ pub(super) fn simulate_sampled(
     crate::sim::check_lyapunov_premises(&plant, &tracker).map_err(e)?;
     let lyap = crate::sim::paper_lyapunov(&tracker, plant.truth());
     let est = sc.estimate;
+    // names the estimate's own field (estimate.camera_distance, estimate.link_lengths[i])
+    crate::control::check_estimates(&tracker.bounds, &est).map_err(e)?;
     let mut ctl = AdaptiveSampled::new(
         tracker,
         est.theta_d.as_slice(),
