@@ -145,9 +145,9 @@ fn model_matches_plant(sc: &ChainScenario, unc: &[Quantity]) -> Result<()> {
             });
         if !same {
             return Err(Error::config(
-                format!("estimate.robot.joints[{j}] ({})", b.name),
+                format!("estimate.robot.joints[{j}]"),
                 "the plant's joint origin and axis: the dynamic regressor Y_d is built on the nominal joint transforms, which must be exact (link translations are uncertain in the camera model only: give their initial estimates in estimate.initial)",
-                "a different origin or axis",
+                format!("a different origin or axis (joint '{}')", b.name),
             ));
         }
     }

@@ -1035,10 +1035,11 @@ class _UrdfTree:
         axis = _floats(
             ax_el.get("xyz") if ax_el is not None else None, 3, f"{where} <axis xyz>", [1.0, 0.0, 0.0]
         )
-        na = float(np.linalg.norm(axis))
-        if na < 1e-12:
+        big = float(np.abs(axis).max())
+        if big < 1e-12:
             raise _urdf_error(f"{where} <axis xyz>", "a zero axis", "a nonzero 3-vector")
-        return axis / na
+        axis = axis / big  # no overflow in the norm of a huge axis
+        return axis / float(np.linalg.norm(axis))
 
     def _limits(self, name: str) -> tuple[float, float]:
         """``(lower, upper)`` of a revolute or prismatic joint's ``<limit>`` (unlimited without
@@ -1317,8 +1318,15 @@ class _UrdfTree:
                 acc[b] += inertial_to_params(m, t[:3, :3] @ c + t[:3, 3], t[:3, :3] @ ic @ t[:3, :3].T)
         links = []
         for i, jn in enumerate(movable):
-            m, c, ic = params_to_inertial(acc[i])
-            links.append(Link(self.joints[jn]["child"], m, c, 0.5 * (ic + ic.T)))
+            with np.errstate(all="ignore"):
+                m, c, ic = params_to_inertial(acc[i])
+            if not (np.all(np.isfinite(acc[i])) and np.isfinite(m) and np.all(np.isfinite(c)) and np.all(np.isfinite(ic))):
+                raise _urdf_error(
+                    f"link '{self.joints[jn]['child']}' <inertial>",
+                    "its inertial, merged with those of the links fixed to it, is not finite (it overflows)",
+                    "masses, centres of mass and inertias whose products stay below 1e308",
+                )
+            links.append(Link(self.joints[jn]["child"], m, c, 0.5 * ic + 0.5 * ic.T))
         out = cls([j for j in joints if j is not None], links, g, self.robot_name, frames, base_link=root)
         _add_armature(out, armature)
         return out
@@ -1397,7 +1405,18 @@ def _check_physical(mass: float, inertia: NDArray[np.float64], where: str) -> No
             "a zero mass with a nonzero inertia tensor",
             "an all-zero <inertia> for a massless link, or its mass",
         )
-    w = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
+    # eigenvalues of the tensor scaled to unit size (no overflow near 1e308), scaled back
+    scale = float(np.abs(inertia).max())
+    if not (np.isfinite(scale) and scale < 1e300):
+        raise _urdf_error(
+            f"{where} <inertia>",
+            f"an inertia tensor entry of {scale:.3g} kg m^2",
+            "entries below 1e300 kg m^2 (its moments and products must not overflow)",
+        )
+    if scale > 0.0:
+        w = np.linalg.eigvalsh(0.5 * (inertia / scale + (inertia / scale).T)) * scale
+    else:
+        w = np.zeros(3)
     total = float(np.abs(w).sum())
     tol = INERTIA_RTOL * total
     moments = ", ".join(f"{v:.6g}" for v in w)

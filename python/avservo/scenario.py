@@ -196,8 +196,8 @@ class Scenario:
         e = self.estimate
         return {
             "gains": self.gains._to_core(),
-            "theta_z_min": cv.vector(lo, 3, "theta_z_bounds[0] (min)"),
-            "theta_z_max": cv.vector(hi, 3, "theta_z_bounds[1] (max)"),
+            "theta_z_min": cv.vector(lo, 3, "theta_z_bounds[0]"),
+            "theta_z_max": cv.vector(hi, 3, "theta_z_bounds[1]"),
             "trajectory": self.trajectory._to_core(),
             "gravity_acceleration": cv.scalar(e.gravity_acceleration, "estimate.gravity_acceleration"),
             "theta_d": cv.vector(e.theta_d, 10, "estimate.theta_d"),

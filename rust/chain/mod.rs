@@ -12,6 +12,7 @@
 //!
 //! Dynamics live in [`dynamics`]; the identifiable base parameters in [`base`].
 
+use std::fmt;
 use std::sync::Arc;
 
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
@@ -122,21 +123,23 @@ impl Inertial {
     /// Checks: finite, mass >= 0, and the inertia about the centre of mass positive
     /// semi-definite. The triangle inequality of principal moments is not enforced: classic
     /// tables (the PUMA 560's link 1: a lone 0.35 kg m^2 about the joint axis) violate it.
+    /// `field` is the link's path (e.g. `robot.links[2]`); the refusal names its `mass`,
+    /// `com` or `inertia`.
     pub fn validate(&self, field: &str) -> Result<()> {
         if self.0.iter().any(|v| !v.is_finite()) {
             return Err(Error::config(
                 field,
-                "10 finite inertial parameters",
-                "a non-finite entry",
+                "10 finite inertial parameters (mass, mass x com, inertia)",
+                "a non-finite entry (or one that overflows)",
             ));
         }
         let m = self.mass();
         if m < 0.0 {
-            return Err(Error::config(field, "a mass >= 0 kg", m));
+            return Err(Error::config(format!("{field}.mass"), "a mass >= 0 kg", m));
         }
         if m == 0.0 && self.first_moment().norm() > 0.0 {
             return Err(Error::config(
-                field,
+                format!("{field}.com"),
                 "a zero first moment for a massless link",
                 self.first_moment().norm(),
             ));
@@ -147,7 +150,7 @@ impl Inertial {
         let tol = 1e-9 * scale;
         if e.iter().any(|&v| v < -tol) {
             return Err(Error::config(
-                field,
+                format!("{field}.inertia"),
                 "an inertia tensor about the centre of mass that is positive semi-definite",
                 format!("eigenvalues {:.3e}, {:.3e}, {:.3e}", e[0], e[1], e[2]),
             ));
@@ -248,42 +251,55 @@ impl SerialChain {
                     format!("a second '{}'", j.name),
                 ));
             }
-            let f = |what: &str| format!("{prefix}.joints[{i}] ({}).{what}", j.name);
+            // the field is the user's path; the joint's name goes with the value
+            let f = |what: &str| format!("{prefix}.joints[{i}].{what}");
+            let of = |v: &dyn fmt::Display| format!("{v} (joint '{}')", j.name);
             let t = j.origin.translation.vector;
             let qv = j.origin.rotation.coords;
-            if t.iter().chain(qv.iter()).any(|v| !v.is_finite()) {
+            if t.iter().any(|v| !v.is_finite()) {
                 return Err(Error::config(
-                    f("origin"),
-                    "a finite transform",
-                    "non-finite",
+                    f("origin_xyz"),
+                    "a finite 3-vector (m)",
+                    of(&"non-finite"),
+                ));
+            }
+            if qv.iter().any(|v| !v.is_finite()) {
+                return Err(Error::config(
+                    f("origin_rotation"),
+                    "a finite rotation",
+                    of(&"non-finite"),
                 ));
             }
             let an = j.axis.norm();
             if !(an.is_finite() && (an - 1.0).abs() < 1e-9) {
-                return Err(Error::config(f("axis"), "a unit 3-vector", an));
+                return Err(Error::config(
+                    f("axis"),
+                    "a unit 3-vector",
+                    of(&format!("norm {an}")),
+                ));
             }
             if j.lower.is_nan() || j.upper.is_nan() || j.lower > j.upper {
                 return Err(Error::config(
-                    f("limits"),
+                    f(if j.lower.is_nan() { "lower" } else { "upper" }),
                     "lower <= upper (rad)",
-                    format!("({}, {})", j.lower, j.upper),
+                    of(&format!("({}, {})", j.lower, j.upper)),
                 ));
             }
             if !(j.armature.is_finite() && j.armature >= 0.0) {
                 return Err(Error::config(
                     f("armature"),
                     "a finite number >= 0",
-                    j.armature,
+                    of(&j.armature),
                 ));
             }
             if !(j.friction.is_finite() && j.friction >= 0.0) {
                 return Err(Error::config(
                     f("friction"),
                     "a finite number >= 0",
-                    j.friction,
+                    of(&j.friction),
                 ));
             }
-            self.links[i].validate(&format!("{prefix}.links[{i}] ({})", j.name))?;
+            self.links[i].validate(&format!("{prefix}.links[{i}]"))?;
         }
         if self.gravity.iter().any(|v| !v.is_finite()) {
             return Err(Error::config(
