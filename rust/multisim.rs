@@ -201,9 +201,11 @@ impl MultiSim {
         for (i, th) in theta_z0.iter().enumerate() {
             let (lo, hi) = (tracker.bounds.min[i], tracker.bounds.max[i]);
             if !(*th >= lo && *th <= hi) {
+                // the initial estimate comes from the scenario's estimate (or
+                // estimate.initial); the bounds (relative, absolute, min, max) refused it
                 return Err(Error::config(
-                    "estimate.theta_z",
-                    "initial depth estimates inside the projection bounds",
+                    "bounds",
+                    "projection bounds that contain the initial depth estimates (bounds.min, bounds.max, or estimate.initial)",
                     format!(
                         "{} = {th} outside [{lo}, {hi}]",
                         tracker.camera.theta_z_names()[i]

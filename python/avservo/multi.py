@@ -539,6 +539,7 @@ class Redundancy:
         kind = self.kind
         if not isinstance(kind, str) or kind not in _REDUNDANCY_KINDS:
             raise cv._fail(f"{fld}.kind", f"one of {', '.join(_REDUNDANCY_KINDS)}", kind)
+        gain = cv.scalar(self.gain, f"{fld}.gain", nonneg=True)  # checked even when unused
         if kind == "none":
             return {"kind": "none"}
         if kind == "callback":
@@ -547,7 +548,7 @@ class Redundancy:
             if self.jacobian is not None and not callable(self.jacobian):
                 raise cv._fail(f"{fld}.jacobian", "None or a callable q -> d psi / dq (n, n)", self.jacobian)
             return {"kind": "callback", "psi": self.psi, "jacobian": self.jacobian}
-        out: dict[str, Any] = {"kind": kind, "gain": cv.scalar(self.gain, f"{fld}.gain", nonneg=True)}
+        out: dict[str, Any] = {"kind": kind, "gain": gain}
         if kind == "rest_posture":
             out["q_rest"] = cv.vector(self.q_rest, n, f"{fld}.q_rest")
         elif kind == "manipulability":

@@ -84,7 +84,15 @@ class Estimate:
         _, l2, l3 = cv.vector(self.link_lengths, 3, "estimate.link_lengths", positive=True)
         ax = cv.scalar(self.alpha_x, "estimate.alpha_x", positive=True)
         ay = cv.scalar(self.alpha_y, "estimate.alpha_y", positive=True)
-        return np.array([ax * l2, ax * l3, ay * l2, ay * l3, l2, l3])
+        tk = np.array([ax * l2, ax * l3, ay * l2, ay * l3, l2, l3])
+        if not np.all(np.isfinite(tk)):  # alpha l overflows: name the larger factor
+            fld = "estimate.link_lengths" if max(l2, l3) > max(ax, ay) else "estimate.alpha_x"
+            if fld == "estimate.alpha_x" and ay > ax:
+                fld = "estimate.alpha_y"
+            raise cv._fail(
+                fld, "values whose products alpha l (theta_k of eq. (7)) stay below 1.8e308", tk.tolist()
+            )
+        return tk
 
     def theta_z(self) -> NDArray[np.float64]:
         """theta_z_hat(0) of eq. (6)."""
