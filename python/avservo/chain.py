@@ -1320,7 +1320,12 @@ class _UrdfTree:
         for i, jn in enumerate(movable):
             with np.errstate(all="ignore"):
                 m, c, ic = params_to_inertial(acc[i])
-            if not (np.all(np.isfinite(acc[i])) and np.isfinite(m) and np.all(np.isfinite(c)) and np.all(np.isfinite(ic))):
+            if not (
+                np.all(np.isfinite(acc[i]))
+                and np.isfinite(m)
+                and np.all(np.isfinite(c))
+                and np.all(np.isfinite(ic))
+            ):
                 raise _urdf_error(
                     f"link '{self.joints[jn]['child']}' <inertial>",
                     "its inertial, merged with those of the links fixed to it, is not finite (it overflows)",
