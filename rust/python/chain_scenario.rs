@@ -659,6 +659,9 @@ fn chain_simulate(
     }
 }
 
+/// (bytes, n, m, (p, n_k, n_z)) of [`chain_record_bytes`].
+type RecordSizes = (f64, usize, usize, (usize, usize, usize));
+
 /// The bytes a chain scenario's continuous-time run records with `record_every`, and the
 /// sizes (n, m, (p, n_k, n_z)) of its sampled-data record (validates the scenario first).
 #[pyfunction]
@@ -667,7 +670,7 @@ fn chain_record_bytes(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     record_every: usize,
-) -> PyResult<(f64, usize, usize, (usize, usize, usize))> {
+) -> PyResult<RecordSizes> {
     let (sim, _, _) = build(py, scenario)?;
     let every = record_every.max(1);
     sim.check_rows(every).map_err(|e| to_pyerr(py, e, None))?;
