@@ -71,7 +71,15 @@ class Estimate:
         _, l2, l3 = cv.vector(self.link_lengths, 3, "estimate.link_lengths", positive=True)
         ax = cv.scalar(self.alpha_x, "estimate.alpha_x", positive=True)
         ay = cv.scalar(self.alpha_y, "estimate.alpha_y", positive=True)
-        return np.array([ax * l2, ax * l3, ay * l2, ay * l3, l2, l3])
+        tk = np.array([ax * l2, ax * l3, ay * l2, ay * l3, l2, l3])
+        if not np.all(np.isfinite(tk)):  # alpha l overflows: name the larger factor
+            fld = "estimate.link_lengths" if max(l2, l3) > max(ax, ay) else "estimate.alpha_x"
+            if fld == "estimate.alpha_x" and ay > ax:
+                fld = "estimate.alpha_y"
+            raise cv._fail(
+                fld, "values whose products alpha l (theta_k of eq. (7)) stay below 1.8e308", tk.tolist()
+            )
+        return tk
 
     def theta_z(self) -> NDArray[np.float64]:
         """theta_z_hat(0) of eq. (6)."""
@@ -355,8 +363,8 @@ class Scenario:
         e = self.estimate
         return {
             "gains": self.gains._to_core(),
-            "theta_z_min": cv.vector(lo, 3, "theta_z_bounds[0] (min)"),
-            "theta_z_max": cv.vector(hi, 3, "theta_z_bounds[1] (max)"),
+            "theta_z_min": cv.vector(lo, 3, "theta_z_bounds[0]"),
+            "theta_z_max": cv.vector(hi, 3, "theta_z_bounds[1]"),
             "trajectory": self.trajectory._to_core(),
             "gravity_acceleration": cv.scalar(e.gravity_acceleration, "estimate.gravity_acceleration"),
             "theta_d": cv.vector(e.theta_d, 10, "estimate.theta_d"),
