@@ -122,3 +122,8 @@ __all__ += [
     "random_arm",
     "scenario_for",
 ]
+
+# Robot description files shipped as package data (the tutorials' URDFs)
+from .data import data_files, data_path  # noqa: E402
+
+__all__ += ["data_files", "data_path"]
