@@ -5,7 +5,7 @@
 //! Haswell and AMD Excavator/Zen onwards) the closed-loop vector field of
 //! [`crate::multisim::MultiSim`] and the Section IV evaluation
 //! [`crate::multi::MultiTracker::evaluate`] run a second copy of the same code compiled for
-//! that level (about 8 % faster for the 6-joint, 3-point step; see the README).
+//! that level (about 8 % faster for the 6-joint, 3-point step; see docs/performance.md).
 //!
 //! Both copies give **bit-identical** results: Rust never contracts `a * b + c` into a fused
 //! multiply-add (only an explicit `mul_add` would, and the loop has none), and LLVM keeps the

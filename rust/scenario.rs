@@ -1,5 +1,5 @@
 //! A complete scenario: plant, controller, initial state, step and length. The paper preset
-//! is [`Scenario::paper`], exactly `shared/specs/paper-scenario.md`.
+//! is [`Scenario::paper`], exactly the spec `docs/paper-scenario.md`.
 
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 

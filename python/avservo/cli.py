@@ -107,9 +107,10 @@ def _add_paper(sub: Any) -> None:
         help="run the paper's Section V scenario and write its arrays and figures",
         description=(
             "Run the paper's Section V scenario (avservo.paper_scenario(): 3-DOF arm, fixed "
-            "camera, circular image path; see shared/specs/paper-scenario.md), write every "
-            "recorded array to OUT/paper.npz and the figures (fig2_image_path, fig3_errors, "
-            "depth, torques, parameters, lyapunov) to OUT/, and print a summary of the run."
+            "camera, circular image path; its spec is docs/paper-scenario.md in the repository "
+            "and on the documentation site), write every recorded array to OUT/paper.npz and "
+            "the figures (fig2_image_path, fig3_errors, depth, torques, parameters, lyapunov) "
+            "to OUT/, and print a summary of the run."
         ),
         epilog=(
             "exit codes: 0 success; 1 the run diverged (the steps before the divergence are "

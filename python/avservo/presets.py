@@ -26,7 +26,7 @@ REALISTIC_GAINS_NOTE = (
 
 def ideal_paper_scenario() -> Scenario:
     """The paper scenario in the sampled-data loop with ideal sensors and no torque limits, at
-    2 kHz (the paper's gains need at least 2 kHz with a zero-order hold; see the README)."""
+    2 kHz (the paper's gains need at least 2 kHz with a zero-order hold; see docs/deviations.md)."""
     sc = paper_scenario()
     sc.sampling = Sampling(control_rate_hz=2000.0, substeps=2)
     return sc

@@ -1,7 +1,7 @@
 """Scenario configuration: plain dataclasses that users read, print, copy and edit.
 
-``paper_scenario()`` returns the paper's Section V simulation exactly as fixed by
-``shared/specs/paper-scenario.md``. Everything is validated in one place, when a run starts
+``paper_scenario()`` returns the paper's Section V simulation exactly as fixed by its spec,
+``docs/paper-scenario.md``. Everything is validated in one place, when a run starts
 (:meth:`Scenario._to_core`), and bad values raise :class:`avservo.ConfigError` naming the field.
 """
 
@@ -102,7 +102,7 @@ class Gains:
 
     Defaults: the paper's Kp = 0.3 I, Kv = 0.03 I, alpha = 0.1, L_d = 10 I, and the spec's scaled
     L_k = diag(10, 10, 10, 10, 1e-5, 1e-5), L_z = diag(1e-2, 1e-3, 1e-3): the paper's literal
-    L_k = L_z = 10 I diverges (see the README).
+    L_k = L_z = 10 I diverges (see docs/deviations.md).
     """
 
     kp: Any = 0.3
@@ -229,5 +229,5 @@ class Scenario:
 
 
 def paper_scenario() -> Scenario:
-    """A fresh copy of the paper's Section V scenario (``shared/specs/paper-scenario.md``)."""
+    """A fresh copy of the paper's Section V scenario (its spec: ``docs/paper-scenario.md``)."""
     return Scenario()

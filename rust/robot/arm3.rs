@@ -43,7 +43,7 @@ pub struct Arm3 {
 }
 
 impl Arm3 {
-    /// The arm of the paper scenario (spec `paper-scenario.md`).
+    /// The arm of the paper scenario (spec `docs/paper-scenario.md`).
     pub fn paper() -> Self {
         let (m, l) = (10.0, 0.5);
         Arm3 {
