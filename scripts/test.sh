@@ -16,11 +16,20 @@ cargo clippy --release --all-targets -- -D warnings
 "$PY" -m ruff check python tests benches
 "$PY" -m ruff format --check python tests benches
 
-echo "== Rust tests (release; benches run once each in test mode)"
+echo "== Rust tests (release; benches run once each in test mode), the doc examples, the Rust docs"
 cargo test --release --all-targets
+cargo test --release --doc
+RUSTDOCFLAGS="-D warnings" cargo doc --no-deps --quiet
 
 echo "== Python tests"
 # MuJoCo renders offscreen through EGL where available (the render test skips otherwise)
 export MUJOCO_GL=${MUJOCO_GL:-egl}
 # run from outside the tree so the installed package (with its extension) is the one imported
 "$PY" -m pytest -q -p no:cacheprovider "$PWD/tests" --rootdir "$PWD"
+
+echo "== documentation: every python block of README.md and docs/, and the site (warnings are errors)"
+# the blocks run in a scratch directory (some write files), against the installed package
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
+(cd "$scratch" && "$PY" -m pytest -q -p no:cacheprovider --codeblocks "$OLDPWD/README.md" "$OLDPWD/docs" --rootdir "$scratch")
+NO_MKDOCS_2_WARNING=1 "$PY" -m mkdocs build --strict --quiet --site-dir "$scratch/site"

@@ -1,0 +1,81 @@
+# The documentation site: `mkdocs serve` serves it locally, `mkdocs build --strict` builds it
+# into site/ with every warning an error (scripts/test.sh runs it). Why mkdocs-material and
+# mkdocstrings: docs/index.md, "About this site".
+site_name: avservo
+site_description: Adaptive visual tracking control of robot manipulators (Cheah, Liu, Slotine)
+docs_dir: docs
+site_dir: site
+strict: true
+# the example scripts and the tables `python -m avservo compare` writes stay in docs/ beside the
+# figures; they are not pages
+exclude_docs: |
+  *.py
+  comparison_*.md
+
+theme:
+  name: material
+  features:
+    - navigation.sections
+    - navigation.top
+    - content.code.copy
+  palette:
+    - scheme: default
+
+markdown_extensions:
+  - admonition
+  - attr_list
+  - tables
+  - toc:
+      permalink: true
+  - pymdownx.superfences
+  - pymdownx.highlight
+  - pymdownx.arithmatex:
+      generic: true
+
+plugins:
+  - search
+  - mkdocstrings:
+      default_handler: python
+      handlers:
+        python:
+          # read the package's source (and the extension's type stubs) statically: building the
+          # site needs no compiled extension
+          paths: [python]
+          options:
+            docstring_style: numpy
+            show_source: false
+            show_root_heading: true
+            show_root_full_path: false
+            members_order: source
+            filters: ["!^_"]
+            heading_level: 2
+            show_signature_annotations: true
+            separate_signature: true
+
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
+
+nav:
+  - Home: index.md
+  - Getting started: getting-started.md
+  - Tutorials:
+      - Reproduce the paper: tutorial-paper.md
+      - Bring your own arm: tutorial-own-arm.md
+      - Several points and redundancy: tutorial-points.md
+      - A realistic camera and actuators, and comparing controllers: tutorial-realistic.md
+      - Sweeps, locally and on Dask: tutorial-sweeps.md
+      - Drive an external plant or a real robot: tutorial-external-plant.md
+  - Theory:
+      - Equations and the code: equations.md
+      - The paper scenario's spec: paper-scenario.md
+      - Deviations from the paper: deviations.md
+      - Design decisions: decisions.md
+      - Validation: validation.md
+  - Reference:
+      - Python API: api.md
+      - Rust API: rust-api.md
+  - Performance: performance.md
+  - Architecture: architecture.md
