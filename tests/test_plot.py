@@ -96,8 +96,8 @@ def test_errors_plots_both_components(res):
     drawn = [ln.get_ydata() for ln in pos.get_lines() if len(ln.get_ydata()) == len(res.t)]
     assert any(np.allclose(d, e[:, 0]) for d in drawn)
     assert any(np.allclose(d, e[:, 1]) for d in drawn)
-    # The initial velocity error dwarfs the rest, so that axis is symlog and says so.
-    assert vel.get_yscale() == "symlog" and "symlog" in vel.get_ylabel()
+    # The initial velocity error dwarfs the rest: a linear axis with a zoom on the rest of the run.
+    assert vel.get_yscale() == "linear" and len(vel.child_axes) == 1
 
 
 def test_torques_symlog_shows_the_peak(res):
@@ -107,26 +107,6 @@ def test_torques_symlog_shows_the_peak(res):
     peak = res.summary()["peak_torque_Nm"]
     lo, hi = ax.get_ylim()
     assert max(abs(lo), abs(hi)) >= peak
-
-
-def test_parameters_truth_dashed_same_colour(res):
-    fig = plot.parameters(res)
-    axes = [ax for ax in fig.axes if ax.has_data()]
-    n_solid = n_dashed = 0
-    for ax in axes:
-        solid = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
-        dashed = [ln for ln in ax.get_lines() if ln.get_linestyle() == "--"]
-        assert len(solid) == len(dashed)
-        assert [ln.get_color() for ln in solid] == [ln.get_color() for ln in dashed]
-        n_solid += len(solid)
-        n_dashed += len(dashed)
-        labels = [t.get_text() for t in ax.get_legend().get_texts()]
-        assert any("true" in s for s in labels)
-    assert n_solid == n_dashed == 10 + 6 + 3
-    legend_text = " ".join(t.get_text() for ax in axes for t in ax.get_legend().get_texts())
-    for names in res.parameter_names.values():
-        for name in names:
-            assert name in legend_text
 
 
 def test_lyapunov_shows_the_decrease_on_log_axis(res):

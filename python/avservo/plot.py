@@ -29,11 +29,14 @@ first call of a function of this module, never by ``import avservo``; on a headl
 machine with no backend chosen (no ``MPLBACKEND``, no ``matplotlib.use``) the non-interactive
 ``Agg`` backend is selected.
 
-Signals spanning several decades (the torques, the velocity and position errors: peaks at t = 0
-are orders of magnitude above their steady values) are drawn on a *symlog* axis: linear within
-+-T (shaded), logarithmic beyond, where T is the largest magnitude over the second half of the
-run (at least 1e-4 of the peak) rounded up to 1, 2 or 5 x 10^k; this happens only when the peak
-exceeds that magnitude 20-fold. The axis label states T.
+The torques, whose peak at t = 0 is orders of magnitude above their steady values, are drawn
+on a *symlog* axis: linear within +-T (shaded), logarithmic beyond, where T is the largest
+magnitude over the second half of the run (at least 1e-4 of the peak) rounded up to 1, 2 or
+5 x 10^k; this happens only when the peak exceeds that magnitude 20-fold, the axis label states
+T, and a linear inset shows the initial transient with the peak marked. The errors of Fig. 3
+stay on linear axes that show the whole range, with a zoomed inset of the rest of the run.
+The estimates are drawn relative to their true values. In the comparison figures each
+controller has one colour (:data:`CONTROLLER_COLOURS`).
 """
 
 from __future__ import annotations
@@ -52,7 +55,9 @@ if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
 
 __all__ = [
+    "CONTROLLER_COLOURS",
     "FIGURES",
+    "controller_colours",
     "depth",
     "errors",
     "compare_errors",
@@ -170,6 +175,64 @@ def _maybe_symlog(ax: Axes, t: np.ndarray, y: np.ndarray, unit: str, what: str) 
     ax.yaxis.set_minor_locator(SymmetricalLogLocator(linthresh=thr, base=10, subs=np.arange(2, 10)))
     ax.set_ylabel(f"{what} ({unit})\nsymlog: linear within \u00b1{thr:g} (shaded)")
     return thr
+
+
+def _zoom_inset(ax: Axes, t: np.ndarray, y: np.ndarray, unit: str = "") -> Axes | None:
+    """An inset of ``ax`` (linear, like ``ax``) zooming on the late part of the curves y (T, k).
+
+    Drawn when the peak |y| exceeds the largest |y| over the second half of the run (see
+    :func:`_steady_scale`) more than 20-fold. Its band T is that magnitude rounded up to 1, 2 or
+    5 x 10^k, widened in those steps (up to 1/20 of the peak) while |y| settles within +-T only
+    after the first tenth of the run; its time axis starts where |y| stays within +-T up to the
+    end, its y axis spans +-1.15 T. It takes the half of
+    the axes (upper or lower) away from the zero line, where the late curves lie, and starts to
+    the right of the initial transient; a rectangle on ``ax`` marks the zoomed region. Returns
+    the inset, or None.
+    """
+    finite = y[np.isfinite(y)]
+    peak = float(np.abs(finite).max()) if finite.size else 0.0
+    steady = max(_steady_scale(t, y), 1e-4 * peak)
+    if len(t) < 3 or not (peak > 0 and peak > 20 * steady):
+        return None
+    a = np.nanmax(np.abs(y), axis=1)
+
+    def settled_from(band: float) -> int:
+        outside = np.nonzero(a > band)[0]
+        return min(int(outside[-1]) + 1 if outside.size else 0, len(t) - 2)
+
+    # the band: the steady magnitude rounded up, widened (1, 2, 5 x 10^k) while the curves
+    # reach it only after the first tenth of the run, up to 1/20 of the peak
+    thr = _nice_ceil(steady)
+    k0 = settled_from(thr)
+    while t[k0] > t[0] + 0.1 * (t[-1] - t[0]) and _nice_ceil(thr * 1.01) <= peak / 20:
+        thr = _nice_ceil(thr * 1.01)
+        k0 = settled_from(thr)
+    t0, t1 = float(t[k0]), float(t[-1])
+    lo, hi = ax.get_ylim()
+    zero = (0.0 - lo) / (hi - lo) if hi > lo else 0.5
+    start = (t0 - float(t[0])) / max(float(t[-1] - t[0]), 1e-300)
+    x = min(max(0.3, start + 0.08), 0.55)
+    h = 0.42
+    y0 = 0.08 if zero > 0.5 else 0.92 - h
+    ins = ax.inset_axes((x, y0, 0.97 - x, h))
+    sel = slice(k0, None)
+    for line in ax.get_lines():
+        data = np.asarray(line.get_ydata(), dtype=float)
+        if len(data) == len(t):
+            ins.plot(t[sel], data[sel], ls=line.get_linestyle(), color=line.get_color(), lw=0.8)
+    ins.axhline(0.0, color="0.4", lw=0.6)
+    ins.set_xlim(t0, t1)
+    ins.set_ylim(-1.15 * thr, 1.15 * thr)
+    ins.set_title(
+        f"zoom: t = {t0:.3g} to {t1:.3g} s, within \u00b1{thr:g} {unit}".rstrip(), fontsize="x-small", pad=2
+    )
+    ins.tick_params(labelsize="x-small")
+    ins.grid(True, alpha=0.3)
+    from matplotlib.patches import Rectangle
+
+    # the zoomed region; no connector lines, which would cross the curves
+    ax.add_patch(Rectangle((t0, -1.15 * thr), t1 - t0, 2.3 * thr, fill=False, ec="0.35", lw=0.8, ls="--"))
+    return ins
 
 
 def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
@@ -315,12 +378,14 @@ def errors(res: Any, fig: Figure | None = None) -> Figure:
     """The paper's Fig. 3: position errors x_i - x_d,i (px) and velocity errors xdot_i -
     xd_d,i (px/s) of every point (u solid, v dashed when there are several points).
 
-    The velocity error is largest at the start; when its peak is more than 20x its late
-    magnitude the axis is symlog (linear within a stated band) so the convergence stays visible.
-    The position axis is symlog the same way. A result without the desired image velocity (a
-    chain run) has it from finite differences of x_d, as the panel's title says.
+    Both axes are linear and show the whole range, the initial error included. When the peak
+    exceeds the late magnitude more than 20-fold, an inset zooms on the rest of the run (from
+    the time the error stays within the band +-T of :func:`_zoom_inset`), placed in the half of
+    the axes the curves leave empty, and a rectangle marks the zoomed region. A result without
+    the desired image velocity (a chain run) has it from finite differences of x_d, as the
+    panel's title says.
     """
-    fig = _new_figure(fig, (8.0, 6.4))
+    fig = _new_figure(fig, (9.0, 6.4))
     t = _arr(res, "t")
     e = _points(res, "x") - _points(res, "x_d")
     xd_d, recorded = _desired_velocity(res)
@@ -341,9 +406,10 @@ def errors(res: Any, fig: Figure | None = None) -> Figure:
             for j, (color, ls, label) in enumerate(styles):
                 ax.plot(t, err[:, i, j], ls, color=color, lw=1.0, label=label)
         ax.axhline(0.0, color="0.4", lw=0.6)
-        _maybe_symlog(ax, t, err.reshape(len(t), -1), unit, what)
-        ax.legend(loc="upper right", fontsize="small", ncols=1 if m == 1 else 2)
+        ax.set_ylabel(f"{what} ({unit})")
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small", frameon=False)
         _finish_time_axis(ax, t)
+        _zoom_inset(ax, t, err.reshape(len(t), -1), unit)
     ax1.set_xlabel("")
     ax1.set_title("image position error $x - x_d$", fontsize="medium")
     note = "" if recorded else r" ($\dot x_d$ by finite differences of $x_d$)"
@@ -410,113 +476,88 @@ def torques(res: Any, ax: Axes | None = None) -> Figure:
                 label=f"peak $|u_{{{j + 1}}}|$ = {abs(u[k, j]):.4g} N m at t = {t[k]:.3g} s")  # fmt: skip
     _finish_time_axis(ax, t)
     ax.legend(loc="upper right", fontsize="small", ncols=1 if n <= 3 else 2)
-    if thr is not None and len(t) > 2:
-        _torque_inset(ax, t, u, thr)
+    if u.size and len(t) > 2:
+        a = np.nanmax(np.abs(u), axis=1)
+        band = thr if thr is not None else _nice_ceil(max(_steady_scale(t, a), 1e-4 * float(a.max()), 1e-300))
+        _torque_inset(ax, t, u, band)
     ax.set_title("Joint torques")
     return fig
 
 
-def _torque_inset(ax: Axes, t: np.ndarray, u: np.ndarray, thr: float) -> None:
-    """Inset, linear y: the initial transient, until 5x the time |u| first falls within +-thr."""
+def _torque_inset(ax: Axes, t: np.ndarray, u: np.ndarray, thr: float) -> Axes | None:
+    """Inset, linear y: the initial transient, until 5x the time |u| first falls within +-thr
+    (at least 20 samples, at most a quarter of the run), with the peak marked; drawn when the
+    peak |u| lies in that window. It sits on the left, above or below the curves after the
+    window, whichever leaves more room, so that neither its ticks nor its title lie on a curve;
+    its units are in its title."""
     a = np.nanmax(np.abs(u), axis=1)
     below = np.nonzero(a <= thr)[0]
     k_cross = int(below[0]) if below.size else len(t) - 1
     span = t[-1] - t[0]
     t_end = t[0] + min(max(5 * (t[k_cross] - t[0]), 20 * (t[1] - t[0])), 0.25 * span)
     sel = t <= t_end
+    k, j = np.unravel_index(int(np.nanargmax(np.abs(u))), u.shape)
+    if not sel[k] or np.all(sel):
+        return None
+    # where the curves after the window lie, in axes fractions (symlog or linear alike)
+    to_axes = ax.transScale + ax.transLimits
+    late = u[~sel]
+    hi = float(to_axes.transform((float(t[0]), float(np.nanmax(late))))[1])
+    lo = float(to_axes.transform((float(t[0]), float(np.nanmin(late))))[1])
+    above = 1.0 - hi >= lo
+    room = (1.0 - hi) if above else lo
+    h = min(0.33, room - 0.17)
+    if h < 0.12:
+        return None
+    y0 = hi + 0.08 if above else lo - 0.1 - h
     scale, unit = (1e3, "ms") if t_end - t[0] < 1.0 else (1.0, "s")
-    ins = ax.inset_axes((0.1, 0.6, 0.42, 0.33))
+    ins = ax.inset_axes((0.1, y0, 0.42, h))
     for i in range(u.shape[1]):
         ins.plot((t[sel] - t[0]) * scale, u[sel, i], ".-", color=f"C{i}", lw=0.9, ms=3)
+    ins.plot((t[k] - t[0]) * scale, u[k, j], "x", color="k", ms=6, clip_on=False)
     ins.axhline(0.0, color="0.4", lw=0.6)
     ins.set_xlim(0, (t_end - t[0]) * scale)
-    ins.set_title(f"first {(t_end - t[0]) * scale:.3g} {unit}, linear (dots: samples)", fontsize="x-small")
-    ins.set_xlabel(f"t ({unit})", fontsize="x-small", labelpad=1)
-    ins.set_ylabel("u (N m)", fontsize="x-small", labelpad=1)
-    ins.tick_params(labelsize="x-small")
+    ins.set_title(
+        f"first {(t_end - t[0]) * scale:.3g} {unit}, linear: t ({unit}), u (N m); dots: samples",
+        fontsize="x-small",
+        pad=2,
+    )
+    ins.tick_params(labelsize="x-small", pad=1)
     ins.grid(True, alpha=0.3)
+    return ins
 
 
-#: A vector with more parameters than this is drawn relative to its true values, its most
-#: moved parameters named (a chain's theta_k has dozens); shorter ones absolute, truth dashed.
-_ABSOLUTE_MAX = 10
-
-
-def _parameter_groups(res: Any) -> list[tuple[str, str, list[int], str]]:
-    """(key, panel title, indices, y label) for each panel of :func:`parameters`.
-
-    Parameters of one vector are split by unit when the vector has the spec's layout
-    (theta_k: 4 x alpha l in px m then 2 lengths in m; theta_d: 8 inertias in kg m^2 and the
-    two gravity moments 7, 8 in kg m); otherwise one panel per vector. Vectors without
-    parameters (a baseline's) get no panel, and a chain's theta_d none when it has no truth.
-    """
-    groups: list[tuple[str, str, list[int], str]] = []
+def _parameter_groups(res: Any) -> list[tuple[str, str]]:
+    """(key, panel title) for each panel of :func:`parameters`: one per estimated vector, in
+    the order kinematics, depth, dynamics. Vectors without parameters (a baseline's) get no
+    panel, and a vector without true values (a chain's theta_d may have none) neither."""
     truth = getattr(res, "truth", {}) or {}
-    n_k = _arr(res, "theta_k").shape[1]
-    if n_k == 6 and _is_paper(res):
-        groups += [
-            ("theta_k", r"kinematics $\hat\theta_k$: scale x length", [0, 1, 2, 3], "px m"),
-            ("theta_k", r"kinematics $\hat\theta_k$: lengths", [4, 5], "m"),
-        ]
-    elif n_k:
-        groups.append(
-            ("theta_k", rf"kinematics $\hat\theta_k$: {n_k} parameters", list(range(n_k)), "mixed units")
-        )
-    n_z = _arr(res, "theta_z").shape[1]
-    if n_z:
-        groups.append(("theta_z", rf"depth $\hat\theta_z$: {n_z} parameters", list(range(n_z)), "m"))
-    n_d = _arr(res, "theta_d").shape[1]
-    if n_d == 10 and _is_paper(res):
-        groups += [
-            ("theta_d", r"dynamics $\hat\theta_d$: inertias", [0, 1, 2, 3, 4, 5, 8, 9], "kg m$^2$"),
-            ("theta_d", r"dynamics $\hat\theta_d$: mass moments (gravity)", [6, 7], "kg m"),
-        ]
-    elif n_d and np.asarray(truth.get("theta_d", []), dtype=float).size == n_d:
-        groups.append(
-            ("theta_d", rf"dynamics $\hat\theta_d$: {n_d} parameters", list(range(n_d)), "mixed units")
-        )
+    titles = {
+        "theta_k": r"kinematics $\hat\theta_k$",
+        "theta_z": r"depth $\hat\theta_z$",
+        "theta_d": r"dynamics $\hat\theta_d$",
+    }
+    groups = []
+    for key, title in titles.items():
+        n = _arr(res, key).shape[1]
+        if n and np.asarray(truth.get(key, []), dtype=float).size == n:
+            groups.append((key, f"{title}: {n} parameters"))
     return groups
 
 
-def _absolute_estimates(
-    ax: Axes,
-    t: np.ndarray,
-    est: np.ndarray,
-    true: np.ndarray | None,
-    idx: list[int],
-    labels: list[str],
-    unit: str,
-) -> None:
-    """Each estimate (solid) with its true value as a dashed line of the same colour."""
-    from matplotlib.lines import Line2D
+def parameters(res: Any, fig: Figure | None = None, labelled: int = 10) -> Figure:
+    """The adaptive estimates against time, relative to their true values (1 = exact): one
+    panel per vector (kinematics theta_k, depth theta_z, dynamics theta_d), so that parameters
+    of any unit and size share an axis.
 
-    for c, i in enumerate(idx):
-        color = f"C{c % 10}"
-        change = float(est[-1, i] - est[0, i]) if len(est) else 0.0
-        ax.plot(t, est[:, i], "-", color=color, lw=1.3, label=f"{i + 1}: {labels[i]}  (change {change:+.3g})")
-        if true is not None:
-            ax.axhline(float(true[i]), color=color, ls="--", lw=1.0)
-    handles, _ = ax.get_legend_handles_labels()
-    if true is not None:
-        handles.append(Line2D([], [], color="0.3", ls="--", lw=1.0, label="true value (dashed)"))
-    ax.legend(
-        handles=handles, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False
-    )
-    ax.set_ylabel(f"estimate ({unit})")
-
-
-def parameters(res: Any, fig: Figure | None = None, labelled: int = 6) -> Figure:
-    """The adaptive estimates against time, one panel per vector and unit.
-
-    A vector of up to 10 parameters (the paper's) is drawn as it is, each estimate (solid) with
-    its true value as a dashed line of the same colour; a longer one (a chain's theta_k)
-    relative to its true values (1 = exact), the ``labelled`` parameters that moved most
-    coloured and named, the others thin grey. Labels come from the result's parameter names.
-    Estimates need not converge to the truth (no persistent excitation); only the image error
-    is guaranteed to converge.
+    In each panel the ``labelled`` parameters that the adaptation moved most are coloured and
+    named (from the result's parameter names, with their final ratio), the others thin grey
+    with one legend entry; parameters whose true value is 0 cannot be normalised and are
+    counted in the legend. The legend sits to the right of the panel. Estimates need not
+    converge to the truth (no persistent excitation); only the image error is guaranteed to.
     """
     groups = _parameter_groups(res)
-    fig = _new_figure(fig, (9.5, 2.35 * max(len(groups), 1) + 0.8))
+    fig = _new_figure(fig, (9.5, 2.3 * max(len(groups), 1) + 0.9))
     if not groups:
         ax = fig.subplots()
         ax.text(
@@ -528,25 +569,16 @@ def parameters(res: Any, fig: Figure | None = None, labelled: int = 6) -> Figure
     t = _arr(res, "t")
     names = _names(res)
     truth = getattr(res, "truth", {}) or {}
-    relative = 0
-    for ax, (key, title, idx, unit) in zip(axes, groups, strict=True):
+    for ax, (key, title) in zip(axes, groups, strict=True):
         est = _arr(res, key)
-        true = np.asarray(truth[key], dtype=float) if key in truth and len(truth[key]) else None
+        true = np.asarray(truth[key], dtype=float)
         labels = list(names.get(key, [])) or [f"{key}[{i}]" for i in range(est.shape[1])]
-        if est.shape[1] <= _ABSOLUTE_MAX or true is None:
-            _absolute_estimates(ax, t, est, true, idx, labels, unit)
-        else:
-            _normalised_estimates(ax, t, est, true, labels, key, labelled)
-            relative += 1
+        _normalised_estimates(ax, t, est, true, labels, key, labelled)
         ax.set_title(title, fontsize="medium", loc="left")
         _finish_time_axis(ax, t)
     for ax in axes[:-1]:
         ax.set_xlabel("")
-    fig.suptitle(
-        "Parameter estimates (solid) and true values (dashed); legend: change over the run"
-        if relative == 0
-        else "Parameter estimates (solid) and true values (dashed, or 1 relative to them)"
-    )
+    fig.suptitle("Parameter estimates relative to their true values (1 = exact)")
     return fig
 
 
@@ -572,11 +604,21 @@ def _normalised_estimates(
         for c, k in enumerate(order[:labelled]):
             j = int(idx[k])
             label = names[j] if j < len(names) else f"{what}[{j}]"
-            ax.plot(t, ratio[:, k], color=f"C{c}", lw=1.3, zorder=3, label=label)
+            ax.plot(
+                t, ratio[:, k], color=f"C{c % 10}", lw=1.3, zorder=3, label=f"{label}  ({ratio[-1, k]:.3g})"
+            )
         ax.axhline(1.0, color="k", ls="--", lw=0.9, zorder=2, label="true value (= 1)")
     if skipped:
         ax.plot([], [], " ", label=f"{skipped} with true value 0 not drawn")
-    ax.set_ylabel(f"{what} / true value (-)")
+    ax.set_ylabel("estimate / true value (-)")
+    if len(t) and idx.size and float(np.nanmax(np.abs(est[:, idx] / truth[idx]))) > 10:
+        # parameters with tiny true values (a wrist's inertia) reach ratios of 1e3: linear near
+        # 1, logarithmic beyond, so that the others stay readable
+        from matplotlib.ticker import FuncFormatter
+
+        ax.set_yscale("symlog", linthresh=2.0, linscale=1.5)
+        ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
+        ax.set_ylabel("estimate / true value (-)\nsymlog: linear within \u00b12")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False)
 
@@ -1252,6 +1294,36 @@ def sweep_heatmap(
 # --- comparisons (avservo.compare) ---------------------------------------------------------------
 
 
+#: The colour of each controller in every comparison figure (:func:`compare_paths`,
+#: :func:`compare_errors`), whatever the order or the set of controllers compared. Other
+#: controllers (baseline objects under their own names) take the remaining colours in order.
+CONTROLLER_COLOURS = {
+    "paper": "C0",
+    "no_adaptation": "C1",
+    "fixed_depth": "C2",
+    "ibvs": "C3",
+    "ibvs_estimated_depth": "C4",
+    "ibvs_fixed_depth": "C5",
+    "ibvs_pd_gravity": "C6",
+    "computed_torque": "C9",
+}
+
+
+def controller_colours(names: list[str]) -> dict[str, str]:
+    """name -> colour for the controllers of one comparison: :data:`CONTROLLER_COLOURS` for the
+    named ones, the unused colours of the cycle (C7, C8, then repeating) for the others."""
+    spare = [c for c in (f"C{i}" for i in range(10)) if c not in CONTROLLER_COLOURS.values()]
+    out: dict[str, str] = {}
+    k = 0
+    for name in names:
+        if name in CONTROLLER_COLOURS:
+            out[name] = CONTROLLER_COLOURS[name]
+        else:
+            out[name] = spare[k % len(spare)]
+            k += 1
+    return out
+
+
 def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
     """(name, SimResult or partial, diverged) for each run of a Comparison."""
     out = []
@@ -1266,7 +1338,8 @@ def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
 def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
     """The image paths of every controller of an :func:`avservo.compare` over the desired path
     (px, v pointing down as in a camera image). With several feature points (a chain
-    scenario) every point's paths are overlaid, one colour per controller."""
+    scenario) every point's paths are overlaid. Each controller has its colour of
+    :data:`CONTROLLER_COLOURS`, the same in :func:`compare_errors`."""
     fig, ax = _new_axes(ax, (7.5, 7.0))
     runs = _compare_runs(cmp)
     m = 1
@@ -1280,12 +1353,13 @@ def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
             ax.plot(xd[:, i, 0], xd[:, i, 1], color="0.6", lw=5, alpha=0.5, zorder=1, label=label)
         start = f"start ({x0[0, 0]:.1f}, {x0[0, 1]:.1f})" if m == 1 else "starts $x_i(0)$"
         ax.plot(x0[:, 0], x0[:, 1], "o", mfc="none", mec="k", ms=9, ls="none", label=start, zorder=5)
-    for c, (name, res, diverged) in enumerate(runs):
+    colours = controller_colours([name for name, _, _ in runs])
+    for name, res, diverged in runs:
         lab = name + (" (diverged)" if diverged else "")
         x = _points(res, "x")
         for i in range(x.shape[1]):
             ax.plot(
-                x[:, i, 0], x[:, i, 1], lw=1.2, color=f"C{c % 10}", label=lab if i == 0 else None, zorder=3
+                x[:, i, 0], x[:, i, 1], lw=1.2, color=colours[name], label=lab if i == 0 else None, zorder=3
             )
     ax.set_aspect("equal", adjustable="datalim")
     if not ax.yaxis_inverted():
@@ -1301,14 +1375,19 @@ def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
 
 def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
     """|x - x_d| (px, log scale) against time for every controller of an :func:`avservo.compare`;
-    with several feature points, the worst point's error at each instant (as in the table)."""
+    with several feature points, the worst point's error at each instant (as in the table).
+    Each controller has its colour of :data:`CONTROLLER_COLOURS`, as in :func:`compare_paths`."""
     fig, ax = _new_axes(ax, (9.0, 5.0))
     m = 1
-    for name, res, diverged in _compare_runs(cmp):
+    runs = _compare_runs(cmp)
+    colours = controller_colours([name for name, _, _ in runs])
+    for name, res, diverged in runs:
         err = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
         m = err.shape[1]
         e = np.maximum(err.max(axis=1) if m else np.zeros(len(err)), 1e-6)
-        ax.semilogy(_arr(res, "t"), e, lw=1.1, label=name + (" (diverged)" if diverged else ""))
+        ax.semilogy(
+            _arr(res, "t"), e, lw=1.1, color=colours[name], label=name + (" (diverged)" if diverged else "")
+        )
     band = getattr(cmp, "settle_px", 1.0)
     ax.axhline(band, color="k", ls=":", lw=1, label=f"settling band {band:g} px")
     ax.set_xlabel("time t (s)")
