@@ -11,6 +11,7 @@ strict: true
 exclude_docs: |
   *.py
   comparison_*.md
+  _ext/
 
 theme:
   name: material
@@ -42,6 +43,8 @@ plugins:
           # site needs no compiled extension
           paths: [python]
           options:
+            extensions:
+              - docs/_ext/sphinx_roles.py:SphinxRoles
             docstring_style: numpy
             show_source: false
             show_root_heading: true
@@ -53,7 +56,9 @@ plugins:
             separate_signature: true
 
 validation:
-  omitted_files: warn
+  # a page not in the nav is reported, not an error: pages merged from other branches build
+  # before their nav line is added
+  omitted_files: info
   absolute_links: warn
   unrecognized_links: warn
   anchors: warn
