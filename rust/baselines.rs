@@ -1,5 +1,6 @@
 //! Baseline controllers to compare the paper's adaptive tracker against, as
-//! [`Controller`]s of the sampled-data loop ([`crate::sampled::SampledSim`]).
+//! [`Controller`](crate::sampled::Controller)s of the sampled-data loop
+//! ([`crate::sampled::SampledSim`]).
 //!
 //! - [`Ibvs`]: classical image-based visual servoing as ViSP and Corke's toolbox do it, in the
 //!   eye-to-hand form of `v = -lambda L^+ e` with the feed-forward of the desired image

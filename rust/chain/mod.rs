@@ -645,7 +645,7 @@ impl Kinematics {
     }
 
     /// The sines and cosines of the last [`Self::update`], for other recursions at the same q
-    /// (see [`crate::chain::dynamics::Dynamics::share_trig`]).
+    /// (see [`Self::share_trig`]).
     pub fn trig(&self) -> &JointTrig {
         &self.trig
     }

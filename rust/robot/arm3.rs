@@ -803,8 +803,9 @@ impl crate::tracker::RobotModel for Arm3Model {
     fn n_theta_d(&self) -> usize {
         N_THETA_D
     }
-    /// Zeros, overwritten by [`Self::update`] (built without a single sine: a controller that
-    /// builds its workspace at every call pays nothing for it).
+    /// Zeros, overwritten by [`RobotModel::update`](crate::tracker::RobotModel::update)
+    /// (built without a single sine: a controller that builds its workspace at every call
+    /// pays nothing for it).
     #[inline(always)]
     fn workspace(&self) -> Arm3Ws {
         let (v, m) = (Vector3::zeros(), Matrix3::zeros());
