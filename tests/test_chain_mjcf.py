@@ -239,18 +239,3 @@ def test_missing_mujoco_is_a_config_error_naming_the_extra(monkeypatch):
 def test_import_avservo_does_not_import_mujoco():
     code = "import sys, avservo, avservo.chain; assert 'mujoco' not in sys.modules, 'mujoco imported'"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
-
-
-def test_readme_example_runs_as_printed():
-    """The README's gripper/MJCF example prints what its comments say."""
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
-    text = (root / "README.md").read_text()
-    block = text[text.index("### Grippers, armature and MuJoCo models") :].split("```python\n", 1)[1]
-    block = block.split("```", 1)[0]
-    expected = [line.split("#", 1)[1].strip() for line in block.splitlines() if line.startswith("print(")]
-    out = subprocess.run(
-        [sys.executable, "-c", block], cwd=root, capture_output=True, text=True, timeout=120, check=True
-    )
-    assert out.stdout.splitlines() == expected

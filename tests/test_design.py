@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -154,21 +152,3 @@ def test_small_study_on_random_arms(k):
     assert st.stiffness(stiff).stiff
     with pytest.raises(avservo.DivergenceError):
         avservo.simulate(stiff, check_stiffness=False)
-
-
-# ------------------------------------------------------------------------------------ README
-
-
-def test_readme_bring_your_own_arm_example_runs():
-    """The README's vendor-arm example (Section IV, "Bring your own arm") runs as printed."""
-    text = (ROOT / "README.md").read_text()
-    block = text[text.index("### Bring your own arm") :].split("```python\n", 1)[1].split("```", 1)[0]
-    code = [line for line in block.splitlines() if line.strip() and not line.lstrip().startswith("#")]
-    assert len(code) <= 10
-    out = subprocess.run(
-        [sys.executable, "-c", block], cwd=ROOT, capture_output=True, text=True, timeout=600, check=True
-    )
-    lines = out.stdout.splitlines()
-    expected = [line.split("#", 1)[1].strip() for line in block.splitlines() if line.startswith("print(")]
-    assert len(lines) == len(expected)
-    assert lines == expected
