@@ -370,7 +370,8 @@ def test_chain_figures(tmp_path):
     assert len(closed) >= 2
     assert plot.plot_chain_errors(res).axes[0].get_yscale() == "log"
     labels = [t.get_text() for t in plot.plot_chain_estimates(res).axes[0].get_legend().get_texts()]
-    assert 3 <= len(labels) <= 10 and any("other" in s for s in labels)
+    # the 10 parameters moved most are named, the rest one "other" entry, and the truth line
+    assert 3 <= len(labels) <= 12 and any("other" in s for s in labels)
     matplotlib.pyplot.close("all")
     paths = plot.chain_figures(res, tmp_path / "figs", dpi=50)
     assert [p.stem for p in paths] == list(plot.CHAIN_FIGURES)
