@@ -10,7 +10,8 @@ strict: true
 # figures; they are not pages
 exclude_docs: |
   *.py
-  comparison_*.md
+  comparison_ideal.md
+  comparison_realistic.md
   _ext/
 
 theme:
@@ -71,6 +72,8 @@ nav:
       - Bring your own arm: tutorial-own-arm.md
       - Several points and redundancy: tutorial-points.md
       - A realistic camera and actuators, and comparing controllers: tutorial-realistic.md
+      - A realistic 6-joint comparison: comparison_ur5_triangle_realistic.md
+      - Actuator limits: limits.md
       - Sweeps, locally and on Dask: tutorial-sweeps.md
       - Drive an external plant or a real robot: tutorial-external-plant.md
   - Theory:

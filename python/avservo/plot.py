@@ -1,7 +1,6 @@
 """Figures of a simulation run (matplotlib).
 
-Every function takes a result of any scenario (a :class:`avservo.SimResult` of the paper's run,
-a :class:`avservo.ChainResult` of a chain with m feature points; the paper's run is m = 1) and
+Every function takes the :class:`avservo.SimResult` of any scenario (the paper's run is m = 1) and
 returns the matplotlib ``Figure`` it drew on; ``ax=`` draws into an existing axes, ``fig=`` into
 an existing figure (cleared first), instead of a new pyplot figure.
 
@@ -249,15 +248,13 @@ def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
 
 
 def _points(res: Any, name: str = "x") -> np.ndarray:
-    """An image array of the result as (T, m, 2): the paper's (T, 2) is m = 1."""
-    a = _arr(res, name)
-    return a[:, None, :] if a.ndim == 2 else a
+    """An image array of the result, (T, m, 2)."""
+    return _arr(res, name)
 
 
 def _per_point(res: Any, name: str) -> np.ndarray:
-    """A per-point array (depths) as (T, m): the paper's (T,) is m = 1."""
-    a = _arr(res, name)
-    return a[:, None] if a.ndim == 1 else a
+    """A per-point array (depths), (T, m)."""
+    return _arr(res, name)
 
 
 def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
@@ -272,18 +269,17 @@ def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
 
 
 def _v(res: Any) -> np.ndarray:
-    """The recorded Lyapunov function: ``lyapunov`` of a SimResult, ``V`` of a ChainResult."""
-    v = getattr(res, "lyapunov", None)
-    return np.asarray(res.V if v is None else v, dtype=float)
+    """The recorded Lyapunov function V (26)/(46)."""
+    return np.asarray(res.lyapunov, dtype=float)
 
 
 def _is_paper(res: Any) -> bool:
     """The paper's Section III run (its V is (26)); a chain run's is (46)."""
-    return getattr(res, "lyapunov", None) is not None
+    return getattr(res.scenario, "is_chain", True) is False
 
 
 def _names(res: Any) -> dict[str, list[str]]:
-    return getattr(res, "parameter_names", None) or getattr(res, "names", None) or {}
+    return res.parameter_names
 
 
 def _point_label(i: int) -> str:
@@ -701,8 +697,8 @@ FIGURES = {
 
 
 def save_all(res: Any, out_dir: str | os.PathLike[str], fmt: str = "png", dpi: int = 150) -> dict[str, Path]:
-    """Draws every figure of :data:`FIGURES` for a result (a :class:`avservo.SimResult` or a
-    :class:`avservo.ChainResult`, any number of points) and writes it to
+    """Draws every figure of :data:`FIGURES` for a :class:`avservo.SimResult` (any scenario,
+    any number of points) and writes it to
     ``out_dir/<name>.<fmt>``.
 
     ``out_dir`` is created if needed; each figure is closed after it is written. Returns
@@ -1324,6 +1320,11 @@ def controller_colours(names: list[str]) -> dict[str, str]:
     return out
 
 
+#: The paper's law with adaptation switched off: drawn dashed, so that a variant whose run
+#: coincides with the paper's (the depth estimate barely moving) does not hide it.
+_VARIANTS = ("no_adaptation", "fixed_depth")
+
+
 def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
     """(name, SimResult or partial, diverged) for each run of a Comparison."""
     out = []
@@ -1357,10 +1358,9 @@ def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
     for name, res, diverged in runs:
         lab = name + (" (diverged)" if diverged else "")
         x = _points(res, "x")
+        kw = {"ls": "--" if name in _VARIANTS else "-", "color": colours[name]}
         for i in range(x.shape[1]):
-            ax.plot(
-                x[:, i, 0], x[:, i, 1], lw=1.2, color=colours[name], label=lab if i == 0 else None, zorder=3
-            )
+            ax.plot(x[:, i, 0], x[:, i, 1], lw=1.2, label=lab if i == 0 else None, zorder=3, **kw)
     ax.set_aspect("equal", adjustable="datalim")
     if not ax.yaxis_inverted():
         ax.invert_yaxis()
@@ -1385,8 +1385,14 @@ def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
         err = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
         m = err.shape[1]
         e = np.maximum(err.max(axis=1) if m else np.zeros(len(err)), 1e-6)
+        ls = "--" if name in _VARIANTS else "-"
         ax.semilogy(
-            _arr(res, "t"), e, lw=1.1, color=colours[name], label=name + (" (diverged)" if diverged else "")
+            _arr(res, "t"),
+            e,
+            lw=1.1,
+            ls=ls,
+            color=colours[name],
+            label=name + (" (diverged)" if diverged else ""),
         )
     band = getattr(cmp, "settle_px", 1.0)
     ax.axhline(band, color="k", ls=":", lw=1, label=f"settling band {band:g} px")

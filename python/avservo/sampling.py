@@ -18,6 +18,12 @@ default, is the continuous-time loop the paper analyses). Then:
 - ``actuators``: torque saturation and rate limits; results report the fraction of control
   periods in which each joint's command was clipped (``SimResult.saturation``);
 - all noise comes from a generator seeded with ``seed``: the same seed gives the same run.
+
+Where the camera cannot see a point: a point whose true depth is no longer positive (it went
+behind the camera) stops the run, in either loop, with an :class:`avservo.DivergenceError`
+naming the point, at the start of the step it happened in. The image plane of these camera
+models has no edge: a point outside a real sensor's pixel area is still measured (the camera
+models the projection (2), not a detector).
 """
 
 from __future__ import annotations
@@ -110,6 +116,19 @@ class Actuators:
             )
 
         return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
+
+    @classmethod
+    def from_robot(cls, robot: Any, default: float | None = None, max_rate: Any = math.inf) -> Actuators:
+        """Actuators with the per-joint torque limits the model gives (:attr:`Joint.effort`, N m)
+        of ``robot`` (an :class:`avservo.SerialChain`, or a chain scenario: its plant's robot).
+        A joint without one raises :class:`avservo.ConfigError` naming
+        ``robot.joints[i].effort``, unless ``default`` (N m, ``inf`` for no limit) is given.
+        ``max_rate`` as in the constructor (models carry no torque rate limit). The joints'
+        velocity limits are no torque limits and are not applied: check a run against them with
+        :func:`avservo.limits.check` (see docs/limits.md)."""
+        from .limits import torque_limits
+
+        return cls(max_torque=torque_limits(robot, default), max_rate=max_rate)
 
 
 @strict
