@@ -97,7 +97,7 @@ class Gains:
 
     Defaults: the paper's Kp = 0.3 I, Kv = 0.03 I, alpha = 0.1, L_d = 10 I, and the spec's scaled
     L_k = diag(10, 10, 10, 10, 1e-5, 1e-5), L_z = diag(1e-2, 1e-3, 1e-3): the paper's literal
-    L_k = L_z = 10 I diverges (see the README).
+    L_k = L_z = 10 I diverges (see docs/deviations.md).
     """
 
     kp: Any = 0.3
