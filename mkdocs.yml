@@ -82,6 +82,8 @@ nav:
       - Deviations from the paper: deviations.md
       - Design decisions: decisions.md
       - Validation: validation.md
+      - Robustness: robustness.md
+      - Mutation testing: mutants.md
   - Reference:
       - Python API: api.md
       - Rust API: rust-api.md
