@@ -22,7 +22,7 @@ def _close_figures():
 
 
 @pytest.fixture(scope="module")
-def chain() -> avservo.ChainResult:
+def chain() -> avservo.SimResult:
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 4.0
     return avservo.simulate(sc)

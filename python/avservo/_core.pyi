@@ -114,7 +114,7 @@ def chain_scenario_names() -> list[str]:
     """Names of the Rust chain presets ("paper-chain", "puma560", "ur5", ...)."""
 
 def chain_scenario_preset(name: str) -> dict[str, Any]:
-    """A chain preset as a scenario dict (the form of ``avservo.ChainScenario.to_core``)."""
+    """A chain preset as a scenario dict (the form of ``avservo.Scenario.to_core`` for a chain)."""
 
 def chain_scenario_info(scenario: dict[str, Any]) -> dict[str, Any]:
     """Builds (validates) a scenario dict; returns theta_*_names, quantity_names, theta_*0,

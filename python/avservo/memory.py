@@ -61,17 +61,16 @@ def _human(b: float) -> str:
 def estimate_bytes(scenario: Any, record_every: int = 1) -> float:
     """The bytes :func:`avservo.simulate` would record for ``scenario`` (validated first):
     rows x columns x 8 over every recorded array."""
-    from .multi import ChainScenario
     from .scenario import Scenario
 
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
-    if isinstance(scenario, ChainScenario):
+    if not isinstance(scenario, Scenario):
+        raise cv._fail("scenario", "an avservo.Scenario", scenario)
+    if scenario.is_chain:
         total, n, m, dims = _core.chain_record_bytes(scenario.to_core(), every)
         if scenario.sampling is None:
             return float(total)
         return _sampled(scenario, n, m, dims)
-    if not isinstance(scenario, Scenario):
-        raise cv._fail("scenario", "an avservo.Scenario or avservo.ChainScenario", scenario)
     if scenario.sampling is None:
         return float(_core.record_bytes(scenario._to_core(), every))
     return _sampled(scenario, 3, 1, (10, 6, 3))

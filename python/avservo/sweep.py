@@ -319,14 +319,9 @@ def sweep(
 
 def _validated(sc: Any) -> Any:
     """``sc`` after its own validation (so that its duration, dt and sampling are numbers)."""
-    from .multi import ChainScenario
-
-    if isinstance(sc, ChainScenario):
-        sc.to_core()
-    else:
-        sc._to_core()
-        if sc.sampling is not None:
-            sc.sampling._to_core()
+    sc._to_core()
+    if sc.sampling is not None:
+        sc.sampling._to_core()
     return sc
 
 
