@@ -62,6 +62,9 @@ pub enum Cause {
     /// An input of the wrong length reached the controller (Rust API misuse; the Python API
     /// checks lengths first).
     WrongLength(&'static str),
+    /// The camera's frame source gave no frame (e.g. a rendered camera lost a feature for too
+    /// long; its own error is reported with it).
+    FrameSource,
 }
 
 /// A number for a message: fixed-point when of ordinary size, else scientific.
@@ -93,6 +96,7 @@ impl Cause {
             }
             Cause::NullSpaceCallback => "the null-space callback psi(q) raised an error".to_string(),
             Cause::WrongLength(what) => format!("{what} has the wrong length"),
+            Cause::FrameSource => "the camera's frame source gave no frame".to_string(),
         }
     }
 

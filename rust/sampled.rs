@@ -473,8 +473,19 @@ impl<P: PlantModel> SampledSim<P> {
         }
     }
 
-    /// Runs the loop with a controller.
+    /// Runs the loop with a controller, the camera's frames from the exact projection.
     pub fn run<C: Controller>(&self, ctl: &mut C) -> SampledOutcome {
+        self.run_with_frames(ctl, &mut crate::sensors::ExactFrames)
+    }
+
+    /// Runs the loop with a controller and the camera's frames from `frames` (called at each
+    /// exposure with the plant's q and the exact projection, and once at t = 0 for the frames
+    /// primed before the start, the robot at rest; not called with an ideal camera). See [`crate::sensors::FrameSource`].
+    pub fn run_with_frames<C: Controller, F: crate::sensors::FrameSource>(
+        &self,
+        ctl: &mut C,
+        frames: &mut F,
+    ) -> SampledOutcome {
         let s = &self.sampling;
         let (period, substeps) = (s.period, s.substeps);
         let h = period / substeps as f64;
@@ -495,6 +506,7 @@ impl<P: PlantModel> SampledSim<P> {
         let (mut zs, mut xs, mut xds) = (vec![0.0; m], vec![0.0; 2 * m], vec![0.0; 2 * m]);
         let (mut qm, mut qdm) = (vec![0.0; n], vec![0.0; n]);
         let (mut xm, mut xdm) = (vec![0.0; 2 * m], vec![0.0; 2 * m]);
+        let mut xf = vec![0.0; 2 * m];
         let mut mq = vec![0.0; n * n];
         let mut dx = vec![0.0; 2 * m];
         let mut cmd = Command::new(n, m, dims);
@@ -508,7 +520,10 @@ impl<P: PlantModel> SampledSim<P> {
                 Ok(mut st) => {
                     self.plant
                         .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
-                    st.prime(&xs, &mut rng);
+                    if let Err(c) = frames.frame(0.0, &r.q, &xs, &mut xf) {
+                        return fail(rec, c.at(0.0));
+                    }
+                    st.prime(&xf, &mut rng);
                     Some(st)
                 }
                 Err(e) => return fail(rec, e),
@@ -592,7 +607,10 @@ impl<P: PlantModel> SampledSim<P> {
                     while c.next_exposure() <= ts + 0.5 * h {
                         self.plant
                             .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
-                        c.expose(ts, &xs, &mut rng);
+                        if let Err(e) = frames.frame(ts, &r.q, &xs, &mut xf) {
+                            return fail(rec, e.at(ts));
+                        }
+                        c.expose(ts, &xf, &mut rng);
                     }
                 }
                 if let Err(c) = self.rk4(&mut pw, &mut r, &u, h) {

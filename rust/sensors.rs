@@ -444,3 +444,45 @@ impl EncoderState {
         qdm.copy_from_slice(&self.velocity);
     }
 }
+
+/// Where the pixels of a camera frame come from: the seam between the sampled loop's camera
+/// timing ([`CameraState`]: exposure on the grid, latency, the held frame, the image velocity
+/// from successive frames) and the image formation.
+///
+/// At each exposure the loop hands the source the time, the plant's joint angles `q` and the
+/// exact projection `x` of the m points (2m, eq. (3)); the source writes the frame's 2m image
+/// coordinates into `out`, which the camera then delays, holds and differentiates exactly as it
+/// does the exact projection. [`ExactFrames`] copies `x` (the projection plus the camera's
+/// Gaussian noise and quantisation: the default). A rendered camera renders the scene at `q`,
+/// detects its markers and writes their centroids (the Python bindings call back into Python
+/// at frame times only, so the control step itself still calls nothing and allocates nothing).
+/// A source that cannot give a frame (a lost feature held too long) returns an error, which
+/// ends the run as a divergence at `t` with the record so far.
+pub trait FrameSource {
+    /// The 2m image coordinates (px) of the frame exposed at `t` into `out`.
+    fn frame(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        x: &[f64],
+        out: &mut [f64],
+    ) -> std::result::Result<(), crate::error::Cause>;
+}
+
+/// The exact projection of the feature points as the frame (the default frame source).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ExactFrames;
+
+impl FrameSource for ExactFrames {
+    #[inline]
+    fn frame(
+        &mut self,
+        _t: f64,
+        _q: &[f64],
+        x: &[f64],
+        out: &mut [f64],
+    ) -> std::result::Result<(), crate::error::Cause> {
+        out.copy_from_slice(x);
+        Ok(())
+    }
+}

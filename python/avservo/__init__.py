@@ -27,6 +27,7 @@ from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
+from .rendered import DetectionLog, Marker, RenderedCamera
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .simulate import AdaptiveController, ControlOutput, simulate
@@ -37,6 +38,9 @@ __all__ = [
     "Actuators",
     "AdaptiveController",
     "CameraSensor",
+    "DetectionLog",
+    "Marker",
+    "RenderedCamera",
     "Encoders",
     "Sampling",
     "Anthropomorphic3",

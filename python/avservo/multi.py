@@ -1057,9 +1057,17 @@ def _simulate_chain_sampled(
     d = _run_dict(sc, callback_errors)
     report = _stiffness_first(sc, controller, check_stiffness)
     run = _core_fn(fn)
+    from .simulate import _rendered
+
+    rendered = _rendered(sc, fn == "chain_simulate_sampled")
     t0 = time.perf_counter()
     try:
-        out = run(d, samp, arg)
+        if rendered:
+            from .rendered import run_with_frames
+
+            out, log = run_with_frames(sc, lambda src: run(d, samp, arg, src))
+        else:
+            out, log = run(d, samp, arg), None
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None
@@ -1067,8 +1075,13 @@ def _simulate_chain_sampled(
             _explain(e, sc, controller, report)
             if isinstance(e.partial, Mapping):
                 e.partial = ChainResult._from_sampled(e.partial, sc, time.perf_counter() - t0, name)
+                if rendered:
+                    e.partial.detections = e.detections  # type: ignore[attr-defined]
         raise
-    return ChainResult._from_sampled(out, sc, time.perf_counter() - t0, name)
+    res = ChainResult._from_sampled(out, sc, time.perf_counter() - t0, name)
+    if rendered:
+        res.detections = log  # type: ignore[attr-defined]
+    return res
 
 
 class ChainController:

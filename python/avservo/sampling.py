@@ -119,7 +119,7 @@ class Sampling:
 
     control_rate_hz: float = 2000.0
     substeps: int = 2
-    camera: CameraSensor | None = None
+    camera: Any = None  # None, a CameraSensor or an avservo.RenderedCamera
     encoders: Encoders | None = None
     actuators: Actuators | None = None
     seed: int = 0
@@ -129,10 +129,15 @@ class Sampling:
         seed = cv.integer(
             self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
         )
+        from .rendered import RenderedCamera
+
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)
+            if name == "camera" and isinstance(v, RenderedCamera):
+                continue
             if v is not None and not isinstance(v, cls):
-                raise cv._fail(f"{prefix}.{name}", f"None or an avservo.{cls.__name__}", v)
+                what = "an avservo.CameraSensor or avservo.RenderedCamera" if name == "camera" else ""
+                raise cv._fail(f"{prefix}.{name}", f"None or {what or 'an avservo.' + cls.__name__}", v)
         act = (self.actuators or Actuators())._to_core(f"{prefix}.actuators")
         return {
             "control_rate_hz": cv.scalar(self.control_rate_hz, f"{prefix}.control_rate_hz", positive=True),

@@ -51,13 +51,38 @@ def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
         raise cv._fail("controller", expected, controller)
     controller = name
     t0 = time.perf_counter()
+    rendered = _rendered(sc, call[0] is _core.simulate_sampled)
     try:
-        arrays = call[0](cfg, samp, call[1])
+        if rendered:
+            from .rendered import run_with_frames
+
+            arrays, log = run_with_frames(sc, lambda src: call[0](cfg, samp, call[1], src))
+        else:
+            arrays, log = call[0](cfg, samp, call[1]), None
     except DivergenceError as e:
         if isinstance(e.partial, dict):
             e.partial = _result(e.partial, sc, time.perf_counter() - t0, controller)
+            if rendered:
+                e.partial.detections = e.detections  # type: ignore[attr-defined]
         raise
-    return _result(arrays, sc, time.perf_counter() - t0, controller)
+    res = _result(arrays, sc, time.perf_counter() - t0, controller)
+    if rendered:
+        res.detections = log  # type: ignore[attr-defined]
+    return res
+
+
+def _rendered(sc: Any, adaptive: bool) -> bool:
+    """Whether the scenario's camera is an :class:`avservo.RenderedCamera` (which runs the
+    paper's controller and its variants only)."""
+    from .rendered import RenderedCamera
+
+    if not isinstance(sc.sampling.camera, RenderedCamera):
+        return False
+    if not adaptive:
+        raise cv._fail(
+            "controller", "'paper' or one of its variants with an avservo.RenderedCamera", "a baseline"
+        )
+    return True
 
 
 def simulate(

@@ -662,13 +662,16 @@ fn chain_simulate(
 /// Runs a chain scenario in the sampled-data loop (`sampling`: the same dict as for the paper's
 /// scenario) with the paper's controller, the given adaptation laws switched on. Returns the
 /// arrays at every control instant (image arrays with 2m columns, depths with m) and the
-/// parameterisation; raises DivergenceError with the partial record.
+/// parameterisation; raises DivergenceError with the partial record. `frames`: a Python frame
+/// source for the camera (see `sampled::PyFrames`), or None for the exact projection.
 #[pyfunction]
+#[pyo3(signature = (scenario, sampling, adaptive, frames = None))]
 fn chain_simulate_sampled(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     sampling: super::sampled::SamplingCfg,
     adaptive: super::sampled::AdaptiveCfg,
+    frames: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let (sim, init, cb) = build(py, scenario)?;
     let e = |err| to_pyerr(py, err, None);
@@ -701,9 +704,20 @@ fn chain_simulate_sampled(
         Some(lyap),
     )
     .map_err(e)?;
-    let out = super::run_detached(py, || super::sampled::run(&ss, &mut ctl));
+    let mut frames = frames.map(super::sampled::PyFrames::new);
+    let out = super::sampled::run_frames(py, &ss, &mut ctl, frames.as_mut());
     if let Some(err) = cb.as_ref().and_then(|c| c.take_error()) {
         return Err(err);
+    }
+    if let Some(f) = frames.as_mut() {
+        let partial = || -> PyResult<Py<PyAny>> {
+            let d = super::record_dict_sampled(py, out.record.clone(), Some(m))?;
+            d.bind(py).cast::<PyDict>()?.update(info.as_mapping())?;
+            Ok(d)
+        };
+        if let Some(err) = f.take_error(py, partial)? {
+            return Err(err);
+        }
     }
     let add_info = |d: &Py<PyAny>| -> PyResult<()> {
         let d = d.bind(py).cast::<PyDict>()?;

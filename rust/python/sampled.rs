@@ -128,14 +128,92 @@ pub(super) fn finish(
     }
 }
 
+/// A Python frame source (`frames(t, q, x) -> 2m pixels`, called at each camera exposure with
+/// the GIL taken back; `q` the plant's joint angles, `x` the exact projection, both 1-D
+/// arrays): the seam of a rendered camera (`avservo.RenderedCamera`). Its first exception is
+/// kept and re-raised after the run; a `DivergenceError` gets the partial record.
+pub(super) struct PyFrames {
+    f: Py<PyAny>,
+    error: Option<PyErr>,
+}
+
+impl PyFrames {
+    pub(super) fn new(f: Py<PyAny>) -> Self {
+        PyFrames { f, error: None }
+    }
+
+    /// The callback's exception, if it raised one; a DivergenceError carries `partial` (built
+    /// only then).
+    pub(super) fn take_error(
+        &mut self,
+        py: Python<'_>,
+        partial: impl FnOnce() -> PyResult<Py<PyAny>>,
+    ) -> PyResult<Option<PyErr>> {
+        let Some(err) = self.error.take() else {
+            return Ok(None);
+        };
+        let cls = py.import("avservo._errors")?.getattr("DivergenceError")?;
+        if err.is_instance(py, &cls) {
+            err.value(py).setattr("partial", partial()?)?;
+        }
+        Ok(Some(err))
+    }
+}
+
+impl crate::sensors::FrameSource for PyFrames {
+    fn frame(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        x: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), crate::error::Cause> {
+        let res: PyResult<()> = Python::attach(|py| {
+            let qa = numpy::PyArray1::from_slice(py, q);
+            let xa = numpy::PyArray1::from_slice(py, x);
+            let v: Vec<f64> = self.f.bind(py).call1((t, qa, xa))?.extract()?;
+            if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
+                return Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "the camera's frame source must return {} finite numbers, got {v:?}",
+                    out.len()
+                )));
+            }
+            out.copy_from_slice(&v);
+            Ok(())
+        });
+        res.map_err(|e| {
+            if self.error.is_none() {
+                self.error = Some(e);
+            }
+            crate::error::Cause::FrameSource
+        })
+    }
+}
+
+/// Runs the loop, with the camera's frames from a Python frame source if given.
+pub(super) fn run_frames<P: PlantModel + Sync, C: Controller + Send>(
+    py: Python<'_>,
+    sim: &SampledSim<P>,
+    ctl: &mut C,
+    frames: Option<&mut PyFrames>,
+) -> SampledOutcome {
+    match frames {
+        None => super::run_detached(py, || run(sim, ctl)),
+        Some(f) => super::run_detached(py, || sim.run_with_frames(ctl, f)),
+    }
+}
+
 /// Runs a scenario in the sampled-data loop with the paper's controller (the given adaptation
-/// laws switched on). Returns a dict of arrays at every control instant.
+/// laws switched on), the camera's frames from `frames` if given (see [`PyFrames`]). Returns a
+/// dict of arrays at every control instant.
 #[pyfunction]
+#[pyo3(signature = (cfg, sampling, adaptive, frames = None))]
 pub(super) fn simulate_sampled(
     py: Python<'_>,
     cfg: ScenarioCfg,
     sampling: SamplingCfg,
     adaptive: AdaptiveCfg,
+    frames: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let e = |err| to_pyerr(py, err, None);
     let sc = cfg.build().map_err(e)?;
@@ -167,7 +245,13 @@ pub(super) fn simulate_sampled(
         Some(lyap),
     )
     .map_err(e)?;
-    let out = super::run_detached(py, || run(&sim, &mut ctl));
+    let mut frames = frames.map(PyFrames::new);
+    let out = run_frames(py, &sim, &mut ctl, frames.as_mut());
+    if let Some(f) = frames.as_mut() {
+        if let Some(err) = f.take_error(py, || record_dict_sampled(py, out.record.clone(), None))? {
+            return Err(err);
+        }
+    }
     finish(py, out, None)
 }
 

@@ -1,0 +1,612 @@
+"""A camera that sees: the sampled loop closed on rendered images and detected features.
+
+``scenario.sampling = avservo.Sampling(camera=avservo.RenderedCamera(rate_hz=60))`` makes the
+controller run on pixels that a detector finds in images MuJoCo renders of the arm, instead of
+the exact projection of the feature points (plus Gaussian noise) of :class:`avservo.CameraSensor`.
+
+The seam (one loop, one recorder, one sensor timing). The sampled-data loop of the core
+(``SampledSim``) keeps everything a camera does over time: a frame exposed on the plant's
+integration grid at ``k / rate_hz``, delivered ``latency`` later, held until the next one, the
+image velocity from the filtered difference of successive frames, the frames primed before
+t = 0 with the robot at rest. Only the image formation is a seam: a *frame source* (the core's
+``FrameSource`` trait) that maps the plant's joint angles at an exposure to the 2m pixels of
+the frame. Its default copies the exact projection (:class:`avservo.CameraSensor` then adds
+its noise and quantisation); a :class:`RenderedCamera` passes :class:`RenderedFrames`, which the
+core calls back into Python at frame times only (60 calls per simulated second at 60 frames/s,
+against 2,000 control steps and 4,000 plant steps): it renders the scene at q offscreen,
+detects the markers with OpenCV, applies the lost-feature policy and logs the detection error.
+The control step itself neither calls Python nor allocates.
+
+The scene. The robot's true kinematics (the paper's arm from :func:`avservo.mujoco_plant.mjcf`,
+a chain from :func:`avservo.mujoco_chain.mjcf_chain` with a grey capsule per link), one
+coloured sphere of radius ``marker.radius`` per feature point at its link and offset, a grey
+floor, and a MuJoCo camera at the scenario's camera pose with its intrinsics: focal lengths
+``alpha_x``, ``alpha_y`` in pixels and the principal point (u0, v0) (MuJoCo's
+``focalpixel``/``principalpixel``; MuJoCo measures the principal point from the image centre,
+``principalpixel = (W/2 - u0, H/2 - v0)``), so no crop is needed. The image is ``image_size``:
+by default (2 u0, 2 v0) for a :class:`avservo.PinholeCamera`, 800 x 800 for the paper's camera,
+whose image point (0, 0) is the image centre.
+
+The detector. Each point has its own hue (red, green, blue, yellow, magenta, cyan by default):
+a pixel belongs to point i when its hue is within ``marker.hue_tolerance`` of point i's and its
+saturation and value are high (the arm and floor are grey, the background black). The largest
+8-connected component of that mask is the marker; its centroid (the first moments of the
+component, sub-pixel) in continuous image coordinates (pixel (c, r) covers [c, c+1) x [r, r+1))
+is the detection. Correspondence is by colour only, so a swap of two points is impossible; a
+mask with two comparable blobs (the second at least half the area of the first: a marker split
+by an occluder, or a colour seen twice) is ambiguous and counts as not detected, never guessed.
+
+The lost-feature policy. A point not detected in a frame (occluded, out of the image, smaller
+than ``marker.min_area_px``, ambiguous) keeps its last detection for at most
+``max_lost_frames`` consecutive frames; the frame after that stops the run with a
+:class:`avservo.DivergenceError` whose cause names the point, its link, the time and why it was
+lost, and whose ``partial`` holds the rows before. A point not detected in the very first frame
+(t = 0) stops the run at once. ``max_lost_frames = 0`` stops at the first loss.
+
+The result carries ``detections``, a :class:`DetectionLog` of every frame: the true projection
+of each marker's centre, the detection, whether it was found, its area in pixels.
+
+Needs ``mujoco`` and ``opencv-python-headless`` (``pip install "avservo[vision]"``) and an
+OpenGL backend for offscreen rendering: ``MUJOCO_GL=egl`` (or ``osmesa``) on a machine without a
+display. ``import avservo`` needs neither; using a RenderedCamera without them raises an
+ImportError naming the extra.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import math
+import os
+import xml.etree.ElementTree as ET
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from . import _convert as cv
+from ._errors import DivergenceError
+from ._strict import strict
+
+__all__ = ["DetectionLog", "Marker", "RenderedCamera", "RenderedFrames", "detect", "render_overlay"]
+
+#: One hue per point, in this order (RGB in [0, 1]).
+DEFAULT_COLORS = (
+    (1.0, 0.0, 0.0),
+    (0.0, 1.0, 0.0),
+    (0.0, 0.0, 1.0),
+    (1.0, 1.0, 0.0),
+    (1.0, 0.0, 1.0),
+    (0.0, 1.0, 1.0),
+)
+
+#: A marker's pixels are saturated and lit (OpenCV's S and V, 0-255); the arm, the floor and
+#: the background are grey or black.
+_S_MIN, _V_MIN = 90, 40
+
+_EXTRA = 'pip install "avservo[vision]" (mujoco and opencv-python-headless)'
+
+
+def _cv2() -> Any:
+    try:
+        import cv2
+    except ImportError as e:
+        raise ImportError(f"avservo.RenderedCamera needs OpenCV, which is not installed: {_EXTRA}") from e
+    return cv2
+
+
+def _mujoco() -> Any:
+    try:
+        import mujoco
+    except ImportError as e:
+        raise ImportError(f"avservo.RenderedCamera needs MuJoCo, which is not installed: {_EXTRA}") from e
+    return mujoco
+
+
+@strict
+@dataclass
+class Marker:
+    """The visible marker of each feature point: a sphere of ``radius`` m centred on the point,
+    one colour per point (``colors``: RGB triples in [0, 1], one per point; None for the
+    default palette of six hues). A point is found in the pixels within ``hue_tolerance``
+    (OpenCV hue units, 0-180 for the circle) of its colour's hue; a component smaller than
+    ``min_area_px`` pixels is not a detection."""
+
+    radius: float = 0.015
+    colors: Any = None
+    hue_tolerance: float = 12.0
+    min_area_px: int = 4
+
+    def _check(self, m: int, prefix: str) -> list[tuple[float, float, float]]:
+        cv.scalar(self.radius, f"{prefix}.radius", positive=True)
+        tol = cv.scalar(self.hue_tolerance, f"{prefix}.hue_tolerance", positive=True)
+        cv.integer(self.min_area_px, f"{prefix}.min_area_px", lo=1, hi=10**7)
+        if self.colors is None:
+            if m > len(DEFAULT_COLORS):
+                raise cv._fail(
+                    f"{prefix}.colors",
+                    f"one RGB colour per point ({m} points; the default palette has {len(DEFAULT_COLORS)})",
+                    None,
+                )
+            colors = [tuple(c) for c in DEFAULT_COLORS[:m]]
+        else:
+            expected = f"{m} RGB colours (one per point), each 3 numbers in [0, 1]"
+            a = cv.real(self.colors, f"{prefix}.colors", expected)
+            if a.shape != (m, 3) or np.any(a < 0) or np.any(a > 1):
+                raise cv._fail(f"{prefix}.colors", expected, self.colors)
+            colors = [tuple(float(v) for v in c) for c in a]
+        hues = [_hue(c) for c in colors]
+        for i, c in enumerate(colors):
+            if colorsys.rgb_to_hsv(*c)[1] < 0.6 or max(c) < 0.5:
+                raise cv._fail(f"{prefix}.colors[{i}]", "a saturated, bright colour (HSV s >= 0.6, v >= 0.5)", c)
+            for j in range(i):
+                if _hue_distance(hues[i], hues[j]) < 2 * tol:
+                    raise cv._fail(
+                        f"{prefix}.colors[{i}]",
+                        f"a hue at least 2 x hue_tolerance = {2 * tol:g} from colors[{j}]'s "
+                        "(one colour per point, so that no two points can be confused)",
+                        c,
+                    )
+        return colors
+
+
+def _hue(rgb: tuple[float, float, float]) -> float:
+    """OpenCV's hue (0-180) of an RGB colour."""
+    return colorsys.rgb_to_hsv(*rgb)[0] * 180.0
+
+
+def _hue_distance(a: float, b: float) -> float:
+    d = abs(a - b) % 180.0
+    return min(d, 180.0 - d)
+
+
+@strict
+@dataclass
+class RenderedCamera:
+    """A camera whose pixels are detected in rendered images (see :mod:`avservo.rendered`):
+    ``rate_hz`` frames per second, each delivered ``latency`` s after exposure
+    (``latency_frames``, if given, overrides it), the image velocity from successive
+    detections through a first-order low-pass at ``velocity_cutoff_hz``; markers ``marker``;
+    a point lost for more than ``max_lost_frames`` consecutive frames stops the run;
+    ``image_size`` (width, height) px, None for the camera's default. Use it as
+    ``avservo.Sampling(camera=...)``."""
+
+    rate_hz: float = 60.0
+    latency: float = 1.0 / 60.0
+    latency_frames: float | None = None
+    velocity_cutoff_hz: float = 15.0
+    marker: Marker = field(default_factory=Marker)
+    max_lost_frames: int = 3
+    image_size: Any = None
+
+    def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
+        """The camera's timing for the core (no noise, no quantisation: the detector's pixels
+        are the frame)."""
+        from .sampling import CameraSensor
+
+        if not isinstance(self.marker, Marker):
+            raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)
+        cv.integer(self.max_lost_frames, f"{prefix}.max_lost_frames", lo=0, hi=10**6)
+        timing = CameraSensor(
+            rate_hz=self.rate_hz,
+            latency=self.latency,
+            noise_px=0.0,
+            quantization_px=0.0,
+            velocity_cutoff_hz=self.velocity_cutoff_hz,
+            latency_frames=self.latency_frames,
+        )
+        return timing._to_core(prefix)
+
+
+# --------------------------------------------------------------------------------------------
+# the scene
+
+
+def _fmt(v: Any) -> str:
+    return " ".join(repr(float(x)) for x in np.ravel(v))
+
+
+@dataclass
+class _View:
+    """A scene's camera: image size, intrinsics in avservo's pixel coordinates, and the offset
+    from continuous image coordinates to avservo's (the paper's image point is relative to the
+    image centre)."""
+
+    width: int
+    height: int
+    alpha: tuple[float, float]
+    principal: tuple[float, float]  # continuous image coordinates (px)
+    offset: tuple[float, float]  # avservo x = image coordinates - offset
+
+
+def _image_size(value: Any, default: tuple[int, int] | None, prefix: str) -> tuple[int, int]:
+    expected = "None or (width, height), positive integers (px)"
+    if value is None:
+        if default is None:
+            raise cv._fail(f"{prefix}.image_size", expected + " (the camera's principal point gives no default)", value)
+        return default
+    if not isinstance(value, (tuple, list)) or len(value) != 2:
+        raise cv._fail(f"{prefix}.image_size", expected, value)
+    w, h = (cv.integer(v, f"{prefix}.image_size", lo=8, hi=8192, expected=expected) for v in value)
+    return w, h
+
+
+def _set_camera(root: ET.Element, view: _View) -> None:
+    """Intrinsics on the MJCF's camera "camera": MuJoCo's sensor model with one unit per pixel
+    scaled by 1e-3 (so that the sensor size stays physical-looking)."""
+    cam = root.find(".//camera[@name='camera']")
+    assert cam is not None
+    for k in ("fovy",):
+        cam.attrib.pop(k, None)
+    s = 1e-3
+    cam.set("resolution", f"{view.width} {view.height}")
+    cam.set("sensorsize", _fmt([view.width * s, view.height * s]))
+    cam.set("focalpixel", _fmt(view.alpha))
+    # MuJoCo's principal point is measured from the image centre, positive to the left and up
+    cam.set("principalpixel", _fmt([view.width / 2 - view.principal[0], view.height / 2 - view.principal[1]]))
+    vis = root.find("visual")
+    if vis is None:
+        vis = ET.SubElement(root, "visual")
+    glob = vis.find("global")
+    if glob is None:
+        glob = ET.SubElement(vis, "global")
+    glob.set("offwidth", str(view.width))
+    glob.set("offheight", str(view.height))
+
+
+def _add_materials(root: ET.Element, colors: list[tuple[float, float, float]]) -> None:
+    asset = root.find("asset")
+    if asset is None:
+        asset = ET.Element("asset")
+        root.insert(1, asset)
+    for i, c in enumerate(colors):
+        ET.SubElement(
+            asset, "material", name=f"marker{i}", rgba=_fmt([*c, 1.0]), specular="0", shininess="0",
+            emission="0.6",
+        )  # fmt: skip
+    ET.SubElement(asset, "material", name="arm", rgba="0.55 0.55 0.55 1", specular="0.2")
+
+
+def _grey_geoms(root: ET.Element) -> None:
+    for g in root.iter("geom"):
+        if g.get("name", "").startswith("marker"):
+            continue
+        g.attrib.pop("rgba", None)
+        if g.get("type") == "plane":
+            g.set("rgba", "0.35 0.35 0.35 1")
+        else:
+            g.set("material", "arm")
+
+
+def _paper_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View, int]:
+    from . import mujoco_plant as mp
+
+    colors = cam.marker._check(1, f"{prefix}.marker")
+    w, h = _image_size(cam.image_size, (800, 800), prefix)
+    c = sc.camera
+    view = _View(w, h, (float(c.alpha_x), float(c.alpha_y)), (w / 2, h / 2), (w / 2, h / 2))
+    root = ET.fromstring(mp.mjcf(sc, image_size=(w, h)))
+    for parent in root.iter():
+        for child in list(parent):
+            if child.get("name") in (mp.SITE_NAME, mp.MARKER_NAME):
+                parent.remove(child)
+    l3 = float(sc.robot.link_lengths[2])
+    link3 = root.find(".//body[@name='link3']")
+    assert link3 is not None
+    # link 3's capsule ends short of the tip, so that the marker on the tip is not inside it
+    for g in link3.findall("geom"):
+        if g.get("type") == "capsule":
+            rad = float(g.get("size", "0.03"))
+            g.set("fromto", _fmt([0, 0, 0, max(l3 - 2 * rad - float(cam.marker.radius), 0.0), 0, 0]))
+    ET.SubElement(
+        link3, "geom", name="marker0", type="sphere", pos=_fmt([l3, 0, 0]), size=repr(float(cam.marker.radius)),
+        material="marker0",
+    )  # fmt: skip
+    _add_materials(root, colors)
+    _grey_geoms(root)
+    _set_camera(root, view)
+    return ET.tostring(root, encoding="unicode"), view, 3
+
+
+def _chain_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View, int]:
+    from .mujoco_chain import _resolved, mjcf_chain
+
+    m = len(sc.points)
+    colors = cam.marker._check(m, f"{prefix}.marker")
+    c = sc.camera
+    u0, v0 = float(c.u0), float(c.v0)
+    default = (round(2 * u0), round(2 * v0)) if u0 >= 4 and v0 >= 4 else None
+    w, h = _image_size(cam.image_size, default, prefix)
+    view = _View(w, h, (float(c.alpha_x), float(c.alpha_y)), (u0, v0), (0.0, 0.0))
+    root = ET.fromstring(mjcf_chain(sc.robot, sc.points, c, image_size=(w, h)))
+    bodies = list(root.find("worldbody").iter("body"))  # type: ignore[union-attr]
+    for body in bodies:
+        child = body.find("body")
+        if child is not None:
+            p = np.array([float(v) for v in child.get("pos", "0 0 0").split()])
+            if np.linalg.norm(p) > 1e-6:
+                ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, *p]), size="0.025")
+    for i, (link, off) in enumerate(_resolved(sc.robot, sc.points)):
+        ET.SubElement(
+            bodies[link], "geom", name=f"marker{i}", type="sphere", pos=_fmt(off),
+            size=repr(float(cam.marker.radius)), material=f"marker{i}",
+        )  # fmt: skip
+    world = root.find("worldbody")
+    assert world is not None
+    world.insert(0, ET.Element("light", pos="0 0 3", dir="0 0 -1", directional="true", diffuse="0.6 0.6 0.6"))
+    world.insert(0, ET.Element("geom", name="floor", type="plane", size="3 3 0.01", pos="0 0 -0.002"))
+    for g in root.iter("geom"):
+        g.set("contype", "0")
+        g.set("conaffinity", "0")
+    _add_materials(root, colors)
+    _grey_geoms(root)
+    _set_camera(root, view)
+    return ET.tostring(root, encoding="unicode"), view, len(sc.robot.joints)
+
+
+class _Renderer:
+    """MuJoCo's offscreen renderer on a thread of its own: the OpenGL context stays current on
+    that one thread (the core runs the loop on a worker thread, and EGL refuses a context
+    current on another thread)."""
+
+    def __init__(self, xml: str, view: _View) -> None:
+        mujoco = _mujoco()
+        self._mj = mujoco
+        self.model = mujoco.MjModel.from_xml_string(xml)
+        # no shadow maps and no multisampling: a software rasteriser spends 95 % of a frame on
+        # the shadow map (0.24 s against 0.014 s at 640 x 480 here)
+        self.model.vis.quality.shadowsize = 0
+        self.model.vis.quality.offsamples = 0
+        self.data = mujoco.MjData(self.model)
+        self.view = view
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="avservo-render")
+        try:
+            self._r = self._pool.submit(mujoco.Renderer, self.model, view.height, view.width).result()
+        except Exception as e:
+            self._pool.shutdown()
+            backend = os.environ.get("MUJOCO_GL", "(unset)")
+            raise RuntimeError(
+                f"avservo.RenderedCamera could not create an offscreen OpenGL context (MUJOCO_GL={backend}): "
+                f"{e}; set MUJOCO_GL=egl or MUJOCO_GL=osmesa before importing mujoco"
+            ) from e
+
+    def _render(self, q: NDArray[np.float64]) -> NDArray[np.uint8]:
+        mj = self._mj
+        self.data.qpos[:] = q
+        mj.mj_kinematics(self.model, self.data)
+        mj.mj_camlight(self.model, self.data)
+        self._r.update_scene(self.data, camera="camera")
+        flags = self._r.scene.flags
+        flags[mj.mjtRndFlag.mjRND_SHADOW] = 0
+        flags[mj.mjtRndFlag.mjRND_REFLECTION] = 0
+        return self._r.render()
+
+    def render(self, q: NDArray[np.float64]) -> NDArray[np.uint8]:
+        """The RGB image (H, W, 3) at joint angles q; row 0 is the top."""
+        return self._pool.submit(self._render, q).result()
+
+    def close(self) -> None:
+        try:
+            self._pool.submit(self._r.close).result()
+        finally:
+            self._pool.shutdown()
+
+
+# --------------------------------------------------------------------------------------------
+# the detector
+
+
+def detect(
+    image: NDArray[np.uint8], colors: Any, hue_tolerance: float = 12.0, min_area_px: int = 4
+) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], list[str]]:
+    """Finds one marker per colour in an RGB image: ``(centroids (m, 2), found (m,), areas (m,),
+    reasons)``. A centroid is in continuous image coordinates (column, row; pixel (c, r) covers
+    [c, c+1) x [r, r+1)); where a point is not found its centroid is 0 and ``reasons[i]`` says
+    why ("not seen", "too small", "ambiguous")."""
+    cv2 = _cv2()
+    hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
+    m = len(colors)
+    cen, found, area = np.zeros((m, 2)), np.zeros(m, dtype=bool), np.zeros(m)
+    reasons = ["not seen"] * m
+    # the coloured pixels (saturated and lit); each colour is then looked for in their bounding box
+    pts = cv2.findNonZero(cv2.inRange(hsv, (0, _S_MIN, _V_MIN), (180, 255, 255)))
+    if pts is None:
+        return cen, found, area, reasons
+    c0, r0, w, h = cv2.boundingRect(pts)
+    roi = hsv[r0 : r0 + h, c0 : c0 + w]
+    for i, c in enumerate(colors):
+        hue = _hue(tuple(c))
+        lo, hi = hue - hue_tolerance, hue + hue_tolerance
+        ranges = [(max(lo, 0.0), min(hi, 180.0))]
+        if lo < 0:
+            ranges.append((180.0 + lo, 180.0))
+        if hi > 180:
+            ranges.append((0.0, hi - 180.0))
+        mask = None
+        for a, b in ranges:
+            part = cv2.inRange(roi, (math.ceil(a), _S_MIN, _V_MIN), (math.floor(b), 255, 255))
+            mask = part if mask is None else cv2.bitwise_or(mask, part)
+        n, _, stats, cents = cv2.connectedComponentsWithStats(mask, connectivity=8)
+        if n <= 1:
+            continue
+        areas = stats[1:, cv2.CC_STAT_AREA].astype(float)
+        order = np.argsort(areas)[::-1]
+        best = areas[order[0]]
+        if best < min_area_px:
+            reasons[i] = f"too small ({best:.0f} px)"
+            continue
+        if len(order) > 1 and areas[order[1]] >= 0.5 * best:
+            reasons[i] = f"ambiguous (two blobs of {best:.0f} and {areas[order[1]]:.0f} px)"
+            continue
+        # pixel centres are at index + 0.5
+        cen[i] = cents[1 + order[0]] + np.array([c0 + 0.5, r0 + 0.5])
+        found[i], area[i], reasons[i] = True, best, ""
+    return cen, found, area, reasons
+
+
+# --------------------------------------------------------------------------------------------
+# the frame source and its log
+
+
+@dataclass(eq=False)
+class DetectionLog:
+    """Every frame of a rendered-camera run: exposure times ``t`` (F,), the true projection of
+    each marker's centre ``true`` (F, m, 2) px, the pixels handed to the loop ``measured`` (F, m,
+    2) (the detection, or the held one), ``found`` (F, m), the detected area ``area_px`` (F, m)
+    (0 when not found)."""
+
+    t: NDArray[np.float64]
+    true: NDArray[np.float64]
+    measured: NDArray[np.float64]
+    found: NDArray[np.bool_]
+    area_px: NDArray[np.float64]
+
+    @property
+    def error(self) -> NDArray[np.float64]:
+        """Detection error measured - true (F, m, 2) px (held frames included)."""
+        return self.measured - self.true
+
+    def stats(self, t_min: float = 0.0) -> dict[str, Any]:
+        """Bias (mean error, per coordinate), spread (standard deviation per coordinate), RMS and
+        largest error norm (px) over the detected frames with t >= ``t_min``, and the fraction
+        of point-frames lost."""
+        sel = self.t >= t_min
+        f = self.found[sel]
+        e = self.error[sel][f]
+        if e.size == 0:
+            return {"frames": int(sel.sum()), "bias_px": np.zeros(2), "spread_px": np.zeros(2),
+                    "rms_px": 0.0, "max_px": 0.0, "lost_fraction": 1.0}  # fmt: skip
+        norm = np.linalg.norm(e, axis=1)
+        return {
+            "frames": int(sel.sum()),
+            "bias_px": e.mean(axis=0),
+            "spread_px": e.std(axis=0),
+            "rms_px": float(np.sqrt(np.mean(norm**2))),
+            "max_px": float(norm.max()),
+            "lost_fraction": float(1.0 - f.mean()),
+        }
+
+
+class RenderedFrames:
+    """The frame source of a :class:`RenderedCamera` for a scenario (the paper's or a chain's):
+    ``source(t, q, x)`` renders the scene at joint angles q, detects the m markers and returns
+    their 2m pixels (the core's frame-source callback; ``x`` is the exact projection, used only
+    for the log). Applies the lost-feature policy; ``log()`` gives the :class:`DetectionLog`."""
+
+    def __init__(self, scenario: Any, camera: RenderedCamera, prefix: str = "sampling.camera") -> None:
+        from .scenario import Scenario
+
+        _cv2()
+        _mujoco()
+        camera._to_core(prefix)
+        self.paper = isinstance(scenario, Scenario)
+        xml, view, n = (_paper_scene if self.paper else _chain_scene)(scenario, camera, prefix)
+        self.m = 1 if self.paper else len(scenario.points)
+        self.colors = camera.marker._check(self.m, f"{prefix}.marker")
+        self.tol = float(camera.marker.hue_tolerance)
+        self.min_area = int(camera.marker.min_area_px)
+        self.max_lost = int(camera.max_lost_frames)
+        self.links = [3] if self.paper else [p.link for p in scenario.points]
+        self.view = view
+        self.n = n
+        self.xml = xml
+        self._renderer = _Renderer(xml, view)
+        self._held = np.zeros((self.m, 2))
+        self._lost = np.zeros(self.m, dtype=int)
+        self._rows: list[tuple[float, Any, Any, Any, Any]] = []
+
+    def image(self, q: Any) -> NDArray[np.uint8]:
+        """The rendered RGB image (H, W, 3) at joint angles q."""
+        return self._renderer.render(np.asarray(q, dtype=float))
+
+    def to_pixels(self, image_xy: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Continuous image coordinates to avservo's image coordinates."""
+        return image_xy - np.asarray(self.view.offset)
+
+    def __call__(self, t: float, q: Any, x: Any) -> list[float]:
+        img = self.image(q)
+        cen, found, area, reasons = detect(img, self.colors, self.tol, self.min_area)
+        det = self.to_pixels(cen)
+        for i in range(self.m):
+            if found[i]:
+                self._held[i] = det[i]
+                self._lost[i] = 0
+                continue
+            self._lost[i] += 1
+            first = not self._rows
+            if first or self._lost[i] > self.max_lost:
+                why = reasons[i]
+                cause = (
+                    f"feature point {i} (link {self.links[i]}) was not detected in the first frame ({why})"
+                    if first
+                    else f"feature point {i} (link {self.links[i]}) was not detected for {self._lost[i]} "
+                    f"consecutive frames (at most {self.max_lost} are held; last: {why}) at t = {t:.4f} s"
+                )
+                raise DivergenceError(f"the run diverged at t = {t} s: {cause}", t, cause, None)
+        self._rows.append((t, np.asarray(x, float).reshape(self.m, 2), self._held.copy(), found, area))
+        return self._held.ravel().tolist()
+
+    def log(self) -> DetectionLog:
+        r = self._rows
+        if not r:
+            z = np.zeros((0, self.m, 2))
+            return DetectionLog(np.zeros(0), z, z.copy(), np.zeros((0, self.m), bool), np.zeros((0, self.m)))
+        return DetectionLog(
+            t=np.array([a[0] for a in r]),
+            true=np.array([a[1] for a in r]),
+            measured=np.array([a[2] for a in r]),
+            found=np.array([a[3] for a in r]),
+            area_px=np.array([a[4] for a in r]),
+        )
+
+    def close(self) -> None:
+        self._renderer.close()
+
+
+def run_with_frames(sc: Any, call: Any) -> Any:
+    """Runs ``call(frames)`` (the core's sampled loop with a frame source) for a scenario whose
+    ``sampling.camera`` is a :class:`RenderedCamera`; returns ``(arrays, log)``. A
+    DivergenceError (a lost feature, or the controller's own) gets ``detections`` too."""
+    src = RenderedFrames(sc, sc.sampling.camera)
+    try:
+        out = call(src)
+    except DivergenceError as e:
+        e.detections = src.log()  # type: ignore[attr-defined]
+        raise
+    finally:
+        src.close()
+    return out, src.log()
+
+
+def render_overlay(
+    image: NDArray[np.uint8],
+    view_offset: tuple[float, float],
+    detected: Any = None,
+    true: Any = None,
+    desired: Any = None,
+) -> NDArray[np.uint8]:
+    """The image with the detected (green crosses), true (white circles) and desired (yellow
+    squares) points drawn over it (avservo pixels, (m, 2) each)."""
+    cv2 = _cv2()
+    img = np.ascontiguousarray(image).copy()
+    off = np.asarray(view_offset, dtype=float)
+    sh = 4  # fixed-point bits for sub-pixel drawing
+
+    def pts(a: Any) -> NDArray[np.int64]:
+        p = (np.asarray(a, dtype=float).reshape(-1, 2) + off) * (1 << sh)
+        return np.round(p).astype(np.int64)
+
+    if desired is not None:
+        for u, v in pts(desired):
+            r = 6 << sh
+            cv2.rectangle(img, (int(u - r), int(v - r)), (int(u + r), int(v + r)), (255, 220, 0), 1, cv2.LINE_AA, sh)
+    if true is not None:
+        for u, v in pts(true):
+            cv2.circle(img, (int(u), int(v)), 8 << sh, (255, 255, 255), 1, cv2.LINE_AA, sh)
+    if detected is not None:
+        for u, v in pts(detected):
+            r = 5 << sh
+            cv2.line(img, (int(u - r), int(v)), (int(u + r), int(v)), (0, 255, 0), 1, cv2.LINE_AA, sh)
+            cv2.line(img, (int(u), int(v - r)), (int(u), int(v + r)), (0, 255, 0), 1, cv2.LINE_AA, sh)
+    return img
