@@ -169,7 +169,8 @@ class RenderedCamera:
     (``latency_frames``, if given, overrides it), the image velocity from successive
     detections through a first-order low-pass at ``velocity_cutoff_hz``; markers ``marker``;
     a point lost for more than ``max_lost_frames`` consecutive frames stops the run;
-    ``image_size`` (width, height) px, None for the camera's default. Use it as
+    ``image_size`` (width, height) px, None for the camera's default; the arm's links are
+    grey capsules of ``arm_radius`` m (0: the arm is not drawn, so it occludes nothing). Use it as
     ``avservo.Sampling(camera=...)``."""
 
     rate_hz: float = 60.0
@@ -179,6 +180,7 @@ class RenderedCamera:
     marker: Marker = field(default_factory=Marker)
     max_lost_frames: int = 3
     image_size: Any = None
+    arm_radius: float = 0.012
 
     def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
         """The camera's timing for the core (no noise, no quantisation: the detector's pixels
@@ -188,6 +190,7 @@ class RenderedCamera:
         if not isinstance(self.marker, Marker):
             raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)
         cv.integer(self.max_lost_frames, f"{prefix}.max_lost_frames", lo=0, hi=10**6)
+        cv.scalar(self.arm_radius, f"{prefix}.arm_radius", nonneg=True)
         timing = CameraSensor(
             rate_hz=self.rate_hz,
             latency=self.latency,
@@ -268,15 +271,20 @@ def _add_materials(root: ET.Element, colors: list[tuple[float, float, float]]) -
     ET.SubElement(asset, "material", name="arm", rgba="0.55 0.55 0.55 1", specular="0.2")
 
 
-def _grey_geoms(root: ET.Element) -> None:
-    for g in root.iter("geom"):
-        if g.get("name", "").startswith("marker"):
-            continue
-        g.attrib.pop("rgba", None)
-        if g.get("type") == "plane":
-            g.set("rgba", "0.35 0.35 0.35 1")
-        else:
-            g.set("material", "arm")
+def _grey_geoms(root: ET.Element, radius: float) -> None:
+    """The arm's geoms grey, of ``radius`` (removed if 0); the floor darker."""
+    for parent in root.iter():
+        for g in list(parent.findall("geom")):
+            if g.get("name", "").startswith("marker"):
+                continue
+            g.attrib.pop("rgba", None)
+            if g.get("type") == "plane":
+                g.set("rgba", "0.35 0.35 0.35 1")
+            elif radius == 0:
+                parent.remove(g)
+            else:
+                g.set("material", "arm")
+                g.set("size", repr(float(radius)))
 
 
 def _paper_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View, int]:
@@ -297,14 +305,14 @@ def _paper_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
     # link 3's capsule ends short of the tip, so that the marker on the tip is not inside it
     for g in link3.findall("geom"):
         if g.get("type") == "capsule":
-            rad = float(g.get("size", "0.03"))
+            rad = float(cam.arm_radius)
             g.set("fromto", _fmt([0, 0, 0, max(l3 - 2 * rad - float(cam.marker.radius), 0.0), 0, 0]))
     ET.SubElement(
         link3, "geom", name="marker0", type="sphere", pos=_fmt([l3, 0, 0]), size=repr(float(cam.marker.radius)),
         material="marker0",
     )  # fmt: skip
     _add_materials(root, colors)
-    _grey_geoms(root)
+    _grey_geoms(root, float(cam.arm_radius))
     _set_camera(root, view)
     return ET.tostring(root, encoding="unicode"), view, 3
 
@@ -326,12 +334,14 @@ def _chain_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
         if child is not None:
             p = np.array([float(v) for v in child.get("pos", "0 0 0").split()])
             if np.linalg.norm(p) > 1e-6:
-                ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, *p]), size="0.025")
+                ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, *p]), size="0.01")
     for i, (link, off) in enumerate(_resolved(sc.robot, sc.points)):
         ET.SubElement(
             bodies[link], "geom", name=f"marker{i}", type="sphere", pos=_fmt(off),
             size=repr(float(cam.marker.radius)), material=f"marker{i}",
         )  # fmt: skip
+    for site in root.iter("site"):
+        site.set("rgba", "0 0 0 0")  # the points' sites would hide a marker of their size
     world = root.find("worldbody")
     assert world is not None
     world.insert(0, ET.Element("light", pos="0 0 3", dir="0 0 -1", directional="true", diffuse="0.6 0.6 0.6"))
@@ -340,7 +350,7 @@ def _chain_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
         g.set("contype", "0")
         g.set("conaffinity", "0")
     _add_materials(root, colors)
-    _grey_geoms(root)
+    _grey_geoms(root, float(cam.arm_radius))
     _set_camera(root, view)
     return ET.tostring(root, encoding="unicode"), view, len(sc.robot.joints)
 
