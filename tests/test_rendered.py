@@ -154,3 +154,35 @@ def test_the_closed_loop_runs_on_the_detections_with_the_cameras_latency(gl):
     assert log.stats()["rms_px"] < 3.0
     again = avservo.simulate(sc)
     assert np.array_equal(again.x_meas, res.x_meas), "deterministic"
+
+
+def test_the_window_sees_the_pixels_of_the_full_image(gl):
+    # the rendered window (principal point moved by its origin) must give the full image's
+    # detections exactly, frame after frame
+    sc = chain()
+    sc.duration = 0.3
+    sc.sampling = avservo.Sampling(control_rate_hz=1000)
+    res = avservo.simulate(sc, check_stiffness=False)
+    qs = res.q[::20]
+    out = {}
+    for window in (True, False):
+        cam = avservo.RenderedCamera(marker=avservo.Marker(radius=0.01), arm_radius=0.0, window=window)
+        src = RenderedFrames(sc, cam)
+        try:
+            out[window] = [src(0.01 * k, q, np.zeros(6)) for k, q in enumerate(qs)]
+            if window:
+                assert src.windows == len(qs) - 1, "every frame after the first in a window"
+        finally:
+            src.close()
+    # the same pixels; the centroids differ only in the last bit (the window's origin is added
+    # after the moments)
+    np.testing.assert_allclose(out[True], out[False], rtol=0, atol=1e-9)
+
+
+def test_a_marker_cut_by_the_image_border_is_not_a_detection():
+    red = avservo.rendered.DEFAULT_COLORS[0]
+    img = disc_image([[3.0, 50.0]], [red], radius=6.0)
+    _, found, _, reasons = detect(img, [red])
+    assert not found[0] and reasons[0] == "at the image edge"
+    _, found, _, reasons = detect(img, [red], image_edges=(False, True, True, True))
+    assert not found[0] and reasons[0] == "at the window edge"

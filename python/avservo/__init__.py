@@ -25,9 +25,9 @@ from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
+from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
-from .rendered import DetectionLog, Marker, RenderedCamera
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .simulate import AdaptiveController, ControlOutput, simulate

@@ -4,6 +4,7 @@ The functions take the plain dicts and lists produced by ``avservo.Scenario._to_
 the dataclasses' ``_to_core`` methods; user code should call the ``avservo`` API instead.
 """
 
+from collections.abc import Callable
 from typing import Any, Literal, TypedDict
 
 import numpy as np
@@ -96,9 +97,14 @@ class Controller:
     def estimates(self) -> dict[str, _F64]: ...
 
 def simulate_sampled(
-    cfg: dict[str, Any], sampling: dict[str, Any], adaptive: dict[str, bool]
+    cfg: dict[str, Any],
+    sampling: dict[str, Any],
+    adaptive: dict[str, bool],
+    frames: Callable[[float, NDArray[np.float64], NDArray[np.float64]], Any] | None = None,
 ) -> dict[str, Any]:
-    """The sampled-data loop with the paper's controller (the given adaptation laws on)."""
+    """The sampled-data loop with the paper's controller (the given adaptation laws on);
+    ``frames(t, q, x)``, if given, returns the 2m pixels of each camera frame (a rendered
+    camera's frame source, called at exposures only; its exception is re-raised)."""
 
 def simulate_ibvs(cfg: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]) -> dict[str, Any]:
     """The sampled-data loop with classical IBVS."""
@@ -121,11 +127,15 @@ def chain_scenario_info(scenario: dict[str, Any]) -> dict[str, Any]:
     theta_z_min, theta_z_max and theta_*_true."""
 
 def chain_simulate_sampled(
-    scenario: dict[str, Any], sampling: dict[str, Any], adaptive: dict[str, bool]
+    scenario: dict[str, Any],
+    sampling: dict[str, Any],
+    adaptive: dict[str, bool],
+    frames: Callable[[float, NDArray[np.float64], NDArray[np.float64]], Any] | None = None,
 ) -> dict[str, Any]:
     """The sampled-data loop of a chain scenario with the paper's controller (the given
     adaptation laws on): the arrays of ``simulate_sampled`` (image arrays with 2m columns,
-    depths and s with m and n) and the entries of chain_scenario_info."""
+    depths and s with m and n) and the entries of chain_scenario_info; ``frames`` as for
+    ``simulate_sampled``."""
 
 def chain_simulate_ibvs(
     scenario: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]

@@ -450,6 +450,19 @@ def _add_run(sub: Any) -> None:
         help="run even when the closed loop's fastest mode at t = 0 is outside the integrator's "
         "stability region (avservo.simulate(..., check_stiffness=False))",
     )
+    p.add_argument(
+        "--camera",
+        choices=("default", "rendered"),
+        default="default",
+        help="'rendered': a 60 frames/s camera whose pixels are detected in MuJoCo renderings "
+        "(avservo.rendered.rendered_scenario; needs avservo[vision] and MUJOCO_GL=egl or osmesa)",
+    )
+    p.add_argument(
+        "--video", type=Path, metavar="FILE", help="with --camera rendered: write the view (.mp4 or .gif)"
+    )
+    p.add_argument(
+        "--hide-arm", action="store_true", help="with --camera rendered: draw only the markers (no occlusion)"
+    )
     p.set_defaults(handler=_cmd_run)
 
 
@@ -526,6 +539,17 @@ def _cmd_run(args: argparse.Namespace) -> int:
         return _EXIT_FAILED
     if args.name not in names:
         _err(f"unknown scenario {args.name!r}: expected one of {', '.join(names)}")
+        return _EXIT_USAGE
+    if args.camera == "rendered":
+        from avservo.rendered import cli_run
+
+        try:
+            return cli_run(args.name, args.duration, args.video, 0.0 if args.hide_arm else 0.012, args.quiet)
+        except (avservo.ConfigError, ImportError, RuntimeError) as exc:
+            _err(str(exc))
+            return _EXIT_USAGE
+    if args.video is not None:
+        _err("--video needs --camera rendered")
         return _EXIT_USAGE
     if args.name == "paper":
         return _run_paper(args)

@@ -24,7 +24,7 @@ floor, and a MuJoCo camera at the scenario's camera pose with its intrinsics: fo
 ``alpha_x``, ``alpha_y`` in pixels and the principal point (u0, v0) (MuJoCo's
 ``focalpixel``/``principalpixel``; MuJoCo measures the principal point from the image centre,
 ``principalpixel = (W/2 - u0, H/2 - v0)``), so no crop is needed. The image is ``image_size``:
-by default (2 u0, 2 v0) for a :class:`avservo.PinholeCamera`, 800 x 800 for the paper's camera,
+by default (2 u0, 2 v0) for a :class:`avservo.PinholeCamera`, 1000 x 1000 for the paper's camera,
 whose image point (0, 0) is the image centre.
 
 The detector. Each point has its own hue (red, green, blue, yellow, magenta, cyan by default):
@@ -139,7 +139,9 @@ class Marker:
         hues = [_hue(c) for c in colors]
         for i, c in enumerate(colors):
             if colorsys.rgb_to_hsv(*c)[1] < 0.6 or max(c) < 0.5:
-                raise cv._fail(f"{prefix}.colors[{i}]", "a saturated, bright colour (HSV s >= 0.6, v >= 0.5)", c)
+                raise cv._fail(
+                    f"{prefix}.colors[{i}]", "a saturated, bright colour (HSV s >= 0.6, v >= 0.5)", c
+                )
             for j in range(i):
                 if _hue_distance(hues[i], hues[j]) < 2 * tol:
                     raise cv._fail(
@@ -170,7 +172,10 @@ class RenderedCamera:
     detections through a first-order low-pass at ``velocity_cutoff_hz``; markers ``marker``;
     a point lost for more than ``max_lost_frames`` consecutive frames stops the run;
     ``image_size`` (width, height) px, None for the camera's default; the arm's links are
-    grey capsules of ``arm_radius`` m (0: the arm is not drawn, so it occludes nothing). Use it as
+    grey capsules of ``arm_radius`` m (0: the arm is not drawn, so it occludes nothing);
+    ``window``: once every point is found, render only a window around the last detections
+    (the same pixels as the full image's, at a fraction of the cost), and the full image
+    whenever a point is not found in it. Use it as
     ``avservo.Sampling(camera=...)``."""
 
     rate_hz: float = 60.0
@@ -181,6 +186,7 @@ class RenderedCamera:
     max_lost_frames: int = 3
     image_size: Any = None
     arm_radius: float = 0.012
+    window: bool = True
 
     def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
         """The camera's timing for the core (no noise, no quantisation: the detector's pixels
@@ -227,12 +233,18 @@ def _image_size(value: Any, default: tuple[int, int] | None, prefix: str) -> tup
     expected = "None or (width, height), positive integers (px)"
     if value is None:
         if default is None:
-            raise cv._fail(f"{prefix}.image_size", expected + " (the camera's principal point gives no default)", value)
+            raise cv._fail(
+                f"{prefix}.image_size", expected + " (the camera's principal point gives no default)", value
+            )
         return default
     if not isinstance(value, (tuple, list)) or len(value) != 2:
         raise cv._fail(f"{prefix}.image_size", expected, value)
     w, h = (cv.integer(v, f"{prefix}.image_size", lo=8, hi=8192, expected=expected) for v in value)
     return w, h
+
+
+#: The sensor's pixel pitch in MuJoCo's length units (any value: only ratios matter).
+_PIXEL = 1e-3
 
 
 def _set_camera(root: ET.Element, view: _View) -> None:
@@ -242,7 +254,7 @@ def _set_camera(root: ET.Element, view: _View) -> None:
     assert cam is not None
     for k in ("fovy",):
         cam.attrib.pop(k, None)
-    s = 1e-3
+    s = _PIXEL
     cam.set("resolution", f"{view.width} {view.height}")
     cam.set("sensorsize", _fmt([view.width * s, view.height * s]))
     cam.set("focalpixel", _fmt(view.alpha))
@@ -265,9 +277,14 @@ def _add_materials(root: ET.Element, colors: list[tuple[float, float, float]]) -
         root.insert(1, asset)
     for i, c in enumerate(colors):
         ET.SubElement(
-            asset, "material", name=f"marker{i}", rgba=_fmt([*c, 1.0]), specular="0", shininess="0",
+            asset,
+            "material",
+            name=f"marker{i}",
+            rgba=_fmt([*c, 1.0]),
+            specular="0",
+            shininess="0",
             emission="0.6",
-        )  # fmt: skip
+        )
     ET.SubElement(asset, "material", name="arm", rgba="0.55 0.55 0.55 1", specular="0.2")
 
 
@@ -291,7 +308,7 @@ def _paper_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
     from . import mujoco_plant as mp
 
     colors = cam.marker._check(1, f"{prefix}.marker")
-    w, h = _image_size(cam.image_size, (800, 800), prefix)
+    w, h = _image_size(cam.image_size, (1000, 1000), prefix)
     c = sc.camera
     view = _View(w, h, (float(c.alpha_x), float(c.alpha_y)), (w / 2, h / 2), (w / 2, h / 2))
     root = ET.fromstring(mp.mjcf(sc, image_size=(w, h)))
@@ -308,9 +325,14 @@ def _paper_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
             rad = float(cam.arm_radius)
             g.set("fromto", _fmt([0, 0, 0, max(l3 - 2 * rad - float(cam.marker.radius), 0.0), 0, 0]))
     ET.SubElement(
-        link3, "geom", name="marker0", type="sphere", pos=_fmt([l3, 0, 0]), size=repr(float(cam.marker.radius)),
+        link3,
+        "geom",
+        name="marker0",
+        type="sphere",
+        pos=_fmt([l3, 0, 0]),
+        size=repr(float(cam.marker.radius)),
         material="marker0",
-    )  # fmt: skip
+    )
     _add_materials(root, colors)
     _grey_geoms(root, float(cam.arm_radius))
     _set_camera(root, view)
@@ -337,9 +359,14 @@ def _chain_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
                 ET.SubElement(body, "geom", type="capsule", fromto=_fmt([0, 0, 0, *p]), size="0.01")
     for i, (link, off) in enumerate(_resolved(sc.robot, sc.points)):
         ET.SubElement(
-            bodies[link], "geom", name=f"marker{i}", type="sphere", pos=_fmt(off),
-            size=repr(float(cam.marker.radius)), material=f"marker{i}",
-        )  # fmt: skip
+            bodies[link],
+            "geom",
+            name=f"marker{i}",
+            type="sphere",
+            pos=_fmt(off),
+            size=repr(float(cam.marker.radius)),
+            material=f"marker{i}",
+        )
     for site in root.iter("site"):
         site.set("rgba", "0 0 0 0")  # the points' sites would hide a marker of their size
     world = root.find("worldbody")
@@ -356,9 +383,14 @@ def _chain_scene(sc: Any, cam: RenderedCamera, prefix: str) -> tuple[str, _View,
 
 
 class _Renderer:
-    """MuJoCo's offscreen renderer on a thread of its own: the OpenGL context stays current on
-    that one thread (the core runs the loop on a worker thread, and EGL refuses a context
-    current on another thread)."""
+    """MuJoCo's offscreen renderer (its low-level API: one GL context, an offscreen buffer of
+    the full image) on a thread of its own: the OpenGL context stays current on that one
+    thread (the core runs the loop on a worker thread, and EGL refuses a context current on
+    another thread).
+
+    ``render(q, window)`` draws only ``window`` = (c0, r0, w, h), a rectangle of the full image
+    (columns c0..c0+w, rows r0..r0+h), by shifting the principal point: the same pixels as the
+    full image's, at the cost of the window's area."""
 
     def __init__(self, xml: str, view: _View) -> None:
         mujoco = _mujoco()
@@ -370,9 +402,11 @@ class _Renderer:
         self.model.vis.quality.offsamples = 0
         self.data = mujoco.MjData(self.model)
         self.view = view
+        self._cam = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, "camera")
+        self._intrinsic = self.model.cam_intrinsic[self._cam].copy()
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="avservo-render")
         try:
-            self._r = self._pool.submit(mujoco.Renderer, self.model, view.height, view.width).result()
+            self._pool.submit(self._open).result()
         except Exception as e:
             self._pool.shutdown()
             backend = os.environ.get("MUJOCO_GL", "(unset)")
@@ -381,24 +415,63 @@ class _Renderer:
                 f"{e}; set MUJOCO_GL=egl or MUJOCO_GL=osmesa before importing mujoco"
             ) from e
 
-    def _render(self, q: NDArray[np.float64]) -> NDArray[np.uint8]:
+    def _open(self) -> None:
         mj = self._mj
-        self.data.qpos[:] = q
-        mj.mj_kinematics(self.model, self.data)
-        mj.mj_camlight(self.model, self.data)
-        self._r.update_scene(self.data, camera="camera")
-        flags = self._r.scene.flags
-        flags[mj.mjtRndFlag.mjRND_SHADOW] = 0
-        flags[mj.mjtRndFlag.mjRND_REFLECTION] = 0
-        return self._r.render()
+        from mujoco import gl_context
 
-    def render(self, q: NDArray[np.float64]) -> NDArray[np.uint8]:
-        """The RGB image (H, W, 3) at joint angles q; row 0 is the top."""
-        return self._pool.submit(self._render, q).result()
+        self._gl = gl_context.GLContext(self.view.width, self.view.height)
+        self._gl.make_current()
+        self._ctx = mj.MjrContext(self.model, mj.mjtFontScale.mjFONTSCALE_150)
+        mj.mjr_setBuffer(mj.mjtFramebuffer.mjFB_OFFSCREEN, self._ctx)
+        self._scene = mj.MjvScene(self.model, maxgeom=10_000)
+        self._scene.flags[mj.mjtRndFlag.mjRND_SHADOW] = 0
+        self._scene.flags[mj.mjtRndFlag.mjRND_REFLECTION] = 0
+        self._opt = mj.MjvOption()
+        self._pert = mj.MjvPerturb()
+        self._camera = mj.MjvCamera()
+        self._camera.type = mj.mjtCamera.mjCAMERA_FIXED
+        self._camera.fixedcamid = self._cam
+
+    def _render(self, q: NDArray[np.float64], window: tuple[int, int, int, int]) -> NDArray[np.uint8]:
+        mj, m, v = self._mj, self.model, self.view
+        c0, r0, w, h = window
+        self.data.qpos[:] = q
+        mj.mj_kinematics(m, self.data)
+        mj.mj_camlight(m, self.data)
+        # the window as a camera of its own: the same focal lengths, the principal point moved
+        # by the window's origin (MuJoCo measures it from the image centre, see _set_camera)
+        s = _PIXEL
+        m.cam_sensorsize[self._cam] = [w * s, h * s]
+        fx, fy = self._intrinsic[0], self._intrinsic[1]
+        m.cam_intrinsic[self._cam] = [
+            fx,
+            fy,
+            (w / 2 - (v.principal[0] - c0)) * s,
+            (h / 2 - (v.principal[1] - r0)) * s,
+        ]
+        mj.mjv_updateScene(
+            m, self.data, self._opt, self._pert, self._camera, mj.mjtCatBit.mjCAT_ALL, self._scene
+        )
+        rect = mj.MjrRect(0, 0, w, h)
+        mj.mjr_render(rect, self._scene, self._ctx)
+        img = np.empty((h, w, 3), np.uint8)
+        mj.mjr_readPixels(img, None, rect, self._ctx)
+        return np.ascontiguousarray(img[::-1])  # OpenGL's row 0 is the bottom
+
+    def render(
+        self, q: NDArray[np.float64], window: tuple[int, int, int, int] | None = None
+    ) -> NDArray[np.uint8]:
+        """The RGB image at joint angles q, (H, W, 3) or the window's (h, w, 3); row 0 is the top."""
+        win = (0, 0, self.view.width, self.view.height) if window is None else window
+        return self._pool.submit(self._render, q, win).result()
+
+    def _close(self) -> None:
+        self._ctx.free()
+        self._gl.free()
 
     def close(self) -> None:
         try:
-            self._pool.submit(self._r.close).result()
+            self._pool.submit(self._close).result()
         finally:
             self._pool.shutdown()
 
@@ -408,12 +481,19 @@ class _Renderer:
 
 
 def detect(
-    image: NDArray[np.uint8], colors: Any, hue_tolerance: float = 12.0, min_area_px: int = 4
+    image: NDArray[np.uint8],
+    colors: Any,
+    hue_tolerance: float = 12.0,
+    min_area_px: int = 4,
+    image_edges: tuple[bool, bool, bool, bool] = (True, True, True, True),
 ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], list[str]]:
     """Finds one marker per colour in an RGB image: ``(centroids (m, 2), found (m,), areas (m,),
     reasons)``. A centroid is in continuous image coordinates (column, row; pixel (c, r) covers
     [c, c+1) x [r, r+1)); where a point is not found its centroid is 0 and ``reasons[i]`` says
-    why ("not seen", "too small", "ambiguous")."""
+    why ("not seen", "too small", "ambiguous", "at the image edge": a marker cut by the image
+    border would put its centroid off its centre, so it is not a detection). ``image_edges``
+    (left, top, right, bottom) says which sides of ``image`` are the camera image's border; a
+    marker touching another side ("at the window edge") lies across the side of a window."""
     cv2 = _cv2()
     hsv = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2HSV)
     m = len(colors)
@@ -448,6 +528,13 @@ def detect(
             continue
         if len(order) > 1 and areas[order[1]] >= 0.5 * best:
             reasons[i] = f"ambiguous (two blobs of {best:.0f} and {areas[order[1]]:.0f} px)"
+            continue
+        x0, y0, bw, bh = (int(v) for v in stats[1 + order[0], :4])
+        x0, y0 = x0 + c0, y0 + r0
+        sides = (x0 == 0, y0 == 0, x0 + bw == image.shape[1], y0 + bh == image.shape[0])
+        if any(sides):
+            edge = any(t and e for t, e in zip(sides, image_edges, strict=True))
+            reasons[i] = "at the image edge" if edge else "at the window edge"
             continue
         # pixel centres are at index + 0.5
         cen[i] = cents[1 + order[0]] + np.array([c0 + 0.5, r0 + 0.5])
@@ -485,8 +572,14 @@ class DetectionLog:
         f = self.found[sel]
         e = self.error[sel][f]
         if e.size == 0:
-            return {"frames": int(sel.sum()), "bias_px": np.zeros(2), "spread_px": np.zeros(2),
-                    "rms_px": 0.0, "max_px": 0.0, "lost_fraction": 1.0}  # fmt: skip
+            return {
+                "frames": int(sel.sum()),
+                "bias_px": np.zeros(2),
+                "spread_px": np.zeros(2),
+                "rms_px": 0.0,
+                "max_px": 0.0,
+                "lost_fraction": 1.0,
+            }
         norm = np.linalg.norm(e, axis=1)
         return {
             "frames": int(sel.sum()),
@@ -522,6 +615,11 @@ class RenderedFrames:
         self.n = n
         self.xml = xml
         self._renderer = _Renderer(xml, view)
+        self.windowed = bool(camera.window)
+        self._radius_px = np.zeros(self.m)
+        self._motion = 0.0
+        self._all_found = False
+        self.windows = 0  # frames detected in a window (the others in the full image)
         self._held = np.zeros((self.m, 2))
         self._lost = np.zeros(self.m, dtype=int)
         self._rows: list[tuple[float, Any, Any, Any, Any]] = []
@@ -534,10 +632,42 @@ class RenderedFrames:
         """Continuous image coordinates to avservo's image coordinates."""
         return image_xy - np.asarray(self.view.offset)
 
+    def _window(self) -> tuple[int, int, int, int] | None:
+        """A window around the last detections (image coordinates), wide enough for every
+        marker and twice the last frame's motion; None when not every point was found."""
+        if not (self.windowed and self._all_found and self._rows):
+            return None
+        v = self.view
+        p = self._held + np.asarray(v.offset)
+        margin = 2.0 * float(self._radius_px.max()) + 2.0 * self._motion + 16.0
+        c0 = max(int(math.floor(p[:, 0].min() - margin)), 0)
+        r0 = max(int(math.floor(p[:, 1].min() - margin)), 0)
+        c1 = min(int(math.ceil(p[:, 0].max() + margin)), v.width)
+        r1 = min(int(math.ceil(p[:, 1].max() + margin)), v.height)
+        if c1 - c0 < 8 or r1 - r0 < 8:
+            return None
+        return c0, r0, c1 - c0, r1 - r0
+
+    def _detect(
+        self, q: Any
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], list[str]]:
+        q = np.asarray(q, dtype=float)
+        win = self._window()
+        if win is not None:
+            c0, r0, w, h = win
+            edges = (c0 == 0, r0 == 0, c0 + w == self.view.width, r0 + h == self.view.height)
+            cen, found, area, reasons = detect(
+                self._renderer.render(q, win), self.colors, self.tol, self.min_area, edges
+            )
+            if found.all():
+                self.windows += 1
+                return cen + np.array([c0, r0]), found, area, reasons
+        return detect(self.image(q), self.colors, self.tol, self.min_area)
+
     def __call__(self, t: float, q: Any, x: Any) -> list[float]:
-        img = self.image(q)
-        cen, found, area, reasons = detect(img, self.colors, self.tol, self.min_area)
+        cen, found, area, reasons = self._detect(q)
         det = self.to_pixels(cen)
+        prev = self._held.copy()
         for i in range(self.m):
             if found[i]:
                 self._held[i] = det[i]
@@ -554,6 +684,10 @@ class RenderedFrames:
                     f"consecutive frames (at most {self.max_lost} are held; last: {why}) at t = {t:.4f} s"
                 )
                 raise DivergenceError(f"the run diverged at t = {t} s: {cause}", t, cause, None)
+        self._all_found = bool(found.all())
+        if self._all_found:
+            self._radius_px = np.sqrt(area / np.pi)
+            self._motion = float(np.abs(self._held - prev).max()) if self._rows else 0.0
         self._rows.append((t, np.asarray(x, float).reshape(self.m, 2), self._held.copy(), found, area))
         return self._held.ravel().tolist()
 
@@ -610,7 +744,9 @@ def render_overlay(
     if desired is not None:
         for u, v in pts(desired):
             r = 6 << sh
-            cv2.rectangle(img, (int(u - r), int(v - r)), (int(u + r), int(v + r)), (255, 220, 0), 1, cv2.LINE_AA, sh)
+            cv2.rectangle(
+                img, (int(u - r), int(v - r)), (int(u + r), int(v + r)), (255, 220, 0), 1, cv2.LINE_AA, sh
+            )
     if true is not None:
         for u, v in pts(true):
             cv2.circle(img, (int(u), int(v)), 8 << sh, (255, 255, 255), 1, cv2.LINE_AA, sh)
@@ -620,3 +756,110 @@ def render_overlay(
             cv2.line(img, (int(u - r), int(v)), (int(u + r), int(v)), (0, 255, 0), 1, cv2.LINE_AA, sh)
             cv2.line(img, (int(u), int(v - r)), (int(u), int(v + r)), (0, 255, 0), 1, cv2.LINE_AA, sh)
     return img
+
+
+def rendered_scenario(name: str, arm_radius: float = 0.012) -> Any:
+    """The scenario ``name`` (one of :func:`avservo.scenarios`) behind a 60 frames/s rendered
+    camera with one frame of latency, with gains that suit such a camera: the paper's realistic
+    preset (:func:`avservo.presets.realistic_paper_scenario`, a 0.04 m marker) for "paper", and
+    :func:`avservo.design_gains` at 1 kHz with 16-bit encoders (0.01 m markers) for a chain."""
+    import avservo
+
+    timing = {"rate_hz": 60.0, "latency_frames": 1, "velocity_cutoff_hz": 20.0, "arm_radius": arm_radius}
+    if name == "paper":
+        from .presets import realistic_paper_scenario
+
+        sc = realistic_paper_scenario()
+        sc.sampling.camera = RenderedCamera(marker=Marker(radius=0.04), **timing)  # type: ignore[union-attr]
+        return sc
+    sc = avservo.scenario(name)
+    cam = RenderedCamera(marker=Marker(radius=0.01), **timing)
+    sc.sampling = avservo.Sampling(control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1)
+    sc.gains = avservo.design_gains(sc)
+    return sc
+
+
+def write_video(res: Any, path: Any, fps: float = 30.0) -> Any:
+    """Writes the rendered camera's view of a run (``res.detections`` required) to ``path``:
+    an .mp4 (OpenCV's writer) or a .gif (Pillow), one image per camera frame shown at ``fps``,
+    with the detected (green crosses), true (white circles) and desired (yellow squares) points
+    drawn over it. Returns the path."""
+    from pathlib import Path
+
+    log = getattr(res, "detections", None)
+    if not isinstance(log, DetectionLog):
+        raise cv._fail("res", "the result of a run with an avservo.RenderedCamera (res.detections)", res)
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in (".mp4", ".gif"):
+        raise cv._fail("video", "a path ending in .mp4 or .gif", str(path))
+    sc = res.scenario
+    src = RenderedFrames(sc, sc.sampling.camera)
+    t = np.asarray(res.t)
+    xd = np.asarray(res.x_d).reshape(len(t), -1, 2)
+    images = []
+    try:
+        for k, tk in enumerate(log.t):
+            j = int(np.clip(np.searchsorted(t, tk - 1e-9), 0, len(t) - 1))
+            img = src.image(res.q[j])
+            images.append(render_overlay(img, src.view.offset, log.measured[k], log.true[k], xd[j]))
+    finally:
+        src.close()
+    if not images:
+        raise cv._fail("res", "a run with at least one camera frame", res)
+    if suffix == ".gif":
+        from PIL import Image
+
+        frames = [Image.fromarray(a) for a in images]
+        frames[0].save(path, save_all=True, append_images=frames[1:], duration=round(1000 / fps), loop=0)
+    else:
+        cv2 = _cv2()
+        h, w = images[0].shape[:2]
+        out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"mp4v"), float(fps), (w, h))
+        if not out.isOpened():
+            raise RuntimeError(f"OpenCV cannot write {path} (no MP4 encoder here): write a .gif instead")
+        try:
+            for a in images:
+                out.write(cv2.cvtColor(a, cv2.COLOR_RGB2BGR))
+        finally:
+            out.release()
+    return path
+
+
+def cli_run(name: str, duration: float | None, video: Any, arm_radius: float, quiet: bool) -> int:
+    """``python -m avservo run NAME --camera rendered [--video out.mp4]``: 0 on success, 1 if
+    the run stopped (a lost feature or a divergence; the video shows the frames before)."""
+    import sys
+
+    sc = rendered_scenario(name, arm_radius)
+    if duration is not None:
+        sc.duration = duration
+    code = 0
+    try:
+        res = avservo_simulate(sc)
+    except DivergenceError as e:
+        print(f"error: the run diverged at t = {e.t:g} s: {e.cause}", file=sys.stderr)
+        res, code = e.partial, 1
+        if res is None:
+            return 1
+    e = np.linalg.norm((np.asarray(res.x) - np.asarray(res.x_d)).reshape(len(res.t), -1, 2), axis=2)
+    s = res.detections.stats()
+    if not quiet:
+        print(f"avservo '{name}' on a rendered camera (60 frames/s, one frame of latency)")
+        print(f"  simulated {res.t[-1]:g} s, {len(res.detections.t)} frames, wall {res.wall_time:.2f} s")
+        print(f"  final image error (worst point) {e[-1].max():.3f} px")
+        print(
+            f"  detection error: bias {s['bias_px'][0]:+.3f}, {s['bias_px'][1]:+.3f} px, spread "
+            f"{s['spread_px'][0]:.3f}, {s['spread_px'][1]:.3f} px, lost {100 * s['lost_fraction']:.2f} %"
+        )
+    if video is not None:
+        write_video(res, video)
+        if not quiet:
+            print(f"  wrote {video}")
+    return code
+
+
+def avservo_simulate(sc: Any) -> Any:
+    from .simulate import simulate
+
+    return simulate(sc)
