@@ -479,7 +479,7 @@ impl<P: PlantModel> SampledSim<P> {
     }
 
     /// Runs the loop with a controller and the camera's frames from `frames` (called at each
-    /// exposure with the plant's q and the exact projection, and once at t = 0 for the frames
+    /// exposure with the plant's q, qd and the exact projection, and once at t = 0 for the frames
     /// primed before the start, the robot at rest; not called with an ideal camera). See [`crate::sensors::FrameSource`].
     pub fn run_with_frames<C: Controller, F: crate::sensors::FrameSource>(
         &self,
@@ -520,7 +520,7 @@ impl<P: PlantModel> SampledSim<P> {
                 Ok(mut st) => {
                     self.plant
                         .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
-                    if let Err(c) = frames.frame(0.0, &r.q, &xs, &mut xf) {
+                    if let Err(c) = frames.frame(0.0, &r.q, &r.v, &xs, &mut xf) {
                         return fail(rec, c.at(0.0));
                     }
                     st.prime(&xf, &mut rng);
@@ -604,10 +604,10 @@ impl<P: PlantModel> SampledSim<P> {
                     return fail(rec, Error::Interrupted { t: ts });
                 }
                 if let Some(c) = cam.as_mut() {
-                    while c.next_exposure() <= ts + 0.5 * h {
+                    while c.due(ts, h) {
                         self.plant
                             .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
-                        if let Err(e) = frames.frame(ts, &r.q, &xs, &mut xf) {
+                        if let Err(e) = frames.frame(ts, &r.q, &r.v, &xs, &mut xf) {
                             return fail(rec, e.at(ts));
                         }
                         c.expose(ts, &xf, &mut rng);

@@ -364,6 +364,13 @@ impl CameraState {
         self.next_frame as f64 / self.model.rate_hz
     }
 
+    /// Whether the next frame is exposed at the grid point `ts` of an integration grid of step
+    /// `h`: the grid point nearest its nominal time (the one rule of every loop's camera).
+    #[inline]
+    pub fn due(&self, ts: f64, h: f64) -> bool {
+        self.next_exposure() <= ts + 0.5 * h
+    }
+
     /// Exposes the next frame of the true image `x` at time `t` (adds noise and quantisation).
     #[inline]
     pub fn expose(&mut self, t: f64, x: &[f64], rng: &mut Rng) {
@@ -449,8 +456,9 @@ impl EncoderState {
 /// timing ([`CameraState`]: exposure on the grid, latency, the held frame, the image velocity
 /// from successive frames) and the image formation.
 ///
-/// At each exposure the loop hands the source the time, the plant's joint angles `q` and the
-/// exact projection `x` of the m points (2m, eq. (3)); the source writes the frame's 2m image
+/// At each exposure the loop hands the source the time, the plant's joint angles `q` and
+/// velocities `qd` (a renderer's motion blur) and the exact projection `x` of the m points
+/// (2m, eq. (3)); the source writes the frame's 2m image
 /// coordinates into `out`, which the camera then delays, holds and differentiates exactly as it
 /// does the exact projection. [`ExactFrames`] copies `x` (the projection plus the camera's
 /// Gaussian noise and quantisation: the default). A rendered camera renders the scene at `q`,
@@ -464,6 +472,7 @@ pub trait FrameSource {
         &mut self,
         t: f64,
         q: &[f64],
+        qd: &[f64],
         x: &[f64],
         out: &mut [f64],
     ) -> std::result::Result<(), crate::error::Cause>;
@@ -479,6 +488,7 @@ impl FrameSource for ExactFrames {
         &mut self,
         _t: f64,
         _q: &[f64],
+        _qd: &[f64],
         x: &[f64],
         out: &mut [f64],
     ) -> std::result::Result<(), crate::error::Cause> {

@@ -55,7 +55,7 @@ def test_markers_are_seen_where_the_pinhole_projects_them(gl, u0, v0):
     try:
         q0 = np.asarray(sc.q0, float)
         exact = _exact(sc)
-        got = np.array(src(0.0, q0, exact.ravel())).reshape(-1, 2)
+        got = np.array(src(0.0, q0, 0 * q0, exact.ravel())).reshape(-1, 2)
     finally:
         src.close()
     # a sphere 10 px across: centroid within half a pixel of its centre's projection
@@ -117,13 +117,13 @@ def test_a_lost_point_is_held_k_frames_then_the_run_stops_naming_it(gl):
     try:
         q0 = np.asarray(sc.q0, float)
         x0 = np.zeros(6)
-        first = src(0.0, q0, x0)
+        first = src(0.0, q0, 0 * q0, x0)
         away = q0.copy()
         away[0] += np.pi  # the wrist behind the camera's view: every marker leaves the image
-        assert src(0.1, away, x0) == first
-        assert src(0.2, away, x0) == first
+        assert src(0.1, away, 0 * q0, x0) == first
+        assert src(0.2, away, 0 * q0, x0) == first
         with pytest.raises(avservo.DivergenceError) as e:
-            src(0.3, away, x0)
+            src(0.3, away, 0 * q0, x0)
         assert "feature point 0 (link 5)" in e.value.cause and "t = 0.3000 s" in e.value.cause
         assert e.value.t == pytest.approx(0.3)
         log = src.log()
@@ -169,7 +169,7 @@ def test_the_window_sees_the_pixels_of_the_full_image(gl):
         cam = avservo.RenderedCamera(marker=avservo.Marker(radius=0.01), arm_radius=0.0, window=window)
         src = RenderedFrames(sc, cam)
         try:
-            out[window] = [src(0.01 * k, q, np.zeros(6)) for k, q in enumerate(qs)]
+            out[window] = [src(0.01 * k, q, 0 * q, np.zeros(6)) for k, q in enumerate(qs)]
             if window:
                 assert src.windows == len(qs) - 1, "every frame after the first in a window"
         finally:
@@ -186,3 +186,45 @@ def test_a_marker_cut_by_the_image_border_is_not_a_detection():
     assert not found[0] and reasons[0] == "at the image edge"
     _, found, _, reasons = detect(img, [red], image_edges=(False, True, True, True))
     assert not found[0] and reasons[0] == "at the window edge"
+
+
+def test_a_partly_hidden_marker_is_gated_by_its_area():
+    sc = chain()
+    cam = avservo.RenderedCamera(marker=avservo.Marker(radius=0.01, area_gate=0.5), arm_radius=0.0)
+    src = RenderedFrames(sc, cam)
+    try:
+        calls = iter([np.array([100.0, 100.0]), np.array([40.0, 100.0]), np.array([45.0, 100.0])])
+
+        def fake(q, qd, window=None):
+            # one red disc of the given area (px) per frame, in the full image
+            a = next(calls)
+            img = np.zeros((480, 640, 3), np.uint8)
+            r = np.sqrt(a[0] / np.pi)
+            cc, rr = np.meshgrid(np.arange(640) + 0.5, np.arange(480) + 0.5)
+            img[(cc - 200.5) ** 2 + (rr - 150.5) ** 2 <= r**2] = (255, 0, 0)
+            return img
+
+        src.image = fake  # type: ignore[method-assign]
+        src.windowed = False
+        src.m, src.colors, src.links = 1, src.colors[:1], src.links[:1]
+        src._held, src._lost, src._ref_area = np.zeros((1, 2)), np.zeros(1, int), np.zeros(1)
+        src(0.0, sc.q0, sc.q0, np.zeros(2))
+        src(0.1, sc.q0, sc.q0, np.zeros(2))  # 40 % of the reference: partly hidden, held
+        src(0.2, sc.q0, sc.q0, np.zeros(2))  # 45 % of 97 % of it: still hidden
+        assert src.log().found[:, 0].tolist() == [True, False, False]
+    finally:
+        src.close()
+
+
+def test_the_mujoco_plant_sees_through_the_same_camera(gl):
+    # plant="mujoco" runs the core's camera timing (CameraTiming) and the same frame source:
+    # the rendered run agrees with avservo's own plant
+    sc = avservo.rendered.rendered_scenario("ur5-triangle", arm_radius=0.0, plant="mujoco")
+    sc.duration = 0.3
+    a = avservo.simulate(sc)
+    b = avservo.simulate(sc, plant="mujoco")
+    assert len(a.detections.t) == len(b.detections.t) == 19
+    np.testing.assert_allclose(b.detections.true, a.detections.true, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(b.detections.measured, a.detections.measured, rtol=0, atol=0.05)
+    np.testing.assert_allclose(b.x_meas, a.x_meas, rtol=0, atol=0.05)
+    assert np.abs(b.x_meas - b.x).max() > 0.1, "the controller saw the camera, not the truth"

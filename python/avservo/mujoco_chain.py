@@ -166,14 +166,21 @@ def _observe(
 
 
 def simulate_chain_mujoco(
-    scenario: ChainScenario, control_rate_hz: float = 1000.0, substeps: int = 2
+    scenario: ChainScenario,
+    control_rate_hz: float = 1000.0,
+    substeps: int = 2,
+    camera: Any = None,
+    seed: int = 0,
 ) -> ChainResult:
     """Runs :class:`avservo.ChainController` against the MuJoCo model of the scenario's true
     chain (:func:`mjcf_chain`) at ``control_rate_hz`` with a zero-order hold, MuJoCo taking
     ``substeps`` RK4 steps per period. Rows at every control instant t_j = j T: the measurement,
     the torque applied over [t_j, t_j + T), the estimates before the update, z_hat, and V (46)
-    with the scenario's truth and MuJoCo's M(q). Raises :class:`avservo.DivergenceError` (with
-    the partial :class:`ChainResult`) if the controller or MuJoCo's state leaves its domain."""
+    with the scenario's truth and MuJoCo's M(q). ``camera``: None (exact pixels), an
+    :class:`avservo.CameraSensor` or an :class:`avservo.RenderedCamera` on MuJoCo's grid, with
+    the core's camera timing (:class:`avservo.rendered.LoopCamera`), its noise from ``seed``.
+    Raises :class:`avservo.DivergenceError` (with the partial :class:`ChainResult`) if the
+    controller or MuJoCo's state leaves its domain (or a rendered point is lost)."""
     mujoco = _mujoco()
     if not isinstance(scenario, ChainScenario):
         raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
@@ -218,20 +225,77 @@ def simulate_chain_mujoco(
         "V": np.zeros(rows),
     }
     mfull = np.zeros((model.nv, model.nv))
+    rec["x_meas"], rec["xdot_meas"] = np.zeros((rows, m, 2)), np.zeros((rows, m, 2))
+    cam = None
+    if camera is not None:
+        from .rendered import LoopCamera, RenderedCamera
+        from .sampling import CameraSensor
+
+        if not isinstance(camera, (CameraSensor, RenderedCamera)):
+            raise cv._fail(
+                "sampling.camera", "None, an avservo.CameraSensor or an avservo.RenderedCamera", camera
+            )
+        cam = LoopCamera(sc, camera, m, period / substeps, seed)
     t0 = time.perf_counter()
 
     def result(count: int) -> ChainResult:
         d = {k: v[:count] for k, v in rec.items()}
         d.update(info)
-        return ChainResult._from_core(d, sc, time.perf_counter() - t0)
+        res = ChainResult._from_core(d, sc, time.perf_counter() - t0)
+        if cam is not None:
+            res.x_meas, res.xdot_meas = d["x_meas"], d["xdot_meas"]
+            if cam.frames is not None:
+                res.detections = cam.log()  # type: ignore[attr-defined]
+        return res
+
+    try:
+        if cam is not None:
+            cam.prime(data.qpos.copy(), data.qvel.copy(), _observe(mujoco, model, data, sc.camera, m)[1])
+        return _run(mujoco, model, data, sc, ctl, rec, rows, n_steps, period, substeps, m, cam, mfull,
+                    kpav, truth, inv, result)  # fmt: skip
+    finally:
+        if cam is not None:
+            cam.close()
+
+
+def _run(
+    mujoco,
+    model,
+    data,
+    sc,
+    ctl,
+    rec,
+    rows,
+    n_steps,
+    period,
+    substeps,
+    m,
+    cam,
+    mfull,
+    kpav,
+    truth,
+    inv,
+    result,
+):  # noqa: ANN001, ANN202, E501
+    h = period / substeps
+
+    def x_now() -> NDArray[np.float64]:
+        mujoco.mj_forward(model, data)
+        return _observe(mujoco, model, data, sc.camera, m)[1]
 
     for j in range(rows):
         t = j * period
         q, qd = data.qpos.copy(), data.qvel.copy()
         z, x, xd = _observe(mujoco, model, data, sc.camera, m)
         est = ctl.estimates
+        if cam is not None:
+            xm, xdm = cam.read(t)
+            xm, xdm = xm.reshape(m, 2), xdm.reshape(m, 2)
+        else:
+            xm, xdm = x, xd
+        rec["x_meas"][j], rec["xdot_meas"][j] = xm, xdm
         try:
-            out = ctl.step(t, q, qd, x, xd, period)
+            out = ctl.step(t, q, qd, xm, xdm, period)
         except DivergenceError as e:
             e.partial = result(j)
             raise
@@ -253,7 +317,13 @@ def simulate_chain_mujoco(
         if j == n_steps:
             break
         data.ctrl[:] = out["u"]
-        for _ in range(substeps):
+        for i in range(substeps):
+            if cam is not None:
+                try:
+                    cam.expose_due(t + i * h, data.qpos.copy(), data.qvel.copy(), x_now)
+                except DivergenceError as e:
+                    e.partial = result(j + 1)
+                    raise
             mujoco.mj_step(model, data)
         if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.all(np.isfinite(data.qpos)):
             err = DivergenceError(

@@ -297,16 +297,16 @@ def simulate_mujoco(
     :class:`avservo.DivergenceError` (with ``partial``) if the controller or MuJoCo's state
     leaves its domain.
     """
-    mujoco = _mujoco()
+    _mujoco()  # the ImportError naming the extra before anything else
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     sc = scenario.copy()
     samp = _sampling(sc)
-    for name in ("camera", "encoders", "actuators"):
+    for name in ("encoders", "actuators"):
         if getattr(samp, name) is not None:
             raise cv._fail(
                 f"sampling.{name}",
-                "None (the MuJoCo plant runs with ideal sensors and actuators)",
+                "None (the MuJoCo plant runs with ideal encoders and actuators)",
                 getattr(samp, name),
             )
     period = _period(sc)
@@ -324,7 +324,6 @@ def simulate_mujoco(
     height = _image_size(image_size)[1]
     ctl = AdaptiveController(sc)
     lp = _lyapunov_parts(sc)
-    robot = sc.robot
     rows = n + 1
     rec: dict[str, Any] = {
         "t": np.zeros(rows),
@@ -340,19 +339,58 @@ def simulate_mujoco(
         "z": np.zeros(rows),
         "z_hat": np.zeros(rows),
         "lyapunov": np.zeros(rows),
+        "x_meas": np.zeros((rows, 2)),
+        "xdot_meas": np.zeros((rows, 2)),
     }
+    cam = _loop_camera(sc, samp, h, model, data, height)
 
     def finish(count: int, wall: float) -> SimResult:
         arrays = {key: v[:count] for key, v in rec.items()}
         arrays.update(
-            x_meas=arrays["x"].copy(),
-            xdot_meas=arrays["xdot"].copy(),
             q_meas=arrays["q"].copy(),
             qd_meas=arrays["qd"].copy(),
             u_cmd=arrays["u"].copy(),
             saturation=np.zeros(3),
         )
-        return _result(arrays, sc, wall, "paper")
+        res = _result(arrays, sc, wall, "paper")
+        if cam is not None and cam.frames is not None:
+            res.detections = cam.log()  # type: ignore[attr-defined]
+        return res
+
+    try:
+        return _run(sc, model, data, ctl, lp, rec, rows, n, k, h, period, height, cam, finish)
+    finally:
+        if cam is not None:
+            cam.close()
+
+
+def _loop_camera(sc: Scenario, samp: Sampling, h: float, model: Any, data: Any, height: int) -> Any:
+    """The camera sensor of ``sampling.camera`` on MuJoCo's grid (None: ideal), primed at q0."""
+    if samp.camera is None:
+        return None
+    from .rendered import LoopCamera, RenderedCamera
+    from .sampling import CameraSensor
+
+    if not isinstance(samp.camera, (CameraSensor, RenderedCamera)):
+        raise cv._fail(
+            "sampling.camera", "None, an avservo.CameraSensor or an avservo.RenderedCamera", samp.camera
+        )
+    cam = LoopCamera(sc, samp.camera, 1, h, samp.seed)
+    try:
+        cam.prime(data.qpos.copy(), data.qvel.copy(), project_site(model, data, height)[0])
+    except BaseException:
+        cam.close()
+        raise
+    return cam
+
+
+def _run(sc, model, data, ctl, lp, rec, rows, n, k, h, period, height, cam, finish):  # noqa: ANN001, ANN202
+    mujoco = _mujoco()
+    robot = sc.robot
+
+    def x_now() -> NDArray[np.float64]:
+        mujoco.mj_forward(model, data)
+        return project_site(model, data, height)[0]
 
     t0 = time.perf_counter()
     for j in range(rows):
@@ -367,8 +405,10 @@ def simulate_mujoco(
         # the estimates the controller uses at t (before it advances them over the period): with
         # s and the measurement they are one state, at which V is taken
         est = {key: np.array(v, dtype=float) for key, v in ctl.estimates.items()}
+        xm, xdm = cam.read(t) if cam is not None else (x, xdot)
+        rec["x_meas"][j], rec["xdot_meas"][j] = xm, xdm
         try:
-            out = ctl.step(t, q, qd, x, xdot, period)
+            out = ctl.step(t, q, qd, xm, xdm, period)
         except DivergenceError as e:
             e.partial = finish(j, time.perf_counter() - t0)
             raise
@@ -381,7 +421,13 @@ def simulate_mujoco(
         if j == n:
             break
         data.ctrl[:] = out.u
-        for _ in range(k):
+        for i in range(k):
+            if cam is not None:
+                try:
+                    cam.expose_due(t + i * h, data.qpos.copy(), data.qvel.copy(), x_now)
+                except DivergenceError as e:
+                    e.partial = finish(j + 1, time.perf_counter() - t0)
+                    raise
             mujoco.mj_step(model, data)
         # MuJoCo does not stop on an unstable state: it warns and resets to qpos0. Stop here
         # and say so instead of handing the controller a teleported arm.

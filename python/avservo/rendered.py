@@ -81,6 +81,9 @@ DEFAULT_COLORS = (
     (0.0, 1.0, 1.0),
 )
 
+#: The reference area of the area gate shrinks by this factor a frame.
+_AREA_DECAY = 0.97
+
 #: A marker's pixels are saturated and lit (OpenCV's S and V, 0-255); the arm, the floor and
 #: the background are grey or black.
 _S_MIN, _V_MIN = 90, 40
@@ -117,11 +120,15 @@ class Marker:
     colors: Any = None
     hue_tolerance: float = 12.0
     min_area_px: int = 4
+    area_gate: float = 0.5
 
     def _check(self, m: int, prefix: str) -> list[tuple[float, float, float]]:
         cv.scalar(self.radius, f"{prefix}.radius", positive=True)
         tol = cv.scalar(self.hue_tolerance, f"{prefix}.hue_tolerance", positive=True)
         cv.integer(self.min_area_px, f"{prefix}.min_area_px", lo=1, hi=10**7)
+        gate = cv.scalar(self.area_gate, f"{prefix}.area_gate", nonneg=True)
+        if gate >= 1:
+            raise cv._fail(f"{prefix}.area_gate", "a fraction in [0, 1)", self.area_gate)
         if self.colors is None:
             if m > len(DEFAULT_COLORS):
                 raise cv._fail(
@@ -175,7 +182,10 @@ class RenderedCamera:
     grey capsules of ``arm_radius`` m (0: the arm is not drawn, so it occludes nothing);
     ``window``: once every point is found, render only a window around the last detections
     (the same pixels as the full image's, at a fraction of the cost), and the full image
-    whenever a point is not found in it. Use it as
+    whenever a point is not found in it; ``exposure`` (s): the shutter is open over
+    [t - exposure, t], the image the mean of ``blur_samples`` renderings along q - qd tau
+    (motion blur; 0: an instant); ``image_noise``: Gaussian noise of that standard deviation
+    (8-bit levels) on every pixel, from ``sampling.seed``. Use it as
     ``avservo.Sampling(camera=...)``."""
 
     rate_hz: float = 60.0
@@ -187,6 +197,9 @@ class RenderedCamera:
     image_size: Any = None
     arm_radius: float = 0.012
     window: bool = True
+    exposure: float = 0.0
+    blur_samples: int = 5
+    image_noise: float = 0.0
 
     def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
         """The camera's timing for the core (no noise, no quantisation: the detector's pixels
@@ -197,6 +210,9 @@ class RenderedCamera:
             raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)
         cv.integer(self.max_lost_frames, f"{prefix}.max_lost_frames", lo=0, hi=10**6)
         cv.scalar(self.arm_radius, f"{prefix}.arm_radius", nonneg=True)
+        cv.scalar(self.exposure, f"{prefix}.exposure", nonneg=True)
+        cv.integer(self.blur_samples, f"{prefix}.blur_samples", lo=1, hi=1000)
+        cv.scalar(self.image_noise, f"{prefix}.image_noise", nonneg=True)
         timing = CameraSensor(
             rate_hz=self.rate_hz,
             latency=self.latency,
@@ -593,11 +609,14 @@ class DetectionLog:
 
 class RenderedFrames:
     """The frame source of a :class:`RenderedCamera` for a scenario (the paper's or a chain's):
-    ``source(t, q, x)`` renders the scene at joint angles q, detects the m markers and returns
-    their 2m pixels (the core's frame-source callback; ``x`` is the exact projection, used only
-    for the log). Applies the lost-feature policy; ``log()`` gives the :class:`DetectionLog`."""
+    ``source(t, q, qd, x)`` renders the scene at joint angles q (qd for the motion blur),
+    detects the m markers and returns their 2m pixels (the core's frame-source callback; ``x``
+    is the exact projection, used only for the log). Applies the lost-feature policy;
+    ``log()`` gives the :class:`DetectionLog`."""
 
-    def __init__(self, scenario: Any, camera: RenderedCamera, prefix: str = "sampling.camera") -> None:
+    def __init__(
+        self, scenario: Any, camera: RenderedCamera, prefix: str = "sampling.camera", seed: int | None = None
+    ) -> None:
         from .scenario import Scenario
 
         _cv2()
@@ -610,12 +629,21 @@ class RenderedFrames:
         self.tol = float(camera.marker.hue_tolerance)
         self.min_area = int(camera.marker.min_area_px)
         self.max_lost = int(camera.max_lost_frames)
+        self.area_gate = float(camera.marker.area_gate)
+        self._ref_area = np.zeros(self.m)
         self.links = [3] if self.paper else [p.link for p in scenario.points]
         self.view = view
         self.n = n
         self.xml = xml
         self._renderer = _Renderer(xml, view)
         self.windowed = bool(camera.window)
+        self.exposure = float(camera.exposure)
+        self.blur_samples = int(camera.blur_samples)
+        self.image_noise = float(camera.image_noise)
+        samp = getattr(scenario, "sampling", None)
+        if seed is None:
+            seed = int(getattr(samp, "seed", 0) or 0)
+        self._rng = np.random.default_rng(seed)
         self._radius_px = np.zeros(self.m)
         self._motion = 0.0
         self._all_found = False
@@ -624,9 +652,27 @@ class RenderedFrames:
         self._lost = np.zeros(self.m, dtype=int)
         self._rows: list[tuple[float, Any, Any, Any, Any]] = []
 
-    def image(self, q: Any) -> NDArray[np.uint8]:
-        """The rendered RGB image (H, W, 3) at joint angles q."""
-        return self._renderer.render(np.asarray(q, dtype=float))
+    def image(
+        self, q: Any, qd: Any = None, window: tuple[int, int, int, int] | None = None
+    ) -> NDArray[np.uint8]:
+        """The camera's RGB image (H, W, 3), or that of ``window``, at joint angles q (and
+        velocities qd, for the motion blur of a nonzero ``exposure``), with its image noise."""
+        q = np.asarray(q, dtype=float)
+        if self.exposure > 0 and qd is not None:
+            qd = np.asarray(qd, dtype=float)
+            n = self.blur_samples
+            acc = None
+            for i in range(n):
+                a = self._renderer.render(q - qd * (self.exposure * (i + 0.5) / n), window).astype(np.float32)
+                acc = a if acc is None else acc + a
+            img = acc / n  # type: ignore[operator]
+        else:
+            img = self._renderer.render(q, window)
+        if self.image_noise > 0:
+            img = img + self._rng.normal(0.0, self.image_noise, img.shape)
+        if img.dtype != np.uint8:
+            img = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        return img
 
     def to_pixels(self, image_xy: NDArray[np.float64]) -> NDArray[np.float64]:
         """Continuous image coordinates to avservo's image coordinates."""
@@ -649,23 +695,29 @@ class RenderedFrames:
         return c0, r0, c1 - c0, r1 - r0
 
     def _detect(
-        self, q: Any
+        self, q: Any, qd: Any
     ) -> tuple[NDArray[np.float64], NDArray[np.bool_], NDArray[np.float64], list[str]]:
-        q = np.asarray(q, dtype=float)
         win = self._window()
         if win is not None:
             c0, r0, w, h = win
             edges = (c0 == 0, r0 == 0, c0 + w == self.view.width, r0 + h == self.view.height)
             cen, found, area, reasons = detect(
-                self._renderer.render(q, win), self.colors, self.tol, self.min_area, edges
+                self.image(q, qd, win), self.colors, self.tol, self.min_area, edges
             )
             if found.all():
                 self.windows += 1
                 return cen + np.array([c0, r0]), found, area, reasons
-        return detect(self.image(q), self.colors, self.tol, self.min_area)
+        return detect(self.image(q, qd), self.colors, self.tol, self.min_area)
 
-    def __call__(self, t: float, q: Any, x: Any) -> list[float]:
-        cen, found, area, reasons = self._detect(q)
+    def __call__(self, t: float, q: Any, qd: Any, x: Any) -> list[float]:
+        cen, found, area, reasons = self._detect(q, qd)
+        # the area gate: a marker much smaller than its recent self is partly hidden
+        ref = np.maximum(area, _AREA_DECAY * self._ref_area)
+        for i in range(self.m):
+            if found[i] and area[i] < self.area_gate * self._ref_area[i]:
+                found[i] = False
+                reasons[i] = f"partly hidden ({area[i]:.0f} px against {self._ref_area[i]:.0f})"
+        self._ref_area = ref
         det = self.to_pixels(cen)
         prev = self._held.copy()
         for i in range(self.m):
@@ -758,24 +810,33 @@ def render_overlay(
     return img
 
 
-def rendered_scenario(name: str, arm_radius: float = 0.012) -> Any:
+def rendered_scenario(name: str, arm_radius: float = 0.012, plant: str = "avservo") -> Any:
     """The scenario ``name`` (one of :func:`avservo.scenarios`) behind a 60 frames/s rendered
     camera with one frame of latency, with gains that suit such a camera: the paper's realistic
     preset (:func:`avservo.presets.realistic_paper_scenario`, a 0.04 m marker) for "paper", and
-    :func:`avservo.design_gains` at 1 kHz with 16-bit encoders (0.01 m markers) for a chain."""
+    :func:`avservo.design_gains` at 1 kHz with 16-bit encoders (0.01 m markers) for a chain;
+    the paper's marker may be lost for 10 frames (link 3 hides it for about 0.1 s).
+    ``plant="mujoco"``: ideal encoders and actuators (the MuJoCo plants model the camera only)."""
     import avservo
 
+    if plant not in ("avservo", "mujoco"):
+        raise cv._fail("plant", "'avservo' or 'mujoco'", plant)
     timing = {"rate_hz": 60.0, "latency_frames": 1, "velocity_cutoff_hz": 20.0, "arm_radius": arm_radius}
     if name == "paper":
         from .presets import realistic_paper_scenario
 
         sc = realistic_paper_scenario()
-        sc.sampling.camera = RenderedCamera(marker=Marker(radius=0.04), **timing)  # type: ignore[union-attr]
-        return sc
-    sc = avservo.scenario(name)
-    cam = RenderedCamera(marker=Marker(radius=0.01), **timing)
-    sc.sampling = avservo.Sampling(control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1)
-    sc.gains = avservo.design_gains(sc)
+        # link 3 passes in front of the tip's marker for about 0.1 s of the transient
+        cam = RenderedCamera(marker=Marker(radius=0.04), max_lost_frames=10, **timing)
+        sc.sampling.camera = cam  # type: ignore[union-attr]
+    else:
+        sc = avservo.scenario(name)
+        cam = RenderedCamera(marker=Marker(radius=0.01), **timing)
+        sc.sampling = avservo.Sampling(control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1)
+        sc.gains = avservo.design_gains(sc)
+    if plant == "mujoco":
+        sc.sampling.encoders = None  # type: ignore[union-attr]
+        sc.sampling.actuators = None  # type: ignore[union-attr]
     return sc
 
 
@@ -801,7 +862,7 @@ def write_video(res: Any, path: Any, fps: float = 30.0) -> Any:
     try:
         for k, tk in enumerate(log.t):
             j = int(np.clip(np.searchsorted(t, tk - 1e-9), 0, len(t) - 1))
-            img = src.image(res.q[j])
+            img = src.image(res.q[j], res.qd[j])
             images.append(render_overlay(img, src.view.offset, log.measured[k], log.true[k], xd[j]))
     finally:
         src.close()
@@ -863,3 +924,48 @@ def avservo_simulate(sc: Any) -> Any:
     from .simulate import simulate
 
     return simulate(sc)
+
+
+class LoopCamera:
+    """A camera sensor (:class:`avservo.CameraSensor` or :class:`RenderedCamera`) for a loop
+    written in Python, the MuJoCo plants': the core's camera timing (``_core.CameraTiming``, the
+    same code as the core's sampled loop: exposures on the plant's grid, latency, the held
+    frame, the velocity estimate, noise and quantisation) and, for a rendered camera, its
+    frame source. ``m`` points, a plant grid of ``step`` s."""
+
+    def __init__(self, scenario: Any, camera: Any, m: int, step: float, seed: int) -> None:
+        from . import _core
+
+        rendered = isinstance(camera, RenderedCamera)
+        self.frames = RenderedFrames(scenario, camera, seed=seed) if rendered else None
+        try:
+            self.timing = _core.CameraTiming(camera._to_core("sampling.camera"), m, step, seed)
+        except BaseException:
+            self.close()
+            raise
+
+    def _frame(self, t: float, q: Any, qd: Any, x: Any) -> list[float]:
+        x = np.asarray(x, dtype=float).ravel()
+        return self.frames(t, q, qd, x) if self.frames is not None else x.tolist()
+
+    def prime(self, q: Any, qd: Any, x: Any) -> None:
+        """The frames before t = 0, the robot at rest at q (one frame rendered at t = 0)."""
+        self.timing.prime(self._frame(0.0, q, qd, x))
+
+    def expose_due(self, ts: float, q: Any, qd: Any, x_of: Any) -> None:
+        """Exposes the frames due at the grid point ``ts`` (``x_of()`` the exact projection)."""
+        while self.timing.due(ts):
+            self.timing.expose(ts, self._frame(ts, q, qd, x_of()))
+
+    def read(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """The held frame and the image velocity estimate at t (2m each)."""
+        got = self.timing.deliver(t)
+        assert got is not None  # primed
+        return np.asarray(got[0]), np.asarray(got[1])
+
+    def log(self) -> DetectionLog | None:
+        return None if self.frames is None else self.frames.log()
+
+    def close(self) -> None:
+        if self.frames is not None:
+            self.frames.close()

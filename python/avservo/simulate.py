@@ -136,14 +136,18 @@ def simulate(
             samp = scenario.sampling
             if samp is None:
                 return simulate_chain_mujoco(scenario)  # type: ignore[return-value]
-            if samp.camera is not None or samp.encoders is not None or samp.actuators is not None:
+            if samp.encoders is not None or samp.actuators is not None:
                 raise cv._fail(
                     "sampling",
-                    "ideal sensors and actuators with plant='mujoco' (camera, encoders, actuators None)",
+                    "ideal encoders and actuators with plant='mujoco' (encoders, actuators None)",
                     samp,
                 )
             return simulate_chain_mujoco(  # type: ignore[return-value]
-                scenario, control_rate_hz=samp.control_rate_hz, substeps=samp.substeps
+                scenario,
+                control_rate_hz=samp.control_rate_hz,
+                substeps=samp.substeps,
+                camera=samp.camera,
+                seed=samp.seed,
             )
         if plant != "avservo":
             raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)

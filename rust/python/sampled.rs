@@ -128,9 +128,9 @@ pub(super) fn finish(
     }
 }
 
-/// A Python frame source (`frames(t, q, x) -> 2m pixels`, called at each camera exposure with
-/// the GIL taken back; `q` the plant's joint angles, `x` the exact projection, both 1-D
-/// arrays): the seam of a rendered camera (`avservo.RenderedCamera`). Its first exception is
+/// A Python frame source (`frames(t, q, qd, x) -> 2m pixels`, called at each camera exposure
+/// with the GIL taken back; `q`, `qd` the plant's joint angles and velocities, `x` the exact
+/// projection, all 1-D arrays): the seam of a rendered camera (`avservo.RenderedCamera`). Its first exception is
 /// kept and re-raised after the run; a `DivergenceError` gets the partial record.
 pub(super) struct PyFrames {
     f: Py<PyAny>,
@@ -165,13 +165,15 @@ impl crate::sensors::FrameSource for PyFrames {
         &mut self,
         t: f64,
         q: &[f64],
+        qd: &[f64],
         x: &[f64],
         out: &mut [f64],
     ) -> Result<(), crate::error::Cause> {
         let res: PyResult<()> = Python::attach(|py| {
             let qa = numpy::PyArray1::from_slice(py, q);
+            let qda = numpy::PyArray1::from_slice(py, qd);
             let xa = numpy::PyArray1::from_slice(py, x);
-            let v: Vec<f64> = self.f.bind(py).call1((t, qa, xa))?.extract()?;
+            let v: Vec<f64> = self.f.bind(py).call1((t, qa, qda, xa))?.extract()?;
             if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
                 return Err(pyo3::exceptions::PyValueError::new_err(format!(
                     "the camera's frame source must return {} finite numbers, got {v:?}",
@@ -384,7 +386,98 @@ pub(super) fn run<P: PlantModel, C: Controller>(
     sim.run(ctl)
 }
 
+/// The sampled loop's camera timing on its own (`crate::sensors::CameraState`), for a loop
+/// written in Python (the MuJoCo plants): exposures on the plant's grid, latency, the held
+/// frame, the image velocity from successive frames, noise and quantisation, seeded.
+#[pyclass(name = "CameraTiming", module = "avservo._core")]
+pub(super) struct PyCameraTiming {
+    state: crate::sensors::CameraState,
+    rng: crate::sensors::Rng,
+    step: f64,
+    m2: usize,
+}
+
+impl PyCameraTiming {
+    fn check(&self, py: Python<'_>, field: &str, x: &[f64]) -> PyResult<()> {
+        if x.len() != self.m2 || x.iter().any(|v| !v.is_finite()) {
+            return Err(to_pyerr(
+                py,
+                Error::config(
+                    field,
+                    format!("{} finite numbers (px)", self.m2),
+                    format!("{} numbers", x.len()),
+                ),
+                None,
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[pymethods]
+impl PyCameraTiming {
+    /// A camera of `m` points (`camera`: the dict of `CameraSensor._to_core`) on a plant grid
+    /// of step `step` (s), its noise from `seed`.
+    #[new]
+    fn new(
+        py: Python<'_>,
+        camera: CameraSensorCfg,
+        m: usize,
+        step: f64,
+        seed: u64,
+    ) -> PyResult<Self> {
+        let model = RealCamera {
+            rate_hz: camera.rate_hz,
+            latency: camera.latency,
+            noise_px: camera.noise_px,
+            quantization_px: camera.quantization_px,
+            velocity: DifferenceFilter {
+                cutoff_hz: camera.velocity_cutoff_hz,
+            },
+        };
+        let e = |err| to_pyerr(py, err, None);
+        if !(step.is_finite() && step > 0.0) {
+            return Err(e(Error::config("timestep", "a finite step > 0 (s)", step)));
+        }
+        crate::sensors::CameraState::check_grid(&model, step).map_err(e)?;
+        let state = crate::sensors::CameraState::new(model, m).map_err(e)?;
+        Ok(PyCameraTiming {
+            state,
+            rng: crate::sensors::Rng::new(seed),
+            step,
+            m2: 2 * m,
+        })
+    }
+
+    /// Starts the camera as if it had been running with the robot at rest at frame `x0`.
+    fn prime(&mut self, py: Python<'_>, x0: Vec<f64>) -> PyResult<()> {
+        self.check(py, "x0", &x0)?;
+        self.state.prime(&x0, &mut self.rng);
+        Ok(())
+    }
+
+    /// Whether the next frame is exposed at the grid point `ts`.
+    fn due(&self, ts: f64) -> bool {
+        self.state.due(ts, self.step)
+    }
+
+    /// Exposes the next frame `x` (2m px) at time `t`.
+    fn expose(&mut self, py: Python<'_>, t: f64, x: Vec<f64>) -> PyResult<()> {
+        self.check(py, "x", &x)?;
+        self.state.expose(t, &x, &mut self.rng);
+        Ok(())
+    }
+
+    /// Delivers the frames due by `t`; returns the held frame and the image velocity estimate
+    /// (2m each), or None before the first delivery.
+    fn deliver(&mut self, t: f64) -> Option<(Vec<f64>, Vec<f64>)> {
+        self.state.deliver(t);
+        self.state.reading().map(|(x, v)| (x.to_vec(), v.to_vec()))
+    }
+}
+
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyCameraTiming>()?;
     m.add_function(wrap_pyfunction!(simulate_sampled, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_ibvs, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_computed_torque, m)?)?;
