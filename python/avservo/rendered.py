@@ -832,7 +832,9 @@ def rendered_scenario(name: str, arm_radius: float = 0.012, plant: str = "avserv
     else:
         sc = avservo.scenario(name)
         cam = RenderedCamera(marker=Marker(radius=0.01), **timing)
-        sc.sampling = avservo.Sampling(control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1)
+        sc.sampling = avservo.Sampling(
+            control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1
+        )
         sc.gains = avservo.design_gains(sc)
     if plant == "mujoco":
         sc.sampling.encoders = None  # type: ignore[union-attr]
