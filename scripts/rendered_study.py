@@ -77,6 +77,7 @@ def run_table(duration):
             except avservo.DivergenceError as err:
                 res, note = err.partial, err.cause
             wall = time.perf_counter() - t0
+            core = float(res.wall_time)
             e = errors(res)
             last = res.t >= res.t[-1] - 2.0
             rows.append(
@@ -87,6 +88,7 @@ def run_table(duration):
                     float(e[-1]),
                     settling(res.t, e),
                     wall,
+                    core,
                     float(res.t[-1]),
                     note,
                 )
@@ -98,65 +100,85 @@ def run_table(duration):
 
 
 def size_speed(quick):
-    """Detection error of the paper's marker against its radius and the arm's speed: frames
-    rendered along the paper's desired motion (a recorded ideal run), the error of each frame's
-    detection against the true projection of the sphere's centre."""
-    sc = paper(None)
-    sc.duration = 4.0
+    """Detection error of the paper's marker against its radius, the image speed and the
+    exposure (motion blur): frames rendered along the realistic preset's first 3 s (its fast
+    transient), the error of each detection against the true projection of the sphere's centre
+    at the frame's time."""
+    sc = paper(avservo.CameraSensor(rate_hz=60.0, latency_frames=1, noise_px=0.3, velocity_cutoff_hz=20.0))
+    sc.duration = 3.0
     res = avservo.simulate(sc)
     step = 40 if quick else 10
-    q, x = res.q[::step], np.asarray(res.x).reshape(len(res.t), 2)[::step]
-    xdot = np.asarray(res.xdot).reshape(len(res.t), 2)[::step]
+    q, qd = res.q[::step], res.qd[::step]
+    x = np.asarray(res.x).reshape(len(res.t), 2)[::step]
+    speed = np.linalg.norm(np.asarray(res.xdot).reshape(len(res.t), 2)[::step], axis=1)
+    bins = [(0.0, 100.0), (100.0, 500.0), (500.0, np.inf)]
     out = []
-    for radius in (0.01, 0.02, 0.04, 0.08):
-        src = RenderedFrames(sc, avservo.RenderedCamera(marker=avservo.Marker(radius=radius)))
+    cases = [(r, 0.0) for r in (0.01, 0.02, 0.04, 0.08)] + [(0.04, e) for e in (1 / 240, 1 / 120)]
+    for radius, exposure in cases:
+        cam = avservo.RenderedCamera(marker=avservo.Marker(radius=radius), exposure=exposure, arm_radius=0.0)
+        src = RenderedFrames(sc, cam)
         try:
-            errs, areas, speed = [], [], []
-            for qi, xi, vi in zip(q, x, xdot, strict=True):
-                cen, found, area, _ = detect(src.image(qi), src.colors)
-                if found[0]:
-                    errs.append(src.to_pixels(cen)[0] - xi)
-                    areas.append(area[0])
-                    speed.append(np.linalg.norm(vi))
-            errs, speed = np.array(errs), np.array(speed)
-            fast = speed > np.median(speed)
-            out.append(
-                {
-                    "radius": radius,
-                    "area": float(np.mean(areas)),
-                    "bias": errs.mean(axis=0),
-                    "spread": errs.std(axis=0),
-                    "found": len(errs) / len(q),
-                    "rms_slow": float(np.sqrt(np.mean(np.sum(errs[~fast] ** 2, axis=1)))),
-                    "rms_fast": float(np.sqrt(np.mean(np.sum(errs[fast] ** 2, axis=1)))),
-                    "median_speed": float(np.median(speed)),
-                }
-            )
+            errs, areas, ok = [], [], []
+            for qi, qdi, xi in zip(q, qd, x, strict=True):
+                cen, found, area, _ = detect(src.image(qi, qdi), src.colors)
+                ok.append(bool(found[0]))
+                errs.append(src.to_pixels(cen)[0] - xi)
+                areas.append(area[0])
+            errs, ok = np.array(errs), np.array(ok)
+            row = {
+                "radius": radius,
+                "exposure": exposure,
+                "area": float(np.mean(np.array(areas)[ok])),
+                "bias": errs[ok].mean(axis=0),
+                "spread": errs[ok].std(axis=0),
+                "found": float(ok.mean()),
+            }
+            for lo, hi in bins:
+                sel = ok & (speed >= lo) & (speed < hi)
+                n = np.linalg.norm(errs[sel], axis=1)
+                row[(lo, hi)] = (float(np.sqrt(np.mean(n**2))) if sel.any() else float("nan"), int(sel.sum()))
+            out.append(row)
         finally:
             src.close()
         print(out[-1])
-    return out
+    return out, bins
 
 
 def frame_cost():
     out = {}
     for name, sc, marker in (
-        ("paper (800 x 800)", paper(None), avservo.Marker(radius=0.04)),
-        ("ur5-triangle (640 x 480)", ur5(None), avservo.Marker(radius=0.01)),
+        ("paper", paper(None), avservo.Marker(radius=0.04)),
+        ("ur5-triangle", ur5(None), avservo.Marker(radius=0.01)),
     ):
         src = RenderedFrames(sc, avservo.RenderedCamera(marker=marker))
         q0 = np.asarray(sc.q0, float)
         img = src.image(q0)
+        src(0.0, q0, 0 * q0, np.zeros(2 * src.m))
+        win = src._window()
         n = 50
         t0 = time.perf_counter()
         for _ in range(n):
             img = src.image(q0)
         t1 = time.perf_counter()
         for _ in range(n):
-            detect(img, src.colors)
+            src.image(q0, None, win)
         t2 = time.perf_counter()
+        for _ in range(n):
+            detect(img, src.colors)
+        t3 = time.perf_counter()
+        for _ in range(n):
+            src(0.0, q0, 0 * q0, np.zeros(2 * src.m))
+        t4 = time.perf_counter()
         src.close()
-        out[name] = ((t1 - t0) / n * 1e3, (t2 - t1) / n * 1e3)
+        v = src.view
+        out[name] = (
+            f"{v.width} x {v.height}",
+            f"{win[2]} x {win[3]}",
+            (t1 - t0) / n * 1e3,
+            (t2 - t1) / n * 1e3,
+            (t3 - t2) / n * 1e3,
+            (t4 - t3) / n * 1e3,
+        )
     return out
 
 
@@ -185,7 +207,7 @@ def main():
     args = ap.parse_args()
     duration = 5.0 if args.quick else 20.0
     rows, logs = run_table(duration)
-    sizes = size_speed(args.quick)
+    sizes, bins = size_speed(args.quick)
     cost = frame_cost()
     figure(logs, DOCS / "rendered_detection_error.png")
     lines = [
@@ -198,14 +220,16 @@ def main():
         "Image error: the worst "
         "point's |x - x_d|; RMS over the last 2 s; settling: the last time it is above 5 px.",
         "",
-        "| scenario | camera | RMS last 2 s (px) | final (px) | settling (s) | wall (s) | ran to (s) "
-        "| stopped |",
-        "|---|---|---|---|---|---|---|---|",
+        "| scenario | camera | RMS last 2 s (px) | final (px) | settling (s) | simulate (s) | loop (s) "
+        "| ran to (s) | stopped |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for name, label, rms, fin, st, wall, tend, note in rows:
+    for name, label, rms, fin, st, wall, core, tend, note in rows:
         lines.append(
-            f"| {name} | {label} | {rms:.3f} | {fin:.3f} | {st:.2f} | {wall:.2f} | {tend:.2f} | {note} |"
+            f"| {name} | {label} | {rms:.3f} | {fin:.3f} | {st:.2f} | {wall:.2f} | {core:.2f} | {tend:.2f} "
+            f"| {note} |"
         )
+    lines += ["", "simulate: the whole call (with the stiffness check); loop: the run (`res.wall_time`)."]
     lines += [
         "",
         "## Detection error over the rendered runs",
@@ -224,30 +248,33 @@ def main():
         "",
         "![detection error against time](rendered_detection_error.png)",
         "",
-        "## Against marker size and speed (the paper's arm, frames along an ideal run's first 4 s)",
+        "## Against marker size, image speed and exposure",
         "",
-        "| radius (m) | mean area (px) | found | bias u, v (px) | spread u, v (px) | RMS slow (px) "
-        "| RMS fast (px) |",
-        "|---|---|---|---|---|---|---|",
+        "The paper's marker (arm not drawn), frames along the realistic preset's first 3 s; RMS of the "
+        "detection error by image speed (frames in each bin in brackets).",
+        "",
+        "| radius (m) | exposure (ms) | area (px) | found | bias u, v (px) | spread u, v (px) | "
+        + " | ".join(f"RMS {lo:.0f}-{hi:.0f} px/s" for lo, hi in bins)
+        + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(bins),
     ]
     for r in sizes:
         lines.append(
-            f"| {r['radius']:.2f} | {r['area']:.0f} | {100 * r['found']:.0f} % | {r['bias'][0]:+.3f}, "
-            f"{r['bias'][1]:+.3f} | {r['spread'][0]:.3f}, {r['spread'][1]:.3f} | {r['rms_slow']:.3f} | "
-            f"{r['rms_fast']:.3f} |"
+            f"| {r['radius']:.2f} | {1e3 * r['exposure']:.1f} | {r['area']:.0f} | {100 * r['found']:.0f} % | "
+            f"{r['bias'][0]:+.3f}, {r['bias'][1]:+.3f} | {r['spread'][0]:.3f}, {r['spread'][1]:.3f} | "
+            + " | ".join(f"{r[b][0]:.3f} ({r[b][1]})" for b in bins)
+            + " |"
         )
     lines += [
         "",
-        f"Slow/fast: below/above the median image speed ({sizes[0]['median_speed']:.0f} px/s). "
-        "The renderer draws an instant (no motion blur), so speed enters only through where the marker is.",
-        "",
         "## Cost per frame",
         "",
-        "| scene | render (ms) | detect (ms) |",
-        "|---|---|---|",
+        "| scene | image | window at q0 | full render (ms) | window render (ms) | detect, full image (ms) "
+        "| one frame in the loop (ms) |",
+        "|---|---|---|---|---|---|---|",
     ]
-    for name, (r, d) in cost.items():
-        lines.append(f"| {name} | {r:.1f} | {d:.2f} |")
+    for name, (size, win, r, w, d, call) in cost.items():
+        lines.append(f"| {name} | {size} | {win} | {r:.1f} | {w:.1f} | {d:.2f} | {call:.1f} |")
     (DOCS / "rendered-camera-results.md").write_text("\n".join(lines) + "\n")
 
 

@@ -228,3 +228,28 @@ def test_the_mujoco_plant_sees_through_the_same_camera(gl):
     np.testing.assert_allclose(b.detections.measured, a.detections.measured, rtol=0, atol=0.05)
     np.testing.assert_allclose(b.x_meas, a.x_meas, rtol=0, atol=0.05)
     assert np.abs(b.x_meas - b.x).max() > 0.1, "the controller saw the camera, not the truth"
+
+
+def test_the_cli_runs_a_preset_on_the_rendered_camera_and_writes_its_video(gl, tmp_path):
+    from avservo.cli import main
+
+    gif = tmp_path / "view.gif"
+    code = main(
+        [
+            "run",
+            "ur5-triangle",
+            "--camera",
+            "rendered",
+            "--hide-arm",
+            "--duration",
+            "0.1",
+            "--video",
+            str(gif),
+        ]
+    )
+    assert code == 0
+    from PIL import Image
+
+    with Image.open(gif) as im:
+        assert im.size == (640, 480) and im.n_frames >= 2
+    assert main(["run", "ur5-triangle", "--video", str(gif)]) == 2, "--video needs --camera rendered"

@@ -106,6 +106,20 @@ def simulate_sampled(
     ``frames(t, q, x)``, if given, returns the 2m pixels of each camera frame (a rendered
     camera's frame source, called at exposures only; its exception is re-raised)."""
 
+class CameraTiming:
+    """The sampled loop's camera timing (exposures on a plant grid, latency, the held frame,
+    the image velocity estimate, noise and quantisation) for a loop written in Python."""
+
+    def __init__(self, camera: dict[str, Any], m: int, step: float, seed: int) -> None: ...
+    def prime(self, x0: list[float]) -> None:
+        """Starts the camera as if it had been running with the robot at rest at frame x0."""
+    def due(self, ts: float) -> bool:
+        """Whether the next frame is exposed at the grid point ts."""
+    def expose(self, t: float, x: list[float]) -> None:
+        """Exposes the next frame x (2m px) at time t."""
+    def deliver(self, t: float) -> tuple[list[float], list[float]] | None:
+        """Delivers the frames due by t: the held frame and the image velocity (2m each)."""
+
 def simulate_ibvs(cfg: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]) -> dict[str, Any]:
     """The sampled-data loop with classical IBVS."""
 

@@ -12,7 +12,9 @@ default, is the continuous-time loop the paper analyses). Then:
   delivers them ``latency`` seconds later with Gaussian pixel noise and quantisation, holds the
   last frame, and estimates xdot by a first-order low-pass of the frame differences
   (cut-off ``velocity_cutoff_hz``; ``inf`` for the raw difference). The camera is taken to have
-  been running before t = 0 with the robot at rest, so a frame is held from the start;
+  been running before t = 0 with the robot at rest, so a frame is held from the start; an
+  :class:`avservo.RenderedCamera` has the same timing, its frames detected in rendered images
+  (:mod:`avservo.rendered`);
 - ``encoders``: ``None`` measures q, qd exactly; :class:`Encoders` quantise q to
   ``resolution`` and estimate qd the same way at the control rate (starting from 0);
 - ``actuators``: torque saturation and rate limits; results report the fraction of control
