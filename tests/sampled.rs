@@ -387,3 +387,80 @@ fn a_chain_with_three_points_runs_in_the_sampled_loop() {
     assert!(dq < 1e-3, "sampled vs continuous at 0.3 s: {dq}");
     assert!(r.lyapunov.iter().all(|v| v.is_finite()));
 }
+
+/// A frame source that shifts the exact projection by a fixed offset and fails at a given
+/// exposure: it records the times and angles it was called with.
+struct Shifted {
+    offset: f64,
+    fail_at: usize,
+    calls: Vec<(f64, f64)>,
+}
+
+impl avservo::sensors::FrameSource for Shifted {
+    fn frame(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        _qd: &[f64],
+        x: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), avservo::Cause> {
+        self.calls.push((t, q[0]));
+        if self.calls.len() > self.fail_at {
+            return Err(avservo::Cause::FrameSource);
+        }
+        for (o, v) in out.iter_mut().zip(x) {
+            *o = v + self.offset;
+        }
+        Ok(())
+    }
+}
+
+#[test]
+fn the_frame_source_gives_the_cameras_pixels_at_each_exposure_and_its_failure_stops_the_run() {
+    let sc = Scenario::paper();
+    let mut s = realistic(3);
+    if let CameraModel::Real(c) = &mut s.camera {
+        c.noise_px = 0.0;
+        c.quantization_px = 0.0;
+    }
+    let sim = sim(&sc, s, 0.1).unwrap();
+    // the default source is the exact projection: the same run bit for bit
+    let plain = sim.run(&mut controller(&sc));
+    let exact = sim.run_with_frames(&mut controller(&sc), &mut avservo::sensors::ExactFrames);
+    // (bitwise: V is NaN without a Lyapunov function, and NaN != NaN)
+    assert!(
+        format!("{plain:?}") == format!("{exact:?}"),
+        "the exact source changed the run"
+    );
+    // a shifted source shifts every measured pixel (the primed frames too)
+    let mut src = Shifted {
+        offset: 7.0,
+        fail_at: usize::MAX,
+        calls: vec![],
+    };
+    let shifted = sim.run_with_frames(&mut controller(&sc), &mut src);
+    assert!(shifted.divergence.is_none());
+    let (rec, ref0) = (&shifted.record, &plain.record);
+    assert!((rec.x_meas[0] - (ref0.x_meas[0] + 7.0)).abs() < 1e-12);
+    assert!((rec.x_meas[1] - (ref0.x_meas[1] + 7.0)).abs() < 1e-12);
+    // one call to prime at t = 0, then one per frame at 250 Hz over [0, 0.1)
+    assert_eq!(src.calls.len(), 1 + 25);
+    assert_eq!(src.calls[0], (0.0, sc.q0[0]));
+    assert!((src.calls[2].0 - 4e-3).abs() < 1e-12, "{:?}", src.calls[2]);
+    // a failing source ends the run at that exposure, with the rows before
+    let mut bad = Shifted {
+        offset: 0.0,
+        fail_at: 5,
+        calls: vec![],
+    };
+    let out = sim.run_with_frames(&mut controller(&sc), &mut bad);
+    match out.divergence {
+        Some(avservo::Error::Divergence { t, cause }) => {
+            assert!((t - 0.016).abs() < 1e-12, "t = {t}");
+            assert!(cause.contains("frame source"), "{cause}");
+        }
+        other => panic!("expected a divergence, got {other:?}"),
+    }
+    assert_eq!(out.record.rows, 17);
+}
