@@ -782,7 +782,7 @@ def render_overlay(
     true: Any = None,
     desired: Any = None,
 ) -> NDArray[np.uint8]:
-    """The image with the detected (green crosses), true (white circles) and desired (yellow
+    """The image with the detected (black crosses), true (white circles) and desired (yellow
     squares) points drawn over it (avservo pixels, (m, 2) each)."""
     cv2 = _cv2()
     img = np.ascontiguousarray(image).copy()
@@ -805,8 +805,8 @@ def render_overlay(
     if detected is not None:
         for u, v in pts(detected):
             r = 5 << sh
-            cv2.line(img, (int(u - r), int(v)), (int(u + r), int(v)), (0, 255, 0), 1, cv2.LINE_AA, sh)
-            cv2.line(img, (int(u), int(v - r)), (int(u), int(v + r)), (0, 255, 0), 1, cv2.LINE_AA, sh)
+            cv2.line(img, (int(u - r), int(v)), (int(u + r), int(v)), (0, 0, 0), 1, cv2.LINE_AA, sh)
+            cv2.line(img, (int(u), int(v - r)), (int(u), int(v + r)), (0, 0, 0), 1, cv2.LINE_AA, sh)
     return img
 
 
@@ -845,7 +845,7 @@ def rendered_scenario(name: str, arm_radius: float = 0.012, plant: str = "avserv
 def write_video(res: Any, path: Any, fps: float = 30.0) -> Any:
     """Writes the rendered camera's view of a run (``res.detections`` required) to ``path``:
     an .mp4 (OpenCV's writer) or a .gif (Pillow), one image per camera frame shown at ``fps``,
-    with the detected (green crosses), true (white circles) and desired (yellow squares) points
+    with the detected (black crosses), true (white circles) and desired (yellow squares) points
     drawn over it. Returns the path."""
     from pathlib import Path
 
