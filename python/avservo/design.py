@@ -1,6 +1,6 @@
 """A scenario for any arm, and gains designed for its step.
 
-:func:`scenario_for` sets up a complete :class:`avservo.ChainScenario` for a
+:func:`scenario_for` sets up a complete :class:`avservo.Scenario` for a
 :class:`avservo.SerialChain` and a few feature points; :func:`design_gains` (also
 ``avservo.ChainGains.design``) computes its gains from the loop linearised at q0, so that the
 fastest closed-loop mode stays inside the stability region of the scenario's integrator (or its
@@ -10,6 +10,7 @@ control period) with a safety factor.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 from collections.abc import Sequence
 from typing import Any
@@ -18,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from ._blas import single_threaded_blas
 from ._errors import ConfigError
 from .scenario import Circle
 
@@ -109,6 +111,7 @@ def _limit(sc: Any) -> tuple[float, str]:
     return RK4_REAL_LIMIT / dt, f"RK4 at dt = {dt:g} s"
 
 
+@single_threaded_blas
 def design_gains(
     scenario: Any,
     safety: float = SAFETY,
@@ -119,7 +122,7 @@ def design_gains(
     split: float = 0.3,
     dynamics: float = 0.5,
 ) -> Any:
-    """Gains for ``scenario`` (an :class:`avservo.ChainScenario`) designed for its step: an
+    """Gains for ``scenario`` (a chain :class:`avservo.Scenario`) designed for its step: an
     :class:`avservo.ChainGains`. Also ``avservo.ChainGains.design(scenario, ...)``.
 
     The rule. It reads only the controller's picture at q0 (:func:`believed_model`): the
@@ -164,11 +167,16 @@ def design_gains(
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
-    from .multi import ChainGains, ChainScenario
+    from .multi import ChainGains
+    from .scenario import Scenario
     from .stiffness import _ChainLoop, _Linear, _verdict
 
-    if not isinstance(scenario, ChainScenario):
-        raise cv._fail("scenario", "an avservo.ChainScenario", scenario)
+    if not (isinstance(scenario, Scenario) and scenario.is_chain):
+        raise cv._fail(
+            "scenario",
+            "an avservo.Scenario of a SerialChain (the paper's arm keeps the paper's gains)",
+            scenario,
+        )
     safety = cv.scalar(safety, "safety", positive=True)
     separation = cv.scalar(separation, "separation", positive=True)
     alpha_max = cv.scalar(alpha_max, "alpha_max", positive=True)
@@ -295,8 +303,12 @@ SCENARIO_FOR_KEYS = (
     "name", "camera", "camera_distance", "camera_direction", "alpha_px", "image_size", "trajectory",
     "radius", "omega", "initial_error", "uncertain", "estimate", "estimate_error", "seed", "bounds",
     "gains", "design", "redundancy", "qd0", "dt", "duration", "sampling", "base_parameters",
-    "theta_d",
+    "theta_d", "limits",
 )  # fmt: skip
+
+#: ``scenario_for(..., limits=True)`` keeps the torque at t = 0 at most this fraction of each
+#: joint's effort (the rest is headroom for the transient: see docs/limits.md).
+LIMITS_MARGIN = 0.5
 
 
 def _as_points(points: Any) -> list[Any]:
@@ -432,7 +444,7 @@ def _quantity_value(robot: Any, cam: Any, pts: Sequence[Any], name: str) -> floa
 
 
 def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrides: Any) -> Any:
-    """A complete :class:`avservo.ChainScenario` for any :class:`avservo.SerialChain` and
+    """A complete :class:`avservo.Scenario` for any :class:`avservo.SerialChain` and
     feature points (``FeaturePoint`` s, or link, joint or frame names for a point at that
     frame's origin; at most n/2 points for n joints), ready for :func:`avservo.simulate`:
 
@@ -464,10 +476,22 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       until every depth estimate over the box at q0 is at least half its true depth;
     - ``gains``, else :func:`design_gains` (``design`` = dict of its keyword arguments);
     - ``redundancy``: the rest posture q0 at gain alpha / 5 when n > 2m (else none);
-    - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario".
+    - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario";
+    - ``limits`` = False. ``limits=True`` keeps the torque within the actuators' limits the
+      model gives (:attr:`avservo.Joint.effort`; a joint without one is a
+      :class:`avservo.ConfigError` naming ``robot.joints[i].effort``): the path starts at the
+      initial image (the default circle, on which x0 lies, entered at x0 instead of 40 px
+      away, unless ``initial_error`` or ``trajectory`` is given; the gains are the default
+      design's), its
+      speed ``omega`` is scaled down until the controller's torque at t = 0 is at most
+      :data:`LIMITS_MARGIN` of every effort, and a ``sampling`` without actuators gets
+      ``Actuators.from_robot(robot)``. The default path's 40 px initial error asks the
+      vendor UR5 for 38 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
+      and the peak over the run stays there (docs/limits.md).
     """
     from .chain import SerialChain
-    from .multi import ChainEstimate, ChainScenario, Redundancy
+    from .multi import ChainEstimate, Redundancy
+    from .scenario import Scenario
 
     unknown = sorted(set(overrides) - set(SCENARIO_FOR_KEYS))
     if unknown:
@@ -492,6 +516,19 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         )
     for p in pts:  # names are checked here, with the chain's list of names
         robot.resolve_point(p.link, p.offset)
+    limits = o.get("limits", False)
+    if not isinstance(limits, (bool, np.bool_)):
+        raise cv._fail("limits", "True or False", limits)
+    effort = None
+    if limits:
+        from .limits import torque_limits
+
+        effort = np.array(torque_limits(robot))
+        smp = o.get("sampling")
+        if smp is not None and getattr(smp, "actuators", None) is None:
+            from .sampling import Actuators
+
+            o["sampling"] = dataclasses.replace(smp, actuators=Actuators.from_robot(robot))
     seed = o.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise cv._fail("seed", "an integer >= 0", seed)
@@ -516,7 +553,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         om = cv.scalar(o.get("omega", 0.5), "omega")
         traj = [Circle([float(x[0] + err - rad), float(x[1])], rad, om, math.pi / 2) for x in x0]
     uncertain = list(o.get("uncertain", ["point_offsets", "camera_position", "intrinsics"]))
-    sc = ChainScenario(
+    sc = Scenario(
         name=str(o.get("name", f"{robot.name or 'robot'}-scenario")),
         robot=robot,
         camera=cam,
@@ -560,12 +597,20 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     if "redundancy" in o:
         sc.redundancy = o["redundancy"]
     gains = o.get("gains")
+    d = o.get("design") or {}
     if gains is None:
-        d = o.get("design") or {}
         if not isinstance(d, dict):
             raise cv._fail("design", "a dict of keyword arguments of avservo.design_gains", d)
         gains = design_gains(sc, **d)
     sc.gains = gains
+    if effort is not None:
+        if o.get("trajectory") is None and "initial_error" not in o:
+            # the default circle (x0 lies on it), entered at x0 instead of 40 px away; the gains
+            # are those designed for the default scenario, so only the path changes. (Another
+            # circle, initial_error=0's centred 20 px to the left, drove 2 of 40 random arms
+            # near singular postures: one diverged, one peaked at 18 times its limit.)
+            sc.trajectory = [Circle([float(x[0] + rad), float(x[1])], rad, om, 1.5 * math.pi) for x in x0]
+        _within_limits(sc, effort)
     if "redundancy" not in o:
         sc.redundancy = (
             Redundancy.rest_posture(sc.q0, gain=float(gains.alpha) / 5.0) if n > 2 * m else Redundancy()
@@ -574,10 +619,59 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     return sc
 
 
+def torque_at_start(sc: Any) -> NDArray[np.float64]:
+    """The controller's torque u(0) (n,) of a chain scenario: (40) at q0, qd0, the true image
+    and image velocity at t = 0 and the initial estimates."""
+    from .chain_run import ChainController
+
+    ctl = ChainController(sc)
+    est = ctl.estimates
+    q = np.asarray(sc.q0, dtype=float)
+    qd = np.zeros(len(q)) if sc.qd0 is None else np.asarray(sc.qd0, dtype=float)
+    x0 = sc.initial_image()
+    xdot = np.zeros_like(x0)
+    if np.any(qd != 0):  # the true image velocity J(q0) qd0, by central differences
+        h = 1e-6
+        ahead, back = sc.copy(), sc.copy()
+        ahead.q0, back.q0 = [float(v) for v in q + h * qd], [float(v) for v in q - h * qd]
+        xdot = (ahead.initial_image() - back.initial_image()) / (2 * h)
+    out = ctl.evaluate(0.0, q, qd, x0, xdot, est["theta_d"], est["theta_k"], est["theta_z"])
+    return np.asarray(out["u"], dtype=float)
+
+
+def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
+    """``scenario_for(limits=True)``: scale the paths' speed ``omega`` by the largest k in [0, 1]
+    with max |u_i(0)| / effort_i <= :data:`LIMITS_MARGIN` (bisection; u(0) is affine in k when
+    theta_d(0) = 0). The gains are kept: Kp, Kv and K_s do not depend on the path."""
+    circles = [copy.deepcopy(c) for c in sc.trajectory]
+
+    def ratio(k: float) -> float:
+        sc.trajectory = [dataclasses.replace(c, omega=c.omega * k) for c in circles]
+        return float(np.max(np.abs(torque_at_start(sc)) / effort))
+
+    if ratio(1.0) <= LIMITS_MARGIN:
+        return
+    r0 = ratio(0.0)
+    if r0 > LIMITS_MARGIN:
+        raise ConfigError(
+            f"invalid limits: the torque at t = 0 is {r0:.3g} times the effort limit even for a path "
+            f"at rest (limits=True keeps it at most {LIMITS_MARGIN} of robot.joints[i].effort); lower "
+            "initial_error, the gains (design={'safety': ...}) or qd0",
+            "limits",
+            f"a scenario whose torque at t = 0 can be at most {LIMITS_MARGIN} of the efforts",
+        )
+    lo, hi = 0.0, 1.0  # ratio(lo) within, ratio(hi) over
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ratio(mid) <= LIMITS_MARGIN else (lo, mid)
+    ratio(lo)
+
+
 def _bounds_around_truth(sc: Any, e: float) -> Any:
     """Explicit projection bounds holding the true theta_z and its initial estimate (see
     :func:`scenario_for`)."""
-    from .multi import ChainBounds, ChainController
+    from .chain_run import ChainController
+    from .multi import ChainBounds
 
     truth_sc = sc.copy()
     truth_sc.estimate.initial = {}

@@ -617,12 +617,10 @@ class RenderedFrames:
     def __init__(
         self, scenario: Any, camera: RenderedCamera, prefix: str = "sampling.camera", seed: int | None = None
     ) -> None:
-        from .scenario import Scenario
-
         _cv2()
         _mujoco()
         camera._to_core(prefix)
-        self.paper = isinstance(scenario, Scenario)
+        self.paper = not scenario.is_chain
         xml, view, n = (_paper_scene if self.paper else _chain_scene)(scenario, camera, prefix)
         self.m = 1 if self.paper else len(scenario.points)
         self.colors = camera.marker._check(self.m, f"{prefix}.marker")

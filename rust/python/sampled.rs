@@ -112,17 +112,12 @@ impl AdaptiveCfg {
     }
 }
 
-/// The record as a dict (`points`: None for the paper's layout of one point, Some(m) for m
-/// points), or the divergence with the partial record.
-pub(super) fn finish(
-    py: Python<'_>,
-    o: SampledOutcome,
-    points: Option<usize>,
-) -> PyResult<Py<PyAny>> {
+/// The record of m points as a dict, or the divergence with the partial record.
+pub(super) fn finish(py: Python<'_>, o: SampledOutcome, m: usize) -> PyResult<Py<PyAny>> {
     match o.divergence {
-        None => record_dict_sampled(py, o.record, points),
+        None => record_dict_sampled(py, o.record, m),
         Some(e) => {
-            let partial = record_dict_sampled(py, o.record, points)?;
+            let partial = record_dict_sampled(py, o.record, m)?;
             Err(to_pyerr(py, e, Some(partial)))
         }
     }
@@ -250,11 +245,11 @@ pub(super) fn simulate_sampled(
     let mut frames = frames.map(PyFrames::new);
     let out = run_frames(py, &sim, &mut ctl, frames.as_mut());
     if let Some(f) = frames.as_mut() {
-        if let Some(err) = f.take_error(py, || record_dict_sampled(py, out.record.clone(), None))? {
+        if let Some(err) = f.take_error(py, || record_dict_sampled(py, out.record.clone(), 1))? {
             return Err(err);
         }
     }
-    finish(py, out, None)
+    finish(py, out, 1)
 }
 
 /// The plant and the sampled loop of a scenario, for a baseline (no Lyapunov function).
@@ -346,7 +341,7 @@ pub(super) fn simulate_ibvs(
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, None)
+    finish(py, out, 1)
 }
 
 #[derive(FromPyObject)]
@@ -376,7 +371,7 @@ pub(super) fn simulate_computed_torque(
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
     let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, None)
+    finish(py, out, 1)
 }
 
 pub(super) fn run<P: PlantModel, C: Controller>(
