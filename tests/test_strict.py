@@ -36,6 +36,8 @@ def _paper_objects():
         "CameraSensor": sc.sampling.camera,
         "Encoders": sc.sampling.encoders,
         "Actuators": sc.sampling.actuators,
+        "RenderedCamera": avservo.RenderedCamera(),
+        "Marker": avservo.Marker(),
         "IBVS": avservo.IBVS(),
         "ComputedTorque": avservo.ComputedTorque(),
         "Uniform": avservo.Uniform(-0.1, 0.1),
@@ -72,6 +74,8 @@ NOT_CONFIG = {
     "BaseParameters",
     "StiffnessReport",
     "LimitReport",
+    "DetectionLog",
+    "_View",
 }
 NOT_YET_STRICT: set[str] = set()
 
