@@ -25,6 +25,7 @@ from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
+from .memory import memory_limit, set_memory_limit
 from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
@@ -65,6 +66,8 @@ __all__ = [
     "THETA_Z_NAMES",
     "camera_regressors",
     "compare",
+    "memory_limit",
+    "set_memory_limit",
     "paper_scenario",
     "simulate",
     "simulate_many",
@@ -118,3 +121,8 @@ __all__ += [
     "random_arm",
     "scenario_for",
 ]
+
+# Robot description files shipped as package data (the tutorials' URDFs)
+from .data import data_files, data_path  # noqa: E402
+
+__all__ += ["data_files", "data_path"]
