@@ -73,6 +73,9 @@ pub enum Cause {
     /// A feature point's true depth z (m) is no longer positive: it went behind the camera
     /// (or into its centre of projection), where its image (2) is undefined.
     BehindCamera { point: usize, z: f64 },
+    /// The camera's frame source gave no frame (e.g. a rendered camera lost a feature for too
+    /// long; its own error is reported with it).
+    FrameSource,
 }
 
 /// A number for a message: fixed-point when of ordinary size, else scientific.
@@ -120,6 +123,7 @@ impl Cause {
                  positive): its image is undefined",
                 num(z)
             ),
+            Cause::FrameSource => "the camera's frame source gave no frame".to_string(),
         }
     }
 

@@ -26,6 +26,7 @@ from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
 from .memory import memory_limit, set_memory_limit
+from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
@@ -38,6 +39,9 @@ __all__ = [
     "Actuators",
     "AdaptiveController",
     "CameraSensor",
+    "DetectionLog",
+    "Marker",
+    "RenderedCamera",
     "Encoders",
     "Sampling",
     "Anthropomorphic3",

@@ -12,7 +12,9 @@ default, is the continuous-time loop the paper analyses). Then:
   delivers them ``latency`` seconds later with Gaussian pixel noise and quantisation, holds the
   last frame, and estimates xdot by a first-order low-pass of the frame differences
   (cut-off ``velocity_cutoff_hz``; ``inf`` for the raw difference). The camera is taken to have
-  been running before t = 0 with the robot at rest, so a frame is held from the start;
+  been running before t = 0 with the robot at rest, so a frame is held from the start; an
+  :class:`avservo.RenderedCamera` has the same timing, its frames detected in rendered images
+  (:mod:`avservo.rendered`);
 - ``encoders``: ``None`` measures q, qd exactly; :class:`Encoders` quantise q to
   ``resolution`` and estimate qd the same way at the control rate (starting from 0);
 - ``actuators``: torque saturation and rate limits; results report the fraction of control
@@ -138,7 +140,7 @@ class Sampling:
 
     control_rate_hz: float = 2000.0
     substeps: int = 2
-    camera: CameraSensor | None = None
+    camera: Any = None  # None, a CameraSensor or an avservo.RenderedCamera
     encoders: Encoders | None = None
     actuators: Actuators | None = None
     seed: int = 0
@@ -148,10 +150,15 @@ class Sampling:
         seed = cv.integer(
             self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
         )
+        from .rendered import RenderedCamera
+
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)
+            if name == "camera" and isinstance(v, RenderedCamera):
+                continue
             if v is not None and not isinstance(v, cls):
-                raise cv._fail(f"{prefix}.{name}", f"None or an avservo.{cls.__name__}", v)
+                what = "an avservo.CameraSensor or avservo.RenderedCamera" if name == "camera" else ""
+                raise cv._fail(f"{prefix}.{name}", f"None or {what or 'an avservo.' + cls.__name__}", v)
         act = (self.actuators or Actuators())._to_core(f"{prefix}.actuators")
         return {
             "control_rate_hz": cv.scalar(self.control_rate_hz, f"{prefix}.control_rate_hz", positive=True),

@@ -1,0 +1,282 @@
+"""Regenerates docs/rendered-camera-results.md and docs/rendered_detection_error.png: ideal
+pixels, the Gaussian-noise camera and the rendered camera on the paper's scenario and on
+ur5-triangle; the detection error over a run, against marker size and speed; the cost per frame.
+
+    MUJOCO_GL=egl python scripts/rendered_study.py [--quick]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+import avservo
+from avservo.presets import realistic_paper_scenario
+from avservo.rendered import RenderedFrames, detect
+
+DOCS = Path(__file__).resolve().parent.parent / "docs"
+
+
+def paper(camera):
+    sc = realistic_paper_scenario()
+    sc.sampling.camera = camera
+    return sc
+
+
+def ur5(camera):
+    sc = avservo.scenario("ur5-triangle")
+    sc.sampling = avservo.Sampling(control_rate_hz=1000, camera=camera, encoders=avservo.Encoders(), seed=1)
+    sc.gains = avservo.design_gains(sc)
+    return sc
+
+
+def cameras(marker):
+    timing = {"rate_hz": 60.0, "latency_frames": 1, "velocity_cutoff_hz": 20.0}
+    return {
+        "ideal pixels": None,
+        "Gaussian 0.3 px": avservo.CameraSensor(noise_px=0.3, **timing),
+        "rendered": avservo.RenderedCamera(marker=marker, **timing),
+    }
+
+
+def errors(res):
+    e = np.linalg.norm((np.asarray(res.x) - np.asarray(res.x_d)).reshape(len(res.t), -1, 2), axis=2)
+    return e.max(axis=1)
+
+
+def settling(t, e, band=5.0):
+    out = np.flatnonzero(e > band)
+    return 0.0 if len(out) == 0 else (float(t[out[-1] + 1]) if out[-1] + 1 < len(t) else float("nan"))
+
+
+def run_table(duration):
+    rows, logs = [], {}
+    cases = [
+        ("paper", paper, avservo.Marker(radius=0.04), {}),
+        ("ur5-triangle", ur5, avservo.Marker(radius=0.01), {"arm_radius": 0.0}),
+        ("ur5-triangle, arm drawn", ur5, avservo.Marker(radius=0.01), {}),
+    ]
+    for name, make, marker, extra in cases:
+        for label, cam in cameras(marker).items():
+            if name.endswith("drawn") and label != "rendered":
+                continue
+            if isinstance(cam, avservo.RenderedCamera):
+                for k, v in extra.items():
+                    setattr(cam, k, v)
+            sc = make(cam)
+            sc.duration = duration
+            t0 = time.perf_counter()
+            note = ""
+            try:
+                res = avservo.simulate(sc)
+            except avservo.DivergenceError as err:
+                res, note = err.partial, err.cause
+            wall = time.perf_counter() - t0
+            core = float(res.wall_time)
+            e = errors(res)
+            last = res.t >= res.t[-1] - 2.0
+            rows.append(
+                (
+                    name,
+                    label,
+                    float(np.sqrt(np.mean(e[last] ** 2))),
+                    float(e[-1]),
+                    settling(res.t, e),
+                    wall,
+                    core,
+                    float(res.t[-1]),
+                    note,
+                )
+            )
+            if label == "rendered":
+                logs[name] = res.detections
+            print(rows[-1])
+    return rows, logs
+
+
+def size_speed(quick):
+    """Detection error of the paper's marker against its radius, the image speed and the
+    exposure (motion blur): frames rendered along the realistic preset's first 3 s (its fast
+    transient), the error of each detection against the true projection of the sphere's centre
+    at the frame's time."""
+    sc = paper(avservo.CameraSensor(rate_hz=60.0, latency_frames=1, noise_px=0.3, velocity_cutoff_hz=20.0))
+    sc.duration = 3.0
+    res = avservo.simulate(sc)
+    step = 40 if quick else 10
+    q, qd = res.q[::step], res.qd[::step]
+    x = np.asarray(res.x).reshape(len(res.t), 2)[::step]
+    speed = np.linalg.norm(np.asarray(res.xdot).reshape(len(res.t), 2)[::step], axis=1)
+    bins = [(0.0, 100.0), (100.0, 500.0), (500.0, np.inf)]
+    out = []
+    cases = [(r, 0.0) for r in (0.01, 0.02, 0.04, 0.08)] + [(0.04, e) for e in (1 / 240, 1 / 120)]
+    for radius, exposure in cases:
+        cam = avservo.RenderedCamera(marker=avservo.Marker(radius=radius), exposure=exposure, arm_radius=0.0)
+        src = RenderedFrames(sc, cam)
+        try:
+            errs, areas, ok = [], [], []
+            for qi, qdi, xi in zip(q, qd, x, strict=True):
+                cen, found, area, _ = detect(src.image(qi, qdi), src.colors)
+                ok.append(bool(found[0]))
+                errs.append(src.to_pixels(cen)[0] - xi)
+                areas.append(area[0])
+            errs, ok = np.array(errs), np.array(ok)
+            row = {
+                "radius": radius,
+                "exposure": exposure,
+                "area": float(np.mean(np.array(areas)[ok])),
+                "bias": errs[ok].mean(axis=0),
+                "spread": errs[ok].std(axis=0),
+                "found": float(ok.mean()),
+            }
+            for lo, hi in bins:
+                sel = ok & (speed >= lo) & (speed < hi)
+                n = np.linalg.norm(errs[sel], axis=1)
+                row[(lo, hi)] = (float(np.sqrt(np.mean(n**2))) if sel.any() else float("nan"), int(sel.sum()))
+            out.append(row)
+        finally:
+            src.close()
+        print(out[-1])
+    return out, bins
+
+
+def frame_cost():
+    out = {}
+    for name, sc, marker in (
+        ("paper", paper(None), avservo.Marker(radius=0.04)),
+        ("ur5-triangle", ur5(None), avservo.Marker(radius=0.01)),
+    ):
+        src = RenderedFrames(sc, avservo.RenderedCamera(marker=marker))
+        q0 = np.asarray(sc.q0, float)
+        img = src.image(q0)
+        src(0.0, q0, 0 * q0, np.zeros(2 * src.m))
+        win = src._window()
+        n = 50
+        t0 = time.perf_counter()
+        for _ in range(n):
+            img = src.image(q0)
+        t1 = time.perf_counter()
+        for _ in range(n):
+            src.image(q0, None, win)
+        t2 = time.perf_counter()
+        for _ in range(n):
+            detect(img, src.colors)
+        t3 = time.perf_counter()
+        for _ in range(n):
+            src(0.0, q0, 0 * q0, np.zeros(2 * src.m))
+        t4 = time.perf_counter()
+        src.close()
+        v = src.view
+        out[name] = (
+            f"{v.width} x {v.height}",
+            f"{win[2]} x {win[3]}",
+            (t1 - t0) / n * 1e3,
+            (t2 - t1) / n * 1e3,
+            (t3 - t2) / n * 1e3,
+            (t4 - t3) / n * 1e3,
+        )
+    return out
+
+
+def figure(logs, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(len(logs), 1, figsize=(8, 2.6 * len(logs)), sharex=True, squeeze=False)
+    for ax, (name, log) in zip(axes[:, 0], logs.items(), strict=True):
+        err = np.linalg.norm(log.error, axis=2)
+        for i in range(err.shape[1]):
+            ax.plot(log.t, np.where(log.found[:, i], err[:, i], np.nan), lw=0.8, label=f"point {i}")
+        ax.set_ylabel("|detected - true| (px)")
+        ax.set_title(f"{name}: detection error per frame")
+        ax.legend(fontsize=7, loc="upper right")
+    axes[-1, 0].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--quick", action="store_true", help="5 s runs and fewer frames (a smoke test)")
+    args = ap.parse_args()
+    duration = 5.0 if args.quick else 20.0
+    rows, logs = run_table(duration)
+    sizes, bins = size_speed(args.quick)
+    cost = frame_cost()
+    figure(logs, DOCS / "rendered_detection_error.png")
+    lines = [
+        "# Rendered camera: results",
+        "",
+        f"Generated by `scripts/rendered_study.py` ({duration:g} s runs; {platform.machine()}, "
+        f"{os.cpu_count()} cores, MUJOCO_GL={os.environ.get('MUJOCO_GL')}). Cameras at 60 frames/s with one "
+        "frame of latency and a 20 Hz velocity filter. The paper's scenario runs the realistic preset's "
+        "gains, controller at 1 kHz; ur5-triangle runs `avservo.design_gains` at 1 kHz. "
+        "Image error: the worst "
+        "point's |x - x_d|; RMS over the last 2 s; settling: the last time it is above 5 px.",
+        "",
+        "| scenario | camera | RMS last 2 s (px) | final (px) | settling (s) | simulate (s) | loop (s) "
+        "| ran to (s) | stopped |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for name, label, rms, fin, st, wall, core, tend, note in rows:
+        lines.append(
+            f"| {name} | {label} | {rms:.3f} | {fin:.3f} | {st:.2f} | {wall:.2f} | {core:.2f} | {tend:.2f} "
+            f"| {note} |"
+        )
+    lines += ["", "simulate: the whole call (with the stiffness check); loop: the run (`res.wall_time`)."]
+    lines += [
+        "",
+        "## Detection error over the rendered runs",
+        "",
+        "| scenario | frames | bias u, v (px) | spread u, v (px) | RMS (px) | max (px) | lost point-frames |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, log in logs.items():
+        s = log.stats()
+        lines.append(
+            f"| {name} | {s['frames']} | {s['bias_px'][0]:+.3f}, {s['bias_px'][1]:+.3f} | "
+            f"{s['spread_px'][0]:.3f}, {s['spread_px'][1]:.3f} | {s['rms_px']:.3f} | {s['max_px']:.2f} | "
+            f"{100 * s['lost_fraction']:.2f} % |"
+        )
+    lines += [
+        "",
+        "![detection error against time](rendered_detection_error.png)",
+        "",
+        "## Against marker size, image speed and exposure",
+        "",
+        "The paper's marker (arm not drawn), frames along the realistic preset's first 3 s; RMS of the "
+        "detection error by image speed (frames in each bin in brackets).",
+        "",
+        "| radius (m) | exposure (ms) | area (px) | found | bias u, v (px) | spread u, v (px) | "
+        + " | ".join(f"RMS {lo:.0f}-{hi:.0f} px/s" for lo, hi in bins)
+        + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(bins),
+    ]
+    for r in sizes:
+        lines.append(
+            f"| {r['radius']:.2f} | {1e3 * r['exposure']:.1f} | {r['area']:.0f} | {100 * r['found']:.0f} % | "
+            f"{r['bias'][0]:+.3f}, {r['bias'][1]:+.3f} | {r['spread'][0]:.3f}, {r['spread'][1]:.3f} | "
+            + " | ".join(f"{r[b][0]:.3f} ({r[b][1]})" for b in bins)
+            + " |"
+        )
+    lines += [
+        "",
+        "## Cost per frame",
+        "",
+        "| scene | image | window at q0 | full render (ms) | window render (ms) | detect, full image (ms) "
+        "| one frame in the loop (ms) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for name, (size, win, r, w, d, call) in cost.items():
+        lines.append(f"| {name} | {size} | {win} | {r:.1f} | {w:.1f} | {d:.2f} | {call:.1f} |")
+    (DOCS / "rendered-camera-results.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
