@@ -75,6 +75,8 @@ nav:
       - A realistic 6-joint comparison: comparison_ur5_triangle_realistic.md
       - Actuator limits: limits.md
       - Sweeps, locally and on Dask: tutorial-sweeps.md
+      - A rendered camera: rendered-camera.md
+      - "Rendered camera: results": rendered-camera-results.md
       - Drive an external plant or a real robot: tutorial-external-plant.md
   - Theory:
       - Equations and the code: equations.md

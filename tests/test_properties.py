@@ -144,7 +144,7 @@ def resolves(sc: Any, field: str | None) -> bool:
 
 
 def arrays_of(res: Any):
-    """The float arrays of a result (SimResult, ChainResult, dict)."""
+    """The float arrays of a result (SimResult, dict)."""
     items = res.items() if isinstance(res, dict) else vars(res).items()
     for k, v in items:
         if isinstance(v, np.ndarray) and v.dtype.kind == "f":

@@ -149,11 +149,11 @@ def _simulate_chain_sampled(
             if isinstance(e.partial, Mapping):
                 e.partial = SimResult._from_arrays(e.partial, sc, time.perf_counter() - t0, name)
                 if rendered:
-                    e.partial.detections = e.detections  # type: ignore[attr-defined]
+                    e.partial.detections = e.detections
         raise
     res = SimResult._from_arrays(out, sc, time.perf_counter() - t0, name)
     if rendered:
-        res.detections = log  # type: ignore[attr-defined]
+        res.detections = log
     return res
 
 

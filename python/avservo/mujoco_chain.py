@@ -242,7 +242,7 @@ def simulate_chain_mujoco(
         d.update(info)
         res = SimResult._from_arrays(d, sc, time.perf_counter() - t0)
         if cam is not None and cam.frames is not None:
-            res.detections = cam.log()  # type: ignore[attr-defined]
+            res.detections = cam.log()
         return res
 
     try:

@@ -355,7 +355,7 @@ def simulate_mujoco(
         )
         res = _result(arrays, sc, wall, "paper")
         if cam is not None and cam.frames is not None:
-            res.detections = cam.log()  # type: ignore[attr-defined]
+            res.detections = cam.log()
         return res
 
     try:

@@ -61,11 +61,11 @@ def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
         if isinstance(e.partial, dict):
             e.partial = _result(e.partial, sc, time.perf_counter() - t0, controller)
             if rendered:
-                e.partial.detections = e.detections  # type: ignore[attr-defined]
+                e.partial.detections = e.detections
         raise
     res = _result(arrays, sc, time.perf_counter() - t0, controller)
     if rendered:
-        res.detections = log  # type: ignore[attr-defined]
+        res.detections = log
     return res
 
 
