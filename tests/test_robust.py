@@ -14,6 +14,7 @@ import pytest
 
 import avservo
 from avservo import ConfigError, DivergenceError
+from avservo.chain_run import simulate_chain
 
 
 @pytest.fixture
@@ -85,7 +86,7 @@ def test_record_every_is_the_knob_when_set(limit):
         avservo.simulate_many([sc], record_every=2)
     assert e.value.field == "record_every"
     with pytest.raises(ConfigError) as e:
-        avservo.simulate_chain(short(avservo.scenario("ur5"), 0.5), record_every=2)
+        simulate_chain(short(avservo.scenario("ur5"), 0.5), record_every=2)
     assert e.value.field == "record_every"
 
 
