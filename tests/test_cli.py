@@ -198,3 +198,10 @@ def test_compare_chain_keeps_its_own_sampling(monkeypatch, tmp_path, capsys):
     args = ["compare", "ur5-triangle", "--out", str(tmp_path), "--duration", "0.02", "--no-figures"]
     assert cli.main(args) == 0
     assert "1000 Hz" in capsys.readouterr().out
+
+
+def test_rendered_camera_refuses_the_options_it_does_not_honour(tmp_path):
+    p = run("run", "paper", "--camera", "rendered", "--out", "o", "--record-every", "2", cwd=tmp_path)
+    assert p.returncode == 2
+    assert "--out, --record-every: not supported with --camera rendered" in p.stderr
+    assert not (tmp_path / "o").exists()

@@ -547,6 +547,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.camera == "rendered":
         from avservo.rendered import cli_run
 
+        unsupported = [
+            opt
+            for opt, used in (
+                ("--out", args.out is not None),
+                ("--record-every", args.record_every != 1),
+                ("--no-stiffness-check", not args.check_stiffness),
+            )
+            if used
+        ]
+        if unsupported:
+            _err(
+                f"{', '.join(unsupported)}: not supported with --camera rendered, which prints the "
+                "run's summary and writes its --video (use avservo.rendered in Python for the arrays)"
+            )
+            return _EXIT_USAGE
+
         try:
             return cli_run(args.name, args.duration, args.video, 0.0 if args.hide_arm else 0.012, args.quiet)
         except (avservo.ConfigError, ImportError, RuntimeError) as exc:
