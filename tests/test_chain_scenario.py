@@ -572,3 +572,16 @@ def test_a_point_that_goes_behind_the_camera_stops_the_run_naming_it(sampled):
     p = e.value.partial
     assert len(p) >= 1 and all(np.all(np.isfinite(a)) for a in p.arrays().values())
     assert np.all(p.z > 0) and p.t[-1] <= e.value.t
+
+
+def test_relative_bounds_beside_explicit_ones_are_refused_not_ignored():
+    sc = _short("paper-chain", 0.01)
+    assert sc.bounds.min is not None  # the preset's explicit box
+    sc.bounds.relative = 0.5
+    with pytest.raises(avservo.ConfigError) as e:
+        avservo.simulate(sc)
+    assert e.value.field == "bounds.relative"
+    # the dict form of explicit bounds still works
+    sc = _short("paper-chain", 0.01)
+    sc.bounds = {"min": sc.bounds.min, "max": sc.bounds.max}
+    assert len(avservo.simulate(sc)) == 11

@@ -371,6 +371,10 @@ class ChainBounds:
 
     def to_core(self, fld: str = "bounds") -> dict[str, Any]:
         if self.min is not None or self.max is not None:
+            for name in ("relative", "absolute"):  # a set one would be ignored: refuse it
+                v = getattr(self, name)
+                if v is not None:
+                    raise cv._fail(f"{fld}.{name}", "None with explicit min and max (the box is min..max)", v)
             if self.min is None or self.max is None:
                 raise cv._fail(fld, "both min and max (explicit bounds) or neither", self)
             lo = cv.real(self.min, f"{fld}.min", "a list of numbers, one per theta_z")
@@ -400,6 +404,8 @@ class ChainBounds:
             if k not in names:
                 hint = suggestion(cls, k) if isinstance(k, str) else f"; fields: {', '.join(names)}"
                 raise cv._fail(fld, f"a dict of ChainBounds fields{hint}", k)
+        if "min" in d or "max" in d:  # explicit bounds: no relative ones unless given (refused)
+            return cls(**{"relative": None, "absolute": None, **d})
         return cls(**d)
 
     @classmethod
