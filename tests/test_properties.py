@@ -349,12 +349,13 @@ def mutation(draw, kind: str, sampled: bool = False):
         value, invalid = draw(RATE_VALUES)
     else:
         value, invalid = draw(values_for(get_path(sc, path)))
-    if value is None and _default_is_none(sc, path):
-        invalid = False  # None is the documented default there (e.g. a chain's q0, qd0)
+    if value is None and _none_allowed(sc, path):
+        invalid = False  # None is documented there (e.g. a chain's q0, qd0, bounds.relative)
     return sc, path, value, invalid
 
 
-def _default_is_none(sc: Any, path: str) -> bool:
+def _none_allowed(sc: Any, path: str) -> bool:
+    """The field's default is None, or its annotation admits None (``float | None``)."""
     import dataclasses
 
     parts = path.split(".")
@@ -362,7 +363,7 @@ def _default_is_none(sc: Any, path: str) -> bool:
     name = re.sub(r"\[\d+\]$", "", parts[-1])
     for f in dataclasses.fields(type(parent)):
         if f.name == name:
-            return f.default is None
+            return f.default is None or "None" in str(f.type)
     return False
 
 
