@@ -225,11 +225,6 @@ def _geometry(sc: Any) -> _PaperGeometry | _ChainGeometry:
 # ------------------------------------------------------------------------------- scene
 
 
-def _as_points(a: np.ndarray) -> np.ndarray:
-    """An image array (T, 2) or (T, m, 2) as (T, m, 2)."""
-    return a[:, None, :] if a.ndim == 2 else a
-
-
 class _Scene:
     """The figure of the animation, built once; :meth:`update` moves its artists to step k."""
 
@@ -249,10 +244,9 @@ class _Scene:
         if len(self.t) == 0:
             raise ValueError("cannot animate an empty run (no recorded steps)")
         self.q = np.asarray(res.q, dtype=float)
-        self.x = _as_points(np.asarray(res.x, dtype=float))
-        self.xd = _as_points(np.asarray(res.x_d, dtype=float))
-        z = np.asarray(res.z, dtype=float)
-        self.z = z[:, None] if z.ndim == 1 else z
+        self.x = np.asarray(res.x, dtype=float)  # (T, m, 2), the one result layout
+        self.xd = np.asarray(res.x_d, dtype=float)
+        self.z = np.asarray(res.z, dtype=float)  # (T, m)
         self.m = self.x.shape[1]
         self.speed = speed
         stride = max(1, math.ceil(len(self.t) / _TRAIL_POINTS))

@@ -247,21 +247,11 @@ def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
 # class through these adapters; point i is drawn in colour C{i} when there are several.
 
 
-def _points(res: Any, name: str = "x") -> np.ndarray:
-    """An image array of the result, (T, m, 2)."""
-    return _arr(res, name)
-
-
-def _per_point(res: Any, name: str) -> np.ndarray:
-    """A per-point array (depths), (T, m)."""
-    return _arr(res, name)
-
-
 def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
     """x_d-dot as (T, m, 2), and whether it was recorded (else finite differences of x_d)."""
     if getattr(res, "xd_d", None) is not None:
-        return _points(res, "xd_d"), True
-    xd = _points(res, "x_d")
+        return _arr(res, "xd_d"), True
+    xd = _arr(res, "x_d")
     t = _arr(res, "t")
     if len(t) < 2:
         return np.zeros_like(xd), False
@@ -323,8 +313,8 @@ def image_path(res: Any, ax: Axes | None = None) -> Figure:
     The image v axis points down, as in a camera image; both axes have the same scale.
     """
     fig, ax = _new_axes(ax, (6.4, 6.0))
-    x = _points(res, "x")
-    xd = _points(res, "x_d")
+    x = _arr(res, "x")
+    xd = _arr(res, "x_d")
     t = _arr(res, "t")
     m = x.shape[1]
     if m == 1:
@@ -383,9 +373,9 @@ def errors(res: Any, fig: Figure | None = None) -> Figure:
     """
     fig = _new_figure(fig, (9.0, 6.4))
     t = _arr(res, "t")
-    e = _points(res, "x") - _points(res, "x_d")
+    e = _arr(res, "x") - _arr(res, "x_d")
     xd_d, recorded = _desired_velocity(res)
-    ev = _points(res, "xdot") - xd_d
+    ev = _arr(res, "xdot") - xd_d
     m = e.shape[1]
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     for ax, err, sym, unit, what in (
@@ -418,7 +408,7 @@ def image_errors(res: Any, ax: Axes | None = None) -> Figure:
     """Image error |x_i - x_d,i| (px) of every point against time, log scale."""
     fig, ax = _new_axes(ax, (8.0, 4.4))
     t = _arr(res, "t")
-    e = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
+    e = np.linalg.norm(_arr(res, "x") - _arr(res, "x_d"), axis=2)
     for i in range(e.shape[1]):
         final = f", final {e[-1, i]:.3g} px" if len(t) else ""
         ax.plot(t, np.where(e[:, i] > 0, e[:, i], np.nan), color=f"C{i}", lw=1.2,
@@ -436,8 +426,8 @@ def depth(res: Any, ax: Axes | None = None) -> Figure:
     """True depth z_i (solid) and estimated depth z_hat_i (dashed) of every point (m)."""
     fig, ax = _new_axes(ax, (8.0, 4.2))
     t = _arr(res, "t")
-    z = _per_point(res, "z")
-    zh = _per_point(res, "z_hat")
+    z = _arr(res, "z")
+    zh = _arr(res, "z_hat")
     m = z.shape[1]
     for i in range(m):
         if m == 1:
@@ -1345,8 +1335,8 @@ def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
     runs = _compare_runs(cmp)
     m = 1
     if runs:
-        xd = _points(runs[0][1], "x_d")
-        x0 = _points(runs[0][1], "x")[0]
+        xd = _arr(runs[0][1], "x_d")
+        x0 = _arr(runs[0][1], "x")[0]
         m = xd.shape[1]
         desired = "desired $x_d(t)$" if m == 1 else "desired paths $x_{d,i}(t)$"
         for i in range(m):
@@ -1357,7 +1347,7 @@ def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
     colours = controller_colours([name for name, _, _ in runs])
     for name, res, diverged in runs:
         lab = name + (" (diverged)" if diverged else "")
-        x = _points(res, "x")
+        x = _arr(res, "x")
         kw = {"ls": "--" if name in _VARIANTS else "-", "color": colours[name]}
         for i in range(x.shape[1]):
             ax.plot(x[:, i, 0], x[:, i, 1], lw=1.2, label=lab if i == 0 else None, zorder=3, **kw)
@@ -1382,7 +1372,7 @@ def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
     runs = _compare_runs(cmp)
     colours = controller_colours([name for name, _, _ in runs])
     for name, res, diverged in runs:
-        err = np.linalg.norm(_points(res, "x") - _points(res, "x_d"), axis=2)
+        err = np.linalg.norm(_arr(res, "x") - _arr(res, "x_d"), axis=2)
         m = err.shape[1]
         e = np.maximum(err.max(axis=1) if m else np.zeros(len(err)), 1e-6)
         ls = "--" if name in _VARIANTS else "-"

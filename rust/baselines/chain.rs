@@ -598,8 +598,15 @@ fn check_paths(paths: &[Trajectory], m: usize) -> Result<()> {
     Ok(())
 }
 
+/// The lengths and finiteness of a baseline's measurement, and the lengths of its command
+/// buffers (n torques, 2m desired coordinates).
 #[inline]
-fn check_measurement(m: &MultiMeasurement, n: usize, pts: usize) -> std::result::Result<(), Cause> {
+fn check_update(
+    m: &MultiMeasurement,
+    cmd: &Command,
+    n: usize,
+    pts: usize,
+) -> std::result::Result<(), Cause> {
     if m.q.len() != n || m.qd.len() != n || m.x.len() != 2 * pts || m.xdot.len() != 2 * pts {
         return Err(Cause::WrongLength(
             "a measurement (q, qd of n joints; x, xdot of 2m coordinates)",
@@ -611,6 +618,9 @@ fn check_measurement(m: &MultiMeasurement, n: usize, pts: usize) -> std::result:
     }
     if !(fin(m.x) && fin(m.xdot)) {
         return Err(Cause::NonFiniteInput("the image measurement (x, xdot)"));
+    }
+    if cmd.u.len() != n || cmd.x_d.len() != 2 * pts {
+        return Err(Cause::WrongLength("the command buffers"));
     }
     Ok(())
 }
@@ -803,10 +813,7 @@ impl Controller for ChainIbvs {
         cmd: &mut Command,
     ) -> std::result::Result<(), Cause> {
         let (n, pts) = self.image.dims();
-        check_measurement(m, n, pts)?;
-        if cmd.u.len() != n || cmd.x_d.len() != 2 * pts {
-            return Err(Cause::WrongLength("the command buffers"));
-        }
+        check_update(m, cmd, n, pts)?;
         self.outer(m, &mut cmd.x_d)?;
         for i in 0..n {
             self.e[i] = self.qd_cmd[i] - m.qd[i];
@@ -981,10 +988,7 @@ impl Controller for ChainComputedTorque {
     ) -> std::result::Result<(), Cause> {
         let (n, pts) = self.image.dims();
         let rows = 2 * pts;
-        check_measurement(m, n, pts)?;
-        if cmd.u.len() != n || cmd.x_d.len() != rows {
-            return Err(Cause::WrongLength("the command buffers"));
-        }
+        check_update(m, cmd, n, pts)?;
         let c = &self.config;
         self.image.depths(m.q);
         self.image.evaluate(m.x, None, Some((m.qd, m.xdot)))?;
