@@ -20,7 +20,6 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
-from avservo.mujoco_plant import simulate_mujoco  # noqa: E402
 
 OUT = Path(__file__).with_name("mujoco_agreement.png")
 
@@ -29,9 +28,12 @@ def main(out: str | Path = OUT) -> None:
     sc = avservo.paper_scenario()
     sc.duration = 20.0
     sc.sampling = avservo.Sampling()
-    period = 1.0 / sc.sampling.control_rate_hz
     ours = avservo.simulate(sc)
-    mj = {k: simulate_mujoco(sc, timestep=period / k) for k in (2, 1)}
+    mj = {}
+    for k in (2, 1):  # MuJoCo's timestep T / k
+        sk = sc.copy()
+        sk.sampling.substeps = k
+        mj[k] = avservo.simulate(sk, plant="mujoco")
 
     fig, (a0, a1) = plt.subplots(2, 1, figsize=(8, 7), sharex=True)
     a0.semilogy(ours.t, ours.image_error, lw=2.5, label="avservo plant (RK4, T/2)")

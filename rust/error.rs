@@ -76,6 +76,9 @@ pub enum Cause {
     /// The camera's frame source gave no frame (e.g. a rendered camera lost a feature for too
     /// long; its own error is reported with it).
     FrameSource,
+    /// An external plant (a physics engine driven through [`crate::sampled::SteppedPlant`])
+    /// failed to observe or step; its own error is reported with it.
+    ExternalPlant,
 }
 
 /// A number for a message: fixed-point when of ordinary size, else scientific.
@@ -124,6 +127,7 @@ impl Cause {
                 num(z)
             ),
             Cause::FrameSource => "the camera's frame source gave no frame".to_string(),
+            Cause::ExternalPlant => "the external plant failed".to_string(),
         }
     }
 

@@ -363,13 +363,117 @@ pub struct SampledSim<P: PlantModel> {
     pub lyapunov: Option<Lyapunov>,
 }
 
-/// Buffers of the plant's RK4.
-struct Rk4 {
+/// The plant as the sampled loop drives it: the seam of an external plant (a physics engine,
+/// a real arm's driver). It reports its state, gives the camera's exact view of the feature
+/// points and M(q) (for V (26)/(46)), and advances by a step under the held torque. avservo's
+/// own plant is integrated by RK4 ([`Rk4Plant`]); the Python bindings drive a Python object
+/// (the MuJoCo plant of `avservo.mujoco_plant`). The loop, its sensors, actuators and record
+/// are the same for every plant.
+pub trait SteppedPlant {
+    /// The joint angles and velocities now (n each).
+    fn q(&self) -> &[f64];
+    fn qd(&self) -> &[f64];
+    /// The exact view now: true depths `z` (m), image points `x` and velocities `xdot` (2m).
+    fn observe(
+        &mut self,
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) -> std::result::Result<(), Cause>;
+    /// M(q) now, `n x n` column-major, into `out`.
+    fn mass_matrix(&mut self, out: &mut [f64]) -> std::result::Result<(), Cause>;
+    /// Advances the plant by `h` (s) under the torque `u` (N m, n).
+    fn step(&mut self, u: &[f64], h: f64) -> std::result::Result<(), Cause>;
+}
+
+/// A [`PlantModel`] integrated by fixed-step RK4 (one step per call of [`SteppedPlant::step`]).
+pub struct Rk4Plant<'a, P: PlantModel> {
+    plant: &'a P,
+    ws: P::Ws,
     q: Vec<f64>,
     v: Vec<f64>,
     a: [Vec<f64>; 4],
     vs: [Vec<f64>; 3],
     qs: Vec<f64>,
+}
+
+impl<'a, P: PlantModel> Rk4Plant<'a, P> {
+    /// The plant at (q0, qd0) (n each).
+    pub fn new(plant: &'a P, q0: &[f64], qd0: &[f64]) -> Self {
+        let n = plant.dof();
+        Rk4Plant {
+            plant,
+            ws: plant.workspace(),
+            q: q0.to_vec(),
+            v: qd0.to_vec(),
+            a: std::array::from_fn(|_| vec![0.0; n]),
+            vs: std::array::from_fn(|_| vec![0.0; n]),
+            qs: vec![0.0; n],
+        }
+    }
+}
+
+impl<P: PlantModel> SteppedPlant for Rk4Plant<'_, P> {
+    #[inline]
+    fn q(&self) -> &[f64] {
+        &self.q
+    }
+    #[inline]
+    fn qd(&self) -> &[f64] {
+        &self.v
+    }
+    #[inline]
+    fn observe(
+        &mut self,
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
+        self.plant
+            .observe(&mut self.ws, &self.q, &self.v, z, x, xdot);
+        Ok(())
+    }
+    #[inline]
+    fn mass_matrix(&mut self, out: &mut [f64]) -> std::result::Result<(), Cause> {
+        self.plant.mass_matrix(&mut self.ws, &self.q, out);
+        Ok(())
+    }
+    /// One RK4 step of (1) under the held torque u.
+    #[inline]
+    fn step(&mut self, u: &[f64], h: f64) -> std::result::Result<(), Cause> {
+        let p = self.plant;
+        let n = self.q.len();
+        let Rk4Plant {
+            ws,
+            q,
+            v,
+            a,
+            vs,
+            qs,
+            ..
+        } = self;
+        p.acceleration(ws, q, v, u, &mut a[0])?;
+        for (stage, c) in [0.5 * h, 0.5 * h, h].into_iter().enumerate() {
+            let (done, rest) = vs.split_at_mut(stage);
+            let vprev: &[f64] = if stage == 0 { v } else { &done[stage - 1] };
+            let vnext = &mut rest[0];
+            for i in 0..n {
+                qs[i] = q[i] + vprev[i] * c;
+                vnext[i] = v[i] + a[stage][i] * c;
+            }
+            let (_, next) = a.split_at_mut(stage + 1);
+            p.acceleration(ws, qs, vnext, u, &mut next[0])?;
+        }
+        for i in 0..n {
+            q[i] += (v[i] + (vs[0][i] + vs[1][i]) * 2.0 + vs[2][i]) * (h / 6.0);
+            v[i] += (a[0][i] + (a[1][i] + a[2][i]) * 2.0 + a[3][i]) * (h / 6.0);
+        }
+        if q.iter().chain(v.iter()).all(|x| x.is_finite()) {
+            Ok(())
+        } else {
+            Err(Cause::NonFiniteState("q, qd"))
+        }
+    }
 }
 
 impl<P: PlantModel> SampledSim<P> {
@@ -440,41 +544,6 @@ impl<P: PlantModel> SampledSim<P> {
         })
     }
 
-    /// One RK4 step of the plant under the held torque u.
-    #[inline]
-    fn rk4(
-        &self,
-        pw: &mut P::Ws,
-        r: &mut Rk4,
-        u: &[f64],
-        h: f64,
-    ) -> std::result::Result<(), Cause> {
-        let p = &self.plant;
-        let n = r.q.len();
-        let Rk4 { q, v, a, vs, qs } = r;
-        p.acceleration(pw, q, v, u, &mut a[0])?;
-        for (stage, c) in [0.5 * h, 0.5 * h, h].into_iter().enumerate() {
-            let (done, rest) = vs.split_at_mut(stage);
-            let vprev: &[f64] = if stage == 0 { v } else { &done[stage - 1] };
-            let vnext = &mut rest[0];
-            for i in 0..n {
-                qs[i] = q[i] + vprev[i] * c;
-                vnext[i] = v[i] + a[stage][i] * c;
-            }
-            let (_, next) = a.split_at_mut(stage + 1);
-            p.acceleration(pw, qs, vnext, u, &mut next[0])?;
-        }
-        for i in 0..n {
-            q[i] += (v[i] + (vs[0][i] + vs[1][i]) * 2.0 + vs[2][i]) * (h / 6.0);
-            v[i] += (a[0][i] + (a[1][i] + a[2][i]) * 2.0 + a[3][i]) * (h / 6.0);
-        }
-        if q.iter().chain(v.iter()).all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(Cause::NonFiniteState("q, qd"))
-        }
-    }
-
     /// Runs the loop with a controller, the camera's frames from the exact projection.
     pub fn run<C: Controller>(&self, ctl: &mut C) -> SampledOutcome {
         self.run_with_frames(ctl, &mut crate::sensors::ExactFrames)
@@ -485,6 +554,19 @@ impl<P: PlantModel> SampledSim<P> {
     /// primed before the start, the robot at rest; not called with an ideal camera). See [`crate::sensors::FrameSource`].
     pub fn run_with_frames<C: Controller, F: crate::sensors::FrameSource>(
         &self,
+        ctl: &mut C,
+        frames: &mut F,
+    ) -> SampledOutcome {
+        let mut plant = Rk4Plant::new(&self.plant, &self.q0, &self.qd0);
+        self.run_on(&mut plant, ctl, frames)
+    }
+
+    /// Runs the loop against `plant` instead of this simulation's own RK4 plant (which then
+    /// only gives the sizes): an external plant, which must start at `q0`, `qd0`. Everything
+    /// else (sensors, actuators, controller, V, record, failure times) is the same loop.
+    pub fn run_on<S: SteppedPlant, C: Controller, F: crate::sensors::FrameSource>(
+        &self,
+        plant: &mut S,
         ctl: &mut C,
         frames: &mut F,
     ) -> SampledOutcome {
@@ -519,14 +601,17 @@ impl<P: PlantModel> SampledSim<P> {
             Err(e) => return failed(e),
         };
         let mut rng = Rng::new(s.seed);
-        let mut pw = self.plant.workspace();
-        let mut r = Rk4 {
-            q: self.q0.clone(),
-            v: self.qd0.clone(),
-            a: std::array::from_fn(|_| vec![0.0; n]),
-            vs: std::array::from_fn(|_| vec![0.0; n]),
-            qs: vec![0.0; n],
-        };
+        if plant.q().len() != n
+            || plant.qd().len() != n
+            || plant.q() != self.q0.as_slice()
+            || plant.qd() != self.qd0.as_slice()
+        {
+            return failed(Error::config(
+                "plant",
+                format!("a plant of {n} joints that starts at the scenario's q0 and qd0"),
+                format!("q = {:?}, qd = {:?}", plant.q(), plant.qd()),
+            ));
+        }
         let (mut z, mut x, mut xdot) = (vec![0.0; m], vec![0.0; 2 * m], vec![0.0; 2 * m]);
         let (mut zs, mut xs, mut xds) = (vec![0.0; m], vec![0.0; 2 * m], vec![0.0; 2 * m]);
         let (mut qm, mut qdm) = (vec![0.0; n], vec![0.0; n]);
@@ -543,9 +628,10 @@ impl<P: PlantModel> SampledSim<P> {
         let mut cam = match &s.camera {
             CameraModel::Real(c) => match CameraState::new(c.clone(), m) {
                 Ok(mut st) => {
-                    self.plant
-                        .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
-                    if let Err(c) = frames.frame(0.0, &r.q, &r.v, &xs, &mut xf) {
+                    if let Err(c) = plant.observe(&mut zs, &mut xs, &mut xds) {
+                        return fail(rec, c.at(0.0));
+                    }
+                    if let Err(c) = frames.frame(0.0, plant.q(), plant.qd(), &xs, &mut xf) {
                         return fail(rec, c.at(0.0));
                     }
                     st.prime(&xf, &mut rng);
@@ -568,8 +654,9 @@ impl<P: PlantModel> SampledSim<P> {
             if watch.tick() {
                 return fail(rec, Error::Interrupted { t });
             }
-            self.plant
-                .observe(&mut pw, &r.q, &r.v, &mut z, &mut x, &mut xdot);
+            if let Err(c) = plant.observe(&mut z, &mut x, &mut xdot) {
+                return fail(rec, c.at(t));
+            }
             if let Err(c) = Cause::in_front(&z) {
                 return fail(rec, c.at(t));
             }
@@ -582,10 +669,10 @@ impl<P: PlantModel> SampledSim<P> {
                     xdm.copy_from_slice(xdr);
                 }
             }
-            qm.copy_from_slice(&r.q);
-            qdm.copy_from_slice(&r.v);
+            qm.copy_from_slice(plant.q());
+            qdm.copy_from_slice(plant.qd());
             if let Some(e) = enc.as_mut() {
-                e.read(&r.q, period, &mut qm, &mut qdm);
+                e.read(plant.q(), period, &mut qm, &mut qdm);
             }
             let meas = MultiMeasurement {
                 t,
@@ -610,7 +697,9 @@ impl<P: PlantModel> SampledSim<P> {
             let has_v = self.lyapunov.is_some() && cmd.has_estimates && cmd.has_s;
             let v = match (&self.lyapunov, has_v) {
                 (Some(l), true) => {
-                    self.plant.mass_matrix(&mut pw, &r.q, &mut mq);
+                    if let Err(c) = plant.mass_matrix(&mut mq) {
+                        return fail(rec, c.at(t));
+                    }
                     for (d, (xi, xdi)) in dx.iter_mut().zip(x.iter().zip(&cmd.x_d)) {
                         *d = xi - xdi;
                     }
@@ -626,7 +715,7 @@ impl<P: PlantModel> SampledSim<P> {
             if let Err(c) = row_finite(&x, &xdot, &z, &cmd, has_v.then_some(v)) {
                 return fail(rec, c.at(t));
             }
-            rec.push(t, &r.q, &r.v, &x, &xdot, &z, &meas, &cmd, &u, v);
+            rec.push(t, plant.q(), plant.qd(), &x, &xdot, &z, &meas, &cmd, &u, v);
             if j == n_per {
                 break;
             }
@@ -637,18 +726,19 @@ impl<P: PlantModel> SampledSim<P> {
                 }
                 if let Some(c) = cam.as_mut() {
                     while c.due(ts, h) {
-                        self.plant
-                            .observe(&mut pw, &r.q, &r.v, &mut zs, &mut xs, &mut xds);
+                        if let Err(c) = plant.observe(&mut zs, &mut xs, &mut xds) {
+                            return fail(rec, c.at(ts));
+                        }
                         if let Err(c) = Cause::in_front(&zs) {
                             return fail(rec, c.at(ts));
                         }
-                        if let Err(e) = frames.frame(ts, &r.q, &r.v, &xs, &mut xf) {
+                        if let Err(e) = frames.frame(ts, plant.q(), plant.qd(), &xs, &mut xf) {
                             return fail(rec, e.at(ts));
                         }
                         c.expose(ts, &xf, &mut rng);
                     }
                 }
-                if let Err(c) = self.rk4(&mut pw, &mut r, &u, h) {
+                if let Err(c) = plant.step(&u, h) {
                     return fail(rec, c.at(t));
                 }
             }

@@ -464,3 +464,121 @@ fn the_frame_source_gives_the_cameras_pixels_at_each_exposure_and_its_failure_st
     }
     assert_eq!(out.record.rows, 17);
 }
+
+/// An external plant (the seam `SteppedPlant`): here avservo's own RK4 plant behind the trait,
+/// counting its steps, failing at step `fail_at` if given.
+struct External<'a> {
+    inner: avservo::sampled::Rk4Plant<'a, Plant>,
+    steps: usize,
+    fail_at: Option<usize>,
+}
+
+impl avservo::sampled::SteppedPlant for External<'_> {
+    fn q(&self) -> &[f64] {
+        self.inner.q()
+    }
+    fn qd(&self) -> &[f64] {
+        self.inner.qd()
+    }
+    fn observe(
+        &mut self,
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) -> Result<(), avservo::error::Cause> {
+        self.inner.observe(z, x, xdot)
+    }
+    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), avservo::error::Cause> {
+        self.inner.mass_matrix(out)
+    }
+    fn step(&mut self, u: &[f64], h: f64) -> Result<(), avservo::error::Cause> {
+        self.steps += 1;
+        if Some(self.steps) == self.fail_at {
+            return Err(avservo::error::Cause::ExternalPlant);
+        }
+        self.inner.step(u, h)
+    }
+}
+
+#[test]
+fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_period_start() {
+    use avservo::sampled::{Rk4Plant, SteppedPlant};
+    let sc = Scenario::paper();
+    let (rate, substeps) = (2000.0, 3);
+    let s = realistic(4);
+    let s = Sampling {
+        period: 1.0 / rate,
+        substeps,
+        ..s
+    };
+    let sim = SampledSim::new(
+        plant(&sc),
+        s,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        0.05,
+        Some(avservo::sim::paper_lyapunov(
+            &sc.tracker().unwrap(),
+            plant(&sc).truth(),
+        )),
+    )
+    .unwrap();
+    let own = sim.run(&mut controller(&sc));
+    assert!(own.divergence.is_none());
+    let mut ext = External {
+        inner: Rk4Plant::new(&sim.plant, sc.q0.as_slice(), sc.qd0.as_slice()),
+        steps: 0,
+        fail_at: None,
+    };
+    let theirs = sim.run_on(
+        &mut ext,
+        &mut controller(&sc),
+        &mut avservo::sensors::ExactFrames,
+    );
+    // the same loop: the same record bit for bit (sensors, V and all), substeps steps a period
+    assert_eq!(theirs, own);
+    assert_eq!(ext.steps, (own.record.rows - 1) * substeps);
+    assert!(own.record.lyapunov.iter().all(|v| v.is_finite()));
+
+    // a failing step ends the run at the start of its control period, with the rows up to it
+    let k = 7 * substeps + 2; // the second plant step of period 7, [7 T, 8 T)
+    let mut ext = External {
+        inner: Rk4Plant::new(&sim.plant, sc.q0.as_slice(), sc.qd0.as_slice()),
+        steps: 0,
+        fail_at: Some(k),
+    };
+    let out = sim.run_on(
+        &mut ext,
+        &mut controller(&sc),
+        &mut avservo::sensors::ExactFrames,
+    );
+    match out.divergence {
+        Some(avservo::Error::Divergence { t, ref cause }) => {
+            assert_eq!(t, 7.0 / rate);
+            assert!(cause.contains("external plant"), "{cause}");
+        }
+        ref other => panic!("expected a divergence, got {other:?}"),
+    }
+    assert_eq!(out.record.rows, 8);
+    assert_eq!(out.record.t, own.record.t[..8].to_vec());
+
+    // a plant that does not start at q0 is refused, naming the plant
+    let mut q1 = sc.q0;
+    q1[1] += 1e-3;
+    let mut ext = External {
+        inner: Rk4Plant::new(&sim.plant, q1.as_slice(), sc.qd0.as_slice()),
+        steps: 0,
+        fail_at: None,
+    };
+    let out = sim.run_on(
+        &mut ext,
+        &mut controller(&sc),
+        &mut avservo::sensors::ExactFrames,
+    );
+    match out.divergence {
+        Some(avservo::Error::Config { ref field, .. }) => assert_eq!(field, "plant"),
+        ref other => panic!("expected a config error, got {other:?}"),
+    }
+    assert_eq!(ext.steps, 0);
+    assert!(ext.q() == q1.as_slice());
+}

@@ -131,21 +131,28 @@ def test_standalone_controller_reproduces_the_loop(name):
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_mujoco_plant(name):
+@pytest.mark.parametrize("controller", CONTROLLERS)
+def test_mujoco_plant(name, controller):
+    """The one sampled loop against MuJoCo's model of the same arm: every controller, with the
+    preset's own sensors and actuators, tracks as against avservo's plant (the two plants
+    integrate the same dynamics with RK4 at the same step: roundoff apart, measured <= 7e-13
+    px over these 0.06 s)."""
     pytest.importorskip("mujoco")
     sc = _short(name, True)
-    sc.sampling = avservo.Sampling(control_rate_hz=2000.0)
-    ours = avservo.simulate(sc, check_stiffness=False)
     try:
-        theirs = avservo.simulate(sc, plant="mujoco")
+        theirs = avservo.simulate(sc, controller=controller, plant="mujoco")
     except avservo.ConfigError as e:
         # a chain whose link inertia MuJoCo cannot hold (principal moments 0, 0, I: a rod on its
         # joint axis, as the paper's arm and the PUMA 560 presets have) is refused, naming it
         assert sc.is_chain and e.field.startswith("robot.links[") and "triangle inequality" in str(e)
         return
+    ours = avservo.simulate(sc, controller=controller, check_stiffness=False)
     _check_layout(theirs, sc)
-    # two independent plants of the same arm: the same image trajectory to a fraction of a pixel
-    assert np.abs(theirs.x - ours.x[: len(theirs)]).max() < 0.5
+    assert theirs.controller == controller and len(theirs) == len(ours)
+    assert sorted(theirs.arrays()) == sorted(ours.arrays())
+    assert np.abs(theirs.x - ours.x).max() < 1e-9
+    assert np.abs(theirs.x_meas - ours.x_meas).max() < 1e-9  # the same camera sensor
+    assert np.abs(theirs.q_meas - ours.q_meas).max() < 1e-9  # the same encoders
 
 
 def test_cli_runs_every_name(tmp_path):

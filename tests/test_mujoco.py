@@ -169,18 +169,17 @@ def test_unsupported_settings_raise_config_error():
     with pytest.raises(avservo.ConfigError, match="alpha_x == alpha_y") as e:
         mp.mjcf(sc)
     assert e.value.field == "camera.alpha_x"
-    sc = avservo.paper_scenario()
-    sc.duration = 0.01
-    with pytest.raises(avservo.ConfigError, match="timestep"):
-        mp.simulate_mujoco(sc, timestep=0.3e-3)
     with pytest.raises(avservo.ConfigError, match="positive mass and inertia") as e:
         bad = avservo.paper_scenario()
         bad.robot.inertia_axial = [0.0, 0.01]
         mp.mjcf(bad)
     assert e.value.field == "robot.inertia_axial"
-    sc.sampling = avservo.Sampling(actuators=avservo.Actuators(max_torque=100))
-    with pytest.raises(avservo.ConfigError, match="sampling.actuators"):
-        mp.simulate_mujoco(sc)
+    sc = avservo.paper_scenario()
+    sc.sampling = avservo.Sampling(substeps=0)
+    with pytest.raises(avservo.ConfigError, match="sampling.substeps"):
+        avservo.simulate(sc, plant="mujoco")
+    with pytest.raises(avservo.ConfigError, match="plant"):
+        avservo.simulate(sc, plant="bullet")
 
 
 def test_mujoco_is_optional(monkeypatch):
@@ -190,7 +189,7 @@ def test_mujoco_is_optional(monkeypatch):
     # without MuJoCo, the functions that need it say how to install it; mjcf (a string) works
     monkeypatch.setitem(sys.modules, "mujoco", None)
     with pytest.raises(ImportError, match="pip install mujoco"):
-        mp.simulate_mujoco(avservo.paper_scenario())
+        avservo.simulate(avservo.paper_scenario(), plant="mujoco")
     assert "<mujoco" in mp.mjcf(avservo.paper_scenario())
 
 
@@ -200,14 +199,14 @@ def runs():
     sc = avservo.paper_scenario()
     sc.duration = 5.0
     sc.sampling = avservo.Sampling()  # 2 kHz, ideal sensors, RK4 at T/2
-    period = 1.0 / sc.sampling.control_rate_hz
     ours4 = sc.copy()
     ours4.sampling.substeps = 4
-    return {
-        "ours": avservo.simulate(sc),
-        "ours/4": avservo.simulate(ours4),
-        **{f"mujoco/{k}": mp.simulate_mujoco(sc, timestep=period / k) for k in (1, 2, 4)},
-    }
+    runs = {"ours": avservo.simulate(sc), "ours/4": avservo.simulate(ours4)}
+    for k in (1, 2, 4):
+        sk = sc.copy()
+        sk.sampling.substeps = k  # MuJoCo's timestep T / k
+        runs[f"mujoco/{k}"] = avservo.simulate(sk, plant="mujoco")
+    return runs
 
 
 def test_controller_converges_on_mujoco(runs):
@@ -285,17 +284,20 @@ def test_rendered_marker_is_where_we_project_it():
         assert np.abs(np.subtract(frame["centroid"], frame["x"])).max() < 1.0, frame
 
 
-def test_simulate_with_plant_mujoco_is_the_mujoco_loop():
-    sc = avservo.paper_scenario()
-    sc.duration = 0.2
+def test_sensors_and_actuators_act_on_the_mujoco_plant():
+    """The one sampled loop runs the realistic preset's camera sensor, encoders and torque
+    limits against MuJoCo as against avservo's plant (measured: 2e-13 px apart over 0.5 s), and
+    they act: the measurements differ from the truth and the limits clip."""
+    sc = avservo.scenario("paper_realistic")
+    sc.duration = 0.5
+    sc.sampling.actuators = avservo.Actuators(max_torque=[60.0, 60.0, 60.0])
     a = avservo.simulate(sc, plant="mujoco")
-    b = mp.simulate_mujoco(sc)
-    for name, arr in a.arrays().items():
-        np.testing.assert_array_equal(arr, b.arrays()[name], err_msg=name)
-    with pytest.raises(avservo.ConfigError, match="plant"):
-        avservo.simulate(sc, plant="bullet")
-    with pytest.raises(avservo.ConfigError, match="controller"):
-        avservo.simulate(sc, controller="ibvs", plant="mujoco")
+    b = avservo.simulate(sc, check_stiffness=False)
+    assert np.abs(a.x - b.x).max() < 1e-9 and np.abs(a.u - b.u).max() < 1e-6
+    assert np.abs(a.x_meas - a.x).max() > 0.1  # the camera's latency and noise
+    assert np.abs(a.q_meas - a.q).max() > 0.0  # the encoders' quantisation
+    assert a.saturation.max() > 0.0 and np.abs(a.u).max() <= 60.0
+    assert np.abs(a.u_cmd).max() > 60.0
 
 
 VIEW_SCRIPT = r"""
@@ -308,7 +310,7 @@ from avservo import mujoco_plant as mp
 
 sc = avservo.paper_scenario()
 sc.duration = 0.5
-res = mp.simulate_mujoco(sc)
+res = avservo.simulate(sc, plant="mujoco")
 fig = mp.camera_view(res, 0.4)
 ax = fig.axes[0]
 img = ax.images[0].get_array()
@@ -342,7 +344,7 @@ def test_an_unstable_mujoco_run_stops_with_divergence_error():
     sc.duration = 0.5
     sc.sampling = avservo.Sampling(control_rate_hz=1000.0)
     with pytest.raises(avservo.DivergenceError) as info:
-        mp.simulate_mujoco(sc)
+        avservo.simulate(sc, plant="mujoco")
     e = info.value
     assert 0 < e.t < 0.1 and e.cause
     assert np.all(np.isfinite(e.partial.q)) and len(e.partial) >= 1

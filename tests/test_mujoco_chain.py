@@ -111,7 +111,8 @@ def test_a_body_mujoco_cannot_model_is_a_config_error():
 def test_controller_drives_mujoco():
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 3.0
-    res = mujoco_chain.simulate_chain_mujoco(sc, control_rate_hz=1000.0, substeps=2)
+    sc.sampling = avservo.Sampling(control_rate_hz=1000.0, substeps=2)
+    res = avservo.simulate(sc, plant="mujoco")
     assert res.x.shape == (3001, 3, 2)
     assert np.allclose(res.point_errors[0], 25.0)
     assert res.max_error_after(2.0).max() < 0.25, res.max_error_after(2.0)

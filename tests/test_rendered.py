@@ -217,9 +217,9 @@ def test_a_partly_hidden_marker_is_gated_by_its_area():
 
 
 def test_the_mujoco_plant_sees_through_the_same_camera(gl):
-    # plant="mujoco" runs the core's camera timing (CameraTiming) and the same frame source:
-    # the rendered run agrees with avservo's own plant
-    sc = avservo.rendered.rendered_scenario("ur5-triangle", arm_radius=0.0, plant="mujoco")
+    # plant="mujoco" is the same loop (camera timing, frame source, encoders) with MuJoCo as
+    # its plant: the rendered run agrees with avservo's own plant
+    sc = avservo.rendered.rendered_scenario("ur5-triangle", arm_radius=0.0)
     sc.duration = 0.3
     a = avservo.simulate(sc)
     b = avservo.simulate(sc, plant="mujoco")

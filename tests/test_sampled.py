@@ -261,3 +261,63 @@ def test_joint_damping_gain_is_validated_and_used():
     sc.gains.k_s = [[1.0, 2.0], [2.0, 1.0]]
     with pytest.raises(avservo.ConfigError, match="gains.k_s"):
         avservo.simulate(sc)
+
+
+class _StillPlant:
+    """A Python plant for the core's sampled loop (the ``plant=`` seam) that never moves: the
+    paper's arm held at q0. ``fail`` makes ``step`` raise at its ``fail_at``-th call;
+    ``short`` makes ``observe`` return too few numbers."""
+
+    def __init__(self, sc, fail=None, fail_at=1, short=False):
+        ref = avservo.simulate(_sampled_copy(sc, 0.001))
+        self.q, self.qd = np.array(sc.q0, float), np.array(sc.qd0, float)
+        self.view = (ref.z[0], ref.x[0].ravel(), ref.xdot[0].ravel())
+        self.m_q = np.asarray(sc.robot.inertia(self.q)).ravel(order="F")
+        self.fail, self.fail_at, self.short, self.steps = fail, fail_at, short, 0
+
+    def state(self):
+        return self.q, self.qd
+
+    def observe(self):
+        z, x, xd = self.view
+        return (z, x[:1], xd) if self.short else (z, x, xd)
+
+    def mass_matrix(self):
+        return self.m_q
+
+    def step(self, u, h):
+        self.steps += 1
+        if self.fail is not None and self.steps == self.fail_at:
+            raise self.fail
+        return self.q, self.qd
+
+
+def _sampled_copy(sc, duration):
+    sc = sc.copy()
+    sc.duration = duration
+    sc.sampling = avservo.Sampling()
+    return sc
+
+
+def test_a_python_plant_s_errors_reach_the_caller():
+    from avservo import _core
+    from avservo.simulate import ADAPTIVE_VARIANTS
+
+    sc = _sampled_copy(avservo.paper_scenario(), 0.01)
+    run = lambda p: _core.simulate_sampled(
+        sc._to_core(), sc.sampling._to_core(), ADAPTIVE_VARIANTS["paper"], None, p
+    )  # noqa: E731, E501
+    still = _StillPlant(sc)
+    d = run(still)
+    assert len(d["t"]) == 21 and still.steps == 20 * sc.sampling.substeps
+    # its own exception, unchanged
+    with pytest.raises(KeyError, match="boom"):
+        run(_StillPlant(sc, fail=KeyError("boom")))
+    # a DivergenceError is the run's divergence at the start of the period, with the rows so far
+    with pytest.raises(avservo.DivergenceError) as e:
+        run(_StillPlant(sc, fail=avservo.DivergenceError("x", float("nan"), "the engine blew up"), fail_at=7))
+    assert e.value.cause == "the engine blew up" and e.value.t == 3 * 0.0005
+    assert len(e.value.partial["t"]) == 4
+    # a wrong answer names what was wrong
+    with pytest.raises(ValueError, match="image points x must be 2 finite numbers"):
+        run(_StillPlant(sc, short=True))

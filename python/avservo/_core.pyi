@@ -43,6 +43,9 @@ class _OutputDict(TypedDict):
     dx: _F64
     dxd: _F64
 
+#: A frame source frames(t, q, qd, x) -> 2m pixels (a rendered camera's).
+_FrameSource = Callable[[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], Any]
+
 def simulate(cfg: dict[str, Any], record_every: int = 1) -> _RecordDict:
     """Runs a scenario dict; raises ConfigError or DivergenceError (partial = a record dict)."""
 
@@ -100,31 +103,31 @@ def simulate_sampled(
     cfg: dict[str, Any],
     sampling: dict[str, Any],
     adaptive: dict[str, bool],
-    frames: Callable[[float, NDArray[np.float64], NDArray[np.float64]], Any] | None = None,
+    frames: _FrameSource | None = None,
+    plant: Any = None,
 ) -> dict[str, Any]:
     """The sampled-data loop with the paper's controller (the given adaptation laws on);
-    ``frames(t, q, x)``, if given, returns the 2m pixels of each camera frame (a rendered
-    camera's frame source, called at exposures only; its exception is re-raised)."""
+    ``frames(t, q, qd, x)``, if given, returns the 2m pixels of each camera frame (a rendered
+    camera's frame source, called at exposures only; its exception is re-raised). ``plant``,
+    if given, is the plant instead of avservo's own (an object with ``state()``,
+    ``observe()``, ``mass_matrix()``, ``step(u, h)``: :class:`avservo.mujoco_plant.MujocoPlant`);
+    every sampled-loop function takes both."""
 
-class CameraTiming:
-    """The sampled loop's camera timing (exposures on a plant grid, latency, the held frame,
-    the image velocity estimate, noise and quantisation) for a loop written in Python."""
-
-    def __init__(self, camera: dict[str, Any], m: int, step: float, seed: int) -> None: ...
-    def prime(self, x0: list[float]) -> None:
-        """Starts the camera as if it had been running with the robot at rest at frame x0."""
-    def due(self, ts: float) -> bool:
-        """Whether the next frame is exposed at the grid point ts."""
-    def expose(self, t: float, x: list[float]) -> None:
-        """Exposes the next frame x (2m px) at time t."""
-    def deliver(self, t: float) -> tuple[list[float], list[float]] | None:
-        """Delivers the frames due by t: the held frame and the image velocity (2m each)."""
-
-def simulate_ibvs(cfg: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]) -> dict[str, Any]:
+def simulate_ibvs(
+    cfg: dict[str, Any],
+    sampling: dict[str, Any],
+    ibvs: dict[str, Any],
+    frames: _FrameSource | None = None,
+    plant: Any = None,
+) -> dict[str, Any]:
     """The sampled-data loop with classical IBVS."""
 
 def simulate_computed_torque(
-    cfg: dict[str, Any], sampling: dict[str, Any], ct: dict[str, Any]
+    cfg: dict[str, Any],
+    sampling: dict[str, Any],
+    ct: dict[str, Any],
+    frames: _FrameSource | None = None,
+    plant: Any = None,
 ) -> dict[str, Any]:
     """The sampled-data loop with image-space computed torque on the exact model."""
 
@@ -144,7 +147,8 @@ def chain_simulate_sampled(
     scenario: dict[str, Any],
     sampling: dict[str, Any],
     adaptive: dict[str, bool],
-    frames: Callable[[float, NDArray[np.float64], NDArray[np.float64]], Any] | None = None,
+    frames: _FrameSource | None = None,
+    plant: Any = None,
 ) -> dict[str, Any]:
     """The sampled-data loop of a chain scenario with the paper's controller (the given
     adaptation laws on): the arrays of ``simulate_sampled`` (image arrays with 2m columns,
@@ -152,13 +156,21 @@ def chain_simulate_sampled(
     ``simulate_sampled``."""
 
 def chain_simulate_ibvs(
-    scenario: dict[str, Any], sampling: dict[str, Any], ibvs: dict[str, Any]
+    scenario: dict[str, Any],
+    sampling: dict[str, Any],
+    ibvs: dict[str, Any],
+    frames: _FrameSource | None = None,
+    plant: Any = None,
 ) -> dict[str, Any]:
     """The sampled-data loop of a chain scenario with classical IBVS for m points (the stacked
     interaction matrix; nominal model: the scenario's initial estimates unless replaced)."""
 
 def chain_simulate_computed_torque(
-    scenario: dict[str, Any], sampling: dict[str, Any], ct: dict[str, Any]
+    scenario: dict[str, Any],
+    sampling: dict[str, Any],
+    ct: dict[str, Any],
+    frames: _FrameSource | None = None,
+    plant: Any = None,
 ) -> dict[str, Any]:
     """The sampled-data loop of a chain scenario with image-space computed torque on the exact
     model (the plant's chain, camera and points)."""

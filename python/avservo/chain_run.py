@@ -101,7 +101,7 @@ def _explain(e: DivergenceError, sc: Scenario, controller: str, report: Any) -> 
 
 
 def _simulate_chain_sampled(
-    sc: Scenario, record_every: int, controller: Any, check_stiffness: bool = True
+    sc: Scenario, record_every: int, controller: Any, check_stiffness: bool = True, plant: str = "avservo"
 ) -> SimResult:
     from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
     from .sampling import Sampling
@@ -130,17 +130,18 @@ def _simulate_chain_sampled(
     d = _run_dict(sc, callback_errors)
     report = _stiffness_first(sc, controller, check_stiffness)
     run = _core_fn(fn)
-    from .simulate import _rendered
+    from .simulate import _external_plant, _rendered
 
-    rendered = _rendered(sc, fn == "chain_simulate_sampled")
+    rendered = _rendered(sc)
+    ext = _external_plant(sc, plant)
     t0 = time.perf_counter()
     try:
         if rendered:
             from .rendered import run_with_frames
 
-            out, log = run_with_frames(sc, lambda src: run(d, samp, arg, src))
+            out, log = run_with_frames(sc, lambda src: run(d, samp, arg, src, ext))
         else:
-            out, log = run(d, samp, arg), None
+            out, log = run(d, samp, arg, None, ext), None
     except BaseException as e:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None

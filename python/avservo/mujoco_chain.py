@@ -16,30 +16,25 @@ mass; a link that does not (the PUMA 560's link 1 of the classic tables is a lon
 about its axis) raises :class:`avservo.ConfigError`. A massless link that carries inertia gets
 a mass of 1e-9 kg at its frame origin.
 
-``simulate_chain_mujoco(scenario)`` runs the sampled-data loop: at each control instant it reads
-q and qd from MuJoCo, the points' positions and velocities from MuJoCo's sites (``site_xpos`` and
-``mj_jacSite``), projects them through the scenario's true camera, steps the controller over the
-period (explicit Euler adaptation) and holds its torque while MuJoCo integrates. The controller
-knows only the scenario's estimate side. MuJoCo is optional: this module imports without it.
+:class:`avservo.mujoco_plant.MujocoPlant` drives this model in the core's one sampled-data loop
+(``avservo.simulate(scenario, plant="mujoco")``): the points' positions and velocities come from
+MuJoCo's sites (``site_xpos`` and ``mj_jacSite``), projected through the scenario's true camera.
+MuJoCo is optional: this module imports without it.
 """
 
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import _convert as cv
-from ._errors import ConfigError, DivergenceError
-from .chain_run import ChainController
+from ._errors import ConfigError
 from .multi import PinholeCamera
-from .result import SimResult
-from .scenario import Scenario
 
-__all__ = ["mjcf_chain", "simulate_chain_mujoco"]
+__all__ = ["mjcf_chain"]
 
 
 def _mujoco() -> Any:
@@ -166,186 +161,3 @@ def _observe(
             (camera.alpha_y * (r_cam[:, 1] @ rdot) - (v - camera.v0) * zd) / zi,
         )
     return z, x, xd
-
-
-def simulate_chain_mujoco(
-    scenario: Scenario, control_rate_hz: float = 1000.0, substeps: int = 2, camera: Any = None, seed: int = 0
-) -> SimResult:
-    """Runs the chain controller against the MuJoCo model of the scenario's true
-    chain (:func:`mjcf_chain`) at ``control_rate_hz`` with a zero-order hold, MuJoCo taking
-    ``substeps`` RK4 steps per period. Rows at every control instant t_j = j T: the measurement,
-    the torque applied over [t_j, t_j + T), the estimates before the update, z_hat, and V (46)
-    with the scenario's truth and MuJoCo's M(q). ``camera``: None (exact pixels), an
-    :class:`avservo.CameraSensor` or an :class:`avservo.RenderedCamera` on MuJoCo's grid, with
-    the core's camera timing (:class:`avservo.rendered.LoopCamera`), its noise from ``seed``.
-    Raises :class:`avservo.DivergenceError` (with the partial :class:`avservo.SimResult`) if the
-    controller or MuJoCo's state leaves its domain (or a rendered point is lost)."""
-    mujoco = _mujoco()
-    if not (isinstance(scenario, Scenario) and scenario.is_chain):
-        raise cv._fail("scenario", "an avservo.Scenario of a SerialChain", scenario)
-    sc = scenario.copy()
-    d = sc.to_core()  # every field checked before MuJoCo reads one
-    rate = cv.scalar(control_rate_hz, "control_rate_hz", positive=True)
-    substeps = cv.integer(substeps, "substeps", lo=1, hi=10_000)
-    period = 1.0 / rate
-    if not math.isfinite(d["duration"] * rate):
-        raise cv._fail("control_rate_hz", "a rate with a finite number of periods in the run", rate)
-    n_steps = round(d["duration"] * rate)
-    if n_steps < 1:
-        raise cv._fail("duration", "at least one control period", sc.duration)
-    model = mujoco.MjModel.from_xml_string(mjcf_chain(sc.robot, sc.points, sc.camera, period / substeps))
-    data = mujoco.MjData(model)
-    n, m = sc.dof, len(sc.points)
-    data.qpos[:] = d["q0"]
-    data.qvel[:] = d["qd0"]
-    mujoco.mj_forward(model, data)
-    ctl = ChainController(sc)
-    info = sc.info()
-    gains = info["gains"]
-    inv = {k: np.linalg.inv(np.asarray(gains[k])) for k in ("l_d", "l_k", "l_z")}
-    kpav = np.asarray(gains["kp"]) + float(info["alpha"]) * np.asarray(gains["kv"])
-    truth = {k: np.asarray(info[f"{k}_true"]) for k in ("theta_d", "theta_k", "theta_z")}
-    est0 = ctl.estimates
-    rows = n_steps + 1
-    rec: dict[str, Any] = {
-        "t": np.zeros(rows),
-        "q": np.zeros((rows, n)),
-        "qd": np.zeros((rows, n)),
-        "x": np.zeros((rows, m, 2)),
-        "xdot": np.zeros((rows, m, 2)),
-        "x_d": np.zeros((rows, m, 2)),
-        "u": np.zeros((rows, n)),
-        "z": np.zeros((rows, m)),
-        "z_hat": np.zeros((rows, m)),
-        "s": np.zeros((rows, n)),
-        "theta_d": np.zeros((rows, len(est0["theta_d"]))),
-        "theta_k": np.zeros((rows, len(est0["theta_k"]))),
-        "theta_z": np.zeros((rows, len(est0["theta_z"]))),
-        "lyapunov": np.zeros(rows),
-    }
-    mfull = np.zeros((model.nv, model.nv))
-    cam = None
-    if camera is not None:
-        from .rendered import LoopCamera, RenderedCamera
-        from .sampling import CameraSensor
-
-        if not isinstance(camera, (CameraSensor, RenderedCamera)):
-            raise cv._fail(
-                "sampling.camera", "None, an avservo.CameraSensor or an avservo.RenderedCamera", camera
-            )
-        rec["x_meas"], rec["xdot_meas"] = np.zeros((rows, m, 2)), np.zeros((rows, m, 2))
-        cam = LoopCamera(sc, camera, m, period / substeps, seed)
-    t0 = time.perf_counter()
-
-    def result(count: int) -> SimResult:
-        d = {k: v[:count] for k, v in rec.items()}
-        d.update(info)
-        res = SimResult._from_arrays(d, sc, time.perf_counter() - t0)
-        if cam is not None and cam.frames is not None:
-            res.detections = cam.log()
-        return res
-
-    try:
-        if cam is not None:
-            cam.prime(data.qpos.copy(), data.qvel.copy(), _observe(mujoco, model, data, sc.camera, m)[1])
-        loop = (
-            mujoco,
-            model,
-            data,
-            sc,
-            ctl,
-            rec,
-            rows,
-            n_steps,
-            period,
-            substeps,
-            m,
-            cam,
-            mfull,
-            kpav,
-            truth,
-            inv,
-        )
-        return _run(*loop, result)
-    finally:
-        if cam is not None:
-            cam.close()
-
-
-def _run(
-    mujoco,
-    model,
-    data,
-    sc,
-    ctl,
-    rec,
-    rows,
-    n_steps,
-    period,
-    substeps,
-    m,
-    cam,
-    mfull,
-    kpav,
-    truth,
-    inv,
-    result,
-):  # noqa: ANN001, ANN202, E501
-    h = period / substeps
-
-    def x_now() -> NDArray[np.float64]:
-        mujoco.mj_forward(model, data)
-        return _observe(mujoco, model, data, sc.camera, m)[1]
-
-    for j in range(rows):
-        t = j * period
-        q, qd = data.qpos.copy(), data.qvel.copy()
-        z, x, xd = _observe(mujoco, model, data, sc.camera, m)
-        est = ctl.estimates
-        if cam is not None:
-            xm, xdm = cam.read(t)
-            xm, xdm = xm.reshape(m, 2), xdm.reshape(m, 2)
-            rec["x_meas"][j], rec["xdot_meas"][j] = xm, xdm
-        else:
-            xm, xdm = x, xd
-        try:
-            out = ctl.step(t, q, qd, xm, xdm, period)
-        except DivergenceError as e:
-            e.partial = result(j)
-            raise
-        mujoco.mj_fullM(model, data, mfull)
-        s = np.asarray(out["s"])
-        dx = np.asarray(out["dx"])
-        v = s @ mfull @ s + dx @ kpav @ dx
-        for k in ("theta_d", "theta_k", "theta_z"):
-            e_k = truth[k] - est[k]
-            v += e_k @ inv[k.replace("theta", "l")] @ e_k
-        rec["t"][j] = t
-        rec["q"][j], rec["qd"][j] = q, qd
-        rec["x"][j], rec["xdot"][j], rec["z"][j] = x, xd, z
-        rec["x_d"][j] = np.asarray(out["x_d"]).reshape(m, 2)
-        rec["u"][j], rec["s"][j], rec["z_hat"][j] = out["u"], s, out["z_hat"]
-        for k in ("theta_d", "theta_k", "theta_z"):
-            rec[k][j] = est[k]
-        rec["lyapunov"][j] = 0.5 * v
-        if j == n_steps:
-            break
-        data.ctrl[:] = out["u"]
-        for i in range(substeps):
-            if cam is not None:
-                try:
-                    cam.expose_due(t + i * h, data.qpos.copy(), data.qvel.copy(), x_now)
-                except DivergenceError as e:
-                    e.partial = result(j + 1)
-                    raise
-            mujoco.mj_step(model, data)
-        if data.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0 or not np.all(np.isfinite(data.qpos)):
-            err = DivergenceError(
-                f"the run diverged at t = {t + period} s: MuJoCo reported an unstable state",
-                t + period,
-                "MuJoCo reported an unstable state (bad qacc) and would reset it",
-                None,
-            )
-            err.partial = result(j + 1)
-            raise err
-    return result(rows)

@@ -1,11 +1,13 @@
 """The paper's arm and camera as a MuJoCo model: an independent physics engine as the plant.
 
 ``mjcf(scenario)`` writes the MJCF of the true arm and camera of a scenario (from the fields of
-``scenario.robot`` and ``scenario.camera`` only), and ``simulate_mujoco(scenario)`` runs the
-sampled-data loop of the standalone :class:`avservo.AdaptiveController` against MuJoCo: at every
-control instant it reads q, qd from MuJoCo, projects MuJoCo's feature-point site through MuJoCo's
-camera pose, calls the controller, and holds the torque over the period while MuJoCo integrates
-(RK4, an integer number of steps per period). The controller knows nothing of the plant.
+``scenario.robot`` and ``scenario.camera`` only). :class:`MujocoPlant` makes it (or a chain's
+model, :mod:`avservo.mujoco_chain`) the plant of the core's one sampled-data loop:
+``avservo.simulate(scenario, controller, plant="mujoco")`` reads q, qd from MuJoCo at every
+control instant (through the scenario's encoders), projects MuJoCo's feature-point sites
+through the camera (through its camera sensor), runs the controller, and holds the torque
+(through the actuator limits) over the period while MuJoCo integrates (RK4,
+``sampling.substeps`` steps per period). The controller knows nothing of the plant.
 
 The model:
 
@@ -41,7 +43,6 @@ saying ``pip install mujoco`` when it is missing.
 from __future__ import annotations
 
 import math
-import time
 from typing import Any
 
 import numpy as np
@@ -49,10 +50,8 @@ from numpy.typing import NDArray
 
 from . import _convert as cv
 from ._errors import DivergenceError
-from .result import SimResult
 from .sampling import Sampling
 from .scenario import Scenario
-from .simulate import AdaptiveController, _result
 
 __all__ = [
     "CAMERA_NAME",
@@ -64,7 +63,8 @@ __all__ = [
     "mjcf",
     "project_site",
     "render_frame",
-    "simulate_mujoco",
+    "MujocoPlant",
+    "mujoco_sampling",
 ]
 
 #: Names of the MuJoCo camera, the feature-point site and the joints in the MJCF.
@@ -93,15 +93,8 @@ def _mujoco() -> Any:
     return mujoco
 
 
-def _sampling(scenario: Scenario) -> Sampling:
-    s = scenario.sampling if scenario.sampling is not None else Sampling()
-    if not isinstance(s, Sampling):
-        raise cv._fail("sampling", "None or an avservo.Sampling", s)
-    return s
-
-
 def _period(scenario: Scenario) -> float:
-    s = _sampling(scenario)
+    s = mujoco_sampling(scenario)
     return 1.0 / cv.scalar(s.control_rate_hz, "sampling.control_rate_hz", positive=True)
 
 
@@ -126,8 +119,8 @@ def _image_size(image_size: Any) -> tuple[int, int]:
 def mjcf(scenario: Scenario, timestep: float | None = None, image_size: tuple[int, int] = _IMAGE_SIZE) -> str:
     """The MJCF (XML string) of the scenario's true arm and camera.
 
-    ``timestep`` (s) is MuJoCo's RK4 step; the default is half the control period
-    (``scenario.sampling``, or ``avservo.Sampling()`` = 2 kHz if it is None). ``image_size``
+    ``timestep`` (s) is MuJoCo's RK4 step; the default is the control period divided by
+    ``sampling.substeps`` (of ``scenario.sampling``, or ``avservo.Sampling()`` if it is None). ``image_size``
     (width, height) in px sets the camera's fovy from ``alpha_y`` and the offscreen framebuffer.
     Raises :class:`avservo.ConfigError` for a bad value, or if ``alpha_x != alpha_y`` (a MuJoCo
     camera has a single fovy and square pixels).
@@ -137,7 +130,7 @@ def mjcf(scenario: Scenario, timestep: float | None = None, image_size: tuple[in
     r = scenario.robot._to_core()
     c = scenario.camera._to_core()
     if timestep is None:
-        timestep = _period(scenario) / 2.0
+        timestep = _period(scenario) / mujoco_sampling(scenario).substeps
     h = cv.scalar(timestep, "timestep", positive=True)
     width, height = _image_size(image_size)
     ax, ay = c["alpha_x"], c["alpha_y"]
@@ -253,196 +246,106 @@ def project_site(
     return x, xdot, float(z)
 
 
-def _lyapunov_parts(sc: Scenario) -> dict[str, NDArray[np.float64]]:
-    g = sc.gains._to_core()
-    truth = sc.truth()
-    return {
-        "l_d_inv": np.linalg.inv(np.asarray(g["l_d"])),
-        "l_k_inv": np.linalg.inv(np.asarray(g["l_k"])),
-        "l_z_inv": np.linalg.inv(np.asarray(g["l_z"])),
-        "kp_alpha_kv": np.asarray(g["kp"]) + g["alpha"] * np.asarray(g["kv"]),
-        **truth,
-    }
+class MujocoPlant:
+    """A scenario's true arm and camera as a MuJoCo model, driven by the core's one sampled-data
+    loop as an external plant (the core's ``SteppedPlant`` seam): :func:`avservo.simulate` with
+    ``plant="mujoco"`` builds one and runs every controller, sensor, actuator model, V and
+    record of the sampled loop against it, as against avservo's own plant.
 
-
-def _lyapunov(lp: dict[str, Any], m_q: NDArray[np.float64], est: dict[str, Any], s: Any, dx: Any) -> float:
-    dd = lp["theta_d"] - est["theta_d"]
-    dk = lp["theta_k"] - est["theta_k"]
-    dz = lp["theta_z"] - est["theta_z"]
-    return 0.5 * float(
-        s @ m_q @ s + dd @ lp["l_d_inv"] @ dd + dk @ lp["l_k_inv"] @ dk + dz @ lp["l_z_inv"] @ dz
-        + dx @ lp["kp_alpha_kv"] @ dx
-    )  # fmt: skip
-
-
-def simulate_mujoco(
-    scenario: Scenario, timestep: float | None = None, image_size: tuple[int, int] = _IMAGE_SIZE
-) -> SimResult:
-    """Runs the paper's controller (:class:`avservo.AdaptiveController`) in the sampled-data
-    loop against the MuJoCo model of :func:`mjcf`.
-
-    The control period is ``1 / scenario.sampling.control_rate_hz`` (``avservo.Sampling()``,
-    2 kHz, if ``scenario.sampling`` is None). Only ideal sensors and actuators are supported
-    (``sampling.camera``, ``encoders``, ``actuators`` None; ``substeps`` is avservo's own plant
-    setting and is not used here): at each instant t_j = j T, j = 0..round(duration / T), q and
-    qd are read from MuJoCo, x, xdot and z from :func:`project_site`, the controller is stepped
-    over T, the row is recorded, and the torque is applied through the motors while MuJoCo takes
-    T / ``timestep`` RK4 steps (an integer; default ``timestep`` = T / 2). The rows are those of
-    ``avservo.simulate`` in the sampled-data mode: the same fields, the estimates the controller
-    used at each instant (before it advances them), ``lyapunov`` the function V (26) with the
-    scenario's truth at that same state, and the ``*_meas``
-    fields equal to the true values (ideal sensors).
-
-    Raises :class:`avservo.ConfigError` for a bad or unsupported setting and
-    :class:`avservo.DivergenceError` (with ``partial``) if the controller or MuJoCo's state
-    leaves its domain.
+    The model is :func:`mjcf` for the paper's arm and :func:`avservo.mujoco_chain.mjcf_chain` for
+    a chain, at the scenario's q0 and qd0, with MuJoCo's RK4 at ``timestep`` (the control period
+    divided by ``sampling.substeps``). The loop calls ``state()``, ``observe()`` (the true depths,
+    image points and velocities of the feature sites through the scenario's true camera),
+    ``mass_matrix()`` (MuJoCo's M(q), armature included, for V (26)/(46)) and ``step(u, h)``
+    (the torque through the motors, one ``mj_step``). An unstable MuJoCo state (MuJoCo would warn
+    and reset it) raises :class:`avservo.DivergenceError`, which ends the run at that control
+    instant with the rows recorded so far.
     """
-    _mujoco()  # the ImportError naming the extra before anything else
-    if not isinstance(scenario, Scenario):
-        raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
-    sc = scenario.copy()
-    samp = _sampling(sc)
-    for name in ("encoders", "actuators"):
-        if getattr(samp, name) is not None:
-            raise cv._fail(
-                f"sampling.{name}",
-                "None (the MuJoCo plant runs with ideal encoders and actuators)",
-                getattr(samp, name),
-            )
-    period = _period(sc)
-    if timestep is None:
-        timestep = period / 2.0
-    h = cv.scalar(timestep, "timestep", positive=True)
-    k = round(period / h) if math.isfinite(period / h) else 0
-    if k < 1 or abs(k * h - period) > 1e-9 * period:
-        raise cv._fail("timestep", f"the control period ({period!r} s) divided by a positive integer", h)
-    duration = cv.scalar(sc.duration, "duration", positive=True)
-    n = round(duration / period)
-    if n < 1:
-        raise cv._fail("duration", "at least one control period", duration)
-    model, data = load_model(sc, h, image_size)
-    height = _image_size(image_size)[1]
-    ctl = AdaptiveController(sc)
-    lp = _lyapunov_parts(sc)
-    rows = n + 1
-    rec: dict[str, Any] = {
-        "t": np.zeros(rows),
-        "q": np.zeros((rows, 3)),
-        "qd": np.zeros((rows, 3)),
-        "x": np.zeros((rows, 2)),
-        "xdot": np.zeros((rows, 2)),
-        "x_d": np.zeros((rows, 2)),
-        "u": np.zeros((rows, 3)),
-        "theta_d": np.zeros((rows, 10)),
-        "theta_k": np.zeros((rows, 6)),
-        "theta_z": np.zeros((rows, 3)),
-        "z": np.zeros(rows),
-        "z_hat": np.zeros(rows),
-        "s": np.zeros((rows, 3)),
-        "lyapunov": np.zeros(rows),
-        "x_meas": np.zeros((rows, 2)),
-        "xdot_meas": np.zeros((rows, 2)),
-    }
-    cam = _loop_camera(sc, samp, h, model, data, height)
 
-    def finish(count: int, wall: float) -> SimResult:
-        arrays = {key: v[:count] for key, v in rec.items()}
-        arrays.update(
-            q_meas=arrays["q"].copy(),
-            qd_meas=arrays["qd"].copy(),
-            u_cmd=arrays["u"].copy(),
-            saturation=np.zeros(3),
-        )
-        res = _result(arrays, sc, wall, "paper")
-        if cam is not None and cam.frames is not None:
-            res.detections = cam.log()
-        return res
+    def __init__(
+        self, scenario: Scenario, timestep: float, image_size: tuple[int, int] = _IMAGE_SIZE
+    ) -> None:
+        mujoco = _mujoco()
+        self._mj = mujoco
+        sc = scenario
+        if sc.is_chain:
+            from .mujoco_chain import _observe, mjcf_chain
 
-    try:
-        return _run(sc, model, data, ctl, lp, rec, rows, n, k, h, period, height, cam, finish)
-    finally:
-        if cam is not None:
-            cam.close()
+            d = sc.to_core()
+            model = mujoco.MjModel.from_xml_string(mjcf_chain(sc.robot, sc.points, sc.camera, timestep))
+            data = mujoco.MjData(model)
+            data.qpos[:] = d["q0"]
+            data.qvel[:] = d["qd0"]
+            m, camera = len(sc.points), sc.camera
 
+            def view() -> tuple[Any, Any, Any]:
+                z, x, xd = _observe(mujoco, model, data, camera, m)
+                return z, x.ravel(), xd.ravel()
+        else:
+            model, data = load_model(sc, timestep, image_size)
+            height = _image_size(image_size)[1]
 
-def _loop_camera(sc: Scenario, samp: Sampling, h: float, model: Any, data: Any, height: int) -> Any:
-    """The camera sensor of ``sampling.camera`` on MuJoCo's grid (None: ideal), primed at q0."""
-    if samp.camera is None:
-        return None
-    from .rendered import LoopCamera, RenderedCamera
-    from .sampling import CameraSensor
+            def view() -> tuple[Any, Any, Any]:
+                x, xd, z = project_site(model, data, height)
+                return np.array([z]), x, xd
 
-    if not isinstance(samp.camera, (CameraSensor, RenderedCamera)):
-        raise cv._fail(
-            "sampling.camera", "None, an avservo.CameraSensor or an avservo.RenderedCamera", samp.camera
-        )
-    cam = LoopCamera(sc, samp.camera, 1, h, samp.seed)
-    try:
-        cam.prime(data.qpos.copy(), data.qvel.copy(), project_site(model, data, height)[0])
-    except BaseException:
-        cam.close()
-        raise
-    return cam
-
-
-def _run(sc, model, data, ctl, lp, rec, rows, n, k, h, period, height, cam, finish):  # noqa: ANN001, ANN202
-    mujoco = _mujoco()
-    robot = sc.robot
-
-    def x_now() -> NDArray[np.float64]:
         mujoco.mj_forward(model, data)
-        return project_site(model, data, height)[0]
+        self.model, self.data = model, data
+        self.timestep = float(model.opt.timestep)
+        self._view = view
+        self._fresh = True
+        self._m_full = np.zeros((model.nv, model.nv))
 
-    t0 = time.perf_counter()
-    for j in range(rows):
-        t = j * period
-        q, qd = data.qpos.copy(), data.qvel.copy()
-        x, xdot, z = project_site(model, data, height)
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd)) and np.isfinite(z)):
-            raise DivergenceError(
-                f"the MuJoCo state is not finite at t = {t}", t, "non-finite MuJoCo state",
-                finish(j, time.perf_counter() - t0),
-            )  # fmt: skip
-        # the estimates the controller uses at t (before it advances them over the period): with
-        # s and the measurement they are one state, at which V is taken
-        est = {key: np.array(v, dtype=float) for key, v in ctl.estimates.items()}
-        xm, xdm = cam.read(t) if cam is not None else (x, xdot)
-        rec["x_meas"][j], rec["xdot_meas"][j] = xm, xdm
-        try:
-            out = ctl.step(t, q, qd, xm, xdm, period)
-        except DivergenceError as e:
-            e.partial = finish(j, time.perf_counter() - t0)
-            raise
-        rec["t"][j] = t
-        rec["q"][j], rec["qd"][j], rec["x"][j], rec["xdot"][j], rec["z"][j] = q, qd, x, xdot, z
-        rec["x_d"][j], rec["u"][j], rec["z_hat"][j], rec["s"][j] = out.x_d, out.u, out.z_hat, out.s
-        for key in ("theta_d", "theta_k", "theta_z"):
-            rec[key][j] = est[key]
-        rec["lyapunov"][j] = _lyapunov(lp, robot.inertia(q), est, out.s, x - out.x_d)
-        if j == n:
-            break
-        data.ctrl[:] = out.u
-        for i in range(k):
-            if cam is not None:
-                try:
-                    cam.expose_due(t + i * h, data.qpos.copy(), data.qvel.copy(), x_now)
-                except DivergenceError as e:
-                    e.partial = finish(j + 1, time.perf_counter() - t0)
-                    raise
-            mujoco.mj_step(model, data)
+    def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """q and qd now."""
+        return self.data.qpos.copy(), self.data.qvel.copy()
+
+    def _forward(self) -> None:
+        if not self._fresh:
+            self._mj.mj_forward(self.model, self.data)
+            self._fresh = True
+
+    def observe(self) -> tuple[Any, Any, Any]:
+        """True depths (m,), image points and velocities (2m each) now."""
+        self._forward()
+        return self._view()
+
+    def mass_matrix(self) -> NDArray[np.float64]:
+        """MuJoCo's M(q) now, column-major (n * n numbers)."""
+        self._forward()
+        self._mj.mj_fullM(self.model, self.data, self._m_full)
+        return self._m_full.ravel(order="F")
+
+    def step(self, u: NDArray[np.float64], h: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Applies u through the motors for one MuJoCo step of ``h`` (= ``timestep``)."""
+        if h != self.timestep:
+            raise cv._fail(
+                "sampling.substeps", f"a plant step equal to MuJoCo's timestep {self.timestep!r} s", h
+            )
+        mujoco, data = self._mj, self.data
+        data.ctrl[:] = u
+        mujoco.mj_step(self.model, data)
+        self._fresh = False
         # MuJoCo does not stop on an unstable state: it warns and resets to qpos0. Stop here
         # and say so instead of handing the controller a teleported arm.
         bad = [w for w in _UNSTABLE if data.warning[int(getattr(mujoco.mjtWarning, w))].number > 0]
-        if bad:
-            cause = (
-                "MuJoCo reported an unstable simulation (" + ", ".join(bad) + ") and reset its state; "
-                "the torque was u = " + np.array2string(out.u, precision=4)
-            )
-            raise DivergenceError(
-                f"the run diverged at t = {t} s: {cause}", t, cause, finish(j + 1, time.perf_counter() - t0)
-            )
-        mujoco.mj_forward(model, data)
-    return finish(rows, time.perf_counter() - t0)
+        if bad or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
+            what = ", ".join(bad) or "non-finite state"
+            torque = np.array2string(np.asarray(u), precision=4)
+            cause = f"MuJoCo reported an unstable simulation ({what}) and would reset its state; "
+            cause += f"the torque was u = {torque}"
+            raise DivergenceError(cause, float("nan"), cause)
+        return data.qpos, data.qvel
+
+
+def mujoco_sampling(scenario: Scenario) -> Sampling:
+    """The sampled-data settings of a run with ``plant="mujoco"``: ``scenario.sampling``, or
+    ``avservo.Sampling()`` (2 kHz, 2 MuJoCo steps per period) when it is None (MuJoCo is a
+    discrete-time plant: there is no continuous-time mode)."""
+    s = scenario.sampling if scenario.sampling is not None else Sampling()
+    if not isinstance(s, Sampling):
+        raise cv._fail("sampling", "None or an avservo.Sampling", s)
+    return s
 
 
 #: MuJoCo's warnings that mean it found a NaN, inf or huge value and reset the simulation.

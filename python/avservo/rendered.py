@@ -808,17 +808,15 @@ def render_overlay(
     return img
 
 
-def rendered_scenario(name: str, arm_radius: float = 0.012, plant: str = "avservo") -> Any:
+def rendered_scenario(name: str, arm_radius: float = 0.012) -> Any:
     """The scenario ``name`` (one of :func:`avservo.scenarios`) behind a 60 frames/s rendered
     camera with one frame of latency, with gains that suit such a camera: the paper's realistic
     preset (:func:`avservo.presets.realistic_paper_scenario`, a 0.04 m marker) for "paper", and
     :func:`avservo.design_gains` at 1 kHz with 16-bit encoders (0.01 m markers) for a chain;
-    the paper's marker may be lost for 10 frames (link 3 hides it for about 0.1 s).
-    ``plant="mujoco"``: ideal encoders and actuators (the MuJoCo plants model the camera only)."""
+    the paper's marker may be lost for 10 frames (link 3 hides it for about 0.1 s). It runs on
+    either plant (``avservo.simulate(sc, plant="mujoco")``)."""
     import avservo
 
-    if plant not in ("avservo", "mujoco"):
-        raise cv._fail("plant", "'avservo' or 'mujoco'", plant)
     timing = {"rate_hz": 60.0, "latency_frames": 1, "velocity_cutoff_hz": 20.0, "arm_radius": arm_radius}
     if name == "paper":
         from .presets import realistic_paper_scenario
@@ -834,9 +832,6 @@ def rendered_scenario(name: str, arm_radius: float = 0.012, plant: str = "avserv
             control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1
         )
         sc.gains = avservo.design_gains(sc)
-    if plant == "mujoco":
-        sc.sampling.encoders = None  # type: ignore[union-attr]
-        sc.sampling.actuators = None  # type: ignore[union-attr]
     return sc
 
 
@@ -924,48 +919,3 @@ def avservo_simulate(sc: Any) -> Any:
     from .simulate import simulate
 
     return simulate(sc)
-
-
-class LoopCamera:
-    """A camera sensor (:class:`avservo.CameraSensor` or :class:`RenderedCamera`) for a loop
-    written in Python, the MuJoCo plants': the core's camera timing (``_core.CameraTiming``, the
-    same code as the core's sampled loop: exposures on the plant's grid, latency, the held
-    frame, the velocity estimate, noise and quantisation) and, for a rendered camera, its
-    frame source. ``m`` points, a plant grid of ``step`` s."""
-
-    def __init__(self, scenario: Any, camera: Any, m: int, step: float, seed: int) -> None:
-        from . import _core
-
-        rendered = isinstance(camera, RenderedCamera)
-        self.frames = RenderedFrames(scenario, camera, seed=seed) if rendered else None
-        try:
-            self.timing = _core.CameraTiming(camera._to_core("sampling.camera"), m, step, seed)
-        except BaseException:
-            self.close()
-            raise
-
-    def _frame(self, t: float, q: Any, qd: Any, x: Any) -> list[float]:
-        x = np.asarray(x, dtype=float).ravel()
-        return self.frames(t, q, qd, x) if self.frames is not None else x.tolist()
-
-    def prime(self, q: Any, qd: Any, x: Any) -> None:
-        """The frames before t = 0, the robot at rest at q (one frame rendered at t = 0)."""
-        self.timing.prime(self._frame(0.0, q, qd, x))
-
-    def expose_due(self, ts: float, q: Any, qd: Any, x_of: Any) -> None:
-        """Exposes the frames due at the grid point ``ts`` (``x_of()`` the exact projection)."""
-        while self.timing.due(ts):
-            self.timing.expose(ts, self._frame(ts, q, qd, x_of()))
-
-    def read(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The held frame and the image velocity estimate at t (2m each)."""
-        got = self.timing.deliver(t)
-        assert got is not None  # primed
-        return np.asarray(got[0]), np.asarray(got[1])
-
-    def log(self) -> DetectionLog | None:
-        return None if self.frames is None else self.frames.log()
-
-    def close(self) -> None:
-        if self.frames is not None:
-            self.frames.close()

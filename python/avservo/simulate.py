@@ -30,7 +30,19 @@ ADAPTIVE_VARIANTS = {
 }
 
 
-def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
+def _external_plant(sc: Scenario, plant: str) -> Any:
+    """The plant object of ``plant`` for the core's sampled loop (None: avservo's own)."""
+    if plant == "avservo":
+        return None
+    from .mujoco_plant import MujocoPlant
+
+    s = sc.sampling
+    assert s is not None
+    period = 1.0 / cv.scalar(s.control_rate_hz, "sampling.control_rate_hz", positive=True)
+    return MujocoPlant(sc, period / s.substeps)
+
+
+def _run_sampled(sc: Scenario, controller: Any, plant: str = "avservo") -> SimResult:
     from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
 
     if isinstance(controller, str) and controller in BASELINE_NAMES:
@@ -48,15 +60,16 @@ def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
         expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
         raise cv._fail("controller", expected, controller)
     controller = name
+    rendered = _rendered(sc)
+    ext = _external_plant(sc, plant)
     t0 = time.perf_counter()
-    rendered = _rendered(sc, call[0] is _core.simulate_sampled)
     try:
         if rendered:
             from .rendered import run_with_frames
 
-            arrays, log = run_with_frames(sc, lambda src: call[0](cfg, samp, call[1], src))
+            arrays, log = run_with_frames(sc, lambda src: call[0](cfg, samp, call[1], src, ext))
         else:
-            arrays, log = call[0](cfg, samp, call[1]), None
+            arrays, log = call[0](cfg, samp, call[1], None, ext), None
     except DivergenceError as e:
         if isinstance(e.partial, dict):
             e.partial = _result(e.partial, sc, time.perf_counter() - t0, controller)
@@ -69,18 +82,11 @@ def _run_sampled(sc: Scenario, controller: Any) -> SimResult:
     return res
 
 
-def _rendered(sc: Any, adaptive: bool) -> bool:
-    """Whether the scenario's camera is an :class:`avservo.RenderedCamera` (which runs the
-    paper's controller and its variants only)."""
+def _rendered(sc: Any) -> bool:
+    """Whether the scenario's camera is an :class:`avservo.RenderedCamera`."""
     from .rendered import RenderedCamera
 
-    if not isinstance(sc.sampling.camera, RenderedCamera):
-        return False
-    if not adaptive:
-        raise cv._fail(
-            "controller", "'paper' or one of its variants with an avservo.RenderedCamera", "a baseline"
-        )
-    return True
+    return isinstance(sc.sampling.camera, RenderedCamera)
 
 
 def simulate(
@@ -97,10 +103,12 @@ def simulate(
     "ibvs_estimated_depth", "ibvs_fixed_depth", "ibvs_pd_gravity", "computed_torque") or as an
     object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 
-    ``plant="mujoco"`` drives an independent MuJoCo model of the same arm and camera instead of
-    avservo's own plant (:func:`avservo.mujoco_plant.simulate_mujoco`: the paper's controller,
-    the sampled-data loop with ideal sensors, 2 kHz unless ``scenario.sampling`` says
-    otherwise; needs ``pip install mujoco``).
+    ``plant="mujoco"`` drives an independent MuJoCo model of the same arm (or chain) and camera
+    instead of avservo's own plant (:class:`avservo.mujoco_plant.MujocoPlant`; needs
+    ``pip install mujoco``): the same sampled-data loop, with every controller and every
+    sensor and actuator setting of ``scenario.sampling`` (``avservo.Sampling()``, 2 kHz with 2
+    MuJoCo steps per period, when it is None), MuJoCo taking ``sampling.substeps`` RK4 steps per
+    control period. The stiffness check linearises avservo's own plant and is skipped.
 
     Raises :class:`avservo.ConfigError` for a bad value (before running) and
     :class:`avservo.DivergenceError` if the run diverges; its ``partial`` attribute holds the
@@ -116,54 +124,31 @@ def simulate(
     what :func:`avservo.simulate_many` runs.
 
     Every scenario runs here: the paper's arm and any :class:`avservo.SerialChain` with m
-    feature points (:mod:`avservo.chain_run`), with the same controllers and modes; with
-    ``plant="mujoco"`` a chain is built as a MuJoCo model
-    (:func:`avservo.mujoco_chain.simulate_chain_mujoco`, 1 kHz unless ``scenario.sampling``
-    says otherwise, ideal sensors). The result is a :class:`avservo.SimResult` with one layout
-    for every scenario (image arrays (T, m, 2)).
+    feature points (:mod:`avservo.chain_run`), with the same controllers, modes and plants. The
+    result is a :class:`avservo.SimResult` with one layout for every scenario (image arrays
+    (T, m, 2)).
     """
-    from .chain_run import simulate_chain
+    from .chain_run import _simulate_chain_sampled, simulate_chain
 
-    if not isinstance(plant, str):
+    if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
         raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
-    if isinstance(scenario, Scenario) and scenario.is_chain:
-        if plant == "mujoco":
-            if not (isinstance(controller, str) and controller == "paper"):
-                raise cv._fail("controller", "'paper' with plant='mujoco'", controller)
-            from .mujoco_chain import simulate_chain_mujoco
-
-            samp = scenario.sampling
-            if samp is None:
-                return simulate_chain_mujoco(scenario)
-            if samp.encoders is not None or samp.actuators is not None:
-                raise cv._fail(
-                    "sampling",
-                    "ideal encoders and actuators with plant='mujoco' (encoders, actuators None)",
-                    samp,
-                )
-            return simulate_chain_mujoco(
-                scenario,
-                control_rate_hz=samp.control_rate_hz,
-                substeps=samp.substeps,
-                camera=samp.camera,
-                seed=samp.seed,
-            )
-        if plant != "avservo":
-            raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
-        return simulate_chain(scenario, controller=controller, check_stiffness=check_stiffness)
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
-    sc = scenario.copy()
-    if plant == "mujoco":
-        if not (isinstance(controller, str) and controller == "paper"):
-            raise cv._fail("controller", "'paper' with plant='mujoco'", controller)
-        from .mujoco_plant import simulate_mujoco
-
-        return simulate_mujoco(sc)
-    if plant != "avservo":
-        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
     if not isinstance(check_stiffness, (bool, np.bool_)):
         raise cv._fail("check_stiffness", "True or False", check_stiffness)
+    if plant == "mujoco":
+        from .mujoco_plant import mujoco_sampling
+
+        sc = scenario.copy()
+        sc.sampling = mujoco_sampling(sc)
+        sc._to_core()  # a bad value is named before MuJoCo reads one
+        sc.sampling._to_core()
+        if sc.is_chain:
+            return _simulate_chain_sampled(sc, 1, controller, False, plant)
+        return _run_sampled(sc, controller, plant)
+    if scenario.is_chain:
+        return simulate_chain(scenario, controller=controller, check_stiffness=check_stiffness)
+    sc = scenario.copy()
     if sc.sampling is not None:
         from .sampling import Sampling
 

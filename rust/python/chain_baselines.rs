@@ -7,7 +7,7 @@ use super::chain::chain_from_dict;
 use super::chain_scenario::{
     bad, camera_of, describe, f64_of, gain_of, item, opt_item, points_of, scenario_of, vec_of, R,
 };
-use super::sampled::{finish, run, SamplingCfg};
+use super::sampled::{run_with, SamplingCfg};
 use super::to_pyerr;
 use crate::baselines::chain::{
     ChainComputedTorque, ChainComputedTorqueConfig, ChainDepth, ChainIbvs, ChainIbvsConfig,
@@ -148,11 +148,14 @@ fn ibvs_of(sc: &ChainScenario, d: &Bound<'_, PyAny>) -> R<ChainIbvsConfig> {
 /// `nominal_robot`, `nominal_camera`, `nominal_points` replacing those parts of the nominal
 /// model (default: the controller's initial estimates of the scenario).
 #[pyfunction]
+#[pyo3(signature = (scenario, sampling, ibvs, frames = None, plant = None))]
 fn chain_simulate_ibvs(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     sampling: SamplingCfg,
     ibvs: &Bound<'_, PyAny>,
+    frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let build = || -> R<(SampledSim<ChainPlant>, ChainIbvs, usize)> {
         let (sc, sim) = sampled_sim(scenario, &sampling)?;
@@ -160,19 +163,21 @@ fn chain_simulate_ibvs(
         Ok((sim, ctl, sc.points.len()))
     };
     let (sim, mut ctl, m) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, m)
+    run_with(py, &sim, &mut ctl, m, frames, plant)
 }
 
 /// Runs a chain scenario's plant in its sampled loop with image-space computed torque on the
 /// exact model (the plant's chain, camera and points: the upper bound); `ct` is a dict with
 /// `kp`, `kv` (a number, 2m numbers or a 2m x 2m matrix) and `k_null`.
 #[pyfunction]
+#[pyo3(signature = (scenario, sampling, ct, frames = None, plant = None))]
 fn chain_simulate_computed_torque(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     sampling: SamplingCfg,
     ct: &Bound<'_, PyAny>,
+    frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let build = || -> R<(SampledSim<ChainPlant>, ChainComputedTorque, usize)> {
         let (sc, sim) = sampled_sim(scenario, &sampling)?;
@@ -184,8 +189,7 @@ fn chain_simulate_computed_torque(
         Ok((sim, ChainComputedTorque::new(c)?, sc.points.len()))
     };
     let (sim, mut ctl, m) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, m)
+    run_with(py, &sim, &mut ctl, m, frames, plant)
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

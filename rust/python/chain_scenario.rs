@@ -664,13 +664,14 @@ fn chain_record_bytes(
 /// parameterisation; raises DivergenceError with the partial record. `frames`: a Python frame
 /// source for the camera (see `sampled::PyFrames`), or None for the exact projection.
 #[pyfunction]
-#[pyo3(signature = (scenario, sampling, adaptive, frames = None))]
+#[pyo3(signature = (scenario, sampling, adaptive, frames = None, plant = None))]
 fn chain_simulate_sampled(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
     sampling: super::sampled::SamplingCfg,
     adaptive: super::sampled::AdaptiveCfg,
     frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let (sim, init, cb) = build(py, scenario)?;
     let e = |err| to_pyerr(py, err, None);
@@ -685,7 +686,11 @@ fn chain_simulate_sampled(
     );
     let lyap = sim.lyapunov_function().clone();
     let duration = sim.n_steps as f64 * sim.dt;
-    let crate::multisim::MultiSim { plant, tracker, .. } = sim;
+    let crate::multisim::MultiSim {
+        plant: own,
+        tracker,
+        ..
+    } = sim;
     let mut ctl = crate::sampled::AdaptiveSampled::new(
         tracker,
         init.theta_d.as_slice(),
@@ -695,7 +700,7 @@ fn chain_simulate_sampled(
     )
     .map_err(e)?;
     let ss = crate::sampled::SampledSim::new(
-        plant,
+        own,
         sampling,
         q0.as_slice(),
         qd0.as_slice(),
@@ -703,26 +708,15 @@ fn chain_simulate_sampled(
         Some(lyap),
     )
     .map_err(e)?;
-    let mut frames = frames.map(super::sampled::PyFrames::new);
-    let out = super::sampled::run_frames(py, &ss, &mut ctl, frames.as_mut());
+    let res = super::sampled::run_with(py, &ss, &mut ctl, m, frames, plant);
     if let Some(err) = cb.as_ref().and_then(|c| c.take_error()) {
         return Err(err);
-    }
-    if let Some(f) = frames.as_mut() {
-        let partial = || -> PyResult<Py<PyAny>> {
-            let d = super::record_dict_sampled(py, out.record.clone(), m)?;
-            d.bind(py).cast::<PyDict>()?.update(info.as_mapping())?;
-            Ok(d)
-        };
-        if let Some(err) = f.take_error(py, partial)? {
-            return Err(err);
-        }
     }
     let add_info = |d: &Py<PyAny>| -> PyResult<()> {
         let d = d.bind(py).cast::<PyDict>()?;
         d.update(info.as_mapping())
     };
-    match super::sampled::finish(py, out, m) {
+    match res {
         Ok(d) => {
             add_info(&d)?;
             Ok(d)

@@ -187,43 +187,212 @@ impl crate::sensors::FrameSource for PyFrames {
     }
 }
 
-/// Runs the loop, with the camera's frames from a Python frame source if given.
-pub(super) fn run_frames<P: PlantModel + Sync, C: Controller + Send>(
+/// The camera's frames: the exact projection, or a Python frame source.
+enum Frames {
+    Exact,
+    Py(PyFrames),
+}
+
+impl crate::sensors::FrameSource for Frames {
+    #[inline]
+    fn frame(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        x: &[f64],
+        out: &mut [f64],
+    ) -> Result<(), crate::error::Cause> {
+        match self {
+            Frames::Exact => crate::sensors::ExactFrames.frame(t, q, qd, x, out),
+            Frames::Py(f) => f.frame(t, q, qd, x, out),
+        }
+    }
+}
+
+/// A Python plant driven by the sampled loop (see [`crate::sampled::SteppedPlant`]): an
+/// object with `state() -> (q, qd)`, `observe() -> (z, x, xdot)` (m, 2m, 2m numbers, the
+/// camera's exact view now), `mass_matrix() -> n*n numbers` (M(q) now, column-major) and
+/// `step(u, h) -> (q, qd)` (advance by h under u). Its first exception is kept and re-raised
+/// after the run (a `DivergenceError` becomes the run's divergence at the loop's time, with
+/// the partial record).
+pub(super) struct PyPlant {
+    obj: Py<PyAny>,
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    m: usize,
+    error: Option<PyErr>,
+}
+
+fn numbers(o: &Bound<'_, PyAny>, len: usize, what: &str) -> PyResult<Vec<f64>> {
+    let v: Vec<f64> = o.extract()?;
+    if v.len() != len || v.iter().any(|p| !p.is_finite()) {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "the plant's {what} must be {len} finite numbers, got {v:?}"
+        )));
+    }
+    Ok(v)
+}
+
+impl PyPlant {
+    /// The plant `obj` of n joints and m points, its state read now.
+    pub(super) fn new(py: Python<'_>, obj: Py<PyAny>, n: usize, m: usize) -> PyResult<Self> {
+        let st = obj.bind(py).call_method0("state")?;
+        let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = st.extract()?;
+        Ok(PyPlant {
+            q: numbers(&q, n, "state q")?,
+            qd: numbers(&qd, n, "state qd")?,
+            obj,
+            m,
+            error: None,
+        })
+    }
+
+    fn call(
+        &mut self,
+        f: impl FnOnce(Python<'_>, &Bound<'_, PyAny>, &mut Self) -> PyResult<()>,
+    ) -> Result<(), crate::error::Cause> {
+        let res = Python::attach(|py| {
+            let obj = self.obj.clone_ref(py);
+            f(py, obj.bind(py), self)
+        });
+        res.map_err(|e| {
+            if self.error.is_none() {
+                self.error = Some(e);
+            }
+            crate::error::Cause::ExternalPlant
+        })
+    }
+
+    /// The run's outcome with the plant's own error, if it raised one: a `DivergenceError`
+    /// replaces the loop's divergence (same time, the plant's cause); any other exception is
+    /// returned as is.
+    fn settle(&mut self, py: Python<'_>, out: &mut SampledOutcome) -> PyResult<Option<PyErr>> {
+        let Some(err) = self.error.take() else {
+            return Ok(None);
+        };
+        let cls = py.import("avservo._errors")?.getattr("DivergenceError")?;
+        if err.is_instance(py, &cls) {
+            let cause: String = err.value(py).getattr("cause")?.extract()?;
+            let t = match &out.divergence {
+                Some(Error::Divergence { t, .. }) => *t,
+                _ => f64::NAN,
+            };
+            out.divergence = Some(Error::Divergence { t, cause });
+            return Ok(None);
+        }
+        Ok(Some(err))
+    }
+}
+
+impl crate::sampled::SteppedPlant for PyPlant {
+    fn q(&self) -> &[f64] {
+        &self.q
+    }
+    fn qd(&self) -> &[f64] {
+        &self.qd
+    }
+    fn observe(
+        &mut self,
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) -> Result<(), crate::error::Cause> {
+        let m = self.m;
+        self.call(|_, o, _| {
+            let r = o.call_method0("observe")?;
+            let (zo, xo, xdo): (Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>) =
+                r.extract()?;
+            z.copy_from_slice(&numbers(&zo, m, "depths z")?);
+            x.copy_from_slice(&numbers(&xo, 2 * m, "image points x")?);
+            xdot.copy_from_slice(&numbers(&xdo, 2 * m, "image velocities xdot")?);
+            Ok(())
+        })
+    }
+    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), crate::error::Cause> {
+        let len = out.len();
+        self.call(|_, o, _| {
+            let r = o.call_method0("mass_matrix")?;
+            out.copy_from_slice(&numbers(&r, len, "mass matrix M(q)")?);
+            Ok(())
+        })
+    }
+    fn step(&mut self, u: &[f64], h: f64) -> Result<(), crate::error::Cause> {
+        let n = u.len();
+        self.call(|py, o, me| {
+            let r = o.call_method1("step", (numpy::PyArray1::from_slice(py, u), h))?;
+            let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = r.extract()?;
+            me.q = numbers(&q, n, "state q")?;
+            me.qd = numbers(&qd, n, "state qd")?;
+            Ok(())
+        })
+    }
+}
+
+/// Runs the loop with controller `ctl` on the simulation's own plant, or on the Python
+/// `plant` if given (see [`PyPlant`]), the camera's frames from the Python frame source
+/// `frames` if given (see [`PyFrames`]); returns the record of m points as a dict, or raises
+/// the divergence (with the partial record) or the callbacks' own exception.
+pub(super) fn run_with<P: PlantModel + Sync, C: Controller + Send>(
     py: Python<'_>,
     sim: &SampledSim<P>,
     ctl: &mut C,
-    frames: Option<&mut PyFrames>,
-) -> SampledOutcome {
-    match frames {
-        None => super::run_detached(py, || run(sim, ctl)),
-        Some(f) => super::run_detached(py, || sim.run_with_frames(ctl, f)),
+    m: usize,
+    frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
+) -> PyResult<Py<PyAny>> {
+    let mut frames = match frames {
+        None => Frames::Exact,
+        Some(f) => Frames::Py(PyFrames::new(f)),
+    };
+    let mut out = match plant {
+        None => super::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
+        Some(obj) => {
+            let n = sim.plant.dof();
+            let mut p = PyPlant::new(py, obj, n, m)?;
+            let mut out = super::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames));
+            if let Some(err) = p.settle(py, &mut out)? {
+                return Err(err);
+            }
+            out
+        }
+    };
+    if let Frames::Py(f) = &mut frames {
+        if let Some(err) = f.take_error(py, || record_dict_sampled(py, out.record.clone(), m))? {
+            return Err(err);
+        }
     }
+    if out.divergence.is_none() {
+        return record_dict_sampled(py, std::mem::take(&mut out.record), m);
+    }
+    finish(py, out, m)
 }
 
 /// Runs a scenario in the sampled-data loop with the paper's controller (the given adaptation
 /// laws switched on), the camera's frames from `frames` if given (see [`PyFrames`]). Returns a
 /// dict of arrays at every control instant.
 #[pyfunction]
-#[pyo3(signature = (cfg, sampling, adaptive, frames = None))]
+#[pyo3(signature = (cfg, sampling, adaptive, frames = None, plant = None))]
 pub(super) fn simulate_sampled(
     py: Python<'_>,
     cfg: ScenarioCfg,
     sampling: SamplingCfg,
     adaptive: AdaptiveCfg,
     frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let e = |err| to_pyerr(py, err, None);
     let sc = cfg.build().map_err(e)?;
     let sampling = sampling.build().map_err(e)?;
     let tracker = sc.tracker().map_err(e)?;
-    let plant = Plant {
+    let own = Plant {
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
     crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
     crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
-    crate::sim::check_lyapunov_premises(&plant, &tracker).map_err(e)?;
-    let lyap = crate::sim::paper_lyapunov(&tracker, plant.truth());
+    crate::sim::check_lyapunov_premises(&own, &tracker).map_err(e)?;
+    let lyap = crate::sim::paper_lyapunov(&tracker, own.truth());
     let est = sc.estimate;
     // names the estimate's own field (estimate.camera_distance, estimate.link_lengths[i])
     crate::control::check_estimates(&tracker.bounds, &est).map_err(e)?;
@@ -236,7 +405,7 @@ pub(super) fn simulate_sampled(
     )
     .map_err(e)?;
     let sim = SampledSim::new(
-        plant,
+        own,
         sampling,
         sc.q0.as_slice(),
         sc.qd0.as_slice(),
@@ -244,14 +413,7 @@ pub(super) fn simulate_sampled(
         Some(lyap),
     )
     .map_err(e)?;
-    let mut frames = frames.map(PyFrames::new);
-    let out = run_frames(py, &sim, &mut ctl, frames.as_mut());
-    if let Some(f) = frames.as_mut() {
-        if let Some(err) = f.take_error(py, || record_dict_sampled(py, out.record.clone(), 1))? {
-            return Err(err);
-        }
-    }
-    finish(py, out, 1)
+    run_with(py, &sim, &mut ctl, 1, frames, plant)
 }
 
 /// The plant and the sampled loop of a scenario, for a baseline (no Lyapunov function).
@@ -296,11 +458,14 @@ pub(super) struct IbvsCfg {
 
 /// Runs a scenario's plant in its sampled loop with classical IBVS (see `avservo.IBVS`).
 #[pyfunction]
+#[pyo3(signature = (cfg, sampling, ibvs, frames = None, plant = None))]
 pub(super) fn simulate_ibvs(
     py: Python<'_>,
     cfg: ScenarioCfg,
     sampling: SamplingCfg,
     ibvs: IbvsCfg,
+    frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let build = || -> Result<(SampledSim<Plant>, Ibvs), Error> {
         let (sc, sim) = sampled_sim(&cfg, &sampling)?;
@@ -342,8 +507,7 @@ pub(super) fn simulate_ibvs(
         Ok((sim, Ibvs::new(c)?))
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, 1)
+    run_with(py, &sim, &mut ctl, 1, frames, plant)
 }
 
 #[derive(FromPyObject)]
@@ -357,11 +521,14 @@ pub(super) struct ComputedTorqueCfg {
 /// Runs a scenario's plant in its sampled loop with image-space computed torque on the exact
 /// model (the plant's own robot and camera: the upper bound).
 #[pyfunction]
+#[pyo3(signature = (cfg, sampling, ct, frames = None, plant = None))]
 pub(super) fn simulate_computed_torque(
     py: Python<'_>,
     cfg: ScenarioCfg,
     sampling: SamplingCfg,
     ct: ComputedTorqueCfg,
+    frames: Option<Py<PyAny>>,
+    plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
     let build = || -> Result<(SampledSim<Plant>, ComputedTorque), Error> {
         let (sc, sim) = sampled_sim(&cfg, &sampling)?;
@@ -372,109 +539,10 @@ pub(super) fn simulate_computed_torque(
         Ok((sim, ComputedTorque::new(c)?))
     };
     let (sim, mut ctl) = build().map_err(|e| to_pyerr(py, e, None))?;
-    let out = super::run_detached(py, || run(&sim, &mut ctl));
-    finish(py, out, 1)
-}
-
-pub(super) fn run<P: PlantModel, C: Controller>(
-    sim: &SampledSim<P>,
-    ctl: &mut C,
-) -> SampledOutcome {
-    sim.run(ctl)
-}
-
-/// The sampled loop's camera timing on its own (`crate::sensors::CameraState`), for a loop
-/// written in Python (the MuJoCo plants): exposures on the plant's grid, latency, the held
-/// frame, the image velocity from successive frames, noise and quantisation, seeded.
-#[pyclass(name = "CameraTiming", module = "avservo._core")]
-pub(super) struct PyCameraTiming {
-    state: crate::sensors::CameraState,
-    rng: crate::sensors::Rng,
-    step: f64,
-    m2: usize,
-}
-
-impl PyCameraTiming {
-    fn check(&self, py: Python<'_>, field: &str, x: &[f64]) -> PyResult<()> {
-        if x.len() != self.m2 || x.iter().any(|v| !v.is_finite()) {
-            return Err(to_pyerr(
-                py,
-                Error::config(
-                    field,
-                    format!("{} finite numbers (px)", self.m2),
-                    format!("{} numbers", x.len()),
-                ),
-                None,
-            ));
-        }
-        Ok(())
-    }
-}
-
-#[pymethods]
-impl PyCameraTiming {
-    /// A camera of `m` points (`camera`: the dict of `CameraSensor._to_core`) on a plant grid
-    /// of step `step` (s), its noise from `seed`.
-    #[new]
-    fn new(
-        py: Python<'_>,
-        camera: CameraSensorCfg,
-        m: usize,
-        step: f64,
-        seed: u64,
-    ) -> PyResult<Self> {
-        let model = RealCamera {
-            rate_hz: camera.rate_hz,
-            latency: camera.latency,
-            noise_px: camera.noise_px,
-            quantization_px: camera.quantization_px,
-            velocity: DifferenceFilter {
-                cutoff_hz: camera.velocity_cutoff_hz,
-            },
-        };
-        let e = |err| to_pyerr(py, err, None);
-        if !(step.is_finite() && step > 0.0) {
-            return Err(e(Error::config("timestep", "a finite step > 0 (s)", step)));
-        }
-        crate::sensors::CameraState::check_grid(&model, step).map_err(e)?;
-        let state = crate::sensors::CameraState::new(model, m).map_err(e)?;
-        Ok(PyCameraTiming {
-            state,
-            rng: crate::sensors::Rng::new(seed),
-            step,
-            m2: 2 * m,
-        })
-    }
-
-    /// Starts the camera as if it had been running with the robot at rest at frame `x0`.
-    fn prime(&mut self, py: Python<'_>, x0: Vec<f64>) -> PyResult<()> {
-        self.check(py, "x0", &x0)?;
-        self.state.prime(&x0, &mut self.rng);
-        Ok(())
-    }
-
-    /// Whether the next frame is exposed at the grid point `ts`.
-    fn due(&self, ts: f64) -> bool {
-        self.state.due(ts, self.step)
-    }
-
-    /// Exposes the next frame `x` (2m px) at time `t`.
-    fn expose(&mut self, py: Python<'_>, t: f64, x: Vec<f64>) -> PyResult<()> {
-        self.check(py, "x", &x)?;
-        self.state.expose(t, &x, &mut self.rng);
-        Ok(())
-    }
-
-    /// Delivers the frames due by `t`; returns the held frame and the image velocity estimate
-    /// (2m each), or None before the first delivery.
-    fn deliver(&mut self, t: f64) -> Option<(Vec<f64>, Vec<f64>)> {
-        self.state.deliver(t);
-        self.state.reading().map(|(x, v)| (x.to_vec(), v.to_vec()))
-    }
+    run_with(py, &sim, &mut ctl, 1, frames, plant)
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_class::<PyCameraTiming>()?;
     m.add_function(wrap_pyfunction!(simulate_sampled, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_ibvs, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_computed_torque, m)?)?;
