@@ -501,8 +501,9 @@ impl IbvsConfig {
 pub struct IbvsTerms {
     /// The depth used in `L(x)/z` (m).
     pub z: f64,
-    /// Desired image point (px).
+    /// Desired image point (px) and velocity (px/s).
     pub x_d: Vector2<f64>,
+    pub xd_d: Vector2<f64>,
     /// Commanded image velocity `xd_d - lambda (x - x_d)` (px/s).
     pub xdot_cmd: Vector2<f64>,
     /// Commanded point velocity `(L/z)^+ xdot_cmd` (m/s, base frame).
@@ -598,6 +599,7 @@ impl Ibvs {
         Ok(IbvsTerms {
             z,
             x_d: des.x,
+            xd_d: des.xd,
             xdot_cmd,
             rdot_cmd,
             qd_cmd: jinv * rdot_cmd,
@@ -647,6 +649,7 @@ impl FixedController for Ibvs {
         Ok(FixedCommand {
             u,
             x_d: terms.x_d,
+            xd_d: terms.xd_d,
             z_hat: terms.z,
             estimates: None,
             s: None,
@@ -761,6 +764,7 @@ impl FixedController for ComputedTorque {
         Ok(FixedCommand {
             u,
             x_d: des.x,
+            xd_d: des.xd,
             z_hat: ij.z,
             estimates: None,
             s: None,

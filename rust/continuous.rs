@@ -110,6 +110,49 @@ impl Record {
         r(&mut c.lyapunov, rows, 1, "the recorded V")?;
         Ok(c)
     }
+
+    /// Appends a row (every loop's one way to record): `s` empty for a controller without a
+    /// sliding vector (recorded as NaN, n of them), `theta` the estimates (theta_d, theta_k,
+    /// theta_z) used at this instant, `v` V (26)/(46) there.
+    #[allow(clippy::too_many_arguments)]
+    #[inline]
+    pub fn push(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        x: &[f64],
+        xdot: &[f64],
+        x_d: &[f64],
+        xd_d: &[f64],
+        u: &[f64],
+        z: &[f64],
+        z_hat: &[f64],
+        s: &[f64],
+        theta: [&[f64]; 3],
+        v: f64,
+    ) {
+        self.rows += 1;
+        self.t.push(t);
+        self.q.extend_from_slice(q);
+        self.qd.extend_from_slice(qd);
+        self.x.extend_from_slice(x);
+        self.xdot.extend_from_slice(xdot);
+        self.x_d.extend_from_slice(x_d);
+        self.xd_d.extend_from_slice(xd_d);
+        self.u.extend_from_slice(u);
+        self.z.extend_from_slice(z);
+        self.z_hat.extend_from_slice(z_hat);
+        if s.is_empty() {
+            self.s.extend(std::iter::repeat_n(f64::NAN, q.len()));
+        } else {
+            self.s.extend_from_slice(s);
+        }
+        self.theta_d.extend_from_slice(theta[0]);
+        self.theta_k.extend_from_slice(theta[1]);
+        self.theta_z.extend_from_slice(theta[2]);
+        self.lyapunov.push(v);
+    }
 }
 
 /// The result of a run: the record up to the last good step, and the divergence if any.
@@ -361,24 +404,21 @@ where
             }
         }
         let l = sim.layout;
-        let r = &mut self.record;
-        r.rows += 1;
-        r.t.push(t);
-        r.q.extend_from_slice(&xs[0..l.n]);
-        r.qd.extend_from_slice(&xs[l.n..2 * l.n]);
-        r.x.extend_from_slice(&ws.x);
-        r.xdot.extend_from_slice(&ws.xdot);
-        r.x_d.extend_from_slice(ws.ctl.x_d());
-        r.xd_d
-            .extend(ws.xdot.iter().zip(ws.ctl.dxd()).map(|(a, b)| a - b));
-        r.u.extend_from_slice(ws.ctl.u());
-        r.z.extend_from_slice(&ws.z);
-        r.z_hat.extend_from_slice(z_hat);
-        r.s.extend_from_slice(ws.ctl.s());
-        r.theta_d.extend_from_slice(&xs[l.td()]);
-        r.theta_k.extend_from_slice(&xs[l.tk()]);
-        r.theta_z.extend_from_slice(&xs[l.tz()]);
-        r.lyapunov.push(v);
+        self.record.push(
+            t,
+            &xs[0..l.n],
+            &xs[l.n..2 * l.n],
+            &ws.x,
+            &ws.xdot,
+            ws.ctl.x_d(),
+            ws.ctl.xd_d(),
+            ws.ctl.u(),
+            &ws.z,
+            z_hat,
+            ws.ctl.s(),
+            [&xs[l.td()], &xs[l.tk()], &xs[l.tz()]],
+            v,
+        );
         Ok(())
     }
 }

@@ -10,6 +10,7 @@
 
 use nalgebra::{Vector2, Vector3};
 
+use crate::continuous::Record;
 use crate::control::{Estimates, Measurement};
 use crate::error::{Cause, Error, Result};
 use crate::lyapunov::Lyapunov;
@@ -25,8 +26,9 @@ use crate::tracker::{
 pub struct Command {
     /// Torque command (N m, n), held until the next update.
     pub u: Vec<f64>,
-    /// Desired image points at this instant (px, 2m).
+    /// Desired image points and velocities at this instant (px, px/s; 2m each).
     pub x_d: Vec<f64>,
+    pub xd_d: Vec<f64>,
     /// The controller's depth estimates (m, one per point), NaN if it has none.
     pub z_hat: Vec<f64>,
     /// Whether the controller has parameter estimates; then `theta_*` hold the ones it used at
@@ -47,6 +49,7 @@ impl Command {
         Command {
             u: vec![0.0; n],
             x_d: vec![0.0; 2 * m],
+            xd_d: vec![0.0; 2 * m],
             z_hat: vec![f64::NAN; m],
             has_estimates: false,
             theta_d: vec![f64::NAN; estimates.0],
@@ -77,6 +80,7 @@ pub trait Controller {
 pub struct FixedCommand {
     pub u: Vector3<f64>,
     pub x_d: Vector2<f64>,
+    pub xd_d: Vector2<f64>,
     pub z_hat: f64,
     pub estimates: Option<Estimates>,
     pub s: Option<Vector3<f64>>,
@@ -114,6 +118,7 @@ impl<T: FixedController> Controller for T {
         let c = FixedController::update(self, &fm, period)?;
         cmd.u.copy_from_slice(c.u.as_slice());
         cmd.x_d.copy_from_slice(c.x_d.as_slice());
+        cmd.xd_d.copy_from_slice(c.xd_d.as_slice());
         cmd.z_hat[0] = c.z_hat;
         cmd.has_estimates = false;
         cmd.has_s = c.s.is_some();
@@ -239,6 +244,7 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
         let ws = &self.ws;
         cmd.u.copy_from_slice(ws.u());
         cmd.x_d.copy_from_slice(ws.x_d());
+        cmd.xd_d.copy_from_slice(ws.xd_d());
         cmd.z_hat
             .copy_from_slice(self.tracker.camera.z_hat(&ws.camera));
         cmd.has_estimates = true;
@@ -309,36 +315,22 @@ impl Sampling {
     }
 }
 
-/// The arrays recorded at every control instant, row-major (n joints, m points).
+/// The arrays recorded at every control instant, row-major (n joints, m points): the columns
+/// every loop records, and what the sensors and actuators did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SampledRecord {
-    pub rows: usize,
-    pub t: Vec<f64>,
-    pub q: Vec<f64>,
-    pub qd: Vec<f64>,
-    /// True image points and velocities (2m per row).
-    pub x: Vec<f64>,
-    pub xdot: Vec<f64>,
-    /// What the controller saw.
+    /// The columns of every loop (the continuous loop's [`Record`]): t, q, qd, the true image
+    /// points, velocities and depths, x_d, xd_d, the applied torque u, z_hat, s (NaN for a
+    /// controller without), the estimates the controller used at each instant (NaN for a
+    /// controller without), and V (26)/(46) from one consistent state (NaN without estimates).
+    pub run: Record,
+    /// What the controller saw (2m, 2m, n, n per row).
     pub x_meas: Vec<f64>,
     pub xdot_meas: Vec<f64>,
     pub q_meas: Vec<f64>,
     pub qd_meas: Vec<f64>,
-    pub x_d: Vec<f64>,
-    /// Applied (after the actuator limits) and commanded torques.
-    pub u: Vec<f64>,
+    /// The commanded torque, before the actuator limits (n per row).
     pub u_cmd: Vec<f64>,
-    /// The estimates the controller used at each instant (NaN for a controller without).
-    pub theta_d: Vec<f64>,
-    pub theta_k: Vec<f64>,
-    pub theta_z: Vec<f64>,
-    /// True and estimated depths (m per row).
-    pub z: Vec<f64>,
-    pub z_hat: Vec<f64>,
-    /// V (26)/(46) at each instant, from one consistent state (NaN without estimates).
-    pub lyapunov: Vec<f64>,
-    /// The controller's sliding vector s (15)/(37) (NaN for a controller without).
-    pub s: Vec<f64>,
     /// Per joint: number of control periods in which the command was clipped.
     pub saturated: Vec<usize>,
 }
@@ -784,12 +776,21 @@ fn row_finite(
     }
 }
 
+/// A sampled record reads as the [`Record`] of every loop (`rec.q`, `rec.lyapunov`, ...) with
+/// the sensor columns beside it.
+impl std::ops::Deref for SampledRecord {
+    type Target = Record;
+    fn deref(&self) -> &Record {
+        &self.run
+    }
+}
+
 impl SampledRecord {
-    /// The numbers a row holds for n joints, m points and estimates of lengths `dims`: t, q,
-    /// qd, x, xdot, x_meas, xdot_meas, q_meas, qd_meas, x_d, u, u_cmd, the estimates, z,
-    /// z_hat, V and s.
+    /// The numbers a row holds for n joints, m points and estimates of lengths `dims`: those of
+    /// [`Record`] (t, q, qd, x, xdot, x_d, xd_d, u, z, z_hat, s, the estimates, V) and x_meas,
+    /// xdot_meas, q_meas, qd_meas, u_cmd.
     pub fn columns(n: usize, m: usize, dims: (usize, usize, usize)) -> usize {
-        2 + 7 * n + 12 * m + dims.0 + dims.1 + dims.2
+        2 + 7 * n + 14 * m + dims.0 + dims.1 + dims.2
     }
 
     /// An empty record with room for `rows` rows; every buffer is reserved with
@@ -801,29 +802,22 @@ impl SampledRecord {
         dims: (usize, usize, usize),
     ) -> Result<Self> {
         use crate::memory::reserve_rows as r;
+        let layout = crate::continuous::Layout {
+            n,
+            nd: dims.0,
+            nk: dims.1,
+            nz: dims.2,
+        };
         let mut c = SampledRecord {
+            run: Record::with_capacity(rows, layout, m)?,
             saturated: vec![0; n],
             ..SampledRecord::default()
         };
-        r(&mut c.t, rows, 1, "the recorded t")?;
-        r(&mut c.q, rows, n, "the recorded q")?;
-        r(&mut c.qd, rows, n, "the recorded qd")?;
-        r(&mut c.x, rows, 2 * m, "the recorded x")?;
-        r(&mut c.xdot, rows, 2 * m, "the recorded xdot")?;
         r(&mut c.x_meas, rows, 2 * m, "the recorded x_meas")?;
         r(&mut c.xdot_meas, rows, 2 * m, "the recorded xdot_meas")?;
         r(&mut c.q_meas, rows, n, "the recorded q_meas")?;
         r(&mut c.qd_meas, rows, n, "the recorded qd_meas")?;
-        r(&mut c.x_d, rows, 2 * m, "the recorded x_d")?;
-        r(&mut c.u, rows, n, "the recorded u")?;
         r(&mut c.u_cmd, rows, n, "the recorded u_cmd")?;
-        r(&mut c.theta_d, rows, dims.0, "the recorded theta_d")?;
-        r(&mut c.theta_k, rows, dims.1, "the recorded theta_k")?;
-        r(&mut c.theta_z, rows, dims.2, "the recorded theta_z")?;
-        r(&mut c.z, rows, m, "the recorded z")?;
-        r(&mut c.z_hat, rows, m, "the recorded z_hat")?;
-        r(&mut c.lyapunov, rows, 1, "the recorded V")?;
-        r(&mut c.s, rows, n, "the recorded s")?;
         Ok(c)
     }
 
@@ -841,29 +835,26 @@ impl SampledRecord {
         u: &[f64],
         v: f64,
     ) {
-        self.t.push(t);
-        self.q.extend_from_slice(q);
-        self.qd.extend_from_slice(qd);
-        self.x.extend_from_slice(x);
-        self.xdot.extend_from_slice(xdot);
+        let s: &[f64] = if cmd.has_s { &cmd.s } else { &[] };
+        self.run.push(
+            t,
+            q,
+            qd,
+            x,
+            xdot,
+            &cmd.x_d,
+            &cmd.xd_d,
+            u,
+            z,
+            &cmd.z_hat,
+            s,
+            [&cmd.theta_d, &cmd.theta_k, &cmd.theta_z],
+            v,
+        );
         self.x_meas.extend_from_slice(meas.x);
         self.xdot_meas.extend_from_slice(meas.xdot);
         self.q_meas.extend_from_slice(meas.q);
         self.qd_meas.extend_from_slice(meas.qd);
-        self.x_d.extend_from_slice(&cmd.x_d);
-        self.u.extend_from_slice(u);
         self.u_cmd.extend_from_slice(&cmd.u);
-        self.theta_d.extend_from_slice(&cmd.theta_d);
-        self.theta_k.extend_from_slice(&cmd.theta_k);
-        self.theta_z.extend_from_slice(&cmd.theta_z);
-        self.z.extend_from_slice(z);
-        self.z_hat.extend_from_slice(&cmd.z_hat);
-        self.lyapunov.push(v);
-        if cmd.has_s {
-            self.s.extend_from_slice(&cmd.s);
-        } else {
-            self.s.extend(std::iter::repeat_n(f64::NAN, cmd.s.len()));
-        }
-        self.rows += 1;
     }
 }

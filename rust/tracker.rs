@@ -547,7 +547,7 @@ fn take<'a>(rest: &mut &'a mut [f64], len: usize) -> &'a mut [f64] {
 
 /// Offsets of the results in the flat buffer (the order of [`carve`]).
 #[inline(always)]
-fn offsets(dims: (usize, usize, usize, usize, usize)) -> [usize; 11] {
+fn offsets(dims: (usize, usize, usize, usize, usize)) -> [usize; 12] {
     let (n, m, p, nk, _) = dims;
     let m2 = 2 * m;
     let u = 0;
@@ -560,7 +560,10 @@ fn offsets(dims: (usize, usize, usize, usize, usize)) -> [usize; 11] {
     let rate_d = 10 * n + 12 * m2 + m2 * m2 + m;
     let rate_k = rate_d + 2 * p;
     let rate_z = rate_k + 2 * nk;
-    [u, qd_r, qdd_r, s, x_d, dx, dxd, rate_d, rate_k, rate_z, 0]
+    let xd_d = dxd + m2;
+    [
+        u, qd_r, qdd_r, s, x_d, dx, dxd, rate_d, rate_k, rate_z, 0, xd_d,
+    ]
 }
 
 #[inline(always)]
@@ -634,6 +637,11 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Workspace<R, C, S> {
     #[inline(always)]
     pub fn dx(&self) -> &[f64] {
         self.slice(5, 2 * self.sizes.dims().1)
+    }
+    /// Desired image velocities xd_d (2m).
+    #[inline(always)]
+    pub fn xd_d(&self) -> &[f64] {
+        self.slice(11, 2 * self.sizes.dims().1)
     }
     #[inline(always)]
     pub fn dxd(&self) -> &[f64] {

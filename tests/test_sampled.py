@@ -304,9 +304,11 @@ def test_a_python_plant_s_errors_reach_the_caller():
     from avservo.simulate import ADAPTIVE_VARIANTS
 
     sc = _sampled_copy(avservo.paper_scenario(), 0.01)
-    run = lambda p: _core.simulate_sampled(
-        sc._to_core(), sc.sampling._to_core(), ADAPTIVE_VARIANTS["paper"], None, p
-    )  # noqa: E731, E501
+
+    def run(p):
+        cfg, samp = sc._to_core(), sc.sampling._to_core()
+        return _core.simulate_sampled(cfg, samp, ADAPTIVE_VARIANTS["paper"], None, p)
+
     still = _StillPlant(sc)
     d = run(still)
     assert len(d["t"]) == 21 and still.steps == 20 * sc.sampling.substeps
@@ -321,3 +323,23 @@ def test_a_python_plant_s_errors_reach_the_caller():
     # a wrong answer names what was wrong
     with pytest.raises(ValueError, match="image points x must be 2 finite numbers"):
         run(_StillPlant(sc, short=True))
+
+
+@pytest.mark.parametrize("name", ["paper", "ur5-triangle"])
+@pytest.mark.parametrize("controller", ["paper", "ibvs", "computed_torque"])
+def test_the_one_record_carries_the_desired_velocity_of_every_loop(name, controller):
+    """Both loops record xd_d (the desired paths' velocity, as the controller used it) in the
+    one record: it equals the paths' derivative at each row's time."""
+    sc = avservo.scenario(name)
+    sc.duration = 0.05
+    sc.sampling = avservo.Sampling()
+    runs = [avservo.simulate(sc, controller=controller, check_stiffness=False)]
+    if controller == "paper":
+        sc.sampling = None
+        runs.append(avservo.simulate(sc, check_stiffness=False))
+    for res in runs:
+        want = np.stack([c(res.t)[1] for c in sc.trajectories()], axis=1)
+        assert res.xd_d.shape == res.x_d.shape == want.shape
+        np.testing.assert_allclose(res.xd_d, want, rtol=0, atol=1e-12)
+        want_x = np.stack([c(res.t)[0] for c in sc.trajectories()], axis=1)
+        np.testing.assert_allclose(res.x_d, want_x, rtol=0, atol=1e-12)

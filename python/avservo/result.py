@@ -108,9 +108,6 @@ class SimResult:
             elif k in ("z", "z_hat"):
                 a = a.reshape(rows, m)
             arrays[k] = a
-        if "xd_d" not in arrays:  # sampled records carry x_d; its velocity is the path's
-            xd = [c(t)[1] if rows else np.zeros((0, 2)) for c in sc.trajectories()]
-            arrays["xd_d"] = np.stack(xd, axis=1) if xd else np.zeros((rows, 0, 2))
         sampled = {}
         for k in SAMPLED_FIELDS:
             if k in d:

@@ -619,7 +619,7 @@ fn check_update(
     if !(fin(m.x) && fin(m.xdot)) {
         return Err(Cause::NonFiniteInput("the image measurement (x, xdot)"));
     }
-    if cmd.u.len() != n || cmd.x_d.len() != 2 * pts {
+    if cmd.u.len() != n || cmd.x_d.len() != 2 * pts || cmd.xd_d.len() != 2 * pts {
         return Err(Cause::WrongLength("the command buffers"));
     }
     Ok(())
@@ -727,9 +727,15 @@ impl ChainIbvs {
         }
     }
 
-    /// The outer loop: depths, `xdot_cmd`, `J_img`, `qd_cmd`; writes x_d into `x_d`.
+    /// The outer loop: depths, `xdot_cmd`, `J_img`, `qd_cmd`; writes x_d and xd_d into `x_d`,
+    /// `xd_d`.
     #[inline]
-    fn outer(&mut self, m: &MultiMeasurement, x_d: &mut [f64]) -> std::result::Result<(), Cause> {
+    fn outer(
+        &mut self,
+        m: &MultiMeasurement,
+        x_d: &mut [f64],
+        xd_d: &mut [f64],
+    ) -> std::result::Result<(), Cause> {
         let c = &self.config;
         let (n, pts) = self.image.dims();
         let rows = 2 * pts;
@@ -761,6 +767,7 @@ impl ChainIbvs {
             for k in 0..2 {
                 let r = 2 * i + k;
                 x_d[r] = d.x[k];
+                xd_d[r] = d.xd[k];
                 self.xdot_cmd[r] = d.xd[k] - c.lambda[r] * (m.x[r] - d.x[k]);
             }
         }
@@ -814,7 +821,7 @@ impl Controller for ChainIbvs {
     ) -> std::result::Result<(), Cause> {
         let (n, pts) = self.image.dims();
         check_update(m, cmd, n, pts)?;
-        self.outer(m, &mut cmd.x_d)?;
+        self.outer(m, &mut cmd.x_d, &mut cmd.xd_d)?;
         for i in 0..n {
             self.e[i] = self.qd_cmd[i] - m.qd[i];
         }
@@ -998,6 +1005,7 @@ impl Controller for ChainComputedTorque {
             for k in 0..2 {
                 let r = 2 * i + k;
                 cmd.x_d[r] = d.x[k];
+                cmd.xd_d[r] = d.xd[k];
                 self.ev[r] = m.xdot[r] - d.xd[k];
                 self.ep[r] = m.x[r] - d.x[k];
                 self.b[r] = d.xdd[k];

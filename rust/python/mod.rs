@@ -295,6 +295,23 @@ pub(crate) fn record_into(
     m: usize,
 ) -> PyResult<()> {
     let n = r.rows;
+    // a controller without estimates, sliding vector (15)/(37) or V (a baseline) recorded NaN
+    // there: zero columns (or zero length) instead
+    let has = |v: &[f64]| v.iter().all(|x| !x.is_nan());
+    let (has_est, has_s, has_v) = (has(&r.theta_d), has(&r.s), has(&r.lyapunov));
+    let none = || -> Py<PyAny> {
+        Array2::<f64>::zeros((n, 0))
+            .into_pyarray(py)
+            .into_any()
+            .unbind()
+    };
+    let opt = |v: Vec<f64>, on: bool| -> PyResult<Py<PyAny>> {
+        if on {
+            rows2(py, v, n)
+        } else {
+            Ok(none())
+        }
+    };
     d.set_item("t", PyArray1::from_vec(py, r.t))?;
     d.set_item("q", rows2(py, r.q, n)?)?;
     d.set_item("qd", rows2(py, r.qd, n)?)?;
@@ -305,63 +322,33 @@ pub(crate) fn record_into(
     d.set_item("u", rows2(py, r.u, n)?)?;
     d.set_item("z", rows2(py, r.z, n)?)?;
     d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
-    d.set_item("s", rows2(py, r.s, n)?)?;
-    d.set_item("theta_d", rows2(py, r.theta_d, n)?)?;
-    d.set_item("theta_k", rows2(py, r.theta_k, n)?)?;
-    d.set_item("theta_z", rows2(py, r.theta_z, n)?)?;
-    d.set_item("lyapunov", PyArray1::from_vec(py, r.lyapunov))?;
+    d.set_item("s", opt(r.s, has_s)?)?;
+    d.set_item("theta_d", opt(r.theta_d, has_est)?)?;
+    d.set_item("theta_k", opt(r.theta_k, has_est)?)?;
+    d.set_item("theta_z", opt(r.theta_z, has_est)?)?;
+    d.set_item(
+        "lyapunov",
+        PyArray1::from_vec(py, if has_v { r.lyapunov } else { Vec::new() }),
+    )?;
     Ok(())
 }
 
-/// The arrays of a sampled run of m points in the layout of [`record_dict`]; estimates and the
-/// Lyapunov function have zero columns (or zero length) when the controller has none.
+/// The arrays of a sampled run of m points: those of [`record_into`] and what the sensors and
+/// actuators did (x_meas, xdot_meas, q_meas, qd_meas, u_cmd, the saturation fractions).
 pub(crate) fn record_dict_sampled(
     py: Python<'_>,
     r: crate::sampled::SampledRecord,
     m: usize,
 ) -> PyResult<Py<PyAny>> {
     let d = PyDict::new(py);
-    let n = r.rows;
-    let has_est = r.theta_d.iter().all(|v| !v.is_nan());
-    let has_v = r.lyapunov.iter().all(|v| !v.is_nan());
+    let n = r.run.rows;
     sampled::saturation(py, &d, &r.saturated, n)?;
-    d.set_item("t", PyArray1::from_vec(py, r.t))?;
-    d.set_item("q", rows2(py, r.q, n)?)?;
-    d.set_item("qd", rows2(py, r.qd, n)?)?;
-    d.set_item("x", rows3(py, r.x, n, m)?)?;
-    d.set_item("xdot", rows3(py, r.xdot, n, m)?)?;
+    record_into(py, &d, r.run, m)?;
     d.set_item("x_meas", rows3(py, r.x_meas, n, m)?)?;
     d.set_item("xdot_meas", rows3(py, r.xdot_meas, n, m)?)?;
     d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
     d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
-    d.set_item("x_d", rows3(py, r.x_d, n, m)?)?;
-    d.set_item("u", rows2(py, r.u, n)?)?;
     d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
-    let none = || -> Py<PyAny> {
-        Array2::<f64>::zeros((n, 0))
-            .into_pyarray(py)
-            .into_any()
-            .unbind()
-    };
-    let est = |v: Vec<f64>| -> PyResult<Py<PyAny>> {
-        if has_est {
-            rows2(py, v, n)
-        } else {
-            Ok(none())
-        }
-    };
-    d.set_item("theta_d", est(r.theta_d)?)?;
-    d.set_item("theta_k", est(r.theta_k)?)?;
-    d.set_item("theta_z", est(r.theta_z)?)?;
-    d.set_item("z", rows2(py, r.z, n)?)?;
-    d.set_item("z_hat", rows2(py, r.z_hat, n)?)?;
-    // a baseline has no sliding vector (15)/(37): zero columns, like its estimates
-    let has_s = r.s.iter().all(|v| !v.is_nan());
-    d.set_item("s", if has_s { rows2(py, r.s, n)? } else { none() })?;
-    d.set_item(
-        "lyapunov",
-        PyArray1::from_vec(py, if has_v { r.lyapunov } else { Vec::new() }),
-    )?;
     Ok(d.into_any().unbind())
 }
 
