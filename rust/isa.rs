@@ -10,7 +10,7 @@
 //! Both copies give **bit-identical** results: Rust never contracts `a * b + c` into a fused
 //! multiply-add (only an explicit `mul_add` would, and the loop has none), and LLVM keeps the
 //! order of floating-point operations when it vectorises, so the wider instructions change
-//! the speed and never the arithmetic (tested on every preset, `tests/isa.rs`).
+//! the speed and never the arithmetic (tested on every preset, `tests/core/isa.rs`).
 //!
 //! The choice is made once per process from the CPU's features; the environment variable
 //! `AVSERVO_ISA=baseline` forces the portable copy (for comparison or debugging).

@@ -39,10 +39,10 @@ if [ "${JOBS:-1}" = 1 ]; then
     export CARGO_TARGET_DIR=${MUTANTS_TARGET_DIR:-$PWD/target/mutants}
 fi
 
-# Only the test binaries that exercise the core (the others test the baselines, the batch, the
-# allocation counters, the ISA dispatch): passed to every cargo invocation, so that a mutant
-# builds only these. Override with TESTS="--lib --test control".
-read -r -a tests <<<"${TESTS:---lib --test control --test projection --test multi --test core_identities --test closed_loop --test camera --test vision --test chain --test model --test sampled --test config}"
+# The tests each mutant builds and runs: the one integration-test binary tests/core (every Rust
+# integration test), passed to every cargo invocation, so that a mutant builds only it (not the
+# benches or examples). Override with TESTS="--lib --test core" to add the unit tests.
+read -r -a tests <<<"${TESTS:---test core}"
 cargo_args=()
 for a in "${tests[@]}"; do cargo_args+=("--cargo-arg=$a"); done
 

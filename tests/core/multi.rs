@@ -11,12 +11,9 @@ use avservo::multi::{MultiEstimates, MultiMeasurement, NullSpaceFn, Redundancy};
 use avservo::multisim::MultiSim;
 use nalgebra::{DMatrix, DVector};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::{d8, Rng};
+use crate::common::numeric::{d8, Rng};
 
-#[path = "common/lyapunov.rs"]
-mod lyapunov;
+use crate::common::lyapunov;
 
 fn build(sc: &ChainScenario) -> MultiSim {
     sc.build(None)
@@ -157,7 +154,7 @@ fn qdd_r_is_the_exact_derivative_of_qd_r() {
 /// finite-difference dV/dt along the closed-loop flow, V of (46) by `MultiSim::lyapunov`,
 /// equals `-dth_z' (I - Phi) Y_z(q, xdot)' Zhat^-1 e - dxd' K_v dxd - alpha dx' K_p dx`
 /// `- s' (K_s + F) s` (F the plant's viscous friction, zero except on the PUMA 560), to
-/// `1e-6 |Vdot| + 4e-15 V / H` (the method of tests/control.rs `lyapunov_derivative_matches_31`).
+/// `1e-6 |Vdot| + 4e-15 V / H` (the method of tests/core/control.rs `lyapunov_derivative_matches_31`).
 /// For every preset: 1, 2 and 3 points, with a null space (2m < n: rest posture, joint limits,
 /// none on paper-chain) and without (ur5-triangle, 2m = n). Eight states strictly inside the
 /// box (Phi = I), then one per theta_z component with that component put on the bound its raw

@@ -5,9 +5,7 @@ use avservo::camera::{self, Camera, ThetaK, ThetaZ};
 use avservo::robot::{Arm3, Arm3Kinematics};
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::{d8, Rng};
+use crate::common::numeric::{d8, Rng};
 
 /// Random kinematic parameters: scale x length in [100, 900] px m, lengths in [0.1, 1] m.
 fn random_theta_k(rng: &mut Rng) -> ThetaK {

@@ -10,9 +10,7 @@ use avservo::sim::{estimates_of, q_of, qd_of, state_from, Simulation, State};
 use avservo::Scenario;
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::d8;
+use crate::common::numeric::d8;
 
 /// Step of the differences along the flow (s). The flow's fastest time constants are about a
 /// millisecond, so a step of 1e-5 s keeps the truncation error of d8 far below round-off.

@@ -3,9 +3,7 @@
 //! pass, the paper arm's closed forms), the regressor, the base parameters and the DH
 //! builders.
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::{d8, Rng};
+use crate::common::numeric::{d8, Rng};
 
 use avservo::chain::base::BaseParameters;
 use avservo::chain::dynamics::Dynamics;

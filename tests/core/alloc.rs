@@ -7,8 +7,7 @@
 
 use std::hint::black_box;
 
-mod common;
-use common::alloc::allocations_in;
+use crate::common::alloc::allocations_in;
 
 use avservo::sim::{estimates_of, q_of, qd_of, Simulation};
 use avservo::Scenario;

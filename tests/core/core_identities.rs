@@ -14,9 +14,7 @@ use avservo::multi::MultiEstimates;
 use avservo::tracker::{Bounds, Gains};
 use nalgebra::{DMatrix, DVector};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::Rng;
+use crate::common::numeric::Rng;
 
 /// A random SPD matrix `A A' + c I` (full), or a random positive diagonal one.
 fn spd(rng: &mut Rng, n: usize, diagonal: bool) -> DMatrix<f64> {

@@ -5,8 +5,7 @@
 
 use std::hint::black_box;
 
-mod common;
-use common::alloc::allocations_in;
+use crate::common::alloc::allocations_in;
 
 use avservo::chain_scenario::{preset, PRESETS};
 use avservo::multi::{MultiMeasurement, Redundancy};

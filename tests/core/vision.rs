@@ -9,9 +9,7 @@ use avservo::robot::Arm3Kinematics;
 use avservo::vision::{FeaturePoint, PinholeCamera, Quantity, VisionEval, VisionModel};
 use nalgebra::{DMatrix, DVector, Vector2, Vector3};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::{d8, Rng};
+use crate::common::numeric::{d8, Rng};
 
 fn names(v: &[&str]) -> Vec<String> {
     v.iter().map(|s| s.to_string()).collect()

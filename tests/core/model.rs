@@ -6,9 +6,7 @@ use avservo::robot::arm3::{dynamics_regressor, ThetaD};
 use avservo::robot::Arm3;
 use nalgebra::{Matrix3, Vector3};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-use numeric::{d8, Rng};
+use crate::common::numeric::{d8, Rng};
 
 /// An arm with different, unequal random parameters.
 fn random_arm(rng: &mut Rng) -> Arm3 {

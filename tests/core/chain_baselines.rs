@@ -19,8 +19,7 @@ use avservo::vision::PinholeCamera;
 use avservo::{Cause, Error, Scenario};
 use nalgebra::{DMatrix, Vector3};
 
-mod common;
-use common::alloc::allocations_in;
+use crate::common::alloc::allocations_in;
 
 // ---------------------------------------------------------------------------------------------
 // Helpers

@@ -3,7 +3,7 @@
 //! Jacobian rate vs a finite difference, pseudoinverses, damped inverse), configuration errors,
 //! runtime failures, and an allocation-free `update`.
 //!
-//! Allocations are counted by the allocator of tests/common/alloc.rs.
+//! Allocations are counted by the allocator of tests/core/common/alloc.rs.
 
 use std::hint::black_box;
 
@@ -18,8 +18,7 @@ use avservo::trajectory::{Circle, Trajectory};
 use avservo::{Cause, Error, Scenario};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
-mod common;
-use common::alloc::allocations_in;
+use crate::common::alloc::allocations_in;
 
 // ---------------------------------------------------------------------------------------------
 // Helpers

@@ -27,11 +27,7 @@ use avservo::sim::{state_from, Simulation};
 use avservo::Scenario;
 use nalgebra::{DVector, Vector2, Vector3};
 
-#[path = "common/numeric.rs"]
-mod numeric;
-
-#[path = "common/lyapunov.rs"]
-mod lyapunov;
+use crate::common::lyapunov;
 
 enum Sim {
     Paper(Box<Simulation>),

@@ -1,6 +1,6 @@
 //! The Lyapunov derivative of both loops, two ways: a finite difference of V along the
 //! closed-loop flow, and the analytic expression (30)/(49) including the projection's term.
-//! The method of tests/control.rs `lyapunov_derivative_matches_31`: an eighth-order central
+//! The method of tests/core/control.rs `lyapunov_derivative_matches_31`: an eighth-order central
 //! difference of V(t + s, x + s f(t, x)) (the straight line tangent to the flow at (t, x), so
 //! its derivative at s = 0 is dV/dt along the flow) with step H; the tolerance is
 //! `1e-6 |analytic| + 4e-15 V / H` (the second part the round-off of the difference quotient).

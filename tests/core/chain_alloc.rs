@@ -1,12 +1,10 @@
 //! The chain's hot path allocates nothing: Dynamics::regressor, regressor_mul,
 //! regressor_tr_mul, slotine_li and forward_dynamics (ABA and CRBA, also when they fail),
-//! counted by the global allocator of
-//! tests/common/alloc.rs (this binary's own).
+//! counted by the global allocator of tests/core/common/alloc.rs.
 
 use std::hint::black_box;
 
-mod common;
-use common::alloc::allocations_in;
+use crate::common::alloc::allocations_in;
 
 use avservo::chain::dynamics::Dynamics;
 use avservo::chain::presets::{paper_arm, puma560, ur5};
