@@ -205,3 +205,21 @@ def test_rendered_camera_refuses_the_options_it_does_not_honour(tmp_path):
     assert p.returncode == 2
     assert "--out, --record-every: not supported with --camera rendered" in p.stderr
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("name", ["paper", "ur5-triangle-realistic"])
+def test_run_and_compare_on_the_mujoco_plant(tmp_path, capsys, name):
+    """``--plant mujoco``: the same commands drive MuJoCo's model of the arm (the one sampled
+    loop, the preset's sensors included): the arrays written equal the API's."""
+    pytest.importorskip("mujoco")
+    out = tmp_path / "run"
+    args = ["--plant", "mujoco", "--duration", "0.05"]
+    assert cli.main(["run", name, *args, "--out", str(out), "--no-figures"]) == 0
+    got = dict(np.load(next(out.glob("*.npz"))))
+    sc = avservo.scenario(name)
+    sc.duration = 0.05
+    want = avservo.simulate(sc, plant="mujoco")
+    np.testing.assert_array_equal(got["x"].reshape(want.x.shape), want.x)
+    assert cli.main(["compare", name, *args, "--out", str(tmp_path / "c"), "--no-figures", "--quiet"]) == 0
+    assert "MuJoCo plant" in (tmp_path / "c" / "comparison.md").read_text()
+    assert cli.main(["run", name, "--plant", "bullet"]) == 2

@@ -117,16 +117,18 @@ def test_a_chain_scenario_runs_on_the_mujoco_plant():
     pytest.importorskip("mujoco")
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 0.05
-    r = avservo.simulate(sc, plant="mujoco")  # 1 kHz, ideal sensors
-    assert r.x.shape == (51, 3, 2)
-    # the same controller, rate and arm on avservo's own plant (measured 6.5e-7 px apart: the
-    # two integrators' truncation)
-    sc.sampling = avservo.Sampling(control_rate_hz=1000, substeps=2)
+    r = avservo.simulate(sc, plant="mujoco")  # avservo.Sampling(): 2 kHz, ideal sensors
+    assert r.x.shape == (101, 3, 2)
+    # the same loop, controller, rate and arm on avservo's own plant (the same RK4 step:
+    # roundoff apart)
+    sc.sampling = avservo.Sampling()
     own = avservo.simulate(sc)
-    assert np.abs(r.x - own.x).max() < 1e-5
-    sc.sampling = avservo.Sampling(control_rate_hz=1000, actuators=avservo.Actuators(max_torque=10.0))
-    with pytest.raises(avservo.ConfigError, match="sampling"):
-        avservo.simulate(sc, plant="mujoco")
+    assert np.abs(r.x - own.x).max() < 1e-9
+    # the actuator limits act on MuJoCo as on avservo's plant
+    sc.sampling = avservo.Sampling(actuators=avservo.Actuators(max_torque=10.0))
+    lim = avservo.simulate(sc, plant="mujoco")
+    assert np.abs(lim.u).max() <= 10.0 and lim.saturation.max() > 0
+    np.testing.assert_allclose(lim.x, avservo.simulate(sc).x, rtol=0, atol=1e-9)
 
 
 def test_one_scenario_class_and_one_result_layout():

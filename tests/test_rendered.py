@@ -253,3 +253,13 @@ def test_the_cli_runs_a_preset_on_the_rendered_camera_and_writes_its_video(gl, t
     with Image.open(gif) as im:
         assert im.size == (640, 480) and im.n_frames >= 2
     assert main(["run", "ur5-triangle", "--video", str(gif)]) == 2, "--video needs --camera rendered"
+
+
+def test_a_baseline_sees_through_the_rendered_camera_too(gl):
+    # every controller runs in the one sampled loop, whose camera is the frame source
+    sc = avservo.rendered.rendered_scenario("ur5-triangle", arm_radius=0.0)
+    sc.duration = 0.2
+    res = avservo.simulate(sc, controller="ibvs")
+    assert res.controller == "ibvs" and len(res.detections.t) == 13
+    assert res.detections.found.all()
+    assert np.abs(res.x_meas - res.x).max() > 0.1, "the controller saw the camera, not the truth"

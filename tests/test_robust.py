@@ -57,7 +57,7 @@ def test_chain_and_sampled_estimates():
     assert total == 101 * (2 + 4 * n + 10 * m + sum(dims)) * 8
     sc.sampling = avservo.Sampling(control_rate_hz=1000.0)
     rows = 101
-    assert avservo.memory.estimate_bytes(sc) == rows * (2 + 7 * n + 12 * m + sum(dims)) * 8
+    assert avservo.memory.estimate_bytes(sc) == rows * (2 + 7 * n + 14 * m + sum(dims)) * 8
 
 
 @pytest.mark.parametrize("kind", ["paper", "paper-sampled", "chain", "chain-sampled"])

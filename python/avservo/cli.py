@@ -233,7 +233,8 @@ def _cmd_paper(args: argparse.Namespace) -> int:
             sc.duration = args.duration
         if args.dt is not None:
             sc.dt = args.dt
-        res = avservo.simulate(sc, check_stiffness=getattr(args, "check_stiffness", True))
+        plant = getattr(args, "plant", "avservo")
+        res = avservo.simulate(sc, plant=plant, check_stiffness=getattr(args, "check_stiffness", True))
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -333,6 +334,13 @@ def _add_compare(sub: Any) -> None:
         "--dpi", type=_positive_int, default=150, metavar="N", help="raster resolution (default 150)"
     )
     p.add_argument("--no-figures", action="store_true", help="write only the tables")
+    p.add_argument(
+        "--plant",
+        choices=("avservo", "mujoco"),
+        default="avservo",
+        help="the plant: avservo's own, or MuJoCo's model of the same arm and camera (needs avservo[mujoco]; "
+        "always the sampled-data loop)",
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(handler=_cmd_compare)
 
@@ -368,7 +376,7 @@ def _cmd_compare(args: argparse.Namespace) -> int:
             controllers = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
         if args.duration is not None:
             sc.duration = args.duration
-        cmp = avservo.compare(sc, controllers, settle_px=settle_px)
+        cmp = avservo.compare(sc, controllers, settle_px=settle_px, plant=args.plant)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -443,6 +451,13 @@ def _add_run(sub: Any) -> None:
         "--dpi", type=_positive_int, default=150, metavar="N", help="raster resolution (default 150)"
     )
     p.add_argument("--no-figures", action="store_true", help="write only the arrays")
+    p.add_argument(
+        "--plant",
+        choices=("avservo", "mujoco"),
+        default="avservo",
+        help="the plant: avservo's own, or MuJoCo's model of the same arm and camera (needs avservo[mujoco]; "
+        "always the sampled-data loop)",
+    )
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.add_argument(
         "--no-stiffness-check",
@@ -484,13 +499,14 @@ def _run_paper(args: argparse.Namespace) -> int:
             quiet=args.quiet,
             animate=False,
             check_stiffness=args.check_stiffness,
+            plant=args.plant,
         )
         return _cmd_paper(ns)
     try:
         sc = avservo.paper_scenario()
         if args.duration is not None:
             sc.duration = args.duration
-        res = avservo.simulate(sc, check_stiffness=args.check_stiffness)
+        res = avservo.simulate(sc, plant=args.plant, check_stiffness=args.check_stiffness)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE
@@ -564,7 +580,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
             return _EXIT_USAGE
 
         try:
-            return cli_run(args.name, args.duration, args.video, 0.0 if args.hide_arm else 0.012, args.quiet)
+            radius = 0.0 if args.hide_arm else 0.012
+            return cli_run(args.name, args.duration, args.video, radius, args.quiet, args.plant)
         except (avservo.ConfigError, ImportError, RuntimeError) as exc:
             _err(str(exc))
             return _EXIT_USAGE
@@ -582,7 +599,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if args.duration is not None:
             sc.duration = args.duration
         if args.record_every != 1:
-            if not sc.is_chain or sc.sampling is not None:
+            if not sc.is_chain or sc.sampling is not None or args.plant != "avservo":
                 _err(
                     "--record-every applies to the continuous-time chain scenarios; "
                     f"{args.name!r} records every step"
@@ -592,7 +609,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
             res = simulate_chain(sc, record_every=args.record_every, check_stiffness=args.check_stiffness)
         else:
-            res = avservo.simulate(sc, check_stiffness=args.check_stiffness)
+            res = avservo.simulate(sc, plant=args.plant, check_stiffness=args.check_stiffness)
     except avservo.ConfigError as exc:
         _err(str(exc))
         return _EXIT_USAGE

@@ -171,6 +171,7 @@ def compare(
     controllers: Sequence[Any] = DEFAULT_CONTROLLERS,
     *,
     settle_px: float = 1.0,
+    plant: str = "avservo",
 ) -> Comparison:
     """Runs each controller on ``scenario`` (same plant, same sensors and actuators, same seed)
     and returns a :class:`Comparison` with the runs and the table. ``scenario``: any
@@ -179,7 +180,8 @@ def compare(
     ``controllers``: names ("paper", "no_adaptation", "fixed_depth", "ibvs", "ibvs_fixed_depth",
     "ibvs_estimated_depth", "computed_torque") or baseline objects (:class:`avservo.IBVS`,
     :class:`avservo.ComputedTorque`). A run that diverges is reported in its row (and its
-    partial result kept), never raised.
+    partial result kept), never raised. ``plant``: the plant every controller drives, as in
+    :func:`avservo.simulate` ("avservo" or "mujoco").
     """
     from .simulate import simulate
 
@@ -196,7 +198,11 @@ def compare(
     if not ctrls:
         raise cv._fail("controllers", "a non-empty list of controller names or baseline objects", controllers)
     sc = scenario.copy()
+    if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
+        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
     notes = []
+    if plant == "mujoco":
+        notes.append("Every controller drove the MuJoCo plant (plant='mujoco').")
     if sc.sampling is None:
         sc.sampling = Sampling()
         notes.append(
@@ -212,7 +218,7 @@ def compare(
         try:
             # a comparison shows what every controller does: a loop too stiff for its control
             # period diverges in its row (the cause then says so) instead of stopping the table
-            r: Run = simulate(sc, controller=c, check_stiffness=False)
+            r: Run = simulate(sc, controller=c, plant=plant, check_stiffness=False)
         except DivergenceError as e:
             r = e
         results[name] = r

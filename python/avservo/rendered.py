@@ -882,7 +882,9 @@ def write_video(res: Any, path: Any, fps: float = 30.0) -> Any:
     return path
 
 
-def cli_run(name: str, duration: float | None, video: Any, arm_radius: float, quiet: bool) -> int:
+def cli_run(
+    name: str, duration: float | None, video: Any, arm_radius: float, quiet: bool, plant: str = "avservo"
+) -> int:
     """``python -m avservo run NAME --camera rendered [--video out.mp4]``: 0 on success, 1 if
     the run stopped (a lost feature or a divergence; the video shows the frames before)."""
     import sys
@@ -892,7 +894,7 @@ def cli_run(name: str, duration: float | None, video: Any, arm_radius: float, qu
         sc.duration = duration
     code = 0
     try:
-        res = avservo_simulate(sc)
+        res = avservo_simulate(sc, plant)
     except DivergenceError as e:
         print(f"error: the run diverged at t = {e.t:g} s: {e.cause}", file=sys.stderr)
         res, code = e.partial, 1
@@ -915,7 +917,7 @@ def cli_run(name: str, duration: float | None, video: Any, arm_radius: float, qu
     return code
 
 
-def avservo_simulate(sc: Any) -> Any:
+def avservo_simulate(sc: Any, plant: str = "avservo") -> Any:
     from .simulate import simulate
 
-    return simulate(sc)
+    return simulate(sc, plant=plant)
