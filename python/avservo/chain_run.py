@@ -101,11 +101,10 @@ def _explain(e: DivergenceError, sc: Scenario, controller: str, report: Any) -> 
 
 
 def _simulate_chain_sampled(
-    sc: Scenario, record_every: int, controller: Any, check_stiffness: bool = True, plant: str = "avservo"
+    sc: Scenario, record_every: int, controller: Any, check_stiffness: bool = True
 ) -> SimResult:
-    from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
     from .sampling import Sampling
-    from .simulate import ADAPTIVE_VARIANTS
+    from .simulate import _run_sampled
 
     if not isinstance(sc.sampling, Sampling):
         raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
@@ -113,49 +112,8 @@ def _simulate_chain_sampled(
         raise cv._fail(
             "record_every", "1 in the sampled-data mode (one row per control update)", record_every
         )
-    if isinstance(controller, str) and controller in BASELINE_NAMES:
-        controller = baseline_by_name(controller)
-    if isinstance(controller, IBVS):
-        name, fn, arg = controller.name, "chain_simulate_ibvs", controller._to_core_chain(sc)
-    elif isinstance(controller, ComputedTorque):
-        name, fn, arg = controller.name, "chain_simulate_computed_torque", controller._to_core_chain(sc)
-    elif isinstance(controller, str) and controller in ADAPTIVE_VARIANTS:
-        name, fn, arg = controller, "chain_simulate_sampled", ADAPTIVE_VARIANTS[controller]
-    else:
-        names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
-        expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
-        raise cv._fail("controller", expected, controller)
-    samp = sc.sampling._to_core()
-    callback_errors: list[BaseException] = []
-    d = _run_dict(sc, callback_errors)
     report = _stiffness_first(sc, controller, check_stiffness)
-    run = _core_fn(fn)
-    from .simulate import _external_plant, _rendered
-
-    rendered = _rendered(sc)
-    ext = _external_plant(sc, plant)
-    t0 = time.perf_counter()
-    try:
-        if rendered:
-            from .rendered import run_with_frames
-
-            out, log = run_with_frames(sc, lambda src: run(d, samp, arg, src, ext))
-        else:
-            out, log = run(d, samp, arg, None, ext), None
-    except BaseException as e:
-        if callback_errors and e is not callback_errors[0]:
-            raise callback_errors[0] from None
-        if isinstance(e, DivergenceError):
-            _explain(e, sc, controller, report)
-            if isinstance(e.partial, Mapping):
-                e.partial = SimResult._from_arrays(e.partial, sc, time.perf_counter() - t0, name)
-                if rendered:
-                    e.partial.detections = e.detections
-        raise
-    res = SimResult._from_arrays(out, sc, time.perf_counter() - t0, name)
-    if rendered:
-        res.detections = log
-    return res
+    return _run_sampled(sc, controller, report=report)
 
 
 class ChainController:

@@ -42,24 +42,40 @@ def _external_plant(sc: Scenario, plant: str) -> Any:
     return MujocoPlant(sc, period / s.substeps)
 
 
-def _run_sampled(sc: Scenario, controller: Any, plant: str = "avservo") -> SimResult:
+def _run_sampled(sc: Scenario, controller: Any, plant: str = "avservo", report: Any = None) -> SimResult:
+    """The one sampled-data run of every scenario (the paper's arm or a chain), controller and
+    plant: resolves the controller, calls the core's loop (with the rendered camera's frame
+    source and the external plant, if any) and makes the :class:`SimResult`; a divergence gets
+    its stiffness ``report``'s explanation and its partial result."""
     from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
 
+    chain, given = sc.is_chain, controller
     if isinstance(controller, str) and controller in BASELINE_NAMES:
         controller = baseline_by_name(controller)
-    cfg = sc._to_core()
-    samp = sc.sampling._to_core()  # type: ignore[union-attr]
     if isinstance(controller, IBVS):
-        name, call = controller.name, (_core.simulate_ibvs, controller._to_core(sc))
+        name, fn, arg = (
+            controller.name,
+            "simulate_ibvs",
+            controller._to_core_chain(sc) if chain else controller._to_core(sc),
+        )
     elif isinstance(controller, ComputedTorque):
-        name, call = controller.name, (_core.simulate_computed_torque, controller._to_core())
+        name, fn = controller.name, "simulate_computed_torque"
+        arg = controller._to_core_chain(sc) if chain else controller._to_core()
     elif isinstance(controller, str) and controller in ADAPTIVE_VARIANTS:
-        name, call = controller, (_core.simulate_sampled, ADAPTIVE_VARIANTS[controller])
+        name, fn, arg = controller, "simulate_sampled", ADAPTIVE_VARIANTS[controller]
     else:
         names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
         expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
         raise cv._fail("controller", expected, controller)
-    controller = name
+    callback_errors: list[BaseException] = []
+    if chain:
+        from .chain_run import _run_dict
+        from .multi import _core_fn
+
+        cfg, run = _run_dict(sc, callback_errors), _core_fn("chain_" + fn)
+    else:
+        cfg, run = sc._to_core(), getattr(_core, fn)
+    samp = sc.sampling._to_core()  # type: ignore[union-attr]
     rendered = _rendered(sc)
     ext = _external_plant(sc, plant)
     t0 = time.perf_counter()
@@ -67,16 +83,20 @@ def _run_sampled(sc: Scenario, controller: Any, plant: str = "avservo") -> SimRe
         if rendered:
             from .rendered import run_with_frames
 
-            arrays, log = run_with_frames(sc, lambda src: call[0](cfg, samp, call[1], src, ext))
+            arrays, log = run_with_frames(sc, lambda src: run(cfg, samp, arg, src, ext))
         else:
-            arrays, log = call[0](cfg, samp, call[1], None, ext), None
-    except DivergenceError as e:
-        if isinstance(e.partial, dict):
-            e.partial = _result(e.partial, sc, time.perf_counter() - t0, controller)
-            if rendered:
-                e.partial.detections = e.detections
+            arrays, log = run(cfg, samp, arg, None, ext), None
+    except BaseException as e:
+        if callback_errors and e is not callback_errors[0]:
+            raise callback_errors[0] from None  # the callback's own exception, not the core's
+        if isinstance(e, DivergenceError):
+            _explain(e, sc, given, report)
+            if isinstance(e.partial, dict):
+                e.partial = _result(e.partial, sc, time.perf_counter() - t0, name)
+                if rendered:
+                    e.partial.detections = e.detections
         raise
-    res = _result(arrays, sc, time.perf_counter() - t0, controller)
+    res = _result(arrays, sc, time.perf_counter() - t0, name)
     if rendered:
         res.detections = log
     return res
@@ -128,7 +148,7 @@ def simulate(
     result is a :class:`avservo.SimResult` with one layout for every scenario (image arrays
     (T, m, 2)).
     """
-    from .chain_run import _simulate_chain_sampled, simulate_chain
+    from .chain_run import simulate_chain
 
     if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
         raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
@@ -143,8 +163,6 @@ def simulate(
         sc.sampling = mujoco_sampling(sc)
         sc._to_core()  # a bad value is named before MuJoCo reads one
         sc.sampling._to_core()
-        if sc.is_chain:
-            return _simulate_chain_sampled(sc, 1, controller, False, plant)
         return _run_sampled(sc, controller, plant)
     if scenario.is_chain:
         return simulate_chain(scenario, controller=controller, check_stiffness=check_stiffness)
@@ -157,11 +175,7 @@ def simulate(
         sc._to_core()  # a bad value is named before the stiffness check reads it
         sc.sampling._to_core()
         report = _stiffness_first(sc, controller, bool(check_stiffness))
-        try:
-            return _run_sampled(sc, controller)
-        except DivergenceError as e:
-            _explain(e, sc, controller, report)
-            raise
+        return _run_sampled(sc, controller, report=report)
     if not (isinstance(controller, str) and controller == "paper"):
         raise cv._fail(
             "controller",
