@@ -136,28 +136,30 @@ def mjcf_chain(
     )
 
 
-def _observe(
-    mujoco: Any, model: Any, data: Any, camera: PinholeCamera, m: int
-) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
-    """True depths (m,), image points and velocities (m, 2) of the sites point0..point{m-1}."""
-    r_cam = np.asarray(camera.rotation, dtype=float)
-    c = np.asarray(camera.position, dtype=float)
-    jac = np.zeros((3, model.nv))
-    z, x, xd = np.zeros(m), np.zeros((m, 2)), np.zeros((m, 2))
-    for i in range(m):
-        sid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"point{i}")
-        r = data.site_xpos[sid].copy()
-        mujoco.mj_jacSite(model, data, jac, None, sid)
-        rdot = jac @ data.qvel
-        d = r - c
-        zi = r_cam[:, 2] @ d
-        u = camera.alpha_x * (r_cam[:, 0] @ d) / zi + camera.u0
-        v = camera.alpha_y * (r_cam[:, 1] @ d) / zi + camera.v0
-        zd = r_cam[:, 2] @ rdot
-        z[i] = zi
-        x[i] = (u, v)
-        xd[i] = (
-            (camera.alpha_x * (r_cam[:, 0] @ rdot) - (u - camera.u0) * zd) / zi,
-            (camera.alpha_y * (r_cam[:, 1] @ rdot) - (v - camera.v0) * zd) / zi,
-        )
-    return z, x, xd
+class _View:
+    """The camera's exact view of the sites point0..point{m-1} of a model of :func:`mjcf_chain`
+    at the current (forward-computed) state: ``view()`` returns the true depths (m,), the image
+    points and their velocities (2m each, ``[u0, v0, u1, ...]``) through the pinhole
+    ``camera``."""
+
+    def __init__(self, mujoco: Any, model: Any, data: Any, camera: PinholeCamera, m: int) -> None:
+        self._mj, self._model, self._data = mujoco, model, data
+        self._sids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, f"point{i}") for i in range(m)]
+        self._r = np.asarray(camera.rotation, dtype=float).T  # rows: the camera's u, v, optical axes
+        self._c = np.asarray(camera.position, dtype=float)
+        self._a = np.array([camera.alpha_x, camera.alpha_y], dtype=float)
+        self._p0 = np.array([camera.u0, camera.v0], dtype=float)
+        self._jac = np.zeros((3, model.nv))
+
+    def __call__(self) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        mujoco, model, data = self._mj, self._model, self._data
+        m = len(self._sids)
+        z, x, xd = np.zeros(m), np.zeros((m, 2)), np.zeros((m, 2))
+        for i, sid in enumerate(self._sids):
+            mujoco.mj_jacSite(model, data, self._jac, None, sid)
+            p = self._r @ (data.site_xpos[sid] - self._c)
+            pd = self._r @ (self._jac @ data.qvel)
+            z[i] = p[2]
+            x[i] = self._a * p[:2] / p[2] + self._p0
+            xd[i] = (self._a * pd[:2] - (x[i] - self._p0) * pd[2]) / p[2]
+        return z, x.ravel(), xd.ravel()

@@ -269,18 +269,14 @@ class MujocoPlant:
         self._mj = mujoco
         sc = scenario
         if sc.is_chain:
-            from .mujoco_chain import _observe, mjcf_chain
+            from .mujoco_chain import _View, mjcf_chain
 
             d = sc.to_core()
             model = mujoco.MjModel.from_xml_string(mjcf_chain(sc.robot, sc.points, sc.camera, timestep))
             data = mujoco.MjData(model)
             data.qpos[:] = d["q0"]
             data.qvel[:] = d["qd0"]
-            m, camera = len(sc.points), sc.camera
-
-            def view() -> tuple[Any, Any, Any]:
-                z, x, xd = _observe(mujoco, model, data, camera, m)
-                return z, x.ravel(), xd.ravel()
+            view = _View(mujoco, model, data, sc.camera, len(sc.points))
         else:
             model, data = load_model(sc, timestep, image_size)
             height = _image_size(image_size)[1]

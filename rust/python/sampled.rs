@@ -220,30 +220,51 @@ pub(super) struct PyPlant {
     obj: Py<PyAny>,
     q: Vec<f64>,
     qd: Vec<f64>,
-    m: usize,
     error: Option<PyErr>,
 }
 
-fn numbers(o: &Bound<'_, PyAny>, len: usize, what: &str) -> PyResult<Vec<f64>> {
-    let v: Vec<f64> = o.extract()?;
-    if v.len() != len || v.iter().any(|p| !p.is_finite()) {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "the plant's {what} must be {len} finite numbers, got {v:?}"
-        )));
+/// `len` finite numbers from a Python object into `out` (a contiguous float64 NumPy array is
+/// read in place; anything else as a sequence).
+fn numbers_into(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<()> {
+    let bad = |got: String| {
+        pyo3::exceptions::PyValueError::new_err(format!(
+            "the plant's {what} must be {} finite numbers, got {got}",
+            out.len()
+        ))
+    };
+    if let Ok(a) = o.cast::<numpy::PyArray1<f64>>() {
+        let ro = numpy::PyArrayMethods::readonly(a);
+        if let Ok(v) = ro.as_slice() {
+            if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
+                return Err(bad(format!("{v:?}")));
+            }
+            out.copy_from_slice(v);
+            return Ok(());
+        }
     }
+    let v: Vec<f64> = o.extract()?;
+    if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
+        return Err(bad(format!("{v:?}")));
+    }
+    out.copy_from_slice(&v);
+    Ok(())
+}
+
+fn numbers(o: &Bound<'_, PyAny>, len: usize, what: &str) -> PyResult<Vec<f64>> {
+    let mut v = vec![0.0; len];
+    numbers_into(o, &mut v, what)?;
     Ok(v)
 }
 
 impl PyPlant {
-    /// The plant `obj` of n joints and m points, its state read now.
-    pub(super) fn new(py: Python<'_>, obj: Py<PyAny>, n: usize, m: usize) -> PyResult<Self> {
+    /// The plant `obj` of n joints, its state read now.
+    pub(super) fn new(py: Python<'_>, obj: Py<PyAny>, n: usize) -> PyResult<Self> {
         let st = obj.bind(py).call_method0("state")?;
         let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = st.extract()?;
         Ok(PyPlant {
             q: numbers(&q, n, "state q")?,
             qd: numbers(&qd, n, "state qd")?,
             obj,
-            m,
             error: None,
         })
     }
@@ -298,32 +319,29 @@ impl crate::sampled::SteppedPlant for PyPlant {
         x: &mut [f64],
         xdot: &mut [f64],
     ) -> Result<(), crate::error::Cause> {
-        let m = self.m;
         self.call(|_, o, _| {
             let r = o.call_method0("observe")?;
             let (zo, xo, xdo): (Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>) =
                 r.extract()?;
-            z.copy_from_slice(&numbers(&zo, m, "depths z")?);
-            x.copy_from_slice(&numbers(&xo, 2 * m, "image points x")?);
-            xdot.copy_from_slice(&numbers(&xdo, 2 * m, "image velocities xdot")?);
+            numbers_into(&zo, z, "depths z")?;
+            numbers_into(&xo, x, "image points x")?;
+            numbers_into(&xdo, xdot, "image velocities xdot")?;
             Ok(())
         })
     }
     fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), crate::error::Cause> {
-        let len = out.len();
         self.call(|_, o, _| {
             let r = o.call_method0("mass_matrix")?;
-            out.copy_from_slice(&numbers(&r, len, "mass matrix M(q)")?);
+            numbers_into(&r, out, "mass matrix M(q)")?;
             Ok(())
         })
     }
     fn step(&mut self, u: &[f64], h: f64) -> Result<(), crate::error::Cause> {
-        let n = u.len();
         self.call(|py, o, me| {
             let r = o.call_method1("step", (numpy::PyArray1::from_slice(py, u), h))?;
             let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = r.extract()?;
-            me.q = numbers(&q, n, "state q")?;
-            me.qd = numbers(&qd, n, "state qd")?;
+            numbers_into(&q, &mut me.q, "state q")?;
+            numbers_into(&qd, &mut me.qd, "state qd")?;
             Ok(())
         })
     }
@@ -349,7 +367,7 @@ pub(super) fn run_with<P: PlantModel + Sync, C: Controller + Send>(
         None => super::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
         Some(obj) => {
             let n = sim.plant.dof();
-            let mut p = PyPlant::new(py, obj, n, m)?;
+            let mut p = PyPlant::new(py, obj, n)?;
             let mut out = super::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames));
             if let Some(err) = p.settle(py, &mut out)? {
                 return Err(err);
