@@ -321,8 +321,14 @@ def test_a_python_plant_s_errors_reach_the_caller():
     assert e.value.cause == "the engine blew up" and e.value.t == 3 * 0.0005
     assert len(e.value.partial["t"]) == 4
     # a wrong answer names what was wrong
-    with pytest.raises(ValueError, match="image points x must be 2 finite numbers"):
+    with pytest.raises(ValueError, match="image points x must be 2 numbers, got 1"):
         run(_StillPlant(sc, short=True))
+    # a state that is no longer finite is the run's divergence, like avservo's own plant's
+    nan = _StillPlant(sc)
+    nan.step = lambda u, h: (np.full(3, np.nan), nan.qd)
+    with pytest.raises(avservo.DivergenceError, match="non-finite") as e:
+        run(nan)
+    assert e.value.t == 0.0 and len(e.value.partial["t"]) == 1
 
 
 @pytest.mark.parametrize("name", ["paper", "ur5-triangle"])

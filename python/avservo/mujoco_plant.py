@@ -291,6 +291,7 @@ class MujocoPlant:
         self._view = view
         self._fresh = True
         self._m_full = np.zeros((model.nv, model.nv))
+        self._warnings = [(w, int(getattr(mujoco.mjtWarning, w))) for w in _UNSTABLE]
 
     def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """q and qd now."""
@@ -324,9 +325,9 @@ class MujocoPlant:
         self._fresh = False
         # MuJoCo does not stop on an unstable state: it warns and resets to qpos0. Stop here
         # and say so instead of handing the controller a teleported arm.
-        bad = [w for w in _UNSTABLE if data.warning[int(getattr(mujoco.mjtWarning, w))].number > 0]
-        if bad or not (np.all(np.isfinite(data.qpos)) and np.all(np.isfinite(data.qvel))):
-            what = ", ".join(bad) or "non-finite state"
+        bad = [w for w, i in self._warnings if data.warning[i].number > 0]
+        if bad:
+            what = ", ".join(bad)
             torque = np.array2string(np.asarray(u), precision=4)
             cause = f"MuJoCo reported an unstable simulation ({what}) and would reset its state; "
             cause += f"the torque was u = {torque}"

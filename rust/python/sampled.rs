@@ -223,28 +223,29 @@ pub(super) struct PyPlant {
     error: Option<PyErr>,
 }
 
-/// `len` finite numbers from a Python object into `out` (a contiguous float64 NumPy array is
-/// read in place; anything else as a sequence).
+/// `out.len()` numbers from a Python object into `out` (a contiguous float64 NumPy array is
+/// read in place; anything else as a sequence). Their finiteness is the loop's to judge (a
+/// non-finite state or view is a divergence, named by the loop).
 fn numbers_into(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<()> {
-    let bad = |got: String| {
+    let bad = |got: usize| {
         pyo3::exceptions::PyValueError::new_err(format!(
-            "the plant's {what} must be {} finite numbers, got {got}",
+            "the plant's {what} must be {} numbers, got {got}",
             out.len()
         ))
     };
     if let Ok(a) = o.cast::<numpy::PyArray1<f64>>() {
         let ro = numpy::PyArrayMethods::readonly(a);
         if let Ok(v) = ro.as_slice() {
-            if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
-                return Err(bad(format!("{v:?}")));
+            if v.len() != out.len() {
+                return Err(bad(v.len()));
             }
             out.copy_from_slice(v);
             return Ok(());
         }
     }
     let v: Vec<f64> = o.extract()?;
-    if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
-        return Err(bad(format!("{v:?}")));
+    if v.len() != out.len() {
+        return Err(bad(v.len()));
     }
     out.copy_from_slice(&v);
     Ok(())
@@ -253,6 +254,11 @@ fn numbers_into(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<(
 fn numbers(o: &Bound<'_, PyAny>, len: usize, what: &str) -> PyResult<Vec<f64>> {
     let mut v = vec![0.0; len];
     numbers_into(o, &mut v, what)?;
+    if v.iter().any(|x| !x.is_finite()) {
+        return Err(pyo3::exceptions::PyValueError::new_err(format!(
+            "the plant's {what} must be finite, got {v:?}"
+        )));
+    }
     Ok(v)
 }
 
@@ -341,9 +347,13 @@ impl crate::sampled::SteppedPlant for PyPlant {
             let r = o.call_method1("step", (numpy::PyArray1::from_slice(py, u), h))?;
             let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = r.extract()?;
             numbers_into(&q, &mut me.q, "state q")?;
-            numbers_into(&qd, &mut me.qd, "state qd")?;
+            numbers_into(&qd, &mut me.qd, "state qd")
+        })?;
+        if self.q.iter().chain(&self.qd).all(|x| x.is_finite()) {
             Ok(())
-        })
+        } else {
+            Err(crate::error::Cause::NonFiniteState("q, qd"))
+        }
     }
 }
 
