@@ -121,9 +121,13 @@ fn assert_clean(out: &SampledOutcome, rows: usize) {
             "{name} has a non-finite value"
         );
     }
-    // no estimates, no Lyapunov function
-    assert!(r.theta_k.iter().all(|v| v.is_nan()));
+    // no estimates (zero columns), no Lyapunov function; the path's velocity recorded
+    assert!(r.theta_d.is_empty() && r.theta_k.is_empty() && r.theta_z.is_empty());
     assert!(r.lyapunov.iter().all(|v| v.is_nan()));
+    let path = paper().trajectory;
+    for (k, t) in r.t.iter().enumerate() {
+        assert_eq!(&r.xd_d[2 * k..2 * k + 2], path.eval(*t).xd.as_slice());
+    }
 }
 
 fn measurement(p: &Plant, t: f64, q: Vector3<f64>, qd: Vector3<f64>) -> Measurement {
@@ -773,4 +777,51 @@ fn the_nominal_model_is_the_one_given() {
     assert_eq!(r.link_lengths, [0.4; 3]);
     assert_eq!((c.distance, c.alpha_x, c.alpha_y), (1.5, 800.0, 800.0));
     assert_eq!(r.masses, sc.robot.masses);
+}
+
+/// The paper-sized baselines run in the loop through the blanket adapter of
+/// `FixedController`, which refuses a measurement of any other size (3 joints and 1 point or
+/// nothing), whichever of the two is wrong.
+#[test]
+fn the_fixed_size_adapter_refuses_other_sizes() {
+    use avservo::multi::MultiMeasurement;
+    use avservo::sampled::{Command, Controller};
+    let mut ctl = Ibvs::new(exact_ibvs(true_depth())).unwrap();
+    assert_eq!(Controller::n_estimates(&ctl), (0, 0, 0));
+    let (q6, q3, x1, x2) = (
+        [0.1; 6],
+        [0.1, 0.2, 0.3],
+        [240.0, 250.0],
+        [240.0, 250.0, 1.0, 2.0],
+    );
+    for (q, x) in [(&q6[..], &x1[..]), (&q3[..], &x2[..]), (&q6[..], &x2[..])] {
+        let m = MultiMeasurement {
+            t: 0.0,
+            q,
+            qd: q,
+            x,
+            xdot: x,
+        };
+        let mut cmd = Command::new(q.len(), x.len() / 2, (0, 0, 0));
+        assert!(
+            matches!(
+                Controller::update(&mut ctl, &m, 1e-3, &mut cmd),
+                Err(Cause::WrongLength(_))
+            ),
+            "{} joints, {} points",
+            q.len(),
+            x.len() / 2
+        );
+    }
+    // the right size runs
+    let m = MultiMeasurement {
+        t: 0.0,
+        q: &q3,
+        qd: &q3,
+        x: &x1,
+        xdot: &x1,
+    };
+    let mut cmd = Command::new(3, 1, (0, 0, 0));
+    Controller::update(&mut ctl, &m, 1e-3, &mut cmd).unwrap();
+    assert!(!cmd.has_estimates);
 }

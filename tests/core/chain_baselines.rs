@@ -91,6 +91,8 @@ fn assert_clean(out: &SampledOutcome, rows: usize) {
     }
     assert!(r.lyapunov.iter().all(|v| v.is_nan()));
     assert!(r.s.iter().all(|v| v.is_nan()));
+    // no estimates: zero columns
+    assert!(r.theta_d.is_empty() && r.theta_k.is_empty() && r.theta_z.is_empty());
 }
 
 fn exact_ct(sc: &ChainScenario) -> ChainComputedTorque {

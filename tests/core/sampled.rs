@@ -306,6 +306,28 @@ fn bad_sampling_settings_are_config_errors() {
         c.rate_hz = 1e12;
     }
     assert_eq!(field(s.clone()), "sampling.camera.rate_hz");
+    // the grid rule at its edge: 1.5 kHz frames fit a 1 kHz x 2 substeps grid (2 kHz)
+    if let CameraModel::Real(c) = &mut s.camera {
+        c.rate_hz = 1500.0;
+    }
+    assert!(sim(&sc, s.clone(), 0.01).is_ok());
+    // the control period: finite and > 0, reported as the rate the user gave
+    for period in [0.0, -1e-3, f64::NAN, f64::INFINITY] {
+        let bad = Sampling {
+            period,
+            ..ideal(1000.0, 2)
+        };
+        match sim(&sc, bad, 1.0) {
+            Err(avservo::Error::Config { field, got, .. }) => {
+                assert_eq!(field, "sampling.control_rate_hz");
+                assert_eq!(got, (1.0 / period).to_string());
+            }
+            other => panic!("period {period}: expected a config error, got {other:?}"),
+        }
+    }
+    // substeps: 1..=10000
+    assert!(sim(&sc, ideal(1000.0, 10_000), 0.01).is_ok());
+    assert_eq!(field(ideal(1000.0, 10_001)), "sampling.substeps");
     // a run of too many plant steps in all is refused before it starts
     let mut s = ideal(1000.0, 10_000);
     s.substeps = 10_000;
