@@ -560,7 +560,30 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     // the same loop: the same record bit for bit (sensors, V and all), substeps steps a period
     assert_eq!(theirs, own);
     assert_eq!(ext.steps, (own.record.rows - 1) * substeps);
-    assert!(own.record.lyapunov.iter().all(|v| v.is_finite()));
+    // each row's V (26) is V at that row's state: the plant's M(q), the recorded s, the
+    // estimates used and the image error (one consistent state)
+    {
+        use avservo::plant::PlantModel;
+        let r = &own.record;
+        let lyap = sim.lyapunov.as_ref().unwrap();
+        let mut ws = sim.plant.workspace();
+        let mut mq = vec![0.0; 9];
+        for k in 0..r.rows {
+            sim.plant
+                .mass_matrix(&mut ws, &r.q[3 * k..3 * k + 3], &mut mq);
+            let dx: Vec<f64> = (0..2).map(|i| r.x[2 * k + i] - r.x_d[2 * k + i]).collect();
+            let est = avservo::multi::MultiEstimates {
+                theta_d: &r.theta_d[10 * k..10 * k + 10],
+                theta_k: &r.theta_k[6 * k..6 * k + 6],
+                theta_z: &r.theta_z[3 * k..3 * k + 3],
+            };
+            let want = lyap.value(&mq, &r.s[3 * k..3 * k + 3], &est, &dx);
+            assert!(
+                want > 0.0 && (r.lyapunov[k] - want).abs() <= 1e-12 * want,
+                "row {k}"
+            );
+        }
+    }
 
     // a failing step ends the run at the start of its control period, with the rows up to it
     let k = 7 * substeps + 2; // the second plant step of period 7, [7 T, 8 T)
