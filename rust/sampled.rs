@@ -704,7 +704,7 @@ impl<P: PlantModel> SampledSim<P> {
                 }
                 _ => f64::NAN,
             };
-            if let Err(c) = row_finite(&x, &xdot, &z, &cmd, has_v.then_some(v)) {
+            if let Err(c) = row_finite(&x, &xdot, &cmd, has_v.then_some(v)) {
                 return fail(rec, c.at(t));
             }
             rec.push(t, plant.q(), plant.qd(), &x, &xdot, &z, &meas, &cmd, &u, v);
@@ -743,21 +743,19 @@ impl<P: PlantModel> SampledSim<P> {
     }
 }
 
-/// `Err` naming the first quantity of a row that is not finite: the plant's image and depths,
-/// the desired points, and what the controller has (s, the estimates, V; `v` is None when the
-/// run has no V).
+/// `Err` naming the first quantity of a row that is not finite: the plant's image, the desired
+/// points, and what the controller has (s, the estimates, V; `v` is None when the run has no
+/// V). The true depths need no check here: [`Cause::in_front`] has refused a NaN one already.
 fn row_finite(
     x: &[f64],
     xdot: &[f64],
-    z: &[f64],
     cmd: &Command,
     v: Option<f64>,
 ) -> std::result::Result<(), Cause> {
     let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-    let checks: [(&'static str, bool); 7] = [
+    let checks: [(&'static str, bool); 6] = [
         ("the image points x", finite(x)),
         ("the image velocities xdot", finite(xdot)),
-        ("the true depths z", finite(z)),
         ("the desired image points x_d", finite(&cmd.x_d)),
         ("the sliding vector s", !cmd.has_s || finite(&cmd.s)),
         (

@@ -627,3 +627,161 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     assert_eq!(ext.steps, 0);
     assert!(ext.q() == q1.as_slice());
 }
+
+/// A plant whose view of the points turns bad after `at` steps: `what` 0 NaN in x, 1 NaN in
+/// xdot, 2 NaN in z, 3 a point behind the camera (z < 0).
+struct Spoiled<'a> {
+    inner: avservo::sampled::Rk4Plant<'a, Plant>,
+    steps: usize,
+    at: usize,
+    what: usize,
+}
+
+impl avservo::sampled::SteppedPlant for Spoiled<'_> {
+    fn q(&self) -> &[f64] {
+        self.inner.q()
+    }
+    fn qd(&self) -> &[f64] {
+        self.inner.qd()
+    }
+    fn observe(
+        &mut self,
+        z: &mut [f64],
+        x: &mut [f64],
+        xdot: &mut [f64],
+    ) -> Result<(), avservo::error::Cause> {
+        self.inner.observe(z, x, xdot)?;
+        if self.steps >= self.at {
+            match self.what {
+                0 => x[1] = f64::NAN,
+                1 => xdot[0] = f64::NAN,
+                2 => z[0] = f64::NAN,
+                _ => z[0] = -0.5,
+            }
+        }
+        Ok(())
+    }
+    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), avservo::error::Cause> {
+        self.inner.mass_matrix(out)
+    }
+    fn step(&mut self, u: &[f64], h: f64) -> Result<(), avservo::error::Cause> {
+        self.steps += 1;
+        self.inner.step(u, h)
+    }
+}
+
+/// The paper's controller whose command turns bad at update `at`: `what` 0 NaN in u, 1 in
+/// x_d, 2 in s, 3 in theta_k, 4 an estimate so large (finite) that V (26) overflows.
+struct Poisoned<C> {
+    inner: C,
+    updates: usize,
+    at: usize,
+    what: usize,
+}
+
+impl<C: avservo::sampled::Controller> avservo::sampled::Controller for Poisoned<C> {
+    fn n_estimates(&self) -> (usize, usize, usize) {
+        self.inner.n_estimates()
+    }
+    fn update(
+        &mut self,
+        m: &avservo::multi::MultiMeasurement,
+        period: f64,
+        cmd: &mut avservo::sampled::Command,
+    ) -> Result<(), avservo::error::Cause> {
+        self.inner.update(m, period, cmd)?;
+        if self.updates == self.at {
+            match self.what {
+                0 => cmd.u[2] = f64::NAN,
+                1 => cmd.x_d[0] = f64::INFINITY,
+                2 => cmd.s[1] = f64::NAN,
+                3 => cmd.theta_k[3] = f64::NAN,
+                _ => cmd.theta_d[0] = 1e200,
+            }
+        }
+        self.updates += 1;
+        Ok(())
+    }
+}
+
+/// A row is recorded only when all of it is finite: a bad value from the plant's view (behind
+/// a camera sensor, so that the controller still sees its held frame) or from the controller
+/// stops the run at that instant, naming the quantity, with the rows before it. A NaN depth
+/// counts as a point not in front of the camera.
+#[test]
+fn a_non_finite_row_stops_the_run_naming_the_quantity() {
+    let sc = Scenario::paper();
+    let lyap = || {
+        Some(avservo::sim::paper_lyapunov(
+            &sc.tracker().unwrap(),
+            plant(&sc).truth(),
+        ))
+    };
+    let new = |s: Sampling| {
+        SampledSim::new(
+            plant(&sc),
+            s,
+            sc.q0.as_slice(),
+            sc.qd0.as_slice(),
+            0.02,
+            lyap(),
+        )
+        .unwrap()
+    };
+    let (camera, ideal) = (new(realistic(3)), new(ideal(1000.0, 2)));
+    let at = 5;
+    let expect = |out: avservo::sampled::SampledOutcome, words: &str| {
+        match out.divergence {
+            Some(avservo::Error::Divergence { t, ref cause }) => {
+                assert_eq!(t, at as f64 * 1e-3, "{cause}");
+                assert!(cause.contains(words), "{cause} (expected {words})");
+            }
+            ref other => panic!("expected a divergence naming {words}, got {other:?}"),
+        }
+        assert_eq!(out.record.rows, at);
+        assert!(out
+            .record
+            .x
+            .iter()
+            .chain(&out.record.lyapunov)
+            .all(|v| v.is_finite()));
+    };
+    for (what, words) in [
+        (0, "image points x"),
+        (1, "image velocities xdot"),
+        (2, "behind the camera"),
+        (3, "behind the camera"),
+    ] {
+        let mut p = Spoiled {
+            inner: avservo::sampled::Rk4Plant::new(
+                &camera.plant,
+                sc.q0.as_slice(),
+                sc.qd0.as_slice(),
+            ),
+            steps: 0,
+            at: at * 2,
+            what,
+        };
+        let out = camera.run_on(
+            &mut p,
+            &mut controller(&sc),
+            &mut avservo::sensors::ExactFrames,
+        );
+        expect(out, words);
+    }
+    for (what, words) in [
+        (0, "torque command u"),
+        (1, "desired image points x_d"),
+        (2, "sliding vector s"),
+        (3, "the estimates"),
+        (4, "the Lyapunov function V"),
+    ] {
+        let mut c = Poisoned {
+            inner: controller(&sc),
+            updates: 0,
+            at,
+            what,
+        };
+        expect(ideal.run(&mut c), words);
+    }
+}
