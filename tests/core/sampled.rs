@@ -785,3 +785,57 @@ fn a_non_finite_row_stops_the_run_naming_the_quantity() {
         expect(ideal.run(&mut c), words);
     }
 }
+
+/// A controller that holds one torque, whatever it measures (the plant then swings freely
+/// under gravity and that torque).
+struct Hold([f64; 3]);
+
+impl avservo::sampled::Controller for Hold {
+    fn n_estimates(&self) -> (usize, usize, usize) {
+        (0, 0, 0)
+    }
+    fn update(
+        &mut self,
+        m: &avservo::multi::MultiMeasurement,
+        _period: f64,
+        cmd: &mut avservo::sampled::Command,
+    ) -> Result<(), avservo::error::Cause> {
+        cmd.u.copy_from_slice(&self.0);
+        cmd.x_d.copy_from_slice(m.x);
+        Ok(())
+    }
+}
+
+/// Between control updates the plant is integrated by classical RK4: under a held torque the
+/// state after 0.4 s converges at fourth order in the plant step (the error halves 16 times
+/// per halving of the step).
+#[test]
+fn the_plant_is_integrated_at_fourth_order_between_updates() {
+    let sc = Scenario::paper();
+    let end = |substeps: usize| -> Vec<f64> {
+        let out = sim(&sc, ideal(20.0, substeps), 0.4)
+            .unwrap()
+            .run(&mut Hold([0.0, 60.0, 20.0]));
+        assert!(out.divergence.is_none());
+        let r = &out.record;
+        let k = r.rows - 1;
+        [&r.q[3 * k..3 * k + 3], &r.qd[3 * k..3 * k + 3]].concat()
+    };
+    let reference = end(256);
+    let err = |s: usize| {
+        end(s)
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max)
+    };
+    let (e2, e4, e8) = (err(2), err(4), err(8));
+    assert!(e2 > 1e-8, "the test must resolve the error: {e2}");
+    for (coarse, fine) in [(e2, e4), (e4, e8)] {
+        let ratio = coarse / fine;
+        assert!(
+            (12.0..20.0).contains(&ratio),
+            "ratio {ratio} ({coarse} / {fine})"
+        );
+    }
+}
