@@ -839,3 +839,36 @@ fn the_plant_is_integrated_at_fourth_order_between_updates() {
         );
     }
 }
+
+/// The sampled simulation refuses, naming the field, an initial state of the wrong size or not
+/// finite and a duration that is not finite, is shorter than one control period, or holds more
+/// rows than the recorder's cap.
+#[test]
+fn a_bad_initial_state_or_duration_is_a_config_error() {
+    let sc = Scenario::paper();
+    let build = |q0: &[f64], qd0: &[f64], duration: f64| match SampledSim::new(
+        plant(&sc),
+        ideal(1000.0, 2),
+        q0,
+        qd0,
+        duration,
+        None,
+    ) {
+        Err(avservo::Error::Config { field, .. }) => field,
+        Ok(_) => "ok".to_string(),
+        Err(e) => panic!("{e}"),
+    };
+    let (q0, qd0) = (sc.q0.as_slice(), sc.qd0.as_slice());
+    assert_eq!(build(q0, qd0, 1.0), "ok");
+    assert_eq!(build(&q0[..2], qd0, 1.0), "q0");
+    assert_eq!(build(q0, &[0.0, f64::NAN, 0.0], 1.0), "qd0");
+    assert_eq!(build(q0, &[0.0; 4], 1.0), "qd0");
+    for d in [0.0, -1.0, f64::NAN, f64::INFINITY, 4e-4] {
+        assert_eq!(build(q0, qd0, d), "duration", "duration {d}");
+    }
+    // one period is enough; the row cap is the recorder's
+    assert_eq!(build(q0, qd0, 1e-3), "ok");
+    let cap = avservo::sim::MAX_STEPS as f64 * 1e-3;
+    assert_eq!(build(q0, qd0, cap), "ok");
+    assert_eq!(build(q0, qd0, cap + 1.0), "duration");
+}
