@@ -150,6 +150,163 @@ fn qdd_r_is_the_exact_derivative_of_qd_r() {
     }
 }
 
+/// The documented psi of each built-in null-space objective (`Redundancy`), written here
+/// independently as a user callback on the controller's nominal chain: the built-in objective
+/// and its callback give the same qd_r (36) at random states of the redundant two-point PUMA
+/// (2m = 4 < n = 6, so psi enters qd_r through I - Jhat^+ Jhat), and the same qdd_r where the
+/// callback also returns the Jacobian (rest posture, joint limits):
+/// - rest posture `psi = -gain (q - q_rest)`;
+/// - joint limits `psi_i = -gain (q_i - mid_i) / (n range_i^2)`, zero on a joint without finite
+///   limits (the gradient of `H = 1/(2n) sum ((q_i - mid_i) / range_i)^2`);
+/// - manipulability `psi = +gain grad w`, `w = sqrt(det(J J'))`, the gradient by a central
+///   difference of w (J the point's translational Jacobian on the nominal chain).
+#[test]
+fn built_in_null_space_objectives_are_their_definitions() {
+    use avservo::chain::{Kinematics, SerialChain};
+    use nalgebra::{Matrix3, Vector3};
+    #[derive(Clone)]
+    enum Def {
+        Rest(f64, Vec<f64>),
+        Limits(f64, SerialChain),
+        Manip(f64, usize, Vector3<f64>, SerialChain),
+    }
+    fn manipulability(chain: &SerialChain, link: usize, offset: &Vector3<f64>, q: &[f64]) -> f64 {
+        let n = q.len();
+        let mut kin = Kinematics::new(chain);
+        kin.update(q);
+        let mut pj = vec![0.0; 3 * n];
+        kin.point_jacobian(link, offset, &mut pj);
+        let j = nalgebra::DMatrix::from_column_slice(3, n, &pj);
+        let a: Matrix3<f64> = Matrix3::from_iterator((&j * j.transpose()).iter().copied());
+        a.determinant().sqrt()
+    }
+    impl NullSpaceFn for Def {
+        fn eval(&self, q: &[f64], psi: &mut [f64], jac: &mut DMatrix<f64>) -> Result<bool, Cause> {
+            let n = q.len();
+            jac.fill(0.0);
+            match self {
+                Def::Rest(gain, q_rest) => {
+                    for i in 0..n {
+                        psi[i] = -gain * (q[i] - q_rest[i]);
+                        jac[(i, i)] = -gain;
+                    }
+                    Ok(true)
+                }
+                Def::Limits(gain, chain) => {
+                    for i in 0..n {
+                        let (lo, hi) = (chain.joints[i].lower, chain.joints[i].upper);
+                        if lo.is_finite() && hi.is_finite() && hi > lo {
+                            let c = gain / (n as f64 * (hi - lo).powi(2));
+                            psi[i] = -c * (q[i] - (lo + hi) / 2.0);
+                            jac[(i, i)] = -c;
+                        } else {
+                            psi[i] = 0.0;
+                        }
+                    }
+                    Ok(true)
+                }
+                Def::Manip(gain, link, offset, chain) => {
+                    let h = 1e-6;
+                    let mut qp = q.to_vec();
+                    for k in 0..n {
+                        qp[k] = q[k] + h;
+                        let wp = manipulability(chain, *link, offset, &qp);
+                        qp[k] = q[k] - h;
+                        let wm = manipulability(chain, *link, offset, &qp);
+                        qp[k] = q[k];
+                        psi[k] = gain * (wp - wm) / (2.0 * h);
+                    }
+                    Ok(false)
+                }
+            }
+        }
+    }
+    let base = preset("puma560-two-points").unwrap();
+    let nominal = build(&base).tracker.chain().clone();
+    let n = nominal.dof();
+    // some joints of the PUMA preset have finite limits, and the test needs one at least
+    assert!(nominal
+        .joints
+        .iter()
+        .any(|j| j.lower.is_finite() && j.upper.is_finite()));
+    let offset = base.points[1].offset;
+    let q_rest: Vec<f64> = (0..n).map(|i| 0.1 * i as f64 - 0.2).collect();
+    let cases = [
+        (
+            Redundancy::RestPosture {
+                gain: 3.0,
+                q_rest: q_rest.clone(),
+            },
+            Def::Rest(3.0, q_rest),
+            true,
+        ),
+        (
+            Redundancy::JointLimits { gain: 40.0 },
+            Def::Limits(40.0, nominal.clone()),
+            true,
+        ),
+        (
+            Redundancy::Manipulability {
+                gain: 50.0,
+                link: 4,
+                offset,
+            },
+            Def::Manip(50.0, 4, offset, nominal.clone()),
+            false,
+        ),
+    ];
+    for (objective, def, exact) in cases {
+        let mut sc = base.clone();
+        sc.redundancy = objective.clone();
+        let builtin = build(&sc);
+        sc.redundancy = Redundancy::None;
+        let user = sc.build(Some(Box::new(def))).unwrap().0;
+        let none = build(&sc);
+        let mut rng = Rng::new(0x4E5);
+        let (mut wb, mut wu, mut wn) = (builtin.work(), user.work(), none.work());
+        for trial in 0..4 {
+            let x = random_state(&builtin, &mut rng);
+            let t = rng.range(0.0, 2.0);
+            builtin.derivative(t, &x, &mut wb, 0).unwrap();
+            user.derivative(t, &x, &mut wu, 0).unwrap();
+            none.derivative(t, &x, &mut wn, 0).unwrap();
+            let (qb, qu, qn) = (wb.ctl.qd_r(), wu.ctl.qd_r(), wn.ctl.qd_r());
+            // psi must move qd_r here, or the comparison would not see it
+            let effect: f64 = qu
+                .iter()
+                .zip(qn)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max);
+            let scale = 1.0 + qu.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            assert!(
+                effect > 1e-3 * scale,
+                "{objective:?} trial {trial}: psi moves qd_r by {effect:e}"
+            );
+            let tol = if exact { 1e-12 } else { 1e-7 } * scale;
+            for j in 0..n {
+                assert!(
+                    (qb[j] - qu[j]).abs() <= tol,
+                    "{objective:?} trial {trial}: qd_r[{j}] built-in {} vs definition {}",
+                    qb[j],
+                    qu[j]
+                );
+            }
+            if exact {
+                let (db, du) = (wb.ctl.qdd_r(), wu.ctl.qdd_r());
+                let scale = 1.0 + du.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                for j in 0..n {
+                    assert!(
+                        (db[j] - du[j]).abs() <= 1e-12 * scale,
+                        "{objective:?} trial {trial}: qdd_r[{j}] built-in {} vs definition {}",
+                        db[j],
+                        du[j]
+                    );
+                }
+            }
+        }
+    }
+}
+
 /// (49), two-sided: at random states (q, qd, estimates inside the box, t) the
 /// finite-difference dV/dt along the closed-loop flow, V of (46) by `MultiSim::lyapunov`,
 /// equals `-dth_z' (I - Phi) Y_z(q, xdot)' Zhat^-1 e - dxd' K_v dxd - alpha dx' K_p dx`
@@ -466,6 +623,81 @@ fn wrong_lengths_are_errors_not_panics() {
         sim.tracker.evaluate(&meas, &short, &mut ws),
         Err(Cause::WrongLength(_))
     ));
+}
+
+/// Every input of an evaluation is checked: a wrong length in any one of q, qd, x, xdot,
+/// theta_d, theta_k, theta_z is `WrongLength`, and a NaN or an infinity in any one of t, q, qd,
+/// x, xdot, theta_d, theta_k, theta_z is `NonFiniteInput` naming its group; the unchanged
+/// inputs evaluate. (Each check alone: a test that breaks two fields at once would pass with
+/// one check missing.)
+#[test]
+fn each_input_is_checked_for_length_and_finiteness() {
+    let sim = build(&preset("ur5").unwrap());
+    let mut ws = sim.tracker.workspace();
+    let l = sim.layout;
+    let x0 = sim.x0.as_slice();
+    let (q, qd) = (x0[0..l.n].to_vec(), x0[l.n..2 * l.n].to_vec());
+    let mut pw = sim.plant.workspace();
+    sim.plant.observe(&q, &qd, &mut pw);
+    let fields: [Vec<f64>; 7] = [
+        q,
+        qd,
+        pw.x.as_slice().to_vec(),
+        pw.xdot.as_slice().to_vec(),
+        x0[l.td()].to_vec(),
+        x0[l.tk()].to_vec(),
+        x0[l.tz()].to_vec(),
+    ];
+    let eval = |t: f64, f: &[Vec<f64>; 7], ws: &mut avservo::multi::MultiWorkspace| {
+        let meas = MultiMeasurement {
+            t,
+            q: &f[0],
+            qd: &f[1],
+            x: &f[2],
+            xdot: &f[3],
+        };
+        let est = MultiEstimates {
+            theta_d: &f[4],
+            theta_k: &f[5],
+            theta_z: &f[6],
+        };
+        sim.tracker.evaluate(&meas, &est, ws)
+    };
+    assert!(eval(0.0, &fields, &mut ws).is_ok());
+    let groups = [
+        "the joint measurement",
+        "the joint measurement",
+        "the image measurement",
+        "the image measurement",
+        "an estimate",
+        "an estimate",
+        "an estimate",
+    ];
+    for k in 0..7 {
+        for len in [fields[k].len() - 1, fields[k].len() + 1] {
+            let mut f = fields.clone();
+            f[k].resize(len, 0.5);
+            let r = eval(0.0, &f, &mut ws);
+            assert!(matches!(r, Err(Cause::WrongLength(_))), "field {k}: {r:?}");
+        }
+        for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+            let mut f = fields.clone();
+            let last = f[k].len() - 1;
+            f[k][last] = bad;
+            match eval(0.0, &f, &mut ws) {
+                Err(Cause::NonFiniteInput(what)) => {
+                    assert!(what.starts_with(groups[k]), "field {k}: {what}")
+                }
+                other => panic!("field {k} = {bad}: {other:?}"),
+            }
+        }
+    }
+    for bad in [f64::NAN, f64::INFINITY] {
+        match eval(bad, &fields, &mut ws) {
+            Err(Cause::NonFiniteInput(what)) => assert!(what.contains("(t, q, qd)"), "{what}"),
+            other => panic!("t = {bad}: {other:?}"),
+        }
+    }
 }
 
 /// A failed step reports the start of the step (the convention of every loop): a run whose
