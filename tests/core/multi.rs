@@ -156,8 +156,9 @@ fn qdd_r_is_the_exact_derivative_of_qd_r() {
 /// (2m = 4 < n = 6, so psi enters qd_r through I - Jhat^+ Jhat), and the same qdd_r where the
 /// callback also returns the Jacobian (rest posture, joint limits):
 /// - rest posture `psi = -gain (q - q_rest)`;
-/// - joint limits `psi_i = -gain (q_i - mid_i) / (n range_i^2)`, zero on a joint without finite
-///   limits (the gradient of `H = 1/(2n) sum ((q_i - mid_i) / range_i)^2`);
+/// - joint limits `psi_i = -gain (q_i - mid_i) / (n range_i^2)`, zero on a joint without two
+///   finite limits or with lower = upper (the gradient of `H = 1/(2n) sum ((q_i - mid_i) /
+///   range_i)^2`; the nominal chain here has one joint of each kind);
 /// - manipulability `psi = +gain grad w`, `w = sqrt(det(J J'))`, the gradient by a central
 ///   difference of w (J the point's translational Jacobian on the nominal chain).
 #[test]
@@ -221,7 +222,13 @@ fn built_in_null_space_objectives_are_their_definitions() {
             }
         }
     }
-    let base = preset("puma560-two-points").unwrap();
+    let mut base = preset("puma560-two-points").unwrap();
+    // joints without limits, with one limit only, and locked (lower == upper) take no part in
+    // the joint-limit objective
+    let joints = &mut base.estimate.robot.joints;
+    (joints[0].lower, joints[0].upper) = (f64::NEG_INFINITY, f64::INFINITY);
+    (joints[1].lower, joints[1].upper) = (f64::NEG_INFINITY, 1.0);
+    (joints[2].lower, joints[2].upper) = (0.2, 0.2);
     let nominal = build(&base).tracker.chain().clone();
     let n = nominal.dof();
     // some joints of the PUMA preset have finite limits, and the test needs one at least
