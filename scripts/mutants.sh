@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Mutation testing of the control core with cargo-mutants (docs/mutants.md). Not part of .ci/run.
 #
-#   bash scripts/mutants.sh                     # every core mutant (see docs/mutants.md for the time)
-#   bash scripts/mutants.sh --shard 3/50        # one fiftieth of them (about an hour here)
+#   bash scripts/mutants.sh                     # every core mutant (about a day here, docs/mutants.md)
+#   bash scripts/mutants.sh --shard 3/40        # one fortieth of them (about 40 minutes here)
 #   bash scripts/mutants.sh --in-diff <(git diff main)   # only mutants in the lines you changed
 #   bash scripts/mutants.sh --re 'Bounds::'     # any cargo-mutants filter or option
 #
@@ -10,8 +10,9 @@
 # mutants.out/ (outcomes.json, caught.txt, missed.txt, unviable.txt, timeout.txt).
 #
 # Builds use the release profile with LTO off, 16 codegen units, incremental compilation and
-# opt-level 1 for avservo (dependencies keep opt-level 3): a mutant then rebuilds in ~25 s of
-# CPU instead of ~35 s (fat LTO: minutes), and the core tests run as fast as at opt-level 3.
+# opt-level 1 for avservo (dependencies keep opt-level 3). A mutant in generic code (the
+# tracker, the pinv kernels) then costs ~30 s to build and ~5 s to test, one in non-generic
+# code ~6 s to build (docs/mutants.md has the measurements).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -39,10 +40,12 @@ if [ "${JOBS:-1}" = 1 ]; then
     export CARGO_TARGET_DIR=${MUTANTS_TARGET_DIR:-$PWD/target/mutants}
 fi
 
-# The tests each mutant builds and runs: the one integration-test binary tests/core (every Rust
-# integration test), passed to every cargo invocation, so that a mutant builds only it (not the
-# benches or examples). Override with TESTS="--lib --test core" to add the unit tests.
-read -r -a tests <<<"${TESTS:---test core}"
+# The tests each mutant builds and runs: the unit tests (--lib: they reach private kernels such
+# as pinv's fixed/dynamic dispatch and the 2x2 closed form; ~0-3 s more a mutant, as the lib's
+# test build runs beside the rlib's) and the one integration-test binary tests/core (every
+# Rust integration test), passed to every cargo invocation, so that a mutant builds only these
+# (not the benches or examples). Override with e.g. TESTS="--test core".
+read -r -a tests <<<"${TESTS:---lib --test core}"
 cargo_args=()
 for a in "${tests[@]}"; do cargo_args+=("--cargo-arg=$a"); done
 
