@@ -593,11 +593,8 @@ impl<P: PlantModel> SampledSim<P> {
             Err(e) => return failed(e),
         };
         let mut rng = Rng::new(s.seed);
-        if plant.q().len() != n
-            || plant.qd().len() != n
-            || plant.q() != self.q0.as_slice()
-            || plant.qd() != self.qd0.as_slice()
-        {
+        // (slices of another length compare unequal too)
+        if plant.q() != self.q0.as_slice() || plant.qd() != self.qd0.as_slice() {
             return failed(Error::config(
                 "plant",
                 format!("a plant of {n} joints that starts at the scenario's q0 and qd0"),

@@ -485,6 +485,27 @@ fn the_frame_source_gives_the_cameras_pixels_at_each_exposure_and_its_failure_st
         other => panic!("expected a divergence, got {other:?}"),
     }
     assert_eq!(out.record.rows, 17);
+    // frames between control instants are exposed at their own times on the plant's grid (a
+    // 400 Hz camera on a 1 kHz x 2 substeps grid: every 2.5 ms, half of them mid-period)
+    let mut s = realistic(3);
+    if let CameraModel::Real(c) = &mut s.camera {
+        c.rate_hz = 400.0;
+    }
+    let mut src = Shifted {
+        offset: 0.0,
+        fail_at: usize::MAX,
+        calls: vec![],
+    };
+    let sim400 = self::sim(&sc, s, 0.01).unwrap();
+    assert!(sim400
+        .run_with_frames(&mut controller(&sc), &mut src)
+        .divergence
+        .is_none());
+    let times: Vec<f64> = src.calls.iter().map(|c| c.0).collect();
+    assert_eq!(times.len(), 5, "{times:?}");
+    for (got, want) in times.iter().zip([0.0, 0.0, 2.5e-3, 5e-3, 7.5e-3]) {
+        assert!((got - want).abs() < 1e-12, "{times:?}");
+    }
 }
 
 /// An external plant (the seam `SteppedPlant`): here avservo's own RK4 plant behind the trait,
@@ -624,6 +645,11 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
         Some(avservo::Error::Config { ref field, .. }) => assert_eq!(field, "plant"),
         ref other => panic!("expected a config error, got {other:?}"),
     }
+    // an empty record of the plant's joints
+    assert_eq!(
+        (out.record.rows, &out.record.saturated[..]),
+        (0, &[0, 0, 0][..])
+    );
     assert_eq!(ext.steps, 0);
     assert!(ext.q() == q1.as_slice());
 }
