@@ -250,3 +250,32 @@ fn tracker_state_drives_the_paper_plant_at_2khz() {
     let (first, worst) = drive_external_plant(&plant, 5e-4);
     eprintln!("TrackerState at 2 kHz (ZOH), paper plant: initial error {first:.3} px, worst error for t >= 1 s {worst:.4} px");
 }
+
+/// The layout of the closed-loop state `[q, qd, theta_d, theta_k, theta_z]`: its blocks tile
+/// it in order, and it is empty only with no joints and no estimates.
+#[test]
+fn the_state_layout_tiles_the_state() {
+    use avservo::continuous::Layout;
+    let l = Layout {
+        n: 6,
+        nd: 46,
+        nk: 29,
+        nz: 8,
+    };
+    assert_eq!(l.len(), 12 + 46 + 29 + 8);
+    assert_eq!((l.td(), l.tk(), l.tz()), (12..58, 58..87, 87..95));
+    assert!(!l.is_empty());
+    let none = Layout {
+        n: 0,
+        nd: 0,
+        nk: 0,
+        nz: 0,
+    };
+    assert!(none.is_empty() && none.len() == 0);
+    assert!(!Layout {
+        n: 0,
+        nd: 1,
+        ..none
+    }
+    .is_empty());
+}
