@@ -271,7 +271,7 @@ fn the_state_layout_tiles_the_state() {
         nk: 0,
         nz: 0,
     };
-    assert!(none.is_empty() && none.len() == 0);
+    assert!(none.is_empty());
     assert!(!Layout {
         n: 0,
         nd: 1,

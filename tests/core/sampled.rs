@@ -898,3 +898,95 @@ fn a_bad_initial_state_or_duration_is_a_config_error() {
     assert_eq!(build(q0, qd0, cap), "ok");
     assert_eq!(build(q0, qd0, cap + 1.0), "duration");
 }
+
+/// The recorder is allocated once, before the run: a sampled run's record holds exactly
+/// `SampledRecord::columns` numbers per row (the memory estimate is exact), each buffer was
+/// reserved for every row and never grew, and the continuous loop's `Record` likewise.
+#[test]
+fn the_record_is_reserved_once_and_the_memory_estimate_counts_its_numbers() {
+    use avservo::continuous::{Layout, Record};
+    use avservo::sampled::SampledRecord;
+    let sc = Scenario::paper();
+    let sim = SampledSim::new(
+        plant(&sc),
+        realistic(2),
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        0.05,
+        Some(avservo::sim::paper_lyapunov(
+            &sc.tracker().unwrap(),
+            plant(&sc).truth(),
+        )),
+    )
+    .unwrap();
+    let out = sim.run(&mut controller(&sc));
+    assert!(out.divergence.is_none());
+    let r = &out.record;
+    let rows = r.rows;
+    assert_eq!(rows, 51);
+    let run = &r.run;
+    let bufs: [&Vec<f64>; 20] = [
+        &run.t,
+        &run.q,
+        &run.qd,
+        &run.x,
+        &run.xdot,
+        &run.x_d,
+        &run.xd_d,
+        &run.u,
+        &run.z,
+        &run.z_hat,
+        &run.s,
+        &run.theta_d,
+        &run.theta_k,
+        &run.theta_z,
+        &run.lyapunov,
+        &r.x_meas,
+        &r.xdot_meas,
+        &r.q_meas,
+        &r.qd_meas,
+        &r.u_cmd,
+    ];
+    let total: usize = bufs.iter().map(|b| b.len()).sum();
+    assert_eq!(total, rows * SampledRecord::columns(3, 1, (10, 6, 3)));
+    // reserved for exactly the run's rows: no buffer grew while recording
+    let fresh = SampledRecord::with_capacity(rows, 3, 1, (10, 6, 3)).unwrap();
+    let caps = |r: &SampledRecord| {
+        let run = &r.run;
+        [
+            run.t.capacity(),
+            run.q.capacity(),
+            run.x.capacity(),
+            run.xd_d.capacity(),
+            run.z.capacity(),
+            run.theta_d.capacity(),
+            run.theta_k.capacity(),
+            run.theta_z.capacity(),
+            run.lyapunov.capacity(),
+            r.x_meas.capacity(),
+            r.q_meas.capacity(),
+            r.u_cmd.capacity(),
+        ]
+    };
+    assert_eq!(caps(r), caps(&fresh));
+    let need = [1, 3, 2, 2, 1, 10, 6, 3, 1, 2, 3, 3].map(|w| w * rows);
+    assert!(caps(&fresh).iter().zip(need).all(|(c, n)| *c >= n));
+    let l = Layout {
+        n: 6,
+        nd: 46,
+        nk: 29,
+        nz: 8,
+    };
+    let c = Record::with_capacity(7, l, 3).unwrap();
+    let got = [
+        c.q.capacity(),
+        c.qd.capacity(),
+        c.x.capacity(),
+        c.xdot.capacity(),
+        c.theta_k.capacity(),
+    ];
+    assert!(
+        got.iter().zip([42, 42, 42, 42, 203]).all(|(c, n)| *c >= n),
+        "{got:?}"
+    );
+}
