@@ -279,3 +279,59 @@ fn the_state_layout_tiles_the_state() {
     }
     .is_empty());
 }
+
+/// The summary of a run (what batches return instead of the record) is the record's own
+/// statistics of the worst point's image error and the torque, for every point count, and
+/// says when and why a run diverged.
+#[test]
+fn the_summary_is_the_statistics_of_the_record() {
+    use avservo::chain_scenario::preset;
+    let mut sc = preset("ur5-triangle").unwrap();
+    sc.duration = 0.3;
+    let sim = sc.build(None).unwrap().0;
+    let (rec, err) = sim.run(1);
+    assert!(err.is_none());
+    let tail_from = 0.2;
+    let s = sim.run_summary(tail_from);
+    let m = 3;
+    let e: Vec<f64> = (0..rec.rows)
+        .map(|k| {
+            (0..m)
+                .map(|i| {
+                    let j = 2 * (m * k + i);
+                    (rec.x[j] - rec.x_d[j]).hypot(rec.x[j + 1] - rec.x_d[j + 1])
+                })
+                .fold(0.0, f64::max)
+        })
+        .collect();
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs().max(1.0);
+    assert_eq!(s.steps, rec.rows);
+    assert!(
+        close(s.final_error, e[rec.rows - 1]),
+        "{} {}",
+        s.final_error,
+        e[rec.rows - 1]
+    );
+    assert!(close(s.peak_error, e.iter().cloned().fold(0.0, f64::max)));
+    let rms = (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt();
+    assert!(close(s.rms_error, rms), "{} {rms}", s.rms_error);
+    let tail = (0..rec.rows)
+        .filter(|&k| rec.t[k] >= tail_from - 1e-12)
+        .map(|k| e[k])
+        .fold(0.0, f64::max);
+    assert!(close(s.tail_peak_error, tail));
+    let umax = rec.u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+    assert!(close(s.peak_torque, umax));
+    assert!(!s.diverged() && s.t_diverged.is_nan() && s.cause.is_none());
+    // a run that stops early: the summary says when and why, like the record's error
+    sc.dt = 0.05;
+    let sim = sc.build(None).unwrap().0;
+    let (_, err) = sim.run(1);
+    let s = sim.run_summary(tail_from);
+    match err {
+        Some(Error::Divergence { t, cause }) => {
+            assert!(s.diverged() && s.t_diverged == t && s.cause.as_deref() == Some(&cause[..]));
+        }
+        other => panic!("expected a divergence at dt = 0.05, got {other:?}"),
+    }
+}
