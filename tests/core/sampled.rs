@@ -979,14 +979,23 @@ fn the_record_is_reserved_once_and_the_memory_estimate_counts_its_numbers() {
     };
     let c = Record::with_capacity(7, l, 3).unwrap();
     let got = [
-        c.q.capacity(),
-        c.qd.capacity(),
-        c.x.capacity(),
-        c.xdot.capacity(),
-        c.theta_k.capacity(),
-    ];
-    assert!(
-        got.iter().zip([42, 42, 42, 42, 203]).all(|(c, n)| *c >= n),
-        "{got:?}"
-    );
+        &c.t,
+        &c.q,
+        &c.qd,
+        &c.x,
+        &c.xdot,
+        &c.x_d,
+        &c.xd_d,
+        &c.u,
+        &c.z,
+        &c.z_hat,
+        &c.s,
+        &c.theta_d,
+        &c.theta_k,
+        &c.theta_z,
+        &c.lyapunov,
+    ]
+    .map(|b| b.capacity());
+    let need = [1, 6, 6, 6, 6, 6, 6, 6, 3, 3, 6, 46, 29, 8, 1].map(|w| 7 * w);
+    assert!(got.iter().zip(need).all(|(c, n)| *c >= n), "{got:?}");
 }
