@@ -949,6 +949,35 @@ fn the_record_is_reserved_once_and_the_memory_estimate_counts_its_numbers() {
     ];
     let total: usize = bufs.iter().map(|b| b.len()).sum();
     assert_eq!(total, rows * SampledRecord::columns(3, 1, (10, 6, 3)));
+    // and for m points: the estimate is what one row of a record of 6 joints and 3 points holds
+    let one = SampledRecord::with_capacity(1, 6, 3, (46, 29, 8)).unwrap();
+    let run1 = &one.run;
+    let held: usize = [
+        &run1.t,
+        &run1.q,
+        &run1.qd,
+        &run1.x,
+        &run1.xdot,
+        &run1.x_d,
+        &run1.xd_d,
+        &run1.u,
+        &run1.z,
+        &run1.z_hat,
+        &run1.s,
+        &run1.theta_d,
+        &run1.theta_k,
+        &run1.theta_z,
+        &run1.lyapunov,
+        &one.x_meas,
+        &one.xdot_meas,
+        &one.q_meas,
+        &one.qd_meas,
+        &one.u_cmd,
+    ]
+    .iter()
+    .map(|b| b.capacity())
+    .sum();
+    assert_eq!(held, SampledRecord::columns(6, 3, (46, 29, 8)));
     // reserved for exactly the run's rows: no buffer grew while recording
     let fresh = SampledRecord::with_capacity(rows, 3, 1, (10, 6, 3)).unwrap();
     let caps = |r: &SampledRecord| {
