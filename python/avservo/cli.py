@@ -295,6 +295,17 @@ def _scenario_names() -> list[str]:
         return []
 
 
+def _add_plant(p: argparse.ArgumentParser) -> None:
+    """The ``--plant`` option of the commands that run a scenario."""
+    p.add_argument(
+        "--plant",
+        choices=("avservo", "mujoco"),
+        default="avservo",
+        help="the plant: avservo's own, or MuJoCo's model of the same arm and camera (needs avservo[mujoco]; "
+        "always the sampled-data loop)",
+    )
+
+
 def _add_compare(sub: Any) -> None:
     from avservo.presets import comparison_presets
 
@@ -334,13 +345,7 @@ def _add_compare(sub: Any) -> None:
         "--dpi", type=_positive_int, default=150, metavar="N", help="raster resolution (default 150)"
     )
     p.add_argument("--no-figures", action="store_true", help="write only the tables")
-    p.add_argument(
-        "--plant",
-        choices=("avservo", "mujoco"),
-        default="avservo",
-        help="the plant: avservo's own, or MuJoCo's model of the same arm and camera (needs avservo[mujoco]; "
-        "always the sampled-data loop)",
-    )
+    _add_plant(p)
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.set_defaults(handler=_cmd_compare)
 
@@ -451,13 +456,7 @@ def _add_run(sub: Any) -> None:
         "--dpi", type=_positive_int, default=150, metavar="N", help="raster resolution (default 150)"
     )
     p.add_argument("--no-figures", action="store_true", help="write only the arrays")
-    p.add_argument(
-        "--plant",
-        choices=("avservo", "mujoco"),
-        default="avservo",
-        help="the plant: avservo's own, or MuJoCo's model of the same arm and camera (needs avservo[mujoco]; "
-        "always the sampled-data loop)",
-    )
+    _add_plant(p)
     p.add_argument("--quiet", action="store_true", help="print nothing on success")
     p.add_argument(
         "--no-stiffness-check",

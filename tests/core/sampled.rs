@@ -39,6 +39,20 @@ fn sim(sc: &Scenario, s: Sampling, duration: f64) -> avservo::Result<SampledSim<
     )
 }
 
+/// The paper's sampled simulation with V (26).
+fn sim_with_v(sc: &Scenario, s: Sampling, duration: f64) -> SampledSim<Plant> {
+    let lyap = avservo::sim::paper_lyapunov(&sc.tracker().unwrap(), plant(sc).truth());
+    SampledSim::new(
+        plant(sc),
+        s,
+        sc.q0.as_slice(),
+        sc.qd0.as_slice(),
+        duration,
+        Some(lyap),
+    )
+    .unwrap()
+}
+
 fn controller(
     sc: &Scenario,
 ) -> AdaptiveSampled<
@@ -509,11 +523,25 @@ fn the_frame_source_gives_the_cameras_pixels_at_each_exposure_and_its_failure_st
 }
 
 /// An external plant (the seam `SteppedPlant`): here avservo's own RK4 plant behind the trait,
-/// counting its steps, failing at step `fail_at` if given.
+/// counting its steps, failing at step `fail_at` if given, and with `spoil = Some((at, what))`
+/// its view of the points bad from step `at` on (`what` 0 NaN in x, 1 NaN in xdot, 2 NaN in z,
+/// 3 a point behind the camera).
 struct External<'a> {
     inner: avservo::sampled::Rk4Plant<'a, Plant>,
     steps: usize,
     fail_at: Option<usize>,
+    spoil: Option<(usize, usize)>,
+}
+
+impl<'a> External<'a> {
+    fn new(plant: &'a Plant, q0: &[f64], qd0: &[f64]) -> Self {
+        External {
+            inner: avservo::sampled::Rk4Plant::new(plant, q0, qd0),
+            steps: 0,
+            fail_at: None,
+            spoil: None,
+        }
+    }
 }
 
 impl avservo::sampled::SteppedPlant for External<'_> {
@@ -529,7 +557,17 @@ impl avservo::sampled::SteppedPlant for External<'_> {
         x: &mut [f64],
         xdot: &mut [f64],
     ) -> Result<(), avservo::error::Cause> {
-        self.inner.observe(z, x, xdot)
+        self.inner.observe(z, x, xdot)?;
+        match self.spoil {
+            Some((at, what)) if self.steps >= at => match what {
+                0 => x[1] = f64::NAN,
+                1 => xdot[0] = f64::NAN,
+                2 => z[0] = f64::NAN,
+                _ => z[0] = -0.5,
+            },
+            _ => {}
+        }
+        Ok(())
     }
     fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), avservo::error::Cause> {
         self.inner.mass_matrix(out)
@@ -545,7 +583,7 @@ impl avservo::sampled::SteppedPlant for External<'_> {
 
 #[test]
 fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_period_start() {
-    use avservo::sampled::{Rk4Plant, SteppedPlant};
+    use avservo::sampled::SteppedPlant;
     let sc = Scenario::paper();
     let (rate, substeps) = (2000.0, 3);
     let s = realistic(4);
@@ -554,25 +592,10 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
         substeps,
         ..s
     };
-    let sim = SampledSim::new(
-        plant(&sc),
-        s,
-        sc.q0.as_slice(),
-        sc.qd0.as_slice(),
-        0.05,
-        Some(avservo::sim::paper_lyapunov(
-            &sc.tracker().unwrap(),
-            plant(&sc).truth(),
-        )),
-    )
-    .unwrap();
+    let sim = sim_with_v(&sc, s, 0.05);
     let own = sim.run(&mut controller(&sc));
     assert!(own.divergence.is_none());
-    let mut ext = External {
-        inner: Rk4Plant::new(&sim.plant, sc.q0.as_slice(), sc.qd0.as_slice()),
-        steps: 0,
-        fail_at: None,
-    };
+    let mut ext = External::new(&sim.plant, sc.q0.as_slice(), sc.qd0.as_slice());
     let theirs = sim.run_on(
         &mut ext,
         &mut controller(&sc),
@@ -609,9 +632,8 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     // a failing step ends the run at the start of its control period, with the rows up to it
     let k = 7 * substeps + 2; // the second plant step of period 7, [7 T, 8 T)
     let mut ext = External {
-        inner: Rk4Plant::new(&sim.plant, sc.q0.as_slice(), sc.qd0.as_slice()),
-        steps: 0,
         fail_at: Some(k),
+        ..External::new(&sim.plant, sc.q0.as_slice(), sc.qd0.as_slice())
     };
     let out = sim.run_on(
         &mut ext,
@@ -631,11 +653,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     // a plant that does not start at q0 is refused, naming the plant
     let mut q1 = sc.q0;
     q1[1] += 1e-3;
-    let mut ext = External {
-        inner: Rk4Plant::new(&sim.plant, q1.as_slice(), sc.qd0.as_slice()),
-        steps: 0,
-        fail_at: None,
-    };
+    let mut ext = External::new(&sim.plant, q1.as_slice(), sc.qd0.as_slice());
     let out = sim.run_on(
         &mut ext,
         &mut controller(&sc),
@@ -652,48 +670,6 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     );
     assert_eq!(ext.steps, 0);
     assert!(ext.q() == q1.as_slice());
-}
-
-/// A plant whose view of the points turns bad after `at` steps: `what` 0 NaN in x, 1 NaN in
-/// xdot, 2 NaN in z, 3 a point behind the camera (z < 0).
-struct Spoiled<'a> {
-    inner: avservo::sampled::Rk4Plant<'a, Plant>,
-    steps: usize,
-    at: usize,
-    what: usize,
-}
-
-impl avservo::sampled::SteppedPlant for Spoiled<'_> {
-    fn q(&self) -> &[f64] {
-        self.inner.q()
-    }
-    fn qd(&self) -> &[f64] {
-        self.inner.qd()
-    }
-    fn observe(
-        &mut self,
-        z: &mut [f64],
-        x: &mut [f64],
-        xdot: &mut [f64],
-    ) -> Result<(), avservo::error::Cause> {
-        self.inner.observe(z, x, xdot)?;
-        if self.steps >= self.at {
-            match self.what {
-                0 => x[1] = f64::NAN,
-                1 => xdot[0] = f64::NAN,
-                2 => z[0] = f64::NAN,
-                _ => z[0] = -0.5,
-            }
-        }
-        Ok(())
-    }
-    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), avservo::error::Cause> {
-        self.inner.mass_matrix(out)
-    }
-    fn step(&mut self, u: &[f64], h: f64) -> Result<(), avservo::error::Cause> {
-        self.steps += 1;
-        self.inner.step(u, h)
-    }
 }
 
 /// The paper's controller whose command turns bad at update `at`: `what` 0 NaN in u, 1 in
@@ -737,24 +713,10 @@ impl<C: avservo::sampled::Controller> avservo::sampled::Controller for Poisoned<
 #[test]
 fn a_non_finite_row_stops_the_run_naming_the_quantity() {
     let sc = Scenario::paper();
-    let lyap = || {
-        Some(avservo::sim::paper_lyapunov(
-            &sc.tracker().unwrap(),
-            plant(&sc).truth(),
-        ))
-    };
-    let new = |s: Sampling| {
-        SampledSim::new(
-            plant(&sc),
-            s,
-            sc.q0.as_slice(),
-            sc.qd0.as_slice(),
-            0.02,
-            lyap(),
-        )
-        .unwrap()
-    };
-    let (camera, ideal) = (new(realistic(3)), new(ideal(1000.0, 2)));
+    let (camera, ideal) = (
+        sim_with_v(&sc, realistic(3), 0.02),
+        sim_with_v(&sc, ideal(1000.0, 2), 0.02),
+    );
     let at = 5;
     let expect = |out: avservo::sampled::SampledOutcome, words: &str| {
         match out.divergence {
@@ -778,15 +740,9 @@ fn a_non_finite_row_stops_the_run_naming_the_quantity() {
         (2, "behind the camera"),
         (3, "behind the camera"),
     ] {
-        let mut p = Spoiled {
-            inner: avservo::sampled::Rk4Plant::new(
-                &camera.plant,
-                sc.q0.as_slice(),
-                sc.qd0.as_slice(),
-            ),
-            steps: 0,
-            at: at * 2,
-            what,
+        let mut p = External {
+            spoil: Some((at * 2, what)),
+            ..External::new(&camera.plant, sc.q0.as_slice(), sc.qd0.as_slice())
         };
         let out = camera.run_on(
             &mut p,
@@ -907,18 +863,7 @@ fn the_record_is_reserved_once_and_the_memory_estimate_counts_its_numbers() {
     use avservo::continuous::{Layout, Record};
     use avservo::sampled::SampledRecord;
     let sc = Scenario::paper();
-    let sim = SampledSim::new(
-        plant(&sc),
-        realistic(2),
-        sc.q0.as_slice(),
-        sc.qd0.as_slice(),
-        0.05,
-        Some(avservo::sim::paper_lyapunov(
-            &sc.tracker().unwrap(),
-            plant(&sc).truth(),
-        )),
-    )
-    .unwrap();
+    let sim = sim_with_v(&sc, realistic(2), 0.05);
     let out = sim.run(&mut controller(&sc));
     assert!(out.divergence.is_none());
     let r = &out.record;
