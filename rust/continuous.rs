@@ -14,7 +14,7 @@ use crate::isa::Isa;
 use crate::lyapunov::Lyapunov;
 use crate::plant::Coupled;
 use crate::tracker::{CameraModel, MultiEstimates, MultiMeasurement, RobotModel, Sizes};
-use crate::tracker::{Tracker, Workspace};
+use crate::tracker::{DynSizes, Tracker, Workspace};
 
 /// Largest number of recorded rows a run may keep. 2e6 rows of the recorded arrays take about
 /// 0.7 GB for the paper's arm; record every k-th step, or use a summary, beyond that.
@@ -466,7 +466,9 @@ where
                 format!("duration {duration} < dt {dt}"),
             ));
         }
-        let (n, _, nd, nk, nz) = tracker.dims();
+        let DynSizes {
+            n, p: nd, nk, nz, ..
+        } = tracker.dims();
         let layout = Layout { n, nd, nk, nz };
         if x0.len() != layout.len() || plant.dof() != n {
             return Err(Error::config(
@@ -497,7 +499,7 @@ where
     /// Buffers for the vector field and the runs.
     pub fn work(&self) -> Work<P, R, C, S> {
         let len = self.layout.len();
-        let (n, m) = (self.layout.n, self.tracker.dims().1);
+        let (n, m) = (self.layout.n, self.tracker.dims().m);
         let mut ctl = self.tracker.workspace();
         let plant = self.plant.workspace();
         self.plant.adopt(&plant, &mut ctl.robot);
@@ -685,7 +687,7 @@ where
     /// estimates and V.
     pub fn record_columns(&self) -> usize {
         let l = self.layout;
-        let m = self.tracker.dims().1;
+        let m = self.tracker.dims().m;
         2 + 4 * l.n + 10 * m + l.nd + l.nk + l.nz
     }
 
@@ -790,7 +792,7 @@ where
             }
         };
         let l = self.layout;
-        let m = self.tracker.dims().1;
+        let m = self.tracker.dims().m;
         let record = match Record::with_capacity(rows, l, m) {
             Ok(r) => r,
             Err(e) => {

@@ -57,7 +57,7 @@ impl Gains {
     /// Checks every gain.
     pub fn validate(&self, prefix: &str) -> Result<()> {
         self.to_tracker()
-            .validate(prefix, (3, 1, N_THETA_D, N_THETA_K, N_THETA_Z))
+            .validate(prefix, tracker::Sizes::dims(&tracker::PaperSizes))
     }
 
     /// The same gains as the one tracker holds them.

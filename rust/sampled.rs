@@ -17,8 +17,8 @@ use crate::lyapunov::Lyapunov;
 use crate::plant::PlantModel;
 use crate::sensors::{Actuators, CameraModel, CameraState, EncoderModel, EncoderState, Rng};
 use crate::tracker::{
-    CameraModel as CameraSide, MultiEstimates, MultiMeasurement, RobotModel, Sizes, Tracker,
-    Workspace,
+    CameraModel as CameraSide, DynSizes, MultiEstimates, MultiMeasurement, RobotModel, Sizes,
+    Tracker, Workspace,
 };
 
 /// What a controller returns at a control instant, in buffers the loop allocates once.
@@ -187,7 +187,7 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
         theta_z: &[f64],
         adaptation: Adaptation,
     ) -> Result<Self> {
-        let (_, _, p, nk, nz) = tracker.dims();
+        let DynSizes { p, nk, nz, .. } = tracker.dims();
         for (field, v, len) in [
             ("estimate.theta_d", theta_d, p),
             ("estimate.theta_k", theta_k, nk),
@@ -224,7 +224,7 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
 
 impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R, C, S> {
     fn n_estimates(&self) -> (usize, usize, usize) {
-        let (_, _, p, nk, nz) = self.tracker.dims();
+        let DynSizes { p, nk, nz, .. } = self.tracker.dims();
         (p, nk, nz)
     }
 

@@ -134,36 +134,50 @@ pub trait CameraModel<R: RobotModel>: Send + Sync {
 pub trait Sizes: Copy + Send + Sync + std::fmt::Debug {
     /// One flat buffer holding every vector of an evaluation.
     type Buf: AsRef<[f64]> + AsMut<[f64]> + Clone + Send + std::fmt::Debug;
-    /// (n, m, p, n_k, n_z).
-    fn dims(&self) -> (usize, usize, usize, usize, usize);
+    /// n joints, m points, p = n_theta_d, n_k, n_z.
+    fn dims(&self) -> DynSizes;
     /// A zeroed buffer of [`buffer_len`] entries.
     fn buffer(&self) -> Self::Buf;
 }
 
 /// The length of the flat buffer of one evaluation.
-pub const fn buffer_len(n: usize, m: usize, p: usize, nk: usize, nz: usize) -> usize {
+pub const fn buffer_len(d: DynSizes) -> usize {
+    let DynSizes { n, m, p, nk, nz } = d;
     let m2 = 2 * m;
     10 * n + 12 * m2 + m2 * m2 + m + 2 * p + 2 * nk + 2 * nz
 }
 
-/// Sizes known at run time (any chain, any number of points).
+/// Sizes known at run time (any chain, any number of points), and the sizes of any
+/// [`Sizes`] as numbers ([`Sizes::dims`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DynSizes {
+    /// Joints.
     pub n: usize,
+    /// Feature points.
     pub m: usize,
+    /// Dynamic parameters theta_d.
     pub p: usize,
+    /// Kinematic parameters theta_k.
     pub nk: usize,
+    /// Depth parameters theta_z.
     pub nz: usize,
+}
+
+impl std::fmt::Display for DynSizes {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let DynSizes { n, m, p, nk, nz } = self;
+        write!(f, "n = {n}, m = {m}, p = {p}, n_k = {nk}, n_z = {nz}")
+    }
 }
 
 impl Sizes for DynSizes {
     type Buf = Vec<f64>;
     #[inline(always)]
-    fn dims(&self) -> (usize, usize, usize, usize, usize) {
-        (self.n, self.m, self.p, self.nk, self.nz)
+    fn dims(&self) -> DynSizes {
+        *self
     }
     fn buffer(&self) -> Vec<f64> {
-        vec![0.0; buffer_len(self.n, self.m, self.p, self.nk, self.nz)]
+        vec![0.0; buffer_len(*self)]
     }
 }
 
@@ -172,13 +186,20 @@ impl Sizes for DynSizes {
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PaperSizes;
 
-const PAPER_LEN: usize = buffer_len(3, 1, 10, 6, 3);
+const PAPER_DIMS: DynSizes = DynSizes {
+    n: 3,
+    m: 1,
+    p: 10,
+    nk: 6,
+    nz: 3,
+};
+const PAPER_LEN: usize = buffer_len(PAPER_DIMS);
 
 impl Sizes for PaperSizes {
     type Buf = [f64; PAPER_LEN];
     #[inline(always)]
-    fn dims(&self) -> (usize, usize, usize, usize, usize) {
-        (3, 1, 10, 6, 3)
+    fn dims(&self) -> DynSizes {
+        PAPER_DIMS
     }
     #[inline(always)]
     fn buffer(&self) -> [f64; PAPER_LEN] {
@@ -243,8 +264,8 @@ pub fn check_spd(field: &str, m: &DMatrix<f64>, n: usize) -> Result<()> {
 impl Gains {
     /// Checks every gain for `m` points, `p` dynamic parameters, `n_k`, `n_z` and `n` joints;
     /// fields are named `{prefix}.kp`, ...
-    pub fn validate(&self, prefix: &str, dims: (usize, usize, usize, usize, usize)) -> Result<()> {
-        let (n, m, p, nk, nz) = dims;
+    pub fn validate(&self, prefix: &str, dims: DynSizes) -> Result<()> {
+        let DynSizes { n, m, p, nk, nz } = dims;
         check_spd(&format!("{prefix}.kp"), &self.kp, 2 * m)?;
         check_spd(&format!("{prefix}.kv"), &self.kv, 2 * m)?;
         if !(self.alpha.is_finite() && self.alpha > 0.0) {
@@ -547,8 +568,8 @@ fn take<'a>(rest: &mut &'a mut [f64], len: usize) -> &'a mut [f64] {
 
 /// Offsets of the results in the flat buffer (the order of [`carve`]).
 #[inline(always)]
-fn offsets(dims: (usize, usize, usize, usize, usize)) -> [usize; 12] {
-    let (n, m, p, nk, _) = dims;
+fn offsets(dims: DynSizes) -> [usize; 12] {
+    let DynSizes { n, m, p, nk, .. } = dims;
     let m2 = 2 * m;
     let u = 0;
     let qd_r = n;
@@ -567,8 +588,8 @@ fn offsets(dims: (usize, usize, usize, usize, usize)) -> [usize; 12] {
 }
 
 #[inline(always)]
-fn carve(buf: &mut [f64], dims: (usize, usize, usize, usize, usize)) -> Bufs<'_> {
-    let (n, m, p, nk, nz) = dims;
+fn carve(buf: &mut [f64], dims: DynSizes) -> Bufs<'_> {
+    let DynSizes { n, m, p, nk, nz } = dims;
     let m2 = 2 * m;
     let mut r = buf;
     Bufs {
@@ -614,51 +635,51 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Workspace<R, C, S> {
     /// The torque u of (20)/(40).
     #[inline(always)]
     pub fn u(&self) -> &[f64] {
-        self.slice(0, self.sizes.dims().0)
+        self.slice(0, self.sizes.dims().n)
     }
     /// qd_r of (13)/(36), its derivative qdd_r of (14), and s = qd - qd_r of (15)/(37).
     #[inline(always)]
     pub fn qd_r(&self) -> &[f64] {
-        self.slice(1, self.sizes.dims().0)
+        self.slice(1, self.sizes.dims().n)
     }
     #[inline(always)]
     pub fn qdd_r(&self) -> &[f64] {
-        self.slice(2, self.sizes.dims().0)
+        self.slice(2, self.sizes.dims().n)
     }
     #[inline(always)]
     pub fn s(&self) -> &[f64] {
-        self.slice(3, self.sizes.dims().0)
+        self.slice(3, self.sizes.dims().n)
     }
     /// Desired image points x_d, image errors x - x_d, velocity errors xdot - xd_d (2m).
     #[inline(always)]
     pub fn x_d(&self) -> &[f64] {
-        self.slice(4, 2 * self.sizes.dims().1)
+        self.slice(4, 2 * self.sizes.dims().m)
     }
     #[inline(always)]
     pub fn dx(&self) -> &[f64] {
-        self.slice(5, 2 * self.sizes.dims().1)
+        self.slice(5, 2 * self.sizes.dims().m)
     }
     /// Desired image velocities xd_d (2m).
     #[inline(always)]
     pub fn xd_d(&self) -> &[f64] {
-        self.slice(11, 2 * self.sizes.dims().1)
+        self.slice(11, 2 * self.sizes.dims().m)
     }
     #[inline(always)]
     pub fn dxd(&self) -> &[f64] {
-        self.slice(6, 2 * self.sizes.dims().1)
+        self.slice(6, 2 * self.sizes.dims().m)
     }
     /// Rates of the estimates: (21)/(41), (22)/(42), and (23)/(43) after the projection (24).
     #[inline(always)]
     pub fn rate_d(&self) -> &[f64] {
-        self.slice(7, self.sizes.dims().2)
+        self.slice(7, self.sizes.dims().p)
     }
     #[inline(always)]
     pub fn rate_k(&self) -> &[f64] {
-        self.slice(8, self.sizes.dims().3)
+        self.slice(8, self.sizes.dims().nk)
     }
     #[inline(always)]
     pub fn rate_z(&self) -> &[f64] {
-        self.slice(9, self.sizes.dims().4)
+        self.slice(9, self.sizes.dims().nz)
     }
 }
 
@@ -721,18 +742,18 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
     ) -> Result<Self> {
         let n = robot.dof();
         let m = camera.n_points();
-        let dims = (
+        let dims = DynSizes {
             n,
             m,
-            robot.n_theta_d(),
-            camera.n_theta_k(),
-            camera.n_theta_z(),
-        );
+            p: robot.n_theta_d(),
+            nk: camera.n_theta_k(),
+            nz: camera.n_theta_z(),
+        };
         if sizes.dims() != dims {
             return Err(Error::config(
                 "points",
-                format!("the sizes (n, m, p, n_k, n_z) = {dims:?} of the models"),
-                format!("{:?}", sizes.dims()),
+                format!("the sizes of the models ({dims})"),
+                sizes.dims(),
             ));
         }
         if 2 * m > n {
@@ -759,7 +780,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         }
         gains.validate("gains", dims)?;
         check_l_z_diagonal("gains.l_z", &gains.l_z)?;
-        bounds.validate(bounds_field, dims.4, &|i| camera.theta_z_name(i))?;
+        bounds.validate(bounds_field, dims.nz, &|i| camera.theta_z_name(i))?;
         camera.check_bounds(&bounds, bounds_field)?;
         let gain_ok = |gain: &f64| -> Result<()> {
             if !(gain.is_finite() && *gain >= 0.0) {
@@ -840,20 +861,20 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         self.diagonal[i].then_some(self.diag[i].as_slice())
     }
 
-    /// (n, m, p, n_k, n_z).
+    /// n joints, m points, p = n_theta_d, n_k, n_z.
     #[inline(always)]
-    pub fn dims(&self) -> (usize, usize, usize, usize, usize) {
+    pub fn dims(&self) -> DynSizes {
         self.sizes.dims()
     }
 
     /// Number of dynamic parameters.
     pub fn n_theta_d(&self) -> usize {
-        self.dims().2
+        self.dims().p
     }
 
     /// A workspace for [`Self::run`].
     pub fn workspace(&self) -> Workspace<R, C, S> {
-        let n = self.dims().0;
+        let n = self.dims().n;
         let has_psi = !matches!(self.redundancy, Redundancy::None) || self.custom.is_some();
         let k = if has_psi { n } else { 0 };
         Workspace {
@@ -889,7 +910,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         meas: &MultiMeasurement,
         est: &MultiEstimates,
     ) -> std::result::Result<(), Cause> {
-        let (n, m, p, nk, nz) = self.dims();
+        let DynSizes { n, m, p, nk, nz } = self.dims();
         let lengths_ok = meas.q.len() == n
             && meas.qd.len() == n
             && meas.x.len() == 2 * m
@@ -936,7 +957,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         ws: &mut Workspace<R, C, S>,
     ) -> std::result::Result<(), Cause> {
         let dims = self.dims();
-        let (n, m, _, _, _) = dims;
+        let DynSizes { n, m, .. } = dims;
         let m2 = 2 * m;
         let Workspace {
             robot: rws,

@@ -9,6 +9,7 @@ use avservo::chain_scenario::{preset, ChainScenario, PRESETS};
 use avservo::error::{Cause, Error};
 use avservo::multi::{MultiEstimates, MultiMeasurement, NullSpaceFn, Redundancy};
 use avservo::multisim::MultiSim;
+use avservo::tracker::{DynSizes, Tracker};
 use nalgebra::{DMatrix, DVector};
 
 use crate::common::numeric::{d8, Rng};
@@ -481,6 +482,55 @@ fn bad_setups_are_config_errors() {
     sc.estimate.initial.push(("nope".into(), 1.0));
     let e = sc.build(None).expect_err("name");
     assert!(e.to_string().contains("estimate.initial"), "{e}");
+}
+
+/// `Tracker::build` (public: any models, any `Sizes`) refuses sizes that are not its models'.
+#[test]
+fn sizes_other_than_the_models_are_a_config_error_naming_both() {
+    let t = build(&preset("ur5-triangle").unwrap()).tracker;
+    let d = t.dims();
+    assert_eq!((d.n, d.m), (6, 3));
+    let rebuild = |sizes: DynSizes| {
+        Tracker::build(
+            t.robot.clone(),
+            t.camera.clone(),
+            t.gains.clone(),
+            t.bounds.clone(),
+            "bounds",
+            t.trajectories.clone(),
+            t.redundancy.clone(),
+            None,
+            sizes,
+        )
+    };
+    assert!(rebuild(d).is_ok());
+    let want = format!("n = 6, m = 3, p = {}, n_k = {}, n_z = {}", d.p, d.nk, d.nz);
+    let bumps: [fn(&mut DynSizes); 5] = [
+        |s| s.n += 1,
+        |s| s.m -= 1,
+        |s| s.p += 1,
+        |s| s.nk += 1,
+        |s| s.nz += 1,
+    ];
+    for bump in bumps {
+        let mut wrong = d;
+        bump(&mut wrong);
+        match rebuild(wrong) {
+            Err(Error::Config {
+                field,
+                expected,
+                got,
+            }) => {
+                assert_eq!(field, "points");
+                assert!(expected.contains(&want), "{expected}");
+                assert_eq!(got, wrong.to_string());
+            }
+            other => panic!(
+                "{wrong:?} accepted or not a config error: {:?}",
+                other.err()
+            ),
+        }
+    }
 }
 
 fn config_field(sc: &ChainScenario) -> String {
