@@ -129,12 +129,45 @@ pub(super) fn finish(py: Python<'_>, o: SampledOutcome, m: usize) -> PyResult<Py
 /// kept and re-raised after the run; a `DivergenceError` gets the partial record.
 pub(super) struct PyFrames {
     f: Py<PyAny>,
-    error: Option<PyErr>,
+    error: FirstError,
+}
+
+/// The first exception a Python callback raised during a run (what follows it is its
+/// consequence), kept to be re-raised after the run; the loop sees the callback's `Cause`.
+#[derive(Default)]
+struct FirstError(Option<PyErr>);
+
+impl FirstError {
+    /// `res`, its error kept (if it is the first) and replaced by `cause`.
+    fn keep<T>(
+        &mut self,
+        res: PyResult<T>,
+        cause: crate::error::Cause,
+    ) -> Result<T, crate::error::Cause> {
+        res.map_err(|e| {
+            self.0.get_or_insert(e);
+            cause
+        })
+    }
+
+    /// The kept exception, if any, and the class `DivergenceError` it may be an instance of.
+    fn take<'py>(&mut self, py: Python<'py>) -> PyResult<Option<(PyErr, Bound<'py, PyAny>)>> {
+        match self.0.take() {
+            None => Ok(None),
+            Some(err) => Ok(Some((
+                err,
+                py.import("avservo._errors")?.getattr("DivergenceError")?,
+            ))),
+        }
+    }
 }
 
 impl PyFrames {
     pub(super) fn new(f: Py<PyAny>) -> Self {
-        PyFrames { f, error: None }
+        PyFrames {
+            f,
+            error: FirstError::default(),
+        }
     }
 
     /// The callback's exception, if it raised one; a DivergenceError carries `partial` (built
@@ -144,11 +177,10 @@ impl PyFrames {
         py: Python<'_>,
         partial: impl FnOnce() -> PyResult<Py<PyAny>>,
     ) -> PyResult<Option<PyErr>> {
-        let Some(err) = self.error.take() else {
+        let Some((err, divergence)) = self.error.take(py)? else {
             return Ok(None);
         };
-        let cls = py.import("avservo._errors")?.getattr("DivergenceError")?;
-        if err.is_instance(py, &cls) {
+        if err.is_instance(py, &divergence) {
             err.value(py).setattr("partial", partial()?)?;
         }
         Ok(Some(err))
@@ -168,22 +200,20 @@ impl crate::sensors::FrameSource for PyFrames {
             let qa = numpy::PyArray1::from_slice(py, q);
             let qda = numpy::PyArray1::from_slice(py, qd);
             let xa = numpy::PyArray1::from_slice(py, x);
-            let v: Vec<f64> = self.f.bind(py).call1((t, qa, qda, xa))?.extract()?;
-            if v.len() != out.len() || v.iter().any(|p| !p.is_finite()) {
+            let r = self.f.bind(py).call1((t, qa, qda, xa))?;
+            numbers_into(
+                &r,
+                out,
+                format_args!("the camera's frame source must return"),
+            )?;
+            if let Some(p) = out.iter().find(|p| !p.is_finite()) {
                 return Err(pyo3::exceptions::PyValueError::new_err(format!(
-                    "the camera's frame source must return {} finite numbers, got {v:?}",
-                    out.len()
+                    "the camera's frame source must return finite numbers, got {p}"
                 )));
             }
-            out.copy_from_slice(&v);
             Ok(())
         });
-        res.map_err(|e| {
-            if self.error.is_none() {
-                self.error = Some(e);
-            }
-            crate::error::Cause::FrameSource
-        })
+        self.error.keep(res, crate::error::Cause::FrameSource)
     }
 }
 
@@ -220,18 +250,20 @@ pub(super) struct PyPlant {
     obj: Py<PyAny>,
     q: Vec<f64>,
     qd: Vec<f64>,
-    error: Option<PyErr>,
+    error: FirstError,
 }
 
 /// `out.len()` numbers from a Python object into `out` (a contiguous float64 NumPy array is
-/// read in place; anything else as a sequence). Their finiteness is the loop's to judge (a
-/// non-finite state or view is a divergence, named by the loop).
-fn numbers_into(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<()> {
+/// read in place; anything else as a sequence); a wrong count is a `ValueError`:
+/// "`{must}` N numbers, got K" (`must` formatted only then). Their finiteness is the caller's
+/// to judge (a plant's non-finite state or view is a divergence, named by the loop).
+fn numbers_into(
+    o: &Bound<'_, PyAny>,
+    out: &mut [f64],
+    must: std::fmt::Arguments<'_>,
+) -> PyResult<()> {
     let bad = |got: usize| {
-        pyo3::exceptions::PyValueError::new_err(format!(
-            "the plant's {what} must be {} numbers, got {got}",
-            out.len()
-        ))
+        pyo3::exceptions::PyValueError::new_err(format!("{must} {} numbers, got {got}", out.len()))
     };
     if let Ok(a) = o.cast::<numpy::PyArray1<f64>>() {
         let ro = numpy::PyArrayMethods::readonly(a);
@@ -251,9 +283,14 @@ fn numbers_into(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<(
     Ok(())
 }
 
+/// [`numbers_into`] for the plant's answers: "the plant's `what` must be N numbers".
+fn plant(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<()> {
+    numbers_into(o, out, format_args!("the plant's {what} must be"))
+}
+
 fn numbers(o: &Bound<'_, PyAny>, len: usize, what: &str) -> PyResult<Vec<f64>> {
     let mut v = vec![0.0; len];
-    numbers_into(o, &mut v, what)?;
+    plant(o, &mut v, what)?;
     if v.iter().any(|x| !x.is_finite()) {
         return Err(pyo3::exceptions::PyValueError::new_err(format!(
             "the plant's {what} must be finite, got {v:?}"
@@ -271,7 +308,7 @@ impl PyPlant {
             q: numbers(&q, n, "state q")?,
             qd: numbers(&qd, n, "state qd")?,
             obj,
-            error: None,
+            error: FirstError::default(),
         })
     }
 
@@ -283,23 +320,17 @@ impl PyPlant {
             let obj = self.obj.clone_ref(py);
             f(py, obj.bind(py), self)
         });
-        res.map_err(|e| {
-            if self.error.is_none() {
-                self.error = Some(e);
-            }
-            crate::error::Cause::ExternalPlant
-        })
+        self.error.keep(res, crate::error::Cause::ExternalPlant)
     }
 
     /// The run's outcome with the plant's own error, if it raised one: a `DivergenceError`
     /// replaces the loop's divergence (same time, the plant's cause); any other exception is
     /// returned as is.
     fn settle(&mut self, py: Python<'_>, out: &mut SampledOutcome) -> PyResult<Option<PyErr>> {
-        let Some(err) = self.error.take() else {
+        let Some((err, divergence)) = self.error.take(py)? else {
             return Ok(None);
         };
-        let cls = py.import("avservo._errors")?.getattr("DivergenceError")?;
-        if err.is_instance(py, &cls) {
+        if err.is_instance(py, &divergence) {
             let cause: String = err.value(py).getattr("cause")?.extract()?;
             let t = match &out.divergence {
                 Some(Error::Divergence { t, .. }) => *t,
@@ -329,16 +360,16 @@ impl crate::sampled::SteppedPlant for PyPlant {
             let r = o.call_method0("observe")?;
             let (zo, xo, xdo): (Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>) =
                 r.extract()?;
-            numbers_into(&zo, z, "depths z")?;
-            numbers_into(&xo, x, "image points x")?;
-            numbers_into(&xdo, xdot, "image velocities xdot")?;
+            plant(&zo, z, "depths z")?;
+            plant(&xo, x, "image points x")?;
+            plant(&xdo, xdot, "image velocities xdot")?;
             Ok(())
         })
     }
     fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), crate::error::Cause> {
         self.call(|_, o, _| {
             let r = o.call_method0("mass_matrix")?;
-            numbers_into(&r, out, "mass matrix M(q)")?;
+            plant(&r, out, "mass matrix M(q)")?;
             Ok(())
         })
     }
@@ -346,8 +377,8 @@ impl crate::sampled::SteppedPlant for PyPlant {
         self.call(|py, o, me| {
             let r = o.call_method1("step", (numpy::PyArray1::from_slice(py, u), h))?;
             let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = r.extract()?;
-            numbers_into(&q, &mut me.q, "state q")?;
-            numbers_into(&qd, &mut me.qd, "state qd")
+            plant(&q, &mut me.q, "state q")?;
+            plant(&qd, &mut me.qd, "state qd")
         })?;
         if self.q.iter().chain(&self.qd).all(|x| x.is_finite()) {
             Ok(())
