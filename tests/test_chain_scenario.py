@@ -13,7 +13,7 @@ import pytest
 
 import avservo
 from avservo import _core, cli
-from avservo.chain_run import ChainController, simulate_chain
+from avservo.chain_run import simulate_chain
 
 PRESETS = list(_core.chain_scenario_names())
 
@@ -513,7 +513,7 @@ def test_chain_controller_matches_the_simulation():
     its own estimates by dt times the rates (explicit Euler) and leaves them inside the bounds."""
     sc = _short("ur5-triangle", 0.05)
     res = simulate_chain(sc)
-    ctl = ChainController(sc)
+    ctl = avservo.AdaptiveController(sc)
     est0 = ctl.estimates
     for k in (0, 17, 50):
         out = ctl.evaluate(
@@ -526,16 +526,16 @@ def test_chain_controller_matches_the_simulation():
             res.theta_k[k],
             res.theta_z[k],
         )
-        assert np.array_equal(out["u"], res.u[k]), k
-        assert np.array_equal(out["z_hat"], res.z_hat[k])
+        assert np.array_equal(out.u, res.u[k]), k
+        assert np.array_equal(out.z_hat, res.z_hat[k])
     np.testing.assert_array_equal(ctl.estimates["theta_k"], est0["theta_k"])  # evaluate is pure
     out = ctl.step(0.0, res.q[0], res.qd[0], res.x[0].ravel(), res.xdot[0].ravel(), 1e-3)
     after = ctl.estimates
     np.testing.assert_allclose(
-        after["theta_k"], est0["theta_k"] + 1e-3 * out["theta_k_rate"], rtol=0, atol=1e-15
+        after["theta_k"], est0["theta_k"] + 1e-3 * out.theta_k_rate, rtol=0, atol=1e-15
     )
     np.testing.assert_allclose(
-        after["theta_d"], est0["theta_d"] + 1e-3 * out["theta_d_rate"], rtol=0, atol=1e-15
+        after["theta_d"], est0["theta_d"] + 1e-3 * out.theta_d_rate, rtol=0, atol=1e-15
     )
     with pytest.raises(avservo.ConfigError, match="x"):
         ctl.step(0.0, res.q[0], res.qd[0], res.x[0][:2], res.xdot[0], 1e-3)

@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.chain_run import ChainController
 
 REFERENCE = Path(__file__).resolve().parent / "data" / "paper_x_every10.npy"
 
@@ -99,18 +98,17 @@ def test_sweeps_reach_into_lists_and_sampling():
 def test_the_standalone_controller_takes_a_chain_scenario():
     sc = avservo.scenario("ur5-triangle")
     ctl = avservo.AdaptiveController(sc)
-    ref = ChainController(sc)
+    ref = avservo._core.ChainController(sc.to_core())  # the core's tracker, unwrapped
     n, m = len(sc.robot.joints), len(sc.points)
     q = np.asarray(sc.q0, dtype=float)
     x = sc.initial_image()
-    args = (0.0, q, np.zeros(n), x, np.zeros((m, 2)))
-    out = ctl.step(*args, 1e-3)
-    want = ref.step(*args, 1e-3)
+    out = ctl.step(0.0, q, np.zeros(n), x, np.zeros((m, 2)), 1e-3)
+    want = ref.step(0.0, q.tolist(), [0.0] * n, x.ravel().tolist(), [0.0] * (2 * m), 1e-3)
     assert isinstance(out, avservo.ControlOutput)
     np.testing.assert_array_equal(out.u, want["u"])
     assert out.x_d.shape == (m, 2) and out.z_hat.shape == (m,)
     for k, v in ctl.estimates.items():
-        np.testing.assert_array_equal(v, ref.estimates[k])
+        np.testing.assert_array_equal(v, ref.estimates()[k])
 
 
 def test_a_chain_scenario_runs_on_the_mujoco_plant():

@@ -15,7 +15,7 @@ import pytest
 
 import avservo
 from avservo._strict import is_strict
-from avservo.chain_run import ChainController, simulate_chain
+from avservo.chain_run import simulate_chain
 
 # ------------------------------------------------------------------------------------ fields
 
@@ -425,7 +425,7 @@ def test_a_bounds_dict_is_checked_by_its_keys(bounds, fragment):
 def test_chain_controller_and_callback_values():
     import numpy as np
 
-    ctl = ChainController(_chain())
+    ctl = avservo.AdaptiveController(_chain())
     args = [np.zeros(6), np.zeros(6), np.zeros((3, 2)), np.zeros((3, 2))]
     est = ctl.estimates
     with pytest.raises(avservo.ConfigError) as ei:

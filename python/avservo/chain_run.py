@@ -1,17 +1,17 @@
 """Running a chain scenario (Section IV, eqs. 32-46) in the core: the continuous-time and the
 sampled-data loop, and the controller on its own. :func:`avservo.simulate` and
 :class:`avservo.AdaptiveController` are the public entry points; they come here for a
-:class:`avservo.Scenario` whose robot is a :class:`avservo.SerialChain`.
+:class:`avservo.Scenario` whose robot is a :class:`avservo.SerialChain`
+(:class:`avservo.AdaptiveController` builds its core controller with :func:`_run_dict`).
 """
 
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from ._errors import DivergenceError
@@ -19,7 +19,7 @@ from .multi import _checked_callable, _core_fn
 from .result import SimResult
 from .scenario import Scenario
 
-__all__ = ["ChainController", "simulate_chain"]
+__all__ = ["simulate_chain"]
 
 
 def _run_dict(sc: Scenario, errors: list[BaseException]) -> dict[str, Any]:
@@ -114,85 +114,3 @@ def _simulate_chain_sampled(
         )
     report = _stiffness_first(sc, controller, check_stiffness)
     return _run_sampled(sc, controller, report=report)
-
-
-class ChainController:
-    """The Section IV controller on its own, for driving any plant (a physics engine, a real arm)
-    at a fixed rate from measurements: joint angles and velocities, and the m image points and
-    their velocities (``x``, ``xdot`` of shape (m, 2) or 2m numbers).
-
-    It is built from a chain :class:`avservo.Scenario`'s controller side only (the estimate's nominal
-    model, what is uncertain and its initial values, gains, bounds, paths, null-space objective);
-    the scenario's plant fields are not used by it. ``evaluate`` is a pure function of the
-    measurement and given estimates; ``step`` evaluates at the controller's own estimates and
-    advances them by one explicit Euler step of length ``dt`` (then clips theta_z into its
-    bounds): hold the returned torque over the period. Both return a dict with ``u``, the rates,
-    ``qd_r``, ``qdd_r``, ``s``, ``z_hat``, ``x_d``, ``dx``, ``dxd``.
-    """
-
-    def __init__(self, scenario: Scenario) -> None:
-        if not (isinstance(scenario, Scenario) and scenario.is_chain):
-            raise cv._fail("scenario", "an avservo.Scenario of a SerialChain", scenario)
-        self._errors: list[BaseException] = []
-        d = _run_dict(scenario.copy(), self._errors)
-        self._m = len(d["points"])
-        self._n = len(d["q0"])
-        self._inner = _core_fn("ChainController")(d)
-
-    def _image(self, v: ArrayLike, fld: str) -> list[float]:
-        expected = f"{self._m} image points ({self._m} x 2 or {2 * self._m} numbers, px)"
-        a = cv.real(v, fld, expected)
-        if a.shape == (self._m, 2):
-            a = a.reshape(-1)
-        return cv.array(a, (2 * self._m,), fld, expected).tolist()
-
-    def _call(self, f: Callable[..., Any], *args: Any) -> dict[str, NDArray[np.float64]]:
-        try:
-            return f(*args)
-        except BaseException as e:
-            if self._errors and e is not self._errors[0]:
-                raise self._errors.pop(0) from None
-            raise
-
-    @property
-    def estimates(self) -> dict[str, NDArray[np.float64]]:
-        """The current estimates theta_d, theta_k, theta_z."""
-        return self._inner.estimates()
-
-    def evaluate(
-        self,
-        t: float,
-        q: ArrayLike,
-        qd: ArrayLike,
-        x: ArrayLike,
-        xdot: ArrayLike,
-        theta_d: ArrayLike,
-        theta_k: ArrayLike,
-        theta_z: ArrayLike,
-    ) -> dict[str, NDArray[np.float64]]:
-        """Torque and estimate rates at the measurement and the given estimates."""
-        return self._call(
-            self._inner.evaluate,
-            cv.scalar(t, "t"),
-            cv.vector(q, self._n, "q"),
-            cv.vector(qd, self._n, "qd"),
-            self._image(x, "x"),
-            self._image(xdot, "xdot"),
-            cv.vector(theta_d, None, "theta_d"),
-            cv.vector(theta_k, None, "theta_k"),
-            cv.vector(theta_z, None, "theta_z"),
-        )
-
-    def step(
-        self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike, dt: float
-    ) -> dict[str, NDArray[np.float64]]:
-        """Evaluates at the own estimates, then advances them by dt (s)."""
-        return self._call(
-            self._inner.step,
-            cv.scalar(t, "t"),
-            cv.vector(q, self._n, "q"),
-            cv.vector(qd, self._n, "qd"),
-            self._image(x, "x"),
-            self._image(xdot, "xdot"),
-            cv.scalar(dt, "dt", positive=True),
-        )

@@ -622,9 +622,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
 def torque_at_start(sc: Any) -> NDArray[np.float64]:
     """The controller's torque u(0) (n,) of a chain scenario: (40) at q0, qd0, the true image
     and image velocity at t = 0 and the initial estimates."""
-    from .chain_run import ChainController
+    from .simulate import AdaptiveController
 
-    ctl = ChainController(sc)
+    ctl = AdaptiveController(sc)
     est = ctl.estimates
     q = np.asarray(sc.q0, dtype=float)
     qd = np.zeros(len(q)) if sc.qd0 is None else np.asarray(sc.qd0, dtype=float)
@@ -636,7 +636,7 @@ def torque_at_start(sc: Any) -> NDArray[np.float64]:
         ahead.q0, back.q0 = [float(v) for v in q + h * qd], [float(v) for v in q - h * qd]
         xdot = (ahead.initial_image() - back.initial_image()) / (2 * h)
     out = ctl.evaluate(0.0, q, qd, x0, xdot, est["theta_d"], est["theta_k"], est["theta_z"])
-    return np.asarray(out["u"], dtype=float)
+    return out.u
 
 
 def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
@@ -670,8 +670,8 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
 def _bounds_around_truth(sc: Any, e: float) -> Any:
     """Explicit projection bounds holding the true theta_z and its initial estimate (see
     :func:`scenario_for`)."""
-    from .chain_run import ChainController
     from .multi import ChainBounds
+    from .simulate import AdaptiveController
 
     truth_sc = sc.copy()
     truth_sc.estimate.initial = {}
@@ -694,7 +694,7 @@ def _bounds_around_truth(sc: Any, e: float) -> Any:
     # depths as an affine function of theta_z (the controller's z_hat at q0)
     probe = sc.copy()
     probe.bounds = ChainBounds.explicit(lo0 - 1e-9 * (1 + np.abs(lo0)), hi0 + 1e-9 * (1 + np.abs(hi0)))
-    ctl = ChainController(probe)
+    ctl = AdaptiveController(probe)
     est = ctl.estimates
     q = np.asarray(sc.q0, dtype=float)
     x0 = sc.initial_image()
@@ -702,7 +702,7 @@ def _bounds_around_truth(sc: Any, e: float) -> Any:
 
     def zhat(tz: NDArray[np.float64]) -> NDArray[np.float64]:
         out = ctl.evaluate(0.0, q, np.zeros(len(q)), x0, zero, est["theta_d"], est["theta_k"], tz)
-        return np.atleast_1d(np.asarray(out["z_hat"], dtype=float))
+        return np.atleast_1d(out.z_hat)
 
     z0 = zhat(tz0)
     yz = np.column_stack([zhat(tz0 + np.eye(len(tz0))[j]) - z0 for j in range(len(tz0))])

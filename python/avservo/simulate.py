@@ -216,16 +216,6 @@ def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:
         explain_divergence(e, sc, controller, report)
 
 
-def _one_point(v: ArrayLike, fld: str) -> list[float]:
-    """The paper's one image point as 2 numbers, given as 2 numbers or (1, 2) (a row of a
-    result's (T, 1, 2) image array)."""
-    expected = "one image point (2 numbers or 1 x 2, px)"
-    a = cv.real(v, fld, expected)
-    if a.shape == (1, 2):
-        a = a.reshape(2)
-    return cv.array(a, (2,), fld, expected).tolist()
-
-
 @dataclass
 class ControlOutput:
     """One evaluation of the controller: torque u of (20)/(40) (N m), the estimates' rates of
@@ -249,39 +239,77 @@ class ControlOutput:
 
 class AdaptiveController:
     """The paper's adaptive visual tracker, on its own, for driving any plant (a physics engine,
-    a real arm) from measurements.
+    a real arm) at a fixed rate from measurements: joint angles and velocities, and the m image
+    points and their velocities (``x``, ``xdot`` as 2m numbers or (m, 2); the paper's one point
+    also as (1, 2), a row of a result's image array).
 
-    It knows the gains, the projection bounds, the desired path and its own estimates, never
-    the plant's true parameters. ``evaluate`` is a pure function of (t, q, qd, x, xdot) and
-    given estimates; ``step`` evaluates at the controller's own estimates and advances them by
-    one explicit Euler step of length dt (then clips theta_z_hat into its bounds) — hold the
-    returned torque over the period (zero-order hold).
+    It is built from the controller side of a :class:`avservo.Scenario` only (the paper's, or a
+    chain's: its nominal model, what is uncertain and its initial values, gains, bounds, paths,
+    null-space objective), never the plant's true parameters. ``evaluate`` is a pure function of
+    (t, q, qd, x, xdot) and given estimates; ``step`` evaluates at the controller's own
+    estimates and advances them by one explicit Euler step of length dt (then clips theta_z_hat
+    into its bounds) — hold the returned torque over the period (zero-order hold). Both return
+    a :class:`ControlOutput`.
     """
 
     def __init__(self, scenario: Any) -> None:
-        from .chain_run import ChainController
-
-        self._chain: ChainController | None = None
-        if isinstance(scenario, Scenario) and scenario.is_chain:
-            # any chain, m points: the same tracker in the core, built from the scenario's
-            # controller side only
-            self._chain = ChainController(scenario)
-            return
         if not isinstance(scenario, Scenario):
             raise cv._fail("scenario", "an avservo.Scenario", scenario)
-        self._inner = _core.Controller(scenario._controller_core())
+        # the first exception of a redundancy callback, re-raised instead of the core's
+        self._errors: list[BaseException] = []
+        self._chain = scenario.is_chain
+        if self._chain:
+            from .chain_run import _run_dict
+            from .multi import _core_fn
 
-    @staticmethod
-    def _chain_output(d: dict[str, Any]) -> ControlOutput:
+            d = _run_dict(scenario.copy(), self._errors)
+            self._n, self._m = len(d["q0"]), len(d["points"])
+            self._inner = _core_fn("ChainController")(d)
+        else:
+            self._n, self._m = 3, 1
+            self._inner = _core.Controller(scenario._controller_core())
+        est = self._inner.estimates()
+        self._sizes = {k: len(est[k]) for k in ("theta_d", "theta_k", "theta_z")}
+
+    def _image(self, v: ArrayLike, fld: str) -> list[float]:
+        m = self._m
+        expected = (
+            "one image point (2 numbers or 1 x 2, px)"
+            if m == 1
+            else f"{m} image points ({m} x 2 or {2 * m} numbers, px)"
+        )
+        a = cv.real(v, fld, expected)
+        if a.shape == (m, 2):
+            a = a.reshape(-1)
+        return cv.array(a, (2 * m,), fld, expected).tolist()
+
+    def _output(self, f: Any, *args: Any) -> ControlOutput:
+        try:
+            d = f(*args)
+        except BaseException as e:
+            if self._errors and e is not self._errors[0]:
+                raise self._errors.pop(0) from None
+            raise
+        if not self._chain:
+            return ControlOutput(**d)
         img = {k: np.asarray(d[k], dtype=float).reshape(-1, 2) for k in ("x_d", "dx", "dxd")}
         rest = {k: np.asarray(d[k], dtype=float) for k in ControlOutput.__dataclass_fields__ if k not in img}
         return ControlOutput(**rest, **img)
 
+    def _measurement(
+        self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike
+    ) -> tuple[Any, ...]:
+        return (
+            cv.scalar(t, "t"),
+            cv.vector(q, self._n, "q"),
+            cv.vector(qd, self._n, "qd"),
+            self._image(x, "x"),
+            self._image(xdot, "xdot"),
+        )
+
     @property
     def estimates(self) -> dict[str, NDArray[np.float64]]:
         """The current estimates theta_d, theta_k, theta_z."""
-        if self._chain is not None:
-            return self._chain.estimates
         return self._inner.estimates()
 
     def evaluate(
@@ -296,32 +324,17 @@ class AdaptiveController:
         theta_z: ArrayLike,
     ) -> ControlOutput:
         """Torque and estimate rates at the measurement and the given estimates."""
-        if self._chain is not None:
-            return self._chain_output(self._chain.evaluate(t, q, qd, x, xdot, theta_d, theta_k, theta_z))
-        d = self._inner.evaluate(
-            cv.scalar(t, "t"),
-            cv.vector(q, 3, "q"),
-            cv.vector(qd, 3, "qd"),
-            _one_point(x, "x"),
-            _one_point(xdot, "xdot"),
-            cv.vector(theta_d, 10, "theta_d"),
-            cv.vector(theta_k, 6, "theta_k"),
-            cv.vector(theta_z, 3, "theta_z"),
+        th = {"theta_d": theta_d, "theta_k": theta_k, "theta_z": theta_z}
+        return self._output(
+            self._inner.evaluate,
+            *self._measurement(t, q, qd, x, xdot),
+            *(cv.vector(v, self._sizes[k], k) for k, v in th.items()),
         )
-        return ControlOutput(**d)
 
     def step(
         self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike, dt: float
     ) -> ControlOutput:
         """Evaluates at the own estimates, then advances them by dt (s)."""
-        if self._chain is not None:
-            return self._chain_output(self._chain.step(t, q, qd, x, xdot, dt))
-        d = self._inner.step(
-            cv.scalar(t, "t"),
-            cv.vector(q, 3, "q"),
-            cv.vector(qd, 3, "qd"),
-            _one_point(x, "x"),
-            _one_point(xdot, "xdot"),
-            cv.scalar(dt, "dt", positive=True),
+        return self._output(
+            self._inner.step, *self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True)
         )
-        return ControlOutput(**d)

@@ -223,10 +223,10 @@ def _central(
 
 class _ChainLoop(_Loop):
     def __init__(self, sc: Any, controller: str = "paper") -> None:
-        from .chain_run import ChainController
         from .multi import _points_to_core
+        from .simulate import AdaptiveController
 
-        self.ctl = ChainController(sc)
+        self.ctl = AdaptiveController(sc)
         robot = sc.robot
         self.chain = _lists(robot.to_core())
         cam = sc.camera
@@ -283,7 +283,9 @@ class _PaperLoop(_Loop):
     armature_field = "robot.armature[{i}]"
 
     def __init__(self, sc: Any, controller: str = "paper") -> None:
-        self.ctl = _core.Controller(sc._controller_core())
+        from .simulate import AdaptiveController
+
+        self.ctl = AdaptiveController(sc)
         self.robot = sc.robot._to_core()
         self.camera = sc.camera._to_core()
         self.n = 3
@@ -306,7 +308,7 @@ class _PaperLoop(_Loop):
         return np.asarray(x).tolist(), np.asarray(xd).tolist()
 
     def control(self, t: float, q: Any, qd: Any, x: Any, xd: Any, th: list[Any]) -> tuple[Any, list[Any]]:
-        o = self.ctl.evaluate(float(t), q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
+        o = self.ctl._inner.evaluate(float(t), q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
         return o["u"], [o["theta_d_rate"], o["theta_k_rate"], o["theta_z_rate"]]
 
     def inertia(self, q: Any) -> NDArray[np.float64]:
