@@ -311,3 +311,46 @@ fn error_message_is_actionable() {
         "{msg}"
     );
 }
+
+/// `check_spd` (every gain matrix of every controller): the shape first (both dimensions),
+/// then symmetry within 1e-12 of the largest entry, then positive definiteness; each refusal
+/// says which.
+#[test]
+fn spd_check_is_shape_then_symmetry_within_its_tolerance_then_definiteness() {
+    use avservo::tracker::check_spd;
+    use nalgebra::DMatrix;
+    let refusal = |m: &DMatrix<f64>, n: usize| match check_spd("g", m, n) {
+        Err(Error::Config { field, got, .. }) => {
+            assert_eq!(field, "g");
+            got
+        }
+        other => panic!("{m} accepted as {n}x{n}: {other:?}"),
+    };
+    // one dimension right is not enough
+    assert_eq!(refusal(&DMatrix::identity(3, 2), 3), "a 3x2 matrix");
+    assert_eq!(refusal(&DMatrix::identity(2, 3), 3), "a 2x3 matrix");
+    assert_eq!(refusal(&DMatrix::identity(3, 3), 2), "a 3x3 matrix");
+    check_spd("g", &DMatrix::identity(3, 3), 3).unwrap();
+    // asymmetry up to 1e-12 of the largest entry is rounding; more is not symmetric, at any
+    // scale of the matrix
+    for scale in [1.0, 1e6, 1e-6] {
+        let with = |asym: f64| DMatrix::from_row_slice(2, 2, &[1.0, 0.5 + asym, 0.5, 1.0]) * scale;
+        check_spd("g", &with(0.0), 2).unwrap();
+        check_spd("g", &with(1e-13), 2).unwrap_or_else(|e| panic!("scale {scale}: {e}"));
+        let got = refusal(&with(1e-11), 2);
+        assert_eq!(got, "a matrix that is not symmetric", "scale {scale}");
+        // positive definite from its lower triangle alone (Cholesky reads only that)
+        assert_eq!(refusal(&with(0.5), 2), "a matrix that is not symmetric");
+    }
+    // exactly at the tolerance: accepted
+    let edge = DMatrix::from_row_slice(2, 2, &[1.0, 1e-12, 0.0, 1.0]);
+    check_spd("g", &edge, 2).unwrap();
+    let past = DMatrix::from_row_slice(2, 2, &[1.0, 1.0000001e-12, 0.0, 1.0]);
+    assert_eq!(refusal(&past, 2), "a matrix that is not symmetric");
+    // symmetric but indefinite
+    let indefinite = DMatrix::from_row_slice(2, 2, &[1.0, 2.0, 2.0, 1.0]);
+    assert_eq!(
+        refusal(&indefinite, 2),
+        "a matrix that is not positive definite"
+    );
+}

@@ -533,6 +533,40 @@ fn sizes_other_than_the_models_are_a_config_error_naming_both() {
     }
 }
 
+/// A fresh workspace (documented zeroed) reads zeros of the tracker's sizes before its first
+/// evaluation, for the paper's fixed sizes and for a chain's run-time ones.
+#[test]
+fn a_fresh_workspace_reads_zeros_of_the_right_sizes() {
+    fn check<R, C, S>(t: &Tracker<R, C, S>)
+    where
+        R: avservo::tracker::RobotModel,
+        C: avservo::tracker::CameraModel<R>,
+        S: avservo::tracker::Sizes,
+    {
+        let ws = t.workspace();
+        let d = t.dims();
+        let results: [(&str, &[f64], usize); 11] = [
+            ("u", ws.u(), d.n),
+            ("qd_r", ws.qd_r(), d.n),
+            ("qdd_r", ws.qdd_r(), d.n),
+            ("s", ws.s(), d.n),
+            ("x_d", ws.x_d(), 2 * d.m),
+            ("dx", ws.dx(), 2 * d.m),
+            ("xd_d", ws.xd_d(), 2 * d.m),
+            ("dxd", ws.dxd(), 2 * d.m),
+            ("rate_d", ws.rate_d(), d.p),
+            ("rate_k", ws.rate_k(), d.nk),
+            ("rate_z", ws.rate_z(), d.nz),
+        ];
+        for (name, v, len) in results {
+            assert_eq!(v.len(), len, "{d}: {name}");
+            assert!(v.iter().all(|x| *x == 0.0), "{d}: {name} = {v:?}");
+        }
+    }
+    check(&avservo::Scenario::paper().tracker().unwrap());
+    check(&build(&preset("ur5-triangle").unwrap()).tracker);
+}
+
 fn config_field(sc: &ChainScenario) -> String {
     match sc.build(None) {
         Err(Error::Config { field, .. }) => field,
