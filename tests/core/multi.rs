@@ -533,6 +533,97 @@ fn sizes_other_than_the_models_are_a_config_error_naming_both() {
     }
 }
 
+/// `Gains::validate` (every tracker's gains): K_s is refused unless n x n in both dimensions,
+/// and a non-zero K_s must be SPD.
+#[test]
+fn joint_damping_must_be_n_by_n_and_zero_or_spd() {
+    let t = build(&preset("ur5-triangle").unwrap()).tracker;
+    let d = t.dims();
+    t.gains.validate("gains", d).unwrap();
+    let refused = |k_s: DMatrix<f64>| {
+        let mut g = t.gains.clone();
+        g.k_s = k_s;
+        match g.validate("gains", d) {
+            Err(Error::Config { field, got, .. }) => {
+                assert_eq!(field, "gains.k_s");
+                got
+            }
+            other => panic!("accepted: {other:?}"),
+        }
+    };
+    assert_eq!(refused(DMatrix::zeros(6, 5)), "6x5");
+    assert_eq!(refused(DMatrix::zeros(5, 6)), "5x6");
+    assert_eq!(
+        refused(-DMatrix::identity(6, 6)),
+        "a matrix that is not positive definite"
+    );
+    let mut g = t.gains.clone();
+    g.k_s = DMatrix::identity(6, 6) * 0.1;
+    g.validate("gains", d).unwrap();
+}
+
+/// `Bounds::validate` (the box of the projection (24), checked by `Tracker::build` for any
+/// models): n_z entries in min and in max, each finite with min < max, the refusal naming the
+/// entry.
+#[test]
+fn projection_bounds_are_nz_finite_entries_with_min_below_max() {
+    use avservo::tracker::Bounds;
+    let name = |i: usize| format!("theta_z[{i}]");
+    let b = |min: &[f64], max: &[f64]| Bounds {
+        min: DVector::from_column_slice(min),
+        max: DVector::from_column_slice(max),
+    };
+    let refusal = |bounds: Bounds| match bounds.validate("bounds", 2, &name) {
+        Err(Error::Config { field, got, .. }) => {
+            assert_eq!(field, "bounds");
+            got
+        }
+        other => panic!("{bounds:?} accepted: {other:?}"),
+    };
+    b(&[0.5, -1.0], &[0.6, 1.0])
+        .validate("bounds", 2, &name)
+        .unwrap();
+    assert_eq!(refusal(b(&[0.5], &[0.6, 1.0])), "1 and 2");
+    assert_eq!(refusal(b(&[0.5, 0.5], &[0.6])), "2 and 1");
+    assert_eq!(refusal(b(&[0.5, 1.0], &[0.6, 1.0])), "theta_z[1] in [1, 1]");
+    assert_eq!(
+        refusal(b(&[0.7, -1.0], &[0.6, 1.0])),
+        "theta_z[0] in [0.7, 0.6]"
+    );
+    assert_eq!(
+        refusal(b(&[0.5, f64::NAN], &[0.6, 1.0])),
+        "theta_z[1] in [NaN, 1]"
+    );
+    assert_eq!(
+        refusal(b(&[0.5, -1.0], &[f64::INFINITY, 1.0])),
+        "theta_z[0] in [0.5, inf]"
+    );
+    assert_eq!(
+        refusal(b(&[f64::NEG_INFINITY, -1.0], &[0.6, 1.0])),
+        "theta_z[0] in [-inf, 0.6]"
+    );
+    // and Tracker::build asks it, for any models
+    let t = build(&preset("ur5-triangle").unwrap()).tracker;
+    let mut bad = t.bounds.clone();
+    bad.max[0] = bad.min[0];
+    let r = Tracker::build(
+        t.robot.clone(),
+        t.camera.clone(),
+        t.gains.clone(),
+        bad,
+        "bounds",
+        t.trajectories.clone(),
+        t.redundancy.clone(),
+        None,
+        t.dims(),
+    );
+    assert!(
+        matches!(&r, Err(Error::Config { field, expected, .. }) if field == "bounds" && expected.contains("min < max")),
+        "{:?}",
+        r.err()
+    );
+}
+
 /// A fresh workspace (documented zeroed) reads zeros of the tracker's sizes before its first
 /// evaluation, for the paper's fixed sizes and for a chain's run-time ones.
 #[test]
