@@ -624,6 +624,90 @@ fn projection_bounds_are_nz_finite_entries_with_min_below_max() {
     );
 }
 
+/// `Tracker::build` (for any models) refuses each bad setting by its field: more than n/2
+/// points, a path count other than m (named `trajectory` for one point), and the null-space
+/// objective's gain, rest posture, link and offset.
+#[test]
+fn tracker_build_refuses_each_bad_setting_naming_it() {
+    use nalgebra::Vector3;
+    // 4 points on 6 joints: 2m = 8 > n
+    let mut sc = preset("ur5-triangle").unwrap();
+    let mut extra = sc.points[0];
+    extra.offset += Vector3::new(0.03, -0.02, 0.01);
+    let mut est_extra = sc.estimate.points[0];
+    est_extra.offset += Vector3::new(0.03, -0.02, 0.01);
+    sc.points.push(extra);
+    sc.estimate.points.push(est_extra);
+    sc.trajectory.push(sc.trajectory[0]);
+    let e = sc.build(None).expect_err("4 points on 6 joints");
+    assert!(e.to_string().contains("2m <= n"), "{e}");
+
+    let field_of =
+        |t: &avservo::multi::MultiTracker, trajectories: Vec<_>, redundancy| match Tracker::build(
+            t.robot.clone(),
+            t.camera.clone(),
+            t.gains.clone(),
+            t.bounds.clone(),
+            "bounds",
+            trajectories,
+            redundancy,
+            None,
+            t.dims(),
+        ) {
+            Err(Error::Config { field, .. }) => field,
+            other => panic!("accepted: {:?}", other.err()),
+        };
+    let three = build(&preset("ur5-triangle").unwrap()).tracker;
+    let one = build(&preset("paper-chain").unwrap()).tracker;
+    let none = Redundancy::None;
+    let paths = |t: &avservo::multi::MultiTracker, k: usize| vec![t.trajectories[0]; k];
+    assert_eq!(
+        field_of(&three, paths(&three, 2), none.clone()),
+        "trajectories"
+    );
+    assert_eq!(field_of(&one, paths(&one, 2), none.clone()), "trajectory");
+    let rest = |gain: f64, q_rest: Vec<f64>| Redundancy::RestPosture { gain, q_rest };
+    let manip = |link: usize, offset: Vector3<f64>| Redundancy::Manipulability {
+        gain: 0.1,
+        link,
+        offset,
+    };
+    let p3 = || paths(&three, 3);
+    let cases = [
+        (rest(-1.0, vec![0.0; 6]), "redundancy.gain"),
+        (rest(f64::INFINITY, vec![0.0; 6]), "redundancy.gain"),
+        (rest(0.1, vec![0.0; 5]), "redundancy.q_rest"),
+        (
+            rest(0.1, vec![0.0, 0.0, f64::NAN, 0.0, 0.0, 0.0]),
+            "redundancy.q_rest",
+        ),
+        (manip(6, Vector3::zeros()), "redundancy.link"),
+        (
+            manip(5, Vector3::new(0.0, f64::NAN, 0.0)),
+            "redundancy.link",
+        ),
+    ];
+    for (r, want) in cases {
+        assert_eq!(field_of(&three, p3(), r.clone()), want, "{r:?}");
+    }
+    // the same objectives with good values are accepted
+    for r in [rest(0.1, vec![0.0; 6]), manip(5, Vector3::zeros())] {
+        let t = &three;
+        Tracker::build(
+            t.robot.clone(),
+            t.camera.clone(),
+            t.gains.clone(),
+            t.bounds.clone(),
+            "bounds",
+            p3(),
+            r,
+            None,
+            t.dims(),
+        )
+        .unwrap();
+    }
+}
+
 /// A fresh workspace (documented zeroed) reads zeros of the tracker's sizes before its first
 /// evaluation, for the paper's fixed sizes and for a chain's run-time ones.
 #[test]
