@@ -556,6 +556,28 @@ mod tests {
             }
         }
         assert!(accepted > 1000 && rejected > 500, "{accepted} {rejected}");
+        // a refusal at the first pivot reports Cholesky's ratio bit for bit: a zero matrix,
+        // a00 far below and exactly at the tolerance times the largest diagonal entry (at a
+        // scale other than 1), against a diagonal entry of 1e3
+        let edge = RANK_TOLERANCE * 4.0;
+        for m in [
+            [0.0; 4],
+            [1e-12, 0.0, 0.0, 1e3],
+            [3e-13, 1e-14, 1e-14, 1e3],
+            [edge, 0.0, 0.0, 4.0],
+        ] {
+            let (mut f, mut l) = (m, m);
+            let (p, q) = (spd_factor(&mut f, 2), cholesky_in_place(&mut l, 2));
+            assert!(p.is_err() && q.is_err(), "{m:?}: {p:?} {q:?}");
+            let bits = |r: Result<(), f64>| r.unwrap_err().to_bits();
+            assert_eq!(bits(p), bits(q), "{m:?}: {p:?} {q:?}");
+        }
+        // just above the tolerance both accept
+        let (mut f, mut l) = ([edge * 1.5, 0.0, 0.0, 4.0], [edge * 1.5, 0.0, 0.0, 4.0]);
+        assert_eq!(
+            (spd_factor(&mut f, 2), cholesky_in_place(&mut l, 2)),
+            (Ok(()), Ok(()))
+        );
         for bad in [
             [0.0; 4],
             [f64::NAN, 0.0, 0.0, 1.0],

@@ -891,6 +891,43 @@ fn wrong_lengths_are_errors_not_panics() {
     ));
 }
 
+/// An estimated depth of exactly zero (the paper's z_hat is linear in theta_z, so theta_z = 0
+/// gives z_hat = 0) is refused as a depth that is not positive, like a negative one, before
+/// Z_hat^-1 is formed.
+#[test]
+fn a_zero_or_negative_estimated_depth_is_refused_by_name() {
+    let sc = avservo::Scenario::paper();
+    let t = sc.tracker().unwrap();
+    let mut ws = t.workspace();
+    let (q, qd) = (sc.q0.as_slice(), [0.0; 3]);
+    let (x, xdot) = ([300.0, 200.0], [0.0; 2]);
+    let meas = MultiMeasurement {
+        t: 0.0,
+        q,
+        qd: &qd,
+        x: &x,
+        xdot: &xdot,
+    };
+    let (td, tk) = (vec![1.0; 10], vec![1.0; 6]);
+    // the middle of the box gives positive depths everywhere; its negative, negative ones
+    let mid: Vec<f64> = (0..3)
+        .map(|i| -0.5 * (t.bounds.min[i] + t.bounds.max[i]))
+        .collect();
+    for tz in [vec![0.0; 3], mid] {
+        let est = MultiEstimates {
+            theta_d: &td,
+            theta_k: &tk,
+            theta_z: &tz,
+        };
+        match t.run(&meas, &est, &mut ws) {
+            Err(Cause::DepthNotPositive(z)) => {
+                assert!(z < 0.0 || (tz[0] == 0.0 && z == 0.0), "{tz:?}: z_hat = {z}")
+            }
+            other => panic!("theta_z = {tz:?}: {other:?}"),
+        }
+    }
+}
+
 /// Every input of an evaluation is checked: a wrong length in any one of q, qd, x, xdot,
 /// theta_d, theta_k, theta_z is `WrongLength`, and a NaN or an infinity in any one of t, q, qd,
 /// x, xdot, theta_d, theta_k, theta_z is `NonFiniteInput` naming its group; the unchanged
