@@ -556,7 +556,7 @@ mod tests {
             }
         }
         assert!(accepted > 1000 && rejected > 500, "{accepted} {rejected}");
-        // a refusal at the first pivot reports Cholesky's ratio bit for bit: a zero matrix,
+        // a refusal at a pivot reports Cholesky's ratio bit for bit: a zero matrix,
         // a00 far below and exactly at the tolerance times the largest diagonal entry (at a
         // scale other than 1), against a diagonal entry of 1e3
         let edge = RANK_TOLERANCE * 4.0;
@@ -565,6 +565,9 @@ mod tests {
             [1e-12, 0.0, 0.0, 1e3],
             [3e-13, 1e-14, 1e-14, 1e3],
             [edge, 0.0, 0.0, 4.0],
+            // and at the second pivot, exactly at the tolerance (det = tol * dmax * a00)
+            [1.0, 0.0, 0.0, RANK_TOLERANCE],
+            [2.0, 0.0, 0.0, 2.0 * RANK_TOLERANCE],
         ] {
             let (mut f, mut l) = (m, m);
             let (p, q) = (spd_factor(&mut f, 2), cholesky_in_place(&mut l, 2));
