@@ -484,25 +484,34 @@ fn bad_setups_are_config_errors() {
     assert!(e.to_string().contains("estimate.initial"), "{e}");
 }
 
+/// `Tracker::build` again from the parts of `t`, each given part in place of its own.
+fn rebuild(
+    t: &avservo::multi::MultiTracker,
+    bounds: Option<avservo::tracker::Bounds>,
+    trajectories: Option<Vec<avservo::trajectory::Trajectory>>,
+    redundancy: Option<Redundancy>,
+    sizes: Option<DynSizes>,
+) -> avservo::Result<avservo::multi::MultiTracker> {
+    Tracker::build(
+        t.robot.clone(),
+        t.camera.clone(),
+        t.gains.clone(),
+        bounds.unwrap_or_else(|| t.bounds.clone()),
+        "bounds",
+        trajectories.unwrap_or_else(|| t.trajectories.clone()),
+        redundancy.unwrap_or_else(|| t.redundancy.clone()),
+        None,
+        sizes.unwrap_or_else(|| t.dims()),
+    )
+}
+
 /// `Tracker::build` (public: any models, any `Sizes`) refuses sizes that are not its models'.
 #[test]
 fn sizes_other_than_the_models_are_a_config_error_naming_both() {
     let t = build(&preset("ur5-triangle").unwrap()).tracker;
     let d = t.dims();
     assert_eq!((d.n, d.m), (6, 3));
-    let rebuild = |sizes: DynSizes| {
-        Tracker::build(
-            t.robot.clone(),
-            t.camera.clone(),
-            t.gains.clone(),
-            t.bounds.clone(),
-            "bounds",
-            t.trajectories.clone(),
-            t.redundancy.clone(),
-            None,
-            sizes,
-        )
-    };
+    let rebuild = |sizes: DynSizes| rebuild(&t, None, None, None, Some(sizes));
     assert!(rebuild(d).is_ok());
     let want = format!("n = 6, m = 3, p = {}, n_k = {}, n_z = {}", d.p, d.nk, d.nz);
     let bumps: [fn(&mut DynSizes); 5] = [
@@ -606,17 +615,7 @@ fn projection_bounds_are_nz_finite_entries_with_min_below_max() {
     let t = build(&preset("ur5-triangle").unwrap()).tracker;
     let mut bad = t.bounds.clone();
     bad.max[0] = bad.min[0];
-    let r = Tracker::build(
-        t.robot.clone(),
-        t.camera.clone(),
-        t.gains.clone(),
-        bad,
-        "bounds",
-        t.trajectories.clone(),
-        t.redundancy.clone(),
-        None,
-        t.dims(),
-    );
+    let r = rebuild(&t, Some(bad), None, None, None);
     assert!(
         matches!(&r, Err(Error::Config { field, expected, .. }) if field == "bounds" && expected.contains("min < max")),
         "{:?}",
@@ -643,16 +642,12 @@ fn tracker_build_refuses_each_bad_setting_naming_it() {
     assert!(e.to_string().contains("2m <= n"), "{e}");
 
     let field_of =
-        |t: &avservo::multi::MultiTracker, trajectories: Vec<_>, redundancy| match Tracker::build(
-            t.robot.clone(),
-            t.camera.clone(),
-            t.gains.clone(),
-            t.bounds.clone(),
-            "bounds",
-            trajectories,
-            redundancy,
+        |t: &avservo::multi::MultiTracker, trajectories: Vec<_>, redundancy| match rebuild(
+            t,
             None,
-            t.dims(),
+            Some(trajectories),
+            Some(redundancy),
+            None,
         ) {
             Err(Error::Config { field, .. }) => field,
             other => panic!("accepted: {:?}", other.err()),
@@ -692,19 +687,7 @@ fn tracker_build_refuses_each_bad_setting_naming_it() {
     }
     // the same objectives with good values are accepted
     for r in [rest(0.1, vec![0.0; 6]), manip(5, Vector3::zeros())] {
-        let t = &three;
-        Tracker::build(
-            t.robot.clone(),
-            t.camera.clone(),
-            t.gains.clone(),
-            t.bounds.clone(),
-            "bounds",
-            p3(),
-            r,
-            None,
-            t.dims(),
-        )
-        .unwrap();
+        rebuild(&three, None, Some(p3()), Some(r), None).unwrap();
     }
 }
 
