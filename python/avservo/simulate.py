@@ -270,14 +270,16 @@ class AdaptiveController:
             self._inner = _core.Controller(scenario._controller_core())
         est = self._inner.estimates()
         self._sizes = {k: len(est[k]) for k in ("theta_d", "theta_k", "theta_z")}
-
-    def _image(self, v: ArrayLike, fld: str) -> list[float]:
         m = self._m
-        expected = (
+        # the expected form of x and xdot, for the errors (built once, not at every call)
+        self._image_form = (
             "one image point (2 numbers or 1 x 2, px)"
             if m == 1
             else f"{m} image points ({m} x 2 or {2 * m} numbers, px)"
         )
+
+    def _image(self, v: ArrayLike, fld: str) -> list[float]:
+        m, expected = self._m, self._image_form
         a = cv.real(v, fld, expected)
         if a.shape == (m, 2):
             a = a.reshape(-1)
