@@ -49,10 +49,23 @@ read -r -a tests <<<"${TESTS:---lib --test core}"
 cargo_args=()
 for a in "${tests[@]}"; do cargo_args+=("--cargo-arg=$a"); done
 
+# Fail fast inside a test binary: cargo-mutants needs one failing test, not all of them, and
+# libtest (Rust >= 1.92) stops a binary at its first failure with `-Zunstable-options
+# --fail-fast`. On a stable toolchain the harness takes that unstable option only with
+# RUSTC_BOOTSTRAP=1, which changes no compiled code (the target directory above is this
+# script's own, so the flag's different fingerprint rebuilds nothing of yours). FAIL_FAST=0
+# runs every test of a binary, as plain `cargo test` does.
+test_args=()
+if [ "${FAIL_FAST:-1}" = 1 ]; then
+    export RUSTC_BOOTSTRAP=1
+    test_args=(--cargo-test-arg=-- --cargo-test-arg=-Zunstable-options --cargo-test-arg=--fail-fast)
+fi
+
 exec nice -n "${NICE:-10}" cargo mutants \
     --profile release \
     --cargo-arg=--config='profile.release.package."*".opt-level=3' \
     "${cargo_args[@]}" \
+    "${test_args[@]}" \
     ${JOBS:+--jobs "$JOBS"} \
     --baseline "${BASELINE:-run}" \
     --output "${OUT:-.}" \
