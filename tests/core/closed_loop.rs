@@ -335,3 +335,39 @@ fn the_summary_is_the_statistics_of_the_record() {
         other => panic!("expected a divergence at dt = 0.05, got {other:?}"),
     }
 }
+
+/// `run_recorded(every)` keeps t_0, every `every`-th step and the last step, each row bit for
+/// bit the full record's row of that step, and exactly `rows(every)` of them (50 steps: a
+/// divisor, non-divisors, the whole run, more than the run).
+#[test]
+fn a_decimated_record_is_every_kth_row_of_the_full_one_and_the_last() {
+    let mut sc = Scenario::paper();
+    sc.duration = 0.05;
+    let sim = sc.simulation().expect("valid");
+    let n = sim.n_steps;
+    assert_eq!(n, 50);
+    let full = sim.run_recorded(1);
+    assert!(full.divergence.is_none());
+    assert_eq!(full.record.rows, n + 1);
+    for every in [2, 7, 10, 49, 50, 51, 200] {
+        let out = sim.run_recorded(every);
+        assert!(out.divergence.is_none(), "every {every}");
+        let ks: Vec<usize> = (0..=n).filter(|k| k % every == 0 || *k == n).collect();
+        let r = &out.record;
+        assert_eq!(r.rows, ks.len(), "every {every}: rows");
+        assert_eq!(sim.rows(every), ks.len(), "every {every}: Loop::rows");
+        for ((name, a), (_, f)) in arrays(r).into_iter().zip(arrays(&full.record)) {
+            let w = f.len() / full.record.rows;
+            assert_eq!(a.len(), ks.len() * w, "every {every}: {name} length");
+            for (i, &k) in ks.iter().enumerate() {
+                let (got, want) = (&a[i * w..(i + 1) * w], &f[k * w..(k + 1) * w]);
+                assert!(
+                    got.iter()
+                        .zip(want)
+                        .all(|(g, h)| g.to_bits() == h.to_bits()),
+                    "every {every}: {name} of row {i} is not step {k}'s"
+                );
+            }
+        }
+    }
+}

@@ -2,7 +2,7 @@
 //! offending field (its dotted path), and the paper scenario and boundary cases are accepted.
 
 use avservo::control::DepthBounds;
-use avservo::sim::MAX_STEPS;
+use avservo::sim::{MAX_STEPS, MAX_TOTAL_STEPS};
 use avservo::trajectory::Trajectory;
 use avservo::{Error, Scenario};
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector3};
@@ -63,6 +63,48 @@ fn step_and_duration() {
     assert_field("duration < 0", |s| s.duration = -20.0, "duration");
     assert_field("duration NaN", |s| s.duration = f64::NAN, "duration");
     assert_field("duration < dt", |s| s.duration = 1e-4, "duration");
+    // each refused for its own reason (a negative or zero duration is not "shorter than a step")
+    let why = |edit: fn(&mut Scenario)| {
+        let mut sc = Scenario::paper();
+        edit(&mut sc);
+        match sc.simulation() {
+            Err(Error::Config {
+                field, expected, ..
+            }) => format!("{field}: {expected}"),
+            Err(other) => panic!("expected a config error, got {other:?}"),
+            Ok(_) => panic!("an invalid scenario was accepted"),
+        }
+    };
+    let not_positive: [(&str, fn(&mut Scenario)); 8] = [
+        ("dt = 0", |s| s.dt = 0.0),
+        ("dt < 0", |s| s.dt = -1e-3),
+        ("dt NaN", |s| s.dt = f64::NAN),
+        ("dt inf", |s| s.dt = f64::INFINITY),
+        ("duration = 0", |s| s.duration = 0.0),
+        ("duration < 0", |s| s.duration = -20.0),
+        ("duration NaN", |s| s.duration = f64::NAN),
+        ("duration inf", |s| s.duration = f64::INFINITY),
+    ];
+    for (label, edit) in not_positive {
+        let want = if label.starts_with("dt") {
+            "dt: a finite step > 0 (s)"
+        } else {
+            "duration: a finite length > 0 (s)"
+        };
+        assert_eq!(why(edit), want, "{label}");
+    }
+    assert_eq!(
+        why(|s| s.duration = 1e-4),
+        "duration: at least one step (duration >= dt)"
+    );
+    // the cap on integration steps of a run (MAX_TOTAL_STEPS), whatever is recorded
+    assert_eq!(
+        why(|s| s.duration = (MAX_TOTAL_STEPS as f64 + 1000.0) * s.dt),
+        format!("duration: at most {MAX_TOTAL_STEPS} integration steps (duration / dt)")
+    );
+    let mut sc = Scenario::paper();
+    sc.duration = MAX_TOTAL_STEPS as f64 * sc.dt;
+    assert_eq!(sc.simulation().unwrap().n_steps, MAX_TOTAL_STEPS);
     assert_field(
         "duration / dt > MAX_STEPS",
         |s| s.duration = (MAX_STEPS as f64 + 1000.0) * s.dt,
