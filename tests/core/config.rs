@@ -103,6 +103,12 @@ fn step_and_duration() {
         format!("duration: at most {MAX_TOTAL_STEPS} integration steps (duration / dt)")
     );
     let mut sc = Scenario::paper();
+    sc.duration = sc.dt;
+    assert_eq!(
+        sc.simulation().unwrap().n_steps,
+        1,
+        "duration = dt is one step"
+    );
     sc.duration = MAX_TOTAL_STEPS as f64 * sc.dt;
     assert_eq!(sc.simulation().unwrap().n_steps, MAX_TOTAL_STEPS);
     assert_field(

@@ -52,6 +52,7 @@ fn both_instruction_sets_give_the_same_bits() {
     }
     for (name, mut sim) in cases() {
         sim.set_isa(Isa::Baseline).unwrap();
+        assert_eq!(sim.isa(), Isa::Baseline);
         let base = run_bits(&sim, 300);
         if Isa::X86_64V3.supported() {
             sim.set_isa(Isa::X86_64V3).unwrap();

@@ -1024,3 +1024,46 @@ fn a_failed_step_reports_its_start_time() {
         other => panic!("expected a divergence, got {other:?}"),
     }
 }
+
+/// `Loop::assemble` checks the initial state against the controller's sizes and the plant's
+/// joints itself: a scenario always builds a right state, so only a direct call reaches it.
+/// A state one number short or long, and a 3-joint plant under a 6-joint controller, are each
+/// refused naming the state.
+#[test]
+fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
+    use avservo::continuous::Loop;
+    use avservo::plant::PlantModel;
+    let sim = build(&preset("ur5").unwrap());
+    let other = build(&preset("paper-chain").unwrap());
+    assert_ne!(other.plant.dof(), sim.plant.dof());
+    let assemble = |plant: &MultiSim, x0: DVector<f64>| {
+        Loop::assemble(
+            plant.plant.clone(),
+            sim.tracker.clone(),
+            x0,
+            sim.dt,
+            0.01,
+            sim.lyapunov.clone(),
+        )
+    };
+    assert_eq!(assemble(&sim, sim.x0.clone()).unwrap().n_steps, 10);
+    let len = sim.x0.len();
+    let short = DVector::from_column_slice(&sim.x0.as_slice()[..len - 1]);
+    let long = DVector::from_fn(len + 1, |i, _| if i < len { sim.x0[i] } else { 0.0 });
+    for (label, plant, x0) in [
+        ("one number short", &sim, short),
+        ("one number long", &sim, long),
+        ("a 3-joint plant", &other, sim.x0.clone()),
+    ] {
+        match assemble(plant, x0) {
+            Err(Error::Config {
+                field, expected, ..
+            }) => {
+                assert_eq!(field, "q0, qd0 or estimate", "{label}");
+                assert_eq!(expected, format!("a state of {len} numbers"), "{label}");
+            }
+            Err(e) => panic!("{label}: {e}"),
+            Ok(_) => panic!("{label}: accepted"),
+        }
+    }
+}
