@@ -51,6 +51,19 @@ impl Layout {
         let a = 2 * self.n + self.nd + self.nk;
         a..a + self.nz
     }
+    /// Whether a closed-loop state `xs` is finite after a step: q and qd first, then the
+    /// estimates; the error names the part that is not.
+    #[inline]
+    pub fn check_finite(&self, xs: &[f64]) -> std::result::Result<(), Cause> {
+        let (joints, estimates) = xs.split_at(2 * self.n);
+        if !joints.iter().all(|v| v.is_finite()) {
+            return Err(Cause::NonFiniteState("q, qd"));
+        }
+        if !estimates.iter().all(|v| v.is_finite()) {
+            return Err(Cause::NonFiniteState("the estimates"));
+        }
+        Ok(())
+    }
     /// The three estimates held in a closed-loop state `xs`.
     pub fn estimates<'a>(&self, xs: &'a [f64]) -> MultiEstimates<'a> {
         MultiEstimates {
@@ -664,13 +677,7 @@ where
         r?;
         let l = self.layout;
         self.tracker.bounds.clip(&mut x[l.tz()]);
-        if !x[0..2 * l.n].iter().all(|v| v.is_finite()) {
-            return Err(Cause::NonFiniteState("q, qd"));
-        }
-        if !x[2 * l.n..].iter().all(|v| v.is_finite()) {
-            return Err(Cause::NonFiniteState("the estimates"));
-        }
-        Ok(())
+        l.check_finite(x)
     }
 
     /// The Lyapunov function (26)/(46) at state `x`, after [`Self::first_stage`] at `x` (which

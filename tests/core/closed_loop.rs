@@ -280,6 +280,79 @@ fn the_state_layout_tiles_the_state() {
     .is_empty());
 }
 
+/// After a step the state is checked part by part: a NaN or an infinity in any q or qd entry
+/// is reported as the joint state, in any estimate as the estimates (the paper's layout and a
+/// 6-joint one).
+#[test]
+fn a_non_finite_state_entry_is_named_by_its_part() {
+    use avservo::continuous::Layout;
+    use avservo::error::Cause;
+    let paper = Scenario::paper().simulation().expect("valid").layout;
+    let six = Layout {
+        n: 6,
+        nd: 46,
+        nk: 29,
+        nz: 8,
+    };
+    for l in [paper, six] {
+        let x = vec![0.5; l.len()];
+        assert_eq!(l.check_finite(&x), Ok(()));
+        for i in 0..l.len() {
+            let part = if i < 2 * l.n {
+                "q, qd"
+            } else {
+                "the estimates"
+            };
+            for bad in [f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+                let mut y = x.clone();
+                y[i] = bad;
+                assert_eq!(
+                    l.check_finite(&y),
+                    Err(Cause::NonFiniteState(part)),
+                    "n = {}: entry {i} = {bad}",
+                    l.n
+                );
+            }
+        }
+    }
+}
+
+/// A recorded row holds `record_columns()` numbers, and the memory estimate of a recording is
+/// its rows times those numbers in f64 (the paper's arm and a 6-joint, 3-point chain).
+#[test]
+fn the_record_columns_are_the_numbers_of_a_recorded_row() {
+    use avservo::chain_scenario::preset;
+    let mut paper = Scenario::paper();
+    paper.duration = 0.01;
+    let mut chain = preset("ur5-triangle").unwrap();
+    chain.duration = 0.01;
+    let chain = chain.build(None).expect("valid").0;
+    let paper = paper.simulation().expect("valid");
+    let runs = [
+        (
+            "paper",
+            paper.record_columns(),
+            paper.record_bytes(3),
+            paper.rows(3),
+            paper.run_recorded(1),
+        ),
+        (
+            "ur5-triangle",
+            chain.record_columns(),
+            chain.record_bytes(3),
+            chain.rows(3),
+            chain.run_recorded(1),
+        ),
+    ];
+    for (name, columns, bytes, rows, out) in runs {
+        let r = &out.record;
+        assert!(out.divergence.is_none(), "{name}");
+        let numbers = arrays(r).iter().map(|(_, a)| a.len()).sum::<usize>() + r.s.len();
+        assert_eq!(numbers, r.rows * columns, "{name}: record_columns");
+        assert_eq!(bytes, (rows * columns * 8) as f64, "{name}: record_bytes");
+    }
+}
+
 /// The summary of a run (what batches return instead of the record) is the record's own
 /// statistics of the worst point's image error and the torque, for every point count, and
 /// says when and why a run diverged.
