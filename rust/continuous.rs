@@ -255,6 +255,16 @@ where
     mq: Vec<f64>,
 }
 
+/// The field a refused recording names: `duration` for a full recording (`every` = 1), which
+/// a shorter run fixes, `record_every` for a decimated one.
+fn recording_field(every: usize) -> &'static str {
+    if every == 1 {
+        "duration"
+    } else {
+        "record_every"
+    }
+}
+
 /// Receives the quantities of every step of a run.
 pub trait Observer<P, R, C, S>
 where
@@ -716,14 +726,9 @@ where
     /// when it is not 1).
     pub fn check_recording(&self, every: usize) -> Result<usize> {
         let rows = self.check_rows(every)?;
-        let field = if every == 1 {
-            "duration"
-        } else {
-            "record_every"
-        };
         crate::memory::check(
             self.record_bytes(every),
-            field,
+            recording_field(every),
             &format!(
                 "{rows} rows of {} numbers (record_every = {every})",
                 self.record_columns()
@@ -740,13 +745,8 @@ where
         }
         let rows = self.rows(every);
         if rows > MAX_STEPS + 1 {
-            let field = if every == 1 {
-                "duration"
-            } else {
-                "record_every"
-            };
             return Err(Error::config(
-                field,
+                recording_field(every),
                 format!(
                     "at most {} recorded rows: t = 0 and {MAX_STEPS} recorded steps (duration / (dt record_every)); raise record_every or dt, or keep a summary only",
                     MAX_STEPS + 1

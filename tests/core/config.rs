@@ -124,8 +124,15 @@ fn step_and_duration() {
     sim.check_recording(1).unwrap();
     // and a coarser recording lifts the cap
     sc.duration = 10.0 * MAX_STEPS as f64 * sc.dt;
-    assert!(sc.simulation().unwrap().check_recording(1).is_err());
-    sc.simulation().unwrap().check_recording(10).unwrap();
+    let sim = sc.simulation().unwrap();
+    // too many rows: a full recording names the duration, a decimated one record_every
+    for (every, want) in [(1, "duration"), (2, "record_every"), (9, "record_every")] {
+        match sim.check_recording(every) {
+            Err(Error::Config { field, .. }) => assert_eq!(field, want, "record_every {every}"),
+            other => panic!("record_every {every}: {other:?}"),
+        }
+    }
+    assert_eq!(sim.check_recording(10).unwrap(), MAX_STEPS + 1);
 }
 
 #[test]
