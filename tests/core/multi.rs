@@ -615,12 +615,20 @@ fn projection_bounds_are_nz_finite_entries_with_min_below_max() {
     let t = build(&preset("ur5-triangle").unwrap()).tracker;
     let mut bad = t.bounds.clone();
     bad.max[0] = bad.min[0];
-    let r = rebuild(&t, Some(bad), None, None, None);
+    let r = rebuild(&t, Some(bad.clone()), None, None, None);
     assert!(
         matches!(&r, Err(Error::Config { field, expected, .. }) if field == "bounds" && expected.contains("min < max")),
         "{:?}",
         r.err()
     );
+    // naming the entry by the camera model's own name of it
+    let got = match r {
+        Err(Error::Config { got, .. }) => got,
+        _ => unreachable!(),
+    };
+    let entry = &t.camera.theta_z_names()[0];
+    assert!(!entry.is_empty());
+    assert_eq!(got, format!("{entry} in [{0}, {0}]", bad.min[0]));
 }
 
 /// `Tracker::build` (for any models) refuses each bad setting by its field: more than n/2
