@@ -1075,3 +1075,36 @@ fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
         }
     }
 }
+
+/// A point on the UR5's first two links has a translational Jacobian of rank 1 or 2 at every
+/// q, so `w = sqrt(det(J J'))` is zero everywhere and so is its gradient: the built-in
+/// manipulability gradient is zero up to rounding there and never NaN, even where rounding
+/// makes det(J J') negative (2,000 random q and offsets per link).
+#[test]
+fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
+    use avservo::tracker::RobotModel;
+    use nalgebra::Vector3;
+    let t = build(&preset("ur5").unwrap()).tracker;
+    let mut ws = t.robot.workspace();
+    let mut rng = Rng::new(7);
+    let mut out = vec![0.0; 6];
+    for link in 0..2 {
+        let mut exact_zeros = 0;
+        for _ in 0..2000 {
+            let q: Vec<f64> = (0..6).map(|_| rng.range(-3.0, 3.0)).collect();
+            let off = Vector3::new(
+                rng.range(-0.1, 0.1),
+                rng.range(-0.1, 0.1),
+                rng.range(-0.1, 0.1),
+            );
+            t.robot
+                .manipulability_gradient(&mut ws, &q, link, &off, 1.0, &mut out)
+                .unwrap();
+            let worst = out.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+            assert!(worst <= 1e-8, "link {link}, q {q:?}: gradient {out:?}");
+            exact_zeros += usize::from(worst == 0.0);
+        }
+        // the singular branch itself is taken (det <= 0 or no inverse)
+        assert!(exact_zeros > 100, "link {link}: {exact_zeros}");
+    }
+}
