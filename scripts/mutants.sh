@@ -5,14 +5,16 @@
 #   bash scripts/mutants.sh --shard 3/40        # one fortieth of them (about 40 minutes here)
 #   bash scripts/mutants.sh --in-diff <(git diff main)   # only mutants in the lines you changed
 #   bash scripts/mutants.sh --re 'Bounds::'     # any cargo-mutants filter or option
+#   MISSED=mutants.out/missed.txt bash scripts/mutants.sh   # exactly the mutants listed there
 #
 # The files, the exclusions and the test binaries are in .cargo/mutants.toml. Results go to
 # mutants.out/ (outcomes.json, caught.txt, missed.txt, unviable.txt, timeout.txt).
 #
 # Builds use the release profile with LTO off, 16 codegen units, incremental compilation and
 # opt-level 1 for avservo (dependencies keep opt-level 3). A mutant in generic code (the
-# tracker, the pinv kernels) then costs ~30 s to build and ~5 s to test, one in non-generic
-# code ~6 s to build (docs/mutants.md has the measurements).
+# tracker, the pinv kernels) then costs ~30-40 s to build, one in non-generic code ~5-10 s;
+# a caught mutant's tests stop at the first failure (~0.3 s), a missed one's take ~5 s
+# (docs/mutants.md has the measurements).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -61,6 +63,27 @@ if [ "${FAIL_FAST:-1}" = 1 ]; then
     test_args=(--cargo-test-arg=-- --cargo-test-arg=-Zunstable-options --cargo-test-arg=--fail-fast)
 fi
 
+# MISSED=<a missed.txt of an earlier run>: run exactly those mutants again (after new tests,
+# or after a first pass with TESTS="--test core", which skips building the unit tests, to
+# give the few it missed the unit tests too). Their names carry line numbers: the source must
+# be the one that run mutated.
+select_args=()
+if [ -n "${MISSED:-}" ]; then
+    if [ ! -s "$MISSED" ]; then
+        echo "MISSED=$MISSED: expected a non-empty missed.txt of a cargo-mutants run" >&2
+        exit 2
+    fi
+    mapfile -t select_args < <(python3 - "$MISSED" <<'PY'
+import re, sys
+names = [l.strip() for l in open(sys.argv[1]) if l.strip()]
+for f in sorted({n.split(":", 1)[0] for n in names}):
+    print("--file=" + f)
+print("--re=^(" + "|".join(re.escape(n) for n in names) + ")$")
+PY
+    )
+    select_args=(--no-config "${select_args[@]}")
+fi
+
 exec nice -n "${NICE:-10}" cargo mutants \
     --profile release \
     --cargo-arg=--config='profile.release.package."*".opt-level=3' \
@@ -69,4 +92,5 @@ exec nice -n "${NICE:-10}" cargo mutants \
     ${JOBS:+--jobs "$JOBS"} \
     --baseline "${BASELINE:-run}" \
     --output "${OUT:-.}" \
+    "${select_args[@]}" \
     "$@"
