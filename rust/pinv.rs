@@ -590,4 +590,68 @@ mod tests {
             assert!(spd_factor(&mut bad.clone(), 2).is_err(), "{bad:?}");
         }
     }
+
+    /// `cholesky_in_place` for k = 3, 4 and 6 (the sizes above the 2x2 closed form): the factor
+    /// it keeps (L below the diagonal, 1 / L_jj on it) multiplies back to A; a refusal reports
+    /// the failing pivot over the largest diagonal entry, bit for bit, wherever that entry is
+    /// (here the last); a pivot exactly at the tolerance is refused, one just above accepted;
+    /// a zero matrix is refused with ratio 0 and a NaN one refused.
+    #[test]
+    fn cholesky_factors_spd_matrices_and_reports_the_failing_pivot_ratio() {
+        let mut rng = Rng(0xC401);
+        for k in [3, 4, 6] {
+            // A = B B' + k I: SPD and well conditioned
+            let b = rng.vec(k * k);
+            let mut a = vec![0.0; k * k];
+            for r in 0..k {
+                for c in 0..k {
+                    let dot: f64 = (0..k).map(|j| b[j * k + r] * b[j * k + c]).sum();
+                    a[c * k + r] = dot + if r == c { k as f64 } else { 0.0 };
+                }
+            }
+            let mut f = a.clone();
+            cholesky_in_place(&mut f, k).unwrap();
+            let l = |r: usize, c: usize| match r.cmp(&c) {
+                std::cmp::Ordering::Less => 0.0,
+                std::cmp::Ordering::Equal => 1.0 / f[c * k + c],
+                std::cmp::Ordering::Greater => f[c * k + r],
+            };
+            for r in 0..k {
+                for c in 0..=r {
+                    let llt: f64 = (0..k).map(|j| l(r, j) * l(c, j)).sum();
+                    let want = a[c * k + r];
+                    assert!((llt - want).abs() < 1e-13 * k as f64 * want.abs().max(1.0));
+                }
+            }
+            // refusals on diagonal matrices whose largest entry 5 is the last one
+            let diag = |d: &[f64]| {
+                let mut m = vec![0.0; k * k];
+                for (i, v) in d.iter().enumerate() {
+                    m[i * k + i] = *v;
+                }
+                m
+            };
+            let mut d = vec![1.0; k];
+            d[k - 1] = 5.0;
+            let edge = RANK_TOLERANCE * 5.0;
+            for (j, pivot) in [(0, 1e-14), (1, 3e-13), (k - 2, edge), (1, 0.0), (1, -2.0)] {
+                let mut dj = d.clone();
+                dj[j] = pivot;
+                let r = cholesky_in_place(&mut diag(&dj), k);
+                assert_eq!(
+                    r.map_err(f64::to_bits),
+                    Err((pivot / 5.0).to_bits()),
+                    "k {k}, pivot {j} = {pivot}"
+                );
+            }
+            let mut above = d.clone();
+            above[1] = edge * 1.5;
+            assert_eq!(cholesky_in_place(&mut diag(&above), k), Ok(()), "k {k}");
+            let zero = cholesky_in_place(&mut vec![0.0; k * k], k);
+            assert_eq!(zero.map_err(f64::to_bits), Err(0.0f64.to_bits()), "k {k}");
+            let mut nan = d.clone();
+            nan[k - 1] = f64::NAN;
+            assert!(cholesky_in_place(&mut diag(&nan), k).is_err(), "k {k}");
+        }
+    }
 }
