@@ -386,3 +386,33 @@ impl MultiTracker {
         self.run(meas, est, ws)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::column_dots;
+    use nalgebra::DMatrix;
+
+    /// `column_dots` is `m' v` for every column count and for every row count: the
+    /// fixed-size arms (1, 2, 3, 4, 6 rows) and the general loop (5, 7, 8 rows), bit for bit
+    /// the sum in row order.
+    #[test]
+    fn column_dots_is_the_transposed_product_for_every_row_count() {
+        for rows in 1..=8 {
+            for cols in [1, 3, 7] {
+                let m = DMatrix::from_fn(rows, cols, |r, c| {
+                    ((r * 7 + c * 3) % 11) as f64 * 0.37 - 1.5 + r as f64 * 1e-3
+                });
+                let v: Vec<f64> = (0..rows).map(|r| 0.5 - r as f64 * 0.83).collect();
+                let mut out = vec![f64::NAN; cols];
+                column_dots(&m, &v, &mut out);
+                for (c, o) in out.iter().enumerate() {
+                    let mut want = 0.0;
+                    for (r, vr) in v.iter().enumerate() {
+                        want += m[(r, c)] * vr;
+                    }
+                    assert_eq!(o.to_bits(), want.to_bits(), "{rows} x {cols}, column {c}");
+                }
+            }
+        }
+    }
+}
