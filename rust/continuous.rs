@@ -51,7 +51,7 @@ impl Layout {
         let a = 2 * self.n + self.nd + self.nk;
         a..a + self.nz
     }
-    /// Whether a closed-loop state `xs` is finite after a step: q and qd first, then the
+    /// Checks that a closed-loop state `xs` is finite after a step: q and qd first, then the
     /// estimates; the error names the part that is not.
     #[inline]
     pub fn check_finite(&self, xs: &[f64]) -> std::result::Result<(), Cause> {
@@ -493,7 +493,14 @@ where
             n, p: nd, nk, nz, ..
         } = tracker.dims();
         let layout = Layout { n, nd, nk, nz };
-        if x0.len() != layout.len() || plant.dof() != n {
+        if plant.dof() != n {
+            return Err(Error::config(
+                "plant",
+                format!("a plant of {n} joints, the controller's"),
+                format!("{} joints", plant.dof()),
+            ));
+        }
+        if x0.len() != layout.len() {
             return Err(Error::config(
                 "q0, qd0 or estimate",
                 format!("a state of {} numbers", layout.len()),

@@ -1035,8 +1035,8 @@ fn a_failed_step_reports_its_start_time() {
 
 /// `Loop::assemble` checks the initial state against the controller's sizes and the plant's
 /// joints itself: a scenario always builds a right state, so only a direct call reaches it.
-/// A state one number short or long, and a 3-joint plant under a 6-joint controller, are each
-/// refused naming the state.
+/// A state one number short or long is refused naming the state, a 3-joint plant under a
+/// 6-joint controller naming the plant.
 #[test]
 fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
     use avservo::continuous::Loop;
@@ -1058,17 +1058,19 @@ fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
     let len = sim.x0.len();
     let short = DVector::from_column_slice(&sim.x0.as_slice()[..len - 1]);
     let long = DVector::from_fn(len + 1, |i, _| if i < len { sim.x0[i] } else { 0.0 });
-    for (label, plant, x0) in [
-        ("one number short", &sim, short),
-        ("one number long", &sim, long),
-        ("a 3-joint plant", &other, sim.x0.clone()),
+    let state = ("q0, qd0 or estimate", format!("a state of {len} numbers"));
+    let joints = ("plant", "a plant of 6 joints, the controller's".to_string());
+    for (label, plant, x0, (want_field, want)) in [
+        ("one number short", &sim, short, state.clone()),
+        ("one number long", &sim, long, state),
+        ("a 3-joint plant", &other, sim.x0.clone(), joints),
     ] {
         match assemble(plant, x0) {
             Err(Error::Config {
                 field, expected, ..
             }) => {
-                assert_eq!(field, "q0, qd0 or estimate", "{label}");
-                assert_eq!(expected, format!("a state of {len} numbers"), "{label}");
+                assert_eq!(field, want_field, "{label}");
+                assert_eq!(expected, want, "{label}");
             }
             Err(e) => panic!("{label}: {e}"),
             Ok(_) => panic!("{label}: accepted"),
@@ -1078,8 +1080,8 @@ fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
 
 /// A point on the UR5's first two links has a translational Jacobian of rank 1 or 2 at every
 /// q, so `w = sqrt(det(J J'))` is zero everywhere and so is its gradient: the built-in
-/// manipulability gradient is zero up to rounding there and never NaN, even where rounding
-/// makes det(J J') negative (2,000 random q and offsets per link).
+/// manipulability gradient is zero up to rounding there and never NaN (2,000 random q and
+/// offsets per link).
 #[test]
 fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
     use avservo::tracker::RobotModel;
@@ -1100,9 +1102,12 @@ fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
             t.robot
                 .manipulability_gradient(&mut ws, &q, link, &off, 1.0, &mut out)
                 .unwrap();
-            let worst = out.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-            assert!(worst <= 1e-8, "link {link}, q {q:?}: gradient {out:?}");
-            exact_zeros += usize::from(worst == 0.0);
+            // (a NaN fails the comparison)
+            assert!(
+                out.iter().all(|v| v.abs() <= 1e-8),
+                "link {link}, q {q:?}: gradient {out:?}"
+            );
+            exact_zeros += usize::from(out.iter().all(|&v| v == 0.0));
         }
         // the singular branch itself is taken (det <= 0 or no inverse)
         assert!(exact_zeros > 100, "link {link}: {exact_zeros}");
