@@ -264,7 +264,8 @@ impl CameraModel<ChainModel> for VisionModel {
 }
 
 /// `out_p = column_p(m)' v` for every column of `m` (the column length fixed at compile time
-/// for 1 to 6 rows, the common numbers of points and image coordinates).
+/// for 1, 2, 3, 4 and 6 rows, the common numbers of points and image coordinates; a general
+/// loop for the others).
 #[inline(always)]
 fn column_dots(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
     #[inline(always)]
@@ -392,9 +393,8 @@ mod tests {
     use super::column_dots;
     use nalgebra::DMatrix;
 
-    /// `column_dots` is `m' v` for every column count and for every row count: the
-    /// fixed-size arms (1, 2, 3, 4, 6 rows) and the general loop (5, 7, 8 rows), bit for bit
-    /// the sum in row order.
+    /// `column_dots` is `m' v` (1, 3 and 7 columns) for 1 to 8 rows: the fixed-size arms (1,
+    /// 2, 3, 4, 6 rows) and the general loop (5, 7, 8 rows), bit for bit the sum in row order.
     #[test]
     fn column_dots_is_the_transposed_product_for_every_row_count() {
         for rows in 1..=8 {

@@ -591,11 +591,12 @@ mod tests {
         }
     }
 
-    /// `cholesky_in_place` for k = 3, 4 and 6 (the sizes above the 2x2 closed form): the factor
-    /// it keeps (L below the diagonal, 1 / L_jj on it) multiplies back to A; a refusal reports
-    /// the failing pivot over the largest diagonal entry, bit for bit, wherever that entry is
-    /// (here the last); a pivot exactly at the tolerance is refused, one just above accepted;
-    /// a zero matrix is refused with ratio 0 and a NaN one refused.
+    /// `cholesky_in_place` for k = 3, 4 and 6 (A = Jhat Jhat' of (13)/(36) above the 2x2
+    /// closed form): the factor it keeps (L below the diagonal, 1 / L_jj on it) multiplies back
+    /// to A; a refusal reports the failing pivot over the largest diagonal entry bit for bit
+    /// (that entry the last, so the search must reach it); a pivot exactly at the tolerance is
+    /// refused, the next float above it accepted; a zero matrix is refused with ratio 0 and a
+    /// NaN one refused.
     #[test]
     fn cholesky_factors_spd_matrices_and_reports_the_failing_pivot_ratio() {
         let mut rng = Rng(0xC401);
@@ -620,7 +621,10 @@ mod tests {
                 for c in 0..=r {
                     let llt: f64 = (0..k).map(|j| l(r, j) * l(c, j)).sum();
                     let want = a[c * k + r];
-                    assert!((llt - want).abs() < 1e-13 * k as f64 * want.abs().max(1.0));
+                    assert!(
+                        (llt - want).abs() < 1e-13 * k as f64 * want.abs().max(1.0),
+                        "k {k}: (L L')[{r}, {c}] = {llt}, A = {want}"
+                    );
                 }
             }
             // refusals on diagonal matrices whose largest entry 5 is the last one
@@ -645,7 +649,7 @@ mod tests {
                 );
             }
             let mut above = d.clone();
-            above[1] = edge * 1.5;
+            above[1] = f64::from_bits(edge.to_bits() + 1);
             assert_eq!(cholesky_in_place(&mut diag(&above), k), Ok(()), "k {k}");
             let zero = cholesky_in_place(&mut vec![0.0; k * k], k);
             assert_eq!(zero.map_err(f64::to_bits), Err(0.0f64.to_bits()), "k {k}");

@@ -18,7 +18,7 @@ fn paper_run() -> Outcome {
 }
 
 /// Every array of the record, in a fixed order.
-fn arrays(r: &Record) -> [(&'static str, &Vec<f64>); 14] {
+fn arrays(r: &Record) -> [(&'static str, &Vec<f64>); 15] {
     [
         ("t", &r.t),
         ("q", &r.q),
@@ -33,6 +33,7 @@ fn arrays(r: &Record) -> [(&'static str, &Vec<f64>); 14] {
         ("theta_z", &r.theta_z),
         ("z", &r.z),
         ("z_hat", &r.z_hat),
+        ("s", &r.s),
         ("lyapunov", &r.lyapunov),
     ]
 }
@@ -280,9 +281,9 @@ fn the_state_layout_tiles_the_state() {
     .is_empty());
 }
 
-/// After a step the state is checked part by part: a NaN or an infinity in any q or qd entry
-/// is reported as the joint state, in any estimate as the estimates (the paper's layout and a
-/// 6-joint one).
+/// `Layout::check_finite`, the check of the state after a step: a NaN or an infinity in any q
+/// or qd entry is reported as the joint state, in any estimate as the estimates (the paper's
+/// layout and a 6-joint one).
 #[test]
 fn a_non_finite_state_entry_is_named_by_its_part() {
     use avservo::continuous::Layout;
@@ -347,7 +348,7 @@ fn the_record_columns_are_the_numbers_of_a_recorded_row() {
     for (name, columns, bytes, rows, out) in runs {
         let r = &out.record;
         assert!(out.divergence.is_none(), "{name}");
-        let numbers = arrays(r).iter().map(|(_, a)| a.len()).sum::<usize>() + r.s.len();
+        let numbers = arrays(r).iter().map(|(_, a)| a.len()).sum::<usize>();
         assert_eq!(numbers, r.rows * columns, "{name}: record_columns");
         assert_eq!(bytes, (rows * columns * 8) as f64, "{name}: record_bytes");
     }
