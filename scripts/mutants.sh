@@ -52,11 +52,13 @@ cargo_args=()
 for a in "${tests[@]}"; do cargo_args+=("--cargo-arg=$a"); done
 
 # Fail fast inside a test binary: cargo-mutants needs one failing test, not all of them, and
-# libtest (Rust >= 1.92) stops a binary at its first failure with `-Zunstable-options
-# --fail-fast`. On a stable toolchain the harness takes that unstable option only with
-# RUSTC_BOOTSTRAP=1, which changes no compiled code (the target directory above is this
-# script's own, so the flag's different fingerprint rebuilds nothing of yours). FAIL_FAST=0
-# runs every test of a binary, as plain `cargo test` does.
+# libtest (Rust >= 1.92; older toolchains fail the baseline, use FAIL_FAST=0) stops a binary at
+# its first failure with `-Zunstable-options --fail-fast`. On a stable toolchain the harness
+# takes that unstable option only with RUSTC_BOOTSTRAP=1. It changes none of avservo's code,
+# but dependencies' build scripts that probe for nightly features (thiserror, proc-macro2)
+# may take their nightly path, so switching FAIL_FAST rebuilds the dependencies once (in this
+# script's own target directory, none of yours). FAIL_FAST=0 runs every test of a binary, as
+# plain `cargo test` does. Arguments after `--` on this command line go to the test binaries.
 test_args=()
 if [ "${FAIL_FAST:-1}" = 1 ]; then
     export RUSTC_BOOTSTRAP=1
@@ -66,23 +68,42 @@ fi
 # MISSED=<a missed.txt of an earlier run>: run exactly those mutants again (after new tests,
 # or after a first pass with TESTS="--test core", which skips building the unit tests, to
 # give the few it missed the unit tests too). Their names carry line numbers: the source must
-# be the one that run mutated.
+# be the one that run mutated. It replaces the config's selection (take no other filter with
+# it) and keeps its timeouts. A relative path is taken from the repository's root.
 select_args=()
 if [ -n "${MISSED:-}" ]; then
-    if [ ! -s "$MISSED" ]; then
+    if [ ! -f "$MISSED" ] || [ ! -s "$MISSED" ]; then
         echo "MISSED=$MISSED: expected a non-empty missed.txt of a cargo-mutants run" >&2
         exit 2
     fi
-    mapfile -t select_args < <(python3 - "$MISSED" <<'PY'
+    if ! sel=$(python3 - "$MISSED" <<'PY'
 import re, sys
-names = [l.strip() for l in open(sys.argv[1]) if l.strip()]
+names = [line.strip() for line in open(sys.argv[1], encoding="utf-8") if line.strip()]
 for f in sorted({n.split(":", 1)[0] for n in names}):
     print("--file=" + f)
 print("--re=^(" + "|".join(re.escape(n) for n in names) + ")$")
 PY
-    )
-    select_args=(--no-config "${select_args[@]}")
+    ); then
+        echo "MISSED=$MISSED: could not read the mutant names (python3 is needed)" >&2
+        exit 2
+    fi
+    mapfile -t select_args <<<"$sel"
+    case "${select_args[-1]}" in
+    --re=*) ;;
+    *)
+        echo "MISSED=$MISSED: no mutant names found" >&2
+        exit 2
+        ;;
+    esac
+    select_args=(--no-config --timeout-multiplier=3 --minimum-test-timeout=60 "${select_args[@]}")
+    want=$(grep -c . "$MISSED")
+    found=$(cargo mutants --list "${select_args[@]}" | grep -c . || true)
+    if [ "$found" != "$want" ]; then
+        echo "warning: MISSED=$MISSED lists $want mutants, the source has $found of them" \
+            "(the file's code moved since that run?)" >&2
+    fi
 fi
+mkdir -p "${OUT:-.}"
 
 exec nice -n "${NICE:-10}" cargo mutants \
     --profile release \
