@@ -64,7 +64,8 @@ fn step_and_duration() {
     assert_field("duration NaN", |s| s.duration = f64::NAN, "duration");
     assert_field("duration < dt", |s| s.duration = 1e-4, "duration");
     // each refused for its own reason (a negative or zero duration is not "shorter than a step")
-    let why = |edit: fn(&mut Scenario)| {
+    type Edit = fn(&mut Scenario);
+    let why = |edit: Edit| {
         let mut sc = Scenario::paper();
         edit(&mut sc);
         match sc.simulation() {
@@ -75,7 +76,7 @@ fn step_and_duration() {
             Ok(_) => panic!("an invalid scenario was accepted"),
         }
     };
-    let not_positive: [(&str, fn(&mut Scenario)); 8] = [
+    let not_positive: [(&str, Edit); 8] = [
         ("dt = 0", |s| s.dt = 0.0),
         ("dt < 0", |s| s.dt = -1e-3),
         ("dt NaN", |s| s.dt = f64::NAN),
