@@ -1113,3 +1113,52 @@ fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
         assert!(exact_zeros > 100, "link {link}: {exact_zeros}");
     }
 }
+
+/// `Tracker::build` for the paper's models asks the camera model itself: a box whose
+/// entry is empty is refused naming it by the paper camera's name (`d`, `l2`, `l3`), and a
+/// box allowing z_hat <= 0 somewhere by the depth condition of `DepthBounds::validate`.
+#[test]
+fn the_paper_tracker_checks_its_box_through_the_camera_model() {
+    use avservo::tracker::PaperSizes;
+    let t = avservo::Scenario::paper().tracker().unwrap();
+    let rebuild = |bounds: avservo::tracker::Bounds| {
+        Tracker::build(
+            t.robot.clone(),
+            t.camera.clone(),
+            t.gains.clone(),
+            bounds,
+            "theta_z_bounds",
+            t.trajectories.clone(),
+            t.redundancy.clone(),
+            None,
+            PaperSizes,
+        )
+    };
+    assert!(rebuild(t.bounds.clone()).is_ok());
+    for (i, name) in ["d", "l2", "l3"].into_iter().enumerate() {
+        let mut empty = t.bounds.clone();
+        empty.max[i] = empty.min[i];
+        match rebuild(empty) {
+            Err(Error::Config { field, got, .. }) => {
+                assert_eq!(field, "theta_z_bounds");
+                assert!(got.starts_with(&format!("{name} in [")), "{got}");
+            }
+            other => panic!("entry {i}: {:?}", other.err()),
+        }
+    }
+    // d down to 0: z_hat can reach 0
+    let mut shallow = t.bounds.clone();
+    shallow.min[0] = 0.0;
+    match rebuild(shallow) {
+        Err(Error::Config {
+            field, expected, ..
+        }) => {
+            assert_eq!(field, "theta_z_bounds");
+            assert!(
+                expected.contains("z_hat = Y_z(q) theta_z > 0"),
+                "{expected}"
+            );
+        }
+        other => panic!("accepted a box with z_hat <= 0: {:?}", other.err()),
+    }
+}
