@@ -1123,8 +1123,8 @@ fn the_paper_tracker_checks_its_box_through_the_camera_model() {
     let t = avservo::Scenario::paper().tracker().unwrap();
     let rebuild = |bounds: avservo::tracker::Bounds| {
         Tracker::build(
-            t.robot.clone(),
-            t.camera.clone(),
+            t.robot,
+            t.camera,
             t.gains.clone(),
             bounds,
             "theta_z_bounds",
