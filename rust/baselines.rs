@@ -36,6 +36,7 @@
 //! is not finite, when the depth it uses is not positive, or when a matrix it must invert is
 //! singular.
 
+use crate::tracker::all_finite;
 use nalgebra::{Matrix2, Matrix2x3, Matrix3, Vector2, Vector3};
 
 pub mod chain;
@@ -169,11 +170,6 @@ pub fn min_singular_value(j: &Matrix3<f64>) -> f64 {
         q + 2.0 * p * (phi + 2.0 * std::f64::consts::FRAC_PI_3).cos()
     };
     lmin.max(0.0).sqrt()
-}
-
-#[inline]
-fn all_finite(v: &[f64]) -> bool {
-    v.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
 #[inline]

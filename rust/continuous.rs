@@ -56,10 +56,10 @@ impl Layout {
     #[inline]
     pub fn check_finite(&self, xs: &[f64]) -> std::result::Result<(), Cause> {
         let (joints, estimates) = xs.split_at(2 * self.n);
-        if !joints.iter().all(|v| v.is_finite()) {
+        if !crate::tracker::all_finite(joints) {
             return Err(Cause::NonFiniteState("q, qd"));
         }
-        if !estimates.iter().all(|v| v.is_finite()) {
+        if !crate::tracker::all_finite(estimates) {
             return Err(Cause::NonFiniteState("the estimates"));
         }
         Ok(())

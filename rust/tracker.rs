@@ -697,8 +697,9 @@ fn is_diagonal(m: &DMatrix<f64>) -> bool {
     true
 }
 
+/// Whether every entry of `v` is finite (branch-free: one pass, no early exit).
 #[inline(always)]
-fn all_finite(v: &[f64]) -> bool {
+pub(crate) fn all_finite(v: &[f64]) -> bool {
     v.iter().fold(true, |ok, x| ok & x.is_finite())
 }
 
