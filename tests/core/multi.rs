@@ -1117,6 +1117,58 @@ fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
 /// `Tracker::build` for the paper's models asks the camera model itself: a box whose
 /// entry is empty is refused naming it by the paper camera's name (`d`, `l2`, `l3`), and a
 /// box allowing z_hat <= 0 somewhere by the depth condition of `DepthBounds::validate`.
+/// The paper's arm model has no joint limits and no point Jacobians, so the tracker refuses the
+/// joint-limit and manipulability objectives for it by name (instead of driving psi with limits
+/// or a gradient it cannot evaluate); a rest posture, which needs neither, is accepted.
+#[test]
+fn the_paper_tracker_refuses_objectives_its_arm_model_cannot_evaluate() {
+    use avservo::tracker::PaperSizes;
+    let t = avservo::Scenario::paper().tracker().unwrap();
+    let rebuild = |redundancy: Redundancy| {
+        Tracker::build(
+            t.robot,
+            t.camera,
+            t.gains.clone(),
+            t.bounds.clone(),
+            "theta_z_bounds",
+            t.trajectories.clone(),
+            redundancy,
+            None,
+            PaperSizes,
+        )
+    };
+    let rest = Redundancy::RestPosture {
+        gain: 1.0,
+        q_rest: vec![0.1, 0.2, 0.3],
+    };
+    assert!(rebuild(rest).is_ok());
+    let refused = [
+        (
+            Redundancy::JointLimits { gain: 1.0 },
+            "joint_limits needs finite joint limits",
+        ),
+        (
+            Redundancy::Manipulability {
+                gain: 1.0,
+                link: 2,
+                offset: nalgebra::Vector3::zeros(),
+            },
+            "manipulability needs a serial chain",
+        ),
+    ];
+    for (redundancy, why) in refused {
+        match rebuild(redundancy.clone()) {
+            Err(Error::Config {
+                field, expected, ..
+            }) => {
+                assert_eq!(field, "redundancy");
+                assert!(expected.contains(why), "{expected}");
+            }
+            other => panic!("accepted {redundancy:?}: {:?}", other.err()),
+        }
+    }
+}
+
 #[test]
 fn the_paper_tracker_checks_its_box_through_the_camera_model() {
     use avservo::tracker::PaperSizes;
