@@ -475,6 +475,60 @@ fn regressor_tr_mul_is_the_transposed_regressor_times_a_vector() {
     }
 }
 
+/// Every `Dynamics` method refuses (panics, as documented) a state vector or a chain of other
+/// joints than its workspace, rather than reading a prefix of a longer vector.
+#[test]
+fn dynamics_refuses_vectors_and_chains_of_other_sizes() {
+    use std::panic::{catch_unwind, AssertUnwindSafe};
+    let (chain, _) = ur5();
+    let n = chain.dof();
+    let (puma, _) = puma560();
+    let short = SerialChain {
+        joints: puma.joints[..4].to_vec(),
+        links: puma.links[..4].to_vec(),
+        gravity: puma.gravity,
+    };
+    let ok = vec![0.1; n];
+    let long = vec![0.1; n + 1];
+    let theta = chain.parameters();
+    let message = |f: &mut dyn FnMut(&mut Dynamics)| -> String {
+        let mut d = Dynamics::new(&chain);
+        let e = catch_unwind(AssertUnwindSafe(|| f(&mut d))).expect_err("accepted");
+        e.downcast_ref::<String>().cloned().unwrap_or_default()
+    };
+    let want = format!("state vector of length {} for {n} joints", n + 1);
+    for k in 0..5 {
+        let vs: Vec<&[f64]> = (0..5)
+            .map(|i| if i == k { &long[..] } else { &ok[..] })
+            .collect();
+        let m = message(&mut |d| {
+            d.regressor_mul_and_tr_mul(&chain, vs[0], vs[1], vs[2], vs[3], &theta, vs[4]);
+        });
+        assert!(m.contains(&want), "vector {k}: {m}");
+    }
+    let m = message(&mut |d| {
+        d.regressor_tr_mul(&chain, &ok, &ok, &ok, &ok, &long);
+    });
+    assert!(m.contains(&want), "{m}");
+    let m = message(&mut |d| {
+        d.slotine_li(&short, &ok[..4], &ok[..4], &ok[..4], &ok[..4]);
+    });
+    assert!(
+        m.contains(&format!("chain has 4 joints, workspace {n}")),
+        "{m}"
+    );
+    let m = message(&mut |d| {
+        d.regressor_mul(&chain, &ok, &ok, &ok, &ok, &theta[1..]);
+    });
+    assert!(
+        m.contains(&format!(
+            "parameter vector of length {} for {n} joints",
+            12 * n - 1
+        )),
+        "{m}"
+    );
+}
+
 #[test]
 fn the_shared_pass_gives_both_products_exactly() {
     let mut rng = Rng::new(23);
