@@ -486,3 +486,47 @@ fn regressors_hold_for_a_perturbed_plant_and_any_estimate() {
         }
     }
 }
+
+/// The groups `link_translations` and `point_offsets` are exactly the nominally non-zero
+/// components (a component within 1e-12 of zero counts as zero and must be named singly).
+#[test]
+fn translation_and_offset_groups_are_the_non_zero_components() {
+    let (mut chain, _) = presets::ur5();
+    // exact zeros, a component at the threshold and one just above it
+    chain.joints[1].origin.translation.vector = Vector3::new(0.0, 1e-12, -2e-12);
+    let pts = [
+        FeaturePoint {
+            link: 5,
+            offset: Vector3::new(0.0, -1e-12, 0.1),
+        },
+        FeaturePoint {
+            link: 2,
+            offset: Vector3::new(0.05, 0.0, 3e-12),
+        },
+    ];
+    let want_links: Vec<Quantity> = chain
+        .joints
+        .iter()
+        .enumerate()
+        .flat_map(|(j, jt)| {
+            (0..3)
+                .filter(move |&a| jt.origin.translation.vector[a].abs() > 1e-12)
+                .map(move |axis| Quantity::Translation { joint: j, axis })
+        })
+        .collect();
+    // the preset's own non-zero origins are there, joint 1's only beyond the threshold
+    assert!(want_links.contains(&Quantity::Translation { joint: 1, axis: 2 }));
+    assert!(!want_links.contains(&Quantity::Translation { joint: 1, axis: 1 }));
+    assert!(!want_links.contains(&Quantity::Translation { joint: 1, axis: 0 }));
+    let got = Quantity::parse(&names(&["link_translations"]), &chain, &pts, "uncertain").unwrap();
+    assert_eq!(got, want_links);
+    let got = Quantity::parse(&names(&["point_offsets"]), &chain, &pts, "uncertain").unwrap();
+    assert_eq!(
+        got,
+        vec![
+            Quantity::Offset { point: 0, axis: 2 },
+            Quantity::Offset { point: 1, axis: 0 },
+            Quantity::Offset { point: 1, axis: 2 },
+        ]
+    );
+}
