@@ -916,28 +916,27 @@ mod tests {
             .matched
             .as_ref()
             .is_some_and(|g| Arc::ptr_eq(g, kin.geometry())));
-        // another geometry (every joint's origin rotated): nothing taken
-        let mut other = chain.clone();
-        for j in &mut other.joints {
+        // another geometry: nothing taken, nothing remembered
+        let refuses = |geometry: &SerialChain| {
+            let mut kin = Kinematics::new(geometry);
+            kin.update(&q);
+            let mut d = fresh();
+            d.share_joints(&kin);
+            assert_eq!(taken(&d, &kin), vec![false; n]);
+            assert!(d.work.matched.is_none());
+        };
+        let turned = |j: &mut crate::chain::Joint| {
             j.origin.rotation =
                 UnitQuaternion::from_euler_angles(0.1, 0.0, 0.0) * j.origin.rotation;
-        }
-        let mut kin_other = Kinematics::new(&other);
-        kin_other.update(&q);
-        let mut d = fresh();
-        d.share_joints(&kin_other);
-        assert_eq!(taken(&d, &kin_other), vec![false; n]);
-        assert!(d.work.matched.is_none());
+        };
+        // every joint's origin rotated
+        let mut other = chain.clone();
+        other.joints.iter_mut().for_each(turned);
+        refuses(&other);
         // one joint of another geometry is enough to take nothing
         let mut one = chain.clone();
-        one.joints[3].origin.rotation =
-            UnitQuaternion::from_euler_angles(0.1, 0.0, 0.0) * one.joints[3].origin.rotation;
-        let mut kin_one = Kinematics::new(&one);
-        kin_one.update(&q);
-        let mut d = fresh();
-        d.share_joints(&kin_one);
-        assert_eq!(taken(&d, &kin_one), vec![false; n]);
-        assert!(d.work.matched.is_none());
+        turned(&mut one.joints[3]);
+        refuses(&one);
         // a chain of other joints: nothing taken, no panic
         let (puma, _) = presets::puma560();
         let short = SerialChain {
