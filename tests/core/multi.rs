@@ -1114,29 +1114,34 @@ fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
     }
 }
 
-/// `Tracker::build` for the paper's models asks the camera model itself: a box whose
-/// entry is empty is refused naming it by the paper camera's name (`d`, `l2`, `l3`), and a
-/// box allowing z_hat <= 0 somewhere by the depth condition of `DepthBounds::validate`.
+/// The paper's tracker (its scenario's models, gains and paths) built again with another
+/// projection box or null-space objective.
+fn paper_tracker_with(
+    bounds: Option<avservo::tracker::Bounds>,
+    redundancy: Option<Redundancy>,
+) -> avservo::Result<()> {
+    use avservo::tracker::PaperSizes;
+    let t = avservo::Scenario::paper().tracker().unwrap();
+    Tracker::build(
+        t.robot,
+        t.camera,
+        t.gains.clone(),
+        bounds.unwrap_or_else(|| t.bounds.clone()),
+        "theta_z_bounds",
+        t.trajectories.clone(),
+        redundancy.unwrap_or_else(|| t.redundancy.clone()),
+        None,
+        PaperSizes,
+    )
+    .map(|_| ())
+}
+
 /// The paper's arm model has no joint limits and no point Jacobians, so the tracker refuses the
 /// joint-limit and manipulability objectives for it by name (instead of driving psi with limits
 /// or a gradient it cannot evaluate); a rest posture, which needs neither, is accepted.
 #[test]
 fn the_paper_tracker_refuses_objectives_its_arm_model_cannot_evaluate() {
-    use avservo::tracker::PaperSizes;
-    let t = avservo::Scenario::paper().tracker().unwrap();
-    let rebuild = |redundancy: Redundancy| {
-        Tracker::build(
-            t.robot,
-            t.camera,
-            t.gains.clone(),
-            t.bounds.clone(),
-            "theta_z_bounds",
-            t.trajectories.clone(),
-            redundancy,
-            None,
-            PaperSizes,
-        )
-    };
+    let rebuild = |redundancy: Redundancy| paper_tracker_with(None, Some(redundancy));
     let rest = Redundancy::RestPosture {
         gain: 1.0,
         q_rest: vec![0.1, 0.2, 0.3],
@@ -1169,23 +1174,13 @@ fn the_paper_tracker_refuses_objectives_its_arm_model_cannot_evaluate() {
     }
 }
 
+/// `Tracker::build` for the paper's models asks the camera model itself: a box whose
+/// entry is empty is refused naming it by the paper camera's name (`d`, `l2`, `l3`), and a
+/// box allowing z_hat <= 0 somewhere by the depth condition of `DepthBounds::validate`.
 #[test]
 fn the_paper_tracker_checks_its_box_through_the_camera_model() {
-    use avservo::tracker::PaperSizes;
     let t = avservo::Scenario::paper().tracker().unwrap();
-    let rebuild = |bounds: avservo::tracker::Bounds| {
-        Tracker::build(
-            t.robot,
-            t.camera,
-            t.gains.clone(),
-            bounds,
-            "theta_z_bounds",
-            t.trajectories.clone(),
-            t.redundancy.clone(),
-            None,
-            PaperSizes,
-        )
-    };
+    let rebuild = |bounds: avservo::tracker::Bounds| paper_tracker_with(Some(bounds), None);
     assert!(rebuild(t.bounds.clone()).is_ok());
     for (i, name) in ["d", "l2", "l3"].into_iter().enumerate() {
         let mut empty = t.bounds.clone();
