@@ -52,7 +52,7 @@ fn run<C: Controller>(rate: f64, ctl: &mut C, duration: f64) -> Stats {
         actuators: Actuators::unlimited(),
         seed: 1,
     };
-    let sim = SampledSim::new(
+    let sim = SampledSim::build(
         plant,
         sampling,
         sc.q0.as_slice(),

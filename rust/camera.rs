@@ -213,7 +213,7 @@ struct LinkImageMap {
 impl LinkImageMap {
     /// `P_j(x, theta_k)` for link `j` = 0 (link 2) or 1 (link 3).
     #[inline]
-    fn new(j: usize, x: &Vector2<f64>, th: &ThetaK) -> Self {
+    fn at(j: usize, x: &Vector2<f64>, th: &ThetaK) -> Self {
         LinkImageMap {
             ux: x[0] * th[4 + j],
             uy: th[j],
@@ -271,8 +271,8 @@ fn link_maps_times(
 /// structurally non-zero entries of the W matrices that [`Arm3Kinematics::new`] builds.
 #[inline(always)]
 pub fn jhat(k: &Arm3Kinematics, x: &Vector2<f64>, theta_k: &ThetaK) -> Matrix2x3<f64> {
-    let p2 = LinkImageMap::new(0, x, theta_k);
-    let p3 = LinkImageMap::new(1, x, theta_k);
+    let p2 = LinkImageMap::at(0, x, theta_k);
+    let p3 = LinkImageMap::at(1, x, theta_k);
     link_maps_times(&p2, &p3, &k.w2, &k.w3)
 }
 
@@ -287,8 +287,8 @@ pub fn jhat_dot(
     theta_k: &ThetaK,
     theta_k_dot: &ThetaK,
 ) -> Matrix2x3<f64> {
-    let p2 = LinkImageMap::new(0, x, theta_k);
-    let p3 = LinkImageMap::new(1, x, theta_k);
+    let p2 = LinkImageMap::at(0, x, theta_k);
+    let p3 = LinkImageMap::at(1, x, theta_k);
     let p2_dot = LinkImageMap::rate(0, x, xdot, theta_k, theta_k_dot);
     let p3_dot = LinkImageMap::rate(1, x, xdot, theta_k, theta_k_dot);
     link_maps_times(&p2_dot, &p3_dot, &k.w2, &k.w3)

@@ -233,7 +233,7 @@ impl ChainScenario {
         e.robot.validate("estimate.robot")?;
         e.camera.validate("estimate.camera")?;
         let q = Quantity::parse(&self.uncertain, &e.robot, &e.points, "uncertain")?;
-        VisionModel::new(&e.robot, &e.camera, &e.points, &q)
+        VisionModel::build(&e.robot, &e.camera, &e.points, &q)
     }
 
     /// The controller's model at its initial estimates: the estimate side's chain, camera and
@@ -423,7 +423,7 @@ impl ChainScenario {
             .iter()
             .map(|c| Trajectory::Circle(*c))
             .collect();
-        let tracker = MultiTracker::new(
+        let tracker = MultiTracker::for_chain(
             e.robot.clone(),
             vision,
             gains,

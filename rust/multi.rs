@@ -295,9 +295,9 @@ fn column_dots(m: &nalgebra::DMatrix<f64>, v: &[f64], out: &mut [f64]) {
 }
 
 impl MultiTracker {
-    /// A validated tracker.
+    /// A validated tracker of a chain and m points (Section IV), over [`Tracker::build`].
     #[allow(clippy::too_many_arguments)]
-    pub fn new(
+    pub fn for_chain(
         chain: SerialChain,
         vision: VisionModel,
         gains: MultiGains,

@@ -180,7 +180,7 @@ pub struct AdaptiveSampled<R: RobotModel, C: CameraSide<R>, S: Sizes> {
 
 impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
     /// From the tracker and its initial estimates (theta_z_hat inside the bounds).
-    pub fn new(
+    pub fn build(
         tracker: Tracker<R, C, S>,
         theta_d: &[f64],
         theta_k: &[f64],
@@ -470,7 +470,7 @@ impl<P: PlantModel> SteppedPlant for Rk4Plant<'_, P> {
 
 impl<P: PlantModel> SampledSim<P> {
     /// Validates and builds.
-    pub fn new(
+    pub fn build(
         plant: P,
         sampling: Sampling,
         q0: &[f64],

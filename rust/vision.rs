@@ -525,7 +525,7 @@ pub struct VisionEval {
 impl VisionModel {
     /// Builds the parameterisation from the controller's nominal chain, camera and points, and
     /// the uncertain quantities (see [`Quantity::parse`]).
-    pub fn new(
+    pub fn build(
         chain: &SerialChain,
         cam: &PinholeCamera,
         points: &[FeaturePoint],

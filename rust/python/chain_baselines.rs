@@ -26,7 +26,7 @@ fn sampled_sim(
 ) -> R<(ChainScenario, SampledSim<ChainPlant>)> {
     let (sc, _callback) = scenario_of(scenario)?;
     let sampling = sampling.build()?;
-    let sim = SampledSim::new(sc.plant(), sampling, &sc.q0, &sc.qd0, sc.duration, None)?;
+    let sim = SampledSim::build(sc.plant(), sampling, &sc.q0, &sc.qd0, sc.duration, None)?;
     Ok((sc, sim))
 }
 

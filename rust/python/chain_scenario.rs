@@ -691,7 +691,7 @@ fn chain_simulate_sampled(
         tracker,
         ..
     } = sim;
-    let mut ctl = crate::sampled::AdaptiveSampled::new(
+    let mut ctl = crate::sampled::AdaptiveSampled::build(
         tracker,
         init.theta_d.as_slice(),
         init.theta_k.as_slice(),
@@ -699,7 +699,7 @@ fn chain_simulate_sampled(
         adaptive.adaptation(),
     )
     .map_err(e)?;
-    let ss = crate::sampled::SampledSim::new(
+    let ss = crate::sampled::SampledSim::build(
         own,
         sampling,
         q0.as_slice(),

@@ -455,7 +455,7 @@ pub(super) fn simulate_sampled(
     let est = sc.estimate;
     // names the estimate's own field (estimate.camera_distance, estimate.link_lengths[i])
     crate::control::check_estimates(&tracker.bounds, &est).map_err(e)?;
-    let mut ctl = AdaptiveSampled::new(
+    let mut ctl = AdaptiveSampled::build(
         tracker,
         est.theta_d.as_slice(),
         est.theta_k.as_slice(),
@@ -463,7 +463,7 @@ pub(super) fn simulate_sampled(
         adaptive.adaptation(),
     )
     .map_err(e)?;
-    let sim = SampledSim::new(
+    let sim = SampledSim::build(
         own,
         sampling,
         sc.q0.as_slice(),
@@ -488,7 +488,7 @@ fn sampled_sim(
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
-    let sim = SampledSim::new(
+    let sim = SampledSim::build(
         plant,
         sampling,
         sc.q0.as_slice(),

@@ -71,7 +71,7 @@ fn run<C: avservo::sampled::Controller>(
         actuators: Actuators::unlimited(),
         seed: 7,
     };
-    let sim = SampledSim::new(
+    let sim = SampledSim::build(
         plant(),
         sampling,
         sc.q0.as_slice(),

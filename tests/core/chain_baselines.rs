@@ -42,7 +42,7 @@ fn run<C: Controller>(
     duration: f64,
     ctl: &mut C,
 ) -> SampledOutcome {
-    let sim = SampledSim::new(
+    let sim = SampledSim::build(
         sc.plant(),
         sampling(rate_hz),
         &sc.q0,
@@ -429,7 +429,7 @@ fn computed_torque_on_the_paper_arm_equals_the_fixed_size_one() {
         robot: ps.robot.clone(),
         camera: ps.camera.clone(),
     };
-    let sim = SampledSim::new(
+    let sim = SampledSim::build(
         plant,
         sampling(1000.0),
         ps.q0.as_slice(),

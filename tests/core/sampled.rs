@@ -29,7 +29,7 @@ fn ideal(rate: f64, substeps: usize) -> Sampling {
 }
 
 fn sim(sc: &Scenario, s: Sampling, duration: f64) -> avservo::Result<SampledSim<Plant>> {
-    SampledSim::new(
+    SampledSim::build(
         plant(sc),
         s,
         sc.q0.as_slice(),
@@ -42,7 +42,7 @@ fn sim(sc: &Scenario, s: Sampling, duration: f64) -> avservo::Result<SampledSim<
 /// The paper's sampled simulation with V (26).
 fn sim_with_v(sc: &Scenario, s: Sampling, duration: f64) -> SampledSim<Plant> {
     let lyap = avservo::sim::paper_lyapunov(&sc.tracker().unwrap(), plant(sc).truth());
-    SampledSim::new(
+    SampledSim::build(
         plant(sc),
         s,
         sc.q0.as_slice(),
@@ -61,7 +61,7 @@ fn controller(
     avservo::tracker::PaperSizes,
 > {
     let e = sc.estimate;
-    AdaptiveSampled::new(
+    AdaptiveSampled::build(
         sc.tracker().unwrap(),
         e.theta_d.as_slice(),
         e.theta_k.as_slice(),
@@ -401,7 +401,7 @@ fn a_chain_with_three_points_runs_in_the_sampled_loop() {
     );
     let lyap = msim.lyapunov_function().clone();
     let avservo::multisim::MultiSim { plant, tracker, .. } = msim;
-    let mut ctl = AdaptiveSampled::new(
+    let mut ctl = AdaptiveSampled::build(
         tracker,
         init.theta_d.as_slice(),
         init.theta_k.as_slice(),
@@ -409,7 +409,7 @@ fn a_chain_with_three_points_runs_in_the_sampled_loop() {
         Adaptation::ALL,
     )
     .unwrap();
-    let s = SampledSim::new(plant, ideal(8000.0, 1), &q0, &qd0, 0.3, Some(lyap)).unwrap();
+    let s = SampledSim::build(plant, ideal(8000.0, 1), &q0, &qd0, 0.3, Some(lyap)).unwrap();
     let out = s.run(&mut ctl);
     assert!(out.divergence.is_none(), "{:?}", out.divergence);
     let r = &out.record;
@@ -828,7 +828,7 @@ fn the_plant_is_integrated_at_fourth_order_between_updates() {
 #[test]
 fn a_bad_initial_state_or_duration_is_a_config_error() {
     let sc = Scenario::paper();
-    let build = |q0: &[f64], qd0: &[f64], duration: f64| match SampledSim::new(
+    let build = |q0: &[f64], qd0: &[f64], duration: f64| match SampledSim::build(
         plant(&sc),
         ideal(1000.0, 2),
         q0,

@@ -172,7 +172,7 @@ fn regressors_reproduce_depth_and_image_velocity() {
     let mut rng = Rng::new(0x51DE);
     for (label, chain, cam, pts, unc, q0) in setups() {
         let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
-        let vm = VisionModel::new(&chain, &cam, &pts, &qs).unwrap();
+        let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
         let (tz, tk) = vm.values(&chain, &cam, &pts);
         let mut ev = vm.workspace();
         let mut kin = Kinematics::new(&chain);
@@ -202,7 +202,7 @@ fn derivatives_of_z_hat_and_jhat_match_finite_differences() {
     let mut rng = Rng::new(0xD1FF);
     for (label, chain, cam, pts, unc, q0) in setups() {
         let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
-        let vm = VisionModel::new(&chain, &cam, &pts, &qs).unwrap();
+        let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
         let (tz, tk) = vm.values(&chain, &cam, &pts);
         let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
         let qdd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
@@ -278,7 +278,7 @@ fn paper_arm_as_a_chain_has_the_papers_regressors() {
         "u",
     )
     .unwrap();
-    let vm = VisionModel::new(&chain, &cam, &pts, &qs).unwrap();
+    let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
     let zmap = ["camera.x", "joint3.x", "point0.x"];
     let kmap = [
         "alpha_x*joint3.x",
@@ -381,7 +381,7 @@ fn bad_names_and_points_are_config_errors() {
         link: 6,
         offset: Vector3::zeros(),
     }];
-    let e = VisionModel::new(&chain, &cam, &far, &[]).unwrap_err();
+    let e = VisionModel::build(&chain, &cam, &far, &[]).unwrap_err();
     assert!(e.to_string().contains("points[0].link"), "{e}");
     let mut skew = cam.clone();
     skew.rotation[(0, 0)] += 0.1;
@@ -440,7 +440,7 @@ fn regressors_hold_for_a_perturbed_plant_and_any_estimate() {
             names(&["point_offsets", "principal_point"]),
         ] {
             let qs = Quantity::parse(&set, &chain, &pts, "uncertain").unwrap();
-            let vm = VisionModel::new(&chain, &cam, &pts, &qs).unwrap();
+            let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
             // the plant: every uncertain quantity moved
             let (mut pc, mut ppts, mut pcam) = (chain.clone(), pts.clone(), cam.clone());
             let mut rotate = false;
