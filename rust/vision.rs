@@ -416,26 +416,60 @@ fn grouped_terms(pairs: &[Pair], sets: &mut RobSets) -> Vec<Term> {
         .collect()
 }
 
-/// Whether `R_f(q) v` is the same for every q: `axis_j x R_f v = 0` for every joint `j <= f`,
-/// checked at a few fixed configurations.
-fn is_constant(chain: &SerialChain, f: usize, v: &Vector3<f64>) -> bool {
-    let n = chain.dof();
-    let mut k = Kinematics::new(chain);
-    let scale = v.norm();
-    if scale == 0.0 {
-        return true;
+/// The kinematics at four fixed generic configurations, at which the structure of the robot
+/// vectors is probed: a property of `R_f(q) v` that holds at all four holds for every q (a
+/// product of sines and cosines of q that is not identically zero vanishes only on a set of
+/// measure zero, which these miss).
+struct Probes(Vec<Kinematics>);
+
+impl Probes {
+    fn of(chain: &SerialChain) -> Self {
+        let n = chain.dof();
+        Probes(
+            (0..4)
+                .map(|s| {
+                    let q: Vec<f64> = (0..n)
+                        .map(|j| 0.7 * s as f64 + 0.37 * j as f64 + 0.11)
+                        .collect();
+                    let mut k = Kinematics::new(chain);
+                    k.update(&q);
+                    k
+                })
+                .collect(),
+        )
     }
-    for s in 0..4 {
-        let q: Vec<f64> = (0..n)
-            .map(|j| 0.7 * s as f64 + 0.37 * j as f64 + 0.11)
-            .collect();
-        k.update(&q);
+}
+
+/// Whether `R_f(q) v` is the same for every q: `axis_j x R_f v = 0` for every joint `j <= f`.
+fn is_constant(probes: &Probes, f: usize, v: &Vector3<f64>) -> bool {
+    let tol = 1e-12 * v.norm();
+    probes.0.iter().all(|k| {
         let rho = k.rot[f] * v;
-        if (0..=f).any(|j| k.axis[j].cross(&rho).norm() > 1e-12 * scale) {
-            return false;
-        }
+        (0..=f).all(|j| k.axis[j].cross(&rho).norm() <= tol)
+    })
+}
+
+/// Whether a depth-row term `ell' R_f(q) v` is zero for every q (a camera axis orthogonal to
+/// a vector that stays in a plane, like a horizontal link moved by a vertical first joint).
+fn depth_term_vanishes(probes: &Probes, ell: &Vector3<f64>, r: &RobotVector) -> bool {
+    let tol = 1e-12 * ell.norm() * r.v.norm();
+    match r.frame {
+        None => ell.dot(&r.v).abs() <= tol,
+        Some(f) => probes
+            .0
+            .iter()
+            .all(|k| ell.dot(&(k.rot[f] * r.v)).abs() <= tol),
     }
-    true
+}
+
+/// Whether a velocity-row term `ell' d/dt (R_f(q) v)` is zero for every q and qd: `ell'
+/// (axis_j x R_f v) = 0` for every joint `j <= f` (`ell' R_f v` is the same for every q).
+fn velocity_term_vanishes(probes: &Probes, ell: &Vector3<f64>, f: usize, v: &Vector3<f64>) -> bool {
+    let tol = 1e-12 * ell.norm() * v.norm();
+    probes.0.iter().all(|k| {
+        let rho = k.rot[f] * v;
+        (0..=f).all(|j| ell.dot(&k.axis[j].cross(&rho)).abs() <= tol)
+    })
 }
 
 /// The structure of one feature point's three rows.
@@ -533,6 +567,7 @@ impl VisionModel {
     ) -> Result<Self> {
         let n = chain.dof();
         validate_points(points, n)?;
+        let probes = Probes::of(chain);
         let idx = |q: Quantity| uncertain.iter().position(|u| *u == q).map(|i| i as u16);
         let val = |q: Quantity| q.value(chain, cam, points);
 
@@ -670,7 +705,7 @@ impl VisionModel {
             // joint's offset along its own axis) is a constant: it has no velocity terms
             for (r, _) in rob.iter_mut() {
                 if let Some(f) = r.frame {
-                    if is_constant(chain, f, &r.v) {
+                    if is_constant(&probes, f, &r.v) {
                         let mut k = Kinematics::new(chain);
                         k.update(&vec![0.0; n]);
                         *r = RobotVector {
@@ -693,9 +728,13 @@ impl VisionModel {
             }
             rob.extend(cpos);
 
+            // the terms, but none that is zero whatever q: a parameter would multiply nothing
             let mut z_pairs = Vec::new();
-            for (ci, (_, cm)) in cam_rows[0].iter().enumerate() {
-                for (ri, (_, rm)) in rob.iter().enumerate() {
+            for (ci, (fac, cm)) in cam_rows[0].iter().enumerate() {
+                for (ri, (r, rm)) in rob.iter().enumerate() {
+                    if depth_term_vanishes(&probes, &fac.ell, r) {
+                        continue;
+                    }
                     let param = intern(&mut mono_z, mono_union(cm, rm));
                     z_pairs.push(Pair {
                         cam: ci,
@@ -707,10 +746,13 @@ impl VisionModel {
             let mut k_pairs: [Vec<Pair>; 2] = [Vec::new(), Vec::new()];
             for row in 0..2 {
                 for (ri, (r, rm)) in rob.iter().enumerate().take(n_moving) {
-                    if r.frame.is_none() {
+                    let Some(f) = r.frame else {
                         continue; // constant: no velocity
-                    }
-                    for (ci, (_, cm)) in cam_rows[row + 1].iter().enumerate() {
+                    };
+                    for (ci, (fac, cm)) in cam_rows[row + 1].iter().enumerate() {
+                        if velocity_term_vanishes(&probes, &fac.ell, f, &r.v) {
+                            continue;
+                        }
                         let param = intern(&mut mono_k, mono_union(cm, rm));
                         k_pairs[row].push(Pair {
                             cam: ci,
@@ -778,21 +820,22 @@ impl VisionModel {
                 pm.k_terms[row] = grouped_terms(&pm.k_pairs[row], &mut k_sets);
             }
             pm.k_sets = k_sets;
-            // Jhat: the pairs of each row come in runs of one robot vector; the u and v rows
-            // hold the same vectors in the same order (by construction)
+            // Jhat: the pairs of each row come in runs of one robot vector, in the order of the
+            // vectors; a vector may have terms in one row only (its run in the other is empty),
+            // so both rows list the vectors of either, in the order they first appear
+            let mut moving: Vec<usize> = Vec::new();
+            for p in pm.k_pairs.iter().flatten() {
+                if !moving.contains(&p.rob) {
+                    moving.push(p.rob);
+                }
+            }
             let mut runs: [Vec<(usize, usize)>; 2] = [Vec::new(), Vec::new()];
             for (row, run) in runs.iter_mut().enumerate() {
-                let pairs = &pm.k_pairs[row];
                 let mut cols: Vec<(usize, usize)> = Vec::new();
-                let mut start = 0;
-                while start < pairs.len() {
-                    let rob = pairs[start].rob;
-                    let mut end = start;
-                    while end < pairs.len() && pairs[end].rob == rob {
-                        end += 1;
-                    }
-                    let list: Vec<(usize, usize)> = pairs[start..end]
+                for &rob in &moving {
+                    let list: Vec<(usize, usize)> = pm.k_pairs[row]
                         .iter()
+                        .filter(|p| p.rob == rob)
                         .map(|p| (p.cam, p.param.unwrap_or(nk)))
                         .collect();
                     let class = match pm.k_classes[row]
@@ -808,16 +851,9 @@ impl VisionModel {
                         }
                     };
                     run.push((rob, class));
-                    start = end;
                 }
                 pm.k_cols[row] = cols;
             }
-            // by construction (the zip below relies on it)
-            debug_assert_eq!(
-                runs[0].iter().map(|r| r.0).collect::<Vec<_>>(),
-                runs[1].iter().map(|r| r.0).collect::<Vec<_>>(),
-                "u and v rows hold the same vectors"
-            );
             pm.k_groups = runs[0]
                 .iter()
                 .zip(&runs[1])
@@ -1174,17 +1210,18 @@ mod tests {
         let axis = Vector3::new(1.0, 2.0, 3.0).normalize();
         chain.joints[0].axis = axis;
         let off = axis.cross(&Vector3::x()).normalize();
+        let probes = Probes::of(&chain);
         for len in [1e-3, 1.0, 1e3] {
             assert!(
-                is_constant(&chain, 0, &(axis * len)),
+                is_constant(&probes, 0, &(axis * len)),
                 "{len} along the axis"
             );
-            assert!(!is_constant(&chain, 0, &(off * len)), "{len} off the axis");
+            assert!(!is_constant(&probes, 0, &(off * len)), "{len} off the axis");
             assert!(
-                !is_constant(&chain, 1, &(axis * len)),
+                !is_constant(&probes, 1, &(axis * len)),
                 "{len} moved by joint 1"
             );
         }
-        assert!(is_constant(&chain, 0, &Vector3::zeros()));
+        assert!(is_constant(&probes, 0, &Vector3::zeros()));
     }
 }

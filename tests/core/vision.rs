@@ -7,7 +7,7 @@ use avservo::camera::{self, Camera};
 use avservo::chain::{presets, Kinematics, SerialChain};
 use avservo::robot::Arm3Kinematics;
 use avservo::vision::{FeaturePoint, PinholeCamera, Quantity, VisionEval, VisionModel};
-use nalgebra::{DMatrix, DVector, Vector2, Vector3};
+use nalgebra::{DMatrix, DVector, Matrix3, Vector2, Vector3};
 
 use crate::common::numeric::{d8, Rng};
 
@@ -154,6 +154,42 @@ fn setups() -> Vec<Setup> {
                 format!("{label} {set:?}"),
                 chain.clone(),
                 cam.clone(),
+                pts.clone(),
+                set,
+                q0.clone(),
+            ));
+        }
+        // Cameras whose rotation has exact zeros and repeated entries, some entries uncertain
+        // (the others known): a factor of a known zero entry is dropped, and where two known
+        // entries of a row are equal (R_00 = R_02, 45 degrees about y) the u0 factor of the
+        // row merges with its alpha_x factor.
+        let (c, s) = (
+            std::f64::consts::FRAC_1_SQRT_2,
+            std::f64::consts::FRAC_1_SQRT_2,
+        );
+        for (rotation, set) in [
+            (
+                Matrix3::new(1.0, 0.0, 0.0, 0.0, 0.8, -0.6, 0.0, 0.6, 0.8),
+                names(&["camera.R00", "alpha_x", "link_translations"]),
+            ),
+            (
+                Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c),
+                names(&["camera.R11", "camera.R21", "point_offsets"]),
+            ),
+        ] {
+            let mut kin = Kinematics::new(&chain);
+            kin.update(&q0);
+            let target = kin.point(pts[0].link, &pts[0].offset);
+            let cam = PinholeCamera {
+                position: target - rotation.column(2) * 1.6,
+                rotation,
+                ..cam.clone()
+            };
+            cam.validate("camera").unwrap();
+            out.push((
+                format!("{label} {set:?} rotation {rotation:?}"),
+                chain.clone(),
+                cam,
                 pts.clone(),
                 set,
                 q0.clone(),
@@ -529,4 +565,54 @@ fn translation_and_offset_groups_are_the_non_zero_components() {
             Quantity::Offset { point: 1, axis: 2 },
         ]
     );
+}
+
+/// No parameter of theta_z or theta_k multiplies an identically zero column of Y_z or Y_k: a
+/// product of nominal zeros (a known zero rotation entry, a known zero translation component)
+/// is dropped from the parameterisation, not kept as an estimate that nothing can move.
+#[test]
+fn every_parameter_multiplies_a_non_zero_regressor_column() {
+    let mut rng = Rng::new(0xC01);
+    for (label, chain, cam, pts, unc, q0) in setups() {
+        let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
+        let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
+        let (tz, tk) = vm.values(&chain, &cam, &pts);
+        let (mut col_z, mut col_k) = (vec![0.0f64; tz.len()], vec![0.0f64; tk.len()]);
+        let mut ev = vm.workspace();
+        let mut kin = Kinematics::new(&chain);
+        for _ in 0..10 {
+            let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
+            let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (_, x, xd) = observe(&chain, &cam, &pts, &q, &qd);
+            kin.update(&q);
+            evaluate_at(
+                &vm,
+                &kin,
+                &qd,
+                &x,
+                &xd,
+                tz.as_slice(),
+                tk.as_slice(),
+                &mut ev,
+            );
+            for (j, c) in col_z.iter_mut().enumerate() {
+                *c = c.max(ev.y_z.column(j).amax());
+            }
+            for (j, c) in col_k.iter_mut().enumerate() {
+                *c = c.max(ev.y_k.column(j).amax());
+            }
+        }
+        for (what, cols, names) in [
+            ("theta_z", &col_z, vm.theta_z_names()),
+            ("theta_k", &col_k, vm.theta_k_names()),
+        ] {
+            let scale = cols.iter().fold(0.0f64, |a, b| a.max(*b));
+            for (c, name) in cols.iter().zip(names) {
+                assert!(
+                    *c > 1e-9 * scale,
+                    "{label}: {what} entry {name} multiplies a zero column ({c:.2e})"
+                );
+            }
+        }
+    }
 }
