@@ -905,10 +905,6 @@ impl VisionModel {
     pub fn quantity_names(&self) -> &[String] {
         &self.quantity_names
     }
-    /// The link each point sits on.
-    pub fn point_link(&self, i: usize) -> usize {
-        self.points[i].link
-    }
 
     /// `(theta_z, theta_k)` of a model with the same structure (same uncertain quantities): the
     /// initial estimates from the nominal model, the truth from the plant.
