@@ -194,11 +194,12 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
             ("estimate.theta_z", theta_z, nz),
         ] {
             if v.len() != len || v.iter().any(|x| !x.is_finite()) {
-                return Err(Error::config(
-                    field,
-                    format!("{len} finite numbers"),
-                    format!("{} numbers", v.len()),
-                ));
+                let got = if v.len() != len {
+                    format!("{} numbers", v.len())
+                } else {
+                    "a non-finite entry".to_string()
+                };
+                return Err(Error::config(field, format!("{len} finite numbers"), got));
             }
         }
         if !tracker.bounds.contains(theta_z) {

@@ -973,3 +973,52 @@ fn the_record_is_reserved_once_and_the_memory_estimate_counts_its_numbers() {
     let need = [1, 6, 6, 6, 6, 6, 6, 6, 3, 3, 6, 46, 29, 8, 1].map(|w| 7 * w);
     assert!(got.iter().zip(need).all(|(c, n)| *c >= n), "{got:?}");
 }
+
+/// The controller refuses initial estimates of another size or with a non-finite entry, each
+/// by its field, and depth estimates outside the projection box.
+#[test]
+fn the_controller_refuses_estimates_of_other_sizes_or_non_finite_ones() {
+    let sc = Scenario::paper();
+    let e = sc.estimate;
+    let (d, k, z) = (
+        e.theta_d.as_slice(),
+        e.theta_k.as_slice(),
+        e.theta_z.as_slice(),
+    );
+    let refusal = |d: &[f64], k: &[f64], z: &[f64]| match AdaptiveSampled::build(
+        sc.tracker().unwrap(),
+        d,
+        k,
+        z,
+        Adaptation::ALL,
+    ) {
+        Err(avservo::Error::Config { field, got, .. }) => (field, got),
+        Ok(_) => ("ok".to_string(), String::new()),
+        Err(e) => panic!("{e}"),
+    };
+    assert_eq!(refusal(d, k, z).0, "ok");
+    let mut nan_k = k.to_vec();
+    nan_k[2] = f64::NAN;
+    let mut inf_z = z.to_vec();
+    inf_z[0] = f64::INFINITY;
+    for (got, want) in [
+        (refusal(&d[1..], k, z), ("estimate.theta_d", "9 numbers")),
+        (
+            refusal(d, &nan_k, z),
+            ("estimate.theta_k", "a non-finite entry"),
+        ),
+        (
+            refusal(d, k, &[z, &[1.0]].concat()),
+            ("estimate.theta_z", "4 numbers"),
+        ),
+        (
+            refusal(d, k, &inf_z),
+            ("estimate.theta_z", "a non-finite entry"),
+        ),
+    ] {
+        assert_eq!((got.0.as_str(), got.1.as_str()), want);
+    }
+    let mut out_z = z.to_vec();
+    out_z[0] = 1e6;
+    assert_eq!(refusal(d, k, &out_z).0, "bounds");
+}
