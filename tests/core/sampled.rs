@@ -836,23 +836,36 @@ fn a_bad_initial_state_or_duration_is_a_config_error() {
         duration,
         None,
     ) {
-        Err(avservo::Error::Config { field, .. }) => field,
-        Ok(_) => "ok".to_string(),
+        Err(avservo::Error::Config {
+            field, expected, ..
+        }) => (field, expected),
+        Ok(_) => ("ok".to_string(), String::new()),
         Err(e) => panic!("{e}"),
     };
     let (q0, qd0) = (sc.q0.as_slice(), sc.qd0.as_slice());
-    assert_eq!(build(q0, qd0, 1.0), "ok");
-    assert_eq!(build(&q0[..2], qd0, 1.0), "q0");
-    assert_eq!(build(q0, &[0.0, f64::NAN, 0.0], 1.0), "qd0");
-    assert_eq!(build(q0, &[0.0; 4], 1.0), "qd0");
-    for d in [0.0, -1.0, f64::NAN, f64::INFINITY, 4e-4] {
-        assert_eq!(build(q0, qd0, d), "duration", "duration {d}");
+    assert_eq!(build(q0, qd0, 1.0).0, "ok");
+    assert_eq!(build(&q0[..2], qd0, 1.0).0, "q0");
+    assert_eq!(build(q0, &[0.0, f64::NAN, 0.0], 1.0).0, "qd0");
+    assert_eq!(build(q0, &[0.0; 4], 1.0).0, "qd0");
+    // not a length at all, then less than one period, then more rows than the recorder's cap
+    for d in [0.0, -1.0, f64::NAN, f64::INFINITY, f64::NEG_INFINITY] {
+        let (field, expected) = build(q0, qd0, d);
+        assert_eq!(field, "duration", "duration {d}");
+        assert_eq!(expected, "a finite length > 0 (s)", "duration {d}");
     }
+    let (field, expected) = build(q0, qd0, 4e-4);
+    assert_eq!(field, "duration");
+    assert!(
+        expected.starts_with("at least one control period"),
+        "{expected}"
+    );
     // one period is enough; the row cap is the recorder's
-    assert_eq!(build(q0, qd0, 1e-3), "ok");
+    assert_eq!(build(q0, qd0, 1e-3).0, "ok");
     let cap = avservo::sim::MAX_STEPS as f64 * 1e-3;
-    assert_eq!(build(q0, qd0, cap), "ok");
-    assert_eq!(build(q0, qd0, cap + 1.0), "duration");
+    assert_eq!(build(q0, qd0, cap).0, "ok");
+    let (field, expected) = build(q0, qd0, cap + 1.0);
+    assert_eq!(field, "duration");
+    assert!(expected.starts_with("at most"), "{expected}");
 }
 
 /// The recorder is allocated once, before the run: a sampled run's record holds exactly
