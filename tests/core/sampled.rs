@@ -866,6 +866,16 @@ fn a_bad_initial_state_or_duration_is_a_config_error() {
     let (field, expected) = build(q0, qd0, cap + 1.0);
     assert_eq!(field, "duration");
     assert!(expected.starts_with("at most"), "{expected}");
+    // the cap on plant steps, at its edge: 10^6 periods of MAX_TOTAL_STEPS / 10^6 substeps
+    let edge = avservo::sim::MAX_TOTAL_STEPS / 1_000_000;
+    let with_substeps = |substeps: usize| {
+        SampledSim::build(plant(&sc), ideal(1000.0, substeps), q0, qd0, 1000.0, None)
+    };
+    assert!(with_substeps(edge).is_ok());
+    match with_substeps(edge + 1) {
+        Err(avservo::Error::Config { field, .. }) => assert_eq!(field, "sampling.substeps"),
+        other => panic!("{:?}", other.err()),
+    }
 }
 
 /// The recorder is allocated once, before the run: a sampled run's record holds exactly
