@@ -116,7 +116,19 @@ type Setup = (
 /// to test (including the camera rotation, which makes the products trilinear).
 fn setups() -> Vec<Setup> {
     let mut out = vec![];
-    for (label, (chain, flange)) in [("ur5", presets::ur5()), ("puma560", presets::puma560())] {
+    // the UR5 also mounted on a tilted base: the planes in which its links stay are then not
+    // the coordinate planes, and the terms that vanish do so to rounding, not exactly
+    let tilted = {
+        let (mut chain, flange) = presets::ur5();
+        let tilt = nalgebra::UnitQuaternion::from_euler_angles(0.3, -0.2, 0.1);
+        chain.joints[0].origin.rotation = tilt * chain.joints[0].origin.rotation;
+        (chain, flange)
+    };
+    for (label, (chain, flange)) in [
+        ("ur5", presets::ur5()),
+        ("puma560", presets::puma560()),
+        ("ur5 tilted", tilted),
+    ] {
         let q0 = vec![0.3, -0.9, 1.2, -0.8, 0.7, 0.2];
         let tip = flange.translation.vector;
         let pts = vec![
@@ -148,6 +160,7 @@ fn setups() -> Vec<Setup> {
                 "scale_factors",
             ]),
             names(&["point_offsets", "principal_point"]),
+            names(&["camera_rotation"]),
             names(&[]),
         ] {
             out.push((
@@ -573,7 +586,22 @@ fn translation_and_offset_groups_are_the_non_zero_components() {
 #[test]
 fn every_parameter_multiplies_a_non_zero_regressor_column() {
     let mut rng = Rng::new(0xC01);
-    for (label, chain, cam, pts, unc, q0) in setups() {
+    // the same setups at a thousandth and a thousand times the size (the same image): which
+    // terms vanish does not depend on the units
+    let scaled = |(label, mut chain, mut cam, mut pts, unc, q0): Setup, s: f64| -> Setup {
+        for j in &mut chain.joints {
+            j.origin.translation.vector *= s;
+        }
+        for p in &mut pts {
+            p.offset *= s;
+        }
+        cam.position *= s;
+        (format!("{label} x{s}"), chain, cam, pts, unc, q0)
+    };
+    let all = setups()
+        .into_iter()
+        .flat_map(|st| [1e-3, 1.0, 1e3].map(|s| scaled(st.clone(), s)));
+    for (label, chain, cam, pts, unc, q0) in all {
         let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
         let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
         let (tz, tk) = vm.values(&chain, &cam, &pts);
