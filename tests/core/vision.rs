@@ -216,18 +216,35 @@ fn rel(a: f64, b: f64) -> f64 {
     (a - b).abs() / (1.0 + b.abs())
 }
 
+/// The parameterisation of a setup and its true `(theta_z, theta_k)`.
+fn model_of(
+    chain: &SerialChain,
+    cam: &PinholeCamera,
+    pts: &[FeaturePoint],
+    unc: &[String],
+) -> (VisionModel, DVector<f64>, DVector<f64>) {
+    let qs = Quantity::parse(unc, chain, pts, "uncertain").unwrap();
+    let vm = VisionModel::build(chain, cam, pts, &qs).unwrap();
+    let (tz, tk) = vm.values(chain, cam, pts);
+    (vm, tz, tk)
+}
+
+/// A random state: q within 0.3 rad of q0, qd within 1 rad/s.
+fn random_state(rng: &mut Rng, q0: &[f64]) -> (Vec<f64>, Vec<f64>) {
+    let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
+    let qd: Vec<f64> = (0..q0.len()).map(|_| rng.range(-1.0, 1.0)).collect();
+    (q, qd)
+}
+
 #[test]
 fn regressors_reproduce_depth_and_image_velocity() {
     let mut rng = Rng::new(0x51DE);
     for (label, chain, cam, pts, unc, q0) in setups() {
-        let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
-        let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
-        let (tz, tk) = vm.values(&chain, &cam, &pts);
+        let (vm, tz, tk) = model_of(&chain, &cam, &pts, &unc);
         let mut ev = vm.workspace();
         let mut kin = Kinematics::new(&chain);
         for _ in 0..10 {
-            let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
-            let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (q, qd) = random_state(&mut rng, &q0);
             let (z, x, xd) = observe(&chain, &cam, &pts, &q, &qd);
             kin.update(&q);
             // any estimate: Jhat qd must equal y_k0 + Y_k theta_k_hat
@@ -250,9 +267,7 @@ fn regressors_reproduce_depth_and_image_velocity() {
 fn derivatives_of_z_hat_and_jhat_match_finite_differences() {
     let mut rng = Rng::new(0xD1FF);
     for (label, chain, cam, pts, unc, q0) in setups() {
-        let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
-        let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
-        let (tz, tk) = vm.values(&chain, &cam, &pts);
+        let (vm, tz, tk) = model_of(&chain, &cam, &pts, &unc);
         let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
         let qdd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
         let rk: Vec<f64> = tk.iter().map(|v| v * rng.range(-0.3, 0.3)).collect();
@@ -602,15 +617,12 @@ fn every_parameter_multiplies_a_non_zero_regressor_column() {
         .into_iter()
         .flat_map(|st| [1e-3, 1.0, 1e3].map(|s| scaled(st.clone(), s)));
     for (label, chain, cam, pts, unc, q0) in all {
-        let qs = Quantity::parse(&unc, &chain, &pts, "uncertain").unwrap();
-        let vm = VisionModel::build(&chain, &cam, &pts, &qs).unwrap();
-        let (tz, tk) = vm.values(&chain, &cam, &pts);
+        let (vm, tz, tk) = model_of(&chain, &cam, &pts, &unc);
         let (mut col_z, mut col_k) = (vec![0.0f64; tz.len()], vec![0.0f64; tk.len()]);
         let mut ev = vm.workspace();
         let mut kin = Kinematics::new(&chain);
         for _ in 0..10 {
-            let q: Vec<f64> = q0.iter().map(|v| v + rng.range(-0.3, 0.3)).collect();
-            let qd: Vec<f64> = (0..6).map(|_| rng.range(-1.0, 1.0)).collect();
+            let (q, qd) = random_state(&mut rng, &q0);
             let (_, x, xd) = observe(&chain, &cam, &pts, &q, &qd);
             kin.update(&q);
             evaluate_at(
