@@ -438,15 +438,24 @@ impl Probes {
                 .collect(),
         )
     }
+
+    /// At each probe, the rate of `R_f(q) v` along each joint `j <= f`: `axis_j x R_f v`.
+    fn rates<'a>(
+        &'a self,
+        f: usize,
+        v: &'a Vector3<f64>,
+    ) -> impl Iterator<Item = Vector3<f64>> + 'a {
+        self.0.iter().flat_map(move |k| {
+            let rho = k.rot[f] * v;
+            (0..=f).map(move |j| k.axis[j].cross(&rho))
+        })
+    }
 }
 
 /// Whether `R_f(q) v` is the same for every q: `axis_j x R_f v = 0` for every joint `j <= f`.
 fn is_constant(probes: &Probes, f: usize, v: &Vector3<f64>) -> bool {
     let tol = 1e-12 * v.norm();
-    probes.0.iter().all(|k| {
-        let rho = k.rot[f] * v;
-        (0..=f).all(|j| k.axis[j].cross(&rho).norm() <= tol)
-    })
+    probes.rates(f, v).all(|w| w.norm() <= tol)
 }
 
 /// Whether a depth-row term `ell' R_f(q) v` is zero for every q (a camera axis orthogonal to
@@ -466,10 +475,7 @@ fn depth_term_vanishes(probes: &Probes, ell: &Vector3<f64>, r: &RobotVector) -> 
 /// (axis_j x R_f v) = 0` for every joint `j <= f` (`ell' R_f v` is the same for every q).
 fn velocity_term_vanishes(probes: &Probes, ell: &Vector3<f64>, f: usize, v: &Vector3<f64>) -> bool {
     let tol = 1e-12 * ell.norm() * v.norm();
-    probes.0.iter().all(|k| {
-        let rho = k.rot[f] * v;
-        (0..=f).all(|j| ell.dot(&k.axis[j].cross(&rho)).abs() <= tol)
-    })
+    probes.rates(f, v).all(|w| ell.dot(&w).abs() <= tol)
 }
 
 /// The structure of one feature point's three rows.
@@ -658,6 +664,9 @@ impl VisionModel {
             })
         };
 
+        // a constant vector is expressed in the base at q = 0
+        let mut at_zero = Kinematics::new(chain);
+        at_zero.update(&vec![0.0; n]);
         let mut pms = Vec::with_capacity(points.len());
         for (pi, p) in points.iter().enumerate() {
             // robot vectors: per frame, the known sum, and one unit vector per uncertain component
@@ -706,11 +715,9 @@ impl VisionModel {
             for (r, _) in rob.iter_mut() {
                 if let Some(f) = r.frame {
                     if is_constant(&probes, f, &r.v) {
-                        let mut k = Kinematics::new(chain);
-                        k.update(&vec![0.0; n]);
                         *r = RobotVector {
                             frame: None,
-                            v: k.rot[f] * r.v,
+                            v: at_zero.rot[f] * r.v,
                         };
                     }
                 }
