@@ -10,14 +10,18 @@
 - ``Actuators.from_robot`` gives the per-joint torque limits, a missing one is a ConfigError
   naming ``robot.joints[i].effort`` unless ``default=`` is given; the sampled loop then clips at
   exactly those limits;
-- ``avservo.limits.check`` reports the run's peak torque and velocity against the limits;
+- ``avservo.limits.check`` reports the run's peak torque and velocity against the limits,
+  and per joint its position range, the extremes of q, the first time q leaves the range
+  and the fraction of rows outside (issue "Gains for the robot", item 3);
 - ``scenario_for(..., limits=True)`` keeps the vendor UR5's peak torque within its efforts.
 """
 
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -262,6 +266,205 @@ def test_check_reports_peaks_against_the_limits():
     assert rep.velocity_exceeded_fraction == len(over) / len(res.t)
     with pytest.raises(ConfigError, match="result"):
         avservo.limits.check(res, avservo.paper_arm_chain())
+
+
+# ------------------------------------------------------------ limits.check: position ranges
+
+
+@pytest.fixture(scope="module")
+def ur5_run():
+    """1.5 s of the vendor UR5 URDF with one point at tool0 (1501 rows)."""
+    sc = avservo.scenario_for(SerialChain.from_urdf(DATA / "ur5.urdf"), ["tool0"], duration=1.5)
+    return avservo.simulate(sc)
+
+
+def new_extreme_row(x: np.ndarray, sign: float) -> int:
+    """A row k at which sign * x[k] exceeds sign * x[:k].max(), the middle one of them: a bound
+    set between the two is first crossed at row k."""
+    prefix = np.maximum.accumulate(sign * x)
+    rows = np.flatnonzero(sign * x[1:] > prefix[:-1]) + 1
+    assert len(rows), "the joint never reaches a new extreme in this direction"
+    return int(rows[len(rows) // 2])
+
+
+def narrowed_ur5(res):
+    """The vendor UR5 with the shoulder pan's upper bound and the elbow's lower bound moved into
+    the run's path, so that each is first crossed at a row known in advance, and the wrist 3
+    made unbounded (a continuous joint); the torque and velocity limits are removed so that
+    only positions decide ``within``. Returns the robot and the rows of the two crossings."""
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    for j in robot.joints:
+        j.effort = j.velocity = None
+    pan, elbow = res.q[:, 0], res.q[:, 2]
+    k_pan = new_extreme_row(pan, +1.0)
+    k_elbow = new_extreme_row(elbow, -1.0)
+    robot.joints[0].upper = 0.5 * (pan[:k_pan].max() + pan[k_pan])
+    robot.joints[2].lower = 0.5 * (elbow[:k_elbow].min() + elbow[k_elbow])
+    robot.joints[5].lower, robot.joints[5].upper = -math.inf, math.inf
+    return robot, k_pan, k_elbow
+
+
+def test_check_reports_the_position_ranges_of_the_model(ur5_run):
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    rep = avservo.limits.check(ur5_run, robot)
+    np.testing.assert_array_equal(
+        rep.lower, [-6.2831853, -6.2831853, -3.14159265, -6.2831853, -6.2831853, -6.2831853]
+    )
+    np.testing.assert_array_equal(rep.upper, -rep.lower)
+    np.testing.assert_array_equal(rep.min_position, ur5_run.q.min(axis=0))
+    np.testing.assert_array_equal(rep.max_position, ur5_run.q.max(axis=0))
+    assert rep.position_exceeded_at == [None] * 6  # this run stays well inside the ranges
+    np.testing.assert_array_equal(rep.position_exceeded_fraction, np.zeros(6))
+    assert not rep.position_exceeded.any()
+
+
+def test_check_reports_when_each_joint_leaves_its_range(ur5_run):
+    res = ur5_run
+    robot, k_pan, k_elbow = narrowed_ur5(res)
+    rep = avservo.limits.check(res, robot)
+    lo, hi = robot.limits[:, 0], robot.limits[:, 1]
+    out = (res.q < lo) | (res.q > hi)  # computed directly from the run
+    assert out[:, 0].any() and out[:, 2].any() and not out[:, [1, 3, 4, 5]].any()
+    # the first exit is the first row outside, and it is the row the bounds were placed at
+    assert rep.position_exceeded_at[0] == res.t[np.flatnonzero(out[:, 0])[0]] == res.t[k_pan]
+    assert rep.position_exceeded_at[2] == res.t[np.flatnonzero(out[:, 2])[0]] == res.t[k_elbow]
+    assert res.q[k_pan, 0] > hi[0] >= res.q[:k_pan, 0].max()
+    assert res.q[k_elbow, 2] < lo[2] <= res.q[:k_elbow, 2].min()
+    assert [rep.position_exceeded_at[i] for i in (1, 3, 4, 5)] == [None] * 4
+    np.testing.assert_array_equal(rep.position_exceeded_fraction, out.mean(axis=0))
+    assert 0 < rep.position_exceeded_fraction[0] < 1 and 0 < rep.position_exceeded_fraction[2] < 1
+    np.testing.assert_array_equal(rep.position_exceeded, [True, False, True, False, False, False])
+    # the extremes are the run's, the ranges the robot's
+    np.testing.assert_array_equal(rep.min_position, res.q.min(axis=0))
+    np.testing.assert_array_equal(rep.max_position, res.q.max(axis=0))
+    np.testing.assert_array_equal(rep.lower, lo)
+    np.testing.assert_array_equal(rep.upper, hi)
+    # the unbounded joint is never outside, and only the positions make the run not within
+    assert (rep.lower[5], rep.upper[5]) == (-math.inf, math.inf)
+    assert rep.position_exceeded_at[5] is None and rep.position_exceeded_fraction[5] == 0.0
+    assert not rep.within
+    assert np.all(rep.torque_ratio == 0) and np.all(rep.velocity_ratio == 0)
+    unlimited = SerialChain.from_urdf(DATA / "ur5.urdf")
+    for j in unlimited.joints:
+        j.effort = j.velocity = None
+    assert avservo.limits.check(res, unlimited).within
+
+
+def test_check_starting_outside_the_range_is_an_exit_at_the_first_row(ur5_run):
+    res = ur5_run
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    robot.joints[4].lower = float(res.q[:, 4].max()) + 0.01  # wrist 2 is below it throughout
+    robot.joints[4].upper = robot.joints[4].lower + 1.0
+    rep = avservo.limits.check(res, robot)
+    assert rep.position_exceeded_at[4] == res.t[0] == 0.0
+    assert rep.position_exceeded_fraction[4] == 1.0
+    assert rep.position_exceeded_at[:4] == [None] * 4 and rep.position_exceeded_at[5] is None
+
+
+def test_check_position_bounds_are_inclusive_and_one_sided_bounds_work():
+    """A synthetic run of a two-joint URDF: a continuous joint swinging over 40 rad is never
+    outside; a revolute joint at exactly its bound is inside, just past it outside; a range
+    bounded on one side only is checked on that side."""
+    urdf = """<robot name="two">
+  <link name="base"/>
+  <joint name="spin" type="continuous"><parent link="base"/><child link="l1"/><axis xyz="0 0 1"/>
+    <limit effort="5" velocity="100"/></joint>
+  <link name="l1"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="bend" type="revolute"><parent link="l1"/><child link="l2"/><origin xyz="0.2 0 0"/>
+    <axis xyz="0 1 0"/><limit lower="-0.5" upper="1" effort="5" velocity="100"/></joint>
+  <link name="l2"><inertial><mass value="1"/><origin xyz="0.1 0 0"/>
+    <inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+</robot>"""
+    robot = SerialChain.from_urdf(urdf)
+    assert robot.limits.tolist() == [[-math.inf, math.inf], [-0.5, 1.0]]
+    t = np.arange(6) * 0.1
+    spin = np.array([0.0, -20.0, 20.0, 1e3, -1e3, 0.0])
+    bend = np.array([0.0, -0.5, 1.0, np.nextafter(1.0, 2.0), 0.5, -0.6])
+    run = SimpleNamespace(t=t, q=np.column_stack([spin, bend]), qd=np.zeros((6, 2)), u=np.zeros((6, 2)))
+    rep = avservo.limits.check(run, robot)
+    assert rep.position_exceeded_at == [None, pytest.approx(0.3)]
+    assert rep.position_exceeded_at[1] == t[3]
+    np.testing.assert_array_equal(rep.position_exceeded_fraction, [0.0, 2 / 6])
+    np.testing.assert_array_equal(rep.min_position, [-1e3, -0.6])
+    np.testing.assert_array_equal(rep.max_position, [1e3, np.nextafter(1.0, 2.0)])
+    assert not rep.within
+    robot.joints[1].lower = -math.inf  # only the upper bound left: -0.6 is inside now
+    rep = avservo.limits.check(run, robot)
+    assert rep.position_exceeded_at == [None, t[3]] and rep.position_exceeded_fraction[1] == 1 / 6
+    robot.joints[1].lower, robot.joints[1].upper = -0.55, math.inf  # only the lower bound left
+    rep = avservo.limits.check(run, robot)
+    assert rep.position_exceeded_at == [None, t[5]] and rep.position_exceeded_fraction[1] == 1 / 6
+
+
+def test_check_the_paper_arm_has_no_position_range_and_is_never_outside():
+    sc = avservo.scenario("paper-chain")  # the paper's arm and gains, as a chain
+    sc.duration = 0.5
+    res = avservo.simulate(sc)
+    robot = sc.robot
+    assert robot.limits.tolist() == avservo.paper_arm_chain().limits.tolist()
+    rep = avservo.limits.check(res, robot)
+    assert np.all(np.isneginf(rep.lower)) and np.all(np.isposinf(rep.upper))
+    assert rep.position_exceeded_at == [None] * 3
+    np.testing.assert_array_equal(rep.position_exceeded_fraction, np.zeros(3))
+    np.testing.assert_array_equal(rep.min_position, res.q.min(axis=0))
+    assert rep.within  # no limit of any kind in the model
+
+
+def test_check_prints_the_position_entries(ur5_run):
+    robot, k_pan, _ = narrowed_ur5(ur5_run)
+    rep = avservo.limits.check(ur5_run, robot)
+    lines = str(rep).splitlines()
+    assert len(lines) == 2 * (1 + 6)
+    assert lines[7].split() == [
+        "joint",
+        "lower",
+        "upper",
+        "min",
+        "q",
+        "max",
+        "q",
+        "left",
+        "at",
+        "outside",
+        "%",
+    ]
+    pan = lines[8].split()
+    assert pan[0] == "shoulder_pan_joint" and pan[1] == "-6.28"
+    assert float(pan[2]) == pytest.approx(robot.joints[0].upper, rel=1e-2)
+    assert float(pan[5]) == pytest.approx(ur5_run.t[k_pan], rel=1e-3)
+    assert float(pan[6]) == pytest.approx(100 * rep.position_exceeded_fraction[0], rel=1e-2)
+    wrist3 = lines[13].split()
+    assert wrist3[:3] == ["wrist_3_joint", "-inf", "inf"] and wrist3[5:] == ["-", "0"]
+    assert lines[9].split()[5:] == ["-", "0"]  # shoulder lift: never outside
+
+
+@pytest.mark.parametrize(
+    ("attr", "value", "fld"),
+    [
+        ("lower", math.nan, "robot.joints[1].lower"),
+        ("upper", "1.0", "robot.joints[1].upper"),
+        ("upper", None, "robot.joints[1].upper"),
+        ("lower", 7.0, "robot.joints[1].lower"),  # above the upper bound 2 pi
+    ],
+)
+def test_check_bad_position_bound_is_a_config_error_naming_the_field(ur5_run, attr, value, fld):
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    setattr(robot.joints[1], attr, value)
+    with pytest.raises(ConfigError, match=re.escape(fld)) as e:
+        avservo.limits.check(ur5_run, robot)
+    assert e.value.field == fld
+
+
+def test_check_needs_the_runs_positions(ur5_run):
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    run = SimpleNamespace(t=ur5_run.t, qd=ur5_run.qd, u=ur5_run.u)  # no q
+    with pytest.raises(ConfigError, match=r"invalid result: .*t \(T,\), q, qd and u") as e:
+        avservo.limits.check(run, robot)
+    assert e.value.field == "result"
+    run.q = ur5_run.q[:, :5]
+    with pytest.raises(ConfigError, match="result"):
+        avservo.limits.check(run, robot)
 
 
 # ------------------------------------------------------------------- scenario_for(limits=True)

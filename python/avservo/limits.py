@@ -1,9 +1,12 @@
-"""Actuator limits from the model: torque limits for the sampled-data loop's actuators, and a
-check of a finished run against the model's torque and velocity limits.
+"""Joint limits from the model: torque limits for the sampled-data loop's actuators, and a
+check of a finished run against the model's torque, velocity and position limits.
 
 A :class:`avservo.Joint` carries the limits its model gives: ``effort`` (N m) and ``velocity``
 (rad/s), ``None`` when the model has none (see :meth:`avservo.SerialChain.from_urdf` and
-:meth:`avservo.SerialChain.from_mjcf`; the :func:`avservo.ur5` preset has the vendor's).
+:meth:`avservo.SerialChain.from_mjcf`; the :func:`avservo.ur5` preset has the vendor's), and
+the position range ``[lower, upper]`` (rad), ``-inf`` / ``inf`` where the model gives no bound
+(a URDF ``continuous`` joint, a revolute joint without ``<limit>``, an MJCF hinge that is not
+``limited``, every joint of :func:`avservo.paper_arm_chain`).
 
 - :func:`torque_limits` (and :meth:`avservo.Actuators.from_robot`, which calls it) turns the
   efforts into the per-joint torque saturation of the sampled-data loop. A joint without one is
@@ -12,8 +15,12 @@ A :class:`avservo.Joint` carries the limits its model gives: ``effort`` (N m) an
   loop has a velocity limit. :func:`check` records the run's peak |qd_i| against each joint's
   limit, with the peak |u_i| against its effort, so a run that leaves the model's envelope is
   reported instead of silently accepted.
+- Position ranges are not enforced either: the plant has no joint stops and neither loop
+  keeps q within the range. :func:`check` records each joint's extremes of q, the first time
+  it leaves its range and the fraction of rows it spends outside.
 
-See docs/limits.md for the torque peak of a vendor arm and how to keep it within its limits.
+See docs/limits.md for the torque peak of a vendor arm, how to keep it within its limits, and
+the position entries of the report.
 """
 
 from __future__ import annotations
@@ -28,7 +35,7 @@ from numpy.typing import NDArray
 from . import _convert as cv
 from ._errors import ConfigError
 
-__all__ = ["LimitReport", "check", "torque_limits", "velocity_limits"]
+__all__ = ["LimitReport", "check", "position_ranges", "torque_limits", "velocity_limits"]
 
 
 def _chain(robot: Any, fld: str = "robot") -> Any:
@@ -85,7 +92,11 @@ def velocity_limits(robot: Any, default: float | None = None) -> list[float]:
 @dataclass
 class LimitReport:
     """A run against the model's limits (see :func:`check`); ``inf`` limits where the model has
-    none. ``torque_ratio`` and ``velocity_ratio`` are peak / limit (0 where unlimited)."""
+    none. ``torque_ratio`` and ``velocity_ratio`` are peak / limit (0 where unlimited).
+
+    Torque and velocity are peaks of |u_i| and |qd_i|; a position is within its range when
+    ``lower_i <= q_i <= upper_i`` (the bounds included). A joint whose range is unbounded on
+    both sides is never outside it."""
 
     joint_names: list[str]
     peak_torque: NDArray[np.float64]
@@ -96,6 +107,16 @@ class LimitReport:
     velocity_exceeded_fraction: float
     #: First recorded time at which some joint's |qd_i| exceeds its limit (None: never).
     velocity_exceeded_at: float | None
+    #: Per joint, the lower and upper bound of its position range (rad; -inf / inf: no bound).
+    lower: NDArray[np.float64]
+    upper: NDArray[np.float64]
+    #: Per joint, the smallest and largest q_i of the run (rad; nan for a run without rows).
+    min_position: NDArray[np.float64]
+    max_position: NDArray[np.float64]
+    #: Per joint, the fraction of the recorded rows in which q_i is outside [lower_i, upper_i].
+    position_exceeded_fraction: NDArray[np.float64]
+    #: Per joint, the first recorded time at which q_i is outside its range (None: never).
+    position_exceeded_at: list[float | None]
 
     @property
     def torque_ratio(self) -> NDArray[np.float64]:
@@ -106,11 +127,24 @@ class LimitReport:
         return np.where(np.isinf(self.velocity), 0.0, self.peak_velocity / self.velocity)
 
     @property
+    def position_exceeded(self) -> NDArray[np.bool_]:
+        """Per joint, whether q_i left its range at some recorded time."""
+        return np.array([at is not None for at in self.position_exceeded_at], dtype=bool)
+
+    @property
     def within(self) -> bool:
-        """Whether every joint stayed within both of its limits over the run."""
-        return bool(np.all(self.torque_ratio <= 1.0) and np.all(self.velocity_ratio <= 1.0))
+        """Whether every joint stayed within its torque and velocity limits and its position
+        range over the run."""
+        return bool(
+            np.all(self.torque_ratio <= 1.0)
+            and np.all(self.velocity_ratio <= 1.0)
+            and not self.position_exceeded.any()
+        )
 
     def __str__(self) -> str:
+        """Two tables, one row per joint: the peaks of |u| and |qd| against the effort and
+        velocity limits; then the position range, the extremes of q, the first time q left
+        the range (``-``: never) and the percentage of rows outside it."""
         w = max([5, *(len(nm) for nm in self.joint_names)])
         rows = [f"{'joint':{w}s} peak |u|   effort  ratio   peak |qd|  velocity  ratio"]
         for i, name in enumerate(self.joint_names):
@@ -119,25 +153,76 @@ class LimitReport:
                 f"{self.torque_ratio[i]:6.2f}   {self.peak_velocity[i]:8.3g} {self.velocity[i]:9.3g} "
                 f"{self.velocity_ratio[i]:6.2f}"
             )
+        rows.append(f"{'joint':{w}s}    lower    upper    min q    max q  left at  outside %")
+        for i, name in enumerate(self.joint_names):
+            at = self.position_exceeded_at[i]
+            left = "-" if at is None else f"{at:.6g}"
+            rows.append(
+                f"{name:{w}s} {self.lower[i]:8.3g} {self.upper[i]:8.3g} {self.min_position[i]:8.3g} "
+                f"{self.max_position[i]:8.3g} {left:>8s} {100.0 * self.position_exceeded_fraction[i]:10.3g}"
+            )
         return "\n".join(rows)
 
 
+def _bound(value: Any, fld: str) -> float:
+    expected = "a number (rad; -inf or inf for no bound)"
+    a = cv.real(value, fld, expected)
+    if a.ndim != 0 or math.isnan(float(a)):
+        raise cv._fail(fld, expected, value)
+    return float(a)
+
+
+def position_ranges(robot: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Per-joint position ranges ``(lower, upper)`` (rad) of ``robot`` (a
+    :class:`avservo.SerialChain`, or a chain scenario: its plant's robot) from each
+    :attr:`Joint.lower` and :attr:`Joint.upper`; ``-inf`` / ``inf`` where the model gives no
+    bound. A bound that is not a number, or ``lower > upper``, raises
+    :class:`avservo.ConfigError` naming ``robot.joints[i].lower`` (or ``.upper``)."""
+    chain = _chain(robot)
+    lower, upper = np.empty(chain.dof), np.empty(chain.dof)
+    for i, j in enumerate(chain.joints):
+        fld = f"robot.joints[{i}]"
+        lower[i] = _bound(j.lower, f"{fld}.lower")
+        upper[i] = _bound(j.upper, f"{fld}.upper")
+        if lower[i] > upper[i]:
+            raise cv._fail(f"{fld}.lower", f"lower <= upper ({upper[i]})", j.lower)
+    return lower, upper
+
+
+def _first_times(t: NDArray[np.float64], out: NDArray[np.bool_]) -> list[float | None]:
+    """Per column of ``out`` (T, n), the time of its first True row (None: none)."""
+    first = np.argmax(out, axis=0) if len(out) else np.zeros(out.shape[1], dtype=int)
+    return [float(t[k]) if len(out) and out[k, i] else None for i, k in enumerate(first)]
+
+
+def _run_array(result: Any, name: str) -> NDArray[np.float64]:
+    try:
+        return np.asarray(getattr(result, name, None), dtype=float)
+    except (TypeError, ValueError):
+        return np.empty(0)
+
+
 def check(result: Any, robot: Any) -> LimitReport:
-    """Peak |u_i| (the applied torque) and peak |qd_i| of a run (a chain result with ``u`` and
-    ``qd`` of shape (T, n)) against ``robot``'s :attr:`Joint.effort` and :attr:`Joint.velocity`
-    (``inf`` where the model has none)."""
+    """A run (a chain result with ``t`` of shape (T,) and ``q``, ``qd``, ``u`` of shape (T, n))
+    against ``robot``'s limits: peak |u_i| (the applied torque) and peak |qd_i| against
+    :attr:`Joint.effort` and :attr:`Joint.velocity` (``inf`` where the model has none), and
+    each q_i against its range [:attr:`Joint.lower`, :attr:`Joint.upper`] (see
+    :func:`position_ranges`): its extremes, the first time it is outside and the fraction of
+    rows it is outside. Nothing is clipped; the run is only reported on."""
     chain = _chain(robot)
     n = chain.dof
-    u = np.asarray(getattr(result, "u", None), dtype=float)
-    qd = np.asarray(getattr(result, "qd", None), dtype=float)
-    t = np.asarray(getattr(result, "t", None), dtype=float)
-    if u.ndim != 2 or u.shape[1] != n or qd.shape != u.shape or t.shape != (u.shape[0],):
+    u, qd, q, t = (_run_array(result, name) for name in ("u", "qd", "q", "t"))
+    if u.ndim != 2 or u.shape[1] != n or not qd.shape == q.shape == u.shape or t.shape != u.shape[:1]:
         raise cv._fail(
-            "result", f"a run of this {n}-joint robot (t (T,), u and qd (T, {n}))", type(result).__name__
+            "result",
+            f"a run of this {n}-joint robot (t (T,), q, qd and u (T, {n}))",
+            type(result).__name__,
         )
     vel = chain.velocity_limits
     over = np.any(np.abs(qd) > vel, axis=1) if len(qd) else np.zeros(0, dtype=bool)
     first = int(np.argmax(over)) if over.any() else None
+    lower, upper = position_ranges(chain)
+    outside = (q < lower) | (q > upper)
     return LimitReport(
         joint_names=chain.joint_names,
         peak_torque=np.abs(u).max(axis=0) if len(u) else np.zeros(n),
@@ -146,4 +231,10 @@ def check(result: Any, robot: Any) -> LimitReport:
         velocity=vel,
         velocity_exceeded_fraction=float(over.mean()) if len(over) else 0.0,
         velocity_exceeded_at=None if first is None else float(t[first]),
+        lower=lower,
+        upper=upper,
+        min_position=q.min(axis=0) if len(q) else np.full(n, math.nan),
+        max_position=q.max(axis=0) if len(q) else np.full(n, math.nan),
+        position_exceeded_fraction=outside.mean(axis=0) if len(q) else np.zeros(n),
+        position_exceeded_at=_first_times(t, outside),
     )
