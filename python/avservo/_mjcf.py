@@ -39,8 +39,13 @@ def mujoco_module() -> Any:
     return mujoco
 
 
-def load_model(mj: Any, source: Any) -> Any:
-    """A compiled ``MjModel`` from MJCF text (``str``/``bytes``), a file path, or an ``MjModel``."""
+def load_model(mj: Any, source: Any, inertia: str = "check", repairs: list | None = None) -> Any:
+    """A compiled ``MjModel`` from MJCF text (``str``/``bytes``), a file path, or an ``MjModel``.
+
+    When MuJoCo refuses a body whose principal moments break the triangle inequality,
+    ``inertia="check"`` raises a :class:`ConfigError` naming the body and the option
+    ``inertia="balance"``, which repairs those bodies in an ``MjSpec`` of the model and compiles
+    it again, appending an :class:`avservo.chain.InertiaRepair` per body to ``repairs``."""
     from .chain import _looks_like_xml, _read_regular_file
 
     expected = "an MJCF file path, the MJCF XML text, or a mujoco.MjModel"
@@ -49,10 +54,18 @@ def load_model(mj: Any, source: Any) -> Any:
     try:
         if isinstance(source, (str, bytes, bytearray)) and _looks_like_xml(source):
             text = source if isinstance(source, str) else bytes(source).decode("utf-8")
-            return mj.MjModel.from_xml_string(text.removeprefix("\ufeff").lstrip())
+            text = text.removeprefix("\ufeff").lstrip()
+            try:
+                return mj.MjModel.from_xml_string(text)
+            except ValueError as e:
+                return _unbalanced(mj, e, lambda: mj.MjSpec.from_string(text), inertia, repairs, expected)
         if isinstance(source, (str, bytes, os.PathLike)):
             _read_regular_file(source, "MJCF")  # refuses a FIFO, a directory, ... before MuJoCo opens it
-            return mj.MjModel.from_xml_path(os.fsdecode(source))
+            path = os.fsdecode(source)
+            try:
+                return mj.MjModel.from_xml_path(path)
+            except ValueError as e:
+                return _unbalanced(mj, e, lambda: mj.MjSpec.from_file(path), inertia, repairs, expected)
     except UnicodeDecodeError as e:
         raise ConfigError(f"invalid mjcf: the XML text is not UTF-8: {e}", "mjcf", expected) from None
     except ValueError as e:  # MuJoCo's XML and compiler errors
@@ -60,6 +73,123 @@ def load_model(mj: Any, source: Any) -> Any:
             raise
         raise ConfigError(f"invalid mjcf: MuJoCo cannot load it: {e}", "mjcf", expected) from None
     raise ConfigError(f"invalid mjcf: expected {expected}, got {type(source).__name__}", "mjcf", expected)
+
+
+#: The start of MuJoCo's message for a body that breaks the triangle inequality ("inertia must
+#: satisfy A + B >= C; use 'balanceinertia' to fix").
+_TRIANGLE_REFUSAL = "inertia must satisfy A + B >= C"
+
+
+def _unbalanced(
+    mj: Any, error: ValueError, spec_of: Any, inertia: str, repairs: list | None, expected: str
+) -> Any:
+    """MuJoCo refused the model with ``error``: re-raised as a ConfigError, naming the body and
+    ``inertia="balance"`` when it is the triangle inequality, or, with ``inertia="balance"``,
+    the model with those bodies repaired (``spec_of()`` parses it again as an ``MjSpec``)."""
+    from .chain import INERTIA_BALANCE_MARGIN, _balance_hint, _triangle_text
+
+    if isinstance(error, ConfigError) or _TRIANGLE_REFUSAL not in str(error):
+        raise error
+    first = str(error).split("\n", 1)[0]
+    has_spec = hasattr(mj, "MjSpec")
+    if inertia == "check":
+        found = _unphysical_bodies(mj, spec_of(), 0.0) if has_spec else []
+        if found:
+            _, name, _, w = found[0]
+            where = f"body {name!r} <inertial>"
+            why = "principal moments with each <= the sum of the other two, as for every rigid body"
+            raise ConfigError(
+                f"invalid MJCF: {where}: {_triangle_text(w)}, which MuJoCo refuses ({first}); "
+                f"{_balance_hint('SerialChain.from_mjcf')} (expected {why})",
+                f"mjcf {where}",
+                why,
+            ) from None
+        raise ConfigError(
+            f"invalid mjcf: MuJoCo cannot load it: {error}; {_balance_hint('SerialChain.from_mjcf')}",
+            "mjcf",
+            expected,
+        ) from None
+    if not has_spec:
+        raise ConfigError(
+            f'invalid inertia: "balance" needs mujoco.MjSpec (mujoco >= 3.2) to repair an MJCF model; '
+            f"this mujoco {getattr(mj, '__version__', '?')} has none. MuJoCo refused the model: {first}",
+            "inertia",
+            'mujoco >= 3.2 for inertia="balance" on MJCF, or "check"',
+        ) from None
+    spec = spec_of()
+    done: list = []
+    # first the bodies that break the inequality; then, if MuJoCo's own diagonalization still
+    # puts one on the wrong side, those within half the margin the repair leaves
+    for margin in (0.0, 0.5 * INERTIA_BALANCE_MARGIN):
+        for body, name, tensor, _ in _unphysical_bodies(mj, spec, margin):
+            done.append(_repair_body(body, name, tensor))
+        try:
+            model = spec.compile()
+        except ValueError as e:
+            if _TRIANGLE_REFUSAL not in str(e):
+                raise ConfigError(
+                    f"invalid mjcf: MuJoCo cannot load it after balancing its inertias: {e}", "mjcf", expected
+                ) from None
+            error = e
+            continue
+        if repairs is not None:
+            repairs.extend(done)
+        return model
+    raise ConfigError(
+        f"invalid mjcf: MuJoCo still refuses an inertia after balancing every explicit <inertial> "
+        f"(an inertia from geoms or a mesh?): {error}",
+        "mjcf",
+        expected,
+    ) from None
+
+
+def _unphysical_bodies(mj: Any, spec: Any, margin: float) -> list[tuple[Any, str, NDArray[np.float64], Any]]:
+    """``(spec body, name, tensor in its <inertial> frame, principal moments)`` of the bodies
+    whose explicit ``<inertial>`` MuJoCo uses and whose principal moments ``I_1 <= I_2 <= I_3``
+    have ``I_1 + I_2 - I_3 < margin * trace`` (``margin`` 0: those that break the triangle
+    inequality). Bodies with a negative moment are left to MuJoCo's own refusal."""
+    from .chain import _principal
+
+    kinds = mj.mjtInertiaFromGeom
+    from_geoms = int(spec.compiler.inertiafromgeom)
+    auto = int(kinds.mjINERTIAFROMGEOM_AUTO)
+    if from_geoms == int(kinds.mjINERTIAFROMGEOM_TRUE):
+        return []  # every inertia comes from the geoms
+    out = []
+    for i, body in enumerate(spec.bodies):
+        if i == 0 or (from_geoms == auto and not bool(body.explicitinertial)):
+            continue  # the world, or a body whose inertia comes from its geoms
+        tensor = _spec_tensor(body)
+        if not np.all(np.isfinite(tensor)):
+            continue
+        w, _ = _principal(tensor)
+        if w[0] < 0 or not w[0] + w[1] - w[2] < margin * float(w.sum()):
+            continue
+        out.append((body, body.name or f"body{i}", tensor, w))
+    return out
+
+
+def _spec_tensor(body: Any) -> NDArray[np.float64]:
+    """The inertia tensor of a spec body's ``<inertial>``, in its frame: ``fullinertia`` (M11,
+    M22, M33, M12, M13, M23) when given, else the diagonal ``diaginertia``."""
+    full = np.asarray(body.fullinertia, dtype=float)
+    if not np.isnan(full[0]):
+        xx, yy, zz, xy, xz, yz = (float(v) for v in full)
+        return np.array([[xx, xy, xz], [xy, yy, yz], [xz, yz, zz]])
+    return np.diag(np.asarray(body.inertia, dtype=float))
+
+
+def _repair_body(body: Any, name: str, tensor: NDArray[np.float64]) -> Any:
+    """Balance a spec body's ``<inertial>`` in place (in the form it was written) and return the
+    :class:`avservo.chain.InertiaRepair`."""
+    from .chain import _repair
+
+    out, rec = _repair(f"mjcf body {name!r} <inertial>", name, tensor)
+    if not np.isnan(float(np.asarray(body.fullinertia, dtype=float)[0])):
+        body.fullinertia = [out[0, 0], out[1, 1], out[2, 2], out[0, 1], out[0, 2], out[1, 2]]
+    else:
+        body.inertia = np.diag(out).tolist()
+    return rec
 
 
 def _quat_to_matrix(q: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -23,7 +23,7 @@ import stat
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -34,9 +34,12 @@ from ._strict import strict
 
 __all__ = [
     "BaseParameters",
+    "InertiaRepair",
+    "InertiaRepairWarning",
     "Joint",
     "Link",
     "SerialChain",
+    "balance_inertia",
     "paper_arm",
     "paper_arm_chain",
     "puma560",
@@ -495,6 +498,14 @@ class SerialChain:
     def link_names(self) -> list[str]:
         return [lk.name for lk in self.links]
 
+    @property
+    def repairs(self) -> tuple[InertiaRepair, ...]:
+        """The inertias :meth:`from_urdf` or :meth:`from_mjcf` with ``inertia="balance"``
+        repaired to load this chain (:class:`InertiaRepair` records, in the order the file was
+        read; each was also an :class:`InertiaRepairWarning`). Empty for every other chain, and
+        for copies made through :func:`dataclasses.replace` or :meth:`from_core`."""
+        return tuple(getattr(self, "_repairs", ()))
+
     def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]:
         """Poses (n, 4, 4) of every link frame in the base frame."""
         return np.asarray(_call("chain_fk", self.to_core(), self._q(q)))
@@ -674,6 +685,7 @@ class SerialChain:
         gravity: ArrayLike = (0.0, 0.0, -9.81),
         locked: dict[str, float] | None = None,
         armature: Any = None,
+        inertia: str = "check",
     ) -> SerialChain:
         """The serial chain from ``root_link`` (default: the tree's root) to ``tip_link`` of a URDF,
         with everything else that hangs from the chain locked rigidly onto it.
@@ -726,16 +738,30 @@ class SerialChain:
           at most the sum of the other two (the triangle inequality), both to a relative
           tolerance of :data:`INERTIA_RTOL` times their sum, and an all-zero tensor for a zero
           mass (the PUMA 560 and paper-arm presets break this, so their ``to_urdf()`` is refused).
+        - ``inertia``: ``"check"`` (the default) refuses such an inertial, naming the link and
+          the option below. ``"balance"`` repairs one that breaks the triangle inequality (as
+          vendor files' rounded tensors do, often by 0.4-7 %; Pinocchio and PyBullet load them
+          as they are) by the smallest change, :func:`balance_inertia`: the two smaller principal
+          moments are raised and the largest lowered by the same amount, along the same
+          principal axes, the mass and the centre of mass kept (MuJoCo's ``balanceinertia`` sets
+          all three moments to their mean instead). Each repair issues an
+          :class:`InertiaRepairWarning` naming the link, the old and new principal moments and
+          the relative change, and is recorded in the chain's :attr:`repairs`. A negative
+          principal moment and a zero mass with inertia are refused in both modes; inertials that
+          do not enter the chain (links fixed to the root) are neither checked nor repaired.
         - Prismatic, planar and floating joints on the chain are an error (lock them with
           ``locked`` or choose another ``tip_link``).
         - ``armature``: added to each joint's armature, as a number (every joint), a sequence of
           :attr:`dof` numbers in chain order, or a ``{joint_name: number}`` dict (kg m^2, >= 0).
 
         Errors raise :class:`avservo.ConfigError` naming the URDF element or the argument
-        (``tip_link``, ``locked['j']``, ``armature``, ``armature['j']``).
+        (``tip_link``, ``locked['j']``, ``armature``, ``armature['j']``, ``inertia``).
         """
+        mode = _inertia_mode(inertia)
         root = _parse_xml(source)
-        return _UrdfTree(root).chain(cls, tip_link, root_link, gravity, locked, armature)
+        chain = _UrdfTree(root).chain(cls, tip_link, root_link, gravity, locked, armature, mode)
+        _warn_repairs(list(chain.repairs), "SerialChain.from_urdf")
+        return chain
 
     @classmethod
     def from_mjcf(
@@ -744,6 +770,7 @@ class SerialChain:
         tip_body: str | None = None,
         locked: dict[str, float] | None = None,
         armature: Any = None,
+        inertia: str = "check",
     ) -> SerialChain:
         """The serial chain of hinge joints from MuJoCo's world body to ``tip_body`` of an MJCF
         model (a file path, the XML text as ``str`` or ``bytes``, or a compiled
@@ -786,12 +813,30 @@ class SerialChain:
           between bodies on different links, and a passive tendon across the chain.
         - Gravity: ``<option gravity>``, zero when gravity is disabled. ``armature`` as in
           :meth:`from_urdf` (added to MuJoCo's).
+        - ``inertia``: MuJoCo's compiler refuses a body whose principal moments break the
+          triangle inequality (unless the file sets ``<compiler balanceinertia="true"/>``, which
+          sets them to their mean). ``"check"`` (the default) passes that refusal on as a
+          :class:`ConfigError` naming the body and the option; ``"balance"`` repairs, before
+          MuJoCo compiles the model again, each explicit ``<inertial>`` (``diaginertia`` or
+          ``fullinertia``) that breaks it by the rule of :meth:`from_urdf`
+          (:func:`balance_inertia`; then, should MuJoCo still refuse one that its own
+          diagonalization puts on the wrong side of the boundary, those within
+          :data:`INERTIA_BALANCE_MARGIN` of it), with the same warning and record in
+          :attr:`repairs`. Bodies fixed to the world are repaired too (MuJoCo needs them to
+          compile), so they have records. It needs ``mujoco.MjSpec`` (mujoco >= 3.2).
+          A model MuJoCo compiles as it is is never changed, and an ``MjModel`` (compiled, so
+          already physical) is taken as it is.
         """
         from . import _mjcf
 
+        mode = _inertia_mode(inertia)
         mj = _mjcf.mujoco_module()
-        model = _mjcf.load_model(mj, source)
-        return _mjcf.build_chain(cls, mj, model, tip_body, locked, armature)
+        repairs: list[InertiaRepair] = []
+        model = _mjcf.load_model(mj, source, mode, repairs)
+        chain = _mjcf.build_chain(cls, mj, model, tip_body, locked, armature)
+        chain._repairs = tuple(repairs)
+        _warn_repairs(repairs, "SerialChain.from_mjcf")
+        return chain
 
     # ---------------------------------------------------------------- output
 
@@ -1016,6 +1061,8 @@ def _origin_of(el: ET.Element, where: str) -> NDArray[np.float64]:
 class _UrdfTree:
     def __init__(self, robot: ET.Element) -> None:
         self.robot_name = robot.get("name", "")
+        #: The inertias ``inertia="balance"`` repaired, in the order the tree is walked.
+        self.repairs: list[InertiaRepair] = []
         self.links: dict[str, ET.Element] = {}
         for el in robot.findall("link"):
             name = el.get("name")
@@ -1306,6 +1353,7 @@ class _UrdfTree:
         gravity: ArrayLike,
         locked: Any = None,
         armature: Any = None,
+        inertia: str = "check",
     ) -> SerialChain:
         g = np.asarray(cv.vector(gravity, 3, "gravity"))
         if root is None:
@@ -1387,9 +1435,9 @@ class _UrdfTree:
                 stack.append(child)
         for ln, b in body.items():
             if ln in moved:
-                inert = self._inertial(ln, required=True)
+                inert = self._inertial(ln, required=True, mode=inertia)
             else:
-                inert = self._inertial(ln, required=False, check=b >= 0)
+                inert = self._inertial(ln, required=False, check=b >= 0, mode=inertia)
                 if b >= 0:
                     frames[ln] = (b, pose[ln])
             if inert is not None and b >= 0:
@@ -1414,6 +1462,7 @@ class _UrdfTree:
             links.append(Link(self.joints[jn]["child"], m, c, 0.5 * ic + 0.5 * ic.T))
         out = cls([j for j in joints if j is not None], links, g, self.robot_name, frames, base_link=root)
         _add_armature(out, armature)
+        out._repairs = tuple(self.repairs)
         return out
 
     def _joint(self, name: str, origin: NDArray[np.float64]) -> Joint:
@@ -1443,7 +1492,11 @@ class _UrdfTree:
             velocity,
         )
 
-    def _inertial(self, link: str, required: bool, check: bool = True):
+    def _inertial(self, link: str, required: bool, check: bool = True, mode: str = "check"):
+        """``(mass, centre of mass, inertia about it)`` of a link's ``<inertial>`` in the link
+        frame, or None without one. ``check``: refuse an inertial no rigid body has, or, with
+        ``mode="balance"``, repair one that breaks the triangle inequality (recorded in
+        ``self.repairs``)."""
         el = self.links[link].find("inertial")
         where = f"link {link!r}"
         if el is None:
@@ -1479,7 +1532,9 @@ class _UrdfTree:
                 ]
             )
         if check:
-            _check_physical(m, ic, where)
+            ic, rec = _check_physical(m, ic, where, mode, link)
+            if rec is not None:
+                self.repairs.append(rec)
         t = _origin_of(el, f"{where} <inertial>")
         r = t[:3, :3]
         return m, t[:3, 3].copy(), r @ ic @ r.T
@@ -1489,18 +1544,168 @@ class _UrdfTree:
 #: inequality), relative to the sum of the principal moments.
 INERTIA_RTOL = 1e-9
 
+#: ``inertia="balance"`` puts a repaired inertia this far (relative to the sum of its principal
+#: moments before) inside the triangle inequality, ``I_1 + I_2 - I_3 = margin * (I_1 + I_2 + I_3)``,
+#: not on it: a tensor exactly on the boundary is refused at random by an engine that
+#: diagonalizes it again and compares exactly (MuJoCo 4.0 refused over a third of such rotated
+#: tensors, none with this margin), while 1e-12 is far below any inertia's precision and far
+#: above the rounding of a diagonalization.
+INERTIA_BALANCE_MARGIN = 1e-12
 
-def _check_physical(mass: float, inertia: NDArray[np.float64], where: str) -> None:
+#: The values of the ``inertia`` argument of :meth:`SerialChain.from_urdf` and
+#: :meth:`SerialChain.from_mjcf`.
+INERTIA_MODES = ("check", "balance")
+
+
+class InertiaRepairWarning(UserWarning):
+    """Issued by :meth:`SerialChain.from_urdf` and :meth:`SerialChain.from_mjcf` with
+    ``inertia="balance"`` for every inertia they repaired (the link, the old and new principal
+    moments, the relative change); :attr:`SerialChain.repairs` keeps the same records."""
+
+
+class InertiaRepair(NamedTuple):
+    """One inertia that ``inertia="balance"`` repaired (see :func:`balance_inertia` for the rule).
+
+    ``where`` names it as the refusal would (``"urdf link 'b' <inertia>"``, ``"mjcf body 'b'
+    <inertial>"``) and ``link`` is that URDF link or MJCF body. ``moments_before`` and
+    ``moments_after`` are the principal moments (kg m^2, ascending, along the same principal
+    axes); ``relative_change`` is ``|I_after - I_before|_F / |I_before|_F``. ``inertia_before`` and
+    ``inertia_after`` are the 3x3 tensors in the frame the file writes them in (URDF: the
+    ``<inertial><origin>`` frame; MJCF: the ``<inertial>`` frame, a diagonal for ``diaginertia``),
+    so ``inertia_after`` can be written back to fix the file."""
+
+    where: str
+    link: str
+    moments_before: tuple[float, float, float]
+    moments_after: tuple[float, float, float]
+    relative_change: float
+    inertia_before: NDArray[np.float64]
+    inertia_after: NDArray[np.float64]
+
+
+def _inertia_mode(value: Any) -> str:
+    """The ``inertia`` argument validated: ``"check"`` or ``"balance"``."""
+    if isinstance(value, str) and value in INERTIA_MODES:
+        return value
+    raise cv._fail(
+        "inertia",
+        '"check" (refuse an inertia no rigid body has, the default) or "balance" (repair one that '
+        "breaks the triangle inequality by the smallest change, with a warning)",
+        value,
+    )
+
+
+def _principal(inertia: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The principal moments ``w`` (3,), ascending, and axes ``v`` (3x3, columns) of a symmetric
+    inertia tensor: ``inertia = v @ diag(w) @ v.T``. A diagonal tensor's are read off exactly (its
+    diagonal sorted, ``v`` a permutation); otherwise ``numpy.linalg.eigh`` of the tensor scaled
+    to unit size (no overflow near 1e308), scaled back."""
+    a = np.asarray(inertia, dtype=float).reshape(3, 3)
+    if not np.any(a - np.diag(np.diag(a))):
+        order = np.argsort(np.diag(a), kind="stable")
+        return np.diag(a)[order].copy(), np.eye(3)[:, order]
+    scale = float(np.abs(a).max())
+    w, v = np.linalg.eigh(0.5 * (a / scale + (a / scale).T))
+    return w * scale, v
+
+
+def balance_inertia(
+    inertia: ArrayLike,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The rule of ``inertia="balance"``: ``(repaired tensor, principal moments before, after)``.
+
+    With principal moments ``I_1 <= I_2 <= I_3`` that break the triangle inequality
+    (``I_3 > I_1 + I_2``), the two smaller moments are raised and the largest lowered, each by
+    ``s = (I_3 - I_1 - I_2 + margin) / 3`` with ``margin = INERTIA_BALANCE_MARGIN * (I_1 + I_2 +
+    I_3)``, along the same principal axes: ``I' = I + s (1 - 2 e_3 e_3^T)`` (``e_3`` the axis of
+    ``I_3``), which leaves ``I_1' + I_2' - I_3' = margin``. Of all the tensors that satisfy
+    ``I_1 + I_2 - I_3 >= margin`` this is the nearest one, in the Frobenius norm (the set is
+    convex and invariant under rotations, so its nearest point keeps the principal axes, and the
+    moments move perpendicularly onto the plane ``I_1 + I_2 - I_3 = margin``), and in the
+    largest change of a moment. The trace grows by ``s``. MuJoCo's ``balanceinertia`` instead
+    sets all three moments to their mean (keeping the trace), a far larger change: moments 1, 1,
+    2.06 become 1.353 each where this rule gives 1.02, 1.02, 2.04, and a thin rod becomes a
+    sphere. A tensor that satisfies the inequality with at least that margin is returned
+    unchanged (a copy). Negative moments are not repaired here: callers refuse them."""
+    a = np.asarray(inertia, dtype=float).reshape(3, 3)
+    w, v = _principal(a)
+    total = float(w.sum())
+    s = (w[2] - w[0] - w[1] + INERTIA_BALANCE_MARGIN * total) / 3.0
+    if not s > 0.0:
+        return a.copy(), w, w.copy()
+    e = v[:, 2]
+    out = a + s * (np.eye(3) - 2.0 * np.outer(e, e))
+    return out, w, np.array([w[0] + s, w[1] + s, w[2] - s])
+
+
+def _moments_text(w: ArrayLike) -> str:
+    return ", ".join(f"{float(x):.6g}" for x in w)
+
+
+def _triangle_text(w: NDArray[np.float64]) -> str:
+    """``principal moments a, b, c kg m^2 break the triangle inequality (c > a + b) by x %``."""
+    pair = float(w[0] + w[1])
+    by = f"by {100.0 * (w[2] - pair) / pair:.3g} %" if pair > 0 else "(a lone moment about one axis)"
+    return (
+        f"principal moments {_moments_text(w)} kg m^2 break the triangle inequality "
+        f"({w[2]:.6g} > {w[0]:.6g} + {w[1]:.6g}) {by}"
+    )
+
+
+def _balance_hint(loader: str) -> str:
+    return (
+        f'pass inertia="balance" to {loader} to repair it (the smallest change of the principal '
+        "moments that makes it physical, reported in a warning and in chain.repairs; MuJoCo's "
+        "balanceinertia instead sets all three to their mean), or fix the file"
+    )
+
+
+def _repair(where: str, link: str, inertia: NDArray[np.float64]) -> tuple[NDArray[np.float64], InertiaRepair]:
+    """The inertia balanced (:func:`balance_inertia`) and its record."""
+    out, before, after = balance_inertia(inertia)
+    rel = float(np.linalg.norm(out - inertia) / np.linalg.norm(inertia))
+    rec = InertiaRepair(
+        where,
+        link,
+        tuple(float(x) for x in before),
+        tuple(float(x) for x in after),
+        rel,
+        np.array(inertia, dtype=float),
+        out.copy(),
+    )
+    return out, rec
+
+
+def _warn_repairs(repairs: list[InertiaRepair], loader: str) -> None:
+    """One :class:`InertiaRepairWarning` per repair, pointing at the caller of ``loader``."""
+    import warnings
+
+    for r in repairs:
+        b = np.asarray(r.moments_before)
+        warnings.warn(
+            f'{loader}(inertia="balance"): {r.where}: {_triangle_text(b)}; balanced to '
+            f"{_moments_text(r.moments_after)} kg m^2 (relative change {100.0 * r.relative_change:.3g} %; "
+            "the principal axes, the mass and the centre of mass are kept). Fix the file "
+            "with chain.repairs[i].inertia_after to silence this.",
+            InertiaRepairWarning,
+            stacklevel=3,
+        )
+
+
+def _check_physical(
+    mass: float, inertia: NDArray[np.float64], where: str, mode: str = "check", link: str = ""
+) -> tuple[NDArray[np.float64], InertiaRepair | None]:
     """Refuse an inertial no rigid body has: a zero mass with a nonzero inertia tensor, a
     negative principal moment, or principal moments ``I_1, I_2, I_3`` that break the triangle
-    inequality ``I_i <= I_j + I_k`` (both to :data:`INERTIA_RTOL` times ``I_1 + I_2 + I_3``)."""
+    inequality ``I_i <= I_j + I_k`` (both to :data:`INERTIA_RTOL` times ``I_1 + I_2 + I_3``).
+    With ``mode="balance"`` the last is repaired instead (:func:`balance_inertia`). Returns the
+    tensor (the same object when nothing was repaired) and the repair's record, or None."""
     if mass == 0.0 and np.any(inertia != 0.0):
         raise _urdf_error(
             f"{where} <inertia>",
             "a zero mass with a nonzero inertia tensor",
             "an all-zero <inertia> for a massless link, or its mass",
         )
-    # eigenvalues of the tensor scaled to unit size (no overflow near 1e308), scaled back
     scale = float(np.abs(inertia).max())
     if not (np.isfinite(scale) and scale < 1e300):
         raise _urdf_error(
@@ -1508,26 +1713,31 @@ def _check_physical(mass: float, inertia: NDArray[np.float64], where: str) -> No
             f"an inertia tensor entry of {scale:.3g} kg m^2",
             "entries below 1e300 kg m^2 (its moments and products must not overflow)",
         )
-    if scale > 0.0:
-        w = np.linalg.eigvalsh(0.5 * (inertia / scale + (inertia / scale).T)) * scale
-    else:
-        w = np.zeros(3)
+    w, _ = _principal(inertia)
     total = float(np.abs(w).sum())
     tol = INERTIA_RTOL * total
-    moments = ", ".join(f"{v:.6g}" for v in w)
     if w[0] < -tol:
+        extra = (
+            '; inertia="balance" repairs only the triangle inequality: a negative moment is a wrong '
+            "sign, not the rounding of a rigid body's tensor"
+            if mode == "balance"
+            else ""
+        )
         raise _urdf_error(
             f"{where} <inertia>",
-            f"a negative principal moment (principal moments {moments} kg m^2)",
+            f"a negative principal moment (principal moments {_moments_text(w)} kg m^2){extra}",
             "a positive semi-definite inertia tensor",
         )
     if w[2] > w[0] + w[1] + tol:
+        if mode == "balance":
+            out, rec = _repair(f"urdf {where} <inertia>", link, inertia)
+            return out, rec
         raise _urdf_error(
             f"{where} <inertia>",
-            f"principal moments {moments} kg m^2 break the triangle inequality "
-            f"({w[2]:.6g} > {w[0]:.6g} + {w[1]:.6g})",
+            f"{_triangle_text(w)}; {_balance_hint('SerialChain.from_urdf')}",
             "principal moments with each <= the sum of the other two, as for every rigid body",
         )
+    return inertia, None
 
 
 # --------------------------------------------------------------------------------------------
