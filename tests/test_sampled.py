@@ -53,19 +53,21 @@ def test_seeded_sensor_noise_reproduces_bit_for_bit():
         encoders=avservo.Encoders(),
         seed=5,
     )
+    # the paper's gains behind a camera: the check refuses them (tests/test_loop_model.py); run
+    # anyway, the noisy fast feedback may diverge, and the partials must agree
     try:
-        a = avservo.simulate(sampled(duration=0.2, **kw))
-        b = avservo.simulate(sampled(duration=0.2, **kw))
-    except avservo.DivergenceError as e:  # noisy fast feedback may diverge; the partials must agree
+        a = avservo.simulate(sampled(duration=0.2, **kw), check_stiffness=False)
+        b = avservo.simulate(sampled(duration=0.2, **kw), check_stiffness=False)
+    except avservo.DivergenceError as e:
         a = e.partial
         with pytest.raises(avservo.DivergenceError) as again:
-            avservo.simulate(sampled(duration=0.2, **kw))
+            avservo.simulate(sampled(duration=0.2, **kw), check_stiffness=False)
         b = again.value.partial
     assert a == b
     assert not np.array_equal(a.x_meas, a.x)  # noise really was added
     kw["seed"] = 6
     try:
-        c = avservo.simulate(sampled(duration=0.2, **kw))
+        c = avservo.simulate(sampled(duration=0.2, **kw), check_stiffness=False)
     except avservo.DivergenceError as e:
         c = e.partial
     n = min(len(a), len(c))

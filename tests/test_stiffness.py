@@ -91,24 +91,25 @@ def test_a_light_wrist_is_refused_before_the_first_step_naming_the_knobs():
     avservo.simulate(fixed)
 
 
-def test_a_divergence_in_the_first_steps_names_its_likely_cause():
-    """A run that passes the check and still diverges at once says why; with the check off, the
-    run and its error are the raw ones."""
+def test_a_loop_too_fast_for_its_camera_is_refused_naming_the_camera():
+    """The paper's 0.5 ms mode behind a 1 kHz camera with 1 ms latency: it passes the hold's
+    check (0.49 of the 2 kHz hold's limit) and diverges within 20 ms; the sampled-data loop's
+    verdict refuses it before the run, in the camera's terms. With the check off, the run and
+    its error are the raw ones."""
     sc = avservo.paper_scenario()
     sc.duration = 0.5
-    # the paper's 0.5 ms mode behind a 1 kHz camera with 1 ms latency (which the check does not
-    # model): passes the check (0.49 of the 2 kHz hold's limit), diverges within 20 ms
     cam = avservo.CameraSensor(rate_hz=1000.0, latency=0.001, noise_px=0.0, velocity_cutoff_hz=math.inf)
     sc.sampling = avservo.Sampling(control_rate_hz=2000.0, camera=cam)
-    with pytest.raises(avservo.DivergenceError) as info:
+    assert not st.stiffness(sc).stiff
+    with pytest.raises(avservo.ConfigError) as info:
         avservo.simulate(sc)
-    e = info.value
-    assert e.t < 0.02
-    assert "likely cause: the image feedback is too fast for the camera" in e.cause
-    assert "gains.k_s" in str(e)
+    msg = str(info.value)
+    assert info.value.field == "gains"
+    assert "too fast for the camera" in msg and "1000 frames/s with 1 ms of latency" in msg
+    assert "gains.k_s" in msg
     with pytest.raises(avservo.DivergenceError) as raw:
         avservo.simulate(sc, check_stiffness=False)
-    assert "likely cause" not in raw.value.cause and raw.value.t == e.t
+    assert "likely cause" not in raw.value.cause and raw.value.t < 0.02
     # a stiff loop run anyway diverges in its first steps, blaming a depth estimate
     stiff = _no_armature(avservo.scenario("ur5"))
     stiff.duration = 0.5

@@ -76,6 +76,9 @@ NOT_CONFIG = {
     "LimitReport",
     "DetectionLog",
     "_View",
+    "Modes",
+    "LoopMode",
+    "LoopTiming",
 }
 NOT_YET_STRICT: set[str] = set()
 
@@ -224,7 +227,8 @@ def test_sweep_path_through_sampling():
 
 
 def _paper():
-    sc = avservo.paper_scenario()
+    # the realistic preset's gains: the paper's own are refused behind any camera sensor
+    sc = avservo.scenario("paper_realistic")
     sc.duration = 0.002
     sc.sampling = avservo.Sampling(
         camera=avservo.CameraSensor(rate_hz=500.0, latency=0.0), actuators=avservo.Actuators(max_torque=1e4)

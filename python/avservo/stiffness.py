@@ -36,9 +36,11 @@ scenario's own first steps diverge and the finely integrated loop does not (or o
 than twice as late). It also holds when the ratio reaches 1 (0.95 for a zero-order hold)
 and the finely integrated loop does not diverge. :func:`avservo.simulate` runs :func:`check_stiffness` first
 (``check_stiffness=False`` skips it). A stiff verdict raises :class:`avservo.ConfigError`
-naming the mode, the limit and the knobs. The camera sensor's frame rate, latency and
-velocity filter are not part of the linear model; with a camera sensor, the check is
-necessary, not sufficient.
+naming the mode, the limit and the knobs. Behind a camera sensor the check goes on with the
+sampled-data loop as the discrete-time system it is (:func:`loop_verdict`,
+:mod:`avservo.loop_model`: frames in flight, the hold, the velocity filter, the encoders,
+torque limits binding at t = 0), linearised at t = 0 and along the pilot run, and refuses a
+loop with a growing fast mode, naming the camera's rate, latency and filter.
 """
 
 from __future__ import annotations
@@ -53,6 +55,7 @@ from numpy.typing import NDArray
 from . import _core
 from ._blas import single_threaded_blas
 from ._errors import ConfigError, DivergenceError
+from ._strict import strict
 
 __all__ = [
     "StiffnessReport",
@@ -738,7 +741,9 @@ def _pilot(
 
 def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport:
     """Raises :class:`avservo.ConfigError` when :func:`stiffness` says the run will diverge
-    because of its step (``StiffnessReport.stiff``); returns the report otherwise."""
+    because of its step (``StiffnessReport.stiff``), or, behind a camera sensor, when the
+    sampled-data loop with its frames, latency and filters has a growing fast mode
+    (:func:`loop_verdict`); returns the report otherwise."""
     rep = stiffness(scenario, controller)
     if rep.stiff:
         fld = "dt" if rep.kind == "rk4" else "sampling.control_rate_hz"
@@ -747,7 +752,44 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
             fld,
             "a step inside the stability region of the fastest closed-loop mode",
         )
+    if rep.camera and not _rendered(scenario):
+        mode = loop_verdict(scenario, controller=controller)
+        if mode is not None:
+            raise ConfigError(
+                f"invalid gains: {_camera_cause(scenario, mode)}",
+                "gains",
+                "gains whose image feedback the camera's rate and latency can carry",
+            )
     return rep
+
+
+def _rendered(sc: Any) -> bool:
+    from .rendered import RenderedCamera
+
+    return isinstance(sc.sampling.camera, RenderedCamera)
+
+
+def _camera_cause(sc: Any, mode: LoopMode) -> str:
+    """The refusal of a loop that grows behind its camera, in the user's terms."""
+    cam = sc.sampling.camera._to_core()
+    lam = mode.mode
+    where = "t = 0" if mode.t == 0 else f"t = {mode.t:.3g} s of a pilot run"
+    msg = (
+        f"the image feedback is too fast for the camera: behind {float(cam['rate_hz']):g} frames/s "
+        f"with {1e3 * float(cam['latency']):.3g} ms of latency and the image velocity filtered at "
+        f"{float(cam['velocity_cutoff_hz']):g} Hz, the sampled-data loop has a mode "
+        f"{lam.real:.4g}{lam.imag:+.4g}i 1/s that grows (at {where}, mostly {mode.block}, joint "
+        f"{mode.joint}; alpha = {float(np.asarray(sc.gains.alpha)):g} 1/s). To fix it: "
+    )
+    if sc.is_chain:
+        msg += "sc.gains = avservo.design_gains(sc) designs gains for this loop; or "
+    msg += (
+        "lower gains.kv, gains.kp and gains.alpha (the image loop's bandwidth, well below the frame "
+        "rate) and damp the joints with gains.k_s on the encoders, as avservo.scenario("
+        "'paper_realistic') does; or raise the camera's rate or lower its latency. "
+        "simulate(sc, check_stiffness=False) runs anyway"
+    )
+    return msg
 
 
 def explain_divergence(error: DivergenceError, scenario: Any, controller: str, report: Any) -> None:
@@ -776,3 +818,80 @@ def explain_divergence(error: DivergenceError, scenario: Any, controller: str, r
         )
     error.cause = f"{error.cause}; {note}"
     error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])
+
+
+# ------------------------------------------------------------- the loop behind its sensors
+
+#: A growing mode of the linearised sampled-data loop counts when its rate |lambda| is at least
+#: this many times the image loop's alpha: slower ones are the loop's own transient (the arm
+#: sagging before the dynamics are learnt, an estimate drifting), which a frozen linearisation
+#: away from an equilibrium shows as growth without the run diverging.
+SLOW_FACTOR = 2.0
+#: ... and when it grows faster than the image error decays: at a rate above GROWTH_FACTOR
+#: alpha (a frozen linearisation along a transient holds for about 1 / alpha; slower growth
+#: there is not the loop's).
+GROWTH_FACTOR = 1.5
+
+
+@strict
+@dataclass
+class LoopMode:
+    """A growing mode of the sampled-data loop behind its sensors (:func:`loop_verdict`):
+    its continuous-equivalent eigenvalue ``mode`` (1/s), its growth ``rate`` (``Re mode``),
+    where it lives (``block``, ``joint``) and the time ``t`` of the state it was found at."""
+
+    mode: complex
+    rate: float
+    block: str
+    joint: int
+    t: float
+
+
+def _states(sc: Any, lp: _Loop, step: float) -> list[tuple[float, Any]]:
+    """The states the loop is linearised at: t = 0, and three states of a pilot run of the
+    continuous-time loop (at 2, 10 and 40 control periods, integrated at an eighth of it)."""
+    window = min(float(sc.duration), PILOT_STEPS * step)
+    states, _, _ = _pilot(sc, lp, step / PILOT_REFINE, window, sc.is_chain)
+    return [(0.0, lp.x0), *states]
+
+
+def loop_verdict(
+    sc: Any,
+    sampling: Any = None,
+    image_gain: float = 1.0,
+    extra_latency: float = 0.0,
+    controller: str = "paper",
+    alpha: float | None = None,
+) -> LoopMode | None:
+    """The worst growing fast mode of the sampled-data loop of ``sc`` behind ``sampling``
+    (default ``sc.sampling``), or None when it has none: the loop linearised at t = 0 and
+    along a pilot run (:func:`_states`) as the discrete-time system it is
+    (:mod:`avservo.loop_model`: hold, plant substeps, camera frames in flight, its hold and
+    velocity filter, the encoders' filter, torque limits binding at that state).
+    ``image_gain`` scales the controller's response to the image measurements (a gain margin),
+    ``extra_latency`` (s) adds to the camera's (a delay margin). A mode counts when it is fast
+    and grows fast against ``alpha`` (default the scenario's gains.alpha; see
+    :data:`SLOW_FACTOR`, :data:`GROWTH_FACTOR`)."""
+    from .loop_model import linearise
+
+    smp = sc.sampling if sampling is None else sampling
+    if smp is None:
+        raise ConfigError("invalid sampling: loop_verdict needs a sampled-data loop", "sampling")
+    p = sc.copy()
+    p.sampling = smp
+    lp = _loop(p, controller)
+    step = 1.0 / float(smp.control_rate_hz)
+    alpha = float(np.asarray(p.gains.alpha if alpha is None else alpha, dtype=float))
+    worst: LoopMode | None = None
+    for t, s in _states(p, lp, step):
+        md = linearise(lp, s, t, smp).modes(smp, image_gain, extra_latency)
+        fast = np.abs(md.rates) >= SLOW_FACTOR * alpha
+        grow = fast & (md.rates.real > GROWTH_FACTOR * alpha)
+        if not grow.any():
+            continue
+        k = int(np.flatnonzero(grow)[np.argmax(md.rates.real[grow])])
+        lam = complex(md.rates[k])
+        if worst is None or lam.real > worst.rate:
+            # the block of the worst fast mode (Modes names the largest-growth one)
+            worst = LoopMode(lam, lam.real, md.block, md.joint, t)
+    return worst
