@@ -18,31 +18,49 @@ URDF = ROOT / "tests" / "data"
 # ---------------------------------------------------------------------------------- the design
 
 
-def test_design_places_the_fast_mode_at_the_safety_factor_of_the_limit():
+def test_design_places_the_fast_mode_for_the_control_rate_not_the_step():
     sc = avservo.scenario_for(avservo.ur5(), ["flange"], duration=1.0)
-    for dt, sampling in ((1e-3, None), (2e-4, None), (1e-3, avservo.Sampling(control_rate_hz=500.0))):
+    # continuous time: the reference 1 kHz controller whatever dt; sampled: its own rate
+    for dt, sampling, rate in (
+        (1e-3, None, avservo.design.DESIGN_RATE_HZ),
+        (2e-4, None, avservo.design.DESIGN_RATE_HZ),
+        (1e-3, avservo.Sampling(control_rate_hz=500.0), 500.0),
+    ):
         s = sc.copy()
         s.dt, s.sampling = dt, sampling
         s.gains = avservo.ChainGains.design(s)
+        lam_f = avservo.design.SAFETY * 2.0 * rate
         rep = st.stiffness(s)
-        # on the true plant (the estimates are 20 % off): near the design's 0.25
-        assert 0.15 < rep.ratio < 0.45, (dt, sampling, rep.ratio)
-        lim = st.RK4_REAL_LIMIT / dt if sampling is None else 2.0 * sampling.control_rate_hz
-        assert s.gains.alpha == pytest.approx(min(0.25 * lim / 20.0, 20.0))
+        # on the true plant (the estimates are 20 % off): the fastest mode near the design's
+        assert 0.6 < rep.fastest / lam_f < 1.6, (dt, sampling, rep.fastest)
+        assert not rep.stiff
+        assert s.gains.alpha == pytest.approx(min(lam_f / avservo.design.SEPARATION, 20.0))
     # the rule reads the controller's picture, not the plant
     robot, cam, pts = believed_model(sc)
     assert cam.alpha_x == pytest.approx(sc.estimate.initial["alpha_x"])
     assert image_jacobian(robot, cam, pts, sc.q0).shape == (2, 6)
 
 
-def test_designed_gains_track_faster_with_a_shorter_step():
-    base = avservo.scenario_for(avservo.ur5(), ["flange"], duration=2.0, dt=2e-3)
-    fine = avservo.scenario_for(avservo.ur5(), ["flange"], duration=2.0, dt=5e-4)
+def test_designed_gains_track_faster_with_a_faster_controller():
+    def at(rate):
+        return avservo.scenario_for(
+            avservo.ur5(), ["flange"], duration=2.0, sampling=avservo.Sampling(control_rate_hz=rate)
+        )
+
+    base, fine = at(250.0), at(2000.0)
     assert fine.gains.alpha > base.gains.alpha
     assert (
         np.linalg.eigvalsh(np.array(fine.gains.k_s)).max()
         > np.linalg.eigvalsh(np.array(base.gains.k_s)).max()
     )
+
+
+def test_a_step_too_long_for_the_designed_gains_is_refused_not_designed_around():
+    sc = avservo.scenario_for(avservo.ur5(), ["flange"], duration=1.0, dt=0.01)
+    assert sc.gains.alpha == avservo.scenario_for(avservo.ur5(), ["flange"], duration=1.0).gains.alpha
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.simulate(sc)
+    assert err.value.field == "dt"
 
 
 # ------------------------------------------------------------------------------- scenario_for

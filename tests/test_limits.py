@@ -231,8 +231,9 @@ def test_sampled_run_saturates_at_the_model_limits():
     """Run the vendor UR5 behind its own actuators: every applied torque is within the effort,
     and where the command exceeds it the applied torque is the effort (the run saturates)."""
     robot = SerialChain.from_urdf(DATA / "ur5.urdf")
-    sampling = Sampling(control_rate_hz=1000.0, actuators=Actuators.from_robot(robot))
-    sc = avservo.scenario_for(robot, ["tool0"], duration=0.5, sampling=sampling)
+    # gains designed without the actuators (the design keeps u(0) within the loop's limits)
+    sc = avservo.scenario_for(robot, ["tool0"], duration=0.5, sampling=Sampling(control_rate_hz=1000.0))
+    sc.sampling.actuators = Actuators.from_robot(robot)
     res = avservo.simulate(sc)
     eff = np.array(UR5_EFFORT)
     assert np.all(np.abs(res.u) <= eff)

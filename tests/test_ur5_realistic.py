@@ -58,14 +58,19 @@ def test_the_preset_is_what_it_says():
     # the UR5's effort limits, as its URDF carries them
     assert urdf_efforts() == [150.0, 150.0, 150.0, 28.0, 28.0, 28.0]
     assert list(s.actuators.max_torque) == urdf_efforts()
-    # the retuned gains: the image loop well below the frame rate, the damping in the joints,
-    # K_s = kappa_s M_hat(q0) (the wrist damped at the shoulder's rate)
+    # the designed gains: the image loop within the camera's delay, the damping in the joints,
+    # K_s = kappa_s M_hat(q0) (the wrist damped at the shoulder's rate), Kv a token
     g = sc.gains
-    assert g.alpha == 3.0 and g.kp == pytest.approx(g.alpha * g.kv)
+    assert g == avservo.design_gains(sc)
+    delay = 1.0 / 60.0 + 0.5 / 60.0 + 0.5e-3  # latency, half a frame, half a control period
+    assert g.alpha <= avservo.design.PHASE / delay and g.kp == pytest.approx(g.alpha * g.kv)
     from avservo.design import believed_model
 
     mass = believed_model(sc)[0].inertia(np.asarray(sc.q0, dtype=float))
-    np.testing.assert_allclose(np.asarray(g.k_s), 50.0 * 0.5 * (mass + mass.T), rtol=1e-12)
+    k_s = np.asarray(g.k_s)
+    kappa = k_s[0, 0] / (0.5 * (mass + mass.T))[0, 0]
+    np.testing.assert_allclose(k_s, kappa * 0.5 * (mass + mass.T), rtol=1e-12)
+    assert kappa > 10.0 * g.alpha  # s settles well inside the image loop
 
 
 def test_the_run_sees_the_camera_it_is_given(run20):

@@ -2,9 +2,9 @@
 
 :func:`scenario_for` sets up a complete :class:`avservo.Scenario` for a
 :class:`avservo.SerialChain` and a few feature points; :func:`design_gains` (also
-``avservo.ChainGains.design``) computes its gains from the loop linearised at q0, so that the
-fastest closed-loop mode stays inside the stability region of the scenario's integrator (or its
-control period) with a safety factor.
+``avservo.ChainGains.design``) computes its gains for the loop the scenario will run: its
+control period, its camera's rate, latency and filter, its encoders, its actuators and the
+arm's own passive modes (docs/design.md).
 """
 
 from __future__ import annotations
@@ -21,15 +21,37 @@ from numpy.typing import ArrayLike, NDArray
 from . import _convert as cv
 from ._blas import single_threaded_blas
 from ._errors import ConfigError
+from ._strict import strict
 from .scenario import Circle
 
-__all__ = ["design_gains", "scenario_for", "believed_model"]
+__all__ = ["design_gains", "scenario_for", "believed_model", "loop_timing", "LoopTiming"]
 
-#: Defaults of the design rule (see design_gains).
+#: Defaults of the design rule (see design_gains): the damping rate as a share of the zero-order
+#: hold's real-axis limit 2 / T, the ratio of the damping rate to alpha, alpha's ceiling (1/s)
+#: and the adaptation's relative rate per alpha.
 SAFETY = 0.25
 SEPARATION = 20.0
 ALPHA_MAX = 20.0
 ADAPTATION = 0.5
+#: The control rate (Hz) a continuous-time scenario's gains are designed for: the rate of the
+#: controller that will run them (a real arm's loop, or the sampled-data loop), not dt.
+DESIGN_RATE_HZ = 1000.0
+#: The phase (rad) the image loop may lose to the camera's delay at its bandwidth alpha.
+PHASE = 0.15
+#: The damping rate's ceiling as a share of 2 pi f_c of the encoders' velocity filter.
+ENCODER_SHARE = 0.2
+#: The image share of the damping with exact image measurements, and behind a camera.
+SPLIT = 0.3
+CAMERA_SPLIT = 0.01
+#: The torque at t = 0 at most this share of what each effort leaves after the nominal gravity.
+EFFORT_SHARE = 0.5
+#: The dynamic adaptation's squared frequency per alpha kappa_s: SEPARATION / 4 makes that loop
+#: critically damped (omega^2 = kappa_s^2 / 4 when kappa_s = SEPARATION alpha).
+DYNAMICS = SEPARATION / 4.0
+#: The gain margin at the camera the checked design keeps (rule 6 of design_gains).
+GAIN_MARGIN = 1.5
+#: A plant's passive mode (friction / inertia) at most this share of RK4's real limit.
+PASSIVE_SHARE = 0.5
 #: The relative error of the estimates the adaptation gains are scaled for (see design_gains).
 ENERGY_ERROR = 0.2
 
@@ -100,15 +122,125 @@ def image_jacobian(robot: Any, cam: Any, points: Sequence[Any], q: ArrayLike) ->
 # ------------------------------------------------------------------------------- the design
 
 
-def _limit(sc: Any) -> tuple[float, str]:
-    """The largest real closed-loop rate (1/s) the run's integrator keeps stable, and what it is."""
-    from .stiffness import RK4_REAL_LIMIT, ZOH_REAL_LIMIT
+@strict
+@dataclasses.dataclass(frozen=True)
+class LoopTiming:
+    """What the design reads of the loop a scenario will run (all from ``scenario.sampling``,
+    or, for the continuous-time loop, the reference controller of :data:`DESIGN_RATE_HZ` with
+    ideal sensors): the control ``period`` T (s), the plant's integration step ``plant_step``
+    (s), the camera's frame ``rate`` (Hz, None for exact measurements at every update), its
+    ``latency`` (s) and velocity filter ``camera_cutoff`` (Hz), the encoders' velocity filter
+    ``encoder_cutoff`` (Hz, None without encoders), the actuators' ``max_torque`` (N m, n, or
+    None) and the image feedback's delay ``image_delay`` (s): latency, half a frame (the hold)
+    and half a control period (the torque's hold)."""
 
-    if sc.sampling is not None:
-        rate = cv.scalar(sc.sampling.control_rate_hz, "sampling.control_rate_hz", positive=True)
-        return ZOH_REAL_LIMIT * rate, f"a zero-order hold at {rate:g} Hz"
-    dt = cv.scalar(sc.dt, "dt", positive=True)
-    return RK4_REAL_LIMIT / dt, f"RK4 at dt = {dt:g} s"
+    period: float
+    plant_step: float
+    sampled: bool
+    rate: float | None
+    latency: float
+    camera_cutoff: float
+    encoder_cutoff: float | None
+    max_torque: NDArray[np.float64] | None
+
+    @property
+    def image_delay(self) -> float:
+        d = 0.5 * self.period
+        if self.rate is not None:
+            d += self.latency + 0.5 / self.rate
+        return d
+
+    def describe(self) -> str:
+        out = f"a {1.0 / self.period:g} Hz controller"
+        if not self.sampled:
+            out += f" (the reference rate for the continuous-time loop, RK4 at dt = {self.plant_step:g} s)"
+        if self.rate is not None:
+            out += (
+                f" behind a {self.rate:g} frames/s camera with {self.latency * 1e3:.3g} ms of latency"
+                f" and its velocity filtered at {self.camera_cutoff:g} Hz"
+            )
+        if self.encoder_cutoff is not None:
+            out += f", encoders filtered at {self.encoder_cutoff:g} Hz"
+        return out
+
+
+def loop_timing(sc: Any, n: int) -> LoopTiming:
+    """The :class:`LoopTiming` of scenario ``sc`` (a robot of ``n`` joints)."""
+    smp = sc.sampling
+    if smp is None:
+        dt = cv.scalar(sc.dt, "dt", positive=True)
+        return LoopTiming(1.0 / DESIGN_RATE_HZ, dt, False, None, 0.0, math.inf, None, None)
+    core = smp._to_core()
+    period = 1.0 / float(core["control_rate_hz"])
+    cam = core["camera"]
+    enc = core["encoders"]
+    lim = np.broadcast_to(np.asarray(core["max_torque"], dtype=float), (n,)).copy()
+    return LoopTiming(
+        period=period,
+        plant_step=period / int(core["substeps"]),
+        sampled=True,
+        rate=None if cam is None else float(cam["rate_hz"]),
+        latency=0.0 if cam is None else float(cam["latency"]),
+        camera_cutoff=math.inf if cam is None else float(cam["velocity_cutoff_hz"]),
+        encoder_cutoff=None if enc is None else float(enc["velocity_cutoff_hz"]),
+        max_torque=None if np.all(np.isinf(lim)) else lim,
+    )
+
+
+def _passive_modes(robot: Any, q0: NDArray[np.float64], timing: LoopTiming, mass: Any) -> None:
+    """Refuses a plant whose own passive mode (a joint's viscous friction, e.g. a URDF's
+    ``<dynamics damping>``, over the inertia it moves) RK4 cannot integrate at the plant's step:
+    no gain moves it. Names the joint and the fixes that work."""
+    fric = np.array([float(j.friction) for j in robot.joints])
+    if not np.any(fric > 0):
+        return
+    lam, vec = np.linalg.eig(np.linalg.solve(mass, np.diag(fric)))
+    k = int(np.argmax(lam.real))
+    rate = float(lam[k].real)
+    h = timing.plant_step
+    from .stiffness import RK4_REAL_LIMIT
+
+    if rate * h <= PASSIVE_SHARE * RK4_REAL_LIMIT:
+        return
+    j = int(np.argmax(np.abs(vec[:, k])))
+    name = robot.joint_names[j]
+    # the armature that brings this joint's own mode (friction / inertia) inside the share
+    need = fric[j] * h / (PASSIVE_SHARE * RK4_REAL_LIMIT) - float(mass[j, j])
+    arm = max(need, 0.0) * 1.1 + 1e-12
+    h_ok = PASSIVE_SHARE * RK4_REAL_LIMIT / rate
+    step = (
+        f"sampling.substeps >= {math.ceil(timing.period / h_ok)}" if timing.sampled else f"dt <= {h_ok:.3g} s"
+    )
+    raise ConfigError(
+        f"invalid robot.joints[{j}].friction: joint {name!r}'s viscous friction {fric[j]:g} N m s/rad "
+        f"(a URDF's <dynamics damping>) over the inertia it moves makes a passive mode of "
+        f"{rate:.4g} 1/s, which RK4 at the plant's step {h:g} s cannot integrate (no gain moves "
+        f"it). To fix it: add reflected rotor inertia at load, SerialChain.from_urdf(path, "
+        f"armature={{{name!r}: {arm:.3g}}}) (kg m^2), or integrate finer: {step}",
+        f"robot.joints[{j}].friction",
+        "a passive mode the plant's integrator holds",
+    )
+
+
+def _torque_ratio(sc: Any, gains: Any, effort: NDArray[np.float64], gravity: Any) -> tuple[float, int]:
+    """``max_i |u_i(0)| / (EFFORT_SHARE (effort_i - |g_i(q0)|))`` and its joint, for ``gains``."""
+    probe = sc.copy()
+    probe.gains = gains
+    u = np.abs(torque_at_start(probe))
+    budget = EFFORT_SHARE * (effort - np.abs(gravity))
+    r = u / budget
+    k = int(np.argmax(r))
+    return float(r[k]), k
+
+
+def _camera_modes(believed: Any, timing: LoopTiming, sampling: Any, alpha: float) -> Any:
+    """The worst fast mode of the believed loop behind its sensors, with the image feedback
+    at :data:`GAIN_MARGIN` times its gain, at t = 0 and along a pilot run, its modes judged
+    against the design's first ``alpha`` (the camera's bandwidth, not a shrunk one; see
+    :func:`avservo.stiffness.loop_verdict`)."""
+    from .stiffness import loop_verdict
+
+    return loop_verdict(believed, sampling, image_gain=GAIN_MARGIN, alpha=alpha)
 
 
 @single_threaded_blas
@@ -119,57 +251,64 @@ def design_gains(
     separation: float = SEPARATION,
     alpha_max: float = ALPHA_MAX,
     adaptation: float = ADAPTATION,
-    split: float = 0.3,
-    dynamics: float = 0.5,
+    split: float | None = None,
+    dynamics: float = DYNAMICS,
 ) -> Any:
-    """Gains for ``scenario`` (a chain :class:`avservo.Scenario`) designed for its step: an
-    :class:`avservo.ChainGains`. Also ``avservo.ChainGains.design(scenario, ...)``.
+    """Gains for ``scenario`` (a chain :class:`avservo.Scenario`) designed for the loop it will
+    run: an :class:`avservo.ChainGains`. Also ``avservo.ChainGains.design(scenario, ...)``.
 
-    The rule. It reads only the controller's picture at q0 (:func:`believed_model`): the
-    nominal chain's ``M(q0)``, and ``Jhat``, ``z_hat`` at the initial estimates, as
-    ``P = Zhat^-1 Jhat`` (2m x n, px/rad). The plant is never read.
+    It reads the controller's picture at q0 (:func:`believed_model`: the nominal chain's
+    ``M(q0)``, ``Jhat`` and ``z_hat`` at the initial estimates, ``P = Zhat^-1 Jhat``, 2m x n
+    px/rad) and the loop (:func:`loop_timing`): the control period T, the camera's rate,
+    latency and velocity filter, the encoders' filter, the actuators' efforts and the joints'
+    friction and armature. The plant is never read. The continuous-time loop is designed as
+    the :data:`DESIGN_RATE_HZ` controller with ideal sensors: its integrator's step ``dt`` is a
+    check, never a bandwidth.
 
-    1. **The limit.** ``lambda_lim = 2.785 / dt`` for RK4 (the real-axis edge of its stability
-       region), or ``2 / T`` for the sampled-data loop (zero-order hold and explicit Euler,
-       ``T = 1 / sampling.control_rate_hz``). The fast mode goes to
-       ``lambda_f = safety * lambda_lim``. ``safety`` is 0.25, because the modes move as the arm
-       moves and the estimates adapt, and the true P differs from the estimated one. On the
-       plant, 200 random arms measured 0.13-0.32 of the limit (median 0.24).
-    2. **Damping, as a rate.** ``K_s = kappa_s M(q0)``, a full SPD matrix. Then
-       ``M^-1 K_s = kappa_s I``: every joint direction, a light wrist's included, is damped at
-       the same rate. ``Kv = kappa_v / lambda_max(P M^-1 P') I`` is isotropic in the image, and
-       its fastest joint-space mode ``M^-1 P' Kv P`` is ``kappa_v``. It is kept isotropic
-       because an image-space inertia ``(P M^-1 P')^-1`` amplifies the estimates' errors along
-       poorly observed directions. ``kappa_v = split lambda_f`` and
-       ``kappa_s = (1 - split) lambda_f``, with ``split`` 0.3. Most of the damping sits in the
-       joints, which the camera's errors do not reach.
-    3. **Tracking.** ``alpha = min(lambda_f / separation, alpha_max)`` (1/s). ``separation`` is
-       20: the image error's rate stays well below the fast mode. ``alpha_max`` is 20 1/s. The
-       error along the moving path is about ``|(P Phat^+ - I) xdot_d| / alpha``, below 1 px at
-       20 1/s for the default path and 20 % errors. The initial torque grows with
-       ``alpha lambda_f``. ``Kp = alpha Kv``, so ``Kv dxdot + Kp dx = Kv (dxdot + alpha dx)``,
-       and the image error's linearised dynamics have the roots ``-alpha`` and
-       ``-(lambda_f - alpha)``.
-    4. **Adaptation.** ``scale_by_estimate`` is on, with scalar ``l_k`` and ``l_z``. They are
-       chosen so that the largest relative rate of a kinematic (depth) estimate is
-       ``adaptation * alpha`` (``adaptation`` 0.5). That rate is taken half way through the
-       initial transient, at ``qd = qd_r(0) / 2``, where ``|Y_k' (Kv dxdot + Kp dx)|`` peaks.
-       ``L_d`` is diagonal, each parameter weighted by ``1 / (y_j' M^-1 y_j)``
-       (``Y_d = d u / d theta_d`` at that state). It is scaled so that the dynamic adaptation
-       loop's squared frequency ``lambda_max(M^-1 Y_d L_d Y_d')`` is
-       ``dynamics * alpha * kappa_s`` (``dynamics`` 0.5). As an integral action on s, its
-       zero then sits at ``dynamics * alpha``.
-    5. **Check.** The controller's closed loop is linearised numerically at q0
-       (:mod:`avservo.stiffness`), with the nominal model as the plant and its camera at the
-       initial estimates. The damping gains are rescaled until its fastest mode is ``safety``
-       of the limit along its direction (at most 6 rounds).
+    1. **Passive modes.** A joint's viscous friction over the inertia it moves (a URDF's
+       ``<dynamics damping>`` on a light wrist) is a mode no gain moves. Beyond
+       :data:`PASSIVE_SHARE` of RK4's real limit at the plant's step the design refuses,
+       naming the joint, the armature that fixes it and the step or substeps that do.
+    2. **Damping, as a rate.** The total damping rate ``lambda_f`` is the smallest of
+       ``safety * 2 / T`` (``safety`` 0.05 of the zero-order hold's real-axis limit: 100 1/s at
+       1 kHz), :data:`ENCODER_SHARE` ``2 pi f_c`` of the encoders' velocity filter, and, behind
+       a camera, ``separation`` times the camera's image bandwidth (rule 3). ``K_s = kappa_s
+       M(q0)`` with ``kappa_s = (1 - split) lambda_f``, so every joint, a light wrist's
+       included, is damped at the same rate; ``Kv = split lambda_f / lambda_max(P M^-1 P') I``.
+       ``split`` is 0.3 with exact image measurements and :data:`CAMERA_SPLIT` behind a camera,
+       whose image velocity is a delayed, filtered difference of frames: there the damping sits
+       in the joints, on the encoders.
+    3. **Tracking.** ``alpha = min(lambda_f / separation, alpha_max, PHASE / tau)`` (1/s), with
+       ``tau`` the image feedback's delay (:attr:`LoopTiming.image_delay`: latency, half a frame
+       and half a control period) and :data:`PHASE` 0.15 rad the phase the image loop may lose
+       to it at its bandwidth. ``Kp = alpha Kv``, so the image error's linearised roots are
+       ``-alpha`` and ``-(lambda_f - alpha)``.
+    4. **Actuators.** Where the loop has torque limits (``sampling.actuators``: the run
+       saturates there), ``lambda_f`` and ``alpha`` shrink together until
+       ``|u_i(0)| <= EFFORT_SHARE (effort_i - |g_i(q0)|)`` (:data:`EFFORT_SHARE` 0.5 of what the
+       nominal gravity leaves: the arm sags until the dynamics are learnt). A joint whose
+       gravity torque already exceeds its effort is refused.
+    5. **Adaptation.** ``scale_by_estimate`` is on, with scalar ``l_k`` and ``l_z`` chosen so
+       that the largest relative rate of a kinematic (depth) estimate is ``adaptation *
+       alpha`` half way through the initial transient. ``L_d`` is diagonal, each parameter
+       weighted by ``1 / (y_j' M^-1 y_j)``, scaled so that the dynamic adaptation loop's squared
+       frequency is ``dynamics * alpha * kappa_s`` (``dynamics`` :data:`DYNAMICS` = separation / 4:
+       the loop ``s'' + kappa_s s' + omega^2 s`` is critically damped, so the integral action
+       that learns gravity is as fast as the damping allows).
+    6. **Check.** Behind a camera (or encoders), the believed loop (the nominal model as the
+       plant) is analysed as the discrete-time system it is
+       (:func:`avservo.stiffness.loop_verdict`) with the image feedback at
+       :data:`GAIN_MARGIN` times its gain: while a fast mode grows, ``alpha`` and ``Kv``
+       (and ``K_s`` when the mode lives in the joints) shrink by 0.6, at most 8 rounds; then
+       the design refuses, naming the loop. In every loop the integrator's stability region
+       stays a check (:func:`avservo.stiffness.stiffness`, run by ``simulate``).
 
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
     from .multi import ChainGains
     from .scenario import Scenario
-    from .stiffness import _ChainLoop, _Linear, _verdict
+    from .stiffness import _ChainLoop
 
     if not (isinstance(scenario, Scenario) and scenario.is_chain):
         raise cv._fail(
@@ -181,47 +320,79 @@ def design_gains(
     separation = cv.scalar(separation, "separation", positive=True)
     alpha_max = cv.scalar(alpha_max, "alpha_max", positive=True)
     adaptation = cv.scalar(adaptation, "adaptation", positive=True)
-    split = cv.scalar(split, "split", positive=True)
     dynamics = cv.scalar(dynamics, "dynamics", positive=True)
-    if split >= 1:
-        raise cv._fail("split", "a number in (0, 1) (the image share of the damping)", split)
-    lim, _ = _limit(scenario)
-    lam_f = safety * lim
-    if alpha is None:
-        alpha = min(lam_f / separation, alpha_max)
-    alpha = cv.scalar(alpha, "alpha", positive=True)
+    fixed_alpha = None if alpha is None else cv.scalar(alpha, "alpha", positive=True)
 
     robot, cam, pts = believed_model(scenario)
     n = robot.dof
     q0 = np.zeros(n) if scenario.q0 is None else np.asarray(cv.vector(scenario.q0, n, "q0"))
+    timing = loop_timing(scenario, n)
+    if split is None:
+        split = CAMERA_SPLIT if timing.rate is not None else SPLIT
+    split = cv.scalar(split, "split", positive=True)
+    if split >= 1:
+        raise cv._fail("split", "a number in (0, 1) (the image share of the damping)", split)
     mass = robot.inertia(q0)
     mass = 0.5 * (mass + mass.T)
+    _passive_modes(robot, q0, timing, mass)
+
+    # rules 2 and 3: the bandwidths the loop's hold, encoders and camera allow
+    lam_f = safety * 2.0 / timing.period
+    if timing.encoder_cutoff is not None and math.isfinite(timing.encoder_cutoff):
+        lam_f = min(lam_f, ENCODER_SHARE * 2.0 * math.pi * timing.encoder_cutoff)
+    alpha_cam = PHASE / timing.image_delay
+    if timing.rate is not None:
+        lam_f = min(lam_f, separation * alpha_cam)
+
+    def rate_alpha(lf: float) -> float:
+        return fixed_alpha if fixed_alpha is not None else min(lf / separation, alpha_max, alpha_cam)
+
     p = image_jacobian(robot, cam, pts, q0)
-    # the largest image-space rate a unit Kv gives: lambda_max(P M^-1 P')
     img_rate = float(np.linalg.eigvalsh(p @ np.linalg.solve(mass, p.T)).max())
 
-    # the controller's own loop: its nominal model and picture as the plant, nothing uncertain off
-    believed = scenario.copy()
-    believed.robot, believed.camera, believed.points = robot, cam, pts
-    believed.estimate = None
-    believed.sampling = scenario.sampling
-    believed.duration = max(float(scenario.dt), 1e-6)
-
-    def gains(scale: float, lk: float, lz: float, ld: Any) -> Any:
-        kv = scale * split * lam_f / img_rate
+    def make(lf: float, al: float, lk: float, lz: float, ld: Any, kv_scale: float = 1.0) -> Any:
+        kv = kv_scale * split * lf / img_rate
         return ChainGains(
-            kp=float(alpha * kv),
+            kp=float(al * kv),
             kv=float(kv),
-            alpha=float(alpha),
+            alpha=float(al),
             l_d=ld if np.isscalar(ld) else [float(v) for v in ld],
             l_k=float(lk),
             l_z=float(lz),
-            k_s=(scale * (1 - split) * lam_f * mass).tolist(),
+            k_s=((1 - split) * lf * mass).tolist(),
             scale_by_estimate=True,
         )
 
-    # adaptation gains from the rates half way through the initial transient, at unit gains
-    believed.gains = gains(1.0, 1.0, 1.0, 1.0)
+    # rule 4: the actuators' authority at t = 0, with the nominal gravity at q0
+    # (the loop's torque limits: where the actuators saturate in the run; a model's efforts alone
+    # are checked by scenario_for(limits=True) and avservo.limits, not designed for here)
+    effort = np.full(n, math.inf) if timing.max_torque is None else timing.max_torque
+    al = rate_alpha(lam_f)
+    if np.any(np.isfinite(effort)):
+        grav = robot.gravity(q0)
+        over = np.flatnonzero(np.abs(grav) >= effort)
+        if len(over):
+            j = int(over[0])
+            raise ConfigError(
+                f"invalid q0: joint {robot.joint_names[j]!r} needs {abs(grav[j]):.4g} N m to hold the "
+                f"arm against gravity at q0, beyond its effort {effort[j]:.4g} N m; choose another q0",
+                "q0",
+                "a posture the actuators can hold",
+            )
+        for _ in range(12):
+            r, _ = _torque_ratio(scenario, make(lam_f, al, 1e-12, 1e-12, 1e-12), effort, grav)
+            if r <= 1.0:
+                break
+            c = 0.95 / math.sqrt(r)
+            lam_f *= c
+            al = rate_alpha(lam_f) if fixed_alpha is not None else al * c
+
+    # rule 5: adaptation gains at the rates half way through the initial transient
+    believed = scenario.copy()
+    believed.robot, believed.camera, believed.points = robot, cam, pts
+    believed.estimate = None
+    believed.duration = max(float(scenario.dt), 1e-6)
+    believed.gains = make(lam_f, al, 1.0, 1.0, 1.0)
     loop = _ChainLoop(believed)
     q, qd, th = loop.split(loop.x0)
     x, xd = loop.measure(q, qd)
@@ -240,10 +411,10 @@ def design_gains(
     # (a) the largest relative rate at that state is `adaptation` alpha; (b) the parameter part
     # of V (46) for estimates 20 % off is at most the rest of V(0), the energy of the initial
     # error 1/2 s' M s + 1/2 dx' (Kp + alpha Kv) dx, which bounds how far the estimates can go
-    target = adaptation * alpha
+    target = adaptation * al
     kv1 = split * lam_f / img_rate
     dx0 = np.asarray(out0["dx"], dtype=float)
-    energy = 0.5 * qd_r0 @ mass @ qd_r0 + 0.5 * (2.0 * alpha * kv1) * dx0 @ dx0
+    energy = 0.5 * qd_r0 @ mass @ qd_r0 + 0.5 * (2.0 * al * kv1) * dx0 @ dx0
     rk, rz = rel(out["theta_k_rate"], th[1]), rel(out["theta_z_rate"], th[2])
     lk = target / rk if rk > 0 else 1e-2
     lz = target / rz if rz > 0 else 1e-2
@@ -272,27 +443,37 @@ def design_gains(
     if nd:
         g = np.maximum(g, 1e-2 * max(float(g.max()), 1e-300))
         w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yd_half / g) @ yd_half.T)).real.max())
-        omega2 = dynamics * alpha * (1 - split) * lam_f
+        omega2 = dynamics * al * (1 - split) * lam_f
         ld = (omega2 / w2) / g if w2 > 0 else np.ones(nd)
     else:
         ld = 1.0
 
-    # rescale the damping until the believed loop's fastest mode sits at `safety` of the limit
-    kind = "zoh" if scenario.sampling is not None else "rk4"
-    step = 1.0 / float(scenario.sampling.control_rate_hz) if kind == "zoh" else float(scenario.dt)
-    scale = 1.0
-    for _ in range(6):
-        believed.gains = gains(scale, lk, lz, ld)
-        lp = _ChainLoop(believed)
-        encoders = scenario.sampling.encoders if kind == "zoh" else None
-        ratio = _verdict(_Linear(lp, lp.x0, 0.0, kind == "zoh", encoders), kind, step)[0]
-        if not math.isfinite(ratio) or ratio <= 0:
-            break
-        err = safety / ratio
-        if abs(err - 1.0) < 0.05:
-            break
-        scale *= err
-    return gains(scale, lk, lz, ld)
+    # rule 6: the believed loop behind its sensors keeps a gain margin at the camera
+    if timing.sampled and (timing.rate is not None or timing.encoder_cutoff is not None):
+        kv_scale, al0, lf0 = 1.0, al, lam_f
+        believed.duration = float(scenario.duration)  # the pilot run's window (40 periods)
+        for _ in range(8):
+            believed.gains = make(lam_f, al, lk, lz, ld, kv_scale)
+            worst = _camera_modes(believed, timing, scenario.sampling, al0)
+            if worst is None:
+                break
+            kv_scale *= 0.6
+            if fixed_alpha is None:
+                al *= 0.6
+            if worst.block in ("joints", "encoders"):
+                lam_f *= 0.6
+        else:
+            raise ConfigError(
+                f"invalid sampling: no gains of the design keep the loop stable behind "
+                f"{timing.describe()}: its mode {worst.rate:.4g} 1/s (mostly {worst.block}) grows "
+                "with a gain margin of 2; raise the camera's rate, lower its latency or the "
+                "control period",
+                "sampling",
+                "a loop the design can stabilise",
+            )
+        c_al, c_lf = al / al0, lam_f / lf0
+        return make(lam_f, al, lk * c_al, lz * c_al, np.asarray(ld) * c_al * c_lf, kv_scale)
+    return make(lam_f, al, lk, lz, ld)
 
 
 # ----------------------------------------------------------------------------- scenario_for
@@ -486,7 +667,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       speed ``omega`` is scaled down until the controller's torque at t = 0 is at most
       :data:`LIMITS_MARGIN` of every effort, and a ``sampling`` without actuators gets
       ``Actuators.from_robot(robot)``. The default path's 40 px initial error asks the
-      vendor UR5 for 38 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
+      vendor UR5 for 27 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
       and the peak over the run stays there (docs/limits.md).
     """
     from .chain import SerialChain

@@ -1,0 +1,131 @@
+"""The sampled-data loop as a discrete-time system (avservo.loop_model), the verdict behind a
+camera (avservo.stiffness.loop_verdict, check_stiffness) and the loop-aware gain design."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import avservo
+from avservo import CameraSensor, Encoders, Sampling
+from avservo.loop_model import _rk4_transition, _window
+from avservo.stiffness import loop_verdict
+
+
+def test_the_rk4_transition_is_one_rk4_step_of_the_linear_system():
+    rng = np.random.default_rng(3)
+    a, b = rng.normal(size=(4, 4)), rng.normal(size=(4, 2))
+    x, u, h = rng.normal(size=4), rng.normal(size=2), 0.07
+
+    def f(y):
+        return a @ y + b @ u
+
+    k1 = f(x)
+    k2 = f(x + 0.5 * h * k1)
+    k3 = f(x + 0.5 * h * k2)
+    k4 = f(x + h * k3)
+    step = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    p, g = _rk4_transition(a, b, h)
+    np.testing.assert_allclose(p @ x + g @ u, step, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize(("rate", "window"), [(1000.0, 1), (250.0, 4), (60.0, 50), (30.0, 100), (90.0, 100)])
+def test_the_window_is_where_the_camera_schedule_repeats(rate, window):
+    assert _window(1e-3, rate, 2) == window
+
+
+def _ur5(camera):
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 2.0
+    sc.sampling = Sampling(control_rate_hz=1000.0, camera=camera)
+    return sc
+
+
+def test_the_verdict_sees_the_camera_break_the_presets_gains():
+    # a plain hold: the loop is stable, and the run converges
+    sc = _ur5(None)
+    assert loop_verdict(sc) is None
+    assert avservo.simulate(sc).image_error[-1] < 1.0
+    # behind a 60 frames/s camera with a frame of latency: a growing mode, and the run diverges
+    sc = _ur5(CameraSensor(rate_hz=60.0, latency_frames=1))
+    mode = loop_verdict(sc)
+    assert mode is not None and mode.rate > 0 and mode.block == "camera"
+    with pytest.raises(avservo.DivergenceError) as err:
+        avservo.simulate(sc, check_stiffness=False)
+    assert err.value.t < 0.1
+
+
+def test_an_ideal_fast_camera_still_delays_the_image_by_a_period():
+    sc = _ur5(CameraSensor(rate_hz=1000.0, latency=0.0, noise_px=0.0, velocity_cutoff_hz=float("inf")))
+    assert loop_verdict(sc) is not None
+    with pytest.raises(avservo.DivergenceError):
+        avservo.simulate(sc, check_stiffness=False)
+
+
+def test_the_refusal_names_the_camera_and_its_fix_works():
+    sc = _ur5(CameraSensor(rate_hz=60.0, latency_frames=1))
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.simulate(sc)
+    msg = str(err.value)
+    assert "60 frames/s" in msg and "16.7 ms of latency" in msg and "design_gains" in msg
+    sc.gains = avservo.design_gains(sc)
+    assert loop_verdict(sc) is None
+    res = avservo.simulate(sc)
+    assert res.image_error[-1] < 1.0
+
+
+@pytest.mark.parametrize(
+    "camera",
+    [
+        CameraSensor(rate_hz=250.0, latency_frames=1),
+        CameraSensor(rate_hz=60.0, latency_frames=1),
+        CameraSensor(rate_hz=30.0, latency_frames=2, noise_px=0.5),
+    ],
+    ids=["250Hz-1", "60Hz-1", "30Hz-2"],
+)
+def test_designed_gains_follow_the_camera(camera):
+    sc = _ur5(camera)
+    sc.sampling.encoders = Encoders()
+    g = avservo.design_gains(sc)
+    delay = camera._to_core()["latency"] + 0.5 / camera.rate_hz + 0.5e-3
+    assert g.alpha <= avservo.design.PHASE / delay * (1 + 1e-12)
+    sc.gains = g
+    res = avservo.simulate(sc)  # passes the check
+    assert np.all(np.isfinite(res.image_error))
+    assert res.image_error[len(res.t) // 2 :].max() < res.image_error[0]
+
+
+def test_the_design_ignores_the_integrator_step():
+    arm = avservo.ur5()
+    a = avservo.scenario_for(arm, "flange", duration=0.01)
+    b = avservo.scenario_for(arm, "flange", duration=0.01, dt=2e-4)
+    assert a.gains.alpha == b.gains.alpha
+    np.testing.assert_array_equal(np.asarray(a.gains.k_s), np.asarray(b.gains.k_s))
+
+
+def test_a_passive_mode_no_gain_moves_is_refused_naming_the_joint_and_the_armature_fixes_it():
+    arm = avservo.ur5()
+    arm.joints[5].friction = 10.0  # a URDF's <dynamics damping> over a light wrist
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.scenario_for(arm, "flange", duration=1.0)
+    msg = str(err.value)
+    name = arm.joint_names[5]
+    assert f"joint {name!r}" in msg and "armature" in msg
+    value = float(msg.split(f"armature={{{name!r}: ")[1].split("}")[0])
+    arm.joints[5].armature += value
+    sc = avservo.scenario_for(arm, "flange", duration=2.0)
+    res = avservo.simulate(sc)
+    assert res.image_error[-1] < 1.0
+
+
+def test_the_torque_at_start_stays_within_the_loops_torque_limits():
+    arm = avservo.SerialChain.from_urdf(avservo.data_path("ur5.urdf"))
+    smp = Sampling(control_rate_hz=1000.0, actuators=avservo.Actuators.from_robot(arm))
+    sc = avservo.scenario_for(arm, ["tool0"], duration=0.01, sampling=smp)
+    u0 = np.abs(avservo.design.torque_at_start(sc))
+    effort = np.array([j.effort for j in arm.joints], dtype=float)
+    grav = np.abs(arm.gravity(np.asarray(sc.q0)))
+    assert np.all(u0 <= avservo.design.EFFORT_SHARE * (effort - grav) * (1 + 1e-9))
+    # without torque limits in the loop the design does not shrink the bandwidth for them
+    free = avservo.scenario_for(arm, ["tool0"], duration=0.01, sampling=Sampling(control_rate_hz=1000.0))
+    assert free.gains.alpha > sc.gains.alpha
