@@ -19,6 +19,20 @@ data); each link is a solid cylinder of radius 0.03-0.10 m along the segment to 
 frame (compact when that segment is short), its centre of mass 30-70 % along it plus up to
 2 cm off, its inertia tensor scaled by 0.7-1.5. Joint limits are +-pi, +-2 pi or +-(2.4..3.0)
 rad at random. No armature, no friction: what a URDF gives.
+
+``variant`` draws the variations vendor models carry (see :data:`VARIANTS`):
+
+- ``"plain"``: as above;
+- ``"damped"``: a URDF's ``<dynamics damping>``, viscous friction of 1-10 N m s/rad (log-uniform)
+  on every joint, and no armature: on the light wrist it makes a passive mode that a 1 kHz
+  RK4 cannot integrate (the gain design names the joint and the armature that fixes it);
+- ``"geared"``: small reflected rotor inertias, 0.01-0.5 kg m^2 on the three base-side joints
+  and 1e-3-0.05 kg m^2 on the wrist (log-uniform), and light damping of 0.01-0.5 N m s/rad;
+- ``"top-heavy"``: heavy shoulders and light wrists, the base-side and upper-arm masses times
+  1.5-2.5 and the wrist and last links' times 0.2-0.5.
+
+The variant's draws come after the arm's own, so the same seed gives the same geometry and
+masses (before the variant's scaling) in every variant.
 """
 
 from __future__ import annotations
@@ -29,9 +43,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["random_arm", "FAMILIES"]
+__all__ = ["random_arm", "FAMILIES", "VARIANTS"]
 
 FAMILIES = {"ur": 6, "spherical": 6, "anthropomorphic": 7}
+VARIANTS = ("plain", "damped", "geared", "top-heavy")
 
 _HALF = math.pi / 2
 
@@ -108,12 +123,21 @@ def _frame(row: NDArray[np.float64]) -> NDArray[np.float64]:
     )
 
 
-def random_arm(seed: Any = 0, family: str | None = None) -> Any:
+def random_arm(seed: Any = 0, family: str | None = None, variant: str = "plain") -> Any:
     """A random arm (an :class:`avservo.SerialChain` from a DH table, with the frames
     ``"dh1"``..``"dhN"`` and ``"flange"``) from ``np.random.default_rng(seed)`` (``seed`` may
-    be a Generator); ``family`` one of :data:`FAMILIES` (None: drawn too). Its ``name`` says
-    the family and the seed."""
+    be a Generator); ``family`` one of :data:`FAMILIES` (None: drawn too), ``variant`` one of
+    :data:`VARIANTS` (see the module docs). Its ``name`` says the family, the variant (unless
+    plain) and the seed."""
+    from ._errors import ConfigError
     from .chain import SerialChain
+
+    if variant not in VARIANTS:
+        raise ConfigError(
+            f"invalid variant: expected one of {', '.join(VARIANTS)}, got {variant!r}",
+            "variant",
+            f"one of {', '.join(VARIANTS)}",
+        )
 
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     if family is None:
@@ -147,8 +171,21 @@ def random_arm(seed: Any = 0, family: str | None = None) -> Any:
         k = int(rng.integers(3))
         w = math.pi if k == 0 else 2 * math.pi if k == 1 else _u(rng, 2.4, 3.0)
         lim.append((-w, w))
-    name = f"random-{family}-{seed if not isinstance(seed, np.random.Generator) else 'rng'}"
-    return SerialChain.from_dh(
+    friction, armature = np.zeros(n), np.zeros(n)
+    light = [r in ("wrist", "last") for r in roles]
+    if variant == "damped":
+        friction = np.array([_logu(rng, 1.0, 10.0) for _ in range(n)])
+    elif variant == "geared":
+        armature = np.array([_logu(rng, 1e-3, 0.05) if lt else _logu(rng, 0.01, 0.5) for lt in light])
+        friction = np.array([_logu(rng, 0.01, 0.5) for _ in range(n)])
+    elif variant == "top-heavy":
+        for i in range(n):
+            k = _u(rng, 0.2, 0.5) if light[i] else _u(rng, 1.5, 2.5) if roles[i] in ("base", "upper") else 1.0
+            masses[i] *= k
+            inertias[i] = inertias[i] * k
+    tag = "" if variant == "plain" else f"{variant}-"
+    name = f"random-{family}-{tag}{seed if not isinstance(seed, np.random.Generator) else 'rng'}"
+    arm = SerialChain.from_dh(
         rows,
         masses=masses,
         coms=coms,
@@ -157,3 +194,6 @@ def random_arm(seed: Any = 0, family: str | None = None) -> Any:
         joint_names=[f"j{i + 1}" for i in range(n)],
         name=name,
     )
+    for j, f, a in zip(arm.joints, friction, armature, strict=True):
+        j.friction, j.armature = float(f), float(a)
+    return arm
