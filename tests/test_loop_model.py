@@ -34,40 +34,47 @@ def test_the_window_is_where_the_camera_schedule_repeats(rate, window):
     assert _window(1e-3, rate, 2) == window
 
 
-def _ur5(camera):
-    sc = avservo.scenario("ur5-triangle")
-    sc.duration = 2.0
+def _preset(camera, name="ur5-triangle", duration=2.0):
+    sc = avservo.scenario(name)
+    sc.duration = duration
     sc.sampling = Sampling(control_rate_hz=1000.0, camera=camera)
     return sc
 
 
 def test_the_verdict_sees_the_camera_break_the_presets_gains():
     # a plain hold: the loop is stable, and the run converges
-    sc = _ur5(None)
+    sc = _preset(None)
     assert loop_verdict(sc) is None
     assert avservo.simulate(sc).image_error[-1] < 1.0
     # behind a 60 frames/s camera with a frame of latency: a growing mode, and the run diverges
-    sc = _ur5(CameraSensor(rate_hz=60.0, latency_frames=1))
+    sc = _preset(CameraSensor(rate_hz=60.0, latency_frames=1))
     mode = loop_verdict(sc)
-    assert mode is not None and mode.rate > 0 and mode.block == "camera"
+    assert mode is not None and mode.rate > 0.1 * abs(mode.mode) and mode.block == "camera"
     with pytest.raises(avservo.DivergenceError) as err:
         avservo.simulate(sc, check_stiffness=False)
     assert err.value.t < 0.1
 
 
-def test_an_ideal_fast_camera_still_delays_the_image_by_a_period():
-    sc = _ur5(CameraSensor(rate_hz=1000.0, latency=0.0, noise_px=0.0, velocity_cutoff_hz=float("inf")))
-    assert loop_verdict(sc) is not None
-    with pytest.raises(avservo.DivergenceError):
+def test_a_divergence_the_linear_verdict_misses_is_caught_by_the_runs_first_second():
+    # an ideal 1 kHz camera still delays the image by a period: a lightly growing mode (below
+    # ZETA) that the run's own first second shows diverging
+    sc = _preset(CameraSensor(rate_hz=1000.0, latency=0.0, noise_px=0.0, velocity_cutoff_hz=float("inf")))
+    assert loop_verdict(sc) is None
+    with pytest.raises(avservo.DivergenceError) as div:
         avservo.simulate(sc, check_stiffness=False)
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.simulate(sc)
+    assert f"diverges at t = {div.value.t:.4g} s, in its first 1 s" in str(err.value)
+    assert err.value.field == "gains"
 
 
 def test_the_refusal_names_the_camera_and_its_fix_works():
-    sc = _ur5(CameraSensor(rate_hz=60.0, latency_frames=1))
+    sc = _preset(CameraSensor(rate_hz=60.0, latency_frames=1), "ur5", 4.0)
     with pytest.raises(avservo.ConfigError) as err:
         avservo.simulate(sc)
     msg = str(err.value)
-    assert "60 frames/s" in msg and "16.7 ms of latency" in msg and "design_gains" in msg
+    assert "60 frames/s" in msg and "16.7 ms of latency" in msg and "0.3 px of noise" in msg
+    assert "design_gains" in msg
     sc.gains = avservo.design_gains(sc)
     assert loop_verdict(sc) is None
     res = avservo.simulate(sc)
@@ -84,7 +91,7 @@ def test_the_refusal_names_the_camera_and_its_fix_works():
     ids=["250Hz-1", "60Hz-1", "30Hz-2"],
 )
 def test_designed_gains_follow_the_camera(camera):
-    sc = _ur5(camera)
+    sc = _preset(camera, "ur5", 4.0)
     sc.sampling.encoders = Encoders()
     g = avservo.design_gains(sc)
     delay = camera._to_core()["latency"] + 0.5 / camera.rate_hz + 0.5e-3
@@ -92,7 +99,7 @@ def test_designed_gains_follow_the_camera(camera):
     sc.gains = g
     res = avservo.simulate(sc)  # passes the check
     assert np.all(np.isfinite(res.image_error))
-    assert res.image_error[len(res.t) // 2 :].max() < res.image_error[0]
+    assert res.image_error[len(res.t) // 2 :].max() < 2.0
 
 
 def test_the_design_ignores_the_integrator_step():

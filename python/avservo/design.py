@@ -45,9 +45,18 @@ SPLIT = 0.3
 CAMERA_SPLIT = 0.01
 #: The torque at t = 0 at most this share of what each effort leaves after the nominal gravity.
 EFFORT_SHARE = 0.5
-#: The dynamic adaptation's squared frequency per alpha kappa_s: SEPARATION / 4 makes that loop
-#: critically damped (omega^2 = kappa_s^2 / 4 when kappa_s = SEPARATION alpha).
-DYNAMICS = SEPARATION / 4.0
+#: The dynamic adaptation's squared frequency per alpha kappa_s along the transient (its
+#: integral zero at DYNAMICS alpha); gravity has its own, faster rule (GRAVITY).
+DYNAMICS = 0.5
+#: The gravity directions' adaptation: the squared frequency of that loop per kappa_s^2 (1/4:
+#: critically damped with the joint damping), cut by NOISE_QD / nu where the camera's noise
+#: mapped to the joints, nu = alpha noise_px / sigma_min(P) (rad/s), exceeds NOISE_QD: the
+#: estimates integrate that noise (on ur5-triangle-realistic, whose image Jacobian's smallest
+#: singular value is 3 px/rad, the uncut rate saturated the shoulder in a third of the periods).
+NOISE_QD = 0.005
+GRAVITY = 0.25
+#: Behind a camera, rule 6 runs the nominal loop (its sensors and noise seed) this long (s).
+NOISE_SECONDS = 1.0
 #: The gain margin at the camera the checked design keeps (rule 6 of design_gains).
 GAIN_MARGIN = 1.5
 #: A plant's passive mode (friction / inertia) at most this share of RK4's real limit.
@@ -142,6 +151,7 @@ class LoopTiming:
     camera_cutoff: float
     encoder_cutoff: float | None
     max_torque: NDArray[np.float64] | None
+    noise_px: float | None = None
 
     @property
     def image_delay(self) -> float:
@@ -184,6 +194,7 @@ def loop_timing(sc: Any, n: int) -> LoopTiming:
         camera_cutoff=math.inf if cam is None else float(cam["velocity_cutoff_hz"]),
         encoder_cutoff=None if enc is None else float(enc["velocity_cutoff_hz"]),
         max_torque=None if np.all(np.isinf(lim)) else lim,
+        noise_px=None if cam is None else float(cam["noise_px"]),
     )
 
 
@@ -204,9 +215,23 @@ def _passive_modes(robot: Any, q0: NDArray[np.float64], timing: LoopTiming, mass
         return
     j = int(np.argmax(np.abs(vec[:, k])))
     name = robot.joint_names[j]
-    # the armature that brings this joint's own mode (friction / inertia) inside the share
-    need = fric[j] * h / (PASSIVE_SHARE * RK4_REAL_LIMIT) - float(mass[j, j])
-    arm = max(need, 0.0) * 1.1 + 1e-12
+    # the armature on joint j that brings the fastest passive mode inside the share, by
+    # bisection on max eig((M + a e_j e_j')^-1 F) (it falls as a grows); None when even a
+    # large one leaves another joint's mode outside
+    target = PASSIVE_SHARE * RK4_REAL_LIMIT / h
+
+    def fastest(a: float) -> float:
+        m = mass.copy()
+        m[j, j] += a
+        return float(np.linalg.eigvals(np.linalg.solve(m, np.diag(fric))).real.max())
+
+    lo, hi = 0.0, max(float(mass[j, j]), 1e-6)
+    while fastest(hi) > 0.9 * target and hi < 1e6:
+        lo, hi = hi, 4.0 * hi
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if fastest(mid) > 0.9 * target else (lo, mid)
+    arm = hi if fastest(hi) <= 0.9 * target else None
     h_ok = PASSIVE_SHARE * RK4_REAL_LIMIT / rate
     step = (
         f"sampling.substeps >= {math.ceil(timing.period / h_ok)}" if timing.sampled else f"dt <= {h_ok:.3g} s"
@@ -215,8 +240,14 @@ def _passive_modes(robot: Any, q0: NDArray[np.float64], timing: LoopTiming, mass
         f"invalid robot.joints[{j}].friction: joint {name!r}'s viscous friction {fric[j]:g} N m s/rad "
         f"(a URDF's <dynamics damping>) over the inertia it moves makes a passive mode of "
         f"{rate:.4g} 1/s, which RK4 at the plant's step {h:g} s cannot integrate (no gain moves "
-        f"it). To fix it: add reflected rotor inertia at load, SerialChain.from_urdf(path, "
-        f"armature={{{name!r}: {arm:.3g}}}) (kg m^2), or integrate finer: {step}",
+        f"it). To fix it: "
+        + (
+            f"add reflected rotor inertia at load, SerialChain.from_urdf(path, armature={{{name!r}: "
+            f"{arm:.3g}}}) (kg m^2, or robot.joints[{j}].armature), or "
+            if arm is not None
+            else ""
+        )
+        + f"integrate finer: {step}",
         f"robot.joints[{j}].friction",
         "a passive mode the plant's integrator holds",
     )
@@ -233,14 +264,49 @@ def _torque_ratio(sc: Any, gains: Any, effort: NDArray[np.float64], gravity: Any
     return float(r[k]), k
 
 
-def _camera_modes(believed: Any, timing: LoopTiming, sampling: Any, alpha: float) -> Any:
+def _gravity_rates(
+    sc: Any, robot: Any, q0: NDArray[np.float64], mass: NDArray[np.float64], omega2: float, nd: int
+) -> NDArray[np.float64]:
+    """L_d for the gravity directions (rule 5 of :func:`design_gains`): each base parameter
+    with a gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` weighted by ``1 / (y_j' M^-1 y_j)``
+    and scaled so that the gravity loop's squared frequency ``lambda_max(M^-1 Y_g L Y_g')`` is
+    ``omega2`` (the joint damping's critical one). Zeros where the controller's parameters are
+    not the nominal chain's base parameters (then only the transient rule applies)."""
+    out = np.zeros(nd)
+    names = list(sc.info()["theta_d_names"])
+    if not sc.base_parameters:
+        return out
+    base = robot.base_parameters()
+    if list(base.names) != names:
+        return out
+    n = robot.dof
+    yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))[:, base.independent]
+    gg = np.einsum("ij,ij->j", yg, np.linalg.solve(mass, yg))
+    keep = gg > 1e-9 * max(float(gg.max()), 1e-300)
+    if not keep.any():
+        return out
+    w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yg[:, keep] / gg[keep]) @ yg[:, keep].T)).real.max())
+    out[keep] = omega2 / w2 / gg[keep]
+    return out
+
+
+def _nominal_plant(sc: Any) -> Any:
+    """``sc`` with its controller's nominal robot, camera and points (``estimate``, without the
+    initial estimates applied) as the plant: the loop the design can know at its start."""
+    p = sc.copy()
+    est = sc.estimate
+    if est is not None:
+        p.robot, p.camera, p.points = (copy.deepcopy(v) for v in (est.robot, est.camera, est.points))
+    return p
+
+
+def _camera_modes(believed: Any, timing: LoopTiming, sampling: Any, pilot: bool = True) -> Any:
     """The worst fast mode of the believed loop behind its sensors, with the image feedback
-    at :data:`GAIN_MARGIN` times its gain, at t = 0 and along a pilot run, its modes judged
-    against the design's first ``alpha`` (the camera's bandwidth, not a shrunk one; see
+    at :data:`GAIN_MARGIN` times its gain, at t = 0 and along a pilot run (see
     :func:`avservo.stiffness.loop_verdict`)."""
     from .stiffness import loop_verdict
 
-    return loop_verdict(believed, sampling, image_gain=GAIN_MARGIN, alpha=alpha)
+    return loop_verdict(believed, sampling, image_gain=GAIN_MARGIN, pilot=pilot)
 
 
 @single_threaded_blas
@@ -292,23 +358,33 @@ def design_gains(
        that the largest relative rate of a kinematic (depth) estimate is ``adaptation *
        alpha`` half way through the initial transient. ``L_d`` is diagonal, each parameter
        weighted by ``1 / (y_j' M^-1 y_j)``, scaled so that the dynamic adaptation loop's squared
-       frequency is ``dynamics * alpha * kappa_s`` (``dynamics`` :data:`DYNAMICS` = separation / 4:
-       the loop ``s'' + kappa_s s' + omega^2 s`` is critically damped, so the integral action
-       that learns gravity is as fast as the damping allows).
-    6. **Check.** Behind a camera (or encoders), the believed loop (the nominal model as the
-       plant) is analysed as the discrete-time system it is
+       frequency is ``dynamics * alpha * kappa_s`` (``dynamics`` :data:`DYNAMICS`) along the
+       transient; the gravity directions (the columns of ``Y_d(q0, 0, 0, 0)``) get their own
+       rate, :data:`GRAVITY` ``kappa_s^2`` (the loop ``s'' + kappa_s s' + omega^2 s``
+       critically damped: the integral action that holds the arm up is as fast as the joint
+       damping allows), cut where the camera's noise mapped to the joints exceeds
+       :data:`NOISE_QD`.
+    6. **Check.** The loop with the nominal model as the plant (a continuous-time scenario as
+       the reference controller's zero-order hold) is checked as :func:`avservo.simulate` will
+       check it (:func:`avservo.stiffness.stiffness`), and behind a camera or encoders, at its
+       start (the controller at its initial estimates) and learnt (at the nominal values), it
+       is analysed as the discrete-time system it is
        (:func:`avservo.stiffness.loop_verdict`) with the image feedback at
-       :data:`GAIN_MARGIN` times its gain: while a fast mode grows, ``alpha`` and ``Kv``
-       (and ``K_s`` when the mode lives in the joints) shrink by 0.6, at most 8 rounds; then
-       the design refuses, naming the loop. In every loop the integrator's stability region
-       stays a check (:func:`avservo.stiffness.stiffness`, run by ``simulate``).
+       :data:`GAIN_MARGIN` times its gain, and the nominal loop's first :data:`NOISE_SECONDS`
+       are run behind the camera's own noise: while a fast mode grows or that run diverges, the gains of
+       the loop it lives in shrink: ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
+       and ``L_z`` by 0.6 for one of the kinematic or depth estimates, else ``alpha`` and
+       ``Kv`` by 0.6 (and ``K_s`` too when the mode lives in the joints or the noise drives
+       it, and then ``L_d`` by 0.36); at most 8 rounds, then the design refuses, naming the
+       loop. In every loop the
+       integrator's stability region stays a check (:func:`avservo.stiffness.stiffness`, run by ``simulate``).
 
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
     from .multi import ChainGains
     from .scenario import Scenario
-    from .stiffness import _ChainLoop
+    from .stiffness import _ChainLoop, _own_run
 
     if not (isinstance(scenario, Scenario) and scenario.is_chain):
         raise cv._fail(
@@ -443,37 +519,85 @@ def design_gains(
     if nd:
         g = np.maximum(g, 1e-2 * max(float(g.max()), 1e-300))
         w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yd_half / g) @ yd_half.T)).real.max())
-        omega2 = dynamics * al * (1 - split) * lam_f
-        ld = (omega2 / w2) / g if w2 > 0 else np.ones(nd)
+        # per unit alpha kappa_s (the transient) and per unit kappa_s^2 (gravity), so that both
+        # follow the rates when rule 6 shrinks them
+        ld_t = (dynamics / w2) / g if w2 > 0 else np.ones(nd)
+        ld_g = _gravity_rates(scenario, robot, q0, mass, GRAVITY, nd)
     else:
-        ld = 1.0
+        ld_t = ld_g = np.zeros(0)
+    al_k = al  # lk, lz were sized for this alpha
 
-    # rule 6: the believed loop behind its sensors keeps a gain margin at the camera
-    if timing.sampled and (timing.rate is not None or timing.encoder_cutoff is not None):
-        kv_scale, al0, lf0 = 1.0, al, lam_f
-        believed.duration = float(scenario.duration)  # the pilot run's window (40 periods)
-        for _ in range(8):
-            believed.gains = make(lam_f, al, lk, lz, ld, kv_scale)
-            worst = _camera_modes(believed, timing, scenario.sampling, al0)
-            if worst is None:
-                break
-            kv_scale *= 0.6
-            if fixed_alpha is None:
-                al *= 0.6
-            if worst.block in ("joints", "encoders"):
-                lam_f *= 0.6
-        else:
-            raise ConfigError(
-                f"invalid sampling: no gains of the design keep the loop stable behind "
-                f"{timing.describe()}: its mode {worst.rate:.4g} 1/s (mostly {worst.block}) grows "
-                "with a gain margin of 2; raise the camera's rate, lower its latency or the "
-                "control period",
-                "sampling",
-                "a loop the design can stabilise",
-            )
-        c_al, c_lf = al / al0, lam_f / lf0
-        return make(lam_f, al, lk * c_al, lz * c_al, np.asarray(ld) * c_al * c_lf, kv_scale)
-    return make(lam_f, al, lk, lz, ld)
+    shrink = {"kin": 1.0, "dyn": 1.0}  # rule 6's factors on l_k, l_z and on l_d
+
+    sigma_min = float(np.linalg.svd(p, compute_uv=False).min())
+    noise = 0.0 if timing.noise_px is None else timing.noise_px
+
+    def adapt(lf: float, a: float) -> tuple[float, float, Any]:
+        """(l_k, l_z, l_d) at the damping rate lf and alpha a."""
+        ks = (1 - split) * lf
+        nu = a * noise / max(sigma_min, 1e-300)
+        cut = min(1.0, NOISE_QD / nu) if nu > 0 else 1.0
+        ld = shrink["dyn"] * np.maximum(ld_t * a * ks, cut * ld_g * ks * ks) if nd else 1.0
+        k = shrink["kin"] * a / al_k
+        return lk * k, lz * k, ld
+
+    # rule 6: the loop checked as it will run (a continuous-time scenario as the reference
+    # controller's hold), at its start and learnt; shrink the gains of the loop that grows
+    from .sampling import Sampling
+    from .stiffness import stiffness
+
+    ref = scenario.sampling if timing.sampled else Sampling(control_rate_hz=DESIGN_RATE_HZ, substeps=1)
+    kv_scale = 1.0
+    believed.duration = float(scenario.duration)  # the pilot runs' window (40 periods)
+    believed.sampling = ref
+    # the loop at its start: the nominal model as the plant, the controller at its initial
+    # estimates (believed has them learnt)
+    start = _nominal_plant(scenario)
+    start.sampling = ref
+    behind = timing.rate is not None or timing.encoder_cutoff is not None
+    worst: Any = None
+    for _ in range(10):
+        believed.gains = start.gains = make(lam_f, al, *adapt(lam_f, al), kv_scale)
+        block, worst = None, None
+        rep = stiffness(start)
+        if rep.stiff:
+            block = rep.block
+        elif behind:
+            # learnt: at t = 0 only (its pilot's transient, with the dynamics known from the
+            # first instant, is not a state the run passes through)
+            worst = _camera_modes(start, timing, ref) or _camera_modes(believed, timing, ref, pilot=False)
+            if worst is not None:
+                block = worst.block
+            elif timing.rate is not None and _own_run(start, "paper", NOISE_SECONDS) is not None:
+                block = "noise"  # the nominal loop's first seconds behind the camera's own noise
+        if block is None:
+            return make(lam_f, al, *adapt(lam_f, al), kv_scale)
+        if block == "theta_d":  # the dynamic adaptation's own loop
+            shrink["dyn"] *= 0.36
+            continue
+        if block in ("theta_k", "theta_z"):
+            shrink["kin"] *= 0.6
+            continue
+        kv_scale *= 0.6
+        if fixed_alpha is None:
+            al *= 0.6
+        if block in ("joints", "encoders", "noise"):
+            lam_f *= 0.6
+        if block == "noise":
+            shrink["dyn"] *= 0.36
+    what = (
+        f"its mode {worst.rate:.4g} 1/s (mostly {worst.block}) grows with a gain margin of {GAIN_MARGIN:g}"
+        if worst is not None
+        else "its modes stay beyond the hold's limit"
+        if block != "noise"
+        else f"its first {NOISE_SECONDS:g} s diverge behind the camera's noise"
+    )
+    raise ConfigError(
+        f"invalid sampling: no gains of the design keep the loop stable behind {timing.describe()}: "
+        f"{what}; raise the camera's rate, lower its latency or its noise, or the control period",
+        "sampling",
+        "a loop the design can stabilise",
+    )
 
 
 # ----------------------------------------------------------------------------- scenario_for
@@ -783,6 +907,10 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         if not isinstance(d, dict):
             raise cv._fail("design", "a dict of keyword arguments of avservo.design_gains", d)
         gains = design_gains(sc, **d)
+        if "redundancy" not in o and n > 2 * m:
+            # the null-space objective set below is part of the loop: design with it in place
+            sc.redundancy = Redundancy.rest_posture(sc.q0, gain=float(gains.alpha) / 5.0)
+            gains = design_gains(sc, **d)
     sc.gains = gains
     if effort is not None:
         if o.get("trajectory") is None and "initial_error" not in o:

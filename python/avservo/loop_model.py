@@ -32,7 +32,7 @@ velocity estimate, frames in flight]``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -53,13 +53,16 @@ class Modes:
     """The modes of a linearised sampled-data loop: ``rates`` (1/s, continuous equivalents of
     the monodromy's eigenvalues, largest real part first), the ``growth`` ``max Re lambda``
     (1/s; < 0 is stable) and where the growing mode lives (``block``: "joints", "theta_d",
-    "theta_k", "theta_z", "camera" or "encoders"; ``joint`` its dominant joint)."""
+    "theta_k", "theta_z", "camera" or "encoders", by participation; ``joint`` its dominant
+    joint; ``owners`` the block of every mode)."""
 
     rates: NDArray[np.complex128]
     growth: float
     block: str
     joint: int
     window: float
+    #: the block of every mode, in the order of ``rates``
+    owners: list[str] = field(default_factory=list)
 
 
 def _central(fun: Any, w: NDArray[np.float64], side: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -262,7 +265,9 @@ class LoopModel:
         return phi, window, period, blocks
 
     def modes(self, sampling: Any, image_gain: float = 1.0, extra_latency: float = 0.0) -> Modes:
-        """The loop's modes over one window (:class:`Modes`)."""
+        """The loop's modes over one window (:class:`Modes`); each mode's block is where its
+        participation factors ``|v_i w_i|`` (right and left eigenvectors, a measure that does
+        not depend on the states' units) sum highest."""
         phi, window, period, blocks = self.monodromy(sampling, image_gain, extra_latency)
         mu, vec = np.linalg.eig(phi)
         span = window * period
@@ -271,25 +276,28 @@ class LoopModel:
         lam = np.where(np.isfinite(lam.real), lam, complex(-1e12, 0.0))
         order = np.argsort(-lam.real)
         lam, vec = lam[order], vec[:, order]
-        v = np.abs(vec[:, 0])
-        v = v / max(float(v.max()), 1e-300)
+        try:
+            part = np.abs(vec * np.linalg.inv(vec).T)
+        except np.linalg.LinAlgError:  # a defective matrix: fall back on the right eigenvectors
+            part = np.abs(vec)
         n = self.n
         nd, nk, _ = self.lp.sizes
-        parts = {
-            "joints": v[: 2 * n],
-            "theta_d": v[2 * n : 2 * n + nd],
-            "theta_k": v[2 * n + nd : 2 * n + nd + nk],
-            "theta_z": v[2 * n + nd + nk : 2 * n + self.nt],
+        spans = {
+            "joints": [slice(0, 2 * n)],
+            "theta_d": [slice(2 * n, 2 * n + nd)],
+            "theta_k": [slice(2 * n + nd, 2 * n + nd + nk)],
+            "theta_z": [slice(2 * n + nd + nk, 2 * n + self.nt)],
+            "camera": [v for k, v in blocks.items() if k in ("held", "vel") or k.startswith("frame")],
+            "encoders": [v for k, v in blocks.items() if k in ("enc_last", "enc_vel")],
         }
-        rest = [k for k in blocks if k not in ("q", "qd", "theta")]
-        cam = [blocks[k] for k in rest if k in ("held", "vel") or k.startswith("frame")]
-        if cam:
-            parts["camera"] = np.concatenate([v[s] for s in cam])
-        if "enc_last" in blocks:
-            parts["encoders"] = np.concatenate([v[blocks["enc_last"]], v[blocks["enc_vel"]]])
-        blk = max(parts, key=lambda k: float(parts[k].max()) if len(parts[k]) else -1.0)
-        joint = int(np.argmax(np.maximum(v[:n], v[n : 2 * n])))
-        return Modes(rates=lam, growth=float(lam[0].real), block=blk, joint=joint, window=span)
+        names = [k for k, v in spans.items() if v]
+        weights = np.array([sum(part[sl].sum(axis=0) for sl in spans[k]) for k in names])
+        owner = [names[int(i)] for i in np.argmax(weights, axis=0)]
+        v = part[:, 0]
+        joint = int(np.argmax(v[:n] + v[n : 2 * n]))
+        return Modes(
+            rates=lam, growth=float(lam[0].real), block=owner[0], joint=joint, window=span, owners=owner
+        )
 
 
 def _window(period: float, rate: float, substeps: int) -> int:

@@ -675,12 +675,19 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
 def _first_steps(sc: Any, controller: str, step: float, chain: bool) -> float | None:
     """The time the scenario's own loop diverges at within its first PILOT_STEPS steps (None
     if it does not)."""
+    e = _own_run(sc, controller, PILOT_STEPS * step)
+    return None if e is None else float(e.t)
+
+
+def _own_run(sc: Any, controller: str, duration: float) -> DivergenceError | None:
+    """The divergence of the scenario's own loop (its loop, sensors, noise seed and actuators)
+    within its first ``duration`` s, or None."""
     from .simulate import ADAPTIVE_VARIANTS
 
     p = sc.copy()
-    p.duration = min(float(sc.duration), PILOT_STEPS * step)
+    p.duration = min(float(sc.duration), duration)
     try:
-        if chain:
+        if sc.is_chain:
             from .chain_run import _run_dict
 
             d = _run_dict(p, [])
@@ -693,7 +700,7 @@ def _first_steps(sc: Any, controller: str, step: float, chain: bool) -> float | 
         else:
             _core.simulate_sampled(p._to_core(), p.sampling._to_core(), ADAPTIVE_VARIANTS[controller])
     except DivergenceError as e:
-        return float(e.t)
+        return e
     return None
 
 
@@ -754,11 +761,12 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
         )
     if rep.camera and not _rendered(scenario):
         mode = loop_verdict(scenario, controller=controller)
-        if mode is not None:
+        early = None if mode is not None else _own_run(scenario, controller, FIRST_SECONDS)
+        if mode is not None or early is not None:
             raise ConfigError(
-                f"invalid gains: {_camera_cause(scenario, mode)}",
+                f"invalid gains: {_camera_cause(scenario, mode, early)}",
                 "gains",
-                "gains whose image feedback the camera's rate and latency can carry",
+                "gains whose image feedback the camera's rate, latency and noise can carry",
             )
     return rep
 
@@ -769,18 +777,33 @@ def _rendered(sc: Any) -> bool:
     return isinstance(sc.sampling.camera, RenderedCamera)
 
 
-def _camera_cause(sc: Any, mode: LoopMode) -> str:
-    """The refusal of a loop that grows behind its camera, in the user's terms."""
+def _camera_cause(sc: Any, mode: LoopMode | None, early: DivergenceError | None = None) -> str:
+    """The refusal of a loop that grows behind its camera (``mode``), or whose own first
+    seconds diverge there (``early``: the noise drives it where it grows), in the user's
+    terms."""
     cam = sc.sampling.camera._to_core()
-    lam = mode.mode
-    where = "t = 0" if mode.t == 0 else f"t = {mode.t:.3g} s of a pilot run"
-    msg = (
-        f"the image feedback is too fast for the camera: behind {float(cam['rate_hz']):g} frames/s "
-        f"with {1e3 * float(cam['latency']):.3g} ms of latency and the image velocity filtered at "
-        f"{float(cam['velocity_cutoff_hz']):g} Hz, the sampled-data loop has a mode "
-        f"{lam.real:.4g}{lam.imag:+.4g}i 1/s that grows (at {where}, mostly {mode.block}, joint "
-        f"{mode.joint}; alpha = {float(np.asarray(sc.gains.alpha)):g} 1/s). To fix it: "
+    behind = (
+        f"behind {float(cam['rate_hz']):g} frames/s with {1e3 * float(cam['latency']):.3g} ms of "
+        f"latency, {float(cam['noise_px']):g} px of noise and the image velocity filtered at "
+        f"{float(cam['velocity_cutoff_hz']):g} Hz"
     )
+    alpha = float(np.asarray(sc.gains.alpha))
+    if mode is not None:
+        lam = mode.mode
+        where = "t = 0" if mode.t == 0 else f"t = {mode.t:.3g} s of a pilot run"
+        msg = (
+            f"the image feedback is too fast for the camera: {behind}, the sampled-data loop has a "
+            f"mode {lam.real:.4g}{lam.imag:+.4g}i 1/s that grows (at {where}, mostly {mode.block}, "
+            f"joint {mode.joint}; alpha = {alpha:g} 1/s). To fix it: "
+        )
+    else:
+        assert early is not None
+        msg = (
+            f"the image feedback is too fast for the camera: {behind}, the loop itself is stable at "
+            f"its start, but the scenario's own run diverges at t = {early.t:.4g} s, in its first "
+            f"{FIRST_SECONDS:g} s ({early.cause}; alpha = {alpha:g} 1/s): the camera's noise, "
+            "amplified by the image gains, drives it to where it grows. To fix it: "
+        )
     if sc.is_chain:
         msg += "sc.gains = avservo.design_gains(sc) designs gains for this loop; or "
     msg += (
@@ -822,15 +845,22 @@ def explain_divergence(error: DivergenceError, scenario: Any, controller: str, r
 
 # ------------------------------------------------------------- the loop behind its sensors
 
-#: A growing mode of the linearised sampled-data loop counts when its rate |lambda| is at least
-#: this many times the image loop's alpha: slower ones are the loop's own transient (the arm
-#: sagging before the dynamics are learnt, an estimate drifting), which a frozen linearisation
-#: away from an equilibrium shows as growth without the run diverging.
-SLOW_FACTOR = 2.0
-#: ... and when it grows faster than the image error decays: at a rate above GROWTH_FACTOR
-#: alpha (a frozen linearisation along a transient holds for about 1 / alpha; slower growth
-#: there is not the loop's).
-GROWTH_FACTOR = 1.5
+#: Which growing modes of the linearised sampled-data loop count. An oscillatory one (the
+#: signature of a delay: the camera's latency, the hold) counts when it grows by more than
+#: ZETA of its rate, ``Re lambda > ZETA |lambda|``: a frozen linearisation along a transient
+#: shows lightly damped modes crossing zero by a little without the run diverging. A real one
+#: counts when it grows faster than REAL_RATE / T (T the control period): slower real growth is
+#: the arm's own transient (sagging before the dynamics are learnt, an estimate drifting), not
+#: the sampling's doing.
+#: Either counts only when it is at least FLOOR / tau fast, tau the image feedback's delay
+#: (latency, half a frame and half a control period): a delay destabilises the loop near
+#: 1 / tau, and much slower modes are the adaptation's transients.
+ZETA = 0.1
+REAL_RATE = 0.1
+FLOOR = 0.1
+#: Behind a camera the check also runs the scenario's own loop (its sensors, noise seed and
+#: actuators: the run's own first seconds, bit for bit) over this many seconds.
+FIRST_SECONDS = 1.0
 
 
 @strict
@@ -861,7 +891,7 @@ def loop_verdict(
     image_gain: float = 1.0,
     extra_latency: float = 0.0,
     controller: str = "paper",
-    alpha: float | None = None,
+    pilot: bool = True,
 ) -> LoopMode | None:
     """The worst growing fast mode of the sampled-data loop of ``sc`` behind ``sampling``
     (default ``sc.sampling``), or None when it has none: the loop linearised at t = 0 and
@@ -869,9 +899,9 @@ def loop_verdict(
     (:mod:`avservo.loop_model`: hold, plant substeps, camera frames in flight, its hold and
     velocity filter, the encoders' filter, torque limits binding at that state).
     ``image_gain`` scales the controller's response to the image measurements (a gain margin),
-    ``extra_latency`` (s) adds to the camera's (a delay margin). A mode counts when it is fast
-    and grows fast against ``alpha`` (default the scenario's gains.alpha; see
-    :data:`SLOW_FACTOR`, :data:`GROWTH_FACTOR`)."""
+    ``extra_latency`` (s) adds to the camera's (a delay margin); ``pilot`` False linearises at
+    t = 0 only. Which growing modes count:
+    :data:`ZETA`, :data:`REAL_RATE`, :data:`FLOOR`."""
     from .loop_model import linearise
 
     smp = sc.sampling if sampling is None else sampling
@@ -881,17 +911,21 @@ def loop_verdict(
     p.sampling = smp
     lp = _loop(p, controller)
     step = 1.0 / float(smp.control_rate_hz)
-    alpha = float(np.asarray(p.gains.alpha if alpha is None else alpha, dtype=float))
+    delay = 0.5 * step
+    if smp.camera is not None:
+        cam = smp.camera._to_core()
+        delay += float(cam["latency"]) + 0.5 / float(cam["rate_hz"])
     worst: LoopMode | None = None
-    for t, s in _states(p, lp, step):
+    for t, s in _states(p, lp, step) if pilot else [(0.0, lp.x0)]:
         md = linearise(lp, s, t, smp).modes(smp, image_gain, extra_latency)
-        fast = np.abs(md.rates) >= SLOW_FACTOR * alpha
-        grow = fast & (md.rates.real > GROWTH_FACTOR * alpha)
+        lam = md.rates
+        real = np.abs(lam.imag) < 0.5 * lam.real
+        grow = np.where(real, lam.real > REAL_RATE / step, lam.real > ZETA * np.abs(lam))
+        grow &= np.abs(lam) >= FLOOR / delay
         if not grow.any():
             continue
         k = int(np.flatnonzero(grow)[np.argmax(md.rates.real[grow])])
         lam = complex(md.rates[k])
         if worst is None or lam.real > worst.rate:
-            # the block of the worst fast mode (Modes names the largest-growth one)
-            worst = LoopMode(lam, lam.real, md.block, md.joint, t)
+            worst = LoopMode(lam, lam.real, md.owners[k], md.joint, t)
     return worst
