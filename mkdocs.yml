@@ -82,6 +82,7 @@ nav:
       - Equations and the code: equations.md
       - The paper scenario's spec: paper-scenario.md
       - Deviations from the paper: deviations.md
+      - Gains for the loop, and the check: loop-design.md
       - Design decisions: decisions.md
       - Validation: validation.md
       - Robustness: robustness.md
