@@ -170,3 +170,27 @@ def test_small_study_on_random_arms(k):
     assert st.stiffness(stiff).stiff
     with pytest.raises(avservo.DivergenceError):
         avservo.simulate(stiff, check_stiffness=False)
+
+
+def test_the_paper_keeps_its_printed_gains_and_the_design_works_on_it_too():
+    sc = avservo.paper_scenario()
+    printed = avservo.Gains()
+    assert sc.gains == printed  # the spec's gains, untouched
+    g = avservo.design_gains(sc)
+    assert isinstance(g, avservo.Gains) and g != printed
+    # continuous time: designed as the 1 kHz hold; l_k, l_z scaled by the estimates as for a chain
+    lam_f = avservo.design.SAFETY * 2.0 * avservo.design.DESIGN_RATE_HZ
+    assert g.alpha == pytest.approx(min(lam_f / avservo.design.SEPARATION, avservo.design.ALPHA_MAX))
+    tk = np.array([320.0, 320.0, 320.0, 320.0, 0.4, 0.4])
+    np.testing.assert_allclose(np.asarray(g.l_k) / g.l_k[0], tk**2 / tk[0] ** 2, rtol=1e-12)
+    s = sc.copy()
+    s.gains = g
+    s.duration = 5.0
+    res = avservo.simulate(s)
+    assert res.image_error[len(res.t) // 2 :].max() < 1.0
+    # behind the realistic preset's camera: the preset is this design
+    from avservo.presets import realistic_paper_scenario
+
+    real = realistic_paper_scenario()
+    assert real.gains == avservo.design_gains(real)
+    assert real.gains.alpha <= avservo.design.PHASE / (1 / 60 + 0.5 / 60 + 0.5e-3)

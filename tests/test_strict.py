@@ -79,6 +79,7 @@ NOT_CONFIG = {
     "Modes",
     "LoopMode",
     "LoopTiming",
+    "_Picture",
 }
 NOT_YET_STRICT: set[str] = set()
 

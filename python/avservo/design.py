@@ -198,11 +198,11 @@ def loop_timing(sc: Any, n: int) -> LoopTiming:
     )
 
 
-def _passive_modes(robot: Any, q0: NDArray[np.float64], timing: LoopTiming, mass: Any) -> None:
+def _passive_modes(pic: _Picture, timing: LoopTiming) -> None:
     """Refuses a plant whose own passive mode (a joint's viscous friction, e.g. a URDF's
     ``<dynamics damping>``, over the inertia it moves) RK4 cannot integrate at the plant's step:
     no gain moves it. Names the joint and the fixes that work."""
-    fric = np.array([float(j.friction) for j in robot.joints])
+    fric, mass = pic.friction, pic.mass
     if not np.any(fric > 0):
         return
     lam, vec = np.linalg.eig(np.linalg.solve(mass, np.diag(fric)))
@@ -214,7 +214,7 @@ def _passive_modes(robot: Any, q0: NDArray[np.float64], timing: LoopTiming, mass
     if rate * h <= PASSIVE_SHARE * RK4_REAL_LIMIT:
         return
     j = int(np.argmax(np.abs(vec[:, k])))
-    name = robot.joint_names[j]
+    name = pic.joint_names[j]
     # the armature on joint j that brings the fastest passive mode inside the share, by
     # bisection on max eig((M + a e_j e_j')^-1 F) (it falls as a grows); None when even a
     # large one leaves another joint's mode outside
@@ -264,23 +264,16 @@ def _torque_ratio(sc: Any, gains: Any, effort: NDArray[np.float64], gravity: Any
     return float(r[k]), k
 
 
-def _gravity_rates(
-    sc: Any, robot: Any, q0: NDArray[np.float64], mass: NDArray[np.float64], omega2: float, nd: int
-) -> NDArray[np.float64]:
-    """L_d for the gravity directions (rule 5 of :func:`design_gains`): each base parameter
-    with a gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` weighted by ``1 / (y_j' M^-1 y_j)``
-    and scaled so that the gravity loop's squared frequency ``lambda_max(M^-1 Y_g L Y_g')`` is
-    ``omega2`` (the joint damping's critical one). Zeros where the controller's parameters are
-    not the nominal chain's base parameters (then only the transient rule applies)."""
+def _gravity_rates(pic: _Picture, omega2: float, nd: int) -> NDArray[np.float64]:
+    """L_d for the gravity directions (rule 5 of :func:`design_gains`): each parameter with a
+    gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` weighted by ``1 / (y_j' M^-1 y_j)`` and
+    scaled so that the gravity loop's squared frequency ``lambda_max(M^-1 Y_g L Y_g')`` is
+    ``omega2``. Zeros where the picture has no gravity regressor (then only the transient rule
+    applies)."""
     out = np.zeros(nd)
-    names = list(sc.info()["theta_d_names"])
-    if not sc.base_parameters:
+    yg, mass = pic.gravity_columns, pic.mass
+    if yg is None or yg.shape[1] != nd:
         return out
-    base = robot.base_parameters()
-    if list(base.names) != names:
-        return out
-    n = robot.dof
-    yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))[:, base.independent]
     gg = np.einsum("ij,ij->j", yg, np.linalg.solve(mass, yg))
     keep = gg > 1e-9 * max(float(gg.max()), 1e-300)
     if not keep.any():
@@ -288,6 +281,111 @@ def _gravity_rates(
     w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yg[:, keep] / gg[keep]) @ yg[:, keep].T)).real.max())
     out[keep] = omega2 / w2 / gg[keep]
     return out
+
+
+@dataclasses.dataclass
+class _Picture:
+    """The controller's own picture at q0, what :func:`design_gains` reads: the nominal
+    inertia ``mass``, the image Jacobian ``p`` (``Zhat^-1 Jhat``, 2m x n, px/rad) of the
+    believed model, the joints' ``friction``, the nominal ``gravity`` and its regressor columns
+    (``Y_d(q0, 0, 0, 0)``, n x n_d, None when unknown); ``believed`` (the believed model as the
+    plant, the controller knowing it: its estimates are the initial ones of the scenario) and
+    ``start`` (the nominal model as the plant, the controller at its initial estimates)."""
+
+    q0: NDArray[np.float64]
+    mass: NDArray[np.float64]
+    p: NDArray[np.float64]
+    friction: NDArray[np.float64]
+    gravity: NDArray[np.float64]
+    gravity_columns: NDArray[np.float64] | None
+    joint_names: list[str]
+    believed: Any
+    start: Any
+    chain: bool
+    theta_k0: NDArray[np.float64]
+    theta_z0: NDArray[np.float64]
+
+    @property
+    def n(self) -> int:
+        return len(self.q0)
+
+    def gains(self, kp: float, kv: float, alpha: float, l_d: Any, l_k: float, l_z: float, k_s: Any) -> Any:
+        """The gains of the scenario's kind; ``l_k``, ``l_z`` relative (times theta(0)^2)."""
+        ld = l_d if np.isscalar(l_d) else [float(v) for v in l_d]
+        if self.chain:
+            from .multi import ChainGains
+
+            return ChainGains(
+                kp=kp, kv=kv, alpha=alpha, l_d=ld, l_k=l_k, l_z=l_z, k_s=k_s, scale_by_estimate=True
+            )
+        from .scenario import Gains
+
+        def scaled(lv: float, th: NDArray[np.float64]) -> list[float]:
+            return [float(lv * max(abs(t), 1e-3) ** 2) for t in th]
+
+        return Gains(
+            kp=kp, kv=kv, alpha=alpha, l_d=ld, l_k=scaled(l_k, self.theta_k0),
+            l_z=scaled(l_z, self.theta_z0), k_s=k_s,
+        )  # fmt: skip
+
+
+def _picture(sc: Any) -> _Picture:
+    """The :class:`_Picture` of scenario ``sc`` (a chain or the paper's arm)."""
+    from .stiffness import _loop
+
+    if sc.is_chain:
+        robot, cam, pts = believed_model(sc)
+        n = robot.dof
+        q0 = np.zeros(n) if sc.q0 is None else np.asarray(cv.vector(sc.q0, n, "q0"))
+        believed = sc.copy()
+        believed.robot, believed.camera, believed.points = robot, cam, pts
+        believed.estimate = None
+        start = _nominal_plant(sc)
+        friction = np.array([float(j.friction) for j in robot.joints])
+        names = list(robot.joint_names)
+        yg = None
+        if sc.base_parameters:
+            base = robot.base_parameters()
+            if list(base.names) == list(sc.info()["theta_d_names"]):
+                yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))[:, base.independent]
+    else:
+        # the paper's arm: its nominal model is the scenario's arm with the estimated lengths and
+        # camera (the paper's scenario carries no other description of the dynamics, as a
+        # chain's nominal model in scenario_for is its plant's description)
+        from .scenario import Estimate
+
+        est = sc.estimate
+        robot = copy.deepcopy(sc.robot)
+        robot.link_lengths = [float(v) for v in est.link_lengths]
+        cam = copy.deepcopy(sc.camera)
+        cam.distance, cam.alpha_x, cam.alpha_y = (
+            float(v) for v in (est.camera_distance, est.alpha_x, est.alpha_y)
+        )
+        n = 3
+        q0 = np.asarray(cv.vector(sc.q0, n, "q0"))
+        believed = sc.copy()
+        believed.robot, believed.camera = robot, cam
+        believed.estimate = Estimate(
+            link_lengths=list(robot.link_lengths), camera_distance=cam.distance, alpha_x=cam.alpha_x,
+            alpha_y=cam.alpha_y, theta_d=[float(v) for v in robot.base_parameters()],
+            gravity_acceleration=float(est.gravity_acceleration),
+        )  # fmt: skip
+        start = sc.copy()
+        friction = np.zeros(n)
+        names = ["joint 1", "joint 2", "joint 3"]
+        yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))
+    lp = _loop(believed)
+    mass = np.asarray(lp.inertia(q0), dtype=float)
+    mass = 0.5 * (mass + mass.T)
+    # Zhat^-1 Jhat: the believed model's image velocity per joint velocity (exact: linear in qd)
+    p = np.array([np.asarray(lp.measure(q0, e)[1], dtype=float) for e in np.eye(n)]).T
+    est = lp.ctl.estimates
+    return _Picture(
+        q0=q0, mass=mass, p=p, friction=friction, gravity=np.asarray(robot.gravity(q0), dtype=float),
+        gravity_columns=None if yg is None else np.asarray(yg, dtype=float), joint_names=names,
+        believed=believed, start=start, chain=sc.is_chain,
+        theta_k0=np.asarray(est["theta_k"], dtype=float), theta_z0=np.asarray(est["theta_z"], dtype=float),
+    )  # fmt: skip
 
 
 def _nominal_plant(sc: Any) -> Any:
@@ -320,14 +418,17 @@ def design_gains(
     split: float | None = None,
     dynamics: float = DYNAMICS,
 ) -> Any:
-    """Gains for ``scenario`` (a chain :class:`avservo.Scenario`) designed for the loop it will
-    run: an :class:`avservo.ChainGains`. Also ``avservo.ChainGains.design(scenario, ...)``.
+    """Gains for ``scenario`` designed for the loop it will run: an :class:`avservo.ChainGains`
+    for a chain (also ``avservo.ChainGains.design(scenario, ...)``), an :class:`avservo.Gains`
+    for the paper's arm (whose preset keeps its printed gains; this designs others).
 
-    It reads the controller's picture at q0 (:func:`believed_model`: the nominal chain's
-    ``M(q0)``, ``Jhat`` and ``z_hat`` at the initial estimates, ``P = Zhat^-1 Jhat``, 2m x n
-    px/rad) and the loop (:func:`loop_timing`): the control period T, the camera's rate,
-    latency and velocity filter, the encoders' filter, the actuators' efforts and the joints'
-    friction and armature. The plant is never read. The continuous-time loop is designed as
+    It reads the controller's picture at q0 (:class:`_Picture`: the nominal model's ``M(q0)``
+    and gravity, ``Jhat`` and ``z_hat`` at the initial estimates, ``P = Zhat^-1 Jhat``, 2m x n
+    px/rad; for a chain the nominal chain of :func:`believed_model`, for the paper's arm the
+    scenario's arm with the estimated lengths and camera, the only description of its dynamics
+    the scenario has) and the loop (:func:`loop_timing`): the control period T, the camera's
+    rate, latency, noise and velocity filter, the encoders' filter, the loop's torque limits and
+    the joints' friction and armature. The plant is never read. The continuous-time loop is designed as
     the :data:`DESIGN_RATE_HZ` controller with ideal sensors: its integrator's step ``dt`` is a
     check, never a bandwidth.
 
@@ -382,16 +483,11 @@ def design_gains(
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
-    from .multi import ChainGains
     from .scenario import Scenario
-    from .stiffness import _ChainLoop, _own_run
+    from .stiffness import _loop, _own_run
 
-    if not (isinstance(scenario, Scenario) and scenario.is_chain):
-        raise cv._fail(
-            "scenario",
-            "an avservo.Scenario of a SerialChain (the paper's arm keeps the paper's gains)",
-            scenario,
-        )
+    if not isinstance(scenario, Scenario):
+        raise cv._fail("scenario", "an avservo.Scenario (the paper's arm or any chain)", scenario)
     safety = cv.scalar(safety, "safety", positive=True)
     separation = cv.scalar(separation, "separation", positive=True)
     alpha_max = cv.scalar(alpha_max, "alpha_max", positive=True)
@@ -399,18 +495,15 @@ def design_gains(
     dynamics = cv.scalar(dynamics, "dynamics", positive=True)
     fixed_alpha = None if alpha is None else cv.scalar(alpha, "alpha", positive=True)
 
-    robot, cam, pts = believed_model(scenario)
-    n = robot.dof
-    q0 = np.zeros(n) if scenario.q0 is None else np.asarray(cv.vector(scenario.q0, n, "q0"))
+    pic = _picture(scenario)
+    n, mass, p = pic.n, pic.mass, pic.p
     timing = loop_timing(scenario, n)
     if split is None:
         split = CAMERA_SPLIT if timing.rate is not None else SPLIT
     split = cv.scalar(split, "split", positive=True)
     if split >= 1:
         raise cv._fail("split", "a number in (0, 1) (the image share of the damping)", split)
-    mass = robot.inertia(q0)
-    mass = 0.5 * (mass + mass.T)
-    _passive_modes(robot, q0, timing, mass)
+    _passive_modes(pic, timing)
 
     # rules 2 and 3: the bandwidths the loop's hold, encoders and camera allow
     lam_f = safety * 2.0 / timing.period
@@ -423,20 +516,12 @@ def design_gains(
     def rate_alpha(lf: float) -> float:
         return fixed_alpha if fixed_alpha is not None else min(lf / separation, alpha_max, alpha_cam)
 
-    p = image_jacobian(robot, cam, pts, q0)
     img_rate = float(np.linalg.eigvalsh(p @ np.linalg.solve(mass, p.T)).max())
 
     def make(lf: float, al: float, lk: float, lz: float, ld: Any, kv_scale: float = 1.0) -> Any:
         kv = kv_scale * split * lf / img_rate
-        return ChainGains(
-            kp=float(al * kv),
-            kv=float(kv),
-            alpha=float(al),
-            l_d=ld if np.isscalar(ld) else [float(v) for v in ld],
-            l_k=float(lk),
-            l_z=float(lz),
-            k_s=((1 - split) * lf * mass).tolist(),
-            scale_by_estimate=True,
+        return pic.gains(
+            float(al * kv), float(kv), float(al), ld, float(lk), float(lz), ((1 - split) * lf * mass).tolist()
         )
 
     # rule 4: the actuators' authority at t = 0, with the nominal gravity at q0
@@ -445,12 +530,12 @@ def design_gains(
     effort = np.full(n, math.inf) if timing.max_torque is None else timing.max_torque
     al = rate_alpha(lam_f)
     if np.any(np.isfinite(effort)):
-        grav = robot.gravity(q0)
+        grav = pic.gravity
         over = np.flatnonzero(np.abs(grav) >= effort)
         if len(over):
             j = int(over[0])
             raise ConfigError(
-                f"invalid q0: joint {robot.joint_names[j]!r} needs {abs(grav[j]):.4g} N m to hold the "
+                f"invalid q0: joint {pic.joint_names[j]!r} needs {abs(grav[j]):.4g} N m to hold the "
                 f"arm against gravity at q0, beyond its effort {effort[j]:.4g} N m; choose another q0",
                 "q0",
                 "a posture the actuators can hold",
@@ -464,12 +549,10 @@ def design_gains(
             al = rate_alpha(lam_f) if fixed_alpha is not None else al * c
 
     # rule 5: adaptation gains at the rates half way through the initial transient
-    believed = scenario.copy()
-    believed.robot, believed.camera, believed.points = robot, cam, pts
-    believed.estimate = None
+    believed = pic.believed
     believed.duration = max(float(scenario.dt), 1e-6)
     believed.gains = make(lam_f, al, 1.0, 1.0, 1.0)
-    loop = _ChainLoop(believed)
+    loop = _loop(believed)
     q, qd, th = loop.split(loop.x0)
     x, xd = loop.measure(q, qd)
     out0 = loop.ctl._inner.evaluate(0.0, q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
@@ -522,7 +605,7 @@ def design_gains(
         # per unit alpha kappa_s (the transient) and per unit kappa_s^2 (gravity), so that both
         # follow the rates when rule 6 shrinks them
         ld_t = (dynamics / w2) / g if w2 > 0 else np.ones(nd)
-        ld_g = _gravity_rates(scenario, robot, q0, mass, GRAVITY, nd)
+        ld_g = _gravity_rates(pic, GRAVITY, nd)
     else:
         ld_t = ld_g = np.zeros(0)
     al_k = al  # lk, lz were sized for this alpha
@@ -552,7 +635,7 @@ def design_gains(
     believed.sampling = ref
     # the loop at its start: the nominal model as the plant, the controller at its initial
     # estimates (believed has them learnt)
-    start = _nominal_plant(scenario)
+    start = pic.start
     start.sampling = ref
     behind = timing.rate is not None or timing.encoder_cutoff is not None
     worst: Any = None

@@ -327,10 +327,16 @@ class ChainGains:
 
     @classmethod
     def design(cls, scenario: Any, **options: Any) -> ChainGains:
-        """Gains designed for ``scenario``'s arm and step: :func:`avservo.design_gains` (see
-        there for the rule and the ``options``)."""
+        """Gains designed for the loop a chain ``scenario`` will run: :func:`avservo.design_gains`
+        (see there for the rule and the ``options``)."""
         from .design import design_gains
 
+        if not getattr(scenario, "is_chain", False):
+            raise cv._fail(
+                "scenario",
+                "a chain avservo.Scenario (avservo.design_gains(sc) designs the paper arm's Gains)",
+                scenario,
+            )
         return design_gains(scenario, **options)
 
     @classmethod
