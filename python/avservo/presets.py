@@ -27,21 +27,9 @@ __all__ = [
     "ComparisonPreset",
     "comparison_presets",
     "realistic_paper_scenario",
-    "REALISTIC_GAINS_NOTE",
     "scenario",
     "scenarios",
 ]
-
-#: Why the realistic preset retunes the paper's gains.
-REALISTIC_GAINS_NOTE = (
-    "The paper's Kv = 0.03 on pixel velocities damps the arm on a 0.5 ms time scale. Behind a "
-    "60 Hz camera with one frame of latency the image velocity is an estimate 20-30 ms old, and "
-    "that feedback destabilises the arm (every joint saturates). The realistic preset therefore "
-    "moves the damping to the joints (K_s = 300 N m s/rad on s, measured by the encoders: it "
-    "adds -s'K_s s to the Lyapunov derivative), keeps a token Kv = 1e-4, lowers Kp to 0.02, "
-    "raises alpha to 3 1/s (the image loop's bandwidth, well below the frame rate) and L_d to "
-    "1 I; the camera's velocity estimate is low-passed at 20 Hz."
-)
 
 
 def ideal_paper_scenario() -> Scenario:
@@ -54,16 +42,13 @@ def ideal_paper_scenario() -> Scenario:
 
 def realistic_paper_scenario() -> Scenario:
     """The paper scenario behind a realistic camera and actuators: 60 frames/s, one frame of
-    latency, 0.3 px Gaussian noise, 16-bit encoders, torque limits of 1500/1500/800 N m, a
-    1 kHz controller. The paper's printed gains cannot run behind such a camera (their
-    velocity feedback acts on a 0.5 ms time scale, far faster than a 17 ms frame), so the
-    preset retunes them; see REALISTIC_GAINS_NOTE."""
+    latency, 0.3 px Gaussian noise (the image velocity low-passed at 20 Hz), 16-bit encoders,
+    torque limits of 1500/1500/800 N m, a 1 kHz controller. The paper's printed gains cannot
+    run behind such a camera (their velocity feedback acts on a 0.5 ms time scale, far faster
+    than a 17 ms frame); the preset's gains are :func:`avservo.design_gains` for this loop."""
+    from .design import design_gains
+
     sc = paper_scenario()
-    sc.gains.kp = 0.02
-    sc.gains.kv = 1e-4
-    sc.gains.alpha = 3.0
-    sc.gains.k_s = 300.0
-    sc.gains.l_d = 1.0
     sc.sampling = Sampling(
         control_rate_hz=1000.0,
         substeps=2,
@@ -72,6 +57,7 @@ def realistic_paper_scenario() -> Scenario:
         actuators=Actuators(max_torque=[1500.0, 1500.0, 800.0]),
         seed=1,
     )
+    sc.gains = design_gains(sc)
     return sc
 
 

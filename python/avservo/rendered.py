@@ -810,11 +810,12 @@ def render_overlay(
 
 def rendered_scenario(name: str, arm_radius: float = 0.012) -> Any:
     """The scenario ``name`` (one of :func:`avservo.scenarios`) behind a 60 frames/s rendered
-    camera with one frame of latency, with gains that suit such a camera: the paper's realistic
-    preset (:func:`avservo.presets.realistic_paper_scenario`, a 0.04 m marker) for "paper", and
-    :func:`avservo.design_gains` at 1 kHz with 16-bit encoders (0.01 m markers) for a chain;
-    the paper's marker may be lost for 10 frames (link 3 hides it for about 0.1 s). It runs on
-    either plant (``avservo.simulate(sc, plant="mujoco")``)."""
+    camera with one frame of latency and gains designed for that loop
+    (:func:`avservo.design_gains`): the paper's realistic preset's loop
+    (:func:`avservo.presets.realistic_paper_scenario`, a 0.04 m marker) for "paper", a 1 kHz
+    controller with 16-bit encoders (0.01 m markers) for a chain; the paper's marker may be
+    lost for 10 frames (link 3 hides it for about 0.1 s). It runs on either plant
+    (``avservo.simulate(sc, plant="mujoco")``)."""
     import avservo
 
     timing = {"rate_hz": 60.0, "latency_frames": 1, "velocity_cutoff_hz": 20.0, "arm_radius": arm_radius}
@@ -831,7 +832,7 @@ def rendered_scenario(name: str, arm_radius: float = 0.012) -> Any:
         sc.sampling = avservo.Sampling(
             control_rate_hz=1000.0, camera=cam, encoders=avservo.Encoders(), seed=1
         )
-        sc.gains = avservo.design_gains(sc)
+    sc.gains = avservo.design_gains(sc)
     return sc
 
 
