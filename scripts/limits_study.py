@@ -89,7 +89,12 @@ def ur5_study(duration: float) -> dict[str, Any]:
         cases[f"sampled 1 kHz, {f} x efforts"] = {"sampling": Sampling(control_rate_hz=1000.0, actuators=act)}
     out = {}
     for name, kw in cases.items():
-        sc = avservo.scenario_for(robot, ["tool0"], duration=duration, **kw)
+        try:
+            sc = avservo.scenario_for(robot, ["tool0"], duration=duration, **kw)
+        except avservo.ConfigError as e:  # the design refuses actuators that cannot hold the arm
+            out[name] = {"refused": str(e)[:200]}
+            print(name, json.dumps(out[name]), flush=True)
+            continue
         out[name] = measure(sc, effort)  # ratios to the vendor efforts
         print(name, json.dumps(out[name]), flush=True)
     return out

@@ -503,16 +503,20 @@ def peak_ratio_at_start(sc) -> float:
 
 
 def test_limits_true_slows_the_path_when_the_start_asks_too_much():
+    # efforts that hold the arm up with room to spare (gravity 0.45 of the shoulder's), and a
+    # path fast enough that its start asks for more than the margin
     weak = avservo.ur5()
     for j in weak.joints:
-        j.effort = 0.3 * j.effort
-    plain = avservo.scenario_for(weak, ["flange"], initial_error=0.0)
+        j.effort = 0.6 * j.effort
+    plain = avservo.scenario_for(weak, ["flange"], initial_error=0.0, omega=2.0)
     assert peak_ratio_at_start(plain) > avservo.design.LIMITS_MARGIN
-    sc = avservo.scenario_for(weak, ["flange"], limits=True)
+    sc = avservo.scenario_for(weak, ["flange"], limits=True, omega=2.0)
     omega = sc.trajectory[0].omega
     assert 0 < omega < plain.trajectory[0].omega
     r = peak_ratio_at_start(sc)
     assert avservo.design.LIMITS_MARGIN * 0.9 < r <= avservo.design.LIMITS_MARGIN
+    path = np.abs(avservo.design.path_torque(sc)).max(axis=0) / weak.effort_limits
+    assert np.all(path <= avservo.design.LIMITS_MARGIN)
 
 
 def test_limits_true_errors():
@@ -548,3 +552,30 @@ def test_docs_example_runs(monkeypatch, capsys):
     exec(compile(code, "docs/limits.md", "exec"), {})
     out = capsys.readouterr().out
     assert "[150. 150. 150.  28.  28.  28.]" in out and "shoulder_lift_joint" in out
+
+
+def test_path_torque_is_the_nominal_gravity_for_a_path_at_rest():
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    sc = avservo.scenario_for(robot, ["tool0"], duration=5.0, initial_error=0.0, omega=0.0)
+    tau = avservo.design.path_torque(sc)
+    # the path at rest, the arm on it at q0: M qdd + C qd + g + F qd is g(q0) at every sample
+    # (the uncertain quantities are the points, the camera and the intrinsics: the believed
+    # arm's dynamics are the URDF's)
+    np.testing.assert_allclose(tau, np.broadcast_to(robot.gravity(np.asarray(sc.q0)), tau.shape), atol=1e-6)
+
+
+def test_limits_true_counts_gravity_along_the_path():
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    sc = avservo.scenario_for(robot, ["tool0"], duration=1.0, limits=True)
+    q0 = np.asarray(sc.q0)
+    tau = np.abs(avservo.design.path_torque(sc)).max(axis=0)
+    eff = np.array(UR5_EFFORT)
+    assert np.all(tau <= avservo.design.LIMITS_MARGIN * eff * (1 + 1e-9))
+    assert tau[1] >= abs(robot.gravity(q0)[1]) * (1 - 1e-6)  # the shoulder holds the arm up
+    # a shoulder whose effort barely holds the arm at q0: refused, naming the joint and gravity
+    weak = SerialChain.from_urdf(DATA / "ur5.urdf")
+    weak.joints[1].effort = 1.05 * abs(robot.gravity(q0)[1])
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.scenario_for(weak, ["tool0"], duration=1.0, limits=True, q0=q0)
+    msg = str(err.value)
+    assert err.value.field == "limits" and "'shoulder_lift_joint'" in msg and "gravity" in msg

@@ -871,7 +871,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       initial image (the default circle, on which x0 lies, entered at x0 instead of 40 px
       away, unless ``initial_error`` or ``trajectory`` is given; the gains are the default
       design's), its
-      speed ``omega`` is scaled down until the controller's torque at t = 0 is at most
+      speed ``omega`` is scaled down until the controller's torque at t = 0 and the nominal
+      torque along the path with gravity (:func:`path_torque`) are at most
       :data:`LIMITS_MARGIN` of every effort, and a ``sampling`` without actuators gets
       ``Actuators.from_robot(robot)``. The default path's 40 px initial error asks the
       vendor UR5 for 27 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
@@ -1031,32 +1032,103 @@ def torque_at_start(sc: Any) -> NDArray[np.float64]:
     return out.u
 
 
+#: path_torque's samples along the path.
+PATH_SAMPLES = 100
+
+
+def path_torque(sc: Any, samples: int = PATH_SAMPLES, picture: Any = None) -> NDArray[np.float64]:
+    """The nominal model's torque along the desired path (samples, n) (N m): the believed arm
+    (:class:`_Picture`: the controller's nominal model, never the plant) following the path by
+    resolved rates, ``qd = P^+ (xd_d + alpha (x_d - x))`` (P the believed image Jacobian,
+    alpha the scenario's, at most 0.2 over the sampling step), over ``min(duration, one turn
+    of the slowest circle)``, and the inverse dynamics ``M qdd + C qd + g + F qd`` there: what
+    the actuators deliver once the dynamics are learnt, gravity included. ``limits=True`` of
+    :func:`scenario_for` keeps it within the margin of the efforts."""
+    from .stiffness import _loop
+
+    pic = _picture(sc) if picture is None else picture
+    believed = pic.believed
+    lp = _loop(believed)
+    n = pic.n
+    circles = list(sc.trajectory) if isinstance(sc.trajectory, (list, tuple)) else [sc.trajectory]
+    slowest = min((abs(float(c.omega)) for c in circles), default=0.0)
+    span = float(sc.duration) if slowest == 0 else min(float(sc.duration), 2 * math.pi / slowest)
+    h = span / samples
+    # the resolved rates' drift correction (the controller's alpha, at most what the step holds)
+    alpha = min(float(np.asarray(sc.gains.alpha, dtype=float)), 0.2 / h)
+
+    # the path relative to the arm: shifted by where the believed image of q0 lies from the true
+    # one, so that the believed arm starts as far from it as the real one does
+    shift = np.asarray(lp.measure(pic.q0, np.zeros(n))[0], dtype=float) - np.ravel(sc.initial_image())
+
+    def desired(t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        xs, vs = zip(*((c(t)[0], c(t)[1]) for c in circles), strict=True)
+        return np.concatenate([np.ravel(v) for v in xs]) + shift, np.concatenate([np.ravel(v) for v in vs])
+
+    def rate(t: float, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        x = np.asarray(lp.measure(q, np.zeros(n))[0], dtype=float)
+        pj = np.array([np.asarray(lp.measure(q, e)[1], dtype=float) for e in np.eye(n)]).T
+        xd, vd = desired(t)
+        return np.linalg.pinv(pj) @ (vd + alpha * (xd - x))
+
+    q = pic.q0.copy()
+    qs, qds = [], []
+    for k in range(samples + 1):  # Heun's method
+        t = k * h
+        v1 = rate(t, q)
+        qs.append(q.copy())
+        qds.append(v1)
+        v2 = rate(t + h, q + h * v1)
+        q = q + 0.5 * h * (v1 + v2)
+    qs_a, qds_a = np.array(qs), np.array(qds)
+    qdds = np.gradient(qds_a, h, axis=0)
+    robot = believed.robot
+    out = np.empty((samples + 1, n))
+    for k in range(samples + 1):
+        if pic.chain:
+            out[k] = robot.slotine_li(qs_a[k], qds_a[k], qds_a[k], qdds[k])
+        else:
+            out[k] = robot.dynamics_regressor(qs_a[k], qds_a[k], qds_a[k], qdds[k]) @ robot.base_parameters()
+    return out
+
+
 def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
     """``scenario_for(limits=True)``: scale the paths' speed ``omega`` by the largest k in [0, 1]
-    with max |u_i(0)| / effort_i <= :data:`LIMITS_MARGIN` (bisection; u(0) is affine in k when
-    theta_d(0) = 0). The gains are kept: Kp, Kv and K_s do not depend on the path."""
+    with, for every joint, the controller's torque at t = 0 ``|u_i(0)|`` and the nominal
+    torque along the path (:func:`path_torque`: what holds the arm up and moves it once the
+    dynamics are learnt, gravity included) at most :data:`LIMITS_MARGIN` of the effort
+    (bisection). The gains are kept: Kp, Kv and K_s
+    do not depend on the path."""
     circles = [copy.deepcopy(c) for c in sc.trajectory]
+    pic = _picture(sc)
+    grav, names = np.abs(pic.gravity), pic.joint_names
 
-    def ratio(k: float) -> float:
+    def ratio(k: float) -> tuple[float, int, str]:
         sc.trajectory = [dataclasses.replace(c, omega=c.omega * k) for c in circles]
-        return float(np.max(np.abs(torque_at_start(sc)) / effort))
+        start = np.abs(torque_at_start(sc)) / effort
+        path = np.abs(path_torque(sc, picture=pic)).max(axis=0) / effort
+        j = int(np.argmax(np.maximum(start, path)))
+        what = "at t = 0" if start[j] >= path[j] else "along the path (gravity included)"
+        return float(max(start[j], path[j])), j, what
 
-    if ratio(1.0) <= LIMITS_MARGIN:
+    if ratio(1.0)[0] <= LIMITS_MARGIN:
         return
-    r0 = ratio(0.0)
+    r0, j, what = ratio(0.0)
     if r0 > LIMITS_MARGIN:
         raise ConfigError(
-            f"invalid limits: the torque at t = 0 is {r0:.3g} times the effort limit even for a path "
-            f"at rest (limits=True keeps it at most {LIMITS_MARGIN} of robot.joints[i].effort); lower "
-            "initial_error, the gains (design={'safety': ...}) or qd0",
+            f"invalid limits: joint {names[j]!r}'s torque {what} is {r0:.3g} times its effort even "
+            f"for a path at rest (limits=True keeps it at most {LIMITS_MARGIN} of "
+            f"robot.joints[{j}].effort; its gravity alone at q0 is {grav[j] / effort[j]:.3g} of it); "
+            "choose a q0 the actuators hold with room to spare, lower initial_error, the gains "
+            "(design={'safety': ...}) or qd0",
             "limits",
-            f"a scenario whose torque at t = 0 can be at most {LIMITS_MARGIN} of the efforts",
+            f"a scenario whose torque can be at most {LIMITS_MARGIN} of the efforts",
         )
     lo, hi = 0.0, 1.0  # ratio(lo) within, ratio(hi) over
-    for _ in range(40):
+    for _ in range(14):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ratio(mid) <= LIMITS_MARGIN else (lo, mid)
-    ratio(lo)
+        lo, hi = (mid, hi) if ratio(mid)[0] <= LIMITS_MARGIN else (lo, mid)
+    sc.trajectory = [dataclasses.replace(c, omega=c.omega * lo) for c in circles]
 
 
 def _bounds_around_truth(sc: Any, e: float) -> Any:
