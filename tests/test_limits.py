@@ -579,3 +579,21 @@ def test_limits_true_counts_gravity_along_the_path():
         avservo.scenario_for(weak, ["tool0"], duration=1.0, limits=True, q0=q0)
     msg = str(err.value)
     assert err.value.field == "limits" and "'shoulder_lift_joint'" in msg and "gravity" in msg
+
+
+def test_limits_true_refuses_a_path_that_leaves_a_joint_range():
+    robot = SerialChain.from_urdf(DATA / "ur5.urdf")
+    sc = avservo.scenario_for(robot, ["tool0"], duration=20.0, limits=True)
+    t, q, _, _ = avservo.design.nominal_path(sc)
+    lim = np.asarray(robot.limits)
+    assert np.all((q >= lim[:, 0]) & (q <= lim[:, 1]))  # the vendor ranges hold the path
+    # a pan range that ends half way through the swing: refused, naming the joint and the time
+    narrow = SerialChain.from_urdf(DATA / "ur5.urdf")
+    narrow.joints[0].lower = float(q[:, 0].min() - 0.1)
+    narrow.joints[0].upper = float(q[:, 0].min() + 0.5 * np.ptp(q[:, 0]))
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.scenario_for(narrow, ["tool0"], duration=20.0, limits=True, q0=sc.q0)
+    msg = str(err.value)
+    assert err.value.field == "limits" and "'shoulder_pan_joint' leaves its range" in msg
+    k = int(np.flatnonzero(q[:, 0] > narrow.joints[0].upper)[0])
+    assert f"at t = {t[k]:.3g} s" in msg

@@ -873,7 +873,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       design's), its
       speed ``omega`` is scaled down until the controller's torque at t = 0 and the nominal
       torque along the path with gravity (:func:`path_torque`) are at most
-      :data:`LIMITS_MARGIN` of every effort, and a ``sampling`` without actuators gets
+      :data:`LIMITS_MARGIN` of every effort, the path refused if the nominal arm leaves a
+      joint's position range along it (:func:`nominal_path`), and a ``sampling`` without actuators gets
       ``Actuators.from_robot(robot)``. The default path's 40 px initial error asks the
       vendor UR5 for 27 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
       and the peak over the run stays there (docs/limits.md).
@@ -1036,29 +1037,25 @@ def torque_at_start(sc: Any) -> NDArray[np.float64]:
 PATH_SAMPLES = 100
 
 
-def path_torque(sc: Any, samples: int = PATH_SAMPLES, picture: Any = None) -> NDArray[np.float64]:
-    """The nominal model's torque along the desired path (samples, n) (N m): the believed arm
-    (:class:`_Picture`: the controller's nominal model, never the plant) following the path by
-    resolved rates, ``qd = P^+ (xd_d + alpha (x_d - x))`` (P the believed image Jacobian,
-    alpha the scenario's, at most 0.2 over the sampling step), over ``min(duration, one turn
-    of the slowest circle)``, and the inverse dynamics ``M qdd + C qd + g + F qd`` there: what
-    the actuators deliver once the dynamics are learnt, gravity included. ``limits=True`` of
-    :func:`scenario_for` keeps it within the margin of the efforts."""
+def nominal_path(
+    sc: Any, samples: int = PATH_SAMPLES, picture: Any = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The believed arm along the desired path: ``(t, q, qd, qdd)`` (samples + 1 rows). The
+    controller's nominal model (:class:`_Picture`, never the plant) follows the path by
+    resolved rates, ``qd = P^+ (xd_d + alpha (x_d - x))`` (P the believed image Jacobian, its
+    minimum-norm inverse; alpha the scenario's, at most 0.2 over the sampling step), from q0
+    over ``min(duration, one turn of the slowest circle)``; the path is taken relative to the
+    arm (shifted by where the believed image of q0 lies from the true one)."""
     from .stiffness import _loop
 
     pic = _picture(sc) if picture is None else picture
-    believed = pic.believed
-    lp = _loop(believed)
+    lp = _loop(pic.believed)
     n = pic.n
     circles = list(sc.trajectory) if isinstance(sc.trajectory, (list, tuple)) else [sc.trajectory]
     slowest = min((abs(float(c.omega)) for c in circles), default=0.0)
     span = float(sc.duration) if slowest == 0 else min(float(sc.duration), 2 * math.pi / slowest)
     h = span / samples
-    # the resolved rates' drift correction (the controller's alpha, at most what the step holds)
     alpha = min(float(np.asarray(sc.gains.alpha, dtype=float)), 0.2 / h)
-
-    # the path relative to the arm: shifted by where the believed image of q0 lies from the true
-    # one, so that the believed arm starts as far from it as the real one does
     shift = np.asarray(lp.measure(pic.q0, np.zeros(n))[0], dtype=float) - np.ravel(sc.initial_image())
 
     def desired(t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -1081,15 +1078,51 @@ def path_torque(sc: Any, samples: int = PATH_SAMPLES, picture: Any = None) -> ND
         v2 = rate(t + h, q + h * v1)
         q = q + 0.5 * h * (v1 + v2)
     qs_a, qds_a = np.array(qs), np.array(qds)
-    qdds = np.gradient(qds_a, h, axis=0)
-    robot = believed.robot
-    out = np.empty((samples + 1, n))
-    for k in range(samples + 1):
+    return h * np.arange(samples + 1), qs_a, qds_a, np.gradient(qds_a, h, axis=0)
+
+
+def path_torque(sc: Any, samples: int = PATH_SAMPLES, picture: Any = None) -> NDArray[np.float64]:
+    """The nominal model's torque along the desired path (samples + 1, n) (N m): the inverse
+    dynamics ``M qdd + C qd + g + F qd`` of the believed arm along :func:`nominal_path`, what
+    the actuators deliver once the dynamics are learnt, gravity included. ``limits=True`` of
+    :func:`scenario_for` keeps it within the margin of the efforts."""
+    pic = _picture(sc) if picture is None else picture
+    _, qs, qds, qdds = nominal_path(sc, samples, pic)
+    robot = pic.believed.robot
+    out = np.empty_like(qs)
+    for k in range(len(qs)):
         if pic.chain:
-            out[k] = robot.slotine_li(qs_a[k], qds_a[k], qds_a[k], qdds[k])
+            out[k] = robot.slotine_li(qs[k], qds[k], qds[k], qdds[k])
         else:
-            out[k] = robot.dynamics_regressor(qs_a[k], qds_a[k], qds_a[k], qdds[k]) @ robot.base_parameters()
+            out[k] = robot.dynamics_regressor(qs[k], qds[k], qds[k], qdds[k]) @ robot.base_parameters()
     return out
+
+
+def _within_ranges(sc: Any, pic: Any) -> None:
+    """``scenario_for(limits=True)``: refuses a scenario whose nominal path
+    (:func:`nominal_path`) leaves a joint's position range, naming the joint and the time."""
+    if not pic.chain:
+        return
+    lim = np.asarray(sc.robot.limits, dtype=float)
+    t, qs, _, _ = nominal_path(sc, picture=pic)
+    out = (qs < lim[:, 0]) | (qs > lim[:, 1])
+    if not out.any():
+        return
+    k, j = (int(v) for v in np.argwhere(out)[0])
+    redundant = sc.robot.dof > 2 * len(sc.points)
+    hint = (
+        ", or keep it in range through the null space: redundancy=avservo.Redundancy.joint_limits(...)"
+        if redundant
+        else ""
+    )
+    raise ConfigError(
+        f"invalid limits: joint {pic.joint_names[j]!r} leaves its range [{lim[j, 0]:.4g}, "
+        f"{lim[j, 1]:.4g}] rad at t = {t[k]:.3g} s of the nominal path (q = {qs[k, j]:.4g} rad; "
+        "limits=True keeps the path within robot.joints[i].lower and upper); choose another q0 "
+        f"or a smaller or slower path (radius, omega, trajectory){hint}",
+        "limits",
+        "a path the arm follows within its joint ranges",
+    )
 
 
 def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
@@ -1111,6 +1144,7 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
         what = "at t = 0" if start[j] >= path[j] else "along the path (gravity included)"
         return float(max(start[j], path[j])), j, what
 
+    _within_ranges(sc, pic)
     if ratio(1.0)[0] <= LIMITS_MARGIN:
         return
     r0, j, what = ratio(0.0)
