@@ -231,9 +231,11 @@ def test_sampled_run_saturates_at_the_model_limits():
     """Run the vendor UR5 behind its own actuators: every applied torque is within the effort,
     and where the command exceeds it the applied torque is the effort (the run saturates)."""
     robot = SerialChain.from_urdf(DATA / "ur5.urdf")
-    # gains designed without the actuators (the design keeps u(0) within the loop's limits)
-    sc = avservo.scenario_for(robot, ["tool0"], duration=0.5, sampling=Sampling(control_rate_hz=1000.0))
-    sc.sampling.actuators = Actuators.from_robot(robot)
+    # gains designed without the efforts (the design keeps u(0) within them)
+    free = without_efforts(SerialChain.from_urdf(DATA / "ur5.urdf"))
+    gains = avservo.scenario_for(free, ["tool0"], duration=0.5).gains
+    sampling = Sampling(control_rate_hz=1000.0, actuators=Actuators.from_robot(robot))
+    sc = avservo.scenario_for(robot, ["tool0"], duration=0.5, sampling=sampling, gains=gains)
     res = avservo.simulate(sc)
     eff = np.array(UR5_EFFORT)
     assert np.all(np.abs(res.u) <= eff)
@@ -272,10 +274,20 @@ def test_check_reports_peaks_against_the_limits():
 # ------------------------------------------------------------ limits.check: position ranges
 
 
+def without_efforts(robot):
+    """``robot`` with no actuator limits: the design then does not cap its bandwidth for them."""
+    for j in robot.joints:
+        j.effort = None
+    return robot
+
+
 @pytest.fixture(scope="module")
 def ur5_run():
-    """1.5 s of the vendor UR5 URDF with one point at tool0 (1501 rows)."""
-    sc = avservo.scenario_for(SerialChain.from_urdf(DATA / "ur5.urdf"), ["tool0"], duration=1.5)
+    """1.5 s of the vendor UR5 URDF with one point at tool0 (1501 rows), its gains designed
+    without the efforts (a brisk start that moves every joint)."""
+    sc = avservo.scenario_for(
+        without_efforts(SerialChain.from_urdf(DATA / "ur5.urdf")), ["tool0"], duration=1.5
+    )
     return avservo.simulate(sc)
 
 
@@ -487,8 +499,20 @@ def test_torque_at_start_is_the_runs_first_torque():
 
 def test_limits_true_keeps_the_vendor_ur5_within_its_efforts_and_converges():
     robot = SerialChain.from_urdf(DATA / "ur5.urdf")
-    default = avservo.simulate(avservo.scenario_for(robot, ["tool0"], duration=0.01))
-    assert peak_ratio(default, UR5_EFFORT) > 10  # the default path asks for far more
+    # gains designed as if the arm had no limits ask for far more at the default path's start
+    free = without_efforts(SerialChain.from_urdf(DATA / "ur5.urdf"))
+    brisk = avservo.scenario_for(free, ["tool0"], duration=0.01).gains
+    assert (
+        peak_ratio(
+            avservo.simulate(avservo.scenario_for(robot, ["tool0"], duration=0.01, gains=brisk)), UR5_EFFORT
+        )
+        > 10
+    )
+    # the design reads the efforts: the default start stays within them (half of what gravity leaves)
+    default = avservo.scenario_for(robot, ["tool0"], duration=0.01)
+    q0 = np.asarray(default.q0)
+    budget = avservo.design.EFFORT_SHARE * (np.array(UR5_EFFORT) - np.abs(robot.gravity(q0)))
+    assert np.all(np.abs(avservo.design.torque_at_start(default)) <= budget * (1 + 1e-9))
     sc = avservo.scenario_for(robot, ["tool0"], limits=True, duration=10.0)
     assert np.abs(avservo.design.torque_at_start(sc)).max() > 0
     assert peak_ratio_at_start(sc) <= avservo.design.LIMITS_MARGIN
@@ -508,9 +532,11 @@ def test_limits_true_slows_the_path_when_the_start_asks_too_much():
     weak = avservo.ur5()
     for j in weak.joints:
         j.effort = 0.6 * j.effort
-    plain = avservo.scenario_for(weak, ["flange"], initial_error=0.0, omega=2.0)
+    # gains designed as if the arm had no limits (limits=True keeps the gains it is given)
+    brisk = avservo.scenario_for(without_efforts(avservo.ur5()), ["flange"], omega=2.0).gains
+    plain = avservo.scenario_for(weak, ["flange"], initial_error=0.0, omega=2.0, gains=brisk)
     assert peak_ratio_at_start(plain) > avservo.design.LIMITS_MARGIN
-    sc = avservo.scenario_for(weak, ["flange"], limits=True, omega=2.0)
+    sc = avservo.scenario_for(weak, ["flange"], limits=True, omega=2.0, gains=brisk)
     omega = sc.trajectory[0].omega
     assert 0 < omega < plain.trajectory[0].omega
     r = peak_ratio_at_start(sc)
@@ -527,8 +553,9 @@ def test_limits_true_errors():
     with pytest.raises(ConfigError, match="limits") as e:
         avservo.scenario_for(avservo.ur5(), ["flange"], limits="yes")
     assert e.value.field == "limits"
+    brisk = avservo.scenario_for(without_efforts(avservo.ur5()), ["flange"]).gains
     with pytest.raises(ConfigError, match="even for a path at rest.*initial_error") as e:
-        avservo.scenario_for(avservo.ur5(), ["flange"], limits=True, initial_error=40.0)
+        avservo.scenario_for(avservo.ur5(), ["flange"], limits=True, initial_error=40.0, gains=brisk)
     assert e.value.field == "limits"
 
 

@@ -110,8 +110,16 @@ def test_the_design_ignores_the_integrator_step():
     np.testing.assert_array_equal(np.asarray(a.gains.k_s), np.asarray(b.gains.k_s))
 
 
-def test_a_passive_mode_no_gain_moves_is_refused_naming_the_joint_and_the_armature_fixes_it():
+def _free_ur5():
+    """The built-in UR5 without its actuators' efforts: the design then reads only the loop."""
     arm = avservo.ur5()
+    for j in arm.joints:
+        j.effort = None
+    return arm
+
+
+def test_a_passive_mode_no_gain_moves_is_refused_naming_the_joint_and_the_armature_fixes_it():
+    arm = _free_ur5()
     arm.joints[5].friction = 10.0  # a URDF's <dynamics damping> over a light wrist
     with pytest.raises(avservo.ConfigError) as err:
         avservo.scenario_for(arm, "flange", duration=1.0)
@@ -125,7 +133,7 @@ def test_a_passive_mode_no_gain_moves_is_refused_naming_the_joint_and_the_armatu
     assert res.image_error[-1] < 1.0
 
 
-def test_the_torque_at_start_stays_within_the_loops_torque_limits():
+def test_the_torque_at_start_stays_within_the_efforts():
     arm = avservo.SerialChain.from_urdf(avservo.data_path("ur5.urdf"))
     smp = Sampling(control_rate_hz=1000.0, actuators=avservo.Actuators.from_robot(arm))
     sc = avservo.scenario_for(arm, ["tool0"], duration=0.01, sampling=smp)
@@ -133,6 +141,12 @@ def test_the_torque_at_start_stays_within_the_loops_torque_limits():
     effort = np.array([j.effort for j in arm.joints], dtype=float)
     grav = np.abs(arm.gravity(np.asarray(sc.q0)))
     assert np.all(u0 <= avservo.design.EFFORT_SHARE * (effort - grav) * (1 + 1e-9))
-    # without torque limits in the loop the design does not shrink the bandwidth for them
-    free = avservo.scenario_for(arm, ["tool0"], duration=0.01, sampling=Sampling(control_rate_hz=1000.0))
+    # the model's efforts bind the same way without actuators in the loop; an arm without
+    # either keeps its full bandwidth
+    model = avservo.scenario_for(arm, ["tool0"], duration=0.01, sampling=Sampling(control_rate_hz=1000.0))
+    assert model.gains == sc.gains
+    bare = avservo.SerialChain.from_urdf(avservo.data_path("ur5.urdf"))
+    for j in bare.joints:
+        j.effort = None
+    free = avservo.scenario_for(bare, ["tool0"], duration=0.01, sampling=Sampling(control_rate_hz=1000.0))
     assert free.gains.alpha > sc.gains.alpha

@@ -302,6 +302,8 @@ class _Picture:
     believed: Any
     start: Any
     chain: bool
+    #: the actuators' efforts the model carries (N m, inf where it has none)
+    effort: NDArray[np.float64]
     theta_k0: NDArray[np.float64]
     theta_z0: NDArray[np.float64]
 
@@ -342,6 +344,7 @@ def _picture(sc: Any) -> _Picture:
         believed.estimate = None
         start = _nominal_plant(sc)
         friction = np.array([float(j.friction) for j in robot.joints])
+        effort = np.array([math.inf if j.effort is None else float(j.effort) for j in robot.joints])
         names = list(robot.joint_names)
         yg = None
         if sc.base_parameters:
@@ -372,6 +375,7 @@ def _picture(sc: Any) -> _Picture:
         )  # fmt: skip
         start = sc.copy()
         friction = np.zeros(n)
+        effort = np.full(n, math.inf)  # the paper's arm carries no actuator limits
         names = ["joint 1", "joint 2", "joint 3"]
         yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))
     lp = _loop(believed)
@@ -383,7 +387,7 @@ def _picture(sc: Any) -> _Picture:
     return _Picture(
         q0=q0, mass=mass, p=p, friction=friction, gravity=np.asarray(robot.gravity(q0), dtype=float),
         gravity_columns=None if yg is None else np.asarray(yg, dtype=float), joint_names=names,
-        believed=believed, start=start, chain=sc.is_chain,
+        believed=believed, start=start, chain=sc.is_chain, effort=effort,
         theta_k0=np.asarray(est["theta_k"], dtype=float), theta_z0=np.asarray(est["theta_z"], dtype=float),
     )  # fmt: skip
 
@@ -450,8 +454,9 @@ def design_gains(
        and half a control period) and :data:`PHASE` 0.15 rad the phase the image loop may lose
        to it at its bandwidth. ``Kp = alpha Kv``, so the image error's linearised roots are
        ``-alpha`` and ``-(lambda_f - alpha)``.
-    4. **Actuators.** Where the loop has torque limits (``sampling.actuators``: the run
-       saturates there), ``lambda_f`` and ``alpha`` shrink together until
+    4. **Actuators.** Where the model carries efforts (:attr:`avservo.Joint.effort`) or the
+       loop has torque limits (``sampling.actuators``), the smaller of the two, ``lambda_f``
+       and ``alpha`` shrink together until
        ``|u_i(0)| <= EFFORT_SHARE (effort_i - |g_i(q0)|)`` (:data:`EFFORT_SHARE` 0.5 of what the
        nominal gravity leaves: the arm sags until the dynamics are learnt). A joint whose
        gravity torque already exceeds its effort is refused.
@@ -524,10 +529,11 @@ def design_gains(
             float(al * kv), float(kv), float(al), ld, float(lk), float(lz), ((1 - split) * lf * mass).tolist()
         )
 
-    # rule 4: the actuators' authority at t = 0, with the nominal gravity at q0
-    # (the loop's torque limits: where the actuators saturate in the run; a model's efforts alone
-    # are checked by scenario_for(limits=True) and avservo.limits, not designed for here)
-    effort = np.full(n, math.inf) if timing.max_torque is None else timing.max_torque
+    # rule 4: the actuators' authority at t = 0, with the nominal gravity at q0: the model's
+    # efforts and the loop's torque limits, the smaller of the two
+    effort = pic.effort.copy()
+    if timing.max_torque is not None:
+        effort = np.minimum(effort, timing.max_torque)
     al = rate_alpha(lam_f)
     if np.any(np.isfinite(effort)):
         grav = pic.gravity
