@@ -150,3 +150,17 @@ def test_the_torque_at_start_stays_within_the_efforts():
         j.effort = None
     free = avservo.scenario_for(bare, ["tool0"], duration=0.01, sampling=Sampling(control_rate_hz=1000.0))
     assert free.gains.alpha > sc.gains.alpha
+
+
+def test_the_paper_behind_a_camera_is_refused_and_its_fix_works():
+    sc = avservo.paper_scenario()
+    sc.duration = 4.0
+    sc.sampling = Sampling(
+        control_rate_hz=1000.0, camera=CameraSensor(rate_hz=60.0, latency_frames=1), encoders=Encoders()
+    )
+    with pytest.raises(avservo.ConfigError) as err:  # the printed gains: too stiff for the hold
+        avservo.simulate(sc)
+    assert err.value.field == "sampling.control_rate_hz" and "avservo.design_gains(sc)" in str(err.value)
+    sc.gains = avservo.design_gains(sc)
+    res = avservo.simulate(sc)  # passes the check
+    assert res.image_error[len(res.t) // 2 :].max() < 2.0

@@ -440,7 +440,7 @@ class StiffnessReport:
             "theta_k": "gains.l_k",
             "theta_z": "gains.l_z",
         }[self.block]
-        design = " (avservo.ChainGains.design(sc) designs them for the step)" if self.chain else ""
+        design = " (avservo.design_gains(sc) designs them for the loop)"
         if self.block == "joints":
             fixes = f"add reflected rotor inertia ({arm}), lower {gains}{design}, or use {step}"
         else:
@@ -804,13 +804,10 @@ def _camera_cause(sc: Any, mode: LoopMode | None, early: DivergenceError | None 
             f"{FIRST_SECONDS:g} s ({early.cause}; alpha = {alpha:g} 1/s): the camera's noise, "
             "amplified by the image gains, drives it to where it grows. To fix it: "
         )
-    if sc.is_chain:
-        msg += "sc.gains = avservo.design_gains(sc) designs gains for this loop; or "
     msg += (
-        "lower gains.kv, gains.kp and gains.alpha (the image loop's bandwidth, well below the frame "
-        "rate) and damp the joints with gains.k_s on the encoders, as avservo.scenario("
-        "'paper_realistic') does; or raise the camera's rate or lower its latency. "
-        "simulate(sc, check_stiffness=False) runs anyway"
+        "sc.gains = avservo.design_gains(sc) designs gains for this loop (the image loop's "
+        "bandwidth alpha within the camera's delay, the damping on the joints through gains.k_s "
+        "and the encoders, a token gains.kv); simulate(sc, check_stiffness=False) runs anyway"
     )
     return msg
 
