@@ -18,15 +18,7 @@ URDF = ROOT / "tests" / "data"
 # ---------------------------------------------------------------------------------- the design
 
 
-def free_ur5():
-    """The built-in UR5 without its actuators' efforts: the design then reads only the loop."""
-    arm = avservo.ur5()
-    for j in arm.joints:
-        j.effort = None
-    return arm
-
-
-def test_design_places_the_fast_mode_for_the_control_rate_not_the_step():
+def test_design_places_the_fast_mode_for_the_control_rate_not_the_step(free_ur5):
     sc = avservo.scenario_for(free_ur5(), ["flange"], duration=1.0)
     # continuous time: the reference 1 kHz controller whatever dt; sampled: its own rate
     for dt, sampling, rate in (
@@ -49,7 +41,7 @@ def test_design_places_the_fast_mode_for_the_control_rate_not_the_step():
     assert image_jacobian(robot, cam, pts, sc.q0).shape == (2, 6)
 
 
-def test_designed_gains_track_faster_with_a_faster_controller():
+def test_designed_gains_track_faster_with_a_faster_controller(free_ur5):
     def at(rate):
         return avservo.scenario_for(
             free_ur5(), ["flange"], duration=2.0, sampling=avservo.Sampling(control_rate_hz=rate)
@@ -63,7 +55,7 @@ def test_designed_gains_track_faster_with_a_faster_controller():
     )
 
 
-def test_a_step_too_long_for_the_designed_gains_is_refused_not_designed_around():
+def test_a_step_too_long_for_the_designed_gains_is_refused_not_designed_around(free_ur5):
     sc = avservo.scenario_for(free_ur5(), ["flange"], duration=1.0, dt=0.01)
     assert sc.gains.alpha == avservo.scenario_for(free_ur5(), ["flange"], duration=1.0).gains.alpha
     with pytest.raises(avservo.ConfigError) as err:
@@ -103,7 +95,7 @@ def test_scenario_for_sets_up_what_it_documents():
     assert not st.stiffness(sc).stiff
 
 
-def test_scenario_for_is_seeded_and_every_piece_can_be_overridden():
+def test_scenario_for_is_seeded_and_every_piece_can_be_overridden(free_ur5):
     arm = free_ur5()
     a = avservo.scenario_for(arm, "flange")
     b = avservo.scenario_for(arm, "flange")

@@ -110,16 +110,8 @@ def test_the_design_ignores_the_integrator_step():
     np.testing.assert_array_equal(np.asarray(a.gains.k_s), np.asarray(b.gains.k_s))
 
 
-def _free_ur5():
-    """The built-in UR5 without its actuators' efforts: the design then reads only the loop."""
-    arm = avservo.ur5()
-    for j in arm.joints:
-        j.effort = None
-    return arm
-
-
-def test_a_passive_mode_no_gain_moves_is_refused_naming_the_joint_and_the_armature_fixes_it():
-    arm = _free_ur5()
+def test_a_passive_mode_no_gain_moves_is_refused_naming_the_joint_and_the_armature_fixes_it(free_ur5):
+    arm = free_ur5()
     arm.joints[5].friction = 10.0  # a URDF's <dynamics damping> over a light wrist
     with pytest.raises(avservo.ConfigError) as err:
         avservo.scenario_for(arm, "flange", duration=1.0)
