@@ -38,7 +38,16 @@ def test_design_places_the_fast_mode_for_the_control_rate_not_the_step(free_ur5)
     # the rule reads the controller's picture, not the plant
     robot, cam, pts = believed_model(sc)
     assert cam.alpha_x == pytest.approx(sc.estimate.initial["alpha_x"])
-    assert image_jacobian(robot, cam, pts, sc.q0).shape == (2, 6)
+    # its image Jacobian P = Zhat^-1 Jhat against a finite difference of the believed projection
+    p = avservo.design._picture(sc).p
+    q0, h = np.asarray(sc.q0), 1e-6
+
+    def image(q):
+        return np.ravel(cam.project(np.array([robot.point(q, pt.link, pt.offset) for pt in pts])))
+
+    fd = np.array([(image(q0 + h * e) - image(q0 - h * e)) / (2 * h) for e in np.eye(6)]).T
+    np.testing.assert_allclose(p, fd, rtol=1e-6, atol=1e-6 * np.abs(p).max())
+    np.testing.assert_array_equal(p, image_jacobian(robot, cam, pts, q0))
 
 
 def test_designed_gains_track_faster_with_a_faster_controller(free_ur5):

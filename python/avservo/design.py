@@ -381,8 +381,12 @@ def _picture(sc: Any) -> _Picture:
     lp = _loop(believed)
     mass = np.asarray(lp.inertia(q0), dtype=float)
     mass = 0.5 * (mass + mass.T)
-    # Zhat^-1 Jhat: the believed model's image velocity per joint velocity (exact: linear in qd)
-    p = np.array([np.asarray(lp.measure(q0, e)[1], dtype=float) for e in np.eye(n)]).T
+    # Zhat^-1 Jhat: the believed model's image velocity per joint velocity (a chain's refuses a
+    # point behind the camera; the paper's camera keeps its depth positive by its validation)
+    if sc.is_chain:
+        p = image_jacobian(believed.robot, believed.camera, believed.points, q0)
+    else:
+        p = np.array([np.asarray(lp.measure(q0, e)[1], dtype=float) for e in np.eye(n)]).T
     est = lp.ctl.estimates
     return _Picture(
         q0=q0, mass=mass, p=p, friction=friction, gravity=np.asarray(robot.gravity(q0), dtype=float),
@@ -402,7 +406,7 @@ def _nominal_plant(sc: Any) -> Any:
     return p
 
 
-def _camera_modes(believed: Any, timing: LoopTiming, sampling: Any, pilot: bool = True) -> Any:
+def _camera_modes(believed: Any, sampling: Any, pilot: bool = True) -> Any:
     """The worst fast mode of the believed loop behind its sensors, with the image feedback
     at :data:`GAIN_MARGIN` times its gain, at t = 0 and along a pilot run (see
     :func:`avservo.stiffness.loop_verdict`)."""
@@ -654,7 +658,7 @@ def design_gains(
         elif behind:
             # learnt: at t = 0 only (its pilot's transient, with the dynamics known from the
             # first instant, is not a state the run passes through)
-            worst = _camera_modes(start, timing, ref) or _camera_modes(believed, timing, ref, pilot=False)
+            worst = _camera_modes(start, ref) or _camera_modes(believed, ref, pilot=False)
             if worst is not None:
                 block = worst.block
             elif timing.rate is not None and _own_run(start, "paper", NOISE_SECONDS) is not None:
