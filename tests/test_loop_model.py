@@ -31,7 +31,7 @@ def test_the_rk4_transition_is_one_rk4_step_of_the_linear_system():
 
 @pytest.mark.parametrize(("rate", "window"), [(1000.0, 1), (250.0, 4), (60.0, 50), (30.0, 100), (90.0, 100)])
 def test_the_window_is_where_the_camera_schedule_repeats(rate, window):
-    assert _window(1e-3, rate, 2) == window
+    assert _window(1e-3, rate) == window
 
 
 def _preset(camera, name="ur5-triangle", duration=2.0):

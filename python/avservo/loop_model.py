@@ -116,7 +116,7 @@ class LoopModel:
         self.hxd_q, self.hxd_qd = jm[m2:, :n], jm[m2:, n:]
 
         side_th = lp.bound_side(self.s)[2 * n :]
-        w0 = np.concatenate([q, qd, x0, xd0, th_cat := np.concatenate(th)])
+        w0 = np.concatenate([q, qd, x0, xd0, *th])
         side = np.concatenate([np.zeros(2 * n + 2 * m2), side_th])
         sizes = [len(v) for v in th]
 
@@ -141,7 +141,6 @@ class LoopModel:
             lim = np.broadcast_to(np.asarray(max_torque, dtype=float), (n,))
             self.saturated = np.abs(u0) >= lim
             self.g[:n][self.saturated] = 0.0
-        del th_cat
 
     # ------------------------------------------------------------------------------ the map
 
@@ -198,7 +197,7 @@ class LoopModel:
             for k in range(len(in_flight)):
                 block(f"frame{k}", m2)
 
-        window = 1 if cam_core is None else _window(period, rate, sub)
+        window = 1 if cam_core is None else _window(period, rate)
         eye = np.eye(dim)
         q, qd = eye[blocks["q"]], eye[blocks["qd"]]
         th = eye[blocks["theta"]]
@@ -300,7 +299,7 @@ class LoopModel:
         )
 
 
-def _window(period: float, rate: float, substeps: int) -> int:
+def _window(period: float, rate: float) -> int:
     """The smallest number of control periods after which the camera's schedule on the
     integration grid repeats (``L T rate`` an integer), at most :data:`MAX_WINDOW`."""
     for w in range(1, MAX_WINDOW + 1):

@@ -632,7 +632,7 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
                 states = states2
             else:
                 fine_div = f2
-        coarse_div = _first_steps(scenario, controller, step, chain)
+        coarse_div = _first_steps(scenario, controller, step)
         if coarse_div is not None:
             note += f"; the first {PILOT_STEPS} steps at {step:g} s diverge at t = {coarse_div:.4g} s"
             proven = proven or (ratio0 < threshold and not (sampled and scenario.sampling.camera is not None))
@@ -672,7 +672,7 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
     )
 
 
-def _first_steps(sc: Any, controller: str, step: float, chain: bool) -> float | None:
+def _first_steps(sc: Any, controller: str, step: float) -> float | None:
     """The time the scenario's own loop diverges at within its first PILOT_STEPS steps (None
     if it does not)."""
     e = _own_run(sc, controller, PILOT_STEPS * step)
