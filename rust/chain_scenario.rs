@@ -66,6 +66,10 @@ pub struct ChainGains {
     pub l_z: GainSpec,
     pub k_s: GainSpec,
     pub scale_by_estimate: bool,
+    /// The schedule of L_k and L_z (see [`crate::tracker::Ramp`]).
+    pub ramp: crate::tracker::Ramp,
+    /// The depth law's regressor velocity (see [`crate::tracker::Gains::depth_desired`]).
+    pub depth_desired: bool,
 }
 
 /// Projection bounds of theta_z: explicit, or `theta_z(0) +- max(relative |theta_z(0)|, absolute)`.
@@ -392,6 +396,8 @@ impl ChainScenario {
             l_k: scale(g.l_k.matrix(vision.n_theta_k(), "gains.l_k")?, &tk0),
             l_z: scale(g.l_z.matrix(vision.n_theta_z(), "gains.l_z")?, &tz0),
             k_s: g.k_s.matrix(n, "gains.k_s")?,
+            ramp: g.ramp,
+            depth_desired: g.depth_desired,
         };
         let bounds = match &self.bounds {
             BoundsSpec::Explicit { min, max } => Bounds {
@@ -582,6 +588,8 @@ pub fn paper_chain() -> ChainScenario {
             l_z: GainSpec::Scalar(1e-3),
             k_s: GainSpec::Scalar(0.0),
             scale_by_estimate: true,
+            ramp: crate::tracker::Ramp::NONE,
+            depth_desired: false,
         },
         // the spec's box for [l3, d] (theta_z is ordered [point0.x, camera.x])
         bounds: BoundsSpec::Explicit {
@@ -724,6 +732,8 @@ fn six_joint(which: Six, m: usize) -> ChainScenario {
             l_z: GainSpec::Scalar(0.01),
             k_s: GainSpec::Scalar(5.0),
             scale_by_estimate: true,
+            ramp: crate::tracker::Ramp::NONE,
+            depth_desired: false,
         },
         bounds: BoundsSpec::Relative {
             relative: 0.3,

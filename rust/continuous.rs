@@ -406,7 +406,7 @@ where
         if !(k % self.every == 0 || k == sim.n_steps) {
             return Ok(());
         }
-        let v = sim.lyapunov_of(xs, ws);
+        let v = sim.lyapunov_of(t, xs, ws);
         if !v.is_finite() {
             return Err(Cause::NotFinite(
                 "the Lyapunov function V (26)/(46) (M(q), the gains or the estimation errors overflow)",
@@ -699,12 +699,12 @@ where
 
     /// The Lyapunov function (26)/(46) at state `x`, after [`Self::first_stage`] at `x` (which
     /// left s and the image error in `ws`).
-    pub fn lyapunov_of(&self, x: &[f64], ws: &mut Work<P, R, C, S>) -> f64 {
+    pub fn lyapunov_of(&self, t: f64, x: &[f64], ws: &mut Work<P, R, C, S>) -> f64 {
         let l = self.layout;
         self.plant
             .mass_matrix(&mut ws.plant, &x[0..l.n], &mut ws.mq);
         self.lyapunov
-            .value(&ws.mq, ws.ctl.s(), &l.estimates(x), ws.ctl.dx())
+            .value(t, &ws.mq, ws.ctl.s(), &l.estimates(x), ws.ctl.dx())
     }
 
     /// The numbers a recorded row holds: t, q, qd, x, xdot, x_d, xd_d, u, z, z_hat, s, the three

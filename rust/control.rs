@@ -42,6 +42,10 @@ pub struct Gains {
     /// adds `-s' K_s s <= 0` to the Lyapunov derivative (31), so the proof still holds. Zero
     /// (the paper's law) or symmetric positive definite.
     pub k_s: Matrix3<f64>,
+    /// The schedule of L_k and L_z (see [`tracker::Ramp`]).
+    pub ramp: tracker::Ramp,
+    /// The depth law's regressor velocity (see [`tracker::Gains::depth_desired`]).
+    pub depth_desired: bool,
 }
 
 /// Checks that a square matrix is symmetric positive definite (see [`tracker::check_spd`]).
@@ -70,6 +74,8 @@ impl Gains {
             l_k: dyn_matrix(&self.l_k),
             l_z: dyn_matrix(&self.l_z),
             k_s: dyn_matrix(&self.k_s),
+            ramp: self.ramp,
+            depth_desired: self.depth_desired,
         }
     }
 }

@@ -6,7 +6,7 @@
 
 use nalgebra::DMatrix;
 
-use crate::tracker::{Gains, MultiEstimates};
+use crate::tracker::{Gains, MultiEstimates, Ramp};
 
 /// V (26)/(46) for one run: the true parameters in the controller's parameterisation and the
 /// inverted gains.
@@ -19,6 +19,8 @@ pub struct Lyapunov {
     l_k_inv: DMatrix<f64>,
     l_z_inv: DMatrix<f64>,
     kp_alpha_kv: DMatrix<f64>,
+    /// The schedule of L_k, L_z: V uses `L(t)^-1 = L^-1 / rho(t)`.
+    ramp: Ramp,
     /// Whether each of the four is diagonal (then its form costs one product per entry).
     diagonal: [bool; 4],
 }
@@ -85,6 +87,7 @@ impl Lyapunov {
             l_k_inv,
             l_z_inv,
             kp_alpha_kv,
+            ramp: gains.ramp,
             diagonal,
         }
     }
@@ -94,10 +97,10 @@ impl Lyapunov {
         (&self.truth_d, &self.truth_k, &self.truth_z)
     }
 
-    /// V at one instant from the plant's M(q) (`n x n` column-major), the sliding vector s
-    /// (15)/(37), the estimates and the image error `dx = x - x_d` (2m), all at that instant.
-    /// Allocation-free.
-    pub fn value(&self, mq: &[f64], s: &[f64], est: &MultiEstimates, dx: &[f64]) -> f64 {
+    /// V at time `t` from the plant's M(q) (`n x n` column-major), the sliding vector s
+    /// (15)/(37), the estimates and the image error `dx = x - x_d` (2m), all at that instant
+    /// (with a [`Ramp`], L_k and L_z are those of `t`). Allocation-free.
+    pub fn value(&self, t: f64, mq: &[f64], s: &[f64], est: &MultiEstimates, dx: &[f64]) -> f64 {
         let n = s.len();
         let mut v = 0.0;
         for i in 0..n {
@@ -110,8 +113,9 @@ impl Lyapunov {
         }
         let dg = self.diagonal;
         v += quad(&self.l_d_inv, dg[0], |i| self.truth_d[i] - est.theta_d[i]);
-        v += quad(&self.l_k_inv, dg[1], |i| self.truth_k[i] - est.theta_k[i]);
-        v += quad(&self.l_z_inv, dg[2], |i| self.truth_z[i] - est.theta_z[i]);
+        let kin = quad(&self.l_k_inv, dg[1], |i| self.truth_k[i] - est.theta_k[i])
+            + quad(&self.l_z_inv, dg[2], |i| self.truth_z[i] - est.theta_z[i]);
+        v += kin / self.ramp.at(t);
         v += quad(&self.kp_alpha_kv, dg[3], |i| dx[i]);
         0.5 * v
     }

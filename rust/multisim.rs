@@ -367,9 +367,9 @@ impl MultiSim {
         self.advance_rk4(t, x.as_mut_slice(), ws)
     }
 
-    /// The Lyapunov function (46) at state `x`, after `derivative(t, x, ws, _)`.
-    pub fn lyapunov(&self, x: &DVector<f64>, ws: &mut SimWork) -> f64 {
-        self.lyapunov_of(x.as_slice(), ws)
+    /// The Lyapunov function (46) at time `t` and state `x`, after `derivative(t, x, ws, _)`.
+    pub fn lyapunov(&self, t: f64, x: &DVector<f64>, ws: &mut SimWork) -> f64 {
+        self.lyapunov_of(t, x.as_slice(), ws)
     }
 
     /// Runs the loop, recording every `every`-th step (and the last). On divergence the record

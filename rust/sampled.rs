@@ -698,7 +698,7 @@ impl<P: PlantModel> SampledSim<P> {
                         theta_k: &cmd.theta_k,
                         theta_z: &cmd.theta_z,
                     };
-                    l.value(&mq, &cmd.s, &est, &dx)
+                    l.value(t, &mq, &cmd.s, &est, &dx)
                 }
                 _ => f64::NAN,
             };

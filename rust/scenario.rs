@@ -75,6 +75,8 @@ impl Scenario {
                 l_k,
                 l_z: Matrix3::from_diagonal(&Vector3::new(1e-2, 1e-3, 1e-3)),
                 k_s: Matrix3::zeros(),
+                ramp: crate::tracker::Ramp::NONE,
+                depth_desired: false,
             },
             theta_z_bounds: DepthBounds {
                 min: ThetaZ::new(1.3, 0.25, 0.25),

@@ -301,6 +301,7 @@ impl Simulation {
     #[inline]
     pub fn lyapunov_at(&self, x: &State, st: &Stage) -> f64 {
         self.lyapunov_value(
+            st.measurement.t,
             &self.plant.robot.inertia_trig(&st.trig),
             &estimates_of(x),
             &st.control,
@@ -309,14 +310,20 @@ impl Simulation {
 
     /// V (26) from M(q), the estimates and one evaluation's s and image error.
     #[inline]
-    pub fn lyapunov_value(&self, m_q: &Matrix3<f64>, est: &Estimates, out: &ControlOutput) -> f64 {
+    pub fn lyapunov_value(
+        &self,
+        t: f64,
+        m_q: &Matrix3<f64>,
+        est: &Estimates,
+        out: &ControlOutput,
+    ) -> f64 {
         let e = crate::tracker::MultiEstimates {
             theta_d: est.theta_d.as_slice(),
             theta_k: est.theta_k.as_slice(),
             theta_z: est.theta_z.as_slice(),
         };
         self.lyapunov
-            .value(m_q.as_slice(), out.s.as_slice(), &e, out.dx.as_slice())
+            .value(t, m_q.as_slice(), out.s.as_slice(), &e, out.dx.as_slice())
     }
 
     /// Runs the whole simulation, recording at every t_k = k dt from the state at t_k.

@@ -209,6 +209,67 @@ impl Sizes for PaperSizes {
 
 // ------------------------------------------------------------------------------- settings
 
+/// A non-decreasing schedule `rho(t)` of the kinematic and depth adaptation gains:
+/// `L_k(t) = rho(t) L_k`, `L_z(t) = rho(t) L_z` in (22)–(23)/(42)–(43), `rho = from` until
+/// `start`, rising linearly to 1 at `end` and 1 after. Since `rho` never decreases,
+/// `d/dt L(t)^-1 <= 0`, so V of (26)/(46) with `L(t)` gets the extra term
+/// `1/2 dth' (d/dt L(t)^-1) dth <= 0` in its derivative, and (31)/(50) still holds: the
+/// estimates can learn slowly through the initial transient (whose energy bounds how far they
+/// can move) and faster once it is over. [`Ramp::NONE`] is the paper's constant gains.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Ramp {
+    pub start: f64,
+    pub end: f64,
+    pub from: f64,
+}
+
+impl Ramp {
+    /// Constant gains (rho = 1).
+    pub const NONE: Ramp = Ramp {
+        start: 0.0,
+        end: 0.0,
+        from: 1.0,
+    };
+
+    /// rho(t).
+    #[inline(always)]
+    pub fn at(&self, t: f64) -> f64 {
+        if t >= self.end {
+            1.0
+        } else if t <= self.start {
+            self.from
+        } else {
+            self.from + (1.0 - self.from) * (t - self.start) / (self.end - self.start)
+        }
+    }
+
+    /// `0 <= start <= end` finite, `0 < from <= 1`; fields named `{field}.start`, ...
+    pub fn validate(&self, field: &str) -> Result<()> {
+        if !(self.start.is_finite() && self.start >= 0.0) {
+            return Err(Error::config(
+                format!("{field}.start"),
+                "a finite time >= 0 (s)",
+                self.start,
+            ));
+        }
+        if !(self.end.is_finite() && self.end >= self.start) {
+            return Err(Error::config(
+                format!("{field}.end"),
+                "a finite time >= its start (s)",
+                self.end,
+            ));
+        }
+        if !(self.from > 0.0 && self.from <= 1.0) {
+            return Err(Error::config(
+                format!("{field}.share"),
+                "a number in (0, 1] (the gains' share until the start)",
+                self.from,
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// Gains of (13)/(36) and (20)–(23)/(40)–(43). Matrices symmetric positive definite (K_s may be
 /// zero).
 #[derive(Debug, Clone, PartialEq)]
@@ -225,6 +286,19 @@ pub struct Gains {
     pub l_z: DMatrix<f64>,
     /// Joint damping K_s (n x n): zero (the paper) or SPD; adds `-s'K_s s` to Vdot.
     pub k_s: DMatrix<f64>,
+    /// The schedule of L_k and L_z ([`Ramp::NONE`]: constant, the paper's).
+    pub ramp: Ramp,
+    /// The image velocity in the depth law's regressor `Y_z(q, xdot)` of (23)/(43)-(44):
+    /// false, the measured one (the paper's); true, the desired one `xd_d` (desired
+    /// compensation, in the spirit of Sadegh and Horowitz): exact and noise-free behind a
+    /// camera, whose measured velocity is a delayed, filtered difference of frames. Then (30)
+    /// keeps the term `(z~_i / zhat_i) dxd_i' e_i` per point, and with `K_v = k_v I`,
+    /// `K_p = beta alpha K_v`,
+    /// `Vdot <= -k_v [(1 - eps) |dxd|^2 - eps beta alpha |dxd| |dx| + beta alpha^2 |dx|^2]`
+    /// (eps the largest `|zhat_i - z_i| / zhat_i`), negative definite
+    /// while `eps < 2 (sqrt(1 + beta) - 1) / beta` (0.83 for the designed `beta = 1`): the
+    /// guarantee holds while the projection's box keeps the depth estimates that close.
+    pub depth_desired: bool,
 }
 
 /// Checks that `m` is a symmetric positive definite `n x n` matrix.
@@ -288,7 +362,7 @@ impl Gains {
         if self.k_s.iter().any(|v| *v != 0.0) {
             check_spd(&format!("{prefix}.k_s"), &self.k_s, n)?;
         }
-        Ok(())
+        self.ramp.validate(&format!("{prefix}.ramp"))
     }
 }
 
@@ -1008,16 +1082,25 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             b.w[2 * i] = b.e[2 * i] * zi;
             b.w[2 * i + 1] = b.e[2 * i + 1] * zi;
         }
-        // (22)/(42): rate_k = L_k Y_k' Z_hat^-1 e
+        // (22)/(42): rate_k = rho(t) L_k Y_k' Z_hat^-1 e (rho: the gains' schedule, Ramp, which
+        // scales (23)/(43) too)
+        let rho = g.ramp.at(meas.t);
         self.camera.y_k_tr_mul(rws, cws, meas.x, b.w, b.scratch_k);
         mat_vec(&g.l_k, b.scratch_k, b.rate_k, self.diag_of(1));
+        if rho != 1.0 {
+            b.rate_k.iter_mut().for_each(|r| *r *= rho);
+        }
         // (23)/(43): rate_z = -Phi L_z Y_z(q, xdot)' Z_hat^-1 e, row block i of Y_z(q, xdot)
         // being xdot_i Y_z,i (44)
+        let v = if g.depth_desired { &*b.xd_d } else { meas.xdot };
         for i in 0..m {
-            b.cz[i] = -(meas.xdot[2 * i] * b.w[2 * i] + meas.xdot[2 * i + 1] * b.w[2 * i + 1]);
+            b.cz[i] = -(v[2 * i] * b.w[2 * i] + v[2 * i + 1] * b.w[2 * i + 1]);
         }
         self.camera.y_z_tr_mul(cws, b.cz, b.scratch_z);
         mat_vec(&g.l_z, b.scratch_z, b.rate_z, self.diag_of(2));
+        if rho != 1.0 {
+            b.rate_z.iter_mut().for_each(|r| *r *= rho);
+        }
         // (24)
         self.bounds.project(est.theta_z, b.rate_z);
 

@@ -235,3 +235,24 @@ def gain(value: Any, n: int, field: str, *, zero_ok: bool = False) -> list[list[
 
 #: Largest ``record_every`` (the cores take it as a 64-bit integer).
 MAX_RECORD_EVERY = 2**63 - 1
+
+
+def ramp(value: Any, fld: str) -> tuple[float, float, float]:
+    """A gains' ``ramp`` (None or ``(start, end, share)``) as the core's triple."""
+    if value is None:
+        return (0.0, 0.0, 1.0)
+    expected = "None or (start, end, share): 0 <= start <= end (s), 0 < share <= 1"
+    a = real(value, fld, expected)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise _fail(fld, expected, value)
+    start, end, share = (float(v) for v in a)
+    if not (0.0 <= start <= end and 0.0 < share <= 1.0):
+        raise _fail(fld, expected, value)
+    return (start, end, share)
+
+
+def depth_velocity(value: Any, field: str) -> bool:
+    """A gains' ``depth_velocity`` ("measured" or "desired") as the core's flag."""
+    if value not in ("measured", "desired") or not isinstance(value, str):
+        raise _fail(field, "'measured' (the paper's (23)) or 'desired' (xd_d in Y_z)", value)
+    return value == "desired"

@@ -311,6 +311,10 @@ class ChainGains:
     l_z: Any = 0.01
     k_s: Any = 5.0
     scale_by_estimate: bool = True
+    #: The schedule of L_k and L_z, as :attr:`avservo.Gains.ramp`.
+    ramp: Any = None
+    #: The depth law's regressor velocity, as :attr:`avservo.Gains.depth_velocity`.
+    depth_velocity: str = "measured"
 
     def to_core(self, m: int, n: int, prefix: str = "gains") -> dict[str, Any]:
         scale = cv.boolean(self.scale_by_estimate, f"{prefix}.scale_by_estimate")
@@ -323,6 +327,8 @@ class ChainGains:
             "l_z": _gain_to_core(self.l_z, None, f"{prefix}.l_z"),
             "k_s": _gain_to_core(self.k_s, n, f"{prefix}.k_s"),
             "scale_by_estimate": scale,
+            "ramp": cv.ramp(self.ramp, f"{prefix}.ramp"),
+            "depth_desired": cv.depth_velocity(self.depth_velocity, f"{prefix}.depth_velocity"),
         }
 
     @classmethod
@@ -354,6 +360,8 @@ class ChainGains:
             g(d["l_z"]),
             g(d["k_s"]),
             bool(d.get("scale_by_estimate", False)),
+            None if tuple(d.get("ramp", (0.0, 0.0, 1.0))) == (0.0, 0.0, 1.0) else tuple(d["ramp"]),
+            "desired" if d.get("depth_desired", False) else "measured",
         )
 
 

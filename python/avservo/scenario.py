@@ -111,9 +111,21 @@ class Gains:
     #: the paper's law) or a scalar / diagonal / SPD 3x3 matrix (N m s/rad). It damps the arm
     #: with the encoders' velocity, which a slow camera cannot do through K_v.
     k_s: Any = 0.0
+    #: The schedule of L_k and L_z: None (constant, the paper's) or ``(start, end, share)``:
+    #: ``share`` (0 < share <= 1) of them until ``start`` (s), rising linearly to all of them at
+    #: ``end``. Gains that never decrease keep V (26) non-increasing (docs/loop-design.md);
+    #: :func:`avservo.design_gains` sets it.
+    ramp: Any = None
+    #: The image velocity in the depth law's regressor Y_z(q, xdot) of (23): "measured" (the
+    #: paper's) or "desired" (xd_d: exact and noise-free behind a camera; V (26) stays
+    #: non-increasing while the depth estimates' relative error stays below 2 (sqrt 2 - 1),
+    #: see docs/loop-design.md).
+    depth_velocity: str = "measured"
 
     def _to_core(self, prefix: str = "gains") -> dict[str, Any]:
         return {
+            "ramp": cv.ramp(self.ramp, f"{prefix}.ramp"),
+            "depth_desired": cv.depth_velocity(self.depth_velocity, f"{prefix}.depth_velocity"),
             "k_s": cv.gain(self.k_s, 3, f"{prefix}.k_s", zero_ok=True),
             "kp": cv.gain(self.kp, 2, f"{prefix}.kp"),
             "kv": cv.gain(self.kv, 2, f"{prefix}.kv"),

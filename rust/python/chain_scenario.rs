@@ -345,6 +345,29 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
                 .map_err(|_| bad("gains.scale_by_estimate", "True or False", describe(&o)))?,
             None => false,
         },
+        ramp: match opt_item(&g, "ramp") {
+            Some(o) => {
+                let (start, end, from): (f64, f64, f64) = o.extract().map_err(|_| {
+                    bad(
+                        "gains.ramp",
+                        "(start, end, share): three numbers",
+                        describe(&o),
+                    )
+                })?;
+                crate::tracker::Ramp { start, end, from }
+            }
+            None => crate::tracker::Ramp::NONE,
+        },
+        depth_desired: match opt_item(&g, "depth_desired") {
+            Some(o) => o.extract().map_err(|_| {
+                bad(
+                    "gains.depth_velocity",
+                    "'measured' or 'desired'",
+                    describe(&o),
+                )
+            })?,
+            None => false,
+        },
     };
     let b = item(d, "bounds", f)?;
     let bounds = if let Some(r) = opt_item(&b, "relative") {
@@ -470,6 +493,9 @@ fn scenario_py(py: Python<'_>, s: &ChainScenario) -> PyResult<Py<PyAny>> {
     g.set_item("l_z", gain_py(py, &s.gains.l_z)?)?;
     g.set_item("k_s", gain_py(py, &s.gains.k_s)?)?;
     g.set_item("scale_by_estimate", s.gains.scale_by_estimate)?;
+    let r = s.gains.ramp;
+    g.set_item("ramp", (r.start, r.end, r.from))?;
+    g.set_item("depth_desired", s.gains.depth_desired)?;
     d.set_item("gains", g)?;
     let b = PyDict::new(py);
     match &s.bounds {

@@ -171,6 +171,10 @@ struct GainsCfg {
     l_k: Vec<Vec<f64>>,
     l_z: Vec<Vec<f64>>,
     k_s: Vec<Vec<f64>>,
+    /// (start, end, share) of the L_k, L_z schedule (tracker::Ramp).
+    ramp: (f64, f64, f64),
+    /// The depth law's regressor velocity: "measured" or "desired".
+    depth_desired: bool,
 }
 
 #[derive(FromPyObject)]
@@ -219,6 +223,12 @@ impl ControllerCfg {
             l_k: matrix::<6>("gains.l_k", &g.l_k)?,
             l_z: matrix::<3>("gains.l_z", &g.l_z)?,
             k_s: matrix::<3>("gains.k_s", &g.k_s)?,
+            ramp: crate::tracker::Ramp {
+                start: g.ramp.0,
+                end: g.ramp.1,
+                from: g.ramp.2,
+            },
+            depth_desired: g.depth_desired,
         })
     }
 

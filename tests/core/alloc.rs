@@ -59,6 +59,7 @@ fn simulation_step_allocates_nothing() {
                 .stage_in(black_box(1.01), black_box(&x), &mut ws)
                 .unwrap();
             let v = sim.lyapunov_value(
+                1.01,
                 &sim.plant.robot.inertia(&st.measurement.q),
                 &estimates_of(&x),
                 &st.control,

@@ -43,7 +43,7 @@ fn strictly_inside(sim: &Simulation, x: &State) -> bool {
 fn lyapunov_at(sim: &Simulation, t: f64, x: &State) -> f64 {
     let st = sim.stage(t, x).expect("stage");
     let m = sim.plant.robot.inertia(&q_of(x));
-    sim.lyapunov_value(&m, &estimates_of(x), &st.control)
+    sim.lyapunov_value(t, &m, &estimates_of(x), &st.control)
 }
 
 /// A 2x2 gain of the tracker in the paper's fixed size.

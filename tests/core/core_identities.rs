@@ -59,6 +59,8 @@ fn lyapunov_value_is_the_dense_quadratic_form_for_full_and_diagonal_gains() {
                 l_k: spd(&mut rng, nk, diag(2)),
                 l_z: spd(&mut rng, nz, diag(3)),
                 k_s: DMatrix::zeros(n, n),
+                ramp: avservo::tracker::Ramp::NONE,
+                depth_desired: false,
             };
             let truth = (
                 random(&mut rng, p, -2.0, 2.0),
@@ -83,6 +85,7 @@ fn lyapunov_value_is_the_dense_quadratic_form_for_full_and_diagonal_gains() {
             }
             let dx = random(&mut rng, 2 * m, -50.0, 50.0);
             let got = lyap.value(
+                0.0,
                 mq.as_slice(),
                 &s,
                 &MultiEstimates {

@@ -25,5 +25,6 @@ mod model;
 mod multi;
 mod multi_alloc;
 mod projection;
+mod ramp;
 mod sampled;
 mod vision;

@@ -621,7 +621,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
                 theta_k: &r.theta_k[6 * k..6 * k + 6],
                 theta_z: &r.theta_z[3 * k..3 * k + 3],
             };
-            let want = lyap.value(&mq, &r.s[3 * k..3 * k + 3], &est, &dx);
+            let want = lyap.value(r.t[k], &mq, &r.s[3 * k..3 * k + 3], &est, &dx);
             assert!(
                 want > 0.0 && (r.lyapunov[k] - want).abs() <= 1e-12 * want,
                 "row {k}"

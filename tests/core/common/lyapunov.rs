@@ -141,7 +141,7 @@ pub fn chain_flow(sim: &MultiSim, t: f64, x: &DVector<f64>) -> DVector<f64> {
 pub fn chain_v(sim: &MultiSim, t: f64, x: &DVector<f64>) -> f64 {
     let mut ws = sim.work();
     sim.derivative(t, x, &mut ws, 0).expect("derivative");
-    sim.lyapunov(x, &mut ws)
+    sim.lyapunov(t, x, &mut ws)
 }
 
 /// dV/dt along the flow by the central difference.
@@ -156,7 +156,7 @@ pub fn chain_vdot_fd(sim: &MultiSim, t: f64, x: &DVector<f64>) -> f64 {
 pub fn chain_vdot(sim: &MultiSim, t: f64, x: &DVector<f64>) -> Vdot {
     let mut ws = sim.work();
     sim.derivative(t, x, &mut ws, 0).expect("derivative");
-    let v = sim.lyapunov(x, &mut ws);
+    let v = sim.lyapunov(t, x, &mut ws);
     let g = &sim.tracker.gains;
     let l = sim.layout;
     let (dx, dxd, s) = (ws.ctl.dx(), ws.ctl.dxd(), ws.ctl.s());
