@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -203,3 +204,34 @@ def test_the_paper_keeps_its_printed_gains_and_the_design_works_on_it_too():
     real = realistic_paper_scenario()
     assert real.gains == avservo.design_gains(real)
     assert real.gains.alpha <= avservo.design.PHASE / (1 / 60 + 0.5 / 60 + 0.5e-3)
+
+
+def test_behind_a_camera_the_kinematic_gains_ramp_up_after_the_transient():
+    """Rule 5: the designed L_k and L_z hold ``share`` of themselves until SETTLE / alpha and reach
+    themselves at twice that; ramped up, the kinematic loop's fastest mode along the nominal path
+    (k_v L B B') is at most KINEMATIC_FAST alpha; the depth law reads the desired velocity. The
+    ramp's gains make the estimates move: more than with the gains held at their start."""
+    from avservo import design
+
+    sc = avservo.scenario("paper_realistic")
+    g = sc.gains
+    start, end, share = g.ramp
+    assert start == pytest.approx(design.SETTLE / g.alpha) and end == pytest.approx(2 * start)
+    assert 0 < share < 1
+    assert g.depth_velocity == "desired"
+    pic = design._picture(sc)
+    probe = design._picture(sc).gains(g.kp, g.kv, g.alpha, 1.0, design.PROBE_L, design.PROBE_L, g.k_s)
+    grams, unit = design._kinematic_grams(sc, pic, probe)
+    lz = np.concatenate([g.l_k, g.l_z])  # absolute, diagonal
+    assert np.allclose(lz[: len(g.l_k)] / unit[: len(g.l_k)], lz[0] / unit[0])  # one relative gain
+    h = np.sqrt(g.kv * lz)
+    peak = max(np.linalg.eigvalsh(h[:, None] * m * h[None, :])[-1] for m in grams)
+    assert 0.2 * design.KINEMATIC_FAST * g.alpha < peak <= design.KINEMATIC_FAST * g.alpha * (1 + 1e-9)
+    held = sc.copy()
+    held.gains = dataclasses.replace(
+        g, l_k=list(share * np.asarray(g.l_k)), l_z=list(share * np.asarray(g.l_z)), ramp=None
+    )
+    moved = [
+        np.abs(r.theta_k[-1] - r.theta_k[0]).max() for r in (avservo.simulate(sc), avservo.simulate(held))
+    ]
+    assert moved[0] > 3 * moved[1]

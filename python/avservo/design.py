@@ -61,8 +61,16 @@ NOISE_SECONDS = 1.0
 GAIN_MARGIN = 1.5
 #: A plant's passive mode (friction / inertia) at most this share of RK4's real limit.
 PASSIVE_SHARE = 0.5
-#: The relative error of the estimates the adaptation gains are scaled for (see design_gains).
+#: The relative error of the estimates the adaptation gains are scaled for (see design_gains),
+#: and the initial transient's length in 1 / alpha, after which the kinematic and depth gains
+#: ramp up, their loop's fastest mode along the path at most KINEMATIC_FAST alpha.
 ENERGY_ERROR = 0.2
+SETTLE = 3.0
+KINEMATIC_FAST = 0.25
+#: The nominal path's samples for the kinematic excitation, and the relative adaptation gain of
+#: the probe that reads the laws' regressors (small, so that qdd_r carries no adaptation).
+EXCITATION_SAMPLES = 40
+PROBE_L = 1e-12
 
 
 # ------------------------------------------------------------------- the controller's picture
@@ -283,6 +291,53 @@ def _gravity_rates(pic: _Picture, omega2: float, nd: int) -> NDArray[np.float64]
     return out
 
 
+def _rates_kz(out: Any) -> NDArray[np.float64]:
+    return np.concatenate([np.asarray(out[k], dtype=float) for k in ("theta_k_rate", "theta_z_rate")])
+
+
+def _kinematic_grams(sc: Any, pic: Any, gains: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The kinematic and depth laws' excitation along the nominal path (:func:`nominal_path`,
+    the believed model following the desired path from q0, the controller at its initial
+    estimates and ``gains``): ``(grams, unit)``, ``grams[k] = B_k B_k'`` at the path's samples
+    and ``unit = max(|theta(0)|, 1e-3)^2`` (theta_k and theta_z stacked; the relative gains'
+    unit, :meth:`_Picture.gains`).
+
+    With s = 0, (28) gives ``Zhat (dxdot + alpha dx) = W theta~`` (``W = [-Y_k, xdot Y_z]``), so
+    with ``K_p = alpha K_v`` the laws (22), (23) (and (42), (43)) are the gradient estimator
+    ``theta~' = -k_v L B B' theta~`` with ``B = W' Zhat^-1``, read here from the laws' rates per
+    unit of ``e = K_v dxdot + K_p dx``. ``gains`` carry the relative adaptation gain
+    :data:`PROBE_L` (so that qdd_r carries no adaptation). The direction that scales every length
+    and the depth together is never excited (a camera sees a larger arm farther away the same)."""
+    from .stiffness import _loop
+
+    probe = pic.believed.copy()
+    # the depth regressor on the desired velocity: on the path the two agree, and the measured
+    # one would add the probe's own image error times its perturbation
+    probe.gains = dataclasses.replace(gains, depth_velocity="desired")
+    lp = _loop(probe)
+    t, qs, qds, _ = nominal_path(sc, EXCITATION_SAMPLES, pic)
+    shift = np.asarray(lp.measure(pic.q0, np.zeros(pic.n))[0], dtype=float) - np.ravel(sc.initial_image())
+    th = [np.asarray(lp.ctl.estimates[k], dtype=float) for k in ("theta_d", "theta_k", "theta_z")]
+    unit = np.concatenate([np.maximum(np.abs(v), 1e-3) ** 2 for v in th[1:]])
+    kv = float(np.asarray(gains.kv, dtype=float).ravel()[0])
+    ev = lp.ctl._inner.evaluate
+    est = [v.tolist() for v in th]
+    grams = np.zeros((len(t), len(unit), len(unit)))
+    for k in range(len(t)):
+        q, qd = qs[k].tolist(), qds[k].tolist()
+        x, xd = lp.measure(qs[k], qds[k])
+        x = (np.asarray(x) - shift).tolist()  # the path's own tracking error, not the shift
+        r0 = _rates_kz(ev(float(t[k]), q, qd, x, xd, *est))
+        b = np.empty((len(unit), len(xd)))
+        for j in range(len(xd)):
+            eps = 1e-6 * max(1.0, abs(float(xd[j])))
+            v = list(xd)
+            v[j] += eps
+            b[:, j] = (_rates_kz(ev(float(t[k]), q, qd, x, v, *est)) - r0) / (eps * kv * PROBE_L * unit)
+        grams[k] = b @ b.T
+    return grams, unit
+
+
 @dataclasses.dataclass
 class _Picture:
     """The controller's own picture at q0, what :func:`design_gains` reads: the nominal
@@ -311,7 +366,7 @@ class _Picture:
     def n(self) -> int:
         return len(self.q0)
 
-    def gains(self, kp: float, kv: float, alpha: float, l_d: Any, l_k: float, l_z: float, k_s: Any) -> Any:
+    def gains(self, kp: float, kv: float, alpha: float, l_d: Any, l_k: Any, l_z: Any, k_s: Any) -> Any:
         """The gains of the scenario's kind; ``l_k``, ``l_z`` relative (times theta(0)^2)."""
         ld = l_d if np.isscalar(l_d) else [float(v) for v in l_d]
         if self.chain:
@@ -466,7 +521,15 @@ def design_gains(
        gravity torque already exceeds its effort is refused.
     5. **Adaptation.** ``scale_by_estimate`` is on, with scalar ``l_k`` and ``l_z`` chosen so
        that the largest relative rate of a kinematic (depth) estimate is ``adaptation *
-       alpha`` half way through the initial transient. ``L_d`` is diagonal, each parameter
+       alpha`` half way through the initial transient, and at most what keeps the part of V
+       (26)/(46) the initial error can move into the estimates within every parameter
+       :data:`ENERGY_ERROR` off. Once the image error has decayed by ``exp(-SETTLE)`` (at
+       :data:`SETTLE` / alpha) that energy is ``exp(-2 SETTLE)`` of it: the gains ramp up
+       (:attr:`avservo.Gains.ramp`, which keeps V non-increasing) over the next SETTLE /
+       alpha by up to ``exp(2 SETTLE)``, so that the kinematic loop's fastest mode along the
+       nominal path (the gradient estimator ``k_v L B B'`` of :func:`_kinematic_grams`) is
+       :data:`KINEMATIC_FAST` alpha. Behind a camera the depth law reads the desired image
+       velocity (:attr:`avservo.Gains.depth_velocity`). ``L_d`` is diagonal, each parameter
        weighted by ``1 / (y_j' M^-1 y_j)``, scaled so that the dynamic adaptation loop's squared
        frequency is ``dynamics * alpha * kappa_s`` (``dynamics`` :data:`DYNAMICS`) along the
        transient; the gravity directions (the columns of ``Y_d(q0, 0, 0, 0)``) get their own
@@ -481,8 +544,9 @@ def design_gains(
        is analysed as the discrete-time system it is
        (:func:`avservo.stiffness.loop_verdict`) with the image feedback at
        :data:`GAIN_MARGIN` times its gain, and the nominal loop's first :data:`NOISE_SECONDS`
-       are run behind the camera's own noise: while a fast mode grows or that run diverges, the gains of
-       the loop it lives in shrink: ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
+       are run behind the camera's own noise (and through the ramp): while a fast mode grows or
+       that run diverges, the gains of the loop it lives in shrink: the ramp's rise by 0.36 when
+       only the ramped-up gains fail, ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
        and ``L_z`` by 0.6 for one of the kinematic or depth estimates, else ``alpha`` and
        ``Kv`` by 0.6 (and ``K_s`` too when the mode lives in the joints or the noise drives
        it, and then ``L_d`` by 0.36); at most 8 rounds, then the design refuses, naming the
@@ -527,11 +591,17 @@ def design_gains(
 
     img_rate = float(np.linalg.eigvalsh(p @ np.linalg.solve(mass, p.T)).max())
 
+    # behind a camera the depth law reads the desired image velocity (Gains.depth_velocity):
+    # the measured one is a delayed, filtered difference of noisy frames, whose noise correlates
+    # with the image error it multiplies and drives the depth estimates off
+    depth_velocity = "desired" if timing.rate is not None else "measured"
+
     def make(lf: float, al: float, lk: float, lz: float, ld: Any, kv_scale: float = 1.0) -> Any:
         kv = kv_scale * split * lf / img_rate
-        return pic.gains(
+        g = pic.gains(
             float(al * kv), float(kv), float(al), ld, float(lk), float(lz), ((1 - split) * lf * mass).tolist()
         )
+        return dataclasses.replace(g, depth_velocity=depth_velocity)
 
     # rule 4: the actuators' authority at t = 0, with the nominal gravity at q0: the model's
     # efforts and the loop's torque limits, the smaller of the two
@@ -619,20 +689,35 @@ def design_gains(
     else:
         ld_t = ld_g = np.zeros(0)
     al_k = al  # lk, lz were sized for this alpha
+    kin_grams, kin_unit = _kinematic_grams(scenario, pic, make(lam_f, al, PROBE_L, PROBE_L, PROBE_L))
+    nk = len(th[1])
 
-    shrink = {"kin": 1.0, "dyn": 1.0}  # rule 6's factors on l_k, l_z and on l_d
+    shrink = {"kin": 1.0, "dyn": 1.0, "rise": 1.0}  # rule 6's factors on l_k, l_z, l_d, the ramp
 
     sigma_min = float(np.linalg.svd(p, compute_uv=False).min())
     noise = 0.0 if timing.noise_px is None else timing.noise_px
 
-    def adapt(lf: float, a: float) -> tuple[float, float, Any]:
-        """(l_k, l_z, l_d) at the damping rate lf and alpha a."""
+    def adapt(lf: float, a: float, kv: float) -> tuple[Any, Any, Any, Any]:
+        """(l_k, l_z, l_d, ramp) at the damping rate lf, alpha a and image gain kv."""
         ks = (1 - split) * lf
         nu = a * noise / max(sigma_min, 1e-300)
         cut = min(1.0, NOISE_QD / nu) if nu > 0 else 1.0
         ld = shrink["dyn"] * np.maximum(ld_t * a * ks, cut * ld_g * ks * ks) if nd else 1.0
         k = shrink["kin"] * a / al_k
-        return lk * k, lz * k, ld
+        # the ramp: once the image error has decayed by exp(-SETTLE) (at SETTLE / alpha), the
+        # energy that bounded l_k and l_z is exp(-2 SETTLE) of V(0): the gains rise over the next
+        # SETTLE / alpha by up to exp(2 SETTLE), the kinematic loop's fastest mode along the
+        # path (k_v L B B') at most KINEMATIC_FAST alpha
+        h = np.sqrt(
+            kv * np.concatenate([np.full(nk, lk * k), np.full(len(kin_unit) - nk, lz * k)]) * kin_unit
+        )
+        peak = max(
+            (float(np.linalg.eigvalsh(h[:, None] * g * h[None, :])[-1]) for g in kin_grams), default=0.0
+        )
+        rise = shrink["rise"] * (min(math.exp(2.0 * SETTLE), KINEMATIC_FAST * a / peak) if peak > 0 else 1.0)
+        if rise <= 1.0:
+            return lk * k, lz * k, ld, None
+        return lk * k * rise, lz * k * rise, ld, (SETTLE / a, 2.0 * SETTLE / a, 1.0 / rise)
 
     # rule 6: the loop checked as it will run (a continuous-time scenario as the reference
     # controller's hold), at its start and learnt; shrink the gains of the loop that grows
@@ -650,21 +735,36 @@ def design_gains(
     behind = timing.rate is not None or timing.encoder_cutoff is not None
     worst: Any = None
     for _ in range(10):
-        believed.gains = start.gains = make(lam_f, al, *adapt(lam_f, al), kv_scale)
-        block, worst = None, None
+        kv = kv_scale * split * lam_f / img_rate
+        *lkzd, ramp = adapt(lam_f, al, kv)
+        # the loop at its start with the gains' ramp; learnt with the gains it ramps up to
+        believed.gains = make(lam_f, al, *lkzd, kv_scale)
+        start.gains = dataclasses.replace(believed.gains, ramp=ramp)
+        seconds = NOISE_SECONDS if ramp is None else NOISE_SECONDS + ramp[1]
+        block, worst, ramped = None, None, False
         rep = stiffness(start)
         if rep.stiff:
             block = rep.block
         elif behind:
             # learnt: at t = 0 only (its pilot's transient, with the dynamics known from the
             # first instant, is not a state the run passes through)
-            worst = _camera_modes(start, ref) or _camera_modes(believed, ref, pilot=False)
+            worst = _camera_modes(start, ref)
+            if worst is None:
+                worst = _camera_modes(believed, ref, pilot=False)
+                ramped = worst is not None
             if worst is not None:
                 block = worst.block
-            elif timing.rate is not None and _own_run(start, "paper", NOISE_SECONDS) is not None:
-                block = "noise"  # the nominal loop's first seconds behind the camera's own noise
+            elif timing.rate is not None:
+                # the nominal loop's first seconds behind the camera's own noise
+                gone = _own_run(start, "paper", seconds)
+                if gone is not None:
+                    block = "noise"
+                    ramped = ramp is not None and gone.t > ramp[0]
         if block is None:
-            return make(lam_f, al, *adapt(lam_f, al), kv_scale)
+            return start.gains
+        if ramp is not None and ramped:  # only with the gains the ramp rises to
+            shrink["rise"] *= 0.36
+            continue
         if block == "theta_d":  # the dynamic adaptation's own loop
             shrink["dyn"] *= 0.36
             continue
@@ -683,7 +783,7 @@ def design_gains(
         if worst is not None
         else "its modes stay beyond the hold's limit"
         if block != "noise"
-        else f"its first {NOISE_SECONDS:g} s diverge behind the camera's noise"
+        else f"its first {seconds:g} s diverge behind the camera's noise"
     )
     raise ConfigError(
         f"invalid sampling: no gains of the design keep the loop stable behind {timing.describe()}: "
