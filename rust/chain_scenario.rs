@@ -601,6 +601,7 @@ pub fn paper_chain() -> ChainScenario {
             radius: 30.0,
             omega: 1.0,
             phase: FRAC_PI_2,
+            harmonics: crate::trajectory::Harmonics::NONE,
         }],
         redundancy: Redundancy::None,
         q0: vec![0.3, -0.6, 0.6],
@@ -680,6 +681,7 @@ fn six_joint(which: Six, m: usize) -> ChainScenario {
             radius: 20.0,
             omega: 0.5,
             phase: 0.0,
+            harmonics: crate::trajectory::Harmonics::NONE,
         })
         .collect();
     let uncertain: Vec<String> = ["point_offsets", "camera_position", "intrinsics"]

@@ -87,6 +87,7 @@ impl Scenario {
                 radius: 30.0,
                 omega: 1.0,
                 phase: std::f64::consts::FRAC_PI_2,
+                harmonics: crate::trajectory::Harmonics::NONE,
             }),
             q0: Vector3::new(0.3, -0.6, 0.6),
             qd0: Vector3::zeros(),

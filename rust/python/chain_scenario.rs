@@ -400,6 +400,19 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
             radius: f64_of(&item(c, "radius", &tf)?, &format!("{tf}.radius"))?,
             omega: f64_of(&item(c, "omega", &tf)?, &format!("{tf}.omega"))?,
             phase: f64_of(&item(c, "phase", &tf)?, &format!("{tf}.phase"))?,
+            harmonics: match opt_item(c, "harmonics") {
+                Some(o) => {
+                    let terms: Vec<[f64; 3]> = o.extract().map_err(|_| {
+                        bad(
+                            &format!("{tf}.harmonics"),
+                            "a list of (radius, omega, phase)",
+                            describe(&o),
+                        )
+                    })?;
+                    crate::trajectory::Harmonics::from_terms(&terms)?
+                }
+                None => crate::trajectory::Harmonics::NONE,
+            },
         });
     }
     let (redundancy, callback) = redundancy_of(opt_item(d, "redundancy"), n)?;
@@ -516,6 +529,8 @@ fn scenario_py(py: Python<'_>, s: &ChainScenario) -> PyResult<Py<PyAny>> {
         cd.set_item("radius", c.radius)?;
         cd.set_item("omega", c.omega)?;
         cd.set_item("phase", c.phase)?;
+        let h: Vec<[f64; 3]> = c.harmonics.terms().to_vec();
+        cd.set_item("harmonics", h)?;
         tr.append(cd)?;
     }
     d.set_item("trajectory", tr)?;

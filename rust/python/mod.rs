@@ -184,6 +184,7 @@ struct CircleCfg {
     radius: f64,
     omega: f64,
     phase: f64,
+    harmonics: Vec<[f64; 3]>,
 }
 
 /// The controller's part of a scenario.
@@ -251,6 +252,7 @@ impl ControllerCfg {
             radius: c.radius,
             omega: c.omega,
             phase: c.phase,
+            harmonics: crate::trajectory::Harmonics::from_terms(&c.harmonics)?,
         });
         Ok((self.gains()?, bounds, traj, self.estimates()?))
     }
