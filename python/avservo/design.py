@@ -801,8 +801,57 @@ SCENARIO_FOR_KEYS = (
     "name", "camera", "camera_distance", "camera_direction", "alpha_px", "image_size", "trajectory",
     "radius", "omega", "initial_error", "uncertain", "estimate", "estimate_error", "seed", "bounds",
     "gains", "design", "redundancy", "qd0", "dt", "duration", "sampling", "base_parameters",
-    "theta_d", "limits",
+    "theta_d", "limits", "path",
 )  # fmt: skip
+
+#: ``scenario_for(..., path="excite")``: the default circle as large as the image allows (its
+#: radius at most EXCITE_SHARE of the image's height, EXCITE_MARGIN px from every edge) and the
+#: joint ranges let the nominal arm follow, shrunk by EXCITE_SHRINK until they do, one turn over
+#: the run: the path's extent, not its shape, is what excites the kinematic and depth estimates
+#: (docs/loop-design.md).
+EXCITE_SHARE = 0.25
+EXCITE_MARGIN = 20.0
+EXCITE_SHRINK = 0.75
+
+
+def _exciting(robot: Any, points: Any, q0: Any, o: dict[str, Any]) -> Any:
+    """:func:`scenario_for` with ``path="excite"`` (see :data:`EXCITE_SHARE`)."""
+    for key in ("trajectory", "radius"):
+        if key in o:
+            raise cv._fail(key, f"no {key} with path='excite' (it sets the radius)", o[key])
+    base = scenario_for(robot, points, q0, **o)
+    cam = base.camera
+    w, h = 2.0 * float(cam.u0), 2.0 * float(cam.v0)
+    default = float(base.trajectory[0].radius)
+    x0 = np.asarray(base.initial_image(), dtype=float).reshape(-1, 2)
+    err = cv.scalar(o.get("initial_error", 40.0), "initial_error", nonneg=True)
+    # the circle spans [x0 + err - 2R, x0 + err] x [x0 - R, x0 + R] for every point
+    room = min(
+        float(np.min(x0[:, 0] + err - EXCITE_MARGIN)) / 2.0,
+        float(np.min(x0[:, 1] - EXCITE_MARGIN)),
+        float(np.min(h - EXCITE_MARGIN - x0[:, 1])),
+    )
+    radius = min(EXCITE_SHARE * h, room)
+    if float(np.max(x0[:, 0] + err)) > w - EXCITE_MARGIN:
+        radius = 0.0
+    turn = 2.0 * math.pi / float(base.duration)
+    while radius > default:
+        # one turn over the run unless omega is given (the default circle's speed in the image
+        # would cover a short arc of it; a faster path lags further behind a camera's delay)
+        om = o["omega"] if "omega" in o else math.copysign(turn, float(base.trajectory[0].omega))
+        sc = scenario_for(robot, points, q0, radius=radius, **{**o, "omega": om})
+        try:
+            _within_ranges(sc, _picture(sc))
+            return sc
+        except ConfigError:
+            radius *= EXCITE_SHRINK
+    raise ConfigError(
+        f"invalid path: no circle larger than the default {default:g} px fits the image "
+        f"({w:g} x {h:g} px, {EXCITE_MARGIN:g} px from its edges) and the joint ranges from q0",
+        "path",
+        "'circle', or path='excite' from a q0 with room around it",
+    )
+
 
 #: ``scenario_for(..., limits=True)`` keeps the torque at t = 0 at most this fraction of each
 #: joint's effort (the rest is headroom for the transient: see docs/limits.md).
@@ -962,6 +1011,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     - ``trajectory`` (one :class:`avservo.Circle` per point), else a circle of ``radius`` = 20 px
       (3 % of the width) at ``omega`` = 0.5 rad/s whose x_d(0) is ``initial_error`` = 40 px
       (the paper's 40.9 px) to the right of the point's initial image, which lies on the circle;
+      ``path`` = "excite" makes that circle as large as the image and the joint ranges allow
+      (:data:`EXCITE_SHARE`), which excites more directions of the estimates
+      (docs/loop-design.md);
     - ``uncertain`` = ["point_offsets", "camera_position", "intrinsics"] and the dynamics
       (``theta_d`` = "zero", ``base_parameters`` = True);
     - ``estimate`` (a :class:`avservo.ChainEstimate`), else the plant's chain, camera and points
@@ -1005,6 +1057,11 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
             "robot", "an avservo.SerialChain (e.g. avservo.ur5() or SerialChain.from_urdf(...))", robot
         )
     o = dict(overrides)
+    path = o.pop("path", "circle")
+    if path not in ("circle", "excite"):
+        raise cv._fail("path", "'circle' (the default) or 'excite' (the largest circle that fits)", path)
+    if path == "excite":
+        return _exciting(robot, points, q0, o)
     pts = _as_points(points)
     n, m = robot.dof, len(pts)
     if 2 * m > n:
@@ -1114,6 +1171,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
             # circle, initial_error=0's centred 20 px to the left, drove 2 of 40 random arms
             # near singular postures: one diverged, one peaked at 18 times its limit.)
             sc.trajectory = [Circle([float(x[0] + rad), float(x[1])], rad, om, 1.5 * math.pi) for x in x0]
+
         _within_limits(sc, effort)
     if "redundancy" not in o:
         sc.redundancy = (
@@ -1162,8 +1220,11 @@ def nominal_path(
     lp = _loop(pic.believed)
     n = pic.n
     circles = list(sc.trajectory) if isinstance(sc.trajectory, (list, tuple)) else [sc.trajectory]
-    slowest = min((abs(float(c.omega)) for c in circles), default=0.0)
-    span = float(sc.duration) if slowest == 0 else min(float(sc.duration), 2 * math.pi / slowest)
+    slowest = min((c.slowest for c in circles), default=0.0)
+    periodic = not any(c.harmonics for c in circles)  # a sum of circles need not repeat
+    span = float(sc.duration)
+    if slowest > 0 and periodic:
+        span = min(span, 2 * math.pi / slowest)
     h = span / samples
     alpha = min(float(np.asarray(sc.gains.alpha, dtype=float)), 0.2 / h)
     shift = np.asarray(lp.measure(pic.q0, np.zeros(n))[0], dtype=float) - np.ravel(sc.initial_image())
@@ -1247,7 +1308,7 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
     grav, names = np.abs(pic.gravity), pic.joint_names
 
     def ratio(k: float) -> tuple[float, int, str]:
-        sc.trajectory = [dataclasses.replace(c, omega=c.omega * k) for c in circles]
+        sc.trajectory = [c.scaled_speed(k) for c in circles]
         start = np.abs(torque_at_start(sc)) / effort
         path = np.abs(path_torque(sc, picture=pic)).max(axis=0) / effort
         j = int(np.argmax(np.maximum(start, path)))
@@ -1272,7 +1333,7 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
     for _ in range(14):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if ratio(mid)[0] <= LIMITS_MARGIN else (lo, mid)
-    sc.trajectory = [dataclasses.replace(c, omega=c.omega * lo) for c in circles]
+    sc.trajectory = [c.scaled_speed(lo) for c in circles]
 
 
 def _bounds_around_truth(sc: Any, e: float) -> Any:
