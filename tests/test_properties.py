@@ -244,7 +244,7 @@ def values_for(nominal: Any):
         st.tuples(st.integers(0, max(0, arr.size - 1)), st.sampled_from([math.nan, "x", None, 1j])).map(
             lambda t: (_replace(arr, *t), True)
         )
-        if arr.ndim
+        if arr.ndim and arr.size
         else st.nothing()
     )
     return st.one_of(scaled, special, numpy_kinds, _bad_value(), shapes, in_array)

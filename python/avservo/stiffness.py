@@ -761,7 +761,7 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
         )
     if rep.camera and not _rendered(scenario):
         mode = loop_verdict(scenario, controller=controller)
-        early = None if mode is not None else _own_run(scenario, controller, FIRST_SECONDS)
+        early = None if mode is not None else _own_run(scenario, controller, _first_seconds(scenario))
         if mode is not None or early is not None:
             raise ConfigError(
                 f"invalid gains: {_camera_cause(scenario, mode, early)}",
@@ -769,6 +769,13 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
                 "gains whose image feedback the camera's rate, latency and noise can carry",
             )
     return rep
+
+
+def _first_seconds(sc: Any) -> float:
+    """How long the check runs the scenario's own loop: :data:`FIRST_SECONDS`, after the end of
+    its gains' ramp (``gains.ramp``) when they have one."""
+    ramp = getattr(sc.gains, "ramp", None)
+    return FIRST_SECONDS + (0.0 if ramp is None else float(ramp[1]))
 
 
 def _rendered(sc: Any) -> bool:
@@ -801,7 +808,7 @@ def _camera_cause(sc: Any, mode: LoopMode | None, early: DivergenceError | None 
         msg = (
             f"the image feedback is too fast for the camera: {behind}, the loop itself is stable at "
             f"its start, but the scenario's own run diverges at t = {early.t:.4g} s, in its first "
-            f"{FIRST_SECONDS:g} s ({early.cause}; alpha = {alpha:g} 1/s): the camera's noise, "
+            f"{_first_seconds(sc):g} s ({early.cause}; alpha = {alpha:g} 1/s): the camera's noise, "
             "amplified by the image gains, drives it to where it grows. To fix it: "
         )
     msg += (
