@@ -70,6 +70,7 @@ pub mod control;
 pub mod error;
 pub mod interrupt;
 pub mod isa;
+pub mod learning;
 pub mod lyapunov;
 pub mod memory;
 pub mod multi;

@@ -266,6 +266,31 @@ def chain_preset(name: Literal["paper_arm", "puma560", "ur5"]) -> tuple[dict[str
     """A preset chain and its flange transform (4, 4): the paper's arm (flange = feature point),
     the PUMA 560 (Corke's mdl_puma560) or the UR5 (UR's published DH, masses, centres of mass)."""
 
+# --- A recorded run re-evaluated (avservo.learning) ---------------------------------------
+
+class Learning:
+    """A scenario's controller and plant, to re-evaluate the rows of one of its runs."""
+
+    @staticmethod
+    def paper(cfg: dict[str, Any]) -> Learning:
+        """From the paper's scenario dict (``avservo.Scenario._to_core``)."""
+    @staticmethod
+    def chain(scenario: dict[str, Any]) -> Learning:
+        """From a chain scenario dict (with its null-space callback, if any)."""
+    def evaluate(
+        self,
+        rows: dict[str, _F64],
+        sets: list[tuple[list[float], list[float], list[float]]],
+        regressors: bool = False,
+    ) -> dict[str, _F64]:
+        """Re-evaluates the rows (C-contiguous float arrays: t (T,); q, qd, x, xdot, the
+        controller's measurement, x and xdot as (T, 2m); q_true, qd_true; theta_d, theta_k,
+        theta_z (T, .)) with the recorded estimates and each fixed set: qd_r, qdd_r, required
+        (T, n), z (T, m), jacobian (T, 2m, n), compensated (S, T, n), z_hat (S, T, m), jhat
+        (S, T, 2m, n) (S = 1 + len(sets), set 0 the recorded estimates) and, with
+        ``regressors``, y_d (T, n, p), y_k (T, 2m, n_k), y_z (T, m, n_z). Raises ConfigError for
+        arrays of the wrong sizes and DivergenceError when the tracker refuses a row."""
+
 def request_interrupt() -> None:
     """Asks every running loop to stop, as Ctrl-C does (for callers running simulate on their
     own threads, whose signals the core cannot see)."""

@@ -154,7 +154,7 @@ pub(super) struct PyNullSpace {
 
 impl PyNullSpace {
     /// The first exception the callback raised, if any (taken).
-    fn take_error(&self) -> Option<PyErr> {
+    pub(super) fn take_error(&self) -> Option<PyErr> {
         self.error.lock().unwrap_or_else(|p| p.into_inner()).take()
     }
 }
@@ -735,7 +735,7 @@ fn chain_simulate_sampled(
 /// A scenario dict built into its run, with the user's null-space callback (shared with the
 /// tracker, so that its first exception can be re-raised). A callback that failed during
 /// set-up raises its own exception.
-fn build(
+pub(super) fn build(
     py: Python<'_>,
     scenario: &Bound<'_, PyAny>,
 ) -> PyResult<(MultiSim, cs::Initial, Option<Arc<PyNullSpace>>)> {

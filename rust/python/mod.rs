@@ -23,6 +23,7 @@ use crate::trajectory::{Circle, Trajectory};
 mod chain;
 mod chain_baselines;
 mod chain_scenario;
+mod learning;
 mod sampled;
 
 fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
@@ -798,6 +799,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain::register(m)?;
     chain_scenario::register(m)?;
     chain_baselines::register(m)?;
+    learning::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
