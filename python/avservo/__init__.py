@@ -25,6 +25,7 @@ from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
+from .learning import Excitation, Prediction
 from .memory import memory_limit, set_memory_limit
 from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
@@ -54,11 +55,13 @@ __all__ = [
     "ControlOutput",
     "DivergenceError",
     "Estimate",
+    "Excitation",
     "Gains",
     "Grid",
     "Normal",
     "SUMMARY_FIELDS",
     "Uniform",
+    "Prediction",
     "Scenario",
     "SimResult",
     "THETA_D_NAMES",
@@ -92,6 +95,7 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 # Section IV (several feature points on a generic chain): configured by avservo.multi
 from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
+from . import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
 from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .chain import InertiaRepairWarning  # noqa: E402

@@ -5,10 +5,13 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from os import PathLike
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .learning import Excitation, Prediction
 
 __all__ = ["SimResult", "ARRAY_FIELDS", "SAMPLED_FIELDS", "IMAGE_FIELDS"]
 
@@ -25,6 +28,14 @@ ARRAY_FIELDS = (
 IMAGE_FIELDS = ("x", "xdot", "x_d", "xd_d", "x_meas", "xdot_meas")
 
 _PARAMS = ("theta_d", "theta_k", "theta_z")
+
+
+def _finite_or_none(v: Any) -> float | None:
+    """A summary entry: a finite float, or None (undefined, or not finite)."""
+    if v is None:
+        return None
+    f = float(v)
+    return f if np.isfinite(f) else None
 
 
 @dataclass(eq=False, repr=False)
@@ -179,26 +190,84 @@ class SimResult:
         out.update({n: getattr(self, n) for n in SAMPLED_FIELDS if getattr(self, n) is not None})
         return out
 
-    def summary(self) -> dict[str, float]:
-        """Final and peak image error of the worst point (px), its peak from t = 0.5 s on, peak
-        |u| (N m), the largest relative increase of V, wall time (s), and in the sampled mode
-        the saturation fraction of every joint."""
+    def prediction(self) -> Prediction | None:
+        """What the estimates predict wrongly along the run: the dynamics error ``Y_d
+        theta_d_hat - Y_d theta_d`` (T, n) N m, the depth error ``z_hat - z`` (T, m) m and the
+        relative image-Jacobian error (T, m) of every point, with their start and end values,
+        as an :class:`avservo.learning.Prediction` (definitions: :mod:`avservo.learning`).
+
+        Computed on each call from the recorded rows and ``scenario`` (the controller's tracker
+        re-evaluated at every row, the truth from the scenario's plant model). None for a
+        controller without estimates (a baseline: IBVS, computed torque) and for a result
+        without its scenario. A run without adaptation (``"no_adaptation"``, and the depth of
+        ``"fixed_depth"``) has constant estimates whose errors are reported all the same.
+        """
+        from .learning import prediction
+
+        return prediction(self)
+
+    def excitation(
+        self, weight: Mapping[str, Any] | None = None, rtol: float | None = None
+    ) -> dict[str, Excitation] | None:
+        """How well the run's path excites each set of parameters: a dict of
+        :class:`avservo.learning.Excitation` by ``"theta_d"``, ``"theta_k"``, ``"theta_z"`` and
+        ``"image"`` (theta_k and theta_z together, the regressor ``[Y_k, -Y_z(q, xdot)]`` of
+        (28)/(48)), each with the Gram matrix per unit time ``(1 / duration) integral Y' W Y
+        dt`` of its regressor over the recorded rows, its singular values, its numerical rank
+        at relative tolerance ``rtol`` (default :data:`avservo.learning.DEFAULT_RTOL`, 1e-6 of
+        the largest), the condition number of the excited part, and the parameters (by name)
+        that lie mostly in the unexcited directions. Definitions: :mod:`avservo.learning`.
+
+        ``weight``: None (W = I) or a dict with ``"theta_d"``, an n x n weight for Y_d, and/or
+        ``"image"``, a 2m x 2m weight for the image regressors (each symmetric positive
+        semidefinite, constant or one per row: T x n x n, T x 2m x 2m). None for a controller
+        without estimates and for a result without its scenario.
+        """
+        from .learning import DEFAULT_RTOL, excitation
+
+        return excitation(self, weight, DEFAULT_RTOL if rtol is None else rtol)
+
+    def summary(self) -> dict[str, float | None]:
+        """The numbers a run is judged by, every one finite or None where it is undefined:
+
+        - ``final_error_px``, ``peak_error_px``: the worst point's image error at the last row
+          and its peak (None without rows);
+        - ``peak_error_after_0.5s_px``: its peak from t = 0.5 s on (None for a run that ends
+          before 0.5 s);
+        - ``peak_torque_Nm``: the peak |u| (None without rows);
+        - ``V_max_relative_increase``: see :meth:`lyapunov_increase`;
+        - ``wall_time_s`` (None when unknown);
+        - in the sampled-data mode, ``saturation_joint{i}``: the fraction of control periods in
+          which joint i's command was clipped;
+        - what the estimates learnt (:meth:`prediction`): ``dynamics_error_start_Nm`` /
+          ``_end_Nm``, ``depth_error_start_m`` / ``_end_m``, ``jacobian_error_start`` /
+          ``_end``: the RMS over the run of the prediction errors of the first and of the last
+          row's estimates, judged on the same rows (None for a controller without estimates).
+
+        The batch summaries (:data:`avservo.SUMMARY_FIELDS`, :func:`avservo.summarize_many`)
+        keep no arrays and do not carry the prediction errors: they are here, in the summary of
+        a full run.
+        """
+        from .learning import PREDICTION_SUMMARY_KEYS
+
         e = self.image_error
         late = e[self.t >= 0.5]
-        nan = float("nan")
-        return {
-            "final_error_px": float(e[-1]) if len(e) else nan,
-            "peak_error_px": float(e.max()) if len(e) else nan,
-            "peak_error_after_0.5s_px": float(late.max()) if len(late) else nan,
-            "peak_torque_Nm": float(np.abs(self.u).max()) if len(e) and self.u.size else nan,
+        pred = self.prediction()
+        out: dict[str, Any] = {
+            "final_error_px": e[-1] if len(e) else None,
+            "peak_error_px": e.max() if len(e) else None,
+            "peak_error_after_0.5s_px": late.max() if len(late) else None,
+            "peak_torque_Nm": np.abs(self.u).max() if len(e) and self.u.size else None,
             "V_max_relative_increase": self.lyapunov_increase(),
-            "wall_time_s": float(self.wall_time),
+            "wall_time_s": self.wall_time,
             **(
-                {f"saturation_joint{i + 1}": float(v) for i, v in enumerate(self.saturation)}
+                {f"saturation_joint{i + 1}": v for i, v in enumerate(self.saturation)}
                 if self.saturation is not None
                 else {}
             ),
+            **(pred.summary() if pred is not None else dict.fromkeys(PREDICTION_SUMMARY_KEYS)),
         }
+        return {k: _finite_or_none(v) for k, v in out.items()}
 
     def save_npz(self, path: str | PathLike[str]) -> None:
         """Writes every array field, the true parameters (``true_theta_*``) and the initial
