@@ -18,7 +18,7 @@ ARRAYS = {
     "u": (3,), "theta_d": (10,), "theta_k": (6,), "theta_z": (3,), "z": (1,), "z_hat": (1,),
     "s": (3,), "lyapunov": (),
 }  # fmt: skip
-FIGURES = ("fig2_image_path", "fig3_errors", "depth", "torques", "parameters", "lyapunov")
+FIGURES = ("fig2_image_path", "fig3_errors", "depth", "torques", "parameters", "lyapunov", "prediction")
 
 
 def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess[str]:

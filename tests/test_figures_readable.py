@@ -138,3 +138,43 @@ def test_one_colour_per_controller_in_every_comparison_figure():
     assert len(set(seen.values())) == len(seen)
     assert seen["paper"] == matplotlib.colors.to_hex(plot.CONTROLLER_COLOURS["paper"])
     assert plot.controller_colours(["mine", "paper", "other"]) == {"mine": "C7", "paper": "C0", "other": "C8"}
+
+
+@pytest.mark.parametrize("which", ["paper", "chain"])
+def test_prediction_draws_the_errors_with_their_start_and_end(paper_result, chain, which):
+    """Three panels (dynamics per joint, depth and image Jacobian per point) drawn from the
+    result's prediction, each legend ending with its start and end values, no panel taller than
+    the figure allows."""
+    res = paper_result if which == "paper" else chain
+    pred = res.prediction()
+    fig = plot.prediction(res)
+    axes = [ax for ax in fig.axes if ax.has_data()]
+    assert len(axes) == 3
+    w, h = fig.get_size_inches() * 150
+    assert w <= 1500 and h <= 1300
+    n, m = pred.dynamics_error.shape[1], pred.depth_error.shape[1]
+    for ax, y, scale, unit, key in zip(
+        axes,
+        (pred.dynamics_error, pred.depth_error, pred.jacobian_error),
+        (1.0, 1.0, 100.0),
+        ("N m", "m", "%"),
+        ("dynamics_Nm", "depth_m", "jacobian"),
+        strict=True,
+    ):
+        drawn = [ln.get_ydata() for ln in ax.get_lines() if len(ln.get_ydata()) == len(res.t)]
+        assert len(drawn) == y.shape[1] == (n if unit == "N m" else m)
+        for i in range(y.shape[1]):
+            assert np.allclose(drawn[i], scale * y[:, i])
+        assert f"({unit}" in ax.get_ylabel()
+        note = ax.get_legend().get_texts()[-1].get_text()
+        assert f"{pred.start[key] * scale:.3g} / {pred.end[key] * scale:.3g} {unit}" in note
+    assert axes[-1].get_xlabel() == "time t (s)"
+
+
+def test_prediction_of_a_controller_without_estimates_says_so():
+    sc = avservo.paper_scenario()
+    sc.duration = 0.2
+    sc.sampling = avservo.Sampling()
+    fig = plot.prediction(avservo.simulate(sc, controller="ibvs"))
+    assert not any(ax.has_data() for ax in fig.axes)
+    assert "no estimates" in fig.axes[0].texts[0].get_text()

@@ -19,7 +19,7 @@ from matplotlib.figure import Figure  # noqa: E402
 from avservo import plot  # noqa: E402
 
 SINGLE = ("image_path", "depth", "torques")
-MULTI = ("errors", "parameters", "lyapunov")
+MULTI = ("errors", "parameters", "lyapunov", "prediction")
 
 
 @pytest.fixture
@@ -129,7 +129,9 @@ def test_draws_into_given_axes_and_figure(short):
 def test_save_all_writes_png(short, tmp_path):
     out = tmp_path / "figs"
     paths = plot.save_all(short, out, dpi=60)
-    assert set(paths) == {"fig2_image_path", "fig3_errors", "depth", "torques", "parameters", "lyapunov"}
+    assert set(paths) == {
+        "fig2_image_path", "fig3_errors", "depth", "torques", "parameters", "lyapunov", "prediction"
+    }  # fmt: skip
     for name, path in paths.items():
         assert path.parent == out and path.name == f"{name}.png"
         data = path.read_bytes()

@@ -11,6 +11,7 @@ an existing figure (cleared first), instead of a new pyplot figure.
 - :func:`torques`: joint torques.
 - :func:`parameters`: the adaptive estimates with their true values.
 - :func:`lyapunov`: the Lyapunov-like function (26).
+- :func:`prediction`: what the estimates predict wrongly (dynamics, depth, image Jacobian).
 - :func:`save_all`: the figures of :data:`FIGURES` (the same names for every result), written
   to a directory. The former chain functions (``plot_chain_image``, ..., ``chain_figures``) are
   aliases of these.
@@ -64,6 +65,7 @@ __all__ = [
     "image_path",
     "lyapunov",
     "parameters",
+    "prediction",
     "save_all",
     "sweep_convergence",
     "sweep_errors",
@@ -674,6 +676,68 @@ def lyapunov(res: Any, fig: Figure | None = None) -> Figure:
     return fig
 
 
+def _judged_note(pred: Any, key: str, unit: str, scale: float = 1.0) -> str:
+    """The legend line of a prediction panel: its start and end values (RMS over the run)."""
+    a, b = pred.start[key], pred.end[key]
+    if a is None or b is None:
+        return "no rows"
+    return f"RMS over the run, first / last estimates: {a * scale:.3g} / {b * scale:.3g} {unit}".rstrip()
+
+
+def prediction(res: Any, fig: Figure | None = None) -> Figure:
+    """What the estimates predict wrongly along the run (:meth:`avservo.SimResult.prediction`),
+    in three panels against time: the dynamics error ``Y_d theta_d_hat - Y_d theta_d`` of every
+    joint (N m; symlog when its initial peak dominates, as the torques), the depth error
+    ``z_hat - z`` of every point (m), and the relative error of every point's image Jacobian
+    ``Jhat_i / z_hat_i`` (%). Each panel's legend ends with its start and end values: the RMS
+    over the run of the errors of the first and of the last row's estimates. A controller
+    without estimates gets a figure that says so.
+    """
+    pred = res.prediction()
+    fig = _new_figure(fig, (9.5, 7.8))
+    if pred is None:
+        ax = fig.subplots()
+        ax.text(
+            0.5, 0.5, "this controller has no estimates", ha="center", va="center", transform=ax.transAxes
+        )
+        fig.suptitle("Prediction errors of the estimates")
+        return fig
+    t = np.asarray(pred.t, dtype=float)
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+    e = np.asarray(pred.dynamics_error, dtype=float)
+    for j in range(e.shape[1]):
+        ax1.plot(t, e[:, j], color=f"C{j}", lw=1.0, label=f"joint {j + 1}")
+    ax1.axhline(0.0, color="0.4", lw=0.6)
+    _maybe_symlog(ax1, t, e, "N m", "dynamics error")
+    ax1.plot([], [], " ", label=_judged_note(pred, "dynamics_Nm", "N m"))
+    ax1.set_title(
+        r"dynamics: $Y_d \hat\theta_d - Y_d \theta_d$ (compensated minus needed)", fontsize="medium"
+    )
+    m = pred.depth_error.shape[1]
+    for i in range(m):
+        label = "depth" if m == 1 else _point_label(i)
+        ax2.plot(t, pred.depth_error[:, i], color=f"C{i}", lw=1.2, label=label)
+        ax3.plot(t, 100.0 * pred.jacobian_error[:, i], color=f"C{i}", lw=1.2,
+                 label="image Jacobian" if m == 1 else _point_label(i))  # fmt: skip
+    ax2.axhline(0.0, color="0.4", lw=0.6)
+    ax2.set_ylabel("depth error (m)")
+    ax2.plot([], [], " ", label=_judged_note(pred, "depth_m", "m"))
+    ax2.set_title(r"depth: $\hat z_i - z_i$", fontsize="medium")
+    ax3.set_ylabel("relative error (%)")
+    ax3.set_ylim(bottom=0.0)
+    ax3.plot([], [], " ", label=_judged_note(pred, "jacobian", "%", 100.0))
+    ax3.set_title(
+        r"image Jacobian: $|\hat J_i / \hat z_i - J_i / z_i|_F \;/\; |J_i / z_i|_F$", fontsize="medium"
+    )
+    for ax in (ax1, ax2, ax3):
+        _finish_time_axis(ax, t)
+        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small", frameon=False)
+    for ax in (ax1, ax2):
+        ax.set_xlabel("")
+    fig.suptitle("Prediction errors of the estimates along the run")
+    return fig
+
+
 #: Names of the figures :func:`save_all` writes, and the functions drawing them: the same for
 #: every result (the paper's run and a chain's).
 FIGURES = {
@@ -683,6 +747,7 @@ FIGURES = {
     "torques": torques,
     "parameters": parameters,
     "lyapunov": lyapunov,
+    "prediction": prediction,
 }
 
 
