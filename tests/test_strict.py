@@ -80,6 +80,8 @@ NOT_CONFIG = {
     "LoopMode",
     "LoopTiming",
     "_Picture",
+    "Prediction",
+    "Excitation",
 }
 NOT_YET_STRICT: set[str] = set()
 
