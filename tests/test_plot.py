@@ -38,7 +38,9 @@ def short() -> avservo.SimResult:
 @pytest.fixture(autouse=True)
 def _close_figures():
     yield
-    matplotlib.pyplot.close("all")
+    import matplotlib.pyplot as plt
+
+    plt.close("all")
 
 
 def _title(fig: Figure) -> str:
@@ -456,3 +458,16 @@ def test_chain_figures_are_the_figures_of_save_all(chain_short, short):
     depth_lines = [ln for ln in plot.depth(chain_short).axes[0].get_lines() if len(ln.get_xdata()) > 1]
     assert len(depth_lines) == 2 * x.shape[1]
     assert plot.plot_chain_image is plot.image_path and plot.CHAIN_FIGURES is plot.FIGURES
+
+
+def test_the_wilson_interval_holds_the_proportion_at_its_ends():
+    """A bin where every run converged (k = n) or none did: the interval still contains k / n,
+    so the error bars are never negative (sweep_convergence drew a 100 % bin as an error)."""
+    n = np.arange(1, 400)
+    _wilson = plot._wilson
+    for k in (n, np.zeros_like(n), n // 3):
+        lo, hi = _wilson(k, n)
+        p = k / n
+        assert np.all(lo <= p) and np.all(p <= hi) and np.all(lo >= 0) and np.all(hi <= 1)
+    lo, hi = _wilson(np.array([5]), np.array([10]))
+    assert 0.2 < lo[0] < 0.5 < hi[0] < 0.8
