@@ -1,6 +1,8 @@
 """Robustness of the adaptive tracker to +-20 % errors in the kinematics and the camera distance.
 
-Two sweeps of the paper's 20 s scenario, run in parallel on every core:
+Two sweeps of the paper's 20 s scenario with gains designed for its loop
+(``avservo.design_gains``: the paper's printed gains are stiff at a 1 kHz step), run in parallel
+on every core:
 
 1. random: every link length of the real arm and the real camera distance drawn independently,
    uniformly within +-20 % of the paper's values (the controller's initial estimates stay the
@@ -16,9 +18,7 @@ prints the convergence rates. About 1-3 minutes on a 2-core machine:
     python docs/sweep_example.py --quick --out /tmp/sweep   # a few runs, to check it works
 
 A run "converges" when it does not diverge and its image error stays below 1 px over the last
-quarter of the run (from t = 15 s on). With these errors many runs stop in the first steps with
-DivergenceError: the paper's gains are stiff at a 1 kHz RK4 step (README, "Deviations").
-Pass --client tcp://host:8786 to run both sweeps on a Dask cluster instead.
+quarter of the run (from t = 15 s on). Pass --client tcp://host:8786 to run both sweeps on a Dask cluster instead.
 """
 
 from __future__ import annotations
@@ -47,6 +47,7 @@ def main() -> None:
     args = ap.parse_args()
 
     base = avservo.paper_scenario()
+    base.gains = avservo.design_gains(base)
     samples, per_cell, levels = args.samples, args.per_cell, LEVELS
     if args.quick:
         base.duration, samples, per_cell, levels = 0.4, 40, 2, [-0.2, 0.0, 0.2]
