@@ -229,7 +229,31 @@ impl RealCamera {
                 self.quantization_px,
             ));
         }
+        self.latency_frames()?;
         check_filter("sampling.camera.velocity_cutoff_hz", &self.velocity)
+    }
+
+    /// The latency in whole frames, `ceil(latency x rate_hz)`, range-checked before the cast:
+    /// at most [`MAX_LATENCY_FRAMES`]. A product within 1e-9 (relative) of an integer counts as
+    /// that integer, so that `latency = k / rate_hz` is k frames, not k + 1 after the rounding
+    /// of the division.
+    pub fn latency_frames(&self) -> Result<usize> {
+        let k = self.latency * self.rate_hz;
+        let r = k.round();
+        let near = (k - r).abs() <= 1e-9 * r.max(1.0);
+        let whole = if near { r } else { k.ceil() };
+        // `!(<=)` also refuses NaN and inf: `as usize` would saturate them, and the `+ 2` of
+        // the queue's margin would then wrap
+        if !(whole <= MAX_LATENCY_FRAMES as f64) {
+            return Err(Error::config(
+                "sampling.camera.latency",
+                format!(
+                    "at most {MAX_LATENCY_FRAMES} frames of latency (latency x rate_hz <= {MAX_LATENCY_FRAMES})"
+                ),
+                format!("{} frames", if near { r } else { k }),
+            ));
+        }
+        Ok(whole as usize)
     }
 }
 
@@ -266,6 +290,8 @@ fn quantize(v: f64, step: f64) -> f64 {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraState {
     model: RealCamera,
+    /// The latency in whole frames ([`RealCamera::latency_frames`]).
+    latency_frames: usize,
     /// Number of image coordinates (2m).
     m2: usize,
     /// Frames exposed and not yet delivered, a ring buffer: (delivery time, exposure time) and
@@ -283,21 +309,19 @@ pub struct CameraState {
 
 const QUEUE: usize = 64;
 
+/// The most frames of latency a camera may have: the ring buffer holds the frames in flight
+/// (latency x rate, rounded up) plus the one being exposed and one of margin for the grid.
+pub const MAX_LATENCY_FRAMES: usize = QUEUE - 2;
+
 impl CameraState {
     /// A camera of `m` points that has delivered no frame yet.
     pub fn new(model: RealCamera, m: usize) -> Result<Self> {
         model.validate()?;
-        let in_flight = (model.latency * model.rate_hz).ceil() as usize + 2;
-        if in_flight > QUEUE {
-            return Err(Error::config(
-                "sampling.camera.latency",
-                format!("at most {} frames of latency (latency x rate)", QUEUE - 2),
-                format!("{in_flight} frames"),
-            ));
-        }
+        let latency_frames = model.latency_frames()?;
         let m2 = 2 * m;
         Ok(CameraState {
             model,
+            latency_frames,
             m2,
             queue: [(0.0, 0.0); QUEUE],
             frames: vec![0.0; QUEUE * m2],
@@ -341,7 +365,7 @@ impl CameraState {
     /// initial image `x0`: the frames exposed in [-latency - 1/rate, 0) are in flight or
     /// delivered, so a frame is held at t = 0 and the velocity estimate starts at zero.
     pub fn prime(&mut self, x0: &[f64], rng: &mut Rng) {
-        let k = (self.model.latency * self.model.rate_hz).ceil() as i64 + 1;
+        let k = self.latency_frames + 1;
         let period = 1.0 / self.model.rate_hz;
         for j in (1..=k).rev() {
             let te = -(j as f64) * period;
@@ -494,5 +518,56 @@ impl FrameSource for ExactFrames {
     ) -> std::result::Result<(), crate::error::Cause> {
         out.copy_from_slice(x);
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn camera(rate_hz: f64, latency: f64) -> RealCamera {
+        RealCamera {
+            rate_hz,
+            latency,
+            noise_px: 0.0,
+            quantization_px: 0.0,
+            velocity: DifferenceFilter { cutoff_hz: 15.0 },
+        }
+    }
+
+    #[test]
+    fn a_latency_beyond_the_queue_is_refused_before_the_cast() {
+        // latency x rate at 2^53, 2^63 and 2^64 (and beyond): `as usize` would saturate and the
+        // queue's `+ 2` wrap, giving an ideal camera; each is refused, naming the latency
+        for product in [2f64.powi(53), 2f64.powi(63), 2f64.powi(64), 1e20, 1e300] {
+            for rate in [1.0, 60.0, 1e6] {
+                let c = camera(rate, product / rate);
+                let e = CameraState::new(c.clone(), 1).unwrap_err();
+                let s = e.to_string();
+                assert!(s.contains("sampling.camera.latency"), "{s}");
+                assert!(s.contains("at most 62 frames"), "{s}");
+                assert!(c.validate().is_err());
+            }
+        }
+        // an overflowing product (a finite latency and rate whose product is inf)
+        assert!(camera(1e300, 1e300).latency_frames().is_err());
+    }
+
+    #[test]
+    fn the_cap_counts_whole_frames() {
+        // k / rate is k frames for every k up to the cap, whatever the rounding of the division
+        for rate in [30.0, 60.0, 250.0, 1000.0, 7.0, 3e5] {
+            for k in 0..=MAX_LATENCY_FRAMES {
+                let c = camera(rate, k as f64 / rate);
+                assert_eq!(c.latency_frames().unwrap(), k, "rate {rate}, {k} frames");
+                CameraState::new(c, 2).unwrap();
+            }
+            let e = camera(rate, 63.0 / rate).latency_frames().unwrap_err();
+            assert!(e.to_string().contains("got 63 frames"), "{e}");
+        }
+        // a fraction of a frame rounds up, and the refusal shows the product
+        assert_eq!(camera(100.0, 0.015).latency_frames().unwrap(), 2);
+        let e = camera(1.0, 62.5).latency_frames().unwrap_err();
+        assert!(e.to_string().contains("got 62.5 frames"), "{e}");
     }
 }
