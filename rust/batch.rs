@@ -2,6 +2,11 @@
 //! results in input order. Every run is exactly what [`Simulation::run_recorded`] or
 //! [`Simulation::run_summary`] gives on its own (the runs share nothing), so results do not
 //! depend on the number of workers.
+//!
+//! A requested stop ([`crate::interrupt`]) ends the batch as quickly as one run: a worker looks
+//! at the flag before it starts each run (a batch of many short runs, each shorter than a run's
+//! own check, would otherwise run to the end), and every run looks at it as it goes. The runs
+//! that finished are kept, in input order; the others are `None`.
 
 use rayon::prelude::*;
 
@@ -31,10 +36,10 @@ fn pool(workers: usize) -> Result<rayon::ThreadPool> {
 }
 
 /// Runs every simulation, recording every `every`-th step; results in input order. A run that
-/// diverges has its error in its own [`Outcome`] and does not affect the others. The records of
-/// all runs together must fit the memory limit ([`crate::memory::check`]), checked before any
-/// run starts.
-pub fn run_many(sims: &[Simulation], workers: usize, every: usize) -> Result<Vec<Outcome>> {
+/// diverges has its error in its own [`Outcome`] and does not affect the others; a run that a
+/// requested stop skipped or cut short is `None`. The records of all runs together must fit
+/// the memory limit ([`crate::memory::check`]), checked before any run starts.
+pub fn run_many(sims: &[Simulation], workers: usize, every: usize) -> Result<Vec<Option<Outcome>>> {
     let mut total = 0.0;
     for (i, s) in sims.iter().enumerate() {
         s.check_recording(every).map_err(|e| prefix(e, i))?;
@@ -58,18 +63,35 @@ pub fn run_many(sims: &[Simulation], workers: usize, every: usize) -> Result<Vec
     Ok(p.install(|| {
         sims.par_iter()
             .with_max_len(1)
-            .map(|s| s.run_recorded(every))
+            .map(|s| {
+                if crate::interrupt::requested() {
+                    return None;
+                }
+                let o = s.run_recorded(every);
+                (!matches!(o.divergence, Some(Error::Interrupted { .. }))).then_some(o)
+            })
             .collect()
     }))
 }
 
-/// Runs every simulation keeping only its [`Summary`]; results in input order.
-pub fn summarize_many(sims: &[Simulation], workers: usize, tail_from: f64) -> Result<Vec<Summary>> {
+/// Runs every simulation keeping only its [`Summary`]; results in input order, `None` for a
+/// run that a requested stop skipped or cut short.
+pub fn summarize_many(
+    sims: &[Simulation],
+    workers: usize,
+    tail_from: f64,
+) -> Result<Vec<Option<Summary>>> {
     let p = pool(workers)?;
     Ok(p.install(|| {
         sims.par_iter()
             .with_max_len(1)
-            .map(|s| s.run_summary(tail_from))
+            .map(|s| {
+                if crate::interrupt::requested() {
+                    return None;
+                }
+                let r = s.run_summary(tail_from);
+                (!r.interrupted).then_some(r)
+            })
             .collect()
     }))
 }

@@ -305,6 +305,8 @@ pub struct Summary {
     pub t_diverged: f64,
     /// Why the run diverged (None if it did not).
     pub cause: Option<String>,
+    /// Whether a requested stop ([`crate::interrupt`]) cut the run short.
+    pub interrupted: bool,
     tail_from: f64,
     sum_sq: f64,
 }
@@ -320,6 +322,7 @@ impl Summary {
             steps: 0,
             t_diverged: f64::NAN,
             cause: None,
+            interrupted: false,
             tail_from,
             sum_sq: 0.0,
         }
@@ -329,9 +332,13 @@ impl Summary {
         if self.steps > 0 {
             self.rms_error = (self.sum_sq / self.steps as f64).sqrt();
         }
-        if let Some(Error::Divergence { t, cause }) = div {
-            self.t_diverged = t;
-            self.cause = Some(cause);
+        match div {
+            Some(Error::Divergence { t, cause }) => {
+                self.t_diverged = t;
+                self.cause = Some(cause);
+            }
+            Some(Error::Interrupted { .. }) => self.interrupted = true,
+            _ => {}
         }
         self
     }

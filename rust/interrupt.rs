@@ -1,16 +1,22 @@
-//! Stopping long runs when asked (Ctrl-C): every loop polls [`requested`] between steps, at
-//! most every [`POLL_INTERVAL`] of wall time, and stops with [`crate::Error::Interrupted`].
+//! Stopping long runs when asked (Ctrl-C): every loop looks at the stop flag ([`requested`])
+//! every [`CHECK_EVERY`] steps and stops with [`crate::Error::Interrupted`]; a batch looks at
+//! it before each run too, so that a batch of short runs stops as quickly as one long run.
 //!
 //! The request comes from [`request`], which any thread can call: the Python bindings run every
 //! loop on a worker thread while the calling thread checks Python's signal flag (only the main
-//! thread can) and requests the stop on Ctrl-C ([`run_polled`]). [`clear`] withdraws a request
-//! before a new top-level call.
+//! thread can) every [`POLL_INTERVAL`] and requests the stop on Ctrl-C ([`run_polled`]).
+//! [`clear`] withdraws a request before a new top-level call.
 
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
-/// The longest wall time between two polls of a running loop.
-pub const POLL_INTERVAL: Duration = Duration::from_millis(20);
+/// How often the calling thread of [`run_polled`] checks for a stop (Python's signal flag).
+pub const POLL_INTERVAL: Duration = Duration::from_millis(10);
+
+/// A loop looks at the stop flag once every this many steps. The flag is one relaxed atomic
+/// load, so this costs nothing measurable, and 16 steps of any built-in plant take well under
+/// a millisecond: a run stops within [`POLL_INTERVAL`] of Ctrl-C plus a few steps.
+pub const CHECK_EVERY: u32 = 16;
 
 static CANCEL: AtomicBool = AtomicBool::new(false);
 
@@ -30,15 +36,15 @@ pub fn requested() -> bool {
     CANCEL.load(Ordering::Relaxed)
 }
 
-/// Runs `body` on a worker thread while this thread calls `poll` every 10 ms; a `true` from
-/// `poll` requests the stop (the body's loops then end within [`POLL_INTERVAL`] plus one
-/// step). A panic of the body is resumed here.
+/// Runs `body` on a worker thread while this thread calls `poll` every [`POLL_INTERVAL`]; a
+/// `true` from `poll` requests the stop (the body's loops then end within [`CHECK_EVERY`]
+/// steps). A panic of the body is resumed here.
 pub fn run_polled<T: Send>(poll: impl Fn() -> bool, body: impl FnOnce() -> T + Send) -> T {
     clear();
     std::thread::scope(|s| {
         let h = s.spawn(body);
         while !h.is_finished() {
-            std::thread::park_timeout(Duration::from_millis(10));
+            std::thread::park_timeout(POLL_INTERVAL);
             if !requested() && poll() {
                 request();
             }
@@ -50,40 +56,22 @@ pub fn run_polled<T: Send>(poll: impl Fn() -> bool, body: impl FnOnce() -> T + S
     })
 }
 
-/// A loop's clock for polling: cheap to tick at every step, it polls [`requested`] once
-/// [`POLL_INTERVAL`] has passed since the last poll (and every 64 ticks it looks at the clock).
-#[derive(Debug)]
+/// A loop's check for a stop: cheap to tick at every step, it looks at [`requested`] every
+/// [`CHECK_EVERY`] ticks.
+#[derive(Debug, Default)]
 pub struct Watch {
     ticks: u32,
-    last: Instant,
-}
-
-impl Default for Watch {
-    fn default() -> Self {
-        Self::new()
-    }
 }
 
 impl Watch {
     pub fn new() -> Self {
-        Watch {
-            ticks: 0,
-            last: Instant::now(),
-        }
+        Watch { ticks: 0 }
     }
 
     /// One step of the loop: whether it should stop.
     #[inline]
     pub fn tick(&mut self) -> bool {
         self.ticks = self.ticks.wrapping_add(1);
-        if self.ticks % 64 != 0 {
-            return false;
-        }
-        let now = Instant::now();
-        if now.duration_since(self.last) < POLL_INTERVAL {
-            return false;
-        }
-        self.last = now;
-        requested()
+        self.ticks % CHECK_EVERY == 0 && requested()
     }
 }

@@ -1,6 +1,9 @@
 """Ctrl-C stops a long run: SIGINT sent to a child process running a long simulation, batch or
-sweep makes it raise KeyboardInterrupt within 0.2 s (the loops poll for a stop request at least
-every 20 ms of wall time), with no panic and nothing left running."""
+sweep makes it raise KeyboardInterrupt within 0.2 s (the caller polls for Ctrl-C every 10 ms,
+every loop looks at the stop flag every 16 steps, and a batch's workers before every run), with
+no panic and nothing left running. A batch or sweep keeps the runs that finished: the
+interrupt's ``partial`` (what the call returns, for those runs, in order) and ``finished``
+(their indices)."""
 
 from __future__ import annotations
 
@@ -21,6 +24,8 @@ long_paper = paper.copy(); long_paper.duration = 1e5           # 1e8 steps: abou
 sampled = paper.copy(); sampled.duration = 200.0
 sampled.sampling = avservo.Sampling(control_rate_hz=2000, substeps=1000)
 chain = avservo.scenario("ur5-triangle"); chain.duration = 400.0
+short_chain = chain.copy(); short_chain.duration = 4.0  # 100 of them: about 8 s
+many = [paper] * 2000                                          # 2000 runs of 20 s: about 20 s
 """
 
 CASES = {
@@ -29,6 +34,12 @@ CASES = {
     "simulate, chain": "avservo.simulate(chain)",
     "simulate_many, Rust batch": "avservo.summarize_many([long_paper, long_paper], workers=2)",
     "simulate_many, chain batch": "avservo.summarize_many([chain, chain], workers=2)",
+    "summarize_many, 2000 short runs": "avservo.summarize_many(many)",
+    "simulate_many, 2000 short runs recorded": "avservo.simulate_many(many, record_every=1000)",
+    "sweep, 2000 short runs": (
+        "avservo.sweep(paper, {'camera.distance': avservo.Uniform(-0.1, 0.1)}, 2000, as_frame=False)"
+    ),
+    "simulate_many, 100 short chain runs": "avservo.simulate_many([short_chain] * 100, workers=2)",
 }
 
 
@@ -39,8 +50,19 @@ def test_ctrl_c_stops_a_long_run_within_0_2_s(call):
         print("running", flush=True)
         try:
             {call}
-        except KeyboardInterrupt:
-            print("interrupted", repr(time.time()), flush=True)
+        except KeyboardInterrupt as e:
+            stamp = time.time()
+            print("interrupted", repr(stamp), flush=True)
+            finished, partial = getattr(e, "finished", None), getattr(e, "partial", None)
+            if finished is not None:
+                n = len(partial) if isinstance(partial, list) else len(partial["steps"])
+                same = True
+                if n and "many" in {call!r}:  # a kept run is the run on its own
+                    one = avservo.summarize_many([paper if "chain" not in {call!r} else short_chain])
+                    kept = partial["final_error_px"] if isinstance(partial, dict) else [
+                        r.image_error[-1] for r in partial]
+                    same = all(abs(v - one["final_error_px"][0]) < 1e-9 for v in kept)
+                print("finished", len(finished), n, finished == sorted(set(finished)) and same, flush=True)
             sys.exit(0)
         print("finished", flush=True)
     """)
@@ -49,7 +71,8 @@ def test_ctrl_c_stops_a_long_run_within_0_2_s(call):
     )
     try:
         assert child.stdout.readline().strip() == "running"
-        time.sleep(0.5)  # well inside the run
+        # well inside the run (a batch of many runs checks them all first)
+        time.sleep(2.5 if "short" in call or "sweep" in call else 0.5)
         sent = time.time()
         child.send_signal(signal.SIGINT)
         out, err = child.communicate(timeout=20)
@@ -61,3 +84,11 @@ def test_ctrl_c_stops_a_long_run_within_0_2_s(call):
     word, stamp = out.split()[:2]
     assert word == "interrupted", out
     assert float(stamp) - sent < 0.2, f"stopped {float(stamp) - sent:.3f} s after SIGINT"
+    if "many" in call or "sweep" in call:
+        # the partial batch: as many results as finished indices, in order, some and not all
+        lines = out.splitlines()
+        assert len(lines) == 2 and lines[1].startswith("finished "), out
+        _, k, n, ordered = lines[1].split()
+        assert int(k) == int(n) and ordered == "True", out
+        if "short" in call or "sweep" in call:
+            assert 0 < int(k) < (100 if "chain" in call else 2000), out

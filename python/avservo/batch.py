@@ -137,20 +137,58 @@ def _summary_of(item: Any, tail_from: float) -> dict[str, Any]:
     }
 
 
+#: What a worker of the thread pool returns for a run it did not start (a stop was requested).
+_SKIPPED = object()
+
+
+def _stopped(e: KeyboardInterrupt, partial: Any, finished: list[int]) -> KeyboardInterrupt:
+    """``e`` with the runs that finished before the stop: ``partial`` (what the call returns,
+    for those runs only, in input order) and ``finished`` (their indices)."""
+    e.partial = partial  # type: ignore[attr-defined]
+    e.finished = finished  # type: ignore[attr-defined]
+    return e
+
+
 def _run_chunk_python(scs: list[Any], workers: int | None, every: int) -> list[Any]:
-    """Runs scenarios outside the Rust batch on a pool of threads, results in order."""
-    from concurrent.futures import ThreadPoolExecutor
+    """Runs scenarios outside the Rust batch on a pool of threads, results in order. On Ctrl-C
+    (which reaches the main thread only) no worker starts another run, the runs in progress
+    are asked to stop until they have, and the ``KeyboardInterrupt`` carries the finished runs
+    (:func:`_stopped`)."""
+    import threading
+    from concurrent.futures import ThreadPoolExecutor, wait
 
     if len(scs) <= 1 or workers == 1:
-        return [_simulate_one(sc, every) for sc in scs]
+        out: list[Any] = []
+        try:
+            for sc in scs:
+                out.append(_simulate_one(sc, every))
+        except KeyboardInterrupt as e:
+            raise _stopped(e, out, list(range(len(out)))) from None
+        return out
+    stop = threading.Event()
+
+    def one(sc: Any) -> Any:
+        return _SKIPPED if stop.is_set() else _simulate_one(sc, every)
+
     pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1)
+    futures = [pool.submit(one, sc) for sc in scs]
     try:
-        return list(pool.map(lambda sc: _simulate_one(sc, every), scs))
-    except KeyboardInterrupt:
-        # Ctrl-C reaches this (main) thread only: stop the runs of the pool's threads too
-        pool.shutdown(wait=False, cancel_futures=True)
-        _core.request_interrupt()
-        raise
+        return [f.result() for f in futures]
+    except KeyboardInterrupt as e:
+        stop.set()
+        for f in futures:
+            f.cancel()
+        # a worker may start its run just after the request (a run clears the flag when it
+        # starts): ask again until every run has ended
+        while not all(f.done() for f in futures):
+            _core.request_interrupt()
+            wait(futures, timeout=0.005)
+        ok = [
+            i
+            for i, f in enumerate(futures)
+            if not f.cancelled() and f.exception() is None and f.result() is not _SKIPPED
+        ]
+        raise _stopped(e, [futures[i].result() for i in ok], ok) from None
     finally:
         pool.shutdown(wait=True)
 
@@ -259,16 +297,20 @@ def _run_chunk_summary(cfgs: list[dict[str, Any]], workers: int | None, tail_fro
 
 
 def _dispatch(
-    cfgs: list[dict[str, Any]],
+    cfgs: list[Any],
     run: Callable[..., Any],
     extra: tuple[Any, ...],
+    sink: Callable[[list[int], Any], None],
     *,
     workers: int | None,
     client: Any,
     chunk_size: int | None,
     bar: Any,
-) -> list[Any]:
-    """Runs ``run(chunk, workers, *extra)`` over chunks of cfgs, locally or on Dask, in order."""
+) -> None:
+    """Runs ``run(chunk, workers, *extra)`` over chunks of cfgs, locally or on Dask, and hands
+    each chunk's output to ``sink(positions in cfgs, output)``. A chunk that Ctrl-C stops hands
+    over its finished runs (the ``KeyboardInterrupt``'s ``partial`` and ``finished``) before
+    the interrupt goes on."""
     n = len(cfgs)
     if client is not None:
         size = chunk_size or max(1, min(256, -(-n // (4 * max(1, _dask_cores(client))))))
@@ -277,23 +319,30 @@ def _dispatch(
         # that a worker with n threads does not start n x cores threads.
         per_task = 1 if workers is None else workers
         futures = [client.submit(run, cfgs[r.start : r.stop], per_task, *extra, pure=False) for r in parts]
-        out: list[Any] = [None] * len(parts)
         from dask.distributed import as_completed
 
         index = {f.key: i for i, f in enumerate(futures)}
-        for f in as_completed(futures):
-            out[index[f.key]] = f.result()
-            if bar is not None:
-                bar.update(len(parts[index[f.key]]))
-        return out
-    if bar is None:
-        return [run(cfgs, workers, *extra)]
-    size = chunk_size or max(4 * (workers or os.cpu_count() or 1), 16)
-    out = []
+        try:
+            for f in as_completed(futures):
+                r = parts[index[f.key]]
+                sink(list(r), f.result())
+                if bar is not None:
+                    bar.update(len(r))
+        except KeyboardInterrupt:
+            client.cancel(futures)
+            raise
+        return
+    size = n if bar is None else chunk_size or max(4 * (workers or os.cpu_count() or 1), 16)
     for r in _chunks(n, size):
-        out.append(run(cfgs[r.start : r.stop], workers, *extra))
-        bar.update(len(r))
-    return out
+        try:
+            out = run(cfgs[r.start : r.stop], workers, *extra)
+        except KeyboardInterrupt as e:
+            if hasattr(e, "finished"):
+                sink([r.start + j for j in e.finished], e.partial)
+            raise
+        sink(list(r), out)
+        if bar is not None:
+            bar.update(len(r))
 
 
 def _dask_cores(client: Any) -> int:
@@ -345,6 +394,10 @@ def simulate_many(
       all, and records within the memory limit (:func:`avservo.set_memory_limit`; with
       ``summary=False`` every run's record is held at once), all checked before any run starts
       (a :class:`ConfigError` naming ``scenarios`` or ``record_every``).
+    - Ctrl-C stops the batch within 0.2 s, however many runs it has (no run starts after it,
+      and the runs in progress stop): the ``KeyboardInterrupt`` keeps the runs that finished,
+      ``partial`` (what this call returns, for those runs only, in input order) and
+      ``finished`` (their indices into ``scenarios``).
     """
     scs = _check_scenarios(scenarios)
     if len(scs) > MAX_RUNS:
@@ -358,64 +411,64 @@ def simulate_many(
         raise cv._fail("client", "a dask.distributed.Client (or None for this machine)", client)
     fast = [i for i, s in enumerate(scs) if _in_rust_batch(s)]
     other = [i for i, s in enumerate(scs) if not _in_rust_batch(s)]
-    cfgs = [_named(i, scs[i]._to_core) for i in fast]
-    for i in other:
-        _check_other(i, scs[i], every)
-    if not scs:
-        return _empty_summary() if summary else []
-    _check_steps(sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios")
-    _check_memory(scs, fast, every, summary, w)
-    bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
-    t0 = time.perf_counter()
-    items: list[Any] = [None] * len(scs)
-    summaries: list[dict[str, Any] | None] = [None] * len(scs)
-    try:
+    done: dict[int, Any] = {}  # by index: a run's item, or its summary columns
+
+    def into(where: list[int], per_run: Any) -> Callable[[list[int], Any], None]:
+        def sink(pos: list[int], out: Any) -> None:
+            for j, p in enumerate(pos):
+                i = where[p]
+                if per_run:
+                    done[i] = _summary_of(out[j], tail) if summary else out[j]
+                else:  # the Rust summary's columns
+                    done[i] = {k: out[k][j] for k in SUMMARY_FIELDS}
+
+        return sink
+
+    bar, t0 = None, time.perf_counter()
+    try:  # Ctrl-C at any point (checks included) keeps what finished
+        cfgs = [_named(i, scs[i]._to_core) for i in fast]
+        for i in other:
+            _check_other(i, scs[i], every)
+        if not scs:
+            return _empty_summary() if summary else []
+        _check_steps(sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios")
+        _check_memory(scs, fast, every, summary, w)
+        bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
+        t0 = time.perf_counter()
+        opts = {"workers": w, "client": client, "chunk_size": chunk_size, "bar": bar}
         if fast and summary:
-            parts = _dispatch(
-                cfgs, _run_chunk_summary, (tail,), workers=w, client=client, chunk_size=chunk_size, bar=bar
-            )
-            cols = {
-                k: [v for p in parts for v in (p[k] if k == "cause" else list(p[k]))] for k in SUMMARY_FIELDS
-            }
-            for j, i in enumerate(fast):
-                summaries[i] = {k: cols[k][j] for k in SUMMARY_FIELDS}
+            _dispatch(cfgs, _run_chunk_summary, (tail,), into(fast, False), **opts)
         elif fast:
-            parts = _dispatch(
-                cfgs, _run_chunk_records, (every,), workers=w, client=client, chunk_size=chunk_size, bar=bar
-            )
-            for i, item in zip(fast, [item for p in parts for item in p], strict=True):
-                items[i] = item
+            _dispatch(cfgs, _run_chunk_records, (every,), into(fast, True), **opts)
         if other:
             copies = [scs[i].copy() for i in other]
-            parts = _dispatch(
-                copies, _run_chunk_python, (every,), workers=w, client=client, chunk_size=chunk_size, bar=bar
-            )
-            for i, item in zip(other, [item for p in parts for item in p], strict=True):
-                if summary:
-                    summaries[i] = _summary_of(item, tail)
-                else:
-                    items[i] = item
+            _dispatch(copies, _run_chunk_python, (every,), into(other, True), **opts)
+    except KeyboardInterrupt as e:
+        finished = sorted(done)
+        wall = time.perf_counter() - t0
+        raise _stopped(e, _assemble(scs, done, finished, fast, summary, wall), finished) from None
     finally:
         if bar is not None:
             bar.close()
-    wall = time.perf_counter() - t0
+    return _assemble(scs, done, list(range(len(scs))), fast, summary, time.perf_counter() - t0)
+
+
+def _assemble(
+    scs: list[Any], done: dict[int, Any], which: list[int], fast: list[int], summary: bool, wall: float
+) -> Any:
+    """The return value of :func:`simulate_many` for the runs ``which`` (in order)."""
     if summary:
-        out: dict[str, Any] = {}
+        out: dict[str, Any] = _empty_summary()
         for k in SUMMARY_FIELDS:
-            vals = [s[k] for s in summaries]  # type: ignore[index]
-            if k == "cause":
-                out[k] = vals
-            elif k == "steps":
-                out[k] = np.asarray(vals, dtype=np.int64)
-            elif k == "diverged":
-                out[k] = np.asarray(vals, dtype=bool)
-            else:
-                out[k] = np.asarray(vals, dtype=float)
+            vals = [done[i][k] for i in which]
+            out[k] = vals if k == "cause" else np.asarray(vals, dtype=out[k].dtype)
         return out
     results: list[Any] = []
-    per_run = wall / len(scs)
-    for i, (sc, item) in enumerate(zip(scs, items, strict=True)):
-        if i not in fast:
+    per_run = wall / max(1, len(which))
+    fast_set = set(fast)
+    for i in which:
+        sc, item = scs[i], done[i]
+        if i not in fast_set:
             if isinstance(item, DivergenceError) and item.partial is not None:
                 item.partial.wall_time = per_run
             elif item is not None:

@@ -205,6 +205,10 @@ def sweep(
     ``cause``) plus ``converged``: not diverged and the image error below ``converged_px`` from
     ``tail_from`` on (default: the last quarter of the run). A pandas DataFrame when pandas is
     installed (``as_frame=None`` or True), else a dict of numpy arrays.
+
+    Ctrl-C stops the sweep within 0.2 s; the ``KeyboardInterrupt`` keeps the rows of the runs
+    that finished (``partial``, the table of those rows in run order, and ``finished``, their
+    run indices).
     """
     if not isinstance(base, Scenario):
         raise cv._fail("base", "an avservo.Scenario", base)
@@ -267,25 +271,29 @@ def sweep(
             table[c] = []
     for p in grids:
         table[f"grid:{p}"] = []
-    for point in grid_points:
-        for _ in range(n_draw):
-            sc = base.copy()
-            for p, g in zip(grids, point, strict=True):
-                v = _value(nominal[p], np.asarray(g), vary[p].mode)
-                _apply(sc, p, v)
-                table[f"grid:{p}"].append(g)
-                for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
-                    table[c].append(float(x))
-            for p in randoms:
-                spec = vary[p]
-                d = spec.draw(rng, max(1, np.size(nominal[p])))
-                d = d[0] if np.ndim(nominal[p]) == 0 else d
-                v = _value(nominal[p], d, spec.mode)
-                _apply(sc, p, v)
-                for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
-                    table[c].append(float(x))
-            scenarios.append(sc)
+    try:  # Ctrl-C while the scenarios are built: no run finished
+        for point in grid_points:
+            for _ in range(n_draw):
+                sc = base.copy()
+                for p, g in zip(grids, point, strict=True):
+                    v = _value(nominal[p], np.asarray(g), vary[p].mode)
+                    _apply(sc, p, v)
+                    table[f"grid:{p}"].append(g)
+                    for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
+                        table[c].append(float(x))
+                for p in randoms:
+                    spec = vary[p]
+                    d = spec.draw(rng, max(1, np.size(nominal[p])))
+                    d = d[0] if np.ndim(nominal[p]) == 0 else d
+                    v = _value(nominal[p], d, spec.mode)
+                    _apply(sc, p, v)
+                    for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
+                        table[c].append(float(x))
+                scenarios.append(sc)
+    except KeyboardInterrupt as e:
+        from .batch import _empty_summary, _stopped
 
+        raise _stopped(e, _table(table, _empty_summary(), [], conv, as_frame), []) from None
     try:
         summary = simulate_many(
             scenarios,
@@ -296,6 +304,9 @@ def sweep(
             chunk_size=chunk_size,
             progress=progress,
         )
+    except KeyboardInterrupt as e:  # Ctrl-C: the rows of the runs that finished go with it
+        e.partial = _table(table, e.partial, e.finished, conv, as_frame)  # type: ignore[attr-defined]
+        raise
     except ConfigError as e:  # a draw out of a field's range: say which run of the sweep
         m = _RUN_FIELD.match(e.field or "")
         if not m:
@@ -308,7 +319,14 @@ def sweep(
             inner,
             e.expected,
         ) from None
-    out: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in table.items()}
+    return _table(table, summary, list(range(len(scenarios))), conv, as_frame)
+
+
+def _table(
+    values: dict[str, list[float]], summary: dict[str, Any], rows: list[int], conv: float, as_frame: bool | None
+) -> Any:
+    """The sweep's table: the values set in the runs ``rows`` beside their summary columns."""
+    out: dict[str, Any] = {k: np.asarray(v, dtype=float)[rows] for k, v in values.items()}
     out.update(summary)
     tail_err = np.asarray(summary["tail_peak_error_px"])
     with np.errstate(invalid="ignore"):

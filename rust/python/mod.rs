@@ -44,6 +44,20 @@ fn interrupted() -> PyErr {
     pyo3::exceptions::PyKeyboardInterrupt::new_err("the batch was interrupted")
 }
 
+/// The `KeyboardInterrupt` of a batch that a stop cut short: its `partial` is what the call
+/// returns, for the runs that finished (in input order), and `finished` their indices.
+fn interrupted_batch(py: Python<'_>, partial: Py<PyAny>, finished: Vec<usize>) -> PyErr {
+    let err = interrupted();
+    let v = err.value(py);
+    if let Err(e) = v
+        .setattr("partial", partial)
+        .and_then(|_| v.setattr("finished", finished))
+    {
+        return e;
+    }
+    err
+}
+
 /// Asks every running loop to stop (what Ctrl-C does): for a caller whose own threads run
 /// `simulate` (a thread pool), whose signals the core cannot see.
 #[pyfunction]
@@ -401,27 +415,41 @@ fn simulate_many(
     let w = crate::batch::worker_count(workers).map_err(e)?;
     let outcomes =
         run_detached(py, || crate::batch::run_many(&sims, w, record_every)).map_err(e)?;
-    if crate::interrupt::requested() {
-        return Err(interrupted());
-    }
     // a run that could not allocate its record (or was refused) fails the batch: only a
     // divergence belongs in a run's slot
-    if let Some(err) = outcomes.iter().find_map(|o| match &o.divergence {
-        Some(e @ (Error::Memory { .. } | Error::Config { .. })) => Some(e.clone()),
-        _ => None,
-    }) {
+    let failed = |o: &crate::sim::Outcome| {
+        matches!(
+            o.divergence,
+            Some(Error::Memory { .. } | Error::Config { .. })
+        )
+    };
+    let item = |o: crate::sim::Outcome| -> PyResult<Py<PyAny>> {
+        let rec = record_dict(py, o.record, 1)?;
+        match o.divergence {
+            None => Ok(rec),
+            Some(err) => Ok(to_pyerr(py, err, Some(rec)).into_value(py).into_any()),
+        }
+    };
+    if crate::interrupt::requested() || outcomes.iter().any(Option::is_none) {
+        let (mut items, mut finished) = (Vec::new(), Vec::new());
+        for (i, o) in outcomes.into_iter().enumerate() {
+            if let Some(o) = o.filter(|o| !failed(o)) {
+                items.push(item(o)?);
+                finished.push(i);
+            }
+        }
+        let partial = pyo3::types::PyList::new(py, items)?.into_any().unbind();
+        return Err(interrupted_batch(py, partial, finished));
+    }
+    let outcomes: Vec<_> = outcomes.into_iter().flatten().collect();
+    if let Some(err) = outcomes
+        .iter()
+        .find(|o| failed(o))
+        .and_then(|o| o.divergence.clone())
+    {
         return Err(e(err));
     }
-    outcomes
-        .into_iter()
-        .map(|o| {
-            let rec = record_dict(py, o.record, 1)?;
-            match o.divergence {
-                None => Ok(rec),
-                Some(err) => Ok(to_pyerr(py, err, Some(rec)).into_value(py).into_any()),
-            }
-        })
-        .collect()
+    outcomes.into_iter().map(item).collect()
 }
 
 /// Runs many scenarios in parallel keeping only per-run figures. Returns a dict of columns
@@ -447,9 +475,17 @@ fn summarize_many(
     let sims = build_all(&cfgs).map_err(e)?;
     let w = crate::batch::worker_count(workers).map_err(e)?;
     let sums = run_detached(py, || crate::batch::summarize_many(&sims, w, tail_from)).map_err(e)?;
-    if crate::interrupt::requested() {
-        return Err(interrupted());
+    if crate::interrupt::requested() || sums.iter().any(Option::is_none) {
+        let finished: Vec<usize> = (0..sums.len()).filter(|&i| sums[i].is_some()).collect();
+        let done: Vec<_> = sums.into_iter().flatten().collect();
+        return Err(interrupted_batch(py, summary_columns(py, &done)?, finished));
     }
+    let sums: Vec<_> = sums.into_iter().flatten().collect();
+    summary_columns(py, &sums)
+}
+
+/// The columns of [`summarize_many`] for these runs.
+fn summary_columns(py: Python<'_>, sums: &[crate::sim::Summary]) -> PyResult<Py<PyAny>> {
     let col = |f: &dyn Fn(&crate::sim::Summary) -> f64| {
         PyArray1::from_vec(py, sums.iter().map(f).collect())
     };
