@@ -26,6 +26,13 @@ sampled.sampling = avservo.Sampling(control_rate_hz=2000, substeps=1000)
 chain = avservo.scenario("ur5-triangle"); chain.duration = 400.0
 short_chain = chain.copy(); short_chain.duration = 4.0  # 100 of them: about 8 s
 many = [paper] * 2000                                          # 2000 runs of 20 s: about 20 s
+
+from avservo import batch                      # a batch says "running" when its runs start
+_dispatch = batch._dispatch
+def dispatch(*a, **k):
+    print("running", flush=True)
+    return _dispatch(*a, **k)
+batch._dispatch = dispatch
 """
 
 CASES = {
@@ -47,7 +54,8 @@ CASES = {
 @pytest.mark.parametrize("call", list(CASES.values()), ids=list(CASES))
 def test_ctrl_c_stops_a_long_run_within_0_2_s(call):
     script = SETUP + textwrap.dedent(f"""
-        print("running", flush=True)
+        if "many" not in {call!r} and "sweep" not in {call!r}:
+            print("running", flush=True)
         try:
             {call}
         except KeyboardInterrupt as e:
@@ -71,8 +79,7 @@ def test_ctrl_c_stops_a_long_run_within_0_2_s(call):
     )
     try:
         assert child.stdout.readline().strip() == "running"
-        # well inside the run (a batch of many runs checks them all first)
-        time.sleep(2.5 if "short" in call or "sweep" in call else 0.5)
+        time.sleep(0.5)  # well inside the run (a batch's runs started)
         sent = time.time()
         child.send_signal(signal.SIGINT)
         out, err = child.communicate(timeout=20)
@@ -86,7 +93,7 @@ def test_ctrl_c_stops_a_long_run_within_0_2_s(call):
     assert float(stamp) - sent < 0.2, f"stopped {float(stamp) - sent:.3f} s after SIGINT"
     if "many" in call or "sweep" in call:
         # the partial batch: as many results as finished indices, in order, some and not all
-        lines = out.splitlines()
+        lines = [x for x in out.splitlines() if x != "running"]
         assert len(lines) == 2 and lines[1].startswith("finished "), out
         _, k, n, ordered = lines[1].split()
         assert int(k) == int(n) and ordered == "True", out
