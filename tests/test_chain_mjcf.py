@@ -239,3 +239,71 @@ def test_missing_mujoco_is_a_config_error_naming_the_extra(monkeypatch):
 def test_import_avservo_does_not_import_mujoco():
     code = "import sys, avservo, avservo.chain; assert 'mujoco' not in sys.modules, 'mujoco imported'"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
+
+
+# --- every file MuJoCo would read, checked first; the size limit ------------------------------
+
+
+def _fifo_child(path: str) -> str:
+    """from_mjcf(path) in a child process with a timeout (a FIFO MuJoCo opened would block
+    forever): its ConfigError's message."""
+    code = (
+        "import sys, avservo\n"
+        "try:\n"
+        "    avservo.SerialChain.from_mjcf(sys.argv[1])\n"
+        "except avservo.ConfigError as e:\n"
+        "    print(e)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code, path], capture_output=True, text=True, timeout=60)
+    return out.stdout + out.stderr
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no FIFOs on this platform")
+@pytest.mark.parametrize(
+    "element",
+    [
+        '<include file="{name}"/>',
+        '<asset><mesh name="m" file="{name}"/></asset>',
+        '<asset><texture name="t" type="cube" fileright="{name}"/></asset>',
+        '<compiler meshdir="assets"/><asset><mesh name="m" file="{name}"/></asset>',
+    ],
+)
+def test_a_fifo_that_mujoco_would_read_is_refused_first(tmp_path, element):
+    import os
+
+    name = "part.xml" if "include" in element else "part.stl"
+    where = tmp_path / "assets" if "meshdir" in element else tmp_path
+    where.mkdir(exist_ok=True)
+    os.mkfifo(where / name)
+    model = tmp_path / "model.xml"
+    model.write_text(f"<mujoco>{element.format(name=name)}<worldbody/></mujoco>")
+    out = _fifo_child(str(model))
+    assert "is not a regular file (a FIFO)" in out and name in out, out
+
+
+@pytest.mark.skipif(not hasattr(__import__("os"), "mkfifo"), reason="no FIFOs on this platform")
+def test_a_fifo_included_from_an_included_file_is_refused(tmp_path):
+    import os
+
+    os.mkfifo(tmp_path / "deep.xml")
+    (tmp_path / "middle.xml").write_text('<mujoco><include file="deep.xml"/></mujoco>')
+    model = tmp_path / "model.xml"
+    model.write_text('<mujoco><include file="middle.xml"/><worldbody/></mujoco>')
+    out = _fifo_child(str(model))
+    assert "deep.xml" in out and "(a FIFO)" in out, out
+
+
+def test_the_size_limit_counts_the_included_files(tmp_path, monkeypatch):
+    import avservo.chain
+
+    (tmp_path / "part.xml").write_text("<mujoco><worldbody/>" + " " * 5000 + "</mujoco>")
+    model = tmp_path / "model.xml"
+    model.write_text('<mujoco><include file="part.xml"/></mujoco>')
+    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", 4000)
+    with pytest.raises(ConfigError, match="MAX_MODEL_BYTES") as e:
+        SerialChain.from_mjcf(str(model))
+    assert e.value.field == "mjcf"
+    with pytest.raises(ConfigError, match="MAX_MODEL_BYTES"):
+        SerialChain.from_mjcf("<mujoco>" + " " * 5000 + "</mujoco>")
+    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", 10**6)  # adjustable
+    SerialChain.from_mjcf(SYNTH, tip_body="hand")

@@ -919,3 +919,70 @@ def test_physically_impossible_inertials_are_refused(case):
         + joint("f", "base", "b", "fixed")
     )
     assert SerialChain.from_urdf(dropped).dof == 1
+
+
+# --- bounded parsing: a size limit and a time limit ---------------------------------------------
+
+
+def _long_chain(n: int) -> str:
+    link = (
+        '<link name="l{i}"><inertial><mass value="1"/>'
+        '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" iyz="0" izz="0.01"/></inertial></link>'
+    )
+    joint = (
+        '<joint name="j{i}" type="revolute"><parent link="l{p}"/><child link="l{i}"/>'
+        '<origin xyz="0 0 0.1"/><axis xyz="0 0 1"/></joint>'
+    )
+    body = "".join(link.format(i=i) + joint.format(i=i, p=i - 1) for i in range(1, n + 1))
+    return '<robot name="long"><link name="l0"/>' + body + "</robot>"
+
+
+def test_a_urdf_beyond_the_size_limit_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
+    import avservo.chain
+
+    text = _long_chain(50)
+    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", len(text) - 1)
+    for source in (text, text.encode()):
+        with pytest.raises(ConfigError, match="MAX_MODEL_BYTES") as e:
+            SerialChain.from_urdf(source)
+        assert e.value.field == "urdf"
+    path = tmp_path / "long.urdf"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match="MAX_MODEL_BYTES"):
+        SerialChain.from_urdf(str(path))
+    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", len(text))  # adjustable
+    assert SerialChain.from_urdf(str(path)).dof == 50
+
+
+def test_the_default_size_limit_refuses_a_50_mb_urdf_at_once():
+    import time
+
+    text = _long_chain(1)[: -len("</robot>")] + " " * (50 * 2**20) + "</robot>"
+    t0 = time.perf_counter()
+    with pytest.raises(ConfigError, match="MiB"):
+        SerialChain.from_urdf(text)
+    assert time.perf_counter() - t0 < 1.0
+
+
+def test_a_urdf_that_takes_too_long_is_refused(monkeypatch):
+    import avservo.chain
+
+    monkeypatch.setattr(avservo.chain, "MAX_MODEL_SECONDS", 1e-9)
+    with pytest.raises(ConfigError, match="MAX_MODEL_SECONDS") as e:
+        SerialChain.from_urdf(_long_chain(200))
+    assert e.value.field == "urdf"
+
+
+def test_reading_a_long_chain_takes_time_linear_in_its_links():
+    """The walk that finds cycles visits each link once (it used to walk up from every link:
+    quadratic in a long chain)."""
+    import time
+
+    def seconds(n: int) -> float:
+        text = _long_chain(n)
+        t0 = time.perf_counter()
+        SerialChain.from_urdf(text, tip_link=f"l{n}")
+        return time.perf_counter() - t0
+
+    small, large = min(seconds(300) for _ in range(2)), min(seconds(2400) for _ in range(2))
+    assert large < 8 * small * 2.0, f"300 links: {small:.3f} s, 2400 links: {large:.3f} s"

@@ -5,12 +5,20 @@ files), and the chain is read from the compiled :class:`mujoco.MjModel`: body po
 (``body_mass``, ``body_ipos``, ``body_iquat``, ``body_inertia``), joint anchors and axes
 (``jnt_pos``, ``jnt_axis``), ``qpos0`` (the ``ref`` of hinges), ranges, ``dof_armature`` and
 ``dof_damping``. ``mujoco`` is imported only when this module is used.
+
+Before MuJoCo reads anything, the model is read here: the text and every file MuJoCo would
+open (``<include>`` d files, recursively, and the assets: meshes, textures, height fields,
+skins, attached models) must be regular files (a FIFO would block MuJoCo's read forever, a
+device never end), and the text and the included files together at most
+:data:`avservo.chain.MAX_MODEL_BYTES`.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import stat
+import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from typing import Any
 
@@ -55,13 +63,16 @@ def load_model(mj: Any, source: Any, inertia: str = "check", repairs: list | Non
         if isinstance(source, (str, bytes, bytearray)) and _looks_like_xml(source):
             text = source if isinstance(source, str) else bytes(source).decode("utf-8")
             text = text.removeprefix("\ufeff").lstrip()
+            check_files(text.encode("utf-8"), os.getcwd())
             try:
                 return mj.MjModel.from_xml_string(text)
             except ValueError as e:
                 return _unbalanced(mj, e, lambda: mj.MjSpec.from_string(text), inertia, repairs, expected)
         if isinstance(source, (str, bytes, os.PathLike)):
-            _read_regular_file(source, "MJCF")  # refuses a FIFO, a directory, ... before MuJoCo opens it
+            # refuses a FIFO, a directory, ... (the file, its includes, its assets) before
+            # MuJoCo opens one
             path = os.fsdecode(source)
+            check_files(_read_regular_file(source, "MJCF"), os.path.dirname(os.path.abspath(path)))
             try:
                 return mj.MjModel.from_xml_path(path)
             except ValueError as e:
@@ -73,6 +84,84 @@ def load_model(mj: Any, source: Any, inertia: str = "check", repairs: list | Non
             raise
         raise ConfigError(f"invalid mjcf: MuJoCo cannot load it: {e}", "mjcf", expected) from None
     raise ConfigError(f"invalid mjcf: expected {expected}, got {type(source).__name__}", "mjcf", expected)
+
+
+#: The MJCF elements that name a file MuJoCo reads, and their attributes.
+_FILE_ATTRIBUTES = {
+    "include": ("file",),
+    "mesh": ("file",),
+    "hfield": ("file",),
+    "skin": ("file",),
+    "model": ("file",),
+    "texture": ("file", "fileright", "fileleft", "fileup", "filedown", "filefront", "fileback"),
+}
+#: The <compiler> directory that each kind of asset is looked up in (besides ``assetdir``).
+_ASSET_DIR = {"mesh": "meshdir", "skin": "meshdir", "hfield": "meshdir", "texture": "texturedir"}
+
+
+def check_files(data: bytes, base: str) -> None:
+    """Refuses an MJCF model (its bytes ``data``, its directory ``base``) that names a file
+    MuJoCo would read which is not a regular file, or that, with its included files, is larger
+    than :data:`avservo.chain.MAX_MODEL_BYTES`; each file is checked before it is read (and
+    included files are read here, non-blocking). A file that does not exist is left to MuJoCo's
+    own error."""
+    from .chain import _Deadline, _file_kind, _read_regular_file, _size_limit
+
+    expected = "an MJCF file path, the MJCF XML text, or a mujoco.MjModel"
+    _size_limit(len(data), "MJCF", expected)
+    deadline, used = _Deadline("mjcf"), [len(data)]
+    dirs: dict[str, str] = {}
+
+    def walk(data: bytes, where: str) -> None:
+        try:
+            root = ET.fromstring(data)
+        except ET.ParseError as e:
+            raise ConfigError(
+                f"invalid mjcf: MuJoCo cannot load it: {where} is not well-formed XML: {e}", "mjcf", expected
+            ) from None
+        for comp in root.iter("compiler"):
+            for key in ("meshdir", "texturedir", "assetdir"):
+                if comp.get(key) is not None:
+                    dirs[key] = comp.get(key, "")
+        for k, el in enumerate(root.iter()):
+            if k % 1024 == 0:
+                deadline.check()
+            for attr in _FILE_ATTRIBUTES.get(el.tag, ()):  # type: ignore[arg-type]
+                name = el.get(attr)
+                if not name:
+                    continue
+                for path in _candidates(base, el.tag, name, dirs):  # type: ignore[arg-type]
+                    try:
+                        st = os.stat(path)
+                    except (OSError, ValueError):
+                        continue  # missing: MuJoCo says so
+                    if not stat.S_ISREG(st.st_mode):
+                        raise ConfigError(
+                            f"invalid mjcf: <{el.tag} {attr}={name!r}> in {where}: {path!r} is not a "
+                            f"regular file ({_file_kind(st.st_mode)}), which MuJoCo would read",
+                            "mjcf",
+                            "files MuJoCo reads (includes, meshes, textures) that are regular files",
+                        )
+                    if el.tag == "include":
+                        inner = _read_regular_file(path, "MJCF", used[0])
+                        used[0] += len(inner)
+                        walk(inner, repr(path))
+                    break
+
+    walk(data, "the model")
+
+
+def _candidates(base: str, tag: str, name: str, dirs: dict[str, str]) -> list[str]:
+    """The paths MuJoCo may open for a file ``name`` of an element ``tag`` of a model in
+    ``base``: its own directory (``meshdir`` or ``texturedir``), ``assetdir``, and ``base``."""
+    if os.path.isabs(name):
+        return [name]
+    out = []
+    for key in (_ASSET_DIR.get(tag), "assetdir"):
+        if key and key in dirs:
+            out.append(os.path.join(base, dirs[key], name))
+    out.append(os.path.join(base, name))
+    return out
 
 
 #: The start of MuJoCo's message for a body that breaks the triangle inequality ("inertia must
@@ -461,8 +550,18 @@ class MjcfTree:
 
 def build_chain(cls: Any, mj: Any, model: Any, tip_body: str | None, locked: Any, armature: Any) -> Any:
     """The serial chain of a compiled model (see :meth:`avservo.SerialChain.from_mjcf`)."""
-    from .chain import Joint, Link, _add_armature, _pose, _rot_axis, inertial_to_params, params_to_inertial
+    from .chain import (
+        Joint,
+        Link,
+        _add_armature,
+        _Deadline,
+        _pose,
+        _rot_axis,
+        inertial_to_params,
+        params_to_inertial,
+    )
 
+    deadline = _Deadline("mjcf")
     tree = MjcfTree(mj, model)
     m = model
     lock = tree.locked_arg(locked)
@@ -471,6 +570,7 @@ def build_chain(cls: Any, mj: Any, model: Any, tip_body: str | None, locked: Any
     hint = "lock it with locked={name: value} or choose another tip_body"
     chain_joints: list[int] = []
     for b in path:
+        deadline.check()
         for j in tree.body_joints[b]:
             if tree.joint_names[j] in lock:
                 continue
@@ -548,6 +648,7 @@ def build_chain(cls: Any, mj: Any, model: Any, tip_body: str | None, locked: Any
     frames: dict[str, tuple[int, np.ndarray]] = {}
     memo: dict[int, float] = {}
     for b in range(1, tree.nbody):
+        deadline.check()
         p = tree.parent[b]
         if link[p] is None or (link[p] == -1 and b not in on_path):
             link[b] = None  # on the world but off the chain (the fixed base's branches, other trees)

@@ -20,6 +20,7 @@ import math
 import numbers
 import os
 import stat
+import time
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -48,6 +49,16 @@ __all__ = [
 
 #: |limit| at or above this is read from a URDF as unlimited (``to_urdf`` writes infinite limits so).
 URDF_INFINITE_LIMIT = 1e300
+
+#: The largest robot description :meth:`SerialChain.from_urdf` and :meth:`SerialChain.from_mjcf`
+#: read (bytes, the files an MJCF includes counted together): a robot of a few hundred links
+#: is well under 1 MB. Assign another value to change it (``float("inf")``: none).
+MAX_MODEL_BYTES = 16 * 2**20
+
+#: The longest a URDF or MJCF may take to read (s, wall time): avservo's own work on the
+#: model is checked against it as it goes (MuJoCo's compilation of an MJCF is bounded by
+#: :data:`MAX_MODEL_BYTES` instead). Assign another value to change it.
+MAX_MODEL_SECONDS = 30.0
 
 _MOVABLE_TYPES = ("revolute", "continuous", "prismatic", "floating", "planar")
 _URDF_TYPES = (*_MOVABLE_TYPES, "fixed")
@@ -758,8 +769,9 @@ class SerialChain:
         (``tip_link``, ``locked['j']``, ``armature``, ``armature['j']``, ``inertia``).
         """
         mode = _inertia_mode(inertia)
+        deadline = _Deadline("urdf")
         root = _parse_xml(source)
-        chain = _UrdfTree(root).chain(cls, tip_link, root_link, gravity, locked, armature, mode)
+        chain = _UrdfTree(root, deadline).chain(cls, tip_link, root_link, gravity, locked, armature, mode)
         _warn_repairs(list(chain.repairs), "SerialChain.from_urdf")
         return chain
 
@@ -952,10 +964,45 @@ def _looks_like_xml(source: str | bytes) -> bool:
     return source.removeprefix(_BOM).lstrip().startswith("<")
 
 
-def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> bytes:
-    """The bytes of a regular file. Anything else (a FIFO, a directory, a device, a socket) is
-    refused from ``os.stat`` before it is opened, so that a FIFO cannot block the call; the file
-    is then opened non-blocking and checked again with ``fstat``, in case it was replaced."""
+class _Deadline:
+    """The time limit of reading a model (:data:`MAX_MODEL_SECONDS` from now): ``check()``
+    raises a :class:`ConfigError` naming ``what`` once it has passed."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.limit = cv.scalar(
+            MAX_MODEL_SECONDS, "avservo.chain.MAX_MODEL_SECONDS", positive=True, inf_ok=True
+        )
+        self.end = time.monotonic() + self.limit
+
+    def check(self) -> None:
+        if time.monotonic() > self.end:
+            raise ConfigError(
+                f"invalid {self.what}: reading it took longer than {self.limit:g} s "
+                "(avservo.chain.MAX_MODEL_SECONDS; raise it for a model this large)",
+                self.what,
+                f"a model read within {self.limit:g} s",
+            )
+
+
+def _size_limit(size: int, what: str, expected: str) -> None:
+    """Refuses a model of more than :data:`MAX_MODEL_BYTES` bytes."""
+    limit = cv.scalar(MAX_MODEL_BYTES, "avservo.chain.MAX_MODEL_BYTES", positive=True, inf_ok=True)
+    if size > limit:
+        raise ConfigError(
+            f"invalid {what.lower()}: the model is {size / 2**20:.1f} MiB, more than the "
+            f"{limit / 2**20:.1f} MiB of avservo.chain.MAX_MODEL_BYTES (raise it for a model this "
+            "large)",
+            what.lower(),
+            expected,
+        )
+
+
+def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str, used: int = 0) -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_MODEL_BYTES` - ``used`` bytes.
+    Anything else (a FIFO, a directory, a device, a socket) is refused from ``os.stat`` before
+    it is opened, so that a FIFO cannot block the call; the file is then opened non-blocking
+    and checked again with ``fstat``, in case it was replaced."""
     path = os.fsdecode(source)
     expected = f"a {what} file path or the {what} XML text"
 
@@ -968,6 +1015,7 @@ def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> byt
         raise fail(f"cannot read the file {path!r}: {getattr(e, 'strerror', None) or e}") from None
     if not stat.S_ISREG(st.st_mode):
         raise fail(f"{path!r} is not a regular file ({_file_kind(st.st_mode)})")
+    _size_limit(used + st.st_size, what, expected)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
     except OSError as e:
@@ -976,8 +1024,11 @@ def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> byt
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise fail(f"{path!r} is not a regular file ({_file_kind(st.st_mode)})")
+        _size_limit(used + st.st_size, what, expected)
         with os.fdopen(fd, "rb", closefd=False) as f:
-            return f.read()
+            data = f.read(int(min(st.st_size, 2**62)) + 1)
+        _size_limit(used + len(data), what, expected)  # a file that grew since fstat
+        return data
     except OSError as e:
         raise fail(f"cannot read the file {path!r}: {e.strerror or e}") from None
     finally:
@@ -1003,6 +1054,7 @@ def _parse_xml(source: str | os.PathLike[str] | bytes) -> ET.Element:
     expected = "a URDF file path or the URDF XML text"
     try:
         if isinstance(source, (str, bytes, bytearray)) and _looks_like_xml(source):
+            _size_limit(len(source), "URDF", expected)
             # the mark and leading white space go (an XML declaration must come first)
             if isinstance(source, str):
                 root = ET.fromstring(source.removeprefix(_BOM).lstrip())
@@ -1059,12 +1111,15 @@ def _origin_of(el: ET.Element, where: str) -> NDArray[np.float64]:
 
 
 class _UrdfTree:
-    def __init__(self, robot: ET.Element) -> None:
+    def __init__(self, robot: ET.Element, deadline: _Deadline | None = None) -> None:
+        self.deadline = deadline or _Deadline("urdf")
         self.robot_name = robot.get("name", "")
         #: The inertias ``inertia="balance"`` repaired, in the order the tree is walked.
         self.repairs: list[InertiaRepair] = []
         self.links: dict[str, ET.Element] = {}
-        for el in robot.findall("link"):
+        for k, el in enumerate(robot.findall("link")):
+            if k % 1024 == 0:
+                self.deadline.check()
             name = el.get("name")
             if not name:
                 raise _urdf_error("<link>", "a link without a name", 'a name="..." attribute')
@@ -1076,7 +1131,9 @@ class _UrdfTree:
         self.joints: dict[str, dict[str, Any]] = {}
         self.parent_joint: dict[str, str] = {}
         self.children: dict[str, list[str]] = {k: [] for k in self.links}
-        for el in robot.findall("joint"):
+        for k, el in enumerate(robot.findall("joint")):
+            if k % 1024 == 0:
+                self.deadline.check()
             name = el.get("name")
             if not name:
                 raise _urdf_error("<joint>", "a joint without a name", 'a name="..." attribute')
@@ -1103,15 +1160,20 @@ class _UrdfTree:
             self.joints[name] = {"el": el, "type": jtype, "parent": parent, "child": child, "where": where}
             self.parent_joint[child] = name
             self.children[parent].append(name)
-        # cycles: every link must reach a root by walking up
-        for start in self.links:
-            seen = set()
+        # cycles: every link must reach a root by walking up (each link is walked once: a walk
+        # stops at a link known to reach one)
+        reaches: set[str] = set()
+        for k, start in enumerate(self.links):
+            if k % 1024 == 0:
+                self.deadline.check()
+            seen: set[str] = set()
             ln = start
-            while ln in self.parent_joint:
+            while ln in self.parent_joint and ln not in reaches:
                 if ln in seen:
                     raise _urdf_error(f"link {start!r}", "lies on a cycle of joints", "a tree")
                 seen.add(ln)
                 ln = self.joints[self.parent_joint[ln]]["parent"]
+            reaches.update(seen)
 
     def _path(self, root: str, tip: str) -> list[str]:
         """Joint names from root down to tip."""
@@ -1466,6 +1528,7 @@ class _UrdfTree:
         return out
 
     def _joint(self, name: str, origin: NDArray[np.float64]) -> Joint:
+        self.deadline.check()
         j = self.joints[name]
         el, where = j["el"], j["where"]
         axis = self._axis(name)
@@ -1497,6 +1560,7 @@ class _UrdfTree:
         frame, or None without one. ``check``: refuse an inertial no rigid body has, or, with
         ``mode="balance"``, repair one that breaks the triangle inequality (recorded in
         ``self.repairs``)."""
+        self.deadline.check()
         el = self.links[link].find("inertial")
         where = f"link {link!r}"
         if el is None:
