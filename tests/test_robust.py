@@ -210,9 +210,19 @@ def _all_finite(res):
         assert np.all(np.isfinite(a)), name
 
 
-def test_huge_armature_stops_with_v_named_not_inf_in_v():
+def _wide(monkeypatch, name):
+    """The range ``name`` of avservo.ranges widened to every finite value >= 0, to reach the
+    core's own checks behind it."""
+    monkeypatch.setattr(avservo.ranges, name, avservo.ranges.Range(0.0, 1.7e308, "", zero=True))
+
+
+def test_huge_armature_is_refused_by_its_range_and_stops_with_v_named_behind_it(monkeypatch):
     sc = short(avservo.paper_scenario())
     sc.robot.armature = [1e300] * 3
+    with pytest.raises(ConfigError) as c:
+        avservo.simulate(sc, check_stiffness=False)
+    assert c.value.field == "robot.armature" and "1e6 kg m^2" in str(c.value)
+    _wide(monkeypatch, "ARMATURE")  # the core's check of V, behind the range
     with pytest.raises(DivergenceError) as e:
         avservo.simulate(sc, check_stiffness=False)
     assert "Lyapunov function V" in e.value.cause and "not finite" in e.value.cause
@@ -235,10 +245,11 @@ def test_huge_link_inertia_is_refused_or_stops_naming_v():
         assert "Lyapunov function V" in e.value.cause
 
 
-def test_huge_inertia_in_the_sampled_mode_names_v():
+def test_huge_inertia_in_the_sampled_mode_names_v(monkeypatch):
     sc = short(avservo.paper_scenario())
     sc.robot.armature = [1e300] * 3
     sc.sampling = avservo.Sampling(control_rate_hz=1000.0)
+    _wide(monkeypatch, "ARMATURE")
     with pytest.raises(DivergenceError) as e:
         avservo.simulate(sc, check_stiffness=False)
     assert "Lyapunov function V" in e.value.cause

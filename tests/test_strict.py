@@ -67,6 +67,7 @@ OBJECTS = {**_paper_objects(), **_chain_objects()}
 #: Dataclasses of the package that are not configuration (results and outputs) and so may
 #: take any attribute.
 NOT_CONFIG = {
+    "Range",  # avservo.ranges: the bounds of the validation, not a setting of a run
     "SimResult",
     "ControlOutput",
     "Comparison",

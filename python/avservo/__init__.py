@@ -93,6 +93,7 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 # Section IV (several feature points on a generic chain): configured by avservo.multi
 from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
 from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
+from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .chain import InertiaRepairWarning  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402

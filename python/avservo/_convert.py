@@ -13,11 +13,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Iterator, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ._errors import ConfigError
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .ranges import Range
 
 _REAL_KINDS = "iuf"  # numpy dtype kinds of real numbers (signed, unsigned, floating)
 _MAX_DEPTH = 8  # no avservo field nests deeper; deeper is a wrong shape
@@ -118,21 +121,39 @@ def _check_values(
         raise _fail(field, expected, value)
 
 
+def _within_text(within: Range | None, each: bool = False) -> str:
+    if within is None:
+        return ""
+    return (", each " if each else ", ") + within.text()
+
+
 def scalar(
-    value: Any, field: str, *, positive: bool = False, nonneg: bool = False, inf_ok: bool = False
+    value: Any,
+    field: str,
+    *,
+    positive: bool = False,
+    nonneg: bool = False,
+    inf_ok: bool = False,
+    within: Range | None = None,
 ) -> float:
-    """A finite float (optionally > 0 or >= 0; ``inf_ok`` also lets +inf through)."""
+    """A finite float (optionally > 0 or >= 0; ``inf_ok`` also lets +inf through), in the range
+    ``within`` (one of :mod:`avservo.ranges`) when given."""
+
+    def expected() -> str:
+        head = "a number" if inf_ok else "a finite number"
+        return head + _bound_text(positive, nonneg, inf_ok) + _within_text(within)
+
     if type(value) is float:  # the common case, without numpy
         v = value
     else:
-        expected = ("a number" if inf_ok else "a finite number") + _bound_text(positive, nonneg, inf_ok)
-        a = real(value, field, expected)
+        a = real(value, field, expected())
         if a.ndim != 0:
-            raise _fail(field, expected, value, "not a single number")
+            raise _fail(field, expected(), value, "not a single number")
         v = float(a)
     if not (math.isfinite(v) or inf_ok and v == math.inf) or positive and v <= 0 or nonneg and v < 0:
-        expected = ("a number" if inf_ok else "a finite number") + _bound_text(positive, nonneg, inf_ok)
-        raise _fail(field, expected, value)
+        raise _fail(field, expected(), value)
+    if within is not None and not within.contains(np.float64(v)):
+        raise _fail(field, expected(), value)
     return v
 
 
@@ -146,30 +167,37 @@ def vector(
     inf_ok: bool = False,
     broadcast: bool = False,
     expected: str | None = None,
+    within: Range | None = None,
 ) -> list[float]:
     """A list of n finite floats (any length if n is None). ``broadcast``: a single number
-    stands for n equal entries; ``inf_ok``: +inf entries are allowed."""
+    stands for n equal entries; ``inf_ok``: +inf entries are allowed; ``within``: every entry
+    in this range (one of :mod:`avservo.ranges`)."""
     if expected is None:
         count = f"{n} " if n is not None else ""
         fin = "" if inf_ok else "finite "
         one = "a number or " if broadcast else ""
         expected = f"{one}a vector of {count}{fin}numbers" + _bound_text(positive, nonneg, inf_ok)
+    expected += _within_text(within, each=True)
     a = real(value, field, expected)
     if broadcast and a.ndim == 0 and n is not None:
         a = np.full(n, float(a))
     if a.ndim != 1 or (n is not None and a.shape != (n,)):
         raise _fail(field, expected, f"shape {a.shape}" if a.ndim else value)
     _check_values(a, field, expected, value, positive, nonneg, inf_ok)
+    if within is not None and not within.contains(a):
+        raise _fail(field, expected, value)
     return a.tolist()
 
 
-def array(value: Any, shape: tuple[int, ...], field: str, expected: str | None = None) -> np.ndarray:
-    """A float64 array of exactly this shape, every entry finite."""
-    expected = expected or f"an array of shape {shape} of finite numbers"
+def array(
+    value: Any, shape: tuple[int, ...], field: str, expected: str | None = None, within: Range | None = None
+) -> np.ndarray:
+    """A float64 array of exactly this shape, every entry finite (and in ``within``)."""
+    expected = (expected or f"an array of shape {shape} of finite numbers") + _within_text(within, each=True)
     a = real(value, field, expected)
     if a.shape != shape:
         raise _fail(field, expected, f"shape {a.shape}" if a.ndim else value)
-    if not np.all(np.isfinite(a)):
+    if not np.all(np.isfinite(a)) or within is not None and not within.contains(a):
         raise _fail(field, expected, value)
     return a
 
@@ -201,16 +229,20 @@ def boolean(value: Any, field: str) -> bool:
 
 
 def gain(value: Any, n: int, field: str, *, zero_ok: bool = False) -> list[list[float]]:
-    """A gain given as a scalar (times I), a vector of n diagonal entries, or an n x n matrix.
+    """A gain given as a scalar (times I), a vector of n diagonal entries, or an n x n matrix,
+    every nonzero entry within :data:`avservo.ranges.GAIN` in magnitude.
 
     Returns the full matrix; symmetry and positive definiteness are checked here too.
     ``zero_ok``: the number 0 means "off" and gives the zero matrix.
     """
+    from . import ranges
+
     expected = f"a scalar, a vector of {n} diagonal entries, or a symmetric positive definite {n}x{n} matrix"
     if zero_ok:
         expected = "0 (off), " + expected
+    expected += f", its entries {ranges.GAIN.text()} in magnitude"
     a = real(value, field, expected)
-    if not np.isfinite(a).all():
+    if not np.isfinite(a).all() or not ranges.GAIN.contains_magnitudes(a):
         raise _fail(field, expected, value)
     if a.ndim == 0:
         if zero_ok and float(a) == 0.0:

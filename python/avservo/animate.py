@@ -41,6 +41,8 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from . import _convert as cv
+from . import ranges as rg
 from .plot import _pyplot
 
 if TYPE_CHECKING:  # pragma: no cover
@@ -477,8 +479,10 @@ def animate(
     artists onto a copy of it (blitting); the frames go to Pillow (what matplotlib's
     ``PillowWriter`` does, without its full redraw per frame). MP4: matplotlib's
     ``FFMpegWriter`` (H.264, yuv420p), fed the same blitted frames. Returns the path written.
-    Raises ValueError for another suffix or a non-positive fps, max_frames or duration, and
-    RuntimeError for ``.mp4`` when ffmpeg is not on the PATH.
+    Raises ValueError for another suffix, :class:`avservo.ConfigError` (a ValueError) naming
+    ``fps``, ``max_frames``, ``duration`` or ``dpi`` for a value that is not a positive number
+    (an integer for ``max_frames`` and ``dpi``) in its range, and RuntimeError for ``.mp4``
+    when ffmpeg is not on the PATH.
     """
     path = Path(path)
     suffix = path.suffix.lower()
@@ -486,10 +490,12 @@ def animate(
         raise ValueError(f"unsupported animation format {path.suffix!r}: expected .gif or .mp4")
     if suffix == ".mp4" and shutil.which("ffmpeg") is None:
         raise RuntimeError("writing .mp4 needs ffmpeg on the PATH, which was not found; write a .gif instead")
-    if not fps > 0 or int(max_frames) <= 0 or (duration is not None and not duration > 0):
-        raise ValueError(
-            f"fps, max_frames and duration must be positive, got {fps}, {max_frames}, {duration}"
-        )
+    # checked before the float-to-integer conversions of the frame count and the frame time
+    fps = cv.scalar(fps, "fps", positive=True, within=rg.RATE)
+    max_frames = cv.integer(max_frames, "max_frames", lo=1, hi=100_000)
+    dpi = cv.integer(dpi, "dpi", lo=1, hi=10_000)
+    if duration is not None:
+        duration = cv.scalar(duration, "duration", positive=True, within=rg.TIME)
     t = np.asarray(res.t, dtype=float)
     if len(t) == 0:
         raise ValueError("cannot animate an empty run (no recorded steps)")

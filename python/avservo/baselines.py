@@ -35,6 +35,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import _convert as cv
+from . import ranges as rg
 from ._strict import strict
 from .camera import Camera
 from .robot import Anthropomorphic3
@@ -79,26 +80,35 @@ class IBVS:
 
     def _depth_kind(self) -> str:
         depths = {"true": "true", "estimate": "nominal", "fixed": "fixed_initial"}
+        if not (isinstance(self.depth, str) and self.depth in depths):
+            expected = "'true', 'estimate' or 'fixed' (or give fixed_depth)"
+            raise cv._fail("baseline.depth", expected, self.depth)
         if self.fixed_depth is not None:
+            if self.depth == "estimate":  # the constant would win: refuse the setting it hides
+                raise cv._fail(
+                    "baseline.depth",
+                    "'true' (the default) or 'fixed' with fixed_depth",
+                    self.depth,
+                    "fixed_depth sets a constant depth, so 'estimate' would have no effect",
+                )
             return "fixed"
-        if isinstance(self.depth, str) and self.depth in depths:
-            return depths[self.depth]
-        expected = "'true', 'estimate' or 'fixed' (or give fixed_depth)"
-        raise cv._fail("baseline.depth", expected, self.depth)
+        return depths[self.depth]
 
     def _cutoff(self) -> float | None:
         if not isinstance(self.inner, str) or self.inner not in ("computed_torque", "pd_gravity"):
             raise cv._fail("baseline.inner", "'computed_torque' or 'pd_gravity'", self.inner)
         cut = self.feedforward_cutoff_hz
         if cut is not None:
-            cut = cv.scalar(cut, "baseline.feedforward_cutoff_hz", positive=True, inf_ok=True)
+            cut = cv.scalar(
+                cut, "baseline.feedforward_cutoff_hz", positive=True, inf_ok=True, within=rg.CUTOFF
+            )
         return None if cut is None else float(cut)
 
     def _to_core(self, scenario: Any) -> dict[str, Any]:
         depth = self._depth_kind()
         fixed = 1.0
         if depth == "fixed":
-            fixed = cv.scalar(self.fixed_depth, "baseline.fixed_depth", positive=True)
+            fixed = cv.scalar(self.fixed_depth, "baseline.fixed_depth", positive=True, within=rg.LENGTH)
         cut = self._cutoff()
         kd = self.kd if self.kd is not None else (50.0 if self.inner == "computed_torque" else 300.0)
         if self.nominal_robot is not None and not isinstance(self.nominal_robot, Anthropomorphic3):
@@ -127,7 +137,7 @@ class IBVS:
         return {
             "depth": depth,
             "fixed_depth": fixed,
-            "lambda": cv.scalar(self.lam, "baseline.lam", positive=True),
+            "lambda": cv.scalar(self.lam, "baseline.lam", positive=True, within=rg.GAIN),
             "inner": self.inner,
             "kd": cv.gain(kd, 3, "baseline.kd"),
             "feedforward_cutoff_hz": cut,
@@ -145,15 +155,15 @@ class IBVS:
         if depth == "fixed":
             f = self.fixed_depth
             if isinstance(f, (int, float)) and not isinstance(f, bool):
-                fixed = cv.scalar(f, "baseline.fixed_depth", positive=True)
+                fixed = cv.scalar(f, "baseline.fixed_depth", positive=True, within=rg.LENGTH)
             else:
-                fixed = cv.vector(f, m, "baseline.fixed_depth", positive=True)
+                fixed = cv.vector(f, m, "baseline.fixed_depth", positive=True, within=rg.LENGTH)
         cut = self._cutoff()
         lam = self.lam
         if isinstance(lam, (int, float)) and not isinstance(lam, bool):
-            lam = cv.scalar(lam, "baseline.lam", positive=True)
+            lam = cv.scalar(lam, "baseline.lam", positive=True, within=rg.GAIN)
         else:
-            lam = cv.vector(lam, 2 * m, "baseline.lam", positive=True)
+            lam = cv.vector(lam, 2 * m, "baseline.lam", positive=True, within=rg.GAIN)
         robot = self.nominal_robot
         if robot is not None:
             robot = _chain_to_core(robot, "baseline.nominal_robot")
@@ -198,7 +208,7 @@ class ComputedTorque:
         return {
             "kp": cv.gain(self.kp, 2, "baseline.kp"),
             "kv": cv.gain(self.kv, 2, "baseline.kv"),
-            "k_null": cv.scalar(self.k_null, "baseline.k_null", nonneg=True),
+            "k_null": _k_null(self.k_null),
         }
 
     def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
@@ -207,8 +217,15 @@ class ComputedTorque:
         return {
             "kp": cv.gain(self.kp, r, "baseline.kp"),
             "kv": cv.gain(self.kv, r, "baseline.kv"),
-            "k_null": cv.scalar(self.k_null, "baseline.k_null", nonneg=True),
+            "k_null": _k_null(self.k_null),
         }
+
+
+def _k_null(v: Any) -> float:
+    k = cv.scalar(v, "baseline.k_null", nonneg=True)
+    if k != 0 and not rg.GAIN.contains(k):
+        raise cv._fail("baseline.k_null", f"a number >= 0: 0 or {rg.GAIN.text()}", v)
+    return k
 
 
 #: Baselines by name (their default settings).

@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from . import _core
+from . import ranges as rg
 from ._strict import strict
 
 __all__ = ["Camera", "THETA_K_NAMES", "THETA_Z_NAMES", "camera_regressors"]
@@ -38,25 +39,46 @@ class Camera:
 
     def _to_core(self, prefix: str = "camera") -> dict[str, Any]:
         return {
-            "distance": cv.scalar(self.distance, f"{prefix}.distance", positive=True),
-            "height": cv.scalar(self.height, f"{prefix}.height"),
-            "alpha_x": cv.scalar(self.alpha_x, f"{prefix}.alpha_x", positive=True),
-            "alpha_y": cv.scalar(self.alpha_y, f"{prefix}.alpha_y", positive=True),
+            "distance": cv.scalar(self.distance, f"{prefix}.distance", positive=True, within=rg.LENGTH),
+            "height": cv.scalar(self.height, f"{prefix}.height", within=rg.POSITION),
+            "alpha_x": cv.scalar(self.alpha_x, f"{prefix}.alpha_x", positive=True, within=rg.FOCAL),
+            "alpha_y": cv.scalar(self.alpha_y, f"{prefix}.alpha_y", positive=True, within=rg.FOCAL),
         }
 
     def project(self, r: ArrayLike) -> NDArray[np.float64]:
-        """Image point (px) of a base-frame point r (m)."""
-        return _core.camera_model(self._to_core(), "project", cv.vector(r, 3, "r"))
+        """Image point (px) of a base-frame point r (m), eq. (2). A point at or behind the
+        optical centre (depth <= 0), or one whose image overflows, raises
+        :class:`avservo.ConfigError` (a ValueError) naming it."""
+        cam, rv = self._to_core(), cv.vector(r, 3, "r")
+        _in_front(self.depth(rv), rv)
+        return _finite(_core.camera_model(cam, "project", rv), "r", rv)
 
     def depth(self, r: ArrayLike) -> float:
         """Depth z (m) of a base-frame point along the optical axis."""
-        return _core.camera_model(self._to_core(), "depth", cv.vector(r, 3, "r"))
+        rv = cv.vector(r, 3, "r")
+        return float(_finite(np.float64(_core.camera_model(self._to_core(), "depth", rv)), "r", rv))
 
     def image_velocity(self, r: ArrayLike, rdot: ArrayLike) -> NDArray[np.float64]:
-        """True image velocity xdot = (1/z) L(x) rdot (px/s), eq. (4)."""
-        return _core.camera_model(
-            self._to_core(), "image_velocity", cv.vector(r, 3, "r"), cv.vector(rdot, 3, "rdot")
+        """True image velocity xdot = (1/z) L(x) rdot (px/s), eq. (4); refuses a point at or
+        behind the optical centre, as :meth:`project` does."""
+        cam, rv, vv = self._to_core(), cv.vector(r, 3, "r"), cv.vector(rdot, 3, "rdot")
+        _in_front(self.depth(rv), rv)
+        return _finite(_core.camera_model(cam, "image_velocity", rv, vv), "r", rv)
+
+
+def _in_front(z: float, r: list[float], fld: str = "r") -> None:
+    """Refuses a point at or behind the optical centre (depth z <= 0), naming it."""
+    if not z > 0:
+        raise cv._fail(
+            fld, "a point in front of the camera (depth > 0 along the optical axis)", r, f"depth {z:.6g} m"
         )
+
+
+def _finite(out: Any, fld: str, r: Any) -> Any:
+    """``out`` if every entry is finite; otherwise a refusal of the point that made it overflow."""
+    if not np.all(np.isfinite(out)):
+        raise cv._fail(fld, "a point whose image is finite (not too close to the optical centre)", r)
+    return out
 
 
 def camera_regressors(

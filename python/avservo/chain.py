@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._errors import ConfigError
 from ._strict import strict
 
@@ -222,26 +223,34 @@ def _call(name: str, *args: Any) -> Any:
     return _core_fn(name)(*args)
 
 
-def _matrix(value: Any, shape: tuple[int, ...], fld: str) -> NDArray[np.float64]:
+def _matrix(
+    value: Any, shape: tuple[int, ...], fld: str, within: rg.Range | None = None
+) -> NDArray[np.float64]:
+    """A finite array of this shape; ``within``: every nonzero entry in that range in
+    magnitude."""
     expected = f"an array of shape {shape} of finite numbers"
+    if within is not None:
+        expected += f", each {within.text()} in magnitude"
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise cv._fail(fld, expected, value) from None
     if a.shape != shape:
         raise cv._fail(fld, expected, f"shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.all(np.isfinite(a)) or within is not None and not within.contains_magnitudes(a):
         raise cv._fail(fld, expected, value)
     return a
 
 
 def _limit(value: Any, fld: str) -> float:
+    """A joint's position limit: -inf or inf (unlimited), or within :data:`avservo.ranges.ANGLE`."""
+    expected = f"-inf or inf (unlimited), or a number {rg.ANGLE.text()}"
     try:
         v = float(value)
-    except (TypeError, ValueError):
-        raise cv._fail(fld, "a number (or +-inf)", value) from None
-    if math.isnan(v):
-        raise cv._fail(fld, "a number (or +-inf)", value)
+    except (TypeError, ValueError, OverflowError):
+        raise cv._fail(fld, expected, value) from None
+    if math.isnan(v) or math.isfinite(v) and not rg.ANGLE.contains(np.float64(v)):
+        raise cv._fail(fld, expected, value)
     return v
 
 
@@ -268,12 +277,15 @@ def _actuator_limit(value: Any, fld: str) -> float | None:
     > 0 (``inf`` reads as ``None``: no limit)."""
     if value is None:
         return None
-    expected = "None (no limit in the model) or a number > 0"
+    expected = f"None (no limit in the model) or a number > 0, {rg.TORQUE.text()}"
     v = value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
         raise cv._fail(fld, expected, value)
-    x = float(v)
-    if math.isnan(x) or x <= 0:
+    try:
+        x = float(v)
+    except OverflowError:
+        raise cv._fail(fld, expected, value) from None
+    if math.isnan(x) or x <= 0 or not rg.TORQUE.contains(np.float64(x)):
         raise cv._fail(fld, expected, value)
     return None if math.isinf(x) else x
 
@@ -312,6 +324,10 @@ def _add_armature(chain: SerialChain, armature: Any) -> None:
         add = [_real(v, f"armature[{i}]", nonneg=True, expected=expected) for i, v in enumerate(items)]
     for j, a in zip(chain.joints, add, strict=True):
         j.armature = float(j.armature) + a
+
+
+#: A joint axis's entries in magnitude (normalized by the core; 1e308 would overflow the norm).
+_AXIS = rg.Range(1e-300, 1e6, "")
 
 
 # --------------------------------------------------------------------------------------------
@@ -370,8 +386,8 @@ class SerialChain:
                     f"{pre}.origin_rotation", "a rotation matrix (orthonormal, det +1)", r.tolist()
                 )
             rot[i] = r
-            xyz[i] = _matrix(j.origin_xyz, (3,), f"{pre}.origin_xyz")
-            a = _matrix(j.axis, (3,), f"{pre}.axis")
+            xyz[i] = _matrix(j.origin_xyz, (3,), f"{pre}.origin_xyz", rg.POSITION)
+            a = _matrix(j.axis, (3,), f"{pre}.axis", _AXIS)
             na = float(np.linalg.norm(a))
             if na < 1e-12:
                 raise cv._fail(f"{pre}.axis", "a nonzero 3-vector", a.tolist())
@@ -382,12 +398,14 @@ class SerialChain:
                 raise cv._fail(f"{pre}.lower", f"lower <= upper ({upper[i]})", lower[i])
             _actuator_limit(j.effort, f"{pre}.effort")  # validated here, not read by the core
             _actuator_limit(j.velocity, f"{pre}.velocity")
-            arm[i] = cv.scalar(j.armature, f"{pre}.armature", nonneg=True)
-            fric[i] = cv.scalar(j.friction, f"{pre}.friction", nonneg=True)
+            arm[i] = cv.scalar(j.armature, f"{pre}.armature", nonneg=True, within=rg.ARMATURE)
+            fric[i] = cv.scalar(j.friction, f"{pre}.friction", nonneg=True, within=rg.FRICTION)
             lpre = f"chain.links[{i}]"
-            m = cv.scalar(lk.mass, f"{lpre}.mass", nonneg=True)
+            m = cv.scalar(lk.mass, f"{lpre}.mass", nonneg=True, within=rg.MASS)
             inertia[i] = inertial_to_params(
-                m, _matrix(lk.com, (3,), f"{lpre}.com"), _matrix(lk.inertia, (3, 3), f"{lpre}.inertia")
+                m,
+                _matrix(lk.com, (3,), f"{lpre}.com", rg.POSITION),
+                _matrix(lk.inertia, (3, 3), f"{lpre}.inertia", rg.Range(0.0, rg.INERTIA.hi, rg.INERTIA.unit)),
             )
         return {
             "joint_names": [str(j.name) for j in self.joints],
@@ -399,7 +417,9 @@ class SerialChain:
             "armature": arm,
             "friction": fric,
             "inertia": inertia,
-            "gravity": np.asarray(cv.vector(self.gravity_acceleration, 3, "chain.gravity_acceleration")),
+            "gravity": np.asarray(
+                cv.vector(self.gravity_acceleration, 3, "chain.gravity_acceleration", within=rg.GRAVITY)
+            ),
         }
 
     @classmethod

@@ -32,6 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._errors import ConfigError
 from ._strict import field_names, strict, suggestion
 
@@ -59,7 +60,16 @@ UNCERTAIN_GROUPS = (
     "intrinsics",
 )
 
-_REDUNDANCY_KINDS = ("none", "rest_posture", "joint_limits", "manipulability", "callback")
+#: The null-space objectives, and the fields of :class:`Redundancy` besides ``gain`` each reads
+#: (the others must stay None: they would have no effect).
+_REDUNDANCY_FIELDS = {
+    "none": (),
+    "rest_posture": ("q_rest",),
+    "joint_limits": (),
+    "manipulability": ("link", "offset"),
+    "callback": ("psi", "jacobian"),
+}
+_REDUNDANCY_KINDS = tuple(_REDUNDANCY_FIELDS)
 
 
 def _core_fn(name: str) -> Callable[..., Any]:
@@ -80,8 +90,8 @@ def _serial_chain_cls() -> type:
     return SerialChain
 
 
-def _vec3(value: Any, fld: str) -> list[float]:
-    return cv.vector(value, 3, fld, expected="3 numbers")
+def _vec3(value: Any, fld: str, within: rg.Range | None = None) -> list[float]:
+    return cv.vector(value, 3, fld, expected="3 numbers", within=within)
 
 
 _JOINT_FORMS = {
@@ -108,9 +118,27 @@ def _check_chain_numbers(chain: Any, fld: str) -> None:
         for i, item in enumerate(items):
             if not isinstance(item, cls):
                 raise cv._fail(f"{fld}.{attr}[{i}]", f"an avservo.{cls.__name__}", item)
+            if not isinstance(item.name, str):
+                raise cv._fail(f"{fld}.{attr}[{i}].name", "a string", item.name)
             for name, form in forms.items():
                 cv.real(getattr(item, name), f"{fld}.{attr}[{i}].{name}", form)
     cv.real(chain.gravity_acceleration, f"{fld}.gravity_acceleration", "3 numbers")
+    for name in ("name", "base_link"):
+        if not isinstance(getattr(chain, name), str):
+            raise cv._fail(f"{fld}.{name}", "a string", getattr(chain, name))
+    frames = chain.frames
+    if not isinstance(frames, Mapping):
+        raise cv._fail(f"{fld}.frames", "a dict {name: (link index, 4x4 pose)}", frames)
+    n = len(chain.joints)
+    for key, v in frames.items():
+        where = f"{fld}.frames[{key!r}]"
+        expected = f"(link index in [0, {n}), 4x4 pose in that link's frame)"
+        if not isinstance(key, str) or not isinstance(v, (tuple, list)) or len(v) != 2:
+            raise cv._fail(where, expected, v)
+        li = v[0]
+        if isinstance(li, (bool, np.bool_)) or not isinstance(li, (int, np.integer)) or not 0 <= int(li) < n:
+            raise cv._fail(where, expected, v)
+        cv.array(v[1], (4, 4), where, "a 4x4 pose", within=rg.POSITION)
 
 
 def _chain_to_core(chain: Any, fld: str) -> dict[str, Any]:
@@ -178,24 +206,56 @@ class PinholeCamera:
         y = np.cross(z, x)
         return cls(np.column_stack([x, y, z]), e, a[0], a[1], p[0], p[1])
 
+    def _points(self, points: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64], Any]:
+        """The points (k, 3), finite, in the camera frame (k, 3), and how to name point i."""
+        expected = "a point (3 numbers) or an array of shape (k, 3) of finite numbers"
+        r = cv.real(points, "points", expected)
+        one = r.ndim == 1
+        r = np.atleast_2d(r)
+        if r.ndim != 2 or r.shape[1] != 3:
+            raise cv._fail("points", expected, f"shape {r.shape}")
+        if not np.all(np.isfinite(r)):
+            i = int(np.nonzero(~np.isfinite(r).all(axis=1))[0][0])
+            raise cv._fail("points" if one else f"points[{i}]", expected, r[i].tolist())
+        c = self.to_core()
+        with np.errstate(all="ignore"):
+            cam = (r - np.asarray(c["position"])) @ np.asarray(c["rotation"])
+        return r, cam, (lambda i: "points" if one else f"points[{i}]")
+
     def depth(self, points: ArrayLike) -> NDArray[np.float64]:
         """Depths z (k,) (m) of points (k, 3) in the base frame."""
-        r = np.atleast_2d(cv.real(points, "points", "an array of shape (k, 3)"))
-        rot = cv.array(self.rotation, (3, 3), "camera.rotation")
-        return (r - np.asarray(_vec3(self.position, "camera.position"))) @ rot[:, 2]
+        r, c, name = self._points(points)
+        bad = np.nonzero(~np.isfinite(c[:, 2]))[0]
+        if bad.size:
+            raise cv._fail(name(int(bad[0])), "a point whose depth is finite", r[bad[0]].tolist())
+        return c[:, 2]
 
     def project(self, points: ArrayLike) -> NDArray[np.float64]:
         """Image coordinates (k, 2) (px) of points (k, 3) (m, base frame); a single 3-vector
-        gives shape (1, 2)."""
-        r = np.atleast_2d(cv.real(points, "points", "an array of shape (k, 3)"))
-        if r.ndim != 2 or r.shape[1] != 3:
-            raise cv._fail("points", "an array of shape (k, 3)", f"shape {r.shape}")
-        rot = cv.array(self.rotation, (3, 3), "camera.rotation")
-        c = (r - np.asarray(_vec3(self.position, "camera.position"))) @ rot
-        ax = cv.scalar(self.alpha_x, "camera.alpha_x", positive=True)
-        ay = cv.scalar(self.alpha_y, "camera.alpha_y", positive=True)
-        u0, v0 = cv.scalar(self.u0, "camera.u0"), cv.scalar(self.v0, "camera.v0")
-        return np.column_stack([ax * c[:, 0] / c[:, 2] + u0, ay * c[:, 1] / c[:, 2] + v0])
+        gives shape (1, 2). A point at or behind the optical centre (depth <= 0), or one whose
+        image overflows, raises :class:`avservo.ConfigError` (a ValueError) naming it
+        (``points[i]``)."""
+        r, c, name = self._points(points)
+        behind = np.nonzero(~(c[:, 2] > 0))[0]
+        if behind.size:
+            i = int(behind[0])
+            raise cv._fail(
+                name(i),
+                "a point in front of the camera (depth > 0 along its optical axis)",
+                r[i].tolist(),
+                f"depth {c[i, 2]:.6g} m",
+            )
+        d = self.to_core()
+        with np.errstate(all="ignore"):
+            out = np.column_stack(
+                [d["alpha_x"] * c[:, 0] / c[:, 2] + d["u0"], d["alpha_y"] * c[:, 1] / c[:, 2] + d["v0"]]
+            )
+        bad = np.nonzero(~np.isfinite(out).all(axis=1))[0]
+        if bad.size:
+            i = int(bad[0])
+            expected = "a point whose image is finite (not too close to the optical centre)"
+            raise cv._fail(name(i), expected, r[i].tolist())
+        return out
 
     def to_core(self, fld: str = "camera") -> dict[str, Any]:
         rot = cv.array(self.rotation, (3, 3), f"{fld}.rotation", "a 3x3 rotation matrix")
@@ -203,11 +263,11 @@ class PinholeCamera:
             raise cv._fail(f"{fld}.rotation", "a rotation matrix (orthonormal, det +1)", rot.tolist())
         return {
             "rotation": rot.tolist(),
-            "position": _vec3(self.position, f"{fld}.position"),
-            "alpha_x": cv.scalar(self.alpha_x, f"{fld}.alpha_x", positive=True),
-            "alpha_y": cv.scalar(self.alpha_y, f"{fld}.alpha_y", positive=True),
-            "u0": cv.scalar(self.u0, f"{fld}.u0"),
-            "v0": cv.scalar(self.v0, f"{fld}.v0"),
+            "position": _vec3(self.position, f"{fld}.position", rg.POSITION),
+            "alpha_x": cv.scalar(self.alpha_x, f"{fld}.alpha_x", positive=True, within=rg.FOCAL),
+            "alpha_y": cv.scalar(self.alpha_y, f"{fld}.alpha_y", positive=True, within=rg.FOCAL),
+            "u0": cv.scalar(self.u0, f"{fld}.u0", within=rg.PIXEL),
+            "v0": cv.scalar(self.v0, f"{fld}.v0", within=rg.PIXEL),
         }
 
     @classmethod
@@ -236,7 +296,7 @@ class FeaturePoint:
     offset: Any = field(default_factory=lambda: [0.0, 0.0, 0.0])
 
     def to_core(self, chain: Any, fld: str) -> dict[str, Any]:
-        off = _vec3(self.offset, f"{fld}.offset")
+        off = _vec3(self.offset, f"{fld}.offset", rg.POSITION)
         link = self.link
         if isinstance(link, bool) or not isinstance(link, (int, np.integer, str)):
             raise cv._fail(f"{fld}.link", "a link index or a link, joint or frame name", link)
@@ -273,13 +333,20 @@ def _points_to_core(points: Any, chain: Any, fld: str) -> list[dict[str, Any]]:
 # ------------------------------------------------------------------------------------- gains
 
 
-def _gain_to_core(value: Any, n: int | None, fld: str) -> float | list[float] | list[list[float]]:
-    """A gain as a float (times I), a diagonal list or a matrix; ``n`` checks the size when known."""
+def _gain_to_core(
+    value: Any, n: int | None, fld: str, zero_ok: bool = False
+) -> float | list[float] | list[list[float]]:
+    """A gain as a float (times I), a diagonal list or a matrix; ``n`` checks the size when
+    known. Every nonzero entry is within :data:`avservo.ranges.GAIN` in magnitude, and so is
+    the number (0 too when ``zero_ok``: off)."""
     size = f"{n} " if n is not None else ""
     nn = f"{n}x{n}" if n is not None else "square"
     expected = f"a number (times I), a list of {size}diagonal entries or a {nn} matrix"
+    expected += f", its entries {rg.GAIN.text()} in magnitude" + (" (0: off)" if zero_ok else "")
     a = cv.real(value, fld, expected)
-    if not np.all(np.isfinite(a)):
+    if not np.all(np.isfinite(a)) or not rg.GAIN.contains_magnitudes(a):
+        raise cv._fail(fld, expected, value)
+    if a.ndim == 0 and not (rg.GAIN.contains(a) or zero_ok and float(a) == 0):
         raise cv._fail(fld, expected, value)
     if a.ndim == 0:
         return float(a)
@@ -317,11 +384,11 @@ class ChainGains:
         return {
             "kp": _gain_to_core(self.kp, 2 * m, f"{prefix}.kp"),
             "kv": _gain_to_core(self.kv, 2 * m, f"{prefix}.kv"),
-            "alpha": cv.scalar(self.alpha, f"{prefix}.alpha", positive=True),
+            "alpha": cv.scalar(self.alpha, f"{prefix}.alpha", positive=True, within=rg.GAIN),
             "l_d": _gain_to_core(self.l_d, None, f"{prefix}.l_d"),
             "l_k": _gain_to_core(self.l_k, None, f"{prefix}.l_k"),
             "l_z": _gain_to_core(self.l_z, None, f"{prefix}.l_z"),
-            "k_s": _gain_to_core(self.k_s, n, f"{prefix}.k_s"),
+            "k_s": _gain_to_core(self.k_s, n, f"{prefix}.k_s", zero_ok=True),
             "scale_by_estimate": scale,
         }
 
@@ -377,26 +444,39 @@ class ChainBounds:
 
     def to_core(self, fld: str = "bounds") -> dict[str, Any]:
         if self.min is not None or self.max is not None:
+            form = "a list of numbers, one per theta_z"
+            for name in ("min", "max"):  # each given one's form first
+                v = getattr(self, name)
+                if v is not None and cv.real(v, f"{fld}.{name}", form).ndim != 1:
+                    raise cv._fail(f"{fld}.{name}", form, v)
             for name in ("relative", "absolute"):  # a set one would be ignored: refuse it
                 v = getattr(self, name)
                 if v is not None:
                     raise cv._fail(f"{fld}.{name}", "None with explicit min and max (the box is min..max)", v)
             if self.min is None or self.max is None:
                 raise cv._fail(fld, "both min and max (explicit bounds) or neither", self)
-            lo = cv.real(self.min, f"{fld}.min", "a list of numbers, one per theta_z")
+            lo = cv.real(self.min, f"{fld}.min", form)
             if lo.ndim != 1 or not lo.size:
-                raise cv._fail(f"{fld}.min", "a list of numbers, one per theta_z", self.min)
+                raise cv._fail(f"{fld}.min", form, self.min)
             hi = cv.real(self.max, f"{fld}.max", f"a list of {lo.size} numbers like min")
             if hi.shape != lo.shape:
                 raise cv._fail(f"{fld}.max", f"a list of {lo.size} numbers like min", self.max)
-            lo_l = cv.vector(lo, lo.size, f"{fld}.min")
-            hi_l = cv.vector(hi, lo.size, f"{fld}.max")
+            lo_l = cv.vector(lo, lo.size, f"{fld}.min", within=rg.PARAMETER)
+            hi_l = cv.vector(hi, lo.size, f"{fld}.max", within=rg.PARAMETER)
             for i, (a, b) in enumerate(zip(lo_l, hi_l, strict=True)):
                 if not a < b:
                     raise cv._fail(f"{fld}.min[{i}]", f"less than max[{i}] = {b}", a)
             return {"min": lo_l, "max": hi_l}
-        r = 0.0 if self.relative is None else cv.scalar(self.relative, f"{fld}.relative", nonneg=True)
-        a = 0.0 if self.absolute is None else cv.scalar(self.absolute, f"{fld}.absolute", nonneg=True)
+        r = (
+            0.0
+            if self.relative is None
+            else cv.scalar(self.relative, f"{fld}.relative", nonneg=True, within=rg.PARAMETER)
+        )
+        a = (
+            0.0
+            if self.absolute is None
+            else cv.scalar(self.absolute, f"{fld}.absolute", nonneg=True, within=rg.PARAMETER)
+        )
         if r + a <= 0:
             raise cv._fail(fld, "relative > 0 or absolute > 0 (or explicit min and max)", self)
         return {"relative": r, "absolute": a}
@@ -456,7 +536,7 @@ class ChainEstimate:
         for k, v in self.initial.items():
             if not isinstance(k, str):
                 raise cv._fail(f"{fld}.initial", "a dict with quantity names (str) as keys", k)
-            initial[k] = cv.scalar(v, f"{fld}.initial[{k!r}]")
+            initial[k] = cv.scalar(v, f"{fld}.initial[{k!r}]", within=rg.PARAMETER)
         td = self.theta_d
         if isinstance(td, str):
             if td not in ("zero", "nominal"):
@@ -466,7 +546,7 @@ class ChainEstimate:
             a = cv.real(td, f"{fld}.theta_d", expected)
             if a.ndim != 1 or not a.size:
                 raise cv._fail(f"{fld}.theta_d", expected, td)
-            td = cv.vector(a, a.size, f"{fld}.theta_d")
+            td = cv.vector(a, a.size, f"{fld}.theta_d", within=rg.PARAMETER)
         return {
             "robot": robot,
             "camera": self.camera.to_core(f"{fld}.camera"),
@@ -540,6 +620,12 @@ class Redundancy:
         if not isinstance(kind, str) or kind not in _REDUNDANCY_KINDS:
             raise cv._fail(f"{fld}.kind", f"one of {', '.join(_REDUNDANCY_KINDS)}", kind)
         gain = cv.scalar(self.gain, f"{fld}.gain", nonneg=True)  # checked even when unused
+        if gain != 0 and not rg.GAIN.contains(np.float64(gain)):
+            raise cv._fail(f"{fld}.gain", f"a number >= 0, 0 or {rg.GAIN.text()}", self.gain)
+        for name in ("q_rest", "link", "offset", "psi", "jacobian"):
+            v = getattr(self, name)
+            if v is not None and name not in _REDUNDANCY_FIELDS[kind]:
+                raise cv._fail(f"{fld}.{name}", "None", v, f"it has no effect with {fld}.kind = {kind!r}")
         if kind == "none":
             return {"kind": "none"}
         if kind == "callback":
@@ -550,7 +636,7 @@ class Redundancy:
             return {"kind": "callback", "psi": self.psi, "jacobian": self.jacobian}
         out: dict[str, Any] = {"kind": kind, "gain": gain}
         if kind == "rest_posture":
-            out["q_rest"] = cv.vector(self.q_rest, n, f"{fld}.q_rest")
+            out["q_rest"] = cv.vector(self.q_rest, n, f"{fld}.q_rest", within=rg.ANGLE)
         elif kind == "manipulability":
             p = FeaturePoint(
                 -1 if self.link is None else self.link, [0, 0, 0] if self.offset is None else self.offset

@@ -66,6 +66,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._errors import DivergenceError
 from ._strict import strict
 
@@ -123,8 +124,8 @@ class Marker:
     area_gate: float = 0.5
 
     def _check(self, m: int, prefix: str) -> list[tuple[float, float, float]]:
-        cv.scalar(self.radius, f"{prefix}.radius", positive=True)
-        tol = cv.scalar(self.hue_tolerance, f"{prefix}.hue_tolerance", positive=True)
+        cv.scalar(self.radius, f"{prefix}.radius", positive=True, within=rg.LENGTH)
+        tol = cv.scalar(self.hue_tolerance, f"{prefix}.hue_tolerance", positive=True, within=rg.HUE)
         cv.integer(self.min_area_px, f"{prefix}.min_area_px", lo=1, hi=10**7)
         gate = cv.scalar(self.area_gate, f"{prefix}.area_gate", nonneg=True)
         if gate >= 1:
@@ -209,10 +210,11 @@ class RenderedCamera:
         if not isinstance(self.marker, Marker):
             raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)
         cv.integer(self.max_lost_frames, f"{prefix}.max_lost_frames", lo=0, hi=10**6)
-        cv.scalar(self.arm_radius, f"{prefix}.arm_radius", nonneg=True)
-        cv.scalar(self.exposure, f"{prefix}.exposure", nonneg=True)
+        cv.boolean(self.window, f"{prefix}.window")
+        cv.scalar(self.arm_radius, f"{prefix}.arm_radius", nonneg=True, within=rg.LENGTH)
+        cv.scalar(self.exposure, f"{prefix}.exposure", nonneg=True, within=rg.LATENCY)
         cv.integer(self.blur_samples, f"{prefix}.blur_samples", lo=1, hi=1000)
-        cv.scalar(self.image_noise, f"{prefix}.image_noise", nonneg=True)
+        cv.scalar(self.image_noise, f"{prefix}.image_noise", nonneg=True, within=rg.LEVEL)
         timing = CameraSensor(
             rate_hz=self.rate_hz,
             latency=self.latency,
@@ -222,6 +224,15 @@ class RenderedCamera:
             latency_frames=self.latency_frames,
         )
         return timing._to_core(prefix)
+
+    def _check_scene(self, m: int, prefix: str = "sampling.camera") -> None:
+        """What can be checked of the scene before it is built, for m points: the markers and
+        the form of ``image_size``."""
+        if not isinstance(self.marker, Marker):
+            raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)
+        self.marker._check(m, f"{prefix}.marker")
+        if self.image_size is not None:
+            _image_size(self.image_size, None, prefix)
 
 
 # --------------------------------------------------------------------------------------------

@@ -10,6 +10,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from . import _core
+from . import ranges as rg
 from ._strict import strict
 
 __all__ = ["Anthropomorphic3", "THETA_D_NAMES"]
@@ -61,16 +62,24 @@ class Anthropomorphic3:
 
     def _to_core(self, prefix: str = "robot") -> dict[str, Any]:
         return {
-            "link_lengths": cv.vector(self.link_lengths, 3, f"{prefix}.link_lengths", nonneg=True),
-            "link1_inertia": cv.scalar(self.link1_inertia, f"{prefix}.link1_inertia", nonneg=True),
-            "masses": cv.vector(self.masses, 2, f"{prefix}.masses", nonneg=True),
-            "com": cv.vector(self.com, 2, f"{prefix}.com", nonneg=True),
-            "inertia_transverse": cv.vector(
-                self.inertia_transverse, 2, f"{prefix}.inertia_transverse", nonneg=True
+            "link_lengths": cv.vector(
+                self.link_lengths, 3, f"{prefix}.link_lengths", nonneg=True, within=rg.LENGTH
             ),
-            "inertia_axial": cv.vector(self.inertia_axial, 2, f"{prefix}.inertia_axial", nonneg=True),
-            "armature": cv.vector(self.armature, 3, f"{prefix}.armature", nonneg=True),
-            "gravity_acceleration": cv.scalar(self.gravity_acceleration, f"{prefix}.gravity_acceleration"),
+            "link1_inertia": cv.scalar(
+                self.link1_inertia, f"{prefix}.link1_inertia", nonneg=True, within=rg.INERTIA
+            ),
+            "masses": cv.vector(self.masses, 2, f"{prefix}.masses", nonneg=True, within=rg.MASS),
+            "com": cv.vector(self.com, 2, f"{prefix}.com", nonneg=True, within=rg.LENGTH),
+            "inertia_transverse": cv.vector(
+                self.inertia_transverse, 2, f"{prefix}.inertia_transverse", nonneg=True, within=rg.INERTIA
+            ),
+            "inertia_axial": cv.vector(
+                self.inertia_axial, 2, f"{prefix}.inertia_axial", nonneg=True, within=rg.INERTIA
+            ),
+            "armature": cv.vector(self.armature, 3, f"{prefix}.armature", nonneg=True, within=rg.ARMATURE),
+            "gravity_acceleration": cv.scalar(
+                self.gravity_acceleration, f"{prefix}.gravity_acceleration", within=rg.GRAVITY
+            ),
         }
 
     def _eval(self, what: str, q: ArrayLike | None = None, qd: ArrayLike | None = None) -> Any:

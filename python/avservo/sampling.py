@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from . import _convert as cv
+from . import ranges as rg
 from ._strict import strict
 
 __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
@@ -57,20 +58,52 @@ class CameraSensor:
     latency_frames: float | None = None
 
     def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
-        rate = cv.scalar(self.rate_hz, f"{prefix}.rate_hz", positive=True)
-        if self.latency_frames is not None:
-            lat = cv.scalar(self.latency_frames, f"{prefix}.latency_frames", nonneg=True) / rate
-        else:
-            lat = cv.scalar(self.latency, f"{prefix}.latency", nonneg=True)
         return {
-            "rate_hz": rate,
-            "latency": lat,
-            "noise_px": cv.scalar(self.noise_px, f"{prefix}.noise_px", nonneg=True),
-            "quantization_px": cv.scalar(self.quantization_px, f"{prefix}.quantization_px", nonneg=True),
-            "velocity_cutoff_hz": cv.scalar(
-                self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz", positive=True, inf_ok=True
+            **_timing(self, prefix),
+            "noise_px": cv.scalar(self.noise_px, f"{prefix}.noise_px", nonneg=True, within=rg.PIXEL_SIZE),
+            "quantization_px": cv.scalar(
+                self.quantization_px, f"{prefix}.quantization_px", nonneg=True, within=rg.PIXEL_SIZE
             ),
         }
+
+
+#: The most frames of latency a camera may have (the core's ring of frames in flight).
+MAX_LATENCY_FRAMES = 62
+
+
+def _timing(cam: Any, prefix: str) -> dict[str, Any]:
+    """The timing of a camera (a CameraSensor or an avservo.RenderedCamera): rate, latency
+    (``latency_frames`` / rate when given; ``latency`` is validated all the same, so that a
+    bad value is never accepted because another field wins), the velocity filter's cut-off."""
+    rate = cv.scalar(cam.rate_hz, f"{prefix}.rate_hz", positive=True, within=rg.RATE)
+    lat = cv.scalar(cam.latency, f"{prefix}.latency", nonneg=True, within=rg.LATENCY)
+    field, frames = f"{prefix}.latency", lat * rate
+    if cam.latency_frames is not None:
+        field = f"{prefix}.latency_frames"
+        frames = cv.scalar(cam.latency_frames, field, nonneg=True)
+        lat = frames / rate
+    # the core counts whole frames (k / rate is k frames); refused here by the user's field
+    if not math.ceil(frames - 1e-9 * max(frames, 1.0)) <= MAX_LATENCY_FRAMES:
+        expected = (
+            f"at most {MAX_LATENCY_FRAMES} frames of latency (latency x rate_hz <= {MAX_LATENCY_FRAMES})"
+        )
+        raise cv._fail(
+            field,
+            expected,
+            cam.latency_frames if cam.latency_frames is not None else cam.latency,
+            f"{frames:.6g} frames at {rate:g} Hz",
+        )
+    return {
+        "rate_hz": rate,
+        "latency": lat,
+        "velocity_cutoff_hz": cv.scalar(
+            cam.velocity_cutoff_hz,
+            f"{prefix}.velocity_cutoff_hz",
+            positive=True,
+            inf_ok=True,
+            within=rg.CUTOFF,
+        ),
+    }
 
 
 @strict
@@ -84,9 +117,15 @@ class Encoders:
 
     def _to_core(self, prefix: str = "sampling.encoders") -> dict[str, Any]:
         return {
-            "resolution": cv.scalar(self.resolution, f"{prefix}.resolution", nonneg=True),
+            "resolution": cv.scalar(
+                self.resolution, f"{prefix}.resolution", nonneg=True, within=rg.RESOLUTION
+            ),
             "velocity_cutoff_hz": cv.scalar(
-                self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz", positive=True, inf_ok=True
+                self.velocity_cutoff_hz,
+                f"{prefix}.velocity_cutoff_hz",
+                positive=True,
+                inf_ok=True,
+                within=rg.CUTOFF,
             ),
         }
 
@@ -115,6 +154,7 @@ class Actuators:
                 inf_ok=True,
                 broadcast=True,
                 expected=expected,
+                within=rg.TORQUE,
             )
 
         return {"max_torque": vec(self.max_torque, "max_torque"), "max_rate": vec(self.max_rate, "max_rate")}
@@ -160,8 +200,18 @@ class Sampling:
                 what = "an avservo.CameraSensor or avservo.RenderedCamera" if name == "camera" else ""
                 raise cv._fail(f"{prefix}.{name}", f"None or {what or 'an avservo.' + cls.__name__}", v)
         act = (self.actuators or Actuators())._to_core(f"{prefix}.actuators")
+        control = cv.scalar(self.control_rate_hz, f"{prefix}.control_rate_hz", positive=True, within=rg.RATE)
+        if self.camera is not None:  # frames on the plant's grid: at most one per step
+            fld = f"{prefix}.camera.rate_hz"
+            rate = cv.scalar(self.camera.rate_hz, fld, positive=True, within=rg.RATE)
+            if rate > control * sub * (1 + 1e-9):
+                expected = (
+                    f"at most one frame per integration step: rate_hz <= {control * sub:.6f} Hz (control "
+                    "rate x substeps); raise sampling.substeps or lower the frame rate"
+                )
+                raise cv._fail(fld, expected, self.camera.rate_hz)
         return {
-            "control_rate_hz": cv.scalar(self.control_rate_hz, f"{prefix}.control_rate_hz", positive=True),
+            "control_rate_hz": control,
             "substeps": sub,
             "camera": None if self.camera is None else self.camera._to_core(f"{prefix}.camera"),
             "encoders": None if self.encoders is None else self.encoders._to_core(f"{prefix}.encoders"),

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._strict import strict
 
 __all__ = ["Circle"]
@@ -35,17 +36,22 @@ class Circle:
         p = self._to_core()
         c = np.asarray(p["center"])
         r, w = p["radius"], p["omega"]
-        a = w * t + p["phase"]
-        s, co = np.sin(a), np.cos(a)
-        x = c + r * np.stack([s, co], axis=1)
-        xd = r * w * np.stack([co, -s], axis=1)
-        xdd = -r * w * w * np.stack([s, co], axis=1)
+        with np.errstate(all="ignore"):
+            a = w * t + p["phase"]
+            s, co = np.sin(a), np.cos(a)
+            x = c + r * np.stack([s, co], axis=1)
+            xd = r * w * np.stack([co, -s], axis=1)
+            xdd = -r * w * w * np.stack([s, co], axis=1)
+        if not (np.isfinite(x).all() and np.isfinite(xd).all() and np.isfinite(xdd).all()):
+            raise cv._fail(
+                "t", "times at which the path is finite (|omega t| below 1.8e308)", "a time too large"
+            )
         return x, xd, xdd
 
     def _to_core(self, prefix: str = "trajectory") -> dict[str, Any]:
         return {
-            "center": cv.vector(self.center, 2, f"{prefix}.center"),
-            "radius": cv.scalar(self.radius, f"{prefix}.radius", nonneg=True),
-            "omega": cv.scalar(self.omega, f"{prefix}.omega"),
-            "phase": cv.scalar(self.phase, f"{prefix}.phase"),
+            "center": cv.vector(self.center, 2, f"{prefix}.center", within=rg.PIXEL),
+            "radius": cv.scalar(self.radius, f"{prefix}.radius", nonneg=True, within=rg.PIXEL_SIZE),
+            "omega": cv.scalar(self.omega, f"{prefix}.omega", within=rg.SPEED),
+            "phase": cv.scalar(self.phase, f"{prefix}.phase", within=rg.ANGLE),
         }
