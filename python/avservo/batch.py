@@ -79,10 +79,6 @@ def _named(i: int, fn: Callable[[], Any]) -> Any:
         raise ConfigError(f"scenarios[{i}]: {e}", field, e.expected) from None
 
 
-def _configs(scs: list[Scenario]) -> list[dict[str, Any]]:
-    return [_named(i, s._to_core) for i, s in enumerate(scs)]
-
-
 def _check_other(i: int, sc: Any, every: int) -> None:
     """What can be checked of a scenario outside the Rust batch before any run starts."""
     from ._errors import ConfigError
@@ -94,9 +90,7 @@ def _check_other(i: int, sc: Any, every: int) -> None:
             "record_every",
             "1 for a sampled-data scenario",
         )
-    _named(i, sc._to_core)
-    if sc.sampling is not None:
-        _named(i, sc.sampling._to_core)
+    _named(i, sc.validate)
 
 
 def _simulate_one(sc: Any, every: int) -> Any:
@@ -399,6 +393,9 @@ def simulate_many(
       ``partial`` (what this call returns, for those runs only, in input order) and
       ``finished`` (their indices into ``scenarios``).
     """
+    summary = cv.boolean(summary, "summary")
+    if progress is not None:
+        progress = cv.boolean(progress, "progress")
     scs = _check_scenarios(scenarios)
     if len(scs) > MAX_RUNS:
         raise cv._fail("scenarios", f"at most {MAX_RUNS} scenarios in one batch", f"{len(scs)} scenarios")
@@ -426,12 +423,14 @@ def simulate_many(
 
     bar, t0 = None, time.perf_counter()
     try:  # Ctrl-C at any point (checks included) keeps what finished
-        cfgs = [_named(i, scs[i]._to_core) for i in fast]
+        cfgs = [_named(i, lambda i=i: scs[i]._validated()[0]) for i in fast]
         for i in other:
             _check_other(i, scs[i], every)
         if not scs:
             return _empty_summary() if summary else []
-        _check_steps(sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios")
+        _check_steps(
+            sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios"
+        )
         _check_memory(scs, fast, every, summary, w)
         bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
         t0 = time.perf_counter()

@@ -11,8 +11,6 @@ import time
 from collections.abc import Mapping
 from typing import Any
 
-import numpy as np
-
 from . import _convert as cv
 from ._errors import DivergenceError
 from .multi import _checked_callable, _core_fn
@@ -49,30 +47,35 @@ def simulate_chain(
     ``check_stiffness``: see :func:`avservo.simulate` (the closed loop's fastest mode at t = 0
     against the integrator's or the control period's stability limit, before the first step).
 
-    Raises :class:`avservo.ConfigError` for a bad value (before running) and
-    :class:`avservo.DivergenceError` if the run diverges (its ``partial`` is the
-    :class:`SimResult` of the rows recorded before). An exception raised by a
-    :meth:`Redundancy.callback` function propagates unchanged.
+    Every setting is validated first, as in :func:`avservo.simulate`: a bad value raises
+    :class:`avservo.ConfigError` before anything runs. :class:`avservo.DivergenceError` is
+    raised if the run diverges (its ``partial`` is the :class:`SimResult` of the rows recorded
+    before). An exception raised by a :meth:`Redundancy.callback` function propagates
+    unchanged.
     """
+    from .simulate import _prepare
+
     if not (isinstance(scenario, Scenario) and scenario.is_chain):
         raise cv._fail(
             "scenario", "an avservo.Scenario of a SerialChain (e.g. avservo.scenario('ur5'))", scenario
         )
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
-    if not isinstance(check_stiffness, (bool, np.bool_)):
-        raise cv._fail("check_stiffness", "True or False", check_stiffness)
-    sc = scenario.copy()
+    if scenario.sampling is not None and every != 1:
+        raise cv._fail("record_every", "1 in the sampled-data mode (one row per control update)", every)
+    sc, ctl = _prepare(scenario, controller, "avservo", check_stiffness)
+    return _simulate_chain_checked(sc, every, ctl, bool(check_stiffness))
+
+
+def _simulate_chain_checked(sc: Scenario, every: int, ctl: Any, check_stiffness: bool) -> SimResult:
+    """A chain run of a validated scenario and controller (:func:`avservo.simulate._prepare`)."""
+    from .simulate import _run_sampled
+
     if sc.sampling is not None:
-        return _simulate_chain_sampled(sc, record_every, controller, bool(check_stiffness))
-    if controller != "paper":
-        raise cv._fail(
-            "controller",
-            "'paper' in the continuous-time mode (set scenario.sampling for the variants)",
-            controller,
-        )
+        report = _stiffness_first(sc, ctl.given, check_stiffness)
+        return _run_sampled(sc, ctl, report=report)
     callback_errors: list[BaseException] = []
     d = _run_dict(sc, callback_errors)
-    report = _stiffness_first(sc, controller, bool(check_stiffness), every)
+    report = _stiffness_first(sc, ctl.given, check_stiffness, every)
     run = _core_fn("chain_simulate")
     t0 = time.perf_counter()
     try:
@@ -81,36 +84,20 @@ def simulate_chain(
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
-            _explain(e, sc, controller, report)
+            _explain(e, sc, ctl.given, report)
             if isinstance(e.partial, Mapping):
                 e.partial = SimResult._from_arrays(e.partial, sc, time.perf_counter() - t0)
         raise
     return SimResult._from_arrays(out, sc, time.perf_counter() - t0)
 
 
-def _stiffness_first(sc: Scenario, controller: str, check: bool, every: int = 1) -> Any:
+def _stiffness_first(sc: Scenario, controller: Any, check: bool, every: int = 1) -> Any:
     from .simulate import _stiffness_first as first
 
     return first(sc, controller, check, every)
 
 
-def _explain(e: DivergenceError, sc: Scenario, controller: str, report: Any) -> None:
+def _explain(e: DivergenceError, sc: Scenario, controller: Any, report: Any) -> None:
     from .simulate import _explain as explain
 
     explain(e, sc, controller, report)
-
-
-def _simulate_chain_sampled(
-    sc: Scenario, record_every: int, controller: Any, check_stiffness: bool = True
-) -> SimResult:
-    from .sampling import Sampling
-    from .simulate import _run_sampled
-
-    if not isinstance(sc.sampling, Sampling):
-        raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
-    if record_every != 1:
-        raise cv._fail(
-            "record_every", "1 in the sampled-data mode (one row per control update)", record_every
-        )
-    report = _stiffness_first(sc, controller, check_stiffness)
-    return _run_sampled(sc, controller, report=report)

@@ -59,6 +59,23 @@ def _name(c: Any, i: int) -> str:
     return name
 
 
+def _checked(sc: Scenario, c: Any, i: int, plant: str) -> None:
+    """The validation of :func:`avservo.simulate` for controller ``controllers[i]``, its errors
+    naming it so."""
+    from ._errors import ConfigError
+    from .simulate import _prepare
+
+    try:
+        _prepare(sc, c, plant, False)
+    except ConfigError as e:
+        f = e.field or ""
+        for head in ("controller", "baseline"):
+            if f == head or f.startswith(head + "."):
+                new = f"controllers[{i}]" + f[len(head) :]
+                raise ConfigError(str(e).replace(f, new, 1), new, e.expected) from None
+        raise
+
+
 def settling_time(t: np.ndarray, err: np.ndarray, band: float) -> float:
     """The first time after which ``err`` stays below ``band`` to the end (NaN if it never
     does or ends above it)."""
@@ -212,6 +229,8 @@ def compare(
     names = [_name(c, i) for i, c in enumerate(ctrls)]
     if len(set(names)) != len(names):
         raise cv._fail("controllers", "controllers with distinct names", names)
+    for i, c in enumerate(ctrls):  # every setting before the first run
+        _checked(sc, c, i, plant)
     results: dict[str, Run] = {}
     rows = []
     for c, name in zip(ctrls, names, strict=True):

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._errors import ConfigError
 from ._strict import strict, uncopyable
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
@@ -68,9 +69,9 @@ class Estimate:
 
     def theta_k(self) -> NDArray[np.float64]:
         """theta_k_hat(0) of eq. (7)."""
-        _, l2, l3 = cv.vector(self.link_lengths, 3, "estimate.link_lengths", positive=True)
-        ax = cv.scalar(self.alpha_x, "estimate.alpha_x", positive=True)
-        ay = cv.scalar(self.alpha_y, "estimate.alpha_y", positive=True)
+        _, l2, l3 = cv.vector(self.link_lengths, 3, "estimate.link_lengths", positive=True, within=rg.LENGTH)
+        ax = cv.scalar(self.alpha_x, "estimate.alpha_x", positive=True, within=rg.FOCAL)
+        ay = cv.scalar(self.alpha_y, "estimate.alpha_y", positive=True, within=rg.FOCAL)
         tk = np.array([ax * l2, ax * l3, ay * l2, ay * l3, l2, l3])
         if not np.all(np.isfinite(tk)):  # alpha l overflows: name the larger factor
             fld = "estimate.link_lengths" if max(l2, l3) > max(ax, ay) else "estimate.alpha_x"
@@ -83,8 +84,8 @@ class Estimate:
 
     def theta_z(self) -> NDArray[np.float64]:
         """theta_z_hat(0) of eq. (6)."""
-        _, l2, l3 = cv.vector(self.link_lengths, 3, "estimate.link_lengths", positive=True)
-        d = cv.scalar(self.camera_distance, "estimate.camera_distance", positive=True)
+        _, l2, l3 = cv.vector(self.link_lengths, 3, "estimate.link_lengths", positive=True, within=rg.LENGTH)
+        d = cv.scalar(self.camera_distance, "estimate.camera_distance", positive=True, within=rg.LENGTH)
         return np.array([d, l2, l3])
 
 
@@ -117,7 +118,7 @@ class Gains:
             "k_s": cv.gain(self.k_s, 3, f"{prefix}.k_s", zero_ok=True),
             "kp": cv.gain(self.kp, 2, f"{prefix}.kp"),
             "kv": cv.gain(self.kv, 2, f"{prefix}.kv"),
-            "alpha": cv.scalar(self.alpha, f"{prefix}.alpha", positive=True),
+            "alpha": cv.scalar(self.alpha, f"{prefix}.alpha", positive=True, within=rg.GAIN),
             "l_d": cv.gain(self.l_d, 10, f"{prefix}.l_d"),
             "l_k": cv.gain(self.l_k, 6, f"{prefix}.l_k"),
             "l_z": cv.gain(self.l_z, 3, f"{prefix}.l_z"),
@@ -346,6 +347,43 @@ class Scenario:
 
     # -------------------------------------------------------------------------- validation
 
+    def validate(self) -> None:
+        """Checks every setting by type, shape and range (:mod:`avservo.ranges`), the ones the
+        run's mode does not read included (``dt`` behind a :class:`Sampling`, the latency when
+        ``latency_frames`` is given, a :class:`Redundancy`'s unused fields, which must then be
+        None): a :class:`avservo.ConfigError` naming the first bad field. Every entry point
+        (:func:`avservo.simulate`, :func:`avservo.simulate_many`, :func:`avservo.sweep`,
+        :func:`avservo.compare`) runs this before anything else: the stability check, the gain
+        design, the memory estimate and the run."""
+        self._validated()
+
+    def _validated(self) -> tuple[dict[str, Any], dict[str, Any] | None]:
+        """:meth:`validate`, returning the core's dicts of the scenario and of its sampling."""
+        cfg = self._to_core()
+        samp = None
+        s = self.sampling
+        if s is not None:
+            if not isinstance(s, Sampling):
+                raise cv._fail("sampling", "None or an avservo.Sampling", s)
+            samp = s._to_core()
+            from .rendered import RenderedCamera
+
+            if isinstance(s.camera, RenderedCamera):
+                s.camera._check_scene(self.n_points)
+        # the Courant-like bound of the ranges: at most MAX_TURN_PER_STEP rad per step
+        h = cfg["dt"] if samp is None else 1.0 / (samp["control_rate_hz"] * samp["substeps"])
+        step = "dt" if samp is None else "1 / (sampling.control_rate_hz x sampling.substeps)"
+        turn = rg.MAX_TURN_PER_STEP
+        expected = f"|{{}}| x h <= {turn:g} rad per integration step (h = {step} = {h:.3g} s)"
+        if max(abs(v) for v in cfg["qd0"]) * h > turn:
+            raise cv._fail("qd0", expected.format("qd0"), self.qd0)
+        circles = [cfg["controller"]["trajectory"]] if not self.is_chain else cfg["trajectory"]
+        for i, c in enumerate(circles):
+            if abs(c["omega"]) * h > turn:
+                fld = "trajectory.omega" if not self.is_chain else f"trajectory[{i}].omega"
+                raise cv._fail(fld, expected.format("omega"), c["omega"])
+        return cfg, samp
+
     def _controller_core(self) -> dict[str, Any]:
         """The controller's side of the paper's arm (what ``avservo.AdaptiveController`` gets)."""
         self._check_kind()
@@ -363,11 +401,13 @@ class Scenario:
         e = self.estimate
         return {
             "gains": self.gains._to_core(),
-            "theta_z_min": cv.vector(lo, 3, "theta_z_bounds[0]"),
-            "theta_z_max": cv.vector(hi, 3, "theta_z_bounds[1]"),
+            "theta_z_min": cv.vector(lo, 3, "theta_z_bounds[0]", within=rg.POSITION),
+            "theta_z_max": cv.vector(hi, 3, "theta_z_bounds[1]", within=rg.POSITION),
             "trajectory": self.trajectory._to_core(),
-            "gravity_acceleration": cv.scalar(e.gravity_acceleration, "estimate.gravity_acceleration"),
-            "theta_d": cv.vector(e.theta_d, 10, "estimate.theta_d"),
+            "gravity_acceleration": cv.scalar(
+                e.gravity_acceleration, "estimate.gravity_acceleration", within=rg.GRAVITY
+            ),
+            "theta_d": cv.vector(e.theta_d, 10, "estimate.theta_d", within=rg.PARAMETER),
             "theta_k": e.theta_k().tolist(),
             "theta_z": e.theta_z().tolist(),
         }
@@ -388,10 +428,10 @@ class Scenario:
             "robot": self.robot._to_core(),
             "camera": self.camera._to_core(),
             "controller": self._controller_core(),
-            "q0": cv.vector(self.q0, 3, "q0"),
-            "qd0": cv.vector(self.qd0, 3, "qd0"),
-            "dt": cv.scalar(self.dt, "dt", positive=True),
-            "duration": cv.scalar(self.duration, "duration", positive=True),
+            "q0": cv.vector(self.q0, 3, "q0", within=rg.ANGLE),
+            "qd0": cv.vector(self.qd0, 3, "qd0", within=rg.SPEED),
+            "dt": cv.scalar(self.dt, "dt", positive=True, within=rg.TIME),
+            "duration": cv.scalar(self.duration, "duration", positive=True, within=rg.TIME),
         }
 
     #: The validated dict form (see :meth:`_to_core`).
@@ -449,8 +489,8 @@ class Scenario:
             raise cv._fail("trajectory", f"{m} avservo.Circle, one per feature point", f"{len(traj)} circles")
         if not isinstance(self.redundancy, Redundancy):
             raise cv._fail("redundancy", "an avservo.Redundancy", self.redundancy)
-        q0 = [0.0] * n if self.q0 is None else cv.vector(self.q0, n, "q0")
-        qd0 = [0.0] * n if self.qd0 is None else cv.vector(self.qd0, n, "qd0")
+        q0 = [0.0] * n if self.q0 is None else cv.vector(self.q0, n, "q0", within=rg.ANGLE)
+        qd0 = [0.0] * n if self.qd0 is None else cv.vector(self.qd0, n, "qd0", within=rg.SPEED)
         return {
             "name": self.name,
             "robot": robot,
@@ -465,8 +505,8 @@ class Scenario:
             "redundancy": self.redundancy.to_core(est.robot, n),
             "q0": q0,
             "qd0": qd0,
-            "dt": cv.scalar(self.dt, "dt", positive=True),
-            "duration": cv.scalar(self.duration, "duration", positive=True),
+            "dt": cv.scalar(self.dt, "dt", positive=True, within=rg.TIME),
+            "duration": cv.scalar(self.duration, "duration", positive=True, within=rg.TIME),
         }
 
     @classmethod

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -30,6 +30,74 @@ ADAPTIVE_VARIANTS = {
 }
 
 
+class _Controller(NamedTuple):
+    """A run's controller, resolved and checked against its scenario before anything runs."""
+
+    #: What the caller passed (a variant's name reaches the stiffness check and the explanation
+    #: of a divergence).
+    given: Any
+    #: The result's label.
+    name: str
+    #: The core's loop ("simulate_sampled", "simulate_ibvs", "simulate_computed_torque"), and
+    #: its settings.
+    fn: str
+    arg: Any
+
+
+def _resolve_controller(controller: Any, sc: Scenario) -> _Controller:
+    """The controller of a run of ``sc`` (validated), every setting of a baseline object
+    checked against it."""
+    from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
+
+    if sc.sampling is None:
+        if not (isinstance(controller, str) and controller == "paper"):
+            raise cv._fail(
+                "controller",
+                "'paper' in the continuous-time mode (set scenario.sampling for the variants)",
+                controller,
+            )
+        return _Controller(controller, "paper", "simulate", None)
+    chain, c = sc.is_chain, controller
+    if isinstance(c, str) and c in BASELINE_NAMES:
+        c = baseline_by_name(c)
+    if isinstance(c, (IBVS, ComputedTorque)):
+        if not (isinstance(c.name, str) and c.name):
+            raise cv._fail("baseline.name", "a non-empty string (the result's label)", c.name)
+        fn = "simulate_ibvs" if isinstance(c, IBVS) else "simulate_computed_torque"
+        if isinstance(c, IBVS):
+            arg = c._to_core_chain(sc) if chain else c._to_core(sc)
+        else:
+            arg = c._to_core_chain(sc) if chain else c._to_core()
+        return _Controller(controller, c.name, fn, arg)
+    if isinstance(c, str) and c in ADAPTIVE_VARIANTS:
+        return _Controller(c, c, "simulate_sampled", ADAPTIVE_VARIANTS[c])
+    names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
+    expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
+    raise cv._fail("controller", expected, controller)
+
+
+def _prepare(
+    scenario: Any, controller: Any, plant: str, check_stiffness: Any
+) -> tuple[Scenario, _Controller]:
+    """The one validation pass of a run, before anything else (the stability check, the
+    memory estimate, the run): the arguments, a copy of the scenario with every setting
+    checked (:meth:`Scenario.validate`; with ``plant="mujoco"`` its sampling first made), and
+    the controller resolved against it."""
+    if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
+        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
+    if not isinstance(scenario, Scenario):
+        raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
+    if not isinstance(check_stiffness, (bool, np.bool_)):
+        raise cv._fail("check_stiffness", "True or False", check_stiffness)
+    sc = scenario.copy()
+    if plant == "mujoco":
+        from .mujoco_plant import mujoco_sampling
+
+        sc.sampling = mujoco_sampling(sc)
+    sc.validate()
+    return sc, _resolve_controller(controller, sc)
+
+
 def _external_plant(sc: Scenario, plant: str) -> Any:
     """The plant object of ``plant`` for the core's sampled loop (None: avservo's own)."""
     if plant == "avservo":
@@ -38,44 +106,23 @@ def _external_plant(sc: Scenario, plant: str) -> Any:
 
     s = sc.sampling
     assert s is not None
-    period = 1.0 / cv.scalar(s.control_rate_hz, "sampling.control_rate_hz", positive=True)
-    return MujocoPlant(sc, period / s.substeps)
+    return MujocoPlant(sc, 1.0 / (float(s.control_rate_hz) * s.substeps))
 
 
-def _run_sampled(sc: Scenario, controller: Any, plant: str = "avservo", report: Any = None) -> SimResult:
+def _run_sampled(sc: Scenario, ctl: _Controller, plant: str = "avservo", report: Any = None) -> SimResult:
     """The one sampled-data run of every scenario (the paper's arm or a chain), controller and
-    plant: resolves the controller, calls the core's loop (with the rendered camera's frame
-    source and the external plant, if any) and makes the :class:`SimResult`; a divergence gets
-    its stiffness ``report``'s explanation and its partial result."""
-    from .baselines import BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
-
-    chain, given = sc.is_chain, controller
-    if isinstance(controller, str) and controller in BASELINE_NAMES:
-        controller = baseline_by_name(controller)
-    if isinstance(controller, IBVS):
-        name, fn, arg = (
-            controller.name,
-            "simulate_ibvs",
-            controller._to_core_chain(sc) if chain else controller._to_core(sc),
-        )
-    elif isinstance(controller, ComputedTorque):
-        name, fn = controller.name, "simulate_computed_torque"
-        arg = controller._to_core_chain(sc) if chain else controller._to_core()
-    elif isinstance(controller, str) and controller in ADAPTIVE_VARIANTS:
-        name, fn, arg = controller, "simulate_sampled", ADAPTIVE_VARIANTS[controller]
-    else:
-        names = sorted([*ADAPTIVE_VARIANTS, *BASELINE_NAMES])
-        expected = f"one of {names}, an avservo.IBVS or an avservo.ComputedTorque"
-        raise cv._fail("controller", expected, controller)
+    plant, all validated (:func:`_prepare`): calls the core's loop (with the rendered camera's
+    frame source and the external plant, if any) and makes the :class:`SimResult`; a
+    divergence gets its stiffness ``report``'s explanation and its partial result."""
     callback_errors: list[BaseException] = []
-    if chain:
+    if sc.is_chain:
         from .chain_run import _run_dict
         from .multi import _core_fn
 
-        cfg, run = _run_dict(sc, callback_errors), _core_fn("chain_" + fn)
+        cfg, run = _run_dict(sc, callback_errors), _core_fn("chain_" + ctl.fn)
     else:
-        cfg, run = sc._to_core(), getattr(_core, fn)
-    samp = sc.sampling._to_core()  # type: ignore[union-attr]
+        cfg, run = sc._to_core(), getattr(_core, ctl.fn)
+    samp, arg, name = sc.sampling._to_core(), ctl.arg, ctl.name  # type: ignore[union-attr]
     rendered = _rendered(sc)
     ext = _external_plant(sc, plant)
     t0 = time.perf_counter()
@@ -90,7 +137,7 @@ def _run_sampled(sc: Scenario, controller: Any, plant: str = "avservo", report: 
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
-            _explain(e, sc, given, report)
+            _explain(e, sc, ctl.given, report)
             if isinstance(e.partial, dict):
                 e.partial = _result(e.partial, sc, time.perf_counter() - t0, name)
                 if rendered:
@@ -130,9 +177,10 @@ def simulate(
     MuJoCo steps per period, when it is None), MuJoCo taking ``sampling.substeps`` RK4 steps per
     control period. The stiffness check linearises avservo's own plant and is skipped.
 
-    Raises :class:`avservo.ConfigError` for a bad value (before running) and
-    :class:`avservo.DivergenceError` if the run diverges; its ``partial`` attribute holds the
-    steps recorded before. The GIL is released during the run.
+    Every setting is validated first (:meth:`avservo.Scenario.validate`, the controller's
+    too): a bad value raises :class:`avservo.ConfigError` naming it before anything runs.
+    :class:`avservo.DivergenceError` is raised if the run diverges; its ``partial`` attribute
+    holds the steps recorded before. The GIL is released during the run.
 
     ``check_stiffness`` (with avservo's plant and the paper's controller or a variant): before
     the first step, :func:`avservo.stiffness.check_stiffness` linearises the closed loop at
@@ -148,47 +196,22 @@ def simulate(
     result is a :class:`avservo.SimResult` with one layout for every scenario (image arrays
     (T, m, 2)).
     """
-    from .chain_run import simulate_chain
+    from .chain_run import _simulate_chain_checked
 
-    if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
-        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
-    if not isinstance(scenario, Scenario):
-        raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
-    if not isinstance(check_stiffness, (bool, np.bool_)):
-        raise cv._fail("check_stiffness", "True or False", check_stiffness)
+    sc, ctl = _prepare(scenario, controller, plant, check_stiffness)
     if plant == "mujoco":
-        from .mujoco_plant import mujoco_sampling
-
-        sc = scenario.copy()
-        sc.sampling = mujoco_sampling(sc)
-        sc._to_core()  # a bad value is named before MuJoCo reads one
-        sc.sampling._to_core()
-        return _run_sampled(sc, controller, plant)
-    if scenario.is_chain:
-        return simulate_chain(scenario, controller=controller, check_stiffness=check_stiffness)
-    sc = scenario.copy()
+        return _run_sampled(sc, ctl, plant)
+    if sc.is_chain:
+        return _simulate_chain_checked(sc, 1, ctl, bool(check_stiffness))
+    report = _stiffness_first(sc, ctl.given, bool(check_stiffness))
     if sc.sampling is not None:
-        from .sampling import Sampling
-
-        if not isinstance(sc.sampling, Sampling):
-            raise cv._fail("sampling", "None or an avservo.Sampling", sc.sampling)
-        sc._to_core()  # a bad value is named before the stiffness check reads it
-        sc.sampling._to_core()
-        report = _stiffness_first(sc, controller, bool(check_stiffness))
-        return _run_sampled(sc, controller, report=report)
-    if not (isinstance(controller, str) and controller == "paper"):
-        raise cv._fail(
-            "controller",
-            "'paper' in the continuous-time mode (set scenario.sampling for the variants)",
-            controller,
-        )
+        return _run_sampled(sc, ctl, report=report)
     cfg = sc._to_core()
-    report = _stiffness_first(sc, controller, bool(check_stiffness))
     t0 = time.perf_counter()
     try:
         arrays = _core.simulate(cfg)
     except DivergenceError as e:
-        _explain(e, sc, controller, report)
+        _explain(e, sc, ctl.given, report)
         if isinstance(e.partial, dict):
             e.partial = _result(e.partial, sc, time.perf_counter() - t0)
         raise
@@ -197,8 +220,9 @@ def simulate(
 
 def _stiffness_first(sc: Any, controller: Any, check: bool, every: int = 1) -> Any:
     """The stiffness check of :func:`simulate` (a report, or None when skipped or not
-    applicable: the baselines have their own laws). The run's memory estimate is checked first
-    (the pilot runs of the check would otherwise meet the limit under another name)."""
+    applicable: the baselines have their own laws), on a validated scenario. The run's memory
+    estimate is checked first (the pilot runs of the check would otherwise meet the limit
+    under another name)."""
     from .stiffness import _ADAPT, check_stiffness
 
     if not check or not (isinstance(controller, str) and controller in _ADAPT):

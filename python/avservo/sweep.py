@@ -23,7 +23,7 @@ import numpy as np
 from . import _convert as cv
 from ._errors import ConfigError
 from ._strict import field_names, is_strict, strict, suggestion
-from .batch import MAX_BATCH_STEPS, MAX_RUNS, _plant_steps, simulate_many
+from .batch import MAX_BATCH_STEPS, MAX_RUNS, _plant_steps, _workers, simulate_many
 from .scenario import Scenario
 
 __all__ = ["Uniform", "Normal", "Grid", "sweep", "MODES"]
@@ -212,6 +212,12 @@ def sweep(
     """
     if not isinstance(base, Scenario):
         raise cv._fail("base", "an avservo.Scenario", base)
+    for name, flag in (("progress", progress), ("as_frame", as_frame)):
+        if flag is not None:
+            cv.boolean(flag, name)
+    _workers(workers)
+    if chunk_size is not None:
+        cv.integer(chunk_size, "chunk_size", lo=1, expected="an integer >= 1, or None")
     if not isinstance(vary, Mapping) or not vary:
         raise cv._fail("vary", "a non-empty dict {field path: Uniform | Normal | Grid}", vary)
     for path, spec in vary.items():
@@ -323,7 +329,11 @@ def sweep(
 
 
 def _table(
-    values: dict[str, list[float]], summary: dict[str, Any], rows: list[int], conv: float, as_frame: bool | None
+    values: dict[str, list[float]],
+    summary: dict[str, Any],
+    rows: list[int],
+    conv: float,
+    as_frame: bool | None,
 ) -> Any:
     """The sweep's table: the values set in the runs ``rows`` beside their summary columns."""
     out: dict[str, Any] = {k: np.asarray(v, dtype=float)[rows] for k, v in values.items()}
@@ -336,10 +346,8 @@ def _table(
 
 
 def _validated(sc: Any) -> Any:
-    """``sc`` after its own validation (so that its duration, dt and sampling are numbers)."""
-    sc._to_core()
-    if sc.sampling is not None:
-        sc.sampling._to_core()
+    """``sc`` after its validation (so that its duration, dt and sampling are numbers)."""
+    sc.validate()
     return sc
 
 
