@@ -381,7 +381,7 @@ class SerialChain:
         for i, (j, lk) in enumerate(zip(self.joints, self.links, strict=True)):
             pre = f"chain.joints[{i}]"
             r = _matrix(j.origin_rotation, (3, 3), f"{pre}.origin_rotation")
-            if np.abs(r.T @ r - np.eye(3)).max() > 1e-9 or np.linalg.det(r) < 0:
+            if np.abs(r).max() > 1 + 1e-9 or np.abs(r.T @ r - np.eye(3)).max() > 1e-9 or np.linalg.det(r) < 0:
                 raise cv._fail(
                     f"{pre}.origin_rotation", "a rotation matrix (orthonormal, det +1)", r.tolist()
                 )

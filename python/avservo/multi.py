@@ -259,7 +259,11 @@ class PinholeCamera:
 
     def to_core(self, fld: str = "camera") -> dict[str, Any]:
         rot = cv.array(self.rotation, (3, 3), f"{fld}.rotation", "a 3x3 rotation matrix")
-        if np.abs(rot.T @ rot - np.eye(3)).max() > 1e-9 or np.linalg.det(rot) < 0:
+        if (
+            np.abs(rot).max() > 1 + 1e-9
+            or np.abs(rot.T @ rot - np.eye(3)).max() > 1e-9
+            or np.linalg.det(rot) < 0
+        ):
             raise cv._fail(f"{fld}.rotation", "a rotation matrix (orthonormal, det +1)", rot.tolist())
         return {
             "rotation": rot.tolist(),
