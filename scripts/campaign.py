@@ -1,13 +1,14 @@
-"""The robustness campaign (issue 15): the properties of tests/test_properties.py at a larger
-scale, each case in a forked child with a memory cap and a time limit, and a table of what came
-out (good, unclear error, wrong exception type, bad value accepted, NaN/inf leak, hang, panic,
-crash).
+"""The robustness campaign (issues 15 and 31): the properties of tests/test_properties.py and
+the walk of every public setting of tests/test_campaign.py at a larger scale, each case in a
+forked child with a memory cap and a time limit, and a table of what came out (good, unclear
+error, wrong exception type, bad value accepted, NaN/inf leak, hang, panic, crash).
 
-    python scripts/campaign.py                 # about 2,000 cases, ~15 min on 2 cores
-    python scripts/campaign.py --scale 4       # 4x the cases
-    python scripts/campaign.py --only urdf --failures failures.json
+    python scripts/campaign.py                 # about 12,000 cases, ~15 min on 2 cores
+    python scripts/campaign.py --scale 4       # 4x the property cases, 8 random values more per setting
+    python scripts/campaign.py --only urdf,walk --failures failures.json
 
-The case generation is hypothesis's, derandomized: the same command gives the same cases.
+The case generation is hypothesis's, derandomized, and the walk's random values come from
+``--seed``: the same command gives the same cases.
 """
 
 from __future__ import annotations
@@ -18,6 +19,7 @@ import copy
 import importlib.util
 import json
 import os
+import random
 import resource
 import signal
 import sys
@@ -38,12 +40,17 @@ COLUMNS = [
 ]
 
 
-def load_properties():
-    spec = importlib.util.spec_from_file_location("properties", ROOT / "tests" / "test_properties.py")
+def load_test_module(name: str):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "tests" / f"test_{name}.py")
     mod = importlib.util.module_from_spec(spec)
     assert spec.loader is not None
+    sys.modules[name] = mod  # dataclasses look their module up
     spec.loader.exec_module(mod)
     return mod
+
+
+def load_properties():
+    return load_test_module("properties")
 
 
 def address_space() -> int:
@@ -143,6 +150,57 @@ def probes(P) -> list[tuple[str, Any, Any]]:
         sc.sampling = avservo.Sampling(camera=avservo.CameraSensor(**kw))
         return sc
 
+    def realistic(**cam):
+        sc = avservo.scenario("paper_realistic")
+        sc.duration = 0.05
+        for k, v in cam.items():
+            setattr(sc.sampling.camera, k, v)
+        return sc
+
+    def paper_sampled():
+        sc = paper(duration=0.01)
+        sc.sampling = avservo.Sampling(control_rate_hz=1000.0)
+        return sc
+
+    def chain_sampled(**kw):
+        sc = avservo.scenario("paper-chain")
+        sc.duration = 0.01
+        sc.sampling = avservo.Sampling(**kw)
+        return sc
+
+    def chain_field(path, value):
+        sc = avservo.scenario("paper-chain")
+        sc.duration = 0.01
+        P.set_path(sc, path, value)
+        return sc
+
+    def rendered_window_0():
+        sc = paper(duration=0.01)
+        sc.sampling = avservo.Sampling(camera=avservo.RenderedCamera(window=0))
+        return sc
+
+    def big_urdf(n):
+        link = (
+            '<link name="l{i}"><inertial><mass value="1"/>'
+            '<inertia ixx="1" ixy="0" ixz="0" iyy="1" iyz="0" izz="1"/></inertial></link>'
+        )
+        joint = (
+            '<joint name="j{i}" type="revolute"><parent link="l{p}"/><child link="l{i}"/>'
+            '<axis xyz="0 0 1"/></joint>'
+        )
+        body = "".join(link.format(i=i) + joint.format(i=i, p=i - 1) for i in range(1, n))
+        return '<robot name="big"><link name="l0"/>' + body + "</robot>"
+
+    def mjcf_with_fifo():
+        import tempfile
+
+        d = tempfile.mkdtemp()
+        os.mkfifo(os.path.join(d, "inc.xml"))
+        path = os.path.join(d, "model.xml")
+        with open(path, "w") as f:
+            f.write('<mujoco><include file="inc.xml"/><worldbody/></mujoco>')
+        return avservo.SerialChain.from_mjcf(path)
+
     out = [
         (
             "sweep samples=10**20",
@@ -183,6 +241,55 @@ def probes(P) -> list[tuple[str, Any, Any]]:
             lambda: avservo.simulate(_with_sampling(paper(duration=0.01), max_torque=np.float32(5))),
         ),
         ("generator q0", lambda: avservo.simulate(paper(duration=0.05, q0=(v for v in [0.3, -0.6, 0.6])))),
+        # issue 31
+        ("latency_frames=1e20", lambda: avservo.simulate(realistic(latency_frames=1e20))),
+        ("latency=1e300", lambda: avservo.simulate(realistic(latency=1e300))),
+        ("latency_frames=63", lambda: avservo.simulate(realistic(latency_frames=63))),
+        ("latency='abc' beside latency_frames", lambda: avservo.simulate(realistic(latency="abc"))),
+        ("chain sampling.control_rate_hz=0", lambda: avservo.simulate(chain_sampled(control_rate_hz=0))),
+        ("chain sampling.control_rate_hz=-1", lambda: avservo.simulate(chain_sampled(control_rate_hz=-1))),
+        ("chain sampling.encoders='abc'", lambda: avservo.simulate(chain_sampled(encoders="abc"))),
+        (
+            "redundancy.q_rest=lambda",
+            lambda: avservo.simulate(chain_field("redundancy.q_rest", lambda: 1.0)),
+            P.base("paper-chain"),
+        ),
+        (
+            "redundancy.q_rest={1.0}",
+            lambda: avservo.simulate(chain_field("redundancy.q_rest", {1.0})),
+            P.base("paper-chain"),
+        ),
+        ("IBVS.name=5", lambda: avservo.simulate(paper_sampled(), controller=avservo.IBVS(name=5)), None),
+        (
+            "ComputedTorque.name=None",
+            lambda: avservo.simulate(paper_sampled(), controller=avservo.ComputedTorque(name=None)),
+            None,
+        ),
+        ("RenderedCamera(window=0)", lambda: rendered_window_0().validate(), rendered_window_0()),
+        (
+            "simulate_many(summary='no')",
+            lambda: avservo.simulate_many([paper(duration=0.01)], summary="no"),
+            None,
+        ),
+        ("link_lengths 1e308", lambda: avservo.simulate(paper(**{"robot.link_lengths": [1e308, 0.5, 0.5]}))),
+        ("armature 1e308", lambda: avservo.simulate(paper(**{"robot.armature": [1e308] * 3}))),
+        ("qd0 1e308", lambda: avservo.simulate(paper(qd0=[1e308, 0, 0]))),
+        ("trajectory.omega 1e308", lambda: avservo.simulate(paper(**{"trajectory.omega": 1e308}))),
+        ("masses 1e308", lambda: avservo.simulate(paper(**{"robot.masses": [1e308, 10]}))),
+        ("project nan", lambda: avservo.PinholeCamera().project([np.nan, 0.1, 0.1]), None),
+        ("project the optical centre", lambda: avservo.PinholeCamera().project([0, 0, 0]), None),
+        (
+            "Camera(distance=0.5).project behind",
+            lambda: avservo.Camera(distance=0.5).project([1.0, 0, 0.5]),
+            None,
+        ),
+        ("from_urdf of 50 MB", lambda: avservo.SerialChain.from_urdf(big_urdf(250_000)), "urdf"),
+        (
+            "from_urdf of 12 MB (60,000 links)",
+            lambda: avservo.SerialChain.from_urdf(big_urdf(60_000)),
+            "urdf",
+        ),
+        ("from_mjcf including a FIFO", lambda: mjcf_with_fifo(), None),
     ]
     for name in ("paper", "ur5"):
 
@@ -223,6 +330,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--mem-mb", type=int, default=1500, help="address space a case may add (MB)")
     ap.add_argument("--only", default=None, help="comma-separated targets")
     ap.add_argument("--failures", default=None, help="write every case that was not good as JSON")
+    ap.add_argument("--seed", type=int, default=0, help="the walk's random values")
     args = ap.parse_args(argv)
     os.environ.setdefault("MUJOCO_GL", "egl")
     P = load_properties()
@@ -268,6 +376,12 @@ def main(argv: list[str] | None = None) -> int:
 
         return case
 
+    W = load_test_module("campaign")
+    walk = W.cases(random.Random(args.seed), extra=int(round(2 * k)))
+
+    def walk_case(case):
+        return W.classify(case)
+
     def sweep_case(drawn):
         sc = P.base("paper")
         return P.classify(lambda: P.sweep_call(sc, drawn), sc, False)
@@ -295,11 +409,25 @@ def main(argv: list[str] | None = None) -> int:
             continue
         for strategy, case, n in parts:
             run_target(name, strategy, case, max(1, n), args, table, failures)
+    if not only or "walk" in only:
+        t0 = time.perf_counter()
+        counts = table["settings walk"]
+        for c in walk:
+            kind, detail = in_child(lambda c=c: walk_case(c), args.timeout, args.mem_mb * 1_000_000)
+            counts[kind] += 1
+            counts["cases"] += 1
+            if kind != "good":
+                failures.append(
+                    {"target": f"walk: {c.target}", "class": kind, "detail": detail, "case": repr(c)}
+                )
+        print(f"settings walk: {counts['cases']} cases in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     if not only or "probes" in only:
         counts = table["hand-written probes"]
-        for pname, call, *_ in probes(P):
+        for pname, call, *where in probes(P):
+            # the scenario whose fields a refusal may name (None: the call's arguments)
+            sc = where[0] if where else P.base("paper", sampled=True)
             kind, detail = in_child(
-                lambda call=call: P.classify(call, P.base("paper", sampled=True), False),
+                lambda call=call, sc=sc: P.classify(call, sc, False),
                 args.timeout,
                 args.mem_mb * 1_000_000,
             )

@@ -97,6 +97,17 @@ ARGUMENTS = {
     "Grid",
     "Grid.values",
     "Grid.mode",
+    "summary",
+    "progress",
+    "as_frame",
+    "plant",
+    "controllers",
+    "settle_px",
+    "r",
+    "rdot",
+    "points",
+    "mjcf",
+    "baseline",
 }
 
 _PART = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)((?:\[[^\]]+\])*)$")
