@@ -306,8 +306,9 @@ impl Sampling {
             ));
         }
         if let CameraModel::Real(c) = &self.camera {
-            c.validate()?;
+            // the grid first: a frame rate beyond it is the error, not the latency's frames
             CameraState::check_grid(c, self.period / self.substeps as f64)?;
+            c.validate()?;
         }
         if let EncoderModel::Real(e) = &self.encoders {
             e.validate()?;

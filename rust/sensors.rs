@@ -242,9 +242,9 @@ impl RealCamera {
         let r = k.round();
         let near = (k - r).abs() <= 1e-9 * r.max(1.0);
         let whole = if near { r } else { k.ceil() };
-        // `!(<=)` also refuses NaN and inf: `as usize` would saturate them, and the `+ 2` of
-        // the queue's margin would then wrap
-        if !(whole <= MAX_LATENCY_FRAMES as f64) {
+        // NaN and inf too: `as usize` would saturate them, and the `+ 2` of the queue's margin
+        // would then wrap
+        if whole.is_nan() || whole > MAX_LATENCY_FRAMES as f64 {
             return Err(Error::config(
                 "sampling.camera.latency",
                 format!(

@@ -52,12 +52,16 @@ def simulate(cfg: dict[str, Any], record_every: int = 1) -> _RecordDict:
 def simulate_many(
     cfgs: list[dict[str, Any]], workers: int | None = None, record_every: int = 1
 ) -> list[_RecordDict | Exception]:
-    """Runs scenario dicts in parallel; a diverged run's slot holds its DivergenceError."""
+    """Runs scenario dicts in parallel; a diverged run's slot holds its DivergenceError. Ctrl-C
+    raises KeyboardInterrupt with ``partial`` (the finished runs' items, in order) and
+    ``finished`` (their indices)."""
 
 def summarize_many(
     cfgs: list[dict[str, Any]], workers: int | None = None, tail_from: float = 0.5
 ) -> dict[str, Any]:
-    """Runs scenario dicts in parallel keeping only per-run figures (a dict of columns)."""
+    """Runs scenario dicts in parallel keeping only per-run figures (a dict of columns). Ctrl-C
+    raises KeyboardInterrupt with ``partial`` (the columns of the finished runs, in order) and
+    ``finished`` (their indices)."""
 
 def simulate_paper_preset() -> _RecordDict:
     """Runs the Rust preset ``Scenario::paper()``."""

@@ -401,7 +401,8 @@ fn build_all(cfgs: &[ScenarioCfg]) -> Result<Vec<crate::sim::Simulation>, Error>
 /// Runs many scenarios in parallel on `workers` threads (all cores when None), the GIL
 /// released. Returns a list in input order whose items are record dicts or, for a run that
 /// diverged, the DivergenceError (with its partial record); a bad scenario raises ConfigError
-/// naming `scenarios[i]` before anything runs.
+/// naming `scenarios[i]` before anything runs. Ctrl-C raises `KeyboardInterrupt` with the
+/// finished runs ([`interrupted_batch`]).
 #[pyfunction]
 #[pyo3(signature = (cfgs, workers=None, record_every=1))]
 fn simulate_many(
@@ -455,7 +456,8 @@ fn simulate_many(
 /// Runs many scenarios in parallel keeping only per-run figures. Returns a dict of columns
 /// (numpy arrays, input order): final_error_px, peak_error_px, rms_error_px,
 /// tail_peak_error_px (from t = tail_from on), peak_torque_Nm, steps, diverged, t_diverged, and
-/// `cause` (a list of str or None).
+/// `cause` (a list of str or None). Ctrl-C raises `KeyboardInterrupt` with the columns of the
+/// finished runs ([`interrupted_batch`]).
 #[pyfunction]
 #[pyo3(signature = (cfgs, workers=None, tail_from=0.5))]
 fn summarize_many(
