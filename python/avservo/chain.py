@@ -619,8 +619,11 @@ class SerialChain:
 
     def base_parameters(self, samples: int = 200, seed: int = 0, tol: float = 1e-10) -> BaseParameters:
         """The identifiable base parameters, found numerically from ``samples`` random states."""
-        samples = int(cv.scalar(samples, "samples", positive=True))
-        r = _call("chain_base_parameters", self.to_core(), samples, int(seed), float(tol))
+        # range-checked before the casts (the core takes samples and the seed as integers)
+        samples = int(cv.scalar(samples, "samples", within=rg.Range(1.0, 1e6, "states")))
+        seed = cv.integer(seed, "seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)")
+        tol = cv.scalar(tol, "tol", positive=True)
+        r = _call("chain_base_parameters", self.to_core(), samples, seed, tol)
         return BaseParameters(
             independent=[int(i) for i in r["independent"]],
             k=np.asarray(r["k"], dtype=float),
@@ -880,6 +883,8 @@ class SerialChain:
         refuses the result when an inertial is not one of a rigid body (the PUMA 560 and paper-arm
         presets' link 1)."""
         d = self.to_core()  # validates
+        if name is not None and not isinstance(name, str):
+            raise cv._fail("name", "None (the chain's name) or a string", name)
         robot = name if name is not None else (self.name or "avservo_chain")
         names = [self.base_link, *(lk.name for lk in self.links)]
         if len(set(names)) != len(names):
@@ -1711,7 +1716,7 @@ def balance_inertia(
     2.06 become 1.353 each where this rule gives 1.02, 1.02, 2.04, and a thin rod becomes a
     sphere. A tensor that satisfies the inequality with at least that margin is returned
     unchanged (a copy). Negative moments are not repaired here: callers refuse them."""
-    a = np.asarray(inertia, dtype=float).reshape(3, 3)
+    a = cv.array(inertia, (3, 3), "inertia", "a 3x3 inertia tensor of finite numbers")
     w, v = _principal(a)
     total = float(w.sum())
     s = (w[2] - w[0] - w[1] + INERTIA_BALANCE_MARGIN * total) / 3.0

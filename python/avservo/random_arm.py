@@ -139,6 +139,10 @@ def random_arm(seed: Any = 0, family: str | None = None, variant: str = "plain")
             f"one of {', '.join(VARIANTS)}",
         )
 
+    if not isinstance(seed, np.random.Generator):
+        from . import _convert as cv
+
+        seed = cv.integer(seed, "seed", lo=0, expected="an integer >= 0 or a numpy.random.Generator")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
     if family is None:
         family = str(rng.choice(sorted(FAMILIES)))
