@@ -93,7 +93,7 @@ def _check_other(i: int, sc: Any, every: int) -> None:
     _named(i, sc.validate)
 
 
-def _simulate_one(sc: Any, every: int) -> Any:
+def _simulate_one(i: int, sc: Any, every: int) -> Any:
     """One run outside the Rust batch: its result, or its DivergenceError. Like the Rust batch,
     it skips :func:`avservo.simulate`'s stiffness check (a pre-flight check of one interactive
     run, in Python, holding the GIL): every run of a batch is ``simulate(sc,
@@ -101,10 +101,13 @@ def _simulate_one(sc: Any, every: int) -> Any:
     from .chain_run import simulate_chain
     from .simulate import simulate
 
-    try:
+    def run() -> Any:
         if sc.is_chain:
             return simulate_chain(sc, record_every=every, check_stiffness=False)
         return simulate(sc, check_stiffness=False)
+
+    try:
+        return _named(i, run)  # a refusal names scenarios[i]
     except DivergenceError as e:
         return e
 
@@ -143,8 +146,9 @@ def _stopped(e: KeyboardInterrupt, partial: Any, finished: list[int]) -> Keyboar
     return e
 
 
-def _run_chunk_python(scs: list[Any], workers: int | None, every: int) -> list[Any]:
-    """Runs scenarios outside the Rust batch on a pool of threads, results in order. On Ctrl-C
+def _run_chunk_python(scs: list[tuple[int, Any]], workers: int | None, every: int) -> list[Any]:
+    """Runs (index in the batch, scenario) pairs outside the Rust batch on a pool of threads,
+    results in order. On Ctrl-C
     (which reaches the main thread only) no worker starts another run, the runs in progress
     are asked to stop until they have, and the ``KeyboardInterrupt`` carries the finished runs
     (:func:`_stopped`)."""
@@ -154,18 +158,18 @@ def _run_chunk_python(scs: list[Any], workers: int | None, every: int) -> list[A
     if len(scs) <= 1 or workers == 1:
         out: list[Any] = []
         try:
-            for sc in scs:
-                out.append(_simulate_one(sc, every))
+            for i, sc in scs:
+                out.append(_simulate_one(i, sc, every))
         except KeyboardInterrupt as e:
             raise _stopped(e, out, list(range(len(out)))) from None
         return out
     stop = threading.Event()
 
-    def one(sc: Any) -> Any:
-        return _SKIPPED if stop.is_set() else _simulate_one(sc, every)
+    def one(i: int, sc: Any) -> Any:
+        return _SKIPPED if stop.is_set() else _simulate_one(i, sc, every)
 
     pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1)
-    futures = [pool.submit(one, sc) for sc in scs]
+    futures = [pool.submit(one, i, sc) for i, sc in scs]
     try:
         return [f.result() for f in futures]
     except KeyboardInterrupt as e:
@@ -440,7 +444,7 @@ def simulate_many(
         elif fast:
             _dispatch(cfgs, _run_chunk_records, (every,), into(fast, True), **opts)
         if other:
-            copies = [scs[i].copy() for i in other]
+            copies = [(i, scs[i].copy()) for i in other]
             _dispatch(copies, _run_chunk_python, (every,), into(other, True), **opts)
     except KeyboardInterrupt as e:
         finished = sorted(done)

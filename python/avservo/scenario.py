@@ -354,12 +354,21 @@ class Scenario:
         None): a :class:`avservo.ConfigError` naming the first bad field. Every entry point
         (:func:`avservo.simulate`, :func:`avservo.simulate_many`, :func:`avservo.sweep`,
         :func:`avservo.compare`) runs this before anything else: the stability check, the gain
-        design, the memory estimate and the run."""
+        design, the memory estimate and the run. For a chain it includes the core's checks of
+        the parameterisation (ranks, physical inertials, bounds that keep every depth estimate
+        positive, the controller at t = 0)."""
         self._validated()
 
     def _validated(self) -> tuple[dict[str, Any], dict[str, Any] | None]:
         """:meth:`validate`, returning the core's dicts of the scenario and of its sampling."""
         cfg = self._to_core()
+        if self.is_chain:  # the core's own checks: ranks, inertials, the bounds' depths, t = 0
+            try:
+                _core_fn("chain_scenario_info")(cfg)
+            except ConfigError:
+                raise
+            except Exception:  # noqa: BLE001 - a null-space callback's own failure: the run raises it
+                pass
         samp = None
         s = self.sampling
         if s is not None:
