@@ -32,21 +32,13 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+import outcomes as oc
 import pytest
 
 import avservo
 from avservo import ConfigError, DivergenceError
 from avservo._strict import field_names, is_strict
 
-#: The outcome classes, the columns of the campaign's table.
-GOOD, UNCLEAR, WRONG_TYPE, ACCEPTED, LEAK, PANIC = (
-    "good",
-    "unclear error",
-    "wrong exception type",
-    "bad value accepted",
-    "NaN/inf leak",
-    "panic",
-)
 DURATION = 0.01
 
 
@@ -79,7 +71,7 @@ class Case:
         ):
             return True
         try:
-            get_path(self.scenario, re.sub(r"\[\d+\]$", "", field))
+            oc.get_path(self.scenario, re.sub(r"\[\d+\]$", "", field))
         except (AttributeError, IndexError, TypeError, AssertionError):
             return False
         return True
@@ -263,22 +255,6 @@ def leaves(obj: Any, prefix: str = "", depth: int = 0) -> Iterator[tuple[str, An
                 yield from leaves(v[i], f"{path}[{i}].", depth + 1)
 
 
-def get_path(obj: Any, path: str) -> Any:
-    for part in path.split("."):
-        m = re.match(r"^(\w+)(?:\[(\d+)\])?$", part)
-        assert m is not None, path
-        obj = getattr(obj, m.group(1))
-        if m.group(2) is not None:
-            obj = obj[int(m.group(2))]
-    return obj
-
-
-def set_path(obj: Any, path: str, value: Any) -> None:
-    parts = path.split(".")
-    parent = get_path(obj, ".".join(parts[:-1])) if len(parts) > 1 else obj
-    setattr(parent, parts[-1], value)
-
-
 # --- the base scenarios -------------------------------------------------------------------------
 
 
@@ -330,7 +306,7 @@ def proto(name: str) -> Any:
 def with_value(obj: Any, path: str, value: Any, call: Callable[[Any], Any]) -> Any:
     """``call(obj)`` with the setting at ``path`` set to ``value``, restored afterwards."""
     parts = path.split(".")
-    parent = get_path(obj, ".".join(parts[:-1])) if len(parts) > 1 else obj
+    parent = oc.get_path(obj, ".".join(parts[:-1])) if len(parts) > 1 else obj
     old = getattr(parent, parts[-1])
     setattr(parent, parts[-1], value)
     try:
@@ -349,18 +325,9 @@ def shaped(sc: Any) -> Callable[[Any], str | None]:
         t = len(res.t)
         if t < 1 or res.q.shape != (t, n) or res.x.shape != (t, m, 2) or res.u.shape != (t, n):
             return f"shapes t {t}, q {res.q.shape}, x {res.x.shape}, u {res.u.shape} (n {n}, m {m})"
-        return nonfinite(res)
+        return oc.nonfinite(res)
 
     return check
-
-
-def nonfinite(res: Any) -> str | None:
-    """The name of a float array of a result that is not finite (None if all are)."""
-    items = res.items() if isinstance(res, dict) else vars(res).items()
-    for k, v in items:
-        if isinstance(v, np.ndarray) and v.dtype.kind == "f" and not np.all(np.isfinite(v)):
-            return f"{k} not finite"
-    return None
 
 
 # --- the cases ----------------------------------------------------------------------------------
@@ -382,7 +349,7 @@ def _scenario_cases(name: str, rng: random.Random | None, extra: int) -> Iterato
         def misspelt(path: str = path, wrong: str = wrong) -> Any:
             sc = base(name)
             parent_path = path.rsplit(".", 1)[0] if "." in path else ""
-            obj = get_path(sc, parent_path) if parent_path else sc
+            obj = oc.get_path(sc, parent_path) if parent_path else sc
             setattr(obj, wrong, 1.0)
 
         yield Case(name, path, wrong, True, misspelt, kind="misspelt")
@@ -408,7 +375,7 @@ def _controller_cases(rng: random.Random | None, extra: int) -> Iterator[Case]:
                         make: Any = make, path: str = path, value: Any = value, scname: str = scname
                     ) -> Any:
                         c = make()
-                        set_path(c, path, value)
+                        oc.set_path(c, path, value)
                         return avservo.simulate(base(scname), controller=c)
 
                     yield Case(
@@ -432,7 +399,7 @@ def _rendered_cases(rng: random.Random | None, extra: int) -> Iterator[Case]:
 
             def call(path: str = path, value: Any = value) -> Any:
                 cam = avservo.RenderedCamera()
-                set_path(cam, path, value)
+                oc.set_path(cam, path, value)
                 sc = _paper()
                 sc.sampling = avservo.Sampling(control_rate_hz=1000.0, substeps=2, camera=cam)
                 sc.validate()
@@ -587,47 +554,39 @@ def classify(case: Case) -> tuple[str, str]:
         out = case.call()
     except AttributeError as e:
         if case.kind == "misspelt" and "did you mean" in str(e) and case.value in str(e):
-            return GOOD, "AttributeError"
-        return WRONG_TYPE, f"AttributeError: {e}"[:300]
+            return oc.GOOD, "AttributeError"
+        return oc.WRONG_TYPE, f"AttributeError: {e}"[:300]
     except ConfigError as e:
         if case.kind == "misspelt":
-            return WRONG_TYPE, f"ConfigError for a misspelt name: {e}"[:300]
+            return oc.WRONG_TYPE, f"ConfigError for a misspelt name: {e}"[:300]
         # a value that can never be right is named; one that may be right may instead conflict
         # with another setting, which is then named
         if not (_names(e, case.field) or not case.invalid and case.resolves(e.field)):
-            return UNCLEAR, f"field {e.field!r}: {e}"[:300]
+            return oc.UNCLEAR, f"field {e.field!r}: {e}"[:300]
         if not str(e) or (e.expected and e.expected not in str(e)):
-            return UNCLEAR, f"a message without the expected form: {e}"[:300]
-        return GOOD, f"ConfigError {e.field}"
+            return oc.UNCLEAR, f"a message without the expected form: {e}"[:300]
+        return oc.GOOD, f"ConfigError {e.field}"
     except TypeError as e:
         if case.field in str(e):
-            return GOOD, "TypeError naming the field"
-        return WRONG_TYPE, f"TypeError: {e}"[:300]
+            return oc.GOOD, "TypeError naming the field"
+        return oc.WRONG_TYPE, f"TypeError: {e}"[:300]
     except DivergenceError as e:
         if case.invalid:
-            return ACCEPTED, f"ran, diverged: {e.cause}"[:300]
-        if not isinstance(e.cause, str) or not e.cause:
-            return UNCLEAR, f"DivergenceError without a cause: {e}"
-        if e.partial is not None:
-            bad = nonfinite(e.partial)
-            if bad:
-                return LEAK, f"partial: {bad}"
-        return GOOD, "DivergenceError"
+            return oc.ACCEPTED, f"ran, oc.diverged: {e.cause}"[:300]
+        return oc.diverged(e)
     except (MemoryError, KeyboardInterrupt) as e:
-        return GOOD, type(e).__name__
+        return oc.GOOD, type(e).__name__
     except BaseException as e:  # noqa: BLE001 - the point is to see every other kind
-        if type(e).__name__ == "PanicException":
-            return PANIC, repr(e)[:300]
-        return WRONG_TYPE, f"{type(e).__name__}: {e}"[:300]
+        return oc.unexpected(e)
     if case.kind == "misspelt":
-        return ACCEPTED, "a misspelt name was accepted"
+        return oc.ACCEPTED, "a misspelt name was accepted"
     if case.invalid:
-        return ACCEPTED, "ran"
+        return oc.ACCEPTED, "ran"
     if out is not None:
-        bad = case.check(out) if case.check is not None else nonfinite(out)
+        bad = case.check(out) if case.check is not None else oc.nonfinite(out)
         if bad:
-            return LEAK, bad
-    return GOOD, "ran"
+            return oc.LEAK, bad
+    return oc.GOOD, "ran"
 
 
 # --- the tests ----------------------------------------------------------------------------------
@@ -669,7 +628,7 @@ def test_every_setting_is_validated_first_and_named(target):
     bad = []
     for case in (c for c in ALL if c.target == target):
         kind, detail = classify(case)
-        if kind != GOOD:
+        if kind != oc.GOOD:
             bad.append(f"{case!r}: {kind}: {detail}")
     assert not bad, f"{len(bad)} cases:\n" + "\n".join(bad[:40])
 
@@ -682,15 +641,15 @@ def test_classify_sees_each_outcome():
         return f
 
     good = ConfigError("invalid q0: expected x, got y", "q0", "x")
-    assert classify(Case("t", "q0", 1, True, raise_(good)))[0] == GOOD
-    assert classify(Case("t", "qd0", 1, True, raise_(good)))[0] == UNCLEAR
-    assert classify(Case("t", "q0", 1, True, raise_(ZeroDivisionError())))[0] == WRONG_TYPE
-    assert classify(Case("t", "q0", 1, True, lambda: None))[0] == ACCEPTED
-    assert classify(Case("t", "q0", 1, False, lambda: {"a": np.array([np.nan])}))[0] == LEAK
-    assert classify(Case("t", "q0", "q0x", True, lambda: None, kind="misspelt"))[0] == ACCEPTED
+    assert classify(Case("t", "q0", 1, True, raise_(good)))[0] == oc.GOOD
+    assert classify(Case("t", "qd0", 1, True, raise_(good)))[0] == oc.UNCLEAR
+    assert classify(Case("t", "q0", 1, True, raise_(ZeroDivisionError())))[0] == oc.WRONG_TYPE
+    assert classify(Case("t", "q0", 1, True, lambda: None))[0] == oc.ACCEPTED
+    assert classify(Case("t", "q0", 1, False, lambda: {"a": np.array([np.nan])}))[0] == oc.LEAK
+    assert classify(Case("t", "q0", "q0x", True, lambda: None, kind="misspelt"))[0] == oc.ACCEPTED
     div = DivergenceError("d", 0.0, "cause")
-    assert classify(Case("t", "q0", 1, True, raise_(div)))[0] == ACCEPTED
-    assert classify(Case("t", "q0", 1, False, raise_(div)))[0] == GOOD
+    assert classify(Case("t", "q0", 1, True, raise_(div)))[0] == oc.ACCEPTED
+    assert classify(Case("t", "q0", 1, False, raise_(div)))[0] == oc.GOOD
 
 
 def test_a_shaped_result_is_checked():

@@ -30,6 +30,18 @@ import pytest
 hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
+from outcomes import (  # noqa: E402
+    ACCEPTED,
+    GOOD,
+    LEAK,
+    UNCLEAR,
+    WRONG_TYPE,
+    diverged,
+    get_path,
+    nonfinite,
+    set_path,
+    unexpected,
+)
 
 import avservo  # noqa: E402
 from avservo import ConfigError, DivergenceError  # noqa: E402
@@ -154,32 +166,6 @@ def resolves(sc: Any, field: str | None) -> bool:
     return True
 
 
-def arrays_of(res: Any):
-    """The float arrays of a result (SimResult, dict)."""
-    items = res.items() if isinstance(res, dict) else vars(res).items()
-    for k, v in items:
-        if isinstance(v, np.ndarray) and v.dtype.kind == "f":
-            yield k, v
-
-
-def nonfinite(res: Any) -> str | None:
-    for k, v in arrays_of(res):
-        if not np.all(np.isfinite(v)):
-            return k
-    return None
-
-
-#: Outcome classes (the columns of the campaign's table).
-GOOD, UNCLEAR, WRONG_TYPE, ACCEPTED, LEAK, PANIC = (
-    "good",
-    "unclear error",
-    "wrong exception type",
-    "bad value accepted",
-    "NaN/inf leak",
-    "panic",
-)
-
-
 def classify(call, sc: Any, invalid: bool) -> tuple[str, str]:
     """Runs ``call()`` and says what came out: (class, detail). ``sc`` resolves ConfigError
     fields; ``invalid`` says the input can never be right (then success is a bad value
@@ -193,19 +179,11 @@ def classify(call, sc: Any, invalid: bool) -> tuple[str, str]:
             return UNCLEAR, "empty message"
         return GOOD, f"ConfigError {e.field}"
     except DivergenceError as e:
-        if not isinstance(e.cause, str) or not e.cause:
-            return UNCLEAR, f"DivergenceError without a cause: {e}"
-        if e.partial is not None:
-            bad = nonfinite(e.partial)
-            if bad:
-                return LEAK, f"partial.{bad} of DivergenceError({e.cause})"
-        return GOOD, "DivergenceError"
+        return diverged(e)
     except (MemoryError, KeyboardInterrupt):
         return GOOD, "MemoryError"
     except BaseException as e:  # noqa: BLE001 - the point is to see every other kind
-        if type(e).__name__ == "PanicException":
-            return PANIC, repr(e)[:300]
-        return WRONG_TYPE, f"{type(e).__name__}: {e}"[:300]
+        return unexpected(e)
     if out is not None:
         bad = nonfinite(out)
         if bad:
@@ -288,21 +266,6 @@ def numeric_leaves(obj: Any, prefix: str = "", depth: int = 0) -> list[str]:
         ):
             out.append(path)
     return out
-
-
-def get_path(obj: Any, path: str) -> Any:
-    for part in path.split("."):
-        m = re.match(r"^(\w+)(?:\[(\d+)\])?$", part)
-        obj = getattr(obj, m.group(1))
-        if m.group(2) is not None:
-            obj = obj[int(m.group(2))]
-    return obj
-
-
-def set_path(obj: Any, path: str, value: Any) -> None:
-    parts = path.split(".")
-    parent = get_path(obj, ".".join(parts[:-1])) if len(parts) > 1 else obj
-    setattr(parent, parts[-1], value)
 
 
 # --- scenarios -------------------------------------------------------------------------------
