@@ -41,6 +41,8 @@ COLUMNS = [
 
 
 def load_test_module(name: str):
+    if str(ROOT / "tests") not in sys.path:
+        sys.path.insert(0, str(ROOT / "tests"))  # the tests' shared module, outcomes.py
     spec = importlib.util.spec_from_file_location(name, ROOT / "tests" / f"test_{name}.py")
     mod = importlib.util.module_from_spec(spec)
     assert spec.loader is not None

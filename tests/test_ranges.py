@@ -205,9 +205,7 @@ def test_62_frames_of_latency_are_62_frames():
         res = avservo.simulate(sc, check_stiffness=False)
         assert np.all(np.isfinite(res.x_meas))
         sc.sampling.camera.latency_frames = 63
-        assert "63 frames at" in refused(
-            lambda sc=sc: avservo.simulate(sc), "sampling.camera.latency_frames"
-        )
+        assert "63 frames at" in refused(lambda sc=sc: avservo.simulate(sc), "sampling.camera.latency_frames")
         sc.sampling.camera.latency_frames = None
         sc.sampling.camera.latency = 62 / rate
         avservo.simulate(sc, check_stiffness=False)

@@ -96,14 +96,13 @@ def _timing(cam: Any, prefix: str) -> dict[str, Any]:
     return {
         "rate_hz": rate,
         "latency": lat,
-        "velocity_cutoff_hz": cv.scalar(
-            cam.velocity_cutoff_hz,
-            f"{prefix}.velocity_cutoff_hz",
-            positive=True,
-            inf_ok=True,
-            within=rg.CUTOFF,
-        ),
+        "velocity_cutoff_hz": _cutoff(cam.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz"),
     }
+
+
+def _cutoff(value: Any, field: str) -> float:
+    """A velocity filter's cut-off (Hz; inf: the raw difference)."""
+    return cv.scalar(value, field, positive=True, inf_ok=True, within=rg.CUTOFF)
 
 
 @strict
@@ -120,13 +119,7 @@ class Encoders:
             "resolution": cv.scalar(
                 self.resolution, f"{prefix}.resolution", nonneg=True, within=rg.RESOLUTION
             ),
-            "velocity_cutoff_hz": cv.scalar(
-                self.velocity_cutoff_hz,
-                f"{prefix}.velocity_cutoff_hz",
-                positive=True,
-                inf_ok=True,
-                within=rg.CUTOFF,
-            ),
+            "velocity_cutoff_hz": _cutoff(self.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz"),
         }
 
 
