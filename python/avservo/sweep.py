@@ -163,10 +163,12 @@ def _apply(sc: Scenario, path: str, value: np.ndarray) -> None:
 
 
 def _value(nominal: np.ndarray, d: np.ndarray, mode: str) -> np.ndarray:
-    if mode == "relative":
-        return nominal * (1.0 + d)
-    if mode == "offset":
-        return nominal + d
+    """The value a draw d sets; one that overflows is inf, which the field's check refuses."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if mode == "relative":
+            return nominal * (1.0 + d)
+        if mode == "offset":
+            return nominal + d
     return np.broadcast_to(d, np.shape(nominal)).astype(float) if np.ndim(nominal) else d
 
 
