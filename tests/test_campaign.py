@@ -572,7 +572,7 @@ def classify(case: Case) -> tuple[str, str]:
         return oc.WRONG_TYPE, f"TypeError: {e}"[:300]
     except DivergenceError as e:
         if case.invalid:
-            return oc.ACCEPTED, f"ran, oc.diverged: {e.cause}"[:300]
+            return oc.ACCEPTED, f"ran, diverged: {e.cause}"[:300]
         return oc.diverged(e)
     except (MemoryError, KeyboardInterrupt) as e:
         return oc.GOOD, type(e).__name__
