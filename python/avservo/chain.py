@@ -20,6 +20,7 @@ import math
 import numbers
 import os
 import stat
+import time
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -29,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._errors import ConfigError
 from ._strict import strict
 
@@ -48,6 +50,16 @@ __all__ = [
 
 #: |limit| at or above this is read from a URDF as unlimited (``to_urdf`` writes infinite limits so).
 URDF_INFINITE_LIMIT = 1e300
+
+#: The largest robot description :meth:`SerialChain.from_urdf` and :meth:`SerialChain.from_mjcf`
+#: read (bytes, the files an MJCF includes counted together): a robot of a few hundred links
+#: is well under 1 MB. Assign another value to change it (``float("inf")``: none).
+MAX_MODEL_BYTES = 16 * 2**20
+
+#: The longest a URDF or MJCF may take to read (s, wall time): avservo's own work on the
+#: model is checked against it as it goes (MuJoCo's compilation of an MJCF is bounded by
+#: :data:`MAX_MODEL_BYTES` instead). Assign another value to change it.
+MAX_MODEL_SECONDS = 30.0
 
 _MOVABLE_TYPES = ("revolute", "continuous", "prismatic", "floating", "planar")
 _URDF_TYPES = (*_MOVABLE_TYPES, "fixed")
@@ -211,26 +223,34 @@ def _call(name: str, *args: Any) -> Any:
     return _core_fn(name)(*args)
 
 
-def _matrix(value: Any, shape: tuple[int, ...], fld: str) -> NDArray[np.float64]:
+def _matrix(
+    value: Any, shape: tuple[int, ...], fld: str, within: rg.Range | None = None
+) -> NDArray[np.float64]:
+    """A finite array of this shape; ``within``: every nonzero entry in that range in
+    magnitude."""
     expected = f"an array of shape {shape} of finite numbers"
+    if within is not None:
+        expected += f", each {within.text()} in magnitude"
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         raise cv._fail(fld, expected, value) from None
     if a.shape != shape:
         raise cv._fail(fld, expected, f"shape {a.shape}")
-    if not np.all(np.isfinite(a)):
+    if not np.all(np.isfinite(a)) or within is not None and not within.contains_magnitudes(a):
         raise cv._fail(fld, expected, value)
     return a
 
 
 def _limit(value: Any, fld: str) -> float:
+    """A joint's position limit: -inf or inf (unlimited), or within :data:`avservo.ranges.ANGLE`."""
+    expected = f"-inf or inf (unlimited), or a number {rg.ANGLE.text()}"
     try:
         v = float(value)
-    except (TypeError, ValueError):
-        raise cv._fail(fld, "a number (or +-inf)", value) from None
-    if math.isnan(v):
-        raise cv._fail(fld, "a number (or +-inf)", value)
+    except (TypeError, ValueError, OverflowError):
+        raise cv._fail(fld, expected, value) from None
+    if math.isnan(v) or math.isfinite(v) and not rg.ANGLE.contains(np.float64(v)):
+        raise cv._fail(fld, expected, value)
     return v
 
 
@@ -257,12 +277,15 @@ def _actuator_limit(value: Any, fld: str) -> float | None:
     > 0 (``inf`` reads as ``None``: no limit)."""
     if value is None:
         return None
-    expected = "None (no limit in the model) or a number > 0"
+    expected = f"None (no limit in the model) or a number > 0, {rg.TORQUE.text()}"
     v = value[()] if isinstance(value, np.ndarray) and value.ndim == 0 else value
     if isinstance(v, (bool, np.bool_)) or not isinstance(v, numbers.Real):
         raise cv._fail(fld, expected, value)
-    x = float(v)
-    if math.isnan(x) or x <= 0:
+    try:
+        x = float(v)
+    except OverflowError:
+        raise cv._fail(fld, expected, value) from None
+    if math.isnan(x) or x <= 0 or not rg.TORQUE.contains(np.float64(x)):
         raise cv._fail(fld, expected, value)
     return None if math.isinf(x) else x
 
@@ -301,6 +324,10 @@ def _add_armature(chain: SerialChain, armature: Any) -> None:
         add = [_real(v, f"armature[{i}]", nonneg=True, expected=expected) for i, v in enumerate(items)]
     for j, a in zip(chain.joints, add, strict=True):
         j.armature = float(j.armature) + a
+
+
+#: A joint axis's entries in magnitude (normalized by the core; 1e308 would overflow the norm).
+_AXIS = rg.Range(1e-300, 1e6, "")
 
 
 # --------------------------------------------------------------------------------------------
@@ -354,13 +381,13 @@ class SerialChain:
         for i, (j, lk) in enumerate(zip(self.joints, self.links, strict=True)):
             pre = f"chain.joints[{i}]"
             r = _matrix(j.origin_rotation, (3, 3), f"{pre}.origin_rotation")
-            if np.abs(r.T @ r - np.eye(3)).max() > 1e-9 or np.linalg.det(r) < 0:
+            if np.abs(r).max() > 1 + 1e-9 or np.abs(r.T @ r - np.eye(3)).max() > 1e-9 or np.linalg.det(r) < 0:
                 raise cv._fail(
                     f"{pre}.origin_rotation", "a rotation matrix (orthonormal, det +1)", r.tolist()
                 )
             rot[i] = r
-            xyz[i] = _matrix(j.origin_xyz, (3,), f"{pre}.origin_xyz")
-            a = _matrix(j.axis, (3,), f"{pre}.axis")
+            xyz[i] = _matrix(j.origin_xyz, (3,), f"{pre}.origin_xyz", rg.POSITION)
+            a = _matrix(j.axis, (3,), f"{pre}.axis", _AXIS)
             na = float(np.linalg.norm(a))
             if na < 1e-12:
                 raise cv._fail(f"{pre}.axis", "a nonzero 3-vector", a.tolist())
@@ -371,12 +398,14 @@ class SerialChain:
                 raise cv._fail(f"{pre}.lower", f"lower <= upper ({upper[i]})", lower[i])
             _actuator_limit(j.effort, f"{pre}.effort")  # validated here, not read by the core
             _actuator_limit(j.velocity, f"{pre}.velocity")
-            arm[i] = cv.scalar(j.armature, f"{pre}.armature", nonneg=True)
-            fric[i] = cv.scalar(j.friction, f"{pre}.friction", nonneg=True)
+            arm[i] = cv.scalar(j.armature, f"{pre}.armature", nonneg=True, within=rg.ARMATURE)
+            fric[i] = cv.scalar(j.friction, f"{pre}.friction", nonneg=True, within=rg.FRICTION)
             lpre = f"chain.links[{i}]"
-            m = cv.scalar(lk.mass, f"{lpre}.mass", nonneg=True)
+            m = cv.scalar(lk.mass, f"{lpre}.mass", nonneg=True, within=rg.MASS)
             inertia[i] = inertial_to_params(
-                m, _matrix(lk.com, (3,), f"{lpre}.com"), _matrix(lk.inertia, (3, 3), f"{lpre}.inertia")
+                m,
+                _matrix(lk.com, (3,), f"{lpre}.com", rg.POSITION),
+                _matrix(lk.inertia, (3, 3), f"{lpre}.inertia", rg.Range(0.0, rg.INERTIA.hi, rg.INERTIA.unit)),
             )
         return {
             "joint_names": [str(j.name) for j in self.joints],
@@ -388,7 +417,9 @@ class SerialChain:
             "armature": arm,
             "friction": fric,
             "inertia": inertia,
-            "gravity": np.asarray(cv.vector(self.gravity_acceleration, 3, "chain.gravity_acceleration")),
+            "gravity": np.asarray(
+                cv.vector(self.gravity_acceleration, 3, "chain.gravity_acceleration", within=rg.GRAVITY)
+            ),
         }
 
     @classmethod
@@ -588,8 +619,11 @@ class SerialChain:
 
     def base_parameters(self, samples: int = 200, seed: int = 0, tol: float = 1e-10) -> BaseParameters:
         """The identifiable base parameters, found numerically from ``samples`` random states."""
-        samples = int(cv.scalar(samples, "samples", positive=True))
-        r = _call("chain_base_parameters", self.to_core(), samples, int(seed), float(tol))
+        # range-checked before the casts (the core takes samples and the seed as integers)
+        samples = int(cv.scalar(samples, "samples", within=rg.Range(1.0, 1e6, "states")))
+        seed = cv.integer(seed, "seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)")
+        tol = cv.scalar(tol, "tol", positive=True)
+        r = _call("chain_base_parameters", self.to_core(), samples, seed, tol)
         return BaseParameters(
             independent=[int(i) for i in r["independent"]],
             k=np.asarray(r["k"], dtype=float),
@@ -758,8 +792,9 @@ class SerialChain:
         (``tip_link``, ``locked['j']``, ``armature``, ``armature['j']``, ``inertia``).
         """
         mode = _inertia_mode(inertia)
+        deadline = _Deadline("urdf")
         root = _parse_xml(source)
-        chain = _UrdfTree(root).chain(cls, tip_link, root_link, gravity, locked, armature, mode)
+        chain = _UrdfTree(root, deadline).chain(cls, tip_link, root_link, gravity, locked, armature, mode)
         _warn_repairs(list(chain.repairs), "SerialChain.from_urdf")
         return chain
 
@@ -848,6 +883,8 @@ class SerialChain:
         refuses the result when an inertial is not one of a rigid body (the PUMA 560 and paper-arm
         presets' link 1)."""
         d = self.to_core()  # validates
+        if name is not None and not isinstance(name, str):
+            raise cv._fail("name", "None (the chain's name) or a string", name)
         robot = name if name is not None else (self.name or "avservo_chain")
         names = [self.base_link, *(lk.name for lk in self.links)]
         if len(set(names)) != len(names):
@@ -952,10 +989,45 @@ def _looks_like_xml(source: str | bytes) -> bool:
     return source.removeprefix(_BOM).lstrip().startswith("<")
 
 
-def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> bytes:
-    """The bytes of a regular file. Anything else (a FIFO, a directory, a device, a socket) is
-    refused from ``os.stat`` before it is opened, so that a FIFO cannot block the call; the file
-    is then opened non-blocking and checked again with ``fstat``, in case it was replaced."""
+class _Deadline:
+    """The time limit of reading a model (:data:`MAX_MODEL_SECONDS` from now): ``check()``
+    raises a :class:`ConfigError` naming ``what`` once it has passed."""
+
+    def __init__(self, what: str) -> None:
+        self.what = what
+        self.limit = cv.scalar(
+            MAX_MODEL_SECONDS, "avservo.chain.MAX_MODEL_SECONDS", positive=True, inf_ok=True
+        )
+        self.end = time.monotonic() + self.limit
+
+    def check(self) -> None:
+        if time.monotonic() > self.end:
+            raise ConfigError(
+                f"invalid {self.what}: reading it took longer than {self.limit:g} s "
+                "(avservo.chain.MAX_MODEL_SECONDS; raise it for a model this large)",
+                self.what,
+                f"a model read within {self.limit:g} s",
+            )
+
+
+def _size_limit(size: int, what: str, expected: str) -> None:
+    """Refuses a model of more than :data:`MAX_MODEL_BYTES` bytes."""
+    limit = cv.scalar(MAX_MODEL_BYTES, "avservo.chain.MAX_MODEL_BYTES", positive=True, inf_ok=True)
+    if size > limit:
+        raise ConfigError(
+            f"invalid {what.lower()}: the model is {size / 2**20:.1f} MiB, more than the "
+            f"{limit / 2**20:.1f} MiB of avservo.chain.MAX_MODEL_BYTES (raise it for a model this "
+            "large)",
+            what.lower(),
+            expected,
+        )
+
+
+def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str, used: int = 0) -> bytes:
+    """The bytes of a regular file of at most :data:`MAX_MODEL_BYTES` - ``used`` bytes.
+    Anything else (a FIFO, a directory, a device, a socket) is refused from ``os.stat`` before
+    it is opened, so that a FIFO cannot block the call; the file is then opened non-blocking
+    and checked again with ``fstat``, in case it was replaced."""
     path = os.fsdecode(source)
     expected = f"a {what} file path or the {what} XML text"
 
@@ -968,6 +1040,7 @@ def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> byt
         raise fail(f"cannot read the file {path!r}: {getattr(e, 'strerror', None) or e}") from None
     if not stat.S_ISREG(st.st_mode):
         raise fail(f"{path!r} is not a regular file ({_file_kind(st.st_mode)})")
+    _size_limit(used + st.st_size, what, expected)
     try:
         fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0))
     except OSError as e:
@@ -976,8 +1049,11 @@ def _read_regular_file(source: str | os.PathLike[str] | bytes, what: str) -> byt
         st = os.fstat(fd)
         if not stat.S_ISREG(st.st_mode):
             raise fail(f"{path!r} is not a regular file ({_file_kind(st.st_mode)})")
+        _size_limit(used + st.st_size, what, expected)
         with os.fdopen(fd, "rb", closefd=False) as f:
-            return f.read()
+            data = f.read(int(min(st.st_size, 2**62)) + 1)
+        _size_limit(used + len(data), what, expected)  # a file that grew since fstat
+        return data
     except OSError as e:
         raise fail(f"cannot read the file {path!r}: {e.strerror or e}") from None
     finally:
@@ -1003,6 +1079,7 @@ def _parse_xml(source: str | os.PathLike[str] | bytes) -> ET.Element:
     expected = "a URDF file path or the URDF XML text"
     try:
         if isinstance(source, (str, bytes, bytearray)) and _looks_like_xml(source):
+            _size_limit(len(source), "URDF", expected)
             # the mark and leading white space go (an XML declaration must come first)
             if isinstance(source, str):
                 root = ET.fromstring(source.removeprefix(_BOM).lstrip())
@@ -1059,12 +1136,15 @@ def _origin_of(el: ET.Element, where: str) -> NDArray[np.float64]:
 
 
 class _UrdfTree:
-    def __init__(self, robot: ET.Element) -> None:
+    def __init__(self, robot: ET.Element, deadline: _Deadline | None = None) -> None:
+        self.deadline = deadline or _Deadline("urdf")
         self.robot_name = robot.get("name", "")
         #: The inertias ``inertia="balance"`` repaired, in the order the tree is walked.
         self.repairs: list[InertiaRepair] = []
         self.links: dict[str, ET.Element] = {}
-        for el in robot.findall("link"):
+        for k, el in enumerate(robot.findall("link")):
+            if k % 1024 == 0:
+                self.deadline.check()
             name = el.get("name")
             if not name:
                 raise _urdf_error("<link>", "a link without a name", 'a name="..." attribute')
@@ -1076,7 +1156,9 @@ class _UrdfTree:
         self.joints: dict[str, dict[str, Any]] = {}
         self.parent_joint: dict[str, str] = {}
         self.children: dict[str, list[str]] = {k: [] for k in self.links}
-        for el in robot.findall("joint"):
+        for k, el in enumerate(robot.findall("joint")):
+            if k % 1024 == 0:
+                self.deadline.check()
             name = el.get("name")
             if not name:
                 raise _urdf_error("<joint>", "a joint without a name", 'a name="..." attribute')
@@ -1103,15 +1185,20 @@ class _UrdfTree:
             self.joints[name] = {"el": el, "type": jtype, "parent": parent, "child": child, "where": where}
             self.parent_joint[child] = name
             self.children[parent].append(name)
-        # cycles: every link must reach a root by walking up
-        for start in self.links:
-            seen = set()
+        # cycles: every link must reach a root by walking up (each link is walked once: a walk
+        # stops at a link known to reach one)
+        reaches: set[str] = set()
+        for k, start in enumerate(self.links):
+            if k % 1024 == 0:
+                self.deadline.check()
+            seen: set[str] = set()
             ln = start
-            while ln in self.parent_joint:
+            while ln in self.parent_joint and ln not in reaches:
                 if ln in seen:
                     raise _urdf_error(f"link {start!r}", "lies on a cycle of joints", "a tree")
                 seen.add(ln)
                 ln = self.joints[self.parent_joint[ln]]["parent"]
+            reaches.update(seen)
 
     def _path(self, root: str, tip: str) -> list[str]:
         """Joint names from root down to tip."""
@@ -1466,6 +1553,7 @@ class _UrdfTree:
         return out
 
     def _joint(self, name: str, origin: NDArray[np.float64]) -> Joint:
+        self.deadline.check()
         j = self.joints[name]
         el, where = j["el"], j["where"]
         axis = self._axis(name)
@@ -1497,6 +1585,7 @@ class _UrdfTree:
         frame, or None without one. ``check``: refuse an inertial no rigid body has, or, with
         ``mode="balance"``, repair one that breaks the triangle inequality (recorded in
         ``self.repairs``)."""
+        self.deadline.check()
         el = self.links[link].find("inertial")
         where = f"link {link!r}"
         if el is None:
@@ -1627,7 +1716,7 @@ def balance_inertia(
     2.06 become 1.353 each where this rule gives 1.02, 1.02, 2.04, and a thin rod becomes a
     sphere. A tensor that satisfies the inequality with at least that margin is returned
     unchanged (a copy). Negative moments are not repaired here: callers refuse them."""
-    a = np.asarray(inertia, dtype=float).reshape(3, 3)
+    a = cv.array(inertia, (3, 3), "inertia", "a 3x3 inertia tensor of finite numbers")
     w, v = _principal(a)
     total = float(w.sum())
     s = (w[2] - w[0] - w[1] + INERTIA_BALANCE_MARGIN * total) / 3.0

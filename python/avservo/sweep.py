@@ -23,7 +23,7 @@ import numpy as np
 from . import _convert as cv
 from ._errors import ConfigError
 from ._strict import field_names, is_strict, strict, suggestion
-from .batch import MAX_BATCH_STEPS, MAX_RUNS, _plant_steps, simulate_many
+from .batch import MAX_BATCH_STEPS, MAX_RUNS, _plant_steps, _workers, simulate_many
 from .scenario import Scenario
 
 __all__ = ["Uniform", "Normal", "Grid", "sweep", "MODES"]
@@ -163,10 +163,12 @@ def _apply(sc: Scenario, path: str, value: np.ndarray) -> None:
 
 
 def _value(nominal: np.ndarray, d: np.ndarray, mode: str) -> np.ndarray:
-    if mode == "relative":
-        return nominal * (1.0 + d)
-    if mode == "offset":
-        return nominal + d
+    """The value a draw d sets; one that overflows is inf, which the field's check refuses."""
+    with np.errstate(over="ignore", invalid="ignore"):
+        if mode == "relative":
+            return nominal * (1.0 + d)
+        if mode == "offset":
+            return nominal + d
     return np.broadcast_to(d, np.shape(nominal)).astype(float) if np.ndim(nominal) else d
 
 
@@ -205,9 +207,19 @@ def sweep(
     ``cause``) plus ``converged``: not diverged and the image error below ``converged_px`` from
     ``tail_from`` on (default: the last quarter of the run). A pandas DataFrame when pandas is
     installed (``as_frame=None`` or True), else a dict of numpy arrays.
+
+    Ctrl-C stops the sweep within 0.2 s; the ``KeyboardInterrupt`` keeps the rows of the runs
+    that finished (``partial``, the table of those rows in run order, and ``finished``, their
+    run indices).
     """
     if not isinstance(base, Scenario):
         raise cv._fail("base", "an avservo.Scenario", base)
+    for name, flag in (("progress", progress), ("as_frame", as_frame)):
+        if flag is not None:
+            cv.boolean(flag, name)
+    _workers(workers)
+    if chunk_size is not None:
+        cv.integer(chunk_size, "chunk_size", lo=1, expected="an integer >= 1, or None")
     if not isinstance(vary, Mapping) or not vary:
         raise cv._fail("vary", "a non-empty dict {field path: Uniform | Normal | Grid}", vary)
     for path, spec in vary.items():
@@ -267,25 +279,29 @@ def sweep(
             table[c] = []
     for p in grids:
         table[f"grid:{p}"] = []
-    for point in grid_points:
-        for _ in range(n_draw):
-            sc = base.copy()
-            for p, g in zip(grids, point, strict=True):
-                v = _value(nominal[p], np.asarray(g), vary[p].mode)
-                _apply(sc, p, v)
-                table[f"grid:{p}"].append(g)
-                for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
-                    table[c].append(float(x))
-            for p in randoms:
-                spec = vary[p]
-                d = spec.draw(rng, max(1, np.size(nominal[p])))
-                d = d[0] if np.ndim(nominal[p]) == 0 else d
-                v = _value(nominal[p], d, spec.mode)
-                _apply(sc, p, v)
-                for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
-                    table[c].append(float(x))
-            scenarios.append(sc)
+    try:  # Ctrl-C while the scenarios are built: no run finished
+        for point in grid_points:
+            for _ in range(n_draw):
+                sc = base.copy()
+                for p, g in zip(grids, point, strict=True):
+                    v = _value(nominal[p], np.asarray(g), vary[p].mode)
+                    _apply(sc, p, v)
+                    table[f"grid:{p}"].append(g)
+                    for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
+                        table[c].append(float(x))
+                for p in randoms:
+                    spec = vary[p]
+                    d = spec.draw(rng, max(1, np.size(nominal[p])))
+                    d = d[0] if np.ndim(nominal[p]) == 0 else d
+                    v = _value(nominal[p], d, spec.mode)
+                    _apply(sc, p, v)
+                    for c, x in zip(_columns(p, nominal[p]), np.atleast_1d(v), strict=True):
+                        table[c].append(float(x))
+                scenarios.append(sc)
+    except KeyboardInterrupt as e:
+        from .batch import _empty_summary, _stopped
 
+        raise _stopped(e, _table(table, _empty_summary(), [], conv, as_frame), []) from None
     try:
         summary = simulate_many(
             scenarios,
@@ -296,6 +312,9 @@ def sweep(
             chunk_size=chunk_size,
             progress=progress,
         )
+    except KeyboardInterrupt as e:  # Ctrl-C: the rows of the runs that finished go with it
+        e.partial = _table(table, e.partial, e.finished, conv, as_frame)  # type: ignore[attr-defined]
+        raise
     except ConfigError as e:  # a draw out of a field's range: say which run of the sweep
         m = _RUN_FIELD.match(e.field or "")
         if not m:
@@ -308,7 +327,18 @@ def sweep(
             inner,
             e.expected,
         ) from None
-    out: dict[str, Any] = {k: np.asarray(v, dtype=float) for k, v in table.items()}
+    return _table(table, summary, list(range(len(scenarios))), conv, as_frame)
+
+
+def _table(
+    values: dict[str, list[float]],
+    summary: dict[str, Any],
+    rows: list[int],
+    conv: float,
+    as_frame: bool | None,
+) -> Any:
+    """The sweep's table: the values set in the runs ``rows`` beside their summary columns."""
+    out: dict[str, Any] = {k: np.asarray(v, dtype=float)[rows] for k, v in values.items()}
     out.update(summary)
     tail_err = np.asarray(summary["tail_peak_error_px"])
     with np.errstate(invalid="ignore"):
@@ -318,10 +348,8 @@ def sweep(
 
 
 def _validated(sc: Any) -> Any:
-    """``sc`` after its own validation (so that its duration, dt and sampling are numbers)."""
-    sc._to_core()
-    if sc.sampling is not None:
-        sc.sampling._to_core()
+    """``sc`` after its validation (so that its duration, dt and sampling are numbers)."""
+    sc.validate()
     return sc
 
 

@@ -10,6 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
+from . import ranges as rg
 from ._strict import strict
 
 __all__ = ["Circle"]
@@ -53,20 +54,25 @@ class Circle:
         r, w = p["radius"], p["omega"]
         x = np.broadcast_to(c, (len(t), 2)).copy()
         xd, xdd = np.zeros_like(x), np.zeros_like(x)
-        for rj, wj, ph in [(r, w, p["phase"]), *p["harmonics"]]:
-            a = wj * t + ph
-            s, co = np.sin(a), np.cos(a)
-            x += rj * np.stack([s, co], axis=1)
-            xd += rj * wj * np.stack([co, -s], axis=1)
-            xdd += -rj * wj * wj * np.stack([s, co], axis=1)
+        with np.errstate(all="ignore"):
+            for rj, wj, ph in [(r, w, p["phase"]), *p["harmonics"]]:
+                a = wj * t + ph
+                s, co = np.sin(a), np.cos(a)
+                x += rj * np.stack([s, co], axis=1)
+                xd += rj * wj * np.stack([co, -s], axis=1)
+                xdd += -rj * wj * wj * np.stack([s, co], axis=1)
+        if not (np.isfinite(x).all() and np.isfinite(xd).all() and np.isfinite(xdd).all()):
+            raise cv._fail(
+                "t", "times at which the path is finite (|omega t| below 1.8e308)", "a time too large"
+            )
         return x, xd, xdd
 
     def _to_core(self, prefix: str = "trajectory") -> dict[str, Any]:
         return {
-            "center": cv.vector(self.center, 2, f"{prefix}.center"),
-            "radius": cv.scalar(self.radius, f"{prefix}.radius", nonneg=True),
-            "omega": cv.scalar(self.omega, f"{prefix}.omega"),
-            "phase": cv.scalar(self.phase, f"{prefix}.phase"),
+            "center": cv.vector(self.center, 2, f"{prefix}.center", within=rg.PIXEL),
+            "radius": cv.scalar(self.radius, f"{prefix}.radius", nonneg=True, within=rg.PIXEL_SIZE),
+            "omega": cv.scalar(self.omega, f"{prefix}.omega", within=rg.SPEED),
+            "phase": cv.scalar(self.phase, f"{prefix}.phase", within=rg.ANGLE),
             "harmonics": _harmonics(self.harmonics, f"{prefix}.harmonics"),
         }
 
@@ -78,4 +84,8 @@ def _harmonics(value: Any, fld: str) -> list[list[float]]:
     a = cv.real(list(value), fld, expected) if len(value) else np.zeros((0, 3))
     if a.ndim != 2 or a.shape[1] != 3 or len(a) > 3 or not np.all(np.isfinite(a)) or np.any(a[:, 0] < 0):
         raise cv._fail(fld, expected, value)
+    for j, (r, w, ph) in enumerate(a):
+        cv.scalar(r, f"{fld}[{j}].radius", nonneg=True, within=rg.PIXEL_SIZE)
+        cv.scalar(w, f"{fld}[{j}].omega", within=rg.SPEED)
+        cv.scalar(ph, f"{fld}[{j}].phase", within=rg.ANGLE)
     return a.tolist()
