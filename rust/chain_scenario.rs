@@ -118,6 +118,9 @@ pub struct ChainScenario {
     pub bounds: BoundsSpec,
     pub trajectory: Vec<Circle>,
     pub redundancy: Redundancy,
+    /// The null-space speed limit (rad/s) of the controller
+    /// ([`crate::tracker::Tracker::with_max_null_speed`]); None: no limit.
+    pub max_null_speed: Option<f64>,
     pub q0: Vec<f64>,
     pub qd0: Vec<f64>,
     pub dt: f64,
@@ -438,7 +441,8 @@ impl ChainScenario {
             self.redundancy.clone(),
             custom,
             dyn_params,
-        )?;
+        )?
+        .with_max_null_speed(self.max_null_speed.unwrap_or(f64::INFINITY))?;
         let plant = ChainPlant {
             chain: self.robot.clone(),
             camera: self.camera.clone(),
@@ -604,6 +608,7 @@ pub fn paper_chain() -> ChainScenario {
             harmonics: crate::trajectory::Harmonics::NONE,
         }],
         redundancy: Redundancy::None,
+        max_null_speed: None,
         q0: vec![0.3, -0.6, 0.6],
         qd0: vec![0.0; 3],
         dt: 1e-3,
@@ -743,6 +748,7 @@ fn six_joint(which: Six, m: usize) -> ChainScenario {
         },
         trajectory,
         redundancy,
+        max_null_speed: None,
         q0,
         qd0: vec![0.0; 6],
         dt: 1e-3,

@@ -144,7 +144,7 @@ pub trait Sizes: Copy + Send + Sync + std::fmt::Debug {
 pub const fn buffer_len(d: DynSizes) -> usize {
     let DynSizes { n, m, p, nk, nz } = d;
     let m2 = 2 * m;
-    10 * n + 12 * m2 + m2 * m2 + m + 2 * p + 2 * nk + 2 * nz
+    10 * n + 13 * m2 + m2 * m2 + m + 2 * p + 2 * nk + 2 * nz
 }
 
 /// Sizes known at run time (any chain, any number of points), and the sizes of any
@@ -515,6 +515,9 @@ pub struct Tracker<R: RobotModel, C: CameraModel<R>, S: Sizes> {
     pub trajectories: Vec<Trajectory>,
     pub redundancy: Redundancy,
     pub custom: Option<Arc<dyn NullSpaceFn>>,
+    /// The null-space speed limit v (rad/s) of [`saturate_null_space`]; infinite (the default
+    /// of [`Tracker::build`]): none. Set through [`Tracker::with_max_null_speed`].
+    max_null_speed: f64,
     sizes: S,
     /// Whether L_d, L_k, L_z are diagonal (then their products cost one multiply per entry).
     diagonal: [bool; 3],
@@ -537,6 +540,7 @@ where
             trajectories: self.trajectories.clone(),
             redundancy: self.redundancy.clone(),
             custom: self.custom.clone(),
+            max_null_speed: self.max_null_speed,
             sizes: self.sizes,
             diagonal: self.diagonal,
             diag: self.diag.clone(),
@@ -563,6 +567,7 @@ where
             && self.bounds == other.bounds
             && self.trajectories == other.trajectories
             && self.redundancy == other.redundancy
+            && self.max_null_speed == other.max_null_speed
             && same_custom
     }
 }
@@ -582,6 +587,7 @@ where
             .field("trajectories", &self.trajectories)
             .field("redundancy", &self.redundancy)
             .field("custom", &self.custom.is_some())
+            .field("max_null_speed", &self.max_null_speed)
             .finish()
     }
 }
@@ -631,6 +637,8 @@ struct Bufs<'a> {
     scratch_k: &'a mut [f64],
     rate_z: &'a mut [f64],
     scratch_z: &'a mut [f64],
+    /// 2m zeros (never written): xdot_r and its derivative of the null-space term alone.
+    zero: &'a mut [f64],
 }
 
 #[inline(always)]
@@ -697,6 +705,7 @@ fn carve(buf: &mut [f64], dims: DynSizes) -> Bufs<'_> {
         scratch_k: take(&mut r, nk),
         rate_z: take(&mut r, nz),
         scratch_z: take(&mut r, nz),
+        zero: take(&mut r, m2),
     }
 }
 
@@ -754,6 +763,33 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Workspace<R, C, S> {
     #[inline(always)]
     pub fn rate_z(&self) -> &[f64] {
         self.slice(9, self.sizes.dims().nz)
+    }
+}
+
+/// The soft speed limit of the null-space motion `nu = (I - Jhat^+ Jhat) psi` of (36):
+/// `psi <- c psi` with `c = 1 / sqrt(1 + |nu|^2 / v^2)`, so that the null-space term of qd_r
+/// becomes `c nu`, of norm below `v` (and `nu` itself while `|nu| << v`), still in the null
+/// space of Jhat. `psi_dot <- c psi_dot + c_dot psi` with `c_dot = -c^3 (nu' nu_dot) / v^2` is
+/// its exact time derivative, so qdd_r (14) stays the exact derivative of qd_r.
+///
+/// Decision: the proof does not need psi. (47)–(49) use only `Jhat qd_r = Z_hat xdot_r`, which
+/// holds for any psi, and the exactness of qdd_r in (45). So Vdot (49)–(50) is the same with
+/// the limited psi, and a bounded `c nu` keeps qd_r bounded (what the convergence argument
+/// needs of psi). Limiting `nu` rather than psi does not slow an objective whose gradient lies
+/// mostly in the range of Jhat'.
+#[inline(always)]
+fn saturate_null_space(v: f64, nu: &[f64], nu_dot: &[f64], psi: &mut [f64], psi_dot: &mut [f64]) {
+    let (mut nn, mut nd) = (0.0, 0.0);
+    for (a, b) in nu.iter().zip(nu_dot) {
+        nn += a * a;
+        nd += a * b;
+    }
+    let inv_v2 = 1.0 / (v * v);
+    let c = 1.0 / (1.0 + nn * inv_v2).sqrt();
+    let c_dot = -c * c * c * nd * inv_v2;
+    for (p, pd) in psi.iter_mut().zip(psi_dot.iter_mut()) {
+        *pd = c * *pd + c_dot * *p;
+        *p *= c;
     }
 }
 
@@ -925,10 +961,30 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             trajectories,
             redundancy,
             custom,
+            max_null_speed: f64::INFINITY,
             sizes,
             diagonal,
             diag,
         })
+    }
+
+    /// The tracker with the null-space speed limited to `v` rad/s ([`saturate_null_space`]);
+    /// `f64::INFINITY` removes the limit. A finite `v` must be > 0 (field `redundancy.max_speed`).
+    pub fn with_max_null_speed(mut self, v: f64) -> Result<Self> {
+        if v.is_nan() || v <= 0.0 {
+            return Err(Error::config(
+                "redundancy.max_speed",
+                "a number > 0 (rad/s) or None (no limit)",
+                v,
+            ));
+        }
+        self.max_null_speed = v;
+        Ok(self)
+    }
+
+    /// The null-space speed limit (rad/s; infinite: none).
+    pub fn max_null_speed(&self) -> f64 {
+        self.max_null_speed
     }
 
     #[inline(always)]
@@ -950,8 +1006,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
     /// A workspace for [`Self::run`].
     pub fn workspace(&self) -> Workspace<R, C, S> {
         let n = self.dims().n;
-        let has_psi = !matches!(self.redundancy, Redundancy::None) || self.custom.is_some();
-        let k = if has_psi { n } else { 0 };
+        let k = if self.has_objective() { n } else { 0 };
         Workspace {
             robot: self.robot.workspace(),
             camera: self.camera.workspace(),
@@ -1122,6 +1177,38 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             b.psi_dot.fill(0.0);
         } else {
             self.null_space(meas, rws, b.psi, b.psi_dot, b.psi_tmp, b.q_tmp, psi_jac)?;
+            if self.max_null_speed.is_finite() && self.has_objective() {
+                // N psi and its time derivative: (36) and (14) with xdot_r = 0, into qd_r and
+                // qdd_r (overwritten below); then psi scaled so that N psi saturates
+                let zero: &[f64] = b.zero;
+                pinv::with_dims(
+                    n,
+                    m2,
+                    pinv::Reference {
+                        jh: self.camera.jhat(cws),
+                        jd: self.camera.jhat_dot(cws),
+                        psi: b.psi,
+                        psi_dot: b.psi_dot,
+                        z_hat: self.camera.z_hat(cws),
+                        z_hat_dot: self.camera.z_hat_dot(cws),
+                        xr_d: zero,
+                        xr_dd: zero,
+                        qd: meas.qd,
+                        a: b.a,
+                        b: b.b,
+                        bd: b.bd,
+                        lam: b.lam,
+                        lam_d: b.lam_d,
+                        tmp_n: b.tmp_n,
+                        tmp_n2: b.tmp_n2,
+                        qd_r: b.qd_r,
+                        qdd_r: b.qdd_r,
+                        s: b.s,
+                    },
+                )
+                .map_err(|ratio| Cause::JacobianRankLost(ratio.max(0.0)))?;
+                saturate_null_space(self.max_null_speed, b.qd_r, b.qdd_r, b.psi, b.psi_dot);
+            }
         }
 
         // qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat'
@@ -1180,6 +1267,12 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         Ok(())
     }
 
+    /// Whether the tracker has a null-space objective (a built-in one or a callback).
+    #[inline(always)]
+    fn has_objective(&self) -> bool {
+        !matches!(self.redundancy, Redundancy::None) || self.custom.is_some()
+    }
+
     /// psi(q) of (36) and its time derivative along qd, into `psi`, `psi_dot`.
     #[allow(clippy::too_many_arguments)]
     #[inline(always)]
@@ -1194,7 +1287,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         jac: &mut DMatrix<f64>,
     ) -> std::result::Result<(), Cause> {
         let n = meas.q.len();
-        if matches!(self.redundancy, Redundancy::None) && self.custom.is_none() {
+        if !self.has_objective() {
             psi.fill(0.0);
             psi_dot.fill(0.0);
             return Ok(());
@@ -1320,7 +1413,7 @@ mod tests {
             let base = buf.as_ptr() as usize;
             let b = carve(&mut buf, d);
             let at = |s: &[f64]| (s.as_ptr() as usize - base) / std::mem::size_of::<f64>();
-            let all: [&[f64]; 30] = [
+            let all: [&[f64]; 31] = [
                 b.u,
                 b.qd_r,
                 b.qdd_r,
@@ -1351,6 +1444,7 @@ mod tests {
                 b.scratch_k,
                 b.rate_z,
                 b.scratch_z,
+                b.zero,
             ];
             let mut next = 0;
             for v in all {

@@ -416,6 +416,10 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
         });
     }
     let (redundancy, callback) = redundancy_of(opt_item(d, "redundancy"), n)?;
+    let max_null_speed = match opt_item(d, "redundancy").and_then(|r| opt_item(&r, "max_speed")) {
+        Some(v) => Some(f64_of(&v, "redundancy.max_speed")?),
+        None => None,
+    };
     let name: String = match opt_item(d, "name") {
         Some(o) => o.extract().unwrap_or_default(),
         None => String::new(),
@@ -432,6 +436,7 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
         bounds,
         trajectory,
         redundancy,
+        max_null_speed,
         q0: vec_of(&item(d, "q0", f)?, "q0", Some(n))?,
         qd0: vec_of(&item(d, "qd0", f)?, "qd0", Some(n))?,
         dt: f64_of(&item(d, "dt", f)?, "dt")?,
@@ -552,6 +557,9 @@ fn scenario_py(py: Python<'_>, s: &ChainScenario) -> PyResult<Py<PyAny>> {
             r.set_item("link", link)?;
             r.set_item("offset", PyArray1::from_slice(py, offset.as_slice()))?;
         }
+    }
+    if let Some(v) = s.max_null_speed {
+        r.set_item("max_speed", v)?;
     }
     d.set_item("redundancy", r)?;
     d.set_item("q0", PyArray1::from_slice(py, &s.q0))?;

@@ -1209,3 +1209,74 @@ fn the_paper_tracker_checks_its_box_through_the_camera_model() {
         other => panic!("accepted a box with z_hat <= 0: {:?}", other.err()),
     }
 }
+
+/// The null-space speed limit (`Tracker::with_max_null_speed`, eq. (36)'s psi scaled): on the
+/// redundant two-point PUMA with a rest posture far from the start (so that the limit binds at
+/// every random state), the null-space term of qd_r, `qd_r - qd_r(psi = 0)`, is the unlimited
+/// one `nu` times `1 / sqrt(1 + |nu|^2 / v^2)` (norm below v, same direction); qdd_r stays the
+/// exact derivative of qd_r; and dV/dt along the flow is still (49), which has no psi in it.
+/// A limit that is not > 0 is a config error naming `redundancy.max_speed`.
+#[test]
+fn a_null_space_speed_limit_keeps_qdd_r_exact_and_v_as_49() {
+    let base = preset("puma560-two-points").unwrap();
+    let mut free = base.clone();
+    free.redundancy = Redundancy::RestPosture {
+        gain: 3.0,
+        q_rest: vec![1.0; 6],
+    };
+    let v = 0.05;
+    let mut limited = free.clone();
+    limited.max_null_speed = Some(v);
+    let mut plain = free.clone();
+    plain.redundancy = Redundancy::None;
+    let (sf, sl, sp) = (build(&free), build(&limited), build(&plain));
+    assert_eq!(sl.tracker.max_null_speed(), v);
+    assert_eq!(sf.tracker.max_null_speed(), f64::INFINITY);
+    let qd_r = |sim: &MultiSim, t: f64, x: &DVector<f64>| {
+        let mut ws = sim.work();
+        sim.derivative(t, x, &mut ws, 0).unwrap();
+        DVector::from_column_slice(ws.ctl.qd_r())
+    };
+    let mut rng = Rng::new(0x5A7);
+    let mut smallest = f64::INFINITY;
+    for trial in 0..8 {
+        let x = random_state(&sl, &mut rng);
+        let t = rng.range(0.0, sc_duration(&sl));
+        let q0 = qd_r(&sp, t, &x);
+        let nu = qd_r(&sf, t, &x) - &q0;
+        let nu_s = qd_r(&sl, t, &x) - &q0;
+        let c = 1.0 / (1.0 + nu.norm_squared() / (v * v)).sqrt();
+        smallest = smallest.min(c);
+        assert!(
+            nu_s.norm() < v,
+            "trial {trial}: |nu_s| = {:.3e}",
+            nu_s.norm()
+        );
+        assert!(
+            (&nu_s - &nu * c).amax() <= 1e-12 * (1.0 + nu.amax()),
+            "trial {trial}: limited {nu_s} vs c nu {}",
+            &nu * c
+        );
+        let vd = lyapunov::chain_vdot(&sl, t, &x);
+        let fd = lyapunov::chain_vdot_fd(&sl, t, &x);
+        assert!(
+            (fd - vd.analytic()).abs() <= vd.tolerance(),
+            "trial {trial}: dV/dt (FD) = {fd:.9e}, (49) = {:.9e}",
+            vd.analytic()
+        );
+    }
+    assert!(smallest < 0.5, "the limit never bound (c >= {smallest:.2})");
+    check_qdd_r(&sl, "rest posture, limited", 1e-8);
+    let mut manip = limited.clone();
+    manip.redundancy = Redundancy::Manipulability {
+        gain: 50.0,
+        link: 5,
+        offset: manip.points[0].offset,
+    };
+    check_qdd_r(&build(&manip), "manipulability, limited", 1e-6);
+    for bad in [0.0, -1.0, f64::NAN] {
+        let mut sc = limited.clone();
+        sc.max_null_speed = Some(bad);
+        assert_eq!(config_field(&sc), "redundancy.max_speed", "{bad}");
+    }
+}

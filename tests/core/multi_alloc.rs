@@ -1,7 +1,7 @@
 //! The Section IV hot path allocates nothing: `MultiSim::derivative` + `MultiSim::advance` (one
 //! RK4 step: four controller evaluations, the camera regressors, Y_d and the plant's forward
 //! dynamics) and `MultiTracker::evaluate`, for every preset and built-in null-space objective,
-//! counted by a global allocator.
+//! with and without the null-space speed limit, counted by a global allocator.
 
 use std::hint::black_box;
 
@@ -19,7 +19,10 @@ fn rk4_steps_and_evaluations_allocate_nothing() {
         link: 5,
         offset: manip.points[0].offset,
     };
+    let mut limited = manip.clone();
+    limited.max_null_speed = Some(0.01);
     cases.push(manip);
+    cases.push(limited);
     for sc in cases {
         let (sim, _) = sc.build(None).unwrap();
         let mut ws = sim.work();
