@@ -511,6 +511,12 @@ class Redundancy:
     (n, n)``; without it the core differentiates psi along qd numerically). A callback runs in
     the loop at every evaluation, so it slows the run down; an exception it raises ends the run
     and propagates to the caller. Use the constructors below.
+
+    ``max_speed`` (rad/s, None: no limit) limits the null-space motion ``nu = (I - Jhat^+ Jhat)
+    psi`` softly: qd_r's null-space term becomes ``nu / sqrt(1 + |nu|^2 / max_speed^2)``, whose
+    norm stays below ``max_speed`` (psi is scaled by that factor, so the term stays in the null
+    space of Jhat and qdd_r stays its exact derivative; V (46) decreases as without it).
+    :func:`avservo.design_redundancy` designs ``gain`` and ``max_speed`` for a scenario.
     """
 
     kind: str = "none"
@@ -520,34 +526,48 @@ class Redundancy:
     offset: Any = None
     psi: Callable[[NDArray[np.float64]], ArrayLike] | None = None
     jacobian: Callable[[NDArray[np.float64]], ArrayLike] | None = None
+    max_speed: float | None = None
 
     @classmethod
-    def rest_posture(cls, q: ArrayLike, gain: float = 1.0) -> Redundancy:
-        return cls("rest_posture", gain, q_rest=cv.real(q, "q", "a vector of joint angles").tolist())
+    def rest_posture(cls, q: ArrayLike, gain: float = 1.0, max_speed: float | None = None) -> Redundancy:
+        q_rest = cv.real(q, "q", "a vector of joint angles").tolist()
+        return cls("rest_posture", gain, q_rest=q_rest, max_speed=max_speed)
 
     @classmethod
-    def joint_limits(cls, gain: float = 1.0) -> Redundancy:
-        return cls("joint_limits", gain)
+    def joint_limits(cls, gain: float = 1.0, max_speed: float | None = None) -> Redundancy:
+        return cls("joint_limits", gain, max_speed=max_speed)
 
     @classmethod
     def manipulability(
-        cls, gain: float = 1.0, link: int | str = -1, offset: ArrayLike = (0, 0, 0)
+        cls,
+        gain: float = 1.0,
+        link: int | str = -1,
+        offset: ArrayLike = (0, 0, 0),
+        max_speed: float | None = None,
     ) -> Redundancy:
-        return cls("manipulability", gain, link=link, offset=_vec3(offset, "offset"))
+        return cls("manipulability", gain, link=link, offset=_vec3(offset, "offset"), max_speed=max_speed)
 
     @classmethod
     def callback(
         cls,
         psi: Callable[[NDArray[np.float64]], ArrayLike],
         jacobian: Callable[[NDArray[np.float64]], ArrayLike] | None = None,
+        max_speed: float | None = None,
     ) -> Redundancy:
-        return cls("callback", psi=psi, jacobian=jacobian)
+        return cls("callback", psi=psi, jacobian=jacobian, max_speed=max_speed)
 
     def to_core(self, chain: Any, n: int, fld: str = "redundancy") -> dict[str, Any]:
         kind = self.kind
         if not isinstance(kind, str) or kind not in _REDUNDANCY_KINDS:
             raise cv._fail(f"{fld}.kind", f"one of {', '.join(_REDUNDANCY_KINDS)}", kind)
         gain = cv.scalar(self.gain, f"{fld}.gain", nonneg=True)  # checked even when unused
+        speed = None
+        if self.max_speed is not None:
+            if kind == "none":  # it would limit nothing: refused rather than ignored
+                raise cv._fail(
+                    f"{fld}.max_speed", "None without a null-space objective (kind 'none')", self.max_speed
+                )
+            speed = cv.scalar(self.max_speed, f"{fld}.max_speed", positive=True)
         if kind == "none":
             return {"kind": "none"}
         if kind == "callback":
@@ -555,8 +575,8 @@ class Redundancy:
                 raise cv._fail(f"{fld}.psi", "a callable q -> psi (n,)", self.psi)
             if self.jacobian is not None and not callable(self.jacobian):
                 raise cv._fail(f"{fld}.jacobian", "None or a callable q -> d psi / dq (n, n)", self.jacobian)
-            return {"kind": "callback", "psi": self.psi, "jacobian": self.jacobian}
-        out: dict[str, Any] = {"kind": kind, "gain": gain}
+            return {"kind": "callback", "psi": self.psi, "jacobian": self.jacobian, "max_speed": speed}
+        out: dict[str, Any] = {"kind": kind, "gain": gain, "max_speed": speed}
         if kind == "rest_posture":
             out["q_rest"] = cv.vector(self.q_rest, n, f"{fld}.q_rest")
         elif kind == "manipulability":
@@ -582,6 +602,7 @@ class Redundancy:
             None if offset is None else [float(v) for v in offset],
             d.get("psi"),
             d.get("jacobian"),
+            None if d.get("max_speed") is None else float(d["max_speed"]),
         )
 
 
