@@ -10,6 +10,8 @@ along that direction, so that every objective has something to do."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -39,12 +41,22 @@ def seven() -> avservo.Scenario:
     return avservo.scenario_for(arm, points, q0=Q0, duration=60.0)
 
 
-def _null_term(sc: avservo.Scenario, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-    """(I - Jhat^+ Jhat) psi as the controller applies it at (q, qd), the true image, the initial
-    estimates: qd_r with the scenario's objective minus qd_r without."""
+@pytest.fixture(scope="module")
+def at_default() -> avservo.Scenario:
+    """The same arm and points at scenario_for's default posture (Q_DEFAULT, unrounded)."""
+    arm, points = _arm_and_points()
+    return avservo.scenario_for(arm, points, duration=15.0)
+
+
+def _null_term(sc: avservo.Scenario, q: np.ndarray, qd: np.ndarray, believed: bool = False) -> np.ndarray:
+    """(I - Jhat^+ Jhat) psi as the controller applies it at (q, qd), at rest in the image, the
+    initial estimates: qd_r with the scenario's objective minus qd_r without. The image is the
+    true one (what the controller measures in a run), or with ``believed`` its own model's (what
+    the design reads: Jhat depends on the measured image)."""
     free = sc.copy()
     free.redundancy = Redundancy()
-    x = sc.camera.project(np.array([sc.robot.point(q, p.link, p.offset) for p in sc.points])).reshape(-1)
+    robot, cam, pts = avservo.design.believed_model(sc) if believed else (sc.robot, sc.camera, sc.points)
+    x = cam.project(np.array([robot.point(q, p.link, p.offset) for p in pts])).reshape(-1)
     outs = []
     for s in (sc, free):
         ctl = avservo.AdaptiveController(s)
@@ -98,3 +110,178 @@ def test_max_speed_round_trips_through_the_core_dict(seven):
     back = Redundancy.from_core(sc.redundancy.to_core(sc.estimate.robot, 7))
     assert back.max_speed == 0.3 and back.kind == "manipulability" and back.gain == 2.0
     assert Redundancy.from_core(Redundancy.joint_limits().to_core(sc.estimate.robot, 7)).max_speed is None
+
+
+# ------------------------------------------------------------ the design, design_redundancy
+
+#: the default circle's period (omega = 0.5 rad/s): the objectives are compared over the last one
+PERIOD = 4 * np.pi
+
+
+def _null_direction(sc: avservo.Scenario) -> np.ndarray:
+    """The unit null vector of the controller's image Jacobian at q0 (2m = 6, n = 7)."""
+    robot, cam, pts = avservo.design.believed_model(sc)
+    return np.linalg.svd(avservo.design.image_jacobian(robot, cam, pts, sc.q0))[2][-1]
+
+
+def test_the_leak_gain_bounds_the_true_leak_and_vanishes_for_points_on_one_link(seven):
+    """g of leak_gain bounds the true plant's image velocity per unit null-space speed of the
+    controller (the truth is one plant whose estimates are 20 % off); three points on the flange
+    see its whole pose, so their null space is the self-motion whatever the estimates: g = 0."""
+    g = avservo.null_space.leak_gain(seven)
+    sc = seven.copy()
+    sc.redundancy = Redundancy.rest_posture(Q_DEFAULT, gain=1.0)
+    q = np.asarray(Q0)
+    nu = _null_term(sc, q, np.zeros(7))
+    true_leak = avservo.design.image_jacobian(sc.robot, sc.camera, sc.points, q) @ nu
+    assert 0 < np.linalg.norm(true_leak) <= g * np.linalg.norm(nu)
+    arm, _ = _arm_and_points()
+    flange = [
+        FeaturePoint(6, [0, 0, 0.03]),
+        FeaturePoint(6, [0.06, 0, 0.03]),
+        FeaturePoint(6, [0, 0.06, 0.03]),
+    ]
+    one_link = avservo.scenario_for(arm, flange)
+    assert avservo.null_space.leak_gain(one_link) == 0.0
+    assert avservo.design_redundancy(one_link, Redundancy.joint_limits()).max_speed is None
+
+
+def test_the_designed_speed_limit_and_rates_are_the_rule(seven):
+    ns = avservo.null_space
+    alpha = float(seven.gains.alpha)
+    speed = ns.NULL_LEAK_PX * alpha / ns.leak_gain(seven)
+    # the rest posture at q0: psi = -gain (q - q0), whose slope in the null space is -gain
+    rest = avservo.design_redundancy(seven, Redundancy.rest_posture(seven.q0))
+    assert rest.kind == "rest_posture" and rest.q_rest == list(seven.q0)
+    assert rest.gain == pytest.approx(ns.NULL_RATE * alpha, rel=1e-6)
+    assert rest.max_speed == pytest.approx(speed, rel=1e-12)
+    # joint limits and manipulability: the slope of N psi along the null direction at q0,
+    # measured here with another step, is NULL_RATE alpha
+    u = _null_direction(seven)
+    for objective in (Redundancy.joint_limits(), Redundancy.manipulability(link=6)):
+        d = avservo.design_redundancy(seven, objective)
+        assert d.max_speed == pytest.approx(speed, rel=1e-12)
+        sc = seven.copy()
+        sc.redundancy = dataclasses.replace(d, max_speed=None)
+        h = 1e-4
+        ahead, behind = (_null_term(sc, seven.q0 + k * h * u, np.zeros(7), believed=True) for k in (1, -1))
+        slope = u @ (ahead - behind) / (2 * h)
+        assert abs(slope) == pytest.approx(ns.NULL_RATE * alpha, rel=1e-4), objective.kind
+    # a callback keeps its psi (its scale is the user's) and gets the limit; none stays none
+    psi = lambda q: -np.asarray(q)  # noqa: E731
+    cb = avservo.design_redundancy(seven, Redundancy.callback(psi))
+    assert cb.psi is psi and cb.gain == 1.0 and cb.max_speed == pytest.approx(speed, rel=1e-12)
+    assert avservo.design_redundancy(seven, Redundancy()) == Redundancy()
+
+
+def test_design_redundancy_refuses_what_it_cannot_design(seven):
+    with pytest.raises(avservo.ConfigError) as e:
+        avservo.design_redundancy(avservo.paper_scenario(), Redundancy.joint_limits())
+    assert e.value.field == "scenario"
+    with pytest.raises(avservo.ConfigError) as e:
+        avservo.design_redundancy(seven, "joint_limits")
+    assert e.value.field == "objective"
+    # three points on the flange: the null space is the elbow's swivel, which leaves the elbow
+    # joint (j4) where it is; with limits on that joint only, joint_limits has nothing to move
+    arm, _ = _arm_and_points()
+    for j in arm.joints:
+        if j.name != "j4":
+            j.lower, j.upper = -np.inf, np.inf
+    flange = [
+        FeaturePoint(6, [0, 0, 0.03]),
+        FeaturePoint(6, [0.06, 0, 0.03]),
+        FeaturePoint(6, [0, 0.06, 0.03]),
+    ]
+    sc = avservo.scenario_for(arm, flange, q0=Q_DEFAULT)
+    with pytest.raises(avservo.ConfigError, match="no slope in the null space") as e:
+        avservo.design_redundancy(sc, Redundancy.joint_limits())
+    assert e.value.field == "redundancy"
+    # 2m = n: no null space, nothing to design
+    tri = avservo.scenario("ur5-triangle")
+    assert avservo.design_redundancy(tri, Redundancy.joint_limits(gain=3.0)) == Redundancy.joint_limits(
+        gain=3.0
+    )
+
+
+def test_the_leak_grows_with_the_null_space_speed_as_the_rule_says(at_default):
+    """A psi that pushes along the null space for the whole run (a rest posture far out of
+    reach) against the run without objective: at the designed speed the image moves by at most
+    3 NULL_LEAK_PX (measured 0.21 px: the leak and the start of the motion), at 10 times the
+    speed by about the rule's g v / alpha = 10 NULL_LEAK_PX (measured 0.94 px over 1.0)."""
+    ns = avservo.null_space
+    sc = at_default.copy()
+    free = sc.copy()
+    free.redundancy = Redundancy()
+    base = avservo.simulate(free)
+    far = Redundancy.rest_posture(np.asarray(sc.q0) + 50 * _null_direction(sc))
+    designed = avservo.design_redundancy(sc, far)
+    late = base.t >= 5.0
+    moved = []
+    for factor in (1.0, 10.0):
+        sc.redundancy = dataclasses.replace(designed, max_speed=factor * designed.max_speed)
+        res = avservo.simulate(sc)
+        moved.append(np.linalg.norm(res.x - base.x, axis=2).max(axis=1)[late].max())
+    assert moved[0] < 3 * ns.NULL_LEAK_PX
+    assert 0.5 < moved[1] / (10 * ns.NULL_LEAK_PX) < 2.0
+
+
+@pytest.fixture(scope="module")
+def free_run(seven) -> avservo.SimResult:
+    sc = seven.copy()
+    sc.redundancy = Redundancy()
+    return avservo.simulate(sc)
+
+
+def _last_period(res: avservo.SimResult) -> np.ndarray:
+    return res.q[res.t >= res.t[-1] - PERIOD]
+
+
+def _rest_distance(res: avservo.SimResult) -> float:
+    return float(np.linalg.norm(_last_period(res) - np.asarray(Q_DEFAULT), axis=1).mean())
+
+
+def _limit_cost(res: avservo.SimResult) -> float:
+    """H = 1/(2n) sum ((q_i - mid_i) / range_i)^2, the joint-limit objective's cost."""
+    robot = res.scenario.robot
+    lo, hi = (np.array([getattr(j, k) for j in robot.joints]) for k in ("lower", "upper"))
+    return float(
+        np.mean(np.sum(((_last_period(res) - (lo + hi) / 2) / (hi - lo)) ** 2, axis=1) / (2 * len(lo)))
+    )
+
+
+def _manipulability(res: avservo.SimResult) -> float:
+    """sqrt(det(J J')) of the flange's origin (link 6), the manipulability objective's w."""
+    robot = res.scenario.robot
+    ws = [robot.point_jacobian(q, 6, np.zeros(3)) for q in _last_period(res)[::100]]
+    return float(np.mean([np.sqrt(np.linalg.det(j @ j.T)) for j in ws]))
+
+
+# measured over the last period of 60 s, without an objective (the self-motion drifts):
+# rest distance 3.09 rad, H 0.0196, w 0.0129; with each designed objective: rest distance 0.49
+# (rest posture and its callback), H 0.0048 (joint limits), w 0.0376 (manipulability); worst
+# image error after 5 s 0.57 px without, 0.35-0.37 px with
+OBJECTIVES = {
+    "rest_posture": (Redundancy.rest_posture(Q_DEFAULT), _rest_distance, -1),
+    "joint_limits": (Redundancy.joint_limits(), _limit_cost, -1),
+    "manipulability": (Redundancy.manipulability(link=6), _manipulability, +1),
+    "callback": (
+        Redundancy.callback(lambda q: np.asarray(Q_DEFAULT) - q, lambda q: -np.eye(7)),
+        _rest_distance,
+        -1,
+    ),
+}
+
+
+@pytest.mark.parametrize("kind", list(OBJECTIVES))
+def test_each_designed_objective_keeps_the_image_below_a_pixel_for_60_s_and_acts(seven, free_run, kind):
+    objective, measure, sign = OBJECTIVES[kind]
+    sc = seven.copy()
+    sc.redundancy = avservo.design_redundancy(sc, objective)
+    res = avservo.simulate(sc)
+    assert res.t[-1] == pytest.approx(60.0)
+    worst = float(res.point_errors[res.t >= 5.0].max())
+    assert worst < 1.0, f"{kind}: worst point {worst:.3f} px after the transient"
+    with_it, without = measure(res), measure(free_run)
+    assert sign * (with_it - without) > 0.5 * abs(without), (
+        f"{kind}: {with_it:.4g} against {without:.4g} without"
+    )

@@ -108,6 +108,7 @@ from .multi import (  # noqa: E402
     PinholeCamera,
     Redundancy,
 )
+from .null_space import design_redundancy  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
 from .random_arm import random_arm  # noqa: E402
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
@@ -124,6 +125,7 @@ __all__ += [
     "StiffnessReport",
     "check_stiffness",
     "design_gains",
+    "design_redundancy",
     "InertiaRepairWarning",
     "random_arm",
     "scenario_for",
