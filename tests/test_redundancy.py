@@ -172,6 +172,10 @@ def test_the_designed_speed_limit_and_rates_are_the_rule(seven):
     cb = avservo.design_redundancy(seven, Redundancy.callback(psi))
     assert cb.psi is psi and cb.gain == 1.0 and cb.max_speed == pytest.approx(speed, rel=1e-12)
     assert avservo.design_redundancy(seven, Redundancy()) == Redundancy()
+    # the default of scenario_for is the designed rest posture at q0
+    assert seven.redundancy.kind == "rest_posture"
+    assert seven.redundancy.gain == pytest.approx(rest.gain, rel=1e-12)
+    assert seven.redundancy.max_speed == pytest.approx(speed, rel=1e-12)
 
 
 def test_design_redundancy_refuses_what_it_cannot_design(seven):

@@ -1025,7 +1025,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       estimate) - w and max(truth, estimate) + w, w = estimate_error |truth| (+ 1e-3), shrunk
       until every depth estimate over the box at q0 is at least half its true depth;
     - ``gains``, else :func:`design_gains` (``design`` = dict of its keyword arguments);
-    - ``redundancy``: the rest posture q0 at gain alpha / 5 when n > 2m (else none);
+    - ``redundancy``: the rest posture q0 when n > 2m (else none), its gain (alpha / 5) and
+      null-space speed limit by :func:`avservo.design_redundancy`;
     - ``dt`` = 1e-3 s, ``duration`` = 20 s, ``sampling`` = None, ``name`` = "<robot>-scenario";
     - ``limits`` = False. ``limits=True`` keeps the torque within the actuators' limits the
       model gives (:attr:`avservo.Joint.effort`; a joint without one is a
@@ -1174,9 +1175,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
 
         _within_limits(sc, effort)
     if "redundancy" not in o:
-        sc.redundancy = (
-            Redundancy.rest_posture(sc.q0, gain=float(gains.alpha) / 5.0) if n > 2 * m else Redundancy()
-        )
+        from .null_space import design_redundancy
+
+        sc.redundancy = design_redundancy(sc, Redundancy.rest_posture(sc.q0)) if n > 2 * m else Redundancy()
     sc.info()  # validates everything (ranks, bounds, gains) now, naming the field
     return sc
 
