@@ -289,3 +289,26 @@ def test_each_designed_objective_keeps_the_image_below_a_pixel_for_60_s_and_acts
     assert sign * (with_it - without) > 0.5 * abs(without), (
         f"{kind}: {with_it:.4g} against {without:.4g} without"
     )
+
+
+def test_a_run_driven_into_a_singular_posture_says_so(seven, at_default):
+    """A psi pushing along the null space at three times the designed speed for the whole run
+    takes the arm into a posture where Jhat loses rank (at 18.9 s, 5.2 rad from q0; the step
+    that fails reports a z_hat far out of range inside an RK4 stage): the DivergenceError names
+    the falling conditioning and the objective. An early divergence of a too stiff loop (a rest
+    posture at 100 times its designed gain, no limit) gets no such note."""
+    sc = at_default.copy()
+    sc.duration = 25.0
+    far = avservo.design_redundancy(sc, Redundancy.rest_posture(np.asarray(sc.q0) + 50 * _null_direction(sc)))
+    sc.redundancy = dataclasses.replace(far, max_speed=3 * far.max_speed)
+    with pytest.raises(avservo.DivergenceError) as e:
+        avservo.simulate(sc)
+    assert "approaching a singular posture" in str(e.value) and "rest_posture" in e.value.cause
+    assert e.value.t > 10.0
+    stiff = seven.copy()
+    stiff.duration = 1.0
+    rest = avservo.design_redundancy(stiff, Redundancy.rest_posture(Q_DEFAULT))
+    stiff.redundancy = dataclasses.replace(rest, gain=100 * rest.gain, max_speed=None)
+    with pytest.raises(avservo.DivergenceError) as e:
+        avservo.simulate(stiff)
+    assert e.value.t < 0.1 and "singular posture" not in str(e.value)

@@ -195,3 +195,59 @@ def design_redundancy(scenario: Any, objective: Any = None) -> Any:
             "an objective whose psi moves the null space at q0",
         )
     return dataclasses.replace(red, gain=NULL_RATE * alpha / kappa, max_speed=speed)
+
+
+#: A divergence is put down to a singular posture when the smallest singular value of the
+#: controller's image Jacobian has fallen below this share of its value at q0.
+SINGULAR_SHARE = 0.5
+
+
+def explain_singular(error: Any, scenario: Any) -> None:
+    """Adds, in place, to a :class:`avservo.DivergenceError` of a chain run (its message and
+    ``cause``) what a lost rank of Jhat Jhat' looks like before it is lost: when the smallest
+    singular value of the controller's image Jacobian (its model at its initial estimates, along
+    the recorded joint angles of ``error.partial``) has fallen below :data:`SINGULAR_SHARE` of
+    its value at q0, the arm was approaching a singular posture, and the step that failed (often
+    a z_hat far out of range inside an RK4 stage, where qd_r is already huge) is its symptom.
+    With a null-space objective it names the objective and how far it moved the joints."""
+    from .design import believed_model, image_jacobian
+
+    partial = error.partial
+    if partial is None or not getattr(scenario, "is_chain", False):
+        return
+    get = partial.get if isinstance(partial, dict) else lambda k: getattr(partial, k, None)
+    t, q = get("t"), get("q")
+    if t is None or q is None or len(t) < 2:
+        return
+    t = np.asarray(t, dtype=float)
+    q = np.asarray(q, dtype=float).reshape(len(t), -1)
+    robot, cam, pts = believed_model(scenario)
+
+    def smallest(qq: NDArray[np.float64]) -> float:
+        try:
+            return float(np.linalg.svd(image_jacobian(robot, cam, pts, qq), compute_uv=False)[-1])
+        except ConfigError:  # a point behind the believed camera: no conditioning to report
+            return math.nan
+
+    s0, s1 = smallest(q[0]), smallest(q[-1])
+    if not (s0 > 0 and s1 < SINGULAR_SHARE * s0):
+        return
+    note = (
+        f"likely cause: the arm was approaching a singular posture, where Jhat Jhat' loses rank: the "
+        f"smallest singular value of the controller's image Jacobian fell from {s0:.3g} px/rad at q0 "
+        f"to {s1:.3g} px/rad at t = {t[-1]:.4g} s"
+    )
+    red = scenario.redundancy
+    if red is not None and red.kind != "none" and 2 * len(scenario.points) < len(q[0]):
+        if red.max_speed is None:
+            speed, fix = "no speed limit", "avservo.design_redundancy(sc) designs its gain and speed limit"
+        else:
+            speed, fix = f"max_speed {red.max_speed:.3g} rad/s", "a lower max_speed or gain slows it"
+        note += (
+            f", {float(np.linalg.norm(q[-1] - q[0])):.3g} rad from q0: the null-space objective "
+            f"({red.kind}, {speed}) moves the joints along the self-motion, and psi of (36) takes "
+            f"no account of the image Jacobian's rank; {fix}, an objective whose optimum is away "
+            "from singular postures avoids it"
+        )
+    error.cause = f"{error.cause}; {note}"
+    error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])

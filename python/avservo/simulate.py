@@ -210,10 +210,12 @@ def _stiffness_first(sc: Any, controller: Any, check: bool, every: int = 1) -> A
 
 
 def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:
+    from .null_space import explain_singular
     from .stiffness import explain_divergence
 
     if isinstance(controller, str):
         explain_divergence(e, sc, controller, report)
+    explain_singular(e, sc)
 
 
 @dataclass
