@@ -1096,7 +1096,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             buf,
             ..
         } = ws;
-        let b = carve(buf.as_mut(), dims);
+        let mut b = carve(buf.as_mut(), dims);
         let g = &self.gains;
         // desired paths, errors and the reference image velocity (9)-(10)
         let mut trig = None;
@@ -1178,66 +1178,15 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         } else {
             self.null_space(meas, rws, b.psi, b.psi_dot, b.psi_tmp, b.q_tmp, psi_jac)?;
             if self.max_null_speed.is_finite() && self.has_objective() {
-                // N psi and its time derivative: (36) and (14) with xdot_r = 0, into qd_r and
-                // qdd_r (overwritten below); then psi scaled so that N psi saturates
-                let zero: &[f64] = b.zero;
-                pinv::with_dims(
-                    n,
-                    m2,
-                    pinv::Reference {
-                        jh: self.camera.jhat(cws),
-                        jd: self.camera.jhat_dot(cws),
-                        psi: b.psi,
-                        psi_dot: b.psi_dot,
-                        z_hat: self.camera.z_hat(cws),
-                        z_hat_dot: self.camera.z_hat_dot(cws),
-                        xr_d: zero,
-                        xr_dd: zero,
-                        qd: meas.qd,
-                        a: b.a,
-                        b: b.b,
-                        bd: b.bd,
-                        lam: b.lam,
-                        lam_d: b.lam_d,
-                        tmp_n: b.tmp_n,
-                        tmp_n2: b.tmp_n2,
-                        qd_r: b.qd_r,
-                        qdd_r: b.qdd_r,
-                        s: b.s,
-                    },
-                )
-                .map_err(|ratio| Cause::JacobianRankLost(ratio.max(0.0)))?;
+                // N psi and its time derivative (into qd_r and qdd_r, overwritten below); then
+                // psi scaled so that N psi saturates
+                self.reference(cws, &mut b, meas.qd, true)?;
                 saturate_null_space(self.max_null_speed, b.qd_r, b.qdd_r, b.psi, b.psi_dot);
             }
         }
 
         // qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat'
-        pinv::with_dims(
-            n,
-            m2,
-            pinv::Reference {
-                jh: self.camera.jhat(cws),
-                jd: self.camera.jhat_dot(cws),
-                psi: b.psi,
-                psi_dot: b.psi_dot,
-                z_hat: self.camera.z_hat(cws),
-                z_hat_dot: self.camera.z_hat_dot(cws),
-                xr_d: b.xr_d,
-                xr_dd: b.xr_dd,
-                qd: meas.qd,
-                a: b.a,
-                b: b.b,
-                bd: b.bd,
-                lam: b.lam,
-                lam_d: b.lam_d,
-                tmp_n: b.tmp_n,
-                tmp_n2: b.tmp_n2,
-                qd_r: b.qd_r,
-                qdd_r: b.qdd_r,
-                s: b.s,
-            },
-        )
-        .map_err(|ratio| Cause::JacobianRankLost(ratio.max(0.0)))?;
+        self.reference(cws, &mut b, meas.qd, false)?;
 
         // Y_d(q, qd, qd_r, qdd_r) theta_d and Y_d' s (19)/(39) on the nominal robot model
         let (y_theta, yt_s) =
@@ -1265,6 +1214,51 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             return Err(Cause::NotFinite("the controller's torque u"));
         }
         Ok(())
+    }
+
+    /// qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat', into `b`; with
+    /// `null_only` at xdot_r = 0 (and its derivative 0): the null-space term `N psi` alone and
+    /// its time derivative.
+    #[inline(always)]
+    fn reference(
+        &self,
+        cws: &C::Ws,
+        b: &mut Bufs<'_>,
+        qd: &[f64],
+        null_only: bool,
+    ) -> std::result::Result<(), Cause> {
+        let DynSizes { n, m, .. } = self.dims();
+        let (xr_d, xr_dd): (&[f64], &[f64]) = if null_only {
+            (b.zero, b.zero)
+        } else {
+            (b.xr_d, b.xr_dd)
+        };
+        pinv::with_dims(
+            n,
+            2 * m,
+            pinv::Reference {
+                jh: self.camera.jhat(cws),
+                jd: self.camera.jhat_dot(cws),
+                psi: b.psi,
+                psi_dot: b.psi_dot,
+                z_hat: self.camera.z_hat(cws),
+                z_hat_dot: self.camera.z_hat_dot(cws),
+                xr_d,
+                xr_dd,
+                qd,
+                a: b.a,
+                b: b.b,
+                bd: b.bd,
+                lam: b.lam,
+                lam_d: b.lam_d,
+                tmp_n: b.tmp_n,
+                tmp_n2: b.tmp_n2,
+                qd_r: b.qd_r,
+                qdd_r: b.qdd_r,
+                s: b.s,
+            },
+        )
+        .map_err(|ratio| Cause::JacobianRankLost(ratio.max(0.0)))
     }
 
     /// Whether the tracker has a null-space objective (a built-in one or a callback).
