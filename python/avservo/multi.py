@@ -575,8 +575,9 @@ class Redundancy:
                 raise cv._fail(f"{fld}.psi", "a callable q -> psi (n,)", self.psi)
             if self.jacobian is not None and not callable(self.jacobian):
                 raise cv._fail(f"{fld}.jacobian", "None or a callable q -> d psi / dq (n, n)", self.jacobian)
-            return {"kind": "callback", "psi": self.psi, "jacobian": self.jacobian, "max_speed": speed}
-        out: dict[str, Any] = {"kind": kind, "gain": gain, "max_speed": speed}
+            out: dict[str, Any] = {"kind": "callback", "psi": self.psi, "jacobian": self.jacobian}
+        else:
+            out = {"kind": kind, "gain": gain}
         if kind == "rest_posture":
             out["q_rest"] = cv.vector(self.q_rest, n, f"{fld}.q_rest")
         elif kind == "manipulability":
@@ -585,6 +586,8 @@ class Redundancy:
             )
             pt = p.to_core(chain, fld)
             out["link"], out["offset"] = pt["link"], pt["offset"]
+        if speed is not None:  # absent: no limit (as the core writes it)
+            out["max_speed"] = speed
         return out
 
     @classmethod
