@@ -101,7 +101,11 @@ def test_scenario_for_sets_up_what_it_documents():
     lo, hi = np.array(sc.bounds.min), np.array(sc.bounds.max)
     assert np.all(lo <= info["theta_z_true"]) and np.all(info["theta_z_true"] <= hi)
     assert np.all(lo <= info["theta_z0"]) and np.all(info["theta_z0"] <= hi)
-    assert sc.redundancy.kind == "rest_posture" and sc.redundancy.gain == sc.gains.alpha / 5  # 2m < n
+    # 2m < n: the rest posture of design_redundancy (its null-space slope alpha / 5 by central
+    # differences, and a speed limit)
+    assert sc.redundancy.kind == "rest_posture" and sc.redundancy.q_rest == list(sc.q0)
+    assert sc.redundancy.gain == pytest.approx(sc.gains.alpha / 5, rel=1e-6)
+    assert sc.redundancy.max_speed == avservo.design_redundancy(sc, sc.redundancy).max_speed
     assert not st.stiffness(sc).stiff
 
 
