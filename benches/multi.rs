@@ -1,8 +1,10 @@
 //! Criterion benchmarks of the Section IV loop on a generic chain: the controller evaluation
 //! (36)–(43) and one 1 ms RK4 step of the closed loop for the 6-joint, 3-point preset
 //! `ur5-triangle`, and their parts (camera regressors and Jhat, each alone and together; plant
-//! forward dynamics). The parts run at one fixed state, so the joint sines the workspaces
-//! remember are reused there; the step changes q at every stage and computes them.
+//! forward dynamics); the evaluation of `puma560-two-points` also with its null-space speed
+//! limited (`ChainScenario::max_null_speed`: one more evaluation of (36) for N psi). The parts
+//! run at one fixed state, so the joint sines the workspaces remember are reused there; the
+//! step changes q at every stage and computes them.
 
 use std::hint::black_box;
 
@@ -13,10 +15,14 @@ use avservo::vision::VisionEval;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
 
-/// The preset's run and its state after `n` steps (a representative mid-run state).
-fn mid_run(name: &str, n: usize) -> (MultiSim, f64, DVector<f64>) {
+/// The preset's run and its state after `n` steps (a representative mid-run state), with the
+/// null-space speed limited to `max_null_speed` (rad/s) if given.
+fn mid_run(name: &str, n: usize, max_null_speed: Option<f64>) -> (MultiSim, f64, DVector<f64>) {
     let (sim, _) = preset(name)
-        .and_then(|s| s.build(None))
+        .and_then(|mut s| {
+            s.max_null_speed = max_null_speed;
+            s.build(None)
+        })
         .expect("a valid preset");
     let mut ws = sim.work();
     let mut x = sim.x0.clone();
@@ -29,8 +35,35 @@ fn mid_run(name: &str, n: usize) -> (MultiSim, f64, DVector<f64>) {
 }
 
 fn bench(c: &mut Criterion) {
+    {
+        // the null-space speed limit's cost: the evaluation with the limit binding
+        let (sim, t, x) = mid_run("puma560-two-points", 1000, Some(1e-3));
+        let l = sim.layout;
+        let xs = x.as_slice();
+        let (q, qd) = (&xs[0..l.n], &xs[l.n..2 * l.n]);
+        let mut pw = sim.plant.workspace();
+        sim.plant.observe(q, qd, &mut pw);
+        let meas = MultiMeasurement {
+            t,
+            q,
+            qd,
+            x: pw.x.as_slice(),
+            xdot: pw.xdot.as_slice(),
+        };
+        let est = l.estimates(xs);
+        let mut cw = sim.tracker.workspace();
+        c.bench_function(
+            "puma560-two-points: MultiTracker::evaluate, null-space speed limited",
+            |b| {
+                b.iter(|| {
+                    sim.tracker
+                        .evaluate(black_box(&meas), black_box(&est), &mut cw)
+                })
+            },
+        );
+    }
     for name in ["ur5-triangle", "puma560-two-points"] {
-        let (sim, t, x) = mid_run(name, 1000);
+        let (sim, t, x) = mid_run(name, 1000, None);
         let mut ws = sim.work();
         let l = sim.layout;
         let xs = x.as_slice();
