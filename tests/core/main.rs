@@ -26,4 +26,5 @@ mod multi;
 mod multi_alloc;
 mod projection;
 mod sampled;
+mod sensors;
 mod vision;
