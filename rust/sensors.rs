@@ -259,10 +259,12 @@ fn quantize(v: f64, step: f64) -> f64 {
 /// The running state of the camera model for m points: frames in flight, the held frame, the
 /// velocity estimate. Fixed capacity, allocated once (no allocation while running).
 ///
-/// Timing: a frame is exposed at the first point of the plant's integration grid at or after
-/// `k / rate_hz` (the loop calls [`Self::expose`] there), delivered `latency` later and held
-/// until the next one. The image velocity is the filtered difference of successive delivered
-/// frames divided by the time between their actual exposures.
+/// Timing: a frame is exposed at the point of the plant's integration grid nearest
+/// `k / rate_hz` ([`Self::due`]; the loop calls [`Self::expose`] there, after the control update
+/// of that instant when the point is a control instant, so that update does not see it even at
+/// zero latency), delivered `latency` later and held until the next one. The image velocity is
+/// the filtered difference of successive delivered frames divided by the time between their
+/// actual exposures.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CameraState {
     model: RealCamera,
