@@ -10,6 +10,7 @@
 mod common;
 
 mod alloc;
+mod baseline_laws;
 mod baselines;
 mod camera;
 mod chain;
@@ -24,6 +25,7 @@ mod isa;
 mod model;
 mod multi;
 mod multi_alloc;
+mod orders;
 mod projection;
 mod sampled;
 mod sensors;
