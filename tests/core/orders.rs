@@ -6,11 +6,10 @@
 //! `x + h k1`) keeps the method consistent but drops it to second order, which these see.
 
 use avservo::continuous::Record;
-use avservo::multi::MultiMeasurement;
-use avservo::plant::PlantModel;
-use avservo::sampled::{Adaptation, AdaptiveSampled, Command, Controller, SampledSim, Sampling};
-use avservo::sensors::{Actuators, CameraModel, EncoderModel};
+use avservo::sampled::SampledSim;
 use avservo::Scenario;
+
+use crate::common::sampled::{chain_loop, ideal, Hold};
 
 /// The state a record ends in: q, qd and the estimates.
 fn final_state(r: &Record) -> Vec<f64> {
@@ -52,6 +51,16 @@ fn orders(label: &str, errors: &[f64], range: std::ops::Range<f64>) {
     }
 }
 
+/// The orders at steps `h`, `h/2`, `h/4` of the states `end(step)`, against `end(h / 64)`.
+fn halving(label: &str, end: impl Fn(f64) -> Vec<f64>, h: f64, range: std::ops::Range<f64>) {
+    let reference = end(h / 64.0);
+    let errors: Vec<f64> = [h, h / 2.0, h / 4.0]
+        .iter()
+        .map(|&dt| distance(&end(dt), &reference))
+        .collect();
+    orders(label, &errors, range);
+}
+
 fn paper_final(dt: f64, duration: f64) -> Vec<f64> {
     let mut sc = Scenario::paper();
     sc.dt = dt;
@@ -72,58 +81,28 @@ fn chain_final(dt: f64, duration: f64) -> Vec<f64> {
 }
 
 /// The continuous loop's RK4 on the paper's arm: the state (q, qd and every estimate) after
-/// 0.25 s at steps of 250, 125 and 62.5 us against 7.8 us; the paper's gains have a mode near
+/// 0.25 s at steps of 250, 125 and 62.5 us against 3.9 us; the paper's gains have a mode near
 /// -1960 1/s, so the steps stay well inside RK4's asymptotic range.
 #[test]
 fn continuous_rk4_is_fourth_order_on_the_paper_arm() {
-    let reference = paper_final(2.5e-4 / 32.0, 0.25);
-    let errors: Vec<f64> = [2.5e-4, 1.25e-4, 6.25e-5]
-        .iter()
-        .map(|&dt| distance(&paper_final(dt, 0.25), &reference))
-        .collect();
-    orders("continuous RK4, paper's arm", &errors, 3.6..4.4);
+    halving(
+        "continuous RK4, paper's arm",
+        |dt| paper_final(dt, 0.25),
+        2.5e-4,
+        3.6..4.4,
+    );
 }
 
 /// The same on the UR5 with three feature points (the Section IV loop): steps of 1, 0.5 and
 /// 0.25 ms against 16 us over 0.5 s.
 #[test]
 fn continuous_rk4_is_fourth_order_on_a_chain() {
-    let reference = chain_final(1e-3 / 64.0, 0.5);
-    let errors: Vec<f64> = [1e-3, 5e-4, 2.5e-4]
-        .iter()
-        .map(|&dt| distance(&chain_final(dt, 0.5), &reference))
-        .collect();
-    orders("continuous RK4, ur5-triangle", &errors, 3.6..4.4);
-}
-
-/// A controller that holds one torque whatever it measures.
-struct Hold(Vec<f64>);
-
-impl Controller for Hold {
-    fn n_estimates(&self) -> (usize, usize, usize) {
-        (0, 0, 0)
-    }
-    fn update(
-        &mut self,
-        m: &MultiMeasurement,
-        _period: f64,
-        cmd: &mut Command,
-    ) -> Result<(), avservo::error::Cause> {
-        cmd.u.copy_from_slice(&self.0);
-        cmd.x_d.copy_from_slice(m.x);
-        Ok(())
-    }
-}
-
-fn ideal(rate: f64, substeps: usize) -> Sampling {
-    Sampling {
-        period: 1.0 / rate,
-        substeps,
-        camera: CameraModel::Ideal,
-        encoders: EncoderModel::Ideal,
-        actuators: Actuators::unlimited(),
-        seed: 0,
-    }
+    halving(
+        "continuous RK4, ur5-triangle",
+        |dt| chain_final(dt, 0.5),
+        1e-3,
+        3.6..4.4,
+    );
 }
 
 /// The sampled loop's plant on a chain: under a held torque the UR5's state after 0.4 s at 2, 4
@@ -167,30 +146,11 @@ fn the_sampled_loop_converges_at_first_order_on_a_chain() {
     let errors: Vec<f64> = [4000.0, 8000.0, 16000.0]
         .iter()
         .map(|&rate| {
-            let (msim, init) = cs.build(None).unwrap();
-            let n = msim.layout.n;
-            let x0 = msim.x0.as_slice().to_vec();
-            let avservo::multisim::MultiSim { plant, tracker, .. } = msim;
-            let mut ctl = AdaptiveSampled::build(
-                tracker,
-                init.theta_d.as_slice(),
-                init.theta_k.as_slice(),
-                init.theta_z.as_slice(),
-                Adaptation::ALL,
-            )
-            .unwrap();
-            assert_eq!(plant.dof(), n);
+            let mut l = chain_loop(&cs);
             let sub = (16000.0 / rate) as usize;
-            let s = SampledSim::build(
-                plant,
-                ideal(rate, sub),
-                &x0[..n],
-                &x0[n..2 * n],
-                t_end,
-                None,
-            )
-            .unwrap();
-            let out = s.run(&mut ctl);
+            let s =
+                SampledSim::build(l.plant, ideal(rate, sub), &l.q0, &l.qd0, t_end, None).unwrap();
+            let out = s.run(&mut l.controller);
             assert!(out.divergence.is_none(), "{:?}", out.divergence);
             distance(&final_state(&out.record), &reference)
         })

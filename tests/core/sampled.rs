@@ -10,21 +10,12 @@ use avservo::sensors::{
 use avservo::Scenario;
 use nalgebra::{Vector2, Vector3};
 
+use crate::common::sampled::{chain_loop, ideal, Hold};
+
 fn plant(sc: &Scenario) -> Plant {
     Plant {
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
-    }
-}
-
-fn ideal(rate: f64, substeps: usize) -> Sampling {
-    Sampling {
-        period: 1.0 / rate,
-        substeps,
-        camera: CameraModel::Ideal,
-        encoders: EncoderModel::Ideal,
-        actuators: Actuators::unlimited(),
-        seed: 0,
     }
 }
 
@@ -391,26 +382,21 @@ fn camera_velocity_uses_the_actual_time_between_exposures() {
 fn a_chain_with_three_points_runs_in_the_sampled_loop() {
     let mut cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
     cs.duration = 0.3;
-    let (msim, init) = cs.build(None).unwrap();
+    let (msim, _) = cs.build(None).unwrap();
     let cont = msim.run(1);
     assert!(cont.1.is_none());
     let n = msim.layout.n;
-    let (q0, qd0) = (
-        msim.x0.as_slice()[..n].to_vec(),
-        msim.x0.as_slice()[n..2 * n].to_vec(),
-    );
-    let lyap = msim.lyapunov_function().clone();
-    let avservo::multisim::MultiSim { plant, tracker, .. } = msim;
-    let mut ctl = AdaptiveSampled::build(
-        tracker,
-        init.theta_d.as_slice(),
-        init.theta_k.as_slice(),
-        init.theta_z.as_slice(),
-        Adaptation::ALL,
+    let mut l = chain_loop(&cs);
+    let s = SampledSim::build(
+        l.plant,
+        ideal(8000.0, 1),
+        &l.q0,
+        &l.qd0,
+        0.3,
+        Some(l.lyapunov),
     )
     .unwrap();
-    let s = SampledSim::build(plant, ideal(8000.0, 1), &q0, &qd0, 0.3, Some(lyap)).unwrap();
-    let out = s.run(&mut ctl);
+    let out = s.run(&mut l.controller);
     assert!(out.divergence.is_none(), "{:?}", out.divergence);
     let r = &out.record;
     assert_eq!(r.x.len(), 6 * r.rows);
@@ -768,26 +754,6 @@ fn a_non_finite_row_stops_the_run_naming_the_quantity() {
     }
 }
 
-/// A controller that holds one torque, whatever it measures (the plant then swings freely
-/// under gravity and that torque).
-struct Hold([f64; 3]);
-
-impl avservo::sampled::Controller for Hold {
-    fn n_estimates(&self) -> (usize, usize, usize) {
-        (0, 0, 0)
-    }
-    fn update(
-        &mut self,
-        m: &avservo::multi::MultiMeasurement,
-        _period: f64,
-        cmd: &mut avservo::sampled::Command,
-    ) -> Result<(), avservo::error::Cause> {
-        cmd.u.copy_from_slice(&self.0);
-        cmd.x_d.copy_from_slice(m.x);
-        Ok(())
-    }
-}
-
 /// Between control updates the plant is integrated by classical RK4: under a held torque the
 /// state after 0.4 s converges at fourth order in the plant step (the error halves 16 times
 /// per halving of the step).
@@ -797,7 +763,7 @@ fn the_plant_is_integrated_at_fourth_order_between_updates() {
     let end = |substeps: usize| -> Vec<f64> {
         let out = sim(&sc, ideal(20.0, substeps), 0.4)
             .unwrap()
-            .run(&mut Hold([0.0, 60.0, 20.0]));
+            .run(&mut Hold(vec![0.0, 60.0, 20.0]));
         assert!(out.divergence.is_none());
         let r = &out.record;
         let k = r.rows - 1;

@@ -6,16 +6,16 @@
 //! and its first-order roll-off); and in the sampled loop the controller sees, at each update,
 //! the true image at the exposure time the configured latency earlier, on the plant's grid.
 
-use avservo::multi::MultiMeasurement;
 use avservo::plant::{Plant, PlantModel};
-use avservo::sampled::{Command, Controller, SampledRecord, SampledSim, Sampling};
+use avservo::sampled::{SampledRecord, SampledSim};
 use avservo::sensors::{
-    Actuators, CameraModel, CameraState, DifferenceFilter, EncoderModel, EncoderState, Encoders,
-    RealCamera, Rng,
+    CameraModel, CameraState, DifferenceFilter, EncoderState, Encoders, RealCamera, Rng,
 };
 use avservo::Scenario;
 use nalgebra::Complex;
 use std::f64::consts::PI;
+
+use crate::common::sampled::{sampling, Hold};
 
 fn camera(
     rate_hz: f64,
@@ -355,37 +355,6 @@ fn velocity_filter_frequency_response_is_a_first_order_low_pass_of_the_derivativ
 }
 
 // ------------------------------------------------------------------ latency in the sampled loop
-
-/// A controller that holds one torque whatever it measures (the plant then moves under gravity
-/// and that torque), so that two loops on the same plant grid integrate the same trajectory.
-struct Hold(Vec<f64>);
-
-impl Controller for Hold {
-    fn n_estimates(&self) -> (usize, usize, usize) {
-        (0, 0, 0)
-    }
-    fn update(
-        &mut self,
-        m: &MultiMeasurement,
-        _period: f64,
-        cmd: &mut Command,
-    ) -> Result<(), avservo::error::Cause> {
-        cmd.u.copy_from_slice(&self.0);
-        cmd.x_d.copy_from_slice(m.x);
-        Ok(())
-    }
-}
-
-fn sampling(period: f64, substeps: usize, camera: CameraModel) -> Sampling {
-    Sampling {
-        period,
-        substeps,
-        camera,
-        encoders: EncoderModel::Ideal,
-        actuators: Actuators::unlimited(),
-        seed: 0,
-    }
-}
 
 /// The plant's true image at every point of its integration grid (step `h`): a run with an
 /// ideal camera, one plant step a period.

@@ -5,3 +5,4 @@
 pub mod alloc;
 pub mod lyapunov;
 pub mod numeric;
+pub mod sampled;
