@@ -6,6 +6,7 @@ copy of the tree, one at a time, and expects the tests the patch names to fail.
     python3 scripts/plant.py 01 sensors-shared   # the patches whose file names contain these
     python3 scripts/plant.py --list              # the patches and what each plants
     python3 scripts/plant.py --rev main          # plant into another commit than HEAD
+    python3 scripts/plant.py --every 11 15       # run all of a patch's commands: every test it fails
 
 A patch is a ``git diff`` with a header before it::
 
@@ -39,6 +40,7 @@ import subprocess
 import sys
 import sysconfig
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -151,7 +153,9 @@ def build(rust_tests: bool, extension: bool) -> str | None:
         if r.returncode:
             return r.stderr[-3000:]
     if extension:
-        r = run(["cargo", "rustc", "--release", "--lib", "--features", "python", "--crate-type", "cdylib"], tree)
+        r = run(
+            ["cargo", "rustc", "--release", "--lib", "--features", "python", "--crate-type", "cdylib"], tree
+        )
         if r.returncode:
             return r.stderr[-3000:]
         so = WORK / "cargo" / "release" / "libavservo.so"
@@ -167,28 +171,59 @@ def command(kind: str, args: list[str]) -> tuple[list[str], Path]:
     paths = [str(tree / a) for a in args]
     scratch_dir = WORK / "pytest"
     scratch_dir.mkdir(parents=True, exist_ok=True)
-    return [sys.executable, "-m", "pytest", "-x", "-q", "-p", "no:cacheprovider", "--rootdir", str(tree), *paths], scratch_dir
+    return [
+        sys.executable,
+        "-m",
+        "pytest",
+        "-x",
+        "-q",
+        "-p",
+        "no:cacheprovider",
+        "--rootdir",
+        str(tree),
+        *paths,
+    ], scratch_dir
 
 
 def failures(kind: str, out: str) -> list[str]:
     if kind == "rust":
         return re.findall(r"^---- (\S+) stdout ----", out, re.M)
-    return re.findall(r"^FAILED (\S+)", out, re.M) + re.findall(r"^ERROR (\S+)", out, re.M)
+    found = re.findall(r"^FAILED (\S+)", out, re.M) + re.findall(r"^ERROR (\S+)", out, re.M)
+    return [re.sub(r"^.*?(?=tests/)", "", f) for f in found]
 
 
-def run_tests(tests: list[tuple[str, list[str]]]) -> Outcome:
+def run_tests(
+    tests: list[tuple[str, list[str]]], every: bool = False, before_py: Callable[[], str | None] | None = None
+) -> Outcome:
+    """Runs the commands in order; stops at the first that fails unless ``every``. ``before_py``
+    is called once before the first Python command (it builds the extension; a complaint is a
+    tree that does not build)."""
+    caught: Outcome | None = None
     for kind, args in tests:
+        if kind == "py" and before_py is not None:
+            err, before_py = before_py(), None
+            if err:
+                return Outcome("error", "does not build", [err])
         cmd, cwd = command(kind, args)
         try:
             r = run(cmd, cwd, TIMEOUT)
         except subprocess.TimeoutExpired:
-            return Outcome("caught", f"{kind} {' '.join(args)}", ["(timed out)"])
-        if r.returncode:
+            out = Outcome("caught", f"{kind} {' '.join(args)}", ["(timed out)"])
+        else:
+            if not r.returncode:
+                continue
             failed = failures(kind, r.stdout + r.stderr)
             if not failed:
                 return Outcome("error", f"{kind} {' '.join(args)}", [(r.stdout + r.stderr)[-2000:]])
-            return Outcome("caught", f"{kind} {' '.join(args)}", failed)
-    return Outcome("survived")
+            out = Outcome("caught", f"{kind} {' '.join(args)}", failed)
+        if not every:
+            return out
+        if caught is None:
+            caught = out
+        else:
+            caught.by += f"; {out.by}"
+            caught.failed += out.failed
+    return caught or Outcome("survived")
 
 
 def main() -> int:
@@ -196,6 +231,11 @@ def main() -> int:
     ap.add_argument("select", nargs="*", help="run only the patches whose file names contain one of these")
     ap.add_argument("--rev", default="HEAD", help="the commit to plant into (default HEAD)")
     ap.add_argument("--list", action="store_true", help="list the patches and exit")
+    ap.add_argument(
+        "--every",
+        action="store_true",
+        help="run every command of a patch, not only up to the first that fails",
+    )
     args = ap.parse_args()
 
     patches = [read_patch(p) for p in sorted(PLANTS.glob("*.patch"))]
@@ -232,21 +272,36 @@ def main() -> int:
     for p in patches:
         t0 = time.time()
         check = subprocess.run(
-            ["git", "-C", str(WORK / "tree"), "apply", "--check", "-"], input=p.diff, text=True, capture_output=True
+            ["git", "-C", str(WORK / "tree"), "apply", "--check", "-"],
+            input=p.diff,
+            text=True,
+            capture_output=True,
         )
         if check.returncode:
             out = Outcome("error", "does not apply", [check.stderr.strip()])
         else:
-            subprocess.run(["git", "-C", str(WORK / "tree"), "apply", "-"], input=p.diff, text=True, check=True)
+            subprocess.run(
+                ["git", "-C", str(WORK / "tree"), "apply", "-"], input=p.diff, text=True, check=True
+            )
             rust = p.touches("rust/")
             rust_tests = any(k == "rust" for k, _ in p.tests)
-            py = any(k == "py" for k, _ in p.tests)
-            # cargo rebuilds the test binary by itself; the extension only when asked
-            extension = py and (rust or patched_extension)
-            err = build(rust and rust_tests, extension)
-            if extension:
+
+            def extension(rust: bool = rust) -> str | None:
+                # the extension is rebuilt for a patch of the Rust code, and after one
+                nonlocal patched_extension
+                if not (rust or patched_extension):
+                    return None
                 patched_extension = rust
-            out = Outcome("error", "does not build", [err or ""]) if err else run_tests(p.tests)
+                return build(False, True)
+
+            # cargo rebuilds the test binary by itself: built first only to tell a patch that does
+            # not compile from one that fails its tests
+            err = build(rust and rust_tests, False)
+            out = (
+                Outcome("error", "does not build", [err])
+                if err
+                else run_tests(p.tests, args.every, extension)
+            )
             reset()
         out.seconds = time.time() - t0
         results.append((p, out))
@@ -263,7 +318,8 @@ def main() -> int:
         "|---|---|---|---|---|",
     ]
     for p, o in results:
-        tests = "; ".join(f"`{f}`" for f in o.failed[:3]) if o.status == "caught" else o.by
+        shown = o.failed if args.every else o.failed[:3]
+        tests = "; ".join(f"`{f}`" for f in shown) if o.status == "caught" else o.by
         lines.append(f"| {p.name} | {p.area} | {p.what} | {o.status} | {tests} |")
     report = "\n".join(lines) + "\n"
     (WORK / "report.md").write_text(report)
