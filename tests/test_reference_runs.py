@@ -113,8 +113,9 @@ def stored_rows(n: int) -> np.ndarray:
 
 
 def recorded(name: str) -> dict[str, np.ndarray]:
-    """The run's arrays at the stored rows (``saturation``, one number per joint, whole)."""
-    res = avservo.simulate(REFERENCES[name]())
+    """The run's arrays at the stored rows (``saturation``, one number per joint, whole). The
+    check before a run is skipped: it changes no result, and the references pin results only."""
+    res = avservo.simulate(REFERENCES[name](), check_stiffness=False)
     rows = stored_rows(len(res))
     out = {k: v if k == "saturation" else v[rows] for k, v in res.arrays().items()}
     out["rows"] = rows
