@@ -51,17 +51,43 @@ def test_a_batch_of_every_kind_equals_simulate_bit_for_bit():
     assert np.abs(got[0].u).max() > 7000.0
 
 
-def test_summaries_of_every_kind_follow_the_runs():
+@pytest.mark.parametrize("tail_from", [0.0, 0.2])
+def test_summaries_of_every_kind_follow_the_runs(tail_from):
+    # the runs outside the Rust batch (sampled, chains) are summarised in Python, by the same
+    # definitions: the worst point's error at each row, its RMS over the rows, its peak from
+    # tail_from on
     scs = _kinds()
-    s = avservo.summarize_many(scs, workers=2, tail_from=0.2)
+    s = avservo.summarize_many(scs, workers=2, tail_from=tail_from)
     for i, sc in enumerate(scs):
         r = avservo.simulate(sc)
-        e = r.point_errors if callable(r.image_error) else r.image_error
-        e = e.max(axis=1) if np.ndim(e) == 2 else e
+        e = r.image_error
         assert s["final_error_px"][i] == e[-1]
+        assert s["peak_error_px"][i] == e.max()
+        assert s["tail_peak_error_px"][i] == e[r.t >= tail_from - 1e-12].max()
+        assert s["rms_error_px"][i] == pytest.approx(np.sqrt(np.mean(e * e)), rel=1e-12)
         assert s["peak_torque_Nm"][i] == np.abs(r.u).max()
         assert s["steps"][i] == len(r) and not s["diverged"][i]
     assert s["peak_torque_Nm"][1] == 2000.0
+
+
+# a batch split into chunks (behind a progress bar; on Dask: tests/test_dask.py) is one batch
+
+
+def test_a_batch_in_chunks_behind_a_progress_bar_equals_one_batch():
+    pytest.importorskip("tqdm")
+    scs = _kinds() * 2
+    scs[4].duration = 0.2  # not all the same
+    whole = avservo.simulate_many(scs, progress=False)
+    chunked = avservo.simulate_many(scs, progress=True, chunk_size=3)
+    assert len(chunked) == len(scs)
+    for i, (a, b) in enumerate(zip(chunked, whole, strict=True)):
+        assert a == b, i
+    s_whole = avservo.simulate_many(scs, summary=True, progress=False)
+    s_chunked = avservo.simulate_many(scs, summary=True, progress=True, chunk_size=3)
+    assert s_chunked["cause"] == s_whole["cause"]
+    for k, v in s_whole.items():
+        if k != "cause":
+            assert np.array_equal(s_chunked[k], v, equal_nan=True), k
 
 
 def test_sweeps_reach_into_lists_and_sampling():
