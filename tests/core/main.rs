@@ -10,6 +10,7 @@
 mod common;
 
 mod alloc;
+mod baseline_laws;
 mod baselines;
 mod camera;
 mod chain;
@@ -24,7 +25,9 @@ mod isa;
 mod model;
 mod multi;
 mod multi_alloc;
+mod orders;
 mod projection;
 mod ramp;
 mod sampled;
+mod sensors;
 mod vision;
