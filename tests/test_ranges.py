@@ -102,6 +102,10 @@ def test_a_speed_keeps_the_step_courant_like_bound():
     sc.qd0 = [0.0, 0.0, 0.0]
     sc.trajectory.omega = 800.0
     refused(lambda: avservo.simulate(sc), "trajectory.omega")
+    sc.trajectory.omega = 1.0
+    sc.trajectory.harmonics = [(5.0, 2.0, 0.0), (5.0, -900.0, 0.0)]  # every term's rate
+    refused(lambda: avservo.simulate(sc), "trajectory.harmonics[1].omega")
+    sc.trajectory.harmonics = []
     # the sampled loop's step is the plant's: 1 / (control rate x substeps)
     sc.trajectory.omega = 1.0
     sc.qd0 = [900.0, 0.0, 0.0]

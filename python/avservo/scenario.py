@@ -400,9 +400,12 @@ class Scenario:
             raise cv._fail("qd0", expected.format("qd0"), self.qd0)
         circles = [cfg["controller"]["trajectory"]] if not self.is_chain else cfg["trajectory"]
         for i, c in enumerate(circles):
-            if abs(c["omega"]) * h > turn:
-                fld = "trajectory.omega" if not self.is_chain else f"trajectory[{i}].omega"
-                raise cv._fail(fld, expected.format("omega"), c["omega"])
+            path = "trajectory" if not self.is_chain else f"trajectory[{i}]"
+            terms = [("omega", c["omega"])]
+            terms += [(f"harmonics[{j}].omega", w) for j, (_, w, _) in enumerate(c.get("harmonics", []))]
+            for name, w in terms:
+                if abs(w) * h > turn:
+                    raise cv._fail(f"{path}.{name}", expected.format("omega"), w)
         return cfg, samp
 
     def _controller_core(self) -> dict[str, Any]:
