@@ -214,6 +214,12 @@ def test_the_leak_grows_with_the_null_space_speed_as_the_rule_says(at_default):
     speed by about the rule's g v / alpha = 10 NULL_LEAK_PX (measured 0.94 px over 1.0)."""
     ns = avservo.null_space
     sc = at_default.copy()
+    # the kinematic gains held at their start (no ramp): the rule is for estimates that stay
+    # ENERGY_ERROR off; with the ramp the two runs' estimates learn along different paths, and
+    # their difference is no longer the leak alone
+    sc.gains = dataclasses.replace(
+        sc.gains, ramp=None, l_k=_held(sc.gains, "l_k"), l_z=_held(sc.gains, "l_z")
+    )
     free = sc.copy()
     free.redundancy = Redundancy()
     base = avservo.simulate(free)
@@ -227,6 +233,12 @@ def test_the_leak_grows_with_the_null_space_speed_as_the_rule_says(at_default):
         moved.append(np.linalg.norm(res.x - base.x, axis=2).max(axis=1)[late].max())
     assert moved[0] < 3 * ns.NULL_LEAK_PX
     assert 0.5 < moved[1] / (10 * ns.NULL_LEAK_PX) < 2.0
+
+
+def _held(gains, name):
+    """The kinematic (depth) gain before its ramp: the ramp's share of it."""
+    share = 1.0 if gains.ramp is None else gains.ramp[2]
+    return (share * np.asarray(getattr(gains, name), dtype=float)).tolist()
 
 
 @pytest.fixture(scope="module")
