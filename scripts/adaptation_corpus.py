@@ -1,0 +1,181 @@
+"""The adaptation's corpus (docs/loop-design.md, "What the adaptation earns"): the paper's
+controller against its non-adaptive variants behind the realistic camera, and what its
+estimates learn on the default and on the exciting path.
+
+Cases: those of scripts/loop_corpus.py behind its realistic camera (60 frames/s, one frame of
+latency, 0.3 px of noise, the velocity filtered at 15 Hz; 1 kHz control, 16-bit encoders):
+every chain preset and ``--arms`` random arms, each with its designed gains. For each case:
+
+1. ``paper``, ``no_adaptation`` and ``fixed_depth`` from the same initial estimates: the RMS and
+   the final worst-point error (px), and the mean over the last quarter;
+2. what the paper's estimates learn (:meth:`avservo.SimResult.summary`): the dynamics and the
+   image-Jacobian prediction errors of the first and of the last row's estimates over the run;
+3. for a random arm, the same arm on ``scenario_for(..., path="excite")``.
+
+    OPENBLAS_NUM_THREADS=1 python scripts/adaptation_corpus.py --arms 96 --out out/adaptation.json
+
+prints the tables of docs/loop-design.md (about 10 minutes on 2 cores).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import loop_corpus as lc  # noqa: E402
+import numpy as np  # noqa: E402
+
+import avservo  # noqa: E402
+from avservo.random_arm import random_arm  # noqa: E402
+
+#: The realistic camera of the loop corpus.
+CAMERA = "60 Hz, 1 frame, 0.3 px"
+CONTROLLERS = ("paper", "no_adaptation", "fixed_depth")
+#: The learnt quantities of the summary: (start key, end key, label).
+LEARNT = (
+    ("dynamics_error_start_Nm", "dynamics_error_end_Nm", "dynamics (N m)"),
+    ("jacobian_error_start", "jacobian_error_end", "image Jacobian (relative)"),
+    ("depth_error_start_m", "depth_error_end_m", "depth (m)"),
+)
+
+
+def _errors(res: Any) -> dict[str, float]:
+    e = np.asarray(res.image_error)
+    return {
+        "rms": float(np.sqrt(np.mean(e**2))),
+        "final": float(e[-1]),
+        "tail": float(e[-len(e) // 4 :].mean()),
+    }
+
+
+def _learnt(res: Any) -> dict[str, float | None]:
+    s = res.summary()
+    return {k: s.get(k) for a, b, _ in LEARNT for k in (a, b)}
+
+
+def _run(sc: Any, controller: str, learnt: bool = False) -> dict[str, Any]:
+    try:
+        res = avservo.simulate(sc, controller=controller)
+    except (avservo.ConfigError, avservo.DivergenceError) as e:
+        return {"failed": f"{type(e).__name__}: {str(e)[:200]}"}
+    out: dict[str, Any] = _errors(res)
+    if learnt:
+        out["learnt"] = _learnt(res)
+    return out
+
+
+def one(case: tuple[str, Any, str], duration: float) -> dict[str, Any]:
+    kind, what, cam = case
+    sc, notes = lc._build(kind, what, cam, duration)
+    row: dict[str, Any] = {"kind": kind, "what": what if kind == "preset" else list(what), "notes": notes}
+    if sc is None:
+        return row
+    for ctl in CONTROLLERS:
+        row[ctl] = _run(sc, ctl, learnt=ctl == "paper")
+    if kind == "arm":
+        arm = random_arm(int(what[0]), variant=what[1])
+        for n in notes:  # the fixes the design asked for (armature), as for the circle
+            if "armature" in n and "applied" in n:
+                name, value = n.split("passive mode of ")[1].split(": armature +")
+                arm.joints[arm.joint_names.index(name)].armature += float(value.split()[0])
+        smp = lc.sampling(cam)
+        if any("substeps" in n and "applied" in n for n in notes):
+            smp.substeps = sc.sampling.substeps
+        try:
+            ex = avservo.scenario_for(
+                arm, ["flange"], duration=duration, sampling=smp, seed=int(what[0]), path="excite"
+            )
+            row["excite"] = _run(ex, "paper", learnt=True)
+        except avservo.ConfigError as e:
+            row["excite"] = {"failed": f"ConfigError: {str(e)[:200]}"}
+    return row
+
+
+def _ok(d: dict[str, Any] | None) -> bool:
+    return bool(d) and "failed" not in d
+
+
+def tables(rows: list[dict[str, Any]]) -> str:
+    ran = [r for r in rows if all(_ok(r.get(c)) for c in CONTROLLERS)]
+    out = [f"{len(rows)} cases behind {CAMERA}; {len(ran)} ran with all three controllers.", ""]
+    out += [
+        "| the paper's controller against | final error lower | RMS no worse | last quarter lower |",
+        "|---|---|---|---|",
+    ]
+    for other in CONTROLLERS[1:]:
+        fin = sum(r["paper"]["final"] < r[other]["final"] for r in ran)
+        rms = sum(r["paper"]["rms"] <= r[other]["rms"] for r in ran)
+        tail = sum(r["paper"]["tail"] < r[other]["tail"] for r in ran)
+        n = max(len(ran), 1)
+        out.append(
+            f"| `{other}` | {fin} ({100 * fin / n:.0f} %) | {rms} ({100 * rms / n:.0f} %) "
+            f"| {tail} ({100 * tail / n:.0f} %) |"
+        )
+    out += [
+        "",
+        "| learnt (end / start, median; share at most 0.5) | default path | exciting path |",
+        "|---|---|---|",
+    ]
+    for a, b, label in LEARNT:
+        cells = []
+        for key in ("paper", "excite"):
+            ratios = [
+                r[key]["learnt"][b] / r[key]["learnt"][a]
+                for r in rows
+                if _ok(r.get(key))
+                and r[key].get("learnt")
+                and r[key]["learnt"].get(a)
+                and r[key]["learnt"].get(b) is not None
+            ]
+            cells.append(
+                f"{np.median(ratios):.2f}; {np.mean(np.asarray(ratios) <= 0.5):.0%} of {len(ratios)}"
+                if ratios
+                else "-"
+            )
+        out.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    ex = [r for r in rows if _ok(r.get("excite"))]
+    if ex:
+        fin = np.array([r["excite"]["final"] for r in ex])
+        out += [
+            "",
+            f"Exciting path: {len(ex)} arms ran, final error median {np.median(fin):.2f} px, "
+            f"{np.sum(fin < 1)} below 1 px.",
+        ]
+    return "\n".join(out)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--arms", type=int, default=96, help="random arms")
+    ap.add_argument("--duration", type=float, default=20.0, help="seconds per run")
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
+    a = ap.parse_args(argv)
+    todo = [c for c in lc.cases(a.arms) if c[2] == CAMERA]
+    t0 = time.perf_counter()
+    if a.workers > 1:
+        import functools
+        from multiprocessing import get_context
+
+        with get_context("spawn").Pool(a.workers) as pool:
+            rows = list(pool.imap(functools.partial(one, duration=a.duration), todo, chunksize=1))
+    else:
+        rows = [one(c, a.duration) for c in todo]
+    print(f"{len(rows)} cases in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    if a.out is not None:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(rows, indent=1))
+    print(tables(rows))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
