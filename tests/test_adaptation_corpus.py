@@ -1,0 +1,53 @@
+"""A sample of scripts/adaptation_corpus.py (the whole corpus and its tables are in
+docs/loop-design.md, "What the adaptation earns"): the paper's controller against its
+non-adaptive variants behind the realistic camera, and what its estimates learn."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import pytest
+
+SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+
+
+@pytest.fixture(scope="module")
+def corpus():
+    sys.path.insert(0, str(SCRIPTS))
+    try:
+        spec = importlib.util.spec_from_file_location("adaptation_corpus", SCRIPTS / "adaptation_corpus.py")
+        assert spec is not None and spec.loader is not None
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+    finally:
+        sys.path.remove(str(SCRIPTS))
+    return mod
+
+
+@pytest.fixture(scope="module")
+def rows(corpus):
+    return [
+        corpus.one(("preset", "ur5", corpus.CAMERA), 6.0),
+        corpus.one(("arm", (1, "damped"), corpus.CAMERA), 6.0),
+    ]
+
+
+def test_the_paper_beats_its_non_adaptive_self_and_learns_the_dynamics(rows):
+    for r in rows:
+        paper, none = r["paper"], r["no_adaptation"]
+        assert paper["final"] < none["final"] and paper["rms"] <= none["rms"], r
+        learnt = paper["learnt"]
+        assert learnt["dynamics_error_end_Nm"] < 0.5 * learnt["dynamics_error_start_Nm"], r
+        for key in ("jacobian_error_start", "depth_error_start_m"):
+            assert learnt[key] is not None and learnt[key] > 0, r
+    assert "excite" in rows[1] and "final" in rows[1]["excite"], rows[1]
+
+
+def test_the_tables_count_what_they_say(corpus, rows):
+    text = corpus.tables(rows)
+    assert "2 cases behind 60 Hz, 1 frame, 0.3 px; 2 ran with all three controllers." in text
+    assert "| `no_adaptation` | 2 (100 %) | 2 (100 %) | 2 (100 %) |" in text
+    assert "| dynamics (N m) |" in text and "% of 2 |" in text
+    assert "Exciting path: 1 arms ran" in text
