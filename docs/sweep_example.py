@@ -18,7 +18,8 @@ prints the convergence rates. About 1-3 minutes on a 2-core machine:
     python docs/sweep_example.py --quick --out /tmp/sweep   # a few runs, to check it works
 
 A run "converges" when it does not diverge and its image error stays below 1 px over the last
-quarter of the run (from t = 15 s on). Pass --client tcp://host:8786 to run both sweeps on a Dask cluster instead.
+quarter of the run (from t = 15 s on). Pass --client tcp://host:8786 to run both sweeps on a
+Dask cluster instead.
 """
 
 from __future__ import annotations

@@ -20,10 +20,8 @@ prints the tables of docs/loop-design.md (about 10 minutes on 2 cores).
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
@@ -159,20 +157,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     a = ap.parse_args(argv)
-    todo = [c for c in lc.cases(a.arms) if c[2] == CAMERA]
-    t0 = time.perf_counter()
-    if a.workers > 1:
-        import functools
-        from multiprocessing import get_context
-
-        with get_context("spawn").Pool(a.workers) as pool:
-            rows = list(pool.imap(functools.partial(one, duration=a.duration), todo, chunksize=1))
-    else:
-        rows = [one(c, a.duration) for c in todo]
-    print(f"{len(rows)} cases in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    if a.out is not None:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(rows, indent=1))
+    rows = lc.run(one, [c for c in lc.cases(a.arms) if c[2] == CAMERA], a.duration, a.workers, a.out)
     print(tables(rows))
     return 0
 

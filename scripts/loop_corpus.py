@@ -223,22 +223,30 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--out", type=Path, default=None, help="write the rows as JSON here")
     a = ap.parse_args(argv)
-    todo = cases(a.arms)
+    rows = run(one, cases(a.arms), a.duration, a.workers, a.out, chunksize=2)
+    print(tables(rows))
+    return 0
+
+
+def run(
+    fn: Any, todo: list[Any], duration: float, workers: int, out: Path | None, chunksize: int = 1
+) -> list[dict[str, Any]]:
+    """``fn(case, duration)`` for every case, in order, on ``workers`` processes; the rows as
+    JSON to ``out`` when given (the corpus scripts' one runner)."""
     t0 = time.perf_counter()
-    if a.workers > 1:
+    if workers > 1:
         import functools
         from multiprocessing import get_context
 
-        with get_context("spawn").Pool(a.workers) as pool:
-            rows = list(pool.imap(functools.partial(one, duration=a.duration), todo, chunksize=2))
+        with get_context("spawn").Pool(workers) as pool:
+            rows = list(pool.imap(functools.partial(fn, duration=duration), todo, chunksize=chunksize))
     else:
-        rows = [one(c, a.duration) for c in todo]
+        rows = [fn(c, duration) for c in todo]
     print(f"{len(rows)} cases in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
-    if a.out is not None:
-        a.out.parent.mkdir(parents=True, exist_ok=True)
-        a.out.write_text(json.dumps(rows, indent=1))
-    print(tables(rows))
-    return 0
+    if out is not None:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_text(json.dumps(rows, indent=1))
+    return rows
 
 
 if __name__ == "__main__":

@@ -22,35 +22,13 @@ fn build(sc: &ChainScenario) -> MultiSim {
         .0
 }
 
-/// A state near the start with random velocities and estimates inside the bounds.
-fn random_state(sim: &MultiSim, rng: &mut Rng) -> DVector<f64> {
-    let mut x = sim.x0.clone();
-    let l = sim.layout;
-    for j in 0..l.n {
-        x[j] += rng.range(-0.1, 0.1);
-        x[l.n + j] = rng.range(-0.5, 0.5);
-    }
-    for i in l.td() {
-        x[i] = rng.range(-1.0, 1.0);
-    }
-    for i in l.tk() {
-        x[i] *= rng.range(0.9, 1.1);
-    }
-    let b = &sim.tracker.bounds;
-    for (k, i) in l.tz().enumerate() {
-        // strictly inside, so that the projection (24) is not active
-        x[i] = b.min[k] + (b.max[k] - b.min[k]) * rng.range(0.3, 0.7);
-    }
-    x
-}
-
 /// qd_r along the closed-loop flow: x(t) = x + t f(x) (to first order the same curve; the
 /// finite difference of qd_r along it is the total derivative qdd_r at t = 0).
 fn check_qdd_r(sim: &MultiSim, label: &str, tol: f64) {
     let mut rng = Rng::new(0x0DD);
     let mut ws = sim.work();
     for trial in 0..5 {
-        let x = random_state(sim, &mut rng);
+        let x = lyapunov::random_state(sim, &mut rng);
         let t0 = 0.37;
         sim.derivative(t0, &x, &mut ws, 0).unwrap();
         let qdd_r = nalgebra::DVector::from_column_slice(ws.ctl.qdd_r());
@@ -273,7 +251,7 @@ fn built_in_null_space_objectives_are_their_definitions() {
         let mut rng = Rng::new(0x4E5);
         let (mut wb, mut wu, mut wn) = (builtin.work(), user.work(), none.work());
         for trial in 0..4 {
-            let x = random_state(&builtin, &mut rng);
+            let x = lyapunov::random_state(&builtin, &mut rng);
             let t = rng.range(0.0, 2.0);
             builtin.derivative(t, &x, &mut wb, 0).unwrap();
             user.derivative(t, &x, &mut wu, 0).unwrap();
@@ -353,13 +331,13 @@ fn lyapunov_derivative_matches_49_at_random_states() {
             vd
         };
         for trial in 0..8 {
-            let x = random_state(&sim, &mut rng);
+            let x = lyapunov::random_state(&sim, &mut rng);
             let t = rng.range(0.0, sc_duration(&sim));
             let vd = check(&x, t, &format!("trial {trial}"));
             assert_eq!(vd.frozen, 0, "{name}: strictly inside, nothing frozen");
         }
         for p in 0..l.nz {
-            let mut x = random_state(&sim, &mut rng);
+            let mut x = lyapunov::random_state(&sim, &mut rng);
             let t = rng.range(0.0, sc_duration(&sim));
             // the raw rate of component p at this interior state: the tracker's rate
             let mut ws = sim.work();
@@ -1240,7 +1218,7 @@ fn a_null_space_speed_limit_keeps_qdd_r_exact_and_v_as_49() {
     let mut rng = Rng::new(0x5A7);
     let mut smallest = f64::INFINITY;
     for trial in 0..8 {
-        let x = random_state(&sl, &mut rng);
+        let x = lyapunov::random_state(&sl, &mut rng);
         let t = rng.range(0.0, sc_duration(&sl));
         let q0 = qd_r(&sp, t, &x);
         let nu = qd_r(&sf, t, &x) - &q0;

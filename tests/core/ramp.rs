@@ -44,24 +44,6 @@ fn ramp_rises_from_its_share_to_one_and_refuses_a_bad_schedule() {
     }
 }
 
-/// A random state near x0 with theta_z strictly inside its box (Phi = I).
-fn inside(sim: &MultiSim, rng: &mut Rng) -> DVector<f64> {
-    let mut x = sim.x0.clone();
-    let l = sim.layout;
-    for j in 0..l.n {
-        x[j] += rng.range(-0.1, 0.1);
-        x[l.n + j] = rng.range(-0.5, 0.5);
-    }
-    for i in l.tk() {
-        x[i] *= rng.range(0.8, 1.2);
-    }
-    let b = &sim.tracker.bounds;
-    for (k, i) in l.tz().enumerate() {
-        x[i] = b.min[k] + (b.max[k] - b.min[k]) * rng.range(0.3, 0.7);
-    }
-    x
-}
-
 /// A chain preset whose L_k and L_z are 5 times the preset's, ramped from 1/50 of that (4 s).
 fn ramped(name: &str) -> MultiSim {
     let mut sc = preset(name).unwrap();
@@ -113,7 +95,7 @@ fn lyapunov_derivative_in_a_ramp_adds_its_term() {
         };
         let g = &sim.tracker.gains;
         for trial in 0..6 {
-            let x = inside(&sim, &mut rng);
+            let x = lyapunov::random_state(&sim, &mut rng);
             let t = if trial < 4 {
                 rng.range(RAMP.start + 0.05, RAMP.end - 0.05)
             } else {

@@ -13,7 +13,7 @@ use avservo::sim::{estimates_of, Simulation, State};
 use nalgebra::{DMatrix, DVector, Matrix2};
 
 // the including test file loads common/numeric.rs as `numeric`
-use super::numeric::d8;
+use super::numeric::{d8, Rng};
 
 /// Step of the differences along the flow (s): the flows' fastest time constants are about a
 /// millisecond, so the truncation error of d8 is far below round-off.
@@ -199,4 +199,26 @@ pub fn chain_vdot(sim: &MultiSim, t: f64, x: &DVector<f64>) -> Vdot {
         frozen: n_frozen,
         v,
     }
+}
+
+/// A state near the start with random velocities and estimates inside the bounds.
+pub fn random_state(sim: &MultiSim, rng: &mut Rng) -> DVector<f64> {
+    let mut x = sim.x0.clone();
+    let l = sim.layout;
+    for j in 0..l.n {
+        x[j] += rng.range(-0.1, 0.1);
+        x[l.n + j] = rng.range(-0.5, 0.5);
+    }
+    for i in l.td() {
+        x[i] = rng.range(-1.0, 1.0);
+    }
+    for i in l.tk() {
+        x[i] *= rng.range(0.9, 1.1);
+    }
+    let b = &sim.tracker.bounds;
+    for (k, i) in l.tz().enumerate() {
+        // strictly inside, so that the projection (24) is not active
+        x[i] = b.min[k] + (b.max[k] - b.min[k]) * rng.range(0.3, 0.7);
+    }
+    x
 }
