@@ -207,11 +207,13 @@ def test_design_redundancy_refuses_what_it_cannot_design(seven):
     )
 
 
-def test_the_leak_grows_with_the_null_space_speed_as_the_rule_says(at_default):
-    """A psi that pushes along the null space for the whole run (a rest posture far out of
-    reach) against the run without objective: at the designed speed the image moves by at most
-    3 NULL_LEAK_PX (measured 0.21 px: the leak and the start of the motion), at 10 times the
-    speed by about the rule's g v / alpha = 10 NULL_LEAK_PX (measured 0.94 px over 1.0)."""
+def test_the_speed_limit_keeps_a_persistent_push_inside_a_pixel(at_default):
+    """A psi that pushes along the null space for the whole run (a rest posture 50 rad out of
+    reach, at its designed gain) against the run without objective: with the designed limit the
+    worst point stays below a pixel (measured 0.47 px, the image moved by 0.39 px); at 30 times
+    the speed the image moves more, and by less than the rule's g v / alpha (measured 0.99 px
+    against 3.0: the kinematic estimates learn part of the leak); without the limit (psi of
+    200 rad/s) the loop is too stiff for its step, a refusal."""
     ns = avservo.null_space
     sc = at_default.copy()
     free = sc.copy()
@@ -220,13 +222,19 @@ def test_the_leak_grows_with_the_null_space_speed_as_the_rule_says(at_default):
     far = Redundancy.rest_posture(np.asarray(sc.q0) + 50 * _null_direction(sc))
     designed = avservo.design_redundancy(sc, far)
     late = base.t >= 5.0
-    moved = []
-    for factor in (1.0, 10.0):
+    moved, worst = [], []
+    for factor in (1.0, 30.0):
         sc.redundancy = dataclasses.replace(designed, max_speed=factor * designed.max_speed)
         res = avservo.simulate(sc)
         moved.append(np.linalg.norm(res.x - base.x, axis=2).max(axis=1)[late].max())
-    assert moved[0] < 3 * ns.NULL_LEAK_PX
-    assert 0.5 < moved[1] / (10 * ns.NULL_LEAK_PX) < 2.0
+        worst.append(res.point_errors[late].max())
+    assert worst[0] < 1.0
+    rule = ns.leak_gain(sc) * 30 * designed.max_speed / float(sc.gains.alpha)  # 30 NULL_LEAK_PX
+    assert rule == pytest.approx(30 * ns.NULL_LEAK_PX)
+    assert moved[0] < moved[1] < rule
+    sc.redundancy = dataclasses.replace(designed, max_speed=None)
+    with pytest.raises(avservo.ConfigError, match="too stiff"):
+        avservo.simulate(sc)
 
 
 @pytest.fixture(scope="module")
@@ -261,9 +269,9 @@ def _manipulability(res: avservo.SimResult) -> float:
 
 
 # measured over the last period of 60 s, without an objective (the self-motion drifts):
-# rest distance 3.09 rad, H 0.0196, w 0.0129; with each designed objective: rest distance 0.49
+# rest distance 3.09 rad, H 0.0201, w 0.0125; with each designed objective: rest distance 0.49
 # (rest posture and its callback), H 0.0048 (joint limits), w 0.0376 (manipulability); worst
-# image error after 5 s 0.57 px without, 0.35-0.37 px with
+# image error after 5 s 0.42 px without, 0.32-0.35 px with
 OBJECTIVES = {
     "rest_posture": (Redundancy.rest_posture(Q_DEFAULT), _rest_distance, -1),
     "joint_limits": (Redundancy.joint_limits(), _limit_cost, -1),
