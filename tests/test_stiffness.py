@@ -137,3 +137,17 @@ def test_sampled_check_uses_the_control_period():
 def test_check_stiffness_is_a_bool():
     with pytest.raises(avservo.ConfigError, match="check_stiffness"):
         avservo.simulate(avservo.paper_scenario(), check_stiffness="no")
+
+
+@pytest.mark.parametrize("bad", [5, None, "ur5", [1.0]])
+def test_the_check_refuses_what_is_not_a_scenario(bad):
+    for check in (avservo.stiffness.check_stiffness, avservo.stiffness.stiffness, avservo.stiffness.loop_verdict):
+        with pytest.raises(avservo.ConfigError, match="scenario"):
+            check(bad)
+
+
+def test_the_check_validates_the_scenario_first():
+    sc = avservo.scenario("ur5-triangle-realistic")
+    sc.sampling.camera.noise_px = float("nan")
+    with pytest.raises(avservo.ConfigError, match=r"sampling\.camera\.noise_px"):
+        avservo.stiffness.check_stiffness(sc)

@@ -596,6 +596,7 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
     ``pilot`` None runs the pilot runs when the mode at t = 0 is below :data:`PILOT_MAX`
     times the limit, and linearises along them when it is above :data:`PILOT_FROM` of it;
     True always does both, False neither."""
+    _checked(scenario)
     sampled = scenario.sampling is not None
     if sampled:
         kind, step = "zoh", 1.0 / float(scenario.sampling.control_rate_hz)
@@ -771,6 +772,17 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
     return rep
 
 
+def _checked(sc: Any) -> None:
+    """Refuses what is not a valid :class:`avservo.Scenario` (every setting validated first, as
+    :func:`avservo.simulate` does), by field."""
+    from . import _convert as cv
+    from .scenario import Scenario
+
+    if not isinstance(sc, Scenario):
+        raise cv._fail("scenario", "an avservo.Scenario (the paper's arm or any chain)", sc)
+    sc.validate()
+
+
 def _first_seconds(sc: Any) -> float:
     """How long the check runs the scenario's own loop: :data:`FIRST_SECONDS`, after the end of
     its gains' ramp (``gains.ramp``) when they have one."""
@@ -908,6 +920,7 @@ def loop_verdict(
     :data:`ZETA`, :data:`REAL_RATE`, :data:`FLOOR`."""
     from .loop_model import linearise
 
+    _checked(sc)
     smp = sc.sampling if sampling is None else sampling
     if smp is None:
         raise ConfigError("invalid sampling: loop_verdict needs a sampled-data loop", "sampling")
