@@ -515,7 +515,7 @@ pub struct Tracker<R: RobotModel, C: CameraModel<R>, S: Sizes> {
     pub trajectories: Vec<Trajectory>,
     pub redundancy: Redundancy,
     pub custom: Option<Arc<dyn NullSpaceFn>>,
-    /// The null-space speed limit v (rad/s) of [`saturate_null_space`]; infinite (the default
+    /// The null-space speed limit v (rad/s) of `saturate_null_space`; infinite (the default
     /// of [`Tracker::build`]): none. Set through [`Tracker::with_max_null_speed`].
     max_null_speed: f64,
     sizes: S,
@@ -968,7 +968,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         })
     }
 
-    /// The tracker with the null-space speed limited to `v` rad/s ([`saturate_null_space`]);
+    /// The tracker with the null-space speed limited to `v` rad/s (`saturate_null_space`);
     /// `f64::INFINITY` removes the limit. A finite `v` must be > 0 (field `redundancy.max_speed`).
     pub fn with_max_null_speed(mut self, v: f64) -> Result<Self> {
         if v.is_nan() || v <= 0.0 {
