@@ -141,7 +141,11 @@ def test_check_stiffness_is_a_bool():
 
 @pytest.mark.parametrize("bad", [5, None, "ur5", [1.0]])
 def test_the_check_refuses_what_is_not_a_scenario(bad):
-    for check in (avservo.stiffness.check_stiffness, avservo.stiffness.stiffness, avservo.stiffness.loop_verdict):
+    for check in (
+        avservo.stiffness.check_stiffness,
+        avservo.stiffness.stiffness,
+        avservo.stiffness.loop_verdict,
+    ):
         with pytest.raises(avservo.ConfigError, match="scenario"):
             check(bad)
 
