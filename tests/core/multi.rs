@@ -395,16 +395,7 @@ fn presets_converge_and_their_lyapunov_function_never_increases() {
             late < 1.0,
             "{name}: error {e0:.2} px at the start, {late:.3} px in the second half"
         );
-        let v0 = rec.lyapunov[0];
-        for (k, w) in rec.lyapunov.windows(2).enumerate() {
-            // RK4 error only: ~1e-12 of V(0) per recorded interval
-            assert!(
-                w[1] <= w[0] + 1e-12 * v0,
-                "{name}: V rose by {:.3e} at t = {}",
-                w[1] - w[0],
-                rec.t[k + 1]
-            );
-        }
+        lyapunov::assert_non_increasing(name, &rec.t, &rec.lyapunov);
     }
 }
 

@@ -64,15 +64,9 @@ fn lyapunov_function_never_increases_through_a_ramp() {
         let sim = ramped(name);
         let (rec, err) = sim.run(10);
         assert!(err.is_none(), "{name}: {err:?}");
-        let v0 = rec.lyapunov[0];
+        lyapunov::assert_non_increasing(name, &rec.t, &rec.lyapunov);
         let mut fell_in_ramp = 0.0;
         for (k, w) in rec.lyapunov.windows(2).enumerate() {
-            assert!(
-                w[1] <= w[0] + 1e-12 * v0,
-                "{name}: V rose by {:.3e} at t = {}",
-                w[1] - w[0],
-                rec.t[k + 1]
-            );
             if rec.t[k] > RAMP.start && rec.t[k + 1] < RAMP.end {
                 fell_in_ramp += w[0] - w[1];
             }
@@ -145,15 +139,7 @@ fn paper_lyapunov_function_never_increases_through_a_ramp() {
     let sim = sc.simulation().unwrap();
     let o = sim.run();
     assert!(o.divergence.is_none(), "{:?}", o.divergence);
-    let v = &o.record.lyapunov;
-    for (k, w) in v.windows(2).enumerate() {
-        assert!(
-            w[1] <= w[0] + 1e-12 * v[0],
-            "V rose by {:.3e} at t = {}",
-            w[1] - w[0],
-            o.record.t[k + 1]
-        );
-    }
+    lyapunov::assert_non_increasing("paper", &o.record.t, &o.record.lyapunov);
 }
 
 /// The depth law with the desired image velocity in its regressor (`depth_desired`), with
@@ -174,14 +160,7 @@ fn lyapunov_function_never_increases_with_the_desired_depth_velocity() {
             eps < bound,
             "{label}: eps {eps} beyond the premise ({m} points)"
         );
-        for (k, w) in v.windows(2).enumerate() {
-            assert!(
-                w[1] <= w[0] + 1e-12 * v[0],
-                "{label}: V rose by {:.3e} at t = {}",
-                w[1] - w[0],
-                t[k + 1]
-            );
-        }
+        lyapunov::assert_non_increasing(label, t, v);
     };
     for name in PRESETS {
         let mut sc = preset(name).unwrap();

@@ -222,3 +222,16 @@ pub fn random_state(sim: &MultiSim, rng: &mut Rng) -> DVector<f64> {
     }
     x
 }
+
+/// Asserts that the recorded V never rises by more than RK4's error (1e-12 of V(0) per recorded
+/// interval), naming `label` and the time.
+pub fn assert_non_increasing(label: &str, t: &[f64], v: &[f64]) {
+    for (k, w) in v.windows(2).enumerate() {
+        assert!(
+            w[1] <= w[0] + 1e-12 * v[0],
+            "{label}: V rose by {:.3e} at t = {}",
+            w[1] - w[0],
+            t[k + 1]
+        );
+    }
+}
