@@ -370,3 +370,14 @@ def test_gil_is_released_during_the_batch(monkeypatch, summary):
     advanced = marks["after"] - marks["before"]
     assert advanced >= 2000, f"the main thread advanced only {advanced} during the Rust batch"
     assert len(out[0]["steps"] if summary else out[0]) == len(scs)
+
+
+@pytest.mark.parametrize(("n", "size"), [(0, 3), (1, 3), (7, 3), (9, 3), (10, 16), (257, 16)])
+def test_the_chunks_of_a_batch_partition_it(n, size):
+    """Each scenario is in exactly one chunk, in order, none larger than the chunk size (an
+    overlap would run a scenario twice and count it twice on the progress bar)."""
+    from avservo.batch import _chunks
+
+    parts = _chunks(n, size)
+    assert [i for r in parts for i in r] == list(range(n))
+    assert all(0 < len(r) <= size for r in parts)
