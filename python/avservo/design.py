@@ -55,8 +55,6 @@ DYNAMICS = 0.5
 #: singular value is 3 px/rad, the uncut rate saturated the shoulder in a third of the periods).
 NOISE_QD = 0.005
 GRAVITY = 0.25
-#: Behind a camera, rule 6 runs the nominal loop (its sensors and noise seed) this long (s).
-NOISE_SECONDS = 1.0
 #: The gain margin at the camera the checked design keeps (rule 6 of design_gains).
 GAIN_MARGIN = 1.5
 #: A plant's passive mode (friction / inertia) at most this share of RK4's real limit.
@@ -366,7 +364,7 @@ class _Picture:
     def n(self) -> int:
         return len(self.q0)
 
-    def gains(self, kp: float, kv: float, alpha: float, l_d: Any, l_k: Any, l_z: Any, k_s: Any) -> Any:
+    def gains(self, kp: float, kv: float, alpha: float, l_d: Any, l_k: float, l_z: float, k_s: Any) -> Any:
         """The gains of the scenario's kind; ``l_k``, ``l_z`` relative (times theta(0)^2)."""
         ld = l_d if np.isscalar(l_d) else [float(v) for v in l_d]
         if self.chain:
@@ -543,8 +541,9 @@ def design_gains(
        start (the controller at its initial estimates) and learnt (at the nominal values), it
        is analysed as the discrete-time system it is
        (:func:`avservo.stiffness.loop_verdict`) with the image feedback at
-       :data:`GAIN_MARGIN` times its gain, and the nominal loop's first :data:`NOISE_SECONDS`
-       are run behind the camera's own noise (and through the ramp): while a fast mode grows or
+       :data:`GAIN_MARGIN` times its gain, and the nominal loop's first seconds are run behind
+       the camera's own noise, through the ramp and a second after, as the check before the
+       run does (:data:`avservo.stiffness.FIRST_SECONDS`): while a fast mode grows or
        that run diverges, the gains of the loop it lives in shrink: the ramp's rise by 0.36 when
        only the ramped-up gains fail, ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
        and ``L_z`` by 0.6 for one of the kinematic or depth estimates, else ``alpha`` and
@@ -557,7 +556,7 @@ def design_gains(
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
     from .scenario import Scenario
-    from .stiffness import _loop, _own_run
+    from .stiffness import _first_seconds, _loop, _own_run
 
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (the paper's arm or any chain)", scenario)
@@ -740,7 +739,7 @@ def design_gains(
         # the loop at its start with the gains' ramp; learnt with the gains it ramps up to
         believed.gains = make(lam_f, al, *lkzd, kv_scale)
         start.gains = dataclasses.replace(believed.gains, ramp=ramp)
-        seconds = NOISE_SECONDS if ramp is None else NOISE_SECONDS + ramp[1]
+        seconds = _first_seconds(start)
         block, worst, ramped = None, None, False
         rep = stiffness(start)
         if rep.stiff:
