@@ -32,7 +32,6 @@ import loop_corpus as lc  # noqa: E402
 import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
-from avservo.random_arm import random_arm  # noqa: E402
 
 #: The realistic camera of the loop corpus.
 CAMERA = "60 Hz, 1 frame, 0.3 px"
@@ -78,22 +77,10 @@ def one(case: tuple[str, Any, str], duration: float) -> dict[str, Any]:
         return row
     for ctl in CONTROLLERS:
         row[ctl] = _run(sc, ctl, learnt=ctl == "paper")
-    if kind == "arm":
-        arm = random_arm(int(what[0]), variant=what[1])
-        for n in notes:  # the fixes the design asked for (armature), as for the circle
-            if "armature" in n and "applied" in n:
-                name, value = n.split("passive mode of ")[1].split(": armature +")
-                arm.joints[arm.joint_names.index(name)].armature += float(value.split()[0])
-        smp = lc.sampling(cam)
-        if any("substeps" in n and "applied" in n for n in notes):
-            smp.substeps = sc.sampling.substeps
-        try:
-            ex = avservo.scenario_for(
-                arm, ["flange"], duration=duration, sampling=smp, seed=int(what[0]), path="excite"
-            )
-            row["excite"] = _run(ex, "paper", learnt=True)
-        except avservo.ConfigError as e:
-            row["excite"] = {"failed": f"ConfigError: {str(e)[:200]}"}
+    if kind == "arm":  # the same arm on the exciting path, its passive modes fixed as above
+        ex, ex_notes = lc._build(kind, what, cam, duration, path="excite")
+        failed = {"failed": "; ".join(ex_notes)[:200]}
+        row["excite"] = _run(ex, "paper", learnt=True) if ex is not None else failed
     return row
 
 

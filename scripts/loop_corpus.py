@@ -85,8 +85,9 @@ _ARMATURE = re.compile(r"armature=\{'([^']+)': ([0-9.eE+-]+)\}")
 _SUBSTEPS = re.compile(r"sampling\.substeps >= (\d+)")
 
 
-def _build(kind: str, what: Any, cam: str, duration: float) -> tuple[Any, list[str]]:
-    """The designed scenario and the notes of its design (refusals, fixes applied)."""
+def _build(kind: str, what: Any, cam: str, duration: float, path: str = "circle") -> tuple[Any, list[str]]:
+    """The designed scenario and the notes of its design (refusals, fixes applied); ``path`` is
+    scenario_for's for a random arm."""
     notes: list[str] = []
     arm = None
     if kind == "arm":
@@ -95,7 +96,9 @@ def _build(kind: str, what: Any, cam: str, duration: float) -> tuple[Any, list[s
     for _ in range(2 + (arm.dof if arm is not None else 0)):  # a passive mode per joint at most
         try:
             if arm is not None:
-                sc = avservo.scenario_for(arm, ["flange"], duration=duration, sampling=smp, seed=int(what[0]))
+                sc = avservo.scenario_for(
+                    arm, ["flange"], duration=duration, sampling=smp, seed=int(what[0]), path=path
+                )
             else:
                 sc = avservo.scenario(what)
                 sc.duration = duration
