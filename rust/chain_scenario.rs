@@ -341,7 +341,7 @@ impl ChainScenario {
         let (chain0, cam0, pts0) = self.initial_model(&vision)?;
         let (tz0, tk0) = vision.values(&chain0, &cam0, &pts0);
         let dyn_params = if self.base_parameters {
-            DynParams::Base(BaseParameters::new(&e.robot, 200, 0, 1e-10)?)
+            DynParams::Base(BaseParameters::cached(&e.robot, 200, 0, 1e-10)?)
         } else {
             DynParams::Standard
         };

@@ -61,7 +61,35 @@ fn sig4(x: f64) -> String {
 /// Terms listed in a name before `+ ...`.
 const NAME_TERMS: usize = 3;
 
+/// How many chains' base parameters [`BaseParameters::cached`] keeps.
+const CACHE_LEN: usize = 16;
+
+/// The last [`CACHE_LEN`] results of [`BaseParameters::new`], keyed by the chain's exact
+/// numbers (its `Debug` text, which prints every f64 so that it round-trips) and the arguments.
+static CACHE: std::sync::Mutex<Vec<(String, BaseParameters)>> = std::sync::Mutex::new(Vec::new());
+
 impl BaseParameters {
+    /// [`Self::new`], remembered for the last few chains: a scenario is built many times over
+    /// (its stiffness check, its gain design, its runs), and the QR over some hundred stacked
+    /// regressors is most of a build. The same chain and arguments give the same result, bit for
+    /// bit (the numbers are deterministic); errors are not kept.
+    pub fn cached(chain: &SerialChain, samples: usize, seed: u64, tol: f64) -> Result<Self> {
+        let key = format!("{chain:?}|{samples}|{seed}|{:x}", tol.to_bits());
+        if let Ok(cache) = CACHE.lock() {
+            if let Some((_, b)) = cache.iter().find(|(k, _)| *k == key) {
+                return Ok(b.clone());
+            }
+        }
+        let b = Self::new(chain, samples, seed, tol)?;
+        if let Ok(mut cache) = CACHE.lock() {
+            if cache.len() >= CACHE_LEN {
+                cache.remove(0);
+            }
+            cache.push((key, b.clone()));
+        }
+        Ok(b)
+    }
+
     /// Numerically, from the regressors of `chain` at `samples` random states
     /// `(q, qd, v, a)` drawn with `seed` (q uniform within the joint limits intersected with
     /// `[-pi, pi]`, the rates uniform in `[-2, 2]`, the accelerations in `[-5, 5]`): QR with

@@ -777,6 +777,44 @@ fn base_parameters_reproduce_the_full_regressor() {
     }
 }
 
+#[test]
+fn cached_base_parameters_are_those_of_the_chain_asked_for() {
+    for (name, chain) in chains() {
+        let fresh = BaseParameters::new(&chain, 200, 0, 1e-10).unwrap();
+        assert!(
+            BaseParameters::cached(&chain, 200, 0, 1e-10).unwrap() == fresh,
+            "{name}"
+        );
+        assert!(
+            BaseParameters::cached(&chain, 200, 0, 1e-10).unwrap() == fresh,
+            "{name}"
+        );
+        // a chain of other link lengths has other base parameters, and gets its own
+        let mut other = chain.clone();
+        let k = other.dof() - 1;
+        other.joints[k].origin.translation.vector += nalgebra::Vector3::new(0.05, 0.03, 0.02);
+        other.joints[1].origin.translation.vector += nalgebra::Vector3::new(0.04, 0.0, 0.01);
+        let theirs = BaseParameters::new(&other, 200, 0, 1e-10).unwrap();
+        assert!(
+            theirs.names != fresh.names,
+            "{name}: the test needs chains that differ"
+        );
+        assert!(
+            BaseParameters::cached(&other, 200, 0, 1e-10).unwrap() == theirs,
+            "{name}"
+        );
+        assert!(
+            BaseParameters::cached(&chain, 200, 0, 1e-10).unwrap() == fresh,
+            "{name}"
+        );
+        assert!(
+            BaseParameters::cached(&chain, 100, 0, 1e-10).unwrap()
+                == BaseParameters::new(&chain, 100, 0, 1e-10).unwrap(),
+            "{name}: other arguments"
+        );
+    }
+}
+
 /// The paper arm's base-parameter count.
 ///
 /// With the general 10 inertial parameters per link, armature and friction, the count is 19,
