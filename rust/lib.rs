@@ -57,6 +57,8 @@
 //! - [`chain_scenario`]: a Section IV run description and the chain presets.
 //! - [`isa`]: the run-time choice of the instruction set for the hot loop (x86-64-v3 or the
 //!   portable baseline; bit-identical results).
+//! - [`linearise`]: the closed loop linearised at a state (the stiffness check's and the
+//!   loop-aware verdict's Jacobians).
 //! - [`memory`]: the bytes a run records, checked against a limit before it starts, and the
 //!   recorders' fallible allocations.
 
@@ -71,6 +73,7 @@ pub mod error;
 pub mod interrupt;
 pub mod isa;
 pub mod learning;
+pub mod linearise;
 pub mod lyapunov;
 pub mod memory;
 pub mod multi;

@@ -66,6 +66,10 @@ def test_a_divergence_the_linear_verdict_misses_is_caught_by_the_runs_first_seco
         avservo.simulate(sc)
     assert f"diverges at t = {div.value.t:.4g} s, in its first 1 s" in str(err.value)
     assert err.value.field == "gains"
+    # simulate leaves those first seconds to the run itself; the check on its own runs them
+    with pytest.raises(avservo.ConfigError) as direct:
+        avservo.check_stiffness(sc)
+    assert str(direct.value) == str(err.value)
 
 
 def test_the_refusal_names_the_camera_and_its_fix_works():

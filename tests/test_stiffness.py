@@ -44,20 +44,72 @@ def test_expm_matches_the_series_of_a_rotation():
 
 
 def test_the_linearised_loop_is_the_cores_vector_field():
-    """One RK4 step of the Python closed loop equals the core's first step."""
+    """One RK4 step of the linearised loop's vector field equals the core's first step."""
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 0.002
     res = avservo.simulate(sc)
     lp = st._loop(sc)
+
+    def f(s, t):
+        return lp.linear(s, t, False)["f0"]
+
     h, s = sc.dt, lp.x0
-    k1 = lp.f(s, 0.0)
-    k2 = lp.f(s + h / 2 * k1, h / 2)
-    k3 = lp.f(s + h / 2 * k2, h / 2)
-    k4 = lp.f(s + h * k3, h)
+    k1 = f(s, 0.0)
+    k2 = f(s + h / 2 * k1, h / 2)
+    k3 = f(s + h / 2 * k2, h / 2)
+    k4 = f(s + h * k3, h)
     q, qd, th = lp.split(s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
     np.testing.assert_allclose(q, res.q[1], atol=1e-13)
     np.testing.assert_allclose(qd, res.qd[1], atol=1e-12)
     np.testing.assert_allclose(th[1], res.theta_k[1], rtol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["paper", "ur5-triangle"])
+def test_the_linearised_pieces_match_the_public_models(name):
+    """The core's Jacobians of the measurement and of the controller against central differences
+    of the Python measurement (forward kinematics and projection in numpy) and of the public
+    AdaptiveController.evaluate."""
+    sc = avservo.scenario(name)
+    lp = st._loop(sc)
+    n = lp.n
+    s = lp.x0.copy()
+    s[n : 2 * n] = 0.1 * np.arange(1, n + 1)
+    d = lp.linear(s, 0.01, True)
+    x0, xd0 = (np.asarray(v, dtype=float) for v in lp.measure(s[:n], s[n : 2 * n]))
+    np.testing.assert_allclose(d["x0"], x0, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(d["xdot0"], xd0, rtol=1e-12, atol=1e-9)
+    m2 = len(x0)
+
+    def seen(z):
+        return np.concatenate([np.asarray(v, dtype=float) for v in lp.measure(z[:n], z[n:])])
+
+    jm = np.empty((2 * m2, 2 * n))
+    for j in range(2 * n):
+        e = np.zeros(2 * n)
+        e[j] = 1e-6
+        jm[:, j] = (seen(s[: 2 * n] + e) - seen(s[: 2 * n] - e)) / 2e-6
+    np.testing.assert_allclose(d["jm"], jm, rtol=0, atol=1e-6 * np.abs(jm).max())
+    ctl = avservo.AdaptiveController(sc)
+    q, qd, th = lp.split(s)
+    w0 = np.concatenate([q, qd, x0, xd0, *th])
+    sizes = [len(v) for v in th]
+
+    def out(w):
+        parts = np.split(w[2 * n + 2 * m2 :], np.cumsum(sizes)[:-1])
+        xs = w[2 * n : 2 * n + m2].reshape(-1, 2)
+        xds = w[2 * n + m2 : 2 * n + 2 * m2].reshape(-1, 2)
+        if not sc.is_chain:
+            xs, xds = xs[0], xds[0]
+        o = ctl.evaluate(0.01, w[:n], w[n : 2 * n], xs, xds, *parts)
+        return np.concatenate([o.u, o.theta_d_rate, o.theta_k_rate, o.theta_z_rate])
+
+    g = np.empty((len(out(w0)), len(w0)))
+    for j in range(len(w0)):
+        hh = 1e-6 * max(abs(w0[j]), 1.0)
+        e = np.zeros(len(w0))
+        e[j] = hh
+        g[:, j] = (out(w0 + e) - out(w0 - e)) / (2 * hh)
+    np.testing.assert_allclose(d["g"], g, rtol=0, atol=1e-6 * np.abs(g).max())
 
 
 def test_paper_scenario_passes_and_its_mode_is_the_documented_one():

@@ -272,6 +272,24 @@ def chain_preset(name: Literal["paper_arm", "puma560", "ur5"]) -> tuple[dict[str
 
 # --- A recorded run re-evaluated (avservo.learning) ---------------------------------------
 
+class LinearLoop:
+    """A scenario's continuous-time closed loop, built once, linearised at given states
+    (``rust/linearise.rs``)."""
+
+    def __init__(self, kind: str, scenario: dict[str, Any]) -> None:
+        """``kind`` "paper" (``Scenario._to_core``) or "chain" (``chain_run._run_dict``)."""
+    def x0(self) -> _F64:
+        """The state at t = 0, ``[q0, qd0, theta_d, theta_k, theta_z]``."""
+    def layout(self) -> tuple[int, int, int, int]:
+        """``(n, len(theta_d), len(theta_k), len(theta_z))``."""
+    def theta_z_bounds(self) -> tuple[_F64, _F64]:
+        """The projection's box of theta_z (24)."""
+    def at(
+        self, t: float, state: _F64, side: _F64, adapt: tuple[bool, bool, bool], sampled: bool
+    ) -> dict[str, _F64]:
+        """The Jacobians ``a``, ``jc`` (and with ``sampled`` ``jp``, ``jm``, ``g``) and the values
+        ``f0``, ``u0``, ``rates0``, ``x0``, ``xdot0`` at ``state``."""
+
 class Learning:
     """A scenario's controller and plant, to re-evaluate the rows of one of its runs."""
 

@@ -65,12 +65,6 @@ class Modes:
     owners: list[str] = field(default_factory=list)
 
 
-def _central(fun: Any, w: NDArray[np.float64], side: NDArray[np.float64]) -> NDArray[np.float64]:
-    from .stiffness import _central as central
-
-    return central(fun, w, side)
-
-
 def _rk4_transition(a: NDArray[np.float64], b: NDArray[np.float64], h: float) -> tuple[Any, Any]:
     """One classical RK4 step of ``xdot = A x + B u`` with u held: ``x+ = P x + G u``, exact
     for the linear system (the stability polynomial of RK4 in ``h [[A, B], [0, 0]]``)."""
@@ -95,46 +89,17 @@ class LoopModel:
     def __init__(self, lp: Any, s: NDArray[np.float64], t: float, max_torque: Any = None) -> None:
         self.lp, self.s, self.t = lp, np.asarray(s, dtype=float), float(t)
         n = lp.n
-        q, qd, th = lp.split(self.s)
-        x0, xd0 = (np.asarray(v, dtype=float) for v in lp.measure(q, qd))
-        m2 = len(x0)
+        d = lp.linear(self.s, self.t, True)
+        m2 = len(d["x0"])
         self.n, self.m2, self.nt = n, m2, len(self.s) - 2 * n
-        u0, _ = lp.rates(t, q, qd, th)
-
-        def plant(z: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.concatenate([z[n : 2 * n], lp.plant(z[:n], z[n : 2 * n], z[2 * n :])])
-
-        jp = _central(plant, np.concatenate([q, qd, u0]), np.zeros(3 * n))
-        self.ap, self.bp = jp[:, : 2 * n], jp[:, 2 * n :]
-
-        def meas(z: NDArray[np.float64]) -> NDArray[np.float64]:
-            x, xd = lp.measure(z[:n], z[n:])
-            return np.concatenate([np.asarray(x, dtype=float), np.asarray(xd, dtype=float)])
-
-        jm = _central(meas, np.concatenate([q, qd]), np.zeros(2 * n))
+        u0 = np.asarray(d["u0"])
+        self.ap, self.bp = d["jp"][:, : 2 * n], d["jp"][:, 2 * n :]
+        jm = d["jm"]
         self.hx = jm[:m2, :n]
         self.hxd_q, self.hxd_qd = jm[m2:, :n], jm[m2:, n:]
-
         side_th = lp.bound_side(self.s)[2 * n :]
-        w0 = np.concatenate([q, qd, x0, xd0, *th])
-        side = np.concatenate([np.zeros(2 * n + 2 * m2), side_th])
-        sizes = [len(v) for v in th]
-
-        def ctl(w: NDArray[np.float64]) -> NDArray[np.float64]:
-            qq, qqd = w[:n], w[n : 2 * n]
-            xx, xxd = w[2 * n : 2 * n + m2], w[2 * n + m2 : 2 * n + 2 * m2]
-            tt = w[2 * n + 2 * m2 :]
-            parts = np.split(tt, np.cumsum(sizes)[:-1])
-            u, r = lp.control(t, qq, qqd, xx.tolist(), xxd.tolist(), parts)
-            rr = [
-                np.asarray(v, dtype=float) if on else np.zeros(len(v))
-                for v, on in zip(r, lp.adapt, strict=True)
-            ]
-            return np.concatenate([np.asarray(u, dtype=float), *rr])
-
-        self.g = _central(ctl, w0, side)
-        rate0 = ctl(w0)[n:]
-        frozen = np.flatnonzero((side_th != 0) & (rate0 == 0.0))
+        self.g = np.array(d["g"])
+        frozen = np.flatnonzero((side_th != 0) & (d["rates0"] == 0.0))
         self.g[n + frozen] = 0.0  # a depth parameter held on its bound by the projection (24)
         self.saturated = np.zeros(n, dtype=bool)
         if max_torque is not None:

@@ -137,6 +137,9 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: str = "avservo", report:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
+            from .stiffness import refuse_early_divergence
+
+            refuse_early_divergence(e, sc, report)
             _explain(e, sc, ctl.given, report)
             if isinstance(e.partial, dict):
                 e.partial = _result(e.partial, sc, time.perf_counter() - t0, name)
@@ -223,14 +226,16 @@ def _stiffness_first(sc: Any, controller: Any, check: bool, every: int = 1) -> A
     applicable: the baselines have their own laws), on a validated scenario. The run's memory
     estimate is checked first (the pilot runs of the check would otherwise meet the limit
     under another name)."""
-    from .stiffness import _ADAPT, check_stiffness
+    from .stiffness import _ADAPT, _check
 
     if not check or not (isinstance(controller, str) and controller in _ADAPT):
         return None
     from .memory import check_run
 
     check_run(sc, every)
-    return check_stiffness(sc, controller)
+    # the scenario's own first seconds behind a camera are the run's own: the run, not the
+    # check, runs them (a divergence there is refused as the check would, in _run_sampled)
+    return _check(sc, controller, own_run=False)
 
 
 def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:

@@ -13,7 +13,8 @@ names whatever broke first (often a depth estimate).
 :func:`stiffness` measures this before a run:
 
 1. **Linearise.** The closed loop (the true plant, its camera, the scenario's controller) is
-   linearised numerically at the initial state, by central differences of its vector field.
+   linearised numerically at the initial state, by central differences of its vector field, in
+   the core (``rust/linearise.rs``: the loop RK4 integrates, built once per check).
    The state is ``[q, qd, theta_d, theta_k, theta_z]``, so the adaptation loops count too. A
    depth parameter held on a bound by the projection (24) is differenced on the inside only.
 2. **Compare.** Every eigenvalue is compared with the stability region. For RK4, ``h |lambda|``
@@ -45,6 +46,7 @@ loop with a growing fast mode, naming the camera's rate, latency and filter.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -96,9 +98,11 @@ def _rk4(z: Any) -> Any:
     return 1 + z + z * z / 2 + z**3 / 6 + z**4 / 24
 
 
+@functools.lru_cache(maxsize=4096)
 def rk4_boundary(angle: float) -> float:
     """Distance from 0 to the boundary of RK4's stability region along ``exp(i angle)`` (for a
-    direction in the closed left half plane; on the imaginary axis 2 sqrt 2)."""
+    direction in the closed left half plane; on the imaginary axis 2 sqrt 2). Remembered per
+    angle: every real mode has the angle pi."""
     d = complex(math.cos(angle), math.sin(angle))
     if d.real > 0:
         d = complex(0.0, math.copysign(1.0, d.imag) if d.imag else 1.0)
@@ -146,22 +150,22 @@ def _expm(a: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 class _Loop:
-    """A closed loop as ``f(state, t)``, split into the plant (q, qd driven by u) and the
-    controller (u and the estimates' rates from the measurement)."""
+    """A scenario's closed loop: its state layout, its initial state, the true measurement
+    (``measure``: the camera's view of the true arm, which the design reads too) and its
+    linearisation at a state (``linear``: the core's :class:`avservo._core.LinearLoop`, the
+    loop built once and differentiated in Rust, see ``rust/linearise.rs``)."""
 
     n: int
     sizes: tuple[int, int, int]
     x0: NDArray[np.float64]
     adapt: tuple[bool, bool, bool] = (True, True, True)
     armature_field: str = "robot.joints[{i}].armature"
+    kind: str = "chain"
 
     def measure(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> tuple[Any, Any]:
         raise NotImplementedError
 
-    def control(self, t: float, q: Any, qd: Any, x: Any, xd: Any, th: list[Any]) -> tuple[Any, list[Any]]:
-        raise NotImplementedError
-
-    def plant(self, q: NDArray[np.float64], qd: NDArray[np.float64], u: Any) -> NDArray[np.float64]:
+    def _core_scenario(self) -> Any:
         raise NotImplementedError
 
     tz_bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
@@ -185,73 +189,64 @@ class _Loop:
         th = [s[2 * n : 2 * n + nd], s[2 * n + nd : 2 * n + nd + nk], s[2 * n + nd + nk :]]
         return s[:n], s[n : 2 * n], th
 
-    def rates(self, t: float, q: Any, qd: Any, th: list[Any]) -> tuple[Any, NDArray[np.float64]]:
-        x, xd = self.measure(q, qd)
-        u, r = self.control(t, q, qd, x, xd, th)
-        rr = [
-            np.asarray(v, dtype=float) if on else np.zeros(len(v))
-            for v, on in zip(r, self.adapt, strict=True)
-        ]
-        return np.asarray(u, dtype=float), np.concatenate(rr)
+    @property
+    def ctl(self) -> Any:
+        """The scenario's :class:`avservo.AdaptiveController` (made on first use: the design
+        evaluates it at states of its own)."""
+        if "_ctl" not in self.__dict__:
+            from .simulate import AdaptiveController
 
-    def f(self, s: NDArray[np.float64], t: float = 0.0) -> NDArray[np.float64]:
-        q, qd, th = self.split(s)
-        u, r = self.rates(t, q, qd, th)
-        return np.concatenate([qd, self.plant(q, qd, u), r])
+            self._ctl = AdaptiveController(self.scenario)
+        return self._ctl
 
+    def _from_core(self, controller: str) -> None:
+        """Builds the loop in the core once (:class:`avservo._core.LinearLoop`), and reads its
+        layout, initial state and depth bounds from it."""
+        self._core_loop = _core.LinearLoop(self.kind, self._core_scenario())
+        n, nd, nk, nz = self._core_loop.layout()
+        self.n, self.sizes = n, (nd, nk, nz)
+        self.x0 = np.asarray(self._core_loop.x0(), dtype=float)
+        lo, hi = self._core_loop.theta_z_bounds()
+        self.tz_bounds = (np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+        self.adapt = _ADAPT[controller]
 
-def _central(
-    fun: Any, s: NDArray[np.float64], side: NDArray[np.float64] | None = None
-) -> NDArray[np.float64]:
-    """Jacobian of ``fun`` at ``s`` by central differences; a component with ``side`` = +1 (-1)
-    sits on a lower (upper) projection bound and is differenced on the inside only (points s + h
-    and s + 2h, resp. s - h and s - 2h), so the switch of the projection (24) does not enter."""
-    out = None
-    n = len(s)
-    for j in range(n):
-        h = 1e-6 * max(abs(float(s[j])), 1.0)
-        e = np.zeros(n)
-        e[j] = h
-        d = 0.0 if side is None else float(side[j])
-        if d == 0.0:
-            col = (fun(s + e) - fun(s - e)) / (2.0 * h)
-        else:
-            col = (fun(s + 2.0 * d * e) - fun(s + d * e)) / (d * h)
-        if out is None:
-            out = np.empty((len(col), n))
-        out[:, j] = col
-    assert out is not None
-    return out
+    def linear(self, s: NDArray[np.float64], t: float, sampled: bool) -> dict[str, Any]:
+        """The loop linearised at state ``s`` and time ``t`` (``rust/linearise.rs``): ``a`` =
+        df/ds of the vector field, ``jc`` = d[u, rates]/ds, and with ``sampled`` the plant's
+        ``jp`` = d[qd, qdd]/d[q, qd, u], the measurement's ``jm`` = d[x, xdot]/d[q, qd] and the
+        controller's ``g`` = d[u, rates]/d[q, qd, x, xdot, theta]; ``f0``, ``u0``, ``rates0``,
+        ``x0``, ``xdot0`` at ``s``. Depth parameters on a projection bound (``bound_side``) are
+        differenced on the inside only. Kept for the last few states asked."""
+        s = np.ascontiguousarray(s, dtype=float)
+        key = (float(t), s.tobytes(), bool(sampled))
+        cache = self.__dict__.setdefault("_linear_cache", {})
+        if key not in cache:
+            if len(cache) >= 8:
+                cache.pop(next(iter(cache)))
+            cache[key] = self._core_loop.at(float(t), s, self.bound_side(s), self.adapt, bool(sampled))
+        return cache[key]
 
 
 class _ChainLoop(_Loop):
     def __init__(self, sc: Any, controller: str = "paper") -> None:
-        from .multi import _points_to_core
-        from .simulate import AdaptiveController
+        self.scenario = sc
+        self._from_core(controller)
 
-        self.ctl = AdaptiveController(sc)
-        robot = sc.robot
-        self.chain = _lists(robot.to_core())
+    def _measurement_model(self) -> None:
+        """The chain, camera and points that :meth:`measure` reads (made on first use)."""
+        from .multi import _points_to_core
+
+        sc = self.scenario
+        self.chain = _lists(sc.robot.to_core())
         cam = sc.camera
         self.rot = np.asarray(cam.rotation, dtype=float)
         self.pos = np.asarray(cam.position, dtype=float)
         self.cam = (float(cam.alpha_x), float(cam.alpha_y), float(cam.u0), float(cam.v0))
-        self.pts = _points_to_core(sc.points, robot, "points")
-        self.n = robot.dof
-        est = self.ctl.estimates
-        th0 = [np.asarray(est[k], dtype=float) for k in ("theta_d", "theta_k", "theta_z")]
-        self.sizes = (len(th0[0]), len(th0[1]), len(th0[2]))
-        q0 = np.zeros(self.n) if sc.q0 is None else np.asarray(sc.q0, dtype=float)
-        qd0 = np.zeros(self.n) if sc.qd0 is None else np.asarray(sc.qd0, dtype=float)
-        self.x0 = np.concatenate([q0, qd0, *th0])
-        self.adapt = _ADAPT[controller]
-        info = sc.info()
-        self.tz_bounds = (
-            np.asarray(info["theta_z_min"], dtype=float),
-            np.asarray(info["theta_z_max"], dtype=float),
-        )
+        self.pts = _points_to_core(sc.points, sc.robot, "points")
 
     def measure(self, q: Any, qd: Any) -> tuple[Any, Any]:
+        if "pts" not in self.__dict__:
+            self._measurement_model()
         ql = q.tolist()
         fk = np.asarray(_core.chain_fk(self.chain, ql))
         ax, ay, u0, v0 = self.cam
@@ -269,38 +264,28 @@ class _ChainLoop(_Loop):
             ]
         return x, xd
 
-    def control(self, t: float, q: Any, qd: Any, x: Any, xd: Any, th: list[Any]) -> tuple[Any, list[Any]]:
-        o = self.ctl._inner.evaluate(
-            float(t), q.tolist(), qd.tolist(), x, xd, th[0].tolist(), th[1].tolist(), th[2].tolist()
-        )
-        return o["u"], [o["theta_d_rate"], o["theta_k_rate"], o["theta_z_rate"]]
+    def _core_scenario(self) -> Any:
+        from .chain_run import _run_dict
 
-    def plant(self, q: Any, qd: Any, u: Any) -> NDArray[np.float64]:
-        return np.asarray(_core.chain_forward_dynamics(self.chain, q.tolist(), qd.tolist(), u.tolist()))
+        p = self.scenario.copy()
+        p.sampling = None
+        return _run_dict(p, [])
 
     def inertia(self, q: Any) -> NDArray[np.float64]:
+        if "pts" not in self.__dict__:
+            self._measurement_model()
         return np.asarray(_core.chain_inertia(self.chain, list(q)))
 
 
 class _PaperLoop(_Loop):
     armature_field = "robot.armature[{i}]"
+    kind = "paper"
 
     def __init__(self, sc: Any, controller: str = "paper") -> None:
-        from .simulate import AdaptiveController
-
-        self.ctl = AdaptiveController(sc)
+        self.scenario = sc
         self.robot = sc.robot._to_core()
         self.camera = sc.camera._to_core()
-        self.n = 3
-        cc = sc._controller_core()
-        th0 = [np.asarray(cc[k], dtype=float) for k in ("theta_d", "theta_k", "theta_z")]
-        self.sizes = (10, 6, 3)
-        self.x0 = np.concatenate([np.asarray(sc.q0, float), np.asarray(sc.qd0, float), *th0])
-        self.adapt = _ADAPT[controller]
-        self.tz_bounds = (
-            np.asarray(cc["theta_z_min"], dtype=float),
-            np.asarray(cc["theta_z_max"], dtype=float),
-        )
+        self._from_core(controller)
 
     def measure(self, q: Any, qd: Any) -> tuple[Any, Any]:
         r = _core.arm3_model(self.robot, "forward_kinematics", q.tolist())
@@ -310,19 +295,13 @@ class _PaperLoop(_Loop):
         xd = _core.camera_model(self.camera, "image_velocity", rl, (jac @ qd).tolist())
         return np.asarray(x).tolist(), np.asarray(xd).tolist()
 
-    def control(self, t: float, q: Any, qd: Any, x: Any, xd: Any, th: list[Any]) -> tuple[Any, list[Any]]:
-        o = self.ctl._inner.evaluate(float(t), q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
-        return o["u"], [o["theta_d_rate"], o["theta_k_rate"], o["theta_z_rate"]]
-
     def inertia(self, q: Any) -> NDArray[np.float64]:
         return np.asarray(_core.arm3_model(self.robot, "inertia", list(q)))
 
-    def plant(self, q: Any, qd: Any, u: Any) -> NDArray[np.float64]:
-        ql, qdl = q.tolist(), qd.tolist()
-        m = np.asarray(_core.arm3_model(self.robot, "inertia", ql))
-        c = np.asarray(_core.arm3_model(self.robot, "coriolis", ql, qdl))
-        g = np.asarray(_core.arm3_model(self.robot, "gravity", ql))
-        return np.linalg.solve(m, u - c @ qd - g)
+    def _core_scenario(self) -> Any:
+        p = self.scenario.copy()
+        p.sampling = None
+        return p._to_core()
 
 
 _ADAPT = {
@@ -385,6 +364,9 @@ class StiffnessReport:
     #: The sampled-data loop has a camera sensor (its frames, latency and filter are not part
     #: of the linear model, and they, not the period, may make the first steps diverge).
     camera: bool = False
+    #: The check left the run of the scenario's own first seconds behind its camera to the
+    #: caller (:func:`avservo.simulate` runs them anyway, see :func:`refuse_early_divergence`).
+    early_run_deferred: bool = False
 
     @property
     def stiff(self) -> bool:
@@ -469,40 +451,21 @@ class _Linear:
     def __init__(self, lp: _Loop, s: NDArray[np.float64], t: float, sampled: bool, encoders: Any) -> None:
         self.lp, self.s, self.t = lp, s, t
         self.side = lp.bound_side(s)
-        self.a = _central(lambda y: lp.f(y, t), s, self.side)
-        self.frozen = np.flatnonzero((self.side != 0) & (lp.f(s, t) == 0.0))
+        d = lp.linear(s, t, sampled)
+        self.a = np.array(d["a"])
+        self.frozen = np.flatnonzero((self.side != 0) & (d["f0"] == 0.0))
         self.a[self.frozen] = 0.0  # a depth parameter held on its bound by the projection
         self.ev, self.vec = np.linalg.eig(self.a)
         self.sampled = sampled
         if sampled:
-            self._sampled_pieces(encoders)
-
-    def _sampled_pieces(self, encoders: Any) -> None:
-        lp, s, t = self.lp, self.s, self.t
-        n = lp.n
-        q, qd, th = lp.split(s)
-        u0, _ = lp.rates(t, q, qd, th)
-        xp = s[: 2 * n]
-
-        def plant(z: NDArray[np.float64]) -> NDArray[np.float64]:
-            return np.concatenate([z[n : 2 * n], lp.plant(z[:n], z[n : 2 * n], z[2 * n :])])
-
-        z0 = np.concatenate([xp, u0])
-        jp = _central(plant, z0)
-        self.ap, self.bp = jp[:, : 2 * n], jp[:, 2 * n :]
-
-        def ctl(y: NDArray[np.float64]) -> NDArray[np.float64]:
-            qq, qqd, tth = lp.split(y)
-            u, r = lp.rates(t, qq, qqd, tth)
-            return np.concatenate([u, r])
-
-        jc = _central(ctl, s, self.side)
-        jc[n + self.frozen - 2 * n] = 0.0
-        self.ku, self.kr = jc[:n], jc[n:]
-        self.filter = None
-        if encoders is not None:
-            cut = float(encoders.velocity_cutoff_hz)
-            self.filter = cut
+            n = lp.n
+            self.ap, self.bp = d["jp"][:, : 2 * n], d["jp"][:, 2 * n :]
+            jc = np.array(d["jc"])
+            jc[n + self.frozen - 2 * n] = 0.0
+            self.ku, self.kr = jc[:n], jc[n:]
+            self.filter = None
+            if encoders is not None:
+                self.filter = float(encoders.velocity_cutoff_hz)
 
     def zoh_radius(self, period: float) -> float:
         """Spectral radius of the linearised period map over its fast eigenvalues (> 1: the
@@ -597,6 +560,12 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
     times the limit, and linearises along them when it is above :data:`PILOT_FROM` of it;
     True always does both, False neither."""
     _checked(scenario)
+    return _stiffness(scenario, controller, pilot, None)
+
+
+def _stiffness(scenario: Any, controller: str, pilot: bool | None, lp: _Loop | None) -> StiffnessReport:
+    """:func:`stiffness` of a validated scenario, on its loop ``lp`` when given (a check that
+    goes on to :func:`loop_verdict` shares the loop, its linearisations and its pilot run)."""
     sampled = scenario.sampling is not None
     if sampled:
         kind, step = "zoh", 1.0 / float(scenario.sampling.control_rate_hz)
@@ -609,7 +578,7 @@ def stiffness(scenario: Any, controller: str = "paper", pilot: bool | None = Non
             "controller",
         )
     chain = scenario.is_chain
-    lp = _loop(scenario, controller)
+    lp = _loop(scenario, controller) if lp is None else lp
     encoders = scenario.sampling.encoders if sampled else None
     lin0 = _Linear(lp, lp.x0, 0.0, sampled, encoders)
     fastest = float(np.abs(lin0.ev).max())
@@ -709,7 +678,18 @@ def _pilot(
     sc: Any, lp: _Loop, fine: float, duration: float, chain: bool
 ) -> tuple[list[tuple[float, Any]], str, float | None]:
     """States along ``duration`` s of the continuous-time loop integrated at step ``fine`` (a
-    few of them, spread out), a note, and the time it diverged at (or None)."""
+    few of them, spread out), a note, and the time it diverged at (or None). Kept on ``lp``:
+    the stiffness verdict and the loop-aware verdict read the same pilot."""
+    memo = lp.__dict__.setdefault("_pilots", {})
+    key = (float(fine), float(duration))
+    if key not in memo:
+        memo[key] = _pilot_run(sc, lp, fine, duration, chain)
+    return memo[key]
+
+
+def _pilot_run(
+    sc: Any, lp: _Loop, fine: float, duration: float, chain: bool
+) -> tuple[list[tuple[float, Any]], str, float | None]:
     p = sc.copy()
     p.sampling = None
     p.dt = fine
@@ -747,12 +727,27 @@ def _pilot(
     return states, note, diverged
 
 
+@single_threaded_blas
 def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport:
     """Raises :class:`avservo.ConfigError` when :func:`stiffness` says the run will diverge
     because of its step (``StiffnessReport.stiff``), or, behind a camera sensor, when the
     sampled-data loop with its frames, latency and filters has a growing fast mode
-    (:func:`loop_verdict`); returns the report otherwise."""
-    rep = stiffness(scenario, controller)
+    (:func:`loop_verdict`), or when the scenario's own first :data:`FIRST_SECONDS` behind the
+    camera diverge; returns the report otherwise."""
+    _checked(scenario)
+    return _check(scenario, controller, own_run=True)
+
+
+def _check(scenario: Any, controller: str, own_run: bool) -> StiffnessReport:
+    """:func:`check_stiffness`; ``own_run`` False leaves the run of the scenario's own first
+    seconds behind a camera to the caller, which runs the scenario anyway
+    (:func:`avservo.simulate`: a divergence there is refused as this check would,
+    :func:`refuse_early_divergence`), and marks the report so (``early_run_deferred``). The
+    scenario is validated (:func:`_checked`)."""
+    if controller not in _ADAPT:
+        return stiffness(scenario, controller)  # refuses by field
+    lp = _loop(scenario, controller)
+    rep = _stiffness(scenario, controller, None, lp)
     if rep.stiff:
         fld = "dt" if rep.kind == "rk4" else "sampling.control_rate_hz"
         raise ConfigError(
@@ -761,8 +756,12 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
             "a step inside the stability region of the fastest closed-loop mode",
         )
     if rep.camera and not _rendered(scenario):
-        mode = loop_verdict(scenario, controller=controller)
-        early = None if mode is not None else _own_run(scenario, controller, _first_seconds(scenario))
+        mode = _loop_verdict(scenario, None, 1.0, 0.0, controller, True, lp)
+        early = None
+        if mode is None and own_run:
+            early = _own_run(scenario, controller, _first_seconds(scenario))
+        elif mode is None:
+            rep.early_run_deferred = True
         if mode is not None or early is not None:
             raise ConfigError(
                 f"invalid gains: {_camera_cause(scenario, mode, early)}",
@@ -770,6 +769,22 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
                 "gains whose image feedback the camera's rate, latency and noise can carry",
             )
     return rep
+
+
+def refuse_early_divergence(error: DivergenceError, scenario: Any, report: Any) -> None:
+    """Raises the :class:`avservo.ConfigError` :func:`check_stiffness` raises for a scenario
+    whose own first seconds behind its camera diverge, when ``report`` left that run to the
+    caller (``early_run_deferred``) and the run diverged within them (``error``): the check
+    would have run exactly those seconds, bit for bit, and refused the scenario."""
+    if report is None or not getattr(report, "early_run_deferred", False):
+        return
+    if not error.t <= _first_seconds(scenario):
+        return
+    raise ConfigError(
+        f"invalid gains: {_camera_cause(scenario, None, error)}",
+        "gains",
+        "gains whose image feedback the camera's rate, latency and noise can carry",
+    ) from None
 
 
 def _checked(sc: Any) -> None:
@@ -901,6 +916,7 @@ def _states(sc: Any, lp: _Loop, step: float) -> list[tuple[float, Any]]:
     return [(0.0, lp.x0), *states]
 
 
+@single_threaded_blas
 def loop_verdict(
     sc: Any,
     sampling: Any = None,
@@ -918,15 +934,32 @@ def loop_verdict(
     ``extra_latency`` (s) adds to the camera's (a delay margin); ``pilot`` False linearises at
     t = 0 only. Which growing modes count:
     :data:`ZETA`, :data:`REAL_RATE`, :data:`FLOOR`."""
+    _checked(sc)
+    return _loop_verdict(sc, sampling, image_gain, extra_latency, controller, pilot, None)
+
+
+def _loop_verdict(
+    sc: Any,
+    sampling: Any,
+    image_gain: float,
+    extra_latency: float,
+    controller: str,
+    pilot: bool,
+    lp: _Loop | None,
+) -> LoopMode | None:
+    """:func:`loop_verdict` of a validated scenario, on the loop ``lp`` of ``sc`` when given
+    (``sampling`` None: the scenario's own)."""
     from .loop_model import linearise
 
-    _checked(sc)
     smp = sc.sampling if sampling is None else sampling
     if smp is None:
         raise ConfigError("invalid sampling: loop_verdict needs a sampled-data loop", "sampling")
-    p = sc.copy()
-    p.sampling = smp
-    lp = _loop(p, controller)
+    if lp is None or sampling is not None:
+        p = sc.copy()
+        p.sampling = smp
+        lp = _loop(p, controller)
+    else:
+        p = sc
     step = 1.0 / float(smp.control_rate_hz)
     delay = 0.5 * step
     if smp.camera is not None:

@@ -24,6 +24,7 @@ mod chain;
 mod chain_baselines;
 mod chain_scenario;
 mod learning;
+mod linearise;
 mod sampled;
 
 fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
@@ -850,6 +851,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain_scenario::register(m)?;
     chain_baselines::register(m)?;
     learning::register(m)?;
+    linearise::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

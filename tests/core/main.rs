@@ -22,6 +22,7 @@ mod control;
 mod core_identities;
 mod finite;
 mod isa;
+mod linearise;
 mod model;
 mod multi;
 mod multi_alloc;
