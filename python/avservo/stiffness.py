@@ -22,15 +22,17 @@ names whatever broke first (often a depth estimate).
    outside). For the sampled-data loop, it is the spectral radius of the linearised period
    map: the zero-order hold of the plant, explicit Euler of the estimates, and the encoders'
    velocity filter when set. Its critical period is found by bisection.
-3. **Pilot runs,** when the ratio at t = 0 is between 1/3 and 100. A linear verdict at t = 0
-   is not the whole story: the dynamic estimates can stiffen the loop within milliseconds,
-   and the projection can freeze an adaptation mode. So three short runs of the first 40
-   steps follow:
-   - the continuous-time loop at a step that puts the t = 0 mode at half the limit; the loop
-     is also linearised at three of its states (2, 10 and 40 steps in);
+3. **Pilot runs,** when the ratio at t = 0 is below 100. A linear verdict at t = 0 is not
+   the whole story: the dynamic estimates can stiffen the loop within milliseconds, and the
+   projection can freeze an adaptation mode. So up to three short runs of the first 40 steps
+   follow:
+   - the scenario's own loop, at its own step;
+   - when the ratio at t = 0 is at least 1/3, when those steps diverge, or behind a camera:
+     the continuous-time loop at a step that puts the t = 0 mode at half the limit; the loop
+     is also linearised at three of its states (2, 10 and 40 steps in) when the ratio is at
+     least 1/3;
    - if that run diverges, a second one at a quarter of its step, to tell a divergence the
-     step causes from one the loop has at any step;
-   - the scenario's own loop, at its own step.
+     step causes from one the loop has at any step.
 
 The verdict (``StiffnessReport.stiff``) is that the step is too long. That holds when the
 scenario's own first steps diverge and the finely integrated loop does not (or only more
@@ -202,13 +204,19 @@ class _Loop:
     def _from_core(self, controller: str) -> None:
         """Builds the loop in the core once (:class:`avservo._core.LinearLoop`), and reads its
         layout, initial state and depth bounds from it."""
-        self._core_loop = _core.LinearLoop(self.kind, self._core_scenario())
+        self._core_dict = self._core_scenario()
+        self._core_loop = _core.LinearLoop(self.kind, self._core_dict)
         n, nd, nk, nz = self._core_loop.layout()
         self.n, self.sizes = n, (nd, nk, nz)
         self.x0 = np.asarray(self._core_loop.x0(), dtype=float)
         lo, hi = self._core_loop.theta_z_bounds()
         self.tz_bounds = (np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
         self.adapt = _ADAPT[controller]
+
+    def core_dict(self, **changes: Any) -> dict[str, Any]:
+        """The scenario's dict for the core (its sampling aside), with the top-level entries
+        ``changes`` (``dt``, ``duration``) replaced: what converting a copy so changed gives."""
+        return {**self._core_dict, **changes}
 
     def linear(self, s: NDArray[np.float64], t: float, sampled: bool) -> dict[str, Any]:
         """The loop linearised at state ``s`` and time ``t`` (``rust/linearise.rs``): ``a`` =
@@ -267,9 +275,7 @@ class _ChainLoop(_Loop):
     def _core_scenario(self) -> Any:
         from .chain_run import _run_dict
 
-        p = self.scenario.copy()
-        p.sampling = None
-        return _run_dict(p, [])
+        return _run_dict(self.scenario, [])  # the sampling is not part of the dict
 
     def inertia(self, q: Any) -> NDArray[np.float64]:
         if "pts" not in self.__dict__:
@@ -299,9 +305,7 @@ class _PaperLoop(_Loop):
         return np.asarray(_core.arm3_model(self.robot, "inertia", list(q)))
 
     def _core_scenario(self) -> Any:
-        p = self.scenario.copy()
-        p.sampling = None
-        return p._to_core()
+        return self.scenario._to_core()  # the sampling is not part of the dict
 
 
 _ADAPT = {
@@ -587,25 +591,37 @@ def _stiffness(scenario: Any, controller: str, pilot: bool | None, lp: _Loop | N
     threshold = RK4_VERDICT if kind == "rk4" else ZOH_VERDICT
     note, fine_div, coarse_div, fine, proven = "not run", None, None, None, False
     if pilot or (pilot is None and ratio0 < PILOT_MAX):
-        # the fine pilot resolves the fastest mode at t = 0: at most half the limit at its step
-        fine = step * min(1.0 / PILOT_REFINE, 0.5 / max(ratio0, 1e-300))
-        window = min(float(scenario.duration), PILOT_STEPS * step)
-        states, note, fine_div = _pilot(scenario, lp, fine, window, chain)
-        if fine_div is not None:
-            # does the divergence stay put when the step shrinks again? then the loop itself
-            # diverges there, whatever the step
-            finer = fine / 4.0
-            states2, note2, f2 = _pilot(scenario, lp, finer, min(window, 2.0 * fine_div + 2.0 * fine), chain)
-            note += "; " + note2
-            if f2 is None or abs(f2 - fine_div) > 0.25 * fine_div + 2.0 * fine:
-                fine_div, fine, proven = None, finer, True
-                states = states2
-            else:
-                fine_div = f2
-        coarse_div = _first_steps(scenario, controller, step)
+        camera = sampled and scenario.sampling.camera is not None
+        coarse_div = _first_steps(scenario, controller, step, lp)
+        # the fine pilot decides the verdict when the first steps diverge or the mode at t = 0
+        # is near the limit (its states are then linearised); behind a camera the loop-aware
+        # verdict reads its states. Otherwise it could not change the verdict.
+        states: list[tuple[float, Any]] = []
+        if pilot or ratio0 >= PILOT_FROM or coarse_div is not None or camera:
+            # the fine pilot resolves the fastest mode at t = 0: at most half the limit at its step
+            fine = step * min(1.0 / PILOT_REFINE, 0.5 / max(ratio0, 1e-300))
+            window = min(float(scenario.duration), PILOT_STEPS * step)
+            states, note, fine_div = _pilot(scenario, lp, fine, window, chain)
+            if fine_div is not None:
+                # does the divergence stay put when the step shrinks again? then the loop itself
+                # diverges there, whatever the step
+                finer = fine / 4.0
+                again = min(window, 2.0 * fine_div + 2.0 * fine)
+                states2, note2, f2 = _pilot(scenario, lp, finer, again, chain)
+                note += "; " + note2
+                if f2 is None or abs(f2 - fine_div) > 0.25 * fine_div + 2.0 * fine:
+                    fine_div, fine, proven = None, finer, True
+                    states = states2
+                else:
+                    fine_div = f2
+        else:
+            note = (
+                f"not run: the fastest mode at t = 0 is below {PILOT_FROM:.2g} of the limit and the "
+                f"first {PILOT_STEPS} steps do not diverge"
+            )
         if coarse_div is not None:
             note += f"; the first {PILOT_STEPS} steps at {step:g} s diverge at t = {coarse_div:.4g} s"
-            proven = proven or (ratio0 < threshold and not (sampled and scenario.sampling.camera is not None))
+            proven = proven or (ratio0 < threshold and not camera)
         # the loop can stiffen within milliseconds (the dynamic estimates): linearise along the
         # pilot too when the mode at t = 0 is already within a factor 1 / PILOT_FROM of the limit
         for t, st in states if (pilot or ratio0 >= PILOT_FROM) else []:
@@ -642,33 +658,29 @@ def _stiffness(scenario: Any, controller: str, pilot: bool | None, lp: _Loop | N
     )
 
 
-def _first_steps(sc: Any, controller: str, step: float) -> float | None:
+def _first_steps(sc: Any, controller: str, step: float, lp: _Loop | None = None) -> float | None:
     """The time the scenario's own loop diverges at within its first PILOT_STEPS steps (None
     if it does not)."""
-    e = _own_run(sc, controller, PILOT_STEPS * step)
+    e = _own_run(sc, controller, PILOT_STEPS * step, lp)
     return None if e is None else float(e.t)
 
 
-def _own_run(sc: Any, controller: str, duration: float) -> DivergenceError | None:
+def _own_run(sc: Any, controller: str, duration: float, lp: _Loop | None = None) -> DivergenceError | None:
     """The divergence of the scenario's own loop (its loop, sensors, noise seed and actuators)
-    within its first ``duration`` s, or None."""
+    within its first ``duration`` s, or None; from the core dict of ``lp`` (the loop of ``sc``)
+    when given."""
     from .simulate import ADAPTIVE_VARIANTS
 
-    p = sc.copy()
-    p.duration = min(float(sc.duration), duration)
+    span = min(float(sc.duration), duration)
+    if lp is None:
+        lp = _loop(sc, controller)
+    d = lp.core_dict(duration=span)
     try:
-        if sc.is_chain:
-            from .chain_run import _run_dict
-
-            d = _run_dict(p, [])
-            if p.sampling is None:
-                _core.chain_simulate(d, 1)
-            else:
-                _core.chain_simulate_sampled(d, p.sampling._to_core(), ADAPTIVE_VARIANTS[controller])
-        elif p.sampling is None:
-            _core.simulate(p._to_core())
+        if sc.sampling is None:
+            _core.chain_simulate(d, 1) if sc.is_chain else _core.simulate(d)
         else:
-            _core.simulate_sampled(p._to_core(), p.sampling._to_core(), ADAPTIVE_VARIANTS[controller])
+            run = _core.chain_simulate_sampled if sc.is_chain else _core.simulate_sampled
+            run(d, sc.sampling._to_core(), ADAPTIVE_VARIANTS[controller])
     except DivergenceError as e:
         return e
     return None
@@ -690,19 +702,11 @@ def _pilot(
 def _pilot_run(
     sc: Any, lp: _Loop, fine: float, duration: float, chain: bool
 ) -> tuple[list[tuple[float, Any]], str, float | None]:
-    p = sc.copy()
-    p.sampling = None
-    p.dt = fine
-    p.duration = duration
-    note = f"a pilot run of {p.duration:g} s at dt = {fine:.3g} s"
+    d = lp.core_dict(dt=float(fine), duration=float(duration))
+    note = f"a pilot run of {float(duration):g} s at dt = {fine:.3g} s"
     diverged = None
     try:
-        if chain:
-            from .chain_run import _run_dict
-
-            out = _core.chain_simulate(_run_dict(p, []), 1)
-        else:
-            out = _core.simulate(p._to_core())
+        out = _core.chain_simulate(d, 1) if chain else _core.simulate(d)
     except DivergenceError as e:
         out = e.partial if isinstance(e.partial, dict) else None
         note += f" diverges at t = {e.t:.4g} s ({e.cause})"
@@ -759,7 +763,7 @@ def _check(scenario: Any, controller: str, own_run: bool) -> StiffnessReport:
         mode = _loop_verdict(scenario, None, 1.0, 0.0, controller, True, lp)
         early = None
         if mode is None and own_run:
-            early = _own_run(scenario, controller, _first_seconds(scenario))
+            early = _own_run(scenario, controller, _first_seconds(scenario), lp)
         elif mode is None:
             rep.early_run_deferred = True
         if mode is not None or early is not None:
