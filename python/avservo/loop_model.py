@@ -228,16 +228,31 @@ class LoopModel:
         phi = np.vstack(rows)
         return phi, window, period, blocks
 
+    def _map(
+        self, sampling: Any, image_gain: float, extra_latency: float
+    ) -> tuple[NDArray[np.float64], int, float, dict[str, slice]]:
+        """:meth:`monodromy`, kept for the last arguments (:meth:`rates`, then :meth:`modes`)."""
+        key = (id(sampling), float(image_gain), float(extra_latency))
+        if self.__dict__.get("_map_key") != key:
+            self._map_out = self.monodromy(sampling, image_gain, extra_latency)
+            self._map_key = key
+        return self._map_out
+
+    def rates(self, sampling: Any, image_gain: float = 1.0, extra_latency: float = 0.0) -> Any:
+        """The loop's modes over one window as continuous rates (1/s), unordered: the
+        eigenvalues of the monodromy only, what a stability verdict reads first
+        (:meth:`modes` adds where each mode lives)."""
+        phi, window, period, _ = self._map(sampling, image_gain, extra_latency)
+        return _continuous(np.linalg.eigvals(phi), window * period)
+
     def modes(self, sampling: Any, image_gain: float = 1.0, extra_latency: float = 0.0) -> Modes:
         """The loop's modes over one window (:class:`Modes`); each mode's block is where its
         participation factors ``|v_i w_i|`` (right and left eigenvectors, a measure that does
         not depend on the states' units) sum highest."""
-        phi, window, period, blocks = self.monodromy(sampling, image_gain, extra_latency)
+        phi, window, period, blocks = self._map(sampling, image_gain, extra_latency)
         mu, vec = np.linalg.eig(phi)
         span = window * period
-        with np.errstate(divide="ignore", invalid="ignore"):
-            lam = np.log(mu.astype(complex)) / span
-        lam = np.where(np.isfinite(lam.real), lam, complex(-1e12, 0.0))
+        lam = _continuous(mu, span)
         order = np.argsort(-lam.real)
         lam, vec = lam[order], vec[:, order]
         try:
@@ -262,6 +277,14 @@ class LoopModel:
         return Modes(
             rates=lam, growth=float(lam[0].real), block=owner[0], joint=joint, window=span, owners=owner
         )
+
+
+def _continuous(mu: Any, span: float) -> Any:
+    """Continuous rates ``log(mu) / span`` of the monodromy's eigenvalues ``mu`` (a zero
+    eigenvalue counts as -1e12 1/s)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        lam = np.log(np.asarray(mu).astype(complex)) / span
+    return np.where(np.isfinite(lam.real), lam, complex(-1e12, 0.0))
 
 
 def _window(period: float, rate: float) -> int:

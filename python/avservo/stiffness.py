@@ -970,12 +970,18 @@ def _loop_verdict(
         cam = smp.camera._to_core()
         delay += float(cam["latency"]) + 0.5 / float(cam["rate_hz"])
     worst: LoopMode | None = None
-    for t, s in _states(p, lp, step) if pilot else [(0.0, lp.x0)]:
-        md = linearise(lp, s, t, smp).modes(smp, image_gain, extra_latency)
-        lam = md.rates
+
+    def growing(lam: Any) -> Any:
         real = np.abs(lam.imag) < 0.5 * lam.real
         grow = np.where(real, lam.real > REAL_RATE / step, lam.real > ZETA * np.abs(lam))
-        grow &= np.abs(lam) >= FLOOR / delay
+        return grow & (np.abs(lam) >= FLOOR / delay)
+
+    for t, s in _states(p, lp, step) if pilot else [(0.0, lp.x0)]:
+        lm = linearise(lp, s, t, smp)
+        if not growing(lm.rates(smp, image_gain, extra_latency)).any():
+            continue  # the eigenvalues say it: no eigenvectors needed
+        md = lm.modes(smp, image_gain, extra_latency)
+        grow = growing(md.rates)
         if not grow.any():
             continue
         k = int(np.flatnonzero(grow)[np.argmax(md.rates.real[grow])])
