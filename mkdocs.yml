@@ -3,6 +3,10 @@
 # mkdocstrings: docs/index.md, "About this site".
 site_name: avservo
 site_description: Adaptive visual tracking control of robot manipulators (Cheah, Liu, Slotine)
+# the footer's version and licence, and the repository link (from [project.urls] when none is set
+# here), come from pyproject.toml; MathJax is copied in from its PyPI package: docs/_ext/site.py
+hooks:
+  - docs/_ext/site.py
 docs_dir: docs
 site_dir: site
 strict: true
@@ -34,8 +38,17 @@ markdown_extensions:
   - pymdownx.arithmatex:
       generic: true
 
+# MathJax's settings, then MathJax itself (served from the site: docs/_ext/site.py)
+extra_javascript:
+  - javascripts/mathjax.js
+  - javascripts/mathjax/tex-svg.js
+
 plugins:
   - search
+  # every figure opens full size on a click (the pages show most of them two or three abreast)
+  - glightbox:
+      zoomable: true
+      skip_classes: [no-lightbox]
   - mkdocstrings:
       default_handler: python
       handlers:
@@ -55,6 +68,10 @@ plugins:
             heading_level: 2
             show_signature_annotations: true
             separate_signature: true
+            # signatures wrapped at this width by ruff (requirements/docs.txt), one parameter a
+            # line when they do not fit
+            line_length: 88
+            signature_crossrefs: true
 
 validation:
   # a page not in the nav is reported, not an error: pages merged from other branches build
