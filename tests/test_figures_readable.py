@@ -117,7 +117,7 @@ def test_parameters_are_relative_to_the_truth(paper_result):
         assert any(np.allclose(ln.get_ydata(), 1.0) and ln.get_linestyle() == "--" for ln in ax.get_lines())
         legend = " ".join(tx.get_text() for tx in ax.get_legend().get_texts())
         for name in res.parameter_names[key]:
-            assert name in legend
+            assert plot._math_name(name) in legend
 
 
 def test_one_colour_per_controller_in_every_comparison_figure():
@@ -127,17 +127,39 @@ def test_one_colour_per_controller_in_every_comparison_figure():
     seen = {}
     for order in (["paper", "ibvs", "computed_torque"], ["computed_torque", "no_adaptation", "paper"]):
         cmp = avservo.compare(sc, order)
-        for draw in (plot.compare_paths, plot.compare_errors):
-            ax = draw(cmp).axes[0]
-            for ln in ax.get_lines():
-                name = ln.get_label()
-                if name in order:
-                    colour = matplotlib.colors.to_hex(ln.get_color())
-                    assert seen.setdefault(name, colour) == colour, (name, draw.__name__, order)
+        # compare_errors labels its lines by controller; compare_paths has a panel per
+        # controller, titled with its name in its colour, its paths drawn in that colour
+        for ln in plot.compare_errors(cmp).axes[0].get_lines():
+            name = ln.get_label()
+            if name in order:
+                colour = matplotlib.colors.to_hex(ln.get_color())
+                assert seen.setdefault(name, colour) == colour, (name, "compare_errors", order)
+        panels = [ax for ax in plot.compare_paths(cmp).axes if ax.has_data()]
+        assert [ax.get_title() for ax in panels] == order
+        for ax, name in zip(panels, order, strict=True):
+            colour = matplotlib.colors.to_hex(ax.title.get_color())
+            assert seen.setdefault(name, colour) == colour, (name, "compare_paths", order)
+            drawn = {
+                matplotlib.colors.to_hex(ln.get_color()) for ln in ax.get_lines() if len(ln.get_xdata()) > 1
+            }
+            assert colour in drawn
     assert set(seen) == {"paper", "ibvs", "computed_torque", "no_adaptation"}
     assert len(set(seen.values())) == len(seen)
     assert seen["paper"] == matplotlib.colors.to_hex(plot.CONTROLLER_COLOURS["paper"])
-    assert plot.controller_colours(["mine", "paper", "other"]) == {"mine": "C7", "paper": "C0", "other": "C8"}
+    spare = plot.SPARE_COLOURS
+    assert plot.controller_colours(["mine", "paper", "other"]) == {
+        "mine": spare[0],
+        "paper": plot.CONTROLLER_COLOURS["paper"],
+        "other": spare[1],
+    }
+
+
+def test_the_palettes_avoid_red_green():
+    """Every colour of the comparisons comes from the colour-blind-safe palette, one per
+    controller, and the sweep's heat map is not red-green."""
+    assert set(plot.CONTROLLER_COLOURS.values()) <= set(plot.PALETTE)
+    assert len(set(plot.CONTROLLER_COLOURS.values())) == len(plot.CONTROLLER_COLOURS)
+    assert "RdYlGn" not in open(plot.__file__).read()
 
 
 @pytest.mark.parametrize("which", ["paper", "chain"])
@@ -166,9 +188,9 @@ def test_prediction_draws_the_errors_with_their_start_and_end(paper_result, chai
         for i in range(y.shape[1]):
             assert np.allclose(drawn[i], scale * y[:, i])
         assert f"({unit}" in ax.get_ylabel()
-        note = ax.get_legend().get_texts()[-1].get_text()
+        note = ax.get_legend().get_title().get_text()
         assert f"{pred.start[key] * scale:.3g} / {pred.end[key] * scale:.3g} {unit}" in note
-    assert axes[-1].get_xlabel() == "time t (s)"
+    assert axes[-1].get_xlabel() == "time $t$ (s)"
 
 
 def test_prediction_of_a_controller_without_estimates_says_so():
@@ -178,3 +200,180 @@ def test_prediction_of_a_controller_without_estimates_says_so():
     fig = plot.prediction(avservo.simulate(sc, controller="ibvs"))
     assert not any(ax.has_data() for ax in fig.axes)
     assert "no estimates" in fig.axes[0].texts[0].get_text()
+
+
+# --- every figure function on every preset: text on the canvas, every legend entry drawn ------------
+
+
+def _off_canvas(fig) -> list[str]:
+    """What of the figure's text lies outside the canvas: the tight bounding box (matplotlib's,
+    the one ``bbox_inches="tight"`` would crop to) of each axes, each figure legend and the
+    figure's own texts, against the figure's box, in pixels (1 px of slack)."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    W, H = fig.bbox.width, fig.bbox.height
+    parts = [
+        (f"axes {ax.get_title() or ax.get_title(loc='left') or i!r}", ax.get_tightbbox(r))
+        for i, ax in enumerate(fig.axes)
+    ]
+    parts += [(f"figure legend {i}", leg.get_window_extent(r)) for i, leg in enumerate(fig.legends)]
+    parts += [(f"figure text {t.get_text()!r}", t.get_window_extent(r)) for t in fig.texts if t.get_text()]
+    parts.append(("the figure's tight box", fig.get_tightbbox(r).transformed(fig.dpi_scale_trans)))
+    bad = []
+    for what, bb in parts:
+        if bb is None:
+            continue
+        if bb.x0 < -1 or bb.y0 < -1 or bb.x1 > W + 1 or bb.y1 > H + 1:
+            bad.append(
+                f"{what}: ({bb.x0:.0f}, {bb.y0:.0f}) to ({bb.x1:.0f}, {bb.y1:.0f}), canvas {W:.0f} x {H:.0f}"
+            )
+    return bad
+
+
+def _drawn(handle) -> bool:
+    """A legend handle that shows something: a line or a marker, a filled or edged patch."""
+    from matplotlib.collections import Collection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
+    if not handle.get_visible() or handle.get_alpha() == 0:
+        return False
+    if isinstance(handle, Line2D):
+        line = handle.get_linestyle() not in ("None", "none", " ", "") and handle.get_linewidth() > 0
+        marker = handle.get_marker() not in (None, "None", "none", " ", "")
+        return line or marker
+    if isinstance(handle, Patch):
+        face = matplotlib.colors.to_rgba(handle.get_facecolor())[3] > 0
+        edge = matplotlib.colors.to_rgba(handle.get_edgecolor())[3] > 0 and handle.get_linewidth() > 0
+        return face or edge or bool(handle.get_hatch())
+    if isinstance(handle, Collection):
+        return len(handle.get_paths()) > 0
+    return True
+
+
+def _handle_less(fig) -> list[str]:
+    """The legend entries of the figure whose handle draws nothing."""
+    legends = [ax.get_legend() for ax in fig.axes if ax.get_legend() is not None] + list(fig.legends)
+    bad = []
+    for leg in legends:
+        for handle, text in zip(leg.legend_handles, leg.get_texts(), strict=True):
+            if not _drawn(handle):
+                bad.append(text.get_text())
+    return bad
+
+
+def _readable(fig, what):
+    off, empty = _off_canvas(fig), _handle_less(fig)
+    assert not off, f"{what}: text off the canvas: {off}"
+    assert not empty, f"{what}: legend entries with no visible handle: {empty}"
+
+
+PRESETS = avservo.scenarios()
+
+
+@pytest.fixture(scope="module")
+def preset_runs():
+    out = {}
+    for name in PRESETS:
+        sc = avservo.scenario(name)
+        sc.duration = 0.6
+        out[name] = avservo.simulate(sc)
+    return out
+
+
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("figure", [*plot.FIGURES, "image_errors"])
+def test_every_figure_of_every_preset_is_readable(preset_runs, name, figure):
+    draw = plot.FIGURES[figure] if figure in plot.FIGURES else getattr(plot, figure)
+    _readable(draw(preset_runs[name]), f"{figure} on {name}")
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_the_comparison_figures_of_every_preset_are_readable(name):
+    sc = avservo.scenario(name)
+    sc.duration = 0.4
+    if sc.sampling is None:
+        sc.sampling = avservo.Sampling()
+    cmp = avservo.compare(sc)
+    for draw in (plot.compare_paths, plot.compare_errors):
+        _readable(draw(cmp), f"{draw.__name__} on {name}")
+
+
+def _sweep_table():
+    """A 3 x 3 grid over the camera distance and the link lengths (up to 20 %, 2 runs a cell with
+    +-20 % in the masses): some runs diverge."""
+    sc = avservo.paper_scenario()
+    sc.duration = 1.0
+    vary = {
+        "camera.distance": avservo.Grid([-0.2, 0.0, 0.2], mode="relative"),
+        "robot.link_lengths": avservo.Grid([-0.2, 0.0, 0.1], mode="relative"),
+        "robot.masses": avservo.Uniform(-0.2, 0.2),
+    }
+    return avservo.sweep(sc, vary, samples=2, seed=1, converged_px=5.0, progress=False)
+
+
+def test_the_sweep_figures_are_readable():
+    table = _sweep_table()
+    _readable(plot.sweep_errors(table), "sweep_errors")
+    _readable(plot.sweep_convergence(table, "camera.distance"), "sweep_convergence on a grid")
+    _readable(plot.sweep_convergence(table, "robot.masses"), "sweep_convergence, binned")
+    _readable(plot.sweep_heatmap(table, "camera.distance", "robot.link_lengths"), "sweep_heatmap")
+    err = plot.sweep_heatmap(table, "camera.distance", "robot.link_lengths", "tail_peak_error_px", "median")
+    _readable(err, "sweep_heatmap of an error")
+
+
+def test_the_readability_checks_fail_on_a_label_off_the_canvas_and_a_handle_less_entry():
+    """The two checks above can fail: a y label pushed off the canvas, a legend entry with no
+    handle (what the figures used for notes)."""
+    fig, ax = matplotlib.pyplot.subplots(figsize=(6.0, 4.0))  # no layout engine to undo the push
+    plot.depth(avservo.simulate(_short_paper()), ax=ax)
+    ax.yaxis.set_label_coords(-3.0, 0.5)
+    assert any("True and estimated depth" in s for s in _off_canvas(fig))
+    ax.yaxis.set_label_coords(-0.1, 0.5)
+    assert not _off_canvas(fig)
+    ax.plot([], [], " ", label="a note")
+    ax.legend()
+    assert _handle_less(fig) == ["a note"]
+
+
+def _short_paper():
+    sc = avservo.paper_scenario()
+    sc.duration = 0.3
+    return sc
+
+
+class _Run:
+    """A run with an image path only: what compare_paths reads of a SimResult."""
+
+    def __init__(self, t, x, x_d):
+        self.t, self.x, self.x_d = t, x, x_d
+        self.image_error = np.linalg.norm(x - x_d, axis=2).max(axis=1)
+
+    def __len__(self):
+        return len(self.t)
+
+
+def test_compare_paths_keeps_the_view_on_the_well_behaved_paths_and_calls_out_the_outlier():
+    """One controller's +-150 px swings do not set the axes: the view is the well-behaved
+    paths', and the outlier's panel has an arrow to where it leaves, with how far it goes."""
+    from types import SimpleNamespace
+
+    sc = avservo.paper_scenario()
+    sc.duration = 2.0
+    good = avservo.simulate(sc)
+    t, x, xd = np.asarray(good.t), np.asarray(good.x), np.asarray(good.x_d)
+    swing = x.copy()
+    swing[:, 0, 0] += 150.0 * np.sin(2 * np.pi * t) * np.minimum(t, 1.0)
+    cmp = SimpleNamespace(results={"paper": good, "wild": _Run(t, swing, xd)})
+    fig = plot.compare_paths(cmp)
+    panels = [ax for ax in fig.axes if ax.has_data()]
+    assert [ax.get_title() for ax in panels] == ["paper", "wild"]
+    lo, hi = sorted(panels[0].get_xlim())
+    assert lo <= min(x[..., 0].min(), xd[..., 0].min()) and hi >= max(x[..., 0].max(), xd[..., 0].max())
+    assert hi - lo < 1.2 * (max(x[..., 0].max(), xd[..., 0].max()) - min(x[..., 0].min(), xd[..., 0].min()))
+    (note,) = [tx for tx in panels[1].texts if "leaves this view" in tx.get_text()]
+    assert f"u = {swing[..., 0].min():.0f} to {swing[..., 0].max():.0f} px" in note.get_text()
+    ex, ey = note.xy  # the arrow's head: on the edge of the view, where the path first leaves it
+    assert np.isclose(ex, lo) or np.isclose(ex, hi)
+    assert not [tx for tx in panels[0].texts if "leaves this view" in tx.get_text()]
+    _readable(fig, "compare_paths with an outlier")

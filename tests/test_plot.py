@@ -220,7 +220,9 @@ def _as_dict(table) -> dict:
 
 
 def _legend_text(ax) -> str:
-    return " ".join(t.get_text() for t in ax.get_legend().get_texts())
+    """The legend's entries and its title (where the figures put their notes)."""
+    leg = ax.get_legend()
+    return " ".join([leg.get_title().get_text(), *(t.get_text() for t in leg.get_texts())])
 
 
 def _png(fig, tmp_path, name: str) -> None:

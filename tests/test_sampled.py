@@ -198,7 +198,7 @@ def test_compare_plots(tmp_path):
         fig = f(cmp)
         ax = fig.axes[0]
         assert ax.get_title() and ax.get_xlabel() and ax.get_ylabel()
-        assert ax.get_legend() is not None
+        assert ax.get_legend() is not None or fig.legends  # compare_paths: one legend for its panels
         fig.savefig(tmp_path / f"{f.__name__}.png")
         assert (tmp_path / f"{f.__name__}.png").stat().st_size > 1000
 

@@ -161,8 +161,11 @@ def test_the_comparison_figures_show_every_controller_and_point(cmp4):
     # would hide it
     assert lines["fixed_depth"].get_linestyle() == "--" and lines["paper"].get_linestyle() == "-"
     fig = plot.compare_paths(cmp4)
-    paths = [ln for ln in fig.axes[0].get_lines() if len(ln.get_xdata()) == 4001]
-    assert len(paths) == 3 * len(names) + 3  # every point of every controller, and 3 desired paths
+    panels = [ax for ax in fig.axes if ax.has_data()]  # one per controller
+    assert [ax.get_title() for ax in panels] == names
+    for ax in panels:
+        paths = [ln for ln in ax.get_lines() if len(ln.get_xdata()) == 4001]
+        assert len(paths) == 3 + 3  # the controller's path of every point, and the 3 desired paths
     plot._pyplot().close("all")
 
 

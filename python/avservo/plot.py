@@ -35,8 +35,11 @@ magnitude over the second half of the run (at least 1e-4 of the peak) rounded up
 5 x 10^k; this happens only when the peak exceeds that magnitude 20-fold, the axis label states
 T, and a linear inset shows the initial transient with the peak marked. The errors of Fig. 3
 stay on linear axes that show the whole range, with a zoomed inset of the rest of the run.
-The estimates are drawn relative to their true values. In the comparison figures each
-controller has one colour (:data:`CONTROLLER_COLOURS`).
+The estimates are drawn relative to their true values, coinciding curves under one legend
+entry. In the comparison figures each controller has one colour (:data:`CONTROLLER_COLOURS`)
+and one panel of :func:`compare_paths`. Every colour comes from :data:`PALETTE` (Okabe-Ito,
+safe for colour-blind readers); a legend entry always has a visible handle, and notes that
+belong to no curve go into the legend's title.
 """
 
 from __future__ import annotations
@@ -99,6 +102,50 @@ def _pyplot() -> Any:
 
 
 # ----------------------------------------------------------------------------------- helpers
+
+#: The colours of every figure: Okabe and Ito's palette for colour-blind readers (B. Wong,
+#: "Points of view: Color blindness", Nature Methods 8, 441, 2011), whose colours stay distinct
+#: under protanopia, deuteranopia and tritanopia; yellow, too light on white, is left out.
+#: Curve i of a figure (a point, a joint) is drawn in ``PALETTE[i % len(PALETTE)]``.
+PALETTE = (
+    "#0072B2",  # blue
+    "#E69F00",  # orange
+    "#009E73",  # bluish green
+    "#D55E00",  # vermillion
+    "#CC79A7",  # reddish purple
+    "#56B4E9",  # sky blue
+    "#000000",  # black
+    "#882255",  # wine (Paul Tol's): an eighth colour, for figures with more curves
+)
+
+
+def _colour(i: int) -> str:
+    """The colour of curve i of a figure (:data:`PALETTE`, cycling)."""
+    return PALETTE[i % len(PALETTE)]
+
+
+def _legend(ax: Axes, notes: list[str] | tuple[str, ...] = (), **kw: Any) -> Any:
+    """The legend of ``ax``: its labelled artists, every entry with a handle; ``notes`` (lines of
+    text that belong to no curve: a count, a final value, how to read the bars) go into the
+    legend's title, above the entries, instead of entries with an empty handle."""
+    if notes:
+        kw.setdefault("title", "\n".join(notes))
+        kw.setdefault("title_fontsize", kw.get("fontsize", "small"))
+        kw.setdefault("alignment", "left")
+    return ax.legend(**kw)
+
+
+def _wrapped(text: str, width: int) -> str:
+    """``text`` wrapped at ``width`` characters, a mathtext span ``$...$`` kept on one line: for
+    titles and labels that would otherwise run past the edge of the figure."""
+    import re
+    import textwrap
+
+    if len(text) <= width:
+        return text
+    glued = re.sub(r"\$[^$]*\$", lambda m: m.group(0).replace(" ", "\x00"), text)
+    lines = textwrap.wrap(glued, width, break_long_words=False, break_on_hyphens=False)
+    return "\n".join(lines).replace("\x00", " ")
 
 
 def _new_axes(ax: Axes | None, figsize: tuple[float, float]) -> tuple[Figure, Axes]:
@@ -228,6 +275,8 @@ def _zoom_inset(ax: Axes, t: np.ndarray, y: np.ndarray, unit: str = "") -> Axes 
         f"zoom: t = {t0:.3g} to {t1:.3g} s, within \u00b1{thr:g} {unit}".rstrip(), fontsize="x-small", pad=2
     )
     ins.tick_params(labelsize="x-small")
+    if unit:
+        ins.set_ylabel(f"({unit})", fontsize="x-small", labelpad=1)
     ins.grid(True, alpha=0.3)
     from matplotlib.patches import Rectangle
 
@@ -237,7 +286,7 @@ def _zoom_inset(ax: Axes, t: np.ndarray, y: np.ndarray, unit: str = "") -> Axes 
 
 
 def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
-    ax.set_xlabel("time t (s)")
+    ax.set_xlabel("time $t$ (s)")
     if len(t):
         ax.set_xlim(float(t[0]), float(t[-1]))
     ax.grid(True, alpha=0.3)
@@ -246,7 +295,7 @@ def _finish_time_axis(ax: Axes, t: np.ndarray) -> None:
 # ------------------------------------------------------------------- one result, m points
 #
 # Every figure below draws m feature points (the paper's run being m = 1) from either result
-# class through these adapters; point i is drawn in colour C{i} when there are several.
+# class through these adapters; point i is drawn in colour _colour(i) when there are several.
 
 
 def _desired_velocity(res: Any) -> tuple[np.ndarray, bool]:
@@ -322,18 +371,18 @@ def image_path(res: Any, ax: Axes | None = None) -> Figure:
     if m == 1:
         a, d = x[:, 0], xd[:, 0]
         # Desired: a wide light band (dashes would fill in where the path repeats); actual on top.
-        ax.plot(d[:, 0], d[:, 1], "-", color="C0", lw=4.0, alpha=0.4, solid_capstyle="round",
+        ax.plot(d[:, 0], d[:, 1], "-", color=_colour(0), lw=4.0, alpha=0.4, solid_capstyle="round",
                 label="desired $x_d(t)$ (arrows: direction)")  # fmt: skip
-        ax.plot(a[:, 0], a[:, 1], "-", color="C3", lw=1.0, label="actual $x(t)$")
+        ax.plot(a[:, 0], a[:, 1], "-", color=_colour(3), lw=1.0, label="actual $x(t)$")
         if len(t):
-            ax.plot(d[0, 0], d[0, 1], "s", color="C0", ms=7, mfc="none", mew=1.6,
+            ax.plot(d[0, 0], d[0, 1], "s", color=_colour(0), ms=7, mfc="none", mew=1.6,
                     label=f"desired start $x_d(0)$ = ({d[0, 0]:.1f}, {d[0, 1]:.1f})")  # fmt: skip
-            ax.plot(a[0, 0], a[0, 1], "o", color="C3", ms=7, mfc="none", mew=1.6,
+            ax.plot(a[0, 0], a[0, 1], "o", color=_colour(3), ms=7, mfc="none", mew=1.6,
                     label=f"actual start $x(0)$ = ({a[0, 0]:.1f}, {a[0, 1]:.1f})")  # fmt: skip
         _direction_arrows(ax, t, d, "navy")
     else:
         for i in range(m):
-            c = f"C{i}"
+            c = _colour(i)
             ax.plot(xd[:, i, 0], xd[:, i, 1], "--", color=c, lw=1.2, alpha=0.8,
                     label=f"{_point_label(i)}: desired")  # fmt: skip
             ax.plot(x[:, i, 0], x[:, i, 1], "-", color=c, lw=1.0, label=f"{_point_label(i)}: actual")
@@ -358,7 +407,8 @@ def image_path(res: Any, ax: Axes | None = None) -> Figure:
         ax.set_title(f"Desired vs. actual path{span}")
     else:
         name = getattr(getattr(res, "scenario", None), "name", "") or ""
-        ax.set_title(f"Desired vs. actual paths of {m} feature points{span}" + (f": {name}" if name else ""))
+        title = f"{name + ': ' if name else ''}desired vs. actual paths of {m} feature points{span}"
+        ax.set_title(_wrapped(title, 55))
     return fig
 
 
@@ -387,10 +437,10 @@ def errors(res: Any, fig: Figure | None = None) -> Figure:
         comps = (rf"{sym} u - {sym} u_d", rf"{sym} v - {sym} v_d") if sym else ("u - u_d", "v - v_d")
         for i in range(m):
             if m == 1:
-                styles = (("C0", "-", f"${comps[0]}$"), ("C1", "-", f"${comps[1]}$"))
+                styles = ((_colour(0), "-", f"${comps[0]}$"), (_colour(1), "-", f"${comps[1]}$"))
             else:
-                styles = ((f"C{i}", "-", f"{_point_label(i)}: ${comps[0]}$"),
-                          (f"C{i}", "--", f"{_point_label(i)}: ${comps[1]}$"))  # fmt: skip
+                styles = ((_colour(i), "-", f"{_point_label(i)}: ${comps[0]}$"),
+                          (_colour(i), "--", f"{_point_label(i)}: ${comps[1]}$"))  # fmt: skip
             for j, (color, ls, label) in enumerate(styles):
                 ax.plot(t, err[:, i, j], ls, color=color, lw=1.0, label=label)
         ax.axhline(0.0, color="0.4", lw=0.6)
@@ -413,7 +463,7 @@ def image_errors(res: Any, ax: Axes | None = None) -> Figure:
     e = np.linalg.norm(_arr(res, "x") - _arr(res, "x_d"), axis=2)
     for i in range(e.shape[1]):
         final = f", final {e[-1, i]:.3g} px" if len(t) else ""
-        ax.plot(t, np.where(e[:, i] > 0, e[:, i], np.nan), color=f"C{i}", lw=1.2,
+        ax.plot(t, np.where(e[:, i] > 0, e[:, i], np.nan), color=_colour(i), lw=1.2,
                 label=f"{_point_label(i)}{final}")  # fmt: skip
     if np.any(e > 0):
         ax.set_yscale("log")
@@ -433,10 +483,10 @@ def depth(res: Any, ax: Axes | None = None) -> Figure:
     m = z.shape[1]
     for i in range(m):
         if m == 1:
-            c, cz = "C3", "C0"
+            c, cz = _colour(3), _colour(0)
             lt, le = "true depth $z$", r"estimated depth $\hat z$"
         else:
-            c = cz = f"C{i}"
+            c = cz = _colour(i)
             lt, le = f"{_point_label(i)}: true $z_{i}$", rf"{_point_label(i)}: estimated $\hat z_{i}$"
         ax.plot(t, z[:, i], "-", color=cz, lw=1.4, label=lt)
         ax.plot(t, zh[:, i], "--", color=c, lw=1.4, label=le)
@@ -455,7 +505,7 @@ def torques(res: Any, ax: Axes | None = None) -> Figure:
     u = _arr(res, "u")
     n = u.shape[1] if u.ndim == 2 else 0
     for i in range(n):
-        ax.plot(t, u[:, i], color=f"C{i}", lw=1.0, label=f"$u_{{{i + 1}}}$")
+        ax.plot(t, u[:, i], color=_colour(i), lw=1.0, label=f"$u_{{{i + 1}}}$")
     ax.axhline(0.0, color="0.4", lw=0.6)
     thr = _maybe_symlog(ax, t, u, "N m", "joint torque")
     if u.size:
@@ -501,7 +551,7 @@ def _torque_inset(ax: Axes, t: np.ndarray, u: np.ndarray, thr: float) -> Axes | 
     scale, unit = (1e3, "ms") if t_end - t[0] < 1.0 else (1.0, "s")
     ins = ax.inset_axes((0.1, y0, 0.42, h))
     for i in range(u.shape[1]):
-        ins.plot((t[sel] - t[0]) * scale, u[sel, i], ".-", color=f"C{i}", lw=0.9, ms=3)
+        ins.plot((t[sel] - t[0]) * scale, u[sel, i], ".-", color=_colour(i), lw=0.9, ms=3)
     ins.plot((t[k] - t[0]) * scale, u[k, j], "x", color="k", ms=6, clip_on=False)
     ins.axhline(0.0, color="0.4", lw=0.6)
     ins.set_xlim(0, (t_end - t[0]) * scale)
@@ -570,34 +620,100 @@ def parameters(res: Any, fig: Figure | None = None, labelled: int = 10) -> Figur
     return fig
 
 
+_GREEK = frozenset(
+    "alpha beta gamma delta epsilon zeta eta theta iota kappa lambda mu nu xi pi rho sigma tau "
+    "upsilon phi chi psi omega".split()
+)
+
+
+def _math_name(name: str) -> str:
+    r"""A parameter name in mathtext: ``"I_t2 + m2 c2^2"`` -> ``$I_{t2} + m_{2}\,c_{2}^{2}$``,
+    ``"alpha_x l2"`` -> ``$\alpha_{x}\,l_{2}$``. Names that are not products and sums of such
+    symbols (a chain's ``joint2.mc_x + 0.5 joint3.m``: identifiers of the model) are returned
+    as they are."""
+    import re
+
+    out: list[str] = []
+    for tok in name.split():
+        if tok in ("+", "-"):
+            out.append(tok)
+            continue
+        if re.fullmatch(r"\d+(\.\d+)?", tok):
+            out.append((r"\," if out and out[-1] not in ("+", "-") else "") + tok)
+            continue
+        body, _, power = tok.partition("^")
+        if power and not power.isdigit():
+            return name
+        if "_" in body:
+            base, sub = body.split("_", 1)
+        else:
+            m = re.fullmatch(r"([A-Za-z]+?)(\d+)", body)
+            base, sub = (m.group(1), m.group(2)) if m else (body, "")
+        if not re.fullmatch(r"[A-Za-z]+", base) or not re.fullmatch(r"[A-Za-z0-9]*", sub):
+            return name
+        sym = "\\" + base if base in _GREEK else base if len(base) == 1 else r"\mathrm{" + base + "}"
+        sym += f"_{{{sub}}}" if sub else ""
+        sym += f"^{{{power}}}" if power else ""
+        out.append((r"\," if out and out[-1] not in ("+", "-") else "") + sym)
+    return "$" + " ".join(out) + "$" if out else name
+
+
 def _normalised_estimates(
     ax: Axes, t: np.ndarray, est: np.ndarray, truth: np.ndarray, names: list[str], what: str, labelled: int
 ) -> None:
-    """est / truth for every parameter with a nonzero true value; the ``labelled`` ones that the
-    adaptation moved most (relative to their true values) are coloured and named, the others
-    thin grey with one legend entry."""
+    """est / truth for every parameter with a nonzero true value, names in mathtext
+    (:func:`_math_name`).
+
+    Curves that coincide over the run (to 1e-3 of the panel's range) share one colour and one
+    legend entry naming them all; the curves that stay within +-0.1 of 0 (estimates that
+    hardly left their initial 0) are drawn thin grey under one entry; of the other groups, the
+    ``labelled`` that the adaptation moved most (relative to their true values) are coloured
+    and named with their final ratio, the rest thin grey under one entry."""
     ok = np.abs(truth) > 1e-12 * max(float(np.abs(truth).max()) if truth.size else 0.0, 1e-300)
     idx = np.nonzero(ok)[0]
     skipped = int(truth.size - idx.size)
+    notes = []
     if len(t) and idx.size:
         ratio = est[:, idx] / truth[idx]
-        dev = np.abs(ratio - ratio[:1]).max(axis=0)  # the parameters the adaptation moved most
-        order = np.argsort(-dev, kind="stable")
-        named = set(order[:labelled].tolist())
-        for k in range(idx.size):
-            if k not in named:
-                ax.plot(t, ratio[:, k], color="0.7", lw=0.6, zorder=1)
-        if idx.size > len(named):
-            ax.plot([], [], color="0.7", lw=0.6, label=f"{idx.size - len(named)} other {what}")
-        for c, k in enumerate(order[:labelled]):
-            j = int(idx[k])
-            label = names[j] if j < len(names) else f"{what}[{j}]"
+        label_of = [_math_name(names[j]) if j < len(names) else f"{what}[{j}]" for j in idx.tolist()]
+        finite = ratio[np.isfinite(ratio)]
+        scale = max(float(np.ptp(finite)) if finite.size else 0.0, 1.0)
+        near_zero = np.all(np.abs(ratio) < 0.1, axis=0)
+        # groups of coinciding curves, in the order of how far the adaptation moved them
+        dev = np.abs(ratio - ratio[:1]).max(axis=0)
+        groups: list[list[int]] = []
+        for k in np.argsort(-dev, kind="stable").tolist():
+            if near_zero[k]:
+                continue
+            for g in groups:
+                if np.allclose(ratio[:, k], ratio[:, g[0]], rtol=0.0, atol=1e-3 * scale, equal_nan=True):
+                    g.append(k)
+                    break
+            else:
+                groups.append([k])
+        zeros = np.nonzero(near_zero)[0].tolist()
+        others = [k for g in groups[labelled:] for k in g]
+        for k in zeros + others:
+            ax.plot(t, ratio[:, k], color="0.65", lw=0.6, zorder=1)
+        if zeros:
+            listed = ": " + ", ".join(label_of[k] for k in zeros)
+            listed = listed if len(zeros) <= 6 and len(listed) <= 120 else ""
             ax.plot(
-                t, ratio[:, k], color=f"C{c % 10}", lw=1.3, zorder=3, label=f"{label}  ({ratio[-1, k]:.3g})"
+                [], [], color="0.65", lw=0.6, label=_wrapped(f"{len(zeros)} within ±0.1 of 0{listed}", 60)
+            )
+        if others:
+            ax.plot([], [], color="0.65", lw=0.6, label=f"{len(others)} other {what}")
+        for c, g in enumerate(groups[:labelled]):
+            colour, ls = _colour(c), "-" if c < len(PALETTE) else "--"
+            for k in g:
+                ax.plot(t, ratio[:, k], color=colour, ls=ls, lw=1.3, zorder=3)
+            both = " = ".join(label_of[k] for k in g)
+            ax.plot(
+                [], [], color=colour, ls=ls, lw=1.3, label=_wrapped(f"{both}  ({ratio[-1, g[0]]:.3g})", 60)
             )
         ax.axhline(1.0, color="k", ls="--", lw=0.9, zorder=2, label="true value (= 1)")
     if skipped:
-        ax.plot([], [], " ", label=f"{skipped} with true value 0 not drawn")
+        notes.append(f"{skipped} with true value 0 not drawn")
     ax.set_ylabel("estimate / true value (-)")
     if len(t) and idx.size and float(np.nanmax(np.abs(est[:, idx] / truth[idx]))) > 10:
         # parameters with tiny true values (a wrist's inertia) reach ratios of 1e3: linear near
@@ -608,26 +724,36 @@ def _normalised_estimates(
         ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
         ax.set_ylabel("estimate / true value (-)\nsymlog: linear within \u00b12")
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False)
+    _legend(ax, notes, loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="x-small", frameon=False)
 
 
 def _v_and_its_decrease(ax1: Axes, ax2: Axes, t: np.ndarray, v: np.ndarray, relative: bool) -> None:
-    """V(t) on ``ax1`` with a note on its largest one-step increase (also relative to V(0) if
-    ``relative``), and on ``ax2``, log scale, V(0) - V(t) (dissipated so far) and V(t) - V(t_end)
-    (still to dissipate), non-positive values not drawn. Shared by (26) and (46)."""
-    ax1.plot(t, v, color="C0", lw=1.4, label="$V(t)$")
+    """V(t) - V(0) on ``ax1`` (linear: the change of V at its own scale, not a fall towards 0
+    from an axis cut just below V), V(0) in its title, with a note on the largest one-step
+    increase (also relative to V(0) if ``relative``), and on ``ax2``, log scale, V(0) - V(t)
+    (dissipated so far) and V(t) - V(t_end) (still to dissipate), non-positive values not
+    drawn. Shared by (26) and (46)."""
+    notes = []
+    if len(v):
+        ax1.plot(t, v - v[0], color=_colour(0), lw=1.4, label="$V(t) - V(0)$")
+        ax1.axhline(0.0, color="0.4", lw=0.6)
+        v0, dv = float(v[0]), float(v[-1] - v[0])
+        rel = f" ({100 * dv / abs(v0):+.2g} %)" if v0 != 0 else ""
+        ax1.set_title(
+            f"change of $V$ since $t = 0$: $V(0)$ = {v0:.5g}, by the end {dv:+.4g}{rel}", fontsize="medium"
+        )
     if len(v) > 1:
         worst = float(np.nanmax(np.diff(v)))
         if worst > 0:
             note = f"largest one-step increase: {worst:.2g}"
             if relative:
-                note += f" ({worst / max(abs(float(v[0])), 1e-300):.1e} of V(0))"
+                note += f" ({worst / max(abs(float(v[0])), 1e-300):.1e} of $V(0)$)"
         else:
-            note = "V never increases from one step to the next"
-        ax1.plot([], [], " ", label=note)
-    ax1.set_ylabel("V (arbitrary units)")
+            note = "$V$ never increases from one step to the next"
+        notes.append(note)
+    ax1.set_ylabel("$V(t) - V(0)$ (arb. units)")
     ax1.ticklabel_format(axis="y", useOffset=False)
-    ax1.legend(loc="upper right", fontsize="small")
+    _legend(ax1, notes, loc="upper right", fontsize="small")
     _finish_time_axis(ax1, t)
     ax1.set_xlabel("")
     if len(v):
@@ -637,20 +763,20 @@ def _v_and_its_decrease(ax1: Axes, ax2: Axes, t: np.ndarray, v: np.ndarray, rela
             ax2.plot(
                 t,
                 np.where(dissipated > 0, dissipated, np.nan),
-                color="C2",
+                color=_colour(2),
                 lw=1.4,
                 label="$V(0) - V(t)$: dissipated so far",
             )
             ax2.plot(
                 t,
                 np.where(remaining > 0, remaining, np.nan),
-                color="C1",
+                color=_colour(1),
                 lw=1.4,
                 label="$V(t) - V(t_{end})$: still to dissipate",
             )
         if np.any(dissipated > 0) or np.any(remaining > 0):
             ax2.set_yscale("log")
-    ax2.set_ylabel("decrease of V (arbitrary units, log)")
+    ax2.set_ylabel("decrease of $V$ (arb. units, log)")
     ax2.legend(loc="best", fontsize="small")
     _finish_time_axis(ax2, t)
 
@@ -659,10 +785,12 @@ def lyapunov(res: Any, fig: Figure | None = None) -> Figure:
     """The Lyapunov-like function V(t) of eq. (26) (the paper's run) or (46) (a chain run), and
     how it decreases.
 
-    Top: V(t), with its largest one-step increase (for a chain run also relative to V(0)).
+    Top: V(t) - V(0) on a linear axis (V(0) in the title), with its largest one-step increase
+    (for a chain run also relative to V(0)).
     Bottom, on a log axis: V(0) - V(t), what has been dissipated since t = 0, and V(t) -
     V(t_end), what is left to dissipate until the end of the run. V is dominated by the
-    (constant-ish) parameter-error terms, so its decrease is invisible on the top axis alone.
+    (constant-ish) parameter-error terms, so V itself on an axis cut just below it would make a
+    fall of a few % look like a fall to zero.
     """
     fig = _new_figure(fig, (8.0, 6.4))
     t = _arr(res, "t")
@@ -670,18 +798,17 @@ def lyapunov(res: Any, fig: Figure | None = None) -> Figure:
     paper = _is_paper(res)
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     _v_and_its_decrease(ax1, ax2, t, v, relative=not paper)
-    ax1.set_title("$V(t)$", fontsize="medium")
     ax2.set_title("decrease of $V$ (non-positive values not drawn)", fontsize="medium")
     fig.suptitle(f"Lyapunov function ({26 if paper else 46})")
     return fig
 
 
 def _judged_note(pred: Any, key: str, unit: str, scale: float = 1.0) -> str:
-    """The legend line of a prediction panel: its start and end values (RMS over the run)."""
+    """The legend note of a prediction panel: its start and end values (RMS over the run)."""
     a, b = pred.start[key], pred.end[key]
     if a is None or b is None:
         return "no rows"
-    return f"RMS over the run, first / last estimates: {a * scale:.3g} / {b * scale:.3g} {unit}".rstrip()
+    return f"RMS over the run,\nfirst / last estimates:\n{a * scale:.3g} / {b * scale:.3g} {unit}".rstrip()
 
 
 def prediction(res: Any, fig: Figure | None = None) -> Figure:
@@ -706,32 +833,34 @@ def prediction(res: Any, fig: Figure | None = None) -> Figure:
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
     e = np.asarray(pred.dynamics_error, dtype=float)
     for j in range(e.shape[1]):
-        ax1.plot(t, e[:, j], color=f"C{j}", lw=1.0, label=f"joint {j + 1}")
+        ax1.plot(t, e[:, j], color=_colour(j), lw=1.0, label=f"joint {j + 1}")
     ax1.axhline(0.0, color="0.4", lw=0.6)
     _maybe_symlog(ax1, t, e, "N m", "dynamics error")
-    ax1.plot([], [], " ", label=_judged_note(pred, "dynamics_Nm", "N m"))
     ax1.set_title(
         r"dynamics: $Y_d \hat\theta_d - Y_d \theta_d$ (compensated minus needed)", fontsize="medium"
     )
     m = pred.depth_error.shape[1]
     for i in range(m):
         label = "depth" if m == 1 else _point_label(i)
-        ax2.plot(t, pred.depth_error[:, i], color=f"C{i}", lw=1.2, label=label)
-        ax3.plot(t, 100.0 * pred.jacobian_error[:, i], color=f"C{i}", lw=1.2,
+        ax2.plot(t, pred.depth_error[:, i], color=_colour(i), lw=1.2, label=label)
+        ax3.plot(t, 100.0 * pred.jacobian_error[:, i], color=_colour(i), lw=1.2,
                  label="image Jacobian" if m == 1 else _point_label(i))  # fmt: skip
     ax2.axhline(0.0, color="0.4", lw=0.6)
     ax2.set_ylabel("depth error (m)")
-    ax2.plot([], [], " ", label=_judged_note(pred, "depth_m", "m"))
     ax2.set_title(r"depth: $\hat z_i - z_i$", fontsize="medium")
     ax3.set_ylabel("relative error (%)")
     ax3.set_ylim(bottom=0.0)
-    ax3.plot([], [], " ", label=_judged_note(pred, "jacobian", "%", 100.0))
     ax3.set_title(
         r"image Jacobian: $|\hat J_i / \hat z_i - J_i / z_i|_F \;/\; |J_i / z_i|_F$", fontsize="medium"
     )
-    for ax in (ax1, ax2, ax3):
+    judged = (
+        _judged_note(pred, "dynamics_Nm", "N m"),
+        _judged_note(pred, "depth_m", "m"),
+        _judged_note(pred, "jacobian", "%", 100.0),
+    )
+    for ax, note in zip((ax1, ax2, ax3), judged, strict=True):
         _finish_time_axis(ax, t)
-        ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small", frameon=False)
+        _legend(ax, [note], loc="center left", bbox_to_anchor=(1.01, 0.5), fontsize="small", frameon=False)
     for ax in (ax1, ax2):
         ax.set_xlabel("")
     fig.suptitle("Prediction errors of the estimates along the run")
@@ -977,7 +1106,7 @@ def sweep_errors(
         ax.hist(
             positive,
             bins=edges,
-            color="C0",
+            color=_colour(0),
             edgecolor="white",
             lw=0.6,
             label=f"{ok.size} completed runs: median {med:.3g} {unit}, 90th percentile {p90:.3g} {unit}",
@@ -992,13 +1121,12 @@ def sweep_errors(
             ha="center",
             va="center",
         )
-    if n_zero:
-        ax.plot([], [], " ", label=f"{n_zero} runs with {column} = 0 (not on the log axis)")
+    notes = [f"{n_zero} runs with {column} = 0 (not on the log axis)"] if n_zero else []
     if threshold is not None and unit == "px" and positive.size:
         below = int(np.sum(ok < threshold))
         ax.axvline(
             threshold,
-            color="C3",
+            color=_colour(3),
             ls="--",
             lw=1.2,
             label=f"threshold {threshold:g} px: {below} runs below ({100 * below / max(n, 1):.1f} % of all)",
@@ -1008,7 +1136,9 @@ def sweep_errors(
     t_div = np.asarray(cols.get("t_diverged", np.full(n, np.nan)), dtype=float)[div]
     t_div = t_div[np.isfinite(t_div)]
     when = f"; median time of divergence {np.median(t_div):.3g} s" if t_div.size else ""
-    ax.legend(
+    _legend(
+        ax,
+        notes,
         handles=[
             *ax.get_legend_handles_labels()[0],
             Patch(
@@ -1143,8 +1273,8 @@ def sweep_convergence(
     k_div = np.array([int(div[m].sum()) for m in groups])
     conv_label = "converged" + ("" if "converged" in cols else f" (tail error < {threshold:g} px)")
     for k, color, marker, ls, lab, bar in (
-        (k_conv, "C2", "o", "-", conv_label, xerr),
-        (k_div, "C3", "s", "--", "diverged", None),
+        (k_conv, _colour(0), "o", "-", conv_label, xerr),
+        (k_div, _colour(3), "s", "--", "diverged", None),
     ):
         lo, hi = _wilson(k, n)
         p = k / n
@@ -1163,8 +1293,9 @@ def sweep_convergence(
         )
     from matplotlib.transforms import blended_transform_factory
 
+    notes = []
     if len(set(n.tolist())) == 1:  # equal counts (quantile bins, grids): said once
-        ax.plot([], [], " ", label=f"{n[0]} runs per point")
+        notes.append(f"{n[0]} runs per point")
         n_note = ""
     else:
         tr = blended_transform_factory(ax.transData, ax.transAxes)
@@ -1173,16 +1304,18 @@ def sweep_convergence(
                 xi, 1.01, f"n={ni}", transform=tr, ha="center", va="bottom", fontsize="x-small", color="0.3"
             )
         n_note = "; n: runs per point"
-    ax.plot([], [], " ", label="vertical bars: 95 % Wilson interval (binomial)")
+    notes.append("vertical bars: 95 % Wilson interval (binomial)")
     if xerr is not None:
-        ax.plot([], [], " ", label="horizontal bars: extent of the bin")
+        notes.append("horizontal bars: extent of the bin")
     if ticks is not None:
         ax.set_xticks(x, ticks)
     ax.set_ylim(-4, 104)
     ax.set_ylabel("runs (%)")
     ax.set_xlabel(xlabel)
     ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.2), ncols=2, fontsize="small", frameon=False)
+    _legend(
+        ax, notes, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncols=2, fontsize="small", frameon=False
+    )
     ax.set_title(
         f"Convergence rate against the size of the uncertainty ({int(n.sum())} runs{n_note})",
         pad=14 if n_note else 6,
@@ -1277,7 +1410,8 @@ def sweep_heatmap(
     if is_rate:
         shown = 100 * grid
         norm = Normalize(0, 100)
-        cmap = cmap or ("RdYlGn" if value == "converged" else "RdYlGn_r")
+        # cividis: a sequential map that reads the same to colour-blind readers (no red-green)
+        cmap = cmap or ("cividis" if value == "converged" else "cividis_r")
         cbar_label = f"{'converged' if value == 'converged' else 'diverged'} runs (%)"
         if value == "converged":
             cbar_label += (
@@ -1347,29 +1481,51 @@ def sweep_heatmap(
 
 
 #: The colour of each controller in every comparison figure (:func:`compare_paths`,
-#: :func:`compare_errors`), whatever the order or the set of controllers compared. Other
-#: controllers (baseline objects under their own names) take the remaining colours in order.
+#: :func:`compare_errors`), whatever the order or the set of controllers compared: colours of
+#: :data:`PALETTE`, safe for colour-blind readers. Other controllers (baseline objects under
+#: their own names) take the colours of :data:`SPARE_COLOURS` in order.
 CONTROLLER_COLOURS = {
-    "paper": "C0",
-    "no_adaptation": "C1",
-    "fixed_depth": "C2",
-    "ibvs": "C3",
-    "ibvs_estimated_depth": "C4",
-    "ibvs_fixed_depth": "C5",
-    "ibvs_pd_gravity": "C6",
-    "computed_torque": "C9",
+    "paper": PALETTE[0],  # blue
+    "no_adaptation": PALETTE[1],  # orange
+    "fixed_depth": PALETTE[5],  # sky blue: the paper's law, one estimate held
+    "ibvs": PALETTE[3],  # vermillion
+    "ibvs_estimated_depth": PALETTE[4],  # reddish purple
+    "ibvs_fixed_depth": PALETTE[7],  # wine
+    "ibvs_pd_gravity": PALETTE[2],  # bluish green
+    "computed_torque": PALETTE[6],  # black
 }
+
+#: The colours of the controllers not in :data:`CONTROLLER_COLOURS` (in order, repeating):
+#: Paul Tol's grey, indigo, teal and sand.
+SPARE_COLOURS = ("#999999", "#332288", "#44AA99", "#DDCC77")
+
+#: The marker of each controller in :func:`compare_errors`, drawn at staggered times so that
+#: curves that coincide (fixed_depth on the paper's) each stay visible.
+CONTROLLER_MARKERS = {
+    "paper": "o",
+    "no_adaptation": "v",
+    "fixed_depth": "s",
+    "ibvs": "^",
+    "ibvs_estimated_depth": "D",
+    "ibvs_fixed_depth": "P",
+    "ibvs_pd_gravity": "X",
+    "computed_torque": "*",
+}
+_SPARE_MARKERS = ("h", "p", "<", ">")
 
 
 def controller_colours(names: list[str]) -> dict[str, str]:
     """name -> colour for the controllers of one comparison: :data:`CONTROLLER_COLOURS` for the
-    named ones, the unused colours of the cycle (C7, C8, then repeating) for the others."""
-    spare = [c for c in (f"C{i}" for i in range(10)) if c not in CONTROLLER_COLOURS.values()]
+    named ones, :data:`SPARE_COLOURS` in order (repeating) for the others."""
+    return _per_controller(names, CONTROLLER_COLOURS, SPARE_COLOURS)
+
+
+def _per_controller(names: list[str], known: Mapping[str, str], spare: tuple[str, ...]) -> dict[str, str]:
     out: dict[str, str] = {}
     k = 0
     for name in names:
-        if name in CONTROLLER_COLOURS:
-            out[name] = CONTROLLER_COLOURS[name]
+        if name in known:
+            out[name] = known[name]
         else:
             out[name] = spare[k % len(spare)]
             k += 1
@@ -1381,83 +1537,202 @@ def controller_colours(names: list[str]) -> dict[str, str]:
 _VARIANTS = ("no_adaptation", "fixed_depth")
 
 
-def _compare_runs(cmp: Any) -> list[tuple[str, Any, bool]]:
-    """(name, SimResult or partial, diverged) for each run of a Comparison."""
+def _compare_runs(cmp: Any) -> list[tuple[str, Any, float | None]]:
+    """(name, SimResult or partial, time of divergence or None) for each run of a Comparison."""
     out = []
     for name, r in cmp.results.items():
         diverged = not hasattr(r, "image_error")
         res = getattr(r, "partial", None) if diverged else r
         if res is not None and len(res):
-            out.append((name, res, diverged))
+            out.append((name, res, float(getattr(r, "t", np.nan)) if diverged else None))
     return out
 
 
-def compare_paths(cmp: Any, ax: Axes | None = None) -> Figure:
+def _run_label(name: str, t_div: float | None) -> str:
+    if t_div is None:
+        return name
+    return f"{name} (diverged at {t_div:.3g} s)" if math.isfinite(t_div) else f"{name} (diverged)"
+
+
+def _box(p: np.ndarray) -> np.ndarray:
+    """[u_min, v_min, u_max, v_max] of the finite points p (..., 2)."""
+    q = p.reshape(-1, 2)
+    q = q[np.all(np.isfinite(q), axis=1)]
+    if not len(q):
+        return np.array([np.nan, np.nan, np.nan, np.nan])
+    return np.concatenate([q.min(axis=0), q.max(axis=0)])
+
+
+def _union(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.concatenate([np.fmin(a[:2], b[:2]), np.fmax(a[2:], b[2:])])
+
+
+def _path_view(xd: np.ndarray, x0: np.ndarray, paths: list[np.ndarray]) -> tuple[np.ndarray, list[bool]]:
+    """The view of :func:`compare_paths`, set by the well-behaved paths, and which paths leave it.
+
+    The reference is the box of the desired paths and the starts; a path is an outlier when it
+    leaves that box widened by half its larger side on any edge. The view is the reference box
+    joined with the boxes of the other paths, padded by 4 % of its larger side."""
+    ref = _union(_box(xd), _box(x0))
+    span = max(float(ref[2] - ref[0]), float(ref[3] - ref[1]), 1e-9)
+    wide = ref + np.array([-0.5, -0.5, 0.5, 0.5]) * span
+    out, view = [], ref.copy()
+    for p in paths:
+        b = _box(p)
+        bad = bool(np.any(b[:2] < wide[:2]) or np.any(b[2:] > wide[2:]))
+        out.append(bad)
+        if not bad:
+            view = _union(view, b)
+    pad = 0.04 * max(float(view[2] - view[0]), float(view[3] - view[1]), 1e-9)
+    return view + np.array([-pad, -pad, pad, pad]), out
+
+
+def _call_out(ax: Axes, x: np.ndarray, view: np.ndarray, colour: str) -> None:
+    """A path x (T, m, 2) that leaves the view: an arrow to where it first leaves, and a note
+    with how far it goes (the view stays set by the others)."""
+    inside = (x >= view[:2]) & (x <= view[2:])  # (T, m, 2)
+    out = ~np.all(inside, axis=2)  # (T, m): point i outside at row k
+    rows = np.nonzero(np.any(out, axis=1))[0]
+    k = int(rows[0]) if rows.size else len(x) - 1
+    i = int(np.argmax(out[k]))
+    edge = np.clip(x[k, i], view[:2], view[2:])
+    b = _box(x)
+    ax.annotate(
+        f"leaves this view:\nu = {b[0]:.0f} to {b[2]:.0f} px,\nv = {b[1]:.0f} to {b[3]:.0f} px",
+        xy=(float(edge[0]), float(edge[1])),
+        xytext=(0.5, 0.5),
+        textcoords="axes fraction",
+        ha="center",
+        va="center",
+        fontsize="x-small",
+        color=colour,
+        bbox={"boxstyle": "round", "fc": "white", "ec": colour, "alpha": 0.9},
+        arrowprops={"arrowstyle": "->", "color": colour, "lw": 1.2},
+        zorder=6,
+    )
+
+
+def compare_paths(cmp: Any, fig: Figure | None = None) -> Figure:
     """The image paths of every controller of an :func:`avservo.compare` over the desired path
-    (px, v pointing down as in a camera image). With several feature points (a chain
-    scenario) every point's paths are overlaid. Each controller has its colour of
-    :data:`CONTROLLER_COLOURS`, the same in :func:`compare_errors`."""
-    fig, ax = _new_axes(ax, (7.5, 7.0))
+    (px, v pointing down as in a camera image): one panel per controller (small multiples,
+    same axes), so that paths that coincide (a variant on the paper's) each stay visible. With
+    several feature points (a chain scenario) every point's path is drawn.
+
+    The view is set by the well-behaved paths (:func:`_path_view`); a path that leaves it is
+    clipped, and an arrow marks where it leaves, with how far it goes. Each controller has its
+    colour of :data:`CONTROLLER_COLOURS`, the same in :func:`compare_errors`."""
     runs = _compare_runs(cmp)
-    m = 1
-    if runs:
-        xd = _arr(runs[0][1], "x_d")
-        x0 = _arr(runs[0][1], "x")[0]
-        m = xd.shape[1]
-        desired = "desired $x_d(t)$" if m == 1 else "desired paths $x_{d,i}(t)$"
-        for i in range(m):
-            label = desired if i == 0 else None
-            ax.plot(xd[:, i, 0], xd[:, i, 1], color="0.6", lw=5, alpha=0.5, zorder=1, label=label)
-        start = f"start ({x0[0, 0]:.1f}, {x0[0, 1]:.1f})" if m == 1 else "starts $x_i(0)$"
-        ax.plot(x0[:, 0], x0[:, 1], "o", mfc="none", mec="k", ms=9, ls="none", label=start, zorder=5)
+    if not runs:
+        fig = _new_figure(fig, (6.0, 4.0))
+        ax = fig.subplots()
+        ax.text(0.5, 0.5, "no run to draw", ha="center", va="center", transform=ax.transAxes)
+        fig.suptitle("Image paths of the compared controllers")
+        return fig
+    xd = _arr(runs[0][1], "x_d")
+    x0 = _arr(runs[0][1], "x")[0]
+    m = xd.shape[1]
+    paths = [_arr(res, "x") for _, res, _ in runs]
+    view, outliers = _path_view(xd, x0, paths)
+    ncols = min(len(runs), 3)
+    nrows = -(-len(runs) // ncols)
+    aspect = min(max(float((view[3] - view[1]) / (view[2] - view[0])), 0.4), 2.5)
+    fig = _new_figure(fig, (3.3 * ncols + 0.6, (3.0 * aspect + 0.8) * nrows + 1.0))
+    axes = fig.subplots(nrows, ncols, sharex=True, sharey=True, squeeze=False).ravel()
     colours = controller_colours([name for name, _, _ in runs])
-    for name, res, diverged in runs:
-        lab = name + (" (diverged)" if diverged else "")
-        x = _arr(res, "x")
-        kw = {"ls": "--" if name in _VARIANTS else "-", "color": colours[name]}
-        for i in range(x.shape[1]):
-            ax.plot(x[:, i, 0], x[:, i, 1], lw=1.2, label=lab if i == 0 else None, zorder=3, **kw)
-    ax.set_aspect("equal", adjustable="datalim")
-    if not ax.yaxis_inverted():
-        ax.invert_yaxis()
-    ax.set_xlabel("image coordinate u (px)")
-    ax.set_ylabel("image coordinate v (px, pointing down)")
-    pts = "" if m == 1 else f" ({m} feature points)"
-    ax.set_title(f"Image paths of the compared controllers{pts}")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2, fontsize=8, frameon=False)
+    desired = "desired path $x_d(t)$" if m == 1 else "desired paths $x_{d,i}(t)$"
+    for ax, (name, _res, t_div), x, outlier in zip(axes, runs, paths, outliers, strict=False):
+        for i in range(m):
+            first = i == 0
+            ax.plot(xd[:, i, 0], xd[:, i, 1], color="0.75", lw=5, solid_capstyle="round", zorder=1,
+                    label=desired if first else None)  # fmt: skip
+            ax.plot(x[:, i, 0], x[:, i, 1], color=colours[name], lw=1.0, zorder=3,
+                    label="actual path (the panel's colour)" if first else None)  # fmt: skip
+        ax.plot(x0[:, 0], x0[:, 1], "o", mfc="none", mec="k", ms=7, ls="none", zorder=5,
+                label="start $x(0)$" if m == 1 else "starts $x_i(0)$")  # fmt: skip
+        if outlier:
+            _call_out(ax, x, view, colours[name])
+        ax.set_title(_run_label(name, t_div), fontsize="medium", color=colours[name])
+        ax.grid(True, alpha=0.3)
+        ax.set_aspect("equal", adjustable="box")
+    for ax in axes[len(runs) :]:
+        ax.axis("off")
+    ax0 = axes[0]
+    ax0.set_xlim(view[0], view[2])
+    ax0.set_ylim(view[3], view[1])  # v down, as in a camera image (the panels share the axes)
+    for ax in axes[: len(runs)]:
+        r, c = divmod(int(np.nonzero(axes == ax)[0][0]), ncols)
+        below = (r + 1) * ncols + c >= len(runs)
+        if below:
+            ax.set_xlabel("image $u$ (px)")
+            ax.xaxis.set_tick_params(labelbottom=True)
+        if c == 0:
+            ax.set_ylabel("image $v$ (px, down)")
+    fig.legend(*ax0.get_legend_handles_labels(), loc="outside lower center", ncols=3, fontsize="small",
+               frameon=False)  # fmt: skip
+    pts = "" if m == 1 else f", {m} feature points"
+    t = _arr(runs[0][1], "t")
+    span = f", t = {t[0]:g} to {t[-1]:g} s" if len(t) else ""
+    fig.suptitle(f"Image paths of the compared controllers{pts}{span}")
     return fig
+
+
+def _window_rms(t: np.ndarray, e: np.ndarray, width: float) -> np.ndarray:
+    """The RMS of e over a centred window of ``width`` seconds at every row (NaNs ignored)."""
+    if len(t) < 3 or width <= 0:
+        return e.copy()
+    dt = float(np.median(np.diff(t)))
+    k = max(int(round(width / max(dt, 1e-300))), 1)
+    if k < 2:
+        return e.copy()
+    sq = np.where(np.isfinite(e), e * e, 0.0)
+    ok = np.isfinite(e).astype(float)
+    ker = np.ones(k)
+    num = np.convolve(sq, ker, mode="same")
+    den = np.convolve(ok, ker, mode="same")
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(den > 0, np.sqrt(num / np.maximum(den, 1)), np.nan)
 
 
 def compare_errors(cmp: Any, ax: Axes | None = None) -> Figure:
     """|x - x_d| (px, log scale) against time for every controller of an :func:`avservo.compare`;
     with several feature points, the worst point's error at each instant (as in the table).
-    Each controller has its colour of :data:`CONTROLLER_COLOURS`, as in :func:`compare_paths`."""
-    fig, ax = _new_axes(ax, (9.0, 5.0))
+
+    Each sample is drawn thin and faint; over it, the RMS over a sliding window (1 % of the run,
+    at least 5 samples) in a bold line that carries the controller's marker at staggered times,
+    so that curves that coincide (fixed_depth on the paper's) each stay visible. Each
+    controller has its colour of :data:`CONTROLLER_COLOURS`, as in :func:`compare_paths`, and
+    its marker of :data:`CONTROLLER_MARKERS`; the paper's variants are dashed. A zero error (not
+    on a log axis) is left out. The legend sits to the right of the axes."""
+    fig, ax = _new_axes(ax, (9.5, 4.8))
     m = 1
     runs = _compare_runs(cmp)
-    colours = controller_colours([name for name, _, _ in runs])
-    for name, res, diverged in runs:
+    names = [name for name, _, _ in runs]
+    colours = controller_colours(names)
+    markers = _per_controller(names, CONTROLLER_MARKERS, _SPARE_MARKERS)
+    width = 0.0
+    for k, (name, res, t_div) in enumerate(runs):
+        t = _arr(res, "t")
         err = np.linalg.norm(_arr(res, "x") - _arr(res, "x_d"), axis=2)
         m = err.shape[1]
-        e = np.maximum(err.max(axis=1) if m else np.zeros(len(err)), 1e-6)
+        e = err.max(axis=1) if m else np.zeros(len(err))
+        e = np.where(e > 0, e, np.nan)
+        width = max(0.01 * float(t[-1] - t[0]), 5 * float(np.median(np.diff(t)))) if len(t) > 1 else 0.0
         ls = "--" if name in _VARIANTS else "-"
-        ax.semilogy(
-            _arr(res, "t"),
-            e,
-            lw=1.1,
-            ls=ls,
-            color=colours[name],
-            label=name + (" (diverged)" if diverged else ""),
-        )
+        ax.semilogy(t, e, lw=0.5, ls="-", color=colours[name], alpha=0.3, zorder=2)
+        step = max(len(t) // 12, 1)
+        ax.semilogy(t, _window_rms(t, e, width), lw=1.6, ls=ls, color=colours[name], zorder=3,
+                    marker=markers[name], ms=6, mfc="white", mew=1.3,
+                    markevery=(int(step * (k + 0.5) / max(len(runs), 1)), step),
+                    label=_run_label(name, t_div))  # fmt: skip
     band = getattr(cmp, "settle_px", 1.0)
-    ax.axhline(band, color="k", ls=":", lw=1, label=f"settling band {band:g} px")
-    ax.set_xlabel("time t (s)")
-    what = "|x - x_d|" if m == 1 else r"$\max_i |x_i - x_{d,i}|$ (worst point)"
-    ax.set_ylabel(f"image error {what} (px, log scale; floored at 1e-6)")
-    ax.set_title("Image error of the compared controllers")
+    ax.axhline(band, color="0.3", ls=":", lw=1.2, label=f"settling band {band:g} px", zorder=1)
+    _finish_time_axis(ax, _arr(runs[0][1], "t") if runs else np.zeros(0))
+    what = "$|x - x_d|$" if m == 1 else r"$\max_i\,|x_i - x_{d,i}|$"
+    ax.set_ylabel(f"image error {what} (px, log)")
+    ax.set_title("Image error of the compared controllers" + ("" if m == 1 else " (worst point)"))
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
+    notes = [f"bold: RMS over {width:.2g} s windows", "faint: every sample"] if runs else []
+    _legend(ax, notes, loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize="small", frameon=False)
     return fig
 
 
