@@ -3,6 +3,10 @@ pixels, the Gaussian-noise camera and the rendered camera on the paper's scenari
 ur5-triangle; the detection error over a run, against marker size and speed; the cost per frame.
 
     MUJOCO_GL=egl python scripts/rendered_study.py [--quick]
+    MUJOCO_GL=egl python scripts/rendered_study.py --figure-only   # the figure, from the rendered runs
+
+``--figure-only`` redraws docs/rendered_detection_error.png alone (the rendered runs only, the
+same seeds), leaving the results page and its measured timings as they are.
 """
 
 from __future__ import annotations
@@ -54,7 +58,9 @@ def settling(t, e, band=5.0):
     return 0.0 if len(out) == 0 else (float(t[out[-1] + 1]) if out[-1] + 1 < len(t) else float("nan"))
 
 
-def run_table(duration):
+def run_table(duration, rendered_only=False):
+    """The rows of the results table, and the detection log of each rendered run with why and
+    when it stopped: name -> (log, cause or "", end time)."""
     rows, logs = [], {}
     cases = [
         ("paper", paper, avservo.Marker(radius=0.04), {}),
@@ -63,7 +69,7 @@ def run_table(duration):
     ]
     for name, make, marker, extra in cases:
         for label, cam in cameras(marker).items():
-            if name.endswith("drawn") and label != "rendered":
+            if (name.endswith("drawn") or rendered_only) and label != "rendered":
                 continue
             if isinstance(cam, avservo.RenderedCamera):
                 for k, v in extra.items():
@@ -94,7 +100,7 @@ def run_table(duration):
                 )
             )
             if label == "rendered":
-                logs[name] = res.detections
+                logs[name] = (res.detections, note, float(res.t[-1]))
             print(rows[-1])
     return rows, logs
 
@@ -182,34 +188,55 @@ def frame_cost():
     return out
 
 
-def figure(logs, path):
+def figure(logs, path, duration):
+    """The detection error of every point against time, one panel per rendered run; a run that
+    stopped early has the rest of its panel shaded, with the cause (a point hidden by the arm)."""
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(len(logs), 1, figsize=(8, 2.6 * len(logs)), sharex=True, squeeze=False)
-    for ax, (name, log) in zip(axes[:, 0], logs.items(), strict=True):
+    from avservo.plot import PALETTE
+
+    fig, axes = plt.subplots(
+        len(logs), 1, figsize=(8.5, 2.5 * len(logs) + 0.4), sharex=True, squeeze=False, layout="constrained"
+    )
+    for ax, (name, (log, cause, t_end)) in zip(axes[:, 0], logs.items(), strict=True):
         err = np.linalg.norm(log.error, axis=2)
         for i in range(err.shape[1]):
-            ax.plot(log.t, np.where(log.found[:, i], err[:, i], np.nan), lw=0.8, label=f"point {i}")
-        ax.set_ylabel("|detected - true| (px)")
-        ax.set_title(f"{name}: detection error per frame")
-        ax.legend(fontsize=7, loc="upper right")
-    axes[-1, 0].set_xlabel("t (s)")
-    fig.tight_layout()
+            ax.plot(log.t, np.where(log.found[:, i], err[:, i], np.nan), lw=0.7, color=PALETTE[i],
+                    label=f"point {i}")  # fmt: skip
+        ax.set_ylabel(r"$|\hat x_i - x_i|$ (px)")
+        ax.set_ylim(bottom=0.0)
+        ax.set_title(f"{name}: detection error per frame", fontsize="medium")
+        ax.grid(True, alpha=0.3)
+        if t_end < duration - 1e-9:
+            ax.axvspan(t_end, duration, color="0.92", lw=0, zorder=0)
+            ax.axvline(t_end, color="0.3", lw=1.0, ls="--")
+            why = "\n".join(textwrap.wrap(cause, 62)) if cause else "the run diverged"
+            note = f"run stopped at t = {t_end:.2f} s:\n{why}"
+            ax.text(0.5 * (t_end + duration), 0.5 * ax.get_ylim()[1], note,
+                    ha="center", va="center", fontsize="x-small", color="0.2")  # fmt: skip
+        ax.legend(fontsize="x-small", loc="upper left", ncols=3)
+    axes[-1, 0].set_xlabel("time $t$ (s)")
+    axes[-1, 0].set_xlim(0.0, duration)
     fig.savefig(path, dpi=110)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--quick", action="store_true", help="5 s runs and fewer frames (a smoke test)")
+    ap.add_argument("--figure-only", action="store_true", help="redraw the figure alone (the rendered runs)")
     args = ap.parse_args()
     duration = 5.0 if args.quick else 20.0
-    rows, logs = run_table(duration)
+    rows, logs = run_table(duration, rendered_only=args.figure_only)
+    figure(logs, DOCS / "rendered_detection_error.png", duration)
+    if args.figure_only:
+        return
     sizes, bins = size_speed(args.quick)
     cost = frame_cost()
-    figure(logs, DOCS / "rendered_detection_error.png")
     lines = [
         "# Rendered camera: results",
         "",
