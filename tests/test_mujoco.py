@@ -320,6 +320,12 @@ k = int(np.searchsorted(res.t, 0.4))
 assert img.shape == (800, 800, 3), img.shape
 assert np.allclose(now, res.x[k] + 400.0), (now, res.x[k])
 assert ax.get_title() and ax.get_xlabel() and ax.get_ylabel()
+# the zoom holds the paths; no text leaves the canvas
+x0, x1 = sorted(ax.get_xlim())
+assert x0 <= res.x_d[:, 0, 0].min() + 400.0 and res.x_d[:, 0, 0].max() + 400.0 <= x1 and x1 - x0 < 400
+fig.canvas.draw()
+bb, box = fig.get_tightbbox(fig.canvas.get_renderer()), fig.bbox_inches
+assert box.x0 - 0.01 <= bb.x0 and bb.x1 <= box.x1 + 0.01 and box.y0 - 0.01 <= bb.y0 and bb.y1 <= box.y1 + 0.01
 fig.savefig(sys.argv[1])
 """
 
