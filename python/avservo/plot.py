@@ -358,9 +358,10 @@ def image_path(res: Any, ax: Axes | None = None) -> Figure:
     """The paper's Fig. 2: desired vs. actual path of every feature point in the image (px).
 
     One point (the paper's run): the desired path as a wide light band with arrows, the actual
-    path on top, both starts marked. Several points: each point's desired path (dashed) and
-    actual path (solid) in its own colour, start markers, and the shape the points form at
-    t = 0 (thin grey), at the end (thin black) and the desired one at the end (thin dotted).
+    path on top, both starts marked. Several points: each point's desired path (a wide light
+    band) and actual path (thin, on top) in its own colour, start markers, and the shape the
+    points form at t = 0 (thin grey), at the end (thin black) and the desired one at the end
+    (a wide light grey band under it).
     The image v axis points down, as in a camera image; both axes have the same scale.
     """
     fig, ax = _new_axes(ax, (6.4, 6.0))
@@ -381,34 +382,39 @@ def image_path(res: Any, ax: Axes | None = None) -> Figure:
                     label=f"actual start $x(0)$ = ({a[0, 0]:.1f}, {a[0, 1]:.1f})")  # fmt: skip
         _direction_arrows(ax, t, d, "navy")
     else:
+        # as for one point: each desired path a wide light band in the point's colour, the
+        # actual path thin on top (a dashed desired path would hide under it)
         for i in range(m):
             c = _colour(i)
-            ax.plot(xd[:, i, 0], xd[:, i, 1], "--", color=c, lw=1.2, alpha=0.8,
-                    label=f"{_point_label(i)}: desired")  # fmt: skip
-            ax.plot(x[:, i, 0], x[:, i, 1], "-", color=c, lw=1.0, label=f"{_point_label(i)}: actual")
+            ax.plot(xd[:, i, 0], xd[:, i, 1], "-", color=c, lw=4.0, alpha=0.35, solid_capstyle="round")
+            ax.plot(x[:, i, 0], x[:, i, 1], "-", color=c, lw=1.0, label=_point_label(i))
             if len(t):
                 ax.plot(x[0, i, 0], x[0, i, 1], "o", color=c, ms=7, mfc="none", mew=1.5)
                 ax.plot(xd[0, i, 0], xd[0, i, 1], "s", color=c, ms=6, mfc="none", mew=1.2)
+        ax.plot([], [], "-", color="0.5", lw=4.0, alpha=0.35, label="desired path (wide band)")
+        ax.plot([], [], "-", color="0.3", lw=1.0, label="actual path")
         if len(t):
             ax.plot([], [], "o", color="0.3", mfc="none", label="actual start $x_i(0)$")
             ax.plot([], [], "s", color="0.3", mfc="none", label="desired start $x_{d,i}(0)$")
             s0, s1, sd = _closed(x[0]), _closed(x[-1]), _closed(xd[-1])
             ax.plot(s0[:, 0], s0[:, 1], "-", color="0.55", lw=0.8, label="shape at $t = 0$")
+            ax.plot(sd[:, 0], sd[:, 1], "-", color="0.6", lw=3.0, alpha=0.5, label="desired shape at the end")
             ax.plot(s1[:, 0], s1[:, 1], "-", color="k", lw=0.8, label=f"shape at $t$ = {t[-1]:g} s")
-            ax.plot(sd[:, 0], sd[:, 1], ":", color="k", lw=0.8, label="desired shape at the end")
-    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_aspect("equal", adjustable="box")
     ax.invert_yaxis()
-    ax.set_xlabel("image coordinate u (px)")
-    ax.set_ylabel("image coordinate v (px, pointing down)")
+    ax.set_xlabel("image coordinate $u$ (px)")
+    ax.set_ylabel("image coordinate $v$ (px, pointing down)")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), ncols=2, fontsize="small", frameon=False)
-    span = f" (t = {t[0]:g} to {t[-1]:g} s)" if len(t) else ""
+    span = f" ($t$ = {t[0]:g} to {t[-1]:g} s)" if len(t) else ""
     if m == 1:
         ax.set_title(f"Desired vs. actual path{span}")
     else:
         name = getattr(getattr(res, "scenario", None), "name", "") or ""
-        title = f"{name + ': ' if name else ''}desired vs. actual paths of {m} feature points{span}"
-        ax.set_title(_wrapped(title, 55))
+        ax.set_title(
+            (f"{name}\n" if name else "")
+            + _wrapped(f"desired vs. actual paths of {m} feature points{span}", 64)
+        )
     return fig
 
 
@@ -696,8 +702,10 @@ def _normalised_estimates(
         for k in zeros + others:
             ax.plot(t, ratio[:, k], color="0.65", lw=0.6, zorder=1)
         if zeros:
-            listed = ": " + ", ".join(label_of[k] for k in zeros)
-            listed = listed if len(zeros) <= 6 and len(listed) <= 120 else ""
+            plain = ", ".join(names[int(idx[k])] if int(idx[k]) < len(names) else "" for k in zeros)
+            listed = (
+                ": " + ", ".join(label_of[k] for k in zeros) if len(zeros) <= 6 and len(plain) <= 80 else ""
+            )
             ax.plot(
                 [], [], color="0.65", lw=0.6, label=_wrapped(f"{len(zeros)} within ±0.1 of 0{listed}", 60)
             )
@@ -1671,7 +1679,7 @@ def compare_paths(cmp: Any, fig: Figure | None = None) -> Figure:
                frameon=False)  # fmt: skip
     pts = "" if m == 1 else f", {m} feature points"
     t = _arr(runs[0][1], "t")
-    span = f", t = {t[0]:g} to {t[-1]:g} s" if len(t) else ""
+    span = f", $t$ = {t[0]:g} to {t[-1]:g} s" if len(t) else ""
     fig.suptitle(f"Image paths of the compared controllers{pts}{span}")
     return fig
 
