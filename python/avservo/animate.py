@@ -43,7 +43,7 @@ import numpy as np
 
 from . import _convert as cv
 from . import ranges as rg
-from .plot import _pyplot
+from .plot import _colour, _pyplot
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -271,7 +271,9 @@ class _Scene:
             ax3.plot(*np.c_[cam_c, c], color="0.55", lw=0.7, ls="--")
         from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
-        ax3.add_collection3d(Poly3DCollection([far], facecolor="C1", alpha=0.08, edgecolor="0.55", lw=0.7))
+        ax3.add_collection3d(
+            Poly3DCollection([far], facecolor=_colour(1), alpha=0.08, edgecolor="0.55", lw=0.7)
+        )
         ring = np.vstack([far, far[:1]])
         ax3.plot(
             ring[:, 0],
@@ -293,16 +295,23 @@ class _Scene:
         for i in range(self.m):
             xd3 = geo.back_project(self.xd[self.trail_idx, i], self.z[self.trail_idx, i])
             ax3.plot(
-                xd3[:, 0], xd3[:, 1], xd3[:, 2], color="C0" if self.m == 1 else f"C{i}", lw=3.0, alpha=0.3
+                xd3[:, 0],
+                xd3[:, 1],
+                xd3[:, 2],
+                color=_colour(0) if self.m == 1 else _colour(i),
+                lw=3.0,
+                alpha=0.3,
             )
 
         # --- 3-D scene: moving parts
-        (self.arm,) = ax3.plot([], [], [], "-o", color="C2", lw=3.0, ms=5, mfc="k", mec="k", label="arm")
+        (self.arm,) = ax3.plot(
+            [], [], [], "-o", color=_colour(2), lw=3.0, ms=5, mfc="k", mec="k", label="arm"
+        )
         self.arm.set_gid("arm")
         self.trails3 = []
         self.sights = []
         for i in range(self.m):
-            color = "C3" if self.m == 1 else f"C{i}"
+            color = _colour(3) if self.m == 1 else _colour(i)
             what = "tip (feature point) trail" if self.m == 1 else f"point {i} trail"
             (trail,) = ax3.plot([], [], [], "-", color=color, lw=1.0, label=what)
             trail.set_gid("tip_trail" if self.m == 1 else f"trail_{i}")
@@ -312,7 +321,7 @@ class _Scene:
             self.trails3.append(trail)
             self.sights.append(sight)
         (self.goal3,) = ax3.plot(
-            [], [], [], "o", color="C0", ms=6, mfc="none", mew=1.6, ls="none",
+            [], [], [], "o", color=_colour(0), ms=6, mfc="none", mew=1.6, ls="none",
             label="desired point" + ("s" if self.m > 1 else "") + " (at true depth)",
         )  # fmt: skip
         self.goal3.set_gid("desired_3d")
@@ -344,25 +353,33 @@ class _Scene:
         for i in range(self.m):
             first = i == 0
             xd_i = self.xd[:, i]
-            color = "C0" if one else f"C{i}"
+            color = _colour(0) if one else _colour(i)
             ax2.plot(
                 xd_i[:, 0], xd_i[:, 1], "-", color=color, lw=4.0, alpha=0.35, label=desired if first else None
             )
-            color = "C3" if one else f"C{i}"
+            color = _colour(3) if one else _colour(i)
             (path,) = ax2.plot([], [], "-", color=color, lw=1.0, label=actual if first else None)
             self.paths2.append(path)
         (self.point2,) = ax2.plot(
             [],
             [],
             "o",
-            color="C3",
+            color=_colour(3),
             ms=7,
             ls="none",
             label="current point" + ("s" if self.m > 1 else "") + " $x(t)$",
         )
         self.point2.set_gid("current")
         (self.goal2,) = ax2.plot(
-            [], [], "o", color="C0", ms=9, mfc="none", mew=1.8, ls="none", label="current desired $x_d(t)$"
+            [],
+            [],
+            "o",
+            color=_colour(0),
+            ms=9,
+            mfc="none",
+            mew=1.8,
+            ls="none",
+            label="current desired $x_d(t)$",
         )
         self.goal2.set_gid("desired")
         pts = np.vstack([self.x.reshape(-1, 2), self.xd.reshape(-1, 2)])
