@@ -59,7 +59,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 __all__ = [
     "CONTROLLER_COLOURS",
+    "CONTROLLER_MARKERS",
     "FIGURES",
+    "PALETTE",
+    "SPARE_COLOURS",
     "controller_colours",
     "depth",
     "errors",
