@@ -275,7 +275,7 @@ def _zoom_inset(ax: Axes, t: np.ndarray, y: np.ndarray, unit: str = "") -> Axes 
     ins.set_xlim(t0, t1)
     ins.set_ylim(-1.15 * thr, 1.15 * thr)
     ins.set_title(
-        f"zoom: t = {t0:.3g} to {t1:.3g} s, within \u00b1{thr:g} {unit}".rstrip(), fontsize="x-small", pad=2
+        f"zoom: $t$ = {t0:.3g} to {t1:.3g} s, within \u00b1{thr:g} {unit}".rstrip(), fontsize="x-small", pad=2
     )
     ins.tick_params(labelsize="x-small")
     if unit:
@@ -520,7 +520,7 @@ def torques(res: Any, ax: Axes | None = None) -> Figure:
     if u.size:
         k, j = np.unravel_index(int(np.nanargmax(np.abs(u))), u.shape)
         ax.plot(t[k], u[k, j], "x", color="k", ms=7, clip_on=False,
-                label=f"peak $|u_{{{j + 1}}}|$ = {abs(u[k, j]):.4g} N m at t = {t[k]:.3g} s")  # fmt: skip
+                label=f"peak $|u_{{{j + 1}}}|$ = {abs(u[k, j]):.4g} N m at $t$ = {t[k]:.3g} s")  # fmt: skip
     _finish_time_axis(ax, t)
     ax.legend(loc="upper right", fontsize="small", ncols=1 if n <= 3 else 2)
     if u.size and len(t) > 2:
@@ -1172,7 +1172,7 @@ def sweep_errors(
         ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
         ax.xaxis.set_minor_formatter(FuncFormatter(lambda v, _pos: ""))
     if column == "tail_peak_error_px":
-        label_x = f"{label}: largest |x - x_d| from tail_from on ({unit}"
+        label_x = f"{label}: largest $|x - x_d|$ from tail_from on ({unit}"
     else:
         label_x = f"{label} ({unit}"
     ax.set_xlabel(label_x + (", log scale)" if positive.size else ")"))
