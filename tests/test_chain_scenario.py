@@ -375,15 +375,21 @@ def test_chain_figures(tmp_path):
     lines = ax.get_lines()
     for i in range(3):
         assert any(np.array_equal(ln.get_xdata(), res.x[:, i, 0]) for ln in lines)
-        assert any(
-            np.array_equal(ln.get_ydata(), res.x_d[:, i, 1]) and ln.get_linestyle() == "--" for ln in lines
-        )
+        # the desired path: a wide light band under the actual one, in the point's colour
+        band = [ln for ln in lines if np.array_equal(ln.get_ydata(), res.x_d[:, i, 1])]
+        actual = [ln for ln in lines if np.array_equal(ln.get_ydata(), res.x[:, i, 1])]
+        assert any(b.get_linewidth() >= 3 * a.get_linewidth() and b.get_color() == a.get_color()
+                   for b in band for a in actual)  # fmt: skip
     closed = [ln for ln in lines if len(ln.get_xdata()) == 4]  # the triangles at t = 0 and the end
     assert len(closed) >= 2
     assert plot.plot_chain_errors(res).axes[0].get_yscale() == "log"
     labels = [t.get_text() for t in plot.plot_chain_estimates(res).axes[0].get_legend().get_texts()]
-    # the 10 parameters moved most are named, the rest one "other" entry, and the truth line
-    assert 3 <= len(labels) <= 12 and any("other" in s for s in labels)
+    # the 10 groups of coinciding curves moved most are named (each parameter of a group), the
+    # rest under one "other" entry, and the truth line
+    assert 3 <= len(labels) <= 13
+    named = " ".join(labels)
+    unnamed = [n for n in res.parameter_names["theta_k"] if plot._math_name(n) not in named]
+    assert not unnamed or any("other" in s for s in labels)
     matplotlib.pyplot.close("all")
     paths = plot.chain_figures(res, tmp_path / "figs", dpi=50)
     assert [p.stem for p in paths] == list(plot.CHAIN_FIGURES)

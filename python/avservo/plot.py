@@ -718,9 +718,9 @@ def _normalised_estimates(
             colour, ls = _colour(c), "-" if c < len(PALETTE) else "--"
             for k in g:
                 ax.plot(t, ratio[:, k], color=colour, ls=ls, lw=1.3, zorder=3)
-            both = " = ".join(label_of[k] for k in g)
+            joined = " = ".join(label_of[k] for k in g)
             ax.plot(
-                [], [], color=colour, ls=ls, lw=1.3, label=_wrapped(f"{both}  ({ratio[-1, g[0]]:.3g})", 60)
+                [], [], color=colour, ls=ls, lw=1.3, label=_wrapped(f"{joined}  ({ratio[-1, g[0]]:.3g})", 60)
             )
         ax.axhline(1.0, color="k", ls="--", lw=0.9, zorder=2, label="true value (= 1)")
     if skipped:
@@ -1670,10 +1670,9 @@ def compare_paths(cmp: Any, fig: Figure | None = None) -> Figure:
     ax0 = axes[0]
     ax0.set_xlim(view[0], view[2])
     ax0.set_ylim(view[3], view[1])  # v down, as in a camera image (the panels share the axes)
-    for ax in axes[: len(runs)]:
-        r, c = divmod(int(np.nonzero(axes == ax)[0][0]), ncols)
-        below = (r + 1) * ncols + c >= len(runs)
-        if below:
+    for k, ax in enumerate(axes[: len(runs)]):
+        c = k % ncols
+        if k + ncols >= len(runs):  # no panel below: this one carries the u axis
             ax.set_xlabel("image $u$ (px)")
             ax.xaxis.set_tick_params(labelbottom=True)
         if c == 0:
