@@ -239,3 +239,35 @@ def test_behind_a_camera_the_kinematic_gains_ramp_up_after_the_transient():
         np.abs(r.theta_k[-1] - r.theta_k[0]).max() for r in (avservo.simulate(sc), avservo.simulate(held))
     ]
     assert moved[0] > 3 * moved[1]
+
+
+@pytest.mark.parametrize("timing", ["continuous", "hold 500 Hz", "camera 60 Hz"])
+def test_the_designed_damping_is_the_linearised_loops(free_ur5, timing):
+    """Rule 2 of docs/loop-design.md against the loop it designs: on the believed model (the
+    controller's own picture) at q0, the joint damping -d qdd / d qd of the linearised loop has
+    its largest eigenvalue at lambda_f (a quarter of the hold's limit 2 / T, the reference 1 kHz
+    controller in continuous time) and the others at kappa_s = (1 - split) lambda_f, split 0.3
+    with exact measurements and 0.01 behind a camera."""
+    sampling = {
+        "continuous": None,
+        "hold 500 Hz": avservo.Sampling(control_rate_hz=500.0),
+        "camera 60 Hz": avservo.Sampling(
+            control_rate_hz=1000.0, camera=avservo.CameraSensor(rate_hz=60.0, latency_frames=1)
+        ),
+    }[timing]
+    sc = avservo.scenario_for(free_ur5(), ["flange"], duration=1.0, sampling=sampling)
+    pic = avservo.design._picture(sc)
+    loop = pic.believed.copy()
+    loop.gains, loop.sampling = sc.gains, None
+    lp = st._loop(loop)
+    n = lp.n
+    a = lp.linear(lp.x0, 0.0, False)["a"]
+    damping = np.sort(np.linalg.eigvals(-a[n : 2 * n, n : 2 * n]).real)
+    lam_f = damping[-1]
+    if timing != "camera 60 Hz":
+        rate = avservo.design.DESIGN_RATE_HZ if sampling is None else 500.0
+        assert lam_f == pytest.approx(avservo.design.SAFETY * 2.0 * rate, rel=1e-6)
+    split = avservo.design.CAMERA_SPLIT if timing == "camera 60 Hz" else avservo.design.SPLIT
+    # one point: the image feedback damps two directions, K_s all six
+    np.testing.assert_allclose(damping[: n - 2], (1.0 - split) * lam_f, rtol=1e-6)
+    assert (1.0 - split) * lam_f < damping[n - 2] <= lam_f
