@@ -77,8 +77,11 @@ pub enum Cause {
     /// long; its own error is reported with it).
     FrameSource,
     /// An external plant (a physics engine driven through [`crate::sampled::SteppedPlant`])
-    /// failed to observe or step; its own error is reported with it.
+    /// failed to observe or step.
     ExternalPlant,
+    /// MuJoCo counted the named unstable-simulation warning (e.g. `mjWARN_BADQACC`: a NaN, inf
+    /// or huge acceleration) during a step; it would reset its state and carry on.
+    Mujoco(&'static str),
 }
 
 /// A number for a message: fixed-point when of ordinary size, else scientific.
@@ -128,6 +131,10 @@ impl Cause {
             ),
             Cause::FrameSource => "the camera's frame source gave no frame".to_string(),
             Cause::ExternalPlant => "the external plant failed".to_string(),
+            Cause::Mujoco(warning) => format!(
+                "MuJoCo reported an unstable simulation ({warning}) and would reset its state \
+                 (the torque or the model drove it beyond what its integrator resolves)"
+            ),
         }
     }
 

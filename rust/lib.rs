@@ -73,6 +73,7 @@ pub mod isa;
 pub mod learning;
 pub mod lyapunov;
 pub mod memory;
+pub mod mujoco;
 pub mod multi;
 pub mod multisim;
 pub mod pinv;

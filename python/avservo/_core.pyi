@@ -113,9 +113,9 @@ def simulate_sampled(
     """The sampled-data loop with the paper's controller (the given adaptation laws on);
     ``frames(t, q, qd, x)``, if given, returns the 2m pixels of each camera frame (a rendered
     camera's frame source, called at exposures only; its exception is re-raised). ``plant``,
-    if given, is the plant instead of avservo's own (an object with ``state()``,
-    ``observe()``, ``mass_matrix()``, ``step(u, h)``: :class:`avservo.mujoco_plant.MujocoPlant`);
-    every sampled-loop function takes both."""
+    if given, is the plant instead of avservo's own: a MuJoCo model driven through MuJoCo's C
+    API (the dict of :meth:`avservo.mujoco_plant.MujocoPlant.binding`); every sampled-loop
+    function takes both."""
 
 def simulate_ibvs(
     cfg: dict[str, Any],

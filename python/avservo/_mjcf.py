@@ -281,6 +281,57 @@ def _repair_body(body: Any, name: str, tensor: NDArray[np.float64]) -> Any:
     return rec
 
 
+class MjcfOrigin:
+    """The compiled MJCF a chain was read from (:meth:`avservo.SerialChain.from_mjcf`), which
+    ``avservo.simulate(sc, plant="mujoco")`` runs as the plant: ``model`` (the ``MjModel``,
+    never changed: each run steps a copy), ``label`` (the file's name, "MJCF" for text, "MjModel"
+    for a model) and the chain as it was read, to refuse a chain edited since (its armature and
+    friction excepted: they are written into the run's copy). Shared, not copied, by the
+    chain's copies."""
+
+    #: The chain's fields a run writes into the model instead of requiring them unchanged.
+    WRITTEN = ("armature", "friction")
+
+    def __init__(self, model: Any, source: Any, chain: Any) -> None:
+        self.model = model
+        if isinstance(source, (str, os.PathLike)) and not (isinstance(source, str) and _xml_text(source)):
+            self.label = os.path.basename(os.fspath(source))
+        else:
+            self.label = "MjModel" if type(source).__name__ == "MjModel" else "MJCF"
+        self._read = self._fields(chain)
+
+    @classmethod
+    def _fields(cls, chain: Any) -> dict[str, Any]:
+        d = chain.to_core()
+        return {k: v for k, v in d.items() if k not in cls.WRITTEN}
+
+    def check(self, chain: Any) -> None:
+        """Refuses a chain whose kinematics, inertias, gravity or limits differ from the MJCF's."""
+        now = self._fields(chain)
+        for k, v in self._read.items():
+            if not np.array_equal(np.asarray(now[k], dtype=object), np.asarray(v, dtype=object)):
+                raise ConfigError(
+                    f"invalid robot: plant='mujoco' runs the MJCF {self.label!r} the chain was read "
+                    f"from, but the chain's {k!r} was changed since (only the joints' armature and "
+                    "friction can be); run the edited chain on "
+                    "plant=avservo.mujoco_plant.rebuilt_model(scenario), or edit the MJCF",
+                    "robot",
+                    "the chain as SerialChain.from_mjcf read it",
+                )
+
+    def __copy__(self) -> MjcfOrigin:
+        return self
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> MjcfOrigin:
+        return self
+
+
+def _xml_text(source: str) -> bool:
+    from .chain import _looks_like_xml
+
+    return bool(_looks_like_xml(source))
+
+
 def _quat_to_matrix(q: NDArray[np.float64]) -> NDArray[np.float64]:
     w, x, y, z = (float(v) for v in np.asarray(q, dtype=float) / np.linalg.norm(q))
     return np.array(

@@ -870,6 +870,7 @@ class SerialChain:
         model = _mjcf.load_model(mj, source, mode, repairs)
         chain = _mjcf.build_chain(cls, mj, model, tip_body, locked, armature)
         chain._repairs = tuple(repairs)
+        chain._mjcf_origin = _mjcf.MjcfOrigin(model, source, chain)
         _warn_repairs(repairs, "SerialChain.from_mjcf")
         return chain
 

@@ -59,7 +59,7 @@ def _name(c: Any, i: int) -> str:
     return name
 
 
-def _checked(sc: Scenario, c: Any, i: int, plant: str) -> None:
+def _checked(sc: Scenario, c: Any, i: int, plant: Any) -> None:
     """The validation of :func:`avservo.simulate` for controller ``controllers[i]``, its errors
     naming it so."""
     from ._errors import ConfigError
@@ -188,7 +188,7 @@ def compare(
     controllers: Sequence[Any] = DEFAULT_CONTROLLERS,
     *,
     settle_px: float = 1.0,
-    plant: str = "avservo",
+    plant: Any = "avservo",
 ) -> Comparison:
     """Runs each controller on ``scenario`` (same plant, same sensors and actuators, same seed)
     and returns a :class:`Comparison` with the runs and the table. ``scenario``: any
@@ -198,9 +198,9 @@ def compare(
     "ibvs_estimated_depth", "computed_torque") or baseline objects (:class:`avservo.IBVS`,
     :class:`avservo.ComputedTorque`). A run that diverges is reported in its row (and its
     partial result kept), never raised. ``plant``: the plant every controller drives, as in
-    :func:`avservo.simulate` ("avservo" or "mujoco").
+    :func:`avservo.simulate` ("avservo", "mujoco", a ``mujoco.MjModel`` or an MJCF file path).
     """
-    from .simulate import simulate
+    from .simulate import _check_plant, _is_avservo, simulate
 
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario", scenario)
@@ -215,11 +215,11 @@ def compare(
     if not ctrls:
         raise cv._fail("controllers", "a non-empty list of controller names or baseline objects", controllers)
     sc = scenario.copy()
-    if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
-        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
+    _check_plant(plant)
     notes = []
-    if plant == "mujoco":
-        notes.append("Every controller drove the MuJoCo plant (plant='mujoco').")
+    if not _is_avservo(plant):
+        what = "plant='mujoco'" if isinstance(plant, str) and plant == "mujoco" else "the given model"
+        notes.append(f"Every controller drove the MuJoCo plant ({what}).")
     if sc.sampling is None:
         sc.sampling = Sampling()
         notes.append(

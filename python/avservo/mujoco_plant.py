@@ -1,15 +1,17 @@
-"""The paper's arm and camera as a MuJoCo model: an independent physics engine as the plant.
+"""MuJoCo as the plant: the user's own MJCF model, or the scenario's arm rebuilt as one.
 
-``mjcf(scenario)`` writes the MJCF of the true arm and camera of a scenario (from the fields of
-``scenario.robot`` and ``scenario.camera`` only). :class:`MujocoPlant` makes it (or a chain's
-model, :mod:`avservo.mujoco_chain`) the plant of the core's one sampled-data loop:
-``avservo.simulate(scenario, controller, plant="mujoco")`` reads q, qd from MuJoCo at every
-control instant (through the scenario's encoders), projects MuJoCo's feature-point sites
-through the camera (through its camera sensor), runs the controller, and holds the torque
-(through the actuator limits) over the period while MuJoCo integrates (RK4,
-``sampling.substeps`` steps per period). The controller knows nothing of the plant.
+:class:`MujocoPlant` makes a MuJoCo model the plant of the core's one sampled-data loop:
+``avservo.simulate(scenario, controller, plant="mujoco")`` runs the MJCF a chain was read from
+(:meth:`avservo.SerialChain.from_mjcf`), or, for any other scenario, the model rebuilt from it
+(:func:`rebuilt_model`: :func:`mjcf` for the paper's arm, :mod:`avservo.mujoco_chain` for a
+chain); ``plant=`` a ``mujoco.MjModel`` or an MJCF path runs that one. The loop reads q, qd
+from MuJoCo at every control instant (through the scenario's encoders), projects the feature
+points through the camera (through its camera sensor), runs the controller, and holds the
+torque (through the actuator limits) over the period while MuJoCo steps
+(``sampling.substeps`` steps per period). The controller knows nothing of the plant. The core
+calls MuJoCo's C API itself (``rust/mujoco.rs``), so no Python runs in the loop.
 
-The model:
+The rebuilt paper arm (:func:`mjcf`):
 
 - joint 1: hinge about the base's z axis; joint 2 at height l1, hinge about -y of link 1's frame,
   so that q2 is the elevation of link 2 above the horizontal; joint 3 at l2 along link 2, same
@@ -42,14 +44,16 @@ saying ``pip install mujoco`` when it is missing.
 
 from __future__ import annotations
 
+import copy
 import math
+import os
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from . import _convert as cv
-from ._errors import DivergenceError
+from ._errors import ConfigError
 from .sampling import Sampling
 from .scenario import Scenario
 
@@ -65,6 +69,8 @@ __all__ = [
     "render_frame",
     "MujocoPlant",
     "mujoco_sampling",
+    "plant_model",
+    "rebuilt_model",
 ]
 
 #: Names of the MuJoCo camera, the feature-point site and the joints in the MJCF.
@@ -247,92 +253,243 @@ def project_site(
 
 
 class MujocoPlant:
-    """A scenario's true arm and camera as a MuJoCo model, driven by the core's one sampled-data
-    loop as an external plant (the core's ``SteppedPlant`` seam): :func:`avservo.simulate` with
-    ``plant="mujoco"`` builds one and runs every controller, sensor, actuator model, V and
-    record of the sampled loop against it, as against avservo's own plant.
+    """A MuJoCo model as the plant of the core's one sampled-data loop: :func:`avservo.simulate`
+    with ``plant="mujoco"`` (or a model of your own) builds one and runs every controller,
+    sensor, actuator model, V and record of the sampled loop against it, as against avservo's
+    own plant. The core drives MuJoCo through its C API (``libmujoco``, shipped by the
+    ``mujoco`` package; ``rust/mujoco.rs``): no Python runs during the run.
 
-    The model is :func:`mjcf` for the paper's arm and :func:`avservo.mujoco_chain.mjcf_chain` for
-    a chain, at the scenario's q0 and qd0, with MuJoCo's RK4 at ``timestep`` (the control period
-    divided by ``sampling.substeps``). The loop calls ``state()``, ``observe()`` (the true depths,
-    image points and velocities of the feature sites through the scenario's true camera),
-    ``mass_matrix()`` (MuJoCo's M(q), armature included, for V (26)/(46)) and ``step(u, h)``
-    (the torque through the motors, one ``mj_step``). An unstable MuJoCo state (MuJoCo would warn
-    and reset it) raises :class:`avservo.DivergenceError`, which ends the run at that control
-    instant with the rows recorded so far.
+    The model (:func:`plant_model`) is, with ``plant="mujoco"``, the MJCF a chain was read from
+    (:meth:`avservo.SerialChain.from_mjcf`), else the one rebuilt from the scenario
+    (:func:`rebuilt_model`); or the ``mujoco.MjModel`` or MJCF file given as ``plant``. Each
+    run steps a copy of it (``timestep`` set to the control period over ``sampling.substeps``;
+    its integrator, solver, joint limits, friction and contacts as they are) at the scenario's
+    q0, qd0. The loop reads q and qd at the chain's joints, the feature points (fixed to the
+    bodies of their links, found and checked against the chain's kinematics in
+    :func:`_layout`) through the scenario's true camera, MuJoCo's M(q) (armature included, for
+    V (26)/(46)), and applies the held torque to the chain's joints through ``qfrc_applied``
+    (the model's own actuators are switched off, ``mjDSBL_ACTUATION``: their force and control
+    ranges do not act; set ``sampling.actuators`` for torque limits). An unstable MuJoCo
+    state (MuJoCo would warn and reset it) ends the run with :class:`avservo.DivergenceError`
+    at that control instant, with the rows recorded so far. ``label`` says which model ran
+    (the result's ``plant``).
     """
 
-    def __init__(
-        self, scenario: Scenario, timestep: float, image_size: tuple[int, int] = _IMAGE_SIZE
-    ) -> None:
+    def __init__(self, scenario: Scenario, plant: Any = "mujoco") -> None:
         mujoco = _mujoco()
-        self._mj = mujoco
-        sc = scenario
-        if sc.is_chain:
-            from .mujoco_chain import _View, mjcf_chain
+        s = mujoco_sampling(scenario)
+        h = 1.0 / (float(s.control_rate_hz) * s.substeps)
+        model, label = plant_model(scenario, plant)
+        model = copy.copy(model)  # the run's own: the caller's model is never changed
+        model.opt.timestep = h
+        # the controller's torque is the only actuation: the model's own actuators (servos
+        # included, which would pull the joints with no command) are switched off
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_ACTUATION)
+        if scenario.is_chain:
+            _set_chain_dynamics(model, scenario.robot, plant)
+        data = mujoco.MjData(model)
+        self.model, self.data, self.label = model, data, label
+        self._binding = _layout(mujoco, model, data, scenario, plant)
 
-            d = sc.to_core()
-            model = mujoco.MjModel.from_xml_string(mjcf_chain(sc.robot, sc.points, sc.camera, timestep))
-            data = mujoco.MjData(model)
-            data.qpos[:] = d["q0"]
-            data.qvel[:] = d["qd0"]
-            view = _View(mujoco, model, data, sc.camera, len(sc.points))
-        else:
-            model, data = load_model(sc, timestep, image_size)
-            height = _image_size(image_size)[1]
+    def binding(self) -> dict[str, Any]:
+        """What the core's loop needs to drive the model (addresses of the live model, data
+        and their arrays, the joints' and points' places in them, the camera); it holds the
+        model and data alive."""
+        return self._binding
 
-            def view() -> tuple[Any, Any, Any]:
-                x, xd, z = project_site(model, data, height)
-                return np.array([z]), x, xd
 
-        mujoco.mj_forward(model, data)
-        self.model, self.data = model, data
-        self.timestep = float(model.opt.timestep)
-        self._view = view
-        self._fresh = True
-        self._m_full = np.zeros((model.nv, model.nv))
-        self._warnings = [(w, int(getattr(mujoco.mjtWarning, w))) for w in _UNSTABLE]
+def plant_model(scenario: Scenario, plant: Any = "mujoco") -> tuple[Any, str]:
+    """``(mujoco.MjModel, label)`` of the plant a run of ``scenario`` with ``plant`` steps:
+    ``"mujoco"``: the MJCF a chain came from (:meth:`avservo.SerialChain.from_mjcf`, label
+    ``"mujoco (file.xml)"`` or ``"mujoco (MJCF)"``), else :func:`rebuilt_model` (``"mujoco
+    (rebuilt)"``); an ``MjModel`` (``"mujoco (MjModel)"``) or an MJCF file path (``"mujoco
+    (file.xml)"``) as it is."""
+    mujoco = _mujoco()
+    if isinstance(plant, str) and plant == "mujoco":
+        origin = getattr(scenario.robot, "_mjcf_origin", None) if scenario.is_chain else None
+        if origin is None:
+            return rebuilt_model(scenario), "mujoco (rebuilt)"
+        origin.check(scenario.robot)
+        return origin.model, f"mujoco ({origin.label})"
+    if not scenario.is_chain:
+        raise cv._fail(
+            "plant",
+            "'avservo' or 'mujoco' for the paper's arm (a MuJoCo model of your own needs a chain "
+            "scenario, e.g. avservo.Scenario(robot=avservo.SerialChain.from_mjcf(path), ...))",
+            plant,
+        )
+    if isinstance(plant, mujoco.MjModel):
+        return plant, "mujoco (MjModel)"
+    from . import _mjcf
 
-    def state(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """q and qd now."""
-        return self.data.qpos.copy(), self.data.qvel.copy()
+    try:
+        model = _mjcf.load_model(mujoco, os.fspath(plant))
+    except ConfigError as e:
+        raise cv._fail("plant", "'avservo', 'mujoco', a mujoco.MjModel or an MJCF file path", e) from None
+    return model, f"mujoco ({os.path.basename(os.fspath(plant))})"
 
-    def _forward(self) -> None:
-        if not self._fresh:
-            self._mj.mj_forward(self.model, self.data)
-            self._fresh = True
 
-    def observe(self) -> tuple[Any, Any, Any]:
-        """True depths (m,), image points and velocities (2m each) now."""
-        self._forward()
-        return self._view()
+def rebuilt_model(scenario: Scenario) -> Any:
+    """The ``mujoco.MjModel`` built from the scenario's true arm (:func:`mjcf`, or
+    :func:`avservo.mujoco_chain.mjcf_chain` for a chain): RK4, no contacts, no joint limits,
+    no ``frictionloss``, the same dynamics as avservo's own plant. ``plant="mujoco"`` runs it
+    for a scenario not read from an MJCF file; pass it as ``plant=`` to run it for one that is
+    (the reference of avservo's plant: both integrate the same equations with RK4)."""
+    mujoco = _mujoco()
+    if not isinstance(scenario, Scenario):
+        raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
+    if scenario.is_chain:
+        from .mujoco_chain import mjcf_chain
 
-    def mass_matrix(self) -> NDArray[np.float64]:
-        """MuJoCo's M(q) now, column-major (n * n numbers)."""
-        self._forward()
-        self._mj.mj_fullM(self.model, self.data, self._m_full)
-        return self._m_full.ravel(order="F")
+        s = mujoco_sampling(scenario)
+        h = 1.0 / (float(s.control_rate_hz) * s.substeps)
+        return mujoco.MjModel.from_xml_string(mjcf_chain(scenario.robot, scenario.points, scenario.camera, h))
+    return mujoco.MjModel.from_xml_string(mjcf(scenario))
 
-    def step(self, u: NDArray[np.float64], h: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Applies u through the motors for one MuJoCo step of ``h`` (= ``timestep``)."""
-        if h != self.timestep:
+
+def _set_chain_dynamics(model: Any, chain: Any, plant: Any) -> None:
+    """The chain's armature and viscous friction on the model's joints (``dof_armature``,
+    ``dof_damping``) when the model is the one the chain came from or was rebuilt from it (a
+    model of the user's own keeps its own)."""
+    if not (isinstance(plant, str) and plant == "mujoco"):
+        return
+    for j in chain.joints:
+        d = int(model.jnt_dofadr[model.joint(j.name).id])
+        model.dof_armature[d] = float(j.armature)
+        model.dof_damping[d] = float(j.friction)
+
+
+def _library(mujoco: Any) -> str:
+    """The path of the MuJoCo shared library the ``mujoco`` package loaded."""
+    import glob
+
+    folder = os.path.dirname(mujoco.__file__)
+    for pattern in ("libmujoco.so.*", "libmujoco*.dylib", "mujoco.dll", "libmujoco.so"):
+        found = sorted(glob.glob(os.path.join(folder, pattern)))
+        if found:
+            return found[0]
+    raise ImportError(  # pragma: no cover - a broken mujoco installation
+        f"the mujoco package in {folder} ships no MuJoCo shared library (libmujoco): reinstall it "
+        "(pip install --force-reinstall mujoco)"
+    )
+
+
+def _layout(mujoco: Any, model: Any, data: Any, sc: Scenario, plant: Any) -> dict[str, Any]:
+    """The core's binding of a run's model and data (see :meth:`MujocoPlant.binding`): the
+    chain's joints found by name (every joint of the model must be one, a hinge, in the
+    chain's order), each feature point fixed to the body of its link's joint, at the offset
+    that puts it where the chain has it at q0, checked at two more postures (the model's
+    kinematics must be the chain's). Sets q0, qd0."""
+    d = sc.to_core()
+    q0, qd0 = np.asarray(d["q0"], float), np.asarray(d["qd0"], float)
+    names = list(JOINT_NAMES) if not sc.is_chain else list(sc.robot.joint_names)
+    n = len(names)
+    theirs = [model.joint(j).name for j in range(model.njnt)]
+    if theirs != names or model.nq != n or model.nv != n:
+        raise cv._fail(
+            "plant",
+            f"a MuJoCo model whose joints are the chain's {n} hinges {names}, in that order (any "
+            "other joint would move freely: remove it from the model)",
+            f"joints {theirs} (nq {model.nq}, nv {model.nv})",
+        )
+    hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
+    jids = list(range(n))
+    for j in jids:
+        if int(model.jnt_type[j]) != hinge:
             raise cv._fail(
-                "sampling.substeps", f"a plant step equal to MuJoCo's timestep {self.timestep!r} s", h
+                "plant", "hinge joints only", f"joint {names[j]!r} of type {int(model.jnt_type[j])}"
             )
-        mujoco, data = self._mj, self.data
-        data.ctrl[:] = u
-        mujoco.mj_step(self.model, data)
-        self._fresh = False
-        # MuJoCo does not stop on an unstable state: it warns and resets to qpos0. Stop here
-        # and say so instead of handing the controller a teleported arm.
-        bad = [w for w, i in self._warnings if data.warning[i].number > 0]
-        if bad:
-            what = ", ".join(bad)
-            torque = np.array2string(np.asarray(u), precision=4)
-            cause = f"MuJoCo reported an unstable simulation ({what}) and would reset its state; "
-            cause += f"the torque was u = {torque}"
-            raise DivergenceError(cause, float("nan"), cause)
-        return data.qpos, data.qvel
+    qadr = [int(model.jnt_qposadr[j]) for j in jids]
+    dadr = [int(model.jnt_dofadr[j]) for j in jids]
+    data.qpos[qadr] = q0
+    data.qvel[dadr] = qd0
+    mujoco.mj_forward(model, data)
+    if sc.is_chain:
+        points, camera = _chain_points(mujoco, model, data, sc, q0, qadr), _pinhole(sc.camera)
+    else:
+        site = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SITE, SITE_NAME)
+        points = [(int(model.site_bodyid[site]), [float(v) for v in model.site_pos[site]])]
+        cam = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, CAMERA_NAME)
+        f = _focal_px(model, cam, _IMAGE_SIZE[1])
+        rot = data.cam_xmat[cam].reshape(3, 3)  # columns: camera x, y, z axes in the world
+        camera = (
+            np.stack([rot[:, 0], -rot[:, 1], -rot[:, 2]]),
+            data.cam_xpos[cam].copy(),
+            [f, f],
+            [0.0, 0.0],
+        )
+    rows, position, alpha, principal = camera
+    warn = data.warning.number
+    return {
+        "library": _library(mujoco),
+        "model": int(model._address),
+        "data": int(data._address),
+        "qpos": int(data.qpos.ctypes.data),
+        "qvel": int(data.qvel.ctypes.data),
+        "qfrc_applied": int(data.qfrc_applied.ctypes.data),
+        "xpos": int(data.xpos.ctypes.data),
+        "xmat": int(data.xmat.ctypes.data),
+        "warning_number": int(warn.ctypes.data),
+        "warning_stride": int(warn.strides[0]),
+        "unstable": [int(getattr(mujoco.mjtWarning, w)) for w in _UNSTABLE],
+        "nq": int(model.nq),
+        "nv": int(model.nv),
+        "nbody": int(model.nbody),
+        "qpos_adr": qadr,
+        "dof_adr": dadr,
+        "points": points,
+        "camera_rows": np.asarray(rows, float).tolist(),
+        "camera_position": [float(v) for v in position],
+        "camera_alpha": [float(v) for v in alpha],
+        "camera_principal": [float(v) for v in principal],
+        "keep": (model, data),
+    }
+
+
+def _pinhole(camera: Any) -> tuple[Any, Any, list[float], list[float]]:
+    """A chain scenario's :class:`avservo.PinholeCamera` as (rows: u, v and optical axes in the
+    world; centre; focal lengths; principal point)."""
+    rows = np.asarray(camera.rotation, dtype=float).T
+    alpha = [float(camera.alpha_x), float(camera.alpha_y)]
+    return rows, np.asarray(camera.position, float), alpha, [float(camera.u0), float(camera.v0)]
+
+
+#: The postures (besides q0) at which a model's kinematics is checked against the chain's, and
+#: the largest distance (m) allowed between a feature point of the two.
+_CHECK_POSTURES, _KINEMATICS_TOL = 2, 1e-9
+
+
+def _chain_points(mujoco: Any, model: Any, data: Any, sc: Scenario, q0: Any, qadr: list[int]) -> list[Any]:
+    """Each feature point of a chain scenario as (body, offset in the body's frame): the body of
+    its link's joint, the offset that puts it where the chain has it at q0 (``data`` forward
+    computed there); then, at postures of a fixed seed, the model's point must be the chain's
+    within :data:`_KINEMATICS_TOL` (else :class:`avservo.ConfigError` naming the point)."""
+    from .mujoco_chain import _resolved
+
+    chain = sc.robot
+    resolved = _resolved(chain, sc.points)
+    out = []
+    for link, off in resolved:
+        b = int(model.jnt_bodyid[link])
+        r = data.xmat[b].reshape(3, 3)
+        out.append((b, r.T @ (chain.point(q0, link, off) - data.xpos[b])))
+    check = mujoco.MjData(model)
+    rng = np.random.default_rng(0)
+    for _ in range(_CHECK_POSTURES):
+        q = q0 + rng.uniform(-1.0, 1.0, len(q0))
+        check.qpos[qadr] = q
+        mujoco.mj_kinematics(model, check)
+        for k, ((link, off), (b, o)) in enumerate(zip(resolved, out, strict=True)):
+            theirs = check.xpos[b] + check.xmat[b].reshape(3, 3) @ o
+            gap = float(np.abs(theirs - chain.point(q, link, off)).max())
+            if not gap <= _KINEMATICS_TOL:
+                raise cv._fail(
+                    "plant",
+                    f"a MuJoCo model with the chain's kinematics (feature point {k} on link {link} "
+                    f"within {_KINEMATICS_TOL:g} m of the chain's at every posture)",
+                    f"a model whose point {k} is {gap:.3g} m away from the chain's at q = {q.tolist()}",
+                )
+    return [(b, [float(v) for v in o]) for b, o in out]
 
 
 def mujoco_sampling(scenario: Scenario) -> Sampling:

@@ -82,6 +82,10 @@ class SimResult:
     saturation: NDArray[np.float64] | None = None
     #: Which controller produced the run ("paper" unless a variant or a baseline was run).
     controller: str = "paper"
+    #: Which plant ran: "avservo" (its own), "mujoco (rebuilt)" (the MuJoCo model rebuilt from
+    #: the scenario), "mujoco (FILE.xml)" or "mujoco (MJCF)" (the MJCF a chain was read from, or
+    #: the file given as ``plant``), "mujoco (MjModel)" (a model given as ``plant``).
+    plant: str = "avservo"
     #: The scenario that was run (a copy).
     scenario: Any = None
     #: Wall-clock time of the run (s), including conversion to numpy arrays.
@@ -102,7 +106,13 @@ class SimResult:
 
     @classmethod
     def _from_arrays(
-        cls, d: Mapping[str, Any], sc: Any, wall: float, controller: str = "paper", info: Any = None
+        cls,
+        d: Mapping[str, Any],
+        sc: Any,
+        wall: float,
+        controller: str = "paper",
+        info: Any = None,
+        plant: str = "avservo",
     ) -> SimResult:
         """From the core's record dict (continuous or sampled, any m) and the scenario run.
         ``info``: the parameterisation (names, initial and true values, bounds) when ``d`` does
@@ -135,6 +145,7 @@ class SimResult:
             **arrays,
             **sampled,
             controller=controller,
+            plant=plant,
             scenario=sc,
             wall_time=wall,
             truth={k: vec(f"{k}_true") for k in _PARAMS},
@@ -291,7 +302,8 @@ class SimResult:
         fin = ", ".join(f"{v:.3g}" for v in self.point_errors[-1]) if n else ""
         dims = f"n={self.q.shape[1] if self.q.ndim == 2 else 0}, m={self.n_points}"
         sizes = ", ".join(f"{k} {getattr(self, k).shape[-1]}" for k in _PARAMS)
+        on = "" if self.plant == "avservo" else f" on {self.plant}"
         return (
-            f"SimResult({self.name!r}, {self.controller}: {n} rows, {span}, {dims}, {sizes}; "
+            f"SimResult({self.name!r}, {self.controller}{on}: {n} rows, {span}, {dims}, {sizes}; "
             f"final image error [{fin}] px; wall {self.wall_time:.3g} s)"
         )

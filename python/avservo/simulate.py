@@ -18,8 +18,10 @@ from .scenario import Scenario
 __all__ = ["simulate", "AdaptiveController", "ControlOutput"]
 
 
-def _result(arrays: dict[str, Any], sc: Scenario, wall: float, controller: str = "paper") -> SimResult:
-    return SimResult._from_arrays(arrays, sc, wall, controller)
+def _result(
+    arrays: dict[str, Any], sc: Scenario, wall: float, controller: str = "paper", plant: str = "avservo"
+) -> SimResult:
+    return SimResult._from_arrays(arrays, sc, wall, controller, plant=plant)
 
 
 #: The paper's controller and its variants, by name: which adaptation laws are on.
@@ -76,21 +78,41 @@ def _resolve_controller(controller: Any, sc: Scenario) -> _Controller:
     raise cv._fail("controller", expected, controller)
 
 
+#: The expected form of ``plant``, for the errors.
+PLANT_FORM = "'avservo' (the built-in plant), 'mujoco', a mujoco.MjModel or an MJCF file path"
+
+
+def _is_avservo(plant: Any) -> bool:
+    """Whether ``plant`` names avservo's own plant (any other accepted value is MuJoCo's)."""
+    return isinstance(plant, str) and plant == "avservo"
+
+
+def _check_plant(plant: Any) -> None:
+    """``plant``'s form: a name, an ``MjModel`` or an existing file (the model's fit to the
+    scenario is checked when it is built, :class:`avservo.mujoco_plant.MujocoPlant`)."""
+    import os
+
+    if isinstance(plant, str) and plant in ("avservo", "mujoco") or type(plant).__name__ == "MjModel":
+        return
+    if isinstance(plant, (str, os.PathLike)) and os.path.isfile(plant):
+        return
+    raise cv._fail("plant", PLANT_FORM + " (of an existing file)", plant)
+
+
 def _prepare(
-    scenario: Any, controller: Any, plant: str, check_stiffness: Any
+    scenario: Any, controller: Any, plant: Any, check_stiffness: Any
 ) -> tuple[Scenario, _Controller]:
     """The one validation pass of a run, before anything else (the stability check, the
     memory estimate, the run): the arguments, a copy of the scenario with every setting
-    checked (:meth:`Scenario.validate`; with ``plant="mujoco"`` its sampling first made), and
+    checked (:meth:`Scenario.validate`; with a MuJoCo plant its sampling first made), and
     the controller resolved against it."""
-    if not (isinstance(plant, str) and plant in ("avservo", "mujoco")):
-        raise cv._fail("plant", "'avservo' (the built-in plant) or 'mujoco'", plant)
+    _check_plant(plant)
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
     if not isinstance(check_stiffness, (bool, np.bool_)):
         raise cv._fail("check_stiffness", "True or False", check_stiffness)
     sc = scenario.copy()
-    if plant == "mujoco":
+    if not _is_avservo(plant):
         from .mujoco_plant import mujoco_sampling
 
         sc.sampling = mujoco_sampling(sc)
@@ -98,18 +120,18 @@ def _prepare(
     return sc, _resolve_controller(controller, sc)
 
 
-def _external_plant(sc: Scenario, plant: str) -> Any:
-    """The plant object of ``plant`` for the core's sampled loop (None: avservo's own)."""
-    if plant == "avservo":
-        return None
+def _external_plant(sc: Scenario, plant: Any) -> tuple[Any, str]:
+    """The core's binding of ``plant`` for the sampled loop (None: avservo's own), and its
+    label for the result."""
+    if _is_avservo(plant):
+        return None, "avservo"
     from .mujoco_plant import MujocoPlant
 
-    s = sc.sampling
-    assert s is not None
-    return MujocoPlant(sc, 1.0 / (float(s.control_rate_hz) * s.substeps))
+    p = MujocoPlant(sc, plant)
+    return p.binding(), p.label
 
 
-def _run_sampled(sc: Scenario, ctl: _Controller, plant: str = "avservo", report: Any = None) -> SimResult:
+def _run_sampled(sc: Scenario, ctl: _Controller, plant: Any = "avservo", report: Any = None) -> SimResult:
     """The one sampled-data run of every scenario (the paper's arm or a chain), controller and
     plant, all validated (:func:`_prepare`): calls the core's loop (with the rendered camera's
     frame source and the external plant, if any) and makes the :class:`SimResult`; a
@@ -124,7 +146,7 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: str = "avservo", report:
         cfg, run = sc._to_core(), getattr(_core, ctl.fn)
     samp, arg, name = sc.sampling._to_core(), ctl.arg, ctl.name  # type: ignore[union-attr]
     rendered = _rendered(sc)
-    ext = _external_plant(sc, plant)
+    ext, label = _external_plant(sc, plant)
     t0 = time.perf_counter()
     try:
         if rendered:
@@ -139,11 +161,11 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: str = "avservo", report:
         if isinstance(e, DivergenceError):
             _explain(e, sc, ctl.given, report)
             if isinstance(e.partial, dict):
-                e.partial = _result(e.partial, sc, time.perf_counter() - t0, name)
+                e.partial = _result(e.partial, sc, time.perf_counter() - t0, name, label)
                 if rendered:
                     e.partial.detections = e.detections
         raise
-    res = _result(arrays, sc, time.perf_counter() - t0, name)
+    res = _result(arrays, sc, time.perf_counter() - t0, name, label)
     if rendered:
         res.detections = log
     return res
@@ -157,7 +179,7 @@ def _rendered(sc: Any) -> bool:
 
 
 def simulate(
-    scenario: Scenario, controller: Any = "paper", plant: str = "avservo", check_stiffness: bool = True
+    scenario: Scenario, controller: Any = "paper", plant: Any = "avservo", check_stiffness: bool = True
 ) -> SimResult:
     """Runs the closed loop of ``scenario`` and returns the recorded arrays.
 
@@ -170,12 +192,18 @@ def simulate(
     "ibvs_estimated_depth", "ibvs_fixed_depth", "ibvs_pd_gravity", "computed_torque") or as an
     object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 
-    ``plant="mujoco"`` drives an independent MuJoCo model of the same arm (or chain) and camera
-    instead of avservo's own plant (:class:`avservo.mujoco_plant.MujocoPlant`; needs
-    ``pip install mujoco``): the same sampled-data loop, with every controller and every
-    sensor and actuator setting of ``scenario.sampling`` (``avservo.Sampling()``, 2 kHz with 2
-    MuJoCo steps per period, when it is None), MuJoCo taking ``sampling.substeps`` RK4 steps per
-    control period. The stiffness check linearises avservo's own plant and is skipped.
+    ``plant="mujoco"`` drives a MuJoCo model instead of avservo's own plant
+    (:class:`avservo.mujoco_plant.MujocoPlant`; needs ``pip install mujoco``): for a chain read
+    by :meth:`avservo.SerialChain.from_mjcf`, the MJCF it came from (its integrator, joint
+    limits, friction and contacts; the chain's armature and friction), else a model rebuilt
+    from the scenario (:func:`avservo.mujoco_plant.rebuilt_model`: RK4, the same dynamics as
+    avservo's plant). ``plant`` may also be a ``mujoco.MjModel`` or an MJCF file path of a chain
+    scenario's arm (its joints the chain's hinges, by name and in order, its kinematics the
+    chain's). The same sampled-data loop runs, with every controller and every sensor and
+    actuator setting of ``scenario.sampling`` (``avservo.Sampling()``, 2 kHz with 2 MuJoCo steps
+    per period, when it is None), MuJoCo taking ``sampling.substeps`` steps per control period;
+    the core calls MuJoCo's C API, with no Python in the loop. The result's ``plant`` says
+    which model ran. The stiffness check linearises avservo's own plant and is skipped.
 
     Every setting is validated first (:meth:`avservo.Scenario.validate`, the controller's
     too): a bad value raises :class:`avservo.ConfigError` naming it before anything runs.
@@ -199,7 +227,7 @@ def simulate(
     from .chain_run import _simulate_chain_checked
 
     sc, ctl = _prepare(scenario, controller, plant, check_stiffness)
-    if plant == "mujoco":
+    if not _is_avservo(plant):
         return _run_sampled(sc, ctl, plant)
     if sc.is_chain:
         return _simulate_chain_checked(sc, 1, ctl, bool(check_stiffness))

@@ -240,23 +240,10 @@ impl crate::sensors::FrameSource for Frames {
     }
 }
 
-/// A Python plant driven by the sampled loop (see [`crate::sampled::SteppedPlant`]): an
-/// object with `state() -> (q, qd)`, `observe() -> (z, x, xdot)` (m, 2m, 2m numbers, the
-/// camera's exact view now), `mass_matrix() -> n*n numbers` (M(q) now, column-major) and
-/// `step(u, h) -> (q, qd)` (advance by h under u). Its first exception is kept and re-raised
-/// after the run (a `DivergenceError` becomes the run's divergence at the loop's time, with
-/// the partial record).
-pub(super) struct PyPlant {
-    obj: Py<PyAny>,
-    q: Vec<f64>,
-    qd: Vec<f64>,
-    error: FirstError,
-}
-
 /// `out.len()` numbers from a Python object into `out` (a contiguous float64 NumPy array is
 /// read in place; anything else as a sequence); a wrong count is a `ValueError`:
 /// "`{must}` N numbers, got K" (`must` formatted only then). Their finiteness is the caller's
-/// to judge (a plant's non-finite state or view is a divergence, named by the loop).
+/// to judge.
 fn numbers_into(
     o: &Bound<'_, PyAny>,
     out: &mut [f64],
@@ -283,113 +270,85 @@ fn numbers_into(
     Ok(())
 }
 
-/// [`numbers_into`] for the plant's answers: "the plant's `what` must be N numbers".
-fn plant(o: &Bound<'_, PyAny>, out: &mut [f64], what: &str) -> PyResult<()> {
-    numbers_into(o, out, format_args!("the plant's {what} must be"))
+/// The MuJoCo plant's binding (built by `avservo.mujoco_plant`): the shared library's path and
+/// where the live model's and data's quantities are (see [`crate::mujoco::MjLayout`]);
+/// `keep` holds the Python model and data alive for the run.
+#[derive(FromPyObject)]
+#[pyo3(from_item_all)]
+pub(super) struct MujocoCfg {
+    library: String,
+    model: usize,
+    data: usize,
+    qpos: usize,
+    qvel: usize,
+    qfrc_applied: usize,
+    xpos: usize,
+    xmat: usize,
+    warning_number: usize,
+    warning_stride: usize,
+    unstable: [usize; 4],
+    nq: usize,
+    nv: usize,
+    nbody: usize,
+    qpos_adr: Vec<usize>,
+    dof_adr: Vec<usize>,
+    points: Vec<(usize, [f64; 3])>,
+    camera_rows: [[f64; 3]; 3],
+    camera_position: [f64; 3],
+    camera_alpha: [f64; 2],
+    camera_principal: [f64; 2],
+    #[allow(dead_code)]
+    keep: Py<PyAny>,
 }
 
-fn numbers(o: &Bound<'_, PyAny>, len: usize, what: &str) -> PyResult<Vec<f64>> {
-    let mut v = vec![0.0; len];
-    plant(o, &mut v, what)?;
-    if v.iter().any(|x| !x.is_finite()) {
-        return Err(pyo3::exceptions::PyValueError::new_err(format!(
-            "the plant's {what} must be finite, got {v:?}"
-        )));
-    }
-    Ok(v)
-}
-
-impl PyPlant {
-    /// The plant `obj` of n joints, its state read now.
-    pub(super) fn new(py: Python<'_>, obj: Py<PyAny>, n: usize) -> PyResult<Self> {
-        let st = obj.bind(py).call_method0("state")?;
-        let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = st.extract()?;
-        Ok(PyPlant {
-            q: numbers(&q, n, "state q")?,
-            qd: numbers(&qd, n, "state qd")?,
-            obj,
-            error: FirstError::default(),
-        })
-    }
-
-    fn call(
-        &mut self,
-        f: impl FnOnce(Python<'_>, &Bound<'_, PyAny>, &mut Self) -> PyResult<()>,
-    ) -> Result<(), crate::error::Cause> {
-        let res = Python::attach(|py| {
-            let obj = self.obj.clone_ref(py);
-            f(py, obj.bind(py), self)
-        });
-        self.error.keep(res, crate::error::Cause::ExternalPlant)
-    }
-
-    /// The run's outcome with the plant's own error, if it raised one: a `DivergenceError`
-    /// replaces the loop's divergence (same time, the plant's cause); any other exception is
-    /// returned as is.
-    fn settle(&mut self, py: Python<'_>, out: &mut SampledOutcome) -> PyResult<Option<PyErr>> {
-        let Some((err, divergence)) = self.error.take(py)? else {
-            return Ok(None);
+impl MujocoCfg {
+    /// The plant, for a loop of `n` joints and `m` points.
+    fn plant(self, n: usize, m: usize) -> Result<crate::mujoco::MjPlant, Error> {
+        if self.qpos_adr.len() != n || self.points.len() != m {
+            return Err(Error::config(
+                "plant",
+                format!("a MuJoCo plant of {n} joints and {m} points"),
+                format!(
+                    "{} joints, {} points",
+                    self.qpos_adr.len(),
+                    self.points.len()
+                ),
+            ));
+        }
+        let api = crate::mujoco::MjApi::open(&self.library)?;
+        let lay = crate::mujoco::MjLayout {
+            model: self.model,
+            data: self.data,
+            qpos: self.qpos,
+            qvel: self.qvel,
+            qfrc_applied: self.qfrc_applied,
+            xpos: self.xpos,
+            xmat: self.xmat,
+            warning_number: self.warning_number,
+            warning_stride: self.warning_stride,
+            unstable: self.unstable,
+            nq: self.nq,
+            nv: self.nv,
+            nbody: self.nbody,
+            qpos_adr: self.qpos_adr,
+            dof_adr: self.dof_adr,
+            points: self.points,
+            camera: crate::mujoco::Pinhole {
+                rows: self.camera_rows,
+                position: self.camera_position,
+                alpha: self.camera_alpha,
+                principal: self.camera_principal,
+            },
         };
-        if err.is_instance(py, &divergence) {
-            let cause: String = err.value(py).getattr("cause")?.extract()?;
-            let t = match &out.divergence {
-                Some(Error::Divergence { t, .. }) => *t,
-                _ => f64::NAN,
-            };
-            out.divergence = Some(Error::Divergence { t, cause });
-            return Ok(None);
-        }
-        Ok(Some(err))
+        // SAFETY: the addresses are those of the live MjModel and MjData in `keep` (and of
+        // their NumPy views), which `avservo.mujoco_plant` made for this run alone and which
+        // this call's argument keeps alive until the run returns.
+        unsafe { crate::mujoco::MjPlant::new(api, lay) }
     }
 }
 
-impl crate::sampled::SteppedPlant for PyPlant {
-    fn q(&self) -> &[f64] {
-        &self.q
-    }
-    fn qd(&self) -> &[f64] {
-        &self.qd
-    }
-    fn observe(
-        &mut self,
-        z: &mut [f64],
-        x: &mut [f64],
-        xdot: &mut [f64],
-    ) -> Result<(), crate::error::Cause> {
-        self.call(|_, o, _| {
-            let r = o.call_method0("observe")?;
-            let (zo, xo, xdo): (Bound<'_, PyAny>, Bound<'_, PyAny>, Bound<'_, PyAny>) =
-                r.extract()?;
-            plant(&zo, z, "depths z")?;
-            plant(&xo, x, "image points x")?;
-            plant(&xdo, xdot, "image velocities xdot")?;
-            Ok(())
-        })
-    }
-    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), crate::error::Cause> {
-        self.call(|_, o, _| {
-            let r = o.call_method0("mass_matrix")?;
-            plant(&r, out, "mass matrix M(q)")?;
-            Ok(())
-        })
-    }
-    fn step(&mut self, u: &[f64], h: f64) -> Result<(), crate::error::Cause> {
-        self.call(|py, o, me| {
-            let r = o.call_method1("step", (numpy::PyArray1::from_slice(py, u), h))?;
-            let (q, qd): (Bound<'_, PyAny>, Bound<'_, PyAny>) = r.extract()?;
-            plant(&q, &mut me.q, "state q")?;
-            plant(&qd, &mut me.qd, "state qd")
-        })?;
-        if self.q.iter().chain(&self.qd).all(|x| x.is_finite()) {
-            Ok(())
-        } else {
-            Err(crate::error::Cause::NonFiniteState("q, qd"))
-        }
-    }
-}
-
-/// Runs the loop with controller `ctl` on the simulation's own plant, or on the Python
-/// `plant` if given (see [`PyPlant`]), the camera's frames from the Python frame source
+/// Runs the loop with controller `ctl` on the simulation's own plant, or on the MuJoCo
+/// `plant` if given (see [`MujocoCfg`]), the camera's frames from the Python frame source
 /// `frames` if given (see [`PyFrames`]); returns the record of m points as a dict, or raises
 /// the divergence (with the partial record) or the callbacks' own exception.
 pub(super) fn run_with<P: PlantModel + Sync, C: Controller + Send>(
@@ -407,13 +366,10 @@ pub(super) fn run_with<P: PlantModel + Sync, C: Controller + Send>(
     let mut out = match plant {
         None => super::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
         Some(obj) => {
-            let n = sim.plant.dof();
-            let mut p = PyPlant::new(py, obj, n)?;
-            let mut out = super::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames));
-            if let Some(err) = p.settle(py, &mut out)? {
-                return Err(err);
-            }
-            out
+            let cfg: MujocoCfg = obj.bind(py).extract()?;
+            let (n, m) = (sim.plant.dof(), sim.plant.n_points());
+            let mut p = cfg.plant(n, m).map_err(|e| to_pyerr(py, e, None))?;
+            super::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames))
         }
     };
     if let Frames::Py(f) = &mut frames {
