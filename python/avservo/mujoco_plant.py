@@ -469,8 +469,15 @@ def _chain_points(mujoco: Any, model: Any, data: Any, sc: Scenario, q0: Any, qad
     chain = sc.robot
     resolved = _resolved(chain, sc.points)
     out = []
-    for link, off in resolved:
+    for k, (link, off) in enumerate(resolved):
         b = int(model.jnt_bodyid[link])
+        if link + 1 < chain.dof and int(model.jnt_bodyid[link + 1]) == b:
+            raise cv._fail(
+                f"points[{k}]",
+                "a point on a link that is a MuJoCo body (a link between two hinges of one body has "
+                f"no frame in MuJoCo: put it on link {chain.links[link + 1].name!r})",
+                f"a point on link {chain.links[link].name!r}",
+            )
         r = data.xmat[b].reshape(3, 3)
         out.append((b, r.T @ (chain.point(q0, link, off) - data.xpos[b])))
     check = mujoco.MjData(model)
