@@ -17,7 +17,10 @@
 use std::ffi::{c_int, c_void};
 
 use crate::error::{Cause, Error, Result};
+use nalgebra::Vector3;
+
 use crate::sampled::SteppedPlant;
+use crate::vision::PinholeCamera;
 
 type StepFn = unsafe extern "C" fn(*const c_void, *mut c_void);
 type MulMFn = unsafe extern "C" fn(*const c_void, *const c_void, *mut f64, *const f64);
@@ -69,16 +72,6 @@ impl MjApi {
     }
 }
 
-/// The scenario's true pinhole camera: `rows` are its u, v and optical axes in the world,
-/// `position` its centre, `alpha` the focal lengths (px) and `principal` the principal point.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Pinhole {
-    pub rows: [[f64; 3]; 3],
-    pub position: [f64; 3],
-    pub alpha: [f64; 2],
-    pub principal: [f64; 2],
-}
-
 /// Where the plant's quantities live in a live `mjModel`/`mjData` (addresses from the `mujoco`
 /// package: `MjModel._address`, `MjData._address` and its NumPy views), and how the chain maps
 /// onto them.
@@ -106,7 +99,8 @@ pub struct MjLayout {
     pub dof_adr: Vec<usize>,
     /// Feature point k: the body it is fixed to and its offset in that body's frame.
     pub points: Vec<(usize, [f64; 3])>,
-    pub camera: Pinhole,
+    /// The scenario's true camera.
+    pub camera: PinholeCamera,
 }
 
 /// The names of MuJoCo's unstable-simulation warnings this plant stops on.
@@ -237,7 +231,7 @@ impl SteppedPlant for MjPlant {
 
     /// The true depths, image points and velocities of the feature points now: each point
     /// `p = xpos[b] + xmat[b] o` on its body b, its velocity `mj_jac(p, b) qvel`, through the
-    /// pinhole (2): `x = alpha (R (p - c))_uv / z + principal`, and its derivative.
+    /// scenario's camera ([`PinholeCamera::observe`], the projection (2) and its derivative).
     fn observe(
         &mut self,
         z: &mut [f64],
@@ -247,7 +241,7 @@ impl SteppedPlant for MjPlant {
         self.forward();
         let lay = &self.lay;
         let nv = lay.nv;
-        let cam = lay.camera;
+        let cam = &lay.camera;
         // SAFETY: `new`'s contract (mj_jac below writes only jacp).
         let (xpos, xmat, qvel) = unsafe {
             (
@@ -278,18 +272,10 @@ impl SteppedPlant for MjPlant {
                 let row = &self.jacp[i * nv..(i + 1) * nv];
                 *vi = row.iter().zip(qvel).map(|(a, b)| a * b).sum();
             }
-            let (mut pc, mut vc) = ([0.0; 3], [0.0; 3]);
-            for i in 0..3 {
-                let row = cam.rows[i];
-                pc[i] = (0..3).map(|j| row[j] * (p[j] - cam.position[j])).sum();
-                vc[i] = (0..3).map(|j| row[j] * v[j]).sum();
-            }
-            z[k] = pc[2];
-            for i in 0..2 {
-                let xi = cam.alpha[i] * pc[i] / pc[2];
-                x[2 * k + i] = xi + cam.principal[i];
-                xdot[2 * k + i] = (cam.alpha[i] * vc[i] - xi * vc[2]) / pc[2];
-            }
+            let (zk, xk, xdk) = cam.observe(&Vector3::from(p), &Vector3::from(v));
+            z[k] = zk;
+            x[2 * k..2 * k + 2].copy_from_slice(xk.as_slice());
+            xdot[2 * k..2 * k + 2].copy_from_slice(xdk.as_slice());
         }
         Ok(())
     }

@@ -413,12 +413,12 @@ def _layout(mujoco: Any, model: Any, data: Any, sc: Scenario, plant: Any) -> dic
         f = _focal_px(model, cam, _IMAGE_SIZE[1])
         rot = data.cam_xmat[cam].reshape(3, 3)  # columns: camera x, y, z axes in the world
         camera = (
-            np.stack([rot[:, 0], -rot[:, 1], -rot[:, 2]]),
+            np.stack([rot[:, 0], -rot[:, 1], -rot[:, 2]], axis=1),
             data.cam_xpos[cam].copy(),
             [f, f],
             [0.0, 0.0],
         )
-    rows, position, alpha, principal = camera
+    rotation, position, alpha, principal = camera
     warn = data.warning.number
     return {
         "library": _library(mujoco),
@@ -438,7 +438,7 @@ def _layout(mujoco: Any, model: Any, data: Any, sc: Scenario, plant: Any) -> dic
         "qpos_adr": qadr,
         "dof_adr": dadr,
         "points": points,
-        "camera_rows": np.asarray(rows, float).tolist(),
+        "camera_rotation": np.asarray(rotation, float).tolist(),
         "camera_position": [float(v) for v in position],
         "camera_alpha": [float(v) for v in alpha],
         "camera_principal": [float(v) for v in principal],
@@ -447,11 +447,11 @@ def _layout(mujoco: Any, model: Any, data: Any, sc: Scenario, plant: Any) -> dic
 
 
 def _pinhole(camera: Any) -> tuple[Any, Any, list[float], list[float]]:
-    """A chain scenario's :class:`avservo.PinholeCamera` as (rows: u, v and optical axes in the
-    world; centre; focal lengths; principal point)."""
-    rows = np.asarray(camera.rotation, dtype=float).T
+    """A chain scenario's :class:`avservo.PinholeCamera` as (rotation: columns the u, v and
+    optical axes in the world; centre; focal lengths; principal point)."""
+    rotation = np.asarray(camera.rotation, dtype=float)
     alpha = [float(camera.alpha_x), float(camera.alpha_y)]
-    return rows, np.asarray(camera.position, float), alpha, [float(camera.u0), float(camera.v0)]
+    return rotation, np.asarray(camera.position, float), alpha, [float(camera.u0), float(camera.v0)]
 
 
 #: The postures (besides q0) at which a model's kinematics is checked against the chain's, and

@@ -293,7 +293,9 @@ pub(super) struct MujocoCfg {
     qpos_adr: Vec<usize>,
     dof_adr: Vec<usize>,
     points: Vec<(usize, [f64; 3])>,
-    camera_rows: [[f64; 3]; 3],
+    /// The camera's rotation (rows of the matrix whose columns are the u, v and optical axes),
+    /// position, focal lengths and principal point.
+    camera_rotation: [[f64; 3]; 3],
     camera_position: [f64; 3],
     camera_alpha: [f64; 2],
     camera_principal: [f64; 2],
@@ -333,11 +335,13 @@ impl MujocoCfg {
             qpos_adr: self.qpos_adr,
             dof_adr: self.dof_adr,
             points: self.points,
-            camera: crate::mujoco::Pinhole {
-                rows: self.camera_rows,
-                position: self.camera_position,
-                alpha: self.camera_alpha,
-                principal: self.camera_principal,
+            camera: crate::vision::PinholeCamera {
+                rotation: nalgebra::Matrix3::from_row_slice(self.camera_rotation.as_flattened()),
+                position: self.camera_position.into(),
+                alpha_x: self.camera_alpha[0],
+                alpha_y: self.camera_alpha[1],
+                u0: self.camera_principal[0],
+                v0: self.camera_principal[1],
             },
         };
         // SAFETY: the addresses are those of the live MjModel and MjData in `keep` (and of
