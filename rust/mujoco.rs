@@ -2,7 +2,8 @@
 //!
 //! [`MjPlant`] is a [`SteppedPlant`] that drives a compiled `mjModel` and its `mjData` (made
 //! by the `mujoco` Python package, which also ships the shared library `libmujoco`): each
-//! control period the loop observes the feature points (`mj_forward`, the bodies' poses
+//! control period the loop observes the feature points (`mj_forward`, or `mj_step1` for a
+//! model not on RK4, whose `mj_step2` then takes the period's first step; the bodies' poses
 //! `xpos`/`xmat` and `mj_jac`, projected through the scenario's true pinhole camera), reads
 //! M(q) (`mj_mulM` on unit vectors, for V (26)/(46)), and steps MuJoCo (`mj_step`, the model's
 //! own integrator, limits, friction and contacts) under the held torque, applied to the
@@ -16,9 +17,9 @@
 
 use std::ffi::{c_int, c_void};
 
-use crate::error::{Cause, Error, Result};
 use nalgebra::Vector3;
 
+use crate::error::{Cause, Error, Result};
 use crate::sampled::SteppedPlant;
 use crate::vision::PinholeCamera;
 
@@ -31,6 +32,8 @@ type VersionFn = unsafe extern "C" fn() -> c_int;
 /// The MuJoCo functions the plant calls, from a `libmujoco` opened at run time.
 pub struct MjApi {
     step: StepFn,
+    step1: StepFn,
+    step2: StepFn,
     forward: StepFn,
     mul_m: MulMFn,
     jac: JacFn,
@@ -61,6 +64,8 @@ impl MjApi {
             let version: VersionFn = std::mem::transmute(sym(b"mj_version\0")?);
             let api = MjApi {
                 step: std::mem::transmute::<*const c_void, StepFn>(sym(b"mj_step\0")?),
+                step1: std::mem::transmute::<*const c_void, StepFn>(sym(b"mj_step1\0")?),
+                step2: std::mem::transmute::<*const c_void, StepFn>(sym(b"mj_step2\0")?),
                 forward: std::mem::transmute::<*const c_void, StepFn>(sym(b"mj_forward\0")?),
                 mul_m: std::mem::transmute::<*const c_void, MulMFn>(sym(b"mj_mulM\0")?),
                 jac: std::mem::transmute::<*const c_void, JacFn>(sym(b"mj_jac\0")?),
@@ -101,6 +106,8 @@ pub struct MjLayout {
     pub points: Vec<(usize, [f64; 3])>,
     /// The scenario's true camera.
     pub camera: PinholeCamera,
+    /// Whether the model integrates with RK4 (which `mj_step1`/`mj_step2` do not support).
+    pub rk4: bool,
 }
 
 /// The names of MuJoCo's unstable-simulation warnings this plant stops on.
@@ -127,6 +134,8 @@ pub struct MjPlant {
     qd: Vec<f64>,
     /// Whether `d`'s positions and velocities have been forward-computed since the last step.
     fresh: bool,
+    /// Whether that was `mj_step1` (not RK4), so the next step is its `mj_step2`.
+    stepping: bool,
     /// The warning counts before the run.
     warned: Vec<i32>,
     jacp: Vec<f64>,
@@ -171,6 +180,7 @@ impl MjPlant {
             q: vec![0.0; n],
             qd: vec![0.0; n],
             fresh: false,
+            stepping: false,
             warned,
             jacp: vec![0.0; 3 * lay.nv],
             unit: vec![0.0; lay.nv],
@@ -178,7 +188,9 @@ impl MjPlant {
             api,
             lay,
         };
-        p.forward();
+        // SAFETY: the contract above.
+        unsafe { (p.api.forward)(p.lay.model as *const c_void, p.lay.data as *mut c_void) };
+        p.fresh = true;
         p.read_state();
         Ok(p)
     }
@@ -187,17 +199,31 @@ impl MjPlant {
         unsafe { *((lay.warning_number + i * lay.warning_stride) as *const i32) }
     }
 
-    fn forward(&mut self) {
+    /// The positions and velocities computed at the current state: `mj_forward`, or for a
+    /// model not on RK4 `mj_step1` (the first half of the next step, which `step` completes
+    /// with `mj_step2` once the torque is set: MuJoCo's own pattern for control, one forward
+    /// pass fewer per period).
+    fn forward(&mut self) -> std::result::Result<(), Cause> {
         if !self.fresh {
-            // SAFETY: `new`'s contract.
-            unsafe {
-                (self.api.forward)(
-                    self.lay.model as *const c_void,
-                    self.lay.data as *mut c_void,
-                )
+            let (m, d) = (
+                self.lay.model as *const c_void,
+                self.lay.data as *mut c_void,
+            );
+            let f = if self.lay.rk4 {
+                self.api.forward
+            } else {
+                self.api.step1
             };
+            // SAFETY: `new`'s contract.
+            unsafe { f(m, d) };
             self.fresh = true;
+            self.stepping = !self.lay.rk4;
+            // mj_step1 checks the state (and would reset a bad one)
+            if let Some(name) = self.unstable() {
+                return Err(Cause::Mujoco(name));
+            }
         }
+        Ok(())
     }
 
     fn read_state(&mut self) {
@@ -238,7 +264,7 @@ impl SteppedPlant for MjPlant {
         x: &mut [f64],
         xdot: &mut [f64],
     ) -> std::result::Result<(), Cause> {
-        self.forward();
+        self.forward()?;
         let lay = &self.lay;
         let nv = lay.nv;
         let cam = &lay.camera;
@@ -283,7 +309,7 @@ impl SteppedPlant for MjPlant {
     /// M(q) of the chain's joints: column j is `mj_mulM(e_j)` (MuJoCo's inertia, armature
     /// included), read at the chain's degrees of freedom.
     fn mass_matrix(&mut self, out: &mut [f64]) -> std::result::Result<(), Cause> {
-        self.forward();
+        self.forward()?;
         let n = self.q.len();
         for (j, &dj) in self.lay.dof_adr.iter().enumerate() {
             self.unit[dj] = 1.0;
@@ -304,8 +330,9 @@ impl SteppedPlant for MjPlant {
         Ok(())
     }
 
-    /// One `mj_step` (of the model's timestep, which the caller set to `h`) under u, applied
-    /// to the chain's degrees of freedom through `qfrc_applied`.
+    /// One MuJoCo step (of the model's timestep, which the caller set to `h`) under u, applied
+    /// to the chain's degrees of freedom through `qfrc_applied`: `mj_step`, or `mj_step2`
+    /// after the observation's `mj_step1`.
     fn step(&mut self, u: &[f64], _h: f64) -> std::result::Result<(), Cause> {
         let lay = &self.lay;
         // SAFETY: `new`'s contract: qfrc_applied holds nv numbers, used by nothing else.
@@ -314,9 +341,15 @@ impl SteppedPlant for MjPlant {
         for (&d, &ui) in lay.dof_adr.iter().zip(u) {
             applied[d] = ui;
         }
+        let f = if self.stepping {
+            self.api.step2
+        } else {
+            self.api.step
+        };
         // SAFETY: `new`'s contract.
-        unsafe { (self.api.step)(lay.model as *const c_void, lay.data as *mut c_void) };
+        unsafe { f(lay.model as *const c_void, lay.data as *mut c_void) };
         self.fresh = false;
+        self.stepping = false;
         if let Some(name) = self.unstable() {
             return Err(Cause::Mujoco(name));
         }

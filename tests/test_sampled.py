@@ -265,35 +265,6 @@ def test_joint_damping_gain_is_validated_and_used():
         avservo.simulate(sc)
 
 
-class _StillPlant:
-    """A Python plant for the core's sampled loop (the ``plant=`` seam) that never moves: the
-    paper's arm held at q0. ``fail`` makes ``step`` raise at its ``fail_at``-th call;
-    ``short`` makes ``observe`` return too few numbers."""
-
-    def __init__(self, sc, fail=None, fail_at=1, short=False):
-        ref = avservo.simulate(_sampled_copy(sc, 0.001))
-        self.q, self.qd = np.array(sc.q0, float), np.array(sc.qd0, float)
-        self.view = (ref.z[0], ref.x[0].ravel(), ref.xdot[0].ravel())
-        self.m_q = np.asarray(sc.robot.inertia(self.q)).ravel(order="F")
-        self.fail, self.fail_at, self.short, self.steps = fail, fail_at, short, 0
-
-    def state(self):
-        return self.q, self.qd
-
-    def observe(self):
-        z, x, xd = self.view
-        return (z, x[:1], xd) if self.short else (z, x, xd)
-
-    def mass_matrix(self):
-        return self.m_q
-
-    def step(self, u, h):
-        self.steps += 1
-        if self.fail is not None and self.steps == self.fail_at:
-            raise self.fail
-        return self.q, self.qd
-
-
 def _sampled_copy(sc, duration):
     sc = sc.copy()
     sc.duration = duration
@@ -301,36 +272,44 @@ def _sampled_copy(sc, duration):
     return sc
 
 
-def test_a_python_plant_s_errors_reach_the_caller():
+def test_the_core_refuses_a_mujoco_binding_it_cannot_use():
+    """The core's ``plant=`` seam (the binding of ``avservo.mujoco_plant``; no MuJoCo needed
+    here): a binding of another size, or a MuJoCo library that cannot be opened, is a
+    ConfigError naming ``plant`` before anything runs (the addresses are never touched)."""
     from avservo import _core
     from avservo.simulate import ADAPTIVE_VARIANTS
 
     sc = _sampled_copy(avservo.paper_scenario(), 0.01)
+    binding = {
+        "library": "/nonexistent/libmujoco.so",
+        **dict.fromkeys(["model", "data", "qpos", "qvel", "qfrc_applied", "xpos", "xmat"], 1),
+        "warning_number": 1,
+        "warning_stride": 8,
+        "unstable": [0, 1, 2, 3],
+        "nq": 3,
+        "nv": 3,
+        "nbody": 4,
+        "qpos_adr": [0, 1, 2],
+        "dof_adr": [0, 1, 2],
+        "points": [(3, [0.1, 0.0, 0.0])],
+        "camera_rotation": np.eye(3).tolist(),
+        "camera_position": [1.0, 0.0, 0.0],
+        "camera_alpha": [1000.0, 1000.0],
+        "camera_principal": [0.0, 0.0],
+        "rk4": True,
+        "keep": None,
+    }
 
     def run(p):
         cfg, samp = sc._to_core(), sc.sampling._to_core()
         return _core.simulate_sampled(cfg, samp, ADAPTIVE_VARIANTS["paper"], None, p)
 
-    still = _StillPlant(sc)
-    d = run(still)
-    assert len(d["t"]) == 21 and still.steps == 20 * sc.sampling.substeps
-    # its own exception, unchanged
-    with pytest.raises(KeyError, match="boom"):
-        run(_StillPlant(sc, fail=KeyError("boom")))
-    # a DivergenceError is the run's divergence at the start of the period, with the rows so far
-    with pytest.raises(avservo.DivergenceError) as e:
-        run(_StillPlant(sc, fail=avservo.DivergenceError("x", float("nan"), "the engine blew up"), fail_at=7))
-    assert e.value.cause == "the engine blew up" and e.value.t == 3 * 0.0005
-    assert len(e.value.partial["t"]) == 4
-    # a wrong answer names what was wrong
-    with pytest.raises(ValueError, match="image points x must be 2 numbers, got 1"):
-        run(_StillPlant(sc, short=True))
-    # a state that is no longer finite is the run's divergence, like avservo's own plant's
-    nan = _StillPlant(sc)
-    nan.step = lambda u, h: (np.full(3, np.nan), nan.qd)
-    with pytest.raises(avservo.DivergenceError, match="non-finite") as e:
-        run(nan)
-    assert e.value.t == 0.0 and len(e.value.partial["t"]) == 1
+    with pytest.raises(avservo.ConfigError, match="could not be opened") as e:
+        run(binding)
+    assert e.value.field == "plant"
+    with pytest.raises(avservo.ConfigError, match="a MuJoCo plant of 3 joints and 1 points") as e:
+        run({**binding, "qpos_adr": [0, 1], "dof_adr": [0, 1]})
+    assert e.value.field == "plant"
 
 
 @pytest.mark.parametrize("name", ["paper", "ur5-triangle"])

@@ -442,6 +442,7 @@ def _layout(mujoco: Any, model: Any, data: Any, sc: Scenario, plant: Any) -> dic
         "camera_position": [float(v) for v in position],
         "camera_alpha": [float(v) for v in alpha],
         "camera_principal": [float(v) for v in principal],
+        "rk4": int(model.opt.integrator) == int(mujoco.mjtIntegrator.mjINT_RK4),
         "keep": (model, data),
     }
 

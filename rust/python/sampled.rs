@@ -299,6 +299,7 @@ pub(super) struct MujocoCfg {
     camera_position: [f64; 3],
     camera_alpha: [f64; 2],
     camera_principal: [f64; 2],
+    rk4: bool,
     #[allow(dead_code)]
     keep: Py<PyAny>,
 }
@@ -343,6 +344,7 @@ impl MujocoCfg {
                 u0: self.camera_principal[0],
                 v0: self.camera_principal[1],
             },
+            rk4: self.rk4,
         };
         // SAFETY: the addresses are those of the live MjModel and MjData in `keep` (and of
         // their NumPy views), which `avservo.mujoco_plant` made for this run alone and which
