@@ -816,8 +816,9 @@ class SerialChain:
           the compiled body poses and inertials (``body_mass``, ``body_ipos``, ``body_iquat``,
           ``body_inertia``), each hinge's anchor ``pos`` and ``axis``, its ``range`` (when
           limited; unlimited otherwise), ``armature`` and ``damping`` (the viscous friction).
-          MuJoCo's ``frictionloss`` (Coulomb) is ignored. Joint coordinates are MuJoCo's
-          ``qpos``: a hinge rotates by ``qpos - ref``.
+          MuJoCo's ``frictionloss`` (Coulomb) is ignored (``avservo.simulate(sc,
+          plant="mujoco")`` runs the model itself, with it, its limits and its contacts).
+          Joint coordinates are MuJoCo's ``qpos``: a hinge rotates by ``qpos - ref``.
         - Actuator limits: :attr:`Joint.effort` is the largest torque the model's actuators can
           apply to the hinge in both directions: the sum over the actuators with a joint
           transmission on it of ``|gear| * F``, ``F`` the actuator's ``forcerange`` when
