@@ -76,6 +76,7 @@ pub mod learning;
 pub mod linearise;
 pub mod lyapunov;
 pub mod memory;
+pub mod mujoco;
 pub mod multi;
 pub mod multisim;
 pub mod pinv;
