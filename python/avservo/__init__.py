@@ -25,6 +25,7 @@ from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
+from .controller import AdaptiveController, ControlOutput
 from .learning import Excitation, Prediction
 from .memory import memory_limit, set_memory_limit
 from .rendered import DetectionLog, Marker, RenderedCamera
@@ -32,7 +33,7 @@ from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
-from .simulate import AdaptiveController, ControlOutput, simulate
+from .simulate import simulate
 from .sweep import Grid, Normal, Uniform, sweep
 
 __all__ = [

@@ -30,18 +30,17 @@ class _RecordDict(TypedDict):
     z_hat: _F64
     lyapunov: _F64
 
-class _OutputDict(TypedDict):
-    u: _F64
-    theta_d_rate: _F64
-    theta_k_rate: _F64
-    theta_z_rate: _F64
-    qd_r: _F64
-    qdd_r: _F64
-    s: _F64
-    z_hat: float
-    x_d: _F64
-    dx: _F64
-    dxd: _F64
+# The outputs of a controller call (Controller, ChainController), in the order of
+# avservo.ControlOutput's fields (CONTROL_OUTPUT_FIELDS): u, theta_d_rate, theta_k_rate,
+# theta_z_rate, qd_r, qdd_r, s, z_hat (a float for the paper's arm, (m,) for a chain), x_d, dx,
+# dxd ((2,) for the paper's arm, (m, 2) for a chain).
+_Outputs = tuple[_F64, _F64, _F64, _F64, _F64, _F64, _F64, float | _F64, _F64, _F64, _F64]
+CONTROL_OUTPUT_FIELDS: tuple[str, ...]
+
+class Unconverted(Exception):
+    """A controller call's argument not in the form the core reads as it is (a finite float
+    for t and dt; a float64 array of the expected shape, finite, for the others): raised before
+    anything runs, for avservo.AdaptiveController to convert (or refuse) and call again."""
 
 #: A frame source frames(t, q, qd, x) -> 2m pixels (a rendered camera's).
 _FrameSource = Callable[[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], Any]
@@ -86,21 +85,26 @@ def arm3_camera_regressors(
 ) -> tuple[_F64, _F64, _F64]: ...
 
 class Controller:
+    """The paper's tracker with its own estimates. The arguments as the core reads them (else
+    Unconverted): t, dt finite floats; q, qd (3,), x, xdot (2,) or (1, 2), theta_d (10,),
+    theta_k (6,), theta_z (3,), float64 arrays with finite entries."""
+
     def __init__(self, cfg: dict[str, Any]) -> None: ...
     def evaluate(
         self,
         t: float,
-        q: list[float],
-        qd: list[float],
-        x: list[float],
-        xdot: list[float],
-        theta_d: list[float],
-        theta_k: list[float],
-        theta_z: list[float],
-    ) -> _OutputDict: ...
-    def step(
-        self, t: float, q: list[float], qd: list[float], x: list[float], xdot: list[float], dt: float
-    ) -> _OutputDict: ...
+        q: _F64,
+        qd: _F64,
+        x: _F64,
+        xdot: _F64,
+        theta_d: _F64,
+        theta_k: _F64,
+        theta_z: _F64,
+    ) -> _Outputs: ...
+    def step(self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> _Outputs: ...
+    def step_into(self, out: Any, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> None:
+        """``step``, the outputs written into the arrays of ``out`` (an avservo.ControlOutput)
+        and its z_hat replaced; ``out`` is checked first (ConfigError naming "out.<field>")."""
     def estimates(self) -> dict[str, _F64]: ...
 
 def simulate_sampled(
@@ -186,23 +190,24 @@ def chain_simulate(scenario: dict[str, Any], record_every: int = 1) -> dict[str,
 
 class ChainController:
     """The Section IV controller of a scenario dict on its own (no plant): ``evaluate`` at given
-    estimates, ``step`` at its own (explicit Euler, theta_z clipped). x, xdot: 2m numbers."""
+    estimates, ``step`` at its own (explicit Euler, theta_z clipped), ``step_into`` writing into
+    an avservo.ControlOutput. The arguments as the core reads them (else Unconverted): t, dt
+    finite floats, float64 arrays with finite entries: q, qd (n,), x, xdot (2m,) or (m, 2)."""
 
     def __init__(self, scenario: dict[str, Any]) -> None: ...
     def evaluate(
         self,
         t: float,
-        q: list[float],
-        qd: list[float],
-        x: list[float],
-        xdot: list[float],
-        theta_d: list[float],
-        theta_k: list[float],
-        theta_z: list[float],
-    ) -> dict[str, NDArray[np.float64]]: ...
-    def step(
-        self, t: float, q: list[float], qd: list[float], x: list[float], xdot: list[float], dt: float
-    ) -> dict[str, NDArray[np.float64]]: ...
+        q: _F64,
+        qd: _F64,
+        x: _F64,
+        xdot: _F64,
+        theta_d: _F64,
+        theta_k: _F64,
+        theta_z: _F64,
+    ) -> _Outputs: ...
+    def step(self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> _Outputs: ...
+    def step_into(self, out: Any, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> None: ...
     def estimates(self) -> dict[str, NDArray[np.float64]]: ...
 
 # --- Generic serial chains: kinematics, dynamics, regressor, base parameters (rust/chain) ----

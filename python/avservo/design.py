@@ -290,7 +290,7 @@ def _gravity_rates(pic: _Picture, omega2: float, nd: int) -> NDArray[np.float64]
 
 
 def _rates_kz(out: Any) -> NDArray[np.float64]:
-    return np.concatenate([np.asarray(out[k], dtype=float) for k in ("theta_k_rate", "theta_z_rate")])
+    return np.concatenate([out.theta_k_rate, out.theta_z_rate])
 
 
 def _kinematic_grams(sc: Any, pic: Any, gains: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -318,20 +318,19 @@ def _kinematic_grams(sc: Any, pic: Any, gains: Any) -> tuple[NDArray[np.float64]
     th = [np.asarray(lp.ctl.estimates[k], dtype=float) for k in ("theta_d", "theta_k", "theta_z")]
     unit = np.concatenate([np.maximum(np.abs(v), 1e-3) ** 2 for v in th[1:]])
     kv = float(np.asarray(gains.kv, dtype=float).ravel()[0])
-    ev = lp.ctl._inner.evaluate
-    est = [v.tolist() for v in th]
+    ev = lp.ctl.evaluate
     grams = np.zeros((len(t), len(unit), len(unit)))
     for k in range(len(t)):
-        q, qd = qs[k].tolist(), qds[k].tolist()
-        x, xd = lp.measure(qs[k], qds[k])
-        x = (np.asarray(x) - shift).tolist()  # the path's own tracking error, not the shift
-        r0 = _rates_kz(ev(float(t[k]), q, qd, x, xd, *est))
+        q, qd = np.array(qs[k], dtype=float), np.array(qds[k], dtype=float)
+        x, xd = (np.array(v, dtype=float) for v in lp.measure(qs[k], qds[k]))
+        x -= shift  # the path's own tracking error, not the shift
+        r0 = _rates_kz(ev(float(t[k]), q, qd, x, xd, *th))
         b = np.empty((len(unit), len(xd)))
         for j in range(len(xd)):
             eps = 1e-6 * max(1.0, abs(float(xd[j])))
-            v = list(xd)
+            v = xd.copy()
             v[j] += eps
-            b[:, j] = (_rates_kz(ev(float(t[k]), q, qd, x, v, *est)) - r0) / (eps * kv * PROBE_L * unit)
+            b[:, j] = (_rates_kz(ev(float(t[k]), q, qd, x, v, *th)) - r0) / (eps * kv * PROBE_L * unit)
         grams[k] = b @ b.T
     return grams, unit
 
@@ -633,12 +632,12 @@ def design_gains(
     believed.gains = make(lam_f, al, 1.0, 1.0, 1.0)
     loop = _loop(believed)
     q, qd, th = loop.split(loop.x0)
-    x, xd = loop.measure(q, qd)
-    out0 = loop.ctl._inner.evaluate(0.0, q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
-    qd_r0 = np.asarray(out0["qd_r"], dtype=float)
+    x, xd = (np.array(v, dtype=float) for v in loop.measure(q, qd))
+    out0 = loop.ctl.evaluate(0.0, q, qd, x, xd, *th)
+    qd_r0 = out0.qd_r
     qd_half = 0.5 * qd_r0
-    xh, xdh = loop.measure(q, qd_half)
-    out = loop.ctl._inner.evaluate(0.0, q.tolist(), qd_half.tolist(), xh, xdh, *(v.tolist() for v in th))
+    xh, xdh = (np.array(v, dtype=float) for v in loop.measure(q, qd_half))
+    out = loop.ctl.evaluate(0.0, q, qd_half, xh, xdh, *th)
 
     def rel(rate: Any, theta: Any) -> float:
         rate, theta = np.asarray(rate, dtype=float), np.asarray(theta, dtype=float)
@@ -651,9 +650,9 @@ def design_gains(
     # error 1/2 s' M s + 1/2 dx' (Kp + alpha Kv) dx, which bounds how far the estimates can go
     target = adaptation * al
     kv1 = split * lam_f / img_rate
-    dx0 = np.asarray(out0["dx"], dtype=float)
+    dx0 = np.ravel(out0.dx)
     energy = 0.5 * qd_r0 @ mass @ qd_r0 + 0.5 * (2.0 * al * kv1) * dx0 @ dx0
-    rk, rz = rel(out["theta_k_rate"], th[1]), rel(out["theta_z_rate"], th[2])
+    rk, rz = rel(out.theta_k_rate, th[1]), rel(out.theta_z_rate, th[2])
     lk = target / rk if rk > 0 else 1e-2
     lz = target / rz if rz > 0 else 1e-2
     if energy > 0:
@@ -664,14 +663,12 @@ def design_gains(
     g = np.zeros(nd)
     yd_half = np.empty((n, nd))
     for qq, xx, xxd, oo, keep in ((qd, x, xd, out0, False), (qd_half, xh, xdh, out, True)):
-        u0 = np.asarray(oo["u"], dtype=float)
+        u0 = oo.u
         for j in range(nd):
             tdj = th[0].copy()
             tdj[j] += 1.0
-            o = loop.ctl._inner.evaluate(
-                0.0, q.tolist(), qq.tolist(), xx, xxd, tdj.tolist(), th[1].tolist(), th[2].tolist()
-            )
-            col = np.asarray(o["u"], dtype=float) - u0
+            o = loop.ctl.evaluate(0.0, q, qq, xx, xxd, tdj, th[1], th[2])
+            col = o.u - u0
             g[j] = max(g[j], float(col @ np.linalg.solve(mass, col)))
             if keep:
                 yd_half[:, j] = col
@@ -1184,7 +1181,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
 def torque_at_start(sc: Any) -> NDArray[np.float64]:
     """The controller's torque u(0) (n,) of a chain scenario: (40) at q0, qd0, the true image
     and image velocity at t = 0 and the initial estimates."""
-    from .simulate import AdaptiveController
+    from .controller import AdaptiveController
 
     ctl = AdaptiveController(sc)
     est = ctl.estimates
@@ -1339,8 +1336,8 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
 def _bounds_around_truth(sc: Any, e: float) -> Any:
     """Explicit projection bounds holding the true theta_z and its initial estimate (see
     :func:`scenario_for`)."""
+    from .controller import AdaptiveController
     from .multi import ChainBounds
-    from .simulate import AdaptiveController
 
     truth_sc = sc.copy()
     truth_sc.estimate.initial = {}

@@ -1,13 +1,12 @@
-"""Running a scenario, and the standalone controller for any other plant."""
+"""Running a scenario (the standalone controller for any other plant is in
+:mod:`avservo.controller`)."""
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
 
 from . import _convert as cv
 from . import _core
@@ -15,7 +14,7 @@ from ._errors import DivergenceError
 from .result import SimResult
 from .scenario import Scenario
 
-__all__ = ["simulate", "AdaptiveController", "ControlOutput"]
+__all__ = ["simulate"]
 
 
 def _result(arrays: dict[str, Any], sc: Scenario, wall: float, controller: str = "paper") -> SimResult:
@@ -240,129 +239,3 @@ def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:
     if isinstance(controller, str):
         explain_divergence(e, sc, controller, report)
     explain_singular(e, sc)
-
-
-@dataclass
-class ControlOutput:
-    """One evaluation of the controller: torque u of (20)/(40) (N m), the estimates' rates of
-    (21)/(41), (22)/(42), (23)-(24)/(43), qd_r (13)/(36), qdd_r (14), s (15)/(37), z_hat (m), x_d
-    (px), the errors dx (px) and dxd (px/s). For the paper's scenario z_hat is a number and the
-    image arrays have 2 entries; for a chain scenario of m points z_hat has m entries and the
-    image arrays are (m, 2)."""
-
-    u: NDArray[np.float64]
-    theta_d_rate: NDArray[np.float64]
-    theta_k_rate: NDArray[np.float64]
-    theta_z_rate: NDArray[np.float64]
-    qd_r: NDArray[np.float64]
-    qdd_r: NDArray[np.float64]
-    s: NDArray[np.float64]
-    z_hat: float
-    x_d: NDArray[np.float64]
-    dx: NDArray[np.float64]
-    dxd: NDArray[np.float64]
-
-
-class AdaptiveController:
-    """The paper's adaptive visual tracker, on its own, for driving any plant (a physics engine,
-    a real arm) at a fixed rate from measurements: joint angles and velocities, and the m image
-    points and their velocities (``x``, ``xdot`` as 2m numbers or (m, 2); the paper's one point
-    also as (1, 2), a row of a result's image array).
-
-    It is built from the controller side of a :class:`avservo.Scenario` only (the paper's, or a
-    chain's: its nominal model, what is uncertain and its initial values, gains, bounds, paths,
-    null-space objective), never the plant's true parameters. ``evaluate`` is a pure function of
-    (t, q, qd, x, xdot) and given estimates; ``step`` evaluates at the controller's own
-    estimates and advances them by one explicit Euler step of length dt (then clips theta_z_hat
-    into its bounds) — hold the returned torque over the period (zero-order hold). Both return
-    a :class:`ControlOutput`.
-    """
-
-    def __init__(self, scenario: Any) -> None:
-        if not isinstance(scenario, Scenario):
-            raise cv._fail("scenario", "an avservo.Scenario", scenario)
-        # the first exception of a redundancy callback, re-raised instead of the core's
-        self._errors: list[BaseException] = []
-        self._chain = scenario.is_chain
-        if self._chain:
-            from .chain_run import _run_dict
-            from .multi import _core_fn
-
-            d = _run_dict(scenario.copy(), self._errors)
-            self._n, self._m = len(d["q0"]), len(d["points"])
-            self._inner = _core_fn("ChainController")(d)
-        else:
-            self._n, self._m = 3, 1
-            self._inner = _core.Controller(scenario._controller_core())
-        est = self._inner.estimates()
-        self._sizes = {k: len(est[k]) for k in ("theta_d", "theta_k", "theta_z")}
-        m = self._m
-        # the expected form of x and xdot, for the errors (built once, not at every call)
-        self._image_form = (
-            "one image point (2 numbers or 1 x 2, px)"
-            if m == 1
-            else f"{m} image points ({m} x 2 or {2 * m} numbers, px)"
-        )
-
-    def _image(self, v: ArrayLike, fld: str) -> list[float]:
-        m, expected = self._m, self._image_form
-        a = cv.real(v, fld, expected)
-        if a.shape == (m, 2):
-            a = a.reshape(-1)
-        return cv.array(a, (2 * m,), fld, expected).tolist()
-
-    def _output(self, f: Any, *args: Any) -> ControlOutput:
-        try:
-            d = f(*args)
-        except BaseException as e:
-            if self._errors and e is not self._errors[0]:
-                raise self._errors.pop(0) from None
-            raise
-        if not self._chain:
-            return ControlOutput(**d)
-        img = {k: np.asarray(d[k], dtype=float).reshape(-1, 2) for k in ("x_d", "dx", "dxd")}
-        rest = {k: np.asarray(d[k], dtype=float) for k in ControlOutput.__dataclass_fields__ if k not in img}
-        return ControlOutput(**rest, **img)
-
-    def _measurement(
-        self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike
-    ) -> tuple[Any, ...]:
-        return (
-            cv.scalar(t, "t"),
-            cv.vector(q, self._n, "q"),
-            cv.vector(qd, self._n, "qd"),
-            self._image(x, "x"),
-            self._image(xdot, "xdot"),
-        )
-
-    @property
-    def estimates(self) -> dict[str, NDArray[np.float64]]:
-        """The current estimates theta_d, theta_k, theta_z."""
-        return self._inner.estimates()
-
-    def evaluate(
-        self,
-        t: float,
-        q: ArrayLike,
-        qd: ArrayLike,
-        x: ArrayLike,
-        xdot: ArrayLike,
-        theta_d: ArrayLike,
-        theta_k: ArrayLike,
-        theta_z: ArrayLike,
-    ) -> ControlOutput:
-        """Torque and estimate rates at the measurement and the given estimates."""
-        th = {"theta_d": theta_d, "theta_k": theta_k, "theta_z": theta_z}
-        return self._output(
-            self._inner.evaluate,
-            *self._measurement(t, q, qd, x, xdot),
-            *(cv.vector(v, self._sizes[k], k) for k, v in th.items()),
-        )
-
-    def step(
-        self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike, dt: float
-    ) -> ControlOutput:
-        """Evaluates at the own estimates, then advances them by dt (s)."""
-        return self._output(
-            self._inner.step, *self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True)
-        )

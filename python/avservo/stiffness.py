@@ -226,8 +226,8 @@ def _central(
 
 class _ChainLoop(_Loop):
     def __init__(self, sc: Any, controller: str = "paper") -> None:
+        from .controller import AdaptiveController
         from .multi import _points_to_core
-        from .simulate import AdaptiveController
 
         self.ctl = AdaptiveController(sc)
         robot = sc.robot
@@ -270,10 +270,8 @@ class _ChainLoop(_Loop):
         return x, xd
 
     def control(self, t: float, q: Any, qd: Any, x: Any, xd: Any, th: list[Any]) -> tuple[Any, list[Any]]:
-        o = self.ctl._inner.evaluate(
-            float(t), q.tolist(), qd.tolist(), x, xd, th[0].tolist(), th[1].tolist(), th[2].tolist()
-        )
-        return o["u"], [o["theta_d_rate"], o["theta_k_rate"], o["theta_z_rate"]]
+        o = self.ctl.evaluate(float(t), q, qd, np.asarray(x, dtype=float), np.asarray(xd, dtype=float), *th)
+        return o.u, [o.theta_d_rate, o.theta_k_rate, o.theta_z_rate]
 
     def plant(self, q: Any, qd: Any, u: Any) -> NDArray[np.float64]:
         return np.asarray(_core.chain_forward_dynamics(self.chain, q.tolist(), qd.tolist(), u.tolist()))
@@ -286,7 +284,7 @@ class _PaperLoop(_Loop):
     armature_field = "robot.armature[{i}]"
 
     def __init__(self, sc: Any, controller: str = "paper") -> None:
-        from .simulate import AdaptiveController
+        from .controller import AdaptiveController
 
         self.ctl = AdaptiveController(sc)
         self.robot = sc.robot._to_core()
@@ -311,8 +309,8 @@ class _PaperLoop(_Loop):
         return np.asarray(x).tolist(), np.asarray(xd).tolist()
 
     def control(self, t: float, q: Any, qd: Any, x: Any, xd: Any, th: list[Any]) -> tuple[Any, list[Any]]:
-        o = self.ctl._inner.evaluate(float(t), q.tolist(), qd.tolist(), x, xd, *(v.tolist() for v in th))
-        return o["u"], [o["theta_d_rate"], o["theta_k_rate"], o["theta_z_rate"]]
+        o = self.ctl.evaluate(float(t), q, qd, np.asarray(x, dtype=float), np.asarray(xd, dtype=float), *th)
+        return o.u, [o.theta_d_rate, o.theta_k_rate, o.theta_z_rate]
 
     def inertia(self, q: Any) -> NDArray[np.float64]:
         return np.asarray(_core.arm3_model(self.robot, "inertia", list(q)))

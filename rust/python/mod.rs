@@ -3,7 +3,9 @@
 //! The Python package converts user input (scalars, vectors, matrices) into plain dicts and
 //! lists before calling in; this module checks lengths again (so bad input can never panic),
 //! builds the Rust types and maps [`Error`] to the Python classes `avservo.ConfigError`
-//! (a `ValueError`) and `avservo.DivergenceError` (a `RuntimeError`).
+//! (a `ValueError`) and `avservo.DivergenceError` (a `RuntimeError`). The standalone
+//! controller's calls, once per control period, read their NumPy arrays as they are instead
+//! (`controller.rs`).
 
 use nalgebra::{SMatrix, SVector, Vector3};
 use numpy::ndarray::{Array2, Array3};
@@ -13,7 +15,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use crate::camera::{self, Camera};
-use crate::control::{DepthBounds, Estimates, Gains, Measurement, TrackerState};
+use crate::control::{DepthBounds, Estimates, Gains};
 use crate::error::Error;
 use crate::robot::arm3::{self, Arm3, Arm3Kinematics};
 use crate::scenario::Scenario;
@@ -23,6 +25,7 @@ use crate::trajectory::{Circle, Trajectory};
 mod chain;
 mod chain_baselines;
 mod chain_scenario;
+mod controller;
 mod learning;
 mod sampled;
 
@@ -703,131 +706,6 @@ fn arm3_camera_regressors(
     ))
 }
 
-/// The adaptive tracker with its own estimates, for driving any plant from Python.
-#[pyclass(module = "avservo._core", name = "Controller")]
-struct PyController {
-    inner: TrackerState,
-}
-
-fn output_dict(py: Python<'_>, o: &crate::control::ControlOutput) -> PyResult<Py<PyAny>> {
-    let d = PyDict::new(py);
-    d.set_item("u", vec_py(py, &o.u))?;
-    d.set_item("theta_d_rate", vec_py(py, &o.rates.theta_d))?;
-    d.set_item("theta_k_rate", vec_py(py, &o.rates.theta_k))?;
-    d.set_item("theta_z_rate", vec_py(py, &o.rates.theta_z))?;
-    d.set_item("qd_r", vec_py(py, &o.qd_r))?;
-    d.set_item("qdd_r", vec_py(py, &o.qdd_r))?;
-    d.set_item("s", vec_py(py, &o.s))?;
-    d.set_item("z_hat", o.z_hat)?;
-    d.set_item("x_d", vec_py(py, &o.x_d))?;
-    d.set_item("dx", vec_py(py, &o.dx))?;
-    d.set_item("dxd", vec_py(py, &o.dxd))?;
-    Ok(d.into_any().unbind())
-}
-
-fn measurement(
-    t: f64,
-    q: &[f64],
-    qd: &[f64],
-    x: &[f64],
-    xdot: &[f64],
-) -> Result<Measurement, Error> {
-    Ok(Measurement {
-        t,
-        q: v3("q", q)?,
-        qd: v3("qd", qd)?,
-        x: vector::<2>("x", x)?,
-        xdot: vector::<2>("xdot", xdot)?,
-    })
-}
-
-#[pymethods]
-impl PyController {
-    #[new]
-    fn new(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
-        let build = || -> Result<TrackerState, Error> {
-            let (gains, bounds, traj, est) = cfg.scenario_parts()?;
-            let tracker = crate::control::AdaptiveTracker::new(
-                gains,
-                bounds,
-                traj,
-                cfg.gravity_acceleration,
-            )?;
-            TrackerState::new(tracker, est)
-        };
-        build()
-            .map(|inner| PyController { inner })
-            .map_err(|e| to_pyerr(py, e, None))
-    }
-
-    /// Pure evaluation at the given estimates (the controller's own are not touched).
-    #[allow(clippy::too_many_arguments)]
-    fn evaluate(
-        &self,
-        py: Python<'_>,
-        t: f64,
-        q: Vec<f64>,
-        qd: Vec<f64>,
-        x: Vec<f64>,
-        xdot: Vec<f64>,
-        theta_d: Vec<f64>,
-        theta_k: Vec<f64>,
-        theta_z: Vec<f64>,
-    ) -> PyResult<Py<PyAny>> {
-        let e = |err| to_pyerr(py, err, None);
-        let m = measurement(t, &q, &qd, &x, &xdot).map_err(e)?;
-        let est = Estimates {
-            theta_d: vector::<10>("theta_d", &theta_d).map_err(e)?,
-            theta_k: vector::<6>("theta_k", &theta_k).map_err(e)?,
-            theta_z: vector::<3>("theta_z", &theta_z).map_err(e)?,
-        };
-        match self.inner.tracker.evaluate(&m, &est).and_then(|o| {
-            o.check_finite()?;
-            Ok(o)
-        }) {
-            Ok(o) => output_dict(py, &o),
-            Err(c) => Err(to_pyerr(py, c.at(t), None)),
-        }
-    }
-
-    /// Evaluates at the controller's own estimates and advances them by dt (explicit Euler,
-    /// then theta_z_hat clipped into its bounds). Returns the same dict as `evaluate`.
-    #[allow(clippy::too_many_arguments)]
-    fn step(
-        &mut self,
-        py: Python<'_>,
-        t: f64,
-        q: Vec<f64>,
-        qd: Vec<f64>,
-        x: Vec<f64>,
-        xdot: Vec<f64>,
-        dt: f64,
-    ) -> PyResult<Py<PyAny>> {
-        if !(dt.is_finite() && dt > 0.0) {
-            return Err(to_pyerr(
-                py,
-                Error::config("dt", "a finite period > 0 (s)", dt),
-                None,
-            ));
-        }
-        let m = measurement(t, &q, &qd, &x, &xdot).map_err(|e| to_pyerr(py, e, None))?;
-        match self.inner.step(&m, dt) {
-            Ok(o) => output_dict(py, &o),
-            Err(c) => Err(to_pyerr(py, c.at(t), None)),
-        }
-    }
-
-    /// The current estimates as a dict of arrays (theta_d, theta_k, theta_z).
-    fn estimates(&self, py: Python<'_>) -> PyResult<Py<PyAny>> {
-        let e = &self.inner.estimates;
-        let d = PyDict::new(py);
-        d.set_item("theta_d", vec_py(py, &e.theta_d))?;
-        d.set_item("theta_k", vec_py(py, &e.theta_k))?;
-        d.set_item("theta_z", vec_py(py, &e.theta_z))?;
-        Ok(d.into_any().unbind())
-    }
-}
-
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate, m)?)?;
@@ -844,7 +722,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(arm3_dynamics_regressor, m)?)?;
     m.add_function(wrap_pyfunction!(camera_model, m)?)?;
     m.add_function(wrap_pyfunction!(arm3_camera_regressors, m)?)?;
-    m.add_class::<PyController>()?;
+    controller::register(m)?;
     sampled::register(m)?;
     chain::register(m)?;
     chain_scenario::register(m)?;

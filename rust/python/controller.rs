@@ -1,0 +1,738 @@
+//! The standalone controllers (`avservo.AdaptiveController`): the paper's tracker
+//! ([`PyController`]) and the Section IV tracker of a chain scenario ([`PyChainController`]),
+//! called once per control period from Python.
+//!
+//! The call path reads its arguments as they are, without a conversion in Python: a finite
+//! `float` (or `numpy.float64`, or an exact `int`) for t and dt, and a float64 NumPy array of
+//! the expected shape with finite entries (any strides) for each vector; x and xdot as 2m
+//! numbers or (m, 2). An argument in any other form (a list, an integer array, a NaN, a wrong
+//! shape) raises [`Unconverted`] before anything runs: the package then converts it with its
+//! one rule for numbers (`avservo._convert`), which either refuses it with the
+//! `avservo.ConfigError` naming it or hands over the float64 array, and calls again. So every
+//! error message about an argument has one source, and a call with arrays does no Python work.
+//!
+//! `step` and `evaluate` return the eleven outputs as a tuple in the order of
+//! `avservo.ControlOutput`'s fields ([`FIELDS`]); `step_into` writes them into the arrays of
+//! an existing output instead (checked before the controller runs, so that a refused output
+//! leaves the estimates as they were), and neither path allocates in Rust.
+
+use std::sync::Arc;
+
+use nalgebra::{SVector, Vector2};
+use numpy::npyffi::NPY_ARRAY_WRITEABLE;
+use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use pyo3::prelude::*;
+use pyo3::types::{PyFloat, PyInt, PyString, PyTuple};
+
+use super::chain_scenario::{build, PyNullSpace};
+use super::{to_pyerr, ControllerCfg};
+use crate::control::{ControlOutput, Estimates, Measurement, TrackerState};
+use crate::error::{Cause, Error};
+use crate::multi::{MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
+
+pyo3::create_exception!(
+    _core,
+    Unconverted,
+    pyo3::exceptions::PyException,
+    "An argument of a controller call that the core does not read as it is (not a finite \
+     float, or not a float64 array of the expected shape with finite entries): \
+     avservo.AdaptiveController converts and checks it (avservo._convert) and calls again."
+);
+
+fn unconverted(what: &str) -> PyErr {
+    Unconverted::new_err(format!("{what}: not in the form the core reads directly"))
+}
+
+/// The outputs in the order of `avservo.ControlOutput`'s fields.
+pub(super) const FIELDS: [&str; 11] = [
+    "u",
+    "theta_d_rate",
+    "theta_k_rate",
+    "theta_z_rate",
+    "qd_r",
+    "qdd_r",
+    "s",
+    "z_hat",
+    "x_d",
+    "dx",
+    "dxd",
+];
+const Z_HAT: usize = 7;
+
+/// A finite number given as a `float` (or a subclass: `numpy.float64`) or an exact `int`
+/// (not a `bool`); `Err(Unconverted)` otherwise.
+fn real(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<f64> {
+    let v = if let Ok(f) = obj.cast::<PyFloat>() {
+        f.value()
+    } else if obj.is_exact_instance_of::<PyInt>() {
+        // Python's float(int) and `as f64` both round to nearest, ties to even
+        obj.extract::<i64>().map_err(|_| unconverted(what))? as f64
+    } else {
+        return Err(unconverted(what));
+    };
+    if v.is_finite() {
+        Ok(v)
+    } else {
+        Err(unconverted(what))
+    }
+}
+
+/// Copies a float64 array of `dst.len()` finite entries into `dst` (in C order, any strides):
+/// a 1-D array of that length or, with `points = Some(m)`, also an (m, 2) array.
+fn read(
+    obj: &Bound<'_, PyAny>,
+    dst: &mut [f64],
+    points: Option<usize>,
+    what: &str,
+) -> PyResult<()> {
+    let a = obj
+        .cast::<PyArrayDyn<f64>>()
+        .map_err(|_| unconverted(what))?;
+    let shape_ok = match a.shape() {
+        [n] => *n == dst.len(),
+        [r, 2] => points == Some(*r) && 2 * r == dst.len(),
+        _ => false,
+    };
+    if !shape_ok {
+        return Err(unconverted(what));
+    }
+    if !a.is_aligned() {
+        return Err(unconverted(what));
+    }
+    // SAFETY: the entries are copied out at once, with the GIL held (no Python code runs);
+    // nothing in this module keeps a reference to them. The view reads only the checked
+    // shape, through the array's own strides. (rust-numpy's tracked borrow, skipped here, took
+    // about 0.05 us per array, a sixth of the paper's whole call; a controller call holds no
+    // array across a GIL release.)
+    let view = unsafe { a.as_array() };
+    for (d, s) in dst.iter_mut().zip(view.iter()) {
+        *d = *s;
+    }
+    if dst.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(unconverted(what))
+    }
+}
+
+fn read_n<const N: usize>(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<SVector<f64, N>> {
+    let mut v = SVector::<f64, N>::zeros();
+    read(obj, v.as_mut_slice(), None, what)?;
+    Ok(v)
+}
+
+/// dt: a finite period > 0.
+fn period(obj: &Bound<'_, PyAny>) -> PyResult<f64> {
+    let dt = real(obj, "dt")?;
+    if dt > 0.0 {
+        Ok(dt)
+    } else {
+        Err(unconverted("dt"))
+    }
+}
+
+/// The sizes of a controller's outputs: n joints, estimates (p, n_k, n_z), m points; the
+/// paper's controller gives z_hat as a number and the image arrays as 2 entries, a chain's
+/// z_hat as (m,) and the image arrays as (m, 2).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Layout {
+    n: usize,
+    p: usize,
+    nk: usize,
+    nz: usize,
+    m: usize,
+    paper: bool,
+}
+
+impl Layout {
+    /// The shape of output `i` (of [`FIELDS`]); `None` for the paper's z_hat (a number).
+    fn shape(&self, i: usize) -> Option<([usize; 2], usize)> {
+        let one = |k| Some(([k, 0], 1));
+        match i {
+            0 | 4 | 5 | 6 => one(self.n),
+            1 => one(self.p),
+            2 => one(self.nk),
+            3 => one(self.nz),
+            Z_HAT if self.paper => None,
+            Z_HAT => one(self.m),
+            _ if self.paper => one(2),
+            _ => Some(([self.m, 2], 2)),
+        }
+    }
+
+    fn shape_text(&self, i: usize) -> String {
+        match self.shape(i) {
+            Some(([a, _], 1)) => format!("({a},)"),
+            Some(([a, b], _)) => format!("({a}, {b})"),
+            None => "a float".into(),
+        }
+    }
+
+    /// The outputs as a tuple in the order of [`FIELDS`] (new arrays).
+    fn tuple<'py>(&self, py: Python<'py>, f: &[&[f64]; 11]) -> PyResult<Bound<'py, PyTuple>> {
+        let items: [Bound<'py, PyAny>; 11] = std::array::from_fn(|i| {
+            let data = f[i];
+            match self.shape(i) {
+                None => PyFloat::new(py, data[0]).into_any(),
+                Some((_, 1)) => PyArray1::from_slice(py, data).into_any(),
+                Some(([r, c], _)) => {
+                    let a = PyArray2::<f64>::zeros(py, [r, c], false);
+                    // SAFETY: a new (C-contiguous) array that nothing else references yet
+                    if let Ok(s) = unsafe { a.as_slice_mut() } {
+                        s.copy_from_slice(data);
+                    }
+                    a.into_any()
+                }
+            }
+        });
+        PyTuple::new(py, items)
+    }
+}
+
+/// The arrays of an output object, checked for writing before the controller runs: float64,
+/// the field's shape, C-contiguous, aligned, writeable, and no two sharing memory.
+struct OutArrays<'py> {
+    out: Bound<'py, PyAny>,
+    arrays: [Option<Bound<'py, PyArrayDyn<f64>>>; 11],
+}
+
+impl<'py> OutArrays<'py> {
+    fn borrow(py: Python<'py>, out: &Bound<'py, PyAny>, layout: &Layout) -> PyResult<Self> {
+        let mut arrays: [Option<Bound<'py, PyArrayDyn<f64>>>; 11] = Default::default();
+        let mut spans = [(0usize, 0usize); 11];
+        for (i, slot) in arrays.iter_mut().enumerate() {
+            let refuse = |got: String| {
+                let expected = match layout.shape(i) {
+                    None => "a float (the paper's z_hat, replaced by the call)".to_string(),
+                    Some(_) => format!(
+                        "a writeable C-contiguous float64 array of shape {}, not sharing memory \
+                         with another field (AdaptiveController.new_output() makes them)",
+                        layout.shape_text(i)
+                    ),
+                };
+                to_pyerr(
+                    py,
+                    Error::config(format!("out.{}", FIELDS[i]), expected, got),
+                    None,
+                )
+            };
+            let v = out
+                .getattr(PyString::intern(py, FIELDS[i]))
+                .map_err(|_| refuse("an object without it".into()))?;
+            let Some((dims, ndim)) = layout.shape(i) else {
+                if v.cast::<PyFloat>().is_err() {
+                    return Err(refuse(describe(&v)));
+                }
+                continue;
+            };
+            let a = v
+                .cast_into::<PyArrayDyn<f64>>()
+                .map_err(|e| refuse(describe(e.into_inner().as_any())))?;
+            // SAFETY: reads the flags of a live array object
+            let writeable = unsafe { (*a.as_array_ptr()).flags } & NPY_ARRAY_WRITEABLE != 0;
+            if a.shape() != &dims[..ndim] || !a.is_c_contiguous() || !a.is_aligned() {
+                return Err(refuse(describe(a.as_any())));
+            }
+            if !writeable {
+                return Err(refuse("a read-only array".into()));
+            }
+            let start = a.data() as usize;
+            let span = (start, start + 8 * a.len());
+            if spans[..i]
+                .iter()
+                .any(|&(lo, hi)| lo < span.1 && span.0 < hi)
+            {
+                return Err(refuse("an array sharing memory with another field".into()));
+            }
+            spans[i] = span;
+            *slot = Some(a);
+        }
+        Ok(OutArrays {
+            out: out.clone(),
+            arrays,
+        })
+    }
+
+    fn write(self, f: &[&[f64]; 11]) -> PyResult<()> {
+        for (i, (slot, data)) in self.arrays.iter().zip(f).enumerate() {
+            match slot {
+                // SAFETY: checked in `borrow`: a writeable, aligned, C-contiguous float64 array
+                // of data.len() entries that shares no memory with the other fields; written
+                // with the GIL held, no reference to its data alive in this module
+                Some(a) => match unsafe { a.as_slice_mut() } {
+                    Ok(s) => s.copy_from_slice(data),
+                    Err(e) => return Err(pyo3::exceptions::PyValueError::new_err(e.to_string())),
+                },
+                None => self
+                    .out
+                    .setattr(PyString::intern(self.out.py(), FIELDS[i]), data[0])?,
+            }
+        }
+        Ok(())
+    }
+}
+
+fn describe(v: &Bound<'_, PyAny>) -> String {
+    match v.cast::<numpy::PyUntypedArray>() {
+        Ok(a) => {
+            let dtype = a
+                .dtype()
+                .str()
+                .map(|s| s.to_string())
+                .unwrap_or_else(|_| "?".into());
+            let layout = if a.is_c_contiguous() {
+                ""
+            } else {
+                ", not C-contiguous"
+            };
+            format!(
+                "an array of dtype {dtype} and shape {:?}{layout}",
+                a.shape()
+            )
+        }
+        Err(_) => format!(
+            "a {}",
+            v.get_type()
+                .name()
+                .map(|s| s.to_string())
+                .unwrap_or_default()
+        ),
+    }
+}
+
+/// The adaptive tracker of Section III with its own estimates (the paper's arm and camera).
+#[pyclass(module = "avservo._core", name = "Controller")]
+pub(super) struct PyController {
+    inner: TrackerState,
+}
+
+const PAPER: Layout = Layout {
+    n: 3,
+    p: 10,
+    nk: 6,
+    nz: 3,
+    m: 1,
+    paper: true,
+};
+
+fn paper_fields(o: &ControlOutput) -> [&[f64]; 11] {
+    [
+        o.u.as_slice(),
+        o.rates.theta_d.as_slice(),
+        o.rates.theta_k.as_slice(),
+        o.rates.theta_z.as_slice(),
+        o.qd_r.as_slice(),
+        o.qdd_r.as_slice(),
+        o.s.as_slice(),
+        std::slice::from_ref(&o.z_hat),
+        o.x_d.as_slice(),
+        o.dx.as_slice(),
+        o.dxd.as_slice(),
+    ]
+}
+
+fn paper_measurement(
+    t: &Bound<'_, PyAny>,
+    q: &Bound<'_, PyAny>,
+    qd: &Bound<'_, PyAny>,
+    x: &Bound<'_, PyAny>,
+    xdot: &Bound<'_, PyAny>,
+) -> PyResult<Measurement> {
+    let mut xs = Vector2::zeros();
+    let mut xds = Vector2::zeros();
+    read(x, xs.as_mut_slice(), Some(1), "x")?;
+    read(xdot, xds.as_mut_slice(), Some(1), "xdot")?;
+    Ok(Measurement {
+        t: real(t, "t")?,
+        q: read_n::<3>(q, "q")?,
+        qd: read_n::<3>(qd, "qd")?,
+        x: xs,
+        xdot: xds,
+    })
+}
+
+impl PyController {
+    fn stepped(&mut self, py: Python<'_>, m: &Measurement, dt: f64) -> PyResult<ControlOutput> {
+        self.inner
+            .step(m, dt)
+            .map_err(|c| to_pyerr(py, c.at(m.t), None))
+    }
+}
+
+#[pymethods]
+impl PyController {
+    #[new]
+    fn new(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
+        let build = || -> Result<TrackerState, Error> {
+            let (gains, bounds, traj, est) = cfg.scenario_parts()?;
+            let tracker = crate::control::AdaptiveTracker::new(
+                gains,
+                bounds,
+                traj,
+                cfg.gravity_acceleration,
+            )?;
+            TrackerState::new(tracker, est)
+        };
+        build()
+            .map(|inner| PyController { inner })
+            .map_err(|e| to_pyerr(py, e, None))
+    }
+
+    /// Pure evaluation at the given estimates (the controller's own are not touched); the
+    /// outputs as a tuple in the order of `avservo.ControlOutput`'s fields.
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate<'py>(
+        &self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        theta_d: &Bound<'py, PyAny>,
+        theta_k: &Bound<'py, PyAny>,
+        theta_z: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let m = paper_measurement(t, q, qd, x, xdot)?;
+        let est = Estimates {
+            theta_d: read_n::<10>(theta_d, "theta_d")?,
+            theta_k: read_n::<6>(theta_k, "theta_k")?,
+            theta_z: read_n::<3>(theta_z, "theta_z")?,
+        };
+        let o = self
+            .inner
+            .tracker
+            .evaluate(&m, &est)
+            .and_then(|o| o.check_finite().map(|_| o))
+            .map_err(|c| to_pyerr(py, c.at(m.t), None))?;
+        PAPER.tuple(py, &paper_fields(&o))
+    }
+
+    /// Evaluates at the controller's own estimates and advances them by dt (explicit Euler,
+    /// then theta_z_hat clipped into its bounds); the outputs as `evaluate`'s.
+    #[allow(clippy::too_many_arguments)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        dt: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let m = paper_measurement(t, q, qd, x, xdot)?;
+        let o = self.stepped(py, &m, period(dt)?)?;
+        PAPER.tuple(py, &paper_fields(&o))
+    }
+
+    /// `step`, writing the outputs into the arrays of `out` (and its z_hat attribute).
+    #[allow(clippy::too_many_arguments)]
+    fn step_into<'py>(
+        &mut self,
+        py: Python<'py>,
+        out: &Bound<'py, PyAny>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        dt: &Bound<'py, PyAny>,
+    ) -> PyResult<()> {
+        let m = paper_measurement(t, q, qd, x, xdot)?;
+        let dt = period(dt)?;
+        let dst = OutArrays::borrow(py, out, &PAPER)?;
+        let o = self.stepped(py, &m, dt)?;
+        dst.write(&paper_fields(&o))
+    }
+
+    /// The current estimates as a dict of arrays (theta_d, theta_k, theta_z).
+    fn estimates<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        let e = &self.inner.estimates;
+        estimates_dict(
+            py,
+            e.theta_d.as_slice(),
+            e.theta_k.as_slice(),
+            e.theta_z.as_slice(),
+        )
+    }
+}
+
+fn estimates_dict<'py>(
+    py: Python<'py>,
+    d: &[f64],
+    k: &[f64],
+    z: &[f64],
+) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+    let dict = pyo3::types::PyDict::new(py);
+    dict.set_item("theta_d", PyArray1::from_slice(py, d))?;
+    dict.set_item("theta_k", PyArray1::from_slice(py, k))?;
+    dict.set_item("theta_z", PyArray1::from_slice(py, z))?;
+    Ok(dict)
+}
+
+/// A chain's measurement and estimate buffers (allocated once, at construction).
+struct Buffers {
+    q: Vec<f64>,
+    qd: Vec<f64>,
+    x: Vec<f64>,
+    xdot: Vec<f64>,
+    /// The estimates given to `evaluate`, then the advanced ones of `step`.
+    theta_d: Vec<f64>,
+    theta_k: Vec<f64>,
+    theta_z: Vec<f64>,
+}
+
+/// The Section IV controller on its own, for driving any plant (a physics engine, a real arm)
+/// at a fixed rate: `evaluate` is a pure function of the measurement and given estimates,
+/// `step` evaluates at its own estimates and advances them by one explicit Euler step (then
+/// clips theta_z into its bounds).
+#[pyclass(name = "ChainController", module = "avservo._core")]
+pub(super) struct PyChainController {
+    tracker: MultiTracker,
+    ws: MultiWorkspace,
+    theta_d: Vec<f64>,
+    theta_k: Vec<f64>,
+    theta_z: Vec<f64>,
+    buf: Buffers,
+    layout: Layout,
+    callback: Option<Arc<PyNullSpace>>,
+}
+
+impl PyChainController {
+    fn read_measurement(
+        &mut self,
+        t: &Bound<'_, PyAny>,
+        q: &Bound<'_, PyAny>,
+        qd: &Bound<'_, PyAny>,
+        x: &Bound<'_, PyAny>,
+        xdot: &Bound<'_, PyAny>,
+    ) -> PyResult<f64> {
+        let m = Some(self.layout.m);
+        let b = &mut self.buf;
+        read(q, &mut b.q, None, "q")?;
+        read(qd, &mut b.qd, None, "qd")?;
+        read(x, &mut b.x, m, "x")?;
+        read(xdot, &mut b.xdot, m, "xdot")?;
+        real(t, "t")
+    }
+
+    /// Evaluates at the measurement in the buffers and the given estimates (the buffers' with
+    /// `given`, the own ones otherwise).
+    fn run(&mut self, py: Python<'_>, t: f64, given: bool) -> PyResult<()> {
+        let b = &self.buf;
+        let meas = MultiMeasurement {
+            t,
+            q: &b.q,
+            qd: &b.qd,
+            x: &b.x,
+            xdot: &b.xdot,
+        };
+        let est = if given {
+            MultiEstimates {
+                theta_d: &b.theta_d,
+                theta_k: &b.theta_k,
+                theta_z: &b.theta_z,
+            }
+        } else {
+            MultiEstimates {
+                theta_d: &self.theta_d,
+                theta_k: &self.theta_k,
+                theta_z: &self.theta_z,
+            }
+        };
+        let r = self.tracker.evaluate(&meas, &est, &mut self.ws);
+        if let Some(err) = self.callback.as_ref().and_then(|c| c.take_error()) {
+            return Err(err);
+        }
+        r.and_then(|_| self.output_finite())
+            .map_err(|c| to_pyerr(py, c.at(t), None))
+    }
+
+    /// Evaluates at the own estimates and advances them by dt: the Euler step of (41)-(43)
+    /// and the clip of (24), committed only if finite.
+    fn stepped(&mut self, py: Python<'_>, t: f64, dt: f64) -> PyResult<()> {
+        self.run(py, t, false)?;
+        let (b, w) = (&mut self.buf, &self.ws);
+        let advance = |dst: &mut [f64], th: &[f64], r: &[f64]| {
+            for ((d, a), b) in dst.iter_mut().zip(th).zip(r) {
+                *d = a + dt * b;
+            }
+        };
+        advance(&mut b.theta_d, &self.theta_d, w.rate_d());
+        advance(&mut b.theta_k, &self.theta_k, w.rate_k());
+        advance(&mut b.theta_z, &self.theta_z, w.rate_z());
+        self.tracker.bounds.clip(&mut b.theta_z);
+        let all = b.theta_d.iter().chain(&b.theta_k).chain(&b.theta_z);
+        if !all.into_iter().all(|v| v.is_finite()) {
+            let c = Cause::NotFinite("the estimates after the step (theta + dt rate overflows)");
+            return Err(to_pyerr(py, c.at(t), None));
+        }
+        std::mem::swap(&mut self.theta_d, &mut b.theta_d);
+        std::mem::swap(&mut self.theta_k, &mut b.theta_k);
+        std::mem::swap(&mut self.theta_z, &mut b.theta_z);
+        Ok(())
+    }
+
+    /// `Err` naming the first output of the last evaluation that is not finite.
+    fn output_finite(&self) -> Result<(), Cause> {
+        const WHAT: [&str; 11] = [
+            "the controller's torque u",
+            "the controller's rate of theta_d",
+            "the controller's rate of theta_k",
+            "the controller's rate of theta_z",
+            "the controller's qd_r",
+            "the controller's qdd_r",
+            "the controller's s",
+            "the controller's z_hat",
+            "the controller's x_d",
+            "the controller's dx",
+            "the controller's dxd",
+        ];
+        let fields = self.fields();
+        match (0..11).find(|&i| !fields[i].iter().all(|x| x.is_finite())) {
+            Some(i) => Err(Cause::NotFinite(WHAT[i])),
+            None => Ok(()),
+        }
+    }
+
+    /// The last evaluation's outputs in the order of [`FIELDS`].
+    fn fields(&self) -> [&[f64]; 11] {
+        let w = &self.ws;
+        [
+            w.u(),
+            w.rate_d(),
+            w.rate_k(),
+            w.rate_z(),
+            w.qd_r(),
+            w.qdd_r(),
+            w.s(),
+            w.camera.z_hat.as_slice(),
+            w.x_d(),
+            w.dx(),
+            w.dxd(),
+        ]
+    }
+}
+
+#[pymethods]
+impl PyChainController {
+    /// Builds the controller of a scenario dict (its estimate side only: gains, bounds, paths,
+    /// null-space objective, nominal model and initial estimates).
+    #[new]
+    fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (sim, init, cb) = build(py, scenario)?;
+        let tracker = sim.tracker;
+        let ws = tracker.workspace();
+        let n = tracker.chain().dof();
+        let m = tracker.camera.n_points();
+        let (td, tk, tz) = (
+            init.theta_d.as_slice().to_vec(),
+            init.theta_k.as_slice().to_vec(),
+            init.theta_z.as_slice().to_vec(),
+        );
+        let layout = Layout {
+            n,
+            p: td.len(),
+            nk: tk.len(),
+            nz: tz.len(),
+            m,
+            paper: false,
+        };
+        let buf = Buffers {
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            x: vec![0.0; 2 * m],
+            xdot: vec![0.0; 2 * m],
+            theta_d: td.clone(),
+            theta_k: tk.clone(),
+            theta_z: tz.clone(),
+        };
+        Ok(PyChainController {
+            tracker,
+            ws,
+            theta_d: td,
+            theta_k: tk,
+            theta_z: tz,
+            buf,
+            layout,
+            callback: cb,
+        })
+    }
+
+    /// Torque and rates at the measurement and the given estimates; the controller's own
+    /// estimates are not touched. The outputs as a tuple in the order of
+    /// `avservo.ControlOutput`'s fields.
+    #[allow(clippy::too_many_arguments)]
+    fn evaluate<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        theta_d: &Bound<'py, PyAny>,
+        theta_k: &Bound<'py, PyAny>,
+        theta_z: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let t = self.read_measurement(t, q, qd, x, xdot)?;
+        let b = &mut self.buf;
+        read(theta_d, &mut b.theta_d, None, "theta_d")?;
+        read(theta_k, &mut b.theta_k, None, "theta_k")?;
+        read(theta_z, &mut b.theta_z, None, "theta_z")?;
+        self.run(py, t, true)?;
+        self.layout.tuple(py, &self.fields())
+    }
+
+    /// Evaluates at the own estimates and advances them by dt (explicit Euler, then theta_z
+    /// clipped into its bounds); the outputs as `evaluate`'s (the rates before the step).
+    #[allow(clippy::too_many_arguments)]
+    fn step<'py>(
+        &mut self,
+        py: Python<'py>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        dt: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyTuple>> {
+        let t = self.read_measurement(t, q, qd, x, xdot)?;
+        self.stepped(py, t, period(dt)?)?;
+        self.layout.tuple(py, &self.fields())
+    }
+
+    /// `step`, writing the outputs into the arrays of `out`.
+    #[allow(clippy::too_many_arguments)]
+    fn step_into<'py>(
+        &mut self,
+        py: Python<'py>,
+        out: &Bound<'py, PyAny>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        dt: &Bound<'py, PyAny>,
+    ) -> PyResult<()> {
+        let t = self.read_measurement(t, q, qd, x, xdot)?;
+        let dt = period(dt)?;
+        let dst = OutArrays::borrow(py, out, &self.layout)?;
+        self.stepped(py, t, dt)?;
+        dst.write(&self.fields())
+    }
+
+    /// The current estimates (theta_d, theta_k, theta_z).
+    fn estimates<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
+        estimates_dict(py, &self.theta_d, &self.theta_k, &self.theta_z)
+    }
+}
+
+pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<PyController>()?;
+    m.add_class::<PyChainController>()?;
+    m.add("Unconverted", m.py().get_type::<Unconverted>())?;
+    m.add("CONTROL_OUTPUT_FIELDS", PyTuple::new(m.py(), FIELDS)?)?;
+    Ok(())
+}
