@@ -124,7 +124,7 @@ def test_sweeps_reach_into_lists_and_sampling():
 def test_the_standalone_controller_takes_a_chain_scenario():
     sc = avservo.scenario("ur5-triangle")
     ctl = avservo.AdaptiveController(sc)
-    ref = avservo._core.ChainController(sc.to_core())  # the core's tracker, unwrapped
+    ref = avservo._core.Controller.chain(sc.to_core())  # the core's tracker, unwrapped
     n, m = len(sc.robot.joints), len(sc.points)
     q = np.asarray(sc.q0, dtype=float)
     x = sc.initial_image()

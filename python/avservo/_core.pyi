@@ -30,7 +30,7 @@ class _RecordDict(TypedDict):
     z_hat: _F64
     lyapunov: _F64
 
-# The outputs of a controller call (Controller, ChainController), in the order of
+# The outputs of a controller call (Controller.evaluate, step), in the order of
 # avservo.ControlOutput's fields (CONTROL_OUTPUT_FIELDS): u, theta_d_rate, theta_k_rate,
 # theta_z_rate, qd_r, qdd_r, s, z_hat (a float for the paper's arm, (m,) for a chain), x_d, dx,
 # dxd ((2,) for the paper's arm, (m, 2) for a chain).
@@ -85,11 +85,15 @@ def arm3_camera_regressors(
 ) -> tuple[_F64, _F64, _F64]: ...
 
 class Controller:
-    """The paper's tracker with its own estimates. The arguments as the core reads them (else
-    Unconverted): t, dt finite floats; q, qd (3,), x, xdot (2,) or (1, 2), theta_d (10,),
-    theta_k (6,), theta_z (3,), float64 arrays with finite entries."""
+    """The paper's tracker (``paper``) or a chain scenario's Section IV tracker (``chain``)
+    with its own estimates. The arguments as the core reads them (else Unconverted): t, dt
+    finite floats; float64 arrays with finite entries, q, qd (n,), x, xdot (2m,) or (m, 2),
+    theta_d, theta_k, theta_z of the estimates' lengths."""
 
-    def __init__(self, cfg: dict[str, Any]) -> None: ...
+    @staticmethod
+    def paper(cfg: dict[str, Any]) -> Controller: ...
+    @staticmethod
+    def chain(scenario: dict[str, Any]) -> Controller: ...
     def evaluate(
         self,
         t: float,
@@ -103,8 +107,8 @@ class Controller:
     ) -> _Outputs: ...
     def step(self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> _Outputs: ...
     def step_into(self, out: Any, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> None:
-        """``step``, the outputs written into the arrays of ``out`` (an avservo.ControlOutput)
-        and its z_hat replaced; ``out`` is checked first (ConfigError naming "out.<field>")."""
+        """``step``, the outputs written into the arrays of ``out`` (an avservo.ControlOutput;
+        the paper's z_hat replaced); ``out`` is checked first (ConfigError naming "out.<field>")."""
     def estimates(self) -> dict[str, _F64]: ...
 
 def simulate_sampled(
@@ -187,28 +191,6 @@ def chain_simulate(scenario: dict[str, Any], record_every: int = 1) -> dict[str,
     """Runs a scenario dict: arrays t, q, qd, x, xdot, x_d, u, z, z_hat, s, theta_d, theta_k,
     theta_z, V and the entries of chain_scenario_info; raises ConfigError, DivergenceError
     (partial = the dict up to the failure) or a null-space callback's own exception."""
-
-class ChainController:
-    """The Section IV controller of a scenario dict on its own (no plant): ``evaluate`` at given
-    estimates, ``step`` at its own (explicit Euler, theta_z clipped), ``step_into`` writing into
-    an avservo.ControlOutput. The arguments as the core reads them (else Unconverted): t, dt
-    finite floats, float64 arrays with finite entries: q, qd (n,), x, xdot (2m,) or (m, 2)."""
-
-    def __init__(self, scenario: dict[str, Any]) -> None: ...
-    def evaluate(
-        self,
-        t: float,
-        q: _F64,
-        qd: _F64,
-        x: _F64,
-        xdot: _F64,
-        theta_d: _F64,
-        theta_k: _F64,
-        theta_z: _F64,
-    ) -> _Outputs: ...
-    def step(self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> _Outputs: ...
-    def step_into(self, out: Any, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> None: ...
-    def estimates(self) -> dict[str, NDArray[np.float64]]: ...
 
 # --- Generic serial chains: kinematics, dynamics, regressor, base parameters (rust/chain) ----
 # A chain crosses the boundary as a dict: {"joint_names": [str], "origin_rotation": (n, 3, 3),

@@ -67,15 +67,14 @@ class AdaptiveController:
         self._chain = scenario.is_chain
         if self._chain:
             from .chain_run import _run_dict
-            from .multi import _core_fn
 
             # a redundancy callback's own exception is re-raised by the core itself
             d = _run_dict(scenario.copy(), [])
             self._n, self._m = len(d["q0"]), len(d["points"])
-            self._inner = _core_fn("ChainController")(d)
+            self._inner = _core.Controller.chain(d)
         else:
             self._n, self._m = 3, 1
-            self._inner = _core.Controller(scenario._controller_core())
+            self._inner = _core.Controller.paper(scenario._controller_core())
         est = self._inner.estimates()
         self._sizes = {k: len(est[k]) for k in ("theta_d", "theta_k", "theta_z")}
         m = self._m

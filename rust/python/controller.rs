@@ -1,6 +1,6 @@
-//! The standalone controllers (`avservo.AdaptiveController`): the paper's tracker
-//! ([`PyController`]) and the Section IV tracker of a chain scenario ([`PyChainController`]),
-//! called once per control period from Python.
+//! The standalone controller (`avservo.AdaptiveController`, here [`PyController`]): the
+//! paper's tracker or the Section IV tracker of a chain scenario, called once per control
+//! period from Python.
 //!
 //! The call path reads its arguments as they are, without a conversion in Python: a finite
 //! `float` (or `numpy.float64`, or an exact `int`) for t and dt, and a float64 NumPy array of
@@ -300,12 +300,6 @@ fn describe(v: &Bound<'_, PyAny>) -> String {
     }
 }
 
-/// The adaptive tracker of Section III with its own estimates (the paper's arm and camera).
-#[pyclass(module = "avservo._core", name = "Controller")]
-pub(super) struct PyController {
-    inner: TrackerState,
-}
-
 const PAPER: Layout = Layout {
     n: 3,
     p: 10,
@@ -351,18 +345,75 @@ fn paper_measurement(
     })
 }
 
+/// The paper's adaptive tracker on its own (Section III: the paper's arm and camera, fixed
+/// sizes) or the Section IV tracker of a chain scenario, with its own estimates, for driving
+/// any plant (a physics engine, a real arm) at a fixed rate: `evaluate` is a pure function of
+/// the measurement and given estimates, `step` evaluates at its own estimates and advances them
+/// by one explicit Euler step of the adaptation laws (21)-(23)/(41)-(43) (then clips theta_z
+/// into its bounds (24)), `step_into` is `step` writing into an output's arrays.
+#[pyclass(module = "avservo._core", name = "Controller")]
+pub(super) struct PyController {
+    kind: Kind,
+}
+
+enum Kind {
+    Paper(Box<TrackerState>),
+    Chain(Box<Chain>),
+}
+
+/// The outputs into `dst` (then None), or as a new tuple.
+fn emit<'py>(
+    py: Python<'py>,
+    layout: &Layout,
+    dst: Option<OutArrays<'py>>,
+    f: &[&[f64]; 11],
+) -> PyResult<Bound<'py, PyAny>> {
+    match dst {
+        Some(d) => d.write(f).map(|_| py.None().into_bound(py)),
+        None => layout.tuple(py, f).map(|t| t.into_any()),
+    }
+}
+
 impl PyController {
-    fn stepped(&mut self, py: Python<'_>, m: &Measurement, dt: f64) -> PyResult<ControlOutput> {
-        self.inner
-            .step(m, dt)
-            .map_err(|c| to_pyerr(py, c.at(m.t), None))
+    /// Reads the measurement and dt, checks `out` if given, steps, and emits the outputs.
+    #[allow(clippy::too_many_arguments)]
+    fn advance<'py>(
+        &mut self,
+        py: Python<'py>,
+        out: Option<&Bound<'py, PyAny>>,
+        t: &Bound<'py, PyAny>,
+        q: &Bound<'py, PyAny>,
+        qd: &Bound<'py, PyAny>,
+        x: &Bound<'py, PyAny>,
+        xdot: &Bound<'py, PyAny>,
+        dt: &Bound<'py, PyAny>,
+    ) -> PyResult<Bound<'py, PyAny>> {
+        match &mut self.kind {
+            Kind::Paper(s) => {
+                let m = paper_measurement(t, q, qd, x, xdot)?;
+                let dt = period(dt)?;
+                let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
+                let o = s.step(&m, dt).map_err(|c| to_pyerr(py, c.at(m.t), None))?;
+                emit(py, &PAPER, dst, &paper_fields(&o))
+            }
+            Kind::Chain(c) => {
+                let t = c.read_measurement(t, q, qd, x, xdot)?;
+                let dt = period(dt)?;
+                let dst = out
+                    .map(|o| OutArrays::borrow(py, o, &c.layout))
+                    .transpose()?;
+                c.stepped(py, t, dt)?;
+                emit(py, &c.layout, dst, &c.fields())
+            }
+        }
     }
 }
 
 #[pymethods]
 impl PyController {
-    #[new]
-    fn new(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
+    /// The paper's tracker of a controller dict (`Scenario._controller_core()`).
+    #[staticmethod]
+    fn paper(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
         let build = || -> Result<TrackerState, Error> {
             let (gains, bounds, traj, est) = cfg.scenario_parts()?;
             let tracker = crate::control::AdaptiveTracker::new(
@@ -374,15 +425,25 @@ impl PyController {
             TrackerState::new(tracker, est)
         };
         build()
-            .map(|inner| PyController { inner })
+            .map(|s| PyController {
+                kind: Kind::Paper(Box::new(s)),
+            })
             .map_err(|e| to_pyerr(py, e, None))
+    }
+
+    /// The Section IV tracker of a chain scenario dict (`Scenario.to_core()`).
+    #[staticmethod]
+    fn chain(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
+        Ok(PyController {
+            kind: Kind::Chain(Box::new(Chain::new(py, scenario)?)),
+        })
     }
 
     /// Pure evaluation at the given estimates (the controller's own are not touched); the
     /// outputs as a tuple in the order of `avservo.ControlOutput`'s fields.
     #[allow(clippy::too_many_arguments)]
     fn evaluate<'py>(
-        &self,
+        &mut self,
         py: Python<'py>,
         t: &Bound<'py, PyAny>,
         q: &Bound<'py, PyAny>,
@@ -393,23 +454,35 @@ impl PyController {
         theta_k: &Bound<'py, PyAny>,
         theta_z: &Bound<'py, PyAny>,
     ) -> PyResult<Bound<'py, PyTuple>> {
-        let m = paper_measurement(t, q, qd, x, xdot)?;
-        let est = Estimates {
-            theta_d: read_n::<10>(theta_d, "theta_d")?,
-            theta_k: read_n::<6>(theta_k, "theta_k")?,
-            theta_z: read_n::<3>(theta_z, "theta_z")?,
-        };
-        let o = self
-            .inner
-            .tracker
-            .evaluate(&m, &est)
-            .and_then(|o| o.check_finite().map(|_| o))
-            .map_err(|c| to_pyerr(py, c.at(m.t), None))?;
-        PAPER.tuple(py, &paper_fields(&o))
+        match &mut self.kind {
+            Kind::Paper(s) => {
+                let m = paper_measurement(t, q, qd, x, xdot)?;
+                let est = Estimates {
+                    theta_d: read_n::<10>(theta_d, "theta_d")?,
+                    theta_k: read_n::<6>(theta_k, "theta_k")?,
+                    theta_z: read_n::<3>(theta_z, "theta_z")?,
+                };
+                let o = s
+                    .tracker
+                    .evaluate(&m, &est)
+                    .and_then(|o| o.check_finite().map(|_| o))
+                    .map_err(|c| to_pyerr(py, c.at(m.t), None))?;
+                PAPER.tuple(py, &paper_fields(&o))
+            }
+            Kind::Chain(c) => {
+                let t = c.read_measurement(t, q, qd, x, xdot)?;
+                let b = &mut c.buf;
+                read(theta_d, &mut b.theta_d, None, "theta_d")?;
+                read(theta_k, &mut b.theta_k, None, "theta_k")?;
+                read(theta_z, &mut b.theta_z, None, "theta_z")?;
+                c.run(py, t, true)?;
+                c.layout.tuple(py, &c.fields())
+            }
+        }
     }
 
-    /// Evaluates at the controller's own estimates and advances them by dt (explicit Euler,
-    /// then theta_z_hat clipped into its bounds); the outputs as `evaluate`'s.
+    /// Evaluates at the controller's own estimates and advances them by dt; the outputs as
+    /// `evaluate`'s (the rates before the step).
     #[allow(clippy::too_many_arguments)]
     fn step<'py>(
         &mut self,
@@ -420,13 +493,12 @@ impl PyController {
         x: &Bound<'py, PyAny>,
         xdot: &Bound<'py, PyAny>,
         dt: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyTuple>> {
-        let m = paper_measurement(t, q, qd, x, xdot)?;
-        let o = self.stepped(py, &m, period(dt)?)?;
-        PAPER.tuple(py, &paper_fields(&o))
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.advance(py, None, t, q, qd, x, xdot, dt)
     }
 
-    /// `step`, writing the outputs into the arrays of `out` (and its z_hat attribute).
+    /// `step`, writing the outputs into the arrays of `out` (and, for the paper's arm, its
+    /// z_hat attribute); returns None.
     #[allow(clippy::too_many_arguments)]
     fn step_into<'py>(
         &mut self,
@@ -438,37 +510,29 @@ impl PyController {
         x: &Bound<'py, PyAny>,
         xdot: &Bound<'py, PyAny>,
         dt: &Bound<'py, PyAny>,
-    ) -> PyResult<()> {
-        let m = paper_measurement(t, q, qd, x, xdot)?;
-        let dt = period(dt)?;
-        let dst = OutArrays::borrow(py, out, &PAPER)?;
-        let o = self.stepped(py, &m, dt)?;
-        dst.write(&paper_fields(&o))
+    ) -> PyResult<Bound<'py, PyAny>> {
+        self.advance(py, Some(out), t, q, qd, x, xdot, dt)
     }
 
     /// The current estimates as a dict of arrays (theta_d, theta_k, theta_z).
     fn estimates<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-        let e = &self.inner.estimates;
-        estimates_dict(
-            py,
-            e.theta_d.as_slice(),
-            e.theta_k.as_slice(),
-            e.theta_z.as_slice(),
-        )
+        let (d, k, z) = match &self.kind {
+            Kind::Paper(s) => {
+                let e = &s.estimates;
+                (
+                    e.theta_d.as_slice(),
+                    e.theta_k.as_slice(),
+                    e.theta_z.as_slice(),
+                )
+            }
+            Kind::Chain(c) => (&c.theta_d[..], &c.theta_k[..], &c.theta_z[..]),
+        };
+        let dict = pyo3::types::PyDict::new(py);
+        dict.set_item("theta_d", PyArray1::from_slice(py, d))?;
+        dict.set_item("theta_k", PyArray1::from_slice(py, k))?;
+        dict.set_item("theta_z", PyArray1::from_slice(py, z))?;
+        Ok(dict)
     }
-}
-
-fn estimates_dict<'py>(
-    py: Python<'py>,
-    d: &[f64],
-    k: &[f64],
-    z: &[f64],
-) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-    let dict = pyo3::types::PyDict::new(py);
-    dict.set_item("theta_d", PyArray1::from_slice(py, d))?;
-    dict.set_item("theta_k", PyArray1::from_slice(py, k))?;
-    dict.set_item("theta_z", PyArray1::from_slice(py, z))?;
-    Ok(dict)
 }
 
 /// A chain's measurement and estimate buffers (allocated once, at construction).
@@ -483,12 +547,8 @@ struct Buffers {
     theta_z: Vec<f64>,
 }
 
-/// The Section IV controller on its own, for driving any plant (a physics engine, a real arm)
-/// at a fixed rate: `evaluate` is a pure function of the measurement and given estimates,
-/// `step` evaluates at its own estimates and advances them by one explicit Euler step (then
-/// clips theta_z into its bounds).
-#[pyclass(name = "ChainController", module = "avservo._core")]
-pub(super) struct PyChainController {
+/// The Section IV tracker of a chain scenario with its own estimates.
+struct Chain {
     tracker: MultiTracker,
     ws: MultiWorkspace,
     theta_d: Vec<f64>,
@@ -499,7 +559,49 @@ pub(super) struct PyChainController {
     callback: Option<Arc<PyNullSpace>>,
 }
 
-impl PyChainController {
+impl Chain {
+    /// The controller of a scenario dict (its estimate side only: gains, bounds, paths,
+    /// null-space objective, nominal model and initial estimates).
+    fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
+        let (sim, init, cb) = build(py, scenario)?;
+        let tracker = sim.tracker;
+        let ws = tracker.workspace();
+        let n = tracker.chain().dof();
+        let m = tracker.camera.n_points();
+        let (td, tk, tz) = (
+            init.theta_d.as_slice().to_vec(),
+            init.theta_k.as_slice().to_vec(),
+            init.theta_z.as_slice().to_vec(),
+        );
+        let layout = Layout {
+            n,
+            p: td.len(),
+            nk: tk.len(),
+            nz: tz.len(),
+            m,
+            paper: false,
+        };
+        let buf = Buffers {
+            q: vec![0.0; n],
+            qd: vec![0.0; n],
+            x: vec![0.0; 2 * m],
+            xdot: vec![0.0; 2 * m],
+            theta_d: td.clone(),
+            theta_k: tk.clone(),
+            theta_z: tz.clone(),
+        };
+        Ok(Chain {
+            tracker,
+            ws,
+            theta_d: td,
+            theta_k: tk,
+            theta_z: tz,
+            buf,
+            layout,
+            callback: cb,
+        })
+    }
+
     fn read_measurement(
         &mut self,
         t: &Bound<'_, PyAny>,
@@ -615,123 +717,8 @@ impl PyChainController {
     }
 }
 
-#[pymethods]
-impl PyChainController {
-    /// Builds the controller of a scenario dict (its estimate side only: gains, bounds, paths,
-    /// null-space objective, nominal model and initial estimates).
-    #[new]
-    fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
-        let (sim, init, cb) = build(py, scenario)?;
-        let tracker = sim.tracker;
-        let ws = tracker.workspace();
-        let n = tracker.chain().dof();
-        let m = tracker.camera.n_points();
-        let (td, tk, tz) = (
-            init.theta_d.as_slice().to_vec(),
-            init.theta_k.as_slice().to_vec(),
-            init.theta_z.as_slice().to_vec(),
-        );
-        let layout = Layout {
-            n,
-            p: td.len(),
-            nk: tk.len(),
-            nz: tz.len(),
-            m,
-            paper: false,
-        };
-        let buf = Buffers {
-            q: vec![0.0; n],
-            qd: vec![0.0; n],
-            x: vec![0.0; 2 * m],
-            xdot: vec![0.0; 2 * m],
-            theta_d: td.clone(),
-            theta_k: tk.clone(),
-            theta_z: tz.clone(),
-        };
-        Ok(PyChainController {
-            tracker,
-            ws,
-            theta_d: td,
-            theta_k: tk,
-            theta_z: tz,
-            buf,
-            layout,
-            callback: cb,
-        })
-    }
-
-    /// Torque and rates at the measurement and the given estimates; the controller's own
-    /// estimates are not touched. The outputs as a tuple in the order of
-    /// `avservo.ControlOutput`'s fields.
-    #[allow(clippy::too_many_arguments)]
-    fn evaluate<'py>(
-        &mut self,
-        py: Python<'py>,
-        t: &Bound<'py, PyAny>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        x: &Bound<'py, PyAny>,
-        xdot: &Bound<'py, PyAny>,
-        theta_d: &Bound<'py, PyAny>,
-        theta_k: &Bound<'py, PyAny>,
-        theta_z: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyTuple>> {
-        let t = self.read_measurement(t, q, qd, x, xdot)?;
-        let b = &mut self.buf;
-        read(theta_d, &mut b.theta_d, None, "theta_d")?;
-        read(theta_k, &mut b.theta_k, None, "theta_k")?;
-        read(theta_z, &mut b.theta_z, None, "theta_z")?;
-        self.run(py, t, true)?;
-        self.layout.tuple(py, &self.fields())
-    }
-
-    /// Evaluates at the own estimates and advances them by dt (explicit Euler, then theta_z
-    /// clipped into its bounds); the outputs as `evaluate`'s (the rates before the step).
-    #[allow(clippy::too_many_arguments)]
-    fn step<'py>(
-        &mut self,
-        py: Python<'py>,
-        t: &Bound<'py, PyAny>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        x: &Bound<'py, PyAny>,
-        xdot: &Bound<'py, PyAny>,
-        dt: &Bound<'py, PyAny>,
-    ) -> PyResult<Bound<'py, PyTuple>> {
-        let t = self.read_measurement(t, q, qd, x, xdot)?;
-        self.stepped(py, t, period(dt)?)?;
-        self.layout.tuple(py, &self.fields())
-    }
-
-    /// `step`, writing the outputs into the arrays of `out`.
-    #[allow(clippy::too_many_arguments)]
-    fn step_into<'py>(
-        &mut self,
-        py: Python<'py>,
-        out: &Bound<'py, PyAny>,
-        t: &Bound<'py, PyAny>,
-        q: &Bound<'py, PyAny>,
-        qd: &Bound<'py, PyAny>,
-        x: &Bound<'py, PyAny>,
-        xdot: &Bound<'py, PyAny>,
-        dt: &Bound<'py, PyAny>,
-    ) -> PyResult<()> {
-        let t = self.read_measurement(t, q, qd, x, xdot)?;
-        let dt = period(dt)?;
-        let dst = OutArrays::borrow(py, out, &self.layout)?;
-        self.stepped(py, t, dt)?;
-        dst.write(&self.fields())
-    }
-
-    /// The current estimates (theta_d, theta_k, theta_z).
-    fn estimates<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
-        estimates_dict(py, &self.theta_d, &self.theta_k, &self.theta_z)
-    }
-}
-
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<PyController>()?;
-    m.add_class::<PyChainController>()?;
     m.add("Unconverted", m.py().get_type::<Unconverted>())?;
     m.add("CONTROL_OUTPUT_FIELDS", PyTuple::new(m.py(), FIELDS)?)?;
     Ok(())
