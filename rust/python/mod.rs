@@ -5,7 +5,7 @@
 //! builds the Rust types and maps [`Error`] to the Python classes `avservo.ConfigError`
 //! (a `ValueError`) and `avservo.DivergenceError` (a `RuntimeError`). The standalone
 //! controller's calls, once per control period, read their NumPy arrays as they are instead
-//! (`controller.rs`).
+//! (`controller_call.rs`).
 
 use nalgebra::{SMatrix, SVector, Vector3};
 use numpy::ndarray::{Array2, Array3};
@@ -26,6 +26,7 @@ mod chain;
 mod chain_baselines;
 mod chain_scenario;
 mod controller;
+mod controller_call;
 mod learning;
 mod sampled;
 
