@@ -103,14 +103,16 @@ def test_every_accepted_form_gives_the_same_bits(name):
     ref = ctl.evaluate(0.0, q, qd, flat, xdot.reshape(-1), *th)
     strided = np.empty((len(q), 2))
     strided[:, 0] = q
+    backwards = xdot.reshape(-1)[::-1].copy()  # read backwards: xdot
     forms = [
         (0, q.tolist(), tuple(qd), x, xdot, *(v.tolist() for v in th)),  # lists, int t
         (np.float64(0.0), strided[:, 0], qd, x.reshape(-1, 2), xdot, *th),  # a strided view
+        (0.0, q, qd, np.asfortranarray(x.reshape(-1, 2)), backwards[::-1], *th),  # F order, stride < 0
         (np.int32(0), q, np.zeros(len(q), dtype=int) + qd.astype(int), flat, xdot, *th),
     ]
-    for args in forms[:2]:
+    for args in forms[:3]:
         _same(ctl.evaluate(*args), ref)
-    ints = ctl.evaluate(*forms[2])
+    ints = ctl.evaluate(*forms[3])
     want = ctl.evaluate(0.0, q, qd.astype(int).astype(float), flat, xdot, *th)
     _same(ints, want)
     if name == "paper":
