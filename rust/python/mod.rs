@@ -28,6 +28,7 @@ mod chain_scenario;
 mod controller;
 mod controller_call;
 mod learning;
+mod linearise;
 mod sampled;
 
 fn err_class<'py>(py: Python<'py>, name: &str) -> PyResult<Bound<'py, PyAny>> {
@@ -729,6 +730,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain_scenario::register(m)?;
     chain_baselines::register(m)?;
     learning::register(m)?;
+    linearise::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }
