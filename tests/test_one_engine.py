@@ -124,12 +124,13 @@ def test_sweeps_reach_into_lists_and_sampling():
 def test_the_standalone_controller_takes_a_chain_scenario():
     sc = avservo.scenario("ur5-triangle")
     ctl = avservo.AdaptiveController(sc)
-    ref = avservo._core.ChainController(sc.to_core())  # the core's tracker, unwrapped
+    ref = avservo._core.Controller.chain(sc.to_core())  # the core's tracker, unwrapped
     n, m = len(sc.robot.joints), len(sc.points)
     q = np.asarray(sc.q0, dtype=float)
     x = sc.initial_image()
     out = ctl.step(0.0, q, np.zeros(n), x, np.zeros((m, 2)), 1e-3)
-    want = ref.step(0.0, q.tolist(), [0.0] * n, x.ravel().tolist(), [0.0] * (2 * m), 1e-3)
+    raw = ref.step(0.0, q, np.zeros(n), x.ravel(), np.zeros(2 * m), 1e-3)
+    want = dict(zip(avservo._core.CONTROL_OUTPUT_FIELDS, raw, strict=True))
     assert isinstance(out, avservo.ControlOutput)
     np.testing.assert_array_equal(out.u, want["u"])
     assert out.x_d.shape == (m, 2) and out.z_hat.shape == (m,)

@@ -196,7 +196,7 @@ class _Loop:
         """The scenario's :class:`avservo.AdaptiveController` (made on first use: the design
         evaluates it at states of its own)."""
         if "_ctl" not in self.__dict__:
-            from .simulate import AdaptiveController
+            from .controller import AdaptiveController
 
             self._ctl = AdaptiveController(self.scenario)
         return self._ctl
