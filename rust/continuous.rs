@@ -781,7 +781,7 @@ where
         let mut watch = crate::interrupt::Watch::new();
         for k in 0..=n {
             let t = k as f64 * self.dt;
-            if watch.tick() {
+            if watch.tick(t) {
                 return Some(Error::Interrupted { t });
             }
             if let Err(c) = self.first_stage(t, &x, &mut ws) {

@@ -6,8 +6,12 @@
 //! loop on a worker thread while the calling thread checks Python's signal flag (only the main
 //! thread can) every [`POLL_INTERVAL`] and requests the stop on Ctrl-C ([`run_polled`]).
 //! [`clear`] withdraws a request before a new top-level call.
+//!
+//! The same look records how far a run has come: [`Watch::tick`] stores the simulated time
+//! it is given, and [`progress`] reads it, with the number of [`run_polled`] calls so far,
+//! from any thread (a progress bar polls it while the run goes on).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
 
 /// How often the calling thread of [`run_polled`] checks for a stop (Python's signal flag).
@@ -20,6 +24,12 @@ pub const CHECK_EVERY: u32 = 16;
 
 static CANCEL: AtomicBool = AtomicBool::new(false);
 
+/// The simulated time (s, as `f64` bits) a loop last reported to [`Watch::tick`]; 0 before any.
+static PROGRESS: AtomicU64 = AtomicU64::new(0);
+
+/// How many times [`run_polled`] has started a body.
+static RUNS: AtomicU64 = AtomicU64::new(0);
+
 /// Asks every running loop to stop.
 pub fn request() {
     CANCEL.store(true, Ordering::Relaxed);
@@ -28,6 +38,17 @@ pub fn request() {
 /// Withdraws a request (before a new run starts).
 pub fn clear() {
     CANCEL.store(false, Ordering::Relaxed);
+    PROGRESS.store(0, Ordering::Relaxed);
+}
+
+/// How many runs [`run_polled`] has started, and the simulated time (s) the latest loop has
+/// reached, to within [`CHECK_EVERY`] steps (0 from [`clear`] until a loop reports). With
+/// several loops at once (a batch) the time is the latest report of any of them.
+pub fn progress() -> (u64, f64) {
+    (
+        RUNS.load(Ordering::Relaxed),
+        f64::from_bits(PROGRESS.load(Ordering::Relaxed)),
+    )
 }
 
 /// Whether a stop was requested.
@@ -41,6 +62,7 @@ pub fn requested() -> bool {
 /// steps). A panic of the body is resumed here.
 pub fn run_polled<T: Send>(poll: impl Fn() -> bool, body: impl FnOnce() -> T + Send) -> T {
     clear();
+    RUNS.fetch_add(1, Ordering::Relaxed);
     std::thread::scope(|s| {
         let h = s.spawn(body);
         while !h.is_finished() {
@@ -57,7 +79,7 @@ pub fn run_polled<T: Send>(poll: impl Fn() -> bool, body: impl FnOnce() -> T + S
 }
 
 /// A loop's check for a stop: cheap to tick at every step, it looks at [`requested`] every
-/// [`CHECK_EVERY`] ticks.
+/// [`CHECK_EVERY`] ticks (and then records the step's time for [`progress`]).
 #[derive(Debug, Default)]
 pub struct Watch {
     ticks: u32,
@@ -68,10 +90,14 @@ impl Watch {
         Watch { ticks: 0 }
     }
 
-    /// One step of the loop: whether it should stop.
+    /// One step of the loop, at simulated time `t` (s): whether it should stop.
     #[inline]
-    pub fn tick(&mut self) -> bool {
+    pub fn tick(&mut self, t: f64) -> bool {
         self.ticks = self.ticks.wrapping_add(1);
-        self.ticks % CHECK_EVERY == 0 && requested()
+        if self.ticks % CHECK_EVERY != 0 {
+            return false;
+        }
+        PROGRESS.store(t.to_bits(), Ordering::Relaxed);
+        requested()
     }
 }

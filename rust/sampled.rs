@@ -642,7 +642,7 @@ impl<P: PlantModel> SampledSim<P> {
         let mut watch = crate::interrupt::Watch::new();
         for j in 0..=n_per {
             let t = j as f64 * period;
-            if watch.tick() {
+            if watch.tick(t) {
                 return fail(rec, Error::Interrupted { t });
             }
             if let Err(c) = plant.observe(&mut z, &mut x, &mut xdot) {
@@ -712,7 +712,7 @@ impl<P: PlantModel> SampledSim<P> {
             }
             for i in 0..substeps {
                 let ts = t + i as f64 * h;
-                if watch.tick() {
+                if watch.tick(ts) {
                     return fail(rec, Error::Interrupted { t: ts });
                 }
                 if let Some(c) = cam.as_mut() {

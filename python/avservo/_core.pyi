@@ -47,7 +47,8 @@ class _OutputDict(TypedDict):
 _FrameSource = Callable[[float, NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]], Any]
 
 def simulate(cfg: dict[str, Any], record_every: int = 1) -> _RecordDict:
-    """Runs a scenario dict; raises ConfigError or DivergenceError (partial = a record dict)."""
+    """Runs a scenario dict; raises ConfigError or DivergenceError (partial = a record dict), or
+    on Ctrl-C KeyboardInterrupt with ``t`` and ``partial`` (the rows recorded before the stop)."""
 
 def simulate_many(
     cfgs: list[dict[str, Any]], workers: int | None = None, record_every: int = 1
@@ -294,6 +295,11 @@ class Learning:
         (S, T, 2m, n) (S = 1 + len(sets), set 0 the recorded estimates) and, with
         ``regressors``, y_d (T, n, p), y_k (T, 2m, n_k), y_z (T, m, n_z). Raises ConfigError for
         arrays of the wrong sizes and DivergenceError when the tracker refuses a row."""
+
+def progress() -> tuple[int, float]:
+    """How many runs have started in this process, and the simulated time (s) the latest has
+    reached, updated every 16 steps (0 before its first report); read from another thread while
+    a run holds no GIL (a progress bar)."""
 
 def request_interrupt() -> None:
     """Asks every running loop to stop, as Ctrl-C does (for callers running simulate on their

@@ -8,7 +8,6 @@ sampled-data loop, and the controller on its own. :func:`avservo.simulate` and
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
 from typing import Any
 
 from . import _convert as cv
@@ -85,8 +84,7 @@ def _simulate_chain_checked(sc: Scenario, every: int, ctl: Any, check_stiffness:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
             _explain(e, sc, ctl.given, report)
-            if isinstance(e.partial, Mapping):
-                e.partial = SimResult._from_arrays(e.partial, sc, time.perf_counter() - t0)
+        _keep_partial(e, sc, t0)
         raise
     return SimResult._from_arrays(out, sc, time.perf_counter() - t0)
 
@@ -95,6 +93,12 @@ def _stiffness_first(sc: Scenario, controller: Any, check: bool, every: int = 1)
     from .simulate import _stiffness_first as first
 
     return first(sc, controller, check, every)
+
+
+def _keep_partial(e: BaseException, sc: Scenario, t0: float) -> None:
+    from .simulate import _keep_partial as keep
+
+    keep(e, sc, t0)
 
 
 def _explain(e: DivergenceError, sc: Scenario, controller: Any, report: Any) -> None:

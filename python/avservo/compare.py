@@ -198,7 +198,9 @@ def compare(
     "ibvs_estimated_depth", "computed_torque") or baseline objects (:class:`avservo.IBVS`,
     :class:`avservo.ComputedTorque`). A run that diverges is reported in its row (and its
     partial result kept), never raised. ``plant``: the plant every controller drives, as in
-    :func:`avservo.simulate` ("avservo" or "mujoco").
+    :func:`avservo.simulate` ("avservo" or "mujoco"). Ctrl-C raises ``KeyboardInterrupt`` whose
+    ``partial`` is the :class:`Comparison` of the controllers that finished (its last note
+    names the one interrupted).
     """
     from .simulate import simulate
 
@@ -240,6 +242,15 @@ def compare(
             r: Run = simulate(sc, controller=c, plant=plant, check_stiffness=False)
         except DivergenceError as e:
             r = e
+        except KeyboardInterrupt as e:  # Ctrl-C: the table of the controllers that finished
+            t = getattr(e, "t", None)
+            stop = f"Interrupted (Ctrl-C) while running {name!r}" + (
+                f" at t = {t:g} s" if t is not None else ""
+            )
+            e.partial = Comparison(  # type: ignore[attr-defined]
+                scenario=sc, results=results, rows=rows, settle_px=band, notes=[*notes, stop + "."]
+            )
+            raise
         results[name] = r
         rows.append(_row(name, r, band))
     return Comparison(scenario=sc, results=results, rows=rows, settle_px=band, notes=notes)

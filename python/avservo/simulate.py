@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
@@ -20,6 +21,14 @@ __all__ = ["simulate", "AdaptiveController", "ControlOutput"]
 
 def _result(arrays: dict[str, Any], sc: Scenario, wall: float, controller: str = "paper") -> SimResult:
     return SimResult._from_arrays(arrays, sc, wall, controller)
+
+
+def _keep_partial(e: BaseException, sc: Scenario, t0: float, controller: str = "paper") -> None:
+    """Makes the record dict the core attaches to a run it stopped (``partial`` of a
+    DivergenceError, or of the KeyboardInterrupt of Ctrl-C) a :class:`SimResult`."""
+    partial = getattr(e, "partial", None)
+    if isinstance(partial, Mapping):
+        e.partial = _result(dict(partial), sc, time.perf_counter() - t0, controller)  # type: ignore[attr-defined]
 
 
 #: The paper's controller and its variants, by name: which adaptation laws are on.
@@ -138,10 +147,9 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: str = "avservo", report:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
             _explain(e, sc, ctl.given, report)
-            if isinstance(e.partial, dict):
-                e.partial = _result(e.partial, sc, time.perf_counter() - t0, name)
-                if rendered:
-                    e.partial.detections = e.detections
+        _keep_partial(e, sc, t0, name)
+        if rendered and isinstance(e, DivergenceError) and e.partial is not None:
+            e.partial.detections = e.detections
         raise
     res = _result(arrays, sc, time.perf_counter() - t0, name)
     if rendered:
@@ -157,7 +165,11 @@ def _rendered(sc: Any) -> bool:
 
 
 def simulate(
-    scenario: Scenario, controller: Any = "paper", plant: str = "avservo", check_stiffness: bool = True
+    scenario: Scenario,
+    controller: Any = "paper",
+    plant: str = "avservo",
+    check_stiffness: bool = True,
+    record_every: int = 1,
 ) -> SimResult:
     """Runs the closed loop of ``scenario`` and returns the recorded arrays.
 
@@ -180,7 +192,14 @@ def simulate(
     Every setting is validated first (:meth:`avservo.Scenario.validate`, the controller's
     too): a bad value raises :class:`avservo.ConfigError` naming it before anything runs.
     :class:`avservo.DivergenceError` is raised if the run diverges; its ``partial`` attribute
-    holds the steps recorded before. The GIL is released during the run.
+    holds the steps recorded before. The GIL is released during the run; Ctrl-C stops it within
+    milliseconds with a ``KeyboardInterrupt`` whose ``partial`` (a :class:`SimResult`, or None
+    when the stop came before the run, e.g. in the stiffness check) holds the rows recorded
+    before and ``t`` the time reached.
+
+    ``record_every=k`` (continuous-time mode) keeps the state at t = 0 and after every k-th
+    step, so that a long run's arrays stay small; the sampled-data mode records one row per
+    control update and takes only 1.
 
     ``check_stiffness`` (with avservo's plant and the paper's controller or a variant): before
     the first step, :func:`avservo.stiffness.check_stiffness` linearises the closed loop at
@@ -198,22 +217,25 @@ def simulate(
     """
     from .chain_run import _simulate_chain_checked
 
+    every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
     sc, ctl = _prepare(scenario, controller, plant, check_stiffness)
+    if sc.sampling is not None and every != 1:
+        raise cv._fail("record_every", "1 in the sampled-data mode (one row per control update)", every)
     if plant == "mujoco":
         return _run_sampled(sc, ctl, plant)
     if sc.is_chain:
-        return _simulate_chain_checked(sc, 1, ctl, bool(check_stiffness))
-    report = _stiffness_first(sc, ctl.given, bool(check_stiffness))
+        return _simulate_chain_checked(sc, every, ctl, bool(check_stiffness))
+    report = _stiffness_first(sc, ctl.given, bool(check_stiffness), every)
     if sc.sampling is not None:
         return _run_sampled(sc, ctl, report=report)
     cfg = sc._to_core()
     t0 = time.perf_counter()
     try:
-        arrays = _core.simulate(cfg)
-    except DivergenceError as e:
-        _explain(e, sc, ctl.given, report)
-        if isinstance(e.partial, dict):
-            e.partial = _result(e.partial, sc, time.perf_counter() - t0)
+        arrays = _core.simulate(cfg, every)
+    except (DivergenceError, KeyboardInterrupt) as e:
+        if isinstance(e, DivergenceError):
+            _explain(e, sc, ctl.given, report)
+        _keep_partial(e, sc, t0)
         raise
     return _result(arrays, sc, time.perf_counter() - t0)
 

@@ -59,6 +59,14 @@ fn interrupted_batch(py: Python<'_>, partial: Py<PyAny>, finished: Vec<usize>) -
     err
 }
 
+/// How many runs have started, and the simulated time (s) the latest has reached
+/// ([`crate::interrupt::progress`]): a progress bar reads it from another thread while a run
+/// holds no GIL.
+#[pyfunction]
+fn progress() -> (u64, f64) {
+    crate::interrupt::progress()
+}
+
 /// Asks every running loop to stop (what Ctrl-C does): for a caller whose own threads run
 /// `simulate` (a thread pool), whose signals the core cannot see.
 #[pyfunction]
@@ -74,8 +82,17 @@ pub(crate) fn to_pyerr(py: Python<'_>, e: Error, partial: Option<Py<PyAny>>) -> 
             .and_then(|c| c.call1((e.to_string(), field.clone(), expected.clone()))),
         Error::Divergence { t, cause } => err_class(py, "DivergenceError")
             .and_then(|c| c.call1((e.to_string(), *t, cause.clone(), partial))),
-        Error::Interrupted { .. } => {
-            return pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string());
+        Error::Interrupted { t } => {
+            // as a divergence: the rows recorded before the stop, and its time
+            let err = pyo3::exceptions::PyKeyboardInterrupt::new_err(e.to_string());
+            let v = err.value(py);
+            let set = v
+                .setattr("t", *t)
+                .and_then(|_| v.setattr("partial", partial));
+            return match set {
+                Ok(()) => err,
+                Err(e) => e,
+            };
         }
         Error::Memory { .. } => {
             return pyo3::exceptions::PyMemoryError::new_err(e.to_string());
@@ -835,6 +852,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_many, m)?)?;
     m.add_function(wrap_pyfunction!(summarize_many, m)?)?;
     m.add_function(wrap_pyfunction!(request_interrupt, m)?)?;
+    m.add_function(wrap_pyfunction!(progress, m)?)?;
     m.add_function(wrap_pyfunction!(set_memory_limit, m)?)?;
     m.add_function(wrap_pyfunction!(memory_limit, m)?)?;
     m.add_function(wrap_pyfunction!(memory_available, m)?)?;
