@@ -416,7 +416,7 @@ def test_cli_run_chain_writes_figures(tmp_path):
     with np.load(out / "ur5-triangle.npz") as z:
         assert z["x"].shape == (2001, 3, 2)
         err = np.linalg.norm(z["x"] - z["x_d"], axis=2)
-    for text in ("final error", "max after 1 s", "V non-increasing", "yes", "run time", "ur5-triangle.npz"):
+    for text in ("final error", "max after 1 s", "V non-increasing", "yes", "wall time", "ur5-triangle.npz"):
         assert text in p.stdout, text
     assert f"{err[-1, 2]:.4g} px" in p.stdout
     assert p.stderr == ""
