@@ -224,7 +224,11 @@ def _add_output(p: argparse.ArgumentParser, what: str) -> None:
     p.add_argument(
         "--dpi", type=_positive_int, default=150, metavar="N", help="raster resolution (default: %(default)s)"
     )
-    p.add_argument("--no-figures", action="store_true", help=f"write only the {what} (no matplotlib needed)")
+    p.add_argument(
+        "--no-figures",
+        action="store_true",
+        help=f"write only the {what}, no figures (matplotlib is then not needed)",
+    )
     p.add_argument(
         "--quiet", action="store_true", help="print nothing on success (errors still go to stderr)"
     )
@@ -241,7 +245,8 @@ def _add_plant(p: argparse.ArgumentParser) -> None:
     )
 
 
-def _add_stiffness(p: argparse.ArgumentParser) -> None:
+def _add_run_options(p: argparse.ArgumentParser) -> None:
+    """``--no-stiffness-check`` and ``--record-every`` of the commands that run one scenario."""
     p.add_argument(
         "--no-stiffness-check",
         dest="check_stiffness",
@@ -249,9 +254,6 @@ def _add_stiffness(p: argparse.ArgumentParser) -> None:
         help="run even when the closed loop's fastest mode at t = 0 is outside the integrator's "
         "stability region (avservo.simulate(..., check_stiffness=False))",
     )
-
-
-def _add_record_every(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--record-every",
         type=_positive_int,
@@ -465,9 +467,8 @@ def _add_paper(sub: Any) -> None:
         help=f"RK4 integration step in seconds (default: {default.dt:g}; "
         "with the paper's stiff damping gain Kv, steps much above 1 ms diverge)",
     )
-    _add_record_every(p)
+    _add_run_options(p)
     _add_output(p, "arrays (paper.npz)")
-    _add_stiffness(p)
     p.add_argument(
         "--animate",
         action="store_true",
@@ -560,10 +561,9 @@ def _add_run(sub: Any) -> None:
     )
     p.add_argument("--out", type=Path, metavar="DIR", help="directory for the arrays and figures")
     p.add_argument("--duration", type=_finite_float, metavar="S", help="simulated time in seconds")
-    _add_record_every(p)
+    _add_run_options(p)
     _add_output(p, "arrays")
     _add_plant(p)
-    _add_stiffness(p)
     _add_robot_file(p)
     p.add_argument(
         "--camera",
