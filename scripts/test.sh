@@ -5,10 +5,15 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 PY=${PYTHON:-python3}
+scratch=$(mktemp -d)
+trap 'rm -rf "$scratch"' EXIT
 echo "== installing test requirements (pinned in requirements/test.txt)"
 "$PY" -m pip install -q --disable-pip-version-check -r requirements/test.txt
-echo "== building and installing avservo (maturin, release)"
-"$PY" -m pip install -q --disable-pip-version-check --no-build-isolation --force-reinstall --no-deps .
+echo "== building the wheel avservo ships (scripts/wheel.sh: abi3, manylinux2014) and installing it"
+wheel=$(PYTHON="$PY" bash scripts/wheel.sh "$scratch/wheelhouse")
+"$PY" -m pip install -q --disable-pip-version-check --force-reinstall --no-deps "$wheel"
+# tests/test_wheel.py installs this same wheel into a fresh virtual environment
+export AVSERVO_WHEEL="$wheel"
 
 echo "== style: cargo fmt, clippy, ruff"
 cargo fmt --all -- --check
@@ -29,7 +34,6 @@ export MUJOCO_GL=${MUJOCO_GL:-egl}
 
 echo "== documentation: every python block of README.md and docs/, and the site (warnings are errors)"
 # the blocks run in a scratch directory (some write files), against the installed package
-scratch=$(mktemp -d)
-trap 'rm -rf "$scratch"' EXIT
-(cd "$scratch" && "$PY" -m pytest -q -p no:cacheprovider --codeblocks "$OLDPWD/README.md" "$OLDPWD/docs" --rootdir "$scratch")
+mkdir "$scratch/blocks"
+(cd "$scratch/blocks" && "$PY" -m pytest -q -p no:cacheprovider --codeblocks "$OLDPWD/README.md" "$OLDPWD/docs" --rootdir "$scratch/blocks")
 NO_MKDOCS_2_WARNING=1 "$PY" -m mkdocs build --strict --quiet --site-dir "$scratch/site"
