@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 import subprocess
 import sys
@@ -242,32 +243,39 @@ def test_the_core_reports_the_runs_and_the_time_reached():
     assert 0.2 - 16 * sc.dt <= t <= 0.2
 
 
-def _interrupt_when(started: int) -> None:
-    """Requests a stop (as Ctrl-C does) once the ``started``-th run from now has begun."""
+@contextlib.contextmanager
+def _interrupt_when(started: int):
+    """Requests a stop (as Ctrl-C does) once the ``started``-th run from now has begun; the
+    watcher ends with the block."""
     import threading
-    import time
 
     from avservo import _core
 
     first, _ = _core.progress()
+    done = threading.Event()
 
     def watch() -> None:
-        while True:
+        while not done.wait(0.002):
             runs, t = _core.progress()
             if runs - first >= started and t > 0:
                 _core.request_interrupt()
                 return
-            time.sleep(0.002)
 
-    threading.Thread(target=watch, daemon=True).start()
+    thread = threading.Thread(target=watch, daemon=True)
+    thread.start()
+    try:
+        yield
+    finally:
+        done.set()
+        thread.join()
 
 
 @pytest.mark.parametrize("cmd", ["paper", "run"])
 def test_ctrl_c_writes_the_partial_rows_and_exits_130(tmp_path, capsys, cmd):
     name = [] if cmd == "paper" else ["ur5"]
-    _interrupt_when(1)
     args = [cmd, *name, "--out", str(tmp_path), "--duration", "5000", "--record-every", "100"]
-    assert cli.main([*args, "--no-stiffness-check"]) == 130
+    with _interrupt_when(1):
+        assert cli.main([*args, "--no-stiffness-check"]) == 130
     err = capsys.readouterr().err
     assert "interrupted at t = " in err
     stem = "paper" if cmd == "paper" else "ur5"
@@ -281,9 +289,9 @@ def test_ctrl_c_writes_the_partial_rows_and_exits_130(tmp_path, capsys, cmd):
 
 
 def test_ctrl_c_in_compare_keeps_the_finished_rows(tmp_path, capsys):
-    _interrupt_when(2)  # during the second controller
     args = ["compare", "paper_ideal", "--out", str(tmp_path), "--duration", "20", "--no-figures"]
-    assert cli.main(args) == 130
+    with _interrupt_when(2):  # during the second controller
+        assert cli.main(args) == 130
     err = capsys.readouterr().err
     assert "Interrupted (Ctrl-C) while running 'no_adaptation'" in err
     md = (tmp_path / "comparison_partial.md").read_text()
