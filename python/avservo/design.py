@@ -918,7 +918,8 @@ def default_posture(robot: Any, points: Sequence[Any], seed: int = 0) -> NDArray
     limits) by that number less 0.02 |q - mid|, among those with the points that high."""
     lim = robot.limits
     wide = ~np.isfinite(lim).all(axis=1) | (lim[:, 1] - lim[:, 0] > 2 * math.pi)
-    mid = np.where(wide, 0.0, 0.5 * (lim[:, 0] + lim[:, 1]))
+    mid = np.zeros(robot.dof)
+    mid[~wide] = 0.5 * (lim[~wide, 0] + lim[~wide, 1])  # (inf - inf would warn)
     post = _Posture(robot, points)
     score, height = post.score(mid)
     if score >= 0.1 and height >= 0.05:
