@@ -223,12 +223,8 @@ def _progress_bar(total: int, progress: bool | None, expected_s: float):
         return None
     if progress is None and not (expected_s > 3.0 and sys.stderr.isatty()):
         return None
-    try:
-        from tqdm.auto import tqdm
-    except ImportError:
-        if progress:
-            print("avservo: install tqdm for a progress bar (pip install tqdm)", file=sys.stderr)
-        return None
+    from tqdm.auto import tqdm  # a dependency (pyproject.toml)
+
     return tqdm(total=total, unit="run", desc="avservo", file=sys.stderr)
 
 
