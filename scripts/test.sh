@@ -18,6 +18,8 @@ export AVSERVO_WHEEL="$wheel"
 echo "== style: cargo fmt, clippy, ruff"
 cargo fmt --all -- --check
 cargo clippy --release --all-targets -- -D warnings
+# the bindings too (maturin builds them with the python feature)
+cargo clippy --release --all-targets --features python -- -D warnings
 "$PY" -m ruff check python tests benches
 "$PY" -m ruff format --check python tests benches
 
