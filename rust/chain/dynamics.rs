@@ -56,8 +56,9 @@ struct Work {
     f: Vec<(V3, V3)>,
     /// Axes of the joints `0..=i` in link `i`'s frame (the body Jacobian), updated in place.
     jac: Vec<(V3, V3)>,
-    /// Composite inertias (mass, first moment, rotational inertia about the origin).
-    ic: Vec<(f64, V3, Matrix3<f64>)>,
+    /// Composite inertias (mass, first moment, rotational inertia about the origin as its
+    /// six entries `xx, xy, yy, xz, yz, zz`).
+    ic: Vec<(f64, V3, [f64; 6])>,
     /// Scratch torque.
     tau: Vec<f64>,
     /// Per-joint constants of the rotation (see [`Work::set_q`]).
@@ -128,7 +129,7 @@ impl Work {
             alpha: vec![z; n],
             f: vec![z; n],
             jac: vec![z; n],
-            ic: vec![(0.0, V3::zeros(), Matrix3::zeros()); n],
+            ic: vec![(0.0, V3::zeros(), [0.0; 6]); n],
             tau: vec![0.0; n],
             cor: vec![z; n],
             uvec: vec![z; n],
@@ -381,44 +382,64 @@ impl Dynamics {
     /// The composite rigid body algorithm into `self.m` (with armature). The composite
     /// inertias are kept as (mass, first moment, rotational inertia about the frame origin)
     /// and moved to the parent by `h' = R h + m p`,
-    /// `J' = R J R^T - m [p]x^2 - [p]x [R h]x - [R h]x [p]x`.
+    /// `J' = R J R^T - m [p]x^2 - [p]x [R h]x - [R h]x [p]x`, summed as the symmetric
+    /// `R J R^T + m (|p|^2 1 - p p^T) + 2 (p . R h) 1 - (R h p^T + p (R h)^T)` (six entries).
     fn crba(&mut self, chain: &SerialChain, q: &[f64]) {
         let n = self.n;
         let wk = &mut self.work;
         wk.set_q(chain, q);
-        for (i, l) in chain.links.iter().enumerate() {
+        for (ic, l) in wk.ic.iter_mut().zip(&chain.links) {
             let p = &l.0;
-            wk.ic[i] = (
+            *ic = (
                 p[0],
                 V3::new(p[1], p[2], p[3]),
-                Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]),
+                [p[4], p[5], p[6], p[7], p[8], p[9]],
             );
         }
+        let ms = self.m.as_mut_slice();
         for i in (0..n).rev() {
-            // column i: F = Ic_i S_i = [J s; s x h], carried to the ancestors
+            // column i: F = Ic_i S_i = [J s; s x h], carried to the ancestors; the upper
+            // triangle (rows 0..=i of column i) is written, the lower mirrored below
             let s = wk.axis[i];
-            let (m, h, jm) = wk.ic[i];
-            let mut f = (jm * s, s.cross(&h));
-            self.m[(i, i)] = s.dot(&f.0) + chain.joints[i].armature;
-            let mut j = i;
-            while j > 0 {
-                f = wk.force_out(j, f);
-                j -= 1;
-                let mij = wk.axis[j].dot(&f.0);
-                self.m[(i, j)] = mij;
-                self.m[(j, i)] = mij;
+            let (m, h, j6) = wk.ic[i];
+            let [xx, xy, yy, xz, yz, zz] = j6;
+            let js = V3::new(
+                xx * s.x + xy * s.y + xz * s.z,
+                xy * s.x + yy * s.y + yz * s.z,
+                xz * s.x + yz * s.y + zz * s.z,
+            );
+            let mut f = (js, s.cross(&h));
+            let col = &mut ms[i * n..i * n + i + 1];
+            col[i] = s.dot(&f.0) + chain.joints[i].armature;
+            for j in (0..i).rev() {
+                f = wk.force_out(j + 1, f);
+                col[j] = wk.axis[j].dot(&f.0);
             }
             if i > 0 {
                 let r = wk.rot[i];
                 let pv = wk.pos[i];
                 let rh = r * h;
-                let px = pv.cross_matrix();
-                let rhx = rh.cross_matrix();
-                let jp = r * jm * r.transpose() - m * (px * px) - px * rhx - rhx * px;
+                // -m [p]x^2 - [p]x [g]x - [g]x [p]x = m (|p|^2 1 - p p') + 2 (p.g) 1 - (g p' + p g')
+                // with g = R h: a symmetric sum, added to the symmetric R J R^T entry by entry
+                let jm = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+                let jr = congruence_sym(&r, &jm);
+                let diag = m * pv.norm_squared() + 2.0 * pv.dot(&rh);
+                let e = |a: usize, b: usize| {
+                    let d = if a == b { diag } else { 0.0 };
+                    jr[(a, b)] + d - (m * pv[a] * pv[b] + (rh[a] * pv[b] + pv[a] * rh[b]))
+                };
+                let add = [e(0, 0), e(0, 1), e(1, 1), e(0, 2), e(1, 2), e(2, 2)];
                 let parent = &mut wk.ic[i - 1];
                 parent.0 += m;
                 parent.1 += rh + m * pv;
-                parent.2 += jp;
+                for (p, a) in parent.2.iter_mut().zip(add) {
+                    *p += a;
+                }
+            }
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                ms[i * n + j] = ms[j * n + i];
             }
         }
     }
