@@ -692,8 +692,11 @@ where
         }
         if r.is_ok() {
             let [k0, k1, k2, k3] = &k;
-            for i in 0..x.len() {
-                x[i] += h / 6.0 * (k0[i] + 2.0 * k1[i] + 2.0 * k2[i] + k3[i]);
+            let h6 = h / 6.0;
+            // zipped: no index checks
+            let ks = k0.iter().zip(k1).zip(k2).zip(k3);
+            for (xi, (((a, b), c), d)) in x.iter_mut().zip(ks) {
+                *xi += h6 * (a + 2.0 * b + 2.0 * c + d);
             }
         }
         ws.k = k;
