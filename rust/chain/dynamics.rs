@@ -52,7 +52,7 @@ struct Work {
     om: Vec<V3>,
     w: Vec<(V3, V3)>,
     alpha: Vec<(V3, V3)>,
-    /// Body wrenches (moment, force).
+    /// Body wrenches (moment, force); the CRBA's column forces `Ic_i S_i`.
     f: Vec<(V3, V3)>,
     /// Axes of the joints `0..=i` in link `i`'s frame (the body Jacobian), updated in place.
     jac: Vec<(V3, V3)>,
@@ -87,6 +87,9 @@ struct Work {
 #[derive(Debug, Clone)]
 struct RotCache {
     key: [u64; 7],
+    /// Whether the axis is `+z` exactly (the CRBA then reads components instead of products
+    /// with it: the same values).
+    z: bool,
     r0: Matrix3<f64>,
     r0k: Matrix3<f64>,
     r0k2: Matrix3<f64>,
@@ -142,6 +145,7 @@ impl Work {
                 RotCache {
                     // no joint has NaN bits everywhere: the first call fills the cache
                     key: [f64::NAN.to_bits(); 7],
+                    z: false,
                     r0: Matrix3::identity(),
                     r0k: Matrix3::zeros(),
                     r0k2: Matrix3::zeros(),
@@ -163,6 +167,7 @@ impl Work {
                 let r0 = j.origin.rotation.to_rotation_matrix().into_inner();
                 let k = j.axis.cross_matrix();
                 c.key = joint_key(j);
+                c.z = j.axis == V3::z();
                 c.r0 = r0;
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);
@@ -398,26 +403,42 @@ impl Dynamics {
         }
         let ms = self.m.as_mut_slice();
         for i in (0..n).rev() {
-            // column i: F = Ic_i S_i = [J s; s x h], carried to the ancestors; the upper
-            // triangle (rows 0..=i of column i) is written, the lower mirrored below
+            // column i: F_i = Ic_i S_i = [J s; s x h]; the columns i.. (in wk.f) are in frame i,
+            // row i of the upper triangle is S_i^T F_k (k >= i), then every column moves to the
+            // parent's frame at once (independent columns, not one column's chain of products;
+            // each column meets the same products in the same order, so the same bits). The
+            // lower triangle is mirrored below.
             let s = wk.axis[i];
             let (m, h, j6) = wk.ic[i];
             let [xx, xy, yy, xz, yz, zz] = j6;
-            let js = V3::new(
-                xx * s.x + xy * s.y + xz * s.z,
-                xy * s.x + yy * s.y + yz * s.z,
-                xz * s.x + yz * s.y + zz * s.z,
-            );
-            let mut f = (js, s.cross(&h));
-            let col = &mut ms[i * n..i * n + i + 1];
-            col[i] = s.dot(&f.0) + chain.joints[i].armature;
-            for j in (0..i).rev() {
-                f = wk.force_out(j + 1, f);
-                col[j] = wk.axis[j].dot(&f.0);
+            if wk.cache[i].z {
+                // s = z: J s, s x h and s . f are a column and components (the products with
+                // the zeros and the one give these values)
+                let js = V3::new(xz, yz, zz);
+                wk.f[i] = (js, V3::new(-h.y, h.x, 0.0));
+                ms[i * n + i] = js.z + chain.joints[i].armature;
+                for k in i + 1..n {
+                    ms[k * n + i] = wk.f[k].0.z;
+                }
+            } else {
+                let js = V3::new(
+                    xx * s.x + xy * s.y + xz * s.z,
+                    xy * s.x + yy * s.y + yz * s.z,
+                    xz * s.x + yz * s.y + zz * s.z,
+                );
+                wk.f[i] = (js, s.cross(&h));
+                ms[i * n + i] = s.dot(&js) + chain.joints[i].armature;
+                for k in i + 1..n {
+                    ms[k * n + i] = s.dot(&wk.f[k].0);
+                }
             }
             if i > 0 {
-                let r = wk.rot[i];
-                let pv = wk.pos[i];
+                let (r, pv) = (wk.rot[i], wk.pos[i]);
+                for f in &mut wk.f[i..n] {
+                    // X_i^T f (`Work::force_out`)
+                    let rf = r * f.1;
+                    *f = (r * f.0 + pv.cross(&rf), rf);
+                }
                 let rh = r * h;
                 // -m [p]x^2 - [p]x [g]x - [g]x [p]x = m (|p|^2 1 - p p') + 2 (p.g) 1 - (g p' + p g')
                 // with g = R h: a symmetric sum, added to the symmetric R J R^T entry by entry
