@@ -104,8 +104,8 @@ impl RobotModel for ChainModel {
             None => ws.theta_std.copy_from_slice(theta_d),
             Some(ix) => {
                 ws.theta_std.fill(0.0);
-                for (k, c) in ix.iter().enumerate() {
-                    ws.theta_std[*c] = theta_d[k];
+                for (&c, &t) in ix.iter().zip(theta_d) {
+                    ws.theta_std[c] = t;
                 }
             }
         }
@@ -120,8 +120,13 @@ impl RobotModel for ChainModel {
             s,
         );
         let yt_s = yt_s.as_slice();
-        for (k, o) in ws.yt_s.iter_mut().enumerate() {
-            *o = yt_s[indep.map_or(k, |ix| ix[k])];
+        match indep {
+            None => ws.yt_s.copy_from_slice(yt_s),
+            Some(ix) => {
+                for (o, &c) in ws.yt_s.iter_mut().zip(ix) {
+                    *o = yt_s[c];
+                }
+            }
         }
         (y_theta.as_slice(), ws.yt_s.as_slice())
     }
