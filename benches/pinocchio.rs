@@ -143,24 +143,28 @@ impl Drop for Pin {
     }
 }
 
-/// avservo's kernel `k` on `q` (the others as [`Pin::run`]), its result as a flat vector
-/// (the regressor's first 10 n columns: Pinocchio's has no armature or friction columns).
-fn avservo_kernel(
-    d: &mut Dynamics,
+/// avservo's kernel `k` on `q` (the others as [`Pin::run`]): its result, column-major.
+fn avservo_kernel<'d>(
+    d: &'d mut Dynamics,
     c: &SerialChain,
     k: i32,
     q: &[f64],
     v: &[f64],
     x: &[f64],
-) -> f64 {
+) -> &'d [f64] {
     match k {
-        0 => d.mass_matrix(c, q)[(0, 5)],
-        1 => d.forward_dynamics(c, q, v, x).map_or(f64::NAN, |a| a[0]),
-        2 => d.slotine_li(c, q, v, v, x)[0],
-        _ => d.regressor(c, q, v, v, x)[(0, 0)],
+        0 => d.mass_matrix(c, q).as_slice(),
+        1 => d
+            .forward_dynamics(c, q, v, x)
+            .expect("a valid chain")
+            .as_slice(),
+        2 => d.slotine_li(c, q, v, v, x).as_slice(),
+        _ => d.regressor(c, q, v, v, x).as_slice(),
     }
 }
 
+/// [`avservo_kernel`]'s result as Pinocchio's has it (the regressor's first 10 n columns:
+/// Pinocchio's has no armature or friction columns).
 fn avservo_result(
     d: &mut Dynamics,
     c: &SerialChain,
@@ -170,16 +174,8 @@ fn avservo_result(
     x: &[f64],
 ) -> Vec<f64> {
     let n = c.dof();
-    match k {
-        0 => d.mass_matrix(c, q).as_slice().to_vec(),
-        1 => d
-            .forward_dynamics(c, q, v, x)
-            .expect("a valid chain")
-            .as_slice()
-            .to_vec(),
-        2 => d.slotine_li(c, q, v, v, x).as_slice().to_vec(),
-        _ => d.regressor(c, q, v, v, x).as_slice()[..10 * n * n].to_vec(),
-    }
+    let r = avservo_kernel(d, c, k, q, v, x);
+    r[..r.len().min(10 * n * n)].to_vec()
 }
 
 /// ns per call of `iters` calls of avservo's kernel `k`, alternating the configurations.
@@ -196,7 +192,7 @@ fn time_avservo(
     let t0 = std::time::Instant::now();
     for it in 0..iters {
         let qi = std::hint::black_box(&q[(it + 1) & 1]);
-        sink += avservo_kernel(d, c, k, qi, v, x);
+        sink += avservo_kernel(d, c, k, qi, v, x)[0];
     }
     let el = t0.elapsed();
     std::hint::black_box(sink);
