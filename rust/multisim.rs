@@ -409,7 +409,9 @@ impl crate::plant::PlantModel for ChainPlant {
     fn workspace(&self) -> PlantWorkspace {
         ChainPlant::workspace(self)
     }
-    #[inline]
+    // always inlined (as the rest of the vector field), so that `Loop::field` compiles them in
+    // its copy for the CPU's instruction set (`crate::isa`)
+    #[inline(always)]
     fn observe(
         &self,
         ws: &mut PlantWorkspace,
@@ -424,7 +426,7 @@ impl crate::plant::PlantModel for ChainPlant {
         x.copy_from_slice(ws.x.as_slice());
         xdot.copy_from_slice(ws.xdot.as_slice());
     }
-    #[inline]
+    #[inline(always)]
     fn acceleration(
         &self,
         ws: &mut PlantWorkspace,
