@@ -665,6 +665,12 @@ where
         &ws.k[0]
     }
 
+    /// Whether the loop runs the x86-64-v3 copy ([`Self::isa`]).
+    #[inline(always)]
+    fn runs_v3(&self) -> bool {
+        cfg!(target_arch = "x86_64") && self.isa == Isa::X86_64V3
+    }
+
     /// One RK4 step from `(t, x)`, with `ws`'s first stage already the vector field at `(t, x)`
     /// ([`Self::first_stage`]); then clips theta_z into its bounds and checks the state.
     /// Allocation-free.
@@ -680,8 +686,14 @@ where
         let mut tmp = std::mem::take(&mut ws.tmp);
         let mut r = Ok(());
         for (stage, c) in [0.5 * h, 0.5 * h, h].into_iter().enumerate() {
-            for ((ti, xi), ki) in tmp.iter_mut().zip(x.iter()).zip(&k[stage]) {
-                *ti = xi + c * ki;
+            if self.runs_v3() {
+                // SAFETY: `isa` is x86-64-v3 only on a CPU that supports it
+                #[cfg(target_arch = "x86_64")]
+                unsafe {
+                    stage_input_v3(&mut tmp, x, &k[stage], c);
+                }
+            } else {
+                stage_input(&mut tmp, x, &k[stage], c);
             }
             let (done, next) = k.split_at_mut(stage + 1);
             let _ = done;
@@ -691,12 +703,15 @@ where
             }
         }
         if r.is_ok() {
-            let [k0, k1, k2, k3] = &k;
             let h6 = h / 6.0;
-            // zipped: no index checks
-            let ks = k0.iter().zip(k1).zip(k2).zip(k3);
-            for (xi, (((a, b), c), d)) in x.iter_mut().zip(ks) {
-                *xi += h6 * (a + 2.0 * b + 2.0 * c + d);
+            if self.runs_v3() {
+                // SAFETY: as above
+                #[cfg(target_arch = "x86_64")]
+                unsafe {
+                    rk4_combine_v3(x, &k, h6);
+                }
+            } else {
+                rk4_combine(x, &k, h6);
             }
         }
         ws.k = k;
@@ -840,5 +855,39 @@ where
         let mut s = Summary::new(tail_from);
         let div = self.run_observed(&mut s);
         s.finish(div)
+    }
+}
+
+/// An RK4 stage's input `out = x + c k` (zipped: no index checks).
+#[inline(always)]
+fn stage_input(out: &mut [f64], x: &[f64], k: &[f64], c: f64) {
+    for ((o, xi), ki) in out.iter_mut().zip(x).zip(k) {
+        *o = xi + c * ki;
+    }
+}
+
+/// The RK4 update `x += h6 (k0 + 2 k1 + 2 k2 + k3)`.
+#[inline(always)]
+fn rk4_combine(x: &mut [f64], k: &[Vec<f64>; 4], h6: f64) {
+    let [k0, k1, k2, k3] = k;
+    let ks = k0.iter().zip(k1).zip(k2).zip(k3);
+    for (xi, (((a, b), c), d)) in x.iter_mut().zip(ks) {
+        *xi += h6 * (a + 2.0 * b + 2.0 * c + d);
+    }
+}
+
+crate::isa::v3_fn! {
+    /// [`stage_input`] compiled for x86-64-v3 (the same bits, [`crate::isa`]).
+    #[allow(clippy::unused_unit)]
+    unsafe fn stage_input_v3(out: &mut [f64], x: &[f64], k: &[f64], c: f64) -> () {
+        stage_input(out, x, k, c)
+    }
+}
+
+crate::isa::v3_fn! {
+    /// [`rk4_combine`] compiled for x86-64-v3.
+    #[allow(clippy::unused_unit)]
+    unsafe fn rk4_combine_v3(x: &mut [f64], k: &[Vec<f64>; 4], h6: f64) -> () {
+        rk4_combine(x, k, h6)
     }
 }
