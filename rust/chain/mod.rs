@@ -703,6 +703,7 @@ impl Kinematics {
     }
 
     /// Position in the base frame of the point with offset `p` in link `link`'s frame.
+    #[inline(always)]
     pub fn point(&self, link: usize, p: &Vector3<f64>) -> Vector3<f64> {
         self.pos[link] + self.rot[link] * p
     }
