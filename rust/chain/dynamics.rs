@@ -52,12 +52,13 @@ struct Work {
     om: Vec<V3>,
     w: Vec<(V3, V3)>,
     alpha: Vec<(V3, V3)>,
-    /// Body wrenches (moment, force).
+    /// Body wrenches (moment, force); the CRBA's column forces `Ic_i S_i`.
     f: Vec<(V3, V3)>,
     /// Axes of the joints `0..=i` in link `i`'s frame (the body Jacobian), updated in place.
     jac: Vec<(V3, V3)>,
-    /// Composite inertias (mass, first moment, rotational inertia about the origin).
-    ic: Vec<(f64, V3, Matrix3<f64>)>,
+    /// Composite inertias (mass, first moment, rotational inertia about the origin as its
+    /// six entries `xx, xy, yy, xz, yz, zz`).
+    ic: Vec<(f64, V3, [f64; 6])>,
     /// Scratch torque.
     tau: Vec<f64>,
     /// Per-joint constants of the rotation (see [`Work::set_q`]).
@@ -86,6 +87,9 @@ struct Work {
 #[derive(Debug, Clone)]
 struct RotCache {
     key: [u64; 7],
+    /// Whether the axis is `+z` exactly (the CRBA then reads components instead of products
+    /// with it: the same values).
+    z: bool,
     r0: Matrix3<f64>,
     r0k: Matrix3<f64>,
     r0k2: Matrix3<f64>,
@@ -128,7 +132,7 @@ impl Work {
             alpha: vec![z; n],
             f: vec![z; n],
             jac: vec![z; n],
-            ic: vec![(0.0, V3::zeros(), Matrix3::zeros()); n],
+            ic: vec![(0.0, V3::zeros(), [0.0; 6]); n],
             tau: vec![0.0; n],
             cor: vec![z; n],
             uvec: vec![z; n],
@@ -141,6 +145,7 @@ impl Work {
                 RotCache {
                     // no joint has NaN bits everywhere: the first call fills the cache
                     key: [f64::NAN.to_bits(); 7],
+                    z: false,
                     r0: Matrix3::identity(),
                     r0k: Matrix3::zeros(),
                     r0k2: Matrix3::zeros(),
@@ -162,6 +167,7 @@ impl Work {
                 let r0 = j.origin.rotation.to_rotation_matrix().into_inner();
                 let k = j.axis.cross_matrix();
                 c.key = joint_key(j);
+                c.z = j.axis == V3::z();
                 c.r0 = r0;
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);
@@ -381,44 +387,80 @@ impl Dynamics {
     /// The composite rigid body algorithm into `self.m` (with armature). The composite
     /// inertias are kept as (mass, first moment, rotational inertia about the frame origin)
     /// and moved to the parent by `h' = R h + m p`,
-    /// `J' = R J R^T - m [p]x^2 - [p]x [R h]x - [R h]x [p]x`.
+    /// `J' = R J R^T - m [p]x^2 - [p]x [R h]x - [R h]x [p]x`, summed as the symmetric
+    /// `R J R^T + m (|p|^2 1 - p p^T) + 2 (p . R h) 1 - (R h p^T + p (R h)^T)` (six entries).
     fn crba(&mut self, chain: &SerialChain, q: &[f64]) {
         let n = self.n;
         let wk = &mut self.work;
         wk.set_q(chain, q);
-        for (i, l) in chain.links.iter().enumerate() {
+        for (ic, l) in wk.ic.iter_mut().zip(&chain.links) {
             let p = &l.0;
-            wk.ic[i] = (
+            *ic = (
                 p[0],
                 V3::new(p[1], p[2], p[3]),
-                Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]),
+                [p[4], p[5], p[6], p[7], p[8], p[9]],
             );
         }
+        let ms = self.m.as_mut_slice();
         for i in (0..n).rev() {
-            // column i: F = Ic_i S_i = [J s; s x h], carried to the ancestors
+            // column i: F_i = Ic_i S_i = [J s; s x h]; the columns i.. (in wk.f) are in frame i,
+            // row i of the upper triangle is S_i^T F_k (k >= i), then every column moves to the
+            // parent's frame at once (independent columns, not one column's chain of products;
+            // each column meets the same products in the same order, so the same bits). The
+            // lower triangle is mirrored below.
             let s = wk.axis[i];
-            let (m, h, jm) = wk.ic[i];
-            let mut f = (jm * s, s.cross(&h));
-            self.m[(i, i)] = s.dot(&f.0) + chain.joints[i].armature;
-            let mut j = i;
-            while j > 0 {
-                f = wk.force_out(j, f);
-                j -= 1;
-                let mij = wk.axis[j].dot(&f.0);
-                self.m[(i, j)] = mij;
-                self.m[(j, i)] = mij;
+            let (m, h, j6) = wk.ic[i];
+            let [xx, xy, yy, xz, yz, zz] = j6;
+            if wk.cache[i].z {
+                // s = z: J s, s x h and s . f are a column and components (the products with
+                // the zeros and the one give these values)
+                let js = V3::new(xz, yz, zz);
+                wk.f[i] = (js, V3::new(-h.y, h.x, 0.0));
+                ms[i * n + i] = js.z + chain.joints[i].armature;
+                for k in i + 1..n {
+                    ms[k * n + i] = wk.f[k].0.z;
+                }
+            } else {
+                let js = V3::new(
+                    xx * s.x + xy * s.y + xz * s.z,
+                    xy * s.x + yy * s.y + yz * s.z,
+                    xz * s.x + yz * s.y + zz * s.z,
+                );
+                wk.f[i] = (js, s.cross(&h));
+                ms[i * n + i] = s.dot(&js) + chain.joints[i].armature;
+                for k in i + 1..n {
+                    ms[k * n + i] = s.dot(&wk.f[k].0);
+                }
             }
             if i > 0 {
-                let r = wk.rot[i];
-                let pv = wk.pos[i];
+                let (r, pv) = (wk.rot[i], wk.pos[i]);
+                for f in &mut wk.f[i..n] {
+                    // X_i^T f (`Work::force_out`)
+                    let rf = r * f.1;
+                    *f = (r * f.0 + pv.cross(&rf), rf);
+                }
                 let rh = r * h;
-                let px = pv.cross_matrix();
-                let rhx = rh.cross_matrix();
-                let jp = r * jm * r.transpose() - m * (px * px) - px * rhx - rhx * px;
+                // -m [p]x^2 - [p]x [g]x - [g]x [p]x = m (|p|^2 1 - p p') + 2 (p.g) 1 - (g p' + p g')
+                // with g = R h: a symmetric sum, added to the symmetric R J R^T entry by entry
+                let jm = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
+                let jr = congruence_sym(&r, &jm);
+                let diag = m * pv.norm_squared() + 2.0 * pv.dot(&rh);
+                let e = |a: usize, b: usize| {
+                    let d = if a == b { diag } else { 0.0 };
+                    jr[(a, b)] + d - (m * pv[a] * pv[b] + (rh[a] * pv[b] + pv[a] * rh[b]))
+                };
+                let add = [e(0, 0), e(0, 1), e(1, 1), e(0, 2), e(1, 2), e(2, 2)];
                 let parent = &mut wk.ic[i - 1];
                 parent.0 += m;
                 parent.1 += rh + m * pv;
-                parent.2 += jp;
+                for (p, a) in parent.2.iter_mut().zip(add) {
+                    *p += a;
+                }
+            }
+        }
+        for i in 0..n {
+            for j in i + 1..n {
+                ms[i * n + j] = ms[j * n + i];
             }
         }
     }
