@@ -244,9 +244,10 @@ def test_the_core_reports_the_runs_and_the_time_reached():
 
 
 @contextlib.contextmanager
-def _interrupt_when(started: int):
-    """Requests a stop (as Ctrl-C does) once the ``started``-th run from now has begun; the
-    watcher ends with the block."""
+def _interrupt_when(started: int, reached: float = 0.5):
+    """Requests a stop (as Ctrl-C does) once the ``started``-th run from now has reached
+    ``reached`` s of simulated time (past a few recorded rows, whatever the machine's speed);
+    the watcher ends with the block."""
     import threading
 
     from avservo import _core
@@ -257,7 +258,7 @@ def _interrupt_when(started: int):
     def watch() -> None:
         while not done.wait(0.002):
             runs, t = _core.progress()
-            if runs - first >= started and t > 0:
+            if runs - first >= started and t >= reached:
                 _core.request_interrupt()
                 return
 
