@@ -468,6 +468,38 @@ fn damped_jacobian_inverse() {
     assert!(dls.inverse(&bad).is_none());
 }
 
+/// Between a singularity and the threshold the damping follows
+/// `mu^2 = (1 - (sigma_min / threshold)^2) max_damping^2`, and `J^# = J^T (J J^T + mu^2 I)^-1`
+/// scales each singular direction by `sigma / (sigma^2 + mu^2)`: checked on `J = U S V^T` with
+/// known singular values (a linear ramp `1 - sigma_min / threshold` differs by up to a quarter
+/// of `max_damping^2`).
+#[test]
+fn damping_ramps_with_the_square_of_the_singular_value_ratio() {
+    use nalgebra::Rotation3;
+    let dls = Dls::default();
+    let u = Rotation3::from_euler_angles(0.3, -0.7, 1.1).into_inner();
+    let v = Rotation3::from_euler_angles(-1.2, 0.4, 0.9).into_inner();
+    for r in [0.1, 0.3, 0.5, 0.7, 0.9] {
+        let smin = r * dls.threshold;
+        let sv = Vector3::new(0.6, 0.2, smin);
+        let j = u * Matrix3::from_diagonal(&sv) * v.transpose();
+        let (inv, mu) = dls.inverse(&j).unwrap();
+        let mu2 = (1.0 - r * r) * dls.max_damping * dls.max_damping;
+        // min_singular_value is accurate to about sqrt(eps) sigma_max (its doc comment)
+        assert!(
+            (mu - mu2.sqrt()).abs() < 1e-6 * dls.max_damping,
+            "ratio {r}: mu {mu}, expected {}",
+            mu2.sqrt()
+        );
+        let d = sv.map(|s| s / (s * s + mu2));
+        let expected = v * Matrix3::from_diagonal(&d) * u.transpose();
+        assert!(
+            (inv - expected).amax() < 1e-6 * expected.amax(),
+            "ratio {r}"
+        );
+    }
+}
+
 // ---------------------------------------------------------------------------------------------
 // Configuration errors and runtime failures
 // ---------------------------------------------------------------------------------------------
