@@ -167,9 +167,6 @@ class _Loop:
     def measure(self, q: NDArray[np.float64], qd: NDArray[np.float64]) -> tuple[Any, Any]:
         raise NotImplementedError
 
-    def _core_scenario(self) -> Any:
-        raise NotImplementedError
-
     tz_bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     def bound_side(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -204,7 +201,7 @@ class _Loop:
     def _from_core(self, controller: str) -> None:
         """Builds the loop in the core once (:class:`avservo._core.LinearLoop`), and reads its
         layout, initial state and depth bounds from it."""
-        self._core_dict = self._core_scenario()
+        self._core_dict = _core_dict(self.scenario)
         self._core_loop = _core.LinearLoop(self.kind, self._core_dict)
         n, nd, nk, nz = self._core_loop.layout()
         self.n, self.sizes = n, (nd, nk, nz)
@@ -272,11 +269,6 @@ class _ChainLoop(_Loop):
             ]
         return x, xd
 
-    def _core_scenario(self) -> Any:
-        from .chain_run import _run_dict
-
-        return _run_dict(self.scenario, [])  # the sampling is not part of the dict
-
     def inertia(self, q: Any) -> NDArray[np.float64]:
         if "pts" not in self.__dict__:
             self._measurement_model()
@@ -304,15 +296,22 @@ class _PaperLoop(_Loop):
     def inertia(self, q: Any) -> NDArray[np.float64]:
         return np.asarray(_core.arm3_model(self.robot, "inertia", list(q)))
 
-    def _core_scenario(self) -> Any:
-        return self.scenario._to_core()  # the sampling is not part of the dict
-
 
 _ADAPT = {
     "paper": (True, True, True),
     "no_adaptation": (False, False, False),
     "fixed_depth": (True, True, False),
 }
+
+
+def _core_dict(sc: Any) -> dict[str, Any]:
+    """The scenario's dict for the core's continuous-time loop and its runs (the sampling is
+    not part of it: a sampled run takes it separately)."""
+    if sc.is_chain:
+        from .chain_run import _run_dict
+
+        return _run_dict(sc, [])
+    return sc._to_core()
 
 
 def _loop(sc: Any, controller: str = "paper") -> _Loop:
@@ -672,9 +671,7 @@ def _own_run(sc: Any, controller: str, duration: float, lp: _Loop | None = None)
     from .simulate import ADAPTIVE_VARIANTS
 
     span = min(float(sc.duration), duration)
-    if lp is None:
-        lp = _loop(sc, controller)
-    d = lp.core_dict(duration=span)
+    d = {**(_core_dict(sc) if lp is None else lp._core_dict), "duration": span}
     try:
         if sc.sampling is None:
             _core.chain_simulate(d, 1) if sc.is_chain else _core.simulate(d)

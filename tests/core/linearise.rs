@@ -17,13 +17,9 @@ fn rel(a: &DMatrix<f64>, b: &DMatrix<f64>) -> f64 {
 }
 
 /// A moving state near the start: q0 and the estimates, a joint speed on every joint.
-fn moving<P, R, C, S>(sim: &Loop<P, R, C, S>) -> Vec<f64>
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
+fn moving<P: Coupled<R>, R: RobotModel, C: CameraModel<R>, S: Sizes>(
+    sim: &Loop<P, R, C, S>,
+) -> Vec<f64> {
     let mut s = sim.x0.as_slice().to_vec();
     let n = sim.layout.n;
     for i in 0..n {
@@ -48,13 +44,10 @@ fn inputs(lin: &Linearisation, n: usize, m2: usize, nt: usize) -> DMatrix<f64> {
 
 /// The chain rule: jc = g W (the controller through the measurement), and the loop's rows are
 /// [qd; qdd(q, qd, u(s)); rates(s)] with d qdd/ds = the plant's own columns + B du/ds.
-fn composes<P, R, C, S>(sim: &Loop<P, R, C, S>, label: &str)
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
+fn composes<P: Coupled<R>, R: RobotModel, C: CameraModel<R>, S: Sizes>(
+    sim: &Loop<P, R, C, S>,
+    label: &str,
+) {
     let l = sim.layout;
     let (n, len) = (l.n, l.len());
     let nt = len - 2 * n;
@@ -95,13 +88,10 @@ where
 }
 
 /// A component with side +1 is differenced at s + h and s + 2h, never below s.
-fn one_sided<P, R, C, S>(sim: &Loop<P, R, C, S>, label: &str)
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
+fn one_sided<P: Coupled<R>, R: RobotModel, C: CameraModel<R>, S: Sizes>(
+    sim: &Loop<P, R, C, S>,
+    label: &str,
+) {
     let l = sim.layout;
     let len = l.len();
     let s = moving(sim);
@@ -126,13 +116,10 @@ where
 }
 
 /// A variant that adapts nothing has no rates: the estimates' rows are zero.
-fn unadapted<P, R, C, S>(sim: &Loop<P, R, C, S>, label: &str)
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
+fn unadapted<P: Coupled<R>, R: RobotModel, C: CameraModel<R>, S: Sizes>(
+    sim: &Loop<P, R, C, S>,
+    label: &str,
+) {
     let l = sim.layout;
     let (n, len) = (l.n, l.len());
     let s = moving(sim);
