@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo import batch
-from avservo.result import ARRAY_FIELDS
+from avservo.run import batch
+from avservo.run.result import ARRAY_FIELDS
 
 DURATION = 0.5  # s: 501 steps per run, a few ms each
 
@@ -376,7 +376,7 @@ def test_gil_is_released_during_the_batch(monkeypatch, summary):
 def test_the_chunks_of_a_batch_partition_it(n, size):
     """Each scenario is in exactly one chunk, in order, none larger than the chunk size (an
     overlap would run a scenario twice and count it twice on the progress bar)."""
-    from avservo.batch import _chunks
+    from avservo.run.batch import _chunks
 
     parts = _chunks(n, size)
     assert [i for r in parts for i in r] == list(range(n))

@@ -13,7 +13,6 @@ import pytest
 
 import avservo
 from avservo import _core, cli
-from avservo.chain_run import simulate_chain
 
 PRESETS = list(_core.chain_scenario_names())
 
@@ -161,7 +160,7 @@ def test_bad_values_name_the_field(mutate, fld, fragment):
     sc = _short("ur5-triangle", 0.01)
     mutate(sc)
     with pytest.raises(avservo.ConfigError) as e:
-        simulate_chain(sc)
+        avservo.simulate(sc)
     assert e.value.field == fld, str(e.value)
     assert fld in str(e.value) and fragment in str(e.value)
 
@@ -174,18 +173,16 @@ def test_gain_sizes_follow_the_parameterisation():
     assert len(info["theta_z0"]) == nz and len(info["theta_z_min"]) == nz
     assert set(info["quantity_names"]) >= {"camera.x", "alpha_x", "u0"}
     sc.gains.l_d, sc.gains.l_k, sc.gains.l_z = [1.0] * nd, [1e-3] * nk, np.eye(nz) * 1e-3
-    res = simulate_chain(sc)
+    res = avservo.simulate(sc)
     assert res.theta_d.shape[1] == nd and res.theta_k.shape[1] == nk and res.theta_z.shape[1] == nz
     sc.gains.l_k = [1e-3] * (nk + 1)
     with pytest.raises(avservo.ConfigError, match=f"gains.l_k: expected a scalar, {nk} diagonal"):
-        simulate_chain(sc)
+        avservo.simulate(sc)
 
 
-def test_bad_record_every_and_scenario():
+def test_bad_record_every():
     with pytest.raises(avservo.ConfigError, match="record_every"):
-        simulate_chain(_short("ur5", 0.01), record_every=0)
-    with pytest.raises(avservo.ConfigError, match="Scenario"):
-        simulate_chain(avservo.paper_scenario())
+        avservo.simulate(_short("ur5", 0.01), record_every=0)
 
 
 # ------------------------------------------------------------------------------------ runs
@@ -194,8 +191,8 @@ def test_bad_record_every_and_scenario():
 @pytest.mark.parametrize("name", PRESETS)
 def test_short_run_is_deterministic_and_v_non_increasing(name):
     sc = _short(name)
-    a = simulate_chain(sc, record_every=10)
-    b = simulate_chain(sc, record_every=10)
+    a = avservo.simulate(sc, record_every=10)
+    b = avservo.simulate(sc, record_every=10)
     assert a == b  # bit-identical
     n, m = sc.dof, len(sc.points)
     rows = 201
@@ -230,7 +227,7 @@ def test_simulate_dispatches_to_chain():
     sc = _short("ur5", 0.1)
     res = avservo.simulate(sc)
     assert isinstance(res, avservo.SimResult) and len(res) == 101
-    assert res == simulate_chain(sc)
+    assert res == avservo.simulate(sc)
     assert res.scenario is not sc and res.scenario.name == "ur5"
 
 
@@ -247,7 +244,7 @@ def test_ur5_triangle_converges():
     purpose, re-measure these two numbers."""
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 10.0
-    res = simulate_chain(sc, record_every=10)
+    res = avservo.simulate(sc, record_every=10)
     e = res.point_errors
     assert np.allclose(e[0], 25.0)
     late = res.max_error_after(1.0)
@@ -263,7 +260,7 @@ def test_callback_redundancy_matches_the_builtin():
     numerically (central differences), which changes q by round-off only."""
     sc = _short("ur5", 0.5)
     q0 = np.array(sc.q0)
-    base = simulate_chain(sc, record_every=10)
+    base = avservo.simulate(sc, record_every=10)
     calls = []
 
     def psi(q):
@@ -273,11 +270,11 @@ def test_callback_redundancy_matches_the_builtin():
 
     cb = sc.copy()
     cb.redundancy = avservo.Redundancy.callback(psi, lambda q: -2.0 * np.eye(6))
-    res = simulate_chain(cb, record_every=10)
+    res = avservo.simulate(cb, record_every=10)
     assert res == base
     assert len(calls) >= 4 * 500  # every RK4 stage of every step
     cb.redundancy = avservo.Redundancy.callback(psi)
-    num = simulate_chain(cb, record_every=10)
+    num = avservo.simulate(cb, record_every=10)
     assert np.abs(num.q - base.q).max() < 1e-10
 
 
@@ -293,19 +290,19 @@ def test_callback_exception_propagates():
     sc = _short("ur5", 0.1)
     sc.redundancy = avservo.Redundancy.callback(psi)
     with pytest.raises(Boom, match="from psi"):
-        simulate_chain(sc)
+        avservo.simulate(sc)
     sc.redundancy = avservo.Redundancy.callback(lambda q: np.zeros(5))
     with pytest.raises(avservo.ConfigError, match=r"redundancy.psi.*shape \(6,\)"):
-        simulate_chain(sc)
+        avservo.simulate(sc)
 
 
 def test_divergence_carries_a_partial_result():
     sc = _short("ur5", 5.0)
     sc.dt = 0.05  # far too coarse for these gains
     with pytest.raises(avservo.ConfigError, match="too stiff"):  # refused before the first step
-        simulate_chain(sc)
+        avservo.simulate(sc)
     with pytest.raises(avservo.DivergenceError) as e:
-        simulate_chain(sc, check_stiffness=False)
+        avservo.simulate(sc, check_stiffness=False)
     p = e.value.partial
     assert isinstance(p, avservo.SimResult) and 0 < len(p) < 101
     assert p.t[-1] <= e.value.t and np.all(np.isfinite(p.q))
@@ -368,7 +365,7 @@ def test_chain_figures(tmp_path):
     matplotlib.use("Agg")
     from avservo import plot
 
-    res = simulate_chain(_short("ur5-triangle", 1.0), record_every=10)
+    res = avservo.simulate(_short("ur5-triangle", 1.0), record_every=10)
     fig = plot.plot_chain_image(res)
     ax = fig.axes[0]
     assert ax.yaxis_inverted() and "px" in ax.get_xlabel() and "px" in ax.get_ylabel()
@@ -486,7 +483,7 @@ def test_a_users_urdf_end_to_end():
     sc.estimate.initial = initial
     info = sc.info()
     assert not np.allclose(info["theta_k0"], info["theta_k_true"])
-    res = simulate_chain(sc, record_every=10)
+    res = avservo.simulate(sc, record_every=10)
     assert np.allclose(res.point_errors[0], 25.0)  # x_d(0) = centre + (0, radius)
     assert res.max_error_after(5.0).max() < 0.5, res.max_error_after(5.0)
     assert np.diff(res.lyapunov).max() <= V_RTOL * res.lyapunov[0]
@@ -518,7 +515,7 @@ def test_chain_controller_matches_the_simulation():
     recorded states of a run, its torque equals the recorded one bit for bit; ``step`` advances
     its own estimates by dt times the rates (explicit Euler) and leaves them inside the bounds."""
     sc = _short("ur5-triangle", 0.05)
-    res = simulate_chain(sc)
+    res = avservo.simulate(sc)
     ctl = avservo.AdaptiveController(sc)
     est0 = ctl.estimates
     for k in (0, 17, 50):

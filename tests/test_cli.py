@@ -357,16 +357,16 @@ def test_compare_prints_its_table_without_out(tmp_path):
 def test_the_summary_says_n_a_singular_and_judges_v_with_its_tolerance(capsys):
     sc = _short_paper(0.3)  # ends before 0.5 s: no "peak after 0.5 s"
     res = avservo.simulate(sc)
-    cli._print_summary("t", res, [], 0.1, 0.2)
+    cli.output._print_summary("t", res, [], 0.1, 0.2)
     out = capsys.readouterr().out
     line = next(x for x in out.splitlines() if "after 0.5 s" in x)
     assert line.split()[-1] == "n/a" and "None" not in out
     assert "yes (no recorded step increases it)" in out
     v0 = float(res.lyapunov[0])
-    for rise, verdict in ((2e-9, "yes up to the discretisation"), (2 * cli.V_RTOL, "NO")):
+    for rise, verdict in ((2e-9, "yes up to the discretisation"), (2 * cli.output.V_RTOL, "NO")):
         res.lyapunov = res.lyapunov.copy()
         res.lyapunov[100] = res.lyapunov[99] + rise * v0
-        assert cli._v_verdict(res).startswith(verdict), rise
+        assert cli.output._v_verdict(res).startswith(verdict), rise
 
 
 def test_the_title_counts_points_in_the_singular(tmp_path):
@@ -380,10 +380,10 @@ def test_v_tolerance_covers_the_hold_of_the_ideal_sampled_loop():
     """V_RTOL's premise: the ideal 2 kHz loop (zero-order hold) raises V by far less (measured
     2.8e-9 V(0)); the realistic presets' noise and latency by far more."""
     ideal = avservo.simulate(avservo.scenario("paper_ideal"))
-    assert 0 < ideal.lyapunov_increase() < cli.V_RTOL / 100
+    assert 0 < ideal.lyapunov_increase() < cli.output.V_RTOL / 100
     sc = avservo.scenario("paper_realistic")
     sc.duration = 5.0
-    assert avservo.simulate(sc).lyapunov_increase() > 100 * cli.V_RTOL
+    assert avservo.simulate(sc).lyapunov_increase() > 100 * cli.output.V_RTOL
 
 
 # ------------------------------------------------------------------------------ your own arm
@@ -419,7 +419,7 @@ def test_compare_a_users_urdf_designs_for_the_sampled_loop(monkeypatch, capsys):
     urdf = str(avservo.data_path("ur5.urdf"))
     args = ["compare", "--urdf", urdf, "--tip", "tool0", "--point", "tool0", "--duration", "0.05"]
     assert cli.main([*args, "--controllers", "paper,ibvs"]) == 0
-    assert seen["sampling"].control_rate_hz == cli.COMPARE_CONTROL_RATE_HZ and seen["duration"] == 0.05
+    assert seen["sampling"].control_rate_hz == cli.compare.COMPARE_CONTROL_RATE_HZ and seen["duration"] == 0.05
     out = capsys.readouterr().out
     assert "| paper |" in out and "| ibvs |" in out
 

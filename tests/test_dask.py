@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.result import ARRAY_FIELDS
+from avservo.run.result import ARRAY_FIELDS
 
 distributed = pytest.importorskip("distributed")
 

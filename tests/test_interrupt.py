@@ -27,7 +27,7 @@ chain = avservo.scenario("ur5-triangle"); chain.duration = 400.0
 short_chain = chain.copy(); short_chain.duration = 4.0  # 100 of them: about 8 s
 many = [paper] * 2000                                          # 2000 runs of 20 s: about 20 s
 
-from avservo import batch                      # a batch says "running" when its runs start
+from avservo.run import batch                      # a batch says "running" when its runs start
 _dispatch = batch._dispatch
 def dispatch(*a, **k):
     print("running", flush=True)

@@ -28,7 +28,6 @@ import avservo
 
 mujoco = pytest.importorskip("mujoco", reason="the MuJoCo plant needs MuJoCo (pip install mujoco)")
 from avservo import mujoco_chain  # noqa: E402
-from avservo.chain_run import simulate_chain  # noqa: E402
 
 
 def _random_chain(seed: int) -> avservo.SerialChain:
@@ -117,6 +116,6 @@ def test_controller_drives_mujoco():
     assert np.allclose(res.point_errors[0], 25.0)
     assert res.max_error_after(2.0).max() < 0.25, res.max_error_after(2.0)
     assert res.lyapunov[-1] < 0.7 * res.lyapunov[0]
-    ours = simulate_chain(sc)
+    ours = avservo.simulate(sc)
     assert np.abs(res.x - ours.x).max() < 0.5
     assert np.abs(res.x[-1] - ours.x[-1]).max() < 0.01

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.result import ARRAY_FIELDS, IMAGE_FIELDS
+from avservo.run.result import ARRAY_FIELDS, IMAGE_FIELDS
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "benches"))
 nr = pytest.importorskip("numpy_reference", reason="benches/numpy_reference.py cannot be imported")

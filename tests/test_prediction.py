@@ -275,7 +275,7 @@ def test_a_path_without_motion_excites_only_gravity(paper):
 def test_the_gram_matrices_are_the_time_averages_of_the_regressors(paper):
     """Against the regressors of the Python API (Y_d of Property 3, Y_k and Y_z of Property 4)
     summed by the trapezoid rule, with a weight."""
-    res = dataclasses.replace(paper, **{k: getattr(paper, k)[:201] for k in avservo.result.ARRAY_FIELDS})
+    res = dataclasses.replace(paper, **{k: getattr(paper, k)[:201] for k in avservo.run.result.ARRAY_FIELDS})
     pred = res.prediction()
     wd = np.array([[2.0, 0.3, 0.0], [0.3, 1.0, 0.0], [0.0, 0.0, 0.5]])
     wi = np.array([[1.5, -0.2], [-0.2, 0.7]])
@@ -359,7 +359,7 @@ def test_summary_of_a_short_run_says_none_where_undefined():
     s = res.summary()
     assert s["peak_error_after_0.5s_px"] is None
     assert all(v is None or math.isfinite(v) for v in s.values())
-    empty = dataclasses.replace(res, **{k: getattr(res, k)[:0] for k in avservo.result.ARRAY_FIELDS})
+    empty = dataclasses.replace(res, **{k: getattr(res, k)[:0] for k in avservo.run.result.ARRAY_FIELDS})
     s = empty.summary()
     assert s["final_error_px"] is None and s["peak_torque_Nm"] is None
     assert all(s[k] is None for k in avservo.learning.PREDICTION_SUMMARY_KEYS)

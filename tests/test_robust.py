@@ -14,7 +14,6 @@ import pytest
 
 import avservo
 from avservo import ConfigError, DivergenceError
-from avservo.chain_run import simulate_chain
 
 
 @pytest.fixture
@@ -86,7 +85,7 @@ def test_record_every_is_the_knob_when_set(limit):
         avservo.simulate_many([sc], record_every=2)
     assert e.value.field == "record_every"
     with pytest.raises(ConfigError) as e:
-        simulate_chain(short(avservo.scenario("ur5"), 0.5), record_every=2)
+        avservo.simulate(short(avservo.scenario("ur5"), 0.5), record_every=2)
     assert e.value.field == "record_every"
 
 
@@ -170,7 +169,7 @@ def test_sweep_refuses_huge_samples_at_once():
 
     base = short(avservo.paper_scenario())
     t0 = time.perf_counter()
-    for samples in (10**20, avservo.batch.MAX_RUNS + 1):
+    for samples in (10**20, avservo.run.batch.MAX_RUNS + 1):
         with pytest.raises(ConfigError) as e:
             avservo.sweep(base, {"camera.distance": avservo.Uniform(-0.1, 0.1)}, samples=samples)
         assert e.value.field == "samples"

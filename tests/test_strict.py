@@ -15,7 +15,6 @@ import pytest
 
 import avservo
 from avservo._strict import is_strict
-from avservo.chain_run import simulate_chain
 
 # ------------------------------------------------------------------------------------ fields
 
@@ -97,10 +96,11 @@ def _misspelled(field: str) -> str:
 
 def test_every_configuration_dataclass_is_strict():
     found = set()
-    for info in pkgutil.iter_modules(avservo.__path__):
-        if info.name in ("plot", "animate", "mujoco_plant", "mujoco_chain", "__main__"):
-            continue  # optional dependencies; they define no configuration dataclasses
-        mod = importlib.import_module(f"avservo.{info.name}")
+    for info in pkgutil.walk_packages(avservo.__path__, "avservo."):
+        parts = info.name.split(".")
+        if parts[1] in ("plot", "plants", "cli", "__main__", "mujoco_plant", "mujoco_chain", "animate"):
+            continue  # optional dependencies or the command line: no configuration dataclasses
+        mod = importlib.import_module(info.name)
         for name, cls in inspect.getmembers(mod, inspect.isclass):
             if cls.__module__ == mod.__name__ and dataclasses.is_dataclass(cls):
                 found.add(name)
@@ -397,7 +397,7 @@ def test_float32_where_a_scalar_or_a_vector_is_expected():
         (lambda: avservo.Normal(True), "Normal.std"),
         (lambda: avservo.simulate_many([_paper()], record_every=2**64), "record_every"),
         (lambda: avservo.simulate_many([_paper()], workers=2.0), "workers"),
-        (lambda: simulate_chain(_chain(), record_every=2**64), "record_every"),
+        (lambda: avservo.simulate(_chain(), record_every=2**64), "record_every"),
         (lambda: avservo.sweep(_paper(), {"q0": avservo.Uniform(0, 1)}, samples=2.5), "samples"),
         (lambda: avservo.sweep(_paper(), {"q0": avservo.Uniform(0, 1)}, seed=-1), "seed"),
         (lambda: avservo.compare(_paper(), "paper"), "controllers"),

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.batch import SUMMARY_FIELDS
+from avservo.run.batch import SUMMARY_FIELDS
 
 pd = pytest.importorskip("pandas")
 
@@ -412,7 +412,7 @@ def test_progress_false_is_silent(capsys):
 
 
 def test_progress_default_is_silent_when_not_on_a_terminal(capsys, monkeypatch):
-    from avservo import batch
+    from avservo.run import batch
 
     monkeypatch.setattr(batch, "_expected_seconds", lambda *a: 100.0)  # a "long" batch
     avservo.sweep(_base(0.05), {"camera.distance": avservo.Uniform(-0.1, 0.1)}, samples=40)
@@ -424,7 +424,7 @@ def test_progress_default_on_a_terminal_only_for_long_batches(capsys, monkeypatc
     pytest.importorskip("tqdm")
     import sys
 
-    from avservo import batch
+    from avservo.run import batch
 
     monkeypatch.setattr(sys.stderr, "isatty", lambda: True)
     vary = {"camera.distance": avservo.Uniform(-0.1, 0.1)}

@@ -21,20 +21,20 @@ from __future__ import annotations
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
 from .baselines import IBVS, ComputedTorque
-from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
-from .compare import Comparison, compare
-from .controller import AdaptiveController, ControlOutput
-from .learning import Excitation, Prediction
+from .control.controller import AdaptiveController, ControlOutput
 from .memory import memory_limit, set_memory_limit
 from .rendered import DetectionLog, Marker, RenderedCamera
-from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
+from .run.batch import SUMMARY_FIELDS, simulate_many, summarize_many
+from .run.compare import Comparison, compare
+from .run.learning import Excitation, Prediction
+from .run.result import SimResult
+from .run.simulate import simulate
+from .run.sweep import Grid, Normal, Uniform, sweep
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
-from .simulate import simulate
-from .sweep import Grid, Normal, Uniform, sweep
 
 __all__ = [
     "__version__",
@@ -96,23 +96,19 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 # Section IV (several feature points on a generic chain): configured by avservo.multi
 from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
-from . import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
 from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .chain import InertiaRepairWarning  # noqa: E402
+from .chain_estimate import ChainEstimate  # noqa: E402
+from .chain_gains import ChainBounds, ChainGains  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
-from .multi import (  # noqa: E402
-    ChainBounds,
-    ChainEstimate,
-    ChainGains,
-    FeaturePoint,
-    PinholeCamera,
-    Redundancy,
-)
 from .null_space import design_redundancy  # noqa: E402
+from .pinhole import FeaturePoint, PinholeCamera  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
 from .random_arm import random_arm  # noqa: E402
+from .redundancy import Redundancy  # noqa: E402
+from .run import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [

@@ -265,7 +265,7 @@ class LinearLoop:
     (``rust/linearise.rs``)."""
 
     def __init__(self, kind: str, scenario: dict[str, Any]) -> None:
-        """``kind`` "paper" (``Scenario._to_core``) or "chain" (``chain_run._run_dict``)."""
+        """``kind`` "paper" (``Scenario._to_core``) or "chain" (``Scenario._run_core``)."""
     def x0(self) -> _F64:
         """The state at t = 0, ``[q0, qd0, theta_d, theta_k, theta_z]``."""
     def layout(self) -> tuple[int, int, int, int]:

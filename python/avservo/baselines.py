@@ -40,7 +40,26 @@ from ._strict import strict
 from .camera import Camera
 from .robot import Anthropomorphic3
 
-__all__ = ["IBVS", "ComputedTorque", "BASELINE_NAMES", "baseline_by_name"]
+__all__ = [
+    "IBVS",
+    "ComputedTorque",
+    "ADAPTIVE_VARIANTS",
+    "BASELINE_NAMES",
+    "DEFAULT_CONTROLLERS",
+    "baseline_by_name",
+]
+
+#: The paper's controller and its variants, by name: which adaptation laws are on.
+ADAPTIVE_VARIANTS = {
+    "paper": {"dynamics": True, "kinematics": True, "depth": True},
+    "no_adaptation": {"dynamics": False, "kinematics": False, "depth": False},
+    "fixed_depth": {"dynamics": True, "kinematics": True, "depth": False},
+}
+
+#: The controllers compared by default: the paper's, without adaptation, with the depth held
+#: at its initial estimate, classical IBVS (true depth, computed-torque inner loop on the
+#: nominal model) and computed torque with the exact model (the upper bound).
+DEFAULT_CONTROLLERS = ("paper", "no_adaptation", "fixed_depth", "ibvs", "computed_torque")
 
 
 @strict
@@ -147,7 +166,8 @@ class IBVS:
 
     def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
         """The settings for a chain scenario of n joints and m points (``chain_simulate_ibvs``)."""
-        from .multi import PinholeCamera, _chain_to_core, _points_to_core
+        from .chain_estimate import _chain_to_core
+        from .pinhole import PinholeCamera, _points_to_core
 
         n, m = scenario.dof, len(scenario.points)
         depth = self._depth_kind()

@@ -80,7 +80,8 @@ def believed_model(sc: Any) -> tuple[Any, Any, list[Any]]:
     estimates). Points come back resolved, as ``FeaturePoint(link index, offset in the link)``.
     Nothing of the true plant is read (unless ``estimate`` is None: the controller then knows
     the truth)."""
-    from .multi import ChainEstimate, FeaturePoint, _points_to_core
+    from .chain_estimate import ChainEstimate
+    from .pinhole import FeaturePoint, _points_to_core
 
     est = sc.estimate
     if est is None:
@@ -367,7 +368,7 @@ class _Picture:
         """The gains of the scenario's kind; ``l_k``, ``l_z`` relative (times theta(0)^2)."""
         ld = l_d if np.isscalar(l_d) else [float(v) for v in l_d]
         if self.chain:
-            from .multi import ChainGains
+            from .chain_gains import ChainGains
 
             return ChainGains(
                 kp=kp, kv=kv, alpha=alpha, l_d=ld, l_k=l_k, l_z=l_z, k_s=k_s, scale_by_estimate=True
@@ -855,7 +856,7 @@ LIMITS_MARGIN = 0.5
 
 
 def _as_points(points: Any) -> list[Any]:
-    from .multi import FeaturePoint
+    from .pinhole import FeaturePoint
 
     if isinstance(points, (FeaturePoint, str)):
         points = [points]
@@ -944,7 +945,7 @@ def _camera_for(
     alpha: float,
     size: Any,
 ) -> Any:
-    from .multi import PinholeCamera
+    from .pinhole import PinholeCamera
 
     up = _up(robot)
     r = np.array([robot.point(q0, p.link, p.offset) for p in points])
@@ -1040,7 +1041,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       and the peak over the run stays there (docs/limits.md).
     """
     from .chain import SerialChain
-    from .multi import ChainEstimate, Redundancy
+    from .chain_estimate import ChainEstimate
+    from .redundancy import Redundancy
     from .scenario import Scenario
 
     unknown = sorted(set(overrides) - set(SCENARIO_FOR_KEYS))
@@ -1182,7 +1184,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
 def torque_at_start(sc: Any) -> NDArray[np.float64]:
     """The controller's torque u(0) (n,) of a chain scenario: (40) at q0, qd0, the true image
     and image velocity at t = 0 and the initial estimates."""
-    from .controller import AdaptiveController
+    from .control.controller import AdaptiveController
 
     ctl = AdaptiveController(sc)
     est = ctl.estimates
@@ -1337,8 +1339,8 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
 def _bounds_around_truth(sc: Any, e: float) -> Any:
     """Explicit projection bounds holding the true theta_z and its initial estimate (see
     :func:`scenario_for`)."""
-    from .controller import AdaptiveController
-    from .multi import ChainBounds
+    from .chain_gains import ChainBounds
+    from .control.controller import AdaptiveController
 
     truth_sc = sc.copy()
     truth_sc.estimate.initial = {}

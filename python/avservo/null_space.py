@@ -146,9 +146,9 @@ def design_redundancy(scenario: Any, objective: Any = None) -> Any:
 
         >>> sc.redundancy = avservo.design_redundancy(sc, avservo.Redundancy.joint_limits())  # doctest: +SKIP
     """
-    from .controller import AdaptiveController
+    from .control.controller import AdaptiveController
     from .design import believed_model, image_jacobian
-    from .multi import Redundancy
+    from .redundancy import Redundancy
 
     sc = _chain_scenario(scenario)
     red = sc.redundancy if objective is None else objective

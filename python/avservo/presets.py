@@ -17,8 +17,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from . import _convert as cv
-from .compare import DEFAULT_CONTROLLERS
-from .multi import _core_fn
+from . import _core
+from .baselines import DEFAULT_CONTROLLERS
 from .realistic import realistic_ur5_triangle_scenario
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Scenario, paper_scenario
@@ -100,7 +100,7 @@ def comparison_presets() -> dict[str, ComparisonPreset]:
 def scenarios() -> list[str]:
     """Names accepted by :func:`scenario`: ``"paper"``, the chain presets of the core, then the
     comparison presets."""
-    chains = [str(n) for n in _core_fn("chain_scenario_names")()]
+    chains = [str(n) for n in _core.chain_scenario_names()]
     return ["paper", *chains, *comparison_presets()]
 
 
@@ -117,7 +117,7 @@ def scenario(name: str) -> Scenario:
         sc = presets[name].scenario()
         sc.name = name
         return sc
-    sc = Scenario.from_core(_core_fn("chain_scenario_preset")(name))
+    sc = Scenario.from_core(_core.chain_scenario_preset(name))
     _name_frames(sc)
     return sc
 

@@ -930,6 +930,6 @@ def cli_run(
 
 
 def avservo_simulate(sc: Any, plant: str = "avservo") -> Any:
-    from .simulate import simulate
+    from .run.simulate import simulate
 
     return simulate(sc, plant=plant)

@@ -23,24 +23,16 @@ import numpy as np
 from numpy.typing import NDArray
 
 from . import _convert as cv
+from . import _core
 from . import ranges as rg
 from ._errors import ConfigError
 from ._strict import strict, uncopyable
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
 from .chain import SerialChain
-from .multi import (
-    ChainBounds,
-    ChainEstimate,
-    ChainGains,
-    FeaturePoint,
-    PinholeCamera,
-    Redundancy,
-    _chain_from_core,
-    _chain_to_core,
-    _core_fn,
-    _is_seq,
-    _points_to_core,
-)
+from .chain_estimate import ChainEstimate, _chain_from_core, _chain_to_core, _is_seq
+from .chain_gains import ChainBounds, ChainGains
+from .pinhole import FeaturePoint, PinholeCamera, _points_to_core
+from .redundancy import Redundancy, _checked_callable
 from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Sampling
 from .trajectory import Circle
@@ -331,7 +323,7 @@ class Scenario:
         For a chain also the gain matrices as the controller uses them (``gains``: kp, kv, l_d,
         l_k, l_z, k_s, with L_k and L_z after ``scale_by_estimate``; ``alpha``)."""
         if self.is_chain:
-            return dict(_core_fn("chain_scenario_info")(self._to_core()))
+            return dict(_core.chain_scenario_info(self._to_core()))
         c = self._controller_core()
         truth = self.truth()
         return {
@@ -376,7 +368,7 @@ class Scenario:
         cfg = self._to_core()
         if self.is_chain:  # the core's own checks: ranks, inertials, the bounds' depths, t = 0
             try:
-                _core_fn("chain_scenario_info")(cfg)
+                _core.chain_scenario_info(cfg)
             except ConfigError:
                 raise
             except Exception:  # noqa: BLE001 - a null-space callback's own failure: the run raises it
@@ -460,6 +452,21 @@ class Scenario:
 
     #: The validated dict form (see :meth:`_to_core`).
     to_core = _to_core
+
+    def _run_core(self, errors: list[BaseException] | None = None) -> dict[str, Any]:
+        """The dict of the core's loops, runs, linearisation and controller
+        (:meth:`_to_core`), a chain's redundancy callbacks wrapped so that their outputs are
+        checked (the first exception one raises is kept in ``errors``, to reach the caller
+        whatever the core makes of it)."""
+        d = self._to_core()
+        if self.is_chain:
+            r, errs = d["redundancy"], [] if errors is None else errors
+            if r["kind"] == "callback":
+                n = len(d["q0"])
+                r["psi"] = _checked_callable(r["psi"], (n,), "redundancy.psi", errs)
+                if r["jacobian"] is not None:
+                    r["jacobian"] = _checked_callable(r["jacobian"], (n, n), "redundancy.jacobian", errs)
+        return d
 
     def _chain_core(self, check_trajectory: bool) -> dict[str, Any]:
         robot = _chain_to_core(self.robot, "robot")

@@ -193,7 +193,7 @@ class _Loop:
         """The scenario's :class:`avservo.AdaptiveController` (made on first use: the design
         evaluates it at states of its own)."""
         if "_ctl" not in self.__dict__:
-            from .controller import AdaptiveController
+            from .control.controller import AdaptiveController
 
             self._ctl = AdaptiveController(self.scenario)
         return self._ctl
@@ -239,7 +239,7 @@ class _ChainLoop(_Loop):
 
     def _measurement_model(self) -> None:
         """The chain, camera and points that :meth:`measure` reads (made on first use)."""
-        from .multi import _points_to_core
+        from .pinhole import _points_to_core
 
         sc = self.scenario
         self.chain = _lists(sc.robot.to_core())
@@ -307,11 +307,7 @@ _ADAPT = {
 def _core_dict(sc: Any) -> dict[str, Any]:
     """The scenario's dict for the core's continuous-time loop and its runs (the sampling is
     not part of it: a sampled run takes it separately)."""
-    if sc.is_chain:
-        from .chain_run import _run_dict
-
-        return _run_dict(sc, [])
-    return sc._to_core()
+    return sc._run_core()
 
 
 def _loop(sc: Any, controller: str = "paper") -> _Loop:
@@ -668,7 +664,7 @@ def _own_run(sc: Any, controller: str, duration: float, lp: _Loop | None = None)
     """The divergence of the scenario's own loop (its loop, sensors, noise seed and actuators)
     within its first ``duration`` s, or None; from the core dict of ``lp`` (the loop of ``sc``)
     when given."""
-    from .simulate import ADAPTIVE_VARIANTS
+    from .baselines import ADAPTIVE_VARIANTS
 
     span = min(float(sc.duration), duration)
     d = {**(_core_dict(sc) if lp is None else lp._core_dict), "duration": span}

@@ -40,7 +40,7 @@ class Progress:
         if not self.enabled:
             yield
             return
-        from . import _core
+        from .. import _core
 
         first, _ = _core.progress()
 

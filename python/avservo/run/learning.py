@@ -56,8 +56,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _convert as cv
-from ._blas import single_threaded_blas
+from .. import _convert as cv
+from .._blas import single_threaded_blas
 
 __all__ = ["Prediction", "Excitation", "PREDICTION_SUMMARY_KEYS", "DEFAULT_RTOL"]
 
@@ -159,7 +159,7 @@ class Excitation:
 def _has_estimates(res: Any) -> bool:
     """Whether the run's controller is the paper's (or a variant) with its estimates recorded,
     and the scenario it ran is known."""
-    from .simulate import ADAPTIVE_VARIANTS
+    from ..baselines import ADAPTIVE_VARIANTS
 
     th = np.asarray(res.theta_d)
     return (
@@ -170,14 +170,11 @@ def _has_estimates(res: Any) -> bool:
 def _learner(sc: Any) -> tuple[Any, list[BaseException]]:
     """The core's re-evaluator of a scenario (its controller and plant), and the list that
     collects a null-space callback's exceptions."""
-    from . import _core
+    from .. import _core
 
     errors: list[BaseException] = []
-    if sc.is_chain:
-        from .chain_run import _run_dict
-
-        return _core.Learning.chain(_run_dict(sc.copy(), errors)), errors
-    return _core.Learning.paper(sc._to_core()), errors
+    d = (sc.copy() if sc.is_chain else sc)._run_core(errors)
+    return (_core.Learning.chain(d) if sc.is_chain else _core.Learning.paper(d)), errors
 
 
 def _rows(res: Any, sl: slice) -> dict[str, _F64]:

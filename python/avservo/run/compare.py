@@ -21,21 +21,18 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import _convert as cv
-from ._errors import DivergenceError
+from .. import _convert as cv
+from .._errors import DivergenceError
+from ..baselines import DEFAULT_CONTROLLERS
+from ..sampling import Sampling
+from ..scenario import Scenario
 from .result import SimResult
-from .sampling import Sampling
-from .scenario import Scenario
 
 if TYPE_CHECKING:
     Run = SimResult | DivergenceError
 
 __all__ = ["Comparison", "compare", "DEFAULT_CONTROLLERS", "COLUMNS"]
 
-#: The controllers compared by default: the paper's, without adaptation, with the depth held
-#: at its initial estimate, classical IBVS (true depth, computed-torque inner loop on the
-#: nominal model) and computed torque with the exact model (the upper bound).
-DEFAULT_CONTROLLERS = ("paper", "no_adaptation", "fixed_depth", "ibvs", "computed_torque")
 
 #: Columns of the comparison table.
 COLUMNS = (
@@ -62,11 +59,11 @@ def _name(c: Any, i: int) -> str:
 def _checked(sc: Scenario, c: Any, i: int, plant: Any) -> None:
     """The validation of :func:`avservo.simulate` for controller ``controllers[i]``, its errors
     naming it so."""
-    from ._errors import ConfigError
-    from .simulate import _prepare
+    from .._errors import ConfigError
+    from .prepare import prepare
 
     try:
-        _prepare(sc, c, plant, False)
+        prepare(sc, c, plant, False)
     except ConfigError as e:
         f = e.field or ""
         for head in ("controller", "baseline"):
@@ -202,7 +199,8 @@ def compare(
     Ctrl-C raises ``KeyboardInterrupt`` whose ``partial`` is the :class:`Comparison` of the
     controllers that finished (its last note names the one interrupted).
     """
-    from .simulate import _check_plant, _is_avservo, simulate
+    from .prepare import check_plant, is_avservo
+    from .simulate import simulate
 
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario", scenario)
@@ -217,9 +215,9 @@ def compare(
     if not ctrls:
         raise cv._fail("controllers", "a non-empty list of controller names or baseline objects", controllers)
     sc = scenario.copy()
-    _check_plant(plant)
+    check_plant(plant)
     notes = []
-    if not _is_avservo(plant):
+    if not is_avservo(plant):
         what = "plant='mujoco'" if isinstance(plant, str) and plant == "mujoco" else "the given model"
         notes.append(f"Every controller drove the MuJoCo plant ({what}).")
     if sc.sampling is None:

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _convert as cv
-from . import _core
-from .scenario import Scenario
+from .. import _convert as cv
+from .. import _core
+from ..scenario import Scenario
 
 __all__ = ["AdaptiveController", "ControlOutput"]
 
@@ -66,10 +66,8 @@ class AdaptiveController:
             raise cv._fail("scenario", "an avservo.Scenario", scenario)
         self._chain = scenario.is_chain
         if self._chain:
-            from .chain_run import _run_dict
-
             # a redundancy callback's own exception is re-raised by the core itself
-            d = _run_dict(scenario.copy(), [])
+            d = scenario.copy()._run_core()
             self._n, self._m = len(d["q0"]), len(d["points"])
             self._inner = _core.Controller.chain(d)
         else:

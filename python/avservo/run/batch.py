@@ -19,12 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from . import _convert as cv
-from . import _core
-from ._errors import DivergenceError
+from .. import _convert as cv
+from .. import _core
+from .._errors import DivergenceError
+from ..scenario import Scenario
+from .loops import result as _result
 from .result import SimResult
-from .scenario import Scenario
-from .simulate import _result
 
 __all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS", "MAX_RUNS", "MAX_BATCH_STEPS"]
 
@@ -70,7 +70,7 @@ def _in_rust_batch(sc: Any) -> bool:
 
 def _named(i: int, fn: Callable[[], Any]) -> Any:
     """``fn()``, with a ConfigError's field prefixed by ``scenarios[i]``."""
-    from ._errors import ConfigError
+    from .._errors import ConfigError
 
     try:
         return fn()
@@ -81,7 +81,7 @@ def _named(i: int, fn: Callable[[], Any]) -> Any:
 
 def _check_other(i: int, sc: Any, every: int) -> None:
     """What can be checked of a scenario outside the Rust batch before any run starts."""
-    from ._errors import ConfigError
+    from .._errors import ConfigError
 
     if sc.sampling is not None and every != 1:
         raise ConfigError(
@@ -98,13 +98,10 @@ def _simulate_one(i: int, sc: Any, every: int) -> Any:
     it skips :func:`avservo.simulate`'s stiffness check (a pre-flight check of one interactive
     run, in Python, holding the GIL): every run of a batch is ``simulate(sc,
     check_stiffness=False)``, bit for bit."""
-    from .chain_run import simulate_chain
     from .simulate import simulate
 
-    def run() -> Any:
-        if sc.is_chain:
-            return simulate_chain(sc, record_every=every, check_stiffness=False)
-        return simulate(sc, check_stiffness=False)
+    def run() -> Any:  # every is 1 for a sampled scenario (_check_other)
+        return simulate(sc, record_every=every, check_stiffness=False)
 
     try:
         return _named(i, run)  # a refusal names scenarios[i]
@@ -238,7 +235,7 @@ def _plant_steps(sc: Any) -> float:
 
 def _check_steps(total: float, runs: int, field: str, knob: str) -> None:
     """Refuses a batch of more than MAX_BATCH_STEPS plant steps in all."""
-    from ._errors import ConfigError
+    from .._errors import ConfigError
 
     if total <= MAX_BATCH_STEPS:
         return
@@ -254,7 +251,7 @@ def _check_memory(scs: list[Any], fast: list[int], every: int, summary: bool, wo
     """Refuses a batch whose records, held at once, exceed the memory limit: every run's with
     ``summary=False``; with ``summary=True`` those of the runs in progress outside the Rust batch
     (which keeps no trajectories)."""
-    from .memory import _estimate_or_zero, check_batch
+    from ..memory import _estimate_or_zero, check_batch
 
     fast_set = set(fast)
     est = []
