@@ -1,4 +1,4 @@
-"""Section IV scenarios (avservo.multi): several feature points on a generic chain."""
+"""Section IV scenarios (avservo.config): several feature points on a generic chain."""
 
 from __future__ import annotations
 
@@ -217,7 +217,7 @@ def test_short_run_is_deterministic_and_v_non_increasing(name):
     # V non-increasing up to rounding (see V_RTOL)
     assert np.diff(a.lyapunov).max() <= V_RTOL * a.lyapunov[0]
     assert a.lyapunov_increase() <= V_RTOL
-    # the camera model of avservo.multi agrees with the core's at t = 0
+    # the camera model of avservo.pinhole agrees with the core's at t = 0
     assert np.allclose(sc.initial_image(), a.x[0], atol=1e-9)
     assert np.allclose(sc.camera.depth([sc.robot.point(sc.q0, p.link, p.offset) for p in sc.points]), a.z[0])
     assert "SimResult" in repr(a) and name in repr(a)

@@ -277,7 +277,7 @@ def test_the_core_refuses_a_mujoco_binding_it_cannot_use():
     here): a binding of another size, or a MuJoCo library that cannot be opened, is a
     ConfigError naming ``plant`` before anything runs (the addresses are never touched)."""
     from avservo import _core
-    from avservo.baselines import ADAPTIVE_VARIANTS
+    from avservo.config.baselines import ADAPTIVE_VARIANTS
 
     sc = _sampled_copy(avservo.paper_scenario(), 0.01)
     binding = {

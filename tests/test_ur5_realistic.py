@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.baselines import DEFAULT_CONTROLLERS
+from avservo.config.baselines import DEFAULT_CONTROLLERS
 from avservo.presets import comparison_presets
 
 NAME = "ur5-triangle-realistic"

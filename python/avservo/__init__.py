@@ -20,9 +20,11 @@ from __future__ import annotations
 
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
-from .baselines import IBVS, ComputedTorque
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
+from .config.baselines import IBVS, ComputedTorque
+from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
+from .config.scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .control.controller import AdaptiveController, ControlOutput
 from .memory import memory_limit, set_memory_limit
 from .rendered import DetectionLog, Marker, RenderedCamera
@@ -33,8 +35,6 @@ from .run.learning import Excitation, Prediction
 from .run.result import SimResult
 from .run.simulate import simulate
 from .run.sweep import Grid, Normal, Uniform, sweep
-from .sampling import Actuators, CameraSensor, Encoders, Sampling
-from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 
 __all__ = [
     "__version__",
@@ -94,20 +94,20 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
     raise AttributeError(f"module 'avservo' has no attribute {name!r}")
 
 
-# Section IV (several feature points on a generic chain): configured by avservo.multi
+# Section IV (several feature points on a generic chain): avservo.config, avservo.pinhole
 from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
 from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .chain import InertiaRepairWarning  # noqa: E402
-from .chain_estimate import ChainEstimate  # noqa: E402
-from .chain_gains import ChainBounds, ChainGains  # noqa: E402
+from .config.chain_estimate import ChainEstimate  # noqa: E402
+from .config.chain_gains import ChainBounds, ChainGains  # noqa: E402
+from .config.redundancy import Redundancy  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
 from .null_space import design_redundancy  # noqa: E402
 from .pinhole import FeaturePoint, PinholeCamera  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
 from .random_arm import random_arm  # noqa: E402
-from .redundancy import Redundancy  # noqa: E402
 from .run import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 

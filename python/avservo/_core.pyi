@@ -144,7 +144,7 @@ def simulate_computed_torque(
 ) -> dict[str, Any]:
     """The sampled-data loop with image-space computed torque on the exact model."""
 
-# --- Section IV: generic chains, m feature points (avservo.multi) ---------------------------
+# --- Section IV: generic chains, m feature points (avservo.config) --------------------------
 
 def chain_scenario_names() -> list[str]:
     """Names of the Rust chain presets ("paper-chain", "puma560", "ur5", ...)."""

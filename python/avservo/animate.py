@@ -63,7 +63,7 @@ _TRAIL_POINTS = 2000  # samples kept for the trails (the 1 kHz record is thinned
 def _scenario(res: Any) -> Any:
     sc = getattr(res, "scenario", None)
     if sc is None:
-        from .scenario import paper_scenario
+        from .config.scenario import paper_scenario
 
         sc = paper_scenario()
     return sc

@@ -22,7 +22,7 @@ from . import _convert as cv
 from ._blas import single_threaded_blas
 from ._errors import ConfigError
 from ._strict import strict
-from .scenario import Circle
+from .config.scenario import Circle
 
 __all__ = ["design_gains", "scenario_for", "believed_model", "loop_timing", "LoopTiming"]
 
@@ -80,7 +80,7 @@ def believed_model(sc: Any) -> tuple[Any, Any, list[Any]]:
     estimates). Points come back resolved, as ``FeaturePoint(link index, offset in the link)``.
     Nothing of the true plant is read (unless ``estimate`` is None: the controller then knows
     the truth)."""
-    from .chain_estimate import ChainEstimate
+    from .config.chain_estimate import ChainEstimate
     from .pinhole import FeaturePoint, _points_to_core
 
     est = sc.estimate
@@ -368,12 +368,12 @@ class _Picture:
         """The gains of the scenario's kind; ``l_k``, ``l_z`` relative (times theta(0)^2)."""
         ld = l_d if np.isscalar(l_d) else [float(v) for v in l_d]
         if self.chain:
-            from .chain_gains import ChainGains
+            from .config.chain_gains import ChainGains
 
             return ChainGains(
                 kp=kp, kv=kv, alpha=alpha, l_d=ld, l_k=l_k, l_z=l_z, k_s=k_s, scale_by_estimate=True
             )
-        from .scenario import Gains
+        from .config.scenario import Gains
 
         def scaled(lv: float, th: NDArray[np.float64]) -> list[float]:
             return [float(lv * max(abs(t), 1e-3) ** 2) for t in th]
@@ -408,7 +408,7 @@ def _picture(sc: Any) -> _Picture:
         # the paper's arm: its nominal model is the scenario's arm with the estimated lengths and
         # camera (the paper's scenario carries no other description of the dynamics, as a
         # chain's nominal model in scenario_for is its plant's description)
-        from .scenario import Estimate
+        from .config.scenario import Estimate
 
         est = sc.estimate
         robot = copy.deepcopy(sc.robot)
@@ -555,7 +555,7 @@ def design_gains(
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
     ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
     """
-    from .scenario import Scenario
+    from .config.scenario import Scenario
     from .stiffness import _first_seconds, _loop, _own_run
 
     if not isinstance(scenario, Scenario):
@@ -718,7 +718,7 @@ def design_gains(
 
     # rule 6: the loop checked as it will run (a continuous-time scenario as the reference
     # controller's hold), at its start and learnt; shrink the gains of the loop that grows
-    from .sampling import Sampling
+    from .config.sampling import Sampling
     from .stiffness import stiffness
 
     ref = scenario.sampling if timing.sampled else Sampling(control_rate_hz=DESIGN_RATE_HZ, substeps=1)
@@ -1041,9 +1041,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       and the peak over the run stays there (docs/limits.md).
     """
     from .chain import SerialChain
-    from .chain_estimate import ChainEstimate
-    from .redundancy import Redundancy
-    from .scenario import Scenario
+    from .config.chain_estimate import ChainEstimate
+    from .config.redundancy import Redundancy
+    from .config.scenario import Scenario
 
     unknown = sorted(set(overrides) - set(SCENARIO_FOR_KEYS))
     if unknown:
@@ -1083,7 +1083,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         effort = np.array(torque_limits(robot))
         smp = o.get("sampling")
         if smp is not None and getattr(smp, "actuators", None) is None:
-            from .sampling import Actuators
+            from .config.sampling import Actuators
 
             o["sampling"] = dataclasses.replace(smp, actuators=Actuators.from_robot(robot))
     seed = o.get("seed", 0)
@@ -1339,7 +1339,7 @@ def _within_limits(sc: Any, effort: NDArray[np.float64]) -> None:
 def _bounds_around_truth(sc: Any, e: float) -> Any:
     """Explicit projection bounds holding the true theta_z and its initial estimate (see
     :func:`scenario_for`)."""
-    from .chain_gains import ChainBounds
+    from .config.chain_gains import ChainBounds
     from .control.controller import AdaptiveController
 
     truth_sc = sc.copy()

@@ -2,7 +2,7 @@
 gain design of a scenario behind a real camera read.
 
 The loop is the one :func:`avservo.simulate` runs with ``scenario.sampling`` set (see
-:mod:`avservo.sampling` and ``rust/sampled.rs``), event for event:
+:mod:`avservo.config.sampling` and ``rust/sampled.rs``), event for event:
 
 - at each control instant ``t_j = j T`` the camera delivers every frame whose delivery time
   ``t_e + latency`` has come; a delivered frame replaces the held one, and the image velocity

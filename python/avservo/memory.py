@@ -61,7 +61,7 @@ def _human(b: float) -> str:
 def estimate_bytes(scenario: Any, record_every: int = 1) -> float:
     """The bytes :func:`avservo.simulate` would record for ``scenario`` (validated first):
     rows x columns x 8 over every recorded array."""
-    from .scenario import Scenario
+    from .config.scenario import Scenario
 
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
     if not isinstance(scenario, Scenario):

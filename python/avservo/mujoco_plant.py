@@ -54,8 +54,8 @@ from numpy.typing import NDArray
 
 from . import _convert as cv
 from ._errors import ConfigError
-from .sampling import Sampling
-from .scenario import Scenario
+from .config.sampling import Sampling
+from .config.scenario import Scenario
 
 __all__ = [
     "CAMERA_NAME",

@@ -52,7 +52,7 @@ _STEP = 1e-5
 
 
 def _chain_scenario(scenario: Any) -> Any:
-    from .scenario import Scenario
+    from .config.scenario import Scenario
 
     if not isinstance(scenario, Scenario) or not scenario.is_chain:
         raise cv._fail(
@@ -146,9 +146,9 @@ def design_redundancy(scenario: Any, objective: Any = None) -> Any:
 
         >>> sc.redundancy = avservo.design_redundancy(sc, avservo.Redundancy.joint_limits())  # doctest: +SKIP
     """
+    from .config.redundancy import Redundancy
     from .control.controller import AdaptiveController
     from .design import believed_model, image_jacobian
-    from .redundancy import Redundancy
 
     sc = _chain_scenario(scenario)
     red = sc.redundancy if objective is None else objective

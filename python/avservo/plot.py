@@ -1076,8 +1076,8 @@ def _nominal_of(path: str, base: Any, nominal: Any) -> tuple[np.ndarray, str]:
     """The nominal value(s) of a field path, and where they came from."""
     if nominal is not None:
         return np.atleast_1d(np.asarray(nominal, dtype=float)), "given"
+    from .config.scenario import paper_scenario
     from .run.sweep import _nominal
-    from .scenario import paper_scenario
 
     src = "base" if base is not None else "paper_scenario()"
     return np.atleast_1d(_nominal(base if base is not None else paper_scenario(), path)), src

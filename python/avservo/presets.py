@@ -18,10 +18,10 @@ from typing import Any
 
 from . import _convert as cv
 from . import _core
-from .baselines import DEFAULT_CONTROLLERS
+from .config.baselines import DEFAULT_CONTROLLERS
+from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
+from .config.scenario import Scenario, paper_scenario
 from .realistic import realistic_ur5_triangle_scenario
-from .sampling import Actuators, CameraSensor, Encoders, Sampling
-from .scenario import Scenario, paper_scenario
 
 __all__ = [
     "ComparisonPreset",

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from .sampling import Actuators, CameraSensor, Encoders, Sampling
+from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
 
 __all__ = ["UR5_EFFORT_LIMITS", "realistic_ur5_triangle_scenario"]
 

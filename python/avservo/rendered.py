@@ -205,7 +205,7 @@ class RenderedCamera:
     def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
         """The camera's timing for the core (no noise, no quantisation: the detector's pixels
         are the frame)."""
-        from .sampling import CameraSensor
+        from .config.sampling import CameraSensor
 
         if not isinstance(self.marker, Marker):
             raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)

@@ -664,7 +664,7 @@ def _own_run(sc: Any, controller: str, duration: float, lp: _Loop | None = None)
     """The divergence of the scenario's own loop (its loop, sensors, noise seed and actuators)
     within its first ``duration`` s, or None; from the core dict of ``lp`` (the loop of ``sc``)
     when given."""
-    from .baselines import ADAPTIVE_VARIANTS
+    from .config.baselines import ADAPTIVE_VARIANTS
 
     span = min(float(sc.duration), duration)
     d = {**(_core_dict(sc) if lp is None else lp._core_dict), "duration": span}
@@ -788,7 +788,7 @@ def _checked(sc: Any) -> None:
     """Refuses what is not a valid :class:`avservo.Scenario` (every setting validated first, as
     :func:`avservo.simulate` does), by field."""
     from . import _convert as cv
-    from .scenario import Scenario
+    from .config.scenario import Scenario
 
     if not isinstance(sc, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (the paper's arm or any chain)", sc)

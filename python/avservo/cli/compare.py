@@ -9,7 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from ..baselines import DEFAULT_CONTROLLERS
+from ..config.baselines import DEFAULT_CONTROLLERS
 from .common import (
     _EXIT_FAILED,
     _EXIT_INTERRUPTED,

@@ -11,7 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _convert as cv
 from .. import _core
-from ..scenario import Scenario
+from ..config.scenario import Scenario
 
 __all__ = ["AdaptiveController", "ControlOutput"]
 

@@ -22,7 +22,7 @@ import numpy as np
 from .. import _convert as cv
 from .. import _core
 from .._errors import DivergenceError
-from ..scenario import Scenario
+from ..config.scenario import Scenario
 from .loops import result as _result
 from .result import SimResult
 

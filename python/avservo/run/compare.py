@@ -23,9 +23,9 @@ import numpy as np
 
 from .. import _convert as cv
 from .._errors import DivergenceError
-from ..baselines import DEFAULT_CONTROLLERS
-from ..sampling import Sampling
-from ..scenario import Scenario
+from ..config.baselines import DEFAULT_CONTROLLERS
+from ..config.sampling import Sampling
+from ..config.scenario import Scenario
 from .result import SimResult
 
 if TYPE_CHECKING:

@@ -159,7 +159,7 @@ class Excitation:
 def _has_estimates(res: Any) -> bool:
     """Whether the run's controller is the paper's (or a variant) with its estimates recorded,
     and the scenario it ran is known."""
-    from ..baselines import ADAPTIVE_VARIANTS
+    from ..config.baselines import ADAPTIVE_VARIANTS
 
     th = np.asarray(res.theta_d)
     return (

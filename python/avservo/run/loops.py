@@ -11,7 +11,7 @@ from typing import Any
 
 from .. import _core
 from .._errors import DivergenceError
-from ..scenario import Scenario
+from ..config.scenario import Scenario
 from .prepare import Controller, is_avservo
 from .result import SimResult
 

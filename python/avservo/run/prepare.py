@@ -10,8 +10,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from .. import _convert as cv
-from ..baselines import ADAPTIVE_VARIANTS, BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
-from ..scenario import Scenario
+from ..config.baselines import ADAPTIVE_VARIANTS, BASELINE_NAMES, IBVS, ComputedTorque, baseline_by_name
+from ..config.scenario import Scenario
 
 __all__ = ["Controller", "PLANT_FORM", "check_plant", "is_avservo", "prepare"]
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from .. import _convert as cv
-from ..scenario import Scenario
+from ..config.scenario import Scenario
 from .loops import run_continuous, run_sampled
 from .prepare import Controller, is_avservo, prepare
 from .result import SimResult
@@ -25,10 +25,10 @@ def simulate(
 
     Continuous-time mode (``scenario.sampling is None``): RK4 at ``scenario.dt``, the
     controller evaluated at every stage, one row per step. Sampled-data mode: see
-    :mod:`avservo.sampling`; one row per control update. ``controller`` picks the paper's
+    :mod:`avservo.config.sampling`; one row per control update. ``controller`` picks the paper's
     controller ("paper") or, in the sampled-data mode, a variant: "no_adaptation" (fixed, wrong
     estimates) or "fixed_depth" (kinematic and dynamic adaptation only, the depth held at its
-    initial estimate), or a baseline of :mod:`avservo.baselines` by name ("ibvs",
+    initial estimate), or a baseline of :mod:`avservo.config.baselines` by name ("ibvs",
     "ibvs_estimated_depth", "ibvs_fixed_depth", "ibvs_pd_gravity", "computed_torque") or as an
     object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 

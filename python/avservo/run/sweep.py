@@ -23,7 +23,7 @@ import numpy as np
 from .. import _convert as cv
 from .._errors import ConfigError
 from .._strict import field_names, is_strict, strict, suggestion
-from ..scenario import Scenario
+from ..config.scenario import Scenario
 from .batch import MAX_BATCH_STEPS, MAX_RUNS, _plant_steps, _workers, simulate_many
 
 __all__ = ["Uniform", "Normal", "Grid", "sweep", "MODES"]

@@ -10,14 +10,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import _convert as cv
-from . import ranges as rg
-from ._errors import ConfigError
-from ._strict import strict
-from .pinhole import FeaturePoint, PinholeCamera, _points_to_core
+from .. import _convert as cv
+from .. import ranges as rg
+from .._errors import ConfigError
+from .._strict import strict
+from ..pinhole import FeaturePoint, PinholeCamera, _points_to_core
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .chain import SerialChain
+    from ..chain import SerialChain
 
 
 #: Group names accepted in :attr:`avservo.Scenario.uncertain` (single names are listed there).
@@ -33,7 +33,7 @@ UNCERTAIN_GROUPS = (
 
 
 def _serial_chain_cls() -> type:
-    from .chain import SerialChain
+    from ..chain import SerialChain
 
     return SerialChain
 
@@ -53,7 +53,7 @@ _LINK_FORMS = {"mass": "a number >= 0", "com": "3 numbers", "inertia": "a 3x3 ma
 def _check_chain_numbers(chain: Any, fld: str) -> None:
     """The number rule of avservo._convert for every number of the chain, by the user's path
     (``robot.joints[2].armature``); shapes and ranges are SerialChain.to_core's to check."""
-    from .chain import Joint, Link
+    from ..chain import Joint, Link
 
     for attr, cls, forms in (("joints", Joint, _JOINT_FORMS), ("links", Link, _LINK_FORMS)):
         items = getattr(chain, attr)

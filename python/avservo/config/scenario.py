@@ -22,20 +22,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _convert as cv
-from . import _core
-from . import ranges as rg
-from ._errors import ConfigError
-from ._strict import strict, uncopyable
-from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
-from .chain import SerialChain
+from .. import _convert as cv
+from .. import _core
+from .. import ranges as rg
+from .._errors import ConfigError
+from .._strict import strict, uncopyable
+from ..camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
+from ..chain import SerialChain
+from ..pinhole import FeaturePoint, PinholeCamera, _points_to_core
+from ..robot import THETA_D_NAMES, Anthropomorphic3
+from ..trajectory import Circle
 from .chain_estimate import ChainEstimate, _chain_from_core, _chain_to_core, _is_seq
 from .chain_gains import ChainBounds, ChainGains
-from .pinhole import FeaturePoint, PinholeCamera, _points_to_core
 from .redundancy import Redundancy, _checked_callable
-from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Sampling
-from .trajectory import Circle
 
 __all__ = ["Circle", "Estimate", "Gains", "Scenario", "paper_scenario"]
 
@@ -379,7 +379,7 @@ class Scenario:
             if not isinstance(s, Sampling):
                 raise cv._fail("sampling", "None or an avservo.Sampling", s)
             samp = s._to_core()
-            from .rendered import RenderedCamera
+            from ..rendered import RenderedCamera
 
             if isinstance(s.camera, RenderedCamera):
                 s.camera._check_scene(self.n_points)

@@ -10,9 +10,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from . import _convert as cv
-from . import ranges as rg
-from ._strict import field_names, strict, suggestion
+from .. import _convert as cv
+from .. import ranges as rg
+from .._strict import field_names, strict, suggestion
 
 if TYPE_CHECKING:  # pragma: no cover
     pass

@@ -36,9 +36,9 @@ from typing import Any
 
 import numpy as np
 
-from . import _convert as cv
-from . import ranges as rg
-from ._strict import strict
+from .. import _convert as cv
+from .. import ranges as rg
+from .._strict import strict
 
 __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
 
@@ -161,7 +161,7 @@ class Actuators:
         ``max_rate`` as in the constructor (models carry no torque rate limit). The joints'
         velocity limits are no torque limits and are not applied: check a run against them with
         :func:`avservo.limits.check` (see docs/limits.md)."""
-        from .limits import torque_limits
+        from ..limits import torque_limits
 
         return cls(max_torque=torque_limits(robot, default), max_rate=max_rate)
 
@@ -183,7 +183,7 @@ class Sampling:
         seed = cv.integer(
             self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
         )
-        from .rendered import RenderedCamera
+        from ..rendered import RenderedCamera
 
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)

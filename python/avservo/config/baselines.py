@@ -34,11 +34,11 @@ import math
 from dataclasses import dataclass
 from typing import Any
 
-from . import _convert as cv
-from . import ranges as rg
-from ._strict import strict
-from .camera import Camera
-from .robot import Anthropomorphic3
+from .. import _convert as cv
+from .. import ranges as rg
+from .._strict import strict
+from ..camera import Camera
+from ..robot import Anthropomorphic3
 
 __all__ = [
     "IBVS",
@@ -166,8 +166,8 @@ class IBVS:
 
     def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
         """The settings for a chain scenario of n joints and m points (``chain_simulate_ibvs``)."""
+        from ..pinhole import PinholeCamera, _points_to_core
         from .chain_estimate import _chain_to_core
-        from .pinhole import PinholeCamera, _points_to_core
 
         n, m = scenario.dof, len(scenario.points)
         depth = self._depth_kind()
