@@ -35,7 +35,7 @@ import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
 from avservo import Actuators, Sampling, SerialChain  # noqa: E402
-from avservo.random_arm import random_arm  # noqa: E402
+from avservo.models.random_arm import random_arm  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 UR5 = ROOT / "tests" / "data" / "ur5.urdf"

@@ -38,7 +38,7 @@ import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
 from avservo import CameraSensor, Encoders, Sampling  # noqa: E402
-from avservo.random_arm import VARIANTS, random_arm  # noqa: E402
+from avservo.models.random_arm import VARIANTS, random_arm  # noqa: E402
 
 #: The camera grid: from exact pixels at every 1 ms update to 30 frames/s with two frames of
 #: latency and 0.5 px of noise.

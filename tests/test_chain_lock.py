@@ -17,7 +17,8 @@ import numpy as np
 import pytest
 
 from avservo import ConfigError
-from avservo.chain import SerialChain, rpy_to_matrix
+from avservo.models.chain import SerialChain
+from avservo.models.geometry import rpy_to_matrix
 
 DATA = Path(__file__).parent / "data"
 PANDA_URDF = DATA / "panda.urdf"
@@ -207,7 +208,7 @@ def test_synthetic_gripper_arm_matches_pinocchio_reduced_model(pin, case):
 
 def test_a_planted_bug_is_caught(pin, monkeypatch):
     """The comparison is sharp: merging a locked link's inertia without its rotation fails it."""
-    import avservo.chain as ch_mod
+    import avservo.models.urdf_tree as ch_mod  # where the URDF walk merges the inertias
 
     text = gripper_arm_urdf()
     locked = {"side_j": -0.7, "finger_l": 0.031, "camera_pan": 0.55}

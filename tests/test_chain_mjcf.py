@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 
 from avservo import ConfigError
-from avservo.chain import SerialChain
+from avservo.models.chain import SerialChain
 
 mujoco = pytest.importorskip("mujoco", reason="from_mjcf needs MuJoCo (pip install mujoco)")
 
@@ -237,7 +237,7 @@ def test_missing_mujoco_is_a_config_error_naming_the_extra(monkeypatch):
 
 
 def test_import_avservo_does_not_import_mujoco():
-    code = "import sys, avservo, avservo.chain; assert 'mujoco' not in sys.modules, 'mujoco imported'"
+    code = "import sys, avservo, avservo.models.chain; assert 'mujoco' not in sys.modules, 'mujoco imported'"
     subprocess.run([sys.executable, "-c", code], check=True, timeout=120)
 
 
@@ -294,16 +294,16 @@ def test_a_fifo_included_from_an_included_file_is_refused(tmp_path):
 
 
 def test_the_size_limit_counts_the_included_files(tmp_path, monkeypatch):
-    import avservo.chain
+    import avservo.models.files
 
     (tmp_path / "part.xml").write_text("<mujoco><worldbody/>" + " " * 5000 + "</mujoco>")
     model = tmp_path / "model.xml"
     model.write_text('<mujoco><include file="part.xml"/></mujoco>')
-    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", 4000)
+    monkeypatch.setattr(avservo.models.files, "MAX_MODEL_BYTES", 4000)
     with pytest.raises(ConfigError, match="MAX_MODEL_BYTES") as e:
         SerialChain.from_mjcf(str(model))
     assert e.value.field == "mjcf"
     with pytest.raises(ConfigError, match="MAX_MODEL_BYTES"):
         SerialChain.from_mjcf("<mujoco>" + " " * 5000 + "</mujoco>")
-    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", 10**6)  # adjustable
+    monkeypatch.setattr(avservo.models.files, "MAX_MODEL_BYTES", 10**6)  # adjustable
     SerialChain.from_mjcf(SYNTH, tip_body="hand")

@@ -36,7 +36,9 @@ pin = pytest.importorskip(
 # A separate import block, so that its sorting does not depend on whether ruff's isort treats
 # avservo as first- or third-party.
 import avservo  # noqa: E402
-from avservo.chain import Joint, Link, SerialChain, rpy_to_matrix  # noqa: E402
+from avservo.models.chain import SerialChain  # noqa: E402
+from avservo.models.geometry import rpy_to_matrix  # noqa: E402
+from avservo.models.parts import Joint, Link  # noqa: E402
 
 RTOL = 1e-10
 N_STATES = 25
@@ -101,7 +103,7 @@ def pin_model(chain: SerialChain, model):
 
 def make_case(name):
     if name == "puma560":
-        ch = avservo.chain.puma560()
+        ch = avservo.puma560()
         model = pin.buildModelFromXML(ch.to_urdf())
         tool = "flange"
     elif name == "ur5":

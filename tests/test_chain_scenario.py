@@ -330,7 +330,7 @@ def test_look_at_and_project():
 
 def test_hand_built_scenario():
     """A scenario assembled from the dataclasses (no estimate: the controller knows the truth)."""
-    robot = avservo.chain.ur5()
+    robot = avservo.ur5()
     for j, a in zip(robot.joints, [0.4, 0.4, 0.4, 0.1, 0.1, 0.1], strict=True):
         j.armature = a  # as the preset: the bare wrist is too light (stiff) for RK4 at 1 ms
     q0 = [0.0, -1.2, 1.4, -1.8, -math.pi / 2, 0.0]

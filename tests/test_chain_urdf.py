@@ -16,7 +16,9 @@ import pytest
 
 import avservo
 from avservo import ConfigError
-from avservo.chain import Joint, Link, SerialChain, matrix_to_rpy, rpy_to_matrix
+from avservo.models.chain import SerialChain
+from avservo.models.geometry import matrix_to_rpy, rpy_to_matrix
+from avservo.models.parts import Joint, Link
 
 DATA = Path(__file__).parent / "data"
 UR5_URDF = DATA / "ur5.urdf"
@@ -753,7 +755,7 @@ def test_dh_errors():
 
 
 def test_presets_round_trip_through_urdf():
-    ch = avservo.chain.ur5()
+    ch = avservo.ur5()
     assert "flange" in ch.frames
     back = SerialChain.from_urdf(ch.to_urdf(), gravity=ch.gravity_acceleration)
     assert_same_chain(ch, back)
@@ -764,7 +766,7 @@ def test_presets_with_textbook_inertias_are_refused_by_from_urdf(preset):
     """The PUMA 560 table and the paper's arm give link 1 no mass and a lone moment about its
     joint axis (no rigid body has that: zero mass with nonzero inertia), so their URDF is refused;
     the presets themselves stay usable (the Rust core only requires a PSD tensor)."""
-    ch = getattr(avservo.chain, preset)()
+    ch = getattr(avservo.models.arms, preset)()
     ch.check()
     with pytest.raises(ConfigError, match="link 'link1' <inertia>: a zero mass with a nonzero inertia"):
         SerialChain.from_urdf(ch.to_urdf())
@@ -773,8 +775,8 @@ def test_presets_with_textbook_inertias_are_refused_by_from_urdf(preset):
 def test_exports():
     assert avservo.SerialChain is SerialChain
     assert avservo.Joint is Joint and avservo.Link is Link
-    assert avservo.puma560 is avservo.chain.puma560 and avservo.ur5 is avservo.chain.ur5
-    assert avservo.paper_arm_chain is avservo.chain.paper_arm
+    assert avservo.puma560 is avservo.models.arms.puma560 and avservo.ur5 is avservo.models.arms.ur5
+    assert avservo.paper_arm_chain is avservo.models.arms.paper_arm
 
 
 def test_base_parameters_reproduce_the_regressor():
@@ -938,10 +940,10 @@ def _long_chain(n: int) -> str:
 
 
 def test_a_urdf_beyond_the_size_limit_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
-    import avservo.chain
+    import avservo.models.files
 
     text = _long_chain(50)
-    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", len(text) - 1)
+    monkeypatch.setattr(avservo.models.files, "MAX_MODEL_BYTES", len(text) - 1)
     for source in (text, text.encode()):
         with pytest.raises(ConfigError, match="MAX_MODEL_BYTES") as e:
             SerialChain.from_urdf(source)
@@ -950,7 +952,7 @@ def test_a_urdf_beyond_the_size_limit_is_refused_before_it_is_parsed(tmp_path, m
     path.write_text(text)
     with pytest.raises(ConfigError, match="MAX_MODEL_BYTES"):
         SerialChain.from_urdf(str(path))
-    monkeypatch.setattr(avservo.chain, "MAX_MODEL_BYTES", len(text))  # adjustable
+    monkeypatch.setattr(avservo.models.files, "MAX_MODEL_BYTES", len(text))  # adjustable
     assert SerialChain.from_urdf(str(path)).dof == 50
 
 
@@ -965,9 +967,9 @@ def test_the_default_size_limit_refuses_a_50_mb_urdf_at_once():
 
 
 def test_a_urdf_that_takes_too_long_is_refused(monkeypatch):
-    import avservo.chain
+    import avservo.models.files
 
-    monkeypatch.setattr(avservo.chain, "MAX_MODEL_SECONDS", 1e-9)
+    monkeypatch.setattr(avservo.models.files, "MAX_MODEL_SECONDS", 1e-9)
     with pytest.raises(ConfigError, match="MAX_MODEL_SECONDS") as e:
         SerialChain.from_urdf(_long_chain(200))
     assert e.value.field == "urdf"

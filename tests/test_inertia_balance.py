@@ -17,7 +17,9 @@ import numpy as np
 import pytest
 
 from avservo import ConfigError
-from avservo.chain import INERTIA_BALANCE_MARGIN, InertiaRepairWarning, SerialChain, rpy_to_matrix
+from avservo.models.chain import SerialChain
+from avservo.models.geometry import rpy_to_matrix
+from avservo.models.inertia import INERTIA_BALANCE_MARGIN, InertiaRepairWarning
 
 MARGIN = 1e-12  # INERTIA_BALANCE_MARGIN, written out (checked in test_the_margin_is_documented)
 RPY = (0.3, -0.2, 0.7)  # the <inertial> frame of the broken link, so the tensor is not diagonal

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import avservo
-from avservo.random_arm import FAMILIES, random_arm
+from avservo.models.random_arm import FAMILIES, random_arm
 
 
 def test_random_arms_are_physical_and_seeded():
@@ -40,7 +40,7 @@ def test_a_generator_can_be_passed():
 
 
 def test_variants_keep_the_arm_and_add_what_vendor_models_carry():
-    from avservo.random_arm import VARIANTS
+    from avservo.models.random_arm import VARIANTS
 
     plain = random_arm(11)
     assert all(j.friction == 0.0 and j.armature == 0.0 for j in plain.joints)

@@ -95,12 +95,21 @@ def _misspelled(field: str) -> str:
     return field + field[-1]  # "distance" -> "distancee"
 
 
+def _modules(package):
+    """The modules of ``package`` and its subpackages, except those that need optional
+    dependencies (they define no configuration dataclasses)."""
+    for info in pkgutil.iter_modules(package.__path__):
+        if info.name in ("plot", "animate", "mujoco_plant", "mujoco_chain", "__main__"):
+            continue
+        mod = importlib.import_module(f"{package.__name__}.{info.name}")
+        yield mod
+        if info.ispkg:
+            yield from _modules(mod)
+
+
 def test_every_configuration_dataclass_is_strict():
     found = set()
-    for info in pkgutil.iter_modules(avservo.__path__):
-        if info.name in ("plot", "animate", "mujoco_plant", "mujoco_chain", "__main__"):
-            continue  # optional dependencies; they define no configuration dataclasses
-        mod = importlib.import_module(f"avservo.{info.name}")
+    for mod in _modules(avservo):
         for name, cls in inspect.getmembers(mod, inspect.isclass):
             if cls.__module__ == mod.__name__ and dataclasses.is_dataclass(cls):
                 found.add(name)

@@ -22,15 +22,17 @@ from ._core import __version__
 from ._errors import ConfigError, DivergenceError
 from .baselines import IBVS, ComputedTorque
 from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
-from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
-from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
 from .controller import AdaptiveController, ControlOutput
 from .learning import Excitation, Prediction
 from .memory import memory_limit, set_memory_limit
+from .models.arms import paper_arm_chain, puma560, ur5
+from .models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
+from .models.chain import SerialChain
+from .models.parts import Joint, Link
+from .models.robot import THETA_D_NAMES, Anthropomorphic3
 from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
-from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .simulate import simulate
@@ -100,8 +102,9 @@ from . import learning as learning  # noqa: E402  (the module: avservo.learning.
 from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
-from .chain import InertiaRepairWarning  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
+from .models.inertia import InertiaRepairWarning  # noqa: E402
+from .models.random_arm import random_arm  # noqa: E402
 from .multi import (  # noqa: E402
     ChainBounds,
     ChainEstimate,
@@ -112,7 +115,6 @@ from .multi import (  # noqa: E402
 )
 from .null_space import design_redundancy  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
-from .random_arm import random_arm  # noqa: E402
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [

@@ -37,8 +37,8 @@ from typing import Any
 from . import _convert as cv
 from . import ranges as rg
 from ._strict import strict
-from .camera import Camera
-from .robot import Anthropomorphic3
+from .models.camera import Camera
+from .models.robot import Anthropomorphic3
 
 __all__ = ["IBVS", "ComputedTorque", "BASELINE_NAMES", "baseline_by_name"]
 

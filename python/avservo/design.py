@@ -1039,7 +1039,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       vendor UR5 for 27 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
       and the peak over the run stays there (docs/limits.md).
     """
-    from .chain import SerialChain
+    from .models.chain import SerialChain
     from .multi import ChainEstimate, Redundancy
     from .scenario import Scenario
 

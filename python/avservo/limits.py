@@ -39,7 +39,7 @@ __all__ = ["LimitReport", "check", "position_ranges", "torque_limits", "velocity
 
 
 def _chain(robot: Any, fld: str = "robot") -> Any:
-    from .chain import SerialChain
+    from .models.chain import SerialChain
 
     if isinstance(robot, SerialChain):
         return robot

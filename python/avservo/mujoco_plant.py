@@ -320,7 +320,7 @@ def plant_model(scenario: Scenario, plant: Any = "mujoco") -> tuple[Any, str]:
         )
     if isinstance(plant, mujoco.MjModel):
         return plant, "mujoco (MjModel)"
-    from . import _mjcf
+    from .models import mjcf as _mjcf
 
     try:
         model = _mjcf.load_model(mujoco, os.fspath(plant))

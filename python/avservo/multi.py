@@ -37,7 +37,7 @@ from ._errors import ConfigError
 from ._strict import field_names, strict, suggestion
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .chain import SerialChain
+    from .models.chain import SerialChain
 
 __all__ = [
     "ChainBounds",
@@ -85,7 +85,7 @@ def _core_fn(name: str) -> Callable[..., Any]:
 
 
 def _serial_chain_cls() -> type:
-    from .chain import SerialChain
+    from .models.chain import SerialChain
 
     return SerialChain
 
@@ -109,7 +109,7 @@ _LINK_FORMS = {"mass": "a number >= 0", "com": "3 numbers", "inertia": "a 3x3 ma
 def _check_chain_numbers(chain: Any, fld: str) -> None:
     """The number rule of avservo._convert for every number of the chain, by the user's path
     (``robot.joints[2].armature``); shapes and ranges are SerialChain.to_core's to check."""
-    from .chain import Joint, Link
+    from .models.parts import Joint, Link
 
     for attr, cls, forms in (("joints", Joint, _JOINT_FORMS), ("links", Link, _LINK_FORMS)):
         items = getattr(chain, attr)

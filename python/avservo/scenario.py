@@ -26,8 +26,10 @@ from . import _convert as cv
 from . import ranges as rg
 from ._errors import ConfigError
 from ._strict import strict, uncopyable
-from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
-from .chain import SerialChain
+from .models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
+from .models.chain import SerialChain
+from .models.robot import THETA_D_NAMES, Anthropomorphic3
+from .models.trajectory import Circle
 from .multi import (
     ChainBounds,
     ChainEstimate,
@@ -41,9 +43,7 @@ from .multi import (
     _is_seq,
     _points_to_core,
 )
-from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Sampling
-from .trajectory import Circle
 
 __all__ = ["Circle", "Estimate", "Gains", "Scenario", "paper_scenario"]
 

@@ -129,7 +129,7 @@ def random_arm(seed: Any = 0, family: str | None = None, variant: str = "plain")
     be a Generator); ``family`` one of :data:`FAMILIES` (None: drawn too), ``variant`` one of
     :data:`VARIANTS` (see the module docs). Its ``name`` says the family, the variant (unless
     plain) and the seed."""
-    from ._errors import ConfigError
+    from .._errors import ConfigError
     from .chain import SerialChain
 
     if variant not in VARIANTS:
@@ -140,7 +140,7 @@ def random_arm(seed: Any = 0, family: str | None = None, variant: str = "plain")
         )
 
     if not isinstance(seed, np.random.Generator):
-        from . import _convert as cv
+        from .. import _convert as cv
 
         seed = cv.integer(seed, "seed", lo=0, expected="an integer >= 0 or a numpy.random.Generator")
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)

@@ -8,10 +8,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _convert as cv
-from . import _core
-from . import ranges as rg
-from ._strict import strict
+from .. import _convert as cv
+from .. import _core
+from .. import ranges as rg
+from .._strict import strict
 
 __all__ = ["Camera", "THETA_K_NAMES", "THETA_Z_NAMES", "camera_regressors"]
 

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _convert as cv
-from . import ranges as rg
-from ._strict import strict
+from .. import _convert as cv
+from .. import ranges as rg
+from .._strict import strict
 
 __all__ = ["Circle"]
 
