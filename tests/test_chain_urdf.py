@@ -1,5 +1,5 @@
-"""avservo.chain: URDF parsing and writing, fixed-joint composition and inertia merging, the
-errors of bad URDFs, DH tables (standard vs modified) and naming points on the chain.
+"""SerialChain (avservo.models): URDF parsing and writing, fixed-joint composition and inertia
+merging, the errors of bad URDFs, DH tables (standard vs modified) and naming points on the chain.
 
 The URDF-level checks compare against a small NumPy forward kinematics written here from the
 URDF conventions (``T = T_parent * origin * Rot(axis, q)``), so they do not depend on the Rust
