@@ -66,8 +66,8 @@ class SerialChain:
     conventions), gravity in the base frame, and extra named ``frames`` mapping a name to
     ``(link index, 4x4 pose in that link's frame)``.
 
-    Build one with :meth:`from_urdf`, :meth:`from_dh`, a preset (:func:`puma560`, :func:`ur5`,
-    :func:`paper_arm`) or directly. Points on the robot are named by ``(link, offset)`` where
+    Build one with :meth:`from_urdf`, :meth:`from_dh`, a preset (:func:`avservo.puma560`, :func:`avservo.ur5`,
+    :func:`avservo.paper_arm_chain`) or directly. Points on the robot are named by ``(link, offset)`` where
     ``link`` is a link index, a link name, a joint name (the link it moves) or a frame name (the
     offset is then in that frame); see :meth:`resolve_point`.
     """
@@ -256,9 +256,10 @@ class SerialChain:
     @property
     def repairs(self) -> tuple[InertiaRepair, ...]:
         """The inertias :meth:`from_urdf` or :meth:`from_mjcf` with ``inertia="balance"``
-        repaired to load this chain (:class:`InertiaRepair` records, in the order the file was
-        read; each was also an :class:`InertiaRepairWarning`). Empty for every other chain, and
-        for copies made through :func:`dataclasses.replace` or :meth:`from_core`."""
+        repaired to load this chain (:class:`avservo.models.inertia.InertiaRepair` records, in
+        the order the file was read; each was also an :class:`avservo.InertiaRepairWarning`).
+        Empty for every other chain, and for copies made through :func:`dataclasses.replace` or
+        :meth:`from_core`."""
         return tuple(getattr(self, "_repairs", ()))
 
     def forward_kinematics(self, q: ArrayLike) -> NDArray[np.float64]:
@@ -464,17 +465,18 @@ class SerialChain:
           joint of the chain must have one (a zero mass must be written out). Every inertial
           that enters the chain must be one of a rigid body: principal moments >= 0 with each
           at most the sum of the other two (the triangle inequality), both to a relative
-          tolerance of :data:`INERTIA_RTOL` times their sum, and an all-zero tensor for a zero
-          mass (the PUMA 560 and paper-arm presets break this, so their ``to_urdf()`` is refused).
+          tolerance of :data:`avservo.models.inertia.INERTIA_RTOL` times their sum, and an
+          all-zero tensor for a zero mass (the PUMA 560 and paper-arm presets break this, so
+          their ``to_urdf()`` is refused).
         - ``inertia``: ``"check"`` (the default) refuses such an inertial, naming the link and
           the option below. ``"balance"`` repairs one that breaks the triangle inequality (as
           vendor files' rounded tensors do, often by 0.4-7 %; Pinocchio and PyBullet load them
-          as they are) by the smallest change, :func:`balance_inertia`: the two smaller principal
-          moments are raised and the largest lowered by the same amount, along the same
-          principal axes, the mass and the centre of mass kept (MuJoCo's ``balanceinertia`` sets
-          all three moments to their mean instead). Each repair issues an
-          :class:`InertiaRepairWarning` naming the link, the old and new principal moments and
-          the relative change, and is recorded in the chain's :attr:`repairs`. A negative
+          as they are) by the smallest change, :func:`avservo.models.inertia.balance_inertia`:
+          the two smaller principal moments are raised and the largest lowered by the same
+          amount, along the same principal axes, the mass and the centre of mass kept (MuJoCo's
+          ``balanceinertia`` sets all three moments to their mean instead). Each repair issues an
+          :class:`avservo.InertiaRepairWarning` naming the link, the old and new principal
+          moments and the relative change, and is recorded in the chain's :attr:`repairs`. A negative
           principal moment and a zero mass with inertia are refused in both modes; inertials that
           do not enter the chain (links fixed to the root) are neither checked nor repaired.
         - Prismatic, planar and floating joints on the chain are an error (lock them with
@@ -549,10 +551,10 @@ class SerialChain:
           :class:`ConfigError` naming the body and the option; ``"balance"`` repairs, before
           MuJoCo compiles the model again, each explicit ``<inertial>`` (``diaginertia`` or
           ``fullinertia``) that breaks it by the rule of :meth:`from_urdf`
-          (:func:`balance_inertia`; then, should MuJoCo still refuse one that its own
-          diagonalization puts on the wrong side of the boundary, those within
-          :data:`INERTIA_BALANCE_MARGIN` of it), with the same warning and record in
-          :attr:`repairs`. Bodies fixed to the world are repaired too (MuJoCo needs them to
+          (:func:`avservo.models.inertia.balance_inertia`; then, should MuJoCo still refuse one
+          that its own diagonalization puts on the wrong side of the boundary, those within
+          :data:`avservo.models.inertia.INERTIA_BALANCE_MARGIN` of it), with the same warning
+          and record in :attr:`repairs`. Bodies fixed to the world are repaired too (MuJoCo needs them to
           compile), so they have records. It needs ``mujoco.MjSpec`` (mujoco >= 3.2).
           A model MuJoCo compiles as it is is never changed, and an ``MjModel`` (compiled, so
           already physical) is taken as it is.

@@ -108,9 +108,10 @@ def _check_physical(
 ) -> tuple[NDArray[np.float64], InertiaRepair | None]:
     """Refuse an inertial no rigid body has: a zero mass with a nonzero inertia tensor, a
     negative principal moment, or principal moments ``I_1, I_2, I_3`` that break the triangle
-    inequality ``I_i <= I_j + I_k`` (both to :data:`INERTIA_RTOL` times ``I_1 + I_2 + I_3``).
-    With ``mode="balance"`` the last is repaired instead (:func:`balance_inertia`). Returns the
-    tensor (the same object when nothing was repaired) and the repair's record, or None."""
+    inequality ``I_i <= I_j + I_k`` (both to :data:`avservo.models.inertia.INERTIA_RTOL` times
+    ``I_1 + I_2 + I_3``). With ``mode="balance"`` the last is repaired instead
+    (:func:`avservo.models.inertia.balance_inertia`). Returns the tensor (the same object when
+    nothing was repaired) and the repair's record, or None."""
     if mass == 0.0 and np.any(inertia != 0.0):
         raise _urdf_error(
             f"{where} <inertia>",
