@@ -20,15 +20,17 @@ from __future__ import annotations
 
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
-from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
-from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .config.baselines import IBVS, ComputedTorque
 from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
 from .config.scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .control.controller import AdaptiveController, ControlOutput
 from .memory import memory_limit, set_memory_limit
+from .models.arms import paper_arm_chain, puma560, ur5
+from .models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
+from .models.chain import SerialChain
+from .models.parts import Joint, Link
+from .models.robot import THETA_D_NAMES, Anthropomorphic3
 from .rendered import DetectionLog, Marker, RenderedCamera
-from .robot import THETA_D_NAMES, Anthropomorphic3
 from .run.batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .run.compare import Comparison, compare
 from .run.learning import Excitation, Prediction
@@ -99,15 +101,15 @@ from . import design as design  # noqa: E402  (the module: avservo.design.path_t
 from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
 from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
-from .chain import InertiaRepairWarning  # noqa: E402
 from .config.chain_estimate import ChainEstimate  # noqa: E402
 from .config.chain_gains import ChainBounds, ChainGains  # noqa: E402
 from .config.redundancy import Redundancy  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
+from .models.inertia import InertiaRepairWarning  # noqa: E402
+from .models.random_arm import random_arm  # noqa: E402
 from .null_space import design_redundancy  # noqa: E402
 from .pinhole import FeaturePoint, PinholeCamera  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
-from .random_arm import random_arm  # noqa: E402
 from .run import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 

@@ -1040,10 +1040,10 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       vendor UR5 for 27 times its shoulder's effort at t = 0; ``limits=True`` for half of it,
       and the peak over the run stays there (docs/limits.md).
     """
-    from .chain import SerialChain
     from .config.chain_estimate import ChainEstimate
     from .config.redundancy import Redundancy
     from .config.scenario import Scenario
+    from .models.chain import SerialChain
 
     unknown = sorted(set(overrides) - set(SCENARIO_FOR_KEYS))
     if unknown:
