@@ -106,9 +106,9 @@ from .config.chain_gains import ChainBounds, ChainGains  # noqa: E402
 from .config.redundancy import Redundancy  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
 from .models.inertia import InertiaRepairWarning  # noqa: E402
+from .models.pinhole import FeaturePoint, PinholeCamera  # noqa: E402
 from .models.random_arm import random_arm  # noqa: E402
 from .null_space import design_redundancy  # noqa: E402
-from .pinhole import FeaturePoint, PinholeCamera  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
 from .run import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
 from .stiffness import StiffnessReport, check_stiffness  # noqa: E402

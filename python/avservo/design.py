@@ -81,7 +81,7 @@ def believed_model(sc: Any) -> tuple[Any, Any, list[Any]]:
     Nothing of the true plant is read (unless ``estimate`` is None: the controller then knows
     the truth)."""
     from .config.chain_estimate import ChainEstimate
-    from .pinhole import FeaturePoint, _points_to_core
+    from .models.pinhole import FeaturePoint, _points_to_core
 
     est = sc.estimate
     if est is None:
@@ -856,7 +856,7 @@ LIMITS_MARGIN = 0.5
 
 
 def _as_points(points: Any) -> list[Any]:
-    from .pinhole import FeaturePoint
+    from .models.pinhole import FeaturePoint
 
     if isinstance(points, (FeaturePoint, str)):
         points = [points]
@@ -945,7 +945,7 @@ def _camera_for(
     alpha: float,
     size: Any,
 ) -> Any:
-    from .pinhole import PinholeCamera
+    from .models.pinhole import PinholeCamera
 
     up = _up(robot)
     r = np.array([robot.point(q0, p.link, p.offset) for p in points])

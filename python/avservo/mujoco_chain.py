@@ -32,7 +32,7 @@ from numpy.typing import NDArray
 
 from . import _convert as cv
 from ._errors import ConfigError
-from .pinhole import PinholeCamera
+from .models.pinhole import PinholeCamera
 
 __all__ = ["mjcf_chain"]
 

@@ -239,7 +239,7 @@ class _ChainLoop(_Loop):
 
     def _measurement_model(self) -> None:
         """The chain, camera and points that :meth:`measure` reads (made on first use)."""
-        from .pinhole import _points_to_core
+        from .models.pinhole import _points_to_core
 
         sc = self.scenario
         self.chain = _lists(sc.robot.to_core())

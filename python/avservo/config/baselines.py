@@ -166,7 +166,7 @@ class IBVS:
 
     def _to_core_chain(self, scenario: Any) -> dict[str, Any]:
         """The settings for a chain scenario of n joints and m points (``chain_simulate_ibvs``)."""
-        from ..pinhole import PinholeCamera, _points_to_core
+        from ..models.pinhole import PinholeCamera, _points_to_core
         from .chain_estimate import _chain_to_core
 
         n, m = scenario.dof, len(scenario.points)

@@ -14,7 +14,7 @@ from .. import _convert as cv
 from .. import ranges as rg
 from .._errors import ConfigError
 from .._strict import strict
-from ..pinhole import FeaturePoint, PinholeCamera, _points_to_core
+from ..models.pinhole import FeaturePoint, PinholeCamera, _points_to_core
 
 if TYPE_CHECKING:  # pragma: no cover
     from ..models.chain import SerialChain

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _convert as cv
 from .. import ranges as rg
 from .._strict import strict
-from ..pinhole import FeaturePoint, _vec3
+from ..models.pinhole import FeaturePoint, _vec3
 
 if TYPE_CHECKING:  # pragma: no cover
     pass

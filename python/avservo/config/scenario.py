@@ -29,9 +29,9 @@ from .._errors import ConfigError
 from .._strict import strict, uncopyable
 from ..models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera
 from ..models.chain import SerialChain
+from ..models.pinhole import FeaturePoint, PinholeCamera, _points_to_core
 from ..models.robot import THETA_D_NAMES, Anthropomorphic3
 from ..models.trajectory import Circle
-from ..pinhole import FeaturePoint, PinholeCamera, _points_to_core
 from .chain_estimate import ChainEstimate, _chain_from_core, _chain_to_core, _is_seq
 from .chain_gains import ChainBounds, ChainGains
 from .redundancy import Redundancy, _checked_callable

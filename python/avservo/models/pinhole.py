@@ -10,10 +10,10 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from . import _convert as cv
-from . import ranges as rg
-from ._errors import ConfigError
-from ._strict import strict
+from .. import _convert as cv
+from .. import ranges as rg
+from .._errors import ConfigError
+from .._strict import strict
 
 if TYPE_CHECKING:  # pragma: no cover
     pass
