@@ -1,11 +1,11 @@
 """The paper's controller on two plants: avservo's own sampled-data plant and MuJoCo.
 
 Runs the paper scenario for 20 s at 2 kHz with ideal sensors (``avservo.Sampling()``: zero-order
-hold, our RK4 at T/2) on avservo's plant and on the MuJoCo model of ``avservo.mujoco_plant``
+hold, our RK4 at T/2) on avservo's plant and on the MuJoCo model of ``avservo.plants.mujoco``
 (MuJoCo's RK4 at T/2 and T), and writes ``docs/mujoco_agreement.png``: the image error of both
 runs and the joint-space disagreement max_i |q_mujoco,i - q_ours,i| against time, log scales;
 and ``docs/camera_view.png`` beside it: what MuJoCo's camera sees at t = 2.5 s of the MuJoCo run
-(``avservo.mujoco_plant.camera_view``; needs an OpenGL backend, ``MUJOCO_GL=egl``).
+(``avservo.plants.mujoco.camera_view``; needs an OpenGL backend, ``MUJOCO_GL=egl``).
 
     MUJOCO_GL=egl python docs/mujoco_example.py [OUT.png]
 """
@@ -22,7 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
-from avservo.mujoco_plant import camera_view  # noqa: E402
+from avservo.plants.mujoco import camera_view  # noqa: E402
 from avservo.plot import PALETTE  # noqa: E402
 
 OUT = Path(__file__).with_name("mujoco_agreement.png")

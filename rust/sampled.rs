@@ -361,7 +361,7 @@ pub struct SampledSim<P: PlantModel> {
 /// a real arm's driver). It reports its state, gives the camera's exact view of the feature
 /// points and M(q) (for V (26)/(46)), and advances by a step under the held torque. avservo's
 /// own plant is integrated by RK4 ([`Rk4Plant`]); the Python bindings drive a Python object
-/// (the MuJoCo plant of `avservo.mujoco_plant`). The loop, its sensors, actuators and record
+/// (the MuJoCo plant of `avservo.plants.mujoco`). The loop, its sensors, actuators and record
 /// are the same for every plant.
 pub trait SteppedPlant {
     /// The joint angles and velocities now (n each).

@@ -21,7 +21,7 @@ import numpy as np
 
 import avservo
 from avservo.presets import realistic_paper_scenario
-from avservo.rendered import RenderedFrames, detect
+from avservo.vision import RenderedFrames, detect
 
 DOCS = Path(__file__).resolve().parent.parent / "docs"
 

@@ -426,7 +426,7 @@ def test_compare_a_users_urdf_designs_for_the_sampled_loop(monkeypatch, capsys):
 
 def test_run_a_users_mjcf(tmp_path, capsys):
     pytest.importorskip("mujoco")
-    from avservo.mujoco_chain import mjcf_chain
+    from avservo.plants.mujoco import mjcf_chain
 
     chain = avservo.SerialChain.from_urdf(avservo.data_path("ur5.urdf"), tip_link="tool0")
     xml = tmp_path / "arm.xml"

@@ -1,4 +1,4 @@
-"""The MuJoCo plant (avservo.mujoco_plant): an independent physics engine against avservo's model.
+"""The MuJoCo plant (avservo.plants.mujoco): an independent physics engine against avservo's model.
 
 1. The MJCF built from a scenario's robot and camera fields loads, and MuJoCo's compiled model has
    the scenario's masses, inertias, joint axes, armature and camera pose.
@@ -45,7 +45,7 @@ mujoco = pytest.importorskip(
 )
 
 import avservo  # noqa: E402
-from avservo import mujoco_plant as mp  # noqa: E402
+from avservo.plants import mujoco as mp  # noqa: E402
 
 N_STATES = 20
 SEED = 7
@@ -184,7 +184,7 @@ def test_unsupported_settings_raise_config_error():
 
 def test_mujoco_is_optional(monkeypatch):
     # `import avservo` does not import MuJoCo
-    code = "import sys, avservo, avservo.mujoco_plant; assert 'mujoco' not in sys.modules"
+    code = "import sys, avservo, avservo.plants.mujoco; assert 'mujoco' not in sys.modules"
     subprocess.run([sys.executable, "-c", code], check=True)
     # without MuJoCo, the functions that need it say how to install it; mjcf (a string) works
     monkeypatch.setitem(sys.modules, "mujoco", None)
@@ -246,7 +246,7 @@ import json, sys
 import numpy as np
 import mujoco
 import avservo
-from avservo import mujoco_plant as mp
+from avservo.plants import mujoco as mp
 
 sc = avservo.paper_scenario()
 model, data = mp.load_model(sc)
@@ -306,7 +306,7 @@ import matplotlib
 matplotlib.use("Agg")
 import numpy as np
 import avservo
-from avservo import mujoco_plant as mp
+from avservo.plants import mujoco as mp
 
 sc = avservo.paper_scenario()
 sc.duration = 0.5

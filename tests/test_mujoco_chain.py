@@ -1,4 +1,4 @@
-"""The MuJoCo plant for generic chains (avservo.mujoco_chain): MuJoCo built from a SerialChain
+"""The MuJoCo plant for generic chains (avservo.plants.mujoco.mjcf_chain): MuJoCo built from a SerialChain
 agrees with avservo's chain model, and the Section IV controller on its own drives it.
 
 1. At random states, for the UR5 preset (with the scenario's armature), the UR5 read from
@@ -27,8 +27,8 @@ import pytest
 import avservo
 
 mujoco = pytest.importorskip("mujoco", reason="the MuJoCo plant needs MuJoCo (pip install mujoco)")
-from avservo import mujoco_chain  # noqa: E402
 from avservo.chain_run import simulate_chain  # noqa: E402
+from avservo.plants.mujoco import mjcf_chain  # noqa: E402
 
 
 def _random_chain(seed: int) -> avservo.SerialChain:
@@ -76,7 +76,7 @@ CHAINS = {
 def test_mujoco_model_agrees_with_the_chain(name):
     chain = CHAINS[name]()
     points = [(chain.dof - 1, (0.05, -0.02, 0.1)), (chain.dof - 2, (0.0, 0.1, 0.0))]
-    model = mujoco.MjModel.from_xml_string(mujoco_chain.mjcf_chain(chain, points))
+    model = mujoco.MjModel.from_xml_string(mjcf_chain(chain, points))
     data = mujoco.MjData(model)
     rng = np.random.default_rng(11)
     n = chain.dof
@@ -105,7 +105,7 @@ def test_mujoco_model_agrees_with_the_chain(name):
 
 def test_a_body_mujoco_cannot_model_is_a_config_error():
     with pytest.raises(avservo.ConfigError, match=r"robot\.links\[0\]"):
-        mujoco_chain.mjcf_chain(avservo.puma560())
+        mjcf_chain(avservo.puma560())
 
 
 def test_controller_drives_mujoco():

@@ -20,7 +20,7 @@ import pytest
 import avservo
 
 mujoco = pytest.importorskip("mujoco", reason="the MuJoCo plant needs MuJoCo (pip install mujoco)")
-from avservo import mujoco_plant as mp  # noqa: E402
+from avservo.plants import mujoco as mp  # noqa: E402
 
 ARM = """<mujoco model="arm3">
   <compiler angle="radian"/>

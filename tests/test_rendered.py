@@ -12,7 +12,7 @@ import avservo
 cv2 = pytest.importorskip("cv2")
 mujoco = pytest.importorskip("mujoco")
 
-from avservo.rendered import RenderedFrames, detect  # noqa: E402
+from avservo.vision import RenderedFrames, detect  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -36,7 +36,7 @@ def test_import_needs_neither_mujoco_nor_opencv_and_use_names_the_extra():
     code = (
         "import sys; sys.modules['cv2'] = None; sys.modules['mujoco'] = None\n"
         "import avservo\n"
-        "from avservo.rendered import RenderedFrames\n"
+        "from avservo.vision import RenderedFrames\n"
         "try:\n"
         "    RenderedFrames(avservo.scenario('ur5-triangle'), avservo.RenderedCamera())\n"
         "except ImportError as e:\n"
@@ -81,7 +81,7 @@ def disc_image(centres, colors, radius=6.0, size=(120, 100)):
 
 
 def test_detector_finds_each_colour_at_its_subpixel_centre():
-    colors = avservo.rendered.DEFAULT_COLORS[:3]
+    colors = avservo.config.rendered.DEFAULT_COLORS[:3]
     centres = np.array([[30.3, 40.7], [70.5, 52.25], [50.0, 80.9]])
     cen, found, area, _ = detect(disc_image(centres * 4, colors, radius=20.0, size=(480, 400)), colors)
     assert found.all()
@@ -92,7 +92,7 @@ def test_detector_finds_each_colour_at_its_subpixel_centre():
 
 
 def test_two_blobs_of_one_colour_are_ambiguous_never_guessed():
-    red = avservo.rendered.DEFAULT_COLORS[0]
+    red = avservo.config.rendered.DEFAULT_COLORS[0]
     img = disc_image([[30.0, 30.0], [80.0, 60.0]], [red, red])
     cen, found, _, reasons = detect(img, [red])
     assert not found[0] and reasons[0].startswith("ambiguous")
@@ -180,7 +180,7 @@ def test_the_window_sees_the_pixels_of_the_full_image(gl):
 
 
 def test_a_marker_cut_by_the_image_border_is_not_a_detection():
-    red = avservo.rendered.DEFAULT_COLORS[0]
+    red = avservo.config.rendered.DEFAULT_COLORS[0]
     img = disc_image([[3.0, 50.0]], [red], radius=6.0)
     _, found, _, reasons = detect(img, [red])
     assert not found[0] and reasons[0] == "at the image edge"
@@ -219,7 +219,7 @@ def test_a_partly_hidden_marker_is_gated_by_its_area():
 def test_the_mujoco_plant_sees_through_the_same_camera(gl):
     # plant="mujoco" is the same loop (camera timing, frame source, encoders) with MuJoCo as
     # its plant: the rendered run agrees with avservo's own plant
-    sc = avservo.rendered.rendered_scenario("ur5-triangle", arm_radius=0.0)
+    sc = avservo.vision.rendered_scenario("ur5-triangle", arm_radius=0.0)
     sc.duration = 0.3
     a = avservo.simulate(sc)
     b = avservo.simulate(sc, plant="mujoco")
@@ -257,7 +257,7 @@ def test_the_cli_runs_a_preset_on_the_rendered_camera_and_writes_its_video(gl, t
 
 def test_a_baseline_sees_through_the_rendered_camera_too(gl):
     # every controller runs in the one sampled loop, whose camera is the frame source
-    sc = avservo.rendered.rendered_scenario("ur5-triangle", arm_radius=0.0)
+    sc = avservo.vision.rendered_scenario("ur5-triangle", arm_radius=0.0)
     sc.duration = 0.2
     res = avservo.simulate(sc, controller="ibvs")
     assert res.controller == "ibvs" and len(res.detections.t) == 13

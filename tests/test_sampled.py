@@ -273,7 +273,7 @@ def _sampled_copy(sc, duration):
 
 
 def test_the_core_refuses_a_mujoco_binding_it_cannot_use():
-    """The core's ``plant=`` seam (the binding of ``avservo.mujoco_plant``; no MuJoCo needed
+    """The core's ``plant=`` seam (the binding of ``avservo.plants.mujoco``; no MuJoCo needed
     here): a binding of another size, or a MuJoCo library that cannot be opened, is a
     ConfigError naming ``plant`` before anything runs (the addresses are never touched)."""
     from avservo import _core

@@ -97,10 +97,10 @@ def _misspelled(field: str) -> str:
 
 def test_every_configuration_dataclass_is_strict():
     found = set()
-    for info in pkgutil.iter_modules(avservo.__path__):
-        if info.name in ("plot", "animate", "mujoco_plant", "mujoco_chain", "__main__"):
+    for info in pkgutil.walk_packages(avservo.__path__, "avservo."):
+        if info.name.split(".")[1] in ("plot", "animate", "__main__"):
             continue  # optional dependencies; they define no configuration dataclasses
-        mod = importlib.import_module(f"avservo.{info.name}")
+        mod = importlib.import_module(info.name)
         for name, cls in inspect.getmembers(mod, inspect.isclass):
             if cls.__module__ == mod.__name__ and dataclasses.is_dataclass(cls):
                 found.add(name)

@@ -12,8 +12,9 @@ configures, runs and plots.
     >>> float(res.image_error[-1]) < 1.0
     True
 
-Figures: ``avservo.plot`` (needs matplotlib); MuJoCo plant: ``avservo.mujoco_plant`` (needs
-mujoco). Command line: ``python -m avservo paper --out DIR``.
+Figures: ``avservo.plot`` (needs matplotlib); MuJoCo plant: ``avservo.plants.mujoco`` (needs
+mujoco); the rendered camera: ``avservo.vision`` (needs mujoco and OpenCV). Command line:
+``python -m avservo paper --out DIR``.
 """
 
 from __future__ import annotations
@@ -25,16 +26,17 @@ from .batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
+from .config.rendered import Marker, RenderedCamera
 from .controller import AdaptiveController, ControlOutput
 from .learning import Excitation, Prediction
 from .memory import memory_limit, set_memory_limit
-from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
 from .sampling import Actuators, CameraSensor, Encoders, Sampling
 from .scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .simulate import simulate
 from .sweep import Grid, Normal, Uniform, sweep
+from .vision import DetectionLog
 
 __all__ = [
     "__version__",
@@ -87,7 +89,7 @@ __all__ = [
 
 
 def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
-    if name in ("plot", "mujoco_plant", "mujoco_chain", "animate"):
+    if name in ("plot", "animate"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

@@ -123,7 +123,7 @@ def simulate_sampled(
     ``frames(t, q, qd, x)``, if given, returns the 2m pixels of each camera frame (a rendered
     camera's frame source, called at exposures only; its exception is re-raised). ``plant``,
     if given, is the plant instead of avservo's own: a MuJoCo model driven through MuJoCo's C
-    API (the dict of :meth:`avservo.mujoco_plant.MujocoPlant.binding`); every sampled-loop
+    API (the dict of :meth:`avservo.plants.mujoco.MujocoPlant.binding`); every sampled-loop
     function takes both."""
 
 def simulate_ibvs(

@@ -314,7 +314,7 @@ class MjcfOrigin:
                     f"invalid robot: plant='mujoco' runs the MJCF {self.label!r} the chain was read "
                     f"from, but the chain's {k!r} was changed since (only the joints' armature and "
                     "friction can be); run the edited chain on "
-                    "plant=avservo.mujoco_plant.rebuilt_model(scenario), or edit the MJCF",
+                    "plant=avservo.plants.mujoco.rebuilt_model(scenario), or edit the MJCF",
                     "robot",
                     "the chain as SerialChain.from_mjcf read it",
                 )

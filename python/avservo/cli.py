@@ -570,7 +570,7 @@ def _add_run(sub: Any) -> None:
         choices=("default", "rendered"),
         default="default",
         help="'rendered': a 60 frames/s camera whose pixels are detected in MuJoCo renderings "
-        "(avservo.rendered.rendered_scenario; needs avservo[vision] and MUJOCO_GL=egl or osmesa)",
+        "(avservo.vision.rendered_scenario; needs avservo[vision] and MUJOCO_GL=egl or osmesa)",
     )
     p.add_argument(
         "--video", type=Path, metavar="FILE", help="with --camera rendered: write the view (.mp4 or .gif)"
@@ -583,7 +583,6 @@ def _add_run(sub: Any) -> None:
 
 def _cmd_rendered(args: argparse.Namespace, name: str) -> int:
     import avservo
-    from avservo.rendered import cli_run
 
     unsupported = [
         opt
@@ -597,15 +596,53 @@ def _cmd_rendered(args: argparse.Namespace, name: str) -> int:
     if unsupported:
         _err(
             f"{', '.join(unsupported)}: not supported with --camera rendered, which prints the "
-            "run's summary and writes its --video (use avservo.rendered in Python for the arrays)"
+            "run's summary and writes its --video (use avservo.vision in Python for the arrays)"
         )
         return _EXIT_USAGE
     try:
         radius = 0.0 if args.hide_arm else 0.012
-        return cli_run(name, args.duration, args.video, radius, args.quiet, args.plant)
+        return _run_rendered(name, args.duration, args.video, radius, args.quiet, args.plant)
     except (avservo.ConfigError, ImportError, RuntimeError) as exc:
         _err(str(exc))
         return _EXIT_USAGE
+
+
+def _run_rendered(
+    name: str, duration: float | None, video: Any, arm_radius: float, quiet: bool, plant: str = "avservo"
+) -> int:
+    """``python -m avservo run NAME --camera rendered [--video out.mp4]``: 0 on success, 1 if
+    the run stopped (a lost feature or a divergence; the video shows the frames before)."""
+    import numpy as np
+
+    import avservo
+    from avservo.vision import rendered_scenario, write_video
+
+    sc = rendered_scenario(name, arm_radius)
+    if duration is not None:
+        sc.duration = duration
+    code = 0
+    try:
+        res = avservo.simulate(sc, plant=plant)
+    except avservo.DivergenceError as e:
+        print(f"error: the run diverged at t = {e.t:g} s: {e.cause}", file=sys.stderr)
+        res, code = e.partial, 1
+        if res is None:
+            return 1
+    e = np.linalg.norm((np.asarray(res.x) - np.asarray(res.x_d)).reshape(len(res.t), -1, 2), axis=2)
+    s = res.detections.stats()
+    if not quiet:
+        print(f"avservo '{name}' on a rendered camera (60 frames/s, one frame of latency)")
+        print(f"  simulated {res.t[-1]:g} s, {len(res.detections.t)} frames, wall {res.wall_time:.2f} s")
+        print(f"  final image error (worst point) {e[-1].max():.3f} px")
+        print(
+            f"  detection error: bias {s['bias_px'][0]:+.3f}, {s['bias_px'][1]:+.3f} px, spread "
+            f"{s['spread_px'][0]:.3f}, {s['spread_px'][1]:.3f} px, lost {100 * s['lost_fraction']:.2f} %"
+        )
+    if video is not None:
+        write_video(res, video)
+        if not quiet:
+            print(f"  wrote {video}")
+    return code
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

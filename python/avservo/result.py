@@ -100,7 +100,7 @@ class SimResult:
     #: The projection bounds (24)/(43) of theta_z.
     theta_z_min: NDArray[np.float64] | None = None
     theta_z_max: NDArray[np.float64] | None = None
-    #: Behind an :class:`avservo.RenderedCamera`: the :class:`avservo.rendered.DetectionLog` of
+    #: Behind an :class:`avservo.RenderedCamera`: the :class:`avservo.vision.DetectionLog` of
     #: every frame (true and detected pixels, found or not); None otherwise.
     detections: Any = None
 

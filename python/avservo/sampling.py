@@ -14,7 +14,7 @@ default, is the continuous-time loop the paper analyses). Then:
   (cut-off ``velocity_cutoff_hz``; ``inf`` for the raw difference). The camera is taken to have
   been running before t = 0 with the robot at rest, so a frame is held from the start; an
   :class:`avservo.RenderedCamera` has the same timing, its frames detected in rendered images
-  (:mod:`avservo.rendered`);
+  (:mod:`avservo.vision`);
 - ``encoders``: ``None`` measures q, qd exactly; :class:`Encoders` quantise q to
   ``resolution`` and estimate qd the same way at the control rate (starting from 0);
 - ``actuators``: torque saturation and rate limits; results report the fraction of control
@@ -183,7 +183,7 @@ class Sampling:
         seed = cv.integer(
             self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
         )
-        from .rendered import RenderedCamera
+        from .config.rendered import RenderedCamera
 
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)

@@ -387,7 +387,7 @@ class Scenario:
             if not isinstance(s, Sampling):
                 raise cv._fail("sampling", "None or an avservo.Sampling", s)
             samp = s._to_core()
-            from .rendered import RenderedCamera
+            from .config.rendered import RenderedCamera
 
             if isinstance(s.camera, RenderedCamera):
                 s.camera._check_scene(self.n_points)

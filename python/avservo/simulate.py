@@ -99,7 +99,7 @@ def _is_avservo(plant: Any) -> bool:
 
 def _check_plant(plant: Any) -> None:
     """``plant``'s form: a name, an ``MjModel`` or an existing file (the model's fit to the
-    scenario is checked when it is built, :class:`avservo.mujoco_plant.MujocoPlant`)."""
+    scenario is checked when it is built, :class:`avservo.plants.mujoco.MujocoPlant`)."""
     import os
 
     if isinstance(plant, str) and plant in ("avservo", "mujoco") or type(plant).__name__ == "MjModel":
@@ -123,7 +123,7 @@ def _prepare(
         raise cv._fail("check_stiffness", "True or False", check_stiffness)
     sc = scenario.copy()
     if not _is_avservo(plant):
-        from .mujoco_plant import mujoco_sampling
+        from .plants.mujoco.build import mujoco_sampling
 
         sc.sampling = mujoco_sampling(sc)
     sc.validate()
@@ -135,7 +135,7 @@ def _external_plant(sc: Scenario, plant: Any) -> tuple[Any, str]:
     label for the result."""
     if _is_avservo(plant):
         return None, "avservo"
-    from .mujoco_plant import MujocoPlant
+    from .plants.mujoco.plant import MujocoPlant
 
     p = MujocoPlant(sc, plant)
     return p.binding(), p.label
@@ -160,7 +160,7 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: Any = "avservo", report:
     t0 = time.perf_counter()
     try:
         if rendered:
-            from .rendered import run_with_frames
+            from .vision.frames import run_with_frames
 
             arrays, log = run_with_frames(sc, lambda src: run(cfg, samp, arg, src, ext))
         else:
@@ -185,7 +185,7 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: Any = "avservo", report:
 
 def _rendered(sc: Any) -> bool:
     """Whether the scenario's camera is an :class:`avservo.RenderedCamera`."""
-    from .rendered import RenderedCamera
+    from .config.rendered import RenderedCamera
 
     return isinstance(sc.sampling.camera, RenderedCamera)
 
@@ -209,10 +209,10 @@ def simulate(
     object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 
     ``plant="mujoco"`` drives a MuJoCo model instead of avservo's own plant
-    (:class:`avservo.mujoco_plant.MujocoPlant`; needs ``pip install mujoco``): for a chain read
+    (:class:`avservo.plants.mujoco.MujocoPlant`; needs ``pip install mujoco``): for a chain read
     by :meth:`avservo.SerialChain.from_mjcf`, the MJCF it came from (its integrator, joint
     limits, friction and contacts; the chain's armature and friction), else a model rebuilt
-    from the scenario (:func:`avservo.mujoco_plant.rebuilt_model`: RK4, the same dynamics as
+    from the scenario (:func:`avservo.plants.mujoco.rebuilt_model`: RK4, the same dynamics as
     avservo's plant). ``plant`` may also be a ``mujoco.MjModel`` or an MJCF file path of a chain
     scenario's arm (its joints the chain's hinges, by name and in order, its kinematics the
     chain's). The same sampled-data loop runs, with every controller and every sensor and

@@ -807,7 +807,7 @@ def _first_seconds(sc: Any) -> float:
 
 
 def _rendered(sc: Any) -> bool:
-    from .rendered import RenderedCamera
+    from .config.rendered import RenderedCamera
 
     return isinstance(sc.sampling.camera, RenderedCamera)
 

@@ -270,7 +270,7 @@ fn numbers_into(
     Ok(())
 }
 
-/// The MuJoCo plant's binding (built by `avservo.mujoco_plant`): the shared library's path and
+/// The MuJoCo plant's binding (built by `avservo.plants.mujoco`): the shared library's path and
 /// where the live model's and data's quantities are (see [`crate::mujoco::MjLayout`]);
 /// `keep` holds the Python model and data alive for the run.
 #[derive(FromPyObject)]
@@ -347,7 +347,7 @@ impl MujocoCfg {
             rk4: self.rk4,
         };
         // SAFETY: the addresses are those of the live MjModel and MjData in `keep` (and of
-        // their NumPy views), which `avservo.mujoco_plant` made for this run alone and which
+        // their NumPy views), which `avservo.plants.mujoco` made for this run alone and which
         // this call's argument keeps alive until the run returns.
         unsafe { crate::mujoco::MjPlant::new(api, lay) }
     }
