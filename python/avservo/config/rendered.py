@@ -16,6 +16,7 @@ import numpy as np
 from .. import _convert as cv
 from .. import ranges as rg
 from .._strict import strict
+from .timing import _timing
 
 __all__ = ["DEFAULT_COLORS", "Marker", "RenderedCamera"]
 
@@ -127,8 +128,6 @@ class RenderedCamera:
     def _to_core(self, prefix: str = "sampling.camera") -> dict[str, Any]:
         """The camera's timing for the core (no noise, no quantisation: the detector's pixels
         are the frame)."""
-        from ..sampling import CameraSensor
-
         if not isinstance(self.marker, Marker):
             raise cv._fail(f"{prefix}.marker", "an avservo.Marker", self.marker)
         cv.integer(self.max_lost_frames, f"{prefix}.max_lost_frames", lo=0, hi=10**6)
@@ -137,15 +136,7 @@ class RenderedCamera:
         cv.scalar(self.exposure, f"{prefix}.exposure", nonneg=True, within=rg.LATENCY)
         cv.integer(self.blur_samples, f"{prefix}.blur_samples", lo=1, hi=1000)
         cv.scalar(self.image_noise, f"{prefix}.image_noise", nonneg=True, within=rg.LEVEL)
-        timing = CameraSensor(
-            rate_hz=self.rate_hz,
-            latency=self.latency,
-            noise_px=0.0,
-            quantization_px=0.0,
-            velocity_cutoff_hz=self.velocity_cutoff_hz,
-            latency_frames=self.latency_frames,
-        )
-        return timing._to_core(prefix)
+        return {**_timing(self, prefix), "noise_px": 0.0, "quantization_px": 0.0}
 
     def _check_scene(self, m: int, prefix: str = "sampling.camera") -> None:
         """What can be checked of the scene before it is built, for m points: the markers and
