@@ -110,7 +110,7 @@ def test_every_configuration_dataclass_is_strict():
     found = set()
     for info in pkgutil.walk_packages(avservo.__path__, "avservo."):
         parts = info.name.split(".")
-        if parts[1] in ("plot", "plants", "cli", "__main__", "mujoco_plant", "mujoco_chain", "animate"):
+        if parts[1] in ("plot", "cli", "__main__", "animate"):
             continue  # optional dependencies or the command line: no configuration dataclasses
         mod = importlib.import_module(info.name)
         for name, cls in inspect.getmembers(mod, inspect.isclass):

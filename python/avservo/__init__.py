@@ -12,8 +12,9 @@ configures, runs and plots.
     >>> float(res.image_error[-1]) < 1.0
     True
 
-Figures: ``avservo.plot`` (needs matplotlib); MuJoCo plant: ``avservo.mujoco_plant`` (needs
-mujoco). Command line: ``python -m avservo paper --out DIR``.
+Figures: ``avservo.plot`` (needs matplotlib); MuJoCo plant: ``avservo.plants.mujoco`` (needs
+mujoco); the rendered camera: ``avservo.vision`` (needs mujoco and OpenCV). Command line:
+``python -m avservo paper --out DIR``.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from __future__ import annotations
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
 from .config.baselines import IBVS, ComputedTorque
+from .config.rendered import Marker, RenderedCamera
 from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
 from .config.scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .control.controller import AdaptiveController, ControlOutput
@@ -30,13 +32,13 @@ from .models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regresso
 from .models.chain import SerialChain
 from .models.parts import Joint, Link
 from .models.robot import THETA_D_NAMES, Anthropomorphic3
-from .rendered import DetectionLog, Marker, RenderedCamera
 from .run.batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .run.compare import Comparison, compare
 from .run.learning import Excitation, Prediction
 from .run.result import SimResult
 from .run.simulate import simulate
 from .run.sweep import Grid, Normal, Uniform, sweep
+from .vision import DetectionLog
 
 __all__ = [
     "__version__",
@@ -89,7 +91,7 @@ __all__ = [
 
 
 def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
-    if name in ("plot", "mujoco_plant", "mujoco_chain", "animate"):
+    if name in ("plot", "animate"):
         import importlib
 
         return importlib.import_module(f".{name}", __name__)

@@ -14,7 +14,7 @@ default, is the continuous-time loop the paper analyses). Then:
   (cut-off ``velocity_cutoff_hz``; ``inf`` for the raw difference). The camera is taken to have
   been running before t = 0 with the robot at rest, so a frame is held from the start; an
   :class:`avservo.RenderedCamera` has the same timing, its frames detected in rendered images
-  (:mod:`avservo.rendered`);
+  (:mod:`avservo.vision`);
 - ``encoders``: ``None`` measures q, qd exactly; :class:`Encoders` quantise q to
   ``resolution`` and estimate qd the same way at the control rate (starting from 0);
 - ``actuators``: torque saturation and rate limits; results report the fraction of control
@@ -39,6 +39,7 @@ import numpy as np
 from .. import _convert as cv
 from .. import ranges as rg
 from .._strict import strict
+from .timing import _cutoff, _timing
 
 __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
 
@@ -65,44 +66,6 @@ class CameraSensor:
                 self.quantization_px, f"{prefix}.quantization_px", nonneg=True, within=rg.PIXEL_SIZE
             ),
         }
-
-
-#: The most frames of latency a camera may have (the core's ring of frames in flight).
-MAX_LATENCY_FRAMES = 62
-
-
-def _timing(cam: Any, prefix: str) -> dict[str, Any]:
-    """The timing of a camera (a CameraSensor or an avservo.RenderedCamera): rate, latency
-    (``latency_frames`` / rate when given; ``latency`` is validated all the same, so that a
-    bad value is never accepted because another field wins), the velocity filter's cut-off."""
-    rate = cv.scalar(cam.rate_hz, f"{prefix}.rate_hz", positive=True, within=rg.RATE)
-    lat = cv.scalar(cam.latency, f"{prefix}.latency", nonneg=True, within=rg.LATENCY)
-    field, frames = f"{prefix}.latency", lat * rate
-    if cam.latency_frames is not None:
-        field = f"{prefix}.latency_frames"
-        frames = cv.scalar(cam.latency_frames, field, nonneg=True)
-        lat = frames / rate
-    # the core counts whole frames (k / rate is k frames); refused here by the user's field
-    if not math.ceil(frames - 1e-9 * max(frames, 1.0)) <= MAX_LATENCY_FRAMES:
-        expected = (
-            f"at most {MAX_LATENCY_FRAMES} frames of latency (latency x rate_hz <= {MAX_LATENCY_FRAMES})"
-        )
-        raise cv._fail(
-            field,
-            expected,
-            cam.latency_frames if cam.latency_frames is not None else cam.latency,
-            f"{frames:.6g} frames at {rate:g} Hz",
-        )
-    return {
-        "rate_hz": rate,
-        "latency": lat,
-        "velocity_cutoff_hz": _cutoff(cam.velocity_cutoff_hz, f"{prefix}.velocity_cutoff_hz"),
-    }
-
-
-def _cutoff(value: Any, field: str) -> float:
-    """A velocity filter's cut-off (Hz; inf: the raw difference)."""
-    return cv.scalar(value, field, positive=True, inf_ok=True, within=rg.CUTOFF)
 
 
 @strict
@@ -183,7 +146,7 @@ class Sampling:
         seed = cv.integer(
             self.seed, f"{prefix}.seed", lo=0, hi=2**64 - 1, expected="an integer in [0, 2**64)"
         )
-        from ..rendered import RenderedCamera
+        from .rendered import RenderedCamera
 
         for name, cls in (("camera", CameraSensor), ("encoders", Encoders), ("actuators", Actuators)):
             v = getattr(self, name)

@@ -91,7 +91,7 @@ def run_sampled(sc: Scenario, ctl: Controller, plant: Any, report: Any) -> SimRe
     samp, arg = sc.sampling._to_core(), ctl.arg  # type: ignore[union-attr]
     ext, label = _external_plant(sc, plant)
     if _rendered(sc):
-        from ..rendered import run_with_frames
+        from ..vision import run_with_frames
 
         try:
             (arrays, log), t0 = _call(
@@ -120,7 +120,7 @@ def _external_plant(sc: Scenario, plant: Any) -> tuple[Any, str]:
     label for the result."""
     if is_avservo(plant):
         return None, "avservo"
-    from ..mujoco_plant import MujocoPlant
+    from ..plants.mujoco import MujocoPlant
 
     p = MujocoPlant(sc, plant)
     return p.binding(), p.label
@@ -128,6 +128,6 @@ def _external_plant(sc: Scenario, plant: Any) -> tuple[Any, str]:
 
 def _rendered(sc: Any) -> bool:
     """Whether the scenario's camera is an :class:`avservo.RenderedCamera`."""
-    from ..rendered import RenderedCamera
+    from ..config.rendered import RenderedCamera
 
     return isinstance(sc.sampling.camera, RenderedCamera)

@@ -91,7 +91,7 @@ def prepare(scenario: Any, controller: Any, plant: Any, check_stiffness: Any) ->
         raise cv._fail("check_stiffness", "True or False", check_stiffness)
     sc = scenario.copy()
     if not is_avservo(plant):
-        from ..mujoco_plant import mujoco_sampling
+        from ..plants.mujoco import mujoco_sampling
 
         sc.sampling = mujoco_sampling(sc)
     sc.validate()
