@@ -39,8 +39,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
+from avservo.design.stiffness import stiffness  # noqa: E402
 from avservo.random_arm import random_arm  # noqa: E402
-from avservo.stiffness import stiffness  # noqa: E402
 
 V_RTOL = 1e-9
 OFFSETS = [(0.0, 0.0, 0.03), (0.06, 0.0, 0.03), (0.0, 0.06, 0.03)]

@@ -18,7 +18,7 @@ def blas_threads() -> int:
 @pytest.mark.parametrize("what", ["stiffness", "design_gains"])
 def test_small_linear_algebra_runs_on_one_blas_thread(monkeypatch, what):
     from avservo.design import design_gains
-    from avservo.stiffness import stiffness
+    from avservo.design.stiffness import stiffness
 
     sc = avservo.scenario("ur5-triangle")
     sc.sampling = avservo.Sampling(control_rate_hz=1000.0, encoders=avservo.Encoders())

@@ -11,6 +11,9 @@ import pytest
 import avservo
 from avservo import stiffness as st
 from avservo.design import believed_model, image_jacobian
+from avservo.design.adaptation import _kinematic_grams
+from avservo.design.loop import _Loop
+from avservo.design.picture import _picture
 
 ROOT = Path(__file__).resolve().parent.parent
 URDF = ROOT / "tests" / "data"
@@ -40,7 +43,7 @@ def test_design_places_the_fast_mode_for_the_control_rate_not_the_step(free_ur5)
     robot, cam, pts = believed_model(sc)
     assert cam.alpha_x == pytest.approx(sc.estimate.initial["alpha_x"])
     # its image Jacobian P = Zhat^-1 Jhat against a finite difference of the believed projection
-    p = avservo.design._picture(sc).p
+    p = _picture(sc).p
     q0, h = np.asarray(sc.q0), 1e-6
 
     def image(q):
@@ -149,7 +152,7 @@ def test_scenario_for_refuses_what_it_cannot_do():
 
 
 def test_default_posture_is_mid_range_or_well_conditioned():
-    from avservo.design import _Posture, default_posture
+    from avservo.design.posture import _Posture, default_posture
 
     panda = avservo.SerialChain.from_urdf(URDF / "panda.urdf")
     q = default_posture(panda, [avservo.FeaturePoint("panda_hand")])
@@ -223,9 +226,9 @@ def test_behind_a_camera_the_kinematic_gains_ramp_up_after_the_transient():
     assert start == pytest.approx(design.SETTLE / g.alpha) and end == pytest.approx(2 * start)
     assert 0 < share < 1
     assert g.depth_velocity == "desired"
-    pic = design._picture(sc)
-    probe = design._picture(sc).gains(g.kp, g.kv, g.alpha, 1.0, design.PROBE_L, design.PROBE_L, g.k_s)
-    grams, unit = design._kinematic_grams(sc, pic, probe)
+    pic = _picture(sc)
+    probe = _picture(sc).gains(g.kp, g.kv, g.alpha, 1.0, design.PROBE_L, design.PROBE_L, g.k_s)
+    grams, unit = _kinematic_grams(sc, pic, probe)
     lz = np.concatenate([g.l_k, g.l_z])  # absolute, diagonal
     assert np.allclose(lz[: len(g.l_k)] / unit[: len(g.l_k)], lz[0] / unit[0])  # one relative gain
     h = np.sqrt(g.kv * lz)
@@ -256,10 +259,10 @@ def test_the_designed_damping_is_the_linearised_loops(free_ur5, timing):
         ),
     }[timing]
     sc = avservo.scenario_for(free_ur5(), ["flange"], duration=1.0, sampling=sampling)
-    pic = avservo.design._picture(sc)
+    pic = _picture(sc)
     loop = pic.believed.copy()
     loop.gains, loop.sampling = sc.gains, None
-    lp = st._loop(loop)
+    lp = _Loop(loop)
     n = lp.n
     a = lp.linear(lp.x0, 0.0, False)["a"]
     damping = np.sort(np.linalg.eigvals(-a[n : 2 * n, n : 2 * n]).real)

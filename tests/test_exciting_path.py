@@ -9,6 +9,9 @@ import pytest
 
 import avservo
 from avservo import design
+from avservo.design.adaptation import _kinematic_grams
+from avservo.design.path import _within_ranges
+from avservo.design.picture import _picture
 
 TERMS = [(10.0, -1.309, 0.0), (5.0, 2.118, 1.0)]
 
@@ -47,10 +50,10 @@ def test_bad_harmonics_are_refused_by_field(bad):
 
 
 def _kinematic_spectrum(sc):
-    pic = design._picture(sc)
+    pic = _picture(sc)
     g = sc.gains
     probe = pic.gains(g.kp, g.kv, g.alpha, 1.0, design.PROBE_L, design.PROBE_L, g.k_s)
-    grams, unit = design._kinematic_grams(sc, pic, probe)
+    grams, unit = _kinematic_grams(sc, pic, probe)
     mean = grams.mean(axis=0) * np.sqrt(unit)[:, None] * np.sqrt(unit)[None, :]  # relative units
     ev = np.sort(np.linalg.eigvalsh(mean))[::-1]
     return ev / ev[0]
@@ -72,7 +75,7 @@ def test_the_exciting_path_is_the_largest_circle_that_fits_and_excites_more(free
     xs = c(np.linspace(0, 2 * np.pi / abs(c.omega), 200))[0]
     w, h = 2 * excite.camera.u0, 2 * excite.camera.v0
     assert xs.min() >= design.EXCITE_MARGIN - 1e-9 and xs[:, 0].max() <= w and xs[:, 1].max() <= h
-    design._within_ranges(excite, design._picture(excite))
+    _within_ranges(excite, _picture(excite))
     small_circle, small_excite = _kinematic_spectrum(circle)[5:8], _kinematic_spectrum(excite)[5:8]
     assert np.all(small_excite > 3 * small_circle), (small_circle, small_excite)
     res = avservo.simulate(excite)

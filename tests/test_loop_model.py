@@ -1,4 +1,4 @@
-"""The sampled-data loop as a discrete-time system (avservo.loop_model), the verdict behind a
+"""The sampled-data loop as a discrete-time system (avservo.design.loop_model), the verdict behind a
 camera (avservo.stiffness.loop_verdict, check_stiffness) and the loop-aware gain design."""
 
 from __future__ import annotations
@@ -8,8 +8,8 @@ import pytest
 
 import avservo
 from avservo import CameraSensor, Encoders, Sampling
-from avservo.loop_model import _rk4_transition, _window
-from avservo.stiffness import loop_verdict
+from avservo.design.loop_model import _rk4_transition, _window
+from avservo.design.stiffness import loop_verdict
 
 
 def test_the_rk4_transition_is_one_rk4_step_of_the_linear_system():

@@ -121,7 +121,6 @@ def test_a_speed_keeps_the_step_courant_like_bound():
 @pytest.fixture
 def no_stiffness_check(monkeypatch):
     """The stiffness check, replaced by a failure: validation must refuse first."""
-    import avservo.stiffness
 
     def check(*args, **kwargs):
         raise AssertionError("the stiffness check ran before the validation")

@@ -128,7 +128,7 @@ def test_the_leak_gain_bounds_the_true_leak_and_vanishes_for_points_on_one_link(
     """g of leak_gain bounds the true plant's image velocity per unit null-space speed of the
     controller (the truth is one plant whose estimates are 20 % off); three points on the flange
     see its whole pose, so their null space is the self-motion whatever the estimates: g = 0."""
-    g = avservo.null_space.leak_gain(seven)
+    g = avservo.design.null_space.leak_gain(seven)
     sc = seven.copy()
     sc.redundancy = Redundancy.rest_posture(Q_DEFAULT, gain=1.0)
     q = np.asarray(Q0)
@@ -142,12 +142,12 @@ def test_the_leak_gain_bounds_the_true_leak_and_vanishes_for_points_on_one_link(
         FeaturePoint(6, [0, 0.06, 0.03]),
     ]
     one_link = avservo.scenario_for(arm, flange)
-    assert avservo.null_space.leak_gain(one_link) == 0.0
+    assert avservo.design.null_space.leak_gain(one_link) == 0.0
     assert avservo.design_redundancy(one_link, Redundancy.joint_limits()).max_speed is None
 
 
 def test_the_designed_speed_limit_and_rates_are_the_rule(seven):
-    ns = avservo.null_space
+    ns = avservo.design.null_space
     alpha = float(seven.gains.alpha)
     speed = ns.NULL_LEAK_PX * alpha / ns.leak_gain(seven)
     # the rest posture at q0: psi = -gain (q - q0), whose slope in the null space is -gain
@@ -214,7 +214,7 @@ def test_the_speed_limit_keeps_a_persistent_push_inside_a_pixel(at_default):
     the speed the image moves more, and by less than the rule's g v / alpha (measured 0.99 px
     against 3.0: the kinematic estimates learn part of the leak); without the limit (psi of
     200 rad/s) the loop is too stiff for its step, a refusal."""
-    ns = avservo.null_space
+    ns = avservo.design.null_space
     sc = at_default.copy()
     # the kinematic gains held at their start (no ramp): the rule is for estimates that stay
     # ENERGY_ERROR off; with the ramp the two runs' estimates learn along different paths, and

@@ -10,6 +10,8 @@ import pytest
 
 import avservo
 from avservo import stiffness as st
+from avservo.design import regions
+from avservo.design.loop import _Loop
 
 
 def _no_armature(sc: avservo.Scenario) -> avservo.Scenario:
@@ -23,20 +25,20 @@ def _no_armature(sc: avservo.Scenario) -> avservo.Scenario:
 
 
 def test_rk4_region_edges():
-    assert st.rk4_boundary(math.pi) == pytest.approx(st.RK4_REAL_LIMIT, rel=1e-9)
-    assert st.rk4_boundary(math.pi / 2) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
+    assert regions.rk4_boundary(math.pi) == pytest.approx(regions.RK4_REAL_LIMIT, rel=1e-9)
+    assert regions.rk4_boundary(math.pi / 2) == pytest.approx(2 * math.sqrt(2), rel=1e-9)
     for angle in np.linspace(math.pi / 2, 3 * math.pi / 2, 13):
-        r = st.rk4_boundary(angle)
+        r = regions.rk4_boundary(angle)
         z = r * complex(math.cos(angle), math.sin(angle))
-        assert abs(st._rk4(0.999 * z)) <= 1.0 + 1e-12 < abs(st._rk4(1.001 * z))
-    assert st.rk4_ratio(-st.RK4_REAL_LIMIT) == pytest.approx(1.0)
-    assert st.rk4_ratio(0.1 + 1.0j) == pytest.approx(1 / (2 * math.sqrt(2)))
+        assert abs(regions._rk4(0.999 * z)) <= 1.0 + 1e-12 < abs(regions._rk4(1.001 * z))
+    assert regions.rk4_ratio(-regions.RK4_REAL_LIMIT) == pytest.approx(1.0)
+    assert regions.rk4_ratio(0.1 + 1.0j) == pytest.approx(1 / (2 * math.sqrt(2)))
 
 
 def test_expm_matches_the_series_of_a_rotation():
     a = np.array([[0.0, -3.0], [3.0, 0.0]])
     np.testing.assert_allclose(
-        st._expm(a), [[math.cos(3), -math.sin(3)], [math.sin(3), math.cos(3)]], atol=1e-12
+        regions._expm(a), [[math.cos(3), -math.sin(3)], [math.sin(3), math.cos(3)]], atol=1e-12
     )
 
 
@@ -48,7 +50,7 @@ def test_the_linearised_loop_is_the_cores_vector_field():
     sc = avservo.scenario("ur5-triangle")
     sc.duration = 0.002
     res = avservo.simulate(sc)
-    lp = st._loop(sc)
+    lp = _Loop(sc)
 
     def f(s, t):
         return lp.linear(s, t, False)["f0"]
@@ -70,7 +72,7 @@ def test_the_linearised_pieces_match_the_public_models(name):
     of the Python measurement (forward kinematics and projection in numpy) and of the public
     AdaptiveController.evaluate."""
     sc = avservo.scenario(name)
-    lp = st._loop(sc)
+    lp = _Loop(sc)
     n = lp.n
     s = lp.x0.copy()
     s[n : 2 * n] = 0.1 * np.arange(1, n + 1)

@@ -26,8 +26,8 @@ from .camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .chain import Joint, Link, SerialChain, paper_arm_chain, puma560, ur5
 from .compare import Comparison, compare
 from .controller import AdaptiveController, ControlOutput
+from .design.memory import memory_limit, set_memory_limit
 from .learning import Excitation, Prediction
-from .memory import memory_limit, set_memory_limit
 from .rendered import DetectionLog, Marker, RenderedCamera
 from .result import SimResult
 from .robot import THETA_D_NAMES, Anthropomorphic3
@@ -95,13 +95,16 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 
 # Section IV (several feature points on a generic chain): configured by avservo.multi
-from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
+from . import design as design  # noqa: E402  (the package: avservo.design.path_torque, ...)
 from . import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
-from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
-from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .chain import InertiaRepairWarning  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
+from .design import limits as limits  # noqa: E402  (the module: avservo.limits.check)
+from .design import memory as memory  # noqa: E402  (the module: avservo.memory.estimate_bytes)
+from .design import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
+from .design.null_space import design_redundancy  # noqa: E402
+from .design.stiffness import StiffnessReport, check_stiffness  # noqa: E402
 from .multi import (  # noqa: E402
     ChainBounds,
     ChainEstimate,
@@ -110,10 +113,8 @@ from .multi import (  # noqa: E402
     PinholeCamera,
     Redundancy,
 )
-from .null_space import design_redundancy  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
 from .random_arm import random_arm  # noqa: E402
-from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [
     "ChainBounds",

@@ -254,7 +254,7 @@ def _check_memory(scs: list[Any], fast: list[int], every: int, summary: bool, wo
     """Refuses a batch whose records, held at once, exceed the memory limit: every run's with
     ``summary=False``; with ``summary=True`` those of the runs in progress outside the Rust batch
     (which keeps no trajectories)."""
-    from .memory import _estimate_or_zero, check_batch
+    from .design.memory import _estimate_or_zero, check_batch
 
     fast_set = set(fast)
     est = []

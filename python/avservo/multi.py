@@ -406,7 +406,7 @@ class ChainGains:
     def design(cls, scenario: Any, **options: Any) -> ChainGains:
         """Gains designed for the loop a chain ``scenario`` will run: :func:`avservo.design_gains`
         (see there for the rule and the ``options``)."""
-        from .design import design_gains
+        from .design.gains import design_gains
 
         if not getattr(scenario, "is_chain", False):
             raise cv._fail(

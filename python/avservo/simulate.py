@@ -169,7 +169,7 @@ def _run_sampled(sc: Scenario, ctl: _Controller, plant: Any = "avservo", report:
         if callback_errors and e is not callback_errors[0]:
             raise callback_errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
-            from .stiffness import refuse_early_divergence
+            from .design.messages import refuse_early_divergence
 
             refuse_early_divergence(e, sc, report)
             _explain(e, sc, ctl.given, report)
@@ -277,11 +277,12 @@ def _stiffness_first(sc: Any, controller: Any, check: bool, every: int = 1) -> A
     applicable: the baselines have their own laws), on a validated scenario. The run's memory
     estimate is checked first (the pilot runs of the check would otherwise meet the limit
     under another name)."""
-    from .stiffness import _ADAPT, _check
+    from .design.loop import _ADAPT
+    from .design.stiffness import _check
 
     if not check or not (isinstance(controller, str) and controller in _ADAPT):
         return None
-    from .memory import check_run
+    from .design.memory import check_run
 
     check_run(sc, every)
     # the scenario's own first seconds behind a camera are the run's own: the run, not the
@@ -290,8 +291,8 @@ def _stiffness_first(sc: Any, controller: Any, check: bool, every: int = 1) -> A
 
 
 def _explain(e: DivergenceError, sc: Any, controller: Any, report: Any) -> None:
-    from .null_space import explain_singular
-    from .stiffness import explain_divergence
+    from .design.messages import explain_divergence
+    from .design.null_space import explain_singular
 
     if isinstance(controller, str):
         explain_divergence(e, sc, controller, report)

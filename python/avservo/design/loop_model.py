@@ -38,13 +38,28 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from ._strict import strict
+from .._strict import strict
 
-__all__ = ["LoopModel", "Modes", "linearise"]
+__all__ = ["LoopMode", "LoopModel", "Modes", "linearise"]
 
 #: The longest window (control periods) searched for a repeating camera schedule; a camera whose
 #: schedule does not repeat within it is analysed over this window (an approximation).
 MAX_WINDOW = 2000
+
+
+@strict
+@dataclass
+class LoopMode:
+    """A growing mode of the sampled-data loop behind its sensors
+    (:func:`avservo.stiffness.loop_verdict`): its continuous-equivalent eigenvalue ``mode``
+    (1/s), its growth ``rate`` (``Re mode``), where it lives (``block``, ``joint``) and the
+    time ``t`` of the state it was found at."""
+
+    mode: complex
+    rate: float
+    block: str
+    joint: int
+    t: float
 
 
 @strict
@@ -84,7 +99,7 @@ class LoopModel:
     """The pieces of the linearised loop at one state ``s = [q, qd, theta]`` at time ``t``:
     the plant's Jacobians (``ap``, ``bp``), the controller's (``g``, rows [u, rates], columns
     [q, qd, x, xdot, theta]) and the measurement's (``hx`` = dx/dq, ``hxd_q``, ``hxd_qd``).
-    ``lp`` is a closed loop of :mod:`avservo.stiffness` (its plant, camera and controller)."""
+    ``lp`` is a closed loop of :mod:`avservo.design.loop` (its plant, camera and controller)."""
 
     def __init__(self, lp: Any, s: NDArray[np.float64], t: float, max_torque: Any = None) -> None:
         self.lp, self.s, self.t = lp, np.asarray(s, dtype=float), float(t)

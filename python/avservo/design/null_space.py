@@ -30,8 +30,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _convert as cv
-from ._errors import ConfigError
+from .. import _convert as cv
+from .._errors import ConfigError
+from .adaptation import ENERGY_ERROR
+from .picture import _quantity_value, believed_model, image_jacobian
 
 __all__ = ["design_redundancy", "leak_gain", "NULL_LEAK_PX", "NULL_RATE", "LEAK_SAMPLES"]
 
@@ -52,7 +54,7 @@ _STEP = 1e-5
 
 
 def _chain_scenario(scenario: Any) -> Any:
-    from .scenario import Scenario
+    from ..scenario import Scenario
 
     if not isinstance(scenario, Scenario) or not scenario.is_chain:
         raise cv._fail(
@@ -76,8 +78,6 @@ def leak_gain(scenario: Any, q: Any = None) -> float:
     from the points. Zero when nothing is uncertain or the null space does not depend on what is
     (three points on one link see its whole pose: their null space is the arm's self-motion, the
     same for every camera and offset)."""
-    from .design import ENERGY_ERROR, _quantity_value, believed_model, image_jacobian
-
     sc = _chain_scenario(scenario)
     robot, cam, pts = believed_model(sc)
     n = robot.dof
@@ -146,9 +146,8 @@ def design_redundancy(scenario: Any, objective: Any = None) -> Any:
 
         >>> sc.redundancy = avservo.design_redundancy(sc, avservo.Redundancy.joint_limits())  # doctest: +SKIP
     """
-    from .controller import AdaptiveController
-    from .design import believed_model, image_jacobian
-    from .multi import Redundancy
+    from ..controller import AdaptiveController
+    from ..multi import Redundancy
 
     sc = _chain_scenario(scenario)
     red = sc.redundancy if objective is None else objective
@@ -210,7 +209,6 @@ def explain_singular(error: Any, scenario: Any) -> None:
     its value at q0, the arm was approaching a singular posture, and the step that failed (often
     a z_hat far out of range inside an RK4 stage, where qd_r is already huge) is its symptom.
     With a null-space objective it names the objective and how far it moved the joints."""
-    from .design import believed_model, image_jacobian
 
     partial = error.partial
     if partial is None or not getattr(scenario, "is_chain", False):

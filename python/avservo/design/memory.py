@@ -26,8 +26,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from . import _convert as cv
-from . import _core
+from .. import _convert as cv
+from .. import _core
 
 __all__ = ["set_memory_limit", "memory_limit", "estimate_bytes", "DEFAULT_FRACTION"]
 
@@ -61,7 +61,7 @@ def _human(b: float) -> str:
 def estimate_bytes(scenario: Any, record_every: int = 1) -> float:
     """The bytes :func:`avservo.simulate` would record for ``scenario`` (validated first):
     rows x columns x 8 over every recorded array."""
-    from .scenario import Scenario
+    from ..scenario import Scenario
 
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
     if not isinstance(scenario, Scenario):
@@ -96,7 +96,7 @@ def _estimate_or_zero(scenario: Any, record_every: int) -> float:
 def check_run(scenario: Any, record_every: int = 1) -> None:
     """Refuses a run whose record would exceed the limit, naming ``duration`` (or
     ``record_every`` when it is not 1), the estimate and the limit."""
-    from ._errors import ConfigError
+    from .._errors import ConfigError
 
     need = _estimate_or_zero(scenario, record_every)
     lim, source = _core.memory_limit()
@@ -116,7 +116,7 @@ def check_run(scenario: Any, record_every: int = 1) -> None:
 
 def check_batch(estimates: list[float], field: str, how: str) -> None:
     """Refuses a batch whose runs together would record more than the limit."""
-    from ._errors import ConfigError
+    from .._errors import ConfigError
 
     total = float(sum(estimates))
     lim, source = _core.memory_limit()

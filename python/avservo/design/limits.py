@@ -32,14 +32,14 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from . import _convert as cv
-from ._errors import ConfigError
+from .. import _convert as cv
+from .._errors import ConfigError
 
 __all__ = ["LimitReport", "check", "position_ranges", "torque_limits", "velocity_limits"]
 
 
 def _chain(robot: Any, fld: str = "robot") -> Any:
-    from .chain import SerialChain
+    from ..chain import SerialChain
 
     if isinstance(robot, SerialChain):
         return robot

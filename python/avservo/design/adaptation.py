@@ -1,0 +1,221 @@
+"""The adaptation gains of the gain design (rule 5 of :func:`avservo.design_gains`): ``l_k`` and
+``l_z`` from the rates half way through the initial transient and the energy of the initial
+error, their ramp from the kinematic loop's excitation along the nominal path
+(:func:`_kinematic_grams`), ``L_d`` from the dynamic adaptation loop's frequency and the gravity
+directions' own rate (:func:`_gravity_rates`): :class:`_Adaptation`."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .loop import _Loop
+from .path import nominal_path
+from .picture import _Picture
+
+__all__ = ["ADAPTATION", "DYNAMICS", "ENERGY_ERROR", "GRAVITY", "KINEMATIC_FAST", "NOISE_QD", "SETTLE"]
+
+#: The adaptation's relative rate per alpha (a default of :func:`avservo.design_gains`).
+ADAPTATION = 0.5
+#: The dynamic adaptation's squared frequency per alpha kappa_s along the transient (its
+#: integral zero at DYNAMICS alpha); gravity has its own, faster rule (GRAVITY).
+DYNAMICS = 0.5
+#: The gravity directions' adaptation: the squared frequency of that loop per kappa_s^2 (1/4:
+#: critically damped with the joint damping), cut by NOISE_QD / nu where the camera's noise
+#: mapped to the joints, nu = alpha noise_px / sigma_min(P) (rad/s), exceeds NOISE_QD: the
+#: estimates integrate that noise (on ur5-triangle-realistic, whose image Jacobian's smallest
+#: singular value is 3 px/rad, the uncut rate saturated the shoulder in a third of the periods).
+NOISE_QD = 0.005
+GRAVITY = 0.25
+#: The relative error of the estimates the adaptation gains are scaled for (see design_gains),
+#: and the initial transient's length in 1 / alpha, after which the kinematic and depth gains
+#: ramp up, their loop's fastest mode along the path at most KINEMATIC_FAST alpha.
+ENERGY_ERROR = 0.2
+SETTLE = 3.0
+KINEMATIC_FAST = 0.25
+#: The nominal path's samples for the kinematic excitation, and the relative adaptation gain of
+#: the probe that reads the laws' regressors (small, so that qdd_r carries no adaptation).
+EXCITATION_SAMPLES = 40
+PROBE_L = 1e-12
+
+
+def _gravity_rates(pic: _Picture, omega2: float, nd: int) -> NDArray[np.float64]:
+    """L_d for the gravity directions (rule 5 of :func:`design_gains`): each parameter with a
+    gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` weighted by ``1 / (y_j' M^-1 y_j)`` and
+    scaled so that the gravity loop's squared frequency ``lambda_max(M^-1 Y_g L Y_g')`` is
+    ``omega2``. Zeros where the picture has no gravity regressor (then only the transient rule
+    applies)."""
+    out = np.zeros(nd)
+    yg, mass = pic.gravity_columns, pic.mass
+    if yg is None or yg.shape[1] != nd:
+        return out
+    gg = np.einsum("ij,ij->j", yg, np.linalg.solve(mass, yg))
+    keep = gg > 1e-9 * max(float(gg.max()), 1e-300)
+    if not keep.any():
+        return out
+    w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yg[:, keep] / gg[keep]) @ yg[:, keep].T)).real.max())
+    out[keep] = omega2 / w2 / gg[keep]
+    return out
+
+
+def _rates_kz(out: Any) -> NDArray[np.float64]:
+    return np.concatenate([out.theta_k_rate, out.theta_z_rate])
+
+
+def _kinematic_grams(sc: Any, pic: Any, gains: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The kinematic and depth laws' excitation along the nominal path (:func:`nominal_path`,
+    the believed model following the desired path from q0, the controller at its initial
+    estimates and ``gains``): ``(grams, unit)``, ``grams[k] = B_k B_k'`` at the path's samples
+    and ``unit = max(|theta(0)|, 1e-3)^2`` (theta_k and theta_z stacked; the relative gains'
+    unit, :meth:`_Picture.gains`).
+
+    With s = 0, (28) gives ``Zhat (dxdot + alpha dx) = W theta~`` (``W = [-Y_k, xdot Y_z]``), so
+    with ``K_p = alpha K_v`` the laws (22), (23) (and (42), (43)) are the gradient estimator
+    ``theta~' = -k_v L B B' theta~`` with ``B = W' Zhat^-1``, read here from the laws' rates per
+    unit of ``e = K_v dxdot + K_p dx``. ``gains`` carry the relative adaptation gain
+    :data:`PROBE_L` (so that qdd_r carries no adaptation). The direction that scales every length
+    and the depth together is never excited (a camera sees a larger arm farther away the same)."""
+    probe = pic.believed.copy()
+    # the depth regressor on the desired velocity: on the path the two agree, and the measured
+    # one would add the probe's own image error times its perturbation
+    probe.gains = dataclasses.replace(gains, depth_velocity="desired")
+    lp = _Loop(probe)
+    t, qs, qds, _ = nominal_path(sc, EXCITATION_SAMPLES, pic)
+    shift = np.asarray(lp.measure(pic.q0, np.zeros(pic.n))[0], dtype=float) - np.ravel(sc.initial_image())
+    th = [np.asarray(lp.ctl.estimates[k], dtype=float) for k in ("theta_d", "theta_k", "theta_z")]
+    unit = np.concatenate([np.maximum(np.abs(v), 1e-3) ** 2 for v in th[1:]])
+    kv = float(np.asarray(gains.kv, dtype=float).ravel()[0])
+    ev = lp.ctl.evaluate
+    grams = np.zeros((len(t), len(unit), len(unit)))
+    for k in range(len(t)):
+        q, qd = np.array(qs[k], dtype=float), np.array(qds[k], dtype=float)
+        x, xd = (np.array(v, dtype=float) for v in lp.measure(qs[k], qds[k]))
+        x -= shift  # the path's own tracking error, not the shift
+        r0 = _rates_kz(ev(float(t[k]), q, qd, x, xd, *th))
+        b = np.empty((len(unit), len(xd)))
+        for j in range(len(xd)):
+            eps = 1e-6 * max(1.0, abs(float(xd[j])))
+            v = xd.copy()
+            v[j] += eps
+            b[:, j] = (_rates_kz(ev(float(t[k]), q, qd, x, v, *th)) - r0) / (eps * kv * PROBE_L * unit)
+        grams[k] = b @ b.T
+    return grams, unit
+
+
+class _Adaptation:
+    """Rule 5 of :func:`avservo.design_gains`: the adaptation gains at the rates half way through
+    the initial transient, for the gains ``make(lf, alpha, l_k, l_z, l_d)`` of the design at the
+    damping rate ``lam_f`` and alpha ``al``. :meth:`rates` gives them at the rates rule 6
+    shrinks to, times its factors :attr:`shrink` (on ``l_k`` and ``l_z``, ``l_d``, the ramp).
+    Leaves ``pic.believed`` with the gains ``make(lam_f, al, 1, 1, 1)`` and the duration of
+    one step."""
+
+    def __init__(
+        self,
+        scenario: Any,
+        pic: _Picture,
+        make: Callable[..., Any],
+        lam_f: float,
+        al: float,
+        split: float,
+        img_rate: float,
+        adaptation: float,
+        dynamics: float,
+        noise_px: float | None,
+    ) -> None:
+        n, mass = pic.n, pic.mass
+        believed = pic.believed
+        believed.duration = max(float(scenario.dt), 1e-6)
+        believed.gains = make(lam_f, al, 1.0, 1.0, 1.0)
+        loop = _Loop(believed)
+        q, qd, th = loop.split(loop.x0)
+        x, xd = (np.array(v, dtype=float) for v in loop.measure(q, qd))
+        out0 = loop.ctl.evaluate(0.0, q, qd, x, xd, *th)
+        qd_r0 = out0.qd_r
+        qd_half = 0.5 * qd_r0
+        xh, xdh = (np.array(v, dtype=float) for v in loop.measure(q, qd_half))
+        out = loop.ctl.evaluate(0.0, q, qd_half, xh, xdh, *th)
+
+        def rel(rate: Any, theta: Any) -> float:
+            rate, theta = np.asarray(rate, dtype=float), np.asarray(theta, dtype=float)
+            if not len(rate):
+                return 0.0
+            return float(np.max(np.abs(rate) / np.maximum(np.abs(theta), 1e-3)))
+
+        # (a) the largest relative rate at that state is `adaptation` alpha; (b) the parameter part
+        # of V (46) for estimates 20 % off is at most the rest of V(0), the energy of the initial
+        # error 1/2 s' M s + 1/2 dx' (Kp + alpha Kv) dx, which bounds how far the estimates can go
+        target = adaptation * al
+        kv1 = split * lam_f / img_rate
+        dx0 = np.ravel(out0.dx)
+        energy = 0.5 * qd_r0 @ mass @ qd_r0 + 0.5 * (2.0 * al * kv1) * dx0 @ dx0
+        rk, rz = rel(out.theta_k_rate, th[1]), rel(out.theta_z_rate, th[2])
+        lk = target / rk if rk > 0 else 1e-2
+        lz = target / rz if rz > 0 else 1e-2
+        if energy > 0:
+            lk = min(lk, len(th[1]) * ENERGY_ERROR**2 / (2.0 * energy))
+            lz = min(lz, len(th[2]) * ENERGY_ERROR**2 / (2.0 * energy))
+        # Y_d (n x n_d) as d u / d theta_d (u is linear in theta_d), at rest and half way
+        nd = len(th[0])
+        g = np.zeros(nd)
+        yd_half = np.empty((n, nd))
+        for qq, xx, xxd, oo, keep in ((qd, x, xd, out0, False), (qd_half, xh, xdh, out, True)):
+            u0 = oo.u
+            for j in range(nd):
+                tdj = th[0].copy()
+                tdj[j] += 1.0
+                o = loop.ctl.evaluate(0.0, q, qq, xx, xxd, tdj, th[1], th[2])
+                col = o.u - u0
+                g[j] = max(g[j], float(col @ np.linalg.solve(mass, col)))
+                if keep:
+                    yd_half[:, j] = col
+        # L_d diagonal: each parameter weighted by 1 / (y_j' M^-1 y_j) (the larger of the two
+        # states, floored at 1 % of the largest), then scaled so that the dynamic adaptation loop's
+        # squared frequency lambda_max(M^-1 Y_d L_d Y_d') is dynamics alpha kappa_s
+        if nd:
+            g = np.maximum(g, 1e-2 * max(float(g.max()), 1e-300))
+            w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yd_half / g) @ yd_half.T)).real.max())
+            # per unit alpha kappa_s (the transient) and per unit kappa_s^2 (gravity), so that both
+            # follow the rates when rule 6 shrinks them
+            ld_t = (dynamics / w2) / g if w2 > 0 else np.ones(nd)
+            ld_g = _gravity_rates(pic, GRAVITY, nd)
+        else:
+            ld_t = ld_g = np.zeros(0)
+        al_k = al  # lk, lz were sized for this alpha
+        kin_grams, kin_unit = _kinematic_grams(scenario, pic, make(lam_f, al, PROBE_L, PROBE_L, PROBE_L))
+        nk = len(th[1])
+        self.lk, self.lz, self.ld_t, self.ld_g, self.nd = lk, lz, ld_t, ld_g, nd
+        self.al_k, self.kin_grams, self.kin_unit, self.nk = al_k, kin_grams, kin_unit, nk
+        self.split = split
+        self.shrink = {"kin": 1.0, "dyn": 1.0, "rise": 1.0}  # rule 6's factors on l_k, l_z, l_d, the ramp
+        self.sigma_min = float(np.linalg.svd(pic.p, compute_uv=False).min())
+        self.noise = 0.0 if noise_px is None else noise_px
+
+    def rates(self, lf: float, a: float, kv: float) -> tuple[Any, Any, Any, Any]:
+        """(l_k, l_z, l_d, ramp) at the damping rate lf, alpha a and image gain kv."""
+        lk, lz, ld_t, ld_g, nd, nk = self.lk, self.lz, self.ld_t, self.ld_g, self.nd, self.nk
+        kin_grams, kin_unit, shrink = self.kin_grams, self.kin_unit, self.shrink
+        ks = (1 - self.split) * lf
+        nu = a * self.noise / max(self.sigma_min, 1e-300)
+        cut = min(1.0, NOISE_QD / nu) if nu > 0 else 1.0
+        ld = shrink["dyn"] * np.maximum(ld_t * a * ks, cut * ld_g * ks * ks) if nd else 1.0
+        k = shrink["kin"] * a / self.al_k
+        # the ramp: once the image error has decayed by exp(-SETTLE) (at SETTLE / alpha), the
+        # energy that bounded l_k and l_z is exp(-2 SETTLE) of V(0): the gains rise over the next
+        # SETTLE / alpha by up to exp(2 SETTLE), the kinematic loop's fastest mode along the
+        # path (k_v L B B') at most KINEMATIC_FAST alpha
+        h = np.sqrt(
+            kv * np.concatenate([np.full(nk, lk * k), np.full(len(kin_unit) - nk, lz * k)]) * kin_unit
+        )
+        peak = max(
+            (float(np.linalg.eigvalsh(h[:, None] * g * h[None, :])[-1]) for g in kin_grams), default=0.0
+        )
+        rise = shrink["rise"] * (min(math.exp(2.0 * SETTLE), KINEMATIC_FAST * a / peak) if peak > 0 else 1.0)
+        if rise <= 1.0:
+            return lk * k, lz * k, ld, None
+        return lk * k * rise, lz * k * rise, ld, (SETTLE / a, 2.0 * SETTLE / a, 1.0 / rise)

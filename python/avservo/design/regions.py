@@ -1,0 +1,199 @@
+"""The stability regions the verdict measures a closed loop's modes against: classical RK4's
+at step h (:func:`rk4_ratio`) and the zero-order hold's at control period T (the spectral
+radius of the linearised period map, :class:`_Linear`), and the loop linearised at one state
+against them (:func:`_verdict`)."""
+
+from __future__ import annotations
+
+import functools
+import math
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .loop import _Loop
+
+__all__ = ["RK4_REAL_LIMIT", "ZOH_REAL_LIMIT", "rk4_boundary", "rk4_ratio"]
+
+#: RK4 is stable for real negative h lambda down to -2.7853.
+RK4_REAL_LIMIT = 2.785293563405282
+#: A zero-order hold with explicit Euler keeps a real mode up to T lambda = 2.
+ZOH_REAL_LIMIT = 2.0
+
+
+# ------------------------------------------------------------------------- stability regions
+
+
+def _rk4(z: Any) -> Any:
+    return 1 + z + z * z / 2 + z**3 / 6 + z**4 / 24
+
+
+@functools.lru_cache(maxsize=4096)
+def rk4_boundary(angle: float) -> float:
+    """Distance from 0 to the boundary of RK4's stability region along ``exp(i angle)`` (for a
+    direction in the closed left half plane; on the imaginary axis 2 sqrt 2). Remembered per
+    angle: every real mode has the angle pi."""
+    d = complex(math.cos(angle), math.sin(angle))
+    if d.real > 0:
+        d = complex(0.0, math.copysign(1.0, d.imag) if d.imag else 1.0)
+    rs = np.linspace(1e-3, 3.2, 801)
+    out = np.abs(_rk4(rs * d)) > 1.0 + 1e-12
+    if not out.any():  # pragma: no cover - the region is bounded
+        return float("inf")
+    k = int(np.argmax(out))
+    lo, hi = (rs[k - 1] if k else 0.0), rs[k]
+    for _ in range(50):
+        mid = 0.5 * (lo + hi)
+        if abs(_rk4(mid * d)) > 1.0 + 1e-12:
+            hi = mid
+        else:
+            lo = mid
+    return float(lo)
+
+
+def rk4_ratio(h_lambda: complex) -> float:
+    """``|h lambda|`` relative to the RK4 boundary along its direction (>= 1: outside). A mode
+    with a positive real part counts by its imaginary part only (the integrator's own
+    instability, not the loop's)."""
+    z = complex(h_lambda)
+    if z.real >= 0:
+        return abs(z.imag) / (2.0 * math.sqrt(2.0))
+    return abs(z) / rk4_boundary(math.atan2(z.imag, z.real))
+
+
+def _expm(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Matrix exponential by scaling and squaring of a degree-16 Taylor series."""
+    nrm = float(np.abs(a).sum(axis=1).max()) if a.size else 0.0
+    s = max(0, int(math.ceil(math.log2(nrm))) + 1) if nrm > 0.5 else 0
+    b = a / 2.0**s
+    out = np.eye(a.shape[0])
+    term = np.eye(a.shape[0])
+    for k in range(1, 17):
+        term = term @ b / k
+        out = out + term
+    for _ in range(s):
+        out = out @ out
+    return out
+
+
+def _blocks(lp: _Loop, v: NDArray[np.complex128]) -> tuple[str, int]:
+    n = lp.n
+    nd, nk, _ = lp.sizes
+    a = np.abs(v) / max(float(np.abs(v).max()), 1e-300)
+    parts = {
+        "joints": a[: 2 * n],
+        "theta_d": a[2 * n : 2 * n + nd],
+        "theta_k": a[2 * n + nd : 2 * n + nd + nk],
+        "theta_z": a[2 * n + nd + nk :],
+    }
+    block = max(parts, key=lambda k: float(parts[k].max()) if len(parts[k]) else -1.0)
+    j = int(np.argmax(np.maximum(a[:n], a[n : 2 * n])))
+    return block, j
+
+
+class _Linear:
+    """The linearised loop at one state: continuous A, and the pieces of the sampled one."""
+
+    def __init__(self, lp: _Loop, s: NDArray[np.float64], t: float, sampled: bool, encoders: Any) -> None:
+        self.lp, self.s, self.t = lp, s, t
+        self.side = lp.bound_side(s)
+        d = lp.linear(s, t, sampled)
+        self.a = np.array(d["a"])
+        self.frozen = np.flatnonzero((self.side != 0) & (d["f0"] == 0.0))
+        self.a[self.frozen] = 0.0  # a depth parameter held on its bound by the projection
+        self.ev, self.vec = np.linalg.eig(self.a)
+        self.sampled = sampled
+        if sampled:
+            n = lp.n
+            self.ap, self.bp = d["jp"][:, : 2 * n], d["jp"][:, 2 * n :]
+            jc = np.array(d["jc"])
+            jc[n + self.frozen - 2 * n] = 0.0
+            self.ku, self.kr = jc[:n], jc[n:]
+            self.filter = None
+            if encoders is not None:
+                self.filter = float(encoders.velocity_cutoff_hz)
+
+    def zoh_radius(self, period: float) -> float:
+        """Spectral radius of the linearised period map over its fast eigenvalues (> 1: the
+        sampling destabilises the loop)."""
+        n = self.lp.n
+        nx = 2 * n
+        ntheta = len(self.s) - nx
+        m = np.zeros((nx + n, nx + n))
+        m[:nx, :nx] = self.ap * period
+        m[:nx, nx:] = self.bp * period
+        e = _expm(m)
+        phi, gam = e[:nx, :nx], e[:nx, nx:]
+        kx, kt = self.ku[:, :nx], self.ku[:, nx:]
+        rx, rt = self.kr[:, :nx], self.kr[:, nx:]
+        if self.filter is None:
+            big = np.zeros((nx + ntheta, nx + ntheta))
+            big[:nx, :nx] = phi + gam @ kx
+            big[:nx, nx:] = gam @ kt
+            big[nx:, :nx] = period * rx
+            big[nx:, nx:] = np.eye(ntheta) + period * rt
+        else:
+            # state [q, qd, theta, q_prev, v_prev]; measured qd = (1 - a) v_prev + a (q - q_prev) / T
+            a = 1.0 if math.isinf(self.filter) else 1.0 - math.exp(-2 * math.pi * self.filter * period)
+            dim = nx + ntheta + 2 * n
+            meas = np.zeros((nx + ntheta, dim))  # [q, qd_meas, theta] as a function of the state
+            meas[:n, :n] = np.eye(n)
+            meas[n:nx, :n] = a / period * np.eye(n)
+            meas[n:nx, nx + ntheta : nx + ntheta + n] = -a / period * np.eye(n)
+            meas[n:nx, nx + ntheta + n :] = (1 - a) * np.eye(n)
+            meas[nx:, nx : nx + ntheta] = np.eye(ntheta)
+            ku = self.ku @ meas
+            kr = self.kr @ meas
+            big = np.zeros((dim, dim))
+            big[:nx, :nx] = phi
+            big[:nx] += gam @ ku
+            big[nx : nx + ntheta, nx : nx + ntheta] = np.eye(ntheta)
+            big[nx : nx + ntheta] += period * kr
+            big[nx + ntheta : nx + ntheta + n, :n] = np.eye(n)
+            big[nx + ntheta + n :] = meas[n:nx]
+        # a slow mode (|mu - 1| < 1/2: |lambda T| small) that grows is the loop's own transient
+        # (e.g. the arm sagging before the dynamics are learnt), not the sampling's doing
+        mu = np.linalg.eigvals(big)
+        fast = np.abs(mu - 1.0) >= 0.5
+        return float(np.abs(mu[fast]).max()) if fast.any() else 0.0
+
+    def zoh_critical(self, period: float) -> float:
+        """The largest control period (s) that keeps the linearised period map stable."""
+        tol = 1.0 + 1e-3
+        if self.zoh_radius(period) <= tol:
+            lo, hi = period, period
+            while self.zoh_radius(hi) <= tol and hi < 1e3 * period:
+                lo, hi = hi, hi * 2.0
+        else:
+            lo, hi = period, period
+            while self.zoh_radius(lo) > tol and lo > 1e-6 * period:
+                lo, hi = lo / 2.0, lo
+        for _ in range(14):  # lo and hi are a factor 2 apart: 14 halvings give 4e-5 relative
+            mid = math.sqrt(lo * hi)
+            if self.zoh_radius(mid) <= tol:
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+
+def _rk4_worst(ev: NDArray[np.complex128], h: float) -> tuple[float, int]:
+    # only the largest eigenvalues can be outside; test those
+    order = np.argsort(-np.abs(ev))[:12]
+    best, k = -1.0, 0
+    for i in order:
+        r = rk4_ratio(h * ev[i])
+        if r > best:
+            best, k = r, int(i)
+    return best, k
+
+
+def _verdict(lin: _Linear, kind: str, step: float) -> tuple[float, int, float]:
+    """(ratio, index of the limiting eigenvalue, critical step) at one linearisation."""
+    if kind == "rk4":
+        r, k = _rk4_worst(lin.ev, step)
+        return r, k, step / r if r > 0 else float("inf")
+    crit = lin.zoh_critical(step)
+    k = int(np.argmax(np.abs(lin.ev)))
+    return step / crit, k, crit
