@@ -831,7 +831,7 @@ def rendered_scenario(name: str, arm_radius: float = 0.012) -> Any:
 
     timing = {"rate_hz": 60.0, "latency_frames": 1, "velocity_cutoff_hz": 20.0, "arm_radius": arm_radius}
     if name == "paper":
-        from .presets import realistic_paper_scenario
+        from .presets.realistic import realistic_paper_scenario
 
         sc = realistic_paper_scenario()
         # link 3 passes in front of the tip's marker for about 0.1 s of the transient
