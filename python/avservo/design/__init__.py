@@ -8,6 +8,8 @@ arm's own passive modes (docs/loop-design.md).
 
 The modules, each importing only those above it in this list (and the layers below design):
 
+- ``limits`` (``avservo.limits``), ``memory`` (``avservo.memory``): actuator limits and the
+  memory a run needs;
 - ``loop``: a scenario's closed loop (built once in the core) and its pilot runs;
 - ``loop_model``: the sampled-data loop as a discrete-time system;
 - ``regions``: the stability regions of RK4 and of the zero-order hold;
@@ -19,9 +21,7 @@ The modules, each importing only those above it in this list (and the layers bel
 - ``adaptation``: the adaptation gains;
 - ``gains``: the gain design, :func:`design_gains`;
 - ``null_space``: the null-space objective's design, :func:`avservo.design_redundancy`;
-- ``posture``, ``arm_scenario``: :func:`scenario_for`;
-- ``limits`` (``avservo.limits``), ``memory`` (``avservo.memory``): actuator limits and the
-  memory a run needs.
+- ``posture``, ``arm_scenario``: :func:`scenario_for`.
 """
 
 from __future__ import annotations
