@@ -39,8 +39,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
+from avservo.design.stiffness import stiffness  # noqa: E402
 from avservo.models.random_arm import random_arm  # noqa: E402
-from avservo.stiffness import stiffness  # noqa: E402
 
 V_RTOL = 1e-9
 OFFSETS = [(0.0, 0.0, 0.03), (0.06, 0.0, 0.03), (0.0, 0.06, 0.03)]
@@ -104,7 +104,7 @@ def study(k: int, seed: int, duration: float, short: float) -> list[dict[str, An
     sampled = sc.copy()
     sampled.sampling = avservo.Sampling(control_rate_hz=1000.0, substeps=2)
     zoh_factor = float(math.exp(rng.uniform(0.0, math.log(10.0))))
-    zoh_gains = avservo.ChainGains.design(sampled)
+    zoh_gains = avservo.design_gains(sampled)
     for f in ("kv", "kp", "k_s"):
         setattr(zoh_gains, f, (np.asarray(getattr(zoh_gains, f), dtype=float) * zoh_factor).tolist())
     cases = [

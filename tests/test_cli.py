@@ -419,7 +419,9 @@ def test_compare_a_users_urdf_designs_for_the_sampled_loop(monkeypatch, capsys):
     urdf = str(avservo.data_path("ur5.urdf"))
     args = ["compare", "--urdf", urdf, "--tip", "tool0", "--point", "tool0", "--duration", "0.05"]
     assert cli.main([*args, "--controllers", "paper,ibvs"]) == 0
-    assert seen["sampling"].control_rate_hz == cli.compare.COMPARE_CONTROL_RATE_HZ and seen["duration"] == 0.05
+    assert (
+        seen["sampling"].control_rate_hz == cli.compare.COMPARE_CONTROL_RATE_HZ and seen["duration"] == 0.05
+    )
     out = capsys.readouterr().out
     assert "| paper |" in out and "| ibvs |" in out
 

@@ -26,7 +26,7 @@ from .config.rendered import Marker, RenderedCamera
 from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
 from .config.scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .control.controller import AdaptiveController, ControlOutput
-from .memory import memory_limit, set_memory_limit
+from .design.memory import memory_limit, set_memory_limit
 from .models.arms import paper_arm_chain, puma560, ur5
 from .models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .models.chain import SerialChain
@@ -100,20 +100,20 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
 
 # Section IV (several feature points on a generic chain): avservo.config, avservo.pinhole
 from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
-from . import limits as limits  # noqa: E402  (the module: avservo.limits.check)
 from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
-from . import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
 from .config.chain_estimate import ChainEstimate  # noqa: E402
 from .config.chain_gains import ChainBounds, ChainGains  # noqa: E402
 from .config.redundancy import Redundancy  # noqa: E402
 from .design import design_gains, scenario_for  # noqa: E402
+from .design import limits as limits  # noqa: E402  (the module: avservo.limits.check)
+from .design import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
+from .design.null_space import design_redundancy  # noqa: E402
+from .design.stiffness import StiffnessReport, check_stiffness  # noqa: E402
 from .models.inertia import InertiaRepairWarning  # noqa: E402
 from .models.pinhole import FeaturePoint, PinholeCamera  # noqa: E402
 from .models.random_arm import random_arm  # noqa: E402
-from .null_space import design_redundancy  # noqa: E402
 from .presets import scenario, scenarios  # noqa: E402
 from .run import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
-from .stiffness import StiffnessReport, check_stiffness  # noqa: E402
 
 __all__ += [
     "ChainBounds",

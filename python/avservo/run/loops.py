@@ -38,8 +38,8 @@ def keep_partial(
 def explain(e: DivergenceError, sc: Scenario, controller: Any, report: Any) -> None:
     """Adds to a divergence's ``cause`` what the stability check and the null-space analysis
     make of it."""
-    from ..null_space import explain_singular
-    from ..stiffness import explain_divergence
+    from ..design.messages import explain_divergence
+    from ..design.null_space import explain_singular
 
     if isinstance(controller, str):
         explain_divergence(e, sc, controller, report)
@@ -64,7 +64,7 @@ def _call(
             raise errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
             if sc.sampling is not None:
-                from ..stiffness import refuse_early_divergence
+                from ..design.messages import refuse_early_divergence
 
                 refuse_early_divergence(e, sc, report)
             explain(e, sc, ctl.given, report)

@@ -86,12 +86,13 @@ def stability_check(sc: Scenario, ctl: Controller, plant: Any, check: bool, ever
     applicable: the baselines have their own laws, MuJoCo's plant is not avservo's), on a
     validated scenario. The run's memory estimate is checked first (the pilot runs of the
     check would otherwise meet the limit under another name)."""
-    from ..stiffness import _ADAPT, _check
+    from ..design.loop import _ADAPT
+    from ..design.stiffness import _check
 
     given = ctl.given
     if not check or not is_avservo(plant) or not (isinstance(given, str) and given in _ADAPT):
         return None
-    from ..memory import check_run
+    from ..design.memory import check_run
 
     check_run(sc, every)
     # the scenario's own first seconds behind a camera are the run's own: the run, not the
