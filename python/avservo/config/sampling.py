@@ -124,7 +124,7 @@ class Actuators:
         ``max_rate`` as in the constructor (models carry no torque rate limit). The joints'
         velocity limits are no torque limits and are not applied: check a run against them with
         :func:`avservo.limits.check` (see docs/limits.md)."""
-        from ..design.limits import torque_limits
+        from ..models.limits import torque_limits
 
         return cls(max_torque=torque_limits(robot, default), max_rate=max_rate)
 

@@ -2,8 +2,8 @@
 
 :func:`scenario_for` sets up a complete :class:`avservo.Scenario` for a
 :class:`avservo.SerialChain` and a few feature points; :func:`design_gains` computes its gains
-for the loop the scenario will run: its control period, its camera's rate, latency and filter, its encoders, its actuators and the
-arm's own passive modes (docs/loop-design.md).
+for the loop the scenario will run: its control period, its camera's rate, latency and filter,
+its encoders, its actuators and the arm's own passive modes (docs/loop-design.md).
 
 The modules, each importing only those above it in this list (and the layers below design):
 

@@ -16,8 +16,8 @@ from numpy.typing import ArrayLike, NDArray
 from .. import _convert as cv
 from .._errors import ConfigError
 from ..config.scenario import Circle
+from ..models.limits import torque_limits
 from .gains import design_gains
-from .limits import torque_limits
 from .null_space import design_redundancy
 from .path import _within_limits, _within_ranges
 from .picture import _picture, _quantity_value, believed_model

@@ -1,7 +1,8 @@
 """Gains designed for the loop a scenario will run: :func:`design_gains` reads the controller's
-picture at q0 and the loop's timing, and sets the damping, the tracking bandwidth and the actuators' authority (rules 1-4), the
-adaptation (rule 5, :mod:`avservo.design.adaptation`), then checks the loop as it will run and
-shrinks the gains of whatever grows (rule 6) (docs/loop-design.md)."""
+picture at q0 and the loop's timing, and sets the damping, the tracking bandwidth and the
+actuators' authority (rules 1-4), the adaptation (rule 5, :mod:`avservo.design.adaptation`),
+then checks the loop as it will run and shrinks the gains of whatever grows (rule 6) (docs/loop-
+design.md)."""
 
 from __future__ import annotations
 
