@@ -19,19 +19,35 @@ mujoco); the rendered camera: ``avservo.vision`` (needs mujoco and OpenCV). Comm
 
 from __future__ import annotations
 
+from . import ranges as ranges  # the module: avservo.ranges.LENGTH, ...
 from ._core import __version__
 from ._errors import ConfigError, DivergenceError
 from .config.baselines import IBVS, ComputedTorque
+from .config.chain_estimate import ChainEstimate
+from .config.chain_gains import ChainBounds, ChainGains
+from .config.redundancy import Redundancy
 from .config.rendered import Marker, RenderedCamera
 from .config.sampling import Actuators, CameraSensor, Encoders, Sampling
 from .config.scenario import Circle, Estimate, Gains, Scenario, paper_scenario
 from .control.controller import AdaptiveController, ControlOutput
+from .data import data_files, data_path  # the shipped robot description files
+from .design import design_gains, scenario_for
+from .design import limits as limits  # the module: avservo.limits.check, ...
+from .design import memory as memory  # the module: avservo.memory.estimate, ...
+from .design import stiffness as stiffness  # the module: avservo.stiffness.stiffness, ...
 from .design.memory import memory_limit, set_memory_limit
+from .design.null_space import design_redundancy
+from .design.stiffness import StiffnessReport, check_stiffness
 from .models.arms import paper_arm_chain, puma560, ur5
 from .models.camera import THETA_K_NAMES, THETA_Z_NAMES, Camera, camera_regressors
 from .models.chain import SerialChain
+from .models.inertia import InertiaRepairWarning
 from .models.parts import Joint, Link
+from .models.pinhole import FeaturePoint, PinholeCamera
+from .models.random_arm import random_arm
 from .models.robot import THETA_D_NAMES, Anthropomorphic3
+from .presets import scenario, scenarios
+from .run import learning as learning  # the module: avservo.learning.DEFAULT_RTOL, ...
 from .run.batch import SUMMARY_FIELDS, simulate_many, summarize_many
 from .run.compare import Comparison, compare
 from .run.learning import Excitation, Prediction
@@ -43,6 +59,8 @@ from .vision import DetectionLog
 __all__ = [
     "__version__",
     "Actuators",
+    "data_files",
+    "data_path",
     "AdaptiveController",
     "CameraSensor",
     "DetectionLog",
@@ -87,35 +105,6 @@ __all__ = [
     "paper_arm_chain",
     "puma560",
     "ur5",
-]
-
-
-def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
-    if name in ("plot", "animate"):
-        import importlib
-
-        return importlib.import_module(f".{name}", __name__)
-    raise AttributeError(f"module 'avservo' has no attribute {name!r}")
-
-
-# Section IV (several feature points on a generic chain): avservo.config, avservo.pinhole
-from . import design as design  # noqa: E402  (the module: avservo.design.path_torque, ...)
-from . import ranges as ranges  # noqa: E402  (the module: avservo.ranges.LENGTH, ...)
-from .config.chain_estimate import ChainEstimate  # noqa: E402
-from .config.chain_gains import ChainBounds, ChainGains  # noqa: E402
-from .config.redundancy import Redundancy  # noqa: E402
-from .design import design_gains, scenario_for  # noqa: E402
-from .design import limits as limits  # noqa: E402  (the module: avservo.limits.check)
-from .design import stiffness as stiffness  # noqa: E402  (the module, for avservo.stiffness.stiffness)
-from .design.null_space import design_redundancy  # noqa: E402
-from .design.stiffness import StiffnessReport, check_stiffness  # noqa: E402
-from .models.inertia import InertiaRepairWarning  # noqa: E402
-from .models.pinhole import FeaturePoint, PinholeCamera  # noqa: E402
-from .models.random_arm import random_arm  # noqa: E402
-from .presets import scenario, scenarios  # noqa: E402
-from .run import learning as learning  # noqa: E402  (the module: avservo.learning.DEFAULT_RTOL, ...)
-
-__all__ += [
     "ChainBounds",
     "ChainEstimate",
     "ChainGains",
@@ -133,7 +122,10 @@ __all__ += [
     "scenario_for",
 ]
 
-# Robot description files shipped as package data (the tutorials' URDFs)
-from .data import data_files, data_path  # noqa: E402
 
-__all__ += ["data_files", "data_path"]
+def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
+    if name in ("plot", "animate"):
+        import importlib
+
+        return importlib.import_module(f".{name}", __name__)
+    raise AttributeError(f"module 'avservo' has no attribute {name!r}")

@@ -29,7 +29,7 @@ def chain_preset(name: str) -> Scenario:
 def _name_frames(sc: Scenario) -> None:
     """Gives a preset's chains the named frames (``"flange"``) of the matching chain preset of
     :mod:`avservo.chain`, so that points can be named by frame."""
-    from ..models import chain as ch
+    from ..models import arms as ch
 
     make: Any = {"paper": ch.paper_arm, "puma560": ch.puma560, "ur5": ch.ur5}.get(sc.name.split("-")[0])
     if make is None:
