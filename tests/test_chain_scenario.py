@@ -364,6 +364,7 @@ def test_chain_figures(tmp_path):
     matplotlib = pytest.importorskip("matplotlib")
     matplotlib.use("Agg")
     from avservo import plot
+    from avservo.plot.estimates import _math_name
 
     res = avservo.simulate(_short("ur5-triangle", 1.0), record_every=10)
     fig = plot.plot_chain_image(res)
@@ -385,7 +386,7 @@ def test_chain_figures(tmp_path):
     # rest under one "other" entry, and the truth line
     assert 3 <= len(labels) <= 13
     named = " ".join(labels)
-    unnamed = [n for n in res.parameter_names["theta_k"] if plot._math_name(n) not in named]
+    unnamed = [n for n in res.parameter_names["theta_k"] if _math_name(n) not in named]
     assert not unnamed or any("other" in s for s in labels)
     matplotlib.pyplot.close("all")
     paths = plot.chain_figures(res, tmp_path / "figs", dpi=50)

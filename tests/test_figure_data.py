@@ -13,8 +13,8 @@ import avservo
 
 pytest.importorskip("matplotlib")
 
-import avservo.animate as animate  # noqa: E402
 import avservo.plot as plot  # noqa: E402
+from avservo.plot import animate  # noqa: E402
 
 
 @pytest.mark.parametrize("name", ["paper", "puma560-two-points"])

@@ -4,6 +4,8 @@ estimates relative to their true values, and one colour per controller in every 
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -13,6 +15,7 @@ matplotlib = pytest.importorskip("matplotlib")
 matplotlib.use("Agg")
 
 from avservo import plot  # noqa: E402
+from avservo.plot.estimates import _math_name  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -117,7 +120,7 @@ def test_parameters_are_relative_to_the_truth(paper_result):
         assert any(np.allclose(ln.get_ydata(), 1.0) and ln.get_linestyle() == "--" for ln in ax.get_lines())
         legend = " ".join(tx.get_text() for tx in ax.get_legend().get_texts())
         for name in res.parameter_names[key]:
-            assert plot._math_name(name) in legend
+            assert _math_name(name) in legend
 
 
 def test_one_colour_per_controller_in_every_comparison_figure():
@@ -159,7 +162,7 @@ def test_the_palettes_avoid_red_green():
     controller, and the sweep's heat map is not red-green."""
     assert set(plot.CONTROLLER_COLOURS.values()) <= set(plot.PALETTE)
     assert len(set(plot.CONTROLLER_COLOURS.values())) == len(plot.CONTROLLER_COLOURS)
-    assert "RdYlGn" not in open(plot.__file__).read()
+    assert not [f.name for f in Path(plot.__file__).parent.glob("*.py") if "RdYlGn" in f.read_text()]
 
 
 @pytest.mark.parametrize("which", ["paper", "chain"])

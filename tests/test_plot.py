@@ -17,6 +17,7 @@ matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 
 from avservo import plot  # noqa: E402
+from avservo.plot.sweep_table import _wilson  # noqa: E402
 
 SINGLE = ("image_path", "depth", "torques")
 MULTI = ("errors", "parameters", "lyapunov", "prediction")
@@ -315,7 +316,7 @@ def test_sweep_convergence_error_bars_are_binomial(random_table):
         assert np.all(hi - lo > 5)  # about 20 runs per bin: wide intervals
     counts = [int(t.get_text()[2:]) for t in ax.texts if t.get_text().startswith("n=")]
     assert sum(counts) == len(random_table) and len(counts) == 3  # equal widths: unequal counts
-    lo, hi = plot._wilson(np.array([0, 5, 10]), np.array([10, 10, 10]))
+    lo, hi = _wilson(np.array([0, 5, 10]), np.array([10, 10, 10]))
     assert lo[0] == 0 and hi[2] == 1
     assert lo[1] == pytest.approx(0.2366, abs=1e-4) and hi[1] == pytest.approx(0.7634, abs=1e-4)
     assert hi[0] == pytest.approx(0.2775, abs=1e-4)
@@ -466,7 +467,6 @@ def test_the_wilson_interval_holds_the_proportion_at_its_ends():
     """A bin where every run converged (k = n) or none did: the interval still contains k / n,
     so the error bars are never negative (sweep_convergence drew a 100 % bin as an error)."""
     n = np.arange(1, 400)
-    _wilson = plot._wilson
     for k in (n, np.zeros_like(n), n // 3):
         lo, hi = _wilson(k, n)
         p = k / n

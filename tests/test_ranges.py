@@ -243,7 +243,7 @@ def test_integer_settings_at_2_53_2_63_2_64(value, ok):
 
 def test_animation_frame_counts_are_checked_before_the_cast(tmp_path):
     pytest.importorskip("matplotlib")
-    from avservo.animate import animate
+    from avservo.plot.animate import animate
 
     res = avservo.simulate(short(avservo.paper_scenario(), 0.05), check_stiffness=False)
     for kw, field in (

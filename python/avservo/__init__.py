@@ -94,7 +94,7 @@ def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
     if name in ("plot", "animate"):
         import importlib
 
-        return importlib.import_module(f".{name}", __name__)
+        return importlib.import_module(".plot.animate" if name == "animate" else f".{name}", __name__)
     raise AttributeError(f"module 'avservo' has no attribute {name!r}")
 
 

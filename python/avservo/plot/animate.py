@@ -41,9 +41,9 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from . import _convert as cv
-from . import ranges as rg
-from .plot import _colour, _pyplot
+from .. import _convert as cv
+from .. import ranges as rg
+from .style import _colour, _pyplot
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.figure import Figure
@@ -63,7 +63,7 @@ _TRAIL_POINTS = 2000  # samples kept for the trails (the 1 kHz record is thinned
 def _scenario(res: Any) -> Any:
     sc = getattr(res, "scenario", None)
     if sc is None:
-        from .config.scenario import paper_scenario
+        from ..config.scenario import paper_scenario
 
         sc = paper_scenario()
     return sc
