@@ -5,7 +5,7 @@ hold, our RK4 at T/2) on avservo's plant and on the MuJoCo model of ``avservo.pl
 (MuJoCo's RK4 at T/2 and T), and writes ``docs/mujoco_agreement.png``: the image error of both
 runs and the joint-space disagreement max_i |q_mujoco,i - q_ours,i| against time, log scales;
 and ``docs/camera_view.png`` beside it: what MuJoCo's camera sees at t = 2.5 s of the MuJoCo run
-(``avservo.plants.mujoco.camera_view``; needs an OpenGL backend, ``MUJOCO_GL=egl``).
+(``avservo.plot.camera_view``; needs an OpenGL backend, ``MUJOCO_GL=egl``).
 
     MUJOCO_GL=egl python docs/mujoco_example.py [OUT.png]
 """
@@ -22,8 +22,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 import avservo  # noqa: E402
-from avservo.plants.mujoco import camera_view  # noqa: E402
-from avservo.plot import PALETTE  # noqa: E402
+from avservo.plot import PALETTE, camera_view  # noqa: E402
 
 OUT = Path(__file__).with_name("mujoco_agreement.png")
 

@@ -306,12 +306,12 @@ import matplotlib
 matplotlib.use("Agg")
 import numpy as np
 import avservo
-from avservo.plants import mujoco as mp
+from avservo.plot import camera_view
 
 sc = avservo.paper_scenario()
 sc.duration = 0.5
 res = avservo.simulate(sc, plant="mujoco")
-fig = mp.camera_view(res, 0.4)
+fig = camera_view(res, 0.4)
 ax = fig.axes[0]
 img = ax.images[0].get_array()
 lines = {l.get_label(): l for l in ax.get_lines()}

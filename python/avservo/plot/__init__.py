@@ -41,14 +41,16 @@ and one panel of :func:`compare_paths`. Every colour comes from :data:`PALETTE` 
 safe for colour-blind readers); a legend entry always has a visible handle, and notes that
 belong to no curve go into the legend's title.
 
-The animation of a run is :mod:`avservo.plot.animate` (also ``avservo.animate``). The modules,
-by job: ``style`` (pyplot, the palette, axes), ``tracking`` and ``estimates`` (the figures of one
-run), ``saving`` (:func:`save_all`), ``sweep_table`` and ``sweeps`` (a sweep's figures),
-``comparison`` (a comparison's figures) and ``animate``.
+The animation of a run is :mod:`avservo.plot.animate` (also ``avservo.animate``), the MuJoCo
+camera's view :func:`camera_view`. The modules, by job: ``style`` (pyplot, the palette, axes),
+``tracking`` and ``estimates`` (the figures of one run), ``saving`` (:func:`save_all`),
+``sweep_table`` and ``sweeps`` (a sweep's figures), ``comparison`` (a comparison's figures),
+``camera`` (the MuJoCo camera's view) and ``animate``.
 """
 
 from __future__ import annotations
 
+from .camera import camera_view
 from .comparison import (
     CONTROLLER_COLOURS,
     CONTROLLER_MARKERS,
@@ -105,4 +107,5 @@ __all__ = [
     "plot_chain_torques",
     "CHAIN_FIGURES",
     "chain_figures",
+    "camera_view",
 ]

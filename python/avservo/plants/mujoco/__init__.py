@@ -14,14 +14,14 @@ The controller knows nothing of the plant. The core calls MuJoCo's C API itself
 By job: :mod:`avservo.plants.mujoco.build` writes the MJCF of a scenario (the rebuilt paper
 arm and its camera, any chain), :mod:`avservo.plants.mujoco.plant` is the plant handed to the
 core, and :mod:`avservo.plants.mujoco.agreement` holds what checks MuJoCo against avservo's
-own model (MuJoCo's projection of the feature point, offscreen frames, the camera's view of a
-run).
+own model (MuJoCo's projection of the feature point, offscreen frames; the camera's view of a
+run is :func:`avservo.plot.camera_view`).
 
 MuJoCo is optional: this package imports without it, and its functions raise an ImportError
 saying ``pip install mujoco`` when it is missing.
 """
 
-from .agreement import camera_view, project_site, render_frame
+from .agreement import project_site, render_frame
 from .build import (
     CAMERA_NAME,
     JOINT_NAMES,
@@ -43,7 +43,6 @@ __all__ = [
     "SITE_NAME",
     "JOINT_NAMES",
     "LINK1_MASS",
-    "camera_view",
     "fovy_degrees",
     "load_model",
     "mjcf",
