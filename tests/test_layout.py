@@ -36,7 +36,7 @@ def test_the_import_contracts_hold():
 
 
 def _root_imports(path: Path) -> list[tuple[int, str]]:
-    """The names ``path`` imports from the package ``avservo`` itself (not a submodule)."""
+    """The names ``path`` imports from the package ``avservo`` itself (``from .. import X``)."""
     rel = path.relative_to(PACKAGE.parent).with_suffix("").parts
     pkg = rel if path.name == "__init__.py" else rel[:-1]
     pkg = pkg[:-1] if pkg[-1] == "__init__" else pkg
@@ -53,14 +53,19 @@ def _root_imports(path: Path) -> list[tuple[int, str]]:
 
 
 def test_the_extension_is_the_only_name_taken_from_the_package_itself():
-    """Below the command line, a module imports its neighbours by their own modules: the package
-    (which imports every layer) would close a cycle that grimp cannot see through ``_core``."""
+    """Below the command line, a module takes from the package only its modules (``from .. import
+    _convert``): a name of the package's own (``avservo.simulate``) would import every layer, a
+    cycle the contracts cannot see (grimp reads ``from .. import _core``, the extension, as an
+    import of the package, and the contracts ignore those)."""
+    modules = {"_core"} | {
+        p.stem for p in PACKAGE.iterdir() if p.suffix == ".py" or (p / "__init__.py").exists()
+    }
     bad = []
     for path in _modules():
         rel = path.relative_to(PACKAGE)
         if rel.parts[0] in ("cli", "__init__.py", "__main__.py"):
             continue
-        bad += [f"{rel}:{line} imports {name!r}" for line, name in _root_imports(path) if name != "_core"]
+        bad += [f"{rel}:{line} imports {name!r}" for line, name in _root_imports(path) if name not in modules]
     assert not bad, bad
 
 
@@ -79,7 +84,7 @@ def _table() -> dict[str, str]:
     section = text.split("## Where things live", 1)[1].split("\n## ", 1)[0]
     rows = {}
     for line in section.splitlines():
-        m = re.match(r"\|\s*`([^`]+/)`\s*\|[^|]*\|([^|]*)\|", line)
+        m = re.match(r"\|\s*`((?:python/avservo|rust)/[^`]*)`\s*\|[^|]*\|([^|]*)\|", line)
         if m:
             rows[m.group(1)] = m.group(2)
     return rows
