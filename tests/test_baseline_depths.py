@@ -1,5 +1,5 @@
 """The depth each IBVS baseline puts into its interaction matrix, as the user names it
-(python/avservo/baselines.py down to rust/baselines*.rs), against the depth of the model the
+(python/avservo/config/baselines.py down to rust/baselines*.rs), against the depth of the model the
 docs say it uses, computed here: ``"ibvs"`` the true depth, ``"ibvs_estimated_depth"`` the
 nominal model's (the scenario's estimates) at the measured q, ``"ibvs_fixed_depth"`` the
 nominal depth at the initial configuration held, ``fixed_depth=...`` a constant. The estimates
