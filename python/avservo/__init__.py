@@ -54,7 +54,6 @@ from .run.learning import Excitation, Prediction
 from .run.result import SimResult
 from .run.simulate import simulate
 from .run.sweep import Grid, Normal, Uniform, sweep
-from .vision import DetectionLog
 
 __all__ = [
     "__version__",
@@ -123,9 +122,30 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str):  # lazy: `import avservo` must not need matplotlib
-    if name in ("plot", "animate"):
+#: What ``import avservo`` leaves to first use, so that it needs neither matplotlib, MuJoCo nor
+#: OpenCV and stays quick: a name -> (its module, the attribute of it, None for the module).
+_LAZY = {
+    "plot": (".plot", None),
+    "animate": (".plot.animate", None),
+    "vision": (".vision", None),
+    "plants": (".plants.mujoco", ".plants"),
+    "DetectionLog": (".vision", "DetectionLog"),
+}
+
+
+def __getattr__(name: str):
+    if name in _LAZY:
         import importlib
 
-        return importlib.import_module(".plot.animate" if name == "animate" else f".{name}", __name__)
+        module, attr = _LAZY[name]
+        mod = importlib.import_module(module, __name__)
+        if attr is None:
+            return mod
+        if attr.startswith("."):
+            return importlib.import_module(attr, __name__)
+        return getattr(mod, attr)
     raise AttributeError(f"module 'avservo' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_LAZY})
