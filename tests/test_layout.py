@@ -26,7 +26,10 @@ def _modules() -> list[Path]:
 
 def test_the_import_contracts_hold():
     """Every layer imports only the layers below it, and nothing imports in a cycle."""
-    pytest.importorskip("importlinter", reason="pip install -r requirements/test.txt")
+    try:
+        import importlinter  # noqa: F401
+    except ImportError:
+        pytest.fail("the contracts need import-linter: pip install -r requirements/test.txt")
     cmd = [sys.executable, "-c", "from importlinter.cli import lint_imports_command as c; c()"]
     cmd += ["--config", str(ROOT / "pyproject.toml"), "--no-cache"]
     env = {"PYTHONPATH": str(ROOT / "python"), "PATH": "/usr/bin:/bin"}
