@@ -1,7 +1,7 @@
 //! Criterion benchmarks of the batch engine: throughput of summary runs of the paper scenario
 //! on 1 and 2 workers (simulated steps per second = runs x 20,000 / time).
 
-use avservo::batch::summarize_many;
+use avservo::runs::batch::summarize_many;
 use avservo::Scenario;
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
 use std::hint::black_box;

@@ -7,9 +7,9 @@
 use std::cell::Cell;
 use std::hint::black_box;
 
-use avservo::chain::dynamics::Dynamics;
-use avservo::chain::presets::{puma560, ur5};
-use avservo::chain::SerialChain;
+use avservo::models::robot::chain::dynamics::Dynamics;
+use avservo::models::robot::chain::presets::{puma560, ur5};
+use avservo::models::robot::chain::SerialChain;
 use criterion::{criterion_group, criterion_main, Criterion};
 
 /// A representative state of a 6-joint chain.

@@ -8,10 +8,10 @@
 
 use std::hint::black_box;
 
-use avservo::chain_scenario::preset;
-use avservo::multi::MultiMeasurement;
-use avservo::multisim::MultiSim;
-use avservo::vision::VisionEval;
+use avservo::control::multi::MultiMeasurement;
+use avservo::loops::multisim::MultiSim;
+use avservo::models::camera::vision::VisionEval;
+use avservo::runs::chain_scenario::preset;
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::DVector;
 
@@ -87,7 +87,7 @@ fn bench(c: &mut Criterion) {
             })
         });
         let vis = &sim.tracker.camera;
-        let mut kin = avservo::chain::Kinematics::new(sim.tracker.chain());
+        let mut kin = avservo::models::robot::chain::Kinematics::new(sim.tracker.chain());
         kin.update(q);
         let mut ev = vis.workspace();
         let regressors = |ev: &mut VisionEval| {
@@ -117,7 +117,7 @@ fn bench(c: &mut Criterion) {
             b.iter(|| black_box(jacobians(&mut ev)))
         });
         let u = cw.u().to_vec();
-        let mut dynw = avservo::chain::dynamics::Dynamics::new(&sim.plant.chain);
+        let mut dynw = avservo::models::robot::chain::dynamics::Dynamics::new(&sim.plant.chain);
         c.bench_function(&format!("{name}: plant forward dynamics"), |b| {
             b.iter(|| {
                 black_box(

@@ -16,9 +16,9 @@
 
 use std::ffi::{c_char, c_int, c_void, CString};
 
-use avservo::chain::dynamics::Dynamics;
-use avservo::chain::presets::{puma560, ur5};
-use avservo::chain::SerialChain;
+use avservo::models::robot::chain::dynamics::Dynamics;
+use avservo::models::robot::chain::presets::{puma560, ur5};
+use avservo::models::robot::chain::SerialChain;
 
 extern "C" {
     fn dlopen(filename: *const c_char, flag: c_int) -> *mut c_void;

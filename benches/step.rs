@@ -3,7 +3,7 @@
 
 use std::hint::black_box;
 
-use avservo::sim::{estimates_of, q_of, qd_of, Simulation, State};
+use avservo::loops::sim::{estimates_of, q_of, qd_of, Simulation, State};
 use avservo::Scenario;
 use criterion::{criterion_group, criterion_main, Criterion};
 

@@ -1,9 +1,11 @@
 //! Experiments with the baselines on the paper scenario (ideal sensors): steady-state image
 //! errors at several control rates and gains. `cargo run --release --example baselines_probe`
-use avservo::baselines::*;
-use avservo::plant::Plant;
-use avservo::sampled::*;
-use avservo::sensors::*;
+use avservo::algebra::filter::DifferenceFilter;
+use avservo::control::baselines::*;
+use avservo::control::sampled::*;
+use avservo::loops::sampled::*;
+use avservo::loops::sensors::*;
+use avservo::plants::plant::Plant;
 use avservo::Scenario;
 use nalgebra::Matrix3;
 
@@ -180,7 +182,7 @@ fn main() {
             (
                 "true arm, alpha 800 only",
                 tr.clone(),
-                avservo::camera::Camera {
+                avservo::models::camera::paper::Camera {
                     alpha_x: 800.0,
                     alpha_y: 800.0,
                     ..tc.clone()

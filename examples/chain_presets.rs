@@ -4,12 +4,12 @@
 //! step can be overridden for tuning with the environment variables ALPHA, KP, KV, LK, LZ, LD,
 //! KS (scalars times I), DUR and DT.
 
-use avservo::chain_scenario::preset;
+use avservo::runs::chain_scenario::preset;
 fn main() {
     let names: Vec<String> = std::env::args().skip(1).collect();
     for name in names {
         let mut sc = preset(&name).unwrap();
-        use avservo::chain_scenario::GainSpec;
+        use avservo::runs::chain_scenario::GainSpec;
         let env = |k: &str| std::env::var(k).ok().and_then(|v| v.parse::<f64>().ok());
         if let Some(v) = env("ALPHA") {
             sc.gains.alpha = v;

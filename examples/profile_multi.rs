@@ -3,7 +3,7 @@
 //! `perf record -e cpu-clock target/release/examples/profile_multi ur5-triangle 100000`
 //! (the run restarts from the initial state every 300 steps).
 
-use avservo::chain_scenario::preset;
+use avservo::runs::chain_scenario::preset;
 
 fn main() {
     let name = std::env::args()

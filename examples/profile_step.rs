@@ -7,7 +7,7 @@
 //! - `profile_step --compare FILE`: the whole paper run, compared array by array with a dump;
 //!   prints the largest absolute and relative differences.
 
-use avservo::sim::Record;
+use avservo::loops::sim::Record;
 use avservo::Scenario;
 
 fn arrays(r: &Record) -> [(&'static str, &Vec<f64>); 14] {

@@ -10,7 +10,7 @@
 //! it received and publishes the joint angles and velocities and the feature points' pixels
 //! and image velocities. The control thread wakes at every period of an absolute schedule
 //! (`t0 + k T`, 1 kHz by default), reads the latest measurement, runs the Section IV
-//! controller ([`avservo::sampled::AdaptiveSampled`]: the control law (40) and one explicit
+//! controller ([`avservo::control::sampled::AdaptiveSampled`]: the control law (40) and one explicit
 //! Euler step of the adaptation laws (41)-(43)) and hands the torque to the plant. Nothing is
 //! allocated in either loop.
 //!
@@ -24,9 +24,11 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
-use avservo::chain_scenario::preset;
-use avservo::sampled::{Adaptation, AdaptiveSampled, Command, Controller, Rk4Plant, SteppedPlant};
-use avservo::tracker::MultiMeasurement;
+use avservo::control::sampled::{Adaptation, AdaptiveSampled, Command, Controller};
+use avservo::control::tracker::MultiMeasurement;
+use avservo::loops::sampled::Rk4Plant;
+use avservo::plants::plant::SteppedPlant;
+use avservo::runs::chain_scenario::preset;
 
 /// What the plant publishes (the sensors) and what it reads (the torque).
 struct Shared {

@@ -29,69 +29,35 @@
 //! # Ok::<(), avservo::Error>(())
 //! ```
 //!
-//! The controller on its own, for another plant, is [`control::AdaptiveTracker`] (one
+//! The controller on its own, for another plant, is [`control::paper::AdaptiveTracker`] (one
 //! evaluation of (13)–(24) from a measurement and the estimates) with
-//! [`control::TrackerState`] (the estimates advanced by explicit Euler); any chain with m
-//! points is [`multi::MultiTracker`] and [`multisim::MultiSim`].
+//! [`control::paper::TrackerState`] (the estimates advanced by explicit Euler); any chain with
+//! m points is [`control::multi::MultiTracker`] and [`loops::multisim::MultiSim`].
 //!
-//! - [`robot`]: the paper's 3-DOF arm (true model, parameter-free regressor).
-//! - [`chain`]: generic serial chains of revolute joints: kinematics, recursive dynamics,
-//!   the Slotine–Li regressor, identifiable base parameters, presets (PUMA 560, UR5).
-//! - [`camera`]: the fixed pinhole camera and the parameterisations of Property 4.
-//! - [`trajectory`]: desired image paths.
-//! - [`tracker`]: the one adaptive tracker, eqs. (9)–(24) and (32)–(46) written once, generic
-//!   over the robot side ([`tracker::RobotModel`]: the paper's arm or a serial chain) and the
-//!   camera side ([`tracker::CameraModel`]: the paper's camera or the automatic
-//!   [`vision::VisionModel`] of m points).
-//! - [`control`]: the paper's Section III tracker on it, in the paper's fixed sizes; usable on
-//!   its own against any plant.
-//! - [`plant`], [`sim`]: the simulated plant and the RK4 closed loop with recorder and the
-//!   Lyapunov function (26).
-//! - [`scenario`]: a full run description and the paper's preset.
-//! - [`vision`]: a general pinhole camera and the automatic Y_z, Y_k, Jhat for m points.
-//! - [`multi`], [`multisim`]: the Section IV tracker (the one tracker on a serial chain and
-//!   m points, with a null-space objective), and its RK4 closed loop with the Lyapunov
-//!   function (46).
-//! - [`pinv`]: the small dense algebra of (36)/(40) (Jhat's pseudoinverse, qd_r, qdd_r, u),
-//!   run with compile-time sizes for the common shapes.
-//! - [`chain_scenario`]: a Section IV run description and the chain presets.
-//! - [`isa`]: the run-time choice of the instruction set for the hot loop (x86-64-v3 or the
-//!   portable baseline; bit-identical results).
-//! - [`linearise`]: the closed loop linearised at a state (the stiffness check's and the
-//!   loop-aware verdict's Jacobians).
-//! - [`memory`]: the bytes a run records, checked against a limit before it starts, and the
-//!   recorders' fallible allocations.
+//! The modules are layers (docs/architecture.md, "Layers"); each imports only itself and the
+//! layers listed after it (`tests/layers.rs` checks it):
+//!
+//! - bindings (`rust/python/`, feature `python`): conversion
+//!   and errors only.
+//! - [`runs`]: run descriptions and presets, many runs, the analysis of a recorded run.
+//! - [`loops`]: the RK4 closed loop with the controller at every stage, the sampled-data loop
+//!   with its sensors and actuators, the Lyapunov functions (26)/(46), linearisation.
+//! - [`plants`]: the true robot and camera (own model, MuJoCo).
+//! - [`control`]: the one adaptive tracker (9)–(24)/(32)–(46), its paper and chain forms, the
+//!   baselines.
+//! - [`models`]: the robot side (the paper's arm, serial chains) and the camera side (the
+//!   paper's camera, a pinhole camera with m points).
+//! - [`algebra`]: the small dense algebra, trajectories, errors.
 
-pub mod baselines;
-pub mod batch;
-pub mod camera;
-pub mod chain;
-pub mod chain_scenario;
-pub mod continuous;
+pub mod algebra;
 pub mod control;
-pub mod error;
-pub mod interrupt;
-pub mod isa;
-pub mod learning;
-pub mod linearise;
-pub mod lyapunov;
-pub mod memory;
-pub mod mujoco;
-pub mod multi;
-pub mod multisim;
-pub mod pinv;
-pub mod plant;
-pub mod robot;
-pub mod sampled;
-pub mod scenario;
-pub mod sensors;
-pub mod sim;
-pub mod tracker;
-pub mod trajectory;
-pub mod vision;
+pub mod loops;
+pub mod models;
+pub mod plants;
+pub mod runs;
 
 #[cfg(feature = "python")]
 mod python;
 
-pub use error::{Cause, Error, Result};
-pub use scenario::Scenario;
+pub use algebra::error::{Cause, Error, Result};
+pub use runs::scenario::Scenario;

@@ -1,5 +1,5 @@
 """The sensors of avservo.Sampling measured through a run (python/avservo/sampling.py down to
-rust/sensors.rs): what the controller saw (``x_meas``, ``xdot_meas``, ``q_meas``, ``qd_meas``)
+rust/loops/sensors.rs): what the controller saw (``x_meas``, ``xdot_meas``, ``q_meas``, ``qd_meas``)
 against the true arrays of the same run and the documented sensor models. The sensors' own
 statistics and filter responses at many thousand frames are in tests/core/sensors.rs.
 

@@ -8,11 +8,13 @@ use numpy::{IntoPyArray, PyArray1};
 use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
-use super::to_pyerr;
-use crate::chain::base::BaseParameters;
-use crate::chain::dynamics::Dynamics;
-use crate::chain::{presets, Inertial, Joint, Kinematics, SerialChain, N_LINK_PARAMS};
-use crate::error::Error;
+use super::convert::to_pyerr;
+use crate::algebra::error::Error;
+use crate::models::robot::chain::base::BaseParameters;
+use crate::models::robot::chain::dynamics::Dynamics;
+use crate::models::robot::chain::{
+    presets, Inertial, Joint, Kinematics, SerialChain, N_LINK_PARAMS,
+};
 
 type R<T> = Result<T, Error>;
 

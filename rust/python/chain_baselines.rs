@@ -7,16 +7,16 @@ use super::chain::chain_from_dict;
 use super::chain_scenario::{
     bad, camera_of, describe, f64_of, gain_of, item, opt_item, points_of, scenario_of, vec_of, R,
 };
+use super::convert::to_pyerr;
 use super::sampled::{run_with, SamplingCfg};
-use super::to_pyerr;
-use crate::baselines::chain::{
+use crate::algebra::filter::DifferenceFilter;
+use crate::control::baselines::chain::{
     ChainComputedTorque, ChainComputedTorqueConfig, ChainDepth, ChainIbvs, ChainIbvsConfig,
     ChainInnerLoop,
 };
-use crate::chain_scenario::{ChainScenario, GainSpec};
-use crate::multisim::ChainPlant;
-use crate::sampled::SampledSim;
-use crate::sensors::DifferenceFilter;
+use crate::loops::sampled::SampledSim;
+use crate::plants::chain::ChainPlant;
+use crate::runs::chain_scenario::{ChainScenario, GainSpec};
 
 /// The scenario and its plant in the sampled loop (no Lyapunov function: a baseline has no
 /// estimates).

@@ -10,15 +10,15 @@ use pyo3::prelude::*;
 use pyo3::types::{PyDict, PyList};
 
 use super::chain::{chain_from_dict, chain_to_dict};
-use super::to_pyerr;
-use crate::chain_scenario::{
+use super::convert::to_pyerr;
+use crate::algebra::error::{Cause, Error};
+use crate::algebra::trajectory::Circle;
+use crate::control::multi::{NullSpaceFn, Redundancy};
+use crate::loops::multisim::MultiSim;
+use crate::models::camera::vision::{FeaturePoint, PinholeCamera};
+use crate::runs::chain_scenario::{
     self as cs, BoundsSpec, ChainEstimate, ChainGains, ChainScenario, GainSpec, ThetaDInit,
 };
-use crate::error::{Cause, Error};
-use crate::multi::{NullSpaceFn, Redundancy};
-use crate::multisim::MultiSim;
-use crate::trajectory::Circle;
-use crate::vision::{FeaturePoint, PinholeCamera};
 
 pub(super) type R<T> = Result<T, Error>;
 
@@ -354,9 +354,9 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
                         describe(&o),
                     )
                 })?;
-                crate::tracker::Ramp { start, end, from }
+                crate::control::tracker::Ramp { start, end, from }
             }
-            None => crate::tracker::Ramp::NONE,
+            None => crate::control::tracker::Ramp::NONE,
         },
         depth_desired: match opt_item(&g, "depth_desired") {
             Some(o) => o.extract().map_err(|_| {
@@ -409,9 +409,9 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
                             describe(&o),
                         )
                     })?;
-                    crate::trajectory::Harmonics::from_terms(&terms)?
+                    crate::algebra::trajectory::Harmonics::from_terms(&terms)?
                 }
-                None => crate::trajectory::Harmonics::NONE,
+                None => crate::algebra::trajectory::Harmonics::NONE,
             },
         });
     }
@@ -585,13 +585,13 @@ fn chain_scenario_preset(py: Python<'_>, name: &str) -> PyResult<Py<PyAny>> {
 fn info_into(
     py: Python<'_>,
     d: &Bound<'_, PyDict>,
-    sim: &crate::multisim::MultiSim,
+    sim: &crate::loops::multisim::MultiSim,
     init: &cs::Initial,
 ) -> PyResult<()> {
     let v = &sim.tracker.camera;
     let names_d: Vec<String> = match &sim.tracker.robot.dyn_params {
-        crate::multi::DynParams::Standard => sim.tracker.chain().parameter_names(),
-        crate::multi::DynParams::Base(b) => b.names.clone(),
+        crate::control::multi::DynParams::Standard => sim.tracker.chain().parameter_names(),
+        crate::control::multi::DynParams::Base(b) => b.names.clone(),
     };
     d.set_item("theta_d_names", names_d)?;
     d.set_item("theta_k_names", v.theta_k_names().to_vec())?;
@@ -670,12 +670,12 @@ fn chain_simulate(
     let (sim, init, cb) = build(py, scenario)?;
     let m = sim.plant.points.len();
     let every = record_every as usize;
-    let (rec, err) = super::run_detached(py, || sim.run(every));
+    let (rec, err) = super::convert::run_detached(py, || sim.run(every));
     if let Some(e) = cb.as_ref().and_then(|c| c.take_error()) {
         return Err(e);
     }
     let d = PyDict::new(py);
-    super::record_into(py, &d, rec, m)?;
+    super::convert::record_into(py, &d, rec, m)?;
     info_into(py, &d, &sim, &init)?;
     match err {
         None => Ok(d.into_any().unbind()),
@@ -735,12 +735,12 @@ fn chain_simulate_sampled(
     );
     let lyap = sim.lyapunov_function().clone();
     let duration = sim.n_steps as f64 * sim.dt;
-    let crate::multisim::MultiSim {
+    let crate::loops::multisim::MultiSim {
         plant: own,
         tracker,
         ..
     } = sim;
-    let mut ctl = crate::sampled::AdaptiveSampled::build(
+    let mut ctl = crate::control::sampled::AdaptiveSampled::build(
         tracker,
         init.theta_d.as_slice(),
         init.theta_k.as_slice(),
@@ -748,7 +748,7 @@ fn chain_simulate_sampled(
         adaptive.adaptation(),
     )
     .map_err(e)?;
-    let ss = crate::sampled::SampledSim::build(
+    let ss = crate::loops::sampled::SampledSim::build(
         own,
         sampling,
         q0.as_slice(),

@@ -12,10 +12,11 @@ use pyo3::types::PyTuple;
 
 use super::chain_scenario::{build, PyNullSpace};
 use super::controller_call::{period, read, read_n, real, Layout, OutArrays, Unconverted, FIELDS};
-use super::{to_pyerr, ControllerCfg};
-use crate::control::{ControlOutput, Estimates, Measurement, TrackerState};
-use crate::error::{Cause, Error};
-use crate::multi::{MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
+use super::convert::to_pyerr;
+use super::paper::ControllerCfg;
+use crate::algebra::error::{Cause, Error};
+use crate::control::multi::{MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
+use crate::control::paper::{ControlOutput, Estimates, Measurement, TrackerState};
 
 const PAPER: Layout = Layout {
     n: 3,
@@ -133,7 +134,7 @@ impl PyController {
     fn paper(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
         let build = || -> Result<TrackerState, Error> {
             let (gains, bounds, traj, est) = cfg.scenario_parts()?;
-            let tracker = crate::control::AdaptiveTracker::new(
+            let tracker = crate::control::paper::AdaptiveTracker::new(
                 gains,
                 bounds,
                 traj,

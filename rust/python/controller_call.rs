@@ -20,8 +20,8 @@ use numpy::{PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethod
 use pyo3::prelude::*;
 use pyo3::types::{PyFloat, PyInt, PyString, PyTuple};
 
-use super::to_pyerr;
-use crate::error::Error;
+use super::convert::to_pyerr;
+use crate::algebra::error::Error;
 
 pyo3::create_exception!(
     _core,

@@ -1,4 +1,4 @@
-//! Bindings of [`crate::learning`]: a recorded run re-evaluated with its controller's tracker and
+//! Bindings of [`crate::runs::learning`]: a recorded run re-evaluated with its controller's tracker and
 //! its plant's model (the paper's arm or a chain). Conversion and errors only.
 
 use std::sync::Arc;
@@ -10,13 +10,14 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::chain_scenario::PyNullSpace;
-use super::{to_pyerr, ScenarioCfg};
-use crate::control::AdaptiveTracker;
-use crate::error::Error;
-use crate::learning::{self, EstimateSet, Report, Rows};
-use crate::multi::MultiTracker;
-use crate::multisim::ChainPlant;
-use crate::plant::Plant;
+use super::convert::to_pyerr;
+use super::paper::ScenarioCfg;
+use crate::algebra::error::Error;
+use crate::control::multi::MultiTracker;
+use crate::control::paper::AdaptiveTracker;
+use crate::plants::chain::ChainPlant;
+use crate::plants::plant::Plant;
+use crate::runs::learning::{self, EstimateSet, Report, Rows};
 
 enum Inner {
     Paper {
@@ -31,7 +32,7 @@ enum Inner {
 }
 
 /// A scenario's controller (its tracker, nominal model, gains and paths) and its plant, to
-/// re-evaluate the rows of a run of that scenario (see `crate::learning`).
+/// re-evaluate the rows of a run of that scenario (see `crate::runs::learning`).
 #[pyclass(name = "Learning", module = "avservo._core")]
 pub(super) struct PyLearning {
     inner: Inner,
@@ -49,7 +50,7 @@ fn out_array(py: Python<'_>, v: Vec<f64>, shape: &[usize]) -> PyResult<Py<PyAny>
 }
 
 fn report_dict(py: Python<'_>, r: Report, regressors: bool) -> PyResult<Py<PyAny>> {
-    let crate::tracker::DynSizes { n, m, p, nk, nz } = r.sizes;
+    let crate::control::tracker::DynSizes { n, m, p, nk, nz } = r.sizes;
     let t = r.rows;
     let s = r.compensated.len().checked_div(t * n).unwrap_or(1);
     let d = PyDict::new(py);

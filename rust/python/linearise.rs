@@ -1,4 +1,4 @@
-//! Bindings of [`crate::linearise`]: a scenario's closed loop built once, linearised at the
+//! Bindings of [`crate::loops::linearise`]: a scenario's closed loop built once, linearised at the
 //! states the stiffness check and the loop-aware verdict ask for. Conversion and errors only.
 
 use std::sync::Arc;
@@ -10,11 +10,12 @@ use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
 use super::chain_scenario::PyNullSpace;
-use super::{to_pyerr, ScenarioCfg};
-use crate::error::Error;
-use crate::linearise::Linearisation;
-use crate::multisim::MultiSim;
-use crate::sim::Simulation;
+use super::convert::to_pyerr;
+use super::paper::ScenarioCfg;
+use crate::algebra::error::Error;
+use crate::loops::linearise::Linearisation;
+use crate::loops::multisim::MultiSim;
+use crate::loops::sim::Simulation;
 
 enum Inner {
     Paper(Box<Simulation>),
@@ -25,7 +26,7 @@ enum Inner {
 }
 
 /// A scenario's continuous-time closed loop (its true plant and camera, its controller), to
-/// linearise at given states (`crate::linearise`).
+/// linearise at given states (`crate::loops::linearise`).
 #[pyclass(name = "LinearLoop", module = "avservo._core")]
 pub(super) struct PyLinearLoop {
     inner: Inner,
@@ -137,7 +138,7 @@ impl PyLinearLoop {
         (vector(py, lo), vector(py, hi))
     }
 
-    /// The loop linearised at `state` and time `t` (`crate::linearise::Loop::linearise`): a dict
+    /// The loop linearised at `state` and time `t` (`crate::loops::linearise::Loop::linearise`): a dict
     /// of `a`, `jc` (and with `sampled` `jp`, `jm`, `g`) and the values `f0`, `u0`, `rates0`,
     /// `x0`, `xdot0` at the state.
     #[pyo3(signature = (t, state, side, adapt, sampled))]

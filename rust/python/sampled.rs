@@ -3,19 +3,18 @@
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::{matrix, record_dict_sampled, to_pyerr, CameraCfg, RobotCfg, ScenarioCfg};
-use crate::baselines::{
+use super::convert::{matrix, record_into, rows2, rows3, to_pyerr};
+use super::paper::{CameraCfg, RobotCfg, ScenarioCfg};
+use crate::algebra::error::Error;
+use crate::algebra::filter::DifferenceFilter;
+use crate::control::baselines::{
     ComputedTorque, ComputedTorqueConfig, Ibvs, IbvsConfig, IbvsDepth, InnerLoop,
 };
-use crate::error::Error;
-use crate::plant::Plant;
-use crate::plant::PlantModel;
-use crate::sampled::{
-    Adaptation, AdaptiveSampled, Controller, SampledOutcome, SampledSim, Sampling,
-};
-use crate::sensors::{
-    Actuators, CameraModel, DifferenceFilter, EncoderModel, Encoders, RealCamera,
-};
+use crate::control::sampled::{Adaptation, AdaptiveSampled, Controller};
+use crate::loops::sampled::{SampledOutcome, SampledSim, Sampling};
+use crate::loops::sensors::{Actuators, CameraModel, EncoderModel, Encoders, RealCamera};
+use crate::plants::plant::Plant;
+use crate::plants::plant::PlantModel;
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -142,8 +141,8 @@ impl FirstError {
     fn keep<T>(
         &mut self,
         res: PyResult<T>,
-        cause: crate::error::Cause,
-    ) -> Result<T, crate::error::Cause> {
+        cause: crate::algebra::error::Cause,
+    ) -> Result<T, crate::algebra::error::Cause> {
         res.map_err(|e| {
             self.0.get_or_insert(e);
             cause
@@ -187,7 +186,7 @@ impl PyFrames {
     }
 }
 
-impl crate::sensors::FrameSource for PyFrames {
+impl crate::loops::sensors::FrameSource for PyFrames {
     fn frame(
         &mut self,
         t: f64,
@@ -195,7 +194,7 @@ impl crate::sensors::FrameSource for PyFrames {
         qd: &[f64],
         x: &[f64],
         out: &mut [f64],
-    ) -> Result<(), crate::error::Cause> {
+    ) -> Result<(), crate::algebra::error::Cause> {
         let res: PyResult<()> = Python::attach(|py| {
             let qa = numpy::PyArray1::from_slice(py, q);
             let qda = numpy::PyArray1::from_slice(py, qd);
@@ -213,7 +212,8 @@ impl crate::sensors::FrameSource for PyFrames {
             }
             Ok(())
         });
-        self.error.keep(res, crate::error::Cause::FrameSource)
+        self.error
+            .keep(res, crate::algebra::error::Cause::FrameSource)
     }
 }
 
@@ -223,7 +223,7 @@ enum Frames {
     Py(PyFrames),
 }
 
-impl crate::sensors::FrameSource for Frames {
+impl crate::loops::sensors::FrameSource for Frames {
     #[inline]
     fn frame(
         &mut self,
@@ -232,9 +232,9 @@ impl crate::sensors::FrameSource for Frames {
         qd: &[f64],
         x: &[f64],
         out: &mut [f64],
-    ) -> Result<(), crate::error::Cause> {
+    ) -> Result<(), crate::algebra::error::Cause> {
         match self {
-            Frames::Exact => crate::sensors::ExactFrames.frame(t, q, qd, x, out),
+            Frames::Exact => crate::loops::sensors::ExactFrames.frame(t, q, qd, x, out),
             Frames::Py(f) => f.frame(t, q, qd, x, out),
         }
     }
@@ -271,7 +271,7 @@ fn numbers_into(
 }
 
 /// The MuJoCo plant's binding (built by `avservo.mujoco_plant`): the shared library's path and
-/// where the live model's and data's quantities are (see [`crate::mujoco::MjLayout`]);
+/// where the live model's and data's quantities are (see [`crate::plants::mujoco::MjLayout`]);
 /// `keep` holds the Python model and data alive for the run.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -306,7 +306,7 @@ pub(super) struct MujocoCfg {
 
 impl MujocoCfg {
     /// The plant, for a loop of `n` joints and `m` points.
-    fn plant(self, n: usize, m: usize) -> Result<crate::mujoco::MjPlant, Error> {
+    fn plant(self, n: usize, m: usize) -> Result<crate::plants::mujoco::MjPlant, Error> {
         if self.qpos_adr.len() != n || self.points.len() != m {
             return Err(Error::config(
                 "plant",
@@ -318,8 +318,8 @@ impl MujocoCfg {
                 ),
             ));
         }
-        let api = crate::mujoco::MjApi::open(&self.library)?;
-        let lay = crate::mujoco::MjLayout {
+        let api = crate::plants::mujoco::MjApi::open(&self.library)?;
+        let lay = crate::plants::mujoco::MjLayout {
             model: self.model,
             data: self.data,
             qpos: self.qpos,
@@ -336,7 +336,7 @@ impl MujocoCfg {
             qpos_adr: self.qpos_adr,
             dof_adr: self.dof_adr,
             points: self.points,
-            camera: crate::vision::PinholeCamera {
+            camera: crate::models::camera::vision::PinholeCamera {
                 rotation: nalgebra::Matrix3::from_row_slice(self.camera_rotation.as_flattened()),
                 position: self.camera_position.into(),
                 alpha_x: self.camera_alpha[0],
@@ -349,7 +349,7 @@ impl MujocoCfg {
         // SAFETY: the addresses are those of the live MjModel and MjData in `keep` (and of
         // their NumPy views), which `avservo.mujoco_plant` made for this run alone and which
         // this call's argument keeps alive until the run returns.
-        unsafe { crate::mujoco::MjPlant::new(api, lay) }
+        unsafe { crate::plants::mujoco::MjPlant::new(api, lay) }
     }
 }
 
@@ -370,12 +370,12 @@ pub(super) fn run_with<P: PlantModel + Sync, C: Controller + Send>(
         Some(f) => Frames::Py(PyFrames::new(f)),
     };
     let mut out = match plant {
-        None => super::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
+        None => super::convert::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
         Some(obj) => {
             let cfg: MujocoCfg = obj.bind(py).extract()?;
             let (n, m) = (sim.plant.dof(), sim.plant.n_points());
             let mut p = cfg.plant(n, m).map_err(|e| to_pyerr(py, e, None))?;
-            super::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames))
+            super::convert::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames))
         }
     };
     if let Frames::Py(f) = &mut frames {
@@ -410,13 +410,13 @@ pub(super) fn simulate_sampled(
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
-    crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
-    crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
-    crate::sim::check_lyapunov_premises(&own, &tracker).map_err(e)?;
-    let lyap = crate::sim::paper_lyapunov(&tracker, own.truth());
+    crate::loops::sim::check_vector("q0", &sc.q0).map_err(e)?;
+    crate::loops::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
+    crate::loops::sim::check_lyapunov_premises(&own, &tracker).map_err(e)?;
+    let lyap = crate::loops::sim::paper_lyapunov(&tracker, own.truth());
     let est = sc.estimate;
     // names the estimate's own field (estimate.camera_distance, estimate.link_lengths[i])
-    crate::control::check_estimates(&tracker.bounds, &est).map_err(e)?;
+    crate::control::paper::check_estimates(&tracker.bounds, &est).map_err(e)?;
     let mut ctl = AdaptiveSampled::build(
         tracker,
         est.theta_d.as_slice(),
@@ -441,11 +441,11 @@ pub(super) fn simulate_sampled(
 fn sampled_sim(
     cfg: &ScenarioCfg,
     sampling: &SamplingCfg,
-) -> Result<(crate::scenario::Scenario, SampledSim<Plant>), Error> {
+) -> Result<(crate::runs::scenario::Scenario, SampledSim<Plant>), Error> {
     let sc = cfg.build()?;
     let sampling = sampling.build()?;
-    crate::sim::check_vector("q0", &sc.q0)?;
-    crate::sim::check_vector("qd0", &sc.qd0)?;
+    crate::loops::sim::check_vector("q0", &sc.q0)?;
+    crate::loops::sim::check_vector("qd0", &sc.qd0)?;
     let plant = Plant {
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
@@ -511,7 +511,7 @@ pub(super) fn simulate_ibvs(
                 kd,
                 feedforward: ibvs
                     .feedforward_cutoff_hz
-                    .map(|c| crate::sensors::DifferenceFilter { cutoff_hz: c }),
+                    .map(|c| crate::algebra::filter::DifferenceFilter { cutoff_hz: c }),
             },
             "pd_gravity" => InnerLoop::PdGravity { kd },
             other => {
@@ -588,4 +588,23 @@ pub(super) fn saturation(
         })
         .collect();
     d.set_item("saturation", numpy::PyArray1::from_vec(py, f))
+}
+
+/// The arrays of a sampled run of m points: those of [`record_into`] and what the sensors and
+/// actuators did (x_meas, xdot_meas, q_meas, qd_meas, u_cmd, the saturation fractions).
+fn record_dict_sampled(
+    py: Python<'_>,
+    r: crate::loops::sampled::SampledRecord,
+    m: usize,
+) -> PyResult<Py<PyAny>> {
+    let d = PyDict::new(py);
+    let n = r.run.rows;
+    saturation(py, &d, &r.saturated, n)?;
+    record_into(py, &d, r.run, m)?;
+    d.set_item("x_meas", rows3(py, r.x_meas, n, m)?)?;
+    d.set_item("xdot_meas", rows3(py, r.xdot_meas, n, m)?)?;
+    d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
+    d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
+    d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
+    Ok(d.into_any().unbind())
 }

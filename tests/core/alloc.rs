@@ -9,7 +9,7 @@ use std::hint::black_box;
 
 use crate::common::alloc::allocations_in;
 
-use avservo::sim::{estimates_of, q_of, qd_of, Simulation};
+use avservo::loops::sim::{estimates_of, q_of, qd_of, Simulation};
 use avservo::Scenario;
 
 fn paper_sim() -> Simulation {

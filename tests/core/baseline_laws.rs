@@ -15,24 +15,24 @@
 //!   forward dynamics, `qdd = J^+ (xdd_cmd - Jdot qd) - k_null (I - J^+ J) qd` with J and
 //!   `Jdot qd` by differences of the projection along the motion.
 
-use avservo::baselines::chain::{
+use avservo::control::baselines::chain::{
     ChainComputedTorque, ChainComputedTorqueConfig, ChainDepth, ChainIbvs, ChainIbvsConfig,
     ChainInnerLoop,
 };
-use avservo::baselines::{
+use avservo::control::baselines::{
     paper_estimates_model, ComputedTorque, ComputedTorqueConfig, Ibvs, IbvsConfig, IbvsDepth,
     InnerLoop,
 };
-use avservo::camera::Camera;
-use avservo::chain::Kinematics;
-use avservo::chain_scenario::{preset, ChainScenario};
-use avservo::control::Measurement;
-use avservo::multisim::ChainPlant;
-use avservo::plant::{Plant, PlantModel};
-use avservo::robot::Arm3;
-use avservo::sampled::{Command, Controller, FixedController};
-use avservo::tracker::MultiMeasurement;
-use avservo::vision::PinholeCamera;
+use avservo::control::paper::Measurement;
+use avservo::control::sampled::{Command, Controller, FixedController};
+use avservo::control::tracker::MultiMeasurement;
+use avservo::models::camera::paper::Camera;
+use avservo::models::camera::vision::PinholeCamera;
+use avservo::models::robot::chain::Kinematics;
+use avservo::models::robot::Arm3;
+use avservo::plants::chain::ChainPlant;
+use avservo::plants::plant::{Plant, PlantModel};
+use avservo::runs::chain_scenario::{preset, ChainScenario};
 use avservo::Scenario;
 use nalgebra::{DMatrix, DVector, Matrix2x3, Matrix3, Vector2, Vector3};
 
@@ -304,8 +304,8 @@ fn pinhole_back_project(cam: &PinholeCamera, u: f64, v: f64, z: f64) -> Vector3<
 
 /// The model's point positions (3m) at q.
 fn points_at(
-    chain: &avservo::chain::SerialChain,
-    points: &[avservo::vision::FeaturePoint],
+    chain: &avservo::models::robot::chain::SerialChain,
+    points: &[avservo::models::camera::vision::FeaturePoint],
     q: &[f64],
 ) -> Vec<Vector3<f64>> {
     let mut kin = Kinematics::new(chain);
@@ -320,9 +320,9 @@ fn points_at(
 /// image points x and depths z, each block by central differences (of the projection at the
 /// back-projected point, and of the model's point positions).
 fn stacked_jacobian(
-    chain: &avservo::chain::SerialChain,
+    chain: &avservo::models::robot::chain::SerialChain,
     cam: &PinholeCamera,
-    points: &[avservo::vision::FeaturePoint],
+    points: &[avservo::models::camera::vision::FeaturePoint],
     q: &[f64],
     x: &[f64],
     z: &[f64],

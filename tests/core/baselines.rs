@@ -1,4 +1,4 @@
-//! The baseline controllers of `avservo::baselines`: closed-loop tracking of the paper's circle
+//! The baseline controllers of `avservo::control::baselines`: closed-loop tracking of the paper's circle
 //! in the sampled-data loop (ideal sensors), the kinematic identities they rest on (image
 //! Jacobian rate vs a finite difference, pseudoinverses, damped inverse), configuration errors,
 //! runtime failures, and an allocation-free `update`.
@@ -7,14 +7,16 @@
 
 use std::hint::black_box;
 
-use avservo::baselines::*;
-use avservo::camera::Camera;
-use avservo::control::Measurement;
-use avservo::plant::Plant;
-use avservo::robot::Arm3;
-use avservo::sampled::{FixedController, SampledOutcome, SampledRecord, SampledSim, Sampling};
-use avservo::sensors::{Actuators, CameraModel, DifferenceFilter, EncoderModel};
-use avservo::trajectory::{Circle, Trajectory};
+use avservo::algebra::filter::DifferenceFilter;
+use avservo::algebra::trajectory::{Circle, Trajectory};
+use avservo::control::baselines::*;
+use avservo::control::paper::Measurement;
+use avservo::control::sampled::FixedController;
+use avservo::loops::sampled::{SampledOutcome, SampledRecord, SampledSim, Sampling};
+use avservo::loops::sensors::{Actuators, CameraModel, EncoderModel};
+use avservo::models::camera::paper::Camera;
+use avservo::models::robot::Arm3;
+use avservo::plants::plant::Plant;
 use avservo::{Cause, Error, Scenario};
 use nalgebra::{Matrix2, Matrix3, Vector2, Vector3};
 
@@ -57,7 +59,7 @@ fn exact_ct() -> ComputedTorqueConfig {
 }
 
 /// The paper scenario's plant and initial state in the sampled loop with ideal sensors.
-fn run<C: avservo::sampled::Controller>(
+fn run<C: avservo::control::sampled::Controller>(
     rate_hz: f64,
     duration: f64,
     ctl: &mut C,
@@ -816,8 +818,8 @@ fn the_nominal_model_is_the_one_given() {
 /// nothing), whichever of the two is wrong.
 #[test]
 fn the_fixed_size_adapter_refuses_other_sizes() {
-    use avservo::multi::MultiMeasurement;
-    use avservo::sampled::{Command, Controller};
+    use avservo::control::multi::MultiMeasurement;
+    use avservo::control::sampled::{Command, Controller};
     let mut ctl = Ibvs::new(exact_ibvs(true_depth())).unwrap();
     assert_eq!(Controller::n_estimates(&ctl), (0, 0, 0));
     let (q6, q3, x1, x2) = (

@@ -1,8 +1,8 @@
-//! The camera and the parameterisations of Property 4 (rust/camera.rs, Arm3Kinematics) against
+//! The camera and the parameterisations of Property 4 (rust/models/camera/paper.rs, Arm3Kinematics) against
 //! finite differences and against the true geometry.
 
-use avservo::camera::{self, Camera, ThetaK, ThetaZ};
-use avservo::robot::{Arm3, Arm3Kinematics};
+use avservo::models::camera::paper::{self, Camera, ThetaK, ThetaZ};
+use avservo::models::robot::{Arm3, Arm3Kinematics};
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
 use crate::common::numeric::{d8, Rng};
@@ -148,7 +148,7 @@ fn depth_regressor_times_theta_z_is_depth() {
             let q = rng.vec3(-3.2, 3.2);
             let kin = Arm3Kinematics::new(&q, &Vector3::zeros());
             let z = cam.depth(&arm.forward_kinematics(&q));
-            let zy = (camera::depth_regressor(&kin) * tz)[0];
+            let zy = (paper::depth_regressor(&kin) * tz)[0];
             assert!(
                 (z - zy).abs() < 1e-14 * cam.distance,
                 "{name}: z = {z}, Y_z theta_z = {zy}"
@@ -173,14 +173,14 @@ fn kinematic_regressor_times_theta_k_is_z_xdot() {
             let x = cam.project(&r);
             let xdot = cam.image_velocity(&r, &(arm.jacobian(&q) * qd));
             let kin = Arm3Kinematics::new(&q, &qd);
-            let yk = camera::kinematic_regressor(&kin, &qd, &x) * tk;
+            let yk = paper::kinematic_regressor(&kin, &qd, &x) * tk;
             let zx = xdot * z;
             assert!(
                 (yk - zx).norm() < 1e-12 * (zx.norm() + cam.alpha_x),
                 "{name}: Y_k theta_k = {yk:?}, z xdot = {zx:?}"
             );
             // And the true Jacobian's structure: jhat with the true theta_k is J(q) = L(x) J_m(q).
-            let j = camera::jhat(&kin, &x, &tk);
+            let j = paper::jhat(&kin, &x, &tk);
             assert!((j * qd - zx).norm() < 1e-12 * (zx.norm() + cam.alpha_x));
         }
     }
@@ -196,15 +196,15 @@ fn jhat_times_qd_is_regressor_times_theta() {
         let x = rng.vec2(-500.0, 500.0);
         let th = random_theta_k(&mut rng);
         let kin = Arm3Kinematics::new(&q, &qd);
-        let a = camera::jhat(&kin, &x, &th) * qd;
-        let b = camera::kinematic_regressor(&kin, &qd, &x) * th;
+        let a = paper::jhat(&kin, &x, &th) * qd;
+        let b = paper::kinematic_regressor(&kin, &qd, &x) * th;
         assert!(
             (a - b).norm() <= 1e-12 * (a.norm() + 1.0),
             "Jhat qd = {a:?}, Y_k theta = {b:?}"
         );
         // Jhat depends on q only (not on qd): built with another qd it is the same matrix.
         let kin2 = Arm3Kinematics::new(&q, &rng.vec3(-3.0, 3.0));
-        assert_eq!(camera::jhat(&kin2, &x, &th), camera::jhat(&kin, &x, &th));
+        assert_eq!(paper::jhat(&kin2, &x, &th), paper::jhat(&kin, &x, &th));
     }
 }
 
@@ -226,15 +226,15 @@ fn jhat_dot_matches_finite_difference() {
             }
         });
         let kin = Arm3Kinematics::new(&q, &qd);
-        let jd = camera::jhat_dot(&kin, &x, &xdot, &th, &thd);
+        let jd = paper::jhat_dot(&kin, &x, &xdot, &th, &thd);
         let fd: Matrix2x3<f64> = d8(
             |t| {
                 let k = Arm3Kinematics::new(&(q + qd * t), &qd);
-                camera::jhat(&k, &(x + xdot * t), &(th + thd * t))
+                paper::jhat(&k, &(x + xdot * t), &(th + thd * t))
             },
             H,
         );
-        let scale = camera::jhat(&kin, &x, &th).amax() * (1.0 + qd.amax()) + jd.amax();
+        let scale = paper::jhat(&kin, &x, &th).amax() * (1.0 + qd.amax()) + jd.amax();
         assert!((jd - fd).amax() < 1e-10 * scale, "jhat_dot = {jd}, FD {fd}");
     }
 }
@@ -284,9 +284,9 @@ fn depth_regressor_dot_matches_finite_difference() {
         let q = rng.vec3(-3.2, 3.2);
         let qd = rng.vec3(-3.0, 3.0);
         let k = Arm3Kinematics::new(&q, &qd);
-        let yd = camera::depth_regressor_dot(&k, &qd);
+        let yd = paper::depth_regressor_dot(&k, &qd);
         let fd = d8(
-            |t| camera::depth_regressor(&Arm3Kinematics::new(&(q + qd * t), &qd)),
+            |t| paper::depth_regressor(&Arm3Kinematics::new(&(q + qd * t), &qd)),
             H,
         );
         assert!(
@@ -302,8 +302,8 @@ fn depth_regressor_range_holds() {
     let mut rng = Rng::new(8);
     for _ in 0..5000 {
         let q = rng.vec3(-3.2, 3.2);
-        let y = camera::depth_regressor(&Arm3Kinematics::new(&q, &Vector3::zeros()));
-        for (i, (lo, hi)) in camera::DEPTH_REGRESSOR_RANGE.iter().enumerate() {
+        let y = paper::depth_regressor(&Arm3Kinematics::new(&q, &Vector3::zeros()));
+        for (i, (lo, hi)) in paper::DEPTH_REGRESSOR_RANGE.iter().enumerate() {
             assert!(
                 y[i] >= *lo && y[i] <= *hi,
                 "Y_z[{i}] = {} outside [{lo}, {hi}]",

@@ -5,11 +5,11 @@
 
 use crate::common::numeric::{d8, Rng};
 
-use avservo::chain::base::BaseParameters;
-use avservo::chain::dynamics::Dynamics;
-use avservo::chain::presets::{paper_arm, paper_arm_from, puma560, ur5};
-use avservo::chain::{Inertial, Joint, Kinematics, SerialChain};
-use avservo::robot::arm3::{dynamics_regressor, Arm3};
+use avservo::models::robot::arm3::{dynamics_regressor, Arm3};
+use avservo::models::robot::chain::base::BaseParameters;
+use avservo::models::robot::chain::dynamics::Dynamics;
+use avservo::models::robot::chain::presets::{paper_arm, paper_arm_from, puma560, ur5};
+use avservo::models::robot::chain::{Inertial, Joint, Kinematics, SerialChain};
 use avservo::Error;
 use nalgebra::{
     DMatrix, DVector, Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3,
@@ -112,7 +112,7 @@ fn rel_err_vec(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
 
 /// Textbook Newton–Euler (Luh, Walker, Paul) in base-frame coordinates about the centres of
 /// mass: `M qdd + c(q, qd) + g(q)` without armature and friction. Independent of the spatial
-/// algebra in rust/chain/dynamics.rs.
+/// algebra in rust/models/robot/chain/dynamics.rs.
 fn textbook_rnea(chain: &SerialChain, q: &[f64], qd: &[f64], qdd: &[f64]) -> DVector<f64> {
     let n = chain.dof();
     let mut kin = Kinematics::new(chain);

@@ -6,9 +6,9 @@ use std::hint::black_box;
 
 use crate::common::alloc::allocations_in;
 
-use avservo::chain::dynamics::Dynamics;
-use avservo::chain::presets::{paper_arm, puma560, ur5};
-use avservo::chain::Inertial;
+use avservo::models::robot::chain::dynamics::Dynamics;
+use avservo::models::robot::chain::presets::{paper_arm, puma560, ur5};
+use avservo::models::robot::chain::Inertial;
 
 #[test]
 fn counter_detects_allocations() {

@@ -1,4 +1,4 @@
-//! The baselines for any chain and m points (`avservo::baselines::chain`): the interaction
+//! The baselines for any chain and m points (`avservo::control::baselines::chain`): the interaction
 //! matrix and the stacked image Jacobian against finite differences of the projection, its
 //! rate against a difference along the motion, closed-loop tracking of the chain presets in the
 //! sampled-data loop (exact-model computed torque to sub-pixel, IBVS with the true depth),
@@ -7,15 +7,17 @@
 
 use std::hint::black_box;
 
-use avservo::baselines::chain::*;
-use avservo::baselines::{ComputedTorque, ComputedTorqueConfig};
-use avservo::chain_scenario::{preset, ChainScenario};
-use avservo::multisim::ChainPlant;
-use avservo::plant::{Plant, PlantModel};
-use avservo::sampled::{Command, Controller, SampledOutcome, SampledRecord, SampledSim, Sampling};
-use avservo::sensors::{Actuators, CameraModel, DifferenceFilter, EncoderModel};
-use avservo::tracker::MultiMeasurement;
-use avservo::vision::PinholeCamera;
+use avservo::algebra::filter::DifferenceFilter;
+use avservo::control::baselines::chain::*;
+use avservo::control::baselines::{ComputedTorque, ComputedTorqueConfig};
+use avservo::control::sampled::{Command, Controller};
+use avservo::control::tracker::MultiMeasurement;
+use avservo::loops::sampled::{SampledOutcome, SampledRecord, SampledSim, Sampling};
+use avservo::loops::sensors::{Actuators, CameraModel, EncoderModel};
+use avservo::models::camera::vision::PinholeCamera;
+use avservo::plants::chain::ChainPlant;
+use avservo::plants::plant::{Plant, PlantModel};
+use avservo::runs::chain_scenario::{preset, ChainScenario};
 use avservo::{Cause, Error, Scenario};
 use nalgebra::{DMatrix, Vector3};
 
@@ -416,7 +418,7 @@ fn ibvs_on_the_nominal_model_keeps_a_bounded_error() {
 
 /// On the paper's arm built as a chain (`paper-chain`: the same arm, camera, path and initial
 /// state as the paper's scenario), the generic computed torque reproduces the fixed-size one
-/// of `avservo::baselines` run on the paper's `Plant`: the two image trajectories agree to
+/// of `avservo::control::baselines` run on the paper's `Plant`: the two image trajectories agree to
 /// rounding over 5 s (measured 1.7e-13 px; the chain's recursive dynamics and the hand-derived
 /// ones agree to rounding).
 #[test]
@@ -673,7 +675,7 @@ fn fixed_initial_depths_latch_and_reset() {
     let truth: Vec<f64> = (0..2)
         .map(|i| {
             plant.camera.depth(&{
-                let mut k = avservo::chain::Kinematics::new(&plant.chain);
+                let mut k = avservo::models::robot::chain::Kinematics::new(&plant.chain);
                 k.update(&sc.q0);
                 k.point(plant.points[i].link, &plant.points[i].offset)
             })

@@ -2,8 +2,8 @@
 //! paper's literal adaptation gains (a clean divergence error), determinism, and the standalone
 //! TrackerState driving a plant it does not own.
 
-use avservo::plant::Plant;
-use avservo::sim::{Outcome, Record};
+use avservo::loops::sim::{Outcome, Record};
+use avservo::plants::plant::Plant;
 use avservo::{Error, Scenario};
 use nalgebra::{Matrix3, SMatrix, Vector3};
 
@@ -256,7 +256,7 @@ fn tracker_state_drives_the_paper_plant_at_2khz() {
 /// it in order, and it is empty only with no joints and no estimates.
 #[test]
 fn the_state_layout_tiles_the_state() {
-    use avservo::continuous::Layout;
+    use avservo::loops::continuous::Layout;
     let l = Layout {
         n: 6,
         nd: 46,
@@ -286,8 +286,8 @@ fn the_state_layout_tiles_the_state() {
 /// layout and a 6-joint one).
 #[test]
 fn a_non_finite_state_entry_is_named_by_its_part() {
-    use avservo::continuous::Layout;
-    use avservo::error::Cause;
+    use avservo::algebra::error::Cause;
+    use avservo::loops::continuous::Layout;
     let paper = Scenario::paper().simulation().expect("valid").layout;
     let six = Layout {
         n: 6,
@@ -322,7 +322,7 @@ fn a_non_finite_state_entry_is_named_by_its_part() {
 /// its rows times those numbers in f64 (the paper's arm and a 6-joint, 3-point chain).
 #[test]
 fn the_record_columns_are_the_numbers_of_a_recorded_row() {
-    use avservo::chain_scenario::preset;
+    use avservo::runs::chain_scenario::preset;
     let mut paper = Scenario::paper();
     paper.duration = 0.01;
     let mut chain = preset("ur5-triangle").unwrap();
@@ -359,7 +359,7 @@ fn the_record_columns_are_the_numbers_of_a_recorded_row() {
 /// says when and why a run diverged.
 #[test]
 fn the_summary_is_the_statistics_of_the_record() {
-    use avservo::chain_scenario::preset;
+    use avservo::runs::chain_scenario::preset;
     let mut sc = preset("ur5-triangle").unwrap();
     sc.duration = 0.3;
     let sim = sc.build(None).unwrap().0;

@@ -1,9 +1,9 @@
 //! Configuration validation: every invalid scenario is rejected with Error::Config naming the
 //! offending field (its dotted path), and the paper scenario and boundary cases are accepted.
 
-use avservo::control::DepthBounds;
-use avservo::sim::{MAX_STEPS, MAX_TOTAL_STEPS};
-use avservo::trajectory::Trajectory;
+use avservo::algebra::trajectory::Trajectory;
+use avservo::control::paper::DepthBounds;
+use avservo::loops::sim::{MAX_STEPS, MAX_TOTAL_STEPS};
 use avservo::{Error, Scenario};
 use nalgebra::{Matrix2, Matrix3, SMatrix, Vector3};
 
@@ -373,7 +373,7 @@ fn error_message_is_actionable() {
 /// says which.
 #[test]
 fn spd_check_is_shape_then_symmetry_within_its_tolerance_then_definiteness() {
-    use avservo::tracker::check_spd;
+    use avservo::control::tracker::check_spd;
     use nalgebra::DMatrix;
     let refusal = |m: &DMatrix<f64>, n: usize| match check_spd("g", m, n) {
         Err(Error::Config { field, got, .. }) => {

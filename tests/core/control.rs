@@ -1,12 +1,12 @@
-//! The adaptive tracker (rust/control.rs): qdd_r is the exact derivative of qd_r along the
+//! The adaptive tracker (rust/control/paper.rs): qdd_r is the exact derivative of qd_r along the
 //! closed loop, identity (17), the pseudoinverse of (13), the Lyapunov derivative (30)-(31)
 //! by finite differences of V along the flow, the projection (24), failures, TrackerState.
 
-use avservo::camera;
-use avservo::control::{Estimates, Measurement, TrackerState};
-use avservo::error::Cause;
-use avservo::robot::Arm3Kinematics;
-use avservo::sim::{estimates_of, q_of, qd_of, state_from, Simulation, State};
+use avservo::algebra::error::Cause;
+use avservo::control::paper::{Estimates, Measurement, TrackerState};
+use avservo::loops::sim::{estimates_of, q_of, qd_of, state_from, Simulation, State};
+use avservo::models::camera::paper;
+use avservo::models::robot::Arm3Kinematics;
 use avservo::Scenario;
 use nalgebra::{Matrix2x3, Vector2, Vector3};
 
@@ -118,10 +118,10 @@ fn identity_17_and_pseudoinverse() {
         let c = &st.control;
         let est = estimates_of(&x);
         let kin = Arm3Kinematics::new(&m.q, &m.qd);
-        let jh: Matrix2x3<f64> = camera::jhat(&kin, &m.x, &est.theta_k);
+        let jh: Matrix2x3<f64> = paper::jhat(&kin, &m.x, &est.theta_k);
         let des = sim.tracker.trajectory().eval(t);
         let xd_r = des.xd - (m.x - des.x) * sim.tracker.gains.alpha;
-        let z_hat = (camera::depth_regressor(&kin) * est.theta_z)[0];
+        let z_hat = (paper::depth_regressor(&kin) * est.theta_z)[0];
         assert!((z_hat - c.z_hat).abs() < 1e-14 * z_hat);
         let lhs = jh * c.s / z_hat;
         let rhs = jh * m.qd / z_hat - xd_r;
@@ -214,7 +214,7 @@ fn projection_keeps_lyapunov_decreasing() {
         let m = &sb.measurement;
         let c = &sb.control;
         let kin = Arm3Kinematics::new(&m.q, &m.qd);
-        let yz = camera::depth_regressor(&kin);
+        let yz = paper::depth_regressor(&kin);
         let e = gain2(&g.kv) * c.dxd + gain2(&g.kp) * c.dx;
         let dth = truth.theta_z[i] - est.theta_z[i];
         let extra = -dth * yz[i] * m.xdot.dot(&e) / c.z_hat;
@@ -325,7 +325,7 @@ fn evaluate_at_the_paper_initial_state() {
     // theta_d_hat(0) = 0, so u(0) is only the -(1/z_hat) Jhat' e term.
     let est = estimates_of(&sim.state0());
     let kin = Arm3Kinematics::new(&st.measurement.q, &st.measurement.qd);
-    let jh = camera::jhat(&kin, &st.measurement.x, &est.theta_k);
+    let jh = paper::jhat(&kin, &st.measurement.x, &est.theta_k);
     let g = &sim.tracker.gains;
     let u = -(jh.transpose() * (gain2(&g.kv) * c.dxd + gain2(&g.kp) * c.dx)) / c.z_hat;
     assert!((u - c.u).norm() < 1e-9 * u.norm());

@@ -9,9 +9,9 @@
 //! These are the survivors of a mutation run (docs/mutants.md): every test gain of the whole-run
 //! tests is diagonal, so the dense branch of V was never exercised.
 
-use avservo::lyapunov::Lyapunov;
-use avservo::multi::MultiEstimates;
-use avservo::tracker::{Bounds, Gains};
+use avservo::control::multi::MultiEstimates;
+use avservo::control::tracker::{Bounds, Gains};
+use avservo::loops::lyapunov::Lyapunov;
 use nalgebra::{DMatrix, DVector};
 
 use crate::common::numeric::Rng;
@@ -59,7 +59,7 @@ fn lyapunov_value_is_the_dense_quadratic_form_for_full_and_diagonal_gains() {
                 l_k: spd(&mut rng, nk, diag(2)),
                 l_z: spd(&mut rng, nz, diag(3)),
                 k_s: DMatrix::zeros(n, n),
-                ramp: avservo::tracker::Ramp::NONE,
+                ramp: avservo::control::tracker::Ramp::NONE,
                 depth_desired: false,
             };
             let truth = (

@@ -7,10 +7,10 @@
 //! - the plant's image velocity (from one link twist per link) is the derivative of its image
 //!   point along qd.
 
-use avservo::chain_scenario::{preset, PRESETS};
-use avservo::isa::Isa;
-use avservo::multi::{MultiMeasurement, Redundancy};
-use avservo::multisim::MultiSim;
+use avservo::algebra::isa::Isa;
+use avservo::control::multi::{MultiMeasurement, Redundancy};
+use avservo::loops::multisim::MultiSim;
+use avservo::runs::chain_scenario::{preset, PRESETS};
 
 fn cases() -> Vec<(String, MultiSim)> {
     let mut scs: Vec<_> = PRESETS.iter().map(|n| preset(n).unwrap()).collect();
@@ -126,7 +126,7 @@ fn image_velocity_is_the_derivative_of_the_image_point() {
         sim.plant.observe(&q, &qd, &mut pw);
         let xdot = pw.xdot.clone();
         let h = 1e-6;
-        let at = |sign: f64, pw: &mut avservo::multisim::PlantWorkspace| {
+        let at = |sign: f64, pw: &mut avservo::plants::chain::PlantWorkspace| {
             let qs: Vec<f64> = q.iter().zip(&qd).map(|(a, b)| a + sign * h * b).collect();
             sim.plant.observe(&qs, &qd, pw);
             pw.x.clone()

@@ -1,14 +1,14 @@
-//! The closed loop linearised at a state (rust/linearise.rs): its pieces (plant, measurement,
+//! The closed loop linearised at a state (rust/loops/linearise.rs): its pieces (plant, measurement,
 //! controller) compose into the whole loop by the chain rule, a depth parameter on a projection
 //! bound is differenced on the inside only, and the rates of estimates a variant does not adapt
 //! are zero; on the paper's arm and on a chain of three points, at a moving state.
 
-use avservo::chain_scenario::preset;
-use avservo::continuous::Loop;
-use avservo::linearise::Linearisation;
-use avservo::plant::Coupled;
-use avservo::scenario::Scenario;
-use avservo::tracker::{CameraModel, RobotModel, Sizes};
+use avservo::control::tracker::{CameraModel, RobotModel, Sizes};
+use avservo::loops::continuous::Loop;
+use avservo::loops::linearise::Linearisation;
+use avservo::plants::plant::Coupled;
+use avservo::runs::chain_scenario::preset;
+use avservo::runs::scenario::Scenario;
 use nalgebra::DMatrix;
 
 /// Largest difference relative to the larger matrix's largest entry.

@@ -1,9 +1,9 @@
-//! The arm's true model (rust/robot/arm3.rs) against independent computations built in this
+//! The arm's true model (rust/models/robot/arm3.rs) against independent computations built in this
 //! file from the geometry of the spec: link frames composed from elementary rotations, link
 //! Jacobians by finite differences, the kinetic and potential energies, and the Lagrangian.
 
-use avservo::robot::arm3::{dynamics_regressor, ThetaD};
-use avservo::robot::Arm3;
+use avservo::models::robot::arm3::{dynamics_regressor, ThetaD};
+use avservo::models::robot::Arm3;
 use nalgebra::{Matrix3, Vector3};
 
 use crate::common::numeric::{d8, Rng};

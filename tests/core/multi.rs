@@ -1,15 +1,15 @@
-//! The Section IV tracker on generic chains (rust/multi.rs, rust/multisim.rs): qdd_r is the exact
+//! The Section IV tracker on generic chains (rust/control/multi.rs, rust/loops/multisim.rs): qdd_r is the exact
 //! time derivative of qd_r (36) along the closed loop, for every null-space objective; the
 //! presets converge and their Lyapunov function (46) never increases; dV/dt along the flow
 //! equals (49) at random states, with and without the projection's term; runs are
 //! bit-identical; bad set-ups, and set-ups that break the premises of V (46), are configuration
 //! errors; a lost rank is a divergence, and a failed step reports the start of the step.
 
-use avservo::chain_scenario::{preset, ChainScenario, PRESETS};
-use avservo::error::{Cause, Error};
-use avservo::multi::{MultiEstimates, MultiMeasurement, NullSpaceFn, Redundancy};
-use avservo::multisim::MultiSim;
-use avservo::tracker::{DynSizes, Tracker};
+use avservo::algebra::error::{Cause, Error};
+use avservo::control::multi::{MultiEstimates, MultiMeasurement, NullSpaceFn, Redundancy};
+use avservo::control::tracker::{DynSizes, Tracker};
+use avservo::loops::multisim::MultiSim;
+use avservo::runs::chain_scenario::{preset, ChainScenario, PRESETS};
 use nalgebra::{DMatrix, DVector};
 
 use crate::common::numeric::{d8, Rng};
@@ -142,7 +142,7 @@ fn qdd_r_is_the_exact_derivative_of_qd_r() {
 ///   difference of w (J the point's translational Jacobian on the nominal chain).
 #[test]
 fn built_in_null_space_objectives_are_their_definitions() {
-    use avservo::chain::{Kinematics, SerialChain};
+    use avservo::models::robot::chain::{Kinematics, SerialChain};
     use nalgebra::{Matrix3, Vector3};
     #[derive(Clone)]
     enum Def {
@@ -361,7 +361,7 @@ fn sc_duration(sim: &MultiSim) -> f64 {
     sim.n_steps as f64 * sim.dt
 }
 
-fn max_error_after(rec: &avservo::multisim::MultiRecord, m: usize, t_from: f64) -> f64 {
+fn max_error_after(rec: &avservo::loops::multisim::MultiRecord, m: usize, t_from: f64) -> f64 {
     let mut worst: f64 = 0.0;
     for k in 0..rec.rows {
         if rec.t[k] < t_from {
@@ -435,7 +435,7 @@ fn bad_setups_are_config_errors() {
     assert!(e.to_string().contains("full row rank"), "{e}");
     // bounds that allow z_hat <= 0
     let mut sc = preset("ur5").unwrap();
-    sc.bounds = avservo::chain_scenario::BoundsSpec::Relative {
+    sc.bounds = avservo::runs::chain_scenario::BoundsSpec::Relative {
         relative: 3.0,
         absolute: 0.0,
     };
@@ -443,7 +443,7 @@ fn bad_setups_are_config_errors() {
     assert!(e.to_string().contains("z_hat"), "{e}");
     // gains of the wrong size
     let mut sc = preset("ur5-triangle").unwrap();
-    sc.gains.kp = avservo::chain_scenario::GainSpec::Diagonal(vec![1.0; 4]);
+    sc.gains.kp = avservo::runs::chain_scenario::GainSpec::Diagonal(vec![1.0; 4]);
     let e = sc.build(None).expect_err("kp size");
     assert!(e.to_string().contains("gains.kp"), "{e}");
     // unknown initial name
@@ -455,12 +455,12 @@ fn bad_setups_are_config_errors() {
 
 /// `Tracker::build` again from the parts of `t`, each given part in place of its own.
 fn rebuild(
-    t: &avservo::multi::MultiTracker,
-    bounds: Option<avservo::tracker::Bounds>,
-    trajectories: Option<Vec<avservo::trajectory::Trajectory>>,
+    t: &avservo::control::multi::MultiTracker,
+    bounds: Option<avservo::control::tracker::Bounds>,
+    trajectories: Option<Vec<avservo::algebra::trajectory::Trajectory>>,
     redundancy: Option<Redundancy>,
     sizes: Option<DynSizes>,
-) -> avservo::Result<avservo::multi::MultiTracker> {
+) -> avservo::Result<avservo::control::multi::MultiTracker> {
     Tracker::build(
         t.robot.clone(),
         t.camera.clone(),
@@ -545,7 +545,7 @@ fn joint_damping_must_be_n_by_n_and_zero_or_spd() {
 /// entry.
 #[test]
 fn projection_bounds_are_nz_finite_entries_with_min_below_max() {
-    use avservo::tracker::Bounds;
+    use avservo::control::tracker::Bounds;
     let name = |i: usize| format!("theta_z[{i}]");
     let b = |min: &[f64], max: &[f64]| Bounds {
         min: DVector::from_column_slice(min),
@@ -618,21 +618,16 @@ fn tracker_build_refuses_each_bad_setting_naming_it() {
     let e = sc.build(None).expect_err("4 points on 6 joints");
     assert!(e.to_string().contains("2m <= n"), "{e}");
 
-    let field_of =
-        |t: &avservo::multi::MultiTracker, trajectories: Vec<_>, redundancy| match rebuild(
-            t,
-            None,
-            Some(trajectories),
-            Some(redundancy),
-            None,
-        ) {
+    let field_of = |t: &avservo::control::multi::MultiTracker, trajectories: Vec<_>, redundancy| {
+        match rebuild(t, None, Some(trajectories), Some(redundancy), None) {
             Err(Error::Config { field, .. }) => field,
             other => panic!("accepted: {:?}", other.err()),
-        };
+        }
+    };
     let three = build(&preset("ur5-triangle").unwrap()).tracker;
     let one = build(&preset("paper-chain").unwrap()).tracker;
     let none = Redundancy::None;
-    let paths = |t: &avservo::multi::MultiTracker, k: usize| vec![t.trajectories[0]; k];
+    let paths = |t: &avservo::control::multi::MultiTracker, k: usize| vec![t.trajectories[0]; k];
     assert_eq!(
         field_of(&three, paths(&three, 2), none.clone()),
         "trajectories"
@@ -674,9 +669,9 @@ fn tracker_build_refuses_each_bad_setting_naming_it() {
 fn a_fresh_workspace_reads_zeros_of_the_right_sizes() {
     fn check<R, C, S>(t: &Tracker<R, C, S>)
     where
-        R: avservo::tracker::RobotModel,
-        C: avservo::tracker::CameraModel<R>,
-        S: avservo::tracker::Sizes,
+        R: avservo::control::tracker::RobotModel,
+        C: avservo::control::tracker::CameraModel<R>,
+        S: avservo::control::tracker::Sizes,
     {
         let ws = t.workspace();
         let d = t.dims();
@@ -756,7 +751,7 @@ fn preconditions_of_the_lyapunov_function() {
         } else {
             min[i] = mid;
         }
-        sc.bounds = avservo::chain_scenario::BoundsSpec::Explicit { min, max };
+        sc.bounds = avservo::runs::chain_scenario::BoundsSpec::Explicit { min, max };
         assert_eq!(config_field(&sc), "bounds", "{name}");
         let e = sc.build(None).err().unwrap().to_string();
         assert!(e.contains("premise of (24)"), "{name}: {e}");
@@ -766,7 +761,7 @@ fn preconditions_of_the_lyapunov_function() {
         let mut l = DMatrix::identity(nz, nz) * 1e-2;
         l[(0, 1)] = 1e-3;
         l[(1, 0)] = 1e-3;
-        sc.gains.l_z = avservo::chain_scenario::GainSpec::Full(l);
+        sc.gains.l_z = avservo::runs::chain_scenario::GainSpec::Full(l);
         assert_eq!(config_field(&sc), "gains.l_z", "{name}");
     }
 }
@@ -911,7 +906,7 @@ fn each_input_is_checked_for_length_and_finiteness() {
         x0[l.tk()].to_vec(),
         x0[l.tz()].to_vec(),
     ];
-    let eval = |t: f64, f: &[Vec<f64>; 7], ws: &mut avservo::multi::MultiWorkspace| {
+    let eval = |t: f64, f: &[Vec<f64>; 7], ws: &mut avservo::control::multi::MultiWorkspace| {
         let meas = MultiMeasurement {
             t,
             q: &f[0],
@@ -971,7 +966,7 @@ fn a_failed_step_reports_its_start_time() {
     let mut sc = preset("ur5").unwrap();
     // K_v 25 times the preset's: the damping term is far too stiff for RK4 at 1 kHz, and a
     // depth estimate goes through zero within a few steps (in the fifth, measured)
-    sc.gains.kv = avservo::chain_scenario::GainSpec::Scalar(0.05);
+    sc.gains.kv = avservo::runs::chain_scenario::GainSpec::Scalar(0.05);
     sc.duration = 1.0;
     let sim = build(&sc);
     let mut ws = sim.work();
@@ -1008,8 +1003,8 @@ fn a_failed_step_reports_its_start_time() {
 /// 6-joint controller naming the plant.
 #[test]
 fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
-    use avservo::continuous::Loop;
-    use avservo::plant::PlantModel;
+    use avservo::loops::continuous::Loop;
+    use avservo::plants::plant::PlantModel;
     let sim = build(&preset("ur5").unwrap());
     let other = build(&preset("paper-chain").unwrap());
     assert_ne!(other.plant.dof(), sim.plant.dof());
@@ -1053,7 +1048,7 @@ fn the_loop_refuses_a_state_or_plant_of_other_sizes() {
 /// offsets per link).
 #[test]
 fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
-    use avservo::tracker::RobotModel;
+    use avservo::control::tracker::RobotModel;
     use nalgebra::Vector3;
     let t = build(&preset("ur5").unwrap()).tracker;
     let mut ws = t.robot.workspace();
@@ -1086,10 +1081,10 @@ fn manipulability_gradient_of_a_rank_deficient_point_is_zero_not_nan() {
 /// The paper's tracker (its scenario's models, gains and paths) built again with another
 /// projection box or null-space objective.
 fn paper_tracker_with(
-    bounds: Option<avservo::tracker::Bounds>,
+    bounds: Option<avservo::control::tracker::Bounds>,
     redundancy: Option<Redundancy>,
 ) -> avservo::Result<()> {
-    use avservo::tracker::PaperSizes;
+    use avservo::control::tracker::PaperSizes;
     let t = avservo::Scenario::paper().tracker().unwrap();
     Tracker::build(
         t.robot,
@@ -1149,7 +1144,8 @@ fn the_paper_tracker_refuses_objectives_its_arm_model_cannot_evaluate() {
 #[test]
 fn the_paper_tracker_checks_its_box_through_the_camera_model() {
     let t = avservo::Scenario::paper().tracker().unwrap();
-    let rebuild = |bounds: avservo::tracker::Bounds| paper_tracker_with(Some(bounds), None);
+    let rebuild =
+        |bounds: avservo::control::tracker::Bounds| paper_tracker_with(Some(bounds), None);
     assert!(rebuild(t.bounds.clone()).is_ok());
     for (i, name) in ["d", "l2", "l3"].into_iter().enumerate() {
         let mut empty = t.bounds.clone();

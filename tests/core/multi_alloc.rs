@@ -7,8 +7,8 @@ use std::hint::black_box;
 
 use crate::common::alloc::allocations_in;
 
-use avservo::chain_scenario::{preset, PRESETS};
-use avservo::multi::{MultiMeasurement, Redundancy};
+use avservo::control::multi::{MultiMeasurement, Redundancy};
+use avservo::runs::chain_scenario::{preset, PRESETS};
 
 #[test]
 fn rk4_steps_and_evaluations_allocate_nothing() {

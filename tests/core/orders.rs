@@ -5,8 +5,8 @@
 //! control period, against the continuous loop). A wrong RK4 stage (say the fourth evaluated at
 //! `x + h k1`) keeps the method consistent but drops it to second order, which these see.
 
-use avservo::continuous::Record;
-use avservo::sampled::SampledSim;
+use avservo::loops::continuous::Record;
+use avservo::loops::sampled::SampledSim;
 use avservo::Scenario;
 
 use crate::common::sampled::{chain_loop, ideal, Hold};
@@ -71,7 +71,7 @@ fn paper_final(dt: f64, duration: f64) -> Vec<f64> {
 }
 
 fn chain_final(dt: f64, duration: f64) -> Vec<f64> {
-    let mut cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
+    let mut cs = avservo::runs::chain_scenario::preset("ur5-triangle").unwrap();
     cs.dt = dt;
     cs.duration = duration;
     let (sim, _) = cs.build(None).unwrap();
@@ -109,7 +109,7 @@ fn continuous_rk4_is_fourth_order_on_a_chain() {
 /// and 8 plant steps per 50 ms period against 256 (the paper's arm: tests/core/sampled.rs).
 #[test]
 fn the_sampled_plant_is_integrated_at_fourth_order_on_a_chain() {
-    let cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
+    let cs = avservo::runs::chain_scenario::preset("ur5-triangle").unwrap();
     let torque = vec![0.0, -20.0, -5.0, 0.0, 0.0, 0.0];
     let end = |substeps: usize| -> Vec<f64> {
         let sim = SampledSim::build(
@@ -141,7 +141,7 @@ fn the_sampled_plant_is_integrated_at_fourth_order_on_a_chain() {
 fn the_sampled_loop_converges_at_first_order_on_a_chain() {
     let t_end = 0.3;
     let reference = chain_final(6.25e-5, t_end);
-    let mut cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
+    let mut cs = avservo::runs::chain_scenario::preset("ur5-triangle").unwrap();
     cs.duration = t_end;
     let errors: Vec<f64> = [4000.0, 8000.0, 16000.0]
         .iter()

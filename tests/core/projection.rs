@@ -19,11 +19,11 @@
 
 use std::sync::OnceLock;
 
-use avservo::chain_scenario::{preset, BoundsSpec};
-use avservo::control::{Estimates, Measurement};
-use avservo::multi::{MultiEstimates, MultiMeasurement};
-use avservo::multisim::MultiSim;
-use avservo::sim::{state_from, Simulation};
+use avservo::control::multi::{MultiEstimates, MultiMeasurement};
+use avservo::control::paper::{Estimates, Measurement};
+use avservo::loops::multisim::MultiSim;
+use avservo::loops::sim::{state_from, Simulation};
+use avservo::runs::chain_scenario::{preset, BoundsSpec};
 use avservo::Scenario;
 use nalgebra::{DVector, Vector2, Vector3};
 
@@ -358,7 +358,7 @@ fn lyapunov_derivative_on_a_bound_matches_30_and_49() {
             let t = c.t[k];
             let (vd, fd) = match &c.sim {
                 Sim::Paper(sim) => {
-                    let x = avservo::sim::State::from_column_slice(&c.states[k]);
+                    let x = avservo::loops::sim::State::from_column_slice(&c.states[k]);
                     (
                         lyapunov::paper_vdot(sim, t, &x),
                         lyapunov::paper_vdot_fd(sim, t, &x),

@@ -2,10 +2,10 @@
 //! decreases, so V of (26)/(46) with L(t) = rho(t) L never increases, and its time derivative
 //! is that of (30)/(49) plus `-(rho'/rho) (1/2 dth_k' L(t)^-1 dth_k + 1/2 dth_z' L(t)^-1 dth_z)`.
 
-use avservo::chain_scenario::{preset, GainSpec, PRESETS};
-use avservo::multisim::MultiSim;
-use avservo::scenario::Scenario;
-use avservo::tracker::Ramp;
+use avservo::control::tracker::Ramp;
+use avservo::loops::multisim::MultiSim;
+use avservo::runs::chain_scenario::{preset, GainSpec, PRESETS};
+use avservo::runs::scenario::Scenario;
 use nalgebra::DVector;
 
 use crate::common::lyapunov;

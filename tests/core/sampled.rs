@@ -2,11 +2,13 @@
 //! its order), seeded noise reproducing bit for bit, actuator limits respected at every update,
 //! the camera's latency and hold, encoder quantisation.
 
-use avservo::plant::Plant;
-use avservo::sampled::{Adaptation, AdaptiveSampled, SampledSim, Sampling};
-use avservo::sensors::{
-    Actuators, CameraModel, CameraState, DifferenceFilter, EncoderModel, Encoders, RealCamera, Rng,
+use avservo::algebra::filter::DifferenceFilter;
+use avservo::control::sampled::{Adaptation, AdaptiveSampled};
+use avservo::loops::sampled::{SampledSim, Sampling};
+use avservo::loops::sensors::{
+    Actuators, CameraModel, CameraState, EncoderModel, Encoders, RealCamera, Rng,
 };
+use avservo::plants::plant::Plant;
 use avservo::Scenario;
 use nalgebra::{Vector2, Vector3};
 
@@ -32,7 +34,7 @@ fn sim(sc: &Scenario, s: Sampling, duration: f64) -> avservo::Result<SampledSim<
 
 /// The paper's sampled simulation with V (26).
 fn sim_with_v(sc: &Scenario, s: Sampling, duration: f64) -> SampledSim<Plant> {
-    let lyap = avservo::sim::paper_lyapunov(&sc.tracker().unwrap(), plant(sc).truth());
+    let lyap = avservo::loops::sim::paper_lyapunov(&sc.tracker().unwrap(), plant(sc).truth());
     SampledSim::build(
         plant(sc),
         s,
@@ -47,9 +49,9 @@ fn sim_with_v(sc: &Scenario, s: Sampling, duration: f64) -> SampledSim<Plant> {
 fn controller(
     sc: &Scenario,
 ) -> AdaptiveSampled<
-    avservo::robot::arm3::Arm3Model,
-    avservo::camera::PaperCamera,
-    avservo::tracker::PaperSizes,
+    avservo::models::robot::arm3::Arm3Model,
+    avservo::models::camera::paper::PaperCamera,
+    avservo::control::tracker::PaperSizes,
 > {
     let e = sc.estimate;
     AdaptiveSampled::build(
@@ -62,11 +64,11 @@ fn controller(
     .unwrap()
 }
 
-fn run(sc: &Scenario, s: Sampling, duration: f64) -> avservo::sampled::SampledOutcome {
+fn run(sc: &Scenario, s: Sampling, duration: f64) -> avservo::loops::sampled::SampledOutcome {
     sim(sc, s, duration).unwrap().run(&mut controller(sc))
 }
 
-fn q_at(rec: &avservo::sampled::SampledRecord, t: f64) -> Vector3<f64> {
+fn q_at(rec: &avservo::loops::sampled::SampledRecord, t: f64) -> Vector3<f64> {
     let k = rec
         .t
         .iter()
@@ -136,7 +138,7 @@ fn seeded_noise_reproduces_bit_for_bit_and_seeds_differ() {
     let b = run(&sc, realistic(7), 0.3);
     let c = run(&sc, realistic(8), 0.3);
     // bitwise (NaN entries, e.g. the Lyapunov column without a truth, compare equal as bits)
-    let bits = |r: &avservo::sampled::SampledRecord| {
+    let bits = |r: &avservo::loops::sampled::SampledRecord| {
         [
             &r.q,
             &r.qd,
@@ -262,7 +264,7 @@ fn gaussian_draws_have_the_right_moments() {
 
 #[test]
 fn encoders_quantise_and_estimate_velocity() {
-    let mut e = avservo::sensors::EncoderState::new(
+    let mut e = avservo::loops::sensors::EncoderState::new(
         Encoders {
             resolution: 0.01,
             velocity: DifferenceFilter {
@@ -380,7 +382,7 @@ fn camera_velocity_uses_the_actual_time_between_exposures() {
 /// follows the continuous-time run of the same scenario.
 #[test]
 fn a_chain_with_three_points_runs_in_the_sampled_loop() {
-    let mut cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
+    let mut cs = avservo::runs::chain_scenario::preset("ur5-triangle").unwrap();
     cs.duration = 0.3;
     let (msim, _) = cs.build(None).unwrap();
     let cont = msim.run(1);
@@ -418,7 +420,7 @@ struct Shifted {
     calls: Vec<(f64, f64)>,
 }
 
-impl avservo::sensors::FrameSource for Shifted {
+impl avservo::loops::sensors::FrameSource for Shifted {
     fn frame(
         &mut self,
         t: f64,
@@ -449,7 +451,10 @@ fn the_frame_source_gives_the_cameras_pixels_at_each_exposure_and_its_failure_st
     let sim = sim(&sc, s, 0.1).unwrap();
     // the default source is the exact projection: the same run bit for bit
     let plain = sim.run(&mut controller(&sc));
-    let exact = sim.run_with_frames(&mut controller(&sc), &mut avservo::sensors::ExactFrames);
+    let exact = sim.run_with_frames(
+        &mut controller(&sc),
+        &mut avservo::loops::sensors::ExactFrames,
+    );
     // (bitwise: V is NaN without a Lyapunov function, and NaN != NaN)
     assert!(
         format!("{plain:?}") == format!("{exact:?}"),
@@ -513,7 +518,7 @@ fn the_frame_source_gives_the_cameras_pixels_at_each_exposure_and_its_failure_st
 /// its view of the points bad from step `at` on (`what` 0 NaN in x, 1 NaN in xdot, 2 NaN in z,
 /// 3 a point behind the camera).
 struct External<'a> {
-    inner: avservo::sampled::Rk4Plant<'a, Plant>,
+    inner: avservo::loops::sampled::Rk4Plant<'a, Plant>,
     steps: usize,
     fail_at: Option<usize>,
     spoil: Option<(usize, usize)>,
@@ -522,7 +527,7 @@ struct External<'a> {
 impl<'a> External<'a> {
     fn new(plant: &'a Plant, q0: &[f64], qd0: &[f64]) -> Self {
         External {
-            inner: avservo::sampled::Rk4Plant::new(plant, q0, qd0),
+            inner: avservo::loops::sampled::Rk4Plant::new(plant, q0, qd0),
             steps: 0,
             fail_at: None,
             spoil: None,
@@ -530,7 +535,7 @@ impl<'a> External<'a> {
     }
 }
 
-impl avservo::sampled::SteppedPlant for External<'_> {
+impl avservo::plants::plant::SteppedPlant for External<'_> {
     fn q(&self) -> &[f64] {
         self.inner.q()
     }
@@ -542,7 +547,7 @@ impl avservo::sampled::SteppedPlant for External<'_> {
         z: &mut [f64],
         x: &mut [f64],
         xdot: &mut [f64],
-    ) -> Result<(), avservo::error::Cause> {
+    ) -> Result<(), avservo::algebra::error::Cause> {
         self.inner.observe(z, x, xdot)?;
         match self.spoil {
             Some((at, what)) if self.steps >= at => match what {
@@ -555,13 +560,13 @@ impl avservo::sampled::SteppedPlant for External<'_> {
         }
         Ok(())
     }
-    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), avservo::error::Cause> {
+    fn mass_matrix(&mut self, out: &mut [f64]) -> Result<(), avservo::algebra::error::Cause> {
         self.inner.mass_matrix(out)
     }
-    fn step(&mut self, u: &[f64], h: f64) -> Result<(), avservo::error::Cause> {
+    fn step(&mut self, u: &[f64], h: f64) -> Result<(), avservo::algebra::error::Cause> {
         self.steps += 1;
         if Some(self.steps) == self.fail_at {
-            return Err(avservo::error::Cause::ExternalPlant);
+            return Err(avservo::algebra::error::Cause::ExternalPlant);
         }
         self.inner.step(u, h)
     }
@@ -569,7 +574,7 @@ impl avservo::sampled::SteppedPlant for External<'_> {
 
 #[test]
 fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_period_start() {
-    use avservo::sampled::SteppedPlant;
+    use avservo::plants::plant::SteppedPlant;
     let sc = Scenario::paper();
     let (rate, substeps) = (2000.0, 3);
     let s = realistic(4);
@@ -585,7 +590,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     let theirs = sim.run_on(
         &mut ext,
         &mut controller(&sc),
-        &mut avservo::sensors::ExactFrames,
+        &mut avservo::loops::sensors::ExactFrames,
     );
     // the same loop: the same record bit for bit (sensors, V and all), substeps steps a period
     assert_eq!(theirs, own);
@@ -593,7 +598,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     // each row's V (26) is V at that row's state: the plant's M(q), the recorded s, the
     // estimates used and the image error (one consistent state)
     {
-        use avservo::plant::PlantModel;
+        use avservo::plants::plant::PlantModel;
         let r = &own.record;
         let lyap = sim.lyapunov.as_ref().unwrap();
         let mut ws = sim.plant.workspace();
@@ -602,7 +607,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
             sim.plant
                 .mass_matrix(&mut ws, &r.q[3 * k..3 * k + 3], &mut mq);
             let dx: Vec<f64> = (0..2).map(|i| r.x[2 * k + i] - r.x_d[2 * k + i]).collect();
-            let est = avservo::multi::MultiEstimates {
+            let est = avservo::control::multi::MultiEstimates {
                 theta_d: &r.theta_d[10 * k..10 * k + 10],
                 theta_k: &r.theta_k[6 * k..6 * k + 6],
                 theta_z: &r.theta_z[3 * k..3 * k + 3],
@@ -624,7 +629,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     let out = sim.run_on(
         &mut ext,
         &mut controller(&sc),
-        &mut avservo::sensors::ExactFrames,
+        &mut avservo::loops::sensors::ExactFrames,
     );
     match out.divergence {
         Some(avservo::Error::Divergence { t, ref cause }) => {
@@ -643,7 +648,7 @@ fn an_external_plant_runs_the_same_loop_and_its_failure_stops_the_run_at_the_per
     let out = sim.run_on(
         &mut ext,
         &mut controller(&sc),
-        &mut avservo::sensors::ExactFrames,
+        &mut avservo::loops::sensors::ExactFrames,
     );
     match out.divergence {
         Some(avservo::Error::Config { ref field, .. }) => assert_eq!(field, "plant"),
@@ -667,16 +672,18 @@ struct Poisoned<C> {
     what: usize,
 }
 
-impl<C: avservo::sampled::Controller> avservo::sampled::Controller for Poisoned<C> {
+impl<C: avservo::control::sampled::Controller> avservo::control::sampled::Controller
+    for Poisoned<C>
+{
     fn n_estimates(&self) -> (usize, usize, usize) {
         self.inner.n_estimates()
     }
     fn update(
         &mut self,
-        m: &avservo::multi::MultiMeasurement,
+        m: &avservo::control::multi::MultiMeasurement,
         period: f64,
-        cmd: &mut avservo::sampled::Command,
-    ) -> Result<(), avservo::error::Cause> {
+        cmd: &mut avservo::control::sampled::Command,
+    ) -> Result<(), avservo::algebra::error::Cause> {
         self.inner.update(m, period, cmd)?;
         if self.updates == self.at {
             match self.what {
@@ -704,7 +711,7 @@ fn a_non_finite_row_stops_the_run_naming_the_quantity() {
         sim_with_v(&sc, ideal(1000.0, 2), 0.02),
     );
     let at = 5;
-    let expect = |out: avservo::sampled::SampledOutcome, words: &str| {
+    let expect = |out: avservo::loops::sampled::SampledOutcome, words: &str| {
         match out.divergence {
             Some(avservo::Error::Divergence { t, ref cause }) => {
                 assert_eq!(t, at as f64 * 1e-3, "{cause}");
@@ -733,7 +740,7 @@ fn a_non_finite_row_stops_the_run_naming_the_quantity() {
         let out = camera.run_on(
             &mut p,
             &mut controller(&sc),
-            &mut avservo::sensors::ExactFrames,
+            &mut avservo::loops::sensors::ExactFrames,
         );
         expect(out, words);
     }
@@ -827,13 +834,13 @@ fn a_bad_initial_state_or_duration_is_a_config_error() {
     );
     // one period is enough; the row cap is the recorder's
     assert_eq!(build(q0, qd0, 1e-3).0, "ok");
-    let cap = avservo::sim::MAX_STEPS as f64 * 1e-3;
+    let cap = avservo::loops::sim::MAX_STEPS as f64 * 1e-3;
     assert_eq!(build(q0, qd0, cap).0, "ok");
     let (field, expected) = build(q0, qd0, cap + 1.0);
     assert_eq!(field, "duration");
     assert!(expected.starts_with("at most"), "{expected}");
     // the cap on plant steps, at its edge: 10^6 periods of MAX_TOTAL_STEPS / 10^6 substeps
-    let edge = avservo::sim::MAX_TOTAL_STEPS / 1_000_000;
+    let edge = avservo::loops::sim::MAX_TOTAL_STEPS / 1_000_000;
     let with_substeps = |substeps: usize| {
         SampledSim::build(plant(&sc), ideal(1000.0, substeps), q0, qd0, 1000.0, None)
     };
@@ -849,8 +856,8 @@ fn a_bad_initial_state_or_duration_is_a_config_error() {
 /// reserved for every row and never grew, and the continuous loop's `Record` likewise.
 #[test]
 fn the_record_is_reserved_once_and_the_memory_estimate_counts_its_numbers() {
-    use avservo::continuous::{Layout, Record};
-    use avservo::sampled::SampledRecord;
+    use avservo::loops::continuous::{Layout, Record};
+    use avservo::loops::sampled::SampledRecord;
     let sc = Scenario::paper();
     let sim = sim_with_v(&sc, realistic(2), 0.05);
     let out = sim.run(&mut controller(&sc));

@@ -1,4 +1,4 @@
-//! The sensors measured against what they promise (rust/sensors.rs): the camera's pixel noise
+//! The sensors measured against what they promise (rust/loops/sensors.rs): the camera's pixel noise
 //! is zero-mean Gaussian with the configured deviation, independent across points, axes and
 //! frames, and reproducible by its seed; quantised pixels and encoder angles lie on their grids;
 //! the velocity filter is the documented first-order low-pass (`v <- v + a (d - v)`,
@@ -6,11 +6,10 @@
 //! and its first-order roll-off); and in the sampled loop the controller sees, at each update,
 //! the true image at the exposure time the configured latency earlier, on the plant's grid.
 
-use avservo::plant::{Plant, PlantModel};
-use avservo::sampled::{SampledRecord, SampledSim};
-use avservo::sensors::{
-    CameraModel, CameraState, DifferenceFilter, EncoderState, Encoders, RealCamera, Rng,
-};
+use avservo::algebra::filter::DifferenceFilter;
+use avservo::loops::sampled::{SampledRecord, SampledSim};
+use avservo::loops::sensors::{CameraModel, CameraState, EncoderState, Encoders, RealCamera, Rng};
+use avservo::plants::plant::{Plant, PlantModel};
 use avservo::Scenario;
 use nalgebra::Complex;
 use std::f64::consts::PI;
@@ -413,7 +412,7 @@ fn the_controller_sees_the_true_image_exposed_the_latency_earlier() {
             cases += 1;
         }
     }
-    let cs = avservo::chain_scenario::preset("ur5-triangle").unwrap();
+    let cs = avservo::runs::chain_scenario::preset("ur5-triangle").unwrap();
     let chain = cs.plant();
     for (rate, frames) in [(250.0, 2.0), (300.0, 5.0), (300.0, 0.0)] {
         check_latency(

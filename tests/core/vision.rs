@@ -1,12 +1,14 @@
 //! The automatic parameterisations of Property 4 for generic chains, cameras and points
-//! (rust/vision.rs): the identities `z_i = y_z0 + Y_z theta_z`, `z_i xdot_i = y_k0 + Y_k theta_k`,
+//! (rust/models/camera/vision.rs): the identities `z_i = y_z0 + Y_z theta_z`, `z_i xdot_i = y_k0 + Y_k theta_k`,
 //! `Jhat qd = y_k0 + Y_k theta_k`, the exact derivatives of z_hat and Jhat against finite
 //! differences, and the paper's arm as a chain against the hand-derived paper regressors.
 
-use avservo::camera::{self, Camera};
-use avservo::chain::{presets, Kinematics, SerialChain};
-use avservo::robot::Arm3Kinematics;
-use avservo::vision::{FeaturePoint, PinholeCamera, Quantity, VisionEval, VisionModel};
+use avservo::models::camera::paper::{self, Camera};
+use avservo::models::camera::vision::{
+    FeaturePoint, PinholeCamera, Quantity, VisionEval, VisionModel,
+};
+use avservo::models::robot::chain::{presets, Kinematics, SerialChain};
+use avservo::models::robot::Arm3Kinematics;
 use nalgebra::{DMatrix, DVector, Matrix3, Vector2, Vector3};
 
 use crate::common::numeric::{d8, Rng};
@@ -313,7 +315,7 @@ fn derivatives_of_z_hat_and_jhat_match_finite_differences() {
 
 #[test]
 fn paper_arm_as_a_chain_has_the_papers_regressors() {
-    // The paper's parameterisation (rust/camera.rs): theta_z = [d, l2, l3],
+    // The paper's parameterisation (rust/models/camera/paper.rs): theta_z = [d, l2, l3],
     // theta_k = [ax l2, ax l3, ay l2, ay l3, l2, l3]. The generic builder must find the same
     // products, and the same regressor columns for them.
     let (chain, flange) = presets::paper_arm();
@@ -395,8 +397,8 @@ fn paper_arm_as_a_chain_has_the_papers_regressors() {
             &[0.0; 6],
             &mut ev,
         );
-        let yz = camera::depth_regressor(&k);
-        let yk = camera::kinematic_regressor(&k, &Vector3::from(qd), &x);
+        let yz = paper::depth_regressor(&k);
+        let yk = paper::kinematic_regressor(&k, &Vector3::from(qd), &x);
         for (i, n) in zmap.iter().enumerate() {
             let c = col(vm.theta_z_names(), n);
             assert!((ev.y_z[(0, c)] - yz[i]).abs() < 1e-14, "Y_z column {n}");

@@ -6,10 +6,10 @@
 //! `1e-6 |analytic| + 4e-15 V / H` (the second part the round-off of the difference quotient).
 #![allow(dead_code)]
 
-use avservo::camera;
-use avservo::multisim::MultiSim;
-use avservo::robot::Arm3Kinematics;
-use avservo::sim::{estimates_of, Simulation, State};
+use avservo::loops::multisim::MultiSim;
+use avservo::loops::sim::{estimates_of, Simulation, State};
+use avservo::models::camera::paper;
+use avservo::models::robot::Arm3Kinematics;
 use nalgebra::{DMatrix, DVector, Matrix2};
 
 // the including test file loads common/numeric.rs as `numeric`
@@ -87,7 +87,7 @@ pub fn paper_vdot(sim: &Simulation, t: f64, x: &State) -> Vdot {
         - g.alpha * c.dx.dot(&(kp * c.dx))
         - quad(ks, s.as_slice(), s.as_slice());
     let e = kv * c.dxd + kp * c.dx;
-    let yz = camera::depth_regressor(&Arm3Kinematics::new(&m.q, &m.qd));
+    let yz = paper::depth_regressor(&Arm3Kinematics::new(&m.q, &m.qd));
     let tz = estimates_of(x).theta_z;
     let truth = sim.plant.truth().theta_z;
     let b = &sim.tracker.bounds;

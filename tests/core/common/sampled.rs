@@ -1,12 +1,14 @@
 //! Helpers of the sampled-loop tests: a controller that holds one torque, the loop's settings
 //! with ideal sensors, and the paper's controller on a chain preset with its plant.
 
-use avservo::chain_scenario::ChainScenario;
-use avservo::lyapunov::Lyapunov;
-use avservo::multisim::{ChainPlant, MultiSim};
-use avservo::sampled::{Adaptation, AdaptiveSampled, Command, Controller, Sampling};
-use avservo::sensors::{Actuators, CameraModel, EncoderModel};
-use avservo::tracker::MultiMeasurement;
+use avservo::control::sampled::{Adaptation, AdaptiveSampled, Command, Controller};
+use avservo::control::tracker::MultiMeasurement;
+use avservo::loops::lyapunov::Lyapunov;
+use avservo::loops::multisim::MultiSim;
+use avservo::loops::sampled::Sampling;
+use avservo::loops::sensors::{Actuators, CameraModel, EncoderModel};
+use avservo::plants::chain::ChainPlant;
+use avservo::runs::chain_scenario::ChainScenario;
 
 /// A controller that holds one torque whatever it measures (the plant then moves under gravity
 /// and that torque), so that two loops on the same plant grid integrate the same trajectory.
@@ -21,7 +23,7 @@ impl Controller for Hold {
         m: &MultiMeasurement,
         _period: f64,
         cmd: &mut Command,
-    ) -> Result<(), avservo::error::Cause> {
+    ) -> Result<(), avservo::algebra::error::Cause> {
         cmd.u.copy_from_slice(&self.0);
         cmd.x_d.copy_from_slice(m.x);
         Ok(())

@@ -1,0 +1,20 @@
+//! The controllers: functions of what is measured and of their own estimates, never of the
+//! plant.
+//!
+//! - [`tracker`]: the one adaptive tracker, eqs. (9)–(24) and (32)–(46) written once, generic
+//!   over the robot side ([`tracker::RobotModel`]) and the camera side
+//!   ([`tracker::CameraModel`]).
+//! - [`paper_model`]: the seams implemented on the paper's arm and camera.
+//! - [`paper`]: the paper's Section III tracker on them, in the paper's fixed sizes; usable on
+//!   its own against any plant.
+//! - [`multi`]: the Section IV tracker (a serial chain and m points, with a null-space
+//!   objective).
+//! - [`sampled`]: the controller interface of a fixed-rate loop and the adaptive tracker on it.
+//! - [`baselines`]: IBVS and computed torque, for comparison.
+
+pub mod baselines;
+pub mod multi;
+pub mod paper;
+pub mod paper_model;
+pub mod sampled;
+pub mod tracker;
