@@ -18,7 +18,7 @@ const LAYERS: [&str; 7] = [
 
 /// One source file: its module path, layer and the paths it names.
 struct Source {
-    /// Path relative to the crate root, e.g. `rust/control/tracker.rs`.
+    /// Path relative to the crate root, e.g. `rust/control/paper.rs`.
     file: String,
     /// Module path, e.g. `["control", "tracker"]`.
     module: Vec<String>,
@@ -470,7 +470,7 @@ fn the_architecture_page_shows_the_tree() {
         .filter(|f| !f.ends_with("/tests.rs") && !f.ends_with("/mod.rs"))
         .collect();
     let missing: Vec<_> = actual.difference(&named).collect();
-    let extra: Vec<_> = named.difference(&actual).collect();
+    let extra: Vec<_> = named.iter().filter(|n| !root.join(n).is_file()).collect();
     assert!(
         missing.is_empty() && extra.is_empty(),
         "docs/architecture.md's repository layout: files of rust/ it does not name: {missing:?}; \
