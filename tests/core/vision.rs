@@ -1,5 +1,5 @@
 //! The automatic parameterisations of Property 4 for generic chains, cameras and points
-//! (rust/models/camera/vision.rs): the identities `z_i = y_z0 + Y_z theta_z`, `z_i xdot_i = y_k0 + Y_k theta_k`,
+//! (rust/models/camera/vision/): the identities `z_i = y_z0 + Y_z theta_z`, `z_i xdot_i = y_k0 + Y_k theta_k`,
 //! `Jhat qd = y_k0 + Y_k theta_k`, the exact derivatives of z_hat and Jhat against finite
 //! differences, and the paper's arm as a chain against the hand-derived paper regressors.
 
