@@ -112,7 +112,7 @@ fn rel_err_vec(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
 
 /// Textbook Newton–Euler (Luh, Walker, Paul) in base-frame coordinates about the centres of
 /// mass: `M qdd + c(q, qd) + g(q)` without armature and friction. Independent of the spatial
-/// algebra in rust/models/robot/chain/dynamics.rs.
+/// algebra in rust/models/robot/chain/dynamics/.
 fn textbook_rnea(chain: &SerialChain, q: &[f64], qd: &[f64], qdd: &[f64]) -> DVector<f64> {
     let n = chain.dof();
     let mut kin = Kinematics::new(chain);
