@@ -1,457 +1,18 @@
-//! The one continuous-time closed loop of the paper's analysis, for every plant and both
-//! seams of the tracker: the state `[q, qd, theta_d_hat, theta_k_hat, theta_z_hat]`, classical
-//! RK4 at a fixed step with the controller evaluated at every stage, the clip of theta_z_hat
-//! into its box after each step, divergence detection, the recorder (with the Lyapunov function
-//! (26)/(46)) and a summary that keeps no trajectory.
-//!
-//! [`crate::loops::sim::Simulation`] (the paper's arm) and [`crate::loops::multisim::MultiSim`] (any chain, m
-//! points) are its two instantiations.
+//! Running the loop: the state, RK4 with the controller at every stage, the clip of
+//! theta_z_hat into its box, divergence detection.
 
 use nalgebra::DVector;
 
+use super::observe::{recording_field, Observer, Recorder, Summary};
+use super::record::{Layout, Outcome, Record};
+use super::setup::{Loop, Work};
+use super::{MAX_STEPS, MAX_TOTAL_STEPS};
 use crate::algebra::error::{Cause, Error, Result};
 use crate::algebra::isa::Isa;
-use crate::control::tracker::{CameraModel, MultiEstimates, MultiMeasurement, RobotModel, Sizes};
-use crate::control::tracker::{DynSizes, Tracker, Workspace};
+use crate::control::tracker::{CameraModel, MultiMeasurement, RobotModel, Sizes};
+use crate::control::tracker::{DynSizes, Tracker};
 use crate::loops::lyapunov::Lyapunov;
 use crate::plants::plant::Coupled;
-
-/// Largest number of recorded rows a run may keep. 2e6 rows of the recorded arrays take about
-/// 0.7 GB for the paper's arm; record every k-th step, or use a summary, beyond that.
-pub const MAX_STEPS: usize = 2_000_000;
-
-/// Largest number of integration steps of one run (duration / dt), recorded or not: 1e9 steps
-/// are about an hour of computation for one run, far beyond any study this is meant for.
-pub const MAX_TOTAL_STEPS: usize = 1_000_000_000;
-
-/// Index ranges of the closed-loop state `[q, qd, theta_d, theta_k, theta_z]`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Layout {
-    pub n: usize,
-    pub nd: usize,
-    pub nk: usize,
-    pub nz: usize,
-}
-
-impl Layout {
-    pub fn len(&self) -> usize {
-        2 * self.n + self.nd + self.nk + self.nz
-    }
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-    pub fn td(&self) -> std::ops::Range<usize> {
-        2 * self.n..2 * self.n + self.nd
-    }
-    pub fn tk(&self) -> std::ops::Range<usize> {
-        let a = 2 * self.n + self.nd;
-        a..a + self.nk
-    }
-    pub fn tz(&self) -> std::ops::Range<usize> {
-        let a = 2 * self.n + self.nd + self.nk;
-        a..a + self.nz
-    }
-    /// Checks that a closed-loop state `xs` is finite after a step: q and qd first, then the
-    /// estimates; the error names the part that is not.
-    #[inline]
-    pub fn check_finite(&self, xs: &[f64]) -> std::result::Result<(), Cause> {
-        let (joints, estimates) = xs.split_at(2 * self.n);
-        if !crate::control::tracker::all_finite(joints) {
-            return Err(Cause::NonFiniteState("q, qd"));
-        }
-        if !crate::control::tracker::all_finite(estimates) {
-            return Err(Cause::NonFiniteState("the estimates"));
-        }
-        Ok(())
-    }
-    /// The three estimates held in a closed-loop state `xs`.
-    pub fn estimates<'a>(&self, xs: &'a [f64]) -> MultiEstimates<'a> {
-        MultiEstimates {
-            theta_d: &xs[self.td()],
-            theta_k: &xs[self.tk()],
-            theta_z: &xs[self.tz()],
-        }
-    }
-}
-
-/// The recorded arrays, row-major, one row per recorded step (n joints, m points).
-#[derive(Debug, Clone, Default, PartialEq)]
-pub struct Record {
-    pub rows: usize,
-    pub t: Vec<f64>,
-    pub q: Vec<f64>,
-    pub qd: Vec<f64>,
-    /// Image points and velocities (2m per row), desired points and velocities.
-    pub x: Vec<f64>,
-    pub xdot: Vec<f64>,
-    pub x_d: Vec<f64>,
-    pub xd_d: Vec<f64>,
-    pub u: Vec<f64>,
-    /// True and estimated depths (m per row).
-    pub z: Vec<f64>,
-    pub z_hat: Vec<f64>,
-    /// The sliding vector s (15)/(37).
-    pub s: Vec<f64>,
-    pub theta_d: Vec<f64>,
-    pub theta_k: Vec<f64>,
-    pub theta_z: Vec<f64>,
-    /// V (26)/(46).
-    pub lyapunov: Vec<f64>,
-}
-
-impl Record {
-    /// An empty record with room for `rows` rows of a run of layout `l` and `m` points. Every
-    /// buffer is reserved with `try_reserve_exact`: the system's refusal is an
-    /// [`Error::Memory`], not an abort.
-    pub fn with_capacity(rows: usize, l: Layout, m: usize) -> Result<Self> {
-        use crate::loops::memory::reserve_rows as r;
-        let mut c = Record::default();
-        r(&mut c.t, rows, 1, "the recorded t")?;
-        r(&mut c.q, rows, l.n, "the recorded q")?;
-        r(&mut c.qd, rows, l.n, "the recorded qd")?;
-        r(&mut c.x, rows, 2 * m, "the recorded x")?;
-        r(&mut c.xdot, rows, 2 * m, "the recorded xdot")?;
-        r(&mut c.x_d, rows, 2 * m, "the recorded x_d")?;
-        r(&mut c.xd_d, rows, 2 * m, "the recorded xd_d")?;
-        r(&mut c.u, rows, l.n, "the recorded u")?;
-        r(&mut c.z, rows, m, "the recorded z")?;
-        r(&mut c.z_hat, rows, m, "the recorded z_hat")?;
-        r(&mut c.s, rows, l.n, "the recorded s")?;
-        r(&mut c.theta_d, rows, l.nd, "the recorded theta_d")?;
-        r(&mut c.theta_k, rows, l.nk, "the recorded theta_k")?;
-        r(&mut c.theta_z, rows, l.nz, "the recorded theta_z")?;
-        r(&mut c.lyapunov, rows, 1, "the recorded V")?;
-        Ok(c)
-    }
-
-    /// Appends a row (every loop's one way to record): `s` empty for a controller without a
-    /// sliding vector (recorded as NaN, n of them), `theta` the estimates (theta_d, theta_k,
-    /// theta_z) used at this instant, `v` V (26)/(46) there.
-    #[allow(clippy::too_many_arguments)]
-    #[inline]
-    pub fn push(
-        &mut self,
-        t: f64,
-        q: &[f64],
-        qd: &[f64],
-        x: &[f64],
-        xdot: &[f64],
-        x_d: &[f64],
-        xd_d: &[f64],
-        u: &[f64],
-        z: &[f64],
-        z_hat: &[f64],
-        s: &[f64],
-        theta: [&[f64]; 3],
-        v: f64,
-    ) {
-        self.rows += 1;
-        self.t.push(t);
-        self.q.extend_from_slice(q);
-        self.qd.extend_from_slice(qd);
-        self.x.extend_from_slice(x);
-        self.xdot.extend_from_slice(xdot);
-        self.x_d.extend_from_slice(x_d);
-        self.xd_d.extend_from_slice(xd_d);
-        self.u.extend_from_slice(u);
-        self.z.extend_from_slice(z);
-        self.z_hat.extend_from_slice(z_hat);
-        if s.is_empty() {
-            self.s.extend(std::iter::repeat_n(f64::NAN, q.len()));
-        } else {
-            self.s.extend_from_slice(s);
-        }
-        self.theta_d.extend_from_slice(theta[0]);
-        self.theta_k.extend_from_slice(theta[1]);
-        self.theta_z.extend_from_slice(theta[2]);
-        self.lyapunov.push(v);
-    }
-}
-
-/// The result of a run: the record up to the last good step, and the divergence if any.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Outcome {
-    pub record: Record,
-    /// `Some(Error::Divergence { .. })` when the run stopped early.
-    pub divergence: Option<Error>,
-}
-
-/// A closed-loop simulation: plant, controller, initial state, fixed step and length.
-pub struct Loop<P, R, C, S>
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
-    pub plant: P,
-    pub tracker: Tracker<R, C, S>,
-    pub x0: DVector<f64>,
-    pub dt: f64,
-    pub n_steps: usize,
-    pub layout: Layout,
-    /// V (26)/(46) from the plant's truth (simulation only).
-    pub lyapunov: Lyapunov,
-    isa: Isa,
-}
-
-impl<P, R, C, S> Clone for Loop<P, R, C, S>
-where
-    P: Coupled<R> + Clone,
-    R: RobotModel + Clone,
-    C: CameraModel<R> + Clone,
-    S: Sizes,
-{
-    fn clone(&self) -> Self {
-        Loop {
-            plant: self.plant.clone(),
-            tracker: self.tracker.clone(),
-            x0: self.x0.clone(),
-            dt: self.dt,
-            n_steps: self.n_steps,
-            layout: self.layout,
-            lyapunov: self.lyapunov.clone(),
-            isa: self.isa,
-        }
-    }
-}
-
-impl<P, R, C, S> std::fmt::Debug for Loop<P, R, C, S>
-where
-    P: Coupled<R> + std::fmt::Debug,
-    R: RobotModel + std::fmt::Debug,
-    C: CameraModel<R> + std::fmt::Debug,
-    S: Sizes,
-{
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("Loop")
-            .field("plant", &self.plant)
-            .field("tracker", &self.tracker)
-            .field("dt", &self.dt)
-            .field("n_steps", &self.n_steps)
-            .finish()
-    }
-}
-
-/// All buffers of a run (allocated once): the controller's and the plant's, what the camera
-/// reported at the last evaluation, the RK4 stages.
-#[derive(Debug, Clone)]
-pub struct Work<P, R, C, S>
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
-    pub ctl: Workspace<R, C, S>,
-    pub plant: P::Ws,
-    /// True depths, image points and velocities at the last evaluation.
-    pub z: Vec<f64>,
-    pub x: Vec<f64>,
-    pub xdot: Vec<f64>,
-    /// The RK4 stages (the first: the vector field at the step's start).
-    pub k: [Vec<f64>; 4],
-    tmp: Vec<f64>,
-    mq: Vec<f64>,
-}
-
-/// The field a refused recording names: `duration` for a full recording (`every` = 1), which
-/// a shorter run fixes, `record_every` for a decimated one.
-fn recording_field(every: usize) -> &'static str {
-    if every == 1 {
-        "duration"
-    } else {
-        "record_every"
-    }
-}
-
-/// Receives the quantities of every step of a run.
-pub trait Observer<P, R, C, S>
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
-    /// Step k at time t, its state x and the buffers holding its first RK4 stage (controller
-    /// outputs, camera view). An `Err` (a quantity it keeps is not finite) stops the run there.
-    fn observe(
-        &mut self,
-        sim: &Loop<P, R, C, S>,
-        k: usize,
-        t: f64,
-        x: &[f64],
-        ws: &mut Work<P, R, C, S>,
-    ) -> std::result::Result<(), Cause>;
-}
-
-/// Per-run figures without trajectories (image errors in px, torque in N m). The image error
-/// of a step is the largest |x_i - x_d,i| over its points.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Summary {
-    /// The image error at the last step reached.
-    pub final_error: f64,
-    /// Largest image error over the run.
-    pub peak_error: f64,
-    /// Root mean square of the image error over the steps reached.
-    pub rms_error: f64,
-    /// Largest image error from `tail_from` on (NaN if the run stopped before).
-    pub tail_peak_error: f64,
-    /// Largest |u_i| over the run.
-    pub peak_torque: f64,
-    /// Number of steps observed (n_steps + 1 for a complete run).
-    pub steps: usize,
-    /// Time of the divergence (NaN if none).
-    pub t_diverged: f64,
-    /// Why the run diverged (None if it did not).
-    pub cause: Option<String>,
-    /// Whether a requested stop ([`crate::loops::interrupt`]) cut the run short.
-    pub interrupted: bool,
-    tail_from: f64,
-    sum_sq: f64,
-}
-
-impl Summary {
-    fn new(tail_from: f64) -> Self {
-        Summary {
-            final_error: f64::NAN,
-            peak_error: 0.0,
-            rms_error: f64::NAN,
-            tail_peak_error: f64::NAN,
-            peak_torque: 0.0,
-            steps: 0,
-            t_diverged: f64::NAN,
-            cause: None,
-            interrupted: false,
-            tail_from,
-            sum_sq: 0.0,
-        }
-    }
-
-    fn finish(mut self, div: Option<Error>) -> Self {
-        if self.steps > 0 {
-            self.rms_error = (self.sum_sq / self.steps as f64).sqrt();
-        }
-        match div {
-            Some(Error::Divergence { t, cause }) => {
-                self.t_diverged = t;
-                self.cause = Some(cause);
-            }
-            Some(Error::Interrupted { .. }) => self.interrupted = true,
-            _ => {}
-        }
-        self
-    }
-
-    /// Whether the run diverged.
-    pub fn diverged(&self) -> bool {
-        self.cause.is_some()
-    }
-}
-
-impl<P, R, C, S> Observer<P, R, C, S> for Summary
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
-    #[inline]
-    fn observe(
-        &mut self,
-        _sim: &Loop<P, R, C, S>,
-        _k: usize,
-        t: f64,
-        _x: &[f64],
-        ws: &mut Work<P, R, C, S>,
-    ) -> std::result::Result<(), Cause> {
-        let e = ws
-            .ctl
-            .dx()
-            .chunks_exact(2)
-            .map(|d| (d[0] * d[0] + d[1] * d[1]).sqrt())
-            .fold(0.0, f64::max);
-        self.final_error = e;
-        self.peak_error = self.peak_error.max(e);
-        self.sum_sq += e * e;
-        if t >= self.tail_from - 1e-12 {
-            self.tail_peak_error = if self.tail_peak_error.is_nan() {
-                e
-            } else {
-                self.tail_peak_error.max(e)
-            };
-        }
-        let umax = ws.ctl.u().iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.peak_torque = self.peak_torque.max(umax);
-        self.steps += 1;
-        Ok(())
-    }
-}
-
-/// Records every `every`-th step and the last.
-struct Recorder {
-    every: usize,
-    record: Record,
-}
-
-impl<P, R, C, S> Observer<P, R, C, S> for Recorder
-where
-    P: Coupled<R>,
-    R: RobotModel,
-    C: CameraModel<R>,
-    S: Sizes,
-{
-    #[inline]
-    fn observe(
-        &mut self,
-        sim: &Loop<P, R, C, S>,
-        k: usize,
-        t: f64,
-        xs: &[f64],
-        ws: &mut Work<P, R, C, S>,
-    ) -> std::result::Result<(), Cause> {
-        if !(k % self.every == 0 || k == sim.n_steps) {
-            return Ok(());
-        }
-        let v = sim.lyapunov_of(t, xs, ws);
-        if !v.is_finite() {
-            return Err(Cause::NotFinite(
-                "the Lyapunov function V (26)/(46) (M(q), the gains or the estimation errors overflow)",
-            ));
-        }
-        let z_hat = sim.tracker.camera.z_hat(&ws.ctl.camera);
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        for (what, vals) in [
-            ("the image points x", &ws.x[..]),
-            ("the image velocities xdot", &ws.xdot[..]),
-            ("the true depths z", &ws.z[..]),
-            ("the depth estimates z_hat", z_hat),
-            ("the sliding vector s", ws.ctl.s()),
-            ("the desired image points x_d", ws.ctl.x_d()),
-        ] {
-            if !finite(vals) {
-                return Err(Cause::NotFinite(what));
-            }
-        }
-        let l = sim.layout;
-        self.record.push(
-            t,
-            &xs[0..l.n],
-            &xs[l.n..2 * l.n],
-            &ws.x,
-            &ws.xdot,
-            ws.ctl.x_d(),
-            ws.ctl.xd_d(),
-            ws.ctl.u(),
-            &ws.z,
-            z_hat,
-            ws.ctl.s(),
-            [&xs[l.td()], &xs[l.tk()], &xs[l.tz()]],
-            v,
-        );
-        Ok(())
-    }
-}
 
 impl<P, R, C, S> Loop<P, R, C, S>
 where
@@ -606,7 +167,7 @@ where
     /// [`Self::field`]'s body: everything it calls is inlined, so it is compiled once per
     /// instruction set.
     #[inline(always)]
-    fn field_inline(
+    pub(super) fn field_inline(
         &self,
         t: f64,
         xs: &[f64],
@@ -667,7 +228,7 @@ where
 
     /// Whether the loop runs the x86-64-v3 copy ([`Self::isa`]).
     #[inline(always)]
-    fn runs_v3(&self) -> bool {
+    pub(super) fn runs_v3(&self) -> bool {
         cfg!(target_arch = "x86_64") && self.isa == Isa::X86_64V3
     }
 
@@ -860,7 +421,7 @@ where
 
 /// An RK4 stage's input `out = x + c k` (zipped: no index checks).
 #[inline(always)]
-fn stage_input(out: &mut [f64], x: &[f64], k: &[f64], c: f64) {
+pub(super) fn stage_input(out: &mut [f64], x: &[f64], k: &[f64], c: f64) {
     for ((o, xi), ki) in out.iter_mut().zip(x).zip(k) {
         *o = xi + c * ki;
     }
@@ -868,7 +429,7 @@ fn stage_input(out: &mut [f64], x: &[f64], k: &[f64], c: f64) {
 
 /// The RK4 update `x += h6 (k0 + 2 k1 + 2 k2 + k3)`.
 #[inline(always)]
-fn rk4_combine(x: &mut [f64], k: &[Vec<f64>; 4], h6: f64) {
+pub(super) fn rk4_combine(x: &mut [f64], k: &[Vec<f64>; 4], h6: f64) {
     let [k0, k1, k2, k3] = k;
     let ks = k0.iter().zip(k1).zip(k2).zip(k3);
     for (xi, (((a, b), c), d)) in x.iter_mut().zip(ks) {
