@@ -1,4 +1,4 @@
-//! The arm's true model (rust/models/robot/arm3.rs) against independent computations built in this
+//! The arm's true model (rust/models/robot/arm3/) against independent computations built in this
 //! file from the geometry of the spec: link frames composed from elementary rotations, link
 //! Jacobians by finite differences, the kinetic and potential energies, and the Lagrangian.
 

@@ -1,5 +1,3 @@
-//! The dynamics' unit tests.
-
 //! What [`Dynamics::share_joints`] takes over (its private state): the results are the same
 //! bits either way (tests/core/chain.rs and `shared_joints_never_change_the_dynamics`), so
 //! only the workspace shows whether a fitting rotation was taken and a foreign one refused.
