@@ -4,10 +4,11 @@
 use pyo3::prelude::*;
 
 use super::chain::chain_from_dict;
-use super::chain_scenario::{
-    bad, camera_of, describe, f64_of, gain_of, item, opt_item, points_of, scenario_of, vec_of, R,
-};
+use super::chain_dict::scenario_of;
 use super::convert::to_pyerr;
+use super::dict::{
+    bad, camera_of, describe, f64_of, gain_of, item, opt_item, points_of, vec_of, R,
+};
 use super::sampled::{run_with, SamplingCfg};
 use crate::algebra::filter::DifferenceFilter;
 use crate::control::baselines::chain::{

@@ -10,7 +10,8 @@ use numpy::PyArray1;
 use pyo3::prelude::*;
 use pyo3::types::PyTuple;
 
-use super::chain_scenario::{build, PyNullSpace};
+use super::chain_dict::PyNullSpace;
+use super::chain_scenario::build;
 use super::controller_call::{period, read, read_n, real, Layout, OutArrays, Unconverted, FIELDS};
 use super::convert::to_pyerr;
 use super::paper::ControllerCfg;

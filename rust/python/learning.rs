@@ -9,7 +9,7 @@ use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
-use super::chain_scenario::PyNullSpace;
+use super::chain_dict::PyNullSpace;
 use super::convert::to_pyerr;
 use super::paper::ScenarioCfg;
 use crate::algebra::error::Error;

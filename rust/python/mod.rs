@@ -11,10 +11,12 @@ use pyo3::prelude::*;
 
 mod chain;
 mod chain_baselines;
+mod chain_dict;
 mod chain_scenario;
 mod controller;
 mod controller_call;
 mod convert;
+mod dict;
 mod learning;
 mod linearise;
 mod paper;
