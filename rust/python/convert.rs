@@ -197,3 +197,42 @@ pub(crate) fn mat_py<const R: usize, const C: usize>(
 pub(crate) fn vec_py<const N: usize>(py: Python<'_>, v: &SVector<f64, N>) -> Py<PyAny> {
     PyArray1::from_slice(py, v.as_slice()).into_any().unbind()
 }
+
+/// Saturation fractions per joint.
+pub(crate) fn saturation(
+    py: Python<'_>,
+    d: &Bound<'_, PyDict>,
+    counts: &[usize],
+    rows: usize,
+) -> PyResult<()> {
+    let f: Vec<f64> = counts
+        .iter()
+        .map(|&c| {
+            if rows > 0 {
+                c as f64 / rows as f64
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    d.set_item("saturation", numpy::PyArray1::from_vec(py, f))
+}
+
+/// The arrays of a sampled run of m points: those of [`record_into`] and what the sensors and
+/// actuators did (x_meas, xdot_meas, q_meas, qd_meas, u_cmd, the saturation fractions).
+pub(crate) fn record_dict_sampled(
+    py: Python<'_>,
+    r: crate::loops::sampled::SampledRecord,
+    m: usize,
+) -> PyResult<Py<PyAny>> {
+    let d = PyDict::new(py);
+    let n = r.run.rows;
+    saturation(py, &d, &r.saturated, n)?;
+    record_into(py, &d, r.run, m)?;
+    d.set_item("x_meas", rows3(py, r.x_meas, n, m)?)?;
+    d.set_item("xdot_meas", rows3(py, r.xdot_meas, n, m)?)?;
+    d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
+    d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
+    d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
+    Ok(d.into_any().unbind())
+}

@@ -1,9 +1,8 @@
 //! Bindings of the sampled-data loop: sensors, actuators and the controller to run.
 
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
-use super::convert::{matrix, record_into, rows2, rows3, to_pyerr};
+use super::convert::{matrix, record_dict_sampled, to_pyerr};
 use super::paper::{CameraCfg, RobotCfg, ScenarioCfg};
 use crate::algebra::error::Error;
 use crate::algebra::filter::DifferenceFilter;
@@ -568,43 +567,4 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_ibvs, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_computed_torque, m)?)?;
     Ok(())
-}
-
-/// Saturation fractions per joint.
-pub(super) fn saturation(
-    py: Python<'_>,
-    d: &Bound<'_, PyDict>,
-    counts: &[usize],
-    rows: usize,
-) -> PyResult<()> {
-    let f: Vec<f64> = counts
-        .iter()
-        .map(|&c| {
-            if rows > 0 {
-                c as f64 / rows as f64
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    d.set_item("saturation", numpy::PyArray1::from_vec(py, f))
-}
-
-/// The arrays of a sampled run of m points: those of [`record_into`] and what the sensors and
-/// actuators did (x_meas, xdot_meas, q_meas, qd_meas, u_cmd, the saturation fractions).
-fn record_dict_sampled(
-    py: Python<'_>,
-    r: crate::loops::sampled::SampledRecord,
-    m: usize,
-) -> PyResult<Py<PyAny>> {
-    let d = PyDict::new(py);
-    let n = r.run.rows;
-    saturation(py, &d, &r.saturated, n)?;
-    record_into(py, &d, r.run, m)?;
-    d.set_item("x_meas", rows3(py, r.x_meas, n, m)?)?;
-    d.set_item("xdot_meas", rows3(py, r.xdot_meas, n, m)?)?;
-    d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
-    d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
-    d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
-    Ok(d.into_any().unbind())
 }
