@@ -10,9 +10,9 @@
 //! it received and publishes the joint angles and velocities and the feature points' pixels
 //! and image velocities. The control thread wakes at every period of an absolute schedule
 //! (`t0 + k T`, 1 kHz by default), reads the latest measurement, runs the Section IV
-//! controller ([`avservo::control::sampled::AdaptiveSampled`]: the control law (40) and one explicit
-//! Euler step of the adaptation laws (41)-(43)) and hands the torque to the plant. Nothing is
-//! allocated in either loop.
+//! controller ([`avservo::control::sampled::AdaptiveSampled`]: the control law (40) and one
+//! explicit Euler step of the adaptation laws (41)-(43)) and hands the torque to the plant. Nothing
+//! is allocated in either loop.
 //!
 //! It reports the tracking error, the wake-up latency (how late the thread woke after its
 //! release), the controller's compute time and the deadline misses: the periods whose torque

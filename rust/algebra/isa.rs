@@ -4,8 +4,8 @@
 //! x86-64 CPU. On CPUs of the x86-64-v3 level (AVX2, BMI1/2, FMA, F16C, LZCNT, MOVBE: Intel
 //! Haswell and AMD Excavator/Zen onwards) the closed-loop vector field of
 //! [`crate::loops::multisim::MultiSim`] and the Section IV evaluation
-//! [`crate::control::multi::MultiTracker::evaluate`] run a second copy of the same code compiled for
-//! that level (about 8 % faster for the 6-joint, 3-point step; see docs/performance.md).
+//! [`crate::control::multi::MultiTracker::evaluate`] run a second copy of the same code compiled
+//! for that level (about 8 % faster for the 6-joint, 3-point step; see docs/performance.md).
 //!
 //! Both copies give **bit-identical** results: Rust never contracts `a * b + c` into a fused
 //! multiply-add (only an explicit `mul_add` would, and the loop has none), and LLVM keeps the

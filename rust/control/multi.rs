@@ -1,7 +1,7 @@
 //! The Section IV tracker on a generic serial chain: [`ChainModel`] is the robot side of the
-//! one tracker ([`crate::control::tracker::Tracker`]) for a [`SerialChain`] (its Slotine–Li products by
-//! O(n) recursive passes, theta_d standard or base parameters), and [`MultiTracker`] is the
-//! tracker with that robot side and the automatic [`VisionModel`] of m points: (36)–(43) with
+//! one tracker ([`crate::control::tracker::Tracker`]) for a [`SerialChain`] (its Slotine–Li
+//! products by O(n) recursive passes, theta_d standard or base parameters), and [`MultiTracker`] is
+//! the tracker with that robot side and the automatic [`VisionModel`] of m points: (36)–(43) with
 //! the projection (24), the null-space objective psi, and the optional joint damping `-K_s s`.
 //!
 //! The tracker holds only the controller's *nominal* chain (for the kinematic structure and the
@@ -353,8 +353,8 @@ impl MultiTracker {
     ///
     /// Fails when an input is not finite, a z_hat_i <= 0, or `Jhat Jhat'` loses rank.
     ///
-    /// Runs the copy compiled for the CPU's instruction set ([`crate::algebra::isa`]; the results are
-    /// the same bit for bit).
+    /// Runs the copy compiled for the CPU's instruction set ([`crate::algebra::isa`]; the results
+    /// are the same bit for bit).
     pub fn evaluate(
         &self,
         meas: &MultiMeasurement,

@@ -38,7 +38,8 @@ pub struct Gains {
     /// L_k of (22).
     pub l_k: SMatrix<f64, N_THETA_K, N_THETA_K>,
     /// L_z of (23): diagonal, since the projection argument of (30)-(31) needs L_z to commute
-    /// with Phi (a full matrix is a `ConfigError`, see [`crate::control::tracker::check_l_z_diagonal`]).
+    /// with Phi (a full matrix is a `ConfigError`, see
+    /// [`crate::control::tracker::check_l_z_diagonal`]).
     pub l_z: Matrix3<f64>,
     /// Optional joint-space damping K_s (N m s/rad): the control law (20) gets `- K_s s`, which
     /// adds `-s' K_s s <= 0` to the Lyapunov derivative (31), so the proof still holds. Zero

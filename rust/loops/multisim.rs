@@ -37,7 +37,8 @@ impl MultiSim {
     ///   quantity; with (0, 0, -5) against -9.81 V rises by 1e-2 in one step of `paper-chain`);
     /// - the true theta_z lies in the projection box (`bounds`), the premise of (24);
     /// - every z_hat_i > 0 over the whole box at q0, and the controller defined at q0;
-    /// - L_z diagonal ([`crate::control::tracker::check_l_z_diagonal`], at the tracker's construction).
+    /// - L_z diagonal ([`crate::control::tracker::check_l_z_diagonal`], at the tracker's
+    ///   construction).
     ///
     /// The rest of the nominal model (joint structure, points' links, every camera or offset
     /// quantity not declared uncertain) is compared with the plant by

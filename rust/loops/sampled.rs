@@ -5,8 +5,8 @@
 //!
 //! One loop for every plant ([`PlantModel`]: the paper's arm and camera, or any chain with m
 //! points) and every [`Controller`]: the paper's adaptive tracker on either kind
-//! ([`AdaptiveSampled`](crate::control::sampled::AdaptiveSampled), with or without its adaptation laws) and the baselines of
-//! [`crate::control::baselines`].
+//! ([`AdaptiveSampled`](crate::control::sampled::AdaptiveSampled), with or without its adaptation
+//! laws) and the baselines of [`crate::control::baselines`].
 
 use crate::algebra::error::{Cause, Error, Result};
 use crate::control::sampled::{Command, Controller};
@@ -264,7 +264,8 @@ impl<P: PlantModel> SampledSim<P> {
 
     /// Runs the loop with a controller and the camera's frames from `frames` (called at each
     /// exposure with the plant's q, qd and the exact projection, and once at t = 0 for the frames
-    /// primed before the start, the robot at rest; not called with an ideal camera). See [`crate::loops::sensors::FrameSource`].
+    /// primed before the start, the robot at rest; not called with an ideal camera). See
+    /// [`crate::loops::sensors::FrameSource`].
     pub fn run_with_frames<C: Controller, F: crate::loops::sensors::FrameSource>(
         &self,
         ctl: &mut C,

@@ -1,6 +1,6 @@
 //! The paper's closed loop (Section III, Section V): the one continuous-time loop
-//! ([`crate::loops::continuous::Loop`]) with the paper's plant and tracker, and the paper's fixed-size
-//! views of its state and of one evaluation (for tests and the fixed-size API).
+//! ([`crate::loops::continuous::Loop`]) with the paper's plant and tracker, and the paper's
+//! fixed-size views of its state and of one evaluation (for tests and the fixed-size API).
 
 use nalgebra::{DVector, Matrix3, SVector, Vector2, Vector3};
 
@@ -54,8 +54,8 @@ pub fn state_from(q: &Vector3<f64>, qd: &Vector3<f64>, e: &Estimates) -> State {
     x
 }
 
-/// V (26) of the paper's loop: [`crate::loops::lyapunov::Lyapunov`] with the tracker's gains and the
-/// plant's truth.
+/// V (26) of the paper's loop: [`crate::loops::lyapunov::Lyapunov`] with the tracker's gains and
+/// the plant's truth.
 pub fn paper_lyapunov(
     tracker: &AdaptiveTracker,
     truth: Estimates,
@@ -162,7 +162,8 @@ impl Simulation {
     ///   relative 1e-12): Y_d carries it as a known constant, not an adapted parameter;
     /// - the true theta_z = [d, l2, l3] lies in the projection box (`theta_z_bounds`), the
     ///   premise of (24);
-    /// - L_z diagonal ([`crate::control::tracker::check_l_z_diagonal`], at the tracker's construction).
+    /// - L_z diagonal ([`crate::control::tracker::check_l_z_diagonal`], at the tracker's
+    ///   construction).
     pub fn new(
         plant: Plant,
         tracker: AdaptiveTracker,

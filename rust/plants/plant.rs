@@ -285,9 +285,9 @@ impl Coupled<crate::models::robot::arm3::Arm3Model> for Plant {
 /// The plant as the sampled loop drives it: the seam of an external plant (a physics engine,
 /// a real arm's driver). It reports its state, gives the camera's exact view of the feature
 /// points and M(q) (for V (26)/(46)), and advances by a step under the held torque. avservo's
-/// own plant is integrated by RK4 ([`Rk4Plant`](crate::loops::sampled::Rk4Plant)); the Python bindings drive a Python object
-/// (the MuJoCo plant of `avservo.mujoco_plant`). The loop, its sensors, actuators and record
-/// are the same for every plant.
+/// own plant is integrated by RK4 ([`Rk4Plant`](crate::loops::sampled::Rk4Plant)); the Python
+/// bindings drive a Python object (the MuJoCo plant of `avservo.mujoco_plant`). The loop, its
+/// sensors, actuators and record are the same for every plant.
 pub trait SteppedPlant {
     /// The joint angles and velocities now (n each).
     fn q(&self) -> &[f64];

@@ -1,5 +1,5 @@
-//! Bindings of [`crate::runs::learning`]: a recorded run re-evaluated with its controller's tracker and
-//! its plant's model (the paper's arm or a chain). Conversion and errors only.
+//! Bindings of [`crate::runs::learning`]: a recorded run re-evaluated with its controller's tracker
+//! and its plant's model (the paper's arm or a chain). Conversion and errors only.
 
 use std::sync::Arc;
 

@@ -138,8 +138,8 @@ impl PyLinearLoop {
         (vector(py, lo), vector(py, hi))
     }
 
-    /// The loop linearised at `state` and time `t` (`crate::loops::linearise::Loop::linearise`): a dict
-    /// of `a`, `jc` (and with `sampled` `jp`, `jm`, `g`) and the values `f0`, `u0`, `rates0`,
+    /// The loop linearised at `state` and time `t` (`crate::loops::linearise::Loop::linearise`): a
+    /// dict of `a`, `jc` (and with `sampled` `jp`, `jm`, `g`) and the values `f0`, `u0`, `rates0`,
     /// `x0`, `xdot0` at the state.
     #[pyo3(signature = (t, state, side, adapt, sampled))]
     fn at(

@@ -3,9 +3,9 @@
 //! [`Simulation::run_summary`] gives on its own (the runs share nothing), so results do not
 //! depend on the number of workers.
 //!
-//! A requested stop ([`crate::loops::interrupt`]) ends the batch as quickly as one run: a worker looks
-//! at the flag before it starts each run (a batch of many short runs, each shorter than a run's
-//! own check, would otherwise run to the end), and every run looks at it as it goes. The runs
+//! A requested stop ([`crate::loops::interrupt`]) ends the batch as quickly as one run: a worker
+//! looks at the flag before it starts each run (a batch of many short runs, each shorter than a
+//! run's own check, would otherwise run to the end), and every run looks at it as it goes. The runs
 //! that finished are kept, in input order; the others are `None`.
 
 use rayon::prelude::*;

@@ -1,5 +1,5 @@
-//! The baseline controllers of `avservo::control::baselines`: closed-loop tracking of the paper's circle
-//! in the sampled-data loop (ideal sensors), the kinematic identities they rest on (image
+//! The baseline controllers of `avservo::control::baselines`: closed-loop tracking of the paper's
+//! circle in the sampled-data loop (ideal sensors), the kinematic identities they rest on (image
 //! Jacobian rate vs a finite difference, pseudoinverses, damped inverse), configuration errors,
 //! runtime failures, and an allocation-free `update`.
 //!

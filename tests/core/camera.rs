@@ -1,5 +1,5 @@
-//! The camera and the parameterisations of Property 4 (rust/models/camera/paper.rs, Arm3Kinematics) against
-//! finite differences and against the true geometry.
+//! The camera and the parameterisations of Property 4 (rust/models/camera/paper.rs, Arm3Kinematics)
+//! against finite differences and against the true geometry.
 
 use avservo::models::camera::paper::{self, Camera, ThetaK, ThetaZ};
 use avservo::models::robot::{Arm3, Arm3Kinematics};

@@ -1,6 +1,6 @@
-//! The Section IV tracker on generic chains (rust/control/multi.rs, rust/loops/multisim.rs): qdd_r is the exact
-//! time derivative of qd_r (36) along the closed loop, for every null-space objective; the
-//! presets converge and their Lyapunov function (46) never increases; dV/dt along the flow
+//! The Section IV tracker on generic chains (rust/control/multi.rs, rust/loops/multisim.rs): qdd_r
+//! is the exact time derivative of qd_r (36) along the closed loop, for every null-space objective;
+//! the presets converge and their Lyapunov function (46) never increases; dV/dt along the flow
 //! equals (49) at random states, with and without the projection's term; runs are
 //! bit-identical; bad set-ups, and set-ups that break the premises of V (46), are configuration
 //! errors; a lost rank is a divergence, and a failed step reports the start of the step.

@@ -1,7 +1,7 @@
 //! The automatic parameterisations of Property 4 for generic chains, cameras and points
-//! (rust/models/camera/vision/): the identities `z_i = y_z0 + Y_z theta_z`, `z_i xdot_i = y_k0 + Y_k theta_k`,
-//! `Jhat qd = y_k0 + Y_k theta_k`, the exact derivatives of z_hat and Jhat against finite
-//! differences, and the paper's arm as a chain against the hand-derived paper regressors.
+//! (rust/models/camera/vision/): the identities `z_i = y_z0 + Y_z theta_z`, `z_i xdot_i = y_k0 +
+//! Y_k theta_k`, `Jhat qd = y_k0 + Y_k theta_k`, the exact derivatives of z_hat and Jhat against
+//! finite differences, and the paper's arm as a chain against the hand-derived paper regressors.
 
 use avservo::models::camera::paper::{self, Camera};
 use avservo::models::camera::vision::{

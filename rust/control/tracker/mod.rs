@@ -5,12 +5,13 @@
 //!
 //! - the **robot side** ([`RobotModel`]): the controller's nominal kinematic structure and the
 //!   Slotine–Li products `Y_d(q, qd, qd_r, qdd_r) theta_d` and `Y_d' s` of (19)/(39). The
-//!   paper's arm with its 10 hand-derived parameters ([`crate::models::robot::arm3::Arm3Model`]) is one
-//!   implementation, a [`crate::models::robot::chain::SerialChain`] ([`crate::control::multi::ChainModel`]) another;
+//!   paper's arm with its 10 hand-derived parameters ([`crate::models::robot::arm3::Arm3Model`]) is
+//!   one implementation, a [`crate::models::robot::chain::SerialChain`]
+//!   ([`crate::control::multi::ChainModel`]) another;
 //! - the **camera side** ([`CameraModel`]): the depth and kinematic regressors Y_z, Y_k of
 //!   Property 4 / (44), the approximate Jacobian Jhat (8)/(34) and their rates. The paper's
-//!   camera with its 6 theta_k and 3 theta_z ([`crate::models::camera::paper::PaperCamera`]) is one, the
-//!   automatic [`crate::models::camera::vision::VisionModel`] of m points the other.
+//!   camera with its 6 theta_k and 3 theta_z ([`crate::models::camera::paper::PaperCamera`]) is
+//!   one, the automatic [`crate::models::camera::vision::VisionModel`] of m points the other.
 //!
 //! A third parameter, [`Sizes`], says whether the buffers of one evaluation have sizes known at
 //! compile time (the paper's case, [`PaperSizes`]: everything on the stack, loops unrolled) or

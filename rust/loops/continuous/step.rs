@@ -22,8 +22,8 @@ where
     S: Sizes,
 {
     /// Assembles a run from parts that the caller has validated together (see
-    /// [`crate::loops::sim::Simulation::new`], [`crate::loops::multisim::MultiSim::new`]); checks the step and
-    /// the length, and the initial state's finiteness.
+    /// [`crate::loops::sim::Simulation::new`], [`crate::loops::multisim::MultiSim::new`]); checks
+    /// the step and the length, and the initial state's finiteness.
     pub fn assemble(
         plant: P,
         tracker: Tracker<R, C, S>,
@@ -315,8 +315,8 @@ where
 
     /// The number of rows a run records with `every` ([`Self::rows`]), checked: refused beyond
     /// `MAX_STEPS + 1` rows (t = 0 and [`MAX_STEPS`] recorded steps), or when the record's bytes
-    /// exceed the memory limit ([`crate::loops::memory::check`]), naming `duration` (or `record_every`
-    /// when it is not 1).
+    /// exceed the memory limit ([`crate::loops::memory::check`]), naming `duration` (or
+    /// `record_every` when it is not 1).
     pub fn check_recording(&self, every: usize) -> Result<usize> {
         let rows = self.check_rows(every)?;
         crate::loops::memory::check(

@@ -390,8 +390,8 @@ mod tests {
     }
 }
 
-/// The camera side of the one tracker ([`crate::control::tracker::CameraModel`]) for the paper's arm
-/// and camera: Y_z (6), Y_k (7) and Jhat (8) in the hand-derived parameterisation of 6 theta_k
+/// The camera side of the one tracker ([`crate::control::tracker::CameraModel`]) for the paper's
+/// arm and camera: Y_z (6), Y_k (7) and Jhat (8) in the hand-derived parameterisation of 6 theta_k
 /// and 3 theta_z (the spec's order).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PaperCamera;

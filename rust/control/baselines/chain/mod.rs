@@ -13,11 +13,11 @@
 //!   `qdd = J^+ (xdd_cmd - Jdot qd) - k_null (I - J^+ J) qd`, `u = M qdd + C qd + g + F qd`.
 //!
 //! The paper's law without adaptation and with the depth held fixed are
-//! [`crate::control::sampled::AdaptiveSampled`] with [`crate::control::sampled::Adaptation::NONE`] and
-//! [`crate::control::sampled::Adaptation::FIXED_DEPTH`] on either seam, as on the paper's arm.
+//! [`crate::control::sampled::AdaptiveSampled`] with [`crate::control::sampled::Adaptation::NONE`]
+//! and [`crate::control::sampled::Adaptation::FIXED_DEPTH`] on either seam, as on the paper's arm.
 //!
-//! On the paper's arm (3 joints, 1 point) the fixed-size baselines of [`crate::control::baselines`] stay
-//! in use: their IBVS resolves the minimum-norm point velocity `(L/z)^+ xdot_cmd` through the
+//! On the paper's arm (3 joints, 1 point) the fixed-size baselines of [`crate::control::baselines`]
+//! stay in use: their IBVS resolves the minimum-norm point velocity `(L/z)^+ xdot_cmd` through the
 //! square manipulator Jacobian, where this one takes the minimum-norm joint velocity of the
 //! stacked `J_img`; the computed torque here is the same law (tested to agree on the paper's
 //! arm built as a chain).

@@ -1,10 +1,10 @@
-//! A general fixed pinhole camera watching `m` feature points on a [`SerialChain`](crate::models::robot::chain::SerialChain), and the
-//! automatic linear parameterisations of Property 4 for them (Section IV):
-//! the depth regressor `z_i = y_z0_i(q) + Y_z,i(q) theta_z` (6), the kinematic regressor
-//! `z_i xdot_i = y_k0_i(q, qd, x) + Y_k,i(q, qd, x) theta_k` (7), the approximate Jacobians
-//! `Jhat_i(q, x, theta_k)` with `Jhat_i qd = y_k0_i + Y_k,i theta_k` (8)/(34), and the exact
-//! time derivatives that the derivative of the reference velocity (36) (the multi-point form
-//! of (14)) needs.
+//! A general fixed pinhole camera watching `m` feature points on a
+//! [`SerialChain`](crate::models::robot::chain::SerialChain), and the automatic linear
+//! parameterisations of Property 4 for them (Section IV): the depth regressor `z_i = y_z0_i(q) +
+//! Y_z,i(q) theta_z` (6), the kinematic regressor `z_i xdot_i = y_k0_i(q, qd, x) + Y_k,i(q, qd, x)
+//! theta_k` (7), the approximate Jacobians `Jhat_i(q, x, theta_k)` with `Jhat_i qd = y_k0_i + Y_k,i
+//! theta_k` (8)/(34), and the exact time derivatives that the derivative of the reference velocity
+//! (36) (the multi-point form of (14)) needs.
 //!
 //! # Model
 //! The camera's orientation `R` (columns: image u axis, image v axis, optical axis, in the base

@@ -124,8 +124,8 @@ pub fn dynamics_regressor_tr_mul(y: &RegressorD, s: &Vector3<f64>) -> ThetaD {
     ])
 }
 
-/// The robot side of the one tracker ([`crate::control::tracker::RobotModel`]) for the paper's arm: its
-/// kinematic structure ([`Arm3Kinematics`]) and the Slotine–Li products of its 10 hand-derived
+/// The robot side of the one tracker ([`crate::control::tracker::RobotModel`]) for the paper's arm:
+/// its kinematic structure ([`Arm3Kinematics`]) and the Slotine–Li products of its 10 hand-derived
 /// base parameters (Property 3 / (19)). `gravity` is the gravity acceleration the controller's
 /// regressor assumes: a known constant on the controller's side, not read from the plant.
 #[derive(Debug, Clone, Copy, PartialEq)]

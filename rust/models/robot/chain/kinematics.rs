@@ -222,14 +222,15 @@ impl Kinematics {
     }
 
     /// Joint `i`'s rotation in its parent at the last update, with the bits of its angle then
-    /// and the bits of its geometry ([`joint_key`]), for [`crate::models::robot::chain::dynamics::Dynamics`].
+    /// and the bits of its geometry ([`joint_key`]), for
+    /// [`crate::models::robot::chain::dynamics::Dynamics`].
     #[inline(always)]
     pub(crate) fn local(&self, i: usize) -> (&Matrix3<f64>, Option<u64>, &[u64; 7]) {
         (&self.local[i], self.at[i], &self.geom.key[i])
     }
 
-    /// The geometry object (for [`crate::models::robot::chain::dynamics::Dynamics`] to recognise a workspace
-    /// it has matched before).
+    /// The geometry object (for [`crate::models::robot::chain::dynamics::Dynamics`] to recognise a
+    /// workspace it has matched before).
     #[inline(always)]
     pub(crate) fn geometry(&self) -> &Arc<Geometry> {
         &self.geom
