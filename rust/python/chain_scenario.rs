@@ -1,5 +1,6 @@
-//! Bindings of the Section IV runs on generic chains: scenario dicts to [`ChainScenario`] and
-//! back, the presets, and the recorded arrays. Conversion and errors only.
+//! Bindings of the Section IV runs on generic chains: the presets, a scenario's summary, its
+//! continuous-time and sampled-data runs with their recorded arrays (the scenario dicts are
+//! read and written by `chain_dict.rs`). Conversion and errors only.
 
 use std::sync::Arc;
 
