@@ -262,7 +262,7 @@ def chain_preset(name: Literal["paper_arm", "puma560", "ur5"]) -> tuple[dict[str
 
 class LinearLoop:
     """A scenario's continuous-time closed loop, built once, linearised at given states
-    (``rust/linearise.rs``)."""
+    (``rust/loops/linearise.rs``)."""
 
     def __init__(self, kind: str, scenario: dict[str, Any]) -> None:
         """``kind`` "paper" (``Scenario._to_core``) or "chain" (``Scenario._run_core``)."""

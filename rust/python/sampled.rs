@@ -1,21 +1,19 @@
 //! Bindings of the sampled-data loop: sensors, actuators and the controller to run.
 
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
-use super::{matrix, record_dict_sampled, to_pyerr, CameraCfg, RobotCfg, ScenarioCfg};
-use crate::baselines::{
+use super::convert::{matrix, record_dict_sampled, to_pyerr};
+use super::paper::{CameraCfg, RobotCfg, ScenarioCfg};
+use crate::algebra::error::Error;
+use crate::algebra::filter::DifferenceFilter;
+use crate::control::baselines::{
     ComputedTorque, ComputedTorqueConfig, Ibvs, IbvsConfig, IbvsDepth, InnerLoop,
 };
-use crate::error::Error;
-use crate::plant::Plant;
-use crate::plant::PlantModel;
-use crate::sampled::{
-    Adaptation, AdaptiveSampled, Controller, SampledOutcome, SampledSim, Sampling,
-};
-use crate::sensors::{
-    Actuators, CameraModel, DifferenceFilter, EncoderModel, Encoders, RealCamera,
-};
+use crate::control::sampled::{Adaptation, AdaptiveSampled, Controller};
+use crate::loops::sampled::{SampledOutcome, SampledSim, Sampling};
+use crate::loops::sensors::{Actuators, CameraModel, EncoderModel, Encoders, RealCamera};
+use crate::plants::plant::Plant;
+use crate::plants::plant::PlantModel;
 
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -142,8 +140,8 @@ impl FirstError {
     fn keep<T>(
         &mut self,
         res: PyResult<T>,
-        cause: crate::error::Cause,
-    ) -> Result<T, crate::error::Cause> {
+        cause: crate::algebra::error::Cause,
+    ) -> Result<T, crate::algebra::error::Cause> {
         res.map_err(|e| {
             self.0.get_or_insert(e);
             cause
@@ -187,7 +185,7 @@ impl PyFrames {
     }
 }
 
-impl crate::sensors::FrameSource for PyFrames {
+impl crate::loops::sensors::FrameSource for PyFrames {
     fn frame(
         &mut self,
         t: f64,
@@ -195,7 +193,7 @@ impl crate::sensors::FrameSource for PyFrames {
         qd: &[f64],
         x: &[f64],
         out: &mut [f64],
-    ) -> Result<(), crate::error::Cause> {
+    ) -> Result<(), crate::algebra::error::Cause> {
         let res: PyResult<()> = Python::attach(|py| {
             let qa = numpy::PyArray1::from_slice(py, q);
             let qda = numpy::PyArray1::from_slice(py, qd);
@@ -213,7 +211,8 @@ impl crate::sensors::FrameSource for PyFrames {
             }
             Ok(())
         });
-        self.error.keep(res, crate::error::Cause::FrameSource)
+        self.error
+            .keep(res, crate::algebra::error::Cause::FrameSource)
     }
 }
 
@@ -223,7 +222,7 @@ enum Frames {
     Py(PyFrames),
 }
 
-impl crate::sensors::FrameSource for Frames {
+impl crate::loops::sensors::FrameSource for Frames {
     #[inline]
     fn frame(
         &mut self,
@@ -232,9 +231,9 @@ impl crate::sensors::FrameSource for Frames {
         qd: &[f64],
         x: &[f64],
         out: &mut [f64],
-    ) -> Result<(), crate::error::Cause> {
+    ) -> Result<(), crate::algebra::error::Cause> {
         match self {
-            Frames::Exact => crate::sensors::ExactFrames.frame(t, q, qd, x, out),
+            Frames::Exact => crate::loops::sensors::ExactFrames.frame(t, q, qd, x, out),
             Frames::Py(f) => f.frame(t, q, qd, x, out),
         }
     }
@@ -271,7 +270,7 @@ fn numbers_into(
 }
 
 /// The MuJoCo plant's binding (built by `avservo.plants.mujoco`): the shared library's path and
-/// where the live model's and data's quantities are (see [`crate::mujoco::MjLayout`]);
+/// where the live model's and data's quantities are (see [`crate::plants::mujoco::MjLayout`]);
 /// `keep` holds the Python model and data alive for the run.
 #[derive(FromPyObject)]
 #[pyo3(from_item_all)]
@@ -306,7 +305,7 @@ pub(super) struct MujocoCfg {
 
 impl MujocoCfg {
     /// The plant, for a loop of `n` joints and `m` points.
-    fn plant(self, n: usize, m: usize) -> Result<crate::mujoco::MjPlant, Error> {
+    fn plant(self, n: usize, m: usize) -> Result<crate::plants::mujoco::MjPlant, Error> {
         if self.qpos_adr.len() != n || self.points.len() != m {
             return Err(Error::config(
                 "plant",
@@ -318,8 +317,8 @@ impl MujocoCfg {
                 ),
             ));
         }
-        let api = crate::mujoco::MjApi::open(&self.library)?;
-        let lay = crate::mujoco::MjLayout {
+        let api = crate::plants::mujoco::MjApi::open(&self.library)?;
+        let lay = crate::plants::mujoco::MjLayout {
             model: self.model,
             data: self.data,
             qpos: self.qpos,
@@ -336,7 +335,7 @@ impl MujocoCfg {
             qpos_adr: self.qpos_adr,
             dof_adr: self.dof_adr,
             points: self.points,
-            camera: crate::vision::PinholeCamera {
+            camera: crate::models::camera::vision::PinholeCamera {
                 rotation: nalgebra::Matrix3::from_row_slice(self.camera_rotation.as_flattened()),
                 position: self.camera_position.into(),
                 alpha_x: self.camera_alpha[0],
@@ -349,7 +348,7 @@ impl MujocoCfg {
         // SAFETY: the addresses are those of the live MjModel and MjData in `keep` (and of
         // their NumPy views), which `avservo.plants.mujoco` made for this run alone and which
         // this call's argument keeps alive until the run returns.
-        unsafe { crate::mujoco::MjPlant::new(api, lay) }
+        unsafe { crate::plants::mujoco::MjPlant::new(api, lay) }
     }
 }
 
@@ -370,12 +369,12 @@ pub(super) fn run_with<P: PlantModel + Sync, C: Controller + Send>(
         Some(f) => Frames::Py(PyFrames::new(f)),
     };
     let mut out = match plant {
-        None => super::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
+        None => super::convert::run_detached(py, || sim.run_with_frames(ctl, &mut frames)),
         Some(obj) => {
             let cfg: MujocoCfg = obj.bind(py).extract()?;
             let (n, m) = (sim.plant.dof(), sim.plant.n_points());
             let mut p = cfg.plant(n, m).map_err(|e| to_pyerr(py, e, None))?;
-            super::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames))
+            super::convert::run_detached(py, || sim.run_on(&mut p, ctl, &mut frames))
         }
     };
     if let Frames::Py(f) = &mut frames {
@@ -410,13 +409,13 @@ pub(super) fn simulate_sampled(
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
-    crate::sim::check_vector("q0", &sc.q0).map_err(e)?;
-    crate::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
-    crate::sim::check_lyapunov_premises(&own, &tracker).map_err(e)?;
-    let lyap = crate::sim::paper_lyapunov(&tracker, own.truth());
+    crate::loops::sim::check_vector("q0", &sc.q0).map_err(e)?;
+    crate::loops::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
+    crate::loops::sim::check_lyapunov_premises(&own, &tracker).map_err(e)?;
+    let lyap = crate::loops::sim::paper_lyapunov(&tracker, own.truth());
     let est = sc.estimate;
     // names the estimate's own field (estimate.camera_distance, estimate.link_lengths[i])
-    crate::control::check_estimates(&tracker.bounds, &est).map_err(e)?;
+    crate::control::paper::check_estimates(&tracker.bounds, &est).map_err(e)?;
     let mut ctl = AdaptiveSampled::build(
         tracker,
         est.theta_d.as_slice(),
@@ -441,11 +440,11 @@ pub(super) fn simulate_sampled(
 fn sampled_sim(
     cfg: &ScenarioCfg,
     sampling: &SamplingCfg,
-) -> Result<(crate::scenario::Scenario, SampledSim<Plant>), Error> {
+) -> Result<(crate::runs::scenario::Scenario, SampledSim<Plant>), Error> {
     let sc = cfg.build()?;
     let sampling = sampling.build()?;
-    crate::sim::check_vector("q0", &sc.q0)?;
-    crate::sim::check_vector("qd0", &sc.qd0)?;
+    crate::loops::sim::check_vector("q0", &sc.q0)?;
+    crate::loops::sim::check_vector("qd0", &sc.qd0)?;
     let plant = Plant {
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
@@ -511,7 +510,7 @@ pub(super) fn simulate_ibvs(
                 kd,
                 feedforward: ibvs
                     .feedforward_cutoff_hz
-                    .map(|c| crate::sensors::DifferenceFilter { cutoff_hz: c }),
+                    .map(|c| crate::algebra::filter::DifferenceFilter { cutoff_hz: c }),
             },
             "pd_gravity" => InnerLoop::PdGravity { kd },
             other => {
@@ -568,24 +567,4 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(simulate_ibvs, m)?)?;
     m.add_function(wrap_pyfunction!(simulate_computed_torque, m)?)?;
     Ok(())
-}
-
-/// Saturation fractions per joint.
-pub(super) fn saturation(
-    py: Python<'_>,
-    d: &Bound<'_, PyDict>,
-    counts: &[usize],
-    rows: usize,
-) -> PyResult<()> {
-    let f: Vec<f64> = counts
-        .iter()
-        .map(|&c| {
-            if rows > 0 {
-                c as f64 / rows as f64
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    d.set_item("saturation", numpy::PyArray1::from_vec(py, f))
 }

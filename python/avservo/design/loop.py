@@ -1,5 +1,5 @@
 """A scenario's closed loop for the stability verdict and the gain design: :class:`_Loop` (the
-loop built once in the core, ``rust/linearise.rs``, and the camera's view of the true arm), and
+loop built once in the core, ``rust/loops/linearise.rs``, and the camera's view of the true arm), and
 its short runs: the pilot runs of the continuous-time loop (:func:`_pilot`) and the scenario's
 own first steps or seconds (:func:`_own_run`)."""
 
@@ -30,7 +30,7 @@ class _Loop:
     state, the true measurement (``measure``: the camera's view of the true arm, which the
     design reads too), the true inertia and its linearisation at a state (``linear``: the
     core's :class:`avservo._core.LinearLoop`, the loop built once and differentiated in Rust,
-    see ``rust/linearise.rs``)."""
+    see ``rust/loops/linearise.rs``)."""
 
     n: int
     sizes: tuple[int, int, int]
@@ -91,7 +91,7 @@ class _Loop:
         return {**self._core_dict, **changes}
 
     def linear(self, s: NDArray[np.float64], t: float, sampled: bool) -> dict[str, Any]:
-        """The loop linearised at state ``s`` and time ``t`` (``rust/linearise.rs``): ``a`` =
+        """The loop linearised at state ``s`` and time ``t`` (``rust/loops/linearise.rs``): ``a`` =
         df/ds of the vector field, ``jc`` = d[u, rates]/ds, and with ``sampled`` the plant's
         ``jp`` = d[qd, qdd]/d[q, qd, u], the measurement's ``jm`` = d[x, xdot]/d[q, qd] and the
         controller's ``g`` = d[u, rates]/d[q, qd, x, xdot, theta]; ``f0``, ``u0``, ``rates0``,

@@ -14,7 +14,7 @@ names whatever broke first (often a depth estimate).
 
 1. **Linearise.** The closed loop (the true plant, its camera, the scenario's controller) is
    linearised numerically at the initial state, by central differences of its vector field, in
-   the core (``rust/linearise.rs``: the loop RK4 integrates, built once per check).
+   the core (``rust/loops/linearise.rs``: the loop RK4 integrates, built once per check).
    The state is ``[q, qd, theta_d, theta_k, theta_z]``, so the adaptation loops count too. A
    depth parameter held on a bound by the projection (24) is differenced on the inside only.
 2. **Compare.** Every eigenvalue is compared with the stability region. For RK4, ``h |lambda|``

@@ -9,7 +9,7 @@ at every control instant (through the scenario's encoders), projects the feature
 the camera (through its camera sensor), runs the controller, and holds the torque (through the
 actuator limits) over the period while MuJoCo steps (``sampling.substeps`` steps per period).
 The controller knows nothing of the plant. The core calls MuJoCo's C API itself
-(``rust/mujoco.rs``), so no Python runs in the loop.
+(``rust/plants/mujoco.rs``), so no Python runs in the loop.
 
 By job: :mod:`avservo.plants.mujoco.build` writes the MJCF of a scenario (the rebuilt paper
 arm and its camera, any chain), :mod:`avservo.plants.mujoco.plant` is the plant handed to the

@@ -36,7 +36,7 @@ class MujocoPlant:
     with ``plant="mujoco"`` (or a model of your own) builds one and runs every controller,
     sensor, actuator model, V and record of the sampled loop against it, as against avservo's
     own plant. The core drives MuJoCo through its C API (``libmujoco``, shipped by the
-    ``mujoco`` package; ``rust/mujoco.rs``): no Python runs during the run.
+    ``mujoco`` package; ``rust/plants/mujoco.rs``): no Python runs during the run.
 
     The model (:func:`plant_model`) is, with ``plant="mujoco"``, the MJCF a chain was read from
     (:meth:`avservo.SerialChain.from_mjcf`), else the one rebuilt from the scenario
