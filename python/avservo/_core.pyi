@@ -193,7 +193,7 @@ def chain_simulate(scenario: dict[str, Any], record_every: int = 1) -> dict[str,
     theta_z, V and the entries of chain_scenario_info; raises ConfigError, DivergenceError
     (partial = the dict up to the failure) or a null-space callback's own exception."""
 
-# --- Generic serial chains: kinematics, dynamics, regressor, base parameters (rust/chain) ----
+# --- Generic serial chains: kinematics, dynamics, regressor, base parameters (rust/models/robot/chain/)
 # A chain crosses the boundary as a dict: {"joint_names": [str], "origin_rotation": (n, 3, 3),
 # "origin_xyz": (n, 3), "axis": (n, 3), "lower": (n,), "upper": (n,), "armature": (n,),
 # "friction": (n,), "inertia": (n, 10) [m, mc_x, mc_y, mc_z, I_xx, I_xy, I_yy, I_xz, I_yz, I_zz]
