@@ -25,7 +25,8 @@ def _modules() -> list[Path]:
 
 
 def test_the_import_contracts_hold():
-    """Every layer imports only the layers below it, and nothing imports in a cycle."""
+    """Every layer imports only the layers below it, nothing imports in a cycle, and nothing below
+    the figures and the command line imports matplotlib."""
     try:
         import importlinter  # noqa: F401
     except ImportError:
@@ -35,7 +36,7 @@ def test_the_import_contracts_hold():
     env = {"PYTHONPATH": str(ROOT / "python"), "PATH": "/usr/bin:/bin"}
     out = subprocess.run(cmd, capture_output=True, text=True, cwd=ROOT, env=env)
     assert out.returncode == 0, out.stdout[-4000:] + out.stderr[-2000:]
-    assert "2 kept, 0 broken" in out.stdout, out.stdout[-2000:]
+    assert "3 kept, 0 broken" in out.stdout, out.stdout[-2000:]
 
 
 def _root_imports(path: Path) -> list[tuple[int, str]]:
