@@ -1,6 +1,6 @@
 """The chain presets of the core (``"paper-chain"``, ``"ur5"``, ``"ur5-triangle"``, ...): any arm,
 m feature points (Section IV), with the named frames of the matching chain of
-:mod:`avservo.chain`."""
+:mod:`avservo.models.arms`."""
 
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ def chain_preset(name: str) -> Scenario:
 
 def _name_frames(sc: Scenario) -> None:
     """Gives a preset's chains the named frames (``"flange"``) of the matching chain preset of
-    :mod:`avservo.chain`, so that points can be named by frame."""
+    :mod:`avservo.models.arms`, so that points can be named by frame."""
     from ..models import arms as ch
 
     make: Any = {"paper": ch.paper_arm, "puma560": ch.puma560, "ur5": ch.ur5}.get(sc.name.split("-")[0])

@@ -71,7 +71,7 @@ def is_avservo(plant: Any) -> bool:
 
 def check_plant(plant: Any) -> None:
     """``plant``'s form: a name, an ``MjModel`` or an existing file (the model's fit to the
-    scenario is checked when it is built, :class:`avservo.mujoco_plant.MujocoPlant`)."""
+    scenario is checked when it is built, :class:`avservo.plants.mujoco.MujocoPlant`)."""
     if isinstance(plant, str) and plant in ("avservo", "mujoco") or type(plant).__name__ == "MjModel":
         return
     if isinstance(plant, (str, os.PathLike)) and os.path.isfile(plant):

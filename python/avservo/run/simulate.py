@@ -33,10 +33,10 @@ def simulate(
     object (:class:`avservo.IBVS`, :class:`avservo.ComputedTorque`).
 
     ``plant="mujoco"`` drives a MuJoCo model instead of avservo's own plant
-    (:class:`avservo.mujoco_plant.MujocoPlant`; needs ``pip install mujoco``): for a chain read
+    (:class:`avservo.plants.mujoco.MujocoPlant`; needs ``pip install mujoco``): for a chain read
     by :meth:`avservo.SerialChain.from_mjcf`, the MJCF it came from (its integrator, joint
     limits, friction and contacts; the chain's armature and friction), else a model rebuilt
-    from the scenario (:func:`avservo.mujoco_plant.rebuilt_model`: RK4, the same dynamics as
+    from the scenario (:func:`avservo.plants.mujoco.rebuilt_model`: RK4, the same dynamics as
     avservo's plant). ``plant`` may also be a ``mujoco.MjModel`` or an MJCF file path of a chain
     scenario's arm (its joints the chain's hinges, by name and in order, its kinematics the
     chain's). The same sampled-data loop runs, with every controller and every sensor and
