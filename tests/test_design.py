@@ -274,3 +274,15 @@ def test_the_designed_damping_is_the_linearised_loops(free_ur5, timing):
     # one point: the image feedback damps two directions, K_s all six
     np.testing.assert_allclose(damping[: n - 2], (1.0 - split) * lam_f, rtol=1e-6)
     assert (1.0 - split) * lam_f < damping[n - 2] <= lam_f
+
+
+def test_a_scenario_with_nothing_uncertain_gets_gains_it_can_run():
+    """With ``uncertain = []`` there is no kinematic or depth estimate: the design still gives
+    gains the scenario accepts (an empty block's adaptation gain is never used), and the run
+    tracks."""
+    sc = avservo.scenario("ur5-triangle")
+    sc.uncertain, sc.estimate.initial, sc.duration = [], {}, 1.0
+    sc.gains = avservo.design_gains(sc)
+    assert sc.gains.l_k > 0 and sc.gains.l_z > 0
+    res = avservo.simulate(sc)
+    assert res.image_error[-1] < 0.5 * res.image_error[0]

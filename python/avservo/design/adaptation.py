@@ -157,9 +157,9 @@ class _Adaptation:
         rk, rz = rel(out.theta_k_rate, th[1]), rel(out.theta_z_rate, th[2])
         lk = target / rk if rk > 0 else 1e-2
         lz = target / rz if rz > 0 else 1e-2
-        if energy > 0:
-            lk = min(lk, len(th[1]) * ENERGY_ERROR**2 / (2.0 * energy))
-            lz = min(lz, len(th[2]) * ENERGY_ERROR**2 / (2.0 * energy))
+        if energy > 0:  # (an empty block has no estimate to bound: its gain is never used)
+            lk = min(lk, len(th[1]) * ENERGY_ERROR**2 / (2.0 * energy)) if len(th[1]) else lk
+            lz = min(lz, len(th[2]) * ENERGY_ERROR**2 / (2.0 * energy)) if len(th[2]) else lz
         # Y_d (n x n_d) as d u / d theta_d (u is linear in theta_d), at rest and half way
         nd = len(th[0])
         g = np.zeros(nd)
@@ -213,7 +213,8 @@ class _Adaptation:
             kv * np.concatenate([np.full(nk, lk * k), np.full(len(kin_unit) - nk, lz * k)]) * kin_unit
         )
         peak = max(
-            (float(np.linalg.eigvalsh(h[:, None] * g * h[None, :])[-1]) for g in kin_grams), default=0.0
+            (float(np.linalg.eigvalsh(h[:, None] * g * h[None, :])[-1]) for g in kin_grams if g.size),
+            default=0.0,
         )
         rise = shrink["rise"] * (min(math.exp(2.0 * SETTLE), KINEMATIC_FAST * a / peak) if peak > 0 else 1.0)
         if rise <= 1.0:
