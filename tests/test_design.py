@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -9,7 +10,9 @@ import numpy as np
 import pytest
 
 import avservo
+from avservo import _core
 from avservo.design import believed_model, image_jacobian
+from avservo.design import gains as gains_rules
 from avservo.design import stiffness as st
 from avservo.design.adaptation import _kinematic_grams
 from avservo.design.loop import _Loop
@@ -286,3 +289,45 @@ def test_a_scenario_with_nothing_uncertain_gets_gains_it_can_run():
     assert sc.gains.l_k > 0 and sc.gains.l_z > 0
     res = avservo.simulate(sc)
     assert res.image_error[-1] < 0.5 * res.image_error[0]
+
+
+@pytest.mark.parametrize("camera", [False, True], ids=["ideal", "60fps-camera"])
+def test_the_image_error_s_linearised_roots_are_minus_the_designed_alpha(camera):
+    """Rule 3's bandwidth against the closed loop itself: with the controller's model exact (its
+    estimate the plant, theta_d the nominal inertials) and the arm at rest on a still desired
+    image, the loop linearised at that equilibrium (adaptation off) has the image error's 2m
+    roots at exactly -alpha (s = qd - qd_r decays apart: Zhat^-1 Jhat s = dxdot + alpha dx), the
+    other n at the damping's rates (rule 2), far faster. Behind a camera alpha is the delay's
+    limit."""
+    sc = avservo.scenario("ur5-triangle")
+    sc.estimate = avservo.ChainEstimate(
+        copy.deepcopy(sc.robot), copy.deepcopy(sc.camera), copy.deepcopy(sc.points), theta_d="nominal"
+    )
+    sc.uncertain = []
+    # x_d = center + r [sin(phase), cos(phase)] held at the initial image
+    sc.trajectory = [
+        avservo.Circle(list(np.asarray(x) - [0.0, 10.0]), 10.0, 0.0, 0.0) for x in sc.initial_image()
+    ]
+    if camera:
+        sc.sampling = avservo.Sampling(control_rate_hz=1000.0, camera=avservo.CameraSensor())
+    sc.gains = avservo.design_gains(sc)
+    alpha = float(sc.gains.alpha)
+    assert (alpha < 20.0) == camera  # the camera's delay, not the ceiling, sets it behind one
+    loop = _core.LinearLoop("chain", sc._run_core())
+    n, nd, nk, nz = loop.layout()
+    assert (n, nk, nz) == (6, 0, 0)
+    s0 = np.asarray(loop.x0(), dtype=float)
+    lin = loop.at(0.0, s0, np.zeros_like(s0), (False, False, False), False)
+    assert np.abs(np.asarray(lin["f0"])[: 2 * n]).max() < 1e-9  # an equilibrium
+    roots = np.sort(np.linalg.eigvals(np.asarray(lin["a"])[: 2 * n, : 2 * n]).real)
+    slow, fast = roots[n:], roots[:n]
+    assert np.allclose(slow, -alpha, rtol=1e-6), (slow, alpha)
+    # s's roots: K_s = (1 - split) lambda_f M damps every joint, the image gain adds up to
+    # split lambda_f, so they lie in [-lambda_f, -(1 - split) lambda_f] (rule 2)
+    split = gains_rules.CAMERA_SPLIT if camera else gains_rules.SPLIT
+    lam_f = -fast.min()
+    assert fast.max() <= -(1.0 - split) * lam_f * (1.0 - 1e-6), (fast, split)
+    if camera:  # behind a camera the damping is the separation above the image bandwidth
+        assert lam_f == pytest.approx(gains_rules.SEPARATION * alpha, rel=1e-6)
+    else:
+        assert lam_f >= gains_rules.SEPARATION * alpha

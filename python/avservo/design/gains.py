@@ -159,8 +159,9 @@ def design_gains(
     3. **Tracking.** ``alpha = min(lambda_f / separation, alpha_max, PHASE / tau)`` (1/s), with
        ``tau`` the image feedback's delay (:attr:`LoopTiming.image_delay`: latency, half a frame
        and half a control period) and :data:`PHASE` 0.15 rad the phase the image loop may lose
-       to it at its bandwidth. ``Kp = alpha Kv``, so the image error's linearised roots are
-       ``-alpha`` and ``-(lambda_f - alpha)``.
+       to it at its bandwidth. ``Kp = alpha Kv``, so with an exact model at rest the image error's
+       linearised roots are ``-alpha`` and ``s = qd - qd_r``'s lie in ``[-lambda_f, -(1 - split)
+       lambda_f]`` (tests/test_design.py asserts both against the linearised loop).
     4. **Actuators.** Where the model carries efforts (:attr:`avservo.Joint.effort`) or the
        loop has torque limits (``sampling.actuators``), the smaller of the two, ``lambda_f``
        and ``alpha`` shrink together until
