@@ -123,29 +123,20 @@ __all__ = [
 
 
 #: What ``import avservo`` leaves to first use, so that it needs neither matplotlib, MuJoCo nor
-#: OpenCV and stays quick: a name -> (its module, the attribute of it, None for the module).
-_LAZY = {
-    "plot": (".plot", None),
-    "animate": (".plot.animate", None),
-    "vision": (".vision", None),
-    "plants": (".plants.mujoco", ".plants"),
-    "DetectionLog": (".vision", "DetectionLog"),
-}
+#: OpenCV and stays quick: the modules, and the one name of a module (its module) it exports.
+_LAZY_MODULES = {"plot": ".plot", "animate": ".plot.animate", "vision": ".vision", "plants": ".plants"}
+_LAZY_NAMES = {"DetectionLog": ".vision"}
 
 
 def __getattr__(name: str):
-    if name in _LAZY:
-        import importlib
+    import importlib
 
-        module, attr = _LAZY[name]
-        mod = importlib.import_module(module, __name__)
-        if attr is None:
-            return mod
-        if attr.startswith("."):
-            return importlib.import_module(attr, __name__)
-        return getattr(mod, attr)
+    if name in _LAZY_MODULES:
+        return importlib.import_module(_LAZY_MODULES[name], __name__)
+    if name in _LAZY_NAMES:
+        return getattr(importlib.import_module(_LAZY_NAMES[name], __name__), name)
     raise AttributeError(f"module 'avservo' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:
-    return sorted({*globals(), *_LAZY})
+    return sorted({*globals(), *_LAZY_MODULES, *_LAZY_NAMES})

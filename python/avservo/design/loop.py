@@ -12,6 +12,7 @@ from numpy.typing import NDArray
 
 from .. import _core
 from .._errors import DivergenceError
+from ..config.baselines import ADAPTIVE_VARIANTS
 
 #: The pilot run: this many steps of the scenario, integrated at 1 / PILOT_REFINE of its step.
 PILOT_STEPS = 40
@@ -161,11 +162,8 @@ class _Loop:
         return np.asarray(_core.chain_inertia(self.chain, list(q)))
 
 
-_ADAPT = {
-    "paper": (True, True, True),
-    "no_adaptation": (False, False, False),
-    "fixed_depth": (True, True, False),
-}
+#: Which adaptation laws each variant runs, as (dynamics, kinematics, depth) flags for the core.
+_ADAPT = {k: (v["dynamics"], v["kinematics"], v["depth"]) for k, v in ADAPTIVE_VARIANTS.items()}
 
 
 def _core_dict(sc: Any) -> dict[str, Any]:

@@ -11,7 +11,10 @@ from typing import Any
 
 from .. import _core
 from .._errors import DivergenceError
+from ..config.rendered import RenderedCamera
 from ..config.scenario import Scenario
+from ..design.messages import explain_divergence, refuse_early_divergence
+from ..design.null_space import explain_singular
 from .prepare import Controller, is_avservo
 from .result import SimResult
 
@@ -38,9 +41,6 @@ def keep_partial(
 def explain(e: DivergenceError, sc: Scenario, controller: Any, report: Any) -> None:
     """Adds to a divergence's ``cause`` what the stability check and the null-space analysis
     make of it."""
-    from ..design.messages import explain_divergence
-    from ..design.null_space import explain_singular
-
     if isinstance(controller, str):
         explain_divergence(e, sc, controller, report)
     explain_singular(e, sc)
@@ -64,8 +64,6 @@ def _call(
             raise errors[0] from None  # the callback's own exception, not the core's
         if isinstance(e, DivergenceError):
             if sc.sampling is not None:
-                from ..design.messages import refuse_early_divergence
-
                 refuse_early_divergence(e, sc, report)
             explain(e, sc, ctl.given, report)
         keep_partial(e, sc, t0, ctl.name, label)
@@ -128,6 +126,4 @@ def _external_plant(sc: Scenario, plant: Any) -> tuple[Any, str]:
 
 def _rendered(sc: Any) -> bool:
     """Whether the scenario's camera is an :class:`avservo.RenderedCamera`."""
-    from ..config.rendered import RenderedCamera
-
     return isinstance(sc.sampling.camera, RenderedCamera)

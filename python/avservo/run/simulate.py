@@ -6,7 +6,10 @@ from __future__ import annotations
 from typing import Any
 
 from .. import _convert as cv
+from ..config.baselines import ADAPTIVE_VARIANTS
 from ..config.scenario import Scenario
+from ..design.memory import check_run
+from ..design.stiffness import _check
 from .loops import run_continuous, run_sampled
 from .prepare import Controller, is_avservo, prepare
 from .result import SimResult
@@ -86,14 +89,9 @@ def stability_check(sc: Scenario, ctl: Controller, plant: Any, check: bool, ever
     applicable: the baselines have their own laws, MuJoCo's plant is not avservo's), on a
     validated scenario. The run's memory estimate is checked first (the pilot runs of the
     check would otherwise meet the limit under another name)."""
-    from ..design.loop import _ADAPT
-    from ..design.stiffness import _check
-
     given = ctl.given
-    if not check or not is_avservo(plant) or not (isinstance(given, str) and given in _ADAPT):
+    if not check or not is_avservo(plant) or not (isinstance(given, str) and given in ADAPTIVE_VARIANTS):
         return None
-    from ..design.memory import check_run
-
     check_run(sc, every)
     # the scenario's own first seconds behind a camera are the run's own: the run, not the
     # check, runs them (a divergence there is refused as the check would, in run_sampled)
