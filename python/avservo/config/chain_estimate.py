@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 
@@ -14,11 +14,9 @@ from .. import _convert as cv
 from .. import ranges as rg
 from .._errors import ConfigError
 from .._strict import strict
+from ..models.chain import SerialChain
+from ..models.parts import Joint, Link
 from ..models.pinhole import FeaturePoint, PinholeCamera, _points_to_core
-
-if TYPE_CHECKING:  # pragma: no cover
-    from ..models.chain import SerialChain
-
 
 #: Group names accepted in :attr:`avservo.Scenario.uncertain` (single names are listed there).
 UNCERTAIN_GROUPS = (
@@ -30,12 +28,6 @@ UNCERTAIN_GROUPS = (
     "principal_point",
     "intrinsics",
 )
-
-
-def _serial_chain_cls() -> type:
-    from ..models.chain import SerialChain
-
-    return SerialChain
 
 
 _JOINT_FORMS = {
@@ -53,8 +45,6 @@ _LINK_FORMS = {"mass": "a number >= 0", "com": "3 numbers", "inertia": "a 3x3 ma
 def _check_chain_numbers(chain: Any, fld: str) -> None:
     """The number rule of avservo._convert for every number of the chain, by the user's path
     (``robot.joints[2].armature``); shapes and ranges are SerialChain.to_core's to check."""
-    from ..models.parts import Joint, Link
-
     for attr, cls, forms in (("joints", Joint, _JOINT_FORMS), ("links", Link, _LINK_FORMS)):
         items = getattr(chain, attr)
         if not isinstance(items, (list, tuple)):
@@ -87,7 +77,7 @@ def _check_chain_numbers(chain: Any, fld: str) -> None:
 
 def _chain_to_core(chain: Any, fld: str) -> dict[str, Any]:
     """SerialChain.to_core with its fields renamed ``chain.*`` -> ``<fld>.*``."""
-    if not isinstance(chain, _serial_chain_cls()):
+    if not isinstance(chain, SerialChain):
         raise cv._fail(fld, "an avservo.SerialChain (e.g. avservo.ur5())", chain)
     _check_chain_numbers(chain, fld)
     try:
@@ -99,7 +89,7 @@ def _chain_to_core(chain: Any, fld: str) -> dict[str, Any]:
 
 
 def _chain_from_core(d: Mapping[str, Any], name: str = "") -> SerialChain:
-    return _serial_chain_cls().from_core(dict(d), name=name)
+    return SerialChain.from_core(dict(d), name=name)
 
 
 def _is_seq(v: Any) -> bool:
