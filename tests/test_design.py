@@ -213,7 +213,10 @@ def test_the_paper_keeps_its_printed_gains_and_the_design_works_on_it_too():
 
     real = realistic_paper_scenario()
     assert real.gains == avservo.design_gains(real)
-    assert real.gains.alpha <= avservo.design.PHASE / (1 / 60 + 0.5 / 60 + 0.5e-3)
+    # the image predicted from the encoders: what stays delayed is the prediction's error
+    assert real.gains.image_prediction == "encoders"
+    delay = 1 / 60 + 0.5 / 60 + 0.5e-3
+    assert real.gains.alpha <= avservo.design.PHASE / (avservo.design.gains.PREDICTION_ERROR * delay)
 
 
 def test_behind_a_camera_the_kinematic_gains_ramp_up_after_the_transient():
@@ -236,7 +239,10 @@ def test_behind_a_camera_the_kinematic_gains_ramp_up_after_the_transient():
     assert np.allclose(lz[: len(g.l_k)] / unit[: len(g.l_k)], lz[0] / unit[0])  # one relative gain
     h = np.sqrt(g.kv * lz)
     peak = max(np.linalg.eigvalsh(h[:, None] * m * h[None, :])[-1] for m in grams)
-    assert 0.2 * design.KINEMATIC_FAST * g.alpha < peak <= design.KINEMATIC_FAST * g.alpha * (1 + 1e-9)
+    # with the image predicted, the laws learn at the camera's own bandwidth alpha_l
+    alpha_l = min(g.alpha, design.PHASE / design.loop_timing(sc, 3).image_delay)
+    assert alpha_l < g.alpha
+    assert 0.2 * design.KINEMATIC_FAST * alpha_l < peak <= design.KINEMATIC_FAST * alpha_l * (1 + 1e-9)
     held = sc.copy()
     held.gains = dataclasses.replace(
         g, l_k=list(share * np.asarray(g.l_k)), l_z=list(share * np.asarray(g.l_z)), ramp=None
@@ -310,7 +316,8 @@ def test_the_image_error_s_linearised_roots_are_minus_the_designed_alpha(camera)
     ]
     if camera:
         sc.sampling = avservo.Sampling(control_rate_hz=1000.0, camera=avservo.CameraSensor())
-    sc.gains = avservo.design_gains(sc)
+    # behind the camera on its frames as they are: rule 3's delay term at d = 1
+    sc.gains = avservo.design_gains(sc, image_prediction="none" if camera else None)
     alpha = float(sc.gains.alpha)
     assert (alpha < 20.0) == camera  # the camera's delay, not the ceiling, sets it behind one
     loop = _core.LinearLoop("chain", sc._run_core())

@@ -99,7 +99,8 @@ def test_designed_gains_follow_the_camera(camera):
     sc.sampling.encoders = Encoders()
     g = avservo.design_gains(sc)
     delay = camera._to_core()["latency"] + 0.5 / camera.rate_hz + 0.5e-3
-    assert g.alpha <= avservo.design.PHASE / delay * (1 + 1e-12)
+    assert g.image_prediction == "encoders"
+    assert g.alpha <= avservo.design.PHASE / (avservo.design.gains.PREDICTION_ERROR * delay) * (1 + 1e-12)
     sc.gains = g
     res = avservo.simulate(sc)  # passes the check
     assert np.all(np.isfinite(res.image_error))

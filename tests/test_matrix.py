@@ -30,6 +30,9 @@ def _short(name: str, sampled: bool) -> avservo.Scenario:
         sc.sampling = avservo.Sampling(control_rate_hz=2000.0, substeps=2)
     if not sampled:
         sc.sampling = None
+        # the realistic presets predict the image behind their camera: without one there is
+        # nothing to predict (refused otherwise: tests/test_image_prediction.py)
+        sc.gains.image_prediction = "none"
     return sc
 
 
@@ -119,6 +122,7 @@ def test_standalone_controller_reproduces_the_loop(name):
     loop applied at its first update (ideal sensors: the measurement is the state)."""
     sc = _short(name, True)
     sc.sampling.camera = sc.sampling.encoders = sc.sampling.actuators = None
+    sc.gains.image_prediction = "none"
     res = avservo.simulate(sc, check_stiffness=False)
     ctl = avservo.AdaptiveController(sc)
     est = ctl.estimates

@@ -56,9 +56,12 @@ def _with_estimates(res: avservo.SimResult, **est: np.ndarray) -> avservo.SimRes
 
 
 def _measured(res: avservo.SimResult) -> tuple[np.ndarray, ...]:
-    """q, qd, x, xdot as the controller measured them."""
+    """q, qd, x, xdot as the controller's law used them (behind a camera with the image
+    prediction, the predicted image and velocity)."""
     if res.q_meas is None:
         return res.q, res.qd, res.x, res.xdot
+    if res.x_pred is not None:
+        return res.q_meas, res.qd_meas, res.x_pred, res.xdot_pred
     return res.q_meas, res.qd_meas, res.x_meas, res.xdot_meas
 
 
@@ -83,7 +86,9 @@ def test_the_true_estimates_predict_the_plant_exactly(runs, name):
     res = runs[name]
     exact = _with_estimates(res, **res.truth)
     if res.q_meas is not None:
-        exact = dataclasses.replace(exact, q_meas=res.q, qd_meas=res.qd, x_meas=res.x, xdot_meas=res.xdot)
+        exact = dataclasses.replace(
+            exact, q_meas=res.q, qd_meas=res.qd, x_meas=res.x, xdot_meas=res.xdot, x_pred=None, xdot_pred=None
+        )
     pred = exact.prediction()
     scale = np.abs(pred.required).max()
     assert scale > 1.0

@@ -465,8 +465,10 @@ def test_chain_controller_and_callback_values():
 def test_a_bad_value_in_a_batch_or_sweep_is_named_by_its_run():
     sc = _paper()
     sc.sampling = None
+    sc.gains.image_prediction = "none"  # nothing to predict without the camera
     bad = _paper()
     bad.sampling = None
+    bad.gains.image_prediction = "none"
     bad.q0 = (x for x in [0.3, -0.6, 0.6])
     with pytest.raises(avservo.ConfigError) as ei:
         avservo.simulate_many([sc, bad])

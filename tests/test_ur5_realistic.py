@@ -108,6 +108,7 @@ def test_the_retuned_gains_keep_V_non_increasing_where_the_proof_applies():
     # scenario and gains without the sampled loop
     sc = preset()
     sc.sampling = None
+    sc.gains.image_prediction = "none"  # no camera, nothing to predict
     r = avservo.simulate(sc)
     assert r.lyapunov_increase() <= V_RTOL
     assert worst_error(r)[r.t >= 10.0].max() < 1.0  # measured: 0.49 px

@@ -288,3 +288,14 @@ def depth_velocity(value: Any, field: str) -> bool:
     if value not in ("measured", "desired") or not isinstance(value, str):
         raise _fail(field, "'measured' (the paper's (23)) or 'desired' (xd_d in Y_z)", value)
     return value == "desired"
+
+
+def image_prediction(value: Any, field: str) -> bool:
+    """A gains' ``image_prediction`` ("none" or "encoders") as the core's flag."""
+    if value not in ("none", "encoders") or not isinstance(value, str):
+        raise _fail(
+            field,
+            "'none' (the camera's frames as they are) or 'encoders' (predicted to the control instant)",
+            value,
+        )
+    return value == "encoders"

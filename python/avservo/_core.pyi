@@ -106,8 +106,23 @@ class Controller:
         theta_k: _F64,
         theta_z: _F64,
     ) -> _Outputs: ...
-    def step(self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> _Outputs: ...
-    def step_into(self, out: Any, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float) -> None:
+    def step(
+        self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float, frame_time: float | None = None
+    ) -> _Outputs: ...
+    def predict_behind(self, latency: float, rate_hz: float, period: float) -> None:
+        """Turns on the image prediction from the encoders for a camera of ``latency`` (s) and
+        ``rate_hz`` at a control ``period`` (s)."""
+    def step_into(
+        self,
+        out: Any,
+        t: float,
+        q: _F64,
+        qd: _F64,
+        x: _F64,
+        xdot: _F64,
+        dt: float,
+        frame_time: float | None = None,
+    ) -> None:
         """``step``, the outputs written into the arrays of ``out`` (an avservo.ControlOutput;
         the paper's z_hat replaced); ``out`` is checked first (ConfigError naming "out.<field>")."""
     def estimates(self) -> dict[str, _F64]: ...
@@ -275,8 +290,9 @@ class LinearLoop:
     def at(
         self, t: float, state: _F64, side: _F64, adapt: tuple[bool, bool, bool], sampled: bool
     ) -> dict[str, _F64]:
-        """The Jacobians ``a``, ``jc`` (and with ``sampled`` ``jp``, ``jm``, ``g``) and the values
-        ``f0``, ``u0``, ``rates0``, ``x0``, ``xdot0`` at ``state``."""
+        """The Jacobians ``a``, ``jc`` (and with ``sampled`` ``jp``, ``jm``, ``g`` and the
+        controller's image Jacobian ``p_hat`` = Zhat^-1 Jhat) and the values ``f0``, ``u0``,
+        ``rates0``, ``x0``, ``xdot0`` at ``state``."""
 
 class Learning:
     """A scenario's controller and plant, to re-evaluate the rows of one of its runs."""

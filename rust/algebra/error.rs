@@ -79,6 +79,8 @@ pub enum Cause {
     /// An external plant (a physics engine driven through [`crate::plants::plant::SteppedPlant`])
     /// failed to observe or step.
     ExternalPlant,
+    /// A controller was run before the set-up it needs (Rust API misuse; the sentence says which).
+    Unprepared(&'static str),
     /// MuJoCo counted the named unstable-simulation warning (e.g. `mjWARN_BADQACC`: a NaN, inf
     /// or huge acceleration) during a step; it would reset its state and carry on.
     Mujoco(&'static str),
@@ -131,6 +133,7 @@ impl Cause {
             ),
             Cause::FrameSource => "the camera's frame source gave no frame".to_string(),
             Cause::ExternalPlant => "the external plant failed".to_string(),
+            Cause::Unprepared(what) => what.to_string(),
             Cause::Mujoco(warning) => format!(
                 "MuJoCo reported an unstable simulation ({warning}) and would reset its state \
                  (the torque or the model drove it beyond what its integrator resolves)"

@@ -16,5 +16,6 @@ pub mod baselines;
 pub mod multi;
 pub mod paper;
 pub mod paper_model;
+pub mod predict;
 pub mod sampled;
 pub mod tracker;

@@ -49,6 +49,9 @@ pub struct Gains {
     pub ramp: tracker::Ramp,
     /// The depth law's regressor velocity (see [`tracker::Gains::depth_desired`]).
     pub depth_desired: bool,
+    /// The image measurement predicted from the encoders in the sampled-data loop (see
+    /// [`tracker::Gains::predict_image`]).
+    pub predict_image: bool,
 }
 
 /// Checks that a square matrix is symmetric positive definite (see [`tracker::check_spd`]).
@@ -79,6 +82,7 @@ impl Gains {
             k_s: dyn_matrix(&self.k_s),
             ramp: self.ramp,
             depth_desired: self.depth_desired,
+            predict_image: self.predict_image,
         }
     }
 }
@@ -360,7 +364,24 @@ impl TrackerState {
     /// of the adaptation laws (21)-(23), then the clip of (24). On any error (a non-finite
     /// output, or estimates that would overflow) the estimates stay as they were.
     pub fn step(&mut self, m: &Measurement, dt: f64) -> std::result::Result<ControlOutput, Cause> {
-        let out = self.evaluate(m)?;
+        self.step_with(m, dt, None)
+    }
+
+    /// [`Self::step`] with the kinematic and depth rates given (`adapt`: the rates of theta_k
+    /// and theta_z of another measurement's evaluation, the latency compensation's
+    /// [`crate::control::predict`]: the control law on the predicted image, those laws on the
+    /// camera's velocity); they replace the evaluation's in the step and in the output.
+    pub fn step_with(
+        &mut self,
+        m: &Measurement,
+        dt: f64,
+        adapt: Option<(ThetaK, ThetaZ)>,
+    ) -> std::result::Result<ControlOutput, Cause> {
+        let mut out = self.evaluate(m)?;
+        if let Some((k, z)) = adapt {
+            out.rates.theta_k = k;
+            out.rates.theta_z = z;
+        }
         let e = &self.estimates;
         let mut next = Estimates {
             theta_d: e.theta_d + out.rates.theta_d * dt,
@@ -379,6 +400,13 @@ impl TrackerState {
         }
         self.estimates = next;
         Ok(out)
+    }
+
+    /// `Jhat` (2 x 3, column-major) and `z_hat` of the last evaluation.
+    pub fn image_jacobian(&self) -> (&[f64], f64) {
+        use crate::control::tracker::CameraModel as _;
+        let cam = &self.tracker.camera;
+        (cam.jhat(&self.ws.camera), cam.z_hat(&self.ws.camera)[0])
     }
 }
 

@@ -7,6 +7,7 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::algebra::error::{Cause, Error, Result};
 use crate::control::paper::{Estimates, Measurement};
+use crate::control::predict::ImagePredictor;
 use crate::control::tracker::{
     CameraModel as CameraSide, DynSizes, MultiEstimates, MultiMeasurement, RobotModel, Sizes,
     Tracker, Workspace,
@@ -32,6 +33,11 @@ pub struct Command {
     /// Joint-space sliding vector s (15)/(37), if the controller has one.
     pub has_s: bool,
     pub s: Vec<f64>,
+    /// Whether the controller predicted the image ([`Controller::predicts`]); then `x_pred`,
+    /// `xdot_pred` (2m each) hold the image and velocity its control law used at this instant.
+    pub has_prediction: bool,
+    pub x_pred: Vec<f64>,
+    pub xdot_pred: Vec<f64>,
 }
 
 impl Command {
@@ -48,6 +54,9 @@ impl Command {
             theta_z: vec![f64::NAN; estimates.2],
             has_s: false,
             s: vec![0.0; n],
+            has_prediction: false,
+            x_pred: vec![0.0; 2 * m],
+            xdot_pred: vec![0.0; 2 * m],
         }
     }
 }
@@ -64,6 +73,16 @@ pub trait Controller {
         period: f64,
         cmd: &mut Command,
     ) -> std::result::Result<(), Cause>;
+    /// The exposure time (s) of the frame the next measurements hold, told by a loop with a
+    /// camera before each update (a controller that predicts the image to the control instant
+    /// reads it; the others ignore it).
+    #[inline]
+    fn frame_exposed(&mut self, _t_exposure: f64) {}
+    /// Whether it predicts the image to the control instant (then every [`Command`] it returns
+    /// has `has_prediction` set, and the loop records the prediction).
+    fn predicts(&self) -> bool {
+        false
+    }
 }
 
 /// What a controller of the paper's fixed sizes (3 joints, 1 point) returns.
@@ -167,6 +186,11 @@ pub struct AdaptiveSampled<R: RobotModel, C: CameraSide<R>, S: Sizes> {
     pub theta_z: Vec<f64>,
     pub adaptation: Adaptation,
     ws: Workspace<R, C, S>,
+    /// The latency compensation (`gains.predict_image`), once [`Self::behind`] has sized it.
+    predictor: Option<ImagePredictor>,
+    /// With the predictor: the kinematic and depth rates of the adaptation's measurement.
+    rate_k: Vec<f64>,
+    rate_z: Vec<f64>,
 }
 
 impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
@@ -210,7 +234,33 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
             theta_z: theta_z.to_vec(),
             adaptation,
             ws,
+            predictor: None,
+            rate_k: vec![0.0; nk],
+            rate_z: vec![0.0; nz],
         })
+    }
+
+    /// Readies the controller for the loop it will run in, at control `period` (s) behind a
+    /// camera of `(latency (s), frame rate (Hz))`, or `None` for exact measurements: with
+    /// `gains.predict_image`, the [`ImagePredictor`] sized for the camera's latency and frame
+    /// period; refused without a camera (there is no delay to compensate: the setting would
+    /// have no effect).
+    pub fn behind(&mut self, camera: Option<(f64, f64)>, period: f64) -> Result<()> {
+        if !self.tracker.gains.predict_image {
+            self.predictor = None;
+            return Ok(());
+        }
+        let Some((latency, rate_hz)) = camera else {
+            return Err(Error::config(
+                "gains.image_prediction",
+                "'none' without a camera sensor (the prediction compensates a camera's latency: set sampling.camera, or image_prediction = 'none')",
+                "'encoders'",
+            ));
+        };
+        let DynSizes { n, m, .. } = self.tracker.dims();
+        let span = latency + 2.0 / rate_hz;
+        self.predictor = Some(ImagePredictor::new(n, m, span, period)?);
+        Ok(())
     }
 }
 
@@ -232,7 +282,37 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
             theta_k: &self.theta_k,
             theta_z: &self.theta_z,
         };
-        self.tracker.run(m, &est, &mut self.ws)?;
+        match self.predictor.as_mut() {
+            Some(p) => {
+                p.predict(m.t, m.q, m.qd, m.x, m.xdot);
+                let (x, xdot) = p.measurement();
+                // the adaptation laws (22)-(23)/(42)-(43) on the predicted image and the
+                // camera's velocity: P qd is the estimates' own output, and in the laws that
+                // estimate P it would teach them their own prediction (they drift until P qd
+                // matches the desired velocity, not the image's)
+                let am = MultiMeasurement { x, ..*m };
+                self.tracker.run(&am, &est, &mut self.ws)?;
+                self.rate_k.copy_from_slice(self.ws.rate_k());
+                self.rate_z.copy_from_slice(self.ws.rate_z());
+                // the control law (13)-(21)/(36)-(41) on the predicted image and velocity
+                let pm = MultiMeasurement { x, xdot, ..*m };
+                self.tracker.run(&pm, &est, &mut self.ws)?;
+                cmd.has_prediction = true;
+                cmd.x_pred.copy_from_slice(x);
+                cmd.xdot_pred.copy_from_slice(xdot);
+                let cam = &self.ws.camera;
+                p.learn(
+                    self.tracker.camera.jhat(cam),
+                    self.tracker.camera.z_hat(cam),
+                );
+            }
+            None if self.tracker.gains.predict_image => {
+                return Err(Cause::Unprepared(
+                    "gains.predict_image is on but the controller does not know the camera's timing (call AdaptiveSampled::behind before the loop)",
+                ));
+            }
+            None => self.tracker.run(m, &est, &mut self.ws)?,
+        }
         let ws = &self.ws;
         cmd.u.copy_from_slice(ws.u());
         cmd.x_d.copy_from_slice(ws.x_d());
@@ -254,13 +334,28 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
         if a.dynamics {
             euler(&mut self.theta_d, ws.rate_d());
         }
+        let (rk, rz) = match self.predictor {
+            Some(_) => (&self.rate_k[..], &self.rate_z[..]),
+            None => (ws.rate_k(), ws.rate_z()),
+        };
         if a.kinematics {
-            euler(&mut self.theta_k, ws.rate_k());
+            euler(&mut self.theta_k, rk);
         }
         if a.depth {
-            euler(&mut self.theta_z, ws.rate_z());
+            euler(&mut self.theta_z, rz);
             self.tracker.bounds.clip(&mut self.theta_z);
         }
         Ok(())
+    }
+
+    #[inline]
+    fn frame_exposed(&mut self, t_exposure: f64) {
+        if let Some(p) = self.predictor.as_mut() {
+            p.set_frame_time(t_exposure);
+        }
+    }
+
+    fn predicts(&self) -> bool {
+        self.predictor.is_some()
     }
 }

@@ -46,6 +46,10 @@ pub struct Linearisation {
     pub jp: DMatrix<f64>,
     pub jm: DMatrix<f64>,
     pub g: DMatrix<f64>,
+    /// With `sampled`: the controller's image Jacobian `Zhat^-1 Jhat` (8)/(32) at the state
+    /// (2m x n), what its latency compensation (`gains.predict_image`,
+    /// [`crate::control::predict::ImagePredictor`]) carries the held frame forward by.
+    pub p_hat: DMatrix<f64>,
 }
 
 /// The difference step of component `v`.
@@ -168,7 +172,8 @@ where
             &mut x0,
             &mut xdot0,
         );
-        let (mut jp, mut jm, mut g) = (
+        let (mut jp, mut jm, mut g, mut p_hat) = (
+            DMatrix::zeros(0, 0),
             DMatrix::zeros(0, 0),
             DMatrix::zeros(0, 0),
             DMatrix::zeros(0, 0),
@@ -230,6 +235,25 @@ where
                 Ok(())
             })
             .map_err(fail)?;
+            let est = MultiEstimates {
+                theta_d: &s[l.td()],
+                theta_k: &s[l.tk()],
+                theta_z: &s[l.tz()],
+            };
+            let meas = MultiMeasurement {
+                t,
+                q: &s[..n],
+                qd: &s[n..2 * n],
+                x: &x0,
+                xdot: &xdot0,
+            };
+            self.tracker.run(&meas, &est, ctl).map_err(fail)?;
+            let cam = &ctl.camera;
+            let (jh, zh) = (
+                self.tracker.camera.jhat(cam),
+                self.tracker.camera.z_hat(cam),
+            );
+            p_hat = DMatrix::from_fn(m2, n, |r, j| jh[j * m2 + r] / zh[r / 2]);
         }
         Ok(Linearisation {
             f0,
@@ -242,6 +266,7 @@ where
             jp,
             jm,
             g,
+            p_hat,
         })
     }
 }

@@ -31,6 +31,15 @@ pub struct Sampling {
 }
 
 impl Sampling {
+    /// The camera's `(latency (s), frame rate (Hz))`, None for exact image measurements (what
+    /// [`crate::control::sampled::AdaptiveSampled::behind`] sizes its latency compensation by).
+    pub fn camera_timing(&self) -> Option<(f64, f64)> {
+        match &self.camera {
+            CameraModel::Real(c) => Some((c.latency, c.rate_hz)),
+            CameraModel::Ideal => None,
+        }
+    }
+
     /// Checks the settings for a plant of `n` joints.
     pub fn validate(&self, n: usize) -> Result<()> {
         if !(self.period.is_finite() && self.period > 0.0) {
@@ -75,6 +84,11 @@ pub struct SampledRecord {
     pub qd_meas: Vec<f64>,
     /// The commanded torque, before the actuator limits (n per row).
     pub u_cmd: Vec<f64>,
+    /// With a controller that predicts the image to the control instant
+    /// ([`Controller::predicts`]): the image and velocity its control law used (2m each per
+    /// row); empty otherwise.
+    pub x_pred: Vec<f64>,
+    pub xdot_pred: Vec<f64>,
     /// Per joint: number of control periods in which the command was clipped.
     pub saturated: Vec<usize>,
 }
@@ -290,7 +304,8 @@ impl<P: PlantModel> SampledSim<P> {
         let n_per = self.n_periods;
         let (n, m) = (self.plant.dof(), self.plant.n_points());
         let dims = ctl.n_estimates();
-        let columns = SampledRecord::columns(n, m, dims);
+        let predicts = ctl.predicts();
+        let columns = SampledRecord::columns(n, m, dims) + if predicts { 4 * m } else { 0 };
         let empty = || SampledRecord {
             saturated: vec![0; n],
             ..SampledRecord::default()
@@ -314,6 +329,21 @@ impl<P: PlantModel> SampledSim<P> {
             Ok(r) => r,
             Err(e) => return failed(e),
         };
+        if predicts {
+            use crate::loops::memory::reserve_rows as r;
+            let reserved =
+                r(&mut rec.x_pred, n_per + 1, 2 * m, "the recorded x_pred").and_then(|_| {
+                    r(
+                        &mut rec.xdot_pred,
+                        n_per + 1,
+                        2 * m,
+                        "the recorded xdot_pred",
+                    )
+                });
+            if let Err(e) = reserved {
+                return failed(e);
+            }
+        }
         let mut rng = Rng::new(s.seed);
         // (slices of another length compare unequal too)
         if plant.q() != self.q0.as_slice() || plant.qd() != self.qd0.as_slice() {
@@ -378,6 +408,7 @@ impl<P: PlantModel> SampledSim<P> {
                 if let Some((xr, xdr)) = c.reading() {
                     xm.copy_from_slice(xr);
                     xdm.copy_from_slice(xdr);
+                    ctl.frame_exposed(c.held_exposure());
                 }
             }
             qm.copy_from_slice(plant.q());
@@ -573,5 +604,9 @@ impl SampledRecord {
         self.q_meas.extend_from_slice(meas.q);
         self.qd_meas.extend_from_slice(meas.qd);
         self.u_cmd.extend_from_slice(&cmd.u);
+        if cmd.has_prediction {
+            self.x_pred.extend_from_slice(&cmd.x_pred);
+            self.xdot_pred.extend_from_slice(&cmd.xdot_pred);
+        }
     }
 }

@@ -410,6 +410,12 @@ impl CameraState {
         }
     }
 
+    /// The exposure time of the held frame (s; NaN before the first).
+    #[inline]
+    pub fn held_exposure(&self) -> f64 {
+        self.held_exposure
+    }
+
     /// The held frame and the estimated image velocity (2m each), once a frame has been
     /// delivered.
     #[inline]

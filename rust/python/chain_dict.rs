@@ -247,6 +247,16 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
             })?,
             None => false,
         },
+        predict_image: match opt_item(&g, "predict_image") {
+            Some(o) => o.extract().map_err(|_| {
+                bad(
+                    "gains.image_prediction",
+                    "'none' or 'encoders'",
+                    describe(&o),
+                )
+            })?,
+            None => false,
+        },
     };
     let b = item(d, "bounds", f)?;
     let bounds = if let Some(r) = opt_item(&b, "relative") {
@@ -359,6 +369,7 @@ pub(super) fn scenario_py(py: Python<'_>, s: &ChainScenario) -> PyResult<Py<PyAn
     let r = s.gains.ramp;
     g.set_item("ramp", (r.start, r.end, r.from))?;
     g.set_item("depth_desired", s.gains.depth_desired)?;
+    g.set_item("predict_image", s.gains.predict_image)?;
     d.set_item("gains", g)?;
     let b = PyDict::new(py);
     match &s.bounds {

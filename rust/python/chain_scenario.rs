@@ -195,6 +195,8 @@ fn chain_simulate_sampled(
         adaptive.adaptation(),
     )
     .map_err(e)?;
+    ctl.behind(sampling.camera_timing(), sampling.period)
+        .map_err(e)?;
     let ss = crate::loops::sampled::SampledSim::build(
         own,
         sampling,

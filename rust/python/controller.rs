@@ -18,6 +18,7 @@ use super::paper::ControllerCfg;
 use crate::algebra::error::{Cause, Error};
 use crate::control::multi::{MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
 use crate::control::paper::{ControlOutput, Estimates, Measurement, TrackerState};
+use crate::control::predict::ImagePredictor;
 
 const PAPER: Layout = Layout {
     n: 3,
@@ -73,6 +74,18 @@ fn paper_measurement(
 #[pyclass(module = "avservo._core", name = "Controller")]
 pub(super) struct PyController {
     kind: Kind,
+    /// The latency compensation (`gains.image_prediction`), once `predict_behind` has sized it.
+    predict: Option<Box<Predict>>,
+}
+
+/// The image predicted from the encoders between frames (`crate::control::predict`), and the
+/// kinematic and depth rates of the adaptation's measurement (the predicted image, the
+/// camera's velocity): the same split as the sampled loop's
+/// (`crate::control::sampled::AdaptiveSampled`).
+struct Predict {
+    p: ImagePredictor,
+    rate_k: Vec<f64>,
+    rate_z: Vec<f64>,
 }
 
 enum Kind {
@@ -106,16 +119,79 @@ impl PyController {
         x: &Bound<'py, PyAny>,
         xdot: &Bound<'py, PyAny>,
         dt: &Bound<'py, PyAny>,
+        frame_time: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        match &mut self.kind {
-            Kind::Paper(s) => {
+        let frame_time = match (&self.predict, frame_time) {
+            (Some(_), Some(f)) => Some(real(f, "frame_time")?),
+            (Some(_), None) => return Err(super::controller_call::unconverted("frame_time")),
+            (None, _) => None,
+        };
+        match (&mut self.kind, self.predict.as_deref_mut(), frame_time) {
+            (Kind::Paper(s), Some(pr), Some(ft)) => {
+                let m = paper_measurement(t, q, qd, x, xdot)?;
+                let dt = period(dt)?;
+                let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
+                let err = |c: Cause| to_pyerr(py, c.at(m.t), None);
+                pr.p.set_frame_time(ft);
+                pr.p.predict(
+                    m.t,
+                    m.q.as_slice(),
+                    m.qd.as_slice(),
+                    m.x.as_slice(),
+                    m.xdot.as_slice(),
+                );
+                let (xp, xdp) = pr.p.measurement();
+                let am = Measurement {
+                    x: Vector2::from_column_slice(xp),
+                    ..m
+                };
+                let pm = Measurement {
+                    xdot: Vector2::from_column_slice(xdp),
+                    ..am
+                };
+                let oa = s.evaluate(&am).map_err(err)?;
+                let rates = (oa.rates.theta_k, oa.rates.theta_z);
+                let o = s.step_with(&pm, dt, Some(rates)).map_err(err)?;
+                let (jh, zh) = s.image_jacobian();
+                pr.p.learn(jh, &[zh]);
+                emit(py, &PAPER, dst, &paper_fields(&o))
+            }
+            (Kind::Paper(s), _, _) => {
                 let m = paper_measurement(t, q, qd, x, xdot)?;
                 let dt = period(dt)?;
                 let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
                 let o = s.step(&m, dt).map_err(|c| to_pyerr(py, c.at(m.t), None))?;
                 emit(py, &PAPER, dst, &paper_fields(&o))
             }
-            Kind::Chain(c) => {
+            (Kind::Chain(c), Some(pr), Some(ft)) => {
+                let t = c.read_measurement(t, q, qd, x, xdot)?;
+                let dt = period(dt)?;
+                let dst = out
+                    .map(|o| OutArrays::borrow(py, o, &c.layout))
+                    .transpose()?;
+                pr.p.set_frame_time(ft);
+                let b = &mut c.buf;
+                pr.p.predict(t, &b.q, &b.qd, &b.x, &b.xdot);
+                let (xp, xdp) = pr.p.measurement();
+                // the kinematic and depth laws on the predicted image and the camera's velocity
+                b.x.copy_from_slice(xp);
+                c.run(py, t, false)?;
+                pr.rate_k.copy_from_slice(c.ws.rate_k());
+                pr.rate_z.copy_from_slice(c.ws.rate_z());
+                // the control law on the predicted image and velocity
+                c.buf.xdot.copy_from_slice(xdp);
+                c.stepped_with(py, t, dt, Some((&pr.rate_k, &pr.rate_z)))?;
+                let cam = &c.ws.camera;
+                use crate::control::tracker::CameraModel as _;
+                pr.p.learn(c.tracker.camera.jhat(cam), c.tracker.camera.z_hat(cam));
+                emit(
+                    py,
+                    &c.layout,
+                    dst,
+                    &c.fields_with(Some((&pr.rate_k, &pr.rate_z))),
+                )
+            }
+            (Kind::Chain(c), _, _) => {
                 let t = c.read_measurement(t, q, qd, x, xdot)?;
                 let dt = period(dt)?;
                 let dst = out
@@ -146,6 +222,7 @@ impl PyController {
         build()
             .map(|s| PyController {
                 kind: Kind::Paper(Box::new(s)),
+                predict: None,
             })
             .map_err(|e| to_pyerr(py, e, None))
     }
@@ -155,6 +232,7 @@ impl PyController {
     fn chain(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
         Ok(PyController {
             kind: Kind::Chain(Box::new(Chain::new(py, scenario)?)),
+            predict: None,
         })
     }
 
@@ -201,8 +279,10 @@ impl PyController {
     }
 
     /// Evaluates at the controller's own estimates and advances them by dt; the outputs as
-    /// `evaluate`'s (the rates before the step).
+    /// `evaluate`'s (the rates before the step). With the image prediction (`predict_behind`),
+    /// `x` is the held frame, exposed at `frame_time`, and `xdot` the camera's velocity estimate.
     #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (t, q, qd, x, xdot, dt, frame_time = None))]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
@@ -212,13 +292,39 @@ impl PyController {
         x: &Bound<'py, PyAny>,
         xdot: &Bound<'py, PyAny>,
         dt: &Bound<'py, PyAny>,
+        frame_time: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        self.advance(py, None, t, q, qd, x, xdot, dt)
+        self.advance(py, None, t, q, qd, x, xdot, dt, frame_time)
+    }
+
+    /// Turns on the image prediction from the encoders (`gains.image_prediction`) for a camera of
+    /// `latency` (s) and `rate_hz` at a control `period` (s): the readings it keeps reach that
+    /// far back.
+    fn predict_behind(
+        &mut self,
+        py: Python<'_>,
+        latency: f64,
+        rate_hz: f64,
+        period: f64,
+    ) -> PyResult<()> {
+        let (n, m, nk, nz) = match &self.kind {
+            Kind::Paper(_) => (3, 1, 6, 3),
+            Kind::Chain(c) => (c.layout.n, c.layout.m, c.layout.nk, c.layout.nz),
+        };
+        let p = ImagePredictor::new(n, m, latency + 2.0 / rate_hz, period)
+            .map_err(|e| to_pyerr(py, e, None))?;
+        self.predict = Some(Box::new(Predict {
+            p,
+            rate_k: vec![0.0; nk],
+            rate_z: vec![0.0; nz],
+        }));
+        Ok(())
     }
 
     /// `step`, writing the outputs into the arrays of `out` (and, for the paper's arm, its
     /// z_hat attribute); returns None.
     #[allow(clippy::too_many_arguments)]
+    #[pyo3(signature = (out, t, q, qd, x, xdot, dt, frame_time = None))]
     fn step_into<'py>(
         &mut self,
         py: Python<'py>,
@@ -229,8 +335,9 @@ impl PyController {
         x: &Bound<'py, PyAny>,
         xdot: &Bound<'py, PyAny>,
         dt: &Bound<'py, PyAny>,
+        frame_time: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        self.advance(py, Some(out), t, q, qd, x, xdot, dt)
+        self.advance(py, Some(out), t, q, qd, x, xdot, dt, frame_time)
     }
 
     /// The current estimates as a dict of arrays (theta_d, theta_k, theta_z).
@@ -373,6 +480,18 @@ impl Chain {
     /// Evaluates at the own estimates and advances them by dt: the Euler step of (41)-(43)
     /// and the clip of (24), committed only if finite.
     fn stepped(&mut self, py: Python<'_>, t: f64, dt: f64) -> PyResult<()> {
+        self.stepped_with(py, t, dt, None)
+    }
+
+    /// [`Self::stepped`] with the kinematic and depth rates given (`adapt`), in place of the
+    /// evaluation's (the latency compensation's split, see [`Predict`]).
+    fn stepped_with(
+        &mut self,
+        py: Python<'_>,
+        t: f64,
+        dt: f64,
+        adapt: Option<(&[f64], &[f64])>,
+    ) -> PyResult<()> {
         self.run(py, t, false)?;
         let (b, w) = (&mut self.buf, &self.ws);
         let advance = |dst: &mut [f64], th: &[f64], r: &[f64]| {
@@ -380,9 +499,10 @@ impl Chain {
                 *d = a + dt * b;
             }
         };
+        let (rk, rz) = adapt.unwrap_or((w.rate_k(), w.rate_z()));
         advance(&mut b.theta_d, &self.theta_d, w.rate_d());
-        advance(&mut b.theta_k, &self.theta_k, w.rate_k());
-        advance(&mut b.theta_z, &self.theta_z, w.rate_z());
+        advance(&mut b.theta_k, &self.theta_k, rk);
+        advance(&mut b.theta_z, &self.theta_z, rz);
         self.tracker.bounds.clip(&mut b.theta_z);
         let all = b.theta_d.iter().chain(&b.theta_k).chain(&b.theta_z);
         if !all.into_iter().all(|v| v.is_finite()) {
@@ -419,12 +539,18 @@ impl Chain {
 
     /// The last evaluation's outputs in the order of [`FIELDS`].
     fn fields(&self) -> [&[f64]; 11] {
+        self.fields_with(None)
+    }
+
+    /// [`Self::fields`] with the kinematic and depth rates given (those the step applied).
+    fn fields_with<'a>(&'a self, adapt: Option<(&'a [f64], &'a [f64])>) -> [&'a [f64]; 11] {
         let w = &self.ws;
+        let (rk, rz) = adapt.unwrap_or((w.rate_k(), w.rate_z()));
         [
             w.u(),
             w.rate_d(),
-            w.rate_k(),
-            w.rate_z(),
+            rk,
+            rz,
             w.qd_r(),
             w.qdd_r(),
             w.s(),

@@ -234,5 +234,9 @@ pub(crate) fn record_dict_sampled(
     d.set_item("q_meas", rows2(py, r.q_meas, n)?)?;
     d.set_item("qd_meas", rows2(py, r.qd_meas, n)?)?;
     d.set_item("u_cmd", rows2(py, r.u_cmd, n)?)?;
+    if !r.x_pred.is_empty() {
+        d.set_item("x_pred", rows3(py, r.x_pred, n, m)?)?;
+        d.set_item("xdot_pred", rows3(py, r.xdot_pred, n, m)?)?;
+    }
     Ok(d.into_any().unbind())
 }

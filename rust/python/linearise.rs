@@ -50,6 +50,7 @@ fn to_dict(py: Python<'_>, l: Linearisation) -> PyResult<Py<PyAny>> {
     d.set_item("jp", matrix(py, &l.jp))?;
     d.set_item("jm", matrix(py, &l.jm))?;
     d.set_item("g", matrix(py, &l.g))?;
+    d.set_item("p_hat", matrix(py, &l.p_hat))?;
     d.set_item("f0", vector(py, l.f0))?;
     d.set_item("u0", vector(py, l.u0))?;
     d.set_item("rates0", vector(py, l.rates0))?;

@@ -84,6 +84,8 @@ pub(crate) struct GainsCfg {
     ramp: (f64, f64, f64),
     /// The depth law's regressor velocity: "measured" or "desired".
     depth_desired: bool,
+    /// The image measurement predicted from the encoders (tracker::Gains::predict_image).
+    predict_image: bool,
 }
 
 #[derive(FromPyObject)]
@@ -139,6 +141,7 @@ impl ControllerCfg {
                 from: g.ramp.2,
             },
             depth_desired: g.depth_desired,
+            predict_image: g.predict_image,
         })
     }
 

@@ -424,6 +424,8 @@ pub(super) fn simulate_sampled(
         adaptive.adaptation(),
     )
     .map_err(e)?;
+    ctl.behind(sampling.camera_timing(), sampling.period)
+        .map_err(e)?;
     let sim = SampledSim::build(
         own,
         sampling,

@@ -77,6 +77,7 @@ impl Scenario {
                 k_s: Matrix3::zeros(),
                 ramp: crate::control::tracker::Ramp::NONE,
                 depth_desired: false,
+                predict_image: false,
             },
             theta_z_bounds: DepthBounds {
                 min: ThetaZ::new(1.3, 0.25, 0.25),

@@ -61,6 +61,7 @@ fn lyapunov_value_is_the_dense_quadratic_form_for_full_and_diagonal_gains() {
                 k_s: DMatrix::zeros(n, n),
                 ramp: avservo::control::tracker::Ramp::NONE,
                 depth_desired: false,
+                predict_image: false,
             };
             let truth = (
                 random(&mut rng, p, -2.0, 2.0),

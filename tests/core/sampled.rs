@@ -1018,3 +1018,63 @@ fn the_controller_refuses_estimates_of_other_sizes_or_non_finite_ones() {
     out_z[0] = 1e6;
     assert_eq!(refusal(d, k, &out_z).0, "bounds");
 }
+
+#[test]
+fn the_image_prediction_needs_the_cameras_timing_and_runs_behind_it() {
+    let mut cs = avservo::runs::chain_scenario::preset("ur5-triangle").unwrap();
+    cs.duration = 0.01;
+    cs.gains.predict_image = true;
+    let (msim, init) = cs.build(None).unwrap();
+    let n = msim.layout.n;
+    let x0 = msim.x0.as_slice().to_vec();
+    let avservo::loops::multisim::MultiSim { plant, tracker, .. } = msim;
+    let make = || {
+        AdaptiveSampled::build(
+            tracker.clone(),
+            init.theta_d.as_slice(),
+            init.theta_k.as_slice(),
+            init.theta_z.as_slice(),
+            Adaptation::ALL,
+        )
+        .unwrap()
+    };
+    let camera = CameraModel::Real(RealCamera {
+        rate_hz: 60.0,
+        latency: 1.0 / 60.0,
+        noise_px: 0.0,
+        quantization_px: 0.0,
+        velocity: DifferenceFilter { cutoff_hz: 15.0 },
+    });
+    let s = Sampling {
+        period: 1e-3,
+        substeps: 2,
+        camera,
+        encoders: EncoderModel::Ideal,
+        actuators: Actuators::unlimited(),
+        seed: 0,
+    };
+    // without a camera there is nothing to predict: refused, naming the field
+    let e = make().behind(None, 1e-3).unwrap_err();
+    assert!(e.to_string().contains("gains.image_prediction"), "{e}");
+    let sim = SampledSim::build(plant, s.clone(), &x0[..n], &x0[n..2 * n], 0.01, None).unwrap();
+    // a controller not told the camera's timing stops at its first update, saying so
+    let out = sim.run(&mut make());
+    let e = out.divergence.expect("refused");
+    assert!(e.to_string().contains("AdaptiveSampled::behind"), "{e}");
+    // told, it runs behind the camera: at t = 0 on the camera's frame (no estimate of the
+    // image Jacobian yet), then on the frame carried forward by the joints' motion
+    let mut ctl = make();
+    ctl.behind(s.camera_timing(), s.period).unwrap();
+    let out = sim.run(&mut ctl);
+    assert!(out.divergence.is_none(), "{:?}", out.divergence);
+    let mut raw = make();
+    raw.tracker.gains.predict_image = false;
+    let plain = sim.run(&mut raw);
+    let (u, u0) = (&out.record.u_cmd, &plain.record.u_cmd);
+    assert_eq!(u[..n], u0[..n]);
+    let last = u.len() - n;
+    let moved = (0..n)
+        .map(|i| (u[last + i] - u0[last + i]).abs())
+        .fold(0.0, f64::max);
+    assert!(moved > 1e-6, "the prediction changed nothing: {moved}");
+}

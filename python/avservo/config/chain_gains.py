@@ -70,6 +70,8 @@ class ChainGains:
     ramp: Any = None
     #: The depth law's regressor velocity, as :attr:`avservo.Gains.depth_velocity`.
     depth_velocity: str = "measured"
+    #: The image measurement behind a camera sensor, as :attr:`avservo.Gains.image_prediction`.
+    image_prediction: str = "none"
 
     def to_core(self, m: int, n: int, prefix: str = "gains") -> dict[str, Any]:
         scale = cv.boolean(self.scale_by_estimate, f"{prefix}.scale_by_estimate")
@@ -84,6 +86,7 @@ class ChainGains:
             "scale_by_estimate": scale,
             "ramp": cv.ramp(self.ramp, f"{prefix}.ramp"),
             "depth_desired": cv.depth_velocity(self.depth_velocity, f"{prefix}.depth_velocity"),
+            "predict_image": cv.image_prediction(self.image_prediction, f"{prefix}.image_prediction"),
         }
 
     @classmethod
@@ -103,6 +106,7 @@ class ChainGains:
             bool(d.get("scale_by_estimate", False)),
             None if tuple(d.get("ramp", (0.0, 0.0, 1.0))) == (0.0, 0.0, 1.0) else tuple(d["ramp"]),
             "desired" if d.get("depth_desired", False) else "measured",
+            "encoders" if d.get("predict_image", False) else "none",
         )
 
 

@@ -114,11 +114,19 @@ class Gains:
     #: non-increasing while the depth estimates' relative error stays below 2 (sqrt 2 - 1),
     #: see docs/loop-design.md).
     depth_velocity: str = "measured"
+    #: Behind a camera sensor (``sampling.camera``): "none" (the controller reads the held,
+    #: delayed frame and the camera's velocity estimate, the paper's measurement) or
+    #: "encoders" (the latency compensation: the held frame carried forward to the control
+    #: instant by the estimated image Jacobian times the joints' motion since its exposure, and
+    #: the image velocity as ``Zhat^-1 Jhat qd``; docs/loop-design.md). Refused without a
+    #: camera sensor. :func:`avservo.design_gains` sets it behind a camera.
+    image_prediction: str = "none"
 
     def _to_core(self, prefix: str = "gains") -> dict[str, Any]:
         return {
             "ramp": cv.ramp(self.ramp, f"{prefix}.ramp"),
             "depth_desired": cv.depth_velocity(self.depth_velocity, f"{prefix}.depth_velocity"),
+            "predict_image": cv.image_prediction(self.image_prediction, f"{prefix}.image_prediction"),
             "k_s": cv.gain(self.k_s, 3, f"{prefix}.k_s", zero_ok=True),
             "kp": cv.gain(self.kp, 2, f"{prefix}.kp"),
             "kv": cv.gain(self.kv, 2, f"{prefix}.kv"),
@@ -383,6 +391,13 @@ class Scenario:
 
             if isinstance(s.camera, RenderedCamera):
                 s.camera._check_scene(self.n_points)
+        if getattr(self.gains, "image_prediction", "none") == "encoders" and (s is None or s.camera is None):
+            raise cv._fail(
+                "gains.image_prediction",
+                "'none' without a camera sensor (the prediction compensates sampling.camera's latency)",
+                "encoders",
+                "there is no camera delay to compensate",
+            )
         # the Courant-like bound of the ranges: at most MAX_TURN_PER_STEP rad per step
         h = cfg["dt"] if samp is None else 1.0 / (samp["control_rate_hz"] * samp["substeps"])
         step = "dt" if samp is None else "1 / (sampling.control_rate_hz x sampling.substeps)"

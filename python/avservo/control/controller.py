@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _convert as cv
 from .. import _core
+from .._errors import ConfigError
 from ..config.scenario import Scenario
 
 __all__ = ["AdaptiveController", "ControlOutput"]
@@ -64,6 +65,9 @@ class AdaptiveController:
     def __init__(self, scenario: Any) -> None:
         if not isinstance(scenario, Scenario):
             raise cv._fail("scenario", "an avservo.Scenario", scenario)
+        #: gains.image_prediction = "encoders": step() carries the held frame to its t by the
+        #: encoders (rust/control/predict.rs), given the frame's exposure time
+        self._predicts = getattr(scenario.gains, "image_prediction", "none") != "none"
         self._chain = scenario.is_chain
         if self._chain:
             # a redundancy callback's own exception is re-raised by the core itself
@@ -73,6 +77,17 @@ class AdaptiveController:
         else:
             self._n, self._m = 3, 1
             self._inner = _core.Controller.paper(scenario._controller_core())
+        if self._predicts:
+            smp = scenario.sampling
+            cam = None if smp is None else smp._to_core()["camera"]
+            if cam is None:
+                raise cv._fail(
+                    "gains.image_prediction",
+                    "'none' without a camera sensor (the prediction compensates sampling.camera's latency)",
+                    scenario.gains.image_prediction,
+                )
+            period = 1.0 / float(smp._to_core()["control_rate_hz"])
+            self._inner.predict_behind(float(cam["latency"]), float(cam["rate_hz"]), period)
         est = self._inner.estimates()
         self._sizes = {k: len(est[k]) for k in ("theta_d", "theta_k", "theta_z")}
         m = self._m
@@ -136,15 +151,32 @@ class AdaptiveController:
         return ControlOutput(*self._inner.evaluate(*args))
 
     def step(
-        self, t: float, q: ArrayLike, qd: ArrayLike, x: ArrayLike, xdot: ArrayLike, dt: float
+        self,
+        t: float,
+        q: ArrayLike,
+        qd: ArrayLike,
+        x: ArrayLike,
+        xdot: ArrayLike,
+        dt: float,
+        frame_time: float | None = None,
     ) -> ControlOutput:
-        """Evaluates at the own estimates, then advances them by dt (s)."""
+        """Evaluates at the own estimates, then advances them by dt (s).
+
+        With ``gains.image_prediction = "encoders"`` (what :func:`avservo.design_gains` sets
+        behind a camera), ``x`` is the camera's held frame, ``frame_time`` (s, required) the time
+        it was exposed, and ``xdot`` the camera's image-velocity estimate: the controller carries
+        the frame to ``t`` by its estimated image Jacobian times the joints' motion since
+        ``frame_time`` (from the ``q`` of its earlier calls), as the sampled loop does
+        (docs/loop-design.md). Without it ``frame_time`` is ignored: ``x`` is the image at ``t``.
+        """
+        if self._predicts and frame_time is None:
+            raise self._no_frame_time()
         try:
-            return ControlOutput(*self._inner.step(t, q, qd, x, xdot, dt))
+            return ControlOutput(*self._inner.step(t, q, qd, x, xdot, dt, frame_time))
         except _core.Unconverted:
             pass
         args = (*self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True))
-        return ControlOutput(*self._inner.step(*args))
+        return ControlOutput(*self._inner.step(*args, self._frame_time(frame_time)))
 
     def step_into(
         self,
@@ -155,6 +187,7 @@ class AdaptiveController:
         x: ArrayLike,
         xdot: ArrayLike,
         dt: float,
+        frame_time: float | None = None,
     ) -> None:
         """:meth:`step`, writing the outputs into ``out`` instead of new arrays: no array is
         made, and nothing is allocated in the core (the call path of a driver at 1 kHz).
@@ -167,13 +200,26 @@ class AdaptiveController:
         :class:`avservo.ConfigError` naming the field (e.g. "out.u"), and, as for every error
         of :meth:`step`, the estimates and ``out`` stay as they were.
         """
+        if self._predicts and frame_time is None:
+            raise self._no_frame_time()
         try:
-            self._inner.step_into(out, t, q, qd, x, xdot, dt)
+            self._inner.step_into(out, t, q, qd, x, xdot, dt, frame_time)
             return
         except _core.Unconverted:
             pass
         args = (*self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True))
-        self._inner.step_into(out, *args)
+        self._inner.step_into(out, *args, self._frame_time(frame_time))
+
+    @staticmethod
+    def _no_frame_time() -> ConfigError:
+        return cv._fail(
+            "frame_time",
+            "the exposure time (s) of the frame x: gains.image_prediction = 'encoders' carries it to t",
+            None,
+        )
+
+    def _frame_time(self, frame_time: Any) -> float | None:
+        return None if not self._predicts else cv.scalar(frame_time, "frame_time")
 
     def new_output(self) -> ControlOutput:
         """A :class:`ControlOutput` of zeros with this controller's shapes, for

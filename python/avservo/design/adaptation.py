@@ -20,6 +20,9 @@ from .picture import _Picture
 
 __all__ = ["ADAPTATION", "DYNAMICS", "ENERGY_ERROR", "GRAVITY", "KINEMATIC_FAST", "NOISE_QD", "SETTLE"]
 
+#: The damping rate per alpha of rule 2 (avservo.design.gains.SEPARATION's default), which
+#: sizes the dynamic adaptation at the bandwidth the estimates learn at.
+SEPARATION = 20.0
 #: The adaptation's relative rate per alpha (a default of :func:`avservo.design_gains`).
 ADAPTATION = 0.5
 #: The dynamic adaptation's squared frequency per alpha kappa_s along the transient (its
@@ -127,6 +130,7 @@ class _Adaptation:
         adaptation: float,
         dynamics: float,
         noise_px: float | None,
+        learn_alpha: float = math.inf,
     ) -> None:
         n, mass = pic.n, pic.mass
         believed = pic.believed
@@ -195,6 +199,9 @@ class _Adaptation:
         self.shrink = {"kin": 1.0, "dyn": 1.0, "rise": 1.0}  # rule 6's factors on l_k, l_z, l_d, the ramp
         self.sigma_min = float(np.linalg.svd(pic.p, compute_uv=False).min())
         self.noise = 0.0 if noise_px is None else noise_px
+        #: the bandwidth the estimates learn at (the camera's frames: with the image predicted
+        #: from the encoders, the camera's own delay still bounds the laws that read them)
+        self.learn_alpha = learn_alpha
 
     def rates(self, lf: float, a: float, kv: float) -> tuple[Any, Any, Any, Any]:
         """(l_k, l_z, l_d, ramp) at the damping rate lf, alpha a and image gain kv."""
@@ -203,12 +210,17 @@ class _Adaptation:
         ks = (1 - self.split) * lf
         nu = a * self.noise / max(self.sigma_min, 1e-300)
         cut = min(1.0, NOISE_QD / nu) if nu > 0 else 1.0
-        ld = shrink["dyn"] * np.maximum(ld_t * a * ks, cut * ld_g * ks * ks) if nd else 1.0
-        k = shrink["kin"] * a / self.al_k
+        # the estimates learn at the bandwidth the camera's frames allow them
+        a_learn = min(a, self.learn_alpha)
+        # (without the prediction the laws' bandwidth is the loop's: a_learn = a, ks_learn = ks)
+        ks_learn = ks if math.isinf(self.learn_alpha) else min(ks, (1 - self.split) * SEPARATION * a_learn)
+        ld_both = np.maximum(ld_t * a_learn * ks_learn, cut * ld_g * ks_learn * ks_learn)
+        ld = shrink["dyn"] * ld_both if nd else 1.0
+        k = shrink["kin"] * a_learn / self.al_k
         # the ramp: once the image error has decayed by exp(-SETTLE) (at SETTLE / alpha), the
         # energy that bounded l_k and l_z is exp(-2 SETTLE) of V(0): the gains rise over the next
         # SETTLE / alpha by up to exp(2 SETTLE), the kinematic loop's fastest mode along the
-        # path (k_v L B B') at most KINEMATIC_FAST alpha
+        # path (k_v L B B') at most KINEMATIC_FAST alpha (alpha within the camera's own delay)
         h = np.sqrt(
             kv * np.concatenate([np.full(nk, lk * k), np.full(len(kin_unit) - nk, lz * k)]) * kin_unit
         )
@@ -216,7 +228,8 @@ class _Adaptation:
             (float(np.linalg.eigvalsh(h[:, None] * g * h[None, :])[-1]) for g in kin_grams if g.size),
             default=0.0,
         )
-        rise = shrink["rise"] * (min(math.exp(2.0 * SETTLE), KINEMATIC_FAST * a / peak) if peak > 0 else 1.0)
+        fast = KINEMATIC_FAST * a_learn
+        rise = shrink["rise"] * (min(math.exp(2.0 * SETTLE), fast / peak) if peak > 0 else 1.0)
         if rise <= 1.0:
             return lk * k, lz * k, ld, None
         return lk * k * rise, lz * k * rise, ld, (SETTLE / a, 2.0 * SETTLE / a, 1.0 / rise)

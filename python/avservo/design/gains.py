@@ -34,6 +34,11 @@ SEPARATION = 20.0
 ALPHA_MAX = 20.0
 #: The phase (rad) the image loop may lose to the camera's delay at its bandwidth alpha.
 PHASE = 0.15
+#: With the image predicted from the encoders (:attr:`avservo.Gains.image_prediction`), the
+#: share of the image motion over the camera's delay that stays delayed: the estimated image
+#: Jacobian's relative error, taken as 1/8 (rule 3; the check of rule 6 reads the loop's own
+#: estimates, and shrinks alpha where they are farther off).
+PREDICTION_ERROR = 0.125
 #: The damping rate's ceiling as a share of 2 pi f_c of the encoders' velocity filter.
 ENCODER_SHARE = 0.2
 #: The image share of the damping with exact image measurements, and behind a camera.
@@ -45,6 +50,8 @@ EFFORT_SHARE = 0.5
 GAIN_MARGIN = 1.5
 #: A plant's passive mode (friction / inertia) at most this share of RK4's real limit.
 PASSIVE_SHARE = 0.5
+#: Rule 6's rounds of shrinking before the design refuses.
+ROUNDS = 16
 
 
 def _passive_modes(pic: _Picture, timing: LoopTiming) -> None:
@@ -128,6 +135,7 @@ def design_gains(
     adaptation: float = ADAPTATION,
     split: float | None = None,
     dynamics: float = DYNAMICS,
+    image_prediction: str | None = None,
 ) -> Any:
     """Gains for ``scenario`` designed for the loop it will run: an :class:`avservo.ChainGains`
     for a chain, an :class:`avservo.Gains`
@@ -156,10 +164,14 @@ def design_gains(
        ``split`` is 0.3 with exact image measurements and :data:`CAMERA_SPLIT` behind a camera,
        whose image velocity is a delayed, filtered difference of frames: there the damping sits
        in the joints, on the encoders.
-    3. **Tracking.** ``alpha = min(lambda_f / separation, alpha_max, PHASE / tau)`` (1/s), with
-       ``tau`` the image feedback's delay (:attr:`LoopTiming.image_delay`: latency, half a frame
-       and half a control period) and :data:`PHASE` 0.15 rad the phase the image loop may lose
-       to it at its bandwidth. ``Kp = alpha Kv``, so with an exact model at rest the image error's
+    3. **Tracking.** ``alpha = min(lambda_f / separation, alpha_max, PHASE / (d tau))`` (1/s),
+       with ``tau`` the image feedback's delay (:attr:`LoopTiming.image_delay`: latency, half a
+       frame and half a control period) and :data:`PHASE` 0.15 rad the phase the image loop may
+       lose to it at its bandwidth. Behind a camera the controller predicts the image to the
+       control instant from the encoders (:attr:`avservo.Gains.image_prediction` "encoders"):
+       what stays delayed is the prediction's error, the estimated image Jacobian's relative
+       error ``d`` (:data:`PREDICTION_ERROR`) times the motion over the delay; without the
+       prediction ``d = 1``. ``Kp = alpha Kv``, so with an exact model at rest the image error's
        linearised roots are ``-alpha`` and ``s = qd - qd_r``'s lie in ``[-lambda_f, -(1 - split)
        lambda_f]`` (tests/test_design.py asserts both against the linearised loop).
     4. **Actuators.** Where the model carries efforts (:attr:`avservo.Joint.effort`) or the
@@ -177,7 +189,11 @@ def design_gains(
        (:attr:`avservo.Gains.ramp`, which keeps V non-increasing) over the next SETTLE /
        alpha by up to ``exp(2 SETTLE)``, so that the kinematic loop's fastest mode along the
        nominal path (the gradient estimator ``k_v L B B'`` of :func:`_kinematic_grams`) is
-       :data:`KINEMATIC_FAST` alpha. Behind a camera the depth law reads the desired image
+       :data:`KINEMATIC_FAST` alpha (with the image predicted, ``l_k``, ``l_z``, that mode and
+       ``L_d`` are sized for ``alpha_l = min(alpha, PHASE / tau)`` and the damping
+       ``min(kappa_s, (1 - split) SEPARATION alpha_l)``: the laws learn from the camera's frames,
+       whose delay and noise the prediction leaves in them). Behind a camera the depth law reads the
+       desired image
        velocity (:attr:`avservo.Gains.depth_velocity`). ``L_d`` is diagonal, each parameter
        weighted by ``1 / (y_j' M^-1 y_j)``, scaled so that the dynamic adaptation loop's squared
        frequency is ``dynamics * alpha * kappa_s`` (``dynamics`` :data:`DYNAMICS`) along the
@@ -199,12 +215,17 @@ def design_gains(
        only the ramped-up gains fail, ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
        and ``L_z`` by 0.6 for one of the kinematic or depth estimates, else ``alpha`` and
        ``Kv`` by 0.6 (and ``K_s`` too when the mode lives in the joints or the noise drives
-       it, and then ``L_d`` by 0.36); at most 8 rounds, then the design refuses, naming the
+       it, and then ``L_d`` by 0.36). A mode of the estimates that a round's shrink did not
+       slow by 2 % gives way to the next of these in turn (the ramp's rise, the estimates' own
+       gains, the image's): by participation a mode can look like the estimates' while the
+       image loop drives it. At most :data:`ROUNDS` rounds, then the design refuses, naming the
        loop. In every loop the
        integrator's stability region stays a check (:func:`avservo.stiffness.stiffness`, run by ``simulate``).
 
     Overrides: ``safety``, ``alpha`` (a fixed value instead of rule 3), ``separation``,
-    ``alpha_max``, ``adaptation``, ``split``, ``dynamics``.
+    ``alpha_max``, ``adaptation``, ``split``, ``dynamics``, ``image_prediction`` ("none" for
+    the camera's frames as they are, behind a camera; "encoders" is the default there, and
+    refused without one).
     """
     from ..config.scenario import Scenario
 
@@ -226,12 +247,22 @@ def design_gains(
     if split >= 1:
         raise cv._fail("split", "a number in (0, 1) (the image share of the damping)", split)
     _passive_modes(pic, timing)
+    if image_prediction is None:
+        image_prediction = "encoders" if timing.rate is not None else "none"
+    cv.image_prediction(image_prediction, "image_prediction")
+    if image_prediction == "encoders" and timing.rate is None:
+        raise cv._fail(
+            "image_prediction",
+            "'none' for a scenario without a camera sensor (sampling.camera): no delay to compensate",
+            image_prediction,
+        )
+    predicted = image_prediction == "encoders"
 
     # rules 2 and 3: the bandwidths the loop's hold, encoders and camera allow
     lam_f = safety * 2.0 / timing.period
     if timing.encoder_cutoff is not None and math.isfinite(timing.encoder_cutoff):
         lam_f = min(lam_f, ENCODER_SHARE * 2.0 * math.pi * timing.encoder_cutoff)
-    alpha_cam = PHASE / timing.image_delay
+    alpha_cam = PHASE / (timing.image_delay * (PREDICTION_ERROR if predicted else 1.0))
     if timing.rate is not None:
         lam_f = min(lam_f, separation * alpha_cam)
 
@@ -250,7 +281,7 @@ def design_gains(
         g = pic.gains(
             float(al * kv), float(kv), float(al), ld, float(lk), float(lz), ((1 - split) * lf * mass).tolist()
         )
-        return dataclasses.replace(g, depth_velocity=depth_velocity)
+        return dataclasses.replace(g, depth_velocity=depth_velocity, image_prediction=image_prediction)
 
     # rule 4: the actuators' authority at t = 0, with the nominal gravity at q0: the model's
     # efforts and the loop's torque limits, the smaller of the two
@@ -278,7 +309,11 @@ def design_gains(
             al = rate_alpha(lam_f) if fixed_alpha is not None else al * c
 
     # rule 5: adaptation gains at the rates half way through the initial transient
-    ad = _Adaptation(scenario, pic, make, lam_f, al, split, img_rate, adaptation, dynamics, timing.noise_px)
+    # the estimates learn from the camera's frames: their bandwidth stays within its own delay
+    learn = PHASE / timing.image_delay if predicted else math.inf
+    ad = _Adaptation(
+        scenario, pic, make, lam_f, al, split, img_rate, adaptation, dynamics, timing.noise_px, learn
+    )
     shrink, adapt = ad.shrink, ad.rates
     believed = pic.believed
 
@@ -296,7 +331,10 @@ def design_gains(
     start.sampling = ref
     behind = timing.rate is not None or timing.encoder_cutoff is not None
     worst: Any = None
-    for _ in range(10):
+    # the block, growth and action of the previous round's mode (an action that did not slow a
+    # mode by 2 % gives way to the next: the ramp's rise, the block's own gains, the image's)
+    last: tuple[str, float, int] | None = None
+    for _ in range(ROUNDS):
         kv = kv_scale * split * lam_f / img_rate
         *lkzd, ramp = adapt(lam_f, al, kv)
         # the loop at its start with the gains' ramp; learnt with the gains it ramps up to
@@ -324,13 +362,24 @@ def design_gains(
                     ramped = ramp is not None and gone.t > ramp[0]
         if block is None:
             return start.gains
-        if ramp is not None and ramped:  # only with the gains the ramp rises to
+        actions = ["rise"] if ramp is not None and ramped else []  # only the gains the ramp rises to
+        if block == "theta_d":  # the dynamic adaptation's own loop
+            actions.append("dyn")
+        elif block in ("theta_k", "theta_z"):
+            actions.append("kin")
+        actions.append("image")
+        step = 0
+        if worst is not None and last is not None and last[0] == block and worst.rate > 0.98 * last[1]:
+            step = last[2] + 1
+        action = actions[min(step, len(actions) - 1)]
+        last = (block, worst.rate, step) if worst is not None else None
+        if action == "rise":
             shrink["rise"] *= 0.36
             continue
-        if block == "theta_d":  # the dynamic adaptation's own loop
+        if action == "dyn":
             shrink["dyn"] *= 0.36
             continue
-        if block in ("theta_k", "theta_z"):
+        if action == "kin":
             shrink["kin"] *= 0.6
             continue
         kv_scale *= 0.6

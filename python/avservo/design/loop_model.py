@@ -26,7 +26,12 @@ The map over a window of ``L`` control periods, chosen so that the camera's sche
 ``Phi`` of this periodic system. Its eigenvalues ``mu`` give the loop's modes as continuous
 rates ``lambda = log(mu) / (L T)`` (1/s); the loop is stable when every ``Re lambda < 0``.
 State: ``[q, qd, theta_d, theta_k, theta_z, encoder reading and velocity, held frame, image
-velocity estimate, frames in flight]``.
+velocity estimate, frames in flight]``; with the image predicted from the encoders
+(``gains.image_prediction``, ``rust/control/predict.rs``) also the joint angles at the held
+frame's exposure and at every frame's in flight: the control law reads ``x_p = x_f + P (q -
+q_e)`` and ``P qd``, the kinematic and depth laws ``x_p`` and the camera's velocity estimate,
+``P = Zhat^-1 Jhat`` at the linearised state (the change of ``P`` itself times the motion over
+the delay is left out: second order).
 """
 
 from __future__ import annotations
@@ -111,6 +116,8 @@ class LoopModel:
         self.ap, self.bp = d["jp"][:, : 2 * n], d["jp"][:, 2 * n :]
         jm = d["jm"]
         self.hx = jm[:m2, :n]
+        #: the controller's image Jacobian Zhat^-1 Jhat at the state (its latency compensation's)
+        self.p_hat = np.asarray(d["p_hat"], dtype=float)
         self.hxd_q, self.hxd_qd = jm[m2:, :n], jm[m2:, n:]
         side_th = lp.bound_side(self.s)[2 * n :]
         self.g = np.array(d["g"])
@@ -138,6 +145,9 @@ class LoopModel:
         cam = sampling.camera
         enc = sampling.encoders
         cam_core = None if cam is None else cam._to_core()
+        predict = (
+            cam_core is not None and getattr(self.lp.scenario.gains, "image_prediction", "none") == "encoders"
+        )
         ph, gh = _rk4_transition(self.ap, self.bp, h)
 
         # the state at the window's start, and its blocks
@@ -174,8 +184,13 @@ class LoopModel:
                     held_te = te
                     break
                 j += 1
+            if predict:
+                block("held_q", n)
             for k in range(len(in_flight)):
                 block(f"frame{k}", m2)
+            if predict:
+                for k in range(len(in_flight)):
+                    block(f"frame{k}_q", n)
 
         window = 1 if cam_core is None else _window(period, rate)
         eye = np.eye(dim)
@@ -185,7 +200,11 @@ class LoopModel:
         evel = eye[blocks["enc_vel"]] if enc is not None else None
         held = eye[blocks["held"]] if cam_core is not None else None
         vel = eye[blocks["vel"]] if cam_core is not None else None
-        frames = [(te, td, eye[blocks[f"frame{k}"]]) for k, (te, td) in enumerate(in_flight)]
+        held_q = eye[blocks["held_q"]] if predict else None
+        frames = [
+            (te, td, eye[blocks[f"frame{k}"]], eye[blocks[f"frame{k}_q"]] if predict else None)
+            for k, (te, td) in enumerate(in_flight)
+        ]
         a_enc = None
         if enc is not None:
             fc = float(enc.velocity_cutoff_hz)
@@ -197,16 +216,20 @@ class LoopModel:
         gq, gqd = g[:, :n], g[:, n : 2 * n]
         gx, gxd = g[:, 2 * n : 2 * n + m2], g[:, 2 * n + m2 : 2 * n + 2 * m2]
         gt = g[:, 2 * n + 2 * m2 :]
+        nd = self.lp.sizes[0]
+        adapt_rows = np.zeros(len(g), dtype=bool)
+        adapt_rows[n + nd :] = True  # the rates of theta_k and theta_z
+        gxd_ctl, gxd_adapt = np.where(adapt_rows[:, None], 0.0, gxd), np.where(adapt_rows[:, None], gxd, 0.0)
         for j in range(window):
             t = j * period
             if cam_core is not None:
                 assert held is not None and vel is not None
                 while frames and frames[0][1] <= t + 1e-12:
-                    te, _, f = frames.pop(0)
+                    te, _, f, fq = frames.pop(0)
                     dte = te - held_te
                     a = 1.0 if math.isinf(fc_cam) else 1.0 - math.exp(-2 * math.pi * fc_cam * dte)
                     vel = vel + a * ((f - held) / dte - vel)
-                    held, held_te = f, te
+                    held, held_te, held_q = f, te, fq
                 xm, xdm = held, vel
             else:
                 xm = self.hx @ q
@@ -218,14 +241,21 @@ class LoopModel:
                 qdm = evel
             else:
                 qdm = qd
-            out = gq @ q + gqd @ qdm + gx @ xm + gxd @ xdm + gt @ th
+            out = gq @ q + gqd @ qdm + gt @ th
+            if predict:  # rust/control/predict.rs: the held frame carried to t by the encoders
+                assert held_q is not None
+                xm = xm + self.p_hat @ (q - held_q)
+                # the control law on P qd, the kinematic and depth laws on the camera's velocity
+                out = out + gx @ xm + gxd_ctl @ (self.p_hat @ qdm) + gxd_adapt @ xdm
+            else:
+                out = out + gx @ xm + gxd @ xdm
             u, rates = out[:n], out[n:]
             th = th + period * rates
             for i in range(sub):
                 ts = t + i * h
                 if cam_core is not None:
                     while next_frame / rate <= ts + 0.5 * h:
-                        frames.append((ts, ts + lat, self.hx @ q))
+                        frames.append((ts, ts + lat, self.hx @ q, q if predict else None))
                         next_frame += 1
                 p = ph @ np.vstack([q, qd]) + gh @ u
                 q, qd = p[:n], p[n:]
@@ -235,11 +265,17 @@ class LoopModel:
             rows += [last, evel]
         if cam_core is not None:
             rows += [held, vel]
+            if predict:
+                rows += [held_q]
             want = len(in_flight)
-            got = [f for _, _, f in frames]
+            got = [f for _, _, f, _ in frames]
+            got_q = [fq for _, _, _, fq in frames]
             if len(got) < want:  # a schedule that does not repeat exactly: pad with the held frame
                 got = [held] * (want - len(got)) + got
+                got_q = [held_q] * (want - len(got_q)) + got_q
             rows += got[len(got) - want :]
+            if predict:
+                rows += got_q[len(got_q) - want :]
         phi = np.vstack(rows)
         return phi, window, period, blocks
 
@@ -281,7 +317,9 @@ class LoopModel:
             "theta_d": [slice(2 * n, 2 * n + nd)],
             "theta_k": [slice(2 * n + nd, 2 * n + nd + nk)],
             "theta_z": [slice(2 * n + nd + nk, 2 * n + self.nt)],
-            "camera": [v for k, v in blocks.items() if k in ("held", "vel") or k.startswith("frame")],
+            "camera": [
+                v for k, v in blocks.items() if k in ("held", "vel", "held_q") or k.startswith("frame")
+            ],
             "encoders": [v for k, v in blocks.items() if k in ("enc_last", "enc_vel")],
         }
         names = [k for k, v in spans.items() if v]

@@ -59,6 +59,11 @@ def _camera_cause(sc: Any, mode: LoopMode | None, early: DivergenceError | None 
             f"{_first_seconds(sc):g} s ({early.cause}; alpha = {alpha:g} 1/s): the camera's noise, "
             "amplified by the image gains, drives it to where it grows. To fix it: "
         )
+    if getattr(sc.gains, "image_prediction", "none") == "none":
+        msg += (
+            "sc.gains.image_prediction = 'encoders' predicts the image to each control instant "
+            "from the encoders (the camera's delay then bounds the accuracy, not the bandwidth); "
+        )
     msg += (
         "sc.gains = avservo.design_gains(sc) designs gains for this loop (the image loop's "
         "bandwidth alpha within the camera's delay, the damping on the joints through gains.k_s "

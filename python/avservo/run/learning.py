@@ -190,8 +190,9 @@ def _rows(res: Any, sl: slice) -> dict[str, _F64]:
         "t": np.ascontiguousarray(np.asarray(res.t, dtype=float)[sl]),
         "q": c(res.q_meas if sampled else res.q),
         "qd": c(res.qd_meas if sampled else res.qd),
-        "x": c(res.x_meas if sampled else res.x),
-        "xdot": c(res.xdot_meas if sampled else res.xdot),
+        # the image the control law used: the prediction behind a camera with one
+        "x": c(res.x_pred if res.x_pred is not None else res.x_meas if sampled else res.x),
+        "xdot": c(res.xdot_pred if res.xdot_pred is not None else res.xdot_meas if sampled else res.xdot),
         "q_true": c(res.q),
         "qd_true": c(res.qd),
         "theta_d": c(res.theta_d),

@@ -16,7 +16,7 @@ if TYPE_CHECKING:  # pragma: no cover
 __all__ = ["SimResult", "ARRAY_FIELDS", "SAMPLED_FIELDS", "IMAGE_FIELDS"]
 
 #: Array fields of sampled-data runs (None in the continuous-time mode).
-SAMPLED_FIELDS = ("x_meas", "xdot_meas", "q_meas", "qd_meas", "u_cmd", "saturation")
+SAMPLED_FIELDS = ("x_meas", "xdot_meas", "q_meas", "qd_meas", "u_cmd", "saturation", "x_pred", "xdot_pred")
 
 #: The array fields of SimResult, in order (time along axis 0).
 ARRAY_FIELDS = (
@@ -25,7 +25,7 @@ ARRAY_FIELDS = (
 )  # fmt: skip
 
 #: The image arrays, (T, m, 2) for m feature points.
-IMAGE_FIELDS = ("x", "xdot", "x_d", "xd_d", "x_meas", "xdot_meas")
+IMAGE_FIELDS = ("x", "xdot", "x_d", "xd_d", "x_meas", "xdot_meas", "x_pred", "xdot_pred")
 
 _PARAMS = ("theta_d", "theta_k", "theta_z")
 
@@ -80,6 +80,11 @@ class SimResult:
     u_cmd: NDArray[np.float64] | None = None
     #: Fraction of control periods in which each joint's command was clipped, shape (n,).
     saturation: NDArray[np.float64] | None = None
+    #: With ``gains.image_prediction = "encoders"`` behind a camera: the image (T, m, 2) px and
+    #: velocity (px/s) the control law used, the held frame carried to each control instant
+    #: by the encoders (None otherwise; ``x_meas`` stays the camera's frame).
+    x_pred: NDArray[np.float64] | None = None
+    xdot_pred: NDArray[np.float64] | None = None
     #: Which controller produced the run ("paper" unless a variant or a baseline was run).
     controller: str = "paper"
     #: Which plant ran: "avservo" (its own), "mujoco (rebuilt)" (the MuJoCo model rebuilt from

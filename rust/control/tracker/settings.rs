@@ -97,6 +97,13 @@ pub struct Gains {
     /// while `eps < 2 (sqrt(1 + beta) - 1) / beta` (0.83 for the designed `beta = 1`): the
     /// guarantee holds while the projection's box keeps the depth estimates that close.
     pub depth_desired: bool,
+    /// In the sampled-data loop behind a camera: whether the image measurement is predicted to
+    /// the control instant from the encoders ([`crate::control::predict::ImagePredictor`]: the
+    /// held frame carried forward by `Zhat^-1 Jhat` times the joints' motion since its
+    /// exposure, the image velocity `Zhat^-1 Jhat qd`), the compensation of the camera's
+    /// latency. Read by [`crate::control::sampled::AdaptiveSampled`]; the tracker itself
+    /// evaluates whatever measurement it is given.
+    pub predict_image: bool,
 }
 
 /// Checks that `m` is a symmetric positive definite `n x n` matrix.

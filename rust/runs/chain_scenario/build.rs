@@ -279,6 +279,7 @@ impl ChainScenario {
             k_s: g.k_s.matrix(n, "gains.k_s")?,
             ramp: g.ramp,
             depth_desired: g.depth_desired,
+            predict_image: g.predict_image,
         };
         let bounds = match &self.bounds {
             BoundsSpec::Explicit { min, max } => Bounds {

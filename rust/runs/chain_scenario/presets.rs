@@ -137,6 +137,7 @@ pub fn paper_chain() -> ChainScenario {
             scale_by_estimate: true,
             ramp: crate::control::tracker::Ramp::NONE,
             depth_desired: false,
+            predict_image: false,
         },
         // the spec's box for [l3, d] (theta_z is ordered [point0.x, camera.x])
         bounds: BoundsSpec::Explicit {
@@ -284,6 +285,7 @@ pub(super) fn six_joint(which: Six, m: usize) -> ChainScenario {
             scale_by_estimate: true,
             ramp: crate::control::tracker::Ramp::NONE,
             depth_desired: false,
+            predict_image: false,
         },
         bounds: BoundsSpec::Relative {
             relative: 0.3,

@@ -64,6 +64,9 @@ pub struct ChainGains {
     pub ramp: crate::control::tracker::Ramp,
     /// The depth law's regressor velocity (see [`crate::control::tracker::Gains::depth_desired`]).
     pub depth_desired: bool,
+    /// The image measurement predicted from the encoders (see
+    /// [`crate::control::tracker::Gains::predict_image`]).
+    pub predict_image: bool,
 }
 
 /// Projection bounds of theta_z: explicit, or `theta_z(0) +- max(relative |theta_z(0)|, absolute)`.
