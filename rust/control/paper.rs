@@ -402,6 +402,32 @@ impl TrackerState {
         Ok(out)
     }
 
+    /// The kinematic and depth laws (22)-(24) alone at a measurement and the current
+    /// estimates (see [`crate::control::tracker::Tracker::adaptation_rates`]).
+    pub fn adaptation_rates(
+        &mut self,
+        m: &Measurement,
+    ) -> std::result::Result<(ThetaK, ThetaZ), Cause> {
+        let meas = MultiMeasurement {
+            t: m.t,
+            q: m.q.as_slice(),
+            qd: m.qd.as_slice(),
+            x: m.x.as_slice(),
+            xdot: m.xdot.as_slice(),
+        };
+        let e = &self.estimates;
+        let est = MultiEstimates {
+            theta_d: e.theta_d.as_slice(),
+            theta_k: e.theta_k.as_slice(),
+            theta_z: e.theta_z.as_slice(),
+        };
+        self.tracker.adaptation_rates(&meas, &est, &mut self.ws)?;
+        Ok((
+            ThetaK::from_column_slice(self.ws.rate_k()),
+            ThetaZ::from_column_slice(self.ws.rate_z()),
+        ))
+    }
+
     /// `Jhat` (2 x 3, column-major) and `z_hat` of the last evaluation.
     pub fn image_jacobian(&self) -> (&[f64], f64) {
         use crate::control::tracker::CameraModel as _;

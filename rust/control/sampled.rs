@@ -291,7 +291,7 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
                 // estimate P it would teach them their own prediction (they drift until P qd
                 // matches the desired velocity, not the image's)
                 let am = MultiMeasurement { x, ..*m };
-                self.tracker.run(&am, &est, &mut self.ws)?;
+                self.tracker.adaptation_rates(&am, &est, &mut self.ws)?;
                 self.rate_k.copy_from_slice(self.ws.rate_k());
                 self.rate_z.copy_from_slice(self.ws.rate_z());
                 // the control law (13)-(21)/(36)-(41) on the predicted image and velocity

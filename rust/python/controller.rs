@@ -149,8 +149,7 @@ impl PyController {
                     xdot: Vector2::from_column_slice(xdp),
                     ..am
                 };
-                let oa = s.evaluate(&am).map_err(err)?;
-                let rates = (oa.rates.theta_k, oa.rates.theta_z);
+                let rates = s.adaptation_rates(&am).map_err(err)?;
                 let o = s.step_with(&pm, dt, Some(rates)).map_err(err)?;
                 let (jh, zh) = s.image_jacobian();
                 pr.p.learn(jh, &[zh]);
@@ -175,7 +174,7 @@ impl PyController {
                 let (xp, xdp) = pr.p.measurement();
                 // the kinematic and depth laws on the predicted image and the camera's velocity
                 b.x.copy_from_slice(xp);
-                c.run(py, t, false)?;
+                c.adaptation_rates(py, t)?;
                 pr.rate_k.copy_from_slice(c.ws.rate_k());
                 pr.rate_z.copy_from_slice(c.ws.rate_z());
                 // the control law on the predicted image and velocity
@@ -474,6 +473,27 @@ impl Chain {
             return Err(err);
         }
         r.and_then(|_| self.output_finite())
+            .map_err(|c| to_pyerr(py, c.at(t), None))
+    }
+
+    /// The kinematic and depth laws (42)-(43) alone at the measurement in the buffers and the
+    /// own estimates, into the workspace's rates.
+    fn adaptation_rates(&mut self, py: Python<'_>, t: f64) -> PyResult<()> {
+        let b = &self.buf;
+        let meas = MultiMeasurement {
+            t,
+            q: &b.q,
+            qd: &b.qd,
+            x: &b.x,
+            xdot: &b.xdot,
+        };
+        let est = MultiEstimates {
+            theta_d: &self.theta_d,
+            theta_k: &self.theta_k,
+            theta_z: &self.theta_z,
+        };
+        self.tracker
+            .adaptation_rates(&meas, &est, &mut self.ws)
             .map_err(|c| to_pyerr(py, c.at(t), None))
     }
 

@@ -94,6 +94,82 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             ..
         } = ws;
         let mut b = carve(buf.as_mut(), dims);
+        self.errors_and_rates(meas, est, rws, cws, &mut b)?;
+        let g = &self.gains;
+
+        self.camera.jacobians(
+            rws,
+            meas.x,
+            meas.xdot,
+            est.theta_k,
+            est.theta_z,
+            b.rate_z,
+            b.rate_k,
+            cws,
+        );
+
+        if m2 == n {
+            // Jhat is square: (I - Jhat^+ Jhat) = 0, so psi cancels from qd_r and qdd_r exactly
+            // (Jhat' A^-1 Jhat = I) and is not evaluated
+            b.psi.fill(0.0);
+            b.psi_dot.fill(0.0);
+        } else {
+            self.null_space(meas, rws, b.psi, b.psi_dot, b.psi_tmp, b.q_tmp, psi_jac)?;
+            if self.max_null_speed.is_finite() && self.has_objective() {
+                // N psi and its time derivative (into qd_r and qdd_r, overwritten below); then
+                // psi scaled so that N psi saturates
+                self.reference(cws, &mut b, meas.qd, true)?;
+                saturate_null_space(self.max_null_speed, b.qd_r, b.qdd_r, b.psi, b.psi_dot);
+            }
+        }
+
+        // qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat'
+        self.reference(cws, &mut b, meas.qd, false)?;
+
+        // Y_d(q, qd, qd_r, qdd_r) theta_d and Y_d' s (19)/(39) on the nominal robot model
+        let (y_theta, yt_s) =
+            self.robot
+                .products(rws, meas.q, meas.qd, b.qd_r, b.qdd_r, est.theta_d, b.s);
+        // u = -Jhat' Z_hat^-1 e + Y_d theta_d - K_s s (20)/(40)
+        pinv::with_dims(
+            n,
+            m2,
+            pinv::Torque {
+                y_theta,
+                jh: self.camera.jhat(cws),
+                w: b.w,
+                k_s: g.k_s.as_slice(),
+                s: b.s,
+                u: b.u,
+            },
+        );
+        // (21)/(41): rate_d = -L_d Y_d' s
+        for (o, v) in b.scratch_d.iter_mut().zip(yt_s) {
+            *o = -v;
+        }
+        mat_vec(&g.l_d, b.scratch_d, b.rate_d, self.diag_of(0));
+        if !all_finite(b.u) {
+            return Err(Cause::NotFinite("the controller's torque u"));
+        }
+        Ok(())
+    }
+
+    /// The desired paths, the image errors, the reference image velocity (9)-(10), e, the
+    /// depth regressors and z_hat, and the kinematic and depth laws (22)-(24)/(42)-(43) into
+    /// `b`, after the robot side's update: the first part of [`Self::run`], all that
+    /// [`Self::adaptation_rates`] needs.
+    #[inline(always)]
+    fn errors_and_rates(
+        &self,
+        meas: &MultiMeasurement,
+        est: &MultiEstimates,
+        rws: &R::Ws,
+        cws: &mut C::Ws,
+        b: &mut Bufs<'_>,
+    ) -> std::result::Result<(), Cause> {
+        let dims = self.dims();
+        let DynSizes { n, m, .. } = dims;
+        let m2 = 2 * m;
         let g = &self.gains;
         // desired paths, errors and the reference image velocity (9)-(10)
         let mut trig = None;
@@ -155,62 +231,31 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         }
         // (24)
         self.bounds.project(est.theta_z, b.rate_z);
-
-        self.camera.jacobians(
-            rws,
-            meas.x,
-            meas.xdot,
-            est.theta_k,
-            est.theta_z,
-            b.rate_z,
-            b.rate_k,
-            cws,
-        );
-
-        if m2 == n {
-            // Jhat is square: (I - Jhat^+ Jhat) = 0, so psi cancels from qd_r and qdd_r exactly
-            // (Jhat' A^-1 Jhat = I) and is not evaluated
-            b.psi.fill(0.0);
-            b.psi_dot.fill(0.0);
-        } else {
-            self.null_space(meas, rws, b.psi, b.psi_dot, b.psi_tmp, b.q_tmp, psi_jac)?;
-            if self.max_null_speed.is_finite() && self.has_objective() {
-                // N psi and its time derivative (into qd_r and qdd_r, overwritten below); then
-                // psi scaled so that N psi saturates
-                self.reference(cws, &mut b, meas.qd, true)?;
-                saturate_null_space(self.max_null_speed, b.qd_r, b.qdd_r, b.psi, b.psi_dot);
-            }
-        }
-
-        // qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat'
-        self.reference(cws, &mut b, meas.qd, false)?;
-
-        // Y_d(q, qd, qd_r, qdd_r) theta_d and Y_d' s (19)/(39) on the nominal robot model
-        let (y_theta, yt_s) =
-            self.robot
-                .products(rws, meas.q, meas.qd, b.qd_r, b.qdd_r, est.theta_d, b.s);
-        // u = -Jhat' Z_hat^-1 e + Y_d theta_d - K_s s (20)/(40)
-        pinv::with_dims(
-            n,
-            m2,
-            pinv::Torque {
-                y_theta,
-                jh: self.camera.jhat(cws),
-                w: b.w,
-                k_s: g.k_s.as_slice(),
-                s: b.s,
-                u: b.u,
-            },
-        );
-        // (21)/(41): rate_d = -L_d Y_d' s
-        for (o, v) in b.scratch_d.iter_mut().zip(yt_s) {
-            *o = -v;
-        }
-        mat_vec(&g.l_d, b.scratch_d, b.rate_d, self.diag_of(0));
-        if !all_finite(b.u) {
-            return Err(Cause::NotFinite("the controller's torque u"));
-        }
         Ok(())
+    }
+
+    /// The kinematic and depth laws (22)-(24)/(42)-(43) alone at a measurement, into `ws`
+    /// (`ws.rate_k()`, `ws.rate_z()`; the rest of `ws` is not a whole evaluation): what the
+    /// latency compensation's second measurement needs ([`crate::control::predict`]: the
+    /// predicted image with the camera's velocity). The inputs are checked as by [`Self::run`].
+    #[inline(always)]
+    pub fn adaptation_rates(
+        &self,
+        meas: &MultiMeasurement,
+        est: &MultiEstimates,
+        ws: &mut Workspace<R, C, S>,
+    ) -> std::result::Result<(), Cause> {
+        self.check_inputs(meas, est)?;
+        self.robot.update(&mut ws.robot, meas.q, meas.qd);
+        let dims = self.dims();
+        let Workspace {
+            robot: rws,
+            camera: cws,
+            buf,
+            ..
+        } = ws;
+        let mut b = carve(buf.as_mut(), dims);
+        self.errors_and_rates(meas, est, rws, cws, &mut b)
     }
 
     /// qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat', into `b`; with
