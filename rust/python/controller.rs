@@ -126,78 +126,72 @@ impl PyController {
             (Some(_), None) => return Err(super::controller_call::unconverted("frame_time")),
             (None, _) => None,
         };
-        match (&mut self.kind, self.predict.as_deref_mut(), frame_time) {
-            (Kind::Paper(s), Some(pr), Some(ft)) => {
+        // with the image prediction: the held frame carried to t, the kinematic and depth laws
+        // on it and the camera's velocity, the control law on it and P qd (as AdaptiveSampled)
+        let pred = match (self.predict.as_deref_mut(), frame_time) {
+            (Some(pr), Some(ft)) => {
+                pr.p.set_frame_time(ft);
+                Some(pr)
+            }
+            _ => None,
+        };
+        match &mut self.kind {
+            Kind::Paper(s) => {
                 let m = paper_measurement(t, q, qd, x, xdot)?;
                 let dt = period(dt)?;
                 let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
                 let err = |c: Cause| to_pyerr(py, c.at(m.t), None);
-                pr.p.set_frame_time(ft);
-                pr.p.predict(
-                    m.t,
-                    m.q.as_slice(),
-                    m.qd.as_slice(),
-                    m.x.as_slice(),
-                    m.xdot.as_slice(),
-                );
-                let (xp, xdp) = pr.p.measurement();
-                let am = Measurement {
-                    x: Vector2::from_column_slice(xp),
-                    ..m
+                let o = match pred {
+                    Some(pr) => {
+                        let (q, qd) = (m.q.as_slice(), m.qd.as_slice());
+                        pr.p.predict(m.t, q, qd, m.x.as_slice(), m.xdot.as_slice());
+                        let (xp, xdp) = pr.p.measurement();
+                        let am = Measurement {
+                            x: Vector2::from_column_slice(xp),
+                            ..m
+                        };
+                        let pm = Measurement {
+                            xdot: Vector2::from_column_slice(xdp),
+                            ..am
+                        };
+                        let rates = s.adaptation_rates(&am).map_err(err)?;
+                        let o = s.step_with(&pm, dt, Some(rates)).map_err(err)?;
+                        let (jh, zh) = s.image_jacobian();
+                        pr.p.learn(jh, &[zh]);
+                        o
+                    }
+                    None => s.step(&m, dt).map_err(err)?,
                 };
-                let pm = Measurement {
-                    xdot: Vector2::from_column_slice(xdp),
-                    ..am
-                };
-                let rates = s.adaptation_rates(&am).map_err(err)?;
-                let o = s.step_with(&pm, dt, Some(rates)).map_err(err)?;
-                let (jh, zh) = s.image_jacobian();
-                pr.p.learn(jh, &[zh]);
                 emit(py, &PAPER, dst, &paper_fields(&o))
             }
-            (Kind::Paper(s), _, _) => {
-                let m = paper_measurement(t, q, qd, x, xdot)?;
-                let dt = period(dt)?;
-                let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
-                let o = s.step(&m, dt).map_err(|c| to_pyerr(py, c.at(m.t), None))?;
-                emit(py, &PAPER, dst, &paper_fields(&o))
-            }
-            (Kind::Chain(c), Some(pr), Some(ft)) => {
+            Kind::Chain(c) => {
                 let t = c.read_measurement(t, q, qd, x, xdot)?;
                 let dt = period(dt)?;
                 let dst = out
                     .map(|o| OutArrays::borrow(py, o, &c.layout))
                     .transpose()?;
-                pr.p.set_frame_time(ft);
-                let b = &mut c.buf;
-                pr.p.predict(t, &b.q, &b.qd, &b.x, &b.xdot);
-                let (xp, xdp) = pr.p.measurement();
-                // the kinematic and depth laws on the predicted image and the camera's velocity
-                b.x.copy_from_slice(xp);
-                c.adaptation_rates(py, t)?;
-                pr.rate_k.copy_from_slice(c.ws.rate_k());
-                pr.rate_z.copy_from_slice(c.ws.rate_z());
-                // the control law on the predicted image and velocity
-                c.buf.xdot.copy_from_slice(xdp);
-                c.stepped_with(py, t, dt, Some((&pr.rate_k, &pr.rate_z)))?;
-                let cam = &c.ws.camera;
-                use crate::control::tracker::CameraModel as _;
-                pr.p.learn(c.tracker.camera.jhat(cam), c.tracker.camera.z_hat(cam));
-                emit(
-                    py,
-                    &c.layout,
-                    dst,
-                    &c.fields_with(Some((&pr.rate_k, &pr.rate_z))),
-                )
-            }
-            (Kind::Chain(c), _, _) => {
-                let t = c.read_measurement(t, q, qd, x, xdot)?;
-                let dt = period(dt)?;
-                let dst = out
-                    .map(|o| OutArrays::borrow(py, o, &c.layout))
-                    .transpose()?;
-                c.stepped(py, t, dt)?;
-                emit(py, &c.layout, dst, &c.fields())
+                let rates = match pred {
+                    Some(pr) => {
+                        let b = &mut c.buf;
+                        pr.p.predict(t, &b.q, &b.qd, &b.x, &b.xdot);
+                        let (xp, xdp) = pr.p.measurement();
+                        b.x.copy_from_slice(xp);
+                        c.adaptation_rates(py, t)?;
+                        pr.rate_k.copy_from_slice(c.ws.rate_k());
+                        pr.rate_z.copy_from_slice(c.ws.rate_z());
+                        c.buf.xdot.copy_from_slice(xdp);
+                        c.stepped_with(py, t, dt, Some((&pr.rate_k, &pr.rate_z)))?;
+                        use crate::control::tracker::CameraModel as _;
+                        let cam = &c.ws.camera;
+                        pr.p.learn(c.tracker.camera.jhat(cam), c.tracker.camera.z_hat(cam));
+                        Some((&pr.rate_k[..], &pr.rate_z[..]))
+                    }
+                    None => {
+                        c.stepped(py, t, dt)?;
+                        None
+                    }
+                };
+                emit(py, &c.layout, dst, &c.fields_with(rates))
             }
         }
     }

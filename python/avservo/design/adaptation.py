@@ -20,9 +20,6 @@ from .picture import _Picture
 
 __all__ = ["ADAPTATION", "DYNAMICS", "ENERGY_ERROR", "GRAVITY", "KINEMATIC_FAST", "NOISE_QD", "SETTLE"]
 
-#: The damping rate per alpha of rule 2 (avservo.design.gains.SEPARATION's default), which
-#: sizes the dynamic adaptation at the bandwidth the estimates learn at.
-SEPARATION = 20.0
 #: The adaptation's relative rate per alpha (a default of :func:`avservo.design_gains`).
 ADAPTATION = 0.5
 #: The dynamic adaptation's squared frequency per alpha kappa_s along the transient (its
@@ -131,6 +128,7 @@ class _Adaptation:
         dynamics: float,
         noise_px: float | None,
         learn_alpha: float = math.inf,
+        separation: float = 20.0,
     ) -> None:
         n, mass = pic.n, pic.mass
         believed = pic.believed
@@ -202,6 +200,8 @@ class _Adaptation:
         #: the bandwidth the estimates learn at (the camera's frames: with the image predicted
         #: from the encoders, the camera's own delay still bounds the laws that read them)
         self.learn_alpha = learn_alpha
+        #: rule 2's damping per alpha, which sizes L_d at that bandwidth
+        self.separation = separation
 
     def rates(self, lf: float, a: float, kv: float) -> tuple[Any, Any, Any, Any]:
         """(l_k, l_z, l_d, ramp) at the damping rate lf, alpha a and image gain kv."""
@@ -213,7 +213,9 @@ class _Adaptation:
         # the estimates learn at the bandwidth the camera's frames allow them
         a_learn = min(a, self.learn_alpha)
         # (without the prediction the laws' bandwidth is the loop's: a_learn = a, ks_learn = ks)
-        ks_learn = ks if math.isinf(self.learn_alpha) else min(ks, (1 - self.split) * SEPARATION * a_learn)
+        ks_learn = (
+            ks if math.isinf(self.learn_alpha) else min(ks, (1 - self.split) * self.separation * a_learn)
+        )
         ld_both = np.maximum(ld_t * a_learn * ks_learn, cut * ld_g * ks_learn * ks_learn)
         ld = shrink["dyn"] * ld_both if nd else 1.0
         k = shrink["kin"] * a_learn / self.al_k

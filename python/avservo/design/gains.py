@@ -191,7 +191,7 @@ def design_gains(
        nominal path (the gradient estimator ``k_v L B B'`` of :func:`_kinematic_grams`) is
        :data:`KINEMATIC_FAST` alpha (with the image predicted, ``l_k``, ``l_z``, that mode and
        ``L_d`` are sized for ``alpha_l = min(alpha, PHASE / tau)`` and the damping
-       ``min(kappa_s, (1 - split) SEPARATION alpha_l)``: the laws learn from the camera's frames,
+       ``min(kappa_s, (1 - split) separation alpha_l)``: the laws learn from the camera's frames,
        whose delay and noise the prediction leaves in them). Behind a camera the depth law reads the
        desired image
        velocity (:attr:`avservo.Gains.depth_velocity`). ``L_d`` is diagonal, each parameter
@@ -312,7 +312,18 @@ def design_gains(
     # the estimates learn from the camera's frames: their bandwidth stays within its own delay
     learn = PHASE / timing.image_delay if predicted else math.inf
     ad = _Adaptation(
-        scenario, pic, make, lam_f, al, split, img_rate, adaptation, dynamics, timing.noise_px, learn
+        scenario,
+        pic,
+        make,
+        lam_f,
+        al,
+        split,
+        img_rate,
+        adaptation,
+        dynamics,
+        timing.noise_px,
+        learn,
+        separation,
     )
     shrink, adapt = ad.shrink, ad.rates
     believed = pic.believed

@@ -216,10 +216,11 @@ class LoopModel:
         gq, gqd = g[:, :n], g[:, n : 2 * n]
         gx, gxd = g[:, 2 * n : 2 * n + m2], g[:, 2 * n + m2 : 2 * n + 2 * m2]
         gt = g[:, 2 * n + 2 * m2 :]
-        nd = self.lp.sizes[0]
-        adapt_rows = np.zeros(len(g), dtype=bool)
-        adapt_rows[n + nd :] = True  # the rates of theta_k and theta_z
-        gxd_ctl, gxd_adapt = np.where(adapt_rows[:, None], 0.0, gxd), np.where(adapt_rows[:, None], gxd, 0.0)
+        if predict:  # the control law and (21) on P qd, the rates of theta_k and theta_z on vel
+            gxd_ctl, gxd_adapt = gxd.copy(), gxd.copy()
+            nd = self.lp.sizes[0]
+            gxd_ctl[n + nd :] = 0.0
+            gxd_adapt[: n + nd] = 0.0
         for j in range(window):
             t = j * period
             if cam_core is not None:
