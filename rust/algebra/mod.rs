@@ -6,6 +6,7 @@
 //!   with compile-time sizes for the common shapes, and [`RANK_TOLERANCE`](pinv::RANK_TOLERANCE).
 //! - [`trajectory`]: desired image paths.
 //! - [`filter`]: the difference filter that estimates a velocity from samples.
+//! - [`trig`]: the sine and cosine of one angle, one reduction for both.
 //! - [`isa`]: the run-time choice of the instruction set for the hot loop (x86-64-v3 or the
 //!   portable baseline; bit-identical results).
 
@@ -14,3 +15,4 @@ pub mod filter;
 pub mod isa;
 pub mod pinv;
 pub mod trajectory;
+pub mod trig;

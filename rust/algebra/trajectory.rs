@@ -3,6 +3,7 @@
 use nalgebra::Vector2;
 
 use crate::algebra::error::{Error, Result};
+use crate::algebra::trig::sin_cos;
 
 /// Desired image position, velocity and acceleration at one instant (px, px/s, px/s^2).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -54,7 +55,7 @@ impl Harmonics {
     #[inline(always)]
     fn add(&self, t: f64, d: &mut Desired) {
         for &[r, w, p] in self.terms() {
-            let (s, c) = (w * t + p).sin_cos();
+            let (s, c) = sin_cos(w * t + p);
             d.x += Vector2::new(r * s, r * c);
             d.xd += Vector2::new(r * w * c, -r * w * s);
             d.xdd += Vector2::new(-r * w * w * s, -r * w * w * c);
@@ -126,7 +127,7 @@ impl Circle {
     /// x_d, its derivative and its second derivative at t.
     #[inline(always)]
     pub fn eval(&self, t: f64) -> Desired {
-        let mut d = self.eval_sc((self.omega * t + self.phase).sin_cos());
+        let mut d = self.eval_sc(sin_cos(self.omega * t + self.phase));
         self.harmonics.add(t, &mut d);
         d
     }
@@ -169,7 +170,7 @@ impl Trajectory {
                 let sc = match *cache {
                     Some((bits, sc)) if bits == arg.to_bits() => sc,
                     _ => {
-                        let sc = arg.sin_cos();
+                        let sc = sin_cos(arg);
                         *cache = Some((arg.to_bits(), sc));
                         sc
                     }

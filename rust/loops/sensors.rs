@@ -5,6 +5,7 @@
 
 use crate::algebra::error::{Error, Result};
 use crate::algebra::filter::DifferenceFilter;
+use crate::algebra::trig::sin_cos;
 
 /// A small deterministic generator (SplitMix64) with Gaussian draws (Box–Muller). It is
 /// portable and stable across versions, so a seed always gives the same noise.
@@ -46,7 +47,7 @@ impl Rng {
             return s;
         }
         let r = (-2.0 * self.uniform().ln()).sqrt();
-        let (s, c) = (2.0 * std::f64::consts::PI * self.uniform()).sin_cos();
+        let (s, c) = sin_cos(2.0 * std::f64::consts::PI * self.uniform());
         self.spare = Some(r * s);
         r * c
     }

@@ -1180,3 +1180,30 @@ fn forward_dynamics_is_as_accurate_with_the_base_far_away() {
         }
     }
 }
+
+/// The base parameters do not hang on the last bits of the arithmetic: columns equal in exact
+/// arithmetic (the UR5's parallel shoulder, elbow and wrist axes, the PUMA's grouped masses)
+/// are taken in their order, so a joint origin moved by one ulp, which moves every sampled
+/// regressor by round-off, keeps the same independent columns and the same names.
+#[test]
+fn base_parameters_are_the_same_for_a_chain_one_ulp_away() {
+    for (name, (chain, _)) in [("ur5", ur5()), ("puma560", puma560())] {
+        let base = BaseParameters::new(&chain, 200, 0, 1e-10).unwrap();
+        for j in 0..chain.dof() {
+            for c in 0..3 {
+                let mut moved = chain.clone();
+                let v = &mut moved.joints[j].origin.translation.vector[c];
+                if *v == 0.0 {
+                    continue;
+                }
+                *v = f64::from_bits(v.to_bits() + 1);
+                let b = BaseParameters::new(&moved, 200, 0, 1e-10).unwrap();
+                assert_eq!(
+                    b.independent, base.independent,
+                    "{name}: joint {j} axis {c}"
+                );
+                assert_eq!(b.names, base.names, "{name}: joint {j} axis {c}");
+            }
+        }
+    }
+}

@@ -3,6 +3,8 @@
 
 use nalgebra::{ArrayStorage, Matrix3, Vector3};
 
+use crate::algebra::trig::sin_cos;
+
 /// Sines and cosines of the joint angles, from which every trigonometric quantity of the arm
 /// is built: q1, q2, q3 (three `sin_cos`) and the absolute elevation q2 + q3 of link 3.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -23,10 +25,10 @@ impl JointTrig {
     /// The trigonometry of q.
     #[inline]
     pub fn new(q: &Vector3<f64>) -> Self {
-        let (s1, c1) = q[0].sin_cos();
-        let (s2, c2) = q[1].sin_cos();
-        let (s3, c3) = q[2].sin_cos();
-        // q2 + q3 by the addition theorems (one sin_cos fewer; equal to (q2 + q3).sin_cos()
+        let (s1, c1) = sin_cos(q[0]);
+        let (s2, c2) = sin_cos(q[1]);
+        let (s3, c3) = sin_cos(q[2]);
+        // q2 + q3 by the addition theorems (one sin_cos fewer; equal to sin_cos(q2 + q3)
         // up to rounding).
         let s23 = s2 * c3 + c2 * s3;
         let c23 = c2 * c3 - s2 * s3;

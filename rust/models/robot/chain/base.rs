@@ -5,8 +5,9 @@
 //! group parameters, ...). The base parameters are a maximal independent subset of columns
 //! `Y_b = Y[:, independent]` and the map `theta_b = K theta` with `Y theta = Y_b K theta` for
 //! every state. They are found numerically: regressors stacked at random states, a
-//! Householder QR with column pivoting (largest remaining column norm first), the rank from a
-//! relative tolerance on the diagonal of R, and `K = [I | R11^-1 R12]` in pivoted order.
+//! Householder QR with column pivoting (largest remaining column norm first, the earlier of
+//! two within a relative 1e-9), the rank from a relative tolerance on the diagonal of R, and
+//! `K = [I | R11^-1 R12]` in pivoted order.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -129,7 +130,11 @@ impl BaseParameters {
             let y = dynws.regressor(chain, &q, &qd, &v, &acc);
             a.view_mut((s * n, 0), (n, p)).copy_from(y);
         }
-        // Householder QR with column pivoting on the largest remaining column norm.
+        // Householder QR with column pivoting on the largest remaining column norm; a column
+        // takes the pivot from an earlier one only by more than TIE of its squared norm, so
+        // that columns equal in exact arithmetic (parallel axes, grouped masses) are taken in
+        // their order, not by the last bits of the trigonometry.
+        const TIE: f64 = 1e-9;
         let mut perm: Vec<usize> = (0..p).collect();
         let mut rank = 0;
         let mut r00 = 0.0;
@@ -139,7 +144,7 @@ impl BaseParameters {
             let (mut best, mut best_norm) = (k, -1.0);
             for c in k..p {
                 let nrm = a.view((k, c), (rows - k, 1)).norm_squared();
-                if nrm > best_norm {
+                if nrm > best_norm * (1.0 + TIE) {
                     best_norm = nrm;
                     best = c;
                 }
@@ -220,7 +225,12 @@ impl BaseParameters {
                     .filter(|&c| c != independent[row] && k[(row, c)].abs() > 1e-9)
                     .map(|c| (c, k[(row, c)]))
                     .collect();
-                terms.sort_by(|a, b| b.1.abs().total_cmp(&a.1.abs()));
+                // largest first, equal ones (to 9 significant digits) in column order
+                let key = |v: f64| {
+                    let scale = 10f64.powi(v.abs().log10().floor() as i32 - 8);
+                    (v.abs() / scale).round() * scale
+                };
+                terms.sort_by(|a, b| key(b.1).total_cmp(&key(a.1)).then(a.0.cmp(&b.0)));
                 for (t, &(c, coef)) in terms.iter().enumerate() {
                     if t == NAME_TERMS {
                         s.push_str(" + ...");

@@ -6,6 +6,7 @@ use std::sync::Arc;
 use nalgebra::{Matrix3, Vector3};
 
 use super::{Joint, SerialChain};
+use crate::algebra::trig::sin_cos;
 
 /// `sin q_i` and `cos q_i` of every joint, remembered with the angle they belong to, so that
 /// several recursions at the same `q` (the kinematics and the dynamics of one evaluation)
@@ -32,7 +33,7 @@ impl JointTrig {
         let b = qi.to_bits();
         if self.bits[i] != b {
             self.bits[i] = b;
-            self.sc[i] = qi.sin_cos();
+            self.sc[i] = sin_cos(qi);
         }
         self.sc[i]
     }

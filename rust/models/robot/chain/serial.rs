@@ -3,6 +3,7 @@
 use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
 
 use crate::algebra::error::{Error, Result};
+use crate::algebra::trig::sin_cos;
 
 /// Number of standard inertial parameters per link.
 pub const N_LINK_PARAMS: usize = 10;
@@ -153,7 +154,7 @@ pub struct SerialChain {
 /// Rotation by angle `q` about the unit axis `a` (Rodrigues).
 #[inline]
 pub fn axis_rotation(a: &Vector3<f64>, q: f64) -> Matrix3<f64> {
-    let (s, c) = q.sin_cos();
+    let (s, c) = sin_cos(q);
     let k = a.cross_matrix();
     Matrix3::identity() + s * k + (1.0 - c) * (k * k)
 }
