@@ -8,7 +8,9 @@ encoders (ideal sensors for the plain hold). For each case:
 1. **Designed.** ``design_gains`` for that loop (``scenario_for`` for a random arm). A refusal
    is recorded with its message; a refusal that names an armature (a passive mode) has that
    fix applied, as a user would, and the case goes on. Then ``simulate`` with its check: the
-   final worst-point error and the largest over the second half.
+   final worst-point error and the largest over the second half. Where the check refuses the
+   designed gains (it has the true arm, the design the nominal one), the slower design its
+   message names (``design_gains(sc, alpha=...)``) is applied and run, as a user would.
 2. **Off design.** The designed gains with the image feedback 30 times stiffer (``kv`` and
    ``kp``), the verdict of the check (``avservo.stiffness.check_stiffness``) against the run
    (``check_stiffness=False``) over :data:`OFF_DURATION`: does the check refuse exactly the
@@ -83,6 +85,7 @@ def cases(arms: int) -> list[tuple[str, Any, str]]:
 
 _ARMATURE = re.compile(r"armature=\{'([^']+)': ([0-9.eE+-]+)\}")
 _SUBSTEPS = re.compile(r"sampling\.substeps >= (\d+)")
+_SLOWER = re.compile(r"design_gains\(sc, alpha=([0-9.eE+-]+)\)")
 
 
 def _build(kind: str, what: Any, cam: str, duration: float, path: str = "circle") -> tuple[Any, list[str]]:
@@ -124,7 +127,8 @@ def _run(sc: Any, check: bool) -> dict[str, Any]:
     try:
         res = avservo.simulate(sc, check_stiffness=check)
     except avservo.ConfigError as e:
-        return {"refused": True, "cause": str(e)[:300]}
+        fix = _SLOWER.search(str(e))
+        return {"refused": True, "cause": str(e)[:300], "alpha_fix": float(fix.group(1)) if fix else None}
     except avservo.DivergenceError as e:
         return {"refused": False, "diverged": float(e.t), "cause": str(e.cause)[:200]}
     err = np.asarray(res.image_error)
@@ -144,6 +148,18 @@ def one(case: tuple[str, Any, str], duration: float) -> dict[str, Any]:
     g = sc.gains
     row["alpha"] = float(g.alpha)
     row["designed"] = _run(sc, True)
+    fix = row["designed"].get("alpha_fix")
+    if fix is not None:
+        # the refusal of designed gains names a slower image loop: applied, as a user would
+        try:
+            sc.gains = avservo.design_gains(sc, alpha=fix)
+        except avservo.ConfigError as e:
+            notes.append(f"refused: {e}")
+        else:
+            notes.append(f"refused before the run: design_gains(sc, alpha={fix:g}) applied")
+            g = sc.gains
+            row["alpha"] = float(g.alpha)
+            row["designed"] = _run(sc, True)
     off = sc.copy()
     off.duration = min(duration, OFF_DURATION)
     off.gains = type(g)(**{**g.__dict__, "kv": float(g.kv) * OFF_FACTOR, "kp": float(g.kp) * OFF_FACTOR})
@@ -195,10 +211,12 @@ def tables(rows: list[dict[str, Any]]) -> str:
         )
     fixed = sum(1 for r in rows if any("armature" in n and "applied" in n for n in r["notes"]))
     finer = sum(1 for r in rows if any("substeps" in n and "applied" in n for n in r["notes"]))
+    slower = sum(1 for r in rows if any("alpha=" in n and "applied" in n for n in r["notes"]))
     out.append("")
     out.append(
         f"Passive modes refused before the design and fixed as the refusal says: {fixed} cases by "
-        f"the named armature, {finer} by the named substeps."
+        f"the named armature, {finer} by the named substeps. Designed gains refused by the check "
+        f"and designed again with the slower image loop the refusal names: {slower} cases."
     )
     # the verdict against the runs: the designed case (the check passed or refused) and off design
     agree = total = early = 0

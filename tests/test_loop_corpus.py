@@ -59,3 +59,20 @@ def test_the_table_counts_what_it_says(corpus, rows):
     text = corpus.tables(rows)
     assert "| 60 Hz, 1 frame, 0.3 px | 3 | 3 | 0 | 0 | 0 |" in text
     assert "Verdict against the run: 12 of 12 agree (100.0 %)" in text
+
+
+def test_a_refusal_of_designed_gains_names_a_slower_design_that_converges(corpus):
+    # arm 76 behind 60 frames/s: the design (on the nominal arm) passes, the check before the
+    # run (on the true arm) finds a growing mode; the slower design the refusal names converges
+    import avservo
+
+    sc, _ = corpus._build("arm", (76, "plain"), "60 Hz, 1 frame, 0.3 px", 20.0)
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.simulate(sc)
+    fix = corpus._SLOWER.search(str(err.value))
+    assert fix is not None, str(err.value)
+    alpha = float(fix.group(1))
+    assert alpha == pytest.approx(0.6 * float(sc.gains.alpha), rel=1e-2)
+    sc.gains = avservo.design_gains(sc, alpha=alpha)
+    res = corpus._run(sc, True)
+    assert corpus.converged(res), res

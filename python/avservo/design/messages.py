@@ -67,9 +67,17 @@ def _camera_cause(sc: Any, mode: LoopMode | None, early: DivergenceError | None 
     msg += (
         "sc.gains = avservo.design_gains(sc) designs gains for this loop (the image loop's "
         "bandwidth alpha within the camera's delay, the damping on the joints through gains.k_s "
-        "and the encoders, a token gains.kv); simulate(sc, check_stiffness=False) runs anyway"
+        "and the encoders, a token gains.kv); where they are designed already (the design checks "
+        "the nominal arm, this check the true one), a slower image loop: sc.gains = "
+        f"avservo.design_gains(sc, alpha={_SLOWER * alpha:.3g}); "
+        "simulate(sc, check_stiffness=False) runs anyway"
     )
     return msg
+
+
+#: The image bandwidth the refusal of designed gains suggests, per the refused alpha: one step of
+#: the design's own shrink (rule 6 of :func:`avservo.design_gains`).
+_SLOWER = 0.6
 
 
 def explain_divergence(error: DivergenceError, scenario: Any, controller: str, report: Any) -> None:
