@@ -165,12 +165,38 @@ pub struct Measurement {
     pub xdot: Vector2<f64>,
 }
 
+impl Measurement {
+    /// The same measurement as the shared tracker reads it.
+    #[inline(always)]
+    fn view(&self) -> MultiMeasurement<'_> {
+        MultiMeasurement {
+            t: self.t,
+            q: self.q.as_slice(),
+            qd: self.qd.as_slice(),
+            x: self.x.as_slice(),
+            xdot: self.xdot.as_slice(),
+        }
+    }
+}
+
 /// The controller's estimates (or their rates).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Estimates {
     pub theta_d: ThetaD,
     pub theta_k: ThetaK,
     pub theta_z: ThetaZ,
+}
+
+impl Estimates {
+    /// The same estimates as the shared tracker reads them.
+    #[inline(always)]
+    fn view(&self) -> MultiEstimates<'_> {
+        MultiEstimates {
+            theta_d: self.theta_d.as_slice(),
+            theta_k: self.theta_k.as_slice(),
+            theta_z: self.theta_z.as_slice(),
+        }
+    }
 }
 
 /// Everything one evaluation of the controller produces.
@@ -284,19 +310,7 @@ impl AdaptiveTracker {
         ws: &mut PaperWorkspace,
     ) -> std::result::Result<ControlOutput, Cause> {
         ws.robot.set(trig, &m.qd);
-        let meas = MultiMeasurement {
-            t: m.t,
-            q: m.q.as_slice(),
-            qd: m.qd.as_slice(),
-            x: m.x.as_slice(),
-            xdot: m.xdot.as_slice(),
-        };
-        let e = MultiEstimates {
-            theta_d: est.theta_d.as_slice(),
-            theta_k: est.theta_k.as_slice(),
-            theta_z: est.theta_z.as_slice(),
-        };
-        self.run_shared(&meas, &e, ws)?;
+        self.run_shared(&m.view(), &est.view(), ws)?;
         let v3 = |s: &[f64]| Vector3::new(s[0], s[1], s[2]);
         let v2 = |s: &[f64]| Vector2::new(s[0], s[1]);
         Ok(ControlOutput {
@@ -408,20 +422,8 @@ impl TrackerState {
         &mut self,
         m: &Measurement,
     ) -> std::result::Result<(ThetaK, ThetaZ), Cause> {
-        let meas = MultiMeasurement {
-            t: m.t,
-            q: m.q.as_slice(),
-            qd: m.qd.as_slice(),
-            x: m.x.as_slice(),
-            xdot: m.xdot.as_slice(),
-        };
-        let e = &self.estimates;
-        let est = MultiEstimates {
-            theta_d: e.theta_d.as_slice(),
-            theta_k: e.theta_k.as_slice(),
-            theta_z: e.theta_z.as_slice(),
-        };
-        self.tracker.adaptation_rates(&meas, &est, &mut self.ws)?;
+        self.tracker
+            .adaptation_rates(&m.view(), &self.estimates.view(), &mut self.ws)?;
         Ok((
             ThetaK::from_column_slice(self.ws.rate_k()),
             ThetaZ::from_column_slice(self.ws.rate_z()),

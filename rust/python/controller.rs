@@ -366,6 +366,19 @@ struct Buffers {
     theta_z: Vec<f64>,
 }
 
+impl Buffers {
+    /// The measurement in the buffers, at time `t`.
+    fn measurement(&self, t: f64) -> MultiMeasurement<'_> {
+        MultiMeasurement {
+            t,
+            q: &self.q,
+            qd: &self.qd,
+            x: &self.x,
+            xdot: &self.xdot,
+        }
+    }
+}
+
 /// The Section IV tracker of a chain scenario with its own estimates.
 struct Chain {
     tracker: MultiTracker,
@@ -442,13 +455,7 @@ impl Chain {
     /// `given`, the own ones otherwise).
     fn run(&mut self, py: Python<'_>, t: f64, given: bool) -> PyResult<()> {
         let b = &self.buf;
-        let meas = MultiMeasurement {
-            t,
-            q: &b.q,
-            qd: &b.qd,
-            x: &b.x,
-            xdot: &b.xdot,
-        };
+        let meas = b.measurement(t);
         let est = if given {
             MultiEstimates {
                 theta_d: &b.theta_d,
@@ -473,14 +480,7 @@ impl Chain {
     /// The kinematic and depth laws (42)-(43) alone at the measurement in the buffers and the
     /// own estimates, into the workspace's rates.
     fn adaptation_rates(&mut self, py: Python<'_>, t: f64) -> PyResult<()> {
-        let b = &self.buf;
-        let meas = MultiMeasurement {
-            t,
-            q: &b.q,
-            qd: &b.qd,
-            x: &b.x,
-            xdot: &b.xdot,
-        };
+        let meas = self.buf.measurement(t);
         let est = MultiEstimates {
             theta_d: &self.theta_d,
             theta_k: &self.theta_k,
