@@ -10,6 +10,8 @@ every chain preset and ``--arms`` random arms, each with its designed gains. For
    the final worst-point error (px), and the mean over the last quarter;
 2. what the paper's estimates learn (:meth:`avservo.SimResult.summary`): the dynamics and the
    image-Jacobian prediction errors of the first and of the last row's estimates over the run;
+   and what the run's frames can teach the image Jacobian and the depth (``frame_fit.fit``: the
+   least-squares fit of those estimates to the frames the controller received);
 3. for a random arm, the same arm on ``scenario_for(..., path="excite")``.
 
     OPENBLAS_NUM_THREADS=1 python scripts/adaptation_corpus.py --arms 96 --out out/adaptation.json
@@ -28,6 +30,7 @@ from typing import Any
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+import frame_fit  # noqa: E402
 import loop_corpus as lc  # noqa: E402
 import numpy as np  # noqa: E402
 
@@ -42,6 +45,12 @@ LEARNT = (
     ("jacobian_error_start", "jacobian_error_end", "image Jacobian (relative)"),
     ("depth_error_start_m", "depth_error_end_m", "depth (m)"),
 )
+#: What the frames' fit reports: (start key, fit key, label).
+FRAMES = (
+    ("jacobian_error_start", "jacobian_error_fit", "image Jacobian (relative)"),
+    ("depth_error_start_m", "depth_error_fit_m", "depth (m)"),
+)
+FRAMES_KEYS = ("residual_px", *(k for a, b, _ in FRAMES for k in (a, b)))
 
 
 def _errors(res: Any) -> dict[str, float]:
@@ -66,6 +75,11 @@ def _run(sc: Any, controller: str, learnt: bool = False) -> dict[str, Any]:
     out: dict[str, Any] = _errors(res)
     if learnt:
         out["learnt"] = _learnt(res)
+        try:
+            f = frame_fit.fit(res)
+            out["frames"] = {k: f[k] for k in FRAMES_KEYS}
+        except ValueError as e:
+            out["frames"] = {"failed": str(e)}
     return out
 
 
@@ -86,6 +100,19 @@ def one(case: tuple[str, Any, str], duration: float) -> dict[str, Any]:
 
 def _ok(d: dict[str, Any] | None) -> bool:
     return bool(d) and "failed" not in d
+
+
+def _ratios(rows: list[dict[str, Any]], key: str, what: str, a: str, b: str) -> str:
+    """The cell of a table of ratios ``b / a`` of the runs ``key``'s ``what``: the median, and
+    the share of the cases at most 0.5."""
+    ratios = [
+        r[key][what][b] / r[key][what][a]
+        for r in rows
+        if _ok(r.get(key)) and r[key].get(what) and r[key][what].get(a) and r[key][what].get(b) is not None
+    ]
+    if not ratios:
+        return "-"
+    return f"{np.median(ratios):.2f}; {np.mean(np.asarray(ratios) <= 0.5):.0%} of {len(ratios)}"
 
 
 def tables(rows: list[dict[str, Any]]) -> str:
@@ -110,21 +137,15 @@ def tables(rows: list[dict[str, Any]]) -> str:
         "|---|---|---|",
     ]
     for a, b, label in LEARNT:
-        cells = []
-        for key in ("paper", "excite"):
-            ratios = [
-                r[key]["learnt"][b] / r[key]["learnt"][a]
-                for r in rows
-                if _ok(r.get(key))
-                and r[key].get("learnt")
-                and r[key]["learnt"].get(a)
-                and r[key]["learnt"].get(b) is not None
-            ]
-            cells.append(
-                f"{np.median(ratios):.2f}; {np.mean(np.asarray(ratios) <= 0.5):.0%} of {len(ratios)}"
-                if ratios
-                else "-"
-            )
+        cells = [_ratios(rows, key, "learnt", a, b) for key in ("paper", "excite")]
+        out.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    out += [
+        "",
+        "| the frames' fit (fit / start, median; share at most 0.5) | default path | exciting path |",
+        "|---|---|---|",
+    ]
+    for a, b, label in FRAMES:
+        cells = [_ratios(rows, key, "frames", a, b) for key in ("paper", "excite")]
         out.append(f"| {label} | {cells[0]} | {cells[1]} |")
     ex = [r for r in rows if _ok(r.get("excite"))]
     if ex:
