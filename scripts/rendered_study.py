@@ -12,6 +12,7 @@ same seeds), leaving the results page and its measured timings as they are.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import time
@@ -29,6 +30,8 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 def paper(camera):
     sc = realistic_paper_scenario()
     sc.sampling.camera = camera
+    if camera is None:  # exact pixels: nothing to predict
+        sc.gains = dataclasses.replace(sc.gains, image_prediction="none")
     return sc
 
 
@@ -265,7 +268,7 @@ def main():
         "| scenario | frames | bias u, v (px) | spread u, v (px) | RMS (px) | max (px) | lost point-frames |",
         "|---|---|---|---|---|---|---|",
     ]
-    for name, log in logs.items():
+    for name, (log, _, _) in logs.items():
         s = log.stats()
         lines.append(
             f"| {name} | {s['frames']} | {s['bias_px'][0]:+.3f}, {s['bias_px'][1]:+.3f} | "
