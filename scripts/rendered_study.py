@@ -30,8 +30,8 @@ DOCS = Path(__file__).resolve().parent.parent / "docs"
 def paper(camera):
     sc = realistic_paper_scenario()
     sc.sampling.camera = camera
-    if camera is None:  # exact pixels: nothing to predict
-        sc.gains = dataclasses.replace(sc.gains, image_prediction="none")
+    if camera is None:  # exact pixels: nothing to predict, no frames to learn from
+        sc.gains = dataclasses.replace(sc.gains, image_prediction="none", composite=0.0)
     return sc
 
 

@@ -29,8 +29,8 @@ def corpus():
 @pytest.fixture(scope="module")
 def rows(corpus):
     return [
-        corpus.one(("preset", "ur5", corpus.CAMERA), 6.0),
-        corpus.one(("arm", (1, "damped"), corpus.CAMERA), 6.0),
+        corpus.one(("preset", "puma560", corpus.CAMERA), 20.0),
+        corpus.one(("arm", (1, "damped"), corpus.CAMERA), 20.0),
     ]
 
 
@@ -51,3 +51,12 @@ def test_the_tables_count_what_they_say(corpus, rows):
     assert "| `no_adaptation` | 2 (100 %) | 2 (100 %) | 2 (100 %) |" in text
     assert "| dynamics (N m) |" in text and "% of 2 |" in text
     assert "Exciting path: 1 arms ran" in text
+    assert "| the frames' fit (fit / start, median; share at most 0.5) |" in text
+
+
+def test_the_kinematics_are_learnt_as_far_as_the_frames_teach(rows):
+    for r in rows:
+        learnt, frames = r["paper"]["learnt"], r["paper"]["frames"]
+        # the composite adaptation learns the image Jacobian from the frames, which teach it
+        assert learnt["jacobian_error_end"] < 0.5 * learnt["jacobian_error_start"], r
+        assert frames["jacobian_error_fit"] < 0.5 * frames["jacobian_error_start"], r

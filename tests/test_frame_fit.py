@@ -4,6 +4,7 @@ the plant it ran on."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import sys
 from pathlib import Path
@@ -74,8 +75,18 @@ def test_noisy_frames_still_teach_the_image_jacobian(modules, runs):
     # the residual is the frame differences' own noise, sqrt(2) sigma
     assert f["residual_px"] == pytest.approx(np.sqrt(2.0) * noise, rel=0.1), f
     assert f["jacobian_error_fit"] < 0.5 * f["jacobian_error_start"], f
-    # the paper's gradient laws on the same run learn far less than the frames can teach
+    # the designed run's composite adaptation learns what the frames can teach
     s = runs[0].summary()
+    assert s["jacobian_error_end"] < 1.5 * f["jacobian_error_fit"], (f, s)
+
+
+def test_the_gradient_laws_alone_learn_far_less_than_the_frames_teach(modules):
+    ff, lc = modules
+    sc, notes = lc._build("arm", (1, "damped"), "60 Hz, 1 frame, 0.3 px", 6.0, path="excite")
+    assert sc is not None, notes
+    sc.gains = dataclasses.replace(sc.gains, composite=0.0)
+    res = avservo.simulate(sc)
+    f, s = ff.fit(res), res.summary()
     assert f["jacobian_error_fit"] < 0.5 * s["jacobian_error_end"], (f, s)
 
 

@@ -34,7 +34,8 @@ def test_with_an_exact_model_the_prediction_removes_the_cameras_delay():
     behind = avservo.simulate(sc, check_stiffness=False).image_error
     exact = sc.copy()
     exact.sampling = _behind(None)
-    exact.gains = dataclasses.replace(sc.gains, image_prediction="none")
+    # (without a camera nothing to predict, nor frames to learn from)
+    exact.gains = dataclasses.replace(sc.gains, image_prediction="none", composite=0.0)
     ideal = avservo.simulate(exact, check_stiffness=False).image_error
     assert np.abs(behind - ideal).max() < 0.025 * ideal.max()
     # the same gains on the delayed frames as they are
@@ -53,7 +54,9 @@ def test_the_verdict_sees_the_prediction():
     err = avservo.simulate(sc, check_stiffness=False).image_error
     assert err[len(err) // 2 :].max() < 1.0
     raw = sc.copy()
-    raw.gains = dataclasses.replace(sc.gains, image_prediction="none")
+    # the gradient laws alone: the loop the verdict linearises (the composite adaptation's
+    # frames also rescue this loop, tests/test_composite.py)
+    raw.gains = dataclasses.replace(sc.gains, image_prediction="none", composite=0.0)
     mode = loop_verdict(raw)
     assert mode is not None and mode.rate > 1.0
     with pytest.raises(avservo.DivergenceError):
@@ -118,9 +121,12 @@ def _held_exposure(t, rate, latency, h, frames_before):
 @pytest.mark.parametrize("name", ["paper_realistic", "ur5-triangle-realistic"])
 def test_a_controller_stepped_by_hand_with_the_frames_times_is_the_loops(name):
     # AdaptiveController.step, given each held frame and its exposure time, commands the
-    # torque the sampled loop commanded at every update (the same prediction and laws)
+    # torque the sampled loop commanded at every update (the same prediction and laws; the
+    # composite adaptation, which step refuses, off in both)
     sc = avservo.scenario(name)
     sc.duration = 0.2
+    assert sc.gains.composite > 0
+    sc.gains.composite = 0.0
     res = avservo.simulate(sc, check_stiffness=False)
     assert res.x_pred is not None and np.abs(res.x_pred - res.x_meas).max() > 1e-6
     smp = sc.sampling

@@ -30,9 +30,11 @@ def _short(name: str, sampled: bool) -> avservo.Scenario:
         sc.sampling = avservo.Sampling(control_rate_hz=2000.0, substeps=2)
     if not sampled:
         sc.sampling = None
-        # the realistic presets predict the image behind their camera: without one there is
-        # nothing to predict (refused otherwise: tests/test_image_prediction.py)
+        # the realistic presets predict the image behind their camera and learn from its
+        # frames: without one there is nothing to predict or learn from (refused otherwise:
+        # tests/test_image_prediction.py, tests/test_composite.py)
         sc.gains.image_prediction = "none"
+        sc.gains.composite = 0.0
     return sc
 
 
@@ -123,6 +125,7 @@ def test_standalone_controller_reproduces_the_loop(name):
     sc = _short(name, True)
     sc.sampling.camera = sc.sampling.encoders = sc.sampling.actuators = None
     sc.gains.image_prediction = "none"
+    sc.gains.composite = 0.0
     res = avservo.simulate(sc, check_stiffness=False)
     ctl = avservo.AdaptiveController(sc)
     est = ctl.estimates

@@ -466,9 +466,11 @@ def test_a_bad_value_in_a_batch_or_sweep_is_named_by_its_run():
     sc = _paper()
     sc.sampling = None
     sc.gains.image_prediction = "none"  # nothing to predict without the camera
+    sc.gains.composite = 0.0  # nor frames to learn from
     bad = _paper()
     bad.sampling = None
     bad.gains.image_prediction = "none"
+    bad.gains.composite = 0.0
     bad.q0 = (x for x in [0.3, -0.6, 0.6])
     with pytest.raises(avservo.ConfigError) as ei:
         avservo.simulate_many([sc, bad])

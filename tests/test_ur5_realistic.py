@@ -109,6 +109,7 @@ def test_the_retuned_gains_keep_V_non_increasing_where_the_proof_applies():
     sc = preset()
     sc.sampling = None
     sc.gains.image_prediction = "none"  # no camera, nothing to predict
+    sc.gains.composite = 0.0  # nor frames to learn from
     r = avservo.simulate(sc)
     assert r.lyapunov_increase() <= V_RTOL
     assert worst_error(r)[r.t >= 10.0].max() < 1.0  # measured: 0.49 px

@@ -290,6 +290,18 @@ def depth_velocity(value: Any, field: str) -> bool:
     return value == "desired"
 
 
+def composite_weight(value: Any, field: str) -> float:
+    """A gains' ``composite`` (the composite adaptation's frame weight, 1/px^2): 0 (off) or
+    within the gains' range."""
+    from .ranges import GAIN
+
+    expected = f"0 (off) or a frame weight {GAIN.text()} (1/px^2)"
+    v = scalar(value, field, nonneg=True)
+    if v != 0.0 and not GAIN.contains(np.float64(v)):
+        raise _fail(field, expected, value)
+    return v
+
+
 def image_prediction(value: Any, field: str) -> bool:
     """A gains' ``image_prediction`` ("none" or "encoders") as the core's flag."""
     if value not in ("none", "encoders") or not isinstance(value, str):

@@ -10,9 +10,15 @@
 //! - [`multi`]: the Section IV tracker (a serial chain and m points, with a null-space
 //!   objective).
 //! - [`sampled`]: the controller interface of a fixed-rate loop and the adaptive tracker on it.
+//! - [`predict`]: the image predicted to the control instant from the encoders (the latency
+//!   compensation); [`history`]: the encoders' recent readings it and [`composite`] read.
+//! - [`composite`]: the composite adaptation, theta_k and theta_z learnt from the prediction
+//!   error of successive frames as well.
 //! - [`baselines`]: IBVS and computed torque, for comparison.
 
 pub mod baselines;
+pub mod composite;
+pub mod history;
 pub mod multi;
 pub mod paper;
 pub mod paper_model;

@@ -52,6 +52,8 @@ pub struct Gains {
     /// The image measurement predicted from the encoders in the sampled-data loop (see
     /// [`tracker::Gains::predict_image`]).
     pub predict_image: bool,
+    /// The composite adaptation's frame weight (see [`tracker::Gains::composite`]).
+    pub composite: f64,
 }
 
 /// Checks that a square matrix is symmetric positive definite (see [`tracker::check_spd`]).
@@ -83,6 +85,7 @@ impl Gains {
             ramp: self.ramp,
             depth_desired: self.depth_desired,
             predict_image: self.predict_image,
+            composite: self.composite,
         }
     }
 }

@@ -24,6 +24,7 @@
 //! frame period; [`ImagePredictor::predict`] allocates nothing.
 
 use crate::algebra::error::{Error, Result};
+use crate::control::history::EncoderHistory;
 
 /// The latency compensation's state: the last encoder readings, the image Jacobian estimate
 /// of the last update, the exposure time of the held frame, and the predicted measurement.
@@ -31,11 +32,8 @@ use crate::algebra::error::{Error, Result};
 pub struct ImagePredictor {
     n: usize,
     m2: usize,
-    /// Ring buffer of (time, q) of the last `cap` readings.
-    times: Vec<f64>,
-    qs: Vec<f64>,
-    head: usize,
-    len: usize,
+    /// The last encoder readings.
+    history: EncoderHistory,
     /// `P = Zhat^-1 Jhat` (2m x n, column-major) at the last update, once there has been one.
     p: Vec<f64>,
     has_p: bool,
@@ -68,10 +66,7 @@ impl ImagePredictor {
         Ok(ImagePredictor {
             n,
             m2: 2 * m,
-            times: vec![f64::NAN; cap],
-            qs: vec![0.0; cap * n],
-            head: 0,
-            len: 0,
+            history: EncoderHistory::new(n, cap),
             p: vec![0.0; 2 * m * n],
             has_p: false,
             frame_time: f64::NAN,
@@ -87,61 +82,18 @@ impl ImagePredictor {
         self.frame_time = t_exposure;
     }
 
-    /// Records the encoders' reading `q` at time `t` (the control instants, in order).
-    #[inline]
-    fn push(&mut self, t: f64, q: &[f64]) {
-        let cap = self.times.len();
-        let slot = (self.head + self.len) % cap;
-        self.times[slot] = t;
-        self.qs[slot * self.n..(slot + 1) * self.n].copy_from_slice(q);
-        if self.len < cap {
-            self.len += 1;
-        } else {
-            self.head = (self.head + 1) % cap;
-        }
-    }
-
-    /// q at `te` into `self.qe`: linear between the readings that bracket it, the oldest or the
-    /// newest one outside them.
-    #[inline]
-    fn q_at(&mut self, te: f64) {
-        let (cap, n) = (self.times.len(), self.n);
-        let at = |k: usize| (self.head + k) % cap;
-        let (first, last) = (at(0), at(self.len - 1));
-        let pick = |qs: &[f64], slot: usize, out: &mut [f64]| {
-            out.copy_from_slice(&qs[slot * n..(slot + 1) * n])
-        };
-        if te <= self.times[first] {
-            return pick(&self.qs, first, &mut self.qe);
-        }
-        if te >= self.times[last] {
-            return pick(&self.qs, last, &mut self.qe);
-        }
-        let mut k = self.len - 1;
-        while k > 0 && self.times[at(k - 1)] > te {
-            k -= 1;
-        }
-        let (a, b) = (at(k - 1), at(k));
-        let (ta, tb) = (self.times[a], self.times[b]);
-        let w = if tb > ta { (te - ta) / (tb - ta) } else { 1.0 };
-        for i in 0..n {
-            let (qa, qb) = (self.qs[a * n + i], self.qs[b * n + i]);
-            self.qe[i] = qa + w * (qb - qa);
-        }
-    }
-
     /// The measurement the controller uses at time `t`: the held frame `x` carried forward by
     /// the joints' motion since its exposure, and `P qd`; the camera's own `x`, `xdot` before
     /// the first update (no estimate of P yet) or before a frame time is given.
     #[inline]
     pub fn predict(&mut self, t: f64, q: &[f64], qd: &[f64], x: &[f64], xdot: &[f64]) {
-        self.push(t, q);
+        self.history.push(t, q);
         if !self.has_p || !self.frame_time.is_finite() {
             self.x.copy_from_slice(x);
             self.xdot.copy_from_slice(xdot);
             return;
         }
-        self.q_at(self.frame_time);
+        self.history.q_at(self.frame_time, &mut self.qe);
         let (n, m2) = (self.n, self.m2);
         self.x.copy_from_slice(x);
         self.xdot.fill(0.0);

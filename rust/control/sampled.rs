@@ -6,6 +6,7 @@
 use nalgebra::{Vector2, Vector3};
 
 use crate::algebra::error::{Cause, Error, Result};
+use crate::control::composite::Composite;
 use crate::control::paper::{Estimates, Measurement};
 use crate::control::predict::ImagePredictor;
 use crate::control::tracker::{
@@ -82,6 +83,12 @@ pub trait Controller {
     /// has `has_prediction` set, and the loop records the prediction).
     fn predicts(&self) -> bool {
         false
+    }
+    /// The metric of V's kinematic and depth terms when the controller's gain on them varies
+    /// (the composite adaptation's `P^-1`, `(n_k + n_z)^2`, column-major, at the instant of the
+    /// last [`Command`], over `rho(t)`); None: `rho(t) diag(L_k, L_z)`, as (26)/(46).
+    fn kinematic_information(&self) -> Option<&[f64]> {
+        None
     }
 }
 
@@ -191,6 +198,10 @@ pub struct AdaptiveSampled<R: RobotModel, C: CameraSide<R>, S: Sizes> {
     /// With the predictor: the kinematic and depth rates of the adaptation's measurement.
     rate_k: Vec<f64>,
     rate_z: Vec<f64>,
+    /// The composite adaptation (`gains.composite > 0`), once [`Self::behind`] has sized it.
+    composite: Option<Box<Composite<R, C, S>>>,
+    /// The exposure time of the held frame (NaN before the first, or without a camera).
+    frame_time: f64,
 }
 
 impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
@@ -237,6 +248,8 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
             predictor: None,
             rate_k: vec![0.0; nk],
             rate_z: vec![0.0; nz],
+            composite: None,
+            frame_time: f64::NAN,
         })
     }
 
@@ -244,8 +257,39 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
     /// camera of `(latency (s), frame rate (Hz))`, or `None` for exact measurements: with
     /// `gains.predict_image`, the [`ImagePredictor`] sized for the camera's latency and frame
     /// period; refused without a camera (there is no delay to compensate: the setting would
-    /// have no effect).
+    /// have no effect). With `gains.composite > 0`, the composite adaptation
+    /// ([`crate::control::composite`]), which learns from the camera's frames (refused without
+    /// a camera).
     pub fn behind(&mut self, camera: Option<(f64, f64)>, period: f64) -> Result<()> {
+        self.composite = None;
+        self.frame_time = f64::NAN;
+        self.ws.composite_gain.clear();
+        // the composite adaptation belongs with the kinematic and depth laws: a variant that
+        // switches either off (no_adaptation, fixed_depth) runs without it
+        let laws = self.adaptation.kinematics && self.adaptation.depth;
+        if self.tracker.gains.composite > 0.0 && laws {
+            let Some((latency, rate_hz)) = camera else {
+                return Err(Error::config(
+                    "gains.composite",
+                    "0 without a camera sensor (the composite adaptation learns from a camera's frames: set sampling.camera)",
+                    self.tracker.gains.composite,
+                ));
+            };
+            let span = latency + 2.0 / rate_hz;
+            if !(span.is_finite() && period.is_finite() && period > 0.0) {
+                return Err(Error::config(
+                    "sampling.camera",
+                    "a finite latency and frame rate (the composite adaptation reads the encoders at each frame's exposure)",
+                    format!("{span} s at a {period} s control period"),
+                ));
+            }
+            let cap = (span / period).ceil() as usize + 3;
+            let mut c = Composite::new(&self.tracker, cap)?;
+            self.ws.composite_gain.extend_from_slice(c.gain());
+            // the initial estimates in the box already (build checked them): a no-op projection
+            c.project(&self.tracker.bounds, &mut self.theta_k, &mut self.theta_z);
+            self.composite = Some(Box::new(c));
+        }
         if !self.tracker.gains.predict_image {
             self.predictor = None;
             return Ok(());
@@ -277,6 +321,28 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
         period: f64,
         cmd: &mut Command,
     ) -> std::result::Result<(), Cause> {
+        if let Some(c) = self.composite.as_mut() {
+            // learn from a new frame first: the control law below runs on what it taught
+            let exposure = self.frame_time;
+            if c.update(
+                &self.tracker,
+                m.t,
+                m.q,
+                m.x,
+                exposure,
+                &mut self.theta_k,
+                &mut self.theta_z,
+            )? {
+                self.ws.composite_gain.copy_from_slice(c.gain());
+            }
+        } else if self.tracker.gains.composite > 0.0
+            && self.adaptation.kinematics
+            && self.adaptation.depth
+        {
+            return Err(Cause::Unprepared(
+                "gains.composite is on but the controller has not sized its composite adaptation (call AdaptiveSampled::behind before the loop)",
+            ));
+        }
         let est = MultiEstimates {
             theta_d: &self.theta_d,
             theta_k: &self.theta_k,
@@ -343,7 +409,12 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
         }
         if a.depth {
             euler(&mut self.theta_z, rz);
-            self.tracker.bounds.clip(&mut self.theta_z);
+        }
+        match self.composite.as_mut() {
+            // the box in P's metric (theta_k moves with theta_z)
+            Some(c) => c.project(&self.tracker.bounds, &mut self.theta_k, &mut self.theta_z),
+            None if a.depth => self.tracker.bounds.clip(&mut self.theta_z),
+            None => {}
         }
         Ok(())
     }
@@ -353,9 +424,14 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
         if let Some(p) = self.predictor.as_mut() {
             p.set_frame_time(t_exposure);
         }
+        self.frame_time = t_exposure;
     }
 
     fn predicts(&self) -> bool {
         self.predictor.is_some()
+    }
+
+    fn kinematic_information(&self) -> Option<&[f64]> {
+        self.composite.as_ref().map(|c| c.information())
     }
 }

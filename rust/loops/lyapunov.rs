@@ -101,6 +101,24 @@ impl Lyapunov {
     /// (15)/(37), the estimates and the image error `dx = x - x_d` (2m), all at that instant
     /// (with a [`Ramp`], L_k and L_z are those of `t`). Allocation-free.
     pub fn value(&self, t: f64, mq: &[f64], s: &[f64], est: &MultiEstimates, dx: &[f64]) -> f64 {
+        let dg = self.diagonal;
+        let kin = quad(&self.l_k_inv, dg[1], |i| self.truth_k[i] - est.theta_k[i])
+            + quad(&self.l_z_inv, dg[2], |i| self.truth_z[i] - est.theta_z[i]);
+        self.with_kinematic(t, mq, s, est, dx, kin)
+    }
+
+    /// V from the kinematic and depth estimates' term `kin` (`dth' L^-1 dth` over both, or in
+    /// the composite adaptation's metric), in the order of (26)/(46).
+    #[inline]
+    fn with_kinematic(
+        &self,
+        t: f64,
+        mq: &[f64],
+        s: &[f64],
+        est: &MultiEstimates,
+        dx: &[f64],
+        kin: f64,
+    ) -> f64 {
         let n = s.len();
         let mut v = 0.0;
         for i in 0..n {
@@ -113,10 +131,42 @@ impl Lyapunov {
         }
         let dg = self.diagonal;
         v += quad(&self.l_d_inv, dg[0], |i| self.truth_d[i] - est.theta_d[i]);
-        let kin = quad(&self.l_k_inv, dg[1], |i| self.truth_k[i] - est.theta_k[i])
-            + quad(&self.l_z_inv, dg[2], |i| self.truth_z[i] - est.theta_z[i]);
         v += kin / self.ramp.at(t);
         v += quad(&self.kp_alpha_kv, dg[3], |i| dx[i]);
         0.5 * v
+    }
+
+    /// [`Self::value`] with the kinematic and depth terms in the metric `info` when given
+    /// (`1/2 dth' info dth / rho(t)` over (theta_k, theta_z) stacked, `(n_k + n_z)^2`
+    /// column-major: the composite adaptation's `P^-1`, [`crate::control::composite`]).
+    pub fn value_in(
+        &self,
+        t: f64,
+        mq: &[f64],
+        s: &[f64],
+        est: &MultiEstimates,
+        dx: &[f64],
+        info: Option<&[f64]>,
+    ) -> f64 {
+        let Some(p_inv) = info else {
+            return self.value(t, mq, s, est, dx);
+        };
+        let nk = self.truth_k.len();
+        let k = nk + self.truth_z.len();
+        let d = |i: usize| {
+            if i < nk {
+                self.truth_k[i] - est.theta_k[i]
+            } else {
+                self.truth_z[i - nk] - est.theta_z[i - nk]
+            }
+        };
+        let mut kin = 0.0;
+        for j in 0..k {
+            let dj = d(j);
+            for i in 0..k {
+                kin += d(i) * p_inv[j * k + i] * dj;
+            }
+        }
+        self.with_kinematic(t, mq, s, est, dx, kin)
     }
 }

@@ -450,7 +450,7 @@ impl<P: PlantModel> SampledSim<P> {
                         theta_k: &cmd.theta_k,
                         theta_z: &cmd.theta_z,
                     };
-                    l.value(t, &mq, &cmd.s, &est, &dx)
+                    l.value_in(t, &mq, &cmd.s, &est, &dx, ctl.kinematic_information())
                 }
                 _ => f64::NAN,
             };

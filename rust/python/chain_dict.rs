@@ -257,6 +257,16 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
             })?,
             None => false,
         },
+        composite: match opt_item(&g, "composite") {
+            Some(o) => o.extract().map_err(|_| {
+                bad(
+                    "gains.composite",
+                    "a number >= 0 (the composite adaptation's frame weight, 1/px^2)",
+                    describe(&o),
+                )
+            })?,
+            None => 0.0,
+        },
     };
     let b = item(d, "bounds", f)?;
     let bounds = if let Some(r) = opt_item(&b, "relative") {
@@ -370,6 +380,7 @@ pub(super) fn scenario_py(py: Python<'_>, s: &ChainScenario) -> PyResult<Py<PyAn
     g.set_item("ramp", (r.start, r.end, r.from))?;
     g.set_item("depth_desired", s.gains.depth_desired)?;
     g.set_item("predict_image", s.gains.predict_image)?;
+    g.set_item("composite", s.gains.composite)?;
     d.set_item("gains", g)?;
     let b = PyDict::new(py);
     match &s.bounds {

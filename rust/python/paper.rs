@@ -86,6 +86,8 @@ pub(crate) struct GainsCfg {
     depth_desired: bool,
     /// The image measurement predicted from the encoders (tracker::Gains::predict_image).
     predict_image: bool,
+    /// The composite adaptation's frame weight (tracker::Gains::composite).
+    composite: f64,
 }
 
 #[derive(FromPyObject)]
@@ -142,6 +144,7 @@ impl ControllerCfg {
             },
             depth_desired: g.depth_desired,
             predict_image: g.predict_image,
+            composite: g.composite,
         })
     }
 

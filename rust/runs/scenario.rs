@@ -78,6 +78,7 @@ impl Scenario {
                 ramp: crate::control::tracker::Ramp::NONE,
                 depth_desired: false,
                 predict_image: false,
+                composite: 0.0,
             },
             theta_z_bounds: DepthBounds {
                 min: ThetaZ::new(1.3, 0.25, 0.25),

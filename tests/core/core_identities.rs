@@ -62,6 +62,7 @@ fn lyapunov_value_is_the_dense_quadratic_form_for_full_and_diagonal_gains() {
                 ramp: avservo::control::tracker::Ramp::NONE,
                 depth_desired: false,
                 predict_image: false,
+                composite: 0.0,
             };
             let truth = (
                 random(&mut rng, p, -2.0, 2.0),

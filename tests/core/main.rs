@@ -17,6 +17,7 @@ mod chain;
 mod chain_alloc;
 mod chain_baselines;
 mod closed_loop;
+mod composite;
 mod config;
 mod control;
 mod core_identities;

@@ -72,6 +72,8 @@ class ChainGains:
     depth_velocity: str = "measured"
     #: The image measurement behind a camera sensor, as :attr:`avservo.Gains.image_prediction`.
     image_prediction: str = "none"
+    #: The composite adaptation's frame weight, as :attr:`avservo.Gains.composite`.
+    composite: float = 0.0
 
     def to_core(self, m: int, n: int, prefix: str = "gains") -> dict[str, Any]:
         scale = cv.boolean(self.scale_by_estimate, f"{prefix}.scale_by_estimate")
@@ -87,6 +89,7 @@ class ChainGains:
             "ramp": cv.ramp(self.ramp, f"{prefix}.ramp"),
             "depth_desired": cv.depth_velocity(self.depth_velocity, f"{prefix}.depth_velocity"),
             "predict_image": cv.image_prediction(self.image_prediction, f"{prefix}.image_prediction"),
+            "composite": cv.composite_weight(self.composite, f"{prefix}.composite"),
         }
 
     @classmethod
@@ -107,6 +110,7 @@ class ChainGains:
             None if tuple(d.get("ramp", (0.0, 0.0, 1.0))) == (0.0, 0.0, 1.0) else tuple(d["ramp"]),
             "desired" if d.get("depth_desired", False) else "measured",
             "encoders" if d.get("predict_image", False) else "none",
+            float(d.get("composite", 0.0)),
         )
 
 

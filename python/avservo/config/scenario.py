@@ -121,9 +121,18 @@ class Gains:
     #: the image velocity as ``Zhat^-1 Jhat qd``; docs/loop-design.md). Refused without a
     #: camera sensor. :func:`avservo.design_gains` sets it behind a camera.
     image_prediction: str = "none"
+    #: The composite adaptation's frame weight Gamma (1/px^2): 0 (the paper's gradient laws
+    #: (22)-(23)) or > 0 behind a camera sensor (``sampling.camera``; refused without one):
+    #: theta_k and theta_z also learn from the prediction error of each pair of frames (a
+    #: recursive least squares on ``x_b - x_a = Zhat^-1 Jhat (q_b - q_a)``), and (22)-(23) run
+    #: with that estimate's gain matrix P in place of L_k, L_z; V (26) with P^-1 stays
+    #: non-increasing (docs/loop-design.md, "The adaptation's three options").
+    #: :func:`avservo.design_gains` sets it behind a camera.
+    composite: float = 0.0
 
     def _to_core(self, prefix: str = "gains") -> dict[str, Any]:
         return {
+            "composite": cv.composite_weight(self.composite, f"{prefix}.composite"),
             "ramp": cv.ramp(self.ramp, f"{prefix}.ramp"),
             "depth_desired": cv.depth_velocity(self.depth_velocity, f"{prefix}.depth_velocity"),
             "predict_image": cv.image_prediction(self.image_prediction, f"{prefix}.image_prediction"),
@@ -397,6 +406,13 @@ class Scenario:
                 "'none' without a camera sensor (the prediction compensates sampling.camera's latency)",
                 "encoders",
                 "there is no camera delay to compensate",
+            )
+        if (s is None or s.camera is None) and float(getattr(self.gains, "composite", 0.0) or 0.0) > 0.0:
+            raise cv._fail(
+                "gains.composite",
+                "0 without a camera sensor (the composite adaptation learns from the frames of "
+                "sampling.camera in the sampled-data loop)",
+                self.gains.composite,
             )
         # the Courant-like bound of the ranges: at most MAX_TURN_PER_STEP rad per step
         h = cfg["dt"] if samp is None else 1.0 / (samp["control_rate_hz"] * samp["substeps"])

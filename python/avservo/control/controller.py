@@ -68,6 +68,10 @@ class AdaptiveController:
         #: gains.image_prediction = "encoders": step() carries the held frame to its t by the
         #: encoders (rust/control/predict.rs), given the frame's exposure time
         self._predicts = getattr(scenario.gains, "image_prediction", "none") != "none"
+        #: gains.composite > 0: evaluate() gives the laws at the composite adaptation's initial
+        #: gain (rho(t) diag(L_k, L_z)); step() refuses (the composite adaptation learns from
+        #: the frames of simulate's sampled-data loop)
+        self._composite = float(getattr(scenario.gains, "composite", 0.0) or 0.0)
         self._chain = scenario.is_chain
         if self._chain:
             # a redundancy callback's own exception is re-raised by the core itself
@@ -138,7 +142,9 @@ class AdaptiveController:
         theta_k: ArrayLike,
         theta_z: ArrayLike,
     ) -> ControlOutput:
-        """Torque and estimate rates at the measurement and the given estimates."""
+        """Torque and estimate rates at the measurement and the given estimates. With
+        ``gains.composite > 0``, the laws (22)-(23) at the composite adaptation's initial gain,
+        ``rho(t) diag(L_k, L_z)`` (before it has learnt from a frame)."""
         try:
             return ControlOutput(*self._inner.evaluate(t, q, qd, x, xdot, theta_d, theta_k, theta_z))
         except _core.Unconverted:
@@ -168,7 +174,12 @@ class AdaptiveController:
         the frame to ``t`` by its estimated image Jacobian times the joints' motion since
         ``frame_time`` (from the ``q`` of its earlier calls), as the sampled loop does
         (docs/loop-design.md). Without it ``frame_time`` is ignored: ``x`` is the image at ``t``.
+
+        Refused with ``gains.composite > 0``: the composite adaptation runs in the sampled-data
+        loop of :func:`avservo.simulate` (set ``gains.composite = 0`` for the paper's laws).
         """
+        if self._composite:
+            raise self._no_composite()
         if self._predicts and frame_time is None:
             raise self._no_frame_time()
         try:
@@ -200,6 +211,8 @@ class AdaptiveController:
         :class:`avservo.ConfigError` naming the field (e.g. "out.u"), and, as for every error
         of :meth:`step`, the estimates and ``out`` stay as they were.
         """
+        if self._composite:
+            raise self._no_composite()
         if self._predicts and frame_time is None:
             raise self._no_frame_time()
         try:
@@ -209,6 +222,14 @@ class AdaptiveController:
             pass
         args = (*self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True))
         self._inner.step_into(out, *args, self._frame_time(frame_time))
+
+    def _no_composite(self) -> ConfigError:
+        return cv._fail(
+            "gains.composite",
+            "0 for AdaptiveController.step (the composite adaptation learns from the frames of "
+            "simulate's sampled-data loop; 0 runs the paper's laws (21)-(23))",
+            self._composite,
+        )
 
     @staticmethod
     def _no_frame_time() -> ConfigError:

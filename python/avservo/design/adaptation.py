@@ -18,7 +18,17 @@ from .loop import _Loop
 from .path import nominal_path
 from .picture import _Picture
 
-__all__ = ["ADAPTATION", "DYNAMICS", "ENERGY_ERROR", "GRAVITY", "KINEMATIC_FAST", "NOISE_QD", "SETTLE"]
+__all__ = [
+    "ADAPTATION",
+    "COMPOSITE_FLOOR_PX",
+    "DYNAMICS",
+    "ENERGY_ERROR",
+    "GRAVITY",
+    "KINEMATIC_FAST",
+    "NOISE_QD",
+    "SETTLE",
+    "composite_weight",
+]
 
 #: The adaptation's relative rate per alpha (a default of :func:`avservo.design_gains`).
 ADAPTATION = 0.5
@@ -38,6 +48,24 @@ GRAVITY = 0.25
 ENERGY_ERROR = 0.2
 SETTLE = 3.0
 KINEMATIC_FAST = 0.25
+#: The smallest noise (px) the composite adaptation weighs a frame by (a noiseless camera's frames
+#: still carry the encoders' resolution and the second-order error of the frame pair's midpoint).
+COMPOSITE_FLOOR_PX = 0.01
+
+
+def composite_weight(l_k: float, noise_px: float | None) -> float:
+    """Rule 7 of :func:`avservo.design_gains`, the composite adaptation's frame weight
+    (:attr:`avservo.Gains.composite`, 1/px^2): ``Gamma = ENERGY_ERROR^2 / (2 sigma^2 l_k)``,
+    ``sigma`` the camera's noise (at least :data:`COMPOSITE_FLOOR_PX`) and ``l_k`` the relative
+    kinematic gain (``L_k = l_k theta_k(0)^2``). With it the composite adaptation is the
+    recursive least squares of the frames' prediction errors (their difference's noise ``2
+    sigma^2``) whose prior is ``ENERGY_ERROR`` relative error on every estimate: its gain
+    matrix ``P`` starts at ``rho(0) diag(L_k, L_z)`` and is that prior's covariance times
+    ``l_k / ENERGY_ERROR^2`` (docs/loop-design.md, "Composite adaptation")."""
+    sigma = max(0.0 if noise_px is None else float(noise_px), COMPOSITE_FLOOR_PX)
+    return ENERGY_ERROR**2 / (2.0 * sigma**2 * float(l_k))
+
+
 #: The nominal path's samples for the kinematic excitation, and the relative adaptation gain of
 #: the probe that reads the laws' regressors (small, so that qdd_r carries no adaptation).
 EXCITATION_SAMPLES = 40

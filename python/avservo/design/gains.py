@@ -16,7 +16,7 @@ from numpy.typing import NDArray
 from .. import _convert as cv
 from .._blas import single_threaded_blas
 from .._errors import ConfigError
-from .adaptation import ADAPTATION, DYNAMICS, _Adaptation
+from .adaptation import ADAPTATION, DYNAMICS, _Adaptation, composite_weight
 from .loop import _first_seconds, _own_run
 from .path import torque_at_start
 from .picture import _Picture, _picture
@@ -372,7 +372,11 @@ def design_gains(
                     block = "noise"
                     ramped = ramp is not None and gone.t > ramp[0]
         if block is None:
-            return start.gains
+            # rule 7: behind a camera the kinematic and depth estimates also learn from its
+            # frames (the composite adaptation), weighed by the camera's noise
+            if timing.rate is None:
+                return start.gains
+            return dataclasses.replace(start.gains, composite=composite_weight(lkzd[0], timing.noise_px))
         actions = ["rise"] if ramp is not None and ramped else []  # only the gains the ramp rises to
         if block == "theta_d":  # the dynamic adaptation's own loop
             actions.append("dyn")

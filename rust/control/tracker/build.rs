@@ -190,6 +190,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             psi_jac: DMatrix::zeros(k, k),
             buf: self.sizes.buffer(),
             sizes: self.sizes,
+            composite_gain: Vec::new(),
         }
     }
 }

@@ -91,10 +91,11 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             camera: cws,
             psi_jac,
             buf,
+            composite_gain,
             ..
         } = ws;
         let mut b = carve(buf.as_mut(), dims);
-        self.errors_and_rates(meas, est, rws, cws, &mut b)?;
+        self.errors_and_rates(meas, est, rws, cws, composite_gain, &mut b)?;
         let g = &self.gains;
 
         self.camera.jacobians(
@@ -157,7 +158,10 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
     /// The desired paths, the image errors, the reference image velocity (9)-(10), e, the
     /// depth regressors and z_hat, and the kinematic and depth laws (22)-(24)/(42)-(43) into
     /// `b`, after the robot side's update: the first part of [`Self::run`], all that
-    /// [`Self::adaptation_rates`] needs.
+    /// [`Self::adaptation_rates`] needs. A non-empty `composite_gain` (the composite
+    /// adaptation's P, [`crate::control::composite`]) takes the place of
+    /// `rho(t) diag(L_k, L_z)`, and the projection (24) is left to the composite adaptation's
+    /// own (in P's metric, after the step).
     #[inline(always)]
     fn errors_and_rates(
         &self,
@@ -165,6 +169,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         est: &MultiEstimates,
         rws: &R::Ws,
         cws: &mut C::Ws,
+        composite_gain: &[f64],
         b: &mut Bufs<'_>,
     ) -> std::result::Result<(), Cause> {
         let dims = self.dims();
@@ -214,13 +219,43 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         // scales (23)/(43) too)
         let rho = g.ramp.at(meas.t);
         self.camera.y_k_tr_mul(rws, cws, meas.x, b.w, b.scratch_k);
+        let v = if g.depth_desired { &*b.xd_d } else { meas.xdot };
+        if !composite_gain.is_empty() {
+            // the same laws with the composite adaptation's gain matrix:
+            // (rate_k, rate_z) = rho(t) P (Y_k' Z_hat^-1 e, -Y_z(q, xdot)' Z_hat^-1 e)
+            for i in 0..m {
+                b.cz[i] = -(v[2 * i] * b.w[2 * i] + v[2 * i + 1] * b.w[2 * i + 1]);
+            }
+            self.camera.y_z_tr_mul(cws, b.cz, b.scratch_z);
+            let (nk, nz) = (b.rate_k.len(), b.rate_z.len());
+            let k = nk + nz;
+            let grad = |j: usize| {
+                if j < nk {
+                    b.scratch_k[j]
+                } else {
+                    b.scratch_z[j - nk]
+                }
+            };
+            for i in 0..k {
+                let mut acc = 0.0;
+                for j in 0..k {
+                    acc += composite_gain[j * k + i] * grad(j);
+                }
+                acc *= rho;
+                if i < nk {
+                    b.rate_k[i] = acc;
+                } else {
+                    b.rate_z[i - nk] = acc;
+                }
+            }
+            return Ok(());
+        }
         mat_vec(&g.l_k, b.scratch_k, b.rate_k, self.diag_of(1));
         if rho != 1.0 {
             b.rate_k.iter_mut().for_each(|r| *r *= rho);
         }
         // (23)/(43): rate_z = -Phi L_z Y_z(q, xdot)' Z_hat^-1 e, row block i of Y_z(q, xdot)
         // being xdot_i Y_z,i (44)
-        let v = if g.depth_desired { &*b.xd_d } else { meas.xdot };
         for i in 0..m {
             b.cz[i] = -(v[2 * i] * b.w[2 * i] + v[2 * i + 1] * b.w[2 * i + 1]);
         }
@@ -252,10 +287,11 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             robot: rws,
             camera: cws,
             buf,
+            composite_gain,
             ..
         } = ws;
         let mut b = carve(buf.as_mut(), dims);
-        self.errors_and_rates(meas, est, rws, cws, &mut b)
+        self.errors_and_rates(meas, est, rws, cws, composite_gain, &mut b)
     }
 
     /// qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat', into `b`; with

@@ -33,6 +33,7 @@ use crate::algebra::trajectory::Trajectory;
 
 mod build;
 mod eval;
+mod frames;
 mod kernels;
 mod seams;
 mod settings;

@@ -104,6 +104,13 @@ pub struct Gains {
     /// latency. Read by [`crate::control::sampled::AdaptiveSampled`]; the tracker itself
     /// evaluates whatever measurement it is given.
     pub predict_image: bool,
+    /// The composite adaptation's frame weight `Gamma` (1/px^2; 0: off, the paper's gradient
+    /// laws), read by [`crate::control::sampled::AdaptiveSampled`] in the sampled-data loop
+    /// behind a camera ([`crate::control::composite`]): theta_k and theta_z also learn from the
+    /// prediction error of each pair of frames, and the laws (22)-(23)/(42)-(43) run with the
+    /// gain matrix `rho(t) P`, `P` that least-squares estimate's, in place of
+    /// `rho(t) diag(L_k, L_z)`.
+    pub composite: f64,
 }
 
 /// Checks that `m` is a symmetric positive definite `n x n` matrix.
@@ -166,6 +173,13 @@ impl Gains {
         }
         if self.k_s.iter().any(|v| *v != 0.0) {
             check_spd(&format!("{prefix}.k_s"), &self.k_s, n)?;
+        }
+        if !(self.composite.is_finite() && self.composite >= 0.0) {
+            return Err(Error::config(
+                format!("{prefix}.composite"),
+                "a finite number >= 0 (the composite adaptation's frame weight, 1/px^2; 0: off)",
+                self.composite,
+            ));
         }
         self.ramp.validate(&format!("{prefix}.ramp"))
     }

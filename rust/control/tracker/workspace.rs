@@ -16,6 +16,10 @@ pub struct Workspace<R: RobotModel, C: CameraModel<R>, S: Sizes> {
     pub(super) psi_jac: DMatrix<f64>,
     pub(super) buf: S::Buf,
     pub(super) sizes: S,
+    /// The composite adaptation's gain matrix P over (theta_k, theta_z) stacked
+    /// (`(n_k + n_z)^2`, column-major), in place of `rho(t) diag(L_k, L_z)` in (22)-(23)/(42)-(43)
+    /// (see [`crate::control::composite`]); empty, and never allocated, without it.
+    pub(crate) composite_gain: Vec<f64>,
 }
 
 /// The vectors of one evaluation, carved out of the flat buffer.

@@ -280,6 +280,7 @@ impl ChainScenario {
             ramp: g.ramp,
             depth_desired: g.depth_desired,
             predict_image: g.predict_image,
+            composite: g.composite,
         };
         let bounds = match &self.bounds {
             BoundsSpec::Explicit { min, max } => Bounds {

@@ -138,6 +138,7 @@ pub fn paper_chain() -> ChainScenario {
             ramp: crate::control::tracker::Ramp::NONE,
             depth_desired: false,
             predict_image: false,
+            composite: 0.0,
         },
         // the spec's box for [l3, d] (theta_z is ordered [point0.x, camera.x])
         bounds: BoundsSpec::Explicit {
@@ -286,6 +287,7 @@ pub(super) fn six_joint(which: Six, m: usize) -> ChainScenario {
             ramp: crate::control::tracker::Ramp::NONE,
             depth_desired: false,
             predict_image: false,
+            composite: 0.0,
         },
         bounds: BoundsSpec::Relative {
             relative: 0.3,

@@ -67,6 +67,9 @@ pub struct ChainGains {
     /// The image measurement predicted from the encoders (see
     /// [`crate::control::tracker::Gains::predict_image`]).
     pub predict_image: bool,
+    /// The composite adaptation's frame weight (see
+    /// [`crate::control::tracker::Gains::composite`]).
+    pub composite: f64,
 }
 
 /// Projection bounds of theta_z: explicit, or `theta_z(0) +- max(relative |theta_z(0)|, absolute)`.
