@@ -131,22 +131,14 @@ def tables(rows: list[dict[str, Any]]) -> str:
             f"| `{other}` | {fin} ({100 * fin / n:.0f} %) | {rms} ({100 * rms / n:.0f} %) "
             f"| {tail} ({100 * tail / n:.0f} %) |"
         )
-    out += [
-        "",
-        "| learnt (end / start, median; share at most 0.5) | default path | exciting path |",
-        "|---|---|---|",
-    ]
-    for a, b, label in LEARNT:
-        cells = [_ratios(rows, key, "learnt", a, b) for key in ("paper", "excite")]
-        out.append(f"| {label} | {cells[0]} | {cells[1]} |")
-    out += [
-        "",
-        "| the frames' fit (fit / start, median; share at most 0.5) | default path | exciting path |",
-        "|---|---|---|",
-    ]
-    for a, b, label in FRAMES:
-        cells = [_ratios(rows, key, "frames", a, b) for key in ("paper", "excite")]
-        out.append(f"| {label} | {cells[0]} | {cells[1]} |")
+    for what, pairs, head in (
+        ("learnt", LEARNT, "learnt (end / start, median; share at most 0.5)"),
+        ("frames", FRAMES, "the frames' fit (fit / start, median; share at most 0.5)"),
+    ):
+        out += ["", f"| {head} | default path | exciting path |", "|---|---|---|"]
+        for a, b, label in pairs:
+            cells = [_ratios(rows, key, what, a, b) for key in ("paper", "excite")]
+            out.append(f"| {label} | {cells[0]} | {cells[1]} |")
     ex = [r for r in rows if _ok(r.get("excite"))]
     if ex:
         fin = np.array([r["excite"]["final"] for r in ex])

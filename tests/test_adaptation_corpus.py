@@ -4,26 +4,13 @@ non-adaptive variants behind the realistic camera, and what its estimates learn.
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import pytest
-
-SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
+from scripts_dir import load
 
 
 @pytest.fixture(scope="module")
 def corpus():
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        spec = importlib.util.spec_from_file_location("adaptation_corpus", SCRIPTS / "adaptation_corpus.py")
-        assert spec is not None and spec.loader is not None
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(SCRIPTS))
-    return mod
+    return load("adaptation_corpus")
 
 
 @pytest.fixture(scope="module")

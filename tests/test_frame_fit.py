@@ -5,33 +5,17 @@ the plant it ran on."""
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts_dir import load
 
 import avservo
-
-SCRIPTS = Path(__file__).resolve().parent.parent / "scripts"
-
-
-def _load(name: str):
-    sys.path.insert(0, str(SCRIPTS))
-    try:
-        spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
-        assert spec is not None and spec.loader is not None
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-    finally:
-        sys.path.remove(str(SCRIPTS))
-    return mod
 
 
 @pytest.fixture(scope="module")
 def modules():
-    return _load("frame_fit"), _load("loop_corpus")
+    return load("frame_fit"), load("loop_corpus")
 
 
 @pytest.fixture(scope="module")

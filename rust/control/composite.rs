@@ -77,7 +77,6 @@ pub struct Composite<R: RobotModel, C: CameraModel<R>, S: Sizes> {
     last_exposure: f64,
     seen_exposure: f64,
     has_prev: bool,
-    frames: u64,
     q_prev: Vec<f64>,
     x_prev: Vec<f64>,
     q_e: Vec<f64>,
@@ -147,7 +146,6 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Composite<R, C, S> {
             last_exposure: f64::NAN,
             seen_exposure: f64::NAN,
             has_prev: false,
-            frames: 0,
             q_prev: vec![0.0; n],
             x_prev: vec![0.0; m2],
             q_e: vec![0.0; n],
@@ -188,11 +186,6 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Composite<R, C, S> {
     #[inline]
     pub fn information(&self) -> &[f64] {
         &self.info
-    }
-
-    /// The frame pairs learnt from so far.
-    pub fn frames(&self) -> u64 {
-        self.frames
     }
 
     /// At a control instant `t` with the encoders' `q` and the held frame `x`, exposed at
@@ -335,7 +328,6 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Composite<R, C, S> {
                 return Err(Cause::NotFinite("the composite adaptation's estimates"));
             }
             self.project(&tracker.bounds, theta_k, theta_z);
-            self.frames += 1;
             learnt = true;
         }
         self.q_prev.copy_from_slice(&self.q_e);

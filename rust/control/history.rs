@@ -26,12 +26,6 @@ impl EncoderHistory {
         }
     }
 
-    /// Whether it holds no reading yet.
-    #[inline]
-    pub fn is_empty(&self) -> bool {
-        self.len == 0
-    }
-
     /// Records the reading `q` at time `t` (the control instants, in order); the oldest one
     /// goes when the buffer is full.
     #[inline]

@@ -215,18 +215,19 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             b.w[2 * i] = b.e[2 * i] * zi;
             b.w[2 * i + 1] = b.e[2 * i + 1] * zi;
         }
-        // (22)/(42): rate_k = rho(t) L_k Y_k' Z_hat^-1 e (rho: the gains' schedule, Ramp, which
-        // scales (23)/(43) too)
-        let rho = g.ramp.at(meas.t);
+        // the gradients of (22)/(42) and (23)/(43): Y_k' Z_hat^-1 e and -Y_z(q, xdot)' Z_hat^-1 e,
+        // row block i of Y_z(q, xdot) being xdot_i Y_z,i (44)
         self.camera.y_k_tr_mul(rws, cws, meas.x, b.w, b.scratch_k);
         let v = if g.depth_desired { &*b.xd_d } else { meas.xdot };
+        for i in 0..m {
+            b.cz[i] = -(v[2 * i] * b.w[2 * i] + v[2 * i + 1] * b.w[2 * i + 1]);
+        }
+        self.camera.y_z_tr_mul(cws, b.cz, b.scratch_z);
+        // rho: the gains' schedule (Ramp), on both laws
+        let rho = g.ramp.at(meas.t);
         if !composite_gain.is_empty() {
-            // the same laws with the composite adaptation's gain matrix:
-            // (rate_k, rate_z) = rho(t) P (Y_k' Z_hat^-1 e, -Y_z(q, xdot)' Z_hat^-1 e)
-            for i in 0..m {
-                b.cz[i] = -(v[2 * i] * b.w[2 * i] + v[2 * i + 1] * b.w[2 * i + 1]);
-            }
-            self.camera.y_z_tr_mul(cws, b.cz, b.scratch_z);
+            // the composite adaptation's gain matrix: (rate_k, rate_z) = rho(t) P (gradients),
+            // its own projection after the step in place of (24)
             let (nk, nz) = (b.rate_k.len(), b.rate_z.len());
             let k = nk + nz;
             let grad = |j: usize| {
@@ -250,18 +251,12 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             }
             return Ok(());
         }
+        // (22)/(42): rate_k = rho(t) L_k Y_k' Z_hat^-1 e; (23)/(43): rate_z = -Phi rho(t) L_z
+        // Y_z(q, xdot)' Z_hat^-1 e
         mat_vec(&g.l_k, b.scratch_k, b.rate_k, self.diag_of(1));
-        if rho != 1.0 {
-            b.rate_k.iter_mut().for_each(|r| *r *= rho);
-        }
-        // (23)/(43): rate_z = -Phi L_z Y_z(q, xdot)' Z_hat^-1 e, row block i of Y_z(q, xdot)
-        // being xdot_i Y_z,i (44)
-        for i in 0..m {
-            b.cz[i] = -(v[2 * i] * b.w[2 * i] + v[2 * i + 1] * b.w[2 * i + 1]);
-        }
-        self.camera.y_z_tr_mul(cws, b.cz, b.scratch_z);
         mat_vec(&g.l_z, b.scratch_z, b.rate_z, self.diag_of(2));
         if rho != 1.0 {
+            b.rate_k.iter_mut().for_each(|r| *r *= rho);
             b.rate_z.iter_mut().for_each(|r| *r *= rho);
         }
         // (24)
