@@ -115,9 +115,9 @@ fn block_inverse(out: &mut [f64], k: usize, at: usize, l: &DMatrix<f64>) -> Resu
 }
 
 impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Composite<R, C, S> {
-    /// For the tracker's gains (`gains.composite > 0`), its encoders read into a history of
-    /// `history` readings (enough to reach a frame's exposure from its delivery).
-    pub fn new(tracker: &Tracker<R, C, S>, history: usize) -> Result<Self> {
+    /// For the tracker's gains (`gains.composite > 0`), its encoders read into `history` (long
+    /// enough to reach a frame's exposure from its delivery, [`EncoderHistory::reaching`]).
+    pub fn new(tracker: &Tracker<R, C, S>, history: EncoderHistory) -> Result<Self> {
         let DynSizes { n, m, nk, nz, .. } = tracker.dims();
         let g = &tracker.gains;
         if !(g.composite.is_finite() && g.composite > 0.0) {
@@ -142,7 +142,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Composite<R, C, S> {
             s: vec![0.0; m2 * m2],
             info: vec![0.0; k * k],
             gain: vec![0.0; k * k],
-            history: EncoderHistory::new(n, history),
+            history,
             last_exposure: f64::NAN,
             seen_exposure: f64::NAN,
             has_prev: false,

@@ -3,6 +3,8 @@
 //! ([`crate::control::predict`]) and the composite adaptation ([`crate::control::composite`])
 //! read the joints at a frame's exposure time with. Allocation-free once built.
 
+use crate::algebra::error::{Error, Result};
+
 /// Ring buffer of the last `cap` encoder readings (time, q) of n joints.
 #[derive(Debug, Clone, PartialEq)]
 pub struct EncoderHistory {
@@ -24,6 +26,27 @@ impl EncoderHistory {
             head: 0,
             len: 0,
         }
+    }
+
+    /// Room for the readings of n joints `span` seconds back (a camera's latency and frame
+    /// periods) at a control `period`, for `user` (named in the errors: "the image prediction").
+    pub fn reaching(n: usize, span: f64, period: f64, user: &str) -> Result<Self> {
+        if !(span.is_finite() && span >= 0.0 && period.is_finite() && period > 0.0) {
+            return Err(Error::config(
+                "sampling.camera",
+                format!("a finite latency and frame rate ({user} reaches that far back)"),
+                format!("{span} s at a {period} s control period"),
+            ));
+        }
+        let cap = (span / period).ceil() as usize + 3;
+        if cap > 1 << 20 {
+            return Err(Error::config(
+                "sampling.camera.latency",
+                format!("a latency and frame period of at most 2^20 control periods for {user}"),
+                format!("{span} s at a {period} s control period"),
+            ));
+        }
+        Ok(Self::new(n, cap))
     }
 
     /// Records the reading `q` at time `t` (the control instants, in order); the oldest one

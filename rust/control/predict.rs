@@ -23,7 +23,7 @@
 //! The ring buffer of encoder readings is sized at construction for the camera's latency and
 //! frame period; [`ImagePredictor::predict`] allocates nothing.
 
-use crate::algebra::error::{Error, Result};
+use crate::algebra::error::Result;
 use crate::control::history::EncoderHistory;
 
 /// The latency compensation's state: the last encoder readings, the image Jacobian estimate
@@ -48,25 +48,10 @@ impl ImagePredictor {
     /// A predictor for n joints and m points that reaches `span` seconds back (the camera's
     /// latency plus a frame period, the oldest a held frame gets) at a control `period`.
     pub fn new(n: usize, m: usize, span: f64, period: f64) -> Result<Self> {
-        if !(span.is_finite() && span >= 0.0 && period.is_finite() && period > 0.0) {
-            return Err(Error::config(
-                "sampling.camera",
-                "a finite latency and frame rate (the image prediction reaches that far back)",
-                format!("{span} s at a {period} s control period"),
-            ));
-        }
-        let cap = (span / period).ceil() as usize + 3;
-        if cap > 1 << 20 {
-            return Err(Error::config(
-                "sampling.camera.latency",
-                "a latency and frame period of at most 2^20 control periods for the image prediction",
-                format!("{span} s at a {period} s control period"),
-            ));
-        }
         Ok(ImagePredictor {
             n,
             m2: 2 * m,
-            history: EncoderHistory::new(n, cap),
+            history: EncoderHistory::reaching(n, span, period, "the image prediction")?,
             p: vec![0.0; 2 * m * n],
             has_p: false,
             frame_time: f64::NAN,

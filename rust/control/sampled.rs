@@ -7,6 +7,7 @@ use nalgebra::{Vector2, Vector3};
 
 use crate::algebra::error::{Cause, Error, Result};
 use crate::control::composite::Composite;
+use crate::control::history::EncoderHistory;
 use crate::control::paper::{Estimates, Measurement};
 use crate::control::predict::ImagePredictor;
 use crate::control::tracker::{
@@ -275,19 +276,15 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
                     self.tracker.gains.composite,
                 ));
             };
-            let span = latency + 2.0 / rate_hz;
-            if !(span.is_finite() && period.is_finite() && period > 0.0) {
-                return Err(Error::config(
-                    "sampling.camera",
-                    "a finite latency and frame rate (the composite adaptation reads the encoders at each frame's exposure)",
-                    format!("{span} s at a {period} s control period"),
-                ));
-            }
-            let cap = (span / period).ceil() as usize + 3;
-            let mut c = Composite::new(&self.tracker, cap)?;
+            let n = self.tracker.dims().n;
+            let history = EncoderHistory::reaching(
+                n,
+                latency + 2.0 / rate_hz,
+                period,
+                "the composite adaptation",
+            )?;
+            let c = Composite::new(&self.tracker, history)?;
             self.ws.composite_gain.extend_from_slice(c.gain());
-            // the initial estimates in the box already (build checked them): a no-op projection
-            c.project(&self.tracker.bounds, &mut self.theta_k, &mut self.theta_z);
             self.composite = Some(Box::new(c));
         }
         if !self.tracker.gains.predict_image {

@@ -4,6 +4,7 @@
 //! estimates converge to the truth, and the projection in P's metric keeps the box.
 
 use avservo::control::composite::Composite;
+use avservo::control::history::EncoderHistory;
 use avservo::control::paper::PaperWorkspace;
 use avservo::control::tracker::MultiEstimates;
 use avservo::Scenario;
@@ -30,7 +31,7 @@ fn drive(
     let sc = Scenario::paper();
     let mut tr = sc.tracker().unwrap();
     tr.gains.composite = gamma;
-    let mut c = Composite::new(&tr, 64).unwrap();
+    let mut c = Composite::new(&tr, EncoderHistory::new(3, 64)).unwrap();
     let mut ws: PaperWorkspace = tr.workspace();
     let (mut tk, mut tz) = start;
     let (tk_true, tz_true) = truth.split_at(tk.len());
@@ -167,7 +168,7 @@ fn the_projection_keeps_the_box_and_moves_no_nearer_point_of_it_away() {
     let sc = Scenario::paper();
     let mut tr = sc.tracker().unwrap();
     tr.gains.composite = 1.0;
-    let mut c = Composite::new(&tr, 8).unwrap();
+    let mut c = Composite::new(&tr, EncoderHistory::new(3, 8)).unwrap();
     let b = tr.bounds.clone();
     // an estimate outside the box on two of its depth parameters
     let e = sc.estimate;
@@ -190,7 +191,7 @@ fn learning_from_a_frame_allocates_nothing() {
     let sc = Scenario::paper();
     let mut tr = sc.tracker().unwrap();
     tr.gains.composite = 10.0;
-    let mut c = Composite::new(&tr, 64).unwrap();
+    let mut c = Composite::new(&tr, EncoderHistory::new(3, 64)).unwrap();
     let e = sc.estimate;
     let mut tk: Vec<f64> = e.theta_k.iter().copied().collect();
     let mut tz: Vec<f64> = e.theta_z.iter().copied().collect();
