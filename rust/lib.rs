@@ -31,8 +31,9 @@
 //!
 //! The controller on its own, for another plant, is [`control::paper::AdaptiveTracker`] (one
 //! evaluation of (13)–(24) from a measurement and the estimates) with
-//! [`control::paper::TrackerState`] (the estimates advanced by explicit Euler); any chain with
-//! m points is [`control::multi::MultiTracker`] and [`loops::multisim::MultiSim`].
+//! [`control::standalone::TrackerState`] (the estimates advanced by explicit Euler); any chain
+//! with m points is [`control::multi::MultiTracker`] and [`loops::multisim::MultiSim`], driven
+//! from outside by [`control::standalone::Standalone`].
 //!
 //! The modules are layers (docs/architecture.md, "Layers"); each imports only itself and the
 //! layers listed after it (`tests/layers.rs` checks it):

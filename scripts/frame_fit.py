@@ -10,9 +10,10 @@ rate``, a frame delivered ``latency`` after it) and the encoders' ``q`` interpol
 
     x_b - x_a = Jhat(q_m, x_m) (q_b - q_a) / zhat(q_m) + e,    q_m = (q_a + q_b) / 2,
 
-``x_m = (x_a + x_b) / 2``, to second order in the motion between the frames. The fit is of the output error ``e`` (the
-frames' noise enters it additively; fitting ``Zhat (x_b - x_a) = Jhat (q_b - q_a)`` instead
-multiplies the noise with the depth estimate and biases it towards zero): Gauss-Newton on
+``x_m = (x_a + x_b) / 2``, to second order in the motion between the frames. The fit is of
+the output error ``e`` (the frames' noise enters it additively; fitting
+``Zhat (x_b - x_a) = Jhat (q_b - q_a)`` instead multiplies the noise with the depth estimate
+and biases it towards zero): Gauss-Newton on
 
     sum_frames |e|^2 / (2 sigma^2) + sum_i (theta_i - theta_i(0))^2 / (prior unit_i)^2,
 

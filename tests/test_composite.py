@@ -81,6 +81,7 @@ def test_a_bad_weight_and_the_entry_points_without_frames_are_refused(ur5):
         blind.gains = dataclasses.replace(ur5.gains, image_prediction="none")
         with pytest.raises(avservo.ConfigError, match=r"gains\.composite.*without a camera sensor"):
             avservo.simulate(blind)
+            avservo.AdaptiveController(blind)
     ctl = avservo.AdaptiveController(ur5)
     n = len(ur5.q0)
     q, qd = np.asarray(ur5.q0, dtype=float), np.zeros(n)
@@ -94,7 +95,7 @@ def test_a_bad_weight_and_the_entry_points_without_frames_are_refused(ur5):
         0.0, q, qd, x, xdot, est["theta_d"], est["theta_k"], est["theta_z"]
     )
     np.testing.assert_array_equal(a.theta_k_rate, b.theta_k_rate)
-    with pytest.raises(avservo.ConfigError, match=r"gains\.composite.*AdaptiveController\.step"):
-        ctl.step(0.0, q, qd, x, xdot, 1e-3, frame_time=0.0)
-    with pytest.raises(avservo.ConfigError, match=r"gains\.composite"):
-        ctl.step_into(ctl.new_output(), 0.0, q, qd, x, xdot, 1e-3, frame_time=0.0)
+    # step learns from the frames it is told of: the composite adaptation needs their times
+    for call in (ctl.step, lambda *a: ctl.step_into(ctl.new_output(), *a)):
+        with pytest.raises(avservo.ConfigError, match="frame_time"):
+            call(0.0, q, qd, x, xdot, 1e-3)

@@ -121,12 +121,11 @@ def _held_exposure(t, rate, latency, h, frames_before):
 @pytest.mark.parametrize("name", ["paper_realistic", "ur5-triangle-realistic"])
 def test_a_controller_stepped_by_hand_with_the_frames_times_is_the_loops(name):
     # AdaptiveController.step, given each held frame and its exposure time, commands the
-    # torque the sampled loop commanded at every update (the same prediction and laws; the
-    # composite adaptation, which step refuses, off in both)
+    # torque the sampled loop commanded at every update (the same prediction, laws and
+    # composite adaptation: one update of the loop's own controller)
     sc = avservo.scenario(name)
     sc.duration = 0.2
-    assert sc.gains.composite > 0
-    sc.gains.composite = 0.0
+    assert sc.gains.composite > 0 and sc.gains.image_prediction == "encoders"
     res = avservo.simulate(sc, check_stiffness=False)
     assert res.x_pred is not None and np.abs(res.x_pred - res.x_meas).max() > 1e-6
     smp = sc.sampling

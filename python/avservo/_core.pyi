@@ -92,9 +92,19 @@ class Controller:
     theta_d, theta_k, theta_z of the estimates' lengths."""
 
     @staticmethod
-    def paper(cfg: dict[str, Any]) -> Controller: ...
+    def paper(
+        cfg: dict[str, Any], camera: tuple[float, float] | None = None, period: float = ...
+    ) -> Controller:
+        """Readied for a control ``period`` (s) behind a camera of ``(latency (s), rate (Hz))``
+        or none (the image prediction and the composite adaptation need one)."""
     @staticmethod
-    def chain(scenario: dict[str, Any]) -> Controller: ...
+    def chain(
+        scenario: dict[str, Any], camera: tuple[float, float] | None = None, period: float = ...
+    ) -> Controller: ...
+    @property
+    def reads_frame_time(self) -> bool:
+        """Whether ``step`` needs ``frame_time`` (the image prediction or the composite
+        adaptation is on)."""
     def evaluate(
         self,
         t: float,
@@ -109,9 +119,6 @@ class Controller:
     def step(
         self, t: float, q: _F64, qd: _F64, x: _F64, xdot: _F64, dt: float, frame_time: float | None = None
     ) -> _Outputs: ...
-    def predict_behind(self, latency: float, rate_hz: float, period: float) -> None:
-        """Turns on the image prediction from the encoders for a camera of ``latency`` (s) and
-        ``rate_hz`` at a control ``period`` (s)."""
     def step_into(
         self,
         out: Any,

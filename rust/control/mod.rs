@@ -10,6 +10,8 @@
 //! - [`multi`]: the Section IV tracker (a serial chain and m points, with a null-space
 //!   objective).
 //! - [`sampled`]: the controller interface of a fixed-rate loop and the adaptive tracker on it.
+//! - [`standalone`]: that tracker driven from outside at a fixed rate (a physics engine, a real
+//!   arm), with a pure evaluation at given estimates.
 //! - [`predict`]: the image predicted to the control instant from the encoders (the latency
 //!   compensation); [`history`]: the encoders' recent readings it and [`composite`] read.
 //! - [`composite`]: the composite adaptation, theta_k and theta_z learnt from the prediction
@@ -24,4 +26,5 @@ pub mod paper;
 pub mod paper_model;
 pub mod predict;
 pub mod sampled;
+pub mod standalone;
 pub mod tracker;

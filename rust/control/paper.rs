@@ -9,7 +9,8 @@
 //! and the controller's own estimates; it returns the torque and the estimates' rates. It knows
 //! only the *structure* of the robot and camera (the regressors) and never the true parameters,
 //! so it can drive any plant: our simulator, a physics engine or a real arm.
-//! [`TrackerState`] is a small stateful wrapper for a fixed-rate loop against an external plant.
+//! [`crate::control::standalone::TrackerState`] drives it at a fixed rate against an external
+//! plant.
 
 use nalgebra::{DMatrix, DVector, Matrix2, Matrix3, SMatrix, SVector, Vector2, Vector3};
 
@@ -171,7 +172,7 @@ pub struct Measurement {
 impl Measurement {
     /// The same measurement as the shared tracker reads it.
     #[inline(always)]
-    fn view(&self) -> MultiMeasurement<'_> {
+    pub fn view(&self) -> MultiMeasurement<'_> {
         MultiMeasurement {
             t: self.t,
             q: self.q.as_slice(),
@@ -193,7 +194,7 @@ pub struct Estimates {
 impl Estimates {
     /// The same estimates as the shared tracker reads them.
     #[inline(always)]
-    fn view(&self) -> MultiEstimates<'_> {
+    pub fn view(&self) -> MultiEstimates<'_> {
         MultiEstimates {
             theta_d: self.theta_d.as_slice(),
             theta_k: self.theta_k.as_slice(),
@@ -331,113 +332,6 @@ impl AdaptiveTracker {
             dx: v2(ws.dx()),
             dxd: v2(ws.dxd()),
         })
-    }
-}
-
-/// The tracker with its own estimates, for a fixed-rate loop against an external plant.
-///
-/// [`TrackerState::step`] evaluates the controller at the measurement, then advances the
-/// estimates over the period dt by one explicit Euler step of (21)–(23) and clips theta_z_hat
-/// into its bounds (the discrete-time counterpart of the projection (24)). The returned torque
-/// is meant to be held over the period (zero-order hold).
-#[derive(Debug, Clone)]
-pub struct TrackerState {
-    pub tracker: AdaptiveTracker,
-    pub estimates: Estimates,
-    ws: PaperWorkspace,
-}
-
-/// The same tracker and estimates (the buffers are scratch).
-impl PartialEq for TrackerState {
-    fn eq(&self, other: &Self) -> bool {
-        self.tracker == other.tracker && self.estimates == other.estimates
-    }
-}
-
-impl TrackerState {
-    /// A tracker starting from the given estimates (theta_z_hat must lie in the bounds).
-    pub fn new(tracker: AdaptiveTracker, estimates: Estimates) -> Result<Self> {
-        check_estimates(&tracker.bounds, &estimates)?;
-        let ws = tracker.workspace();
-        Ok(TrackerState {
-            tracker,
-            estimates,
-            ws,
-        })
-    }
-
-    /// Evaluates the controller at the measurement and the current estimates (which it leaves
-    /// unchanged); `Err` if any output is not finite ([`ControlOutput::check_finite`]).
-    #[inline]
-    pub fn evaluate(&mut self, m: &Measurement) -> std::result::Result<ControlOutput, Cause> {
-        let out =
-            self.tracker
-                .evaluate_in(m, &JointTrig::new(&m.q), &self.estimates, &mut self.ws)?;
-        out.check_finite()?;
-        Ok(out)
-    }
-
-    /// Evaluates the controller and advances the estimates by dt (s): the explicit Euler step
-    /// of the adaptation laws (21)-(23), then the clip of (24). On any error (a non-finite
-    /// output, or estimates that would overflow) the estimates stay as they were.
-    pub fn step(&mut self, m: &Measurement, dt: f64) -> std::result::Result<ControlOutput, Cause> {
-        self.step_with(m, dt, None)
-    }
-
-    /// [`Self::step`] with the kinematic and depth rates given (`adapt`: the rates of theta_k
-    /// and theta_z of another measurement's evaluation, the latency compensation's
-    /// [`crate::control::predict`]: the control law on the predicted image, those laws on the
-    /// camera's velocity); they replace the evaluation's in the step and in the output.
-    pub fn step_with(
-        &mut self,
-        m: &Measurement,
-        dt: f64,
-        adapt: Option<(ThetaK, ThetaZ)>,
-    ) -> std::result::Result<ControlOutput, Cause> {
-        let mut out = self.evaluate(m)?;
-        if let Some((k, z)) = adapt {
-            out.rates.theta_k = k;
-            out.rates.theta_z = z;
-        }
-        let e = &self.estimates;
-        let mut next = Estimates {
-            theta_d: e.theta_d + out.rates.theta_d * dt,
-            theta_k: e.theta_k + out.rates.theta_k * dt,
-            theta_z: e.theta_z + out.rates.theta_z * dt,
-        };
-        self.tracker.bounds.clip(next.theta_z.as_mut_slice());
-        let finite = |v: &[f64]| v.iter().all(|x| x.is_finite());
-        if !(finite(next.theta_d.as_slice())
-            && finite(next.theta_k.as_slice())
-            && finite(next.theta_z.as_slice()))
-        {
-            return Err(Cause::NotFinite(
-                "the estimates after the step (theta + dt rate overflows)",
-            ));
-        }
-        self.estimates = next;
-        Ok(out)
-    }
-
-    /// The kinematic and depth laws (22)-(24) alone at a measurement and the current
-    /// estimates (see [`crate::control::tracker::Tracker::adaptation_rates`]).
-    pub fn adaptation_rates(
-        &mut self,
-        m: &Measurement,
-    ) -> std::result::Result<(ThetaK, ThetaZ), Cause> {
-        self.tracker
-            .adaptation_rates(&m.view(), &self.estimates.view(), &mut self.ws)?;
-        Ok((
-            ThetaK::from_column_slice(self.ws.rate_k()),
-            ThetaZ::from_column_slice(self.ws.rate_z()),
-        ))
-    }
-
-    /// `Jhat` (2 x 3, column-major) and `z_hat` of the last evaluation.
-    pub fn image_jacobian(&self) -> (&[f64], f64) {
-        use crate::control::tracker::CameraModel as _;
-        let cam = &self.tracker.camera;
-        (cam.jhat(&self.ws.camera), cam.z_hat(&self.ws.camera)[0])
     }
 }
 

@@ -184,7 +184,7 @@ impl Adaptation {
 /// At each update it evaluates (20)–(24)/(40)–(43) at the measurement and its estimates, then
 /// advances the enabled estimates by one explicit Euler step of the period (the measurement is
 /// held over the period, like the torque) and clips theta_z_hat into its bounds. With every law
-/// on, this is exactly the standalone controller (`TrackerState::step`,
+/// on, it is the standalone controller's step ([`crate::control::standalone::Standalone`],
 /// `avservo.AdaptiveController`).
 #[derive(Debug, Clone)]
 pub struct AdaptiveSampled<R: RobotModel, C: CameraSide<R>, S: Sizes> {
@@ -302,6 +302,30 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> AdaptiveSampled<R, C, S> {
         let span = latency + 2.0 / rate_hz;
         self.predictor = Some(ImagePredictor::new(n, m, span, period)?);
         Ok(())
+    }
+
+    /// The workspace of the last [`Controller::update`]: its torque, laws, errors and the
+    /// camera side's z_hat (read by [`crate::control::standalone`]).
+    #[inline]
+    pub fn workspace(&self) -> &Workspace<R, C, S> {
+        &self.ws
+    }
+
+    /// The kinematic and depth rates the last update applied: with the image prediction, those
+    /// of the adaptation's measurement (the camera's image and velocity), else the workspace's.
+    #[inline]
+    pub fn applied_rates(&self) -> (&[f64], &[f64]) {
+        match self.predictor {
+            Some(_) => (&self.rate_k, &self.rate_z),
+            None => (self.ws.rate_k(), self.ws.rate_z()),
+        }
+    }
+
+    /// Whether [`Controller::frame_exposed`] must precede each update: the image prediction
+    /// or the composite adaptation reads the held frame's exposure time.
+    #[inline]
+    pub fn reads_frame_time(&self) -> bool {
+        self.predictor.is_some() || self.composite.is_some()
     }
 }
 

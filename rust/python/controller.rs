@@ -1,7 +1,8 @@
 //! The standalone controller (`avservo.AdaptiveController`, here [`PyController`]): the
-//! paper's tracker or the Section IV tracker of a chain scenario, called once per control
-//! period from Python, its arguments and outputs crossing as they are
-//! ([`super::controller_call`]).
+//! paper's tracker or the Section IV tracker of a chain scenario
+//! ([`crate::control::standalone::Standalone`]: the sampled loop's controller, driven from
+//! outside), called once per control period from Python, its arguments and outputs crossing
+//! as they are ([`super::controller_call`]).
 
 use std::sync::Arc;
 
@@ -16,9 +17,13 @@ use super::controller_call::{period, read, read_n, real, Layout, OutArrays, Unco
 use super::convert::to_pyerr;
 use super::paper::ControllerCfg;
 use crate::algebra::error::{Cause, Error};
-use crate::control::multi::{MultiEstimates, MultiMeasurement, MultiTracker, MultiWorkspace};
-use crate::control::paper::{ControlOutput, Estimates, Measurement, TrackerState};
-use crate::control::predict::ImagePredictor;
+use crate::control::multi::{ChainModel, MultiEstimates, MultiMeasurement};
+use crate::control::paper::{Estimates, Measurement};
+use crate::control::standalone::Standalone;
+use crate::control::tracker::{DynSizes, PaperSizes};
+use crate::models::camera::paper::PaperCamera;
+use crate::models::camera::vision::VisionModel;
+use crate::models::robot::arm3::Arm3Model;
 
 const PAPER: Layout = Layout {
     n: 3,
@@ -29,22 +34,6 @@ const PAPER: Layout = Layout {
     paper: true,
 };
 
-fn paper_fields(o: &ControlOutput) -> [&[f64]; 11] {
-    [
-        o.u.as_slice(),
-        o.rates.theta_d.as_slice(),
-        o.rates.theta_k.as_slice(),
-        o.rates.theta_z.as_slice(),
-        o.qd_r.as_slice(),
-        o.qdd_r.as_slice(),
-        o.s.as_slice(),
-        std::slice::from_ref(&o.z_hat),
-        o.x_d.as_slice(),
-        o.dx.as_slice(),
-        o.dxd.as_slice(),
-    ]
-}
-
 fn paper_measurement(
     t: &Bound<'_, PyAny>,
     q: &Bound<'_, PyAny>,
@@ -52,44 +41,37 @@ fn paper_measurement(
     x: &Bound<'_, PyAny>,
     xdot: &Bound<'_, PyAny>,
 ) -> PyResult<Measurement> {
-    let mut xs = Vector2::zeros();
-    let mut xds = Vector2::zeros();
-    read(x, xs.as_mut_slice(), Some(1), "x")?;
-    read(xdot, xds.as_mut_slice(), Some(1), "xdot")?;
     Ok(Measurement {
         t: real(t, "t")?,
         q: read_n::<3>(q, "q")?,
         qd: read_n::<3>(qd, "qd")?,
-        x: xs,
-        xdot: xds,
+        x: read_point(x, "x")?,
+        xdot: read_point(xdot, "xdot")?,
     })
+}
+
+/// The paper's one image point (or its velocity): 2 numbers or (1, 2).
+fn read_point(obj: &Bound<'_, PyAny>, what: &str) -> PyResult<Vector2<f64>> {
+    let mut v = Vector2::zeros();
+    read(obj, v.as_mut_slice(), Some(1), what)?;
+    Ok(v)
 }
 
 /// The paper's adaptive tracker on its own (Section III: the paper's arm and camera, fixed
 /// sizes) or the Section IV tracker of a chain scenario, with its own estimates, for driving
 /// any plant (a physics engine, a real arm) at a fixed rate: `evaluate` is a pure function of
-/// the measurement and given estimates, `step` evaluates at its own estimates and advances them
-/// by one explicit Euler step of the adaptation laws (21)-(23)/(41)-(43) (then clips theta_z
-/// into its bounds (24)), `step_into` is `step` writing into an output's arrays.
+/// the measurement and given estimates, `step` is one update of the sampled-data loop's
+/// controller (the estimates advanced by one explicit Euler step of the adaptation laws
+/// (21)-(23)/(41)-(43), theta_z clipped into its bounds (24); behind a camera the image
+/// prediction and the composite adaptation as the scenario's gains set them), `step_into` is
+/// `step` writing into an output's arrays.
 #[pyclass(module = "avservo._core", name = "Controller")]
 pub(super) struct PyController {
     kind: Kind,
-    /// The latency compensation (`gains.image_prediction`), once `predict_behind` has sized it.
-    predict: Option<Box<Predict>>,
-}
-
-/// The image predicted from the encoders between frames (`crate::control::predict`), and the
-/// kinematic and depth rates of the adaptation's measurement (the predicted image, the
-/// camera's velocity): the same split as the sampled loop's
-/// (`crate::control::sampled::AdaptiveSampled`).
-struct Predict {
-    p: ImagePredictor,
-    rate_k: Vec<f64>,
-    rate_z: Vec<f64>,
 }
 
 enum Kind {
-    Paper(Box<TrackerState>),
+    Paper(Box<Standalone<Arm3Model, PaperCamera, PaperSizes>>),
     Chain(Box<Chain>),
 }
 
@@ -121,48 +103,19 @@ impl PyController {
         dt: &Bound<'py, PyAny>,
         frame_time: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
-        let frame_time = match (&self.predict, frame_time) {
-            (Some(_), Some(f)) => Some(real(f, "frame_time")?),
-            (Some(_), None) => return Err(super::controller_call::unconverted("frame_time")),
-            (None, _) => None,
-        };
-        // with the image prediction: the held frame carried to t, the kinematic and depth laws
-        // on it and the camera's velocity, the control law on it and P qd (as AdaptiveSampled)
-        let pred = match (self.predict.as_deref_mut(), frame_time) {
-            (Some(pr), Some(ft)) => {
-                pr.p.set_frame_time(ft);
-                Some(pr)
-            }
-            _ => None,
+        let frame_time = match (self.reads_frame_time(), frame_time) {
+            (true, Some(f)) => Some(real(f, "frame_time")?),
+            (true, None) => return Err(super::controller_call::unconverted("frame_time")),
+            (false, _) => None,
         };
         match &mut self.kind {
             Kind::Paper(s) => {
                 let m = paper_measurement(t, q, qd, x, xdot)?;
                 let dt = period(dt)?;
                 let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
-                let err = |c: Cause| to_pyerr(py, c.at(m.t), None);
-                let o = match pred {
-                    Some(pr) => {
-                        let (q, qd) = (m.q.as_slice(), m.qd.as_slice());
-                        pr.p.predict(m.t, q, qd, m.x.as_slice(), m.xdot.as_slice());
-                        let (xp, xdp) = pr.p.measurement();
-                        let am = Measurement {
-                            x: Vector2::from_column_slice(xp),
-                            ..m
-                        };
-                        let pm = Measurement {
-                            xdot: Vector2::from_column_slice(xdp),
-                            ..am
-                        };
-                        let rates = s.adaptation_rates(&am).map_err(err)?;
-                        let o = s.step_with(&pm, dt, Some(rates)).map_err(err)?;
-                        let (jh, zh) = s.image_jacobian();
-                        pr.p.learn(jh, &[zh]);
-                        o
-                    }
-                    None => s.step(&m, dt).map_err(err)?,
-                };
-                emit(py, &PAPER, dst, &paper_fields(&o))
+                s.step(&m.view(), dt, frame_time)
+                    .map_err(|c| to_pyerr(py, c.at(m.t), None))?;
+                emit(py, &PAPER, dst, &s.stepped())
             }
             Kind::Chain(c) => {
                 let t = c.read_measurement(t, q, qd, x, xdot)?;
@@ -170,39 +123,35 @@ impl PyController {
                 let dst = out
                     .map(|o| OutArrays::borrow(py, o, &c.layout))
                     .transpose()?;
-                let rates = match pred {
-                    Some(pr) => {
-                        let b = &mut c.buf;
-                        pr.p.predict(t, &b.q, &b.qd, &b.x, &b.xdot);
-                        let (xp, xdp) = pr.p.measurement();
-                        b.x.copy_from_slice(xp);
-                        c.adaptation_rates(py, t)?;
-                        pr.rate_k.copy_from_slice(c.ws.rate_k());
-                        pr.rate_z.copy_from_slice(c.ws.rate_z());
-                        c.buf.xdot.copy_from_slice(xdp);
-                        c.stepped_with(py, t, dt, Some((&pr.rate_k, &pr.rate_z)))?;
-                        use crate::control::tracker::CameraModel as _;
-                        let cam = &c.ws.camera;
-                        pr.p.learn(c.tracker.camera.jhat(cam), c.tracker.camera.z_hat(cam));
-                        Some((&pr.rate_k[..], &pr.rate_z[..]))
-                    }
-                    None => {
-                        c.stepped(py, t, dt)?;
-                        None
-                    }
-                };
-                emit(py, &c.layout, dst, &c.fields_with(rates))
+                let Chain { sa, buf, .. } = &mut **c;
+                let r = sa.step(&buf.measurement(t), dt, frame_time);
+                c.finish(py, t, r)?;
+                emit(py, &c.layout, dst, &c.sa.stepped())
             }
+        }
+    }
+
+    fn reads_frame_time(&self) -> bool {
+        match &self.kind {
+            Kind::Paper(s) => s.reads_frame_time(),
+            Kind::Chain(c) => c.sa.reads_frame_time(),
         }
     }
 }
 
 #[pymethods]
 impl PyController {
-    /// The paper's tracker of a controller dict (`Scenario._controller_core()`).
+    /// The paper's tracker of a controller dict (`Scenario._controller_core()`), readied for a
+    /// control `period` (s) behind a camera of `(latency (s), frame rate (Hz))` or none.
     #[staticmethod]
-    fn paper(py: Python<'_>, cfg: ControllerCfg) -> PyResult<Self> {
-        let build = || -> Result<TrackerState, Error> {
+    #[pyo3(signature = (cfg, camera = None, period = f64::NAN))]
+    fn paper(
+        py: Python<'_>,
+        cfg: ControllerCfg,
+        camera: Option<(f64, f64)>,
+        period: f64,
+    ) -> PyResult<Self> {
+        let build = || -> Result<Standalone<Arm3Model, PaperCamera, PaperSizes>, Error> {
             let (gains, bounds, traj, est) = cfg.scenario_parts()?;
             let tracker = crate::control::paper::AdaptiveTracker::new(
                 gains,
@@ -210,23 +159,42 @@ impl PyController {
                 traj,
                 cfg.gravity_acceleration,
             )?;
-            TrackerState::new(tracker, est)
+            crate::control::paper::check_estimates(&tracker.bounds, &est)?;
+            let e = &est;
+            let theta = (
+                e.theta_d.as_slice(),
+                e.theta_k.as_slice(),
+                e.theta_z.as_slice(),
+            );
+            Standalone::new(tracker, theta, camera, period)
         };
         build()
             .map(|s| PyController {
                 kind: Kind::Paper(Box::new(s)),
-                predict: None,
             })
             .map_err(|e| to_pyerr(py, e, None))
     }
 
-    /// The Section IV tracker of a chain scenario dict (`Scenario.to_core()`).
+    /// The Section IV tracker of a chain scenario dict (`Scenario.to_core()`), readied as
+    /// `paper`'s.
     #[staticmethod]
-    fn chain(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
+    #[pyo3(signature = (scenario, camera = None, period = f64::NAN))]
+    fn chain(
+        py: Python<'_>,
+        scenario: &Bound<'_, PyAny>,
+        camera: Option<(f64, f64)>,
+        period: f64,
+    ) -> PyResult<Self> {
         Ok(PyController {
-            kind: Kind::Chain(Box::new(Chain::new(py, scenario)?)),
-            predict: None,
+            kind: Kind::Chain(Box::new(Chain::new(py, scenario, camera, period)?)),
         })
+    }
+
+    /// Whether `step` needs the held frame's exposure time (`frame_time`): the image
+    /// prediction or the composite adaptation is on.
+    #[getter(reads_frame_time)]
+    fn py_reads_frame_time(&self) -> bool {
+        self.reads_frame_time()
     }
 
     /// Pure evaluation at the given estimates (the controller's own are not touched); the
@@ -252,12 +220,9 @@ impl PyController {
                     theta_k: read_n::<6>(theta_k, "theta_k")?,
                     theta_z: read_n::<3>(theta_z, "theta_z")?,
                 };
-                let o = s
-                    .tracker
-                    .evaluate(&m, &est)
-                    .and_then(|o| o.check_finite().map(|_| o))
+                s.evaluate(&m.view(), &est.view())
                     .map_err(|c| to_pyerr(py, c.at(m.t), None))?;
-                PAPER.tuple(py, &paper_fields(&o))
+                PAPER.tuple(py, &s.evaluated())
             }
             Kind::Chain(c) => {
                 let t = c.read_measurement(t, q, qd, x, xdot)?;
@@ -265,15 +230,23 @@ impl PyController {
                 read(theta_d, &mut b.theta_d, None, "theta_d")?;
                 read(theta_k, &mut b.theta_k, None, "theta_k")?;
                 read(theta_z, &mut b.theta_z, None, "theta_z")?;
-                c.run(py, t, true)?;
-                c.layout.tuple(py, &c.fields())
+                let Chain { sa, buf, .. } = &mut **c;
+                let est = MultiEstimates {
+                    theta_d: &buf.theta_d,
+                    theta_k: &buf.theta_k,
+                    theta_z: &buf.theta_z,
+                };
+                let r = sa.evaluate(&buf.measurement(t), &est);
+                c.finish(py, t, r)?;
+                c.layout.tuple(py, &c.sa.evaluated())
             }
         }
     }
 
-    /// Evaluates at the controller's own estimates and advances them by dt; the outputs as
-    /// `evaluate`'s (the rates before the step). With the image prediction (`predict_behind`),
-    /// `x` is the held frame, exposed at `frame_time`, and `xdot` the camera's velocity estimate.
+    /// One update of the sampled loop's controller at the own estimates, advancing them by dt;
+    /// the outputs as `evaluate`'s (the rates those the step applied). With the image
+    /// prediction or the composite adaptation (`reads_frame_time`), `x` is the held frame,
+    /// exposed at `frame_time`, and `xdot` the camera's velocity estimate.
     #[allow(clippy::too_many_arguments)]
     #[pyo3(signature = (t, q, qd, x, xdot, dt, frame_time = None))]
     fn step<'py>(
@@ -288,30 +261,6 @@ impl PyController {
         frame_time: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
         self.advance(py, None, t, q, qd, x, xdot, dt, frame_time)
-    }
-
-    /// Turns on the image prediction from the encoders (`gains.image_prediction`) for a camera of
-    /// `latency` (s) and `rate_hz` at a control `period` (s): the readings it keeps reach that
-    /// far back.
-    fn predict_behind(
-        &mut self,
-        py: Python<'_>,
-        latency: f64,
-        rate_hz: f64,
-        period: f64,
-    ) -> PyResult<()> {
-        let (n, m, nk, nz) = match &self.kind {
-            Kind::Paper(_) => (3, 1, 6, 3),
-            Kind::Chain(c) => (c.layout.n, c.layout.m, c.layout.nk, c.layout.nz),
-        };
-        let p = ImagePredictor::new(n, m, latency + 2.0 / rate_hz, period)
-            .map_err(|e| to_pyerr(py, e, None))?;
-        self.predict = Some(Box::new(Predict {
-            p,
-            rate_k: vec![0.0; nk],
-            rate_z: vec![0.0; nz],
-        }));
-        Ok(())
     }
 
     /// `step`, writing the outputs into the arrays of `out` (and, for the paper's arm, its
@@ -336,15 +285,8 @@ impl PyController {
     /// The current estimates as a dict of arrays (theta_d, theta_k, theta_z).
     fn estimates<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, pyo3::types::PyDict>> {
         let (d, k, z) = match &self.kind {
-            Kind::Paper(s) => {
-                let e = &s.estimates;
-                (
-                    e.theta_d.as_slice(),
-                    e.theta_k.as_slice(),
-                    e.theta_z.as_slice(),
-                )
-            }
-            Kind::Chain(c) => (&c.theta_d[..], &c.theta_k[..], &c.theta_z[..]),
+            Kind::Paper(s) => s.estimates(),
+            Kind::Chain(c) => c.sa.estimates(),
         };
         let dict = pyo3::types::PyDict::new(py);
         dict.set_item("theta_d", PyArray1::from_slice(py, d))?;
@@ -354,13 +296,13 @@ impl PyController {
     }
 }
 
-/// A chain's measurement and estimate buffers (allocated once, at construction).
+/// A chain's measurement and given-estimate buffers (allocated once, at construction).
 struct Buffers {
     q: Vec<f64>,
     qd: Vec<f64>,
     x: Vec<f64>,
     xdot: Vec<f64>,
-    /// The estimates given to `evaluate`, then the advanced ones of `step`.
+    /// The estimates given to `evaluate`.
     theta_d: Vec<f64>,
     theta_k: Vec<f64>,
     theta_z: Vec<f64>,
@@ -381,11 +323,7 @@ impl Buffers {
 
 /// The Section IV tracker of a chain scenario with its own estimates.
 struct Chain {
-    tracker: MultiTracker,
-    ws: MultiWorkspace,
-    theta_d: Vec<f64>,
-    theta_k: Vec<f64>,
-    theta_z: Vec<f64>,
+    sa: Standalone<ChainModel, VisionModel, DynSizes>,
     buf: Buffers,
     layout: Layout,
     callback: Option<Arc<PyNullSpace>>,
@@ -394,16 +332,20 @@ struct Chain {
 impl Chain {
     /// The controller of a scenario dict (its estimate side only: gains, bounds, paths,
     /// null-space objective, nominal model and initial estimates).
-    fn new(py: Python<'_>, scenario: &Bound<'_, PyAny>) -> PyResult<Self> {
+    fn new(
+        py: Python<'_>,
+        scenario: &Bound<'_, PyAny>,
+        camera: Option<(f64, f64)>,
+        period: f64,
+    ) -> PyResult<Self> {
         let (sim, init, cb) = build(py, scenario)?;
         let tracker = sim.tracker;
-        let ws = tracker.workspace();
         let n = tracker.chain().dof();
         let m = tracker.camera.n_points();
         let (td, tk, tz) = (
-            init.theta_d.as_slice().to_vec(),
-            init.theta_k.as_slice().to_vec(),
-            init.theta_z.as_slice().to_vec(),
+            init.theta_d.as_slice(),
+            init.theta_k.as_slice(),
+            init.theta_z.as_slice(),
         );
         let layout = Layout {
             n,
@@ -418,16 +360,14 @@ impl Chain {
             qd: vec![0.0; n],
             x: vec![0.0; 2 * m],
             xdot: vec![0.0; 2 * m],
-            theta_d: td.clone(),
-            theta_k: tk.clone(),
-            theta_z: tz.clone(),
+            theta_d: td.to_vec(),
+            theta_k: tk.to_vec(),
+            theta_z: tz.to_vec(),
         };
+        let sa = Standalone::new(tracker, (td, tk, tz), camera, period)
+            .map_err(|e| to_pyerr(py, e, None))?;
         Ok(Chain {
-            tracker,
-            ws,
-            theta_d: td,
-            theta_k: tk,
-            theta_z: tz,
+            sa,
             buf,
             layout,
             callback: cb,
@@ -451,128 +391,12 @@ impl Chain {
         real(t, "t")
     }
 
-    /// Evaluates at the measurement in the buffers and the given estimates (the buffers' with
-    /// `given`, the own ones otherwise).
-    fn run(&mut self, py: Python<'_>, t: f64, given: bool) -> PyResult<()> {
-        let b = &self.buf;
-        let meas = b.measurement(t);
-        let est = if given {
-            MultiEstimates {
-                theta_d: &b.theta_d,
-                theta_k: &b.theta_k,
-                theta_z: &b.theta_z,
-            }
-        } else {
-            MultiEstimates {
-                theta_d: &self.theta_d,
-                theta_k: &self.theta_k,
-                theta_z: &self.theta_z,
-            }
-        };
-        let r = self.tracker.evaluate(&meas, &est, &mut self.ws);
+    /// The result of an evaluation or a step at `t`: a null-space callback's own error first.
+    fn finish(&self, py: Python<'_>, t: f64, r: Result<(), Cause>) -> PyResult<()> {
         if let Some(err) = self.callback.as_ref().and_then(|c| c.take_error()) {
             return Err(err);
         }
-        r.and_then(|_| self.output_finite())
-            .map_err(|c| to_pyerr(py, c.at(t), None))
-    }
-
-    /// The kinematic and depth laws (42)-(43) alone at the measurement in the buffers and the
-    /// own estimates, into the workspace's rates.
-    fn adaptation_rates(&mut self, py: Python<'_>, t: f64) -> PyResult<()> {
-        let meas = self.buf.measurement(t);
-        let est = MultiEstimates {
-            theta_d: &self.theta_d,
-            theta_k: &self.theta_k,
-            theta_z: &self.theta_z,
-        };
-        self.tracker
-            .adaptation_rates(&meas, &est, &mut self.ws)
-            .map_err(|c| to_pyerr(py, c.at(t), None))
-    }
-
-    /// Evaluates at the own estimates and advances them by dt: the Euler step of (41)-(43)
-    /// and the clip of (24), committed only if finite.
-    fn stepped(&mut self, py: Python<'_>, t: f64, dt: f64) -> PyResult<()> {
-        self.stepped_with(py, t, dt, None)
-    }
-
-    /// [`Self::stepped`] with the kinematic and depth rates given (`adapt`), in place of the
-    /// evaluation's (the latency compensation's split, see [`Predict`]).
-    fn stepped_with(
-        &mut self,
-        py: Python<'_>,
-        t: f64,
-        dt: f64,
-        adapt: Option<(&[f64], &[f64])>,
-    ) -> PyResult<()> {
-        self.run(py, t, false)?;
-        let (b, w) = (&mut self.buf, &self.ws);
-        let advance = |dst: &mut [f64], th: &[f64], r: &[f64]| {
-            for ((d, a), b) in dst.iter_mut().zip(th).zip(r) {
-                *d = a + dt * b;
-            }
-        };
-        let (rk, rz) = adapt.unwrap_or((w.rate_k(), w.rate_z()));
-        advance(&mut b.theta_d, &self.theta_d, w.rate_d());
-        advance(&mut b.theta_k, &self.theta_k, rk);
-        advance(&mut b.theta_z, &self.theta_z, rz);
-        self.tracker.bounds.clip(&mut b.theta_z);
-        let all = b.theta_d.iter().chain(&b.theta_k).chain(&b.theta_z);
-        if !all.into_iter().all(|v| v.is_finite()) {
-            let c = Cause::NotFinite("the estimates after the step (theta + dt rate overflows)");
-            return Err(to_pyerr(py, c.at(t), None));
-        }
-        std::mem::swap(&mut self.theta_d, &mut b.theta_d);
-        std::mem::swap(&mut self.theta_k, &mut b.theta_k);
-        std::mem::swap(&mut self.theta_z, &mut b.theta_z);
-        Ok(())
-    }
-
-    /// `Err` naming the first output of the last evaluation that is not finite.
-    fn output_finite(&self) -> Result<(), Cause> {
-        const WHAT: [&str; 11] = [
-            "the controller's torque u",
-            "the controller's rate of theta_d",
-            "the controller's rate of theta_k",
-            "the controller's rate of theta_z",
-            "the controller's qd_r",
-            "the controller's qdd_r",
-            "the controller's s",
-            "the controller's z_hat",
-            "the controller's x_d",
-            "the controller's dx",
-            "the controller's dxd",
-        ];
-        let fields = self.fields();
-        match (0..11).find(|&i| !fields[i].iter().all(|x| x.is_finite())) {
-            Some(i) => Err(Cause::NotFinite(WHAT[i])),
-            None => Ok(()),
-        }
-    }
-
-    /// The last evaluation's outputs in the order of [`FIELDS`].
-    fn fields(&self) -> [&[f64]; 11] {
-        self.fields_with(None)
-    }
-
-    /// [`Self::fields`] with the kinematic and depth rates given (those the step applied).
-    fn fields_with<'a>(&'a self, adapt: Option<(&'a [f64], &'a [f64])>) -> [&'a [f64]; 11] {
-        let w = &self.ws;
-        let (rk, rz) = adapt.unwrap_or((w.rate_k(), w.rate_z()));
-        [
-            w.u(),
-            w.rate_d(),
-            rk,
-            rz,
-            w.qd_r(),
-            w.qdd_r(),
-            w.s(),
-            w.camera.z_hat.as_slice(),
-            w.x_d(),
-            w.dx(),
-            w.dxd(),
-        ]
+        r.map_err(|c| to_pyerr(py, c.at(t), None))
     }
 }
 

@@ -5,9 +5,8 @@ use nalgebra::{Matrix2, Matrix3, SMatrix, Vector2, Vector3};
 
 use crate::algebra::error::Result;
 use crate::algebra::trajectory::{Circle, Trajectory};
-use crate::control::paper::{
-    check_estimates, AdaptiveTracker, DepthBounds, Estimates, Gains, TrackerState,
-};
+use crate::control::paper::{check_estimates, AdaptiveTracker, DepthBounds, Estimates, Gains};
+use crate::control::standalone::TrackerState;
 use crate::loops::sim::{state_from, Simulation};
 use crate::models::camera::paper::{Camera, ThetaK, ThetaZ, N_THETA_K};
 use crate::models::robot::arm3::{ThetaD, N_THETA_D};

@@ -215,3 +215,78 @@ fn learning_from_a_frame_allocates_nothing() {
     assert!(learnt >= 20, "{learnt} frames learnt");
     assert_eq!(n, 0, "{learnt} frames allocated {n} times");
 }
+
+/// The standalone controller (`control::standalone::Standalone`, `avservo.AdaptiveController`)
+/// with the composite adaptation behind a camera: it needs each step's frame time, learns from
+/// the frames it is told of, allocates nothing per step, and a failed step leaves its
+/// estimates as they were.
+#[test]
+fn the_standalone_controller_learns_from_the_frames_it_is_told_of() {
+    use avservo::control::standalone::Standalone;
+    use avservo::control::tracker::MultiMeasurement;
+    let sc = Scenario::paper();
+    let mut tr = sc.tracker().unwrap();
+    tr.gains.composite = 10.0;
+    let e = sc.estimate;
+    let theta = (
+        e.theta_d.as_slice(),
+        e.theta_k.as_slice(),
+        e.theta_z.as_slice(),
+    );
+    assert!(Standalone::new(tr.clone(), theta, None, 1e-3).is_err()); // no camera: refused
+    let mut ctl = Standalone::new(tr, theta, Some((1.0 / 60.0, 60.0)), 1e-3).unwrap();
+    assert!(ctl.reads_frame_time());
+    let frame = |i: u32| {
+        let t = f64::from(i) * 1e-3;
+        let q = [0.3 + 0.4 * t.sin(), -0.6 + 0.3 * t, 0.6];
+        let exposure = (f64::from(i / 17 * 17) * 1e-3 - 1.0 / 60.0).max(0.0);
+        let x = [256.0 + 40.0 * exposure, 250.0 - 10.0 * exposure];
+        (t, q, x, exposure)
+    };
+    let step = |ctl: &mut Standalone<_, _, _>, i: u32| {
+        let (t, q, x, exposure) = frame(i);
+        let m = MultiMeasurement {
+            t,
+            q: &q,
+            qd: &[0.4, 0.3, 0.0],
+            x: &x,
+            xdot: &[40.0, -10.0],
+        };
+        ctl.step(&m, 1e-3, Some(exposure))
+    };
+    let (t, q, x, _) = frame(0);
+    let m0 = MultiMeasurement {
+        t,
+        q: &q,
+        qd: &[0.0; 3],
+        x: &x,
+        xdot: &[0.0; 2],
+    };
+    assert!(ctl.step(&m0, 1e-3, None).is_err()); // the frame time is required
+    for i in 0..40 {
+        step(&mut ctl, i).unwrap();
+    }
+    let before: Vec<f64> = ctl.estimates().1.to_vec();
+    let (n, ok) = crate::common::alloc::allocations_in(|| {
+        (40..400).all(|i| std::hint::black_box(step(&mut ctl, i)).is_ok())
+    });
+    assert!(ok);
+    assert_eq!(n, 0, "360 standalone steps allocated {n} times");
+    assert_ne!(ctl.estimates().1, &before[..]);
+    // a failed step (an image velocity that overflows the torque) changes no estimate
+    let saved: Vec<Vec<f64>> = [ctl.estimates().0, ctl.estimates().1, ctl.estimates().2]
+        .iter()
+        .map(|v| v.to_vec())
+        .collect();
+    let (t, q, x, exposure) = frame(408); // a new frame, learnt before the torque fails
+    let m = MultiMeasurement {
+        t,
+        q: &q,
+        qd: &[1e300, 0.0, 0.0],
+        x: &x,
+        xdot: &[0.0; 2],
+    };
+    assert!(ctl.step(&m, 1e-3, Some(exposure)).is_err());
+    let (d, k, z) = ctl.estimates();
+    assert_eq!([d.to_vec(), k.to_vec(), z.to_vec()].to_vec(), saved);
+}

@@ -3,7 +3,8 @@
 //! by finite differences of V along the flow, the projection (24), failures, TrackerState.
 
 use avservo::algebra::error::Cause;
-use avservo::control::paper::{Estimates, Measurement, TrackerState};
+use avservo::control::paper::{Estimates, Measurement};
+use avservo::control::standalone::TrackerState;
 use avservo::loops::sim::{estimates_of, q_of, qd_of, state_from, Simulation, State};
 use avservo::models::camera::paper;
 use avservo::models::robot::Arm3Kinematics;
@@ -345,9 +346,9 @@ fn tracker_state_step_is_euler_with_clipping() {
     let dt = 1e-3;
     let out = ts.step(&m, dt).unwrap();
     assert_eq!(out, sim.tracker.evaluate(&m, &est).unwrap());
-    assert_eq!(ts.estimates.theta_d, est.theta_d + out.rates.theta_d * dt);
-    assert_eq!(ts.estimates.theta_k, est.theta_k + out.rates.theta_k * dt);
-    assert_eq!(ts.estimates.theta_z, est.theta_z + out.rates.theta_z * dt);
+    assert_eq!(ts.estimates().theta_d, est.theta_d + out.rates.theta_d * dt);
+    assert_eq!(ts.estimates().theta_k, est.theta_k + out.rates.theta_k * dt);
+    assert_eq!(ts.estimates().theta_z, est.theta_z + out.rates.theta_z * dt);
     // A step long enough to cross a bound ends on the bound.
     let b = sc.theta_z_bounds.clone();
     let r = out.rates.theta_z;
@@ -357,7 +358,7 @@ fn tracker_state_step_is_euler_with_clipping() {
     e.theta_z[i] = target - r[i] * 1e-3; // one millisecond away from the bound
     let mut ts = TrackerState::new(sc.tracker().unwrap(), e).unwrap();
     ts.step(&m, 1.0).unwrap();
-    assert_eq!(ts.estimates.theta_z[i], target);
+    assert_eq!(ts.estimates().theta_z[i], target);
     // Estimates outside the bounds are rejected at construction.
     let mut e = est;
     e.theta_z[1] = 0.1;

@@ -33,18 +33,18 @@ fn a_failed_step_leaves_the_estimates_unchanged() {
     let mut ctl = sc.tracker_state().unwrap();
     let mut m = sim.plant.observe(0.0, &sc.q0, &sc.qd0).measurement;
     ctl.step(&m, 1e-3).unwrap();
-    let before = ctl.estimates;
+    let before = ctl.estimates();
     // a huge joint velocity: u overflows
     m.qd[0] = 1e300;
     assert!(ctl.step(&m, 1e-3).is_err());
-    assert_eq!(ctl.estimates, before);
+    assert_eq!(ctl.estimates(), before);
     // finite outputs whose Euler step overflows the estimates (a huge dt)
     m.qd[0] = 0.0;
     m.x[0] += 1e4;
     let e = ctl.step(&m, f64::MAX).unwrap_err();
     assert!(e.describe().contains("not finite"), "{}", e.describe());
-    assert_eq!(ctl.estimates, before);
+    assert_eq!(ctl.estimates(), before);
     // and the controller still works
     assert!(ctl.step(&m, 1e-3).is_ok());
-    assert_ne!(ctl.estimates, before);
+    assert_ne!(ctl.estimates(), before);
 }

@@ -65,33 +65,26 @@ class AdaptiveController:
     def __init__(self, scenario: Any) -> None:
         if not isinstance(scenario, Scenario):
             raise cv._fail("scenario", "an avservo.Scenario", scenario)
-        #: gains.image_prediction = "encoders": step() carries the held frame to its t by the
-        #: encoders (rust/control/predict.rs), given the frame's exposure time
-        self._predicts = getattr(scenario.gains, "image_prediction", "none") != "none"
-        #: gains.composite > 0: evaluate() gives the laws at the composite adaptation's initial
-        #: gain (rho(t) diag(L_k, L_z)); step() refuses (the composite adaptation learns from
-        #: the frames of simulate's sampled-data loop)
-        self._composite = float(getattr(scenario.gains, "composite", 0.0) or 0.0)
+        # behind a camera (scenario.sampling.camera) the core sizes the image prediction and
+        # the composite adaptation for its latency and frame rate at the control period, as the
+        # sampled loop does; without one it refuses either setting, naming the gain
+        smp = scenario.sampling
+        core = None if smp is None else smp._to_core()
+        cam = None if core is None else core["camera"]
+        timing = None if cam is None else (float(cam["latency"]), float(cam["rate_hz"]))
+        period = float("nan") if core is None else 1.0 / float(core["control_rate_hz"])
         self._chain = scenario.is_chain
         if self._chain:
             # a redundancy callback's own exception is re-raised by the core itself
             d = scenario.copy()._run_core()
             self._n, self._m = len(d["q0"]), len(d["points"])
-            self._inner = _core.Controller.chain(d)
+            self._inner = _core.Controller.chain(d, timing, period)
         else:
             self._n, self._m = 3, 1
-            self._inner = _core.Controller.paper(scenario._controller_core())
-        if self._predicts:
-            smp = scenario.sampling
-            cam = None if smp is None else smp._to_core()["camera"]
-            if cam is None:
-                raise cv._fail(
-                    "gains.image_prediction",
-                    "'none' without a camera sensor (the prediction compensates sampling.camera's latency)",
-                    scenario.gains.image_prediction,
-                )
-            period = 1.0 / float(smp._to_core()["control_rate_hz"])
-            self._inner.predict_behind(float(cam["latency"]), float(cam["rate_hz"]), period)
+            self._inner = _core.Controller.paper(scenario._controller_core(), timing, period)
+        #: step() reads the held frame's exposure time (the image prediction or the composite
+        #: adaptation is on)
+        self._frames = bool(self._inner.reads_frame_time)
         est = self._inner.estimates()
         self._sizes = {k: len(est[k]) for k in ("theta_d", "theta_k", "theta_z")}
         m = self._m
@@ -166,21 +159,22 @@ class AdaptiveController:
         dt: float,
         frame_time: float | None = None,
     ) -> ControlOutput:
-        """Evaluates at the own estimates, then advances them by dt (s).
+        """Evaluates at the own estimates, then advances them by dt (s): one update of the
+        controller of :func:`avservo.simulate`'s sampled-data loop, with the same bits.
 
-        With ``gains.image_prediction = "encoders"`` (what :func:`avservo.design_gains` sets
-        behind a camera), ``x`` is the camera's held frame, ``frame_time`` (s, required) the time
-        it was exposed, and ``xdot`` the camera's image-velocity estimate: the controller carries
-        the frame to ``t`` by its estimated image Jacobian times the joints' motion since
-        ``frame_time`` (from the ``q`` of its earlier calls), as the sampled loop does
-        (docs/loop-design.md). Without it ``frame_time`` is ignored: ``x`` is the image at ``t``.
+        Behind a camera (``scenario.sampling.camera``, with ``gains.image_prediction =
+        "encoders"`` or ``gains.composite > 0``, what :func:`avservo.design_gains` sets there),
+        ``x`` is the camera's held frame, ``frame_time`` (s, required) the time it was exposed,
+        and ``xdot`` the camera's image-velocity estimate. The image prediction carries the
+        frame to ``t`` by the estimated image Jacobian times the joints' motion since
+        ``frame_time`` (from the ``q`` of earlier calls); the composite adaptation learns from
+        each new frame (a new ``frame_time``) and the one before it (docs/loop-design.md).
+        Otherwise ``frame_time`` is ignored: ``x`` is the image at ``t``.
 
-        Refused with ``gains.composite > 0``: the composite adaptation runs in the sampled-data
-        loop of :func:`avservo.simulate` (set ``gains.composite = 0`` for the paper's laws).
+        The returned rates are those the step applied (with the composite adaptation, the laws
+        with its gain matrix; a new frame's own update of theta_k and theta_z is not a rate).
         """
-        if self._composite:
-            raise self._no_composite()
-        if self._predicts and frame_time is None:
+        if self._frames and frame_time is None:
             raise self._no_frame_time()
         try:
             return ControlOutput(*self._inner.step(t, q, qd, x, xdot, dt, frame_time))
@@ -211,9 +205,7 @@ class AdaptiveController:
         :class:`avservo.ConfigError` naming the field (e.g. "out.u"), and, as for every error
         of :meth:`step`, the estimates and ``out`` stay as they were.
         """
-        if self._composite:
-            raise self._no_composite()
-        if self._predicts and frame_time is None:
+        if self._frames and frame_time is None:
             raise self._no_frame_time()
         try:
             self._inner.step_into(out, t, q, qd, x, xdot, dt, frame_time)
@@ -223,24 +215,17 @@ class AdaptiveController:
         args = (*self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True))
         self._inner.step_into(out, *args, self._frame_time(frame_time))
 
-    def _no_composite(self) -> ConfigError:
-        return cv._fail(
-            "gains.composite",
-            "0 for AdaptiveController.step (the composite adaptation learns from the frames of "
-            "simulate's sampled-data loop; 0 runs the paper's laws (21)-(23))",
-            self._composite,
-        )
-
     @staticmethod
     def _no_frame_time() -> ConfigError:
         return cv._fail(
             "frame_time",
-            "the exposure time (s) of the frame x: gains.image_prediction = 'encoders' carries it to t",
+            "the exposure time (s) of the frame x (the image prediction carries it to t, the "
+            "composite adaptation learns from each new frame)",
             None,
         )
 
     def _frame_time(self, frame_time: Any) -> float | None:
-        return None if not self._predicts else cv.scalar(frame_time, "frame_time")
+        return None if not self._frames else cv.scalar(frame_time, "frame_time")
 
     def new_output(self) -> ControlOutput:
         """A :class:`ControlOutput` of zeros with this controller's shapes, for
