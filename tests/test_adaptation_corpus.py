@@ -43,7 +43,13 @@ def test_the_tables_count_what_they_say(corpus, rows):
 
 def test_the_kinematics_are_learnt_as_far_as_the_frames_teach(rows):
     for r in rows:
-        learnt, frames = r["paper"]["learnt"], r["paper"]["frames"]
+        # on the exciting path where the case has one (the criterion), else the default
+        run = r.get("excite", r["paper"])
+        learnt, frames = run["learnt"], run["frames"]
         # the composite adaptation learns the image Jacobian from the frames, which teach it
         assert learnt["jacobian_error_end"] < 0.5 * learnt["jacobian_error_start"], r
         assert frames["jacobian_error_fit"] < 0.5 * frames["jacobian_error_start"], r
+        # the default path's frames teach it too; the online estimate counts the transient's
+        # frames at the ramp's weight (docs/loop-design.md), so it ends above the batch fit
+        d = r["paper"]["learnt"]
+        assert d["jacobian_error_end"] < 0.6 * d["jacobian_error_start"], r

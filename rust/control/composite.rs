@@ -23,11 +23,12 @@
 //! P^-1 = diag(L_k, L_z)^-1 + Omega,   Omega += Gamma W' W,   theta += Gamma P W' e,
 //! ```
 //!
-//! at each frame (`Gamma` = [`crate::control::tracker::Gains::composite`], 1/px^2), and between
-//! frames the laws (22)-(23) run with `rho(t) P` in place of `rho(t) diag(L_k, L_z)` (the
-//! schedule [`crate::control::tracker::Ramp`] ramps the image error's part of the learning, not
-//! the frames': the frames of the initial transient, when the arm moves most, teach as much as
-//! any). The output error
+//! at each frame (`Gamma = rho(t_b) Gamma_0`, `Gamma_0` =
+//! [`crate::control::tracker::Gains::composite`], 1/px^2, `rho` the schedule
+//! [`crate::control::tracker::Ramp`] at the newer frame's exposure: the frames of the initial
+//! transient, whose large corrections would cost the transient's error, weigh as little as the
+//! image error's part of the learning then), and between frames the laws (22)-(23) run with
+//! `rho(t) P` in place of `rho(t) diag(L_k, L_z)`. The output error
 //! keeps the frames' noise additive (fitting `Zhat dx = Jhat dq` instead multiplies it with the
 //! depth estimate and biases theta_z towards zero).
 //!
@@ -249,7 +250,8 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Composite<R, C, S> {
             // the Kalman step in covariance form (continuous as Gamma -> 0, where P stays
             // diag(L_k, L_z) to the last bit): S = W P W' + I / Gamma = L_S L_S',
             // U = L_S^-1 W P, theta += U' L_S^-1 e, P -= U' U
-            let (g, w) = (self.gamma, &self.w);
+            // the frame's weight rides the schedule rho (module documentation)
+            let (g, w) = (self.gamma * tracker.gains.ramp.at(exposure), &self.w);
             for j in 0..k {
                 for r in 0..m2 {
                     let mut acc = 0.0;

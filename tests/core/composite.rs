@@ -290,3 +290,39 @@ fn the_standalone_controller_learns_from_the_frames_it_is_told_of() {
     let (d, k, z) = ctl.estimates();
     assert_eq!([d.to_vec(), k.to_vec(), z.to_vec()].to_vec(), saved);
 }
+
+/// A frame counts with the weight `rho(t_b) Gamma`, the schedule at the newer frame's
+/// exposure: frames before the ramp's start (rho = 1e-4) teach exactly what the same frames
+/// teach at the weight `1e-4 Gamma` without a ramp.
+#[test]
+fn the_frames_weight_rides_the_ramp() {
+    use avservo::control::tracker::Ramp;
+    let learnt = |gamma: f64, ramp: Ramp| {
+        let sc = Scenario::paper();
+        let mut tr = sc.tracker().unwrap();
+        tr.gains.composite = gamma;
+        tr.gains.ramp = ramp;
+        let mut c = Composite::new(&tr, EncoderHistory::new(3, 64)).unwrap();
+        let e = sc.estimate;
+        let mut tk: Vec<f64> = e.theta_k.iter().copied().collect();
+        let mut tz: Vec<f64> = e.theta_z.iter().copied().collect();
+        for i in 0..200_u32 {
+            let t = f64::from(i) * 1e-3;
+            let q = [0.3 + 0.4 * t.sin(), -0.6 + 0.3 * t, 0.6];
+            let exposure = f64::from(i / 17 * 17) * 1e-3;
+            let x = [256.0 + 40.0 * exposure, 250.0 - 10.0 * exposure];
+            c.update(&tr, t, &q, &x, exposure, &mut tk, &mut tz)
+                .unwrap();
+        }
+        tk.extend(tz);
+        tk
+    };
+    let ramp = Ramp {
+        start: 1.0,
+        end: 2.0,
+        from: 1e-4,
+    };
+    let ramped = learnt(10.0, ramp);
+    assert_eq!(ramped, learnt(10.0 * 1e-4, Ramp::NONE));
+    assert_ne!(ramped, learnt(10.0, Ramp::NONE));
+}

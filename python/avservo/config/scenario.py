@@ -124,7 +124,8 @@ class Gains:
     #: The composite adaptation's frame weight Gamma (1/px^2): 0 (the paper's gradient laws
     #: (22)-(23)) or > 0 behind a camera sensor (``sampling.camera``; refused without one):
     #: theta_k and theta_z also learn from the prediction error of each pair of frames (a
-    #: recursive least squares on ``x_b - x_a = Zhat^-1 Jhat (q_b - q_a)``), and (22)-(23) run
+    #: recursive least squares on ``x_b - x_a = Zhat^-1 Jhat (q_b - q_a)``, a pair exposed at
+    #: ``t_b`` weighted ``rho(t_b) Gamma`` with the kinematic ramp), and (22)-(23) run
     #: with that estimate's gain matrix P in place of L_k, L_z; V (26) with P^-1 stays
     #: non-increasing (docs/loop-design.md, "The adaptation's three options").
     #: :func:`avservo.design_gains` sets it behind a camera.

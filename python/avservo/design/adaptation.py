@@ -61,7 +61,8 @@ def composite_weight(l_k: float, noise_px: float | None) -> float:
     recursive least squares of the frames' prediction errors (their difference's noise ``2
     sigma^2``) whose prior is ``ENERGY_ERROR`` relative error on every estimate: its gain
     matrix ``P`` starts at ``rho(0) diag(L_k, L_z)`` and is that prior's covariance times
-    ``l_k / ENERGY_ERROR^2`` (docs/loop-design.md, "Composite adaptation")."""
+    ``l_k / ENERGY_ERROR^2``; a frame pair exposed at ``t_b`` counts with ``rho(t_b) Gamma``
+    (docs/loop-design.md, "Composite adaptation")."""
     sigma = max(0.0 if noise_px is None else float(noise_px), COMPOSITE_FLOOR_PX)
     return ENERGY_ERROR**2 / (2.0 * sigma**2 * float(l_k))
 

@@ -107,7 +107,8 @@ pub struct Gains {
     /// The composite adaptation's frame weight `Gamma` (1/px^2; 0: off, the paper's gradient
     /// laws), read by [`crate::control::sampled::AdaptiveSampled`] in the sampled-data loop
     /// behind a camera ([`crate::control::composite`]): theta_k and theta_z also learn from the
-    /// prediction error of each pair of frames, and the laws (22)-(23)/(42)-(43) run with the
+    /// prediction error of each pair of frames (a pair exposed at `t_b` weighted
+    /// `rho(t_b) Gamma`, the schedule [`Ramp`]), and the laws (22)-(23)/(42)-(43) run with the
     /// gain matrix `rho(t) P`, `P` that least-squares estimate's, in place of
     /// `rho(t) diag(L_k, L_z)`.
     pub composite: f64,
