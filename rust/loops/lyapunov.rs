@@ -153,19 +153,21 @@ impl Lyapunov {
         };
         let nk = self.truth_k.len();
         let k = nk + self.truth_z.len();
-        let d = |i: usize| {
-            if i < nk {
-                self.truth_k[i] - est.theta_k[i]
-            } else {
-                self.truth_z[i - nk] - est.theta_z[i - nk]
-            }
-        };
+        let dk = || self.truth_k.iter().zip(est.theta_k).map(|(a, b)| a - b);
+        let dz = || self.truth_z.iter().zip(est.theta_z).map(|(a, b)| a - b);
+        // dth' P^-1 dth column by column (contiguous; the columns' sums are independent)
         let mut kin = 0.0;
-        for j in 0..k {
-            let dj = d(j);
-            for i in 0..k {
-                kin += d(i) * p_inv[j * k + i] * dj;
+        // (k = 0: nothing uncertain on the kinematic and depth side, no term)
+        for (col, dj) in p_inv.chunks_exact(k.max(1)).zip(dk().chain(dz())) {
+            let (ck, cz) = col.split_at(nk);
+            let mut acc = 0.0;
+            for (p, di) in ck.iter().zip(dk()) {
+                acc += p * di;
             }
+            for (p, di) in cz.iter().zip(dz()) {
+                acc += p * di;
+            }
+            kin += acc * dj;
         }
         self.with_kinematic(t, mq, s, est, dx, kin)
     }

@@ -326,3 +326,47 @@ fn the_frames_weight_rides_the_ramp() {
     assert_eq!(ramped, learnt(10.0 * 1e-4, Ramp::NONE));
     assert_ne!(ramped, learnt(10.0, Ramp::NONE));
 }
+
+/// V's kinematic and depth term in the composite adaptation's metric (`Lyapunov::value_in`):
+/// with `P^-1` in place of `diag(L_k, L_z)^-1` it adds `1/2 dth' P^-1 dth / rho(t)` (checked
+/// against the double sum over an SPD matrix coupling theta_k with theta_z).
+#[test]
+fn v_in_the_composite_metric_is_the_quadratic_form_of_p_inverse() {
+    use avservo::loops::sim::paper_lyapunov;
+    let sc = Scenario::paper();
+    let tr = sc.tracker().unwrap();
+    let truth = sc.simulation().unwrap().plant.truth();
+    let lyap = paper_lyapunov(&tr, truth);
+    let e = sc.estimate;
+    let est = MultiEstimates {
+        theta_d: e.theta_d.as_slice(),
+        theta_k: e.theta_k.as_slice(),
+        theta_z: e.theta_z.as_slice(),
+    };
+    let d: Vec<f64> = (truth.theta_k - e.theta_k)
+        .iter()
+        .chain((truth.theta_z - e.theta_z).iter())
+        .copied()
+        .collect();
+    let k = d.len();
+    // P^-1 = A' A + I with A coupling every pair
+    let a = |i: usize, j: usize| ((i * 7 + j * 3) % 5) as f64 * 0.3 - 0.5;
+    let mut p_inv = vec![0.0; k * k];
+    for j in 0..k {
+        for i in 0..k {
+            let dot: f64 = (0..k).map(|r| a(r, i) * a(r, j)).sum();
+            p_inv[j * k + i] = dot + f64::from(u8::from(i == j));
+        }
+    }
+    let zero = vec![0.0; k * k];
+    let (mq, s, dx) = ([0.0; 9], [0.1, -0.2, 0.3], [1.0, -2.0]);
+    let v = |info: &[f64]| lyap.value_in(0.0, &mq, &s, &est, &dx, Some(info));
+    let want: f64 = (0..k)
+        .map(|j| (0..k).map(|i| d[i] * p_inv[j * k + i] * d[j]).sum::<f64>())
+        .sum::<f64>();
+    let got = 2.0 * (v(&p_inv) - v(&zero));
+    assert!(
+        (got - want).abs() <= 1e-12 * want.abs(),
+        "{got} against {want}"
+    );
+}

@@ -230,25 +230,21 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             // its own projection after the step in place of (24)
             let (nk, nz) = (b.rate_k.len(), b.rate_z.len());
             let k = nk + nz;
-            let grad = |j: usize| {
-                if j < nk {
-                    b.scratch_k[j]
-                } else {
-                    b.scratch_z[j - nk]
+            b.rate_k.fill(0.0);
+            b.rate_z.fill(0.0);
+            // column by column (contiguous): each rate sums its terms in the order of j
+            let grads = b.scratch_k[..nk].iter().chain(&b.scratch_z[..nz]);
+            for (col, &gj) in composite_gain.chunks_exact(k.max(1)).zip(grads) {
+                let (ck, cz) = col.split_at(nk);
+                for (r, p) in b.rate_k.iter_mut().zip(ck) {
+                    *r += p * gj;
                 }
-            };
-            for i in 0..k {
-                let mut acc = 0.0;
-                for j in 0..k {
-                    acc += composite_gain[j * k + i] * grad(j);
-                }
-                acc *= rho;
-                if i < nk {
-                    b.rate_k[i] = acc;
-                } else {
-                    b.rate_z[i - nk] = acc;
+                for (r, p) in b.rate_z.iter_mut().zip(cz) {
+                    *r += p * gj;
                 }
             }
+            b.rate_k.iter_mut().for_each(|r| *r *= rho);
+            b.rate_z.iter_mut().for_each(|r| *r *= rho);
             return Ok(());
         }
         // (22)/(42): rate_k = rho(t) L_k Y_k' Z_hat^-1 e; (23)/(43): rate_z = -Phi rho(t) L_z
