@@ -67,6 +67,17 @@ fn check_outputs(f: &[&[f64]; 11]) -> std::result::Result<(), Cause> {
     }
 }
 
+/// One evaluation at `est` into `ws`; `Err` if an output is not finite.
+fn evaluate_in<R: RobotModel, C: CameraModel<R>, S: Sizes>(
+    tracker: &Tracker<R, C, S>,
+    m: &MultiMeasurement,
+    est: &MultiEstimates,
+    ws: &mut Workspace<R, C, S>,
+) -> std::result::Result<(), Cause> {
+    tracker.run(m, est, ws)?;
+    check_outputs(&fields(tracker, ws, (ws.rate_k(), ws.rate_z())))
+}
+
 /// The paper's controller (any robot and camera side) with its own estimates, for a fixed-rate
 /// loop the caller runs. [`Self::step`] is one update of the sampled-data loop's controller:
 /// it evaluates (13)-(24)/(36)-(43) at the measurement and its estimates and advances them by
@@ -138,13 +149,19 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Standalone<R, C, S> {
         m: &MultiMeasurement,
         est: &MultiEstimates,
     ) -> std::result::Result<(), Cause> {
-        let tr = &self.ctl.tracker;
-        tr.run(m, est, &mut self.eval)?;
-        check_outputs(&fields(
-            tr,
-            &self.eval,
-            (self.eval.rate_k(), self.eval.rate_z()),
-        ))
+        evaluate_in(&self.ctl.tracker, m, est, &mut self.eval)
+    }
+
+    /// [`Self::evaluate`] at the own estimates (which it leaves unchanged).
+    #[inline]
+    pub fn evaluate_own(&mut self, m: &MultiMeasurement) -> std::result::Result<(), Cause> {
+        let c = &self.ctl;
+        let est = MultiEstimates {
+            theta_d: &c.theta_d,
+            theta_k: &c.theta_k,
+            theta_z: &c.theta_z,
+        };
+        evaluate_in(&c.tracker, m, &est, &mut self.eval)
     }
 
     /// The last evaluation's outputs, in the order of `avservo.ControlOutput`'s fields.
@@ -224,6 +241,26 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Standalone<R, C, S> {
     }
 }
 
+impl Standalone<Arm3Model, PaperCamera, PaperSizes> {
+    /// [`Self::new`] for the paper's tracker from its fixed-size estimates, each checked first
+    /// and named by the scenario's own field ([`check_estimates`]).
+    pub fn paper(
+        tracker: AdaptiveTracker,
+        estimates: &Estimates,
+        camera: Option<(f64, f64)>,
+        period: f64,
+    ) -> Result<Self> {
+        check_estimates(&tracker.bounds, estimates)?;
+        let e = estimates;
+        let theta = (
+            e.theta_d.as_slice(),
+            e.theta_k.as_slice(),
+            e.theta_z.as_slice(),
+        );
+        Standalone::new(tracker, theta, camera, period)
+    }
+}
+
 /// [`Standalone`] on the paper's arm and camera, in the paper's fixed sizes.
 #[derive(Debug, Clone)]
 pub struct TrackerState {
@@ -256,15 +293,8 @@ impl TrackerState {
     /// exact measurements (no camera: the image prediction and the composite adaptation are
     /// refused).
     pub fn new(tracker: AdaptiveTracker, estimates: Estimates) -> Result<Self> {
-        check_estimates(&tracker.bounds, &estimates)?;
-        let e = &estimates;
-        let theta = (
-            e.theta_d.as_slice(),
-            e.theta_k.as_slice(),
-            e.theta_z.as_slice(),
-        );
         Ok(TrackerState {
-            inner: Standalone::new(tracker, theta, None, f64::NAN)?,
+            inner: Standalone::paper(tracker, &estimates, None, f64::NAN)?,
         })
     }
 
@@ -286,18 +316,7 @@ impl TrackerState {
     /// Evaluates the controller at the measurement and the current estimates (which it leaves
     /// unchanged); `Err` if any output is not finite.
     pub fn evaluate(&mut self, m: &Measurement) -> std::result::Result<ControlOutput, Cause> {
-        let (d, k, z) = self.inner.estimates();
-        let (d, k, z) = (
-            nalgebra::SVector::<f64, 10>::from_column_slice(d),
-            nalgebra::SVector::<f64, 6>::from_column_slice(k),
-            nalgebra::SVector::<f64, 3>::from_column_slice(z),
-        );
-        let est = MultiEstimates {
-            theta_d: d.as_slice(),
-            theta_k: k.as_slice(),
-            theta_z: z.as_slice(),
-        };
-        self.inner.evaluate(&m.view(), &est)?;
+        self.inner.evaluate_own(&m.view())?;
         Ok(paper_output(&self.inner.evaluated()))
     }
 

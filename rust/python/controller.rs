@@ -159,14 +159,7 @@ impl PyController {
                 traj,
                 cfg.gravity_acceleration,
             )?;
-            crate::control::paper::check_estimates(&tracker.bounds, &est)?;
-            let e = &est;
-            let theta = (
-                e.theta_d.as_slice(),
-                e.theta_k.as_slice(),
-                e.theta_z.as_slice(),
-            );
-            Standalone::new(tracker, theta, camera, period)
+            Standalone::paper(tracker, &est, camera, period)
         };
         build()
             .map(|s| PyController {

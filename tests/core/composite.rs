@@ -186,6 +186,17 @@ fn the_projection_keeps_the_box_and_moves_no_nearer_point_of_it_away() {
     assert!(distance(&info, &tk, &tz, &inside) <= distance(&info, bk, bz, &inside) + 1e-12);
 }
 
+/// The control instant `i` at 1 kHz of a joint path and its camera: `(t, q, x, exposure)`, the
+/// held frame exposed every 17 ms and delivered `latency` (s) later, the image moving
+/// linearly.
+fn frame_at(i: u32, latency: f64) -> (f64, [f64; 3], [f64; 2], f64) {
+    let t = f64::from(i) * 1e-3;
+    let q = [0.3 + 0.4 * t.sin(), -0.6 + 0.3 * t, 0.6];
+    let exposure = (f64::from(i / 17 * 17) * 1e-3 - latency).max(0.0);
+    let x = [256.0 + 40.0 * exposure, 250.0 - 10.0 * exposure];
+    (t, q, x, exposure)
+}
+
 #[test]
 fn learning_from_a_frame_allocates_nothing() {
     let sc = Scenario::paper();
@@ -196,10 +207,7 @@ fn learning_from_a_frame_allocates_nothing() {
     let mut tk: Vec<f64> = e.theta_k.iter().copied().collect();
     let mut tz: Vec<f64> = e.theta_z.iter().copied().collect();
     let step = |i: u32, c: &mut Composite<_, _, _>, tk: &mut Vec<f64>, tz: &mut Vec<f64>| {
-        let t = f64::from(i) * 1e-3;
-        let q = [0.3 + 0.4 * t.sin(), -0.6 + 0.3 * t, 0.6];
-        let exposure = f64::from(i / 17 * 17) * 1e-3;
-        let x = [256.0 + 40.0 * exposure, 250.0 - 10.0 * exposure];
+        let (t, q, x, exposure) = frame_at(i, 0.0);
         c.update(&tr, t, &q, &x, exposure, tk, tz).unwrap()
     };
     for i in 0..40 {
@@ -236,13 +244,7 @@ fn the_standalone_controller_learns_from_the_frames_it_is_told_of() {
     assert!(Standalone::new(tr.clone(), theta, None, 1e-3).is_err()); // no camera: refused
     let mut ctl = Standalone::new(tr, theta, Some((1.0 / 60.0, 60.0)), 1e-3).unwrap();
     assert!(ctl.reads_frame_time());
-    let frame = |i: u32| {
-        let t = f64::from(i) * 1e-3;
-        let q = [0.3 + 0.4 * t.sin(), -0.6 + 0.3 * t, 0.6];
-        let exposure = (f64::from(i / 17 * 17) * 1e-3 - 1.0 / 60.0).max(0.0);
-        let x = [256.0 + 40.0 * exposure, 250.0 - 10.0 * exposure];
-        (t, q, x, exposure)
-    };
+    let frame = |i: u32| frame_at(i, 1.0 / 60.0);
     let step = |ctl: &mut Standalone<_, _, _>, i: u32| {
         let (t, q, x, exposure) = frame(i);
         let m = MultiMeasurement {
@@ -307,10 +309,7 @@ fn the_frames_weight_rides_the_ramp() {
         let mut tk: Vec<f64> = e.theta_k.iter().copied().collect();
         let mut tz: Vec<f64> = e.theta_z.iter().copied().collect();
         for i in 0..200_u32 {
-            let t = f64::from(i) * 1e-3;
-            let q = [0.3 + 0.4 * t.sin(), -0.6 + 0.3 * t, 0.6];
-            let exposure = f64::from(i / 17 * 17) * 1e-3;
-            let x = [256.0 + 40.0 * exposure, 250.0 - 10.0 * exposure];
+            let (t, q, x, exposure) = frame_at(i, 0.0);
             c.update(&tr, t, &q, &x, exposure, &mut tk, &mut tz)
                 .unwrap();
         }
