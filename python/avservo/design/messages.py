@@ -1,7 +1,8 @@
 """The verdict's words to the user: the refusal of a loop that grows behind its camera
 (:func:`_camera_cause`), that refusal for a run whose first seconds diverged after the check
-left them to it (:func:`refuse_early_divergence`), and the diagnosis a divergence in a run's
-first steps gets (:func:`explain_divergence`)."""
+left them to it (:func:`refuse_early_divergence`), the diagnosis a divergence in a run's
+first steps gets (:func:`explain_divergence`), and the one of a loop that grew later
+(:func:`explain_growth`)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,70 @@ from .._errors import ConfigError, DivergenceError
 from .loop import _ADAPT, PILOT_STEPS, _first_seconds
 from .loop_model import LoopMode
 
-__all__ = ["explain_divergence", "refuse_early_divergence"]
+__all__ = ["explain_divergence", "explain_growth", "refuse_early_divergence"]
+
+#: The onset of a blow-up (:func:`blowup_onset`): the start of the final stretch in which the
+#: largest joint speed over the last BLOWUP_WINDOW recorded samples exceeds BLOWUP_SPEED times
+#: its median over the run.
+BLOWUP_SPEED = 10.0
+BLOWUP_WINDOW = 50
+
+
+def _recorded(error: DivergenceError) -> tuple[Any, Any, Any] | None:
+    """``(t, q, qd)`` of the steps a divergence recorded before it (None if too few)."""
+    partial = error.partial
+    if partial is None:
+        return None
+    get = partial.get if isinstance(partial, dict) else lambda k: getattr(partial, k, None)
+    t, q, qd = get("t"), get("q"), get("qd")
+    if t is None or q is None or qd is None or len(t) < 3:
+        return None
+    t = np.asarray(t, dtype=float)
+    return t, np.asarray(q, dtype=float).reshape(len(t), -1), np.asarray(qd, dtype=float).reshape(len(t), -1)
+
+
+def blowup_onset(qd: Any) -> int:
+    """The index of the recorded sample where the final blow-up of the joint speeds starts: the
+    final stretch in which the largest joint speed over the last :data:`BLOWUP_WINDOW` samples
+    (an oscillation's envelope) exceeds :data:`BLOWUP_SPEED` times its median over the run (the
+    last sample if only that one does). The postures before it are the arm's, those after it
+    the blow-up's."""
+    speed = np.max(np.abs(np.asarray(qd, dtype=float)), axis=1)
+    ref = max(float(np.median(speed[:-1])), 1e-9)
+    pad = np.concatenate([np.zeros(BLOWUP_WINDOW - 1), speed])
+    envelope = np.lib.stride_tricks.sliding_window_view(pad, BLOWUP_WINDOW).max(axis=1)
+    below = np.flatnonzero(envelope[:-1] <= BLOWUP_SPEED * ref)
+    return int(below[-1]) + 1 if len(below) else 0
+
+
+def explain_growth(error: DivergenceError, scenario: Any) -> None:
+    """Adds, in place, to a :class:`avservo.DivergenceError` that no other diagnosis explained
+    (its ``cause`` names no likely cause yet) what its recorded steps show when the joint
+    speeds blew up (:func:`blowup_onset`) from a run that had been tracking (four times
+    :data:`BLOWUP_WINDOW` samples or more before it): a mode of the closed loop that grew, when,
+    and the joint that moved fastest as it started."""
+    if "likely cause" in str(error.cause):
+        return
+    rec = _recorded(error)
+    if rec is None:
+        return
+    t, _, qd = rec
+    k = blowup_onset(qd)
+    if k >= len(t) - 1 or k < 4 * BLOWUP_WINDOW:  # no blow-up, or no tracking before it
+        return
+    speed = np.max(np.abs(qd), axis=1)
+    ref, peak = float(np.median(speed[:-1])), float(speed[-1] if np.isfinite(speed[-1]) else speed[-2])
+    j = int(np.argmax(np.abs(qd[k])))
+    names = list(getattr(getattr(scenario, "robot", None), "joint_names", None) or [])
+    joint = names[j] if j < len(names) else f"{j + 1}"
+    note = (
+        f"likely cause: a mode of the closed loop grew: the joint speeds, {ref:.3g} rad/s in the "
+        f"run's median, passed {BLOWUP_SPEED * ref:.3g} rad/s at t = {t[k]:.4g} s and reached "
+        f"{peak:.3g} rad/s by t = {t[-1]:.4g} s, fastest at joint {joint!r}; the check "
+        "before the run analyses the loop's start only"
+    )
+    error.cause = f"{error.cause}; {note}"
+    error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])
 
 
 def refuse_early_divergence(error: DivergenceError, scenario: Any, report: Any) -> None:

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from .. import _convert as cv
 from .._errors import ConfigError
 from .adaptation import ENERGY_ERROR
+from .messages import _recorded, blowup_onset
 from .picture import _quantity_value, believed_model, image_jacobian
 
 __all__ = ["design_redundancy", "leak_gain", "NULL_LEAK_PX", "NULL_RATE", "LEAK_SAMPLES"]
@@ -197,28 +198,26 @@ def design_redundancy(scenario: Any, objective: Any = None) -> Any:
 
 
 #: A divergence is put down to a singular posture when the smallest singular value of the
-#: controller's image Jacobian has fallen below this share of its value at q0.
+#: controller's image Jacobian has fallen below this share of its value at q0, at one of the
+#: SINGULAR_SAMPLES recorded postures up to the blow-up's onset (:func:`blowup_onset`).
 SINGULAR_SHARE = 0.5
+SINGULAR_SAMPLES = 500
 
 
 def explain_singular(error: Any, scenario: Any) -> None:
     """Adds, in place, to a :class:`avservo.DivergenceError` of a chain run (its message and
     ``cause``) what a lost rank of Jhat Jhat' looks like before it is lost: when the smallest
     singular value of the controller's image Jacobian (its model at its initial estimates, along
-    the recorded joint angles of ``error.partial``) has fallen below :data:`SINGULAR_SHARE` of
-    its value at q0, the arm was approaching a singular posture, and the step that failed (often
-    a z_hat far out of range inside an RK4 stage, where qd_r is already huge) is its symptom.
+    the recorded joint angles of ``error.partial``, up to the onset of the blow-up) has fallen
+    below :data:`SINGULAR_SHARE` of its value at q0, the arm was approaching a singular
+    posture, and the step that failed (often a z_hat far out of range inside an RK4 stage,
+    where qd_r is already huge) is its symptom.
     With a null-space objective it names the objective and how far it moved the joints."""
 
-    partial = error.partial
-    if partial is None or not getattr(scenario, "is_chain", False):
+    rec = _recorded(error)
+    if rec is None or not getattr(scenario, "is_chain", False):
         return
-    get = partial.get if isinstance(partial, dict) else lambda k: getattr(partial, k, None)
-    t, q = get("t"), get("q")
-    if t is None or q is None or len(t) < 2:
-        return
-    t = np.asarray(t, dtype=float)
-    q = np.asarray(q, dtype=float).reshape(len(t), -1)
+    t, q, qd = rec
     robot, cam, pts = believed_model(scenario)
 
     def smallest(qq: NDArray[np.float64]) -> float:
@@ -227,13 +226,17 @@ def explain_singular(error: Any, scenario: Any) -> None:
         except ConfigError:  # a point behind the believed camera: no conditioning to report
             return math.nan
 
-    s0, s1 = smallest(q[0]), smallest(q[-1])
-    if not (s0 > 0 and s1 < SINGULAR_SHARE * s0):
+    # the postures up to the blow-up's onset: those after it are the blow-up's, not the arm's
+    k = blowup_onset(qd)
+    s0 = smallest(q[0])
+    ss = np.array([smallest(qq) for qq in q[max(1, k - SINGULAR_SAMPLES) : k + 1]])
+    if not (s0 > 0 and len(ss) and np.nanmin(ss, initial=math.inf) < SINGULAR_SHARE * s0):
         return
+    i = max(1, k - SINGULAR_SAMPLES) + int(np.nanargmin(ss))
     note = (
         f"likely cause: the arm was approaching a singular posture, where Jhat Jhat' loses rank: the "
         f"smallest singular value of the controller's image Jacobian fell from {s0:.3g} px/rad at q0 "
-        f"to {s1:.3g} px/rad at t = {t[-1]:.4g} s"
+        f"to {float(np.nanmin(ss)):.3g} px/rad at t = {t[i]:.4g} s"
     )
     red = scenario.redundancy
     if red is not None and red.kind != "none" and 2 * len(scenario.points) < len(q[0]):
@@ -242,7 +245,7 @@ def explain_singular(error: Any, scenario: Any) -> None:
         else:
             speed, fix = f"max_speed {red.max_speed:.3g} rad/s", "a lower max_speed or gain slows it"
         note += (
-            f", {float(np.linalg.norm(q[-1] - q[0])):.3g} rad from q0: the null-space objective "
+            f", {float(np.linalg.norm(q[i] - q[0])):.3g} rad from q0: the null-space objective "
             f"({red.kind}, {speed}) moves the joints along the self-motion, and psi of (36) takes "
             f"no account of the image Jacobian's rank; {fix}, an objective whose optimum is away "
             "from singular postures avoids it"

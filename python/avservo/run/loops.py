@@ -13,7 +13,7 @@ from .. import _core
 from .._errors import DivergenceError
 from ..config.rendered import RenderedCamera
 from ..config.scenario import Scenario
-from ..design.messages import explain_divergence, refuse_early_divergence
+from ..design.messages import explain_divergence, explain_growth, refuse_early_divergence
 from ..design.null_space import explain_singular
 from .prepare import Controller, is_avservo
 from .result import SimResult
@@ -39,11 +39,12 @@ def keep_partial(
 
 
 def explain(e: DivergenceError, sc: Scenario, controller: Any, report: Any) -> None:
-    """Adds to a divergence's ``cause`` what the stability check and the null-space analysis
-    make of it."""
+    """Adds to a divergence's ``cause`` what the stability check, the null-space analysis and
+    the recorded steps make of it."""
     if isinstance(controller, str):
         explain_divergence(e, sc, controller, report)
     explain_singular(e, sc)
+    explain_growth(e, sc)
 
 
 def _call(
