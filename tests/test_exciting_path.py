@@ -10,6 +10,7 @@ import pytest
 import avservo
 from avservo import design
 from avservo.design.adaptation import _kinematic_grams
+from avservo.design.arm_scenario import _conditioning
 from avservo.design.path import _within_ranges
 from avservo.design.picture import _picture
 
@@ -79,6 +80,25 @@ def test_the_exciting_path_is_the_largest_circle_that_fits_and_excites_more(free
     small_circle, small_excite = _kinematic_spectrum(circle)[5:8], _kinematic_spectrum(excite)[5:8]
     assert np.all(small_excite > 3 * small_circle), (small_circle, small_excite)
     res = avservo.simulate(excite)
+    assert res.image_error[-1] < 1.0
+
+
+def test_the_exciting_path_keeps_the_arm_away_from_singular_postures():
+    """A larger circle that takes the nominal arm near a singular posture is shrunk: along the
+    exciting path the believed image Jacobian keeps at least EXCITE_CONDITIONING of its smallest
+    singular value at q0, and the run converges behind a 60 frames/s camera. (Random arm 18's
+    largest circle that fits its ranges took that value to 0.014 of q0's: the run diverged at
+    10.4 s, Jhat Jhat' losing rank.)"""
+    arm = avservo.random_arm(18, variant="geared")
+    camera = avservo.CameraSensor(rate_hz=60.0, latency_frames=1, noise_px=0.3, velocity_cutoff_hz=15.0)
+    sampling = avservo.Sampling(
+        control_rate_hz=1000.0, substeps=2, camera=camera, encoders=avservo.Encoders()
+    )
+    sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=sampling, seed=18, path="excite")
+    circle = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=sampling, seed=18)
+    assert sc.trajectory[0].radius > 2 * circle.trajectory[0].radius
+    assert _conditioning(sc, _picture(sc)) >= design.EXCITE_CONDITIONING
+    res = avservo.simulate(sc)
     assert res.image_error[-1] < 1.0
 
 

@@ -34,6 +34,7 @@ from .adaptation import KINEMATIC_FAST as KINEMATIC_FAST
 from .adaptation import NOISE_QD as NOISE_QD
 from .adaptation import PROBE_L as PROBE_L
 from .adaptation import SETTLE as SETTLE
+from .arm_scenario import EXCITE_CONDITIONING as EXCITE_CONDITIONING
 from .arm_scenario import EXCITE_MARGIN as EXCITE_MARGIN
 from .arm_scenario import EXCITE_SHARE as EXCITE_SHARE
 from .arm_scenario import EXCITE_SHRINK as EXCITE_SHRINK

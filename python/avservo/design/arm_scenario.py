@@ -19,8 +19,8 @@ from ..config.scenario import Circle
 from ..models.limits import torque_limits
 from .gains import design_gains
 from .null_space import design_redundancy
-from .path import _within_limits, _within_ranges
-from .picture import _picture, _quantity_value, believed_model
+from .path import _within_limits, _within_ranges, nominal_path
+from .picture import _picture, _quantity_value, believed_model, image_jacobian
 from .posture import _camera_for, default_posture
 
 __all__ = ["SCENARIO_FOR_KEYS", "scenario_for"]
@@ -44,6 +44,11 @@ SCENARIO_FOR_KEYS = (
 EXCITE_SHARE = 0.25
 EXCITE_MARGIN = 20.0
 EXCITE_SHRINK = 0.75
+#: ... and, along the nominal path, the believed image Jacobian's smallest singular value at
+#: least EXCITE_CONDITIONING of its value at q0: a larger circle that takes the arm nearer a
+#: singular posture is shrunk too (at the largest circles that fit, 14 of 96 random arms came
+#: below a tenth of it and four of their runs diverged; docs/loop-design.md).
+EXCITE_CONDITIONING = 0.25
 
 
 def _exciting(robot: Any, points: Any, q0: Any, o: dict[str, Any]) -> Any:
@@ -72,17 +77,32 @@ def _exciting(robot: Any, points: Any, q0: Any, o: dict[str, Any]) -> Any:
         # would cover a short arc of it; a faster path lags further behind a camera's delay)
         om = o["omega"] if "omega" in o else math.copysign(turn, float(base.trajectory[0].omega))
         sc = scenario_for(robot, points, q0, radius=radius, **{**o, "omega": om})
+        pic = _picture(sc)
         try:
-            _within_ranges(sc, _picture(sc))
-            return sc
+            _within_ranges(sc, pic)
         except ConfigError:
             radius *= EXCITE_SHRINK
+            continue
+        if _conditioning(sc, pic) >= EXCITE_CONDITIONING:
+            return sc
+        radius *= EXCITE_SHRINK
     raise ConfigError(
         f"invalid path: no circle larger than the default {default:g} px fits the image "
-        f"({w:g} x {h:g} px, {EXCITE_MARGIN:g} px from its edges) and the joint ranges from q0",
+        f"({w:g} x {h:g} px, {EXCITE_MARGIN:g} px from its edges) and the joint ranges from q0 "
+        f"and keeps the image Jacobian's smallest singular value at {EXCITE_CONDITIONING:g} of "
+        "q0's or more",
         "path",
         "'circle', or path='excite' from a q0 with room around it",
     )
+
+
+def _conditioning(sc: Any, pic: Any) -> float:
+    """The smallest singular value of the believed image Jacobian along the nominal path
+    (:func:`nominal_path`), relative to its value at q0."""
+    robot, cam, pts = believed_model(sc)
+    qs = nominal_path(sc, picture=pic)[1]
+    s = [np.linalg.svd(image_jacobian(robot, cam, pts, q), compute_uv=False)[-1] for q in qs]
+    return float(min(s) / s[0])
 
 
 def _as_points(points: Any) -> list[Any]:
@@ -124,9 +144,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     - ``trajectory`` (one :class:`avservo.Circle` per point), else a circle of ``radius`` = 20 px
       (3 % of the width) at ``omega`` = 0.5 rad/s whose x_d(0) is ``initial_error`` = 40 px
       (the paper's 40.9 px) to the right of the point's initial image, which lies on the circle;
-      ``path`` = "excite" makes that circle as large as the image and the joint ranges allow
-      (:data:`EXCITE_SHARE`), which excites more directions of the estimates
-      (docs/loop-design.md);
+      ``path`` = "excite" makes that circle as large as the image, the joint ranges and the
+      arm's conditioning allow (:data:`EXCITE_SHARE`, :data:`EXCITE_CONDITIONING`), which
+      excites more directions of the estimates (docs/loop-design.md);
     - ``uncertain`` = ["point_offsets", "camera_position", "intrinsics"] and the dynamics
       (``theta_d`` = "zero", ``base_parameters`` = True);
     - ``estimate`` (a :class:`avservo.ChainEstimate`), else the plant's chain, camera and points
