@@ -59,23 +59,50 @@ pub fn requested() -> bool {
 
 /// Runs `body` on a worker thread while this thread calls `poll` every [`POLL_INTERVAL`]; a
 /// `true` from `poll` requests the stop (the body's loops then end within [`CHECK_EVERY`]
-/// steps). A panic of the body is resumed here.
+/// steps). The worker wakes this thread as it ends, so a call returns when its body does, not
+/// at the next poll (waiting for the poll had put a floor of [`POLL_INTERVAL`] under every
+/// call). A panic of the body is resumed here.
 pub fn run_polled<T: Send>(poll: impl Fn() -> bool, body: impl FnOnce() -> T + Send) -> T {
     clear();
     RUNS.fetch_add(1, Ordering::Relaxed);
+    let done = AtomicBool::new(false);
+    let wake = Wake {
+        done: &done,
+        caller: std::thread::current(),
+    };
     std::thread::scope(|s| {
-        let h = s.spawn(body);
-        while !h.is_finished() {
+        let h = s.spawn(move || {
+            let _wake = wake; // dropped when the body returns or unwinds
+            body()
+        });
+        while !done.load(Ordering::Acquire) {
             std::thread::park_timeout(POLL_INTERVAL);
-            if !requested() && poll() {
+            if !done.load(Ordering::Acquire) && !requested() && poll() {
                 request();
             }
         }
-        match h.join() {
+        let out = h.join();
+        // the wake-up of a body that ended before this thread parked is still pending: taken
+        // here, it cannot cut the next call's first wait short
+        std::thread::park_timeout(Duration::ZERO);
+        match out {
             Ok(v) => v,
             Err(e) => std::panic::resume_unwind(e),
         }
     })
+}
+
+/// Marks the body of [`run_polled`] done and wakes its caller, when dropped.
+struct Wake<'a> {
+    done: &'a AtomicBool,
+    caller: std::thread::Thread,
+}
+
+impl Drop for Wake<'_> {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::Release);
+        self.caller.unpark();
+    }
 }
 
 /// A loop's check for a stop: cheap to tick at every step, it looks at [`requested`] every

@@ -22,6 +22,7 @@ mod config;
 mod control;
 mod core_identities;
 mod finite;
+mod interrupt;
 mod isa;
 mod linearise;
 mod model;
