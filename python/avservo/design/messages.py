@@ -23,6 +23,12 @@ BLOWUP_SPEED = 10.0
 BLOWUP_WINDOW = 50
 
 
+def add_note(error: DivergenceError, note: str) -> None:
+    """Appends ``note`` (a diagnosis) to a divergence's ``cause`` and message, in place."""
+    error.cause = f"{error.cause}; {note}"
+    error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])
+
+
 def _recorded(error: DivergenceError) -> tuple[Any, Any, Any] | None:
     """``(t, q, qd)`` of the steps a divergence recorded before it (None if too few)."""
     partial = error.partial
@@ -76,8 +82,7 @@ def explain_growth(error: DivergenceError, scenario: Any) -> None:
         f"{peak:.3g} rad/s by t = {t[-1]:.4g} s, fastest at joint {joint!r}; the check "
         "before the run analyses the loop's start only"
     )
-    error.cause = f"{error.cause}; {note}"
-    error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])
+    add_note(error, note)
 
 
 def refuse_early_divergence(error: DivergenceError, scenario: Any, report: Any) -> None:
@@ -168,5 +173,4 @@ def explain_divergence(error: DivergenceError, scenario: Any, controller: str, r
             f"likely cause: the loop is too stiff for its step ({report.describe()}); "
             f"to fix it: {report.knobs()}"
         )
-    error.cause = f"{error.cause}; {note}"
-    error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])
+    add_note(error, note)

@@ -33,7 +33,7 @@ from numpy.typing import NDArray
 from .. import _convert as cv
 from .._errors import ConfigError
 from .adaptation import ENERGY_ERROR
-from .messages import _recorded, blowup_onset
+from .messages import _recorded, add_note, blowup_onset
 from .picture import _quantity_value, believed_model, image_jacobian
 
 __all__ = ["design_redundancy", "leak_gain", "NULL_LEAK_PX", "NULL_RATE", "LEAK_SAMPLES"]
@@ -250,5 +250,4 @@ def explain_singular(error: Any, scenario: Any) -> None:
             f"no account of the image Jacobian's rank; {fix}, an objective whose optimum is away "
             "from singular postures avoids it"
         )
-    error.cause = f"{error.cause}; {note}"
-    error.args = (f"{error.args[0] if error.args else ''}; {note}", *error.args[1:])
+    add_note(error, note)
