@@ -182,3 +182,26 @@ def test_save_npz(tmp_path, paper_result):
         for name, arr in paper_result.arrays().items():
             assert np.array_equal(z[name], arr)
         np.testing.assert_array_equal(z["true_theta_z"], [2.0, 0.5, 0.5])
+
+
+@pytest.mark.parametrize("name", ["paper", "ur5-triangle", "paper_realistic"])
+def test_simulate_converts_the_scenario_once(monkeypatch, name):
+    """The memory estimate, the stability check and the run read the dict the validation
+    made of the run's copy of the scenario (nothing changes that copy): one conversion per
+    call, whatever the mode, and the arrays of a run without the check are the same."""
+    sc = avservo.scenario(name)
+    sc.duration = 0.05
+    before = avservo.simulate(sc, check_stiffness=False)
+    calls = []
+    real = avservo.Scenario._to_core
+
+    def counted(self, *a, **k):
+        calls.append(1)
+        return real(self, *a, **k)
+
+    monkeypatch.setattr(avservo.Scenario, "_to_core", counted)
+    monkeypatch.setattr(avservo.Scenario, "to_core", counted)
+    res = avservo.simulate(sc)
+    assert len(calls) == 1
+    np.testing.assert_array_equal(res.x, before.x)
+    np.testing.assert_array_equal(res.u, before.u)

@@ -485,12 +485,15 @@ class Scenario:
     #: The validated dict form (see :meth:`_to_core`).
     to_core = _to_core
 
-    def _run_core(self, errors: list[BaseException] | None = None) -> dict[str, Any]:
+    def _run_core(
+        self, errors: list[BaseException] | None = None, core: dict[str, Any] | None = None
+    ) -> dict[str, Any]:
         """The dict of the core's loops, runs, linearisation and controller
-        (:meth:`_to_core`), a chain's redundancy callbacks wrapped so that their outputs are
-        checked (the first exception one raises is kept in ``errors``, to reach the caller
-        whatever the core makes of it)."""
-        d = self._to_core()
+        (:meth:`_to_core`; a copy of ``core``, this scenario's dict as its validation made it,
+        when given), a chain's redundancy callbacks wrapped so that their outputs are checked
+        (the first exception one raises is kept in ``errors``, to reach the caller whatever the
+        core makes of it)."""
+        d = self._to_core() if core is None else copy.deepcopy(core)
         if self.is_chain:
             r, errs = d["redundancy"], [] if errors is None else errors
             if r["kind"] == "callback":

@@ -39,11 +39,11 @@ class _Loop:
     adapt: tuple[bool, bool, bool] = (True, True, True)
     tz_bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
-    def __init__(self, sc: Any, controller: str = "paper") -> None:
+    def __init__(self, sc: Any, controller: str = "paper", core: Any = None) -> None:
         self.scenario = sc
         self.kind = "chain" if sc.is_chain else "paper"
         self.armature_field = "robot.joints[{i}].armature" if sc.is_chain else "robot.armature[{i}]"
-        self._from_core(controller)
+        self._from_core(controller, core)
 
     def bound_side(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
         """+1 for a theta_z component on its lower bound, -1 on its upper one, else 0."""
@@ -74,10 +74,11 @@ class _Loop:
             self._ctl = AdaptiveController(self.scenario)
         return self._ctl
 
-    def _from_core(self, controller: str) -> None:
+    def _from_core(self, controller: str, core: Any = None) -> None:
         """Builds the loop in the core once (:class:`avservo._core.LinearLoop`), and reads its
-        layout, initial state and depth bounds from it."""
-        self._core_dict = _core_dict(self.scenario)
+        layout, initial state and depth bounds from it; from ``core``, the scenario's dict as
+        its validation made it, when given."""
+        self._core_dict = _core_dict(self.scenario, core)
         self._core_loop = _core.LinearLoop(self.kind, self._core_dict)
         n, nd, nk, nz = self._core_loop.layout()
         self.n, self.sizes = n, (nd, nk, nz)
@@ -166,10 +167,11 @@ class _Loop:
 _ADAPT = {k: (v["dynamics"], v["kinematics"], v["depth"]) for k, v in ADAPTIVE_VARIANTS.items()}
 
 
-def _core_dict(sc: Any) -> dict[str, Any]:
+def _core_dict(sc: Any, core: Any = None) -> dict[str, Any]:
     """The scenario's dict for the core's continuous-time loop and its runs (the sampling is
-    not part of it: a sampled run takes it separately)."""
-    return sc._run_core()
+    not part of it: a sampled run takes it separately); a copy of ``core`` when given
+    (:meth:`avservo.Scenario._run_core`)."""
+    return sc._run_core(core=core)
 
 
 def _first_steps(sc: Any, controller: str, step: float, lp: _Loop | None = None) -> float | None:

@@ -58,21 +58,22 @@ def _human(b: float) -> str:
     return f"{b / 1e9:.2f} GB" if b >= 1e9 else f"{b / 1e6:.1f} MB"
 
 
-def estimate_bytes(scenario: Any, record_every: int = 1) -> float:
-    """The bytes :func:`avservo.simulate` would record for ``scenario`` (validated first):
-    rows x columns x 8 over every recorded array."""
+def estimate_bytes(scenario: Any, record_every: int = 1, core: Any = None) -> float:
+    """The bytes :func:`avservo.simulate` would record for ``scenario`` (validated first, or
+    ``core``, its dict as its validation made it): rows x columns x 8 over every recorded
+    array."""
     from ..config.scenario import Scenario
 
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario", scenario)
     if scenario.is_chain:
-        total, n, m, dims = _core.chain_record_bytes(scenario.to_core(), every)
+        total, n, m, dims = _core.chain_record_bytes(scenario.to_core() if core is None else core, every)
         if scenario.sampling is None:
             return float(total)
         return _sampled(scenario, n, m, dims)
     if scenario.sampling is None:
-        return float(_core.record_bytes(scenario._to_core(), every))
+        return float(_core.record_bytes(scenario._to_core() if core is None else core, every))
     return _sampled(scenario, 3, 1, (10, 6, 3))
 
 
@@ -83,22 +84,22 @@ def _sampled(sc: Any, n: int, m: int, dims: tuple[int, int, int]) -> float:
     return float(_core.sampled_record_bytes(rows, n, m, dims))
 
 
-def _estimate_or_zero(scenario: Any, record_every: int) -> float:
+def _estimate_or_zero(scenario: Any, record_every: int, core: Any = None) -> float:
     """:func:`estimate_bytes`, or 0 when the scenario cannot be built here: then the run itself
     reports what is wrong (with a null-space callback's own exception) and checks its memory
     in the core before it allocates."""
     try:
-        return estimate_bytes(scenario, record_every)
+        return estimate_bytes(scenario, record_every, core)
     except Exception:  # noqa: BLE001 - reported by the run, in its own words
         return 0.0
 
 
-def check_run(scenario: Any, record_every: int = 1) -> None:
+def check_run(scenario: Any, record_every: int = 1, core: Any = None) -> None:
     """Refuses a run whose record would exceed the limit, naming ``duration`` (or
     ``record_every`` when it is not 1), the estimate and the limit."""
     from .._errors import ConfigError
 
-    need = _estimate_or_zero(scenario, record_every)
+    need = _estimate_or_zero(scenario, record_every, core)
     lim, source = _core.memory_limit()
     if need <= lim:
         return

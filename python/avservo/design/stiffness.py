@@ -314,7 +314,7 @@ def check_stiffness(scenario: Any, controller: str = "paper") -> StiffnessReport
     return _check(scenario, controller, own_run=True)
 
 
-def _check(scenario: Any, controller: str, own_run: bool) -> StiffnessReport:
+def _check(scenario: Any, controller: str, own_run: bool, core: Any = None) -> StiffnessReport:
     """:func:`check_stiffness`; ``own_run`` False leaves the run of the scenario's own first
     seconds behind a camera to the caller, which runs the scenario anyway
     (:func:`avservo.simulate`: a divergence there is refused as this check would,
@@ -322,7 +322,7 @@ def _check(scenario: Any, controller: str, own_run: bool) -> StiffnessReport:
     scenario is validated (:func:`_checked`)."""
     if controller not in _ADAPT:
         return stiffness(scenario, controller)  # refuses by field
-    lp = _Loop(scenario, controller)
+    lp = _Loop(scenario, controller, core)
     rep = _stiffness(scenario, controller, None, lp)
     if rep.stiff:
         fld = "dt" if rep.kind == "rk4" else "sampling.control_rate_hz"

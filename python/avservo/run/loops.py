@@ -71,21 +71,21 @@ def _call(
         raise
 
 
-def run_continuous(sc: Scenario, ctl: Controller, every: int, report: Any) -> SimResult:
+def run_continuous(sc: Scenario, ctl: Controller, every: int, report: Any, core: Any = None) -> SimResult:
     """The continuous-time loop (RK4 at ``sc.dt``, the controller at every stage), recording
     t = 0 and every ``every``-th step."""
     errors: list[BaseException] = []
-    cfg = sc._run_core(errors)
+    cfg = sc._run_core(errors, core)
     run = _core.chain_simulate if sc.is_chain else _core.simulate
     arrays, t0 = _call(lambda: run(cfg, every), sc, ctl, report, errors, "avservo")
     return result(arrays, sc, time.perf_counter() - t0)
 
 
-def run_sampled(sc: Scenario, ctl: Controller, plant: Any, report: Any) -> SimResult:
+def run_sampled(sc: Scenario, ctl: Controller, plant: Any, report: Any, core: Any = None) -> SimResult:
     """The sampled-data loop of any controller and plant: the core's loop, with the rendered
     camera's frame source and the external plant, if any."""
     errors: list[BaseException] = []
-    cfg = sc._run_core(errors)
+    cfg = sc._run_core(errors, core)
     run = getattr(_core, ("chain_" if sc.is_chain else "") + ctl.fn)
     samp, arg = sc.sampling._to_core(), ctl.arg  # type: ignore[union-attr]
     ext, label = _external_plant(sc, plant)

@@ -79,11 +79,15 @@ def check_plant(plant: Any) -> None:
     raise cv._fail("plant", PLANT_FORM + " (of an existing file)", plant)
 
 
-def prepare(scenario: Any, controller: Any, plant: Any, check_stiffness: Any) -> tuple[Scenario, Controller]:
+def prepare(
+    scenario: Any, controller: Any, plant: Any, check_stiffness: Any
+) -> tuple[Scenario, Controller, dict[str, Any]]:
     """The one validation pass of a run, before anything else (the stability check, the
     memory estimate, the run): the arguments, a copy of the scenario with every setting
-    checked (:meth:`Scenario.validate`; with a MuJoCo plant its sampling first made), and
-    the controller resolved against it."""
+    checked (:meth:`Scenario.validate`; with a MuJoCo plant its sampling first made), the
+    controller resolved against it, and the copy's dict for the core as the validation made
+    it (the check, the memory estimate and the run read it instead of converting the copy,
+    which nothing changes, again)."""
     check_plant(plant)
     if not isinstance(scenario, Scenario):
         raise cv._fail("scenario", "an avservo.Scenario (e.g. avservo.paper_scenario())", scenario)
@@ -94,5 +98,5 @@ def prepare(scenario: Any, controller: Any, plant: Any, check_stiffness: Any) ->
         from ..plants.mujoco import mujoco_sampling
 
         sc.sampling = mujoco_sampling(sc)
-    sc.validate()
-    return sc, resolve_controller(controller, sc)
+    core, _ = sc._validated()
+    return sc, resolve_controller(controller, sc), core

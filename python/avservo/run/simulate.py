@@ -75,16 +75,18 @@ def simulate(
     (T, m, 2)).
     """
     every = cv.integer(record_every, "record_every", lo=1, hi=cv.MAX_RECORD_EVERY)
-    sc, ctl = prepare(scenario, controller, plant, check_stiffness)
+    sc, ctl, core = prepare(scenario, controller, plant, check_stiffness)
     if sc.sampling is not None and every != 1:
         raise cv._fail("record_every", "1 in the sampled-data mode (one row per control update)", every)
-    report = stability_check(sc, ctl, plant, bool(check_stiffness), every)
+    report = stability_check(sc, ctl, plant, bool(check_stiffness), every, core)
     if sc.sampling is None:
-        return run_continuous(sc, ctl, every, report)
-    return run_sampled(sc, ctl, plant, report)
+        return run_continuous(sc, ctl, every, report, core)
+    return run_sampled(sc, ctl, plant, report, core)
 
 
-def stability_check(sc: Scenario, ctl: Controller, plant: Any, check: bool, every: int = 1) -> Any:
+def stability_check(
+    sc: Scenario, ctl: Controller, plant: Any, check: bool, every: int = 1, core: Any = None
+) -> Any:
     """The stiffness check of :func:`simulate` (a report, or None when skipped or not
     applicable: the baselines have their own laws, MuJoCo's plant is not avservo's), on a
     validated scenario. The run's memory estimate is checked first (the pilot runs of the
@@ -92,7 +94,7 @@ def stability_check(sc: Scenario, ctl: Controller, plant: Any, check: bool, ever
     given = ctl.given
     if not check or not is_avservo(plant) or not (isinstance(given, str) and given in ADAPTIVE_VARIANTS):
         return None
-    check_run(sc, every)
+    check_run(sc, every, core)
     # the scenario's own first seconds behind a camera are the run's own: the run, not the
     # check, runs them (a divergence there is refused as the check would, in run_sampled)
-    return _check(sc, given, own_run=False)
+    return _check(sc, given, own_run=False, core=core)
