@@ -11,7 +11,7 @@ import avservo
 from avservo import design
 from avservo.design.adaptation import _kinematic_grams
 from avservo.design.arm_scenario import _conditioning
-from avservo.design.path import _within_ranges
+from avservo.design.path import _within_ranges, nominal_path
 from avservo.design.picture import _picture
 
 TERMS = [(10.0, -1.309, 0.0), (5.0, 2.118, 1.0)]
@@ -97,7 +97,7 @@ def test_the_exciting_path_keeps_the_arm_away_from_singular_postures():
     sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=sampling, seed=18, path="excite")
     circle = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=sampling, seed=18)
     assert sc.trajectory[0].radius > 2 * circle.trajectory[0].radius
-    assert _conditioning(sc, _picture(sc)) >= design.EXCITE_CONDITIONING
+    assert _conditioning(sc, nominal_path(sc)[1]) >= design.EXCITE_CONDITIONING
     res = avservo.simulate(sc)
     assert res.image_error[-1] < 1.0
 

@@ -78,12 +78,13 @@ def _exciting(robot: Any, points: Any, q0: Any, o: dict[str, Any]) -> Any:
         om = o["omega"] if "omega" in o else math.copysign(turn, float(base.trajectory[0].omega))
         sc = scenario_for(robot, points, q0, radius=radius, **{**o, "omega": om})
         pic = _picture(sc)
+        path = nominal_path(sc, picture=pic)  # read by both checks below
         try:
-            _within_ranges(sc, pic)
+            _within_ranges(sc, pic, path)
         except ConfigError:
             radius *= EXCITE_SHRINK
             continue
-        if _conditioning(sc, pic) >= EXCITE_CONDITIONING:
+        if _conditioning(sc, path[1]) >= EXCITE_CONDITIONING:
             return sc
         radius *= EXCITE_SHRINK
     raise ConfigError(
@@ -96,11 +97,10 @@ def _exciting(robot: Any, points: Any, q0: Any, o: dict[str, Any]) -> Any:
     )
 
 
-def _conditioning(sc: Any, pic: Any) -> float:
-    """The smallest singular value of the believed image Jacobian along the nominal path
-    (:func:`nominal_path`), relative to its value at q0."""
+def _conditioning(sc: Any, qs: Any) -> float:
+    """The smallest singular value of the believed image Jacobian at the postures ``qs`` of
+    the nominal path (:func:`nominal_path`), relative to its value at the first (q0)."""
     robot, cam, pts = believed_model(sc)
-    qs = nominal_path(sc, picture=pic)[1]
     s = [np.linalg.svd(image_jacobian(robot, cam, pts, q), compute_uv=False)[-1] for q in qs]
     return float(min(s) / s[0])
 

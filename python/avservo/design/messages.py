@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from .._errors import ConfigError, DivergenceError
 from .loop import _ADAPT, PILOT_STEPS, _first_seconds
@@ -42,14 +43,20 @@ def _recorded(error: DivergenceError) -> tuple[Any, Any, Any] | None:
     return t, np.asarray(q, dtype=float).reshape(len(t), -1), np.asarray(qd, dtype=float).reshape(len(t), -1)
 
 
+def _speeds(qd: Any) -> tuple[NDArray[np.float64], float]:
+    """Each recorded sample's largest joint speed, and their median before the last (at least
+    1e-9): the reference of :func:`blowup_onset`."""
+    speed = np.max(np.abs(np.asarray(qd, dtype=float)), axis=1)
+    return speed, max(float(np.median(speed[:-1])), 1e-9)
+
+
 def blowup_onset(qd: Any) -> int:
     """The index of the recorded sample where the final blow-up of the joint speeds starts: the
     final stretch in which the largest joint speed over the last :data:`BLOWUP_WINDOW` samples
     (an oscillation's envelope) exceeds :data:`BLOWUP_SPEED` times its median over the run (the
     last sample if only that one does). The postures before it are the arm's, those after it
     the blow-up's."""
-    speed = np.max(np.abs(np.asarray(qd, dtype=float)), axis=1)
-    ref = max(float(np.median(speed[:-1])), 1e-9)
+    speed, ref = _speeds(qd)
     pad = np.concatenate([np.zeros(BLOWUP_WINDOW - 1), speed])
     envelope = np.lib.stride_tricks.sliding_window_view(pad, BLOWUP_WINDOW).max(axis=1)
     below = np.flatnonzero(envelope[:-1] <= BLOWUP_SPEED * ref)
@@ -71,8 +78,8 @@ def explain_growth(error: DivergenceError, scenario: Any) -> None:
     k = blowup_onset(qd)
     if k >= len(t) - 1 or k < 4 * BLOWUP_WINDOW:  # no blow-up, or no tracking before it
         return
-    speed = np.max(np.abs(qd), axis=1)
-    ref, peak = float(np.median(speed[:-1])), float(speed[-1] if np.isfinite(speed[-1]) else speed[-2])
+    speed, ref = _speeds(qd)
+    peak = float(speed[-1] if np.isfinite(speed[-1]) else speed[-2])
     j = int(np.argmax(np.abs(qd[k])))
     names = list(getattr(getattr(scenario, "robot", None), "joint_names", None) or [])
     joint = names[j] if j < len(names) else f"{j + 1}"

@@ -229,14 +229,15 @@ def explain_singular(error: Any, scenario: Any) -> None:
     # the postures up to the blow-up's onset: those after it are the blow-up's, not the arm's
     k = blowup_onset(qd)
     s0 = smallest(q[0])
-    ss = np.array([smallest(qq) for qq in q[max(1, k - SINGULAR_SAMPLES) : k + 1]])
-    if not (s0 > 0 and len(ss) and np.nanmin(ss, initial=math.inf) < SINGULAR_SHARE * s0):
+    first = max(1, k - SINGULAR_SAMPLES)
+    ss = np.array([smallest(qq) for qq in q[first : k + 1]])
+    if not (s0 > 0 and np.nanmin(ss, initial=math.inf) < SINGULAR_SHARE * s0):
         return
-    i = max(1, k - SINGULAR_SAMPLES) + int(np.nanargmin(ss))
+    i = first + int(np.nanargmin(ss))
     note = (
         f"likely cause: the arm was approaching a singular posture, where Jhat Jhat' loses rank: the "
         f"smallest singular value of the controller's image Jacobian fell from {s0:.3g} px/rad at q0 "
-        f"to {float(np.nanmin(ss)):.3g} px/rad at t = {t[i]:.4g} s"
+        f"to {ss[i - first]:.3g} px/rad at t = {t[i]:.4g} s"
     )
     red = scenario.redundancy
     if red is not None and red.kind != "none" and 2 * len(scenario.points) < len(q[0]):

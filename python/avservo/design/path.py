@@ -111,13 +111,14 @@ def path_torque(sc: Any, samples: int = PATH_SAMPLES, picture: Any = None) -> ND
     return out
 
 
-def _within_ranges(sc: Any, pic: Any) -> None:
+def _within_ranges(sc: Any, pic: Any, path: Any = None) -> None:
     """``scenario_for(limits=True)``: refuses a scenario whose nominal path
-    (:func:`nominal_path`) leaves a joint's position range, naming the joint and the time."""
+    (:func:`nominal_path`, or ``path``, its value) leaves a joint's position range, naming the
+    joint and the time."""
     if not pic.chain:
         return
     lim = np.asarray(sc.robot.limits, dtype=float)
-    t, qs, _, _ = nominal_path(sc, picture=pic)
+    t, qs, _, _ = nominal_path(sc, picture=pic) if path is None else path
     out = (qs < lim[:, 0]) | (qs > lim[:, 1])
     if not out.any():
         return
