@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import avservo
+from avservo import _core
 from avservo.run import batch
 from avservo.run.result import ARRAY_FIELDS
 
@@ -246,6 +247,67 @@ def test_summary_mode_identical_for_any_workers_and_summarize_many(mixed):
     for k in avservo.SUMMARY_FIELDS:
         if k != "cause":
             assert np.array_equal(a[k], b[k], equal_nan=True), k
+
+
+def _chains() -> list[avservo.Scenario]:
+    """Continuous-time chains: two that converge, one that diverges at once (L_z 1e6 times
+    the design's), and one with a Python null-space callback."""
+    ur5 = avservo.scenario("ur5")
+    ur5.duration = 0.3
+    tri = avservo.scenario("ur5-triangle")
+    tri.duration = 0.2
+    bad = ur5.copy()
+    bad.gains.l_z = np.asarray(bad.gains.l_z) * 1e6
+    cb = ur5.copy()
+    cb.redundancy = avservo.Redundancy(kind="callback", psi=lambda q: -0.5 * np.asarray(q))
+    return [ur5, tri, bad, cb]
+
+
+def test_chain_summaries_run_in_the_core_and_follow_the_runs(monkeypatch):
+    """Continuous-time chains are summarised by the Rust batch, as the paper's arm is: no
+    record, no Python per run; a null-space callback (Python at every stage) still runs
+    through simulate. Every summary is the run's, by the definitions of the paper's batch."""
+    scs = _chains()
+    want = [_reference(sc) for sc in scs]
+    ran: list[int] = []
+    one = batch._simulate_one
+
+    def counted(i, sc, every):
+        ran.append(i)
+        return one(i, sc, every)
+
+    monkeypatch.setattr(batch, "_simulate_one", counted)
+    s = avservo.summarize_many(scs, workers=2, tail_from=0.1)
+    assert ran == [3]  # only the callback's
+    for i, full in enumerate(want):
+        diverged = isinstance(full, avservo.DivergenceError)
+        res = full.partial if diverged else full
+        ref = _summary_of(res, 0.1)
+        for k in ("final_error_px", "peak_error_px", "peak_torque_Nm", "steps"):
+            assert s[k][i] == ref[k], (i, k)
+        assert s["rms_error_px"][i] == pytest.approx(ref["rms_error_px"], rel=1e-12)
+        assert s["diverged"][i] == diverged
+        if diverged:
+            # the core's cause; simulate may append its diagnosis ("; likely cause: ...")
+            assert s["t_diverged"][i] == full.t and full.cause.startswith(s["cause"][i])
+        else:
+            assert s["tail_peak_error_px"][i] == ref["tail_peak_error_px"] and s["cause"][i] is None
+    assert s["diverged"].tolist() == [False, False, True, False]
+    one_worker = avservo.summarize_many(scs, workers=1, tail_from=0.1)
+    for k in avservo.SUMMARY_FIELDS:
+        if k != "cause":
+            assert np.array_equal(one_worker[k], s[k], equal_nan=True), k
+
+
+def test_a_bad_chain_in_a_batch_of_summaries_is_named():
+    scs = _chains()[:2]
+    scs[1].q0 = [0.0] * 5  # a 6-joint arm
+    with pytest.raises(avservo.ConfigError) as ei:
+        avservo.summarize_many(scs)
+    assert ei.value.field.startswith("scenarios[1].q0")
+    with pytest.raises(avservo.ConfigError) as ei:
+        _core.chain_summarize_many([scs[0]._to_core(), _chains()[3]._to_core()])
+    assert ei.value.field == "scenarios[1].redundancy.kind" and "callback" in str(ei.value)
 
 
 def test_summary_mode_ignores_the_step_cap():

@@ -178,6 +178,13 @@ def chain_scenario_info(scenario: dict[str, Any]) -> dict[str, Any]:
     """Builds (validates) a scenario dict; returns theta_*_names, quantity_names, theta_*0,
     theta_z_min, theta_z_max and theta_*_true."""
 
+def chain_summarize_many(
+    scenarios: list[dict[str, Any]], workers: int | None = None, tail_from: float = 0.5
+) -> dict[str, Any]:
+    """Runs chain scenario dicts in continuous time in parallel keeping only per-run figures
+    (the columns of ``summarize_many``); a null-space callback is refused (ConfigError). Ctrl-C
+    raises KeyboardInterrupt with ``partial`` and ``finished``."""
+
 def chain_simulate_sampled(
     scenario: dict[str, Any],
     sampling: dict[str, Any],

@@ -12,6 +12,7 @@ use pyo3::types::PyDict;
 use super::chain_dict::{scenario_of, scenario_py, PyNullSpace};
 use super::convert::to_pyerr;
 use super::dict::bad;
+use crate::algebra::error::Error;
 use crate::control::multi::NullSpaceFn;
 use crate::loops::multisim::MultiSim;
 use crate::runs::chain_scenario::{self as cs};
@@ -128,6 +129,40 @@ fn chain_simulate(
         None => Ok(d.into_any().unbind()),
         Some(e) => Err(to_pyerr(py, e, Some(d.into_any().unbind()))),
     }
+}
+
+/// Runs chain scenarios in continuous time on `workers` threads (every core when None) with
+/// the GIL released, keeping only per-run figures: the columns of
+/// [`super::summaries::summarize`]. Every scenario is built before any run starts (a bad one
+/// raises ConfigError naming `scenarios[i]`). A null-space callback runs Python code at every
+/// stage, so a scenario with one is refused: `avservo.simulate_many` runs those one by one.
+#[pyfunction]
+#[pyo3(signature = (scenarios, workers = None, tail_from = 0.5))]
+fn chain_summarize_many(
+    py: Python<'_>,
+    scenarios: Vec<Bound<'_, PyAny>>,
+    workers: Option<usize>,
+    tail_from: f64,
+) -> PyResult<Py<PyAny>> {
+    let tail_from = super::summaries::tail_time(py, tail_from)?;
+    let e = |err, i| to_pyerr(py, crate::runs::batch::prefix(err, i), None);
+    let mut sims = Vec::with_capacity(scenarios.len());
+    for (i, d) in scenarios.iter().enumerate() {
+        let (sc, cb) = scenario_of(d).map_err(|err| e(err, i))?;
+        if cb.is_some() {
+            return Err(e(
+                Error::config(
+                    "redundancy.kind",
+                    "an objective of the core (a callback runs outside the batch of summaries)",
+                    "callback",
+                ),
+                i,
+            ));
+        }
+        let (sim, _) = sc.build(None).map_err(|err| e(err, i))?;
+        sims.push(sim);
+    }
+    super::summaries::summarize(py, &sims, workers, tail_from)
 }
 
 /// (bytes, n, m, (p, n_k, n_z)) of [`chain_record_bytes`].
@@ -255,6 +290,7 @@ pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(chain_scenario_preset, m)?)?;
     m.add_function(wrap_pyfunction!(chain_scenario_info, m)?)?;
     m.add_function(wrap_pyfunction!(chain_simulate, m)?)?;
+    m.add_function(wrap_pyfunction!(chain_summarize_many, m)?)?;
     m.add_function(wrap_pyfunction!(chain_record_bytes, m)?)?;
     m.add_function(wrap_pyfunction!(chain_simulate_sampled, m)?)?;
     Ok(())

@@ -22,6 +22,7 @@ mod linearise;
 mod paper;
 mod runtime;
 mod sampled;
+mod summaries;
 
 #[pymodule]
 fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {

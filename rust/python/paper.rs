@@ -5,7 +5,6 @@ use nalgebra::Vector3;
 use numpy::PyArray1;
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
-use pyo3::types::PyDict;
 
 use super::convert::{
     array, interrupted_batch, mat_py, matrix, record_dict, run_detached, to_pyerr, v3, vec_py,
@@ -281,11 +280,8 @@ fn simulate_many(
     outcomes.into_iter().map(item).collect()
 }
 
-/// Runs many scenarios in parallel keeping only per-run figures. Returns a dict of columns
-/// (numpy arrays, input order): final_error_px, peak_error_px, rms_error_px,
-/// tail_peak_error_px (from t = tail_from on), peak_torque_Nm, steps, diverged, t_diverged, and
-/// `cause` (a list of str or None). Ctrl-C raises `KeyboardInterrupt` with the columns of the
-/// finished runs ([`interrupted_batch`]).
+/// Runs many scenarios in parallel keeping only per-run figures: the columns of
+/// [`super::summaries::summarize`].
 #[pyfunction]
 #[pyo3(signature = (cfgs, workers=None, tail_from=0.5))]
 fn summarize_many(
@@ -294,56 +290,9 @@ fn summarize_many(
     workers: Option<usize>,
     tail_from: f64,
 ) -> PyResult<Py<PyAny>> {
-    let e = |err| to_pyerr(py, err, None);
-    if !tail_from.is_finite() {
-        return Err(e(Error::config(
-            "tail_from",
-            "a finite time (s)",
-            tail_from,
-        )));
-    }
-    let sims = build_all(&cfgs).map_err(e)?;
-    let w = crate::runs::batch::worker_count(workers).map_err(e)?;
-    let sums = run_detached(py, || {
-        crate::runs::batch::summarize_many(&sims, w, tail_from)
-    })
-    .map_err(e)?;
-    if crate::loops::interrupt::requested() || sums.iter().any(Option::is_none) {
-        let finished: Vec<usize> = (0..sums.len()).filter(|&i| sums[i].is_some()).collect();
-        let done: Vec<_> = sums.into_iter().flatten().collect();
-        return Err(interrupted_batch(py, summary_columns(py, &done)?, finished));
-    }
-    let sums: Vec<_> = sums.into_iter().flatten().collect();
-    summary_columns(py, &sums)
-}
-
-/// The columns of [`summarize_many`] for these runs.
-fn summary_columns(py: Python<'_>, sums: &[crate::loops::sim::Summary]) -> PyResult<Py<PyAny>> {
-    let col = |f: &dyn Fn(&crate::loops::sim::Summary) -> f64| {
-        PyArray1::from_vec(py, sums.iter().map(f).collect())
-    };
-    let d = PyDict::new(py);
-    d.set_item("final_error_px", col(&|s| s.final_error))?;
-    d.set_item("peak_error_px", col(&|s| s.peak_error))?;
-    d.set_item("rms_error_px", col(&|s| s.rms_error))?;
-    d.set_item("tail_peak_error_px", col(&|s| s.tail_peak_error))?;
-    d.set_item("peak_torque_Nm", col(&|s| s.peak_torque))?;
-    d.set_item("t_diverged", col(&|s| s.t_diverged))?;
-    d.set_item(
-        "steps",
-        PyArray1::from_vec(py, sums.iter().map(|s| s.steps as i64).collect()),
-    )?;
-    d.set_item(
-        "diverged",
-        PyArray1::from_vec(py, sums.iter().map(|s| s.diverged()).collect()),
-    )?;
-    d.set_item(
-        "cause",
-        sums.iter()
-            .map(|s| s.cause.clone())
-            .collect::<Vec<Option<String>>>(),
-    )?;
-    Ok(d.into_any().unbind())
+    let tail_from = super::summaries::tail_time(py, tail_from)?;
+    let sims = build_all(&cfgs).map_err(|err| to_pyerr(py, err, None))?;
+    super::summaries::summarize(py, &sims, workers, tail_from)
 }
 
 /// The bytes the paper's continuous-time run of `cfg` records with `record_every` (validates

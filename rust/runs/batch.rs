@@ -1,7 +1,8 @@
 //! Many runs at once: a rayon pool runs independent simulations in parallel and returns their
 //! results in input order. Every run is exactly what [`Simulation::run_recorded`] or
-//! [`Simulation::run_summary`] gives on its own (the runs share nothing), so results do not
-//! depend on the number of workers.
+//! [`Loop::run_summary`] gives on its own (the runs share nothing), so results do not
+//! depend on the number of workers. Summaries take any continuous-time loop: the paper's arm
+//! ([`Simulation`]) and the chains ([`crate::loops::multisim::MultiSim`]).
 //!
 //! A requested stop ([`crate::loops::interrupt`]) ends the batch as quickly as one run: a worker
 //! looks at the flag before it starts each run (a batch of many short runs, each shorter than a
@@ -11,7 +12,10 @@
 use rayon::prelude::*;
 
 use crate::algebra::error::{Error, Result};
+use crate::control::tracker::{CameraModel, RobotModel, Sizes};
+use crate::loops::continuous::Loop;
 use crate::loops::sim::{Outcome, Simulation, Summary};
+use crate::plants::plant::Coupled;
 
 /// The number of workers to use: `workers`, or every available core when `None`.
 pub fn worker_count(workers: Option<usize>) -> Result<usize> {
@@ -76,11 +80,18 @@ pub fn run_many(sims: &[Simulation], workers: usize, every: usize) -> Result<Vec
 
 /// Runs every simulation keeping only its [`Summary`]; results in input order, `None` for a
 /// run that a requested stop skipped or cut short.
-pub fn summarize_many(
-    sims: &[Simulation],
+pub fn summarize_many<P, R, C, S>(
+    sims: &[Loop<P, R, C, S>],
     workers: usize,
     tail_from: f64,
-) -> Result<Vec<Option<Summary>>> {
+) -> Result<Vec<Option<Summary>>>
+where
+    P: Coupled<R>,
+    R: RobotModel,
+    C: CameraModel<R>,
+    S: Sizes,
+    Loop<P, R, C, S>: Sync,
+{
     let p = pool(workers)?;
     Ok(p.install(|| {
         sims.par_iter()

@@ -68,6 +68,13 @@ def _in_rust_batch(sc: Any) -> bool:
     return not sc.is_chain and sc.sampling is None
 
 
+def _in_chain_summaries(cfg: dict[str, Any]) -> bool:
+    """Whether the Rust batch of chain summaries runs this validated chain scenario (the
+    continuous-time loop, without a Python null-space callback, which would hold the GIL at
+    every stage)."""
+    return (cfg.get("redundancy") or {}).get("kind") != "callback"
+
+
 def _named(i: int, fn: Callable[[], Any]) -> Any:
     """``fn()``, with a ConfigError's field prefixed by ``scenarios[i]``."""
     from .._errors import ConfigError
@@ -287,6 +294,12 @@ def _run_chunk_summary(cfgs: list[dict[str, Any]], workers: int | None, tail_fro
     return _core.summarize_many(cfgs, workers, tail_from)
 
 
+def _run_chunk_chain_summary(
+    cfgs: list[dict[str, Any]], workers: int | None, tail_from: float
+) -> dict[str, Any]:
+    return _core.chain_summarize_many(cfgs, workers, tail_from)
+
+
 def _dispatch(
     cfgs: list[Any],
     run: Callable[..., Any],
@@ -368,6 +381,10 @@ def simulate_many(
       entry per run): ``final_error_px``, ``peak_error_px``, ``rms_error_px``,
       ``tail_peak_error_px`` (the peak image error from ``tail_from`` seconds on),
       ``peak_torque_Nm``, ``steps``, ``diverged``, ``t_diverged`` (NaN if not) and ``cause``.
+      The paper's arm and the chains in continuous time (without a null-space callback) are
+      then summarised in the core as they run, recording nothing: a divergence's ``cause`` is
+      the core's (``simulate`` of that scenario adds its diagnosis, "likely cause: ...").
+      Sampled-data runs and callbacks are recorded and summarised one by one.
     - Otherwise a list whose items are the results of :func:`avservo.simulate`
       (:class:`SimResult`, one layout for every scenario) or, for a run
       that diverged, the :class:`DivergenceError` (with its ``partial`` result): one divergence
@@ -421,14 +438,25 @@ def simulate_many(
     bar, t0 = None, time.perf_counter()
     try:  # Ctrl-C at any point (checks included) keeps what finished
         cfgs = [_named(i, lambda i=i: scs[i]._validated()[0]) for i in fast]
+        chains: list[int] = []  # continuous-time chains summarised by the Rust batch
+        chain_cfgs: list[dict[str, Any]] = []
         for i in other:
+            if summary and scs[i].sampling is None:
+                cfg = _named(i, lambda i=i: scs[i]._validated()[0])
+                if _in_chain_summaries(cfg):
+                    chains.append(i)
+                    chain_cfgs.append(cfg)
+                continue
             _check_other(i, scs[i], every)
+        if chains:
+            taken = set(chains)
+            other = [i for i in other if i not in taken]
         if not scs:
             return _empty_summary() if summary else []
         _check_steps(
             sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios"
         )
-        _check_memory(scs, fast, every, summary, w)
+        _check_memory(scs, fast + chains, every, summary, w)
         bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
         t0 = time.perf_counter()
         opts = {"workers": w, "client": client, "chunk_size": chunk_size, "bar": bar}
@@ -436,6 +464,8 @@ def simulate_many(
             _dispatch(cfgs, _run_chunk_summary, (tail,), into(fast, False), **opts)
         elif fast:
             _dispatch(cfgs, _run_chunk_records, (every,), into(fast, True), **opts)
+        if chains:
+            _dispatch(chain_cfgs, _run_chunk_chain_summary, (tail,), into(chains, False), **opts)
         if other:
             copies = [(i, scs[i].copy()) for i in other]
             _dispatch(copies, _run_chunk_python, (every,), into(other, True), **opts)
