@@ -49,6 +49,75 @@ def test_a_range_says_what_it_holds():
     assert rg.Range(1.0, 2.0, "", zero=False).contains_magnitudes(np.array([[0.0, -1.5], [2.0, 0.0]]))
 
 
+# the conversions' shortcuts for plain floats (without numpy) take what the general path takes
+_VALUES = [
+    1.0,
+    0.5,
+    0.0,
+    -0.0,
+    -2.0,
+    1e-7,
+    1e-6,
+    1e3,
+    1e3 * (1 + 1e-15),
+    1e15,
+    2e15,
+    1e-30,
+    1e-31,
+    math.inf,
+    -math.inf,
+    math.nan,
+]
+
+
+def _outcome(fn, *args, **kwargs):
+    try:
+        return ("ok", fn(*args, **kwargs))
+    except ConfigError as e:
+        return ("refused", str(e), e.field, e.expected)
+
+
+def test_a_range_holds_a_number_as_it_holds_an_array():
+    ranges = [rg.Range(1e-6, 1e3, "m", zero=True), rg.Range(1.0, 2.0, "Hz", inf=True), rg.GAIN]
+    big = np.array(_VALUES * 5)  # beyond the entry-by-entry size: numpy's comparisons
+    for r in ranges:
+        for v in _VALUES:
+            want = bool(((v >= r.lo) & (v <= r.hi)) | (r.zero & (v == 0)) | (r.inf & (v == math.inf)))
+            assert r.contains(v) is want and r.contains(np.float64(v)) is want, (r, v)
+            assert r.contains(np.array([v, 1.5])) is (want and r.contains(1.5)), (r, v)
+        assert r.contains(big) is all(r.contains(v) for v in _VALUES)
+        for v in _VALUES:
+            m = np.array([[0.0, v], [-1.5, 0.0]])
+            want = bool(v == 0 or r.lo <= abs(v) <= r.hi) and r.lo <= 1.5 <= r.hi
+            assert r.contains_magnitudes(m) is want and r.contains_magnitudes(np.tile(m, 20)) is want, (r, v)
+
+
+@pytest.mark.parametrize("n", [1, 3])
+def test_plain_float_vectors_and_gains_convert_as_arrays_do(n):
+    from avservo import _convert as cv
+
+    options = [{}, {"positive": True}, {"nonneg": True}, {"inf_ok": True}, {"within": rg.LENGTH}]
+    for v in _VALUES:
+        for head in ([v] * n, [1.0] * (n - 1) + [v], (v,) * n):
+            for opts in options:
+                fast = _outcome(cv.vector, head, n, "f", **opts)
+                slow = _outcome(cv.vector, np.array(head), n, "f", **opts)
+                assert fast[0] == slow[0] and fast[2:] == slow[2:], (head, opts)  # the field, the form
+                if fast[0] == "ok":
+                    assert fast[1] == slow[1] and all(type(x) is float for x in fast[1])
+                    assert [math.copysign(1, x) for x in fast[1]] == [math.copysign(1, x) for x in slow[1]]
+            for zero_ok in (False, True):
+                fast = _outcome(cv.gain, head, n, "g", zero_ok=zero_ok)
+                slow = _outcome(cv.gain, np.array(head), n, "g", zero_ok=zero_ok)
+                assert fast[0] == slow[0] and (fast[0] == "refused" or fast[1] == slow[1]), head
+                assert fast[2:] == slow[2:]
+        fast = _outcome(cv.gain, v, n, "g")
+        slow = _outcome(cv.gain, np.float64(v), n, "g")
+        assert fast[0] == slow[0] and (fast[0] == "refused" or fast[1] == slow[1]), v
+    assert _outcome(cv.vector, [1.0, True, 2.0], 3, "f")[0] == "refused"
+    assert _outcome(cv.vector, [1.0, 2.0], 3, "f")[0] == "refused"
+
+
 # --- absurd magnitudes are configuration errors, by field, with the range -----------------------
 
 

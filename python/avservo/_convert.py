@@ -121,6 +121,20 @@ def _check_values(
         raise _fail(field, expected, value)
 
 
+def _plain(
+    value: list[Any] | tuple[Any, ...], positive: bool, nonneg: bool, inf_ok: bool, within: Range | None
+) -> bool:
+    """Whether a list or tuple holds Python floats only, each finite (or +inf with ``inf_ok``),
+    > 0 with ``positive``, >= 0 with ``nonneg`` and in ``within``: what :func:`vector` accepts
+    as it is."""
+    for x in value:
+        if type(x) is not float or not (math.isfinite(x) or inf_ok and x == math.inf):
+            return False
+        if positive and x <= 0 or nonneg and x < 0 or within is not None and not within.contains(x):
+            return False
+    return True
+
+
 def _within_text(within: Range | None, each: bool = False) -> str:
     if within is None:
         return ""
@@ -172,6 +186,12 @@ def vector(
     """A list of n finite floats (any length if n is None). ``broadcast``: a single number
     stands for n equal entries; ``inf_ok``: +inf entries are allowed; ``within``: every entry
     in this range (one of :mod:`avservo.ranges`)."""
+    if (
+        type(value) in (list, tuple)
+        and (n is None or len(value) == n)
+        and _plain(value, positive, nonneg, inf_ok, within)
+    ):
+        return list(value)  # the common case, without numpy (any failure takes the path below)
     if expected is None:
         count = f"{n} " if n is not None else ""
         fin = "" if inf_ok else "finite "
@@ -237,6 +257,11 @@ def gain(value: Any, n: int, field: str, *, zero_ok: bool = False) -> list[list[
     """
     from . import ranges
 
+    # the common cases, without numpy: a number, or n diagonal entries, each > 0 in range
+    if type(value) is float and value > 0 and ranges.GAIN.contains(value):
+        return [[value if i == j else 0.0 for j in range(n)] for i in range(n)]
+    if type(value) in (list, tuple) and len(value) == n and _plain(value, True, False, False, ranges.GAIN):
+        return [[value[i] if i == j else 0.0 for j in range(n)] for i in range(n)]
     expected = f"a scalar, a vector of {n} diagonal entries, or a symmetric positive definite {n}x{n} matrix"
     if zero_ok:
         expected = "0 (off), " + expected

@@ -21,12 +21,17 @@ The constants are module attributes; a program that needs another range may repl
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
 __all__ = ["Range", "MAX_TURN_PER_STEP", "markdown", "NAMES"]
+
+
+#: Arrays up to this size are checked entry by entry in Python (faster than numpy's calls).
+_SMALL = 64
 
 
 @dataclass(frozen=True)
@@ -42,7 +47,11 @@ class Range:
 
     def contains(self, a: np.ndarray) -> bool:
         """Whether every entry of ``a`` is in the range."""
+        if isinstance(a, float):  # a Python float or a numpy float64: without numpy's calls
+            return self._holds(float(a))
         a = np.asarray(a, dtype=float)
+        if a.size <= _SMALL:  # a scenario's vectors: the same comparisons, entry by entry
+            return all(self._holds(v) for v in a.ravel().tolist())
         ok = (a >= self.lo) & (a <= self.hi)
         if self.zero:
             ok |= a == 0
@@ -50,22 +59,35 @@ class Range:
             ok |= a == math.inf
         return bool(ok.all())
 
+    def _holds(self, v: float) -> bool:
+        """Whether the number ``v`` is in the range (False for NaN)."""
+        return self.lo <= v <= self.hi or self.zero and v == 0 or self.inf and v == math.inf
+
     def contains_magnitudes(self, a: np.ndarray) -> bool:
         """Whether the magnitude of every nonzero entry of ``a`` is in the range (the entries of
         a matrix, whose zeros are structure)."""
-        m = np.abs(np.asarray(a, dtype=float))
+        a = np.asarray(a, dtype=float)
+        if a.size <= _SMALL:
+            return all(v == 0 or self.lo <= abs(v) <= self.hi for v in a.ravel().tolist())
+        m = np.abs(a)
         m = m[m != 0]
         return bool(((m >= self.lo) & (m <= self.hi)).all())
 
     def text(self) -> str:
         """The range in words, e.g. ``0 or within 1e-6..1000 m``."""
-        unit = f" {self.unit}" if self.unit else ""
-        core = f"within {_num(self.lo)}..{_num(self.hi)}{unit}"
-        if self.zero:
-            core = "0 or " + core
-        if self.inf:
-            core += " (or inf for none)"
-        return core
+        return _text(self)
+
+
+@functools.lru_cache(maxsize=256)
+def _text(r: Range) -> str:
+    """:meth:`Range.text` (every validation builds its expected form in words: once per range)."""
+    unit = f" {r.unit}" if r.unit else ""
+    core = f"within {_num(r.lo)}..{_num(r.hi)}{unit}"
+    if r.zero:
+        core = "0 or " + core
+    if r.inf:
+        core += " (or inf for none)"
+    return core
 
 
 def _num(v: float) -> str:
