@@ -6,6 +6,8 @@
 //!   little-endian f64.
 //! - `profile_step --compare FILE`: the whole paper run, compared array by array with a dump;
 //!   prints the largest absolute and relative differences.
+//! - `profile_step --summary [RUNS]`: RUNS whole runs keeping only their summary, as the batch
+//!   runs them.
 
 use avservo::loops::sim::Record;
 use avservo::Scenario;
@@ -33,6 +35,22 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     let sim = Scenario::paper().simulation().expect("valid");
     match args.first().map(String::as_str) {
+        Some("--summary") => {
+            let runs: usize = args.get(1).map_or(1, |s| s.parse().expect("a run count"));
+            let t0 = std::time::Instant::now();
+            let mut last = None;
+            for _ in 0..runs {
+                last = Some(sim.run_summary(0.5));
+            }
+            let el = t0.elapsed();
+            let s = last.expect("at least one run");
+            println!(
+                "{runs} summary runs of {} steps, {:.3} us/step, final error {:.17e} px",
+                s.steps,
+                el.as_secs_f64() * 1e6 / (runs * s.steps) as f64,
+                s.final_error
+            );
+        }
         Some("--dump") | Some("--compare") => {
             let out = sim.run();
             assert!(out.divergence.is_none(), "{:?}", out.divergence);
