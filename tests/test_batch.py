@@ -251,7 +251,9 @@ def test_summary_mode_identical_for_any_workers_and_summarize_many(mixed):
 
 def _chains() -> list[avservo.Scenario]:
     """Continuous-time chains: two that converge, one that diverges at once (L_z 1e6 times
-    the design's), and one with a Python null-space callback."""
+    the design's), and one with a Python null-space callback; then sampled-data loops: the
+    paper's and ur5-triangle behind their realistic cameras (noise, latency, encoders, torque
+    limits), and the paper's literal L_k = L_z = 10 I behind a 1 kHz hold, which diverges."""
     ur5 = avservo.scenario("ur5")
     ur5.duration = 0.3
     tri = avservo.scenario("ur5-triangle")
@@ -260,21 +262,28 @@ def _chains() -> list[avservo.Scenario]:
     bad.gains.l_z = np.asarray(bad.gains.l_z) * 1e6
     cb = ur5.copy()
     cb.redundancy = avservo.Redundancy(kind="callback", psi=lambda q: -0.5 * np.asarray(q))
-    return [ur5, tri, bad, cb]
+    paper = avservo.scenario("paper_realistic")
+    paper.duration = 0.3
+    tri_cam = avservo.scenario("ur5-triangle-realistic")
+    tri_cam.duration = 0.2
+    paper_bad = _divergent(0.3)
+    paper_bad.sampling = avservo.Sampling(control_rate_hz=1000)
+    return [ur5, tri, bad, cb, paper, tri_cam, paper_bad]
 
 
-def test_chain_summaries_run_in_the_core_and_follow_the_runs(monkeypatch):
-    """Continuous-time chains are summarised by the Rust batch, as the paper's arm is: no
-    record, no Python per run; a null-space callback (Python at every stage) still runs
-    through simulate. Every summary is the run's, by the definitions of the paper's batch."""
+def test_summaries_run_in_the_core_and_follow_the_runs(monkeypatch):
+    """Chains (continuous time) and every sampled-data loop are summarised by the core's batch,
+    as the paper's continuous-time runs are: no record, no Python per run; a null-space
+    callback (Python at every stage) still runs through simulate. Every summary is the run's,
+    by the definitions of the paper's batch."""
     scs = _chains()
     want = [_reference(sc) for sc in scs]
     ran: list[int] = []
     one = batch._simulate_one
 
-    def counted(i, sc, every):
+    def counted(i, sc, every, tail_from=None):
         ran.append(i)
-        return one(i, sc, every)
+        return one(i, sc, every, tail_from)
 
     monkeypatch.setattr(batch, "_simulate_one", counted)
     s = avservo.summarize_many(scs, workers=2, tail_from=0.1)
@@ -292,7 +301,8 @@ def test_chain_summaries_run_in_the_core_and_follow_the_runs(monkeypatch):
             assert s["t_diverged"][i] == full.t and full.cause.startswith(s["cause"][i])
         else:
             assert s["tail_peak_error_px"][i] == ref["tail_peak_error_px"] and s["cause"][i] is None
-    assert s["diverged"].tolist() == [False, False, True, False]
+    assert s["diverged"].tolist() == [False, False, True, False, False, False, True]
+    assert s["peak_torque_Nm"][5] <= 150.0  # the applied torque, within ur5-triangle-realistic's limits
     one_worker = avservo.summarize_many(scs, workers=1, tail_from=0.1)
     for k in avservo.SUMMARY_FIELDS:
         if k != "cause":
@@ -308,6 +318,11 @@ def test_a_bad_chain_in_a_batch_of_summaries_is_named():
     with pytest.raises(avservo.ConfigError) as ei:
         _core.chain_summarize_many([scs[0]._to_core(), _chains()[3]._to_core()])
     assert ei.value.field == "scenarios[1].redundancy.kind" and "callback" in str(ei.value)
+    sampled = _chains()[4:6]
+    sampled[1].sampling.control_rate_hz = -5.0
+    with pytest.raises(avservo.ConfigError) as ei:
+        avservo.summarize_many(sampled)
+    assert ei.value.field == "scenarios[1].sampling.control_rate_hz"
 
 
 def test_summary_mode_ignores_the_step_cap():

@@ -178,6 +178,16 @@ def chain_scenario_info(scenario: dict[str, Any]) -> dict[str, Any]:
     """Builds (validates) a scenario dict; returns theta_*_names, quantity_names, theta_*0,
     theta_z_min, theta_z_max and theta_*_true."""
 
+def summarize_sampled_many(
+    items: list[tuple[bool, dict[str, Any], dict[str, Any], dict[str, bool]]],
+    workers: int | None = None,
+    tail_from: float = 0.5,
+) -> dict[str, Any]:
+    """Runs sampled-data scenarios, each ``(chain, scenario dict, sampling dict, adaptation
+    flags)``, with the paper's controller and the exact frames in parallel keeping only per-run
+    figures (the columns of ``summarize_many``); a chain's null-space callback is refused
+    (ConfigError). Ctrl-C raises KeyboardInterrupt with ``partial`` and ``finished``."""
+
 def chain_summarize_many(
     scenarios: list[dict[str, Any]], workers: int | None = None, tail_from: float = 0.5
 ) -> dict[str, Any]:

@@ -6,12 +6,13 @@
 //! One loop for every plant ([`PlantModel`]: the paper's arm and camera, or any chain with m
 //! points) and every [`Controller`]: the paper's adaptive tracker on either kind
 //! ([`AdaptiveSampled`](crate::control::sampled::AdaptiveSampled), with or without its adaptation
-//! laws) and the baselines of [`crate::control::baselines`].
+//! laws) and the baselines of [`crate::control::baselines`]. Its rows go to a [`Rows`]: the
+//! record ([`SampledSim::run_on`]) or a summary that keeps none ([`SampledSim::run_summary`]).
 
 use crate::algebra::error::{Cause, Error, Result};
 use crate::control::sampled::{Command, Controller};
 use crate::control::tracker::{MultiEstimates, MultiMeasurement};
-use crate::loops::continuous::Record;
+use crate::loops::continuous::{Record, Summary};
 use crate::loops::lyapunov::Lyapunov;
 use crate::loops::sensors::{Actuators, CameraModel, CameraState, EncoderModel, EncoderState, Rng};
 use crate::plants::plant::{PlantModel, SteppedPlant};
@@ -91,6 +92,60 @@ pub struct SampledRecord {
     pub xdot_pred: Vec<f64>,
     /// Per joint: number of control periods in which the command was clipped.
     pub saturated: Vec<usize>,
+}
+
+/// Where the sampled loop puts its rows: the record ([`SampledRecord`]) or a summary that
+/// keeps none.
+pub trait Rows {
+    /// One control instant's row.
+    #[allow(clippy::too_many_arguments)]
+    fn push(
+        &mut self,
+        t: f64,
+        q: &[f64],
+        qd: &[f64],
+        x: &[f64],
+        xdot: &[f64],
+        z: &[f64],
+        meas: &MultiMeasurement,
+        cmd: &Command,
+        u: &[f64],
+        v: f64,
+    );
+    /// Per joint: the control periods in which the command was clipped.
+    fn saturated(&mut self) -> &mut [usize];
+}
+
+/// The [`Summary`] of a sampled run: each row's image error (the true image against the
+/// desired one, the worst point) and applied torque, as the record's would give.
+struct SummaryRows {
+    summary: Summary,
+    saturated: Vec<usize>,
+}
+
+impl Rows for SummaryRows {
+    #[inline]
+    fn push(
+        &mut self,
+        t: f64,
+        _q: &[f64],
+        _qd: &[f64],
+        x: &[f64],
+        _xdot: &[f64],
+        _z: &[f64],
+        _meas: &MultiMeasurement,
+        cmd: &Command,
+        u: &[f64],
+        _v: f64,
+    ) {
+        let d = x.chunks_exact(2).zip(cmd.x_d.chunks_exact(2));
+        let e = Summary::worst_point(d.map(|(a, b)| (a[0] - b[0], a[1] - b[1])));
+        let umax = u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.summary.add(t, e, umax);
+    }
+    fn saturated(&mut self) -> &mut [usize] {
+        &mut self.saturated
+    }
 }
 
 /// A sampled run's record and its divergence, if any.
@@ -298,20 +353,16 @@ impl<P: PlantModel> SampledSim<P> {
         ctl: &mut C,
         frames: &mut F,
     ) -> SampledOutcome {
-        let s = &self.sampling;
-        let (period, substeps) = (s.period, s.substeps);
-        let h = period / substeps as f64;
         let n_per = self.n_periods;
         let (n, m) = (self.plant.dof(), self.plant.n_points());
         let dims = ctl.n_estimates();
         let predicts = ctl.predicts();
         let columns = SampledRecord::columns(n, m, dims) + if predicts { 4 * m } else { 0 };
-        let empty = || SampledRecord {
-            saturated: vec![0; n],
-            ..SampledRecord::default()
-        };
         let failed = |e: Error| SampledOutcome {
-            record: empty(),
+            record: SampledRecord {
+                saturated: vec![0; n],
+                ..SampledRecord::default()
+            },
             divergence: Some(e),
         };
         if let Err(e) = crate::loops::memory::check(
@@ -344,10 +395,50 @@ impl<P: PlantModel> SampledSim<P> {
                 return failed(e);
             }
         }
+        let divergence = self.drive(plant, ctl, frames, &mut rec);
+        SampledOutcome {
+            record: rec,
+            divergence,
+        }
+    }
+
+    /// Runs the loop with the camera's exact frames keeping only a [`Summary`] (`tail_from`: the
+    /// time (s) from which its tail peak error is taken): the rows [`Self::run`] records, each
+    /// taken as it comes, with the same divergence.
+    pub fn run_summary<C: Controller>(&self, ctl: &mut C, tail_from: f64) -> Summary {
+        let mut plant = Rk4Plant::new(&self.plant, &self.q0, &self.qd0);
+        let mut sink = SummaryRows {
+            summary: Summary::new(tail_from),
+            saturated: vec![0; self.plant.dof()],
+        };
+        let div = self.drive(
+            &mut plant,
+            ctl,
+            &mut crate::loops::sensors::ExactFrames,
+            &mut sink,
+        );
+        sink.summary.finish(div)
+    }
+
+    /// The loop itself: every control period's row goes to `rows` as it comes; the run's
+    /// divergence or stop, if any.
+    fn drive<S: SteppedPlant, C: Controller, F: crate::loops::sensors::FrameSource, W: Rows>(
+        &self,
+        plant: &mut S,
+        ctl: &mut C,
+        frames: &mut F,
+        rec: &mut W,
+    ) -> Option<Error> {
+        let s = &self.sampling;
+        let (period, substeps) = (s.period, s.substeps);
+        let h = period / substeps as f64;
+        let n_per = self.n_periods;
+        let (n, m) = (self.plant.dof(), self.plant.n_points());
+        let dims = ctl.n_estimates();
         let mut rng = Rng::new(s.seed);
         // (slices of another length compare unequal too)
         if plant.q() != self.q0.as_slice() || plant.qd() != self.qd0.as_slice() {
-            return failed(Error::config(
+            return Some(Error::config(
                 "plant",
                 format!("a plant of {n} joints that starts at the scenario's q0 and qd0"),
                 format!("q = {:?}, qd = {:?}", plant.q(), plant.qd()),
@@ -362,30 +453,26 @@ impl<P: PlantModel> SampledSim<P> {
         let mut dx = vec![0.0; 2 * m];
         let mut cmd = Command::new(n, m, dims);
         let (mut u, mut u_prev) = (vec![0.0; n], vec![0.0; n]);
-        let fail = |rec: SampledRecord, e: Error| SampledOutcome {
-            record: rec,
-            divergence: Some(e),
-        };
         let mut cam = match &s.camera {
             CameraModel::Real(c) => match CameraState::new(c.clone(), m) {
                 Ok(mut st) => {
                     if let Err(c) = plant.observe(&mut zs, &mut xs, &mut xds) {
-                        return fail(rec, c.at(0.0));
+                        return Some(c.at(0.0));
                     }
                     if let Err(c) = frames.frame(0.0, plant.q(), plant.qd(), &xs, &mut xf) {
-                        return fail(rec, c.at(0.0));
+                        return Some(c.at(0.0));
                     }
                     st.prime(&xf, &mut rng);
                     Some(st)
                 }
-                Err(e) => return fail(rec, e),
+                Err(e) => return Some(e),
             },
             CameraModel::Ideal => None,
         };
         let mut enc = match &s.encoders {
             EncoderModel::Real(e) => match EncoderState::new(e.clone(), n) {
                 Ok(st) => Some(st),
-                Err(e) => return fail(rec, e),
+                Err(e) => return Some(e),
             },
             EncoderModel::Ideal => None,
         };
@@ -393,13 +480,13 @@ impl<P: PlantModel> SampledSim<P> {
         for j in 0..=n_per {
             let t = j as f64 * period;
             if watch.tick(t) {
-                return fail(rec, Error::Interrupted { t });
+                return Some(Error::Interrupted { t });
             }
             if let Err(c) = plant.observe(&mut z, &mut x, &mut xdot) {
-                return fail(rec, c.at(t));
+                return Some(c.at(t));
             }
             if let Err(c) = Cause::in_front(&z) {
-                return fail(rec, c.at(t));
+                return Some(c.at(t));
             }
             xm.copy_from_slice(&x);
             xdm.copy_from_slice(&xdot);
@@ -424,23 +511,23 @@ impl<P: PlantModel> SampledSim<P> {
                 xdot: &xdm,
             };
             if let Err(c) = ctl.update(&meas, period, &mut cmd) {
-                return fail(rec, c.at(t));
+                return Some(c.at(t));
             }
             if !cmd.u.iter().all(|v| v.is_finite()) {
-                return fail(rec, Cause::NotFinite("the torque command u").at(t));
+                return Some(Cause::NotFinite("the torque command u").at(t));
             }
             if j == 0 {
                 s.actuators
-                    .apply(&cmd.u, &cmd.u, f64::INFINITY, &mut u, &mut rec.saturated);
+                    .apply(&cmd.u, &cmd.u, f64::INFINITY, &mut u, rec.saturated());
             } else {
                 s.actuators
-                    .apply(&cmd.u, &u_prev, period, &mut u, &mut rec.saturated);
+                    .apply(&cmd.u, &u_prev, period, &mut u, rec.saturated());
             }
             let has_v = self.lyapunov.is_some() && cmd.has_estimates && cmd.has_s;
             let v = match (&self.lyapunov, has_v) {
                 (Some(l), true) => {
                     if let Err(c) = plant.mass_matrix(&mut mq) {
-                        return fail(rec, c.at(t));
+                        return Some(c.at(t));
                     }
                     for (d, (xi, xdi)) in dx.iter_mut().zip(x.iter().zip(&cmd.x_d)) {
                         *d = xi - xdi;
@@ -455,7 +542,7 @@ impl<P: PlantModel> SampledSim<P> {
                 _ => f64::NAN,
             };
             if let Err(c) = row_finite(&x, &xdot, &cmd, has_v.then_some(v)) {
-                return fail(rec, c.at(t));
+                return Some(c.at(t));
             }
             rec.push(t, plant.q(), plant.qd(), &x, &xdot, &z, &meas, &cmd, &u, v);
             if j == n_per {
@@ -464,32 +551,29 @@ impl<P: PlantModel> SampledSim<P> {
             for i in 0..substeps {
                 let ts = t + i as f64 * h;
                 if watch.tick(ts) {
-                    return fail(rec, Error::Interrupted { t: ts });
+                    return Some(Error::Interrupted { t: ts });
                 }
                 if let Some(c) = cam.as_mut() {
                     while c.due(ts, h) {
                         if let Err(c) = plant.observe(&mut zs, &mut xs, &mut xds) {
-                            return fail(rec, c.at(ts));
+                            return Some(c.at(ts));
                         }
                         if let Err(c) = Cause::in_front(&zs) {
-                            return fail(rec, c.at(ts));
+                            return Some(c.at(ts));
                         }
                         if let Err(e) = frames.frame(ts, plant.q(), plant.qd(), &xs, &mut xf) {
-                            return fail(rec, e.at(ts));
+                            return Some(e.at(ts));
                         }
                         c.expose(ts, &xf, &mut rng);
                     }
                 }
                 if let Err(c) = plant.step(&u, h) {
-                    return fail(rec, c.at(t));
+                    return Some(c.at(t));
                 }
             }
             u_prev.copy_from_slice(&u);
         }
-        SampledOutcome {
-            record: rec,
-            divergence: None,
-        }
+        None
     }
 }
 
@@ -568,8 +652,9 @@ impl SampledRecord {
         r(&mut c.u_cmd, rows, n, "the recorded u_cmd")?;
         Ok(c)
     }
+}
 
-    #[allow(clippy::too_many_arguments)]
+impl Rows for SampledRecord {
     fn push(
         &mut self,
         t: f64,
@@ -608,5 +693,8 @@ impl SampledRecord {
             self.x_pred.extend_from_slice(&cmd.x_pred);
             self.xdot_pred.extend_from_slice(&cmd.xdot_pred);
         }
+    }
+    fn saturated(&mut self) -> &mut [usize] {
+        &mut self.saturated
     }
 }

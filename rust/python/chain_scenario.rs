@@ -208,39 +208,9 @@ fn chain_simulate_sampled(
     let e = |err| to_pyerr(py, err, None);
     let sampling = sampling.build().map_err(e)?;
     let m = sim.plant.points.len();
-    let n = sim.layout.n;
     let info = PyDict::new(py);
     info_into(py, &info, &sim, &init)?;
-    let (q0, qd0) = (
-        sim.x0.rows(0, n).into_owned(),
-        sim.x0.rows(n, n).into_owned(),
-    );
-    let lyap = sim.lyapunov_function().clone();
-    let duration = sim.n_steps as f64 * sim.dt;
-    let crate::loops::multisim::MultiSim {
-        plant: own,
-        tracker,
-        ..
-    } = sim;
-    let mut ctl = crate::control::sampled::AdaptiveSampled::build(
-        tracker,
-        init.theta_d.as_slice(),
-        init.theta_k.as_slice(),
-        init.theta_z.as_slice(),
-        adaptive.adaptation(),
-    )
-    .map_err(e)?;
-    ctl.behind(sampling.camera_timing(), sampling.period)
-        .map_err(e)?;
-    let ss = crate::loops::sampled::SampledSim::build(
-        own,
-        sampling,
-        q0.as_slice(),
-        qd0.as_slice(),
-        duration,
-        Some(lyap),
-    )
-    .map_err(e)?;
+    let (ss, mut ctl) = sampled_run(sim, &init, sampling, &adaptive).map_err(e)?;
     let res = super::sampled::run_with(py, &ss, &mut ctl, m, frames, plant);
     if let Some(err) = cb.as_ref().and_then(|c| c.take_error()) {
         return Err(err);
@@ -263,6 +233,55 @@ fn chain_simulate_sampled(
             Err(err)
         }
     }
+}
+
+/// A chain's sampled-data loop and the paper's controller for it.
+pub(super) type ChainSampled = (
+    crate::loops::sampled::SampledSim<crate::plants::chain::ChainPlant>,
+    crate::control::sampled::AdaptiveSampled<
+        crate::control::multi::ChainModel,
+        crate::models::camera::vision::VisionModel,
+        crate::control::tracker::DynSizes,
+    >,
+);
+
+/// A chain's continuous-time run turned into its sampled-data loop behind `sampling`, with the
+/// paper's controller at the run's initial estimates (the given adaptation laws on).
+pub(super) fn sampled_run(
+    sim: MultiSim,
+    init: &cs::Initial,
+    sampling: crate::loops::sampled::Sampling,
+    adaptive: &super::sampled::AdaptiveCfg,
+) -> Result<ChainSampled, Error> {
+    let n = sim.layout.n;
+    let (q0, qd0) = (
+        sim.x0.rows(0, n).into_owned(),
+        sim.x0.rows(n, n).into_owned(),
+    );
+    let lyap = sim.lyapunov_function().clone();
+    let duration = sim.n_steps as f64 * sim.dt;
+    let MultiSim {
+        plant: own,
+        tracker,
+        ..
+    } = sim;
+    let mut ctl = crate::control::sampled::AdaptiveSampled::build(
+        tracker,
+        init.theta_d.as_slice(),
+        init.theta_k.as_slice(),
+        init.theta_z.as_slice(),
+        adaptive.adaptation(),
+    )?;
+    ctl.behind(sampling.camera_timing(), sampling.period)?;
+    let ss = crate::loops::sampled::SampledSim::build(
+        own,
+        sampling,
+        q0.as_slice(),
+        qd0.as_slice(),
+        duration,
+        Some(lyap),
+    )?;
+    Ok((ss, ctl))
 }
 
 /// A scenario dict built into its run, with the user's null-space callback (shared with the

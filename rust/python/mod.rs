@@ -22,6 +22,7 @@ mod linearise;
 mod paper;
 mod runtime;
 mod sampled;
+mod sampled_batch;
 mod summaries;
 
 #[pymodule]
@@ -35,6 +36,7 @@ fn _core(m: &Bound<'_, PyModule>) -> PyResult<()> {
     chain_baselines::register(m)?;
     learning::register(m)?;
     linearise::register(m)?;
+    sampled_batch::register(m)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
     Ok(())
 }

@@ -401,31 +401,50 @@ pub(super) fn simulate_sampled(
     frames: Option<Py<PyAny>>,
     plant: Option<Py<PyAny>>,
 ) -> PyResult<Py<PyAny>> {
-    let e = |err| to_pyerr(py, err, None);
-    let sc = cfg.build().map_err(e)?;
-    let sampling = sampling.build().map_err(e)?;
-    let tracker = sc.tracker().map_err(e)?;
+    let (sim, mut ctl) =
+        paper_sampled_run(&cfg, &sampling, &adaptive).map_err(|err| to_pyerr(py, err, None))?;
+    run_with(py, &sim, &mut ctl, 1, frames, plant)
+}
+
+/// The paper's sampled-data loop and its controller.
+pub(super) type PaperSampled = (
+    SampledSim<Plant>,
+    AdaptiveSampled<
+        crate::models::robot::arm3::Arm3Model,
+        crate::models::camera::paper::PaperCamera,
+        crate::control::tracker::PaperSizes,
+    >,
+);
+
+/// The paper's scenario in the sampled-data loop behind `sampling`, with the paper's
+/// controller at the scenario's initial estimates (the given adaptation laws on).
+pub(super) fn paper_sampled_run(
+    cfg: &ScenarioCfg,
+    sampling: &SamplingCfg,
+    adaptive: &AdaptiveCfg,
+) -> Result<PaperSampled, Error> {
+    let sc = cfg.build()?;
+    let sampling = sampling.build()?;
+    let tracker = sc.tracker()?;
     let own = Plant {
         robot: sc.robot.clone(),
         camera: sc.camera.clone(),
     };
-    crate::loops::sim::check_vector("q0", &sc.q0).map_err(e)?;
-    crate::loops::sim::check_vector("qd0", &sc.qd0).map_err(e)?;
-    crate::loops::sim::check_lyapunov_premises(&own, &tracker).map_err(e)?;
+    crate::loops::sim::check_vector("q0", &sc.q0)?;
+    crate::loops::sim::check_vector("qd0", &sc.qd0)?;
+    crate::loops::sim::check_lyapunov_premises(&own, &tracker)?;
     let lyap = crate::loops::sim::paper_lyapunov(&tracker, own.truth());
     let est = sc.estimate;
     // names the estimate's own field (estimate.camera_distance, estimate.link_lengths[i])
-    crate::control::paper::check_estimates(&tracker.bounds, &est).map_err(e)?;
+    crate::control::paper::check_estimates(&tracker.bounds, &est)?;
     let mut ctl = AdaptiveSampled::build(
         tracker,
         est.theta_d.as_slice(),
         est.theta_k.as_slice(),
         est.theta_z.as_slice(),
         adaptive.adaptation(),
-    )
-    .map_err(e)?;
-    ctl.behind(sampling.camera_timing(), sampling.period)
-        .map_err(e)?;
+    )?;
+    ctl.behind(sampling.camera_timing(), sampling.period)?;
     let sim = SampledSim::build(
         own,
         sampling,
@@ -433,9 +452,8 @@ pub(super) fn simulate_sampled(
         sc.qd0.as_slice(),
         sc.duration,
         Some(lyap),
-    )
-    .map_err(e)?;
-    run_with(py, &sim, &mut ctl, 1, frames, plant)
+    )?;
+    Ok((sim, ctl))
 }
 
 /// The plant and the sampled loop of a scenario, for a baseline (no Lyapunov function).

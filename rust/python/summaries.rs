@@ -36,6 +36,12 @@ where
         crate::runs::batch::summarize_many(sims, w, tail_from)
     })
     .map_err(e)?;
+    returned(py, sums)
+}
+
+/// The columns of a batch's summaries, or the `KeyboardInterrupt` of a stopped one with the
+/// columns of the runs that finished.
+pub(super) fn returned(py: Python<'_>, sums: Vec<Option<Summary>>) -> PyResult<Py<PyAny>> {
     if crate::loops::interrupt::requested() || sums.iter().any(Option::is_none) {
         let finished: Vec<usize> = (0..sums.len()).filter(|&i| sums[i].is_some()).collect();
         let done: Vec<_> = sums.into_iter().flatten().collect();

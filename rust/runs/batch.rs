@@ -107,6 +107,27 @@ where
     }))
 }
 
+/// One run of a batch of summaries, ready to go: its loop and controller moved in.
+pub type SummaryJob = Box<dyn FnOnce() -> Summary + Send>;
+
+/// Runs every job (the sampled-data loops: each owns its controller) keeping its [`Summary`];
+/// results in input order, `None` for a run that a requested stop skipped or cut short.
+pub fn summarize_jobs(jobs: Vec<SummaryJob>, workers: usize) -> Result<Vec<Option<Summary>>> {
+    let p = pool(workers)?;
+    Ok(p.install(|| {
+        jobs.into_par_iter()
+            .with_max_len(1)
+            .map(|job| {
+                if crate::loops::interrupt::requested() {
+                    return None;
+                }
+                let r = job();
+                (!r.interrupted).then_some(r)
+            })
+            .collect()
+    }))
+}
+
 /// Prefixes a configuration error's field with the index of the scenario it belongs to.
 pub fn prefix(e: Error, i: usize) -> Error {
     match e {

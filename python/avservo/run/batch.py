@@ -24,6 +24,7 @@ from .. import _core
 from .._errors import DivergenceError
 from ..config.scenario import Scenario
 from .loops import result as _result
+from .prepare import resolve_controller
 from .result import SimResult
 
 __all__ = ["simulate_many", "summarize_many", "SUMMARY_FIELDS", "MAX_RUNS", "MAX_BATCH_STEPS"]
@@ -68,11 +69,16 @@ def _in_rust_batch(sc: Any) -> bool:
     return not sc.is_chain and sc.sampling is None
 
 
-def _in_chain_summaries(cfg: dict[str, Any]) -> bool:
-    """Whether the Rust batch of chain summaries runs this validated chain scenario (the
-    continuous-time loop, without a Python null-space callback, which would hold the GIL at
-    every stage)."""
-    return (cfg.get("redundancy") or {}).get("kind") != "callback"
+def _in_core_summaries(sc: Any, cfg: dict[str, Any]) -> bool:
+    """Whether the core's batch of summaries runs this validated scenario outside the paper's
+    continuous-time batch: a chain without a Python null-space callback (which would hold the
+    GIL at every stage), in continuous time or behind sensors whose frames the core makes (not
+    a rendered camera's)."""
+    from ..config.rendered import RenderedCamera
+
+    if sc.is_chain and (cfg.get("redundancy") or {}).get("kind") == "callback":
+        return False
+    return sc.sampling is None or not isinstance(sc.sampling.camera, RenderedCamera)
 
 
 def _named(i: int, fn: Callable[[], Any]) -> Any:
@@ -88,6 +94,12 @@ def _named(i: int, fn: Callable[[], Any]) -> Any:
 
 def _check_other(i: int, sc: Any, every: int) -> None:
     """What can be checked of a scenario outside the Rust batch before any run starts."""
+    _check_every(i, sc, every)
+    _named(i, sc.validate)
+
+
+def _check_every(i: int, sc: Any, every: int) -> None:
+    """A sampled-data scenario records one row per control update: ``record_every`` 1."""
     from .._errors import ConfigError
 
     if sc.sampling is not None and every != 1:
@@ -97,23 +109,23 @@ def _check_other(i: int, sc: Any, every: int) -> None:
             "record_every",
             "1 for a sampled-data scenario",
         )
-    _named(i, sc.validate)
 
 
-def _simulate_one(i: int, sc: Any, every: int) -> Any:
-    """One run outside the Rust batch: its result, or its DivergenceError. Like the Rust batch,
-    it skips :func:`avservo.simulate`'s stiffness check (a pre-flight check of one interactive
-    run, in Python, holding the GIL): every run of a batch is ``simulate(sc,
-    check_stiffness=False)``, bit for bit."""
+def _simulate_one(i: int, sc: Any, every: int, tail_from: float | None = None) -> Any:
+    """One run outside the Rust batch: its result, or its DivergenceError (with ``tail_from``:
+    its summary, :func:`_summary_of`). Like the Rust batch, it skips :func:`avservo.simulate`'s
+    stiffness check (a pre-flight check of one interactive run, in Python, holding the GIL):
+    every run of a batch is ``simulate(sc, check_stiffness=False)``, bit for bit."""
     from .simulate import simulate
 
     def run() -> Any:  # every is 1 for a sampled scenario (_check_other)
         return simulate(sc, record_every=every, check_stiffness=False)
 
     try:
-        return _named(i, run)  # a refusal names scenarios[i]
+        out = _named(i, run)  # a refusal names scenarios[i]
     except DivergenceError as e:
-        return e
+        out = e
+    return out if tail_from is None else _summary_of(out, tail_from)
 
 
 def _summary_of(item: Any, tail_from: float) -> dict[str, Any]:
@@ -150,9 +162,12 @@ def _stopped(e: KeyboardInterrupt, partial: Any, finished: list[int]) -> Keyboar
     return e
 
 
-def _run_chunk_python(scs: list[tuple[int, Any]], workers: int | None, every: int) -> list[Any]:
+def _run_chunk_python(
+    scs: list[tuple[int, Any]], workers: int | None, every: int, tail_from: float | None = None
+) -> list[Any]:
     """Runs (index in the batch, scenario) pairs outside the Rust batch on a pool of threads,
-    results in order. On Ctrl-C
+    results in order; with ``tail_from`` each run's summary (:func:`_summary_of`), taken as it
+    ends, so that only the runs in progress hold their records. On Ctrl-C
     (which reaches the main thread only) no worker starts another run, the runs in progress
     are asked to stop until they have, and the ``KeyboardInterrupt`` carries the finished runs
     (:func:`_stopped`)."""
@@ -163,14 +178,14 @@ def _run_chunk_python(scs: list[tuple[int, Any]], workers: int | None, every: in
         out: list[Any] = []
         try:
             for i, sc in scs:
-                out.append(_simulate_one(i, sc, every))
+                out.append(_simulate_one(i, sc, every, tail_from))
         except KeyboardInterrupt as e:
             raise _stopped(e, out, list(range(len(out)))) from None
         return out
     stop = threading.Event()
 
     def one(i: int, sc: Any) -> Any:
-        return _SKIPPED if stop.is_set() else _simulate_one(i, sc, every)
+        return _SKIPPED if stop.is_set() else _simulate_one(i, sc, every, tail_from)
 
     pool = ThreadPoolExecutor(max_workers=workers or os.cpu_count() or 1)
     futures = [pool.submit(one, i, sc) for i, sc in scs]
@@ -300,6 +315,12 @@ def _run_chunk_chain_summary(
     return _core.chain_summarize_many(cfgs, workers, tail_from)
 
 
+def _run_chunk_sampled_summary(
+    items: list[tuple[Any, ...]], workers: int | None, tail_from: float
+) -> dict[str, Any]:
+    return _core.summarize_sampled_many(items, workers, tail_from)
+
+
 def _dispatch(
     cfgs: list[Any],
     run: Callable[..., Any],
@@ -381,10 +402,11 @@ def simulate_many(
       entry per run): ``final_error_px``, ``peak_error_px``, ``rms_error_px``,
       ``tail_peak_error_px`` (the peak image error from ``tail_from`` seconds on),
       ``peak_torque_Nm``, ``steps``, ``diverged``, ``t_diverged`` (NaN if not) and ``cause``.
-      The paper's arm and the chains in continuous time (without a null-space callback) are
-      then summarised in the core as they run, recording nothing: a divergence's ``cause`` is
-      the core's (``simulate`` of that scenario adds its diagnosis, "likely cause: ...").
-      Sampled-data runs and callbacks are recorded and summarised one by one.
+      Every run is then summarised in the core as it goes, recording nothing (the paper's arm
+      and the chains, in continuous time and behind sensors): a divergence's ``cause`` is the
+      core's (``simulate`` of that scenario adds its diagnosis, "likely cause: ..."). A
+      rendered camera's frames and a null-space callback run Python code, so those runs are
+      recorded and summarised one by one.
     - Otherwise a list whose items are the results of :func:`avservo.simulate`
       (:class:`SimResult`, one layout for every scenario) or, for a run
       that diverged, the :class:`DivergenceError` (with its ``partial`` result): one divergence
@@ -429,7 +451,7 @@ def simulate_many(
             for j, p in enumerate(pos):
                 i = where[p]
                 if per_run:
-                    done[i] = _summary_of(out[j], tail) if summary else out[j]
+                    done[i] = out[j]  # a summary already, with summary=True
                 else:  # the Rust summary's columns
                     done[i] = {k: out[k][j] for k in SUMMARY_FIELDS}
 
@@ -438,25 +460,34 @@ def simulate_many(
     bar, t0 = None, time.perf_counter()
     try:  # Ctrl-C at any point (checks included) keeps what finished
         cfgs = [_named(i, lambda i=i: scs[i]._validated()[0]) for i in fast]
-        chains: list[int] = []  # continuous-time chains summarised by the Rust batch
+        # summaries the core's batch keeps as the runs go: continuous-time chains, and the
+        # sampled-data loops of the paper's controller (the exact frames)
+        chains: list[int] = []
         chain_cfgs: list[dict[str, Any]] = []
+        sampled: list[int] = []
+        sampled_items: list[tuple[Any, ...]] = []
         for i in other:
-            if summary and scs[i].sampling is None:
-                cfg = _named(i, lambda i=i: scs[i]._validated()[0])
-                if _in_chain_summaries(cfg):
-                    chains.append(i)
-                    chain_cfgs.append(cfg)
+            sc = scs[i]
+            _check_every(i, sc, every)
+            cfg, samp = _named(i, sc._validated)
+            if not (summary and _in_core_summaries(sc, cfg)):
                 continue
-            _check_other(i, scs[i], every)
-        if chains:
-            taken = set(chains)
+            if samp is None:
+                chains.append(i)
+                chain_cfgs.append(cfg)
+            else:
+                arg = _named(i, lambda sc=sc: resolve_controller("paper", sc)).arg
+                sampled.append(i)
+                sampled_items.append((sc.is_chain, cfg, samp, arg))
+        if chains or sampled:
+            taken = {*chains, *sampled}
             other = [i for i in other if i not in taken]
         if not scs:
             return _empty_summary() if summary else []
         _check_steps(
             sum(_plant_steps(s) for s in scs), len(scs), "scenarios", "run fewer or shorter scenarios"
         )
-        _check_memory(scs, fast + chains, every, summary, w)
+        _check_memory(scs, fast + chains + sampled, every, summary, w)
         bar = _progress_bar(len(scs), progress, _expected_seconds(scs, w))
         t0 = time.perf_counter()
         opts = {"workers": w, "client": client, "chunk_size": chunk_size, "bar": bar}
@@ -466,9 +497,13 @@ def simulate_many(
             _dispatch(cfgs, _run_chunk_records, (every,), into(fast, True), **opts)
         if chains:
             _dispatch(chain_cfgs, _run_chunk_chain_summary, (tail,), into(chains, False), **opts)
+        if sampled:
+            _dispatch(sampled_items, _run_chunk_sampled_summary, (tail,), into(sampled, False), **opts)
         if other:
             copies = [(i, scs[i].copy()) for i in other]
-            _dispatch(copies, _run_chunk_python, (every,), into(other, True), **opts)
+            _dispatch(
+                copies, _run_chunk_python, (every, tail if summary else None), into(other, True), **opts
+            )
     except KeyboardInterrupt as e:
         finished = sorted(done)
         wall = time.perf_counter() - t0

@@ -63,7 +63,8 @@ pub struct Summary {
 }
 
 impl Summary {
-    pub(super) fn new(tail_from: f64) -> Self {
+    /// An empty summary; `tail_from` is the time (s) from which the tail peak error is taken.
+    pub(crate) fn new(tail_from: f64) -> Self {
         Summary {
             final_error: f64::NAN,
             peak_error: 0.0,
@@ -79,7 +80,32 @@ impl Summary {
         }
     }
 
-    pub(super) fn finish(mut self, div: Option<Error>) -> Self {
+    /// Takes one row: its time, its image error (px, the worst point's) and its largest |u_i|.
+    #[inline]
+    pub(crate) fn add(&mut self, t: f64, e: f64, umax: f64) {
+        self.final_error = e;
+        self.peak_error = self.peak_error.max(e);
+        self.sum_sq += e * e;
+        if t >= self.tail_from - 1e-12 {
+            self.tail_peak_error = if self.tail_peak_error.is_nan() {
+                e
+            } else {
+                self.tail_peak_error.max(e)
+            };
+        }
+        self.peak_torque = self.peak_torque.max(umax);
+        self.steps += 1;
+    }
+
+    /// The image error of a row: the largest `|x_i - x_d,i|` over its points, from each point's
+    /// `(u, v)` difference.
+    #[inline]
+    pub(crate) fn worst_point(dx: impl Iterator<Item = (f64, f64)>) -> f64 {
+        dx.map(|(a, b)| (a * a + b * b).sqrt()).fold(0.0, f64::max)
+    }
+
+    /// The summary of the rows taken, with the run's divergence or stop, if any.
+    pub(crate) fn finish(mut self, div: Option<Error>) -> Self {
         if self.steps > 0 {
             self.rms_error = (self.sum_sq / self.steps as f64).sqrt();
         }
@@ -116,25 +142,9 @@ where
         _x: &[f64],
         ws: &mut Work<P, R, C, S>,
     ) -> std::result::Result<(), Cause> {
-        let e = ws
-            .ctl
-            .dx()
-            .chunks_exact(2)
-            .map(|d| (d[0] * d[0] + d[1] * d[1]).sqrt())
-            .fold(0.0, f64::max);
-        self.final_error = e;
-        self.peak_error = self.peak_error.max(e);
-        self.sum_sq += e * e;
-        if t >= self.tail_from - 1e-12 {
-            self.tail_peak_error = if self.tail_peak_error.is_nan() {
-                e
-            } else {
-                self.tail_peak_error.max(e)
-            };
-        }
+        let e = Summary::worst_point(ws.ctl.dx().chunks_exact(2).map(|d| (d[0], d[1])));
         let umax = ws.ctl.u().iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.peak_torque = self.peak_torque.max(umax);
-        self.steps += 1;
+        self.add(t, e, umax);
         Ok(())
     }
 }
