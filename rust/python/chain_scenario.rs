@@ -148,19 +148,7 @@ fn chain_summarize_many(
     let e = |err, i| to_pyerr(py, crate::runs::batch::prefix(err, i), None);
     let mut sims = Vec::with_capacity(scenarios.len());
     for (i, d) in scenarios.iter().enumerate() {
-        let (sc, cb) = scenario_of(d).map_err(|err| e(err, i))?;
-        if cb.is_some() {
-            return Err(e(
-                Error::config(
-                    "redundancy.kind",
-                    "an objective of the core (a callback runs outside the batch of summaries)",
-                    "callback",
-                ),
-                i,
-            ));
-        }
-        let (sim, _) = sc.build(None).map_err(|err| e(err, i))?;
-        sims.push(sim);
+        sims.push(batch_run(d).map_err(|err| e(err, i))?.0);
     }
     super::summaries::summarize(py, &sims, workers, tail_from)
 }
@@ -233,6 +221,20 @@ fn chain_simulate_sampled(
             Err(err)
         }
     }
+}
+
+/// A scenario dict built into its run for a batch of summaries, whose runs hold no GIL: a
+/// null-space callback (Python at every stage) is refused.
+pub(super) fn batch_run(d: &Bound<'_, PyAny>) -> Result<(MultiSim, cs::Initial), Error> {
+    let (sc, cb) = scenario_of(d)?;
+    if cb.is_some() {
+        return Err(Error::config(
+            "redundancy.kind",
+            "an objective of the core (a callback runs outside the batch of summaries)",
+            "callback",
+        ));
+    }
+    sc.build(None)
 }
 
 /// A chain's sampled-data loop and the paper's controller for it.

@@ -4,13 +4,11 @@
 
 use pyo3::prelude::*;
 
-use super::chain_dict::scenario_of;
-use super::chain_scenario::sampled_run;
+use super::chain_scenario::{batch_run, sampled_run};
 use super::convert::{run_detached, to_pyerr};
 use super::paper::ScenarioCfg;
 use super::sampled::{paper_sampled_run, AdaptiveCfg, SamplingCfg};
 use super::summaries::{returned, tail_time};
-use crate::algebra::error::Error;
 use crate::runs::batch::SummaryJob;
 
 /// Runs the sampled-data scenarios of `items`, each `(chain, scenario dict, sampling dict,
@@ -31,18 +29,7 @@ fn summarize_sampled_many(
     let mut jobs: Vec<SummaryJob> = Vec::with_capacity(items.len());
     for (i, (chain, d, sampling, adaptive)) in items.iter().enumerate() {
         if *chain {
-            let (sc, cb) = scenario_of(d).map_err(|err| e(err, i))?;
-            if cb.is_some() {
-                return Err(e(
-                    Error::config(
-                        "redundancy.kind",
-                        "an objective of the core (a callback runs outside the batch of summaries)",
-                        "callback",
-                    ),
-                    i,
-                ));
-            }
-            let (sim, init) = sc.build(None).map_err(|err| e(err, i))?;
+            let (sim, init) = batch_run(d).map_err(|err| e(err, i))?;
             let smp = sampling.build().map_err(|err| e(err, i))?;
             let (ss, mut ctl) = sampled_run(sim, &init, smp, adaptive).map_err(|err| e(err, i))?;
             jobs.push(Box::new(move || ss.run_summary(&mut ctl, tail_from)));

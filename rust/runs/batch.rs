@@ -92,18 +92,8 @@ where
     S: Sizes,
     Loop<P, R, C, S>: Sync,
 {
-    let p = pool(workers)?;
-    Ok(p.install(|| {
-        sims.par_iter()
-            .with_max_len(1)
-            .map(|s| {
-                if crate::loops::interrupt::requested() {
-                    return None;
-                }
-                let r = s.run_summary(tail_from);
-                (!r.interrupted).then_some(r)
-            })
-            .collect()
+    Ok(summaries(&pool(workers)?, sims.par_iter(), |s| {
+        s.run_summary(tail_from)
     }))
 }
 
@@ -113,19 +103,30 @@ pub type SummaryJob = Box<dyn FnOnce() -> Summary + Send>;
 /// Runs every job (the sampled-data loops: each owns its controller) keeping its [`Summary`];
 /// results in input order, `None` for a run that a requested stop skipped or cut short.
 pub fn summarize_jobs(jobs: Vec<SummaryJob>, workers: usize) -> Result<Vec<Option<Summary>>> {
-    let p = pool(workers)?;
-    Ok(p.install(|| {
-        jobs.into_par_iter()
+    Ok(summaries(&pool(workers)?, jobs.into_par_iter(), |job| {
+        job()
+    }))
+}
+
+/// `run` of every item on the pool, one item per task, in input order: `None` for a run that a
+/// requested stop skipped (looked at before each run starts) or cut short.
+fn summaries<I, F>(pool: &rayon::ThreadPool, items: I, run: F) -> Vec<Option<Summary>>
+where
+    I: IndexedParallelIterator,
+    F: Fn(I::Item) -> Summary + Sync + Send,
+{
+    pool.install(|| {
+        items
             .with_max_len(1)
-            .map(|job| {
+            .map(|item| {
                 if crate::loops::interrupt::requested() {
                     return None;
                 }
-                let r = job();
+                let r = run(item);
                 (!r.interrupted).then_some(r)
             })
             .collect()
-    }))
+    })
 }
 
 /// Prefixes a configuration error's field with the index of the scenario it belongs to.
