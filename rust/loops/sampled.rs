@@ -420,7 +420,7 @@ impl<P: PlantModel> SampledSim<P> {
         sink.summary.finish(div)
     }
 
-    /// The loop itself: every control period's row goes to `rows` as it comes; the run's
+    /// The loop itself: every control period's row goes to `rec` as it comes; the run's
     /// divergence or stop, if any.
     fn drive<S: SteppedPlant, C: Controller, F: crate::loops::sensors::FrameSource, W: Rows>(
         &self,

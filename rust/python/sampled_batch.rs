@@ -5,15 +5,16 @@
 use pyo3::prelude::*;
 
 use super::chain_scenario::{batch_run, sampled_run};
-use super::convert::{run_detached, to_pyerr};
+use super::convert::to_pyerr;
 use super::paper::ScenarioCfg;
 use super::sampled::{paper_sampled_run, AdaptiveCfg, SamplingCfg};
-use super::summaries::{returned, tail_time};
+use super::summaries::{run_batch, tail_time};
 use crate::runs::batch::SummaryJob;
 
 /// Runs the sampled-data scenarios of `items`, each `(chain, scenario dict, sampling dict,
 /// adaptation flags)`, with the paper's controller and the camera's exact frames on `workers`
-/// threads, keeping only their summaries: the columns of [`summarize`]. Every run is built
+/// threads, keeping only their summaries: the columns of
+/// [`super::summaries::summarize`]. Every run is built
 /// before any starts (a bad one raises ConfigError naming `scenarios[i]`); a chain's
 /// null-space callback is refused (it runs Python at every period).
 #[pyfunction]
@@ -40,10 +41,7 @@ fn summarize_sampled_many(
             jobs.push(Box::new(move || ss.run_summary(&mut ctl, tail_from)));
         }
     }
-    let w = crate::runs::batch::worker_count(workers).map_err(|err| to_pyerr(py, err, None))?;
-    let sums = run_detached(py, || crate::runs::batch::summarize_jobs(jobs, w))
-        .map_err(|err| to_pyerr(py, err, None))?;
-    returned(py, sums)
+    run_batch(py, workers, |w| crate::runs::batch::summarize_jobs(jobs, w))
 }
 
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {

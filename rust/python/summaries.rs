@@ -1,6 +1,7 @@
-//! The summaries of a batch of continuous-time runs, the paper's arm and chains alike: the
-//! runs on a pool of threads with the GIL released, their figures as a dict of columns, and a
-//! Ctrl-C that keeps the runs that finished.
+//! The summaries of a batch, whatever its loop: the runs on a pool of threads with the GIL
+//! released, their figures as a dict of columns, and a Ctrl-C that keeps the runs that
+//! finished. The continuous-time loops come here whole ([`summarize`]); the sampled-data
+//! ones as jobs (`sampled_batch.rs`, through [`run_batch`]).
 
 use numpy::PyArray1;
 use pyo3::prelude::*;
@@ -30,18 +31,21 @@ where
     S: Sizes,
     Loop<P, R, C, S>: Sync,
 {
-    let e = |err| to_pyerr(py, err, None);
-    let w = crate::runs::batch::worker_count(workers).map_err(e)?;
-    let sums = run_detached(py, || {
+    run_batch(py, workers, |w| {
         crate::runs::batch::summarize_many(sims, w, tail_from)
     })
-    .map_err(e)?;
-    returned(py, sums)
 }
 
-/// The columns of a batch's summaries, or the `KeyboardInterrupt` of a stopped one with the
-/// columns of the runs that finished.
-pub(super) fn returned(py: Python<'_>, sums: Vec<Option<Summary>>) -> PyResult<Py<PyAny>> {
+/// `batch(worker count)` with the GIL released: the columns of its summaries, or the
+/// `KeyboardInterrupt` of a stopped batch with the columns of the runs that finished.
+pub(super) fn run_batch(
+    py: Python<'_>,
+    workers: Option<usize>,
+    batch: impl FnOnce(usize) -> Result<Vec<Option<Summary>>, Error> + Send,
+) -> PyResult<Py<PyAny>> {
+    let e = |err| to_pyerr(py, err, None);
+    let w = crate::runs::batch::worker_count(workers).map_err(e)?;
+    let sums = run_detached(py, || batch(w)).map_err(e)?;
     if crate::loops::interrupt::requested() || sums.iter().any(Option::is_none) {
         let finished: Vec<usize> = (0..sums.len()).filter(|&i| sums[i].is_some()).collect();
         let done: Vec<_> = sums.into_iter().flatten().collect();

@@ -92,12 +92,6 @@ def _named(i: int, fn: Callable[[], Any]) -> Any:
         raise ConfigError(f"scenarios[{i}]: {e}", field, e.expected) from None
 
 
-def _check_other(i: int, sc: Any, every: int) -> None:
-    """What can be checked of a scenario outside the Rust batch before any run starts."""
-    _check_every(i, sc, every)
-    _named(i, sc.validate)
-
-
 def _check_every(i: int, sc: Any, every: int) -> None:
     """A sampled-data scenario records one row per control update: ``record_every`` 1."""
     from .._errors import ConfigError
@@ -118,7 +112,7 @@ def _simulate_one(i: int, sc: Any, every: int, tail_from: float | None = None) -
     every run of a batch is ``simulate(sc, check_stiffness=False)``, bit for bit."""
     from .simulate import simulate
 
-    def run() -> Any:  # every is 1 for a sampled scenario (_check_other)
+    def run() -> Any:  # every is 1 for a sampled scenario (_check_every)
         return simulate(sc, record_every=every, check_stiffness=False)
 
     try:
