@@ -8,30 +8,87 @@ import pytest
 
 import avservo
 from avservo import CameraSensor, Encoders, Sampling
-from avservo.design.loop_model import _rk4_transition, _window
+from avservo.design import regions
+from avservo.design.loop import _Loop
+from avservo.design.loop_model import _eigvals, linearise
 from avservo.design.stiffness import loop_verdict
 
 
-def test_the_rk4_transition_is_one_rk4_step_of_the_linear_system():
-    rng = np.random.default_rng(3)
-    a, b = rng.normal(size=(4, 4)), rng.normal(size=(4, 2))
-    x, u, h = rng.normal(size=4), rng.normal(size=2), 0.07
+@pytest.mark.parametrize("name", ["paper", "ur5-triangle"])
+def test_the_monodromy_of_a_plain_hold_is_the_period_map_of_the_hold(name):
+    # without a camera the window is one period: the plant's RK4 substeps with u held, the
+    # controller's response to [q, qd, x, xdot, theta] and the rates integrated over T must
+    # give the period map the hold's verdict builds otherwise (the plant's exact exponential,
+    # the controller's total derivative with respect to the state): RK4 at T/2 is within 1e-8
+    sc = avservo.scenario(name)
+    sc.sampling = Sampling(control_rate_hz=1000.0, substeps=2)
+    lp = _Loop(sc)
+    phi, window, period, _ = linearise(lp, lp.x0, 0.0, sc.sampling).monodromy(sc.sampling)
+    assert window == 1
+    lin = regions._Linear(lp, lp.x0, 0.0, True, None)
+    n, nx = lp.n, 2 * lp.n
+    nt = len(lp.x0) - nx
+    m = np.zeros((nx + n, nx + n))
+    m[:nx, :nx], m[:nx, nx:] = lin.ap * period, lin.bp * period
+    e = regions._expm(m)
+    ref = np.zeros_like(phi)
+    ref[:nx, :nx] = e[:nx, :nx] + e[:nx, nx:] @ lin.ku[:, :nx]
+    ref[:nx, nx:] = e[:nx, nx:] @ lin.ku[:, nx:]
+    ref[nx:, :nx] = period * lin.kr[:, :nx]
+    ref[nx:, nx:] = np.eye(nt) + period * lin.kr[:, nx:]
+    assert np.abs(phi - ref).max() <= 1e-8 * np.abs(ref).max()
 
-    def f(y):
-        return a @ y + b @ u
 
-    k1 = f(x)
-    k2 = f(x + 0.5 * h * k1)
-    k3 = f(x + 0.5 * h * k2)
-    k4 = f(x + h * k3)
-    step = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
-    p, g = _rk4_transition(a, b, h)
-    np.testing.assert_allclose(p @ x + g @ u, step, rtol=1e-12, atol=1e-12)
+def _camera_model(t=0.0):
+    sc = avservo.scenario("ur5-triangle-realistic")
+    lp = _Loop(sc)
+    rng = np.random.default_rng(5)
+    s = lp.x0 + 1e-2 * rng.standard_normal(len(lp.x0)) if t else lp.x0
+    return sc, lp, linearise(lp, s, t, sc.sampling)
 
 
-@pytest.mark.parametrize(("rate", "window"), [(1000.0, 1), (250.0, 4), (60.0, 50), (30.0, 100), (90.0, 100)])
-def test_the_window_is_where_the_camera_schedule_repeats(rate, window):
-    assert _window(1e-3, rate) == window
+def test_the_monodromy_carries_theta_d_through_the_torque_exactly():
+    # theta_d read by the torque alone is carried as the torque's share W theta_d: the map must
+    # be the one that propagates theta_d itself. A rate reading theta_d (by 1e-300, nothing
+    # numerically) makes the monodromy propagate it; the two maps agree to rounding
+    sc, lp, lm = _camera_model(0.02)
+    n, nd = lp.n, lp.sizes[0]
+    carried, window, _, _ = lm.monodromy(sc.sampling)
+    assert window == 50 and lm._theta_d_reader is not None
+    th_d = 2 * n + 2 * lm.m2 + np.arange(nd)  # theta_d's columns of g
+    lm.g[n, th_d[0]] = 1e-300
+    full, _, _, _ = lm.monodromy(sc.sampling)
+    assert lm._theta_d_reader is None
+    assert np.abs(carried - full).max() <= 1e-13 * np.abs(full).max()
+
+
+@pytest.mark.parametrize("t", [0.0, 0.02])
+def test_eigenvalues_with_theta_d_split_off_are_the_monodromys(t):
+    sc, lp, lm = _camera_model(t)
+    phi, _, _, _ = lm.monodromy(sc.sampling)
+    n, nd = lp.n, lp.sizes[0]
+    d = slice(2 * n, 2 * n + nd)
+    split = _eigvals(phi, d, lm._theta_d_reader)
+    full = np.linalg.eigvals(phi)
+    assert len(split) == len(full) and np.sum(split == 1.0) >= nd - n
+    # every mode that is not a pole at zero (a defective cluster there moves by eps^(1/k))
+    for mu in full[np.abs(full) > 1e-3]:
+        assert np.min(np.abs(split - mu)) <= 1e-9 * max(1.0, abs(mu))
+    # a reader the map does not match is refused: every eigenvalue is computed
+    wrong = np.ones_like(lm._theta_d_reader)
+    np.testing.assert_array_equal(_eigvals(phi, d, wrong), np.linalg.eigvals(phi))
+
+
+def test_the_hold_critical_period_is_where_the_period_map_loses_stability():
+    sc = avservo.scenario("ur5-triangle")
+    sc.sampling = Sampling(control_rate_hz=1000.0)
+    lp = _Loop(sc)
+    lin = regions._Linear(lp, lp.x0, 0.0, True, None)
+    crit = lin.zoh_critical(1e-3)
+    tol = 1.0 + 1e-3
+    assert lin.zoh_radius(crit) <= tol < lin.zoh_radius(crit * (1.0 + 1e-4))
+    # the same from a start on the unstable side
+    assert abs(lin.zoh_critical(20.0 * crit) / crit - 1.0) <= 1e-4
 
 
 def _preset(camera, name="ur5-triangle", duration=2.0):

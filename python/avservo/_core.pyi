@@ -318,6 +318,20 @@ class LinearLoop:
         controller's image Jacobian ``p_hat`` = Zhat^-1 Jhat) and the values ``f0``, ``u0``,
         ``rates0``, ``x0``, ``xdot0`` at ``state``."""
 
+def loop_monodromy(
+    pieces: dict[str, _F64],
+    sizes: tuple[int, int, int, int],
+    period: float,
+    substeps: int,
+    camera: tuple[float, float, float] | None,
+    encoder_cutoff_hz: float | None,
+    predict: bool,
+    image_gain: float,
+) -> tuple[_F64, int, list[tuple[str, int, int]], _F64 | None]:
+    """The sampled-data loop's map over one window (``rust/loops/monodromy.rs``), from the
+    pieces ``ap``, ``bp``, ``g``, ``hx``, ``hxd_q``, ``hxd_qd``, ``p_hat`` of its linearisation;
+    ``camera`` (rate_hz, latency, velocity_cutoff_hz). ``(phi, window, blocks, theta_d_reader)``."""
+
 class Learning:
     """A scenario's controller and plant, to re-evaluate the rows of one of its runs."""
 

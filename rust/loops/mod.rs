@@ -7,6 +7,8 @@
 //! - [`sampled`], [`sensors`]: the sampled-data loop and its sensor and actuator models.
 //! - [`linearise`]: the closed loop linearised at a state (the stiffness check's and the
 //!   loop-aware verdict's Jacobians).
+//! - [`monodromy`]: the sampled-data loop behind its sensors linearised over one window of
+//!   control periods, from those Jacobians (the loop-aware verdict's map).
 //! - [`memory`]: the bytes a run records, checked against a limit before it starts, and the
 //!   recorders' fallible allocations.
 //! - [`interrupt`]: stopping a run from outside.
@@ -16,6 +18,7 @@ pub mod interrupt;
 pub mod linearise;
 pub mod lyapunov;
 pub mod memory;
+pub mod monodromy;
 pub mod multisim;
 pub mod sampled;
 pub mod sensors;

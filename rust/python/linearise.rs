@@ -5,7 +5,8 @@ use std::sync::Arc;
 
 use nalgebra::DMatrix;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1};
+use numpy::{IntoPyArray, PyArray1, PyReadonlyArray1, PyReadonlyArray2};
+use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -14,6 +15,7 @@ use super::convert::to_pyerr;
 use super::paper::ScenarioCfg;
 use crate::algebra::error::Error;
 use crate::loops::linearise::Linearisation;
+use crate::loops::monodromy::{self, CameraTiming, Pieces, Schedule};
 use crate::loops::multisim::MultiSim;
 use crate::loops::sim::Simulation;
 
@@ -169,6 +171,74 @@ impl PyLinearLoop {
     }
 }
 
+/// What [`loop_monodromy`] returns: `(phi, window, blocks, theta_d_reader)`.
+type MapTuple = (
+    Py<PyAny>,
+    usize,
+    Vec<(String, usize, usize)>,
+    Option<Py<PyAny>>,
+);
+
+fn dmatrix(d: &Bound<'_, PyDict>, key: &str) -> PyResult<DMatrix<f64>> {
+    let a: PyReadonlyArray2<'_, f64> = d
+        .get_item(key)?
+        .ok_or_else(|| PyValueError::new_err(format!("pieces: missing {key:?}")))?
+        .extract()?;
+    let a = a.as_array();
+    Ok(DMatrix::from_fn(a.nrows(), a.ncols(), |i, j| a[[i, j]]))
+}
+
+/// The sampled-data loop's map over one window (`crate::loops::monodromy`): `pieces` a dict of
+/// the float arrays `ap`, `bp`, `g`, `hx`, `hxd_q`, `hxd_qd`, `p_hat`; `sizes` (n, nd, nk, nz);
+/// `camera` (rate_hz, latency, velocity_cutoff_hz) or None. Returns `(phi, window, blocks,
+/// theta_d_reader)`, blocks as `(name, start, end)`.
+#[pyfunction]
+#[pyo3(signature = (pieces, sizes, period, substeps, camera, encoder_cutoff_hz, predict, image_gain))]
+#[allow(clippy::too_many_arguments)]
+fn loop_monodromy(
+    py: Python<'_>,
+    pieces: &Bound<'_, PyDict>,
+    sizes: (usize, usize, usize, usize),
+    period: f64,
+    substeps: usize,
+    camera: Option<(f64, f64, f64)>,
+    encoder_cutoff_hz: Option<f64>,
+    predict: bool,
+    image_gain: f64,
+) -> PyResult<MapTuple> {
+    let [ap, bp, g, hx, hxd_q, hxd_qd, p_hat] =
+        ["ap", "bp", "g", "hx", "hxd_q", "hxd_qd", "p_hat"].map(|k| dmatrix(pieces, k));
+    let (ap, bp, g, hx, hxd_q, hxd_qd, p_hat) = (ap?, bp?, g?, hx?, hxd_q?, hxd_qd?, p_hat?);
+    let p = Pieces {
+        sizes,
+        ap: &ap,
+        bp: &bp,
+        g: &g,
+        hx: &hx,
+        hxd_q: &hxd_q,
+        hxd_qd: &hxd_qd,
+        p_hat: &p_hat,
+    };
+    let s = Schedule {
+        period,
+        substeps,
+        camera: camera.map(|(rate_hz, latency, velocity_cutoff_hz)| CameraTiming {
+            rate_hz,
+            latency,
+            velocity_cutoff_hz,
+        }),
+        encoder_cutoff_hz,
+        predict,
+        image_gain,
+    };
+    let map = py
+        .detach(|| monodromy::monodromy(&p, &s))
+        .map_err(|e| to_pyerr(py, e, None))?;
+    let reader = map.theta_d_reader.as_ref().map(|w| matrix(py, w));
+    Ok((matrix(py, &map.phi), map.window, map.blocks, reader))
+}
+
 pub(super) fn register(m: &Bound<'_, PyModule>) -> PyResult<()> {
-    m.add_class::<PyLinearLoop>()
+    m.add_class::<PyLinearLoop>()?;
+    m.add_function(wrap_pyfunction!(loop_monodromy, m)?)
 }

@@ -26,6 +26,7 @@ mod interrupt;
 mod isa;
 mod linearise;
 mod model;
+mod monodromy;
 mod multi;
 mod multi_alloc;
 mod orders;

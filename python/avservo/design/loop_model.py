@@ -23,7 +23,8 @@ limits are not modelled (they bound accuracy, not stability).
 
 The map over a window of ``L`` control periods, chosen so that the camera's schedule repeats
 (``L T rate_hz`` an integer: 50 periods for 60 frames/s at 1 kHz), is the monodromy matrix
-``Phi`` of this periodic system. Its eigenvalues ``mu`` give the loop's modes as continuous
+``Phi`` of this periodic system, built in the core (``rust/loops/monodromy.rs``) from the
+pieces this module gathers. Its eigenvalues ``mu`` give the loop's modes as continuous
 rates ``lambda = log(mu) / (L T)`` (1/s); the loop is stable when every ``Re lambda < 0``.
 State: ``[q, qd, theta_d, theta_k, theta_z, encoder reading and velocity, held frame, image
 velocity estimate, frames in flight]``; with the image predicted from the encoders
@@ -36,20 +37,20 @@ the delay is left out: second order).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import _core
 from .._strict import strict
 
 __all__ = ["LoopMode", "LoopModel", "Modes", "linearise"]
 
-#: The longest window (control periods) searched for a repeating camera schedule; a camera whose
-#: schedule does not repeat within it is analysed over this window (an approximation).
-MAX_WINDOW = 2000
+#: :func:`_eigvals` splits the unseen directions of theta_d off maps of at least this many
+#: states (below, the basis change costs about what it saves).
+SPLIT_FROM = 64
 
 
 @strict
@@ -83,21 +84,6 @@ class Modes:
     window: float
     #: the block of every mode, in the order of ``rates``
     owners: list[str] = field(default_factory=list)
-
-
-def _rk4_transition(a: NDArray[np.float64], b: NDArray[np.float64], h: float) -> tuple[Any, Any]:
-    """One classical RK4 step of ``xdot = A x + B u`` with u held: ``x+ = P x + G u``, exact
-    for the linear system (the stability polynomial of RK4 in ``h [[A, B], [0, 0]]``)."""
-    nx, nu = b.shape
-    z = np.zeros((nx + nu, nx + nu))
-    z[:nx, :nx] = h * a
-    z[:nx, nx:] = h * b
-    out = np.eye(nx + nu)
-    term = np.eye(nx + nu)
-    for k in range(1, 5):
-        term = term @ z / k
-        out = out + term
-    return out[:nx, :nx], out[:nx, nx:]
 
 
 class LoopModel:
@@ -134,151 +120,46 @@ class LoopModel:
     def monodromy(
         self, sampling: Any, image_gain: float = 1.0, extra_latency: float = 0.0
     ) -> tuple[NDArray[np.float64], int, float, dict[str, slice]]:
-        """The map of the loop's state over one window (see the module docs): ``(Phi, L,
-        period, blocks)``. ``image_gain`` scales the controller's response to the image
-        measurements (x, xdot): 2 asks whether the loop keeps a gain margin of 2 at the camera;
-        ``extra_latency`` (s) is added to the camera's (a delay margin)."""
-        n, m2, nt = self.n, self.m2, self.nt
+        """The map of the loop's state over one window (see the module docs), computed in the
+        core (``rust/loops/monodromy.rs``): ``(Phi, L, period, blocks)``. ``image_gain``
+        scales the controller's response to the image measurements (x, xdot): 2 asks whether
+        the loop keeps a gain margin of 2 at the camera; ``extra_latency`` (s) is added to the
+        camera's (a delay margin)."""
         period = 1.0 / float(sampling.control_rate_hz)
-        sub = int(sampling.substeps)
-        h = period / sub
         cam = sampling.camera
         enc = sampling.encoders
-        cam_core = None if cam is None else cam._to_core()
-        predict = (
-            cam_core is not None and getattr(self.lp.scenario.gains, "image_prediction", "none") == "encoders"
+        camera = None
+        predict = False
+        if cam is not None:
+            c = cam._to_core()
+            camera = (
+                float(c["rate_hz"]),
+                float(c["latency"]) + float(extra_latency),
+                float(c["velocity_cutoff_hz"]),
+            )
+            predict = getattr(self.lp.scenario.gains, "image_prediction", "none") == "encoders"
+        pieces = {
+            "ap": self.ap,
+            "bp": self.bp,
+            "g": self.g,
+            "hx": self.hx,
+            "hxd_q": self.hxd_q,
+            "hxd_qd": self.hxd_qd,
+            "p_hat": self.p_hat,
+        }
+        phi, window, blocks, reader = _core.loop_monodromy(
+            {k: np.ascontiguousarray(v, dtype=float) for k, v in pieces.items()},
+            (self.n, *self.lp.sizes),
+            period,
+            int(sampling.substeps),
+            camera,
+            None if enc is None else float(enc.velocity_cutoff_hz),
+            predict,
+            float(image_gain),
         )
-        ph, gh = _rk4_transition(self.ap, self.bp, h)
-
-        # the state at the window's start, and its blocks
-        blocks: dict[str, slice] = {}
-        dim = 0
-
-        def block(name: str, size: int) -> slice:
-            nonlocal dim
-            blocks[name] = slice(dim, dim + size)
-            dim += size
-            return blocks[name]
-
-        block("q", n)
-        block("qd", n)
-        block("theta", nt)
-        if enc is not None:
-            block("enc_last", n)
-            block("enc_vel", n)
-        rate = lat = 0.0
-        in_flight: list[tuple[float, float]] = []  # (exposure, delivery) of frames at t = 0
-        held_te = 0.0
-        if cam_core is not None:
-            rate, lat = float(cam_core["rate_hz"]), float(cam_core["latency"]) + float(extra_latency)
-            block("held", m2)
-            block("vel", m2)
-            j = 1
-            while True:  # the frames exposed before t = 0 (the camera was running), on the grid
-                te = math.ceil((-j / rate - 0.5 * h) / h - 1e-9) * h
-                # delivered at the first control instant after exposure at or after te + lat:
-                # in flight at t = 0 unless that instant is -T or earlier
-                if te + lat > -period + 1e-12 or te > -period - 0.5 * h:
-                    in_flight.insert(0, (te, te + lat))
-                else:
-                    held_te = te
-                    break
-                j += 1
-            if predict:
-                block("held_q", n)
-            for k in range(len(in_flight)):
-                block(f"frame{k}", m2)
-            if predict:
-                for k in range(len(in_flight)):
-                    block(f"frame{k}_q", n)
-
-        window = 1 if cam_core is None else _window(period, rate)
-        eye = np.eye(dim)
-        q, qd = eye[blocks["q"]], eye[blocks["qd"]]
-        th = eye[blocks["theta"]]
-        last = eye[blocks["enc_last"]] if enc is not None else None
-        evel = eye[blocks["enc_vel"]] if enc is not None else None
-        held = eye[blocks["held"]] if cam_core is not None else None
-        vel = eye[blocks["vel"]] if cam_core is not None else None
-        held_q = eye[blocks["held_q"]] if predict else None
-        frames = [
-            (te, td, eye[blocks[f"frame{k}"]], eye[blocks[f"frame{k}_q"]] if predict else None)
-            for k, (te, td) in enumerate(in_flight)
-        ]
-        a_enc = None
-        if enc is not None:
-            fc = float(enc.velocity_cutoff_hz)
-            a_enc = 1.0 if math.isinf(fc) else 1.0 - math.exp(-2 * math.pi * fc * period)
-        fc_cam = float(cam_core["velocity_cutoff_hz"]) if cam_core is not None else math.inf
-        next_frame = 0
-        g = self.g.copy()
-        g[:, 2 * n : 2 * n + 2 * m2] *= image_gain
-        gq, gqd = g[:, :n], g[:, n : 2 * n]
-        gx, gxd = g[:, 2 * n : 2 * n + m2], g[:, 2 * n + m2 : 2 * n + 2 * m2]
-        gt = g[:, 2 * n + 2 * m2 :]
-        if predict:  # the control law and (21) on P qd, the rates of theta_k and theta_z on vel
-            gxd_ctl, gxd_adapt = gxd.copy(), gxd.copy()
-            nd = self.lp.sizes[0]
-            gxd_ctl[n + nd :] = 0.0
-            gxd_adapt[: n + nd] = 0.0
-        for j in range(window):
-            t = j * period
-            if cam_core is not None:
-                assert held is not None and vel is not None
-                while frames and frames[0][1] <= t + 1e-12:
-                    te, _, f, fq = frames.pop(0)
-                    dte = te - held_te
-                    a = 1.0 if math.isinf(fc_cam) else 1.0 - math.exp(-2 * math.pi * fc_cam * dte)
-                    vel = vel + a * ((f - held) / dte - vel)
-                    held, held_te, held_q = f, te, fq
-                xm, xdm = held, vel
-            else:
-                xm = self.hx @ q
-                xdm = self.hxd_q @ q + self.hxd_qd @ qd
-            if enc is not None:
-                assert last is not None and evel is not None and a_enc is not None
-                evel = evel + a_enc * ((q - last) / period - evel)
-                last = q
-                qdm = evel
-            else:
-                qdm = qd
-            out = gq @ q + gqd @ qdm + gt @ th
-            if predict:  # rust/control/predict.rs: the held frame carried to t by the encoders
-                assert held_q is not None
-                xm = xm + self.p_hat @ (q - held_q)
-                # the control law on P qd, the kinematic and depth laws on the camera's velocity
-                out = out + gx @ xm + gxd_ctl @ (self.p_hat @ qdm) + gxd_adapt @ xdm
-            else:
-                out = out + gx @ xm + gxd @ xdm
-            u, rates = out[:n], out[n:]
-            th = th + period * rates
-            for i in range(sub):
-                ts = t + i * h
-                if cam_core is not None:
-                    while next_frame / rate <= ts + 0.5 * h:
-                        frames.append((ts, ts + lat, self.hx @ q, q if predict else None))
-                        next_frame += 1
-                p = ph @ np.vstack([q, qd]) + gh @ u
-                q, qd = p[:n], p[n:]
-        # the state at the window's end, in the start's layout (times shifted by the window)
-        rows = [q, qd, th]
-        if enc is not None:
-            rows += [last, evel]
-        if cam_core is not None:
-            rows += [held, vel]
-            if predict:
-                rows += [held_q]
-            want = len(in_flight)
-            got = [f for _, _, f, _ in frames]
-            got_q = [fq for _, _, _, fq in frames]
-            if len(got) < want:  # a schedule that does not repeat exactly: pad with the held frame
-                got = [held] * (want - len(got)) + got
-                got_q = [held_q] * (want - len(got_q)) + got_q
-            rows += got[len(got) - want :]
-            if predict:
-                rows += got_q[len(got_q) - want :]
-        phi = np.vstack(rows)
-        return phi, window, period, blocks
+        #: W when theta_d is read through the torque's share W theta_d alone (:func:`_eigvals`)
+        self._theta_d_reader = reader
+        return np.asarray(phi), int(window), period, {name: slice(a, b) for name, a, b in blocks}
 
     def _map(
         self, sampling: Any, image_gain: float, extra_latency: float
@@ -287,6 +168,7 @@ class LoopModel:
         key = (id(sampling), float(image_gain), float(extra_latency))
         if self.__dict__.get("_map_key") != key:
             self._map_out = self.monodromy(sampling, image_gain, extra_latency)
+            self._map_reader = self._theta_d_reader
             self._map_key = key
         return self._map_out
 
@@ -295,7 +177,8 @@ class LoopModel:
         eigenvalues of the monodromy only, what a stability verdict reads first
         (:meth:`modes` adds where each mode lives)."""
         phi, window, period, _ = self._map(sampling, image_gain, extra_latency)
-        return _continuous(np.linalg.eigvals(phi), window * period)
+        theta_d = slice(2 * self.n, 2 * self.n + self.lp.sizes[0])
+        return _continuous(_eigvals(phi, theta_d, self._map_reader), window * period)
 
     def modes(self, sampling: Any, image_gain: float = 1.0, extra_latency: float = 0.0) -> Modes:
         """The loop's modes over one window (:class:`Modes`); each mode's block is where its
@@ -333,22 +216,41 @@ class LoopModel:
         )
 
 
+def _eigvals(phi: NDArray[np.float64], d: slice, reader: NDArray[np.float64] | None) -> Any:
+    """The eigenvalues of a linearised loop's map ``phi`` (the monodromy, or the period map of
+    :class:`avservo.design.regions._Linear`). When the state's block ``d`` (theta_d) is read by
+    the loop only through ``reader @ theta_d`` (W, n x nd: the torque's share Y_d theta_d of
+    (20), the rates of (21) reading no theta_d), every direction of theta_d that W does not see
+    stays as it was: with ``Q = [Q1 Q2]`` orthonormal and ``Q1`` spanning the rows of W,
+    ``phi`` in the basis ``[the other states, Q1, Q2]`` is block lower triangular with the
+    identity on ``Q2``, and its eigenvalues are those of the leading block (nd - n dimensions
+    fewer, a quarter to a third of the work) and nd - n ones. Checked: ``phi`` must leave
+    ``Q2`` in place to rounding, or every eigenvalue is computed."""
+    if reader is None or phi.shape[0] < SPLIT_FROM:
+        return np.linalg.eigvals(phi)
+    nd = d.stop - d.start
+    q, _ = np.linalg.qr(reader.T, mode="complete")  # nd x nd
+    r = min(reader.shape[0], nd)
+    q1, q2 = q[:, :r], q[:, r:]
+    dim = phi.shape[0]
+    rest = np.r_[0 : d.start, d.stop : dim]
+    moved = phi[:, d] @ q2
+    moved[d] -= q2
+    if r >= nd or np.abs(moved).max() > 1e-12 * max(1.0, float(np.abs(phi).max())):
+        return np.linalg.eigvals(phi)
+    basis = np.zeros((dim, len(rest) + r))
+    basis[rest, np.arange(len(rest))] = 1.0
+    basis[d, len(rest) :] = q1
+    lead = basis.T @ phi @ basis
+    return np.concatenate([np.linalg.eigvals(lead), np.ones(nd - r)])
+
+
 def _continuous(mu: Any, span: float) -> Any:
     """Continuous rates ``log(mu) / span`` of the monodromy's eigenvalues ``mu`` (a zero
     eigenvalue counts as -1e12 1/s)."""
     with np.errstate(divide="ignore", invalid="ignore"):
         lam = np.log(np.asarray(mu).astype(complex)) / span
     return np.where(np.isfinite(lam.real), lam, complex(-1e12, 0.0))
-
-
-def _window(period: float, rate: float) -> int:
-    """The smallest number of control periods after which the camera's schedule on the
-    integration grid repeats (``L T rate`` an integer), at most :data:`MAX_WINDOW`."""
-    for w in range(1, MAX_WINDOW + 1):
-        frames = w * period * rate
-        if abs(frames - round(frames)) < 1e-9 * max(1.0, frames) and round(frames) >= 1:
-            return w
-    return MAX_WINDOW
 
 
 def linearise(lp: Any, s: NDArray[np.float64], t: float, sampling: Any) -> LoopModel:

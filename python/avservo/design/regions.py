@@ -13,6 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .loop import _Loop
+from .loop_model import _eigvals
 
 __all__ = ["RK4_REAL_LIMIT", "ZOH_REAL_LIMIT", "rk4_boundary", "rk4_ratio"]
 
@@ -154,28 +155,84 @@ class _Linear:
             big[nx + ntheta + n :] = meas[n:nx]
         # a slow mode (|mu - 1| < 1/2: |lambda T| small) that grows is the loop's own transient
         # (e.g. the arm sagging before the dynamics are learnt), not the sampling's doing
-        mu = np.linalg.eigvals(big)
+        # theta_d is read by the torque alone when the rates read none of it (the gradient law
+        # (21)): its directions the torque does not see keep their eigenvalue 1 (_eigvals)
+        nd = self.lp.sizes[0]
+        reader = self.ku[:, nx : nx + nd] if nd and not np.any(self.kr[:, nx : nx + nd]) else None
+        mu = _eigvals(big, slice(nx, nx + nd), reader)
         fast = np.abs(mu - 1.0) >= 0.5
         return float(np.abs(mu[fast]).max()) if fast.any() else 0.0
 
     def zoh_critical(self, period: float) -> float:
-        """The largest control period (s) that keeps the linearised period map stable."""
+        """The largest control period (s) that keeps the linearised period map stable: a
+        bracket a factor 2 wide (doubling or halving from ``period``), then narrowed in
+        ``log T`` by :func:`_brent` to the precision 14 halvings give (4e-5 relative)."""
         tol = 1.0 + 1e-3
-        if self.zoh_radius(period) <= tol:
-            lo, hi = period, period
-            while self.zoh_radius(hi) <= tol and hi < 1e3 * period:
-                lo, hi = hi, hi * 2.0
+
+        def excess(x: float) -> float:  # > 0: unstable at T = exp(x)
+            return self.zoh_radius(math.exp(x)) - tol
+
+        lo = hi = math.log(period)
+        f = excess(lo)
+        if f <= 0.0:
+            f_lo = f_hi = f
+            while f_hi <= 0.0 and hi < math.log(1e3 * period):
+                lo, f_lo = hi, f_hi
+                hi += math.log(2.0)
+                f_hi = excess(hi)
+            if f_hi <= 0.0:
+                return math.exp(hi)
         else:
-            lo, hi = period, period
-            while self.zoh_radius(lo) > tol and lo > 1e-6 * period:
-                lo, hi = lo / 2.0, lo
-        for _ in range(14):  # lo and hi are a factor 2 apart: 14 halvings give 4e-5 relative
-            mid = math.sqrt(lo * hi)
-            if self.zoh_radius(mid) <= tol:
-                lo = mid
+            f_lo = f_hi = f
+            while f_lo > 0.0 and lo > math.log(1e-6 * period):
+                hi, f_hi = lo, f_lo
+                lo -= math.log(2.0)
+                f_lo = excess(lo)
+            if f_lo > 0.0:
+                return math.exp(lo)
+        return math.exp(_brent(excess, lo, hi, f_lo, f_hi, math.log(2.0) / 2**14))
+
+
+def _brent(f: Any, lo: float, hi: float, f_lo: float, f_hi: float, width: float) -> float:
+    """Brent's method (inverse quadratic interpolation, the secant, bisection as the safeguard)
+    on a bracket ``f(lo) <= 0 < f(hi)``, until the bracket is at most ``width`` wide; returns
+    its end where ``f <= 0``. A jump of ``f`` (a mode entering the fast set) only slows it to
+    bisection's pace."""
+    a, fa, b, fb = lo, f_lo, hi, f_hi
+    c, fc = a, fa
+    d = e = b - a
+    for _ in range(100):
+        if (fb > 0.0) == (fc > 0.0):  # keep c on the other side of the root from b
+            c, fc = a, fa
+            d = e = b - a
+        if abs(fc) < abs(fb):
+            a, b, c = b, c, b
+            fa, fb, fc = fb, fc, fb
+        tol1 = 0.5 * width
+        xm = 0.5 * (c - b)
+        if abs(xm) <= tol1 or fb == 0.0:
+            break
+        if abs(e) >= tol1 and abs(fa) > abs(fb):
+            s = fb / fa
+            if a == c:
+                p, q = 2.0 * xm * s, 1.0 - s
             else:
-                hi = mid
-        return lo
+                q, r = fa / fc, fb / fc
+                p = s * (2.0 * xm * q * (q - r) - (b - a) * (r - 1.0))
+                q = (q - 1.0) * (r - 1.0) * (s - 1.0)
+            if p > 0.0:
+                q = -q
+            p = abs(p)
+            if 2.0 * p < min(3.0 * xm * q - abs(tol1 * q), abs(e * q)):
+                e, d = d, p / q
+            else:
+                d = e = xm
+        else:
+            d = e = xm
+        a, fa = b, fb
+        b += d if abs(d) > tol1 else math.copysign(tol1, xm)
+        fb = f(b)
+    return b if fb <= 0.0 else c
 
 
 def _rk4_worst(ev: NDArray[np.complex128], h: float) -> tuple[float, int]:
