@@ -10,7 +10,7 @@ import avservo
 from avservo import CameraSensor, Encoders, Sampling
 from avservo.design import regions
 from avservo.design.loop import _Loop
-from avservo.design.loop_model import _eigvals, linearise
+from avservo.design.loop_model import _eigvals, _participation, linearise
 from avservo.design.stiffness import loop_verdict
 
 
@@ -77,6 +77,33 @@ def test_eigenvalues_with_theta_d_split_off_are_the_monodromys(t):
     # a reader the map does not match is refused: every eigenvalue is computed
     wrong = np.ones_like(lm._theta_d_reader)
     np.testing.assert_array_equal(_eigvals(phi, d, wrong), np.linalg.eigvals(phi))
+
+
+def test_participation_is_right_beside_poles_at_zero_that_are_defective():
+    # a map like a monodromy: a nilpotent block (frames in flight: a shift, one Jordan block at
+    # zero) beside three simple modes, in a random basis. Each simple mode's participation is
+    # |v_i w_i| of its right and left eigenvectors, known here from the basis
+    rng = np.random.default_rng(11)
+    k, dim = 30, 34
+    j = np.zeros((dim, dim))
+    j[np.arange(k - 1), np.arange(1, k)] = 1.0  # the shift
+    j[k, k] = 1.4
+    j[k + 1 :, k + 1 :] = [[0.6, 0.3, 0.0], [-0.3, 0.6, 0.0], [0.0, 0.0, -0.8]]
+    basis, _ = np.linalg.qr(rng.normal(size=(dim, dim)))
+    basis = basis * rng.uniform(0.5, 2.0, size=dim)
+    phi = basis @ j @ np.linalg.inv(basis)
+    mu, vec = np.linalg.eig(phi)
+    part = _participation(phi, mu, vec)
+    lm, lv = np.linalg.eig(j[k + 1 : k + 3, k + 1 : k + 3])
+    inv = np.linalg.inv(basis)
+    simple = [(1.4, basis[:, k], inv[k]), (-0.8, basis[:, k + 3], inv[k + 3])]
+    for val, right in zip(lm, lv.T, strict=True):  # the complex pair, in the block's basis
+        left = np.linalg.inv(lv)[list(lm).index(val)]
+        simple.append((val, basis[:, k + 1 : k + 3] @ right, left @ inv[k + 1 : k + 3]))
+    for val, v, w in simple:
+        i = int(np.argmin(np.abs(mu - val)))
+        want = np.abs(v * w) / np.abs(v * w).sum()
+        np.testing.assert_allclose(part[:, i], want, atol=1e-8)
 
 
 def test_the_hold_critical_period_is_where_the_period_map_loses_stability():

@@ -190,10 +190,7 @@ class LoopModel:
         lam = _continuous(mu, span)
         order = np.argsort(-lam.real)
         lam, vec = lam[order], vec[:, order]
-        try:
-            part = np.abs(vec * np.linalg.inv(vec).T)
-        except np.linalg.LinAlgError:  # a defective matrix: fall back on the right eigenvectors
-            part = np.abs(vec)
+        part = _participation(phi, mu[order], vec)
         n = self.n
         nd, nk, _ = self.lp.sizes
         spans = {
@@ -214,6 +211,19 @@ class LoopModel:
         return Modes(
             rates=lam, growth=float(lam[0].real), block=owner[0], joint=joint, window=span, owners=owner
         )
+
+
+def _participation(phi: NDArray[np.float64], mu: Any, vec: Any) -> Any:
+    """The participation of every state in every mode of ``phi`` (its eigenvalues ``mu``, right
+    eigenvectors ``vec``): ``|v_i w_i|`` with ``w`` the mode's left eigenvector, as fractions
+    of their sum. Each left eigenvector is the eigenvector of ``phi^T`` of the same eigenvalue:
+    the monodromy's poles at zero (the frames in flight, the held states: nilpotent blocks) are
+    defective, which leaves the matrix of right eigenvectors singular to rounding, so its
+    inverse, the textbook left eigenvectors, says nothing about any mode there."""
+    mu_t, w_t = np.linalg.eig(phi.T)
+    match = np.argmin(np.abs(mu_t[None, :] - np.asarray(mu)[:, None]), axis=1)
+    part = np.abs(vec * w_t[:, match])
+    return part / np.maximum(part.sum(axis=0), 1e-300)
 
 
 def _eigvals(phi: NDArray[np.float64], d: slice, reader: NDArray[np.float64] | None) -> Any:
