@@ -79,6 +79,26 @@ def test_eigenvalues_with_theta_d_split_off_are_the_monodromys(t):
     np.testing.assert_array_equal(_eigvals(phi, d, wrong), np.linalg.eigvals(phi))
 
 
+def test_the_continuous_linearisation_splits_theta_d_off_and_finds_one_modes_vector():
+    # the stiffness check's A: theta_d's directions the joint accelerations do not see are
+    # modes at zero; the others are A's eigenvalues, and a mode's vector is A's eigenvector
+    sc = avservo.scenario("ur5-triangle")
+    lp = _Loop(sc)
+    lin = regions._Linear(lp, lp.x0, 0.0, False, None)
+    n, nd = lp.n, lp.sizes[0]
+    full, vecs = np.linalg.eig(lin.a)
+    assert len(lin.ev) == len(full) and np.sum(lin.ev == 0.0) >= nd - n
+    scale = np.abs(lin.a).max()  # eigenvalues are as accurate as |A| eps (times their condition)
+    for lam in full[np.abs(full) > 1e-6]:
+        assert np.min(np.abs(lin.ev - lam)) <= 1e-9 * abs(lam) + 1e-12 * scale
+    for k in np.argsort(-np.abs(lin.ev))[:6]:
+        v = lin.vector(int(k))
+        ref = vecs[:, int(np.argmin(np.abs(full - lin.ev[k])))]
+        # the same direction: |<ref, v>| = 1 for unit vectors
+        assert abs(abs(np.vdot(ref, v)) - 1.0) <= 1e-8
+        np.testing.assert_allclose(lin.a @ v, lin.ev[k] * v, atol=1e-8 * abs(lin.ev[k]))
+
+
 def test_participation_is_right_beside_poles_at_zero_that_are_defective():
     # a map like a monodromy: a nilpotent block (frames in flight: a shift, one Jordan block at
     # zero) beside three simple modes, in a random basis. Each simple mode's participation is

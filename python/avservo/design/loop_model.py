@@ -226,16 +226,19 @@ def _participation(phi: NDArray[np.float64], mu: Any, vec: Any) -> Any:
     return part / np.maximum(part.sum(axis=0), 1e-300)
 
 
-def _eigvals(phi: NDArray[np.float64], d: slice, reader: NDArray[np.float64] | None) -> Any:
+def _eigvals(
+    phi: NDArray[np.float64], d: slice, reader: NDArray[np.float64] | None, value: float = 1.0
+) -> Any:
     """The eigenvalues of a linearised loop's map ``phi`` (the monodromy, or the period map of
     :class:`avservo.design.regions._Linear`). When the state's block ``d`` (theta_d) is read by
     the loop only through ``reader @ theta_d`` (W, n x nd: the torque's share Y_d theta_d of
     (20), the rates of (21) reading no theta_d), every direction of theta_d that W does not see
     stays as it was: with ``Q = [Q1 Q2]`` orthonormal and ``Q1`` spanning the rows of W,
-    ``phi`` in the basis ``[the other states, Q1, Q2]`` is block lower triangular with the
-    identity on ``Q2``, and its eigenvalues are those of the leading block (nd - n dimensions
-    fewer, a quarter to a third of the work) and nd - n ones. Checked: ``phi`` must leave
-    ``Q2`` in place to rounding, or every eigenvalue is computed."""
+    ``phi`` in the basis ``[the other states, Q1, Q2]`` is block lower triangular with
+    ``value`` times the identity on ``Q2`` (1 for a map; 0 for a continuous-time matrix, whose
+    theta_d rows are its rates), and its eigenvalues are those of the leading block (nd - n
+    dimensions fewer, a quarter to a third of the work) and nd - n times ``value``. Checked:
+    ``phi`` must map ``Q2`` to ``value Q2`` to rounding, or every eigenvalue is computed."""
     if reader is None or phi.shape[0] < SPLIT_FROM:
         return np.linalg.eigvals(phi)
     nd = d.stop - d.start
@@ -245,14 +248,14 @@ def _eigvals(phi: NDArray[np.float64], d: slice, reader: NDArray[np.float64] | N
     dim = phi.shape[0]
     rest = np.r_[0 : d.start, d.stop : dim]
     moved = phi[:, d] @ q2
-    moved[d] -= q2
+    moved[d] -= value * q2
     if r >= nd or np.abs(moved).max() > 1e-12 * max(1.0, float(np.abs(phi).max())):
         return np.linalg.eigvals(phi)
     basis = np.zeros((dim, len(rest) + r))
     basis[rest, np.arange(len(rest))] = 1.0
     basis[d, len(rest) :] = q1
     lead = basis.T @ phi @ basis
-    return np.concatenate([np.linalg.eigvals(lead), np.ones(nd - r)])
+    return np.concatenate([np.linalg.eigvals(lead), np.full(nd - r, value)])
 
 
 def _continuous(mu: Any, span: float) -> Any:

@@ -103,7 +103,14 @@ class _Linear:
         self.a = np.array(d["a"])
         self.frozen = np.flatnonzero((self.side != 0) & (d["f0"] == 0.0))
         self.a[self.frozen] = 0.0  # a depth parameter held on its bound by the projection
-        self.ev, self.vec = np.linalg.eig(self.a)
+        # theta_d moves the loop only through the joint accelerations (M^-1 Y_d theta_d) when its
+        # rates read none of it (the gradient law (21)): its directions those rows do not see
+        # are modes at zero (_eigvals)
+        n, nd = lp.n, lp.sizes[0]
+        d_th = slice(2 * n, 2 * n + nd)
+        cols = self.a[:, d_th]
+        seen = nd > 0 and not (np.any(cols[:n]) or np.any(cols[2 * n :]))
+        self.ev = _eigvals(self.a, d_th, cols[n : 2 * n] if seen else None, value=0.0)
         self.sampled = sampled
         if sampled:
             n = lp.n
@@ -114,6 +121,20 @@ class _Linear:
             self.filter = None
             if encoders is not None:
                 self.filter = float(encoders.velocity_cutoff_hz)
+
+    def vector(self, k: int) -> NDArray[np.complex128]:
+        """The right eigenvector of the mode ``ev[k]`` (unit length), by two steps of inverse
+        iteration at that eigenvalue: one mode's vector, where a full eigendecomposition
+        computes every mode's."""
+        lam = complex(self.ev[k])
+        dim = self.a.shape[0]
+        shift = lam + 1e-10 * max(1.0, abs(lam))  # exactly singular at the eigenvalue itself
+        m = self.a - shift * np.eye(dim)
+        x = np.ones(dim, dtype=complex) + 0.5j * np.cos(np.arange(dim))  # any start off the others
+        for _ in range(2):
+            x = np.linalg.solve(m, x)
+            x = x / np.linalg.norm(x)
+        return x
 
     def zoh_radius(self, period: float) -> float:
         """Spectral radius of the linearised period map over its fast eigenvalues (> 1: the

@@ -279,7 +279,7 @@ def _stiffness(scenario: Any, controller: str, pilot: bool | None, lp: _Loop | N
             best = (*_verdict(lin0, kind, step)[:2], worst, lin0)
     ratio, k, crit, lin = best
     lam = complex(lin.ev[k])
-    block, joint = _blocks(lp, lin.vec[:, k])
+    block, joint = _blocks(lp, lin.vector(k))
     return StiffnessReport(
         ratio=float(ratio),
         mode=lam,
