@@ -79,7 +79,7 @@ def test_eigenvalues_with_theta_d_split_off_are_the_monodromys(t):
     np.testing.assert_array_equal(_eigvals(phi, d, wrong), np.linalg.eigvals(phi))
 
 
-def test_the_continuous_linearisation_splits_theta_d_off_and_finds_one_modes_vector():
+def test_the_continuous_linearisation_splits_theta_d_off_and_finds_one_modes_vector(monkeypatch):
     # the stiffness check's A: theta_d's directions the joint accelerations do not see are
     # modes at zero; the others are A's eigenvalues, and a mode's vector is A's eigenvector
     sc = avservo.scenario("ur5-triangle")
@@ -97,6 +97,15 @@ def test_the_continuous_linearisation_splits_theta_d_off_and_finds_one_modes_vec
         # the same direction: |<ref, v>| = 1 for unit vectors
         assert abs(abs(np.vdot(ref, v)) - 1.0) <= 1e-8
         np.testing.assert_allclose(lin.a @ v, lin.ev[k] * v, atol=1e-8 * abs(lin.ev[k]))
+
+    # a shifted matrix singular to the last bit: the vector comes from the full decomposition
+    def singular(*_):
+        raise np.linalg.LinAlgError("Singular matrix")
+
+    k = int(np.argmax(np.abs(lin.ev)))
+    monkeypatch.setattr(regions.np.linalg, "solve", singular)
+    v = lin.vector(k)
+    np.testing.assert_allclose(lin.a @ v, lin.ev[k] * v, atol=1e-8 * abs(lin.ev[k]))
 
 
 def test_participation_is_right_beside_poles_at_zero_that_are_defective():

@@ -131,10 +131,16 @@ class _Linear:
         shift = lam + 1e-10 * max(1.0, abs(lam))  # exactly singular at the eigenvalue itself
         m = self.a - shift * np.eye(dim)
         x = np.ones(dim, dtype=complex) + 0.5j * np.cos(np.arange(dim))  # any start off the others
-        for _ in range(2):
-            x = np.linalg.solve(m, x)
-            x = x / np.linalg.norm(x)
-        return x
+        try:
+            for _ in range(2):
+                x = np.linalg.solve(m, x)
+                x = x / np.linalg.norm(x)
+            if np.all(np.isfinite(x)):
+                return x
+        except np.linalg.LinAlgError:
+            pass
+        mu, vec = np.linalg.eig(self.a)  # singular to the last bit after all: every vector
+        return vec[:, int(np.argmin(np.abs(mu - lam)))]
 
     def zoh_radius(self, period: float) -> float:
         """Spectral radius of the linearised period map over its fast eigenvalues (> 1: the
