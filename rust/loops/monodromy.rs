@@ -192,10 +192,13 @@ pub fn monodromy(p: &Pieces<'_>, s: &Schedule) -> Result<Map> {
         ));
     }
     if let Some(c) = s.camera {
-        if !(c.rate_hz > 0.0 && c.rate_hz.is_finite() && c.latency >= 0.0) {
+        // at most MAX_WINDOW frames in flight (each is a block of the state)
+        let in_flight = (c.latency + s.period) * c.rate_hz;
+        let valid = c.rate_hz > 0.0 && c.rate_hz.is_finite() && c.latency >= 0.0;
+        if !(valid && in_flight <= MAX_WINDOW as f64) {
             return Err(Error::config(
                 "camera",
-                "a positive frame rate and a latency >= 0",
+                format!("a positive frame rate and a latency >= 0 with at most {MAX_WINDOW} frames in flight"),
                 format!("{} Hz, {} s", c.rate_hz, c.latency),
             ));
         }

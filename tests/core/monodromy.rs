@@ -4,7 +4,9 @@
 //! against the hold's period map and with theta_d propagated in full (tests/test_loop_model.py).
 
 use avservo::algebra::error::Error;
-use avservo::loops::monodromy::{monodromy, rk4_transition, window, Pieces, Schedule};
+use avservo::loops::monodromy::{
+    monodromy, rk4_transition, window, CameraTiming, Pieces, Schedule,
+};
 use nalgebra::{DMatrix, DVector};
 
 #[test]
@@ -66,5 +68,23 @@ fn pieces_of_the_wrong_shape_are_refused_by_name() {
         Err(Error::Config { field, .. }) => assert_eq!(field, "g"),
         Err(e) => panic!("wrong error: {e}"),
         Ok(_) => panic!("a g of the wrong shape was accepted"),
+    }
+    // a camera whose latency never ends (or holds more frames than a window) is refused
+    let g = z(n + 3, 2 * n + 2 * m2 + 3);
+    let p = Pieces { g: &g, ..p };
+    for latency in [f64::INFINITY, f64::NAN, 1e9] {
+        let s = Schedule {
+            camera: Some(CameraTiming {
+                rate_hz: 60.0,
+                latency,
+                velocity_cutoff_hz: 15.0,
+            }),
+            ..s
+        };
+        match monodromy(&p, &s) {
+            Err(Error::Config { field, .. }) => assert_eq!(field, "camera"),
+            Err(e) => panic!("wrong error: {e}"),
+            Ok(_) => panic!("a latency of {latency} s was accepted"),
+        }
     }
 }
