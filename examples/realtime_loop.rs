@@ -2,7 +2,7 @@
 //! of a real robot's driver.
 //!
 //! ```text
-//! cargo run --release --example realtime_loop -- [--duration S] [--rate HZ] [--deadline-us US] [--scenario NAME]
+//! cargo run --release --example realtime_loop -- [--duration S] [--rate HZ] [--deadline-us US] [--scenario NAME] [--lockstep]
 //! ```
 //!
 //! The plant thread stands in for the robot and the camera: it integrates the scenario's true
@@ -19,8 +19,14 @@
 //! was handed over later than `--deadline-us` after their release (the period by default).
 //! On an ordinary (not real-time) kernel the tail of the wake-up latency is the scheduler's;
 //! a driver runs this loop on an isolated core with a real-time priority.
+//!
+//! With `--lockstep` the plant waits for each period's torque before it integrates that
+//! period, and the controller for the plant's state at its period: the loop the sampled-data
+//! simulation runs, whatever the scheduler does (a loaded machine that starves the control
+//! thread for tens of milliseconds otherwise holds one torque that long, which a real robot's
+//! driver would stop on). The wake-up latency and the deadline misses are measured the same way.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
@@ -46,6 +52,9 @@ struct Options {
     duration: f64,
     rate_hz: f64,
     deadline: Duration,
+    /// The plant integrates a period only once its torque is handed over, and the controller
+    /// reads the state at its own period.
+    lockstep: bool,
 }
 
 /// What a run measured.
@@ -100,6 +109,13 @@ fn run(opt: &Options) -> Result<Report, Box<dyn std::error::Error>> {
         u: vec![0.0; n],
     });
     let stop = AtomicBool::new(false);
+    // lockstep: the periods whose torque was handed over, and those the plant integrated
+    let (sent_periods, stepped_periods) = (AtomicUsize::new(0), AtomicUsize::new(0));
+    let wait_for = |count: &AtomicUsize, k: usize| {
+        while opt.lockstep && count.load(Ordering::Acquire) < k && !stop.load(Ordering::Relaxed) {
+            std::thread::yield_now();
+        }
+    };
 
     // every buffer of both loops, allocated before they start
     let mut cmd = Command::new(n, m, ctl.n_estimates());
@@ -114,22 +130,35 @@ fn run(opt: &Options) -> Result<Report, Box<dyn std::error::Error>> {
         let plant_thread = s.spawn(|| -> Result<usize, String> {
             let mut u = vec![0.0; n];
             let mut k = 0;
-            while !stop.load(Ordering::Relaxed) {
-                if let Some(wait) = at(k, h).checked_duration_since(Instant::now()) {
-                    std::thread::sleep(wait);
+            let mut plant = || -> Result<(), String> {
+                while !stop.load(Ordering::Relaxed) {
+                    if let Some(wait) = at(k, h).checked_duration_since(Instant::now()) {
+                        std::thread::sleep(wait);
+                    }
+                    wait_for(&sent_periods, k / substeps + 1);
+                    if stop.load(Ordering::Relaxed) {
+                        break;
+                    }
+                    u.copy_from_slice(&shared.lock().map_err(|e| e.to_string())?.u);
+                    let plant_err = |c| format!("the plant stopped at step {k}: {c:?}");
+                    rk4.step(&u, h).map_err(plant_err)?;
+                    rk4.observe(&mut z, &mut x, &mut xdot).map_err(plant_err)?;
+                    let mut sh = shared.lock().map_err(|e| e.to_string())?;
+                    sh.q.copy_from_slice(rk4.q());
+                    sh.qd.copy_from_slice(rk4.qd());
+                    sh.x.copy_from_slice(&x);
+                    sh.xdot.copy_from_slice(&xdot);
+                    drop(sh);
+                    k += 1;
+                    if k % substeps == 0 {
+                        stepped_periods.store(k / substeps, Ordering::Release);
+                    }
                 }
-                u.copy_from_slice(&shared.lock().map_err(|e| e.to_string())?.u);
-                let plant_err = |c| format!("the plant stopped at step {k}: {c:?}");
-                rk4.step(&u, h).map_err(plant_err)?;
-                rk4.observe(&mut z, &mut x, &mut xdot).map_err(plant_err)?;
-                let mut sh = shared.lock().map_err(|e| e.to_string())?;
-                sh.q.copy_from_slice(rk4.q());
-                sh.qd.copy_from_slice(rk4.qd());
-                sh.x.copy_from_slice(&x);
-                sh.xdot.copy_from_slice(&xdot);
-                k += 1;
-            }
-            Ok(k)
+                Ok(())
+            };
+            let r = plant();
+            stop.store(true, Ordering::Relaxed); // the control loop stops waiting for it too
+            r.map(|()| k)
         });
         let mut xm = vec![0.0; 2 * m];
         let mut xdm = vec![0.0; 2 * m];
@@ -140,6 +169,10 @@ fn run(opt: &Options) -> Result<Report, Box<dyn std::error::Error>> {
                     std::thread::sleep(wait);
                 }
                 let woke = Instant::now();
+                wait_for(&stepped_periods, k);
+                if stop.load(Ordering::Relaxed) {
+                    return Err("the plant thread stopped".into());
+                }
                 {
                     let sh = shared.lock().map_err(|e| e.to_string())?;
                     q.copy_from_slice(&sh.q);
@@ -162,6 +195,7 @@ fn run(opt: &Options) -> Result<Report, Box<dyn std::error::Error>> {
                     .map_err(|e| e.to_string())?
                     .u
                     .copy_from_slice(&cmd.u);
+                sent_periods.store(k + 1, Ordering::Release);
                 let sent = Instant::now();
                 wake_us[k] = (woke - release).as_secs_f64() * 1e6;
                 compute_us[k] = (computed - woke).as_secs_f64() * 1e6;
@@ -210,6 +244,7 @@ fn parse(args: &[String]) -> Result<Options, String> {
         duration: 2.0,
         rate_hz: 1000.0,
         deadline: Duration::ZERO,
+        lockstep: false,
     };
     let mut deadline_us = None;
     let mut it = args.iter();
@@ -223,6 +258,7 @@ fn parse(args: &[String]) -> Result<Options, String> {
             "--rate" => opt.rate_hz = number(value("Hz")?)?,
             "--deadline-us" => deadline_us = Some(number(value("microseconds")?)?),
             "--scenario" => opt.scenario = value("a chain preset's name")?,
+            "--lockstep" => opt.lockstep = true,
             other => return Err(format!("unknown argument {other}")),
         }
     }
@@ -289,15 +325,16 @@ fn main() {
 mod tests {
     use super::*;
 
-    /// A fifth of a second of the loop (CI runs it): every period ran, the controller never
-    /// stopped and the plant stepped. Timing is reported, never asserted.
+    /// A fifth of a second of the loop (CI runs it), in lockstep so that a loaded machine's
+    /// scheduler cannot hold one torque for many periods: every period ran, the controller
+    /// never stopped and the plant integrated every period. Timing is reported, never asserted.
     #[test]
     fn the_loop_runs_briefly() {
-        let opt = parse(&["--duration".into(), "0.2".into()]).unwrap();
-        let r = run(&opt).unwrap();
+        let args = ["--duration", "0.2", "--lockstep"].map(String::from);
+        let r = run(&parse(&args).unwrap()).unwrap();
         assert_eq!(r.periods, 200);
         assert_eq!(r.wake_us.len(), 200);
-        assert!(r.plant_steps > 0);
+        assert!(r.plant_steps >= 4 * 199);
         assert!(r.error_first.is_finite() && r.error_last.is_finite());
         assert!(r.misses <= r.periods);
     }
