@@ -319,7 +319,7 @@ impl VisionModel {
                 .map(|(&(rob, cu), &(_, cv))| (rob, robs[rob].frame.unwrap_or(0), [cu, cv]))
                 .collect();
         }
-        Ok(VisionModel {
+        let mut model = VisionModel {
             robs,
             n,
             quantities: uncertain.to_vec(),
@@ -329,6 +329,14 @@ impl VisionModel {
             mono_k,
             names_z,
             names_k,
-        })
+            counts: (0, 0, 0),
+        };
+        model.counts = model.count_buffers();
+        // the evaluation indexes its buffers without bounds checks on the strength of this
+        assert!(
+            model.indices_in_range(),
+            "the vision model's structure has an index out of range"
+        );
+        Ok(model)
     }
 }

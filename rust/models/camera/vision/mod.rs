@@ -87,6 +87,8 @@ pub struct VisionModel {
     names_k: Vec<String>,
     /// The robot vectors of all points, each once (the points' terms index this list).
     robs: Vec<RobotVector>,
+    /// The per-point buffer counts of [`VisionEval`] (`VisionModel::count_buffers`).
+    counts: (usize, usize, usize),
 }
 
 /// Evaluation of a [`VisionModel`] at one instant, for all points (preallocated).
