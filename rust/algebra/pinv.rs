@@ -177,7 +177,12 @@ impl Kernel for Reference<'_> {
         // terms are skipped (a compile-time branch for the fixed shapes)
         let redundant = m2 < n;
         for r in 0..m2 {
-            for c in 0..=r {
+            // (`c` over `0..m2`, the upper ones skipped, not over `0..=r`: an inclusive range
+            // hides from LLVM that `c < m2`, and every index below kept its bounds check)
+            for c in 0..m2 {
+                if c > r {
+                    continue;
+                }
                 let mut acc = 0.0;
                 for j in 0..n {
                     acc += jh[j * m2 + r] * jh[j * m2 + c];
