@@ -230,6 +230,13 @@ impl Kinematics {
         (&self.local[i], self.at[i], &self.geom.key[i])
     }
 
+    /// Every joint's rotation in its parent at the last update and the bits of its angle then
+    /// ([`Self::local`] for all joints at once, as slices of `dof` entries).
+    #[inline(always)]
+    pub(crate) fn locals(&self) -> (&[Matrix3<f64>], &[Option<u64>]) {
+        (&self.local, &self.at)
+    }
+
     /// The geometry object (for [`crate::models::robot::chain::dynamics::Dynamics`] to recognise a
     /// workspace it has matched before).
     #[inline(always)]
@@ -261,29 +268,31 @@ impl Kinematics {
     #[inline(always)]
     pub fn update(&mut self, q: &[f64]) {
         let n = self.dof();
+        // every array cut to n up front: the loops then index without bounds checks
+        let q = &q[..n];
+        let (rot, pos, axis) = (&mut self.rot[..n], &mut self.pos[..n], &mut self.axis[..n]);
+        let (local, at) = (&mut self.local[..n], &mut self.at[..n]);
+        let g = &*self.geom;
+        let (o_rot, o_k, o_k2) = (&g.origin_rot[..n], &g.origin_k[..n], &g.origin_k2[..n]);
+        let (o_pos, o_axis) = (&g.origin_pos[..n], &g.origin_axis[..n]);
         let first = (0..n)
-            .position(|i| self.at[i] != Some(q[i].to_bits()))
+            .position(|i| at[i] != Some(q[i].to_bits()))
             .unwrap_or(n);
         let (mut r_prev, mut p_prev) = if first == 0 {
             (Matrix3::identity(), Vector3::zeros())
         } else {
-            (self.rot[first - 1], self.pos[first - 1])
+            (rot[first - 1], pos[first - 1])
         };
-        let g = &*self.geom;
-        for (i, &qi) in q.iter().enumerate().take(n).skip(first) {
-            let local = joint_rotation(
-                &g.origin_rot[i],
-                &g.origin_k[i],
-                &g.origin_k2[i],
-                self.trig.get(i, qi),
-            );
-            self.local[i] = local;
-            self.at[i] = Some(qi.to_bits());
-            self.pos[i] = p_prev + r_prev * g.origin_pos[i];
-            self.axis[i] = r_prev * g.origin_axis[i];
-            self.rot[i] = r_prev * local;
-            r_prev = self.rot[i];
-            p_prev = self.pos[i];
+        for i in first..n {
+            let qi = q[i];
+            let l = joint_rotation(&o_rot[i], &o_k[i], &o_k2[i], self.trig.get(i, qi));
+            local[i] = l;
+            at[i] = Some(qi.to_bits());
+            pos[i] = p_prev + r_prev * o_pos[i];
+            axis[i] = r_prev * o_axis[i];
+            rot[i] = r_prev * l;
+            r_prev = rot[i];
+            p_prev = pos[i];
         }
     }
 

@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3};
 
-use super::work::{add, congruence_sym, cross_cols, V3};
+use super::work::{add, congruence_sym, cross_cols, force_by, motion_by, V3};
 use super::Dynamics;
 use super::SerialChain;
 use crate::algebra::error::Cause;
@@ -60,7 +60,7 @@ impl Dynamics {
             if i > 0 {
                 let (r, pv) = (wk.rot[i], wk.pos[i]);
                 for f in &mut wk.f[i..n] {
-                    // X_i^T f (`Work::force_out`)
+                    // X_i^T f (`force_by`)
                     let rf = r * f.1;
                     *f = (r * f.0 + pv.cross(&rf), rf);
                 }
@@ -144,23 +144,29 @@ impl Dynamics {
         let n = self.n;
         let wk = &mut self.work;
         wk.set_q(chain, q);
+        // the arrays cut to n up front: the loops index them without bounds checks
+        let (rot, pos, axis) = (&wk.rot[..n], &wk.pos[..n], &wk.axis[..n]);
+        let (links, joints) = (&chain.links[..n], &chain.joints[..n]);
+        let (cor, f) = (&mut wk.cor[..n], &mut wk.f[..n]);
+        let (uvec, dd, ujs) = (&mut wk.uvec[..n], &mut wk.dd[..n], &mut wk.uj[..n]);
+        let (qd, u) = (&qd[..n], &u[..n]);
         // pass 1: velocities, velocity-product accelerations, rigid inertias and bias forces
         let mut nu_p = (V3::zeros(), V3::zeros());
         for (i, &qdi) in qd.iter().enumerate() {
-            let s = wk.axis[i];
+            let s = axis[i];
             let sq = s * qdi;
-            let xv = wk.motion_in(i, nu_p);
+            let xv = motion_by(&rot[i], &pos[i], nu_p);
             let (om, vl) = (xv.0 + sq, xv.1);
             nu_p = (om, vl);
-            wk.cor[i] = (xv.0.cross(&sq), xv.1.cross(&sq));
-            let p = &chain.links[i].0;
+            cor[i] = (xv.0.cross(&sq), xv.1.cross(&sq));
+            let p = &links[i].0;
             let m = p[0];
             let h = V3::new(p[1], p[2], p[3]);
             let jm = Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
             // I nu = (J om + h x v; m v - h x om), bias nu x* (I nu)
             let mo = jm * om + h.cross(&vl);
             let fo = m * vl - h.cross(&om);
-            wk.f[i] = (om.cross(&mo) + vl.cross(&fo), om.cross(&fo));
+            f[i] = (om.cross(&mo) + vl.cross(&fo), om.cross(&fo));
         }
         // pass 2: articulated inertias `[A B; B^T C]` (6x6 symmetric, about link i's origin,
         // in link i's frame) and bias forces, leaf to root; the child's contribution (in the
@@ -169,8 +175,8 @@ impl Dynamics {
         let mut carry = (Matrix3::zeros(), Matrix3::zeros(), Matrix3::zeros());
         let mut carry_f = (V3::zeros(), V3::zeros());
         for i in (0..n).rev() {
-            let s = wk.axis[i];
-            let p = &chain.links[i].0;
+            let s = axis[i];
+            let p = &links[i].0;
             let am = carry.0 + Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
             let bm = carry.1 + V3::new(p[1], p[2], p[3]).cross_matrix();
             let mut cm = carry.2;
@@ -179,24 +185,24 @@ impl Dynamics {
             }
             let ua = am * s;
             let ul = bm.tr_mul(&s);
-            let arm = chain.joints[i].armature;
+            let arm = joints[i].armature;
             let d = s.dot(&ua) + arm;
             let tiny = tiny_rel * (am.trace() + arm);
             if d.is_nan() || d <= tiny {
                 return Err(Cause::InertiaNotPositive);
             }
-            let pa = add(wk.f[i], carry_f);
-            let uj = u[i] - chain.joints[i].friction * qd[i] - s.dot(&pa.0);
+            let pa = add(f[i], carry_f);
+            let uj = u[i] - joints[i].friction * qd[i] - s.dot(&pa.0);
             let dinv = 1.0 / d;
-            wk.uvec[i] = (ua, ul);
-            wk.dd[i] = dinv;
-            wk.uj[i] = uj;
+            uvec[i] = (ua, ul);
+            dd[i] = dinv;
+            ujs[i] = uj;
             if i > 0 {
                 let uas = ua * dinv;
                 let a2 = am - uas * ua.transpose();
                 let b2 = bm - uas * ul.transpose();
                 let c2 = cm - (ul * dinv) * ul.transpose();
-                let (ca, cl) = wk.cor[i];
+                let (ca, cl) = cor[i];
                 let k = uj * dinv;
                 let pa2 = (
                     pa.0 + a2 * ca + b2 * cl + ua * k,
@@ -204,8 +210,8 @@ impl Dynamics {
                 );
                 // X^T I X: rotate into the parent's axes, then shift the origin by p
                 // (P = [p]x): A' = R A R^T + P B_r^T - B' P, B' = B_r + P C_r, C' = R C R^T
-                let r = wk.rot[i];
-                let p = wk.pos[i];
+                let r = rot[i];
+                let p = pos[i];
                 let ar = congruence_sym(&r, &a2);
                 let br = r * b2 * r.transpose();
                 let cr = congruence_sym(&r, &c2);
@@ -214,18 +220,19 @@ impl Dynamics {
                     + cross_cols(&p, &br.transpose())
                     + cross_cols(&p, &bn.transpose()).transpose();
                 carry = (an, bn, cr);
-                carry_f = wk.force_out(i, pa2);
+                carry_f = force_by(&rot[i], &pos[i], pa2);
             }
         }
         // pass 3: accelerations, root to leaf
+        let qdd_out = &mut self.qdd.as_mut_slice()[..n];
         let mut acc = (V3::zeros(), -chain.gravity);
         for i in 0..n {
-            let x = wk.motion_in(i, acc);
-            let ap = add(x, wk.cor[i]);
-            let (ua, ul) = wk.uvec[i];
-            let qdd = (wk.uj[i] - ua.dot(&ap.0) - ul.dot(&ap.1)) * wk.dd[i];
-            self.qdd.as_mut_slice()[i] = qdd;
-            acc = (ap.0 + wk.axis[i] * qdd, ap.1);
+            let x = motion_by(&rot[i], &pos[i], acc);
+            let ap = add(x, cor[i]);
+            let (ua, ul) = uvec[i];
+            let qdd = (ujs[i] - ua.dot(&ap.0) - ul.dot(&ap.1)) * dd[i];
+            qdd_out[i] = qdd;
+            acc = (ap.0 + axis[i] * qdd, ap.1);
         }
         Ok(&self.qdd)
     }

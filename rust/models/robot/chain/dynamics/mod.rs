@@ -107,11 +107,12 @@ impl Dynamics {
             }
             wk.matched = Some(Arc::clone(kin.geometry()));
         }
-        for i in 0..self.n {
-            let (r, at, _) = kin.local(i);
+        let (locals, ats) = kin.locals();
+        let rots = wk.rot.iter_mut().zip(wk.rot_at.iter_mut());
+        for ((rot, rot_at), (r, &at)) in rots.zip(locals.iter().zip(ats)).take(self.n) {
             if at.is_some() {
-                wk.rot[i] = *r;
-                wk.rot_at[i] = at;
+                *rot = *r;
+                *rot_at = at;
             }
         }
     }

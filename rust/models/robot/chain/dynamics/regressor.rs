@@ -3,7 +3,7 @@
 
 use nalgebra::{DMatrix, DVector, Matrix3, RowVector3, SMatrix};
 
-use super::work::{INERTIA_PAIRS, V3};
+use super::work::{motion_by, INERTIA_PAIRS, V3};
 use super::Dynamics;
 use super::{SerialChain, N_LINK_PARAMS};
 
@@ -198,16 +198,19 @@ impl Dynamics {
     pub(super) fn tr_mul_after_forward(&mut self, v: &[f64], a: &[f64], s: &[f64]) {
         let n = self.n;
         let wk = &self.work;
-        let out = self.yts.as_mut_slice();
+        let out = &mut self.yts.as_mut_slice()[..12 * n];
+        // the arrays cut to n up front: the loop indexes them without bounds checks
+        let (rot, pos, axis) = (&wk.rot[..n], &wk.pos[..n], &wk.axis[..n]);
+        let (oms, ws, alphas) = (&wk.om[..n], &wk.w[..n], &wk.alpha[..n]);
         let mut sigma = (V3::zeros(), V3::zeros());
-        for (i, &si) in s.iter().enumerate() {
-            let x = wk.motion_in(i, sigma);
-            sigma = (x.0 + wk.axis[i] * si, x.1);
+        for (i, &si) in s[..n].iter().enumerate() {
+            let x = motion_by(&rot[i], &pos[i], sigma);
+            sigma = (x.0 + axis[i] * si, x.1);
             let (sa, sl) = sigma;
-            let om = wk.om[i];
-            let (wa, wl) = wk.w[i];
-            let beta_a = wk.alpha[i].0 + 0.5 * om.cross(&wa);
-            let gamma = wk.alpha[i].1 + om.cross(&wl);
+            let om = oms[i];
+            let (wa, wl) = ws[i];
+            let beta_a = alphas[i].0 + 0.5 * om.cross(&wa);
+            let gamma = alphas[i].1 + om.cross(&wl);
             // sigma^T f with f = I(pi) alpha + C_b(nu, pi) w, coefficient by coefficient
             // (the moment and force of Work::rnea_with)
             let gh =
@@ -234,9 +237,10 @@ impl Dynamics {
                 };
             }
         }
+        let (arm, fric) = out[10 * n..].split_at_mut(n);
         for j in 0..n {
-            out[10 * n + j] = a[j] * s[j];
-            out[11 * n + j] = v[j] * s[j];
+            arm[j] = a[j] * s[j];
+            fric[j] = v[j] * s[j];
         }
     }
 

@@ -87,6 +87,21 @@ pub(super) fn congruence_sym(r: &Matrix3<f64>, s: &Matrix3<f64>) -> Matrix3<f64>
     Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
 }
 
+/// Motion vector `m` from a parent's frame into a link's, whose frame has the rotation `r` and
+/// the origin `p` in the parent's: `X m` ([`Work::motion_in`]).
+#[inline(always)]
+pub(super) fn motion_by(r: &Matrix3<f64>, p: &V3, m: (V3, V3)) -> (V3, V3) {
+    let rt = r.transpose();
+    (rt * m.0, rt * (m.1 + m.0.cross(p)))
+}
+
+/// Force `f` from that link's frame into its parent's: `X^T f`.
+#[inline(always)]
+pub(super) fn force_by(r: &Matrix3<f64>, p: &V3, f: (V3, V3)) -> (V3, V3) {
+    let rf = r * f.1;
+    (r * f.0 + p.cross(&rf), rf)
+}
+
 /// `[p]x M`, column by column.
 #[inline(always)]
 pub(super) fn cross_cols(p: &V3, m: &Matrix3<f64>) -> Matrix3<f64> {
@@ -138,8 +153,13 @@ impl Work {
     /// handled correctly).
     #[inline(always)]
     pub(super) fn set_q(&mut self, chain: &SerialChain, q: &[f64]) {
+        let n = chain.joints.len();
+        // the arrays cut to n up front: the loop indexes them without bounds checks
+        let q = &q[..n];
+        let (cache, rot_at) = (&mut self.cache[..n], &mut self.rot_at[..n]);
+        let (rot, pos, axis) = (&mut self.rot[..n], &mut self.pos[..n], &mut self.axis[..n]);
         for (i, j) in chain.joints.iter().enumerate() {
-            let c = &mut self.cache[i];
+            let c = &mut cache[i];
             if !joint_key_is(j, &c.key) {
                 let r0 = j.origin.rotation.to_rotation_matrix().into_inner();
                 let k = j.axis.cross_matrix();
@@ -148,31 +168,23 @@ impl Work {
                 c.r0 = r0;
                 c.r0k = r0 * k;
                 c.r0k2 = r0 * (k * k);
-                self.rot_at[i] = None;
+                rot_at[i] = None;
                 self.matched = None;
             }
             let b = q[i].to_bits();
-            if self.rot_at[i] != Some(b) {
-                self.rot[i] = joint_rotation(&c.r0, &c.r0k, &c.r0k2, self.trig.get(i, q[i]));
-                self.rot_at[i] = Some(b);
+            if rot_at[i] != Some(b) {
+                rot[i] = joint_rotation(&c.r0, &c.r0k, &c.r0k2, self.trig.get(i, q[i]));
+                rot_at[i] = Some(b);
             }
-            self.pos[i] = j.origin.translation.vector;
-            self.axis[i] = j.axis;
+            pos[i] = j.origin.translation.vector;
+            axis[i] = j.axis;
         }
     }
 
     /// Motion vector from the parent's frame into link `i`'s: `X_i m`.
     #[inline(always)]
     pub(super) fn motion_in(&self, i: usize, m: (V3, V3)) -> (V3, V3) {
-        let rt = self.rot[i].transpose();
-        (rt * m.0, rt * (m.1 + m.0.cross(&self.pos[i])))
-    }
-
-    /// Force from link `i`'s frame into its parent's: `X_i^T f`.
-    #[inline(always)]
-    pub(super) fn force_out(&self, i: usize, f: (V3, V3)) -> (V3, V3) {
-        let rf = self.rot[i] * f.1;
-        (self.rot[i] * f.0 + self.pos[i].cross(&rf), rf)
+        motion_by(&self.rot[i], &self.pos[i], m)
     }
 
     /// The forward pass of velocities and reference accelerations. `grav` selects
@@ -195,18 +207,23 @@ impl Work {
         // the parent's values are carried in locals, not read back from the arrays just
         // written (a store-to-load round trip per joint on the critical path)
         let (mut om_p, mut w_p, mut al_p) = (V3::zeros(), z, base_alpha);
-        for i in 0..self.rot.len() {
-            let s = self.axis[i];
-            let w = self.motion_in(i, w_p);
-            let al = self.motion_in(i, al_p);
+        // the arrays cut to n up front: the loop indexes them without bounds checks
+        let n = self.rot.len();
+        let (rot, pos, axis) = (&self.rot[..n], &self.pos[..n], &self.axis[..n]);
+        let (om, ws, alpha) = (&mut self.om[..n], &mut self.w[..n], &mut self.alpha[..n]);
+        let (qd, v, a) = (&qd[..n], &v[..n], &a[..n]);
+        for i in 0..n {
+            let s = axis[i];
+            let w = motion_by(&rot[i], &pos[i], w_p);
+            let al = motion_by(&rot[i], &pos[i], al_p);
             // (X w_p) x (S qd): motion cross product with (s qd; 0)
             let sq = s * qd[i];
-            om_p = self.rot[i].tr_mul(&om_p) + sq;
+            om_p = rot[i].tr_mul(&om_p) + sq;
             w_p = (w.0 + s * v[i], w.1);
             al_p = (al.0 + s * a[i] + w.0.cross(&sq), al.1 + w.1.cross(&sq));
-            self.om[i] = om_p;
-            self.w[i] = w_p;
-            self.alpha[i] = al_p;
+            om[i] = om_p;
+            ws[i] = w_p;
+            alpha[i] = al_p;
         }
     }
 
@@ -245,11 +262,14 @@ impl Work {
     #[inline(always)]
     pub(super) fn wrenches_with<'p>(&mut self, params: impl Fn(usize) -> &'p [f64; N_LINK_PARAMS]) {
         let n = self.rot.len();
+        // the arrays cut to n up front: the loops index them without bounds checks
+        let (om_s, w_s, alpha_s) = (&self.om[..n], &self.w[..n], &self.alpha[..n]);
+        let f_s = &mut self.f[..n];
         for i in 0..n {
             let p = params(i);
-            let om = self.om[i];
-            let (wa, wl) = self.w[i];
-            let (aa, al) = self.alpha[i];
+            let om = om_s[i];
+            let (wa, wl) = w_s[i];
+            let (aa, al) = alpha_s[i];
             let m = p[0];
             let h = V3::new(p[1], p[2], p[3]);
             let jm = Matrix3::new(p[4], p[5], p[7], p[5], p[6], p[8], p[7], p[8], p[9]);
@@ -259,15 +279,17 @@ impl Work {
                 h.cross(&gamma) + jm * beta_a + 0.5 * (om.cross(&(jm * wa)) + wa.cross(&(jm * om)));
             let force = m * gamma + beta_a.cross(&h) + 0.5 * (wa * om.dot(&h) + om * wa.dot(&h))
                 - om.dot(&wa) * h;
-            self.f[i] = (moment, force);
+            f_s[i] = (moment, force);
         }
         // the children's sum is carried in a local (not stored and read back)
         let mut carry = (V3::zeros(), V3::zeros());
+        let (rot, pos, axis) = (&self.rot[..n], &self.pos[..n], &self.axis[..n]);
+        let tau = &mut self.tau[..n];
         for i in (0..n).rev() {
-            let f = add(self.f[i], carry);
-            self.tau[i] = self.axis[i].dot(&f.0);
+            let f = add(f_s[i], carry);
+            tau[i] = axis[i].dot(&f.0);
             if i > 0 {
-                carry = self.force_out(i, f);
+                carry = force_by(&rot[i], &pos[i], f);
             }
         }
     }
