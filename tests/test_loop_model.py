@@ -53,29 +53,29 @@ def test_the_monodromy_carries_theta_d_through_the_torque_exactly():
     # numerically) makes the monodromy propagate it; the two maps agree to rounding
     sc, lp, lm = _camera_model(0.02)
     n, nd = lp.n, lp.sizes[0]
-    carried, window, _, _ = lm.monodromy(sc.sampling)
-    assert window == 50 and lm._theta_d_reader is not None
+    carried, window, _, _, reader = lm._monodromy(sc.sampling, 1.0, 0.0)
+    assert window == 50 and reader is not None
     th_d = 2 * n + 2 * lm.m2 + np.arange(nd)  # theta_d's columns of g
     lm.g[n, th_d[0]] = 1e-300
-    full, _, _, _ = lm.monodromy(sc.sampling)
-    assert lm._theta_d_reader is None
+    full, _, _, _, reader = lm._monodromy(sc.sampling, 1.0, 0.0)
+    assert reader is None
     assert np.abs(carried - full).max() <= 1e-13 * np.abs(full).max()
 
 
 @pytest.mark.parametrize("t", [0.0, 0.02])
 def test_eigenvalues_with_theta_d_split_off_are_the_monodromys(t):
     sc, lp, lm = _camera_model(t)
-    phi, _, _, _ = lm.monodromy(sc.sampling)
+    phi, _, _, _, reader = lm._monodromy(sc.sampling, 1.0, 0.0)
     n, nd = lp.n, lp.sizes[0]
     d = slice(2 * n, 2 * n + nd)
-    split = _eigvals(phi, d, lm._theta_d_reader)
+    split = _eigvals(phi, d, reader)
     full = np.linalg.eigvals(phi)
     assert len(split) == len(full) and np.sum(split == 1.0) >= nd - n
     # every mode that is not a pole at zero (a defective cluster there moves by eps^(1/k))
     for mu in full[np.abs(full) > 1e-3]:
         assert np.min(np.abs(split - mu)) <= 1e-9 * max(1.0, abs(mu))
     # a reader the map does not match is refused: every eigenvalue is computed
-    wrong = np.ones_like(lm._theta_d_reader)
+    wrong = np.ones_like(reader)
     np.testing.assert_array_equal(_eigvals(phi, d, wrong), np.linalg.eigvals(phi))
 
 

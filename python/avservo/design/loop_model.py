@@ -125,6 +125,11 @@ class LoopModel:
         scales the controller's response to the image measurements (x, xdot): 2 asks whether
         the loop keeps a gain margin of 2 at the camera; ``extra_latency`` (s) is added to the
         camera's (a delay margin)."""
+        return self._monodromy(sampling, image_gain, extra_latency)[:4]
+
+    def _monodromy(self, sampling: Any, image_gain: float, extra_latency: float) -> tuple[Any, ...]:
+        """:meth:`monodromy` and W when theta_d is read through the torque's share W theta_d
+        alone (else None: :func:`_eigvals`)."""
         period = 1.0 / float(sampling.control_rate_hz)
         cam = sampling.camera
         enc = sampling.encoders
@@ -157,18 +162,13 @@ class LoopModel:
             predict,
             float(image_gain),
         )
-        #: W when theta_d is read through the torque's share W theta_d alone (:func:`_eigvals`)
-        self._theta_d_reader = reader
-        return np.asarray(phi), int(window), period, {name: slice(a, b) for name, a, b in blocks}
+        return np.asarray(phi), int(window), period, {name: slice(a, b) for name, a, b in blocks}, reader
 
-    def _map(
-        self, sampling: Any, image_gain: float, extra_latency: float
-    ) -> tuple[NDArray[np.float64], int, float, dict[str, slice]]:
-        """:meth:`monodromy`, kept for the last arguments (:meth:`rates`, then :meth:`modes`)."""
+    def _map(self, sampling: Any, image_gain: float, extra_latency: float) -> tuple[Any, ...]:
+        """:meth:`_monodromy`, kept for the last arguments (:meth:`rates`, then :meth:`modes`)."""
         key = (id(sampling), float(image_gain), float(extra_latency))
         if self.__dict__.get("_map_key") != key:
-            self._map_out = self.monodromy(sampling, image_gain, extra_latency)
-            self._map_reader = self._theta_d_reader
+            self._map_out = self._monodromy(sampling, image_gain, extra_latency)
             self._map_key = key
         return self._map_out
 
@@ -176,15 +176,15 @@ class LoopModel:
         """The loop's modes over one window as continuous rates (1/s), unordered: the
         eigenvalues of the monodromy only, what a stability verdict reads first
         (:meth:`modes` adds where each mode lives)."""
-        phi, window, period, _ = self._map(sampling, image_gain, extra_latency)
+        phi, window, period, _, reader = self._map(sampling, image_gain, extra_latency)
         theta_d = slice(2 * self.n, 2 * self.n + self.lp.sizes[0])
-        return _continuous(_eigvals(phi, theta_d, self._map_reader), window * period)
+        return _continuous(_eigvals(phi, theta_d, reader), window * period)
 
     def modes(self, sampling: Any, image_gain: float = 1.0, extra_latency: float = 0.0) -> Modes:
         """The loop's modes over one window (:class:`Modes`); each mode's block is where its
         participation factors ``|v_i w_i|`` (right and left eigenvectors, a measure that does
         not depend on the states' units) sum highest."""
-        phi, window, period, blocks = self._map(sampling, image_gain, extra_latency)
+        phi, window, period, blocks, _ = self._map(sampling, image_gain, extra_latency)
         mu, vec = np.linalg.eig(phi)
         span = window * period
         lam = _continuous(mu, span)
