@@ -16,6 +16,33 @@ pub struct Desired {
 /// The most further circles a [`Circle`]'s path may carry ([`Harmonics`]).
 pub const MAX_HARMONICS: usize = 3;
 
+/// `sin_cos` of the last two angles asked for, by their bits ([`Trajectory::eval_cached`]):
+/// a hit returns the value `sin_cos` gave for the same bits, so a result never depends on
+/// what the memo holds.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TrigMemo {
+    slots: [Option<(u64, (f64, f64))>; 2],
+    /// The slot the next miss replaces (the older one).
+    next: usize,
+}
+
+impl TrigMemo {
+    /// `sin_cos(arg)`, from the memo when it holds `arg`.
+    #[inline(always)]
+    pub fn sin_cos(&mut self, arg: f64) -> (f64, f64) {
+        let bits = arg.to_bits();
+        for (b, sc) in self.slots.iter().flatten() {
+            if *b == bits {
+                return *sc;
+            }
+        }
+        let sc = sin_cos(arg);
+        self.slots[self.next] = Some((bits, sc));
+        self.next ^= 1;
+        sc
+    }
+}
+
 /// Further circles added to a [`Circle`]'s path, `sum_j r_j [sin(w_j t + p_j), cos(w_j t + p_j)]`
 /// with `terms[j] = [r_j, w_j, p_j]` for `j < len`: a path with several frequencies excites
 /// more directions of the estimates than one circle (`scenario_for(..., path="excite")`).
@@ -159,23 +186,16 @@ impl Trajectory {
         }
     }
 
-    /// [`Self::eval`] for several paths at one t: `cache` remembers the last angle and its
-    /// sine and cosine, so paths that move together (same omega and phase, as the points of
-    /// one rigid pattern) evaluate them once. The result is the same as [`Self::eval`]'s.
+    /// [`Self::eval`] with the sine and cosine of its angle from `memo` when it holds that
+    /// angle: paths that move together (same omega and phase, as the points of one rigid
+    /// pattern) evaluate them once, and a memo kept across evaluations serves RK4's second and
+    /// third stages (one time) and its last stage's time when it is the next step's first. The
+    /// result is the same as [`Self::eval`]'s.
     #[inline(always)]
-    pub fn eval_cached(&self, t: f64, cache: &mut Option<(u64, (f64, f64))>) -> Desired {
+    pub fn eval_cached(&self, t: f64, memo: &mut TrigMemo) -> Desired {
         match self {
             Trajectory::Circle(c) => {
-                let arg = c.omega * t + c.phase;
-                let sc = match *cache {
-                    Some((bits, sc)) if bits == arg.to_bits() => sc,
-                    _ => {
-                        let sc = sin_cos(arg);
-                        *cache = Some((arg.to_bits(), sc));
-                        sc
-                    }
-                };
-                let mut d = c.eval_sc(sc);
+                let mut d = c.eval_sc(memo.sin_cos(c.omega * t + c.phase));
                 c.harmonics.add(t, &mut d);
                 d
             }
@@ -213,9 +233,17 @@ mod tests {
             circle(300.0, 1.0, 0.5),
         ];
         for t in [0.0, 0.37, 5.0] {
-            let mut cache = None;
+            let mut memo = TrigMemo::default();
             for p in &paths {
-                assert_eq!(p.eval_cached(t, &mut cache), p.eval(t), "t = {t}");
+                assert_eq!(p.eval_cached(t, &mut memo), p.eval(t), "t = {t}");
+            }
+        }
+        // one memo across the times of RK4 steps (each time twice, then a third, then back):
+        // a hit only ever returns its own angle's value
+        let mut memo = TrigMemo::default();
+        for t in [0.0, 0.0005, 0.0005, 0.001, 0.001, 0.0015, 0.0005, 0.37, 0.0] {
+            for p in &paths {
+                assert_eq!(p.eval_cached(t, &mut memo), p.eval(t), "t = {t}");
             }
         }
     }
@@ -242,8 +270,8 @@ mod tests {
             let (p, m) = (c.eval(t + h), c.eval(t - h));
             assert!(((p.x - m.x) / (2.0 * h) - d.xd).norm() < 1e-6 * d.xd.norm().max(1.0));
             assert!(((p.xd - m.xd) / (2.0 * h) - d.xdd).norm() < 1e-6 * d.xdd.norm().max(1.0));
-            let mut cache = None;
-            assert_eq!(Trajectory::Circle(c).eval_cached(t, &mut cache), d);
+            let mut memo = TrigMemo::default();
+            assert_eq!(Trajectory::Circle(c).eval_cached(t, &mut memo), d);
             let plain = Circle {
                 harmonics: Harmonics::NONE,
                 ..c

@@ -11,7 +11,7 @@ use super::sizes::{DynSizes, Sizes};
 use super::workspace::Workspace;
 use super::Tracker;
 use crate::algebra::error::{Error, Result};
-use crate::algebra::trajectory::Trajectory;
+use crate::algebra::trajectory::{Trajectory, TrigMemo};
 
 impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
     /// A validated tracker. Field names in errors: `gains.*`, `bounds_field`, `trajectory[i]`,
@@ -191,6 +191,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             buf: self.sizes.buffer(),
             sizes: self.sizes,
             composite_gain: Vec::new(),
+            path_trig: TrigMemo::default(),
         }
     }
 }

@@ -11,6 +11,7 @@ use super::workspace::{carve, Bufs, Workspace};
 use super::{MultiEstimates, MultiMeasurement, Tracker};
 use crate::algebra::error::Cause;
 use crate::algebra::pinv;
+use crate::algebra::trajectory::TrigMemo;
 
 impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
     /// One evaluation of (13)/(36), its derivative (14), the control law (20)/(40) and the
@@ -92,10 +93,11 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             psi_jac,
             buf,
             composite_gain,
+            path_trig,
             ..
         } = ws;
         let mut b = carve(buf.as_mut(), dims);
-        self.errors_and_rates(meas, est, rws, cws, composite_gain, &mut b)?;
+        self.errors_and_rates(meas, est, rws, cws, composite_gain, path_trig, &mut b)?;
         let g = &self.gains;
 
         self.camera.jacobians(
@@ -163,6 +165,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
     /// `rho(t) diag(L_k, L_z)`, and the projection (24) is left to the composite adaptation's
     /// own (in P's metric, after the step).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn errors_and_rates(
         &self,
         meas: &MultiMeasurement,
@@ -170,6 +173,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         rws: &R::Ws,
         cws: &mut C::Ws,
         composite_gain: &[f64],
+        path_trig: &mut TrigMemo,
         b: &mut Bufs<'_>,
     ) -> std::result::Result<(), Cause> {
         let dims = self.dims();
@@ -177,9 +181,8 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         let m2 = 2 * m;
         let g = &self.gains;
         // desired paths, errors and the reference image velocity (9)-(10)
-        let mut trig = None;
         for (i, tr) in self.trajectories.iter().enumerate() {
-            let d = tr.eval_cached(meas.t, &mut trig);
+            let d = tr.eval_cached(meas.t, path_trig);
             for r in 0..2 {
                 let k = 2 * i + r;
                 b.x_d[k] = d.x[r];
@@ -279,10 +282,11 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             camera: cws,
             buf,
             composite_gain,
+            path_trig,
             ..
         } = ws;
         let mut b = carve(buf.as_mut(), dims);
-        self.errors_and_rates(meas, est, rws, cws, composite_gain, &mut b)
+        self.errors_and_rates(meas, est, rws, cws, composite_gain, path_trig, &mut b)
     }
 
     /// qd_r (13)/(36), its derivative qdd_r (14) and s, through A = Jhat Jhat', into `b`; with

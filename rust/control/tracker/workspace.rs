@@ -2,6 +2,8 @@
 
 use nalgebra::DMatrix;
 
+use crate::algebra::trajectory::TrigMemo;
+
 use super::seams::{CameraModel, RobotModel};
 use super::sizes::{DynSizes, Sizes};
 
@@ -20,6 +22,9 @@ pub struct Workspace<R: RobotModel, C: CameraModel<R>, S: Sizes> {
     /// (`(n_k + n_z)^2`, column-major), in place of `rho(t) diag(L_k, L_z)` in (22)-(23)/(42)-(43)
     /// (see [`crate::control::composite`]); empty, and never allocated, without it.
     pub(crate) composite_gain: Vec<f64>,
+    /// The desired paths' last sines and cosines, kept from one evaluation to the next
+    /// ([`TrigMemo`]: RK4's stages share their times).
+    pub(super) path_trig: TrigMemo,
 }
 
 /// The vectors of one evaluation, carved out of the flat buffer.

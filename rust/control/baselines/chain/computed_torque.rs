@@ -7,7 +7,7 @@ use super::dls::{gram, mat_vec, tr_mul};
 use super::jacobian::ImageJacobian;
 use crate::algebra::error::{Cause, Error, Result};
 use crate::algebra::pinv::{cholesky_in_place, cholesky_solve};
-use crate::algebra::trajectory::Trajectory;
+use crate::algebra::trajectory::{Trajectory, TrigMemo};
 use crate::control::sampled::{Command, Controller};
 use crate::control::tracker::{check_spd, MultiMeasurement};
 use crate::models::camera::vision::{FeaturePoint, PinholeCamera};
@@ -132,7 +132,7 @@ impl Controller for ChainComputedTorque {
         let c = &self.config;
         self.image.depths(m.q);
         self.image.evaluate(m.x, None, Some((m.qd, m.xdot)))?;
-        let mut cache = None;
+        let mut cache = TrigMemo::default();
         for (i, path) in c.trajectory.iter().enumerate() {
             let d = path.eval_cached(m.t, &mut cache);
             for k in 0..2 {

@@ -9,7 +9,7 @@ use super::jacobian::ImageJacobian;
 use crate::algebra::error::{Cause, Error, Result};
 use crate::algebra::filter::DifferenceFilter;
 use crate::algebra::pinv::{cholesky_in_place, cholesky_solve};
-use crate::algebra::trajectory::Trajectory;
+use crate::algebra::trajectory::{Trajectory, TrigMemo};
 use crate::control::sampled::{Command, Controller};
 use crate::control::tracker::{check_spd, MultiMeasurement};
 use crate::models::camera::vision::{FeaturePoint, PinholeCamera};
@@ -323,7 +323,7 @@ impl ChainIbvs {
         if matches!(c.depth, ChainDepth::FixedInitial) {
             self.latched = true;
         }
-        let mut cache = None;
+        let mut cache = TrigMemo::default();
         for (i, path) in c.trajectory.iter().enumerate() {
             let d = path.eval_cached(m.t, &mut cache);
             for k in 0..2 {
