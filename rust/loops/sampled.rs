@@ -94,24 +94,26 @@ pub struct SampledRecord {
     pub saturated: Vec<usize>,
 }
 
+/// One control instant's row of the sampled loop: the true state and image, the measurement
+/// the controller received, its command and the torque applied, and V (NaN when not computed).
+pub struct Row<'a> {
+    pub t: f64,
+    pub q: &'a [f64],
+    pub qd: &'a [f64],
+    pub x: &'a [f64],
+    pub xdot: &'a [f64],
+    pub z: &'a [f64],
+    pub meas: &'a MultiMeasurement<'a>,
+    pub cmd: &'a Command,
+    pub u: &'a [f64],
+    pub v: f64,
+}
+
 /// Where the sampled loop puts its rows: the record ([`SampledRecord`]) or a summary that
 /// keeps none.
 pub trait Rows {
     /// One control instant's row.
-    #[allow(clippy::too_many_arguments)]
-    fn push(
-        &mut self,
-        t: f64,
-        q: &[f64],
-        qd: &[f64],
-        x: &[f64],
-        xdot: &[f64],
-        z: &[f64],
-        meas: &MultiMeasurement,
-        cmd: &Command,
-        u: &[f64],
-        v: f64,
-    );
+    fn push(&mut self, row: &Row<'_>);
     /// Per joint: the control periods in which the command was clipped.
     fn saturated(&mut self) -> &mut [usize];
 }
@@ -125,23 +127,11 @@ struct SummaryRows {
 
 impl Rows for SummaryRows {
     #[inline]
-    fn push(
-        &mut self,
-        t: f64,
-        _q: &[f64],
-        _qd: &[f64],
-        x: &[f64],
-        _xdot: &[f64],
-        _z: &[f64],
-        _meas: &MultiMeasurement,
-        cmd: &Command,
-        u: &[f64],
-        _v: f64,
-    ) {
-        let d = x.chunks_exact(2).zip(cmd.x_d.chunks_exact(2));
+    fn push(&mut self, row: &Row<'_>) {
+        let d = row.x.chunks_exact(2).zip(row.cmd.x_d.chunks_exact(2));
         let e = Summary::worst_point(d.map(|(a, b)| (a[0] - b[0], a[1] - b[1])));
-        let umax = u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
-        self.summary.add(t, e, umax);
+        let umax = row.u.iter().fold(0.0f64, |a, v| a.max(v.abs()));
+        self.summary.add(row.t, e, umax);
     }
     fn saturated(&mut self) -> &mut [usize] {
         &mut self.saturated
@@ -544,7 +534,18 @@ impl<P: PlantModel> SampledSim<P> {
             if let Err(c) = row_finite(&x, &xdot, &cmd, has_v.then_some(v)) {
                 return Some(c.at(t));
             }
-            rec.push(t, plant.q(), plant.qd(), &x, &xdot, &z, &meas, &cmd, &u, v);
+            rec.push(&Row {
+                t,
+                q: plant.q(),
+                qd: plant.qd(),
+                x: &x,
+                xdot: &xdot,
+                z: &z,
+                meas: &meas,
+                cmd: &cmd,
+                u: &u,
+                v,
+            });
             if j == n_per {
                 break;
             }
@@ -655,19 +656,19 @@ impl SampledRecord {
 }
 
 impl Rows for SampledRecord {
-    fn push(
-        &mut self,
-        t: f64,
-        q: &[f64],
-        qd: &[f64],
-        x: &[f64],
-        xdot: &[f64],
-        z: &[f64],
-        meas: &MultiMeasurement,
-        cmd: &Command,
-        u: &[f64],
-        v: f64,
-    ) {
+    fn push(&mut self, row: &Row<'_>) {
+        let &Row {
+            t,
+            q,
+            qd,
+            x,
+            xdot,
+            z,
+            meas,
+            cmd,
+            u,
+            v,
+        } = row;
         let s: &[f64] = if cmd.has_s { &cmd.s } else { &[] };
         self.run.push(
             t,
