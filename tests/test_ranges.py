@@ -269,6 +269,23 @@ def test_a_huge_latency_is_refused_not_wrapped_to_an_ideal_camera(frames):
     refused(lambda: avservo.simulate(sc), "sampling.camera.latency")
 
 
+def test_a_latency_given_in_seconds_and_in_frames_must_agree():
+    """latency_frames used to win silently over a latency set in seconds (the run at one frame,
+    the repr showing 50 ms): two that disagree are refused by the seconds' field, naming both."""
+    sc = short(avservo.scenario("paper_realistic"), 0.02)
+    for cam in (avservo.CameraSensor, avservo.RenderedCamera):
+        sc.sampling.camera = cam(rate_hz=60.0, latency=0.05, latency_frames=1)
+        msg = refused(lambda: avservo.simulate(sc), "sampling.camera.latency")
+        assert "latency_frames = 1 is 0.0166667 s at 60 Hz" in msg and "got 0.05" in msg
+    # the same latency both ways, or the default seconds with frames, are one latency
+    for cam in (
+        avservo.CameraSensor(rate_hz=250.0, latency=0.004, latency_frames=1),
+        avservo.CameraSensor(rate_hz=30.0, latency_frames=2),
+    ):
+        sc.sampling.camera = cam
+        avservo.simulate(sc, check_stiffness=False)
+
+
 def test_62_frames_of_latency_are_62_frames():
     for rate in (30.0, 60.0, 250.0):
         sc = short(avservo.paper_scenario(), 0.01)

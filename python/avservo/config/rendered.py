@@ -16,7 +16,7 @@ import numpy as np
 from .. import _convert as cv
 from .. import ranges as rg
 from .._strict import strict
-from .timing import _timing
+from .timing import DEFAULT_LATENCY, _timing
 
 __all__ = ["DEFAULT_COLORS", "Marker", "RenderedCamera"]
 
@@ -98,10 +98,10 @@ def _hue_distance(a: float, b: float) -> float:
 @dataclass
 class RenderedCamera:
     """A camera whose pixels are detected in rendered images (see :mod:`avservo.vision`):
-    ``rate_hz`` frames per second, each delivered ``latency`` s after exposure
-    (``latency_frames``, if given, overrides it), the image velocity from successive
-    detections through a first-order low-pass at ``velocity_cutoff_hz``; markers ``marker``;
-    a point lost for more than ``max_lost_frames`` consecutive frames stops the run;
+    ``rate_hz`` frames per second, each delivered ``latency`` s after exposure (or
+    ``latency_frames`` frames; a latency given both ways must agree), the image velocity from
+    successive detections through a first-order low-pass at ``velocity_cutoff_hz``; markers
+    ``marker``; a point lost for more than ``max_lost_frames`` consecutive frames stops the run;
     ``image_size`` (width, height) px, None for the camera's default; the arm's links are
     grey capsules of ``arm_radius`` m (0: the arm is not drawn, so it occludes nothing);
     ``window``: once every point is found, render only a window around the last detections
@@ -113,7 +113,7 @@ class RenderedCamera:
     ``avservo.Sampling(camera=...)``."""
 
     rate_hz: float = 60.0
-    latency: float = 1.0 / 60.0
+    latency: float = DEFAULT_LATENCY
     latency_frames: float | None = None
     velocity_cutoff_hz: float = 15.0
     marker: Marker = field(default_factory=Marker)

@@ -39,7 +39,7 @@ import numpy as np
 from .. import _convert as cv
 from .. import ranges as rg
 from .._strict import strict
-from .timing import _cutoff, _timing
+from .timing import DEFAULT_LATENCY, _cutoff, _timing
 
 __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
 
@@ -48,11 +48,12 @@ __all__ = ["Actuators", "CameraSensor", "Encoders", "Sampling"]
 @dataclass
 class CameraSensor:
     """A camera at ``rate_hz`` frames per second, delivering each frame ``latency`` seconds
-    after exposure (``latency_frames`` frames, if given, overrides it), with Gaussian noise of
-    ``noise_px`` px per coordinate and quantisation to ``quantization_px`` (0: none)."""
+    after exposure (or ``latency_frames`` frames; a latency given both ways must agree), with
+    Gaussian noise of ``noise_px`` px per coordinate and quantisation to ``quantization_px``
+    (0: none)."""
 
     rate_hz: float = 60.0
-    latency: float = 1.0 / 60.0
+    latency: float = DEFAULT_LATENCY
     noise_px: float = 0.3
     quantization_px: float = 0.0
     velocity_cutoff_hz: float = 15.0

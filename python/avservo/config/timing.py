@@ -12,14 +12,17 @@ from .. import ranges as rg
 
 #: The most frames of latency a camera may have (the core's ring of frames in flight).
 MAX_LATENCY_FRAMES = 62
+#: The cameras' default latency (s): one frame at their default 60 frames/s.
+DEFAULT_LATENCY = 1.0 / 60.0
 
 
 def _timing(cam: Any, prefix: str) -> dict[str, Any]:
     """The timing of a camera (a CameraSensor or an avservo.RenderedCamera): rate, latency
     (``latency_frames`` / rate when given; ``latency`` is validated all the same, so that a
-    bad value is never accepted because another field wins), the velocity filter's cut-off."""
+    bad value is never accepted because another field wins, and refused when it is set to
+    another latency than ``latency_frames``'s), the velocity filter's cut-off."""
     rate = cv.scalar(cam.rate_hz, f"{prefix}.rate_hz", positive=True, within=rg.RATE)
-    lat = cv.scalar(cam.latency, f"{prefix}.latency", nonneg=True, within=rg.LATENCY)
+    lat = lat_s = cv.scalar(cam.latency, f"{prefix}.latency", nonneg=True, within=rg.LATENCY)
     field, frames = f"{prefix}.latency", lat * rate
     if cam.latency_frames is not None:
         field = f"{prefix}.latency_frames"
@@ -35,6 +38,16 @@ def _timing(cam: Any, prefix: str) -> dict[str, Any]:
             expected,
             cam.latency_frames if cam.latency_frames is not None else cam.latency,
             f"{frames:.6g} frames at {rate:g} Hz",
+        )
+    # a latency set in seconds as well as in frames (not the default) must be the same one
+    given = cam.latency_frames is not None and lat_s != DEFAULT_LATENCY
+    if given and not math.isclose(lat_s * rate, frames, rel_tol=1e-9, abs_tol=1e-12):
+        raise cv._fail(
+            f"{prefix}.latency",
+            f"the latency once: in seconds or in frames (latency_frames = {cam.latency_frames!r} "
+            f"is {lat:.6g} s at {rate:g} Hz; leave latency at its default, or set "
+            "latency_frames = None)",
+            cam.latency,
         )
     return {
         "rate_hz": rate,
