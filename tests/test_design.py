@@ -154,6 +154,27 @@ def test_scenario_for_refuses_what_it_cannot_do():
         avservo.scenario_for("ur5", "flange")
 
 
+def test_scenario_for_names_its_own_arguments():
+    """By the user's path: the point in the list, the keyword (not the internal fields they
+    lead to, nor an AttributeError)."""
+    arm = avservo.ur5()
+
+    def field(**kw):
+        with pytest.raises(avservo.ConfigError) as err:
+            avservo.scenario_for(arm, **kw)
+        return err.value.field, str(err.value)
+
+    f, msg = field(points=["flange", avservo.FeaturePoint("flang", (0.0, 0.0, 0.05))])
+    assert f == "points[1].link" and msg.startswith("invalid points[1].link: expected a link index")
+    f, msg = field(points="flange", sampling={"control_rate_hz": 1000.0})
+    assert f == "sampling" and "an avservo.Sampling" in msg
+    f, msg = field(points="flange", sampling={"control_rate_hz": 1000.0}, limits=True)
+    assert f == "sampling"
+    for e in (1.0, 2.0):
+        f, msg = field(points="flange", estimate_error=e)
+        assert f == "estimate_error" and "[0, 1)" in msg
+
+
 def test_default_posture_is_mid_range_or_well_conditioned():
     from avservo.design.posture import _Posture, default_posture
 

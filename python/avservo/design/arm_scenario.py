@@ -15,6 +15,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from .. import _convert as cv
 from .._errors import ConfigError
+from ..config.sampling import Sampling
 from ..config.scenario import Circle
 from ..models.limits import torque_limits
 from .gains import design_gains
@@ -192,6 +193,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
             "robot", "an avservo.SerialChain (e.g. avservo.ur5() or SerialChain.from_urdf(...))", robot
         )
     o = dict(overrides)
+    smp = o.get("sampling")
+    if smp is not None and not isinstance(smp, Sampling):
+        raise cv._fail("sampling", "None or an avservo.Sampling", smp)
     path = o.pop("path", "circle")
     if path not in ("circle", "excite"):
         raise cv._fail("path", "'circle' (the default) or 'excite' (the largest circle that fits)", path)
@@ -206,8 +210,13 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
             "points",
             f"at most {n // 2} feature points",
         )
-    for p in pts:  # names are checked here, with the chain's list of names
-        robot.resolve_point(p.link, p.offset)
+    for i, p in enumerate(pts):  # names are checked here, with the chain's list of names
+        try:
+            robot.resolve_point(p.link, p.offset)
+        except ConfigError as e:  # by the user's path: points[i].link
+            field = f"points[{i}].{e.field}" if e.field else f"points[{i}]"
+            msg = str(e).replace(f"invalid {e.field}:", f"invalid {field}:", 1)
+            raise ConfigError(msg, field, e.expected) from None
     limits = o.get("limits", False)
     if not isinstance(limits, (bool, np.bool_)):
         raise cv._fail("limits", "True or False", limits)
@@ -261,7 +270,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     sc.estimate.theta_d = o.get("theta_d", "zero")
     est = o.get("estimate")
     if est is None:
-        e = cv.scalar(o.get("estimate_error", 0.2), "estimate_error", nonneg=True)
+        e = _estimate_error(o)
         names = list(sc.info()["quantity_names"])
         rng = np.random.default_rng(int(seed))
         signs = rng.choice([-1.0, 1.0], size=max(len(names), 1))
@@ -280,9 +289,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         sc.estimate = est
     bounds = o.get("bounds")
     if bounds is None:
-        bounds = _bounds_around_truth(
-            sc, cv.scalar(o.get("estimate_error", 0.2), "estimate_error", nonneg=True)
-        )
+        bounds = _bounds_around_truth(sc, _estimate_error(o))
     sc.bounds = bounds
     if "redundancy" in o:
         sc.redundancy = o["redundancy"]
@@ -310,6 +317,15 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         sc.redundancy = design_redundancy(sc, Redundancy.rest_posture(sc.q0)) if n > 2 * m else Redundancy()
     sc.info()  # validates everything (ranks, bounds, gains) now, naming the field
     return sc
+
+
+def _estimate_error(o: dict[str, Any]) -> float:
+    """``estimate_error`` of :func:`scenario_for`: a relative error in [0, 1) (a length or
+    scale factor starts at v (1 +- e), which must stay positive)."""
+    e = cv.scalar(o.get("estimate_error", 0.2), "estimate_error", nonneg=True)
+    if not e < 1.0:
+        raise cv._fail("estimate_error", "a relative error in [0, 1): v starts at v (1 +- estimate_error)", e)
+    return e
 
 
 def _bounds_around_truth(sc: Any, e: float) -> Any:
