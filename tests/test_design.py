@@ -359,3 +359,24 @@ def test_the_image_error_s_linearised_roots_are_minus_the_designed_alpha(camera)
         assert lam_f == pytest.approx(gains_rules.SEPARATION * alpha, rel=1e-6)
     else:
         assert lam_f >= gains_rules.SEPARATION * alpha
+
+
+def test_a_refused_alpha_above_the_design_names_the_design_not_a_step_down():
+    """alpha = 100 behind 60 frames/s on the UR5: the refusal used to name a slower loop at 0.6 of
+    it, alpha = 60, which passed the check and tracked at 20-30 px; the design gives 2.3 1/s.
+    The refusal says so, and its fix, applied, passes the check and converges."""
+    arm = avservo.SerialChain.from_urdf(URDF / "ur5.urdf")
+    smp = avservo.Sampling(
+        control_rate_hz=1000.0, camera=avservo.CameraSensor(rate_hz=60.0, latency_frames=1)
+    )
+    sc = avservo.scenario_for(arm, ["tool0"], sampling=smp, duration=15.0)
+    designed = float(sc.gains.alpha)
+    sc.gains = avservo.design_gains(sc, alpha=100.0)
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.simulate(sc)
+    msg = str(err.value)
+    assert f"{100.0 / designed:.3g} times the {designed:.3g} 1/s the design gives" in msg, msg
+    assert "design_gains(sc, alpha=" not in msg
+    sc.gains = avservo.design_gains(sc)
+    res = avservo.simulate(sc)
+    assert res.summary()["final_error_px"] < 1.0

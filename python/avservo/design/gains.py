@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 from .. import _convert as cv
 from .._blas import single_threaded_blas
 from .._errors import ConfigError
+from . import messages
 from .adaptation import ADAPTATION, DYNAMICS, _Adaptation, composite_weight
 from .loop import _first_seconds, _own_run
 from .path import torque_at_start
@@ -417,3 +418,7 @@ def design_gains(
         "sampling",
         "a loop the design can stabilise",
     )
+
+
+# the camera's refusal names the design's alpha (design/messages.py cannot import this module)
+messages.DESIGN = design_gains

@@ -6,6 +6,7 @@ first steps gets (:func:`explain_divergence`), and the one of a loop that grew l
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -143,12 +144,40 @@ def _camera_cause(sc: Any, mode: LoopMode | None, early: DivergenceError | None 
     msg += (
         "sc.gains = avservo.design_gains(sc) designs gains for this loop (the image loop's "
         "bandwidth alpha within the camera's delay, the damping on the joints through gains.k_s "
-        "and the encoders, a token gains.kv); where they are designed already (the design checks "
-        "the nominal arm, this check the true one), a slower image loop: sc.gains = "
-        f"avservo.design_gains(sc, alpha={_SLOWER * alpha:.3g}); "
-        "simulate(sc, check_stiffness=False) runs anyway"
+        "and the encoders, a token gains.kv); "
     )
-    return msg
+    designed = _designed_alpha(sc)
+    if designed is not None and alpha > designed * (1.0 + 1e-9):
+        # a slower loop than the refused one could still be far above what the joints' damping
+        # carries (alpha = 60 where the design gives 2.3: 20-30 px on a UR5): name the design's
+        msg += (
+            f"alpha = {alpha:g} 1/s is {alpha / designed:.3g} times the {designed:.3g} 1/s the design "
+            "gives this loop; "
+        )
+    else:
+        msg += (
+            "where they are designed already (the design checks the nominal arm, this check the "
+            "true one), a slower image loop: sc.gains = "
+            f"avservo.design_gains(sc, alpha={_SLOWER * alpha:.3g}); "
+        )
+    return msg + "simulate(sc, check_stiffness=False) runs anyway"
+
+
+#: The gain design, :func:`avservo.design_gains`, set by ``design/gains.py`` (which sits above
+#: this module and imports it): the camera's refusal names the design's own alpha when the
+#: refused one is above it. None: that part of the message is left out.
+DESIGN: Callable[[Any], Any] | None = None
+
+
+def _designed_alpha(sc: Any) -> float | None:
+    """The image bandwidth :data:`DESIGN` gives ``sc`` (None if it is not set or fails: the
+    refusal stands without it)."""
+    if DESIGN is None:
+        return None
+    try:
+        return float(np.asarray(DESIGN(sc).alpha))
+    except Exception:  # noqa: BLE001 - a design that refuses (or fails) leaves the message as it was
+        return None
 
 
 #: The image bandwidth the refusal of designed gains suggests, per the refused alpha: one step of
