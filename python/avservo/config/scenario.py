@@ -554,7 +554,11 @@ class Scenario:
         if check_trajectory and len(traj) != m:
             raise cv._fail("trajectory", f"{m} avservo.Circle, one per feature point", f"{len(traj)} circles")
         if not isinstance(self.redundancy, Redundancy):
-            raise cv._fail("redundancy", "an avservo.Redundancy", self.redundancy)
+            raise cv._fail(
+                "redundancy",
+                "an avservo.Redundancy (avservo.Redundancy() for no null-space objective)",
+                self.redundancy,
+            )
         q0 = [0.0] * n if self.q0 is None else cv.vector(self.q0, n, "q0", within=rg.ANGLE)
         qd0 = [0.0] * n if self.qd0 is None else cv.vector(self.qd0, n, "qd0", within=rg.SPEED)
         return {
