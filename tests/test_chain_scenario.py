@@ -589,3 +589,11 @@ def test_relative_bounds_beside_explicit_ones_are_refused_not_ignored():
     sc = _short("paper-chain", 0.01)
     sc.bounds = {"min": sc.bounds.min, "max": sc.bounds.max}
     assert len(avservo.simulate(sc)) == 11
+
+
+def test_a_chains_repr_is_short_and_names_its_joints():
+    """A scenario printed its robot twice in full (about 10,000 characters for ur5-triangle)."""
+    sc = avservo.scenario("ur5-triangle")
+    r = repr(sc.robot)
+    assert r.startswith("SerialChain(name='ur5', 6 joints ['shoulder_pan',") and "frames ['flange']" in r
+    assert len(repr(sc)) < 3000

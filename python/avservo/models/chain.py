@@ -80,6 +80,13 @@ class SerialChain:
     #: Name of the base (root) link, used by :meth:`to_urdf`.
     base_link: str = "base_link"
 
+    def __repr__(self) -> str:
+        # the joints' and links' numbers (thousands of characters for a 6-joint arm, and a
+        # scenario prints its robot twice) are the fields' own reprs: sc.robot.joints[i]
+        frames = f", frames {sorted(self.frames)!r}" if self.frames else ""
+        names = [getattr(j, "name", "?") for j in self.joints]
+        return f"SerialChain(name={self.name!r}, {len(self.joints)} joints {names!r}{frames})"
+
     # ---------------------------------------------------------------- conversion
 
     @property
