@@ -426,6 +426,41 @@ def test_compare_a_users_urdf_designs_for_the_sampled_loop(monkeypatch, capsys):
     assert "| paper |" in out and "| ibvs |" in out
 
 
+def test_a_users_arm_behind_a_camera_sensor(tmp_path, capsys):
+    """--camera-rate HZ [--latency-frames K]: the scenario scenario_for gives behind that camera
+    (1 kHz control, 16-bit encoders), bit for bit; compare keeps its own control rate."""
+    urdf = str(avservo.data_path("ur5.urdf"))
+    own = ["--urdf", urdf, "--tip", "tool0", "--point", "tool0", "--duration", "0.2"]
+    assert (
+        cli.main(
+            [
+                "run",
+                *own,
+                "--camera-rate",
+                "30",
+                "--latency-frames",
+                "2",
+                "--no-figures",
+                "--out",
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
+    cam = avservo.CameraSensor(rate_hz=30.0, latency_frames=2.0)
+    smp = avservo.Sampling(control_rate_hz=1000.0, encoders=avservo.Encoders(), camera=cam)
+    chain = avservo.SerialChain.from_urdf(urdf, tip_link="tool0")
+    want = avservo.simulate(avservo.scenario_for(chain, ["tool0"], duration=0.2, sampling=smp))
+    with np.load(tmp_path / "ur5-scenario.npz") as z:
+        np.testing.assert_array_equal(z["x"], want.x)
+    capsys.readouterr()
+    # the options belong to the user's own arm, and the latency to the camera
+    assert cli.main(["run", *own, "--latency-frames", "2", "--no-figures"]) == 2
+    assert "--latency-frames: only with --camera-rate" in capsys.readouterr().err
+    assert cli.main(["run", "ur5", "--camera-rate", "60", "--no-figures"]) == 2
+    assert "--camera-rate: only with --urdf or --mjcf" in capsys.readouterr().err
+
+
 def test_run_a_users_mjcf(tmp_path, capsys):
     pytest.importorskip("mujoco")
     from avservo.plants.mujoco import mjcf_chain

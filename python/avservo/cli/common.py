@@ -46,6 +46,20 @@ def _finite_float(text: str) -> float:
     return value
 
 
+def _positive_float(text: str) -> float:
+    value = _finite_float(text)
+    if value <= 0:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}")
+    return value
+
+
+def _nonneg_float(text: str) -> float:
+    value = _finite_float(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}")
+    return value
+
+
 def _positive_int(text: str) -> int:
     try:
         value = int(text)
@@ -81,6 +95,9 @@ def resolve_name(name: str, names: Sequence[str], what: str = "scenario") -> str
 
 
 # ------------------------------------------------------------- options shared by the commands
+
+#: The control rate of ``--camera-rate`` (Hz), where the command does not set its own.
+CAMERA_CONTROL_RATE_HZ = 1000.0
 
 
 def _add_output(p: argparse.ArgumentParser, what: str) -> None:
@@ -161,6 +178,21 @@ def _add_robot_file(p: argparse.ArgumentParser) -> None:
         action="store_true",
         help="keep the torque within the model's effort limits (avservo.scenario_for(..., limits=True))",
     )
+    g.add_argument(
+        "--camera-rate",
+        type=_positive_float,
+        metavar="HZ",
+        help="behind a camera sensor of HZ frames/s (0.3 px of noise) in the sampled-data loop at 1 kHz "
+        "(compare: at its own rate) "
+        "with 16-bit encoders, the gains designed for it: avservo.Sampling(1000, "
+        "encoders=Encoders(), camera=CameraSensor(rate_hz=HZ, latency_frames=K))",
+    )
+    g.add_argument(
+        "--latency-frames",
+        type=_nonneg_float,
+        metavar="K",
+        help="with --camera-rate: the camera's latency in frames (default: 1)",
+    )
 
 
 def _scenario_for_file(args: argparse.Namespace, **overrides: Any) -> Any:
@@ -189,6 +221,19 @@ def _scenario_for_file(args: argparse.Namespace, **overrides: Any) -> Any:
         overrides["duration"] = args.duration
     if args.limits:
         overrides["limits"] = True
+    if args.camera_rate is not None:
+        rate = overrides.get(
+            "sampling", avservo.Sampling(control_rate_hz=CAMERA_CONTROL_RATE_HZ)
+        ).control_rate_hz
+        frames = 1.0 if args.latency_frames is None else args.latency_frames
+        camera = avservo.CameraSensor(rate_hz=args.camera_rate, latency_frames=frames)
+        overrides["sampling"] = avservo.Sampling(
+            control_rate_hz=rate, encoders=avservo.Encoders(), camera=camera
+        )
+    elif args.latency_frames is not None:
+        raise avservo.ConfigError(
+            "--latency-frames: only with --camera-rate", "latency_frames", "--camera-rate HZ"
+        )
     return avservo.scenario_for(robot, list(args.point), **overrides)
 
 
@@ -204,7 +249,14 @@ def _uses_file(args: argparse.Namespace) -> bool:
     if not own and args.name is None:
         raise ConfigError("expected NAME or --urdf/--mjcf FILE", "name", "NAME or --urdf/--mjcf")
     if not own:
-        extra = [o for o, v in (("--tip", args.tip), ("--point", args.point), ("--limits", args.limits)) if v]
+        given = (
+            ("--tip", args.tip),
+            ("--point", args.point),
+            ("--limits", args.limits),
+            ("--camera-rate", args.camera_rate is not None),
+            ("--latency-frames", args.latency_frames is not None),
+        )
+        extra = [o for o, v in given if v]
         if extra:
             raise ConfigError(
                 f"{', '.join(extra)}: only with --urdf or --mjcf", extra[0].lstrip("-"), "--urdf"
