@@ -4,6 +4,7 @@ the scenario of a robot file."""
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import difflib
 import math
 from collections.abc import Sequence
@@ -222,14 +223,11 @@ def _scenario_for_file(args: argparse.Namespace, **overrides: Any) -> Any:
     if args.limits:
         overrides["limits"] = True
     if args.camera_rate is not None:
-        rate = overrides.get(
-            "sampling", avservo.Sampling(control_rate_hz=CAMERA_CONTROL_RATE_HZ)
-        ).control_rate_hz
+        # the command's own loop (compare's rate), else 1 kHz, with the camera and encoders
+        base = overrides.get("sampling") or avservo.Sampling(control_rate_hz=CAMERA_CONTROL_RATE_HZ)
         frames = 1.0 if args.latency_frames is None else args.latency_frames
         camera = avservo.CameraSensor(rate_hz=args.camera_rate, latency_frames=frames)
-        overrides["sampling"] = avservo.Sampling(
-            control_rate_hz=rate, encoders=avservo.Encoders(), camera=camera
-        )
+        overrides["sampling"] = dataclasses.replace(base, encoders=avservo.Encoders(), camera=camera)
     elif args.latency_frames is not None:
         raise avservo.ConfigError(
             "--latency-frames: only with --camera-rate", "latency_frames", "--camera-rate HZ"

@@ -269,8 +269,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     )
     sc.estimate.theta_d = o.get("theta_d", "zero")
     est = o.get("estimate")
+    e = _estimate_error(o)
     if est is None:
-        e = _estimate_error(o)
         names = list(sc.info()["quantity_names"])
         rng = np.random.default_rng(int(seed))
         signs = rng.choice([-1.0, 1.0], size=max(len(names), 1))
@@ -289,7 +289,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         sc.estimate = est
     bounds = o.get("bounds")
     if bounds is None:
-        bounds = _bounds_around_truth(sc, _estimate_error(o))
+        bounds = _bounds_around_truth(sc, e)
     sc.bounds = bounds
     if "redundancy" in o:
         sc.redundancy = o["redundancy"]
