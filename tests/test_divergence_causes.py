@@ -4,6 +4,8 @@ of the closed loop that grew while the arm was well conditioned."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -29,18 +31,24 @@ def test_the_onset_is_where_the_final_blow_up_starts():
 
 
 def test_a_loop_mode_that_grows_late_is_named_with_its_joint():
-    """Random arm 63 (top-heavy) behind 60 frames/s: its wrist oscillates and the oscillation
-    grows from about 10 s, the image Jacobian staying well conditioned; the run diverges at
-    11.7 s with a non-finite state. The message names the growth, the wrist joint and the time
-    the speeds passed ten times their median, not a singular posture."""
-    arm = avservo.random_arm(63, variant="top-heavy")
-    sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=_behind_60_fps(), seed=63)
+    """`paper-chain` behind a 1000 frames/s camera and 16-bit encoders, with its designed gains:
+    the encoders' quantisation, integrated by the dynamic adaptation, drives a mode that grows
+    late (with 20-bit encoders the run converges); the run diverges at 18.6 s with a non-finite
+    state. The message names the growth, the joint and the time the speeds passed ten times
+    their median, not a singular posture."""
+    camera = avservo.CameraSensor(rate_hz=1000.0, latency=0.0, noise_px=0.0, velocity_cutoff_hz=math.inf)
+    sc = avservo.scenario("paper-chain")
+    sc.duration = 20.0
+    sc.sampling = avservo.Sampling(
+        control_rate_hz=1000.0, substeps=2, camera=camera, encoders=avservo.Encoders()
+    )
+    sc.gains = avservo.design_gains(sc)
     with pytest.raises(avservo.DivergenceError) as e:
         avservo.simulate(sc)
     msg = str(e.value)
-    assert "a mode of the closed loop grew" in msg and "'j6'" in msg, msg
+    assert "a mode of the closed loop grew" in msg and "'joint1'" in msg, msg
     assert "singular posture" not in msg
-    assert 10.0 < e.value.t < 13.0
+    assert 17.0 < e.value.t < 20.0
 
 
 def test_a_singular_posture_is_read_before_the_blow_up(monkeypatch):

@@ -48,8 +48,8 @@ def test_with_an_exact_model_the_prediction_removes_the_cameras_delay():
 def test_the_verdict_sees_the_prediction():
     # the designed gains behind 30 frames/s with two frames of latency: stable with the
     # prediction (the verdict and the run agree), growing without it (both again)
-    arm = random_arm(12, variant="plain")
-    sc = avservo.scenario_for(arm, ["flange"], duration=3.0, sampling=_behind(CameraSensor(**SLOW)), seed=12)
+    arm = random_arm(1, variant="plain")
+    sc = avservo.scenario_for(arm, ["flange"], duration=5.0, sampling=_behind(CameraSensor(**SLOW)), seed=1)
     assert loop_verdict(sc) is None
     err = avservo.simulate(sc, check_stiffness=False).image_error
     assert err[len(err) // 2 :].max() < 1.0

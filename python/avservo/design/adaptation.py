@@ -73,21 +73,32 @@ EXCITATION_SAMPLES = 40
 PROBE_L = 1e-12
 
 
-def _gravity_rates(pic: _Picture, omega2: float, nd: int) -> NDArray[np.float64]:
-    """L_d for the gravity directions (rule 5 of :func:`design_gains`): each parameter with a
-    gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` weighted by ``1 / (y_j' M^-1 y_j)`` and
-    scaled so that the gravity loop's squared frequency ``lambda_max(M^-1 Y_g L Y_g')`` is
-    ``omega2``. Zeros where the picture has no gravity regressor (then only the transient rule
-    applies)."""
+def _gravity_rates(pic: _Picture, omega2: float, nd: int, postures: Any = ()) -> NDArray[np.float64]:
+    """L_d for the gravity directions (rule 5 of :func:`design_gains`): each parameter whose
+    gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` is not zero (the directions that hold the arm
+    up at q0; the others are left to the transient's rule) is weighted by
+    ``1 / max_q (y_j' M^-1 y_j)`` over q0 and ``postures`` (the nominal path's), and all are
+    scaled so that the gravity loop's squared frequency ``lambda_max(M^-1 Y_g L Y_g')`` is at
+    most ``omega2`` at each of those postures. Read at q0 alone, a column that is small there
+    (a link near the vertical) took a weight that made that loop 8 to 14 times faster than
+    ``omega2`` at the postures the path passes through, and underdamped: three of the corpus's
+    late divergences (docs/loop-design.md). Zeros where the picture has no gravity regressor
+    (then only the transient rule applies)."""
     out = np.zeros(nd)
-    yg, mass = pic.gravity_columns, pic.mass
-    if yg is None or yg.shape[1] != nd:
+    if pic.gravity_columns is None or pic.gravity_columns.shape[1] != nd:
         return out
-    gg = np.einsum("ij,ij->j", yg, np.linalg.solve(mass, yg))
-    keep = gg > 1e-9 * max(float(gg.max()), 1e-300)
+    loops = [(pic.gravity_columns, pic.mass)]
+    if pic.gravity_loop is not None:
+        loops += [pic.gravity_loop(np.asarray(q, dtype=float)) for q in postures]
+    each = np.array([np.einsum("ij,ij->j", yg, np.linalg.solve(mass, yg)) for yg, mass in loops])
+    keep = each[0] > 1e-9 * max(float(each[0].max()), 1e-300)  # the columns that hold the arm at q0
+    gg = each.max(axis=0)
     if not keep.any():
         return out
-    w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yg[:, keep] / gg[keep]) @ yg[:, keep].T)).real.max())
+    w2 = max(
+        float(np.linalg.eigvals(np.linalg.solve(mass, (yg[:, keep] / gg[keep]) @ yg[:, keep].T)).real.max())
+        for yg, mass in loops
+    )
     out[keep] = omega2 / w2 / gg[keep]
     return out
 
@@ -96,12 +107,14 @@ def _rates_kz(out: Any) -> NDArray[np.float64]:
     return np.concatenate([out.theta_k_rate, out.theta_z_rate])
 
 
-def _kinematic_grams(sc: Any, pic: Any, gains: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+def _kinematic_grams(
+    sc: Any, pic: Any, gains: Any, path: Any = None
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The kinematic and depth laws' excitation along the nominal path (:func:`nominal_path`,
     the believed model following the desired path from q0, the controller at its initial
-    estimates and ``gains``): ``(grams, unit)``, ``grams[k] = B_k B_k'`` at the path's samples
-    and ``unit = max(|theta(0)|, 1e-3)^2`` (theta_k and theta_z stacked; the relative gains'
-    unit, :meth:`_Picture.gains`).
+    estimates and ``gains``; ``path`` its samples when already computed): ``(grams, unit)``,
+    ``grams[k] = B_k B_k'`` at the path's samples and ``unit = max(|theta(0)|, 1e-3)^2``
+    (theta_k and theta_z stacked; the relative gains' unit, :meth:`_Picture.gains`).
 
     With s = 0, (28) gives ``Zhat (dxdot + alpha dx) = W theta~`` (``W = [-Y_k, xdot Y_z]``), so
     with ``K_p = alpha K_v`` the laws (22), (23) (and (42), (43)) are the gradient estimator
@@ -114,7 +127,7 @@ def _kinematic_grams(sc: Any, pic: Any, gains: Any) -> tuple[NDArray[np.float64]
     # one would add the probe's own image error times its perturbation
     probe.gains = dataclasses.replace(gains, depth_velocity="desired")
     lp = _Loop(probe)
-    t, qs, qds, _ = nominal_path(sc, EXCITATION_SAMPLES, pic)
+    t, qs, qds, _ = nominal_path(sc, EXCITATION_SAMPLES, pic) if path is None else path
     shift = np.asarray(lp.measure(pic.q0, np.zeros(pic.n))[0], dtype=float) - np.ravel(sc.initial_image())
     th = [np.asarray(lp.ctl.estimates[k], dtype=float) for k in ("theta_d", "theta_k", "theta_z")]
     unit = np.concatenate([np.maximum(np.abs(v), 1e-3) ** 2 for v in th[1:]])
@@ -193,6 +206,11 @@ class _Adaptation:
             lz = min(lz, len(th[2]) * ENERGY_ERROR**2 / (2.0 * energy)) if len(th[2]) else lz
         # Y_d (n x n_d) as d u / d theta_d (u is linear in theta_d), at rest and half way
         nd = len(th[0])
+        # the nominal path at the alpha designed (never the scenario's previous gains'): the
+        # gravity rule's postures and the kinematic excitation's samples
+        follows = scenario.copy()
+        follows.gains = make(lam_f, al, PROBE_L, PROBE_L, PROBE_L)
+        path = nominal_path(follows, EXCITATION_SAMPLES, pic)
         g = np.zeros(nd)
         yd_half = np.empty((n, nd))
         for qq, xx, xxd, oo, keep in ((qd, x, xd, out0, False), (qd_half, xh, xdh, out, True)):
@@ -214,11 +232,12 @@ class _Adaptation:
             # per unit alpha kappa_s (the transient) and per unit kappa_s^2 (gravity), so that both
             # follow the rates when rule 6 shrinks them
             ld_t = (dynamics / w2) / g if w2 > 0 else np.ones(nd)
-            ld_g = _gravity_rates(pic, GRAVITY, nd)
+            ld_g = _gravity_rates(pic, GRAVITY, nd, path[1])
         else:
             ld_t = ld_g = np.zeros(0)
         al_k = al  # lk, lz were sized for this alpha
-        kin_grams, kin_unit = _kinematic_grams(scenario, pic, make(lam_f, al, PROBE_L, PROBE_L, PROBE_L))
+        probe = make(lam_f, al, PROBE_L, PROBE_L, PROBE_L)
+        kin_grams, kin_unit = _kinematic_grams(scenario, pic, probe, path)
         nk = len(th[1])
         self.lk, self.lz, self.ld_t, self.ld_g, self.nd = lk, lz, ld_t, ld_g, nd
         self.al_k, self.kin_grams, self.kin_unit, self.nk = al_k, kin_grams, kin_unit, nk

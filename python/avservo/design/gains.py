@@ -201,8 +201,9 @@ def design_gains(
        transient; the gravity directions (the columns of ``Y_d(q0, 0, 0, 0)``) get their own
        rate, :data:`GRAVITY` ``kappa_s^2`` (the loop ``s'' + kappa_s s' + omega^2 s``
        critically damped: the integral action that holds the arm up is as fast as the joint
-       damping allows), cut where the camera's noise mapped to the joints exceeds
-       :data:`NOISE_QD`.
+       damping allows) at q0 and at every posture of the nominal path, each weighted by the
+       largest ``y_j' M^-1 y_j`` it takes there (``_gravity_rates``), cut where the camera's
+       noise mapped to the joints exceeds :data:`NOISE_QD`.
     6. **Check.** The loop with the nominal model as the plant (a continuous-time scenario as
        the reference controller's zero-order hold) is checked as :func:`avservo.simulate` will
        check it (:func:`avservo.stiffness.stiffness`), and behind a camera or encoders, at its

@@ -9,7 +9,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -120,6 +120,12 @@ class _Picture:
     effort: NDArray[np.float64]
     theta_k0: NDArray[np.float64]
     theta_z0: NDArray[np.float64]
+    #: ``q -> (Y_d(q, 0, 0, 0), M(q))`` of the believed model at any posture (the gravity
+    #: columns and inertia ``gravity_columns`` and ``mass`` are at q0); None when the gravity
+    #: regressor is unknown
+    gravity_loop: Callable[[NDArray[np.float64]], tuple[NDArray[np.float64], NDArray[np.float64]]] | None = (
+        dataclasses.field(default=None, repr=False)
+    )
 
     @property
     def n(self) -> int:
@@ -158,11 +164,11 @@ def _picture(sc: Any) -> _Picture:
         friction = np.array([float(j.friction) for j in robot.joints])
         effort = np.array([math.inf if j.effort is None else float(j.effort) for j in robot.joints])
         names = list(robot.joint_names)
-        yg = None
+        keep: Any = None  # the gravity regressor's columns theta_d holds (None: unknown)
         if sc.base_parameters:
             base = robot.base_parameters()
             if list(base.names) == list(sc.info()["theta_d_names"]):
-                yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))[:, base.independent]
+                keep = base.independent
     else:
         # the paper's arm: its nominal model is the scenario's arm with the estimated lengths and
         # camera (the paper's scenario carries no other description of the dynamics, as a
@@ -189,10 +195,19 @@ def _picture(sc: Any) -> _Picture:
         friction = np.zeros(n)
         effort = np.full(n, math.inf)  # the paper's arm carries no actuator limits
         names = ["joint 1", "joint 2", "joint 3"]
-        yg = robot.dynamics_regressor(q0, np.zeros(n), np.zeros(n), np.zeros(n))
+        keep = slice(None)
     lp = _Loop(believed)
-    mass = np.asarray(lp.inertia(q0), dtype=float)
-    mass = 0.5 * (mass + mass.T)
+
+    def inertia(q: Any) -> NDArray[np.float64]:
+        m = np.asarray(lp.inertia(q), dtype=float)
+        return 0.5 * (m + m.T)
+
+    def gravity_loop(q: Any) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        z = np.zeros(n)
+        return np.asarray(robot.dynamics_regressor(q, z, z, z), dtype=float)[:, keep], inertia(q)
+
+    mass = inertia(q0)
+    yg = None if keep is None else gravity_loop(q0)[0]
     # Zhat^-1 Jhat: the believed model's image velocity per joint velocity (a chain's refuses a
     # point behind the camera; the paper's camera keeps its depth positive by its validation)
     if sc.is_chain:
@@ -205,6 +220,7 @@ def _picture(sc: Any) -> _Picture:
         gravity_columns=None if yg is None else np.asarray(yg, dtype=float), joint_names=names,
         believed=believed, start=start, chain=sc.is_chain, effort=effort,
         theta_k0=np.asarray(est["theta_k"], dtype=float), theta_z0=np.asarray(est["theta_z"], dtype=float),
+        gravity_loop=None if keep is None else gravity_loop,
     )  # fmt: skip
 
 
