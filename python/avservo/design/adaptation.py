@@ -208,8 +208,9 @@ class _Adaptation:
         nd = len(th[0])
         # the nominal path at the alpha designed (never the scenario's previous gains'): the
         # gravity rule's postures and the kinematic excitation's samples
+        probe = make(lam_f, al, PROBE_L, PROBE_L, PROBE_L)
         follows = scenario.copy()
-        follows.gains = make(lam_f, al, PROBE_L, PROBE_L, PROBE_L)
+        follows.gains = probe
         path = nominal_path(follows, EXCITATION_SAMPLES, pic)
         g = np.zeros(nd)
         yd_half = np.empty((n, nd))
@@ -236,7 +237,6 @@ class _Adaptation:
         else:
             ld_t = ld_g = np.zeros(0)
         al_k = al  # lk, lz were sized for this alpha
-        probe = make(lam_f, al, PROBE_L, PROBE_L, PROBE_L)
         kin_grams, kin_unit = _kinematic_grams(scenario, pic, probe, path)
         nk = len(th[1])
         self.lk, self.lz, self.ld_t, self.ld_g, self.nd = lk, lz, ld_t, ld_g, nd

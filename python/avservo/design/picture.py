@@ -217,7 +217,7 @@ def _picture(sc: Any) -> _Picture:
     est = lp.ctl.estimates
     return _Picture(
         q0=q0, mass=mass, p=p, friction=friction, gravity=np.asarray(robot.gravity(q0), dtype=float),
-        gravity_columns=None if yg is None else np.asarray(yg, dtype=float), joint_names=names,
+        gravity_columns=yg, joint_names=names,
         believed=believed, start=start, chain=sc.is_chain, effort=effort,
         theta_k0=np.asarray(est["theta_k"], dtype=float), theta_z0=np.asarray(est["theta_z"], dtype=float),
         gravity_loop=None if keep is None else gravity_loop,
