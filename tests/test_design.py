@@ -429,3 +429,27 @@ def test_arm_63_behind_60_frames_converges_with_gravity_weighted_along_its_path(
     sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=smp, seed=63)
     err = avservo.simulate(sc).image_error
     assert err[-1] < 1.0 and err[len(err) // 2 :].max() < 2.0
+
+
+_CAMERA_30 = dict(rate_hz=30.0, latency_frames=2, noise_px=0.5, velocity_cutoff_hz=8.0)
+
+
+@pytest.mark.parametrize("seed, variant", [(17, "damped"), (64, "plain")])
+def test_gravity_learnt_at_the_joint_damping_behind_30_frames(seed, variant):
+    """Rule 5 sizes gravity's adaptation for kappa_s behind every camera (the encoders read the
+    posture it holds), and rule 6 first lowers that damping where the loop grows. Behind the
+    corpus's 30 frames/s camera, sized for the camera's damping, arm 17 passed 2.3 px over the
+    second half (gravity learnt too slowly); sized for kappa_s with no fallback, the design of
+    arm 64 shrank alpha to 0.59 1/s and the run ended at 29 px. Both keep rule 3's alpha and
+    converge."""
+    smp = avservo.Sampling(
+        control_rate_hz=1000.0,
+        substeps=2,
+        camera=avservo.CameraSensor(**_CAMERA_30),
+        encoders=avservo.Encoders(),
+    )
+    arm = avservo.random_arm(seed, variant=variant)
+    sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=smp, seed=seed)
+    assert sc.gains.alpha == pytest.approx(4.0 * np.pi, rel=1e-12)  # rule 3 behind this camera
+    err = avservo.simulate(sc).image_error
+    assert err[-1] < 1.0 and err[len(err) // 2 :].max() < 2.0

@@ -24,6 +24,7 @@ __all__ = [
     "DYNAMICS",
     "ENERGY_ERROR",
     "GRAVITY",
+    "GRAVITY_FALLBACK",
     "KINEMATIC_FAST",
     "NOISE_QD",
     "SETTLE",
@@ -42,6 +43,9 @@ DYNAMICS = 0.5
 #: singular value is 3 px/rad, the uncut rate saturated the shoulder in a third of the periods).
 NOISE_QD = 0.005
 GRAVITY = 0.25
+#: Rule 6's first fallback: the damping gravity's adaptation is sized for, lowered by this
+#: factor a round (from kappa_s down to the damping the camera's frames allow the other laws).
+GRAVITY_FALLBACK = 0.5
 #: The relative error of the estimates the adaptation gains are scaled for (see design_gains),
 #: and the initial transient's length in 1 / alpha, after which the kinematic and depth gains
 #: ramp up, their loop's fastest mode along the path at most KINEMATIC_FAST alpha.
@@ -250,6 +254,10 @@ class _Adaptation:
         self.learn_alpha = learn_alpha
         #: rule 2's damping per alpha, which sizes L_d at that bandwidth
         self.separation = separation
+        #: the share of kappa_s gravity's adaptation is sized for (rule 6's first fallback
+        #: lowers it), and whether that is above the camera's bandwidth (set by :meth:`rates`)
+        self.gravity_share = 1.0
+        self.gravity_fast = False
 
     def rates(self, lf: float, a: float, kv: float) -> tuple[Any, Any, Any, Any]:
         """(l_k, l_z, l_d, ramp) at the damping rate lf, alpha a and image gain kv."""
@@ -264,7 +272,13 @@ class _Adaptation:
         ks_learn = (
             ks if math.isinf(self.learn_alpha) else min(ks, (1 - self.split) * self.separation * a_learn)
         )
-        ld_both = np.maximum(ld_t * a_learn * ks_learn, cut * ld_g * ks_learn * ks_learn)
+        # gravity acts on the joints' posture, which the encoders read at the loop's own rate:
+        # its loop is sized for the joint damping kappa_s, and while rule 6 finds a growing mode
+        # with it, for a damping GRAVITY_FALLBACK times its last each round, down to the damping
+        # the camera's frames allow (that of the other laws)
+        ks_g = max(ks_learn, self.gravity_share * ks)
+        self.gravity_fast = bool(ks_g > ks_learn and np.any(ld_g))
+        ld_both = np.maximum(ld_t * a_learn * ks_learn, cut * ld_g * ks_g * ks_g)
         ld = shrink["dyn"] * ld_both if nd else 1.0
         k = shrink["kin"] * a_learn / self.al_k
         # the ramp: once the image error has decayed by exp(-SETTLE) (at SETTLE / alpha), the

@@ -17,7 +17,7 @@ from .. import _convert as cv
 from .._blas import single_threaded_blas
 from .._errors import ConfigError
 from . import messages
-from .adaptation import ADAPTATION, DYNAMICS, _Adaptation, composite_weight
+from .adaptation import ADAPTATION, DYNAMICS, GRAVITY_FALLBACK, _Adaptation, composite_weight
 from .loop import _first_seconds, _own_run
 from .path import torque_at_start
 from .picture import _Picture, _picture
@@ -191,9 +191,10 @@ def design_gains(
        alpha by up to ``exp(2 SETTLE)``, so that the kinematic loop's fastest mode along the
        nominal path (the gradient estimator ``k_v L B B'`` of :func:`_kinematic_grams`) is
        :data:`KINEMATIC_FAST` alpha (with the image predicted, ``l_k``, ``l_z``, that mode and
-       ``L_d`` are sized for ``alpha_l = min(alpha, PHASE / tau)`` and the damping
-       ``min(kappa_s, (1 - split) separation alpha_l)``: the laws learn from the camera's frames,
-       whose delay and noise the prediction leaves in them). Behind a camera the depth law reads the
+       the transient's part of ``L_d`` are sized for ``alpha_l = min(alpha, PHASE / tau)`` and
+       the damping ``min(kappa_s, (1 - split) separation alpha_l)``: the laws learn from the
+       camera's frames, whose delay and noise the prediction leaves in them; gravity's part is
+       sized for ``kappa_s``, lowered by rule 6). Behind a camera the depth law reads the
        desired image
        velocity (:attr:`avservo.Gains.depth_velocity`). ``L_d`` is diagonal, each parameter
        weighted by ``1 / (y_j' M^-1 y_j)``, scaled so that the dynamic adaptation loop's squared
@@ -213,7 +214,10 @@ def design_gains(
        :data:`GAIN_MARGIN` times its gain, and the nominal loop's first seconds are run behind
        the camera's own noise, through the ramp and a second after, as the check before the
        run does (:data:`avservo.design.loop.FIRST_SECONDS`): while a fast mode grows or
-       that run diverges, the gains of the loop it lives in shrink: the ramp's rise by 0.36 when
+       that run diverges, gravity's adaptation is first sized for a damping
+       :data:`~avservo.design.adaptation.GRAVITY_FALLBACK` times lower, down to the camera's
+       (rule 5; these rounds counted apart), then the gains of the loop it lives in shrink:
+       the ramp's rise by 0.36 when
        only the ramped-up gains fail, ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
        and ``L_z`` by 0.6 for one of the kinematic or depth estimates, else ``alpha`` and
        ``Kv`` by 0.6 (and ``K_s`` too when the mode lives in the joints or the noise drives
@@ -347,7 +351,8 @@ def design_gains(
     # the block, growth and action of the previous round's mode (an action that did not slow a
     # mode by 2 % gives way to the next: the ramp's rise, the block's own gains, the image's)
     last: tuple[str, float, int] | None = None
-    for _ in range(ROUNDS):
+    rounds = fallbacks = 0
+    while rounds < ROUNDS:  # (the gravity fallback's rounds counted apart)
         kv = kv_scale * split * lam_f / img_rate
         *lkzd, ramp = adapt(lam_f, al, kv)
         # the loop at its start with the gains' ramp; learnt with the gains it ramps up to
@@ -379,6 +384,13 @@ def design_gains(
             if timing.rate is None:
                 return start.gains
             return dataclasses.replace(start.gains, composite=composite_weight(lkzd[0], timing.noise_px))
+        if ad.gravity_fast and fallbacks < ROUNDS:
+            # the first fallback: gravity's adaptation at a lower damping, down to the one the
+            # camera's frames allow (then the rounds below are those of that design alone)
+            ad.gravity_share *= GRAVITY_FALLBACK
+            last, fallbacks = None, fallbacks + 1
+            continue
+        rounds += 1
         actions = ["rise"] if ramp is not None and ramped else []  # only the gains the ramp rises to
         if block == "theta_d":  # the dynamic adaptation's own loop
             actions.append("dyn")
