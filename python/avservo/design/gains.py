@@ -214,9 +214,11 @@ def design_gains(
        :data:`GAIN_MARGIN` times its gain, and the nominal loop's first seconds are run behind
        the camera's own noise, through the ramp and a second after, as the check before the
        run does (:data:`avservo.design.loop.FIRST_SECONDS`): while a fast mode grows or
-       that run diverges, gravity's adaptation is first sized for a damping
-       :data:`~avservo.design.adaptation.GRAVITY_FALLBACK` times lower, down to the camera's
-       (rule 5; these rounds counted apart), then the gains of the loop it lives in shrink:
+       that run diverges, gravity's adaptation is sized for a damping
+       :data:`~avservo.design.adaptation.GRAVITY_FALLBACK` times lower while it is above the
+       camera's (rule 5; whatever block the mode is read in; these rounds counted apart, at most
+       :data:`ROUNDS`), else the gains of the loop it lives in shrink (a smaller alpha lowers
+       the camera's damping, so gravity can fall back again after):
        the ramp's rise by 0.36 when
        only the ramped-up gains fail, ``L_d`` by 0.36 for a mode of the dynamic estimates, ``L_k``
        and ``L_z`` by 0.6 for one of the kinematic or depth estimates, else ``alpha`` and
