@@ -434,14 +434,15 @@ def test_arm_63_behind_60_frames_converges_with_gravity_weighted_along_its_path(
 _CAMERA_30 = dict(rate_hz=30.0, latency_frames=2, noise_px=0.5, velocity_cutoff_hz=8.0)
 
 
-@pytest.mark.parametrize("seed, variant", [(17, "damped"), (64, "plain")])
+@pytest.mark.parametrize("seed, variant", [(17, "damped"), (64, "plain"), (80, "plain")])
 def test_gravity_learnt_at_the_joint_damping_behind_30_frames(seed, variant):
     """Rule 5 sizes gravity's adaptation for kappa_s behind every camera (the encoders read the
-    posture it holds), and rule 6 first lowers that damping where the loop grows. Behind the
-    corpus's 30 frames/s camera, sized for the camera's damping, arm 17 passed 2.3 px over the
-    second half (gravity learnt too slowly); sized for kappa_s with no fallback, the design of
-    arm 64 shrank alpha to 0.59 1/s and the run ended at 29 px. Both keep rule 3's alpha and
-    converge."""
+    posture it holds), and rule 6 first lowers that damping where the loop grows, halving it a
+    round. Behind the corpus's 30 frames/s camera, sized for the camera's damping, arm 17
+    passed 2.3 px over the second half (gravity learnt too slowly); sized for kappa_s with no
+    fallback, the design of arm 64 shrank alpha to 0.59 1/s and the run ended at 29 px; with a
+    single fallback straight to the camera's damping, arm 80 passed 2.1 px over the second
+    half. All three keep rule 3's alpha and converge."""
     smp = avservo.Sampling(
         control_rate_hz=1000.0,
         substeps=2,
