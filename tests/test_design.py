@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from scripts_dir import load
 
 import avservo
 from avservo import _core
@@ -423,15 +424,11 @@ def test_arm_63_behind_60_frames_converges_with_gravity_weighted_along_its_path(
     """The run of the test above behind the corpus's 60 frames/s camera: it had diverged at 11.7 s
     (a wrist oscillating with a growing amplitude); with gravity's weights read along the path it
     converges below 1 px, and below 2 px over the second half."""
-    camera = avservo.CameraSensor(rate_hz=60.0, latency_frames=1, noise_px=0.3, velocity_cutoff_hz=15.0)
-    smp = avservo.Sampling(control_rate_hz=1000.0, substeps=2, camera=camera, encoders=avservo.Encoders())
+    smp = load("loop_corpus").sampling("60 Hz, 1 frame, 0.3 px")
     arm = avservo.random_arm(63, variant="top-heavy")
     sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=smp, seed=63)
     err = avservo.simulate(sc).image_error
     assert err[-1] < 1.0 and err[len(err) // 2 :].max() < 2.0
-
-
-_CAMERA_30 = dict(rate_hz=30.0, latency_frames=2, noise_px=0.5, velocity_cutoff_hz=8.0)
 
 
 @pytest.mark.parametrize("seed, variant", [(17, "damped"), (64, "plain"), (80, "plain")])
@@ -443,12 +440,7 @@ def test_gravity_learnt_at_the_joint_damping_behind_30_frames(seed, variant):
     fallback, the design of arm 64 shrank alpha to 0.59 1/s and the run ended at 29 px; with a
     single fallback straight to the camera's damping, arm 80 passed 2.1 px over the second
     half. All three keep rule 3's alpha and converge."""
-    smp = avservo.Sampling(
-        control_rate_hz=1000.0,
-        substeps=2,
-        camera=avservo.CameraSensor(**_CAMERA_30),
-        encoders=avservo.Encoders(),
-    )
+    smp = load("loop_corpus").sampling("30 Hz, 2 frames, 0.5 px")
     arm = avservo.random_arm(seed, variant=variant)
     sc = avservo.scenario_for(arm, ["flange"], duration=20.0, sampling=smp, seed=seed)
     assert sc.gains.alpha == pytest.approx(4.0 * np.pi, rel=1e-12)  # rule 3 behind this camera

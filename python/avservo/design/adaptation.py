@@ -77,6 +77,12 @@ EXCITATION_SAMPLES = 40
 PROBE_L = 1e-12
 
 
+def _squared_frequency(mass: Any, y: Any, per: Any) -> float:
+    """``lambda_max(M^-1 Y diag(1 / per) Y')``: the squared frequency of the dynamic adaptation's
+    loop whose regressor columns ``Y`` are weighted by ``1 / per`` (rule 5)."""
+    return float(np.linalg.eigvals(np.linalg.solve(mass, (y / per) @ y.T)).real.max())
+
+
 def _gravity_rates(pic: _Picture, omega2: float, nd: int, postures: Any = ()) -> NDArray[np.float64]:
     """L_d for the gravity directions (rule 5 of :func:`design_gains`): each parameter whose
     gravity column ``y_j`` of ``Y_d(q0, 0, 0, 0)`` is not zero (the directions that hold the arm
@@ -99,10 +105,7 @@ def _gravity_rates(pic: _Picture, omega2: float, nd: int, postures: Any = ()) ->
     gg = each.max(axis=0)
     if not keep.any():
         return out
-    w2 = max(
-        float(np.linalg.eigvals(np.linalg.solve(mass, (yg[:, keep] / gg[keep]) @ yg[:, keep].T)).real.max())
-        for yg, mass in loops
-    )
+    w2 = max(_squared_frequency(mass, yg[:, keep], gg[keep]) for yg, mass in loops)
     out[keep] = omega2 / w2 / gg[keep]
     return out
 
@@ -233,7 +236,7 @@ class _Adaptation:
         # squared frequency lambda_max(M^-1 Y_d L_d Y_d') is dynamics alpha kappa_s
         if nd:
             g = np.maximum(g, 1e-2 * max(float(g.max()), 1e-300))
-            w2 = float(np.linalg.eigvals(np.linalg.solve(mass, (yd_half / g) @ yd_half.T)).real.max())
+            w2 = _squared_frequency(mass, yd_half, g)
             # per unit alpha kappa_s (the transient) and per unit kappa_s^2 (gravity), so that both
             # follow the rates when rule 6 shrinks them
             ld_t = (dynamics / w2) / g if w2 > 0 else np.ones(nd)
