@@ -16,7 +16,8 @@ By default the calls follow each other (warm caches); ``--rate 1000`` paces them
 absolute 1 kHz schedule (sleeping between calls, as a driver does), where each call starts
 with the caches that other work has used since the last one. The targets (issue 33): median
 <= 3 us (paper) / <= 6 us (ur5-triangle), p99.9 <= 20 us on a quiet machine; the load
-average is printed before and after, since a busy machine shows in the tail.
+average is printed before and after, since a busy machine shows in the tail, and so are the
+host's own stalls (:func:`stalls`): the longest call whose p99.9 the machine itself allows.
 """
 
 from __future__ import annotations
@@ -48,6 +49,28 @@ def load() -> str:
         return " ".join(f"{v:.2f}" for v in os.getloadavg())
     except OSError:
         return "?"
+
+
+def stalls(seconds: float = 2.0, gap_us: float = TARGET_P999_US) -> tuple[float, float]:
+    """The host's own stalls: how often (1/s) a tight loop that only reads the clock sees a gap
+    of more than ``gap_us`` between two readings, and the median such gap (us). On a virtual
+    machine these are the hypervisor's and the kernel's interruptions, whatever runs: a call of
+    d seconds meets one with probability about ``rate * d``, so once ``rate * d`` passes 0.1 %
+    the call's p99.9 is the stall's length, not the call's."""
+    import statistics
+    import time
+
+    clock = time.perf_counter_ns
+    limit = gap_us * 1e3
+    end = clock() + int(seconds * 1e9)
+    gaps = []
+    last = clock()
+    while last < end:
+        now = clock()
+        if now - last > limit:
+            gaps.append(now - last)
+        last = now
+    return len(gaps) / seconds, (statistics.median(gaps) / 1e3 if gaps else 0.0)
 
 
 def measure(name: str, method: str, calls: int, rate: float = 0.0) -> dict[str, float] | None:
@@ -138,6 +161,15 @@ def main() -> int:
     trees = [("this", here)] + ([("compare", args.compare)] if args.compare else [])
     print(f"machine: {machine()}")
     print(f"load average before: {load()}")
+    rate, gap = stalls()
+    if rate > 0:
+        print(
+            f"host stalls: {rate:.0f}/s of more than {TARGET_P999_US:g} us (median {gap:.0f} us), with "
+            f"nothing but the clock running: a call longer than {1e3 / rate:.1f} us meets one in "
+            f"more than 0.1 % of the calls, so its p99.9 is above {TARGET_P999_US:g} us on this machine"
+        )
+    else:
+        print(f"host stalls: none of more than {TARGET_P999_US:g} us in 2 s")
     pace = f"paced at {args.rate:g} Hz" if args.rate > 0 else "back to back"
     print(f"{args.calls} calls each, {pace}, latency in us (median / p99 / p99.9 / max)")
     for name in SCENARIOS:
