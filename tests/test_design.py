@@ -133,7 +133,7 @@ def test_scenario_for_is_seeded_and_every_piece_can_be_overridden(free_ur5):
         arm, ["flange"], q0, camera=cam, trajectory=[circle], gains=gains, uncertain=["intrinsics"],
         dt=5e-4, duration=3.0, name="mine", redundancy=avservo.Redundancy.joint_limits(),
     )  # fmt: skip
-    assert sc.q0 == q0 and sc.trajectory == [circle] and sc.gains is gains
+    assert sc.q0 == q0 and sc.trajectory == [circle] and sc.gains == gains
     np.testing.assert_array_equal(sc.camera.rotation, cam.rotation)
     np.testing.assert_array_equal(sc.camera.position, cam.position)
     assert sc.uncertain == ["intrinsics"] and sc.dt == 5e-4 and sc.duration == 3.0 and sc.name == "mine"
@@ -141,6 +141,24 @@ def test_scenario_for_is_seeded_and_every_piece_can_be_overridden(free_ur5):
     assert set(sc.estimate.initial) == {"alpha_x", "alpha_y", "u0", "v0"}
     d = avservo.scenario_for(arm, "flange", design={"safety": 0.1})
     assert d.gains.alpha < a.gains.alpha
+
+
+def test_scenario_for_owns_what_it_is_given(free_ur5):
+    """Editing a scenario (a sweep's perturbed link mass) reaches neither the arm, estimate or
+    gains it was built from nor another scenario built from them."""
+    arm = free_ur5()
+    mass = arm.links[2].mass
+    a = avservo.scenario_for(arm, ["flange"], duration=1.0)
+    b = avservo.scenario_for(arm, ["flange"], duration=1.0)
+    assert a.robot is not arm and a.robot is not b.robot
+    a.robot.links[2].mass *= 1.3
+    assert arm.links[2].mass == mass and b.robot.links[2].mass == mass
+    est, gains = copy.deepcopy(a.estimate), copy.deepcopy(a.gains)
+    c = avservo.scenario_for(arm, ["flange"], estimate=est, gains=gains, duration=1.0)
+    c.estimate.robot.links[1].mass *= 2.0
+    c.gains.kv *= 2.0
+    assert est.robot.links[1].mass == a.estimate.robot.links[1].mass
+    assert np.all(gains.kv == a.gains.kv)
 
 
 def test_scenario_for_refuses_what_it_cannot_do():

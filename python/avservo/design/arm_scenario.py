@@ -316,7 +316,9 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
     if "redundancy" not in o:
         sc.redundancy = design_redundancy(sc, Redundancy.rest_posture(sc.q0)) if n > 2 * m else Redundancy()
     sc.info()  # validates everything (ranks, bounds, gains) now, naming the field
-    return sc
+    # the scenario owns its parts: editing it (a sweep's perturbed link mass) never reaches the
+    # robot, estimate, sampling or gains the caller passed in, nor another scenario built from them
+    return sc.copy()
 
 
 def _estimate_error(o: dict[str, Any]) -> float:
