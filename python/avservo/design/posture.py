@@ -92,13 +92,13 @@ def _camera_for(
     up = _up(robot)
     r = np.array([robot.point(q0, p.link, p.offset) for p in points])
     centre = r.mean(axis=0)
+    base = robot.forward_kinematics(q0)[0][:3, 3]
+    radial = centre - base
+    radial -= (radial @ up) * up
+    if np.linalg.norm(radial) < 1e-6:
+        radial = np.array([1.0, 0.0, 0.0]) - up[0] * up
+    radial /= np.linalg.norm(radial)
     if direction is None:
-        base = robot.forward_kinematics(q0)[0][:3, 3]
-        radial = centre - base
-        radial -= (radial @ up) * up
-        if np.linalg.norm(radial) < 1e-6:
-            radial = np.array([1.0, 0.0, 0.0]) - up[0] * up
-        radial /= np.linalg.norm(radial)
         side = np.cross(up, radial)
         c30, s30 = math.cos(math.pi / 6), math.sin(math.pi / 6)
         horiz = c30 * radial + s30 * side
@@ -111,6 +111,8 @@ def _camera_for(
             )
         d = d / np.linalg.norm(d)
         if abs(d @ up) > 1 - 1e-9:
-            raise cv._fail("camera_direction", "a direction not parallel to gravity", direction)
+            # straight above (or below) the points: the image's up is the arm's radial direction
+            # (from its base to the points), gravity having no component across the view
+            up = radial
     w, h = cv.vector(size, 2, "image_size", positive=True)
     return PinholeCamera.look_at(centre + distance * d, centre, up, (alpha, alpha), (w / 2, h / 2))
