@@ -153,7 +153,7 @@ def _add_robot_file(p: argparse.ArgumentParser) -> None:
         "your own arm (instead of NAME)",
         "A URDF or MJCF file, the link (body) the chain ends at, and one --point per feature point "
         "(a link, joint or frame name: the point sits at its origin). avservo.scenario_for sets up "
-        "the camera, the path, estimates 20 %% off and gains designed for the loop that runs "
+        "the camera, the path, estimates 20 % off and gains designed for the loop that runs "
         "(docs/tutorial-own-arm.md).",
     )
     src = g.add_mutually_exclusive_group()
