@@ -192,6 +192,22 @@ def test_scenario_for_names_its_own_arguments():
     for e in (1.0, 2.0):
         f, msg = field(points="flange", estimate_error=e)
         assert f == "estimate_error" and "[0, 1)" in msg
+    f, msg = field(points="flange", uncertain="intrinsics")  # not split into its letters
+    assert f == "uncertain" and "a list of quantity or group names" in msg
+    f, msg = field(points="flange", camera={"position": [1.0, 2.0, 3.0]})
+    assert f == "camera" and "an avservo.PinholeCamera" in msg
+    act = avservo.Actuators(max_torque=[100.0] * 5)  # the run's refusal, before the design
+    f, msg = field(points="flange", sampling=avservo.Sampling(actuators=act))
+    assert f == "sampling.actuators.max_torque" and "one number or 6" in msg and "5 numbers" in msg
+
+
+def test_scenario_for_places_a_camera_straight_above_the_points():
+    """Looking along gravity the view's up is the arm's radial direction (gravity has none
+    across it), and the run tracks."""
+    sc = avservo.scenario_for(avservo.ur5(), ["flange"], camera_direction=(0.0, 0.0, 1.0), duration=5.0)
+    optical = sc.camera.rotation[2]  # the camera's z axis (rows: camera axes in the world)
+    np.testing.assert_allclose(optical, [0.0, 0.0, -1.0], atol=1e-12)
+    assert avservo.simulate(sc).image_error[-1] < 1.0
 
 
 def test_default_posture_is_mid_range_or_well_conditioned():

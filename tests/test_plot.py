@@ -153,6 +153,25 @@ def test_save_all_rejects_unknown_format(short, tmp_path):
         plot.save_all(short, tmp_path, fmt="docx")
 
 
+def test_save_all_names_what_it_refuses(short, tmp_path):
+    """The argument by name and the form it expects: not an AttributeError from a figure, nor
+    a FileExistsError from the file system."""
+    for kw, name in (
+        ({"res": "res", "out_dir": tmp_path}, "res"),
+        ({"res": short, "out_dir": 3}, "out_dir"),
+        ({"res": short, "out_dir": tmp_path, "fmt": 2}, "fmt"),
+        ({"res": short, "out_dir": tmp_path, "dpi": 0}, "dpi"),
+    ):
+        with pytest.raises(avservo.ConfigError) as err:
+            plot.save_all(**kw)
+        assert err.value.field == name
+    taken = tmp_path / "a_file.png"
+    taken.write_bytes(b"")
+    with pytest.raises(avservo.ConfigError, match="not an existing file") as err:
+        plot.save_all(short, taken)
+    assert err.value.field == "out_dir" and not matplotlib.pyplot.get_fignums()
+
+
 def test_import_avservo_does_not_import_matplotlib():
     code = "import sys, avservo, avservo.plot; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)

@@ -18,6 +18,7 @@ from .._errors import ConfigError
 from ..config.sampling import Sampling
 from ..config.scenario import Circle
 from ..models.limits import torque_limits
+from ..models.pinhole import PinholeCamera
 from .gains import design_gains
 from .null_space import design_redundancy
 from .path import _within_limits, _within_ranges, nominal_path
@@ -243,6 +244,12 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
             cv.scalar(o.get("alpha_px", 800.0), "alpha_px", positive=True),
             o.get("image_size", (640.0, 480.0)),
         )
+    if not isinstance(cam, PinholeCamera):
+        raise cv._fail(
+            "camera",
+            "None (placed for the points) or an avservo.PinholeCamera, e.g. PinholeCamera.look_at(...)",
+            cam,
+        )
     cam = copy.deepcopy(cam)
     x0 = cam.project(np.array([robot.point(q, p.link, p.offset) for p in pts]))
     traj = o.get("trajectory")
@@ -251,7 +258,11 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         err = cv.scalar(o.get("initial_error", 40.0), "initial_error", nonneg=True)
         om = cv.scalar(o.get("omega", 0.5), "omega")
         traj = [Circle([float(x[0] + err - rad), float(x[1])], rad, om, math.pi / 2) for x in x0]
-    uncertain = list(o.get("uncertain", ["point_offsets", "camera_position", "intrinsics"]))
+    uncertain = o.get("uncertain", ["point_offsets", "camera_position", "intrinsics"])
+    if isinstance(uncertain, str) or not isinstance(uncertain, (list, tuple)):
+        # (a string is not split into its letters: the Scenario's own rule, by this keyword)
+        raise cv._fail("uncertain", "a list of quantity or group names (str), e.g. ['intrinsics']", uncertain)
+    uncertain = list(uncertain)
     sc = Scenario(
         name=str(o.get("name", f"{robot.name or 'robot'}-scenario")),
         robot=robot,

@@ -77,7 +77,15 @@ def loop_timing(sc: Any, n: int) -> LoopTiming:
     period = 1.0 / float(core["control_rate_hz"])
     cam = core["camera"]
     enc = core["encoders"]
-    lim = np.broadcast_to(np.asarray(core["max_torque"], dtype=float), (n,)).copy()
+    lim = np.asarray(core["max_torque"], dtype=float).reshape(-1)
+    if lim.size not in (1, n):  # the run's own refusal, before the design reads the limits
+        raise cv._fail(
+            "sampling.actuators.max_torque",
+            f"one number or {n} (one per joint), each > 0 (inf for no limit)",
+            lim.tolist(),
+            f"{lim.size} numbers",
+        )
+    lim = np.broadcast_to(lim, (n,)).copy()
     return LoopTiming(
         period=period,
         plant_step=period / int(core["substeps"]),

@@ -33,9 +33,21 @@ def save_all(res: Any, out_dir: str | os.PathLike[str], fmt: str = "png", dpi: i
     ``out_dir`` is created if needed; each figure is closed after it is written. Returns
     name -> path of the file written.
     """
+    from .. import _convert as cv
+    from ..run.result import SimResult
+
+    if not isinstance(res, SimResult):
+        raise cv._fail("res", "an avservo.SimResult (what avservo.simulate returns)", res)
+    if not isinstance(out_dir, (str, os.PathLike)):
+        raise cv._fail("out_dir", "a directory path (created if needed)", out_dir)
+    if not isinstance(fmt, str):
+        raise cv._fail("fmt", "a figure format such as 'png', 'pdf' or 'svg'", fmt)
+    dpi = cv.scalar(dpi, "dpi", positive=True)
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise cv._fail("out_dir", "a directory path (created if needed), not an existing file", str(out))
     plt = _pyplot()
     fmt = fmt.lower().lstrip(".")
-    out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     written: dict[str, Path] = {}
     for name, draw in FIGURES.items():
