@@ -147,3 +147,16 @@ def test_a_controller_stepped_by_hand_with_the_frames_times_is_the_loops(name):
         ctl.step(0.0, res.q_meas[0], res.qd_meas[0], x, xdot, period)
     with pytest.raises(avservo.ConfigError, match="frame_time"):
         ctl.step_into(ctl.new_output(), 0.0, res.q_meas[0], res.qd_meas[0], x, xdot, period)
+    # a frame exposed after the step's time (the camera's clock ahead of the controller's) is
+    # refused on both call paths (arrays as the core reads them, a list it converts first),
+    # and the estimates stay as they were
+    before = {k: v.copy() for k, v in ctl.estimates.items()}
+    t = float(res.t[-1])
+    for q in (res.q_meas[-1], list(res.q_meas[-1])):
+        for call in (ctl.step, lambda *a, **k: ctl.step_into(ctl.new_output(), *a, **k)):
+            with pytest.raises(avservo.ConfigError, match="at most t") as err:
+                call(t, q, res.qd_meas[-1], x, xdot, period, frame_time=t + 0.5)
+            assert err.value.field == "frame_time"
+    for k, v in ctl.estimates.items():
+        np.testing.assert_array_equal(v, before[k])
+    ctl.step(t, res.q_meas[-1], res.qd_meas[-1], x, xdot, period, frame_time=t)  # zero latency: fine

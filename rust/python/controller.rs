@@ -88,6 +88,17 @@ fn emit<'py>(
     }
 }
 
+/// A frame's exposure time is at most the step's time `t` (a frame from the future, e.g. the
+/// camera's clock ahead of the controller's, is not read directly: the package refuses it
+/// naming `frame_time`).
+#[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(f <= t)` is also true for NaN, on purpose
+fn exposed_by(frame_time: Option<f64>, t: f64) -> PyResult<()> {
+    match frame_time {
+        Some(f) if !(f <= t) => Err(super::controller_call::unconverted("frame_time")),
+        _ => Ok(()),
+    }
+}
+
 impl PyController {
     /// Reads the measurement and dt, checks `out` if given, steps, and emits the outputs.
     #[allow(clippy::too_many_arguments)]
@@ -111,6 +122,7 @@ impl PyController {
         match &mut self.kind {
             Kind::Paper(s) => {
                 let m = paper_measurement(t, q, qd, x, xdot)?;
+                exposed_by(frame_time, m.t)?;
                 let dt = period(dt)?;
                 let dst = out.map(|o| OutArrays::borrow(py, o, &PAPER)).transpose()?;
                 s.step(&m.view(), dt, frame_time)
@@ -119,6 +131,7 @@ impl PyController {
             }
             Kind::Chain(c) => {
                 let t = c.read_measurement(t, q, qd, x, xdot)?;
+                exposed_by(frame_time, t)?;
                 let dt = period(dt)?;
                 let dst = out
                     .map(|o| OutArrays::borrow(py, o, &c.layout))

@@ -164,7 +164,8 @@ class AdaptiveController:
 
         Behind a camera (``scenario.sampling.camera``, with ``gains.image_prediction =
         "encoders"`` or ``gains.composite > 0``, what :func:`avservo.design_gains` sets there),
-        ``x`` is the camera's held frame, ``frame_time`` (s, required) the time it was exposed,
+        ``x`` is the camera's held frame, ``frame_time`` (s, required, at most ``t``: the
+        controller's clock) the time it was exposed,
         and ``xdot`` the camera's image-velocity estimate. The image prediction carries the
         frame to ``t`` by the estimated image Jacobian times the joints' motion since
         ``frame_time`` (from the ``q`` of earlier calls); the composite adaptation learns from
@@ -181,7 +182,7 @@ class AdaptiveController:
         except _core.Unconverted:
             pass
         args = (*self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True))
-        return ControlOutput(*self._inner.step(*args, self._frame_time(frame_time)))
+        return ControlOutput(*self._inner.step(*args, self._frame_time(frame_time, args[0])))
 
     def step_into(
         self,
@@ -213,7 +214,7 @@ class AdaptiveController:
         except _core.Unconverted:
             pass
         args = (*self._measurement(t, q, qd, x, xdot), cv.scalar(dt, "dt", positive=True))
-        self._inner.step_into(out, *args, self._frame_time(frame_time))
+        self._inner.step_into(out, *args, self._frame_time(frame_time, args[0]))
 
     @staticmethod
     def _no_frame_time() -> ConfigError:
@@ -224,8 +225,17 @@ class AdaptiveController:
             None,
         )
 
-    def _frame_time(self, frame_time: Any) -> float | None:
-        return None if not self._frames else cv.scalar(frame_time, "frame_time")
+    def _frame_time(self, frame_time: Any, t: float) -> float | None:
+        if not self._frames:
+            return None
+        ft = cv.scalar(frame_time, "frame_time")
+        if not ft <= t:  # exposed after the step's time: the two clocks disagree
+            raise cv._fail(
+                "frame_time",
+                f"the exposure time (s) of the frame x on the controller's clock, at most t = {t!r}",
+                ft,
+            )
+        return ft
 
     def new_output(self) -> ControlOutput:
         """A :class:`ControlOutput` of zeros with this controller's shapes, for
