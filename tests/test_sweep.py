@@ -402,6 +402,22 @@ def test_a_draw_out_of_range_names_the_run_and_the_field():
     assert run == int(np.nonzero(2.0 * (1 + d) <= 0)[0][0])
 
 
+def test_a_grid_of_whole_numbers_sets_an_integer_field():
+    """sampling.seed and sampling.substeps are integers: a grid's 1 and 2 (floats once
+    walked) set them as 1 and 2, bit for bit the runs a scenario with those ints gives."""
+    sc = avservo.scenario("paper_realistic")
+    sc.duration = 0.05
+    vary = {"sampling.seed": avservo.Grid([1, 2]), "sampling.substeps": avservo.Grid([2])}
+    t = avservo.sweep(sc, vary, as_frame=False)
+    for seed, final in zip(t["sampling.seed"], t["final_error_px"], strict=True):
+        one = sc.copy()
+        one.sampling.seed, one.sampling.substeps = int(seed), 2
+        assert avservo.simulate(one, check_stiffness=False).image_error[-1] == final
+    with pytest.raises(avservo.ConfigError, match="not an integer") as ei:
+        avservo.sweep(sc, {"sampling.seed": avservo.Grid([1.5])}, as_frame=False)
+    assert ei.value.field == "sampling.seed"
+
+
 # ----------------------------------------------------------------------------- progress
 
 

@@ -155,6 +155,13 @@ def _nominal(sc: Scenario, path: str) -> np.ndarray:
 def _apply(sc: Scenario, path: str, value: np.ndarray) -> None:
     obj, attr, idx = _resolve(sc, path)
     if idx is None:
+        now = getattr(obj, attr)
+        if np.ndim(value) == 0 and isinstance(now, (int, np.integer)) and not isinstance(now, bool):
+            # an integer field (sampling.seed, sampling.substeps) takes a whole value as an int;
+            # another value stays a float, which the field's own check refuses by name
+            v = float(value)
+            setattr(obj, attr, int(v) if v.is_integer() else v)
+            return
         setattr(obj, attr, float(value) if np.ndim(value) == 0 else [float(x) for x in value])
     else:
         vec = [float(x) for x in np.asarray(getattr(obj, attr), dtype=float)]
