@@ -297,6 +297,21 @@ def test_auto_tip_locks_prismatic_jaws():
     np.testing.assert_allclose(ch.frames["fr"][1][:3, 3], [0, 0, 0.45], atol=1e-15)
 
 
+def test_auto_tip_refuses_to_drop_the_joints_after_a_prismatic_axis():
+    """A linear axis (a torso lift) with revolute joints after it is not a jaw: the automatic
+    chain would end before it and lock them without a word. Refused, naming both fixes, each
+    of which works."""
+    body = link("s") + joint("lift", "a2", "s", "prismatic") + link("b1") + joint("r1", "s", "b1")
+    body += link("b2") + joint("r2", "b1", "b2")
+    with pytest.raises(ConfigError) as err:
+        SerialChain.from_urdf(arm(2, body))
+    msg = str(err.value)
+    assert err.value.field == "tip_link" and "'lift', a prismatic joint with 2 revolute joints after it" in msg
+    assert "locked={'lift': value}" in msg and "tip_link='a2'" in msg
+    assert SerialChain.from_urdf(arm(2, body), locked={"lift": 0.3}).joint_names == ["q1", "q2", "r1", "r2"]
+    assert SerialChain.from_urdf(arm(2, body), tip_link="a2").joint_names == ["q1", "q2"]
+
+
 def test_auto_tip_locks_revolute_fingers():
     """Two revolute fingers of two joints each after a 3-joint arm: an end effector, locked."""
     body = (

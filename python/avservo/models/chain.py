@@ -459,7 +459,9 @@ class SerialChain:
         - **The tip without ``tip_link``.** The chain follows fixed joints, joints named in
           ``locked`` and *candidate* joints: revolute or continuous joints that neither carry a
           ``<mimic>`` nor are mimicked by one (the coupled joints of a gripper's jaws). Prismatic,
-          planar and floating joints are never candidates, so a prismatic jaw is always locked.
+          planar and floating joints are never candidates, so a prismatic jaw is always locked;
+          one with revolute joints after it (a linear axis, a torso lift) is refused instead of
+          ending the chain before them, naming the fixes (``locked={name: value}``, ``tip_link``).
           From the root, the chain goes down while exactly one child branch holds candidate
           joints, and ends at a link where none does. Where several do, they are taken for an end
           effector (e.g. the revolute fingers of a gripper) and locked if each has fewer candidate

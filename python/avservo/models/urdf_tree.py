@@ -291,6 +291,8 @@ class _UrdfTree:
         while True:
             live = [jn for jn in self.children[ln] if follows(jn) and below(jn) > 0]
             if not live:
+                if n:  # (with none before it, the joint is refused as one of the chain's)
+                    self._no_joint_beyond(root, ln, n, locked)
                 return path
             if len(live) > 1:
                 if n > max(below(jn) for jn in live):
@@ -308,6 +310,29 @@ class _UrdfTree:
             path.append(jn)
             n += int(self._candidate(jn, locked))
             ln = self.joints[jn]["child"]
+
+    def _no_joint_beyond(self, root: str, end: str, n: int, locked: dict[str, float]) -> None:
+        """Refuses an automatic chain that would end at ``end`` before a prismatic (planar,
+        floating) joint with revolute joints after it (a linear axis, a torso lift): the
+        joints after it would be locked without a word."""
+        for jn in self.children[end]:
+            j = self.joints[jn]
+            if j["type"] in ("revolute", "continuous", "fixed") or jn in locked:
+                continue
+            stack, after = [j["child"]], 0
+            while stack:
+                for k in self.children[stack.pop()]:
+                    after += int(self._candidate(k, locked))
+                    stack.append(self.joints[k]["child"])
+            if after:
+                raise ConfigError(
+                    f"invalid tip_link: the chain from {root!r} ({n} joints) ends at link "
+                    f"{end!r}, before joint {jn!r}, a {j['type']} joint with {after} revolute joints "
+                    f"after it; avservo's chains are revolute: lock it (locked={{{jn!r}: value}}) to keep "
+                    f"the joints after it, or pass tip_link={end!r} to end the chain there",
+                    "tip_link",
+                    f"locked={{{jn!r}: value}} or tip_link={end!r}",
+                )
 
     def _first_movable_below(self, link: str) -> str | None:
         stack = [link]
