@@ -306,7 +306,9 @@ def test_auto_tip_refuses_to_drop_the_joints_after_a_prismatic_axis():
     with pytest.raises(ConfigError) as err:
         SerialChain.from_urdf(arm(2, body))
     msg = str(err.value)
-    assert err.value.field == "tip_link" and "'lift', a prismatic joint with 2 revolute joints after it" in msg
+    assert (
+        err.value.field == "tip_link" and "'lift', a prismatic joint with 2 revolute joints after it" in msg
+    )
     assert "locked={'lift': value}" in msg and "tip_link='a2'" in msg
     assert SerialChain.from_urdf(arm(2, body), locked={"lift": 0.3}).joint_names == ["q1", "q2", "r1", "r2"]
     assert SerialChain.from_urdf(arm(2, body), tip_link="a2").joint_names == ["q1", "q2"]

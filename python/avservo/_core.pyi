@@ -311,6 +311,8 @@ class LinearLoop:
         """``(n, len(theta_d), len(theta_k), len(theta_z))``."""
     def theta_z_bounds(self) -> tuple[_F64, _F64]:
         """The projection's box of theta_z (24)."""
+    def theta_d_bounds(self) -> tuple[_F64, _F64] | None:
+        """The box theta_d is kept in (``Scenario.theta_d_bounds``; inf where unbounded), or None."""
     def at(
         self, t: float, state: _F64, side: _F64, adapt: tuple[bool, bool, bool], sampled: bool
     ) -> dict[str, _F64]:

@@ -323,6 +323,10 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
         Some(o) => o.extract().unwrap_or_default(),
         None => String::new(),
     };
+    let theta_d_bounds = match opt_item(d, "theta_d_bounds") {
+        Some(v) if !v.is_none() => Some(f64_of(&v, "theta_d_bounds")?),
+        _ => None,
+    };
     let sc = ChainScenario {
         name,
         robot,
@@ -336,6 +340,7 @@ pub(super) fn scenario_of(d: &Bound<'_, PyAny>) -> R<(ChainScenario, Option<PyNu
         trajectory,
         redundancy,
         max_null_speed,
+        theta_d_bounds,
         q0: vec_of(&item(d, "q0", f)?, "q0", Some(n))?,
         qd0: vec_of(&item(d, "qd0", f)?, "qd0", Some(n))?,
         dt: f64_of(&item(d, "dt", f)?, "dt")?,
@@ -429,6 +434,7 @@ pub(super) fn scenario_py(py: Python<'_>, s: &ChainScenario) -> PyResult<Py<PyAn
         r.set_item("max_speed", v)?;
     }
     d.set_item("redundancy", r)?;
+    d.set_item("theta_d_bounds", s.theta_d_bounds)?;
     d.set_item("q0", PyArray1::from_slice(py, &s.q0))?;
     d.set_item("qd0", PyArray1::from_slice(py, &s.qd0))?;
     d.set_item("dt", s.dt)?;

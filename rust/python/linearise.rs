@@ -141,6 +141,19 @@ impl PyLinearLoop {
         (vector(py, lo), vector(py, hi))
     }
 
+    /// The box theta_d is kept in (`Scenario.theta_d_bounds`), `(min, max)` (infinite where
+    /// unbounded), or None.
+    fn theta_d_bounds(&self, py: Python<'_>) -> Option<(Py<PyAny>, Py<PyAny>)> {
+        let b = self.with(
+            |l| l.tracker.bounds_d.clone(),
+            |l| l.tracker.bounds_d.clone(),
+        )?;
+        Some((
+            vector(py, b.min.as_slice().to_vec()),
+            vector(py, b.max.as_slice().to_vec()),
+        ))
+    }
+
     /// The loop linearised at `state` and time `t` (`crate::loops::linearise::Loop::linearise`): a
     /// dict of `a`, `jc` (and with `sampled` `jp`, `jm`, `g`) and the values `f0`, `u0`, `rates0`,
     /// `x0`, `xdot0` at the state.

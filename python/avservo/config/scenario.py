@@ -152,7 +152,7 @@ _COPYABLE = "a value that can be copied (a number, a list, an array or an avserv
 
 #: Fields that apply to one kind of robot only (they must be None for the other).
 _PAPER_ONLY = ("theta_z_bounds",)
-_CHAIN_ONLY = ("points", "uncertain", "bounds", "redundancy")
+_CHAIN_ONLY = ("points", "uncertain", "bounds", "redundancy", "theta_d_bounds")
 _ROBOT_FORM = (
     "an avservo.Anthropomorphic3 (the paper's arm) or an avservo.SerialChain (any chain, e.g. avservo.ur5())"
 )
@@ -189,6 +189,14 @@ class Scenario:
     identifiable base parameters), ``gains`` an :class:`avservo.ChainGains`, ``bounds`` an
     :class:`avservo.ChainBounds`, ``trajectory`` one :class:`avservo.Circle` per point,
     ``redundancy`` the null-space objective. ``q0``, ``qd0`` None are zeros.
+    ``theta_d_bounds`` None (the paper's laws) or a relative width rho > 0: theta_d_hat is kept
+    in the box of the base parameters of every chain whose standard inertial parameters lie
+    within rho of the estimate's robot's (each parameter within ``rho (|K| |theta_nominal|)_i``
+    of the nominal chain's, K the base map), by the projection (24) applied to (41); rho = 1
+    says "every mass, first moment and inertia within 100 % of the model's" and holds
+    theta_d(0) = 0. It stops the drift that measurement noise (the encoders' quantisation)
+    drives along the directions the path does not excite (docs/loop-design.md); it needs a
+    diagonal ``gains.l_d``.
 
     The fields left None at construction get the defaults of the robot's kind. Both kinds run
     with RK4 at ``dt`` (s) up to ``duration`` (s), recording every step; ``sampling`` an
@@ -216,6 +224,7 @@ class Scenario:
     base_parameters: bool = True
     bounds: Any = None
     redundancy: Any = None
+    theta_d_bounds: Any = None
 
     def __post_init__(self) -> None:
         if isinstance(self.robot, SerialChain):
@@ -573,6 +582,9 @@ class Scenario:
             "bounds": bounds.to_core(),
             "trajectory": [c._to_core(f"trajectory[{i}]") for i, c in enumerate(traj)],
             "redundancy": self.redundancy.to_core(est.robot, n),
+            "theta_d_bounds": None
+            if self.theta_d_bounds is None
+            else cv.scalar(self.theta_d_bounds, "theta_d_bounds", positive=True, within=rg.PARAMETER),
             "q0": q0,
             "qd0": qd0,
             "dt": cv.scalar(self.dt, "dt", positive=True, within=rg.TIME),
@@ -600,6 +612,7 @@ class Scenario:
                 for c in d["trajectory"]
             ],
             redundancy=Redundancy.from_core(d.get("redundancy")),
+            theta_d_bounds=None if d.get("theta_d_bounds") is None else float(d["theta_d_bounds"]),
             q0=[float(v) for v in d["q0"]],
             qd0=[float(v) for v in d["qd0"]],
             dt=float(d["dt"]),

@@ -35,7 +35,7 @@ SCENARIO_FOR_KEYS = (
     "name", "camera", "camera_distance", "camera_direction", "alpha_px", "image_size", "trajectory",
     "radius", "omega", "initial_error", "uncertain", "estimate", "estimate_error", "seed", "bounds",
     "gains", "design", "redundancy", "qd0", "dt", "duration", "sampling", "base_parameters",
-    "theta_d", "limits", "path",
+    "theta_d", "theta_d_bounds", "limits", "path",
 )  # fmt: skip
 
 #: ``scenario_for(..., path="excite")``: the default circle as large as the image allows (its
@@ -150,7 +150,8 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
       arm's conditioning allow (:data:`EXCITE_SHARE`, :data:`EXCITE_CONDITIONING`), which
       excites more directions of the estimates (docs/loop-design.md);
     - ``uncertain`` = ["point_offsets", "camera_position", "intrinsics"] and the dynamics
-      (``theta_d`` = "zero", ``base_parameters`` = True);
+      (``theta_d`` = "zero", ``base_parameters`` = True, ``theta_d_bounds`` = None: see
+      :class:`avservo.Scenario`);
     - ``estimate`` (a :class:`avservo.ChainEstimate`), else the plant's chain, camera and points
       as the nominal model with every uncertain quantity off by ``estimate_error`` = 0.2 in a
       random direction (``seed`` = 0): a length, scale factor or principal point coordinate v
@@ -271,6 +272,7 @@ def scenario_for(robot: Any, points: Any, q0: ArrayLike | None = None, **overrid
         estimate=ChainEstimate(copy.deepcopy(robot), copy.deepcopy(cam), copy.deepcopy(pts)),
         uncertain=uncertain,
         base_parameters=o.get("base_parameters", True),
+        theta_d_bounds=o.get("theta_d_bounds"),
         trajectory=traj,
         q0=[float(v) for v in q],
         qd0=o.get("qd0"),

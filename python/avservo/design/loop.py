@@ -38,6 +38,7 @@ class _Loop:
     x0: NDArray[np.float64]
     adapt: tuple[bool, bool, bool] = (True, True, True)
     tz_bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+    td_bounds: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
 
     def __init__(self, sc: Any, controller: str = "paper", core: Any = None) -> None:
         self.scenario = sc
@@ -46,16 +47,19 @@ class _Loop:
         self._from_core(controller, core)
 
     def bound_side(self, s: NDArray[np.float64]) -> NDArray[np.float64]:
-        """+1 for a theta_z component on its lower bound, -1 on its upper one, else 0."""
+        """+1 for a theta_z (or, with ``Scenario.theta_d_bounds``, theta_d) component on its
+        lower bound, -1 on its upper one, else 0."""
         side = np.zeros(len(s))
-        if self.tz_bounds is None:
-            return side
-        lo, hi = self.tz_bounds
-        k = len(s) - len(lo)
-        tz = s[k:]
-        tol = 1e-9 * np.maximum(1.0, np.abs(tz))
-        side[k:][tz <= lo + tol] = 1.0
-        side[k:][tz >= hi - tol] = -1.0
+        boxes = []
+        if self.tz_bounds is not None:
+            boxes.append((len(s) - len(self.tz_bounds[0]), self.tz_bounds))
+        if self.td_bounds is not None:
+            boxes.append((2 * self.n, self.td_bounds))
+        for k, (lo, hi) in boxes:
+            th = s[k : k + len(lo)]
+            tol = 1e-9 * np.maximum(1.0, np.abs(th))
+            side[k : k + len(lo)][th <= lo + tol] = 1.0
+            side[k : k + len(lo)][th >= hi - tol] = -1.0
         return side
 
     def split(self, s: NDArray[np.float64]) -> tuple[Any, Any, list[NDArray[np.float64]]]:
@@ -85,6 +89,8 @@ class _Loop:
         self.x0 = np.asarray(self._core_loop.x0(), dtype=float)
         lo, hi = self._core_loop.theta_z_bounds()
         self.tz_bounds = (np.asarray(lo, dtype=float), np.asarray(hi, dtype=float))
+        box_d = self._core_loop.theta_d_bounds()
+        self.td_bounds = None if box_d is None else tuple(np.asarray(v, dtype=float) for v in box_d)
         self.adapt = _ADAPT[controller]
 
     def core_dict(self, **changes: Any) -> dict[str, Any]:

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .._errors import ConfigError, DivergenceError
-from .loop import _ADAPT, PILOT_STEPS, _first_seconds
+from .loop import _ADAPT, PILOT_STEPS, _first_seconds, _Loop
 from .loop_model import LoopMode
 
 __all__ = ["explain_divergence", "explain_growth", "refuse_early_divergence"]
@@ -90,7 +90,42 @@ def explain_growth(error: DivergenceError, scenario: Any) -> None:
         f"{peak:.3g} rad/s by t = {t[-1]:.4g} s, fastest at joint {joint!r}; the check "
         "before the run analyses the loop's start only"
     )
+    drift = _theta_d_drift(error, scenario, k)
+    if drift:
+        note += "; " + drift
     add_note(error, note)
+
+
+def _theta_d_drift(error: DivergenceError, scenario: Any, k: int) -> str | None:
+    """What to add when a chain's dynamic estimates had left, at the blow-up's onset (sample
+    ``k``), the box ``Scenario.theta_d_bounds = 1`` would keep them in: they drifted (the
+    noise walks them along the directions the path does not excite), and the box stops it
+    (docs/loop-design.md). None when the box is set already, does not apply, or holds them."""
+    if not getattr(scenario, "is_chain", False) or getattr(scenario, "theta_d_bounds", None) is not None:
+        return None
+    partial = error.partial
+    get = partial.get if isinstance(partial, dict) else lambda key: getattr(partial, key, None)
+    td = get("theta_d")
+    if td is None:
+        return None
+    boxed = scenario.copy()
+    boxed.theta_d_bounds = 1.0
+    try:
+        lo, hi = _Loop(boxed).td_bounds
+    except (ConfigError, TypeError, ValueError):  # the box does not hold theta_d(0), say
+        return None
+    th = np.asarray(td, dtype=float).reshape(len(np.asarray(get("t"))), -1)[k]
+    half = 0.5 * (hi - lo)
+    with np.errstate(invalid="ignore"):
+        away = np.where(np.isfinite(half), np.abs(th - 0.5 * (hi + lo)) / half, 0.0)
+    out = int(np.count_nonzero(away > 1.0))
+    if not out:
+        return None
+    return (
+        f"the dynamic estimates theta_d had drifted out of the box of plausible values ({out} of "
+        f"{len(th)} parameters, up to {away.max():.3g} times its half-width from the nominal's): "
+        "sc.theta_d_bounds = 1.0 keeps them in it"
+    )
 
 
 def refuse_early_divergence(error: DivergenceError, scenario: Any, report: Any) -> None:

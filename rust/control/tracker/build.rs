@@ -138,11 +138,46 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
             trajectories,
             redundancy,
             custom,
+            bounds_d: None,
             max_null_speed: f64::INFINITY,
             sizes,
             diagonal,
             diag,
         })
+    }
+
+    /// The tracker with theta_d_hat kept in the box `[min, max]` (`field` names it in errors):
+    /// the projection (24) on (21)/(41), which never moves the estimate away from a truth inside
+    /// the box in the metric of `L_d^-1`, so the Lyapunov function (26)/(46) keeps its
+    /// derivative (the parameter drift that measurement noise drives along the unexcited
+    /// directions stops at the box). Needs a diagonal `L_d` (the projection is componentwise)
+    /// and a box around the initial estimate, checked by the caller.
+    #[allow(clippy::neg_cmp_op_on_partial_ord)] // `!(min <= max)` is also true for NaN, on purpose
+    pub fn with_theta_d_bounds(mut self, b: Bounds, field: &str) -> Result<Self> {
+        let nd = self.robot.n_theta_d();
+        if b.min.len() != nd || b.max.len() != nd {
+            return Err(Error::config(
+                field,
+                format!("a box of {nd} dynamic parameters"),
+                b.min.len(),
+            ));
+        }
+        if let Some(i) = (0..nd).find(|&i| !(b.min[i] <= b.max[i])) {
+            return Err(Error::config(
+                field,
+                format!("min <= max for every parameter (theta_d[{i}])"),
+                format!("[{}, {}]", b.min[i], b.max[i]),
+            ));
+        }
+        if !self.diagonal[0] {
+            return Err(Error::config(
+                "gains.l_d",
+                format!("a diagonal L_d with {field} (the projection keeps each parameter in its interval)"),
+                "a non-diagonal L_d",
+            ));
+        }
+        self.bounds_d = Some(b);
+        Ok(self)
     }
 
     /// The tracker with the null-space speed limited to `v` rad/s (`saturate_null_space`);

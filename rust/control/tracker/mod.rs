@@ -75,6 +75,10 @@ pub struct Tracker<R: RobotModel, C: CameraModel<R>, S: Sizes> {
     pub camera: C,
     pub gains: Gains,
     pub bounds: Bounds,
+    /// The box theta_d_hat is kept in (the projection (24) applied to theta_d, its rate zeroed
+    /// where it sits on a bound and pushes out), or None: unbounded, the paper's (21)/(41). Set
+    /// through [`Tracker::with_theta_d_bounds`].
+    pub bounds_d: Option<Bounds>,
     /// One desired path per feature point.
     pub trajectories: Vec<Trajectory>,
     pub redundancy: Redundancy,
@@ -101,6 +105,7 @@ where
             camera: self.camera.clone(),
             gains: self.gains.clone(),
             bounds: self.bounds.clone(),
+            bounds_d: self.bounds_d.clone(),
             trajectories: self.trajectories.clone(),
             redundancy: self.redundancy.clone(),
             custom: self.custom.clone(),
@@ -129,6 +134,7 @@ where
             && self.camera == other.camera
             && self.gains == other.gains
             && self.bounds == other.bounds
+            && self.bounds_d == other.bounds_d
             && self.trajectories == other.trajectories
             && self.redundancy == other.redundancy
             && self.max_null_speed == other.max_null_speed
@@ -148,6 +154,7 @@ where
             .field("camera", &self.camera)
             .field("gains", &self.gains)
             .field("bounds", &self.bounds)
+            .field("bounds_d", &self.bounds_d)
             .field("trajectories", &self.trajectories)
             .field("redundancy", &self.redundancy)
             .field("custom", &self.custom.is_some())

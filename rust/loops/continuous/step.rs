@@ -280,6 +280,9 @@ where
         r?;
         let l = self.layout;
         self.tracker.bounds.clip(&mut x[l.tz()]);
+        if let Some(box_d) = &self.tracker.bounds_d {
+            box_d.clip(&mut x[l.td()]);
+        }
         l.check_finite(x)
     }
 

@@ -312,6 +312,20 @@ impl ChainScenario {
             .iter()
             .map(|c| Trajectory::Circle(*c))
             .collect();
+        let box_d = match self.theta_d_bounds {
+            None => None,
+            Some(rho) => {
+                let b = theta_d_box(&e.robot, &dyn_params, rho)?;
+                if !b.contains(td0.as_slice()) {
+                    return Err(Error::config(
+                        "theta_d_bounds",
+                        "a relative width whose box holds the initial estimate theta_d(0) (rho >= 1 holds theta_d = 0)",
+                        rho,
+                    ));
+                }
+                Some(b)
+            }
+        };
         let tracker = MultiTracker::for_chain(
             e.robot.clone(),
             vision,
@@ -323,6 +337,10 @@ impl ChainScenario {
             dyn_params,
         )?
         .with_max_null_speed(self.max_null_speed.unwrap_or(f64::INFINITY))?;
+        let tracker = match box_d {
+            None => tracker,
+            Some(b) => tracker.with_theta_d_bounds(b, "theta_d_bounds")?,
+        };
         let plant = ChainPlant {
             chain: self.robot.clone(),
             camera: self.camera.clone(),
@@ -346,4 +364,87 @@ impl ChainScenario {
         )?;
         Ok((sim, init))
     }
+}
+
+/// The box of [`ChainScenario::theta_d_bounds`]: around the nominal chain's dynamic parameters
+/// (`theta_b = K theta`, or the standard ones `theta`), half-widths `rho |K| s`, with `s` the
+/// size of each standard parameter from its own link: the mass `m`, a first moment `m L` (`L`
+/// the link's reach: its centre of mass's distance from the joint plus the next joint's), an
+/// entry of the inertia about the joint `J = max(I_xx, I_yy, I_zz, m L^2)`, the armature and
+/// friction as given. Every parameter of the nominal lies within its size (an inertia's
+/// products are at most its largest moment), so rho >= 1 holds theta_d = 0; one the nominal
+/// chain gives no size (a half-width at most 1e-12 of the largest: zero but for the base map's
+/// round-off, e.g. a joint without friction) is unbounded.
+fn theta_d_box(robot: &SerialChain, dyn_params: &DynParams, rho: f64) -> Result<Bounds> {
+    if !(rho.is_finite() && rho > 0.0) {
+        return Err(Error::config(
+            "theta_d_bounds",
+            "None or a relative width > 0 (1: every inertial parameter within its link's size)",
+            rho,
+        ));
+    }
+    let th = robot.parameters();
+    let n = robot.dof();
+    let mut size = vec![0.0; th.len()];
+    for (i, l) in robot.links.iter().enumerate() {
+        let p = &l.0;
+        let m = p[0].abs();
+        let c = if m > 0.0 {
+            (p[1] * p[1] + p[2] * p[2] + p[3] * p[3]).sqrt() / m
+        } else {
+            0.0
+        };
+        let next = robot
+            .joints
+            .get(i + 1)
+            .map_or(0.0, |j| j.origin.translation.vector.norm());
+        let reach = c + next;
+        let j = p[4]
+            .abs()
+            .max(p[6].abs())
+            .max(p[9].abs())
+            .max(m * reach * reach);
+        let s = &mut size[10 * i..10 * i + 10];
+        s[0] = m;
+        s[1..4].fill(m * reach);
+        s[4..10].fill(j);
+    }
+    for (i, jt) in robot.joints.iter().enumerate() {
+        size[10 * n + i] = jt.armature.abs();
+        size[11 * n + i] = jt.friction.abs();
+    }
+    let (centre, half): (Vec<f64>, Vec<f64>) = match dyn_params {
+        DynParams::Standard => (th.clone(), size.iter().map(|v| rho * v).collect()),
+        DynParams::Base(b) => {
+            let centre = b.project(&th);
+            let half = (0..b.k.nrows())
+                .map(|i| {
+                    rho * (0..b.k.ncols())
+                        .map(|j| (b.k[(i, j)] * size[j]).abs())
+                        .sum::<f64>()
+                })
+                .collect();
+            (centre.as_slice().to_vec(), half)
+        }
+    };
+    // a half-width at the base map's round-off (a parameter the model gives no size: a zero
+    // product of inertia, an offset along the axis) is no size
+    let floor = 1e-12 * half.iter().fold(0.0f64, |a, h| a.max(*h));
+    let wide = |c: f64, h: f64, side: f64| {
+        if h > floor {
+            c + side * h
+        } else {
+            side * f64::INFINITY
+        }
+    };
+    Ok(Bounds {
+        min: DVector::from_iterator(
+            centre.len(),
+            centre.iter().zip(&half).map(|(c, h)| wide(*c, *h, -1.0)),
+        ),
+        max: DVector::from_iterator(
+            centre.len(),
+            centre.iter().zip(&half).map(|(c, h)| wide(*c, *h, 1.0)),
+        ),
+    })
 }

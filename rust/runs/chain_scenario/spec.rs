@@ -116,6 +116,12 @@ pub struct ChainScenario {
     pub base_parameters: bool,
     pub gains: ChainGains,
     pub bounds: BoundsSpec,
+    /// The box theta_d_hat is kept in, as its relative width rho: every dynamic parameter
+    /// within `rho (|K| |theta_nominal|)_i` of the nominal chain's (its standard parameters
+    /// `theta_nominal` mapped by the base map K, or K = I), the base parameters of the chains
+    /// whose every standard parameter lies within rho of the estimate's robot's; a parameter to
+    /// which the nominal chain gives no size is left unbounded. None: no box, the paper's laws.
+    pub theta_d_bounds: Option<f64>,
     pub trajectory: Vec<Circle>,
     pub redundancy: Redundancy,
     /// The null-space speed limit (rad/s) of the controller
