@@ -402,6 +402,19 @@ def test_a_draw_out_of_range_names_the_run_and_the_field():
     assert run == int(np.nonzero(2.0 * (1 + d) <= 0)[0][0])
 
 
+def test_a_relative_draw_of_a_zero_is_refused_not_ignored():
+    """nominal * (1 + d) of a field that is 0 leaves it at 0 in every run: refused by name,
+    naming the modes that vary it."""
+    sc = avservo.scenario("ur5-triangle")
+    sc.duration = 0.05
+    sc.qd0 = [0.0] * 6
+    with pytest.raises(avservo.ConfigError, match="mode='offset'") as ei:
+        avservo.sweep(sc, {"qd0": avservo.Uniform(-0.1, 0.1)}, samples=2)
+    assert ei.value.field == "vary['qd0']"
+    t = avservo.sweep(sc, {"qd0": avservo.Uniform(-0.01, 0.01, mode="offset")}, samples=2, as_frame=False)
+    assert np.all(np.asarray(t["qd0[0]"]) != 0.0)
+
+
 def test_a_grid_of_whole_numbers_sets_an_integer_field():
     """sampling.seed and sampling.substeps are integers: a grid's 1 and 2 (floats once
     walked) set them as 1 and 2, bit for bit the runs a scenario with those ints gives."""

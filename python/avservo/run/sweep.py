@@ -233,6 +233,14 @@ def sweep(
         if not isinstance(spec, (Uniform, Normal, Grid)):
             raise cv._fail(f"vary[{path!r}]", "an avservo.Uniform, Normal or Grid", spec)
     nominal = {p: _nominal(base, p) for p in vary}
+    for p, spec in vary.items():  # nominal * (1 + d) of zeros would vary nothing, silently
+        if spec.mode == "relative" and np.all(np.atleast_1d(nominal[p]) == 0.0):
+            raise cv._fail(
+                f"vary[{p!r}]",
+                "mode='offset' (nominal + d) or 'value' (d) for a field whose nominal value is 0 "
+                "(mode='relative', nominal * (1 + d), would leave it at 0)",
+                f"{p} = 0 with mode='relative'",
+            )
     seen: dict[str, str] = {}
     for p in vary:  # "robot.link_lengths" and "robot.link_lengths[2]" would set one field twice
         for c in _columns(p, nominal[p]):
