@@ -144,3 +144,19 @@ def test_controller_rejects_bad_measurements():
     with pytest.raises(avservo.DivergenceError, match="rank"):
         ctl.evaluate(0.0, [0.0, 0.0, 0.0], [0, 0, 0], [0.0, 0.0], [0.0, 0.0],
                      [0.0] * 10, [0.0] * 6, [1.5, 0.4, 0.4])  # fmt: skip
+
+
+def test_a_known_point_offset_that_differs_is_named_as_the_quantity_to_declare():
+    """A point at a frame's origin moved in the plant only: the offset is compared in its link's
+    frame, so the message names the quantity to declare (``point0.z``) and that frame, and says
+    that the group ``point_offsets`` covers only the components the nominal model gives a
+    nonzero value (it is declared here)."""
+    ur5 = avservo.SerialChain.from_urdf(avservo.data_path("ur5.urdf"))
+    sc = avservo.scenario_for(ur5, ["tool0"], uncertain=["point_offsets"], duration=0.1)
+    sc.points[0].offset = [0.0, 0.02, 0.0]  # tool0's y is the wrist link's z
+    with pytest.raises(avservo.ConfigError) as err:
+        avservo.simulate(sc)
+    msg = str(err.value)
+    assert err.value.field == "estimate"
+    assert "got point0.z (points[0]'s offset along axis 2 of link 5's frame): plant -0.02" in msg
+    assert "by name" in msg and "'point_offsets' covers only" in msg

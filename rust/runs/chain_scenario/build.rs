@@ -93,11 +93,16 @@ pub(super) fn model_matches_plant(sc: &ChainScenario, unc: &[Quantity]) -> Resul
             );
         }
         for k in 0..3 {
+            // (the offsets compared are in the point's link frame, where a frame name resolves)
             check(
                 known(Quantity::Offset { point: i, axis: k }),
                 a.offset[k],
                 b.offset[k],
-                format!("points[{i}].offset[{k}]"),
+                format!(
+                    "point{i}.{} (points[{i}]'s offset along axis {k} of link {}'s frame)",
+                    ["x", "y", "z"][k],
+                    b.link
+                ),
             );
         }
     }
@@ -105,7 +110,7 @@ pub(super) fn model_matches_plant(sc: &ChainScenario, unc: &[Quantity]) -> Resul
         None => Ok(()),
         Some(what) => Err(Error::config(
             "estimate",
-            "a nominal model equal to the plant in every quantity not declared uncertain (else V (46) is no Lyapunov function of the run); declare it in `uncertain` to adapt it",
+            "a nominal model equal to the plant in every quantity not declared uncertain (else V (46) is no Lyapunov function of the run); declare it in `uncertain` by name to adapt it (a group such as 'point_offsets' covers only the components the nominal model gives a nonzero value)",
             what,
         )),
     }
