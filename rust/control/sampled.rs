@@ -421,7 +421,7 @@ impl<R: RobotModel, C: CameraSide<R>, S: Sizes> Controller for AdaptiveSampled<R
         if a.dynamics {
             euler(&mut self.theta_d, ws.rate_d());
             if let Some(box_d) = &self.tracker.bounds_d {
-                box_d.clip(&mut self.theta_d);
+                box_d.clip_out_of_line(&mut self.theta_d);
             }
         }
         let (rk, rz) = match self.predictor {

@@ -152,7 +152,7 @@ impl<R: RobotModel, C: CameraModel<R>, S: Sizes> Tracker<R, C, S> {
         }
         mat_vec(&g.l_d, b.scratch_d, b.rate_d, self.diag_of(0));
         if let Some(box_d) = &self.bounds_d {
-            box_d.project(est.theta_d, b.rate_d); // (24) on theta_d
+            box_d.project_out_of_line(est.theta_d, b.rate_d); // (24) on theta_d
         }
         if !all_finite(b.u) {
             return Err(Cause::NotFinite("the controller's torque u"));

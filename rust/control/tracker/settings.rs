@@ -251,6 +251,21 @@ impl Bounds {
         }
     }
 
+    /// [`Self::project`] out of line (an optional box, off the hot path when absent: kept out
+    /// of the inlined vector field).
+    #[cold]
+    #[inline(never)]
+    pub fn project_out_of_line(&self, theta: &[f64], rate: &mut [f64]) {
+        self.project(theta, rate);
+    }
+
+    /// [`Self::clip`] out of line (see [`Self::project_out_of_line`]).
+    #[cold]
+    #[inline(never)]
+    pub fn clip_out_of_line(&self, theta: &mut [f64]) {
+        self.clip(theta);
+    }
+
     /// Clips theta into the box.
     #[inline]
     pub fn clip(&self, theta: &mut [f64]) {

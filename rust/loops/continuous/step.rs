@@ -281,7 +281,7 @@ where
         let l = self.layout;
         self.tracker.bounds.clip(&mut x[l.tz()]);
         if let Some(box_d) = &self.tracker.bounds_d {
-            box_d.clip(&mut x[l.td()]);
+            box_d.clip_out_of_line(&mut x[l.td()]);
         }
         l.check_finite(x)
     }
