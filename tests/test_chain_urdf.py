@@ -988,3 +988,40 @@ def test_reading_a_long_chain_takes_time_linear_in_its_links():
 
     small, large = min(seconds(300) for _ in range(2)), min(seconds(2400) for _ in range(2))
     assert large < 8 * small * 2.0, f"300 links: {small:.3f} s, 2400 links: {large:.3f} s"
+
+
+def test_to_core_converts_a_chain_once_until_a_number_changes(monkeypatch):
+    """The chain's methods call the core with ``to_core()`` at every call: a chain whose numbers
+    are those of its last conversion gets a copy of it, and any edit (an attribute set, an
+    array changed in place, a list for an array) converts again, with the same result as a
+    fresh chain's."""
+    arm = SerialChain.from_urdf(avservo.data_path("ur5.urdf"))
+    calls = []
+    convert = SerialChain._converted
+    monkeypatch.setattr(SerialChain, "_converted", lambda self: calls.append(1) or convert(self))
+
+    def same(a, b):
+        assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+    first = arm.to_core()
+    again = arm.to_core()
+    assert len(calls) == 1
+    same(first, again)
+    again["inertia"][2][0] = -1.0  # a copy: editing it reaches neither the chain nor the memo
+    assert arm.to_core()["inertia"][2][0] == first["inertia"][2][0] and len(calls) == 1
+    fresh = SerialChain.from_urdf(avservo.data_path("ur5.urdf"))
+    for edit in (
+        lambda c: setattr(c.links[2], "mass", c.links[2].mass * 1.3),
+        lambda c: c.links[2].com.__setitem__(0, c.links[2].com[0] + 0.01),
+        lambda c: setattr(c.joints[1], "origin_xyz", list(c.joints[1].origin_xyz)),
+        lambda c: setattr(c.joints[4], "friction", 0.25),
+    ):
+        before = len(calls)
+        edit(arm)
+        edit(fresh)
+        d = arm.to_core()
+        assert len(calls) == before + 1
+        same(d, convert(fresh))
+    arm.links[2].mass = float("nan")
+    with pytest.raises(avservo.ConfigError, match=r"chain.links\[2\].mass"):
+        arm.to_core()
