@@ -33,7 +33,7 @@ from .. import _convert as cv
 from .. import ranges as rg
 from .._errors import ConfigError
 from .._strict import strict
-from . import dh, mjcf, mjcf_tree, urdf
+from . import chain_key, dh, mjcf, mjcf_tree, urdf
 from .files import _Deadline
 from .geometry import inertial_to_params, params_to_inertial
 from .inertia import InertiaRepair, _inertia_mode, _warn_repairs
@@ -97,15 +97,15 @@ class SerialChain:
     def to_core(self) -> dict[str, Any]:
         """The chain as the dict the Rust core takes (validated here for shapes and finiteness).
         A chain whose numbers are those of its last conversion, entry for entry and of the same
-        types (:func:`_fingerprint`), gives a copy of that conversion without converting again:
-        the methods below call the core with it at every call."""
-        key = _fingerprint(self)
+        types (:func:`avservo.models.chain_key.fingerprint`), gives a copy of that conversion
+        without converting again: the methods below call the core with it at every call."""
+        key = chain_key.fingerprint(self)
         memo = self.__dict__.get("_core_memo")
         if key is not None and memo is not None and memo[0] == key:
-            return _copied(memo[1])
+            return chain_key.copied(memo[1])
         d = self._converted()
         if key is not None:
-            self._core_memo = (key, _copied(d))
+            self._core_memo = (key, chain_key.copied(d))
         return d
 
     def _converted(self) -> dict[str, Any]:
@@ -602,57 +602,3 @@ class SerialChain:
         refuses the result when an inertial is not one of a rigid body (the PUMA 560 and paper-arm
         presets' link 1)."""
         return urdf.to_urdf(self, name)
-
-
-class _Unkeyed(Exception):
-    """A value :func:`_fingerprint` does not key (the conversion then runs every time)."""
-
-
-def _key(v: Any) -> Any:
-    """A value's exact identity for :func:`_fingerprint`: its type and its contents (an
-    array's dtype, shape and bytes; a number or string itself; a list or tuple entry by
-    entry)."""
-    if isinstance(v, np.ndarray):
-        return ("a", v.dtype.str, v.shape, v.tobytes())
-    if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer, np.bool_)):
-        return (type(v).__name__, v)
-    if isinstance(v, (list, tuple)):
-        return (type(v).__name__, tuple(_key(x) for x in v))
-    raise _Unkeyed
-
-
-def _fingerprint(chain: SerialChain) -> Any:
-    """Everything :meth:`SerialChain.to_core` reads, as a comparable value (None when a field
-    holds something else than arrays, numbers, strings and lists of them, or a NaN, which
-    equals nothing)."""
-    try:
-        key = (
-            _key(chain.gravity_acceleration),
-            tuple((j.name, *(_key(getattr(j, f)) for f in _JOINT_KEYS)) for j in chain.joints),
-            tuple((lk.name, _key(lk.mass), _key(lk.com), _key(lk.inertia)) for lk in chain.links),
-        )
-    except (_Unkeyed, AttributeError, TypeError):
-        return None
-    return key if key == key else None
-
-
-#: The joint fields :meth:`SerialChain.to_core` reads (with ``name``).
-_JOINT_KEYS = (
-    "origin_xyz",
-    "origin_rotation",
-    "axis",
-    "lower",
-    "upper",
-    "effort",
-    "velocity",
-    "armature",
-    "friction",
-)
-
-
-def _copied(d: dict[str, Any]) -> dict[str, Any]:
-    """A copy of a converted chain whose arrays and lists are its own."""
-    return {
-        k: (v.copy() if isinstance(v, np.ndarray) else list(v) if isinstance(v, list) else v)
-        for k, v in d.items()
-    }
