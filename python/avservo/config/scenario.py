@@ -190,13 +190,13 @@ class Scenario:
     :class:`avservo.ChainBounds`, ``trajectory`` one :class:`avservo.Circle` per point,
     ``redundancy`` the null-space objective. ``q0``, ``qd0`` None are zeros.
     ``theta_d_bounds`` None (the paper's laws) or a relative width rho > 0: theta_d_hat is kept
-    in the box of the base parameters of every chain whose standard inertial parameters lie
-    within rho of the estimate's robot's (each parameter within ``rho (|K| |theta_nominal|)_i``
-    of the nominal chain's, K the base map), by the projection (24) applied to (41); rho = 1
-    says "every mass, first moment and inertia within 100 % of the model's" and holds
-    theta_d(0) = 0. It stops the drift that measurement noise (the encoders' quantisation)
-    drives along the directions the path does not excite (docs/loop-design.md); it needs a
-    diagonal ``gains.l_d``.
+    in a box around the estimate's robot's dynamic parameters, each within ``rho (|K| s)_i`` of
+    the nominal's (K the base map, ``s`` each standard parameter's size from its own link: its
+    mass, mass times reach, largest inertia; a parameter without a size is unbounded), by the
+    projection (24) applied to (41); rho = 1 says "every mass, first moment and inertia within
+    its link's size of the model's" and holds theta_d(0) = 0. It stops the drift that
+    measurement noise (the encoders' quantisation) drives along the directions the path does
+    not excite (docs/loop-design.md); it needs a diagonal ``gains.l_d``.
 
     The fields left None at construction get the defaults of the robot's kind. Both kinds run
     with RK4 at ``dt`` (s) up to ``duration`` (s), recording every step; ``sampling`` an

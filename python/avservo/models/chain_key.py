@@ -15,11 +15,13 @@ class _Unkeyed(Exception):
 
 def _key(v: Any) -> Any:
     """A value's exact identity for :func:`fingerprint`: its type and its contents (an
-    array's dtype, shape and bytes; a number or string itself; a list or tuple entry by
-    entry)."""
+    array's dtype, shape and bytes; a float's bits, so that -0.0 is not 0.0; an integer or
+    string itself; a list or tuple entry by entry)."""
     if isinstance(v, np.ndarray):
         return ("a", v.dtype.str, v.shape, v.tobytes())
-    if v is None or isinstance(v, (bool, int, float, str, np.floating, np.integer, np.bool_)):
+    if isinstance(v, (float, np.floating)):
+        return (type(v).__name__, float(v).hex())
+    if v is None or isinstance(v, (bool, int, str, np.integer, np.bool_)):
         return (type(v).__name__, v)
     if isinstance(v, (list, tuple)):
         return (type(v).__name__, tuple(_key(x) for x in v))
@@ -27,22 +29,22 @@ def _key(v: Any) -> Any:
 
 
 def fingerprint(chain: Any) -> Any:
-    """Everything :meth:`avservo.SerialChain.to_core` reads, as a comparable value (None when a field
-    holds something else than arrays, numbers, strings and lists of them, or a NaN, which
-    equals nothing)."""
+    """Everything :meth:`avservo.SerialChain.to_core` reads, as a comparable value (None when a
+    field holds something else than arrays, numbers, strings and lists of them)."""
     try:
         key = (
             _key(chain.gravity_acceleration),
-            tuple((j.name, *(_key(getattr(j, f)) for f in _JOINT_KEYS)) for j in chain.joints),
-            tuple((lk.name, _key(lk.mass), _key(lk.com), _key(lk.inertia)) for lk in chain.links),
+            tuple(tuple(_key(getattr(j, f)) for f in _JOINT_KEYS) for j in chain.joints),
+            tuple((_key(lk.mass), _key(lk.com), _key(lk.inertia)) for lk in chain.links),
         )
     except (_Unkeyed, AttributeError, TypeError):
         return None
-    return key if key == key else None
+    return key
 
 
-#: The joint fields :meth:`avservo.SerialChain.to_core` reads (with ``name``).
+#: The joint fields :meth:`avservo.SerialChain.to_core` reads.
 _JOINT_KEYS = (
+    "name",
     "origin_xyz",
     "origin_rotation",
     "axis",

@@ -10,7 +10,7 @@ use crate::control::multi::{Bounds, DynParams, MultiGains, MultiTracker, NullSpa
 use crate::loops::multisim::MultiSim;
 use crate::models::camera::vision::{FeaturePoint, PinholeCamera, Quantity, VisionModel};
 use crate::models::robot::chain::base::BaseParameters;
-use crate::models::robot::chain::SerialChain;
+use crate::models::robot::chain::{SerialChain, N_LINK_PARAMS};
 use crate::plants::chain::ChainPlant;
 
 pub(super) fn close(a: f64, b: f64) -> bool {
@@ -409,14 +409,14 @@ fn theta_d_box(robot: &SerialChain, dyn_params: &DynParams, rho: f64) -> Result<
             .max(p[6].abs())
             .max(p[9].abs())
             .max(m * reach * reach);
-        let s = &mut size[10 * i..10 * i + 10];
+        let s = &mut size[N_LINK_PARAMS * i..N_LINK_PARAMS * (i + 1)];
         s[0] = m;
         s[1..4].fill(m * reach);
         s[4..10].fill(j);
     }
     for (i, jt) in robot.joints.iter().enumerate() {
-        size[10 * n + i] = jt.armature.abs();
-        size[11 * n + i] = jt.friction.abs();
+        size[N_LINK_PARAMS * n + i] = jt.armature.abs();
+        size[(N_LINK_PARAMS + 1) * n + i] = jt.friction.abs();
     }
     let (centre, half): (Vec<f64>, Vec<f64>) = match dyn_params {
         DynParams::Standard => (th.clone(), size.iter().map(|v| rho * v).collect()),
@@ -432,8 +432,8 @@ fn theta_d_box(robot: &SerialChain, dyn_params: &DynParams, rho: f64) -> Result<
             (centre.as_slice().to_vec(), half)
         }
     };
-    // a half-width at the base map's round-off (a parameter the model gives no size: a zero
-    // product of inertia, an offset along the axis) is no size
+    // a half-width at the base map's round-off (a parameter the model gives no size: the
+    // armature or friction of a joint without any) is no size
     let floor = 1e-12 * half.iter().fold(0.0f64, |a, h| a.max(*h));
     let wide = |c: f64, h: f64, side: f64| {
         if h > floor {

@@ -117,9 +117,8 @@ pub struct ChainScenario {
     pub gains: ChainGains,
     pub bounds: BoundsSpec,
     /// The box theta_d_hat is kept in, as its relative width rho: every dynamic parameter
-    /// within `rho (|K| |theta_nominal|)_i` of the nominal chain's (its standard parameters
-    /// `theta_nominal` mapped by the base map K, or K = I), the base parameters of the chains
-    /// whose every standard parameter lies within rho of the estimate's robot's; a parameter to
+    /// within `rho (|K| s)_i` of the nominal chain's (K the base map, or K = I; `s` each
+    /// standard parameter's size from its own link, see `build::theta_d_box`); a parameter to
     /// which the nominal chain gives no size is left unbounded. None: no box, the paper's laws.
     pub theta_d_bounds: Option<f64>,
     pub trajectory: Vec<Circle>,
